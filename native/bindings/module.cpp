@@ -1,0 +1,276 @@
+// Python bindings of the perspective core: argument checks, the GIL released
+// while the core runs, and C++ errors mapped to Python exceptions.
+// This is the only file of the project that includes pybind11.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "perspective/render.hpp"
+
+namespace py = pybind11;
+using namespace pybind11::literals;
+
+namespace {
+
+constexpr double degrees = 3.14159265358979323846 / 180.0;
+
+template <typename T>
+py::array_t<T> checked(const py::handle& object, const char* name, bool allow_none = false) {
+    if (allow_none && object.is_none()) return py::array_t<T>();
+    if (!py::isinstance<py::array>(object)) {
+        throw py::value_error(std::string(name) + " must be a numpy array");
+    }
+    auto array = py::reinterpret_borrow<py::array>(object);
+    if (array.ndim() != 2) {
+        throw py::value_error(std::string(name) + " must be 2-D; got " + std::to_string(array.ndim()) + " dimensions");
+    }
+    if (!array.dtype().is(py::dtype::of<T>())) {
+        throw py::value_error(std::string(name) + " must have dtype " + std::string(py::str(py::dtype::of<T>())) +
+                              "; got " + std::string(py::str(array.dtype())));
+    }
+    if (!(array.flags() & py::array::c_style)) {
+        throw py::value_error(std::string(name) + " must be C-contiguous (use numpy.ascontiguousarray)");
+    }
+    return py::reinterpret_borrow<py::array_t<T>>(array);
+}
+
+perspective::Grid grid_of(const py::array_t<float>& array) {
+    perspective::Grid grid;
+    grid.data = array.data();
+    grid.rows = static_cast<int>(array.shape(0));
+    grid.cols = static_cast<int>(array.shape(1));
+    return grid;
+}
+
+// Forwards progress to a Python callable, taking the GIL for the call only.
+class CallbackProgress final : public perspective::Progress {
+public:
+    explicit CallbackProgress(py::object callback) : callback_(std::move(callback)) {}
+    bool report(double fraction) override {
+        if (callback_.is_none()) return true;
+        py::gil_scoped_acquire gil;
+        py::object answer = callback_(fraction);
+        return answer.is_none() || py::bool_(answer);
+    }
+
+private:
+    py::object callback_;
+};
+
+perspective::Schedule schedule_of(const std::string& name) {
+    if (name == "exponential") return perspective::Schedule::Exponential;
+    if (name == "uniform") return perspective::Schedule::Uniform;
+    throw py::value_error("schedule must be 'exponential' or 'uniform'; got '" + name + "'");
+}
+
+py::dict render(const py::object& dem_object, const py::object& shade_object, const py::object& map_col_object,
+                const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
+                double focal_length, double film_width, int image_width, int image_height, double azimuth,
+                double observer_height, double max_distance, bool curvature, double refraction,
+                double earth_radius, const std::string& schedule, double growth, double min_step,
+                double max_step, double cell_size, bool refine_peaks, bool early_exit, int threads,
+                const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
+                py::object progress) {
+    const auto dem = checked<float>(dem_object, "dem");
+    const auto shade = checked<float>(shade_object, "shade", !want_view);
+    const auto map_col = checked<double>(map_col_object, "map_col");
+    const auto map_row = checked<double>(map_row_object, "map_row");
+    if (map_col.shape(0) != map_row.shape(0) || map_col.shape(1) != map_row.shape(1)) {
+        throw py::value_error("map_col and map_row must have the same shape");
+    }
+    if (want_view && (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1))) {
+        throw py::value_error("shade must have the shape of dem");
+    }
+    if (breaks.size() != perspective::distance_classes - 1) {
+        throw py::value_error("breaks must hold 15 distances; got " + std::to_string(breaks.size()));
+    }
+    if (image_width < 1 || image_height < 1) {
+        throw py::value_error("image_width and image_height must be at least 1");
+    }
+
+    perspective::Camera camera;
+    camera.focal_length_mm = focal_length;
+    camera.film_width_mm = film_width;
+    camera.image_width = image_width;
+    camera.image_height = image_height;
+    camera.azimuth = azimuth * degrees;
+
+    perspective::Options options;
+    options.observer_height = observer_height;
+    options.max_distance = max_distance;
+    options.curvature = curvature;
+    options.refraction = refraction;
+    options.earth_radius = earth_radius;
+    options.schedule = schedule_of(schedule);
+    options.growth = growth;
+    options.min_step = min_step;
+    options.max_step = max_step;
+    options.cell_size = cell_size;
+    options.refine_peaks = refine_peaks;
+    options.early_exit = early_exit;
+    options.threads = threads;
+    std::copy(breaks.begin(), breaks.end(), options.breaks.begin());
+
+    perspective::FrameMap map;
+    map.col = map_col.data();
+    map.row = map_row.data();
+    map.ny = static_cast<int>(map_col.shape(0));
+    map.nx = static_cast<int>(map_col.shape(1));
+    map.x0 = map_origin.first;
+    map.y0 = map_origin.second;
+    map.step = map_step;
+
+    const std::vector<py::ssize_t> shape{image_height, image_width};
+    py::array_t<std::uint8_t> view = want_view ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
+    py::array_t<float> distance = want_distance ? py::array_t<float>(shape) : py::array_t<float>();
+    py::array_t<std::uint8_t> classes = want_classes ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
+    py::array_t<double> skyline(image_width);
+
+    perspective::Outputs outputs;
+    outputs.view = want_view ? view.mutable_data() : nullptr;
+    outputs.distance = want_distance ? distance.mutable_data() : nullptr;
+    outputs.classes = want_classes ? classes.mutable_data() : nullptr;
+    outputs.skyline = skyline.mutable_data();
+
+    const perspective::Grid dem_grid = grid_of(dem);
+    const perspective::Grid shade_grid = want_view ? grid_of(shade) : perspective::Grid{};
+    CallbackProgress sink(std::move(progress));
+    perspective::Summary summary;
+    {
+        py::gil_scoped_release release;
+        summary = perspective::render(dem_grid, shade_grid, map, camera, options, outputs, sink);
+    }
+    py::object none = py::none();
+    return py::dict("view"_a = want_view ? py::object(view) : none,
+                    "distance"_a = want_distance ? py::object(distance) : none,
+                    "classes"_a = want_classes ? py::object(classes) : none, "skyline"_a = skyline,
+                    "ground_height"_a = summary.ground_height, "samples"_a = summary.samples);
+}
+
+py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth, double light_altitude,
+                             double dx_dcol, double dx_drow, double dy_dcol, double dy_drow) {
+    const auto dem = checked<float>(dem_object, "dem");
+    if (dem.size() == 0) throw py::value_error("dem must have at least one cell");
+    perspective::HillshadeOptions options;
+    options.light_azimuth = light_azimuth * degrees;
+    options.light_altitude = light_altitude * degrees;
+    options.dx_dcol = dx_dcol;
+    options.dx_drow = dx_drow;
+    options.dy_dcol = dy_dcol;
+    options.dy_drow = dy_drow;
+    py::array_t<float> out(std::vector<py::ssize_t>{dem.shape(0), dem.shape(1)});
+    const perspective::Grid grid = grid_of(dem);
+    float* target = out.mutable_data();
+    {
+        py::gil_scoped_release release;
+        perspective::hillshade(grid, target, options);
+    }
+    return out;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "The perspective relief renderer's C++ core.";
+    py::register_exception<perspective::Cancelled>(m, "Cancelled", PyExc_RuntimeError);
+    m.attr("DISTANCE_CLASSES") = perspective::distance_classes;
+    m.attr("SHADE_CLASSES") = perspective::shade_classes;
+
+    m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
+          py::kw_only(), "focal_length"_a = 34.0, "film_width"_a = 36.0, "image_width"_a = 1200,
+          "image_height"_a = 800, "azimuth"_a = 0.0, "observer_height"_a = 1.5, "max_distance"_a = 15000.0,
+          "curvature"_a = true, "refraction"_a = 0.13, "earth_radius"_a = 6371008.8,
+          "schedule"_a = "exponential", "growth"_a = 0.0, "min_step"_a = 0.05, "max_step"_a = 0.0,
+          "cell_size"_a = 30.0, "refine_peaks"_a = true, "early_exit"_a = true, "threads"_a = 0,
+          "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
+          "progress"_a = py::none(),
+          R"doc(Render a perspective view of a DEM from an observer at the frame origin.
+
+Parameters
+----------
+dem : numpy.ndarray
+    Heights in metres, 2-D C-contiguous float32; NaN marks nodata. Node (i, j)
+    is the centre of cell (i, j).
+shade : numpy.ndarray or None
+    Brightness 0-255 on the DEM's grid, float32. Needed when ``want_view``.
+map_col, map_row : numpy.ndarray
+    2-D float64 lattices over the observer frame (x east, y north, metres),
+    giving the DEM (col, row) of each lattice point; row index grows with y.
+map_origin : tuple of float
+    Frame (x, y) of lattice point (0, 0), metres.
+map_step : float
+    Lattice spacing, metres.
+focal_length, film_width : float
+    Principal distance and film width, millimetres.
+image_width, image_height : int
+    Image size in pixels; pixels are square.
+azimuth : float
+    Optical axis, degrees clockwise from true north.
+observer_height : float
+    Eye above the ground, metres.
+max_distance : float
+    Reach of the view, metres.
+curvature : bool
+    Lower distant ground by (1 - refraction) d^2 / (2 earth_radius).
+refraction, earth_radius : float
+    Coefficient of refraction and the earth's radius in metres.
+schedule : {'exponential', 'uniform'}
+    Spacing of the samples along a column.
+growth, min_step, max_step : float
+    Exponential step = clamp(growth * d, min_step, max_step); growth 0 means
+    one pixel's angle, max_step 0 means half of ``cell_size``.
+cell_size : float
+    DEM cell side in metres.
+refine_peaks : bool
+    Locate exposed crests between samples by golden-section search.
+early_exit : bool
+    Stop a column once nothing farther can show in it.
+threads : int
+    Worker threads; 0 means one per core.
+breaks : sequence of float
+    15 increasing upper bounds of distance classes 0..14, metres.
+want_view, want_distance, want_classes : bool
+    Which images to compute.
+progress : callable or None
+    Called with the fraction done; a false return (not None) cancels.
+
+Returns
+-------
+dict
+    ``view`` (uint8, 16 s + d; sky 0..15), ``distance`` (float32 metres, NaN
+    sky), ``classes`` (uint8, 1..16, 0 sky), each None when not wanted;
+    ``skyline`` (float64 per column, continuous row of the highest terrain,
+    clamped to [0, image_height]); ``ground_height``; ``samples``.
+
+Raises
+------
+ValueError
+    For arrays of the wrong shape, dtype or layout, and invalid parameters.
+Cancelled
+    When ``progress`` asked to stop.
+)doc");
+
+    m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,
+          "dx_dcol"_a = 30.0, "dx_drow"_a = 0.0, "dy_dcol"_a = 0.0, "dy_drow"_a = -30.0,
+          R"doc(Hillshade a DEM by Horn's gradient and Lambert's law.
+
+Parameters
+----------
+dem : numpy.ndarray
+    Heights in metres, 2-D C-contiguous float32; NaN marks nodata.
+light_azimuth, light_altitude : float
+    Where the light comes from: degrees clockwise from true north, and
+    degrees above the horizon.
+dx_dcol, dx_drow, dy_dcol, dy_drow : float
+    Frame metres (x east, y north) per DEM column and per DEM row.
+
+Returns
+-------
+numpy.ndarray
+    float32 brightness 0-255, NaN where the DEM is nodata.
+)doc");
+}

@@ -1,0 +1,92 @@
+// The perspective renderer: ray marching along each image column and the
+// front-to-back fill of the method paper, section 3.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <stdexcept>
+
+#include "perspective/camera.hpp"
+#include "perspective/progress.hpp"
+#include "perspective/terrain.hpp"
+
+namespace perspective {
+
+constexpr int distance_classes = 16;  // distance classes d = 0..15, near to far
+constexpr int shade_classes = 15;     // shade classes s = 1..15, darkest to brightest; s = 0 is the sky
+
+// How the distances sampled along each column are spaced.
+enum class Schedule {
+    Exponential,  // the paper's: each step a fixed fraction of the distance, bounded by min_step and max_step
+    Uniform,      // every step max_step long (for comparison in benchmarks)
+};
+
+struct Options {
+    double observer_height = 1.5;      // eye above the ground at the observer, metres
+    double max_distance = 15000.0;     // reach of the view, metres of map distance
+    bool curvature = true;             // lower distant ground by the earth's curvature
+    double refraction = 0.13;          // coefficient of refraction k; the drop is (1 - k) d^2 / 2R
+    double earth_radius = 6371008.8;   // R, metres
+    Schedule schedule = Schedule::Exponential;  // spacing of the samples along a column
+    double growth = 0.0;               // Exponential: step / distance; 0 means one pixel's angle
+    double min_step = 0.05;            // Exponential: shortest step, metres
+    double max_step = 0.0;             // longest step (the Uniform step), metres; 0 means half a DEM cell
+    double cell_size = 30.0;           // DEM cell side in the frame, metres; sets the default max_step
+    bool refine_peaks = true;          // locate each exposed crest between samples by golden-section search
+    bool early_exit = true;            // stop a column once nothing farther can show in it
+    int threads = 0;                   // worker threads; 0 means one per core
+    std::array<double, distance_classes - 1> breaks{};  // upper bounds of distance classes 0..14, metres, increasing
+};
+
+// Caller-owned output buffers, each image_height x image_width and row-major
+// unless stated. A null pointer means the output is not wanted and is not computed.
+struct Outputs {
+    std::uint8_t* view = nullptr;      // 16 s + d for ground, 0..15 (sky graded by elevation) for sky
+    float* distance = nullptr;         // map distance from the observer, metres; NaN for sky
+    std::uint8_t* classes = nullptr;   // distance class + 1 (1..16); 0 for sky
+    double* skyline = nullptr;         // image_width values: continuous row of the highest terrain, clamped to [0, H]
+};
+
+// What a render found besides its images.
+struct Summary {
+    double ground_height = 0.0;   // DEM height under the observer, metres
+    double samples = 0.0;         // terrain samples read, all columns
+};
+
+// A rejected argument. The message names the field and says what it must be.
+class InvalidArgument : public std::invalid_argument {
+public:
+    using std::invalid_argument::invalid_argument;
+};
+
+// Thrown when the progress sink asked to stop.
+class Cancelled : public std::runtime_error {
+public:
+    Cancelled() : std::runtime_error("render cancelled") {}
+};
+
+// Renders `dem` (heights, metres) and `shade` (brightness 0-255 on the same
+// grid) as seen by `camera` from the observer at frame origin, whose position
+// on the DEM `map` gives. Writes the outputs asked for in `outputs`.
+Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
+               const Options& options, const Outputs& outputs, Progress& progress);
+
+// Light and the local metric shape of the DEM grid for hillshading.
+struct HillshadeOptions {
+    double light_azimuth = 315.0 * 3.14159265358979323846 / 180.0;  // direction the light comes from, radians clockwise from north
+    double light_altitude = 45.0 * 3.14159265358979323846 / 180.0;  // light above the horizon, radians
+    // d(x, y)/d(col, row): frame metres per DEM column and per DEM row (x east, y north).
+    double dx_dcol = 30.0;
+    double dx_drow = 0.0;
+    double dy_dcol = 0.0;
+    double dy_drow = -30.0;
+};
+
+// Hillshade of `dem` into `out` (rows * cols, brightness 0-255, NaN where the
+// DEM is nodata), by Horn's 3x3 gradient (Horn 1981, "Hill shading and the
+// reflectance map", Proc. IEEE 69(1)) and Lambert's law:
+//   shade = 255 max(0, n . l),  n = (-dz/dx, -dz/dy, 1) / |.|,
+//   l = (sin A cos h, cos A cos h, sin h) for light azimuth A and altitude h.
+void hillshade(const Grid& dem, float* out, const HillshadeOptions& options);
+
+}  // namespace perspective

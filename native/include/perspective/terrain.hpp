@@ -1,0 +1,78 @@
+// Non-owning views of rasters and the bilinear reads the renderer makes of them.
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+
+namespace perspective {
+
+// A row-major float raster. NaN marks nodata. Node (row i, column j) is the
+// centre of cell (i, j) and sits at continuous coordinates (col = j, row = i).
+struct Grid {
+    const float* data = nullptr;  // rows * cols values, row-major
+    int rows = 0;                 // number of rows
+    int cols = 0;                 // number of columns
+
+    float at(int row, int col) const { return data[static_cast<std::size_t>(row) * cols + col]; }
+};
+
+// Bilinear interpolation of the four nodes around (col, row), as in the paper's
+// figure 3: each node weighs in proportion to the opposite sub-rectangle's area.
+//   z = (1-a)(1-b) z00 + a(1-b) z01 + (1-a) b z10 + a b z11,  a = col - j, b = row - i.
+// Points within half a cell outside the outer nodes read the edge (the raster
+// covers its whole pixel extent). Returns NaN outside, or when a node is nodata.
+inline float bilinear(const Grid& grid, double col, double row) {
+    if (!(col >= -0.5 && row >= -0.5 && col <= grid.cols - 0.5 && row <= grid.rows - 0.5)) {
+        return NAN;
+    }
+    const double c = std::fmin(std::fmax(col, 0.0), grid.cols - 1.0);
+    const double r = std::fmin(std::fmax(row, 0.0), grid.rows - 1.0);
+    int j = static_cast<int>(c);
+    int i = static_cast<int>(r);
+    if (j > grid.cols - 2) j = grid.cols > 1 ? grid.cols - 2 : 0;
+    if (i > grid.rows - 2) i = grid.rows > 1 ? grid.rows - 2 : 0;
+    const double a = c - j;
+    const double b = r - i;
+    const int j1 = grid.cols > 1 ? j + 1 : j;
+    const int i1 = grid.rows > 1 ? i + 1 : i;
+    const double z00 = grid.at(i, j);
+    const double z01 = grid.at(i, j1);
+    const double z10 = grid.at(i1, j);
+    const double z11 = grid.at(i1, j1);
+    return static_cast<float>((1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11);
+}
+
+// Where the observer frame lies on the DEM: a regular lattice over the frame
+// (x east, y north, metres from the observer) holding, at each lattice point,
+// the DEM's continuous (col, row). Between lattice points the position is
+// bilinear, which for a lattice step L errs by about L^2 / (8 R) metres against
+// the exact map projection (R the earth's radius): under a millimetre at 250 m.
+struct FrameMap {
+    const double* col = nullptr;  // ny * nx DEM columns, row-major, y growing with the row index
+    const double* row = nullptr;  // ny * nx DEM rows
+    int nx = 0;                   // lattice points along x
+    int ny = 0;                   // lattice points along y
+    double x0 = 0.0;              // frame x of lattice point (0, 0), metres
+    double y0 = 0.0;              // frame y of lattice point (0, 0), metres
+    double step = 1.0;            // lattice spacing, metres
+
+    // DEM (col, row) of frame point (x, y); false outside the lattice.
+    bool locate(double x, double y, double& col_out, double& row_out) const {
+        const double gx = (x - x0) / step;
+        const double gy = (y - y0) / step;
+        if (!(gx >= 0.0 && gy >= 0.0 && gx <= nx - 1.0 && gy <= ny - 1.0)) return false;
+        int j = static_cast<int>(gx);
+        int i = static_cast<int>(gy);
+        if (j > nx - 2) j = nx - 2;
+        if (i > ny - 2) i = ny - 2;
+        const double a = gx - j;
+        const double b = gy - i;
+        const std::size_t k = static_cast<std::size_t>(i) * nx + j;
+        const double w00 = (1 - a) * (1 - b), w01 = a * (1 - b), w10 = (1 - a) * b, w11 = a * b;
+        col_out = w00 * col[k] + w01 * col[k + 1] + w10 * col[k + nx] + w11 * col[k + nx + 1];
+        row_out = w00 * row[k] + w01 * row[k + 1] + w10 * row[k + nx] + w11 * row[k + nx + 1];
+        return std::isfinite(col_out) && std::isfinite(row_out);
+    }
+};
+
+}  // namespace perspective

@@ -1,0 +1,20 @@
+"""Perspective Relief: a DEM rendered as a camera would photograph it from an observer.
+
+As a Python package it offers the engine, with or without QGIS::
+
+    import perspective_relief
+    result = perspective_relief.render("dem.tif", (x, y), target=(tx, ty))
+    perspective_relief.save(result, view="view.tif", distance="distance.tif")
+
+As a QGIS plugin, ``classFactory`` adds the Processing provider ``perspective``.
+"""
+from .api import Camera, Cancelled, ParameterError, RenderResult, __version__, render, save
+
+__all__ = ["Camera", "Cancelled", "ParameterError", "RenderResult", "__version__", "render", "save", "classFactory"]
+
+
+def classFactory(iface):  # noqa: N802 - the name QGIS looks for
+    """QGIS plugin entry point."""
+    from .qgis_plugin import PerspectiveReliefPlugin
+
+    return PerspectiveReliefPlugin(iface)

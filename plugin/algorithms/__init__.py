@@ -1,0 +1,1 @@
+"""Processing algorithms of Perspective Relief, one a module."""

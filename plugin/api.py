@@ -1,0 +1,452 @@
+"""The engine's Python face: ``render(...)`` and ``save(...)``, with or without QGIS.
+
+Data flows one way: a GDAL window read of the DEM (and hillshade), numpy
+arrays, the C++ core, numpy arrays, and GeoTIFF writes. Keyword names are the
+lower-case keys of the Processing algorithm's parameters, and every
+:class:`ParameterError` names the key it concerns.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core, frames, palette, raster_io
+
+__version__ = "0.1.0"
+
+Cancelled = _core.Cancelled
+
+ALL_OUTPUTS = ("view", "distance", "classes")
+FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
+WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
+
+
+class ParameterError(ValueError):
+    """A parameter is wrong. `parameter` is its Processing key, e.g. ``OBSERVER``."""
+
+    def __init__(self, parameter: str, message: str):
+        self.parameter = parameter.upper()
+        super().__init__(f"{self.parameter}: {message}")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The camera of a render: film in millimetres, image in pixels, axis in degrees."""
+
+    focal_length: float
+    film_width: float
+    film_height: float
+    image_width: int
+    image_height: int
+    azimuth: float
+
+    @property
+    def pixel_mm(self) -> float:
+        """Side of a (square) pixel on the film, millimetres."""
+        return self.film_width / self.image_width
+
+    @property
+    def horizontal_fov(self) -> float:
+        """Horizontal field of view, degrees: 2 atan(film_width / 2f)."""
+        return 2.0 * math.degrees(math.atan(0.5 * self.film_width / self.focal_length))
+
+    def column_azimuths(self) -> np.ndarray:
+        """True azimuth of each image column's centre, degrees 0-360."""
+        x = (np.arange(self.image_width) + 0.5 - 0.5 * self.image_width) * self.pixel_mm
+        return (self.azimuth + np.degrees(np.arctan(x / self.focal_length))) % 360.0
+
+    def film_geotransform(self) -> tuple:
+        """GDAL geotransform putting the image in film millimetres, principal point at (0, 0), y up."""
+        p = self.pixel_mm
+        return (-0.5 * self.image_width * p, p, 0.0, 0.5 * self.image_height * p, 0.0, -p)
+
+
+@dataclass
+class RenderResult:
+    """The images of a render and everything needed to trace a measurement back."""
+
+    view: np.ndarray | None
+    distance: np.ndarray | None
+    classes: np.ndarray | None
+    skyline: np.ndarray
+    camera: Camera
+    palette: np.ndarray
+    breaks: list
+    labels: list
+    max_distance: float
+    metadata: dict
+    inputs: list
+    cells_read: int
+    cells_total: int
+    samples: float
+    timings: dict = field(default_factory=dict)
+
+
+def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=None, integer=False):
+    try:
+        number = int(value) if integer else float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(key, f"must be a number; got {value!r}") from None
+    if integer and number != float(value):
+        raise ParameterError(key, f"must be a whole number; got {value!r}")
+    if not math.isfinite(number):
+        raise ParameterError(key, f"must be a finite number; got {value!r}")
+    if minimum is not None and number < minimum:
+        raise ParameterError(key, f"must be at least {minimum:g}; got {number:g}")
+    if maximum is not None and number > maximum:
+        raise ParameterError(key, f"must be at most {maximum:g}; got {number:g}")
+    if above is not None and number <= above:
+        raise ParameterError(key, f"must be more than {above:g}; got {number:g}")
+    if below is not None and number >= below:
+        raise ParameterError(key, f"must be less than {below:g}; got {number:g}")
+    return number
+
+
+def _point(key: str, point) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in point)
+    except (TypeError, ValueError):
+        raise ParameterError(key, f"must be a point (x, y); got {point!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ParameterError(key, f"must have finite coordinates; got {point!r}")
+    return x, y
+
+
+def _in_crs(key: str, point, source, target) -> tuple[float, float]:
+    try:
+        return frames.transform_point(point, source, target)
+    except Exception as error:  # pyproj raises several types for unusable CRSs and points
+        raise ParameterError(key, f"cannot be transformed into the DEM's CRS: {error}") from None
+
+
+def parse_breaks(value, max_distance: float) -> list[float]:
+    """The 15 distance breaks from a list or a comma-separated string; None or '' gives the default."""
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return palette.default_breaks(max_distance)
+    if isinstance(value, str):
+        parts = [p for p in value.replace(";", ",").split(",") if p.strip()]
+    else:
+        parts = list(value)
+    try:
+        breaks = [float(p) for p in parts]
+    except ValueError:
+        raise ParameterError("distance_breaks", f"must be 15 numbers in metres, comma-separated; got {value!r}") from None
+    if len(breaks) != palette.DISTANCE_CLASSES - 1:
+        raise ParameterError("distance_breaks",
+                             f"needs 15 distances (the bounds between the 16 classes); got {len(breaks)}")
+    if not all(math.isfinite(b) and b > 0 for b in breaks) or any(b >= a for a, b in zip(breaks[1:], breaks)):
+        raise ParameterError("distance_breaks", "must be positive and strictly increasing")
+    return breaks
+
+
+def _dem_crs(info: raster_io.RasterInfo, dem_crs) -> str:
+    wkt = dem_crs if dem_crs else info.crs_wkt
+    if not wkt:
+        raise ParameterError("dem", f"{info.path} has no CRS; assign one (in QGIS: Layer Properties > Source; "
+                                    "or gdal_edit.py -a_srs EPSG:n)")
+    try:
+        crs = frames.crs_of(wkt)
+    except Exception as error:
+        raise ParameterError("dem", f"its CRS is not usable: {error}") from None
+    if crs.geodetic_crs is None:
+        raise ParameterError("dem", "its CRS has no datum on the earth; assign a geographic or projected CRS")
+    return crs.to_wkt()
+
+
+def _window_of(info: raster_io.RasterInfo, frame: frames.ObserverFrame, camera: Camera, reach: float):
+    """The DEM window covering the view wedge out to `reach`, with a margin of cells."""
+    fx, fy = frames.wedge_outline(camera.azimuth, 0.5 * camera.horizontal_fov, reach)
+    gx, gy = frame.from_frame(fx, fy)
+    px, py = raster_io.geo_to_pixel(info.geotransform, gx, gy)
+    finite = np.isfinite(px) & np.isfinite(py)
+    x0 = max(0, int(math.floor(np.min(px[finite]))) - WINDOW_MARGIN)
+    y0 = max(0, int(math.floor(np.min(py[finite]))) - WINDOW_MARGIN)
+    x1 = min(info.width, int(math.ceil(np.max(px[finite]))) + WINDOW_MARGIN)
+    y1 = min(info.height, int(math.ceil(np.max(py[finite]))) + WINDOW_MARGIN)
+    return raster_io.Window(x0, y0, max(1, x1 - x0), max(1, y1 - y0)), fx, fy
+
+
+def _frame_map(info, frame, window, fx, fy):
+    """Lattice over the wedge's frame bounding box holding each point's window (col, row)."""
+    span = max(np.ptp(fx), np.ptp(fy), 1.0)
+    step = min(FRAME_LATTICE_STEP, span / 16.0)
+    margin = 2.0 * step
+    x0, y0 = np.min(fx) - margin, np.min(fy) - margin
+    nx = int(math.ceil((np.max(fx) + margin - x0) / step)) + 1
+    ny = int(math.ceil((np.max(fy) + margin - y0) / step)) + 1
+    lx, ly = np.meshgrid(x0 + step * np.arange(nx), y0 + step * np.arange(ny))
+    gx, gy = frame.from_frame(lx, ly)
+    px, py = raster_io.geo_to_pixel(info.geotransform, gx, gy)
+    map_col = np.ascontiguousarray(px - 0.5 - window.xoff, dtype=np.float64)
+    map_row = np.ascontiguousarray(py - 0.5 - window.yoff, dtype=np.float64)
+    return map_col, map_row, (x0, y0), step
+
+
+def _jacobian(info, frame, pixel: float, line: float):
+    """Frame metres (east, north) per DEM column and per DEM row at a pixel position."""
+    gx, gy = raster_io.pixel_to_geo(info.geotransform, [pixel - 0.5, pixel + 0.5, pixel, pixel],
+                                    [line, line, line - 0.5, line + 0.5])
+    fx, fy = frame.to_frame(gx, gy)
+    return fx[1] - fx[0], fx[3] - fx[2], fy[1] - fy[0], fy[3] - fy[2]
+
+
+def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observer_height=1.5,
+           target=None, target_crs=None, azimuth=None, hillshade=None, hillshade_band=1,
+           hillshade_crs=None, light_azimuth=None, light_altitude=45.0, focal_length=34.0,
+           film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
+           curvature=True, refraction=0.13, distance_breaks=None, colors=None,
+           outputs=ALL_OUTPUTS, sampling=None, threads=0, progress=None) -> RenderResult:
+    """Render the perspective view of a DEM from an observer, as a camera would photograph it.
+
+    Parameters
+    ----------
+    dem : str
+        Path of the DEM raster (any GDAL format, projected or geographic CRS), heights in metres.
+    observer : tuple of float
+        Observer (x, y) in `observer_crs`, by default the DEM's CRS.
+    dem_band : int
+        Band of the DEM to use, 1-based.
+    dem_crs : str, optional
+        CRS (WKT or 'EPSG:n') to use for the DEM instead of the file's own.
+    observer_height : float
+        Eye above the ground, metres (the paper's 1.5 m).
+    target, target_crs : tuple of float, str
+        Point the camera looks toward, and its CRS (default the DEM's). Give this or `azimuth`.
+    azimuth : float
+        Optical axis, degrees clockwise from true north. Give this or `target`.
+    hillshade, hillshade_band, hillshade_crs : str, int, str
+        Shaded relief (brightness 0-255) to drape; resampled onto the DEM's grid
+        when its grid differs. Without it, one is computed over the window read.
+    light_azimuth, light_altitude : float
+        Light of the computed hillshade, degrees; the azimuth defaults to 45
+        degrees left of the view direction (north-west of a northward shot).
+    focal_length, film_width, film_height : float
+        Camera geometry, millimetres (the paper's 34 mm on 24 x 36 mm film).
+    image_width : int
+        Image width in pixels; the height follows the film's aspect.
+    max_distance : float
+        Reach of the view, metres.
+    curvature, refraction : bool, float
+        Lower distant ground by (1 - refraction) d^2 / 2R.
+    distance_breaks : sequence of float or str, optional
+        15 increasing distances separating the 16 distance classes, metres.
+    colors : dict, optional
+        Palette colours by name (see ``palette.DEFAULT_COLORS``).
+    outputs : sequence of str
+        Which of 'view', 'distance', 'classes' to compute.
+    sampling : dict, optional
+        Core sampling options: schedule, growth, min_step, max_step, refine_peaks, early_exit.
+    threads : int
+        Worker threads, 0 for one per core.
+    progress : callable, optional
+        Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
+
+    Returns
+    -------
+    RenderResult
+    """
+    started = time.perf_counter()
+    report = progress or (lambda fraction: True)
+    outputs = tuple(outputs)
+    unknown = set(outputs) - set(ALL_OUTPUTS)
+    if unknown:
+        raise ValueError(f"outputs must be among {ALL_OUTPUTS}; got {sorted(unknown)}")
+
+    focal_length = _number("focal_length", focal_length, above=0)
+    film_width = _number("film_width", film_width, above=0)
+    film_height = _number("film_height", film_height, above=0)
+    image_width = _number("image_width", image_width, minimum=1, integer=True)
+    image_height = int(round(image_width * film_height / film_width))
+    if image_height < 1:
+        raise ParameterError("image_width", f"gives an image {image_width} x {image_height} px; make it wider")
+    observer_height = _number("observer_height", observer_height, minimum=0)
+    max_distance = _number("max_distance", max_distance, above=0)
+    refraction = _number("refraction", refraction, above=-1, below=1)
+    light_altitude = _number("light_altitude", light_altitude, minimum=0, maximum=90)
+    dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
+    breaks = parse_breaks(distance_breaks, max_distance)
+    try:
+        table = palette.build_palette(**(colors or {}))
+    except (TypeError, ValueError) as error:
+        raise ParameterError("colors", str(error)) from None
+
+    try:
+        info = raster_io.describe(str(dem), dem_band)
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
+    if len(info.geotransform) != 6:
+        raise ParameterError("dem", f"{info.path} is not georeferenced; it needs a geotransform and a CRS")
+    crs_wkt = _dem_crs(info, dem_crs)
+
+    obs = _in_crs("observer", _point("observer", observer), observer_crs or crs_wkt, crs_wkt)
+    px, py = raster_io.geo_to_pixel(info.geotransform, *obs)
+    if not (0.0 <= px <= info.width and 0.0 <= py <= info.height):
+        raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) in the DEM's CRS lies outside the DEM "
+                                         f"({info.width} x {info.height} cells); place it on the DEM")
+    frame = frames.observer_frame(crs_wkt, *obs)
+
+    if target is not None and azimuth is not None:
+        raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
+    if target is not None:
+        tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
+        axis, reach_to_target = frame.azimuth_to(tx, ty)
+        if reach_to_target < 0.01:
+            raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
+                                           "or give AZIMUTH instead")
+    elif azimuth is not None:
+        axis = _number("azimuth", azimuth) % 360.0
+    else:
+        raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
+    camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis)
+
+    window, fx, fy = _window_of(info, frame, camera, max_distance)
+    try:
+        heights = raster_io.read_window(info.path, dem_band, window)
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
+    map_col, map_row, origin, step = _frame_map(info, frame, window, fx, fy)
+    dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
+    cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
+    timings = {"read": time.perf_counter() - started}
+    if report(0.05) is False:
+        raise Cancelled("render cancelled")
+
+    light = (axis - 45.0) % 360.0 if light_azimuth is None else _number("light_azimuth", light_azimuth) % 360.0
+    shade = None
+    shade_source = "none"
+    inputs = [os.path.abspath(info.path)]
+    if "view" in outputs:
+        if hillshade is not None:
+            shade = _read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, window)
+            shade_source = str(hillshade)
+            inputs.append(os.path.abspath(str(hillshade)))
+        else:
+            shade = _core.hillshade(heights, light_azimuth=light, light_altitude=light_altitude, dx_dcol=dx_dcol,
+                                    dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)
+            shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
+
+    options = dict(sampling or {})
+    core_started = time.perf_counter()
+    try:
+        raw = _core.render(
+            heights, shade, map_col, map_row, origin, step,
+            focal_length=focal_length, film_width=film_width, image_width=image_width,
+            image_height=image_height, azimuth=axis, observer_height=observer_height,
+            max_distance=max_distance, curvature=bool(curvature), refraction=refraction,
+            earth_radius=frame.earth_radius, cell_size=cell_size, threads=int(threads), breaks=breaks,
+            want_view="view" in outputs, want_distance="distance" in outputs,
+            want_classes="classes" in outputs,
+            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **options)
+    except ValueError as error:
+        message = str(error)
+        key = message.split(":", 1)[0] if ":" in message else "dem"
+        raise ParameterError(key, message.split(":", 1)[-1].strip()) from None
+    timings["core"] = time.perf_counter() - core_started
+
+    metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
+                         breaks, curvature, refraction, shade_source, dem_band)
+    return RenderResult(
+        view=raw["view"], distance=raw["distance"], classes=raw["classes"], skyline=raw["skyline"],
+        camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
+        max_distance=max_distance, metadata=metadata, inputs=inputs,
+        cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
+        samples=raw["samples"], timings=timings)
+
+
+def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarray:
+    band = _number("hillshade_band", band, minimum=1, integer=True)
+    try:
+        info = raster_io.describe(str(path), band)
+    except raster_io.RasterError as error:
+        raise ParameterError("hillshade", str(error)) from None
+    shade_crs = crs or info.crs_wkt or dem_crs_wkt
+    same_grid = (info.width, info.height) == (dem_info.width, dem_info.height) and np.allclose(
+        info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
+    try:
+        if same_grid and frames.crs_of(shade_crs) == frames.crs_of(dem_crs_wkt):
+            return raster_io.read_window(info.path, band, window)
+        g = dem_info.geotransform
+        x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
+        grid = (float(x0), g[1], g[2], float(y0), g[4], g[5])
+        return raster_io.read_on_grid(info.path, band, grid, window.xsize, window.ysize, dem_crs_wkt,
+                                      source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
+    except raster_io.RasterError as error:
+        raise ParameterError("hillshade", str(error)) from None
+
+
+def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_distance, breaks, curvature,
+              refraction, shade_source, dem_band) -> dict:
+    crs = frames.crs_of(crs_wkt)
+    authority = crs.to_authority()
+    return {
+        "SOFTWARE": f"Perspective Relief {__version__}",
+        "DEM": os.path.abspath(info.path),
+        "DEM_BAND": dem_band,
+        "DEM_CRS": ":".join(authority) if authority else crs.to_wkt(),
+        "OBSERVER_X": f"{obs[0]:.10g}",
+        "OBSERVER_Y": f"{obs[1]:.10g}",
+        "OBSERVER_LONGITUDE": f"{frame.longitude:.9f}",
+        "OBSERVER_LATITUDE": f"{frame.latitude:.9f}",
+        "OBSERVER_GROUND_HEIGHT": f"{ground:.3f}",
+        "OBSERVER_HEIGHT": f"{observer_height:g}",
+        "AZIMUTH": f"{camera.azimuth:.6f}",
+        "AZIMUTH_REFERENCE": "true north, degrees clockwise",
+        "FOCAL_LENGTH_MM": f"{camera.focal_length:g}",
+        "FILM_WIDTH_MM": f"{camera.film_width:g}",
+        "FILM_HEIGHT_MM": f"{camera.film_height:g}",
+        "IMAGE_WIDTH": camera.image_width,
+        "IMAGE_HEIGHT": camera.image_height,
+        "PIXEL_MM": f"{camera.pixel_mm:.9g}",
+        "HORIZONTAL_FOV_DEG": f"{camera.horizontal_fov:.6f}",
+        "IMAGE_COORDINATES": "film millimetres, principal point at (0, 0), x right, y up; shot horizontal",
+        "MAX_DISTANCE": f"{max_distance:g}",
+        "DISTANCE_BREAKS": ",".join(f"{b:g}" for b in breaks),
+        "DISTANCE": "map (geodesic) distance from the observer, metres",
+        "CURVATURE": "yes" if curvature else "no",
+        "REFRACTION": f"{refraction:g}",
+        "EARTH_RADIUS": f"{frame.earth_radius:.1f}",
+        "HILLSHADE": shade_source,
+        "VALUE_LAYOUT": "16*s + d: d distance class 0-15 near to far, s shade class 1-15 dark to bright; "
+                        "s = 0 is the sky, d its grade from the horizon (0) up (15)",
+    }
+
+
+def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dict:
+    """Write the outputs asked for as GeoTIFFs, each atomically. Returns {name: path}.
+
+    A destination equal to one of the render's input files is refused, so no
+    input is ever overwritten.
+    """
+    wanted = {"view": view, "distance": distance, "classes": classes}
+    for name, path in wanted.items():
+        if path and os.path.abspath(str(path)) in result.inputs:
+            raise ParameterError(f"output_{name}", f"{path} is an input of this render; choose another file")
+        if path and getattr(result, name) is None:
+            raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
+    common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata)
+    written = {}
+    if view:
+        written["view"] = raster_io.write_geotiff(view, result.view, colors=result.palette,
+                                                  description="perspective view (16 s + d)", **common)
+    if distance:
+        written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"),
+                                                      description="distance from the observer (m)", **common)
+    if classes:
+        written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=0,
+                                                     colors=class_colors(result.palette),
+                                                     description="distance class (1-16; 0 sky)", **common)
+    return written
+
+
+def class_colors(table: np.ndarray) -> np.ndarray:
+    """Colour table of the distance-class layer: class k (1-16) takes the palette's
+    mid-shade colour of distance class k - 1; 0 (sky) takes the horizon's sky colour."""
+    colors = np.zeros((palette.DISTANCE_CLASSES + 1, 3), dtype=np.uint8)
+    colors[0] = table[0]
+    mid = palette.DISTANCE_CLASSES * ((palette.SHADE_CLASSES + 1) // 2)
+    colors[1:] = table[mid:mid + palette.DISTANCE_CLASSES]
+    return colors

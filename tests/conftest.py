@@ -1,0 +1,87 @@
+"""Shared fixtures: the built plugin on sys.path, a headless QGIS, sample and shared DEMs.
+
+The tests import ``perspective_relief`` from ``build/qgis-plugins`` (laid out by
+``make plugin``), so they test what ships, C++ core included.
+"""
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.qgis_env import PLUGIN_DIR, REPO
+from tests.rasters import write_geotiff
+
+QGIS_PYTHON_PLUGINS = "/usr/share/qgis/python/plugins"
+
+sys.path.insert(0, str(PLUGIN_DIR))
+
+
+def pytest_configure(config):
+    """Stop at once, with the remedy, when the plugin has not been laid out."""
+    if not list((PLUGIN_DIR / "perspective_relief").glob("_core*.so")):
+        pytest.exit(
+            f"{PLUGIN_DIR / 'perspective_relief'} has no _core*.so: run `make plugin` first",
+            returncode=pytest.ExitCode.USAGE_ERROR,
+        )
+
+
+@pytest.fixture(scope="session")
+def qgis_app(tmp_path_factory):
+    """A headless ``QgsApplication`` with Processing and the perspective provider registered.
+
+    The environment points at temporary folders, so the user's QGIS profile is
+    never touched. The provider is held for the whole session (the registry
+    alone does not keep it alive) and removed at the end, before ``exitQgis``.
+    """
+    runtime_dir = tmp_path_factory.mktemp("xdg-runtime")
+    runtime_dir.chmod(0o700)
+    os.environ["QT_QPA_PLATFORM"] = "offscreen"
+    os.environ["XDG_RUNTIME_DIR"] = str(runtime_dir)
+    os.environ["QGIS_CUSTOM_CONFIG_PATH"] = str(tmp_path_factory.mktemp("qgis-profile"))
+    if QGIS_PYTHON_PLUGINS not in sys.path:
+        sys.path.append(QGIS_PYTHON_PLUGINS)
+
+    from qgis.core import QgsApplication
+
+    QgsApplication.setPrefixPath("/usr", True)
+    app = QgsApplication([], False)
+    app.initQgis()
+
+    from processing.core.Processing import Processing
+
+    Processing.initialize()
+
+    from perspective_relief.provider import PerspectiveProvider
+
+    provider = PerspectiveProvider()
+    QgsApplication.processingRegistry().addProvider(provider)
+    try:
+        yield app
+    finally:
+        QgsApplication.processingRegistry().removeProvider(provider)
+        app.exitQgis()
+
+
+@pytest.fixture(scope="session")
+def jacksboro_tif(tmp_path_factory):
+    """Path of matplotlib's Jacksboro SRTM3 sample converted once to a GeoTIFF (EPSG:4326)."""
+    from perspective_relief.sample_data import jacksboro_geotiff
+
+    folder = tmp_path_factory.mktemp("jacksboro")
+    return Path(jacksboro_geotiff(folder / "jacksboro_srtm3.tif"))
+
+
+@pytest.fixture(scope="session")
+def shared_dem_dir():
+    """The shared real DEMs, ``<repo>/../shared/data/dem``; the test is skipped when absent."""
+    path = (REPO.parent / "shared" / "data" / "dem").resolve()
+    if not path.is_dir():
+        pytest.skip(f"shared DEM folder {path} is not there")
+    return path
+
+
+@pytest.fixture
+def geotiff_writer():
+    """The :func:`tests.rasters.write_geotiff` helper, as a fixture."""
+    return write_geotiff

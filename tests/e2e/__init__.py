@@ -1,0 +1,1 @@
+"""End-to-end tests: the built plugin run through qgis_process."""

@@ -1,0 +1,57 @@
+"""Small synthetic GeoTIFFs for tests, written with GDAL alone."""
+import os
+from pathlib import Path
+
+import numpy as np
+from osgeo import gdal, gdal_array, osr
+
+
+def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None):
+    """Write ``array`` as a GeoTIFF at ``path`` and return the path as a ``Path``.
+
+    ``array`` is 2-D (one band) or 3-D (bands, rows, columns). Its dtype is kept
+    when GDAL has a matching type (int16, uint8, float32, float64, ...); bool
+    becomes Byte and anything else float32. ``geotransform`` is GDAL's six-tuple.
+    ``epsg_or_wkt`` is an EPSG code as an int, or any string that
+    ``OSRSetFromUserInput`` accepts (WKT, ``"EPSG:32635"``, a PROJ string).
+    ``nodata``, when given, is set on every band. Missing parent folders are
+    created. Raises ``ValueError`` for a bad array or CRS, ``RuntimeError`` when
+    GDAL fails.
+    """
+    path = Path(os.fspath(path))
+    data = np.asarray(array)
+    if data.ndim == 2:
+        data = data[np.newaxis]
+    if data.ndim != 3 or 0 in data.shape:
+        raise ValueError(f"expected a non-empty 2-D or 3-D array, got shape {np.shape(array)}")
+    if data.dtype == np.bool_:
+        data = data.astype(np.uint8)
+    gdal_type = gdal_array.NumericTypeCodeToGDALTypeCode(data.dtype)
+    if gdal_type is None or data.dtype.kind == "c":
+        data = data.astype(np.float32)
+        gdal_type = gdal.GDT_Float32
+
+    srs = osr.SpatialReference()
+    if isinstance(epsg_or_wkt, (int, np.integer)):
+        status = srs.ImportFromEPSG(int(epsg_or_wkt))
+    else:
+        status = srs.SetFromUserInput(str(epsg_or_wkt))
+    if status != 0:
+        raise ValueError(f"unknown CRS: {epsg_or_wkt!r}")
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    bands, rows, cols = data.shape
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), cols, rows, bands, gdal_type)
+    if dataset is None:
+        raise RuntimeError(f"GDAL cannot create {path}: {gdal.GetLastErrorMsg()}")
+    dataset.SetGeoTransform(tuple(float(v) for v in geotransform))
+    dataset.SetProjection(srs.ExportToWkt())
+    for index in range(bands):
+        band = dataset.GetRasterBand(index + 1)
+        if nodata is not None:
+            band.SetNoDataValue(float(nodata))
+        if band.WriteArray(data[index]) != 0:
+            raise RuntimeError(f"GDAL cannot write {path}: {gdal.GetLastErrorMsg()}")
+    dataset.FlushCache()
+    dataset = None
+    return path
