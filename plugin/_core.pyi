@@ -1,0 +1,62 @@
+"""Typed stub of perspective_relief._core, the C++ renderer."""
+from typing import Callable, Optional, Sequence, Tuple, TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+DISTANCE_CLASSES: int
+SHADE_CLASSES: int
+
+class Cancelled(RuntimeError): ...
+
+class RenderOutput(TypedDict):
+    view: Optional[npt.NDArray[np.uint8]]
+    distance: Optional[npt.NDArray[np.float32]]
+    classes: Optional[npt.NDArray[np.uint8]]
+    skyline: npt.NDArray[np.float64]
+    ground_height: float
+    samples: float
+
+def render(
+    dem: npt.NDArray[np.float32],
+    shade: Optional[npt.NDArray[np.float32]],
+    map_col: npt.NDArray[np.float64],
+    map_row: npt.NDArray[np.float64],
+    map_origin: Tuple[float, float],
+    map_step: float,
+    *,
+    focal_length: float = 34.0,
+    film_width: float = 36.0,
+    image_width: int = 1200,
+    image_height: int = 800,
+    azimuth: float = 0.0,
+    observer_height: float = 1.5,
+    max_distance: float = 15000.0,
+    curvature: bool = True,
+    refraction: float = 0.13,
+    earth_radius: float = 6371008.8,
+    schedule: str = "exponential",
+    growth: float = 0.0,
+    min_step: float = 0.05,
+    max_step: float = 0.0,
+    cell_size: float = 30.0,
+    refine_peaks: bool = True,
+    early_exit: bool = True,
+    threads: int = 0,
+    breaks: Sequence[float],
+    want_view: bool = True,
+    want_distance: bool = True,
+    want_classes: bool = True,
+    progress: Optional[Callable[[float], Optional[bool]]] = None,
+) -> RenderOutput: ...
+
+def hillshade(
+    dem: npt.NDArray[np.float32],
+    *,
+    light_azimuth: float = 315.0,
+    light_altitude: float = 45.0,
+    dx_dcol: float = 30.0,
+    dx_drow: float = 0.0,
+    dy_dcol: float = 0.0,
+    dy_drow: float = -30.0,
+) -> npt.NDArray[np.float32]: ...

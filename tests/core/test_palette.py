@@ -1,0 +1,72 @@
+"""The value layout 16 s + d and the HSI palette of the method paper's figure 4."""
+import numpy as np
+import pytest
+
+from perspective_relief import palette
+
+
+def test_encode_decode_round_trip():
+    s, d = np.meshgrid(np.arange(16), np.arange(16), indexing="ij")
+    values = palette.encode(s, d)
+    assert values.min() == 0 and values.max() == 255 and len(np.unique(values)) == 256
+    s2, d2 = palette.decode(values)
+    np.testing.assert_array_equal(s2, s)
+    np.testing.assert_array_equal(d2, d)
+
+
+def test_corners_are_the_chosen_colours():
+    corners = dict(near_dark="#102030", near_bright="#f0e0a0", far_dark="#405060", far_bright="#e0f0ff")
+    table = palette.build_palette(**corners)
+    assert table.shape == (256, 3) and table.dtype == np.uint8
+    assert tuple(table[16 * 1 + 0]) == palette.parse_color(corners["near_dark"])
+    assert tuple(table[16 * 15 + 0]) == palette.parse_color(corners["near_bright"])
+    assert tuple(table[16 * 1 + 15]) == palette.parse_color(corners["far_dark"])
+    assert tuple(table[16 * 15 + 15]) == palette.parse_color(corners["far_bright"])
+
+
+def test_default_corners_and_sky():
+    table = palette.build_palette()
+    assert tuple(table[16]) == palette.parse_color(palette.DEFAULT_COLORS["near_dark"])
+    assert tuple(table[0]) == palette.parse_color(palette.DEFAULT_COLORS["sky_horizon"])
+    assert tuple(table[15]) == palette.parse_color(palette.DEFAULT_COLORS["sky_top"])
+
+
+def test_rows_and_columns_interpolate_in_hsi():
+    """Intensity (the mean of r, g, b) is linear along a row and down the first column."""
+    table = palette.build_palette(near_dark="#202020", near_bright="#e0e0e0", far_dark="#404040",
+                                  far_bright="#c0c0c0").astype(float)
+    intensity = table.reshape(16, 16, 3).mean(axis=2)
+    first_column = intensity[1:, 0]
+    np.testing.assert_allclose(np.diff(first_column), np.diff(first_column).mean(), atol=1.0)
+    row = intensity[8, :]
+    np.testing.assert_allclose(np.diff(row), np.diff(row).mean(), atol=1.0)
+
+
+@pytest.mark.parametrize("color", ["#ff0000", "#00ff00", "#0000ff", "#808080", "#2f3d27", "#dde4ec", "#7fa8d9"])
+def test_hsi_round_trip(color):
+    rgb = palette.parse_color(color)
+    assert palette.hsi_to_rgb(*palette.rgb_to_hsi(rgb)) == rgb
+
+
+def test_hue_takes_the_shorter_arc():
+    h, _, _ = palette.mix_hsi((350.0, 0.5, 0.5), (10.0, 0.5, 0.5), 0.5)
+    assert min(h, 360 - h) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_default_breaks_are_increasing_and_scale_with_reach():
+    breaks = palette.default_breaks(15000.0)
+    assert breaks == [100, 140, 200, 270, 380, 530, 740, 1000, 1400, 2000, 2800, 3900, 5500, 7700, 11000]
+    assert all(b < a for b, a in zip(breaks, breaks[1:]))
+    assert palette.default_breaks(30000.0)[0] == 200
+
+
+def test_class_labels_name_each_range():
+    labels = palette.class_labels(palette.default_breaks(15000.0), 15000.0)
+    assert len(labels) == 16
+    assert labels[0] == "0 – 100 m" and labels[-1] == "11,000 – 15,000 m"
+
+
+@pytest.mark.parametrize("bad", ["#12", "red", "300,0,0", (1, 2)])
+def test_bad_colours_are_refused(bad):
+    with pytest.raises(ValueError):
+        palette.parse_color(bad)
