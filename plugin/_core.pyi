@@ -16,6 +16,7 @@ class RenderOutput(TypedDict):
     skyline: npt.NDArray[np.float64]
     ground_height: float
     samples: float
+    levels: int
 
 def render(
     dem: npt.NDArray[np.float32],
@@ -36,12 +37,15 @@ def render(
     refraction: float = 0.13,
     earth_radius: float = 6371008.8,
     schedule: str = "exponential",
-    growth: float = 0.0,
+    growth_pixels: float = 1.0,
     min_step: float = 0.05,
-    max_step: float = 0.0,
+    max_step_cells: float = 0.5,
     cell_size: float = 30.0,
+    lod: bool = True,
+    lod_pixels: float = 1.0,
     refine_peaks: bool = True,
     early_exit: bool = True,
+    column_order: str = "adjacent",
     threads: int = 0,
     breaks: Sequence[float],
     want_view: bool = True,

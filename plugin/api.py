@@ -25,6 +25,14 @@ FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bi
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 
 
+# Exhaustive sampling for reference renders: no level of detail, no early exit,
+# steps a twentieth of a pixel's angle times the distance and of a DEM cell.
+REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.05, "max_step_cells": 0.05, "min_step": 0.01,
+                      "refine_peaks": False, "early_exit": False, "lod": False}
+SAMPLING_KEYS = ("schedule", "growth_pixels", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
+                 "early_exit", "column_order")
+
+
 class ParameterError(ValueError):
     """A parameter is wrong. `parameter` is its Processing key, e.g. ``OBSERVER``."""
 
@@ -83,6 +91,7 @@ class RenderResult:
     cells_read: int
     cells_total: int
     samples: float
+    levels: int
     timings: dict = field(default_factory=dict)
 
 
@@ -239,7 +248,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     outputs : sequence of str
         Which of 'view', 'distance', 'classes' to compute.
     sampling : dict, optional
-        Core sampling options: schedule, growth, min_step, max_step, refine_peaks, early_exit.
+        Core sampling options (see ``SAMPLING_KEYS`` and ``_core.render``):
+        schedule, growth_pixels, min_step, max_step_cells, lod, lod_pixels,
+        refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
     threads : int
         Worker threads, 0 for one per core.
     progress : callable, optional
@@ -330,6 +341,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
 
     options = dict(sampling or {})
+    unknown = set(options) - set(SAMPLING_KEYS)
+    if unknown:
+        raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
     core_started = time.perf_counter()
     try:
         raw = _core.render(
@@ -354,7 +368,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
         max_distance=max_distance, metadata=metadata, inputs=inputs,
         cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
-        samples=raw["samples"], timings=timings)
+        samples=raw["samples"], levels=raw["levels"], timings=timings)
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarray:

@@ -67,12 +67,19 @@ perspective::Schedule schedule_of(const std::string& name) {
     throw py::value_error("schedule must be 'exponential' or 'uniform'; got '" + name + "'");
 }
 
+perspective::ColumnOrder column_order_of(const std::string& name) {
+    if (name == "adjacent") return perspective::ColumnOrder::Adjacent;
+    if (name == "interleaved") return perspective::ColumnOrder::Interleaved;
+    throw py::value_error("column_order must be 'adjacent' or 'interleaved'; got '" + name + "'");
+}
+
 py::dict render(const py::object& dem_object, const py::object& shade_object, const py::object& map_col_object,
                 const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
                 double focal_length, double film_width, int image_width, int image_height, double azimuth,
                 double observer_height, double max_distance, bool curvature, double refraction,
-                double earth_radius, const std::string& schedule, double growth, double min_step,
-                double max_step, double cell_size, bool refine_peaks, bool early_exit, int threads,
+                double earth_radius, const std::string& schedule, double growth_pixels, double min_step,
+                double max_step_cells, double cell_size, bool lod, double lod_pixels, bool refine_peaks,
+                bool early_exit, const std::string& column_order, int threads,
                 const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
                 py::object progress) {
     const auto dem = checked<float>(dem_object, "dem");
@@ -106,10 +113,13 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     options.refraction = refraction;
     options.earth_radius = earth_radius;
     options.schedule = schedule_of(schedule);
-    options.growth = growth;
+    options.growth_pixels = growth_pixels;
     options.min_step = min_step;
-    options.max_step = max_step;
+    options.max_step_cells = max_step_cells;
     options.cell_size = cell_size;
+    options.level_of_detail = lod;
+    options.lod_pixels = lod_pixels;
+    options.column_order = column_order_of(column_order);
     options.refine_peaks = refine_peaks;
     options.early_exit = early_exit;
     options.threads = threads;
@@ -148,7 +158,8 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     return py::dict("view"_a = want_view ? py::object(view) : none,
                     "distance"_a = want_distance ? py::object(distance) : none,
                     "classes"_a = want_classes ? py::object(classes) : none, "skyline"_a = skyline,
-                    "ground_height"_a = summary.ground_height, "samples"_a = summary.samples);
+                    "ground_height"_a = summary.ground_height, "samples"_a = summary.samples,
+                    "levels"_a = summary.levels);
 }
 
 py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth, double light_altitude,
@@ -184,8 +195,9 @@ PYBIND11_MODULE(_core, m) {
           py::kw_only(), "focal_length"_a = 34.0, "film_width"_a = 36.0, "image_width"_a = 1200,
           "image_height"_a = 800, "azimuth"_a = 0.0, "observer_height"_a = 1.5, "max_distance"_a = 15000.0,
           "curvature"_a = true, "refraction"_a = 0.13, "earth_radius"_a = 6371008.8,
-          "schedule"_a = "exponential", "growth"_a = 0.0, "min_step"_a = 0.05, "max_step"_a = 0.0,
-          "cell_size"_a = 30.0, "refine_peaks"_a = true, "early_exit"_a = true, "threads"_a = 0,
+          "schedule"_a = "exponential", "growth_pixels"_a = 1.0, "min_step"_a = 0.05, "max_step_cells"_a = 0.5,
+          "cell_size"_a = 30.0, "lod"_a = true, "lod_pixels"_a = 1.0, "refine_peaks"_a = true,
+          "early_exit"_a = true, "column_order"_a = "adjacent", "threads"_a = 0,
           "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
           "progress"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.
@@ -220,15 +232,20 @@ refraction, earth_radius : float
     Coefficient of refraction and the earth's radius in metres.
 schedule : {'exponential', 'uniform'}
     Spacing of the samples along a column.
-growth, min_step, max_step : float
-    Exponential step = clamp(growth * d, min_step, max_step); growth 0 means
-    one pixel's angle, max_step 0 means half of ``cell_size``.
+growth_pixels, min_step, max_step_cells : float
+    Exponential step = clamp(growth_pixels * pixel angle * d, min_step,
+    max_step_cells * cell of the level read); the Uniform step is the latter.
 cell_size : float
     DEM cell side in metres.
+lod, lod_pixels : bool, float
+    Read far samples from coarser mean levels of the DEM once a level's cell
+    is at most ``lod_pixels`` pixel footprints (pixel angle * d) wide.
 refine_peaks : bool
     Locate exposed crests between samples by golden-section search.
 early_exit : bool
     Stop a column once nothing farther can show in it.
+column_order : {'adjacent', 'interleaved'}
+    Render runs of neighbouring columns together (cache-friendly), or spread.
 threads : int
     Worker threads; 0 means one per core.
 breaks : sequence of float
@@ -244,7 +261,8 @@ dict
     ``view`` (uint8, 16 s + d; sky 0..15), ``distance`` (float32 metres, NaN
     sky), ``classes`` (uint8, 1..16, 0 sky), each None when not wanted;
     ``skyline`` (float64 per column, continuous row of the highest terrain,
-    clamped to [0, image_height]); ``ground_height``; ``samples``.
+    clamped to [0, image_height]); ``ground_height``; ``samples``; ``levels``
+    (levels of detail built).
 
 Raises
 ------

@@ -27,47 +27,100 @@ constexpr double infinity = std::numeric_limits<double>::infinity();
 constexpr double inverse_golden = 0.6180339887498949;  // 1 / phi
 constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
-constexpr int columns_per_task = 16;                   // neighbouring columns a worker takes at once
+constexpr int columns_per_task = 16;                   // columns a worker renders before writing them out
+constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
+constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
 
 // One terrain sample along a column.
 struct Sample {
     double distance = 0.0;  // map distance from the observer, metres
     double row = infinity;  // continuous image row it projects to; +inf when there is no terrain
-    double dem_col = 0.0;   // where it lies on the DEM grid
-    double dem_row = 0.0;
+    double col_at = 0.0;    // where it lies on the grid of its level of detail
+    double row_at = 0.0;
+    int level = 0;          // level of detail it was read from
     double shade = -1.0;    // brightness, read on first use; -1 until then
     bool valid = false;     // terrain was found there
+    bool outside = false;   // it lies off the DEM, and so does all beyond it
 };
 
-// Upper bound of tan(elevation) over map distances t in [d, D] of terrain no
-// higher than `rise` above the eye: max of e(t) = rise / t - c t, where
-// c = (1 - k) / 2R. For rise >= 0 e decreases, so the bound is e(d); for
-// rise < 0 e peaks at t* = sqrt(-rise / c).
-double elevation_bound(double rise, double c, double d, double reach) {
-    double t = d;
-    if (rise < 0.0) {
-        t = c > 0.0 ? std::sqrt(-rise / c) : reach;
-        t = std::clamp(t, d, reach);
-    }
+constexpr int samples_per_batch = 32;  // samples evaluated ahead of the fill, independent of each other
+
+// Upper bound of tan(elevation) over map distances t in [a, b] of terrain no
+// higher than `rise` above the eye: the maximum of e(t) = rise / t - c t, with
+// c = (1 - k) / 2R. For rise >= 0, e decreases, so the bound is e(a); for
+// rise < 0, e peaks at t* = sqrt(-rise / c), clamped to [a, b].
+double elevation_bound(double rise, double c, double a, double b) {
+    double t = a;
+    if (rise < 0.0) t = std::clamp(c > 0.0 ? std::sqrt(-rise / c) : b, a, b);
     return rise / t - c * t;
 }
 
+// Output buffers for one task's columns: column-major, so that a column's
+// rows are contiguous while it renders; written out row by row afterwards.
+struct Tile {
+    std::vector<std::uint8_t> view;
+    std::vector<float> distance;
+    std::vector<std::uint8_t> classes;
+    std::vector<int> columns;  // image column of each tile column
+};
+
+// Everything shared by the workers of one render, read-only while they run.
+struct Scene {
+    const Pyramid* dem = nullptr;     // mean levels of the DEM
+    const Pyramid* shade = nullptr;   // mean levels of the hillshade, or null when no view is wanted
+    const Pyramid* highest = nullptr; // max levels of the DEM, or null without early exit
+    const FrameMap* map = nullptr;
+    const Camera* camera = nullptr;
+    const Options* options = nullptr;
+    const Outputs* outputs = nullptr;
+    double eye = 0.0;                 // eye height, metres
+};
+
 class ColumnRenderer {
 public:
-    ColumnRenderer(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
-                   const Options& options, const Outputs& outputs, double eye_height, double highest)
-        : dem_(dem), shade_(shade), map_(map), camera_(camera), options_(options), outputs_(outputs),
-          eye_(eye_height), highest_(highest) {
-        drop_factor_ = options.curvature ? (1.0 - options.refraction) / (2.0 * options.earth_radius) : 0.0;
-        growth_ = options.growth > 0.0 ? options.growth : camera.pixel_mm() / camera.focal_length_mm;
-        max_step_ = options.max_step > 0.0 ? options.max_step : 0.5 * options.cell_size;
-        min_step_ = std::min(options.min_step, max_step_);
-        half_height_ = 0.5 * camera.image_height;
-        top_angle_ = std::atan(half_height_ * camera.pixel_mm() / camera.focal_length_mm);
+    explicit ColumnRenderer(const Scene& scene)
+        : scene_(scene), dem_(*scene.dem), camera_(*scene.camera), options_(*scene.options) {
+        drop_factor_ = options_.curvature ? (1.0 - options_.refraction) / (2.0 * options_.earth_radius) : 0.0;
+        const double pixel_angle = camera_.pixel_mm() / camera_.focal_length_mm;
+        growth_ = options_.growth_pixels * pixel_angle;
+        half_height_ = 0.5 * camera_.image_height;
+        top_angle_ = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
+        const int levels = dem_.levels();
+        for (int k = 0; k < levels; ++k) {
+            const double size = std::ldexp(1.0, k);
+            level_scale_[k] = 1.0 / size;
+            level_offset_[k] = 0.5 * (size - 1.0);
+            level_max_step_[k] = options_.max_step_cells * options_.cell_size * size;
+            // Level k serves once its cell is no wider than lod_pixels footprints of a pixel, d * pixel_angle.
+            level_from_[k] = k == 0 ? 0.0 : options_.cell_size * size / (options_.lod_pixels * pixel_angle);
+        }
+        level_count_ = levels;
+        min_step_ = std::min(options_.min_step, level_max_step_[0]);
+        knot_step_ = scene.map->step;
+        inverse_knot_step_ = 1.0 / knot_step_;
+        segments_ = std::max(1, static_cast<int>(std::ceil(options_.max_distance / knot_step_)));
+        knots_ = segments_ + 2;
+        knot_col_.resize(knots_);
+        knot_row_.resize(knots_);
+        bound_.resize(segments_);
+        const int rows = camera_.image_height;
+        if (scene.outputs->view) tile_.view.resize(static_cast<std::size_t>(columns_per_task) * rows);
+        if (scene.outputs->distance) tile_.distance.resize(static_cast<std::size_t>(columns_per_task) * rows);
+        if (scene.outputs->classes) tile_.classes.resize(static_cast<std::size_t>(columns_per_task) * rows);
     }
 
-    void run(int column) {
-        column_ = column;
+    // Renders `columns` into the tile, then writes the tile into the outputs.
+    void run(const std::vector<int>& columns) {
+        tile_.columns = columns;
+        for (std::size_t k = 0; k < columns.size(); ++k) render_column(columns[k], static_cast<int>(k));
+        write_out();
+    }
+
+    double samples() const { return samples_; }
+
+private:
+    void render_column(int column, int slot) {
+        slot_ = slot;
         const double theta = camera_.column_angle(column);
         const double azimuth = camera_.azimuth + theta;
         sin_az_ = std::sin(azimuth);
@@ -76,22 +129,115 @@ public:
         film_x_ = camera_.column_film_x(column);
         horizon_ = camera_.image_height;
         skyline_ = infinity;
+        level_ = 0;
+        place_knots();
+        if (options_.early_exit && scene_.highest) bound_heights();
         march();
-        finish_column();
+        finish_column(column);
     }
 
-    double samples() const { return samples_; }
+    // DEM positions at every lattice step along the column's azimuth; between
+    // them the position is linear in distance (the lattice is bilinear, so
+    // this errs by less than the lattice itself: under a millimetre).
+    void place_knots() {
+        for (int m = 0; m < knots_; ++m) {
+            const double d = m * knot_step_;
+            double c, r;
+            if (scene_.map->locate(d * sin_az_, d * cos_az_, c, r)) {
+                knot_col_[m] = c;
+                knot_row_[m] = r;
+            } else {
+                knot_col_[m] = knot_row_[m] = NAN;
+            }
+        }
+    }
 
-private:
+    // The lattice segment [m, m + 1) knot steps that holds distance d; the
+    // reach itself belongs to the last segment.
+    int segment_of(double d) const { return std::min(static_cast<int>(d * inverse_knot_step_), segments_ - 1); }
+
+    // bound_[m]: the highest tan(elevation) that any terrain between the start
+    // of segment m and the reach could show at, from the max levels of the
+    // DEM over the blocks the column crosses, widened by one block each side.
+    void bound_heights() {
+        const Pyramid& highest = *scene_.highest;
+        double suffix = -infinity;
+        for (int m = segments_ - 1; m >= 0; --m) {
+            const double a = m * knot_step_;
+            const double b = std::min((m + 1) * knot_step_, options_.max_distance);
+            double top = -infinity;
+            const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
+            if (std::isfinite(c0) && std::isfinite(c1)) {
+                const int k = std::min(highest.levels() - 1, std::max(bound_level, level_at(b)));
+                const Grid& grid = highest.level(k);
+                const int j0 = std::max(0, (static_cast<int>(std::floor(std::min(c0, c1))) >> k) - 1);
+                const int j1 = std::min(grid.cols - 1, ((static_cast<int>(std::floor(std::max(c0, c1))) + 1) >> k) + 1);
+                const int i0 = std::max(0, (static_cast<int>(std::floor(std::min(r0, r1))) >> k) - 1);
+                const int i1 = std::min(grid.rows - 1, ((static_cast<int>(std::floor(std::max(r0, r1))) + 1) >> k) + 1);
+                for (int i = i0; i <= i1; ++i) {
+                    for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
+                }
+            }
+            if (top > -infinity) suffix = std::max(suffix, elevation_bound(top - scene_.eye, drop_factor_, std::max(a, min_step_), b));
+            bound_[m] = suffix;
+        }
+    }
+
+    int level_at(double d) const {
+        int k = 0;
+        while (k + 1 < level_count_ && d >= level_from_[k + 1]) ++k;
+        return k;
+    }
+
+    // level_at for distances that only grow, as along the march: amortised O(1).
+    int level_along(double d) {
+        while (level_ + 1 < level_count_ && d >= level_from_[level_ + 1]) ++level_;
+        return level_;
+    }
+
+    // The schedule's samples in order, evaluated a batch at a time: the
+    // distances do not depend on the terrain, so a batch has no dependency
+    // chain between its samples and the processor overlaps their reads.
+    class Stream {
+    public:
+        explicit Stream(ColumnRenderer& owner) : owner_(owner) {
+            next_distance_ = std::min(owner.min_step_, owner.options_.max_distance);
+        }
+        bool empty() { return index_ == count_ && !refill(); }
+        Sample take() { return empty() ? Sample{} : batch_[index_++]; }
+
+    private:
+        bool refill() {
+            const double reach = owner_.options_.max_distance;
+            count_ = index_ = 0;
+            while (count_ < samples_per_batch && !finished_) {
+                batch_[count_++] = owner_.evaluate(next_distance_);
+                if (next_distance_ >= reach) {
+                    finished_ = true;
+                } else {
+                    next_distance_ = owner_.next_distance(next_distance_);
+                }
+            }
+            return count_ > 0;
+        }
+
+        ColumnRenderer& owner_;
+        Sample batch_[samples_per_batch];
+        int count_ = 0;
+        int index_ = 0;
+        double next_distance_ = 0.0;
+        bool finished_ = false;
+    };
+
     void march() {
-        const double reach = options_.max_distance;
-        Sample last = evaluate(std::min(min_step_, reach));
+        Stream stream(*this);
+        Sample last = stream.take();
         emit(last, last);
-        if (last.distance >= reach) return;
-        Sample current = evaluate(next_distance(last.distance));
+        if (stream.empty()) return;
+        Sample current = stream.take();
         while (true) {
-            const bool more = current.distance < reach;
-            Sample next = more ? evaluate(next_distance(current.distance)) : Sample{};
+            const bool more = !stream.empty();
+            Sample next = more ? stream.take() : Sample{};
             bool stepped = false;
             if (options_.refine_peaks && last.valid && current.valid && next.valid && current.row < last.row &&
                 current.row <= next.row && current.row < skyline_ + refine_margin_rows) {
@@ -118,9 +264,10 @@ private:
         }
     }
 
-    double next_distance(double d) const {
-        double step = max_step_;
-        if (options_.schedule == Schedule::Exponential) step = std::clamp(growth_ * d, min_step_, max_step_);
+    double next_distance(double d) {
+        const double longest = level_max_step_[level_along(d)];
+        double step = longest;
+        if (options_.schedule == Schedule::Exponential) step = std::clamp(growth_ * d, min_step_, longest);
         return std::min(d + step, options_.max_distance);
     }
 
@@ -128,27 +275,34 @@ private:
         ++samples_;
         Sample s;
         s.distance = d;
-        if (!map_.locate(d * sin_az_, d * cos_az_, s.dem_col, s.dem_row)) {
-            outside_ = true;
-            return s;
-        }
-        outside_ = s.dem_col < -2.0 || s.dem_row < -2.0 || s.dem_col > dem_.cols + 1.0 || s.dem_row > dem_.rows + 1.0;
-        const float z = bilinear(dem_, s.dem_col, s.dem_row);
+        const double g = d * inverse_knot_step_;
+        const int m = std::min(static_cast<int>(g), knots_ - 2);
+        const double f = g - m;
+        const double c = knot_col_[m] + f * (knot_col_[m + 1] - knot_col_[m]);
+        const double r = knot_row_[m] + f * (knot_row_[m + 1] - knot_row_[m]);
+        const Grid& base = dem_.level(0);
+        s.outside = !(c >= -2.0 && r >= -2.0 && c <= base.cols + 1.0 && r <= base.rows + 1.0);
+        if (s.outside) return s;
+        const int k = d >= level_from_[level_] ? level_along(d) : level_at(d);
+        s.level = k;
+        s.col_at = (c - level_offset_[k]) * level_scale_[k];
+        s.row_at = (r - level_offset_[k]) * level_scale_[k];
+        const float z = bilinear(dem_.level(k), s.col_at, s.row_at);
         if (std::isnan(z)) return s;
-        const double rise = z - eye_ - drop_factor_ * d * d;
+        const double rise = z - scene_.eye - drop_factor_ * d * d;
         s.row = half_height_ - scale_ * rise / d;
         s.valid = true;
         return s;
     }
 
     // True once nothing beyond `next` can show in this column: the column is
-    // full up to the top of the image, the march has left the DEM, or even the
-    // highest terrain of the DEM, curved down, would stay below the skyline.
+    // full to the top of the image, the march has left the DEM, or no terrain
+    // ahead, curved down, could rise above the skyline.
     bool done(const Sample& next) const {
         if (!options_.early_exit) return false;
-        if (skyline_ <= 0.0 || outside_) return true;
-        const double bound = elevation_bound(highest_ - eye_, drop_factor_, next.distance, options_.max_distance);
-        return half_height_ - scale_ * bound >= skyline_;
+        if (skyline_ <= 0.0 || next.outside) return true;
+        if (!scene_.highest) return false;
+        return half_height_ - scale_ * bound_[segment_of(next.distance)] >= skyline_;
     }
 
     // The highest point (smallest row) of the terrain between distances a and
@@ -178,7 +332,7 @@ private:
 
     double shade_of(Sample& s) const {
         if (s.shade < 0.0) {
-            const float v = bilinear(shade_, s.dem_col, s.dem_row);
+            const float v = bilinear(scene_.shade->level(s.level), s.col_at, s.row_at);
             s.shade = std::isnan(v) ? 0.0 : std::clamp(static_cast<double>(v), 0.0, 255.0);
         }
         return s.shade;
@@ -193,24 +347,29 @@ private:
         skyline_ = std::min(skyline_, far.row);
         const int top = static_cast<int>(std::max(0.0, std::ceil(far.row - 0.5)));
         if (top >= horizon_) return;
-        const bool want_shade = outputs_.view != nullptr;
+        const bool want_shade = !tile_.view.empty();
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
         const double span = near.row - far.row;
-        const int width = camera_.image_width;
+        const double per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
+        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
+        const auto& breaks = options_.breaks;
+        // Rows go down the image, so distance only falls along this loop and
+        // its class is tracked downward from that of the top row.
+        int d = distance_classes;
         for (int r = top; r < horizon_; ++r) {
-            double t = 1.0;
-            if (near.valid && span > 0.0) t = std::clamp((near.row - (r + 0.5)) / span, 0.0, 1.0);
+            const double t = per_row > 0.0 ? std::clamp((near.row - (r + 0.5)) * per_row, 0.0, 1.0) : 1.0;
             const double distance = near.distance + t * (far.distance - near.distance);
-            const std::size_t k = static_cast<std::size_t>(r) * width + column_;
-            const int d = distance_class(distance);
-            if (outputs_.view) {
+            if (d == distance_classes) d = distance_class(distance);
+            while (d > 0 && distance < breaks[d - 1]) --d;
+            const std::size_t k = base + r;
+            if (want_shade) {
                 const double v = near_shade + t * (far_shade - near_shade);
                 const int s = 1 + std::min(shade_classes - 1, static_cast<int>(v * shade_classes / 256.0));
-                outputs_.view[k] = static_cast<std::uint8_t>(distance_classes * s + d);
+                tile_.view[k] = static_cast<std::uint8_t>(distance_classes * s + d);
             }
-            if (outputs_.distance) outputs_.distance[k] = static_cast<float>(distance);
-            if (outputs_.classes) outputs_.classes[k] = static_cast<std::uint8_t>(d + 1);
+            if (!tile_.distance.empty()) tile_.distance[k] = static_cast<float>(distance);
+            if (!tile_.classes.empty()) tile_.classes[k] = static_cast<std::uint8_t>(d + 1);
         }
         horizon_ = top;
     }
@@ -221,50 +380,86 @@ private:
     }
 
     // Sky above the horizon: 16 grades by the elevation angle of the line of
-    // sight, atan(y / sqrt(f^2 + x^2)) for film point (x, y), from the
-    // horizontal (0) to the top of the image (15).
-    void finish_column() {
-        const int width = camera_.image_width;
-        const double p = camera_.pixel_mm();
-        const double reach = std::hypot(camera_.focal_length_mm, film_x_);
-        for (int r = 0; r < horizon_; ++r) {
-            const std::size_t k = static_cast<std::size_t>(r) * width + column_;
-            if (outputs_.view) {
-                const double elevation = std::atan((half_height_ - (r + 0.5)) * p / reach);
-                const int grade = std::clamp(static_cast<int>(distance_classes * elevation / top_angle_), 0,
-                                             distance_classes - 1);
-                outputs_.view[k] = static_cast<std::uint8_t>(grade);
+    // sight, e = atan(y / sqrt(f^2 + x^2)) for film point (x, y), from the
+    // horizontal (0) to the top of the image (15). Grade g starts at
+    // e = g T / 16 (T the elevation of the image's top edge on the axis), so at
+    // row H/2 - 0.5 - sqrt(f^2 + x^2) tan(g T / 16) / p.
+    void finish_column(int column) {
+        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
+        if (!tile_.view.empty()) {
+            const double reach = std::hypot(camera_.focal_length_mm, film_x_) / camera_.pixel_mm();
+            int end = horizon_;  // rows [start, end) take grade g
+            for (int g = 0; g < distance_classes && end > 0; ++g) {
+                int start = 0;
+                if (g + 1 < distance_classes) {
+                    const double row = half_height_ - 0.5 - reach * std::tan((g + 1) * top_angle_ / distance_classes);
+                    start = std::clamp(static_cast<int>(std::floor(row)) + 1, 0, end);
+                }
+                std::fill(tile_.view.begin() + base + start, tile_.view.begin() + base + end,
+                          static_cast<std::uint8_t>(g));
+                end = start;
             }
-            if (outputs_.distance) outputs_.distance[k] = NAN;
-            if (outputs_.classes) outputs_.classes[k] = 0;
         }
-        if (outputs_.skyline) {
-            outputs_.skyline[column_] = std::clamp(skyline_, 0.0, static_cast<double>(camera_.image_height));
+        if (!tile_.distance.empty()) {
+            std::fill(tile_.distance.begin() + base, tile_.distance.begin() + base + horizon_, NAN);
+        }
+        if (!tile_.classes.empty()) {
+            std::fill(tile_.classes.begin() + base, tile_.classes.begin() + base + horizon_, 0);
+        }
+        if (scene_.outputs->skyline) {
+            scene_.outputs->skyline[column] = std::clamp(skyline_, 0.0, static_cast<double>(camera_.image_height));
         }
     }
 
-    const Grid& dem_;
-    const Grid& shade_;
-    const FrameMap& map_;
+    // Copies the tile into the row-major outputs, a row at a time.
+    template <typename T>
+    void write_plane(const std::vector<T>& tile, T* out) const {
+        if (tile.empty()) return;
+        const int rows = camera_.image_height;
+        const std::size_t width = camera_.image_width;
+        const int n = static_cast<int>(tile_.columns.size());
+        for (int r = 0; r < rows; ++r) {
+            T* line = out + r * width;
+            for (int k = 0; k < n; ++k) line[tile_.columns[k]] = tile[static_cast<std::size_t>(k) * rows + r];
+        }
+    }
+
+    void write_out() const {
+        write_plane(tile_.view, scene_.outputs->view);
+        write_plane(tile_.distance, scene_.outputs->distance);
+        write_plane(tile_.classes, scene_.outputs->classes);
+    }
+
+    const Scene& scene_;
+    const Pyramid& dem_;
     const Camera& camera_;
     const Options& options_;
-    const Outputs& outputs_;
-    const double eye_;
-    const double highest_;
+    Tile tile_;
     double drop_factor_ = 0.0;
     double growth_ = 0.0;
     double min_step_ = 0.0;
-    double max_step_ = 0.0;
     double half_height_ = 0.0;
     double top_angle_ = 0.0;
-    int column_ = 0;
+    int level_count_ = 1;
+    double level_scale_[max_levels] = {};
+    double level_offset_[max_levels] = {};
+    double level_max_step_[max_levels] = {};
+    double level_from_[max_levels] = {};
+    double knot_step_ = 1.0;
+    double inverse_knot_step_ = 1.0;
+    int segments_ = 1;
+    int knots_ = 3;
+    std::vector<double> knot_col_;
+    std::vector<double> knot_row_;
+    std::vector<double> bound_;
+    int slot_ = 0;
+    int level_ = 0;
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;
     double scale_ = 1.0;
     double film_x_ = 0.0;
     int horizon_ = 0;
     double skyline_ = infinity;
-    bool outside_ = false;
     double samples_ = 0.0;
 };
 
@@ -289,25 +484,32 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     require(std::isfinite(camera.azimuth), "azimuth: must be a finite angle");
     require(options.max_distance > 0.0 && std::isfinite(options.max_distance),
             "max_distance: must be a positive number of metres");
+    require(options.max_distance / map.step < 1e7, "max_distance: too many lattice steps; use a coarser frame map");
     require(std::isfinite(options.observer_height), "observer_height: must be a finite number of metres");
     require(std::isfinite(options.refraction), "refraction: must be a finite coefficient");
     require(options.earth_radius > 0.0, "earth_radius: must be positive");
     require(options.min_step > 0.0, "min_step: must be a positive number of metres");
-    require(options.growth >= 0.0 && options.max_step >= 0.0, "growth, max_step: must not be negative");
-    require(options.cell_size > 0.0 || options.max_step > 0.0, "cell_size: must be positive");
+    require(options.growth_pixels > 0.0, "growth_pixels: must be positive");
+    require(options.max_step_cells > 0.0, "max_step_cells: must be positive");
+    require(options.cell_size > 0.0 && std::isfinite(options.cell_size), "cell_size: must be positive");
+    require(options.lod_pixels > 0.0, "lod_pixels: must be positive");
     require(options.threads >= 0, "threads: must be 0 (all cores) or more");
     for (std::size_t i = 1; i < options.breaks.size(); ++i) {
         require(options.breaks[i] > options.breaks[i - 1], "distance_breaks: must increase strictly");
     }
 }
 
-double highest_height(const Grid& dem) {
-    double highest = -infinity;
-    const std::size_t n = static_cast<std::size_t>(dem.rows) * dem.cols;
-    for (std::size_t i = 0; i < n; ++i) {
-        if (dem.data[i] > highest) highest = dem.data[i];
+// The columns of task `task` out of `tasks`.
+std::vector<int> task_columns(int task, int tasks, int width, ColumnOrder order) {
+    std::vector<int> columns;
+    if (order == ColumnOrder::Adjacent) {
+        for (int c = task * columns_per_task; c < std::min(width, (task + 1) * columns_per_task); ++c) {
+            columns.push_back(c);
+        }
+    } else {
+        for (int c = task; c < width; c += tasks) columns.push_back(c);
     }
-    return highest;
+    return columns;
 }
 
 }  // namespace
@@ -320,13 +522,30 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     const float ground = bilinear(dem, col, row);
     require(!std::isnan(ground), "observer: the DEM has no data under the observer");
 
+    const int levels = options.level_of_detail ? max_levels : 1;
+    const Pyramid dem_levels(dem, Reduce::Mean, levels);
+    Pyramid shade_levels;
+    if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
+    Pyramid highest;
+    if (options.early_exit) highest = Pyramid(dem, Reduce::Max, max_levels);
+
+    Scene scene;
+    scene.dem = &dem_levels;
+    scene.shade = outputs.view ? &shade_levels : nullptr;
+    scene.highest = options.early_exit ? &highest : nullptr;
+    scene.map = &map;
+    scene.camera = &camera;
+    scene.options = &options;
+    scene.outputs = &outputs;
+    scene.eye = ground + options.observer_height;
+
     Summary summary;
     summary.ground_height = ground;
-    const double eye = ground + options.observer_height;
-    const double highest = highest_height(dem);
+    summary.levels = dem_levels.levels();
     const int columns = camera.image_width;
+    const int tasks = (columns + columns_per_task - 1) / columns_per_task;
     int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
-    threads = std::clamp(threads, 1, std::max(1, (columns + columns_per_task - 1) / columns_per_task));
+    threads = std::clamp(threads, 1, tasks);
 
     std::atomic<int> next_task{0};
     std::atomic<int> columns_done{0};
@@ -338,24 +557,23 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     std::exception_ptr failure;
 
     auto work = [&]() {
-        ColumnRenderer renderer(dem, shade, map, camera, options, outputs, eye, highest);
         try {
+            ColumnRenderer renderer(scene);
             while (!stop.load(std::memory_order_relaxed)) {
-                const int first = next_task.fetch_add(columns_per_task);
-                if (first >= columns) break;
-                const int last = std::min(columns, first + columns_per_task);
-                for (int c = first; c < last && !stop.load(std::memory_order_relaxed); ++c) {
-                    renderer.run(c);
-                    columns_done.fetch_add(1, std::memory_order_relaxed);
-                }
+                const int task = next_task.fetch_add(1);
+                if (task >= tasks) break;
+                const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
+                renderer.run(mine);
+                columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
             }
+            std::lock_guard<std::mutex> lock(mutex);
+            samples += renderer.samples();
         } catch (...) {
             std::lock_guard<std::mutex> lock(mutex);
             if (!failure) failure = std::current_exception();
             stop = true;
         }
         std::lock_guard<std::mutex> lock(mutex);
-        samples += renderer.samples();
         ++workers_finished;
         finished.notify_all();
     };

@@ -129,7 +129,8 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             "background.\n\n"
             "Curvature and refraction lower distant ground by (1 - k) d^2 / 2R. The sampling parameters "
             "(advanced) default to sub-pixel accuracy: a step of one pixel's angle times the distance, "
-            "between the minimum step and half a DEM cell."
+            "between the minimum step and half a DEM cell; far samples read coarser levels of the DEM once "
+            "a pixel's footprint outgrows a cell."
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
@@ -158,11 +159,11 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                      "of the view)", None, -360.0, 360.0, optional=True, advanced=True)
         self._number(self.LIGHT_ALTITUDE, "Light altitude of the computed hillshade, degrees", 45.0, 0.0, 90.0,
                      advanced=True)
-        self._number(self.SAMPLING_GROWTH, "Sampling: step / distance (0: one pixel's angle)", 0.0, 0.0, 1.0,
-                     advanced=True)
+        self._number(self.SAMPLING_GROWTH, "Sampling: step growth, in pixel angles times the distance", 1.0,
+                     0.01, 100.0, advanced=True)
         self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", 0.05, 0.001, 10000.0, advanced=True)
-        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step (m; 0: half a DEM cell)", 0.0, 0.0,
-                     100000.0, advanced=True)
+        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step, in DEM cells", 0.5, 0.01, 100.0,
+                     advanced=True)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
@@ -218,9 +219,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         job["curvature"] = self.parameterAsBoolean(parameters, self.CURVATURE, context)
         job["distance_breaks"] = self.parameterAsString(parameters, self.DISTANCE_BREAKS, context)
         job["sampling"] = {
-            "growth": self.parameterAsDouble(parameters, self.SAMPLING_GROWTH, context),
+            "growth_pixels": self.parameterAsDouble(parameters, self.SAMPLING_GROWTH, context),
             "min_step": self.parameterAsDouble(parameters, self.SAMPLING_MIN_STEP, context),
-            "max_step": self.parameterAsDouble(parameters, self.SAMPLING_MAX_STEP, context),
+            "max_step_cells": self.parameterAsDouble(parameters, self.SAMPLING_MAX_STEP, context),
         }
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
                          for name, key in COLOR_KEYS.items()}

@@ -21,6 +21,12 @@ enum class Schedule {
     Uniform,      // every step max_step long (for comparison in benchmarks)
 };
 
+// Which columns a worker renders together.
+enum class ColumnOrder {
+    Adjacent,     // runs of neighbouring columns, which read the same DEM cache lines
+    Interleaved,  // columns spread across the image (for comparison in benchmarks)
+};
+
 struct Options {
     double observer_height = 1.5;      // eye above the ground at the observer, metres
     double max_distance = 15000.0;     // reach of the view, metres of map distance
@@ -28,12 +34,15 @@ struct Options {
     double refraction = 0.13;          // coefficient of refraction k; the drop is (1 - k) d^2 / 2R
     double earth_radius = 6371008.8;   // R, metres
     Schedule schedule = Schedule::Exponential;  // spacing of the samples along a column
-    double growth = 0.0;               // Exponential: step / distance; 0 means one pixel's angle
+    double growth_pixels = 1.0;        // Exponential: step = growth_pixels * (angle of one pixel) * distance
     double min_step = 0.05;            // Exponential: shortest step, metres
-    double max_step = 0.0;             // longest step (the Uniform step), metres; 0 means half a DEM cell
-    double cell_size = 30.0;           // DEM cell side in the frame, metres; sets the default max_step
+    double max_step_cells = 0.5;       // longest step (the Uniform step), in cells of the level read
+    double cell_size = 30.0;           // DEM cell side in the frame, metres
+    bool level_of_detail = true;       // read far samples from coarser mean levels, no finer than a pixel's footprint
+    double lod_pixels = 1.0;           // a level is read once its cell is at most this many pixel footprints wide
     bool refine_peaks = true;          // locate each exposed crest between samples by golden-section search
     bool early_exit = true;            // stop a column once nothing farther can show in it
+    ColumnOrder column_order = ColumnOrder::Adjacent;  // which columns a worker renders together
     int threads = 0;                   // worker threads; 0 means one per core
     std::array<double, distance_classes - 1> breaks{};  // upper bounds of distance classes 0..14, metres, increasing
 };
@@ -51,6 +60,7 @@ struct Outputs {
 struct Summary {
     double ground_height = 0.0;   // DEM height under the observer, metres
     double samples = 0.0;         // terrain samples read, all columns
+    int levels = 1;               // levels of detail built (1: the DEM alone)
 };
 
 // A rejected argument. The message names the field and says what it must be.

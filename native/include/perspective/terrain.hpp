@@ -1,8 +1,10 @@
 // Non-owning views of rasters and the bilinear reads the renderer makes of them.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <vector>
 
 namespace perspective {
 
@@ -25,8 +27,8 @@ inline float bilinear(const Grid& grid, double col, double row) {
     if (!(col >= -0.5 && row >= -0.5 && col <= grid.cols - 0.5 && row <= grid.rows - 0.5)) {
         return NAN;
     }
-    const double c = std::fmin(std::fmax(col, 0.0), grid.cols - 1.0);
-    const double r = std::fmin(std::fmax(row, 0.0), grid.rows - 1.0);
+    const double c = std::clamp(col, 0.0, grid.cols - 1.0);  // not fmin/fmax: those are library calls
+    const double r = std::clamp(row, 0.0, grid.rows - 1.0);
     int j = static_cast<int>(c);
     int i = static_cast<int>(r);
     if (j > grid.cols - 2) j = grid.cols > 1 ? grid.cols - 2 : 0;
@@ -73,6 +75,35 @@ struct FrameMap {
         row_out = w00 * row[k] + w01 * row[k + 1] + w10 * row[k + nx] + w11 * row[k + nx + 1];
         return std::isfinite(col_out) && std::isfinite(row_out);
     }
+};
+
+// How a pyramid level combines the 2 x 2 nodes below it.
+enum class Reduce {
+    Mean,  // their mean; nodata when any of them is nodata, so no terrain is invented
+    Max,   // their highest value, ignoring nodata; -inf when all are nodata
+};
+
+// Levels of detail of a raster: level k + 1 has half the rows and columns of
+// level k, each node combining a 2 x 2 block below it. Level k's node (i, j)
+// stands at level-0 coordinates (j 2^k + (2^k - 1) / 2, i 2^k + (2^k - 1) / 2),
+// the centre of the 2^k x 2^k block of level-0 nodes it covers.
+class Pyramid {
+public:
+    Pyramid() = default;
+    // Builds levels from `base` (held by reference as level 0) until a level
+    // would have fewer than 2 rows or columns, or `max_levels` are built.
+    Pyramid(const Grid& base, Reduce reduce, int max_levels);
+    Pyramid(const Pyramid&) = delete;
+    Pyramid& operator=(const Pyramid&) = delete;
+    Pyramid(Pyramid&&) = default;
+    Pyramid& operator=(Pyramid&&) = default;
+
+    int levels() const { return static_cast<int>(grids_.size()); }
+    const Grid& level(int k) const { return grids_[k]; }
+
+private:
+    std::vector<std::vector<float>> storage_;
+    std::vector<Grid> grids_;
 };
 
 }  // namespace perspective
