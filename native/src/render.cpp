@@ -43,7 +43,7 @@ struct Sample {
     bool outside = false;   // it lies off the DEM, and so does all beyond it
 };
 
-constexpr int samples_per_batch = 32;  // samples evaluated ahead of the fill, independent of each other
+
 
 // Upper bound of tan(elevation) over map distances t in [a, b] of terrain no
 // higher than `rise` above the eye: the maximum of e(t) = rise / t - c t, with
@@ -95,6 +95,8 @@ public:
             level_from_[k] = k == 0 ? 0.0 : options_.cell_size * size / (options_.lod_pixels * pixel_angle);
         }
         level_count_ = levels;
+        last_col_ = dem_.level(0).cols + 1.0;
+        last_row_ = dem_.level(0).rows + 1.0;
         min_step_ = std::min(options_.min_step, level_max_step_[0]);
         knot_step_ = scene.map->step;
         inverse_knot_step_ = 1.0 / knot_step_;
@@ -130,6 +132,7 @@ private:
         horizon_ = camera_.image_height;
         skyline_ = infinity;
         level_ = 0;
+        level_until_ = level_count_ > 1 ? level_from_[1] : infinity;
         place_knots();
         if (options_.early_exit && scene_.highest) bound_heights();
         march();
@@ -191,56 +194,26 @@ private:
 
     // level_at for distances that only grow, as along the march: amortised O(1).
     int level_along(double d) {
-        while (level_ + 1 < level_count_ && d >= level_from_[level_ + 1]) ++level_;
+        while (d >= level_until_) {
+            ++level_;
+            level_until_ = level_ + 1 < level_count_ ? level_from_[level_ + 1] : infinity;
+        }
         return level_;
     }
 
-    // The schedule's samples in order, evaluated a batch at a time: the
-    // distances do not depend on the terrain, so a batch has no dependency
-    // chain between its samples and the processor overlaps their reads.
-    class Stream {
-    public:
-        explicit Stream(ColumnRenderer& owner) : owner_(owner) {
-            next_distance_ = std::min(owner.min_step_, owner.options_.max_distance);
-        }
-        bool empty() { return index_ == count_ && !refill(); }
-        Sample take() { return empty() ? Sample{} : batch_[index_++]; }
-
-    private:
-        bool refill() {
-            const double reach = owner_.options_.max_distance;
-            count_ = index_ = 0;
-            while (count_ < samples_per_batch && !finished_) {
-                batch_[count_++] = owner_.evaluate(next_distance_);
-                if (next_distance_ >= reach) {
-                    finished_ = true;
-                } else {
-                    next_distance_ = owner_.next_distance(next_distance_);
-                }
-            }
-            return count_ > 0;
-        }
-
-        ColumnRenderer& owner_;
-        Sample batch_[samples_per_batch];
-        int count_ = 0;
-        int index_ = 0;
-        double next_distance_ = 0.0;
-        bool finished_ = false;
-    };
-
     void march() {
-        Stream stream(*this);
-        Sample last = stream.take();
+        const double reach = options_.max_distance;
+        Sample last = evaluate(std::min(min_step_, reach));
         emit(last, last);
-        if (stream.empty()) return;
-        Sample current = stream.take();
+        if (last.distance >= reach) return;
+        Sample current = evaluate(next_distance(last.distance));
         while (true) {
-            const bool more = !stream.empty();
-            Sample next = more ? stream.take() : Sample{};
+            const bool more = current.distance < reach;
+            Sample next = more ? evaluate(next_distance(current.distance)) : Sample{};
             bool stepped = false;
-            if (options_.refine_peaks && last.valid && current.valid && next.valid && current.row < last.row &&
-                current.row <= next.row && current.row < skyline_ + refine_margin_rows) {
+            // The first test is rarely true (most samples lie below the skyline), so it goes first.
+            if (current.row < skyline_ + refine_margin_rows && options_.refine_peaks && last.valid && next.valid &&
+                current.row < last.row && current.row <= next.row) {
                 Sample crest = refine(last.distance, next.distance);
                 if (crest.row < current.row) {
                     if (crest.distance < current.distance) {
@@ -280,8 +253,7 @@ private:
         const double f = g - m;
         const double c = knot_col_[m] + f * (knot_col_[m + 1] - knot_col_[m]);
         const double r = knot_row_[m] + f * (knot_row_[m + 1] - knot_row_[m]);
-        const Grid& base = dem_.level(0);
-        s.outside = !(c >= -2.0 && r >= -2.0 && c <= base.cols + 1.0 && r <= base.rows + 1.0);
+        s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
         if (s.outside) return s;
         const int k = d >= level_from_[level_] ? level_along(d) : level_at(d);
         s.level = k;
@@ -345,8 +317,9 @@ private:
     void emit(Sample& near, Sample& far) {
         if (!far.valid) return;
         skyline_ = std::min(skyline_, far.row);
+        // Row r is filled when r + 0.5 >= far.row; none above the horizon is unless far.row <= horizon - 0.5.
+        if (far.row > horizon_ - 0.5) return;
         const int top = static_cast<int>(std::max(0.0, std::ceil(far.row - 0.5)));
-        if (top >= horizon_) return;
         const bool want_shade = !tile_.view.empty();
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
@@ -441,6 +414,8 @@ private:
     double half_height_ = 0.0;
     double top_angle_ = 0.0;
     int level_count_ = 1;
+    double last_col_ = 0.0;  // samples beyond these DEM coordinates (or before -2) are off the DEM
+    double last_row_ = 0.0;
     double level_scale_[max_levels] = {};
     double level_offset_[max_levels] = {};
     double level_max_step_[max_levels] = {};
@@ -454,6 +429,7 @@ private:
     std::vector<double> bound_;
     int slot_ = 0;
     int level_ = 0;
+    double level_until_ = infinity;
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;
     double scale_ = 1.0;
