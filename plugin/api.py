@@ -329,12 +329,13 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     light = (axis - 45.0) % 360.0 if light_azimuth is None else _number("light_azimuth", light_azimuth) % 360.0
     shade = None
     shade_source = "none"
-    inputs = [os.path.abspath(info.path)]
+    inputs = [os.path.realpath(info.path)]
+    if hillshade is not None:
+        inputs.append(os.path.realpath(str(hillshade)))
     if "view" in outputs:
         if hillshade is not None:
             shade = _read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, window)
             shade_source = str(hillshade)
-            inputs.append(os.path.abspath(str(hillshade)))
         else:
             shade = _core.hillshade(heights, light_azimuth=light, light_altitude=light_altitude, dx_dcol=dx_dcol,
                                     dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)
@@ -437,7 +438,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
     """
     wanted = {"view": view, "distance": distance, "classes": classes}
     for name, path in wanted.items():
-        if path and os.path.abspath(str(path)) in result.inputs:
+        if path and os.path.realpath(str(path)) in result.inputs:
             raise ParameterError(f"output_{name}", f"{path} is an input of this render; choose another file")
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")

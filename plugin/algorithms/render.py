@@ -11,6 +11,7 @@ from qgis.core import (
     QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingLayerPostProcessorInterface,
+    QgsProcessingOutputLayerDefinition,
     QgsProcessingParameterBand,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterColor,
@@ -25,7 +26,7 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor
 
-from .. import api, palette, styles
+from .. import api, palette, raster_io, styles
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES"}
 COLOR_KEYS = {
@@ -226,12 +227,25 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
                          for name, key in COLOR_KEYS.items()}
         destinations = {}
+        claimed = {}
         for name, key in OUTPUT_KEYS.items():
             path = self.parameterAsOutputLayer(parameters, key, context)
-            if path:
-                if os.path.splitext(path)[1].lower() not in (".tif", ".tiff"):
-                    raise QgsProcessingException(self.tr(f"{key}: only GeoTIFF is written; give a .tif file name"))
-                destinations[name] = path
+            if not path:
+                continue
+            if os.path.splitext(path)[1].lower() not in (".tif", ".tiff"):
+                raise QgsProcessingException(self.tr(f"{key}: only GeoTIFF is written; give a .tif file name"))
+            real = os.path.realpath(path)
+            if real in claimed:
+                raise QgsProcessingException(self.tr(
+                    f"{key}: {path} is also the file of {claimed[real]}; give each output its own file"))
+            claimed[real] = key
+            folder = os.path.dirname(real)
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as error:
+                raise QgsProcessingException(self.tr(
+                    f"{key}: cannot create the folder {folder} ({error.strerror}); choose another place")) from None
+            destinations[name] = path
         if not destinations:
             raise QgsProcessingException(self.tr("OUTPUT_VIEW: no output was asked for; give at least one"))
         self.job = job
@@ -254,6 +268,18 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                 return False, self.tr(f"{key}: {value:g} is out of range; give a value from "
                                       f"{definition.minimum():g} to {definition.maximum():g} "
                                       f"({definition.description()})")
+        # Checked here too, not only in prepareAlgorithm, whose errors processing.run reports without their text.
+        dem = self.parameterAsRasterLayer(parameters, self.DEM, context) if self._given(parameters, self.DEM) else None
+        if dem is not None and dem.isValid() and not dem.crs().isValid():
+            return False, self.tr("DEM: the layer has no CRS; assign one (Layer Properties > Source, "
+                                  "or gdal_edit.py -a_srs EPSG:n)")
+        for key in OUTPUT_KEYS.values():
+            value = parameters.get(key)
+            if isinstance(value, QgsProcessingOutputLayerDefinition):
+                value = value.sink.staticValue()
+            if (isinstance(value, str) and value and value != QgsProcessing.TEMPORARY_OUTPUT
+                    and os.path.splitext(value)[1].lower() not in (".tif", ".tiff")):
+                return False, self.tr(f"{key}: only GeoTIFF is written; give a .tif file name")
         return super().checkParameterValues(parameters, context)
 
     @staticmethod
@@ -289,7 +315,7 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             return {}
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
-        except (OSError, RuntimeError, ValueError) as error:
+        except (OSError, RuntimeError, ValueError, raster_io.RasterError) as error:
             raise QgsProcessingException(self.tr(f"Render failed: {error}")) from None
         feedback.pushInfo(self.tr(
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "

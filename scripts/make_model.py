@@ -1,0 +1,204 @@
+"""Generate ``plugin/models/render_with_hillshade.model3``, a Processing model that
+chains QGIS's ``native:hillshade`` into ``perspective:render``.
+
+Run after ``make plugin`` (the model's child ``perspective:render`` is resolved
+from the laid-out plugin in ``build/qgis-plugins``)::
+
+    /usr/bin/python3 scripts/make_model.py [OUT.model3]
+
+then ``make plugin`` again, which copies ``plugin/models/`` into the plugin.
+
+The model's inputs: DEM, OBSERVER, TARGET, IMAGE_WIDTH, MAX_DISTANCE (passed to
+the render) and Z_FACTOR, LIGHT_AZIMUTH, LIGHT_ALTITUDE (passed to the
+hillshade). The DEM feeds both children; the hillshade's output feeds the
+render's HILLSHADE. Its outputs are the render's three rasters, named
+``render:OUTPUT_VIEW``, ``render:OUTPUT_DISTANCE`` and ``render:OUTPUT_CLASSES``
+(QGIS names a model output ``<child id>:<output name>``).
+"""
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_OUT = REPO / "plugin" / "models" / "render_with_hillshade.model3"
+PLUGIN_DIR = REPO / "build" / "qgis-plugins"
+QGIS_PYTHON_PLUGINS = "/usr/share/qgis/python/plugins"
+
+MODEL_NAME = "render_with_hillshade"
+MODEL_GROUP = "Perspective Relief"
+HILLSHADE_ID = "hillshade"
+RENDER_ID = "render"
+OUTPUTS = {
+    "OUTPUT_VIEW": "Perspective view",
+    "OUTPUT_DISTANCE": "Distance from the observer (m)",
+    "OUTPUT_CLASSES": "Distance classes",
+}
+
+HELP = {
+    "ALG_DESC": (
+        "Renders a perspective view of a DEM draped with a hillshade made by QGIS's own Hillshade "
+        "(native:hillshade), instead of the hillshade perspective:render computes by itself. "
+        "The DEM feeds both steps; the hillshade's brightness (0-255) sets the shade classes of the view."
+    ),
+    "ALG_CREATOR": "Perspective Relief",
+    "ALG_HELP_CREATOR": "Perspective Relief",
+    "ALG_VERSION": "1",
+    "SHORT_DESCRIPTION": "Hillshade (native:hillshade) then perspective view (perspective:render).",
+    "DEM": "DEM, heights in metres, in any CRS.",
+    "OBSERVER": "Where the camera stands; any CRS.",
+    "TARGET": "The point the camera looks toward; any CRS.",
+    "IMAGE_WIDTH": "Width of the view in pixels; the height follows the 24 x 36 mm film.",
+    "MAX_DISTANCE": "Reach of the view, metres.",
+    "Z_FACTOR": (
+        "Z factor of the hillshade: vertical units per horizontal unit of the DEM's CRS. "
+        "1 for a projected DEM in metres. QGIS's Hillshade does not convert degrees to metres, so a "
+        "geographic DEM (EPSG:4326, e.g. SRTM) needs about 1 / (111320 x cos(latitude)), "
+        "i.e. 0.00000898 at the equator, 0.0000112 at 37 degrees, 0.0000127 at 45 degrees. "
+        "With 1, a geographic DEM's slopes are exaggerated about 100 000 times and the hillshade "
+        "comes out black on every slope facing away from the light."
+    ),
+    "LIGHT_AZIMUTH": "Azimuth of the light of the hillshade, degrees clockwise from north (315: north-west).",
+    "LIGHT_ALTITUDE": "Altitude of the light of the hillshade above the horizon, degrees.",
+    "render:OUTPUT_VIEW": "The perspective image (16 s + d, with its palette).",
+    "render:OUTPUT_DISTANCE": "Distance from the observer to the terrain seen in each pixel, metres.",
+    "render:OUTPUT_CLASSES": "Distance class 1-16 (0 for the sky), with its legend.",
+}
+
+
+def _start_qgis():
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    sys.path.insert(0, str(PLUGIN_DIR))
+    if QGIS_PYTHON_PLUGINS not in sys.path:
+        sys.path.append(QGIS_PYTHON_PLUGINS)
+    from qgis.core import QgsApplication
+
+    QgsApplication.setPrefixPath("/usr", True)
+    app = QgsApplication([], False)
+    app.initQgis()
+    from processing.core.Processing import Processing
+
+    Processing.initialize()
+    from perspective_relief.provider import PerspectiveProvider
+
+    provider = PerspectiveProvider()
+    QgsApplication.processingRegistry().addProvider(provider)
+    return app, provider
+
+
+def _static_defaults(child):
+    """Give each mandatory input without a source its default as a fixed value, as the
+    model designer does; a model leaving one without a source does not validate."""
+    from qgis.core import QgsProcessingDestinationParameter, QgsProcessingParameterDefinition
+    from qgis.core import QgsProcessingModelChildParameterSource as Source
+
+    for definition in child.algorithm().parameterDefinitions():
+        if isinstance(definition, QgsProcessingDestinationParameter) or definition.name() in child.parameterSources():
+            continue
+        if definition.flags() & QgsProcessingParameterDefinition.FlagOptional:
+            continue
+        child.addParameterSources(definition.name(), [Source.fromStaticValue(definition.defaultValue())])
+
+
+def build_model():
+    """The model, built with the registry holding native:hillshade and perspective:render."""
+    from qgis.core import (
+        QgsProcessingModelAlgorithm,
+        QgsProcessingModelChildAlgorithm,
+        QgsProcessingModelChildParameterSource as Source,
+        QgsProcessingModelOutput,
+        QgsProcessingModelParameter,
+        QgsProcessingParameterNumber,
+        QgsProcessingParameterPoint,
+        QgsProcessingParameterRasterLayer,
+    )
+    from qgis.PyQt.QtCore import QPointF
+
+    model = QgsProcessingModelAlgorithm(MODEL_NAME, MODEL_GROUP)
+    model.setName(MODEL_NAME)
+    model.setGroup(MODEL_GROUP)
+
+    def add_input(definition, x, y):
+        component = QgsProcessingModelParameter(definition.name())
+        component.setDescription(definition.description())
+        component.setPosition(QPointF(x, y))
+        model.addModelParameter(definition, component)
+
+    double = QgsProcessingParameterNumber.Double
+    add_input(QgsProcessingParameterRasterLayer("DEM", "DEM (heights in metres)"), 120, 60)
+    add_input(QgsProcessingParameterNumber("Z_FACTOR", "Hillshade Z factor (1 for metres; see help for "
+                                           "a geographic DEM)", double, 1.0, False, 0.0, 1000000.0), 120, 140)
+    add_input(QgsProcessingParameterNumber("LIGHT_AZIMUTH", "Hillshade light azimuth (degrees)", double,
+                                           315.0, False, 0.0, 360.0), 120, 220)
+    add_input(QgsProcessingParameterNumber("LIGHT_ALTITUDE", "Hillshade light altitude (degrees)", double,
+                                           45.0, False, 0.0, 90.0), 120, 300)
+    add_input(QgsProcessingParameterPoint("OBSERVER", "Observer"), 520, 60)
+    add_input(QgsProcessingParameterPoint("TARGET", "Target (the camera looks toward it)"), 720, 60)
+    add_input(QgsProcessingParameterNumber("IMAGE_WIDTH", "Image width (pixels)",
+                                           QgsProcessingParameterNumber.Integer, 1200, False, 1, 100000), 520, 140)
+    add_input(QgsProcessingParameterNumber("MAX_DISTANCE", "Maximum distance (m)", double, 15000.0, False,
+                                           1.0, 1000000.0), 720, 140)
+
+    hillshade = QgsProcessingModelChildAlgorithm("native:hillshade")
+    hillshade.setChildId(HILLSHADE_ID)
+    hillshade.setDescription("Hillshade")
+    hillshade.setPosition(QPointF(320, 380))
+    hillshade.addParameterSources("INPUT", [Source.fromModelParameter("DEM")])
+    hillshade.addParameterSources("Z_FACTOR", [Source.fromModelParameter("Z_FACTOR")])
+    hillshade.addParameterSources("AZIMUTH", [Source.fromModelParameter("LIGHT_AZIMUTH")])
+    hillshade.addParameterSources("V_ANGLE", [Source.fromModelParameter("LIGHT_ALTITUDE")])
+    # OUTPUT is no model output: the hillshade goes to a temporary file.
+    _static_defaults(hillshade)
+    model.addChildAlgorithm(hillshade)
+
+    render = QgsProcessingModelChildAlgorithm("perspective:render")
+    render.setChildId(RENDER_ID)
+    render.setDescription("Render perspective view")
+    render.setPosition(QPointF(620, 480))
+    render.addParameterSources("DEM", [Source.fromModelParameter("DEM")])
+    render.addParameterSources("HILLSHADE", [Source.fromChildOutput(HILLSHADE_ID, "OUTPUT")])
+    render.addParameterSources("OBSERVER", [Source.fromModelParameter("OBSERVER")])
+    render.addParameterSources("TARGET", [Source.fromModelParameter("TARGET")])
+    render.addParameterSources("IMAGE_WIDTH", [Source.fromModelParameter("IMAGE_WIDTH")])
+    render.addParameterSources("MAX_DISTANCE", [Source.fromModelParameter("MAX_DISTANCE")])
+    _static_defaults(render)
+    outputs = {}
+    for index, (name, description) in enumerate(OUTPUTS.items()):
+        output = QgsProcessingModelOutput(name, description)
+        output.setChildId(RENDER_ID)
+        output.setChildOutputName(name)
+        output.setMandatory(False)
+        output.setPosition(QPointF(860, 420 + 60 * index))
+        outputs[name] = output
+    render.setModelOutputs(outputs)
+    model.addChildAlgorithm(render)
+    model.updateDestinationParameters()
+    model.setHelpContent(HELP)
+    return model
+
+
+def main(out_path):
+    app, provider = _start_qgis()
+    model = build_model()
+    for child_id in (HILLSHADE_ID, RENDER_ID):
+        if model.childAlgorithm(child_id).algorithm() is None:
+            print(f"make_model: child {child_id} did not resolve; run `make plugin` first", file=sys.stderr)
+            return 1
+    ok, errors = model.validate()
+    if not ok:
+        print("make_model: the model does not validate:\n" + "\n".join(errors), file=sys.stderr)
+        return 1
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    if not model.toFile(str(out_path)):
+        print(f"make_model: cannot write {out_path}", file=sys.stderr)
+        return 1
+    print(out_path)
+    from qgis.core import QgsApplication
+
+    QgsApplication.processingRegistry().removeProvider(provider)
+    app.exitQgis()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else DEFAULT_OUT))
