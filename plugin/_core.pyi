@@ -6,6 +6,7 @@ import numpy.typing as npt
 
 DISTANCE_CLASSES: int
 SHADE_CLASSES: int
+GAP_CLASS: int
 
 class Cancelled(RuntimeError): ...
 
@@ -13,6 +14,7 @@ class RenderOutput(TypedDict):
     view: Optional[npt.NDArray[np.uint8]]
     distance: Optional[npt.NDArray[np.float32]]
     classes: Optional[npt.NDArray[np.uint8]]
+    mask: Optional[npt.NDArray[np.uint8]]
     skyline: npt.NDArray[np.float64]
     ground_height: float
     samples: float

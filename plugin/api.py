@@ -23,6 +23,8 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
+MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
+GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodata: unknown, flagged
 
 
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
@@ -80,6 +82,7 @@ class RenderResult:
     view: np.ndarray | None
     distance: np.ndarray | None
     classes: np.ndarray | None
+    mask: np.ndarray | None
     skyline: np.ndarray
     camera: Camera
     palette: np.ndarray
@@ -93,6 +96,20 @@ class RenderResult:
     samples: float
     levels: int
     timings: dict = field(default_factory=dict)
+
+
+def _check_memory(width: int, height: int, outputs) -> None:
+    """Refuse up front an image whose arrays would not fit in the memory there is."""
+    per_pixel = {"view": 2, "distance": 4, "classes": 1}  # the view carries its mask
+    needed = width * height * (sum(per_pixel[name] for name in outputs) or 1)
+    try:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return
+    if needed > 0.8 * available:
+        raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.1f} GiB "
+                                            f"for its outputs, more than the {available / 2**30:.1f} GiB free; "
+                                            "make it narrower or ask for fewer outputs")
 
 
 def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=None, integer=False):
@@ -274,6 +291,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     image_height = int(round(image_width * film_height / film_width))
     if image_height < 1:
         raise ParameterError("image_width", f"gives an image {image_width} x {image_height} px; make it wider")
+    fov = 2.0 * math.degrees(math.atan(0.5 * film_width / focal_length))
+    if fov > MAX_FIELD_OF_VIEW:
+        raise ParameterError("focal_length", f"{focal_length:g} mm on {film_width:g} mm film sees {fov:.1f} degrees "
+                                             f"across, too close to 180; use at least "
+                                             f"{0.5 * film_width / math.tan(math.radians(MAX_FIELD_OF_VIEW / 2)):.2f} mm")
+    _check_memory(image_width, image_height, outputs)
     observer_height = _number("observer_height", observer_height, minimum=0)
     max_distance = _number("max_distance", max_distance, above=0)
     refraction = _number("refraction", refraction, above=-1, below=1)
@@ -365,7 +388,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
                          breaks, curvature, refraction, shade_source, dem_band)
     return RenderResult(
-        view=raw["view"], distance=raw["distance"], classes=raw["classes"], skyline=raw["skyline"],
+        view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
         max_distance=max_distance, metadata=metadata, inputs=inputs,
         cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
@@ -445,23 +468,26 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
     common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata)
     written = {}
     if view:
+        gaps = result.mask is not None and not result.mask.all()
         written["view"] = raster_io.write_geotiff(view, result.view, colors=result.palette,
+                                                  mask=result.mask if gaps else None,
                                                   description="perspective view (16 s + d)", **common)
     if distance:
         written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"),
                                                       description="distance from the observer (m)", **common)
     if classes:
-        written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=0,
+        written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=GAP_CLASS,
                                                      colors=class_colors(result.palette),
-                                                     description="distance class (1-16; 0 sky)", **common)
+                                                     description="distance class (1-16; 0 sky; 255 gap)", **common)
     return written
 
 
 def class_colors(table: np.ndarray) -> np.ndarray:
-    """Colour table of the distance-class layer: class k (1-16) takes the palette's
-    mid-shade colour of distance class k - 1; 0 (sky) takes the horizon's sky colour."""
-    colors = np.zeros((palette.DISTANCE_CLASSES + 1, 3), dtype=np.uint8)
+    """Colour table of the distance-class layer, 256 entries: class k (1-16) takes
+    the palette's mid-shade colour of distance class k - 1, 0 (sky) the horizon's
+    sky colour, and GAP_CLASS a neutral grey."""
+    colors = np.full((256, 3), 128, dtype=np.uint8)
     colors[0] = table[0]
     mid = palette.DISTANCE_CLASSES * ((palette.SHADE_CLASSES + 1) // 2)
-    colors[1:] = table[mid:mid + palette.DISTANCE_CLASSES]
+    colors[1:palette.DISTANCE_CLASSES + 1] = table[mid:mid + palette.DISTANCE_CLASSES]
     return colors

@@ -143,12 +143,13 @@ def _siblings(path: str) -> list[str]:
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
-                  metadata: dict | None = None, description: str = "") -> str:
+                  metadata: dict | None = None, description: str = "", mask: np.ndarray | None = None) -> str:
     """Write a one-band GeoTIFF atomically: to a temporary file beside `path`, then renamed.
 
     `colors`, an (n, 3) or (n, 4) uint8 array, becomes the band's colour table.
-    `metadata` strings land in the file's default metadata domain. A failure
-    leaves any earlier file at `path` as it was.
+    `metadata` strings land in the file's default metadata domain. `mask`,
+    uint8 with 0 where pixels are unknown, becomes an internal mask band. A
+    failure leaves any earlier file at `path` as it was.
     """
     path = os.path.abspath(str(path))
     folder = os.path.dirname(path)
@@ -184,6 +185,13 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             band.SetRasterColorTable(table)
             band.SetRasterColorInterpretation(gdal.GCI_PaletteIndex)
         band.WriteArray(array)
+        if mask is not None:
+            gdal.SetThreadLocalConfigOption("GDAL_TIFF_INTERNAL_MASK", "YES")
+            try:
+                dataset.CreateMaskBand(gdal.GMF_PER_DATASET)
+            finally:
+                gdal.SetThreadLocalConfigOption("GDAL_TIFF_INTERNAL_MASK", None)
+            band.GetMaskBand().WriteArray(np.where(mask > 0, 255, 0).astype(np.uint8))
         band.FlushCache()
         dataset.FlushCache()
         dataset = None

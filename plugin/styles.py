@@ -12,12 +12,14 @@ from . import raster_io
 def classes_renderer(layer: QgsRasterLayer, colors, labels) -> QgsPalettedRasterRenderer:
     """Paletted renderer of a distance-class layer: class k (1-16) labelled with its distance range.
 
-    `colors` holds 17 RGB rows, 0 being the sky; `labels` the 16 class labels.
+    `colors` holds at least 17 RGB rows, 0 being the sky; `labels` the 16 class
+    labels. Gaps (class 255) are the layer's nodata, so QGIS leaves them clear.
     """
     classes = [QgsPalettedRasterRenderer.Class(0, QColor(*[int(c) for c in colors[0]]), "sky")]
     for value, label in enumerate(labels, start=1):
         classes.append(QgsPalettedRasterRenderer.Class(value, QColor(*[int(c) for c in colors[value]]), label))
     return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
+
 
 
 def write_classes_style(raster_path: str, colors, labels) -> str:

@@ -138,12 +138,14 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     py::array_t<std::uint8_t> view = want_view ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
     py::array_t<float> distance = want_distance ? py::array_t<float>(shape) : py::array_t<float>();
     py::array_t<std::uint8_t> classes = want_classes ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
+    py::array_t<std::uint8_t> mask = want_view ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
     py::array_t<double> skyline(image_width);
 
     perspective::Outputs outputs;
     outputs.view = want_view ? view.mutable_data() : nullptr;
     outputs.distance = want_distance ? distance.mutable_data() : nullptr;
     outputs.classes = want_classes ? classes.mutable_data() : nullptr;
+    outputs.mask = want_view ? mask.mutable_data() : nullptr;
     outputs.skyline = skyline.mutable_data();
 
     const perspective::Grid dem_grid = grid_of(dem);
@@ -157,7 +159,8 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     py::object none = py::none();
     return py::dict("view"_a = want_view ? py::object(view) : none,
                     "distance"_a = want_distance ? py::object(distance) : none,
-                    "classes"_a = want_classes ? py::object(classes) : none, "skyline"_a = skyline,
+                    "classes"_a = want_classes ? py::object(classes) : none,
+                    "mask"_a = want_view ? py::object(mask) : none, "skyline"_a = skyline,
                     "ground_height"_a = summary.ground_height, "samples"_a = summary.samples,
                     "levels"_a = summary.levels);
 }
@@ -190,6 +193,7 @@ PYBIND11_MODULE(_core, m) {
     py::register_exception<perspective::Cancelled>(m, "Cancelled", PyExc_RuntimeError);
     m.attr("DISTANCE_CLASSES") = perspective::distance_classes;
     m.attr("SHADE_CLASSES") = perspective::shade_classes;
+    m.attr("GAP_CLASS") = perspective::gap_class;
 
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
           py::kw_only(), "focal_length"_a = 34.0, "film_width"_a = 36.0, "image_width"_a = 1200,
@@ -260,6 +264,8 @@ Returns
 dict
     ``view`` (uint8, 16 s + d; sky 0..15), ``distance`` (float32 metres, NaN
     sky), ``classes`` (uint8, 1..16, 0 sky), each None when not wanted;
+    ``mask`` (uint8, with the view: 255 known, 0 where nodata hid the terrain;
+    there the view is 0, the distance NaN and the class ``GAP_CLASS``);
     ``skyline`` (float64 per column, continuous row of the highest terrain,
     clamped to [0, image_height]); ``ground_height``; ``samples``; ``levels``
     (levels of detail built).

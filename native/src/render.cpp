@@ -61,6 +61,7 @@ struct Tile {
     std::vector<std::uint8_t> view;
     std::vector<float> distance;
     std::vector<std::uint8_t> classes;
+    std::vector<std::uint8_t> mask;
     std::vector<int> columns;  // image column of each tile column
 };
 
@@ -109,6 +110,7 @@ public:
         if (scene.outputs->view) tile_.view.resize(static_cast<std::size_t>(columns_per_task) * rows);
         if (scene.outputs->distance) tile_.distance.resize(static_cast<std::size_t>(columns_per_task) * rows);
         if (scene.outputs->classes) tile_.classes.resize(static_cast<std::size_t>(columns_per_task) * rows);
+        if (scene.outputs->mask) tile_.mask.resize(static_cast<std::size_t>(columns_per_task) * rows);
     }
 
     // Renders `columns` into the tile, then writes the tile into the outputs.
@@ -320,6 +322,10 @@ private:
         // Row r is filled when r + 0.5 >= far.row; none above the horizon is unless far.row <= horizon - 0.5.
         if (far.row > horizon_ - 0.5) return;
         const int top = static_cast<int>(std::max(0.0, std::ceil(far.row - 0.5)));
+        if (!near.valid && &near != &far) {
+            flag_gap(top);
+            return;
+        }
         const bool want_shade = !tile_.view.empty();
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
@@ -343,7 +349,21 @@ private:
             }
             if (!tile_.distance.empty()) tile_.distance[k] = static_cast<float>(distance);
             if (!tile_.classes.empty()) tile_.classes[k] = static_cast<std::uint8_t>(d + 1);
+            if (!tile_.mask.empty()) tile_.mask[k] = 255;
         }
+        horizon_ = top;
+    }
+
+    // Rows [top, horizon) come into view right behind nodata: unknown, so flagged as gaps.
+    void flag_gap(int top) {
+        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
+        const auto fill = [&](auto& plane, auto value) {
+            if (!plane.empty()) std::fill(plane.begin() + base + top, plane.begin() + base + horizon_, value);
+        };
+        fill(tile_.view, std::uint8_t{0});
+        fill(tile_.distance, static_cast<float>(NAN));
+        fill(tile_.classes, gap_class);
+        fill(tile_.mask, std::uint8_t{0});
         horizon_ = top;
     }
 
@@ -379,6 +399,9 @@ private:
         if (!tile_.classes.empty()) {
             std::fill(tile_.classes.begin() + base, tile_.classes.begin() + base + horizon_, 0);
         }
+        if (!tile_.mask.empty()) {
+            std::fill(tile_.mask.begin() + base, tile_.mask.begin() + base + horizon_, 255);
+        }
         if (scene_.outputs->skyline) {
             scene_.outputs->skyline[column] = std::clamp(skyline_, 0.0, static_cast<double>(camera_.image_height));
         }
@@ -401,6 +424,7 @@ private:
         write_plane(tile_.view, scene_.outputs->view);
         write_plane(tile_.distance, scene_.outputs->distance);
         write_plane(tile_.classes, scene_.outputs->classes);
+        write_plane(tile_.mask, scene_.outputs->mask);
     }
 
     const Scene& scene_;

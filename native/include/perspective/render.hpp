@@ -52,9 +52,15 @@ struct Options {
 struct Outputs {
     std::uint8_t* view = nullptr;      // 16 s + d for ground, 0..15 (sky graded by elevation) for sky
     float* distance = nullptr;         // map distance from the observer, metres; NaN for sky
-    std::uint8_t* classes = nullptr;   // distance class + 1 (1..16); 0 for sky
+    std::uint8_t* classes = nullptr;   // distance class + 1 (1..16); 0 for sky; gap_class in gaps
+    std::uint8_t* mask = nullptr;      // 255 where the image is known (ground or sky), 0 in gaps
     double* skyline = nullptr;         // image_width values: continuous row of the highest terrain, clamped to [0, H]
 };
+
+// A gap is a pixel whose line of sight crossed nodata before it met known
+// terrain: what it shows is unknown, so it is flagged, never guessed. Gaps get
+// NaN distance, view value 0 and mask 0, and this class.
+constexpr std::uint8_t gap_class = 255;
 
 // What a render found besides its images.
 struct Summary {
