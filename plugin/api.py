@@ -28,8 +28,9 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 
 
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
-# steps a twentieth of a pixel's angle times the distance and of a DEM cell.
-REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.05, "max_step_cells": 0.05, "min_step": 0.01,
+# no crest search; steps of 3 % of a pixel's angle times the distance, and of a
+# DEM cell, at the most.
+REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "max_step_cells": 0.03, "min_step": 0.01,
                       "refine_peaks": False, "early_exit": False, "lod": False}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")

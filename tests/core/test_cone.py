@@ -34,8 +34,9 @@ def gaussian_radius():
     return a * math.sqrt(1 - e2) / w2
 
 
+@pytest.mark.parametrize("sampling", [None, "reference"])
 @pytest.mark.parametrize("column, distance, axis", [(600, 3000.0, 20.0), (137, 4200.0, 300.0), (1000, 2000.0, 135.0)])
-def test_cone_apex_projects_by_collinearity(tmp_path, column, distance, axis):
+def test_cone_apex_projects_by_collinearity(tmp_path, column, distance, axis, sampling):
     width = 1201
     focal, film = 34.0, 36.0
     p = film / width
@@ -48,14 +49,17 @@ def test_cone_apex_projects_by_collinearity(tmp_path, column, distance, axis):
     axis = (math.degrees(math.atan2(*node) - theta)) % 360.0
     apex_height, slope = 900.0, 1.0
     dem = cone_dem(tmp_path / "cone.tif", node, apex_height, slope)
-    result = pr.render(str(dem), (0.0, 0.0), azimuth=axis, image_width=width, max_distance=6000.0)
+    options = pr.api.REFERENCE_SAMPLING if sampling == "reference" else None
+    result = pr.render(str(dem), (0.0, 0.0), azimuth=axis, image_width=width, max_distance=6000.0,
+                       sampling=options)
     ground = 300.0
     eye = ground + 1.5
     drop = (1 - 0.13) * d * d / (2 * gaussian_radius())
     # Collinearity: u = d cos(theta) along the axis, y = f dz / u on the film.
     u = d * math.cos(theta)
     row = result.camera.image_height / 2 - focal * (apex_height - eye - drop) / (u * p)
-    assert result.skyline[column] == pytest.approx(row, abs=0.1)
+    # 0.1 px for the default sampling (the bound); 0.05 px for the reference.
+    assert result.skyline[column] == pytest.approx(row, abs=0.05 if sampling else 0.1)
     top = int(math.ceil(result.skyline[column] - 0.5))
     assert result.distance[top, column] == pytest.approx(d, abs=CELL / 2)
     # Neighbouring columns see lower flanks of the cone.

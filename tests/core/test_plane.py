@@ -70,6 +70,13 @@ def test_plane_horizon_follows_curvature_formula(plane, height, reach, refractio
     assert np.all(result.distance[ground] > 0)
 
 
+@pytest.mark.parametrize("height", [1.5, 200.0])
+def test_reference_sampling_agrees_with_the_formula(plane, height):
+    result = pr.render(str(plane), CENTRE, azimuth=33.0, observer_height=height, image_width=301,
+                       sampling=pr.api.REFERENCE_SAMPLING)
+    np.testing.assert_allclose(result.skyline, expected_horizon(result, height, 15000.0, 0.13), atol=0.05)
+
+
 def test_plane_without_curvature_reaches_the_far_edge(plane):
     result = pr.render(str(plane), CENTRE, azimuth=200.0, observer_height=1.5, max_distance=12000.0,
                        curvature=False, image_width=401)
