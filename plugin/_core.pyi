@@ -7,6 +7,7 @@ import numpy.typing as npt
 DISTANCE_CLASSES: int
 SHADE_CLASSES: int
 GAP_CLASS: int
+SAMPLING_DEFAULTS: dict
 
 class Cancelled(RuntimeError): ...
 
@@ -39,7 +40,7 @@ def render(
     refraction: float = 0.13,
     earth_radius: float = 6371008.8,
     schedule: str = "exponential",
-    growth_pixels: float = 1.0,
+    growth_pixels: float = 8.0,
     min_step: float = 0.05,
     max_step_cells: float = 0.5,
     cell_size: float = 30.0,

@@ -32,6 +32,7 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 # DEM cell, at the most.
 REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "max_step_cells": 0.03, "min_step": 0.01,
                       "refine_peaks": False, "early_exit": False, "lod": False}
+SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")
 

@@ -195,13 +195,21 @@ PYBIND11_MODULE(_core, m) {
     m.attr("SHADE_CLASSES") = perspective::shade_classes;
     m.attr("GAP_CLASS") = perspective::gap_class;
 
+    const perspective::Options d;  // the core's defaults, the only place they are set
+    const perspective::Camera c;
+    py::dict defaults("growth_pixels"_a = d.growth_pixels, "min_step"_a = d.min_step,
+                      "max_step_cells"_a = d.max_step_cells, "lod_pixels"_a = d.lod_pixels);
+    m.attr("SAMPLING_DEFAULTS") = defaults;
+
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
-          py::kw_only(), "focal_length"_a = 34.0, "film_width"_a = 36.0, "image_width"_a = 1200,
-          "image_height"_a = 800, "azimuth"_a = 0.0, "observer_height"_a = 1.5, "max_distance"_a = 15000.0,
-          "curvature"_a = true, "refraction"_a = 0.13, "earth_radius"_a = 6371008.8,
-          "schedule"_a = "exponential", "growth_pixels"_a = 1.0, "min_step"_a = 0.05, "max_step_cells"_a = 0.5,
-          "cell_size"_a = 30.0, "lod"_a = true, "lod_pixels"_a = 1.0, "refine_peaks"_a = true,
-          "early_exit"_a = true, "column_order"_a = "adjacent", "threads"_a = 0,
+          py::kw_only(), "focal_length"_a = c.focal_length_mm, "film_width"_a = c.film_width_mm,
+          "image_width"_a = c.image_width, "image_height"_a = c.image_height, "azimuth"_a = 0.0,
+          "observer_height"_a = d.observer_height, "max_distance"_a = d.max_distance,
+          "curvature"_a = d.curvature, "refraction"_a = d.refraction, "earth_radius"_a = d.earth_radius,
+          "schedule"_a = "exponential", "growth_pixels"_a = d.growth_pixels, "min_step"_a = d.min_step,
+          "max_step_cells"_a = d.max_step_cells, "cell_size"_a = d.cell_size, "lod"_a = d.level_of_detail,
+          "lod_pixels"_a = d.lod_pixels, "refine_peaks"_a = d.refine_peaks, "early_exit"_a = d.early_exit,
+          "column_order"_a = "adjacent", "threads"_a = d.threads,
           "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
           "progress"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.

@@ -129,9 +129,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             "(geometric, scaled to the maximum distance): fine classes in the foreground, coarse in the "
             "background.\n\n"
             "Curvature and refraction lower distant ground by (1 - k) d^2 / 2R. The sampling parameters "
-            "(advanced) default to sub-pixel accuracy: a step of one pixel's angle times the distance, "
-            "between the minimum step and half a DEM cell; far samples read coarser levels of the DEM once "
-            "a pixel's footprint outgrows a cell."
+            "(advanced) default to sub-pixel accuracy: a step of 8 pixel angles times the distance, "
+            "between the minimum step and half a DEM cell, with each exposed crest located between samples; "
+            "far samples read coarser levels of the DEM once a pixel's footprint outgrows a cell."
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
@@ -158,17 +158,20 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                                           "(empty: geometric default)"), "", optional=True))
         self._number(self.LIGHT_AZIMUTH, "Light azimuth of the computed hillshade, degrees (empty: 45 left "
                      "of the view)", None, -360.0, 360.0, optional=True, advanced=True)
+        # The advanced parameters are optional with defaults, so that a model need not fix their values.
         self._number(self.LIGHT_ALTITUDE, "Light altitude of the computed hillshade, degrees", 45.0, 0.0, 90.0,
-                     advanced=True)
-        self._number(self.SAMPLING_GROWTH, "Sampling: step growth, in pixel angles times the distance", 1.0,
-                     0.01, 100.0, advanced=True)
-        self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", 0.05, 0.001, 10000.0, advanced=True)
-        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step, in DEM cells", 0.5, 0.01, 100.0,
-                     advanced=True)
+                     optional=True, advanced=True)
+        defaults = api.SAMPLING_DEFAULTS
+        self._number(self.SAMPLING_GROWTH, "Sampling: step growth, in pixel angles times the distance",
+                     defaults["growth_pixels"], 0.01, 100.0, optional=True, advanced=True)
+        self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", defaults["min_step"], 0.001, 10000.0,
+                     optional=True, advanced=True)
+        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step, in DEM cells", defaults["max_step_cells"],
+                     0.01, 100.0, optional=True, advanced=True)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
-                opacityEnabled=False)
+                opacityEnabled=False, optional=True)
             parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
             self.addParameter(parameter)
         self.addParameter(QgsProcessingParameterRasterDestination(
@@ -214,18 +217,19 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         if self._given(parameters, self.LIGHT_AZIMUTH):
             job["light_azimuth"] = self.parameterAsDouble(parameters, self.LIGHT_AZIMUTH, context)
         for key in (self.OBSERVER_HEIGHT, self.FOCAL_LENGTH, self.FILM_WIDTH, self.FILM_HEIGHT,
-                    self.MAX_DISTANCE, self.REFRACTION, self.LIGHT_ALTITUDE):
+                    self.MAX_DISTANCE, self.REFRACTION):
             job[key.lower()] = self.parameterAsDouble(parameters, key, context)
+        if self._given(parameters, self.LIGHT_ALTITUDE):
+            job["light_altitude"] = self.parameterAsDouble(parameters, self.LIGHT_ALTITUDE, context)
         job["image_width"] = self.parameterAsInt(parameters, self.IMAGE_WIDTH, context)
         job["curvature"] = self.parameterAsBoolean(parameters, self.CURVATURE, context)
         job["distance_breaks"] = self.parameterAsString(parameters, self.DISTANCE_BREAKS, context)
-        job["sampling"] = {
-            "growth_pixels": self.parameterAsDouble(parameters, self.SAMPLING_GROWTH, context),
-            "min_step": self.parameterAsDouble(parameters, self.SAMPLING_MIN_STEP, context),
-            "max_step_cells": self.parameterAsDouble(parameters, self.SAMPLING_MAX_STEP, context),
-        }
+        sampling = {"growth_pixels": self.SAMPLING_GROWTH, "min_step": self.SAMPLING_MIN_STEP,
+                    "max_step_cells": self.SAMPLING_MAX_STEP}
+        job["sampling"] = {name: self.parameterAsDouble(parameters, key, context)
+                           for name, key in sampling.items() if self._given(parameters, key)}
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
-                         for name, key in COLOR_KEYS.items()}
+                         for name, key in COLOR_KEYS.items() if self._given(parameters, key)}
         destinations = {}
         claimed = {}
         for name, key in OUTPUT_KEYS.items():
