@@ -41,6 +41,7 @@ def render(
     earth_radius: float = 6371008.8,
     schedule: str = "exponential",
     growth_pixels: float = 8.0,
+    min_growth: float = 0.0075,
     min_step: float = 0.05,
     max_step_cells: float = 0.5,
     cell_size: float = 30.0,

@@ -30,10 +30,10 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
 # no crest search; steps of 3 % of a pixel's angle times the distance, and of a
 # DEM cell, at the most.
-REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "max_step_cells": 0.03, "min_step": 0.01,
-                      "refine_peaks": False, "early_exit": False, "lod": False}
+REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0, "max_step_cells": 0.03,
+                      "min_step": 0.01, "refine_peaks": False, "early_exit": False, "lod": False}
 SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
-SAMPLING_KEYS = ("schedule", "growth_pixels", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
+SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")
 
 
@@ -268,7 +268,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         Which of 'view', 'distance', 'classes' to compute.
     sampling : dict, optional
         Core sampling options (see ``SAMPLING_KEYS`` and ``_core.render``):
-        schedule, growth_pixels, min_step, max_step_cells, lod, lod_pixels,
+        schedule, growth_pixels, min_growth, min_step, max_step_cells, lod, lod_pixels,
         refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
     threads : int
         Worker threads, 0 for one per core.

@@ -77,7 +77,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                 const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
                 double focal_length, double film_width, int image_width, int image_height, double azimuth,
                 double observer_height, double max_distance, bool curvature, double refraction,
-                double earth_radius, const std::string& schedule, double growth_pixels, double min_step,
+                double earth_radius, const std::string& schedule, double growth_pixels, double min_growth, double min_step,
                 double max_step_cells, double cell_size, bool lod, double lod_pixels, bool refine_peaks,
                 bool early_exit, const std::string& column_order, int threads,
                 const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
@@ -114,6 +114,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     options.earth_radius = earth_radius;
     options.schedule = schedule_of(schedule);
     options.growth_pixels = growth_pixels;
+    options.min_growth = min_growth;
     options.min_step = min_step;
     options.max_step_cells = max_step_cells;
     options.cell_size = cell_size;
@@ -197,8 +198,8 @@ PYBIND11_MODULE(_core, m) {
 
     const perspective::Options d;  // the core's defaults, the only place they are set
     const perspective::Camera c;
-    py::dict defaults("growth_pixels"_a = d.growth_pixels, "min_step"_a = d.min_step,
-                      "max_step_cells"_a = d.max_step_cells, "lod_pixels"_a = d.lod_pixels);
+    py::dict defaults("growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,
+                      "min_step"_a = d.min_step, "max_step_cells"_a = d.max_step_cells, "lod_pixels"_a = d.lod_pixels);
     m.attr("SAMPLING_DEFAULTS") = defaults;
 
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
@@ -206,9 +207,9 @@ PYBIND11_MODULE(_core, m) {
           "image_width"_a = c.image_width, "image_height"_a = c.image_height, "azimuth"_a = 0.0,
           "observer_height"_a = d.observer_height, "max_distance"_a = d.max_distance,
           "curvature"_a = d.curvature, "refraction"_a = d.refraction, "earth_radius"_a = d.earth_radius,
-          "schedule"_a = "exponential", "growth_pixels"_a = d.growth_pixels, "min_step"_a = d.min_step,
-          "max_step_cells"_a = d.max_step_cells, "cell_size"_a = d.cell_size, "lod"_a = d.level_of_detail,
-          "lod_pixels"_a = d.lod_pixels, "refine_peaks"_a = d.refine_peaks, "early_exit"_a = d.early_exit,
+          "schedule"_a = "exponential", "growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,
+          "min_step"_a = d.min_step, "max_step_cells"_a = d.max_step_cells, "cell_size"_a = d.cell_size,
+          "lod"_a = d.level_of_detail, "lod_pixels"_a = d.lod_pixels, "refine_peaks"_a = d.refine_peaks, "early_exit"_a = d.early_exit,
           "column_order"_a = "adjacent", "threads"_a = d.threads,
           "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
           "progress"_a = py::none(),
@@ -244,9 +245,10 @@ refraction, earth_radius : float
     Coefficient of refraction and the earth's radius in metres.
 schedule : {'exponential', 'uniform'}
     Spacing of the samples along a column.
-growth_pixels, min_step, max_step_cells : float
-    Exponential step = clamp(growth_pixels * pixel angle * d, min_step,
-    max_step_cells * cell of the level read); the Uniform step is the latter.
+growth_pixels, min_growth, min_step, max_step_cells : float
+    Exponential step = clamp(max(growth_pixels * pixel angle, min_growth) * d,
+    min_step, max_step_cells * cell of the level read); the Uniform step is
+    the latter.
 cell_size : float
     DEM cell side in metres.
 lod, lod_pixels : bool, float

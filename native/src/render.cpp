@@ -83,7 +83,7 @@ public:
         : scene_(scene), dem_(*scene.dem), camera_(*scene.camera), options_(*scene.options) {
         drop_factor_ = options_.curvature ? (1.0 - options_.refraction) / (2.0 * options_.earth_radius) : 0.0;
         const double pixel_angle = camera_.pixel_mm() / camera_.focal_length_mm;
-        growth_ = options_.growth_pixels * pixel_angle;
+        growth_ = std::max(options_.growth_pixels * pixel_angle, options_.min_growth);
         half_height_ = 0.5 * camera_.image_height;
         top_angle_ = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
         const int levels = dem_.levels();
@@ -490,6 +490,7 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     require(options.earth_radius > 0.0, "earth_radius: must be positive");
     require(options.min_step > 0.0, "min_step: must be a positive number of metres");
     require(options.growth_pixels > 0.0, "growth_pixels: must be positive");
+    require(options.min_growth >= 0.0 && std::isfinite(options.min_growth), "min_growth: must not be negative");
     require(options.max_step_cells > 0.0, "max_step_cells: must be positive");
     require(options.cell_size > 0.0 && std::isfinite(options.cell_size), "cell_size: must be positive");
     require(options.lod_pixels > 0.0, "lod_pixels: must be positive");

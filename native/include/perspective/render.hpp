@@ -34,7 +34,8 @@ struct Options {
     double refraction = 0.13;          // coefficient of refraction k; the drop is (1 - k) d^2 / 2R
     double earth_radius = 6371008.8;   // R, metres
     Schedule schedule = Schedule::Exponential;  // spacing of the samples along a column
-    double growth_pixels = 8.0;        // Exponential: step = growth_pixels * (angle of one pixel) * distance; crests are refined
+    double growth_pixels = 8.0;        // Exponential: step = growth * distance, growth = growth_pixels * (angle of one pixel),
+    double min_growth = 0.0075;        //   or min_growth if larger (wide images need no finer steps); crests are refined
     double min_step = 0.05;            // Exponential: shortest step, metres
     double max_step_cells = 0.5;       // longest step (the Uniform step), in cells of the level read
     double cell_size = 30.0;           // DEM cell side in the frame, metres
