@@ -389,6 +389,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
 
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
                          breaks, curvature, refraction, shade_source, dem_band)
+    metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted({**SAMPLING_DEFAULTS, **options}.items()))
     return RenderResult(
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),

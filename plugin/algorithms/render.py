@@ -129,8 +129,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             "(geometric, scaled to the maximum distance): fine classes in the foreground, coarse in the "
             "background.\n\n"
             "Curvature and refraction lower distant ground by (1 - k) d^2 / 2R. The sampling parameters "
-            "(advanced) default to sub-pixel accuracy: a step of 8 pixel angles times the distance, "
-            "between the minimum step and half a DEM cell, with each exposed crest located between samples; "
+            "(advanced) default to sub-pixel accuracy: a step of 8 pixel angles (at least 0.75 %) times the "
+            "distance, between the minimum step and half a DEM cell, with each exposed crest located between "
+            "samples; "
             "far samples read coarser levels of the DEM once a pixel's footprint outgrows a cell."
         )
 
