@@ -227,7 +227,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
            hillshade_crs=None, light_azimuth=None, light_altitude=45.0, focal_length=34.0,
            film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
            curvature=True, refraction=0.13, distance_breaks=None, colors=None,
-           outputs=ALL_OUTPUTS, sampling=None, threads=0, progress=None) -> RenderResult:
+           outputs=ALL_OUTPUTS, sampling=None, threads=0, read="wedge", progress=None) -> RenderResult:
     """Render the perspective view of a DEM from an observer, as a camera would photograph it.
 
     Parameters
@@ -272,6 +272,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
     threads : int
         Worker threads, 0 for one per core.
+    read : {'wedge', 'whole'}
+        Read only the DEM cells inside the view wedge (the default), or the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
 
@@ -282,6 +284,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     started = time.perf_counter()
     report = progress or (lambda fraction: True)
     outputs = tuple(outputs)
+    if read not in ("wedge", "whole"):
+        raise ValueError(f"read must be 'wedge' or 'whole'; got {read!r}")
     unknown = set(outputs) - set(ALL_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS}; got {sorted(unknown)}")
@@ -340,6 +344,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis)
 
     window, fx, fy = _window_of(info, frame, camera, max_distance)
+    if read == "whole":
+        window = raster_io.Window(0, 0, info.width, info.height)
     try:
         heights = raster_io.read_window(info.path, dem_band, window)
     except raster_io.RasterError as error:
