@@ -315,9 +315,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         raise ParameterError("colors", str(error)) from None
 
     try:
-        info = raster_io.describe(str(dem), dem_band)
+        info = raster_io.describe(str(dem))
     except raster_io.RasterError as error:
-        raise ParameterError("dem", str(error)) from None
+        raise ParameterError("dem", f"{str(error).rstrip('.')}; give a raster file that GDAL reads") from None
+    if dem_band > info.band_count:
+        raise ParameterError("dem_band", f"the DEM has {info.band_count} band(s); give a band from 1 to "
+                                         f"{info.band_count}")
     if len(info.geotransform) != 6:
         raise ParameterError("dem", f"{info.path} is not georeferenced; it needs a geotransform and a CRS")
     crs_wkt = _dem_crs(info, dem_crs)

@@ -521,7 +521,8 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     double col = 0.0, row = 0.0;
     require(map.locate(0.0, 0.0, col, row), "observer: the observer is not on the frame map");
     const float ground = bilinear(dem, col, row);
-    require(!std::isnan(ground), "observer: the DEM has no data under the observer");
+    require(!std::isnan(ground), "observer: the DEM has no data under the observer; move the observer onto a "
+                                 "cell with a height, or fill the DEM's gaps (gdal_fillnodata.py)");
 
     const int levels = options.level_of_detail ? max_levels : 1;
     const Pyramid dem_levels(dem, Reduce::Mean, levels);
