@@ -5,6 +5,10 @@
 #   make plugin  lay out build/qgis-plugins/perspective_relief/ and dist/perspective_relief-VERSION.zip
 #   make test    run the test suite against the laid-out plugin
 #   make demo    render the Jacksboro sample DEM into build/demo/
+#   make test-sanitize  the core under ASan+UBSan (build/sanitize/): tests/core, tests/properties
+#                and every fuzz regression and seed input replayed once
+#   make fuzz    libFuzzer on the core for FUZZ_SECONDS (default 60); corpus in build/fuzz/
+#   make fuzz-ci the same for FUZZ_CI_SECONDS (default 30), as CI runs it
 #   make clean   remove everything the targets above made
 
 PY := /usr/bin/python3
@@ -13,6 +17,12 @@ SHELL := /bin/bash
 DEB_PACKAGES := qgis python3-qgis qgis-providers gdal-bin libgdal-dev python3-gdal \
 	python3-numpy python3-pyproj python3-pybind11 pybind11-dev python3-dev \
 	python3-pytest python3-hypothesis python3-matplotlib g++ make zip xvfb
+# Only the sanitizer and fuzz targets need these, so `make test` never installs clang.
+# gcc's ASan and UBSan runtimes (test-sanitize builds with g++):
+SANITIZE_DEB_PACKAGES := g++ libasan8 libubsan1
+# libFuzzer and clang's sanitizer runtimes (fuzz targets):
+CLANG_VERSION := 14
+FUZZ_DEB_PACKAGES := clang-$(CLANG_VERSION) libclang-rt-$(CLANG_VERSION)-dev
 
 VERSION := $(strip $(shell sed -n 's/^version[[:space:]]*=[[:space:]]*//p' metadata.txt 2>/dev/null | tr -d '\r'))
 
@@ -33,13 +43,16 @@ TEST_ENV := QT_QPA_PLATFORM=offscreen \
 	QGIS_PLUGINPATH=$(CURDIR)/$(PLUGIN_ROOT) \
 	QGIS_CUSTOM_CONFIG_PATH=$(CURDIR)/build/qgis-profile
 
-.PHONY: all deps build plugin test demo clean FORCE
+.PHONY: all deps deps-sanitize deps-fuzz build plugin test demo clean FORCE \
+	test-sanitize sanitize-plugin fuzz fuzz-ci fuzz-build fuzz-regressions
 
 all: plugin
 
-deps:
+# $(call install_missing,PACKAGES): install those of PACKAGES that dpkg does not
+# have installed (as root), or name them and fail (as anyone else).
+define install_missing
 	@missing=""; \
-	for pkg in $(DEB_PACKAGES); do \
+	for pkg in $(1); do \
 		status="$$(dpkg-query -W -f='$${Status}' "$$pkg" 2>/dev/null || true)"; \
 		[[ "$$status" == "install ok installed" ]] || missing="$$missing $$pkg"; \
 	done; \
@@ -53,6 +66,16 @@ deps:
 		apt-get update && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $$missing; \
 	fi
+endef
+
+deps:
+	$(call install_missing,$(DEB_PACKAGES))
+
+deps-sanitize:
+	$(call install_missing,$(SANITIZE_DEB_PACKAGES))
+
+deps-fuzz:
+	$(call install_missing,$(FUZZ_DEB_PACKAGES))
 
 build: $(CORE_STAMP)
 
@@ -82,6 +105,145 @@ test: deps plugin
 
 demo: deps plugin
 	$(PY) scripts/demo.py
+
+# ---------------------------------------------------------------------------
+# Sanitizers: the core, its bindings and the fuzz harness built with gcc's
+# AddressSanitizer and UndefinedBehaviorSanitizer into build/sanitize/, apart
+# from the normal build (plugin/_core*.so and build/qgis-plugins are untouched).
+# The plugin is laid out as build/sanitize/qgis-plugins/perspective_relief and
+# the tests import it through PERSPECTIVE_PLUGIN_DIR (see tests/conftest.py).
+
+SAN_ROOT := build/sanitize
+SAN_OBJ := $(SAN_ROOT)/obj
+SAN_PLUGIN_ROOT := $(SAN_ROOT)/qgis-plugins
+SAN_PLUGIN_OUT := $(SAN_PLUGIN_ROOT)/perspective_relief
+SAN_LOGS := $(SAN_ROOT)/logs
+SAN_CORE_SO := $(SAN_OBJ)/_core.so
+SAN_REPLAY := $(SAN_ROOT)/fuzz_replay
+SAN_CXX := g++
+# gcc's -fsanitize=undefined leaves out float-cast-overflow (clang's includes it);
+# -fno-sanitize-recover makes every UBSan report fatal, not a warning.
+SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all \
+	-fno-omit-frame-pointer -g -O1
+SAN_CXXFLAGS := -std=c++17 $(SAN_FLAGS) -fPIC -Wall -Wextra -pthread -Inative/include -MMD -MP
+# Recursive (=): evaluated when a recipe runs, after `deps` has installed pybind11.
+PYBIND11_INCLUDES = $(shell $(PY) -m pybind11 --includes)
+EXT_SUFFIX = $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
+
+CORE_CPP := $(sort $(wildcard native/src/*.cpp))
+SAN_CORE_OBJS := $(patsubst native/src/%.cpp,$(SAN_OBJ)/src/%.o,$(CORE_CPP))
+SAN_BINDING_OBJ := $(SAN_OBJ)/bindings/module.o
+SAN_FUZZ_OBJS := $(SAN_OBJ)/fuzz/fuzz_render.o $(SAN_OBJ)/fuzz/replay_main.o
+SAN_TESTS := tests/core $(wildcard tests/properties)
+FUZZ_INPUTS = $(wildcard native/fuzz/regressions/* native/fuzz/seeds/*)
+
+# CPython leaks by design, so leak checks are off for pytest, and the first
+# report aborts the process. LD_PRELOAD puts the runtimes ahead of the
+# uninstrumented interpreter, as an instrumented extension needs; PYTHONMALLOC
+# sends Python's own allocations through them too. Reports go to stderr, which
+# pytest leaves alone (--capture=sys: an fd-level capture would lose a report
+# when the process aborts), and the run's output is kept in $(SAN_LOGS).
+SAN_COMMON_OPTIONS := abort_on_error=1:halt_on_error=1:print_stacktrace=1
+SAN_ENV = ASAN_OPTIONS=detect_leaks=0:$(SAN_COMMON_OPTIONS) \
+	UBSAN_OPTIONS=$(SAN_COMMON_OPTIONS) \
+	LD_PRELOAD="$$($(SAN_CXX) -print-file-name=libasan.so):$$($(SAN_CXX) -print-file-name=libubsan.so)" \
+	PYTHONMALLOC=malloc PYTHONDONTWRITEBYTECODE=1 \
+	PERSPECTIVE_PLUGIN_DIR=$(CURDIR)/$(SAN_PLUGIN_ROOT) \
+	QT_QPA_PLATFORM=offscreen XDG_RUNTIME_DIR=$(CURDIR)/build/xdg-runtime
+# The replay driver is a plain sanitized program: leaks count there.
+SAN_REPLAY_ENV = ASAN_OPTIONS=detect_leaks=1:$(SAN_COMMON_OPTIONS) UBSAN_OPTIONS=$(SAN_COMMON_OPTIONS)
+# What a sanitizer report looks like, to fail on one that a test or a child
+# process survived (an exit status alone would miss it).
+SAN_REPORT_PATTERN := ^==[0-9]+==ERROR: (Address|Leak)Sanitizer|: runtime error: |^SUMMARY: [A-Za-z]+Sanitizer
+
+-include $(SAN_CORE_OBJS:.o=.d) $(SAN_BINDING_OBJ:.o=.d) $(SAN_FUZZ_OBJS:.o=.d)
+
+$(SAN_OBJ)/src/%.o: native/src/%.cpp | deps deps-sanitize
+	@mkdir -p $(@D)
+	$(SAN_CXX) $(SAN_CXXFLAGS) -c $< -o $@
+
+$(SAN_BINDING_OBJ): native/bindings/module.cpp | deps deps-sanitize
+	@mkdir -p $(@D)
+	$(SAN_CXX) $(SAN_CXXFLAGS) -fvisibility=hidden $(PYBIND11_INCLUDES) -c $< -o $@
+
+$(SAN_OBJ)/fuzz/%.o: native/fuzz/%.cpp | deps-sanitize
+	@mkdir -p $(@D)
+	$(SAN_CXX) $(SAN_CXXFLAGS) -c $< -o $@
+
+$(SAN_CORE_SO): $(SAN_CORE_OBJS) $(SAN_BINDING_OBJ)
+	$(SAN_CXX) -shared $(SAN_FLAGS) -pthread $^ -o $@
+
+# Replays files once each through the fuzz harness, without libFuzzer (so with gcc).
+$(SAN_REPLAY): $(SAN_CORE_OBJS) $(SAN_FUZZ_OBJS)
+	$(SAN_CXX) $(SAN_FLAGS) -pthread $^ -o $@
+
+# Laid out afresh each time: the Python files are cheap to copy and change often.
+sanitize-plugin: $(SAN_CORE_SO) metadata.txt
+	rm -rf $(SAN_PLUGIN_OUT)
+	mkdir -p $(SAN_PLUGIN_OUT)
+	tar -C plugin --exclude=__pycache__ --exclude='*.py[co]' --exclude='_core*.so' -cf - . | tar -C $(SAN_PLUGIN_OUT) -xf -
+	cp metadata.txt $(SAN_PLUGIN_OUT)/
+	cp $(SAN_CORE_SO) $(SAN_PLUGIN_OUT)/_core$(EXT_SUFFIX)
+
+# Fails on a failed test or on any sanitizer report, even one that a test or a
+# child process would have survived.
+test-sanitize: deps deps-sanitize sanitize-plugin $(SAN_REPLAY)
+	@rm -rf $(SAN_LOGS) && mkdir -p $(SAN_LOGS) build/xdg-runtime && chmod 700 build/xdg-runtime
+	@status=0; \
+	echo "replaying $(words $(FUZZ_INPUTS)) fuzz regression and seed inputs under ASan+UBSan"; \
+	$(SAN_REPLAY_ENV) $(SAN_REPLAY) $(FUZZ_INPUTS) 2>&1 | tee $(SAN_LOGS)/replay.log; \
+	status=$${PIPESTATUS[0]}; \
+	if [[ $$status == 0 ]]; then \
+		echo "pytest $(SAN_TESTS) against $(SAN_PLUGIN_OUT), sanitizer runtimes preloaded"; \
+		$(SAN_ENV) $(PY) -m pytest $(SAN_TESTS) -ra -p no:cacheprovider --capture=sys 2>&1 | tee $(SAN_LOGS)/pytest.log; \
+		status=$${PIPESTATUS[0]}; \
+	fi; \
+	if grep -Eq '$(SAN_REPORT_PATTERN)' $(SAN_LOGS)/*.log; then \
+		echo "test-sanitize: FAILED: sanitizer reports (see above and $(SAN_LOGS)/)" >&2; exit 1; fi; \
+	if [[ $$status != 0 ]]; then echo "test-sanitize: FAILED (exit status $$status)" >&2; exit 1; fi; \
+	echo "test-sanitize: passed, no sanitizer reports"
+
+# ---------------------------------------------------------------------------
+# Fuzzing: native/fuzz/fuzz_render.cpp under libFuzzer with clang's ASan and
+# UBSan. The corpus grows in build/fuzz/corpus from native/fuzz/seeds; a crash,
+# sanitizer report, unexpected exception or hang (over FUZZ_TIMEOUT seconds for
+# one input) stops the run and leaves the input in build/fuzz/artifacts/. Keep
+# each such input in native/fuzz/regressions/: test-sanitize and fuzz replay them.
+
+FUZZ_DIR := build/fuzz
+FUZZ_BIN := $(FUZZ_DIR)/fuzz_render
+FUZZ_CXX := clang++-$(CLANG_VERSION)
+FUZZ_CXXFLAGS := -std=c++17 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+	-fno-omit-frame-pointer -g -O1 -pthread -Inative/include
+FUZZ_SOURCES := $(CORE_CPP) native/fuzz/fuzz_render.cpp
+FUZZ_HEADERS := $(wildcard native/include/*/*.hpp native/include/*/*.h native/src/*.hpp native/src/*.h native/fuzz/*.hpp)
+FUZZ_SECONDS ?= 60
+FUZZ_CI_SECONDS ?= 30
+FUZZ_TIMEOUT ?= 10
+FUZZ_ENV := ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+FUZZ_FLAGS := -timeout=$(FUZZ_TIMEOUT) -rss_limit_mb=2048 -max_len=4096 -print_final_stats=1 \
+	-artifact_prefix=$(FUZZ_DIR)/artifacts/
+
+fuzz-build: $(FUZZ_BIN)
+
+$(FUZZ_BIN): $(FUZZ_SOURCES) $(FUZZ_HEADERS) | deps-fuzz
+	@mkdir -p $(@D)
+	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) $(FUZZ_SOURCES) -o $@
+
+# libFuzzer runs each file argument once.
+fuzz-regressions: $(FUZZ_BIN)
+	@inputs="$(wildcard native/fuzz/regressions/*)"; \
+	if [[ -z "$$inputs" ]]; then echo "no fuzz regressions to replay"; exit 0; fi; \
+	echo "$(FUZZ_ENV) $(FUZZ_BIN) native/fuzz/regressions/*"; \
+	$(FUZZ_ENV) $(FUZZ_BIN) $$inputs
+
+fuzz: fuzz-regressions
+	@mkdir -p $(FUZZ_DIR)/corpus $(FUZZ_DIR)/artifacts
+	$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds || { \
+		echo "fuzz: FINDING; the input is in $(FUZZ_DIR)/artifacts/ (keep it in native/fuzz/regressions/)" >&2; exit 1; }
+
+fuzz-ci:
+	$(MAKE) fuzz FUZZ_SECONDS=$(FUZZ_CI_SECONDS)
 
 clean:
 	rm -rf build dist .pytest_cache *.egg-info

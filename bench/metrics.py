@@ -4,6 +4,10 @@ Every function takes two RenderResult-like objects (anything with the
 attributes used: ``skyline``, ``classes``, ``distance``, ``view`` and
 ``camera.image_height``) rendered with the same camera, the first the render
 under test and the second the reference. numpy only.
+
+Gaps (lines of sight that crossed nodata: class 255, NaN distance, view 0)
+count as ground of their own class in ``class_change_fraction`` and drop out
+of the distance and shade metrics, which need a distance or a shade.
 """
 from __future__ import annotations
 

@@ -130,7 +130,7 @@ def emulated_horizon(setup_: dict, grid_azimuths_deg, eye: float, step_cells: fl
     to that cell's centre, as r.horizon does; otherwise heights are bilinear at
     the sample itself, as the engine does. Used to explain the peers' differences.
     """
-    heights, valid, g = setup_["heights"], setup_["valid"], setup_["geotransform"]
+    heights, valid = setup_["heights"], setup_["valid"]
     z = np.where(valid, heights, -1e4)
     cell = setup_["cell"]
     rows, cols = z.shape
@@ -279,7 +279,7 @@ def run_povray(scene_text: str, folder: str, width: int, height: int, tag: str) 
         handle.write(scene_text)
     started = time.perf_counter()
     done = _run(["povray", f"+I{pov}", f"+O{png}", f"+W{width}", f"+H{height}", "-D", "-V", "-A", "+FN",
-                 f"+WT{os.cpu_count() or 1}", "-GA"], cwd=folder)
+                 f"+WT{os.cpu_count() or 1}"], cwd=folder)
     wall = time.perf_counter() - started
     if done.returncode != 0 or not os.path.exists(png):
         raise RuntimeError(f"POV-Ray failed ({done.returncode}): {done.stderr[-500:]}")

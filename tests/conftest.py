@@ -1,29 +1,52 @@
 """Shared fixtures: the built plugin on sys.path, a headless QGIS, sample and shared DEMs.
 
 The tests import ``perspective_relief`` from ``build/qgis-plugins`` (laid out by
-``make plugin``), so they test what ships, C++ core included.
+``make plugin``), so they test what ships, C++ core included. The environment
+variable ``PERSPECTIVE_PLUGIN_DIR`` points them at another laid-out plugin
+folder instead (the folder that holds ``perspective_relief/``): ``make
+test-sanitize`` sets it to ``build/sanitize/qgis-plugins``.
 """
+import importlib.util
 import os
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.qgis_env import PLUGIN_DIR, REPO
+from tests.qgis_env import PLUGIN_DIR as DEFAULT_PLUGIN_DIR
+from tests.qgis_env import REPO
 from tests.rasters import write_geotiff
 
 QGIS_PYTHON_PLUGINS = "/usr/share/qgis/python/plugins"
+
+# The folder holding the laid-out perspective_relief/ that the tests import;
+# a relative PERSPECTIVE_PLUGIN_DIR is taken from the repository root.
+_PLUGIN_DIR_SETTING = os.environ.get("PERSPECTIVE_PLUGIN_DIR", "").strip()
+PLUGIN_DIR = (REPO / _PLUGIN_DIR_SETTING if _PLUGIN_DIR_SETTING else DEFAULT_PLUGIN_DIR).resolve()
 
 sys.path.insert(0, str(PLUGIN_DIR))
 
 
 def pytest_configure(config):
-    """Stop at once, with the remedy, when the plugin has not been laid out."""
-    if not list((PLUGIN_DIR / "perspective_relief").glob("_core*.so")):
+    """Stop at once, with the remedy, when the plugin has not been laid out.
+
+    Also checks that ``perspective_relief`` really comes from ``PLUGIN_DIR``, so
+    that a run meant for one build can never test another.
+    """
+    package = PLUGIN_DIR / "perspective_relief"
+    if not list(package.glob("_core*.so")):
+        remedy = "run `make plugin` first" if PLUGIN_DIR == DEFAULT_PLUGIN_DIR.resolve() else "lay it out first"
+        pytest.exit(f"{package} has no _core*.so: {remedy}", returncode=pytest.ExitCode.USAGE_ERROR)
+    spec = importlib.util.find_spec("perspective_relief")  # locates the package without importing it
+    if spec is None or spec.origin is None or Path(spec.origin).resolve().parent != package:
         pytest.exit(
-            f"{PLUGIN_DIR / 'perspective_relief'} has no _core*.so: run `make plugin` first",
+            f"perspective_relief would be imported from {spec and spec.origin}, not from {package}",
             returncode=pytest.ExitCode.USAGE_ERROR,
         )
+
+
+def pytest_report_header(config):
+    return f"perspective_relief plugin folder: {PLUGIN_DIR}"
 
 
 @pytest.fixture(scope="session")

@@ -47,6 +47,9 @@ def test_class_change_fraction_over_the_union_of_ground():
     # union of ground: (0,1) (0,2) (1,0) (1,1) (1,2); changed: (0,1) sky->5, (1,1) 3->2, (1,2) 4->sky
     assert metrics.class_change_fraction(result, reference) == 3 / 5
     assert metrics.class_change_fraction(reference, reference) == 0.0
+    # a gap (class 255) is ground of its own class: 255 -> 255 keeps, 255 -> 4 changes
+    gaps = render([0, 0], classes=[[255, 255, 0]])
+    assert metrics.class_change_fraction(render([0, 0], classes=[[255, 4, 0]]), gaps) == 1 / 2
     sky = render([3, 3, 3], classes=[[0, 0, 0]])
     assert metrics.class_change_fraction(sky, sky) == 0.0
 
