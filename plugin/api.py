@@ -289,6 +289,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     unknown = set(outputs) - set(ALL_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS}; got {sorted(unknown)}")
+    options = dict(sampling or {})
+    unknown = set(options) - set(SAMPLING_KEYS)
+    if unknown:
+        raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
 
     focal_length = _number("focal_length", focal_length, above=0)
     film_width = _number("film_width", film_width, above=0)
@@ -375,10 +379,6 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                     dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)
             shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
 
-    options = dict(sampling or {})
-    unknown = set(options) - set(SAMPLING_KEYS)
-    if unknown:
-        raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
     core_started = time.perf_counter()
     try:
         raw = _core.render(
