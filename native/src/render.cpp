@@ -134,6 +134,7 @@ private:
         horizon_ = camera_.image_height;
         skyline_ = infinity;
         level_ = 0;
+        class_hint_ = 0;
         level_until_ = level_count_ > 1 ? level_from_[1] : infinity;
         place_knots();
         if (options_.early_exit && scene_.highest) bound_heights();
@@ -331,25 +332,37 @@ private:
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
         const double span = near.row - far.row;
         const double per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
+        // Locals, not members, in the loop: its byte stores could alias any member, forcing reloads.
         const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
-        const auto& breaks = options_.breaks;
-        // Rows go down the image, so distance only falls along this loop and
-        // its class is tracked downward from that of the top row.
-        int d = distance_classes;
-        for (int r = top; r < horizon_; ++r) {
-            const double t = per_row > 0.0 ? std::clamp((near.row - (r + 0.5)) * per_row, 0.0, 1.0) : 1.0;
-            const double distance = near.distance + t * (far.distance - near.distance);
-            if (d == distance_classes) d = distance_class(distance);
+        std::uint8_t* const view = want_shade ? tile_.view.data() + base : nullptr;
+        float* const distances = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
+        std::uint8_t* const classes = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
+        std::uint8_t* const mask = tile_.mask.empty() ? nullptr : tile_.mask.data() + base;
+        const double near_row = near.row, near_distance = near.distance;
+        const double distance_span = far.distance - near.distance, shade_span = far_shade - near_shade;
+        const double* const breaks = options_.breaks.data();
+        const int end = horizon_;
+        // The class is tracked, not searched: the top row's class is found
+        // from the last emit's, as the march moves away only slowly, and rows
+        // go down the image, so along this loop distance only falls.
+        int d = class_hint_;
+        const double top_distance =
+            near_distance + (per_row > 0.0 ? std::clamp((near_row - (top + 0.5)) * per_row, 0.0, 1.0) : 1.0) *
+                                distance_span;
+        while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
+        for (int r = top; r < end; ++r) {
+            const double t = per_row > 0.0 ? std::clamp((near_row - (r + 0.5)) * per_row, 0.0, 1.0) : 1.0;
+            const double distance = near_distance + t * distance_span;
             while (d > 0 && distance < breaks[d - 1]) --d;
-            const std::size_t k = base + r;
-            if (want_shade) {
-                const double v = near_shade + t * (far_shade - near_shade);
-                const int s = 1 + std::min(shade_classes - 1, static_cast<int>(v * shade_classes / 256.0));
-                tile_.view[k] = static_cast<std::uint8_t>(distance_classes * s + d);
+            if (view) {
+                const double v = near_shade + t * shade_span;
+                const int s = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
+                view[r] = static_cast<std::uint8_t>(distance_classes * s + d);
             }
-            if (!tile_.distance.empty()) tile_.distance[k] = static_cast<float>(distance);
-            if (!tile_.classes.empty()) tile_.classes[k] = static_cast<std::uint8_t>(d + 1);
-            if (!tile_.mask.empty()) tile_.mask[k] = 255;
+            if (distances) distances[r] = static_cast<float>(distance);
+            if (classes) classes[r] = static_cast<std::uint8_t>(d + 1);
+            if (mask) mask[r] = 255;
+            if (r == top) class_hint_ = d;
         }
         horizon_ = top;
     }
@@ -365,11 +378,6 @@ private:
         fill(tile_.classes, gap_class);
         fill(tile_.mask, std::uint8_t{0});
         horizon_ = top;
-    }
-
-    int distance_class(double distance) const {
-        const auto& b = options_.breaks;
-        return static_cast<int>(std::upper_bound(b.begin(), b.end(), distance) - b.begin());
     }
 
     // Sky above the horizon: 16 grades by the elevation angle of the line of
@@ -453,6 +461,7 @@ private:
     std::vector<double> bound_;
     int slot_ = 0;
     int level_ = 0;
+    int class_hint_ = 0;      // distance class of the top row of the last fill
     double level_until_ = infinity;
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;
