@@ -185,6 +185,29 @@ def _dem_crs(info: raster_io.RasterInfo, dem_crs) -> str:
     return crs.to_wkt()
 
 
+def _shortest_focal_length(film_width: float) -> float:
+    """The shortest focal length (mm, rounded up to 0.01) whose field of view is within MAX_FIELD_OF_VIEW."""
+    return math.ceil(100.0 * 0.5 * film_width / math.tan(math.radians(MAX_FIELD_OF_VIEW / 2))) / 100.0
+
+
+def _degrees(angle: float) -> float:
+    """`angle` in [0, 360): Python's % gives 360.0 for a tiny negative angle, and keeps -0.0."""
+    angle = angle % 360.0
+    return 0.0 if angle >= 360.0 else angle + 0.0
+
+
+def _farthest(info: raster_io.RasterInfo, frame: frames.ObserverFrame) -> float:
+    """Frame distance (metres) from the observer to the farthest point of the DEM's outline (pixel edges)."""
+    t = np.linspace(0.0, 1.0, 65)
+    w, h = float(info.width), float(info.height)
+    pixel = np.concatenate([w * t, np.full_like(t, w), w * (1 - t), np.zeros_like(t)])
+    line = np.concatenate([np.zeros_like(t), h * t, np.full_like(t, h), h * (1 - t)])
+    fx, fy = frame.to_frame(*raster_io.pixel_to_geo(info.geotransform, pixel, line))
+    distance = np.hypot(fx, fy)
+    distance = distance[np.isfinite(distance)]
+    return float(distance.max()) if distance.size else math.inf
+
+
 def _window_of(info: raster_io.RasterInfo, frame: frames.ObserverFrame, camera: Camera, reach: float):
     """The DEM window covering the view wedge out to `reach`, with a margin of cells."""
     fx, fy = frames.wedge_outline(camera.azimuth, 0.5 * camera.horizontal_fov, reach)
@@ -305,7 +328,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if fov > MAX_FIELD_OF_VIEW:
         raise ParameterError("focal_length", f"{focal_length:g} mm on {film_width:g} mm film sees {fov:.1f} degrees "
                                              f"across, too close to 180; use at least "
-                                             f"{0.5 * film_width / math.tan(math.radians(MAX_FIELD_OF_VIEW / 2)):.2f} mm")
+                                             f"{_shortest_focal_length(film_width):.2f} mm")
     _check_memory(image_width, image_height, outputs)
     observer_height = _number("observer_height", observer_height, minimum=0)
     max_distance = _number("max_distance", max_distance, above=0)
@@ -341,16 +364,21 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if target is not None:
         tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
         axis, reach_to_target = frame.azimuth_to(tx, ty)
+        axis = _degrees(axis)
         if reach_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
                                            "or give AZIMUTH instead")
     elif azimuth is not None:
-        axis = _number("azimuth", azimuth) % 360.0
+        axis = _degrees(_number("azimuth", azimuth))
     else:
         raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
     camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis)
 
-    window, fx, fy = _window_of(info, frame, camera, max_distance)
+    dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
+    cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
+    # Nothing lies beyond the DEM: a reach past its farthest point marches (and maps) no farther.
+    reach = min(max_distance, _farthest(info, frame) + (WINDOW_MARGIN + 1) * cell_size)
+    window, fx, fy = _window_of(info, frame, camera, reach)
     if read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
     try:
@@ -358,13 +386,11 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     map_col, map_row, origin, step = _frame_map(info, frame, window, fx, fy)
-    dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
-    cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
 
-    light = (axis - 45.0) % 360.0 if light_azimuth is None else _number("light_azimuth", light_azimuth) % 360.0
+    light = _degrees(axis - 45.0 if light_azimuth is None else _number("light_azimuth", light_azimuth))
     shade = None
     shade_source = "none"
     inputs = [os.path.realpath(info.path)]
@@ -385,7 +411,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             heights, shade, map_col, map_row, origin, step,
             focal_length=focal_length, film_width=film_width, image_width=image_width,
             image_height=image_height, azimuth=axis, observer_height=observer_height,
-            max_distance=max_distance, curvature=bool(curvature), refraction=refraction,
+            max_distance=reach, curvature=bool(curvature), refraction=refraction,
             earth_radius=frame.earth_radius, cell_size=cell_size, threads=int(threads), breaks=breaks,
             want_view="view" in outputs, want_distance="distance" in outputs,
             want_classes="classes" in outputs,
@@ -431,7 +457,9 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarra
 def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_distance, breaks, curvature,
               refraction, shade_source, dem_band) -> dict:
     crs = frames.crs_of(crs_wkt)
-    authority = crs.to_authority()
+    # The identifier the CRS carries, if any: to_authority() would search the database (tens of ms).
+    identifier = crs.to_json_dict().get("id", {})
+    authority = (identifier["authority"], str(identifier["code"])) if "authority" in identifier else None
     return {
         "SOFTWARE": f"Perspective Relief {__version__}",
         "DEM": os.path.abspath(info.path),

@@ -161,6 +161,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         raise RasterError(f"cannot write dtype {array.dtype}")
     handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp.tif", dir=folder)
     os.close(handle)
+    dataset = band = None
+    failure = None
     try:
         driver = gdal.GetDriverByName("GTiff")
         options = ["COMPRESS=DEFLATE", "TILED=YES"]
@@ -200,11 +202,16 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             if os.path.exists(sibling):
                 os.replace(sibling, path + sibling[len(temporary):])
     except (RuntimeError, OSError) as error:
-        raise RasterError(f"cannot write {path}: {error}") from None
+        failure = f"cannot write {path}: {error}"  # raised below, once the exception no longer holds the file
     finally:
+        # A failure can leave the temporary file open: close it before removing it (GDAL may
+        # report the failure once more as it closes; Windows would refuse to remove an open file).
+        band = dataset = None
         for leftover in [temporary] + _siblings(temporary):
             if os.path.exists(leftover):
                 os.remove(leftover)
+    if failure:
+        raise RasterError(failure)
     return path
 
 

@@ -114,9 +114,13 @@ public:
     }
 
     // Renders `columns` into the tile, then writes the tile into the outputs.
-    void run(const std::vector<int>& columns) {
+    // Stops between columns once `stop` is set, leaving the outputs unwritten.
+    void run(const std::vector<int>& columns, const std::atomic<bool>& stop) {
         tile_.columns = columns;
-        for (std::size_t k = 0; k < columns.size(); ++k) render_column(columns[k], static_cast<int>(k));
+        for (std::size_t k = 0; k < columns.size(); ++k) {
+            if (stop.load(std::memory_order_relaxed)) return;
+            render_column(columns[k], static_cast<int>(k));
+        }
         write_out();
     }
 
@@ -262,7 +266,7 @@ private:
         s.level = k;
         s.col_at = (c - level_offset_[k]) * level_scale_[k];
         s.row_at = (r - level_offset_[k]) * level_scale_[k];
-        const float z = bilinear(dem_.level(k), s.col_at, s.row_at);
+        const double z = bilinear(dem_.level(k), s.col_at, s.row_at);
         if (std::isnan(z)) return s;
         const double rise = z - scene_.eye - drop_factor_ * d * d;
         s.row = half_height_ - scale_ * rise / d;
@@ -307,8 +311,8 @@ private:
 
     double shade_of(Sample& s) const {
         if (s.shade < 0.0) {
-            const float v = bilinear(scene_.shade->level(s.level), s.col_at, s.row_at);
-            s.shade = std::isnan(v) ? 0.0 : std::clamp(static_cast<double>(v), 0.0, 255.0);
+            const double v = bilinear(scene_.shade->level(s.level), s.col_at, s.row_at);
+            s.shade = std::isnan(v) ? 0.0 : std::clamp(v, 0.0, 255.0);
         }
         return s.shade;
     }
@@ -529,7 +533,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     validate(dem, shade, map, camera, options, outputs);
     double col = 0.0, row = 0.0;
     require(map.locate(0.0, 0.0, col, row), "observer: the observer is not on the frame map");
-    const float ground = bilinear(dem, col, row);
+    const double ground = bilinear(dem, col, row);
     require(!std::isnan(ground), "observer: the DEM has no data under the observer; move the observer onto a "
                                  "cell with a height, or fill the DEM's gaps (gdal_fillnodata.py)");
 
@@ -574,7 +578,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
                 const int task = next_task.fetch_add(1);
                 if (task >= tasks) break;
                 const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
-                renderer.run(mine);
+                renderer.run(mine, stop);
                 columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
             }
             std::lock_guard<std::mutex> lock(mutex);

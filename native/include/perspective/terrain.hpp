@@ -23,7 +23,8 @@ struct Grid {
 //   z = (1-a)(1-b) z00 + a(1-b) z01 + (1-a) b z10 + a b z11,  a = col - j, b = row - i.
 // Points within half a cell outside the outer nodes read the edge (the raster
 // covers its whole pixel extent). Returns NaN outside, or when a node is nodata.
-inline float bilinear_edge(const Grid& grid, double col, double row) {
+// In double precision: a float32 result would round heights to a few millimetres.
+inline double bilinear_edge(const Grid& grid, double col, double row) {
     if (!(col >= -0.5 && row >= -0.5 && col <= grid.cols - 0.5 && row <= grid.rows - 0.5)) {
         return NAN;
     }
@@ -41,11 +42,11 @@ inline float bilinear_edge(const Grid& grid, double col, double row) {
     const double z01 = grid.at(i, j1);
     const double z10 = grid.at(i1, j);
     const double z11 = grid.at(i1, j1);
-    return static_cast<float>((1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11);
+    return (1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11;
 }
 
 // bilinear_edge, with a fast path for the interior, where the ray spends its time.
-inline float bilinear(const Grid& grid, double col, double row) {
+inline double bilinear(const Grid& grid, double col, double row) {
     if (col >= 0.0 && row >= 0.0 && col < grid.cols - 1.0 && row < grid.rows - 1.0) {
         const int j = static_cast<int>(col);
         const int i = static_cast<int>(row);
@@ -54,7 +55,7 @@ inline float bilinear(const Grid& grid, double col, double row) {
         const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
         const double top = p[0] + a * (p[1] - p[0]);
         const double bottom = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
-        return static_cast<float>(top + b * (bottom - top));
+        return top + b * (bottom - top);
     }
     return bilinear_edge(grid, col, row);
 }
