@@ -25,7 +25,7 @@ namespace {
 
 constexpr double infinity = std::numeric_limits<double>::infinity();
 constexpr double inverse_golden = 0.6180339887498949;  // 1 / phi
-constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width
+constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width (bisection: 2e-5)
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
 constexpr int columns_per_task = 16;                   // columns a worker renders before writing them out
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
@@ -238,10 +238,35 @@ private:
             } else {
                 emit(last, current);
             }
+            if (!stepped && options_.refine_peaks && more && current.valid && !next.valid) {
+                // The terrain ends here (the DEM's edge, or nodata): find where, so that its silhouette does not
+                // fall short by up to a step.
+                Sample edge = last_valid(current, next.distance);
+                emit(current, edge);
+                last = edge;
+                stepped = true;
+            }
             if (!stepped) last = current;
             if (!more || done(next)) break;
             current = next;
         }
+    }
+
+    // The farthest terrain before `invalid` (a distance with none), from `valid` on, by bisection.
+    Sample last_valid(const Sample& valid, double invalid) {
+        Sample found = valid;
+        double lo = valid.distance, hi = invalid;
+        for (int i = 0; i < golden_iterations; ++i) {
+            const double mid = 0.5 * (lo + hi);
+            Sample s = evaluate(mid);
+            if (s.valid) {
+                found = s;
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        return found;
     }
 
     double next_distance(double d) {

@@ -88,9 +88,10 @@ def exit_distance(result, xmin, xmax, ymin, ymax):
 
 
 def edge_tolerance(result, eye, edge, sampling=None):
-    """Where the ground ends at the DEM's edge, the last sample before it lies up to one step short:
-    a step s d (s the relative step, at most max_step_cells cells) moves the horizon by about
-    f/(p cos theta) * eye * s / d px. Plus the TIGHT tolerance."""
+    """Where the ground ends at the DEM's edge, the last sample before it lies up to one step s d short
+    (s the relative step, at most max_step_cells cells), which moves the horizon by about
+    f/(p cos theta) * eye * s / d px; with refine_peaks on (the default) the core bisects between the
+    last sample on the DEM and the first off it 16 times, to 2^-16 of that. Plus the TIGHT tolerance."""
     options = {**api.SAMPLING_DEFAULTS, **(sampling or {})}
     camera = result.camera
     pixel_angle = camera.pixel_mm / camera.focal_length
@@ -98,7 +99,8 @@ def edge_tolerance(result, eye, edge, sampling=None):
     relative = np.minimum(relative, options["max_step_cells"] * CELL / edge)
     x = (np.arange(camera.image_width) + 0.5 - camera.image_width / 2) * camera.pixel_mm
     scale = np.hypot(camera.focal_length, x) / camera.pixel_mm
-    return scale * eye * relative / edge + TIGHT
+    bisected = 2.0 ** -16 if options.get("refine_peaks", True) else 1.0
+    return scale * eye * relative / edge * bisected + TIGHT
 
 
 def raises_parameter(key, function, *args, **kwargs):
