@@ -5,10 +5,12 @@
 #   make plugin  lay out build/qgis-plugins/perspective_relief/ and dist/perspective_relief-VERSION.zip
 #   make test    run the test suite against the laid-out plugin
 #   make demo    render the Jacksboro sample DEM into build/demo/
-#   make test-sanitize  the core under ASan+UBSan (build/sanitize/): tests/core, tests/properties
-#                and every fuzz regression and seed input replayed once
-#   make fuzz    libFuzzer on the core for FUZZ_SECONDS (default 60); corpus in build/fuzz/
+#   make test-sanitize  the core under gcc's ASan+UBSan (build/sanitize/): every fuzz regression
+#                and seed replayed once, then tests/core and tests/properties against it
+#   make fuzz    replay native/fuzz/regressions/, then libFuzzer (clang) on the core for
+#                FUZZ_SECONDS (default 60); corpus in build/fuzz/corpus, findings in build/fuzz/artifacts
 #   make fuzz-ci the same for FUZZ_CI_SECONDS (default 30), as CI runs it
+#   (test-sanitize and fuzz install their own packages: make deps-sanitize, make deps-fuzz)
 #   make clean   remove everything the targets above made
 
 PY := /usr/bin/python3
@@ -136,6 +138,8 @@ SAN_BINDING_OBJ := $(SAN_OBJ)/bindings/module.o
 SAN_FUZZ_OBJS := $(SAN_OBJ)/fuzz/fuzz_render.o $(SAN_OBJ)/fuzz/replay_main.o
 SAN_TESTS := tests/core $(wildcard tests/properties)
 FUZZ_INPUTS = $(wildcard native/fuzz/regressions/* native/fuzz/seeds/*)
+# An input that runs longer than this in a replay is a hang.
+FUZZ_REPLAY_SECONDS ?= 60
 
 # CPython leaks by design, so leak checks are off for pytest, and the first
 # report aborts the process. LD_PRELOAD puts the runtimes ahead of the
@@ -189,18 +193,17 @@ sanitize-plugin: $(SAN_CORE_SO) metadata.txt
 # child process would have survived.
 test-sanitize: deps deps-sanitize sanitize-plugin $(SAN_REPLAY)
 	@rm -rf $(SAN_LOGS) && mkdir -p $(SAN_LOGS) build/xdg-runtime && chmod 700 build/xdg-runtime
-	@status=0; \
-	echo "replaying $(words $(FUZZ_INPUTS)) fuzz regression and seed inputs under ASan+UBSan"; \
-	$(SAN_REPLAY_ENV) $(SAN_REPLAY) $(FUZZ_INPUTS) 2>&1 | tee $(SAN_LOGS)/replay.log; \
-	status=$${PIPESTATUS[0]}; \
-	if [[ $$status == 0 ]]; then \
-		echo "pytest $(SAN_TESTS) against $(SAN_PLUGIN_OUT), sanitizer runtimes preloaded"; \
-		$(SAN_ENV) $(PY) -m pytest $(SAN_TESTS) -ra -p no:cacheprovider --capture=sys 2>&1 | tee $(SAN_LOGS)/pytest.log; \
-		status=$${PIPESTATUS[0]}; \
-	fi; \
-	if grep -Eq '$(SAN_REPORT_PATTERN)' $(SAN_LOGS)/*.log; then \
-		echo "test-sanitize: FAILED: sanitizer reports (see above and $(SAN_LOGS)/)" >&2; exit 1; fi; \
-	if [[ $$status != 0 ]]; then echo "test-sanitize: FAILED (exit status $$status)" >&2; exit 1; fi; \
+	@echo "replaying $(words $(FUZZ_INPUTS)) fuzz regression and seed inputs under ASan+UBSan (gcc)"; \
+	$(SAN_REPLAY_ENV) native/fuzz/replay.sh $(FUZZ_REPLAY_SECONDS) $(SAN_REPLAY) -- $(FUZZ_INPUTS) 2>&1 | tee $(SAN_LOGS)/replay.log; \
+	replay=$${PIPESTATUS[0]}; \
+	echo "pytest $(SAN_TESTS) against $(SAN_PLUGIN_OUT), sanitizer runtimes preloaded"; \
+	$(SAN_ENV) $(PY) -m pytest $(SAN_TESTS) -ra -p no:cacheprovider --capture=sys 2>&1 | tee $(SAN_LOGS)/pytest.log; \
+	tests=$${PIPESTATUS[0]}; \
+	grep -Eq '$(SAN_REPORT_PATTERN)' $(SAN_LOGS)/pytest.log && reports=1 || reports=0; \
+	[[ $$replay == 0 ]] || echo "test-sanitize: FAILED: fuzz inputs failed under the sanitizers (see $(SAN_LOGS)/replay.log)" >&2; \
+	[[ $$tests == 0 ]] || echo "test-sanitize: FAILED: pytest exit status $$tests" >&2; \
+	[[ $$reports == 0 ]] || echo "test-sanitize: FAILED: sanitizer reports in $(SAN_LOGS)/pytest.log" >&2; \
+	[[ $$replay == 0 && $$tests == 0 && $$reports == 0 ]] || exit 1; \
 	echo "test-sanitize: passed, no sanitizer reports"
 
 # ---------------------------------------------------------------------------
@@ -230,17 +233,16 @@ $(FUZZ_BIN): $(FUZZ_SOURCES) $(FUZZ_HEADERS) | deps-fuzz
 	@mkdir -p $(@D)
 	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) $(FUZZ_SOURCES) -o $@
 
-# libFuzzer runs each file argument once.
+# Each file once, in a process of its own (libFuzzer runs a file argument once).
 fuzz-regressions: $(FUZZ_BIN)
-	@inputs="$(wildcard native/fuzz/regressions/*)"; \
-	if [[ -z "$$inputs" ]]; then echo "no fuzz regressions to replay"; exit 0; fi; \
-	echo "$(FUZZ_ENV) $(FUZZ_BIN) native/fuzz/regressions/*"; \
-	$(FUZZ_ENV) $(FUZZ_BIN) $$inputs
+	$(FUZZ_ENV) native/fuzz/replay.sh $(FUZZ_REPLAY_SECONDS) $(FUZZ_BIN) -timeout=$(FUZZ_TIMEOUT) -- \
+		$(wildcard native/fuzz/regressions/*)
 
 fuzz: fuzz-regressions
 	@mkdir -p $(FUZZ_DIR)/corpus $(FUZZ_DIR)/artifacts
-	$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds || { \
-		echo "fuzz: FINDING; the input is in $(FUZZ_DIR)/artifacts/ (keep it in native/fuzz/regressions/)" >&2; exit 1; }
+	@echo "$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds"
+	@$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds || { \
+		echo "fuzz: a finding; its input is in $(FUZZ_DIR)/artifacts/: keep it in native/fuzz/regressions/" >&2; exit 1; }
 
 fuzz-ci:
 	$(MAKE) fuzz FUZZ_SECONDS=$(FUZZ_CI_SECONDS)

@@ -33,6 +33,8 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0, "max_step_cells": 0.03,
                       "min_step": 0.01, "refine_peaks": False, "early_exit": False, "lod": False}
 SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
+# The Processing keys of the core's option names, where they differ, for error messages.
+CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step"}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")
 
@@ -419,7 +421,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     except ValueError as error:
         message = str(error)
         key = message.split(":", 1)[0] if ":" in message else "dem"
-        raise ParameterError(key, message.split(":", 1)[-1].strip()) from None
+        raise ParameterError(CORE_KEYS.get(key, key), message.split(":", 1)[-1].strip()) from None
     timings["core"] = time.perf_counter() - core_started
 
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,

@@ -34,9 +34,17 @@ def pytest_configure(config):
     that a run meant for one build can never test another.
     """
     package = PLUGIN_DIR / "perspective_relief"
-    if not list(package.glob("_core*.so")):
+    cores = sorted(package.glob("_core*.so"))
+    if not cores:
         remedy = "run `make plugin` first" if PLUGIN_DIR == DEFAULT_PLUGIN_DIR.resolve() else "lay it out first"
         pytest.exit(f"{package} has no _core*.so: {remedy}", returncode=pytest.ExitCode.USAGE_ERROR)
+    # A core built with AddressSanitizer needs its runtime loaded first; without it
+    # the import would end the process with no word of why.
+    if b"libasan.so" in cores[0].read_bytes() and "libasan" not in os.environ.get("LD_PRELOAD", ""):
+        pytest.exit(
+            f"{cores[0]} is built with AddressSanitizer: run it with `make test-sanitize` (it preloads the runtime)",
+            returncode=pytest.ExitCode.USAGE_ERROR,
+        )
     spec = importlib.util.find_spec("perspective_relief")  # locates the package without importing it
     if spec is None or spec.origin is None or Path(spec.origin).resolve().parent != package:
         pytest.exit(

@@ -44,6 +44,7 @@
 //                  then u8 index + num value; 3: one num for all 15
 //   outputs        u8   < 192: all; else bits 0 view, 1 distance, 2 classes, 3 mask, 4 skyline
 //   progress       u8   < 200: never cancels; else cancels (even) or throws (odd) at call v % 4
+//   min growth     u8   0: the default; odd: num (0..0.1); even: 0
 // where num is a u8 tag then: tag < 224: a u16 spread over the range;
 // 224..247: a special value (NaN, +-inf, 0, -0, +-1e300, ...); 248..255: 8 raw bytes.
 #include <algorithm>
@@ -82,6 +83,7 @@ public:
         --size_;
         return *data_++;
     }
+    std::size_t left() const { return size_; }
     unsigned u16() { return byte() | (static_cast<unsigned>(byte()) << 8); }
     double unit() { return u16() / 65535.0; }
     double raw() {
@@ -169,11 +171,11 @@ void describe(const std::vector<float>& dem, const perspective::Grid& grid, cons
     std::fprintf(stderr,
                  "options: observer_height %.17g, max_distance %.17g, curvature %d, refraction %.17g, earth_radius %.17g,\n"
                  "  schedule %s, growth_pixels %.17g, min_step %.17g, max_step_cells %.17g, cell_size %.17g,\n"
-                 "  lod %d, lod_pixels %.17g, refine %d, early_exit %d, order %s, threads %d\n  breaks:",
+                 "  lod %d, lod_pixels %.17g, refine %d, early_exit %d, order %s, threads %d, min_growth %.17g\n  breaks:",
                  o.observer_height, o.max_distance, o.curvature, o.refraction, o.earth_radius,
                  o.schedule == perspective::Schedule::Uniform ? "uniform" : "exponential", o.growth_pixels, o.min_step,
                  o.max_step_cells, o.cell_size, o.level_of_detail, o.lod_pixels, o.refine_peaks, o.early_exit,
-                 o.column_order == perspective::ColumnOrder::Adjacent ? "adjacent" : "interleaved", o.threads);
+                 o.column_order == perspective::ColumnOrder::Adjacent ? "adjacent" : "interleaved", o.threads, o.min_growth);
     for (double b : o.breaks) std::fprintf(stderr, " %.17g", b);
     std::fprintf(stderr, "\n");
 }
@@ -203,13 +205,39 @@ void violation(const char* what) {
     std::fprintf(stderr, "fuzz_render: CONTRACT BROKEN (reported once): %s\n", what);
 }
 
+// PERSPECTIVE_FUZZ_SKIP_KNOWN=1 skips inputs of the findings kept in
+// regressions/ that the core does not handle yet, so that a survey run goes
+// past them. Drop a case here once the core is fixed.
+bool skip_known() {
+    static const bool wanted = [] {
+        const char* value = std::getenv("PERSPECTIVE_FUZZ_SKIP_KNOWN");
+        return value && value[0] && value[0] != '0';
+    }();
+    return wanted;
+}
+
+bool known_finding(const perspective::FrameMap& map, const perspective::Camera& camera, double work) {
+    // tiny_film_width, fuzzer_finish_column_cast: the sky grades' row is +-inf or NaN, cast to int.
+    const double pixel = camera.pixel_mm();
+    if (!(pixel >= 1e-200) || !(std::hypot(camera.focal_length_mm, camera.film_width_mm) / pixel < 1e300)) return true;
+    // subnormal_cell_size, fuzzer_cell_size_hang: a march of unbounded (or zero) steps.
+    if (!(work < 1e12)) return true;
+    // subnormal_map_step, fuzzer_map_step_knot_index: 1 / step is inf, cast to int as a knot index.
+    if (!std::isfinite(1.0 / map.step)) return true;
+    // huge_map_entry, fuzzer_bound_heights_cast: knots beyond int range cast to int in bound_heights.
+    for (int k = 0; k < map.nx * map.ny; ++k) {
+        if (std::fabs(map.col[k]) > 1e9 || std::fabs(map.row[k]) > 1e9) return true;
+    }
+    return false;
+}
+
 // An upper bound of the samples along one column (for the cost cap below).
 double samples_bound(const perspective::Camera& camera, const perspective::Options& o) {
     const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
     const double longest = o.max_step_cells * o.cell_size;
     const double reach = o.max_distance;
     if (o.schedule == perspective::Schedule::Uniform) return reach / longest + 2.0;
-    const double growth = o.growth_pixels * pixel_angle;
+    const double growth = std::max(o.growth_pixels * pixel_angle, o.min_growth);
     const double shortest = std::min(o.min_step, longest);
     const double linear_until = std::min(reach, shortest / growth);  // steps of min_step up to here
     double n = linear_until / shortest + reach / longest + 2.0;
@@ -464,18 +492,32 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (all || wanted & 16) planes.skyline.resize(camera.image_width), outputs.skyline = planes.skyline.data();
 
     const std::uint8_t progress_mode = in.byte();
+    const std::size_t first_format_size = size - in.left();  // bytes of the format before fields were added
+    // Fields added to the format later come last, and 0 keeps the default, so
+    // that older inputs decode as before.
+    if (const std::uint8_t g = in.byte()) options.min_growth = g % 2 ? in.number(0.0, 0.1) : 0.0;
     FuzzProgress progress(progress_mode < 200 ? -1 : progress_mode % 4, progress_mode >= 200 && progress_mode % 2);
 
     // Valid but slow inputs (millions of samples) are not findings; skip them.
-    // The bound is NaN, so not skipped, when a parameter is NaN: render must reject those.
+    // Not those that would never finish (1e12 samples and more, or an unbounded
+    // march), nor those whose bound is NaN (a parameter is NaN): render must
+    // refuse them, or hang, which is a finding.
     const double lattice_points = options.max_distance / step + 2.0;
     const double work = camera.image_width * (samples_bound(camera, options) * (options.refine_peaks ? 3.0 : 1.0) + lattice_points);
-    if (work > 3e6) {
+    if (work > 3e6 && work < 1e12) {
         say("fuzz_render: skipped, too slow to be worth a run\n");
         return 0;
     }
 
+    if (skip_known() && known_finding(map, camera, work)) {
+        say("fuzz_render: skipped, a known finding\n");
+        return 0;
+    }
     describe(dem, dem_grid, shade_grid, map, camera, options);
+    if (verbosity() >= 2) {
+        std::fprintf(stderr, "input: %zu bytes, %zu of them up to the progress field, %zu unread\n", size,
+                     first_format_size, in.left());
+    }
     try {
         perspective::render(dem_grid, shade_grid, map, camera, options, outputs, progress);
     } catch (const perspective::InvalidArgument& e) {

@@ -2,6 +2,7 @@
 """Write the fuzz seeds in native/fuzz/seeds/ (the input format is documented in fuzz_render.cpp).
 
     /usr/bin/python3 native/fuzz/make_seeds.py [folder]
+    /usr/bin/python3 native/fuzz/make_seeds.py --regressions   # the hand-made regressions/
 
 Each seed is one small scene, most of them valid, so that the fuzzer starts
 from renders that reach the ray march, the fill and the early exit, and a few
@@ -32,7 +33,10 @@ class Seed:
         self.u16(round(min(max(t, 0.0), 1.0) * 65535))
 
     def num(self, value, lo, hi, log=False):
-        """``value`` as the nearest number of [lo, hi] the format can say."""
+        """``value`` as the nearest number of [lo, hi] the format can say, or a special by name."""
+        if isinstance(value, str):
+            self.special(value)
+            return
         self.u8(0)
         self.unit(math.log(value / lo) / math.log(hi / lo) if log else (value - lo) / (hi - lo))
 
@@ -43,7 +47,8 @@ class Seed:
 def scene(flags=0b00001111, rows=16, cols=16, cell=30.0, dem=None, dem_specials=(), shade_mode=0,
           nx=5, ny=5, step=120.0, map_mode=0, map_entries=None, width=48, height=32, azimuth=0.3,
           observer=1.5, reach=600.0, min_step=0.05, growth=1.0, max_step_cells=0.5, lod_pixels=1.0,
-          breaks=(20.0, 1.3), outputs=0, progress=0):
+          breaks=(20.0, 1.3), outputs=0, progress=0, map_specials=(), focal=34.0, film=36.0,
+          cell_size=None):
     s = Seed()
     s.u8(flags)
     s.u8(rows - 1)
@@ -74,7 +79,7 @@ def scene(flags=0b00001111, rows=16, cols=16, cell=30.0, dem=None, dem_specials=
         s.num(128.0, 0.0, 255.0)
     s.u8(nx - 2)
     s.u8(ny - 2)
-    s.num(step, 0.5, 5000.0, log=True)
+    s.num(step, 0.5, 5000.0, log=True)  # a special by name too
     s.u8(map_mode)
     if map_mode == 3:
         for c, r in map_entries:
@@ -87,9 +92,12 @@ def scene(flags=0b00001111, rows=16, cols=16, cell=30.0, dem=None, dem_specials=
         s.num(1.0, 0.5, 2.0)
         s.unit(0.5)
         s.unit(0.5)
-    s.u8(0)                    # no map entries overwritten
-    s.num(34.0, 1.0, 2000.0, log=True)
-    s.num(36.0, 1.0, 200.0, log=True)
+    s.u8(len(map_specials))    # map entries overwritten: (2 k + 1 for row k, 2 k for col k, value)
+    for which, value in map_specials:
+        s.u8(which)
+        s.num(value, -100.0, 100.0)
+    s.num(focal, 1.0, 2000.0, log=True)
+    s.num(film, 1.0, 200.0, log=True)
     s.u8(width - 1)
     s.u8(height - 1)
     s.num(azimuth, -7.0, 7.0)
@@ -100,7 +108,11 @@ def scene(flags=0b00001111, rows=16, cols=16, cell=30.0, dem=None, dem_specials=
     s.num(min_step, 1e-3, 1e3, log=True)
     s.num(growth, 0.01, 100.0, log=True)
     s.num(max_step_cells, 0.01, 16.0, log=True)
-    s.u8(0)                    # cell_size = the cell side
+    if cell_size is None:
+        s.u8(0)                # cell_size = the cell side
+    else:
+        s.u8(1)
+        s.num(cell_size, 0.5, 2000.0, log=True)
     s.num(lod_pixels, 0.05, 16.0, log=True)
     mode = flags >> 6
     if mode == 1:
@@ -131,12 +143,32 @@ SEEDS = {
 }
 
 
+# Hand-made inputs for the findings of the fuzzer, beside the fuzzer's own
+# (minimised) inputs in regressions/; `make_seeds.py --regressions` writes them.
+REGRESSIONS = {
+    # a film width of DBL_MIN: the sky grades' row is -inf, cast to int (finish_column)
+    "tiny_film_width": scene(rows=4, cols=4, width=1, height=4, film="min", observer=2000.0, reach=50.0),
+    # a subnormal cell size: the longest step is 0, so the march never advances (a hang)
+    "subnormal_cell_size": scene(rows=4, cols=4, width=1, height=4, cell_size="denorm", reach=50.0),
+    # a subnormal lattice step: 1 / step is inf, cast to int as a knot index; reads far out of bounds (evaluate)
+    "subnormal_map_step": scene(rows=4, cols=4, width=1, height=4, step="denorm", reach="denorm"),
+    # a huge but finite frame map entry: cast to int in bound_heights
+    "huge_map_entry": scene(rows=4, cols=4, cell=30.0, nx=4, ny=4, step=60.0, width=1, height=4, reach=50.0,
+                            map_specials=[(28, "1e300")]),
+}
+
+
 def main():
-    folder = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent / "seeds"
+    here = Path(__file__).resolve().parent
+    if sys.argv[1:2] == ["--regressions"]:
+        folder, inputs = here / "regressions", REGRESSIONS
+    else:
+        folder = Path(sys.argv[1]) if len(sys.argv) > 1 else here / "seeds"
+        inputs = SEEDS
     folder.mkdir(parents=True, exist_ok=True)
-    for name, data in SEEDS.items():
+    for name, data in inputs.items():
         (folder / name).write_bytes(data)
-    print(f"{len(SEEDS)} seeds written to {folder}")
+    print(f"{len(inputs)} inputs written to {folder}")
 
 
 if __name__ == "__main__":

@@ -164,7 +164,10 @@ private:
 
     // The lattice segment [m, m + 1) knot steps that holds distance d; the
     // reach itself belongs to the last segment.
-    int segment_of(double d) const { return std::min(static_cast<int>(d * inverse_knot_step_), segments_ - 1); }
+    int segment_of(double d) const {
+        const double g = d * inverse_knot_step_;
+        return g < segments_ - 1 ? static_cast<int>(g) : segments_ - 1;
+    }
 
     // bound_[m]: the highest tan(elevation) that any terrain between the start
     // of segment m and the reach could show at, from the max levels of the
@@ -180,10 +183,12 @@ private:
             if (std::isfinite(c0) && std::isfinite(c1)) {
                 const int k = std::min(highest.levels() - 1, std::max(bound_level, level_at(b)));
                 const Grid& grid = highest.level(k);
-                const int j0 = std::max(0, (static_cast<int>(std::floor(std::min(c0, c1))) >> k) - 1);
-                const int j1 = std::min(grid.cols - 1, ((static_cast<int>(std::floor(std::max(c0, c1))) + 1) >> k) + 1);
-                const int i0 = std::max(0, (static_cast<int>(std::floor(std::min(r0, r1))) >> k) - 1);
-                const int i1 = std::min(grid.rows - 1, ((static_cast<int>(std::floor(std::max(r0, r1))) + 1) >> k) + 1);
+                // Clamped before the cast: a knot may lie anywhere the frame map says, far off the DEM.
+                const auto node = [](double v) { return static_cast<int>(std::floor(std::clamp(v, -1e9, 1e9))); };
+                const int j0 = std::max(0, (node(std::min(c0, c1)) >> k) - 1);
+                const int j1 = std::min(grid.cols - 1, ((node(std::max(c0, c1)) + 1) >> k) + 1);
+                const int i0 = std::max(0, (node(std::min(r0, r1)) >> k) - 1);
+                const int i1 = std::min(grid.rows - 1, ((node(std::max(r0, r1)) + 1) >> k) + 1);
                 for (int i = i0; i <= i1; ++i) {
                     for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
                 }
@@ -281,7 +286,7 @@ private:
         Sample s;
         s.distance = d;
         const double g = d * inverse_knot_step_;
-        const int m = std::min(static_cast<int>(g), knots_ - 2);
+        const int m = g < knots_ - 2 ? static_cast<int>(g) : knots_ - 2;  // compared before the cast: g may be huge
         const double f = g - m;
         const double c = knot_col_[m] + f * (knot_col_[m + 1] - knot_col_[m]);
         const double r = knot_row_[m] + f * (knot_row_[m + 1] - knot_row_[m]);
@@ -423,7 +428,8 @@ private:
                 int start = 0;
                 if (g + 1 < distance_classes) {
                     const double row = half_height_ - 0.5 - reach * std::tan((g + 1) * top_angle_ / distance_classes);
-                    start = std::clamp(static_cast<int>(std::floor(row)) + 1, 0, end);
+                    const double first = std::floor(row) + 1.0;  // +-inf or NaN for a degenerate camera
+                    start = first > 0.0 ? (first < end ? static_cast<int>(first) : end) : 0;
                 }
                 std::fill(tile_.view.begin() + base + start, tile_.view.begin() + base + end,
                           static_cast<std::uint8_t>(g));
@@ -512,7 +518,8 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
         require(shade.data != nullptr && shade.rows == dem.rows && shade.cols == dem.cols,
                 "shade: the hillshade must have the DEM's shape");
     }
-    require(map.col != nullptr && map.row != nullptr && map.nx >= 2 && map.ny >= 2 && map.step > 0.0,
+    require(map.col != nullptr && map.row != nullptr && map.nx >= 2 && map.ny >= 2 && map.step > 0.0 &&
+                std::isfinite(map.step) && std::isfinite(1.0 / map.step),
             "frame map: needs at least 2 x 2 lattice points and a positive step");
     require(camera.focal_length_mm > 0.0 && std::isfinite(camera.focal_length_mm),
             "focal_length: must be a positive number of millimetres");
@@ -532,6 +539,15 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     require(options.max_step_cells > 0.0, "max_step_cells: must be positive");
     require(options.cell_size > 0.0 && std::isfinite(options.cell_size), "cell_size: must be positive");
     require(options.lod_pixels > 0.0, "lod_pixels: must be positive");
+    // Bounds on the samples along a column, so that every render ends: the
+    // growth of the steps (a fraction of the distance) and the longest step.
+    const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
+    require(pixel_angle >= 1e-9,
+            "film_width: a pixel (film_width / image_width) must subtend 1e-9 rad or more at the focal length");
+    require(std::max(options.growth_pixels * pixel_angle, options.min_growth) >= 1e-9,
+            "growth_pixels: the step growth (growth_pixels pixel angles, or min_growth) must be 1e-9 or more");
+    require(options.max_distance / (options.max_step_cells * options.cell_size) <= 1e8,
+            "max_step_cells: the longest step (max_step_cells * cell_size) must be at least max_distance / 1e8");
     require(options.threads >= 0, "threads: must be 0 (all cores) or more");
     for (std::size_t i = 1; i < options.breaks.size(); ++i) {
         require(options.breaks[i] > options.breaks[i - 1], "distance_breaks: must increase strictly");
