@@ -20,9 +20,11 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from tests import qgis_env  # noqa: E402 - the repository root must be on sys.path first
+
 DEFAULT_OUT = REPO / "plugin" / "models" / "render_with_hillshade.model3"
-PLUGIN_DIR = REPO / "build" / "qgis-plugins"
-QGIS_PYTHON_PLUGINS = "/usr/share/qgis/python/plugins"
+PLUGIN_DIR = qgis_env.PLUGIN_DIR
 
 MODEL_NAME = "render_with_hillshade"
 MODEL_GROUP = "Perspective Relief"
@@ -63,26 +65,6 @@ HELP = {
     "render:OUTPUT_DISTANCE": "Distance from the observer to the terrain seen in each pixel, metres.",
     "render:OUTPUT_CLASSES": "Distance class 1-16 (0 for the sky), with its legend.",
 }
-
-
-def _start_qgis():
-    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    sys.path.insert(0, str(PLUGIN_DIR))
-    if QGIS_PYTHON_PLUGINS not in sys.path:
-        sys.path.append(QGIS_PYTHON_PLUGINS)
-    from qgis.core import QgsApplication
-
-    QgsApplication.setPrefixPath("/usr", True)
-    app = QgsApplication([], False)
-    app.initQgis()
-    from processing.core.Processing import Processing
-
-    Processing.initialize()
-    from perspective_relief.provider import PerspectiveProvider
-
-    provider = PerspectiveProvider()
-    QgsApplication.processingRegistry().addProvider(provider)
-    return app, provider
 
 
 def _static_defaults(child):
@@ -177,7 +159,8 @@ def build_model():
 
 
 def main(out_path):
-    app, provider = _start_qgis()
+    sys.path.insert(0, str(PLUGIN_DIR))
+    app, provider = qgis_env.start_qgis()
     model = build_model()
     for child_id in (HILLSHADE_ID, RENDER_ID):
         if model.childAlgorithm(child_id).algorithm() is None:
@@ -193,10 +176,7 @@ def main(out_path):
         print(f"make_model: cannot write {out_path}", file=sys.stderr)
         return 1
     print(out_path)
-    from qgis.core import QgsApplication
-
-    QgsApplication.processingRegistry().removeProvider(provider)
-    app.exitQgis()
+    qgis_env.stop_qgis(app, provider)
     return 0
 
 

@@ -14,10 +14,9 @@ from pathlib import Path
 import pytest
 
 from tests.qgis_env import PLUGIN_DIR as DEFAULT_PLUGIN_DIR
-from tests.qgis_env import REPO
+from tests.qgis_env import REPO, start_qgis, stop_qgis
 from tests.rasters import write_geotiff
 
-QGIS_PYTHON_PLUGINS = "/usr/share/qgis/python/plugins"
 
 # The folder holding the laid-out perspective_relief/ that the tests import;
 # a relative PERSPECTIVE_PLUGIN_DIR is taken from the repository root.
@@ -70,28 +69,11 @@ def qgis_app(tmp_path_factory):
     os.environ["QT_QPA_PLATFORM"] = "offscreen"
     os.environ["XDG_RUNTIME_DIR"] = str(runtime_dir)
     os.environ["QGIS_CUSTOM_CONFIG_PATH"] = str(tmp_path_factory.mktemp("qgis-profile"))
-    if QGIS_PYTHON_PLUGINS not in sys.path:
-        sys.path.append(QGIS_PYTHON_PLUGINS)
-
-    from qgis.core import QgsApplication
-
-    QgsApplication.setPrefixPath("/usr", True)
-    app = QgsApplication([], False)
-    app.initQgis()
-
-    from processing.core.Processing import Processing
-
-    Processing.initialize()
-
-    from perspective_relief.provider import PerspectiveProvider
-
-    provider = PerspectiveProvider()
-    QgsApplication.processingRegistry().addProvider(provider)
+    app, provider = start_qgis()
     try:
         yield app
     finally:
-        QgsApplication.processingRegistry().removeProvider(provider)
-        app.exitQgis()
+        stop_qgis(app, provider)
 
 
 @pytest.fixture(scope="session")

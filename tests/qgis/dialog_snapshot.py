@@ -14,23 +14,16 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "build" / "qgis-plugins"))
-sys.path.append("/usr/share/qgis/python/plugins")
+sys.path.insert(0, str(REPO))
+from tests import qgis_env  # noqa: E402 - the repository root must be on sys.path first
+
+sys.path.insert(0, str(qgis_env.PLUGIN_DIR))
 
 
 def main(out_path):
     from qgis.core import QgsApplication
 
-    QgsApplication.setPrefixPath("/usr", True)
-    app = QgsApplication([], True)
-    app.initQgis()
-    from processing.core.Processing import Processing
-
-    Processing.initialize()
-    from perspective_relief.provider import PerspectiveProvider
-
-    provider = PerspectiveProvider()  # held until the end: the registry alone does not keep it alive
-    QgsApplication.processingRegistry().addProvider(provider)
+    app, provider = qgis_env.start_qgis(gui=True)  # the provider is held until the end
     alg = QgsApplication.processingRegistry().algorithmById("perspective:render")
     if alg is None:
         print("perspective:render is not registered", file=sys.stderr)
@@ -54,8 +47,7 @@ def main(out_path):
     dialog.deleteLater()
     app.processEvents()
     del dialog
-    QgsApplication.processingRegistry().removeProvider(provider)
-    app.exitQgis()
+    qgis_env.stop_qgis(app, provider)
     return 0 if saved else 1
 
 
