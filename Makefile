@@ -10,6 +10,8 @@
 #   make fuzz    replay native/fuzz/regressions/, then libFuzzer (clang) on the core for
 #                FUZZ_SECONDS (default 60); corpus in build/fuzz/corpus, findings in build/fuzz/artifacts
 #   make fuzz-ci the same for FUZZ_CI_SECONDS (default 30), as CI runs it
+#   make bench   the run-time-against-error benchmark, with peers (bench/results/)
+#   make bench-quick  a smaller sweep in under a minute (bench/results/quick/)
 #   (test-sanitize and fuzz install their own packages: make deps-sanitize, make deps-fuzz)
 #   make clean   remove everything the targets above made
 
@@ -25,6 +27,8 @@ SANITIZE_DEB_PACKAGES := g++ libasan8 libubsan1
 # libFuzzer and clang's sanitizer runtimes (fuzz targets):
 CLANG_VERSION := 14
 FUZZ_DEB_PACKAGES := clang-$(CLANG_VERSION) libclang-rt-$(CLANG_VERSION)-dev
+# The peers the full benchmark times ours against:
+BENCH_DEB_PACKAGES := grass-core povray xvfb
 
 VERSION := $(strip $(shell sed -n 's/^version[[:space:]]*=[[:space:]]*//p' metadata.txt 2>/dev/null | tr -d '\r'))
 
@@ -45,7 +49,7 @@ TEST_ENV := QT_QPA_PLATFORM=offscreen \
 	QGIS_PLUGINPATH=$(CURDIR)/$(PLUGIN_ROOT) \
 	QGIS_CUSTOM_CONFIG_PATH=$(CURDIR)/build/qgis-profile
 
-.PHONY: all deps deps-sanitize deps-fuzz build plugin test demo clean FORCE \
+.PHONY: all deps deps-sanitize deps-fuzz deps-bench build plugin test demo bench bench-quick clean FORCE \
 	test-sanitize sanitize-plugin fuzz fuzz-ci fuzz-build fuzz-regressions
 
 all: plugin
@@ -107,6 +111,18 @@ test: deps plugin
 
 demo: deps plugin
 	$(PY) scripts/demo.py
+
+# The benchmark of run time against error (bench/run.py): tables, a CSV, plots and
+# summary.md under bench/results/ (bench/results/quick/ for bench-quick, under a minute).
+# The full run compares with GRASS r.horizon and POV-Ray, which it installs.
+deps-bench:
+	$(call install_missing,$(BENCH_DEB_PACKAGES))
+
+bench: deps deps-bench plugin
+	$(PY) bench/run.py
+
+bench-quick: deps plugin
+	$(PY) bench/run.py --quick
 
 # ---------------------------------------------------------------------------
 # Sanitizers: the core, its bindings and the fuzz harness built with gcc's

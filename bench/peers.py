@@ -402,7 +402,7 @@ def run_peers(folder: str, repeats: int, pov_sizes=((1200, 800), (4000, 2667)), 
         light = (s["azimuth"] - 45.0) % 360.0
         inputs = povray_inputs(s, folder, light)
         pov = {}
-        for width, height in pov_sizes:
+        for width, _ in pov_sizes:
             kwargs = dict(base, image_width=width, curvature=False)
             reference = pr.render(**kwargs, sampling=api.REFERENCE_SAMPLING)
             default = timed_render(kwargs, repeats)

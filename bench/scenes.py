@@ -142,11 +142,21 @@ def fractal_dem(folder: str, size_m: float = 100000.0, cell: float = 30.0) -> st
     return write_geotiff(path, fractal_heights(cells, cell), geotransform, UTM_35N)
 
 
-def fractal_centre(path: str) -> tuple:
-    """The centre of a DEM written by ``fractal_dem``, in its CRS."""
+def fractal_summit(path: str, radius_m: float = 10000.0) -> tuple:
+    """The centre of the highest cell within `radius_m` of a DEM's centre, in its CRS.
+
+    An observer there sees far terrain over the near, so the reach of the view,
+    not the first ridge, bounds how far a column is marched.
+    """
     dataset = gdal.Open(path)
     g = dataset.GetGeoTransform()
-    return g[0] + 0.5 * dataset.RasterXSize * g[1], g[3] + 0.5 * dataset.RasterYSize * g[5]
+    heights = dataset.GetRasterBand(1).ReadAsArray()
+    rows, cols = heights.shape
+    i, j = np.mgrid[0:rows, 0:cols]
+    near = np.hypot((i + 0.5 - rows / 2) * g[5], (j + 0.5 - cols / 2) * g[1]) <= radius_m
+    k = np.argmax(np.where(near, heights, -np.inf))
+    row, col = divmod(int(k), cols)
+    return g[0] + (col + 0.5) * g[1], g[3] + (row + 0.5) * g[5]
 
 
 def warp_to_utm(source: str, destination: str, cell: float) -> str:

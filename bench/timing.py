@@ -29,31 +29,60 @@ class Timed:
     core_all: list
 
 
+class _Runner:
+    """Renders one configuration and keeps its per-run times; the first run is the warm-up."""
+
+    def __init__(self, kwargs: dict, folder: str, save_outputs: bool):
+        self.kwargs = kwargs
+        self.save_outputs = save_outputs
+        self.targets = {name: os.path.join(folder, f"{name}.tif") for name in ("view", "distance", "classes")}
+        self.first = None
+        self.samples = []
+
+    def once(self):
+        started = time.perf_counter()
+        result = pr.render(**self.kwargs)
+        rendered = time.perf_counter()
+        if self.save_outputs:
+            pr.save(result, **self.targets)
+        finished = time.perf_counter()
+        sample = (result.timings["core"], result.timings["read"], rendered - started, finished - rendered)
+        if self.first is None:
+            self.first, self.warm_up = result, sample
+        else:
+            self.samples.append(sample)
+
+    def timed(self) -> Timed:
+        samples = self.samples or [self.warm_up]
+        core, read, render_s, save_s = (statistics.median(column) for column in zip(*samples))
+        return Timed(self.first, len(samples), core, read, render_s, save_s,
+                     statistics.median(s[2] + s[3] for s in samples), [s[0] for s in samples])
+
+
 def timed_render(kwargs: dict, repeats: int, *, save_outputs: bool = True) -> Timed:
     """Render once to warm up (the result is kept), then `repeats` more times; medians of those.
 
     With `repeats` 0 the warm-up run itself is timed.
     """
     with tempfile.TemporaryDirectory(prefix="bench-save-") as folder:
-        targets = {name: os.path.join(folder, f"{name}.tif") for name in ("view", "distance", "classes")}
+        runner = _Runner(kwargs, folder, save_outputs)
+        for _ in range(1 + repeats):
+            runner.once()
+    return runner.timed()
 
-        def once():
-            started = time.perf_counter()
-            result = pr.render(**kwargs)
-            rendered = time.perf_counter()
-            if save_outputs:
-                pr.save(result, **targets)
-            finished = time.perf_counter()
-            return result, rendered - started, finished - rendered
 
-        first, first_render, first_save = once()
-        samples = [(first.timings["core"], first.timings["read"], first_render, first_save)]
-        if repeats > 0:
-            samples = []
-            for _ in range(repeats):
-                result, render_s, save_s = once()
-                samples.append((result.timings["core"], result.timings["read"], render_s, save_s))
-                del result
-    core, read, render_s, save_s = (statistics.median(column) for column in zip(*samples))
-    return Timed(first, len(samples), core, read, render_s, save_s,
-                 statistics.median(s[2] + s[3] for s in samples), [s[0] for s in samples])
+def timed_pair(first: dict, second: dict, repeats: int, *, save_outputs: bool = True) -> tuple:
+    """Two configurations timed in alternation (A B A B ...) after a warm-up of each.
+
+    Load from other work on the machine then falls on both alike, so the ratio
+    of their medians is fairer than that of two runs made minutes apart.
+    """
+    with tempfile.TemporaryDirectory(prefix="bench-save-") as folder:
+        runners = (_Runner(first, os.path.join(folder, "a"), save_outputs),
+                   _Runner(second, os.path.join(folder, "b"), save_outputs))
+        for name in ("a", "b"):
+            os.makedirs(os.path.join(folder, name))
+        for _ in range(1 + repeats):
+            for runner in runners:
+                runner.once()
+    return runners[0].timed(), runners[1].timed()

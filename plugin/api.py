@@ -95,6 +95,7 @@ class RenderResult:
     max_distance: float
     metadata: dict
     inputs: list
+    window: raster_io.Window
     cells_read: int
     cells_total: int
     samples: float
@@ -430,7 +431,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     return RenderResult(
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
-        max_distance=max_distance, metadata=metadata, inputs=inputs,
+        max_distance=max_distance, metadata=metadata, inputs=inputs, window=window,
         cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
         samples=raw["samples"], levels=raw["levels"], timings=timings)
 
