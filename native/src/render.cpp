@@ -403,15 +403,19 @@ private:
 
     // Rows [top, horizon) come into view right behind nodata: unknown, so flagged as gaps.
     void flag_gap(int top) {
-        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
-        const auto fill = [&](auto& plane, auto value) {
-            if (!plane.empty()) std::fill(plane.begin() + base + top, plane.begin() + base + horizon_, value);
-        };
-        fill(tile_.view, std::uint8_t{0});
-        fill(tile_.distance, static_cast<float>(NAN));
-        fill(tile_.classes, gap_class);
-        fill(tile_.mask, std::uint8_t{0});
+        fill_rows(tile_.view, top, horizon_, std::uint8_t{0});
+        fill_rows(tile_.distance, top, horizon_, static_cast<float>(NAN));
+        fill_rows(tile_.classes, top, horizon_, gap_class);
+        fill_rows(tile_.mask, top, horizon_, std::uint8_t{0});
         horizon_ = top;
+    }
+
+    // Sets rows [first, end) of the current column of a tile plane, if that output is wanted.
+    template <typename T>
+    void fill_rows(std::vector<T>& plane, int first, int end, T value) const {
+        if (plane.empty()) return;
+        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
+        std::fill(plane.begin() + base + first, plane.begin() + base + end, value);
     }
 
     // Sky above the horizon: 16 grades by the elevation angle of the line of
@@ -420,7 +424,6 @@ private:
     // e = g T / 16 (T the elevation of the image's top edge on the axis), so at
     // row H/2 - 0.5 - sqrt(f^2 + x^2) tan(g T / 16) / p.
     void finish_column(int column) {
-        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
         if (!tile_.view.empty()) {
             const double reach = std::hypot(camera_.focal_length_mm, film_x_) / camera_.pixel_mm();
             int end = horizon_;  // rows [start, end) take grade g
@@ -431,20 +434,13 @@ private:
                     const double first = std::floor(row) + 1.0;  // +-inf or NaN for a degenerate camera
                     start = first > 0.0 ? (first < end ? static_cast<int>(first) : end) : 0;
                 }
-                std::fill(tile_.view.begin() + base + start, tile_.view.begin() + base + end,
-                          static_cast<std::uint8_t>(g));
+                fill_rows(tile_.view, start, end, static_cast<std::uint8_t>(g));
                 end = start;
             }
         }
-        if (!tile_.distance.empty()) {
-            std::fill(tile_.distance.begin() + base, tile_.distance.begin() + base + horizon_, NAN);
-        }
-        if (!tile_.classes.empty()) {
-            std::fill(tile_.classes.begin() + base, tile_.classes.begin() + base + horizon_, 0);
-        }
-        if (!tile_.mask.empty()) {
-            std::fill(tile_.mask.begin() + base, tile_.mask.begin() + base + horizon_, 255);
-        }
+        fill_rows(tile_.distance, 0, horizon_, static_cast<float>(NAN));
+        fill_rows(tile_.classes, 0, horizon_, std::uint8_t{0});
+        fill_rows(tile_.mask, 0, horizon_, std::uint8_t{255});
         if (scene_.outputs->skyline) {
             scene_.outputs->skyline[column] = std::clamp(skyline_, 0.0, static_cast<double>(camera_.image_height));
         }
