@@ -165,7 +165,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     failure = None
     try:
         driver = gdal.GetDriverByName("GTiff")
-        options = ["COMPRESS=DEFLATE", "TILED=YES"]
+        # Fast DEFLATE on all cores: half the time of the default level for files 10 % larger.
+        options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"]
         if array.dtype == np.float32:
             options.append("PREDICTOR=3")
         dataset = driver.Create(temporary, array.shape[1], array.shape[0], 1, types[array.dtype], options)
