@@ -242,6 +242,10 @@ FUZZ_TIMEOUT ?= 10
 FUZZ_ENV := ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 FUZZ_FLAGS := -timeout=$(FUZZ_TIMEOUT) -rss_limit_mb=2048 -max_len=4096 -print_final_stats=1 \
 	-artifact_prefix=$(FUZZ_DIR)/artifacts/
+# CI fuzzes a fixed sequence (seed and count), so that a run on the same commit finds the same
+# things on any machine; a time limit only cuts that sequence short. `make fuzz` explores anew.
+FUZZ_CI_RUNS ?= 20000
+FUZZ_EXTRA ?=
 
 fuzz-build: $(FUZZ_BIN)
 
@@ -256,12 +260,13 @@ fuzz-regressions: $(FUZZ_BIN)
 
 fuzz: fuzz-regressions
 	@mkdir -p $(FUZZ_DIR)/corpus $(FUZZ_DIR)/artifacts
-	@echo "$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds"
-	@$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds || { \
+	@echo "$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) $(FUZZ_EXTRA) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds"
+	@$(FUZZ_ENV) $(FUZZ_BIN) $(FUZZ_FLAGS) $(FUZZ_EXTRA) -max_total_time=$(FUZZ_SECONDS) $(FUZZ_DIR)/corpus native/fuzz/seeds || { \
 		echo "fuzz: a finding; its input is in $(FUZZ_DIR)/artifacts/: keep it in native/fuzz/regressions/" >&2; exit 1; }
 
 fuzz-ci:
-	$(MAKE) fuzz FUZZ_SECONDS=$(FUZZ_CI_SECONDS)
+	rm -rf $(FUZZ_DIR)/corpus
+	$(MAKE) fuzz FUZZ_SECONDS=$(FUZZ_CI_SECONDS) FUZZ_EXTRA="-seed=1 -runs=$(FUZZ_CI_RUNS)"
 
 clean:
 	rm -rf build dist .pytest_cache *.egg-info

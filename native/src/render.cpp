@@ -544,6 +544,16 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
             "growth_pixels: the step growth (growth_pixels pixel angles, or min_growth) must be 1e-9 or more");
     require(options.max_distance / (options.max_step_cells * options.cell_size) <= 1e8,
             "max_step_cells: the longest step (max_step_cells * cell_size) must be at least max_distance / 1e8");
+    require(options.min_step >= 1e-6, "min_step: must be at least a micrometre");
+    // The exponential march's samples a column: 1/g of min_step up to min_step / g, then
+    // ln(D g / min_step) / g growing ones, then at most D / longest capped ones.
+    const double growth = std::max(options.growth_pixels * pixel_angle, options.min_growth);
+    const double longest = options.max_step_cells * options.cell_size;
+    const double shortest = std::min(options.min_step, longest);
+    const double per_column = 1.0 / growth + std::log(std::max(1.0, options.max_distance * growth / shortest)) / growth +
+                              options.max_distance / longest;
+    require(options.schedule == Schedule::Uniform || per_column <= 1e8,
+            "growth_pixels: the sampling would take over 1e8 samples a column; raise growth_pixels or min_step");
     require(options.threads >= 0, "threads: must be 0 (all cores) or more");
     for (std::size_t i = 1; i < options.breaks.size(); ++i) {
         require(options.breaks[i] > options.breaks[i - 1], "distance_breaks: must increase strictly");
