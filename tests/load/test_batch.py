@@ -15,6 +15,7 @@ import pytest
 
 import perspective_relief as pr
 from tests.rasters import write_geotiff
+from tests.memory import rss
 
 UTM = 32635
 CELL = 30.0
@@ -23,15 +24,6 @@ ORIGIN = (500000.0, 3900000.0)  # its centre
 RENDERS = 50
 RSS_MARGIN = 20 * 2 ** 20     # bytes the last ten renders' peak may exceed the first ten's
 KWARGS = dict(image_width=400, max_distance=10000.0, observer_height=10.0)
-
-
-def rss():
-    """Resident set size of this process now, bytes (VmRSS in /proc/self/status)."""
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) * 1024
-    raise RuntimeError("no VmRSS in /proc/self/status")
 
 
 def viewpoint(k):

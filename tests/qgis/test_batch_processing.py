@@ -5,19 +5,11 @@ import math
 import numpy as np
 from osgeo import gdal
 
+from tests.memory import rss
 from tests.qgis import terrain
 
 RUNS = 50
 RSS_MARGIN = 20 * 2 ** 20  # bytes the last ten runs' peak may exceed the first ten's
-
-
-def rss():
-    """Resident set size of this process now, bytes."""
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) * 1024
-    raise RuntimeError("no VmRSS in /proc/self/status")
 
 
 def parameters(k, folder):
