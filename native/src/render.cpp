@@ -8,6 +8,8 @@
 // samples, so that no row is left empty between them.
 #include "perspective/render.hpp"
 
+#include "transpose.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -28,8 +30,13 @@ constexpr double inverse_golden = 0.6180339887498949;  // 1 / phi
 constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width (bisection: 2e-5)
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
 constexpr int columns_per_task = 16;                   // columns a worker renders before writing them out
+constexpr int short_run_rows = 8;                      // fills of at most this many rows take a single plain loop
+constexpr int tasks_per_claim = 16;                    // tasks a worker takes at a time: 256 adjacent columns, so
+                                                       // that workers rarely write the same cache lines of a row
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
+constexpr int block_steps = 16;                        // samples a column evaluates at a time
+constexpr std::size_t max_table_steps = 1 << 20;       // longer schedules are generated per column, not kept
 
 // One terrain sample along a column.
 struct Sample {
@@ -38,12 +45,110 @@ struct Sample {
     double col_at = 0.0;    // where it lies on the grid of its level of detail
     double row_at = 0.0;
     int level = 0;          // level of detail it was read from
+    int segment = 0;        // lattice segment of the column that holds it
     double shade = -1.0;    // brightness, read on first use; -1 until then
     bool valid = false;     // terrain was found there
     bool outside = false;   // it lies off the DEM, and so does all beyond it
 };
 
+// One distance of the march and what any column needs of it there. The
+// distances do not depend on the azimuth, so they are computed once a render.
+struct Step {
+    double distance = 0.0;  // map distance from the observer, metres
+    double inverse = 0.0;   // 1 / distance
+    double drop = 0.0;      // curvature drop at the distance, (1 - k) d^2 / 2R, metres
+    double fraction = 0.0;  // where the distance lies between lattice knots `knot` and `knot + 1`, 0 to 1
+    int knot = 0;           // the lattice knot at or before the distance
+    int level = 0;          // level of detail read there
+};
 
+// The distances sampled along every column, and the levels of detail and
+// longest steps that go with them.
+class Sampling {
+public:
+    Sampling(const Options& options, const Camera& camera, const FrameMap& map, int levels)
+        : options_(options) {
+        drop_factor = options.curvature ? (1.0 - options.refraction) / (2.0 * options.earth_radius) : 0.0;
+        const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
+        growth_ = std::max(options.growth_pixels * pixel_angle, options.min_growth);
+        level_count = levels;
+        for (int k = 0; k < levels; ++k) {
+            const double size = std::ldexp(1.0, k);
+            level_scale[k] = 1.0 / size;
+            level_offset[k] = 0.5 * (size - 1.0);
+            level_max_step_[k] = options.max_step_cells * options.cell_size * size;
+            // Level k serves once its cell is no wider than lod_pixels footprints of a pixel, d * pixel_angle.
+            level_from_[k] = k == 0 ? 0.0 : options.cell_size * size / (options.lod_pixels * pixel_angle);
+        }
+        min_step = std::min(options.min_step, level_max_step_[0]);
+        knot_step = map.step;
+        inverse_knot_step = 1.0 / knot_step;
+        segments = std::max(1, static_cast<int>(std::ceil(options.max_distance / knot_step)));
+        knots = segments + 2;
+        double d = first();
+        std::size_t count = 1;
+        while (d < options.max_distance && count <= max_table_steps) {
+            d = after(d);
+            ++count;
+        }
+        if (count <= max_table_steps) {
+            table.reserve(count);
+            d = first();
+            table.push_back(step(d));
+            while (d < options.max_distance) {
+                d = after(d);
+                table.push_back(step(d));
+            }
+        }
+    }
+
+    // The first distance of every column.
+    double first() const { return std::min(min_step, options_.max_distance); }
+
+    // The distance after `d`: the paper's growing step, growth * d, between
+    // min_step and the longest step of the level read at d; the reach is the last.
+    double after(double d) const {
+        const double longest = level_max_step_[level_at(d)];
+        double step = longest;
+        if (options_.schedule == Schedule::Exponential) step = std::clamp(growth_ * d, min_step, longest);
+        return std::min(d + step, options_.max_distance);
+    }
+
+    int level_at(double d) const {
+        int k = 0;
+        while (k + 1 < level_count && d >= level_from_[k + 1]) ++k;
+        return k;
+    }
+
+    Step step(double d) const {
+        Step s;
+        s.distance = d;
+        s.inverse = 1.0 / d;
+        s.drop = drop_factor * d * d;
+        const double g = d * inverse_knot_step;
+        s.knot = g < knots - 2 ? static_cast<int>(g) : knots - 2;  // compared before the cast: g may be huge
+        s.fraction = g - s.knot;
+        s.level = level_at(d);
+        return s;
+    }
+
+    double drop_factor = 0.0;        // (1 - k) / 2R, or 0 without curvature
+    double min_step = 0.0;           // shortest step, metres
+    int level_count = 1;             // levels of detail
+    double level_scale[max_levels] = {};   // level k's cells per level-0 cell, 2^-k
+    double level_offset[max_levels] = {};  // level-0 coordinate of level k's first node, (2^k - 1) / 2
+    double knot_step = 1.0;          // lattice spacing along a column, metres
+    double inverse_knot_step = 1.0;
+    int segments = 1;                // lattice segments out to the reach
+    int knots = 3;                   // lattice knots a column places (one spare beyond the reach)
+    std::vector<Step> table;         // every step in order, or empty when there are over max_table_steps
+
+private:
+    const Options& options_;
+    double growth_ = 0.0;
+    double level_max_step_[max_levels] = {};
+    double level_from_[max_levels] = {};
+};
 
 // Upper bound of tan(elevation) over map distances t in [a, b] of terrain no
 // higher than `rise` above the eye: the maximum of e(t) = rise / t - c t, with
@@ -74,38 +179,29 @@ struct Scene {
     const Camera* camera = nullptr;
     const Options* options = nullptr;
     const Outputs* outputs = nullptr;
+    const Sampling* sampling = nullptr;
     double eye = 0.0;                 // eye height, metres
 };
 
 class ColumnRenderer {
 public:
     explicit ColumnRenderer(const Scene& scene)
-        : scene_(scene), dem_(*scene.dem), camera_(*scene.camera), options_(*scene.options) {
-        drop_factor_ = options_.curvature ? (1.0 - options_.refraction) / (2.0 * options_.earth_radius) : 0.0;
-        const double pixel_angle = camera_.pixel_mm() / camera_.focal_length_mm;
-        growth_ = std::max(options_.growth_pixels * pixel_angle, options_.min_growth);
+        : scene_(scene), dem_(*scene.dem), camera_(*scene.camera), options_(*scene.options),
+          sampling_(*scene.sampling) {
         half_height_ = 0.5 * camera_.image_height;
         top_angle_ = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
-        const int levels = dem_.levels();
-        for (int k = 0; k < levels; ++k) {
-            const double size = std::ldexp(1.0, k);
-            level_scale_[k] = 1.0 / size;
-            level_offset_[k] = 0.5 * (size - 1.0);
-            level_max_step_[k] = options_.max_step_cells * options_.cell_size * size;
-            // Level k serves once its cell is no wider than lod_pixels footprints of a pixel, d * pixel_angle.
-            level_from_[k] = k == 0 ? 0.0 : options_.cell_size * size / (options_.lod_pixels * pixel_angle);
-        }
-        level_count_ = levels;
         last_col_ = dem_.level(0).cols + 1.0;
         last_row_ = dem_.level(0).rows + 1.0;
-        min_step_ = std::min(options_.min_step, level_max_step_[0]);
-        knot_step_ = scene.map->step;
-        inverse_knot_step_ = 1.0 / knot_step_;
-        segments_ = std::max(1, static_cast<int>(std::ceil(options_.max_distance / knot_step_)));
-        knots_ = segments_ + 2;
-        knot_col_.resize(knots_);
-        knot_row_.resize(knots_);
-        bound_.resize(segments_);
+        for (int k = 0; k < dem_.levels(); ++k) {
+            inner_col_[k] = dem_.level(k).cols - 1.0;
+            inner_row_[k] = dem_.level(k).rows - 1.0;
+        }
+        quiet_margin_ = options_.refine_peaks ? refine_margin_rows : 0.0;
+        knot_col_.resize(sampling_.knots);
+        knot_row_.resize(sampling_.knots);
+        bound_.resize(sampling_.segments);
+        block_.resize(block_steps + 2);
+        if (sampling_.table.empty()) own_steps_.resize(block_steps);
         const int rows = camera_.image_height;
         if (scene.outputs->view) tile_.view.resize(static_cast<std::size_t>(columns_per_task) * rows);
         if (scene.outputs->distance) tile_.distance.resize(static_cast<std::size_t>(columns_per_task) * rows);
@@ -136,10 +232,8 @@ private:
         scale_ = camera_.focal_length_mm / (camera_.pixel_mm() * std::cos(theta));
         film_x_ = camera_.column_film_x(column);
         horizon_ = camera_.image_height;
-        skyline_ = infinity;
-        level_ = 0;
+        skyline_ = camera_.image_height;  // terrain below the image's bottom edge can neither show nor stop the march
         class_hint_ = 0;
-        level_until_ = level_count_ > 1 ? level_from_[1] : infinity;
         place_knots();
         if (options_.early_exit && scene_.highest) bound_heights();
         march();
@@ -150,8 +244,8 @@ private:
     // them the position is linear in distance (the lattice is bilinear, so
     // this errs by less than the lattice itself: under a millimetre).
     void place_knots() {
-        for (int m = 0; m < knots_; ++m) {
-            const double d = m * knot_step_;
+        for (int m = 0; m < sampling_.knots; ++m) {
+            const double d = m * sampling_.knot_step;
             double c, r;
             if (scene_.map->locate(d * sin_az_, d * cos_az_, c, r)) {
                 knot_col_[m] = c;
@@ -162,26 +256,20 @@ private:
         }
     }
 
-    // The lattice segment [m, m + 1) knot steps that holds distance d; the
-    // reach itself belongs to the last segment.
-    int segment_of(double d) const {
-        const double g = d * inverse_knot_step_;
-        return g < segments_ - 1 ? static_cast<int>(g) : segments_ - 1;
-    }
-
-    // bound_[m]: the highest tan(elevation) that any terrain between the start
-    // of segment m and the reach could show at, from the max levels of the
-    // DEM over the blocks the column crosses, widened by one block each side.
+    // bound_[m]: the highest image row (the smallest row number) that any
+    // terrain between the start of segment m and the reach could show at, from
+    // the max levels of the DEM over the blocks the column crosses, widened by
+    // one block each side; +inf when there is none.
     void bound_heights() {
         const Pyramid& highest = *scene_.highest;
         double suffix = -infinity;
-        for (int m = segments_ - 1; m >= 0; --m) {
-            const double a = m * knot_step_;
-            const double b = std::min((m + 1) * knot_step_, options_.max_distance);
+        for (int m = sampling_.segments - 1; m >= 0; --m) {
+            const double a = m * sampling_.knot_step;
+            const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
             double top = -infinity;
             const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
             if (std::isfinite(c0) && std::isfinite(c1)) {
-                const int k = std::min(highest.levels() - 1, std::max(bound_level, level_at(b)));
+                const int k = std::min(highest.levels() - 1, std::max(bound_level, sampling_.level_at(b)));
                 const Grid& grid = highest.level(k);
                 // Clamped before the cast: a knot may lie anywhere the frame map says, far off the DEM.
                 const auto node = [](double v) { return static_cast<int>(std::floor(std::clamp(v, -1e9, 1e9))); };
@@ -193,67 +281,245 @@ private:
                     for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
                 }
             }
-            if (top > -infinity) suffix = std::max(suffix, elevation_bound(top - scene_.eye, drop_factor_, std::max(a, min_step_), b));
-            bound_[m] = suffix;
+            if (top > -infinity) {
+                suffix = std::max(suffix, elevation_bound(top - scene_.eye, sampling_.drop_factor,
+                                                          std::max(a, sampling_.min_step), b));
+            }
+            bound_[m] = half_height_ - scale_ * suffix;
         }
     }
 
-    int level_at(double d) const {
-        int k = 0;
-        while (k + 1 < level_count_ && d >= level_from_[k + 1]) ++k;
-        return k;
-    }
+    // The samples of the column's schedule are evaluated a block at a time
+    // into block_, which holds schedule entries first_ to first_ + count_ - 1.
+    Sample& at(long index) { return block_[static_cast<std::size_t>(index - first_)]; }
 
-    // level_at for distances that only grow, as along the march: amortised O(1).
-    int level_along(double d) {
-        while (d >= level_until_) {
-            ++level_;
-            level_until_ = level_ + 1 < level_count_ ? level_from_[level_ + 1] : infinity;
+    // Makes schedule entry `index` (one past those held) available, keeping
+    // the two before it, and returns `index`. When `quiet_row` is finite, the
+    // block of entries from `index` on is skipped if no terrain over it can
+    // project above that row (as no entry of it could then fill or refine
+    // anything): only its last entry is evaluated, and its index returned.
+    long ensure(long index, double quiet_row = infinity) {
+        if (index < first_ + count_) return index;
+        const Step* steps = nullptr;
+        int fresh = 0;
+        if (!sampling_.table.empty()) {
+            const std::size_t start = static_cast<std::size_t>(index);
+            fresh = static_cast<int>(std::min<std::size_t>(block_steps, sampling_.table.size() - start));
+            steps = sampling_.table.data() + start;
+        } else {
+            // No table (a schedule too long to keep): generate the next block from the last distance.
+            while (fresh < block_steps && !(cursor_ >= options_.max_distance)) {
+                cursor_ = cursor_ < 0.0 ? sampling_.first() : sampling_.after(cursor_);
+                own_steps_[fresh++] = sampling_.step(cursor_);
+            }
+            steps = own_steps_.data();
         }
-        return level_;
+        if (fresh > 1 && count_ > 0 && quiet_row < infinity &&
+            hidden(at(index - 1).distance, steps[fresh - 1], quiet_row)) {
+            evaluate_block(steps + fresh - 1, 1, block_.data());
+            first_ = index + fresh - 1;
+            count_ = 1;
+            return first_;
+        }
+        const int keep = std::min(count_, 2);
+        std::copy(block_.begin() + (count_ - keep), block_.begin() + count_, block_.begin());
+        first_ += count_ - keep;
+        count_ = keep;
+        evaluate_block(steps, fresh, block_.data() + count_);
+        count_ += fresh;
+        return index;
     }
 
+    // DEM position of the column at distance d, linear between knots.
+    void position(const Step& step, double& col, double& row) const {
+        const int m = step.knot;
+        col = knot_col_[m] + step.fraction * (knot_col_[m + 1] - knot_col_[m]);
+        row = knot_row_[m] + step.fraction * (knot_row_[m + 1] - knot_row_[m]);
+    }
+
+    // True when no terrain the column reads between distance a and step `end`
+    // can project above image row `quiet_row`: the max levels bound the
+    // heights over the box that holds the column's path there (its ends and
+    // the knots between), widened by the nodes a bilinear read at the level
+    // of detail there can reach; elevation_bound bounds the elevation.
+    bool hidden(double a, const Step& end, double quiet_row) const {
+        const Step start = sampling_.step(a);
+        double c0, r0, c1, r1;
+        position(start, c0, r0);
+        position(end, c1, r1);
+        double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
+        double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
+        for (int m = start.knot + 1; m <= end.knot; ++m) {
+            col_min = std::min(col_min, knot_col_[m]);
+            col_max = std::max(col_max, knot_col_[m]);
+            row_min = std::min(row_min, knot_row_[m]);
+            row_max = std::max(row_max, knot_row_[m]);
+        }
+        if (!(std::isfinite(col_min) && std::isfinite(col_max) && std::isfinite(row_min) && std::isfinite(row_max))) {
+            return false;
+        }
+        const Pyramid& highest = *scene_.highest;
+        const Grid& base = highest.level(0);
+        // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
+        const double reach_nodes = end.level > 0 ? std::ldexp(1.0, end.level + 1) : 0.0;
+        const double lo_col = std::max(0.0, std::floor(col_min - reach_nodes));
+        const double hi_col = std::min(base.cols - 1.0, std::floor(col_max + reach_nodes) + 1.0);
+        const double lo_row = std::max(0.0, std::floor(row_min - reach_nodes));
+        const double hi_row = std::min(base.rows - 1.0, std::floor(row_max + reach_nodes) + 1.0);
+        double top = -infinity;
+        if (lo_col <= hi_col && lo_row <= hi_row) {
+            const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
+            const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
+            int k = 0;
+            while (k + 1 < highest.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
+            const Grid& grid = highest.level(k);
+            const int gj1 = std::min(grid.cols - 1, j1 >> k), gi1 = std::min(grid.rows - 1, i1 >> k);
+            for (int i = std::min(grid.rows - 1, i0 >> k); i <= gi1; ++i) {
+                for (int j = std::min(grid.cols - 1, j0 >> k); j <= gj1; ++j) {
+                    top = std::max(top, static_cast<double>(grid.at(i, j)));
+                }
+            }
+        }
+        if (top == -infinity) return true;
+        const double bound = elevation_bound(top - scene_.eye, sampling_.drop_factor, a, end.distance);
+        return half_height_ - scale_ * bound > quiet_row;
+    }
+
+    // Samples the terrain at `count` steps of the schedule: the knots placed
+    // for the column and the steps' own constants make this the march's inner loop.
+    void evaluate_block(const Step* steps, int count, Sample* out) {
+        samples_ += count;
+        const double eye = scene_.eye;
+        for (int i = 0; i < count; ++i) {
+            const Step& step = steps[i];
+            Sample& s = out[i];
+            s.distance = step.distance;
+            s.row = infinity;
+            s.shade = -1.0;
+            s.valid = false;
+            const int m = step.knot;
+            s.segment = std::min(m, sampling_.segments - 1);
+            const double c = knot_col_[m] + step.fraction * (knot_col_[m + 1] - knot_col_[m]);
+            const double r = knot_row_[m] + step.fraction * (knot_row_[m + 1] - knot_row_[m]);
+            const int k = step.level;
+            s.level = k;
+            s.col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            s.row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            const Grid& grid = dem_.level(k);
+            double z;
+            if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
+                // bilinear()'s interior case, with the level's bounds kept in doubles.
+                s.outside = false;
+                const int j = static_cast<int>(s.col_at);
+                const int i0 = static_cast<int>(s.row_at);
+                const double a = s.col_at - j;
+                const double b = s.row_at - i0;
+                const float* p = grid.data + static_cast<std::size_t>(i0) * grid.cols + j;
+                const double upper = p[0] + a * (p[1] - p[0]);
+                const double lower = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
+                z = upper + b * (lower - upper);
+            } else {
+                s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
+                if (s.outside) continue;
+                z = bilinear_edge(grid, s.col_at, s.row_at);
+            }
+            if (std::isnan(z)) continue;
+            s.row = half_height_ - scale_ * (z - eye - step.drop) * step.inverse;
+            s.valid = true;
+        }
+    }
+
+    // Walks the column front to back. Samples that lie well below the
+    // skyline, where nothing shows, only move the march on; the others fill
+    // the image, and exposed crests and ends of the terrain are located
+    // between samples.
     void march() {
         const double reach = options_.max_distance;
-        Sample last = evaluate(std::min(min_step_, reach));
-        emit(last, last);
-        if (last.distance >= reach) return;
-        Sample current = evaluate(next_distance(last.distance));
+        first_ = 0;
+        count_ = 0;
+        cursor_ = -1.0;
+        ensure(0);
+        emit(at(0), at(0));
+        if (at(0).distance >= reach) return;
+        long n = 1;
+        ensure(n);
+        long last = 0;              // the sample before the current one: this schedule entry,
+        bool last_between = false;  // or, when set, `between` (a crest or terrain end located between entries)
+        Sample between;
+        Sample none;
+        const bool refine_peaks = options_.refine_peaks;
         while (true) {
-            const bool more = current.distance < reach;
-            Sample next = more ? evaluate(next_distance(current.distance)) : Sample{};
+            // Quiet samples (below) whose successor is held: the commonest case, in a loop of its own.
+            const double quiet_row = skyline_ + quiet_margin_;
+            for (const long held = first_ + count_ - 1; n < held; ++n) {
+                const Sample& current = at(n);
+                const Sample& next = at(n + 1);
+                if (!(current.row > quiet_row) || (refine_peaks && current.valid && !next.valid)) break;
+                last = n;
+                last_between = false;
+                if (done(next)) return;
+            }
+            const bool more = at(n).distance < reach;
+            if (more) {
+                const bool quiet = scene_.highest && at(n).row > skyline_ + quiet_margin_;
+                const long after = n + 1 < first_ + count_ ? n + 1 : ensure(n + 1, quiet ? skyline_ + quiet_margin_ : infinity);
+                if (after != n + 1) {
+                    // Skipped a hidden block: its last entry is current, and stands in for the one before it,
+                    // which lies in the block too, so that nothing is filled between them.
+                    n = after;
+                    between = at(n);
+                    last_between = true;
+                    continue;
+                }
+            }
+            Sample& current = at(n);
+            Sample& next = more ? at(n + 1) : none;
+            const bool ends = options_.refine_peaks && more && current.valid && !next.valid;
+            if (current.row > skyline_ + quiet_margin_ && !ends) {
+                // Hidden, and too far below the skyline to be a crest worth locating: emit would do nothing.
+                last = n;
+                last_between = false;
+                if (!more || done(next)) break;
+                ++n;
+                continue;
+            }
+            Sample& previous = last_between ? between : at(last);
             bool stepped = false;
-            // The first test is rarely true (most samples lie below the skyline), so it goes first.
-            if (current.row < skyline_ + refine_margin_rows && options_.refine_peaks && last.valid && next.valid &&
-                current.row < last.row && current.row <= next.row) {
-                Sample crest = refine(last.distance, next.distance);
+            if (current.row < skyline_ + refine_margin_rows && options_.refine_peaks && previous.valid && next.valid &&
+                current.row < previous.row && current.row <= next.row) {
+                Sample crest = refine(previous.distance, next.distance);
                 if (crest.row < current.row) {
                     if (crest.distance < current.distance) {
-                        emit(last, crest);
+                        emit(previous, crest);
                         emit(crest, current);
                     } else {
-                        emit(last, current);
+                        emit(previous, current);
                         emit(current, crest);
-                        last = crest;
+                        between = crest;
+                        last_between = true;
                         stepped = true;
                     }
                 } else {
-                    emit(last, current);
+                    emit(previous, current);
                 }
             } else {
-                emit(last, current);
+                emit(previous, current);
             }
-            if (!stepped && options_.refine_peaks && more && current.valid && !next.valid) {
+            if (!stepped && ends) {
                 // The terrain ends here (the DEM's edge, or nodata): find where, so that its silhouette does not
                 // fall short by up to a step.
                 Sample edge = last_valid(current, next.distance);
                 emit(current, edge);
-                last = edge;
+                between = edge;
+                last_between = true;
                 stepped = true;
             }
-            if (!stepped) last = current;
+            if (!stepped) {
+                last = n;
+                last_between = false;
+            }
             if (!more || done(next)) break;
-            current = next;
+            ++n;
         }
     }
 
@@ -274,33 +540,11 @@ private:
         return found;
     }
 
-    double next_distance(double d) {
-        const double longest = level_max_step_[level_along(d)];
-        double step = longest;
-        if (options_.schedule == Schedule::Exponential) step = std::clamp(growth_ * d, min_step_, longest);
-        return std::min(d + step, options_.max_distance);
-    }
-
+    // The terrain at any distance d (between the schedule's steps).
     Sample evaluate(double d) {
-        ++samples_;
+        const Step step = sampling_.step(d);
         Sample s;
-        s.distance = d;
-        const double g = d * inverse_knot_step_;
-        const int m = g < knots_ - 2 ? static_cast<int>(g) : knots_ - 2;  // compared before the cast: g may be huge
-        const double f = g - m;
-        const double c = knot_col_[m] + f * (knot_col_[m + 1] - knot_col_[m]);
-        const double r = knot_row_[m] + f * (knot_row_[m + 1] - knot_row_[m]);
-        s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
-        if (s.outside) return s;
-        const int k = d >= level_from_[level_] ? level_along(d) : level_at(d);
-        s.level = k;
-        s.col_at = (c - level_offset_[k]) * level_scale_[k];
-        s.row_at = (r - level_offset_[k]) * level_scale_[k];
-        const double z = bilinear(dem_.level(k), s.col_at, s.row_at);
-        if (std::isnan(z)) return s;
-        const double rise = z - scene_.eye - drop_factor_ * d * d;
-        s.row = half_height_ - scale_ * rise / d;
-        s.valid = true;
+        evaluate_block(&step, 1, &s);
         return s;
     }
 
@@ -311,7 +555,7 @@ private:
         if (!options_.early_exit) return false;
         if (skyline_ <= 0.0 || next.outside) return true;
         if (!scene_.highest) return false;
-        return half_height_ - scale_ * bound_[segment_of(next.distance)] >= skyline_;
+        return bound_[next.segment] >= skyline_;
     }
 
     // The highest point (smallest row) of the terrain between distances a and
@@ -365,40 +609,135 @@ private:
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
         const double span = near.row - far.row;
-        const double per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
-        // Locals, not members, in the loop: its byte stores could alias any member, forcing reloads.
+        Run run;
+        run.top = top;
+        run.end = horizon_;
+        run.near_row = near.row;
+        run.per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
+        run.near_distance = near.distance;
+        run.distance_span = far.distance - near.distance;
+        run.near_shade = near_shade;
+        run.shade_span = far_shade - near_shade;
         const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
         std::uint8_t* const view = want_shade ? tile_.view.data() + base : nullptr;
         float* const distances = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
         std::uint8_t* const classes = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
-        std::uint8_t* const mask = tile_.mask.empty() ? nullptr : tile_.mask.data() + base;
-        const double near_row = near.row, near_distance = near.distance;
-        const double distance_span = far.distance - near.distance, shade_span = far_shade - near_shade;
-        const double* const breaks = options_.breaks.data();
-        const int end = horizon_;
-        // The class is tracked, not searched: the top row's class is found
-        // from the last emit's, as the march moves away only slowly, and rows
-        // go down the image, so along this loop distance only falls.
-        int d = class_hint_;
-        const double top_distance =
-            near_distance + (per_row > 0.0 ? std::clamp((near_row - (top + 0.5)) * per_row, 0.0, 1.0) : 1.0) *
-                                distance_span;
-        while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
-        for (int r = top; r < end; ++r) {
-            const double t = per_row > 0.0 ? std::clamp((near_row - (r + 0.5)) * per_row, 0.0, 1.0) : 1.0;
-            const double distance = near_distance + t * distance_span;
-            while (d > 0 && distance < breaks[d - 1]) --d;
-            if (view) {
-                const double v = near_shade + t * shade_span;
-                const int s = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
-                view[r] = static_cast<std::uint8_t>(distance_classes * s + d);
+        switch ((view ? 1 : 0) | (distances ? 2 : 0) | (classes ? 4 : 0)) {
+            case 0: break;
+            case 1: class_hint_ = fill<true, false, false>(run, view, distances, classes); break;
+            case 2: fill<false, true, false>(run, view, distances, classes); break;
+            case 3: class_hint_ = fill<true, true, false>(run, view, distances, classes); break;
+            case 4: class_hint_ = fill<false, false, true>(run, view, distances, classes); break;
+            case 5: class_hint_ = fill<true, false, true>(run, view, distances, classes); break;
+            case 6: class_hint_ = fill<false, true, true>(run, view, distances, classes); break;
+            default: class_hint_ = fill<true, true, true>(run, view, distances, classes); break;
+        }
+        if (!tile_.mask.empty()) {
+            std::uint8_t* const mask = tile_.mask.data() + base;
+            if (horizon_ - top <= short_run_rows) {
+                for (int r = top; r < horizon_; ++r) mask[r] = 255;
+            } else {
+                std::fill(mask + top, mask + horizon_, std::uint8_t{255});
             }
-            if (distances) distances[r] = static_cast<float>(distance);
-            if (classes) classes[r] = static_cast<std::uint8_t>(d + 1);
-            if (mask) mask[r] = 255;
-            if (r == top) class_hint_ = d;
         }
         horizon_ = top;
+    }
+
+    // One fill: rows [top, end) of a column, where the segment between two
+    // samples newly shows. Row r's line of sight meets the segment at
+    // t = (near_row - (r + 0.5)) / span from the near end, 0 to 1.
+    struct Run {
+        int top = 0;
+        int end = 0;
+        double near_row = 0.0;
+        double per_row = 0.0;  // 1 / span, or 0 when the fill takes the far end's values throughout
+        double near_distance = 0.0;
+        double distance_span = 0.0;
+        double near_shade = 0.0;
+        double shade_span = 0.0;
+    };
+
+    // Writes a run into the planes that the template flags name and returns
+    // the distance class of its top row. Distance and shade are interpolated
+    // at t. Distance only falls down the run (t falls), so the class is
+    // constant over stretches of rows: the top row's is found from the last
+    // fill's (the march moves away only slowly), and each stretch ends where
+    // the distance, computed exactly as for the distance plane, drops below
+    // the class's lower break, found by bisection. The loops over rows
+    // within a stretch have no branches, so that the compiler vectorises them.
+    template <bool View, bool Distance, bool Classes>
+    int fill(const Run& run, std::uint8_t* view, float* distances, std::uint8_t* classes) const {
+        const double near_row = run.near_row - 0.5, per_row = run.per_row;
+        const double near_distance = run.near_distance, distance_span = run.distance_span;
+        const auto t_at = [=](int r) { return per_row > 0.0 ? std::clamp((near_row - r) * per_row, 0.0, 1.0) : 1.0; };
+        const auto distance_at = [=](int r) { return near_distance + t_at(r) * distance_span; };
+        if (run.end - run.top <= short_run_rows) {
+            // A few rows (most fills far off): one pass over them, with nothing to set up.
+            const double* const breaks = options_.breaks.data();
+            int d = class_hint_;
+            if constexpr (View || Classes) {
+                const double top_distance = distance_at(run.top);
+                while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
+            }
+            int top_class = d;
+            for (int r = run.top; r < run.end; ++r) {
+                const double t = t_at(r);
+                const double distance = near_distance + t * distance_span;
+                if constexpr (View || Classes) {
+                    while (d > 0 && distance < breaks[d - 1]) --d;
+                    if (r == run.top) top_class = d;
+                }
+                if constexpr (Distance) distances[r] = static_cast<float>(distance);
+                if constexpr (View) {
+                    const double v = run.near_shade + t * run.shade_span;
+                    const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
+                    view[r] = static_cast<std::uint8_t>(distance_classes * shade + d);
+                }
+                if constexpr (Classes) classes[r] = static_cast<std::uint8_t>(d + 1);
+            }
+            return top_class;
+        }
+        if constexpr (Distance) {
+            for (int r = run.top; r < run.end; ++r) distances[r] = static_cast<float>(distance_at(r));
+        }
+        if constexpr (!View && !Classes) {
+            return class_hint_;
+        } else {
+            const double* const breaks = options_.breaks.data();
+            int d = class_hint_;
+            const double top_distance = distance_at(run.top);
+            while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
+            while (d > 0 && top_distance < breaks[d - 1]) --d;
+            const int top_class = d;
+            const double near_shade = run.near_shade, shade_span = run.shade_span;
+            for (int r = run.top; r < run.end;) {
+                // Rows [r, stop) have class d: the distance is at least breaks[d - 1] there and below it from stop on.
+                int stop = run.end;
+                if (d > 0 && distance_at(run.end - 1) < breaks[d - 1]) {
+                    int lo = r, hi = run.end - 1;  // distance_at(lo) >= the break > distance_at(hi)
+                    while (hi - lo > 1) {
+                        const int mid = lo + (hi - lo) / 2;
+                        (distance_at(mid) >= breaks[d - 1] ? lo : hi) = mid;
+                    }
+                    stop = hi;
+                }
+                if constexpr (View) {
+                    const int base = d;
+                    for (int i = r; i < stop; ++i) {
+                        const double v = near_shade + t_at(i) * shade_span;
+                        const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
+                        view[i] = static_cast<std::uint8_t>(distance_classes * shade + base);
+                    }
+                }
+                if constexpr (Classes) std::fill(classes + r, classes + stop, static_cast<std::uint8_t>(d + 1));
+                r = stop;
+                if (r < run.end) {
+                    const double distance = distance_at(r);
+                    while (d > 0 && distance < breaks[d - 1]) --d;
+                }
+            }
+            return top_class;
+        }
     }
 
     // Rows [top, horizon) come into view right behind nodata: unknown, so flagged as gaps.
@@ -415,7 +754,8 @@ private:
     void fill_rows(std::vector<T>& plane, int first, int end, T value) const {
         if (plane.empty()) return;
         const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
-        std::fill(plane.begin() + base + first, plane.begin() + base + end, value);
+        T* const column = plane.data() + base;  // a pointer, not an iterator: std::fill of bytes is then a memset
+        std::fill(column + first, column + end, value);
     }
 
     // Sky above the horizon: 16 grades by the elevation angle of the line of
@@ -446,14 +786,34 @@ private:
         }
     }
 
-    // Copies the tile into the row-major outputs, a row at a time.
+    // Copies the tile into the row-major outputs: a full tile of adjacent
+    // columns in square blocks transposed in registers, the rest (a last,
+    // narrower tile, or interleaved columns) an element at a time.
     template <typename T>
     void write_plane(const std::vector<T>& tile, T* out) const {
         if (tile.empty()) return;
         const int rows = camera_.image_height;
         const std::size_t width = camera_.image_width;
         const int n = static_cast<int>(tile_.columns.size());
-        for (int r = 0; r < rows; ++r) {
+        const bool adjacent = n == columns_per_task && tile_.columns.back() - tile_.columns.front() == n - 1;
+        constexpr int block = sizeof(T) == 1 ? 16 : 4;
+        static_assert(columns_per_task % block == 0, "a tile holds whole blocks");
+        int r = 0;
+        if (adjacent) {
+            T* const corner = out + tile_.columns.front();
+            for (; r + block <= rows; r += block) {
+                for (int k = 0; k < columns_per_task; k += block) {
+                    const T* source = tile.data() + static_cast<std::size_t>(k) * rows + r;
+                    T* target = corner + r * width + k;
+                    if constexpr (sizeof(T) == 1) {
+                        transpose_16x16(source, rows, target, width);
+                    } else {
+                        transpose_4x4(source, rows, target, width);
+                    }
+                }
+            }
+        }
+        for (; r < rows; ++r) {
             T* line = out + r * width;
             for (int k = 0; k < n; ++k) line[tile_.columns[k]] = tile[static_cast<std::size_t>(k) * rows + r];
         }
@@ -470,30 +830,25 @@ private:
     const Pyramid& dem_;
     const Camera& camera_;
     const Options& options_;
+    const Sampling& sampling_;
     Tile tile_;
-    double drop_factor_ = 0.0;
-    double growth_ = 0.0;
-    double min_step_ = 0.0;
     double half_height_ = 0.0;
     double top_angle_ = 0.0;
-    int level_count_ = 1;
     double last_col_ = 0.0;  // samples beyond these DEM coordinates (or before -2) are off the DEM
     double last_row_ = 0.0;
-    double level_scale_[max_levels] = {};
-    double level_offset_[max_levels] = {};
-    double level_max_step_[max_levels] = {};
-    double level_from_[max_levels] = {};
-    double knot_step_ = 1.0;
-    double inverse_knot_step_ = 1.0;
-    int segments_ = 1;
-    int knots_ = 3;
+    double inner_col_[max_levels] = {};  // interior of each level: bilinear reads need no edge handling below these
+    double inner_row_[max_levels] = {};
+    double quiet_margin_ = 0.0;  // samples more than this many rows below the skyline need no emit
     std::vector<double> knot_col_;
     std::vector<double> knot_row_;
     std::vector<double> bound_;
+    std::vector<Sample> block_;     // evaluated schedule entries first_ .. first_ + count_ - 1
+    std::vector<Step> own_steps_;   // the block's steps, when the schedule has no table
+    long first_ = 0;
+    int count_ = 0;
+    double cursor_ = -1.0;          // distance of the last step generated without a table; < 0 before the first
     int slot_ = 0;
-    int level_ = 0;
     int class_hint_ = 0;      // distance class of the top row of the last fill
-    double level_until_ = infinity;
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;
     double scale_ = 1.0;
@@ -591,7 +946,9 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     Pyramid highest;
     if (options.early_exit) highest = Pyramid(dem, Reduce::Max, max_levels);
 
+    const Sampling sampling(options, camera, map, dem_levels.levels());
     Scene scene;
+    scene.sampling = &sampling;
     scene.dem = &dem_levels;
     scene.shade = outputs.view ? &shade_levels : nullptr;
     scene.highest = options.early_exit ? &highest : nullptr;
@@ -618,15 +975,35 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     double samples = 0.0;
     std::exception_ptr failure;
 
-    auto work = [&]() {
+    // Every worker first writes a band of rows of each output, and waits for
+    // the others: the system zeroes an output's fresh pages when they are first
+    // written, which goes faster in long runs on all threads at once than in
+    // the short row pieces of the tiles.
+    std::atomic<int> bands_done{0};
+    const std::size_t pixels = static_cast<std::size_t>(camera.image_width) * camera.image_height;
+    const auto touch = [&](int band) {
+        const std::size_t begin = pixels * band / threads, end = pixels * (band + 1) / threads;
+        if (outputs.view) std::fill(outputs.view + begin, outputs.view + end, std::uint8_t{0});
+        if (outputs.distance) std::fill(outputs.distance + begin, outputs.distance + end, 0.0f);
+        if (outputs.classes) std::fill(outputs.classes + begin, outputs.classes + end, std::uint8_t{0});
+        if (outputs.mask) std::fill(outputs.mask + begin, outputs.mask + end, std::uint8_t{0});
+        bands_done.fetch_add(1);
+        while (bands_done.load() < threads) std::this_thread::yield();
+    };
+
+    auto work = [&](int band) {
+        touch(band);
         try {
             ColumnRenderer renderer(scene);
             while (!stop.load(std::memory_order_relaxed)) {
-                const int task = next_task.fetch_add(1);
-                if (task >= tasks) break;
-                const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
-                renderer.run(mine, stop);
-                columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
+                const int claim = next_task.fetch_add(tasks_per_claim);
+                if (claim >= tasks) break;
+                for (int task = claim; task < std::min(tasks, claim + tasks_per_claim); ++task) {
+                    if (stop.load(std::memory_order_relaxed)) break;
+                    const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
+                    renderer.run(mine, stop);
+                    columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
+                }
             }
             std::lock_guard<std::mutex> lock(mutex);
             samples += renderer.samples();
@@ -642,7 +1019,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
 
     std::vector<std::thread> pool;
     pool.reserve(threads);
-    for (int i = 0; i < threads; ++i) pool.emplace_back(work);
+    for (int i = 0; i < threads; ++i) pool.emplace_back(work, i);
 
     bool cancelled = false;
     std::exception_ptr report_failure;
