@@ -117,15 +117,16 @@ class Mode:
     fractal_km: float
     sweep_paper: bool
     cell_sweep_m: tuple
+    cell_sweep_widths: tuple
     reference_check: bool
     peers: bool
     pov_sizes: tuple
 
 
 FULL = Mode("full", None, scenes.WIDTHS, 5, (360, 600, 1200, 2000, 4000), (5, 10, 20, 35, 50), 100.0, True,
-            (90, 30, 10), True, True, ((1200, 800), (4000, 2667)))
+            (90, 30, 10), (1200, 360), True, True, ((1200, 800), (4000, 2667)))
 QUICK = Mode("quick", ("analytic", "lefka_summit"), (360, 1200), 1, (360, 720, 1200), (5, 10, 20), 50.0, False,
-             (90, 30), False, False, ((1200, 800),))
+             (90, 30), (1200,), False, False, ((1200, 800),))
 
 
 def row_of(scene, width, strategy: Strategy, timed, reference_core, values) -> dict:
@@ -225,20 +226,26 @@ def cost_growth(folder: str, scene_list: list, mode: Mode, log) -> tuple:
 
     lefka = scenes.lefka_ori_path()
     source = lefka or by_name["analytic"].dem
-    times, samples = [], []
-    for cell in mode.cell_sweep_m:
-        dem = scenes.warp_to_utm(source, os.path.join(folder, f"cells_{cell:g}m.tif"), float(cell))
-        sweep_scene = scenes.lefka_summit(dem) if lefka else scenes.Scene(
-            "analytic", "", dem, by_name["analytic"].observer, target=by_name["analytic"].target)
-        timed = timed_render(sweep_scene.render_kwargs(1200), mode.repeats, save_outputs=False)
-        rows.append(dict(sweep="cell_m", scene=f"{'lefka_summit' if lefka else 'analytic'} in UTM 35N",
-                         strategy="default", x=cell, core_s=timed.core, samples=timed.result.samples,
-                         cells_read=timed.result.cells_read))
-        times.append(timed.core)
-        samples.append(timed.result.samples)
     label = "lefka_summit" if lefka else "analytic"
-    slopes[f"core vs cell size (default, {label} warped to UTM 35N)"] = slope(mode.cell_sweep_m, times)
-    slopes[f"samples vs cell size (default, {label})"] = slope(mode.cell_sweep_m, samples)
+    dems = {cell: scenes.warp_to_utm(source, os.path.join(folder, f"cells_{cell:g}m.tif"), float(cell))
+            for cell in mode.cell_sweep_m}
+    # A level of detail serves once its cell is no wider than a pixel's footprint. At 1200 px a pixel spans
+    # 13 m at 15 km, so none serves within reach for these cells; at 360 px it spans 44 m, so the 10 m DEM
+    # reads its 20 m level beyond 6.8 km and its 40 m level beyond 13.6 km (the 30 and 90 m DEMs none).
+    for width in mode.cell_sweep_widths:
+        times, samples = [], []
+        for cell in mode.cell_sweep_m:
+            dem = dems[cell]
+            sweep_scene = scenes.lefka_summit(dem) if lefka else scenes.Scene(
+                "analytic", "", dem, by_name["analytic"].observer, target=by_name["analytic"].target)
+            timed = timed_render(sweep_scene.render_kwargs(width), mode.repeats, save_outputs=False)
+            rows.append(dict(sweep=f"cell_m at {width} px", scene=f"{label} in UTM 35N",
+                             strategy="default", x=cell, core_s=timed.core, samples=timed.result.samples,
+                             cells_read=timed.result.cells_read))
+            times.append(timed.core)
+            samples.append(timed.result.samples)
+        slopes[f"core vs cell size (default, {label} warped to UTM 35N, {width} px)"] = slope(mode.cell_sweep_m, times)
+        slopes[f"samples vs cell size (default, {label}, {width} px)"] = slope(mode.cell_sweep_m, samples)
     log("  cell size sweep done")
     return rows, slopes
 
