@@ -261,17 +261,19 @@ def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
 
     The outputs are the view, distance and classes images, and the view's mask
     when the engine makes one; each is allocated and filled once with numpy.
+    The floor and the default render are timed in alternation (floor, render,
+    floor, render, ...), with nothing saved in between, so that both meet the
+    same state of the machine; `default_core` (the scene's own timing, which
+    saves GeoTIFFs between renders) is reported beside it.
     """
     kwargs = scene.render_kwargs(4000)
-    if default_core is None:
-        timed = timed_render(kwargs, mode.repeats, save_outputs=False)
-        default_core, result = timed.core, timed.result
-    else:
-        result = pr.render(**kwargs)
+    result = pr.render(**kwargs)
     with_mask = getattr(result, "mask", None) is not None
     (xoff, yoff, xsize, ysize), how = render_window(kwargs, result)
-    reads, writes = [], []
+    reads, writes, cores = [], [], []
     height, width = result.camera.image_height, result.camera.image_width
+    cells_read = result.cells_read
+    del result
     for _ in range(max(5, mode.repeats)):
         started = time.perf_counter()
         dataset = gdal.Open(kwargs["dem"])
@@ -291,12 +293,13 @@ def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
             del mask
         writes.append(time.perf_counter() - started)
         del view, distance, classes
-    read, write = statistics.median(reads), statistics.median(writes)
+        cores.append(pr.render(**kwargs).timings["core"])
+    read, write, core = statistics.median(reads), statistics.median(writes), statistics.median(cores)
     return dict(scene=scene.name, width=width, height=height, max_distance=scene.max_distance,
                 window=(xoff, yoff, xsize, ysize), window_source=how, cells=xsize * ysize,
-                cells_read=result.cells_read, outputs="view, distance, classes" + (", mask" if with_mask else ""),
-                read_s=read, write_s=write, floor_s=read + write,
-                core_s=default_core, ratio=default_core / (read + write))
+                cells_read=cells_read, outputs="view, distance, classes" + (", mask" if with_mask else ""),
+                read_s=read, write_s=write, floor_s=read + write, core_s=core,
+                core_with_saves_s=default_core, ratio=core / (read + write))
 
 
 class LoadMonitor:
@@ -662,8 +665,11 @@ def summary(mode: Mode, info: dict, rows: list, cost_rows: list, slopes: dict, f
                     f"{floor['cells']} cells ({floor['window_source']}; cells_read {floor['cells_read']}): "
                     f"read {1000 * floor['read_s']:.1f} ms + write outputs ({floor['outputs']}) "
                     f"{1000 * floor['write_s']:.1f} ms = "
-                    f"{1000 * floor['floor_s']:.1f} ms; default core {1000 * floor['core_s']:.0f} ms; "
-                    f"ratio {floor['ratio']:.1f}x (target <= 3x): {verdict}."]
+                    f"{1000 * floor['floor_s']:.1f} ms; default core {1000 * floor['core_s']:.0f} ms (timed in "
+                    f"alternation with the floor; "
+                    + (f"{1000 * floor['core_with_saves_s']:.0f} ms in the scene's own rows, which save GeoTIFFs "
+                       f"between renders" if floor.get("core_with_saves_s") else "no scene rows") +
+                    f"); ratio {floor['ratio']:.1f}x (target <= 3x): {verdict}."]
     out += ["", "## All rows", ""]
     out.append(markdown_table(["scene", "width"] + [h for h, _ in TABLE_COLUMNS],
                               [[r["scene"], r["width"]] + table_cells(r) for r in rows]))

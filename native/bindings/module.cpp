@@ -257,7 +257,8 @@ lod, lod_pixels : bool, float
 refine_peaks : bool
     Locate exposed crests between samples by golden-section search.
 early_exit : bool
-    Stop a column once nothing farther can show in it.
+    Stop a column once nothing farther can show in it, and skip the
+    stretches of it where nothing can (both bounded by max levels of the DEM).
 column_order : {'adjacent', 'interleaved'}
     Render runs of neighbouring columns together (cache-friendly), or spread.
 threads : int

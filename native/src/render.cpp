@@ -29,9 +29,9 @@ constexpr double infinity = std::numeric_limits<double>::infinity();
 constexpr double inverse_golden = 0.6180339887498949;  // 1 / phi
 constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width (bisection: 2e-5)
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
-constexpr int columns_per_task = 16;                   // columns a worker renders before writing them out
+constexpr int columns_per_task = 32;                   // columns a worker renders before writing them out
 constexpr int short_run_rows = 8;                      // fills of at most this many rows take a single plain loop
-constexpr int tasks_per_claim = 16;                    // tasks a worker takes at a time: 256 adjacent columns, so
+constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time: 64 adjacent columns, so
                                                        // that workers rarely write the same cache lines of a row
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
@@ -62,6 +62,21 @@ struct Step {
     int level = 0;          // level of detail read there
 };
 
+// Distance from which level of detail k (cells 2^k times the DEM's) serves:
+// where its cell is no wider than lod_pixels footprints of a pixel, d * pixel_angle.
+double level_start(const Options& options, double pixel_angle, int k) {
+    return k == 0 ? 0.0 : options.cell_size * std::ldexp(1.0, k) / (options.lod_pixels * pixel_angle);
+}
+
+// The levels of detail a render can read: those serving within the reach.
+int levels_within_reach(const Options& options, const Camera& camera) {
+    if (!options.level_of_detail) return 1;
+    const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
+    int levels = 1;
+    while (levels < max_levels && level_start(options, pixel_angle, levels) <= options.max_distance) ++levels;
+    return levels;
+}
+
 // The distances sampled along every column, and the levels of detail and
 // longest steps that go with them.
 class Sampling {
@@ -77,8 +92,7 @@ public:
             level_scale[k] = 1.0 / size;
             level_offset[k] = 0.5 * (size - 1.0);
             level_max_step_[k] = options.max_step_cells * options.cell_size * size;
-            // Level k serves once its cell is no wider than lod_pixels footprints of a pixel, d * pixel_angle.
-            level_from_[k] = k == 0 ? 0.0 : options.cell_size * size / (options.lod_pixels * pixel_angle);
+            level_from_[k] = level_start(options, pixel_angle, k);
         }
         min_step = std::min(options.min_step, level_max_step_[0]);
         knot_step = map.step;
@@ -189,7 +203,8 @@ public:
         : scene_(scene), dem_(*scene.dem), camera_(*scene.camera), options_(*scene.options),
           sampling_(*scene.sampling) {
         half_height_ = 0.5 * camera_.image_height;
-        top_angle_ = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
+        const double top_angle = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
+        for (int g = 0; g + 1 < distance_classes; ++g) sky_tan_[g] = std::tan((g + 1) * top_angle / distance_classes);
         last_col_ = dem_.level(0).cols + 1.0;
         last_row_ = dem_.level(0).rows + 1.0;
         for (int k = 0; k < dem_.levels(); ++k) {
@@ -315,7 +330,8 @@ private:
             steps = own_steps_.data();
         }
         if (fresh > 1 && count_ > 0 && quiet_row < infinity &&
-            hidden(at(index - 1).distance, steps[fresh - 1], quiet_row)) {
+            hidden(sampling_.table.empty() ? sampling_.step(at(index - 1).distance) : sampling_.table[index - 1],
+                   steps[fresh - 1], quiet_row)) {
             evaluate_block(steps + fresh - 1, 1, block_.data());
             first_ = index + fresh - 1;
             count_ = 1;
@@ -337,13 +353,13 @@ private:
         row = knot_row_[m] + step.fraction * (knot_row_[m + 1] - knot_row_[m]);
     }
 
-    // True when no terrain the column reads between distance a and step `end`
+    // True when no terrain the column reads between steps `start` and `end`
     // can project above image row `quiet_row`: the max levels bound the
     // heights over the box that holds the column's path there (its ends and
     // the knots between), widened by the nodes a bilinear read at the level
     // of detail there can reach; elevation_bound bounds the elevation.
-    bool hidden(double a, const Step& end, double quiet_row) const {
-        const Step start = sampling_.step(a);
+    bool hidden(const Step& start, const Step& end, double quiet_row) const {
+        const double a = start.distance;
         double c0, r0, c1, r1;
         position(start, c0, r0);
         position(end, c1, r1);
@@ -600,7 +616,13 @@ private:
         skyline_ = std::min(skyline_, far.row);
         // Row r is filled when r + 0.5 >= far.row; none above the horizon is unless far.row <= horizon - 0.5.
         if (far.row > horizon_ - 0.5) return;
-        const int top = static_cast<int>(std::max(0.0, std::ceil(far.row - 0.5)));
+        // The first row filled, max(0, ceil(far.row - 0.5)), without a call to ceil: far.row - 0.5 < H here.
+        const double first = far.row - 0.5;
+        int top = 0;
+        if (first > 0.0) {
+            top = static_cast<int>(first);
+            if (top < first) ++top;
+        }
         if (!near.valid && &near != &far) {
             flag_gap(top);
             return;
@@ -770,7 +792,7 @@ private:
             for (int g = 0; g < distance_classes && end > 0; ++g) {
                 int start = 0;
                 if (g + 1 < distance_classes) {
-                    const double row = half_height_ - 0.5 - reach * std::tan((g + 1) * top_angle_ / distance_classes);
+                    const double row = half_height_ - 0.5 - reach * sky_tan_[g];
                     const double first = std::floor(row) + 1.0;  // +-inf or NaN for a degenerate camera
                     start = first > 0.0 ? (first < end ? static_cast<int>(first) : end) : 0;
                 }
@@ -833,7 +855,7 @@ private:
     const Sampling& sampling_;
     Tile tile_;
     double half_height_ = 0.0;
-    double top_angle_ = 0.0;
+    double sky_tan_[distance_classes - 1] = {};  // sky_tan_[g] = tan((g + 1) T / 16), where sky grade g ends
     double last_col_ = 0.0;  // samples beyond these DEM coordinates (or before -2) are off the DEM
     double last_row_ = 0.0;
     double inner_col_[max_levels] = {};  // interior of each level: bilinear reads need no edge handling below these
@@ -939,8 +961,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     require(!std::isnan(ground), "observer: the DEM has no data under the observer; move the observer onto a "
                                  "cell with a height, or fill the DEM's gaps (gdal_fillnodata.py)");
 
-    const int levels = options.level_of_detail ? max_levels : 1;
-    const Pyramid dem_levels(dem, Reduce::Mean, levels);
+    const Pyramid dem_levels(dem, Reduce::Mean, levels_within_reach(options, camera));
     Pyramid shade_levels;
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
     Pyramid highest;

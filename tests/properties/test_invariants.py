@@ -20,7 +20,9 @@ Three kinds of tolerance appear below:
 * different discretisations of one terrain (a geographic DEM and its UTM warp)
   differ by what the resampling changed, which is measured and added;
 * monotony (distance up a column, skyline elevation against eye height) and
-  the plane's horizon formula are checked to 0 or 0.01 px.
+  the plane's horizon formula are checked to 0 or 0.01 px;
+* the march's shortcuts (early exit, skipped hidden stretches) change nothing,
+  bit for bit.
 """
 import dataclasses
 import math
@@ -457,6 +459,19 @@ def test_raising_the_observer_never_raises_the_skyline(folder, terrain, camera, 
     rise_in_pixels = (skyline_elevation(high) - skyline_elevation(low))[inside] / pixel_angle
     note(f"largest rise of the skyline: {rise_in_pixels.max():.3g} px")
     assert np.all(rise_in_pixels <= 0.01)
+
+
+@FAST
+@given(terrain=terrains(), camera=CAMERAS, offset=OFFSETS, holes=HOLES)
+def test_early_exit_and_skipping_hidden_stretches_change_no_pixel(folder, terrain, camera, offset, holes):
+    """The shortcuts drop only samples that could neither fill a row nor move the skyline, so the images
+    are the same bit for bit as with early exit off (which renders every sample to the reach)."""
+    path = utm_dem(folder, "shortcut.tif", terrain, holes)
+    fast = render_unless_observer_on_nodata(path, utm_observer(offset), camera)
+    full = render(path, utm_observer(offset), camera, sampling={"early_exit": False})
+    note(f"samples: {fast.samples:.0f} with early exit, {full.samples:.0f} without")
+    for name in ("view", "classes", "mask", "distance", "skyline"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(full, name), err_msg=name)
 
 
 PLANE_CELL = 600.0  # 200 x 200 cells: a 120 km square, so that no horizon reaches its edges

@@ -42,7 +42,7 @@ struct Options {
     bool level_of_detail = true;       // read far samples from coarser mean levels, no finer than a pixel's footprint
     double lod_pixels = 1.0;           // a level is read once its cell is at most this many pixel footprints wide
     bool refine_peaks = true;          // locate each exposed crest between samples by golden-section search
-    bool early_exit = true;            // stop a column once nothing farther can show in it
+    bool early_exit = true;            // stop a column once nothing farther can show in it; skip stretches where nothing can
     ColumnOrder column_order = ColumnOrder::Adjacent;  // which columns a worker renders together
     int threads = 0;                   // worker threads; 0 means one per core
     std::array<double, distance_classes - 1> breaks{};  // upper bounds of distance classes 0..14, metres, increasing
