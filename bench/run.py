@@ -559,6 +559,24 @@ def target_rows(rows: list) -> list:
     return out
 
 
+DOMINANCE_KEYS = ("skyline_rms_px", "skyline_max_px", "class_change")
+
+
+def dominating_rows(rows: list) -> list:
+    """Paper and uniform strategies that match or beat the default on core time and on every error of
+    DOMINANCE_KEYS in the same scene and width: the strategies that would put the default off the front."""
+    defaults = {(r["scene"], r["width"]): r for r in rows if r["family"] == "default"}
+    out = []
+    for r in rows:
+        d = defaults.get((r["scene"], r["width"]))
+        if r["family"] not in ("paper", "uniform") or d is None:
+            continue
+        if r["core_s"] <= d["core_s"] and all(r[k] <= d[k] for k in DOMINANCE_KEYS):
+            out.append([r["scene"], r["width"], r["strategy"], f"{1000 * r['core_s']:.1f}",
+                        f"{1000 * d['core_s']:.1f}"] + [f"{r[k]:.3g} / {d[k]:.3g}" for k in DOMINANCE_KEYS])
+    return out
+
+
 def ablation_rows(rows: list) -> list:
     """Per scene and width, each ablation's core time relative to the default timed alternately with it."""
     defaults = {(r["scene"], r["width"]): r for r in rows if r["family"] == "default"}
@@ -670,6 +688,13 @@ def summary(mode: Mode, info: dict, rows: list, cost_rows: list, slopes: dict, f
                     + (f"{1000 * floor['core_with_saves_s']:.0f} ms in the scene's own rows, which save GeoTIFFs "
                        f"between renders" if floor.get("core_with_saves_s") else "no scene rows") +
                     f"); ratio {floor['ratio']:.1f}x (target <= 3x): {verdict}."]
+    beaten = dominating_rows(rows)
+    out += ["", "Front check: paper or uniform strategies at least as fast as the default with no larger skyline "
+                "RMS, skyline max and class change, in the same scene and width: "
+                + ("none." if not beaten else f"{len(beaten)}:"), ""]
+    if beaten:
+        out.append(markdown_table(["scene", "width", "strategy", "core ms", "default core ms"]
+                                  + [f"{k} (it / default)" for k in DOMINANCE_KEYS], beaten))
     out += ["", "## All rows", ""]
     out.append(markdown_table(["scene", "width"] + [h for h, _ in TABLE_COLUMNS],
                               [[r["scene"], r["width"]] + table_cells(r) for r in rows]))
