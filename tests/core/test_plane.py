@@ -102,3 +102,13 @@ def test_plane_distances_follow_the_line_of_sight(plane):
     # Tolerance 0.5 %: distances are interpolated linearly between samples whose
     # spacing is one pixel's angle times the distance.
     np.testing.assert_allclose(result.distance[rows[inside], column], expected[inside], rtol=5e-3)
+
+
+def test_a_schedule_too_long_to_keep_is_generated_column_by_column(plane):
+    """Uniform 1 cm steps to 15 km are 1.5 million a column, more than the 2^20 the core keeps in one
+    table for all columns: each column then generates its own steps, and the horizon is the same."""
+    sampling = {"schedule": "uniform", "max_step_cells": 0.01 / CELL, "refine_peaks": False, "lod": False,
+                "early_exit": False}
+    result = pr.render(str(plane), CENTRE, azimuth=33.0, observer_height=1.5, image_width=5, sampling=sampling)
+    assert result.samples > 5 * 2 ** 20
+    np.testing.assert_allclose(result.skyline, expected_horizon(result, 1.5, 15000.0, 0.13), atol=0.05)
