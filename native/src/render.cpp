@@ -31,8 +31,8 @@ constexpr int golden_iterations = 16;                  // shrinks a bracket to 0
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
 constexpr int columns_per_task = 32;                   // columns a worker renders before writing them out
 constexpr int short_run_rows = 8;                      // fills of at most this many rows take a single plain loop
-constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time: 64 adjacent columns, so
-                                                       // that workers rarely write the same cache lines of a row
+constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time, at most: 128 adjacent columns,
+                                                       // so that workers rarely write the same cache lines of a row
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
@@ -987,6 +987,8 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
     threads = std::clamp(threads, 1, tasks);
 
+    // Claims small enough that every worker gets at least 8 of them, so that none is left alone at the end.
+    const int claim_size = std::clamp(tasks / (8 * threads), 1, tasks_per_claim);
     std::atomic<int> next_task{0};
     std::atomic<int> columns_done{0};
     std::atomic<bool> stop{false};
@@ -1017,9 +1019,9 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         try {
             ColumnRenderer renderer(scene);
             while (!stop.load(std::memory_order_relaxed)) {
-                const int claim = next_task.fetch_add(tasks_per_claim);
+                const int claim = next_task.fetch_add(claim_size);
                 if (claim >= tasks) break;
-                for (int task = claim; task < std::min(tasks, claim + tasks_per_claim); ++task) {
+                for (int task = claim; task < std::min(tasks, claim + claim_size); ++task) {
                     if (stop.load(std::memory_order_relaxed)) break;
                     const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
                     renderer.run(mine, stop);
