@@ -6,6 +6,14 @@
 // horizon of the column and the new sample are filled front to back, with the
 // distance and shade interpolated along the segment between consecutive
 // samples, so that no row is left empty between them.
+//
+// The distances do not depend on the column, so they and what goes with them
+// (1/d, the curvature drop, the lattice knot, the level of detail) are
+// computed once a render. A column evaluates them a block at a time; while
+// it is quiet (nothing it reads can fill a row), a block whose terrain the
+// DEM's max levels show to be hidden is skipped but for its last sample, and
+// the column stops once nothing ahead can show. Columns are rendered in tiles
+// of neighbours, which read the same DEM cells, and written out in blocks.
 #include "perspective/render.hpp"
 
 #include "transpose.hpp"
