@@ -293,16 +293,10 @@ private:
             const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
             if (std::isfinite(c0) && std::isfinite(c1)) {
                 const int k = std::min(highest.levels() - 1, std::max(bound_level, sampling_.level_at(b)));
-                const Grid& grid = highest.level(k);
                 // Clamped before the cast: a knot may lie anywhere the frame map says, far off the DEM.
                 const auto node = [](double v) { return static_cast<int>(std::floor(std::clamp(v, -1e9, 1e9))); };
-                const int j0 = std::max(0, (node(std::min(c0, c1)) >> k) - 1);
-                const int j1 = std::min(grid.cols - 1, ((node(std::max(c0, c1)) + 1) >> k) + 1);
-                const int i0 = std::max(0, (node(std::min(r0, r1)) >> k) - 1);
-                const int i1 = std::min(grid.rows - 1, ((node(std::max(r0, r1)) + 1) >> k) + 1);
-                for (int i = i0; i <= i1; ++i) {
-                    for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
-                }
+                top = highest_blocks(k, (node(std::min(c0, c1)) >> k) - 1, ((node(std::max(c0, c1)) + 1) >> k) + 1,
+                                     (node(std::min(r0, r1)) >> k) - 1, ((node(std::max(r0, r1)) + 1) >> k) + 1);
             }
             if (top > -infinity) {
                 suffix = std::max(suffix, elevation_bound(top - scene_.eye, sampling_.drop_factor,
@@ -310,6 +304,21 @@ private:
             }
             bound_[m] = half_height_ - scale_ * suffix;
         }
+    }
+
+    // The highest value of max level k over its blocks (j0..j1, i0..i1), as
+    // far as they lie on the level; -inf when none does, or all are nodata.
+    double highest_blocks(int k, int j0, int j1, int i0, int i1) const {
+        const Grid& grid = scene_.highest->level(k);
+        j0 = std::max(j0, 0);
+        i0 = std::max(i0, 0);
+        j1 = std::min(j1, grid.cols - 1);
+        i1 = std::min(i1, grid.rows - 1);
+        double top = -infinity;
+        for (int i = i0; i <= i1; ++i) {
+            for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
+        }
+        return top;
     }
 
     // The samples of the column's schedule are evaluated a block at a time
@@ -394,15 +403,10 @@ private:
         if (lo_col <= hi_col && lo_row <= hi_row) {
             const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
             const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
+            // The finest level whose blocks cover the box three or fewer to a side.
             int k = 0;
             while (k + 1 < highest.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
-            const Grid& grid = highest.level(k);
-            const int gj1 = std::min(grid.cols - 1, j1 >> k), gi1 = std::min(grid.rows - 1, i1 >> k);
-            for (int i = std::min(grid.rows - 1, i0 >> k); i <= gi1; ++i) {
-                for (int j = std::min(grid.cols - 1, j0 >> k); j <= gj1; ++j) {
-                    top = std::max(top, static_cast<double>(grid.at(i, j)));
-                }
-            }
+            top = highest_blocks(k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
         }
         if (top == -infinity) return true;
         const double bound = elevation_bound(top - scene_.eye, sampling_.drop_factor, a, end.distance);
@@ -421,10 +425,9 @@ private:
             s.row = infinity;
             s.shade = -1.0;
             s.valid = false;
-            const int m = step.knot;
-            s.segment = std::min(m, sampling_.segments - 1);
-            const double c = knot_col_[m] + step.fraction * (knot_col_[m + 1] - knot_col_[m]);
-            const double r = knot_row_[m] + step.fraction * (knot_row_[m + 1] - knot_row_[m]);
+            s.segment = std::min(step.knot, sampling_.segments - 1);
+            double c, r;
+            position(step, c, r);
             const int k = step.level;
             s.level = k;
             s.col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
@@ -432,16 +435,9 @@ private:
             const Grid& grid = dem_.level(k);
             double z;
             if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
-                // bilinear()'s interior case, with the level's bounds kept in doubles.
+                // bilinear()'s interior test, with the level's bounds kept in doubles.
                 s.outside = false;
-                const int j = static_cast<int>(s.col_at);
-                const int i0 = static_cast<int>(s.row_at);
-                const double a = s.col_at - j;
-                const double b = s.row_at - i0;
-                const float* p = grid.data + static_cast<std::size_t>(i0) * grid.cols + j;
-                const double upper = p[0] + a * (p[1] - p[0]);
-                const double lower = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
-                z = upper + b * (lower - upper);
+                z = bilinear_inside(grid, s.col_at, s.row_at);
             } else {
                 s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
                 if (s.outside) continue;
@@ -699,30 +695,33 @@ private:
     int fill(const Run& run, std::uint8_t* view, float* distances, std::uint8_t* classes) const {
         const double near_row = run.near_row - 0.5, per_row = run.per_row;
         const double near_distance = run.near_distance, distance_span = run.distance_span;
+        const double near_shade = run.near_shade, shade_span = run.shade_span;
+        const double* const breaks = options_.breaks.data();
         const auto t_at = [=](int r) { return per_row > 0.0 ? std::clamp((near_row - r) * per_row, 0.0, 1.0) : 1.0; };
         const auto distance_at = [=](int r) { return near_distance + t_at(r) * distance_span; };
+        // The view value 16 s + d, shade class s = 1 + floor(v 15 / 256) (at most 15) of shade v at t.
+        const auto view_at = [=](double t, int d) {
+            const double v = near_shade + t * shade_span;
+            const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
+            return static_cast<std::uint8_t>(distance_classes * shade + d);
+        };
+        int d = class_hint_;
+        if constexpr (View || Classes) {
+            const double top_distance = distance_at(run.top);
+            while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
+            while (d > 0 && top_distance < breaks[d - 1]) --d;
+        }
+        const int top_class = d;
         if (run.end - run.top <= short_run_rows) {
             // A few rows (most fills far off): one pass over them, with nothing to set up.
-            const double* const breaks = options_.breaks.data();
-            int d = class_hint_;
-            if constexpr (View || Classes) {
-                const double top_distance = distance_at(run.top);
-                while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
-            }
-            int top_class = d;
             for (int r = run.top; r < run.end; ++r) {
                 const double t = t_at(r);
                 const double distance = near_distance + t * distance_span;
                 if constexpr (View || Classes) {
                     while (d > 0 && distance < breaks[d - 1]) --d;
-                    if (r == run.top) top_class = d;
                 }
                 if constexpr (Distance) distances[r] = static_cast<float>(distance);
-                if constexpr (View) {
-                    const double v = run.near_shade + t * run.shade_span;
-                    const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
-                    view[r] = static_cast<std::uint8_t>(distance_classes * shade + d);
-                }
+                if constexpr (View) view[r] = view_at(t, d);
                 if constexpr (Classes) classes[r] = static_cast<std::uint8_t>(d + 1);
             }
             return top_class;
@@ -730,16 +729,7 @@ private:
         if constexpr (Distance) {
             for (int r = run.top; r < run.end; ++r) distances[r] = static_cast<float>(distance_at(r));
         }
-        if constexpr (!View && !Classes) {
-            return class_hint_;
-        } else {
-            const double* const breaks = options_.breaks.data();
-            int d = class_hint_;
-            const double top_distance = distance_at(run.top);
-            while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
-            while (d > 0 && top_distance < breaks[d - 1]) --d;
-            const int top_class = d;
-            const double near_shade = run.near_shade, shade_span = run.shade_span;
+        if constexpr (View || Classes) {
             for (int r = run.top; r < run.end;) {
                 // Rows [r, stop) have class d: the distance is at least breaks[d - 1] there and below it from stop on.
                 int stop = run.end;
@@ -752,12 +742,7 @@ private:
                     stop = hi;
                 }
                 if constexpr (View) {
-                    const int base = d;
-                    for (int i = r; i < stop; ++i) {
-                        const double v = near_shade + t_at(i) * shade_span;
-                        const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
-                        view[i] = static_cast<std::uint8_t>(distance_classes * shade + base);
-                    }
+                    for (int i = r; i < stop; ++i) view[i] = view_at(t_at(i), d);
                 }
                 if constexpr (Classes) std::fill(classes + r, classes + stop, static_cast<std::uint8_t>(d + 1));
                 r = stop;
@@ -766,8 +751,8 @@ private:
                     while (d > 0 && distance < breaks[d - 1]) --d;
                 }
             }
-            return top_class;
         }
+        return top_class;
     }
 
     // Rows [top, horizon) come into view right behind nodata: unknown, so flagged as gaps.

@@ -38,6 +38,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from tests.core.test_plane import expected_horizon
+from tests.core.test_shortcuts import assert_same_images
 from tests.rasters import write_geotiff
 
 gdal.UseExceptions()
@@ -470,8 +471,7 @@ def test_early_exit_and_skipping_hidden_stretches_change_no_pixel(folder, terrai
     fast = render_unless_observer_on_nodata(path, utm_observer(offset), camera)
     full = render(path, utm_observer(offset), camera, sampling={"early_exit": False})
     note(f"samples: {fast.samples:.0f} with early exit, {full.samples:.0f} without")
-    for name in ("view", "classes", "mask", "distance", "skyline"):
-        np.testing.assert_array_equal(getattr(fast, name), getattr(full, name), err_msg=name)
+    assert_same_images(fast, full)
 
 
 PLANE_CELL = 600.0  # 200 x 200 cells: a 120 km square, so that no horizon reaches its edges

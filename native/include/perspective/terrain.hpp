@@ -45,17 +45,23 @@ inline double bilinear_edge(const Grid& grid, double col, double row) {
     return (1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11;
 }
 
+// The bilinear formula for a point of the interior: 0 <= col < cols - 1 and
+// 0 <= row < rows - 1, which the caller has checked.
+inline double bilinear_inside(const Grid& grid, double col, double row) {
+    const int j = static_cast<int>(col);
+    const int i = static_cast<int>(row);
+    const double a = col - j;
+    const double b = row - i;
+    const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
+    const double top = p[0] + a * (p[1] - p[0]);
+    const double bottom = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
+    return top + b * (bottom - top);
+}
+
 // bilinear_edge, with a fast path for the interior, where the ray spends its time.
 inline double bilinear(const Grid& grid, double col, double row) {
     if (col >= 0.0 && row >= 0.0 && col < grid.cols - 1.0 && row < grid.rows - 1.0) {
-        const int j = static_cast<int>(col);
-        const int i = static_cast<int>(row);
-        const double a = col - j;
-        const double b = row - i;
-        const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
-        const double top = p[0] + a * (p[1] - p[0]);
-        const double bottom = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
-        return top + b * (bottom - top);
+        return bilinear_inside(grid, col, row);
     }
     return bilinear_edge(grid, col, row);
 }
