@@ -71,6 +71,10 @@ ABLATIONS = (("lod=False", {"lod": False}), ("early_exit=False", {"early_exit": 
              ("refine_peaks=False", {"refine_peaks": False}),
              ("column_order=interleaved", {"column_order": "interleaved"}))
 ABLATIONS += (("min_growth=0", NO_FLOOR),) if NO_FLOOR else ()
+# Up to this width the reference is timed like the rest (a warm-up, then the median of the runs), in
+# alternation with the default; wider, its one run (15 to 20 s at 4000 px) is timed.
+PAIRED_REFERENCE_WIDTH = 1200
+
 # A check that the reference has converged: half its steps again.
 FINER_REFERENCE = dict(api.REFERENCE_SAMPLING, growth_pixels=0.025, max_step_cells=0.025, min_step=0.005)
 
@@ -149,14 +153,24 @@ def run_scene(scene, width: int, mode: Mode, log) -> list:
     rows = []
     default_strategy, *others = strategies()
     default = timed_render(kwargs, mode.repeats)
-    reference = timed_render(dict(kwargs, sampling=api.REFERENCE_SAMPLING), 0)
+    reference_kwargs = dict(kwargs, sampling=api.REFERENCE_SAMPLING)
+    paired = None
+    if width <= PAIRED_REFERENCE_WIDTH:
+        # The slowdown compares the reference with the default timed in alternation with it, both unsaved.
+        paired, reference = timed_pair(kwargs, reference_kwargs, mode.repeats, save_outputs=False)
+    else:
+        reference = timed_render(reference_kwargs, 0)
     ref_result = reference.result
     reference_row = row_of(scene, width, Strategy("reference", "REFERENCE_SAMPLING", None, None), reference,
                            reference.core, metrics.all_metrics(ref_result, ref_result))
     rows.append(reference_row)
-    rows.append(row_of(scene, width, default_strategy, default, reference.core,
-                       metrics.all_metrics(default.result, ref_result)))
-    del default
+    default_row = row_of(scene, width, default_strategy, default, reference.core,
+                         metrics.all_metrics(default.result, ref_result))
+    if paired:
+        default_row["paired_default_core_s"] = paired.core
+        default_row["reference_over_core"] = reference.core / paired.core
+    rows.append(default_row)
+    del default, paired
     for strategy in others:
         chosen = dict(kwargs, sampling=strategy.sampling, threads=strategy.threads, read=strategy.read)
         paired = None
@@ -663,8 +677,10 @@ def summary(mode: Mode, info: dict, rows: list, cost_rows: list, slopes: dict, f
             f"{info['reference_sampling']}", ""]
     out += ["## Method", "",
             f"- Times: median of {mode.repeats} runs after a warm-up run (the warm-up's images give the metrics); "
-            "the reference is timed on its single run; each ablation is timed alternately with the default "
-            "(A B A B ...), so that load from other work falls on both alike. "
+            f"up to {PAIRED_REFERENCE_WIDTH} px the reference is timed the same way, alternately with the default "
+            "and without saves, and reference / default divides the two medians of that pair; wider, the "
+            "reference is timed on its single run against the default's median; each ablation is timed "
+            "alternately with the default (A B A B ...), so that load from other work falls on both alike. "
             "core = the engine's `timings['core']`; e2e = `render()` "
             "wall time (read, hillshade, core) + `save()` of all three GeoTIFFs.",
             "- paper = exponential, step = growth_pixels x pixel angle x distance, uncapped, lod/early_exit/"

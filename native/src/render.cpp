@@ -12,8 +12,12 @@
 // computed once a render. A column evaluates them a block at a time; while
 // it is quiet (nothing it reads can fill a row), a block whose terrain the
 // DEM's max levels show to be hidden is skipped but for its last sample, and
-// the column stops once nothing ahead can show. Columns are rendered in tiles
-// of neighbours, which read the same DEM cells, and written out in blocks.
+// the column stops once nothing ahead can show. A sampled crest close below
+// the skyline is located between its neighbours only where the max levels let
+// it rise above the skyline. Columns are rendered in tiles of neighbours, which
+// read the same DEM cells, and written out in blocks (the mask, where the
+// classes are wanted, from the classes). The calling thread renders tiles too,
+// as its caches hold the inputs, and reports progress between them.
 #include "perspective/render.hpp"
 
 #include "transpose.hpp"
@@ -196,7 +200,7 @@ struct Tile {
 struct Scene {
     const Pyramid* dem = nullptr;     // mean levels of the DEM
     const Pyramid* shade = nullptr;   // mean levels of the hillshade, or null when no view is wanted
-    const Pyramid* highest = nullptr; // max levels of the DEM, or null without early exit
+    const Pyramid* highest = nullptr; // max levels of the DEM, or null with neither early exit nor crest refinement
     const FrameMap* map = nullptr;
     const Camera* camera = nullptr;
     const Options* options = nullptr;
@@ -220,6 +224,7 @@ public:
             inner_row_[k] = dem_.level(k).rows - 1.0;
         }
         quiet_margin_ = options_.refine_peaks ? refine_margin_rows : 0.0;
+        skips_ = options_.early_exit && scene.highest;
         knot_col_.resize(sampling_.knots);
         knot_row_.resize(sampling_.knots);
         bound_.resize(sampling_.segments);
@@ -229,7 +234,10 @@ public:
         if (scene.outputs->view) tile_.view.resize(static_cast<std::size_t>(columns_per_task) * rows);
         if (scene.outputs->distance) tile_.distance.resize(static_cast<std::size_t>(columns_per_task) * rows);
         if (scene.outputs->classes) tile_.classes.resize(static_cast<std::size_t>(columns_per_task) * rows);
-        if (scene.outputs->mask) tile_.mask.resize(static_cast<std::size_t>(columns_per_task) * rows);
+        // The mask is 0 exactly where the classes are gap_class, so with the classes it is written from them.
+        if (scene.outputs->mask && !scene.outputs->classes) {
+            tile_.mask.resize(static_cast<std::size_t>(columns_per_task) * rows);
+        }
     }
 
     // Renders `columns` into the tile, then writes the tile into the outputs.
@@ -258,7 +266,7 @@ private:
         skyline_ = camera_.image_height;  // terrain below the image's bottom edge can neither show nor stop the march
         class_hint_ = 0;
         place_knots();
-        if (options_.early_exit && scene_.highest) bound_heights();
+        if (skips_) bound_heights();
         march();
         finish_column(column);
     }
@@ -376,7 +384,6 @@ private:
     // the knots between), widened by the nodes a bilinear read at the level
     // of detail there can reach; elevation_bound bounds the elevation.
     bool hidden(const Step& start, const Step& end, double quiet_row) const {
-        const double a = start.distance;
         double c0, r0, c1, r1;
         position(start, c0, r0);
         position(end, c1, r1);
@@ -391,26 +398,50 @@ private:
         if (!(std::isfinite(col_min) && std::isfinite(col_max) && std::isfinite(row_min) && std::isfinite(row_max))) {
             return false;
         }
+        const double top = highest_in_box(col_min, col_max, row_min, row_max, end.level);
+        return top == -infinity || highest_row(top, start.distance, end.distance) > quiet_row;
+    }
+
+    // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
+    // widened by the nodes that a bilinear read at level of detail `level` can reach from inside it;
+    // -inf when the box lies off the DEM or holds only nodata.
+    double highest_in_box(double col_min, double col_max, double row_min, double row_max, int level) const {
         const Pyramid& highest = *scene_.highest;
         const Grid& base = highest.level(0);
         // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
-        const double reach_nodes = end.level > 0 ? std::ldexp(1.0, end.level + 1) : 0.0;
+        const double reach_nodes = level > 0 ? std::ldexp(1.0, level + 1) : 0.0;
         const double lo_col = std::max(0.0, std::floor(col_min - reach_nodes));
         const double hi_col = std::min(base.cols - 1.0, std::floor(col_max + reach_nodes) + 1.0);
         const double lo_row = std::max(0.0, std::floor(row_min - reach_nodes));
         const double hi_row = std::min(base.rows - 1.0, std::floor(row_max + reach_nodes) + 1.0);
-        double top = -infinity;
-        if (lo_col <= hi_col && lo_row <= hi_row) {
-            const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
-            const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
-            // The finest level whose blocks cover the box three or fewer to a side.
-            int k = 0;
-            while (k + 1 < highest.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
-            top = highest_blocks(k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
-        }
-        if (top == -infinity) return true;
-        const double bound = elevation_bound(top - scene_.eye, sampling_.drop_factor, a, end.distance);
-        return half_height_ - scale_ * bound > quiet_row;
+        if (!(lo_col <= hi_col && lo_row <= hi_row)) return -infinity;
+        const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
+        const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
+        // The finest level whose blocks cover the box three or fewer to a side.
+        int k = 0;
+        while (k + 1 < highest.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
+        return highest_blocks(k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
+    }
+
+    // The highest image row (smallest row number) that terrain no higher than `top` can project to
+    // between map distances a and b (elevation_bound bounds its elevation there).
+    double highest_row(double top, double a, double b) const {
+        return half_height_ - scale_ * elevation_bound(top - scene_.eye, sampling_.drop_factor, a, b);
+    }
+
+    // True unless the max levels show that no terrain between two samples (on the DEM) can rise
+    // above the skyline: a crest located there could then fill nothing.
+    bool crest_may_show(const Sample& previous, const Sample& next) const {
+        if (!scene_.highest) return true;
+        const int k = std::max(previous.level, next.level);
+        // Level-0 positions of the samples, one node wider each side for the lattice's bend between them.
+        const double pc = previous.col_at / sampling_.level_scale[previous.level] + sampling_.level_offset[previous.level];
+        const double pr = previous.row_at / sampling_.level_scale[previous.level] + sampling_.level_offset[previous.level];
+        const double nc = next.col_at / sampling_.level_scale[next.level] + sampling_.level_offset[next.level];
+        const double nr = next.row_at / sampling_.level_scale[next.level] + sampling_.level_offset[next.level];
+        const double top = highest_in_box(std::min(pc, nc) - 1.0, std::max(pc, nc) + 1.0, std::min(pr, nr) - 1.0,
+                                          std::max(pr, nr) + 1.0, k);
+        return top > -infinity && !(highest_row(top, previous.distance, next.distance) > skyline_);
     }
 
     // Samples the terrain at `count` steps of the schedule: the knots placed
@@ -469,19 +500,27 @@ private:
         Sample none;
         const bool refine_peaks = options_.refine_peaks;
         while (true) {
-            // Quiet samples (below) whose successor is held: the commonest case, in a loop of its own.
+            // Samples whose successor is held and that change nothing, in a loop of their own: the quiet
+            // ones (below), and those at or below the skyline that are no crest to locate: emit could fill
+            // no row for them, as the next row to fill, the one above the horizon, has its centre above the skyline.
             const double quiet_row = skyline_ + quiet_margin_;
             for (const long held = first_ + count_ - 1; n < held; ++n) {
                 const Sample& current = at(n);
                 const Sample& next = at(n + 1);
-                if (!(current.row > quiet_row) || (refine_peaks && current.valid && !next.valid)) break;
+                const bool ends = refine_peaks && current.valid && !next.valid;  // located in the loop below
+                if (!(current.row > quiet_row) || ends) {
+                    if (ends || !(current.row >= skyline_) ||
+                        crest_candidate(last_between ? between : at(last), current, next)) {
+                        break;
+                    }
+                }
                 last = n;
                 last_between = false;
                 if (done(next)) return;
             }
             const bool more = at(n).distance < reach;
             if (more) {
-                const bool quiet = scene_.highest && at(n).row > skyline_ + quiet_margin_;
+                const bool quiet = skips_ && at(n).row > skyline_ + quiet_margin_;
                 const long after = n + 1 < first_ + count_ ? n + 1 : ensure(n + 1, quiet ? skyline_ + quiet_margin_ : infinity);
                 if (after != n + 1) {
                     // Skipped a hidden block: its last entry is current, and stands in for the one before it,
@@ -505,8 +544,7 @@ private:
             }
             Sample& previous = last_between ? between : at(last);
             bool stepped = false;
-            if (current.row < skyline_ + refine_margin_rows && options_.refine_peaks && previous.valid && next.valid &&
-                current.row < previous.row && current.row <= next.row) {
+            if (crest_candidate(previous, current, next)) {
                 Sample crest = refine(previous.distance, next.distance);
                 if (crest.row < current.row) {
                     if (crest.distance < current.distance) {
@@ -543,6 +581,15 @@ private:
         }
     }
 
+    // True when `current` is a sampled crest (higher than both neighbours) above the skyline, or
+    // close below it where the max levels allow the true crest between its neighbours to show
+    // above it: the crest is then located. A crest that stays below the skyline fills nothing.
+    bool crest_candidate(const Sample& previous, const Sample& current, const Sample& next) const {
+        return current.row < skyline_ + refine_margin_rows && options_.refine_peaks && previous.valid && next.valid &&
+               current.row < previous.row && current.row <= next.row &&
+               (current.row < skyline_ || crest_may_show(previous, next));
+    }
+
     // The farthest terrain before `invalid` (a distance with none), from `valid` on, by bisection.
     Sample last_valid(const Sample& valid, double invalid) {
         Sample found = valid;
@@ -574,7 +621,7 @@ private:
     bool done(const Sample& next) const {
         if (!options_.early_exit) return false;
         if (skyline_ <= 0.0 || next.outside) return true;
-        if (!scene_.highest) return false;
+        if (!skips_) return false;
         return bound_[next.segment] >= skyline_;
     }
 
@@ -697,7 +744,16 @@ private:
         const double near_distance = run.near_distance, distance_span = run.distance_span;
         const double near_shade = run.near_shade, shade_span = run.shade_span;
         const double* const breaks = options_.breaks.data();
-        const auto t_at = [=](int r) { return per_row > 0.0 ? std::clamp((near_row - r) * per_row, 0.0, 1.0) : 1.0; };
+        // t = clamp((near_row - r) per_row, 0, 1), or 1 with per_row 0. Rows up to near_row (those before
+        // `flat`) have t >= 0, so min(.., 1) there; the rows after lie past the near end and take 0.
+        int flat = run.top;
+        double t_flat = 1.0;
+        if (per_row > 0.0) {
+            // The first row past near_row; near_row >= top >= 0 where it is cast, so the cast floors it.
+            flat = near_row < run.top ? run.top : (near_row < run.end ? static_cast<int>(near_row) + 1 : run.end);
+            t_flat = 0.0;
+        }
+        const auto t_at = [=](int r) { return r < flat ? std::min((near_row - r) * per_row, 1.0) : t_flat; };
         const auto distance_at = [=](int r) { return near_distance + t_at(r) * distance_span; };
         // The view value 16 s + d, shade class s = 1 + floor(v 15 / 256) (at most 15) of shade v at t.
         const auto view_at = [=](double t, int d) {
@@ -726,7 +782,7 @@ private:
             }
             return top_class;
         }
-        if constexpr (Distance) {
+        if constexpr (Distance && !View && !Classes) {
             for (int r = run.top; r < run.end; ++r) distances[r] = static_cast<float>(distance_at(r));
         }
         if constexpr (View || Classes) {
@@ -741,8 +797,14 @@ private:
                     }
                     stop = hi;
                 }
-                if constexpr (View) {
-                    for (int i = r; i < stop; ++i) view[i] = view_at(t_at(i), d);
+                if constexpr (View || Distance) {
+                    const auto put = [&](int i, double t) {
+                        if constexpr (Distance) distances[i] = static_cast<float>(near_distance + t * distance_span);
+                        if constexpr (View) view[i] = view_at(t, d);
+                    };
+                    const int split = std::clamp(flat, r, stop);
+                    for (int i = r; i < split; ++i) put(i, std::min((near_row - i) * per_row, 1.0));
+                    for (int i = split; i < stop; ++i) put(i, t_flat);
                 }
                 if constexpr (Classes) std::fill(classes + r, classes + stop, static_cast<std::uint8_t>(d + 1));
                 r = stop;
@@ -804,8 +866,9 @@ private:
     // Copies the tile into the row-major outputs: a full tile of adjacent
     // columns in square blocks transposed in registers, the rest (a last,
     // narrower tile, or interleaved columns) an element at a time.
+    // With `marks` (byte planes only), the mask of the plane's gap_class elements is written there too.
     template <typename T>
-    void write_plane(const std::vector<T>& tile, T* out) const {
+    void write_plane(const std::vector<T>& tile, T* out, std::uint8_t* marks = nullptr) const {
         if (tile.empty()) return;
         const int rows = camera_.image_height;
         const std::size_t width = camera_.image_width;
@@ -821,7 +884,8 @@ private:
                     const T* source = tile.data() + static_cast<std::size_t>(k) * rows + r;
                     T* target = corner + r * width + k;
                     if constexpr (sizeof(T) == 1) {
-                        transpose_16x16(source, rows, target, width);
+                        transpose_16x16(source, rows, target, width, marks ? marks + (target - out) : nullptr,
+                                        gap_class);
                     } else {
                         transpose_4x4(source, rows, target, width);
                     }
@@ -831,13 +895,18 @@ private:
         for (; r < rows; ++r) {
             T* line = out + r * width;
             for (int k = 0; k < n; ++k) line[tile_.columns[k]] = tile[static_cast<std::size_t>(k) * rows + r];
+            if (marks) {
+                std::uint8_t* mark_line = marks + r * width;
+                for (int k = 0; k < n; ++k) mark_line[tile_.columns[k]] = line[tile_.columns[k]] == gap_class ? 0 : 255;
+            }
         }
     }
 
     void write_out() const {
         write_plane(tile_.view, scene_.outputs->view);
         write_plane(tile_.distance, scene_.outputs->distance);
-        write_plane(tile_.classes, scene_.outputs->classes);
+        const bool marks = !tile_.classes.empty() && tile_.mask.empty();
+        write_plane(tile_.classes, scene_.outputs->classes, marks ? scene_.outputs->mask : nullptr);
         write_plane(tile_.mask, scene_.outputs->mask);
     }
 
@@ -854,6 +923,7 @@ private:
     double inner_col_[max_levels] = {};  // interior of each level: bilinear reads need no edge handling below these
     double inner_row_[max_levels] = {};
     double quiet_margin_ = 0.0;  // samples more than this many rows below the skyline need no emit
+    bool skips_ = false;         // hidden stretches of a column are skipped (early exit, with max levels)
     std::vector<double> knot_col_;
     std::vector<double> knot_row_;
     std::vector<double> bound_;
@@ -958,14 +1028,14 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     Pyramid shade_levels;
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
     Pyramid highest;
-    if (options.early_exit) highest = Pyramid(dem, Reduce::Max, max_levels);
+    if (options.early_exit || options.refine_peaks) highest = Pyramid(dem, Reduce::Max, max_levels);
 
     const Sampling sampling(options, camera, map, dem_levels.levels());
     Scene scene;
     scene.sampling = &sampling;
     scene.dem = &dem_levels;
     scene.shade = outputs.view ? &shade_levels : nullptr;
-    scene.highest = options.early_exit ? &highest : nullptr;
+    scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
     scene.map = &map;
     scene.camera = &camera;
     scene.options = &options;
@@ -1007,6 +1077,30 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         while (bands_done.load() < threads) std::this_thread::yield();
     };
 
+    // Progress is reported from the calling thread, at most every 50 ms; a false answer (or an
+    // exception) stops every worker between columns.
+    bool cancelled = false;
+    std::exception_ptr report_failure;
+    auto last_report = std::chrono::steady_clock::now();
+    const auto report = [&](bool now) {
+        if (cancelled) return;
+        const auto time = std::chrono::steady_clock::now();
+        if (!now && time - last_report < std::chrono::milliseconds(50)) return;
+        last_report = time;
+        bool go_on = true;
+        try {
+            go_on = progress.report(static_cast<double>(columns_done.load()) / columns);
+        } catch (...) {
+            report_failure = std::current_exception();
+            go_on = false;
+        }
+        if (!go_on) {
+            cancelled = true;
+            stop = true;
+        }
+    };
+
+    // Worker `band` 0 is the calling thread, whose caches already hold the inputs; it reports progress.
     auto work = [&](int band) {
         touch(band);
         try {
@@ -1019,6 +1113,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
                     const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
                     renderer.run(mine, stop);
                     columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
+                    if (band == 0) report(false);
                 }
             }
             std::lock_guard<std::mutex> lock(mutex);
@@ -1034,29 +1129,17 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     };
 
     std::vector<std::thread> pool;
-    pool.reserve(threads);
-    for (int i = 0; i < threads; ++i) pool.emplace_back(work, i);
-
-    bool cancelled = false;
-    std::exception_ptr report_failure;
+    pool.reserve(threads - 1);
+    for (int i = 1; i < threads; ++i) pool.emplace_back(work, i);
+    work(0);
     {
         std::unique_lock<std::mutex> lock(mutex);
         while (workers_finished < threads) {
             finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return workers_finished == threads; });
-            if (workers_finished == threads || cancelled) continue;
+            if (workers_finished == threads) break;
             lock.unlock();
-            bool go_on = true;
-            try {
-                go_on = progress.report(static_cast<double>(columns_done.load()) / columns);
-            } catch (...) {
-                report_failure = std::current_exception();
-                go_on = false;
-            }
+            report(true);
             lock.lock();
-            if (!go_on) {
-                cancelled = true;
-                stop = true;
-            }
         }
     }
     for (auto& thread : pool) thread.join();

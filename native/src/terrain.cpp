@@ -5,6 +5,39 @@
 #include <limits>
 
 namespace perspective {
+namespace {
+
+// One node of the level above from four below: their mean (NaN when any is
+// NaN), or their maximum (skipping NaN, as comparisons with NaN are false).
+template <Reduce R>
+float combine(float a, float b, float c, float d) {
+    if constexpr (R == Reduce::Mean) {
+        return 0.25f * (a + b + c + d);
+    } else {
+        float v = -std::numeric_limits<float>::infinity();
+        for (float x : {a, b, c, d}) {
+            if (x > v) v = x;
+        }
+        return v;
+    }
+}
+
+// Writes level `above` from level `below`: node (i, j) combines nodes 2i, 2i + 1
+// by 2j, 2j + 1 below, the last row or column repeated where `below` has an odd count.
+template <Reduce R>
+void halve(const Grid& below, const Grid& above, float* out) {
+    const int pairs = below.cols / 2;
+    const int last = below.cols - 1;
+    for (int i = 0; i < above.rows; ++i) {
+        const float* upper = below.data + static_cast<std::size_t>(2 * i) * below.cols;
+        const float* lower = below.data + static_cast<std::size_t>(std::min(2 * i + 1, below.rows - 1)) * below.cols;
+        float* line = out + static_cast<std::size_t>(i) * above.cols;
+        for (int j = 0; j < pairs; ++j) line[j] = combine<R>(upper[2 * j], upper[2 * j + 1], lower[2 * j], lower[2 * j + 1]);
+        if (pairs < above.cols) line[pairs] = combine<R>(upper[last], upper[last], lower[last], lower[last]);
+    }
+}
+
+}  // namespace
 
 Pyramid::Pyramid(const Grid& base, Reduce reduce, int max_levels) {
     grids_.push_back(base);
@@ -17,23 +50,10 @@ Pyramid::Pyramid(const Grid& base, Reduce reduce, int max_levels) {
         next.cols = (below.cols + 1) / 2;
         storage_.emplace_back(static_cast<std::size_t>(next.rows) * next.cols);
         std::vector<float>& values = storage_.back();
-        for (int i = 0; i < next.rows; ++i) {
-            for (int j = 0; j < next.cols; ++j) {
-                const int i1 = std::min(2 * i + 1, below.rows - 1);
-                const int j1 = std::min(2 * j + 1, below.cols - 1);
-                const float a = below.at(2 * i, 2 * j), b = below.at(2 * i, j1);
-                const float c = below.at(i1, 2 * j), d = below.at(i1, j1);
-                float v;
-                if (reduce == Reduce::Mean) {
-                    v = 0.25f * (a + b + c + d);  // NaN when any is NaN
-                } else {
-                    v = -std::numeric_limits<float>::infinity();
-                    for (float x : {a, b, c, d}) {
-                        if (x > v) v = x;  // comparisons with NaN are false: nodata is skipped
-                    }
-                }
-                values[static_cast<std::size_t>(i) * next.cols + j] = v;
-            }
+        if (reduce == Reduce::Mean) {
+            halve<Reduce::Mean>(below, next, values.data());
+        } else {
+            halve<Reduce::Max>(below, next, values.data());
         }
         next.data = values.data();
         grids_.push_back(next);

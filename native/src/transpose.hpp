@@ -17,7 +17,10 @@
 
 namespace perspective {
 
-inline void transpose_16x16(const std::uint8_t* in, std::size_t in_stride, std::uint8_t* out, std::size_t out_stride) {
+// With `marks`, also writes there (at the same offsets as `out`) 0 where an
+// element equals `flag` and 255 elsewhere: a mask of the transposed block.
+inline void transpose_16x16(const std::uint8_t* in, std::size_t in_stride, std::uint8_t* out, std::size_t out_stride,
+                            std::uint8_t* marks = nullptr, std::uint8_t flag = 0) {
 #if defined(__SSE2__)
     __m128i x[16], y[16];
     for (int k = 0; k < 16; ++k) x[k] = _mm_loadu_si128(reinterpret_cast<const __m128i*>(in + k * in_stride));
@@ -29,9 +32,20 @@ inline void transpose_16x16(const std::uint8_t* in, std::size_t in_stride, std::
         for (int i = 0; i < 16; ++i) x[i] = y[i];
     }
     for (int i = 0; i < 16; ++i) _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i * out_stride), x[i]);
+    if (marks) {
+        const __m128i flags = _mm_set1_epi8(static_cast<char>(flag)), ones = _mm_set1_epi8(-1);
+        for (int i = 0; i < 16; ++i) {
+            const __m128i mark = _mm_andnot_si128(_mm_cmpeq_epi8(x[i], flags), ones);
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(marks + i * out_stride), mark);
+        }
+    }
 #else
     for (int i = 0; i < 16; ++i) {
-        for (int k = 0; k < 16; ++k) out[i * out_stride + k] = in[k * in_stride + i];
+        for (int k = 0; k < 16; ++k) {
+            const std::uint8_t value = in[k * in_stride + i];
+            out[i * out_stride + k] = value;
+            if (marks) marks[i * out_stride + k] = value == flag ? 0 : 255;
+        }
     }
 #endif
 }
