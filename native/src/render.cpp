@@ -176,6 +176,15 @@ private:
     double level_from_[max_levels] = {};
 };
 
+// floor(v) for a finite grid coordinate v, clamped to +-1e9 first (a coordinate may lie anywhere the
+// frame map says, far off the DEM): with the clamp the int cast is defined, and it is cheaper than
+// std::floor, a library call without SSE4.1.
+double node_floor(double v) {
+    const double clamped = std::clamp(v, -1e9, 1e9);
+    const double truncated = static_cast<double>(static_cast<int>(clamped));
+    return truncated > clamped ? truncated - 1.0 : truncated;
+}
+
 // Upper bound of tan(elevation) over map distances t in [a, b] of terrain no
 // higher than `rise` above the eye: the maximum of e(t) = rise / t - c t, with
 // c = (1 - k) / 2R. For rise >= 0, e decreases, so the bound is e(a); for
@@ -227,6 +236,7 @@ public:
         skips_ = options_.early_exit && scene.highest;
         knot_col_.resize(sampling_.knots);
         knot_row_.resize(sampling_.knots);
+        knots_at_.resize(static_cast<std::size_t>(sampling_.level_count) * sampling_.knots);
         bound_.resize(sampling_.segments);
         block_.resize(block_steps + 2);
         if (sampling_.table.empty()) own_steps_.resize(block_steps);
@@ -285,6 +295,20 @@ private:
                 knot_col_[m] = knot_row_[m] = NAN;
             }
         }
+        // The knots on each level's grid, and the steps to the next, so that a sample's position on its
+        // level is one multiply-add a coordinate (at level 0 the same sums as position()).
+        for (int k = 0; k < sampling_.level_count; ++k) {
+            const double offset = sampling_.level_offset[k], scale = sampling_.level_scale[k];
+            KnotAt* knots = knots_at_.data() + static_cast<std::size_t>(k) * sampling_.knots;
+            for (int m = 0; m < sampling_.knots; ++m) {
+                knots[m].col = k == 0 ? knot_col_[m] : (knot_col_[m] - offset) * scale;
+                knots[m].row = k == 0 ? knot_row_[m] : (knot_row_[m] - offset) * scale;
+            }
+            for (int m = 0; m + 1 < sampling_.knots; ++m) {
+                knots[m].to_next_col = knots[m + 1].col - knots[m].col;
+                knots[m].to_next_row = knots[m + 1].row - knots[m].row;
+            }
+        }
     }
 
     // bound_[m]: the highest image row (the smallest row number) that any
@@ -301,8 +325,7 @@ private:
             const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
             if (std::isfinite(c0) && std::isfinite(c1)) {
                 const int k = std::min(highest.levels() - 1, std::max(bound_level, sampling_.level_at(b)));
-                // Clamped before the cast: a knot may lie anywhere the frame map says, far off the DEM.
-                const auto node = [](double v) { return static_cast<int>(std::floor(std::clamp(v, -1e9, 1e9))); };
+                const auto node = [](double v) { return static_cast<int>(node_floor(v)); };
                 top = highest_blocks(k, (node(std::min(c0, c1)) >> k) - 1, ((node(std::max(c0, c1)) + 1) >> k) + 1,
                                      (node(std::min(r0, r1)) >> k) - 1, ((node(std::max(r0, r1)) + 1) >> k) + 1);
             }
@@ -410,10 +433,10 @@ private:
         const Grid& base = highest.level(0);
         // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
         const double reach_nodes = level > 0 ? std::ldexp(1.0, level + 1) : 0.0;
-        const double lo_col = std::max(0.0, std::floor(col_min - reach_nodes));
-        const double hi_col = std::min(base.cols - 1.0, std::floor(col_max + reach_nodes) + 1.0);
-        const double lo_row = std::max(0.0, std::floor(row_min - reach_nodes));
-        const double hi_row = std::min(base.rows - 1.0, std::floor(row_max + reach_nodes) + 1.0);
+        const double lo_col = std::max(0.0, node_floor(col_min - reach_nodes));
+        const double hi_col = std::min(base.cols - 1.0, node_floor(col_max + reach_nodes) + 1.0);
+        const double lo_row = std::max(0.0, node_floor(row_min - reach_nodes));
+        const double hi_row = std::min(base.rows - 1.0, node_floor(row_max + reach_nodes) + 1.0);
         if (!(lo_col <= hi_col && lo_row <= hi_row)) return -infinity;
         const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
         const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
@@ -457,12 +480,11 @@ private:
             s.shade = -1.0;
             s.valid = false;
             s.segment = std::min(step.knot, sampling_.segments - 1);
-            double c, r;
-            position(step, c, r);
             const int k = step.level;
             s.level = k;
-            s.col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
-            s.row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            const KnotAt& knot = knots_at_[static_cast<std::size_t>(k) * sampling_.knots + step.knot];
+            s.col_at = knot.col + step.fraction * knot.to_next_col;
+            s.row_at = knot.row + step.fraction * knot.to_next_row;
             const Grid& grid = dem_.level(k);
             double z;
             if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
@@ -470,6 +492,8 @@ private:
                 s.outside = false;
                 z = bilinear_inside(grid, s.col_at, s.row_at);
             } else {
+                double c, r;
+                position(step, c, r);
                 s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
                 if (s.outside) continue;
                 z = bilinear_edge(grid, s.col_at, s.row_at);
@@ -926,6 +950,14 @@ private:
     bool skips_ = false;         // hidden stretches of a column are skipped (early exit, with max levels)
     std::vector<double> knot_col_;
     std::vector<double> knot_row_;
+    // A lattice knot of the column on the grid of one level of detail.
+    struct KnotAt {
+        double col = 0.0;
+        double row = 0.0;
+        double to_next_col = 0.0;  // to the next knot
+        double to_next_row = 0.0;
+    };
+    std::vector<KnotAt> knots_at_;  // level k's knots at k * knots .. (k + 1) * knots - 1
     std::vector<double> bound_;
     std::vector<Sample> block_;     // evaluated schedule entries first_ .. first_ + count_ - 1
     std::vector<Step> own_steps_;   // the block's steps, when the schedule has no table
@@ -1000,6 +1032,16 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     }
 }
 
+// Writes a zero into every 4 KiB of elements [begin, end) of `plane` (if any), so that the system
+// maps and zeroes its pages there; the renderers write every element afterwards.
+template <typename T>
+void touch_pages(T* plane, std::size_t begin, std::size_t end) {
+    if (plane == nullptr || begin >= end) return;
+    constexpr std::size_t stride = 4096 / sizeof(T);
+    for (std::size_t i = begin; i < end; i += stride) plane[i] = T{};
+    plane[end - 1] = T{};
+}
+
 // The columns of task `task` out of `tasks`.
 std::vector<int> task_columns(int task, int tasks, int width, ColumnOrder order) {
     std::vector<int> columns;
@@ -1061,18 +1103,18 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     double samples = 0.0;
     std::exception_ptr failure;
 
-    // Every worker first writes a band of rows of each output, and waits for
-    // the others: the system zeroes an output's fresh pages when they are first
-    // written, which goes faster in long runs on all threads at once than in
-    // the short row pieces of the tiles.
+    // Every worker first touches the pages of a band of rows of each output,
+    // and waits for the others: the system zeroes an output's fresh pages when
+    // they are first written, which goes faster in long runs on all threads at
+    // once than in the short row pieces of the tiles.
     std::atomic<int> bands_done{0};
     const std::size_t pixels = static_cast<std::size_t>(camera.image_width) * camera.image_height;
     const auto touch = [&](int band) {
         const std::size_t begin = pixels * band / threads, end = pixels * (band + 1) / threads;
-        if (outputs.view) std::fill(outputs.view + begin, outputs.view + end, std::uint8_t{0});
-        if (outputs.distance) std::fill(outputs.distance + begin, outputs.distance + end, 0.0f);
-        if (outputs.classes) std::fill(outputs.classes + begin, outputs.classes + end, std::uint8_t{0});
-        if (outputs.mask) std::fill(outputs.mask + begin, outputs.mask + end, std::uint8_t{0});
+        touch_pages(outputs.view, begin, end);
+        touch_pages(outputs.distance, begin, end);
+        touch_pages(outputs.classes, begin, end);
+        touch_pages(outputs.mask, begin, end);
         bands_done.fetch_add(1);
         while (bands_done.load() < threads) std::this_thread::yield();
     };
