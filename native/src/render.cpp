@@ -1148,9 +1148,12 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         try {
             ColumnRenderer renderer(scene);
             while (!stop.load(std::memory_order_relaxed)) {
-                const int claim = next_task.fetch_add(claim_size);
+                // Claims shrink towards the end, so that the workers finish together.
+                const int left = tasks - next_task.load(std::memory_order_relaxed);
+                const int size = std::clamp(left / (4 * threads), 1, claim_size);
+                const int claim = next_task.fetch_add(size);
                 if (claim >= tasks) break;
-                for (int task = claim; task < std::min(tasks, claim + claim_size); ++task) {
+                for (int task = claim; task < std::min(tasks, claim + size); ++task) {
                     if (stop.load(std::memory_order_relaxed)) break;
                     const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
                     renderer.run(mine, stop);
