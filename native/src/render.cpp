@@ -28,6 +28,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <exception>
+#include <functional>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -251,12 +252,15 @@ public:
     }
 
     // Renders `columns` into the tile, then writes the tile into the outputs.
-    // Stops between columns once `stop` is set, leaving the outputs unwritten.
-    void run(const std::vector<int>& columns, const std::atomic<bool>& stop) {
+    // Calls `after_column` (if any) after each column; stops between columns
+    // once `stop` is set, leaving the outputs unwritten.
+    void run(const std::vector<int>& columns, const std::atomic<bool>& stop,
+             const std::function<void()>& after_column = {}) {
         tile_.columns = columns;
         for (std::size_t k = 0; k < columns.size(); ++k) {
             if (stop.load(std::memory_order_relaxed)) return;
             render_column(columns[k], static_cast<int>(k));
+            if (after_column) after_column();
         }
         write_out();
     }
@@ -1142,7 +1146,10 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         }
     };
 
-    // Worker `band` 0 is the calling thread, whose caches already hold the inputs; it reports progress.
+    // Worker `band` 0 is the calling thread, whose caches already hold the inputs; it reports progress
+    // between its columns.
+    const std::function<void()> report_now = [&] { report(false); };
+    const std::function<void()> quietly;
     auto work = [&](int band) {
         touch(band);
         try {
@@ -1156,9 +1163,8 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
                 for (int task = claim; task < std::min(tasks, claim + size); ++task) {
                     if (stop.load(std::memory_order_relaxed)) break;
                     const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
-                    renderer.run(mine, stop);
+                    renderer.run(mine, stop, band == 0 ? report_now : quietly);
                     columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
-                    if (band == 0) report(false);
                 }
             }
             std::lock_guard<std::mutex> lock(mutex);

@@ -634,8 +634,12 @@ def test_a_dem_truncated_outside_the_view_still_renders_what_it_holds(folder):
 # --- cancelling and failing writes ---------------------------------------------------------------------
 
 
-def test_cancelling_mid_run_stops_within_half_a_second_and_writes_nothing(hills, tmp_path):
-    """A render of some 3 s (exhaustive sampling) cancelled at its fourth progress report."""
+@pytest.mark.parametrize("threads", [1, 2])
+def test_cancelling_mid_run_stops_within_half_a_second_and_writes_nothing(hills, tmp_path, threads):
+    """A render of some 3 s (exhaustive sampling) cancelled at its fourth progress report.
+
+    The calling thread renders too, and reports between its columns: alone (1 thread) or with a worker.
+    """
     calls = []
 
     def progress(fraction):
@@ -645,7 +649,7 @@ def test_cancelling_mid_run_stops_within_half_a_second_and_writes_nothing(hills,
     output = tmp_path / "view.tif"
     with pytest.raises(api.Cancelled):
         result = pr.render(hills, (0.0, 0.0), azimuth=0.0, image_width=1200, max_distance=6000.0,
-                           sampling=api.REFERENCE_SAMPLING, threads=2, progress=progress)
+                           sampling=api.REFERENCE_SAMPLING, threads=threads, progress=progress)
         pr.save(result, view=str(output))  # never reached
     stopped = time.perf_counter()
     cancelled_at, fraction = calls[-1]
