@@ -270,6 +270,11 @@ def render_window(kwargs: dict, result):
     return (window.xoff, window.yoff, window.xsize, window.ysize), "the render's own window"
 
 
+# Rounds of the floor and the default render timed in alternation: these cost about 0.1 s each, and this
+# machine's timings of one render swing by 2x, so the medians take more rounds than elsewhere.
+FLOOR_ROUNDS = 15
+
+
 def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
     """Core time of a 4000-wide view against reading its DEM window once and writing every output once.
 
@@ -288,7 +293,7 @@ def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
     height, width = result.camera.image_height, result.camera.image_width
     cells_read = result.cells_read
     del result
-    for _ in range(max(5, mode.repeats)):
+    for _ in range(max(FLOOR_ROUNDS, mode.repeats)):
         started = time.perf_counter()
         dataset = gdal.Open(kwargs["dem"])
         block = dataset.GetRasterBand(1).ReadAsArray(xoff, yoff, xsize, ysize)
@@ -313,7 +318,8 @@ def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
                 window=(xoff, yoff, xsize, ysize), window_source=how, cells=xsize * ysize,
                 cells_read=cells_read, outputs="view, distance, classes" + (", mask" if with_mask else ""),
                 read_s=read, write_s=write, floor_s=read + write, core_s=core,
-                core_with_saves_s=default_core, ratio=core / (read + write))
+                core_with_saves_s=default_core, ratio=core / (read + write), rounds=len(cores),
+                ratio_of_minima=min(cores) / (min(reads) + min(writes)))
 
 
 class LoadMonitor:
@@ -703,7 +709,8 @@ def summary(mode: Mode, info: dict, rows: list, cost_rows: list, slopes: dict, f
                     f"alternation with the floor; "
                     + (f"{1000 * floor['core_with_saves_s']:.0f} ms in the scene's own rows, which save GeoTIFFs "
                        f"between renders" if floor.get("core_with_saves_s") else "no scene rows") +
-                    f"); ratio {floor['ratio']:.1f}x (target <= 3x): {verdict}."]
+                    f"); ratio of the medians of {floor['rounds']} rounds {floor['ratio']:.1f}x (target <= 3x): "
+                    f"{verdict}; ratio of the fastest of each {floor['ratio_of_minima']:.1f}x."]
     beaten = dominating_rows(rows)
     out += ["", "Front check: paper or uniform strategies at least as fast as the default with no larger skyline "
                 "RMS, skyline max and class change, in the same scene and width: "
@@ -808,7 +815,7 @@ def main(argv=None) -> int:
     print()
     print(f"touch-once floor ({floor['scene']} {floor['width']}x{floor['height']}): read {1000 * floor['read_s']:.1f}"
           f" ms + write {1000 * floor['write_s']:.1f} ms; core {1000 * floor['core_s']:.0f} ms; "
-          f"ratio {floor['ratio']:.1f}x")
+          f"ratio {floor['ratio']:.1f}x (of the fastest runs {floor['ratio_of_minima']:.1f}x)")
     for key, value in slopes.items():
         print(f"slope {key}: {value:.2f}")
     if peer_report:
