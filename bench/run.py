@@ -163,6 +163,8 @@ def run_scene(scene, width: int, mode: Mode, log) -> list:
     ref_result = reference.result
     reference_row = row_of(scene, width, Strategy("reference", "REFERENCE_SAMPLING", None, None), reference,
                            reference.core, metrics.all_metrics(ref_result, ref_result))
+    if paired:
+        reference_row.update(save_s=float("nan"), e2e_s=float("nan"))  # timed unsaved: no end-to-end time
     rows.append(reference_row)
     default_row = row_of(scene, width, default_strategy, default, reference.core,
                          metrics.all_metrics(default.result, ref_result))
@@ -684,7 +686,8 @@ def summary(mode: Mode, info: dict, rows: list, cost_rows: list, slopes: dict, f
     out += ["## Method", "",
             f"- Times: median of {mode.repeats} runs after a warm-up run (the warm-up's images give the metrics); "
             f"up to {PAIRED_REFERENCE_WIDTH} px the reference is timed the same way, alternately with the default "
-            "and without saves, and reference / default divides the two medians of that pair; wider, the "
+            "and without saves (so it has no e2e time there), and reference / default divides the two medians "
+            "of that pair; wider, the "
             "reference is timed on its single run against the default's median; each ablation is timed "
             "alternately with the default (A B A B ...), so that load from other work falls on both alike. "
             "core = the engine's `timings['core']`; e2e = `render()` "

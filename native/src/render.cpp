@@ -17,7 +17,7 @@
 // it rise above the skyline. Columns are rendered in tiles of neighbours, which
 // read the same DEM cells, and written out in blocks (the mask, where the
 // classes are wanted, from the classes). The calling thread renders tiles too,
-// as its caches hold the inputs, and reports progress between them.
+// as its caches hold the inputs, and reports progress between its columns.
 #include "perspective/render.hpp"
 
 #include "transpose.hpp"
@@ -46,6 +46,7 @@ constexpr int columns_per_task = 32;                   // columns a worker rende
 constexpr int short_run_rows = 8;                      // fills of at most this many rows take a single plain loop
 constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time, at most: 128 adjacent columns,
                                                        // so that workers rarely write the same cache lines of a row
+                                                       // (claims shrink to one task near the end, for the balance)
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
@@ -237,7 +238,6 @@ public:
         skips_ = options_.early_exit && scene.highest;
         knot_col_.resize(sampling_.knots);
         knot_row_.resize(sampling_.knots);
-        knots_at_.resize(static_cast<std::size_t>(sampling_.level_count) * sampling_.knots);
         bound_.resize(sampling_.segments);
         block_.resize(block_steps + 2);
         if (sampling_.table.empty()) own_steps_.resize(block_steps);
@@ -297,20 +297,6 @@ private:
                 knot_row_[m] = r;
             } else {
                 knot_col_[m] = knot_row_[m] = NAN;
-            }
-        }
-        // The knots on each level's grid, and the steps to the next, so that a sample's position on its
-        // level is one multiply-add a coordinate (at level 0 the same sums as position()).
-        for (int k = 0; k < sampling_.level_count; ++k) {
-            const double offset = sampling_.level_offset[k], scale = sampling_.level_scale[k];
-            KnotAt* knots = knots_at_.data() + static_cast<std::size_t>(k) * sampling_.knots;
-            for (int m = 0; m < sampling_.knots; ++m) {
-                knots[m].col = k == 0 ? knot_col_[m] : (knot_col_[m] - offset) * scale;
-                knots[m].row = k == 0 ? knot_row_[m] : (knot_row_[m] - offset) * scale;
-            }
-            for (int m = 0; m + 1 < sampling_.knots; ++m) {
-                knots[m].to_next_col = knots[m + 1].col - knots[m].col;
-                knots[m].to_next_row = knots[m + 1].row - knots[m].row;
             }
         }
     }
@@ -484,11 +470,12 @@ private:
             s.shade = -1.0;
             s.valid = false;
             s.segment = std::min(step.knot, sampling_.segments - 1);
+            double c, r;
+            position(step, c, r);
             const int k = step.level;
             s.level = k;
-            const KnotAt& knot = knots_at_[static_cast<std::size_t>(k) * sampling_.knots + step.knot];
-            s.col_at = knot.col + step.fraction * knot.to_next_col;
-            s.row_at = knot.row + step.fraction * knot.to_next_row;
+            s.col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            s.row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
             const Grid& grid = dem_.level(k);
             double z;
             if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
@@ -496,8 +483,6 @@ private:
                 s.outside = false;
                 z = bilinear_inside(grid, s.col_at, s.row_at);
             } else {
-                double c, r;
-                position(step, c, r);
                 s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
                 if (s.outside) continue;
                 z = bilinear_edge(grid, s.col_at, s.row_at);
@@ -954,14 +939,6 @@ private:
     bool skips_ = false;         // hidden stretches of a column are skipped (early exit, with max levels)
     std::vector<double> knot_col_;
     std::vector<double> knot_row_;
-    // A lattice knot of the column on the grid of one level of detail.
-    struct KnotAt {
-        double col = 0.0;
-        double row = 0.0;
-        double to_next_col = 0.0;  // to the next knot
-        double to_next_row = 0.0;
-    };
-    std::vector<KnotAt> knots_at_;  // level k's knots at k * knots .. (k + 1) * knots - 1
     std::vector<double> bound_;
     std::vector<Sample> block_;     // evaluated schedule entries first_ .. first_ + count_ - 1
     std::vector<Step> own_steps_;   // the block's steps, when the schedule has no table
@@ -1147,7 +1124,8 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     };
 
     // Worker `band` 0 is the calling thread, whose caches already hold the inputs; it reports progress
-    // between its columns.
+    // between its columns (through the bindings, which take Python's lock for it: a slow callback
+    // slows this worker, never the others).
     const std::function<void()> report_now = [&] { report(false); };
     const std::function<void()> quietly;
     auto work = [&](int band) {

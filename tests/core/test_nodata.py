@@ -66,14 +66,15 @@ def test_gaps_are_written_as_the_views_mask_and_the_classes_nodata(tmp_path):
     assert classes_file.GetRasterBand(1).GetNoDataValue() == pr.api.GAP_CLASS
 
 
-@pytest.mark.parametrize("width", [301, 320])
-def test_the_mask_is_the_same_with_or_without_the_classes(tmp_path, width):
+@pytest.mark.parametrize("width, order", [(301, "adjacent"), (320, "adjacent"), (320, "interleaved")])
+def test_the_mask_is_the_same_with_or_without_the_classes(tmp_path, width, order):
     # With the classes the core writes the mask from them (0 where they are GAP_CLASS); without, on its own.
     holed, _, _ = slope_dem(np.float32, np.nan)
     geotransform = (ORIGIN[0], CELL, 0.0, ORIGIN[1] + N * CELL, 0.0, -CELL)
     dem = write_geotiff(tmp_path / "hole.tif", holed, geotransform, UTM)
     observer = (ORIGIN[0] + (N // 2 + 0.5) * CELL, ORIGIN[1] + (N // 2 + 0.5) * CELL)
-    kwargs = dict(azimuth=0.0, image_width=width, max_distance=5000.0, observer_height=100.0)
+    kwargs = dict(azimuth=0.0, image_width=width, max_distance=5000.0, observer_height=100.0,
+                  sampling={"column_order": order})
     both = pr.render(str(dem), observer, **kwargs)
     view_only = pr.render(str(dem), observer, outputs=("view",), **kwargs)
     assert view_only.classes is None and (both.mask == 0).sum() > 100
