@@ -15,7 +15,10 @@ core = Pybind11Extension(
     sorted(glob.glob("native/src/*.cpp")) + ["native/bindings/module.cpp"],
     include_dirs=["native/include"],
     cxx_std=17,
-    extra_compile_args=["-O3", "-Wall", "-Wextra"],
+    # Python's own compile flags carry -fwrapv (signed overflow wraps), which costs the core's loops
+    # about 4 % more instructions (callgrind); the core has no signed overflow, as UBSan checks in
+    # `make test-sanitize`, so -fno-wrapv (given later, so it wins) gives that back.
+    extra_compile_args=["-O3", "-fno-wrapv", "-Wall", "-Wextra"],
     extra_link_args=["-pthread"],
 )
 
