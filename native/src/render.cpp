@@ -546,7 +546,7 @@ private:
             }
             Sample& current = at(n);
             Sample& next = more ? at(n + 1) : none;
-            const bool ends = options_.refine_peaks && more && current.valid && !next.valid;
+            const bool ends = refine_peaks && more && current.valid && !next.valid;
             if (current.row > skyline_ + quiet_margin_ && !ends) {
                 // Hidden, and too far below the skyline to be a crest worth locating: emit would do nothing.
                 last = n;
@@ -766,7 +766,8 @@ private:
             flat = near_row < run.top ? run.top : (near_row < run.end ? static_cast<int>(near_row) + 1 : run.end);
             t_flat = 0.0;
         }
-        const auto t_at = [=](int r) { return r < flat ? std::min((near_row - r) * per_row, 1.0) : t_flat; };
+        const auto t_before_flat = [=](int r) { return std::min((near_row - r) * per_row, 1.0); };
+        const auto t_at = [=](int r) { return r < flat ? t_before_flat(r) : t_flat; };
         const auto distance_at = [=](int r) { return near_distance + t_at(r) * distance_span; };
         // The view value 16 s + d, shade class s = 1 + floor(v 15 / 256) (at most 15) of shade v at t.
         const auto view_at = [=](double t, int d) {
@@ -816,7 +817,7 @@ private:
                         if constexpr (View) view[i] = view_at(t, d);
                     };
                     const int split = std::clamp(flat, r, stop);
-                    for (int i = r; i < split; ++i) put(i, std::min((near_row - i) * per_row, 1.0));
+                    for (int i = r; i < split; ++i) put(i, t_before_flat(i));
                     for (int i = split; i < stop; ++i) put(i, t_flat);
                 }
                 if constexpr (Classes) std::fill(classes + r, classes + stop, static_cast<std::uint8_t>(d + 1));
@@ -1073,8 +1074,6 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
     threads = std::clamp(threads, 1, tasks);
 
-    // Claims small enough that every worker gets at least 8 of them, so that none is left alone at the end.
-    const int claim_size = std::clamp(tasks / (8 * threads), 1, tasks_per_claim);
     std::atomic<int> next_task{0};
     std::atomic<int> columns_done{0};
     std::atomic<bool> stop{false};
@@ -1133,9 +1132,11 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         try {
             ColumnRenderer renderer(scene);
             while (!stop.load(std::memory_order_relaxed)) {
-                // Claims shrink towards the end, so that the workers finish together.
+                // Claims of an eighth of a worker's share of the tasks left (at most tasks_per_claim): every
+                // worker gets several even on narrow images, and they shrink towards the end, so that the
+                // workers finish together.
                 const int left = tasks - next_task.load(std::memory_order_relaxed);
-                const int size = std::clamp(left / (4 * threads), 1, claim_size);
+                const int size = std::clamp(left / (8 * threads), 1, tasks_per_claim);
                 const int claim = next_task.fetch_add(size);
                 if (claim >= tasks) break;
                 for (int task = claim; task < std::min(tasks, claim + size); ++task) {
