@@ -23,6 +23,14 @@ def slope_dem(dtype, nodata):
     return values, z.astype(dtype), hole
 
 
+def holed_slope(folder):
+    """The Float32 slope with its NaN hole as a GeoTIFF in `folder`, and the observer at its centre."""
+    holed, _, _ = slope_dem(np.float32, np.nan)
+    geotransform = (ORIGIN[0], CELL, 0.0, ORIGIN[1] + N * CELL, 0.0, -CELL)
+    dem = write_geotiff(folder / "hole.tif", holed, geotransform, UTM)
+    return dem, (ORIGIN[0] + (N // 2 + 0.5) * CELL, ORIGIN[1] + (N // 2 + 0.5) * CELL)
+
+
 @pytest.mark.parametrize("dtype, nodata", [(np.int16, -32768), (np.float32, np.nan), (np.float64, -9999.0)])
 def test_a_hole_in_front_is_a_flagged_gap_not_a_pit(tmp_path, dtype, nodata):
     holed, whole, hole = slope_dem(dtype, nodata)
@@ -50,10 +58,7 @@ def test_a_hole_in_front_is_a_flagged_gap_not_a_pit(tmp_path, dtype, nodata):
 
 
 def test_gaps_are_written_as_the_views_mask_and_the_classes_nodata(tmp_path):
-    holed, _, _ = slope_dem(np.float32, np.nan)
-    geotransform = (ORIGIN[0], CELL, 0.0, ORIGIN[1] + N * CELL, 0.0, -CELL)
-    dem = write_geotiff(tmp_path / "hole.tif", holed, geotransform, UTM)
-    observer = (ORIGIN[0] + (N // 2 + 0.5) * CELL, ORIGIN[1] + (N // 2 + 0.5) * CELL)
+    dem, observer = holed_slope(tmp_path)
     result = pr.render(str(dem), observer, azimuth=0.0, image_width=201, max_distance=5000.0, observer_height=100.0)
     paths = pr.save(result, view=str(tmp_path / "v.tif"), classes=str(tmp_path / "c.tif"))
     from osgeo import gdal
@@ -69,10 +74,7 @@ def test_gaps_are_written_as_the_views_mask_and_the_classes_nodata(tmp_path):
 @pytest.mark.parametrize("width, order", [(301, "adjacent"), (320, "adjacent"), (320, "interleaved")])
 def test_the_mask_is_the_same_with_or_without_the_classes(tmp_path, width, order):
     # With the classes the core writes the mask from them (0 where they are GAP_CLASS); without, on its own.
-    holed, _, _ = slope_dem(np.float32, np.nan)
-    geotransform = (ORIGIN[0], CELL, 0.0, ORIGIN[1] + N * CELL, 0.0, -CELL)
-    dem = write_geotiff(tmp_path / "hole.tif", holed, geotransform, UTM)
-    observer = (ORIGIN[0] + (N // 2 + 0.5) * CELL, ORIGIN[1] + (N // 2 + 0.5) * CELL)
+    dem, observer = holed_slope(tmp_path)
     kwargs = dict(azimuth=0.0, image_width=width, max_distance=5000.0, observer_height=100.0,
                   sampling={"column_order": order})
     both = pr.render(str(dem), observer, **kwargs)
