@@ -20,6 +20,7 @@
 // as its caches hold the inputs, and reports progress between its columns.
 #include "perspective/render.hpp"
 
+#include "ramp.hpp"
 #include "transpose.hpp"
 
 #include <algorithm>
@@ -43,13 +44,14 @@ constexpr double inverse_golden = 0.6180339887498949;  // 1 / phi
 constexpr int golden_iterations = 16;                  // shrinks a bracket to 0.618^16 = 5e-4 of its width (bisection: 2e-5)
 constexpr double refine_margin_rows = 2.0;             // crests this close below the skyline are refined too
 constexpr int columns_per_task = 32;                   // columns a worker renders before writing them out
-constexpr int short_run_rows = 8;                      // fills of at most this many rows take a single plain loop
 constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time, at most: 128 adjacent columns,
                                                        // so that workers rarely write the same cache lines of a row
                                                        // (claims shrink to one task near the end, for the balance)
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
+constexpr int max_skip_blocks = 64;                    // blocks a hidden stretch skips at once, at most
+constexpr int max_surface_pieces = 8;                  // cells of a block's path the exact hidden test walks at most
 constexpr std::size_t max_table_steps = 1 << 20;       // longer schedules are generated per column, not kept
 
 // One terrain sample along a column.
@@ -367,13 +369,30 @@ private:
             }
             steps = own_steps_.data();
         }
-        if (fresh > 1 && count_ > 0 && quiet_row < infinity &&
-            hidden(sampling_.table.empty() ? sampling_.step(at(index - 1).distance) : sampling_.table[index - 1],
-                   steps[fresh - 1], quiet_row)) {
-            evaluate_block(steps + fresh - 1, 1, block_.data());
-            first_ = index + fresh - 1;
-            count_ = 1;
-            return first_;
+        if (fresh > 1 && count_ > 0 && quiet_row < infinity) {
+            const Step before = sampling_.table.empty() ? sampling_.step(at(index - 1).distance) : sampling_.table[index - 1];
+            // With the table, a run of skip_blocks_ blocks is tried first: it doubles while runs are
+            // hidden (as near the observer, where the path stays in one cell for many blocks), and
+            // falls back when one is not.
+            int skip = fresh;
+            if (!sampling_.table.empty() && skip_blocks_ > 1) {
+                const long longest = static_cast<long>(sampling_.table.size()) - index;
+                const int run = static_cast<int>(std::min<long>(static_cast<long>(skip_blocks_) * block_steps, longest));
+                if (run > fresh && hidden(before, sampling_.table[index + run - 1], quiet_row)) {
+                    skip = run;
+                } else {
+                    skip_blocks_ = std::max(1, skip_blocks_ / 4);
+                }
+            }
+            if (skip > fresh || hidden(before, steps[fresh - 1], quiet_row)) {
+                if (skip > fresh || skip_blocks_ == 1) skip_blocks_ = std::min(2 * skip_blocks_, max_skip_blocks);
+                evaluate_block(skip > fresh ? sampling_.table.data() + index + skip - 1 : steps + fresh - 1, 1,
+                               block_.data());
+                first_ = index + skip - 1;
+                count_ = 1;
+                return first_;
+            }
+            skip_blocks_ = 1;
         }
         const int keep = std::min(count_, 2);
         std::copy(block_.begin() + (count_ - keep), block_.begin() + count_, block_.begin());
@@ -412,7 +431,92 @@ private:
             return false;
         }
         const double top = highest_in_box(col_min, col_max, row_min, row_max, end.level);
-        return top == -infinity || highest_row(top, start.distance, end.distance) > quiet_row;
+        if (top == -infinity || highest_row(top, start.distance, end.distance) > quiet_row) return true;
+        return start.level == end.level && surface_below(start, end, quiet_row);
+    }
+
+    // True when the surface that the samples read (the bilinear one of level start.level) lies below
+    // image row `quiet_row` all along the column's path from `start` to `end`, which crosses at most
+    // max_surface_pieces cells: within a cell and a lattice segment the path is straight, so its
+    // height is quadratic in the distance, and so is the test, checked at the ends and the vertex.
+    bool surface_below(const Step& start, const Step& end, double quiet_row) const {
+        // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale.
+        const double e = (half_height_ - quiet_row) / scale_;
+        const int k = start.level;
+        // The pieces the walk would take: the cell lines the path crosses, and the lattice knots.
+        double c0, r0, c1, r1;
+        position(start, c0, r0);
+        position(end, c1, r1);
+        const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
+        const double lines = std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
+                             std::abs(node_floor((r1 - offset) * scale) - node_floor((r0 - offset) * scale));
+        if (lines + (end.knot - start.knot) >= max_surface_pieces) return false;
+        int pieces = max_surface_pieces;
+        for (int m = start.knot; m <= end.knot; ++m) {
+            const double d0 = std::max(start.distance, m * sampling_.knot_step);
+            const double d1 = m == end.knot ? end.distance : std::min(end.distance, (m + 1) * sampling_.knot_step);
+            if (!(d1 > d0)) continue;
+            if (!segment_below(m, d0, d1, k, e, pieces)) return false;
+        }
+        return true;
+    }
+
+    // surface_below over distances [d0, d1] of lattice segment m, spending `pieces`.
+    bool segment_below(int m, double d0, double d1, int k, double e, int& pieces) const {
+        const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
+        const auto at_level = [&](double d, double& c, double& r) {
+            const double fraction = d * sampling_.inverse_knot_step - m;
+            c = (knot_col_[m] + fraction * (knot_col_[m + 1] - knot_col_[m]) - offset) * scale;
+            r = (knot_row_[m] + fraction * (knot_row_[m + 1] - knot_row_[m]) - offset) * scale;
+        };
+        double c0, r0, c1, r1;
+        at_level(d0, c0, r0);
+        at_level(d1, c1, r1);
+        const double length = d1 - d0;
+        const double vc = (c1 - c0) / length, vr = (r1 - r0) / length;  // level cells per metre
+        // Distances (from d0) of the next column and row lines the path crosses, and between lines.
+        const auto first_line = [&](double v, double p) {
+            if (v > 0.0) return (node_floor(p) + 1.0 - p) / v;
+            if (v < 0.0) return (-node_floor(-p) - 1.0 - p) / v;
+            return infinity;
+        };
+        double next_c = first_line(vc, c0), next_r = first_line(vr, r0);
+        const double every_c = vc != 0.0 ? 1.0 / std::abs(vc) : infinity;
+        const double every_r = vr != 0.0 ? 1.0 / std::abs(vr) : infinity;
+        const Grid& grid = dem_.level(k);
+        const double curve = sampling_.drop_factor, eye = scene_.eye;
+        double u = 0.0;
+        while (u < length) {
+            if (--pieces < 0) return false;
+            const double next = std::min({next_c, next_r, length});
+            const double middle = 0.5 * (u + next);
+            const double cm = c0 + vc * middle, rm = r0 + vr * middle;
+            if (!(cm >= 0.0 && rm >= 0.0 && cm < inner_col_[k] && rm < inner_row_[k])) return false;
+            const int j = static_cast<int>(cm), i = static_cast<int>(rm);
+            const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
+            const double z00 = p[0], z01 = p[1], z10 = p[grid.cols], z11 = p[grid.cols + 1];
+            if (std::isnan(z00 + z01 + z10 + z11)) return false;
+            // z along the piece: z = z00 + a (z01 - z00) + b (z10 - z00) + a b x, with a, b linear in w = d - da.
+            const double a = c0 + vc * u - j, b = r0 + vr * u - i, x = z00 - z01 - z10 + z11;
+            const double dz_a = z01 - z00, dz_b = z10 - z00, da = d0 + u;
+            const double z = z00 + a * dz_a + b * dz_b + a * b * x;
+            // F(w) = z(w) - eye - curve (da + w)^2 - e (da + w) = f0 + f1 w + f2 w^2 must stay below 0.
+            const double f0 = z - eye - curve * da * da - e * da;
+            const double f1 = vc * dz_a + vr * dz_b + (a * vr + b * vc) * x - 2.0 * curve * da - e;
+            const double f2 = vc * vr * x - curve;
+            const double w = next - u;
+            double highest = std::max(f0, f0 + w * (f1 + w * f2));
+            if (f2 < 0.0) {
+                const double vertex = -f1 / (2.0 * f2);
+                if (vertex > 0.0 && vertex < w) highest = std::max(highest, f0 + vertex * (f1 + vertex * f2));
+            }
+            // A margin for rounding: the samples compute the same heights in another order.
+            if (!(highest < -1e-6 * (1.0 + std::abs(eye) + std::abs(e) * d1))) return false;
+            if (next == next_c) next_c += every_c;
+            if (next == next_r) next_r += every_r;
+            u = next;
+        }
+        return true;
     }
 
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
@@ -502,6 +606,7 @@ private:
         first_ = 0;
         count_ = 0;
         cursor_ = -1.0;
+        skip_blocks_ = 1;
         ensure(0);
         emit(at(0), at(0));
         if (at(0).distance >= reach) return;
@@ -695,138 +800,81 @@ private:
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
         const double span = near.row - far.row;
-        Run run;
-        run.top = top;
-        run.end = horizon_;
-        run.near_row = near.row;
-        run.per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
-        run.near_distance = near.distance;
-        run.distance_span = far.distance - near.distance;
-        run.near_shade = near_shade;
-        run.shade_span = far_shade - near_shade;
+        Ramp ramp;
+        ramp.near_row = near.row - 0.5;
+        ramp.per_row = near.valid && span > 0.0 ? 1.0 / span : 0.0;
+        ramp.t_floor = ramp.per_row > 0.0 ? 0.0 : 1.0;
+        ramp.near_distance = near.distance;
+        ramp.distance_span = far.distance - near.distance;
+        ramp.near_shade = near_shade;
+        ramp.shade_span = far_shade - near_shade;
+        const int end = horizon_;
         const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
         std::uint8_t* const view = want_shade ? tile_.view.data() + base : nullptr;
         float* const distances = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
         std::uint8_t* const classes = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
         switch ((view ? 1 : 0) | (distances ? 2 : 0) | (classes ? 4 : 0)) {
             case 0: break;
-            case 1: class_hint_ = fill<true, false, false>(run, view, distances, classes); break;
-            case 2: fill<false, true, false>(run, view, distances, classes); break;
-            case 3: class_hint_ = fill<true, true, false>(run, view, distances, classes); break;
-            case 4: class_hint_ = fill<false, false, true>(run, view, distances, classes); break;
-            case 5: class_hint_ = fill<true, false, true>(run, view, distances, classes); break;
-            case 6: class_hint_ = fill<false, true, true>(run, view, distances, classes); break;
-            default: class_hint_ = fill<true, true, true>(run, view, distances, classes); break;
+            case 1: class_hint_ = fill<true, false, false>(ramp, top, end, view, distances, classes); break;
+            case 2: fill<false, true, false>(ramp, top, end, view, distances, classes); break;
+            case 3: class_hint_ = fill<true, true, false>(ramp, top, end, view, distances, classes); break;
+            case 4: class_hint_ = fill<false, false, true>(ramp, top, end, view, distances, classes); break;
+            case 5: class_hint_ = fill<true, false, true>(ramp, top, end, view, distances, classes); break;
+            case 6: class_hint_ = fill<false, true, true>(ramp, top, end, view, distances, classes); break;
+            default: class_hint_ = fill<true, true, true>(ramp, top, end, view, distances, classes); break;
         }
         if (!tile_.mask.empty()) {
             std::uint8_t* const mask = tile_.mask.data() + base;
-            if (horizon_ - top <= short_run_rows) {
-                for (int r = top; r < horizon_; ++r) mask[r] = 255;
-            } else {
-                std::fill(mask + top, mask + horizon_, std::uint8_t{255});
-            }
+            std::fill(mask + top, mask + end, std::uint8_t{255});
         }
         horizon_ = top;
     }
 
-    // One fill: rows [top, end) of a column, where the segment between two
-    // samples newly shows. Row r's line of sight meets the segment at
-    // t = (near_row - (r + 0.5)) / span from the near end, 0 to 1.
-    struct Run {
-        int top = 0;
-        int end = 0;
-        double near_row = 0.0;
-        double per_row = 0.0;  // 1 / span, or 0 when the fill takes the far end's values throughout
-        double near_distance = 0.0;
-        double distance_span = 0.0;
-        double near_shade = 0.0;
-        double shade_span = 0.0;
-    };
-
-    // Writes a run into the planes that the template flags name and returns
-    // the distance class of its top row. Distance and shade are interpolated
-    // at t. Distance only falls down the run (t falls), so the class is
-    // constant over stretches of rows: the top row's is found from the last
-    // fill's (the march moves away only slowly), and each stretch ends where
-    // the distance, computed exactly as for the distance plane, drops below
-    // the class's lower break, found by bisection. The loops over rows
-    // within a stretch have no branches, so that the compiler vectorises them.
+    // Writes rows [top, end) of a fill into the planes that the template flags
+    // name and returns the distance class of its top row. Distance only falls
+    // down the rows (t falls), so the class is constant over stretches of rows:
+    // the top row's is found from the last fill's (the march moves away only
+    // slowly), and each stretch ends where the distance, computed exactly as for
+    // the distance plane, drops below the class's lower break, found by
+    // bisection. The stretches are written bottom first, as write_ramp may
+    // write a few rows above the rows it is given, and the stretch above then
+    // writes them again.
     template <bool View, bool Distance, bool Classes>
-    int fill(const Run& run, std::uint8_t* view, float* distances, std::uint8_t* classes) const {
-        const double near_row = run.near_row - 0.5, per_row = run.per_row;
-        const double near_distance = run.near_distance, distance_span = run.distance_span;
-        const double near_shade = run.near_shade, shade_span = run.shade_span;
-        const double* const breaks = options_.breaks.data();
-        // t = clamp((near_row - r) per_row, 0, 1), or 1 with per_row 0. Rows up to near_row (those before
-        // `flat`) have t >= 0, so min(.., 1) there; the rows after lie past the near end and take 0.
-        int flat = run.top;
-        double t_flat = 1.0;
-        if (per_row > 0.0) {
-            // The first row past near_row; near_row >= top >= 0 where it is cast, so the cast floors it.
-            flat = near_row < run.top ? run.top : (near_row < run.end ? static_cast<int>(near_row) + 1 : run.end);
-            t_flat = 0.0;
-        }
-        const auto t_before_flat = [=](int r) { return std::min((near_row - r) * per_row, 1.0); };
-        const auto t_at = [=](int r) { return r < flat ? t_before_flat(r) : t_flat; };
-        const auto distance_at = [=](int r) { return near_distance + t_at(r) * distance_span; };
-        // The view value 16 s + d, shade class s = 1 + floor(v 15 / 256) (at most 15) of shade v at t.
-        const auto view_at = [=](double t, int d) {
-            const double v = near_shade + t * shade_span;
-            const int shade = 1 + std::min(shade_classes - 1, static_cast<int>(v * (shade_classes / 256.0)));
-            return static_cast<std::uint8_t>(distance_classes * shade + d);
-        };
+    int fill(const Ramp& ramp, int top, int end, std::uint8_t* view, float* distances, std::uint8_t* classes) const {
         int d = class_hint_;
-        if constexpr (View || Classes) {
-            const double top_distance = distance_at(run.top);
-            while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
-            while (d > 0 && top_distance < breaks[d - 1]) --d;
+        if constexpr (!View && !Classes) {
+            write_ramp<false, Distance, false>(ramp, top, end, d, view, distances, classes);
+            return d;
         }
+        const double* const breaks = options_.breaks.data();
+        const double top_distance = ramp.distance(top);
+        while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
+        while (d > 0 && top_distance < breaks[d - 1]) --d;
         const int top_class = d;
-        if (run.end - run.top <= short_run_rows) {
-            // A few rows (most fills far off): one pass over them, with nothing to set up.
-            for (int r = run.top; r < run.end; ++r) {
-                const double t = t_at(r);
-                const double distance = near_distance + t * distance_span;
-                if constexpr (View || Classes) {
-                    while (d > 0 && distance < breaks[d - 1]) --d;
+        // Stretch k: rows [starts[k], starts[k + 1]) of class classes_of[k].
+        int starts[distance_classes + 1], classes_of[distance_classes];
+        int stretches = 0;
+        for (int r = top; r < end;) {
+            int stop = end;
+            if (d > 0 && ramp.distance(end - 1) < breaks[d - 1]) {
+                int lo = r, hi = end - 1;  // distance(lo) >= the break > distance(hi)
+                while (hi - lo > 1) {
+                    const int mid = lo + (hi - lo) / 2;
+                    (ramp.distance(mid) >= breaks[d - 1] ? lo : hi) = mid;
                 }
-                if constexpr (Distance) distances[r] = static_cast<float>(distance);
-                if constexpr (View) view[r] = view_at(t, d);
-                if constexpr (Classes) classes[r] = static_cast<std::uint8_t>(d + 1);
+                stop = hi;
             }
-            return top_class;
-        }
-        if constexpr (Distance && !View && !Classes) {
-            for (int r = run.top; r < run.end; ++r) distances[r] = static_cast<float>(distance_at(r));
-        }
-        if constexpr (View || Classes) {
-            for (int r = run.top; r < run.end;) {
-                // Rows [r, stop) have class d: the distance is at least breaks[d - 1] there and below it from stop on.
-                int stop = run.end;
-                if (d > 0 && distance_at(run.end - 1) < breaks[d - 1]) {
-                    int lo = r, hi = run.end - 1;  // distance_at(lo) >= the break > distance_at(hi)
-                    while (hi - lo > 1) {
-                        const int mid = lo + (hi - lo) / 2;
-                        (distance_at(mid) >= breaks[d - 1] ? lo : hi) = mid;
-                    }
-                    stop = hi;
-                }
-                if constexpr (View || Distance) {
-                    const auto put = [&](int i, double t) {
-                        if constexpr (Distance) distances[i] = static_cast<float>(near_distance + t * distance_span);
-                        if constexpr (View) view[i] = view_at(t, d);
-                    };
-                    const int split = std::clamp(flat, r, stop);
-                    for (int i = r; i < split; ++i) put(i, t_before_flat(i));
-                    for (int i = split; i < stop; ++i) put(i, t_flat);
-                }
-                if constexpr (Classes) std::fill(classes + r, classes + stop, static_cast<std::uint8_t>(d + 1));
-                r = stop;
-                if (r < run.end) {
-                    const double distance = distance_at(r);
-                    while (d > 0 && distance < breaks[d - 1]) --d;
-                }
+            starts[stretches] = r;
+            classes_of[stretches++] = d;
+            r = stop;
+            if (r < end) {
+                const double distance = ramp.distance(r);
+                while (d > 0 && distance < breaks[d - 1]) --d;
             }
+        }
+        starts[stretches] = end;
+        for (int k = stretches - 1; k >= 0; --k) {
+            write_ramp<View, Distance, Classes>(ramp, starts[k], starts[k + 1], classes_of[k], view, distances, classes);
         }
         return top_class;
     }
@@ -945,6 +993,7 @@ private:
     std::vector<Step> own_steps_;   // the block's steps, when the schedule has no table
     long first_ = 0;
     int count_ = 0;
+    int skip_blocks_ = 1;           // blocks the next hidden test tries to skip at once
     double cursor_ = -1.0;          // distance of the last step generated without a table; < 0 before the first
     int slot_ = 0;
     int class_hint_ = 0;      // distance class of the top row of the last fill
