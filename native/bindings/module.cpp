@@ -6,6 +6,7 @@
 #include <pybind11/stl.h>
 
 #include <cmath>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,18 @@ using namespace pybind11::literals;
 namespace {
 
 constexpr double degrees = 3.14159265358979323846 / 180.0;
+
+// A C-contiguous rows x cols output array whose data start on a 64-byte boundary (a cache line), so
+// that the core can write its rows in whole lines past the caches. numpy allocates the storage (and
+// advises huge pages for large arrays, as for any of its arrays); the array keeps it as its base.
+template <typename T>
+py::array_t<T> line_aligned(py::ssize_t rows, py::ssize_t cols) {
+    constexpr std::size_t line = 64;
+    py::array_t<std::uint8_t> storage(static_cast<py::ssize_t>(rows * cols * sizeof(T) + line));
+    const auto address = reinterpret_cast<std::uintptr_t>(storage.mutable_data());
+    T* const first = reinterpret_cast<T*>((address + line - 1) / line * line);
+    return py::array_t<T>(std::vector<py::ssize_t>{rows, cols}, first, storage);
+}
 
 template <typename T>
 py::array_t<T> checked(const py::handle& object, const char* name, bool allow_none = false) {
@@ -135,11 +148,10 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     map.y0 = map_origin.second;
     map.step = map_step;
 
-    const std::vector<py::ssize_t> shape{image_height, image_width};
-    py::array_t<std::uint8_t> view = want_view ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
-    py::array_t<float> distance = want_distance ? py::array_t<float>(shape) : py::array_t<float>();
-    py::array_t<std::uint8_t> classes = want_classes ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
-    py::array_t<std::uint8_t> mask = want_view ? py::array_t<std::uint8_t>(shape) : py::array_t<std::uint8_t>();
+    py::array_t<std::uint8_t> view = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
+    py::array_t<float> distance = want_distance ? line_aligned<float>(image_height, image_width) : py::array_t<float>();
+    py::array_t<std::uint8_t> classes = want_classes ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
+    py::array_t<std::uint8_t> mask = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
     py::array_t<double> skyline(image_width);
 
     perspective::Outputs outputs;

@@ -47,7 +47,7 @@ inline void write_ramp(const Ramp& ramp, int begin, int end, int d, std::uint8_t
                        std::uint8_t* classes) {
     if (begin >= end) return;
 #if defined(__SSE2__)
-    if (end >= 8) {
+    if (end >= 8 && end - begin > 1) {
         const __m128d near_row = _mm_set1_pd(ramp.near_row), per_row = _mm_set1_pd(ramp.per_row);
         const __m128d one = _mm_set1_pd(1.0), t_floor = _mm_set1_pd(ramp.t_floor);
         const __m128d near_distance = _mm_set1_pd(ramp.near_distance), distance_span = _mm_set1_pd(ramp.distance_span);

@@ -47,12 +47,21 @@ constexpr int columns_per_task = 32;                   // columns a worker rende
 constexpr int tasks_per_claim = 4;                     // tasks a worker takes at a time, at most: 128 adjacent columns,
                                                        // so that workers rarely write the same cache lines of a row
                                                        // (claims shrink to one task near the end, for the balance)
+constexpr std::size_t cache_line = 64;                 // bytes
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
 constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
+constexpr int short_run_rows = 3;                      // fills of at most this many rows take a single plain loop
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
 constexpr int max_skip_blocks = 64;                    // blocks a hidden stretch skips at once, at most
 constexpr int max_surface_pieces = 8;                  // cells of a block's path the exact hidden test walks at most
 constexpr std::size_t max_table_steps = 1 << 20;       // longer schedules are generated per column, not kept
+
+// What the exact hidden test found of the surface along a stretch of a column.
+enum class Surface {
+    Below,    // below the row tested, all along
+    Above,    // above it (or within rounding of it) somewhere
+    Unknown,  // not tested: too many cells, off the level's interior, or nodata
+};
 
 // One terrain sample along a column.
 struct Sample {
@@ -419,6 +428,11 @@ private:
         double c0, r0, c1, r1;
         position(start, c0, r0);
         position(end, c1, r1);
+        if (start.level == end.level) {
+            // Where the exact test can decide, the box's bound (never below the surface) adds nothing.
+            const Surface surface = surface_below(start, end, c0, r0, c1, r1, quiet_row);
+            if (surface != Surface::Unknown) return surface == Surface::Below;
+        }
         double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
         double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
         for (int m = start.knot + 1; m <= end.knot; ++m) {
@@ -431,38 +445,37 @@ private:
             return false;
         }
         const double top = highest_in_box(col_min, col_max, row_min, row_max, end.level);
-        if (top == -infinity || highest_row(top, start.distance, end.distance) > quiet_row) return true;
-        return start.level == end.level && surface_below(start, end, quiet_row);
+        return top == -infinity || highest_row(top, start.distance, end.distance) > quiet_row;
     }
 
-    // True when the surface that the samples read (the bilinear one of level start.level) lies below
-    // image row `quiet_row` all along the column's path from `start` to `end`, which crosses at most
-    // max_surface_pieces cells: within a cell and a lattice segment the path is straight, so its
-    // height is quadratic in the distance, and so is the test, checked at the ends and the vertex.
-    bool surface_below(const Step& start, const Step& end, double quiet_row) const {
-        // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale.
-        const double e = (half_height_ - quiet_row) / scale_;
+    // Where the surface that the samples read (the bilinear one of level start.level) lies against image
+    // row `quiet_row` along the column's path from `start` (DEM position c0, r0) to `end` (c1, r1):
+    // within a cell and a lattice segment the path is straight, so its height is quadratic in the
+    // distance, and so is the test, checked at the ends and the vertex. Unknown where the path crosses
+    // max_surface_pieces cells or more, leaves the level's interior or meets nodata.
+    Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
+                          double quiet_row) const {
         const int k = start.level;
         // The pieces the walk would take: the cell lines the path crosses, and the lattice knots.
-        double c0, r0, c1, r1;
-        position(start, c0, r0);
-        position(end, c1, r1);
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
         const double lines = std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
                              std::abs(node_floor((r1 - offset) * scale) - node_floor((r0 - offset) * scale));
-        if (lines + (end.knot - start.knot) >= max_surface_pieces) return false;
+        if (!(lines + (end.knot - start.knot) < max_surface_pieces)) return Surface::Unknown;
+        // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale.
+        const double e = (half_height_ - quiet_row) / scale_;
         int pieces = max_surface_pieces;
         for (int m = start.knot; m <= end.knot; ++m) {
             const double d0 = std::max(start.distance, m * sampling_.knot_step);
             const double d1 = m == end.knot ? end.distance : std::min(end.distance, (m + 1) * sampling_.knot_step);
             if (!(d1 > d0)) continue;
-            if (!segment_below(m, d0, d1, k, e, pieces)) return false;
+            const Surface surface = segment_below(m, d0, d1, k, e, pieces);
+            if (surface != Surface::Below) return surface;
         }
-        return true;
+        return Surface::Below;
     }
 
     // surface_below over distances [d0, d1] of lattice segment m, spending `pieces`.
-    bool segment_below(int m, double d0, double d1, int k, double e, int& pieces) const {
+    Surface segment_below(int m, double d0, double d1, int k, double e, int& pieces) const {
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
         const auto at_level = [&](double d, double& c, double& r) {
             const double fraction = d * sampling_.inverse_knot_step - m;
@@ -487,15 +500,15 @@ private:
         const double curve = sampling_.drop_factor, eye = scene_.eye;
         double u = 0.0;
         while (u < length) {
-            if (--pieces < 0) return false;
+            if (--pieces < 0) return Surface::Unknown;
             const double next = std::min({next_c, next_r, length});
             const double middle = 0.5 * (u + next);
             const double cm = c0 + vc * middle, rm = r0 + vr * middle;
-            if (!(cm >= 0.0 && rm >= 0.0 && cm < inner_col_[k] && rm < inner_row_[k])) return false;
+            if (!(cm >= 0.0 && rm >= 0.0 && cm < inner_col_[k] && rm < inner_row_[k])) return Surface::Unknown;
             const int j = static_cast<int>(cm), i = static_cast<int>(rm);
             const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
             const double z00 = p[0], z01 = p[1], z10 = p[grid.cols], z11 = p[grid.cols + 1];
-            if (std::isnan(z00 + z01 + z10 + z11)) return false;
+            if (std::isnan(z00 + z01 + z10 + z11)) return Surface::Unknown;
             // z along the piece: z = z00 + a (z01 - z00) + b (z10 - z00) + a b x, with a, b linear in w = d - da.
             const double a = c0 + vc * u - j, b = r0 + vr * u - i, x = z00 - z01 - z10 + z11;
             const double dz_a = z01 - z00, dz_b = z10 - z00, da = d0 + u;
@@ -511,12 +524,12 @@ private:
                 if (vertex > 0.0 && vertex < w) highest = std::max(highest, f0 + vertex * (f1 + vertex * f2));
             }
             // A margin for rounding: the samples compute the same heights in another order.
-            if (!(highest < -1e-6 * (1.0 + std::abs(eye) + std::abs(e) * d1))) return false;
+            if (!(highest < -1e-6 * (1.0 + std::abs(eye) + std::abs(e) * d1))) return Surface::Above;
             if (next == next_c) next_c += every_c;
             if (next == next_r) next_r += every_r;
             u = next;
         }
-        return true;
+        return Surface::Below;
     }
 
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
@@ -851,6 +864,15 @@ private:
         while (d < distance_classes - 1 && top_distance >= breaks[d]) ++d;
         while (d > 0 && top_distance < breaks[d - 1]) --d;
         const int top_class = d;
+        if (end - top <= short_run_rows) {
+            // A few rows (most fills far off): one pass over them, with nothing to set up.
+            for (int r = top; r < end; ++r) {
+                const double distance = ramp.distance(r);
+                while (d > 0 && distance < breaks[d - 1]) --d;
+                write_ramp<View, Distance, Classes>(ramp, r, r + 1, d, view, distances, classes);
+            }
+            return top_class;
+        }
         // Stretch k: rows [starts[k], starts[k + 1]) of class classes_of[k].
         int starts[distance_classes + 1], classes_of[distance_classes];
         int stretches = 0;
@@ -941,6 +963,10 @@ private:
         int r = 0;
         if (adjacent) {
             T* const corner = out + tile_.columns.front();
+            // Floats stream past the caches (the outputs are not read again in the render) where the
+            // tile's part of every row is whole cache lines: streaming part of a line costs more.
+            const bool stream = sizeof(T) == 4 && reinterpret_cast<std::uintptr_t>(corner) % cache_line == 0 &&
+                                width * sizeof(T) % cache_line == 0 && columns_per_task * sizeof(T) % cache_line == 0;
             for (; r + block <= rows; r += block) {
                 for (int k = 0; k < columns_per_task; k += block) {
                     const T* source = tile.data() + static_cast<std::size_t>(k) * rows + r;
@@ -949,7 +975,7 @@ private:
                         transpose_16x16(source, rows, target, width, marks ? marks + (target - out) : nullptr,
                                         gap_class);
                     } else {
-                        transpose_4x4(source, rows, target, width);
+                        transpose_4x4(source, rows, target, width, stream);
                     }
                 }
             }
@@ -970,6 +996,7 @@ private:
         const bool marks = !tile_.classes.empty() && tile_.mask.empty();
         write_plane(tile_.classes, scene_.outputs->classes, marks ? scene_.outputs->mask : nullptr);
         write_plane(tile_.mask, scene_.outputs->mask);
+        store_fence();
     }
 
     const Scene& scene_;

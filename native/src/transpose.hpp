@@ -50,21 +50,41 @@ inline void transpose_16x16(const std::uint8_t* in, std::size_t in_stride, std::
 #endif
 }
 
-inline void transpose_4x4(const float* in, std::size_t in_stride, float* out, std::size_t out_stride) {
+// With `stream` (every row of `out` 16-byte aligned), the rows are written with
+// non-temporal stores, which do not first read the lines they write: for
+// output that is not read again soon. store_fence() must follow before others
+// read it.
+inline void transpose_4x4(const float* in, std::size_t in_stride, float* out, std::size_t out_stride,
+                          bool stream = false) {
 #if defined(__SSE2__)
     __m128 a = _mm_loadu_ps(in);
     __m128 b = _mm_loadu_ps(in + in_stride);
     __m128 c = _mm_loadu_ps(in + 2 * in_stride);
     __m128 d = _mm_loadu_ps(in + 3 * in_stride);
     _MM_TRANSPOSE4_PS(a, b, c, d);
+    if (stream) {
+        _mm_stream_ps(out, a);
+        _mm_stream_ps(out + out_stride, b);
+        _mm_stream_ps(out + 2 * out_stride, c);
+        _mm_stream_ps(out + 3 * out_stride, d);
+        return;
+    }
     _mm_storeu_ps(out, a);
     _mm_storeu_ps(out + out_stride, b);
     _mm_storeu_ps(out + 2 * out_stride, c);
     _mm_storeu_ps(out + 3 * out_stride, d);
 #else
+    (void)stream;
     for (int i = 0; i < 4; ++i) {
         for (int k = 0; k < 4; ++k) out[i * out_stride + k] = in[k * in_stride + i];
     }
+#endif
+}
+
+// Orders the non-temporal stores before all later stores.
+inline void store_fence() {
+#if defined(__SSE2__)
+    _mm_sfence();
 #endif
 }
 
