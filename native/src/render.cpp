@@ -260,6 +260,7 @@ public:
         if (scene.outputs->mask && !scene.outputs->classes) {
             tile_.mask.resize(static_cast<std::size_t>(columns_per_task) * rows);
         }
+        planes_ = (scene.outputs->view ? 1 : 0) | (scene.outputs->distance ? 2 : 0) | (scene.outputs->classes ? 4 : 0);
     }
 
     // Renders `columns` into the tile, then writes the tile into the outputs.
@@ -281,6 +282,11 @@ public:
 private:
     void render_column(int column, int slot) {
         slot_ = slot;
+        const std::size_t base = static_cast<std::size_t>(slot) * camera_.image_height;
+        view_column_ = tile_.view.empty() ? nullptr : tile_.view.data() + base;
+        distance_column_ = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
+        classes_column_ = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
+        mask_column_ = tile_.mask.empty() ? nullptr : tile_.mask.data() + base;
         const double theta = camera_.column_angle(column);
         const double azimuth = camera_.azimuth + theta;
         sin_az_ = std::sin(azimuth);
@@ -576,9 +582,14 @@ private:
 
     // Samples the terrain at `count` steps of the schedule: the knots placed
     // for the column and the steps' own constants make this the march's inner loop.
+    // With Shades, a sample that can still fill a row (at or above half a row over the horizon when
+    // it is read: the horizon only rises) reads its shade at once, from the cell of the same level
+    // that it read its height in; the other samples read theirs when a fill needs it.
+    template <bool Shades = true>
     void evaluate_block(const Step* steps, int count, Sample* out) {
         samples_ += count;
         const double eye = scene_.eye;
+        const double fills_below = Shades && scene_.shade ? horizon_ - 0.5 : -infinity;
         for (int i = 0; i < count; ++i) {
             const Step& step = steps[i];
             Sample& s = out[i];
@@ -598,7 +609,17 @@ private:
             if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
                 // bilinear()'s interior test, with the level's bounds kept in doubles.
                 s.outside = false;
-                z = bilinear_inside(grid, s.col_at, s.row_at);
+                const int j = static_cast<int>(s.col_at), i = static_cast<int>(s.row_at);
+                const double a = s.col_at - j, b = s.row_at - i;
+                const std::size_t node = static_cast<std::size_t>(i) * grid.cols + j;
+                z = bilinear_cell(grid.data + node, grid.cols, a, b);
+                if (std::isnan(z)) continue;
+                s.row = half_height_ - scale_ * (z - eye - step.drop) * step.inverse;
+                s.valid = true;
+                if (Shades && !(s.row > fills_below)) {
+                    s.shade = shade_value(bilinear_cell(scene_.shade->level(k).data + node, grid.cols, a, b));
+                }
+                continue;
             } else {
                 s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
                 if (s.outside) continue;
@@ -742,7 +763,7 @@ private:
     Sample evaluate(double d) {
         const Step step = sampling_.step(d);
         Sample s;
-        evaluate_block(&step, 1, &s);
+        evaluate_block<false>(&step, 1, &s);
         return s;
     }
 
@@ -781,10 +802,12 @@ private:
         return s1.row < s2.row ? s1 : s2;
     }
 
+    // The brightness of a bilinear read of the hillshade: nodata reads as black.
+    static double shade_value(double v) { return std::isnan(v) ? 0.0 : std::clamp(v, 0.0, 255.0); }
+
     double shade_of(Sample& s) const {
         if (s.shade < 0.0) {
-            const double v = bilinear(scene_.shade->level(s.level), s.col_at, s.row_at);
-            s.shade = std::isnan(v) ? 0.0 : std::clamp(v, 0.0, 255.0);
+            s.shade = shade_value(bilinear(scene_.shade->level(s.level), s.col_at, s.row_at));
         }
         return s.shade;
     }
@@ -809,7 +832,7 @@ private:
             flag_gap(top);
             return;
         }
-        const bool want_shade = !tile_.view.empty();
+        const bool want_shade = view_column_ != nullptr;
         const double far_shade = want_shade ? shade_of(far) : 0.0;
         const double near_shade = want_shade && near.valid ? shade_of(near) : far_shade;
         const double span = near.row - far.row;
@@ -822,11 +845,10 @@ private:
         ramp.near_shade = near_shade;
         ramp.shade_span = far_shade - near_shade;
         const int end = horizon_;
-        const std::size_t base = static_cast<std::size_t>(slot_) * camera_.image_height;
-        std::uint8_t* const view = want_shade ? tile_.view.data() + base : nullptr;
-        float* const distances = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
-        std::uint8_t* const classes = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
-        switch ((view ? 1 : 0) | (distances ? 2 : 0) | (classes ? 4 : 0)) {
+        std::uint8_t* const view = view_column_;
+        float* const distances = distance_column_;
+        std::uint8_t* const classes = classes_column_;
+        switch (planes_) {
             case 0: break;
             case 1: class_hint_ = fill<true, false, false>(ramp, top, end, view, distances, classes); break;
             case 2: fill<false, true, false>(ramp, top, end, view, distances, classes); break;
@@ -836,10 +858,7 @@ private:
             case 6: class_hint_ = fill<false, true, true>(ramp, top, end, view, distances, classes); break;
             default: class_hint_ = fill<true, true, true>(ramp, top, end, view, distances, classes); break;
         }
-        if (!tile_.mask.empty()) {
-            std::uint8_t* const mask = tile_.mask.data() + base;
-            std::fill(mask + top, mask + end, std::uint8_t{255});
-        }
+        if (mask_column_) std::fill(mask_column_ + top, mask_column_ + end, std::uint8_t{255});
         horizon_ = top;
     }
 
@@ -1023,6 +1042,11 @@ private:
     int skip_blocks_ = 1;           // blocks the next hidden test tries to skip at once
     double cursor_ = -1.0;          // distance of the last step generated without a table; < 0 before the first
     int slot_ = 0;
+    int planes_ = 0;                // the tile planes a fill writes: 1 view, 2 distance, 4 classes
+    std::uint8_t* view_column_ = nullptr;      // the current column of each tile plane, or null
+    float* distance_column_ = nullptr;
+    std::uint8_t* classes_column_ = nullptr;
+    std::uint8_t* mask_column_ = nullptr;
     int class_hint_ = 0;      // distance class of the top row of the last fill
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;

@@ -45,17 +45,20 @@ inline double bilinear_edge(const Grid& grid, double col, double row) {
     return (1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11;
 }
 
+// The bilinear formula over the cell whose first node is p[0] (the others p[1],
+// p[cols], p[cols + 1]) at fractions a (along the row) and b (down the column).
+inline double bilinear_cell(const float* p, int cols, double a, double b) {
+    const double top = p[0] + a * (p[1] - p[0]);
+    const double bottom = p[cols] + a * (p[cols + 1] - p[cols]);
+    return top + b * (bottom - top);
+}
+
 // The bilinear formula for a point of the interior: 0 <= col < cols - 1 and
 // 0 <= row < rows - 1, which the caller has checked.
 inline double bilinear_inside(const Grid& grid, double col, double row) {
     const int j = static_cast<int>(col);
     const int i = static_cast<int>(row);
-    const double a = col - j;
-    const double b = row - i;
-    const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
-    const double top = p[0] + a * (p[1] - p[0]);
-    const double bottom = p[grid.cols] + a * (p[grid.cols + 1] - p[grid.cols]);
-    return top + b * (bottom - top);
+    return bilinear_cell(grid.data + static_cast<std::size_t>(i) * grid.cols + j, grid.cols, col - j, row - i);
 }
 
 // bilinear_edge, with a fast path for the interior, where the ray spends its time.
