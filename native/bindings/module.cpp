@@ -267,7 +267,9 @@ lod, lod_pixels : bool, float
     Read far samples from coarser mean levels of the DEM once a level's cell
     is at most ``lod_pixels`` pixel footprints (pixel angle * d) wide.
 refine_peaks : bool
-    Locate exposed crests between samples by golden-section search.
+    Locate exposed crests between samples: exactly on the bilinear surface
+    where the path between them crosses a few cells of known terrain, by
+    golden-section search elsewhere.
 early_exit : bool
     Stop a column once nothing farther can show in it, and skip the
     stretches of it where nothing can (both bounded by max levels of the DEM).

@@ -462,11 +462,7 @@ private:
     Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
                           double quiet_row) const {
         const int k = start.level;
-        // The pieces the walk would take: the cell lines the path crosses, and the lattice knots.
-        const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
-        const double lines = std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
-                             std::abs(node_floor((r1 - offset) * scale) - node_floor((r0 - offset) * scale));
-        if (!(lines + (end.knot - start.knot) < max_surface_pieces)) return Surface::Unknown;
+        if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
         // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale.
         const double e = (half_height_ - quiet_row) / scale_;
         int pieces = max_surface_pieces;
@@ -480,8 +476,31 @@ private:
         return Surface::Below;
     }
 
-    // surface_below over distances [d0, d1] of lattice segment m, spending `pieces`.
+    // surface_below over distances [d0, d1] of lattice segment m, spending `pieces`: the height less
+    // the eye, the curvature drop and e d must stay below 0 (with a margin for rounding, as the samples
+    // compute the same heights in another order).
     Surface segment_below(int m, double d0, double d1, int k, double e, int& pieces) const {
+        const double margin = -1e-6 * (1.0 + std::abs(scene_.eye) + std::abs(e) * d1);
+        return walk_cells(m, d0, d1, k, pieces, [&](double da, double w, double f0, double f1, double f2) {
+            // q(u) - e (da + u) = g0 + g1 u + f2 u^2, highest at an end or at the vertex.
+            const double g0 = f0 - e * da, g1 = f1 - e;
+            double highest = std::max(g0, g0 + w * (g1 + w * f2));
+            if (f2 < 0.0) {
+                const double vertex = -g1 / (2.0 * f2);
+                if (vertex > 0.0 && vertex < w) highest = std::max(highest, g0 + vertex * (g1 + vertex * f2));
+            }
+            return highest < margin;
+        });
+    }
+
+    // The column's path through the cells of level k over distances [d0, d1] of lattice segment m, one
+    // stretch in one cell at a time: piece(da, w, f0, f1, f2) gets the stretch [da, da + w] and the
+    // surface height there less the eye and the curvature drop, q(u) = f0 + f1 u + f2 u^2 at distance
+    // da + u (the path is straight in a lattice segment, so the bilinear height is quadratic along it).
+    // Unknown when a stretch leaves the level's interior or meets nodata, or `pieces` run out; Above
+    // as soon as piece returns false; Below once every stretch is walked.
+    template <typename Piece>
+    Surface walk_cells(int m, double d0, double d1, int k, int& pieces, Piece&& piece) const {
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
         const auto at_level = [&](double d, double& c, double& r) {
             const double fraction = d * sampling_.inverse_knot_step - m;
@@ -515,27 +534,70 @@ private:
             const float* p = grid.data + static_cast<std::size_t>(i) * grid.cols + j;
             const double z00 = p[0], z01 = p[1], z10 = p[grid.cols], z11 = p[grid.cols + 1];
             if (std::isnan(z00 + z01 + z10 + z11)) return Surface::Unknown;
-            // z along the piece: z = z00 + a (z01 - z00) + b (z10 - z00) + a b x, with a, b linear in w = d - da.
+            // z along the piece: z = z00 + a (z01 - z00) + b (z10 - z00) + a b x, with a, b linear in u.
             const double a = c0 + vc * u - j, b = r0 + vr * u - i, x = z00 - z01 - z10 + z11;
             const double dz_a = z01 - z00, dz_b = z10 - z00, da = d0 + u;
             const double z = z00 + a * dz_a + b * dz_b + a * b * x;
-            // F(w) = z(w) - eye - curve (da + w)^2 - e (da + w) = f0 + f1 w + f2 w^2 must stay below 0.
-            const double f0 = z - eye - curve * da * da - e * da;
-            const double f1 = vc * dz_a + vr * dz_b + (a * vr + b * vc) * x - 2.0 * curve * da - e;
+            const double f0 = z - eye - curve * da * da;
+            const double f1 = vc * dz_a + vr * dz_b + (a * vr + b * vc) * x - 2.0 * curve * da;
             const double f2 = vc * vr * x - curve;
-            const double w = next - u;
-            double highest = std::max(f0, f0 + w * (f1 + w * f2));
-            if (f2 < 0.0) {
-                const double vertex = -f1 / (2.0 * f2);
-                if (vertex > 0.0 && vertex < w) highest = std::max(highest, f0 + vertex * (f1 + vertex * f2));
-            }
-            // A margin for rounding: the samples compute the same heights in another order.
-            if (!(highest < -1e-6 * (1.0 + std::abs(eye) + std::abs(e) * d1))) return Surface::Above;
+            if (!piece(da, next - u, f0, f1, f2)) return Surface::Above;
             if (next == next_c) next_c += every_c;
             if (next == next_r) next_r += every_r;
             u = next;
         }
         return Surface::Below;
+    }
+
+    // The pieces that walk_cells would take from `start` (DEM position c0, r0) to `end` (c1, r1) at
+    // level k: the cell lines the path crosses, and the lattice knots, plus one.
+    double pieces_between(const Step& start, const Step& end, double c0, double r0, double c1, double r1) const {
+        const int k = start.level;
+        const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
+        return std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
+               std::abs(node_floor((r1 - offset) * scale) - node_floor((r0 - offset) * scale)) +
+               (end.knot - start.knot) + 1.0;
+    }
+
+    // Where between map distances a < b the surface along the column rises highest in the image, from
+    // walk_cells: the greatest tangent of the elevation, q(u) / d, over each stretch lies at one of its
+    // ends or where d^2 = da^2 + (f0 - f1 da) / f2 (there its derivative is 0). False where the walk
+    // cannot decide, or a and b read different levels of detail.
+    bool highest_between(double a, double b, double& best) const {
+        const Step start = sampling_.step(a), end = sampling_.step(b);
+        if (start.level != end.level) return false;
+        double c0, r0, c1, r1;
+        position(start, c0, r0);
+        position(end, c1, r1);
+        if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return false;
+        int pieces = max_surface_pieces;
+        double highest = -infinity;
+        const auto piece = [&](double da, double w, double f0, double f1, double f2) {
+            const auto consider = [&](double u) {
+                const double tangent = (f0 + u * (f1 + u * f2)) / (da + u);
+                if (tangent > highest) {
+                    highest = tangent;
+                    best = da + u;
+                }
+            };
+            consider(0.0);
+            consider(w);
+            if (f2 != 0.0) {
+                const double square = da * da + (f0 - f1 * da) / f2;
+                if (square > 0.0) {
+                    const double u = std::sqrt(square) - da;
+                    if (u > 0.0 && u < w) consider(u);
+                }
+            }
+            return true;
+        };
+        for (int m = start.knot; m <= end.knot; ++m) {
+            const double d0 = std::max(a, m * sampling_.knot_step);
+            const double d1 = m == end.knot ? b : std::min(b, (m + 1) * sampling_.knot_step);
+            if (!(d1 > d0)) continue;
+            if (walk_cells(m, d0, d1, start.level, pieces, piece) == Surface::Unknown) return false;
+        }
+        return highest > -infinity;
     }
 
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
@@ -778,8 +840,12 @@ private:
     }
 
     // The highest point (smallest row) of the terrain between distances a and
-    // b, by golden-section search: the crest that a coarse step may straddle.
+    // b: the crest that a coarse step may straddle. Exactly (highest_between)
+    // where the path between them crosses a few whole cells of known terrain;
+    // elsewhere (the DEM's edge, nodata, a change of level) by golden-section search.
     Sample refine(double a, double b) {
+        double highest = 0.0;
+        if (highest_between(a, b, highest)) return evaluate(highest);
         double x1 = b - inverse_golden * (b - a);
         double x2 = a + inverse_golden * (b - a);
         Sample s1 = evaluate(x1);

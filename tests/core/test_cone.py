@@ -58,8 +58,9 @@ def test_cone_apex_projects_by_collinearity(tmp_path, column, distance, axis, sa
     # Collinearity: u = d cos(theta) along the axis, y = f dz / u on the film.
     u = d * math.cos(theta)
     row = result.camera.image_height / 2 - focal * (apex_height - eye - drop) / (u * p)
-    # 0.1 px for the default sampling (the bound); 0.05 px for the reference.
-    assert result.skyline[column] == pytest.approx(row, abs=0.05 if sampling else 0.1)
+    # The default sampling locates a crest between samples exactly on the bilinear surface (here at
+    # the apex node), so it agrees to rounding; the reference only samples, every 0.03 cells.
+    assert result.skyline[column] == pytest.approx(row, abs=0.05 if sampling else 1e-6)
     top = int(math.ceil(result.skyline[column] - 0.5))
     assert result.distance[top, column] == pytest.approx(d, abs=CELL / 2)
     # Neighbouring columns see lower flanks of the cone.

@@ -41,7 +41,7 @@ struct Options {
     double cell_size = 30.0;           // DEM cell side in the frame, metres
     bool level_of_detail = true;       // read far samples from coarser mean levels, no finer than a pixel's footprint
     double lod_pixels = 1.0;           // a level is read once its cell is at most this many pixel footprints wide
-    bool refine_peaks = true;          // locate each exposed crest between samples by golden-section search
+    bool refine_peaks = true;          // locate each exposed crest between samples (exactly on the bilinear surface where it can)
     bool early_exit = true;            // stop a column once nothing farther can show in it; skip stretches where nothing can
     ColumnOrder column_order = ColumnOrder::Adjacent;  // which columns a worker renders together
     int threads = 0;                   // worker threads; 0 means one per core
