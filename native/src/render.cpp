@@ -250,6 +250,14 @@ public:
         knot_col_.resize(sampling_.knots);
         knot_row_.resize(sampling_.knots);
         bound_.resize(sampling_.segments);
+        group_tangent_.resize(sampling_.segments);
+        for (int side = 0; side < 2; ++side) {
+            outer_col_[side].resize(sampling_.knots);
+            outer_row_[side].resize(sampling_.knots);
+        }
+        // Neighbouring columns share their early-exit bound in groups whose azimuths span a cell at the reach.
+        const double spread = camera_.pixel_mm() / camera_.focal_length_mm * options_.max_distance;
+        group_columns_ = static_cast<int>(std::clamp(options_.cell_size / spread, 1.0, double{columns_per_task}));
         block_.resize(block_steps + 2);
         if (sampling_.table.empty()) own_steps_.resize(block_steps);
         const int rows = camera_.image_height;
@@ -269,9 +277,14 @@ public:
     void run(const std::vector<int>& columns, const std::atomic<bool>& stop,
              const std::function<void()>& after_column = {}) {
         tile_.columns = columns;
-        for (std::size_t k = 0; k < columns.size(); ++k) {
+        const int n = static_cast<int>(columns.size());
+        for (int k = 0; k < n; ++k) {
             if (stop.load(std::memory_order_relaxed)) return;
-            render_column(columns[k], static_cast<int>(k));
+            if (skips_ && k % group_columns_ == 0) {
+                const int last = std::min(n, k + group_columns_) - 1;
+                group_bounded_ = last > k && columns[last] - columns[k] == last - k && bound_group(columns[k], columns[last]);
+            }
+            render_column(columns[k], k);
             if (after_column) after_column();
         }
         write_out();
@@ -296,7 +309,7 @@ private:
         horizon_ = camera_.image_height;
         skyline_ = camera_.image_height;  // terrain below the image's bottom edge can neither show nor stop the march
         class_hint_ = 0;
-        place_knots();
+        place_knots(sin_az_, cos_az_, knot_col_, knot_row_);
         if (skips_) bound_heights();
         march();
         finish_column(column);
@@ -305,17 +318,57 @@ private:
     // DEM positions at every lattice step along the column's azimuth; between
     // them the position is linear in distance (the lattice is bilinear, so
     // this errs by less than the lattice itself: under a millimetre).
-    void place_knots() {
+    void place_knots(double sin_az, double cos_az, std::vector<double>& cols, std::vector<double>& rows) const {
         for (int m = 0; m < sampling_.knots; ++m) {
             const double d = m * sampling_.knot_step;
             double c, r;
-            if (scene_.map->locate(d * sin_az_, d * cos_az_, c, r)) {
-                knot_col_[m] = c;
-                knot_row_[m] = r;
+            if (scene_.map->locate(d * sin_az, d * cos_az, c, r)) {
+                cols[m] = c;
+                rows[m] = r;
             } else {
-                knot_col_[m] = knot_row_[m] = NAN;
+                cols[m] = rows[m] = NAN;
             }
         }
+    }
+
+    // Tangents of the highest elevation that terrain from the start of each lattice segment to the
+    // reach can show at, shared by the tile's columns first..last (neighbours, so that their azimuths
+    // span a cell or less at the reach): the box of each segment around both outer columns' knots,
+    // widened by a cell for the paths between them (bowed from the chord by millimetres) and by what
+    // a read at the segment's level of detail can reach. False, leaving them unset, where an outer
+    // column's knot lies off the frame map.
+    bool bound_group(int first, int last) {
+        place_knots(std::sin(camera_.azimuth + camera_.column_angle(first)),
+                    std::cos(camera_.azimuth + camera_.column_angle(first)), outer_col_[0], outer_row_[0]);
+        place_knots(std::sin(camera_.azimuth + camera_.column_angle(last)),
+                    std::cos(camera_.azimuth + camera_.column_angle(last)), outer_col_[1], outer_row_[1]);
+        double suffix = -infinity;
+        for (int m = sampling_.segments - 1; m >= 0; --m) {
+            double col_min = infinity, col_max = -infinity, row_min = infinity, row_max = -infinity;
+            for (int side = 0; side < 2; ++side) {
+                for (int knot = m; knot <= m + 1; ++knot) {
+                    const double c = outer_col_[side][knot], r = outer_row_[side][knot];
+                    if (!(std::isfinite(c) && std::isfinite(r))) return false;
+                    col_min = std::min(col_min, c);
+                    col_max = std::max(col_max, c);
+                    row_min = std::min(row_min, r);
+                    row_max = std::max(row_max, r);
+                }
+            }
+            const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
+            const double top = highest_in_box(col_min - 1.0, col_max + 1.0, row_min - 1.0, row_max + 1.0,
+                                              sampling_.level_at(b));
+            if (top > -infinity) suffix = std::max(suffix, segment_tangent(m, top));
+            group_tangent_[m] = suffix;
+        }
+        return true;
+    }
+
+    // The highest tangent of elevation that terrain no higher than `top` can show at in lattice segment m.
+    double segment_tangent(int m, double top) const {
+        const double a = m * sampling_.knot_step;
+        const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
+        return elevation_bound(top - scene_.eye, sampling_.drop_factor, std::max(a, sampling_.min_step), b);
     }
 
     // bound_[m]: the highest image row (the smallest row number) that any
@@ -323,23 +376,20 @@ private:
     // the max levels of the DEM over the blocks the column crosses, widened by
     // one block each side; +inf when there is none.
     void bound_heights() {
-        const Pyramid& highest = *scene_.highest;
+        if (group_bounded_) {
+            for (int m = 0; m < sampling_.segments; ++m) bound_[m] = half_height_ - scale_ * group_tangent_[m];
+            return;
+        }
         double suffix = -infinity;
         for (int m = sampling_.segments - 1; m >= 0; --m) {
-            const double a = m * sampling_.knot_step;
             const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
             double top = -infinity;
             const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
-            if (std::isfinite(c0) && std::isfinite(c1)) {
-                const int k = std::min(highest.levels() - 1, std::max(bound_level, sampling_.level_at(b)));
-                const auto node = [](double v) { return static_cast<int>(node_floor(v)); };
-                top = highest_blocks(k, (node(std::min(c0, c1)) >> k) - 1, ((node(std::max(c0, c1)) + 1) >> k) + 1,
-                                     (node(std::min(r0, r1)) >> k) - 1, ((node(std::max(r0, r1)) + 1) >> k) + 1);
+            if (std::isfinite(c0) && std::isfinite(c1) && std::isfinite(r0) && std::isfinite(r1)) {
+                top = highest_in_box(std::min(c0, c1), std::max(c0, c1), std::min(r0, r1), std::max(r0, r1),
+                                     sampling_.level_at(b));
             }
-            if (top > -infinity) {
-                suffix = std::max(suffix, elevation_bound(top - scene_.eye, sampling_.drop_factor,
-                                                          std::max(a, sampling_.min_step), b));
-            }
+            if (top > -infinity) suffix = std::max(suffix, segment_tangent(m, top));
             bound_[m] = half_height_ - scale_ * suffix;
         }
     }
@@ -1101,6 +1151,11 @@ private:
     std::vector<double> knot_col_;
     std::vector<double> knot_row_;
     std::vector<double> bound_;
+    int group_columns_ = 1;            // columns that share an early-exit bound
+    bool group_bounded_ = false;       // group_tangent_ holds the current column's group's bound
+    std::vector<double> group_tangent_;  // per segment: tangent of the highest elevation the group can show from there on
+    std::vector<double> outer_col_[2];   // knots of the group's outer columns
+    std::vector<double> outer_row_[2];
     std::vector<Sample> block_;     // evaluated schedule entries first_ .. first_ + count_ - 1
     std::vector<Step> own_steps_;   // the block's steps, when the schedule has no table
     long first_ = 0;

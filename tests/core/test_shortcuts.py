@@ -47,7 +47,9 @@ VIEWS = [(0.0, 0.65), (20.0, 0.65), (160.0, 0.7), (275.0, 0.9)]
 
 
 @pytest.mark.parametrize("azimuth, kept", VIEWS)
-@pytest.mark.parametrize("width", [240, 1000])
+# At 1000 and 3000 px neighbouring columns share their early-exit bound (groups of 4 and 14 columns,
+# whose azimuths span a cell at the reach); at 240 px each column has its own.
+@pytest.mark.parametrize("width", [240, 1000, 3000])
 def test_early_exit_and_skipped_stretches_leave_the_images_unchanged(ridges, azimuth, kept, width):
     # In a trough between two ridges.
     observer = (ORIGIN[0] + 200.5 * CELL, ORIGIN[1] + N * CELL - 199.7 * CELL)
