@@ -49,7 +49,6 @@ constexpr int tasks_per_claim = 4;                     // tasks a worker takes a
                                                        // (claims shrink to one task near the end, for the balance)
 constexpr std::size_t cache_line = 64;                 // bytes
 constexpr int max_levels = 12;                         // levels of detail at most (2^11 cells a node)
-constexpr int bound_level = 3;                         // early exit bounds heights over blocks of 2^3 cells at least
 constexpr int short_run_rows = 3;                      // fills of at most this many rows take a single plain loop
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
 constexpr int max_skip_blocks = 64;                    // blocks a hidden stretch skips at once, at most
