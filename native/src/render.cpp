@@ -337,10 +337,11 @@ private:
     // a read at the segment's level of detail can reach. False, leaving them unset, where an outer
     // column's knot lies off the frame map.
     bool bound_group(int first, int last) {
-        place_knots(std::sin(camera_.azimuth + camera_.column_angle(first)),
-                    std::cos(camera_.azimuth + camera_.column_angle(first)), outer_col_[0], outer_row_[0]);
-        place_knots(std::sin(camera_.azimuth + camera_.column_angle(last)),
-                    std::cos(camera_.azimuth + camera_.column_angle(last)), outer_col_[1], outer_row_[1]);
+        const int outer[2] = {first, last};
+        for (int side = 0; side < 2; ++side) {
+            const double azimuth = camera_.azimuth + camera_.column_angle(outer[side]);
+            place_knots(std::sin(azimuth), std::cos(azimuth), outer_col_[side], outer_row_[side]);
+        }
         double suffix = -infinity;
         for (int m = sampling_.segments - 1; m >= 0; --m) {
             double col_min = infinity, col_max = -infinity, row_min = infinity, row_max = -infinity;
@@ -372,8 +373,8 @@ private:
 
     // bound_[m]: the highest image row (the smallest row number) that any
     // terrain between the start of segment m and the reach could show at, from
-    // the max levels of the DEM over the blocks the column crosses, widened by
-    // one block each side; +inf when there is none.
+    // the max levels of the DEM over the box of each segment (highest_in_box),
+    // or from the column's group (bound_group); +inf when there is none.
     void bound_heights() {
         if (group_bounded_) {
             for (int m = 0; m < sampling_.segments; ++m) bound_[m] = half_height_ - scale_ * group_tangent_[m];
@@ -435,9 +436,10 @@ private:
         }
         if (fresh > 1 && count_ > 0 && quiet_row < infinity) {
             const Step before = sampling_.table.empty() ? sampling_.step(at(index - 1).distance) : sampling_.table[index - 1];
-            // With the table, a run of skip_blocks_ blocks is tried first: it doubles while runs are
-            // hidden (as near the observer, where the path stays in one cell for many blocks), and
-            // falls back when one is not.
+            // With the table, a run of skip_blocks_ blocks is tried first (as near the observer, where
+            // the path stays in one cell for many blocks). A hidden run doubles it, and so does a hidden
+            // block once it is back at one; a run that is not hidden quarters it, and a block that is
+            // not resets it.
             int skip = fresh;
             if (!sampling_.table.empty() && skip_blocks_ > 1) {
                 const long longest = static_cast<long>(sampling_.table.size()) - index;
@@ -510,27 +512,13 @@ private:
     // max_surface_pieces cells or more, leaves the level's interior or meets nodata.
     Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
                           double quiet_row) const {
-        const int k = start.level;
         if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
-        // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale.
+        // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale: the height less
+        // the eye, the curvature drop and e d must stay below 0, with a margin for rounding (the samples
+        // compute the same heights in another order).
         const double e = (half_height_ - quiet_row) / scale_;
-        int pieces = max_surface_pieces;
-        for (int m = start.knot; m <= end.knot; ++m) {
-            const double d0 = std::max(start.distance, m * sampling_.knot_step);
-            const double d1 = m == end.knot ? end.distance : std::min(end.distance, (m + 1) * sampling_.knot_step);
-            if (!(d1 > d0)) continue;
-            const Surface surface = segment_below(m, d0, d1, k, e, pieces);
-            if (surface != Surface::Below) return surface;
-        }
-        return Surface::Below;
-    }
-
-    // surface_below over distances [d0, d1] of lattice segment m, spending `pieces`: the height less
-    // the eye, the curvature drop and e d must stay below 0 (with a margin for rounding, as the samples
-    // compute the same heights in another order).
-    Surface segment_below(int m, double d0, double d1, int k, double e, int& pieces) const {
-        const double margin = -1e-6 * (1.0 + std::abs(scene_.eye) + std::abs(e) * d1);
-        return walk_cells(m, d0, d1, k, pieces, [&](double da, double w, double f0, double f1, double f2) {
+        const double margin = -1e-6 * (1.0 + std::abs(scene_.eye) + std::abs(e) * end.distance);
+        return walk_path(start, end, [&](double da, double w, double f0, double f1, double f2) {
             // q(u) - e (da + u) = g0 + g1 u + f2 u^2, highest at an end or at the vertex.
             const double g0 = f0 - e * da, g1 = f1 - e;
             double highest = std::max(g0, g0 + w * (g1 + w * f2));
@@ -540,6 +528,21 @@ private:
             }
             return highest < margin;
         });
+    }
+
+    // walk_cells over the lattice segments from `start` to `end` (of one level of detail), spending
+    // max_surface_pieces pieces at most.
+    template <typename Piece>
+    Surface walk_path(const Step& start, const Step& end, Piece&& piece) const {
+        int pieces = max_surface_pieces;
+        for (int m = start.knot; m <= end.knot; ++m) {
+            const double d0 = std::max(start.distance, m * sampling_.knot_step);
+            const double d1 = m == end.knot ? end.distance : std::min(end.distance, (m + 1) * sampling_.knot_step);
+            if (!(d1 > d0)) continue;
+            const Surface surface = walk_cells(m, d0, d1, start.level, pieces, piece);
+            if (surface != Surface::Below) return surface;
+        }
+        return Surface::Below;
     }
 
     // The column's path through the cells of level k over distances [d0, d1] of lattice segment m, one
@@ -619,7 +622,6 @@ private:
         position(start, c0, r0);
         position(end, c1, r1);
         if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return false;
-        int pieces = max_surface_pieces;
         double highest = -infinity;
         const auto piece = [&](double da, double w, double f0, double f1, double f2) {
             const auto consider = [&](double u) {
@@ -640,13 +642,7 @@ private:
             }
             return true;
         };
-        for (int m = start.knot; m <= end.knot; ++m) {
-            const double d0 = std::max(a, m * sampling_.knot_step);
-            const double d1 = m == end.knot ? b : std::min(b, (m + 1) * sampling_.knot_step);
-            if (!(d1 > d0)) continue;
-            if (walk_cells(m, d0, d1, start.level, pieces, piece) == Surface::Unknown) return false;
-        }
-        return highest > -infinity;
+        return walk_path(start, end, piece) != Surface::Unknown && highest > -infinity;
     }
 
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],

@@ -108,7 +108,7 @@ def test_an_exception_in_progress_propagates():
 
 
 def test_the_gil_is_released_while_rendering():
-    """Another Python thread keeps running during a render of about a second."""
+    """Another Python thread keeps running during a render of a few tenths of a second (fine steps)."""
     ticks = []
     stop = threading.Event()
 
@@ -120,7 +120,8 @@ def test_the_gil_is_released_while_rendering():
     worker = threading.Thread(target=count)
     started = time.perf_counter()
     worker.start()
-    render(image_width=2000, image_height=1300, max_distance=2000.0, threads=1, early_exit=False)
+    render(image_width=2000, image_height=1300, max_distance=2000.0, threads=1, early_exit=False, growth_pixels=1.0,
+           min_growth=0.0)
     elapsed = time.perf_counter() - started
     stop.set()
     worker.join()

@@ -437,7 +437,7 @@ def test_cancel_from_progress_returns_promptly_and_writes_nothing(qgis_app, jack
         "DEM": str(jacksboro_tif),
         "OBSERVER": terrain.point_arg(*OBSERVER_LONLAT, 4326),
         "TARGET": terrain.point_arg(*TARGET_LONLAT, 4326),
-        "IMAGE_WIDTH": 4000,  # about 2 s uncancelled on 2 cores
+        "IMAGE_WIDTH": 4000,  # long enough to cancel mid-run: the read and hillshade alone take some 0.3 s
         **outputs_in(out),
     }
     feedback = QgsProcessingFeedback()
