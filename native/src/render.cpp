@@ -1098,6 +1098,18 @@ private:
             const bool stream = sizeof(T) == 4 && reinterpret_cast<std::uintptr_t>(corner) % cache_line == 0 &&
                                 width * sizeof(T) % cache_line == 0 && columns_per_task * sizeof(T) % cache_line == 0;
             for (; r + block <= rows; r += block) {
+                if constexpr (sizeof(T) == 1) {
+                    // The tile's piece of each row is part of a cache line, which the store must first read
+                    // (the floats stream instead): ask for the next block's lines ahead, as the hardware
+                    // prefetchers do not follow rows this far apart.
+                    if (r + 2 * block <= rows) {
+                        for (int q = 0; q < block; ++q) {
+                            T* const ahead = corner + (r + block + q) * width;
+                            __builtin_prefetch(ahead, 1);
+                            if (marks) __builtin_prefetch(marks + (ahead - out), 1);
+                        }
+                    }
+                }
                 for (int k = 0; k < columns_per_task; k += block) {
                     const T* source = tile.data() + static_cast<std::size_t>(k) * rows + r;
                     T* target = corner + r * width + k;
