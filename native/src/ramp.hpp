@@ -30,7 +30,12 @@ struct Ramp {
     double near_shade = 0.0;     // shade (0..255) at t = 0
     double shade_span = 0.0;     // shade at t = 1, less that at t = 0
 
-    double t(int r) const { return std::max(std::min((near_row - r) * per_row, 1.0), t_floor); }
+    // As max(min(x, 1), t_floor) for a number x (the same bits as the SSE2 path), and t_floor for NaN
+    // (an infinite near row with per_row 0), where the SSE2 path's min and max also give t_floor.
+    double t(int r) const {
+        const double x = (near_row - r) * per_row;
+        return x > t_floor ? (x < 1.0 ? x : 1.0) : t_floor;
+    }
     double distance(int r) const { return near_distance + t(r) * distance_span; }
 };
 

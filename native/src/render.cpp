@@ -509,7 +509,7 @@ private:
     // row `quiet_row` along the column's path from `start` (DEM position c0, r0) to `end` (c1, r1):
     // within a cell and a lattice segment the path is straight, so its height is quadratic in the
     // distance, and so is the test, checked at the ends and the vertex. Unknown where the path crosses
-    // max_surface_pieces cells or more, leaves the level's interior or meets nodata.
+    // max_surface_pieces cells or more, leaves the frame map or the level's interior, or meets nodata.
     Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
                           double quiet_row) const {
         if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
@@ -549,8 +549,9 @@ private:
     // stretch in one cell at a time: piece(da, w, f0, f1, f2) gets the stretch [da, da + w] and the
     // surface height there less the eye and the curvature drop, q(u) = f0 + f1 u + f2 u^2 at distance
     // da + u (the path is straight in a lattice segment, so the bilinear height is quadratic along it).
-    // Unknown when a stretch leaves the level's interior or meets nodata, or `pieces` run out; Above
-    // as soon as piece returns false; Below once every stretch is walked.
+    // Unknown when the segment's knots are off the frame map, a stretch leaves the level's interior or
+    // meets nodata, or `pieces` run out; Above as soon as piece returns false; Below once every stretch
+    // is walked.
     template <typename Piece>
     Surface walk_cells(int m, double d0, double d1, int k, int& pieces, Piece&& piece) const {
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
@@ -562,6 +563,7 @@ private:
         double c0, r0, c1, r1;
         at_level(d0, c0, r0);
         at_level(d1, c1, r1);
+        if (!(std::isfinite(c0) && std::isfinite(r0) && std::isfinite(c1) && std::isfinite(r1))) return Surface::Unknown;
         const double length = d1 - d0;
         const double vc = (c1 - c0) / length, vr = (r1 - r0) / length;  // level cells per metre
         // Distances (from d0) of the next column and row lines the path crosses, and between lines.
@@ -602,8 +604,10 @@ private:
     }
 
     // The pieces that walk_cells would take from `start` (DEM position c0, r0) to `end` (c1, r1) at
-    // level k: the cell lines the path crosses, and the lattice knots, plus one.
+    // level k: the cell lines the path crosses, and the lattice knots, plus one; +inf where a position
+    // is unknown (off the frame map).
     double pieces_between(const Step& start, const Step& end, double c0, double r0, double c1, double r1) const {
+        if (!(std::isfinite(c0) && std::isfinite(r0) && std::isfinite(c1) && std::isfinite(r1))) return infinity;
         const int k = start.level;
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
         return std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
