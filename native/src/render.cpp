@@ -700,7 +700,8 @@ private:
     void evaluate_block(const Step* steps, int count, Sample* out) {
         samples_ += count;
         const double eye = scene_.eye;
-        const double fills_below = Shades && scene_.shade ? horizon_ - 0.5 : -infinity;
+        const bool shades = Shades && scene_.shade;
+        const double fills_below = horizon_ - 0.5;
         for (int i = 0; i < count; ++i) {
             const Step& step = steps[i];
             Sample& s = out[i];
@@ -727,7 +728,7 @@ private:
                 if (std::isnan(z)) continue;
                 s.row = half_height_ - scale_ * (z - eye - step.drop) * step.inverse;
                 s.valid = true;
-                if (Shades && !(s.row > fills_below)) {
+                if (shades && !(s.row > fills_below)) {
                     s.shade = shade_value(bilinear_cell(scene_.shade->level(k).data + node, grid.cols, a, b));
                 }
                 continue;
