@@ -52,7 +52,7 @@ constexpr int max_levels = 12;                         // levels of detail at mo
 constexpr int short_run_rows = 3;                      // fills of at most this many rows take a single plain loop
 constexpr int block_steps = 16;                        // samples a column evaluates at a time
 constexpr int max_skip_blocks = 64;                    // blocks a hidden stretch skips at once, at most
-constexpr int max_surface_pieces = 8;                  // cells of a block's path the exact hidden test walks at most
+constexpr int max_surface_pieces = 8;                  // cells of a path the exact tests (hidden, crest) walk at most
 constexpr std::size_t max_table_steps = 1 << 20;       // longer schedules are generated per column, not kept
 
 // What the exact hidden test found of the surface along a stretch of a column.
@@ -344,31 +344,41 @@ private:
         }
         double suffix = -infinity;
         for (int m = sampling_.segments - 1; m >= 0; --m) {
-            double col_min = infinity, col_max = -infinity, row_min = infinity, row_max = -infinity;
-            for (int side = 0; side < 2; ++side) {
-                for (int knot = m; knot <= m + 1; ++knot) {
-                    const double c = outer_col_[side][knot], r = outer_row_[side][knot];
-                    if (!(std::isfinite(c) && std::isfinite(r))) return false;
-                    col_min = std::min(col_min, c);
-                    col_max = std::max(col_max, c);
-                    row_min = std::min(row_min, r);
-                    row_max = std::max(row_max, r);
-                }
-            }
-            const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
-            const double top = highest_in_box(col_min - 1.0, col_max + 1.0, row_min - 1.0, row_max + 1.0,
-                                              sampling_.level_at(b));
+            const double top = segment_top(m, outer_col_, outer_row_, 2, 1.0);
+            if (std::isnan(top)) return false;
             if (top > -infinity) suffix = std::max(suffix, segment_tangent(m, top));
             group_tangent_[m] = suffix;
         }
         return true;
     }
 
+    // The highest value of the max levels over the box of lattice segment m around both its knots in each
+    // of `sides` knot tables, widened by `widen` level-0 cells and (highest_in_box) by what a read at the
+    // segment's level of detail can reach; -inf off the DEM; NaN where one of those knots is off the frame map.
+    double segment_top(int m, const std::vector<double>* cols, const std::vector<double>* rows, int sides,
+                       double widen) const {
+        double col_min = infinity, col_max = -infinity, row_min = infinity, row_max = -infinity;
+        for (int side = 0; side < sides; ++side) {
+            for (int knot = m; knot <= m + 1; ++knot) {
+                const double c = cols[side][knot], r = rows[side][knot];
+                if (!(std::isfinite(c) && std::isfinite(r))) return NAN;
+                col_min = std::min(col_min, c);
+                col_max = std::max(col_max, c);
+                row_min = std::min(row_min, r);
+                row_max = std::max(row_max, r);
+            }
+        }
+        return highest_in_box(col_min - widen, col_max + widen, row_min - widen, row_max + widen,
+                              sampling_.level_at(segment_end(m)));
+    }
+
+    // Where lattice segment m ends: a knot step on from its start, or the reach.
+    double segment_end(int m) const { return std::min((m + 1) * sampling_.knot_step, options_.max_distance); }
+
     // The highest tangent of elevation that terrain no higher than `top` can show at in lattice segment m.
     double segment_tangent(int m, double top) const {
         const double a = m * sampling_.knot_step;
-        const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
-        return elevation_bound(top - scene_.eye, sampling_.drop_factor, std::max(a, sampling_.min_step), b);
+        return elevation_bound(top - scene_.eye, sampling_.drop_factor, std::max(a, sampling_.min_step), segment_end(m));
     }
 
     // bound_[m]: the highest image row (the smallest row number) that any
@@ -382,13 +392,7 @@ private:
         }
         double suffix = -infinity;
         for (int m = sampling_.segments - 1; m >= 0; --m) {
-            const double b = std::min((m + 1) * sampling_.knot_step, options_.max_distance);
-            double top = -infinity;
-            const double c0 = knot_col_[m], c1 = knot_col_[m + 1], r0 = knot_row_[m], r1 = knot_row_[m + 1];
-            if (std::isfinite(c0) && std::isfinite(c1) && std::isfinite(r0) && std::isfinite(r1)) {
-                top = highest_in_box(std::min(c0, c1), std::max(c0, c1), std::min(r0, r1), std::max(r0, r1),
-                                     sampling_.level_at(b));
-            }
+            const double top = segment_top(m, &knot_col_, &knot_row_, 1, 0.0);  // NaN (off the frame map) adds nothing
             if (top > -infinity) suffix = std::max(suffix, segment_tangent(m, top));
             bound_[m] = half_height_ - scale_ * suffix;
         }
@@ -470,10 +474,12 @@ private:
     }
 
     // DEM position of the column at distance d, linear between knots.
-    void position(const Step& step, double& col, double& row) const {
-        const int m = step.knot;
-        col = knot_col_[m] + step.fraction * (knot_col_[m + 1] - knot_col_[m]);
-        row = knot_row_[m] + step.fraction * (knot_row_[m + 1] - knot_row_[m]);
+    void position(const Step& step, double& col, double& row) const { position(step.knot, step.fraction, col, row); }
+
+    // The same, `fraction` of the way from knot m to knot m + 1.
+    void position(int m, double fraction, double& col, double& row) const {
+        col = knot_col_[m] + fraction * (knot_col_[m + 1] - knot_col_[m]);
+        row = knot_row_[m] + fraction * (knot_row_[m + 1] - knot_row_[m]);
     }
 
     // True when no terrain the column reads between steps `start` and `end`
@@ -556,9 +562,9 @@ private:
     Surface walk_cells(int m, double d0, double d1, int k, int& pieces, Piece&& piece) const {
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
         const auto at_level = [&](double d, double& c, double& r) {
-            const double fraction = d * sampling_.inverse_knot_step - m;
-            c = (knot_col_[m] + fraction * (knot_col_[m + 1] - knot_col_[m]) - offset) * scale;
-            r = (knot_row_[m] + fraction * (knot_row_[m + 1] - knot_row_[m]) - offset) * scale;
+            position(m, d * sampling_.inverse_knot_step - m, c, r);
+            c = (c - offset) * scale;
+            r = (r - offset) * scale;
         };
         double c0, r0, c1, r1;
         at_level(d0, c0, r0);
