@@ -47,9 +47,11 @@ constexpr int top_shade_step = 14;  // the brightest class less 1
 // Writes rows [begin, end) of the planes the flags name, all of distance class d: the distance,
 // the view value 16 (1 + floor(v 15 / 256)) + d of shade v = near_shade + t shade_span, and the
 // class byte d + 1. With SSE2 and end >= 8, rows [max(0, begin - 7), begin) may be written too.
+// Always inlined into the fills: where GCC 12 chose not to (after an unrelated change to the march), renders
+// took 6 to 15 % more instructions.
 template <bool View, bool Distance, bool Classes>
-inline void write_ramp(const Ramp& ramp, int begin, int end, int d, std::uint8_t* view, float* distances,
-                       std::uint8_t* classes) {
+[[gnu::always_inline]] inline void write_ramp(const Ramp& ramp, int begin, int end, int d, std::uint8_t* view,
+                                              float* distances, std::uint8_t* classes) {
     if (begin >= end) return;
 #if defined(__SSE2__)
     if (end >= 8 && end - begin > 1) {

@@ -64,15 +64,14 @@ enum class Surface {
 
 // One terrain sample along a column.
 struct Sample {
-    double distance = 0.0;  // map distance from the observer, metres
-    double row = infinity;  // continuous image row it projects to; +inf when there is no terrain
-    double col_at = 0.0;    // where it lies on the grid of its level of detail
+    double distance = 0.0;        // map distance from the observer, metres
+    double row = infinity;        // continuous image row it projects to; +inf when there is no terrain
+    double col_at = 0.0;          // where it lies on the grid of its level of detail
     double row_at = 0.0;
-    int level = 0;          // level of detail it was read from
-    int segment = 0;        // lattice segment of the column that holds it
-    double shade = -1.0;    // brightness, read on first use; -1 until then
-    bool valid = false;     // terrain was found there
-    bool outside = false;   // it lies off the DEM, and so does all beyond it
+    int level = 0;                // level of detail it was read from
+    double exit_row = -infinity;  // the march stops here once the skyline is at or above this row (see done())
+    double shade = -1.0;          // brightness, read on first use; -1 until then
+    bool valid = false;           // terrain was found there
 };
 
 // One distance of the march and what any column needs of it there. The
@@ -248,7 +247,7 @@ public:
         skips_ = options_.early_exit && scene.highest;
         knot_col_.resize(sampling_.knots);
         knot_row_.resize(sampling_.knots);
-        bound_.resize(sampling_.segments);
+        bound_.assign(sampling_.segments, -infinity);  // set per column with skips (bound_heights)
         group_tangent_.resize(sampling_.segments);
         for (int side = 0; side < 2; ++side) {
             outer_col_[side].resize(sampling_.knots);
@@ -705,47 +704,55 @@ private:
     template <bool Shades = true>
     void evaluate_block(const Step* steps, int count, Sample* out) {
         samples_ += count;
-        const double eye = scene_.eye;
-        const bool shades = Shades && scene_.shade;
+        // The loop's constants in locals: the stores into `out` could otherwise alias the members.
+        const double eye = scene_.eye, half_height = half_height_, scale = scale_;
         const double fills_below = horizon_ - 0.5;
+        const Pyramid* const shade = Shades ? scene_.shade : nullptr;
+        const double* const bounds = bound_.data();
+        const int last_segment = sampling_.segments - 1;
         for (int i = 0; i < count; ++i) {
             const Step& step = steps[i];
             Sample& s = out[i];
             s.distance = step.distance;
-            s.row = infinity;
             s.shade = -1.0;
-            s.valid = false;
-            s.segment = std::min(step.knot, sampling_.segments - 1);
+            s.exit_row = bounds[std::min(step.knot, last_segment)];
             double c, r;
             position(step, c, r);
             const int k = step.level;
             s.level = k;
-            s.col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
-            s.row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            const double col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            const double row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            s.col_at = col_at;
+            s.row_at = row_at;
             const Grid& grid = dem_.level(k);
             double z;
-            if (s.col_at >= 0.0 && s.row_at >= 0.0 && s.col_at < inner_col_[k] && s.row_at < inner_row_[k]) {
+            if (col_at >= 0.0 && row_at >= 0.0 && col_at < inner_col_[k] && row_at < inner_row_[k]) {
                 // bilinear()'s interior test, with the level's bounds kept in doubles.
-                s.outside = false;
-                const int j = static_cast<int>(s.col_at), i = static_cast<int>(s.row_at);
-                const double a = s.col_at - j, b = s.row_at - i;
+                const int j = static_cast<int>(col_at), i = static_cast<int>(row_at);
+                const double a = col_at - j, b = row_at - i;
                 const std::size_t node = static_cast<std::size_t>(i) * grid.cols + j;
                 z = bilinear_cell(grid.data + node, grid.cols, a, b);
-                if (std::isnan(z)) continue;
-                s.row = half_height_ - scale_ * (z - eye - step.drop) * step.inverse;
-                s.valid = true;
-                if (shades && !(s.row > fills_below)) {
-                    s.shade = shade_value(bilinear_cell(scene_.shade->level(k).data + node, grid.cols, a, b));
+                if (!std::isnan(z)) {
+                    const double row = half_height - scale * (z - eye - step.drop) * step.inverse;
+                    s.row = row;
+                    s.valid = true;
+                    if (shade && !(row > fills_below)) {
+                        s.shade = shade_value(bilinear_cell(shade->level(k).data + node, grid.cols, a, b));
+                    }
+                    continue;
                 }
-                continue;
+            } else if (c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_) {
+                z = bilinear_edge(grid, col_at, row_at);
+                if (!std::isnan(z)) {
+                    s.row = half_height - scale * (z - eye - step.drop) * step.inverse;
+                    s.valid = true;
+                    continue;
+                }
             } else {
-                s.outside = !(c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_);
-                if (s.outside) continue;
-                z = bilinear_edge(grid, s.col_at, s.row_at);
+                s.exit_row = infinity;  // off the DEM, and so is all beyond it
             }
-            if (std::isnan(z)) continue;
-            s.row = half_height_ - scale_ * (z - eye - step.drop) * step.inverse;
-            s.valid = true;
+            s.row = infinity;
+            s.valid = false;
         }
     }
 
@@ -774,19 +781,21 @@ private:
             // ones (below), and those at or below the skyline that are no crest to locate: emit could fill
             // no row for them, as the next row to fill, the one above the horizon, has its centre above the skyline.
             const double quiet_row = skyline_ + quiet_margin_;
-            for (const long held = first_ + count_ - 1; n < held; ++n) {
-                const Sample& current = at(n);
-                const Sample& next = at(n + 1);
-                const bool ends = refine_peaks && current.valid && !next.valid;  // located in the loop below
-                if (!(current.row > quiet_row) || ends) {
-                    if (ends || !(current.row >= skyline_) ||
-                        crest_candidate(last_between ? between : at(last), current, next)) {
+            const double exit_at = exit_threshold();
+            const Sample* const held = &at(first_ + count_ - 1);
+            const Sample* sample = &at(n);
+            for (; sample < held; ++sample) {
+                const Sample& next = sample[1];
+                const bool ends = refine_peaks && sample->valid && !next.valid;  // located in the loop below
+                if (!(sample->row > quiet_row) || ends) {
+                    if (ends || !(sample->row >= skyline_) ||
+                        crest_candidate(last_between ? between : at(last), *sample, next)) {
                         break;
                     }
                 }
-                last = n;
+                last = n++;
                 last_between = false;
-                if (done(next)) return;
+                if (next.exit_row >= exit_at) return;
             }
             const bool more = at(n).distance < reach;
             if (more) {
@@ -888,11 +897,13 @@ private:
     // True once nothing beyond `next` can show in this column: the column is
     // full to the top of the image, the march has left the DEM, or no terrain
     // ahead, curved down, could rise above the skyline.
-    bool done(const Sample& next) const {
-        if (!options_.early_exit) return false;
-        if (skyline_ <= 0.0 || next.outside) return true;
-        if (!skips_) return false;
-        return bound_[next.segment] >= skyline_;
+    bool done(const Sample& next) const { return next.exit_row >= exit_threshold(); }
+
+    // done(next) is next.exit_row >= this: never without early exit; always once the column is full
+    // (exit_row is -inf without skips, the segment's bound_ with them, and +inf off the DEM).
+    double exit_threshold() const {
+        if (!options_.early_exit) return NAN;
+        return skyline_ <= 0.0 ? -infinity : skyline_;
     }
 
     // The highest point (smallest row) of the terrain between distances a and
