@@ -421,6 +421,8 @@ private:
     // block of entries from `index` on is skipped if no terrain over it can
     // project above that row (as no entry of it could then fill or refine
     // anything): only its last entry is evaluated, and its index returned.
+    // Where the exact test finds only the block's first entries hidden, all
+    // of them but the last are skipped in the same way.
     long ensure(long index, double quiet_row = infinity) {
         if (index < first_ + count_) return index;
         const Step* steps = nullptr;
@@ -453,7 +455,8 @@ private:
                     skip_blocks_ = std::max(1, skip_blocks_ / 4);
                 }
             }
-            if (skip > fresh || hidden(before, steps[fresh - 1], quiet_row)) {
+            double clear = -infinity;
+            if (skip > fresh || hidden(before, steps[fresh - 1], quiet_row, &clear)) {
                 if (skip > fresh || skip_blocks_ == 1) skip_blocks_ = std::min(2 * skip_blocks_, max_skip_blocks);
                 evaluate_block(skip > fresh ? sampling_.table.data() + index + skip - 1 : steps + fresh - 1, 1,
                                block_.data());
@@ -462,6 +465,17 @@ private:
                 return first_;
             }
             skip_blocks_ = 1;
+            // The entries up to `clear` are hidden too: the block is evaluated from the last of them on,
+            // which stands in for those before it, as a skipped block's last entry does.
+            int hidden_entries = 0;
+            while (hidden_entries < fresh && steps[hidden_entries].distance <= clear) ++hidden_entries;
+            if (hidden_entries > 1) {
+                const int from = hidden_entries - 1;
+                evaluate_block(steps + from, fresh - from, block_.data());
+                first_ = index + from;
+                count_ = fresh - from;
+                return first_;
+            }
         }
         const int keep = std::min(count_, 2);
         std::copy(block_.begin() + (count_ - keep), block_.begin() + count_, block_.begin());
@@ -486,14 +500,20 @@ private:
     // heights over the box that holds the column's path there (its ends and
     // the knots between), widened by the nodes a bilinear read at the level
     // of detail there can reach; elevation_bound bounds the elevation.
-    bool hidden(const Step& start, const Step& end, double quiet_row) const {
+    // When false, `clear_to` (if given) is the distance up to which the exact
+    // test found the surface below that row (start.distance if none).
+    bool hidden(const Step& start, const Step& end, double quiet_row, double* clear_to = nullptr) const {
         double c0, r0, c1, r1;
         position(start, c0, r0);
         position(end, c1, r1);
+        double clear = start.distance;
         if (start.level == end.level) {
             // Where the exact test can decide, the box's bound (never below the surface) adds nothing.
-            const Surface surface = surface_below(start, end, c0, r0, c1, r1, quiet_row);
+            const Surface surface = surface_below(start, end, c0, r0, c1, r1, quiet_row, clear);
+            if (clear_to) *clear_to = clear;
             if (surface != Surface::Unknown) return surface == Surface::Below;
+        } else if (clear_to) {
+            *clear_to = clear;
         }
         double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
         double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
@@ -515,8 +535,9 @@ private:
     // within a cell and a lattice segment the path is straight, so its height is quadratic in the
     // distance, and so is the test, checked at the ends and the vertex. Unknown where the path crosses
     // max_surface_pieces cells or more, leaves the frame map or the level's interior, or meets nodata.
+    // `clear` ends as the distance up to which the stretches walked were below (start.distance if none).
     Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
-                          double quiet_row) const {
+                          double quiet_row, double& clear) const {
         if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
         // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale: the height less
         // the eye, the curvature drop and e d must stay below 0, with a margin for rounding (the samples
@@ -531,7 +552,9 @@ private:
                 const double vertex = -g1 / (2.0 * f2);
                 if (vertex > 0.0 && vertex < w) highest = std::max(highest, g0 + vertex * (g1 + vertex * f2));
             }
-            return highest < margin;
+            if (!(highest < margin)) return false;
+            clear = da + w;
+            return true;
         });
     }
 
