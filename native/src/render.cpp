@@ -458,11 +458,8 @@ private:
             double clear = -infinity;
             if (skip > fresh || hidden(before, steps[fresh - 1], quiet_row, &clear)) {
                 if (skip > fresh || skip_blocks_ == 1) skip_blocks_ = std::min(2 * skip_blocks_, max_skip_blocks);
-                evaluate_block(skip > fresh ? sampling_.table.data() + index + skip - 1 : steps + fresh - 1, 1,
-                               block_.data());
-                first_ = index + skip - 1;
-                count_ = 1;
-                return first_;
+                const Step* const last = skip > fresh ? sampling_.table.data() + index + skip - 1 : steps + fresh - 1;
+                return hold(index + skip - 1, last, 1);
             }
             skip_blocks_ = 1;
             // The entries up to `clear` are hidden too: the block is evaluated from the last of them on,
@@ -471,10 +468,7 @@ private:
             while (hidden_entries < fresh && steps[hidden_entries].distance <= clear) ++hidden_entries;
             if (hidden_entries > 1) {
                 const int from = hidden_entries - 1;
-                evaluate_block(steps + from, fresh - from, block_.data());
-                first_ = index + from;
-                count_ = fresh - from;
-                return first_;
+                return hold(index + from, steps + from, fresh - from);
             }
         }
         const int keep = std::min(count_, 2);
@@ -483,6 +477,15 @@ private:
         count_ = keep;
         evaluate_block(steps, fresh, block_.data() + count_);
         count_ += fresh;
+        return index;
+    }
+
+    // Makes schedule entries index .. index + count - 1, evaluated from their steps `from` on, the only
+    // ones held (as a skip leaves them: those before are dropped), and returns `index`.
+    long hold(long index, const Step* from, int count) {
+        evaluate_block(from, count, block_.data());
+        first_ = index;
+        count_ = count;
         return index;
     }
 
@@ -506,14 +509,11 @@ private:
         double c0, r0, c1, r1;
         position(start, c0, r0);
         position(end, c1, r1);
-        double clear = start.distance;
+        if (clear_to) *clear_to = start.distance;
         if (start.level == end.level) {
             // Where the exact test can decide, the box's bound (never below the surface) adds nothing.
-            const Surface surface = surface_below(start, end, c0, r0, c1, r1, quiet_row, clear);
-            if (clear_to) *clear_to = clear;
+            const Surface surface = surface_below(start, end, c0, r0, c1, r1, quiet_row, clear_to);
             if (surface != Surface::Unknown) return surface == Surface::Below;
-        } else if (clear_to) {
-            *clear_to = clear;
         }
         double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
         double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
@@ -535,9 +535,9 @@ private:
     // within a cell and a lattice segment the path is straight, so its height is quadratic in the
     // distance, and so is the test, checked at the ends and the vertex. Unknown where the path crosses
     // max_surface_pieces cells or more, leaves the frame map or the level's interior, or meets nodata.
-    // `clear` ends as the distance up to which the stretches walked were below (start.distance if none).
+    // `clear` (if given) is moved on to the end of each stretch walked that is below.
     Surface surface_below(const Step& start, const Step& end, double c0, double r0, double c1, double r1,
-                          double quiet_row, double& clear) const {
+                          double quiet_row, double* clear) const {
         if (!(pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
         // Row > quiet_row where (z - eye - c d^2) / d < e, e = (H/2 - quiet_row) / scale: the height less
         // the eye, the curvature drop and e d must stay below 0, with a margin for rounding (the samples
@@ -553,7 +553,7 @@ private:
                 if (vertex > 0.0 && vertex < w) highest = std::max(highest, g0 + vertex * (g1 + vertex * f2));
             }
             if (!(highest < margin)) return false;
-            clear = da + w;
+            if (clear) *clear = da + w;
             return true;
         });
     }
@@ -736,6 +736,7 @@ private:
         for (int i = 0; i < count; ++i) {
             const Step& step = steps[i];
             Sample& s = out[i];
+            const auto row_of = [&](double z) { return half_height - scale * (z - eye - step.drop) * step.inverse; };
             s.distance = step.distance;
             s.shade = -1.0;
             s.exit_row = bounds[std::min(step.knot, last_segment)];
@@ -756,7 +757,7 @@ private:
                 const std::size_t node = static_cast<std::size_t>(i) * grid.cols + j;
                 z = bilinear_cell(grid.data + node, grid.cols, a, b);
                 if (!std::isnan(z)) {
-                    const double row = half_height - scale * (z - eye - step.drop) * step.inverse;
+                    const double row = row_of(z);
                     s.row = row;
                     s.valid = true;
                     if (shade && !(row > fills_below)) {
@@ -767,7 +768,7 @@ private:
             } else if (c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_) {
                 z = bilinear_edge(grid, col_at, row_at);
                 if (!std::isnan(z)) {
-                    s.row = half_height - scale * (z - eye - step.drop) * step.inverse;
+                    s.row = row_of(z);
                     s.valid = true;
                     continue;
                 }
