@@ -14,13 +14,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _core, frames, palette, raster_io
+from . import _core, frames, palette, raster_io, view_map
 
 __version__ = "0.1.0"
 
 Cancelled = _core.Cancelled
 
 ALL_OUTPUTS = ("view", "distance", "classes")
+# Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
+MAP_OUTPUTS = ("ground", "footprint", "horizon")
+PROJECTIONS = ("planar", "cylindrical")
+MAX_PANORAMA = 360.0        # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
@@ -57,6 +61,7 @@ class Camera:
     image_width: int
     image_height: int
     azimuth: float
+    projection: str = "planar"
 
     @property
     def pixel_mm(self) -> float:
@@ -65,13 +70,40 @@ class Camera:
 
     @property
     def horizontal_fov(self) -> float:
-        """Horizontal field of view, degrees: 2 atan(film_width / 2f)."""
+        """Horizontal field of view, degrees: 2 atan(film_width / 2f) on a planar film,
+        film_width / f (radians) on a cylindrical one."""
+        if self.projection == "cylindrical":
+            return math.degrees(self.film_width / self.focal_length)
         return 2.0 * math.degrees(math.atan(0.5 * self.film_width / self.focal_length))
+
+    def column_angles(self) -> np.ndarray:
+        """Angle of each image column's centre off the axis, radians, positive to the right:
+        atan(x / f) on a planar film, x / f on a cylindrical one."""
+        x = (np.arange(self.image_width) + 0.5 - 0.5 * self.image_width) * self.pixel_mm
+        return x / self.focal_length if self.projection == "cylindrical" else np.arctan(x / self.focal_length)
 
     def column_azimuths(self) -> np.ndarray:
         """True azimuth of each image column's centre, degrees 0-360."""
-        x = (np.arange(self.image_width) + 0.5 - 0.5 * self.image_width) * self.pixel_mm
-        return (self.azimuth + np.degrees(np.arctan(x / self.focal_length))) % 360.0
+        return (self.azimuth + np.degrees(self.column_angles())) % 360.0
+
+    def row_scales(self, angles) -> np.ndarray:
+        """Image rows per unit of tan(elevation) at column angles `angles` (radians):
+        f / (p cos theta) on a planar film, f / p on a cylindrical one (camera.hpp's row_scale)."""
+        angles = np.asarray(angles, dtype=float)
+        if self.projection == "cylindrical":
+            return np.full(angles.shape, self.focal_length / self.pixel_mm)
+        return self.focal_length / (self.pixel_mm * np.cos(angles))
+
+    def columns_of(self, angles) -> np.ndarray:
+        """Continuous image column (pixel centres at +0.5) of directions `angles` radians off the axis;
+        NaN behind a planar camera."""
+        angles = np.asarray(angles, dtype=float)
+        if self.projection == "cylindrical":
+            x = self.focal_length * angles
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = np.where(np.cos(angles) > 1e-9, self.focal_length * np.tan(angles), np.nan)
+        return 0.5 * self.image_width + x / self.pixel_mm
 
     def film_geotransform(self) -> tuple:
         """GDAL geotransform putting the image in film millimetres, principal point at (0, 0), y up."""
@@ -93,6 +125,7 @@ class RenderResult:
     breaks: list
     labels: list
     max_distance: float
+    reach: float
     metadata: dict
     inputs: list
     window: raster_io.Window
@@ -101,11 +134,17 @@ class RenderResult:
     samples: float
     levels: int
     timings: dict = field(default_factory=dict)
+    ground: np.ndarray | None = None      # (3, H, W) float64: X, Y, Z in the DEM's CRS of the ground at each pixel
+    footprint: np.ndarray | None = None   # uint8 on the DEM window's grid (view_map.footprint)
+    footprint_geotransform: tuple | None = None
+    horizon: dict | None = None           # per column arrays (view_map.horizon_table)
+    dem_crs: str = ""
 
 
 def _check_memory(width: int, height: int, outputs) -> None:
     """Refuse up front an image whose arrays would not fit in the memory there is."""
-    per_pixel = {"view": 2, "distance": 4, "classes": 1}  # the view carries its mask
+    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes.
+    per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5}
     needed = width * height * (sum(per_pixel[name] for name in outputs) or 1)
     try:
         available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
@@ -253,7 +292,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
            hillshade_crs=None, light_azimuth=None, light_altitude=45.0, focal_length=34.0,
            film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
            curvature=True, refraction=0.13, distance_breaks=None, colors=None,
-           outputs=ALL_OUTPUTS, sampling=None, threads=0, read="wedge", progress=None) -> RenderResult:
+           outputs=ALL_OUTPUTS, sampling=None, threads=0, read="wedge", progress=None,
+           projection="planar", horizontal_fov=None) -> RenderResult:
     """Render the perspective view of a DEM from an observer, as a camera would photograph it.
 
     Parameters
@@ -291,7 +331,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     colors : dict, optional
         Palette colours by name (see ``palette.DEFAULT_COLORS``).
     outputs : sequence of str
-        Which of 'view', 'distance', 'classes' to compute.
+        Which of 'view', 'distance', 'classes' to compute, and of the map outputs 'ground' (X, Y, Z of
+        the ground at each pixel), 'footprint' (the cells seen, on the DEM's grid) and 'horizon'
+        (the skyline's ground point per column); see :mod:`perspective_relief.view_map`.
     sampling : dict, optional
         Core sampling options (see ``SAMPLING_KEYS`` and ``_core.render``):
         schedule, growth_pixels, min_growth, min_step, max_step_cells, lod, lod_pixels,
@@ -302,6 +344,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         Read only the DEM cells inside the view wedge (the default), or the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
+    projection : {'planar', 'cylindrical'}
+        A flat film (the paper's camera) or a cylindrical panorama: columns are equal steps of
+        azimuth and the unrolled film is focal_length x horizontal_fov (radians) wide.
+    horizontal_fov : float, optional
+        Degrees across a cylindrical panorama, up to 360 (default 90); a planar film's field of view
+        follows from its focal length and film width.
 
     Returns
     -------
@@ -312,9 +360,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     outputs = tuple(outputs)
     if read not in ("wedge", "whole"):
         raise ValueError(f"read must be 'wedge' or 'whole'; got {read!r}")
-    unknown = set(outputs) - set(ALL_OUTPUTS)
+    unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
-        raise ValueError(f"outputs must be among {ALL_OUTPUTS}; got {sorted(unknown)}")
+        raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -323,12 +371,21 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     focal_length = _number("focal_length", focal_length, above=0)
     film_width = _number("film_width", film_width, above=0)
     film_height = _number("film_height", film_height, above=0)
+    if projection not in PROJECTIONS:
+        raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}; got {projection!r}")
+    if projection == "cylindrical":
+        horizontal_fov = _number("horizontal_fov", 90.0 if horizontal_fov is None else horizontal_fov, above=0,
+                                 maximum=MAX_PANORAMA)
+        film_width = focal_length * math.radians(horizontal_fov)
+    elif horizontal_fov is not None:
+        raise ParameterError("horizontal_fov", "applies to a cylindrical PROJECTION; a planar film's field of "
+                                               "view follows from FOCAL_LENGTH and FILM_WIDTH")
     image_width = _number("image_width", image_width, minimum=1, integer=True)
     image_height = int(round(image_width * film_height / film_width))
     if image_height < 1:
         raise ParameterError("image_width", f"gives an image {image_width} x {image_height} px; make it wider")
     fov = 2.0 * math.degrees(math.atan(0.5 * film_width / focal_length))
-    if fov > MAX_FIELD_OF_VIEW:
+    if projection == "planar" and fov > MAX_FIELD_OF_VIEW:
         raise ParameterError("focal_length", f"{focal_length:g} mm on {film_width:g} mm film sees {fov:.1f} degrees "
                                              f"across, too close to 180; use at least "
                                              f"{_shortest_focal_length(film_width):.2f} mm")
@@ -375,7 +432,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         axis = _degrees(_number("azimuth", azimuth))
     else:
         raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
-    camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis)
+    camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis, projection)
 
     dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
     cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
@@ -408,16 +465,19 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                     dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)
             shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
 
+    # The map outputs are read off the rendered depth, so they need the distance (and the
+    # classes, which tell sky from gaps) whether or not those are saved.
+    mapping = [name for name in MAP_OUTPUTS if name in outputs]
     core_started = time.perf_counter()
     try:
         raw = _core.render(
             heights, shade, map_col, map_row, origin, step,
             focal_length=focal_length, film_width=film_width, image_width=image_width,
-            image_height=image_height, azimuth=axis, observer_height=observer_height,
+            image_height=image_height, azimuth=axis, projection=projection, observer_height=observer_height,
             max_distance=reach, curvature=bool(curvature), refraction=refraction,
             earth_radius=frame.earth_radius, cell_size=cell_size, threads=int(threads), breaks=breaks,
-            want_view="view" in outputs, want_distance="distance" in outputs,
-            want_classes="classes" in outputs,
+            want_view="view" in outputs, want_distance="distance" in outputs or bool(mapping),
+            want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
             progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **options)
     except ValueError as error:
         message = str(error)
@@ -428,12 +488,34 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
                          breaks, curvature, refraction, shade_source, dem_band)
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted({**SAMPLING_DEFAULTS, **options}.items()))
-    return RenderResult(
+    metadata["REACH"] = f"{reach:.6g}"
+    result = RenderResult(
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
-        max_distance=max_distance, metadata=metadata, inputs=inputs, window=window,
+        max_distance=max_distance, reach=reach, metadata=metadata, inputs=inputs, window=window,
         cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
-        samples=raw["samples"], levels=raw["levels"], timings=timings)
+        samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=crs_wkt)
+    if mapping:
+        mapped_started = time.perf_counter()
+        scene = view_map.Scene(camera=camera, frame=frame, heights=heights, window=window,
+                               geotransform=info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
+                               map_step=step, eye=raw["ground_height"] + observer_height,
+                               drop_factor=(1.0 - refraction) / (2.0 * frame.earth_radius) if curvature else 0.0,
+                               reach=reach, breaks=breaks)
+        if "ground" in mapping:
+            result.ground = view_map.ground_raster(scene, raw["distance"])
+        if "horizon" in mapping:
+            result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
+                                                    raw["distance"])
+        if "footprint" in mapping:
+            result.footprint, result.footprint_geotransform = view_map.footprint(scene, raw["profile"],
+                                                                                 raw["classes"])
+        timings["map"] = time.perf_counter() - mapped_started
+    if "distance" not in outputs:
+        result.distance = None
+    if "classes" not in outputs:
+        result.classes = None
+    return result
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarray:
@@ -483,6 +565,7 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
         "IMAGE_HEIGHT": camera.image_height,
         "PIXEL_MM": f"{camera.pixel_mm:.9g}",
         "HORIZONTAL_FOV_DEG": f"{camera.horizontal_fov:.6f}",
+        "PROJECTION": camera.projection,
         "IMAGE_COORDINATES": "film millimetres, principal point at (0, 0), x right, y up; shot horizontal",
         "MAX_DISTANCE": f"{max_distance:g}",
         "DISTANCE_BREAKS": ",".join(f"{b:g}" for b in breaks),
@@ -496,16 +579,20 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
     }
 
 
-def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dict:
-    """Write the outputs asked for as GeoTIFFs, each atomically. Returns {name: path}.
+def save(result: RenderResult, *, view=None, distance=None, classes=None, ground=None, footprint=None,
+         horizon_csv=None) -> dict:
+    """Write the outputs asked for, each atomically: GeoTIFFs, and the horizon as CSV. Returns {name: path}.
 
     A destination equal to one of the render's input files is refused, so no
     input is ever overwritten.
     """
-    wanted = {"view": view, "distance": distance, "classes": classes}
+    wanted = {"view": view, "distance": distance, "classes": classes, "ground": ground, "footprint": footprint,
+              "horizon": horizon_csv}
+    keys = {"horizon": "output_horizon_csv"}
     for name, path in wanted.items():
         if path and os.path.realpath(str(path)) in result.inputs:
-            raise ParameterError(f"output_{name}", f"{path} is an input of this render; choose another file")
+            raise ParameterError(keys.get(name, f"output_{name}"), f"{path} is an input of this render; "
+                                                                   "choose another file")
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
     common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata)
@@ -522,6 +609,20 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
         written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=GAP_CLASS,
                                                      colors=class_colors(result.palette),
                                                      description="distance class (1-16; 0 sky; 255 gap)", **common)
+    if ground:
+        written["ground"] = raster_io.write_geotiff(
+            ground, result.ground, nodata=float("nan"),
+            description=["ground X (DEM CRS)", "ground Y (DEM CRS)", "ground Z (m)"], **common)
+    if footprint:
+        metadata = dict(result.metadata, FOOTPRINT="distance class 1-16 of each cell whose centre is seen; "
+                                                   "0 inside the field of view and reach but hidden; "
+                                                   "255 (nodata) outside them")
+        written["footprint"] = raster_io.write_geotiff(
+            footprint, result.footprint, geotransform=result.footprint_geotransform, crs_wkt=result.dem_crs,
+            nodata=view_map.FOOTPRINT_NODATA, colors=class_colors(result.palette), metadata=metadata,
+            description="distance class of the cells seen (1-16; 0 hidden)")
+    if horizon_csv:
+        written["horizon"] = view_map.write_horizon_csv(horizon_csv, result.horizon)
     return written
 
 

@@ -143,8 +143,11 @@ def _siblings(path: str) -> list[str]:
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
-                  metadata: dict | None = None, description: str = "", mask: np.ndarray | None = None) -> str:
-    """Write a one-band GeoTIFF atomically: to a temporary file beside `path`, then renamed.
+                  metadata: dict | None = None, description="", mask: np.ndarray | None = None) -> str:
+    """Write a GeoTIFF atomically: to a temporary file beside `path`, then renamed.
+
+    A 2-D `array` is one band; a 3-D one (bands, rows, cols) is one band per
+    plane, `description` then a list of band descriptions.
 
     `colors`, an (n, 3) or (n, 4) uint8 array, becomes the band's colour table.
     `metadata` strings land in the file's default metadata domain. `mask`,
@@ -167,18 +170,28 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         driver = gdal.GetDriverByName("GTiff")
         # Fast DEFLATE on all cores: half the time of the default level for files 10 % larger.
         options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"]
-        if array.dtype == np.float32:
+        if array.dtype in (np.float32, np.float64):
             options.append("PREDICTOR=3")
-        dataset = driver.Create(temporary, array.shape[1], array.shape[0], 1, types[array.dtype], options)
+        planes = array if array.ndim == 3 else array[None]
+        dataset = driver.Create(temporary, planes.shape[2], planes.shape[1], planes.shape[0], types[array.dtype],
+                                options)
         if geotransform:
             dataset.SetGeoTransform(tuple(geotransform))
         if crs_wkt:
             dataset.SetProjection(crs_wkt)
         if metadata:
             dataset.SetMetadata({str(k): str(v) for k, v in metadata.items()})
+        descriptions = description if isinstance(description, (list, tuple)) else [description]
+        for index in range(1, planes.shape[0]):
+            extra = dataset.GetRasterBand(index + 1)
+            if index < len(descriptions) and descriptions[index]:
+                extra.SetDescription(descriptions[index])
+            if nodata is not None:
+                extra.SetNoDataValue(float(nodata))
+            extra.WriteArray(planes[index])
         band = dataset.GetRasterBand(1)
-        if description:
-            band.SetDescription(description)
+        if descriptions[0]:
+            band.SetDescription(descriptions[0])
         if nodata is not None:
             band.SetNoDataValue(float(nodata))
         if colors is not None:
@@ -187,7 +200,7 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
                 table.SetColorEntry(index, tuple(int(c) for c in color[:3]) + (int(color[3]) if len(color) > 3 else 255,))
             band.SetRasterColorTable(table)
             band.SetRasterColorInterpretation(gdal.GCI_PaletteIndex)
-        band.WriteArray(array)
+        band.WriteArray(planes[0])
         if mask is not None:
             gdal.SetThreadLocalConfigOption("GDAL_TIFF_INTERNAL_MASK", "YES")
             try:

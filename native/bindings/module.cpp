@@ -5,11 +5,13 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "perspective/ground.hpp"
 #include "perspective/render.hpp"
 
 namespace py = pybind11;
@@ -80,6 +82,28 @@ perspective::Schedule schedule_of(const std::string& name) {
     throw py::value_error("schedule must be 'exponential' or 'uniform'; got '" + name + "'");
 }
 
+perspective::Projection projection_of(const std::string& name) {
+    if (name == "planar") return perspective::Projection::Planar;
+    if (name == "cylindrical") return perspective::Projection::Cylindrical;
+    throw py::value_error("projection must be 'planar' or 'cylindrical'; got '" + name + "'");
+}
+
+perspective::FrameMap frame_map_of(const py::array_t<double>& map_col, const py::array_t<double>& map_row,
+                                   std::pair<double, double> map_origin, double map_step) {
+    if (map_col.shape(0) != map_row.shape(0) || map_col.shape(1) != map_row.shape(1)) {
+        throw py::value_error("map_col and map_row must have the same shape");
+    }
+    perspective::FrameMap map;
+    map.col = map_col.data();
+    map.row = map_row.data();
+    map.ny = static_cast<int>(map_col.shape(0));
+    map.nx = static_cast<int>(map_col.shape(1));
+    map.x0 = map_origin.first;
+    map.y0 = map_origin.second;
+    map.step = map_step;
+    return map;
+}
+
 perspective::ColumnOrder column_order_of(const std::string& name) {
     if (name == "adjacent") return perspective::ColumnOrder::Adjacent;
     if (name == "interleaved") return perspective::ColumnOrder::Interleaved;
@@ -89,19 +113,17 @@ perspective::ColumnOrder column_order_of(const std::string& name) {
 py::dict render(const py::object& dem_object, const py::object& shade_object, const py::object& map_col_object,
                 const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
                 double focal_length, double film_width, int image_width, int image_height, double azimuth,
-                double observer_height, double max_distance, bool curvature, double refraction,
+                const std::string& projection, double observer_height, double max_distance, bool curvature, double refraction,
                 double earth_radius, const std::string& schedule, double growth_pixels, double min_growth, double min_step,
                 double max_step_cells, double cell_size, bool lod, double lod_pixels, bool refine_peaks,
                 bool early_exit, const std::string& column_order, int threads,
                 const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
-                py::object progress) {
+                bool want_profile, py::object progress) {
     const auto dem = checked<float>(dem_object, "dem");
     const auto shade = checked<float>(shade_object, "shade", !want_view);
     const auto map_col = checked<double>(map_col_object, "map_col");
     const auto map_row = checked<double>(map_row_object, "map_row");
-    if (map_col.shape(0) != map_row.shape(0) || map_col.shape(1) != map_row.shape(1)) {
-        throw py::value_error("map_col and map_row must have the same shape");
-    }
+    const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
     if (want_view && (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1))) {
         throw py::value_error("shade must have the shape of dem");
     }
@@ -118,6 +140,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     camera.image_width = image_width;
     camera.image_height = image_height;
     camera.azimuth = azimuth * degrees;
+    camera.projection = projection_of(projection);
 
     perspective::Options options;
     options.observer_height = observer_height;
@@ -139,20 +162,13 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     options.threads = threads;
     std::copy(breaks.begin(), breaks.end(), options.breaks.begin());
 
-    perspective::FrameMap map;
-    map.col = map_col.data();
-    map.row = map_row.data();
-    map.ny = static_cast<int>(map_col.shape(0));
-    map.nx = static_cast<int>(map_col.shape(1));
-    map.x0 = map_origin.first;
-    map.y0 = map_origin.second;
-    map.step = map_step;
-
     py::array_t<std::uint8_t> view = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
     py::array_t<float> distance = want_distance ? line_aligned<float>(image_height, image_width) : py::array_t<float>();
     py::array_t<std::uint8_t> classes = want_classes ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
     py::array_t<std::uint8_t> mask = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
     py::array_t<double> skyline(image_width);
+    py::array_t<double> skyline_distance(image_width);
+    py::array_t<double> skyline_tangent(image_width);
 
     perspective::Outputs outputs;
     outputs.view = want_view ? view.mutable_data() : nullptr;
@@ -160,6 +176,10 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     outputs.classes = want_classes ? classes.mutable_data() : nullptr;
     outputs.mask = want_view ? mask.mutable_data() : nullptr;
     outputs.skyline = skyline.mutable_data();
+    outputs.skyline_distance = skyline_distance.mutable_data();
+    outputs.skyline_tangent = skyline_tangent.mutable_data();
+    perspective::SkylineProfile profile;
+    if (want_profile) outputs.profile = &profile;
 
     const perspective::Grid dem_grid = grid_of(dem);
     const perspective::Grid shade_grid = want_view ? grid_of(shade) : perspective::Grid{};
@@ -170,12 +190,66 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
         summary = perspective::render(dem_grid, shade_grid, map, camera, options, outputs, sink);
     }
     py::object none = py::none();
-    return py::dict("view"_a = want_view ? py::object(view) : none,
+    py::object profile_out = none;
+    if (want_profile) {
+        // Concatenated: column k's entries are [offsets[k], offsets[k + 1]).
+        py::array_t<std::int64_t> offsets(image_width + 1);
+        std::size_t total = 0;
+        for (int k = 0; k < image_width; ++k) {
+            offsets.mutable_at(k) = static_cast<std::int64_t>(total);
+            total += profile.distance[k].size();
+        }
+        offsets.mutable_at(image_width) = static_cast<std::int64_t>(total);
+        py::array_t<double> distances(static_cast<py::ssize_t>(total)), tangents(static_cast<py::ssize_t>(total));
+        double* dp = distances.mutable_data();
+        double* tp = tangents.mutable_data();
+        for (int k = 0; k < image_width; ++k) {
+            dp = std::copy(profile.distance[k].begin(), profile.distance[k].end(), dp);
+            tp = std::copy(profile.tangent[k].begin(), profile.tangent[k].end(), tp);
+        }
+        profile_out = py::dict("offsets"_a = offsets, "distance"_a = distances, "tangent"_a = tangents);
+    }
+    return py::dict("profile"_a = profile_out, "view"_a = want_view ? py::object(view) : none,
                     "distance"_a = want_distance ? py::object(distance) : none,
                     "classes"_a = want_classes ? py::object(classes) : none,
                     "mask"_a = want_view ? py::object(mask) : none, "skyline"_a = skyline,
+                    "skyline_distance"_a = skyline_distance, "skyline_tangent"_a = skyline_tangent,
                     "ground_height"_a = summary.ground_height, "samples"_a = summary.samples,
                     "levels"_a = summary.levels);
+}
+
+py::array_t<double> ground(const py::object& distance_object, const py::object& azimuths_object,
+                           const py::object& dem_object, const py::object& map_col_object,
+                           const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
+                           const std::array<double, 6>& transform) {
+    const auto distance = checked<float>(distance_object, "distance");
+    const auto dem = checked<float>(dem_object, "dem");
+    const auto map_col = checked<double>(map_col_object, "map_col");
+    const auto map_row = checked<double>(map_row_object, "map_row");
+    const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
+    if (map.nx < 2 || map.ny < 2 || !(map_step > 0.0)) throw py::value_error("the frame map needs 2 x 2 points and a positive step");
+    if (dem.size() == 0) throw py::value_error("dem must have at least one cell");
+    const auto azimuths = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(azimuths_object);
+    const py::ssize_t rows = distance.shape(0), cols = distance.shape(1);
+    if (!azimuths || azimuths.ndim() != 1 || azimuths.shape(0) != cols) {
+        throw py::value_error("azimuths must hold one angle (degrees) per column of distance");
+    }
+    std::vector<double> sin_az(cols), cos_az(cols);
+    for (py::ssize_t k = 0; k < cols; ++k) {
+        sin_az[k] = std::sin(azimuths.at(k) * degrees);
+        cos_az[k] = std::cos(azimuths.at(k) * degrees);
+    }
+    py::array_t<double> out(std::vector<py::ssize_t>{3, rows, cols});
+    double* x = out.mutable_data();
+    const std::size_t plane = static_cast<std::size_t>(rows) * cols;
+    const perspective::Grid grid = grid_of(dem);
+    const float* d = distance.data();
+    {
+        py::gil_scoped_release release;
+        perspective::ground_points(d, static_cast<int>(rows), static_cast<int>(cols), sin_az.data(), cos_az.data(),
+                                   map, grid, transform, x, x + plane, x + 2 * plane);
+    }
+    return out;
 }
 
 py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth, double light_altitude,
@@ -216,7 +290,7 @@ PYBIND11_MODULE(_core, m) {
 
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
           py::kw_only(), "focal_length"_a = c.focal_length_mm, "film_width"_a = c.film_width_mm,
-          "image_width"_a = c.image_width, "image_height"_a = c.image_height, "azimuth"_a = 0.0,
+          "image_width"_a = c.image_width, "image_height"_a = c.image_height, "azimuth"_a = 0.0, "projection"_a = "planar",
           "observer_height"_a = d.observer_height, "max_distance"_a = d.max_distance,
           "curvature"_a = d.curvature, "refraction"_a = d.refraction, "earth_radius"_a = d.earth_radius,
           "schedule"_a = "exponential", "growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,
@@ -224,6 +298,7 @@ PYBIND11_MODULE(_core, m) {
           "lod"_a = d.level_of_detail, "lod_pixels"_a = d.lod_pixels, "refine_peaks"_a = d.refine_peaks, "early_exit"_a = d.early_exit,
           "column_order"_a = "adjacent", "threads"_a = d.threads,
           "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
+          "want_profile"_a = false,
           "progress"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.
 
@@ -247,6 +322,10 @@ image_width, image_height : int
     Image size in pixels; pixels are square.
 azimuth : float
     Optical axis, degrees clockwise from true north.
+projection : {'planar', 'cylindrical'}
+    A flat film (the paper's camera; column angle atan(x / f)) or a film
+    unrolled on a cylinder of radius f (a panorama; column angle x / f, up to
+    360 degrees across).
 observer_height : float
     Eye above the ground, metres.
 max_distance : float
@@ -281,6 +360,10 @@ breaks : sequence of float
     15 increasing upper bounds of distance classes 0..14, metres.
 want_view, want_distance, want_classes : bool
     Which images to compute.
+want_profile : bool
+    Also return each column's rising skyline (``profile``): every terrain
+    sample that rose above all nearer terrain of its column, as its map
+    distance and the tangent of its elevation from the eye.
 progress : callable or None
     Called with the fraction done; a false return (not None) cancels.
 
@@ -292,8 +375,13 @@ dict
     ``mask`` (uint8, with the view: 255 known, 0 where nodata hid the terrain;
     there the view is 0, the distance NaN and the class ``GAP_CLASS``);
     ``skyline`` (float64 per column, continuous row of the highest terrain,
-    clamped to [0, image_height]); ``ground_height``; ``samples``; ``levels``
-    (levels of detail built).
+    clamped to [0, image_height]); ``skyline_distance`` and ``skyline_tangent``
+    (float64 per column: map distance, metres, and tangent of the elevation
+    angle from the eye, unclamped, of that terrain; NaN where none shows);
+    ``ground_height``; ``samples``; ``levels``
+    (levels of detail built); ``profile`` (with ``want_profile``, else None):
+    a dict of ``offsets`` (int64, image_width + 1; column k's entries are
+    ``offsets[k]:offsets[k + 1]``), ``distance`` and ``tangent`` (float64).
 
 Raises
 ------
@@ -301,6 +389,31 @@ ValueError
     For arrays of the wrong shape, dtype or layout, and invalid parameters.
 Cancelled
     When ``progress`` asked to stop.
+)doc");
+
+    m.def("ground", &ground, "distance"_a, "azimuths"_a, "dem"_a, "map_col"_a, "map_row"_a, "map_origin"_a,
+          "map_step"_a, "transform"_a,
+          R"doc(The ground seen at each pixel: DEM-CRS X, Y and the DEM's bilinear Z.
+
+Parameters
+----------
+distance : numpy.ndarray
+    Map distance per pixel, metres, 2-D C-contiguous float32 (a render's
+    ``distance``); NaN for sky and gaps.
+azimuths : numpy.ndarray
+    True azimuth of each column, degrees (one per column of ``distance``).
+dem : numpy.ndarray
+    The window of heights the render read, float32, NaN for nodata.
+map_col, map_row, map_origin, map_step
+    The render's frame map (see ``render``).
+transform : sequence of 6 float
+    DEM node (col, row) of the window to the DEM's CRS:
+    X = t0 + col t1 + row t2, Y = t3 + col t4 + row t5.
+
+Returns
+-------
+numpy.ndarray
+    float64, shape (3, rows, cols): X, Y, Z; NaN where the distance is NaN.
 )doc");
 
     m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,

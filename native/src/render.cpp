@@ -302,10 +302,17 @@ private:
         const double azimuth = camera_.azimuth + theta;
         sin_az_ = std::sin(azimuth);
         cos_az_ = std::cos(azimuth);
-        scale_ = camera_.focal_length_mm / (camera_.pixel_mm() * std::cos(theta));
-        film_x_ = camera_.column_film_x(column);
+        scale_ = camera_.row_scale(column);
+        sky_reach_ = camera_.column_reach(column);
         horizon_ = camera_.image_height;
         skyline_ = camera_.image_height;  // terrain below the image's bottom edge can neither show nor stop the march
+        skyline_distance_ = NAN;
+        if (scene_.outputs->profile) {
+            profile_distance_ = &scene_.outputs->profile->distance[column];
+            profile_tangent_ = &scene_.outputs->profile->tangent[column];
+            profile_distance_->clear();
+            profile_tangent_->clear();
+        }
         class_hint_ = 0;
         place_knots(sin_az_, cos_az_, knot_col_, knot_row_);
         if (skips_) bound_heights();
@@ -975,7 +982,14 @@ private:
     // segment that the row's line of sight meets.
     void emit(Sample& near, Sample& far) {
         if (!far.valid) return;
-        skyline_ = std::min(skyline_, far.row);
+        if (far.row < skyline_) {
+            skyline_ = far.row;
+            skyline_distance_ = far.distance;
+            if (profile_distance_) {
+                profile_distance_->push_back(far.distance);
+                profile_tangent_->push_back((half_height_ - far.row) / scale_);
+            }
+        }
         // Row r is filled when r + 0.5 >= far.row; none above the horizon is unless far.row <= horizon - 0.5.
         if (far.row > horizon_ - 0.5) return;
         // The first row filled, max(0, ceil(far.row - 0.5)), without a call to ceil: far.row - 0.5 < H here.
@@ -1102,7 +1116,7 @@ private:
     // row H/2 - 0.5 - sqrt(f^2 + x^2) tan(g T / 16) / p.
     void finish_column(int column) {
         if (!tile_.view.empty()) {
-            const double reach = std::hypot(camera_.focal_length_mm, film_x_) / camera_.pixel_mm();
+            const double reach = sky_reach_;
             int end = horizon_;  // rows [start, end) take grade g
             for (int g = 0; g < distance_classes && end > 0; ++g) {
                 int start = 0;
@@ -1120,6 +1134,11 @@ private:
         fill_rows(tile_.mask, 0, horizon_, std::uint8_t{255});
         if (scene_.outputs->skyline) {
             scene_.outputs->skyline[column] = std::clamp(skyline_, 0.0, static_cast<double>(camera_.image_height));
+        }
+        if (scene_.outputs->skyline_distance) scene_.outputs->skyline_distance[column] = skyline_distance_;
+        if (scene_.outputs->skyline_tangent) {
+            scene_.outputs->skyline_tangent[column] =
+                std::isnan(skyline_distance_) ? NAN : (half_height_ - skyline_) / scale_;
         }
     }
 
@@ -1225,9 +1244,12 @@ private:
     double sin_az_ = 0.0;
     double cos_az_ = 1.0;
     double scale_ = 1.0;
-    double film_x_ = 0.0;
+    double sky_reach_ = 1.0;          // the column's film distance from the eye, pixels (Camera::column_reach)
     int horizon_ = 0;
     double skyline_ = infinity;
+    double skyline_distance_ = NAN;   // map distance of the terrain at the skyline; NaN while none shows
+    std::vector<double>* profile_distance_ = nullptr;  // the column's rising skyline, when asked for
+    std::vector<double>* profile_tangent_ = nullptr;
     double samples_ = 0.0;
 };
 
@@ -1250,6 +1272,9 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     require(camera.film_width_mm > 0.0 && std::isfinite(camera.film_width_mm),
             "film_width: must be a positive number of millimetres");
     require(camera.image_width >= 1 && camera.image_height >= 1, "image_width: the image needs at least one pixel");
+    require(camera.projection == Projection::Planar ||
+                camera.film_width_mm / camera.focal_length_mm <= 2.0 * 3.14159265358979323846 * (1.0 + 1e-12),
+            "horizontal_fov: a cylindrical film spans at most 360 degrees (film_width <= 2 pi focal_length)");
     require(std::isfinite(camera.azimuth), "azimuth: must be a finite angle");
     require(options.max_distance > 0.0 && std::isfinite(options.max_distance),
             "max_distance: must be a positive number of metres");
@@ -1316,6 +1341,10 @@ std::vector<int> task_columns(int task, int tasks, int width, ColumnOrder order)
 Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
                const Options& options, const Outputs& outputs, Progress& progress) {
     validate(dem, shade, map, camera, options, outputs);
+    if (outputs.profile) {
+        outputs.profile->distance.assign(camera.image_width, {});
+        outputs.profile->tangent.assign(camera.image_width, {});
+    }
     double col = 0.0, row = 0.0;
     require(map.locate(0.0, 0.0, col, row), "observer: the observer is not on the frame map");
     const double ground = bilinear(dem, col, row);

@@ -16,19 +16,31 @@ from qgis.core import (
     QgsProcessingParameterBoolean,
     QgsProcessingParameterColor,
     QgsProcessingParameterDefinition,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFileDestination,
     QgsProcessingParameterNumber,
     QgsProcessingParameterPoint,
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
     QgsRasterLayer,
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsPoint,
+    QgsWkbTypes,
 )
+from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor
 
-from .. import api, palette, raster_io, styles
+from .. import api, palette, raster_io, styles, view_map
 
-OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES"}
+OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
+               "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT"}
 COLOR_KEYS = {
     "near_dark": "COLOR_NEAR_DARK",
     "near_bright": "COLOR_NEAR_BRIGHT",
@@ -44,14 +56,15 @@ _POST_PROCESSORS = {}
 class ClassesLegend(QgsProcessingLayerPostProcessorInterface):
     """Gives the loaded distance-class layer its labelled legend."""
 
-    def __init__(self, colors, labels):
+    def __init__(self, colors, labels, zero_label="sky"):
         super().__init__()
         self.colors = colors
         self.labels = labels
+        self.zero_label = zero_label
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
         if isinstance(layer, QgsRasterLayer) and layer.isValid():
-            layer.setRenderer(styles.classes_renderer(layer, self.colors, self.labels))
+            layer.setRenderer(styles.classes_renderer(layer, self.colors, self.labels, self.zero_label))
             layer.triggerRepaint()
 
 
@@ -81,6 +94,12 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
     OUTPUT_VIEW = "OUTPUT_VIEW"
     OUTPUT_DISTANCE = "OUTPUT_DISTANCE"
     OUTPUT_CLASSES = "OUTPUT_CLASSES"
+    OUTPUT_GROUND = "OUTPUT_GROUND"
+    OUTPUT_FOOTPRINT = "OUTPUT_FOOTPRINT"
+    OUTPUT_HORIZON = "OUTPUT_HORIZON"
+    OUTPUT_HORIZON_CSV = "OUTPUT_HORIZON_CSV"
+    PROJECTION = "PROJECTION"
+    HORIZONTAL_FOV = "HORIZONTAL_FOV"
 
     def __init__(self):
         super().__init__()
@@ -150,6 +169,10 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self._number(self.FOCAL_LENGTH, "Focal length (mm)", 34.0, 0.1, 100000.0)
         self._number(self.FILM_WIDTH, "Film width (mm)", 36.0, 0.1, 10000.0)
         self._number(self.FILM_HEIGHT, "Film height (mm)", 24.0, 0.1, 10000.0)
+        self.addParameter(QgsProcessingParameterEnum(
+            self.PROJECTION, self.tr("Projection"), options=list(api.PROJECTIONS), defaultValue=0, optional=True))
+        self._number(self.HORIZONTAL_FOV, "Panorama width, degrees (cylindrical only; default 90)", None, 0.1,
+                     api.MAX_PANORAMA, optional=True)
         self._number(self.IMAGE_WIDTH, "Image width (pixels)", 1200, 1, 100000, integer=True)
         self._number(self.MAX_DISTANCE, "Maximum distance (m)", 15000.0, 1.0, 1000000.0)
         self.addParameter(QgsProcessingParameterBoolean(self.CURVATURE, self.tr("Earth curvature"), True))
@@ -181,6 +204,17 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             self.OUTPUT_DISTANCE, self.tr("Distance from the observer (m)"), optional=True, createByDefault=True))
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT_CLASSES, self.tr("Distance classes"), optional=True, createByDefault=True))
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT_GROUND, self.tr("Ground X, Y, Z at each pixel"), optional=True, createByDefault=False))
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT_FOOTPRINT, self.tr("Footprint: the cells seen, on the DEM's grid"), optional=True,
+            createByDefault=False))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_HORIZON, self.tr("Horizon: the skyline's ground point per column"),
+            QgsProcessing.TypeVectorPoint, optional=True, createByDefault=False))
+        self.addParameter(QgsProcessingParameterFileDestination(
+            self.OUTPUT_HORIZON_CSV, self.tr("Horizon as CSV"), self.tr("CSV files (*.csv)"), optional=True,
+            createByDefault=False))
 
     def _number(self, key, description, default, minimum, maximum, optional=False, integer=False,
                 advanced=False):
@@ -223,6 +257,10 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         if self._given(parameters, self.LIGHT_ALTITUDE):
             job["light_altitude"] = self.parameterAsDouble(parameters, self.LIGHT_ALTITUDE, context)
         job["image_width"] = self.parameterAsInt(parameters, self.IMAGE_WIDTH, context)
+        if self._given(parameters, self.PROJECTION):
+            job["projection"] = api.PROJECTIONS[self.parameterAsEnum(parameters, self.PROJECTION, context)]
+        if self._given(parameters, self.HORIZONTAL_FOV):
+            job["horizontal_fov"] = self.parameterAsDouble(parameters, self.HORIZONTAL_FOV, context)
         job["curvature"] = self.parameterAsBoolean(parameters, self.CURVATURE, context)
         job["distance_breaks"] = self.parameterAsString(parameters, self.DISTANCE_BREAKS, context)
         sampling = {"growth_pixels": self.SAMPLING_GROWTH, "min_step": self.SAMPLING_MIN_STEP,
@@ -251,7 +289,11 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                 raise QgsProcessingException(self.tr(
                     f"{key}: cannot create the folder {folder} ({error.strerror}); choose another place")) from None
             destinations[name] = path
-        if not destinations:
+        self.horizon_csv = None
+        if self._given(parameters, self.OUTPUT_HORIZON_CSV):
+            self.horizon_csv = self.parameterAsFileOutput(parameters, self.OUTPUT_HORIZON_CSV, context) or None
+        self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)
+        if not destinations and not self.horizon_csv and not self.horizon_wanted:
             raise QgsProcessingException(self.tr("OUTPUT_VIEW: no output was asked for; give at least one"))
         self.job = job
         self.destinations = destinations
@@ -304,17 +346,20 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             return not feedback.isCanceled()
 
         try:
-            result = api.render(outputs=tuple(self.destinations), progress=progress, **self.job)
+            outputs = tuple(self.destinations) + (("horizon",) if self.horizon_csv or self.horizon_wanted else ())
+            result = api.render(outputs=outputs, progress=progress, **self.job)
             if feedback.isCanceled():
                 return {}
-            written = api.save(result, **self.destinations)
-            if "classes" in written:
+            written = api.save(result, horizon_csv=self.horizon_csv, **self.destinations)
+            for name, zero_label in (("classes", "sky"), ("footprint", "not seen")):
+                if name not in written:
+                    continue
                 colors = api.class_colors(result.palette)
-                styles.write_classes_style(written["classes"], colors, result.labels)
-                if context.willLoadLayerOnCompletion(written["classes"]):
-                    legend = ClassesLegend(colors, result.labels)
-                    _POST_PROCESSORS[written["classes"]] = legend
-                    context.layerToLoadOnCompletionDetails(written["classes"]).setPostProcessor(legend)
+                styles.write_classes_style(written[name], colors, result.labels, zero_label)
+                if context.willLoadLayerOnCompletion(written[name]):
+                    legend = ClassesLegend(colors, result.labels, zero_label)
+                    _POST_PROCESSORS[written[name]] = legend
+                    context.layerToLoadOnCompletionDetails(written[name]).setPostProcessor(legend)
         except api.Cancelled:
             feedback.reportError(self.tr("Cancelled: nothing was written."))
             return {}
@@ -326,4 +371,32 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
             f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
             f"core {result.timings['core']:.2f} s."))
-        return {OUTPUT_KEYS[name]: path for name, path in written.items()}
+        answer = {OUTPUT_KEYS[name]: path for name, path in written.items() if name in OUTPUT_KEYS}
+        if "horizon" in written:
+            answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]
+        if self.horizon_wanted:
+            answer[self.OUTPUT_HORIZON] = self._horizon_layer(parameters, context, result)
+        return answer
+
+    def _horizon_layer(self, parameters, context, result):
+        """The horizon table as a point layer in the DEM's CRS (columns where terrain shows)."""
+        fields = QgsFields()
+        fields.append(QgsField("column", QVariant.Int))
+        for name in view_map.HORIZON_FIELDS[1:]:
+            fields.append(QgsField(name, QVariant.Double))
+        dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
+        sink, destination = self.parameterAsSink(parameters, self.OUTPUT_HORIZON, context, fields,
+                                                 QgsWkbTypes.PointZ, dem.crs())
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_HORIZON))
+        table = result.horizon
+        for i in range(len(table["column"])):
+            if not (table["x"][i] == table["x"][i]):  # NaN: no terrain shows in this column
+                continue
+            feature = QgsFeature(fields)
+            feature.setGeometry(QgsGeometry(QgsPoint(float(table["x"][i]), float(table["y"][i]),
+                                                     float(table["z"][i]))))
+            feature.setAttributes([int(table["column"][i])] + [float(table[name][i])
+                                                               for name in view_map.HORIZON_FIELDS[1:]])
+            sink.addFeature(feature, QgsFeatureSink.FastInsert)
+        return destination

@@ -9,6 +9,12 @@
 
 namespace perspective {
 
+// How the film is laid out around the eye.
+enum class Projection {
+    Planar,       // a flat film at the focal length: the paper's camera; tan(theta) = x / f
+    Cylindrical,  // the film unrolled on a cylinder of radius f (a panorama): theta = x / f, up to 360 degrees
+};
+
 // A camera of known geometry, shooting horizontally. As in the method paper
 // ("shootings are always regarded as horizontal"), the principal point is the
 // image centre and every image column is one vertical plane, one azimuth.
@@ -18,6 +24,7 @@ struct Camera {
     int image_width = 1200;         // columns
     int image_height = 800;         // rows; pixels are square, film_width_mm / image_width on a side
     double azimuth = 0.0;           // optical axis, radians clockwise from true north
+    Projection projection = Projection::Planar;  // flat film, or a cylinder around the eye
 
     // Pixel side on the film, millimetres.
     double pixel_mm() const { return film_width_mm / image_width; }
@@ -28,9 +35,26 @@ struct Camera {
     }
 
     // Angle theta of column `column` off the optical axis, radians, positive to the right:
-    // tan(theta) = x / f for the column centre x on a planar film.
+    // tan(theta) = x / f for the column centre x on a planar film, theta = x / f on a cylinder.
     double column_angle(int column) const {
-        return std::atan(column_film_x(column) / focal_length_mm);
+        const double x = column_film_x(column);
+        return projection == Projection::Planar ? std::atan(x / focal_length_mm) : x / focal_length_mm;
+    }
+
+    // Image rows per unit of tan(elevation) in column `column`: a point at map distance d and
+    // height dz above the eye lies at row H/2 - row_scale * dz / d. On a planar film the depth
+    // along the axis is u = d cos(theta), so row_scale = f / (p cos theta); on a cylinder the
+    // film is at f from the eye in every direction, so row_scale = f / p.
+    double row_scale(int column) const {
+        if (projection == Projection::Cylindrical) return focal_length_mm / pixel_mm();
+        return focal_length_mm / (pixel_mm() * std::cos(column_angle(column)));
+    }
+
+    // Film distance from the eye to column `column`'s vertical line, in pixels: the sky's
+    // elevation there is atan(y / that distance). sqrt(f^2 + x^2) / p on a planar film, f / p on a cylinder.
+    double column_reach(int column) const {
+        if (projection == Projection::Cylindrical) return focal_length_mm / pixel_mm();
+        return std::hypot(focal_length_mm, column_film_x(column)) / pixel_mm();
     }
 };
 
@@ -39,6 +63,9 @@ struct Camera {
 //   u = dx sin(a) + dy cos(a)        depth along the optical axis
 //   v = dx cos(a) - dy sin(a)        offset to the right
 //   x = f v / u,  y = f dz / u       film coordinates, mm, y up
+// On a cylindrical film (a panorama) the column is the angle off the axis and
+// the row the tangent of the elevation, both at the focal length:
+//   x = f atan2(v, u),  y = f dz / hypot(dx, dy)
 // and image coordinates (continuous, pixel centres at +0.5, row 0 at the top):
 //   col = W/2 + x / p,  row = H/2 - y / p.
 struct ImagePoint {
@@ -56,6 +83,11 @@ inline ImagePoint project(const Camera& camera, double dx, double dy, double dz)
     const double f = camera.focal_length_mm;
     ImagePoint point;
     point.depth = u;
+    if (camera.projection == Projection::Cylindrical) {
+        point.col = 0.5 * camera.image_width + f * std::atan2(v, u) / p;
+        point.row = 0.5 * camera.image_height - f * dz / std::hypot(dx, dy) / p;
+        return point;
+    }
     point.col = 0.5 * camera.image_width + f * v / u / p;
     point.row = 0.5 * camera.image_height - f * dz / u / p;
     return point;

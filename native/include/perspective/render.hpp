@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <stdexcept>
+#include <vector>
 
 #include "perspective/camera.hpp"
 #include "perspective/progress.hpp"
@@ -48,6 +49,16 @@ struct Options {
     std::array<double, distance_classes - 1> breaks{};  // upper bounds of distance classes 0..14, metres, increasing
 };
 
+// The rising skyline of each column as its march went out: every time a terrain
+// sample rose above all nearer terrain of the column, its map distance and the
+// tangent of its elevation from the eye. The highest nearer terrain a point at
+// distance d of the column has in front of it is the last entry before d, so a
+// point is seen exactly when its own elevation reaches that (view_map.py's footprint).
+struct SkylineProfile {
+    std::vector<std::vector<double>> distance;  // per column, increasing
+    std::vector<std::vector<double>> tangent;   // per column, increasing
+};
+
 // Caller-owned output buffers, each image_height x image_width and row-major
 // unless stated. A null pointer means the output is not wanted and is not computed.
 struct Outputs {
@@ -56,6 +67,9 @@ struct Outputs {
     std::uint8_t* classes = nullptr;   // distance class + 1 (1..16); 0 for sky; gap_class in gaps
     std::uint8_t* mask = nullptr;      // 255 where the image is known (ground or sky), 0 in gaps
     double* skyline = nullptr;         // image_width values: continuous row of the highest terrain, clamped to [0, H]
+    double* skyline_distance = nullptr;  // image_width values: map distance of that terrain, metres; NaN where none shows
+    double* skyline_tangent = nullptr;   // image_width values: tangent of its elevation seen from the eye, unclamped; NaN likewise
+    SkylineProfile* profile = nullptr;   // with image_width columns, filled as each column marches out
 };
 
 // A gap is a pixel whose line of sight crossed nodata before it met known

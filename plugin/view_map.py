@@ -1,0 +1,200 @@
+"""What the view sees, back on the map: the ground at each pixel, the skyline's
+ground points, and the footprint of the cells seen.
+
+Everything here is read off a render's own depth (its per-pixel map distance)
+and the DEM window it read, so the map agrees with the picture:
+
+- The pixel of column k at map distance d shows the ground at frame point
+  (d sin a_k, d cos a_k), a_k the column's true azimuth: the frame is
+  azimuthal equidistant about the observer, so a geodesic from the observer is
+  a straight radial line in it and keeps its length (Snyder 1987, p. 191). The
+  frame map carries that point onto the DEM (``_core.ground``), and the ground
+  height is the DEM's bilinear height there, as the renderer reads it.
+- A DEM cell is seen when its centre is (the convention of ``r.viewshed`` and
+  ``gdal_viewshed``). The centre is a node of the DEM, so it lies on the
+  bilinear surface the renderer draws; it is seen when its elevation from the
+  eye reaches that of the highest terrain in front of it, which the core
+  records for each column as its march goes out (see :func:`footprint`).
+
+numpy and pyproj only (through :mod:`frames`); no qgis, no GDAL.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core, raster_io
+
+FOOTPRINT_NODATA = 255  # outside the field of view or the reach
+FOOTPRINT_UNSEEN = 0    # inside them, but hidden
+GAP = int(_core.GAP_CLASS)
+HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a render knew of the ground: its camera, frame, DEM window and frame map."""
+
+    camera: object            # api.Camera
+    frame: object             # frames.ObserverFrame
+    heights: np.ndarray       # the DEM window read, float32, NaN for nodata
+    window: raster_io.Window
+    geotransform: tuple       # the DEM's GDAL geotransform
+    map_col: np.ndarray
+    map_row: np.ndarray
+    map_origin: tuple
+    map_step: float
+    eye: float                # height of the eye, metres
+    drop_factor: float        # (1 - k) / 2R, or 0 without curvature
+    reach: float              # metres marched
+    breaks: list
+
+    def node_transform(self) -> tuple:
+        """DEM node (col, row) of the window to the DEM's CRS: node (0, 0) is the centre of the window's first cell."""
+        g0, g1, g2, g3, g4, g5 = self.geotransform
+        c0, r0 = self.window.xoff + 0.5, self.window.yoff + 0.5
+        return (g0 + c0 * g1 + r0 * g2, g1, g2, g3 + c0 * g4 + r0 * g5, g4, g5)
+
+    def window_geotransform(self) -> tuple:
+        """GDAL geotransform of the window's cells."""
+        g0, g1, g2, g3, g4, g5 = self.geotransform
+        x0, y0 = raster_io.pixel_to_geo(self.geotransform, self.window.xoff, self.window.yoff)
+        return (float(x0), g1, g2, float(y0), g4, g5)
+
+    def ground(self, distance: np.ndarray, azimuths) -> np.ndarray:
+        """(3, rows, cols) X, Y, Z of the ground at `distance` (float32, rows x cols) along `azimuths` (degrees)."""
+        return _core.ground(np.ascontiguousarray(distance, dtype=np.float32),
+                            np.ascontiguousarray(azimuths, dtype=np.float64), self.heights, self.map_col,
+                            self.map_row, self.map_origin, self.map_step, self.node_transform())
+
+
+def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
+    """X, Y, Z (DEM CRS; Z the DEM's bilinear height) of the ground at each pixel centre, shape (3, H, W);
+    NaN for sky and gaps."""
+    return scene.ground(distance, scene.camera.column_azimuths())
+
+
+def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance) -> dict:
+    """The skyline of each column on the ground: arrays named as ``HORIZON_FIELDS``.
+
+    ``elevation_deg`` is the skyline's elevation angle from the eye, located between samples as the
+    core locates crests (apparent: curvature and refraction included, as rendered); ``distance_m``,
+    ``x``, ``y``, ``z`` its ground point; ``foreground_m`` the distance of the nearest terrain the
+    column shows. All NaN in a column where no terrain shows.
+    """
+    camera = scene.camera
+    columns = np.arange(camera.image_width)
+    azimuths = camera.column_azimuths()
+    skyline_distance = np.asarray(skyline_distance, dtype=float)
+    ground = scene.ground(skyline_distance[None, :].astype(np.float32), azimuths)[:, 0, :]
+    with np.errstate(all="ignore"):
+        foreground = np.where(np.isfinite(distance).any(axis=0), np.nanmin(np.where(np.isfinite(distance), distance,
+                                                                                     np.inf), axis=0), np.nan)
+    return {
+        "column": columns,
+        "azimuth_deg": azimuths,
+        "elevation_deg": np.degrees(np.arctan(np.asarray(skyline_tangent, dtype=float))),
+        "distance_m": skyline_distance,
+        "x": ground[0],
+        "y": ground[1],
+        "z": ground[2],
+        "foreground_m": foreground.astype(float),
+    }
+
+
+def write_horizon_csv(path: str, horizon: dict) -> str:
+    """The horizon table as CSV (``HORIZON_FIELDS``; empty cells for NaN), written atomically."""
+    lines = [",".join(HORIZON_FIELDS)]
+    for i in range(len(horizon["column"])):
+        cells = [str(int(horizon["column"][i]))]
+        for name in HORIZON_FIELDS[1:]:
+            value = float(horizon[name][i])
+            cells.append(f"{value:.10g}" if math.isfinite(value) else "")
+        lines.append(",".join(cells))
+    return raster_io.write_text(path, "\n".join(lines) + "\n")
+
+
+def _cell_frame(scene: Scene, rows: np.ndarray, cols: np.ndarray):
+    """Frame (x, y) of window cell centres (node coordinates `cols`, `rows`)."""
+    t = scene.node_transform()
+    gx = t[0] + cols * t[1] + rows * t[2]
+    gy = t[3] + cols * t[4] + rows * t[5]
+    return scene.frame.to_frame(gx, gy)
+
+
+def _profile_keys(profile, reach: float):
+    """Sorted search keys of a render's rising skylines: column k's entry at distance d is k S + d,
+    S above every distance, so one searchsorted finds the last entry of a column before d."""
+    offsets = np.asarray(profile["offsets"])
+    span = 4.0 * max(reach, 1.0)
+    columns = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    return columns * span + np.asarray(profile["distance"]), span, offsets
+
+
+def _highest_before(keys, span, offsets, tangents, column, d):
+    """Tangent of the highest terrain of `column` nearer than `d` (the last rising-skyline entry before d);
+    -inf where the column has none."""
+    index = np.searchsorted(keys, column * span + d, side="left") - 1
+    found = index >= offsets[column]
+    return np.where(found, tangents[np.maximum(index, 0)], -np.inf)
+
+
+def footprint(scene: Scene, profile: dict, classes: np.ndarray):
+    """The cells of the DEM window seen in the view, and the window's geotransform.
+
+    Values (uint8): the distance class 1..16 of a cell whose centre is seen; ``FOOTPRINT_UNSEEN`` (0)
+    for a cell inside the field of view and the reach that is hidden, or whose pixel is a gap (what
+    lies there is unknown); ``FOOTPRINT_NODATA`` (255) outside them (off the image, past the reach, or
+    nodata in the DEM).
+
+    The centre of a cell (a node of the DEM, so a point of the bilinear surface the core draws) at
+    map distance d and height z is seen from the eye under tan(e) = (z - eye - drop(d)) / d, and
+    projects to continuous column c. The core's rising skyline of each column (``profile``) gives
+    M_k(d), the tangent of the highest terrain of column k nearer than d. The centre is seen when
+    tan(e) >= M(d), M interpolated linearly in c between the two columns whose centres bracket it,
+    as r.viewshed interpolates its horizon between neighbouring lines of sight.
+    """
+    camera = scene.camera
+    rows_n, cols_n = scene.heights.shape
+    out = np.full((rows_n, cols_n), FOOTPRINT_NODATA, dtype=np.uint8)
+    height, width = camera.image_height, camera.image_width
+    axis = math.radians(camera.azimuth)
+    keys, span, offsets = _profile_keys(profile, scene.reach)
+    tangents = np.asarray(profile["tangent"])
+    breaks = np.asarray(scene.breaks, dtype=float)
+    # Bands of window rows, to keep the temporaries small on large windows.
+    band = max(1, 1_000_000 // max(1, cols_n))
+    node_cols = np.arange(cols_n, dtype=float)
+    for r0 in range(0, rows_n, band):
+        r1 = min(rows_n, r0 + band)
+        rr, cc = np.meshgrid(np.arange(r0, r1, dtype=float), node_cols, indexing="ij")
+        fx, fy = _cell_frame(scene, rr, cc)
+        fx, fy = np.asarray(fx), np.asarray(fy)
+        d = np.hypot(fx, fy)
+        angle = (np.arctan2(fx, fy) - axis + math.pi) % (2.0 * math.pi) - math.pi
+        z = scene.heights[r0:r1].astype(float)
+        with np.errstate(all="ignore"):
+            col = camera.columns_of(angle)
+            tangent = (z - scene.eye - scene.drop_factor * d * d) / d
+            row = 0.5 * height - camera.row_scales(angle) * tangent
+        inside = (np.isfinite(col) & (col >= 0) & (col < width) & (d > 0) & (d <= scene.reach)
+                  & np.isfinite(tangent) & (row >= 0) & (row < height))
+        if not inside.any():
+            continue
+        dk, ck, tk = d[inside], col[inside], tangent[inside]
+        left = np.clip(np.floor(ck - 0.5).astype(np.int64), 0, width - 1)
+        right = np.minimum(left + 1, width - 1)
+        weight = np.clip(ck - 0.5 - left, 0.0, 1.0)
+        m_left = _highest_before(keys, span, offsets, tangents, left, dk)
+        m_right = _highest_before(keys, span, offsets, tangents, right, dk)
+        with np.errstate(invalid="ignore"):
+            bound = np.where(np.isinf(m_left), m_right,
+                             np.where(np.isinf(m_right), m_left, (1.0 - weight) * m_left + weight * m_right))
+        pixel_class = classes[row[inside].astype(np.int64), ck.astype(np.int64)]
+        seen = (tk >= bound) & (pixel_class != GAP)
+        values = np.where(seen, np.searchsorted(breaks, dk, side="right") + 1, FOOTPRINT_UNSEEN)
+        block = out[r0:r1]
+        block[inside] = values.astype(np.uint8)
+    return out, scene.window_geotransform()

@@ -1,0 +1,310 @@
+"""The view mapped back onto the DEM: ground points, horizon, footprint, and panoramas.
+
+Hand-computed cases on a plane and a wall, a cone's silhouette, the real Lefka
+Ori DEM (skipped when ../shared is absent), and GDAL's gdal_viewshed as a peer.
+Tolerances are stated at each assertion.
+"""
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pyproj
+import pytest
+from osgeo import gdal
+
+import perspective_relief as pr
+from perspective_relief import view_map
+from tests.rasters import write_geotiff
+
+UTM = 32635
+CELL = 20.0
+ORIGIN = (500000.0, 3960000.0)
+GEOD = pyproj.Geod(ellps="WGS84")
+TO_LONLAT = pyproj.Transformer.from_crs(UTM, 4326, always_xy=True)
+
+
+def grid_geotransform(cell=CELL):
+    return (ORIGIN[0], cell, 0.0, ORIGIN[1], 0.0, -cell)
+
+
+def node_xy(i, j, cell=CELL):
+    """Map coordinates of the centre of cell (row i, column j)."""
+    return ORIGIN[0] + (j + 0.5) * cell, ORIGIN[1] - (i + 0.5) * cell
+
+
+@pytest.fixture(scope="module")
+def plane(tmp_path_factory):
+    heights = np.full((1001, 1001), 300.0, dtype=np.float32)  # 20 km square, flat
+    return str(write_geotiff(tmp_path_factory.mktemp("plane") / "plane.tif", heights, grid_geotransform(), UTM))
+
+
+@pytest.fixture(scope="module")
+def wall(tmp_path_factory):
+    """A plane at 300 m with a 40 m high wall 2 km north of the centre (rows 399-400)."""
+    heights = np.full((1001, 1001), 300.0, dtype=np.float32)
+    heights[399:401, :] = 340.0
+    return str(write_geotiff(tmp_path_factory.mktemp("wall") / "wall.tif", heights, grid_geotransform(), UTM))
+
+
+@pytest.fixture(scope="module")
+def cone(tmp_path_factory):
+    """A cone 400 m high, 1 km in radius, centred 3 km north of the observer's cell, on a plane at 0 m."""
+    rows, cols = np.mgrid[0:1001, 0:1001]
+    r = np.hypot(rows - 350.0, cols - 500.0) * CELL
+    heights = np.clip(400.0 * (1.0 - r / 1000.0), 0.0, None).astype(np.float32)
+    return str(write_geotiff(tmp_path_factory.mktemp("cone") / "cone.tif", heights, grid_geotransform(), UTM))
+
+
+CENTRE = node_xy(500, 500)
+
+
+def test_plane_ground_points_match_hand_computed_geodesics(plane):
+    # Curvature off: a pixel row r below the horizon sees the plane at d = h / tan(depression), with
+    # tan(depression) = (r + 0.5 - H/2) p cos(theta) / f, theta the column angle; the ground point lies
+    # d along the geodesic at the column's azimuth.
+    h = 10.0
+    result = pr.render(plane, CENTRE, azimuth=30.0, observer_height=h, image_width=300, curvature=False,
+                       outputs=("distance", "ground"), max_distance=9000.0)
+    camera = result.camera
+    lon0, lat0 = TO_LONLAT.transform(*CENTRE)
+    checked = 0
+    for row, col in [(140, 10), (150, 150), (170, 299), (199, 75), (120, 200)]:
+        theta = math.atan((col + 0.5 - camera.image_width / 2) * camera.pixel_mm / camera.focal_length)
+        depression = (row + 0.5 - camera.image_height / 2) * camera.pixel_mm * math.cos(theta) / camera.focal_length
+        d = h / depression
+        if d > 9000.0:
+            continue
+        azimuth = 30.0 + math.degrees(theta)
+        lon, lat, _ = GEOD.fwd(lon0, lat0, azimuth, d)
+        x, y, z = result.ground[:, row, col]
+        glon, glat = TO_LONLAT.transform(x, y)
+        _, _, apart = GEOD.inv(lon, lat, glon, glat)
+        # Within 0.05 % of the distance: the core interpolates the distance linearly in the row
+        # between samples a fraction of a pixel angle apart, and d = h / tan is not linear.
+        assert apart <= 5e-4 * d + 0.01, (row, col, d, apart)
+        assert z == pytest.approx(300.0, abs=1e-6)
+        assert result.distance[row, col] == pytest.approx(d, rel=5e-4)
+        checked += 1
+    assert checked >= 4
+    sky = ~np.isfinite(result.distance)
+    assert np.all(np.isnan(result.ground[:, sky]))
+
+
+def test_wall_horizon_elevation_follows_the_formula(wall):
+    # The wall's top at 2 km (its near edge: row 400's centre lies 1990 m north, the bilinear top
+    # runs from row 399 to 400) seen from an eye 1.5 m above 300 m:
+    # tan(e) = (340 - 301.5 - (1 - k) d^2 / 2R) / d along the column's azimuth.
+    k = 0.13
+    result = pr.render(wall, CENTRE, azimuth=0.0, observer_height=1.5, image_width=240, refraction=k,
+                       outputs=("distance", "horizon"), max_distance=5000.0)
+    table = result.horizon
+    lat = float(result.metadata["OBSERVER_LATITUDE"])
+    radius = float(result.metadata["EARTH_RADIUS"])
+    assert radius == pytest.approx(view_map_radius(lat), rel=1e-9)
+    drop = (1 - k) * table["distance_m"] ** 2 / (2 * radius)
+    expected = np.degrees(np.arctan((340.0 - 301.5 - drop) / table["distance_m"]))
+    assert np.allclose(table["elevation_deg"], expected, atol=1e-6)  # the located crest is exact
+    # The highest point of each column is the wall's near top edge, node row 400 (the bilinear
+    # ramp from row 401 rises toward it, and beyond it the top is level, so its tangent falls).
+    y_edge = node_xy(400, 0)[1]
+    assert np.max(np.abs(table["y"] - y_edge)) < 0.05
+    # That point is 2 km north along each column's true azimuth (the geodesic, not grid north).
+    lon0, lat0 = TO_LONLAT.transform(*CENTRE)
+    lon, lat = TO_LONLAT.transform(table["x"], table["y"])
+    forward, _, geodesic = GEOD.inv(np.full(lon.shape, lon0), np.full(lon.shape, lat0), lon, lat)
+    assert np.allclose(geodesic, table["distance_m"], rtol=1e-5)
+    assert np.allclose((forward - table["azimuth_deg"] + 180) % 360 - 180, 0.0, atol=1e-6)
+    assert np.allclose(table["z"], 340.0, atol=1e-3)
+    assert np.all(table["foreground_m"] < 30.0)  # the plane is seen from the bottom row up
+
+
+def view_map_radius(latitude):
+    ellipsoid = pyproj.CRS.from_epsg(UTM).ellipsoid
+    a, b = ellipsoid.semi_major_metre, ellipsoid.semi_minor_metre
+    e2 = 1 - b * b / (a * a)
+    w2 = 1 - e2 * math.sin(math.radians(latitude)) ** 2
+    return a * math.sqrt(1 - e2) / w2
+
+
+def test_cone_footprint_hides_the_cells_behind_its_silhouette(cone):
+    # From 1.5 m above the plane south of the cone, the cone's back (north of its apex) is hidden,
+    # its front face (south of the apex) is seen, and so is the plane in front.
+    result = pr.render(cone, CENTRE, azimuth=0.0, observer_height=1.5, image_width=600,
+                       outputs=("footprint",), max_distance=8000.0)
+    fp = result.footprint
+    gt = result.footprint_geotransform
+    assert fp.shape == (result.window.ysize, result.window.xsize)
+
+    def value_at(i, j):
+        i, j = i - result.window.yoff, j - result.window.xoff
+        inside = 0 <= i < fp.shape[0] and 0 <= j < fp.shape[1]
+        return fp[i, j] if inside else view_map.FOOTPRINT_NODATA
+
+    assert 1 <= value_at(360, 500) <= 16          # front face, 200 m south of the apex: seen
+    assert 1 <= value_at(420, 500) <= 16          # the cone's foot, in front: seen
+    assert value_at(345, 500) == 0                # 100 m past the apex: hidden
+    assert value_at(320, 500) == 0                # the far face
+    assert value_at(290, 500) == 0                # the plane right behind the cone (1.2 km past the apex)
+    assert value_at(500, 100) == view_map.FOOTPRINT_NODATA  # due west: outside the field of view
+    assert value_at(600, 500) == view_map.FOOTPRINT_NODATA  # behind the camera
+    # The cells the plane hides behind the cone form the cone's shadow: at 7 km (row 150) the
+    # plane is hidden across the cone's angular width and seen beyond it.
+    half_width = math.degrees(math.asin(1000.0 / 3000.0))
+    for j, hidden in [(500, True), (500 + 60, True), (500 + 250, False)]:
+        x, y = node_xy(150, j)
+        angle = math.degrees(math.atan2(x - CENTRE[0], y - CENTRE[1]))
+        assert (abs(angle) < half_width - 1.0) == hidden
+        assert (value_at(150, j) == 0) == hidden, (j, value_at(150, j))
+    assert gt[1] == CELL and gt[5] == -CELL
+
+
+def test_cylindrical_panorama_columns_are_true_azimuths(cone):
+    # A 360-degree panorama: the cone's apex, 3 km north (true azimuth of the apex from the
+    # observer, by the geodesic), shows in the column whose azimuth that is, within a column.
+    result = pr.render(cone, CENTRE, azimuth=180.0, observer_height=1.5, image_width=1440,
+                       projection="cylindrical", horizontal_fov=360.0, outputs=("distance", "horizon"),
+                       max_distance=8000.0)
+    camera = result.camera
+    assert camera.horizontal_fov == pytest.approx(360.0)
+    assert camera.image_height == round(1440 * 24.0 / (34.0 * 2 * math.pi))
+    lon0, lat0 = TO_LONLAT.transform(*CENTRE)
+    apex = TO_LONLAT.transform(*node_xy(350, 500))
+    apex_azimuth, _, _ = GEOD.inv(lon0, lat0, *apex)
+    top = int(np.nanargmax(result.horizon["elevation_deg"]))
+    assert abs(((result.horizon["azimuth_deg"][top] - apex_azimuth + 180) % 360) - 180) <= 0.25 + 1e-9
+    assert result.metadata["PROJECTION"] == "cylindrical"
+
+
+def test_cylindrical_skyline_matches_the_planar_one_in_angle(cone):
+    # Over the columns a planar 34 mm frame shares with the panorama, the skyline's elevation angle
+    # agrees within 0.1 px of the planar image (the row scale f / (p cos theta) turns px into angle).
+    planar = pr.render(cone, CENTRE, azimuth=10.0, observer_height=1.5, image_width=1200,
+                       outputs=("distance", "horizon"), max_distance=8000.0)
+    panorama = pr.render(cone, CENTRE, azimuth=10.0, observer_height=1.5, image_width=4800,
+                         projection="cylindrical", horizontal_fov=120.0, outputs=("distance", "horizon"),
+                         max_distance=8000.0)
+    p_az = planar.horizon["azimuth_deg"]
+    c_az = panorama.horizon["azimuth_deg"]
+    c_tan = np.tan(np.radians(panorama.horizon["elevation_deg"]))
+    p_tan = np.tan(np.radians(planar.horizon["elevation_deg"]))
+    # Interpolate the panorama's skyline (in azimuth, 4x finer) to the planar columns.
+    unwrap = lambda a: (a - 10.0 + 180.0) % 360.0 - 180.0  # noqa: E731
+    order = np.argsort(unwrap(c_az))
+    shared = np.isfinite(p_tan)
+    at = np.interp(unwrap(p_az[shared]), unwrap(c_az)[order], c_tan[order])
+    theta = planar.camera.column_angles()[shared]
+    rows_apart = np.abs(at - p_tan[shared]) * planar.camera.row_scales(theta)
+    on_cone = np.abs(unwrap(p_az[shared])) < 15.0  # away from the cone's flanks, where the skyline is steep
+    assert np.nanmax(rows_apart[on_cone]) < 0.1
+
+
+def test_bad_projection_inputs_name_the_parameter(cone):
+    with pytest.raises(pr.ParameterError, match="HORIZONTAL_FOV"):
+        pr.render(cone, CENTRE, azimuth=0.0, projection="cylindrical", horizontal_fov=361.0)
+    with pytest.raises(pr.ParameterError, match="HORIZONTAL_FOV"):
+        pr.render(cone, CENTRE, azimuth=0.0, horizontal_fov=90.0)
+    with pytest.raises(pr.ParameterError, match="PROJECTION"):
+        pr.render(cone, CENTRE, azimuth=0.0, projection="fisheye")
+
+
+LEFKA = "crete_lefka_ori_srtm1/lefka_ori_srtm1_35.15-35.50N_23.75-24.30E.tif"
+
+
+def _bilinear(dem_path, x, y):
+    """The DEM's bilinear height at map points, from a plain GDAL read (nodes at cell centres)."""
+    dataset = gdal.Open(dem_path)
+    g = dataset.GetGeoTransform()
+    values = dataset.GetRasterBand(1).ReadAsArray().astype(float)
+    col = (x - g[0]) / g[1] - 0.5
+    row = (y - g[3]) / g[5] - 0.5
+    j = np.floor(col).astype(int)
+    i = np.floor(row).astype(int)
+    a, b = col - j, row - i
+    return ((1 - a) * (1 - b) * values[i, j] + a * (1 - b) * values[i, j + 1]
+            + (1 - a) * b * values[i + 1, j] + a * b * values[i + 1, j + 1])
+
+
+@pytest.mark.parametrize("crs", ["geographic", "projected"])
+def test_real_dem_ground_is_on_the_dem_at_the_rendered_distance(shared_dem_dir, tmp_path, crs):
+    dem = str(shared_dem_dir / LEFKA)
+    if crs == "projected":
+        projected = str(tmp_path / "lefka_utm34.tif")
+        gdal.Warp(projected, dem, dstSRS="EPSG:32634", xRes=30, yRes=30, resampleAlg="bilinear")
+        dem = projected
+    result = pr.render(dem, (23.90, 35.33), observer_crs="EPSG:4326", target=(24.08, 35.29),
+                       target_crs="EPSG:4326", image_width=600, outputs=("distance", "ground"))
+    x, y, z = result.ground
+    seen = np.isfinite(result.distance)
+    assert seen.mean() > 0.3
+    assert np.array_equal(np.isfinite(z), seen)
+    xs, ys, zs = x[seen], y[seen], z[seen]
+    # Z is the DEM's bilinear height at (X, Y), within 0.01 m (a nearest-cell read errs by metres).
+    assert np.max(np.abs(zs - _bilinear(dem, xs, ys))) < 0.01
+    # The geodesic distance from the observer to (X, Y) is the rendered distance, within 0.1 %.
+    to_lonlat = pyproj.Transformer.from_crs(pyproj.CRS.from_wkt(gdal.Open(dem).GetProjection()), 4326,
+                                            always_xy=True)
+    lon, lat = to_lonlat.transform(xs, ys)
+    _, _, geodesic = GEOD.inv(np.full(lon.shape, 23.90), np.full(lon.shape, 35.33), lon, lat)
+    assert np.max(np.abs(geodesic / result.distance[seen] - 1.0)) < 1e-3
+
+
+@pytest.mark.skipif(shutil.which("gdal_viewshed") is None, reason="gdal_viewshed is not installed")
+def test_footprint_agrees_with_gdal_viewshed(shared_dem_dir, tmp_path):
+    # Lefka Ori in UTM 34N at 30 m, from the Omalos plateau over 6 km, with gdal_viewshed's
+    # refraction k = 1/7 (its -cc 0.85714). Inside our field of view the visible sets' Jaccard
+    # index must reach 0.93 (0.95 to 0.96 at 15 km in `make bench`), and 99.5 % of cells agree.
+    dem = str(tmp_path / "lefka_utm34.tif")
+    gdal.Warp(dem, str(shared_dem_dir / LEFKA), dstSRS="EPSG:32634", xRes=30, yRes=30, resampleAlg="bilinear")
+    to_utm = pyproj.Transformer.from_crs(4326, 32634, always_xy=True)
+    observer = to_utm.transform(23.90, 35.33)
+    target = to_utm.transform(24.08, 35.29)
+    k = 1.0 / 7.0
+    result = pr.render(dem, observer, target=target, image_width=1200, refraction=k, max_distance=6000.0,
+                       outputs=("footprint",))
+    out = str(tmp_path / "viewshed.tif")
+    subprocess.run(["gdal_viewshed", "-q", "-ox", str(observer[0]), "-oy", str(observer[1]), "-oz", "1.5",
+                    "-tz", "0", "-md", "6000", "-cc", str(1 - k), dem, out], check=True)
+    ours, theirs = align_viewshed(dem, out, result)
+    inside = result.footprint != view_map.FOOTPRINT_NODATA
+    seen = (result.footprint >= 1) & inside
+    visible = theirs & inside
+    jaccard = (seen & visible).sum() / (seen | visible).sum()
+    assert visible.sum() > 200
+    assert jaccard >= 0.93, jaccard
+    agreement = np.mean(seen[inside] == visible[inside])
+    print(f"cells {inside.sum()}, ours {seen.sum()}, gdal_viewshed {visible.sum()}, agreement {agreement:.4f}, "
+          f"jaccard {jaccard:.4f}")
+    assert agreement >= 0.99
+
+
+def align_viewshed(dem, viewshed, result):
+    """gdal_viewshed's visible cells (it crops its output) on the footprint's window."""
+    src = gdal.Open(dem)
+    g0 = src.GetGeoTransform()
+    shed = gdal.Open(viewshed)
+    g1 = shed.GetGeoTransform()
+    values = shed.GetRasterBand(1).ReadAsArray()
+    full = np.zeros((src.RasterYSize, src.RasterXSize), dtype=bool)
+    xo, yo = round((g1[0] - g0[0]) / g0[1]), round((g1[3] - g0[3]) / g0[5])
+    full[yo:yo + values.shape[0], xo:xo + values.shape[1]] = values > 0
+    w = result.window
+    return result.footprint, full[w.yoff:w.yoff + w.ysize, w.xoff:w.xoff + w.xsize]
+
+
+def test_horizon_csv_and_ground_files(cone, tmp_path):
+    result = pr.render(cone, CENTRE, azimuth=0.0, image_width=120, outputs=("view", "ground", "horizon",
+                                                                            "footprint"))
+    written = pr.save(result, ground=str(tmp_path / "ground.tif"), horizon_csv=str(tmp_path / "horizon.csv"),
+                      footprint=str(tmp_path / "footprint.tif"))
+    dataset = gdal.Open(written["ground"])
+    assert dataset.RasterCount == 3
+    assert gdal.GetDataTypeName(dataset.GetRasterBand(1).DataType) == "Float64"
+    assert np.allclose(dataset.ReadAsArray(), result.ground, equal_nan=True)
+    lines = open(written["horizon"]).read().splitlines()
+    assert lines[0] == ",".join(view_map.HORIZON_FIELDS)
+    assert len(lines) == 121
+    footprint = gdal.Open(written["footprint"])
+    assert footprint.GetRasterBand(1).GetNoDataValue() == 255
+    assert pyproj.CRS.from_wkt(footprint.GetProjection()).to_epsg() == UTM
+    assert footprint.GetGeoTransform() == pytest.approx(result.footprint_geotransform)
