@@ -111,7 +111,7 @@ def write_horizon_csv(path: str, horizon: dict) -> str:
         cells = [str(int(horizon["column"][i]))]
         for name in HORIZON_FIELDS[1:]:
             value = float(horizon[name][i])
-            cells.append(f"{value:.10g}" if math.isfinite(value) else "")
+            cells.append(repr(value) if math.isfinite(value) else "")  # shortest text that reads back exactly
         lines.append(",".join(cells))
     return raster_io.write_text(path, "\n".join(lines) + "\n")
 

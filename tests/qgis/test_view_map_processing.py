@@ -1,0 +1,101 @@
+"""The map outputs of ``perspective:render`` through ``processing.run`` and ``qgis_process``:
+OUTPUT_GROUND, OUTPUT_FOOTPRINT, OUTPUT_HORIZON, OUTPUT_HORIZON_CSV, and a cylindrical
+panorama, on a projected DEM (UTM 35N) and on a geographic one (the SRTM3 sample)."""
+import csv
+import json
+
+import numpy as np
+import pytest
+from osgeo import gdal
+
+from perspective_relief import view_map
+from perspective_relief.sample_data import OBSERVER_LONLAT, TARGET_LONLAT
+from tests.qgis import terrain
+from tests.qgis_env import run_qgis_process
+
+
+def run(parameters):
+    import processing
+
+    return processing.run("perspective:render", parameters)
+
+
+@pytest.mark.parametrize("dem_kind", ["projected", "geographic"])
+def test_map_outputs_through_processing_run(qgis_app, jacksboro_tif, tmp_path, dem_kind):
+    from qgis.core import QgsVectorLayer
+
+    if dem_kind == "projected":
+        dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+        observer, target = terrain.lonlat_arg(terrain.OBSERVER), terrain.lonlat_arg(terrain.TARGET)
+        epsg = terrain.EPSG
+    else:
+        dem = jacksboro_tif
+        observer, target = terrain.point_arg(*OBSERVER_LONLAT, 4326), terrain.point_arg(*TARGET_LONLAT, 4326)
+        epsg = 4326
+    out = {key: str(tmp_path / name) for key, name in [
+        ("OUTPUT_DISTANCE", "distance.tif"), ("OUTPUT_GROUND", "ground.tif"), ("OUTPUT_FOOTPRINT", "footprint.tif"),
+        ("OUTPUT_HORIZON", "horizon.gpkg"), ("OUTPUT_HORIZON_CSV", "horizon.csv")]}
+    results = run({"DEM": str(dem), "OBSERVER": observer, "TARGET": target, "IMAGE_WIDTH": 300,
+                   "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None, **out})
+    distance = gdal.Open(results["OUTPUT_DISTANCE"]).ReadAsArray()
+    ground_ds = gdal.Open(results["OUTPUT_GROUND"])
+    ground = ground_ds.ReadAsArray()
+    assert ground.shape == (3,) + distance.shape
+    assert np.array_equal(np.isfinite(ground[2]), np.isfinite(distance))
+    from pyproj import CRS
+    footprint_ds = gdal.Open(results["OUTPUT_FOOTPRINT"])
+    assert CRS.from_wkt(footprint_ds.GetProjection()).to_epsg() == epsg
+    footprint = footprint_ds.ReadAsArray()
+    assert ((footprint >= 1) & (footprint <= 16)).any() and (footprint == 0).any() and (footprint == 255).any()
+    assert (tmp_path / "footprint.qml").exists()
+    layer = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
+    assert layer.isValid()
+    assert [f.name() for f in layer.fields() if f.name() != "fid"] == list(view_map.HORIZON_FIELDS)
+    assert layer.crs().postgisSrid() == epsg
+    features = list(layer.getFeatures())
+    assert 0 < len(features) <= 300
+    with open(results["OUTPUT_HORIZON_CSV"]) as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 300
+    first = features[0]
+    row = rows[int(first["column"])]
+    assert float(row["distance_m"]) == pytest.approx(first["distance_m"], rel=1e-9)
+    assert first.geometry().constGet().x() == pytest.approx(float(row["x"]), rel=1e-12)
+    # The skyline's ground point is the topmost ground pixel's: its distance is within the
+    # depth of a pixel of that pixel's distance.
+    column = int(first["column"])
+    top = int(np.argmax(np.isfinite(distance[:, column])))
+    assert first["distance_m"] == pytest.approx(float(distance[top, column]), rel=0.05)
+
+
+def test_cylindrical_panorama_through_qgis_process(jacksboro_tif, tmp_path):
+    wanted = {"OUTPUT_DISTANCE": str(tmp_path / "pano_distance.tif"),
+              "OUTPUT_HORIZON_CSV": str(tmp_path / "pano_horizon.csv")}
+    result = run_qgis_process(["--json", "run", "perspective:render", "--",
+                               f"DEM={jacksboro_tif}", f"OBSERVER={terrain.point_arg(*OBSERVER_LONLAT, 4326)}",
+                               "AZIMUTH=240", "PROJECTION=1", "HORIZONTAL_FOV=360", "IMAGE_WIDTH=720",
+                               *(f"{k}={v}" for k, v in wanted.items())], timeout=180)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["results"]["OUTPUT_HORIZON_CSV"] == wanted["OUTPUT_HORIZON_CSV"]
+    dataset = gdal.Open(wanted["OUTPUT_DISTANCE"])
+    metadata = dataset.GetMetadata()
+    assert metadata["PROJECTION"] == "cylindrical"
+    assert float(metadata["HORIZONTAL_FOV_DEG"]) == pytest.approx(360.0)
+    assert dataset.RasterXSize == 720
+    with open(wanted["OUTPUT_HORIZON_CSV"]) as stream:
+        azimuths = [float(r["azimuth_deg"]) for r in csv.DictReader(stream)]
+    steps = np.diff(np.unwrap(np.radians(azimuths)))
+    assert np.allclose(np.degrees(steps), 0.5, atol=1e-9)  # equal steps of azimuth
+    # The axis is the image's centre: column 0's centre lies half a turn less a half step to its left.
+    assert (azimuths[0] - (240.0 - 180.0 + 0.25) + 180.0) % 360.0 - 180.0 == pytest.approx(0.0, abs=1e-9)
+
+
+def test_bad_fov_fails_naming_horizontal_fov(qgis_app, jacksboro_tif, tmp_path):
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException) as caught:
+        run({"DEM": str(jacksboro_tif), "OBSERVER": terrain.point_arg(*OBSERVER_LONLAT, 4326), "AZIMUTH": 10,
+             "PROJECTION": 1, "HORIZONTAL_FOV": 400, "OUTPUT_DISTANCE": str(tmp_path / "d.tif"),
+             "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None})
+    assert "HORIZONTAL_FOV" in str(caught.value)
