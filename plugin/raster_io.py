@@ -137,6 +137,31 @@ def read_on_grid(path: str, band: int, geotransform, width: int, height: int, cr
     return _as_float(target.GetRasterBand(1).ReadAsArray(), None)
 
 
+def bilinear_at(path: str, band: int, x, y) -> np.ndarray:
+    """Bilinear heights of band `band` of `path` at georeferenced points (nodes at cell centres, as
+    the renderer reads them); NaN off the raster or next to nodata. Reads only the cells around the points."""
+    dataset = _open(path)
+    raster_band = dataset.GetRasterBand(band)
+    px, py = geo_to_pixel(dataset.GetGeoTransform(), x, y)
+    col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
+    out = np.full(col.shape, np.nan)
+    for i, (c, r) in enumerate(zip(col, row)):
+        if not (np.isfinite(c) and np.isfinite(r)):
+            continue
+        j0 = int(np.clip(np.floor(c), 0, max(0, dataset.RasterXSize - 2)))
+        i0 = int(np.clip(np.floor(r), 0, max(0, dataset.RasterYSize - 2)))
+        if not (-0.5 <= c <= dataset.RasterXSize - 0.5 and -0.5 <= r <= dataset.RasterYSize - 0.5):
+            continue
+        w, h = min(2, dataset.RasterXSize - j0), min(2, dataset.RasterYSize - i0)
+        values = _as_float(raster_band.ReadAsArray(j0, i0, w, h), raster_band.GetNoDataValue()).astype(float)
+        values = np.pad(values, ((0, 2 - h), (0, 2 - w)), mode="edge")
+        a = float(np.clip(c - j0, 0.0, 1.0)) if w == 2 else 0.0
+        b = float(np.clip(r - i0, 0.0, 1.0)) if h == 2 else 0.0
+        out[i] = ((1 - a) * (1 - b) * values[0, 0] + a * (1 - b) * values[0, 1]
+                  + (1 - a) * b * values[1, 0] + a * b * values[1, 1])
+    return out
+
+
 def _siblings(path: str) -> list[str]:
     return [path + ".aux.xml"]
 

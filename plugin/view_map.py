@@ -198,3 +198,44 @@ def footprint(scene: Scene, profile: dict, classes: np.ndarray):
         block = out[r0:r1]
         block[inside] = values.astype(np.uint8)
     return out, scene.window_geotransform()
+
+
+LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")
+
+
+def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, film_y) -> dict:
+    """Points digitised on a view (film millimetres) back on the map.
+
+    `camera` is a :class:`camera_metadata.RenderCamera` and `distance` the render's distance raster.
+    Each point takes the pixel it falls in: on the ground, its ground point is the pixel's map
+    distance along the point's own line of sight (as ``OUTPUT_GROUND`` at pixel centres), with the
+    DEM's bilinear height; on the sky (or off the image), ``on_sky`` is true and the point keeps the
+    azimuth of its line of sight and the elevation of that column's skyline (the top edge of its
+    topmost ground pixel), with no ground position. Returns arrays: ``x``, ``y`` (NaN on the sky),
+    and the ``LOCATE_FIELDS``.
+    """
+    col, row = camera.film_pixel(film_x, film_y)
+    col, row = np.atleast_1d(col), np.atleast_1d(row)
+    height, width = distance.shape
+    ci = np.clip(np.floor(col).astype(np.int64), 0, width - 1)
+    ri = np.clip(np.floor(row).astype(np.int64), 0, height - 1)
+    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    d = np.where(inside, distance[ri, ci].astype(float), np.nan)
+    on_sky = ~np.isfinite(d)
+    azimuth, elevation = camera.ray(col, row)
+    azimuth, elevation = np.atleast_1d(azimuth).astype(float), np.atleast_1d(elevation).astype(float)
+    ground = np.isfinite(distance)
+    top = np.where(ground.any(axis=0), np.argmax(ground, axis=0), -1)
+    for i in np.nonzero(on_sky)[0]:
+        t = top[ci[i]]
+        elevation[i] = camera.ray(col[i], float(t))[1] if t >= 0 else np.nan
+    x = np.full(col.shape, np.nan)
+    y = np.full(col.shape, np.nan)
+    z = np.full(col.shape, np.nan)
+    if (~on_sky).any():
+        a = np.radians(azimuth[~on_sky])
+        gx, gy = camera.frame.from_frame(d[~on_sky] * np.sin(a), d[~on_sky] * np.cos(a))
+        x[~on_sky], y[~on_sky] = gx, gy
+        z[~on_sky] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy))
+    return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
+            "on_sky": on_sky}

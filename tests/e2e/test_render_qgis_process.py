@@ -18,6 +18,7 @@ from tests.qgis import terrain
 from tests.qgis_env import run_qgis_process
 
 OUTPUT_KEYS = ("OUTPUT_VIEW", "OUTPUT_DISTANCE", "OUTPUT_CLASSES")
+MAP_OUTPUT_KEYS = ("OUTPUT_GROUND", "OUTPUT_FOOTPRINT", "OUTPUT_HORIZON", "OUTPUT_HORIZON_CSV")
 METADATA_KEYS = ("OBSERVER_X", "OBSERVER_Y", "DEM_CRS", "AZIMUTH", "FOCAL_LENGTH_MM", "IMAGE_WIDTH",
                  "DISTANCE_BREAKS", "CURVATURE", "REFRACTION")
 TIMEOUT = 180
@@ -117,14 +118,14 @@ def test_help_lists_every_parameter():
                 "FOCAL_LENGTH", "FILM_WIDTH", "FILM_HEIGHT", "IMAGE_WIDTH", "MAX_DISTANCE", "CURVATURE",
                 "REFRACTION", "DISTANCE_BREAKS", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE", "COLOR_NEAR_DARK",
                 "COLOR_NEAR_BRIGHT", "COLOR_FAR_DARK", "COLOR_FAR_BRIGHT", "COLOR_SKY_HORIZON", "COLOR_SKY_TOP",
-                *OUTPUT_KEYS}
+                "PROJECTION", "HORIZONTAL_FOV", *OUTPUT_KEYS, *MAP_OUTPUT_KEYS}
     missing = expected - set(parameters)
     assert not missing, f"help lacks {sorted(missing)}"
     assert all(re.fullmatch(r"[A-Z][A-Z0-9_]*", key) for key in parameters)
     assert parameters["FOCAL_LENGTH"]["default_value"] == 34.0
     assert parameters["FOCAL_LENGTH"]["raw_definition"]["min"] > 0
     assert all(parameters[key]["is_destination"] for key in OUTPUT_KEYS)
-    assert set(report["outputs"]) == set(OUTPUT_KEYS)
+    assert set(report["outputs"]) == set(OUTPUT_KEYS) | set(MAP_OUTPUT_KEYS)
     assert report["algorithm_details"]["id"] == "perspective:render"
 
 

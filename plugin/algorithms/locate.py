@@ -1,0 +1,132 @@
+"""Processing algorithm ``perspective:locate``: points digitised on a view, back on the map.
+
+Parameters are read and features built here; the geometry is
+:func:`perspective_relief.view_map.locate`, the camera the render's own
+(:mod:`perspective_relief.camera_metadata`).
+"""
+from qgis.core import (
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsPoint,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterRasterLayer,
+    QgsWkbTypes,
+)
+from qgis.PyQt.QtCore import QCoreApplication, QVariant
+
+from .. import api, camera_metadata, raster_io, view_map
+
+
+class LocateAlgorithm(QgsProcessingAlgorithm):
+    """Locate points digitised on a perspective view on the map."""
+
+    POINTS = "POINTS"
+    DISTANCE = "DISTANCE"
+    OUTPUT = "OUTPUT"
+
+    def tr(self, text):
+        return QCoreApplication.translate("LocateAlgorithm", text)
+
+    def createInstance(self):  # noqa: N802 - QGIS's name
+        return LocateAlgorithm()
+
+    def name(self):
+        return "locate"
+
+    def displayName(self):  # noqa: N802 - QGIS's name
+        return self.tr("Locate view points on the map")
+
+    def tags(self):
+        return self.tr("perspective,view,locate,identify,ground,map,where,distance").split(",")
+
+    def shortHelpString(self):  # noqa: N802 - QGIS's name
+        return self.tr(
+            "Takes points digitised on a perspective view (in film millimetres, as the view rasters are "
+            "georeferenced; a layer with no CRS is taken as film millimetres) and the render's distance "
+            "raster, which carries the camera, and puts each point on the map in the DEM's CRS: the ground "
+            "the pixel under it shows, with its distance from the observer (distance_m), the azimuth of its "
+            "line of sight from true north (azimuth_deg), its elevation angle (elevation_deg) and its height "
+            "on the DEM (z). A point on the sky has no ground position: it keeps the azimuth of its line of "
+            "sight and the elevation of that column's skyline, with on_sky true. The source's own fields are kept.")
+
+    def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
+        self.addParameter(QgsProcessingParameterFeatureSource(
+            self.POINTS, self.tr("Points digitised on the view (film millimetres)"), [QgsProcessing.TypeVectorPoint]))
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.DISTANCE, self.tr("Distance raster of the render (carries the camera)")))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT, self.tr("Points on the map"), QgsProcessing.TypeVectorPoint))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        source = self.parameterAsSource(parameters, self.POINTS, context)
+        if source is None:
+            raise QgsProcessingException(self.invalidSourceError(parameters, self.POINTS))
+        layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
+        if layer is None or not layer.isValid():
+            raise QgsProcessingException(self.tr("DISTANCE: the layer could not be loaded; give the distance "
+                                                 "raster written by perspective:render"))
+        crs = source.sourceCrs()
+        # Film millimetres come with no CRS or the view's local (engineering) one; a map CRS means the
+        # points were digitised on the map, not on the view.
+        if crs.isValid() and (crs.isGeographic() or crs.authid().upper().startswith("EPSG:")):
+            raise QgsProcessingException(self.tr(
+                f"POINTS: the layer is in {crs.authid() or crs.description()}, a map CRS; digitise the points "
+                "on the view itself, whose coordinates are film millimetres"))
+        try:
+            camera = camera_metadata.RenderCamera.from_raster(layer.source(), key=self.DISTANCE)
+            distance = raster_io.read_window(layer.source(), 1, raster_io.Window(0, 0, layer.width(), layer.height()))
+        except (api.ParameterError, raster_io.RasterError) as error:
+            raise QgsProcessingException(str(error)) from None
+        features = list(source.getFeatures())
+        film_x, film_y, kept = [], [], []
+        for feature in features:
+            geometry = feature.geometry()
+            if geometry.isEmpty():
+                continue
+            point = geometry.asPoint() if not geometry.isMultipart() else geometry.asMultiPoint()[0]
+            film_x.append(point.x())
+            film_y.append(point.y())
+            kept.append(feature)
+        located = view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x, film_y) if kept else {}
+        fields = QgsFields(source.fields())
+        for name in view_map.LOCATE_FIELDS:
+            fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))
+        sink, destination = self.parameterAsSink(parameters, self.OUTPUT, context, fields, QgsWkbTypes.PointZ,
+                                                 self._dem_crs(camera))
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
+        for i, feature in enumerate(kept):
+            if feedback.isCanceled():
+                break
+            out = QgsFeature(fields)
+            if not located["on_sky"][i]:
+                out.setGeometry(QgsGeometry(QgsPoint(float(located["x"][i]), float(located["y"][i]),
+                                                     float(located["z"][i]))))
+            values = [self._value(located[name][i]) for name in view_map.LOCATE_FIELDS]
+            out.setAttributes(list(feature.attributes()) + values)
+            sink.addFeature(out, QgsFeatureSink.FastInsert)
+            feedback.setProgress(100.0 * (i + 1) / len(kept))
+        return {self.OUTPUT: destination}
+
+    @staticmethod
+    def _value(value):
+        if isinstance(value, (bool,)) or type(value).__name__ == "bool_":
+            return bool(value)
+        value = float(value)
+        return None if value != value else value
+
+    @staticmethod
+    def _dem_crs(camera):
+        from qgis.core import QgsCoordinateReferenceSystem
+
+        crs = QgsCoordinateReferenceSystem(camera.dem_crs)
+        if not crs.isValid():
+            crs = QgsCoordinateReferenceSystem.fromWkt(camera.dem_crs)
+        return crs

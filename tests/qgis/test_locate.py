@@ -1,0 +1,76 @@
+"""``perspective:locate`` through ``processing.run``: points digitised at known pixel centres of a
+view come back at the ``OUTPUT_GROUND`` values of those pixels; a point on the sky is flagged."""
+import numpy as np
+import pytest
+from osgeo import gdal
+
+from tests.qgis import terrain
+from tests.rasters import write_geotiff
+
+
+def film_point_layer(points):
+    """A memory point layer with no CRS (film millimetres) holding `points` and a `name` field."""
+    from qgis.core import QgsFeature, QgsField, QgsGeometry, QgsPointXY, QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    layer = QgsVectorLayer("Point", "digitised", "memory")
+    provider = layer.dataProvider()
+    provider.addAttributes([QgsField("name", QVariant.String)])
+    layer.updateFields()
+    features = []
+    for name, (x, y) in points.items():
+        feature = QgsFeature(layer.fields())
+        feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
+        feature.setAttributes([name])
+        features.append(feature)
+    provider.addFeatures(features)
+    return layer
+
+
+def test_locate_returns_the_ground_of_the_pixels(qgis_app, tmp_path):
+    import processing
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    rendered = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "TARGET": terrain.lonlat_arg(terrain.TARGET),
+        "IMAGE_WIDTH": 240, "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None,
+        "OUTPUT_DISTANCE": str(tmp_path / "distance.tif"), "OUTPUT_GROUND": str(tmp_path / "ground.tif")})
+    distance_ds = gdal.Open(rendered["OUTPUT_DISTANCE"])
+    geotransform = distance_ds.GetGeoTransform()
+    distance = distance_ds.ReadAsArray()
+    ground_ds = gdal.Open(rendered["OUTPUT_GROUND"])
+    ground = ground_ds.ReadAsArray()
+    pixels = {"foreground": (150, 120), "hill": (110, 60), "ridge": (int(np.argmax(np.isfinite(distance[:, 200]))) + 2, 200),
+              "sky": (0, 5)}
+    assert np.isfinite(distance[pixels["ridge"]]) and not np.isfinite(distance[pixels["sky"]])
+    film = {name: (geotransform[0] + (c + 0.5) * geotransform[1], geotransform[3] + (r + 0.5) * geotransform[5])
+            for name, (r, c) in pixels.items()}
+    located = processing.run("perspective:locate", {"POINTS": film_point_layer(film),
+                                                    "DISTANCE": rendered["OUTPUT_DISTANCE"],
+                                                    "OUTPUT": "memory:located"})["OUTPUT"]
+    assert located.crs().postgisSrid() == terrain.EPSG
+    by_name = {f["name"]: f for f in located.getFeatures()}
+    for name, (r, c) in pixels.items():
+        feature = by_name[name]
+        if name == "sky":
+            assert feature["on_sky"] is True or feature["on_sky"] == 1
+            assert feature.geometry().isNull()
+            assert feature["elevation_deg"] > -90
+            continue
+        point = feature.geometry().constGet()
+        x, y, z = ground[:, r, c]
+        assert point.x() == pytest.approx(x, abs=0.01) and point.y() == pytest.approx(y, abs=0.01)  # 1 cm
+        assert feature["z"] == pytest.approx(z, abs=0.01)
+        assert feature["distance_m"] == pytest.approx(float(distance[r, c]), rel=1e-6)
+        assert not feature["on_sky"]
+
+
+def test_locate_refuses_a_raster_without_a_camera(qgis_app, tmp_path):
+    import processing
+    from qgis.core import QgsProcessingException
+
+    plain = write_geotiff(tmp_path / "plain.tif", np.zeros((4, 4), np.float32), (0, 1, 0, 4, 0, -1), 32635)
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:locate", {"POINTS": film_point_layer({"a": (0.0, 0.0)}), "DISTANCE": str(plain),
+                                              "OUTPUT": "memory:located"})
+    assert "DISTANCE" in str(caught.value)
