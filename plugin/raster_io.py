@@ -235,3 +235,61 @@ def srs_wkt(definition) -> str:
     srs = osr.SpatialReference()
     srs.SetFromUserInput(str(definition))
     return srs.ExportToWkt()
+
+
+def read_metadata(path: str) -> dict:
+    """The default-domain GDAL metadata of raster `path`, as a dict of strings."""
+    dataset = _open(path)
+    return dict(dataset.GetMetadata() or {})
+
+
+def write_rgb_geotiff(path: str, rgb: np.ndarray, *, geotransform=None, crs_wkt: str = "",
+                      metadata: dict | None = None, description: str = "") -> str:
+    """Write an (rows, cols, 3) uint8 array as a three-band RGB GeoTIFF, atomically (as write_geotiff)."""
+    path = os.path.abspath(str(path))
+    folder = os.path.dirname(path)
+    if not os.path.isdir(folder):
+        raise RasterError(f"the folder of {path} does not exist")
+    handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp.tif", dir=folder)
+    os.close(handle)
+    dataset = None
+    failure = None
+    try:
+        options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "TILED=YES", "PHOTOMETRIC=RGB"]
+        dataset = gdal.GetDriverByName("GTiff").Create(temporary, rgb.shape[1], rgb.shape[0], 3, gdal.GDT_Byte,
+                                                        options)
+        if geotransform:
+            dataset.SetGeoTransform(tuple(geotransform))
+        if crs_wkt:
+            dataset.SetProjection(crs_wkt)
+        if metadata:
+            dataset.SetMetadata({str(k): str(v) for k, v in metadata.items()})
+        for index, interpretation in enumerate((gdal.GCI_RedBand, gdal.GCI_GreenBand, gdal.GCI_BlueBand)):
+            band = dataset.GetRasterBand(index + 1)
+            band.SetColorInterpretation(interpretation)
+            if description:
+                band.SetDescription(description)
+            band.WriteArray(np.ascontiguousarray(rgb[:, :, index], dtype=np.uint8))
+            band = None
+        dataset.FlushCache()
+        dataset = None
+        os.replace(temporary, path)
+    except (RuntimeError, OSError) as error:
+        failure = f"cannot write {path}: {error}"
+    finally:
+        dataset = None
+        for leftover in [temporary] + _siblings(temporary):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+    if failure:
+        raise RasterError(failure)
+    return path
+
+
+def read_colors(path: str, band: int = 1) -> np.ndarray | None:
+    """The colour table of band `band` of `path` as a (n, 3) uint8 array, or None when it has none."""
+    dataset = _open(path)
+    table = dataset.GetRasterBand(band).GetColorTable()
+    if table is None:
+        return None
+    return np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)

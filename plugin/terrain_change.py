@@ -1,0 +1,128 @@
+"""Terrain change: two distance rasters of one camera, an existing and a proposed
+terrain, compared pixel by pixel.
+
+Each pixel gets a change class:
+
+====  =====================================================================
+ 0    unchanged: both sky, or both terrain within the tolerance
+ 1    new terrain in front: the proposed terrain is nearer (a mound, a heap)
+ 2    terrain removed: the proposed terrain is farther (a cut, a pit)
+ 3    sky now hidden by terrain
+ 4    terrain now open to the sky
+====  =====================================================================
+
+Two distances D_e (existing) and D_p (proposed) differ when
+|D_p - D_e| > max(tolerance_m, tolerance_relative * min(D_e, D_p)).
+
+numpy only (and the camera); this module does not import qgis.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera_metadata import RenderCamera
+
+UNCHANGED, NEARER, FARTHER, SKY_HIDDEN, SKY_OPENED = 0, 1, 2, 3, 4
+CLASS_LABELS = {
+    UNCHANGED: "unchanged",
+    NEARER: "new terrain in front (a mound, a spoil heap)",
+    FARTHER: "terrain removed, farther ground shows (a cut)",
+    SKY_HIDDEN: "sky now hidden by terrain",
+    SKY_OPENED: "terrain now open to the sky",
+}
+CLASS_COLORS = {
+    UNCHANGED: (235, 235, 235),
+    NEARER: (214, 96, 77),
+    FARTHER: (67, 147, 195),
+    SKY_HIDDEN: (140, 45, 4),
+    SKY_OPENED: (146, 197, 222),
+}
+NODATA = 255
+DEFAULT_TOLERANCE_M = 1.0
+DEFAULT_TOLERANCE_RELATIVE = 0.001
+SQUARE_DEGREES_PER_STERADIAN = (180.0 / math.pi) ** 2
+
+
+@dataclass
+class ChangeSummary:
+    """How much of the view changes, and how its skyline moves."""
+
+    changed_pixels: int
+    changed_share: float            # of the image's pixels, 0-1
+    changed_solid_angle_deg2: float
+    class_pixels: dict              # class -> pixel count
+    skyline_columns_moved: int
+    skyline_max_rise_deg: float     # the largest rise of the skyline (>= 0)
+    skyline_max_fall_deg: float     # the largest fall (>= 0)
+
+    def as_dict(self) -> dict:
+        out = {
+            "CHANGED_PIXELS": self.changed_pixels,
+            "CHANGED_SHARE": self.changed_share,
+            "CHANGED_SOLID_ANGLE_DEG2": self.changed_solid_angle_deg2,
+            "SKYLINE_COLUMNS_MOVED": self.skyline_columns_moved,
+            "SKYLINE_MAX_RISE_DEG": self.skyline_max_rise_deg,
+            "SKYLINE_MAX_FALL_DEG": self.skyline_max_fall_deg,
+        }
+        for value in (NEARER, FARTHER, SKY_HIDDEN, SKY_OPENED):
+            out[f"CLASS_{value}_PIXELS"] = self.class_pixels.get(value, 0)
+        return out
+
+
+def classify(existing: np.ndarray, proposed: np.ndarray, tolerance_m=DEFAULT_TOLERANCE_M,
+             tolerance_relative=DEFAULT_TOLERANCE_RELATIVE) -> np.ndarray:
+    """The change class (uint8) of each pixel of two distance rasters (metres, NaN for sky)."""
+    e = np.asarray(existing, dtype=np.float64)
+    p = np.asarray(proposed, dtype=np.float64)
+    if e.shape != p.shape:
+        raise ValueError(f"the rasters differ in size: {e.shape} and {p.shape}")
+    ground_e = np.isfinite(e)
+    ground_p = np.isfinite(p)
+    out = np.zeros(e.shape, dtype=np.uint8)
+    both = ground_e & ground_p
+    limit = np.maximum(tolerance_m, tolerance_relative * np.minimum(e[both], p[both]))
+    delta = p[both] - e[both]
+    classes = np.zeros(delta.shape, dtype=np.uint8)
+    classes[delta < -limit] = NEARER
+    classes[delta > limit] = FARTHER
+    out[both] = classes
+    out[~ground_e & ground_p] = SKY_HIDDEN
+    out[ground_e & ~ground_p] = SKY_OPENED
+    return out
+
+
+def skyline_elevation(camera: RenderCamera, distance: np.ndarray) -> np.ndarray:
+    """Elevation (degrees) of each column's skyline: the top edge of its topmost terrain pixel, or the
+    bottom edge of the image where the column holds no terrain."""
+    ground = np.isfinite(np.asarray(distance))
+    height, width = ground.shape
+    top = np.where(ground.any(axis=0), np.argmax(ground, axis=0), height).astype(float)
+    _, elevation = camera.ray(np.arange(width) + 0.5, top)
+    return elevation
+
+
+def summarise(camera: RenderCamera, existing: np.ndarray, proposed: np.ndarray, classes: np.ndarray) -> ChangeSummary:
+    changed = classes != UNCHANGED
+    solid = camera.pixel_solid_angle()
+    rise = skyline_elevation(camera, proposed) - skyline_elevation(camera, existing)
+    moved = np.abs(rise) > 1e-9
+    return ChangeSummary(
+        changed_pixels=int(changed.sum()),
+        changed_share=float(changed.mean()),
+        changed_solid_angle_deg2=float(solid[changed].sum() * SQUARE_DEGREES_PER_STERADIAN),
+        class_pixels={int(v): int((classes == v).sum()) for v in CLASS_LABELS},
+        skyline_columns_moved=int(moved.sum()),
+        skyline_max_rise_deg=float(max(0.0, rise.max())) if rise.size else 0.0,
+        skyline_max_fall_deg=float(max(0.0, -rise.min())) if rise.size else 0.0,
+    )
+
+
+def class_colors() -> np.ndarray:
+    """The colour table of the change raster (256 entries; unused ones grey)."""
+    table = np.full((256, 3), 128, dtype=np.uint8)
+    for value, color in CLASS_COLORS.items():
+        table[value] = color
+    return table
