@@ -4,6 +4,8 @@ import os
 from qgis.core import QgsProcessingProvider
 from qgis.PyQt.QtGui import QIcon
 
+from .algorithms.compare import CompareAlgorithm
+from .algorithms.overlay import OverlayAlgorithm
 from .algorithms.render import RenderAlgorithm
 
 
@@ -25,3 +27,5 @@ class PerspectiveProvider(QgsProcessingProvider):
 
     def loadAlgorithms(self):  # noqa: N802 - QGIS's name
         self.addAlgorithm(RenderAlgorithm())
+        self.addAlgorithm(OverlayAlgorithm())
+        self.addAlgorithm(CompareAlgorithm())

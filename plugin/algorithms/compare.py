@@ -1,0 +1,198 @@
+"""Processing algorithm ``perspective:compare``: two distance rasters of one camera,
+an existing and a proposed terrain, compared into a change raster and a summary.
+
+Parameters are read and outputs written here; the classes and the summary are
+computed in :mod:`perspective_relief.terrain_change`.
+"""
+import os
+
+from qgis.core import (
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingOutputNumber,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterDestination,
+    QgsProcessingParameterRasterLayer,
+    QgsWkbTypes,
+)
+from qgis.PyQt.QtCore import QCoreApplication, QVariant
+
+from .. import api, raster_io, terrain_change, visual_styles
+from ..camera_metadata import RenderCamera
+
+_POST_PROCESSORS = {}  # post-processors must outlive the algorithm object until QGIS has loaded the layers
+SUMMARY_OUTPUTS = {
+    "CHANGED_SHARE": "Changed share of the image (0-1)",
+    "CHANGED_SOLID_ANGLE_DEG2": "Changed solid angle (square degrees)",
+    "SKYLINE_COLUMNS_MOVED": "Columns whose skyline moved",
+    "SKYLINE_MAX_RISE_DEG": "Largest rise of the skyline (degrees)",
+    "SKYLINE_MAX_FALL_DEG": "Largest fall of the skyline (degrees)",
+    "CHANGED_PIXELS": "Changed pixels",
+    "CLASS_1_PIXELS": "Pixels of new terrain in front",
+    "CLASS_2_PIXELS": "Pixels of terrain removed",
+    "CLASS_3_PIXELS": "Pixels of sky now hidden",
+    "CLASS_4_PIXELS": "Pixels of terrain now open to the sky",
+}
+
+
+class CompareAlgorithm(QgsProcessingAlgorithm):
+    """Compare views of an existing and a proposed terrain, rendered with the same camera."""
+
+    EXISTING = "EXISTING"
+    PROPOSED = "PROPOSED"
+    TOLERANCE = "TOLERANCE"
+    TOLERANCE_RELATIVE = "TOLERANCE_RELATIVE"
+    OUTPUT_CHANGE = "OUTPUT_CHANGE"
+    OUTPUT_SUMMARY = "OUTPUT_SUMMARY"
+
+    def tr(self, text):
+        return QCoreApplication.translate("CompareAlgorithm", text)
+
+    def createInstance(self):  # noqa: N802 - QGIS's name
+        return CompareAlgorithm()
+
+    def name(self):
+        return "compare"
+
+    def displayName(self):  # noqa: N802 - QGIS's name
+        return self.tr("Compare views of existing and proposed terrain")
+
+    def tags(self):
+        return self.tr("terrain change,visual impact,quarry,landfill,mound,cut,pit,skyline,compare,difference"
+                       ).split(",")
+
+    def shortHelpString(self):  # noqa: N802 - QGIS's name
+        return self.tr(
+            "Compares two distance rasters written by Render perspective view with the same camera (observer, "
+            "eye height, direction, lens, film, image size and reach), one of the existing terrain and one of "
+            "the proposed, pixel by pixel. A camera mismatch is an error that names the setting that differs.\n\n"
+            "OUTPUT_CHANGE, a Byte raster on the image grid with a legend: 0 unchanged; 1 new terrain in front "
+            "(a mound, a spoil heap); 2 terrain removed, so that farther ground shows (a cut); 3 sky now hidden "
+            "by terrain; 4 terrain now open to the sky.\n\n"
+            "Two distances D1 and D2 of a pixel differ when |D1 - D2| > max(TOLERANCE, TOLERANCE_RELATIVE x "
+            "min(D1, D2)): TOLERANCE in metres (default 1), TOLERANCE_RELATIVE a fraction of the distance "
+            "(default 0.001, i.e. 1 m per km).\n\n"
+            "The summary, in the results and in the optional OUTPUT_SUMMARY table (one row, no geometry): the "
+            "changed share of the image, the changed solid angle in square degrees, the pixels of each class, "
+            "the number of columns whose skyline moved and the largest rise and fall of the skyline in degrees. "
+            "A column's skyline is the top edge of its topmost terrain pixel."
+        )
+
+    def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.EXISTING, self.tr("Distance raster of the existing terrain")))
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.PROPOSED, self.tr("Distance raster of the proposed terrain (same camera)")))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.TOLERANCE, self.tr("Tolerance (m)"), QgsProcessingParameterNumber.Double,
+            terrain_change.DEFAULT_TOLERANCE_M, False, 0.0, 1000000.0))
+        self.addParameter(QgsProcessingParameterNumber(
+            self.TOLERANCE_RELATIVE, self.tr("Tolerance, relative to the distance"),
+            QgsProcessingParameterNumber.Double, terrain_change.DEFAULT_TOLERANCE_RELATIVE, True, 0.0, 1.0))
+        self.addParameter(QgsProcessingParameterRasterDestination(self.OUTPUT_CHANGE, self.tr("Change")))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_SUMMARY, self.tr("Summary table"), QgsProcessing.TypeVector, optional=True,
+            createByDefault=False))
+        for key, description in SUMMARY_OUTPUTS.items():
+            self.addOutput(QgsProcessingOutputNumber(key, self.tr(description)))
+
+    @staticmethod
+    def _given(parameters, key):
+        value = parameters.get(key)
+        return value is not None and value != ""
+
+    def _camera(self, layer, key):
+        if layer is None or not layer.isValid():
+            raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a distance raster "
+                                                 "written by perspective:render"))
+        if layer.providerType() != "gdal":
+            raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
+        try:
+            return RenderCamera.from_raster(layer.source(), key=key)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        existing_layer = self.parameterAsRasterLayer(parameters, self.EXISTING, context)
+        proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
+        existing = self._camera(existing_layer, self.EXISTING)
+        proposed = self._camera(proposed_layer, self.PROPOSED)
+        try:
+            existing.require_same(proposed, self.PROPOSED, self.EXISTING)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        tolerance_m = self.parameterAsDouble(parameters, self.TOLERANCE, context)
+        tolerance_relative = self.parameterAsDouble(parameters, self.TOLERANCE_RELATIVE, context) \
+            if self._given(parameters, self.TOLERANCE_RELATIVE) else terrain_change.DEFAULT_TOLERANCE_RELATIVE
+        path = self.parameterAsOutputLayer(parameters, self.OUTPUT_CHANGE, context)
+        if os.path.splitext(path)[1].lower() not in (".tif", ".tiff"):
+            raise QgsProcessingException(self.tr("OUTPUT_CHANGE: only GeoTIFF is written; give a .tif file name"))
+        inputs = {os.path.realpath(existing_layer.source()), os.path.realpath(proposed_layer.source())}
+        if os.path.realpath(path) in inputs:
+            raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {path} is an input of this comparison; choose "
+                                                 "another file"))
+        window = raster_io.Window(0, 0, existing.image_width, existing.image_height)
+        try:
+            e = raster_io.read_window(existing_layer.source(), 1, window)
+            feedback.setProgress(20.0)
+            p = raster_io.read_window(proposed_layer.source(), 1, window)
+        except raster_io.RasterError as error:
+            raise QgsProcessingException(self.tr(f"EXISTING: {error}")) from None
+        if feedback.isCanceled():
+            return {}
+        feedback.setProgress(40.0)
+        classes = terrain_change.classify(e, p, tolerance_m, tolerance_relative)
+        summary = terrain_change.summarise(existing, e, p, classes)
+        feedback.setProgress(70.0)
+        if feedback.isCanceled():
+            return {}
+        metadata = raster_io.read_metadata(existing_layer.source())
+        metadata.update({
+            "CHANGE_EXISTING": os.path.abspath(existing_layer.source()),
+            "CHANGE_PROPOSED": os.path.abspath(proposed_layer.source()),
+            "CHANGE_TOLERANCE": f"max({tolerance_m:g} m, {tolerance_relative:g} x distance)",
+            "VALUE_LAYOUT": "; ".join(f"{v} {label}" for v, label in terrain_change.CLASS_LABELS.items()),
+        })
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        try:
+            written = raster_io.write_geotiff(path, classes, geotransform=existing.film_geotransform(),
+                                              colors=terrain_change.class_colors(), metadata=metadata,
+                                              description="terrain change (0-4)")
+            visual_styles.write_change_style(written, terrain_change.CLASS_COLORS, terrain_change.CLASS_LABELS)
+        except (raster_io.RasterError, RuntimeError, OSError) as error:
+            raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {error}")) from None
+        if context.willLoadLayerOnCompletion(written):
+            legend = visual_styles.ChangeLegend(terrain_change.CLASS_COLORS, terrain_change.CLASS_LABELS)
+            _POST_PROCESSORS[written] = legend
+            context.layerToLoadOnCompletionDetails(written).setPostProcessor(legend)
+        values = summary.as_dict()
+        results = {self.OUTPUT_CHANGE: written, **{key: values[key] for key in SUMMARY_OUTPUTS}}
+        if self._given(parameters, self.OUTPUT_SUMMARY):
+            fields = QgsFields()
+            fields.append(QgsField("existing", QVariant.String))
+            fields.append(QgsField("proposed", QVariant.String))
+            fields.append(QgsField("tolerance_m", QVariant.Double))
+            fields.append(QgsField("tolerance_relative", QVariant.Double))
+            for key in SUMMARY_OUTPUTS:
+                kind = QVariant.Double if isinstance(values[key], float) else QVariant.LongLong
+                fields.append(QgsField(key.lower(), kind))
+            sink, sink_id = self.parameterAsSink(parameters, self.OUTPUT_SUMMARY, context, fields,
+                                                 QgsWkbTypes.NoGeometry)
+            if sink is not None:
+                row = QgsFeature(fields)
+                row.setAttributes([existing_layer.source(), proposed_layer.source(), tolerance_m, tolerance_relative]
+                                  + [values[key] for key in SUMMARY_OUTPUTS])
+                sink.addFeature(row, QgsFeatureSink.FastInsert)
+                results[self.OUTPUT_SUMMARY] = sink_id
+        feedback.pushInfo(self.tr(
+            f"Changed {100.0 * summary.changed_share:.3f} % of the image ({summary.changed_solid_angle_deg2:.4g} "
+            f"square degrees); skyline moved in {summary.skyline_columns_moved} columns, rising up to "
+            f"{summary.skyline_max_rise_deg:.4f} and falling up to {summary.skyline_max_fall_deg:.4f} degrees."))
+        feedback.setProgress(100.0)
+        return results

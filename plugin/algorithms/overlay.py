@@ -1,0 +1,378 @@
+"""Processing algorithm ``perspective:overlay``: features of the map drawn into a
+rendered view as a wireline, each part split into visible and hidden pieces.
+
+Parameters are read, features fetched and transformed, and outputs written
+here; the geometry, the occlusion test and the drawing happen in
+:mod:`perspective_relief.wireline`.
+"""
+import os
+
+from qgis.core import (
+    QgsCoordinateReferenceSystem,
+    QgsCoordinateTransform,
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsPointXY,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingOutputNumber,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterField,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterDestination,
+    QgsProcessingParameterRasterLayer,
+    QgsWkbTypes,
+)
+from qgis.PyQt.QtCore import QCoreApplication, QVariant
+
+from .. import api, raster_io, visual_styles, wireline
+from ..camera_metadata import RenderCamera
+
+KINDS = ("outline", "turbine")
+_POST_PROCESSORS = {}  # post-processors must outlive the algorithm object until QGIS has loaded the layers
+
+
+def _wkt_of(definition: str) -> QgsCoordinateReferenceSystem:
+    crs = QgsCoordinateReferenceSystem(definition) if definition.upper().startswith("EPSG:") else \
+        QgsCoordinateReferenceSystem.fromWkt(definition)
+    return crs
+
+
+class OverlayAlgorithm(QgsProcessingAlgorithm):
+    """Overlay features (masts, lines, buildings, turbines) on a rendered view."""
+
+    DISTANCE = "DISTANCE"
+    VIEW = "VIEW"
+    FEATURES = "FEATURES"
+    KIND = "KIND"
+    HEIGHT_FIELD = "HEIGHT_FIELD"
+    HUB_HEIGHT_FIELD = "HUB_HEIGHT_FIELD"
+    ROTOR_DIAMETER_FIELD = "ROTOR_DIAMETER_FIELD"
+    USE_Z = "USE_Z"
+    LABEL_FIELD = "LABEL_FIELD"
+    TOLERANCE = "TOLERANCE"
+    TOLERANCE_RELATIVE = "TOLERANCE_RELATIVE"
+    OUTPUT_LINES = "OUTPUT_LINES"
+    OUTPUT_POINTS = "OUTPUT_POINTS"
+    OUTPUT_IMAGE = "OUTPUT_IMAGE"
+
+    def tr(self, text):
+        return QCoreApplication.translate("OverlayAlgorithm", text)
+
+    def createInstance(self):  # noqa: N802 - QGIS's name
+        return OverlayAlgorithm()
+
+    def name(self):
+        return "overlay"
+
+    def displayName(self):  # noqa: N802 - QGIS's name
+        return self.tr("Overlay features on a view")
+
+    def tags(self):
+        return self.tr("wireline,wireframe,visual impact,wind farm,turbine,mast,building,photowire,photomontage,"
+                       "occlusion,visibility,label,peak").split(",")
+
+    def shortHelpString(self):  # noqa: N802 - QGIS's name
+        return self.tr(
+            "Draws features of the map into a view rendered by Render perspective view, as a wireline: each "
+            "drawn part is split into the pieces the rendered terrain leaves visible (solid) and those it hides "
+            "(dashed), tested against the distance raster at no coarser than half a pixel along each line.\n\n"
+            "DISTANCE is the distance raster of the render: it carries the camera in its metadata (the observer, "
+            "direction, lens, film and the DEM), so the camera is never typed twice. VIEW, optional, is the view "
+            "raster of the same render, used as the background of OUTPUT_IMAGE.\n\n"
+            "KIND outline: a point is a vertical mast from the ground to its height; a line runs at its height "
+            "above the ground (a road, a power line, a fence); a polygon is extruded from the ground to its "
+            "height as walls and a roof edge (a building, a stockpile, the rim of a pit). KIND turbine: a point "
+            "is a tower from the ground to the hub height, with a rotor of the given diameter facing the "
+            "observer: its circle and three blades, one pointing up.\n\n"
+            "Heights are metres above the ground, read bilinearly from the render's DEM (0, draped, without "
+            "HEIGHT_FIELD); with USE_Z the geometry's Z values are absolute elevations instead (for a turbine, "
+            "of its base). Features may be in any CRS.\n\n"
+            "Outputs: OUTPUT_LINES in the view's film millimetres (they lie over the view rasters), with "
+            "feature_id, label, part (mast, tower, rotor, blade, edge), visible and distance_m; OUTPUT_POINTS, "
+            "one point per feature at its top, with its distance, true azimuth and elevation, whether the top "
+            "shows, the visible share of its drawn length and how much of it shows above the terrain in front "
+            "(metres and degrees), and its status (in view, out of frame, behind the camera, beyond the reach); "
+            "OUTPUT_IMAGE, optional, an RGB GeoTIFF of the view with the wireline drawn in.\n\n"
+            "A point is hidden where the rendered terrain at its pixel is nearer than it by more than "
+            "max(TOLERANCE, TOLERANCE_RELATIVE x its distance)."
+        )
+
+    def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.DISTANCE, self.tr("Distance raster of the view (written by Render perspective view)")))
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.VIEW, self.tr("View raster of the same render (background of the image)"), optional=True))
+        self.addParameter(QgsProcessingParameterFeatureSource(
+            self.FEATURES, self.tr("Features to draw (points, lines or polygons)"),
+            [QgsProcessing.TypeVectorAnyGeometry]))
+        self.addParameter(QgsProcessingParameterEnum(self.KIND, self.tr("Kind"), list(KINDS), False, 0))
+        numeric = QgsProcessingParameterField.Numeric
+        self.addParameter(QgsProcessingParameterField(
+            self.HEIGHT_FIELD, self.tr("Height above the ground (m; 0, draped, when absent)"), None, self.FEATURES,
+            numeric, optional=True))
+        self.addParameter(QgsProcessingParameterField(
+            self.HUB_HEIGHT_FIELD, self.tr("Hub height (m; turbines)"), None, self.FEATURES, numeric, optional=True))
+        self.addParameter(QgsProcessingParameterField(
+            self.ROTOR_DIAMETER_FIELD, self.tr("Rotor diameter (m; turbines)"), None, self.FEATURES, numeric,
+            optional=True))
+        self.addParameter(QgsProcessingParameterBoolean(
+            self.USE_Z, self.tr("Use the geometry's Z values as absolute elevations"), False))
+        self.addParameter(QgsProcessingParameterField(
+            self.LABEL_FIELD, self.tr("Label"), None, self.FEATURES, QgsProcessingParameterField.Any, optional=True))
+        for key, description, default, maximum in (
+                (self.TOLERANCE, "Occlusion tolerance (m)", wireline.DEFAULT_TOLERANCE_M, 100000.0),
+                (self.TOLERANCE_RELATIVE, "Occlusion tolerance, relative to the distance",
+                 wireline.DEFAULT_TOLERANCE_RELATIVE, 1.0)):
+            parameter = QgsProcessingParameterNumber(key, self.tr(description), QgsProcessingParameterNumber.Double,
+                                                     default, True, 0.0, maximum)
+            parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+            self.addParameter(parameter)
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_LINES, self.tr("Wireline (film mm)"), QgsProcessing.TypeVectorLine))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_POINTS, self.tr("Tops of the features (film mm)"), QgsProcessing.TypeVectorPoint))
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT_IMAGE, self.tr("Image with the wireline drawn in"), optional=True, createByDefault=False))
+        self.addOutput(QgsProcessingOutputNumber("IN_VIEW", self.tr("Features in view")))
+        self.addOutput(QgsProcessingOutputNumber("OUT_OF_VIEW", self.tr("Features out of view")))
+
+    @staticmethod
+    def _given(parameters, key):
+        value = parameters.get(key)
+        return value is not None and value != ""
+
+    def _camera(self, layer, key):
+        if layer is None or not layer.isValid():
+            raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a raster written by "
+                                                 "perspective:render"))
+        if layer.providerType() != "gdal":
+            raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
+        try:
+            return RenderCamera.from_raster(layer.source(), key=key)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+
+    def _field(self, parameters, key, source, context, required_for=None):
+        name = self.parameterAsString(parameters, key, context) if self._given(parameters, key) else ""
+        if not name:
+            if required_for:
+                raise QgsProcessingException(self.tr(f"{key}: is needed for {required_for}; give the field of "
+                                                     "FEATURES that holds it, in metres"))
+            return -1
+        index = source.fields().lookupField(name)
+        if index < 0:
+            names = ", ".join(source.fields().names()) or "none"
+            raise QgsProcessingException(self.tr(f"{key}: FEATURES has no field '{name}'; give one of: {names}"))
+        return index
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        distance_layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
+        camera = self._camera(distance_layer, self.DISTANCE)
+        view_layer = self.parameterAsRasterLayer(parameters, self.VIEW, context) \
+            if self._given(parameters, self.VIEW) else None
+        view_path = None
+        if view_layer is not None:
+            view_camera = self._camera(view_layer, self.VIEW)
+            try:
+                camera.require_same(view_camera, self.VIEW, self.DISTANCE)
+            except api.ParameterError as error:
+                raise QgsProcessingException(str(error)) from None
+            view_path = view_layer.source()
+
+        source = self.parameterAsSource(parameters, self.FEATURES, context)
+        if source is None:
+            raise QgsProcessingException(self.tr("FEATURES: the layer could not be loaded"))
+        kind = KINDS[self.parameterAsEnum(parameters, self.KIND, context)]
+        use_z = self.parameterAsBoolean(parameters, self.USE_Z, context)
+        if use_z and not QgsWkbTypes.hasZ(source.wkbType()):
+            raise QgsProcessingException(self.tr("USE_Z: FEATURES has no Z values; give a layer with Z, or leave "
+                                                 "USE_Z off and give HEIGHT_FIELD"))
+        height_index = self._field(parameters, self.HEIGHT_FIELD, source, context)
+        label_index = self._field(parameters, self.LABEL_FIELD, source, context)
+        hub_index = rotor_index = -1
+        if kind == "turbine":
+            hub_index = self._field(parameters, self.HUB_HEIGHT_FIELD, source, context, "KIND turbine")
+            rotor_index = self._field(parameters, self.ROTOR_DIAMETER_FIELD, source, context, "KIND turbine")
+        tolerance_m = self.parameterAsDouble(parameters, self.TOLERANCE, context) \
+            if self._given(parameters, self.TOLERANCE) else wireline.DEFAULT_TOLERANCE_M
+        tolerance_relative = self.parameterAsDouble(parameters, self.TOLERANCE_RELATIVE, context) \
+            if self._given(parameters, self.TOLERANCE_RELATIVE) else wireline.DEFAULT_TOLERANCE_RELATIVE
+        image_path = self.parameterAsOutputLayer(parameters, self.OUTPUT_IMAGE, context) \
+            if self._given(parameters, self.OUTPUT_IMAGE) else ""
+        if image_path:
+            if os.path.splitext(image_path)[1].lower() not in (".tif", ".tiff"):
+                raise QgsProcessingException(self.tr("OUTPUT_IMAGE: only GeoTIFF is written; give a .tif file name"))
+            inputs = {os.path.realpath(distance_layer.source()), os.path.realpath(camera.dem)}
+            if view_path:
+                inputs.add(os.path.realpath(view_path))
+            if os.path.realpath(image_path) in inputs:
+                raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {image_path} is an input of this overlay; "
+                                                     "choose another file"))
+
+        transform = QgsCoordinateTransform(source.sourceCrs(), _wkt_of(camera.dem_crs), context.transformContext())
+        features = []
+        total = max(1, source.featureCount())
+        for number, feature in enumerate(source.getFeatures()):
+            if feedback.isCanceled():
+                return {}
+            feedback.setProgress(20.0 * number / total)
+            features.append(self._feature(feature, transform, kind, height_index, label_index, hub_index,
+                                          rotor_index))
+
+        try:
+            terrain = raster_io.read_window(distance_layer.source(), 1,
+                                            raster_io.Window(0, 0, camera.image_width, camera.image_height))
+        except raster_io.RasterError as error:
+            raise QgsProcessingException(self.tr(f"DISTANCE: {error}")) from None
+
+        def progress(fraction):
+            feedback.setProgress(20.0 + 70.0 * fraction)
+            return not feedback.isCanceled()
+
+        try:
+            result = wireline.overlay(camera, terrain, features, kind=kind, use_z=use_z, tolerance_m=tolerance_m,
+                                      tolerance_relative=tolerance_relative, progress=progress)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        if result is None:
+            return {}
+
+        crs = distance_layer.crs()
+        results = {}
+        lines_sink, lines_id = self.parameterAsSink(parameters, self.OUTPUT_LINES, context, self._line_fields(),
+                                                    QgsWkbTypes.LineString, crs)
+        if lines_sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LINES))
+        for piece in result.pieces:
+            out = QgsFeature(self._line_fields())
+            out.setGeometry(QgsGeometry.fromPolylineXY([QgsPointXY(x, y) for x, y in piece.film]))
+            out.setAttributes([piece.feature_id, piece.label, piece.part, bool(piece.visible),
+                               float(piece.distance_m)])
+            lines_sink.addFeature(out, QgsFeatureSink.FastInsert)
+        results[self.OUTPUT_LINES] = lines_id
+        points_sink, points_id = self.parameterAsSink(parameters, self.OUTPUT_POINTS, context, self._point_fields(),
+                                                      QgsWkbTypes.Point, crs)
+        if points_sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_POINTS))
+        for report in result.reports:
+            out = QgsFeature(self._point_fields())
+            if report.top_film is not None:
+                out.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*report.top_film)))
+            out.setAttributes([report.feature_id, report.label, _number(report.distance_m),
+                               _number(report.azimuth_deg), _number(report.elevation_deg), bool(report.top_visible),
+                               float(report.visible_fraction), float(report.visible_height_m),
+                               float(report.visible_height_deg), report.status])
+            points_sink.addFeature(out, QgsFeatureSink.FastInsert)
+        results[self.OUTPUT_POINTS] = points_id
+        for key, destination, style in ((self.OUTPUT_LINES, lines_id, visual_styles.WirelineStyle),
+                                        (self.OUTPUT_POINTS, points_id, visual_styles.TopsStyle)):
+            if context.willLoadLayerOnCompletion(destination):
+                processor = style()
+                _POST_PROCESSORS[destination] = processor
+                context.layerToLoadOnCompletionDetails(destination).setPostProcessor(processor)
+
+        if image_path:
+            try:
+                if view_path:
+                    background = wireline.background_from_view(
+                        raster_io.read_window(view_path, 1, raster_io.Window(0, 0, camera.image_width,
+                                                                             camera.image_height)).astype("uint8"),
+                        raster_io.read_colors(view_path))
+                else:
+                    background = wireline.background_from_distance(camera, terrain)
+                image = wireline.draw(background, camera, result.pieces)
+                metadata = raster_io.read_metadata(distance_layer.source())
+                metadata["WIRELINE"] = f"{source.sourceName()}: {kind}, solid visible, dashed hidden"
+                raster_io.write_rgb_geotiff(image_path, image, geotransform=camera.film_geotransform(),
+                                            metadata=metadata, description="view with the wireline drawn in")
+            except raster_io.RasterError as error:
+                raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {error}")) from None
+            results[self.OUTPUT_IMAGE] = image_path
+        elif self._given(parameters, self.OUTPUT_IMAGE):
+            results[self.OUTPUT_IMAGE] = None
+        out_of_view = result.out_of_view()
+        for report in out_of_view:
+            feedback.pushInfo(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}; "
+                                      "not drawn."))
+        feedback.pushInfo(self.tr(f"{len(result.reports) - len(out_of_view)} feature(s) in view, "
+                                  f"{len(out_of_view)} out of view; {len(result.pieces)} line piece(s)."))
+        feedback.setProgress(100.0)
+        results["IN_VIEW"] = len(result.reports) - len(out_of_view)
+        results["OUT_OF_VIEW"] = len(out_of_view)
+        return results
+
+    def _feature(self, feature, transform, kind, height_index, label_index, hub_index, rotor_index):
+        geometry = QgsGeometry(feature.geometry())
+        parts = []
+        shape = "point"
+        if not geometry.isNull() and not geometry.isEmpty():
+            try:
+                geometry.transform(transform)
+            except Exception as error:  # QgsCsException
+                raise QgsProcessingException(self.tr(
+                    f"FEATURES: feature {feature.id()} cannot be transformed into the DEM's CRS: {error}")) from None
+            shape = {QgsWkbTypes.PointGeometry: "point", QgsWkbTypes.LineGeometry: "line",
+                     QgsWkbTypes.PolygonGeometry: "polygon"}.get(geometry.type(), "point")
+            for part in geometry.constParts():
+                if shape == "point":
+                    parts.append([(part.x(), part.y(), part.z())])
+                elif shape == "line":
+                    parts.append([(p.x(), p.y(), p.z()) for p in part.points()])
+                else:
+                    rings = [part.exteriorRing()] + [part.interiorRing(i) for i in range(part.numInteriorRings())]
+                    parts.extend([(p.x(), p.y(), p.z()) for p in ring.points()] for ring in rings)
+        attributes = feature.attributes()
+
+        def value(index):
+            if index < 0:
+                return 0.0
+            raw = attributes[index]
+            try:
+                return float(raw) if raw is not None and not (hasattr(raw, "isNull") and raw.isNull()) else None
+            except (TypeError, ValueError):
+                return None
+
+        label = attributes[label_index] if label_index >= 0 else None
+        label = "" if label is None or (hasattr(label, "isNull") and label.isNull()) else str(label)
+        return wireline.Feature(
+            feature_id=int(feature.id()), label=label, kind=shape, parts=parts,
+            height=value(height_index), hub_height=value(hub_index) if kind == "turbine" else float("nan"),
+            rotor_diameter=value(rotor_index) if kind == "turbine" else float("nan"))
+
+    @staticmethod
+    def _line_fields():
+        fields = QgsFields()
+        fields.append(QgsField("feature_id", QVariant.LongLong))
+        fields.append(QgsField("label", QVariant.String))
+        fields.append(QgsField("part", QVariant.String))
+        fields.append(QgsField("visible", QVariant.Bool))
+        fields.append(QgsField("distance_m", QVariant.Double))
+        return fields
+
+    @staticmethod
+    def _point_fields():
+        fields = QgsFields()
+        fields.append(QgsField("feature_id", QVariant.LongLong))
+        fields.append(QgsField("label", QVariant.String))
+        for name in ("distance_m", "azimuth_deg", "elevation_deg"):
+            fields.append(QgsField(name, QVariant.Double))
+        fields.append(QgsField("top_visible", QVariant.Bool))
+        for name in ("visible_fraction", "visible_height_m", "visible_height_deg"):
+            fields.append(QgsField(name, QVariant.Double))
+        fields.append(QgsField("status", QVariant.String))
+        return fields
+
+
+def _number(value):
+    import math
+
+    return float(value) if value is not None and math.isfinite(value) else None

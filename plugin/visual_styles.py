@@ -1,0 +1,115 @@
+"""QGIS styles of the visual-impact outputs: the wireline (solid visible, dashed
+hidden), the labelled tops of the features, and the legend of the change raster.
+
+QGIS only; no array maths.
+"""
+from qgis.core import (
+    QgsCategorizedSymbolRenderer,
+    QgsLineSymbol,
+    QgsMarkerSymbol,
+    QgsPalettedRasterRenderer,
+    QgsPalLayerSettings,
+    QgsProcessingLayerPostProcessorInterface,
+    QgsRasterLayer,
+    QgsRendererCategory,
+    QgsRuleBasedRenderer,
+    QgsTextFormat,
+    QgsVectorLayer,
+    QgsVectorLayerSimpleLabeling,
+)
+from qgis.PyQt.QtCore import Qt
+from qgis.PyQt.QtGui import QColor
+from qgis.PyQt.QtXml import QDomDocument
+
+from . import raster_io
+
+WIRE_COLOR = "#c81010"
+
+
+def wireline_renderer() -> QgsCategorizedSymbolRenderer:
+    """Lines categorized on `visible`: solid for true, dashed for false."""
+    solid = QgsLineSymbol.createSimple({"line_color": WIRE_COLOR, "line_width": "0.5", "line_style": "solid"})
+    dashed = QgsLineSymbol.createSimple({"line_color": WIRE_COLOR, "line_width": "0.3", "line_style": "dash"})
+    return QgsCategorizedSymbolRenderer("visible", [
+        QgsRendererCategory(True, solid, "visible"),
+        QgsRendererCategory(False, dashed, "hidden behind the terrain"),
+    ])
+
+
+def tops_renderer() -> QgsRuleBasedRenderer:
+    """Tops of the features: a filled marker where the top shows, a hollow one where it is hidden."""
+    root = QgsRuleBasedRenderer.Rule(None)
+    shown = QgsMarkerSymbol.createSimple({"name": "triangle", "color": WIRE_COLOR, "outline_color": WIRE_COLOR,
+                                          "size": "2.4"})
+    hidden = QgsMarkerSymbol.createSimple({"name": "triangle", "color": "255,255,255,0",
+                                           "outline_color": WIRE_COLOR, "outline_style": "dash", "size": "2.4"})
+    root.appendChild(QgsRuleBasedRenderer.Rule(shown, 0, 0, '"top_visible"', "top visible"))
+    root.appendChild(QgsRuleBasedRenderer.Rule(hidden, 0, 0, 'NOT "top_visible"', "top hidden"))
+    return QgsRuleBasedRenderer(root)
+
+
+def tops_labeling() -> QgsVectorLayerSimpleLabeling:
+    """PeakFinder-style labels above each top: its label and distance; hidden ones in brackets."""
+    settings = QgsPalLayerSettings()
+    settings.fieldName = ("CASE WHEN \"top_visible\" THEN coalesce(\"label\", '') ELSE '(' || coalesce(\"label\", '') "
+                          "|| ')' END || '\\n' || format_number(\"distance_m\" / 1000, 1) || ' km'")
+    settings.isExpression = True
+    settings.placement = QgsPalLayerSettings.OverPoint
+    settings.quadOffset = QgsPalLayerSettings.QuadrantAbove
+    text = QgsTextFormat()
+    text.setSize(8)
+    text.setColor(QColor(Qt.black))
+    settings.setFormat(text)
+    return QgsVectorLayerSimpleLabeling(settings)
+
+
+def change_renderer(layer: QgsRasterLayer, colors: dict, labels: dict) -> QgsPalettedRasterRenderer:
+    classes = [QgsPalettedRasterRenderer.Class(value, QColor(*colors[value]), labels[value]) for value in sorted(labels)]
+    return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
+
+
+def write_change_style(raster_path: str, colors: dict, labels: dict) -> str:
+    """Write ``<raster>.qml`` beside the change raster, so that QGIS loads it with its legend."""
+    layer = QgsRasterLayer(raster_path, "change", "gdal")
+    if not layer.isValid():
+        raise RuntimeError(f"QGIS cannot open {raster_path} to style it")
+    layer.setRenderer(change_renderer(layer, colors, labels))
+    document = QDomDocument()
+    error = layer.exportNamedStyle(document)
+    if error:
+        raise RuntimeError(f"QGIS cannot export the style of {raster_path}: {error}")
+    return raster_io.write_text(raster_path.rsplit(".", 1)[0] + ".qml", document.toString())
+
+
+class WirelineStyle(QgsProcessingLayerPostProcessorInterface):
+    """Styles a loaded OUTPUT_LINES layer: solid visible, dashed hidden."""
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
+        if isinstance(layer, QgsVectorLayer) and layer.isValid():
+            layer.setRenderer(wireline_renderer())
+            layer.triggerRepaint()
+
+
+class TopsStyle(QgsProcessingLayerPostProcessorInterface):
+    """Styles a loaded OUTPUT_POINTS layer: markers and labels, hidden tops marked."""
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
+        if isinstance(layer, QgsVectorLayer) and layer.isValid():
+            layer.setRenderer(tops_renderer())
+            layer.setLabeling(tops_labeling())
+            layer.setLabelsEnabled(True)
+            layer.triggerRepaint()
+
+
+class ChangeLegend(QgsProcessingLayerPostProcessorInterface):
+    """Gives a loaded change raster its legend."""
+
+    def __init__(self, colors, labels):
+        super().__init__()
+        self.colors = colors
+        self.labels = labels
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
+        if isinstance(layer, QgsRasterLayer) and layer.isValid():
+            layer.setRenderer(change_renderer(layer, self.colors, self.labels))
+            layer.triggerRepaint()
