@@ -77,7 +77,7 @@ class RenderCamera:
     earth_radius: float
     projection: str = "planar"
     horizontal_fov: float = float("nan")
-    source: str = ""
+    source: str = field(default="", compare=False)
     _frame: list = field(default_factory=list, repr=False, compare=False)
 
     # --- reading -----------------------------------------------------------------------------
@@ -152,6 +152,23 @@ class RenderCamera:
             self._frame.append(frames.observer_frame(self.dem_crs, self.observer_x, self.observer_y))
         return self._frame[0]
 
+    def _transformers(self):
+        if len(self._frame) < 2:
+            import pyproj
+
+            frame = self.frame
+            self._frame.append(pyproj.Transformer.from_crs(frame.dem_crs, frame.frame_crs, always_xy=True))
+            self._frame.append(pyproj.Transformer.from_crs(frame.frame_crs, frame.dem_crs, always_xy=True))
+        return self._frame[1], self._frame[2]
+
+    def to_frame(self, x, y):
+        """DEM-CRS coordinates to frame metres (east, north), through a transformer built once."""
+        return self._transformers()[0].transform(x, y)
+
+    def from_frame(self, fx, fy):
+        """Frame metres (east, north) to DEM-CRS coordinates."""
+        return self._transformers()[1].transform(fx, fy)
+
     @property
     def eye_elevation(self) -> float:
         """Absolute elevation of the eye: ground under the observer plus the observer height, metres."""
@@ -184,7 +201,7 @@ class RenderCamera:
         NEAR_PLANE; col and row are NaN where it is not. A cylindrical camera
         has every point but the observer's own in front.
         """
-        fx, fy = self.frame.to_frame(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        fx, fy = self.to_frame(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         return self.project_frame(fx, fy, z)
 
     def project_frame(self, fx, fy, z):
@@ -195,7 +212,7 @@ class RenderCamera:
 
     def film(self, x, y, z):
         """Film millimetres (x right, y up, principal point at 0, 0), distance and in-front flag of DEM-CRS points."""
-        fx, fy = self.frame.to_frame(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        fx, fy = self.to_frame(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         return self.film_frame(fx, fy, z)
 
     def film_frame(self, fx, fy, z):
@@ -271,7 +288,7 @@ class RenderCamera:
         fx = d * np.sin(np.radians(azimuth))
         fy = d * np.cos(np.radians(azimuth))
         z = self.eye_elevation + d * np.tan(np.radians(elevation)) + self.drop(d)
-        x, y = self.frame.from_frame(fx, fy)
+        x, y = self.from_frame(fx, fy)
         return x, y, z
 
     def pixel_solid_angle(self):

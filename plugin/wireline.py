@@ -42,6 +42,8 @@ EDGE_MARGIN_PX = 2.0       # a segment is refined where its chord comes this clo
 MAX_ROUNDS = 48            # bisection rounds (a segment of 2^48 half-pixels is never met)
 ROTOR_VERTICES = 96        # vertices of a rotor's circle before refinement in the image
 DEFAULT_TOLERANCE_M = 5.0
+CONTACT_METRES = 0.5        # a sample this close to the ground (or CONTACT_PIXELS) lies on it
+CONTACT_PIXELS = 1.5
 DEFAULT_TOLERANCE_RELATIVE = 0.005
 PARTS = ("mast", "tower", "rotor", "blade", "edge")
 
@@ -164,9 +166,9 @@ class _Shape:
     """The 3D lines of one feature in frame coordinates, and the vertical its visible height is measured on."""
 
     feature: Feature
-    lines: list = field(default_factory=list)     # (part, (n, 3) frame array)
-    vertical: np.ndarray | None = None             # (2, 3) frame: bottom, top
-    top: np.ndarray | None = None                  # (3,) frame
+    lines: list = field(default_factory=list)     # (part, (n, 4) array: frame x, y, z and height above the ground)
+    vertical: np.ndarray | None = None             # (2, 4): bottom, top
+    top: np.ndarray | None = None                  # (4,)
     no_ground: bool = False
 
 
@@ -210,7 +212,6 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
     if kind not in ("outline", "turbine"):
         raise ParameterError("kind", f"must be outline or turbine; got {kind!r}")
     ground = ground or Ground(camera)
-    frame = camera.frame
     shapes = []
     features = list(features)
     for number, feature in enumerate(features):
@@ -240,7 +241,7 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
                     base = zs
                 else:
                     top_z = zs
-            fx, fy = frame.to_frame(xy[:, 0], xy[:, 1])
+            fx, fy = camera.to_frame(xy[:, 0], xy[:, 1])
             fx, fy = np.atleast_1d(fx), np.atleast_1d(fy)
             for k in range(len(xy)):
                 if not np.isfinite(base[k]) or (use_z and not np.isfinite(zs[k])):
@@ -250,7 +251,7 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
                 else:
                     top = top_z[k] if use_z else base[k] + feature.height
                     bottom = min(base[k], top)
-                    column = np.array([[fx[k], fy[k], bottom], [fx[k], fy[k], top]])
+                    column = np.array([[fx[k], fy[k], bottom, bottom - base[k]], [fx[k], fy[k], top, top - base[k]]])
                     if top > bottom:
                         shape.lines.append(("mast", column))
                     tops.append(column)
@@ -262,23 +263,25 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
                 xy, index = _densify(ring[:, :2], ground.cell)
                 base = ground.heights(xy[:, 0], xy[:, 1])
                 top = _interp_z(ring[:, 2], index) if use_z else base + feature.height
-                fx, fy = frame.to_frame(xy[:, 0], xy[:, 1])
+                fx, fy = camera.to_frame(xy[:, 0], xy[:, 1])
                 fx, fy = np.atleast_1d(fx), np.atleast_1d(fy)
                 if not (np.isfinite(base).any() and np.isfinite(top).any()):
                     continue
-                shape.lines.append(("edge", np.column_stack([fx, fy, top])))
+                shape.lines.append(("edge", np.column_stack([fx, fy, top, top - base])))
                 raised = np.isfinite(top) & np.isfinite(base) & (np.abs(top - base) > 1e-6)
                 if closed and raised.any():
-                    shape.lines.append(("edge", np.column_stack([fx, fy, base])))
+                    shape.lines.append(("edge", np.column_stack([fx, fy, base, np.zeros_like(base)])))
                     vertex = np.isclose(index, np.round(index)) & raised
                     vertex[-1] = False  # the closing vertex repeats the first
                     for k in np.flatnonzero(vertex):
-                        shape.lines.append(("edge", np.array([[fx[k], fy[k], min(base[k], top[k])],
-                                                              [fx[k], fy[k], max(base[k], top[k])]])))
+                        low, high = min(base[k], top[k]), max(base[k], top[k])
+                        shape.lines.append(("edge", np.array([[fx[k], fy[k], low, low - base[k]],
+                                                              [fx[k], fy[k], high, high - base[k]]])))
                 finite = np.isfinite(top) & np.isfinite(base)
                 if finite.any():
                     k = int(np.flatnonzero(finite)[np.argmax(top[finite])])
-                    tops.append(np.array([[fx[k], fy[k], min(base[k], top[k])], [fx[k], fy[k], top[k]]]))
+                    low = min(base[k], top[k])
+                    tops.append(np.array([[fx[k], fy[k], low, low - base[k]], [fx[k], fy[k], top[k], top[k] - base[k]]]))
         if not tops:
             shape.no_ground = True
             continue
@@ -296,17 +299,18 @@ def _turbine(shape: _Shape, fx: float, fy: float, base: float, feature: Feature)
     # The rotor faces the observer: its plane holds the vertical and the horizontal
     # direction across the line of sight, (fy, -fx) / d.
     across = np.array([fy, -fx]) / d if d > 0 else np.array([1.0, 0.0])
-    shape.lines.append(("tower", np.array([[fx, fy, base], [fx, fy, hub]])))
+    up = feature.hub_height
+    shape.lines.append(("tower", np.array([[fx, fy, base, 0.0], [fx, fy, hub, up]])))
     angle = np.linspace(0.0, 2.0 * math.pi, ROTOR_VERTICES + 1)
     circle = np.column_stack([fx + radius * np.cos(angle) * across[0], fy + radius * np.cos(angle) * across[1],
-                              hub + radius * np.sin(angle)])
+                              hub + radius * np.sin(angle), up + radius * np.sin(angle)])
     shape.lines.append(("rotor", circle))
     for blade in (90.0, 210.0, 330.0):
         a = math.radians(blade)
         tip = [fx + radius * math.cos(a) * across[0], fy + radius * math.cos(a) * across[1],
-               hub + radius * math.sin(a)]
-        shape.lines.append(("blade", np.array([[fx, fy, hub], tip])))
-    return np.array([[fx, fy, base], [fx, fy, hub + radius]])
+               hub + radius * math.sin(a), up + radius * math.sin(a)]
+        shape.lines.append(("blade", np.array([[fx, fy, hub, up], tip])))
+    return np.array([[fx, fy, base, 0.0], [fx, fy, hub + radius, up + radius]])
 
 
 def _project(camera: RenderCamera, points: np.ndarray):
@@ -389,20 +393,36 @@ def tolerance(distance, tolerance_m=DEFAULT_TOLERANCE_M, tolerance_relative=DEFA
 
 
 def classify(camera: RenderCamera, terrain: np.ndarray, col, row, distance, in_front, tolerance_m,
-             tolerance_relative):
-    """State of each sample: OFF (outside the image, behind the camera, beyond the reach), VISIBLE or HIDDEN."""
+             tolerance_relative, clearance=None):
+    """State of each sample: OFF (outside the image, behind the camera, beyond the reach), VISIBLE or HIDDEN.
+
+    A sample is hidden where the terrain its pixel shows is nearer than it by
+    more than the tolerance. A sample on the ground itself (`clearance`, its
+    height above the ground, within CONTACT_PIXELS pixels of it) lies on the
+    very surface the pixel shows, which at a grazing angle spans a long stretch
+    of distances: it is hidden only where the pixel above it shows nearer
+    terrain too.
+    """
     col = np.asarray(col, dtype=float)
     row = np.asarray(row, dtype=float)
+    distance = np.asarray(distance, dtype=float)
     state = np.zeros(col.shape, dtype=np.int8)
     with np.errstate(invalid="ignore"):
         inside = (in_front & np.isfinite(col) & np.isfinite(row) & (col >= 0) & (row >= 0)
                   & (col < camera.image_width) & (row < camera.image_height) & (distance <= camera.max_distance))
     ic = np.floor(col[inside]).astype(int)
     ir = np.floor(row[inside]).astype(int)
-    seen = terrain[ir, ic].astype(np.float64)
     d = distance[inside]
-    visible = ~np.isfinite(seen) | (seen >= d - tolerance(d, tolerance_m, tolerance_relative))
-    state[inside] = np.where(visible, VISIBLE, HIDDEN)
+    limit = d - tolerance(d, tolerance_m, tolerance_relative)
+    seen = terrain[ir, ic].astype(np.float64)
+    hidden = np.isfinite(seen) & (seen < limit)
+    if clearance is not None:
+        contact = np.asarray(clearance, dtype=float)[inside] <= np.maximum(
+            CONTACT_METRES, CONTACT_PIXELS * camera.pixel_angle * d)
+        check = hidden & contact & (ir > 0)
+        above = terrain[np.maximum(ir - 1, 0), ic].astype(np.float64)
+        hidden[check] &= np.isfinite(above[check]) & (above[check] < limit[check])
+    state[inside] = np.where(hidden, HIDDEN, VISIBLE)
     return state
 
 
@@ -443,7 +463,7 @@ def _pieces_of(state, breaks, points, col, row):
 
 
 def _sample_lines(camera, lines):
-    """Sample every line (a list of (n, 3) frame arrays): per line, its sample points and the breaks
+    """Sample every line (a list of (n, 4) arrays: frame x, y, z, height above the ground): per line, its sample points and the breaks
     (True before a sample that does not join the previous one)."""
     starts, ends, owner = [], [], []
     for number, vertices in enumerate(lines):
@@ -452,7 +472,7 @@ def _sample_lines(camera, lines):
         starts.append(vertices[:-1])
         ends.append(vertices[1:])
         owner.append(np.full(len(vertices) - 1, number))
-    results = [(np.zeros((0, 3)), np.zeros(0, dtype=bool)) for _ in lines]
+    results = [(np.zeros((0, 4)), np.zeros(0, dtype=bool)) for _ in lines]
     if not starts:
         return results
     starts = np.concatenate(starts)
@@ -533,7 +553,8 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
                 continue
             col, row, distance, in_front = _project(camera, points)
             breaks = _seam_breaks(camera, col, breaks)
-            state = classify(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative)
+            state = classify(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative,
+                             points[:, 3])
             for kind_of, p, c, r in _pieces_of(state, breaks, points, col, row):
                 length = _length(c, r)
                 if len(p) < 2:
@@ -552,7 +573,8 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
         # the top and the visible height, along the vertical through the top
         top = shape.top
         col, row, distance, in_front = _project(camera, top[np.newaxis, :])
-        top_state = classify(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative)[0]
+        top_state = classify(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative,
+                             top[np.newaxis, 3])[0]
         azimuth, elevation = camera.angles_frame(top[0], top[1], top[2])
         fr.distance_m = float(distance[0])
         fr.azimuth_deg = float(azimuth)
@@ -564,7 +586,8 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
         points, breaks = sampled[-1]
         if len(points):
             vcol, vrow, vdistance, vfront = _project(camera, points)
-            state = classify(camera, terrain, vcol, vrow, vdistance, vfront, tolerance_m, tolerance_relative)
+            state = classify(camera, terrain, vcol, vrow, vdistance, vfront, tolerance_m, tolerance_relative,
+                             points[:, 3])
             for kind_of, p, c, r in _pieces_of(state, breaks, points, vcol, vrow):
                 if kind_of != VISIBLE or len(p) < 2:
                     continue

@@ -72,6 +72,6 @@ def crest_on_azimuth(camera, azimuth_deg):
     s, c = math.sin(math.radians(azimuth_deg)), math.cos(math.radians(azimuth_deg))
     for _ in range(80):
         mid = 0.5 * (lo + hi)
-        _, y = camera.frame.from_frame(mid * s, mid * c)
+        _, y = camera.from_frame(mid * s, mid * c)
         lo, hi = (mid, hi) if y < CREST_Y else (lo, mid)
     return 0.5 * (lo + hi)

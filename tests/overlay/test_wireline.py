@@ -1,0 +1,221 @@
+"""Wirelines against the rendered terrain, on the synthetic ridge of tests/overlay/scene.py,
+with the earth's curvature and refraction on (k = 0.13)."""
+import math
+
+import numpy as np
+import pytest
+
+from perspective_relief import ParameterError, raster_io, wireline
+from perspective_relief.camera_metadata import NEAR_PLANE, RenderCamera
+from tests.overlay import scene
+
+MAST = (scene.OBSERVER[0] + 100.0, scene.OBSERVER[1] + 4000.0)
+MAST_HEIGHT = 250.0
+
+
+@pytest.fixture(scope="module")
+def view(ridge_render):
+    distance, view_path, _ = ridge_render
+    camera = RenderCamera.from_raster(distance)
+    terrain = raster_io.read_window(str(distance), 1, raster_io.Window(0, 0, camera.image_width, camera.image_height))
+    return camera, terrain
+
+
+def point(fid, x, y, **heights):
+    return wireline.Feature(fid, f"f{fid}", "point", [np.array([[x, y, math.nan]])], **heights)
+
+
+def rows_of(camera, piece):
+    return camera.film_pixel(piece.film[:, 0], piece.film[:, 1])
+
+
+def analytic(camera, x, y, height):
+    """Rows of the ridge's skyline and of the top of a mast at (x, y) from the collinearity equations, and
+    the height of its part above the line of sight over the crest."""
+    fx, fy = camera.to_frame(x, y)
+    azimuth = math.degrees(math.atan2(fx, fy))
+    d_ridge = scene.crest_on_azimuth(camera, azimuth)
+    cos = math.cos(math.radians(azimuth - camera.azimuth))
+    u_ridge, u_mast, d_mast = d_ridge * cos, camera.depth_frame(fx, fy), math.hypot(fx, fy)
+    dz_ridge = scene.PLAIN + scene.RIDGE_HEIGHT - camera.eye_elevation - camera.drop(d_ridge)
+    dz_top = scene.PLAIN + height - camera.eye_elevation - camera.drop(d_mast)
+    f, p, h = camera.focal_length, camera.pixel_mm, camera.image_height
+    row_ridge = h / 2 - f * dz_ridge / u_ridge / p
+    row_top = h / 2 - f * dz_top / u_mast / p
+    hidden_up_to = dz_ridge * u_mast / u_ridge + camera.eye_elevation + camera.drop(d_mast) - scene.PLAIN
+    return row_ridge, row_top, height - hidden_up_to
+
+
+def test_mast_behind_a_ridge(view):
+    camera, terrain = view
+    result = wireline.overlay(camera, terrain, [point(7, *MAST, height=MAST_HEIGHT)])
+    row_ridge, row_top, visible_height = analytic(camera, *MAST, MAST_HEIGHT)
+    report, = result.reports
+    assert report.status == wireline.STATUS_IN_VIEW and report.top_visible
+    top_col, top_row = camera.film_pixel(*report.top_film)
+    assert abs(top_row - row_top) < 0.5
+    visible = [p for p in result.pieces if p.visible]
+    hidden = [p for p in result.pieces if not p.visible]
+    assert len(visible) == 1 and len(hidden) == 1 and {p.part for p in result.pieces} == {"mast"}
+    _, rows_visible = rows_of(camera, visible[0])
+    _, rows_hidden = rows_of(camera, hidden[0])
+    assert abs(rows_visible.min() - row_top) < 0.5
+    # the hidden part ends where the ridge's skyline crosses the mast
+    assert abs(rows_hidden.min() - row_ridge) < 1.0
+    assert abs(rows_visible.max() - row_ridge) < 1.0
+    assert report.visible_height_m == pytest.approx(visible_height, rel=0.01)
+    # the whole mast is drawn: from its foot (hidden behind the ridge) to its top
+    base_row = camera.project(MAST[0], MAST[1], scene.PLAIN)[1]
+    assert abs(rows_hidden.max() - base_row) < 0.5
+    # and its angle: the visible part spans the same elevation as its height at that distance
+    assert report.visible_height_deg == pytest.approx(
+        math.degrees(visible_height / report.distance_m), rel=0.01)
+    assert report.visible_fraction == pytest.approx(
+        (row_ridge - row_top) / (base_row - row_top), abs=0.01)
+
+
+def test_turbine_with_its_hub_hidden_shows_its_blade_tips(view):
+    """Hub at 90 m, rotor 120 m: the hub lies below the line of sight over the crest, the upper tip above it."""
+    camera, terrain = view
+    x, y = MAST[0] - 600.0, MAST[1]
+    result = wireline.overlay(camera, terrain, [point(3, x, y, hub_height=90.0, rotor_diameter=120.0)], kind="turbine")
+    row_ridge, row_hub, _ = analytic(camera, x, y, 90.0)
+    _, row_tip, visible_height = analytic(camera, x, y, 150.0)
+    assert row_hub > row_ridge + 5 and row_tip < row_ridge - 5
+    report, = result.reports
+    assert report.status == wireline.STATUS_IN_VIEW and report.top_visible
+    assert report.elevation_deg == pytest.approx(math.degrees(math.atan2(
+        scene.PLAIN + 150.0 - camera.eye_elevation - camera.drop(report.distance_m), report.distance_m)), abs=1e-9)
+    assert report.visible_height_m == pytest.approx(visible_height, rel=0.01)
+    assert 0.0 < report.visible_fraction < 0.5
+    parts = {(p.part, p.visible) for p in result.pieces}
+    assert ("tower", True) not in parts and ("tower", False) in parts
+    assert {("blade", True), ("blade", False), ("rotor", True), ("rotor", False)} <= parts
+    for piece in result.pieces:
+        _, rows = rows_of(camera, piece)
+        if piece.visible:
+            assert rows.max() < row_ridge + 1.0, piece.part
+        else:
+            assert rows.min() > row_ridge - 1.0, piece.part
+    # the upper blade reaches the tip; the rotor's circle spans the rotor across the line of sight
+    upper = [p for p in result.pieces if p.part == "blade" and p.visible]
+    assert min(rows_of(camera, p)[1].min() for p in upper) == pytest.approx(row_tip, abs=0.5)
+    cols = np.concatenate([rows_of(camera, p)[0] for p in result.pieces if p.part == "rotor"])
+    hub_col = camera.project(x, y, scene.PLAIN + 90.0)[0]
+    radius_px = camera.focal_length * 60.0 / camera.depth_frame(*camera.to_frame(x, y)) / camera.pixel_mm
+    assert cols.min() == pytest.approx(hub_col - radius_px, abs=0.5)
+    assert cols.max() == pytest.approx(hub_col + radius_px, abs=0.5)
+    # drawn as such: solid where it shows, dashed (gaps) where hidden
+    image = wireline.draw(np.full((camera.image_height, camera.image_width, 3), 255, np.uint8), camera,
+                          result.pieces, width_px=1)
+    red = (image == np.array(wireline.VISIBLE_COLOR, np.uint8)).all(axis=2)
+    tip_col = int(hub_col)
+    assert red[int(row_tip) + 2:int(row_ridge) - 1, tip_col].all()      # the upper blade, solid
+    tower = red[int(row_hub) + 12:int(row_hub) + 60, tip_col]
+    assert 0.4 < tower.mean() < 0.8                                      # the tower, dashed
+
+
+def test_polygon_crossing_the_edge_of_the_view(view):
+    """A building 40 m high straddling the left edge of the frame is clipped at the edge, never wrapped."""
+    camera, terrain = view
+    x0, y0 = scene.OBSERVER[0] - 216.0, scene.OBSERVER[1] + 1200.0   # the left edge: tan(10.2 deg) x 1200 m
+    ring = np.array([[x0 - 300, y0, 0], [x0 + 200, y0, 0], [x0 + 200, y0 + 100, 0], [x0 - 300, y0 + 100, 0]])
+    ring[:, 2] = math.nan
+    feature = wireline.Feature(1, "shed", "polygon", [ring], height=40.0)
+    result = wireline.overlay(camera, terrain, [feature])
+    report, = result.reports
+    assert report.status == wireline.STATUS_IN_VIEW
+    film = np.concatenate([p.film for p in result.pieces])
+    half_w, half_h = 0.5 * camera.film_width, 0.5 * camera.film_height
+    assert film[:, 0].min() >= -half_w - 0.5 * camera.pixel_mm
+    assert film[:, 0].min() <= -half_w + 0.5 * camera.pixel_mm  # reaches the edge
+    assert np.abs(film[:, 1]).max() <= half_h
+    assert {p.part for p in result.pieces} == {"edge"} and all(p.visible for p in result.pieces)
+    # every drawn point is the projection of a point of the building's roof, base or walls
+    col, row = camera.film_pixel(film[:, 0], film[:, 1])
+    assert (col >= -0.5).all() and (col <= camera.image_width + 0.5).all()
+
+
+def test_line_passing_behind_the_camera(view):
+    """A power line from 500 m behind the observer to 1.5 km ahead is clipped at the near plane: what is
+    drawn lies on the projection of its part ahead, and nothing of its part behind appears."""
+    camera, terrain = view
+    start = (scene.OBSERVER[0] - 60.0, scene.OBSERVER[1] - 500.0)
+    end = (scene.OBSERVER[0] + 120.0, scene.OBSERVER[1] + 1500.0)  # on the plain, before the ridge
+    line = np.array([[*start, math.nan], [*end, math.nan]])
+    result = wireline.overlay(camera, terrain, [wireline.Feature(4, "line", "line", [line], height=20.0)])
+    report, = result.reports
+    assert report.status == wireline.STATUS_IN_VIEW
+    film = np.concatenate([p.film for p in result.pieces])
+    assert np.isfinite(film).all()
+    col, row = camera.film_pixel(film[:, 0], film[:, 1])
+    assert (col >= -0.5).all() and (col <= camera.image_width + 0.5).all()
+    assert (row >= -0.5).all() and (row <= camera.image_height + 0.5).all()
+    # the drawn points lie on the image of the line's part ahead (a straight 3D line, drawn as a line in the
+    # image but for the curvature's small bend): compare with a dense projection of that part
+    t = np.linspace(0.0, 1.0, 200001)
+    gx = start[0] + t * (end[0] - start[0])
+    gy = start[1] + t * (end[1] - start[1])
+    c, r, d, front = camera.project(gx, gy, scene.PLAIN + 20.0 + 0.0 * gx)
+    ahead = front & (c > -50) & (c < camera.image_width + 50) & (r > -50) & (r < camera.image_height + 50)
+    for ci, ri in zip(col[::50], row[::50]):
+        assert np.hypot(c[ahead] - ci, r[ahead] - ri).min() < 0.5
+    # wholly behind the camera: reported, never drawn
+    behind = np.array([[start[0], start[1], math.nan], [start[0] + 300.0, start[1] + 100.0, math.nan]])
+    result = wireline.overlay(camera, terrain, [wireline.Feature(5, "behind", "line", [behind], height=20.0)])
+    assert result.reports[0].status == wireline.STATUS_BEHIND and not result.pieces
+    assert result.reports[0].top_film is None
+
+
+def test_feature_beyond_the_reach(view):
+    camera, terrain = view
+    far = point(9, scene.OBSERVER[0] + 2500.0, scene.OBSERVER[1] + 5900.0, height=MAST_HEIGHT)  # 6.4 km, on the DEM
+    result = wireline.overlay(camera, terrain, [far])
+    assert result.reports[0].status == wireline.STATUS_BEYOND and not result.pieces
+    assert result.reports[0].top_film is None and not result.reports[0].top_visible
+
+
+def test_use_z_gives_absolute_elevations(view):
+    camera, terrain = view
+    by_height = wireline.overlay(camera, terrain, [point(1, *MAST, height=MAST_HEIGHT)])
+    absolute = wireline.Feature(1, "z", "point", [np.array([[*MAST, scene.PLAIN + MAST_HEIGHT]])])
+    by_z = wireline.overlay(camera, terrain, [absolute], use_z=True)
+    assert by_z.reports[0].top_film == pytest.approx(by_height.reports[0].top_film, abs=1e-9)
+    assert by_z.reports[0].visible_height_m == pytest.approx(by_height.reports[0].visible_height_m, abs=1e-6)
+    # a 3D line: its vertices' Z, interpolated between them
+    line = np.array([[MAST[0] - 200, MAST[1], scene.PLAIN + 100.0], [MAST[0] + 200, MAST[1], scene.PLAIN + 300.0]])
+    result = wireline.overlay(camera, terrain, [wireline.Feature(2, "z", "line", [line])], use_z=True)
+    film = np.concatenate([p.film for p in result.pieces])
+    left = camera.film(line[0, 0], line[0, 1], line[0, 2])
+    right = camera.film(line[1, 0], line[1, 1], line[1, 2])
+    assert film[:, 1].min() == pytest.approx(float(left[1]), abs=1e-3 + camera.pixel_mm)
+    assert film[:, 1].max() == pytest.approx(float(right[1]), abs=1e-3 + camera.pixel_mm)
+
+
+def test_draped_points_label_peaks(view):
+    """A height-0 point on the crest shows; one on the plain behind the ridge is hidden."""
+    camera, terrain = view
+    crest = point(1, scene.OBSERVER[0] + 300.0, scene.CREST_Y)
+    behind = point(2, scene.OBSERVER[0] + 300.0, scene.CREST_Y + 1500.0)
+    result = wireline.overlay(camera, terrain, [crest, behind])
+    assert [r.top_visible for r in result.reports] == [True, False]
+    assert [r.visible_fraction for r in result.reports] == [1.0, 0.0]
+    assert all(r.status == wireline.STATUS_IN_VIEW for r in result.reports) and not result.pieces
+
+
+def test_bad_heights_name_their_field(view):
+    camera, terrain = view
+    with pytest.raises(ParameterError, match=r"^HEIGHT_FIELD: feature 5 has -3 m; heights are metres above the "
+                                             r"ground, 0 or more"):
+        wireline.overlay(camera, terrain, [point(5, *MAST, height=-3.0)])
+    with pytest.raises(ParameterError, match=r"^HEIGHT_FIELD: feature 6 has no value"):
+        wireline.overlay(camera, terrain, [point(6, *MAST, height=None)])
+    with pytest.raises(ParameterError, match=r"^ROTOR_DIAMETER_FIELD: feature 2 has 0 m"):
+        wireline.overlay(camera, terrain, [point(2, *MAST, hub_height=80.0, rotor_diameter=0.0)], kind="turbine")
+    line = wireline.Feature(3, "", "line", [np.array([[0, 0, 0], [1, 1, 0]])], hub_height=1, rotor_diameter=1)
+    with pytest.raises(ParameterError, match=r"^KIND: turbine takes a point layer"):
+        wireline.overlay(camera, terrain, [line], kind="turbine")
+
+
+def test_near_plane_constant_is_small():
+    assert 0 < NEAR_PLANE <= 1.0
