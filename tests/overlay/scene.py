@@ -75,3 +75,35 @@ def crest_on_azimuth(camera, azimuth_deg):
         _, y = camera.from_frame(mid * s, mid * c)
         lo, hi = (mid, hi) if y < CREST_Y else (lo, mid)
     return 0.5 * (lo + hi)
+
+
+MOUND_CENTRE = (OBSERVER[0] + 50.0, OBSERVER[1] + 1000.0)
+MOUND_HEIGHT = 40.0
+MOUND_RADIUS = 150.0
+PIT_CENTRE = (OBSERVER[0] - 150.0, CREST_Y)
+PIT_DEPTH = 40.0
+PIT_RADIUS = 120.0
+
+
+def bump(x, y, centre, height, radius):
+    """A smooth bump of compact support: height (1 - (r / radius)^2)^2 within radius, 0 beyond."""
+    r2 = ((np.asarray(x) - centre[0]) ** 2 + (np.asarray(y) - centre[1]) ** 2) / radius ** 2
+    return height * np.where(r2 < 1.0, (1.0 - r2) ** 2, 0.0)
+
+
+def mound(x, y):
+    return bump(x, y, MOUND_CENTRE, MOUND_HEIGHT, MOUND_RADIUS)
+
+
+def pit(x, y):
+    return bump(x, y, PIT_CENTRE, PIT_DEPTH, PIT_RADIUS)
+
+
+def with_mound():
+    gx, gy = centres()
+    return ridge_heights() + mound(gx, gy)
+
+
+def with_pit():
+    gx, gy = centres()
+    return ridge_heights() - pit(gx, gy)

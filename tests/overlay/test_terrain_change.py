@@ -1,0 +1,114 @@
+"""Terrain change on the synthetic ridge: a mound added in front of it, a pit cut into its crest.
+
+What each pixel of a distance raster shows is placed back on the ground with the
+camera (RenderCamera.point_at); the changed pixels must be exactly those that
+show the mound (in the proposed view) or the pit's removed ground (in the
+existing view), but for the fringe where the change of height is under 0.5 m.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from perspective_relief import raster_io, terrain_change
+from perspective_relief.camera_metadata import RenderCamera
+from tests.overlay import scene
+
+WIDTH = 600
+FRINGE_M = 0.5
+
+
+@pytest.fixture(scope="module")
+def renders(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("terrain_change")
+    out = {}
+    for name, heights in (("existing", scene.ridge_heights()), ("mound", scene.with_mound()),
+                          ("pit", scene.with_pit())):
+        dem = scene.write(folder / f"{name}.tif", heights)
+        distance, _ = scene.render(dem, folder, name, image_width=WIDTH)
+        camera = RenderCamera.from_raster(distance)
+        out[name] = (camera, raster_io.read_window(str(distance), 1, raster_io.Window(
+            0, 0, camera.image_width, camera.image_height)))
+    return out
+
+
+def change_seen(camera, distance, change):
+    """The change of height (m) under what each terrain pixel shows, bilinear on the DEM grid as the
+    renderer reads it (0 for sky). `change` is the proposed minus the existing DEM."""
+    rows, cols = np.indices(distance.shape)
+    x, y, _ = camera.point_at(cols + 0.5, rows + 0.5, distance)
+    ground = np.isfinite(distance)
+    u = (np.where(ground, x, scene.WEST) - scene.WEST) / scene.CELL - 0.5
+    v = (scene.NORTH - np.where(ground, y, scene.NORTH)) / scene.CELL - 0.5
+    i = np.clip(np.floor(u).astype(int), 0, scene.COLS - 2)
+    j = np.clip(np.floor(v).astype(int), 0, scene.ROWS - 2)
+    fu, fv = np.clip(u - i, 0, 1), np.clip(v - j, 0, 1)
+    value = ((1 - fu) * (1 - fv) * change[j, i] + fu * (1 - fv) * change[j, i + 1] + (1 - fu) * fv * change[j + 1, i]
+             + fu * fv * change[j + 1, i + 1])
+    return np.where(ground, np.abs(value), 0.0)
+
+
+def test_the_same_terrain_shows_no_change(renders):
+    camera, existing = renders["existing"]
+    classes = terrain_change.classify(existing, existing.copy())
+    assert classes.dtype == np.uint8 and not classes.any()
+    summary = terrain_change.summarise(camera, existing, existing, classes)
+    assert summary.changed_pixels == 0 and summary.changed_solid_angle_deg2 == 0.0
+    assert summary.skyline_columns_moved == 0 and summary.skyline_max_rise_deg == summary.skyline_max_fall_deg == 0
+
+
+def test_a_mound_changes_exactly_where_it_shows(renders):
+    camera, existing = renders["existing"]
+    camera_p, proposed = renders["mound"]
+    assert camera.differences(camera_p) == []
+    classes = terrain_change.classify(existing, proposed)
+    lift = change_seen(camera, proposed, scene.with_mound() - scene.ridge_heights())
+    shows = lift > FRINGE_M
+    outside = lift == 0.0
+    assert shows.sum() > 500
+    assert (classes[shows] != 0).all()
+    assert (classes[outside] == 0).all()
+    assert set(np.unique(classes[shows])) == {terrain_change.NEARER, terrain_change.SKY_HIDDEN}
+    # the sky it hides: above the ridge's skyline
+    assert ((classes == terrain_change.SKY_HIDDEN)[shows] == ~np.isfinite(existing)[shows]).all()
+    summary = terrain_change.summarise(camera, existing, proposed, classes)
+    assert summary.changed_pixels == int((classes > 0).sum())
+    assert summary.changed_share == pytest.approx(summary.changed_pixels / classes.size)
+    # near the principal point a pixel subtends about (p / f)^2 steradians
+    pixel = math.degrees(camera.pixel_mm / camera.focal_length) ** 2
+    assert summary.changed_solid_angle_deg2 == pytest.approx(summary.changed_pixels * pixel, rel=0.01)
+    # the skyline rises over the mound's top by the angle between it and the crest behind
+    d_top = math.hypot(*camera.to_frame(*scene.MOUND_CENTRE))
+    top = math.degrees(math.atan2(scene.PLAIN + scene.MOUND_HEIGHT - camera.eye_elevation - camera.drop(d_top),
+                                  d_top))
+    d_crest = scene.crest_on_azimuth(camera, 0.7)
+    crest = math.degrees(math.atan2(scene.PLAIN + scene.RIDGE_HEIGHT - camera.eye_elevation
+                                    - camera.drop(d_crest), d_crest))
+    step = math.degrees(camera.pixel_angle)
+    assert summary.skyline_max_rise_deg == pytest.approx(top - crest, abs=1.5 * step)
+    assert summary.skyline_max_fall_deg == 0.0
+    assert summary.skyline_columns_moved == int((classes == terrain_change.SKY_HIDDEN).any(axis=0).sum())
+
+
+def test_a_pit_changes_exactly_where_it_opens(renders):
+    camera, existing = renders["existing"]
+    _, proposed = renders["pit"]
+    classes = terrain_change.classify(existing, proposed)
+    cut = change_seen(camera, existing, scene.ridge_heights() - scene.with_pit())
+    opens = cut > FRINGE_M
+    outside = cut == 0.0
+    assert opens.sum() > 200
+    assert (classes[opens] != 0).all()
+    assert (classes[outside] == 0).all()
+    assert set(np.unique(classes[opens])) == {terrain_change.FARTHER, terrain_change.SKY_OPENED}
+    assert ((classes == terrain_change.SKY_OPENED)[opens] == ~np.isfinite(proposed)[opens]).all()
+    summary = terrain_change.summarise(camera, existing, proposed, classes)
+    assert summary.skyline_max_rise_deg == 0.0 and summary.skyline_max_fall_deg > 0.1
+    assert summary.skyline_columns_moved == int((classes == terrain_change.SKY_OPENED).any(axis=0).sum())
+
+
+def test_tolerance_in_metres_and_relative():
+    existing = np.array([[1000.0, 1000.0, 10000.0, 10000.0, np.nan]])
+    proposed = np.array([[1000.9, 998.0, 10009.0, 10011.0, np.nan]])
+    assert terrain_change.classify(existing, proposed, 1.0, 0.001).tolist() == [[0, 1, 0, 2, 0]]
+    assert terrain_change.classify(existing, proposed, 0.5, 0.0).tolist() == [[2, 1, 2, 2, 0]]
