@@ -1,0 +1,330 @@
+"""``perspective:overlay`` and ``perspective:compare`` through ``processing.run`` in a
+headless QGIS, on the synthetic ridge of tests/overlay/scene.py rendered with the API.
+
+Every output is read back: the GeoPackage layers with QGIS, the rasters with GDAL.
+A bad input must fail with the parameter's key in what the user is shown (the
+exception's text and the errors reported to the feedback).
+"""
+import math
+
+import numpy as np
+import pytest
+from osgeo import gdal
+from pyproj import Transformer
+
+from perspective_relief import raster_io
+from perspective_relief.camera_metadata import RenderCamera
+from tests.overlay import scene
+from tests.rasters import write_geotiff
+
+MAST = (scene.OBSERVER[0] + 100.0, scene.OBSERVER[1] + 4000.0)
+LINE_FIELDS = ["feature_id", "label", "part", "visible", "distance_m"]
+POINT_FIELDS = ["feature_id", "label", "distance_m", "azimuth_deg", "elevation_deg", "top_visible",
+                "visible_fraction", "visible_height_m", "visible_height_deg"]
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("overlay_processing")
+    dem = scene.write(folder / "ridge.tif", scene.ridge_heights())
+    distance, view = scene.render(dem, folder, "ridge", image_width=600)
+    other, other_view = scene.render(dem, folder, "turned", image_width=600, azimuth=2.0)
+    mound = scene.write(folder / "mound.tif", scene.with_mound())
+    mound_distance, _ = scene.render(mound, folder, "mound", image_width=600)
+    return {"dem": dem, "distance": distance, "view": view, "turned": other, "turned_view": other_view,
+            "mound": mound_distance}
+
+
+def memory_layer(geometry, epsg, rows, fields="h:double&field=name:string&field=hub:double&field=rotor:double"):
+    from qgis.core import QgsFeature, QgsGeometry, QgsVectorLayer
+
+    layer = QgsVectorLayer(f"{geometry}?crs=EPSG:{epsg}&field={fields}", "features", "memory")
+    features = []
+    for wkt, attributes in rows:
+        feature = QgsFeature(layer.fields())
+        feature.setGeometry(QgsGeometry.fromWkt(wkt))
+        feature.setAttributes(attributes)
+        features.append(feature)
+    assert layer.dataProvider().addFeatures(features)
+    return layer
+
+
+def run(algorithm, parameters, feedback=None):
+    import processing
+
+    return processing.run(algorithm, parameters, feedback=feedback)
+
+
+def read_layer(path):
+    from qgis.core import QgsVectorLayer
+
+    layer = QgsVectorLayer(str(path), "out", "ogr")
+    assert layer.isValid(), path
+    return layer
+
+
+def rows(layer):
+    names = layer.fields().names()
+    return [dict(zip(names, f.attributes()), geometry=f.geometry()) for f in layer.getFeatures()]
+
+
+def failure_text(algorithm, parameters):
+    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+
+    class Recording(QgsProcessingFeedback):
+        def __init__(self):
+            super().__init__()
+            self.errors = []
+
+        def reportError(self, error, fatalError=False):  # noqa: N802 - QGIS's name
+            self.errors.append(error)
+            super().reportError(error, fatalError)
+
+    feedback = Recording()
+    with pytest.raises(QgsProcessingException) as caught:
+        run(algorithm, parameters, feedback)
+    return "\n".join([str(caught.value), *feedback.errors])
+
+
+def overlay_parameters(rendered, layer, tmp_path, **overrides):
+    parameters = {"DISTANCE": str(rendered["distance"]), "FEATURES": layer, "HEIGHT_FIELD": "h", "LABEL_FIELD": "name",
+                  "OUTPUT_LINES": str(tmp_path / "lines.gpkg"), "OUTPUT_POINTS": str(tmp_path / "points.gpkg")}
+    parameters.update(overrides)
+    return parameters
+
+
+# ---------------------------------------------------------------- overlay
+
+
+def test_mast_behind_the_ridge(qgis_app, rendered, tmp_path):
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    results = run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, VIEW=str(rendered["view"]), OUTPUT_IMAGE=str(tmp_path / "image.tif")))
+    assert results["IN_VIEW"] == 1 and results["OUT_OF_VIEW"] == 0
+    lines = read_layer(results["OUTPUT_LINES"])
+    points = read_layer(results["OUTPUT_POINTS"])
+    assert [n for n in lines.fields().names() if n != "fid"] == LINE_FIELDS
+    assert [n for n in points.fields().names() if n != "fid"][:len(POINT_FIELDS)] == POINT_FIELDS
+    pieces = rows(lines)
+    assert sorted((p["part"], bool(p["visible"])) for p in pieces) == [("mast", False), ("mast", True)]
+    assert all(p["label"] == "mast A" and p["feature_id"] == 1 for p in pieces)
+    camera = RenderCamera.from_raster(rendered["distance"])
+    fx, fy = camera.to_frame(*MAST)
+    assert pieces[0]["distance_m"] == pytest.approx(math.hypot(fx, fy), abs=1e-6)
+    top, = rows(points)
+    assert top["top_visible"] and 0.3 < top["visible_fraction"] < 0.7 and top["status"] == "in view"
+    assert top["azimuth_deg"] == pytest.approx(math.degrees(math.atan2(fx, fy)) % 360, abs=1e-9)
+    expected = camera.film(MAST[0], MAST[1], scene.PLAIN + 250.0)
+    assert top["geometry"].asPoint().x() == pytest.approx(float(expected[0]), abs=1e-9)
+    assert top["geometry"].asPoint().y() == pytest.approx(float(expected[1]), abs=1e-9)
+    # the image: the view's colours with the mast drawn in, on the view's film grid, carrying the camera
+    image = gdal.Open(results["OUTPUT_IMAGE"])
+    assert image.RasterCount == 3 and (image.RasterXSize, image.RasterYSize) == (600, 400)
+    assert image.GetGeoTransform() == pytest.approx(camera.film_geotransform())
+    assert RenderCamera.from_raster(results["OUTPUT_IMAGE"]) == camera
+    rgb = np.dstack([image.GetRasterBand(b).ReadAsArray() for b in (1, 2, 3)])
+    col, row = camera.film_pixel(*expected[:2])
+    assert tuple(rgb[int(row) + 3, int(col)]) == (200, 16, 16)
+    view = gdal.Open(str(rendered["view"]))
+    colors = raster_io.read_colors(str(rendered["view"]))
+    assert tuple(rgb[5, 5]) == tuple(colors[view.GetRasterBand(1).ReadAsArray()[5, 5]])
+
+
+def test_layers_share_the_distance_rasters_crs(qgis_app, rendered, tmp_path):
+    from qgis.core import QgsRasterLayer
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, OUTPUT_LINES="TEMPORARY_OUTPUT",
+                                                            OUTPUT_POINTS="TEMPORARY_OUTPUT"))
+    raster = QgsRasterLayer(str(rendered["distance"]), "d", "gdal")
+    for key in ("OUTPUT_LINES", "OUTPUT_POINTS"):
+        assert results[key].featureCount() >= 1
+        # A raster without a CRS gives the sink none, and QGIS then applies its default for layers
+        # without one; a raster with one (film millimetres) passes it on.
+        if raster.crs().isValid():
+            assert results[key].crs() == raster.crs()
+
+
+def test_a_feature_in_another_crs(qgis_app, rendered, tmp_path):
+    lon, lat = Transformer.from_crs(32635, 4326, always_xy=True).transform(*MAST)
+    utm = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    geographic = memory_layer("Point", 4326, [(f"POINT ({lon:.12f} {lat:.12f})", [250.0, "m", None, None])])
+    tops = []
+    for name, layer in (("utm", utm), ("lonlat", geographic)):
+        results = run("perspective:overlay", overlay_parameters(
+            rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / f"{name}_l.gpkg"),
+            OUTPUT_POINTS=str(tmp_path / f"{name}_p.gpkg")))
+        tops.append(rows(read_layer(results["OUTPUT_POINTS"]))[0])
+    assert tops[1]["geometry"].asPoint().x() == pytest.approx(tops[0]["geometry"].asPoint().x(), abs=1e-6)
+    assert tops[1]["geometry"].asPoint().y() == pytest.approx(tops[0]["geometry"].asPoint().y(), abs=1e-6)
+    assert tops[1]["visible_height_m"] == pytest.approx(tops[0]["visible_height_m"], abs=0.1)
+
+
+def test_use_z_with_a_3d_geometry(qgis_app, rendered, tmp_path):
+    layer = memory_layer("PointZ", 32635, [(f"POINT Z ({MAST[0]} {MAST[1]} {scene.PLAIN + 250.0})",
+                                           [None, "z", None, None])])
+    by_z = rows(read_layer(run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, HEIGHT_FIELD=None, USE_Z=True))["OUTPUT_POINTS"]))[0]
+    flat = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "h", None, None])])
+    by_height = rows(read_layer(run("perspective:overlay", overlay_parameters(
+        rendered, flat, tmp_path, OUTPUT_LINES=str(tmp_path / "l2.gpkg"),
+        OUTPUT_POINTS=str(tmp_path / "p2.gpkg")))["OUTPUT_POINTS"]))[0]
+    assert by_z["geometry"].asPoint().y() == pytest.approx(by_height["geometry"].asPoint().y(), abs=1e-9)
+    assert by_z["visible_height_m"] == pytest.approx(by_height["visible_height_m"], abs=1e-6)
+    line = memory_layer("LineStringZ", 32635, [(
+        f"LINESTRING Z ({MAST[0] - 300} {MAST[1]} 300, {MAST[0] + 300} {MAST[1]} 400)", [None, "wire", None, None])])
+    results = run("perspective:overlay", overlay_parameters(
+        rendered, line, tmp_path, HEIGHT_FIELD=None, USE_Z=True, OUTPUT_LINES=str(tmp_path / "l3.gpkg"),
+        OUTPUT_POINTS=str(tmp_path / "p3.gpkg")))
+    pieces = rows(read_layer(results["OUTPUT_LINES"]))
+    assert pieces and all(p["part"] == "edge" and p["visible"] for p in pieces)
+
+
+def test_turbine_with_a_hidden_hub_and_blade_tips_showing(qgis_app, rendered, tmp_path):
+    x, y = MAST[0] - 600.0, MAST[1]
+    layer = memory_layer("Point", 32635, [(f"POINT ({x} {y})", [None, "T1", 90.0, 120.0])])
+    results = run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, KIND=1, HEIGHT_FIELD=None, HUB_HEIGHT_FIELD="hub", ROTOR_DIAMETER_FIELD="rotor",
+        OUTPUT_IMAGE=str(tmp_path / "turbine.tif")))
+    top, = rows(read_layer(results["OUTPUT_POINTS"]))
+    assert top["top_visible"] and top["label"] == "T1" and 0.0 < top["visible_fraction"] < 0.5
+    parts = {(p["part"], bool(p["visible"])) for p in rows(read_layer(results["OUTPUT_LINES"]))}
+    assert ("tower", False) in parts and ("tower", True) not in parts
+    assert {("blade", True), ("rotor", True), ("blade", False), ("rotor", False)} <= parts
+    camera = RenderCamera.from_raster(rendered["distance"])
+    hub_col, hub_row, _, _ = camera.project(x, y, scene.PLAIN + 90.0)
+    _, tip_row, _, _ = camera.project(x, y, scene.PLAIN + 150.0)
+    image = gdal.Open(results["OUTPUT_IMAGE"])
+    rgb = np.dstack([image.GetRasterBand(b).ReadAsArray() for b in (1, 2, 3)])
+    red = (rgb == np.array([200, 16, 16], np.uint8)).all(axis=2)
+    assert red[int(tip_row) + 1, int(hub_col) - 1:int(hub_col) + 2].any()   # the tip of the upper blade
+
+
+def test_out_of_view_features_are_reported_not_drawn(qgis_app, rendered, tmp_path):
+    layer = memory_layer("Point", 32635, [
+        (f"POINT ({scene.OBSERVER[0] + 2500} {scene.OBSERVER[1] + 5900})", [250.0, "far", None, None]),
+        (f"POINT ({scene.OBSERVER[0] + 50} {scene.OBSERVER[1] - 400})", [50.0, "behind", None, None]),
+        (f"POINT ({scene.OBSERVER[0] + 2000} {scene.OBSERVER[1] + 1000})", [50.0, "aside", None, None]),
+        (f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast", None, None])])
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path))
+    assert results["IN_VIEW"] == 1 and results["OUT_OF_VIEW"] == 3
+    status = {r["label"]: (r["status"], r["geometry"].isNull() or r["geometry"].isEmpty()) for r in rows(read_layer(results["OUTPUT_POINTS"]))}
+    assert status == {"far": ("beyond the reach", True), "behind": ("behind the camera", True),
+                      "aside": ("out of frame", False), "mast": ("in view", False)}
+    assert {p["label"] for p in rows(read_layer(results["OUTPUT_LINES"]))} == {"mast"}
+
+
+def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
+    from qgis.core import (QgsProcessingContext, QgsProcessingFeedback, QgsProcessingOutputLayerDefinition,
+                           QgsProject, QgsVectorLayer)
+    from qgis.PyQt.QtCore import Qt
+
+    import processing
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    context = QgsProcessingContext()
+    context.setProject(QgsProject.instance())
+    feedback = QgsProcessingFeedback()
+    parameters = overlay_parameters(rendered, layer, tmp_path)
+    for key in ("OUTPUT_LINES", "OUTPUT_POINTS"):
+        parameters[key] = QgsProcessingOutputLayerDefinition(parameters[key], QgsProject.instance())
+    results = processing.run("perspective:overlay", parameters, context=context, feedback=feedback)
+    details = context.layerToLoadOnCompletionDetails(results["OUTPUT_LINES"])
+    assert details.postProcessor() is not None
+    loaded = QgsVectorLayer(results["OUTPUT_LINES"], "wireline", "ogr")
+    details.postProcessor().postProcessLayer(loaded, context, feedback)
+    renderer = loaded.renderer()
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "visible"
+    styles = {c.value(): c.symbol().symbolLayer(0).penStyle() for c in renderer.categories()}
+    assert styles == {True: Qt.SolidLine, False: Qt.DashLine}
+    points = QgsVectorLayer(results["OUTPUT_POINTS"], "tops", "ogr")
+    context.layerToLoadOnCompletionDetails(results["OUTPUT_POINTS"]).postProcessor().postProcessLayer(
+        points, context, feedback)
+    assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
+
+
+@pytest.mark.parametrize("case", ["no-camera", "view-mismatch", "missing-field", "negative-height",
+                                  "turbine-without-hub", "use-z-without-z"])
+def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    parameters = overlay_parameters(rendered, layer, tmp_path)
+    if case == "no-camera":
+        plain = write_geotiff(tmp_path / "plain.tif", np.zeros((40, 60), np.float32), (0, 1, 0, 40, 0, -1), 32635)
+        parameters["DISTANCE"] = str(plain)
+        expected = r"DISTANCE: .*plain\.tif has no camera metadata; give a distance raster written by " \
+                   r"perspective:render"
+    elif case == "view-mismatch":
+        parameters["VIEW"] = str(rendered["turned_view"])
+        expected = r"VIEW: was rendered with another camera than DISTANCE: AZIMUTH 2 instead of 0"
+    elif case == "missing-field":
+        parameters["HEIGHT_FIELD"] = "height_m"
+        expected = r"HEIGHT_FIELD: FEATURES has no field 'height_m'; give one of: h, name, hub, rotor"
+    elif case == "negative-height":
+        parameters["FEATURES"] = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [-5.0, "m", 1, 1])])
+        expected = r"HEIGHT_FIELD: feature 1 has -5 m; heights are metres above the ground, 0 or more"
+    elif case == "turbine-without-hub":
+        parameters.update(KIND=1, ROTOR_DIAMETER_FIELD="rotor")
+        expected = r"HUB_HEIGHT_FIELD: is needed for KIND turbine"
+    else:
+        parameters["USE_Z"] = True
+        expected = r"USE_Z: FEATURES has no Z values"
+    import re
+
+    text = failure_text("perspective:overlay", parameters)
+    assert re.search(expected, text), text
+    assert not (tmp_path / "lines.gpkg").exists()
+
+
+# ---------------------------------------------------------------- compare
+
+
+def test_compare_a_mound(qgis_app, rendered, tmp_path):
+    results = run("perspective:compare", {
+        "EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]), "TOLERANCE": 1.0,
+        "OUTPUT_CHANGE": str(tmp_path / "change.tif"), "OUTPUT_SUMMARY": str(tmp_path / "summary.csv")})
+    change = gdal.Open(results["OUTPUT_CHANGE"])
+    band = change.GetRasterBand(1)
+    assert gdal.GetDataTypeName(band.DataType) == "Byte" and (change.RasterXSize, change.RasterYSize) == (600, 400)
+    classes = band.ReadAsArray()
+    assert set(np.unique(classes)) == {0, 1, 3}
+    assert change.GetGeoTransform() == pytest.approx(RenderCamera.from_raster(rendered["distance"]).film_geotransform())
+    assert results["CHANGED_PIXELS"] == int((classes > 0).sum()) > 0
+    assert results["CHANGED_SHARE"] == pytest.approx((classes > 0).mean())
+    assert results["CLASS_3_PIXELS"] == int((classes == 3).sum()) > 0
+    assert results["SKYLINE_COLUMNS_MOVED"] > 0 and results["SKYLINE_MAX_RISE_DEG"] > 0.3
+    assert results["SKYLINE_MAX_FALL_DEG"] == 0.0 and results["CHANGED_SOLID_ANGLE_DEG2"] > 0
+    table = read_layer(results["OUTPUT_SUMMARY"])
+    row, = rows(table)
+    assert float(row["changed_pixels"]) == results["CHANGED_PIXELS"]
+    assert float(row["skyline_max_rise_deg"]) == pytest.approx(results["SKYLINE_MAX_RISE_DEG"])
+    # the legend: a .qml beside the raster names the five classes
+    qml = (tmp_path / "change.qml").read_text()
+    for label in ("unchanged", "new terrain in front", "terrain removed", "sky now hidden", "open to the sky"):
+        assert label in qml
+
+
+def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
+    results = run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["distance"]),
+                                          "OUTPUT_CHANGE": str(tmp_path / "same.tif")})
+    assert not gdal.Open(results["OUTPUT_CHANGE"]).ReadAsArray().any()
+    assert results["CHANGED_PIXELS"] == 0 and results["SKYLINE_COLUMNS_MOVED"] == 0
+
+
+@pytest.mark.parametrize("case", ["mismatch", "no-camera", "output-is-input"])
+def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
+    import re
+
+    parameters = {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["turned"]),
+                  "OUTPUT_CHANGE": str(tmp_path / "change.tif")}
+    expected = r"PROPOSED: was rendered with another camera than EXISTING: AZIMUTH 2 instead of 0; render both"
+    if case == "no-camera":
+        plain = write_geotiff(tmp_path / "plain.tif", np.zeros((40, 60), np.float32), (0, 1, 0, 40, 0, -1), 32635)
+        parameters["EXISTING"] = str(plain)
+        expected = r"EXISTING: .*has no camera metadata"
+    elif case == "output-is-input":
+        parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["mound"]))
+        expected = r"OUTPUT_CHANGE: .* is an input of this comparison"
+    before = rendered["mound"].read_bytes()
+    text = failure_text("perspective:compare", parameters)
+    assert re.search(expected, text), text
+    assert rendered["mound"].read_bytes() == before
