@@ -227,6 +227,7 @@ struct Scene {
     const Outputs* outputs = nullptr;
     const Sampling* sampling = nullptr;
     double eye = 0.0;                 // eye height, metres
+    double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
 };
 
 class ColumnRenderer {
@@ -307,6 +308,7 @@ private:
         horizon_ = camera_.image_height;
         skyline_ = camera_.image_height;  // terrain below the image's bottom edge can neither show nor stop the march
         class_hint_ = 0;
+        gap_row_ = infinity;
         place_knots(sin_az_, cos_az_, knot_col_, knot_row_);
         if (skips_) bound_heights();
         march();
@@ -765,6 +767,7 @@ private:
                     }
                     continue;
                 }
+                note_nodata(step);
             } else if (c >= -2.0 && r >= -2.0 && c <= last_col_ && r <= last_row_) {
                 z = bilinear_edge(grid, col_at, row_at);
                 if (!std::isnan(z)) {
@@ -772,12 +775,26 @@ private:
                     s.valid = true;
                     continue;
                 }
+                // NaN within the level's extent is nodata; beyond it (up to 2 cells out) there is no terrain.
+                if (col_at >= -0.5 && row_at >= -0.5 && col_at <= grid.cols - 0.5 && row_at <= grid.rows - 0.5) {
+                    note_nodata(step);
+                }
             } else {
                 s.exit_row = infinity;  // off the DEM, and so is all beyond it
             }
             s.row = infinity;
             s.valid = false;
         }
+    }
+
+    // A sample at `step` read nodata: what the nodata hides may be as high as the highest known height
+    // of the DEM, anywhere from the step before (at most the level's longest step nearer) to this one.
+    // gap_row_ keeps the highest image row (smallest row number) that such terrain could reach.
+    void note_nodata(const Step& step) {
+        if (std::isnan(scene_.nodata_top)) return;
+        const double longest = options_.max_step_cells * options_.cell_size * std::ldexp(1.0, step.level);
+        const double from = std::max(step.distance - longest, sampling_.first());
+        gap_row_ = std::min(gap_row_, highest_row(scene_.nodata_top, std::min(from, step.distance), step.distance));
     }
 
     // Walks the column front to back. Samples that lie well below the
@@ -1100,7 +1117,16 @@ private:
     // horizontal (0) to the top of the image (15). Grade g starts at
     // e = g T / 16 (T the elevation of the image's top edge on the axis), so at
     // row H/2 - 0.5 - sqrt(f^2 + x^2) tan(g T / 16) / p.
+    //
+    // A column that crossed nodata first flags as gaps the rows still open whose line of sight
+    // the nodata could block (those at or below gap_row_): only rows above it are known to be sky.
     void finish_column(int column) {
+        if (gap_row_ < infinity) {
+            const double first = gap_row_ - 0.5;
+            int top = 0;
+            if (first > 0.0) top = first < horizon_ ? static_cast<int>(std::ceil(first)) : horizon_;
+            if (top < horizon_) flag_gap(top);
+        }
         if (!tile_.view.empty()) {
             const double reach = std::hypot(camera_.focal_length_mm, film_x_) / camera_.pixel_mm();
             int end = horizon_;  // rows [start, end) take grade g
@@ -1228,6 +1254,7 @@ private:
     double film_x_ = 0.0;
     int horizon_ = 0;
     double skyline_ = infinity;
+    double gap_row_ = infinity;  // highest row that terrain hidden by nodata the column crossed could reach
     double samples_ = 0.0;
 };
 
@@ -1325,8 +1352,30 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     const Pyramid dem_levels(dem, Reduce::Mean, levels_within_reach(options, camera));
     Pyramid shade_levels;
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
+    // With nodata, the max levels take each nodata node as the highest known height, so that the
+    // shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
+    float known_top = -std::numeric_limits<float>::infinity();
+    bool nodata = false;
+    const std::size_t cells = static_cast<std::size_t>(dem.rows) * dem.cols;
+    for (std::size_t k = 0; k < cells; ++k) {
+        const float z = dem.data[k];
+        if (std::isfinite(z)) {
+            known_top = std::max(known_top, z);
+        } else {
+            nodata = true;
+        }
+    }
+    std::vector<float> filled;
+    Grid highest_base = dem;
+    if (nodata) {
+        filled.assign(dem.data, dem.data + cells);
+        for (float& z : filled) {
+            if (!std::isfinite(z)) z = known_top;
+        }
+        highest_base.data = filled.data();
+    }
     Pyramid highest;
-    if (options.early_exit || options.refine_peaks) highest = Pyramid(dem, Reduce::Max, max_levels);
+    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
 
     const Sampling sampling(options, camera, map, dem_levels.levels());
     Scene scene;
@@ -1339,6 +1388,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     scene.options = &options;
     scene.outputs = &outputs;
     scene.eye = ground + options.observer_height;
+    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
 
     Summary summary;
     summary.ground_height = ground;
