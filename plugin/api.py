@@ -7,6 +7,7 @@ lower-case keys of the Processing algorithm's parameters, and every
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _core, frames, palette, raster_io
+from . import _core, frames, limits, outputs as output_paths, palette, raster_io
 
 __version__ = "0.1.0"
 
@@ -25,6 +26,24 @@ FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bi
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
 GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodata: unknown, flagged
+# How the core decides gaps (recorded in the metadata as GAPS).
+GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when its line of sight meets terrain "
+             "right behind nodata, or meets no terrain but passed nodata at a distance where the highest known "
+             "height of the DEM window could rise above it; only lines of sight clear of that are sky")
+# Bytes a DEM window cell costs while a render runs, besides the cell's raw value as read: the heights
+# (float32) and the read's two byte-wide temporaries, the hillshade (float32, with a view), and the
+# core's pyramids (mean and max levels of the heights, mean levels of the hillshade: a third of a
+# float32 each). Measured: within the estimate (see tests/core/test_wrong_answers.py).
+WINDOW_BYTES = {"heights": 4 + 2, "shade": 4, "pyramids": 3 * 4 / 3}
+LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
+    "": 1.0, "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0,
+    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
+    "us survey foot": 1200.0 / 3937.0, "us-ft": 1200.0 / 3937.0, "ftus": 1200.0 / 3937.0,
+    "us_survey_foot": 1200.0 / 3937.0, "foot_us": 1200.0 / 3937.0,
+    "cm": 0.01, "centimetre": 0.01, "centimetres": 0.01, "centimeter": 0.01, "centimeters": 0.01,
+    "mm": 0.001, "millimetre": 0.001, "millimetres": 0.001, "millimeter": 0.001, "millimeters": 0.001,
+    "dm": 0.1, "km": 1000.0, "kilometre": 1000.0, "kilometres": 1000.0, "kilometer": 1000.0,
+}
 
 
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
@@ -103,13 +122,52 @@ class RenderResult:
     timings: dict = field(default_factory=dict)
 
 
+def _available_memory() -> float | None:
+    """Bytes this process can still allocate: the physical memory free and, under a limit on the
+    address space (ulimit -v), what the limit leaves; None when unknown."""
+    try:
+        available = float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError):
+        return None
+    try:
+        import resource
+
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if limit != resource.RLIM_INFINITY:
+            with open("/proc/self/statm", encoding="ascii") as statm:
+                used = int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            available = min(available, float(limit - used))
+    except (ImportError, OSError, ValueError):
+        pass
+    return available
+
+
+def _image_bytes(width: int, height: int, outputs) -> int:
+    per_pixel = {"view": 2, "distance": 4, "classes": 1}  # the view carries its mask
+    return width * height * (sum(per_pixel[name] for name in outputs) or 1)
+
+
+def _check_window_memory(window, info, outputs, pixels: int) -> None:
+    """Refuse, before reading it, a DEM window that would not fit in memory with the image."""
+    available = _available_memory()
+    if available is None:
+        return
+    raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
+    per_cell = raw + WINDOW_BYTES["heights"] + WINDOW_BYTES["pyramids"] + (WINDOW_BYTES["shade"] if "view" in outputs else 0)
+    cells = window.xsize * window.ysize
+    needed = cells * per_cell + pixels * (sum({"view": 2, "distance": 4, "classes": 1}[n] for n in outputs) or 1)
+    if needed > 0.8 * available:
+        raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
+                                             f"needs {needed / 2**30:.1f} GiB with the image, more than the "
+                                             f"{available / 2**30:.1f} GiB free; shorten MAX_DISTANCE, use a coarser "
+                                             "DEM (gdalwarp -tr), or make the image narrower")
+
+
 def _check_memory(width: int, height: int, outputs) -> None:
     """Refuse up front an image whose arrays would not fit in the memory there is."""
-    per_pixel = {"view": 2, "distance": 4, "classes": 1}  # the view carries its mask
-    needed = width * height * (sum(per_pixel[name] for name in outputs) or 1)
-    try:
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError):
+    needed = _image_bytes(width, height, outputs)
+    available = _available_memory()
+    if available is None:
         return
     if needed > 0.8 * available:
         raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.1f} GiB "
@@ -134,6 +192,15 @@ def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=No
         raise ParameterError(key, f"must be more than {above:g}; got {number:g}")
     if below is not None and number >= below:
         raise ParameterError(key, f"must be less than {below:g}; got {number:g}")
+    return number
+
+
+def _ranged(key: str, value, integer=False):
+    """A number within the range the Processing parameter `key` declares (limits.NUMBERS)."""
+    number = _number(key, value, integer=integer)
+    problem = limits.out_of_range(key.upper(), number)
+    if problem:
+        raise ParameterError(key, problem)
     return number
 
 
@@ -211,15 +278,62 @@ def _farthest(info: raster_io.RasterInfo, frame: frames.ObserverFrame) -> float:
     return float(distance.max()) if distance.size else math.inf
 
 
+def _dem_unit(info: raster_io.RasterInfo) -> tuple[float, str]:
+    """Metres per unit of the DEM's heights, from the unit GDAL reports, and a note for the
+    metadata ('' for metres or no unit); an unknown unit is refused."""
+    unit = info.unit.strip()
+    factor = LENGTH_UNITS.get(unit.lower())
+    if factor is None:
+        raise ParameterError("dem", f"its heights are in '{unit}' (the band's unit), which is no length unit this "
+                                    "renderer knows; give heights in metres or feet, or, if they are metres, set "
+                                    "the unit (gdal_edit.py -units m)")
+    return factor, ("" if factor == 1.0 else f"heights in '{unit}', converted to metres (x {factor:.10g})")
+
+
+def _on_the_dem_longitudes(info: raster_io.RasterInfo, crs_wkt: str, point):
+    """`point` with its longitude turned by 360 degrees onto the DEM where that places it there
+    (an observer at 180.01 on a -180 to 180 DEM, at -0.5 on a 0 to 360 one)."""
+    if len(info.geotransform) != 6 or not frames.in_degrees(frames.crs_of(crs_wkt)):
+        return point
+    for turn in (0.0, 360.0, -360.0):
+        px, py = raster_io.geo_to_pixel(info.geotransform, point[0] + turn, point[1])
+        if 0.0 <= px <= info.width and 0.0 <= py <= info.height:
+            return point[0] + turn, point[1]
+    return point
+
+
+POLE_CLEARANCE = 110500.0  # metres per degree of latitude, at the least (the meridian's arc is 110.57-111.69 km)
+
+
+def _check_pole(frame: frames.ObserverFrame, reach: float, cell_size: float) -> None:
+    """Refuse a view over a pole of a geographic DEM: its cells degenerate there (one column is
+    a point), so that no local cell size or hillshade holds."""
+    if not frames.in_degrees(frame.dem_crs):
+        return
+    clearance = (90.0 - abs(frame.latitude)) * POLE_CLEARANCE
+    if reach < clearance and math.isfinite(cell_size) and cell_size > 0.0:
+        return
+    pole = "north" if frame.latitude > 0 else "south"
+    raise ParameterError("observer", f"at latitude {frame.latitude:.6g} the view reaches the {pole} pole (about "
+                                     f"{clearance / 1000.0:.3g} km away, within the reach), where the cells of a "
+                                     "geographic DEM degenerate; reproject the DEM to a polar CRS (gdalwarp -t_srs "
+                                     f"{'EPSG:3413' if pole == 'north' else 'EPSG:3031'}), or shorten MAX_DISTANCE")
+
+
 def _window_of(info: raster_io.RasterInfo, frame: frames.ObserverFrame, camera: Camera, reach: float):
     """The DEM window covering the view wedge out to `reach`, with a margin of cells."""
     fx, fy = frames.wedge_outline(camera.azimuth, 0.5 * camera.horizontal_fov, reach)
     gx, gy = frame.from_frame(fx, fy)
     px, py = raster_io.geo_to_pixel(info.geotransform, gx, gy)
     finite = np.isfinite(px) & np.isfinite(py)
-    x0 = max(0, int(math.floor(np.min(px[finite]))) - WINDOW_MARGIN)
+    x0 = int(math.floor(np.min(px[finite]))) - WINDOW_MARGIN
+    x1 = int(math.ceil(np.max(px[finite]))) + WINDOW_MARGIN
+    if info.wraps and frames.in_degrees(frame.dem_crs) and (x0 < 0 or x1 > info.width):
+        # A global grid: the window runs on round the other side (read_window reads it so), at most once round.
+        x1 = min(x1, x0 + info.width)
+    else:
+        x0, x1 = max(0, x0), min(info.width, x1)
     y0 = max(0, int(math.floor(np.min(py[finite]))) - WINDOW_MARGIN)
-    x1 = min(info.width, int(math.ceil(np.max(px[finite]))) + WINDOW_MARGIN)
     y1 = min(info.height, int(math.ceil(np.max(py[finite]))) + WINDOW_MARGIN)
     return raster_io.Window(x0, y0, max(1, x1 - x0), max(1, y1 - y0)), fx, fy
 
@@ -248,6 +362,21 @@ def _jacobian(info, frame, pixel: float, line: float):
     return fx[1] - fx[0], fx[3] - fx[2], fy[1] - fy[0], fy[3] - fy[2]
 
 
+def _out_of_memory_is_an_error(key: str):
+    """Turn a MemoryError left (a check's estimate fell short) into a ParameterError naming `key`."""
+    def decorate(function):
+        @functools.wraps(function)
+        def wrapped(*args, **kwargs):
+            try:
+                return function(*args, **kwargs)
+            except MemoryError:
+                raise ParameterError(key, "ran out of memory; shorten MAX_DISTANCE, use a coarser DEM (gdalwarp -tr), "
+                                          "make the image narrower or ask for fewer outputs") from None
+        return wrapped
+    return decorate
+
+
+@_out_of_memory_is_an_error("max_distance")
 def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observer_height=1.5,
            target=None, target_crs=None, azimuth=None, hillshade=None, hillshade_band=1,
            hillshade_crs=None, light_azimuth=None, light_altitude=45.0, focal_length=34.0,
@@ -320,10 +449,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
 
-    focal_length = _number("focal_length", focal_length, above=0)
-    film_width = _number("film_width", film_width, above=0)
-    film_height = _number("film_height", film_height, above=0)
-    image_width = _number("image_width", image_width, minimum=1, integer=True)
+    focal_length = _ranged("focal_length", focal_length)
+    film_width = _ranged("film_width", film_width)
+    film_height = _ranged("film_height", film_height)
+    image_width = _ranged("image_width", image_width, integer=True)
     image_height = int(round(image_width * film_height / film_width))
     if image_height < 1:
         raise ParameterError("image_width", f"gives an image {image_width} x {image_height} px; make it wider")
@@ -333,10 +462,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                              f"across, too close to 180; use at least "
                                              f"{_shortest_focal_length(film_width):.2f} mm")
     _check_memory(image_width, image_height, outputs)
-    observer_height = _number("observer_height", observer_height, minimum=0)
-    max_distance = _number("max_distance", max_distance, above=0)
-    refraction = _number("refraction", refraction, above=-1, below=1)
-    light_altitude = _number("light_altitude", light_altitude, minimum=0, maximum=90)
+    observer_height = _ranged("observer_height", observer_height)
+    max_distance = _ranged("max_distance", max_distance)
+    refraction = _ranged("refraction", refraction)
+    light_altitude = _ranged("light_altitude", light_altitude)
     dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
     breaks = parse_breaks(distance_breaks, max_distance)
     try:
@@ -355,12 +484,19 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         raise ParameterError("dem", f"{info.path} is not georeferenced; it needs a geotransform and a CRS")
     crs_wkt = _dem_crs(info, dem_crs)
 
+    unit_factor, unit_note = _dem_unit(info)
     obs = _in_crs("observer", _point("observer", observer), observer_crs or crs_wkt, crs_wkt)
+    obs = _on_the_dem_longitudes(info, crs_wkt, obs)
     px, py = raster_io.geo_to_pixel(info.geotransform, *obs)
     if not (0.0 <= px <= info.width and 0.0 <= py <= info.height):
         raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) in the DEM's CRS lies outside the DEM "
                                          f"({info.width} x {info.height} cells); place it on the DEM")
-    frame = frames.observer_frame(crs_wkt, *obs)
+    try:
+        frame = frames.observer_frame(crs_wkt, *obs)
+    except Exception as error:  # pyproj raises several types for points it cannot place
+        source = "the dem_crs given" if dem_crs else "the DEM's CRS"
+        raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) is no point on the earth in {source} "
+                                         f"({error}); check the DEM's CRS and the observer") from None
 
     if target is not None and azimuth is not None:
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
@@ -377,15 +513,18 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
     camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis)
 
-    dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
-    cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
-    # Nothing lies beyond the DEM: a reach past its farthest point marches (and maps) no farther.
-    reach = min(max_distance, _farthest(info, frame) + (WINDOW_MARGIN + 1) * cell_size)
+    with np.errstate(invalid="ignore"):
+        dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
+        cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
+        # Nothing lies beyond the DEM: a reach past its farthest point marches (and maps) no farther.
+        reach = min(max_distance, _farthest(info, frame) + (WINDOW_MARGIN + 1) * cell_size)
+    _check_pole(frame, reach, cell_size)
     window, fx, fy = _window_of(info, frame, camera, reach)
     if read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
+    _check_window_memory(window, info, outputs, image_width * image_height)
     try:
-        heights = raster_io.read_window(info.path, dem_band, window)
+        heights = raster_io.read_window(info.path, dem_band, window, factor=unit_factor)
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     map_col, map_row, origin, step = _frame_map(info, frame, window, fx, fy)
@@ -427,6 +566,11 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
 
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
                          breaks, curvature, refraction, shade_source, dem_band)
+    if info.scale != 1.0 or info.offset != 0.0:
+        metadata["DEM_SCALE_OFFSET"] = f"heights = stored value * {info.scale:g} + {info.offset:g} (the band's own)"
+    if unit_note:
+        metadata["DEM_UNIT"] = unit_note
+    metadata["GAPS"] = GAPS_RULE
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted({**SAMPLING_DEFAULTS, **options}.items()))
     return RenderResult(
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
@@ -447,14 +591,51 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarra
         info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
     try:
         if same_grid and frames.crs_of(shade_crs) == frames.crs_of(dem_crs_wkt):
-            return raster_io.read_window(info.path, band, window)
-        g = dem_info.geotransform
-        x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-        grid = (float(x0), g[1], g[2], float(y0), g[4], g[5])
-        return raster_io.read_on_grid(info.path, band, grid, window.xsize, window.ysize, dem_crs_wkt,
-                                      source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
+            shade = raster_io.read_window(info.path, band, window)
+        else:
+            _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window)
+            g = dem_info.geotransform
+            x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
+            grid = (float(x0), g[1], g[2], float(y0), g[4], g[5])
+            shade = raster_io.read_on_grid(info.path, band, grid, window.xsize, window.ysize, dem_crs_wkt,
+                                           source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
     except raster_io.RasterError as error:
         raise ParameterError("hillshade", str(error)) from None
+    known = np.isfinite(shade)
+    lowest = float(shade.min(where=known, initial=np.inf))
+    highest = float(shade.max(where=known, initial=-np.inf))
+    del known
+    if lowest < -0.5 or highest > 255.5:
+        raise ParameterError("hillshade", f"its values run from {lowest:g} to {highest:g} where the view "
+                                          "reads it, outside the brightness range 0 to 255; give a shaded relief "
+                                          "(QGIS's Hillshade, or gdaldem hillshade), or leave HILLSHADE empty to "
+                                          "have one computed")
+    return shade
+
+
+def _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window) -> None:
+    """Refuse a hillshade whose extent does not hold the DEM window the view reads (the margin
+    of cells read beyond the view wedge excepted)."""
+    inset = float(WINDOW_MARGIN + 1)
+    t = np.linspace(0.0, 1.0, 33)
+    left, right = window.xoff + min(inset, 0.5 * window.xsize), window.xoff + window.xsize - min(inset, 0.5 * window.xsize)
+    top, bottom = window.yoff + min(inset, 0.5 * window.ysize), window.yoff + window.ysize - min(inset, 0.5 * window.ysize)
+    pixel = np.concatenate([left + (right - left) * t, np.full_like(t, right), right - (right - left) * t,
+                            np.full_like(t, left)])
+    line = np.concatenate([np.full_like(t, top), top + (bottom - top) * t, np.full_like(t, bottom),
+                           bottom - (bottom - top) * t])
+    gx, gy = raster_io.pixel_to_geo(dem_info.geotransform, pixel, line)
+    try:
+        sx, sy = frames.transform_points(gx, gy, dem_crs_wkt, shade_crs)
+    except Exception:  # pyproj: points the hillshade's CRS cannot hold
+        sx = sy = np.full_like(gx, np.nan)
+    with np.errstate(invalid="ignore"):
+        hx, hy = raster_io.geo_to_pixel(info.geotransform, sx, sy)
+        inside = (hx >= -1.0) & (hx <= info.width + 1.0) & (hy >= -1.0) & (hy <= info.height + 1.0)
+    if not np.all(inside):
+        raise ParameterError("hillshade", f"{info.path} does not cover the part of the DEM that the view reads; "
+                                          "give a hillshade of the whole DEM (QGIS's Hillshade run on the DEM), "
+                                          "or leave HILLSHADE empty to have one computed")
 
 
 def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_distance, breaks, curvature,
@@ -496,18 +677,24 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
     }
 
 
+@_out_of_memory_is_an_error("image_width")
 def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dict:
     """Write the outputs asked for as GeoTIFFs, each atomically. Returns {name: path}.
 
-    A destination equal to one of the render's input files is refused, so no
-    input is ever overwritten.
+    The paths pass the checks of :mod:`outputs` first, as the Processing
+    algorithm's do: a path of its own for each output, a .tif name, no input
+    of the render, and nothing at the path but a writable regular file (or
+    nothing); missing folders are created.
     """
     wanted = {"view": view, "distance": distance, "classes": classes}
     for name, path in wanted.items():
-        if path and os.path.realpath(str(path)) in result.inputs:
-            raise ParameterError(f"output_{name}", f"{path} is an input of this render; choose another file")
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
+    try:
+        checked = output_paths.check_destinations(wanted, result.inputs)
+    except output_paths.OutputError as error:
+        raise ParameterError(error.parameter, error.detail) from None
+    view, distance, classes = (checked.get(name) for name in ALL_OUTPUTS)
     common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata)
     written = {}
     if view:

@@ -35,6 +35,16 @@ def transform_point(point, source, target) -> tuple[float, float]:
     return float(x), float(y)
 
 
+def transform_points(x, y, source, target):
+    """Arrays of points (x, y) from CRS `source` to CRS `target`, axis order x/east first; inf where
+    a point has no place in `target`."""
+    source, target = crs_of(source), crs_of(target)
+    if source == target:
+        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    transformer = pyproj.Transformer.from_crs(source, target, always_xy=True)
+    return transformer.transform(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+
+
 def gaussian_radius(ellipsoid: pyproj.crs.Ellipsoid, latitude: float) -> float:
     """Gaussian mean radius of curvature sqrt(M N) at `latitude` (degrees), metres.
 
@@ -58,6 +68,7 @@ class ObserverFrame:
     longitude: float
     latitude: float
     earth_radius: float
+    origin_x: float = math.nan  # the observer's x in the DEM's CRS: longitudes come back within 180 degrees of it
 
     def to_frame(self, x, y):
         """DEM-CRS coordinates (arrays or scalars) to frame metres (east, north)."""
@@ -67,13 +78,26 @@ class ObserverFrame:
     def from_frame(self, x, y):
         """Frame metres (east, north) to DEM-CRS coordinates."""
         transformer = pyproj.Transformer.from_crs(self.frame_crs, self.dem_crs, always_xy=True)
-        return transformer.transform(x, y)
+        gx, gy = transformer.transform(x, y)
+        if math.isfinite(self.origin_x) and in_degrees(self.dem_crs):
+            # Longitudes are a circle: the one nearest the observer's, so that a view across the
+            # antimeridian (or 0 on a 0-360 grid) stays one contiguous stretch of the DEM's x.
+            gx = self.origin_x + (np.asarray(gx, dtype=float) - self.origin_x + 180.0) % 360.0 - 180.0
+        return gx, gy
 
     def azimuth_to(self, x: float, y: float) -> tuple[float, float]:
         """True azimuth (degrees clockwise from north, 0 to 360) and map distance (metres)
         from the observer to DEM-CRS point (x, y)."""
         fx, fy = self.to_frame(x, y)
         return math.degrees(math.atan2(fx, fy)) % 360.0, math.hypot(fx, fy)
+
+
+def in_degrees(crs: pyproj.CRS) -> bool:
+    """True for a geographic CRS whose x (longitude) is in degrees."""
+    if not crs.is_geographic:
+        return False
+    axes = crs.axis_info
+    return bool(axes) and all("degree" in (axis.unit_name or "") for axis in axes[:2])
 
 
 def observer_frame(dem_crs, x: float, y: float) -> ObserverFrame:
@@ -91,7 +115,7 @@ def observer_frame(dem_crs, x: float, y: float) -> ObserverFrame:
         name="Perspective Relief observer frame",
     )
     radius = gaussian_radius(geographic.ellipsoid, latitude)
-    return ObserverFrame(dem_crs, frame_crs, float(longitude), float(latitude), radius)
+    return ObserverFrame(dem_crs, frame_crs, float(longitude), float(latitude), radius, float(x))
 
 
 def wedge_outline(axis: float, half_angle: float, reach: float, spacing_degrees: float = 1.0):

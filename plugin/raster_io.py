@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from osgeo import gdal, osr
 
+from .outputs import new_file_mode, not_replaceable
+
 gdal.UseExceptions()
 
 
@@ -41,6 +43,19 @@ class RasterInfo:
     crs_wkt: str
     nodata: float | None
     data_type: str
+    scale: float = 1.0   # GDAL's band scale and offset: value = raw * scale + offset
+    offset: float = 0.0
+    unit: str = ""       # GDAL's band unit ("" when the file names none)
+
+    @property
+    def wraps(self) -> bool:
+        """True for a north-up grid whose columns go once round the earth in degrees (a global geographic
+        DEM, -180 to 180 or 0 to 360): a window may then run past its first or last column and on
+        round the other side."""
+        if len(self.geotransform) != 6 or self.geotransform[2] != 0.0 or self.geotransform[4] != 0.0:
+            return False
+        span = abs(self.width * self.geotransform[1])
+        return abs(span - 360.0) < 0.5 * abs(self.geotransform[1])
 
 
 def _open(path: str) -> gdal.Dataset:
@@ -68,6 +83,9 @@ def describe(path: str, band: int = 1) -> RasterInfo:
         crs_wkt=dataset.GetProjection() or "",
         nodata=raster_band.GetNoDataValue(),
         data_type=gdal.GetDataTypeName(raster_band.DataType),
+        scale=float(raster_band.GetScale() or 1.0),
+        offset=float(raster_band.GetOffset() or 0.0),
+        unit=raster_band.GetUnitType() or "",
     )
 
 
@@ -91,25 +109,55 @@ def pixel_to_geo(geotransform, pixel, line):
     return g0 + pixel * g1 + line * g2, g3 + pixel * g4 + line * g5
 
 
-def _as_float(values: np.ndarray, nodata) -> np.ndarray:
+def _as_float(values: np.ndarray, nodata, scale: float = 1.0, offset: float = 0.0) -> np.ndarray:
+    """float32 values * scale + offset, NaN for nodata (compared before the scaling, as GDAL stores it)."""
     out = np.array(values, dtype=np.float32, order="C")
     if nodata is not None and not np.isnan(nodata):
         out[values == nodata] = np.nan
+    if scale != 1.0:
+        out *= np.float32(scale)
+    if offset != 0.0:
+        out += np.float32(offset)
     out[~np.isfinite(out)] = np.nan
     return out
 
 
-def read_window(path: str, band: int, window: Window) -> np.ndarray:
-    """Band `band` of `path` inside `window`, as C-contiguous float32 with NaN for nodata."""
+def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:
+    """(first column, count) of the reads that make `window`'s columns, taken modulo `width` (the grid
+    goes round the earth), left to right."""
+    pieces = []
+    column, left = window.xoff, window.xsize
+    while left > 0:
+        start = column % width
+        count = min(left, width - start)
+        pieces.append((start, count))
+        column += count
+        left -= count
+    return pieces
+
+
+def read_window(path: str, band: int, window: Window, scale: bool = True, factor: float = 1.0) -> np.ndarray:
+    """Band `band` of `path` inside `window`, as C-contiguous float32 with NaN for nodata.
+
+    With `scale`, GDAL's band scale and offset are applied; the result is then multiplied by
+    `factor` (a unit conversion). A window running past the first or last column is read round
+    the other side, for a grid that goes round the earth (RasterInfo.wraps).
+    """
     dataset = _open(path)
     raster_band = dataset.GetRasterBand(band)
+    parts = []
     try:
-        values = raster_band.ReadAsArray(window.xoff, window.yoff, window.xsize, window.ysize)
+        for start, count in _column_pieces(window, dataset.RasterXSize):
+            parts.append(raster_band.ReadAsArray(start, window.yoff, count, window.ysize))
     except RuntimeError as error:
         raise RasterError(f"GDAL cannot read {path}: {error}") from None
-    if values is None:
+    if not parts or any(part is None for part in parts):
         raise RasterError(f"GDAL cannot read {path}")
-    return _as_float(values, raster_band.GetNoDataValue())
+    values = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+    del parts
+    gain = float(raster_band.GetScale() or 1.0) if scale else 1.0
+    offset = float(raster_band.GetOffset() or 0.0) if scale else 0.0
+    return _as_float(values, raster_band.GetNoDataValue(), gain * factor, offset * factor)
 
 
 def read_on_grid(path: str, band: int, geotransform, width: int, height: int, crs_wkt: str,
@@ -129,16 +177,33 @@ def read_on_grid(path: str, band: int, geotransform, width: int, height: int, cr
     target.GetRasterBand(1).SetNoDataValue(float("nan"))
     target.GetRasterBand(1).Fill(float("nan"))
     options = gdal.WarpOptions(resampleAlg="bilinear", srcSRS=source_crs_wkt or None, dstNodata=float("nan"))
+    source_band = source.GetRasterBand(band)
     try:
         one_band = gdal.Translate("", source, format="VRT", bandList=[band])
         gdal.Warp(target, one_band, options=options)
     except RuntimeError as error:
         raise RasterError(f"GDAL cannot resample {path}: {error}") from None
-    return _as_float(target.GetRasterBand(1).ReadAsArray(), None)
+    # Bilinear resampling is linear, so the band's scale and offset apply as well after it.
+    return _as_float(target.GetRasterBand(1).ReadAsArray(), None, float(source_band.GetScale() or 1.0),
+                     float(source_band.GetOffset() or 0.0))
 
 
 def _siblings(path: str) -> list[str]:
     return [path + ".aux.xml"]
+
+
+def _destination(path) -> tuple[str, int]:
+    """The absolute path to write and the mode the written file takes: an existing regular file's
+    own, else the one the umask gives a new file. Anything else at the path is refused."""
+    path = os.path.abspath(str(path))
+    reason = not_replaceable(path)
+    if reason:
+        raise RasterError(f"cannot write {path}: it {reason}")
+    try:
+        mode = os.stat(path).st_mode & 0o7777
+    except OSError:
+        mode = new_file_mode()
+    return path, mode
 
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
@@ -148,10 +213,13 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
 
     `colors`, an (n, 3) or (n, 4) uint8 array, becomes the band's colour table.
     `metadata` strings land in the file's default metadata domain. `mask`,
-    uint8 with 0 where pixels are unknown, becomes an internal mask band. A
-    failure leaves any earlier file at `path` as it was.
+    uint8 with 0 where pixels are unknown and 255 where they are known, becomes
+    an internal mask band (written as it is, no copy). A failure leaves any
+    earlier file at `path` as it was. Only a regular writable file, or nothing,
+    may be at `path` (symlinks resolved); the new file takes that file's mode,
+    or the one the umask gives.
     """
-    path = os.path.abspath(str(path))
+    path, mode = _destination(path)
     folder = os.path.dirname(path)
     if not os.path.isdir(folder):
         raise RasterError(f"the folder of {path} does not exist")
@@ -194,10 +262,11 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
                 dataset.CreateMaskBand(gdal.GMF_PER_DATASET)
             finally:
                 gdal.SetThreadLocalConfigOption("GDAL_TIFF_INTERNAL_MASK", None)
-            band.GetMaskBand().WriteArray(np.where(mask > 0, 255, 0).astype(np.uint8))
+            band.GetMaskBand().WriteArray(np.ascontiguousarray(mask, dtype=np.uint8))
         band.FlushCache()
         dataset.FlushCache()
         dataset = None
+        os.chmod(temporary, mode)
         os.replace(temporary, path)
         for sibling in _siblings(temporary):
             if os.path.exists(sibling):
@@ -217,12 +286,13 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
 
 
 def write_text(path: str, text: str) -> str:
-    """Write a small text file (a style sidecar) atomically."""
-    path = os.path.abspath(str(path))
+    """Write a small text file (a style sidecar) atomically, with the mode write_geotiff gives."""
+    path, mode = _destination(path)
     handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", dir=os.path.dirname(path))
     try:
         with os.fdopen(handle, "w", encoding="utf-8") as stream:
             stream.write(text)
+        os.chmod(temporary, mode)
         os.replace(temporary, path)
     finally:
         if os.path.exists(temporary):

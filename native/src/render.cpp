@@ -1345,7 +1345,22 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     validate(dem, shade, map, camera, options, outputs);
     double col = 0.0, row = 0.0;
     require(map.locate(0.0, 0.0, col, row), "observer: the observer is not on the frame map");
+    // An observer on the DEM's outer edge may land a rounding error outside it: it stands on the edge.
+    const double tolerance = 1e-6;
+    if (col < -0.5 && col >= -0.5 - tolerance) col = -0.5;
+    if (row < -0.5 && row >= -0.5 - tolerance) row = -0.5;
+    if (col > dem.cols - 0.5 && col <= dem.cols - 0.5 + tolerance) col = dem.cols - 0.5;
+    if (row > dem.rows - 0.5 && row <= dem.rows - 0.5 + tolerance) row = dem.rows - 0.5;
     const double ground = bilinear(dem, col, row);
+    if (std::isnan(ground) && col >= -0.5 && row >= -0.5 && col <= dem.cols - 0.5 && row <= dem.rows - 0.5) {
+        // The bilinear height needs the four nodes around the observer: say so when its own cell has one.
+        const int j = std::clamp(static_cast<int>(std::lround(col)), 0, dem.cols - 1);
+        const int i = std::clamp(static_cast<int>(std::lround(row)), 0, dem.rows - 1);
+        require(std::isnan(dem.at(i, j)),
+                "observer: the observer is too close to nodata: the height under it is interpolated from the four "
+                "nearest cell centres, and one of them has no data; move the observer a cell away from the gap, "
+                "or fill the DEM's gaps (gdal_fillnodata.py)");
+    }
     require(!std::isnan(ground), "observer: the DEM has no data under the observer; move the observer onto a "
                                  "cell with a height, or fill the DEM's gaps (gdal_fillnodata.py)");
 

@@ -530,14 +530,14 @@ def test_a_hillshade_on_another_grid_is_resampled_onto_the_dems(folder, shaded_d
 def test_an_image_too_large_for_memory_is_refused_up_front_with_its_size(folder):
     started = time.perf_counter()
     missing = str(folder / "no such dem.tif")  # the size is checked before the DEM is even opened
-    error = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0, image_width=200000)
+    error = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0, image_width=100000)
     assert time.perf_counter() - started < 1.0
-    height = round(200000 * 24 / 36)
-    assert f"200000 x {height} px" in str(error)
-    assert f"{200000 * height * 7 / 2 ** 30:.1f} GiB" in str(error)  # view + mask 2, distance 4, classes 1 byte
+    height = round(100000 * 24 / 36)
+    assert f"100000 x {height} px" in str(error)
+    assert f"{100000 * height * 7 / 2 ** 30:.1f} GiB" in str(error)  # view + mask 2, distance 4, classes 1 byte
     only_distance = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
-                                     image_width=200000, outputs=("distance",))
-    assert f"{200000 * height * 4 / 2 ** 30:.1f} GiB" in str(only_distance)
+                                     image_width=100000, outputs=("distance",))
+    assert f"{100000 * height * 4 / 2 ** 30:.1f} GiB" in str(only_distance)
 
 
 def digest(path):
@@ -676,8 +676,10 @@ def test_a_destination_that_is_a_directory_fails_cleanly(small_result, tmp_path)
     destination = tmp_path / "view.tif"
     destination.mkdir()
     (destination / "inside.txt").write_text("kept")
+    error = raises_parameter("OUTPUT_VIEW", pr.save, small_result, view=str(destination))
+    assert "view.tif is a folder" in str(error)
     with pytest.raises(raster_io.RasterError, match="view.tif"):
-        pr.save(small_result, view=str(destination))
+        raster_io.write_geotiff(str(destination), small_result.view)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["view.tif"]
     assert [p.name for p in destination.iterdir()] == ["inside.txt"]
 

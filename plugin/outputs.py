@@ -1,0 +1,104 @@
+"""Output paths: what a destination must be before anything is written to it.
+
+One set of checks for the Python API (``api.save``) and the Processing
+algorithm, so that both refuse the same paths with the same words: one path
+per output, GeoTIFF names only, never an input of the render, and only a
+regular writable file (or nothing) at the path, symlinks resolved. Missing
+folders are created once every check has passed.
+
+The standard library only; this module does not import qgis or GDAL.
+"""
+from __future__ import annotations
+
+import os
+import stat
+
+EXTENSIONS = (".tif", ".tiff")
+
+
+class OutputError(ValueError):
+    """An output path is refused. `parameter` is its Processing key, `detail` the reason and the fix."""
+
+    def __init__(self, parameter: str, detail: str):
+        self.parameter = parameter.upper()
+        self.detail = detail
+        super().__init__(f"{self.parameter}: {detail}")
+
+
+def key_of(name: str) -> str:
+    """The Processing key of output `name` ('view' gives 'OUTPUT_VIEW')."""
+    return f"OUTPUT_{name.upper()}"
+
+
+def new_file_mode() -> int:
+    """The permission bits that the process's umask gives a new file: 0o666 & ~umask."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    umask = os.umask(0o022)  # read by setting it: put it back at once
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def not_replaceable(path) -> str | None:
+    """Why what lies at `path` (symlinks resolved) must not be replaced by a new file, or None when
+    it may be: nothing is there, or a regular file that is writable. A read-only file is refused
+    by its mode bits, so for root too, as the tools users know refuse it."""
+    real = os.path.realpath(str(path))
+    try:
+        status = os.stat(real)
+    except FileNotFoundError:
+        return None
+    except OSError as error:
+        return f"cannot be examined ({error.strerror}); choose another file"
+    if stat.S_ISDIR(status.st_mode):
+        return "is a folder; give the name of a .tif file"
+    if not stat.S_ISREG(status.st_mode):
+        return "is not a regular file (a device, a FIFO or a socket); give the name of a .tif file"
+    if not status.st_mode & 0o222 or not os.access(real, os.W_OK):
+        return "is read-only; make it writable (chmod u+w) or choose another file"
+    return None
+
+
+def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True) -> dict:
+    """The absolute path of each output in `wanted` ({name: path or None}), once every check has
+    passed; raises :class:`OutputError` naming the first output refused.
+
+    `inputs` are the real paths of the render's input files. With `require_one`, no output at all
+    is refused too. With `create_folders`, the folders of the outputs are created (after the checks).
+    """
+    inputs = {os.path.realpath(str(path)) for path in inputs}
+    claimed = {}
+    checked = {}
+    for name, path in wanted.items():
+        if not path:
+            continue
+        key = key_of(name)
+        path = str(path)
+        if os.path.splitext(path)[1].lower() not in EXTENSIONS:
+            raise OutputError(key, "only GeoTIFF is written; give a .tif file name")
+        real = os.path.realpath(path)
+        if real in inputs:
+            raise OutputError(key, f"{path} is an input of this render; choose another file")
+        if real in claimed:
+            raise OutputError(key, f"{path} is also the file of {claimed[real]}; give each output its own file")
+        claimed[real] = key
+        reason = not_replaceable(path)
+        if reason:
+            raise OutputError(key, f"{path} {reason}")
+        checked[name] = (key, os.path.abspath(path))
+    if require_one and not checked:
+        raise OutputError(key_of(next(iter(wanted), "view")), "no output was asked for; give at least one")
+    if create_folders:
+        for key, path in checked.values():
+            folder = os.path.dirname(path)
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as error:
+                raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
+                                       "choose another place") from None
+    return {name: path for name, (key, path) in checked.items()}
