@@ -5,6 +5,7 @@ from qgis.core import QgsProcessingProvider
 from qgis.PyQt.QtGui import QIcon
 
 from .algorithms.compare import CompareAlgorithm
+from .algorithms.locate import LocateAlgorithm
 from .algorithms.overlay import OverlayAlgorithm
 from .algorithms.render import RenderAlgorithm
 
@@ -29,3 +30,4 @@ class PerspectiveProvider(QgsProcessingProvider):
         self.addAlgorithm(RenderAlgorithm())
         self.addAlgorithm(OverlayAlgorithm())
         self.addAlgorithm(CompareAlgorithm())
+        self.addAlgorithm(LocateAlgorithm())

@@ -13,7 +13,10 @@ def film_point_layer(points):
     from qgis.core import QgsFeature, QgsField, QgsGeometry, QgsPointXY, QgsVectorLayer
     from qgis.PyQt.QtCore import QVariant
 
+    from qgis.core import QgsCoordinateReferenceSystem
+
     layer = QgsVectorLayer("Point", "digitised", "memory")
+    layer.setCrs(QgsCoordinateReferenceSystem())  # no CRS: film millimetres
     provider = layer.dataProvider()
     provider.addAttributes([QgsField("name", QVariant.String)])
     layer.updateFields()
