@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _core, frames, palette, raster_io
+from . import _core, coverage, film_crs, frames, palette, raster_io
 
 __version__ = "0.1.0"
 
@@ -101,6 +101,7 @@ class RenderResult:
     samples: float
     levels: int
     timings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
 
 
 def _check_memory(width: int, height: int, outputs) -> None:
@@ -428,7 +429,14 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
                          breaks, curvature, refraction, shade_source, dem_band)
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted({**SAMPLING_DEFAULTS, **options}.items()))
-    return RenderResult(
+    facts, warnings = coverage.assess(
+        coverage.ground_mask(raw["view"], raw["distance"], raw["classes"], raw["mask"]),
+        dem_size=(info.width, info.height), max_distance=max_distance, reach=reach,
+        observer_height=observer_height, focal_length=focal_length, film_height=film_height)
+    metadata.update(facts)
+    if warnings:
+        metadata["WARNINGS"] = " | ".join(warnings)
+    return RenderResult(warnings=warnings,
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
         max_distance=max_distance, metadata=metadata, inputs=inputs, window=window,
@@ -493,6 +501,7 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
         "HILLSHADE": shade_source,
         "VALUE_LAYOUT": "16*s + d: d distance class 0-15 near to far, s shade class 1-15 dark to bright; "
                         "s = 0 is the sky, d its grade from the horizon (0) up (15)",
+        "FILM_CRS": film_crs.view_name(frame.longitude, frame.latitude, camera.azimuth),
     }
 
 
@@ -508,7 +517,17 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
             raise ParameterError(f"output_{name}", f"{path} is an input of this render; choose another file")
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
-    common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata)
+    for name, path in wanted.items():
+        # As the Processing algorithm does: a missing folder is made.
+        folder = os.path.dirname(os.path.abspath(str(path))) if path else ""
+        if folder and not os.path.isdir(folder):
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as error:
+                raise ParameterError(f"output_{name}", f"cannot create the folder {folder} ({error.strerror}); "
+                                                       "choose another place") from None
+    common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata,
+                  crs_wkt=film_crs.film_crs_wkt(result.metadata.get("FILM_CRS") or film_crs.FILM_CRS_PREFIX))
     written = {}
     if view:
         gaps = result.mask is not None and not result.mask.all()
@@ -516,7 +535,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
                                                   mask=result.mask if gaps else None,
                                                   description="perspective view (16 s + d)", **common)
     if distance:
-        written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"),
+        written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"), unit="m",
                                                       description="distance from the observer (m)", **common)
     if classes:
         written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=GAP_CLASS,
@@ -526,11 +545,5 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None) -> dic
 
 
 def class_colors(table: np.ndarray) -> np.ndarray:
-    """Colour table of the distance-class layer, 256 entries: class k (1-16) takes
-    the palette's mid-shade colour of distance class k - 1, 0 (sky) the horizon's
-    sky colour, and GAP_CLASS a neutral grey."""
-    colors = np.full((256, 3), 128, dtype=np.uint8)
-    colors[0] = table[0]
-    mid = palette.DISTANCE_CLASSES * ((palette.SHADE_CLASSES + 1) // 2)
-    colors[1:palette.DISTANCE_CLASSES + 1] = table[mid:mid + palette.DISTANCE_CLASSES]
-    return colors
+    """Colour table of the distance-class layer (see :func:`palette.class_colors`)."""
+    return palette.class_colors(table)

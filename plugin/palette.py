@@ -149,4 +149,92 @@ def class_labels(breaks, max_distance: float) -> list[str]:
 
 
 def _metres(value: float) -> str:
-    return f"{value:,.0f}" if value >= 10 or value == 0 else f"{value:g}"
+    return f"{value:,.0f}" if value >= 10 or value == 0 else f"{value:.2g}"
+
+
+# The distance-class layer's ramp: viridis (van der Walt and Smith, CC0) at 16
+# even steps, near (dark violet) to far (yellow). Lightness rises steadily, so
+# the order reads in grey too, and neighbouring classes are at least 9 CIELAB
+# units apart (the view's own palette keeps its classes 2 to 3 units apart,
+# which shows only a few bands at a glance).
+CLASS_RAMP = np.array([
+    (0x44, 0x01, 0x54), (0x48, 0x1a, 0x6c), (0x47, 0x2f, 0x7d), (0x41, 0x44, 0x87),
+    (0x39, 0x56, 0x8c), (0x31, 0x68, 0x8e), (0x2a, 0x78, 0x8e), (0x23, 0x88, 0x8e),
+    (0x1f, 0x98, 0x8b), (0x22, 0xa8, 0x84), (0x35, 0xb7, 0x79), (0x54, 0xc5, 0x68),
+    (0x7a, 0xd1, 0x51), (0xa5, 0xdb, 0x36), (0xd2, 0xe2, 0x1b), (0xfd, 0xe7, 0x25),
+], dtype=np.uint8)
+GAP_COLOR = (128, 128, 128)  # unknown pixels, where the layer shows them
+MID_SHADE = (SHADE_CLASSES + 1) // 2  # the shade class the short legend shows each distance class in
+
+
+def class_colors(table: np.ndarray) -> np.ndarray:
+    """Colour table of the distance-class layer, 256 entries: class k (1-16) takes
+    CLASS_RAMP[k - 1], 0 (sky) the view's sky colour at the horizon (table[0]),
+    and every other value a neutral grey."""
+    colors = np.full((256, 3), GAP_COLOR, dtype=np.uint8)
+    colors[0] = table[0]
+    colors[1:DISTANCE_CLASSES + 1] = CLASS_RAMP
+    return colors
+
+
+def sky_grade_angles(focal_length: float, film_height: float) -> list[float]:
+    """Elevation (degrees above the horizon, on the optical axis) where each of the
+    16 sky grades begins, and where the last ends (the image's top edge): 17 values."""
+    top = math.degrees(math.atan(0.5 * film_height / focal_length))
+    return [top * g / DISTANCE_CLASSES for g in range(DISTANCE_CLASSES + 1)]
+
+
+def view_labels(breaks, max_distance: float, focal_length: float, film_height: float) -> list[str]:
+    """Legend labels of the view's 256 values 16 s + d: the sky's grades by the
+    elevation of the line of sight, the ground's by distance range and shade class."""
+    angles = sky_grade_angles(focal_length, film_height)
+    ranges = class_labels(breaks, max_distance)
+    labels = [f"sky {angles[d]:.1f}–{angles[d + 1]:.1f}° above the horizon" for d in range(DISTANCE_CLASSES)]
+    for s in range(1, SHADE_CLASSES + 1):
+        shade = " (darkest)" if s == 1 else " (brightest)" if s == SHADE_CLASSES else ""
+        labels += [f"{ranges[d]}, shade {s} of {SHADE_CLASSES}{shade}" for d in range(DISTANCE_CLASSES)]
+    return labels
+
+
+def short_view_legend(breaks, max_distance: float) -> list[tuple[int, str]]:
+    """The entries of the view's short legend, as (value, label): the sky once, at
+    the horizon, and each distance class once, in its middle shade."""
+    ranges = class_labels(breaks, max_distance)
+    entries = [(0, f"sky ({DISTANCE_CLASSES} grades, horizon to top)")]
+    entries += [(int(encode(MID_SHADE, d)), f"{ranges[d]} ({SHADE_CLASSES} shades)") for d in range(DISTANCE_CLASSES)]
+    return entries
+
+
+def distance_stops(breaks, max_distance: float, low: float, high: float) -> list[tuple[float, tuple, str]]:
+    """Colour stops of the distance raster's pseudocolour ramp over its range
+    [low, high] metres, as (metres, (r, g, b), label): the class bounds inside the
+    range and its two ends, coloured as the distance-class layer colours its
+    classes (class k's bound takes CLASS_RAMP's colour at k of 16), so that both
+    layers agree and the near ground, where the classes are narrow, gets as much
+    of the ramp as the far."""
+    edges = [0.0] + [float(b) for b in breaks] + [float(max_distance)]
+    low, high = float(low), float(max(high, low))
+    ramp = CLASS_RAMP.astype(float)
+
+    def position(metres):  # 0 at the observer, 1 at the reach; linear inside each class
+        k = int(np.clip(np.searchsorted(edges, metres, side="right") - 1, 0, DISTANCE_CLASSES - 1))
+        width = edges[k + 1] - edges[k]
+        inside = (min(max(metres, edges[k]), edges[k + 1]) - edges[k]) / width if width > 0 else 0.0
+        return (k + inside) / DISTANCE_CLASSES
+
+    def color(t):
+        x = t * (DISTANCE_CLASSES - 1)
+        i = int(min(math.floor(x), DISTANCE_CLASSES - 2))
+        f = x - i
+        return tuple(int(round(c)) for c in (1 - f) * ramp[i] + f * ramp[i + 1])
+
+    values = [low] + [e for e in edges if low < e < high] + ([high] if high > low else [])
+    return [(v, color(position(v)), f"{_metres(v)} m") for v in values]
+
+
+def distance_range(distance, max_distance: float) -> tuple[float, float]:
+    """(least, greatest) finite distance of a distance raster, metres; (0, max_distance) when none is."""
+    finite = np.asarray(distance)[np.isfinite(distance)] if distance is not None else np.empty(0)
+    if finite.size == 0:
+        return 0.0, float(max_distance)
+    return float(finite.min()), float(finite.max())

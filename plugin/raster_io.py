@@ -143,13 +143,17 @@ def _siblings(path: str) -> list[str]:
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
-                  metadata: dict | None = None, description: str = "", mask: np.ndarray | None = None) -> str:
+                  metadata: dict | None = None, description: str = "", mask: np.ndarray | None = None,
+                  unit: str = "") -> str:
     """Write a one-band GeoTIFF atomically: to a temporary file beside `path`, then renamed.
 
     `colors`, an (n, 3) or (n, 4) uint8 array, becomes the band's colour table.
     `metadata` strings land in the file's default metadata domain. `mask`,
-    uint8 with 0 where pixels are unknown, becomes an internal mask band. A
-    failure leaves any earlier file at `path` as it was.
+    uint8 with 0 where pixels are unknown, becomes an internal mask band.
+    `unit` is the band's unit (e.g. 'm'). An engineering (local) CRS, which
+    GeoTIFF's keys hold only by name and unit size, is also written whole into
+    the ``.aux.xml`` beside the file, where GDAL reads it first. A failure
+    leaves any earlier file at `path` as it was.
     """
     path = os.path.abspath(str(path))
     folder = os.path.dirname(path)
@@ -179,6 +183,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         band = dataset.GetRasterBand(1)
         if description:
             band.SetDescription(description)
+        if unit:
+            band.SetUnitType(unit)
         if nodata is not None:
             band.SetNoDataValue(float(nodata))
         if colors is not None:
@@ -198,6 +204,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         band.FlushCache()
         dataset.FlushCache()
         dataset = None
+        if crs_wkt and _is_local(crs_wkt):
+            _write_pam_crs(temporary, crs_wkt)
         os.replace(temporary, path)
         for sibling in _siblings(temporary):
             if os.path.exists(sibling):
@@ -214,6 +222,19 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     if failure:
         raise RasterError(failure)
     return path
+
+
+def _is_local(crs_wkt: str) -> bool:
+    srs = osr.SpatialReference()
+    return srs.ImportFromWkt(crs_wkt) == 0 and bool(srs.IsLocal())
+
+
+def _write_pam_crs(path: str, crs_wkt: str) -> None:
+    """Put `crs_wkt` into the ``.aux.xml`` of the closed GeoTIFF `path` (a read-only
+    dataset keeps a new CRS there, and GDAL reads it before the GeoTIFF keys)."""
+    dataset = gdal.Open(path, gdal.GA_ReadOnly)
+    dataset.SetProjection(crs_wkt)
+    dataset = None
 
 
 def write_text(path: str, text: str) -> str:

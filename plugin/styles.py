@@ -1,12 +1,40 @@
-"""QGIS styles of the outputs: the labelled legend of the distance-class layer.
+"""QGIS styles of the outputs: renderers with labelled legends, ``.qml`` sidecars,
+and the short legend of the view in the layer tree.
 
-QGIS only; no array maths.
+- the view: a paletted renderer of its 256 values 16 s + d in the paper's
+  palette, each labelled (the sky's grades by elevation, the ground's by
+  distance range and shade); in a layer tree its legend is cut to the sky and
+  the 16 distance classes in their middle shade;
+- the distance raster: a pseudocolour ramp over its range, labelled in metres;
+- the distance classes: a paletted renderer, each class labelled with its range.
+
+Colours, labels and stops come from :mod:`palette` (numpy); this module only
+turns them into QGIS objects. QGIS only; no array maths.
 """
-from qgis.core import QgsPalettedRasterRenderer, QgsRasterLayer
+from qgis.core import (
+    QgsColorRampShader,
+    QgsGradientColorRamp,
+    QgsGradientStop,
+    QgsMapLayerLegendUtils,
+    QgsPalettedRasterRenderer,
+    QgsRasterLayer,
+    QgsRasterShader,
+    QgsSingleBandPseudoColorRenderer,
+)
 from qgis.PyQt.QtGui import QColor
 from qgis.PyQt.QtXml import QDomDocument
 
 from . import raster_io
+
+
+def _color(rgb) -> QColor:
+    return QColor(*[int(c) for c in list(rgb)[:3]])
+
+
+def paletted_renderer(layer: QgsRasterLayer, entries) -> QgsPalettedRasterRenderer:
+    """Paletted renderer of band 1 from (value, (r, g, b), label) entries."""
+    classes = [QgsPalettedRasterRenderer.Class(int(value), _color(rgb), label) for value, rgb, label in entries]
+    return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
 
 
 def classes_renderer(layer: QgsRasterLayer, colors, labels) -> QgsPalettedRasterRenderer:
@@ -15,22 +43,64 @@ def classes_renderer(layer: QgsRasterLayer, colors, labels) -> QgsPalettedRaster
     `colors` holds at least 17 RGB rows, 0 being the sky; `labels` the 16 class
     labels. Gaps (class 255) are the layer's nodata, so QGIS leaves them clear.
     """
-    classes = [QgsPalettedRasterRenderer.Class(0, QColor(*[int(c) for c in colors[0]]), "sky")]
-    for value, label in enumerate(labels, start=1):
-        classes.append(QgsPalettedRasterRenderer.Class(value, QColor(*[int(c) for c in colors[value]]), label))
-    return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
+    entries = [(0, colors[0], "sky")] + [(value, colors[value], label) for value, label in enumerate(labels, start=1)]
+    return paletted_renderer(layer, entries)
 
 
+def view_renderer(layer: QgsRasterLayer, table, labels) -> QgsPalettedRasterRenderer:
+    """Paletted renderer of the view: its 256-entry palette `table`, value v labelled `labels[v]`."""
+    return paletted_renderer(layer, [(value, table[value], label) for value, label in enumerate(labels)])
 
-def write_classes_style(raster_path: str, colors, labels) -> str:
-    """Write ``<raster>.qml`` beside the class raster, so QGIS loads it with its legend."""
-    layer = QgsRasterLayer(raster_path, "classes", "gdal")
+
+def distance_renderer(layer: QgsRasterLayer, stops) -> QgsSingleBandPseudoColorRenderer:
+    """Pseudocolour renderer of the distance raster from (metres, (r, g, b), label) stops,
+    interpolated linearly between them, with each stop in the legend."""
+    items = [QgsColorRampShader.ColorRampItem(float(value), _color(rgb), label) for value, rgb, label in stops]
+    low, high = items[0].value, items[-1].value
+    shader = QgsColorRampShader(low, high)
+    shader.setColorRampType(QgsColorRampShader.Interpolated)
+    shader.setColorRampItemList(items)
+    if high > low and len(items) > 1:
+        ramp = QgsGradientColorRamp(items[0].color, items[-1].color, False,
+                                    [QgsGradientStop((item.value - low) / (high - low), item.color)
+                                     for item in items[1:-1]])
+        shader.setSourceColorRamp(ramp)
+    settings = shader.legendSettings()
+    settings.setUseContinuousLegend(False)  # the stops, each labelled in metres
+    settings.setSuffix(" m")
+    shader.setLegendSettings(settings)
+    raster_shader = QgsRasterShader(low, high)
+    raster_shader.setRasterShaderFunction(shader)
+    renderer = QgsSingleBandPseudoColorRenderer(layer.dataProvider(), 1, raster_shader)
+    renderer.setClassificationMin(low)
+    renderer.setClassificationMax(high)
+    return renderer
+
+
+def shorten_view_legend(node, short_entries) -> None:
+    """Cut the legend of a view's layer-tree `node` to `short_entries`, (value, label)
+    pairs: the layer keeps its 256 colours and labels, and *Reset to Defaults*
+    (the legend's context menu) shows them all again."""
+    QgsMapLayerLegendUtils.setLegendNodeOrder(node, [int(value) for value, _ in short_entries])
+    for value, label in short_entries:
+        QgsMapLayerLegendUtils.setLegendNodeUserLabel(node, int(value), label)
+
+
+def write_style(raster_path: str, renderer_of) -> str:
+    """Write ``<raster>.qml`` beside a raster, the style `renderer_of(layer)` gives it,
+    so that QGIS applies it whenever it loads the raster."""
+    layer = QgsRasterLayer(raster_path, "style", "gdal")
     if not layer.isValid():
         raise RuntimeError(f"QGIS cannot open {raster_path} to style it")
-    layer.setRenderer(classes_renderer(layer, colors, labels))
+    layer.setRenderer(renderer_of(layer))
     document = QDomDocument()
     error = layer.exportNamedStyle(document)
     if error:
         raise RuntimeError(f"QGIS cannot export the style of {raster_path}: {error}")
     stem = raster_path.rsplit(".", 1)[0]
     return raster_io.write_text(stem + ".qml", document.toString())
+
+
+def write_classes_style(raster_path: str, colors, labels) -> str:
+    """Write ``<raster>.qml`` beside the class raster, so QGIS loads it with its legend."""
+    return write_style(raster_path, lambda layer: classes_renderer(layer, colors, labels))

@@ -41,18 +41,24 @@ COLOR_KEYS = {
 _POST_PROCESSORS = {}
 
 
-class ClassesLegend(QgsProcessingLayerPostProcessorInterface):
-    """Gives the loaded distance-class layer its labelled legend."""
+class LayerStyle(QgsProcessingLayerPostProcessorInterface):
+    """Gives a loaded output its renderer, `renderer_of(layer)`, and with `short_legend`
+    ((value, label) pairs) cuts its legend in the layer tree to those entries."""
 
-    def __init__(self, colors, labels):
+    def __init__(self, renderer_of, short_legend=None):
         super().__init__()
-        self.colors = colors
-        self.labels = labels
+        self.renderer_of = renderer_of
+        self.short_legend = short_legend
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
-        if isinstance(layer, QgsRasterLayer) and layer.isValid():
-            layer.setRenderer(styles.classes_renderer(layer, self.colors, self.labels))
-            layer.triggerRepaint()
+        if not (isinstance(layer, QgsRasterLayer) and layer.isValid()):
+            return
+        project = context.project()
+        node = project.layerTreeRoot().findLayer(layer.id()) if project is not None else None
+        if node is not None and self.short_legend:
+            styles.shorten_view_legend(node, self.short_legend)
+        layer.setRenderer(self.renderer_of(layer))  # after the legend's order: a new renderer rebuilds the legend
+        layer.triggerRepaint()
 
 
 class RenderAlgorithm(QgsProcessingAlgorithm):
@@ -125,9 +131,13 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             "and the distance class 1-16 (0 for sky) with a legend of distance ranges. Images are in film "
             "millimetres with the principal point at (0, 0), and carry the observer, camera and settings "
             "as metadata.\n\n"
-            f"Distance breaks: 15 increasing distances in metres; the default, for 15 km, is {breaks} "
-            "(geometric, scaled to the maximum distance): fine classes in the foreground, coarse in the "
-            "background.\n\n"
+            f"Distance breaks (m): 15 increasing distances in metres, comma-separated, that bound the 16 "
+            f"distance classes. Left empty, they follow the geometric default, which for 15 km is {breaks} "
+            "(scaled to the maximum distance): fine classes in the foreground, coarse in the background.\n\n"
+            "Warnings: a view that shows terrain in less than half of the image below the horizon (a reach "
+            "that ends before the ground comes into the picture, a DEM of one cell, a DEM that ends near the "
+            "observer) is rendered, and a warning in the log names the parameter to change; the metadata "
+            "keeps it (WARNINGS) with the share of the image showing terrain (GROUND_PIXELS_PERCENT).\n\n"
             "Curvature and refraction lower distant ground by (1 - k) d^2 / 2R. The sampling parameters "
             "(advanced) default to sub-pixel accuracy: a step of 8 pixel angles (at least 0.75 %) times the "
             "distance, between the minimum step and half a DEM cell, with each exposed crest located between "
@@ -155,8 +165,7 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterBoolean(self.CURVATURE, self.tr("Earth curvature"), True))
         self._number(self.REFRACTION, "Refraction coefficient", 0.13, -0.99, 0.99)
         self.addParameter(QgsProcessingParameterString(
-            self.DISTANCE_BREAKS, self.tr("Distance breaks: 15 increasing distances (m), comma-separated "
-                                          "(empty: geometric default)"), "", optional=True))
+            self.DISTANCE_BREAKS, self.tr("Distance breaks (m)"), "", optional=True))
         self._number(self.LIGHT_AZIMUTH, "Light azimuth of the computed hillshade, degrees (empty: 45 left "
                      "of the view)", None, -360.0, 360.0, optional=True, advanced=True)
         # The advanced parameters are optional with defaults, so that a model need not fix their values.
@@ -298,6 +307,30 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                 f"{key}: the layer must be a raster file read by GDAL; save it as a GeoTIFF first"))
         return layer.source()
 
+    @staticmethod
+    def _style(written, result, context):
+        """Write each output's ``.qml`` beside it and style it when QGIS loads it."""
+        renderers = {}
+        if "view" in written:
+            labels = palette.view_labels(result.breaks, result.max_distance, result.camera.focal_length,
+                                         result.camera.film_height)
+            renderers["view"] = (lambda layer: styles.view_renderer(layer, result.palette, labels),
+                                 palette.short_view_legend(result.breaks, result.max_distance))
+        if "distance" in written:
+            low, high = palette.distance_range(result.distance, result.max_distance)
+            stops = palette.distance_stops(result.breaks, result.max_distance, low, high)
+            renderers["distance"] = (lambda layer: styles.distance_renderer(layer, stops), None)
+        if "classes" in written:
+            colors = api.class_colors(result.palette)
+            renderers["classes"] = (lambda layer: styles.classes_renderer(layer, colors, result.labels), None)
+        for name, (renderer_of, short_legend) in renderers.items():
+            path = written[name]
+            styles.write_style(path, renderer_of)
+            if context.willLoadLayerOnCompletion(path):
+                post_processor = LayerStyle(renderer_of, short_legend)
+                _POST_PROCESSORS[path] = post_processor
+                context.layerToLoadOnCompletionDetails(path).setPostProcessor(post_processor)
+
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)
@@ -307,14 +340,10 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             result = api.render(outputs=tuple(self.destinations), progress=progress, **self.job)
             if feedback.isCanceled():
                 return {}
+            for warning in result.warnings:
+                feedback.pushWarning(self.tr(warning))
             written = api.save(result, **self.destinations)
-            if "classes" in written:
-                colors = api.class_colors(result.palette)
-                styles.write_classes_style(written["classes"], colors, result.labels)
-                if context.willLoadLayerOnCompletion(written["classes"]):
-                    legend = ClassesLegend(colors, result.labels)
-                    _POST_PROCESSORS[written["classes"]] = legend
-                    context.layerToLoadOnCompletionDetails(written["classes"]).setPostProcessor(legend)
+            self._style(written, result, context)
         except api.Cancelled:
             feedback.reportError(self.tr("Cancelled: nothing was written."))
             return {}
