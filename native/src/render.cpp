@@ -1373,19 +1373,25 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
         while (bands_done.load() < threads) std::this_thread::yield();
     };
 
-    // Progress is reported from the calling thread, at most every 50 ms; a false answer (or an
+    // Progress is the share of columns rendered, counted column by column by every worker and
+    // reported from the calling thread at each hundredth of the columns, and every 50 ms in
+    // between (a render of 50 ms reports as evenly as a long one); a false answer (or an
     // exception) stops every worker between columns.
     bool cancelled = false;
     std::exception_ptr report_failure;
     auto last_report = std::chrono::steady_clock::now();
+    long long last_hundredth = 0;
     const auto report = [&](bool now) {
         if (cancelled) return;
+        const int done = columns_done.load(std::memory_order_relaxed);
+        const long long hundredth = 100LL * done / columns;
         const auto time = std::chrono::steady_clock::now();
-        if (!now && time - last_report < std::chrono::milliseconds(50)) return;
+        if (!now && hundredth == last_hundredth && time - last_report < std::chrono::milliseconds(50)) return;
         last_report = time;
+        last_hundredth = hundredth;
         bool go_on = true;
         try {
-            go_on = progress.report(static_cast<double>(columns_done.load()) / columns);
+            go_on = progress.report(static_cast<double>(done) / columns);
         } catch (...) {
             report_failure = std::current_exception();
             go_on = false;
@@ -1399,8 +1405,11 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     // Worker `band` 0 is the calling thread, whose caches already hold the inputs; it reports progress
     // between its columns (through the bindings, which take Python's lock for it: a slow callback
     // slows this worker, never the others).
-    const std::function<void()> report_now = [&] { report(false); };
-    const std::function<void()> quietly;
+    const std::function<void()> count_and_report = [&] {
+        columns_done.fetch_add(1, std::memory_order_relaxed);
+        report(false);
+    };
+    const std::function<void()> count = [&] { columns_done.fetch_add(1, std::memory_order_relaxed); };
     auto work = [&](int band) {
         touch(band);
         try {
@@ -1416,8 +1425,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
                 for (int task = claim; task < std::min(tasks, claim + size); ++task) {
                     if (stop.load(std::memory_order_relaxed)) break;
                     const std::vector<int> mine = task_columns(task, tasks, columns, options.column_order);
-                    renderer.run(mine, stop, band == 0 ? report_now : quietly);
-                    columns_done.fetch_add(static_cast<int>(mine.size()), std::memory_order_relaxed);
+                    renderer.run(mine, stop, band == 0 ? count_and_report : count);
                 }
             }
             std::lock_guard<std::mutex> lock(mutex);
@@ -1439,10 +1447,10 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     {
         std::unique_lock<std::mutex> lock(mutex);
         while (workers_finished < threads) {
-            finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return workers_finished == threads; });
+            finished.wait_for(lock, std::chrono::milliseconds(5), [&] { return workers_finished == threads; });
             if (workers_finished == threads) break;
             lock.unlock();
-            report(true);
+            report(false);
             lock.lock();
         }
     }
