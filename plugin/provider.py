@@ -1,7 +1,7 @@
 """The Processing provider ``perspective``: the render algorithm and the shipped model."""
 import os
 
-from qgis.core import QgsProcessingModelAlgorithm, QgsProcessingProvider
+from qgis.core import QgsApplication, QgsProcessingModelAlgorithm, QgsProcessingProvider
 from qgis.PyQt.QtGui import QIcon
 
 from .algorithms.render import RenderAlgorithm
@@ -39,9 +39,21 @@ class PerspectiveProvider(QgsProcessingProvider):
 
     def loadAlgorithms(self):  # noqa: N802 - QGIS's name
         self.addAlgorithm(RenderAlgorithm())
+        registry = QgsApplication.processingRegistry()
+        if registry.providerById(self.id()) is not self:
+            # The registry loads a provider before it holds it, so a model's child
+            # perspective:render would not resolve yet: the models load once it does.
+            registry.providerAdded.connect(self._registered)
+            return
         for name in sorted(os.listdir(MODELS)) if os.path.isdir(MODELS) else []:
             if not name.endswith(".model3"):
                 continue
             model = QgsProcessingModelAlgorithm()
             if model.fromFile(os.path.join(MODELS, name)):
                 self.addAlgorithm(model)
+
+    def _registered(self, provider_id):
+        if provider_id != self.id():
+            return
+        QgsApplication.processingRegistry().providerAdded.disconnect(self._registered)
+        self.refreshAlgorithms()

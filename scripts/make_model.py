@@ -8,9 +8,11 @@ from the laid-out plugin in ``build/qgis-plugins``)::
 
 then ``make plugin`` again, which copies ``plugin/models/`` into the plugin.
 
-The model's inputs: DEM, OBSERVER, TARGET, IMAGE_WIDTH, MAX_DISTANCE (passed to
-the render) and Z_FACTOR, LIGHT_AZIMUTH, LIGHT_ALTITUDE (passed to the
-hillshade). The DEM feeds both children; the hillshade's output feeds the
+The model's inputs: DEM, OBSERVER, TARGET or AZIMUTH, OBSERVER_HEIGHT,
+FOCAL_LENGTH, IMAGE_WIDTH, MAX_DISTANCE (passed to the render) and Z_FACTOR,
+LIGHT_AZIMUTH, LIGHT_ALTITUDE (passed to the hillshade). Z_FACTOR left empty
+(or 0) is worked out from the DEM: 1 / (111320 cos(latitude)) for a DEM in
+degrees, 1 for one in metres (see Z_FACTOR_EXPRESSION). The DEM feeds both children; the hillshade's output feeds the
 render's HILLSHADE. Its outputs are the render's three rasters, named
 ``render:OUTPUT_VIEW``, ``render:OUTPUT_DISTANCE`` and ``render:OUTPUT_CLASSES``
 (QGIS names a model output ``<child id>:<output name>``).
@@ -18,6 +20,12 @@ render's HILLSHADE. Its outputs are the render's three rasters, named
 import os
 import sys
 from pathlib import Path
+from xml.dom import minidom
+
+# Qt orders an XML element's attributes by a hash that is seeded afresh in each
+# process unless told otherwise; the file is also written with its attributes
+# sorted (see canonical_xml), so that a rerun rewrites it byte for byte.
+os.environ["QT_HASH_SEED"] = "0"
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -48,16 +56,21 @@ HELP = {
     "SHORT_DESCRIPTION": "Hillshade (native:hillshade) then perspective view (perspective:render).",
     "DEM": "DEM, heights in metres, in any CRS.",
     "OBSERVER": "Where the camera stands; any CRS.",
-    "TARGET": "The point the camera looks toward; any CRS.",
+    "TARGET": "The point the camera looks toward; any CRS. Give this or AZIMUTH.",
+    "AZIMUTH": "Direction of view, degrees clockwise from true north, instead of a TARGET.",
+    "OBSERVER_HEIGHT": "Eye above the ground, metres. The paper suggests 5-10 m when the first 100 m "
+                       "fill half the picture.",
+    "FOCAL_LENGTH": "Focal length, millimetres, on 24 x 36 mm film (34 mm by default; 50 mm is the normal lens).",
     "IMAGE_WIDTH": "Width of the view in pixels; the height follows the 24 x 36 mm film.",
     "MAX_DISTANCE": "Reach of the view, metres.",
     "Z_FACTOR": (
-        "Z factor of the hillshade: vertical units per horizontal unit of the DEM's CRS. "
-        "1 for a projected DEM in metres. QGIS's Hillshade does not convert degrees to metres, so a "
-        "geographic DEM (EPSG:4326, e.g. SRTM) needs about 1 / (111320 x cos(latitude)), "
-        "i.e. 0.00000898 at the equator, 0.0000112 at 37 degrees, 0.0000127 at 45 degrees. "
-        "With 1, a geographic DEM's slopes are exaggerated about 100 000 times and the hillshade "
-        "comes out black on every slope facing away from the light."
+        "Z factor of the hillshade: vertical units per horizontal unit of the DEM's CRS. Leave it empty "
+        "(or 0) and the model works it out: a DEM whose extent lies within -180..360 by -90..90 is taken "
+        "to be in degrees and gets 1 / (111320 x cos(latitude)) at its middle latitude (0.00000898 at the "
+        "equator, 0.0000112 at 37 degrees, 0.0000127 at 45 degrees), any other DEM 1 (metres). "
+        "QGIS's Hillshade does not convert degrees to metres by itself: with 1, a geographic DEM's slopes "
+        "are exaggerated about 100 000 times and the hillshade comes out black on every slope facing "
+        "away from the light. Give a value to override (e.g. 0.3048 for a DEM in feet on a metre grid)."
     ),
     "LIGHT_AZIMUTH": "Azimuth of the light of the hillshade, degrees clockwise from north (315: north-west).",
     "LIGHT_ALTITUDE": "Altitude of the light of the hillshade above the horizon, degrees.",
@@ -65,6 +78,41 @@ HELP = {
     "render:OUTPUT_DISTANCE": "Distance from the observer to the terrain seen in each pixel, metres.",
     "render:OUTPUT_CLASSES": "Distance class 1-16 (0 for the sky), with its legend.",
 }
+
+
+# The hillshade's Z factor: the model input when given (> 0); else, for a DEM whose
+# extent lies within -180..360 by -90..90 (degrees: no projected DEM in metres is
+# that small around its CRS's origin), metres per degree of longitude at the
+# DEM's middle latitude, inverted; else 1. (QGIS 3.22's layer_property() cannot
+# read a model input's CRS, so the extent, @DEM_minx etc., tells degrees apart.)
+Z_FACTOR_EXPRESSION = (
+    "if(coalesce(@Z_FACTOR, 0) > 0, @Z_FACTOR, "
+    "if(@DEM_minx >= -180 and @DEM_maxx <= 360 and @DEM_miny >= -90 and @DEM_maxy <= 90, "
+    "1 / (111320 * cos(radians((@DEM_miny + @DEM_maxy) / 2))), 1))"
+)
+
+
+def canonical_xml(text):
+    """`text` with every element's attributes in alphabetical order, two-space indents."""
+    document = minidom.parseString(text)
+
+    def drop_blanks(node):  # the indentation of `text`; toprettyxml indents afresh
+        for child in list(node.childNodes):
+            if child.nodeType == child.TEXT_NODE and not child.data.strip():
+                node.removeChild(child)
+            else:
+                drop_blanks(child)
+
+    drop_blanks(document)
+    for element in document.getElementsByTagName("*"):
+        items = sorted(element.attributes.items())
+        for name, _ in items:
+            element.removeAttribute(name)
+        for name, value in items:
+            element.setAttribute(name, value)
+    body = document.documentElement.toprettyxml(indent="  ")
+    doctype = "<!DOCTYPE model>\n" if document.doctype is not None else ""
+    return doctype + body
 
 
 def _static_defaults(child):
@@ -107,14 +155,20 @@ def build_model():
 
     double = QgsProcessingParameterNumber.Double
     add_input(QgsProcessingParameterRasterLayer("DEM", "DEM (heights in metres)"), 120, 60)
-    add_input(QgsProcessingParameterNumber("Z_FACTOR", "Hillshade Z factor (1 for metres; see help for "
-                                           "a geographic DEM)", double, 1.0, False, 0.0, 1000000.0), 120, 140)
+    add_input(QgsProcessingParameterNumber("Z_FACTOR", "Hillshade Z factor (empty: from the DEM, degrees "
+                                           "or metres)", double, None, True, 0.0, 1000000.0), 120, 140)
     add_input(QgsProcessingParameterNumber("LIGHT_AZIMUTH", "Hillshade light azimuth (degrees)", double,
                                            315.0, False, 0.0, 360.0), 120, 220)
     add_input(QgsProcessingParameterNumber("LIGHT_ALTITUDE", "Hillshade light altitude (degrees)", double,
                                            45.0, False, 0.0, 90.0), 120, 300)
     add_input(QgsProcessingParameterPoint("OBSERVER", "Observer"), 520, 60)
-    add_input(QgsProcessingParameterPoint("TARGET", "Target (the camera looks toward it)"), 720, 60)
+    add_input(QgsProcessingParameterPoint("TARGET", "Target (the camera looks toward it)", optional=True), 720, 60)
+    add_input(QgsProcessingParameterNumber("AZIMUTH", "Azimuth of view, degrees from true north (instead of "
+                                           "a target)", double, None, True, -360.0, 360.0), 920, 60)
+    add_input(QgsProcessingParameterNumber("OBSERVER_HEIGHT", "Observer height above the ground (m)", double,
+                                           1.5, False, 0.0, 100000.0), 520, 220)
+    add_input(QgsProcessingParameterNumber("FOCAL_LENGTH", "Focal length (mm)", double, 34.0, False,
+                                           0.1, 100000.0), 720, 220)
     add_input(QgsProcessingParameterNumber("IMAGE_WIDTH", "Image width (pixels)",
                                            QgsProcessingParameterNumber.Integer, 1200, False, 1, 100000), 520, 140)
     add_input(QgsProcessingParameterNumber("MAX_DISTANCE", "Maximum distance (m)", double, 15000.0, False,
@@ -125,7 +179,7 @@ def build_model():
     hillshade.setDescription("Hillshade")
     hillshade.setPosition(QPointF(320, 380))
     hillshade.addParameterSources("INPUT", [Source.fromModelParameter("DEM")])
-    hillshade.addParameterSources("Z_FACTOR", [Source.fromModelParameter("Z_FACTOR")])
+    hillshade.addParameterSources("Z_FACTOR", [Source.fromExpression(Z_FACTOR_EXPRESSION)])
     hillshade.addParameterSources("AZIMUTH", [Source.fromModelParameter("LIGHT_AZIMUTH")])
     hillshade.addParameterSources("V_ANGLE", [Source.fromModelParameter("LIGHT_ALTITUDE")])
     # OUTPUT is no model output: the hillshade goes to a temporary file.
@@ -139,7 +193,8 @@ def build_model():
     render.addParameterSources("DEM", [Source.fromModelParameter("DEM")])
     render.addParameterSources("HILLSHADE", [Source.fromChildOutput(HILLSHADE_ID, "OUTPUT")])
     render.addParameterSources("OBSERVER", [Source.fromModelParameter("OBSERVER")])
-    render.addParameterSources("TARGET", [Source.fromModelParameter("TARGET")])
+    for key in ("TARGET", "AZIMUTH", "OBSERVER_HEIGHT", "FOCAL_LENGTH"):
+        render.addParameterSources(key, [Source.fromModelParameter(key)])
     render.addParameterSources("IMAGE_WIDTH", [Source.fromModelParameter("IMAGE_WIDTH")])
     render.addParameterSources("MAX_DISTANCE", [Source.fromModelParameter("MAX_DISTANCE")])
     _static_defaults(render)
@@ -172,8 +227,16 @@ def main(out_path):
         return 1
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    if not model.toFile(str(out_path)):
-        print(f"make_model: cannot write {out_path}", file=sys.stderr)
+    document = model.toVariant()
+    from qgis.core import QgsXmlUtils
+    from qgis.PyQt.QtXml import QDomDocument
+
+    xml = QDomDocument("model")
+    xml.appendChild(QgsXmlUtils.writeVariant(document, xml))
+    try:
+        out_path.write_text(canonical_xml(xml.toString(2)), encoding="utf-8")
+    except OSError as error:
+        print(f"make_model: cannot write {out_path}: {error}", file=sys.stderr)
         return 1
     print(out_path)
     qgis_env.stop_qgis(app, provider)

@@ -18,7 +18,8 @@ from tests.qgis_env import PLUGIN_DIR, REPO
 MODEL = PLUGIN_DIR / "perspective_relief" / "models" / "render_with_hillshade.model3"
 SOURCE = REPO / "plugin" / "models" / "render_with_hillshade.model3"
 OUTPUTS = ("render:OUTPUT_VIEW", "render:OUTPUT_DISTANCE", "render:OUTPUT_CLASSES")
-INPUTS = {"DEM", "OBSERVER", "TARGET", "IMAGE_WIDTH", "MAX_DISTANCE", "Z_FACTOR", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE"}
+INPUTS = {"DEM", "OBSERVER", "TARGET", "AZIMUTH", "OBSERVER_HEIGHT", "FOCAL_LENGTH", "IMAGE_WIDTH", "MAX_DISTANCE",
+          "Z_FACTOR", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE"}
 REGENERATE = "regenerate it: make plugin && /usr/bin/python3 scripts/make_model.py && make plugin"
 
 
@@ -53,6 +54,8 @@ def test_model_inputs_outputs_and_children(model):
     assert (hillshade_source.outputChildId(), hillshade_source.outputName()) == ("hillshade", "OUTPUT")
     assert render.parameterSources()["DEM"][0].parameterName() == "DEM"
     assert children["hillshade"].parameterSources()["INPUT"][0].parameterName() == "DEM"
+    for key in ("TARGET", "AZIMUTH", "OBSERVER_HEIGHT", "FOCAL_LENGTH"):
+        assert render.parameterSources()[key][0].parameterName() == key
     assert "geographic" in model.shortHelpString() and "Z factor" in model.shortHelpString()
 
 
@@ -128,3 +131,51 @@ def test_model_on_a_geographic_dem_with_the_documented_z_factor(model, jacksboro
     assert len(np.unique(shades["documented"])) >= 8
     assert (shades["documented"] == 1).mean() < 0.01
     assert (shades["one"] == 1).mean() > 0.1  # the darkest class: slopes away from the light gone black
+
+
+def test_model_on_a_geographic_dem_needs_no_z_factor(model, jacksboro_tif, tmp_path):
+    """Without a Z factor the model works out the degrees DEM's own, 1 / (111320 cos(latitude)):
+    a graded hillshade, no black slopes. The observer height, focal length and azimuth
+    (instead of a target) reach the render."""
+    import processing
+    from perspective_relief.sample_data import OBSERVER_LONLAT
+
+    view, classes = tmp_path / "view.tif", tmp_path / "classes.tif"
+    results = processing.run(model, {
+        "DEM": str(jacksboro_tif), "OBSERVER": terrain.point_arg(*OBSERVER_LONLAT, 4326), "AZIMUTH": 240.0,
+        "OBSERVER_HEIGHT": 7.5, "FOCAL_LENGTH": 50.0, "IMAGE_WIDTH": 300, "MAX_DISTANCE": 15000.0,
+        "LIGHT_AZIMUTH": 315.0, "LIGHT_ALTITUDE": 45.0,
+        "render:OUTPUT_VIEW": str(view), "render:OUTPUT_CLASSES": str(classes), "render:OUTPUT_DISTANCE": None,
+    })
+    hillshade = gdal.Open(results["CHILD_RESULTS"]["hillshade"]["OUTPUT"])
+    shade = hillshade.ReadAsArray()
+    assert (shade == 0).mean() < 0.01, "a hillshade of a degrees DEM with Z factor 1 is 0 on half its cells"
+    dataset = gdal.Open(str(view))
+    metadata = dataset.GetMetadata()
+    assert metadata["OBSERVER_HEIGHT"] == "7.5" and metadata["FOCAL_LENGTH_MM"] == "50"
+    assert abs(float(metadata["AZIMUTH"]) - 240.0) < 1e-9
+    ground = gdal.Open(str(classes)).ReadAsArray() > 0
+    shades = dataset.ReadAsArray()[ground] // 16
+    assert len(np.unique(shades)) >= 8 and (shades == 1).mean() < 0.01
+
+
+def test_the_provider_lists_the_model(qgis_app):
+    from qgis.core import QgsApplication
+
+    algorithm = QgsApplication.processingRegistry().algorithmById("perspective:render_with_hillshade")
+    assert algorithm is not None, "the toolbox does not list the shipped model"
+    assert algorithm.provider().id() == "perspective"
+    assert {p.name() for p in algorithm.parameterDefinitions()} == INPUTS | set(OUTPUTS)
+
+
+def test_make_model_is_deterministic(tmp_path):
+    """Rerunning scripts/make_model.py rewrites the shipped model byte for byte."""
+    import os
+    import subprocess
+
+    out = tmp_path / "model.model3"
+    environment = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    completed = subprocess.run(["/usr/bin/python3", str(REPO / "scripts" / "make_model.py"), str(out)],
+                               capture_output=True, text=True, timeout=300, env=environment)
+    assert completed.returncode == 0, completed.stderr
+    assert out.read_bytes() == SOURCE.read_bytes(), f"make_model.py no longer makes the shipped model; {REGENERATE}"
