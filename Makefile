@@ -99,6 +99,7 @@ plugin: $(CORE_STAMP) metadata.txt
 	tar -C plugin --exclude=__pycache__ --exclude='*.py[co]' -cf - . | tar -C $(PLUGIN_OUT) -xf -
 	cp metadata.txt $(PLUGIN_OUT)/
 	for f in README.md LICENSE; do if [[ -f $$f ]]; then cp $$f $(PLUGIN_OUT)/; fi; done
+	$(PY) scripts/core_build.py $(PLUGIN_OUT)
 	rm -f $(PLUGIN_ZIP) $(PLUGIN_ZIP).tmp
 	cd $(PLUGIN_ROOT) && zip -qrX $(CURDIR)/$(PLUGIN_ZIP).tmp perspective_relief
 	mv $(PLUGIN_ZIP).tmp $(PLUGIN_ZIP)

@@ -8,7 +8,11 @@ As a Python package it offers the engine, with or without QGIS::
 
 As a QGIS plugin, ``classFactory`` adds the Processing provider ``perspective``.
 """
-from .api import Camera, Cancelled, ParameterError, RenderResult, __version__, render, save
+from ._native import load_core
+
+_core = load_core()  # before the API imports it: a core that does not load says which one this is, and why
+
+from .api import Camera, Cancelled, ParameterError, RenderResult, __version__, render, save  # noqa: E402
 
 __all__ = ["Camera", "Cancelled", "ParameterError", "RenderResult", "__version__", "render", "save", "classFactory"]
 
