@@ -25,6 +25,16 @@ NODATA = -32768
 OBSERVER_LONLAT = (-84.2000, 36.6050)
 TARGET_LONLAT = (-84.2590, 36.5775)
 
+# The view of `make demo`: from a summit of 865 m in the south-west of the DEM,
+# an eye 7.5 m up (the paper's 5-10 m, so that the first 100 m do not fill the
+# picture) looks north-east along the ridges of the fault zone: a green hill in
+# front, then ridge behind ridge out to 15 km, through all 16 distance classes
+# and the shades of the palette.
+DEMO_OBSERVER_LONLAT = (-84.3675, 36.5158)
+DEMO_AZIMUTH = 45.0
+DEMO_OBSERVER_HEIGHT = 7.5
+DEMO_FOCAL_LENGTH = 34.0
+
 
 def jacksboro_npz_path():
     """Return the path of matplotlib's ``jacksboro_fault_dem.npz``.
@@ -128,3 +138,9 @@ def sample_observer():
     and about 610 m higher.
     """
     return OBSERVER_LONLAT, TARGET_LONLAT
+
+
+def demo_view():
+    """Return the parameters of ``make demo``'s view: observer ``(lon, lat)`` in
+    EPSG:4326, azimuth (degrees), observer height (m) and focal length (mm)."""
+    return DEMO_OBSERVER_LONLAT, DEMO_AZIMUTH, DEMO_OBSERVER_HEIGHT, DEMO_FOCAL_LENGTH

@@ -50,7 +50,7 @@ def fail(message, result=None):
     sys.exit(1)
 
 
-def render(dem, observer, target, out_dir):
+def render(dem, observer, azimuth, observer_height, focal_length, out_dir):
     """Run ``perspective:render`` on ``dem`` and return the paths of its three outputs."""
     requested = {
         "OUTPUT_VIEW": out_dir / "view.tif",
@@ -61,7 +61,9 @@ def render(dem, observer, target, out_dir):
         "--json", "run", "perspective:render", "--",
         f"DEM={dem}",
         f"OBSERVER={point_argument(observer)}",
-        f"TARGET={point_argument(target)}",
+        f"AZIMUTH={azimuth!r}",
+        f"OBSERVER_HEIGHT={observer_height!r}",
+        f"FOCAL_LENGTH={focal_length!r}",
         *(f"{key}={path}" for key, path in requested.items()),
     ]
     result = qgis_env.run_qgis_process(args, timeout=1800)
@@ -101,8 +103,8 @@ def main():
         dem = Path(sample_data.jacksboro_geotiff(out_dir / "jacksboro_srtm3.tif"))
     except FileNotFoundError as error:
         fail(str(error))
-    observer, target = sample_data.sample_observer()
-    outputs = render(dem, observer, target, out_dir)
+    observer, azimuth, observer_height, focal_length = sample_data.demo_view()
+    outputs = render(dem, observer, azimuth, observer_height, focal_length, out_dir)
     png = view_png(outputs["OUTPUT_VIEW"], out_dir / "view.png")
     for label, path in (
         ("view image", png),

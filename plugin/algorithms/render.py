@@ -155,7 +155,7 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self._number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.5, 0.0, 100000.0)
         self.addParameter(QgsProcessingParameterPoint(
             self.TARGET, self.tr("Target (the camera looks toward it)"), optional=True))
-        self._number(self.AZIMUTH, "Azimuth of view, degrees from true north (instead of a target)", None,
+        self._number(self.AZIMUTH, "Azimuth of view, degrees from true north", None,
                      -360.0, 360.0, optional=True)
         self._number(self.FOCAL_LENGTH, "Focal length (mm)", 34.0, 0.1, 100000.0)
         self._number(self.FILM_WIDTH, "Film width (mm)", 36.0, 0.1, 10000.0)
@@ -166,13 +166,13 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self._number(self.REFRACTION, "Refraction coefficient", 0.13, -0.99, 0.99)
         self.addParameter(QgsProcessingParameterString(
             self.DISTANCE_BREAKS, self.tr("Distance breaks (m)"), "", optional=True))
-        self._number(self.LIGHT_AZIMUTH, "Light azimuth of the computed hillshade, degrees (empty: 45 left "
-                     "of the view)", None, -360.0, 360.0, optional=True, advanced=True)
+        self._number(self.LIGHT_AZIMUTH, "Light azimuth, degrees (empty: 45 left of the view)", None,
+                     -360.0, 360.0, optional=True, advanced=True)
         # The advanced parameters are optional with defaults, so that a model need not fix their values.
-        self._number(self.LIGHT_ALTITUDE, "Light altitude of the computed hillshade, degrees", 45.0, 0.0, 90.0,
+        self._number(self.LIGHT_ALTITUDE, "Light altitude, degrees", 45.0, 0.0, 90.0,
                      optional=True, advanced=True)
         defaults = api.SAMPLING_DEFAULTS
-        self._number(self.SAMPLING_GROWTH, "Sampling: step growth, in pixel angles times the distance",
+        self._number(self.SAMPLING_GROWTH, "Sampling: step growth (pixel angles)",
                      defaults["growth_pixels"], 0.01, 100.0, optional=True, advanced=True)
         self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", defaults["min_step"], 0.001, 10000.0,
                      optional=True, advanced=True)

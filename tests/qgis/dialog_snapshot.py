@@ -30,7 +30,7 @@ def main(out_path):
         return 2
 
     from processing.gui.AlgorithmDialog import AlgorithmDialog
-    from qgis.PyQt.QtWidgets import QLabel
+    from qgis.PyQt.QtWidgets import QLabel, QScrollArea
 
     dialog = AlgorithmDialog(alg.create(), False, None)
     dialog.show()
@@ -39,10 +39,14 @@ def main(out_path):
     panel = dialog.mainWidget()
     wrappers = sorted(getattr(panel, "wrappers", {}).keys())
     labels = sorted({label.text() for label in dialog.findChildren(QLabel) if label.text()})
+    # A label wider than the panel forces a horizontal scrollbar on the parameters.
+    widest = max((label.sizeHint().width() for label in panel.findChildren(QLabel) if label.text()), default=0)
+    scrollbars = [area.horizontalScrollBar().isVisible() for area in panel.findChildren(QScrollArea)]
     pixmap = dialog.grab()
     saved = pixmap.save(str(out_path), "PNG")
     print(json.dumps({"saved": bool(saved), "width": pixmap.width(), "height": pixmap.height(),
-                      "title": dialog.windowTitle(), "wrappers": wrappers, "labels": labels}))
+                      "title": dialog.windowTitle(), "wrappers": wrappers, "labels": labels,
+                      "widest_label": widest, "horizontal_scrollbar": any(scrollbars)}))
     dialog.close()
     dialog.deleteLater()
     app.processEvents()

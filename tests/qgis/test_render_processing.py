@@ -624,6 +624,9 @@ def test_toolbox_dialog_builds_headless(algorithm, tmp_path):
     assert report["saved"] and report["title"] == algorithm.displayName()
     assert set(report["wrappers"]) == {p.name() for p in algorithm.parameterDefinitions()}
     assert png.stat().st_size > 20000
+    # Short labels: none forces the parameters panel wider than its 1100 px dialog, no horizontal scrollbar.
+    assert not report["horizontal_scrollbar"] and report["widest_label"] < 600, report["widest_label"]
+    assert "Distance breaks (m) [optional]" in report["labels"]
     from matplotlib.image import imread
 
     image = imread(str(png))
