@@ -77,13 +77,19 @@ def distance_renderer(layer: QgsRasterLayer, stops) -> QgsSingleBandPseudoColorR
     return renderer
 
 
-def shorten_view_legend(node, short_entries) -> None:
+def shorten_view_legend(node, short_entries, values=256) -> None:
     """Cut the legend of a view's layer-tree `node` to `short_entries`, (value, label)
     pairs: the layer keeps its 256 colours and labels, and *Reset to Defaults*
-    (the legend's context menu) shows them all again."""
-    QgsMapLayerLegendUtils.setLegendNodeOrder(node, [int(value) for value, _ in short_entries])
+    (the legend's context menu) shows them all again.
+
+    The legend's nodes are counted from its first: a raster legend may open with a
+    heading (the band's name) before the entries of its `values` values."""
+    layer = node.layer()
+    nodes = layer.legend().createLayerTreeModelLegendNodes(node) if layer is not None and layer.legend() else []
+    first = max(0, len(nodes) - values)
+    QgsMapLayerLegendUtils.setLegendNodeOrder(node, [first + int(value) for value, _ in short_entries])
     for value, label in short_entries:
-        QgsMapLayerLegendUtils.setLegendNodeUserLabel(node, int(value), label)
+        QgsMapLayerLegendUtils.setLegendNodeUserLabel(node, first + int(value), label)
 
 
 def write_style(raster_path: str, renderer_of) -> str:

@@ -55,9 +55,11 @@ class LayerStyle(QgsProcessingLayerPostProcessorInterface):
             return
         project = context.project()
         node = project.layerTreeRoot().findLayer(layer.id()) if project is not None else None
+        layer.setRenderer(self.renderer_of(layer))
         if node is not None and self.short_legend:
             styles.shorten_view_legend(node, self.short_legend)
-        layer.setRenderer(self.renderer_of(layer))  # after the legend's order: a new renderer rebuilds the legend
+            layer.emitStyleChanged()
+            layer.legendChanged.emit()  # the layer tree rebuilds the legend in its new order
         layer.triggerRepaint()
 
 

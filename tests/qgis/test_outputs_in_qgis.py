@@ -1,0 +1,317 @@
+"""What a QGIS user meets first: the outputs as layers, through ``processing.run``.
+
+Each output is loaded in the headless ``QgsApplication`` and drawn with
+``QgsMapRendererParallelJob`` in a map of its own CRS: the sky must be in the
+top rows, the legend's entries named, the CRS valid, not geographic, in film
+millimetres, and impossible to reproject onto a map. Also: the ``.qml``
+sidecars, the short legend of the view in a layer tree, the distance-class
+ramp, the distance raster's unit, "Save to..." formats, the warnings of a
+mostly empty view, progress, and the film CRS itself.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from osgeo import gdal
+
+from perspective_relief import palette
+from tests.qgis import terrain
+
+WIDTH = 300
+HEIGHT = 200
+NAMES = {"OUTPUT_VIEW": "view", "OUTPUT_DISTANCE": "distance", "OUTPUT_CLASSES": "classes"}
+BACKGROUND = (255, 0, 255)  # magenta: shows where a layer draws nothing
+
+
+def lab(rgb):
+    """CIELAB (D65) of sRGB colours 0-255, shape (n, 3)."""
+    c = np.asarray(rgb, dtype=float) / 255.0
+    c = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    xyz = c @ np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]]).T
+    xyz /= np.array([0.95047, 1.0, 1.08883])
+    f = np.where(xyz > 216 / 24389, np.cbrt(xyz), (24389 / 27 * xyz + 16) / 116)
+    return np.stack([116 * f[:, 1] - 16, 500 * (f[:, 0] - f[:, 1]), 200 * (f[:, 1] - f[:, 2])], axis=1)
+
+
+def parameters(dem, folder, **overrides):
+    values = {"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+              "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": WIDTH,
+              **{key: str(Path(folder) / f"{name}.tif") for key, name in NAMES.items()}}
+    values.update(overrides)
+    return values
+
+
+class Recording:
+    """A QgsProcessingFeedback keeping warnings and progress."""
+
+    def __new__(cls):
+        from qgis.core import QgsProcessingFeedback
+
+        class Feedback(QgsProcessingFeedback):
+            def __init__(self):
+                super().__init__()
+                self.warnings = []
+                self.progress = []
+                self.progressChanged.connect(self.progress.append)
+
+            def pushWarning(self, warning):  # noqa: N802 - QGIS's name
+                self.warnings.append(warning)
+                super().pushWarning(warning)
+
+        return Feedback()
+
+
+@pytest.fixture(scope="module")
+def ridge(tmp_path_factory):
+    return terrain.ridge_dem(tmp_path_factory.mktemp("outputs_ridge") / "ridge_utm35.tif")
+
+
+@pytest.fixture(scope="module")
+def rendered(qgis_app, ridge, tmp_path_factory):
+    import processing
+
+    folder = tmp_path_factory.mktemp("outputs")
+    results = processing.run("perspective:render", parameters(ridge, folder))
+    return {key: results[key] for key in NAMES}
+
+
+def draw(layer, size=(WIDTH, HEIGHT)):
+    """The layer drawn alone by QgsMapRendererParallelJob in a map of its own CRS, as (h, w, 3) uint8."""
+    from qgis.core import QgsMapRendererParallelJob, QgsMapSettings
+    from qgis.PyQt.QtCore import QSize
+    from qgis.PyQt.QtGui import QColor, QImage
+
+    settings = QgsMapSettings()
+    settings.setLayers([layer])
+    settings.setDestinationCrs(layer.crs())
+    settings.setExtent(layer.extent())
+    settings.setOutputSize(QSize(*size))
+    settings.setBackgroundColor(QColor(*BACKGROUND))
+    job = QgsMapRendererParallelJob(settings)
+    job.start()
+    job.waitForFinished()
+    image = job.renderedImage().convertToFormat(QImage.Format_RGB888)
+    pointer = image.constBits()
+    pointer.setsize(image.byteCount())
+    rows = np.frombuffer(pointer, dtype=np.uint8).reshape(image.height(), image.bytesPerLine())
+    return rows[:, :3 * image.width()].reshape(image.height(), image.width(), 3).copy()
+
+
+def legend_labels(layer):
+    from qgis.core import QgsLayerTree, QgsLayerTreeModel, QgsProject
+
+    project = QgsProject()
+    project.addMapLayer(layer, False)
+    root = QgsLayerTree()
+    node = root.addLayer(layer)
+    model = QgsLayerTreeModel(root)
+    labels = [n.data(0) for n in model.layerLegendNodes(node)]
+    project.takeMapLayer(layer)
+    assert labels[0].startswith("Band 1: ")  # the band's own heading, then the entries
+    return labels[1:]
+
+
+@pytest.mark.parametrize("key", list(NAMES))
+def test_each_output_loads_in_film_millimetres_upright_styled_and_named(qgis_app, rendered, key):
+    from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsProject, QgsRasterLayer,
+                           QgsUnitTypes)
+
+    path = rendered[key]
+    # A layer loaded from the file alone, as a user drags it in: the .qml beside it styles it.
+    assert Path(path).with_suffix(".qml").is_file(), f"no style sidecar beside {path}"
+    layer = QgsRasterLayer(path, NAMES[key], "gdal")
+    assert layer.isValid()
+    crs = layer.crs()
+    assert crs.isValid() and not crs.isGeographic()
+    assert crs.description().startswith("Perspective Relief film, ") and " az " in crs.description()
+    assert crs.mapUnits() == QgsUnitTypes.DistanceMillimeters
+    # The extent is the film: 36 x 24 mm about the principal point.
+    extent = layer.extent()
+    assert abs(extent.xMinimum() + 18) < 1e-9 and abs(extent.yMaximum() - 12) < 1e-9
+    # No transformation leads from the film to a map: QGIS never reprojects it (nor asks for a CRS).
+    for epsg in ("EPSG:4326", "EPSG:3857", f"EPSG:{terrain.EPSG}"):
+        assert not QgsCoordinateTransform(crs, QgsCoordinateReferenceSystem(epsg), QgsProject.instance()).isValid()
+
+    image = draw(layer)
+    top = image[:8].reshape(-1, 3).astype(int)
+    table = palette.build_palette()
+    if key == "OUTPUT_DISTANCE":
+        assert (top == BACKGROUND).all(), "the distance raster's sky (nodata) is not clear in the top rows"
+    else:
+        sky = table[:16].astype(int)
+        nearest = np.abs(top[:, None, :] - sky[None, :, :]).max(axis=2).min(axis=1)
+        assert nearest.max() <= 2, "the top rows are not the sky's colours"
+    bottom = image[-8:].reshape(-1, 3).astype(int)
+    assert not (bottom == BACKGROUND).all(axis=1).any(), "the bottom rows (ground) are not drawn"
+
+    labels = legend_labels(layer)
+    assert labels and all(isinstance(label, str) and label.strip() for label in labels)
+    if key == "OUTPUT_VIEW":
+        assert len(labels) == 256 and labels[0].startswith("sky 0.0–") and "above the horizon" in labels[0]
+        assert labels[16 * 8 + 3] == f"{palette.class_labels(palette.default_breaks(15000.0), 15000.0)[3]}, " \
+                                     "shade 8 of 15"
+    elif key == "OUTPUT_DISTANCE":
+        assert all(label.endswith(" m") and label[0].isdigit() for label in labels) and len(labels) >= 3
+    else:
+        assert labels[0] == "sky" and labels[1:] == palette.class_labels(palette.default_breaks(15000.0), 15000.0)
+
+
+def test_the_film_crs_is_in_the_file_and_in_its_aux_xml(rendered):
+    """GDAL reads the full WKT (millimetre, the view's name) from the .aux.xml; the GeoTIFF's own keys
+    keep the name and the unit's size, so the file alone still has a valid engineering CRS."""
+    import os
+
+    from osgeo import osr
+
+    path = rendered["OUTPUT_VIEW"]
+    dataset = gdal.Open(path)
+    srs = dataset.GetSpatialRef()
+    assert srs.IsLocal() and srs.GetLinearUnitsName() == "millimetre" and srs.GetLinearUnits() == 0.001
+    name = dataset.GetMetadata()["FILM_CRS"]
+    assert srs.GetName() == name
+    aux = path + ".aux.xml"
+    moved = path + ".moved"
+    os.rename(aux, moved)
+    try:
+        alone = gdal.Open(path).GetSpatialRef()
+        assert alone.IsLocal() and alone.GetName() == name and alone.GetLinearUnits() == 0.001
+    finally:
+        os.rename(moved, aux)
+    assert osr.SpatialReference(wkt=srs.ExportToWkt()).IsLocal()
+
+
+def test_the_view_keeps_the_papers_palette_and_the_classes_get_a_perceptual_ramp(rendered):
+    view = gdal.Open(rendered["OUTPUT_VIEW"])
+    table = view.GetRasterBand(1).GetColorTable()
+    np.testing.assert_array_equal([table.GetColorEntry(i)[:3] for i in range(256)], palette.build_palette())
+    classes = gdal.Open(rendered["OUTPUT_CLASSES"])
+    table = classes.GetRasterBand(1).GetColorTable()
+    ramp = np.array([table.GetColorEntry(i)[:3] for i in range(1, 17)])
+    lightness = lab(ramp)[:, 0]
+    steps = np.linalg.norm(np.diff(lab(ramp), axis=0), axis=1)
+    assert steps.min() >= 9.0, f"neighbouring classes only {steps.min():.1f} CIELAB units apart"
+    assert np.all(np.diff(lightness) > 0), "the ramp's lightness does not rise from near to far"
+    # The view's own mid-shade classes, which the classes layer used to take, are far closer.
+    table = palette.build_palette()
+    mid = table[16 * palette.MID_SHADE:16 * palette.MID_SHADE + 16]
+    assert np.linalg.norm(np.diff(lab(mid), axis=0), axis=1).min() < 4.0
+
+
+def test_the_distance_raster_has_its_unit_and_a_ramp_over_its_range(rendered):
+    from qgis.core import QgsRasterLayer, QgsSingleBandPseudoColorRenderer
+
+    dataset = gdal.Open(rendered["OUTPUT_DISTANCE"])
+    band = dataset.GetRasterBand(1)
+    assert band.GetUnitType() == "m"
+    distance = band.ReadAsArray()
+    low, high = np.nanmin(distance), np.nanmax(distance)
+    layer = QgsRasterLayer(rendered["OUTPUT_DISTANCE"], "distance", "gdal")
+    renderer = layer.renderer()
+    assert isinstance(renderer, QgsSingleBandPseudoColorRenderer)
+    items = renderer.shader().rasterShaderFunction().colorRampItemList()
+    assert abs(items[0].value - low) < 1e-3 and abs(items[-1].value - high) < 1e-3
+    assert len({item.color.name() for item in items}) == len(items)  # a ramp, not a grey
+
+
+def test_the_view_legend_is_short_in_the_layer_tree(qgis_app, ridge, tmp_path):
+    """Loaded by Processing, the view's legend lists the sky once and each distance class once."""
+    import processing
+    from qgis.core import QgsLayerTreeModel, QgsProject
+
+    project = QgsProject.instance()
+    project.clear()
+    processing.runAndLoadResults("perspective:render", parameters(
+        ridge, tmp_path, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None))
+    layers = [layer for layer in project.mapLayers().values() if layer.source() == str(tmp_path / "view.tif")]
+    assert len(layers) == 1
+    node = project.layerTreeRoot().findLayer(layers[0].id())
+    model = QgsLayerTreeModel(project.layerTreeRoot())
+    labels = [n.data(0) for n in model.layerLegendNodes(node)]
+    ranges = palette.class_labels(palette.default_breaks(15000.0), 15000.0)
+    assert labels == ["sky (16 grades, horizon to top)"] + [f"{r} (15 shades)" for r in ranges]
+    # Each entry shows its own colour: the sky at the horizon, then each class in its middle shade.
+    from qgis.PyQt.QtCore import Qt
+
+    table = palette.build_palette()
+    expected = [table[0]] + [table[16 * palette.MID_SHADE + d] for d in range(16)]
+    for legend_node, rgb in zip(model.layerLegendNodes(node), expected):
+        color = legend_node.data(Qt.DecorationRole).pixmap(16, 16).toImage().pixelColor(8, 8)
+        assert max(abs(color.red() - int(rgb[0])), abs(color.green() - int(rgb[1])),
+                   abs(color.blue() - int(rgb[2]))) <= 2, (legend_node.data(0), color.name(), rgb)
+    project.clear()
+
+
+def test_save_to_offers_only_geotiff(qgis_app):
+    from qgis.core import QgsApplication
+
+    algorithm = QgsApplication.processingRegistry().algorithmById("perspective:render")
+    for key in NAMES:
+        definition = algorithm.parameterDefinition(key)
+        assert definition.supportedOutputRasterLayerExtensions() == ["tif"]
+        assert definition.defaultFileExtension() == "tif"
+        assert "tif" in definition.createFileFilter() and ".png" not in definition.createFileFilter()
+
+
+def test_max_distance_1_warns_and_says_so_in_the_metadata(qgis_app, ridge, tmp_path):
+    import processing
+
+    feedback = Recording()
+    results = processing.run("perspective:render", parameters(ridge, tmp_path, MAX_DISTANCE=1.0), feedback=feedback)
+    assert any(w.startswith("MAX_DISTANCE: the view ends 1 m from the observer and shows no terrain at all")
+               and "raise MAX_DISTANCE" in w for w in feedback.warnings), feedback.warnings
+    metadata = gdal.Open(results["OUTPUT_VIEW"]).GetMetadata()
+    assert metadata["WARNINGS"].startswith("MAX_DISTANCE:") and float(metadata["GROUND_PIXELS_PERCENT"]) == 0.0
+
+
+def test_a_one_cell_dem_warns_through_processing_and_the_api(qgis_app, tmp_path):
+    import processing
+
+    import perspective_relief as pr
+    from tests.rasters import write_geotiff
+
+    dem = tmp_path / "one_cell.tif"
+    write_geotiff(dem, np.array([[300.0]], dtype=np.float32), (terrain.WEST, 30.0, 0.0, terrain.SOUTH, 0.0, -30.0),
+                  terrain.EPSG)
+    observer = (terrain.WEST + 15.0, terrain.SOUTH - 15.0)
+    feedback = Recording()
+    results = processing.run("perspective:render", parameters(
+        dem, tmp_path, OBSERVER=terrain.point_arg(*observer, terrain.EPSG), TARGET=None, AZIMUTH=0.0),
+        feedback=feedback)
+    assert any(w.startswith("DEM: has only 1 x 1 cell(s)") for w in feedback.warnings), feedback.warnings
+    assert gdal.Open(results["OUTPUT_CLASSES"]).GetMetadata()["WARNINGS"].startswith("DEM: has only 1 x 1")
+    result = pr.render(str(dem), observer, azimuth=0.0, image_width=60)
+    assert result.warnings and result.warnings[0].startswith("DEM: has only 1 x 1")
+
+
+def test_a_good_view_has_no_warning(qgis_app, rendered):
+    metadata = gdal.Open(rendered["OUTPUT_VIEW"]).GetMetadata()
+    assert "WARNINGS" not in metadata and float(metadata["GROUND_PIXELS_PERCENT"]) > 30.0
+
+
+def test_progress_runs_evenly_for_a_1200_px_view(qgis_app, jacksboro_tif, tmp_path):
+    import processing
+    from perspective_relief.sample_data import OBSERVER_LONLAT, TARGET_LONLAT
+
+    feedback = Recording()
+    processing.run("perspective:render", {
+        "DEM": str(jacksboro_tif), "OBSERVER": terrain.point_arg(*OBSERVER_LONLAT, 4326),
+        "TARGET": terrain.point_arg(*TARGET_LONLAT, 4326), "IMAGE_WIDTH": 1200,
+        "OUTPUT_VIEW": str(tmp_path / "view.tif"), "OUTPUT_DISTANCE": None, "OUTPUT_CLASSES": None},
+        feedback=feedback)
+    progress = [p for p in feedback.progress if 5.0 <= p <= 95.0]
+    assert len(set(round(p) for p in progress)) >= 20, feedback.progress
+    assert max(np.diff(sorted(set(progress)))) <= 12.0, feedback.progress
+    assert min(progress) == 5.0 and max(progress) == 95.0
+
+
+def test_the_film_crs_function():
+    import pyproj
+
+    from perspective_relief import film_crs
+
+    name = film_crs.view_name(23.9, 35.33, 120.0)
+    assert name == "Perspective Relief film, 35.33000 N 23.90000 E, az 120.00"
+    crs = pyproj.CRS(film_crs.film_crs_wkt(name))
+    assert crs.is_engineering and crs.name == name
+    assert [axis.unit_name for axis in crs.axis_info] == ["millimetre", "millimetre"]
+    assert pyproj.CRS(film_crs.film_crs_wkt('a "quoted" view')).name == 'a "quoted" view'
