@@ -92,7 +92,9 @@ def test_run_on_a_projected_dem_with_points_in_wgs84(tmp_path):
     assert float(metadata["FOCAL_LENGTH_MM"]) == 50 and metadata["CURVATURE"] == "no"
     assert float(metadata["OBSERVER_X"]) == pytest.approx(terrain.OBSERVER[0], abs=0.01)  # metres
     assert float(metadata["OBSERVER_Y"]) == pytest.approx(terrain.OBSERVER[1], abs=0.01)
-    assert sorted(p.name for p in out.iterdir()) == ["classes.qml", "classes.tif", "distance.tif", "view.tif"]
+    # Each output with its style and the .aux.xml that holds its film CRS whole.
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        f"{name}{suffix}" for name in ("classes", "distance", "view") for suffix in (".qml", ".tif", ".tif.aux.xml"))
 
 
 def test_outputs_not_named_are_not_written(tmp_path):
@@ -105,7 +107,7 @@ def test_outputs_not_named_are_not_written(tmp_path):
                          "IMAGE_WIDTH=120", f"OUTPUT_VIEW={view}", "OUTPUT_DISTANCE="])
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["results"] == {"OUTPUT_VIEW": str(view)}
-    assert [p.name for p in out.iterdir()] == ["view.tif"]
+    assert sorted(p.name for p in out.iterdir()) == ["view.qml", "view.tif", "view.tif.aux.xml"]
 
 
 def test_help_lists_every_parameter():
@@ -147,3 +149,35 @@ def test_dem_without_crs_fails_naming_dem(tmp_path):
     assert result.returncode != 0
     assert re.search(r"\bDEM\b.*no CRS", result.stderr), result.stderr
     assert list(out.iterdir()) == []
+
+
+def test_a_reach_that_ends_before_the_ground_warns(tmp_path):
+    """MAX_DISTANCE=1: the render runs, and the log's warnings name MAX_DISTANCE and the fix."""
+    dem = terrain.ridge_dem(tmp_path / "ridge_utm35.tif")
+    view = tmp_path / "view.tif"
+    result = run_render([f"DEM={dem}", f"OBSERVER={terrain.lonlat_arg(terrain.OBSERVER)}", "AZIMUTH=0",
+                         "MAX_DISTANCE=1", "IMAGE_WIDTH=60", f"OUTPUT_VIEW={view}"])
+    assert result.returncode == 0, result.stderr
+    warnings = json.loads(result.stdout)["log"]["warning"]
+    assert any(w.startswith("MAX_DISTANCE: the view ends 1 m") and w.endswith("raise MAX_DISTANCE")
+               for w in warnings), warnings
+    assert gdal.Open(str(view)).GetMetadata()["WARNINGS"].startswith("MAX_DISTANCE:")
+
+
+def test_outputs_carry_the_film_crs(tmp_path):
+    dem = terrain.ridge_dem(tmp_path / "ridge_utm35.tif")
+    view = tmp_path / "view.tif"
+    result = run_render([f"DEM={dem}", f"OBSERVER={terrain.lonlat_arg(terrain.OBSERVER)}", "AZIMUTH=30",
+                         "IMAGE_WIDTH=60", f"OUTPUT_VIEW={view}"])
+    assert result.returncode == 0, result.stderr
+    dataset = gdal.Open(str(view))
+    srs = dataset.GetSpatialRef()
+    assert srs is not None and srs.IsLocal() and not srs.IsGeographic()
+    assert srs.GetName() == dataset.GetMetadata()["FILM_CRS"] and srs.GetName().endswith("az 30.00")
+    assert srs.GetLinearUnitsName() == "millimetre"
+
+
+def test_the_toolbox_lists_the_shipped_model():
+    result = run_qgis_process(["list"], timeout=TIMEOUT)
+    assert result.returncode == 0, result.stderr
+    assert re.search(r"^\s*perspective:render_with_hillshade\b", result.stdout, re.M), result.stdout

@@ -1,0 +1,50 @@
+"""``pr.save`` as a Python caller meets it: a missing folder is made (as the
+Processing algorithm makes it), every output carries the film CRS, the distance
+its unit; ``pr.render`` warns of a mostly empty view."""
+import numpy as np
+from osgeo import gdal
+
+import perspective_relief as pr
+from tests.rasters import write_geotiff
+
+GEOTRANSFORM = (500000.0, 30.0, 0.0, 4400000.0, 0.0, -30.0)
+OBSERVER = (501800.0, 4398500.0)
+
+
+def hills(tmp_path):
+    z = np.fromfunction(lambda r, c: 100.0 + 30.0 * np.sin(c / 9.0) + 2.0 * r, (120, 120)).astype(np.float32)
+    return str(write_geotiff(tmp_path / "hills.tif", z, GEOTRANSFORM, 32635))
+
+
+def test_save_makes_a_missing_folder_and_writes_the_film_crs(tmp_path):
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=90)
+    folder = tmp_path / "new" / "folder"
+    written = pr.save(result, view=folder / "view.tif", distance=folder / "distance.tif",
+                      classes=folder / "classes.tif")
+    assert sorted(written) == ["classes", "distance", "view"]
+    for path in written.values():
+        dataset = gdal.Open(path)
+        srs = dataset.GetSpatialRef()
+        assert srs.IsLocal() and srs.GetLinearUnits() == 0.001 and srs.GetName() == result.metadata["FILM_CRS"]
+    distance = gdal.Open(written["distance"])
+    assert distance.GetRasterBand(1).GetUnitType() == "m"
+    assert not result.warnings and "WARNINGS" not in result.metadata
+
+
+def test_save_names_the_output_whose_folder_cannot_be_made(tmp_path):
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=30, outputs=("view",))
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    try:
+        pr.save(result, view=blocker / "sub" / "view.tif")
+    except pr.ParameterError as error:
+        assert error.parameter == "OUTPUT_VIEW" and "cannot create the folder" in str(error)
+    else:
+        raise AssertionError("a folder under a file was made")
+
+
+def test_render_warns_of_a_reach_that_ends_before_the_ground(tmp_path):
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=60, max_distance=1.0)
+    assert len(result.warnings) == 1 and result.warnings[0].startswith("MAX_DISTANCE: the view ends 1 m")
+    assert result.metadata["WARNINGS"] == result.warnings[0]
+    assert result.metadata["GROUND_PIXELS_PERCENT"] == "0.00"
