@@ -78,7 +78,9 @@ def test_fifty_renders_level_off_in_memory_and_match_fresh_processes(dem, tmp_pa
         sizes.append(rss())
     first, last = max(sizes[:10]), max(sizes[-10:])
     assert last <= first + RSS_MARGIN, f"peak RSS grew from {first / 2**20:.1f} MB to {last / 2**20:.1f} MB"
-    assert sorted(os.listdir(tmp_path)) == sorted(os.path.basename(p) for p in outputs.values())
+    # Each output and the .aux.xml holding its film CRS: nothing left behind by fifty rewrites.
+    assert sorted(os.listdir(tmp_path)) == sorted(os.path.basename(p) + suffix for p in outputs.values()
+                                                  for suffix in ("", ".aux.xml"))
     assert len({p["view"] for p in prints}) == RENDERS  # fifty different views
 
     chosen = [0, 24, 49]

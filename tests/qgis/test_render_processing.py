@@ -328,7 +328,8 @@ def test_optional_output_left_out_is_not_written(qgis_app, ridge_tif, tmp_path, 
         del parameters["OUTPUT_DISTANCE"]
     results = run_render(parameters)
     assert "OUTPUT_DISTANCE" not in results
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["classes.qml", "classes.tif", "view.tif"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["classes.qml", "classes.tif", "classes.tif.aux.xml",
+                                                          "view.qml", "view.tif", "view.tif.aux.xml"]
     assert read_band(results["OUTPUT_VIEW"])[0].RasterXSize == 120
     assert read_band(results["OUTPUT_CLASSES"])[0].RasterXSize == 120
 
