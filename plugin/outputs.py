@@ -54,8 +54,8 @@ def not_replaceable(path) -> str | None:
     real = os.path.realpath(str(path))
     try:
         status = os.stat(real)
-    except FileNotFoundError:
-        return None
+    except (FileNotFoundError, NotADirectoryError):
+        return None  # nothing there; a folder that cannot be made is named when it is made
     except OSError as error:
         return f"cannot be examined ({error.strerror}); choose another file"
     if stat.S_ISDIR(status.st_mode):

@@ -233,7 +233,8 @@ def _destination(path) -> tuple[str, int]:
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
-                  metadata: dict | None = None, description="", mask: np.ndarray | None = None) -> str:
+                  metadata: dict | None = None, description="", mask: np.ndarray | None = None,
+                  unit: str = "") -> str:
     """Write a GeoTIFF atomically: to a temporary file beside `path`, then renamed.
 
     A 2-D `array` is one band; a 3-D one (bands, rows, cols) is one band per
@@ -245,7 +246,10 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     an internal mask band (written as it is, no copy). A failure leaves any
     earlier file at `path` as it was. Only a regular writable file, or nothing,
     may be at `path` (symlinks resolved); the new file takes that file's mode,
-    or the one the umask gives.
+    or the one the umask gives. `unit` is the band's unit (e.g. 'm'). An
+    engineering (local) CRS, which GeoTIFF's keys hold only by name and unit
+    size, is also written whole into the ``.aux.xml`` beside the file, where
+    GDAL reads it first.
     """
     path, mode = _destination(path)
     folder = os.path.dirname(path)
@@ -285,6 +289,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         band = dataset.GetRasterBand(1)
         if descriptions[0]:
             band.SetDescription(descriptions[0])
+        if unit:
+            band.SetUnitType(unit)
         if nodata is not None:
             band.SetNoDataValue(float(nodata))
         if colors is not None:
@@ -304,6 +310,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         band.FlushCache()
         dataset.FlushCache()
         dataset = None
+        if crs_wkt and _is_local(crs_wkt):
+            _write_pam_crs(temporary, crs_wkt)
         os.chmod(temporary, mode)
         os.replace(temporary, path)
         for sibling in _siblings(temporary):
@@ -321,6 +329,19 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     if failure:
         raise RasterError(failure)
     return path
+
+
+def _is_local(crs_wkt: str) -> bool:
+    srs = osr.SpatialReference()
+    return srs.ImportFromWkt(crs_wkt) == 0 and bool(srs.IsLocal())
+
+
+def _write_pam_crs(path: str, crs_wkt: str) -> None:
+    """Put `crs_wkt` into the ``.aux.xml`` of the closed GeoTIFF `path` (a read-only
+    dataset keeps a new CRS there, and GDAL reads it before the GeoTIFF keys)."""
+    dataset = gdal.Open(path, gdal.GA_ReadOnly)
+    dataset.SetProjection(crs_wkt)
+    dataset = None
 
 
 def write_text(path: str, text: str) -> str:

@@ -328,7 +328,8 @@ def test_optional_output_left_out_is_not_written(qgis_app, ridge_tif, tmp_path, 
         del parameters["OUTPUT_DISTANCE"]
     results = run_render(parameters)
     assert "OUTPUT_DISTANCE" not in results
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["classes.qml", "classes.tif", "view.tif"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["classes.qml", "classes.tif", "classes.tif.aux.xml",
+                                                          "view.qml", "view.tif", "view.tif.aux.xml"]
     assert read_band(results["OUTPUT_VIEW"])[0].RasterXSize == 120
     assert read_band(results["OUTPUT_CLASSES"])[0].RasterXSize == 120
 
@@ -624,6 +625,9 @@ def test_toolbox_dialog_builds_headless(algorithm, tmp_path):
     assert report["saved"] and report["title"] == algorithm.displayName()
     assert set(report["wrappers"]) == {p.name() for p in algorithm.parameterDefinitions()}
     assert png.stat().st_size > 20000
+    # Short labels: none forces the parameters panel wider than its 1100 px dialog, no horizontal scrollbar.
+    assert not report["horizontal_scrollbar"] and report["widest_label"] < 600, report["widest_label"]
+    assert "Distance breaks (m) [optional]" in report["labels"]
     from matplotlib.image import imread
 
     image = imread(str(png))
