@@ -1,0 +1,115 @@
+"""The shipped visual-impact models, ``wind_farm_wireline.model3`` and
+``terrain_change.model3``, loaded from the laid-out plugin and run with
+``processing.run`` on the synthetic ridge of tests/overlay/scene.py.
+
+They were made by ``scripts/make_visual_models.py``; a test regenerates them and
+checks that the generator writes the shipped files byte for byte.
+"""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from osgeo import gdal
+
+from tests.overlay import scene
+from tests.qgis_env import PLUGIN_DIR, REPO
+
+NAMES = ("wind_farm_wireline.model3", "terrain_change.model3")
+REGENERATE = "regenerate them: make plugin && /usr/bin/python3 scripts/make_visual_models.py && make plugin"
+
+
+def load(name):
+    from qgis.core import QgsProcessingModelAlgorithm
+
+    path = PLUGIN_DIR / "perspective_relief" / "models" / name
+    assert path.is_file(), f"{path} is missing: run `make plugin`"
+    model = QgsProcessingModelAlgorithm()
+    assert model.fromFile(str(path))
+    return model
+
+
+def point(x, y):
+    return f"{x:.3f},{y:.3f} [EPSG:{scene.EPSG}]"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_models_are_the_source_models(name):
+    assert (PLUGIN_DIR / "perspective_relief" / "models" / name).read_bytes() == \
+        (REPO / "plugin" / "models" / name).read_bytes()
+
+
+def test_the_generator_writes_the_shipped_models(tmp_path):
+    environment = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    completed = subprocess.run(["/usr/bin/python3", str(REPO / "scripts" / "make_visual_models.py"), str(tmp_path)],
+                               capture_output=True, text=True, timeout=300, env=environment, check=False)
+    assert completed.returncode == 0, completed.stderr
+    for name in NAMES:
+        assert (tmp_path / name).read_bytes() == (REPO / "plugin" / "models" / name).read_bytes(), \
+            f"{name} is not what the generator writes; {REGENERATE}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_models_validate_and_their_children_resolve(qgis_app, name):
+    model = load(name)
+    ok, errors = model.validate()
+    assert ok, f"{name} no longer validates ({errors}); {REGENERATE}"
+    assert all(child.algorithm() is not None for child in model.childAlgorithms().values())
+
+
+def test_wind_farm_wireline_runs(qgis_app, tmp_path):
+    from qgis.core import QgsFeature, QgsGeometry, QgsPointXY, QgsVectorLayer
+
+    import processing
+
+    dem = scene.write(tmp_path / "ridge.tif", scene.ridge_heights())
+    turbines = QgsVectorLayer(f"Point?crs=EPSG:{scene.EPSG}&field=name:string&field=hub:double&field=rotor:double",
+                              "turbines", "memory")
+    features = []
+    for number, east in enumerate((-300.0, 0.0, 300.0)):
+        feature = QgsFeature(turbines.fields())
+        feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(scene.OBSERVER[0] + east, scene.OBSERVER[1] + 4000.0)))
+        feature.setAttributes([f"T{number + 1}", 90.0, 120.0])
+        features.append(feature)
+    turbines.dataProvider().addFeatures(features)
+    outputs = {"render:OUTPUT_VIEW": tmp_path / "view.tif", "render:OUTPUT_DISTANCE": tmp_path / "distance.tif",
+               "overlay:OUTPUT_LINES": tmp_path / "lines.gpkg", "overlay:OUTPUT_POINTS": tmp_path / "points.gpkg",
+               "overlay:OUTPUT_IMAGE": tmp_path / "image.tif"}
+    results = processing.run(load("wind_farm_wireline.model3"), {
+        "DEM": str(dem), "OBSERVER": point(*scene.OBSERVER),
+        "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "TURBINES": turbines,
+        "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "LABEL_FIELD": "name",
+        "FOCAL_LENGTH": 75.0, "IMAGE_WIDTH": 600, "MAX_DISTANCE": 6000.0,
+        **{key: str(path) for key, path in outputs.items()}})
+    for key, path in outputs.items():
+        assert Path(results[key]).exists(), key
+    points = QgsVectorLayer(results["overlay:OUTPUT_POINTS"], "p", "ogr")
+    tops = {f["label"]: (f["top_visible"], f["status"]) for f in points.getFeatures()}
+    assert tops == {"T1": (True, "in view"), "T2": (True, "in view"), "T3": (True, "in view")}
+    lines = QgsVectorLayer(results["overlay:OUTPUT_LINES"], "l", "ogr")
+    parts = {(f["part"], bool(f["visible"])) for f in lines.getFeatures()}
+    assert ("tower", False) in parts and ("blade", True) in parts
+    image = gdal.Open(results["overlay:OUTPUT_IMAGE"])
+    assert image.RasterCount == 3 and image.RasterXSize == 600
+    assert image.GetMetadata()["FOCAL_LENGTH_MM"] == "75"
+
+
+def test_terrain_change_runs(qgis_app, tmp_path):
+    import processing
+
+    existing = scene.write(tmp_path / "existing.tif", scene.ridge_heights())
+    proposed = scene.write(tmp_path / "proposed.tif", scene.with_mound())
+    results = processing.run(load("terrain_change.model3"), {
+        "EXISTING_DEM": str(existing), "PROPOSED_DEM": str(proposed), "OBSERVER": point(*scene.OBSERVER),
+        "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "IMAGE_WIDTH": 400,
+        "MAX_DISTANCE": 6000.0, "TOLERANCE": 1.0,
+        "compare:OUTPUT_CHANGE": str(tmp_path / "change.tif"), "compare:OUTPUT_SUMMARY": str(tmp_path / "summary.csv"),
+        "existing:OUTPUT_VIEW": str(tmp_path / "existing_view.tif"),
+        "proposed:OUTPUT_VIEW": str(tmp_path / "proposed_view.tif")})
+    classes = gdal.Open(results["compare:OUTPUT_CHANGE"]).ReadAsArray()
+    assert classes.shape == (267, 400) and set(np.unique(classes)) == {0, 1, 3}
+    child = results["CHILD_RESULTS"]["compare"]
+    assert child["CHANGED_PIXELS"] == int((classes > 0).sum()) and child["SKYLINE_MAX_RISE_DEG"] > 0.3
+    assert Path(results["compare:OUTPUT_SUMMARY"]).read_text().count("\n") >= 2
