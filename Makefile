@@ -5,6 +5,7 @@
 #   make plugin  lay out build/qgis-plugins/perspective_relief/ and dist/perspective_relief-VERSION.zip
 #   make test    run the test suite against the laid-out plugin
 #   make demo    render the Jacksboro sample DEM into build/demo/
+#   make pictures  the README's wind-farm wireline and terrain-change pictures (docs/)
 #   make test-sanitize  the core under gcc's ASan+UBSan (build/sanitize/): every fuzz regression
 #                and seed replayed once, then tests/core and tests/properties against it
 #   make fuzz    replay native/fuzz/regressions/, then libFuzzer (clang) on the core for
@@ -111,6 +112,13 @@ test: deps plugin
 
 demo: deps plugin
 	$(PY) scripts/demo.py
+
+# The README's visual-impact pictures, docs/wind_farm_wireline.png and docs/terrain_change.png,
+# made through the shipped models on the Jacksboro sample (rasters behind them in build/pictures/).
+.PHONY: pictures
+pictures: deps plugin
+	@mkdir -p build/xdg-runtime && chmod 700 build/xdg-runtime
+	$(TEST_ENV) $(PY) scripts/pictures.py
 
 # The benchmark of run time against error (bench/run.py): tables, a CSV, plots and
 # summary.md under bench/results/ (bench/results/quick/ for bench-quick, under a minute).
