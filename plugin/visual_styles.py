@@ -64,7 +64,8 @@ def tops_labeling() -> QgsVectorLayerSimpleLabeling:
 
 
 def change_renderer(layer: QgsRasterLayer, colors: dict, labels: dict) -> QgsPalettedRasterRenderer:
-    classes = [QgsPalettedRasterRenderer.Class(value, QColor(*colors[value]), labels[value]) for value in sorted(labels)]
+    classes = [QgsPalettedRasterRenderer.Class(value, QColor(*colors[value]), labels[value])
+               for value in sorted(labels)]
     return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
 
 

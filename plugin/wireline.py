@@ -281,7 +281,8 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
                 if finite.any():
                     k = int(np.flatnonzero(finite)[np.argmax(top[finite])])
                     low = min(base[k], top[k])
-                    tops.append(np.array([[fx[k], fy[k], low, low - base[k]], [fx[k], fy[k], top[k], top[k] - base[k]]]))
+                    tops.append(np.array([[fx[k], fy[k], low, low - base[k]],
+                                          [fx[k], fy[k], top[k], top[k] - base[k]]]))
         if not tops:
             shape.no_ground = True
             continue
@@ -463,7 +464,8 @@ def _pieces_of(state, breaks, points, col, row):
 
 
 def _sample_lines(camera, lines):
-    """Sample every line (a list of (n, 4) arrays: frame x, y, z, height above the ground): per line, its sample points and the breaks
+    """Sample every line (a list of (n, 4) arrays: frame x, y, z, height above the ground): per line,
+    its sample points and the breaks
     (True before a sample that does not join the previous one)."""
     starts, ends, owner = [], [], []
     for number, vertices in enumerate(lines):

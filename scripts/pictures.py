@@ -189,7 +189,8 @@ def terrain_change(dem, observer, target, azimuth):
         ax.imshow(picture, interpolation="lanczos")
         ax.set_axis_off()
         ax.set_title(title, fontsize=6, pad=2)
-    handles = [Patch(color=np.array(change.CLASS_COLORS[v]) / 255.0, label=change.CLASS_LABELS[v]) for v in (1, 2, 3, 4)]
+    handles = [Patch(color=np.array(change.CLASS_COLORS[v]) / 255.0, label=change.CLASS_LABELS[v])
+               for v in (1, 2, 3, 4)]
     axes[1].legend(handles=handles, loc="lower right", fontsize=4.5, framealpha=0.85)
     figure.text(0.5, 0.005, f"changed {100 * summary['CHANGED_SHARE']:.2f} % of the image "
                             f"({summary['CHANGED_SOLID_ANGLE_DEG2']:.2f} square degrees); skyline moved in "

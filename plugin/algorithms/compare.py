@@ -138,12 +138,14 @@ class CompareAlgorithm(QgsProcessingAlgorithm):
             raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {path} is an input of this comparison; choose "
                                                  "another file"))
         window = raster_io.Window(0, 0, existing.image_width, existing.image_height)
-        try:
-            e = raster_io.read_window(existing_layer.source(), 1, window)
-            feedback.setProgress(20.0)
-            p = raster_io.read_window(proposed_layer.source(), 1, window)
-        except raster_io.RasterError as error:
-            raise QgsProcessingException(self.tr(f"EXISTING: {error}")) from None
+        rasters = []
+        for key, layer in ((self.EXISTING, existing_layer), (self.PROPOSED, proposed_layer)):
+            try:
+                rasters.append(raster_io.read_window(layer.source(), 1, window))
+            except raster_io.RasterError as error:
+                raise QgsProcessingException(self.tr(f"{key}: {error}")) from None
+            feedback.setProgress(20.0 * len(rasters))
+        e, p = rasters
         if feedback.isCanceled():
             return {}
         feedback.setProgress(40.0)

@@ -5,6 +5,7 @@ Parameters are read, features fetched and transformed, and outputs written
 here; the geometry, the occlusion test and the drawing happen in
 :mod:`perspective_relief.wireline`.
 """
+import math
 import os
 
 from qgis.core import (
@@ -40,10 +41,11 @@ KINDS = ("outline", "turbine")
 _POST_PROCESSORS = {}  # post-processors must outlive the algorithm object until QGIS has loaded the layers
 
 
-def _wkt_of(definition: str) -> QgsCoordinateReferenceSystem:
-    crs = QgsCoordinateReferenceSystem(definition) if definition.upper().startswith("EPSG:") else \
-        QgsCoordinateReferenceSystem.fromWkt(definition)
-    return crs
+def _crs_of(definition: str) -> QgsCoordinateReferenceSystem:
+    """The QGIS CRS of a render's DEM_CRS: an 'EPSG:n' or a WKT."""
+    if definition.upper().startswith("EPSG:"):
+        return QgsCoordinateReferenceSystem(definition)
+    return QgsCoordinateReferenceSystem.fromWkt(definition)
 
 
 class OverlayAlgorithm(QgsProcessingAlgorithm):
@@ -218,7 +220,7 @@ class OverlayAlgorithm(QgsProcessingAlgorithm):
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {image_path} is an input of this overlay; "
                                                      "choose another file"))
 
-        transform = QgsCoordinateTransform(source.sourceCrs(), _wkt_of(camera.dem_crs), context.transformContext())
+        transform = QgsCoordinateTransform(source.sourceCrs(), _crs_of(camera.dem_crs), context.transformContext())
         features = []
         total = max(1, source.featureCount())
         for number, feature in enumerate(source.getFeatures()):
@@ -373,6 +375,4 @@ class OverlayAlgorithm(QgsProcessingAlgorithm):
 
 
 def _number(value):
-    import math
-
     return float(value) if value is not None and math.isfinite(value) else None

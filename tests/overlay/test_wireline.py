@@ -219,3 +219,32 @@ def test_bad_heights_name_their_field(view):
 
 def test_near_plane_constant_is_small():
     assert 0 < NEAR_PLANE <= 1.0
+
+
+def test_on_a_360_degree_cylinder(ridge_render):
+    """A panorama's camera from the metadata (PROJECTION cylindrical): a mast lands on its azimuth's
+    column, and a line crossing the seam behind the axis is split at the image's edges, never drawn
+    across the image."""
+    metadata = raster_io.read_metadata(str(ridge_render[0]))
+    f = float(metadata["FOCAL_LENGTH_MM"])
+    width_mm = f * 2.0 * math.pi
+    metadata.update(PROJECTION="cylindrical", HORIZONTAL_FOV_DEG="360", IMAGE_WIDTH="3600", IMAGE_HEIGHT="300",
+                    PIXEL_MM=f"{width_mm / 3600:.15g}", FILM_WIDTH_MM=f"{width_mm:.15g}")
+    camera = RenderCamera.from_metadata(metadata)
+    sky = np.full((300, 3600), np.nan, dtype=np.float32)
+    # a mast 1 km away at azimuth 100 (true north: the frame is centred on the observer)
+    fx, fy = 1000.0 * math.sin(math.radians(100.0)), 1000.0 * math.cos(math.radians(100.0))
+    x, y = camera.from_frame(fx, fy)
+    result = wireline.overlay(camera, sky, [point(1, float(x), float(y), height=30.0)])
+    piece, = result.pieces
+    cols, _ = rows_of(camera, piece)
+    assert np.abs(cols - (1800.0 + 100.0 * 10.0)).max() < 1e-6
+    assert result.reports[0].azimuth_deg == pytest.approx(100.0, abs=1e-9)
+    # a fence from azimuth 170 to 190 at 400 m crosses the seam at 180
+    ends = [camera.from_frame(400.0 * math.sin(math.radians(a)), 400.0 * math.cos(math.radians(a))) for a in (170, 190)]
+    fence = np.array([[ends[0][0], ends[0][1], math.nan], [ends[1][0], ends[1][1], math.nan]])
+    result = wireline.overlay(camera, sky, [wireline.Feature(2, "fence", "line", [fence], height=2.0)])
+    assert len(result.pieces) == 2
+    spans = sorted((rows_of(camera, p)[0].min(), rows_of(camera, p)[0].max()) for p in result.pieces)
+    assert spans[0][0] == pytest.approx(0.0, abs=0.5) and spans[0][1] < 120
+    assert spans[1][1] == pytest.approx(3600.0, abs=0.5) and spans[1][0] > 3480

@@ -208,7 +208,8 @@ def test_out_of_view_features_are_reported_not_drawn(qgis_app, rendered, tmp_pat
         (f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast", None, None])])
     results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path))
     assert results["IN_VIEW"] == 1 and results["OUT_OF_VIEW"] == 3
-    status = {r["label"]: (r["status"], r["geometry"].isNull() or r["geometry"].isEmpty()) for r in rows(read_layer(results["OUTPUT_POINTS"]))}
+    status = {r["label"]: (r["status"], r["geometry"].isNull() or r["geometry"].isEmpty())
+              for r in rows(read_layer(results["OUTPUT_POINTS"]))}
     assert status == {"far": ("beyond the reach", True), "behind": ("behind the camera", True),
                       "aside": ("out of frame", False), "mast": ("in view", False)}
     assert {p["label"] for p in rows(read_layer(results["OUTPUT_LINES"]))} == {"mast"}

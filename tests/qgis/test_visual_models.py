@@ -7,7 +7,6 @@ checks that the generator writes the shipped files byte for byte.
 """
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
