@@ -465,8 +465,7 @@ def _pieces_of(state, breaks, points, col, row):
 
 def _sample_lines(camera, lines):
     """Sample every line (a list of (n, 4) arrays: frame x, y, z, height above the ground): per line,
-    its sample points and the breaks
-    (True before a sample that does not join the previous one)."""
+    its sample points and the breaks (True before a sample that does not join the previous one)."""
     starts, ends, owner = [], [], []
     for number, vertices in enumerate(lines):
         if len(vertices) < 2:
