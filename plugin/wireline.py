@@ -128,6 +128,26 @@ class Ground:
         self.band = camera.dem_band
         g = self.info.geotransform
         self.cell = min(math.hypot(g[1], g[4]), math.hypot(g[2], g[5]))
+        self.cached = None  # (window, heights) read by prefetch
+
+    def prefetch(self, x, y) -> None:
+        """Read once the DEM window that holds the points (x, y), for the heights asked for later."""
+        window = self._window(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        if window is not None:
+            self.cached = (window, raster_io.read_window(self.info.path, self.band, window).astype(np.float64))
+
+    def _window(self, x, y):
+        px, py = raster_io.geo_to_pixel(self.info.geotransform, x, y)
+        cx, cy = px - 0.5, py - 0.5
+        ok = np.isfinite(cx) & np.isfinite(cy) & (px >= 0) & (py >= 0) & (px <= self.info.width) & \
+            (py <= self.info.height)
+        if not ok.any():
+            return None
+        x0 = max(0, int(math.floor(cx[ok].min())))
+        y0 = max(0, int(math.floor(cy[ok].min())))
+        x1 = min(self.info.width - 1, int(math.floor(cx[ok].max())) + 1)
+        y1 = min(self.info.height - 1, int(math.floor(cy[ok].max())) + 1)
+        return raster_io.Window(x0, y0, x1 - x0 + 1, y1 - y0 + 1)
 
     def heights(self, x, y) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -142,12 +162,15 @@ class Ground:
             (py <= self.info.height)
         if not ok.any():
             return out
-        x0 = max(0, int(math.floor(cx[ok].min())))
-        y0 = max(0, int(math.floor(cy[ok].min())))
-        x1 = min(self.info.width - 1, int(math.floor(cx[ok].max())) + 1)
-        y1 = min(self.info.height - 1, int(math.floor(cy[ok].max())) + 1)
-        window = raster_io.Window(x0, y0, x1 - x0 + 1, y1 - y0 + 1)
-        z = raster_io.read_window(self.info.path, self.band, window).astype(np.float64)
+        window = self._window(x[ok], y[ok])
+        cached = self.cached
+        if cached is not None and cached[0].xoff <= window.xoff and cached[0].yoff <= window.yoff and \
+                window.xoff + window.xsize <= cached[0].xoff + cached[0].xsize and \
+                window.yoff + window.ysize <= cached[0].yoff + cached[0].ysize:
+            window, z = cached
+        else:
+            z = raster_io.read_window(self.info.path, self.band, window).astype(np.float64)
+        x0, y0 = window.xoff, window.yoff
         # clamp to the outer cell centres: within half a cell of the edge the height is the edge cell's
         u = np.clip(cx[ok] - x0, 0.0, window.xsize - 1.0)
         v = np.clip(cy[ok] - y0, 0.0, window.ysize - 1.0)
@@ -214,6 +237,10 @@ def build_shapes(camera: RenderCamera, features, kind: str = "outline", use_z: b
     ground = ground or Ground(camera)
     shapes = []
     features = list(features)
+    vertices = [np.asarray(p, dtype=float).reshape(-1, 3) for f in features for p in f.parts if len(p)]
+    if vertices:
+        vertices = np.concatenate(vertices)
+        ground.prefetch(vertices[:, 0], vertices[:, 1])
     for number, feature in enumerate(features):
         if progress is not None and progress(number / max(1, len(features))) is False:
             return None
@@ -438,7 +465,7 @@ def _runs(state: np.ndarray, breaks: np.ndarray):
 
 
 def _pieces_of(state, breaks, points, col, row):
-    """Visible and hidden pieces of one sampled line: lists of (state, point array (n, 3), col, row).
+    """Visible and hidden pieces of one sampled line: lists of (state, point array (n, 4), col, row).
 
     Neighbouring pieces of different state meet at the midpoint of the two
     samples between them, so that a drawn line stays whole.
@@ -447,19 +474,16 @@ def _pieces_of(state, breaks, points, col, row):
     for start, stop, kind in _runs(state, breaks):
         if kind == OFF:
             continue
-        index = list(range(start, stop))
-        p = [points[i] for i in index]
-        c = [col[i] for i in index]
-        r = [row[i] for i in index]
+        p, c, r = points[start:stop], col[start:stop], row[start:stop]
         if start > 0 and not breaks[start] and state[start - 1] != OFF:
-            p.insert(0, 0.5 * (points[start - 1] + points[start]))
-            c.insert(0, 0.5 * (col[start - 1] + col[start]))
-            r.insert(0, 0.5 * (row[start - 1] + row[start]))
+            p = np.vstack([0.5 * (points[start - 1] + points[start]), p])
+            c = np.concatenate([[0.5 * (col[start - 1] + col[start])], c])
+            r = np.concatenate([[0.5 * (row[start - 1] + row[start])], r])
         if stop < len(state) and not breaks[stop] and state[stop] != OFF:
-            p.append(0.5 * (points[stop - 1] + points[stop]))
-            c.append(0.5 * (col[stop - 1] + col[stop]))
-            r.append(0.5 * (row[stop - 1] + row[stop]))
-        out.append((kind, np.array(p), np.array(c), np.array(r)))
+            p = np.vstack([p, 0.5 * (points[stop - 1] + points[stop])])
+            c = np.concatenate([c, [0.5 * (col[stop - 1] + col[stop])]])
+            r = np.concatenate([r, [0.5 * (row[stop - 1] + row[stop])]])
+        out.append((kind, p, c, r))
     return out
 
 
@@ -494,12 +518,14 @@ def _sample_lines(camera, lines):
     keep = ~duplicate
     carry = breaks.copy()
     points, seg, breaks = points[keep], seg[keep], carry[keep]
+    # samples are sorted by segment, and segments by line: each line's samples are one slice
     line_of = owner[seg]
-    for number in np.unique(line_of):
-        mask = line_of == number
-        b = breaks[mask].copy()
+    numbers, starts = np.unique(line_of, return_index=True)
+    stops = np.append(starts[1:], len(line_of))
+    for number, start, stop in zip(numbers, starts, stops):
+        b = breaks[start:stop].copy()
         b[0] = True
-        results[number] = (points[mask], b)
+        results[number] = (points[start:stop], b)
     return results
 
 
@@ -538,16 +564,27 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
     if shapes is None:
         return None
     result = OverlayResult()
+    # every feature's lines are sampled at once; each feature then takes its own share
+    drawable = [shape for shape in shapes if not (shape.no_ground or shape.top is None)]
+    every_line = [vertices for shape in drawable for vertices in [v for _, v in shape.lines] + [shape.vertical]]
+    every_sample = _sample_lines(camera, every_line)
+    if report(0.6) is False:
+        return None
+    shares = {}
+    first = 0
+    for shape in drawable:
+        count = len(shape.lines) + 1
+        shares[id(shape)] = every_sample[first:first + count]
+        first += count
     for number, shape in enumerate(shapes):
-        if number % 16 == 0 and report(0.5 + 0.5 * number / max(1, len(shapes))) is False:
+        if number % 16 == 0 and report(0.6 + 0.4 * number / max(1, len(shapes))) is False:
             return None
         feature = shape.feature
         fr = FeatureReport(feature.feature_id, feature.label, STATUS_NO_GROUND)
         result.reports.append(fr)
         if shape.no_ground or shape.top is None:
             continue
-        lines = [vertices for _, vertices in shape.lines] + [shape.vertical]
-        sampled = _sample_lines(camera, lines)
+        sampled = shares[id(shape)]
         drawn_any = False
         for (part, _), (points, breaks) in zip(shape.lines, sampled[:-1]):
             if not len(points):
