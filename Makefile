@@ -129,9 +129,11 @@ deps-bench:
 
 bench: deps deps-bench plugin
 	$(PY) bench/run.py
+	$(PY) bench/view_map.py
 
 bench-quick: deps plugin
 	$(PY) bench/run.py --quick
+	$(PY) bench/view_map.py --quick
 
 # ---------------------------------------------------------------------------
 # Sanitizers: the core, its bindings and the fuzz harness built with gcc's

@@ -23,7 +23,7 @@ Cancelled = _core.Cancelled
 
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
-MAP_OUTPUTS = ("ground", "footprint", "horizon")
+MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
 PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = 360.0        # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
@@ -158,6 +158,7 @@ class RenderResult:
     footprint_geotransform: tuple | None = None
     horizon: dict | None = None           # per column arrays (view_map.horizon_table)
     dem_crs: str = ""
+    draped: np.ndarray | None = None      # (H, W, 3) uint8: the view with the ground coloured by a drape
     warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
 
 
@@ -183,7 +184,7 @@ def _available_memory() -> float | None:
 
 def _image_bytes(width: int, height: int, outputs) -> int:
     # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes.
-    per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5}
+    per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5, "draped": 3 + 24 + 7}
     return width * height * (sum(per_pixel[name] for name in outputs) or 1)
 
 
@@ -423,7 +424,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
            film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
            curvature=True, refraction=0.13, distance_breaks=None, colors=None,
            outputs=ALL_OUTPUTS, sampling=None, threads=0, read="wedge", progress=None,
-           projection="planar", horizontal_fov=None) -> RenderResult:
+           projection="planar", horizontal_fov=None, drape=None, drape_crs=None) -> RenderResult:
     """Render the perspective view of a DEM from an observer, as a camera would photograph it.
 
     Parameters
@@ -480,6 +481,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     horizontal_fov : float, optional
         Degrees across a cylindrical panorama, up to 360 (default 90); a planar film's field of view
         follows from its focal length and film width.
+    drape, drape_crs : str, optional
+        A raster to colour the ground with for the 'draped' output: an orthophoto (RGB) or a land-cover
+        map (one band with a colour table), in any CRS (`drape_crs` overrides the file's).
 
     Returns
     -------
@@ -488,6 +492,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     started = time.perf_counter()
     report = progress or (lambda fraction: True)
     outputs = tuple(outputs)
+    requested_outputs = outputs
     if read not in ("wedge", "whole"):
         raise ValueError(f"read must be 'wedge' or 'whole'; got {read!r}")
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
@@ -596,6 +601,15 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     inputs = [os.path.realpath(info.path)]
     if hillshade is not None:
         inputs.append(os.path.realpath(str(hillshade)))
+    if "draped" in outputs:
+        if drape is None:
+            raise ParameterError("drape", "is missing; give the raster to colour the ground with, or do not ask "
+                                          "for OUTPUT_DRAPED")
+        inputs.append(os.path.realpath(str(drape)))
+        outputs = outputs + ("view",) if "view" not in outputs else outputs
+        drop_view = "view" not in requested_outputs
+    else:
+        drop_view = False
     if "view" in outputs:
         if hillshade is not None:
             shade = _read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, window)
@@ -654,8 +668,17 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                map_step=step, eye=raw["ground_height"] + observer_height,
                                drop_factor=(1.0 - refraction) / (2.0 * frame.earth_radius) if curvature else 0.0,
                                reach=reach, breaks=breaks)
-        if "ground" in mapping:
+        if "ground" in mapping or "draped" in mapping:
             result.ground = view_map.ground_raster(scene, raw["distance"])
+        if "draped" in mapping:
+            grid, geotransform = _drape_grid(drape, drape_crs, info, crs_wkt, window)
+            result.draped = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
+            result.metadata = dict(result.metadata, DRAPE=os.path.abspath(str(drape)),
+                                   DRAPE_RULE=f"ground colour x (0.45 + 1.1 (s - 1) / 14) for shade class s, "
+                                              f"faded toward the sky's horizon colour by {view_map.DRAPE_FADE:g} "
+                                              "d / 15 for distance class d; uncovered ground keeps the palette")
+            if "ground" not in mapping:
+                result.ground = None
         if "horizon" in mapping:
             result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
                                                     raw["distance"])
@@ -663,11 +686,50 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             result.footprint, result.footprint_geotransform = view_map.footprint(scene, raw["profile"],
                                                                                  raw["classes"])
         timings["map"] = time.perf_counter() - mapped_started
+    if drop_view:
+        result.view = None
     if "distance" not in outputs:
         result.distance = None
     if "classes" not in outputs:
         result.classes = None
     return result
+
+
+DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most
+
+
+def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
+    """The drape resampled (nearest) onto a grid of the DEM's CRS over the window read, at the drape's
+    own resolution (at most DRAPE_MAX_CELLS cells, and at most 16 cells a DEM cell), and that grid's
+    geotransform."""
+    try:
+        info = raster_io.describe(str(path))
+    except raster_io.RasterError as error:
+        raise ParameterError("drape", f"{error}; give a raster file that GDAL reads") from None
+    source_crs = crs or info.crs_wkt
+    if not source_crs or len(info.geotransform) != 6:
+        raise ParameterError("drape", f"{path} is not georeferenced; it needs a geotransform and a CRS")
+    g = dem_info.geotransform
+    # The drape's cell, in DEM-CRS units, from two neighbouring cell centres at its middle.
+    cx, cy = raster_io.pixel_to_geo(info.geotransform, [info.width / 2, info.width / 2 + 1],
+                                    [info.height / 2, info.height / 2])
+    try:
+        tx, ty = frames.transform_points(cx, cy, source_crs, dem_crs_wkt)
+    except Exception as error:
+        raise ParameterError("drape", f"its CRS cannot be transformed into the DEM's: {error}") from None
+    drape_cell = float(np.hypot(tx[1] - tx[0], ty[1] - ty[0])) or abs(g[1])
+    refine = int(np.clip(round(math.hypot(g[1], g[2]) / drape_cell), 1, 16))
+    refine = max(1, min(refine, int(math.sqrt(DRAPE_MAX_CELLS / max(1, window.xsize * window.ysize)))))
+    x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
+    grid = (float(x0), g[1] / refine, g[2] / refine, float(y0), g[4] / refine, g[5] / refine)
+    try:
+        colors = raster_io.read_rgb_on_grid(str(path), grid, window.xsize * refine, window.ysize * refine,
+                                            dem_crs_wkt, source_crs_wkt=frames.crs_of(source_crs).to_wkt())
+    except raster_io.RasterError as error:
+        raise ParameterError("drape", str(error)) from None
+    if not colors[3].any():
+        raise ParameterError("drape", f"{path} does not cover the area in view; give a raster over the view")
+    return colors, grid
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarray:
@@ -771,7 +833,7 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
 
 @_out_of_memory_is_an_error("image_width")
 def save(result: RenderResult, *, view=None, distance=None, classes=None, ground=None, footprint=None,
-         horizon_csv=None) -> dict:
+         horizon_csv=None, draped=None) -> dict:
     """Write the outputs asked for, each atomically: GeoTIFFs, and the horizon as CSV. Returns {name: path}.
 
     The paths pass the checks of :mod:`outputs` first, as the Processing
@@ -780,7 +842,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     nothing); missing folders are created.
     """
     wanted = {"view": view, "distance": distance, "classes": classes, "ground": ground, "footprint": footprint,
-              "horizon": horizon_csv}
+              "horizon": horizon_csv, "draped": draped}
     for name, path in wanted.items():
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
@@ -789,7 +851,8 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     except output_paths.OutputError as error:
         raise ParameterError(error.parameter, error.detail) from None
     view, distance, classes = (checked.get(name) for name in ALL_OUTPUTS)
-    ground, footprint, horizon_csv = (checked.get(name) for name in ("ground", "footprint", "horizon"))
+    ground, footprint, horizon_csv, draped = (checked.get(name) for name in ("ground", "footprint", "horizon",
+                                                                             "draped"))
     common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata,
                   crs_wkt=film_crs.film_crs_wkt(result.metadata.get("FILM_CRS") or film_crs.FILM_CRS_PREFIX))
     written = {}
@@ -817,6 +880,10 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
             footprint, result.footprint, geotransform=result.footprint_geotransform, crs_wkt=result.dem_crs,
             nodata=view_map.FOOTPRINT_NODATA, colors=class_colors(result.palette), metadata=metadata,
             description="distance class of the cells seen (1-16; 0 hidden)")
+    if draped:
+        written["draped"] = raster_io.write_rgb_geotiff(draped, result.draped, geotransform=common["geotransform"],
+                                                        crs_wkt=common["crs_wkt"], metadata=result.metadata,
+                                                        description="the view, draped")
     if horizon_csv:
         written["horizon"] = view_map.write_horizon_csv(horizon_csv, result.horizon)
     return written

@@ -11,6 +11,7 @@ pyproj only; this module does not import qgis or GDAL.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -70,15 +71,22 @@ class ObserverFrame:
     earth_radius: float
     origin_x: float = math.nan  # the observer's x in the DEM's CRS: longitudes come back within 180 degrees of it
 
+    @functools.cached_property
+    def _forward(self) -> pyproj.Transformer:
+        # Built once a frame (about 15 ms each): a render maps many batches of points.
+        return pyproj.Transformer.from_crs(self.dem_crs, self.frame_crs, always_xy=True)
+
+    @functools.cached_property
+    def _inverse(self) -> pyproj.Transformer:
+        return pyproj.Transformer.from_crs(self.frame_crs, self.dem_crs, always_xy=True)
+
     def to_frame(self, x, y):
         """DEM-CRS coordinates (arrays or scalars) to frame metres (east, north)."""
-        transformer = pyproj.Transformer.from_crs(self.dem_crs, self.frame_crs, always_xy=True)
-        return transformer.transform(x, y)
+        return self._forward.transform(x, y)
 
     def from_frame(self, x, y):
         """Frame metres (east, north) to DEM-CRS coordinates."""
-        transformer = pyproj.Transformer.from_crs(self.frame_crs, self.dem_crs, always_xy=True)
-        gx, gy = transformer.transform(x, y)
+        gx, gy = self._inverse.transform(x, y)
         if math.isfinite(self.origin_x) and in_degrees(self.dem_crs):
             # Longitudes are a circle: the one nearest the observer's, so that a view across the
             # antimeridian (or 0 on a 0-360 grid) stays one contiguous stretch of the DEM's x.

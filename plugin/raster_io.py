@@ -188,6 +188,46 @@ def read_on_grid(path: str, band: int, geotransform, width: int, height: int, cr
                      float(source_band.GetOffset() or 0.0))
 
 
+def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
+                     source_crs_wkt: str | None = None) -> np.ndarray:
+    """The colours of raster `path` on a target grid, (3, height, width) uint8, by nearest neighbour.
+
+    An RGB(A) raster gives its first three bands; a one-band raster with a colour table gives
+    the table's colours. Cells that the raster does not cover (or its nodata) are 0 in a fourth
+    plane returned as the mask: the result is (4, height, width), plane 3 being 255 where known.
+    """
+    source = _open(path)
+    table = source.GetRasterBand(1).GetColorTable()
+    if source.RasterCount >= 3:
+        bands = [1, 2, 3]
+    elif table is not None:
+        bands = [1]
+    else:
+        raise RasterError(f"{path} is neither RGB (3 bands or more) nor one band with a colour table")
+    # One band more for the alpha that the warp writes: 255 where the source covers the target.
+    target = gdal.GetDriverByName("MEM").Create("", width, height, len(bands) + 1,
+                                                source.GetRasterBand(1).DataType)
+    target.SetGeoTransform(tuple(geotransform))
+    target.SetProjection(crs_wkt)
+    try:
+        one = gdal.Translate("", source, format="VRT", bandList=bands)
+        gdal.Warp(target, one, resampleAlg="near", srcSRS=source_crs_wkt or None, dstAlpha=True)
+    except RuntimeError as error:
+        raise RasterError(f"GDAL cannot resample {path}: {error}") from None
+    planes = target.ReadAsArray().reshape(len(bands) + 1, height, width)
+    values, alpha = planes[:-1], planes[-1]
+    out = np.zeros((4, height, width), dtype=np.uint8)
+    if len(bands) == 1:
+        values = values[0]
+        colors = np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
+        index = np.clip(values.astype(np.int64), 0, len(colors) - 1)
+        out[:3] = np.moveaxis(colors[index], 2, 0)
+    else:
+        out[:3] = np.clip(values, 0, 255).astype(np.uint8)
+    out[3] = np.where(alpha > 0, 255, 0)
+    return out
+
+
 def bilinear_at(path: str, band: int, x, y) -> np.ndarray:
     """Bilinear heights of band `band` of `path` at georeferenced points (nodes at cell centres, as
     the renderer reads them); NaN off the raster or next to nodata. Reads only the cells around the points."""
@@ -234,7 +274,7 @@ def _destination(path) -> tuple[str, int]:
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
                   metadata: dict | None = None, description="", mask: np.ndarray | None = None,
-                  unit: str = "") -> str:
+                  unit: str = "", photometric_rgb: bool = False) -> str:
     """Write a GeoTIFF atomically: to a temporary file beside `path`, then renamed.
 
     A 2-D `array` is one band; a 3-D one (bands, rows, cols) is one band per
@@ -249,7 +289,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     or the one the umask gives. `unit` is the band's unit (e.g. 'm'). An
     engineering (local) CRS, which GeoTIFF's keys hold only by name and unit
     size, is also written whole into the ``.aux.xml`` beside the file, where
-    GDAL reads it first.
+    GDAL reads it first. With `photometric_rgb`, three Byte planes are written
+    as red, green and blue.
     """
     path, mode = _destination(path)
     folder = os.path.dirname(path)
@@ -269,6 +310,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"]
         if array.dtype in (np.float32, np.float64):
             options.append("PREDICTOR=3")
+        if photometric_rgb:
+            options.append("PHOTOMETRIC=RGB")
         planes = array if array.ndim == 3 else array[None]
         dataset = driver.Create(temporary, planes.shape[2], planes.shape[1], planes.shape[0], types[array.dtype],
                                 options)
@@ -286,6 +329,9 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             if nodata is not None:
                 extra.SetNoDataValue(float(nodata))
             extra.WriteArray(planes[index])
+        if photometric_rgb:
+            for index, interpretation in enumerate((gdal.GCI_RedBand, gdal.GCI_GreenBand, gdal.GCI_BlueBand)):
+                dataset.GetRasterBand(index + 1).SetColorInterpretation(interpretation)
         band = dataset.GetRasterBand(1)
         if descriptions[0]:
             band.SetDescription(descriptions[0])
@@ -374,45 +420,11 @@ def read_metadata(path: str) -> dict:
 
 def write_rgb_geotiff(path: str, rgb: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                       metadata: dict | None = None, description: str = "") -> str:
-    """Write an (rows, cols, 3) uint8 array as a three-band RGB GeoTIFF, atomically (as write_geotiff)."""
-    path = os.path.abspath(str(path))
-    folder = os.path.dirname(path)
-    if not os.path.isdir(folder):
-        raise RasterError(f"the folder of {path} does not exist")
-    handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp.tif", dir=folder)
-    os.close(handle)
-    dataset = None
-    failure = None
-    try:
-        options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "TILED=YES", "PHOTOMETRIC=RGB"]
-        dataset = gdal.GetDriverByName("GTiff").Create(temporary, rgb.shape[1], rgb.shape[0], 3, gdal.GDT_Byte,
-                                                        options)
-        if geotransform:
-            dataset.SetGeoTransform(tuple(geotransform))
-        if crs_wkt:
-            dataset.SetProjection(crs_wkt)
-        if metadata:
-            dataset.SetMetadata({str(k): str(v) for k, v in metadata.items()})
-        for index, interpretation in enumerate((gdal.GCI_RedBand, gdal.GCI_GreenBand, gdal.GCI_BlueBand)):
-            band = dataset.GetRasterBand(index + 1)
-            band.SetColorInterpretation(interpretation)
-            if description:
-                band.SetDescription(description)
-            band.WriteArray(np.ascontiguousarray(rgb[:, :, index], dtype=np.uint8))
-            band = None
-        dataset.FlushCache()
-        dataset = None
-        os.replace(temporary, path)
-    except (RuntimeError, OSError) as error:
-        failure = f"cannot write {path}: {error}"
-    finally:
-        dataset = None
-        for leftover in [temporary] + _siblings(temporary):
-            if os.path.exists(leftover):
-                os.remove(leftover)
-    if failure:
-        raise RasterError(failure)
-    return path
+    """Write an (rows, cols, 3) uint8 array as a three-band RGB GeoTIFF, with the checks and the
+    atomic write of :func:`write_geotiff`."""
+    planes = np.ascontiguousarray(np.moveaxis(np.asarray(rgb, dtype=np.uint8), 2, 0))
+    return write_geotiff(path, planes, geotransform=geotransform, crs_wkt=crs_wkt, metadata=metadata,
+                         description=[description] * 3, photometric_rgb=True)
 
 
 def read_colors(path: str, band: int = 1) -> np.ndarray | None:

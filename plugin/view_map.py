@@ -117,11 +117,46 @@ def write_horizon_csv(path: str, horizon: dict) -> str:
 
 
 def _cell_frame(scene: Scene, rows: np.ndarray, cols: np.ndarray):
-    """Frame (x, y) of window cell centres (node coordinates `cols`, `rows`)."""
+    """Frame (x, y) of window cell centres (node coordinates `cols`, `rows`), exactly (pyproj)."""
     t = scene.node_transform()
     gx = t[0] + cols * t[1] + rows * t[2]
     gy = t[3] + cols * t[4] + rows * t[5]
     return scene.frame.to_frame(gx, gy)
+
+
+class _FrameLattice:
+    """Frame (x, y) of every node of the window, interpolated bilinearly from a lattice of nodes
+    `step` apart whose positions pyproj gives exactly. The projection is smooth, so over a lattice
+    spacing L the bilinear error is about L^2 / (8 R): 4 mm for 16 cells of 30 m (the renderer's
+    own frame map errs likewise)."""
+
+    def __init__(self, scene: Scene, step: int = 16):
+        rows_n, cols_n = scene.heights.shape
+        self.rows = np.unique(np.append(np.arange(0, rows_n, step), rows_n - 1)).astype(float)
+        self.cols = np.unique(np.append(np.arange(0, cols_n, step), cols_n - 1)).astype(float)
+        rr, cc = np.meshgrid(self.rows, self.cols, indexing="ij")
+        fx, fy = _cell_frame(scene, rr, cc)
+        self.fx, self.fy = np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
+        self.cols_n = cols_n
+
+    def band(self, r0: int, r1: int):
+        """Frame (x, y) of the nodes of window rows r0 .. r1 - 1, shape (r1 - r0, cols)."""
+        rows = np.arange(r0, r1, dtype=float)
+        cols = np.arange(self.cols_n, dtype=float)
+        i = np.clip(np.searchsorted(self.rows, rows, side="right") - 1, 0, max(0, len(self.rows) - 2))
+        j = np.clip(np.searchsorted(self.cols, cols, side="right") - 1, 0, max(0, len(self.cols) - 2))
+        i1 = np.minimum(i + 1, len(self.rows) - 1)
+        j1 = np.minimum(j + 1, len(self.cols) - 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            b = np.where(i1 > i, (rows - self.rows[i]) / (self.rows[i1] - self.rows[i]), 0.0)[:, None]
+            a = np.where(j1 > j, (cols - self.cols[j]) / (self.cols[j1] - self.cols[j]), 0.0)[None, :]
+
+        def lerp(v):
+            top = v[i][:, j] * (1 - a) + v[i][:, j1] * a
+            bottom = v[i1][:, j] * (1 - a) + v[i1][:, j1] * a
+            return top * (1 - b) + bottom * b
+
+        return lerp(self.fx), lerp(self.fy)
 
 
 def _profile_keys(profile, reach: float):
@@ -166,12 +201,10 @@ def footprint(scene: Scene, profile: dict, classes: np.ndarray):
     breaks = np.asarray(scene.breaks, dtype=float)
     # Bands of window rows, to keep the temporaries small on large windows.
     band = max(1, 1_000_000 // max(1, cols_n))
-    node_cols = np.arange(cols_n, dtype=float)
+    lattice = _FrameLattice(scene)
     for r0 in range(0, rows_n, band):
         r1 = min(rows_n, r0 + band)
-        rr, cc = np.meshgrid(np.arange(r0, r1, dtype=float), node_cols, indexing="ij")
-        fx, fy = _cell_frame(scene, rr, cc)
-        fx, fy = np.asarray(fx), np.asarray(fy)
+        fx, fy = lattice.band(r0, r1)
         d = np.hypot(fx, fy)
         angle = (np.arctan2(fx, fy) - axis + math.pi) % (2.0 * math.pi) - math.pi
         z = scene.heights[r0:r1].astype(float)
@@ -239,3 +272,46 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
         z[~on_sky] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy))
     return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
             "on_sky": on_sky}
+
+
+DRAPE_FADE = 0.6  # share of the sky's horizon colour in the farthest distance class (aerial perspective)
+DRAPE_GAP = (128, 128, 128)  # colour of gaps in a draped view
+
+
+def drape_light(shade_class):
+    """Brightness factor of shade class s (1 dark .. 15 bright): 0.45 at s = 1, 1 at the middle
+    class 8, 1.55 at s = 15, so that a drape keeps its own colours on ground lit as a plain slope is."""
+    return 0.45 + 1.1 * (np.asarray(shade_class, dtype=float) - 1.0) / 14.0
+
+
+def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_geotransform, table) -> np.ndarray:
+    """An RGB picture of the view with the ground coloured by a raster (an orthophoto or a land-cover map).
+
+    `colors` is the drape resampled onto a grid of the DEM's CRS, (4, rows, cols) uint8 (R, G, B and
+    255 where the drape covers the cell; ``raster_io.read_rgb_on_grid``), with `grid_geotransform`.
+    Each ground pixel takes the colour of the grid cell holding its ground point (``ground``: X, Y in
+    the DEM's CRS), times ``drape_light`` of its shade class, blended toward the sky's horizon colour
+    by ``DRAPE_FADE`` d / 15 for distance class d, as the palette fades. Ground the drape does not
+    cover keeps the palette's colour; the sky keeps the palette's grades; gaps are ``DRAPE_GAP``.
+    Returns (H, W, 3) uint8.
+    """
+    table = np.asarray(table, dtype=np.uint8)
+    out = table[view].astype(float)
+    ground_pixels = (view >= 16) & np.isfinite(ground[0])
+    px, py = raster_io.geo_to_pixel(grid_geotransform, ground[0][ground_pixels], ground[1][ground_pixels])
+    rows_n, cols_n = colors.shape[1:]
+    ci = np.floor(px).astype(np.int64)
+    ri = np.floor(py).astype(np.int64)
+    inside = (ci >= 0) & (ci < cols_n) & (ri >= 0) & (ri < rows_n)
+    covered = np.zeros(ci.shape, dtype=bool)
+    covered[inside] = colors[3, ri[inside], ci[inside]] > 0
+    values = view[ground_pixels][covered]
+    rgb = colors[:3, ri[covered], ci[covered]].T.astype(float)
+    lit = np.clip(rgb * drape_light(values // 16)[:, None], 0.0, 255.0)
+    fade = (DRAPE_FADE * (values % 16) / 15.0)[:, None]
+    horizon = table[0].astype(float)
+    target = np.argwhere(ground_pixels)[covered]
+    out[target[:, 0], target[:, 1]] = (1.0 - fade) * lit + fade * horizon
+    if mask is not None:
+        out[mask == 0] = DRAPE_GAP
+    return np.round(out).astype(np.uint8)

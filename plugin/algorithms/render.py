@@ -40,7 +40,7 @@ from qgis.PyQt.QtGui import QColor
 from .. import api, palette, raster_io, styles, view_map
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
-               "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT"}
+               "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT", "draped": "OUTPUT_DRAPED"}
 COLOR_KEYS = {
     "near_dark": "COLOR_NEAR_DARK",
     "near_bright": "COLOR_NEAR_BRIGHT",
@@ -102,6 +102,8 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
     OUTPUT_DISTANCE = "OUTPUT_DISTANCE"
     OUTPUT_CLASSES = "OUTPUT_CLASSES"
     OUTPUT_GROUND = "OUTPUT_GROUND"
+    OUTPUT_DRAPED = "OUTPUT_DRAPED"
+    DRAPE = "DRAPE"
     OUTPUT_FOOTPRINT = "OUTPUT_FOOTPRINT"
     OUTPUT_HORIZON = "OUTPUT_HORIZON"
     OUTPUT_HORIZON_CSV = "OUTPUT_HORIZON_CSV"
@@ -214,6 +216,11 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             self.OUTPUT_DISTANCE, self.tr("Distance from the observer (m)"), optional=True, createByDefault=True))
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT_CLASSES, self.tr("Distance classes"), optional=True, createByDefault=True))
+        self.addParameter(QgsProcessingParameterRasterLayer(
+            self.DRAPE, self.tr("Drape: an orthophoto (RGB) or a land-cover map with a colour table"),
+            optional=True))
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT_DRAPED, self.tr("Draped view (RGB)"), optional=True, createByDefault=False))
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT_GROUND, self.tr("Ground X, Y, Z at each pixel"), optional=True, createByDefault=False))
         self.addParameter(QgsProcessingParameterRasterDestination(
@@ -259,6 +266,11 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             job["hillshade"] = self._file_of(hillshade, self.HILLSHADE)
             if hillshade.crs().isValid():
                 job["hillshade_crs"] = hillshade.crs().toWkt(crs.WKT_PREFERRED)
+        drape = self.parameterAsRasterLayer(parameters, self.DRAPE, context) if self._given(parameters, self.DRAPE) else None
+        if drape is not None:
+            job["drape"] = self._file_of(drape, self.DRAPE)
+            if drape.crs().isValid():
+                job["drape_crs"] = drape.crs().toWkt(crs.WKT_PREFERRED)
         if self._given(parameters, self.LIGHT_AZIMUTH):
             job["light_azimuth"] = self.parameterAsDouble(parameters, self.LIGHT_AZIMUTH, context)
         for key in (self.OBSERVER_HEIGHT, self.FOCAL_LENGTH, self.FILM_WIDTH, self.FILM_HEIGHT,

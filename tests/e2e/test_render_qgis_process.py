@@ -18,7 +18,7 @@ from tests.qgis import terrain
 from tests.qgis_env import run_qgis_process
 
 OUTPUT_KEYS = ("OUTPUT_VIEW", "OUTPUT_DISTANCE", "OUTPUT_CLASSES")
-MAP_OUTPUT_KEYS = ("OUTPUT_GROUND", "OUTPUT_FOOTPRINT", "OUTPUT_HORIZON", "OUTPUT_HORIZON_CSV")
+MAP_OUTPUT_KEYS = ("OUTPUT_GROUND", "OUTPUT_FOOTPRINT", "OUTPUT_HORIZON", "OUTPUT_HORIZON_CSV", "OUTPUT_DRAPED")
 METADATA_KEYS = ("OBSERVER_X", "OBSERVER_Y", "DEM_CRS", "AZIMUTH", "FOCAL_LENGTH_MM", "IMAGE_WIDTH",
                  "DISTANCE_BREAKS", "CURVATURE", "REFRACTION")
 TIMEOUT = 180
@@ -120,7 +120,7 @@ def test_help_lists_every_parameter():
                 "FOCAL_LENGTH", "FILM_WIDTH", "FILM_HEIGHT", "IMAGE_WIDTH", "MAX_DISTANCE", "CURVATURE",
                 "REFRACTION", "DISTANCE_BREAKS", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE", "COLOR_NEAR_DARK",
                 "COLOR_NEAR_BRIGHT", "COLOR_FAR_DARK", "COLOR_FAR_BRIGHT", "COLOR_SKY_HORIZON", "COLOR_SKY_TOP",
-                "PROJECTION", "HORIZONTAL_FOV", *OUTPUT_KEYS, *MAP_OUTPUT_KEYS}
+                "PROJECTION", "HORIZONTAL_FOV", "DRAPE", *OUTPUT_KEYS, *MAP_OUTPUT_KEYS}
     missing = expected - set(parameters)
     assert not missing, f"help lacks {sorted(missing)}"
     assert all(re.fullmatch(r"[A-Z][A-Z0-9_]*", key) for key in parameters)
