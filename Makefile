@@ -114,12 +114,13 @@ test: deps plugin
 demo: deps plugin
 	$(PY) scripts/demo.py
 
-# The README's visual-impact pictures, docs/wind_farm_wireline.png and docs/terrain_change.png,
+# The README's pictures docs/wind_farm_wireline.png, docs/terrain_change.png and docs/drape.png,
 # made through the shipped models on the Jacksboro sample (rasters behind them in build/pictures/).
 .PHONY: pictures
 pictures: deps plugin
 	@mkdir -p build/xdg-runtime && chmod 700 build/xdg-runtime
 	$(TEST_ENV) $(PY) scripts/pictures.py
+	$(PY) scripts/drape_picture.py
 
 # The benchmark of run time against error (bench/run.py): tables, a CSV, plots and
 # summary.md under bench/results/ (bench/results/quick/ for bench-quick, under a minute).
