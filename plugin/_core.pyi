@@ -11,12 +11,20 @@ SAMPLING_DEFAULTS: dict
 
 class Cancelled(RuntimeError): ...
 
+class SkylineProfile(TypedDict):
+    offsets: npt.NDArray[np.int64]
+    distance: npt.NDArray[np.float64]
+    tangent: npt.NDArray[np.float64]
+
 class RenderOutput(TypedDict):
     view: Optional[npt.NDArray[np.uint8]]
     distance: Optional[npt.NDArray[np.float32]]
     classes: Optional[npt.NDArray[np.uint8]]
     mask: Optional[npt.NDArray[np.uint8]]
     skyline: npt.NDArray[np.float64]
+    skyline_distance: npt.NDArray[np.float64]
+    skyline_tangent: npt.NDArray[np.float64]
+    profile: Optional[SkylineProfile]
     ground_height: float
     samples: float
     levels: int
@@ -34,6 +42,7 @@ def render(
     image_width: int = 1200,
     image_height: int = 800,
     azimuth: float = 0.0,
+    projection: str = "planar",
     observer_height: float = 1.5,
     max_distance: float = 15000.0,
     curvature: bool = True,
@@ -55,6 +64,7 @@ def render(
     want_view: bool = True,
     want_distance: bool = True,
     want_classes: bool = True,
+    want_profile: bool = False,
     progress: Optional[Callable[[float], Optional[bool]]] = None,
 ) -> RenderOutput: ...
 
@@ -68,3 +78,37 @@ def hillshade(
     dy_dcol: float = 0.0,
     dy_drow: float = -30.0,
 ) -> npt.NDArray[np.float32]: ...
+
+def ground(
+    distance: npt.NDArray[np.float32],
+    azimuths: npt.ArrayLike,
+    dem: npt.NDArray[np.float32],
+    map_col: npt.NDArray[np.float64],
+    map_row: npt.NDArray[np.float64],
+    map_origin: Tuple[float, float],
+    map_step: float,
+    transform: Sequence[float],
+) -> npt.NDArray[np.float64]: ...
+
+def footprint(
+    heights: npt.NDArray[np.float32],
+    lattice_x: npt.NDArray[np.float64],
+    lattice_y: npt.NDArray[np.float64],
+    lattice_rows: npt.ArrayLike,
+    lattice_cols: npt.ArrayLike,
+    offsets: npt.ArrayLike,
+    profile_distance: npt.ArrayLike,
+    profile_tangent: npt.ArrayLike,
+    classes: npt.NDArray[np.uint8],
+    *,
+    focal_length: float,
+    film_width: float,
+    image_width: int,
+    image_height: int,
+    azimuth: float,
+    projection: str = "planar",
+    eye: float,
+    drop_factor: float,
+    reach: float,
+    breaks: Sequence[float],
+) -> npt.NDArray[np.uint8]: ...

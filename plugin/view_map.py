@@ -29,7 +29,6 @@ from . import _core, raster_io
 
 FOOTPRINT_NODATA = 255  # outside the field of view or the reach
 FOOTPRINT_UNSEEN = 0    # inside them, but hidden
-GAP = int(_core.GAP_CLASS)
 HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m")
 
 
@@ -159,23 +158,6 @@ class _FrameLattice:
         return lerp(self.fx), lerp(self.fy)
 
 
-def _profile_keys(profile, reach: float):
-    """Sorted search keys of a render's rising skylines: column k's entry at distance d is k S + d,
-    S above every distance, so one searchsorted finds the last entry of a column before d."""
-    offsets = np.asarray(profile["offsets"])
-    span = 4.0 * max(reach, 1.0)
-    columns = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-    return columns * span + np.asarray(profile["distance"]), span, offsets
-
-
-def _highest_before(keys, span, offsets, tangents, column, d):
-    """Tangent of the highest terrain of `column` nearer than `d` (the last rising-skyline entry before d);
-    -inf where the column has none."""
-    index = np.searchsorted(keys, column * span + d, side="left") - 1
-    found = index >= offsets[column]
-    return np.where(found, tangents[np.maximum(index, 0)], -np.inf)
-
-
 def footprint(scene: Scene, profile: dict, classes: np.ndarray):
     """The cells of the DEM window seen in the view, and the window's geotransform.
 
@@ -189,49 +171,18 @@ def footprint(scene: Scene, profile: dict, classes: np.ndarray):
     projects to continuous column c. The core's rising skyline of each column (``profile``) gives
     M_k(d), the tangent of the highest terrain of column k nearer than d. The centre is seen when
     tan(e) >= M(d), M interpolated linearly in c between the two columns whose centres bracket it,
-    as r.viewshed interpolates its horizon between neighbouring lines of sight.
+    as r.viewshed interpolates its horizon between neighbouring lines of sight. The cells' frame
+    positions come from a lattice of exact ones (``_FrameLattice``). The test runs in the core
+    (``_core.footprint``, native/src/footprint.cpp).
     """
     camera = scene.camera
-    rows_n, cols_n = scene.heights.shape
-    out = np.full((rows_n, cols_n), FOOTPRINT_NODATA, dtype=np.uint8)
-    height, width = camera.image_height, camera.image_width
-    axis = math.radians(camera.azimuth)
-    keys, span, offsets = _profile_keys(profile, scene.reach)
-    tangents = np.asarray(profile["tangent"])
-    breaks = np.asarray(scene.breaks, dtype=float)
-    # Bands of window rows, to keep the temporaries small on large windows.
-    band = max(1, 1_000_000 // max(1, cols_n))
     lattice = _FrameLattice(scene)
-    for r0 in range(0, rows_n, band):
-        r1 = min(rows_n, r0 + band)
-        fx, fy = lattice.band(r0, r1)
-        d = np.hypot(fx, fy)
-        angle = (np.arctan2(fx, fy) - axis + math.pi) % (2.0 * math.pi) - math.pi
-        z = scene.heights[r0:r1].astype(float)
-        with np.errstate(all="ignore"):
-            col = camera.columns_of(angle)
-            tangent = (z - scene.eye - scene.drop_factor * d * d) / d
-            row = 0.5 * height - camera.row_scales(angle) * tangent
-        inside = (np.isfinite(col) & (col >= 0) & (col < width) & (d > 0) & (d <= scene.reach)
-                  & np.isfinite(tangent) & (row >= 0) & (row < height))
-        if not inside.any():
-            continue
-        dk, ck, tk = d[inside], col[inside], tangent[inside]
-        left = np.clip(np.floor(ck - 0.5).astype(np.int64), 0, width - 1)
-        right = np.minimum(left + 1, width - 1)
-        weight = np.clip(ck - 0.5 - left, 0.0, 1.0)
-        m_left = _highest_before(keys, span, offsets, tangents, left, dk)
-        m_right = _highest_before(keys, span, offsets, tangents, right, dk)
-        with np.errstate(invalid="ignore"):
-            bound = np.where(np.isinf(m_left), m_right,
-                             np.where(np.isinf(m_right), m_left, (1.0 - weight) * m_left + weight * m_right))
-        pixel_class = classes[row[inside].astype(np.int64), ck.astype(np.int64)]
-        seen = (tk >= bound) & (pixel_class != GAP)
-        values = np.where(seen, np.searchsorted(breaks, dk, side="right") + 1, FOOTPRINT_UNSEEN)
-        block = out[r0:r1]
-        block[inside] = values.astype(np.uint8)
+    out = _core.footprint(scene.heights, lattice.fx, lattice.fy, lattice.rows, lattice.cols, profile["offsets"],
+                          profile["distance"], profile["tangent"], classes, focal_length=camera.focal_length,
+                          film_width=camera.film_width, image_width=camera.image_width,
+                          image_height=camera.image_height, azimuth=camera.azimuth, projection=camera.projection,
+                          eye=scene.eye, drop_factor=scene.drop_factor, reach=scene.reach, breaks=list(scene.breaks))
     return out, scene.window_geotransform()
-
 
 LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")
 

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "perspective/footprint.hpp"
 #include "perspective/ground.hpp"
 #include "perspective/render.hpp"
 
@@ -252,6 +253,76 @@ py::array_t<double> ground(const py::object& distance_object, const py::object& 
     return out;
 }
 
+template <typename T>
+py::array_t<T, py::array::c_style | py::array::forcecast> vector_of(const py::object& object, const char* name) {
+    auto array = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(object);
+    if (!array || array.ndim() != 1) throw py::value_error(std::string(name) + " must be a 1-D array");
+    return array;
+}
+
+py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::object& lattice_x_object,
+                                    const py::object& lattice_y_object, const py::object& lattice_rows_object,
+                                    const py::object& lattice_cols_object, const py::object& offsets_object,
+                                    const py::object& profile_distance_object, const py::object& profile_tangent_object,
+                                    const py::object& classes_object, double focal_length, double film_width,
+                                    int image_width, int image_height, double azimuth, const std::string& projection,
+                                    double eye, double drop_factor, double reach, const std::vector<double>& breaks) {
+    const auto heights = checked<float>(heights_object, "heights");
+    const auto lattice_x = checked<double>(lattice_x_object, "lattice_x");
+    const auto lattice_y = checked<double>(lattice_y_object, "lattice_y");
+    const auto rows = vector_of<double>(lattice_rows_object, "lattice_rows");
+    const auto cols = vector_of<double>(lattice_cols_object, "lattice_cols");
+    const auto offsets = vector_of<std::int64_t>(offsets_object, "offsets");
+    const auto distances = vector_of<double>(profile_distance_object, "profile_distance");
+    const auto tangents = vector_of<double>(profile_tangent_object, "profile_tangent");
+    const auto classes = checked<std::uint8_t>(classes_object, "classes");
+    if (lattice_x.shape(0) != rows.shape(0) || lattice_x.shape(1) != cols.shape(0) ||
+        lattice_y.shape(0) != rows.shape(0) || lattice_y.shape(1) != cols.shape(0) || rows.shape(0) < 1 ||
+        cols.shape(0) < 1) {
+        throw py::value_error("lattice_x and lattice_y must be len(lattice_rows) x len(lattice_cols)");
+    }
+    if (offsets.shape(0) != image_width + 1 || distances.shape(0) != tangents.shape(0) ||
+        offsets.at(image_width) != distances.shape(0)) {
+        throw py::value_error("the profile must hold image_width + 1 offsets into its distances and tangents");
+    }
+    if (classes.shape(0) != image_height || classes.shape(1) != image_width) {
+        throw py::value_error("classes must be image_height x image_width");
+    }
+    if (breaks.size() != perspective::distance_classes - 1) throw py::value_error("breaks must hold 15 distances");
+    perspective::Camera camera;
+    camera.focal_length_mm = focal_length;
+    camera.film_width_mm = film_width;
+    camera.image_width = image_width;
+    camera.image_height = image_height;
+    camera.azimuth = azimuth * degrees;
+    camera.projection = projection_of(projection);
+    perspective::NodeLattice lattice;
+    lattice.x = lattice_x.data();
+    lattice.y = lattice_y.data();
+    lattice.rows = rows.data();
+    lattice.cols = cols.data();
+    lattice.nrows = static_cast<int>(rows.shape(0));
+    lattice.ncols = static_cast<int>(cols.shape(0));
+    perspective::ProfileView profile;
+    profile.offsets = offsets.data();
+    profile.distance = distances.data();
+    profile.tangent = tangents.data();
+    perspective::FootprintOptions options;
+    options.eye = eye;
+    options.drop_factor = drop_factor;
+    options.reach = reach;
+    std::copy(breaks.begin(), breaks.end(), options.breaks.begin());
+    const perspective::Grid grid = grid_of(heights);
+    py::array_t<std::uint8_t> out(std::vector<py::ssize_t>{heights.shape(0), heights.shape(1)});
+    std::uint8_t* target = out.mutable_data();
+    const std::uint8_t* pixels = classes.data();
+    {
+        py::gil_scoped_release release;
+        perspective::footprint(grid, lattice, camera, profile, pixels, perspective::gap_class, options, target);
+    }
+    return out;
+}
+
 py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth, double light_altitude,
                              double dx_dcol, double dx_drow, double dy_dcol, double dy_drow) {
     const auto dem = checked<float>(dem_object, "dem");
@@ -414,6 +485,39 @@ Returns
 -------
 numpy.ndarray
     float64, shape (3, rows, cols): X, Y, Z; NaN where the distance is NaN.
+)doc");
+
+    m.def("footprint", &footprint, "heights"_a, "lattice_x"_a, "lattice_y"_a, "lattice_rows"_a, "lattice_cols"_a,
+          "offsets"_a, "profile_distance"_a, "profile_tangent"_a, "classes"_a, py::kw_only(), "focal_length"_a,
+          "film_width"_a, "image_width"_a, "image_height"_a, "azimuth"_a, "projection"_a = "planar", "eye"_a,
+          "drop_factor"_a, "reach"_a, "breaks"_a,
+          R"doc(The cells of a DEM window that a render shows (see footprint.hpp).
+
+Parameters
+----------
+heights : numpy.ndarray
+    The window's heights, 2-D C-contiguous float32, NaN for nodata.
+lattice_x, lattice_y : numpy.ndarray
+    Frame metres (east, north) of the nodes of a coarse lattice of the window, float64,
+    len(lattice_rows) x len(lattice_cols); every node between is bilinear.
+lattice_rows, lattice_cols : numpy.ndarray
+    Window rows and columns of the lattice, increasing, float64.
+offsets, profile_distance, profile_tangent : numpy.ndarray
+    The render's ``profile`` (``want_profile``).
+classes : numpy.ndarray
+    The render's classes, uint8, image_height x image_width.
+focal_length, film_width, image_width, image_height, azimuth, projection
+    The camera, as in ``render``.
+eye, drop_factor, reach : float
+    Eye height (metres), (1 - k) / 2R (0 without curvature), and the reach marched.
+breaks : sequence of float
+    The 15 distance class bounds.
+
+Returns
+-------
+numpy.ndarray
+    uint8 of the heights' shape: 1..16 the distance class of a cell seen, 0 hidden (or behind
+    a gap), 255 outside the field of view and the reach (or nodata).
 )doc");
 
     m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,

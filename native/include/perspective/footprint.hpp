@@ -1,0 +1,53 @@
+// The footprint of a view: which cells of the DEM window its picture shows.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "perspective/camera.hpp"
+#include "perspective/terrain.hpp"
+
+namespace perspective {
+
+constexpr std::uint8_t footprint_unseen = 0;    // inside the field of view and the reach, but hidden
+constexpr std::uint8_t footprint_outside = 255; // outside them (or nodata)
+
+// Frame positions of every node of a window, bilinear between the nodes of a coarser
+// lattice whose exact positions the caller gives (rows x cols nodes, `step` window
+// nodes apart, the last row and column at the window's edge).
+struct NodeLattice {
+    const double* x = nullptr;   // lattice rows x cols, frame metres east
+    const double* y = nullptr;   // frame metres north
+    const double* rows = nullptr;  // window row of each lattice row, increasing
+    const double* cols = nullptr;  // window column of each lattice column, increasing
+    int nrows = 0;
+    int ncols = 0;
+};
+
+// One column's rising skyline (render.hpp's SkylineProfile), concatenated:
+// column k's entries are [offsets[k], offsets[k + 1]).
+struct ProfileView {
+    const std::int64_t* offsets = nullptr;
+    const double* distance = nullptr;
+    const double* tangent = nullptr;
+};
+
+struct FootprintOptions {
+    double eye = 0.0;            // height of the eye, metres
+    double drop_factor = 0.0;    // (1 - k) / 2R, or 0 without curvature
+    double reach = 0.0;          // metres marched
+    std::array<double, 15> breaks{};  // distance class bounds, metres
+};
+
+// The footprint (see view_map.py): a cell whose centre (a DEM node, at frame
+// point p, map distance d = |p|, height z) projects into the image at column c
+// is seen when tan(e) = (z - eye - drop d^2) / d reaches M(d), the tangent of
+// the highest terrain nearer than d, linear in c between the two columns whose
+// centres bracket it; M_k(d) is the last entry of column k's rising skyline
+// before d. A cell whose pixel in `classes` is `gap` is unseen (unknown).
+// Writes `out` (heights' shape): distance class 1..16 seen, footprint_unseen, footprint_outside.
+void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
+               const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out);
+
+}  // namespace perspective
