@@ -88,9 +88,7 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance) -> 
     azimuths = camera.column_azimuths()
     skyline_distance = np.asarray(skyline_distance, dtype=float)
     ground = scene.ground(skyline_distance[None, :].astype(np.float32), azimuths)[:, 0, :]
-    with np.errstate(all="ignore"):
-        foreground = np.where(np.isfinite(distance).any(axis=0), np.nanmin(np.where(np.isfinite(distance), distance,
-                                                                                     np.inf), axis=0), np.nan)
+    foreground = np.fmin.reduce(distance, axis=0)  # NaN (sky, gaps) ignored; NaN where the column shows none
     return {
         "column": columns,
         "azimuth_deg": azimuths,
