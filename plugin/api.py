@@ -30,11 +30,16 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when its line of sight meets terrain "
              "right behind nodata, or meets no terrain but passed nodata at a distance where the highest known "
              "height of the DEM window could rise above it; only lines of sight clear of that are sky")
-# Bytes a DEM window cell costs while a render runs, besides the cell's raw value as read: the heights
-# (float32) and the read's two byte-wide temporaries, the hillshade (float32, with a view), and the
-# core's pyramids (mean and max levels of the heights, mean levels of the hillshade: a third of a
-# float32 each). Measured: within the estimate (see tests/core/test_wrong_answers.py).
-WINDOW_BYTES = {"heights": 4 + 2, "shade": 4, "pyramids": 3 * 4 / 3}
+# Bytes a DEM window cell costs at the peak of a render, with r the bytes of its raw value. While it is
+# read: GDAL's block cache and the array read (r each), the float32 heights and a byte-wide temporary
+# or two (7). While the core runs: the cache (r), the heights (4), the hillshade (4, with a view), the
+# core's pyramids (mean and max levels of the heights and the hillshade's mean levels, a third of a
+# float32 each: 4) and, with nodata, the heights filled for the max levels (4). Peak RSS measured on
+# 4000 x 3000 windows: 3.5 (Float32), 5.7 (Float64) and 3.1 (Int16) times the float32 window, against
+# estimates of 4.0, 5.75 and 3.5 (tests/core/test_wrong_answers.py checks the estimate holds).
+def window_bytes_per_cell(raw: int, view: bool, nodata: bool) -> float:
+    return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4 + (4 if nodata else 0))
+
 LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
     "": 1.0, "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0,
     "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
@@ -153,7 +158,7 @@ def _check_window_memory(window, info, outputs, pixels: int) -> None:
     if available is None:
         return
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
-    per_cell = raw + WINDOW_BYTES["heights"] + WINDOW_BYTES["pyramids"] + (WINDOW_BYTES["shade"] if "view" in outputs else 0)
+    per_cell = window_bytes_per_cell(raw, "view" in outputs, info.nodata is not None)
     cells = window.xsize * window.ysize
     needed = cells * per_cell + pixels * (sum({"view": 2, "distance": 4, "classes": 1}[n] for n in outputs) or 1)
     if needed > 0.8 * available:
@@ -493,6 +498,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                          f"({info.width} x {info.height} cells); place it on the DEM")
     try:
         frame = frames.observer_frame(crs_wkt, *obs)
+        if not (math.isfinite(frame.latitude) and abs(frame.latitude) <= 90.0):
+            raise ValueError(f"latitude {frame.latitude:.6g} degrees")
+        frame.to_frame(*obs)
     except Exception as error:  # pyproj raises several types for points it cannot place
         source = "the dem_crs given" if dem_crs else "the DEM's CRS"
         raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) is no point on the earth in {source} "

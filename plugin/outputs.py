@@ -51,7 +51,7 @@ def not_replaceable(path) -> str | None:
     real = os.path.realpath(str(path))
     try:
         status = os.stat(real)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # nothing there (creating its folder may still fail)
         return None
     except OSError as error:
         return f"cannot be examined ({error.strerror}); choose another file"

@@ -26,7 +26,7 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor
 
-from .. import api, palette, raster_io, styles
+from .. import api, limits, outputs, palette, raster_io, styles
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES"}
 COLOR_KEYS = {
@@ -142,33 +142,27 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterRasterLayer(
             self.HILLSHADE, self.tr("Hillshade (0-255; computed when absent)"), optional=True))
         self.addParameter(QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer")))
-        self._number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.5, 0.0, 100000.0)
+        self._number(self.OBSERVER_HEIGHT, 1.5)
         self.addParameter(QgsProcessingParameterPoint(
             self.TARGET, self.tr("Target (the camera looks toward it)"), optional=True))
-        self._number(self.AZIMUTH, "Azimuth of view, degrees from true north (instead of a target)", None,
-                     -360.0, 360.0, optional=True)
-        self._number(self.FOCAL_LENGTH, "Focal length (mm)", 34.0, 0.1, 100000.0)
-        self._number(self.FILM_WIDTH, "Film width (mm)", 36.0, 0.1, 10000.0)
-        self._number(self.FILM_HEIGHT, "Film height (mm)", 24.0, 0.1, 10000.0)
-        self._number(self.IMAGE_WIDTH, "Image width (pixels)", 1200, 1, 100000, integer=True)
-        self._number(self.MAX_DISTANCE, "Maximum distance (m)", 15000.0, 1.0, 1000000.0)
+        self._number(self.AZIMUTH, None, optional=True)
+        self._number(self.FOCAL_LENGTH, 34.0)
+        self._number(self.FILM_WIDTH, 36.0)
+        self._number(self.FILM_HEIGHT, 24.0)
+        self._number(self.IMAGE_WIDTH, 1200, integer=True)
+        self._number(self.MAX_DISTANCE, 15000.0)
         self.addParameter(QgsProcessingParameterBoolean(self.CURVATURE, self.tr("Earth curvature"), True))
-        self._number(self.REFRACTION, "Refraction coefficient", 0.13, -0.99, 0.99)
+        self._number(self.REFRACTION, 0.13)
         self.addParameter(QgsProcessingParameterString(
             self.DISTANCE_BREAKS, self.tr("Distance breaks: 15 increasing distances (m), comma-separated "
                                           "(empty: geometric default)"), "", optional=True))
-        self._number(self.LIGHT_AZIMUTH, "Light azimuth of the computed hillshade, degrees (empty: 45 left "
-                     "of the view)", None, -360.0, 360.0, optional=True, advanced=True)
+        self._number(self.LIGHT_AZIMUTH, None, optional=True, advanced=True)
         # The advanced parameters are optional with defaults, so that a model need not fix their values.
-        self._number(self.LIGHT_ALTITUDE, "Light altitude of the computed hillshade, degrees", 45.0, 0.0, 90.0,
-                     optional=True, advanced=True)
+        self._number(self.LIGHT_ALTITUDE, 45.0, optional=True, advanced=True)
         defaults = api.SAMPLING_DEFAULTS
-        self._number(self.SAMPLING_GROWTH, "Sampling: step growth, in pixel angles times the distance",
-                     defaults["growth_pixels"], 0.01, 100.0, optional=True, advanced=True)
-        self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", defaults["min_step"], 0.001, 10000.0,
-                     optional=True, advanced=True)
-        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step, in DEM cells", defaults["max_step_cells"],
-                     0.01, 100.0, optional=True, advanced=True)
+        self._number(self.SAMPLING_GROWTH, defaults["growth_pixels"], optional=True, advanced=True)
+        self._number(self.SAMPLING_MIN_STEP, defaults["min_step"], optional=True, advanced=True)
+        self._number(self.SAMPLING_MAX_STEP, defaults["max_step_cells"], optional=True, advanced=True)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
@@ -182,8 +176,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT_CLASSES, self.tr("Distance classes"), optional=True, createByDefault=True))
 
-    def _number(self, key, description, default, minimum, maximum, optional=False, integer=False,
-                advanced=False):
+    def _number(self, key, default, optional=False, integer=False, advanced=False):
+        """A numeric parameter with the description and range of limits.NUMBERS, which the API enforces too."""
+        description, minimum, maximum = limits.NUMBERS[key]
         kind = QgsProcessingParameterNumber.Integer if integer else QgsProcessingParameterNumber.Double
         parameter = QgsProcessingParameterNumber(key, self.tr(description), kind, default, optional, minimum, maximum)
         if advanced:
@@ -191,6 +186,18 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(parameter)
 
     def prepareAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        # QGIS 3.22 reports an exception raised here only to the feedback: processing.run then raises
+        # "There were errors executing the algorithm" without its text. So the error is kept and
+        # raised from processAlgorithm, whose exceptions reach processing.run's caller as they are.
+        self.failure = None
+        self.job, self.destinations = {}, {}
+        try:
+            self._prepare(parameters, context)
+        except QgsProcessingException as error:
+            self.failure = str(error.args[0]) if error.args else str(error)
+        return True
+
+    def _prepare(self, parameters, context):
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
         if dem is None or not dem.isValid():
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded; give a raster file GDAL reads"))
@@ -231,31 +238,14 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                            for name, key in sampling.items() if self._given(parameters, key)}
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
                          for name, key in COLOR_KEYS.items() if self._given(parameters, key)}
-        destinations = {}
-        claimed = {}
-        for name, key in OUTPUT_KEYS.items():
-            path = self.parameterAsOutputLayer(parameters, key, context)
-            if not path:
-                continue
-            if os.path.splitext(path)[1].lower() not in (".tif", ".tiff"):
-                raise QgsProcessingException(self.tr(f"{key}: only GeoTIFF is written; give a .tif file name"))
-            real = os.path.realpath(path)
-            if real in claimed:
-                raise QgsProcessingException(self.tr(
-                    f"{key}: {path} is also the file of {claimed[real]}; give each output its own file"))
-            claimed[real] = key
-            folder = os.path.dirname(real)
-            try:
-                os.makedirs(folder, exist_ok=True)
-            except OSError as error:
-                raise QgsProcessingException(self.tr(
-                    f"{key}: cannot create the folder {folder} ({error.strerror}); choose another place")) from None
-            destinations[name] = path
-        if not destinations:
-            raise QgsProcessingException(self.tr("OUTPUT_VIEW: no output was asked for; give at least one"))
+        wanted = {name: self.parameterAsOutputLayer(parameters, key, context) for name, key in OUTPUT_KEYS.items()}
+        inputs = [job["dem"]] + ([job["hillshade"]] if "hillshade" in job else [])
+        try:
+            destinations = outputs.check_destinations(wanted, inputs, require_one=True)
+        except outputs.OutputError as error:
+            raise QgsProcessingException(str(error)) from None
         self.job = job
-        self.destinations = destinations
-        return True
+        self.destinations = {name: wanted[name] for name in destinations}
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """Range errors that name the parameter and the range to use, before QGIS's generic check."""
@@ -275,6 +265,13 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
                                       f"({definition.description()})")
         # Checked here too, not only in prepareAlgorithm, whose errors processing.run reports without their text.
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context) if self._given(parameters, self.DEM) else None
+        source = parameters.get(self.DEM)
+        if (dem is None or not dem.isValid()) and isinstance(source, str) and source:
+            # A missing file, a vector or anything else GDAL does not read as a raster: GDAL's own reason.
+            try:
+                raster_io.describe(source)
+            except raster_io.RasterError as error:
+                return False, self.tr(f"DEM: {str(error).rstrip('.')}; give a raster file that GDAL reads")
         if dem is not None and dem.isValid() and not dem.crs().isValid():
             return False, self.tr("DEM: the layer has no CRS; assign one (Layer Properties > Source, "
                                   "or gdal_edit.py -a_srs EPSG:n)")
@@ -299,6 +296,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         return layer.source()
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        if getattr(self, "failure", None):
+            raise QgsProcessingException(self.failure)
+
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)
             return not feedback.isCanceled()
