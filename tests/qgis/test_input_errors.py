@@ -1,0 +1,182 @@
+"""Bad inputs through ``processing.run``: the exception that the caller catches carries the
+error's own text (the parameter key and the fix), not only "There were errors executing the
+algorithm"; and what QGIS users pass by mistake (a hillshade elsewhere, a DEM as hillshade, a DEM
+in feet, a missing or vector DEM, a read-only or device output) is refused or handled as the
+README says."""
+import os
+import re
+import stat
+from pathlib import Path
+
+import numpy as np
+import pytest
+from osgeo import gdal, ogr, osr
+
+from tests.qgis import terrain
+from tests.qgis.test_render_processing import outputs_in, run_render, utm_parameters
+from tests.rasters import write_geotiff
+
+SMALL = {"IMAGE_WIDTH": 120}
+
+
+def exception_text(parameters):
+    """Run, expect QgsProcessingException, and return the exception's own text (no feedback log)."""
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException) as caught:
+        run_render(parameters)
+    return str(caught.value)
+
+
+@pytest.fixture
+def ridge(tmp_path):
+    return terrain.ridge_dem(tmp_path / "ridge.tif")
+
+
+@pytest.fixture
+def out(tmp_path):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    return folder
+
+
+def test_two_outputs_at_one_path_reach_the_caller(qgis_app, ridge, out):
+    same = str(out / "same.tif")
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=same, OUTPUT_CLASSES=same, OUTPUT_DISTANCE=None,
+                                         **SMALL))
+    assert f"OUTPUT_CLASSES: {same} is also the file of OUTPUT_VIEW; give each output its own file" in text, text
+    assert list(out.iterdir()) == []
+
+
+def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
+    blocker = out / "a_file"
+    blocker.write_text("not a folder")
+    view = blocker / "sub" / "view.tif"
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=str(view), OUTPUT_DISTANCE=None,
+                                         OUTPUT_CLASSES=None, **SMALL))
+    assert re.search(r"OUTPUT_VIEW: cannot create the folder .*a_file/sub \(.*\); choose another place", text), text
+
+
+def test_no_outputs_reach_the_caller(qgis_app, ridge, out):
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=None, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None))
+    assert "OUTPUT_VIEW: no output was asked for; give at least one" in text, text
+
+
+def test_a_read_only_output_is_refused_and_kept(qgis_app, ridge, out):
+    view = out / "view.tif"
+    view.write_bytes(b"the user's own")
+    view.chmod(0o444)
+    text = exception_text(utm_parameters(ridge, out, **SMALL))
+    assert re.search(r"OUTPUT_VIEW: .*view\.tif is read-only; make it writable \(chmod u\+w\)", text), text
+    assert view.read_bytes() == b"the user's own" and stat.S_IMODE(view.stat().st_mode) == 0o444
+    assert sorted(p.name for p in out.iterdir()) == ["view.tif"]
+
+
+def test_a_fifo_output_is_refused(qgis_app, ridge, out):
+    pipe = out / "distance.tif"
+    os.mkfifo(pipe)
+    text = exception_text(utm_parameters(ridge, out, **SMALL))
+    assert "OUTPUT_DISTANCE" in text and "not a regular file" in text, text
+    assert stat.S_ISFIFO(os.lstat(pipe).st_mode)
+
+
+def test_outputs_and_style_take_the_umask_mode(qgis_app, ridge, out):
+    previous = os.umask(0o027)
+    try:
+        results = run_render(utm_parameters(ridge, out, **SMALL))
+    finally:
+        os.umask(previous)
+    written = [results[key] for key in ("OUTPUT_VIEW", "OUTPUT_DISTANCE", "OUTPUT_CLASSES")]
+    written.append(str(Path(results["OUTPUT_CLASSES"]).with_suffix(".qml")))
+    for path in written:
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o640, path
+
+
+def test_a_focal_length_out_of_range_says_the_same_as_the_api(qgis_app, ridge, out):
+    import perspective_relief as pr
+
+    text = exception_text(utm_parameters(ridge, out, FOCAL_LENGTH=100001, **SMALL))
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render(str(ridge), terrain.OBSERVER, azimuth=0.0, focal_length=100001)
+    assert str(caught.value) in text, (text, str(caught.value))
+
+
+# ---------------------------------------------------------------- the hillshade
+
+
+def test_a_hillshade_that_does_not_cover_the_view_is_refused(qgis_app, ridge, out, tmp_path):
+    far = write_geotiff(tmp_path / "elsewhere.tif", np.full((50, 50), 200, np.uint8),
+                        (100000.0, 30.0, 0.0, 200000.0, 0.0, -30.0), terrain.EPSG)
+    text = exception_text(utm_parameters(ridge, out, HILLSHADE=str(far), **SMALL))
+    assert re.search(r"HILLSHADE: .*does not cover the part of the DEM that the view reads; .*leave HILLSHADE empty",
+                     text), text
+    assert list(out.iterdir()) == []
+
+
+def test_a_dem_given_as_hillshade_is_refused(qgis_app, ridge, out):
+    text = exception_text(utm_parameters(ridge, out, HILLSHADE=str(ridge), **SMALL))
+    assert re.search(r"HILLSHADE: its values run from [0-9.]+ to [0-9.]+ .*outside the brightness range 0 to 255",
+                     text), text
+
+
+# ---------------------------------------------------------------- the DEM
+
+
+def with_unit(path, unit, factor):
+    z = terrain.heights() / factor
+    dem = write_geotiff(path, z.astype(np.float32), terrain.GEOTRANSFORM, terrain.EPSG)
+    dataset = gdal.Open(str(dem), gdal.GA_Update)
+    dataset.GetRasterBand(1).SetUnitType(unit)
+    dataset = None
+    return dem
+
+
+def test_a_dem_in_feet_renders_as_the_dem_in_metres_and_records_it(qgis_app, ridge, tmp_path):
+    feet = with_unit(tmp_path / "feet.tif", "ft", 0.3048)
+    a = run_render(utm_parameters(feet, tmp_path / "a", **SMALL))
+    b = run_render(utm_parameters(ridge, tmp_path / "b", **SMALL))
+    view_a, view_b = gdal.Open(a["OUTPUT_VIEW"]), gdal.Open(b["OUTPUT_VIEW"])
+    ground_a = float(view_a.GetMetadataItem("OBSERVER_GROUND_HEIGHT"))
+    assert abs(ground_a - float(view_b.GetMetadataItem("OBSERVER_GROUND_HEIGHT"))) < 0.01
+    assert "converted to metres" in view_a.GetMetadataItem("DEM_UNIT")
+    classes_a = gdal.Open(a["OUTPUT_CLASSES"]).ReadAsArray()
+    classes_b = gdal.Open(b["OUTPUT_CLASSES"]).ReadAsArray()
+    assert (classes_a != classes_b).mean() < 0.001
+
+
+def test_a_dem_in_an_unknown_unit_is_refused(qgis_app, tmp_path, out):
+    dem = with_unit(tmp_path / "odd.tif", "furlong", 1.0)
+    text = exception_text(utm_parameters(dem, out, **SMALL))
+    assert re.search(r"DEM: its heights are in 'furlong'.*gdal_edit\.py -units m", text), text
+
+
+def test_a_missing_dem_gets_the_documented_message(qgis_app, tmp_path, out):
+    text = exception_text(utm_parameters(tmp_path / "no such dem.tif", out, **SMALL))
+    assert re.search(r"DEM: GDAL cannot open .*no such dem\.tif.*; give a raster file that GDAL reads", text), text
+
+
+def test_a_vector_dem_gets_the_documented_message(qgis_app, tmp_path, out):
+    path = tmp_path / "points.gpkg"
+    source = ogr.GetDriverByName("GPKG").CreateDataSource(str(path))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    layer = source.CreateLayer("points", srs, ogr.wkbPoint)
+    feature = ogr.Feature(layer.GetLayerDefn())
+    feature.SetGeometry(ogr.CreateGeometryFromWkt(f"POINT ({terrain.OBSERVER[0]} {terrain.OBSERVER[1]})"))
+    layer.CreateFeature(feature)
+    feature = layer = source = None
+    text = exception_text(utm_parameters(path, out, **SMALL))
+    assert re.search(r"DEM: GDAL cannot open .*points\.gpkg.*; give a raster file that GDAL reads", text), text
+
+
+def test_nodata_beyond_the_reach_of_known_terrain_is_gaps_in_the_classes(qgis_app, tmp_path):
+    z = terrain.heights()
+    z[: terrain.SIZE // 2, :] = terrain.NODATA  # the northern half, ridge and all, is nodata
+    dem = write_geotiff(tmp_path / "half.tif", z, terrain.GEOTRANSFORM, terrain.EPSG, nodata=terrain.NODATA)
+    results = run_render(utm_parameters(dem, tmp_path, **SMALL))
+    classes = gdal.Open(results["OUTPUT_CLASSES"]).ReadAsArray()
+    view = gdal.Open(results["OUTPUT_VIEW"])
+    mask = view.GetRasterBand(1).GetMaskBand().ReadAsArray()
+    assert (classes == 255).mean() > 0.02  # sky before: nodata to the DEM edge left every open row sky
+    np.testing.assert_array_equal(mask == 0, classes == 255)
+    assert "highest known height" in view.GetMetadataItem("GAPS")
