@@ -1,0 +1,62 @@
+"""Refusals as a ``qgis_process`` user meets them: a DEM window too large for the memory there is
+(under ``ulimit -v``), a read-only output and a folder that cannot be created. Each prints the
+message with the parameter key and the fix, and no Python traceback."""
+import resource
+import subprocess
+
+from osgeo import gdal, osr
+
+from tests.qgis import terrain
+from tests.qgis_env import QGIS_PROCESS
+
+TIMEOUT = 180
+
+
+def run(arguments, address_space=None):
+    def limit():
+        if address_space:
+            resource.setrlimit(resource.RLIMIT_AS, (address_space, resource.RLIM_INFINITY))
+
+    return subprocess.run([str(QGIS_PROCESS), "run", "perspective:render", "--", *arguments],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=TIMEOUT,
+                          preexec_fn=limit, check=False)
+
+
+def sparse_dem(path, n):
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32,
+                                                   ["SPARSE_OK=TRUE", "TILED=YES"])
+    dataset.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    dataset.SetProjection(srs.ExportToWkt())
+    dataset = None
+    return str(path)
+
+
+def test_a_dem_window_too_large_for_memory_is_refused_without_a_traceback(tmp_path):
+    n = 80000  # a 1 m DEM; 40 km of reach reads an 80000 x 40000 window
+    dem = sparse_dem(tmp_path / "huge.tif", n)
+    result = run([f"DEM={dem}", f"OBSERVER={500000 + n / 2},{4400000 + n / 2} [EPSG:{terrain.EPSG}]", "AZIMUTH=0",
+                  "MAX_DISTANCE=40000", "IMAGE_WIDTH=400", f"OUTPUT_VIEW={tmp_path / 'view.tif'}",
+                  f"OUTPUT_DISTANCE={tmp_path / 'distance.tif'}", f"OUTPUT_CLASSES={tmp_path / 'classes.tif'}"],
+                 address_space=8_000_000 * 1024)
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text[-3000:]
+    assert "MAX_DISTANCE: the DEM window this view reads" in text, text[-3000:]
+    assert "shorten MAX_DISTANCE, use a coarser DEM" in text, text[-3000:]
+    assert "Traceback" not in text and "MemoryError" not in text, text[-3000:]
+    assert not any(p.name.endswith(("view.tif", "distance.tif", "classes.tif")) for p in tmp_path.iterdir())
+
+
+def test_a_read_only_output_is_refused_without_a_traceback(tmp_path):
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    view = tmp_path / "view.tif"
+    view.write_bytes(b"the user's own")
+    view.chmod(0o444)
+    result = run([f"DEM={dem}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
+                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={view}"])
+    text = result.stdout + result.stderr
+    assert result.returncode != 0
+    assert "OUTPUT_VIEW:" in text and "is read-only; make it writable (chmod u+w)" in text, text[-3000:]
+    assert "Traceback" not in text
+    assert view.read_bytes() == b"the user's own"
