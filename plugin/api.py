@@ -38,6 +38,7 @@ GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when 
 # 4000 x 3000 windows: 3.5 (Float32), 5.7 (Float64) and 3.1 (Int16) times the float32 window, against
 # estimates of 4.0, 5.75 and 3.5 (tests/core/test_wrong_answers.py checks the estimate holds).
 def window_bytes_per_cell(raw: int, view: bool, nodata: bool) -> float:
+    """The bytes a DEM window cell of `raw` bytes costs at the peak of a render (see above)."""
     return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4 + (4 if nodata else 0))
 
 LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
@@ -152,7 +153,7 @@ def _image_bytes(width: int, height: int, outputs) -> int:
     return width * height * (sum(per_pixel[name] for name in outputs) or 1)
 
 
-def _check_window_memory(window, info, outputs, pixels: int) -> None:
+def _check_window_memory(window, info, outputs, image_bytes: int) -> None:
     """Refuse, before reading it, a DEM window that would not fit in memory with the image."""
     available = _available_memory()
     if available is None:
@@ -160,7 +161,7 @@ def _check_window_memory(window, info, outputs, pixels: int) -> None:
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
     per_cell = window_bytes_per_cell(raw, "view" in outputs, info.nodata is not None)
     cells = window.xsize * window.ysize
-    needed = cells * per_cell + pixels * (sum({"view": 2, "distance": 4, "classes": 1}[n] for n in outputs) or 1)
+    needed = cells * per_cell + image_bytes
     if needed > 0.8 * available:
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
                                              f"needs {needed / 2**30:.1f} GiB with the image, more than the "
@@ -530,7 +531,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     window, fx, fy = _window_of(info, frame, camera, reach)
     if read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
-    _check_window_memory(window, info, outputs, image_width * image_height)
+    _check_window_memory(window, info, outputs, _image_bytes(image_width, image_height, outputs))
     try:
         heights = raster_io.read_window(info.path, dem_band, window, factor=unit_factor)
     except raster_io.RasterError as error:

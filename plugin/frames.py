@@ -82,7 +82,11 @@ class ObserverFrame:
         if math.isfinite(self.origin_x) and in_degrees(self.dem_crs):
             # Longitudes are a circle: the one nearest the observer's, so that a view across the
             # antimeridian (or 0 on a 0-360 grid) stays one contiguous stretch of the DEM's x.
-            gx = self.origin_x + (np.asarray(gx, dtype=float) - self.origin_x + 180.0) % 360.0 - 180.0
+            # Only the longitudes more than 180 degrees away move, so that the others keep their bits.
+            gx = np.asarray(gx, dtype=float)
+            with np.errstate(invalid="ignore"):
+                turned = self.origin_x + (gx - self.origin_x + 180.0) % 360.0 - 180.0
+                gx = np.where(np.abs(gx - self.origin_x) > 180.0, turned, gx)
         return gx, gy
 
     def azimuth_to(self, x: float, y: float) -> tuple[float, float]:
