@@ -439,6 +439,8 @@ def sparse_dem(path, n):
     return str(path)
 
 
+@pytest.mark.skipif("libasan" in os.environ.get("LD_PRELOAD", ""),
+                    reason="AddressSanitizer's shadow memory cannot run under a limit on the address space")
 def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path):
     n = 60000  # a 60000 x 40000 window of Float32: 9 GiB and more to render
     dem = sparse_dem(tmp_path / "huge.tif", n)
