@@ -256,7 +256,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     if not os.path.isdir(folder):
         raise RasterError(f"the folder of {path} does not exist")
     types = {np.dtype(np.uint8): gdal.GDT_Byte, np.dtype(np.float32): gdal.GDT_Float32,
-             np.dtype(np.int16): gdal.GDT_Int16, np.dtype(np.float64): gdal.GDT_Float64}
+             np.dtype(np.int16): gdal.GDT_Int16, np.dtype(np.float64): gdal.GDT_Float64,
+             np.dtype(np.uint16): gdal.GDT_UInt16}
     if array.dtype not in types:
         raise RasterError(f"cannot write dtype {array.dtype}")
     handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp.tif", dir=folder)

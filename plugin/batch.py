@@ -1,0 +1,730 @@
+"""Many viewpoints: one render per viewpoint, in this process or as Dask tasks, a summary
+table, a cumulative footprint (how many viewpoints see each DEM cell) and a contact sheet.
+
+The viewpoints come from a point layer (any OGR format, any CRS) or a sequence of dicts.
+:func:`render_view` renders one of them from the DEM's path and writes its files; it is a
+top-level function of picklable arguments that returns the paths and summary numbers (and the
+arrays only when asked), so that a Dask worker can run it as it is. :func:`render_many` runs
+the batch: in this process, one view after another with all cores on each view, or on the
+workers of a ``dask.distributed.Client``. Each view's files are written atomically, so a view
+that fails or is cancelled leaves none.
+
+GDAL, numpy and the engine; this module does not import qgis. Dask is imported only when a
+client is given.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+import time
+import uuid
+
+import numpy as np
+from osgeo import ogr, osr
+
+from . import api, limits, outputs as output_paths, raster_io, view_map
+
+ogr.UseExceptions()
+
+VIEW_FILES = ("view", "distance", "classes")
+# Per viewpoint: keys a dict may carry besides x and y, and the render keyword each one sets.
+VIEWPOINT_KEYS = ("observer_height", "azimuth", "target", "focal_length", "name")
+# Columns of the summary table, in order.
+TABLE_FIELDS = ("index", "name", "x", "y", "status", "seconds", "azimuth", "visible_area_m2", "visible_cells",
+                "skyline_min_deg", "skyline_mean_deg", "skyline_max_deg", "view", "distance", "classes", "error")
+SEEN_DESCRIPTIONS = ("number of viewpoints that see the cell",
+                     "nearest distance class (1-16) from which the cell is seen; 0 seen from none")
+# Seconds between two looks at the cancel flag of a Dask batch from inside a running render.
+CANCEL_POLL = 0.1
+# Errors that make one viewpoint fail without stopping the batch.
+VIEW_ERRORS = (api.ParameterError, raster_io.RasterError, output_paths.OutputError, ValueError, RuntimeError,
+               OSError, MemoryError)
+# Thumbnail width of the contact sheet, pixels at most.
+THUMBNAIL_WIDTH = 400
+
+
+class BatchResult(list):
+    """One entry per viewpoint, in order: a RenderResult (no folder) or the {output: path} written
+    (with a folder); None for a viewpoint that failed. `rows` holds the summary table's rows,
+    `seen_count`, `table` and `contact_sheet` the paths of those files (None when not written),
+    and `cancelled` tells whether the batch was stopped before its end."""
+
+    def __init__(self, entries=(), rows=(), **paths):
+        super().__init__(entries)
+        self.rows = list(rows)
+        self.seen_count = paths.get("seen_count")
+        self.table = paths.get("table")
+        self.contact_sheet = paths.get("contact_sheet")
+        self.cancelled = bool(paths.get("cancelled", False))
+
+
+# ---------------------------------------------------------------------------------------------
+# Viewpoints
+
+
+def safe_name(name) -> str:
+    """`name` as a file name part: letters, digits, '.', '-' and '_' kept, every other run of
+    characters one '_'."""
+    text = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name)).strip("._")
+    return text
+
+
+def _unique_names(viewpoints: list) -> None:
+    """Give each viewpoint a distinct file name part (`file_name`): its name made safe, its index
+    where that leaves nothing, and '_2', '_3'... after a name met before."""
+    seen = {}
+    for index, point in enumerate(viewpoints):
+        base = safe_name(point.get("name", "")) or str(point.get("fid", index))
+        name = base
+        count = seen.get(base.lower(), 0)
+        while name.lower() in seen:
+            count += 1
+            name = f"{base}_{count + 1}" if count else base
+        seen[base.lower()] = count
+        seen[name.lower()] = 0
+        point["file_name"] = name
+
+
+def _layer_of(path: str):
+    """The OGR dataset and layer of `path`; 'file|layername=name' picks a layer of a file that
+    holds several (QGIS's way of naming one)."""
+    source, _, options = str(path).partition("|")
+    layer_name = None
+    for option in options.split("|"):
+        key, _, value = option.partition("=")
+        if key.strip().lower() == "layername":
+            layer_name = value.strip()
+    try:
+        dataset = ogr.Open(source)
+    except RuntimeError as error:
+        raise api.ParameterError("viewpoints", f"OGR cannot open {source}: {error}; give a point layer file "
+                                               "(GeoPackage, shapefile, GeoJSON...)") from None
+    if dataset is None:
+        raise api.ParameterError("viewpoints", f"OGR cannot open {source}; give a point layer file")
+    layer = dataset.GetLayerByName(layer_name) if layer_name else dataset.GetLayer(0)
+    if layer is None:
+        raise api.ParameterError("viewpoints", f"{source} has no layer {layer_name or 0}")
+    return dataset, layer
+
+
+def _field_index(layer, key: str, field) -> int | None:
+    if not field:
+        return None
+    definition = layer.GetLayerDefn()
+    index = definition.GetFieldIndex(str(field))
+    if index < 0:
+        names = [definition.GetFieldDefn(i).GetName() for i in range(definition.GetFieldCount())]
+        raise api.ParameterError(key, f"the layer has no field '{field}'; its fields are {', '.join(names)}")
+    return index
+
+
+def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=None, focal_length_field=None,
+                    name_field=None, target_field_crs=None) -> list[dict]:
+    """The viewpoints of a point layer, as dicts in the DEM's CRS (`dem_crs_wkt`): x, y, fid,
+    and observer_height, azimuth, focal_length and name from the fields named, where a feature
+    has a value. A feature without a point geometry fails when it is rendered (its x, y are NaN)."""
+    dataset, layer = _layer_of(path)
+    fields = {"observer_height": _field_index(layer, "height_field", height_field),
+              "azimuth": _field_index(layer, "azimuth_field", azimuth_field),
+              "focal_length": _field_index(layer, "focal_length_field", focal_length_field),
+              "name": _field_index(layer, "name_field", name_field)}
+    source = layer.GetSpatialRef()
+    transform = None
+    if source is not None and dem_crs_wkt:
+        target = osr.SpatialReference()
+        target.ImportFromWkt(dem_crs_wkt)
+        for srs in (source, target):
+            srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+        if not source.IsSame(target):
+            transform = osr.CoordinateTransformation(source, target)
+    points = []
+    layer.ResetReading()
+    for feature in layer:
+        point = {"fid": feature.GetFID()}
+        geometry = feature.GetGeometryRef()
+        if geometry is None or geometry.IsEmpty() or ogr.GT_Flatten(geometry.GetGeometryType()) != ogr.wkbPoint:
+            point["x"] = point["y"] = math.nan
+            point["error"] = "VIEWPOINTS: the feature has no point geometry"
+        else:
+            x, y = geometry.GetX(), geometry.GetY()
+            if transform is not None:
+                x, y = transform.TransformPoint(x, y)[:2]
+            point["x"], point["y"] = x, y
+        for key, index in fields.items():
+            if index is not None and feature.IsFieldSetAndNotNull(index):
+                point[key] = feature.GetField(index) if key == "name" else feature.GetFieldAsDouble(index)
+        points.append(point)
+    del layer, dataset
+    return points
+
+
+def viewpoints_of(viewpoints, dem, *, observer_crs=None, **fields) -> list[dict]:
+    """The viewpoints as dicts in the DEM's CRS, each with a distinct `file_name`: from a point
+    layer's path (with the field names in `fields`), or from a sequence of dicts with x and y (in
+    `observer_crs`, default the DEM's) and optional observer_height, azimuth, target,
+    focal_length and name."""
+    try:
+        info = raster_io.describe(str(dem))
+    except raster_io.RasterError as error:
+        raise api.ParameterError("dem", f"{str(error).rstrip('.')}; give a raster file that GDAL reads") from None
+    dem_crs = info.crs_wkt
+    if isinstance(viewpoints, (str, os.PathLike)):
+        points = read_viewpoints(os.fspath(viewpoints), dem_crs, **fields)
+    else:
+        points = []
+        for index, given in enumerate(viewpoints):
+            if not isinstance(given, dict) or "x" not in given or "y" not in given:
+                raise api.ParameterError("viewpoints", f"viewpoint {index} must be a dict with 'x' and 'y'; got "
+                                                       f"{given!r}")
+            unknown = set(given) - {"x", "y"} - set(VIEWPOINT_KEYS)
+            if unknown:
+                raise api.ParameterError("viewpoints", f"viewpoint {index} has unknown keys {sorted(unknown)}; "
+                                                       f"use x, y and {', '.join(VIEWPOINT_KEYS)}")
+            point = {key: value for key, value in given.items() if value is not None}
+            point["fid"] = index
+            point["x"], point["y"] = float(given["x"]), float(given["y"])
+            if observer_crs and dem_crs:
+                point["x"], point["y"] = api._in_crs("viewpoints", (point["x"], point["y"]), observer_crs, dem_crs)
+            points.append(point)
+    if not points:
+        raise api.ParameterError("viewpoints", "holds no viewpoint; give at least one point")
+    _unique_names(points)
+    return points
+
+
+# ---------------------------------------------------------------------------------------------
+# One view
+
+
+def file_paths(folder, file_name: str, outputs=VIEW_FILES) -> dict:
+    """{output: '<folder>/<file_name>_<output>.tif'} of the view outputs in `outputs`."""
+    return {name: os.path.join(os.fspath(folder), f"{file_name}_{name}.tif") for name in outputs if name in VIEW_FILES}
+
+
+def skyline_summary(result) -> dict:
+    """Lowest, mean and highest elevation of the skyline over the image's columns, degrees above
+    the horizontal (the image's top or bottom where the skyline leaves it)."""
+    camera = result.camera
+    rows = np.asarray(result.skyline, dtype=float)
+    tangent = (0.5 * camera.image_height - rows) / camera.row_scales(camera.column_angles())
+    elevation = np.degrees(np.arctan(tangent))
+    return {"skyline_min_deg": float(elevation.min()), "skyline_mean_deg": float(elevation.mean()),
+            "skyline_max_deg": float(elevation.max())}
+
+
+def _cropped(footprint: np.ndarray):
+    """(row offset, column offset, block) of the part of a footprint that holds cells inside the
+    field of view (values other than the footprint's nodata)."""
+    inside = footprint != view_map.FOOTPRINT_NODATA
+    rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+    if rows.size == 0:
+        return 0, 0, footprint[:0, :0].copy()
+    return int(rows[0]), int(cols[0]), footprint[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1].copy()
+
+
+def _dask_cancel_check(event_name: str):
+    """A function telling whether the Dask batch's cancel event is set, asking the scheduler at
+    most every CANCEL_POLL seconds."""
+    from distributed import Event
+
+    event = Event(event_name)
+    state = {"last": 0.0, "set": False}
+
+    def cancelled() -> bool:
+        now = time.monotonic()
+        if not state["set"] and now - state["last"] >= CANCEL_POLL:
+            state["last"] = now
+            state["set"] = bool(event.is_set())
+        return state["set"]
+
+    return cancelled
+
+
+def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIEW_FILES, footprint=False,
+                keep=False, threads=0, cancel_event=None, progress=None, visible_area=True) -> dict:
+    """Render one viewpoint and write its files; returns its summary row.
+
+    `viewpoint` is one of :func:`viewpoints_of`'s dicts, `options` the keywords of
+    :func:`api.render` shared by every view (the viewpoint's own observer_height, azimuth,
+    target and focal_length override them; a viewpoint with no azimuth looks at the shared
+    target). With `folder`, the `outputs` go to '<folder>/<file_name>_<output>.tif'. The row
+    carries the visible area (from the view's footprint: with `visible_area` or `footprint`) and with
+    `footprint` the cells seen, cropped, as (column offset, row offset, uint8 block)
+    on the DEM's grid under 'footprint'; with `keep` the RenderResult under 'result'. A view
+    that fails has status 'failed' and the error; :class:`api.Cancelled` is raised as it is.
+    `cancel_event` names a ``distributed.Event`` that cancels the render when set; `progress`
+    is :func:`api.render`'s.
+    """
+    started = time.perf_counter()
+    row = {"index": viewpoint.get("index", viewpoint.get("fid")), "name": viewpoint.get("file_name", ""),
+           "x": viewpoint.get("x"), "y": viewpoint.get("y"), "status": "failed", "error": ""}
+    report = progress
+    if cancel_event:
+        cancelled = _dask_cancel_check(cancel_event)
+        report = lambda fraction: not cancelled() and (progress is None or progress(fraction) is not False)
+        if cancelled():
+            return dict(row, status="cancelled", error="not rendered: the batch was cancelled", seconds=0.0)
+    try:
+        if viewpoint.get("error"):
+            raise api.ParameterError("viewpoints", viewpoint["error"].split(": ", 1)[-1])
+        kwargs = dict(options)
+        for key in ("observer_height", "focal_length"):
+            if key in viewpoint:
+                kwargs[key] = viewpoint[key]
+        if viewpoint.get("azimuth") is not None:
+            kwargs["azimuth"], kwargs["target"] = viewpoint["azimuth"], None
+        elif viewpoint.get("target") is not None:
+            kwargs["target"], kwargs["azimuth"] = viewpoint["target"], None
+        mapped = footprint or visible_area or "footprint" in outputs
+        wanted = tuple(outputs) + (("footprint",) if mapped and "footprint" not in outputs else ())
+        result = api.render(dem, (viewpoint["x"], viewpoint["y"]), outputs=wanted, threads=threads,
+                            progress=report, **kwargs)
+        written = {}
+        if folder is not None:
+            written = api.save(result, **file_paths(folder, row["name"], outputs))
+        row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
+        if mapped:
+            cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
+            area = _cell_area(raster_io.describe(str(dem)).geotransform, result)
+            row.update(visible_cells=cells, visible_area_m2=area * cells)
+        if footprint:
+            r0, c0, block = _cropped(result.footprint)
+            row["footprint"] = (result.window.xoff + c0, result.window.yoff + r0, block)
+        if keep:
+            if "footprint" not in outputs:
+                result.footprint = result.footprint_geotransform = None
+            row["result"] = result
+        del result
+    except api.Cancelled:
+        if not cancel_event:
+            raise
+        return dict(row, status="cancelled", error="not rendered: the batch was cancelled",
+                    seconds=time.perf_counter() - started)
+    except VIEW_ERRORS as error:
+        row["error"] = str(error)
+    row["seconds"] = time.perf_counter() - started
+    return row
+
+
+def _cell_area(geotransform, result) -> float:
+    """Ground area of one DEM cell at the observer, square metres (the frame's local scale)."""
+    g = geotransform
+    area = abs(g[1] * g[5] - g[2] * g[4])
+    if result.metadata.get("DEM_CRS", "").upper() == "EPSG:4326" or abs(g[1]) < 0.1:
+        latitude = math.radians(float(result.metadata["OBSERVER_LATITUDE"]))
+        area *= (111320.0 ** 2) * math.cos(latitude)  # square degrees to square metres, near enough
+    return area
+
+
+# ---------------------------------------------------------------------------------------------
+# The cumulative footprint
+
+
+class SeenCount:
+    """How many views see each DEM cell, on the DEM's grid over the union of the views'
+    footprints; with `nearest`, also the nearest distance class a cell is seen from."""
+
+    def __init__(self, nearest: bool = False):
+        self.nearest = nearest
+        self.xoff = self.yoff = 0
+        self.count = np.zeros((0, 0), dtype=np.uint16)
+        self.classes = np.zeros((0, 0), dtype=np.uint16) if nearest else None
+
+    def _grow(self, x0, y0, x1, y1) -> None:
+        if self.count.size:
+            x0, y0 = min(x0, self.xoff), min(y0, self.yoff)
+            x1 = max(x1, self.xoff + self.count.shape[1])
+            y1 = max(y1, self.yoff + self.count.shape[0])
+        if self.count.size and (x0, y0) == (self.xoff, self.yoff) and (y1 - y0, x1 - x0) == self.count.shape:
+            return
+        arrays = [self.count] + ([self.classes] if self.nearest else [])
+        grown = []
+        for array in arrays:
+            bigger = np.zeros((y1 - y0, x1 - x0), dtype=np.uint16)
+            if array.size:
+                r, c = self.yoff - y0, self.xoff - x0
+                bigger[r:r + array.shape[0], c:c + array.shape[1]] = array
+            grown.append(bigger)
+        self.count = grown[0]
+        if self.nearest:
+            self.classes = grown[1]
+        self.xoff, self.yoff = x0, y0
+
+    def add(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
+        """Count the cells of one view's footprint block (DEM pixel offsets xoff, yoff)."""
+        if footprint.size == 0:
+            return
+        rows, cols = footprint.shape
+        self._grow(xoff, yoff, xoff + cols, yoff + rows)
+        r, c = yoff - self.yoff, xoff - self.xoff
+        seen = (footprint >= 1) & (footprint <= 16)
+        block = self.count[r:r + rows, c:c + cols]
+        block += seen
+        if self.nearest:
+            near = self.classes[r:r + rows, c:c + cols]
+            update = seen & ((near == 0) | (footprint < near))
+            near[update] = footprint[update]
+
+    def write(self, path: str, dem) -> str:
+        """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`."""
+        info = raster_io.describe(str(dem))
+        if not self.count.size:
+            self.count = np.zeros((1, 1), dtype=np.uint16)
+            if self.nearest:
+                self.classes = np.zeros((1, 1), dtype=np.uint16)
+        x0, y0 = raster_io.pixel_to_geo(info.geotransform, self.xoff, self.yoff)
+        g = info.geotransform
+        array = np.stack([self.count, self.classes]) if self.nearest else self.count
+        return raster_io.write_geotiff(
+            path, array, geotransform=(float(x0), g[1], g[2], float(y0), g[4], g[5]), crs_wkt=info.crs_wkt,
+            description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
+            metadata={"SOFTWARE": f"Perspective Relief {api.__version__}", "DEM": os.path.abspath(str(dem)),
+                      "SEEN_COUNT": "number of viewpoints from which the cell's centre is seen (the views' "
+                                    "footprints summed)"})
+
+
+# ---------------------------------------------------------------------------------------------
+# Table and contact sheet
+
+
+def write_table(path: str, rows: list) -> str:
+    """The summary table as CSV, one row per view (TABLE_FIELDS), written atomically."""
+    import io
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=TABLE_FIELDS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({key: ("" if row.get(key) is None else row.get(key)) for key in TABLE_FIELDS})
+    return raster_io.write_text(path, text.getvalue())
+
+
+def _thumbnail(view: np.ndarray, table: np.ndarray, width: int) -> np.ndarray:
+    """RGB of a view, decimated to `width` columns at most."""
+    step = max(1, int(math.ceil(view.shape[1] / width)))
+    return np.asarray(table, dtype=np.uint8)[view[::step, ::step]][..., :3]
+
+
+def write_contact_sheet(path: str, items: list, columns: int | None = None) -> str:
+    """A PNG grid of the views with their names: `items` are (name, RGB array or None, note),
+    a None image showing the note (e.g. the error of a failed view) instead."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot
+
+    count = max(1, len(items))
+    columns = columns or int(math.ceil(math.sqrt(count)))
+    lines = int(math.ceil(count / columns))
+    figure, axes = pyplot.subplots(lines, columns, figsize=(3.2 * columns, 2.4 * lines), squeeze=False)
+    for axis in axes.flat:
+        axis.axis("off")
+    for axis, (name, image, note) in zip(axes.flat, items):
+        if image is not None:
+            axis.imshow(image, interpolation="nearest")
+        else:
+            axis.text(0.5, 0.5, "\n".join(_wrap(note, 38)[:6]), ha="center", va="center", fontsize=7,
+                      color="darkred", transform=axis.transAxes)
+        axis.set_title(name, fontsize=9)
+    figure.tight_layout()
+    folder = os.path.dirname(os.path.abspath(path))
+    temporary = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex}.png")
+    try:
+        figure.savefig(temporary, dpi=100)
+        os.chmod(temporary, output_paths.new_file_mode())
+        os.replace(temporary, path)
+    finally:
+        pyplot.close(figure)
+        if os.path.exists(temporary):
+            os.remove(temporary)
+    return path
+
+
+def _wrap(text: str, width: int) -> list:
+    import textwrap
+
+    return textwrap.wrap(str(text), width) or [""]
+
+
+def _sheet_items(rows: list, entries: list) -> list:
+    """(name, thumbnail, note) per view: from the results kept, or read back from the view files."""
+    items = []
+    for row, entry in zip(rows, entries):
+        image = None
+        if row.get("status") == "ok":
+            if isinstance(entry, api.RenderResult) and entry.view is not None:
+                image = _thumbnail(entry.view, entry.palette, THUMBNAIL_WIDTH)
+            elif row.get("view"):
+                view = raster_io.read_window(row["view"], 1, _whole(row["view"]), scale=False)
+                image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), THUMBNAIL_WIDTH)
+        items.append((row.get("name", ""), image, row.get("error") or "no view"))
+    return items
+
+
+def _whole(path: str):
+    info = raster_io.describe(path)
+    return raster_io.Window(0, 0, info.width, info.height)
+
+
+# ---------------------------------------------------------------------------------------------
+# The batch
+
+
+def _check_options(options: dict) -> None:
+    """Refuse up front a shared option out of its range, before every view fails on it."""
+    for key, value in options.items():
+        if key.upper() in limits.NUMBERS and value is not None:
+            api._ranged(key, value, integer=key == "image_width")
+    if "observer" in options:
+        raise api.ParameterError("viewpoints", "the observers are the viewpoints; do not give 'observer'")
+
+
+def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:
+    """Every path the batch will write passes the render's output checks before the first view."""
+    wanted = {}
+    if folder is not None:
+        for point in points:
+            for name, path in file_paths(folder, point["file_name"], outputs).items():
+                wanted[f"{point['file_name']}_{name}"] = path
+    for key, path in (("seen_count", seen_count), ("table", table), ("contact_sheet", contact_sheet)):
+        if path:
+            wanted[key] = path
+    extensions = {"table": (".csv",), "contact_sheet": (".png",)}
+    for key, extension in extensions.items():
+        if wanted.get(key) and os.path.splitext(str(wanted[key]))[1].lower() not in extension:
+            raise api.ParameterError(f"output_{key}", f"give a {extension[0]} file name")
+    tifs = {k: v for k, v in wanted.items() if k not in extensions}
+    try:
+        output_paths.check_destinations(tifs, [dem])
+        for key in extensions:
+            if wanted.get(key):
+                reason = output_paths.not_replaceable(wanted[key])
+                if reason:
+                    raise output_paths.OutputError(f"output_{key}", f"{wanted[key]} {reason}")
+                os.makedirs(os.path.dirname(os.path.abspath(wanted[key])), exist_ok=True)
+    except output_paths.OutputError as error:
+        key = error.parameter
+        if key not in ("OUTPUT_SEEN_COUNT", "OUTPUT_TABLE", "OUTPUT_CONTACT_SHEET"):
+            key = "OUTPUT_FOLDER"
+        raise api.ParameterError(key, error.detail) from None
+
+
+def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
+                contact_sheet=None, client=None, observer_crs=None, outputs=VIEW_FILES, progress=None,
+                concurrent=1, visible_area=True, height_field=None, azimuth_field=None, focal_length_field=None, name_field=None,
+                plugin_path=None, **options) -> BatchResult:
+    """Render the view from each of many viewpoints.
+
+    Parameters
+    ----------
+    dem : str
+        Path of the DEM; with a Dask client, a path that every worker can reach.
+    viewpoints : str or sequence of dict
+        A point layer's path (any CRS; `height_field`, `azimuth_field`, `focal_length_field`
+        and `name_field` name the fields that set those per view), or dicts with 'x' and 'y'
+        (in `observer_crs`, default the DEM's) and optional 'observer_height', 'azimuth',
+        'target', 'focal_length' and 'name'.
+    folder : str, optional
+        Write '<name>_view.tif', '<name>_distance.tif' and '<name>_classes.tif' (the `outputs`)
+        of each view there, the name being the viewpoint's name, else its feature id (its index
+        for dicts). Without a folder the results are returned.
+    seen_count : str, optional
+        GeoTIFF of how many viewpoints see each DEM cell (UInt16, on the DEM's grid over the
+        union of the views' footprints); with `seen_nearest_class`, a second band holds the
+        nearest distance class a cell is seen from (0: seen from none).
+    table, contact_sheet : str, optional
+        The summary table (CSV, one row per view) and a PNG grid of the views with their names.
+    client : dask.distributed.Client, optional
+        Run the views as tasks on its workers; None runs them in this process on all cores.
+    progress : callable, optional
+        Called with the fraction of the batch done (0-1); returning False cancels. Finished
+        views stay complete, unfinished ones leave no files; the result's `cancelled` is True.
+    concurrent : int
+        In this process: views rendered at once (1: one after another, each on all cores;
+        2 or more: that many at once, each on one core).
+    visible_area : bool
+        Map each view's footprint to report the area it sees in the table (the footprint costs
+        about as much again as the view; it is mapped anyway for `seen_count`).
+    plugin_path : str, optional
+        With a client: the folder holding ``perspective_relief/`` on the workers (default this
+        process's), put on their ``sys.path``.
+    **options
+        The keywords of :func:`perspective_relief.render` shared by every view (the defaults of
+        the views' own height, azimuth, target and focal length).
+
+    Returns
+    -------
+    BatchResult
+        A list, one entry per viewpoint in order: a RenderResult without `folder`, the
+        {output: path} written with it, None for a viewpoint that failed; `rows` the summary
+        table's rows.
+    """
+    _check_options(options)
+    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, height_field=height_field,
+                           azimuth_field=azimuth_field, focal_length_field=focal_length_field,
+                           name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else \
+        viewpoints_of(viewpoints, dem, observer_crs=observer_crs)
+    for index, point in enumerate(points):
+        point["index"] = index
+    outputs = tuple(outputs)
+    unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
+    if unknown:
+        raise ValueError(f"outputs must be among {VIEW_FILES}; got {sorted(unknown)}")
+    _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet)
+    if folder is not None:
+        folder = os.path.abspath(os.fspath(folder))
+    counter = SeenCount(nearest=seen_nearest_class) if seen_count else None
+    keep = folder is None
+    report = progress or (lambda fraction: True)
+    rows = [None] * len(points)
+    entries = [None] * len(points)
+
+    def finish(row):
+        index = row["index"]
+        block = row.pop("footprint", None)
+        if counter is not None and block is not None:
+            counter.add(*block)
+        result = row.pop("result", None)
+        if row["status"] == "ok":
+            entries[index] = result if keep else {name: row[name] for name in VIEW_FILES if row.get(name)}
+        rows[index] = row
+
+    run = _run_dask if client is not None else _run_here
+    task = dict(outputs=outputs, footprint=counter is not None, keep=keep, visible_area=visible_area)
+    cancelled = run(client, dem, points, options, folder, task, report, finish, concurrent=concurrent,
+                    plugin_path=plugin_path)
+    done = [row for row in rows if row is not None]
+    for index, point in enumerate(points):
+        if rows[index] is None:
+            rows[index] = {"index": index, "name": point["file_name"], "x": point["x"], "y": point["y"],
+                           "status": "cancelled", "error": "not rendered: the batch was cancelled"}
+    paths = {"cancelled": cancelled}
+    if counter is not None and done:
+        paths["seen_count"] = counter.write(seen_count, dem)
+    if table:
+        paths["table"] = write_table(table, rows)
+    if contact_sheet and not cancelled:
+        paths["contact_sheet"] = write_contact_sheet(contact_sheet, _sheet_items(rows, entries))
+    if cancelled:
+        report(1.0)
+    return BatchResult(entries, rows, **paths)
+
+
+def _run_here(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None) -> bool:
+    """The views in this process; True when cancelled."""
+    total = len(points)
+    if concurrent <= 1:
+        for k, point in enumerate(points):
+            if report(k / total) is False:
+                return True
+            try:
+                row = render_view(dem, point, options, folder, threads=0,
+                                  progress=lambda f, k=k: report((k + f) / total), **task)
+            except api.Cancelled:
+                return True
+            finish(row)
+        report(1.0)
+        return False
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    fractions = {}
+    stop = {"now": False}
+    import threading
+
+    lock = threading.Lock()
+
+    def view_progress(k, fraction):
+        with lock:
+            fractions[k] = fraction
+            if stop["now"] or report(sum(fractions.values()) / total) is False:
+                stop["now"] = True
+        return not stop["now"]
+
+    with ThreadPoolExecutor(max_workers=int(concurrent)) as pool:
+        pending = set()
+        queue = list(enumerate(points))
+        while queue or pending:
+            while queue and len(pending) < concurrent and not stop["now"]:
+                k, point = queue.pop(0)
+                pending.add(pool.submit(render_view, dem, point, options, folder, threads=1,
+                                        progress=lambda f, k=k: view_progress(k, f), **task))
+            if not pending:
+                break
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                try:
+                    row = future.result()
+                except api.Cancelled:
+                    continue
+                with lock:
+                    fractions[row["index"]] = 1.0
+                finish(row)
+    if stop["now"] or (queue and report(sum(fractions.values()) / total) is False):
+        return True
+    report(1.0)
+    return False
+
+
+PATH_CODE = "import sys\nif {path!r} not in sys.path: sys.path.insert(0, {path!r})"
+
+
+def add_plugin_path(client, path=None) -> None:
+    """Put `path` (default the folder holding this process's ``perspective_relief``) first on
+    the sys.path of every worker of `client`, so that the workers import the same plugin."""
+    path = path or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    client.run(exec, PATH_CODE.format(path=path))
+
+
+def _run_dask(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None) -> bool:
+    """The views as tasks on the workers of `client`; True when cancelled. A cancel sets a
+    ``distributed.Event`` that running renders look at, cancels the tasks not started, and
+    waits for the running ones to stop."""
+    from distributed import Event, as_completed, wait
+
+    add_plugin_path(client, plugin_path)
+    event_name = f"perspective-cancel-{uuid.uuid4().hex}"
+    event = Event(event_name, client=client)
+    dem = os.path.abspath(os.fspath(dem))
+    futures = [client.submit(render_view, dem, point, options, folder, threads=0, cancel_event=event_name,
+                             key=f"perspective-view-{event_name}-{k}", pure=False, **task)
+               for k, point in enumerate(points)]
+    total = len(points)
+    handled = set()
+
+    def take(future):
+        row = future.result()
+        if row["status"] != "cancelled" and row["index"] not in handled:
+            finish(row)
+            handled.add(row["index"])
+
+    cancelled = report(0.0) is False
+    try:
+        completed = as_completed(futures, with_results=False)
+        while not cancelled:
+            batch = completed.next_batch(block=False)
+            if not batch:
+                if completed.is_empty():
+                    break
+                time.sleep(0.05)
+            for future in batch:
+                take(future)
+            cancelled = report(len(handled) / total) is False
+        if cancelled:
+            # Renders running stop at their next look at the event; those not started stop at once.
+            event.set()
+            wait(futures, timeout=60)
+            for future in futures:  # views that finished while the cancel went round stay complete
+                if future.status == "finished":
+                    take(future)
+    finally:
+        client.cancel(futures)
+        try:
+            event.clear()
+        except Exception:  # noqa: BLE001 - the event lives on the scheduler; a closed client forgets it anyway
+            pass
+    if not cancelled:
+        report(1.0)
+    return cancelled
+
