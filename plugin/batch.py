@@ -121,7 +121,7 @@ def _field_index(layer, key: str, field) -> int | None:
 
 
 def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=None, focal_length_field=None,
-                    name_field=None, target_field_crs=None) -> list[dict]:
+                    name_field=None) -> list[dict]:
     """The viewpoints of a point layer, as dicts in the DEM's CRS (`dem_crs_wkt`): x, y, fid,
     and observer_height, azimuth, focal_length and name from the fields named, where a feature
     has a value. A feature without a point geometry fails when it is rendered (its x, y are NaN)."""
@@ -160,16 +160,16 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
     return points
 
 
-def viewpoints_of(viewpoints, dem, *, observer_crs=None, **fields) -> list[dict]:
+def viewpoints_of(viewpoints, dem, *, observer_crs=None, dem_crs=None, **fields) -> list[dict]:
     """The viewpoints as dicts in the DEM's CRS, each with a distinct `file_name`: from a point
     layer's path (with the field names in `fields`), or from a sequence of dicts with x and y (in
-    `observer_crs`, default the DEM's) and optional observer_height, azimuth, target,
-    focal_length and name."""
+    `observer_crs`, default the DEM's: the file's own CRS, or `dem_crs`) and optional
+    observer_height, azimuth, target, focal_length and name."""
     try:
         info = raster_io.describe(str(dem))
     except raster_io.RasterError as error:
         raise api.ParameterError("dem", f"{str(error).rstrip('.')}; give a raster file that GDAL reads") from None
-    dem_crs = info.crs_wkt
+    dem_crs = api._dem_crs(info, dem_crs) if (dem_crs or info.crs_wkt) else ""
     if isinstance(viewpoints, (str, os.PathLike)):
         points = read_viewpoints(os.fspath(viewpoints), dem_crs, **fields)
     else:
@@ -562,10 +562,9 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         table's rows.
     """
     _check_options(options)
-    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, height_field=height_field,
-                           azimuth_field=azimuth_field, focal_length_field=focal_length_field,
-                           name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else \
-        viewpoints_of(viewpoints, dem, observer_crs=observer_crs)
+    fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
+                  name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else {}
+    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)
     for index, point in enumerate(points):
         point["index"] = index
     outputs = tuple(outputs)

@@ -8,6 +8,7 @@ from .algorithms.compare import CompareAlgorithm
 from .algorithms.locate import LocateAlgorithm
 from .algorithms.overlay import OverlayAlgorithm
 from .algorithms.render import RenderAlgorithm
+from .algorithms.render_many import RenderManyAlgorithm
 
 HERE = os.path.dirname(__file__)
 MODELS = os.path.join(HERE, "models")
@@ -45,6 +46,7 @@ class PerspectiveProvider(QgsProcessingProvider):
         self.addAlgorithm(OverlayAlgorithm())
         self.addAlgorithm(CompareAlgorithm())
         self.addAlgorithm(LocateAlgorithm())
+        self.addAlgorithm(RenderManyAlgorithm())
         registry = QgsApplication.processingRegistry()
         if registry.providerById(self.id()) is not self:
             # The registry loads a provider before it holds it, so a model's child

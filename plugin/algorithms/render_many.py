@@ -1,0 +1,265 @@
+"""Processing algorithm ``perspective:render_many``: the render from every point of a layer.
+
+The render's own parameters are taken from ``perspective:render`` (the same definitions,
+cloned) and are the defaults of every view; the viewpoints' fields override the observer
+height, azimuth and focal length. Parameters are read here; the batch runs in
+:mod:`perspective_relief.batch`, in QGIS's process or, with a scheduler address, on a Dask
+cluster.
+"""
+import math
+import os
+
+from qgis.core import (
+    QgsFeature,
+    QgsFeatureSink,
+    QgsField,
+    QgsFields,
+    QgsGeometry,
+    QgsPointXY,
+    QgsProcessing,
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingOutputLayerDefinition,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterField,
+    QgsProcessingParameterFileDestination,
+    QgsProcessingParameterFolderDestination,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterDestination,
+    QgsProcessingParameterString,
+    QgsWkbTypes,
+)
+from qgis.PyQt.QtCore import QCoreApplication, QVariant
+
+from .. import api, batch
+from .render import COLOR_KEYS, RenderAlgorithm
+
+# The render's parameters that serve every view: all but the observer and the outputs.
+SHARED = ("DEM", "DEM_BAND", "HILLSHADE", "OBSERVER_HEIGHT", "TARGET", "AZIMUTH", "FOCAL_LENGTH", "FILM_WIDTH",
+          "FILM_HEIGHT", "PROJECTION", "HORIZONTAL_FOV", "IMAGE_WIDTH", "MAX_DISTANCE", "CURVATURE", "REFRACTION",
+          "DISTANCE_BREAKS", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE", "SAMPLING_GROWTH", "SAMPLING_MIN_STEP",
+          "SAMPLING_MAX_STEP") + tuple(COLOR_KEYS.values())
+# Fields of the summary table and their types.
+TABLE_TYPES = {"index": QVariant.Int, "name": QVariant.String, "x": QVariant.Double, "y": QVariant.Double,
+               "status": QVariant.String, "seconds": QVariant.Double, "azimuth": QVariant.Double,
+               "visible_area_m2": QVariant.Double, "visible_cells": QVariant.Int, "skyline_min_deg": QVariant.Double,
+               "skyline_mean_deg": QVariant.Double, "skyline_max_deg": QVariant.Double, "view": QVariant.String,
+               "distance": QVariant.String, "classes": QVariant.String, "error": QVariant.String}
+
+
+class RenderManyAlgorithm(QgsProcessingAlgorithm):
+    """Render the view from each point of a layer."""
+
+    VIEWPOINTS = "VIEWPOINTS"
+    HEIGHT_FIELD = "HEIGHT_FIELD"
+    AZIMUTH_FIELD = "AZIMUTH_FIELD"
+    FOCAL_LENGTH_FIELD = "FOCAL_LENGTH_FIELD"
+    NAME_FIELD = "NAME_FIELD"
+    SCHEDULER = "SCHEDULER"
+    SEEN_NEAREST_CLASS = "SEEN_NEAREST_CLASS"
+    OUTPUT_FOLDER = "OUTPUT_FOLDER"
+    OUTPUT_TABLE = "OUTPUT_TABLE"
+    OUTPUT_SEEN_COUNT = "OUTPUT_SEEN_COUNT"
+    OUTPUT_CONTACT_SHEET = "OUTPUT_CONTACT_SHEET"
+
+    def tr(self, text):
+        return QCoreApplication.translate("RenderManyAlgorithm", text)
+
+    def createInstance(self):  # noqa: N802 - QGIS's name
+        return RenderManyAlgorithm()
+
+    def name(self):
+        return "render_many"
+
+    def displayName(self):  # noqa: N802 - QGIS's name
+        return self.tr("Render views from many viewpoints")
+
+    def tags(self):
+        return self.tr("perspective,view,batch,viewpoints,cumulative,viewshed,visibility,wind farm,route,"
+                       "dask,cluster").split(",")
+
+    def shortHelpString(self):  # noqa: N802 - QGIS's name
+        return self.tr(
+            "Renders the perspective view from every point of a layer (any CRS), as 'Render perspective view' "
+            "renders one: each feature is one view, and the render's parameters are the defaults of every view.\n\n"
+            "Per view: the observer height, the azimuth and the focal length come from the fields named "
+            "(HEIGHT_FIELD, AZIMUTH_FIELD, FOCAL_LENGTH_FIELD) where a feature has a value; a view with no "
+            "azimuth looks toward TARGET. NAME_FIELD names the files, else the feature id does.\n\n"
+            "Outputs: OUTPUT_FOLDER holds <name>_view.tif, <name>_distance.tif and <name>_classes.tif per view; "
+            "OUTPUT_TABLE has one row per view (its files, time, the area it sees on the DEM, the lowest, mean "
+            "and highest elevation of its skyline, and the error of a view that failed); OUTPUT_SEEN_COUNT "
+            "counts, on the DEM's grid, how many viewpoints see each cell (with SEEN_NEAREST_CLASS a second "
+            "band holds the nearest distance class a cell is seen from); OUTPUT_CONTACT_SHEET is a PNG grid of "
+            "the views with their names.\n\n"
+            "A viewpoint outside the DEM or on nodata is reported in the table and the others go on. A cancel "
+            "keeps the views finished and leaves no file of the others.\n\n"
+            "SCHEDULER: the address of a Dask scheduler (e.g. tcp://10.0.0.5:8786) sends the views to its "
+            "workers; each worker must reach the DEM and the output folder at the same paths, and import this "
+            "plugin from the same folder as QGIS does. Empty: the views run here, one after another on all cores.")
+
+    def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
+        render = RenderAlgorithm()
+        render.initAlgorithm()
+        definitions = {d.name(): d for d in render.parameterDefinitions()}
+        for key in SHARED[:3]:
+            self.addParameter(definitions[key].clone())
+        self.addParameter(QgsProcessingParameterFeatureSource(
+            self.VIEWPOINTS, self.tr("Viewpoints (one view per point)"), [QgsProcessing.TypeVectorPoint]))
+        for key, description, numeric in ((self.HEIGHT_FIELD, "Observer height field (m)", True),
+                                          (self.AZIMUTH_FIELD, "Azimuth field (degrees from true north)", True),
+                                          (self.FOCAL_LENGTH_FIELD, "Focal length field (mm)", True),
+                                          (self.NAME_FIELD, "Name field (names the files)", False)):
+            kind = QgsProcessingParameterField.Numeric if numeric else QgsProcessingParameterField.Any
+            self.addParameter(QgsProcessingParameterField(key, self.tr(description), None, self.VIEWPOINTS, kind,
+                                                          optional=True))
+        for key in SHARED[3:]:
+            definition = definitions[key].clone()
+            if key == "TARGET":
+                definition.setDescription(self.tr("Target of the views without an azimuth"))
+            elif key == "AZIMUTH":
+                definition.setDescription(self.tr("Azimuth of the views without one, degrees from true north"))
+            self.addParameter(definition)
+        scheduler = QgsProcessingParameterString(
+            self.SCHEDULER, self.tr("Dask scheduler address (empty: run here)"), "", optional=True)
+        scheduler.setFlags(scheduler.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(scheduler)
+        self.addParameter(QgsProcessingParameterFolderDestination(self.OUTPUT_FOLDER, self.tr("Output folder")))
+        self.addParameter(QgsProcessingParameterFeatureSink(
+            self.OUTPUT_TABLE, self.tr("Summary table (one row per view)"), QgsProcessing.TypeVectorPoint,
+            optional=True, createByDefault=True))
+        self.addParameter(QgsProcessingParameterRasterDestination(
+            self.OUTPUT_SEEN_COUNT, self.tr("Seen count: how many viewpoints see each cell"), optional=True,
+            createByDefault=False))
+        self.addParameter(QgsProcessingParameterBoolean(
+            self.SEEN_NEAREST_CLASS, self.tr("Seen count: add the nearest distance class a cell is seen from"),
+            False, optional=True))
+        self.addParameter(QgsProcessingParameterFileDestination(
+            self.OUTPUT_CONTACT_SHEET, self.tr("Contact sheet (PNG)"), self.tr("PNG files (*.png)"), optional=True,
+            createByDefault=False))
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
+        """Range errors that name the parameter and the range to use, as the render's do."""
+        for definition in self.parameterDefinitions():
+            if not isinstance(definition, QgsProcessingParameterNumber) or not self._given(parameters,
+                                                                                           definition.name()):
+                continue
+            try:
+                value = float(parameters[definition.name()])
+            except (TypeError, ValueError):
+                continue
+            if not definition.minimum() <= value <= definition.maximum():
+                return False, self.tr(f"{definition.name()}: {value:g} is out of range; give a value from "
+                                      f"{definition.minimum():g} to {definition.maximum():g} "
+                                      f"({definition.description()})")
+        value = parameters.get(self.OUTPUT_SEEN_COUNT)
+        if isinstance(value, QgsProcessingOutputLayerDefinition):
+            value = value.sink.staticValue()
+        if (isinstance(value, str) and value and value != QgsProcessing.TEMPORARY_OUTPUT
+                and os.path.splitext(value)[1].lower() not in (".tif", ".tiff")):
+            return False, self.tr(f"{self.OUTPUT_SEEN_COUNT}: only GeoTIFF is written; give a .tif file name")
+        return super().checkParameterValues(parameters, context)
+
+    def prepareAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        """The keywords of api.render shared by every view, read by the render algorithm itself from
+        its own parameters (with a stand-in observer and view path, neither of them used)."""
+        render = RenderAlgorithm()
+        render.initAlgorithm()
+        shared = {key: value for key, value in parameters.items() if key in SHARED}
+        self.dem_layer = self.parameterAsRasterLayer(parameters, "DEM", context)
+        center = self.dem_layer.extent().center() if self.dem_layer is not None else None
+        shared["OBSERVER"] = f"{center.x()!r},{center.y()!r}" if center is not None else "0,0"
+        shared["OUTPUT_VIEW"] = os.path.join(os.getcwd(), "unused.tif")
+        render.prepareAlgorithm(shared, context, feedback)
+        self.options = dict(render.job)
+        self.options.pop("observer", None)
+        return True
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        options = dict(self.options)
+        dem = options.pop("dem")
+        source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
+            parameters, self.VIEWPOINTS, context, ["gpkg", "shp", "geojson", "sqlite", "csv"], "gpkg", feedback)
+        if not source_path:
+            raise QgsProcessingException(self.tr("VIEWPOINTS: the layer could not be read; give a point layer"))
+        viewpoints = source_path + (f"|layername={layer_name}" if layer_name else "")
+        fields = {name: self.parameterAsString(parameters, key, context) or None
+                  for name, key in (("height_field", self.HEIGHT_FIELD), ("azimuth_field", self.AZIMUTH_FIELD),
+                                    ("focal_length_field", self.FOCAL_LENGTH_FIELD), ("name_field", self.NAME_FIELD))}
+        folder = self.parameterAsString(parameters, self.OUTPUT_FOLDER, context)
+        seen_count = self.parameterAsOutputLayer(parameters, self.OUTPUT_SEEN_COUNT, context) or None
+        sheet = self.parameterAsFileOutput(parameters, self.OUTPUT_CONTACT_SHEET, context) or None
+        address = self.parameterAsString(parameters, self.SCHEDULER, context).strip()
+
+        def progress(fraction):
+            feedback.setProgress(100.0 * fraction)
+            return not feedback.isCanceled()
+
+        client = self._client(address) if address else None
+        try:
+            run = batch.render_many(dem, viewpoints, folder=folder, seen_count=seen_count,
+                                    seen_nearest_class=self.parameterAsBoolean(parameters, self.SEEN_NEAREST_CLASS,
+                                                                               context),
+                                    contact_sheet=sheet, client=client, progress=progress, **fields, **options)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        except (OSError, RuntimeError, ValueError) as error:
+            raise QgsProcessingException(self.tr(f"Render failed: {error}")) from None
+        finally:
+            if client is not None:
+                client.close()
+        failed = [row for row in run.rows if row["status"] == "failed"]
+        for row in failed:
+            feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))
+        done = sum(row["status"] == "ok" for row in run.rows)
+        if run.cancelled:
+            feedback.reportError(self.tr(f"Cancelled: {done} of {len(run.rows)} views finished and kept; "
+                                         "the others were not written."))
+        feedback.pushInfo(self.tr(f"Rendered {done} of {len(run.rows)} views into {folder} "
+                                  f"({len(failed)} failed)."))
+        answer = {self.OUTPUT_FOLDER: folder}
+        if run.seen_count:
+            answer[self.OUTPUT_SEEN_COUNT] = run.seen_count
+        if run.contact_sheet:
+            answer[self.OUTPUT_CONTACT_SHEET] = run.contact_sheet
+        if self._given(parameters, self.OUTPUT_TABLE):
+            answer[self.OUTPUT_TABLE] = self._table(parameters, context, self.dem_layer, run.rows)
+        return answer
+
+    def _client(self, address):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise QgsProcessingException(self.tr(
+                "SCHEDULER: Dask is not installed; install python3-distributed (apt-get install "
+                "python3-dask python3-distributed), or leave SCHEDULER empty")) from None
+        try:
+            return Client(address, timeout=10)
+        except (OSError, TimeoutError, ValueError) as error:
+            raise QgsProcessingException(self.tr(
+                f"SCHEDULER: cannot reach the Dask scheduler at {address} ({error}); check the address "
+                "(tcp://host:8786) or leave SCHEDULER empty")) from None
+
+    @staticmethod
+    def _given(parameters, key):
+        value = parameters.get(key)
+        return value is not None and value != ""
+
+    def _table(self, parameters, context, dem_layer, rows):
+        fields = QgsFields()
+        for name in batch.TABLE_FIELDS:
+            fields.append(QgsField(name, TABLE_TYPES[name]))
+        sink, destination = self.parameterAsSink(parameters, self.OUTPUT_TABLE, context, fields, QgsWkbTypes.Point,
+                                                 dem_layer.crs())
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_TABLE))
+        for row in rows:
+            feature = QgsFeature(fields)
+            x, y = row.get("x"), row.get("y")
+            if x is not None and y is not None and math.isfinite(x) and math.isfinite(y):
+                feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
+            feature.setAttributes([row.get(name) for name in batch.TABLE_FIELDS])
+            sink.addFeature(feature, QgsFeatureSink.FastInsert)
+        return destination

@@ -1,0 +1,154 @@
+"""``perspective_relief.render_many`` in Python: the cumulative count on a flat DEM counted by
+hand, a viewpoint outside the DEM, a cancel mid-batch, and Dask workers giving the serial images."""
+import math
+import time
+
+import numpy as np
+import pytest
+from osgeo import gdal
+
+import perspective_relief as pr
+from perspective_relief import batch, palette
+from tests.qgis import terrain
+from tests.rasters import write_geotiff
+
+FLAT_CELL = 10.0
+FLAT_SIZE = 200
+FLAT_WEST, FLAT_NORTH = 400000.0, 4500000.0
+CENTRE = (FLAT_WEST + 0.5 * FLAT_SIZE * FLAT_CELL, FLAT_NORTH - 0.5 * FLAT_SIZE * FLAT_CELL)
+REACH = 500.0
+# 18 mm on 36 mm film: 90 degrees across, so four views from one point share the circle round it.
+FLAT = dict(focal_length=18.0, image_width=240, max_distance=REACH, curvature=False, observer_height=2.0)
+
+
+def flat_dem(path):
+    heights = np.full((FLAT_SIZE, FLAT_SIZE), 100.0, dtype=np.float32)
+    return str(write_geotiff(path, heights, (FLAT_WEST, FLAT_CELL, 0.0, FLAT_NORTH, 0.0, -FLAT_CELL), 32633))
+
+
+def read(path, band=1):
+    dataset = gdal.Open(str(path))
+    return dataset.GetRasterBand(band).ReadAsArray(), dataset.GetGeoTransform()
+
+
+def test_seen_count_on_a_flat_dem_counts_by_hand(tmp_path):
+    """From the DEM's centre: views north, east, south, west and north again, 90 degrees each.
+    On a plane every cell within the reach and the field of view is seen, so a cell well inside
+    the northern quarter is seen twice, one in another quarter once, one past the reach never;
+    the nearest class is the class of the cell's distance."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    views = [dict(x=CENTRE[0], y=CENTRE[1], azimuth=a, name=n)
+             for a, n in ((0, "north"), (90, "east"), (180, "south"), (270, "west"), (0, "north"))]
+    run = pr.render_many(dem, views, seen_count=str(tmp_path / "seen.tif"), seen_nearest_class=True, **FLAT)
+    assert [row["status"] for row in run.rows] == ["ok"] * 5
+    assert [row["name"] for row in run.rows] == ["north", "east", "south", "west", "north_2"]
+    count, g = read(run.seen_count)
+    nearest, _ = read(run.seen_count, 2)
+    assert gdal.Open(run.seen_count).GetRasterBand(1).DataType == gdal.GDT_UInt16
+    # Cell centres in the DEM's CRS: the count's grid is the DEM's, offset by whole cells.
+    assert (g[0] - FLAT_WEST) / FLAT_CELL == pytest.approx(round((g[0] - FLAT_WEST) / FLAT_CELL), abs=1e-9)
+    rows, cols = np.indices(count.shape)
+    x = g[0] + (cols + 0.5) * g[1] - CENTRE[0]
+    y = g[3] + (rows + 0.5) * g[5] - CENTRE[1]
+    d = np.hypot(x, y)
+    azimuth = np.degrees(np.arctan2(x, y)) % 360.0
+    off_edges = np.abs((azimuth % 90.0) - 45.0) > 2.0  # more than 2 degrees from the wedges' edges (45, 135...)
+    inside = (d > 3 * FLAT_CELL) & (d < REACH - FLAT_CELL) & off_edges
+    north = (azimuth < 45.0) | (azimuth > 315.0)
+    expected = np.where(north, 2, 1)
+    assert inside.sum() > 6000
+    np.testing.assert_array_equal(count[inside], expected[inside])
+    assert count.max() == 2
+    # Past the reach (the count covers the union of the views' windows, so it holds such cells too).
+    beyond = d > REACH + FLAT_CELL
+    assert beyond.sum() > 100
+    assert not count[beyond].any()
+    classes = np.searchsorted(np.asarray(palette.default_breaks(REACH)), d, side="right") + 1
+    clear = inside & (np.abs(d[..., None] - np.asarray(palette.default_breaks(REACH))).min(axis=-1) > 1.0)
+    np.testing.assert_array_equal(nearest[clear], classes[clear])
+    assert not nearest[count == 0].any()
+    # Each view sees a quarter of the disc: pi R^2 / 4 of ground, within the cells of its edges.
+    for row in run.rows:
+        assert row["visible_area_m2"] == pytest.approx(math.pi * REACH ** 2 / 4, rel=0.03)
+    # Without a folder the results come back in order, as render gives them.
+    alone = pr.render(dem, CENTRE, azimuth=90, **FLAT)
+    np.testing.assert_array_equal(run[1].view, alone.view)
+    np.testing.assert_array_equal(run[1].distance, alone.distance)
+
+
+def ridge_views():
+    """Five viewpoints on the ridge DEM's plain, the third outside the DEM."""
+    W, S, C, N = terrain.WEST, terrain.SOUTH, terrain.CELL, terrain.SIZE
+    views = [dict(x=W + C * N * (0.2 + 0.15 * k), y=S + C * N * 0.15, name=f"p{k}") for k in range(5)]
+    views[2] = dict(x=W - 3000.0, y=S + 1000.0, name="outside")
+    return views
+
+
+RIDGE = dict(target=terrain.TARGET, image_width=400, max_distance=8000.0)
+
+
+def test_outside_viewpoint_is_reported_and_the_rest_written(tmp_path):
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    run = pr.render_many(dem, ridge_views(), folder=tmp_path / "views", table=tmp_path / "table.csv",
+                         contact_sheet=tmp_path / "sheet.png", **RIDGE)
+    assert [row["status"] for row in run.rows] == ["ok", "ok", "failed", "ok", "ok"]
+    assert "OBSERVER" in run.rows[2]["error"] and "outside the DEM" in run.rows[2]["error"]
+    assert run[2] is None
+    names = sorted(p.name for p in (tmp_path / "views").glob("*.tif"))
+    assert names == sorted(f"p{k}_{o}.tif" for k in (0, 1, 3, 4) for o in ("view", "distance", "classes"))
+    lines = (tmp_path / "table.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(batch.TABLE_FIELDS) and len(lines) == 6
+    assert (tmp_path / "sheet.png").stat().st_size > 10000
+    # Each written view is the render of its viewpoint alone.
+    alone = pr.render(dem, (ridge_views()[3]["x"], ridge_views()[3]["y"]), **RIDGE)
+    view, _ = read(run[3]["view"])
+    np.testing.assert_array_equal(view, alone.view)
+
+
+def test_cancel_mid_batch_keeps_finished_views_and_writes_no_other(tmp_path):
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = [dict(v, name=f"c{k}") for k, v in enumerate(ridge_views()) if k != 2] * 2
+    asked = {}
+
+    def progress(fraction):
+        if fraction > 2.4 / len(views):  # in the third view
+            asked.setdefault("at", time.perf_counter())
+            return False
+        return True
+
+    run = pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", progress=progress,
+                         **dict(RIDGE, image_width=800))
+    stopped = time.perf_counter() - asked["at"]
+    assert run.cancelled
+    assert stopped < 0.5, f"the batch took {stopped:.2f} s to stop after the cancel"
+    statuses = [row["status"] for row in run.rows]
+    assert statuses[:2] == ["ok", "ok"] and set(statuses[2:]) == {"cancelled"}
+    written = sorted(p.name for p in (tmp_path / "views").glob("*.tif"))
+    assert not [p for p in (tmp_path / "views").iterdir() if p.name.startswith(".")]  # no temporary left
+    assert written == sorted(f"{row['name']}_{o}.tif" for row in run.rows[:2] for o in ("view", "distance", "classes"))
+    for row in run.rows[:2]:
+        view, _ = read(row["view"])
+        assert view.shape == (533, 800)
+
+
+def test_dask_local_cluster_gives_the_serial_images(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = ridge_views()
+    serial = pr.render_many(dem, views, seen_count=str(tmp_path / "serial.tif"), **RIDGE)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = pr.render_many(dem, views, client=client, seen_count=str(tmp_path / "dask.tif"), **RIDGE)
+        written = pr.render_many(dem, views, client=client, folder=tmp_path / "views", **RIDGE)
+        workers = client.run(lambda: __import__("perspective_relief").__file__)
+    assert len(workers) == 2 and all("qgis-plugins" in path for path in workers.values())
+    assert [row["status"] for row in remote.rows] == [row["status"] for row in serial.rows]
+    assert remote[2] is None and written[2] is None
+    for k, (a, b) in enumerate(zip(serial, remote)):
+        if a is None:
+            continue
+        for name in ("view", "distance", "classes", "mask", "skyline"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{k} {name}")
+        np.testing.assert_array_equal(read(written[k]["view"])[0], a.view)
+        np.testing.assert_array_equal(read(written[k]["distance"])[0], a.distance)
+    np.testing.assert_array_equal(read(tmp_path / "serial.tif")[0], read(tmp_path / "dask.tif")[0])
