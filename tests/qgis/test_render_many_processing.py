@@ -1,0 +1,148 @@
+"""``perspective:render_many`` through processing.run and qgis_process, on a point layer of 5
+viewpoints in EPSG:4326 over the ridge DEM (UTM 35N): each view matches a single
+``perspective:render`` from that point; a viewpoint outside the DEM is reported; a cancel
+mid-batch keeps the finished views and leaves no file of the others."""
+import json
+
+import numpy as np
+from osgeo import gdal, ogr, osr
+
+from tests.qgis import terrain
+from tests.qgis_env import run_qgis_process
+
+W, S, C, N = terrain.WEST, terrain.SOUTH, terrain.CELL, terrain.SIZE
+# name, (x, y) in UTM, observer height (None: the default), azimuth (None: toward TARGET), focal length
+POINTS = [("west", (W + 0.2 * N * C, S + 0.15 * N * C), 10.0, None, None),
+          ("middle", (W + 0.5 * N * C, S + 0.2 * N * C), None, 20.0, None),
+          ("east", (W + 0.8 * N * C, S + 0.15 * N * C), 3.0, None, 50.0),
+          ("hill", (W + 0.35 * N * C, S + 0.4 * N * C), None, 300.0, None),
+          ("ridge", (W + 0.6 * N * C, S + 0.7 * N * C), 2.0, 180.0, 24.0)]
+COMMON = {"IMAGE_WIDTH": 300, "MAX_DISTANCE": 8000.0, "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG)}
+# The layer's points go through EPSG:4326 (9 decimals, 0.1 mm): a view from them may differ from the
+# render at the UTM point in a few pixels along sharp edges.
+MAX_CHANGED = 0.002
+
+
+def point_layer(path, points, outside=False):
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(4326)
+    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(path))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
+    for name, kind in (("label", ogr.OFTString), ("eye", ogr.OFTReal), ("bearing", ogr.OFTReal),
+                       ("focal", ogr.OFTReal)):
+        layer.CreateField(ogr.FieldDefn(name, kind))
+    if outside:
+        points = points[:1] + [("outside", (W - 3000.0, S + 1000.0), None, 0.0, None)] + points[1:]
+    for name, point, eye, bearing, focal in points:
+        feature = ogr.Feature(layer.GetLayerDefn())
+        feature.SetField("label", name)
+        for field, value in (("eye", eye), ("bearing", bearing), ("focal", focal)):
+            if value is not None:
+                feature.SetField(field, value)
+        lon, lat = terrain.lonlat(point)
+        geometry = ogr.Geometry(ogr.wkbPoint)
+        geometry.AddPoint_2D(round(lon, 9), round(lat, 9))
+        feature.SetGeometry(geometry)
+        layer.CreateFeature(feature)
+    dataset = None
+    return str(path)
+
+
+def parameters(dem, layer, folder):
+    return {"DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye",
+            "AZIMUTH_FIELD": "bearing", "FOCAL_LENGTH_FIELD": "focal", "OUTPUT_FOLDER": str(folder), **COMMON}
+
+
+def read(path):
+    dataset = gdal.Open(str(path))
+    return dataset.GetRasterBand(1).ReadAsArray()
+
+
+def single(dem, point, eye, bearing, focal, folder):
+    import processing
+
+    wanted = {"DEM": dem, "OBSERVER": terrain.point_arg(*terrain.lonlat(point), 4326), **COMMON,
+              "OUTPUT_VIEW": str(folder / "v.tif"), "OUTPUT_DISTANCE": str(folder / "d.tif"),
+              "OUTPUT_CLASSES": str(folder / "c.tif")}
+    if eye is not None:
+        wanted["OBSERVER_HEIGHT"] = eye
+    if bearing is not None:
+        wanted["AZIMUTH"], wanted["TARGET"] = bearing, None
+    if focal is not None:
+        wanted["FOCAL_LENGTH"] = focal
+    results = processing.run("perspective:render", wanted)
+    return {key: read(results[f"OUTPUT_{key.upper()}"]) for key in ("view", "distance", "classes")}
+
+
+def check_like_single(folder, dem, tmp_path):
+    for name, point, eye, bearing, focal in POINTS:
+        alone = single(dem, point, eye, bearing, focal, tmp_path)
+        for output in ("view", "classes"):
+            batch = read(folder / f"{name}_{output}.tif")
+            assert batch.shape == alone[output].shape, (name, output)
+            assert np.mean(batch != alone[output]) <= MAX_CHANGED, (name, output)
+        distance = read(folder / f"{name}_distance.tif")
+        both = np.isfinite(distance) & np.isfinite(alone["distance"])
+        assert both.mean() > 0.3
+        np.testing.assert_allclose(np.median(np.abs(distance[both] - alone["distance"][both])), 0.0, atol=0.01)
+
+
+def test_processing_run_matches_single_renders(qgis_app, tmp_path):
+    import processing
+    from qgis.core import QgsVectorLayer
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS, outside=True)
+    folder = tmp_path / "views"
+    results = processing.run("perspective:render_many", {
+        **parameters(dem, layer, folder), "OUTPUT_TABLE": str(tmp_path / "table.gpkg"),
+        "OUTPUT_SEEN_COUNT": str(tmp_path / "seen.tif"), "OUTPUT_CONTACT_SHEET": str(tmp_path / "sheet.png")})
+    assert results["OUTPUT_FOLDER"] == str(folder)
+    check_like_single(folder, dem, tmp_path)
+    table = QgsVectorLayer(results["OUTPUT_TABLE"], "table", "ogr")
+    rows = {f["name"]: f for f in table.getFeatures()}
+    assert sorted(rows) == sorted([p[0] for p in POINTS] + ["outside"])
+    assert rows["outside"]["status"] == "failed" and "outside the DEM" in rows["outside"]["error"]
+    assert all(rows[p[0]]["status"] == "ok" and rows[p[0]]["visible_area_m2"] > 0 for p in POINTS)
+    assert rows["middle"]["azimuth"] == 20.0
+    count = read(results["OUTPUT_SEEN_COUNT"])
+    assert count.max() >= 2
+    assert not list(folder.glob("outside_*"))
+
+
+def test_cancel_through_processing(qgis_app, tmp_path):
+    import processing
+    from qgis.core import QgsProcessingFeedback
+
+    class CancelHalfway(QgsProcessingFeedback):
+        def __init__(self):
+            super().__init__()
+            self.progressChanged.connect(lambda value: value > 50 and self.cancel())
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS)
+    folder = tmp_path / "views"
+    processing.run("perspective:render_many", {**parameters(dem, layer, folder), "IMAGE_WIDTH": 600},
+                   feedback=CancelHalfway())
+    written = sorted(p.name for p in folder.glob("*.tif"))
+    names = {name.rsplit("_", 1)[0] for name in written}
+    assert 1 <= len(names) < len(POINTS)
+    assert written == sorted(f"{n}_{o}.tif" for n in names for o in ("view", "distance", "classes"))
+    assert names == {p[0] for p in POINTS[:len(names)]}  # the first views, in order
+
+
+def test_qgis_process(tmp_path):
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS)
+    folder = tmp_path / "views"
+    arguments = [f"{key}={value}" for key, value in parameters(dem, layer, folder).items()]
+    process = run_qgis_process(["--json", "run", "perspective:render_many", "--", *arguments,
+                                f"OUTPUT_TABLE={tmp_path / 'table.csv'}"], timeout=300)
+    assert process.returncode == 0, process.stderr[-2000:]
+    results = json.loads(process.stdout)["results"]
+    assert results["OUTPUT_FOLDER"] == str(folder)
+    assert sorted(p.name for p in folder.glob("*.tif")) == sorted(
+        f"{p[0]}_{o}.tif" for p in POINTS for o in ("view", "distance", "classes"))
+    lines = (tmp_path / "table.csv").read_text().splitlines()
+    assert len(lines) == 1 + len(POINTS) and "visible_area_m2" in lines[0]
