@@ -21,6 +21,7 @@ Usage::
     /usr/bin/python3 bench/run.py            # full: several scenes, widths 360/1200/4000, 5 runs each
     /usr/bin/python3 bench/run.py --quick    # under a minute: two scenes, 360/1200, 1 timed run each
     /usr/bin/python3 bench/run.py --replot   # redraw the PNGs from an existing bench.csv
+    /usr/bin/python3 bench/run.py --many     # only the batch of many viewpoints (bench/many.py)
 
 Writes under ``bench/results/`` (``bench/results/quick/`` for --quick): bench.csv,
 cost.csv, pareto.png, pareto_all.png, peers.json and summary.md.
@@ -751,6 +752,7 @@ def main(argv=None) -> int:
     parser.add_argument("--peers", action="store_true", help="run the peers in --quick mode too")
     parser.add_argument("--replot", action="store_true", help="only redraw the PNGs from an existing bench.csv")
     parser.add_argument("--repeats", type=int, help="timed runs after the warm-up (default 5, 1 in --quick)")
+    parser.add_argument("--many", action="store_true", help="only the many-viewpoints batch (bench/many.py)")
     args = parser.parse_args(argv)
     mode = QUICK if args.quick else FULL
     if args.repeats is not None:
@@ -766,6 +768,12 @@ def main(argv=None) -> int:
         return 0
     started = time.perf_counter()
     log = lambda message: print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
+    if args.many or not args.quick:  # the batch of many viewpoints: bench/results/many.md
+        from bench import many
+
+        many.run(out_dir, log)
+        if args.many:
+            return 0
     info = machine()
 
     with LoadMonitor() as load, tempfile.TemporaryDirectory(prefix="perspective-bench-") as folder:
