@@ -105,6 +105,7 @@ def run(out_dir: str, log=print, views: int = VIEWS) -> list:
                 futures = client.map(_nothing, range(1000), pure=False)
                 empty = timed(lambda: client.gather(futures))
                 rows[-1]["note"] += f"; 1000 empty tasks {1000 * empty / 1000:.2f} ms each"
+                rows[-1]["empty_task_s"] = empty / 1000
     per_view_here = next(r for r in rows if r["path"].startswith("in process: one")) ["seconds"] / views
     for row in rows:
         if row["path"].startswith("Dask"):
@@ -120,7 +121,7 @@ def _nothing(k):
 def write(out_dir: str, rows: list, single: float, views: int) -> None:
     with open(os.path.join(out_dir, "many.csv"), "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=["path", "views", "seconds", "views_per_s",
-                                                    "overhead_per_task_s", "note"])
+                                                    "overhead_per_task_s", "note"], extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     by = {row["path"]: row for row in rows}
@@ -138,11 +139,13 @@ def write(out_dir: str, rows: list, single: float, views: int) -> None:
     lines += ["", "## 10,000 viewpoints on N machines", "",
               f"One view here costs {per_view:.2f} s in process on all {os.cpu_count()} cores ({single:.2f} s alone). "
               f"A Dask task costs {one.get('overhead_per_task_s', 0):+.3f} s more on one worker and "
-              f"{two.get('overhead_per_task_s', 0):+.3f} s on two (the scheduler's own share is the empty-task "
-              "figure in the notes, about a millisecond). So 10,000 views take about "
+              f"{two.get('overhead_per_task_s', 0):+.3f} s on two (within the noise of a shared machine; the "
+              f"scheduler's own share, an empty task, is {1000 * two['empty_task_s']:.1f} ms). So 10,000 views take "
+              "about "
               f"{10000 * per_view / 3600:.1f} h on one machine like this one, and about "
               f"{10000 * per_view / 3600:.1f} h / N on N such machines while the scheduler's share "
-              "(10,000 tasks x ~1 ms = ~10 s in all) stays negligible.", "",
+              f"(10,000 x {1000 * two['empty_task_s']:.1f} ms = {10 * two['empty_task_s'] * 1000:.0f} s in all) "
+              "stays negligible.", "",
               "What would limit it: (1) DEM reads: each task reads its own wedge window through GDAL from a "
               "path every worker reaches; on a network file system N machines read N windows at once, "
               "tiled GeoTIFFs (or COG over HTTP) keep each read to its window; (2) output writes: three "
