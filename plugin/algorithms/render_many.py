@@ -173,11 +173,15 @@ class RenderManyAlgorithm(QgsProcessingAlgorithm):
         shared["OBSERVER"] = f"{center.x()!r},{center.y()!r}" if center is not None else "0,0"
         shared["OUTPUT_VIEW"] = os.path.join(os.getcwd(), "unused.tif")
         render.prepareAlgorithm(shared, context, feedback)
+        # The render algorithm keeps a failure to raise it where processing.run shows its text.
+        self.failure = render.failure
         self.options = dict(render.job)
         self.options.pop("observer", None)
         return True
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        if self.failure:
+            raise QgsProcessingException(self.failure)
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
