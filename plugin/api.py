@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _core, coverage, film_crs, frames, limits, outputs as output_paths, palette, raster_io, view_map
+from . import _core, coverage, film_crs, frames, levels, limits, outputs as output_paths, palette, raster_io, view_map
 
 __version__ = "0.1.0"
 
@@ -159,6 +159,7 @@ class RenderResult:
     horizon: dict | None = None           # per column arrays (view_map.horizon_table)
     dem_crs: str = ""
     warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
+    read_levels: list = field(default_factory=list)  # levels.LevelWindow of each level read apart; [] for one window
 
 
 def _available_memory() -> float | None:
@@ -187,14 +188,15 @@ def _image_bytes(width: int, height: int, outputs) -> int:
     return width * height * (sum(per_pixel[name] for name in outputs) or 1)
 
 
-def _check_window_memory(window, info, outputs, pixels: int) -> None:
-    """Refuse, before reading it, a DEM window that would not fit in memory with the image."""
+def _check_window_memory(window, info, outputs, pixels: int, cells: int | None = None) -> None:
+    """Refuse, before reading it, a DEM window (or `cells` read by levels over it) that would not
+    fit in memory with the image."""
     available = _available_memory()
     if available is None:
         return
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
     per_cell = raw + WINDOW_BYTES["heights"] + WINDOW_BYTES["pyramids"] + (WINDOW_BYTES["shade"] if "view" in outputs else 0)
-    cells = window.xsize * window.ysize
+    cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + _image_bytes(pixels, 1, outputs)
     if needed > 0.8 * available:
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
@@ -422,7 +424,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
            hillshade_crs=None, light_azimuth=None, light_altitude=45.0, focal_length=34.0,
            film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
            curvature=True, refraction=0.13, distance_breaks=None, colors=None,
-           outputs=ALL_OUTPUTS, sampling=None, threads=0, read="wedge", progress=None,
+           outputs=ALL_OUTPUTS, sampling=None, threads=0, read="auto", progress=None,
            projection="planar", horizontal_fov=None) -> RenderResult:
     """Render the perspective view of a DEM from an observer, as a camera would photograph it.
 
@@ -470,8 +472,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
     threads : int
         Worker threads, 0 for one per core.
-    read : {'wedge', 'whole'}
-        Read only the DEM cells inside the view wedge (the default), or the whole DEM (for comparison).
+    read : {'auto', 'wedge', 'levels', 'whole'}
+        'wedge' reads the DEM cells inside the view wedge at full resolution; 'levels' reads each
+        distance band of the wedge at the level of detail the core reads there (see
+        :mod:`perspective_relief.levels`), from the DEM's overviews when it has them; 'auto' (the
+        default) takes 'levels' where the full-resolution window is large and the levels save at
+        least half its cells, and no map output is asked for; 'whole' reads the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
     projection : {'planar', 'cylindrical'}
@@ -488,8 +494,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     started = time.perf_counter()
     report = progress or (lambda fraction: True)
     outputs = tuple(outputs)
-    if read not in ("wedge", "whole"):
-        raise ValueError(f"read must be 'wedge' or 'whole'; got {read!r}")
+    if read not in ("auto", "wedge", "levels", "whole"):
+        raise ValueError(f"read must be 'auto', 'wedge', 'levels' or 'whole'; got {read!r}")
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
@@ -580,12 +586,21 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     window, fx, fy = _window_of(info, frame, camera, reach)
     if read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
-    _check_window_memory(window, info, outputs, image_width * image_height)
+    level_plan = None
+    if read in ("auto", "levels") and not any(name in outputs for name in MAP_OUTPUTS):
+        level_plan = _level_plan(info, frame, camera, reach, window, cell_size, options, read == "levels")
     try:
-        heights = raster_io.read_window(info.path, dem_band, window, factor=unit_factor)
+        if level_plan is None:
+            _check_window_memory(window, info, outputs, image_width * image_height)
+            heights = raster_io.read_window(info.path, dem_band, window, factor=unit_factor)
+            frame_window = window
+        else:
+            _check_window_memory(level_plan.frame, info, outputs, image_width * image_height, cells=level_plan.cells)
+            heights = levels.read_levels(info.path, dem_band, level_plan, factor=unit_factor)
+            frame_window = level_plan.frame
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
-    map_col, map_row, origin, step = _frame_map(info, frame, window, fx, fy)
+    map_col, map_row, origin, step = _frame_map(info, frame, frame_window, fx, fy)
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
@@ -596,7 +611,20 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     inputs = [os.path.realpath(info.path)]
     if hillshade is not None:
         inputs.append(os.path.realpath(str(hillshade)))
-    if "view" in outputs:
+    if "view" in outputs and level_plan is not None:
+        shade_started = time.perf_counter()
+        if hillshade is not None:
+            shade = [_read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, level.window,
+                                     decimation=1 << level.level) for level in level_plan.levels]
+            shade_source = str(hillshade)
+        else:
+            shade = [_core.hillshade(level_heights, light_azimuth=light, light_altitude=light_altitude,
+                                     dx_dcol=dx_dcol * (1 << k), dx_drow=dx_drow * (1 << k),
+                                     dy_dcol=dy_dcol * (1 << k), dy_drow=dy_drow * (1 << k))
+                     for k, level_heights in enumerate(heights)]
+            shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
+        timings["shade"] = time.perf_counter() - shade_started
+    elif "view" in outputs:
         if hillshade is not None:
             shade = _read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, window)
             shade_source = str(hillshade)
@@ -609,6 +637,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     # classes, which tell sky from gaps) whether or not those are saved.
     mapping = [name for name in MAP_OUTPUTS if name in outputs]
     core_started = time.perf_counter()
+    apart = {} if level_plan is None else {"origins": [level.origin for level in level_plan.levels],
+                                           "frame_shape": (frame_window.ysize, frame_window.xsize)}
     try:
         raw = _core.render(
             heights, shade, map_col, map_row, origin, step,
@@ -618,7 +648,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             earth_radius=frame.earth_radius, cell_size=cell_size, threads=int(threads), breaks=breaks,
             want_view="view" in outputs, want_distance="distance" in outputs or bool(mapping),
             want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
-            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **options)
+            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **apart, **options)
     except ValueError as error:
         message = str(error)
         key = message.split(":", 1)[0] if ":" in message else "dem"
@@ -641,11 +671,17 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     metadata.update(facts)
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
-    result = RenderResult(warnings=warnings,
+    if level_plan is not None:
+        metadata["DEM_READ"] = "; ".join(
+            f"level {level.level} ({1 << level.level} cells a node) from {level.near:.0f} m to {level.far:.0f} m"
+            for level in level_plan.levels) + (" (from the DEM's overviews)" if levels.has_overviews(info.path, dem_band)
+                                               else " (averaged from the full-resolution cells)")
+    result = RenderResult(warnings=warnings, read_levels=list(level_plan.levels) if level_plan else [],
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
         max_distance=max_distance, reach=reach, metadata=metadata, inputs=inputs, window=window,
-        cells_read=window.xsize * window.ysize, cells_total=info.width * info.height,
+        cells_read=window.xsize * window.ysize if level_plan is None else level_plan.cells,
+        cells_total=info.width * info.height,
         samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=crs_wkt)
     if mapping:
         mapped_started = time.perf_counter()
@@ -670,7 +706,28 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     return result
 
 
-def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarray:
+def _level_plan(info, frame, camera, reach, window, cell_size, options, forced):
+    """The levels to read apart (levels.plan), or None to read the one full-resolution window: with
+    one level of detail, a grid going round the earth, or (unless `forced`) a small window or a
+    small saving."""
+    if info.wraps and frames.in_degrees(frame.dem_crs):
+        return None
+    count = _core.levels_of_detail(focal_length=camera.focal_length, film_width=camera.film_width,
+                                   image_width=camera.image_width, max_distance=reach, cell_size=cell_size,
+                                   lod=bool(options.get("lod", True)),
+                                   lod_pixels=float(options.get("lod_pixels", SAMPLING_DEFAULTS["lod_pixels"])))
+    full = window.xsize * window.ysize
+    if count < 2 or (not forced and full < levels.MIN_WINDOW_CELLS):
+        return None
+    pixel_angle = camera.pixel_mm / camera.focal_length
+    plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count, cell_size,
+                       pixel_angle, float(options.get("lod_pixels", SAMPLING_DEFAULTS["lod_pixels"])))
+    if plan is None or (not forced and plan.cells > levels.MIN_SAVING * full):
+        return None
+    return plan
+
+
+def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1) -> np.ndarray:
     band = _number("hillshade_band", band, minimum=1, integer=True)
     try:
         info = raster_io.describe(str(path), band)
@@ -681,13 +738,19 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window) -> np.ndarra
         info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
     try:
         if same_grid and frames.crs_of(shade_crs) == frames.crs_of(dem_crs_wkt):
-            shade = raster_io.read_window(info.path, band, window)
+            if decimation == 1:
+                shade = raster_io.read_window(info.path, band, window)
+            else:  # a level read apart: the means of the hillshade's blocks, as the DEM's
+                rows, cols = window.ysize // decimation, window.xsize // decimation
+                level = levels.LevelWindow(1, window, (0, 0), (rows, cols), 0.0, 0.0)
+                shade = levels.read_levels(info.path, band, levels.LevelPlan(window, [level]))[0]
         else:
             _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window)
             g = dem_info.geotransform
             x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-            grid = (float(x0), g[1], g[2], float(y0), g[4], g[5])
-            shade = raster_io.read_on_grid(info.path, band, grid, window.xsize, window.ysize, dem_crs_wkt,
+            n = decimation
+            grid = (float(x0), g[1] * n, g[2] * n, float(y0), g[4] * n, g[5] * n)
+            shade = raster_io.read_on_grid(info.path, band, grid, window.xsize // n, window.ysize // n, dem_crs_wkt,
                                            source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
     except raster_io.RasterError as error:
         raise ParameterError("hillshade", str(error)) from None

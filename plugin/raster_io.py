@@ -422,3 +422,7 @@ def read_colors(path: str, band: int = 1) -> np.ndarray | None:
     if table is None:
         return None
     return np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
+
+
+open_raster = _open  # for the readers of levels of detail (levels.py)
+as_float = _as_float

@@ -118,13 +118,43 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                 double max_step_cells, double cell_size, bool lod, double lod_pixels, bool refine_peaks,
                 bool early_exit, const std::string& column_order, int threads,
                 const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
-                bool want_profile, py::object progress) {
-    const auto dem = checked<float>(dem_object, "dem");
-    const auto shade = checked<float>(shade_object, "shade", !want_view);
+                bool want_profile, py::object progress, const py::object& origins_object,
+                const py::object& frame_shape_object) {
+    // Levels read apart: dem (and shade) a list of arrays, level 0 first, with their origins.
+    const bool levels = py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object);
+    std::vector<py::array_t<float>> dem_levels, shade_levels;
+    std::vector<int> origin_cols, origin_rows;
+    int frame_rows = 0, frame_cols = 0;
+    if (levels) {
+        for (const py::handle item : dem_object) dem_levels.push_back(checked<float>(item, "dem"));
+        if (dem_levels.empty()) throw py::value_error("dem must hold at least one level");
+        if (want_view) {
+            if (shade_object.is_none()) throw py::value_error("shade must hold a level for each level of dem");
+            for (const py::handle item : shade_object) shade_levels.push_back(checked<float>(item, "shade"));
+            if (shade_levels.size() != dem_levels.size()) throw py::value_error("shade must hold a level for each level of dem");
+        }
+        const auto pairs = origins_object.cast<std::vector<std::pair<int, int>>>();
+        if (pairs.size() != dem_levels.size()) throw py::value_error("origins must hold a (col, row) for each level of dem");
+        for (const auto& pair : pairs) {
+            origin_cols.push_back(pair.first);
+            origin_rows.push_back(pair.second);
+        }
+        const auto shape = frame_shape_object.cast<std::pair<int, int>>();
+        frame_rows = shape.first;
+        frame_cols = shape.second;
+    }
+    const auto dem = levels ? dem_levels[0] : checked<float>(dem_object, "dem");
+    const auto shade = levels ? (want_view ? shade_levels[0] : py::array_t<float>())
+                              : checked<float>(shade_object, "shade", !want_view);
     const auto map_col = checked<double>(map_col_object, "map_col");
     const auto map_row = checked<double>(map_row_object, "map_row");
     const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
-    if (want_view && (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1))) {
+    for (std::size_t k = 0; k < shade_levels.size(); ++k) {
+        if (shade_levels[k].shape(0) != dem_levels[k].shape(0) || shade_levels[k].shape(1) != dem_levels[k].shape(1)) {
+            throw py::value_error("shade must have the shape of dem, level by level");
+        }
+    }
+    if (!levels && want_view && (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1))) {
         throw py::value_error("shade must have the shape of dem");
     }
     if (breaks.size() != perspective::distance_classes - 1) {
@@ -185,7 +215,16 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     const perspective::Grid shade_grid = want_view ? grid_of(shade) : perspective::Grid{};
     CallbackProgress sink(std::move(progress));
     perspective::Summary summary;
-    {
+    if (levels) {
+        std::vector<perspective::Grid> dem_grids, shade_grids;
+        for (const auto& level : dem_levels) dem_grids.push_back(grid_of(level));
+        for (const auto& level : shade_levels) shade_grids.push_back(grid_of(level));
+        const perspective::Pyramid dem_pyramid(dem_grids, origin_cols, origin_rows);
+        const perspective::Pyramid shade_pyramid(shade_grids, origin_cols, origin_rows);
+        py::gil_scoped_release release;
+        summary = perspective::render_levels(dem_pyramid, want_view ? &shade_pyramid : nullptr, frame_cols, frame_rows,
+                                             map, camera, options, outputs, sink);
+    } else {
         py::gil_scoped_release release;
         summary = perspective::render(dem_grid, shade_grid, map, camera, options, outputs, sink);
     }
@@ -299,7 +338,7 @@ PYBIND11_MODULE(_core, m) {
           "column_order"_a = "adjacent", "threads"_a = d.threads,
           "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
           "want_profile"_a = false,
-          "progress"_a = py::none(),
+          "progress"_a = py::none(), "origins"_a = py::none(), "frame_shape"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.
 
 Parameters
@@ -366,6 +405,13 @@ want_profile : bool
     distance and the tangent of its elevation from the eye.
 progress : callable or None
     Called with the fraction done; a false return (not None) cancels.
+origins, frame_shape : list of (int, int), (int, int)
+    With levels read apart: ``dem`` (and ``shade``) is then a list of 2-D arrays,
+    level 0 first, each covering the nodes of its full level from node
+    ``origins[k]`` = (col, row) on, in a frame of ``frame_shape`` = (rows, cols)
+    level-0 nodes that the frame map locates. There must be as many levels as
+    ``levels_of_detail`` gives. The shortcuts that need the max levels (skips of
+    hidden stretches, early exit, crest tests) are off.
 
 Returns
 -------
@@ -416,6 +462,22 @@ numpy.ndarray
     float64, shape (3, rows, cols): X, Y, Z; NaN where the distance is NaN.
 )doc");
 
+    m.def("levels_of_detail", [](double focal_length, double film_width, int image_width, double max_distance,
+                                 double cell_size, bool lod, double lod_pixels) {
+              perspective::Camera camera;
+              camera.focal_length_mm = focal_length;
+              camera.film_width_mm = film_width;
+              camera.image_width = image_width;
+              perspective::Options options;
+              options.max_distance = max_distance;
+              options.cell_size = cell_size;
+              options.level_of_detail = lod;
+              options.lod_pixels = lod_pixels;
+              return perspective::levels_of_detail(options, camera);
+          },
+          py::kw_only(), "focal_length"_a, "film_width"_a, "image_width"_a, "max_distance"_a, "cell_size"_a,
+          "lod"_a = d.level_of_detail, "lod_pixels"_a = d.lod_pixels,
+          "The levels of detail a render reads: level k from cell_size 2^k / (lod_pixels pixel angle) metres on.");
     m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,
           "dx_dcol"_a = 30.0, "dx_drow"_a = 0.0, "dy_dcol"_a = 0.0, "dy_drow"_a = -30.0,
           R"doc(Hillshade a DEM by Horn's gradient and Lambert's law.

@@ -174,6 +174,8 @@ public:
     int level_count = 1;             // levels of detail
     double level_scale[max_levels] = {};   // level k's cells per level-0 cell, 2^-k
     double level_offset[max_levels] = {};  // level-0 coordinate of level k's first node, (2^k - 1) / 2
+    double origin_col[max_levels] = {};    // node of the full level k where level k's grid starts (Pyramid::origin_col)
+    double origin_row[max_levels] = {};
     double knot_step = 1.0;          // lattice spacing along a column, metres
     double inverse_knot_step = 1.0;
     int segments = 1;                // lattice segments out to the reach
@@ -228,6 +230,8 @@ struct Scene {
     const Sampling* sampling = nullptr;
     double eye = 0.0;                 // eye height, metres
     double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
+    int frame_cols = 0;               // level-0 extent of the frame the levels lie in: columns and rows
+    int frame_rows = 0;
 };
 
 class ColumnRenderer {
@@ -238,8 +242,8 @@ public:
         half_height_ = 0.5 * camera_.image_height;
         const double top_angle = std::atan(half_height_ * camera_.pixel_mm() / camera_.focal_length_mm);
         for (int g = 0; g + 1 < distance_classes; ++g) sky_tan_[g] = std::tan((g + 1) * top_angle / distance_classes);
-        last_col_ = dem_.level(0).cols + 1.0;
-        last_row_ = dem_.level(0).rows + 1.0;
+        last_col_ = scene.frame_cols + 1.0;
+        last_row_ = scene.frame_rows + 1.0;
         for (int k = 0; k < dem_.levels(); ++k) {
             inner_col_[k] = dem_.level(k).cols - 1.0;
             inner_row_[k] = dem_.level(k).rows - 1.0;
@@ -592,10 +596,11 @@ private:
     template <typename Piece>
     Surface walk_cells(int m, double d0, double d1, int k, int& pieces, Piece&& piece) const {
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
+        const double origin_col = sampling_.origin_col[k], origin_row = sampling_.origin_row[k];
         const auto at_level = [&](double d, double& c, double& r) {
             position(m, d * sampling_.inverse_knot_step - m, c, r);
-            c = (c - offset) * scale;
-            r = (r - offset) * scale;
+            c = (c - offset) * scale - origin_col;
+            r = (r - offset) * scale - origin_row;
         };
         double c0, r0, c1, r1;
         at_level(d0, c0, r0);
@@ -647,8 +652,9 @@ private:
         if (!(std::isfinite(c0) && std::isfinite(r0) && std::isfinite(c1) && std::isfinite(r1))) return infinity;
         const int k = start.level;
         const double scale = sampling_.level_scale[k], offset = sampling_.level_offset[k];
-        return std::abs(node_floor((c1 - offset) * scale) - node_floor((c0 - offset) * scale)) +
-               std::abs(node_floor((r1 - offset) * scale) - node_floor((r0 - offset) * scale)) +
+        const double oc = sampling_.origin_col[k], orow = sampling_.origin_row[k];
+        return std::abs(node_floor((c1 - offset) * scale - oc) - node_floor((c0 - offset) * scale - oc)) +
+               std::abs(node_floor((r1 - offset) * scale - orow) - node_floor((r0 - offset) * scale - orow)) +
                (end.knot - start.knot) + 1.0;
     }
 
@@ -719,10 +725,11 @@ private:
         if (!scene_.highest) return true;
         const int k = std::max(previous.level, next.level);
         // Level-0 positions of the samples, one node wider each side for the lattice's bend between them.
-        const double pc = previous.col_at / sampling_.level_scale[previous.level] + sampling_.level_offset[previous.level];
-        const double pr = previous.row_at / sampling_.level_scale[previous.level] + sampling_.level_offset[previous.level];
-        const double nc = next.col_at / sampling_.level_scale[next.level] + sampling_.level_offset[next.level];
-        const double nr = next.row_at / sampling_.level_scale[next.level] + sampling_.level_offset[next.level];
+        const int p = previous.level, n = next.level;
+        const double pc = (previous.col_at + sampling_.origin_col[p]) / sampling_.level_scale[p] + sampling_.level_offset[p];
+        const double pr = (previous.row_at + sampling_.origin_row[p]) / sampling_.level_scale[p] + sampling_.level_offset[p];
+        const double nc = (next.col_at + sampling_.origin_col[n]) / sampling_.level_scale[n] + sampling_.level_offset[n];
+        const double nr = (next.row_at + sampling_.origin_row[n]) / sampling_.level_scale[n] + sampling_.level_offset[n];
         const double top = highest_in_box(std::min(pc, nc) - 1.0, std::max(pc, nc) + 1.0, std::min(pr, nr) - 1.0,
                                           std::max(pr, nr) + 1.0, k);
         return top > -infinity && !(highest_row(top, previous.distance, next.distance) > skyline_);
@@ -753,8 +760,8 @@ private:
             position(step, c, r);
             const int k = step.level;
             s.level = k;
-            const double col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k];
-            const double row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k];
+            const double col_at = (c - sampling_.level_offset[k]) * sampling_.level_scale[k] - sampling_.origin_col[k];
+            const double row_at = (r - sampling_.level_offset[k]) * sampling_.level_scale[k] - sampling_.origin_row[k];
             s.col_at = col_at;
             s.row_at = row_at;
             const Grid& grid = dem_.level(k);
@@ -1365,21 +1372,21 @@ std::vector<int> task_columns(int task, int tasks, int width, ColumnOrder order)
 
 }  // namespace
 
-Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
-               const Options& options, const Outputs& outputs, Progress& progress) {
-    validate(dem, shade, map, camera, options, outputs);
-    if (outputs.profile) {
-        outputs.profile->distance.assign(camera.image_width, {});
-        outputs.profile->tangent.assign(camera.image_width, {});
-    }
+namespace {
+
+// The DEM height under the observer, from level 0, whose grid starts at node (row0, col0) of a
+// frame of frame_cols x frame_rows level-0 nodes.
+double observer_ground(const Grid& dem, const FrameMap& map, int col0, int row0, int frame_cols, int frame_rows) {
     double col = 0.0, row = 0.0;
     require(map.locate(0.0, 0.0, col, row), "observer: the observer is not on the frame map");
     // An observer on the DEM's outer edge may land a rounding error outside it: it stands on the edge.
     const double tolerance = 1e-6;
     if (col < -0.5 && col >= -0.5 - tolerance) col = -0.5;
     if (row < -0.5 && row >= -0.5 - tolerance) row = -0.5;
-    if (col > dem.cols - 0.5 && col <= dem.cols - 0.5 + tolerance) col = dem.cols - 0.5;
-    if (row > dem.rows - 0.5 && row <= dem.rows - 0.5 + tolerance) row = dem.rows - 0.5;
+    if (col > frame_cols - 0.5 && col <= frame_cols - 0.5 + tolerance) col = frame_cols - 0.5;
+    if (row > frame_rows - 0.5 && row <= frame_rows - 0.5 + tolerance) row = frame_rows - 0.5;
+    col -= col0;
+    row -= row0;
     const double ground = bilinear(dem, col, row);
     if (std::isnan(ground) && col >= -0.5 && row >= -0.5 && col <= dem.cols - 0.5 && row <= dem.rows - 0.5) {
         // The bilinear height needs the four nodes around the observer: say so when its own cell has one.
@@ -1392,51 +1399,15 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     }
     require(!std::isnan(ground), "observer: the DEM has no data under the observer; move the observer onto a "
                                  "cell with a height, or fill the DEM's gaps (gdal_fillnodata.py)");
+    return ground;
+}
 
-    const Pyramid dem_levels(dem, Reduce::Mean, levels_within_reach(options, camera));
-    Pyramid shade_levels;
-    if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
-    // With nodata, the max levels take each nodata node as the highest known height, so that the
-    // shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
-    float known_top = -std::numeric_limits<float>::infinity();
-    bool nodata = false;
-    const std::size_t cells = static_cast<std::size_t>(dem.rows) * dem.cols;
-    for (std::size_t k = 0; k < cells; ++k) {
-        const float z = dem.data[k];
-        if (std::isfinite(z)) {
-            known_top = std::max(known_top, z);
-        } else {
-            nodata = true;
-        }
-    }
-    std::vector<float> filled;
-    Grid highest_base = dem;
-    if (nodata) {
-        filled.assign(dem.data, dem.data + cells);
-        for (float& z : filled) {
-            if (!std::isfinite(z)) z = known_top;
-        }
-        highest_base.data = filled.data();
-    }
-    Pyramid highest;
-    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
-
-    const Sampling sampling(options, camera, map, dem_levels.levels());
-    Scene scene;
-    scene.sampling = &sampling;
-    scene.dem = &dem_levels;
-    scene.shade = outputs.view ? &shade_levels : nullptr;
-    scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
-    scene.map = &map;
-    scene.camera = &camera;
-    scene.options = &options;
-    scene.outputs = &outputs;
-    scene.eye = ground + options.observer_height;
-    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
-
+// Renders the scene set up by render or render_levels (eye, levels and frame set).
+Summary render_scene(const Scene& scene, double ground, const Camera& camera, const Options& options,
+                     const Outputs& outputs, Progress& progress) {
     Summary summary;
     summary.ground_height = ground;
-    summary.levels = dem_levels.levels();
+    summary.levels = scene.dem->levels();
     const int columns = camera.image_width;
     const int tasks = (columns + columns_per_task - 1) / columns_per_task;
     int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
@@ -1556,6 +1527,124 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     summary.samples = samples;
     return summary;
 }
+
+}  // namespace
+
+Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
+               const Options& options, const Outputs& outputs, Progress& progress) {
+    validate(dem, shade, map, camera, options, outputs);
+    if (outputs.profile) {
+        outputs.profile->distance.assign(camera.image_width, {});
+        outputs.profile->tangent.assign(camera.image_width, {});
+    }
+    const double ground = observer_ground(dem, map, 0, 0, dem.cols, dem.rows);
+
+    const Pyramid dem_levels(dem, Reduce::Mean, levels_within_reach(options, camera));
+    Pyramid shade_levels;
+    if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
+    // With nodata, the max levels take each nodata node as the highest known height, so that the
+    // shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
+    float known_top = -std::numeric_limits<float>::infinity();
+    bool nodata = false;
+    const std::size_t cells = static_cast<std::size_t>(dem.rows) * dem.cols;
+    for (std::size_t k = 0; k < cells; ++k) {
+        const float z = dem.data[k];
+        if (std::isfinite(z)) {
+            known_top = std::max(known_top, z);
+        } else {
+            nodata = true;
+        }
+    }
+    std::vector<float> filled;
+    Grid highest_base = dem;
+    if (nodata) {
+        filled.assign(dem.data, dem.data + cells);
+        for (float& z : filled) {
+            if (!std::isfinite(z)) z = known_top;
+        }
+        highest_base.data = filled.data();
+    }
+    Pyramid highest;
+    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
+
+    const Sampling sampling(options, camera, map, dem_levels.levels());
+    Scene scene;
+    scene.sampling = &sampling;
+    scene.dem = &dem_levels;
+    scene.shade = outputs.view ? &shade_levels : nullptr;
+    scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
+    scene.map = &map;
+    scene.camera = &camera;
+    scene.options = &options;
+    scene.outputs = &outputs;
+    scene.eye = ground + options.observer_height;
+    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
+    scene.frame_cols = dem.cols;
+    scene.frame_rows = dem.rows;
+    return render_scene(scene, ground, camera, options, outputs, progress);
+}
+
+
+Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, int frame_rows, const FrameMap& map,
+                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress) {
+    require(dem.levels() >= 1, "dem: needs at least one level");
+    validate(dem.level(0), shade ? shade->level(0) : Grid{}, map, camera, options, outputs);
+    require(dem.levels() <= max_levels, "dem: too many levels of detail");
+    require(frame_cols >= 1 && frame_rows >= 1, "dem: the frame needs at least one cell");
+    for (int k = 0; k < dem.levels(); ++k) {
+        const Grid& grid = dem.level(k);
+        require(grid.data != nullptr && grid.rows >= 1 && grid.cols >= 1, "dem: every level needs at least one cell");
+        if (outputs.view) {
+            require(shade && shade->levels() == dem.levels() && shade->level(k).rows == grid.rows &&
+                        shade->level(k).cols == grid.cols,
+                    "shade: every level of the hillshade must have the shape of the DEM's");
+        }
+    }
+    if (outputs.profile) {
+        outputs.profile->distance.assign(camera.image_width, {});
+        outputs.profile->tangent.assign(camera.image_width, {});
+    }
+    const double ground = observer_ground(dem.level(0), map, dem.origin_col(0), dem.origin_row(0), frame_cols, frame_rows);
+    // The levels are read, not built: no exact max levels go with them, so the shortcuts that need
+    // an upper bound of the terrain (skips of hidden stretches, early exit, the crest tests) are off,
+    // and every sampled crest near the skyline is located. With nodata, the highest known height is
+    // taken over all levels.
+    float known_top = -std::numeric_limits<float>::infinity();
+    bool nodata = false;
+    for (int k = 0; k < dem.levels(); ++k) {
+        const Grid& grid = dem.level(k);
+        const std::size_t cells = static_cast<std::size_t>(grid.rows) * grid.cols;
+        for (std::size_t i = 0; i < cells; ++i) {
+            const float z = grid.data[i];
+            if (std::isfinite(z)) {
+                known_top = std::max(known_top, z);
+            } else {
+                nodata = true;
+            }
+        }
+    }
+    Sampling sampling(options, camera, map, dem.levels());
+    for (int k = 0; k < dem.levels(); ++k) {
+        sampling.origin_col[k] = dem.origin_col(k);
+        sampling.origin_row[k] = dem.origin_row(k);
+    }
+    Scene scene;
+    scene.sampling = &sampling;
+    scene.dem = &dem;
+    scene.shade = outputs.view ? shade : nullptr;
+    scene.highest = nullptr;
+    scene.map = &map;
+    scene.camera = &camera;
+    scene.options = &options;
+    scene.outputs = &outputs;
+    scene.eye = ground + options.observer_height;
+    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
+    scene.frame_cols = frame_cols;
+    scene.frame_rows = frame_rows;
+    return render_scene(scene, ground, camera, options, outputs, progress);
+}
+
+int levels_of_detail(const Options& options, const Camera& camera) { return levels_within_reach(options, camera); }
 
 void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
     require(dem.data != nullptr && dem.rows >= 1 && dem.cols >= 1 && out != nullptr,

@@ -60,4 +60,11 @@ Pyramid::Pyramid(const Grid& base, Reduce reduce, int max_levels) {
     }
 }
 
+Pyramid::Pyramid(const std::vector<Grid>& levels, const std::vector<int>& origin_cols,
+                 const std::vector<int>& origin_rows)
+    : grids_(levels), origin_cols_(origin_cols), origin_rows_(origin_rows) {
+    origin_cols_.resize(grids_.size(), 0);
+    origin_rows_.resize(grids_.size(), 0);
+}
+
 }  // namespace perspective

@@ -102,6 +102,19 @@ public:
 Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
                const Options& options, const Outputs& outputs, Progress& progress);
 
+// Renders from levels of detail read apart (each over the part of the frame where it is read,
+// see Pyramid's constructor from levels), instead of levels built from one DEM grid: `dem`
+// holds the mean levels of the heights, `shade` (null when no view is wanted) the hillshade on
+// the same grids, and the frame, which `map` locates, is frame_cols x frame_rows level-0 nodes.
+// Level k is read from level_start(k) on, as in render; it must have as many levels as render
+// would build (levels_within_reach). Without max levels, the shortcuts that need an upper bound
+// of the terrain (skipping hidden stretches, early exit, the crest tests) are off.
+Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, int frame_rows, const FrameMap& map,
+                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress);
+
+// The levels of detail render builds and reads for `camera` and `options`.
+int levels_of_detail(const Options& options, const Camera& camera);
+
 // Light and the local metric shape of the DEM grid for hillshading.
 struct HillshadeOptions {
     double light_azimuth = 315.0 * 3.14159265358979323846 / 180.0;  // direction the light comes from, radians clockwise from north

@@ -118,6 +118,11 @@ public:
     // Builds levels from `base` (held by reference as level 0) until a level
     // would have fewer than 2 rows or columns, or `max_levels` are built.
     Pyramid(const Grid& base, Reduce reduce, int max_levels);
+    // Holds given levels (by reference): level k's grid covers the nodes of the full
+    // level k from node (origin_rows[k], origin_cols[k]) on, so its node (i, j) stands at
+    // level-0 coordinates ((j + origin_cols[k]) 2^k + (2^k - 1) / 2, (i + origin_rows[k]) 2^k + (2^k - 1) / 2).
+    // Each level may cover only the part of the frame where it is read.
+    Pyramid(const std::vector<Grid>& levels, const std::vector<int>& origin_cols, const std::vector<int>& origin_rows);
     Pyramid(const Pyramid&) = delete;
     Pyramid& operator=(const Pyramid&) = delete;
     Pyramid(Pyramid&&) = default;
@@ -125,10 +130,15 @@ public:
 
     int levels() const { return static_cast<int>(grids_.size()); }
     const Grid& level(int k) const { return grids_[k]; }
+    // Node offsets of level k's grid within the full level k (0 for a pyramid built from one base).
+    int origin_col(int k) const { return origin_cols_.empty() ? 0 : origin_cols_[k]; }
+    int origin_row(int k) const { return origin_rows_.empty() ? 0 : origin_rows_[k]; }
 
 private:
     std::vector<std::vector<float>> storage_;
     std::vector<Grid> grids_;
+    std::vector<int> origin_cols_;  // empty for a built pyramid
+    std::vector<int> origin_rows_;
 };
 
 }  // namespace perspective

@@ -1,0 +1,154 @@
+"""Reading a DEM by levels of detail: each distance band of the view wedge at the coarsest
+resolution that still serves its pixels.
+
+The core reads level k (cells 2^k times the DEM's) from distance
+``level_start(k) = cell_size 2^k / (lod_pixels * pixel angle)`` on. Instead of
+one full-resolution window over the whole wedge, from which the core would
+build its pyramid, each level k is read here only over its own band of the
+wedge, from ``level_start(k)`` to ``level_start(k + 1)`` with a margin, at 2^k
+decimation: from the DEM's overviews when it has them (GDAL picks the one
+matching the decimation), otherwise by GDAL's averaging resampler over the
+full-resolution cells. All levels lie in one frame of level-0 cells whose
+origin is aligned to the coarsest level, so that level k's node (i, j) of the
+full level stands at level-0 coordinates (j 2^k + (2^k - 1) / 2, i 2^k + (2^k - 1) / 2),
+as in a pyramid the core builds itself.
+
+GDAL and numpy only; this module does not import qgis.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from osgeo import gdal
+
+from . import raster_io
+
+BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, nearer and farther
+EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
+# The full-window read is kept when it is this small (cells): it is cheap there, and the
+# pyramid the core builds from it carries the exact max levels.
+MIN_WINDOW_CELLS = 1 << 22
+# ... or when the levels read would save less than this share of its cells.
+MIN_SAVING = 0.5
+
+
+@dataclass(frozen=True)
+class LevelWindow:
+    """Where level k is read: `window` in the DEM's full-resolution pixels (its offset and size
+    multiples of 2^k from the frame's origin), `origin` its first node within the full level k
+    of the frame (col, row), `shape` (rows, cols) of the level read, and its distance band."""
+
+    level: int
+    window: raster_io.Window
+    origin: tuple
+    shape: tuple
+    near: float
+    far: float
+
+    @property
+    def cells(self) -> int:
+        return self.shape[0] * self.shape[1]
+
+
+@dataclass(frozen=True)
+class LevelPlan:
+    """The frame (its origin and extent in the DEM's pixels, as a window) and the levels to read."""
+
+    frame: raster_io.Window
+    levels: list
+
+    @property
+    def cells(self) -> int:
+        return sum(level.cells for level in self.levels)
+
+
+def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:
+    """Distance (metres) from which the core reads level k (render.cpp's level_start)."""
+    return 0.0 if k == 0 else cell_size * math.ldexp(1.0, k) / (lod_pixels * pixel_angle)
+
+
+def _band_outline(axis: float, half_angle: float, near: float, far: float):
+    """Frame (x, y) of the outline of the wedge's band between distances near and far."""
+    count = max(2, int(math.ceil(2.0 * half_angle)) + 1)
+    azimuths = np.radians(np.linspace(axis - half_angle, axis + half_angle, count))
+    radii = [far] + ([near] if near > 0.0 else [])
+    xs = np.concatenate([r * np.sin(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    ys = np.concatenate([r * np.cos(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    return xs, ys
+
+
+def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reach: float, window: raster_io.Window,
+         levels: int, cell_size: float, pixel_angle: float, lod_pixels: float):
+    """The levels to read for a view of `levels` levels of detail whose full-resolution window is
+    `window`; None when some level's band lies off the DEM (the full window is read then)."""
+    top = 1 << (levels - 1)
+    x_origin = (window.xoff // top) * top
+    y_origin = (window.yoff // top) * top
+    frame_window = raster_io.Window(x_origin, y_origin, window.xoff + window.xsize - x_origin,
+                                    window.yoff + window.ysize - y_origin)
+    starts = [level_start(k, cell_size, pixel_angle, lod_pixels) for k in range(levels)] + [reach]
+    out = []
+    for k in range(levels):
+        size = 1 << k
+        margin = BAND_MARGIN_CELLS * size * cell_size
+        near = max(0.0, starts[k] - margin) if k > 0 else 0.0
+        far = min(reach, starts[k + 1] + margin) if k + 1 < levels else reach
+        fx, fy = _band_outline(axis, half_angle, near, far)
+        px, py = raster_io.geo_to_pixel(info.geotransform, *frame.from_frame(fx, fy))
+        finite = np.isfinite(px) & np.isfinite(py)
+        if not finite.any():
+            return None
+        # Continuous pixel edges relative to the frame's origin, in cells of level k.
+        a_col = int(math.floor((np.min(px[finite]) - x_origin) / size)) - EDGE_NODES
+        b_col = int(math.ceil((np.max(px[finite]) - x_origin) / size)) + EDGE_NODES
+        a_row = int(math.floor((np.min(py[finite]) - y_origin) / size)) - EDGE_NODES
+        b_row = int(math.ceil((np.max(py[finite]) - y_origin) / size)) + EDGE_NODES
+        # Within the DEM (whole cells of level k) and the frame.
+        a_col = max(a_col, -(x_origin // size))
+        a_row = max(a_row, -(y_origin // size))
+        b_col = min(b_col, (info.width - x_origin) // size)
+        b_row = min(b_row, (info.height - y_origin) // size)
+        if b_col <= a_col or b_row <= a_row:
+            return None
+        read = raster_io.Window(x_origin + a_col * size, y_origin + a_row * size, (b_col - a_col) * size,
+                                (b_row - a_row) * size)
+        out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far))
+    return LevelPlan(frame_window, out)
+
+
+def has_overviews(path: str, band: int) -> bool:
+    dataset = gdal.Open(path)
+    return dataset is not None and dataset.GetRasterBand(band).GetOverviewCount() > 0
+
+
+def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
+    """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata: level k holds the
+    means of its 2^k x 2^k blocks of DEM cells, from the overview of that decimation when the file
+    has one (GDAL chooses it), else averaged by GDAL over the full-resolution cells (nodata cells
+    left out of the means). The band's scale and offset are applied, then `factor`."""
+    dataset = raster_io.open_raster(path)
+    if not 1 <= band <= dataset.RasterCount:
+        raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
+    raster_band = dataset.GetRasterBand(band)
+    gain = float(raster_band.GetScale() or 1.0) * factor
+    offset = float(raster_band.GetOffset() or 0.0) * factor
+    nodata = raster_band.GetNoDataValue()
+    out = []
+    for level in plan.levels:
+        w = level.window
+        rows, cols = level.shape
+        try:
+            if level.level == 0:
+                values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize)
+            else:
+                values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize, buf_xsize=cols, buf_ysize=rows,
+                                                 resample_alg=gdal.GRIORA_Average)
+        except RuntimeError as error:
+            raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+        if values is None:
+            raise raster_io.RasterError(f"GDAL cannot read {path}")
+        out.append(raster_io.as_float(values, nodata, gain, offset))
+        del values
+    return out
