@@ -149,6 +149,64 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
             raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
         if values is None:
             raise raster_io.RasterError(f"GDAL cannot read {path}")
-        out.append(raster_io.as_float(values, nodata, gain, offset))
+        grid = raster_io.as_float(values, nodata, gain, offset)
         del values
+        if level.level > 0:
+            _widen_nodata(grid)
+            _border_nodata(raster_band, nodata, level, grid, dataset.RasterXSize, dataset.RasterYSize)
+        out.append(grid)
     return out
+
+
+def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
+    """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
+    (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
+    DEM's edge thinner than a block (as a reprojected DEM has) has nothing beyond it that
+    _widen_nodata could widen from. Read at full resolution: a few rows or columns of cells."""
+    size = 1 << level.level
+    w = level.window
+    rows, cols = grid.shape
+
+    def missing(xoff, yoff, xsize, ysize):
+        values = raster_band.ReadAsArray(xoff, yoff, xsize, ysize)
+        bad = ~np.isfinite(values.astype(np.float32, copy=False))
+        if nodata is not None and not np.isnan(nodata):
+            bad |= values == nodata
+        return bad
+
+    sides = []
+    if w.yoff == 0:
+        sides.append(("row", 0, w.yoff, size))
+    if w.yoff + w.ysize + size > height:
+        sides.append(("row", rows - 1, w.yoff + w.ysize - size, height - (w.yoff + w.ysize - size)))
+    if w.xoff == 0:
+        sides.append(("col", 0, w.xoff, size))
+    if w.xoff + w.xsize + size > width:
+        sides.append(("col", cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
+    for side, index, start, count in sides:
+        if side == "row":
+            bad = missing(w.xoff, start, w.xsize, count).any(axis=0)
+            blocks = bad.reshape(cols, size).any(axis=1)
+            grid[index, blocks] = np.nan
+        else:
+            bad = missing(start, w.yoff, count, w.ysize).any(axis=1)
+            blocks = bad.reshape(rows, size).any(axis=1)
+            grid[blocks, index] = np.nan
+
+
+def _widen_nodata(grid: np.ndarray) -> None:
+    """Make nodata every node next to nodata (its 3 x 3 neighbourhood), in place. GDAL's averages
+    leave nodata cells out, so a block only partly nodata gets a height; the core's own levels make
+    such a block nodata, so that no terrain is invented at the edge of a gap. Widening by a node
+    makes nodata every block that borders a gap of at least a block (smaller holes, within one
+    block, are filled by the mean of the cells around them)."""
+    missing = np.isnan(grid)
+    if not missing.any():
+        return
+    wide = missing.copy()
+    wide[1:, :] |= missing[:-1, :]
+    wide[:-1, :] |= missing[1:, :]
+    rows = wide.copy()
+    wide[:, 1:] |= rows[:, :-1]
+    wide[:, :-1] |= rows[:, 1:]
+    grid[wide] = np.nan

@@ -1,0 +1,183 @@
+"""Reading the DEM by levels of detail (levels.py) on a fine real DEM: Lefka Ori resampled to 10 m.
+
+Skipped when ../shared is absent. The images are compared with the benchmark's accuracy
+targets: skyline RMS <= 0.25 px and max <= 1 px, distance class change <= 0.5 %.
+"""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from osgeo import gdal, osr
+
+from perspective_relief import api, levels
+
+LEFKA_ORI = "crete_lefka_ori_srtm1/lefka_ori_srtm1_35.15-35.50N_23.75-24.30E.tif"
+SUMMIT = (24.1161, 35.2981)  # 2211 m, looking north-north-east over the range to the coast
+VIEW = dict(observer=SUMMIT, observer_crs="EPSG:4326", azimuth=30.0, max_distance=25000.0, image_width=600)
+TILE = 400                   # cells a side of the tiles of the mosaic
+
+
+def _utm(lon, lat):
+    source, target = osr.SpatialReference(), osr.SpatialReference()
+    source.ImportFromEPSG(4326)
+    target.ImportFromEPSG(32635)
+    source.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    return osr.CoordinateTransformation(source, target).TransformPoint(lon, lat)[:2]
+
+
+@pytest.fixture(scope="module")
+def fine_dems(shared_dem_dir, tmp_path_factory):
+    """Lefka Ori around the view, cubic to 10 m in UTM 35N (tiled GeoTIFF), without and with
+    `gdaladdo -r average` overviews, and as a VRT mosaic of TILE x TILE tiles."""
+    source = shared_dem_dir / LEFKA_ORI
+    if not source.is_file():
+        pytest.skip(f"{source} is not there")
+    folder = tmp_path_factory.mktemp("fine_dem")
+    x, y = _utm(*SUMMIT)
+    plain = str(folder / "lefka_10m.tif")
+    gdal.Warp(plain, str(source), dstSRS="EPSG:32635", xRes=10.0, yRes=10.0, resampleAlg="cubic",
+              outputBounds=(x - 3000.0, y - 3000.0, x + 15000.0, y + 23000.0), targetAlignedPixels=True,
+              outputType=gdal.GDT_Float32, creationOptions=["TILED=YES"])
+    with_overviews = str(folder / "lefka_10m_overviews.tif")
+    gdal.Translate(with_overviews, plain, creationOptions=["TILED=YES"])
+    dataset = gdal.Open(with_overviews, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16])
+    dataset = None
+    info = gdal.Open(plain)
+    width, height = info.RasterXSize, info.RasterYSize
+    info = None
+    tiles = []
+    for row in range(0, height, TILE):
+        for col in range(0, width, TILE):
+            tile = str(folder / f"tile_{row // TILE:02d}_{col // TILE:02d}.tif")
+            gdal.Translate(tile, plain, srcWin=[col, row, min(TILE, width - col), min(TILE, height - row)])
+            tiles.append(tile)
+    mosaic = str(folder / "lefka_10m_tiles.vrt")
+    gdal.BuildVRT(mosaic, tiles)
+    return {"plain": plain, "overviews": with_overviews, "mosaic": mosaic, "tiles": tiles}
+
+
+def _errors(result, reference):
+    height = reference.camera.image_height
+    columns = (result.skyline < height) | (reference.skyline < height)
+    error = np.abs(result.skyline[columns] - reference.skyline[columns])
+    ground = (result.classes > 0) | (reference.classes > 0)
+    return float(np.sqrt(np.mean(error ** 2))), float(error.max()), float(np.mean(result.classes[ground] != reference.classes[ground]))
+
+
+def _within_targets(result, reference):
+    rms, worst, changed = _errors(result, reference)
+    assert rms <= 0.25 and worst <= 1.0 and changed <= 0.005, (rms, worst, changed)
+
+
+def test_levels_are_read_apart_and_cost_a_fraction_of_the_window(fine_dems):
+    full = api.render(fine_dems["plain"], read="wedge", **VIEW)
+    apart = api.render(fine_dems["plain"], **VIEW)  # read="auto": the window is large enough
+    assert full.read_levels == []
+    assert [level.level for level in apart.read_levels] == list(range(full.levels))
+    assert full.levels >= 3
+    assert apart.cells_read < 0.5 * full.cells_read
+    assert "DEM_READ" in apart.metadata and "averaged" in apart.metadata["DEM_READ"]
+    # The terrain reaches past the start of the coarsest level: the far levels are seen.
+    assert np.nanmax(apart.distance) > apart.read_levels[-1].near
+    _within_targets(apart, full)
+
+
+def test_overviews_present_and_absent_give_the_same_image_within_the_targets(fine_dems):
+    plain = api.render(fine_dems["plain"], read="levels", **VIEW)
+    overviews = api.render(fine_dems["overviews"], read="levels", **VIEW)
+    assert "from the DEM's overviews" in overviews.metadata["DEM_READ"]
+    _within_targets(overviews, plain)
+    reference = api.render(fine_dems["plain"], sampling=api.REFERENCE_SAMPLING, image_width=VIEW["image_width"],
+                           **{k: v for k, v in VIEW.items() if k != "image_width"})
+    _within_targets(overviews, reference)
+
+
+class _OpenedFiles:
+    """The files GDAL opens while in use, from its debug messages (CPL_DEBUG=ON)."""
+
+    def __init__(self):
+        self.names = set()
+
+    def __call__(self, level, number, message):
+        if "GDALOpen(" in message:
+            self.names.add(os.path.basename(message.split("GDALOpen(", 1)[1].split(",", 1)[0]))
+
+    def __enter__(self):
+        gdal.SetConfigOption("CPL_DEBUG", "ON")
+        gdal.PushErrorHandler(self)
+        return self
+
+    def __exit__(self, *exc):
+        gdal.PopErrorHandler()
+        gdal.SetConfigOption("CPL_DEBUG", None)
+
+
+@pytest.mark.parametrize("read", ["wedge", "levels"])
+def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_tiles_in_the_wedge(fine_dems, read):
+    mosaic = api.render(fine_dems["plain"], read=read, **VIEW)
+    with _OpenedFiles() as opened:
+        tiled = api.render(fine_dems["mosaic"], read=read, **VIEW)
+    for name in ("view", "distance", "classes", "skyline"):
+        np.testing.assert_array_equal(getattr(tiled, name), getattr(mosaic, name), err_msg=name)
+    tiles = {os.path.basename(path) for path in fine_dems["tiles"]}
+    opened_tiles = opened.names & tiles
+    # The tiles under the windows read, and no other.
+    windows = [level.window for level in tiled.read_levels] or [tiled.window]
+    under = set()
+    for name in tiles:
+        row, col = (int(part) for part in name[5:-4].split("_"))
+        for w in windows:
+            if (col * TILE < w.xoff + w.xsize and w.xoff < (col + 1) * TILE and row * TILE < w.yoff + w.ysize
+                    and w.yoff < (row + 1) * TILE):
+                under.add(name)
+    assert opened_tiles and opened_tiles <= under, sorted(opened_tiles - under)
+    assert len(opened_tiles) < 0.8 * len(tiles)
+
+
+def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems, tmp_path):
+    """A VRT repeating one tile (with overviews) 60 x 60 times: 48000 x 48000 cells at 2 m,
+    9 GB as float32, rendered over 40 km with the address space limited to 2 GiB."""
+    tile = str(tmp_path / "tile_2m.tif")
+    gdal.Translate(tile, fine_dems["plain"], srcWin=[0, 0, 800, 800], creationOptions=["TILED=YES"])
+    dataset = gdal.Open(tile, gdal.GA_Update)
+    geotransform = list(dataset.GetGeoTransform())
+    dataset.SetGeoTransform([geotransform[0], 2.0, 0.0, geotransform[3], 0.0, -2.0])
+    dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32])
+    dataset = None
+    count = 60
+    size = 800 * count
+    sources = []
+    for row in range(count):
+        for col in range(count):
+            sources.append(f'<ComplexSource><SourceFilename relativeToVRT="0">{tile}</SourceFilename>'
+                           f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" xSize="800" ySize="800"/>'
+                           f'<DstRect xOff="{col * 800}" yOff="{row * 800}" xSize="800" ySize="800"/></ComplexSource>')
+    srs = gdal.Open(tile).GetProjection().replace('"', "&quot;")
+    vrt = tmp_path / "repeated.vrt"
+    vrt.write_text(f'<VRTDataset rasterXSize="{size}" rasterYSize="{size}"><SRS>{srs}</SRS>'
+                   f'<GeoTransform>{geotransform[0]}, 2.0, 0.0, {geotransform[3]}, 0.0, -2.0</GeoTransform>'
+                   f'<VRTRasterBand dataType="Float32" band="1">{"".join(sources)}</VRTRasterBand></VRTDataset>')
+    centre = (geotransform[0] + size, geotransform[3] - size)  # the middle of the mosaic
+    script = textwrap.dedent(f"""
+        import json, resource, sys
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+        sys.path.insert(0, {os.path.dirname(os.path.dirname(api.__file__))!r})
+        from perspective_relief import api
+        result = api.render({str(vrt)!r}, {centre!r}, azimuth=45.0, max_distance=40000.0, image_width=1200,
+                            observer_height=20.0)
+        print(json.dumps({{"levels": [level.level for level in result.read_levels], "cells": result.cells_read,
+                          "ground": float((result.classes > 0).mean()),
+                          "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}}))
+    """)
+    done = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    facts = json.loads(done.stdout.strip().splitlines()[-1])
+    assert len(facts["levels"]) >= 4
+    assert facts["ground"] > 0.1
+    assert facts["rss"] < 2 << 30
+    assert facts["cells"] < 0.05 * (size * size)
