@@ -674,8 +674,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if level_plan is not None:
         metadata["DEM_READ"] = "; ".join(
             f"level {level.level} ({1 << level.level} cells a node) from {level.near:.0f} m to {level.far:.0f} m"
-            for level in level_plan.levels) + (" (from the DEM's overviews)" if levels.has_overviews(info.path, dem_band)
-                                               else " (averaged from the full-resolution cells)")
+            for level in level_plan.levels)
+        served = levels.from_overviews(info.path, dem_band, level_plan)
+        metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else
+                                 "; levels averaged from the full-resolution cells (the DEM has no overviews)")
     result = RenderResult(warnings=warnings, read_levels=list(level_plan.levels) if level_plan else [],
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),

@@ -29,7 +29,7 @@ BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, near
 EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
 # The full-window read is kept when it is this small (cells): it is cheap there, and the
 # pyramid the core builds from it carries the exact max levels.
-MIN_WINDOW_CELLS = 1 << 22
+MIN_WINDOW_CELLS = 1 << 21
 # ... or when the levels read would save less than this share of its cells.
 MIN_SAVING = 0.5
 
@@ -118,16 +118,20 @@ def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reac
     return LevelPlan(frame_window, out)
 
 
-def has_overviews(path: str, band: int) -> bool:
-    dataset = gdal.Open(path)
-    return dataset is not None and dataset.GetRasterBand(band).GetOverviewCount() > 0
+CHUNK_CELLS = 1 << 24  # full-resolution cells a level averaged here reads at a time
 
 
 def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
-    """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata: level k holds the
-    means of its 2^k x 2^k blocks of DEM cells, from the overview of that decimation when the file
-    has one (GDAL chooses it), else averaged by GDAL over the full-resolution cells (nodata cells
-    left out of the means). The band's scale and offset are applied, then `factor`."""
+    """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata, the band's scale
+    and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
+
+    - from the DEM's overview of that decimation when it has one (its cells then are the blocks'
+      means as its maker computed them, nodata left out; a level's node is made nodata where its
+      block borders nodata, see _widen_nodata and _border_nodata);
+    - else averaged here from the full-resolution cells, a strip at a time, by halving 2 x 2 as
+      the core builds its own levels (a block holding nodata is nodata), so that the same cells
+      give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
+    """
     dataset = raster_io.open_raster(path)
     if not 1 <= band <= dataset.RasterCount:
         raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
@@ -135,29 +139,103 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     gain = float(raster_band.GetScale() or 1.0) * factor
     offset = float(raster_band.GetOffset() or 0.0) * factor
     nodata = raster_band.GetNoDataValue()
+    width, height = dataset.RasterXSize, dataset.RasterYSize
     out = []
-    for level in plan.levels:
-        w = level.window
-        rows, cols = level.shape
-        try:
-            if level.level == 0:
-                values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize)
+    try:
+        for level in plan.levels:
+            overview = _overview(raster_band, level.level, width, height)
+            if overview is not None:
+                if overview.XSize << level.level == width and overview.YSize << level.level == height:
+                    grid = _read_overview(overview, level, nodata, gain, offset)
+                else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
+                    grid = _resampled(raster_band, level, nodata, gain, offset)
+                _widen_nodata(grid)
+                _border_nodata(raster_band, nodata, level, grid, width, height)
             else:
-                values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize, buf_xsize=cols, buf_ysize=rows,
-                                                 resample_alg=gdal.GRIORA_Average)
-        except RuntimeError as error:
-            raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
-        if values is None:
-            raise raster_io.RasterError(f"GDAL cannot read {path}")
-        grid = raster_io.as_float(values, nodata, gain, offset)
-        del values
-        if level.level > 0:
-            _widen_nodata(grid)
-            _border_nodata(raster_band, nodata, level, grid, dataset.RasterXSize, dataset.RasterYSize)
-        out.append(grid)
+                grid = _averaged(raster_band, level, nodata, gain, offset)
+            out.append(grid)
+    except RuntimeError as error:
+        raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     return out
 
 
+def _overview(raster_band, k: int, width: int, height: int):
+    """The band's overview of decimation 2^k (its size the DEM's / 2^k, rounded either way), or None."""
+    if k == 0:
+        return None
+    size = 1 << k
+    for index in range(raster_band.GetOverviewCount()):
+        overview = raster_band.GetOverview(index)
+        if (overview is not None and width // size <= overview.XSize <= -(-width // size)
+                and height // size <= overview.YSize <= -(-height // size)):
+            return overview
+    return None
+
+
+def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
+    """The levels of `plan` that read_levels takes from the DEM's overviews."""
+    dataset = raster_io.open_raster(path)
+    raster_band = dataset.GetRasterBand(band)
+    return [level.level for level in plan.levels
+            if _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
+
+
+def _resampled(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    w = level.window
+    rows, cols = level.shape
+    values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize, buf_xsize=cols, buf_ysize=rows,
+                                     resample_alg=gdal.GRIORA_Average)
+    if values is None:
+        raise RuntimeError("the read failed")
+    return raster_io.as_float(values, nodata, gain, offset)
+
+
+def _read_overview(overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    size = 1 << level.level
+    rows, cols = level.shape
+    values = overview.ReadAsArray(level.window.xoff // size, level.window.yoff // size, cols, rows)
+    if values is None:
+        raise RuntimeError("the overview read failed")
+    own = overview.GetNoDataValue()
+    return raster_io.as_float(values, own if own is not None else nodata, gain, offset)
+
+
+def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    size = 1 << level.level
+    rows, cols = level.shape
+    w = level.window
+    out = np.empty((rows, cols), dtype=np.float32)
+    step = max(1, CHUNK_CELLS // max(1, w.xsize * size))  # level rows a strip
+    quarter = np.float32(0.25)
+    for first in range(0, rows, step):
+        count = min(step, rows - first)
+        values = raster_band.ReadAsArray(w.xoff, w.yoff + first * size, w.xsize, count * size)
+        if values is None:
+            raise RuntimeError("the read failed")
+        grid = raster_io.as_float(values, nodata, gain, offset)
+        del values
+        for _ in range(level.level):
+            grid = ((grid[0::2, 0::2] + grid[0::2, 1::2]) + grid[1::2, 0::2] + grid[1::2, 1::2]) * quarter
+        out[first:first + count] = grid
+    return out
+
+
+def _widen_nodata(grid: np.ndarray) -> None:
+    """Make nodata every node next to nodata (its 3 x 3 neighbourhood), in place. GDAL's averages
+    leave nodata cells out, so a block only partly nodata gets a height; the core's own levels make
+    such a block nodata, so that no terrain is invented at the edge of a gap. Widening by a node
+    makes nodata every block that borders a gap of at least a block (smaller holes, within one
+    block, are filled by the mean of the cells around them)."""
+    missing = np.isnan(grid)
+    if not missing.any():
+        return
+    wide = missing.copy()
+    wide[1:, :] |= missing[:-1, :]
+    wide[:-1, :] |= missing[1:, :]
+    rows = wide.copy()
+    wide[:, 1:] |= rows[:, :-1]
+    wide[:, :-1] |= rows[:, 1:]
+    grid[wide] = np.nan
 def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
     """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
     (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
@@ -194,19 +272,3 @@ def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, wi
             grid[blocks, index] = np.nan
 
 
-def _widen_nodata(grid: np.ndarray) -> None:
-    """Make nodata every node next to nodata (its 3 x 3 neighbourhood), in place. GDAL's averages
-    leave nodata cells out, so a block only partly nodata gets a height; the core's own levels make
-    such a block nodata, so that no terrain is invented at the edge of a gap. Widening by a node
-    makes nodata every block that borders a gap of at least a block (smaller holes, within one
-    block, are filled by the mean of the cells around them)."""
-    missing = np.isnan(grid)
-    if not missing.any():
-        return
-    wide = missing.copy()
-    wide[1:, :] |= missing[:-1, :]
-    wide[:-1, :] |= missing[1:, :]
-    rows = wide.copy()
-    wide[:, 1:] |= rows[:, :-1]
-    wide[:, :-1] |= rows[:, 1:]
-    grid[wide] = np.nan

@@ -17,8 +17,8 @@ from perspective_relief import api, levels
 
 LEFKA_ORI = "crete_lefka_ori_srtm1/lefka_ori_srtm1_35.15-35.50N_23.75-24.30E.tif"
 SUMMIT = (24.1161, 35.2981)  # 2211 m, looking north-north-east over the range to the coast
-VIEW = dict(observer=SUMMIT, observer_crs="EPSG:4326", azimuth=30.0, max_distance=25000.0, image_width=600)
-TILE = 400                   # cells a side of the tiles of the mosaic
+VIEW = dict(observer=SUMMIT, observer_crs="EPSG:4326", azimuth=30.0, max_distance=25000.0, image_width=480)
+TILE = 512                   # cells a side of the tiles of the mosaic
 
 
 def _utm(lon, lat):
@@ -40,7 +40,7 @@ def fine_dems(shared_dem_dir, tmp_path_factory):
     x, y = _utm(*SUMMIT)
     plain = str(folder / "lefka_10m.tif")
     gdal.Warp(plain, str(source), dstSRS="EPSG:32635", xRes=10.0, yRes=10.0, resampleAlg="cubic",
-              outputBounds=(x - 3000.0, y - 3000.0, x + 15000.0, y + 23000.0), targetAlignedPixels=True,
+              outputBounds=(x - 15000.0, y - 12000.0, x + 15000.0, y + 23000.0), targetAlignedPixels=True,
               outputType=gdal.GDT_Float32, creationOptions=["TILED=YES"])
     with_overviews = str(folder / "lefka_10m_overviews.tif")
     gdal.Translate(with_overviews, plain, creationOptions=["TILED=YES"])
@@ -81,7 +81,7 @@ def test_levels_are_read_apart_and_cost_a_fraction_of_the_window(fine_dems):
     assert [level.level for level in apart.read_levels] == list(range(full.levels))
     assert full.levels >= 3
     assert apart.cells_read < 0.5 * full.cells_read
-    assert "DEM_READ" in apart.metadata and "averaged" in apart.metadata["DEM_READ"]
+    assert "DEM_READ" in apart.metadata and "no overviews" in apart.metadata["DEM_READ"]
     # The terrain reaches past the start of the coarsest level: the far levels are seen.
     assert np.nanmax(apart.distance) > apart.read_levels[-1].near
     _within_targets(apart, full)
