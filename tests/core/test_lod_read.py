@@ -140,10 +140,14 @@ def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_til
 
 
 def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems, tmp_path):
-    """A VRT repeating one tile (with overviews) 60 x 60 times: 48000 x 48000 cells at 2 m,
-    9 GB as float32, rendered over 40 km with the address space limited to 2 GiB."""
+    """A VRT repeating one tile 60 x 60 times, with overviews (the VRT's own, made of the tile's):
+    48000 x 48000 cells at 2 m, 9 GB as float32, rendered over 40 km with the address space
+    limited to 2 GiB."""
     tile = str(tmp_path / "tile_2m.tif")
-    gdal.Translate(tile, fine_dems["plain"], srcWin=[0, 0, 800, 800], creationOptions=["TILED=YES"])
+    dataset = gdal.Open(fine_dems["plain"])
+    middle = (dataset.RasterXSize // 2 - 400, dataset.RasterYSize // 2 - 400)
+    dataset = None
+    gdal.Translate(tile, fine_dems["plain"], srcWin=[middle[0], middle[1], 800, 800], creationOptions=["TILED=YES"])
     dataset = gdal.Open(tile, gdal.GA_Update)
     geotransform = list(dataset.GetGeoTransform())
     dataset.SetGeoTransform([geotransform[0], 2.0, 0.0, geotransform[3], 0.0, -2.0])
@@ -154,14 +158,15 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
     sources = []
     for row in range(count):
         for col in range(count):
-            sources.append(f'<ComplexSource><SourceFilename relativeToVRT="0">{tile}</SourceFilename>'
+            sources.append(f'<SimpleSource><SourceFilename relativeToVRT="0">{tile}</SourceFilename>'
                            f'<SourceBand>1</SourceBand><SrcRect xOff="0" yOff="0" xSize="800" ySize="800"/>'
-                           f'<DstRect xOff="{col * 800}" yOff="{row * 800}" xSize="800" ySize="800"/></ComplexSource>')
+                           f'<DstRect xOff="{col * 800}" yOff="{row * 800}" xSize="800" ySize="800"/></SimpleSource>')
     srs = gdal.Open(tile).GetProjection().replace('"', "&quot;")
     vrt = tmp_path / "repeated.vrt"
     vrt.write_text(f'<VRTDataset rasterXSize="{size}" rasterYSize="{size}"><SRS>{srs}</SRS>'
                    f'<GeoTransform>{geotransform[0]}, 2.0, 0.0, {geotransform[3]}, 0.0, -2.0</GeoTransform>'
-                   f'<VRTRasterBand dataType="Float32" band="1">{"".join(sources)}</VRTRasterBand></VRTDataset>')
+                   f'<VRTRasterBand dataType="Float32" band="1">{"".join(sources)}</VRTRasterBand>'
+                   '<OverviewList resampling="average">2 4 8 16 32</OverviewList></VRTDataset>')
     centre = (geotransform[0] + size, geotransform[3] - size)  # the middle of the mosaic
     script = textwrap.dedent(f"""
         import json, resource, sys
