@@ -50,7 +50,7 @@ TEST_ENV := QT_QPA_PLATFORM=offscreen \
 	QGIS_PLUGINPATH=$(CURDIR)/$(PLUGIN_ROOT) \
 	QGIS_CUSTOM_CONFIG_PATH=$(CURDIR)/build/qgis-profile
 
-.PHONY: all deps deps-sanitize deps-fuzz deps-bench build plugin test demo bench bench-quick clean FORCE \
+.PHONY: all deps deps-sanitize deps-fuzz deps-bench build plugin test demo bench bench-quick bench-fine clean FORCE \
 	test-sanitize sanitize-plugin fuzz fuzz-ci fuzz-build fuzz-regressions
 
 all: plugin
@@ -129,6 +129,11 @@ deps-bench:
 
 bench: deps deps-bench plugin
 	$(PY) bench/run.py
+	$(PY) bench/fine.py
+
+# The fine-DEM sweep alone (DEMs generated once into $$PERSPECTIVE_FINE_DEMS, default /tmp/perspective_fine_dems).
+bench-fine: deps deps-bench plugin
+	$(PY) bench/fine.py
 
 bench-quick: deps plugin
 	$(PY) bench/run.py --quick

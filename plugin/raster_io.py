@@ -231,6 +231,29 @@ def _destination(path) -> tuple[str, int]:
     return path, mode
 
 
+# How write_geotiff compresses, by name (PERSPECTIVE_COMPRESSION may choose another): ZSTD at
+# level 1 writes the three outputs of a 4000 x 2667 view in half the time of DEFLATE at level 1,
+# for files 8 % larger; 'none' writes fastest, 9 times as large (measured: bench/qgis_split.py).
+# Float bands take the floating-point predictor. ZSTD needs a GDAL built with libzstd (2.3 on);
+# without it, DEFLATE level 1 is used.
+COMPRESSIONS = {
+    "zstd": ["COMPRESS=ZSTD", "ZSTD_LEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
+    "deflate": ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
+    "lzw": ["COMPRESS=LZW", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
+    "none": ["TILED=YES"],
+}
+
+
+def write_options() -> list:
+    """GeoTIFF creation options of the compression chosen (COMPRESSIONS), ZSTD by default."""
+    name = os.environ.get("PERSPECTIVE_COMPRESSION", "zstd").strip().lower()
+    if name not in COMPRESSIONS:
+        raise RasterError(f"PERSPECTIVE_COMPRESSION must be one of {', '.join(COMPRESSIONS)}; got {name!r}")
+    if name == "zstd" and "ZSTD" not in (gdal.GetDriverByName("GTiff").GetMetadataItem("DMD_CREATIONOPTIONLIST") or ""):
+        name = "deflate"
+    return COMPRESSIONS[name]
+
+
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
                   metadata: dict | None = None, description="", mask: np.ndarray | None = None,
@@ -265,9 +288,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     failure = None
     try:
         driver = gdal.GetDriverByName("GTiff")
-        # Fast DEFLATE on all cores: half the time of the default level for files 10 % larger.
-        options = ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"]
-        if array.dtype in (np.float32, np.float64):
+        options = list(write_options())
+        if array.dtype in (np.float32, np.float64) and len(options) > 1:
             options.append("PREDICTOR=3")
         planes = array if array.ndim == 3 else array[None]
         dataset = driver.Create(temporary, planes.shape[2], planes.shape[1], planes.shape[0], types[array.dtype],

@@ -1,0 +1,285 @@
+"""Fine-DEM sweep: Lefka Ori resampled (cubic) from SRTM1 to 10, 5 and 1.9 m, as tiled GeoTIFFs
+without and with ``gdaladdo -r average`` overviews, against the 30 m DEM, at reaches of 5 to 50 km.
+
+The DEMs are generated into ``$PERSPECTIVE_FINE_DEMS`` (default ``/tmp/perspective_fine_dems``)
+the first time and reused; they are never written into the repository (the 1.9 m one is
+26 000 x 20 000 cells, about 2 GB). Each configuration runs in a subprocess of its own, so
+that its peak RSS is its own: a warm-up, then the median of the timed runs.
+
+Writes ``bench/results/fine/`` (fine.csv, fine.md, fine.png): wall, read (with the
+hillshade), core, cells read and peak RSS per DEM and reach; the ratios the targets
+name; the error of reading by levels against the exhaustive full-resolution reference; and
+the log-log slopes of render time against cell size and against reach.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.join(REPO, "build", "qgis-plugins"))
+
+from bench import scenes  # noqa: E402
+
+FOLDER = os.environ.get("PERSPECTIVE_FINE_DEMS", "/tmp/perspective_fine_dems")
+OUT = os.path.join(REPO, "bench", "results", "fine")
+CELLS = (30.0, 10.0, 5.0, 1.9)
+SUMMIT = (24.1161, 35.2981)        # 2211 m; north-north-east over the range to the coast (27 km)
+EAST_END = (24.275, 35.305)        # near the DEM's east edge, looking west along the island (48 km)
+VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
+REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
+
+CHILD = r"""
+import json, resource, statistics, sys, time
+sys.path.insert(0, {plugins!r})
+from perspective_relief import api
+kwargs = json.loads({kwargs!r})
+times = []
+for run in range({runs} + 1):
+    started = time.perf_counter()
+    result = api.render(**kwargs)
+    wall = time.perf_counter() - started
+    if run:
+        times.append(dict(wall=wall, read=result.timings["read"] + result.timings.get("shade", 0.0),
+                          core=result.timings["core"]))
+out = {{key: statistics.median(t[key] for t in times) for key in ("wall", "read", "core")}}
+out.update(cells=result.cells_read, levels=result.levels, read_levels=len(result.read_levels),
+           rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           outputs_mb=sum(a.nbytes for a in (result.view, result.distance, result.classes, result.mask)
+                          if a is not None) / 2 ** 20)
+if {save!r}:
+    import numpy
+    numpy.savez_compressed({save!r}, view=result.view, classes=result.classes, distance=result.distance,
+                           skyline=result.skyline)
+print(json.dumps(out))
+"""
+
+
+def dem_paths(cell: float) -> dict:
+    tag = f"{cell:g}".replace(".", "p")
+    return {"plain": os.path.join(FOLDER, f"lefka_{tag}m.tif"), "overviews": os.path.join(FOLDER, f"lefka_{tag}m_ovr.tif")}
+
+
+def generate(log=print) -> None:
+    """The DEMs of CELLS, each tiled and DEFLATE-compressed, and a copy with average overviews."""
+    from osgeo import gdal
+
+    source = scenes.lefka_ori_path()
+    if source is None:
+        raise SystemExit("the Lefka Ori DEM (../shared/data/dem) is not there")
+    os.makedirs(FOLDER, exist_ok=True)
+    for cell in CELLS:
+        paths = dem_paths(cell)
+        if not os.path.exists(paths["plain"]):
+            started = time.perf_counter()
+            method = "average" if cell >= 30.0 else "cubic"
+            gdal.Warp(paths["plain"] + ".tmp.tif", source, dstSRS=scenes.UTM_35N, xRes=cell, yRes=cell,
+                      resampleAlg=method, targetAlignedPixels=True, outputType=gdal.GDT_Float32, multithread=True,
+                      warpOptions=["NUM_THREADS=ALL_CPUS"],
+                      creationOptions=["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=YES",
+                                       "NUM_THREADS=ALL_CPUS"])
+            os.replace(paths["plain"] + ".tmp.tif", paths["plain"])
+            log(f"  generated {paths['plain']} ({time.perf_counter() - started:.0f} s)")
+        if not os.path.exists(paths["overviews"]):
+            started = time.perf_counter()
+            gdal.Translate(paths["overviews"] + ".tmp.tif", paths["plain"],
+                           creationOptions=["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=YES",
+                                            "NUM_THREADS=ALL_CPUS"])
+            gdal.SetConfigOption("COMPRESS_OVERVIEW", "DEFLATE")
+            gdal.SetConfigOption("PREDICTOR_OVERVIEW", "3")
+            gdal.SetConfigOption("GDAL_NUM_THREADS", "ALL_CPUS")
+            dataset = gdal.Open(paths["overviews"] + ".tmp.tif", gdal.GA_Update)
+            dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
+            dataset = None
+            os.replace(paths["overviews"] + ".tmp.tif", paths["overviews"])
+            log(f"  generated {paths['overviews']} ({time.perf_counter() - started:.0f} s)")
+
+
+def measure(dem: str, observer, azimuth: float, reach: float, runs: int, read: str = "auto", sampling=None,
+            save: str = "") -> dict:
+    kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
+    if sampling:
+        kwargs["sampling"] = sampling
+    code = CHILD.format(plugins=os.path.join(REPO, "build", "qgis-plugins"), kwargs=json.dumps(kwargs), runs=runs,
+                        save=save)
+    done = subprocess.run(["/usr/bin/python3", "-c", code], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr[-3000:])
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def slope(xs, ys) -> float:
+    lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
+    mx, my = statistics.mean(lx), statistics.mean(ly)
+    return sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sum((a - mx) ** 2 for a in lx)
+
+
+class _Images:
+    def __init__(self, path):
+        import numpy as np
+
+        data = np.load(path)
+        self.view, self.classes, self.distance, self.skyline = (data[k] for k in ("view", "classes", "distance",
+                                                                                     "skyline"))
+
+        class Camera:
+            image_height = data["view"].shape[0]
+
+        self.camera = Camera()
+
+
+def markdown(headers, rows) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=3, help="timed runs after the warm-up (default 3)")
+    parser.add_argument("--generate-only", action="store_true")
+    parser.add_argument("--no-reference", action="store_true", help="skip the exhaustive references (slow)")
+    args = parser.parse_args(argv)
+    from bench import metrics
+
+    started = time.perf_counter()
+    print("fine-DEM sweep: generating the DEMs (once) into", FOLDER)
+    generate()
+    if args.generate_only:
+        return 0
+    os.makedirs(OUT, exist_ok=True)
+    rows = []
+
+    def run(label, cell, kind, observer, azimuth, reach, read="auto"):
+        dem = dem_paths(cell)[kind] if cell != 30.0 or kind == "plain" else dem_paths(cell)["plain"]
+        save = os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}.npz") if reach == 35000.0 else ""
+        facts = measure(dem, observer, azimuth, reach, args.runs, read=read, save=save)
+        row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, images=save, **facts)
+        rows.append(row)
+        print(f"  {label:8s} {cell:5g} m {kind:9s} read={read:5s} {reach / 1000:4.0f} km: wall {facts['wall']:.3f} s "
+              f"(read {facts['read']:.3f}, core {facts['core']:.3f}), {facts['cells'] / 1e6:.2f} M cells, "
+              f"RSS {facts['rss_mb']:.0f} MB", flush=True)
+        return row
+
+    # The target scene: 35 km, 1200 px, per DEM; the full-resolution window too, for the cost it replaces.
+    for cell in CELLS:
+        for kind in (("plain",) if cell == 30.0 else ("overviews", "plain")):
+            run("summit", cell, kind, SUMMIT, 30.0, 35000.0)
+        if cell in (10.0, 5.0):
+            run("summit", cell, "plain", SUMMIT, 30.0, 35000.0, read="wedge")
+    # Reach: 5 to 50 km along the island, on the 30 m and the finest DEM with overviews.
+    for cell in (30.0, 1.9):
+        for reach in REACHES:
+            run("west", cell, "overviews" if cell != 30.0 else "plain", EAST_END, 270.0, reach)
+
+    # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
+    errors = []
+    if not args.no_reference:
+        for cell in (10.0, 5.0):
+            reference_path = os.path.join(OUT, f"reference_{cell:g}.npz")
+            if not os.path.exists(reference_path):
+                print(f"  reference at {cell:g} m (exhaustive) ...", flush=True)
+                measure(dem_paths(cell)["plain"], SUMMIT, 30.0, 35000.0, 0, read="wedge",
+                        sampling={"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0,
+                                  "max_step_cells": 0.03, "min_step": 0.01, "refine_peaks": False,
+                                  "early_exit": False, "lod": False}, save=reference_path)
+            reference = _Images(reference_path)
+            for row in rows:
+                if row["scene"] == "summit" and row["cell"] == cell and row["images"]:
+                    found = metrics.all_metrics(_Images(row["images"]), reference)
+                    errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"], **found))
+
+    base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0)
+    target_rows = []
+    for row in rows:
+        if row["scene"] != "summit":
+            continue
+        wall_ratio = row["wall"] / base["wall"]
+        rss_ratio = row["rss_mb"] / base["rss_mb"]
+        target_rows.append([f"{row['cell']:g} m", row["dem"], row["read_mode"], f"{row['wall']:.3f}",
+                            f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
+                            f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}"])
+    by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and
+               (r["dem"] == "overviews" or r["cell"] == 30.0)]
+    cell_slope = slope([r["cell"] for r in by_cell], [r["read"] + r["core"] for r in by_cell])
+    reach_slopes = {}
+    for cell in (30.0, 1.9):
+        line = [r for r in rows if r["scene"] == "west" and r["cell"] == cell]
+        reach_slopes[cell] = slope([r["reach"] for r in line], [r["read"] + r["core"] for r in line])
+
+    text = ["# Fine-DEM sweep", "",
+            f"Lefka Ori resampled cubic from SRTM1, UTM 35N, tiled DEFLATE GeoTIFFs in {FOLDER}; observer on the "
+            "2211 m summit looking 30 deg, 1200 px, 35 km; median of "
+            f"{args.runs} runs after a warm-up, each configuration in a process of its own (peak RSS its own). "
+            "read includes the hillshade of the levels.", "",
+            markdown(["DEM", "file", "read", "wall s", "read s", "core s", "M cells", "peak RSS MB",
+                      "wall / 30 m", "RSS / 30 m"], target_rows), "",
+            "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x.", "",
+            f"Slope of render time (read + core) against cell size, 30 m to 1.9 m with overviews: "
+            f"{cell_slope:.2f} (target |slope| <= 0.15).", "",
+            "Slope of render time against reach, 5 to 50 km looking west along the island: " +
+            ", ".join(f"{cell:g} m: {value:.2f}" for cell, value in reach_slopes.items()) + " (target <= 0.5).", "",
+            markdown(["DEM", "reach km", "wall s", "read s", "core s", "M cells", "peak RSS MB"],
+                     [[f"{r['cell']:g} m {r['dem']}", f"{r['reach'] / 1000:g}", f"{r['wall']:.3f}", f"{r['read']:.3f}",
+                       f"{r['core']:.3f}", f"{r['cells'] / 1e6:.2f}", f"{r['rss_mb']:.0f}"]
+                      for r in rows if r["scene"] == "west"])]
+    if errors:
+        text += ["", "Error against the exhaustive full-resolution reference (targets: skyline RMS <= 0.25 px, "
+                 "max <= 1 px, class change <= 0.5 %):", "",
+                 markdown(["DEM", "file", "read", "skyline RMS px", "skyline max px", "class change %",
+                           "shade change %"],
+                          [[f"{e['cell']:g} m", e["dem"], e["read_mode"], f"{e['skyline_rms_px']:.3f}",
+                            f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
+                            f"{100 * e['shade_change']:.2f}"] for e in errors])]
+    with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
+        handle.write("\n".join(text) + "\n")
+    with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
+        keys = [k for k in rows[0] if k != "images"]
+        handle.write(",".join(keys) + "\n")
+        for row in rows:
+            handle.write(",".join(str(row[k]) for k in keys) + "\n")
+    _plot(rows, os.path.join(OUT, "fine.png"))
+    print("\n".join(text))
+    print(f"\nresults in {os.path.relpath(OUT, REPO)}/ ({time.perf_counter() - started:.0f} s)")
+    return 0
+
+
+def _plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for kind, marker in (("overviews", "o"), ("plain", "s")):
+        line = sorted((r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and
+                       (r["dem"] == kind or r["cell"] == 30.0)), key=lambda r: r["cell"])
+        left.plot([r["cell"] for r in line], [r["read"] + r["core"] for r in line], marker=marker,
+                  label=f"by levels, {'with' if kind == 'overviews' else 'without'} overviews")
+    full = sorted((r for r in rows if r["read_mode"] == "wedge"), key=lambda r: r["cell"])
+    if full:
+        left.plot([r["cell"] for r in full], [r["read"] + r["core"] for r in full], marker="x", linestyle="none",
+                  color="k", label="one full-resolution window")
+    left.set(xscale="log", yscale="log", xlabel="DEM cell (m)", ylabel="read + core (s)",
+             title="35 km, 1200 px, by cell size")
+    left.legend(fontsize=8)
+    for cell in (30.0, 1.9):
+        line = sorted((r for r in rows if r["scene"] == "west" and r["cell"] == cell), key=lambda r: r["reach"])
+        right.plot([r["reach"] / 1000 for r in line], [r["read"] + r["core"] for r in line], marker="o",
+                   label=f"{cell:g} m")
+    right.set(xscale="log", yscale="log", xlabel="reach (km)", ylabel="read + core (s)", title="by reach")
+    right.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
