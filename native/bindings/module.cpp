@@ -411,7 +411,7 @@ origins, frame_shape : list of (int, int), (int, int)
     ``origins[k]`` = (col, row) on, in a frame of ``frame_shape`` = (rows, cols)
     level-0 nodes that the frame map locates. There must be as many levels as
     ``levels_of_detail`` gives. The shortcuts that need the max levels (skips of
-    hidden stretches, early exit, crest tests) are off.
+    hidden stretches, early exit, crest tests) work on level 0's reads only.
 
 Returns
 -------

@@ -232,6 +232,11 @@ struct Scene {
     double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
     int frame_cols = 0;               // level-0 extent of the frame the levels lie in: columns and rows
     int frame_rows = 0;
+    // Max levels built over level 0 alone, where the levels are read apart: level 0's grid starts at
+    // frame node (highest_row0, highest_col0), and they bound only reads of level 0 inside it.
+    bool highest_level0_only = false;
+    int highest_col0 = 0;
+    int highest_row0 = 0;
 };
 
 class ColumnRenderer {
@@ -698,6 +703,18 @@ private:
     double highest_in_box(double col_min, double col_max, double row_min, double row_max, int level) const {
         const Pyramid& highest = *scene_.highest;
         const Grid& base = highest.level(0);
+        if (scene_.highest_level0_only) {
+            // Bounds only level 0's reads, and only inside its grid: elsewhere nothing is known.
+            if (level > 0) return infinity;
+            col_min -= scene_.highest_col0;
+            col_max -= scene_.highest_col0;
+            row_min -= scene_.highest_row0;
+            row_max -= scene_.highest_row0;
+            if (!(node_floor(col_min) >= 0.0 && node_floor(row_min) >= 0.0 && node_floor(col_max) + 1.0 <= base.cols - 1.0 &&
+                  node_floor(row_max) + 1.0 <= base.rows - 1.0)) {
+                return infinity;
+            }
+        }
         // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
         const double reach_nodes = level > 0 ? std::ldexp(1.0, level + 1) : 0.0;
         const double lo_col = std::max(0.0, node_floor(col_min - reach_nodes));
@@ -1605,10 +1622,11 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
         outputs.profile->tangent.assign(camera.image_width, {});
     }
     const double ground = observer_ground(dem.level(0), map, dem.origin_col(0), dem.origin_row(0), frame_cols, frame_rows);
-    // The levels are read, not built: no exact max levels go with them, so the shortcuts that need
-    // an upper bound of the terrain (skips of hidden stretches, early exit, the crest tests) are off,
-    // and every sampled crest near the skyline is located. With nodata, the highest known height is
-    // taken over all levels.
+    // The levels are read, not built: exact max levels exist only for level 0, built from it, so the
+    // shortcuts that need an upper bound of the terrain (skips of hidden stretches, early exit, the
+    // crest tests) work on level 0's reads only; beyond, every bound is +inf (nothing is skipped, no
+    // column stops early, every sampled crest near the skyline is located). With nodata, the highest
+    // known height is taken over all levels, and stands in for nodata in the max levels.
     float known_top = -std::numeric_limits<float>::infinity();
     bool nodata = false;
     for (int k = 0; k < dem.levels(); ++k) {
@@ -1632,7 +1650,22 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
     scene.sampling = &sampling;
     scene.dem = &dem;
     scene.shade = outputs.view ? shade : nullptr;
-    scene.highest = nullptr;
+    const Grid& base = dem.level(0);
+    std::vector<float> filled;
+    Grid highest_base = base;
+    if (nodata) {
+        filled.assign(base.data, base.data + static_cast<std::size_t>(base.rows) * base.cols);
+        for (float& z : filled) {
+            if (!std::isfinite(z)) z = known_top;
+        }
+        highest_base.data = filled.data();
+    }
+    Pyramid highest;
+    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
+    scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
+    scene.highest_level0_only = true;
+    scene.highest_col0 = dem.origin_col(0);
+    scene.highest_row0 = dem.origin_row(0);
     scene.map = &map;
     scene.camera = &camera;
     scene.options = &options;

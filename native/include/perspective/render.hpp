@@ -107,8 +107,9 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
 // holds the mean levels of the heights, `shade` (null when no view is wanted) the hillshade on
 // the same grids, and the frame, which `map` locates, is frame_cols x frame_rows level-0 nodes.
 // Level k is read from level_start(k) on, as in render; it must have as many levels as render
-// would build (levels_within_reach). Without max levels, the shortcuts that need an upper bound
-// of the terrain (skipping hidden stretches, early exit, the crest tests) are off.
+// would build (levels_within_reach). The max levels, which the shortcuts that need an upper bound
+// of the terrain take (skipping hidden stretches, early exit, the crest tests), are built from level 0
+// alone and bound only its reads: beyond level 0's grid and reads, the shortcuts are off.
 Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, int frame_rows, const FrameMap& map,
                       const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress);
 
