@@ -186,3 +186,13 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
     assert facts["ground"] > 0.1
     assert facts["rss"] < 2 << 30
     assert facts["cells"] < 0.05 * (size * size)
+
+
+def test_the_shortcuts_on_level_zero_change_nothing_when_the_levels_are_read_apart(fine_dems):
+    """Skipping hidden stretches and stopping early use max levels built from level 0 alone,
+    bounding its reads only: the image is the one rendered without those shortcuts, bit for bit."""
+    fast = api.render(fine_dems["overviews"], read="levels", **VIEW)
+    plain = api.render(fine_dems["overviews"], read="levels", sampling={"early_exit": False}, **VIEW)
+    for name in ("view", "distance", "classes", "skyline"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(plain, name), err_msg=name)
+    assert fast.samples < plain.samples
