@@ -673,7 +673,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         metadata["WARNINGS"] = " | ".join(warnings)
     if level_plan is not None:
         metadata["DEM_READ"] = "; ".join(
-            f"level {level.level} ({1 << level.level} cells a node) from {level.near:.0f} m to {level.far:.0f} m"
+            f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from {level.near:.0f} m "
+            f"to {level.far:.0f} m"
             for level in level_plan.levels)
         served = levels.from_overviews(info.path, dem_band, level_plan)
         metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else
