@@ -130,10 +130,12 @@ deps-bench:
 bench: deps deps-bench plugin
 	$(PY) bench/run.py
 	$(PY) bench/fine.py
+	$(PY) bench/qgis_split.py
 
 # The fine-DEM sweep alone (DEMs generated once into $$PERSPECTIVE_FINE_DEMS, default /tmp/perspective_fine_dems).
 bench-fine: deps deps-bench plugin
 	$(PY) bench/fine.py
+	$(PY) bench/qgis_split.py
 
 bench-quick: deps plugin
 	$(PY) bench/run.py --quick

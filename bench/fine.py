@@ -46,7 +46,7 @@ for run in range({runs} + 1):
     started = time.perf_counter()
     result = api.render(**kwargs)
     wall = time.perf_counter() - started
-    if run:
+    if run or {runs} == 0:
         times.append(dict(wall=wall, read=result.timings["read"] + result.timings.get("shade", 0.0),
                           core=result.timings["core"]))
 out = {{key: statistics.median(t[key] for t in times) for key in ("wall", "read", "core")}}
@@ -102,8 +102,14 @@ def generate(log=print) -> None:
             log(f"  generated {paths['overviews']} ({time.perf_counter() - started:.0f} s)")
 
 
+CACHE = {}
+
+
 def measure(dem: str, observer, azimuth: float, reach: float, runs: int, read: str = "auto", sampling=None,
             save: str = "") -> dict:
+    key = json.dumps([dem, list(observer), azimuth, reach, runs, read, sampling, save])
+    if key in CACHE and (not save or os.path.exists(save)):
+        return CACHE[key]
     kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
     if sampling:
         kwargs["sampling"] = sampling
@@ -112,7 +118,10 @@ def measure(dem: str, observer, azimuth: float, reach: float, runs: int, read: s
     done = subprocess.run(["/usr/bin/python3", "-c", code], capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(done.stderr[-3000:])
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    CACHE[key] = json.loads(done.stdout.strip().splitlines()[-1])
+    with open(os.path.join(OUT, "cache.json"), "w", encoding="utf-8") as handle:
+        json.dump(CACHE, handle)
+    return CACHE[key]
 
 
 def slope(xs, ys) -> float:
@@ -146,6 +155,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="timed runs after the warm-up (default 3)")
     parser.add_argument("--generate-only", action="store_true")
     parser.add_argument("--no-reference", action="store_true", help="skip the exhaustive references (slow)")
+    parser.add_argument("--reuse", action="store_true", help="reuse the measurements of the last run (cache.json)")
     args = parser.parse_args(argv)
     from bench import metrics
 
@@ -155,6 +165,9 @@ def main(argv=None) -> int:
     if args.generate_only:
         return 0
     os.makedirs(OUT, exist_ok=True)
+    if args.reuse and os.path.exists(os.path.join(OUT, "cache.json")):
+        with open(os.path.join(OUT, "cache.json"), encoding="utf-8") as handle:
+            CACHE.update(json.load(handle))
     rows = []
 
     def run(label, cell, kind, observer, azimuth, reach, read="auto"):
