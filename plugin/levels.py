@@ -1,0 +1,274 @@
+"""Reading a DEM by levels of detail: each distance band of the view wedge at the coarsest
+resolution that still serves its pixels.
+
+The core reads level k (cells 2^k times the DEM's) from distance
+``level_start(k) = cell_size 2^k / (lod_pixels * pixel angle)`` on. Instead of
+one full-resolution window over the whole wedge, from which the core would
+build its pyramid, each level k is read here only over its own band of the
+wedge, from ``level_start(k)`` to ``level_start(k + 1)`` with a margin, at 2^k
+decimation: from the DEM's overviews when it has them (GDAL picks the one
+matching the decimation), otherwise by GDAL's averaging resampler over the
+full-resolution cells. All levels lie in one frame of level-0 cells whose
+origin is aligned to the coarsest level, so that level k's node (i, j) of the
+full level stands at level-0 coordinates (j 2^k + (2^k - 1) / 2, i 2^k + (2^k - 1) / 2),
+as in a pyramid the core builds itself.
+
+GDAL and numpy only; this module does not import qgis.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from osgeo import gdal
+
+from . import raster_io
+
+BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, nearer and farther
+EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
+# The full-window read is kept when it is this small (cells): it is cheap there, and the
+# pyramid the core builds from it carries the exact max levels.
+MIN_WINDOW_CELLS = 1 << 21
+# ... or when the levels read would save less than this share of its cells.
+MIN_SAVING = 0.5
+
+
+@dataclass(frozen=True)
+class LevelWindow:
+    """Where level k is read: `window` in the DEM's full-resolution pixels (its offset and size
+    multiples of 2^k from the frame's origin), `origin` its first node within the full level k
+    of the frame (col, row), `shape` (rows, cols) of the level read, and its distance band."""
+
+    level: int
+    window: raster_io.Window
+    origin: tuple
+    shape: tuple
+    near: float
+    far: float
+
+    @property
+    def cells(self) -> int:
+        return self.shape[0] * self.shape[1]
+
+
+@dataclass(frozen=True)
+class LevelPlan:
+    """The frame (its origin and extent in the DEM's pixels, as a window) and the levels to read."""
+
+    frame: raster_io.Window
+    levels: list
+
+    @property
+    def cells(self) -> int:
+        return sum(level.cells for level in self.levels)
+
+
+def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:
+    """Distance (metres) from which the core reads level k (render.cpp's level_start)."""
+    return 0.0 if k == 0 else cell_size * math.ldexp(1.0, k) / (lod_pixels * pixel_angle)
+
+
+def _band_outline(axis: float, half_angle: float, near: float, far: float):
+    """Frame (x, y) of the outline of the wedge's band between distances near and far."""
+    count = max(2, int(math.ceil(2.0 * half_angle)) + 1)
+    azimuths = np.radians(np.linspace(axis - half_angle, axis + half_angle, count))
+    radii = [far] + ([near] if near > 0.0 else [])
+    xs = np.concatenate([r * np.sin(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    ys = np.concatenate([r * np.cos(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    return xs, ys
+
+
+def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reach: float, window: raster_io.Window,
+         levels: int, cell_size: float, pixel_angle: float, lod_pixels: float):
+    """The levels to read for a view of `levels` levels of detail whose full-resolution window is
+    `window`; None when some level's band lies off the DEM (the full window is read then)."""
+    top = 1 << (levels - 1)
+    x_origin = (window.xoff // top) * top
+    y_origin = (window.yoff // top) * top
+    frame_window = raster_io.Window(x_origin, y_origin, window.xoff + window.xsize - x_origin,
+                                    window.yoff + window.ysize - y_origin)
+    starts = [level_start(k, cell_size, pixel_angle, lod_pixels) for k in range(levels)] + [reach]
+    out = []
+    for k in range(levels):
+        size = 1 << k
+        margin = BAND_MARGIN_CELLS * size * cell_size
+        near = max(0.0, starts[k] - margin) if k > 0 else 0.0
+        far = min(reach, starts[k + 1] + margin) if k + 1 < levels else reach
+        fx, fy = _band_outline(axis, half_angle, near, far)
+        px, py = raster_io.geo_to_pixel(info.geotransform, *frame.from_frame(fx, fy))
+        finite = np.isfinite(px) & np.isfinite(py)
+        if not finite.any():
+            return None
+        # Continuous pixel edges relative to the frame's origin, in cells of level k.
+        a_col = int(math.floor((np.min(px[finite]) - x_origin) / size)) - EDGE_NODES
+        b_col = int(math.ceil((np.max(px[finite]) - x_origin) / size)) + EDGE_NODES
+        a_row = int(math.floor((np.min(py[finite]) - y_origin) / size)) - EDGE_NODES
+        b_row = int(math.ceil((np.max(py[finite]) - y_origin) / size)) + EDGE_NODES
+        # Within the DEM (whole cells of level k) and the frame.
+        a_col = max(a_col, -(x_origin // size))
+        a_row = max(a_row, -(y_origin // size))
+        b_col = min(b_col, (info.width - x_origin) // size)
+        b_row = min(b_row, (info.height - y_origin) // size)
+        if b_col <= a_col or b_row <= a_row:
+            return None
+        read = raster_io.Window(x_origin + a_col * size, y_origin + a_row * size, (b_col - a_col) * size,
+                                (b_row - a_row) * size)
+        out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far))
+    return LevelPlan(frame_window, out)
+
+
+CHUNK_CELLS = 1 << 24  # full-resolution cells a level averaged here reads at a time
+
+
+def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
+    """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata, the band's scale
+    and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
+
+    - from the DEM's overview of that decimation when it has one (its cells then are the blocks'
+      means as its maker computed them, nodata left out; a level's node is made nodata where its
+      block borders nodata, see _widen_nodata and _border_nodata);
+    - else averaged here from the full-resolution cells, a strip at a time, by halving 2 x 2 as
+      the core builds its own levels (a block holding nodata is nodata), so that the same cells
+      give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
+    """
+    dataset = raster_io.open_raster(path)
+    if not 1 <= band <= dataset.RasterCount:
+        raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
+    raster_band = dataset.GetRasterBand(band)
+    gain = float(raster_band.GetScale() or 1.0) * factor
+    offset = float(raster_band.GetOffset() or 0.0) * factor
+    nodata = raster_band.GetNoDataValue()
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    out = []
+    try:
+        for level in plan.levels:
+            overview = _overview(raster_band, level.level, width, height)
+            if overview is not None:
+                if overview.XSize << level.level == width and overview.YSize << level.level == height:
+                    grid = _read_overview(overview, level, nodata, gain, offset)
+                else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
+                    grid = _resampled(raster_band, level, nodata, gain, offset)
+                _widen_nodata(grid)
+                _border_nodata(raster_band, nodata, level, grid, width, height)
+            else:
+                grid = _averaged(raster_band, level, nodata, gain, offset)
+            out.append(grid)
+    except RuntimeError as error:
+        raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+    return out
+
+
+def _overview(raster_band, k: int, width: int, height: int):
+    """The band's overview of decimation 2^k (its size the DEM's / 2^k, rounded either way), or None."""
+    if k == 0:
+        return None
+    size = 1 << k
+    for index in range(raster_band.GetOverviewCount()):
+        overview = raster_band.GetOverview(index)
+        if (overview is not None and width // size <= overview.XSize <= -(-width // size)
+                and height // size <= overview.YSize <= -(-height // size)):
+            return overview
+    return None
+
+
+def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
+    """The levels of `plan` that read_levels takes from the DEM's overviews."""
+    dataset = raster_io.open_raster(path)
+    raster_band = dataset.GetRasterBand(band)
+    return [level.level for level in plan.levels
+            if _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
+
+
+def _resampled(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    w = level.window
+    rows, cols = level.shape
+    values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize, buf_xsize=cols, buf_ysize=rows,
+                                     resample_alg=gdal.GRIORA_Average)
+    if values is None:
+        raise RuntimeError("the read failed")
+    return raster_io.as_float(values, nodata, gain, offset)
+
+
+def _read_overview(overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    size = 1 << level.level
+    rows, cols = level.shape
+    values = overview.ReadAsArray(level.window.xoff // size, level.window.yoff // size, cols, rows)
+    if values is None:
+        raise RuntimeError("the overview read failed")
+    own = overview.GetNoDataValue()
+    return raster_io.as_float(values, own if own is not None else nodata, gain, offset)
+
+
+def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    size = 1 << level.level
+    rows, cols = level.shape
+    w = level.window
+    out = np.empty((rows, cols), dtype=np.float32)
+    step = max(1, CHUNK_CELLS // max(1, w.xsize * size))  # level rows a strip
+    quarter = np.float32(0.25)
+    for first in range(0, rows, step):
+        count = min(step, rows - first)
+        values = raster_band.ReadAsArray(w.xoff, w.yoff + first * size, w.xsize, count * size)
+        if values is None:
+            raise RuntimeError("the read failed")
+        grid = raster_io.as_float(values, nodata, gain, offset)
+        del values
+        for _ in range(level.level):
+            grid = ((grid[0::2, 0::2] + grid[0::2, 1::2]) + grid[1::2, 0::2] + grid[1::2, 1::2]) * quarter
+        out[first:first + count] = grid
+    return out
+
+
+def _widen_nodata(grid: np.ndarray) -> None:
+    """Make nodata every node next to nodata (its 3 x 3 neighbourhood), in place. GDAL's averages
+    leave nodata cells out, so a block only partly nodata gets a height; the core's own levels make
+    such a block nodata, so that no terrain is invented at the edge of a gap. Widening by a node
+    makes nodata every block that borders a gap of at least a block (smaller holes, within one
+    block, are filled by the mean of the cells around them)."""
+    missing = np.isnan(grid)
+    if not missing.any():
+        return
+    wide = missing.copy()
+    wide[1:, :] |= missing[:-1, :]
+    wide[:-1, :] |= missing[1:, :]
+    rows = wide.copy()
+    wide[:, 1:] |= rows[:, :-1]
+    wide[:, :-1] |= rows[:, 1:]
+    grid[wide] = np.nan
+def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
+    """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
+    (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
+    DEM's edge thinner than a block (as a reprojected DEM has) has nothing beyond it that
+    _widen_nodata could widen from. Read at full resolution: a few rows or columns of cells."""
+    size = 1 << level.level
+    w = level.window
+    rows, cols = grid.shape
+
+    def missing(xoff, yoff, xsize, ysize):
+        values = raster_band.ReadAsArray(xoff, yoff, xsize, ysize)
+        bad = ~np.isfinite(values.astype(np.float32, copy=False))
+        if nodata is not None and not np.isnan(nodata):
+            bad |= values == nodata
+        return bad
+
+    sides = []
+    if w.yoff == 0:
+        sides.append(("row", 0, w.yoff, size))
+    if w.yoff + w.ysize + size > height:
+        sides.append(("row", rows - 1, w.yoff + w.ysize - size, height - (w.yoff + w.ysize - size)))
+    if w.xoff == 0:
+        sides.append(("col", 0, w.xoff, size))
+    if w.xoff + w.xsize + size > width:
+        sides.append(("col", cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
+    for side, index, start, count in sides:
+        if side == "row":
+            bad = missing(w.xoff, start, w.xsize, count).any(axis=0)
+            blocks = bad.reshape(cols, size).any(axis=1)
+            grid[index, blocks] = np.nan
+        else:
+            bad = missing(start, w.yoff, count, w.ysize).any(axis=1)
+            blocks = bad.reshape(rows, size).any(axis=1)
+            grid[blocks, index] = np.nan
+
+
