@@ -3,7 +3,9 @@
 #   make deps    install the Debian packages this project needs (root; no-op when present)
 #   make build   compile perspective_relief._core into plugin/ (only when native/ changed)
 #   make plugin  lay out build/qgis-plugins/perspective_relief/ and dist/perspective_relief-VERSION.zip
-#   make test    run the test suite against the laid-out plugin
+#   make test    the core's C++ unit tests, then the test suite against the laid-out plugin
+#   make test-native  the core's C++ unit tests alone (native/tests/)
+#   make check-warnings  compile the core and its bindings with the release flags and -Werror
 #   make demo    render the Jacksboro sample DEM into build/demo/
 #   make pictures  the README's wind-farm wireline and terrain-change pictures (docs/)
 #   make test-sanitize  the core under gcc's ASan+UBSan (build/sanitize/): every fuzz regression
@@ -38,7 +40,16 @@ PLUGIN_OUT := $(PLUGIN_ROOT)/perspective_relief
 PLUGIN_ZIP := dist/perspective_relief-$(VERSION).zip
 CORE_STAMP := build/stamps/core
 
-NATIVE_SOURCES := $(wildcard native/src/*.cpp native/src/*.hpp native/src/*.h \
+# $(call build_cfg,KEY): the value of KEY in native/build.cfg, the core's one list of
+# sources and flags (setup.py reads the same file).
+build_cfg = $(strip $(shell sed -n 's/^$(1)[[:space:]]*=[[:space:]]*//p' native/build.cfg))
+CORE_STD := -std=$(call build_cfg,std)
+CORE_WARNINGS := $(call build_cfg,warnings)
+CORE_OPTIMIZE := $(call build_cfg,optimize)
+CORE_INCLUDES := $(addprefix -I,$(call build_cfg,include_dirs))
+CORE_BINDINGS := $(call build_cfg,bindings)
+
+NATIVE_SOURCES := native/build.cfg $(wildcard native/src/*.cpp native/src/*.hpp native/src/*.h \
 	native/bindings/*.cpp native/bindings/*.hpp native/bindings/*.h \
 	native/include/*.hpp native/include/*.h native/include/*/*.hpp native/include/*/*.h)
 # The extension's file name depends on the interpreter, so the build is tracked by a
@@ -51,6 +62,7 @@ TEST_ENV := QT_QPA_PLATFORM=offscreen \
 	QGIS_CUSTOM_CONFIG_PATH=$(CURDIR)/build/qgis-profile
 
 .PHONY: all deps deps-sanitize deps-fuzz deps-bench build plugin test demo bench bench-quick clean FORCE \
+	test-native check-warnings \
 	test-sanitize sanitize-plugin fuzz fuzz-ci fuzz-build fuzz-regressions
 
 all: plugin
@@ -107,7 +119,7 @@ plugin: $(CORE_STAMP) metadata.txt
 	@echo "plugin folder: $(PLUGIN_OUT)"
 	@echo "plugin zip:    $(PLUGIN_ZIP)"
 
-test: deps plugin
+test: deps test-native plugin
 	@mkdir -p build/xdg-runtime && chmod 700 build/xdg-runtime
 	$(TEST_ENV) $(PY) -m pytest tests -ra
 
@@ -152,12 +164,12 @@ SAN_CXX := g++
 # -fno-sanitize-recover makes every UBSan report fatal, not a warning.
 SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all \
 	-fno-omit-frame-pointer -g -O1
-SAN_CXXFLAGS := -std=c++17 $(SAN_FLAGS) -fPIC -Wall -Wextra -pthread -Inative/include -MMD -MP
+SAN_CXXFLAGS := $(CORE_STD) $(SAN_FLAGS) -fPIC $(CORE_WARNINGS) -pthread $(CORE_INCLUDES) -MMD -MP
 # Recursive (=): evaluated when a recipe runs, after `deps` has installed pybind11.
 PYBIND11_INCLUDES = $(shell $(PY) -m pybind11 --includes)
 EXT_SUFFIX = $(shell $(PY) -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 
-CORE_CPP := $(sort $(wildcard native/src/*.cpp))
+CORE_CPP := $(sort $(wildcard $(call build_cfg,sources)))
 SAN_CORE_OBJS := $(patsubst native/src/%.cpp,$(SAN_OBJ)/src/%.o,$(CORE_CPP))
 SAN_BINDING_OBJ := $(SAN_OBJ)/bindings/module.o
 SAN_FUZZ_OBJS := $(SAN_OBJ)/fuzz/fuzz_render.o $(SAN_OBJ)/fuzz/replay_main.o
@@ -191,7 +203,7 @@ $(SAN_OBJ)/src/%.o: native/src/%.cpp | deps deps-sanitize
 	@mkdir -p $(@D)
 	$(SAN_CXX) $(SAN_CXXFLAGS) -c $< -o $@
 
-$(SAN_BINDING_OBJ): native/bindings/module.cpp | deps deps-sanitize
+$(SAN_BINDING_OBJ): $(CORE_BINDINGS) | deps deps-sanitize
 	@mkdir -p $(@D)
 	$(SAN_CXX) $(SAN_CXXFLAGS) -fvisibility=hidden $(PYBIND11_INCLUDES) -c $< -o $@
 
@@ -241,8 +253,8 @@ test-sanitize: deps deps-sanitize sanitize-plugin $(SAN_REPLAY)
 FUZZ_DIR := build/fuzz
 FUZZ_BIN := $(FUZZ_DIR)/fuzz_render
 FUZZ_CXX := clang++-$(CLANG_VERSION)
-FUZZ_CXXFLAGS := -std=c++17 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
-	-fno-omit-frame-pointer -g -O1 -pthread -Inative/include
+FUZZ_CXXFLAGS := $(CORE_STD) -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+	-fno-omit-frame-pointer -g -O1 -pthread $(CORE_INCLUDES)
 FUZZ_SOURCES := $(CORE_CPP) native/fuzz/fuzz_render.cpp
 FUZZ_HEADERS := $(wildcard native/include/*/*.hpp native/include/*/*.h native/src/*.hpp native/src/*.h native/fuzz/*.hpp)
 FUZZ_SECONDS ?= 60
@@ -276,6 +288,39 @@ fuzz: fuzz-regressions
 fuzz-ci:
 	rm -rf $(FUZZ_DIR)/corpus
 	$(MAKE) fuzz FUZZ_SECONDS=$(FUZZ_CI_SECONDS) FUZZ_EXTRA="-seed=1 -runs=$(FUZZ_CI_RUNS)"
+
+# ---------------------------------------------------------------------------
+# The core's C++ unit tests (native/tests/): hand-computed cases of its pure parts,
+# linked with the core's sources and run; the run ends with "N passed, N failed".
+# And the warning check: the release flags of native/build.cfg with -Werror, for
+# the core and its bindings, so that the release build stays free of warnings.
+
+NATIVE_TEST_DIR := build/native-tests
+NATIVE_TEST_BIN := $(NATIVE_TEST_DIR)/core_tests
+NATIVE_TEST_SOURCES := $(sort $(wildcard native/tests/*.cpp))
+NATIVE_TEST_OBJS := $(patsubst %.cpp,$(NATIVE_TEST_DIR)/obj/%.o,$(CORE_CPP) $(NATIVE_TEST_SOURCES))
+WARN_DIR := build/warnings
+WARN_OBJS := $(patsubst %.cpp,$(WARN_DIR)/%.o,$(CORE_CPP) $(CORE_BINDINGS))
+
+-include $(NATIVE_TEST_OBJS:.o=.d) $(WARN_OBJS:.o=.d)
+
+$(NATIVE_TEST_DIR)/obj/%.o: %.cpp | deps
+	@mkdir -p $(@D)
+	g++ $(CORE_STD) -O2 $(CORE_WARNINGS) -Werror -pthread $(CORE_INCLUDES) -MMD -MP -c $< -o $@
+
+$(NATIVE_TEST_BIN): $(NATIVE_TEST_OBJS)
+	g++ -pthread $^ -o $@
+
+test-native: $(NATIVE_TEST_BIN)
+	$(NATIVE_TEST_BIN)
+
+$(WARN_DIR)/%.o: %.cpp | deps
+	@mkdir -p $(@D)
+	g++ $(CORE_STD) $(CORE_OPTIMIZE) $(CORE_WARNINGS) -Werror -fPIC -fvisibility=hidden -pthread \
+		$(CORE_INCLUDES) $(PYBIND11_INCLUDES) -MMD -MP -c $< -o $@
+
+check-warnings: $(WARN_OBJS)
+	@echo "check-warnings: the core and its bindings compile without warnings ($(CORE_STD) $(CORE_OPTIMIZE) $(CORE_WARNINGS) -Werror)"
 
 clean:
 	rm -rf build dist .pytest_cache *.egg-info

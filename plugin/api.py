@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _core, coverage, film_crs, frames, limits, outputs as output_paths, palette, raster_io, view_map
-
-__version__ = "0.1.0"
+from .version import __version__
 
 Cancelled = _core.Cancelled
 

@@ -769,8 +769,10 @@ private:
                     const double row = row_of(z);
                     s.row = row;
                     s.valid = true;
-                    if (shade && !(row > fills_below)) {
-                        s.shade = shade_value(bilinear_cell(shade->level(k).data + node, grid.cols, a, b));
+                    if constexpr (Shades) {
+                        if (shade && !(row > fills_below)) {
+                            s.shade = shade_value(bilinear_cell(shade->level(k).data + node, grid.cols, a, b));
+                        }
                     }
                     continue;
                 }
