@@ -24,7 +24,7 @@ def _load(name, path):
     return module
 
 
-qgis_env = _load("qgis_env", REPO / "tests" / "qgis_env.py")
+qgis_env = _load("qgis_env", REPO / "scripts" / "qgis_env.py")
 sample_data = _load(
     "perspective_relief_sample_data",
     qgis_env.PLUGIN_DIR / "perspective_relief" / "sample_data.py",

@@ -29,7 +29,7 @@ os.environ["QT_HASH_SEED"] = "0"
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from tests import qgis_env  # noqa: E402 - the repository root must be on sys.path first
+from scripts import qgis_env  # noqa: E402 - the repository root must be on sys.path first
 
 DEFAULT_OUT = REPO / "plugin" / "models" / "render_with_hillshade.model3"
 PLUGIN_DIR = qgis_env.PLUGIN_DIR

@@ -27,7 +27,7 @@ os.environ["QT_HASH_SEED"] = "0"
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from tests import qgis_env  # noqa: E402 - the repository root must be on sys.path first
+from scripts import qgis_env  # noqa: E402 - the repository root must be on sys.path first
 
 _spec = importlib.util.spec_from_file_location("make_model", REPO / "scripts" / "make_model.py")
 make_model = importlib.util.module_from_spec(_spec)

@@ -15,7 +15,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from tests import qgis_env  # noqa: E402 - the repository root must be on sys.path first
+from scripts import qgis_env  # noqa: E402 - the repository root must be on sys.path first
 
 sys.path.insert(0, str(qgis_env.PLUGIN_DIR))
 OUT = REPO / "build" / "pictures"

@@ -15,6 +15,7 @@ import hashlib
 import math
 import os
 import re
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -722,15 +723,56 @@ def test_a_failing_write_leaves_the_file_there_unchanged_and_no_temporary_files(
     assert sorted(p.name for p in tmp_path.iterdir()) == [destination.name]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_a_read_only_folder_fails_cleanly(small_result, tmp_path):
+READ_ONLY_CHILD = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {plugin_dir!r})
+    import perspective_relief as pr
+    from perspective_relief import raster_io
+    result = pr.render({dem!r}, (0.0, 0.0), azimuth=0.0, image_width=61, max_distance=1000.0)
+    try:
+        pr.save(result, view={destination!r})
+        print("saved")
+    except (pr.ParameterError, raster_io.RasterError) as error:
+        print("failed:", error)
+""")
+
+
+def test_a_read_only_folder_fails_cleanly(folder, small_result, tmp_path):
+    """A folder the process may not write into: made read-only by its mode for a user; for root,
+    whom modes do not stop, a read-only bind mount of it in a mount namespace of the child's own."""
     destination = tmp_path / "view.tif"
     destination.write_bytes(b"an earlier result")
-    tmp_path.chmod(0o555)
-    try:
-        with pytest.raises(raster_io.RasterError):
-            pr.save(small_result, view=str(destination))
-    finally:
-        tmp_path.chmod(0o755)
+    if os.geteuid() != 0:
+        tmp_path.chmod(0o555)
+        try:
+            with pytest.raises(raster_io.RasterError):
+                pr.save(small_result, view=str(destination))
+        finally:
+            tmp_path.chmod(0o755)
+    else:
+        dem = plane(folder / "to_save.tif", 101, 101, -50.5 * CELL, 50.5 * CELL)
+        code = READ_ONLY_CHILD.format(plugin_dir=os.path.dirname(os.path.dirname(pr.__file__)), dem=str(dem),
+                                      destination=str(destination))
+        here = shlex.quote(str(tmp_path))
+        mount = f"mount --bind {here} {here} && mount -o remount,bind,ro {here}"
+        probe = subprocess.run(["unshare", "-m", "sh", "-c", f"{mount} && ! touch {here}/probe"],
+                               capture_output=True, text=True, timeout=60)
+        if probe.returncode != 0:
+            pytest.skip(f"no read-only bind mount here (unshare -m: {probe.stderr.strip()[-200:]}); "
+                        "test_a_path_under_a_file_fails_cleanly covers root")
+        child = subprocess.run(["unshare", "-m", "sh", "-c", f'{mount} && exec "$0" -c "$1"', sys.executable, code],
+                               capture_output=True, text=True, timeout=120)
+        assert child.returncode == 0, child.stderr[-2000:]
+        assert child.stdout.startswith("failed:") and "view.tif" in child.stdout, child.stdout + child.stderr[-2000:]
     assert destination.read_bytes() == b"an earlier result"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["view.tif"]
+
+
+def test_a_path_under_a_file_fails_cleanly(small_result, tmp_path):
+    """A destination whose folder would have to be made inside a file: refused, as root too, naming the key."""
+    blocker = tmp_path / "report.txt"
+    blocker.write_text("a file, not a folder")
+    error = raises_parameter("OUTPUT_VIEW", pr.save, small_result, view=str(blocker / "maps" / "view.tif"))
+    assert "report.txt" in str(error), str(error)
+    assert blocker.read_text() == "a file, not a folder"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.txt"]

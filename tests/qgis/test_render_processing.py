@@ -658,20 +658,18 @@ def test_two_outputs_at_one_path_are_refused(qgis_app, ridge_tif, tmp_path):
     assert re.search(r"\bOUTPUT_(VIEW|CLASSES)\b", text), text
 
 
-def test_output_in_a_missing_folder_is_created_or_named(qgis_app, ridge_tif, tmp_path):
-    from qgis.core import QgsProcessingException
-
+def test_output_in_a_missing_folder_is_created(qgis_app, ridge_tif, tmp_path):
+    """The algorithm makes the missing folders of an output path, as the API's save does."""
     view = tmp_path / "new" / "folder" / "view.tif"
     feedback = make_feedback()
     parameters = utm_parameters(ridge_tif, tmp_path, IMAGE_WIDTH=120, OUTPUT_VIEW=str(view),
                                 OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None)
-    try:
-        run_render(parameters, feedback)
-    except QgsProcessingException as error:
-        text = "\n".join([str(error), *feedback.errors])
-        assert re.search(r"\bOUTPUT_VIEW\b", text) and "Traceback" not in text, text
-    else:
-        assert view.is_file()
+    result = run_render(parameters, feedback)
+    assert result["OUTPUT_VIEW"] == str(view)
+    assert view.is_file()
+    dataset = gdal.Open(str(view))
+    assert (dataset.RasterXSize, dataset.RasterYSize) == (120, 80)
+    dataset = None
 
 
 @pytest.mark.parametrize("case", ["png-output", "dem-without-crs"])
