@@ -44,17 +44,22 @@ def available() -> dict:
     return {name: shutil.which(name) is not None for name in ("grass", "povray", "xvfb-run")}
 
 
-def setup(folder: str) -> dict:
+def setup(folder: str, observer_lonlat=None, azimuth=None) -> dict:
     """The peers' DEM (UTM 35N, 30 m), its array and grid, and the observer at a cell centre.
 
-    Uses the Lefka Ori summit view when the shared DEM exists, else the analytic scene.
+    Uses the Lefka Ori summit view when the shared DEM exists (or the observer and
+    azimuth given, on that DEM), else the analytic scene.
     """
     lefka = scenes.lefka_ori_path()
     if lefka:
         dem = scenes.warp_to_utm(lefka, os.path.join(folder, "peers_lefka_utm35n_30m.tif"), 30.0)
-        lon, lat = scenes.lefka_summit(dem).observer
+        summit = scenes.lefka_summit(dem)
+        lon, lat = observer_lonlat or summit.observer
         x, y = pyproj.Transformer.from_crs("EPSG:4326", scenes.UTM_35N, always_xy=True).transform(lon, lat)
-        azimuth, max_distance, name = 270.0, 15000.0, "lefka_summit (UTM 35N, 30 m)"
+        azimuth = summit.azimuth if azimuth is None else azimuth
+        max_distance = 15000.0
+        where = "lefka_summit" if observer_lonlat is None else f"{lon:.4f} E, {lat:.4f} N"
+        name = f"{where} (UTM 35N, 30 m)"
     else:
         dem = scenes.analytic_dem(folder)
         x, y = 520000.0, 3905000.0
@@ -352,6 +357,52 @@ def try_nviz(setup_: dict, folder: str, eye: float, bearing_deg: float, width: i
     return report
 
 
+def compare_horizon(s: dict, folder: str, repeats: int, horizon_width: int = 1200,
+                    steps=(("fine_d1.0", HORIZON_STEP, 1.0), ("fine_d0.5", HORIZON_STEP, 0.5))) -> dict:
+    """r.horizon (point mode, ``-d -c``) against our skyline on the setup view, and numpy emulations.
+
+    Each of `steps` is (tag, azimuth step in degrees, distance coefficient); a run at one azimuth
+    per column ('per_column') is added for its time. Ours renders with curvature and refraction 0
+    (r.horizon has no refraction) at `horizon_width` px; differences are peer minus ours, over the
+    columns whose skyline lies inside the image.
+    """
+    import perspective_relief as pr
+    from perspective_relief import api
+
+    x, y = s["observer"]
+    base = dict(dem=s["dem"], observer=(x, y), azimuth=s["azimuth"], max_distance=s["max_distance"])
+    bearing = grid_azimuth(s["azimuth"], x, y)
+    steps = list(steps)
+    probe = pr.render(**base, image_width=horizon_width, outputs=("classes",))
+    per_column = probe.camera.horizontal_fov / horizon_width
+    steps.append(("per_column", round(per_column, 6), 1.0))
+    horizons = run_horizon(s, folder, steps)
+    kwargs = dict(base, image_width=horizon_width, refraction=0.0)
+    ours_ref = pr.render(**kwargs, sampling=api.REFERENCE_SAMPLING)
+    ours_default = timed_render(kwargs, repeats)
+    eye = float(ours_ref.metadata["OBSERVER_GROUND_HEIGHT"]) + 1.5
+    radius = float(ours_ref.metadata["EARTH_RADIUS"])
+    columns = (ours_ref.camera.column_azimuths() - s["azimuth"] + bearing) % 360.0
+    emulated_nearest = emulated_horizon(s, columns, eye, 1.0, True, GRASS_EARTH_RADIUS)
+    emulated_bilinear = emulated_horizon(s, columns, eye, 0.05, False, radius)
+    horizon = dict(width=horizon_width, per_column_step=per_column, earth_radius_ours=radius,
+                   default_core_s=ours_default.core, default_e2e_s=ours_default.end_to_end, runs={})
+    for tag, (azimuths, elevations, seconds) in horizons.items():
+        entry = dict(seconds=seconds, directions=len(azimuths),
+                     ratio_core=seconds / ours_default.core, ratio_e2e=seconds / ours_default.end_to_end)
+        if tag != "per_column":
+            entry["vs_reference"] = compare_columns(ours_ref, peer_at_columns(ours_ref, azimuths, elevations))
+            entry["vs_default"] = compare_columns(ours_default.result,
+                                                  peer_at_columns(ours_default.result, azimuths, elevations))
+        horizon["runs"][tag] = entry
+    grass = peer_at_columns(ours_ref, *horizons[steps[0][0]][:2])
+    horizon["emulated_nearest_vs"] = steps[0][0]
+    horizon["emulated_nearest_vs_grass"] = compare_columns(ours_ref, emulated_nearest, grass)
+    horizon["emulated_nearest_vs_ours"] = compare_columns(ours_ref, emulated_nearest)
+    horizon["emulated_bilinear_vs_ours"] = compare_columns(ours_ref, emulated_bilinear)
+    return horizon
+
+
 def run_peers(folder: str, repeats: int, pov_sizes=((1200, 800), (4000, 2667)), horizon_width: int = 1200) -> dict:
     """Run every installed peer on the setup view; returns a dict of numbers and notes for the report."""
     import perspective_relief as pr
@@ -367,34 +418,7 @@ def run_peers(folder: str, repeats: int, pov_sizes=((1200, 800), (4000, 2667)), 
     report["grid_bearing"] = bearing
 
     if have["grass"]:
-        steps = [("fine_d1.0", HORIZON_STEP, 1.0), ("fine_d0.5", HORIZON_STEP, 0.5)]
-        probe = pr.render(**base, image_width=horizon_width, outputs=("classes",))
-        per_column = probe.camera.horizontal_fov / horizon_width
-        steps.append(("per_column", round(per_column, 6), 1.0))
-        horizons = run_horizon(s, folder, steps)
-        kwargs = dict(base, image_width=horizon_width, refraction=0.0)
-        ours_ref = pr.render(**kwargs, sampling=api.REFERENCE_SAMPLING)
-        ours_default = timed_render(kwargs, repeats)
-        eye = float(ours_ref.metadata["OBSERVER_GROUND_HEIGHT"]) + 1.5
-        radius = float(ours_ref.metadata["EARTH_RADIUS"])
-        columns = (ours_ref.camera.column_azimuths() - s["azimuth"] + bearing) % 360.0
-        emulated_nearest = emulated_horizon(s, columns, eye, 1.0, True, GRASS_EARTH_RADIUS)
-        emulated_bilinear = emulated_horizon(s, columns, eye, 0.05, False, radius)
-        horizon = dict(width=horizon_width, per_column_step=per_column, earth_radius_ours=radius,
-                       default_core_s=ours_default.core, default_e2e_s=ours_default.end_to_end, runs={})
-        for tag, (azimuths, elevations, seconds) in horizons.items():
-            entry = dict(seconds=seconds, directions=len(azimuths),
-                         ratio_core=seconds / ours_default.core, ratio_e2e=seconds / ours_default.end_to_end)
-            if tag != "per_column":
-                entry["vs_reference"] = compare_columns(ours_ref, peer_at_columns(ours_ref, azimuths, elevations))
-                entry["vs_default"] = compare_columns(ours_default.result,
-                                                      peer_at_columns(ours_default.result, azimuths, elevations))
-            horizon["runs"][tag] = entry
-        grass = peer_at_columns(ours_ref, *horizons["fine_d1.0"][:2])
-        horizon["emulated_nearest_vs_grass"] = compare_columns(ours_ref, emulated_nearest, grass)
-        horizon["emulated_nearest_vs_ours"] = compare_columns(ours_ref, emulated_nearest)
-        horizon["emulated_bilinear_vs_ours"] = compare_columns(ours_ref, emulated_bilinear)
-        report["horizon"] = horizon
+        report["horizon"] = compare_horizon(s, folder, repeats, horizon_width)
     else:
         report["notes"].append("GRASS is not installed: r.horizon and m.nviz.image skipped")
 
@@ -433,3 +457,48 @@ def run_peers(folder: str, repeats: int, pov_sizes=((1200, 800), (4000, 2667)), 
     else:
         report["notes"].append("xvfb-run or GRASS missing: m.nviz.image skipped")
     return report
+
+
+def main(argv=None) -> int:
+    """Print r.horizon's horizon against ours on one view (the figures bench/README.md quotes)."""
+    import argparse
+    import tempfile
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--observer", help="LON,LAT of the observer on the Lefka Ori DEM (default its summit)")
+    parser.add_argument("--azimuth", type=float, help="true azimuth of the view (default 270, due west)")
+    parser.add_argument("--step", type=float, action="append", help="r.horizon azimuth step, degrees "
+                        "(repeatable; default 0.01)")
+    parser.add_argument("--distance", type=float, action="append", help="r.horizon distance coefficient "
+                        "(repeatable; default 1.0)")
+    parser.add_argument("--width", type=int, default=1200, help="our image width, px (default 1200)")
+    args = parser.parse_args(argv)
+    if not available()["grass"]:
+        print("GRASS is not installed (apt-get install grass-core)")
+        return 1
+    observer = tuple(float(v) for v in args.observer.split(",")) if args.observer else None
+    steps = [(f"step{step:g}_d{distance:g}", step, distance)
+             for step in (args.step or [HORIZON_STEP]) for distance in (args.distance or [1.0])]
+    with tempfile.TemporaryDirectory(prefix="perspective-horizon-") as folder:
+        s = setup(folder, observer, args.azimuth)
+        horizon = compare_horizon(s, folder, 1, args.width, steps)
+    print(f"view: {s['name']}, observer {s['observer'][0]:.1f}, {s['observer'][1]:.1f} (a cell centre, raised "
+          f"1.5 m for r.horizon), true azimuth {s['azimuth']:g}, {s['max_distance'] / 1000:g} km; ours "
+          f"{args.width} px wide, 34 mm on 36 mm, curvature on, refraction 0, reference sampling")
+    print("r.horizon -d -c (peer minus ours, degrees, over the columns whose skyline is in the image):")
+    for tag, run in horizon["runs"].items():
+        versus = run.get("vs_reference")
+        if versus:
+            print(f"  {tag:>16}: {run['directions']} azimuths, {run['seconds']:.2f} s; RMS {versus['rms_deg']:.3f}, "
+                  f"max {versus['max_deg']:.3f}, mean {versus['mean_deg']:+.3f} over {versus['columns']} columns")
+    for label, key in (("numpy march, bilinear, 0.05-cell steps, vs ours", "emulated_bilinear_vs_ours"),
+                       ("numpy march, nearest cell, 1-cell steps, vs ours", "emulated_nearest_vs_ours"),
+                       (f"numpy march, nearest cell, 1-cell steps, vs r.horizon {horizon['emulated_nearest_vs']}",
+                        "emulated_nearest_vs_grass")):
+        e = horizon[key]
+        print(f"  {label}: RMS {e['rms_deg']:.4f}, max {e['max_deg']:.4f}, mean {e['mean_deg']:+.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
