@@ -11,6 +11,12 @@ SAMPLING_DEFAULTS: dict
 
 class Cancelled(RuntimeError): ...
 
+class InvalidArgument(ValueError):
+    """A rejected option: `field` is the core's option name (empty when none), `reason` what it must be."""
+
+    field: str
+    reason: str
+
 class RenderOutput(TypedDict):
     view: Optional[npt.NDArray[np.uint8]]
     distance: Optional[npt.NDArray[np.float32]]

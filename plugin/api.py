@@ -24,7 +24,7 @@ ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon")
 PROJECTIONS = ("planar", "cylindrical")
-MAX_PANORAMA = 360.0        # degrees across a cylindrical film, at most
+MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
@@ -503,8 +503,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if projection not in PROJECTIONS:
         raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}; got {projection!r}")
     if projection == "cylindrical":
-        horizontal_fov = _number("horizontal_fov", 90.0 if horizontal_fov is None else horizontal_fov, above=0,
-                                 maximum=MAX_PANORAMA)
+        horizontal_fov = _ranged("horizontal_fov",
+                                 limits.DEFAULT_HORIZONTAL_FOV if horizontal_fov is None else horizontal_fov)
         film_width = focal_length * math.radians(horizontal_fov)
     elif horizontal_fov is not None:
         raise ParameterError("horizontal_fov", "applies to a cylindrical PROJECTION; a planar film's field of "
@@ -565,7 +565,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
                                            "or give AZIMUTH instead")
     elif azimuth is not None:
-        axis = _degrees(_number("azimuth", azimuth))
+        axis = _degrees(_ranged("azimuth", azimuth))
     else:
         raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
     camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis, projection)
@@ -589,7 +589,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     if report(0.05) is False:
         raise Cancelled("render cancelled")
 
-    light = _degrees(axis - 45.0 if light_azimuth is None else _number("light_azimuth", light_azimuth))
+    light = _degrees(axis - 45.0 if light_azimuth is None else _ranged("light_azimuth", light_azimuth))
     shade = None
     shade_source = "none"
     inputs = [os.path.realpath(info.path)]
@@ -618,10 +618,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
             want_view="view" in outputs, want_distance="distance" in outputs or bool(mapping),
             want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
             progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **options)
-    except ValueError as error:
-        message = str(error)
-        key = message.split(":", 1)[0] if ":" in message else "dem"
-        raise ParameterError(CORE_KEYS.get(key, key), message.split(":", 1)[-1].strip()) from None
+    except _core.InvalidArgument as error:
+        key = error.field or "dem"
+        raise ParameterError(CORE_KEYS.get(key, key), error.reason) from None
     timings["core"] = time.perf_counter() - core_started
 
     metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,

@@ -142,6 +142,7 @@ def build_model():
         QgsProcessingParameterRasterLayer,
     )
     from qgis.PyQt.QtCore import QPointF
+    from perspective_relief.algorithms.render import number_parameter
 
     model = QgsProcessingModelAlgorithm(MODEL_NAME, MODEL_GROUP)
     model.setName(MODEL_NAME)
@@ -163,16 +164,10 @@ def build_model():
                                            45.0, False, 0.0, 90.0), 120, 300)
     add_input(QgsProcessingParameterPoint("OBSERVER", "Observer"), 520, 60)
     add_input(QgsProcessingParameterPoint("TARGET", "Target (the camera looks toward it)", optional=True), 720, 60)
-    add_input(QgsProcessingParameterNumber("AZIMUTH", "Azimuth of view, degrees from true north (instead of "
-                                           "a target)", double, None, True, -360.0, 360.0), 920, 60)
-    add_input(QgsProcessingParameterNumber("OBSERVER_HEIGHT", "Observer height above the ground (m)", double,
-                                           1.5, False, 0.0, 100000.0), 520, 220)
-    add_input(QgsProcessingParameterNumber("FOCAL_LENGTH", "Focal length (mm)", double, 34.0, False,
-                                           0.1, 100000.0), 720, 220)
-    add_input(QgsProcessingParameterNumber("IMAGE_WIDTH", "Image width (pixels)",
-                                           QgsProcessingParameterNumber.Integer, 1200, False, 1, 100000), 520, 140)
-    add_input(QgsProcessingParameterNumber("MAX_DISTANCE", "Maximum distance (m)", double, 15000.0, False,
-                                           1.0, 1000000.0), 720, 140)
+    # The render's own inputs as its parameter table defines them (perspective_relief.limits).
+    for key, x, y in (("AZIMUTH", 920, 60), ("OBSERVER_HEIGHT", 520, 220), ("FOCAL_LENGTH", 720, 220),
+                      ("IMAGE_WIDTH", 520, 140), ("MAX_DISTANCE", 720, 140)):
+        add_input(number_parameter(key), x, y)
 
     hillshade = QgsProcessingModelChildAlgorithm("native:hillshade")
     hillshade.setChildId(HILLSHADE_ID)

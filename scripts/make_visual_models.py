@@ -143,6 +143,8 @@ def build_wind_farm():
                            QgsProcessingParameterNumber, QgsProcessingParameterPoint,
                            QgsProcessingParameterRasterLayer)
 
+    from perspective_relief.algorithms.render import number_parameter
+
     model, add_input = _model("wind_farm_wireline", WIND_FARM_HELP)
     double = QgsProcessingParameterNumber.Double
     add_input(QgsProcessingParameterRasterLayer("DEM", "DEM (heights in metres)"), 120, 60)
@@ -156,12 +158,11 @@ def build_wind_farm():
                                           QgsProcessingParameterField.Numeric), 720, 220)
     add_input(QgsProcessingParameterField("LABEL_FIELD", "Label field", None, "TURBINES",
                                           QgsProcessingParameterField.Any, optional=True), 720, 300)
-    add_input(QgsProcessingParameterNumber("FOCAL_LENGTH", "Focal length (mm, on 36 x 24 mm film)", double, 75.0,
-                                           False, 0.1, 100000.0), 120, 140)
-    add_input(QgsProcessingParameterNumber("IMAGE_WIDTH", "Image width (pixels)",
-                                           QgsProcessingParameterNumber.Integer, 1600, False, 1, 100000), 320, 140)
-    add_input(QgsProcessingParameterNumber("MAX_DISTANCE", "Maximum distance (m)", double, 15000.0, False,
-                                           1.0, 1000000.0), 520, 140)
+    # The render's inputs with the ranges of its parameter table (perspective_relief.limits).
+    add_input(number_parameter("FOCAL_LENGTH", default=75.0, description="Focal length (mm, on 36 x 24 mm film)"),
+              120, 140)
+    add_input(number_parameter("IMAGE_WIDTH", default=1600), 320, 140)
+    add_input(number_parameter("MAX_DISTANCE"), 520, 140)
 
     render = _child("perspective:render", "render", "Render perspective view", 320, 420)
     for key in ("DEM", "OBSERVER", "TARGET", "FOCAL_LENGTH", "IMAGE_WIDTH", "MAX_DISTANCE"):
@@ -191,16 +192,16 @@ def build_terrain_change():
     from qgis.core import QgsProcessingModelChildParameterSource as Source
     from qgis.core import QgsProcessingParameterNumber, QgsProcessingParameterPoint, QgsProcessingParameterRasterLayer
 
+    from perspective_relief.algorithms.render import number_parameter
+
     model, add_input = _model("terrain_change", TERRAIN_CHANGE_HELP)
     double = QgsProcessingParameterNumber.Double
     add_input(QgsProcessingParameterRasterLayer("EXISTING_DEM", "DEM of the existing terrain"), 120, 60)
     add_input(QgsProcessingParameterRasterLayer("PROPOSED_DEM", "DEM of the proposed terrain"), 320, 60)
     add_input(QgsProcessingParameterPoint("OBSERVER", "Observer"), 520, 60)
     add_input(QgsProcessingParameterPoint("TARGET", "Target (the camera looks toward it)"), 720, 60)
-    add_input(QgsProcessingParameterNumber("IMAGE_WIDTH", "Image width (pixels)",
-                                           QgsProcessingParameterNumber.Integer, 1200, False, 1, 100000), 120, 140)
-    add_input(QgsProcessingParameterNumber("MAX_DISTANCE", "Maximum distance (m)", double, 15000.0, False,
-                                           1.0, 1000000.0), 320, 140)
+    add_input(number_parameter("IMAGE_WIDTH"), 120, 140)
+    add_input(number_parameter("MAX_DISTANCE"), 320, 140)
     add_input(QgsProcessingParameterNumber("TOLERANCE", "Tolerance (m)", double, 1.0, False, 0.0, 1000000.0),
               520, 140)
     for number, (child_id, dem) in enumerate((("existing", "EXISTING_DEM"), ("proposed", "PROPOSED_DEM"))):

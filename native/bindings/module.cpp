@@ -278,6 +278,21 @@ py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth,
 PYBIND11_MODULE(_core, m) {
     m.doc() = "The perspective relief renderer's C++ core.";
     py::register_exception<perspective::Cancelled>(m, "Cancelled", PyExc_RuntimeError);
+    // InvalidArgument (a ValueError) carries the rejected option's name as `field` and the rest of
+    // the message as `reason`, so that callers map it to their own parameter without parsing text.
+    static py::exception<perspective::InvalidArgument> invalid_argument(m, "InvalidArgument", PyExc_ValueError);
+    py::register_exception_translator([](std::exception_ptr thrown) {
+        try {
+            if (thrown) std::rethrow_exception(thrown);
+        } catch (const perspective::InvalidArgument& error) {
+            const std::string message = error.what();
+            const std::string& field = error.field();
+            py::object instance = py::handle(invalid_argument.ptr())(message);
+            instance.attr("field") = py::str(field);
+            instance.attr("reason") = py::str(field.empty() ? message : message.substr(field.size() + 2));
+            PyErr_SetObject(invalid_argument.ptr(), instance.ptr());
+        }
+    });
     m.attr("DISTANCE_CLASSES") = perspective::distance_classes;
     m.attr("SHADE_CLASSES") = perspective::shade_classes;
     m.attr("GAP_CLASS") = perspective::gap_class;

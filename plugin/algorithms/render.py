@@ -37,7 +37,7 @@ from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor
 
-from .. import api, palette, raster_io, styles, view_map
+from .. import api, limits, palette, raster_io, styles, view_map
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
                "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT"}
@@ -73,6 +73,21 @@ class LayerStyle(QgsProcessingLayerPostProcessorInterface):
             layer.emitStyleChanged()
             layer.legendChanged.emit()  # the layer tree rebuilds the legend in its new order
         layer.triggerRepaint()
+
+
+def number_parameter(key, tr=lambda text: text, default=None, description=None):
+    """The QgsProcessingParameterNumber of `key` from the parameter table (limits.PARAMETERS), sampling
+    defaults from the core. The shipped models declare their inputs with it too, some with a default
+    or a description of their own (the range is always the table's)."""
+    p = limits.PARAMETERS[key]
+    kind = QgsProcessingParameterNumber.Integer if p.type is int else QgsProcessingParameterNumber.Double
+    if default is None:
+        default = limits.default(key, api.SAMPLING_DEFAULTS)
+    parameter = QgsProcessingParameterNumber(key, tr(description or p.help), kind, default, p.optional,
+                                             p.minimum, p.maximum)
+    if p.advanced:
+        parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+    return parameter
 
 
 class RenderAlgorithm(QgsProcessingAlgorithm):
@@ -172,36 +187,22 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterRasterLayer(
             self.HILLSHADE, self.tr("Hillshade (0-255; computed when absent)"), optional=True))
         self.addParameter(QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer")))
-        self._number(self.OBSERVER_HEIGHT, "Observer height above the ground (m)", 1.5, 0.0, 100000.0)
+        self._number(self.OBSERVER_HEIGHT)
         self.addParameter(QgsProcessingParameterPoint(
             self.TARGET, self.tr("Target (the camera looks toward it)"), optional=True))
-        self._number(self.AZIMUTH, "Azimuth of view, degrees from true north", None,
-                     -360.0, 360.0, optional=True)
-        self._number(self.FOCAL_LENGTH, "Focal length (mm)", 34.0, 0.1, 100000.0)
-        self._number(self.FILM_WIDTH, "Film width (mm)", 36.0, 0.1, 10000.0)
-        self._number(self.FILM_HEIGHT, "Film height (mm)", 24.0, 0.1, 10000.0)
+        for key in (self.AZIMUTH, self.FOCAL_LENGTH, self.FILM_WIDTH, self.FILM_HEIGHT):
+            self._number(key)
         self.addParameter(QgsProcessingParameterEnum(
             self.PROJECTION, self.tr("Projection"), options=list(api.PROJECTIONS), defaultValue=0, optional=True))
-        self._number(self.HORIZONTAL_FOV, "Panorama width, degrees (cylindrical only; default 90)", None, 0.1,
-                     api.MAX_PANORAMA, optional=True)
-        self._number(self.IMAGE_WIDTH, "Image width (pixels)", 1200, 1, 100000, integer=True)
-        self._number(self.MAX_DISTANCE, "Maximum distance (m)", 15000.0, 1.0, 1000000.0)
+        for key in (self.HORIZONTAL_FOV, self.IMAGE_WIDTH, self.MAX_DISTANCE):
+            self._number(key)
         self.addParameter(QgsProcessingParameterBoolean(self.CURVATURE, self.tr("Earth curvature"), True))
-        self._number(self.REFRACTION, "Refraction coefficient", 0.13, -0.99, 0.99)
+        self._number(self.REFRACTION)
         self.addParameter(QgsProcessingParameterString(
             self.DISTANCE_BREAKS, self.tr("Distance breaks (m)"), "", optional=True))
-        self._number(self.LIGHT_AZIMUTH, "Light azimuth, degrees (empty: 45 left of the view)", None,
-                     -360.0, 360.0, optional=True, advanced=True)
-        # The advanced parameters are optional with defaults, so that a model need not fix their values.
-        self._number(self.LIGHT_ALTITUDE, "Light altitude, degrees", 45.0, 0.0, 90.0,
-                     optional=True, advanced=True)
-        defaults = api.SAMPLING_DEFAULTS
-        self._number(self.SAMPLING_GROWTH, "Sampling: step growth (pixel angles)",
-                     defaults["growth_pixels"], 0.01, 100.0, optional=True, advanced=True)
-        self._number(self.SAMPLING_MIN_STEP, "Sampling: minimum step (m)", defaults["min_step"], 0.001, 10000.0,
-                     optional=True, advanced=True)
-        self._number(self.SAMPLING_MAX_STEP, "Sampling: maximum step, in DEM cells", defaults["max_step_cells"],
-                     0.01, 100.0, optional=True, advanced=True)
+        for key in (self.LIGHT_AZIMUTH, self.LIGHT_ALTITUDE, self.SAMPLING_GROWTH, self.SAMPLING_MIN_STEP,
+                    self.SAMPLING_MAX_STEP):
+            self._number(key)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
@@ -226,13 +227,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             self.OUTPUT_HORIZON_CSV, self.tr("Horizon as CSV"), self.tr("CSV files (*.csv)"), optional=True,
             createByDefault=False))
 
-    def _number(self, key, description, default, minimum, maximum, optional=False, integer=False,
-                advanced=False):
-        kind = QgsProcessingParameterNumber.Integer if integer else QgsProcessingParameterNumber.Double
-        parameter = QgsProcessingParameterNumber(key, self.tr(description), kind, default, optional, minimum, maximum)
-        if advanced:
-            parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-        self.addParameter(parameter)
+    def _number(self, key):
+        """Adds the number parameter `key` as the parameter table (limits.PARAMETERS) defines it."""
+        self.addParameter(number_parameter(key, self.tr))
 
     def prepareAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)

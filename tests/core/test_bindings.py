@@ -79,6 +79,17 @@ def test_invalid_parameters_raise_value_error(key, value, name):
         render(**{key: value})
 
 
+@pytest.mark.parametrize("key, value", [("max_distance", 0.0), ("min_step", 0.0), ("film_width", -1.0),
+                                        ("focal_length", -1.0)])
+def test_a_rejected_option_carries_its_name_and_reason(key, value):
+    with pytest.raises(_core.InvalidArgument) as caught:
+        render(**{key: value})
+    assert isinstance(caught.value, ValueError)
+    assert caught.value.field == key
+    assert str(caught.value) == f"{key}: {caught.value.reason}"
+    assert caught.value.reason and not caught.value.reason.startswith(key)
+
+
 def test_observer_on_nodata_is_refused():
     dem = flat()
     dem[50, 50] = np.nan

@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "perspective/camera.hpp"
@@ -84,10 +85,27 @@ struct Summary {
     int levels = 1;               // levels of detail built (1: the DEM alone)
 };
 
-// A rejected argument. The message names the field and says what it must be.
+// A rejected argument. The message is "field: what it must be"; field() is the
+// option's name (the text before the first ": ", when that is a name), or empty.
 class InvalidArgument : public std::invalid_argument {
 public:
-    using std::invalid_argument::invalid_argument;
+    explicit InvalidArgument(const std::string& message)
+        : std::invalid_argument(message), field_(field_of(message)) {}
+
+    const std::string& field() const { return field_; }
+
+private:
+    static std::string field_of(const std::string& message) {
+        const std::size_t end = message.find(": ");
+        if (end == std::string::npos || end == 0) return {};
+        for (std::size_t i = 0; i < end; ++i) {
+            const char c = message[i];
+            if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_')) return {};
+        }
+        return message.substr(0, end);
+    }
+
+    std::string field_;
 };
 
 // Thrown when the progress sink asked to stop.
