@@ -12,8 +12,8 @@ Scenes:
 The valley observer stands at Vrysses (75 m) in the Apokoronas valley and looks
 south-west at Pachnes (2444 m in SRTM), 16.7 km away; the render shows the high
 peaks as the skyline, 8 to 17 km off. The Omalos plateau (23.90 E, 35.33 N),
-looking toward 24.08 E, 35.29 N, was tried first and rejected: its own rim hides
-the peaks, so the skyline there is only 2 to 3 km away. The summit observer
+looking toward 24.08 E, 35.29 N, is not a scene: its own rim hides the peaks,
+so the skyline there is only 2 to 3 km away. The summit observer
 stands on the 2211 m top at 24.1161 E, 35.2981 N and looks due west across the
 high range toward Pachnes, out to the paper's 15 km.
 """

@@ -278,7 +278,7 @@ def small_flat(folder):
 def test_a_reach_beyond_the_dem_shows_sky_past_its_edge(small_flat, reach, sampling):
     started = time.perf_counter()
     result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=reach, image_width=201, sampling=sampling)
-    # The frame map and the march end at the DEM, whatever the reach (1e7 m once took gigabytes).
+    # The frame map and the march end at the DEM, whatever the reach (a lattice out to 1e7 m would take gigabytes).
     assert time.perf_counter() - started < 5.0
     edge = exit_distance(result, -50.5 * CELL, 50.5 * CELL, -50.5 * CELL, 50.5 * CELL)
     expected = plane_horizon(result, 1.5, reach, slope=(0.0, 0.0), edge=edge)

@@ -191,7 +191,7 @@ def test_the_view_keeps_the_papers_palette_and_the_classes_get_a_perceptual_ramp
     steps = np.linalg.norm(np.diff(lab(ramp), axis=0), axis=1)
     assert steps.min() >= 9.0, f"neighbouring classes only {steps.min():.1f} CIELAB units apart"
     assert np.all(np.diff(lightness) > 0), "the ramp's lightness does not rise from near to far"
-    # The view's own mid-shade classes, which the classes layer used to take, are far closer.
+    # The view's own mid-shade classes, which the classes layer does not take, are far closer.
     table = palette.build_palette()
     mid = table[16 * palette.MID_SHADE:16 * palette.MID_SHADE + 16]
     assert np.linalg.norm(np.diff(lab(mid), axis=0), axis=1).min() < 4.0
