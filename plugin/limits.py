@@ -22,7 +22,8 @@ class Parameter:
     default: float | None      # None: none (optional), or the core's (see sampling_option)
     minimum: float
     maximum: float
-    help: str                  # the description in the dialog, and the end of a range error
+    help: str                  # the label in the dialog (kept short: the dialog is 1100 px wide), and
+                               # the end of a range error
     optional: bool = False     # may be left empty in Processing
     advanced: bool = False     # shown under Advanced parameters
     sampling_option: str = ""  # the core's sampling option it sets, whose default is the core's
@@ -31,7 +32,7 @@ class Parameter:
 PARAMETERS = {p.key: p for p in (
     Parameter("OBSERVER_HEIGHT", float, 1.5, 0.0, 100000.0, "Observer height above the ground (m)"),
     Parameter("AZIMUTH", float, None, -360.0, 360.0,
-              "Azimuth of view, degrees from true north (instead of a target)", optional=True),
+              "Azimuth of view, degrees from true north", optional=True),
     Parameter("FOCAL_LENGTH", float, 34.0, 0.1, 100000.0, "Focal length (mm)"),
     Parameter("FILM_WIDTH", float, 36.0, 0.1, 10000.0, "Film width (mm)"),
     Parameter("FILM_HEIGHT", float, 24.0, 0.1, 10000.0, "Film height (mm)"),
@@ -41,13 +42,11 @@ PARAMETERS = {p.key: p for p in (
     Parameter("MAX_DISTANCE", float, 15000.0, 0.1, 10000000.0, "Maximum distance (m)"),
     Parameter("REFRACTION", float, 0.13, -0.99, 0.99, "Refraction coefficient"),
     Parameter("LIGHT_AZIMUTH", float, None, -360.0, 360.0,
-              "Light azimuth of the computed hillshade, degrees (empty: 45 left of the view)",
-              optional=True, advanced=True),
+              "Light azimuth, degrees (empty: 45 left of the view)", optional=True, advanced=True),
     # The advanced parameters are optional with defaults, so that a model need not fix their values.
-    Parameter("LIGHT_ALTITUDE", float, 45.0, 0.0, 90.0, "Light altitude of the computed hillshade, degrees",
-              optional=True, advanced=True),
+    Parameter("LIGHT_ALTITUDE", float, 45.0, 0.0, 90.0, "Light altitude, degrees", optional=True, advanced=True),
     Parameter("SAMPLING_GROWTH", float, None, 0.01, 100.0,
-              "Sampling: step growth, in pixel angles times the distance", optional=True, advanced=True,
+              "Sampling: step growth (pixel angles)", optional=True, advanced=True,
               sampling_option="growth_pixels"),
     Parameter("SAMPLING_MIN_STEP", float, None, 0.001, 10000.0, "Sampling: minimum step (m)",
               optional=True, advanced=True, sampling_option="min_step"),

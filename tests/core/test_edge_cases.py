@@ -230,12 +230,17 @@ def test_azimuths_0_and_minus_0_are_one_view_and_359_999_is_a_thousandth_of_a_de
     assert np.max(np.abs(almost.skyline - north.skyline)) < 0.05
 
 
-@pytest.mark.parametrize("azimuth, expected", [(-1e-20, "0.000000"), (360.0, "0.000000"), (720.5, "0.500000"),
+@pytest.mark.parametrize("azimuth, expected", [(-1e-20, "0.000000"), (360.0, "0.000000"), (-359.5, "0.500000"),
                                                (-90.0, "270.000000")])
 def test_azimuths_are_recorded_in_0_to_360(tilted, azimuth, expected):
     result = pr.render(tilted, (0.0, 0.0), azimuth=azimuth, image_width=61, max_distance=1000.0)
     assert result.metadata["AZIMUTH"] == expected
     assert 0.0 <= result.camera.azimuth < 360.0
+
+
+def test_an_azimuth_beyond_a_turn_is_refused_as_in_processing(tilted):
+    error = raises_parameter("AZIMUTH", pr.render, tilted, (0.0, 0.0), azimuth=720.5, image_width=61)
+    assert "give a value from -360 to 360" in str(error)
 
 
 # --- lenses --------------------------------------------------------------------------------------------
