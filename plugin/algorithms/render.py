@@ -75,6 +75,21 @@ class LayerStyle(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
+def number_parameter(key, tr=lambda text: text, default=None, description=None):
+    """The QgsProcessingParameterNumber of `key` from the parameter table (limits.PARAMETERS), sampling
+    defaults from the core. The shipped models declare their inputs with it too, some with a default
+    or a description of their own (the range is always the table's)."""
+    p = limits.PARAMETERS[key]
+    kind = QgsProcessingParameterNumber.Integer if p.type is int else QgsProcessingParameterNumber.Double
+    if default is None:
+        default = limits.default(key, api.SAMPLING_DEFAULTS)
+    parameter = QgsProcessingParameterNumber(key, tr(description or p.help), kind, default, p.optional,
+                                             p.minimum, p.maximum)
+    if p.advanced:
+        parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+    return parameter
+
+
 class RenderAlgorithm(QgsProcessingAlgorithm):
     """Render a perspective view of a DEM from an observer toward a target."""
 
@@ -181,29 +196,22 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         self.addParameter(QgsProcessingParameterRasterLayer(
             self.HILLSHADE, self.tr("Hillshade (0-255; computed when absent)"), optional=True))
         self.addParameter(QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer")))
-        self._number(self.OBSERVER_HEIGHT, 1.5)
+        self._number(self.OBSERVER_HEIGHT)
         self.addParameter(QgsProcessingParameterPoint(
             self.TARGET, self.tr("Target (the camera looks toward it)"), optional=True))
-        self._number(self.AZIMUTH, None, optional=True)
-        self._number(self.FOCAL_LENGTH, 34.0)
-        self._number(self.FILM_WIDTH, 36.0)
-        self._number(self.FILM_HEIGHT, 24.0)
+        for key in (self.AZIMUTH, self.FOCAL_LENGTH, self.FILM_WIDTH, self.FILM_HEIGHT):
+            self._number(key)
         self.addParameter(QgsProcessingParameterEnum(
             self.PROJECTION, self.tr("Projection"), options=list(api.PROJECTIONS), defaultValue=0, optional=True))
-        self._number(self.HORIZONTAL_FOV, None, optional=True)
-        self._number(self.IMAGE_WIDTH, 1200, integer=True)
-        self._number(self.MAX_DISTANCE, 15000.0)
+        for key in (self.HORIZONTAL_FOV, self.IMAGE_WIDTH, self.MAX_DISTANCE):
+            self._number(key)
         self.addParameter(QgsProcessingParameterBoolean(self.CURVATURE, self.tr("Earth curvature"), True))
-        self._number(self.REFRACTION, 0.13)
+        self._number(self.REFRACTION)
         self.addParameter(QgsProcessingParameterString(
             self.DISTANCE_BREAKS, self.tr("Distance breaks (m)"), "", optional=True))
-        self._number(self.LIGHT_AZIMUTH, None, optional=True, advanced=True)
-        # The advanced parameters are optional with defaults, so that a model need not fix their values.
-        self._number(self.LIGHT_ALTITUDE, 45.0, optional=True, advanced=True)
-        defaults = api.SAMPLING_DEFAULTS
-        self._number(self.SAMPLING_GROWTH, defaults["growth_pixels"], optional=True, advanced=True)
-        self._number(self.SAMPLING_MIN_STEP, defaults["min_step"], optional=True, advanced=True)
-        self._number(self.SAMPLING_MAX_STEP, defaults["max_step_cells"], optional=True, advanced=True)
+        for key in (self.LIGHT_AZIMUTH, self.LIGHT_ALTITUDE, self.SAMPLING_GROWTH, self.SAMPLING_MIN_STEP,
+                    self.SAMPLING_MAX_STEP):
+            self._number(key)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
@@ -233,14 +241,9 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
             self.OUTPUT_HORIZON_CSV, self.tr("Horizon as CSV"), self.tr("CSV files (*.csv)"), optional=True,
             createByDefault=False))
 
-    def _number(self, key, default, optional=False, integer=False, advanced=False):
-        """A numeric parameter with the description and range of limits.NUMBERS, which the API enforces too."""
-        description, minimum, maximum = limits.NUMBERS[key]
-        kind = QgsProcessingParameterNumber.Integer if integer else QgsProcessingParameterNumber.Double
-        parameter = QgsProcessingParameterNumber(key, self.tr(description), kind, default, optional, minimum, maximum)
-        if advanced:
-            parameter.setFlags(parameter.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
-        self.addParameter(parameter)
+    def _number(self, key):
+        """Adds the number parameter `key` as the parameter table (limits.PARAMETERS) defines it."""
+        self.addParameter(number_parameter(key, self.tr))
 
     def prepareAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         # QGIS 3.22 reports an exception raised here only to the feedback: processing.run then raises

@@ -15,6 +15,7 @@ import hashlib
 import math
 import os
 import re
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -229,12 +230,17 @@ def test_azimuths_0_and_minus_0_are_one_view_and_359_999_is_a_thousandth_of_a_de
     assert np.max(np.abs(almost.skyline - north.skyline)) < 0.05
 
 
-@pytest.mark.parametrize("azimuth, expected", [(-1e-20, "0.000000"), (360.0, "0.000000"), (720.5, "0.500000"),
+@pytest.mark.parametrize("azimuth, expected", [(-1e-20, "0.000000"), (360.0, "0.000000"), (-359.5, "0.500000"),
                                                (-90.0, "270.000000")])
 def test_azimuths_are_recorded_in_0_to_360(tilted, azimuth, expected):
     result = pr.render(tilted, (0.0, 0.0), azimuth=azimuth, image_width=61, max_distance=1000.0)
     assert result.metadata["AZIMUTH"] == expected
     assert 0.0 <= result.camera.azimuth < 360.0
+
+
+def test_an_azimuth_beyond_a_turn_is_refused_as_in_processing(tilted):
+    error = raises_parameter("AZIMUTH", pr.render, tilted, (0.0, 0.0), azimuth=720.5, image_width=61)
+    assert "give a value from -360 to 360" in str(error)
 
 
 # --- lenses --------------------------------------------------------------------------------------------
@@ -277,7 +283,7 @@ def small_flat(folder):
 def test_a_reach_beyond_the_dem_shows_sky_past_its_edge(small_flat, reach, sampling):
     started = time.perf_counter()
     result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=reach, image_width=201, sampling=sampling)
-    # The frame map and the march end at the DEM, whatever the reach (1e7 m once took gigabytes).
+    # The frame map and the march end at the DEM, whatever the reach (a lattice out to 1e7 m would take gigabytes).
     assert time.perf_counter() - started < 5.0
     edge = exit_distance(result, -50.5 * CELL, 50.5 * CELL, -50.5 * CELL, 50.5 * CELL)
     expected = plane_horizon(result, 1.5, reach, slope=(0.0, 0.0), edge=edge)
@@ -722,15 +728,56 @@ def test_a_failing_write_leaves_the_file_there_unchanged_and_no_temporary_files(
     assert sorted(p.name for p in tmp_path.iterdir()) == [destination.name]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_a_read_only_folder_fails_cleanly(small_result, tmp_path):
+READ_ONLY_CHILD = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {plugin_dir!r})
+    import perspective_relief as pr
+    from perspective_relief import raster_io
+    result = pr.render({dem!r}, (0.0, 0.0), azimuth=0.0, image_width=61, max_distance=1000.0)
+    try:
+        pr.save(result, view={destination!r})
+        print("saved")
+    except (pr.ParameterError, raster_io.RasterError) as error:
+        print("failed:", error)
+""")
+
+
+def test_a_read_only_folder_fails_cleanly(folder, small_result, tmp_path):
+    """A folder the process may not write into: made read-only by its mode for a user; for root,
+    whom modes do not stop, a read-only bind mount of it in a mount namespace of the child's own."""
     destination = tmp_path / "view.tif"
     destination.write_bytes(b"an earlier result")
-    tmp_path.chmod(0o555)
-    try:
-        with pytest.raises(raster_io.RasterError):
-            pr.save(small_result, view=str(destination))
-    finally:
-        tmp_path.chmod(0o755)
+    if os.geteuid() != 0:
+        tmp_path.chmod(0o555)
+        try:
+            with pytest.raises(raster_io.RasterError):
+                pr.save(small_result, view=str(destination))
+        finally:
+            tmp_path.chmod(0o755)
+    else:
+        dem = plane(folder / "to_save.tif", 101, 101, -50.5 * CELL, 50.5 * CELL)
+        code = READ_ONLY_CHILD.format(plugin_dir=os.path.dirname(os.path.dirname(pr.__file__)), dem=str(dem),
+                                      destination=str(destination))
+        here = shlex.quote(str(tmp_path))
+        mount = f"mount --bind {here} {here} && mount -o remount,bind,ro {here}"
+        probe = subprocess.run(["unshare", "-m", "sh", "-c", f"{mount} && ! touch {here}/probe"],
+                               capture_output=True, text=True, timeout=60)
+        if probe.returncode != 0:
+            pytest.skip(f"no read-only bind mount here (unshare -m: {probe.stderr.strip()[-200:]}); "
+                        "test_a_path_under_a_file_fails_cleanly covers root")
+        child = subprocess.run(["unshare", "-m", "sh", "-c", f'{mount} && exec "$0" -c "$1"', sys.executable, code],
+                               capture_output=True, text=True, timeout=120)
+        assert child.returncode == 0, child.stderr[-2000:]
+        assert child.stdout.startswith("failed:") and "view.tif" in child.stdout, child.stdout + child.stderr[-2000:]
     assert destination.read_bytes() == b"an earlier result"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["view.tif"]
+
+
+def test_a_path_under_a_file_fails_cleanly(small_result, tmp_path):
+    """A destination whose folder would have to be made inside a file: refused, as root too, naming the key."""
+    blocker = tmp_path / "report.txt"
+    blocker.write_text("a file, not a folder")
+    error = raises_parameter("OUTPUT_VIEW", pr.save, small_result, view=str(blocker / "maps" / "view.tif"))
+    assert "report.txt" in str(error), str(error)
+    assert blocker.read_text() == "a file, not a folder"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.txt"]
