@@ -34,18 +34,22 @@ def sparse_dem(path, n):
 
 
 def test_a_dem_window_too_large_for_memory_is_refused_without_a_traceback(tmp_path):
-    n = 80000  # a 1 m DEM; 40 km of reach reads an 80000 x 40000 window
+    # A 1 m DEM; 40 km of reach reads an 80000 x 40000 window. The view alone would be read by levels of
+    # detail (a few million cells), but the footprint maps every cell of the full-resolution window.
+    n = 80000
     dem = sparse_dem(tmp_path / "huge.tif", n)
     result = run([f"DEM={dem}", f"OBSERVER={500000 + n / 2},{4400000 + n / 2} [EPSG:{terrain.EPSG}]", "AZIMUTH=0",
                   "MAX_DISTANCE=40000", "IMAGE_WIDTH=400", f"OUTPUT_VIEW={tmp_path / 'view.tif'}",
-                  f"OUTPUT_DISTANCE={tmp_path / 'distance.tif'}", f"OUTPUT_CLASSES={tmp_path / 'classes.tif'}"],
+                  f"OUTPUT_DISTANCE={tmp_path / 'distance.tif'}", f"OUTPUT_CLASSES={tmp_path / 'classes.tif'}",
+                  f"OUTPUT_FOOTPRINT={tmp_path / 'footprint.tif'}"],
                  address_space=8_000_000 * 1024)
     text = result.stdout + result.stderr
     assert result.returncode != 0, text[-3000:]
     assert "MAX_DISTANCE: the DEM window this view reads" in text, text[-3000:]
     assert "shorten MAX_DISTANCE, use a coarser DEM" in text, text[-3000:]
     assert "Traceback" not in text and "MemoryError" not in text, text[-3000:]
-    assert not any(p.name.endswith(("view.tif", "distance.tif", "classes.tif")) for p in tmp_path.iterdir())
+    assert not any(p.name.endswith(("view.tif", "distance.tif", "classes.tif", "footprint.tif"))
+                   for p in tmp_path.iterdir())
 
 
 def test_a_read_only_output_is_refused_without_a_traceback(tmp_path):
