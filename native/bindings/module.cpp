@@ -89,6 +89,19 @@ perspective::Projection projection_of(const std::string& name) {
     throw py::value_error("projection must be 'planar' or 'cylindrical'; got '" + name + "'");
 }
 
+// The camera of the bindings' arguments: millimetres, pixels, and the azimuth in degrees.
+perspective::Camera camera_of(double focal_length, double film_width, int image_width, int image_height,
+                              double azimuth, const std::string& projection) {
+    perspective::Camera camera;
+    camera.focal_length_mm = focal_length;
+    camera.film_width_mm = film_width;
+    camera.image_width = image_width;
+    camera.image_height = image_height;
+    camera.azimuth = azimuth * degrees;
+    camera.projection = projection_of(projection);
+    return camera;
+}
+
 perspective::FrameMap frame_map_of(const py::array_t<double>& map_col, const py::array_t<double>& map_row,
                                    std::pair<double, double> map_origin, double map_step) {
     if (map_col.shape(0) != map_row.shape(0) || map_col.shape(1) != map_row.shape(1)) {
@@ -165,13 +178,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
         throw py::value_error("image_width and image_height must be at least 1");
     }
 
-    perspective::Camera camera;
-    camera.focal_length_mm = focal_length;
-    camera.film_width_mm = film_width;
-    camera.image_width = image_width;
-    camera.image_height = image_height;
-    camera.azimuth = azimuth * degrees;
-    camera.projection = projection_of(projection);
+    const perspective::Camera camera = camera_of(focal_length, film_width, image_width, image_height, azimuth, projection);
 
     perspective::Options options;
     options.observer_height = observer_height;
@@ -328,13 +335,7 @@ py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::
         throw py::value_error("classes must be image_height x image_width");
     }
     if (breaks.size() != perspective::distance_classes - 1) throw py::value_error("breaks must hold 15 distances");
-    perspective::Camera camera;
-    camera.focal_length_mm = focal_length;
-    camera.film_width_mm = film_width;
-    camera.image_width = image_width;
-    camera.image_height = image_height;
-    camera.azimuth = azimuth * degrees;
-    camera.projection = projection_of(projection);
+    const perspective::Camera camera = camera_of(focal_length, film_width, image_width, image_height, azimuth, projection);
     perspective::NodeLattice lattice;
     lattice.x = lattice_x.data();
     lattice.y = lattice_y.data();

@@ -1422,8 +1422,60 @@ double observer_ground(const Grid& dem, const FrameMap& map, int col0, int row0,
 }
 
 // Renders the scene set up by render or render_levels (eye, levels and frame set).
+// The highest known height of the grids scanned, and whether any of them holds nodata.
+struct HeightScan {
+    float top = -std::numeric_limits<float>::infinity();
+    bool nodata = false;
+
+    void add(const Grid& grid) {
+        const std::size_t cells = static_cast<std::size_t>(grid.rows) * grid.cols;
+        for (std::size_t k = 0; k < cells; ++k) {
+            const float z = grid.data[k];
+            if (std::isfinite(z)) {
+                top = std::max(top, z);
+            } else {
+                nodata = true;
+            }
+        }
+    }
+};
+
+// The grid the max levels are built from: `grid` itself, or with nodata a copy in `storage`
+// where each nodata node is the highest known height, so that the shortcuts (skips, early
+// exit, crest tests) never pass over nodata that could hide a view.
+Grid max_level_base(const Grid& grid, const HeightScan& scan, std::vector<float>& storage) {
+    if (!scan.nodata) return grid;
+    storage.assign(grid.data, grid.data + static_cast<std::size_t>(grid.rows) * grid.cols);
+    for (float& z : storage) {
+        if (!std::isfinite(z)) z = scan.top;
+    }
+    Grid base = grid;
+    base.data = storage.data();
+    return base;
+}
+
+// What render and render_levels set alike in the scene: the geometry, the outputs, the eye
+// and the nodata height; the caller adds the levels and the sampling.
+Scene common_scene(const FrameMap& map, const Camera& camera, const Options& options, const Outputs& outputs,
+                   double ground, const HeightScan& scan, int frame_cols, int frame_rows) {
+    Scene scene;
+    scene.map = &map;
+    scene.camera = &camera;
+    scene.options = &options;
+    scene.outputs = &outputs;
+    scene.eye = ground + options.observer_height;
+    scene.nodata_top = scan.nodata ? static_cast<double>(scan.top) : NAN;
+    scene.frame_cols = frame_cols;
+    scene.frame_rows = frame_rows;
+    return scene;
+}
+
 Summary render_scene(const Scene& scene, double ground, const Camera& camera, const Options& options,
                      const Outputs& outputs, Progress& progress) {
+    if (outputs.profile) {
+        outputs.profile->distance.assign(camera.image_width, {});
+        outputs.profile->tangent.assign(camera.image_width, {});
+    }
     Summary summary;
     summary.ground_height = ground;
     summary.levels = scene.dem->levels();
@@ -1552,54 +1604,25 @@ Summary render_scene(const Scene& scene, double ground, const Camera& camera, co
 Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
                const Options& options, const Outputs& outputs, Progress& progress) {
     validate(dem, shade, map, camera, options, outputs);
-    if (outputs.profile) {
-        outputs.profile->distance.assign(camera.image_width, {});
-        outputs.profile->tangent.assign(camera.image_width, {});
-    }
     const double ground = observer_ground(dem, map, 0, 0, dem.cols, dem.rows);
 
     const Pyramid dem_levels(dem, Reduce::Mean, levels_within_reach(options, camera));
     Pyramid shade_levels;
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
-    // With nodata, the max levels take each nodata node as the highest known height, so that the
-    // shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
-    float known_top = -std::numeric_limits<float>::infinity();
-    bool nodata = false;
-    const std::size_t cells = static_cast<std::size_t>(dem.rows) * dem.cols;
-    for (std::size_t k = 0; k < cells; ++k) {
-        const float z = dem.data[k];
-        if (std::isfinite(z)) {
-            known_top = std::max(known_top, z);
-        } else {
-            nodata = true;
-        }
-    }
+    HeightScan scan;
+    scan.add(dem);
     std::vector<float> filled;
-    Grid highest_base = dem;
-    if (nodata) {
-        filled.assign(dem.data, dem.data + cells);
-        for (float& z : filled) {
-            if (!std::isfinite(z)) z = known_top;
-        }
-        highest_base.data = filled.data();
-    }
     Pyramid highest;
-    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
+    if (options.early_exit || options.refine_peaks) {
+        highest = Pyramid(max_level_base(dem, scan, filled), Reduce::Max, max_levels);
+    }
 
     const Sampling sampling(options, camera, map, dem_levels.levels());
-    Scene scene;
+    Scene scene = common_scene(map, camera, options, outputs, ground, scan, dem.cols, dem.rows);
     scene.sampling = &sampling;
     scene.dem = &dem_levels;
     scene.shade = outputs.view ? &shade_levels : nullptr;
     scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
-    scene.map = &map;
-    scene.camera = &camera;
-    scene.options = &options;
-    scene.outputs = &outputs;
-    scene.eye = ground + options.observer_height;
-    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
-    scene.frame_cols = dem.cols;
-    scene.frame_rows = dem.rows;
     return render_scene(scene, ground, camera, options, outputs, progress);
 }
 
@@ -1619,63 +1642,32 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
                     "shade: every level of the hillshade must have the shape of the DEM's");
         }
     }
-    if (outputs.profile) {
-        outputs.profile->distance.assign(camera.image_width, {});
-        outputs.profile->tangent.assign(camera.image_width, {});
-    }
     const double ground = observer_ground(dem.level(0), map, dem.origin_col(0), dem.origin_row(0), frame_cols, frame_rows);
     // The levels are read, not built: exact max levels exist only for level 0, built from it, so the
     // shortcuts that need an upper bound of the terrain (skips of hidden stretches, early exit, the
     // crest tests) work on level 0's reads only; beyond, every bound is +inf (nothing is skipped, no
     // column stops early, every sampled crest near the skyline is located). With nodata, the highest
     // known height is taken over all levels, and stands in for nodata in the max levels.
-    float known_top = -std::numeric_limits<float>::infinity();
-    bool nodata = false;
-    for (int k = 0; k < dem.levels(); ++k) {
-        const Grid& grid = dem.level(k);
-        const std::size_t cells = static_cast<std::size_t>(grid.rows) * grid.cols;
-        for (std::size_t i = 0; i < cells; ++i) {
-            const float z = grid.data[i];
-            if (std::isfinite(z)) {
-                known_top = std::max(known_top, z);
-            } else {
-                nodata = true;
-            }
-        }
-    }
+    HeightScan scan;
+    for (int k = 0; k < dem.levels(); ++k) scan.add(dem.level(k));
     Sampling sampling(options, camera, map, dem.levels());
     for (int k = 0; k < dem.levels(); ++k) {
         sampling.origin_col[k] = dem.origin_col(k);
         sampling.origin_row[k] = dem.origin_row(k);
     }
-    Scene scene;
+    std::vector<float> filled;
+    Pyramid highest;
+    if (options.early_exit || options.refine_peaks) {
+        highest = Pyramid(max_level_base(dem.level(0), scan, filled), Reduce::Max, max_levels);
+    }
+    Scene scene = common_scene(map, camera, options, outputs, ground, scan, frame_cols, frame_rows);
     scene.sampling = &sampling;
     scene.dem = &dem;
     scene.shade = outputs.view ? shade : nullptr;
-    const Grid& base = dem.level(0);
-    std::vector<float> filled;
-    Grid highest_base = base;
-    if (nodata) {
-        filled.assign(base.data, base.data + static_cast<std::size_t>(base.rows) * base.cols);
-        for (float& z : filled) {
-            if (!std::isfinite(z)) z = known_top;
-        }
-        highest_base.data = filled.data();
-    }
-    Pyramid highest;
-    if (options.early_exit || options.refine_peaks) highest = Pyramid(highest_base, Reduce::Max, max_levels);
     scene.highest = options.early_exit || options.refine_peaks ? &highest : nullptr;
     scene.highest_level0_only = true;
     scene.highest_col0 = dem.origin_col(0);
     scene.highest_row0 = dem.origin_row(0);
-    scene.map = &map;
-    scene.camera = &camera;
-    scene.options = &options;
-    scene.outputs = &outputs;
-    scene.eye = ground + options.observer_height;
-    scene.nodata_top = nodata ? static_cast<double>(known_top) : NAN;
-    scene.frame_cols = frame_cols;
-    scene.frame_rows = frame_rows;
     return render_scene(scene, ground, camera, options, outputs, progress);
 }
 
