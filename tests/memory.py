@@ -1,4 +1,13 @@
-"""Memory of the test process, for the load tests."""
+"""Memory of the test process, for the load tests, and the mark for tests that limit it."""
+import os
+
+import pytest
+
+# AddressSanitizer maps terabytes of shadow memory, so a child under a limit on the address space
+# cannot start under it (``make test-sanitize`` preloads the runtime).
+needs_address_space_limit = pytest.mark.skipif(
+    "libasan" in os.environ.get("LD_PRELOAD", ""),
+    reason="AddressSanitizer's shadow memory cannot run under a limit on the address space")
 
 
 def rss():

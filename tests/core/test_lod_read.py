@@ -14,6 +14,7 @@ import pytest
 from osgeo import gdal, osr
 
 from perspective_relief import api, levels
+from tests.memory import needs_address_space_limit
 
 LEFKA_ORI = "crete_lefka_ori_srtm1/lefka_ori_srtm1_35.15-35.50N_23.75-24.30E.tif"
 SUMMIT = (24.1161, 35.2981)  # 2211 m, looking north-north-east over the range to the coast
@@ -139,6 +140,7 @@ def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_til
     assert len(opened_tiles) < 0.8 * len(tiles)
 
 
+@needs_address_space_limit
 def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems, tmp_path):
     """A VRT repeating one tile 60 x 60 times, with overviews (the VRT's own, made of the tile's):
     48000 x 48000 cells at 2 m, 9 GB as float32, rendered over 40 km with the address space

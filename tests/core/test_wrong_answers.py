@@ -17,6 +17,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from perspective_relief import api, outputs, raster_io
+from tests.memory import needs_address_space_limit
 from tests.rasters import write_geotiff
 
 PLUGIN_DIR = os.path.dirname(os.path.dirname(pr.__file__))
@@ -439,8 +440,7 @@ def sparse_dem(path, n):
     return str(path)
 
 
-@pytest.mark.skipif("libasan" in os.environ.get("LD_PRELOAD", ""),
-                    reason="AddressSanitizer's shadow memory cannot run under a limit on the address space")
+@needs_address_space_limit
 def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path):
     n = 60000  # a 60000 x 40000 window of Float32: 9 GiB and more to render
     dem = sparse_dem(tmp_path / "huge.tif", n)
