@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <thread>
+#include <vector>
 
 namespace perspective {
 namespace {
@@ -18,73 +20,127 @@ int interval(const double* v, int n, double t) {
     return std::clamp(i, 0, n - 2);
 }
 
-// The tangent of the highest terrain of column k nearer than d; -inf where there is none.
-double highest_before(const ProfileView& p, int k, double d) {
-    const double* first = p.distance + p.offsets[k];
-    const double* last = p.distance + p.offsets[k + 1];
-    const double* it = std::lower_bound(first, last, d);  // first entry at d or beyond
-    if (it == first) return -INFINITY;
-    return p.tangent[(it - p.distance) - 1];
+}  // namespace
+
+double ProfileCursor::highest_before(int k, double d) {
+    const double* first = p_.distance + p_.offsets[k];
+    const std::int64_t n = p_.offsets[k + 1] - p_.offsets[k];
+    std::int64_t lo = 0, hi = n;  // the count of entries below d lies in [lo, hi]
+    const std::int64_t h = std::min<std::int64_t>(at_[k], n);
+    if (h < n && first[h] < d) {  // forward from h: entries h .. lo - 1 are below d
+        std::int64_t step = 1;
+        lo = h + 1;
+        while (lo + step - 1 < n && first[lo + step - 1] < d) {
+            lo += step;
+            step *= 2;
+        }
+        hi = std::min(n, lo + step - 1);
+    } else if (h > 0 && first[h - 1] >= d) {  // backward from h: entries hi .. h - 1 are at d or beyond
+        std::int64_t step = 1;
+        hi = h - 1;
+        while (hi - step >= 0 && first[hi - step] >= d) {
+            hi -= step;
+            step *= 2;
+        }
+        lo = std::max<std::int64_t>(0, hi - step + 1);
+    } else {
+        lo = hi = h;
+    }
+    const std::int64_t below = std::lower_bound(first + lo, first + hi, d) - first;
+    at_[k] = below;
+    return below == 0 ? -INFINITY : p_.tangent[p_.offsets[k] + below - 1];
 }
+
+namespace {
+
+struct Footprinter {
+    const Grid& heights;
+    const NodeLattice& lattice;
+    const Camera& camera;
+    const ProfileView& profile;
+    const std::uint8_t* classes;
+    std::uint8_t gap;
+    const FootprintOptions& options;
+    std::uint8_t* out;
+
+    // Frame (x, y) of window node (r, c), bilinear in the lattice.
+    void frame_point(int r, int c, double& fx, double& fy) const {
+        const int i = interval(lattice.rows, lattice.nrows, r);
+        const int i1 = lattice.nrows > 1 ? i + 1 : i;
+        const double b = i1 > i ? (r - lattice.rows[i]) / (lattice.rows[i1] - lattice.rows[i]) : 0.0;
+        const int j = interval(lattice.cols, lattice.ncols, c);
+        const int j1 = lattice.ncols > 1 ? j + 1 : j;
+        const double a = j1 > j ? (c - lattice.cols[j]) / (lattice.cols[j1] - lattice.cols[j]) : 0.0;
+        const auto lerp = [&](const double* v) {
+            const double top = v[i * lattice.ncols + j] * (1 - a) + v[i * lattice.ncols + j1] * a;
+            const double bottom = v[i1 * lattice.ncols + j] * (1 - a) + v[i1 * lattice.ncols + j1] * a;
+            return top * (1 - b) + bottom * b;
+        };
+        fx = lerp(lattice.x);
+        fy = lerp(lattice.y);
+    }
+
+    // The value of cell (r, c): outside, unseen, or its distance class 1..16.
+    std::uint8_t cell(int r, int c, ProfileCursor& cursor) const {
+        const int width = camera.image_width, height = camera.image_height;
+        const double p = camera.pixel_mm(), f = camera.focal_length_mm;
+        double fx = 0.0, fy = 0.0;
+        frame_point(r, c, fx, fy);
+        const double d = std::hypot(fx, fy);
+        const double z = heights.at(r, c);
+        if (!(d > 0.0 && d <= options.reach) || std::isnan(z)) return footprint_outside;
+        // Angle off the axis in (-pi, pi], the column and the row scale (camera.hpp).
+        double angle = std::atan2(fx, fy) - camera.azimuth;
+        angle = angle - 2.0 * pi * std::floor((angle + pi) / (2.0 * pi));
+        double x_film, row_scale;
+        if (camera.projection == Projection::Cylindrical) {
+            x_film = f * angle;
+            row_scale = f / p;
+        } else {
+            if (!(std::cos(angle) > 1e-9)) return footprint_outside;
+            x_film = f * std::tan(angle);
+            row_scale = f / (p * std::cos(angle));
+        }
+        const double col = 0.5 * width + x_film / p;
+        const double tangent = (z - options.eye - options.drop_factor * d * d) / d;
+        const double row = 0.5 * height - row_scale * tangent;
+        if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) return footprint_outside;
+        if (classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)] == gap) return footprint_unseen;
+        const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
+        const int right = std::min(left + 1, width - 1);
+        const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
+        const double m_left = cursor.highest_before(left, d), m_right = cursor.highest_before(right, d);
+        double bound = m_left;
+        if (std::isinf(m_left)) bound = m_right;
+        else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
+        if (!(tangent >= bound)) return footprint_unseen;
+        const auto* end = options.breaks.data() + options.breaks.size();
+        return static_cast<std::uint8_t>(std::upper_bound(options.breaks.data(), end, d) - options.breaks.data() + 1);
+    }
+
+    // Window rows [first, last), with a cursor of their own.
+    void rows(int first, int last) const {
+        ProfileCursor cursor(profile, camera.image_width);
+        for (int r = first; r < last; ++r) {
+            for (int c = 0; c < heights.cols; ++c) out[static_cast<std::size_t>(r) * heights.cols + c] = cell(r, c, cursor);
+        }
+    }
+};
 
 }  // namespace
 
 void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
                const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out) {
-    const int width = camera.image_width, height = camera.image_height;
-    const double p = camera.pixel_mm(), f = camera.focal_length_mm;
-    const bool cylinder = camera.projection == Projection::Cylindrical;
-    for (int r = 0; r < heights.rows; ++r) {
-        const int i = interval(lattice.rows, lattice.nrows, r);
-        const int i1 = lattice.nrows > 1 ? i + 1 : i;
-        const double b = i1 > i ? (r - lattice.rows[i]) / (lattice.rows[i1] - lattice.rows[i]) : 0.0;
-        for (int c = 0; c < heights.cols; ++c) {
-            std::uint8_t& cell = out[static_cast<std::size_t>(r) * heights.cols + c];
-            cell = footprint_outside;
-            const int j = interval(lattice.cols, lattice.ncols, c);
-            const int j1 = lattice.ncols > 1 ? j + 1 : j;
-            const double a = j1 > j ? (c - lattice.cols[j]) / (lattice.cols[j1] - lattice.cols[j]) : 0.0;
-            const auto lerp = [&](const double* v) {
-                const double top = v[i * lattice.ncols + j] * (1 - a) + v[i * lattice.ncols + j1] * a;
-                const double bottom = v[i1 * lattice.ncols + j] * (1 - a) + v[i1 * lattice.ncols + j1] * a;
-                return top * (1 - b) + bottom * b;
-            };
-            const double fx = lerp(lattice.x), fy = lerp(lattice.y);
-            const double d = std::hypot(fx, fy);
-            const double z = heights.at(r, c);
-            if (!(d > 0.0 && d <= options.reach) || std::isnan(z)) continue;
-            // Angle off the axis in (-pi, pi], the column and the row scale (camera.hpp).
-            double angle = std::atan2(fx, fy) - camera.azimuth;
-            angle = angle - 2.0 * pi * std::floor((angle + pi) / (2.0 * pi));
-            double x_film, row_scale;
-            if (cylinder) {
-                x_film = f * angle;
-                row_scale = f / p;
-            } else {
-                if (!(std::cos(angle) > 1e-9)) continue;
-                x_film = f * std::tan(angle);
-                row_scale = f / (p * std::cos(angle));
-            }
-            const double col = 0.5 * width + x_film / p;
-            const double tangent = (z - options.eye - options.drop_factor * d * d) / d;
-            const double row = 0.5 * height - row_scale * tangent;
-            if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) continue;
-            const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
-            const int right = std::min(left + 1, width - 1);
-            const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
-            const double m_left = highest_before(profile, left, d), m_right = highest_before(profile, right, d);
-            double bound = m_left;
-            if (std::isinf(m_left)) bound = m_right;
-            else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
-            const std::uint8_t pixel = classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)];
-            if (!(tangent >= bound) || pixel == gap) {
-                cell = footprint_unseen;
-                continue;
-            }
-            const auto* end = options.breaks.data() + options.breaks.size();
-            cell = static_cast<std::uint8_t>(std::upper_bound(options.breaks.data(), end, d) - options.breaks.data() + 1);
-        }
+    const Footprinter job{heights, lattice, camera, profile, classes, gap, options, out};
+    // Bands of rows on every core: each cell is independent of the others.
+    const int rows = heights.rows;
+    const int threads = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, std::max(1, rows / 64));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < threads; ++k) {
+        pool.emplace_back([&job, rows, threads, k] { job.rows(rows * k / threads, rows * (k + 1) / threads); });
     }
+    job.rows(0, rows / threads);
+    for (auto& thread : pool) thread.join();
 }
 
 }  // namespace perspective

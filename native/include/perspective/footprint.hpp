@@ -33,6 +33,23 @@ struct ProfileView {
     const double* tangent = nullptr;
 };
 
+// M_k(d), the tangent of the highest terrain of column k nearer than d (-inf where there is
+// none): the entry before the first at d or beyond. Neighbouring cells of a window row fall in
+// neighbouring columns at nearby distances, so each column keeps where its last lookup ended
+// and the next gallops from there (steps 1, 2, 4, ... then a binary search in the last step):
+// O(log gap) reads near the last ones, instead of a search over the column's whole profile.
+// The answer is the one std::lower_bound gives, whatever the order of the lookups.
+class ProfileCursor {
+public:
+    ProfileCursor(const ProfileView& profile, int columns) : p_(profile), at_(columns, 0) {}
+
+    double highest_before(int k, double d);
+
+private:
+    const ProfileView& p_;
+    std::vector<std::int64_t> at_;  // per column, the count of entries below the last distance looked up
+};
+
 struct FootprintOptions {
     double eye = 0.0;            // height of the eye, metres
     double drop_factor = 0.0;    // (1 - k) / 2R, or 0 without curvature

@@ -1,0 +1,51 @@
+// footprint.hpp: ProfileCursor's lookups of M_k(d), the last entry of column k's rising
+// skyline before distance d, in any order, against the entries written out by hand.
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "check.hpp"
+#include "perspective/footprint.hpp"
+
+using perspective::ProfileCursor;
+using perspective::ProfileView;
+
+namespace {
+
+// Column 0 rises at 1, 2, 4, 8 ... 512 m (tangent -1 + i / 100 at the i-th); column 1 has no
+// entry; column 2 one, at 10 m.
+struct Profile {
+    std::vector<std::int64_t> offsets{0, 10, 10, 11};
+    std::vector<double> distance, tangent;
+    Profile() {
+        for (int i = 0; i < 10; ++i) {
+            distance.push_back(std::ldexp(1.0, i));
+            tangent.push_back(-1.0 + i / 100.0);
+        }
+        distance.push_back(10.0);
+        tangent.push_back(0.5);
+    }
+    ProfileView view() const { return {offsets.data(), distance.data(), tangent.data()}; }
+};
+
+}  // namespace
+
+TEST(profile_cursor_gives_the_entry_before_the_distance_in_any_order) {
+    const Profile profile;
+    ProfileCursor cursor(profile.view(), 3);
+    // (d, expected tangent): before the first entry there is none; at an entry's own distance
+    // the entry before it counts (terrain strictly nearer); forward and backward jumps of every size.
+    const double none = -INFINITY;
+    const double cases[][2] = {{0.5, none}, {1.0, none}, {1.5, -1.0}, {300.0, -0.92}, {512.0, -0.92},
+                               {513.0, -0.91}, {3.0, -0.99}, {1e9, -0.91}, {2.0, -1.0}, {2.5, -0.99},
+                               {64.0, -0.95}, {64.5, -0.94}, {0.0, none}, {100.0, -0.94}};
+    for (const auto& c : cases) {
+        const double got = cursor.highest_before(0, c[0]);
+        if (std::isinf(c[1])) CHECK(std::isinf(got) && got < 0);
+        else CHECK_NEAR(got, c[1], 1e-15);
+    }
+    CHECK(std::isinf(cursor.highest_before(1, 5.0)));
+    CHECK(std::isinf(cursor.highest_before(2, 10.0)));
+    CHECK_NEAR(cursor.highest_before(2, 10.5), 0.5, 0.0);
+    CHECK(std::isinf(cursor.highest_before(2, 9.0)));
+}
