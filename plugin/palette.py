@@ -164,6 +164,9 @@ CLASS_RAMP = np.array([
     (0x7a, 0xd1, 0x51), (0xa5, 0xdb, 0x36), (0xd2, 0xe2, 0x1b), (0xfd, 0xe7, 0x25),
 ], dtype=np.uint8)
 GAP_COLOR = (128, 128, 128)  # unknown pixels, where the layer shows them
+# Footprint cells inside the view's field and reach but hidden: a neutral grey, partly clear, so
+# that the map below still reads and no distance class's colour is taken for it.
+UNSEEN_RGBA = (96, 96, 96, 150)
 MID_SHADE = (SHADE_CLASSES + 1) // 2  # the shade class the short legend shows each distance class in
 
 

@@ -24,11 +24,12 @@ from qgis.core import (
 from qgis.PyQt.QtGui import QColor
 from qgis.PyQt.QtXml import QDomDocument
 
-from . import raster_io
+from . import palette, raster_io
 
 
 def _color(rgb) -> QColor:
-    return QColor(*[int(c) for c in list(rgb)[:3]])
+    """QColor of (r, g, b) or (r, g, b, alpha)."""
+    return QColor(*[int(c) for c in list(rgb)[:4]])
 
 
 def paletted_renderer(layer: QgsRasterLayer, entries) -> QgsPalettedRasterRenderer:
@@ -44,6 +45,15 @@ def classes_renderer(layer: QgsRasterLayer, colors, labels, zero_label="sky") ->
     labels. Gaps (class 255) are the layer's nodata, so QGIS leaves them clear.
     """
     entries = [(0, colors[0], zero_label)] + [(value, colors[value], label) for value, label in enumerate(labels, start=1)]
+    return paletted_renderer(layer, entries)
+
+
+def footprint_renderer(layer: QgsRasterLayer, colors, labels) -> QgsPalettedRasterRenderer:
+    """Paletted renderer of a footprint: the cells seen in their distance class's colour and label,
+    and the hidden ones (0) in ``palette.UNSEEN_RGBA``, labelled "not seen". Cells outside the
+    field of view and the reach are the layer's nodata, so QGIS leaves them clear."""
+    entries = [(0, palette.UNSEEN_RGBA, "not seen")]
+    entries += [(value, colors[value], label) for value, label in enumerate(labels, start=1)]
     return paletted_renderer(layer, entries)
 
 

@@ -5,7 +5,8 @@ Run by ``make pictures`` after ``make plugin``. Writes ``docs/wind_farm_wireline
 (six turbines on and behind the mountain front, drawn into the 75 mm view by
 ``wind_farm_wireline.model3``) and ``docs/terrain_change.png`` (a spoil heap on
 the valley floor and a quarry cut into the front, compared by
-``terrain_change.model3``); the rasters behind them go to ``build/pictures/``.
+``terrain_change.model3``) and ``docs/footprint.png`` (the cells the view sees and its horizon,
+on the map, in the styles the render writes); the rasters behind them go to ``build/pictures/``.
 """
 import os
 import sys
@@ -204,6 +205,78 @@ def terrain_change(dem, observer, target, azimuth):
     return png, results
 
 
+def footprint_map(dem, observer, target):
+    """The footprint and the horizon of the view from the observer, on the DEM's hillshade, drawn
+    by QGIS with the styles the render writes (docs/footprint.png)."""
+    from osgeo import gdal
+    from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature, QgsGeometry,
+                           QgsMapRendererParallelJob, QgsMapSettings, QgsMarkerSymbol, QgsPointXY, QgsProject,
+                           QgsRasterLayer, QgsVectorLayer)
+    from qgis.PyQt.QtCore import QSize
+    from qgis.PyQt.QtGui import QColor
+
+    import matplotlib
+    import processing
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+    from xml.etree import ElementTree
+
+    results = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": _point(observer), "TARGET": _point(target), "IMAGE_WIDTH": 1200,
+        "MAX_DISTANCE": 15000.0, "OUTPUT_FOOTPRINT": str(OUT / "footprint.tif"),
+        "OUTPUT_HORIZON": str(OUT / "horizon.gpkg")})
+    relief = str(OUT / "footprint_relief.tif")
+    gdal.DEMProcessing(relief, str(dem), "hillshade", scale=111120.0, zFactor=2.0)
+    relief_layer = QgsRasterLayer(relief, "relief")
+    footprint = QgsRasterLayer(results["OUTPUT_FOOTPRINT"], "footprint")
+    footprint.loadNamedStyle(str(OUT / "footprint.qml"))
+    horizon = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
+    horizon.renderer().setSymbol(QgsMarkerSymbol.createSimple({"name": "circle", "color": "#d7301f",
+                                                               "outline_style": "no", "size": "0.6"}))
+    eye = QgsVectorLayer("Point?crs=EPSG:4326", "observer", "memory")
+    feature = QgsFeature()
+    feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*observer)))
+    eye.dataProvider().addFeatures([feature])
+    eye.renderer().setSymbol(QgsMarkerSymbol.createSimple({"name": "star", "color": "#ffd92f",
+                                                           "outline_color": "black", "size": "4"}))
+    utm = QgsCoordinateReferenceSystem(f"EPSG:{32600 + int((observer[0] + 180.0) // 6) + 1}")  # a map without stretch
+    to_utm = QgsCoordinateTransform(footprint.crs(), utm, QgsProject.instance())
+    extent = to_utm.transformBoundingBox(footprint.extent())
+    extent.combineExtentWith(to_utm.transformBoundingBox(horizon.extent()))
+    extent.scale(1.05)
+    settings = QgsMapSettings()
+    settings.setLayers([eye, horizon, footprint, relief_layer])
+    settings.setDestinationCrs(utm)
+    settings.setTransformContext(QgsProject.instance().transformContext())
+    settings.setExtent(extent)
+    width = 1400
+    settings.setOutputSize(QSize(width, int(width * extent.height() / extent.width())))
+    settings.setBackgroundColor(QColor("white"))
+    job = QgsMapRendererParallelJob(settings)
+    job.start()
+    job.waitForFinished()
+    map_png = OUT / "footprint_map.png"
+    job.renderedImage().save(str(map_png))
+    image = plt.imread(str(map_png))
+    entries = list(ElementTree.parse(OUT / "footprint.qml").iter("paletteEntry"))
+    figure = plt.figure(figsize=(image.shape[1] / 200.0 + 1.6, image.shape[0] / 200.0), dpi=200)
+    axes = figure.add_axes([0, 0, image.shape[1] / (image.shape[1] + 320.0), 1])
+    axes.imshow(image, interpolation="lanczos")
+    axes.set_axis_off()
+    handles = [Patch(facecolor=entry.get("color"), alpha=int(entry.get("alpha")) / 255.0, label=entry.get("label"))
+               for entry in entries]
+    handles.append(plt.Line2D([], [], marker="o", linestyle="", color="#d7301f", markersize=3, label="horizon"))
+    handles.append(plt.Line2D([], [], marker="*", linestyle="", color="#ffd92f", markeredgecolor="black",
+                              markersize=6, label="observer"))
+    figure.legend(handles=handles, loc="center right", fontsize=5, frameon=False, title="seen at", title_fontsize=6)
+    png = DOCS / "footprint.png"
+    figure.savefig(png, dpi=200)
+    plt.close(figure)
+    return png, results
+
+
 def main():
     OUT.mkdir(parents=True, exist_ok=True)
     DOCS.mkdir(parents=True, exist_ok=True)
@@ -220,6 +293,8 @@ def main():
         print(f"wind farm wireline: {png}")
         png, results = terrain_change(dem, observer, target, azimuth)
         print(f"terrain change:     {png}")
+        png, results = footprint_map(dem, observer, target)
+        print(f"footprint:          {png}")
     finally:
         qgis_env.stop_qgis(app, provider)
     return 0

@@ -386,8 +386,7 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         if "classes" in written:
             renderers["classes"] = (lambda layer: styles.classes_renderer(layer, colors, result.labels), None)
         if "footprint" in written:
-            renderers["footprint"] = (lambda layer: styles.classes_renderer(layer, colors, result.labels, "not seen"),
-                                      None)
+            renderers["footprint"] = (lambda layer: styles.footprint_renderer(layer, colors, result.labels), None)
         for name, (renderer_of, short_legend) in renderers.items():
             path = written[name]
             styles.write_style(path, renderer_of)

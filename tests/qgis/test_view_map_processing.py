@@ -3,6 +3,7 @@ OUTPUT_GROUND, OUTPUT_FOOTPRINT, OUTPUT_HORIZON, OUTPUT_HORIZON_CSV, and a cylin
 panorama, on a projected DEM (UTM 35N) and on a geographic one (the SRTM3 sample)."""
 import csv
 import json
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -47,7 +48,11 @@ def test_map_outputs_through_processing_run(qgis_app, jacksboro_tif, tmp_path, d
     assert CRS.from_wkt(footprint_ds.GetProjection()).to_epsg() == epsg
     footprint = footprint_ds.ReadAsArray()
     assert ((footprint >= 1) & (footprint <= 16)).any() and (footprint == 0).any() and (footprint == 255).any()
-    assert (tmp_path / "footprint.qml").exists()
+    entries = {entry.get("value"): entry.attrib
+               for entry in ElementTree.parse(tmp_path / "footprint.qml").iter("paletteEntry")}
+    # Hidden cells in a partly clear neutral grey, so the map below shows and no class is taken for them.
+    assert entries["0"] == {"value": "0", "color": "#606060", "alpha": "150", "label": "not seen"}
+    assert entries["1"]["label"] == "0 – 100 m" and entries["1"]["alpha"] == "255"
     layer = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
     assert layer.isValid()
     assert [f.name() for f in layer.fields() if f.name() != "fid"] == list(view_map.HORIZON_FIELDS)
