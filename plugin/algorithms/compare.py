@@ -12,7 +12,6 @@ from qgis.core import (
     QgsField,
     QgsFields,
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingOutputNumber,
     QgsProcessingParameterFeatureSink,
@@ -21,12 +20,12 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtCore import QVariant
 
 from .. import api, raster_io, terrain_change, visual_styles
 from ..camera_metadata import RenderCamera
+from .base import PerspectiveAlgorithm, style_on_load
 
-_POST_PROCESSORS = {}  # post-processors must outlive the algorithm object until QGIS has loaded the layers
 SUMMARY_OUTPUTS = {
     "CHANGED_SHARE": "Changed share of the image (0-1)",
     "CHANGED_SOLID_ANGLE_DEG2": "Changed solid angle (square degrees)",
@@ -41,8 +40,12 @@ SUMMARY_OUTPUTS = {
 }
 
 
-class CompareAlgorithm(QgsProcessingAlgorithm):
+class CompareAlgorithm(PerspectiveAlgorithm):
     """Compare views of an existing and a proposed terrain, rendered with the same camera."""
+
+    NAME = "compare"
+    DISPLAY_NAME = "Compare views of existing and proposed terrain"
+    TAGS = "terrain change,visual impact,quarry,landfill,mound,cut,pit,skyline,compare,difference"
 
     EXISTING = "EXISTING"
     PROPOSED = "PROPOSED"
@@ -50,22 +53,6 @@ class CompareAlgorithm(QgsProcessingAlgorithm):
     TOLERANCE_RELATIVE = "TOLERANCE_RELATIVE"
     OUTPUT_CHANGE = "OUTPUT_CHANGE"
     OUTPUT_SUMMARY = "OUTPUT_SUMMARY"
-
-    def tr(self, text):
-        return QCoreApplication.translate("CompareAlgorithm", text)
-
-    def createInstance(self):  # noqa: N802 - QGIS's name
-        return CompareAlgorithm()
-
-    def name(self):
-        return "compare"
-
-    def displayName(self):  # noqa: N802 - QGIS's name
-        return self.tr("Compare views of existing and proposed terrain")
-
-    def tags(self):
-        return self.tr("terrain change,visual impact,quarry,landfill,mound,cut,pit,skyline,compare,difference"
-                       ).split(",")
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(
@@ -169,10 +156,8 @@ class CompareAlgorithm(QgsProcessingAlgorithm):
             visual_styles.write_change_style(written, terrain_change.CLASS_COLORS, terrain_change.CLASS_LABELS)
         except (raster_io.RasterError, RuntimeError, OSError) as error:
             raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {error}")) from None
-        if context.willLoadLayerOnCompletion(written):
-            legend = visual_styles.ChangeLegend(terrain_change.CLASS_COLORS, terrain_change.CLASS_LABELS)
-            _POST_PROCESSORS[written] = legend
-            context.layerToLoadOnCompletionDetails(written).setPostProcessor(legend)
+        style_on_load(context, written, visual_styles.ChangeLegend(terrain_change.CLASS_COLORS,
+                                                                   terrain_change.CLASS_LABELS))
         values = summary.as_dict()
         results = {self.OUTPUT_CHANGE: written, **{key: values[key] for key in SUMMARY_OUTPUTS}}
         if self._given(parameters, self.OUTPUT_SUMMARY):

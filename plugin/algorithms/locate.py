@@ -12,39 +12,28 @@ from qgis.core import (
     QgsGeometry,
     QgsPoint,
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
     QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtCore import QVariant
 
 from .. import api, camera_metadata, raster_io, view_map
+from .base import PerspectiveAlgorithm
 
 
-class LocateAlgorithm(QgsProcessingAlgorithm):
+class LocateAlgorithm(PerspectiveAlgorithm):
     """Locate points digitised on a perspective view on the map."""
+
+    NAME = "locate"
+    DISPLAY_NAME = "Locate view points on the map"
+    TAGS = "perspective,view,locate,identify,ground,map,where,distance"
 
     POINTS = "POINTS"
     DISTANCE = "DISTANCE"
     OUTPUT = "OUTPUT"
-
-    def tr(self, text):
-        return QCoreApplication.translate("LocateAlgorithm", text)
-
-    def createInstance(self):  # noqa: N802 - QGIS's name
-        return LocateAlgorithm()
-
-    def name(self):
-        return "locate"
-
-    def displayName(self):  # noqa: N802 - QGIS's name
-        return self.tr("Locate view points on the map")
-
-    def tags(self):
-        return self.tr("perspective,view,locate,identify,ground,map,where,distance").split(",")
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(

@@ -18,7 +18,6 @@ from qgis.core import (
     QgsGeometry,
     QgsPointXY,
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingOutputNumber,
     QgsProcessingParameterBoolean,
@@ -32,13 +31,13 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtCore import QVariant
 
 from .. import api, raster_io, visual_styles, wireline
 from ..camera_metadata import RenderCamera
+from .base import PerspectiveAlgorithm, style_on_load
 
 KINDS = ("outline", "turbine")
-_POST_PROCESSORS = {}  # post-processors must outlive the algorithm object until QGIS has loaded the layers
 
 
 def _crs_of(definition: str) -> QgsCoordinateReferenceSystem:
@@ -48,8 +47,13 @@ def _crs_of(definition: str) -> QgsCoordinateReferenceSystem:
     return QgsCoordinateReferenceSystem.fromWkt(definition)
 
 
-class OverlayAlgorithm(QgsProcessingAlgorithm):
+class OverlayAlgorithm(PerspectiveAlgorithm):
     """Overlay features (masts, lines, buildings, turbines) on a rendered view."""
+
+    NAME = "overlay"
+    DISPLAY_NAME = "Overlay features on a view"
+    TAGS = ("wireline,wireframe,visual impact,wind farm,turbine,mast,building,photowire,photomontage,"
+            "occlusion,visibility,label,peak")
 
     DISTANCE = "DISTANCE"
     VIEW = "VIEW"
@@ -65,22 +69,6 @@ class OverlayAlgorithm(QgsProcessingAlgorithm):
     OUTPUT_LINES = "OUTPUT_LINES"
     OUTPUT_POINTS = "OUTPUT_POINTS"
     OUTPUT_IMAGE = "OUTPUT_IMAGE"
-
-    def tr(self, text):
-        return QCoreApplication.translate("OverlayAlgorithm", text)
-
-    def createInstance(self):  # noqa: N802 - QGIS's name
-        return OverlayAlgorithm()
-
-    def name(self):
-        return "overlay"
-
-    def displayName(self):  # noqa: N802 - QGIS's name
-        return self.tr("Overlay features on a view")
-
-    def tags(self):
-        return self.tr("wireline,wireframe,visual impact,wind farm,turbine,mast,building,photowire,photomontage,"
-                       "occlusion,visibility,label,peak").split(",")
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(
@@ -277,10 +265,7 @@ class OverlayAlgorithm(QgsProcessingAlgorithm):
         results[self.OUTPUT_POINTS] = points_id
         for key, destination, style in ((self.OUTPUT_LINES, lines_id, visual_styles.WirelineStyle),
                                         (self.OUTPUT_POINTS, points_id, visual_styles.TopsStyle)):
-            if context.willLoadLayerOnCompletion(destination):
-                processor = style()
-                _POST_PROCESSORS[destination] = processor
-                context.layerToLoadOnCompletionDetails(destination).setPostProcessor(processor)
+            style_on_load(context, destination, style())
 
         if image_path:
             try:

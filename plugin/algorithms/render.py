@@ -8,7 +8,6 @@ import os
 
 from qgis.core import (
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingLayerPostProcessorInterface,
     QgsProcessingOutputLayerDefinition,
@@ -34,10 +33,10 @@ from qgis.core import (
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
-from qgis.PyQt.QtCore import QCoreApplication
 from qgis.PyQt.QtGui import QColor
 
 from .. import api, limits, outputs, palette, raster_io, styles, view_map
+from .base import PerspectiveAlgorithm, style_on_load
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
                "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT", "draped": "OUTPUT_DRAPED"}
@@ -49,8 +48,6 @@ COLOR_KEYS = {
     "sky_horizon": "COLOR_SKY_HORIZON",
     "sky_top": "COLOR_SKY_TOP",
 }
-# Post-processors must outlive the algorithm object until QGIS has loaded the layers.
-_POST_PROCESSORS = {}
 
 
 class LayerStyle(QgsProcessingLayerPostProcessorInterface):
@@ -90,8 +87,13 @@ def number_parameter(key, tr=lambda text: text, default=None, description=None):
     return parameter
 
 
-class RenderAlgorithm(QgsProcessingAlgorithm):
+class RenderAlgorithm(PerspectiveAlgorithm):
     """Render a perspective view of a DEM from an observer toward a target."""
+
+    NAME = "render"
+    DISPLAY_NAME = "Render perspective view"
+    TAGS = ("perspective,view,visibility,viewshed,landscape,visual impact,panorama,photomontage,"
+            "camera,photogrammetry,collinearity,hillshade,dem,terrain,distance")
 
     DEM = "DEM"
     DEM_BAND = "DEM_BAND"
@@ -128,22 +130,6 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
     def __init__(self):
         super().__init__()
         self.job = {}
-
-    def tr(self, text):
-        return QCoreApplication.translate("RenderAlgorithm", text)
-
-    def createInstance(self):  # noqa: N802 - QGIS's name
-        return RenderAlgorithm()
-
-    def name(self):
-        return "render"
-
-    def displayName(self):  # noqa: N802 - QGIS's name
-        return self.tr("Render perspective view")
-
-    def tags(self):
-        return self.tr("perspective,view,visibility,viewshed,landscape,visual impact,panorama,photomontage,"
-                       "camera,photogrammetry,collinearity,hillshade,dem,terrain,distance").split(",")
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         breaks = ", ".join(f"{b:g}" for b in palette.default_breaks(15000.0))
@@ -390,10 +376,7 @@ class RenderAlgorithm(QgsProcessingAlgorithm):
         for name, (renderer_of, short_legend) in renderers.items():
             path = written[name]
             styles.write_style(path, renderer_of)
-            if context.willLoadLayerOnCompletion(path):
-                post_processor = LayerStyle(renderer_of, short_legend)
-                _POST_PROCESSORS[path] = post_processor
-                context.layerToLoadOnCompletionDetails(path).setPostProcessor(post_processor)
+            style_on_load(context, path, LayerStyle(renderer_of, short_legend))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if getattr(self, "failure", None):

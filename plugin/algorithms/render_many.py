@@ -17,7 +17,6 @@ from qgis.core import (
     QgsGeometry,
     QgsPointXY,
     QgsProcessing,
-    QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingOutputLayerDefinition,
     QgsProcessingParameterBoolean,
@@ -32,9 +31,10 @@ from qgis.core import (
     QgsProcessingParameterString,
     QgsWkbTypes,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QVariant
+from qgis.PyQt.QtCore import QVariant
 
 from .. import api, batch
+from .base import PerspectiveAlgorithm
 from .render import COLOR_KEYS, RenderAlgorithm
 
 # The render's parameters that serve every view: all but the observer and the outputs.
@@ -50,8 +50,13 @@ TABLE_TYPES = {"index": QVariant.Int, "name": QVariant.String, "x": QVariant.Dou
                "distance": QVariant.String, "classes": QVariant.String, "error": QVariant.String}
 
 
-class RenderManyAlgorithm(QgsProcessingAlgorithm):
+class RenderManyAlgorithm(PerspectiveAlgorithm):
     """Render the view from each point of a layer."""
+
+    NAME = "render_many"
+    DISPLAY_NAME = "Render views from many viewpoints"
+    TAGS = ("perspective,view,batch,viewpoints,cumulative,viewshed,visibility,wind farm,route,"
+            "dask,cluster")
 
     VIEWPOINTS = "VIEWPOINTS"
     HEIGHT_FIELD = "HEIGHT_FIELD"
@@ -64,22 +69,6 @@ class RenderManyAlgorithm(QgsProcessingAlgorithm):
     OUTPUT_TABLE = "OUTPUT_TABLE"
     OUTPUT_SEEN_COUNT = "OUTPUT_SEEN_COUNT"
     OUTPUT_CONTACT_SHEET = "OUTPUT_CONTACT_SHEET"
-
-    def tr(self, text):
-        return QCoreApplication.translate("RenderManyAlgorithm", text)
-
-    def createInstance(self):  # noqa: N802 - QGIS's name
-        return RenderManyAlgorithm()
-
-    def name(self):
-        return "render_many"
-
-    def displayName(self):  # noqa: N802 - QGIS's name
-        return self.tr("Render views from many viewpoints")
-
-    def tags(self):
-        return self.tr("perspective,view,batch,viewpoints,cumulative,viewshed,visibility,wind farm,route,"
-                       "dask,cluster").split(",")
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(

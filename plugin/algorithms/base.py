@@ -1,0 +1,46 @@
+"""What every Processing algorithm of the provider shares.
+
+- :class:`PerspectiveAlgorithm`: its id, title and search tags from class attributes,
+  translation in the algorithm's own context, and a fresh instance for each run.
+- :func:`style_on_load`: give an output its style when QGIS loads it at the end of the run.
+
+QGIS only; no array maths.
+"""
+from qgis.core import QgsProcessingAlgorithm
+from qgis.PyQt.QtCore import QCoreApplication
+
+# Post-processors must outlive the algorithm object until QGIS has loaded the layers.
+_POST_PROCESSORS = {}
+
+
+class PerspectiveAlgorithm(QgsProcessingAlgorithm):
+    """A Processing algorithm of Perspective Relief: set ``NAME`` (the lowercase id after
+    ``perspective:``), ``DISPLAY_NAME`` (the title in the toolbox) and ``TAGS`` (comma-separated
+    search words)."""
+
+    NAME = ""
+    DISPLAY_NAME = ""
+    TAGS = ""
+
+    def tr(self, text):
+        return QCoreApplication.translate(type(self).__name__, text)
+
+    def createInstance(self):  # noqa: N802 - QGIS's name
+        return type(self)()
+
+    def name(self):
+        return self.NAME
+
+    def displayName(self):  # noqa: N802 - QGIS's name
+        return self.tr(self.DISPLAY_NAME)
+
+    def tags(self):
+        return self.tr(self.TAGS).split(",")
+
+
+def style_on_load(context, destination, post_processor) -> None:
+    """Have `post_processor` (a QgsProcessingLayerPostProcessorInterface) style the output at
+    `destination` when QGIS loads it on completion; nothing when it is not to be loaded."""
+    if context.willLoadLayerOnCompletion(destination):
+        _POST_PROCESSORS[destination] = post_processor
+        context.layerToLoadOnCompletionDetails(destination).setPostProcessor(post_processor)
