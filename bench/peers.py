@@ -35,6 +35,21 @@ GRASS_EARTH_RADIUS = 6371000.0    # r.horizon's EARTHRADIUS
 HORIZON_STEP = 0.01               # r.horizon azimuth step for the comparison, degrees
 
 
+def visible_on_window(dem: str, viewshed: str, window) -> np.ndarray:
+    """A peer's viewshed raster (gdal_viewshed crops its output to the cells it reached; r.viewshed
+    writes the whole region) as booleans, visible where > 0, on `window` of `dem`'s grid
+    (raster_io.Window: xoff, yoff, xsize, ysize); cells the peer did not cover are not visible."""
+    source = gdal.Open(dem)
+    g0 = source.GetGeoTransform()
+    shed = gdal.Open(viewshed)
+    g1 = shed.GetGeoTransform()
+    values = shed.GetRasterBand(1).ReadAsArray()
+    full = np.zeros((source.RasterYSize, source.RasterXSize), dtype=bool)
+    xo, yo = round((g1[0] - g0[0]) / g0[1]), round((g1[3] - g0[3]) / g0[5])
+    full[yo:yo + values.shape[0], xo:xo + values.shape[1]] = values > 0
+    return full[window.yoff:window.yoff + window.ysize, window.xoff:window.xoff + window.xsize]
+
+
 def _run(command, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True, **kwargs)
 

@@ -28,9 +28,11 @@ import numpy as np
 from osgeo import gdal
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "build" / "qgis-plugins"))
 
 import perspective_relief as pr  # noqa: E402
+from bench.peers import visible_on_window  # noqa: E402
 from perspective_relief import view_map  # noqa: E402
 
 gdal.UseExceptions()
@@ -82,18 +84,6 @@ def utm_dem(folder: str) -> str:
     return path
 
 
-def aligned(dem: str, peer: str, window) -> np.ndarray:
-    src = gdal.Open(dem)
-    g0 = src.GetGeoTransform()
-    shed = gdal.Open(peer)
-    g1 = shed.GetGeoTransform()
-    values = shed.GetRasterBand(1).ReadAsArray()
-    full = np.zeros((src.RasterYSize, src.RasterXSize), dtype=bool)
-    xo, yo = round((g1[0] - g0[0]) / g0[1]), round((g1[3] - g0[3]) / g0[5])
-    full[yo:yo + values.shape[0], xo:xo + values.shape[1]] = values > 0
-    return full[window.yoff:window.yoff + window.ysize, window.xoff:window.xoff + window.xsize]
-
-
 def grass(folder: str, dem: str, lines: list[str]) -> None:
     script = os.path.join(folder, "grass.sh")
     Path(script).write_text("#!/bin/sh\nset -e\n" + "\n".join([f"r.in.gdal -o input={dem} output=dem --quiet --overwrite",
@@ -128,7 +118,7 @@ def footprint_and_horizon(folder: str, widths) -> tuple[list[dict], list[dict]]:
                            outputs=("footprint", "horizon"))
         inside = result.footprint != view_map.FOOTPRINT_NODATA
         seen = (result.footprint >= 1) & inside
-        masks = {name: aligned(dem, path, result.window) & inside for name, path in peers.items()}
+        masks = {name: visible_on_window(dem, path, result.window) & inside for name, path in peers.items()}
         masks["ours"] = seen
         names = list(masks)
         for i, a in enumerate(names):

@@ -15,6 +15,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from perspective_relief import view_map
+from bench.peers import visible_on_window
 from tests.rasters import write_geotiff
 
 UTM = 32635
@@ -265,7 +266,7 @@ def test_footprint_agrees_with_gdal_viewshed(shared_dem_dir, tmp_path):
     out = str(tmp_path / "viewshed.tif")
     subprocess.run(["gdal_viewshed", "-q", "-ox", str(observer[0]), "-oy", str(observer[1]), "-oz", "1.5",
                     "-tz", "0", "-md", "6000", "-cc", str(1 - k), dem, out], check=True)
-    ours, theirs = align_viewshed(dem, out, result)
+    ours, theirs = result.footprint, visible_on_window(dem, out, result.window)
     inside = result.footprint != view_map.FOOTPRINT_NODATA
     seen = (result.footprint >= 1) & inside
     visible = theirs & inside
@@ -276,20 +277,6 @@ def test_footprint_agrees_with_gdal_viewshed(shared_dem_dir, tmp_path):
     print(f"cells {inside.sum()}, ours {seen.sum()}, gdal_viewshed {visible.sum()}, agreement {agreement:.4f}, "
           f"jaccard {jaccard:.4f}")
     assert agreement >= 0.99
-
-
-def align_viewshed(dem, viewshed, result):
-    """gdal_viewshed's visible cells (it crops its output) on the footprint's window."""
-    src = gdal.Open(dem)
-    g0 = src.GetGeoTransform()
-    shed = gdal.Open(viewshed)
-    g1 = shed.GetGeoTransform()
-    values = shed.GetRasterBand(1).ReadAsArray()
-    full = np.zeros((src.RasterYSize, src.RasterXSize), dtype=bool)
-    xo, yo = round((g1[0] - g0[0]) / g0[1]), round((g1[3] - g0[3]) / g0[5])
-    full[yo:yo + values.shape[0], xo:xo + values.shape[1]] = values > 0
-    w = result.window
-    return result.footprint, full[w.yoff:w.yoff + w.ysize, w.xoff:w.xoff + w.xsize]
 
 
 def test_horizon_csv_and_ground_files(cone, tmp_path):
