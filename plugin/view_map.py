@@ -223,6 +223,20 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
             "on_sky": on_sky}
 
 
+def located_points(located: dict) -> list:
+    """The points of :func:`locate` one by one, as plain Python values: dicts of ``x``, ``y``
+    and the ``LOCATE_FIELDS``, with None for NaN (no ground position) and bool ``on_sky``."""
+    def plain(value):
+        value = float(value)
+        return None if math.isnan(value) else value
+
+    count = len(located.get("on_sky", ()))
+    return [{"x": plain(located["x"][i]), "y": plain(located["y"][i]),
+             **{name: bool(located[name][i]) if name == "on_sky" else plain(located[name][i])
+                for name in LOCATE_FIELDS}}
+            for i in range(count)]
+
+
 DRAPE_FADE = 0.6  # share of the sky's horizon colour in the farthest distance class (aerial perspective)
 DRAPE_GAP = (128, 128, 128)  # colour of gaps in a draped view
 

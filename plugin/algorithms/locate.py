@@ -83,7 +83,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film_x.append(point.x())
             film_y.append(point.y())
             kept.append(feature)
-        located = view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x, film_y) if kept else {}
+        located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
+                                                          film_y)) if kept else []
         fields = QgsFields(source.fields())
         for name in view_map.LOCATE_FIELDS:
             fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))
@@ -91,25 +92,17 @@ class LocateAlgorithm(PerspectiveAlgorithm):
                                                  self._dem_crs(camera))
         if sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
-        for i, feature in enumerate(kept):
+        for i, (feature, point) in enumerate(zip(kept, located)):
             if feedback.isCanceled():
                 break
             out = QgsFeature(fields)
-            if not located["on_sky"][i]:
-                out.setGeometry(QgsGeometry(QgsPoint(float(located["x"][i]), float(located["y"][i]),
-                                                     float(located["z"][i]))))
-            values = [self._value(located[name][i]) for name in view_map.LOCATE_FIELDS]
-            out.setAttributes(list(feature.attributes()) + values)
+            if not point["on_sky"]:
+                z = point["z"] if point["z"] is not None else float("nan")  # a ground point by a nodata cell
+                out.setGeometry(QgsGeometry(QgsPoint(point["x"], point["y"], z)))
+            out.setAttributes(list(feature.attributes()) + [point[name] for name in view_map.LOCATE_FIELDS])
             sink.addFeature(out, QgsFeatureSink.FastInsert)
             feedback.setProgress(100.0 * (i + 1) / len(kept))
         return {self.OUTPUT: destination}
-
-    @staticmethod
-    def _value(value):
-        if isinstance(value, (bool,)) or type(value).__name__ == "bool_":
-            return bool(value)
-        value = float(value)
-        return None if value != value else value
 
     @staticmethod
     def _dem_crs(camera):
