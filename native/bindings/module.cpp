@@ -343,10 +343,13 @@ py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::
     lattice.cols = cols.data();
     lattice.nrows = static_cast<int>(rows.shape(0));
     lattice.ncols = static_cast<int>(cols.shape(0));
-    perspective::ProfileView profile;
-    profile.offsets = offsets.data();
-    profile.distance = distances.data();
-    profile.tangent = tangents.data();
+    for (int k = 0; k < image_width; ++k) {
+        if (offsets.at(k) < 0 || offsets.at(k + 1) < offsets.at(k)) {
+            throw py::value_error("the profile's offsets must start at 0 or more and never decrease");
+        }
+    }
+    const perspective::ProfileView profile =
+        perspective::ProfileView::concatenated(offsets.data(), distances.data(), tangents.data(), image_width);
     perspective::FootprintOptions options;
     options.eye = eye;
     options.drop_factor = drop_factor;

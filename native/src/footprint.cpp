@@ -22,9 +22,30 @@ int interval(const double* v, int n, double t) {
 
 }  // namespace
 
+ProfileView ProfileView::of(const SkylineProfile& profile) {
+    ProfileView view;
+    for (std::size_t k = 0; k < profile.distance.size(); ++k) {
+        view.distance.push_back(profile.distance[k].data());
+        view.tangent.push_back(profile.tangent[k].data());
+        view.count.push_back(static_cast<std::int64_t>(profile.distance[k].size()));
+    }
+    return view;
+}
+
+ProfileView ProfileView::concatenated(const std::int64_t* offsets, const double* distance, const double* tangent,
+                                      int columns) {
+    ProfileView view;
+    for (int k = 0; k < columns; ++k) {
+        view.distance.push_back(distance + offsets[k]);
+        view.tangent.push_back(tangent + offsets[k]);
+        view.count.push_back(offsets[k + 1] - offsets[k]);
+    }
+    return view;
+}
+
 double ProfileCursor::highest_before(int k, double d) {
-    const double* first = p_.distance + p_.offsets[k];
-    const std::int64_t n = p_.offsets[k + 1] - p_.offsets[k];
+    const double* first = p_.distance[k];
+    const std::int64_t n = p_.count[k];
     std::int64_t lo = 0, hi = n;  // the count of entries below d lies in [lo, hi]
     const std::int64_t h = std::min<std::int64_t>(at_[k], n);
     if (h < n && first[h] < d) {  // forward from h: entries h .. lo - 1 are below d
@@ -48,7 +69,7 @@ double ProfileCursor::highest_before(int k, double d) {
     }
     const std::int64_t below = std::lower_bound(first + lo, first + hi, d) - first;
     at_[k] = below;
-    return below == 0 ? -INFINITY : p_.tangent[p_.offsets[k] + below - 1];
+    return below == 0 ? -INFINITY : p_.tangent[k][below - 1];
 }
 
 namespace {
@@ -120,7 +141,7 @@ struct Footprinter {
 
     // Window rows [first, last), with a cursor of their own.
     void rows(int first, int last) const {
-        ProfileCursor cursor(profile, camera.image_width);
+        ProfileCursor cursor(profile);
         for (int r = first; r < last; ++r) {
             for (int c = 0; c < heights.cols; ++c) out[static_cast<std::size_t>(r) * heights.cols + c] = cell(r, c, cursor);
         }

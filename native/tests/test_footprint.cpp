@@ -25,14 +25,15 @@ struct Profile {
         distance.push_back(10.0);
         tangent.push_back(0.5);
     }
-    ProfileView view() const { return {offsets.data(), distance.data(), tangent.data()}; }
+    ProfileView view() const { return ProfileView::concatenated(offsets.data(), distance.data(), tangent.data(), 3); }
 };
 
 }  // namespace
 
 TEST(profile_cursor_gives_the_entry_before_the_distance_in_any_order) {
     const Profile profile;
-    ProfileCursor cursor(profile.view(), 3);
+    const ProfileView view = profile.view();
+    ProfileCursor cursor(view);
     // (d, expected tangent): before the first entry there is none; at an entry's own distance
     // the entry before it counts (terrain strictly nearer); forward and backward jumps of every size.
     const double none = -INFINITY;

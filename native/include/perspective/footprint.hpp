@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "perspective/camera.hpp"
+#include "perspective/render.hpp"
 #include "perspective/terrain.hpp"
 
 namespace perspective {
@@ -25,12 +26,19 @@ struct NodeLattice {
     int ncols = 0;
 };
 
-// One column's rising skyline (render.hpp's SkylineProfile), concatenated:
-// column k's entries are [offsets[k], offsets[k + 1]).
+// The rising skyline of each column (render.hpp's SkylineProfile): column k's entries are
+// distance[k][0 .. count[k]) and tangent[k][0 .. count[k]), distances increasing. It views
+// either a SkylineProfile as the render left it or the same entries concatenated.
 struct ProfileView {
-    const std::int64_t* offsets = nullptr;
-    const double* distance = nullptr;
-    const double* tangent = nullptr;
+    std::vector<const double*> distance;  // per column, its distances, metres
+    std::vector<const double*> tangent;   // per column, the tangents of their elevations
+    std::vector<std::int64_t> count;      // per column, its number of entries
+
+    // The columns of a render's profile, in place.
+    static ProfileView of(const SkylineProfile& profile);
+    // Column k's entries at [offsets[k], offsets[k + 1]) of `distance` and `tangent`.
+    static ProfileView concatenated(const std::int64_t* offsets, const double* distance, const double* tangent,
+                                    int columns);
 };
 
 // M_k(d), the tangent of the highest terrain of column k nearer than d (-inf where there is
@@ -41,7 +49,7 @@ struct ProfileView {
 // The answer is the one std::lower_bound gives, whatever the order of the lookups.
 class ProfileCursor {
 public:
-    ProfileCursor(const ProfileView& profile, int columns) : p_(profile), at_(columns, 0) {}
+    explicit ProfileCursor(const ProfileView& profile) : p_(profile), at_(profile.count.size(), 0) {}
 
     double highest_before(int k, double d);
 
