@@ -1,5 +1,5 @@
 """Typed stub of perspective_relief._core, the C++ renderer."""
-from typing import Callable, Optional, Sequence, Tuple, TypedDict
+from typing import Callable, List, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -35,44 +35,99 @@ class RenderOutput(TypedDict):
     samples: float
     levels: int
 
+class Camera:
+    """A horizontal camera (keyword-only constructor; every keyword is an attribute)."""
+
+    focal_length: float
+    film_width: float
+    image_width: int
+    image_height: int
+    azimuth: float
+    projection: str
+    def __init__(
+        self,
+        *,
+        focal_length: float = 34.0,
+        film_width: float = 36.0,
+        image_width: int = 1200,
+        image_height: int = 800,
+        azimuth: float = 0.0,
+        projection: str = "planar",
+    ) -> None: ...
+
+class Options:
+    """How a render marches and samples; ``breaks`` is required."""
+
+    observer_height: float
+    reach: float
+    curvature: bool
+    refraction: float
+    earth_radius: float
+    schedule: str
+    growth_pixels: float
+    min_growth: float
+    min_step: float
+    max_step_cells: float
+    cell_size: float
+    lod: bool
+    lod_pixels: float
+    refine_peaks: bool
+    early_exit: bool
+    column_order: str
+    threads: int
+    breaks: List[float]
+    def __init__(
+        self,
+        *,
+        breaks: Sequence[float],
+        observer_height: float = 1.5,
+        reach: float = 15000.0,
+        curvature: bool = True,
+        refraction: float = 0.13,
+        earth_radius: float = 6371008.8,
+        schedule: str = "exponential",
+        growth_pixels: float = 8.0,
+        min_growth: float = 0.0075,
+        min_step: float = 0.05,
+        max_step_cells: float = 0.5,
+        cell_size: float = 30.0,
+        lod: bool = True,
+        lod_pixels: float = 1.0,
+        refine_peaks: bool = True,
+        early_exit: bool = True,
+        column_order: str = "adjacent",
+        threads: int = 0,
+    ) -> None: ...
+
+class FootprintOptions:
+    """The eye, the drop of curvature, the reach marched and the distance class bounds of a footprint."""
+
+    eye: float
+    drop_factor: float
+    reach: float
+    breaks: List[float]
+    def __init__(self, *, eye: float, reach: float, breaks: Sequence[float], drop_factor: float = 0.0) -> None: ...
+
 def render(
-    dem: npt.NDArray[np.float32],
-    shade: Optional[npt.NDArray[np.float32]],
+    dem: Union[npt.NDArray[np.float32], Sequence[npt.NDArray[np.float32]]],
+    shade: Union[None, npt.NDArray[np.float32], Sequence[npt.NDArray[np.float32]]],
     map_col: npt.NDArray[np.float64],
     map_row: npt.NDArray[np.float64],
     map_origin: Tuple[float, float],
     map_step: float,
     *,
-    focal_length: float = 34.0,
-    film_width: float = 36.0,
-    image_width: int = 1200,
-    image_height: int = 800,
-    azimuth: float = 0.0,
-    projection: str = "planar",
-    observer_height: float = 1.5,
-    max_distance: float = 15000.0,
-    curvature: bool = True,
-    refraction: float = 0.13,
-    earth_radius: float = 6371008.8,
-    schedule: str = "exponential",
-    growth_pixels: float = 8.0,
-    min_growth: float = 0.0075,
-    min_step: float = 0.05,
-    max_step_cells: float = 0.5,
-    cell_size: float = 30.0,
-    lod: bool = True,
-    lod_pixels: float = 1.0,
-    refine_peaks: bool = True,
-    early_exit: bool = True,
-    column_order: str = "adjacent",
-    threads: int = 0,
-    breaks: Sequence[float],
+    camera: Camera,
+    options: Options,
     want_view: bool = True,
     want_distance: bool = True,
     want_classes: bool = True,
     want_profile: bool = False,
     progress: Optional[Callable[[float], Optional[bool]]] = None,
+    origins: Optional[Sequence[Tuple[int, int]]] = None,
+    frame_shape: Optional[Tuple[int, int]] = None,
 ) -> RenderOutput: ...
+
+def levels_of_detail(*, camera: Camera, options: Options) -> int: ...
 
 def hillshade(
     dem: npt.NDArray[np.float32],
@@ -107,14 +162,6 @@ def footprint(
     profile_tangent: npt.ArrayLike,
     classes: npt.NDArray[np.uint8],
     *,
-    focal_length: float,
-    film_width: float,
-    image_width: int,
-    image_height: int,
-    azimuth: float,
-    projection: str = "planar",
-    eye: float,
-    drop_factor: float,
-    reach: float,
-    breaks: Sequence[float],
+    camera: Camera,
+    options: FootprintOptions,
 ) -> npt.NDArray[np.uint8]: ...

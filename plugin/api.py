@@ -62,7 +62,8 @@ REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "min_gro
                       "min_step": 0.01, "refine_peaks": False, "early_exit": False, "lod": False}
 SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
 # The Processing keys of the core's option names, where they differ, for error messages.
-CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step"}
+CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step",
+             "reach": "max_distance"}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")
 
@@ -133,6 +134,11 @@ class Camera:
         """GDAL geotransform putting the image in film millimetres, principal point at (0, 0), y up."""
         p = self.pixel_mm
         return (-0.5 * self.image_width * p, p, 0.0, 0.5 * self.image_height * p, 0.0, -p)
+
+    def core(self) -> "_core.Camera":
+        """This camera as the core takes it (``_core.Camera``)."""
+        return _core.Camera(focal_length=self.focal_length, film_width=self.film_width, image_width=self.image_width,
+                            image_height=self.image_height, azimuth=self.azimuth, projection=self.projection)
 
 
 @dataclass
@@ -599,9 +605,16 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     window, fx, fy = _window_of(info, frame, camera, reach)
     if read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
+    try:
+        core_options = _core.Options(observer_height=observer_height, reach=reach, curvature=bool(curvature),
+                                     refraction=refraction, earth_radius=frame.earth_radius, cell_size=cell_size,
+                                     threads=int(threads), breaks=breaks, **options)
+    except _core.InvalidArgument as error:
+        key = error.field or "dem"
+        raise ParameterError(CORE_KEYS.get(key, key), error.reason) from None
     level_plan = None
     if read in ("auto", "levels") and not any(name in outputs for name in MAP_OUTPUTS):
-        level_plan = _level_plan(info, frame, camera, reach, window, cell_size, options, read == "levels")
+        level_plan = _level_plan(info, frame, camera, reach, window, core_options, read == "levels")
     try:
         if level_plan is None:
             _check_window_memory(window, info, outputs, _image_bytes(image_width, image_height, outputs))
@@ -664,14 +677,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                            "frame_shape": (frame_window.ysize, frame_window.xsize)}
     try:
         raw = _core.render(
-            heights, shade, map_col, map_row, origin, step,
-            focal_length=focal_length, film_width=film_width, image_width=image_width,
-            image_height=image_height, azimuth=axis, projection=projection, observer_height=observer_height,
-            max_distance=reach, curvature=bool(curvature), refraction=refraction,
-            earth_radius=frame.earth_radius, cell_size=cell_size, threads=int(threads), breaks=breaks,
+            heights, shade, map_col, map_row, origin, step, camera=camera.core(), options=core_options,
             want_view="view" in outputs, want_distance="distance" in outputs or bool(mapping),
             want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
-            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **apart, **options)
+            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **apart)
     except _core.InvalidArgument as error:
         key = error.field or "dem"
         raise ParameterError(CORE_KEYS.get(key, key), error.reason) from None
@@ -779,22 +788,19 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     return colors, grid
 
 
-def _level_plan(info, frame, camera, reach, window, cell_size, options, forced):
+def _level_plan(info, frame, camera, reach, window, options, forced):
     """The levels to read apart (levels.plan), or None to read the one full-resolution window: with
     one level of detail, a grid going round the earth, or (unless `forced`) a small window or a
-    small saving."""
+    small saving. `options` are the core's options of the render."""
     if info.wraps and frames.in_degrees(frame.dem_crs):
         return None
-    count = _core.levels_of_detail(focal_length=camera.focal_length, film_width=camera.film_width,
-                                   image_width=camera.image_width, max_distance=reach, cell_size=cell_size,
-                                   lod=bool(options.get("lod", True)),
-                                   lod_pixels=float(options.get("lod_pixels", SAMPLING_DEFAULTS["lod_pixels"])))
+    count = _core.levels_of_detail(camera=camera.core(), options=options)
     full = window.xsize * window.ysize
     if count < 2 or (not forced and full < levels.MIN_WINDOW_CELLS):
         return None
     pixel_angle = camera.pixel_mm / camera.focal_length
-    plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count, cell_size,
-                       pixel_angle, float(options.get("lod_pixels", SAMPLING_DEFAULTS["lod_pixels"])))
+    plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count,
+                       options.cell_size, pixel_angle, options.lod_pixels)
     if plan is None or (not forced and plan.cells > levels.MIN_SAVING * full):
         return None
     return plan

@@ -173,13 +173,11 @@ def footprint(scene: Scene, profile: dict, classes: np.ndarray):
     positions come from a lattice of exact ones (``_FrameLattice``). The test runs in the core
     (``_core.footprint``, native/src/footprint.cpp).
     """
-    camera = scene.camera
     lattice = _FrameLattice(scene)
+    options = _core.FootprintOptions(eye=scene.eye, drop_factor=scene.drop_factor, reach=scene.reach,
+                                     breaks=list(scene.breaks))
     out = _core.footprint(scene.heights, lattice.fx, lattice.fy, lattice.rows, lattice.cols, profile["offsets"],
-                          profile["distance"], profile["tangent"], classes, focal_length=camera.focal_length,
-                          film_width=camera.film_width, image_width=camera.image_width,
-                          image_height=camera.image_height, azimuth=camera.azimuth, projection=camera.projection,
-                          eye=scene.eye, drop_factor=scene.drop_factor, reach=scene.reach, breaks=list(scene.breaks))
+                          profile["distance"], profile["tangent"], classes, camera=scene.camera.core(), options=options)
     return out, scene.window_geotransform()
 
 LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")

@@ -5,10 +5,16 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
 #include <string>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "perspective/footprint.hpp"
@@ -77,29 +83,269 @@ private:
     py::object callback_;
 };
 
-perspective::Schedule schedule_of(const std::string& name) {
-    if (name == "exponential") return perspective::Schedule::Exponential;
-    if (name == "uniform") return perspective::Schedule::Uniform;
-    throw py::value_error("schedule must be 'exponential' or 'uniform'; got '" + name + "'");
+// --- The option structs as Python classes ----------------------------------------------------
+// Each attribute converts and checks its value on assignment: a value of the wrong type, or out of
+// the attribute's range, raises InvalidArgument with the attribute's name as its field. The core
+// checks again, with the combinations of options, when it runs.
+
+[[noreturn]] void reject(const char* field, const std::string& rule) {
+    throw perspective::InvalidArgument(std::string(field) + ": " + rule);
 }
 
-perspective::Projection projection_of(const std::string& name) {
-    if (name == "planar") return perspective::Projection::Planar;
-    if (name == "cylindrical") return perspective::Projection::Cylindrical;
-    throw py::value_error("projection must be 'planar' or 'cylindrical'; got '" + name + "'");
+std::string shown(const py::handle& value) { return py::repr(value).cast<std::string>(); }
+
+double number_of(const py::handle& value, const char* field) {
+    if (!value.is_none() && !py::isinstance<py::str>(value) && !py::isinstance<py::bytes>(value)) {
+        if (PyObject* number = PyNumber_Float(value.ptr())) return py::reinterpret_steal<py::float_>(number).cast<double>();
+        PyErr_Clear();
+    }
+    reject(field, "must be a number; got " + shown(value));
 }
 
-// The camera of the bindings' arguments: millimetres, pixels, and the azimuth in degrees.
-perspective::Camera camera_of(double focal_length, double film_width, int image_width, int image_height,
-                              double azimuth, const std::string& projection) {
-    perspective::Camera camera;
-    camera.focal_length_mm = focal_length;
-    camera.film_width_mm = film_width;
-    camera.image_width = image_width;
-    camera.image_height = image_height;
-    camera.azimuth = azimuth * degrees;
-    camera.projection = projection_of(projection);
-    return camera;
+int integer_of(const py::handle& value, const char* field) {
+    PyObject* index = PyIndex_Check(value.ptr()) ? PyNumber_Index(value.ptr()) : nullptr;
+    if (!index) {
+        PyErr_Clear();
+        reject(field, "must be a whole number; got " + shown(value));
+    }
+    int overflow = 0;
+    const long long number = PyLong_AsLongLongAndOverflow(index, &overflow);
+    Py_DECREF(index);
+    if (overflow != 0 || number < std::numeric_limits<int>::min() || number > std::numeric_limits<int>::max()) {
+        reject(field, "is too large; got " + shown(value));
+    }
+    return static_cast<int>(number);
+}
+
+// True and False, numpy's booleans, and the integers 0 and 1.
+bool flag_of(const py::handle& value, const char* field) {
+    if (PyBool_Check(value.ptr())) return value.ptr() == Py_True;
+    const std::string type = py::str(py::type::handle_of(value).attr("__name__"));
+    if (type == "bool_" || type == "bool") return PyObject_IsTrue(value.ptr()) == 1;
+    if (PyLong_Check(value.ptr())) {
+        const int number = integer_of(value, field);
+        if (number == 0 || number == 1) return number == 1;
+    }
+    reject(field, "must be true or false; got " + shown(value));
+}
+
+template <typename E>
+using Choices = std::vector<std::pair<const char*, E>>;
+
+template <typename E>
+E choice_of(const py::handle& value, const char* field, const Choices<E>& choices) {
+    std::string listed;
+    for (const auto& choice : choices) listed += (listed.empty() ? "'" : "' or '") + std::string(choice.first);
+    if (py::isinstance<py::str>(value)) {
+        const std::string name = value.cast<std::string>();
+        for (const auto& choice : choices) {
+            if (name == choice.first) return choice.second;
+        }
+    }
+    reject(field, "must be " + listed + "'; got " + shown(value));
+}
+
+template <typename E>
+py::str name_of(E value, const Choices<E>& choices) {
+    for (const auto& choice : choices) {
+        if (choice.second == value) return py::str(choice.first);
+    }
+    return py::str("");
+}
+
+const Choices<perspective::Projection> projections{{"planar", perspective::Projection::Planar},
+                                                   {"cylindrical", perspective::Projection::Cylindrical}};
+const Choices<perspective::Schedule> schedules{{"exponential", perspective::Schedule::Exponential},
+                                               {"uniform", perspective::Schedule::Uniform}};
+const Choices<perspective::ColumnOrder> column_orders{{"adjacent", perspective::ColumnOrder::Adjacent},
+                                                      {"interleaved", perspective::ColumnOrder::Interleaved}};
+
+using Breaks = std::array<double, perspective::distance_classes - 1>;
+
+Breaks breaks_of(const py::handle& value, const char* field) {
+    if (py::isinstance<py::str>(value) || !py::isinstance<py::sequence>(value)) {
+        reject(field, "must be a sequence of 15 distances; got " + shown(value));
+    }
+    const auto items = py::reinterpret_borrow<py::sequence>(value);
+    if (items.size() != std::tuple_size<Breaks>::value) {
+        reject(field, "must hold 15 distances; got " + std::to_string(items.size()));
+    }
+    Breaks breaks{};
+    for (std::size_t k = 0; k < breaks.size(); ++k) breaks[k] = number_of(items[k], field);
+    return breaks;
+}
+
+// One attribute of a bound struct T: its name, how Python reads it, and how it is set.
+template <typename T>
+struct Field {
+    const char* name;
+    std::function<py::object(const T&)> get;
+    std::function<void(T&, const py::handle&)> set;
+    const char* doc;
+};
+
+template <typename T>
+using Fields = std::vector<Field<T>>;
+
+bool positive(double v) { return v > 0.0 && std::isfinite(v); }
+bool above_zero(double v) { return v > 0.0; }
+bool finite(double v) { return std::isfinite(v); }
+bool not_negative(double v) { return v >= 0.0 && std::isfinite(v); }
+
+// A number attribute held in `member`, refused unless valid(value); `rule` says what it must be.
+template <typename T>
+Field<T> number(const char* name, double T::*member, bool (*valid)(double), const char* rule, const char* doc) {
+    return {name, [member](const T& self) { return py::object(py::float_(self.*member)); },
+            [name, member, valid, rule](T& self, const py::handle& value) {
+                const double number = number_of(value, name);
+                if (!valid(number)) reject(name, rule);
+                self.*member = number;
+            },
+            doc};
+}
+
+template <typename T>
+Field<T> integer(const char* name, int T::*member, int minimum, const char* rule, const char* doc) {
+    return {name, [member](const T& self) { return py::object(py::int_(self.*member)); },
+            [name, member, minimum, rule](T& self, const py::handle& value) {
+                const int number = integer_of(value, name);
+                if (number < minimum) reject(name, rule);
+                self.*member = number;
+            },
+            doc};
+}
+
+template <typename T>
+Field<T> flag(const char* name, bool T::*member, const char* doc) {
+    return {name, [member](const T& self) { return py::object(py::bool_(self.*member)); },
+            [name, member](T& self, const py::handle& value) { self.*member = flag_of(value, name); }, doc};
+}
+
+template <typename T, typename E>
+Field<T> choice(const char* name, E T::*member, const Choices<E>& choices, const char* doc) {
+    return {name, [member, &choices](const T& self) { return py::object(name_of(self.*member, choices)); },
+            [name, member, &choices](T& self, const py::handle& value) {
+                self.*member = choice_of(value, name, choices);
+            },
+            doc};
+}
+
+template <typename T>
+Field<T> breaks(Breaks T::*member, const char* doc) {
+    return {"breaks", [member](const T& self) { return py::object(py::cast(std::vector<double>(
+                                                    (self.*member).begin(), (self.*member).end()))); },
+            [member](T& self, const py::handle& value) { self.*member = breaks_of(value, "breaks"); }, doc};
+}
+
+// Binds T as class `name`: a keyword-only constructor (each keyword set as its attribute, in the
+// order of `fields`; those in `required` must be given), read/write attributes, and a repr.
+template <typename T>
+py::class_<T> bind_fields(py::module_& m, const char* name, const char* doc, Fields<T> list,
+                          std::vector<std::string> required) {
+    const auto fields = std::make_shared<const Fields<T>>(std::move(list));
+    const std::string class_name = name;
+    py::class_<T> bound(m, name, doc);
+    bound.def(py::init([fields, required, class_name](const py::kwargs& given) {
+        for (const auto& key : required) {
+            if (!given.contains(key)) throw py::type_error(class_name + "() needs the keyword argument '" + key + "'");
+        }
+        for (const auto& item : given) {
+            const auto key = item.first.cast<std::string>();
+            const bool known = std::any_of(fields->begin(), fields->end(), [&](const Field<T>& f) { return key == f.name; });
+            if (!known) throw py::type_error(class_name + "() got an unexpected keyword argument '" + key + "'");
+        }
+        T value;
+        for (const auto& field : *fields) {
+            if (given.contains(field.name)) field.set(value, given[field.name]);
+        }
+        return value;
+    }));
+    for (const auto& field : *fields) {
+        bound.def_property(field.name, field.get, field.set, field.doc);
+    }
+    bound.def("__repr__", [fields, class_name](const T& self) {
+        std::string text = class_name + "(";
+        for (const auto& field : *fields) {
+            text += (text.back() == '(' ? "" : ", ") + std::string(field.name) + "=" + shown(field.get(self));
+        }
+        return text + ")";
+    });
+    return bound;
+}
+
+constexpr const char* positive_mm = "must be a positive number of millimetres";
+
+// The core's camera, with its azimuth also kept in the degrees it was given, so that Python reads
+// back the value it set.
+struct BoundCamera : perspective::Camera {
+    double azimuth_degrees = 0.0;
+};
+
+Fields<BoundCamera> camera_fields() {
+    using C = BoundCamera;
+    return {
+        number<C>("focal_length", &C::focal_length_mm, positive, positive_mm, "Principal distance f, millimetres."),
+        number<C>("film_width", &C::film_width_mm, positive, positive_mm, "Film (sensor) width, millimetres."),
+        integer<C>("image_width", &C::image_width, 1, "the image needs at least one pixel", "Image columns."),
+        integer<C>("image_height", &C::image_height, 1, "the image needs at least one pixel",
+                   "Image rows; pixels are square, film_width / image_width on a side."),
+        {"azimuth", [](const C& self) { return py::object(py::float_(self.azimuth_degrees)); },
+         [](C& self, const py::handle& value) {
+             const double angle = number_of(value, "azimuth");
+             if (!std::isfinite(angle)) reject("azimuth", "must be a finite angle");
+             self.azimuth_degrees = angle;
+             self.azimuth = angle * degrees;
+         },
+         "Optical axis, degrees clockwise from true north."},
+        choice<C, perspective::Projection>("projection", &C::projection, projections,
+                  "'planar' (a flat film: column angle atan(x / f)) or 'cylindrical' (a film unrolled on a "
+                  "cylinder of radius f, a panorama: column angle x / f, up to 360 degrees across)."),
+    };
+}
+
+Fields<perspective::Options> options_fields() {
+    using O = perspective::Options;
+    return {
+        number<O>("observer_height", &O::observer_height, finite, "must be a finite number of metres",
+                  "Eye above the ground, metres."),
+        number<O>("reach", &O::max_distance, positive, "must be a positive number of metres",
+                  "Map distance the columns are marched out to, metres."),
+        flag<O>("curvature", &O::curvature, "Lower distant ground by (1 - refraction) d^2 / (2 earth_radius)."),
+        number<O>("refraction", &O::refraction, finite, "must be a finite coefficient", "Coefficient of refraction k."),
+        number<O>("earth_radius", &O::earth_radius, above_zero, "must be positive", "The earth's radius R, metres."),
+        choice<O>("schedule", &O::schedule, schedules,
+                  "Spacing of the samples along a column: 'exponential' or 'uniform'."),
+        number<O>("growth_pixels", &O::growth_pixels, above_zero, "must be positive",
+                  "Exponential step = clamp(max(growth_pixels * pixel angle, min_growth) * d, min_step, "
+                  "max_step_cells * cell of the level read)."),
+        number<O>("min_growth", &O::min_growth, not_negative, "must not be negative", "See growth_pixels."),
+        number<O>("min_step", &O::min_step, above_zero, "must be a positive number of metres",
+                  "Shortest exponential step, metres."),
+        number<O>("max_step_cells", &O::max_step_cells, above_zero, "must be positive",
+                  "Longest step (the uniform step), in cells of the level read."),
+        number<O>("cell_size", &O::cell_size, positive, "must be positive", "DEM cell side in metres."),
+        flag<O>("lod", &O::level_of_detail, "Read far samples from coarser mean levels of the DEM."),
+        number<O>("lod_pixels", &O::lod_pixels, above_zero, "must be positive",
+                  "A level is read once its cell is at most lod_pixels pixel footprints (pixel angle * d) wide."),
+        flag<O>("refine_peaks", &O::refine_peaks, "Locate exposed crests between samples."),
+        flag<O>("early_exit", &O::early_exit,
+                "Stop a column once nothing farther can show in it, and skip the stretches where nothing can."),
+        choice<O>("column_order", &O::column_order, column_orders,
+                  "'adjacent' (runs of neighbouring columns together) or 'interleaved' (spread)."),
+        integer<O>("threads", &O::threads, 0, "must be 0 (all cores) or more", "Worker threads; 0 means one per core."),
+        breaks<O>(&O::breaks, "15 increasing upper bounds of distance classes 0..14, metres."),
+    };
+}
+
+Fields<perspective::FootprintOptions> footprint_fields() {
+    using F = perspective::FootprintOptions;
+    return {
+        number<F>("eye", &F::eye, finite, "must be a finite number of metres", "Height of the eye, metres."),
+        number<F>("drop_factor", &F::drop_factor, not_negative, "must not be negative",
+                  "(1 - k) / 2R of curvature and refraction, or 0 without curvature."),
+        number<F>("reach", &F::reach, positive, "must be a positive number of metres", "Metres marched."),
+        breaks<F>(&F::breaks, "The 15 distance class bounds, metres."),
+    };
 }
 
 perspective::FrameMap frame_map_of(const py::array_t<double>& map_col, const py::array_t<double>& map_row,
@@ -118,149 +364,156 @@ perspective::FrameMap frame_map_of(const py::array_t<double>& map_col, const py:
     return map;
 }
 
-perspective::ColumnOrder column_order_of(const std::string& name) {
-    if (name == "adjacent") return perspective::ColumnOrder::Adjacent;
-    if (name == "interleaved") return perspective::ColumnOrder::Interleaved;
-    throw py::value_error("column_order must be 'adjacent' or 'interleaved'; got '" + name + "'");
+// Which images a render computes.
+struct Wants {
+    bool view = true;
+    bool distance = true;
+    bool classes = true;
+    bool profile = false;
+};
+
+// The heights (and hillshade) a render reads: one grid, or levels read apart, level 0 first,
+// each with the (col, row) of its first node in a frame of frame_rows x frame_cols level-0 nodes.
+struct Terrain {
+    bool apart = false;
+    std::vector<py::array_t<float>> dem, shade;
+    std::vector<int> origin_cols, origin_rows;
+    int frame_rows = 0, frame_cols = 0;
+};
+
+Terrain levels_of(const py::object& dem_object, const py::object& shade_object, const py::object& origins_object,
+                  const py::object& frame_shape_object, bool want_view) {
+    Terrain terrain;
+    terrain.apart = true;
+    for (const py::handle item : dem_object) terrain.dem.push_back(checked<float>(item, "dem"));
+    if (terrain.dem.empty()) throw py::value_error("dem must hold at least one level");
+    if (want_view) {
+        if (shade_object.is_none()) throw py::value_error("shade must hold a level for each level of dem");
+        for (const py::handle item : shade_object) terrain.shade.push_back(checked<float>(item, "shade"));
+        if (terrain.shade.size() != terrain.dem.size()) throw py::value_error("shade must hold a level for each level of dem");
+    }
+    const auto pairs = origins_object.cast<std::vector<std::pair<int, int>>>();
+    if (pairs.size() != terrain.dem.size()) throw py::value_error("origins must hold a (col, row) for each level of dem");
+    for (const auto& pair : pairs) {
+        terrain.origin_cols.push_back(pair.first);
+        terrain.origin_rows.push_back(pair.second);
+    }
+    const auto shape = frame_shape_object.cast<std::pair<int, int>>();
+    terrain.frame_rows = shape.first;
+    terrain.frame_cols = shape.second;
+    for (std::size_t k = 0; k < terrain.shade.size(); ++k) {
+        if (terrain.shade[k].shape(0) != terrain.dem[k].shape(0) || terrain.shade[k].shape(1) != terrain.dem[k].shape(1)) {
+            throw py::value_error("shade must have the shape of dem, level by level");
+        }
+    }
+    return terrain;
+}
+
+// dem (and shade) one array each, or, when dem is a list or tuple, levels read apart.
+Terrain terrain_of(const py::object& dem_object, const py::object& shade_object, const py::object& origins_object,
+                   const py::object& frame_shape_object, bool want_view) {
+    if (py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object)) {
+        return levels_of(dem_object, shade_object, origins_object, frame_shape_object, want_view);
+    }
+    Terrain terrain;
+    terrain.dem.push_back(checked<float>(dem_object, "dem"));
+    const auto shade = checked<float>(shade_object, "shade", !want_view);
+    if (want_view && (shade.shape(0) != terrain.dem[0].shape(0) || shade.shape(1) != terrain.dem[0].shape(1))) {
+        throw py::value_error("shade must have the shape of dem");
+    }
+    if (want_view) terrain.shade.push_back(shade);
+    return terrain;
+}
+
+// The arrays a render writes, allocated for `camera`, and the core's view of them.
+struct Images {
+    Images(const perspective::Camera& camera, const Wants& wants)
+        : width(camera.image_width), height(camera.image_height), skyline(width), skyline_distance(width),
+          skyline_tangent(width) {
+        if (wants.view) view = line_aligned<std::uint8_t>(height, width);
+        if (wants.distance) distance = line_aligned<float>(height, width);
+        if (wants.classes) classes = line_aligned<std::uint8_t>(height, width);
+        if (wants.view) mask = line_aligned<std::uint8_t>(height, width);
+        outputs.view = wants.view ? view.mutable_data() : nullptr;
+        outputs.distance = wants.distance ? distance.mutable_data() : nullptr;
+        outputs.classes = wants.classes ? classes.mutable_data() : nullptr;
+        outputs.mask = wants.view ? mask.mutable_data() : nullptr;
+        outputs.skyline = skyline.mutable_data();
+        outputs.skyline_distance = skyline_distance.mutable_data();
+        outputs.skyline_tangent = skyline_tangent.mutable_data();
+        if (wants.profile) outputs.profile = &profile;
+    }
+    Images(const Images&) = delete;  // outputs points into the members
+    Images& operator=(const Images&) = delete;
+
+    py::ssize_t width, height;
+    py::array_t<std::uint8_t> view, classes, mask;
+    py::array_t<float> distance;
+    py::array_t<double> skyline, skyline_distance, skyline_tangent;
+    perspective::SkylineProfile profile;
+    perspective::Outputs outputs;
+};
+
+// Each column's rising skyline, concatenated: column k's entries are [offsets[k], offsets[k + 1]).
+py::dict profile_of(const perspective::SkylineProfile& profile, py::ssize_t width) {
+    py::array_t<std::int64_t> offsets(width + 1);
+    std::size_t total = 0;
+    for (py::ssize_t k = 0; k < width; ++k) {
+        offsets.mutable_at(k) = static_cast<std::int64_t>(total);
+        total += profile.distance[k].size();
+    }
+    offsets.mutable_at(width) = static_cast<std::int64_t>(total);
+    py::array_t<double> distances(static_cast<py::ssize_t>(total)), tangents(static_cast<py::ssize_t>(total));
+    double* dp = distances.mutable_data();
+    double* tp = tangents.mutable_data();
+    for (py::ssize_t k = 0; k < width; ++k) {
+        dp = std::copy(profile.distance[k].begin(), profile.distance[k].end(), dp);
+        tp = std::copy(profile.tangent[k].begin(), profile.tangent[k].end(), tp);
+    }
+    return py::dict("offsets"_a = offsets, "distance"_a = distances, "tangent"_a = tangents);
+}
+
+// Runs the core on `terrain` with the GIL released.
+perspective::Summary run(const Terrain& terrain, const perspective::FrameMap& map, const perspective::Camera& camera,
+                         const perspective::Options& options, const perspective::Outputs& outputs,
+                         perspective::Progress& progress) {
+    const bool shaded = !terrain.shade.empty();
+    if (terrain.apart) {
+        std::vector<perspective::Grid> dem_grids, shade_grids;
+        for (const auto& level : terrain.dem) dem_grids.push_back(grid_of(level));
+        for (const auto& level : terrain.shade) shade_grids.push_back(grid_of(level));
+        const perspective::Pyramid dem_pyramid(dem_grids, terrain.origin_cols, terrain.origin_rows);
+        const perspective::Pyramid shade_pyramid(shade_grids, terrain.origin_cols, terrain.origin_rows);
+        py::gil_scoped_release release;
+        return perspective::render_levels(dem_pyramid, shaded ? &shade_pyramid : nullptr, terrain.frame_cols,
+                                          terrain.frame_rows, map, camera, options, outputs, progress);
+    }
+    const perspective::Grid dem_grid = grid_of(terrain.dem[0]);
+    const perspective::Grid shade_grid = shaded ? grid_of(terrain.shade[0]) : perspective::Grid{};
+    py::gil_scoped_release release;
+    return perspective::render(dem_grid, shade_grid, map, camera, options, outputs, progress);
 }
 
 py::dict render(const py::object& dem_object, const py::object& shade_object, const py::object& map_col_object,
                 const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
-                double focal_length, double film_width, int image_width, int image_height, double azimuth,
-                const std::string& projection, double observer_height, double max_distance, bool curvature, double refraction,
-                double earth_radius, const std::string& schedule, double growth_pixels, double min_growth, double min_step,
-                double max_step_cells, double cell_size, bool lod, double lod_pixels, bool refine_peaks,
-                bool early_exit, const std::string& column_order, int threads,
-                const std::vector<double>& breaks, bool want_view, bool want_distance, bool want_classes,
-                bool want_profile, py::object progress, const py::object& origins_object,
-                const py::object& frame_shape_object) {
-    // Levels read apart: dem (and shade) a list of arrays, level 0 first, with their origins.
-    const bool levels = py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object);
-    std::vector<py::array_t<float>> dem_levels, shade_levels;
-    std::vector<int> origin_cols, origin_rows;
-    int frame_rows = 0, frame_cols = 0;
-    if (levels) {
-        for (const py::handle item : dem_object) dem_levels.push_back(checked<float>(item, "dem"));
-        if (dem_levels.empty()) throw py::value_error("dem must hold at least one level");
-        if (want_view) {
-            if (shade_object.is_none()) throw py::value_error("shade must hold a level for each level of dem");
-            for (const py::handle item : shade_object) shade_levels.push_back(checked<float>(item, "shade"));
-            if (shade_levels.size() != dem_levels.size()) throw py::value_error("shade must hold a level for each level of dem");
-        }
-        const auto pairs = origins_object.cast<std::vector<std::pair<int, int>>>();
-        if (pairs.size() != dem_levels.size()) throw py::value_error("origins must hold a (col, row) for each level of dem");
-        for (const auto& pair : pairs) {
-            origin_cols.push_back(pair.first);
-            origin_rows.push_back(pair.second);
-        }
-        const auto shape = frame_shape_object.cast<std::pair<int, int>>();
-        frame_rows = shape.first;
-        frame_cols = shape.second;
-    }
-    const auto dem = levels ? dem_levels[0] : checked<float>(dem_object, "dem");
-    const auto shade = levels ? (want_view ? shade_levels[0] : py::array_t<float>())
-                              : checked<float>(shade_object, "shade", !want_view);
+                const BoundCamera& camera, const perspective::Options& options, bool want_view,
+                bool want_distance, bool want_classes, bool want_profile, py::object progress,
+                const py::object& origins_object, const py::object& frame_shape_object) {
+    const Wants wants{want_view, want_distance, want_classes, want_profile};
+    const Terrain terrain = terrain_of(dem_object, shade_object, origins_object, frame_shape_object, want_view);
     const auto map_col = checked<double>(map_col_object, "map_col");
     const auto map_row = checked<double>(map_row_object, "map_row");
     const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
-    for (std::size_t k = 0; k < shade_levels.size(); ++k) {
-        if (shade_levels[k].shape(0) != dem_levels[k].shape(0) || shade_levels[k].shape(1) != dem_levels[k].shape(1)) {
-            throw py::value_error("shade must have the shape of dem, level by level");
-        }
-    }
-    if (!levels && want_view && (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1))) {
-        throw py::value_error("shade must have the shape of dem");
-    }
-    if (breaks.size() != perspective::distance_classes - 1) {
-        throw py::value_error("breaks must hold 15 distances; got " + std::to_string(breaks.size()));
-    }
-    if (image_width < 1 || image_height < 1) {
-        throw py::value_error("image_width and image_height must be at least 1");
-    }
-
-    const perspective::Camera camera = camera_of(focal_length, film_width, image_width, image_height, azimuth, projection);
-
-    perspective::Options options;
-    options.observer_height = observer_height;
-    options.max_distance = max_distance;
-    options.curvature = curvature;
-    options.refraction = refraction;
-    options.earth_radius = earth_radius;
-    options.schedule = schedule_of(schedule);
-    options.growth_pixels = growth_pixels;
-    options.min_growth = min_growth;
-    options.min_step = min_step;
-    options.max_step_cells = max_step_cells;
-    options.cell_size = cell_size;
-    options.level_of_detail = lod;
-    options.lod_pixels = lod_pixels;
-    options.column_order = column_order_of(column_order);
-    options.refine_peaks = refine_peaks;
-    options.early_exit = early_exit;
-    options.threads = threads;
-    std::copy(breaks.begin(), breaks.end(), options.breaks.begin());
-
-    py::array_t<std::uint8_t> view = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
-    py::array_t<float> distance = want_distance ? line_aligned<float>(image_height, image_width) : py::array_t<float>();
-    py::array_t<std::uint8_t> classes = want_classes ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
-    py::array_t<std::uint8_t> mask = want_view ? line_aligned<std::uint8_t>(image_height, image_width) : py::array_t<std::uint8_t>();
-    py::array_t<double> skyline(image_width);
-    py::array_t<double> skyline_distance(image_width);
-    py::array_t<double> skyline_tangent(image_width);
-
-    perspective::Outputs outputs;
-    outputs.view = want_view ? view.mutable_data() : nullptr;
-    outputs.distance = want_distance ? distance.mutable_data() : nullptr;
-    outputs.classes = want_classes ? classes.mutable_data() : nullptr;
-    outputs.mask = want_view ? mask.mutable_data() : nullptr;
-    outputs.skyline = skyline.mutable_data();
-    outputs.skyline_distance = skyline_distance.mutable_data();
-    outputs.skyline_tangent = skyline_tangent.mutable_data();
-    perspective::SkylineProfile profile;
-    if (want_profile) outputs.profile = &profile;
-
-    const perspective::Grid dem_grid = grid_of(dem);
-    const perspective::Grid shade_grid = want_view ? grid_of(shade) : perspective::Grid{};
+    Images images(camera, wants);
     CallbackProgress sink(std::move(progress));
-    perspective::Summary summary;
-    if (levels) {
-        std::vector<perspective::Grid> dem_grids, shade_grids;
-        for (const auto& level : dem_levels) dem_grids.push_back(grid_of(level));
-        for (const auto& level : shade_levels) shade_grids.push_back(grid_of(level));
-        const perspective::Pyramid dem_pyramid(dem_grids, origin_cols, origin_rows);
-        const perspective::Pyramid shade_pyramid(shade_grids, origin_cols, origin_rows);
-        py::gil_scoped_release release;
-        summary = perspective::render_levels(dem_pyramid, want_view ? &shade_pyramid : nullptr, frame_cols, frame_rows,
-                                             map, camera, options, outputs, sink);
-    } else {
-        py::gil_scoped_release release;
-        summary = perspective::render(dem_grid, shade_grid, map, camera, options, outputs, sink);
-    }
+    const perspective::Summary summary = run(terrain, map, camera, options, images.outputs, sink);
     py::object none = py::none();
-    py::object profile_out = none;
-    if (want_profile) {
-        // Concatenated: column k's entries are [offsets[k], offsets[k + 1]).
-        py::array_t<std::int64_t> offsets(image_width + 1);
-        std::size_t total = 0;
-        for (int k = 0; k < image_width; ++k) {
-            offsets.mutable_at(k) = static_cast<std::int64_t>(total);
-            total += profile.distance[k].size();
-        }
-        offsets.mutable_at(image_width) = static_cast<std::int64_t>(total);
-        py::array_t<double> distances(static_cast<py::ssize_t>(total)), tangents(static_cast<py::ssize_t>(total));
-        double* dp = distances.mutable_data();
-        double* tp = tangents.mutable_data();
-        for (int k = 0; k < image_width; ++k) {
-            dp = std::copy(profile.distance[k].begin(), profile.distance[k].end(), dp);
-            tp = std::copy(profile.tangent[k].begin(), profile.tangent[k].end(), tp);
-        }
-        profile_out = py::dict("offsets"_a = offsets, "distance"_a = distances, "tangent"_a = tangents);
-    }
-    return py::dict("profile"_a = profile_out, "view"_a = want_view ? py::object(view) : none,
-                    "distance"_a = want_distance ? py::object(distance) : none,
-                    "classes"_a = want_classes ? py::object(classes) : none,
-                    "mask"_a = want_view ? py::object(mask) : none, "skyline"_a = skyline,
-                    "skyline_distance"_a = skyline_distance, "skyline_tangent"_a = skyline_tangent,
+    return py::dict("profile"_a = want_profile ? py::object(profile_of(images.profile, images.width)) : none,
+                    "view"_a = want_view ? py::object(images.view) : none,
+                    "distance"_a = want_distance ? py::object(images.distance) : none,
+                    "classes"_a = want_classes ? py::object(images.classes) : none,
+                    "mask"_a = want_view ? py::object(images.mask) : none, "skyline"_a = images.skyline,
+                    "skyline_distance"_a = images.skyline_distance, "skyline_tangent"_a = images.skyline_tangent,
                     "ground_height"_a = summary.ground_height, "samples"_a = summary.samples,
                     "levels"_a = summary.levels);
 }
@@ -306,13 +559,29 @@ py::array_t<T, py::array::c_style | py::array::forcecast> vector_of(const py::ob
     return array;
 }
 
+perspective::NodeLattice lattice_of(const py::array_t<double>& x, const py::array_t<double>& y,
+                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& rows,
+                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& cols) {
+    if (x.shape(0) != rows.shape(0) || x.shape(1) != cols.shape(0) || y.shape(0) != rows.shape(0) ||
+        y.shape(1) != cols.shape(0) || rows.shape(0) < 1 || cols.shape(0) < 1) {
+        throw py::value_error("lattice_x and lattice_y must be len(lattice_rows) x len(lattice_cols)");
+    }
+    perspective::NodeLattice lattice;
+    lattice.x = x.data();
+    lattice.y = y.data();
+    lattice.rows = rows.data();
+    lattice.cols = cols.data();
+    lattice.nrows = static_cast<int>(rows.shape(0));
+    lattice.ncols = static_cast<int>(cols.shape(0));
+    return lattice;
+}
+
 py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::object& lattice_x_object,
                                     const py::object& lattice_y_object, const py::object& lattice_rows_object,
                                     const py::object& lattice_cols_object, const py::object& offsets_object,
                                     const py::object& profile_distance_object, const py::object& profile_tangent_object,
-                                    const py::object& classes_object, double focal_length, double film_width,
-                                    int image_width, int image_height, double azimuth, const std::string& projection,
-                                    double eye, double drop_factor, double reach, const std::vector<double>& breaks) {
+                                    const py::object& classes_object, const BoundCamera& camera,
+                                    const perspective::FootprintOptions& options) {
     const auto heights = checked<float>(heights_object, "heights");
     const auto lattice_x = checked<double>(lattice_x_object, "lattice_x");
     const auto lattice_y = checked<double>(lattice_y_object, "lattice_y");
@@ -322,36 +591,19 @@ py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::
     const auto distances = vector_of<double>(profile_distance_object, "profile_distance");
     const auto tangents = vector_of<double>(profile_tangent_object, "profile_tangent");
     const auto classes = checked<std::uint8_t>(classes_object, "classes");
-    if (lattice_x.shape(0) != rows.shape(0) || lattice_x.shape(1) != cols.shape(0) ||
-        lattice_y.shape(0) != rows.shape(0) || lattice_y.shape(1) != cols.shape(0) || rows.shape(0) < 1 ||
-        cols.shape(0) < 1) {
-        throw py::value_error("lattice_x and lattice_y must be len(lattice_rows) x len(lattice_cols)");
-    }
-    if (offsets.shape(0) != image_width + 1 || distances.shape(0) != tangents.shape(0) ||
-        offsets.at(image_width) != distances.shape(0)) {
+    const perspective::NodeLattice lattice = lattice_of(lattice_x, lattice_y, rows, cols);
+    const int width = camera.image_width;
+    if (offsets.shape(0) != width + 1 || distances.shape(0) != tangents.shape(0) ||
+        offsets.at(width) != distances.shape(0)) {
         throw py::value_error("the profile must hold image_width + 1 offsets into its distances and tangents");
     }
-    if (classes.shape(0) != image_height || classes.shape(1) != image_width) {
+    if (classes.shape(0) != camera.image_height || classes.shape(1) != width) {
         throw py::value_error("classes must be image_height x image_width");
     }
-    if (breaks.size() != perspective::distance_classes - 1) throw py::value_error("breaks must hold 15 distances");
-    const perspective::Camera camera = camera_of(focal_length, film_width, image_width, image_height, azimuth, projection);
-    perspective::NodeLattice lattice;
-    lattice.x = lattice_x.data();
-    lattice.y = lattice_y.data();
-    lattice.rows = rows.data();
-    lattice.cols = cols.data();
-    lattice.nrows = static_cast<int>(rows.shape(0));
-    lattice.ncols = static_cast<int>(cols.shape(0));
     perspective::ProfileView profile;
     profile.offsets = offsets.data();
     profile.distance = distances.data();
     profile.tangent = tangents.data();
-    perspective::FootprintOptions options;
-    options.eye = eye;
-    options.drop_factor = drop_factor;
-    options.reach = reach;
-    std::copy(breaks.begin(), breaks.end(), options.breaks.begin());
     const perspective::Grid grid = grid_of(heights);
     py::array_t<std::uint8_t> out(std::vector<py::ssize_t>{heights.shape(0), heights.shape(1)});
     std::uint8_t* target = out.mutable_data();
@@ -409,53 +661,49 @@ PYBIND11_MODULE(_core, m) {
     m.attr("GAP_CLASS") = perspective::gap_class;
 
     const perspective::Options d;  // the core's defaults, the only place they are set
-    const perspective::Camera c;
     py::dict defaults("growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,
                       "min_step"_a = d.min_step, "max_step_cells"_a = d.max_step_cells, "lod_pixels"_a = d.lod_pixels);
     m.attr("SAMPLING_DEFAULTS") = defaults;
 
-    m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
-          py::kw_only(), "focal_length"_a = c.focal_length_mm, "film_width"_a = c.film_width_mm,
-          "image_width"_a = c.image_width, "image_height"_a = c.image_height, "azimuth"_a = 0.0, "projection"_a = "planar",
-          "observer_height"_a = d.observer_height, "max_distance"_a = d.max_distance,
-          "curvature"_a = d.curvature, "refraction"_a = d.refraction, "earth_radius"_a = d.earth_radius,
-          "schedule"_a = "exponential", "growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,
-          "min_step"_a = d.min_step, "max_step_cells"_a = d.max_step_cells, "cell_size"_a = d.cell_size,
-          "lod"_a = d.level_of_detail, "lod_pixels"_a = d.lod_pixels, "refine_peaks"_a = d.refine_peaks, "early_exit"_a = d.early_exit,
-          "column_order"_a = "adjacent", "threads"_a = d.threads,
-          "breaks"_a, "want_view"_a = true, "want_distance"_a = true, "want_classes"_a = true,
-          "want_profile"_a = false,
-          "progress"_a = py::none(), "origins"_a = py::none(), "frame_shape"_a = py::none(),
-          R"doc(Render a perspective view of a DEM from an observer at the frame origin.
+    bind_fields<BoundCamera>(m, "Camera", R"doc(A camera of known geometry, shooting horizontally (camera.hpp).
 
-Parameters
+Keyword-only constructor: ``Camera(focal_length=34.0, film_width=36.0,
+image_width=1200, image_height=800, azimuth=0.0, projection='planar')``; every
+argument is also a read/write attribute. The principal point is the image
+centre and every image column is one vertical plane, one azimuth.
+
+Attributes
 ----------
-dem : numpy.ndarray
-    Heights in metres, 2-D C-contiguous float32; NaN marks nodata. Node (i, j)
-    is the centre of cell (i, j).
-shade : numpy.ndarray or None
-    Brightness 0-255 on the DEM's grid, float32. Needed when ``want_view``.
-map_col, map_row : numpy.ndarray
-    2-D float64 lattices over the observer frame (x east, y north, metres),
-    giving the DEM (col, row) of each lattice point; row index grows with y.
-map_origin : tuple of float
-    Frame (x, y) of lattice point (0, 0), metres.
-map_step : float
-    Lattice spacing, metres.
 focal_length, film_width : float
-    Principal distance and film width, millimetres.
+    Principal distance and film width, millimetres; positive.
 image_width, image_height : int
-    Image size in pixels; pixels are square.
+    Image size in pixels, at least 1; pixels are square.
 azimuth : float
     Optical axis, degrees clockwise from true north.
 projection : {'planar', 'cylindrical'}
     A flat film (the paper's camera; column angle atan(x / f)) or a film
     unrolled on a cylinder of radius f (a panorama; column angle x / f, up to
     360 degrees across).
+
+Raises
+------
+InvalidArgument
+    On setting a value of the wrong type or out of range; ``field`` names the attribute.
+TypeError
+    For an unknown keyword or a positional argument.
+)doc", camera_fields(), {});
+
+    bind_fields<perspective::Options>(m, "Options", R"doc(How a render marches and samples (render.hpp's Options).
+
+Keyword-only constructor: ``Options(breaks=..., **attributes)``; ``breaks`` is
+required, the other attributes default to the core's values.
+
+Attributes
+----------
 observer_height : float
     Eye above the ground, metres.
-max_distance : float
-    Reach of the view, metres.
+reach : float
+    Map distance the columns are marched out to, metres; positive.
 curvature : bool
     Lower distant ground by (1 - refraction) d^2 / (2 earth_radius).
 refraction, earth_radius : float
@@ -464,7 +712,7 @@ schedule : {'exponential', 'uniform'}
     Spacing of the samples along a column.
 growth_pixels, min_growth, min_step, max_step_cells : float
     Exponential step = clamp(max(growth_pixels * pixel angle, min_growth) * d,
-    min_step, max_step_cells * cell of the level read); the Uniform step is
+    min_step, max_step_cells * cell of the level read); the uniform step is
     the latter.
 cell_size : float
     DEM cell side in metres.
@@ -484,6 +732,63 @@ threads : int
     Worker threads; 0 means one per core.
 breaks : sequence of float
     15 increasing upper bounds of distance classes 0..14, metres.
+
+Raises
+------
+InvalidArgument
+    On setting a value of the wrong type or out of range; ``field`` names the attribute.
+TypeError
+    Without ``breaks``, for an unknown keyword or a positional argument.
+)doc", options_fields(), {"breaks"});
+
+    bind_fields<perspective::FootprintOptions>(m, "FootprintOptions", R"doc(The eye and reach of a footprint (footprint.hpp).
+
+Keyword-only constructor: ``FootprintOptions(eye=..., reach=..., breaks=..., drop_factor=0.0)``;
+all but ``drop_factor`` are required.
+
+Attributes
+----------
+eye : float
+    Height of the eye, metres.
+drop_factor : float
+    (1 - k) / 2R of curvature and refraction, or 0 without curvature.
+reach : float
+    Metres marched by the render; positive.
+breaks : sequence of float
+    The 15 distance class bounds, metres.
+
+Raises
+------
+InvalidArgument
+    On setting a value of the wrong type or out of range; ``field`` names the attribute.
+TypeError
+    Without a required keyword, for an unknown keyword or a positional argument.
+)doc", footprint_fields(), {"eye", "reach", "breaks"});
+
+    m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
+          py::kw_only(), "camera"_a, "options"_a, "want_view"_a = true, "want_distance"_a = true,
+          "want_classes"_a = true, "want_profile"_a = false, "progress"_a = py::none(), "origins"_a = py::none(),
+          "frame_shape"_a = py::none(),
+          R"doc(Render a perspective view of a DEM from an observer at the frame origin.
+
+Parameters
+----------
+dem : numpy.ndarray
+    Heights in metres, 2-D C-contiguous float32; NaN marks nodata. Node (i, j)
+    is the centre of cell (i, j).
+shade : numpy.ndarray or None
+    Brightness 0-255 on the DEM's grid, float32. Needed when ``want_view``.
+map_col, map_row : numpy.ndarray
+    2-D float64 lattices over the observer frame (x east, y north, metres),
+    giving the DEM (col, row) of each lattice point; row index grows with y.
+map_origin : tuple of float
+    Frame (x, y) of lattice point (0, 0), metres.
+map_step : float
+    Lattice spacing, metres.
+camera : Camera
+    The camera; its image size is that of the outputs.
+options : Options
+    The reach, the eye, the earth's curvature and the sampling.
 want_view, want_distance, want_classes : bool
     Which images to compute.
 want_profile : bool
@@ -519,7 +824,9 @@ dict
 Raises
 ------
 ValueError
-    For arrays of the wrong shape, dtype or layout, and invalid parameters.
+    For arrays of the wrong shape, dtype or layout.
+InvalidArgument
+    For options the core refuses (a ValueError); ``field`` names the option.
 Cancelled
     When ``progress`` asked to stop.
 )doc");
@@ -550,9 +857,7 @@ numpy.ndarray
 )doc");
 
     m.def("footprint", &footprint, "heights"_a, "lattice_x"_a, "lattice_y"_a, "lattice_rows"_a, "lattice_cols"_a,
-          "offsets"_a, "profile_distance"_a, "profile_tangent"_a, "classes"_a, py::kw_only(), "focal_length"_a,
-          "film_width"_a, "image_width"_a, "image_height"_a, "azimuth"_a, "projection"_a = "planar", "eye"_a,
-          "drop_factor"_a, "reach"_a, "breaks"_a,
+          "offsets"_a, "profile_distance"_a, "profile_tangent"_a, "classes"_a, py::kw_only(), "camera"_a, "options"_a,
           R"doc(The cells of a DEM window that a render shows (see footprint.hpp).
 
 Parameters
@@ -568,12 +873,10 @@ offsets, profile_distance, profile_tangent : numpy.ndarray
     The render's ``profile`` (``want_profile``).
 classes : numpy.ndarray
     The render's classes, uint8, image_height x image_width.
-focal_length, film_width, image_width, image_height, azimuth, projection
-    The camera, as in ``render``.
-eye, drop_factor, reach : float
-    Eye height (metres), (1 - k) / 2R (0 without curvature), and the reach marched.
-breaks : sequence of float
-    The 15 distance class bounds.
+camera : Camera
+    The render's camera.
+options : FootprintOptions
+    The eye height, the drop of curvature, the reach marched and the distance class bounds.
 
 Returns
 -------
@@ -582,22 +885,25 @@ numpy.ndarray
     a gap), 255 outside the field of view and the reach (or nodata).
 )doc");
 
-    m.def("levels_of_detail", [](double focal_length, double film_width, int image_width, double max_distance,
-                                 double cell_size, bool lod, double lod_pixels) {
-              perspective::Camera camera;
-              camera.focal_length_mm = focal_length;
-              camera.film_width_mm = film_width;
-              camera.image_width = image_width;
-              perspective::Options options;
-              options.max_distance = max_distance;
-              options.cell_size = cell_size;
-              options.level_of_detail = lod;
-              options.lod_pixels = lod_pixels;
+    m.def("levels_of_detail",
+          [](const BoundCamera& camera, const perspective::Options& options) {
               return perspective::levels_of_detail(options, camera);
           },
-          py::kw_only(), "focal_length"_a, "film_width"_a, "image_width"_a, "max_distance"_a, "cell_size"_a,
-          "lod"_a = d.level_of_detail, "lod_pixels"_a = d.lod_pixels,
-          "The levels of detail a render reads: level k from cell_size 2^k / (lod_pixels pixel angle) metres on.");
+          py::kw_only(), "camera"_a, "options"_a,
+          R"doc(The levels of detail a render builds and reads for ``camera`` and ``options``.
+
+Level k is read from cell_size 2^k / (lod_pixels pixel angle) metres on, out to
+the reach; 1 means the DEM alone (also without ``options.lod``).
+
+Parameters
+----------
+camera : Camera
+options : Options
+
+Returns
+-------
+int
+)doc");
     m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,
           "dx_dcol"_a = 30.0, "dx_drow"_a = 0.0, "dy_dcol"_a = 0.0, "dy_drow"_a = -30.0,
           R"doc(Hillshade a DEM by Horn's gradient and Lambert's law.

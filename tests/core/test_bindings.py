@@ -1,4 +1,5 @@
-"""The contract of the extension module: argument checks, GIL release, cancellation."""
+"""The contract of the extension module: the option objects, argument checks, GIL release, cancellation."""
+import math
 import threading
 import time
 
@@ -8,6 +9,8 @@ import pytest
 from perspective_relief import _core
 
 BREAKS = [100.0 * (k + 1) for k in range(15)]
+CAMERA_KEYS = ("focal_length", "film_width", "image_width", "image_height", "azimuth", "projection")
+RENDER_KEYS = ("want_view", "want_distance", "want_classes", "want_profile", "progress")
 
 
 def frame_map(cell=10.0, half=50, extent=2000.0):
@@ -22,13 +25,22 @@ def flat(n=101, value=0.0):
     return np.full((n, n), value, dtype=np.float32)
 
 
+def objects(**kwargs):
+    """The Camera and Options of a small test render, with `kwargs` set on the one they belong to."""
+    camera = dict(image_width=120, image_height=80)
+    options = dict(reach=400.0, cell_size=10.0, breaks=BREAKS)
+    for key, value in kwargs.items():
+        (camera if key in CAMERA_KEYS else options)[key] = value
+    return _core.Camera(**camera), _core.Options(**options)
+
+
 def render(dem=None, shade=None, **kwargs):
     dem = flat() if dem is None else dem
     shade = np.full(dem.shape, 128.0, np.float32) if shade is None else shade
     col, row, origin, step = frame_map()
-    options = dict(image_width=120, image_height=80, max_distance=400.0, cell_size=10.0, breaks=BREAKS)
-    options.update(kwargs)
-    return _core.render(dem, shade, col, row, origin, step, **options)
+    wants = {key: kwargs.pop(key) for key in RENDER_KEYS if key in kwargs}
+    camera, options = objects(**kwargs)
+    return _core.render(dem, shade, col, row, origin, step, camera=camera, options=options, **wants)
 
 
 def test_outputs_have_the_image_shape_and_types():
@@ -41,8 +53,9 @@ def test_outputs_have_the_image_shape_and_types():
 
 def test_unwanted_outputs_are_none_and_shade_may_be_omitted():
     col, row, origin, step = frame_map()
-    out = _core.render(flat(), None, col, row, origin, step, image_width=40, image_height=30, breaks=BREAKS,
-                       want_view=False, want_classes=False, cell_size=10.0, max_distance=300.0)
+    camera, options = objects(image_width=40, image_height=30, reach=300.0)
+    out = _core.render(flat(), None, col, row, origin, step, camera=camera, options=options, want_view=False,
+                       want_classes=False)
     assert out["view"] is None and out["classes"] is None
     assert out["distance"].shape == (30, 40)
 
@@ -72,15 +85,16 @@ def test_breaks_must_be_fifteen_and_increasing():
 
 @pytest.mark.parametrize("key, value, name", [
     ("focal_length", 0.0, "focal_length"), ("film_width", -1.0, "film_width"),
-    ("max_distance", 0.0, "max_distance"), ("min_step", 0.0, "min_step"), ("image_width", 0, "image_width"),
+    ("reach", 0.0, "reach"), ("min_step", 0.0, "min_step"), ("image_width", 0, "image_width"),
+    ("min_step", 1e-7, "min_step"), ("projection", "fisheye", "projection"),
 ])
 def test_invalid_parameters_raise_value_error(key, value, name):
     with pytest.raises(ValueError, match=name):
         render(**{key: value})
 
 
-@pytest.mark.parametrize("key, value", [("max_distance", 0.0), ("min_step", 0.0), ("film_width", -1.0),
-                                        ("focal_length", -1.0)])
+@pytest.mark.parametrize("key, value", [("reach", 0.0), ("min_step", 0.0), ("film_width", -1.0),
+                                        ("focal_length", -1.0), ("min_step", 1e-7), ("threads", -1)])
 def test_a_rejected_option_carries_its_name_and_reason(key, value):
     with pytest.raises(_core.InvalidArgument) as caught:
         render(**{key: value})
@@ -131,7 +145,7 @@ def test_the_gil_is_released_while_rendering():
     worker = threading.Thread(target=count)
     started = time.perf_counter()
     worker.start()
-    render(image_width=2000, image_height=1300, max_distance=2000.0, threads=1, early_exit=False, growth_pixels=1.0,
+    render(image_width=2000, image_height=1300, reach=2000.0, threads=1, early_exit=False, growth_pixels=1.0,
            min_growth=0.0)
     elapsed = time.perf_counter() - started
     stop.set()
@@ -144,8 +158,22 @@ def test_the_gil_is_released_while_rendering():
 
 def test_keyword_only_options():
     col, row, origin, step = frame_map()
+    camera, options = objects()
     with pytest.raises(TypeError):
-        _core.render(flat(), flat(), col, row, origin, step, 34.0)
+        _core.render(flat(), flat(), col, row, origin, step, camera, options)
+    with pytest.raises(TypeError):
+        _core.Camera(34.0)
+
+
+def test_render_takes_a_camera_and_options_objects():
+    col, row, origin, step = frame_map()
+    camera, options = objects()
+    with pytest.raises(TypeError):
+        _core.render(flat(), flat(), col, row, origin, step, options=options)
+    with pytest.raises(TypeError):
+        _core.render(flat(), flat(), col, row, origin, step, camera=camera, options={"reach": 400.0})
+    with pytest.raises(TypeError):
+        _core.render(flat(), flat(), col, row, origin, step, camera=options, options=camera)
 
 
 def test_hillshade_of_a_flat_grid_is_sin_altitude():
@@ -169,3 +197,110 @@ def test_hillshade_keeps_nodata():
     dem[2, 2] = np.nan
     out = _core.hillshade(dem)
     assert np.isnan(out[2, 2]) and np.isfinite(out[0, 0])
+
+
+# --- the option objects ------------------------------------------------------------------------
+
+REQUIRED = {_core.Camera: {}, _core.Options: {"breaks": BREAKS},
+            _core.FootprintOptions: {"eye": 0.0, "reach": 100.0, "breaks": BREAKS}}
+
+
+def test_the_objects_hold_the_cores_defaults():
+    camera = _core.Camera()
+    assert (camera.focal_length, camera.film_width, camera.image_width, camera.image_height) == (34.0, 36.0, 1200, 800)
+    assert camera.azimuth == 0.0 and camera.projection == "planar"
+    options = _core.Options(breaks=BREAKS)
+    for key, value in _core.SAMPLING_DEFAULTS.items():
+        assert getattr(options, key) == value, key
+    assert options.reach == 15000.0 and options.curvature and options.lod and options.threads == 0
+    assert options.schedule == "exponential" and options.column_order == "adjacent"
+    footprint = _core.FootprintOptions(eye=2.0, reach=500.0, breaks=BREAKS)
+    assert (footprint.eye, footprint.drop_factor, footprint.reach) == (2.0, 0.0, 500.0)
+
+
+def test_attributes_read_back_what_was_set():
+    camera = _core.Camera(azimuth=30.0, projection="cylindrical", image_width=np.int64(640))
+    assert camera.azimuth == 30.0 and camera.projection == "cylindrical" and camera.image_width == 640
+    camera.focal_length = 50
+    assert camera.focal_length == 50.0 and isinstance(camera.focal_length, float)
+    options = _core.Options(breaks=tuple(BREAKS), reach=np.float32(250.0), lod=np.False_, refine_peaks=0)
+    assert options.breaks == BREAKS and options.reach == 250.0
+    assert options.lod is False and options.refine_peaks is False
+    options.schedule = "uniform"
+    options.breaks = [b / 2 for b in BREAKS]
+    assert options.schedule == "uniform" and options.breaks[-1] == BREAKS[-1] / 2
+    assert "reach=250.0" in repr(options) and "schedule='uniform'" in repr(options)
+    assert repr(camera).startswith("Camera(focal_length=50.0, ")
+
+
+@pytest.mark.parametrize("kind, key, value", [
+    (_core.Camera, "focal_length", "34"), (_core.Camera, "focal_length", None), (_core.Camera, "image_width", 1.5),
+    (_core.Camera, "image_height", "800"), (_core.Camera, "azimuth", [0.0]), (_core.Camera, "projection", 0),
+    (_core.Options, "reach", "far"), (_core.Options, "curvature", "yes"), (_core.Options, "lod", 2),
+    (_core.Options, "schedule", None), (_core.Options, "threads", 2.0), (_core.Options, "breaks", "100,200"),
+    (_core.Options, "breaks", BREAKS[:-1] + ["far"]), (_core.FootprintOptions, "eye", "high"),
+])
+def test_a_value_of_the_wrong_type_is_refused_naming_its_field(kind, key, value):
+    with pytest.raises(_core.InvalidArgument) as caught:
+        kind(**{**REQUIRED[kind], key: value})
+    assert caught.value.field == key
+    assert str(caught.value) == f"{key}: {caught.value.reason}"
+
+
+@pytest.mark.parametrize("kind, key, value", [
+    (_core.Camera, "focal_length", 0.0), (_core.Camera, "film_width", math.inf), (_core.Camera, "image_width", 0),
+    (_core.Camera, "image_height", -3), (_core.Camera, "image_width", 2 ** 40), (_core.Camera, "azimuth", math.nan),
+    (_core.Camera, "projection", "fisheye"), (_core.Options, "reach", 0.0), (_core.Options, "reach", math.nan),
+    (_core.Options, "observer_height", math.inf), (_core.Options, "earth_radius", -1.0),
+    (_core.Options, "min_growth", -0.1), (_core.Options, "cell_size", 0.0), (_core.Options, "lod_pixels", 0.0),
+    (_core.Options, "threads", -1), (_core.Options, "schedule", "random"), (_core.Options, "column_order", "spiral"),
+    (_core.Options, "breaks", BREAKS[:14]), (_core.FootprintOptions, "reach", -5.0),
+    (_core.FootprintOptions, "drop_factor", -1e-8),
+])
+def test_a_value_out_of_range_is_refused_naming_its_field(kind, key, value):
+    target = kind(**REQUIRED[kind])
+    before = getattr(target, key)
+    with pytest.raises(_core.InvalidArgument) as caught:
+        setattr(target, key, value)
+    assert isinstance(caught.value, ValueError) and caught.value.field == key
+    assert caught.value.reason and str(caught.value) == f"{key}: {caught.value.reason}"
+    assert getattr(target, key) == before  # a refused value leaves the attribute as it was
+
+
+def test_a_missing_required_field_or_an_unknown_one_is_a_type_error():
+    with pytest.raises(TypeError, match="breaks"):
+        _core.Options(reach=400.0)
+    with pytest.raises(TypeError, match="reach"):
+        _core.FootprintOptions(eye=1.5, breaks=BREAKS)
+    with pytest.raises(TypeError, match="max_distance"):
+        _core.Options(breaks=BREAKS, max_distance=400.0)
+    with pytest.raises(TypeError, match="focal"):
+        _core.Camera(focal=34.0)
+
+
+def test_the_core_checks_what_the_fields_alone_do_not():
+    """A cylindrical film of more than 360 degrees, or breaks that do not increase, pass the attributes'
+    checks and are refused by the core, naming the field."""
+    with pytest.raises(_core.InvalidArgument) as caught:
+        render(projection="cylindrical", focal_length=1.0, film_width=7.0)
+    assert caught.value.field == "horizontal_fov"
+    with pytest.raises(_core.InvalidArgument) as caught:
+        render(breaks=BREAKS[::-1])
+    assert caught.value.field == "distance_breaks"
+
+
+def test_levels_of_detail_take_the_camera_and_options():
+    camera, options = objects(image_width=1200, reach=100000.0)  # level k from 11.3 km x 2^k on
+    assert _core.levels_of_detail(camera=camera, options=options) > 1
+    options.lod = False
+    assert _core.levels_of_detail(camera=camera, options=options) == 1
+    options.lod = True
+    options.reach = 1.0
+    assert _core.levels_of_detail(camera=camera, options=options) == 1
+
+
+def test_the_reach_bounds_the_distances_rendered():
+    """The Options' reach is the distance marched: no pixel shows terrain farther than it."""
+    near = render(reach=150.0, observer_height=5.0)
+    far = render(reach=450.0, observer_height=5.0)
+    assert np.nanmax(near["distance"]) <= 150.0 < np.nanmax(far["distance"]) <= 450.0
