@@ -7,6 +7,7 @@ lower-case keys of the Processing algorithm's parameters, and every
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -154,8 +155,8 @@ class RenderResult:
     palette: np.ndarray
     breaks: list
     labels: list
-    max_distance: float
-    reach: float
+    max_distance: float   # metres, as asked (MAX_DISTANCE in the metadata)
+    reach: float          # metres marched: max_distance clipped to the DEM's farthest point (REACH)
     metadata: dict
     inputs: list
     window: raster_io.Window
@@ -508,8 +509,103 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     """
     started = time.perf_counter()
     report = progress or (lambda fraction: True)
+    request = _request(dem, observer, dem_band=dem_band, dem_crs=dem_crs, observer_crs=observer_crs,
+                       observer_height=observer_height, target=target, target_crs=target_crs, azimuth=azimuth,
+                       light_altitude=light_altitude, focal_length=focal_length, film_width=film_width,
+                       film_height=film_height, image_width=image_width, max_distance=max_distance,
+                       curvature=curvature, refraction=refraction, distance_breaks=distance_breaks, colors=colors,
+                       outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
+                       horizontal_fov=horizontal_fov)
+    geometry = _geometry(request)
+    terrain = _read_terrain(request, geometry)
+    timings = {"read": time.perf_counter() - started}
+    if report(0.05) is False:
+        raise Cancelled("render cancelled")
+    light = _degrees(request.camera.azimuth - 45.0 if light_azimuth is None
+                     else _ranged("light_azimuth", light_azimuth))
+    inputs, computed = _inputs_and_outputs(request, hillshade, drape)
+    shade_started = time.perf_counter()
+    shade, shade_source = _shade(request, geometry, terrain, computed,
+                                 _ShadeSource(hillshade, hillshade_band, hillshade_crs, light, request.light_altitude))
+    if geometry.level_plan is not None and shade is not None:
+        timings["shade"] = time.perf_counter() - shade_started
+    core_started = time.perf_counter()
+    raw = _core_render(request, geometry, terrain, shade, computed, report)
+    timings["core"] = time.perf_counter() - core_started
+    metadata, warnings = _render_metadata(request, geometry, raw, shade_source)
+    result = _result(request, geometry, raw, metadata, warnings, inputs, timings)
+    if any(name in computed for name in MAP_OUTPUTS):
+        mapped_started = time.perf_counter()
+        _map_outputs(result, request, geometry, terrain, raw, computed, drape, drape_crs)
+        timings["map"] = time.perf_counter() - mapped_started
+    if "view" not in request.outputs:
+        result.view = None
+    if "distance" not in computed:
+        result.distance = None
+    if "classes" not in computed:
+        result.classes = None
+    return result
+
+
+@dataclass(frozen=True)
+class _Request:
+    """A render's parameters, checked: what was asked for (`max_distance` among them, as given)."""
+
+    info: raster_io.RasterInfo
+    crs_wkt: str              # the DEM's CRS
+    dem_band: int
+    unit_factor: float        # metres per unit of the DEM's heights
+    unit_note: str
+    obs: tuple                # the observer (x, y) in the DEM's CRS
+    pixel: tuple              # its (pixel, line) on the DEM
+    frame: frames.ObserverFrame
+    camera: Camera
+    observer_height: float
+    max_distance: float       # metres, as asked (MAX_DISTANCE)
+    curvature: bool
+    refraction: float
+    light_altitude: float
+    breaks: list
+    table: np.ndarray         # the palette
+    outputs: tuple            # the outputs asked for
+    sampling: dict            # the core sampling options given
+    threads: int
+    read: str
+
+
+def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height, target, target_crs, azimuth,
+             light_altitude, focal_length, film_width, film_height, image_width, max_distance, curvature,
+             refraction, distance_breaks, colors, outputs, sampling, threads, read, projection,
+             horizontal_fov) -> _Request:
+    """The parameters of :func:`render` checked, in the order their errors are reported: the outputs
+    and sampling, the film, the numbers, the DEM, the observer on it and the direction of view."""
+    outputs, options = _checked_outputs(outputs, read, sampling)
+    film = _checked_film(focal_length, film_width, film_height, image_width, projection, horizontal_fov)
+    _check_memory(film[3], film[4], outputs)
+    observer_height = _ranged("observer_height", observer_height)
+    max_distance = _ranged("max_distance", max_distance)
+    refraction = _ranged("refraction", refraction)
+    light_altitude = _ranged("light_altitude", light_altitude)
+    dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
+    breaks = parse_breaks(distance_breaks, max_distance)
+    try:
+        table = palette.build_palette(**(colors or {}))
+    except (TypeError, ValueError) as error:
+        raise ParameterError("colors", str(error)) from None
+    info, crs_wkt = _dem_of(dem, dem_band, dem_crs)
+    unit_factor, unit_note = _dem_unit(info)
+    obs, pixel, frame = _observer_on(info, crs_wkt, observer, observer_crs, dem_crs)
+    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth)
+    return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
+                    obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
+                    observer_height=observer_height, max_distance=max_distance, curvature=curvature,
+                    refraction=refraction, light_altitude=light_altitude, breaks=breaks, table=table,
+                    outputs=outputs, sampling=options, threads=threads, read=read)
+
+
+def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
+    """The outputs asked for and the sampling options, checked against those there are."""
     outputs = tuple(outputs)
-    requested_outputs = outputs
     if read not in ("auto", "wedge", "levels", "whole"):
         raise ValueError(f"read must be 'auto', 'wedge', 'levels' or 'whole'; got {read!r}")
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
@@ -519,7 +615,13 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
+    return outputs, options
 
+
+def _checked_film(focal_length, film_width, film_height, image_width, projection, horizontal_fov) -> tuple:
+    """(focal_length, film_width, film_height, image_width, image_height) of the film asked for: a
+    cylindrical film is focal_length x horizontal_fov (radians) wide, a planar one sees less than
+    MAX_FIELD_OF_VIEW across."""
     focal_length = _ranged("focal_length", focal_length)
     film_width = _ranged("film_width", film_width)
     film_height = _ranged("film_height", film_height)
@@ -541,18 +643,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         raise ParameterError("focal_length", f"{focal_length:g} mm on {film_width:g} mm film sees {fov:.1f} degrees "
                                              f"across, too close to 180; use at least "
                                              f"{_shortest_focal_length(film_width):.2f} mm")
-    _check_memory(image_width, image_height, outputs)
-    observer_height = _ranged("observer_height", observer_height)
-    max_distance = _ranged("max_distance", max_distance)
-    refraction = _ranged("refraction", refraction)
-    light_altitude = _ranged("light_altitude", light_altitude)
-    dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
-    breaks = parse_breaks(distance_breaks, max_distance)
-    try:
-        table = palette.build_palette(**(colors or {}))
-    except (TypeError, ValueError) as error:
-        raise ParameterError("colors", str(error)) from None
+    return focal_length, film_width, film_height, image_width, image_height
 
+
+def _dem_of(dem, dem_band: int, dem_crs) -> tuple[raster_io.RasterInfo, str]:
+    """The DEM's description and CRS (WKT), refused unless GDAL reads it, it has the band and it is
+    georeferenced."""
     try:
         info = raster_io.describe(str(dem))
     except raster_io.RasterError as error:
@@ -562,9 +658,12 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                          f"{info.band_count}")
     if len(info.geotransform) != 6:
         raise ParameterError("dem", f"{info.path} is not georeferenced; it needs a geotransform and a CRS")
-    crs_wkt = _dem_crs(info, dem_crs)
+    return info, _dem_crs(info, dem_crs)
 
-    unit_factor, unit_note = _dem_unit(info)
+
+def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
+    """The observer in the DEM's CRS, its (pixel, line) on the DEM, and its frame; refused off the DEM
+    or off the earth."""
     obs = _in_crs("observer", _point("observer", observer), observer_crs or crs_wkt, crs_wkt)
     obs = _on_the_dem_longitudes(info, crs_wkt, obs)
     px, py = raster_io.geo_to_pixel(info.geotransform, *obs)
@@ -580,62 +679,113 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         source = "the dem_crs given" if dem_crs else "the DEM's CRS"
         raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) is no point on the earth in {source} "
                                          f"({error}); check the DEM's CRS and the observer") from None
+    return obs, (px, py), frame
 
+
+def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth) -> float:
+    """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`."""
     if target is not None and azimuth is not None:
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
     if target is not None:
         tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
-        axis, reach_to_target = frame.azimuth_to(tx, ty)
-        axis = _degrees(axis)
-        if reach_to_target < 0.01:
+        axis, distance_to_target = frame.azimuth_to(tx, ty)
+        if distance_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
                                            "or give AZIMUTH instead")
-    elif azimuth is not None:
-        axis = _degrees(_ranged("azimuth", azimuth))
-    else:
-        raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
-    camera = Camera(focal_length, film_width, film_height, image_width, image_height, axis, projection)
+        return _degrees(axis)
+    if azimuth is not None:
+        return _degrees(_ranged("azimuth", azimuth))
+    raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
 
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Where a render looks on the DEM: the local cell, the reach, the window and the levels read."""
+
+    jacobian: tuple           # frame metres (dx/dcol, dx/drow, dy/dcol, dy/drow) at the observer
+    cell_size: float          # metres, the local cell side
+    reach: float              # metres marched: max_distance, clipped to the DEM
+    window: raster_io.Window  # the full-resolution window of the view wedge (the whole DEM with read='whole')
+    wedge: tuple              # frame (x, y) of the wedge's outline out to the reach
+    options: object           # the core's options (_core.Options)
+    level_plan: object        # levels.LevelPlan of the levels read apart, or None for the one window
+
+
+def _geometry(request: _Request) -> _Geometry:
+    """The local cell and the reach at the observer, the window of the view wedge, the core's options
+    and the levels to read apart, if any."""
+    info, frame, camera = request.info, request.frame, request.camera
     with np.errstate(invalid="ignore"):
-        dx_dcol, dx_drow, dy_dcol, dy_drow = _jacobian(info, frame, px, py)
+        jacobian = _jacobian(info, frame, *request.pixel)
+        dx_dcol, dx_drow, dy_dcol, dy_drow = jacobian
         cell_size = math.sqrt(abs(dx_dcol * dy_drow - dx_drow * dy_dcol))
         # Nothing lies beyond the DEM: a reach past its farthest point marches (and maps) no farther.
-        reach = min(max_distance, _farthest(info, frame) + (WINDOW_MARGIN + 1) * cell_size)
+        reach = min(request.max_distance, _farthest(info, frame) + (WINDOW_MARGIN + 1) * cell_size)
     _check_pole(frame, reach, cell_size)
     window, fx, fy = _window_of(info, frame, camera, reach)
-    if read == "whole":
+    if request.read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
+    options = _core_options(request, cell_size, reach)
+    level_plan = None
+    if request.read in ("auto", "levels") and not any(name in request.outputs for name in MAP_OUTPUTS):
+        level_plan = _level_plan(info, frame, camera, reach, window, options, request.read == "levels")
+    return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
+                     options=options, level_plan=level_plan)
+
+
+@contextlib.contextmanager
+def _core_errors():
+    """The core's InvalidArgument as a ParameterError on the Processing key of its field."""
     try:
-        core_options = _core.Options(observer_height=observer_height, reach=reach, curvature=bool(curvature),
-                                     refraction=refraction, earth_radius=frame.earth_radius, cell_size=cell_size,
-                                     threads=int(threads), breaks=breaks, **options)
+        yield
     except _core.InvalidArgument as error:
         key = error.field or "dem"
         raise ParameterError(CORE_KEYS.get(key, key), error.reason) from None
-    level_plan = None
-    if read in ("auto", "levels") and not any(name in outputs for name in MAP_OUTPUTS):
-        level_plan = _level_plan(info, frame, camera, reach, window, core_options, read == "levels")
+
+
+def _core_options(request: _Request, cell_size: float, reach: float):
+    """The core's options of a render (``_core.Options``): the reach, the eye, the earth and the sampling."""
+    with _core_errors():
+        return _core.Options(observer_height=request.observer_height, reach=reach,
+                             curvature=bool(request.curvature), refraction=request.refraction,
+                             earth_radius=request.frame.earth_radius, cell_size=cell_size,
+                             threads=int(request.threads), breaks=request.breaks, **request.sampling)
+
+
+@dataclass(frozen=True)
+class _Terrain:
+    """The heights read (one window, or a list of levels read apart) and the frame map over them."""
+
+    heights: object           # float32 array, or a list of them, level 0 first
+    frame_window: raster_io.Window  # the window the frame map locates
+    frame_map: tuple          # (map_col, map_row, origin, step), see _frame_map
+
+
+def _read_terrain(request: _Request, geometry: _Geometry) -> _Terrain:
+    """The DEM's heights over the window (or the levels) the view reads, in metres, once the memory
+    they need is known to be there, and the frame map over them."""
+    info, camera, plan = request.info, request.camera, geometry.level_plan
+    image = _image_bytes(camera.image_width, camera.image_height, request.outputs)
     try:
-        if level_plan is None:
-            _check_window_memory(window, info, outputs, _image_bytes(image_width, image_height, outputs))
-            heights = raster_io.read_window(info.path, dem_band, window, factor=unit_factor)
-            frame_window = window
+        if plan is None:
+            _check_window_memory(geometry.window, info, request.outputs, image)
+            heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor)
+            frame_window = geometry.window
         else:
-            _check_window_memory(level_plan.frame, info, outputs, _image_bytes(image_width, image_height, outputs),
-                                 cells=level_plan.cells)
-            heights = levels.read_levels(info.path, dem_band, level_plan, factor=unit_factor)
-            frame_window = level_plan.frame
+            _check_window_memory(plan.frame, info, request.outputs, image, cells=plan.cells)
+            heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor)
+            frame_window = plan.frame
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
-    map_col, map_row, origin, step = _frame_map(info, frame, frame_window, fx, fy)
-    timings = {"read": time.perf_counter() - started}
-    if report(0.05) is False:
-        raise Cancelled("render cancelled")
+    frame_map = _frame_map(info, request.frame, frame_window, *geometry.wedge)
+    return _Terrain(heights=heights, frame_window=frame_window, frame_map=frame_map)
 
-    light = _degrees(axis - 45.0 if light_azimuth is None else _ranged("light_azimuth", light_azimuth))
-    shade = None
-    shade_source = "none"
-    inputs = [os.path.realpath(info.path)]
+
+def _inputs_and_outputs(request: _Request, hillshade, drape) -> tuple[list, tuple]:
+    """The files a render reads (no output may overwrite them), and the outputs it computes: those asked
+    for, and the view under a drape."""
+    outputs = request.outputs
+    inputs = [os.path.realpath(request.info.path)]
     if hillshade is not None:
         inputs.append(os.path.realpath(str(hillshade)))
     if "draped" in outputs:
@@ -644,111 +794,138 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                                           "for OUTPUT_DRAPED")
         inputs.append(os.path.realpath(str(drape)))
         outputs = outputs + ("view",) if "view" not in outputs else outputs
-        drop_view = "view" not in requested_outputs
-    else:
-        drop_view = False
-    if "view" in outputs and level_plan is not None:
-        shade_started = time.perf_counter()
-        if hillshade is not None:
-            shade = [_read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, level.window,
-                                     decimation=1 << level.level) for level in level_plan.levels]
-            shade_source = str(hillshade)
-        else:
-            shade = [_core.hillshade(level_heights, light_azimuth=light, light_altitude=light_altitude,
-                                     dx_dcol=dx_dcol * (1 << k), dx_drow=dx_drow * (1 << k),
-                                     dy_dcol=dy_dcol * (1 << k), dy_drow=dy_drow * (1 << k))
-                     for k, level_heights in enumerate(heights)]
-            shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
-        timings["shade"] = time.perf_counter() - shade_started
-    elif "view" in outputs:
-        if hillshade is not None:
-            shade = _read_hillshade(hillshade, hillshade_band, hillshade_crs, info, crs_wkt, window)
-            shade_source = str(hillshade)
-        else:
-            shade = _core.hillshade(heights, light_azimuth=light, light_altitude=light_altitude, dx_dcol=dx_dcol,
-                                    dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)
-            shade_source = f"computed: light from {light:.2f} deg, {light_altitude:.2f} deg above the horizon"
+    return inputs, outputs
 
-    # The map outputs are read off the rendered depth, so they need the distance (and the
-    # classes, which tell sky from gaps) whether or not those are saved.
+
+@dataclass(frozen=True)
+class _ShadeSource:
+    """Where the view's shade comes from: a hillshade raster, or the light of one computed."""
+
+    path: object
+    band: int
+    crs: object
+    light_azimuth: float
+    light_altitude: float
+
+
+def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, source: _ShadeSource):
+    """The brightness (0-255) draped on the heights read, level by level when they are read apart, and
+    its description for the metadata; (None, 'none') without a view."""
+    if "view" not in outputs:
+        return None, "none"
+    info, crs_wkt, plan = request.info, request.crs_wkt, geometry.level_plan
+    if source.path is not None:
+        if plan is None:
+            return _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window), str(source.path)
+        return [_read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
+                                decimation=1 << level.level) for level in plan.levels], str(source.path)
+    described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
+                 "the horizon")
+    dx_dcol, dx_drow, dy_dcol, dy_drow = geometry.jacobian
+    if plan is None:
+        return _core.hillshade(terrain.heights, light_azimuth=source.light_azimuth,
+                               light_altitude=source.light_altitude, dx_dcol=dx_dcol, dx_drow=dx_drow,
+                               dy_dcol=dy_dcol, dy_drow=dy_drow), described
+    return [_core.hillshade(level_heights, light_azimuth=source.light_azimuth, light_altitude=source.light_altitude,
+                            dx_dcol=dx_dcol * (1 << k), dx_drow=dx_drow * (1 << k),
+                            dy_dcol=dy_dcol * (1 << k), dy_drow=dy_drow * (1 << k))
+            for k, level_heights in enumerate(terrain.heights)], described
+
+
+def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shade, outputs, report) -> dict:
+    """The core's render (``_core.render``) of the heights read. The map outputs are read off the
+    rendered depth, so they need the distance (and the classes, which tell sky from gaps) whether or
+    not those are saved; the footprint needs each column's rising skyline too."""
     mapping = [name for name in MAP_OUTPUTS if name in outputs]
-    core_started = time.perf_counter()
-    apart = {} if level_plan is None else {"origins": [level.origin for level in level_plan.levels],
-                                           "frame_shape": (frame_window.ysize, frame_window.xsize)}
-    try:
-        raw = _core.render(
-            heights, shade, map_col, map_row, origin, step, camera=camera.core(), options=core_options,
-            want_view="view" in outputs, want_distance="distance" in outputs or bool(mapping),
+    plan, frame_window = geometry.level_plan, terrain.frame_window
+    apart = {} if plan is None else {"origins": [level.origin for level in plan.levels],
+                                     "frame_shape": (frame_window.ysize, frame_window.xsize)}
+    map_col, map_row, origin, step = terrain.frame_map
+    with _core_errors():
+        return _core.render(
+            terrain.heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),
+            options=geometry.options, want_view="view" in outputs,
+            want_distance="distance" in outputs or bool(mapping),
             want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
             progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **apart)
-    except _core.InvalidArgument as error:
-        key = error.field or "dem"
-        raise ParameterError(CORE_KEYS.get(key, key), error.reason) from None
-    timings["core"] = time.perf_counter() - core_started
 
-    metadata = _metadata(info, crs_wkt, obs, frame, raw["ground_height"], observer_height, camera, max_distance,
-                         breaks, curvature, refraction, shade_source, dem_band)
+
+def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_source: str) -> tuple[dict, list]:
+    """The metadata every output of a render carries (the camera contract of camera_metadata.py, with
+    MAX_DISTANCE as asked and REACH as marched), and the render's warnings."""
+    info, camera = request.info, request.camera
+    metadata = _metadata(info, request.crs_wkt, request.obs, request.frame, raw["ground_height"],
+                         request.observer_height, camera, request.max_distance, request.breaks, request.curvature,
+                         request.refraction, shade_source, request.dem_band)
     if info.scale != 1.0 or info.offset != 0.0:
         metadata["DEM_SCALE_OFFSET"] = f"heights = stored value * {info.scale:g} + {info.offset:g} (the band's own)"
-    if unit_note:
-        metadata["DEM_UNIT"] = unit_note
+    if request.unit_note:
+        metadata["DEM_UNIT"] = request.unit_note
     metadata["GAPS"] = GAPS_RULE
-    metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted({**SAMPLING_DEFAULTS, **options}.items()))
-    metadata["REACH"] = f"{reach:.6g}"
+    metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in
+                                     sorted({**SAMPLING_DEFAULTS, **request.sampling}.items()))
+    metadata["REACH"] = f"{geometry.reach:.6g}"
     facts, warnings = coverage.assess(
         coverage.ground_mask(raw["view"], raw["distance"], raw["classes"], raw["mask"]),
-        dem_size=(info.width, info.height), max_distance=max_distance, reach=reach,
-        observer_height=observer_height, focal_length=focal_length, film_height=film_height)
+        dem_size=(info.width, info.height), max_distance=request.max_distance, reach=geometry.reach,
+        observer_height=request.observer_height, focal_length=camera.focal_length, film_height=camera.film_height)
     metadata.update(facts)
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
-    if level_plan is not None:
+    plan = geometry.level_plan
+    if plan is not None:
         metadata["DEM_READ"] = "; ".join(
             f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from {level.near:.0f} m "
             f"to {level.far:.0f} m"
-            for level in level_plan.levels)
-        served = levels.from_overviews(info.path, dem_band, level_plan)
+            for level in plan.levels)
+        served = levels.from_overviews(info.path, request.dem_band, plan)
         metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else
                                  "; levels averaged from the full-resolution cells (the DEM has no overviews)")
-    result = RenderResult(warnings=warnings, read_levels=list(level_plan.levels) if level_plan else [],
+    return metadata, warnings
+
+
+def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, warnings: list, inputs: list,
+            timings: dict) -> RenderResult:
+    """The RenderResult of the core's images, before the map outputs."""
+    info, plan, window = request.info, geometry.level_plan, geometry.window
+    return RenderResult(
+        warnings=warnings, read_levels=list(plan.levels) if plan else [],
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
-        camera=camera, palette=table, breaks=breaks, labels=palette.class_labels(breaks, max_distance),
-        max_distance=max_distance, reach=reach, metadata=metadata, inputs=inputs, window=window,
-        cells_read=window.xsize * window.ysize if level_plan is None else level_plan.cells,
-        cells_total=info.width * info.height,
-        samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=crs_wkt)
-    if mapping:
-        mapped_started = time.perf_counter()
-        scene = view_map.Scene(camera=camera, frame=frame, heights=heights, window=window,
-                               geotransform=info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
-                               map_step=step, eye=raw["ground_height"] + observer_height,
-                               drop_factor=(1.0 - refraction) / (2.0 * frame.earth_radius) if curvature else 0.0,
-                               reach=reach, breaks=breaks)
-        if "ground" in mapping or "draped" in mapping:
-            result.ground = view_map.ground_raster(scene, raw["distance"])
-        if "draped" in mapping:
-            grid, geotransform = _drape_grid(drape, drape_crs, info, crs_wkt, window)
-            result.draped = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
-            result.metadata = dict(result.metadata, DRAPE=os.path.abspath(str(drape)),
-                                   DRAPE_RULE=f"ground colour x (0.45 + 1.1 (s - 1) / 14) for shade class s, "
-                                              f"faded toward the sky's horizon colour by {view_map.DRAPE_FADE:g} "
-                                              "d / 15 for distance class d; uncovered ground keeps the palette")
-            if "ground" not in mapping:
-                result.ground = None
-        if "horizon" in mapping:
-            result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
-                                                    raw["distance"])
-        if "footprint" in mapping:
-            result.footprint, result.footprint_geotransform = view_map.footprint(scene, raw["profile"],
-                                                                                 raw["classes"])
-        timings["map"] = time.perf_counter() - mapped_started
-    if drop_view:
-        result.view = None
-    if "distance" not in outputs:
-        result.distance = None
-    if "classes" not in outputs:
-        result.classes = None
-    return result
+        camera=request.camera, palette=request.table, breaks=request.breaks,
+        labels=palette.class_labels(request.breaks, request.max_distance),
+        max_distance=request.max_distance, reach=geometry.reach, metadata=metadata, inputs=inputs, window=window,
+        cells_read=window.xsize * window.ysize if plan is None else plan.cells, cells_total=info.width * info.height,
+        samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=request.crs_wkt)
+
+
+def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, terrain: _Terrain, raw: dict,
+                 outputs, drape, drape_crs) -> None:
+    """Fill in `result`'s map outputs asked for: the ground under each pixel, the drape, the horizon's
+    ground points and the footprint (see :mod:`view_map`)."""
+    mapping = [name for name in MAP_OUTPUTS if name in outputs]
+    frame, table = request.frame, request.table
+    map_col, map_row, origin, step = terrain.frame_map
+    scene = view_map.Scene(camera=request.camera, frame=frame, heights=terrain.heights, window=geometry.window,
+                           geotransform=request.info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
+                           map_step=step, eye=raw["ground_height"] + request.observer_height,
+                           drop_factor=(1.0 - request.refraction) / (2.0 * frame.earth_radius) if request.curvature
+                           else 0.0, reach=geometry.reach, breaks=request.breaks)
+    if "ground" in mapping or "draped" in mapping:
+        result.ground = view_map.ground_raster(scene, raw["distance"])
+    if "draped" in mapping:
+        grid, geotransform = _drape_grid(drape, drape_crs, request.info, request.crs_wkt, geometry.window)
+        result.draped = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
+        result.metadata = dict(result.metadata, DRAPE=os.path.abspath(str(drape)),
+                               DRAPE_RULE=f"ground colour x (0.45 + 1.1 (s - 1) / 14) for shade class s, "
+                                          f"faded toward the sky's horizon colour by {view_map.DRAPE_FADE:g} "
+                                          "d / 15 for distance class d; uncovered ground keeps the palette")
+        if "ground" not in mapping:
+            result.ground = None
+    if "horizon" in mapping:
+        result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
+                                                raw["distance"])
+    if "footprint" in mapping:
+        result.footprint, result.footprint_geotransform = view_map.footprint(scene, raw["profile"], raw["classes"])
 
 
 DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most
