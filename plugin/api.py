@@ -468,7 +468,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     image_width : int
         Image width in pixels; the height follows the film's aspect.
     max_distance : float
-        Reach of the view, metres.
+        How far the view reaches, metres. The render marches as far, or to the DEM's farthest point
+        if that is nearer: that distance is the result's ``reach`` (metadata REACH; MAX_DISTANCE
+        records max_distance).
     curvature, refraction : bool, float
         Lower distant ground by (1 - refraction) d^2 / 2R.
     distance_breaks : sequence of float or str, optional

@@ -33,8 +33,9 @@ import numpy as np
 from . import frames, raster_io
 from .api import ParameterError
 
-# The keys a render writes and a camera needs; PROJECTION (default planar) and
-# HORIZONTAL_FOV_DEG (needed for cylindrical) are read when present.
+# The keys a render writes and a camera needs; PROJECTION (default planar),
+# HORIZONTAL_FOV_DEG (needed for cylindrical) and REACH (default MAX_DISTANCE) are
+# read when present.
 REQUIRED_KEYS = ("DEM", "DEM_BAND", "DEM_CRS", "OBSERVER_X", "OBSERVER_Y", "OBSERVER_GROUND_HEIGHT",
                  "OBSERVER_HEIGHT", "AZIMUTH", "FOCAL_LENGTH_MM", "FILM_WIDTH_MM", "FILM_HEIGHT_MM",
                  "IMAGE_WIDTH", "IMAGE_HEIGHT", "PIXEL_MM", "MAX_DISTANCE", "DISTANCE_BREAKS", "CURVATURE",
@@ -54,6 +55,9 @@ class RenderCamera:
 
     Lengths on the film are millimetres, on the ground metres; angles degrees,
     azimuths clockwise from true north. `source` is the raster it was read from.
+    `max_distance` is the distance the render was asked to reach (MAX_DISTANCE),
+    `reach` the distance it marched (REACH: max_distance clipped to the DEM's
+    farthest point); nothing farther than the reach is drawn.
     """
 
     dem: str
@@ -77,6 +81,7 @@ class RenderCamera:
     earth_radius: float
     projection: str = "planar"
     horizontal_fov: float = float("nan")
+    reach: float = float("nan")
     source: str = field(default="", compare=False)
     _frame: list = field(default_factory=list, repr=False, compare=False)
 
@@ -123,6 +128,7 @@ class RenderCamera:
         if projection == "cylindrical" and not math.isfinite(fov):
             raise ParameterError(key, f"{where} is a cylindrical render without HORIZONTAL_FOV_DEG; give a raster "
                                       "written by perspective:render")
+        reach = number("REACH") if str(metadata.get("REACH", "")).strip() else number("MAX_DISTANCE")
         try:
             breaks = tuple(float(b) for b in str(metadata["DISTANCE_BREAKS"]).split(",") if b.strip())
         except ValueError:
@@ -137,7 +143,7 @@ class RenderCamera:
             max_distance=number("MAX_DISTANCE"), distance_breaks=breaks,
             curvature=str(metadata["CURVATURE"]).strip().lower() in ("yes", "true", "1"),
             refraction=number("REFRACTION"), earth_radius=number("EARTH_RADIUS"), projection=projection,
-            horizontal_fov=fov, source=source)
+            horizontal_fov=fov, reach=reach, source=source)
         if camera.focal_length <= 0 or camera.pixel_mm <= 0 or camera.image_width < 1 or camera.image_height < 1:
             raise ParameterError(key, f"{where} has a camera with no extent (FOCAL_LENGTH_MM, PIXEL_MM, "
                                       "IMAGE_WIDTH, IMAGE_HEIGHT must be positive)")

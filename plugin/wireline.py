@@ -437,7 +437,7 @@ def classify(camera: RenderCamera, terrain: np.ndarray, col, row, distance, in_f
     state = np.zeros(col.shape, dtype=np.int8)
     with np.errstate(invalid="ignore"):
         inside = (in_front & np.isfinite(col) & np.isfinite(row) & (col >= 0) & (row >= 0)
-                  & (col < camera.image_width) & (row < camera.image_height) & (distance <= camera.max_distance))
+                  & (col < camera.image_width) & (row < camera.image_height) & (distance <= camera.reach))
     ic = np.floor(col[inside]).astype(int)
     ir = np.floor(row[inside]).astype(int)
     d = distance[inside]
@@ -617,7 +617,7 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
         fr.distance_m = float(distance[0])
         fr.azimuth_deg = float(azimuth)
         fr.elevation_deg = float(elevation)
-        if in_front[0] and distance[0] <= camera.max_distance:
+        if in_front[0] and distance[0] <= camera.reach:
             film_x, film_y = camera.pixel_film(col[0], row[0])
             fr.top_film = (float(film_x), float(film_y))
         fr.top_visible = bool(top_state == VISIBLE)
@@ -647,7 +647,7 @@ def _status(camera, shape, in_image) -> str:
         return STATUS_IN_VIEW
     vertices = np.concatenate([v for _, v in shape.lines] + [shape.vertical])
     distance = np.hypot(vertices[:, 0], vertices[:, 1])
-    if np.nanmin(distance) > camera.max_distance:
+    if np.nanmin(distance) > camera.reach:
         return STATUS_BEYOND
     if camera.projection == "planar" and np.nanmax(camera.depth_frame(vertices[:, 0], vertices[:, 1])) < NEAR_PLANE:
         return STATUS_BEHIND
@@ -675,7 +675,7 @@ def background_from_distance(camera: RenderCamera, terrain: np.ndarray) -> np.nd
     terrain = np.asarray(terrain, dtype=np.float64)
     ground = np.isfinite(terrain)
     shade = np.full(terrain.shape, 255.0)
-    reach = max(camera.max_distance, 1.0)
+    reach = max(camera.reach, 1.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         level = np.log1p(np.where(ground, terrain, 0.0)) / math.log1p(reach)
     shade[ground] = 150.0 + 90.0 * np.clip(level[ground], 0.0, 1.0)

@@ -28,6 +28,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from perspective_relief import api, raster_io
+from perspective_relief.camera_metadata import RenderCamera
 from tests.core.test_plane import gaussian_radius
 from tests.rasters import write_geotiff
 
@@ -293,6 +294,27 @@ def test_a_reach_beyond_the_dem_shows_sky_past_its_edge(small_flat, reach, sampl
     rows = np.arange(result.camera.image_height)[:, None]
     np.testing.assert_array_equal(result.classes == 0, rows < np.ceil(result.skyline - 0.5)[None, :])
     assert result.metadata["MAX_DISTANCE"] == f"{reach:g}"
+
+
+def test_the_metadata_record_the_distance_asked_for_and_the_reach_marched(small_flat):
+    """On a DEM smaller than max_distance the march ends past the DEM's farthest point (its corner,
+    WINDOW_MARGIN + 1 cells on): MAX_DISTANCE keeps the distance asked for, REACH the one marched, and
+    the camera read back from the metadata has both."""
+    result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=50000.0, image_width=201)
+    reach = math.hypot(50.5 * CELL, 50.5 * CELL) + (api.WINDOW_MARGIN + 1) * CELL
+    assert result.max_distance == 50000.0 and result.reach == pytest.approx(reach, rel=1e-9)
+    assert result.metadata["MAX_DISTANCE"] == "50000"
+    assert result.metadata["REACH"] == f"{result.reach:.6g}" and float(result.metadata["REACH"]) < 50000.0
+    camera = RenderCamera.from_metadata(result.metadata)
+    assert camera.max_distance == 50000.0 and camera.reach == float(result.metadata["REACH"])
+    assert np.nanmax(result.distance) <= camera.reach
+
+
+def test_a_camera_without_reach_in_its_metadata_reaches_max_distance(small_flat):
+    result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=500.0, image_width=201)
+    assert result.reach == 500.0 and result.metadata["REACH"] == "500"
+    metadata = {key: value for key, value in result.metadata.items() if key != "REACH"}
+    assert RenderCamera.from_metadata(metadata).reach == 500.0
 
 
 def test_reaches_beyond_the_dem_give_one_image(small_flat):

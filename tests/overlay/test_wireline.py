@@ -1,5 +1,6 @@
 """Wirelines against the rendered terrain, on the synthetic ridge of tests/overlay/scene.py,
 with the earth's curvature and refraction on (k = 0.13)."""
+import dataclasses
 import math
 
 import numpy as np
@@ -173,6 +174,17 @@ def test_feature_beyond_the_reach(view):
     result = wireline.overlay(camera, terrain, [far])
     assert result.reports[0].status == wireline.STATUS_BEYOND and not result.pieces
     assert result.reports[0].top_film is None and not result.reports[0].top_visible
+
+
+def test_a_feature_past_the_reach_marched_is_beyond_the_reach_within_max_distance(view):
+    """A render on a DEM nearer than MAX_DISTANCE marches only to its REACH: a wireline past that is
+    beyond the reach, though within MAX_DISTANCE."""
+    camera, terrain = view
+    mast = point(10, *MAST, height=MAST_HEIGHT)  # 4 km away
+    assert camera.reach == camera.max_distance > 4100.0
+    assert wireline.overlay(camera, terrain, [mast]).reports[0].status == wireline.STATUS_IN_VIEW
+    result = wireline.overlay(dataclasses.replace(camera, reach=3000.0), terrain, [mast])
+    assert result.reports[0].status == wireline.STATUS_BEYOND and not result.pieces
 
 
 def test_use_z_gives_absolute_elevations(view):
