@@ -1,5 +1,5 @@
-// Python bindings of the perspective core: argument checks, the GIL released
-// while the core runs, and C++ errors mapped to Python exceptions.
+// Python bindings of the perspective core: the option structs as classes, argument
+// checks, the GIL released while the core runs, and C++ errors mapped to Python exceptions.
 // This is the only file of the project that includes pybind11.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
