@@ -818,7 +818,8 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
     info, crs_wkt, plan = request.info, request.crs_wkt, geometry.level_plan
     if source.path is not None:
         if plan is None:
-            return _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window), str(source.path)
+            shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window)
+            return shade, str(source.path)
         return [_read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
                                 decimation=1 << level.level) for level in plan.levels], str(source.path)
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "

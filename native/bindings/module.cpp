@@ -96,7 +96,9 @@ std::string shown(const py::handle& value) { return py::repr(value).cast<std::st
 
 double number_of(const py::handle& value, const char* field) {
     if (!value.is_none() && !py::isinstance<py::str>(value) && !py::isinstance<py::bytes>(value)) {
-        if (PyObject* number = PyNumber_Float(value.ptr())) return py::reinterpret_steal<py::float_>(number).cast<double>();
+        if (PyObject* number = PyNumber_Float(value.ptr())) {
+            return py::reinterpret_steal<py::float_>(number).cast<double>();
+        }
         PyErr_Clear();
     }
     reject(field, "must be a number; got " + shown(value));
@@ -251,7 +253,8 @@ py::class_<T> bind_fields(py::module_& m, const char* name, const char* doc, Fie
         }
         for (const auto& item : given) {
             const auto key = item.first.cast<std::string>();
-            const bool known = std::any_of(fields->begin(), fields->end(), [&](const Field<T>& f) { return key == f.name; });
+            const bool known =
+                std::any_of(fields->begin(), fields->end(), [&](const Field<T>& f) { return key == f.name; });
             if (!known) throw py::type_error(class_name + "() got an unexpected keyword argument '" + key + "'");
         }
         T value;
@@ -390,10 +393,14 @@ Terrain levels_of(const py::object& dem_object, const py::object& shade_object, 
     if (want_view) {
         if (shade_object.is_none()) throw py::value_error("shade must hold a level for each level of dem");
         for (const py::handle item : shade_object) terrain.shade.push_back(checked<float>(item, "shade"));
-        if (terrain.shade.size() != terrain.dem.size()) throw py::value_error("shade must hold a level for each level of dem");
+        if (terrain.shade.size() != terrain.dem.size()) {
+            throw py::value_error("shade must hold a level for each level of dem");
+        }
     }
     const auto pairs = origins_object.cast<std::vector<std::pair<int, int>>>();
-    if (pairs.size() != terrain.dem.size()) throw py::value_error("origins must hold a (col, row) for each level of dem");
+    if (pairs.size() != terrain.dem.size()) {
+        throw py::value_error("origins must hold a (col, row) for each level of dem");
+    }
     for (const auto& pair : pairs) {
         terrain.origin_cols.push_back(pair.first);
         terrain.origin_rows.push_back(pair.second);
@@ -402,7 +409,8 @@ Terrain levels_of(const py::object& dem_object, const py::object& shade_object, 
     terrain.frame_rows = shape.first;
     terrain.frame_cols = shape.second;
     for (std::size_t k = 0; k < terrain.shade.size(); ++k) {
-        if (terrain.shade[k].shape(0) != terrain.dem[k].shape(0) || terrain.shade[k].shape(1) != terrain.dem[k].shape(1)) {
+        const auto &shade = terrain.shade[k], &dem = terrain.dem[k];
+        if (shade.shape(0) != dem.shape(0) || shade.shape(1) != dem.shape(1)) {
             throw py::value_error("shade must have the shape of dem, level by level");
         }
     }
@@ -741,7 +749,8 @@ TypeError
     Without ``breaks``, for an unknown keyword or a positional argument.
 )doc", options_fields(), {"breaks"});
 
-    bind_fields<perspective::FootprintOptions>(m, "FootprintOptions", R"doc(The eye and reach of a footprint (footprint.hpp).
+    bind_fields<perspective::FootprintOptions>(m, "FootprintOptions",
+                                               R"doc(The eye and reach of a footprint (footprint.hpp).
 
 Keyword-only constructor: ``FootprintOptions(eye=..., reach=..., breaks=..., drop_factor=0.0)``;
 all but ``drop_factor`` are required.

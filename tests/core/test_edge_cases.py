@@ -280,20 +280,21 @@ def small_flat(folder):
 
 
 @pytest.mark.parametrize("sampling", [None, api.REFERENCE_SAMPLING], ids=["default", "reference"])
-@pytest.mark.parametrize("reach", [50000.0, 1e7])
-def test_a_reach_beyond_the_dem_shows_sky_past_its_edge(small_flat, reach, sampling):
+@pytest.mark.parametrize("max_distance", [50000.0, 1e7])
+def test_a_max_distance_beyond_the_dem_shows_sky_past_its_edge(small_flat, max_distance, sampling):
     started = time.perf_counter()
-    result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=reach, image_width=201, sampling=sampling)
-    # The frame map and the march end at the DEM, whatever the reach (a lattice out to 1e7 m would take gigabytes).
+    result = pr.render(small_flat, (0.0, 0.0), azimuth=20.0, max_distance=max_distance, image_width=201,
+                       sampling=sampling)
+    # The frame map and the march end at the DEM, whatever max_distance (a lattice out to 1e7 m would take gigabytes).
     assert time.perf_counter() - started < 5.0
     edge = exit_distance(result, -50.5 * CELL, 50.5 * CELL, -50.5 * CELL, 50.5 * CELL)
-    expected = plane_horizon(result, 1.5, reach, slope=(0.0, 0.0), edge=edge)
+    expected = plane_horizon(result, 1.5, max_distance, slope=(0.0, 0.0), edge=edge)
     assert np.all(np.abs(result.skyline - expected) <= edge_tolerance(result, 1.5, edge, sampling))
     ground = np.isfinite(result.distance)
     assert np.all(result.distance <= edge[None, :] + 1e-3, where=ground)
     rows = np.arange(result.camera.image_height)[:, None]
     np.testing.assert_array_equal(result.classes == 0, rows < np.ceil(result.skyline - 0.5)[None, :])
-    assert result.metadata["MAX_DISTANCE"] == f"{reach:g}"
+    assert result.metadata["MAX_DISTANCE"] == f"{max_distance:g}" and result.reach < 3000.0
 
 
 def test_the_metadata_record_the_distance_asked_for_and_the_reach_marched(small_flat):
