@@ -31,6 +31,7 @@ class RenderOutput(TypedDict):
     skyline_distance: npt.NDArray[np.float64]
     skyline_tangent: npt.NDArray[np.float64]
     profile: Optional[SkylineProfile]
+    footprint: Optional[npt.NDArray[np.uint8]]
     ground_height: float
     samples: float
     levels: int
@@ -125,6 +126,8 @@ def render(
     progress: Optional[Callable[[float], Optional[bool]]] = None,
     origins: Optional[Sequence[Tuple[int, int]]] = None,
     frame_shape: Optional[Tuple[int, int]] = None,
+    footprint_lattice: Optional[Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
+                                      npt.NDArray[np.float64], npt.NDArray[np.float64]]] = None,
 ) -> RenderOutput: ...
 
 def levels_of_detail(*, camera: Camera, options: Options) -> int: ...

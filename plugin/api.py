@@ -838,19 +838,23 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
 def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shade, outputs, report) -> dict:
     """The core's render (``_core.render``) of the heights read. The map outputs are read off the
     rendered depth, so they need the distance (and the classes, which tell sky from gaps) whether or
-    not those are saved; the footprint needs each column's rising skyline too."""
+    not those are saved; the footprint is tested in the same call, against each column's rising skyline."""
     mapping = [name for name in MAP_OUTPUTS if name in outputs]
     plan, frame_window = geometry.level_plan, terrain.frame_window
-    apart = {} if plan is None else {"origins": [level.origin for level in plan.levels],
+    keywords = {} if plan is None else {"origins": [level.origin for level in plan.levels],
                                      "frame_shape": (frame_window.ysize, frame_window.xsize)}
     map_col, map_row, origin, step = terrain.frame_map
+    if "footprint" in mapping:  # computed in the same call, from the rising skyline the march records
+        lattice = view_map.NodeLattice(request.frame, terrain.heights.shape,
+                                       view_map.node_transform(request.info.geotransform, geometry.window))
+        keywords["footprint_lattice"] = lattice.arrays()
     with _core_errors():
         return _core.render(
             terrain.heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),
             options=geometry.options, want_view="view" in outputs,
             want_distance="distance" in outputs or bool(mapping),
-            want_classes="classes" in outputs or "footprint" in mapping, want_profile="footprint" in mapping,
-            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **apart)
+            want_classes="classes" in outputs or "footprint" in mapping,
+            progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **keywords)
 
 
 def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_source: str) -> tuple[dict, list]:
@@ -928,7 +932,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
         result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
                                                 raw["distance"])
     if "footprint" in mapping:
-        result.footprint, result.footprint_geotransform = view_map.footprint(scene, raw["profile"], raw["classes"])
+        result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 
 
 DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most

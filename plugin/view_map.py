@@ -51,10 +51,8 @@ class Scene:
     breaks: list
 
     def node_transform(self) -> tuple:
-        """DEM node (col, row) of the window to the DEM's CRS: node (0, 0) is the centre of the window's first cell."""
-        g0, g1, g2, g3, g4, g5 = self.geotransform
-        c0, r0 = self.window.xoff + 0.5, self.window.yoff + 0.5
-        return (g0 + c0 * g1 + r0 * g2, g1, g2, g3 + c0 * g4 + r0 * g5, g4, g5)
+        """DEM node (col, row) of the window to the DEM's CRS (see :func:`node_transform`)."""
+        return node_transform(self.geotransform, self.window)
 
     def window_geotransform(self) -> tuple:
         """GDAL geotransform of the window's cells."""
@@ -67,6 +65,14 @@ class Scene:
         return _core.ground(np.ascontiguousarray(distance, dtype=np.float32),
                             np.ascontiguousarray(azimuths, dtype=np.float64), self.heights, self.map_col,
                             self.map_row, self.map_origin, self.map_step, self.node_transform())
+
+
+def node_transform(geotransform, window) -> tuple:
+    """DEM node (col, row) of `window` to the DEM's CRS, from the DEM's GDAL `geotransform`: node
+    (0, 0) is the centre of the window's first cell."""
+    g0, g1, g2, g3, g4, g5 = geotransform
+    c0, r0 = window.xoff + 0.5, window.yoff + 0.5
+    return (g0 + c0 * g1 + r0 * g2, g1, g2, g3 + c0 * g4 + r0 * g5, g4, g5)
 
 
 def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
@@ -113,47 +119,25 @@ def write_horizon_csv(path: str, horizon: dict) -> str:
     return raster_io.write_text(path, "\n".join(lines) + "\n")
 
 
-def _cell_frame(scene: Scene, rows: np.ndarray, cols: np.ndarray):
-    """Frame (x, y) of window cell centres (node coordinates `cols`, `rows`), exactly (pyproj)."""
-    t = scene.node_transform()
-    gx = t[0] + cols * t[1] + rows * t[2]
-    gy = t[3] + cols * t[4] + rows * t[5]
-    return scene.frame.to_frame(gx, gy)
+class NodeLattice:
+    """Frame (x, y) of a coarse lattice of the window's nodes, `step` nodes apart and through its
+    last row and column, exact (pyproj); the core takes every node between as bilinear in it
+    (footprint.hpp's NodeLattice). The projection is smooth, so over a lattice spacing L the
+    bilinear error is about L^2 / (8 R): 4 mm for 16 cells of 30 m (the renderer's own frame map
+    errs likewise)."""
 
-
-class _FrameLattice:
-    """Frame (x, y) of every node of the window, interpolated bilinearly from a lattice of nodes
-    `step` apart whose positions pyproj gives exactly. The projection is smooth, so over a lattice
-    spacing L the bilinear error is about L^2 / (8 R): 4 mm for 16 cells of 30 m (the renderer's
-    own frame map errs likewise)."""
-
-    def __init__(self, scene: Scene, step: int = 16):
-        rows_n, cols_n = scene.heights.shape
+    def __init__(self, frame, shape, transform, step: int = 16):
+        rows_n, cols_n = shape
         self.rows = np.unique(np.append(np.arange(0, rows_n, step), rows_n - 1)).astype(float)
         self.cols = np.unique(np.append(np.arange(0, cols_n, step), cols_n - 1)).astype(float)
         rr, cc = np.meshgrid(self.rows, self.cols, indexing="ij")
-        fx, fy = _cell_frame(scene, rr, cc)
-        self.fx, self.fy = np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
-        self.cols_n = cols_n
+        t = transform
+        fx, fy = frame.to_frame(t[0] + cc * t[1] + rr * t[2], t[3] + cc * t[4] + rr * t[5])
+        self.x, self.y = np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
 
-    def band(self, r0: int, r1: int):
-        """Frame (x, y) of the nodes of window rows r0 .. r1 - 1, shape (r1 - r0, cols)."""
-        rows = np.arange(r0, r1, dtype=float)
-        cols = np.arange(self.cols_n, dtype=float)
-        i = np.clip(np.searchsorted(self.rows, rows, side="right") - 1, 0, max(0, len(self.rows) - 2))
-        j = np.clip(np.searchsorted(self.cols, cols, side="right") - 1, 0, max(0, len(self.cols) - 2))
-        i1 = np.minimum(i + 1, len(self.rows) - 1)
-        j1 = np.minimum(j + 1, len(self.cols) - 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            b = np.where(i1 > i, (rows - self.rows[i]) / (self.rows[i1] - self.rows[i]), 0.0)[:, None]
-            a = np.where(j1 > j, (cols - self.cols[j]) / (self.cols[j1] - self.cols[j]), 0.0)[None, :]
-
-        def lerp(v):
-            top = v[i][:, j] * (1 - a) + v[i][:, j1] * a
-            bottom = v[i1][:, j] * (1 - a) + v[i1][:, j1] * a
-            return top * (1 - b) + bottom * b
-
-        return lerp(self.fx), lerp(self.fy)
+    def arrays(self) -> tuple:
+        """(x, y, rows, cols), as ``_core.footprint`` and ``_core.render(footprint_lattice=)`` take them."""
+        return self.x, self.y, self.rows, self.cols
 
 
 def footprint(scene: Scene, profile: dict, classes: np.ndarray):
@@ -170,15 +154,18 @@ def footprint(scene: Scene, profile: dict, classes: np.ndarray):
     M_k(d), the tangent of the highest terrain of column k nearer than d. The centre is seen when
     tan(e) >= M(d), M interpolated linearly in c between the two columns whose centres bracket it,
     as r.viewshed interpolates its horizon between neighbouring lines of sight. The cells' frame
-    positions come from a lattice of exact ones (``_FrameLattice``). The test runs in the core
-    (``_core.footprint``, native/src/footprint.cpp).
+    positions come from a lattice of exact ones (:class:`NodeLattice`). The test runs in the core
+    (``_core.footprint``, native/src/footprint.cpp). A render asked for its footprint computes the
+    same cells in its own call (``_core.render(footprint_lattice=)``), where the profile never
+    leaves the core.
     """
-    lattice = _FrameLattice(scene)
+    lattice = NodeLattice(scene.frame, scene.heights.shape, scene.node_transform())
     options = _core.FootprintOptions(eye=scene.eye, drop_factor=scene.drop_factor, reach=scene.reach,
                                      breaks=list(scene.breaks))
-    out = _core.footprint(scene.heights, lattice.fx, lattice.fy, lattice.rows, lattice.cols, profile["offsets"],
-                          profile["distance"], profile["tangent"], classes, camera=scene.camera.core(), options=options)
+    out = _core.footprint(scene.heights, *lattice.arrays(), profile["offsets"], profile["distance"],
+                          profile["tangent"], classes, camera=scene.camera.core(), options=options)
     return out, scene.window_geotransform()
+
 
 LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")
 

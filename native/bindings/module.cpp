@@ -481,6 +481,30 @@ py::dict profile_of(const perspective::SkylineProfile& profile, py::ssize_t widt
     return py::dict("offsets"_a = offsets, "distance"_a = distances, "tangent"_a = tangents);
 }
 
+template <typename T>
+py::array_t<T, py::array::c_style | py::array::forcecast> vector_of(const py::object& object, const char* name) {
+    auto array = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(object);
+    if (!array || array.ndim() != 1) throw py::value_error(std::string(name) + " must be a 1-D array");
+    return array;
+}
+
+perspective::NodeLattice lattice_of(const py::array_t<double>& x, const py::array_t<double>& y,
+                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& rows,
+                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& cols) {
+    if (x.shape(0) != rows.shape(0) || x.shape(1) != cols.shape(0) || y.shape(0) != rows.shape(0) ||
+        y.shape(1) != cols.shape(0) || rows.shape(0) < 1 || cols.shape(0) < 1) {
+        throw py::value_error("lattice_x and lattice_y must be len(lattice_rows) x len(lattice_cols)");
+    }
+    perspective::NodeLattice lattice;
+    lattice.x = x.data();
+    lattice.y = y.data();
+    lattice.rows = rows.data();
+    lattice.cols = cols.data();
+    lattice.nrows = static_cast<int>(rows.shape(0));
+    lattice.ncols = static_cast<int>(cols.shape(0));
+    return lattice;
+}
+
 // Runs the core on `terrain` with the GIL released.
 perspective::Summary run(const Terrain& terrain, const perspective::FrameMap& map, const perspective::Camera& camera,
                          const perspective::Options& options, const perspective::Outputs& outputs,
@@ -502,13 +526,57 @@ perspective::Summary run(const Terrain& terrain, const perspective::FrameMap& ma
     return perspective::render(dem_grid, shade_grid, map, camera, options, outputs, progress);
 }
 
+// The frame lattice of the window a footprint covers: (x, y, rows, cols) as _core.footprint takes them.
+struct LatticeArrays {
+    py::array_t<double> x, y;
+    py::array_t<double, py::array::c_style | py::array::forcecast> rows, cols;
+};
+
+LatticeArrays lattice_arrays_of(const py::object& lattice_object) {
+    const auto items = lattice_object.cast<py::sequence>();
+    if (items.size() != 4) throw py::value_error("footprint_lattice must be (lattice_x, lattice_y, lattice_rows, lattice_cols)");
+    return {checked<double>(items[0], "lattice_x"), checked<double>(items[1], "lattice_y"),
+            vector_of<double>(items[2], "lattice_rows"), vector_of<double>(items[3], "lattice_cols")};
+}
+
+// The footprint of the render just made, over its one DEM grid, from the rising skyline the
+// march recorded: the eye at the observer's ground height plus options.observer_height, the drop
+// (1 - k) / 2R of the options (0 without curvature), the reach and breaks they marched with.
+py::array_t<std::uint8_t> footprint_of_render(const Terrain& terrain, const LatticeArrays& arrays,
+                                              const perspective::Camera& camera, const perspective::Options& options,
+                                              const perspective::Summary& summary, const Images& images) {
+    const perspective::NodeLattice lattice = lattice_of(arrays.x, arrays.y, arrays.rows, arrays.cols);
+    perspective::FootprintOptions footprint_options;
+    footprint_options.eye = summary.ground_height + options.observer_height;
+    footprint_options.drop_factor =
+        options.curvature ? (1.0 - options.refraction) / (2.0 * options.earth_radius) : 0.0;
+    footprint_options.reach = options.max_distance;
+    std::copy(options.breaks.begin(), options.breaks.end(), footprint_options.breaks.begin());
+    const perspective::Grid grid = grid_of(terrain.dem[0]);
+    py::array_t<std::uint8_t> out(std::vector<py::ssize_t>{grid.rows, grid.cols});
+    std::uint8_t* target = out.mutable_data();
+    const std::uint8_t* pixels = images.classes.data();
+    py::gil_scoped_release release;
+    const perspective::ProfileView profile = perspective::ProfileView::of(images.profile);
+    perspective::footprint(grid, lattice, camera, profile, pixels, perspective::gap_class, footprint_options, target);
+    return out;
+}
+
 py::dict render(const py::object& dem_object, const py::object& shade_object, const py::object& map_col_object,
                 const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
                 const BoundCamera& camera, const perspective::Options& options, bool want_view,
                 bool want_distance, bool want_classes, bool want_profile, py::object progress,
-                const py::object& origins_object, const py::object& frame_shape_object) {
-    const Wants wants{want_view, want_distance, want_classes, want_profile};
+                const py::object& origins_object, const py::object& frame_shape_object,
+                const py::object& footprint_lattice_object) {
+    const bool want_footprint = !footprint_lattice_object.is_none();
+    const Wants wants{want_view, want_distance, want_classes, want_profile || want_footprint};
     const Terrain terrain = terrain_of(dem_object, shade_object, origins_object, frame_shape_object, want_view);
+    LatticeArrays lattice;
+    if (want_footprint) {
+        if (!want_classes) throw py::value_error("footprint_lattice needs want_classes (the classes tell sky from gaps)");
+        if (terrain.apart) throw py::value_error("footprint_lattice needs one DEM grid, not levels read apart");
+        lattice = lattice_arrays_of(footprint_lattice_object);
+    }
     const auto map_col = checked<double>(map_col_object, "map_col");
     const auto map_row = checked<double>(map_row_object, "map_row");
     const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
@@ -516,7 +584,10 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     CallbackProgress sink(std::move(progress));
     const perspective::Summary summary = run(terrain, map, camera, options, images.outputs, sink);
     py::object none = py::none();
-    return py::dict("profile"_a = want_profile ? py::object(profile_of(images.profile, images.width)) : none,
+    const py::object footprint_out =
+        want_footprint ? py::object(footprint_of_render(terrain, lattice, camera, options, summary, images)) : none;
+    return py::dict("footprint"_a = footprint_out,
+                    "profile"_a = want_profile ? py::object(profile_of(images.profile, images.width)) : none,
                     "view"_a = want_view ? py::object(images.view) : none,
                     "distance"_a = want_distance ? py::object(images.distance) : none,
                     "classes"_a = want_classes ? py::object(images.classes) : none,
@@ -558,30 +629,6 @@ py::array_t<double> ground(const py::object& distance_object, const py::object& 
                                    map, grid, transform, x, x + plane, x + 2 * plane);
     }
     return out;
-}
-
-template <typename T>
-py::array_t<T, py::array::c_style | py::array::forcecast> vector_of(const py::object& object, const char* name) {
-    auto array = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(object);
-    if (!array || array.ndim() != 1) throw py::value_error(std::string(name) + " must be a 1-D array");
-    return array;
-}
-
-perspective::NodeLattice lattice_of(const py::array_t<double>& x, const py::array_t<double>& y,
-                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& rows,
-                                    const py::array_t<double, py::array::c_style | py::array::forcecast>& cols) {
-    if (x.shape(0) != rows.shape(0) || x.shape(1) != cols.shape(0) || y.shape(0) != rows.shape(0) ||
-        y.shape(1) != cols.shape(0) || rows.shape(0) < 1 || cols.shape(0) < 1) {
-        throw py::value_error("lattice_x and lattice_y must be len(lattice_rows) x len(lattice_cols)");
-    }
-    perspective::NodeLattice lattice;
-    lattice.x = x.data();
-    lattice.y = y.data();
-    lattice.rows = rows.data();
-    lattice.cols = cols.data();
-    lattice.nrows = static_cast<int>(rows.shape(0));
-    lattice.ncols = static_cast<int>(cols.shape(0));
-    return lattice;
 }
 
 py::array_t<std::uint8_t> footprint(const py::object& heights_object, const py::object& lattice_x_object,
@@ -780,7 +827,7 @@ TypeError
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
           py::kw_only(), "camera"_a, "options"_a, "want_view"_a = true, "want_distance"_a = true,
           "want_classes"_a = true, "want_profile"_a = false, "progress"_a = py::none(), "origins"_a = py::none(),
-          "frame_shape"_a = py::none(),
+          "frame_shape"_a = py::none(), "footprint_lattice"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.
 
 Parameters
@@ -816,6 +863,12 @@ origins, frame_shape : list of (int, int), (int, int)
     level-0 nodes that the frame map locates. There must be as many levels as
     ``levels_of_detail`` gives. The shortcuts that need the max levels (skips of
     hidden stretches, early exit, crest tests) work on level 0's reads only.
+footprint_lattice : tuple of numpy.ndarray, optional
+    (lattice_x, lattice_y, lattice_rows, lattice_cols) of the ``dem`` window, as
+    ``footprint`` takes them: also compute the footprint of this render (its
+    cells seen, see ``footprint``) from the rising skyline the march records,
+    with the eye at ``ground_height`` + ``observer_height`` and the options'
+    drop, reach and breaks. Needs ``want_classes`` and one DEM grid.
 
 Returns
 -------
@@ -831,7 +884,9 @@ dict
     ``ground_height``; ``samples``; ``levels``
     (levels of detail built); ``profile`` (with ``want_profile``, else None):
     a dict of ``offsets`` (int64, image_width + 1; column k's entries are
-    ``offsets[k]:offsets[k + 1]``), ``distance`` and ``tangent`` (float64).
+    ``offsets[k]:offsets[k + 1]``), ``distance`` and ``tangent`` (float64);
+    ``footprint`` (with ``footprint_lattice``, else None): uint8 of the dem's
+    shape, as ``footprint`` returns it.
 
 Raises
 ------

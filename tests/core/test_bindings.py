@@ -304,3 +304,62 @@ def test_the_reach_bounds_the_distances_rendered():
     near = render(reach=150.0, observer_height=5.0)
     far = render(reach=450.0, observer_height=5.0)
     assert np.nanmax(near["distance"]) <= 150.0 < np.nanmax(far["distance"]) <= 450.0
+
+
+def cone(n=101, cell=10.0, height=60.0, radius=300.0):
+    """A cone centred 250 m north of the observer (the grid's centre node), over a flat plain."""
+    rows, cols = np.mgrid[0:n, 0:n]
+    r = np.hypot((cols - n // 2) * cell, (n // 2 - rows) * cell - 250.0)
+    return np.clip(height * (1.0 - r / radius), 0.0, None).astype(np.float32)
+
+
+def lattice(n=101, cell=10.0):
+    """The frame lattice of the cone's grid (the frame is the grid's, in metres about its centre)."""
+    rows = np.array([0.0, n - 1.0])
+    cols = np.array([0.0, n - 1.0])
+    x = (np.array([[0.0, n - 1.0], [0.0, n - 1.0]]) - n // 2) * cell
+    y = (n // 2 - np.array([[0.0, 0.0], [n - 1.0, n - 1.0]])) * cell
+    return np.ascontiguousarray(x), np.ascontiguousarray(y), rows, cols
+
+
+def test_a_footprint_asked_of_the_render_is_the_one_footprint_computes_from_its_profile():
+    """The render's own footprint (footprint_lattice) equals _core.footprint given the profile the same
+    render returns, cell for cell; cells behind the cone are hidden."""
+    dem = cone()
+    col, row, origin, step = frame_map()
+    camera, options = objects(reach=480.0, observer_height=2.0)
+    out = _core.render(dem, np.full(dem.shape, 128.0, np.float32), col, row, origin, step, camera=camera,
+                       options=options, want_profile=True, footprint_lattice=lattice())
+    profile = out["profile"]
+    eye = out["ground_height"] + options.observer_height
+    drop = (1.0 - options.refraction) / (2.0 * options.earth_radius)
+    alone = _core.footprint(dem, *lattice(), profile["offsets"], profile["distance"], profile["tangent"],
+                            out["classes"], camera=camera,
+                            options=_core.FootprintOptions(eye=eye, drop_factor=drop, reach=options.reach,
+                                                           breaks=BREAKS))
+    np.testing.assert_array_equal(out["footprint"], alone)
+    north = out["footprint"][:, 50]  # the column of cells due north, row 0 farthest
+    assert (north[50 - 24:50 - 1] >= 1).all()  # the cone's near slope, up to its summit at 250 m, is seen
+    assert (north[50 - 45:50 - 28] == 0).all()  # the far slope, 280 to 450 m out, is hidden behind it
+
+
+def test_a_footprint_asked_of_the_render_needs_the_classes_and_a_lattice_of_four_arrays():
+    col, row, origin, step = frame_map()
+    camera, options = objects()
+    with pytest.raises(ValueError, match="want_classes"):
+        _core.render(flat(), None, col, row, origin, step, camera=camera, options=options, want_view=False,
+                     want_classes=False, footprint_lattice=lattice())
+    with pytest.raises(ValueError, match="footprint_lattice must be"):
+        _core.render(flat(), None, col, row, origin, step, camera=camera, options=options, want_view=False,
+                     footprint_lattice=lattice()[:3])
+
+
+def test_a_profile_whose_offsets_decrease_is_refused():
+    out = render(want_profile=True)
+    offsets = out["profile"]["offsets"].copy()
+    offsets[1] = offsets[2] + 1  # column 1 would end before it starts
+    camera, _ = objects()
+    options = _core.FootprintOptions(eye=1.5, reach=400.0, breaks=BREAKS)
+    with pytest.raises(ValueError, match="never decrease"):
+        _core.footprint(flat(), *lattice(), offsets, out["profile"]["distance"], out["profile"]["tangent"],
+                        out["classes"], camera=camera, options=options)
