@@ -94,11 +94,16 @@ inline ImagePoint project(const Camera& camera, double dx, double dy, double dz)
 }
 
 // Apparent drop of the ground below the eye's tangent plane at map distance d, metres:
-//   drop = (1 - k) d^2 / (2 R)
+//   drop = c d^2,  c = (1 - k) / (2 R)
 // with k the coefficient of refraction and R the earth's radius (the usual
 // levelling correction for curvature and refraction, e.g. GDAL's viewshed).
-inline double earth_drop(double distance, double refraction, double earth_radius) {
-    return (1.0 - refraction) * distance * distance / (2.0 * earth_radius);
+// earth_drop_factor is c, which the renderer keeps once a render.
+constexpr double earth_drop_factor(double refraction, double earth_radius) {
+    return (1.0 - refraction) / (2.0 * earth_radius);
+}
+
+constexpr double earth_drop(double distance, double refraction, double earth_radius) {
+    return earth_drop_factor(refraction, earth_radius) * distance * distance;
 }
 
 }  // namespace perspective

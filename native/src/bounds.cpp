@@ -1,0 +1,160 @@
+// The bounds of bounds.hpp: the max levels over a box, each segment's and each group's bound of the
+// elevation from there to the reach (a suffix maximum of elevation_bound over the segments), and the
+// hidden-stretch test, exact on the bilinear surface where it can be:
+//   row(d) > R  where  q(u) - e (da + u) < 0,  e = (H/2 - R) / s,
+// q(u) the height less the eye and the drop (cell_walk.hpp), quadratic in each cell.
+#include "bounds.hpp"
+
+namespace perspective::internal {
+namespace {
+constexpr double infinity = std::numeric_limits<double>::infinity();
+}  // namespace
+
+double MaxHeightBound::top_of_nodes(int k, int j0, int j1, int i0, int i1) const {
+    const Grid& grid = levels_->level(k);
+    j0 = std::max(j0, 0);
+    i0 = std::max(i0, 0);
+    j1 = std::min(j1, grid.cols - 1);
+    i1 = std::min(i1, grid.rows - 1);
+    double top = -infinity;
+    for (int i = i0; i <= i1; ++i) {
+        for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
+    }
+    return top;
+}
+
+double MaxHeightBound::top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const {
+    const Pyramid& levels = *levels_;
+    const Grid& base = levels.level(0);
+    if (level0_only_) {
+        // Bounds only level 0's reads, and only inside its grid: elsewhere nothing is known.
+        if (level > 0) return infinity;
+        col_min -= col0_;
+        col_max -= col0_;
+        row_min -= row0_;
+        row_max -= row0_;
+        if (!(node_floor(col_min) >= 0.0 && node_floor(row_min) >= 0.0 && node_floor(col_max) + 1.0 <= base.cols - 1.0 &&
+              node_floor(row_max) + 1.0 <= base.rows - 1.0)) {
+            return infinity;
+        }
+    }
+    // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
+    const double reach_nodes = level > 0 ? std::ldexp(1.0, level + 1) : 0.0;
+    const double lo_col = std::max(0.0, node_floor(col_min - reach_nodes));
+    const double hi_col = std::min(base.cols - 1.0, node_floor(col_max + reach_nodes) + 1.0);
+    const double lo_row = std::max(0.0, node_floor(row_min - reach_nodes));
+    const double hi_row = std::min(base.rows - 1.0, node_floor(row_max + reach_nodes) + 1.0);
+    if (!(lo_col <= hi_col && lo_row <= hi_row)) return -infinity;
+    const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
+    const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
+    // The finest level whose nodes cover the box three or fewer to a side.
+    int k = 0;
+    while (k + 1 < levels.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
+    return top_of_nodes(k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
+}
+
+double SegmentBound::top(int m, const ColumnPath* paths, int sides, double widen) const {
+    double col_min = infinity, col_max = -infinity, row_min = infinity, row_max = -infinity;
+    for (int side = 0; side < sides; ++side) {
+        for (int knot = m; knot <= m + 1; ++knot) {
+            const double c = paths[side].col[knot], r = paths[side].row[knot];
+            if (!(std::isfinite(c) && std::isfinite(r))) return NAN;
+            col_min = std::min(col_min, c);
+            col_max = std::max(col_max, c);
+            row_min = std::min(row_min, r);
+            row_max = std::max(row_max, r);
+        }
+    }
+    return heights_.top_in_box(col_min - widen, col_max + widen, row_min - widen, row_max + widen,
+                               schedule_.level_at(end(m)));
+}
+
+GroupBound::GroupBound(const Camera& camera, const Options& options, const DistanceSchedule& schedule, int max_columns)
+    : camera_(camera), schedule_(schedule) {
+    tangent.resize(schedule.segments);
+    for (ColumnPath& path : outer_) path.resize(schedule.knots);
+    // Azimuths of neighbouring columns are a pixel angle apart: `spread` metres apart at the reach.
+    const double spread = camera.pixel_mm() / camera.focal_length_mm * options.max_distance;
+    columns_ = static_cast<int>(std::clamp(options.cell_size / spread, 1.0, static_cast<double>(max_columns)));
+}
+
+bool GroupBound::bound(int first, int last, const FrameMap& map, const SegmentBound& segments) {
+    const int outer[2] = {first, last};
+    for (int side = 0; side < 2; ++side) {
+        const double azimuth = camera_.azimuth + camera_.column_angle(outer[side]);
+        outer_[side].place(map, schedule_, std::sin(azimuth), std::cos(azimuth));
+    }
+    double suffix = -infinity;
+    for (int m = schedule_.segments - 1; m >= 0; --m) {
+        const double top = segments.top(m, outer_, 2, 1.0);
+        if (std::isnan(top)) return false;
+        if (top > -infinity) suffix = std::max(suffix, segments.tangent(m, top));
+        tangent[m] = suffix;
+    }
+    return true;
+}
+
+void ColumnBound::set(const GroupBound& group, const SegmentBound& segments, const ColumnPath& path,
+                      const ColumnProjection& projection) {
+    const int count = static_cast<int>(rows.size());
+    if (group.bounded) {
+        for (int m = 0; m < count; ++m) rows[m] = projection.row(group.tangent[m]);
+        return;
+    }
+    double suffix = -infinity;
+    for (int m = count - 1; m >= 0; --m) {
+        const double top = segments.top(m, &path, 1, 0.0);  // NaN (off the frame map) adds nothing
+        if (top > -infinity) suffix = std::max(suffix, segments.tangent(m, top));
+        rows[m] = projection.row(suffix);
+    }
+}
+
+bool StretchTest::hidden(const ScheduleStep& start, const ScheduleStep& end, double lowest_useful_row,
+                         double* hidden_up_to) const {
+    double c0, r0, c1, r1;
+    path_.position(start, c0, r0);
+    path_.position(end, c1, r1);
+    if (hidden_up_to) *hidden_up_to = start.distance;
+    if (start.level == end.level) {
+        // Where the exact test can decide, the box's bound (never below the surface) adds nothing.
+        const Surface surface = surface_below(start, end, c0, r0, c1, r1, lowest_useful_row, hidden_up_to);
+        if (surface != Surface::Unknown) return surface == Surface::Below;
+    }
+    double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
+    double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
+    for (int m = start.knot + 1; m <= end.knot; ++m) {
+        col_min = std::min(col_min, path_.col[m]);
+        col_max = std::max(col_max, path_.col[m]);
+        row_min = std::min(row_min, path_.row[m]);
+        row_max = std::max(row_max, path_.row[m]);
+    }
+    if (!(std::isfinite(col_min) && std::isfinite(col_max) && std::isfinite(row_min) && std::isfinite(row_max))) {
+        return false;
+    }
+    const double top = heights_.top_in_box(col_min, col_max, row_min, row_max, end.level);
+    return top == -infinity || row_bound(projection_, top, start.distance, end.distance) > lowest_useful_row;
+}
+
+Surface StretchTest::surface_below(const ScheduleStep& start, const ScheduleStep& end, double c0, double r0, double c1,
+                                   double r1, double lowest_useful_row, double* hidden_up_to) const {
+    if (!(walk_.pieces_between(start, end, c0, r0, c1, r1) <= max_surface_pieces)) return Surface::Unknown;
+    // Row > lowest_useful_row where (z - eye - c d^2) / d < e, e = (H/2 - lowest_useful_row) / scale: the
+    // height less the eye, the curvature drop and e d must stay below 0, with a margin for rounding (the
+    // samples compute the same heights in another order).
+    const double e = projection_.tangent(lowest_useful_row);
+    const double margin = -1e-6 * (1.0 + std::abs(eye_) + std::abs(e) * end.distance);
+    return walk_.walk_path(start, end, [&](double da, double w, double f0, double f1, double f2) {
+        // q(u) - e (da + u) = g0 + g1 u + f2 u^2, highest at an end or at the vertex.
+        const double g0 = f0 - e * da, g1 = f1 - e;
+        double highest = std::max(g0, g0 + w * (g1 + w * f2));
+        if (f2 < 0.0) {
+            const double vertex = -g1 / (2.0 * f2);
+            if (vertex > 0.0 && vertex < w) highest = std::max(highest, g0 + vertex * (g1 + vertex * f2));
+        }
+        if (!(highest < margin)) return false;
+        if (hidden_up_to) *hidden_up_to = da + w;
+        return true;
+    });
+}
+
+}  // namespace perspective::internal

@@ -1,0 +1,83 @@
+// A column's fill state, its gaps and its sky (fill.hpp). Sky grade g of 16 spans the elevations
+// [g T / 16, (g + 1) T / 16) of the line of sight, T = atan((H / 2) p / f) the elevation of the
+// image's top edge on the axis; on the film at distance `reach` from the eye (pixels) grade g starts
+// at row H/2 - 0.5 - reach tan(g T / 16).
+#include "fill.hpp"
+
+#include <cmath>
+
+namespace perspective::internal {
+
+ColumnFill::ColumnFill(const Scene& scene, Tile& tile, const ColumnProjection& projection)
+    : outputs_(*scene.outputs), projection_(projection), shade_(scene.shade), breaks_(scene.options->breaks.data()),
+      tile_(tile), rows_(scene.camera->image_height) {
+    const Camera& camera = *scene.camera;
+    const double top_angle = std::atan(0.5 * camera.image_height * camera.pixel_mm() / camera.focal_length_mm);
+    for (int g = 0; g + 1 < distance_classes; ++g) sky_tan_[g] = std::tan((g + 1) * top_angle / distance_classes);
+    planes_ = planes_of(outputs_.view != nullptr, outputs_.distance != nullptr, outputs_.classes != nullptr);
+}
+
+void ColumnFill::start(int column, int tile_column, double sky_reach) {
+    tile_column_ = tile_column;
+    const std::size_t base = static_cast<std::size_t>(tile_column) * rows_;
+    view_column_ = tile_.view.empty() ? nullptr : tile_.view.data() + base;
+    distance_column_ = tile_.distance.empty() ? nullptr : tile_.distance.data() + base;
+    classes_column_ = tile_.classes.empty() ? nullptr : tile_.classes.data() + base;
+    mask_column_ = tile_.mask.empty() ? nullptr : tile_.mask.data() + base;
+    sky_reach_ = sky_reach;
+    horizon = rows_;
+    skyline = rows_;  // terrain below the image's bottom edge can neither show nor stop the march
+    skyline_distance = NAN;
+    if (outputs_.profile) {
+        profile_distance_ = &outputs_.profile->distance[column];
+        profile_tangent_ = &outputs_.profile->tangent[column];
+        profile_distance_->clear();
+        profile_tangent_->clear();
+    }
+    class_hint_ = 0;
+}
+
+void ColumnFill::flag_gap(int top) {
+    set_rows(tile_.view, top, horizon, std::uint8_t{0});
+    set_rows(tile_.distance, top, horizon, static_cast<float>(NAN));
+    set_rows(tile_.classes, top, horizon, gap_class);
+    set_rows(tile_.mask, top, horizon, std::uint8_t{0});
+    horizon = top;
+}
+
+void ColumnFill::fill_sky() {
+    const double reach = sky_reach_;
+    int end = horizon;  // rows [start, end) take grade g
+    for (int g = 0; g < distance_classes && end > 0; ++g) {
+        int start = 0;
+        if (g + 1 < distance_classes) {
+            const double row = projection_.half_height - 0.5 - reach * sky_tan_[g];
+            const double first = std::floor(row) + 1.0;  // +-inf or NaN for a degenerate camera
+            start = first > 0.0 ? (first < end ? static_cast<int>(first) : end) : 0;
+        }
+        set_rows(tile_.view, start, end, static_cast<std::uint8_t>(g));
+        end = start;
+    }
+}
+
+// A column that crossed nodata first flags as gaps the rows still open whose line of sight the
+// nodata could block (those at or below gap_row): only rows above it are known to be sky.
+void ColumnFill::finish(int column, double gap_row) {
+    if (gap_row < std::numeric_limits<double>::infinity()) {
+        const double first = gap_row - 0.5;
+        int top = 0;
+        if (first > 0.0) top = first < horizon ? static_cast<int>(std::ceil(first)) : horizon;
+        if (top < horizon) flag_gap(top);
+    }
+    if (!tile_.view.empty()) fill_sky();
+    set_rows(tile_.distance, 0, horizon, static_cast<float>(NAN));
+    set_rows(tile_.classes, 0, horizon, std::uint8_t{0});
+    set_rows(tile_.mask, 0, horizon, std::uint8_t{255});
+    if (outputs_.skyline) outputs_.skyline[column] = std::clamp(skyline, 0.0, static_cast<double>(rows_));
+    if (outputs_.skyline_distance) outputs_.skyline_distance[column] = skyline_distance;
+    if (outputs_.skyline_tangent) {
+        outputs_.skyline_tangent[column] = std::isnan(skyline_distance) ? NAN : projection_.tangent(skyline);
+    }
+}
+
+}  // namespace perspective::internal

@@ -1,0 +1,50 @@
+// What the workers of one render share, read-only while they run: the inputs, the levels of detail,
+// the schedule, the eye height, and where each level's grid ends.
+#pragma once
+
+#include <cmath>
+
+#include "perspective/render.hpp"
+#include "schedule.hpp"
+
+namespace perspective::internal {
+
+struct Scene {
+    const Pyramid* dem = nullptr;          // mean levels of the DEM
+    const Pyramid* shade = nullptr;        // mean levels of the hillshade, or null when no view is wanted
+    const Pyramid* max_heights = nullptr;  // max levels of the DEM, or null with neither early exit nor crest refinement
+    const FrameMap* map = nullptr;
+    const Camera* camera = nullptr;
+    const Options* options = nullptr;
+    const Outputs* outputs = nullptr;
+    const DistanceSchedule* schedule = nullptr;
+    double eye = 0.0;                 // eye height, metres
+    double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
+    int frame_cols = 0;               // level-0 extent of the frame the levels lie in: columns and rows
+    int frame_rows = 0;
+    // Max levels built over level 0 alone, where the levels are read apart: level 0's grid starts at
+    // frame node (max_heights_row0, max_heights_col0), and they bound only reads of level 0 inside it.
+    bool max_heights_level0_only = false;
+    int max_heights_col0 = 0;
+    int max_heights_row0 = 0;
+};
+
+// Where the DEM's levels end: a bilinear read at level k below (inner_col[k], inner_row[k]) needs no
+// edge handling, and a sample beyond level-0 coordinates (last_col, last_row), or before -2, is off the DEM.
+struct LevelExtent {
+    double inner_col[max_levels] = {};
+    double inner_row[max_levels] = {};
+    double last_col = 0.0;
+    double last_row = 0.0;
+
+    explicit LevelExtent(const Scene& scene) {
+        last_col = scene.frame_cols + 1.0;
+        last_row = scene.frame_rows + 1.0;
+        for (int k = 0; k < scene.dem->levels(); ++k) {
+            inner_col[k] = scene.dem->level(k).cols - 1.0;
+            inner_row[k] = scene.dem->level(k).rows - 1.0;
+        }
+    }
+};
+
+}  // namespace perspective::internal
