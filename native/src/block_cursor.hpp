@@ -47,7 +47,7 @@ public:
     // refine anything): only its last entry is evaluated, and its index returned. Where the exact test
     // finds only the block's first entries hidden, all of them but the last are skipped in the same
     // way. `fills_below` is the sampler's (half a row over the horizon).
-    long advance_to(long index, double fills_below,
+    [[gnu::always_inline]] long advance_to(long index, double fills_below,
                     double lowest_useful_row = std::numeric_limits<double>::infinity()) {
         if (index < first_ + count_) return index;
         const ScheduleStep* steps = nullptr;

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <atomic>
+#include <cmath>
 #include <functional>
+#include <limits>
 #include <vector>
 
 #include "block_cursor.hpp"
@@ -42,7 +44,10 @@ private:
 
     // The column is finished once next.exit_row reaches this: never without early exit; always once
     // the column is full (exit_row is -inf without skips, the segment's bound with them, and +inf off the DEM).
-    double exit_threshold() const;
+    double exit_threshold() const {
+        if (!options_.early_exit) return NAN;
+        return fill_.skyline <= 0.0 ? -std::numeric_limits<double>::infinity() : fill_.skyline;
+    }
 
     // True once nothing beyond `next` can show in this column: the column is full to the top of the
     // image, the march has left the DEM, or no terrain ahead, curved down, could rise above the skyline.

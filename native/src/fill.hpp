@@ -100,7 +100,8 @@ public:
             case Planes::DistanceClasses:
                 class_hint_ = write_rows<false, true, true>(ramp, top, end, view, distances, classes);
                 break;
-            case Planes::All: class_hint_ = write_rows<true, true, true>(ramp, top, end, view, distances, classes); break;
+            case Planes::All:
+            default: class_hint_ = write_rows<true, true, true>(ramp, top, end, view, distances, classes); break;
         }
         if (mask_column_) std::fill(mask_column_ + top, mask_column_ + end, std::uint8_t{255});
         horizon = top;

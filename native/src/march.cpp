@@ -61,11 +61,6 @@ void ColumnRenderer::render_column(int column, int tile_column) {
     fill_.finish(column, sampler_.gap_row);
 }
 
-double ColumnRenderer::exit_threshold() const {
-    if (!options_.early_exit) return NAN;
-    return fill_.skyline <= 0.0 ? -infinity : fill_.skyline;
-}
-
 // The sample before the current one is schedule entry `last` or, when `previous_off_schedule` is set,
 // `off_schedule`: a crest or terrain end located between entries, or the last entry of a skipped
 // stretch standing in for the one before it.

@@ -60,6 +60,11 @@ public:
         const double eye = scene_.eye, half_height = projection_.half_height, scale = projection_.scale;
         const Pyramid* const shade = Shades ? scene_.shade : nullptr;
         const double* const bounds = bound_.rows.data();
+        const double* const knot_col = path_.col.data();
+        const double* const knot_row = path_.row.data();
+        const double* const inner_col = extent_.inner_col;
+        const double* const inner_row = extent_.inner_row;
+        const double last_col = extent_.last_col, last_row = extent_.last_row;
         const int last_segment = schedule_.segments - 1;
         for (int i = 0; i < count; ++i) {
             const ScheduleStep& step = steps[i];
@@ -68,8 +73,10 @@ public:
             s.distance = step.distance;
             s.shade = -1.0;
             s.exit_row = bounds[std::min(step.knot, last_segment)];
-            double c, r;
-            path_.position(step, c, r);
+            // ColumnPath::position, from the knots in locals.
+            const int m = step.knot;
+            const double c = knot_col[m] + step.fraction * (knot_col[m + 1] - knot_col[m]);
+            const double r = knot_row[m] + step.fraction * (knot_row[m + 1] - knot_row[m]);
             const int k = step.level;
             s.level = k;
             const double level_col = (c - schedule_.level_offset[k]) * schedule_.level_scale[k] - schedule_.origin_col[k];
@@ -78,8 +85,7 @@ public:
             s.level_row = level_row;
             const Grid& grid = dem_.level(k);
             double z;
-            if (level_col >= 0.0 && level_row >= 0.0 && level_col < extent_.inner_col[k] &&
-                level_row < extent_.inner_row[k]) {
+            if (level_col >= 0.0 && level_row >= 0.0 && level_col < inner_col[k] && level_row < inner_row[k]) {
                 // bilinear()'s interior test, with the level's bounds kept in doubles.
                 const int j = static_cast<int>(level_col), i = static_cast<int>(level_row);
                 const double a = level_col - j, b = level_row - i;
@@ -97,7 +103,7 @@ public:
                     continue;
                 }
                 note_nodata(step);
-            } else if (c >= -2.0 && r >= -2.0 && c <= extent_.last_col && r <= extent_.last_row) {
+            } else if (c >= -2.0 && r >= -2.0 && c <= last_col && r <= last_row) {
                 z = bilinear_edge(grid, level_col, level_row);
                 if (!std::isnan(z)) {
                     s.row = row_of(z);
