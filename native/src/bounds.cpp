@@ -10,19 +10,6 @@ namespace {
 constexpr double infinity = std::numeric_limits<double>::infinity();
 }  // namespace
 
-double MaxHeightBound::top_of_nodes(int k, int j0, int j1, int i0, int i1) const {
-    const Grid& grid = levels_->level(k);
-    j0 = std::max(j0, 0);
-    i0 = std::max(i0, 0);
-    j1 = std::min(j1, grid.cols - 1);
-    i1 = std::min(i1, grid.rows - 1);
-    double top = -infinity;
-    for (int i = i0; i <= i1; ++i) {
-        for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
-    }
-    return top;
-}
-
 double MaxHeightBound::top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const {
     const Pyramid& levels = *levels_;
     const Grid& base = levels.level(0);

@@ -55,7 +55,18 @@ public:
 
     // The highest value of max level k over its nodes (j0..j1, i0..i1), as far as they lie on the
     // level; -inf when none does, or all are nodata.
-    double top_of_nodes(int k, int j0, int j1, int i0, int i1) const;
+    double top_of_nodes(int k, int j0, int j1, int i0, int i1) const {
+        const Grid& grid = levels_->level(k);
+        j0 = std::max(j0, 0);
+        i0 = std::max(i0, 0);
+        j1 = std::min(j1, grid.cols - 1);
+        i1 = std::min(i1, grid.rows - 1);
+        double top = -std::numeric_limits<double>::infinity();
+        for (int i = i0; i <= i1; ++i) {
+            for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
+        }
+        return top;
+    }
 
 private:
     const Pyramid* levels_;
