@@ -75,14 +75,17 @@ public:
             if (!schedule_.table.empty() && skip_blocks_ > 1) {
                 const long longest = static_cast<long>(schedule_.table.size()) - index;
                 const int run = static_cast<int>(std::min<long>(static_cast<long>(skip_blocks_) * block_steps, longest));
-                if (run > new_entries && stretch_.hidden(before, schedule_.table[index + run - 1], lowest_useful_row)) {
+                if (run > new_entries && stretch_.test(before, schedule_.table[index + run - 1], lowest_useful_row).hidden) {
                     skip = run;
                 } else {
                     skip_blocks_ = std::max(1, skip_blocks_ / 4);
                 }
             }
-            double hidden_up_to = -std::numeric_limits<double>::infinity();
-            if (skip > new_entries || stretch_.hidden(before, steps[new_entries - 1], lowest_useful_row, &hidden_up_to)) {
+            Stretch block;
+            block.hidden_up_to = -std::numeric_limits<double>::infinity();
+            if (skip <= new_entries) block = stretch_.test(before, steps[new_entries - 1], lowest_useful_row);
+            const double hidden_up_to = block.hidden_up_to;
+            if (skip > new_entries || block.hidden) {
                 if (skip > new_entries || skip_blocks_ == 1) skip_blocks_ = std::min(2 * skip_blocks_, max_skip_blocks);
                 const ScheduleStep* const last =
                     skip > new_entries ? schedule_.table.data() + index + skip - 1 : steps + new_entries - 1;

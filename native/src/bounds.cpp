@@ -96,16 +96,19 @@ void ColumnBound::set(const GroupBound& group, const SegmentBound& segments, con
     }
 }
 
-bool StretchTest::hidden(const ScheduleStep& start, const ScheduleStep& end, double lowest_useful_row,
-                         double* hidden_up_to) const {
+Stretch StretchTest::test(const ScheduleStep& start, const ScheduleStep& end, double lowest_useful_row) const {
+    Stretch stretch;
     double c0, r0, c1, r1;
     path_.position(start, c0, r0);
     path_.position(end, c1, r1);
-    if (hidden_up_to) *hidden_up_to = start.distance;
+    stretch.hidden_up_to = start.distance;
     if (start.level == end.level) {
         // Where the exact test can decide, the box's bound (never below the surface) adds nothing.
-        const Surface surface = surface_below(start, end, c0, r0, c1, r1, lowest_useful_row, hidden_up_to);
-        if (surface != Surface::Unknown) return surface == Surface::Below;
+        const Surface surface = surface_below(start, end, c0, r0, c1, r1, lowest_useful_row, &stretch.hidden_up_to);
+        if (surface != Surface::Unknown) {
+            stretch.hidden = surface == Surface::Below;
+            return stretch;
+        }
     }
     double col_min = std::min(c0, c1), col_max = std::max(c0, c1);
     double row_min = std::min(r0, r1), row_max = std::max(r0, r1);
@@ -116,10 +119,11 @@ bool StretchTest::hidden(const ScheduleStep& start, const ScheduleStep& end, dou
         row_max = std::max(row_max, path_.row[m]);
     }
     if (!(std::isfinite(col_min) && std::isfinite(col_max) && std::isfinite(row_min) && std::isfinite(row_max))) {
-        return false;
+        return stretch;
     }
     const double top = heights_.top_in_box(col_min, col_max, row_min, row_max, end.level);
-    return top == -infinity || row_bound(projection_, top, start.distance, end.distance) > lowest_useful_row;
+    stretch.hidden = top == -infinity || row_bound(projection_, top, start.distance, end.distance) > lowest_useful_row;
+    return stretch;
 }
 
 Surface StretchTest::surface_below(const ScheduleStep& start, const ScheduleStep& end, double c0, double r0, double c1,
@@ -139,7 +143,7 @@ Surface StretchTest::surface_below(const ScheduleStep& start, const ScheduleStep
             if (vertex > 0.0 && vertex < w) highest = std::max(highest, g0 + vertex * (g1 + vertex * f2));
         }
         if (!(highest < margin)) return false;
-        if (hidden_up_to) *hidden_up_to = da + w;
+        *hidden_up_to = da + w;
         return true;
     });
 }

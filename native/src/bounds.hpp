@@ -51,7 +51,7 @@ public:
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
     // widened by the nodes that a bilinear read at level of detail `level` can reach from inside it;
     // -inf when the box lies off the DEM or holds only nodata; +inf where nothing is known.
-    double top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const;
+    [[gnu::pure]] double top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const;
 
     // The highest value of max level k over its nodes (j0..j1, i0..i1), as far as they lie on the
     // level; -inf when none does, or all are nodata.
@@ -138,6 +138,12 @@ struct ColumnBound {
              const ColumnProjection& projection);
 };
 
+// What the hidden-stretch test found of a stretch.
+struct Stretch {
+    bool hidden = false;        // no terrain over it can project above the row tested
+    double hidden_up_to = 0.0;  // when not hidden: the distance up to which the exact walk found it below
+};
+
 // The hidden-stretch test of a column.
 class StretchTest {
 public:
@@ -149,17 +155,17 @@ public:
     // row `lowest_useful_row`: the exact walk where it decides, else the max levels over the box that
     // holds the column's path there (its ends and the knots between), widened by the nodes a bilinear
     // read at the level of detail there can reach, with elevation_bound for the elevation.
-    // When false, `hidden_up_to` (if given) is the distance up to which the exact walk found the
-    // surface below that row (start.distance if none).
-    bool hidden(const ScheduleStep& start, const ScheduleStep& end, double lowest_useful_row,
-                double* hidden_up_to = nullptr) const;
+    // When not hidden, hidden_up_to is the distance up to which the exact walk found the surface
+    // below that row (start.distance if none). Pure, so that the march keeps its state in registers
+    // across the call.
+    [[gnu::pure]] Stretch test(const ScheduleStep& start, const ScheduleStep& end, double lowest_useful_row) const;
 
 private:
     // Where the surface that the samples read (the bilinear one of level start.level) lies against image
     // row `lowest_useful_row` along the path from `start` (DEM position c0, r0) to `end` (c1, r1): the
     // test is quadratic in the distance in each cell, checked at the ends and the vertex. Unknown where
     // the path crosses max_surface_pieces cells or more, leaves the frame map or the level's interior,
-    // or meets nodata. `hidden_up_to` (if given) is moved on to the end of each stretch walked that is below.
+    // or meets nodata. `hidden_up_to` is moved on to the end of each stretch walked that is below.
     Surface surface_below(const ScheduleStep& start, const ScheduleStep& end, double c0, double r0, double c1,
                           double r1, double lowest_useful_row, double* hidden_up_to) const;
 

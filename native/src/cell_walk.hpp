@@ -113,7 +113,7 @@ public:
     // The pieces that walk_cells would take from `start` (DEM position c0, r0) to `end` (c1, r1) at
     // start's level: the cell lines the path crosses, and the lattice knots, plus one; +inf where a
     // position is unknown (off the frame map).
-    double pieces_between(const ScheduleStep& start, const ScheduleStep& end, double c0, double r0, double c1,
+    [[gnu::pure]] double pieces_between(const ScheduleStep& start, const ScheduleStep& end, double c0, double r0, double c1,
                           double r1) const;
 
 private:

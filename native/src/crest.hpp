@@ -51,7 +51,7 @@ public:
 private:
     // True unless the max levels show that no terrain between two samples (on the DEM) can rise
     // above `skyline`: a crest located there could then fill nothing.
-    bool may_show(const TerrainSample& previous, const TerrainSample& next, double skyline) const;
+    [[gnu::pure]] bool may_show(const TerrainSample& previous, const TerrainSample& next, double skyline) const;
 
     const DistanceSchedule& schedule_;
     const ColumnPath& path_;

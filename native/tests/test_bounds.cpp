@@ -72,8 +72,8 @@ TEST(stretch_test_finds_the_surface_below_a_row_exactly) {
     const MaxHeightBound heights(f.scene);  // no max levels: the exact walk decides alone
     const StretchTest stretch(f.scene, f.path, f.walk, heights, f.projection);
     const auto start = f.schedule.step(1.0), end = f.schedule.step(2.0);
-    double hidden_up_to = 0.0;
-    CHECK(stretch.hidden(start, end, 1000.0, &hidden_up_to));
-    CHECK(!stretch.hidden(start, end, 6000.0, &hidden_up_to));
-    CHECK_NEAR(hidden_up_to, 1.75, 1e-12);
+    CHECK(stretch.test(start, end, 1000.0).hidden);
+    const auto partly = stretch.test(start, end, 6000.0);
+    CHECK(!partly.hidden);
+    CHECK_NEAR(partly.hidden_up_to, 1.75, 1e-12);
 }
