@@ -65,7 +65,7 @@ class LevelPlan:
 
 
 def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:
-    """Distance (metres) from which the core reads level k (render.cpp's level_start)."""
+    """Distance (metres) from which the core reads level k (schedule.hpp's level_start)."""
     return 0.0 if k == 0 else cell_size * math.ldexp(1.0, k) / (lod_pixels * pixel_angle)
 
 
