@@ -311,7 +311,7 @@ Fields<perspective::Options> options_fields() {
     return {
         number<O>("observer_height", &O::observer_height, finite, "must be a finite number of metres",
                   "Eye above the ground, metres."),
-        number<O>("reach", &O::max_distance, positive, "must be a positive number of metres",
+        number<O>("reach", &O::reach, positive, "must be a positive number of metres",
                   "Map distance the columns are marched out to, metres."),
         flag<O>("curvature", &O::curvature, "Lower distant ground by (1 - refraction) d^2 / (2 earth_radius)."),
         number<O>("refraction", &O::refraction, finite, "must be a finite coefficient", "Coefficient of refraction k."),
@@ -549,8 +549,8 @@ py::array_t<std::uint8_t> footprint_of_render(const Terrain& terrain, const Latt
     perspective::FootprintOptions footprint_options;
     footprint_options.eye = summary.ground_height + options.observer_height;
     footprint_options.drop_factor =
-        options.curvature ? (1.0 - options.refraction) / (2.0 * options.earth_radius) : 0.0;
-    footprint_options.reach = options.max_distance;
+        options.curvature ? perspective::earth_drop_factor(options.refraction, options.earth_radius) : 0.0;
+    footprint_options.reach = options.reach;
     std::copy(options.breaks.begin(), options.breaks.end(), footprint_options.breaks.begin());
     const perspective::Grid grid = grid_of(terrain.dem[0]);
     py::array_t<std::uint8_t> out(std::vector<py::ssize_t>{grid.rows, grid.cols});

@@ -169,10 +169,10 @@ void describe(const std::vector<float>& dem, const perspective::Grid& grid, cons
     std::fprintf(stderr, "\ncamera: focal %.17g mm, film %.17g mm, %d x %d, azimuth %.17g\n", camera.focal_length_mm,
                  camera.film_width_mm, camera.image_width, camera.image_height, camera.azimuth);
     std::fprintf(stderr,
-                 "options: observer_height %.17g, max_distance %.17g, curvature %d, refraction %.17g, earth_radius %.17g,\n"
+                 "options: observer_height %.17g, reach %.17g, curvature %d, refraction %.17g, earth_radius %.17g,\n"
                  "  schedule %s, growth_pixels %.17g, min_step %.17g, max_step_cells %.17g, cell_size %.17g,\n"
                  "  lod %d, lod_pixels %.17g, refine %d, early_exit %d, order %s, threads %d, min_growth %.17g\n  breaks:",
-                 o.observer_height, o.max_distance, o.curvature, o.refraction, o.earth_radius,
+                 o.observer_height, o.reach, o.curvature, o.refraction, o.earth_radius,
                  o.schedule == perspective::Schedule::Uniform ? "uniform" : "exponential", o.growth_pixels, o.min_step,
                  o.max_step_cells, o.cell_size, o.level_of_detail, o.lod_pixels, o.refine_peaks, o.early_exit,
                  o.column_order == perspective::ColumnOrder::Adjacent ? "adjacent" : "interleaved", o.threads, o.min_growth);
@@ -235,7 +235,7 @@ bool known_finding(const perspective::FrameMap& map, const perspective::Camera& 
 double samples_bound(const perspective::Camera& camera, const perspective::Options& o) {
     const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
     const double longest = o.max_step_cells * o.cell_size;
-    const double reach = o.max_distance;
+    const double reach = o.reach;
     if (o.schedule == perspective::Schedule::Uniform) return reach / longest + 2.0;
     const double growth = std::max(o.growth_pixels * pixel_angle, o.min_growth);
     const double shortest = std::min(o.min_step, longest);
@@ -293,7 +293,7 @@ void check_render(const perspective::Camera& camera, const perspective::Options&
                 if (cls == 0 || cls == perspective::gap_class) {
                     if (!std::isnan(d)) violation("distance: sky or gap is not NaN");
                 } else if (ground) {
-                    if (!(d >= 0.0f && d <= options.max_distance * (1.0 + 1e-6))) violation("distance: ground outside [0, max_distance]");
+                    if (!(d >= 0.0f && d <= options.reach * (1.0 + 1e-6))) violation("distance: ground outside [0, reach]");
                     if (d > last_distance * (1.0 + 1e-6) + 1e-6) violation("distance: ground grows down a column");
                     last_distance = d;
                 }
@@ -450,7 +450,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     options.column_order = flags & 32 ? perspective::ColumnOrder::Interleaved : perspective::ColumnOrder::Adjacent;
     options.threads = 1;
     options.observer_height = in.number(-50.0, 3000.0);
-    options.max_distance = in.number(1.0, 2e5, true);
+    options.reach = in.number(1.0, 2e5, true);
     options.refraction = in.number(-1.0, 1.5);
     if (in.byte() % 2) options.earth_radius = in.number(1e3, 1e8, true);
     options.min_step = in.number(1e-3, 1e3, true);
@@ -502,7 +502,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     // Not those that would never finish (1e12 samples and more, or an unbounded
     // march), nor those whose bound is NaN (a parameter is NaN): render must
     // refuse them, or hang, which is a finding.
-    const double lattice_points = options.max_distance / step + 2.0;
+    const double lattice_points = options.reach / step + 2.0;
     const double work = camera.image_width * (samples_bound(camera, options) * (options.refine_peaks ? 3.0 : 1.0) + lattice_points);
     if (work > 3e6 && work < 1e12) {
         say("fuzz_render: skipped, too slow to be worth a run\n");

@@ -22,7 +22,7 @@ constexpr int max_skip_blocks = 64;  // blocks a hidden stretch skips at once, a
 class BlockCursor {
 public:
     BlockCursor(const DistanceSchedule& schedule, const Options& options, Sampler& sampler, const StretchTest& stretch)
-        : schedule_(schedule), reach_(options.max_distance), sampler_(sampler), stretch_(stretch) {
+        : schedule_(schedule), reach_(options.reach), sampler_(sampler), stretch_(stretch) {
         block_.resize(block_steps + 2);
         if (schedule.table.empty()) own_steps_.resize(block_steps);
     }

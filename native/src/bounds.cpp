@@ -61,7 +61,7 @@ GroupBound::GroupBound(const Camera& camera, const Options& options, const Dista
     tangent.resize(schedule.segments);
     for (ColumnPath& path : outer_) path.resize(schedule.knots);
     // Azimuths of neighbouring columns are a pixel angle apart: `spread` metres apart at the reach.
-    const double spread = camera.pixel_mm() / camera.focal_length_mm * options.max_distance;
+    const double spread = camera.pixel_mm() / camera.focal_length_mm * options.reach;
     columns_ = static_cast<int>(std::clamp(options.cell_size / spread, 1.0, static_cast<double>(max_columns)));
 }
 

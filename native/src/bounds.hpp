@@ -79,7 +79,7 @@ private:
 class SegmentBound {
 public:
     SegmentBound(const Scene& scene, const MaxHeightBound& heights)
-        : schedule_(*scene.schedule), heights_(heights), eye_(scene.eye), reach_(scene.options->max_distance) {}
+        : schedule_(*scene.schedule), heights_(heights), eye_(scene.eye), reach_(scene.options->reach) {}
 
     // The highest value of the max levels over the box of lattice segment m around both its knots on
     // each of `sides` paths, widened by `widen` level-0 cells and (top_in_box) by what a read at the

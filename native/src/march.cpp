@@ -65,7 +65,7 @@ void ColumnRenderer::render_column(int column, int tile_column) {
 // `off_schedule`: a crest or terrain end located between entries, or the last entry of a skipped
 // stretch standing in for the one before it.
 void ColumnRenderer::march() {
-    const double reach = options_.max_distance;
+    const double reach = options_.reach;
     cursor_.start_column();
     cursor_.advance_to(0, fill_.horizon - 0.5);
     fill_.cover(cursor_.sample(0), cursor_.sample(0));

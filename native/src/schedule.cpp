@@ -8,7 +8,7 @@ int levels_within_reach(const Options& options, const Camera& camera) {
     if (!options.level_of_detail) return 1;
     const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;
     int levels = 1;
-    while (levels < max_levels && level_start(options, pixel_angle, levels) <= options.max_distance) ++levels;
+    while (levels < max_levels && level_start(options, pixel_angle, levels) <= options.reach) ++levels;
     return levels;
 }
 
@@ -28,11 +28,11 @@ DistanceSchedule::DistanceSchedule(const Options& options, const Camera& camera,
     min_step = std::min(options.min_step, level_max_step_[0]);
     knot_step = map.step;
     inverse_knot_step = 1.0 / knot_step;
-    segments = std::max(1, static_cast<int>(std::ceil(options.max_distance / knot_step)));
+    segments = std::max(1, static_cast<int>(std::ceil(options.reach / knot_step)));
     knots = segments + 2;
     double d = first();
     std::size_t count = 1;
-    while (d < options.max_distance && count <= max_table_steps) {
+    while (d < options.reach && count <= max_table_steps) {
         d = after(d);
         ++count;
     }
@@ -40,7 +40,7 @@ DistanceSchedule::DistanceSchedule(const Options& options, const Camera& camera,
         table.reserve(count);
         d = first();
         table.push_back(step(d));
-        while (d < options.max_distance) {
+        while (d < options.reach) {
             d = after(d);
             table.push_back(step(d));
         }

@@ -49,7 +49,7 @@ public:
     DistanceSchedule(const Options& options, const Camera& camera, const FrameMap& map, int levels);
 
     // The first distance of every column.
-    double first() const { return std::min(min_step, options_.max_distance); }
+    double first() const { return std::min(min_step, options_.reach); }
 
     // The distance after `d`: the paper's growing step, growth * d, between
     // min_step and the longest step of the level read at d; the reach is the last.
@@ -57,7 +57,7 @@ public:
         const double longest = level_max_step_[level_at(d)];
         double step = longest;
         if (options_.schedule == Schedule::Exponential) step = std::clamp(growth_ * d, min_step, longest);
-        return std::min(d + step, options_.max_distance);
+        return std::min(d + step, options_.reach);
     }
 
     // The level of detail read at distance d: the last k with d_k <= d.

@@ -27,9 +27,9 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
                 camera.film_width_mm / camera.focal_length_mm <= 2.0 * 3.14159265358979323846 * (1.0 + 1e-12),
             "horizontal_fov: a cylindrical film spans at most 360 degrees (film_width <= 2 pi focal_length)");
     require(std::isfinite(camera.azimuth), "azimuth: must be a finite angle");
-    require(options.max_distance > 0.0 && std::isfinite(options.max_distance),
-            "max_distance: must be a positive number of metres");
-    require(options.max_distance / map.step < 1e7, "max_distance: too many lattice steps; use a coarser frame map");
+    require(options.reach > 0.0 && std::isfinite(options.reach),
+            "reach: must be a positive number of metres");
+    require(options.reach / map.step < 1e7, "reach: too many lattice steps; use a coarser frame map");
     require(std::isfinite(options.observer_height), "observer_height: must be a finite number of metres");
     require(std::isfinite(options.refraction), "refraction: must be a finite coefficient");
     require(options.earth_radius > 0.0, "earth_radius: must be positive");
@@ -46,16 +46,16 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
             "film_width: a pixel (film_width / image_width) must subtend 1e-9 rad or more at the focal length");
     require(std::max(options.growth_pixels * pixel_angle, options.min_growth) >= 1e-9,
             "growth_pixels: the step growth (growth_pixels pixel angles, or min_growth) must be 1e-9 or more");
-    require(options.max_distance / (options.max_step_cells * options.cell_size) <= 1e8,
-            "max_step_cells: the longest step (max_step_cells * cell_size) must be at least max_distance / 1e8");
+    require(options.reach / (options.max_step_cells * options.cell_size) <= 1e8,
+            "max_step_cells: the longest step (max_step_cells * cell_size) must be at least reach / 1e8");
     require(options.min_step >= 1e-6, "min_step: must be at least a micrometre");
     // The exponential march's samples a column: 1/g of min_step up to min_step / g, then
     // ln(D g / min_step) / g growing ones, then at most D / longest capped ones.
     const double growth = std::max(options.growth_pixels * pixel_angle, options.min_growth);
     const double longest = options.max_step_cells * options.cell_size;
     const double shortest = std::min(options.min_step, longest);
-    const double per_column = 1.0 / growth + std::log(std::max(1.0, options.max_distance * growth / shortest)) / growth +
-                              options.max_distance / longest;
+    const double per_column = 1.0 / growth + std::log(std::max(1.0, options.reach * growth / shortest)) / growth +
+                              options.reach / longest;
     require(options.schedule == Schedule::Uniform || per_column <= 1e8,
             "growth_pixels: the sampling would take over 1e8 samples a column; raise growth_pixels or min_step");
     require(options.threads >= 0, "threads: must be 0 (all cores) or more");

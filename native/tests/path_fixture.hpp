@@ -54,7 +54,7 @@ struct PathFixture {
     // Curvature with refraction 0 and R = 1 / (2 drop_factor): the drop is drop_factor d^2.
     static perspective::Options make_options(double drop_factor) {
         perspective::Options o;
-        o.max_distance = 10.0;
+        o.reach = 10.0;
         o.cell_size = 1.0;
         o.curvature = drop_factor > 0.0;
         o.refraction = 0.0;

@@ -6,9 +6,9 @@
 using perspective::InvalidArgument;
 
 TEST(invalid_argument_names_its_field) {
-    const InvalidArgument error("max_distance: must be positive and finite");
-    CHECK(error.field() == "max_distance");
-    CHECK(std::string(error.what()) == "max_distance: must be positive and finite");
+    const InvalidArgument error("reach: must be positive and finite");
+    CHECK(error.field() == "reach");
+    CHECK(std::string(error.what()) == "reach: must be positive and finite");
     CHECK(InvalidArgument("image_width: the image needs at least one pixel").field() == "image_width");
 }
 

@@ -47,9 +47,9 @@ TEST(level_k_serves_from_its_cell_over_a_pixel_footprint) {
     CHECK_NEAR(level_start(options, 0.001, 1), 30000.0, 1e-9);
     // A reach of 100 km reads levels 0 and 1 (d_2 = 120 km lies beyond); 200 km also level 2.
     options.lod_pixels = 1.0;
-    options.max_distance = 100000.0;
+    options.reach = 100000.0;
     CHECK(levels_within_reach(options, thousandth_camera()) == 2);
-    options.max_distance = 200000.0;
+    options.reach = 200000.0;
     CHECK(levels_within_reach(options, thousandth_camera()) == 3);
     options.level_of_detail = false;
     CHECK(levels_within_reach(options, thousandth_camera()) == 1);
@@ -60,7 +60,7 @@ TEST(level_k_serves_from_its_cell_over_a_pixel_footprint) {
 TEST(exponential_steps_grow_with_distance_between_min_step_and_the_longest) {
     Options options;
     options.cell_size = 30.0;
-    options.max_distance = 100000.0;
+    options.reach = 100000.0;
     const DistanceSchedule schedule(options, thousandth_camera(), lattice_of_100m(), 2);
     CHECK_NEAR(schedule.first(), 0.05, 0.0);
     CHECK_NEAR(schedule.after(0.05), 0.1, 1e-15);         // g d = 0.0004 < 0.05: min_step
@@ -82,7 +82,7 @@ TEST(exponential_steps_grow_with_distance_between_min_step_and_the_longest) {
 TEST(uniform_steps_are_the_longest_step) {
     Options options;
     options.cell_size = 30.0;
-    options.max_distance = 100.0;
+    options.reach = 100.0;
     options.schedule = Schedule::Uniform;
     const DistanceSchedule schedule(options, thousandth_camera(), lattice_of_100m(), 1);
     CHECK_NEAR(schedule.after(0.05), 15.05, 1e-12);
@@ -97,7 +97,7 @@ TEST(uniform_steps_are_the_longest_step) {
 // is 10 with fraction 0.
 TEST(a_step_carries_its_inverse_drop_knot_and_level) {
     Options options;
-    options.max_distance = 1000.0;
+    options.reach = 1000.0;
     options.refraction = 0.0;
     options.earth_radius = 500000.0;
     const DistanceSchedule schedule(options, thousandth_camera(), lattice_of_100m(), 1);

@@ -31,7 +31,7 @@ enum class ColumnOrder {
 
 struct Options {
     double observer_height = 1.5;      // eye above the ground at the observer, metres
-    double max_distance = 15000.0;     // reach of the view, metres of map distance
+    double reach = 15000.0;            // reach of the view, metres of map distance marched
     bool curvature = true;             // lower distant ground by the earth's curvature
     double refraction = 0.13;          // coefficient of refraction k; the drop is (1 - k) d^2 / 2R
     double earth_radius = 6371008.8;   // R, metres
