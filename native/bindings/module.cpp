@@ -434,6 +434,44 @@ Terrain terrain_of(const py::object& dem_object, const py::object& shade_object,
 }
 
 // The arrays a render writes, allocated for `camera`, and the core's view of them.
+// The storage of a render's rising skyline (SkylineProfile), kept per calling thread from one
+// render to the next: a render asked for its footprint records tens of MB of it, and faulting
+// that in and freeing it again each time costs more than the footprint test. A render started
+// while the thread's storage is in use (from a progress callback) gets storage of its own, and
+// storage beyond kept_profile_bytes is released after a render.
+class ProfileLease {
+public:
+    static constexpr std::size_t kept_profile_bytes = std::size_t{256} << 20;
+
+    ProfileLease() : leased_(!in_use()) {
+        if (leased_) in_use() = true;
+    }
+    ~ProfileLease() {
+        if (!leased_) return;
+        std::size_t bytes = 0;
+        for (const auto& column : kept().distance) bytes += 2 * column.capacity() * sizeof(double);
+        if (bytes > kept_profile_bytes) kept() = perspective::SkylineProfile{};
+        in_use() = false;
+    }
+    ProfileLease(const ProfileLease&) = delete;
+    ProfileLease& operator=(const ProfileLease&) = delete;
+
+    perspective::SkylineProfile* get() { return leased_ ? &kept() : &own_; }
+
+private:
+    static perspective::SkylineProfile& kept() {
+        static thread_local perspective::SkylineProfile profile;
+        return profile;
+    }
+    static bool& in_use() {
+        static thread_local bool used = false;
+        return used;
+    }
+
+    bool leased_;
+    perspective::SkylineProfile own_;
+};
+
 struct Images {
     Images(const perspective::Camera& camera, const Wants& wants)
         : width(camera.image_width), height(camera.image_height), skyline(width), skyline_distance(width),
@@ -449,7 +487,7 @@ struct Images {
         outputs.skyline = skyline.mutable_data();
         outputs.skyline_distance = skyline_distance.mutable_data();
         outputs.skyline_tangent = skyline_tangent.mutable_data();
-        if (wants.profile) outputs.profile = &profile;
+        if (wants.profile) outputs.profile = profile.get();
     }
     Images(const Images&) = delete;  // outputs points into the members
     Images& operator=(const Images&) = delete;
@@ -458,7 +496,7 @@ struct Images {
     py::array_t<std::uint8_t> view, classes, mask;
     py::array_t<float> distance;
     py::array_t<double> skyline, skyline_distance, skyline_tangent;
-    perspective::SkylineProfile profile;
+    ProfileLease profile;
     perspective::Outputs outputs;
 };
 
@@ -557,7 +595,7 @@ py::array_t<std::uint8_t> footprint_of_render(const Terrain& terrain, const Latt
     std::uint8_t* target = out.mutable_data();
     const std::uint8_t* pixels = images.classes.data();
     py::gil_scoped_release release;
-    const perspective::ProfileView profile = perspective::ProfileView::of(images.profile);
+    const perspective::ProfileView profile = perspective::ProfileView::of(*images.outputs.profile);
     perspective::footprint(grid, lattice, camera, profile, pixels, perspective::gap_class, footprint_options, target);
     return out;
 }
@@ -587,7 +625,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     const py::object footprint_out =
         want_footprint ? py::object(footprint_of_render(terrain, lattice, camera, options, summary, images)) : none;
     return py::dict("footprint"_a = footprint_out,
-                    "profile"_a = want_profile ? py::object(profile_of(images.profile, images.width)) : none,
+                    "profile"_a = want_profile ? py::object(profile_of(*images.outputs.profile, images.width)) : none,
                     "view"_a = want_view ? py::object(images.view) : none,
                     "distance"_a = want_distance ? py::object(images.distance) : none,
                     "classes"_a = want_classes ? py::object(images.classes) : none,

@@ -11,8 +11,6 @@
 namespace perspective {
 namespace {
 
-constexpr double pi = 3.14159265358979323846;
-
 // Index i of the lattice interval [v[i], v[i + 1]] that holds t (clamped to the ends).
 int interval(const double* v, int n, double t) {
     if (n < 2) return 0;
@@ -83,6 +81,7 @@ struct Footprinter {
     std::uint8_t gap;
     const FootprintOptions& options;
     std::uint8_t* out;
+    Projector project{camera};
 
     // Frame (x, y) of window node (r, c), bilinear in the lattice.
     void frame_point(int r, int c, double& fx, double& fy) const {
@@ -104,27 +103,15 @@ struct Footprinter {
     // The value of cell (r, c): outside, unseen, or its distance class 1..16.
     std::uint8_t cell(int r, int c, ProfileCursor& cursor) const {
         const int width = camera.image_width, height = camera.image_height;
-        const double p = camera.pixel_mm(), f = camera.focal_length_mm;
         double fx = 0.0, fy = 0.0;
         frame_point(r, c, fx, fy);
         const double d = std::hypot(fx, fy);
         const double z = heights.at(r, c);
         if (!(d > 0.0 && d <= options.reach) || std::isnan(z)) return footprint_outside;
-        // Angle off the axis in (-pi, pi], the column and the row scale (camera.hpp).
-        double angle = std::atan2(fx, fy) - camera.azimuth;
-        angle = angle - 2.0 * pi * std::floor((angle + pi) / (2.0 * pi));
-        double x_film, row_scale;
-        if (camera.projection == Projection::Cylindrical) {
-            x_film = f * angle;
-            row_scale = f / p;
-        } else {
-            if (!(std::cos(angle) > 1e-9)) return footprint_outside;
-            x_film = f * std::tan(angle);
-            row_scale = f / (p * std::cos(angle));
-        }
-        const double col = 0.5 * width + x_film / p;
-        const double tangent = (z - options.eye - options.drop_factor * d * d) / d;
-        const double row = 0.5 * height - row_scale * tangent;
+        const double dz = z - options.eye - options.drop_factor * d * d;
+        const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
+        if (camera.projection == Projection::Planar && !(point.depth > 1e-9 * d)) return footprint_outside;
+        const double col = point.col, row = point.row, tangent = dz / d;
         if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) return footprint_outside;
         if (classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)] == gap) return footprint_unseen;
         const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);

@@ -132,9 +132,11 @@ Scene common_scene(const FrameMap& map, const Camera& camera, const Options& opt
 // Renders the scene set up by render or render_levels (eye, levels and frame set) on the workers.
 Summary render_scene(const Scene& scene, double ground, const Camera& camera, const Options& options,
                      const Outputs& outputs, Progress& progress) {
-    if (outputs.profile) {
-        outputs.profile->distance.assign(camera.image_width, {});
-        outputs.profile->tangent.assign(camera.image_width, {});
+    if (outputs.profile) {  // every column empty; storage a caller kept from an earlier render is reused
+        outputs.profile->distance.resize(camera.image_width);
+        outputs.profile->tangent.resize(camera.image_width);
+        for (auto& column : outputs.profile->distance) column.clear();
+        for (auto& column : outputs.profile->tangent) column.clear();
     }
     Summary summary;
     summary.ground_height = ground;

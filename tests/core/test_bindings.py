@@ -363,3 +363,26 @@ def test_a_profile_whose_offsets_decrease_is_refused():
     with pytest.raises(ValueError, match="never decrease"):
         _core.footprint(flat(), *lattice(), offsets, out["profile"]["distance"], out["profile"]["tangent"],
                         out["classes"], camera=camera, options=options)
+
+
+def test_the_profile_of_one_render_is_its_own_after_another_and_inside_another():
+    """A thread keeps its profile storage from one render to the next: a narrower render after a wider
+    one, and the same render started from inside another's progress callback (which gets storage of
+    its own), return the same profile and footprint, with no entry left from the other render."""
+    dem, shade = cone(), np.full((101, 101), 128.0, np.float32)
+    col, row, origin, step = frame_map()
+
+    def run(width, **kwargs):
+        camera, options = objects(image_width=width, image_height=width * 2 // 3, reach=480.0, observer_height=2.0)
+        return _core.render(dem, shade, col, row, origin, step, camera=camera, options=options, want_profile=True,
+                            footprint_lattice=lattice(), **kwargs)
+
+    run(120)
+    after = run(40)
+    inside = []
+    run(120, progress=lambda fraction: inside.append(run(40)) if not inside else None)
+    for out in (after, inside[0]):
+        assert out["profile"]["offsets"].shape == (41,)
+    for key in ("offsets", "distance", "tangent"):
+        np.testing.assert_array_equal(after["profile"][key], inside[0]["profile"][key])
+    np.testing.assert_array_equal(after["footprint"], inside[0]["footprint"])

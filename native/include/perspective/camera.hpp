@@ -74,23 +74,36 @@ struct ImagePoint {
     double depth = 0.0; // u, metres along the optical axis; <= 0 means behind the camera
 };
 
-inline ImagePoint project(const Camera& camera, double dx, double dy, double dz) {
-    const double s = std::sin(camera.azimuth);
-    const double c = std::cos(camera.azimuth);
-    const double u = dx * s + dy * c;
-    const double v = dx * c - dy * s;
-    const double p = camera.pixel_mm();
-    const double f = camera.focal_length_mm;
-    ImagePoint point;
-    point.depth = u;
-    if (camera.projection == Projection::Cylindrical) {
-        point.col = 0.5 * camera.image_width + f * std::atan2(v, u) / p;
-        point.row = 0.5 * camera.image_height - f * dz / std::hypot(dx, dy) / p;
+// The collinearity equations of one camera, its axis' sine and cosine taken once.
+class Projector {
+public:
+    explicit Projector(const Camera& camera)
+        : camera_(camera), s_(std::sin(camera.azimuth)), c_(std::cos(camera.azimuth)),
+          p_(camera.pixel_mm()), f_(camera.focal_length_mm) {}
+
+    // Image point of the ground point (dx, dy) metres east and north of the eye, dz above it.
+    ImagePoint operator()(double dx, double dy, double dz) const {
+        const double u = dx * s_ + dy * c_;
+        const double v = dx * c_ - dy * s_;
+        ImagePoint point;
+        point.depth = u;
+        if (camera_.projection == Projection::Cylindrical) {
+            point.col = 0.5 * camera_.image_width + f_ * std::atan2(v, u) / p_;
+            point.row = 0.5 * camera_.image_height - f_ * dz / std::hypot(dx, dy) / p_;
+            return point;
+        }
+        point.col = 0.5 * camera_.image_width + f_ * v / u / p_;
+        point.row = 0.5 * camera_.image_height - f_ * dz / u / p_;
         return point;
     }
-    point.col = 0.5 * camera.image_width + f * v / u / p;
-    point.row = 0.5 * camera.image_height - f * dz / u / p;
-    return point;
+
+private:
+    const Camera& camera_;
+    double s_, c_, p_, f_;
+};
+
+inline ImagePoint project(const Camera& camera, double dx, double dy, double dz) {
+    return Projector(camera)(dx, dy, dz);
 }
 
 // Apparent drop of the ground below the eye's tangent plane at map distance d, metres:
