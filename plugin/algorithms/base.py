@@ -1,12 +1,13 @@
 """What every Processing algorithm of the provider shares.
 
 - :class:`PerspectiveAlgorithm`: its id, title and search tags from class attributes,
-  translation in the algorithm's own context, and a fresh instance for each run.
+  translation in the algorithm's own context, a fresh instance for each run, and the checks
+  of a parameter given and of the numbers' ranges.
 - :func:`style_on_load`: give an output its style when QGIS loads it at the end of the run.
 
 QGIS only; no array maths.
 """
-from qgis.core import QgsProcessingAlgorithm
+from qgis.core import QgsProcessingAlgorithm, QgsProcessingParameterNumber
 from qgis.PyQt.QtCore import QCoreApplication
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
@@ -36,6 +37,28 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
 
     def tags(self):
         return self.tr(self.TAGS).split(",")
+
+    @staticmethod
+    def _given(parameters, key):
+        """Whether `key` has a value in `parameters` (not missing, None or empty)."""
+        value = parameters.get(key)
+        return value is not None and value != ""
+
+    def _range_error(self, parameters):
+        """The message of the first number given outside its declared range, naming the parameter,
+        the range to use and what it is; None when every number given is in range."""
+        for definition in self.parameterDefinitions():
+            key = definition.name()
+            if not isinstance(definition, QgsProcessingParameterNumber) or not self._given(parameters, key):
+                continue
+            try:
+                value = float(parameters[key])
+            except (TypeError, ValueError):
+                continue
+            if not definition.minimum() <= value <= definition.maximum():
+                return self.tr(f"{key}: {value:g} is out of range; give a value from {definition.minimum():g} "
+                               f"to {definition.maximum():g} ({definition.description()})")
+        return None
 
 
 def style_on_load(context, destination, post_processor) -> None:

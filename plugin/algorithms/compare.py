@@ -89,11 +89,6 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         for key, description in SUMMARY_OUTPUTS.items():
             self.addOutput(QgsProcessingOutputNumber(key, self.tr(description)))
 
-    @staticmethod
-    def _given(parameters, key):
-        value = parameters.get(key)
-        return value is not None and value != ""
-
     def _camera(self, layer, key):
         if layer is None or not layer.isValid():
             raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a distance raster "

@@ -135,11 +135,6 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         self.addOutput(QgsProcessingOutputNumber("IN_VIEW", self.tr("Features in view")))
         self.addOutput(QgsProcessingOutputNumber("OUT_OF_VIEW", self.tr("Features out of view")))
 
-    @staticmethod
-    def _given(parameters, key):
-        value = parameters.get(key)
-        return value is not None and value != ""
-
     def _camera(self, layer, key):
         if layer is None or not layer.isValid():
             raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a raster written by "

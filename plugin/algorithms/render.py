@@ -309,20 +309,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """Range errors that name the parameter and the range to use, before QGIS's generic check."""
-        for definition in self.parameterDefinitions():
-            if not isinstance(definition, QgsProcessingParameterNumber):
-                continue
-            key = definition.name()
-            if not self._given(parameters, key):
-                continue
-            try:
-                value = float(parameters[key])
-            except (TypeError, ValueError):
-                continue
-            if not definition.minimum() <= value <= definition.maximum():
-                return False, self.tr(f"{key}: {value:g} is out of range; give a value from "
-                                      f"{definition.minimum():g} to {definition.maximum():g} "
-                                      f"({definition.description()})")
+        message = self._range_error(parameters)
+        if message:
+            return False, message
         # Checked here too, not only in prepareAlgorithm, whose errors processing.run reports without their text.
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context) if self._given(parameters, self.DEM) else None
         source = parameters.get(self.DEM)
@@ -343,11 +332,6 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                     and os.path.splitext(value)[1].lower() not in (".tif", ".tiff")):
                 return False, self.tr(f"{key}: only GeoTIFF is written; give a .tif file name")
         return super().checkParameterValues(parameters, context)
-
-    @staticmethod
-    def _given(parameters, key):
-        value = parameters.get(key)
-        return value is not None and value != ""
 
     def _file_of(self, layer, key):
         if layer.providerType() != "gdal":

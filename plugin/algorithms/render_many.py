@@ -26,7 +26,6 @@ from qgis.core import (
     QgsProcessingParameterField,
     QgsProcessingParameterFileDestination,
     QgsProcessingParameterFolderDestination,
-    QgsProcessingParameterNumber,
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterString,
     QgsWkbTypes,
@@ -131,18 +130,9 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """Range errors that name the parameter and the range to use, as the render's do."""
-        for definition in self.parameterDefinitions():
-            if not isinstance(definition, QgsProcessingParameterNumber) or not self._given(parameters,
-                                                                                           definition.name()):
-                continue
-            try:
-                value = float(parameters[definition.name()])
-            except (TypeError, ValueError):
-                continue
-            if not definition.minimum() <= value <= definition.maximum():
-                return False, self.tr(f"{definition.name()}: {value:g} is out of range; give a value from "
-                                      f"{definition.minimum():g} to {definition.maximum():g} "
-                                      f"({definition.description()})")
+        message = self._range_error(parameters)
+        if message:
+            return False, message
         value = parameters.get(self.OUTPUT_SEEN_COUNT)
         if isinstance(value, QgsProcessingOutputLayerDefinition):
             value = value.sink.staticValue()
@@ -234,11 +224,6 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(
                 f"SCHEDULER: cannot reach the Dask scheduler at {address} ({error}); check the address "
                 "(tcp://host:8786) or leave SCHEDULER empty")) from None
-
-    @staticmethod
-    def _given(parameters, key):
-        value = parameters.get(key)
-        return value is not None and value != ""
 
     def _table(self, parameters, context, dem_layer, rows):
         fields = QgsFields()
