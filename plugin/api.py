@@ -166,7 +166,7 @@ class RenderResult:
     levels: int
     timings: dict = field(default_factory=dict)
     ground: np.ndarray | None = None      # (3, H, W) float64: X, Y, Z in the DEM's CRS of the ground at each pixel
-    footprint: np.ndarray | None = None   # uint8 on the DEM window's grid (view_map.footprint)
+    footprint: np.ndarray | None = None   # uint8 on the DEM window's grid (view_map's FOOTPRINT_* values)
     footprint_geotransform: tuple | None = None
     horizon: dict | None = None           # per column arrays (view_map.horizon_table)
     dem_crs: str = ""
@@ -914,9 +914,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
     map_col, map_row, origin, step = terrain.frame_map
     scene = view_map.Scene(camera=request.camera, frame=frame, heights=terrain.heights, window=geometry.window,
                            geotransform=request.info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
-                           map_step=step, eye=raw["ground_height"] + request.observer_height,
-                           drop_factor=(1.0 - request.refraction) / (2.0 * frame.earth_radius) if request.curvature
-                           else 0.0, reach=geometry.reach, breaks=request.breaks)
+                           map_step=step)
     if "ground" in mapping or "draped" in mapping:
         result.ground = view_map.ground_raster(scene, raw["distance"])
     if "draped" in mapping:

@@ -14,7 +14,15 @@ and the DEM window it read, so the map agrees with the picture:
   ``gdal_viewshed``). The centre is a node of the DEM, so it lies on the
   bilinear surface the renderer draws; it is seen when its elevation from the
   eye reaches that of the highest terrain in front of it, which the core
-  records for each column as its march goes out (see :func:`footprint`).
+  records for each column as its march goes out. A centre at map distance d
+  and height z is seen from the eye under tan(e) = (z - eye - drop(d)) / d and
+  projects to continuous column c; M_k(d), the tangent of the highest terrain
+  of column k nearer than d, interpolated linearly in c between the two
+  columns whose centres bracket it (as r.viewshed interpolates its horizon
+  between neighbouring lines of sight), is the bound tan(e) must reach. The
+  render tests every cell in its own call (``_core.render(footprint_lattice=)``,
+  native/src/footprint.cpp), the cells' frame positions bilinear in a
+  :class:`NodeLattice` of exact ones.
 
 numpy and pyproj only (through :mod:`frames`); no qgis, no GDAL.
 """
@@ -27,8 +35,9 @@ import numpy as np
 
 from . import _core, raster_io
 
-FOOTPRINT_NODATA = 255  # outside the field of view or the reach
-FOOTPRINT_UNSEEN = 0    # inside them, but hidden
+# The footprint's values (uint8): 1..16, the distance class of a cell whose centre is seen;
+FOOTPRINT_NODATA = 255  # outside the field of view or the reach (off the image, past the reach, or nodata)
+FOOTPRINT_UNSEEN = 0    # inside them, but hidden, or behind a gap (what lies there is unknown)
 HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m")
 
 
@@ -45,10 +54,6 @@ class Scene:
     map_row: np.ndarray
     map_origin: tuple
     map_step: float
-    eye: float                # height of the eye, metres
-    drop_factor: float        # (1 - k) / 2R, or 0 without curvature
-    reach: float              # metres marched
-    breaks: list
 
     def node_transform(self) -> tuple:
         """DEM node (col, row) of the window to the DEM's CRS (see :func:`node_transform`)."""
@@ -136,35 +141,8 @@ class NodeLattice:
         self.x, self.y = np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
 
     def arrays(self) -> tuple:
-        """(x, y, rows, cols), as ``_core.footprint`` and ``_core.render(footprint_lattice=)`` take them."""
+        """(x, y, rows, cols), as ``_core.render(footprint_lattice=)`` and ``_core.footprint`` take them."""
         return self.x, self.y, self.rows, self.cols
-
-
-def footprint(scene: Scene, profile: dict, classes: np.ndarray):
-    """The cells of the DEM window seen in the view, and the window's geotransform.
-
-    Values (uint8): the distance class 1..16 of a cell whose centre is seen; ``FOOTPRINT_UNSEEN`` (0)
-    for a cell inside the field of view and the reach that is hidden, or whose pixel is a gap (what
-    lies there is unknown); ``FOOTPRINT_NODATA`` (255) outside them (off the image, past the reach, or
-    nodata in the DEM).
-
-    The centre of a cell (a node of the DEM, so a point of the bilinear surface the core draws) at
-    map distance d and height z is seen from the eye under tan(e) = (z - eye - drop(d)) / d, and
-    projects to continuous column c. The core's rising skyline of each column (``profile``) gives
-    M_k(d), the tangent of the highest terrain of column k nearer than d. The centre is seen when
-    tan(e) >= M(d), M interpolated linearly in c between the two columns whose centres bracket it,
-    as r.viewshed interpolates its horizon between neighbouring lines of sight. The cells' frame
-    positions come from a lattice of exact ones (:class:`NodeLattice`). The test runs in the core
-    (``_core.footprint``, native/src/footprint.cpp). A render asked for its footprint computes the
-    same cells in its own call (``_core.render(footprint_lattice=)``), where the profile never
-    leaves the core.
-    """
-    lattice = NodeLattice(scene.frame, scene.heights.shape, scene.node_transform())
-    options = _core.FootprintOptions(eye=scene.eye, drop_factor=scene.drop_factor, reach=scene.reach,
-                                     breaks=list(scene.breaks))
-    out = _core.footprint(scene.heights, *lattice.arrays(), profile["offsets"], profile["distance"],
-                          profile["tangent"], classes, camera=scene.camera.core(), options=options)
-    return out, scene.window_geotransform()
 
 
 LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")
