@@ -126,7 +126,7 @@ test: deps test-native plugin
 demo: deps plugin
 	$(PY) scripts/demo.py
 
-# The README's pictures docs/wind_farm_wireline.png, docs/terrain_change.png and docs/drape.png,
+# The README's pictures docs/wind_farm_wireline.png, docs/terrain_change.png, docs/footprint.png and docs/drape.png,
 # made through the shipped models on the Jacksboro sample (rasters behind them in build/pictures/).
 .PHONY: pictures
 pictures: deps plugin
