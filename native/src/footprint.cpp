@@ -5,8 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <thread>
 #include <vector>
+
+#include "row_bands.hpp"
 
 namespace perspective {
 namespace {
@@ -81,36 +82,56 @@ struct Footprinter {
     std::uint8_t gap;
     const FootprintOptions& options;
     std::uint8_t* out;
-    Projector project{camera};
 
-    // Frame (x, y) of window node (r, c), bilinear in the lattice.
-    void frame_point(int r, int c, double& fx, double& fy) const {
-        const int i = interval(lattice.rows, lattice.nrows, r);
-        const int i1 = lattice.nrows > 1 ? i + 1 : i;
-        const double b = i1 > i ? (r - lattice.rows[i]) / (lattice.rows[i1] - lattice.rows[i]) : 0.0;
-        const int j = interval(lattice.cols, lattice.ncols, c);
-        const int j1 = lattice.ncols > 1 ? j + 1 : j;
-        const double a = j1 > j ? (c - lattice.cols[j]) / (lattice.cols[j1] - lattice.cols[j]) : 0.0;
-        const auto lerp = [&](const double* v) {
-            const double top = v[i * lattice.ncols + j] * (1 - a) + v[i * lattice.ncols + j1] * a;
-            const double bottom = v[i1 * lattice.ncols + j] * (1 - a) + v[i1 * lattice.ncols + j1] * a;
-            return top * (1 - b) + bottom * b;
-        };
-        fx = lerp(lattice.x);
-        fy = lerp(lattice.y);
+    // Window rows [first, last), with the cursor of their thread. A row's lattice interval and
+    // weight are found once; its columns walk the lattice's column intervals forward (the
+    // interval std::upper_bound would give). What the loop reads is held in locals: the
+    // byte stores to `out` may alias any memory, so fields read through references would be
+    // loaded again after each store.
+    void rows(int first, int last, ProfileCursor& cursor) const {
+        const Projector project(camera);
+        const bool planar = camera.projection == Projection::Planar;
+        const int width = camera.image_width, height = camera.image_height, ncols = heights.cols;
+        const double eye = options.eye, drop_factor = options.drop_factor, reach = options.reach;
+        const double* breaks = options.breaks.data();
+        const double* breaks_end = breaks + options.breaks.size();
+        const double *lx = lattice.x, *ly = lattice.y, *lcols = lattice.cols;
+        const int lnc = lattice.ncols, last_interval = lattice.ncols - 2;
+        const float* z_data = heights.data;
+        for (int r = first; r < last; ++r) {
+            const int i = interval(lattice.rows, lattice.nrows, r);
+            const int i1 = lattice.nrows > 1 ? i + 1 : i;
+            const double b = i1 > i ? (r - lattice.rows[i]) / (lattice.rows[i1] - lattice.rows[i]) : 0.0;
+            const double *x_top = lx + i * lnc, *x_bottom = lx + i1 * lnc;
+            const double *y_top = ly + i * lnc, *y_bottom = ly + i1 * lnc;
+            const float* z_row = z_data + static_cast<std::size_t>(r) * ncols;
+            std::uint8_t* out_row = out + static_cast<std::size_t>(r) * ncols;
+            int j = 0;
+            for (int c = 0; c < ncols; ++c) {
+                while (j < last_interval && lcols[j + 1] <= c) ++j;
+                const int j1 = lnc > 1 ? j + 1 : j;
+                const double a = j1 > j ? (c - lcols[j]) / (lcols[j1] - lcols[j]) : 0.0;
+                // The frame point of node (r, c), bilinear in the lattice.
+                const double fx = (x_top[j] * (1 - a) + x_top[j1] * a) * (1 - b) +
+                                  (x_bottom[j] * (1 - a) + x_bottom[j1] * a) * b;
+                const double fy = (y_top[j] * (1 - a) + y_top[j1] * a) * (1 - b) +
+                                  (y_bottom[j] * (1 - a) + y_bottom[j1] * a) * b;
+                out_row[c] = cell(fx, fy, z_row[c], project, planar, width, height, eye, drop_factor, reach, breaks,
+                                  breaks_end, cursor);
+            }
+        }
     }
 
-    // The value of cell (r, c): outside, unseen, or its distance class 1..16.
-    std::uint8_t cell(int r, int c, ProfileCursor& cursor) const {
-        const int width = camera.image_width, height = camera.image_height;
-        double fx = 0.0, fy = 0.0;
-        frame_point(r, c, fx, fy);
-        const double d = std::hypot(fx, fy);
-        const double z = heights.at(r, c);
-        if (!(d > 0.0 && d <= options.reach) || std::isnan(z)) return footprint_outside;
-        const double dz = z - options.eye - options.drop_factor * d * d;
+    // The value of the cell whose centre is at frame point (fx, fy), height z: outside, unseen,
+    // or its distance class 1..16.
+    std::uint8_t cell(double fx, double fy, double z, const Projector& project, bool planar, int width, int height,
+                      double eye, double drop_factor, double reach, const double* breaks, const double* breaks_end,
+                      ProfileCursor& cursor) const {
+        const double d = std::sqrt(fx * fx + fy * fy);  // no overflow: frame metres are far below 1e150
+        if (!(d > 0.0 && d <= reach) || std::isnan(z)) return footprint_outside;
+        const double dz = z - eye - drop_factor * d * d;
         const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
-        if (camera.projection == Projection::Planar && !(point.depth > 1e-9 * d)) return footprint_outside;
+        if (planar && !(point.depth > 1e-9 * d)) return footprint_outside;
         const double col = point.col, row = point.row, tangent = dz / d;
         if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) return footprint_outside;
         if (classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)] == gap) return footprint_unseen;
@@ -122,16 +143,7 @@ struct Footprinter {
         if (std::isinf(m_left)) bound = m_right;
         else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
         if (!(tangent >= bound)) return footprint_unseen;
-        const auto* end = options.breaks.data() + options.breaks.size();
-        return static_cast<std::uint8_t>(std::upper_bound(options.breaks.data(), end, d) - options.breaks.data() + 1);
-    }
-
-    // Window rows [first, last), with a cursor of their own.
-    void rows(int first, int last) const {
-        ProfileCursor cursor(profile);
-        for (int r = first; r < last; ++r) {
-            for (int c = 0; c < heights.cols; ++c) out[static_cast<std::size_t>(r) * heights.cols + c] = cell(r, c, cursor);
-        }
+        return static_cast<std::uint8_t>(std::upper_bound(breaks, breaks_end, d) - breaks + 1);
     }
 };
 
@@ -140,15 +152,11 @@ struct Footprinter {
 void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
                const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out) {
     const Footprinter job{heights, lattice, camera, profile, classes, gap, options, out};
-    // Bands of rows on every core: each cell is independent of the others.
-    const int rows = heights.rows;
-    const int threads = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, std::max(1, rows / 64));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k) {
-        pool.emplace_back([&job, rows, threads, k] { job.rows(rows * k / threads, rows * (k + 1) / threads); });
-    }
-    job.rows(0, rows / threads);
-    for (auto& thread : pool) thread.join();
+    // Each cell is independent of the others; the rows outside the view cost little, so the rows go out
+    // in bands, each thread with its own cursor.
+    internal::in_row_bands(heights.rows, 8, [&] {
+        return [&job, cursor = ProfileCursor(profile)](int first, int last) mutable { job.rows(first, last, cursor); };
+    });
 }
 
 }  // namespace perspective

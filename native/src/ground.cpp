@@ -2,30 +2,38 @@
 // distance along its column's azimuth, through the frame map onto the DEM.
 #include "perspective/ground.hpp"
 
-#include <algorithm>
 #include <cmath>
-#include <thread>
-#include <vector>
+
+#include "row_bands.hpp"
 
 namespace perspective {
 
 namespace {
 
-// Rows [first, last) of ground_points.
+// Rows [first, last) of ground_points. The frame map, the DEM and the transform are copied into
+// locals: the stores to x, y and z may alias what they point at, so fields read through the
+// references would be loaded again after every store.
 void ground_rows(int first, int last, const float* distance, int cols, const double* sin_az, const double* cos_az,
-                 const FrameMap& map, const Grid& dem, const NodeTransform& t, double* x, double* y, double* z) {
+                 const FrameMap& frame_map, const Grid& grid, const NodeTransform& transform, double* x, double* y,
+                 double* z) {
+    const FrameMap map = frame_map;
+    const Grid dem = grid;
+    const double t0 = transform[0], t1 = transform[1], t2 = transform[2];
+    const double t3 = transform[3], t4 = transform[4], t5 = transform[5];
     for (int r = first; r < last; ++r) {
+        const std::size_t row_start = static_cast<std::size_t>(r) * cols;
+        const float* d_row = distance + row_start;
+        double *x_row = x + row_start, *y_row = y + row_start, *z_row = z + row_start;
         for (int k = 0; k < cols; ++k) {
-            const std::size_t i = static_cast<std::size_t>(r) * cols + k;
-            const double d = distance[i];
+            const double d = d_row[k];
             double col = 0.0, row = 0.0;
             if (!std::isfinite(d) || !map.locate(d * sin_az[k], d * cos_az[k], col, row)) {
-                x[i] = y[i] = z[i] = NAN;
+                x_row[k] = y_row[k] = z_row[k] = NAN;
                 continue;
             }
-            x[i] = t[0] + col * t[1] + row * t[2];
-            y[i] = t[3] + col * t[4] + row * t[5];
-            z[i] = bilinear(dem, col, row);
+            x_row[k] = t0 + col * t1 + row * t2;
+            y_row[k] = t3 + col * t4 + row * t5;
+            z_row[k] = bilinear(dem, col, row);
         }
     }
 }
@@ -34,15 +42,10 @@ void ground_rows(int first, int last, const float* distance, int cols, const dou
 
 void ground_points(const float* distance, int rows, int cols, const double* sin_az, const double* cos_az,
                    const FrameMap& map, const Grid& dem, const NodeTransform& t, double* x, double* y, double* z) {
-    // Bands of rows on every core: each pixel is independent of the others.
-    const int threads = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, std::max(1, rows / 64));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k) {
-        pool.emplace_back(ground_rows, rows * k / threads, rows * (k + 1) / threads, distance, cols, sin_az, cos_az,
-                          std::cref(map), std::cref(dem), std::cref(t), x, y, z);
-    }
-    ground_rows(0, rows / threads, distance, cols, sin_az, cos_az, map, dem, t, x, y, z);
-    for (auto& thread : pool) thread.join();
+    // Each pixel is independent of the others; sky rows cost next to nothing, so the rows go out in bands.
+    internal::in_row_bands(rows, 16, [&] {
+        return [&](int first, int last) { ground_rows(first, last, distance, cols, sin_az, cos_az, map, dem, t, x, y, z); };
+    });
 }
 
 }  // namespace perspective
