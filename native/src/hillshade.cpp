@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "row_bands.hpp"
 #include "validate.hpp"
 
 namespace perspective {
@@ -26,29 +27,55 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
     const double ly = std::cos(options.light_azimuth) * std::cos(options.light_altitude);
     const double lz = std::sin(options.light_altitude);
     const int rows = dem.rows, cols = dem.cols;
-    for (int i = 0; i < rows; ++i) {
-        for (int j = 0; j < cols; ++j) {
-            const float centre = dem.at(i, j);
-            float* target = out + static_cast<std::size_t>(i) * cols + j;
-            if (std::isnan(centre)) {
-                *target = NAN;
-                continue;
+    // Lambert's shade from the gradient along the grid, per unit of node spacing.
+    const auto shade = [&](double dz_dcol, double dz_drow) {
+        const double zx = a * dz_dcol + b * dz_drow;
+        const double zy = c * dz_dcol + d * dz_drow;
+        const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
+        return static_cast<float>(255.0 * std::max(0.0, lambert));
+    };
+    // Node (i, j) anywhere: a neighbour off the grid or without data takes the centre's height.
+    const auto any_node = [&](int i, int j, float centre) {
+        auto z = [&](int di, int dj) {
+            const int ii = std::clamp(i + di, 0, rows - 1);
+            const int jj = std::clamp(j + dj, 0, cols - 1);
+            const float v = dem.at(ii, jj);
+            return std::isnan(v) ? static_cast<double>(centre) : static_cast<double>(v);
+        };
+        // Horn's weights over the 3 x 3 neighbourhood.
+        return shade(((z(-1, 1) + 2 * z(0, 1) + z(1, 1)) - (z(-1, -1) + 2 * z(0, -1) + z(1, -1))) / 8.0,
+                     ((z(1, -1) + 2 * z(1, 0) + z(1, 1)) - (z(-1, -1) + 2 * z(-1, 0) + z(-1, 1))) / 8.0);
+    };
+    // Rows [first, last): each node is independent of the others, so bands of rows go to every core.
+    // An inner node whose 8 neighbours all have data takes them as they are (the same sums as
+    // any_node's, without its clamps and tests); the others go through any_node.
+    const auto shade_rows = [&](int first, int last) {
+        for (int i = first; i < last; ++i) {
+            const float* p = dem.data + static_cast<std::size_t>(i) * cols;
+            float* target = out + static_cast<std::size_t>(i) * cols;
+            const bool inner_row = i > 0 && i < rows - 1;
+            for (int j = 0; j < cols; ++j) {
+                const float centre = p[j];
+                if (std::isnan(centre)) {
+                    target[j] = NAN;
+                    continue;
+                }
+                if (inner_row && j > 0 && j < cols - 1) {
+                    const float* up = p + j - cols;
+                    const float* down = p + j + cols;
+                    const double nw = up[-1], n = up[0], ne = up[1], w = p[j - 1], e = p[j + 1];
+                    const double sw = down[-1], s = down[0], se = down[1];
+                    if (!std::isnan(nw + n + ne + w + e + sw + s + se)) {
+                        target[j] = shade(((ne + 2 * e + se) - (nw + 2 * w + sw)) / 8.0,
+                                          ((sw + 2 * s + se) - (nw + 2 * n + ne)) / 8.0);
+                        continue;
+                    }
+                }
+                target[j] = any_node(i, j, centre);
             }
-            auto z = [&](int di, int dj) {
-                const int ii = std::clamp(i + di, 0, rows - 1);
-                const int jj = std::clamp(j + dj, 0, cols - 1);
-                const float v = dem.at(ii, jj);
-                return std::isnan(v) ? static_cast<double>(centre) : static_cast<double>(v);
-            };
-            // Horn's weights over the 3 x 3 neighbourhood, per unit of node spacing.
-            const double dz_dcol = ((z(-1, 1) + 2 * z(0, 1) + z(1, 1)) - (z(-1, -1) + 2 * z(0, -1) + z(1, -1))) / 8.0;
-            const double dz_drow = ((z(1, -1) + 2 * z(1, 0) + z(1, 1)) - (z(-1, -1) + 2 * z(-1, 0) + z(-1, 1))) / 8.0;
-            const double zx = a * dz_dcol + b * dz_drow;
-            const double zy = c * dz_dcol + d * dz_drow;
-            const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
-            *target = static_cast<float>(255.0 * std::max(0.0, lambert));
         }
-    }
+    };
+    internal::in_row_bands(rows, 32, [&] { return shade_rows; });
 }
 
 }  // namespace perspective
