@@ -160,11 +160,9 @@ class RenderCamera:
 
     def _transformers(self):
         if len(self._frame) < 2:
-            import pyproj
-
             frame = self.frame
-            self._frame.append(pyproj.Transformer.from_crs(frame.dem_crs, frame.frame_crs, always_xy=True))
-            self._frame.append(pyproj.Transformer.from_crs(frame.frame_crs, frame.dem_crs, always_xy=True))
+            self._frame.append(frames.transformer(frame.dem_crs, frame.frame_crs))
+            self._frame.append(frames.transformer(frame.frame_crs, frame.dem_crs))
         return self._frame[1], self._frame[2]
 
     def to_frame(self, x, y):

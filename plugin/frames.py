@@ -21,9 +21,27 @@ from pyproj.crs import ProjectedCRS
 from pyproj.crs.coordinate_operation import AzimuthalEquidistantConversion
 
 
+# Building a CRS from its text and a transformer between two CRSs take milliseconds each (PROJ
+# parses the text and searches its database), and a render asks for the same few again and again:
+# both are kept. pyproj's CRS and Transformer are safe to share between threads (pyproj 3.1 on).
+@functools.lru_cache(maxsize=128)
+def _crs_from_text(definition) -> pyproj.CRS:
+    return pyproj.CRS.from_user_input(definition)
+
+
 def crs_of(definition) -> pyproj.CRS:
     """A pyproj CRS from WKT, 'EPSG:n', an EPSG integer or a pyproj CRS."""
+    if isinstance(definition, pyproj.CRS):
+        return definition
+    if isinstance(definition, (str, int)):
+        return _crs_from_text(definition)
     return pyproj.CRS.from_user_input(definition)
+
+
+@functools.lru_cache(maxsize=128)
+def transformer(source: pyproj.CRS, target: pyproj.CRS) -> pyproj.Transformer:
+    """The transformer from CRS `source` to CRS `target`, axis order x/east first (kept, see above)."""
+    return pyproj.Transformer.from_crs(source, target, always_xy=True)
 
 
 def transform_point(point, source, target) -> tuple[float, float]:
@@ -31,8 +49,7 @@ def transform_point(point, source, target) -> tuple[float, float]:
     source, target = crs_of(source), crs_of(target)
     if source == target:
         return float(point[0]), float(point[1])
-    transformer = pyproj.Transformer.from_crs(source, target, always_xy=True)
-    x, y = transformer.transform(float(point[0]), float(point[1]), errcheck=True)
+    x, y = transformer(source, target).transform(float(point[0]), float(point[1]), errcheck=True)
     return float(x), float(y)
 
 
@@ -42,8 +59,7 @@ def transform_points(x, y, source, target):
     source, target = crs_of(source), crs_of(target)
     if source == target:
         return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    transformer = pyproj.Transformer.from_crs(source, target, always_xy=True)
-    return transformer.transform(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    return transformer(source, target).transform(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
 
 
 def gaussian_radius(ellipsoid: pyproj.crs.Ellipsoid, latitude: float) -> float:
@@ -73,12 +89,12 @@ class ObserverFrame:
 
     @functools.cached_property
     def _forward(self) -> pyproj.Transformer:
-        # Built once a frame (about 15 ms each): a render maps many batches of points.
-        return pyproj.Transformer.from_crs(self.dem_crs, self.frame_crs, always_xy=True)
+        # Looked up once a frame (about 15 ms to build): a render maps many batches of points.
+        return transformer(self.dem_crs, self.frame_crs)
 
     @functools.cached_property
     def _inverse(self) -> pyproj.Transformer:
-        return pyproj.Transformer.from_crs(self.frame_crs, self.dem_crs, always_xy=True)
+        return transformer(self.frame_crs, self.dem_crs)
 
     def to_frame(self, x, y):
         """DEM-CRS coordinates (arrays or scalars) to frame metres (east, north)."""
@@ -112,20 +128,26 @@ def in_degrees(crs: pyproj.CRS) -> bool:
     return bool(axes) and all("degree" in (axis.unit_name or "") for axis in axes[:2])
 
 
+@functools.lru_cache(maxsize=128)
+def _frame_crs(geographic: pyproj.CRS, latitude: float, longitude: float) -> pyproj.CRS:
+    """The azimuthal equidistant CRS centred at (latitude, longitude) on `geographic`'s datum (kept:
+    about 20 ms to build, and the same observer is rendered again and again)."""
+    return ProjectedCRS(
+        conversion=AzimuthalEquidistantConversion(latitude_natural_origin=latitude,
+                                                  longitude_natural_origin=longitude),
+        geodetic_crs=geographic,
+        name="Perspective Relief observer frame",
+    )
+
+
 def observer_frame(dem_crs, x: float, y: float) -> ObserverFrame:
     """The observer-centred frame for an observer at (x, y) in `dem_crs`."""
     dem_crs = crs_of(dem_crs)
     geographic = dem_crs.geodetic_crs
     if geographic is None:
         raise ValueError("the DEM's CRS has no geodetic datum")
-    to_geographic = pyproj.Transformer.from_crs(dem_crs, geographic, always_xy=True)
-    longitude, latitude = to_geographic.transform(x, y, errcheck=True)
-    frame_crs = ProjectedCRS(
-        conversion=AzimuthalEquidistantConversion(latitude_natural_origin=latitude,
-                                                  longitude_natural_origin=longitude),
-        geodetic_crs=geographic,
-        name="Perspective Relief observer frame",
-    )
+    longitude, latitude = transformer(dem_crs, geographic).transform(x, y, errcheck=True)
+    frame_crs = _frame_crs(geographic, float(latitude), float(longitude))
     radius = gaussian_radius(geographic.ellipsoid, latitude)
     return ObserverFrame(dem_crs, frame_crs, float(longitude), float(latitude), radius, float(x))
 
