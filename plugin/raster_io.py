@@ -58,14 +58,22 @@ class RasterInfo:
         return abs(span - 360.0) < 0.5 * abs(self.geotransform[1])
 
 
+MIN_THREADED_BLOCK_CELLS = 1 << 16  # blocks at least this large are decoded on every core
+
+
 def _open(path: str) -> gdal.Dataset:
-    """The raster `path`, read-only. A GeoTIFF is opened to decode its tiles on every core (GDAL's
-    NUM_THREADS, which GDAL 3.6 applies to reads of several tiles), which halves reading a compressed
-    DEM's window on two cores."""
+    """The raster `path`, read-only. A compressed GeoTIFF of large blocks (tiles, as a cloud-optimised
+    GeoTIFF has) is opened again to decode them on every core (GDAL's NUM_THREADS, which GDAL 3.6
+    applies to reads of several blocks): that halves reading a DEM window of 256 x 256 tiles on two
+    cores, while for blocks of a few rows (a striped GeoTIFF) a thread a block costs more than it saves."""
     try:
-        driver = gdal.IdentifyDriverEx(str(path), gdal.OF_RASTER)
-        options = ["NUM_THREADS=ALL_CPUS"] if driver is not None and driver.ShortName == "GTiff" else []
-        dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR, open_options=options)
+        dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR)
+        if dataset is not None and dataset.GetDriver().ShortName == "GTiff" and dataset.RasterCount:
+            block = dataset.GetRasterBand(1).GetBlockSize()
+            compressed = (dataset.GetMetadataItem("COMPRESSION", "IMAGE_STRUCTURE") or "NONE") != "NONE"
+            if compressed and block[0] * block[1] >= MIN_THREADED_BLOCK_CELLS:
+                dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR,
+                                      open_options=["NUM_THREADS=ALL_CPUS"])
     except RuntimeError as error:
         raise RasterError(f"GDAL cannot open {path}: {error}") from None
     if dataset is None:
