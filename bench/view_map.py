@@ -1,8 +1,8 @@
 """The map outputs against peers and against the plain render.
 
 - Cost: the core time with the ground raster, the footprint or the horizon asked for,
-  against the default render, at 4000 x 2667 on the Lefka Ori scenes (median of
-  alternated runs), and the time of the mapping step itself.
+  against the default render, at 4000 x 2667 on the Lefka Ori scenes (median of 15
+  alternated rounds), and the time of the mapping step itself.
 - Footprint: agreement and Jaccard index of the visible sets against gdal_viewshed and
   GRASS r.viewshed (when installed), inside our field of view, on Lefka Ori warped to UTM
   34N at 30 m, from the Omalos plateau over 15 km, eye 1.5 m, k = 1/7 on every side.
@@ -73,8 +73,12 @@ def cost(width: int, rounds: int) -> list[dict]:
                 mapped[key].append(result.timings.get("map", 0.0))
         base = statistics.median(core["default"])
         for key in variants:
+            # Per round, against that round's default: the machine's drift between rounds cancels.
+            paired = [c / d for c, d in zip(core[key], core["default"])]
+            total = [(c + m) / d for c, m, d in zip(core[key], mapped[key], core["default"])]
             rows.append(dict(scene=name, width=width, output=key, core=statistics.median(core[key]),
-                             core_ratio=statistics.median(core[key]) / base, map=statistics.median(mapped[key])))
+                             core_ratio=statistics.median(core[key]) / base, paired=statistics.median(paired),
+                             map=statistics.median(mapped[key]), total_ratio=statistics.median(total)))
     return rows
 
 
@@ -157,10 +161,13 @@ def footprint_and_horizon(folder: str, widths) -> tuple[list[dict], list[dict]]:
 def report(cost_rows, agreement_rows, horizon_rows, notes) -> str:
     lines = ["# Map outputs: cost and agreement with peers", ""]
     lines += ["## Cost at the core (median of alternated runs)", "",
-              "| scene | width | output asked | core s | core / default | mapping step s |", "|---|---|---|---|---|---|"]
+              "core / default: the ratio of the medians; paired: the median of each round's ratio to that "
+              "round's default; with mapping: (core + mapping step) / default, paired likewise.", "",
+              "| scene | width | output asked | core s | core / default | paired | mapping step s | with mapping |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in cost_rows:
         lines.append(f"| {r['scene']} | {r['width']} | {r['output']} | {r['core']:.3f} | {r['core_ratio']:.2f} | "
-                     f"{r['map']:.3f} |")
+                     f"{r['paired']:.2f} | {r['map']:.3f} | {r['total_ratio']:.2f} |")
     lines += ["", "## Footprint: visible sets inside our field of view (Lefka Ori, UTM 34N 30 m, Omalos, 15 km, "
               "eye 1.5 m, k = 1/7)", "", "| width | a | b | cells | seen a | seen b | agreement | Jaccard |",
               "|---|---|---|---|---|---|---|---|"]
@@ -187,7 +194,7 @@ def main(argv=None) -> int:
     if not LEFKA.exists():
         (out_dir / "view_map.md").write_text(f"# Map outputs\n\nSkipped: {LEFKA} is not there.\n")
         return 0
-    width, rounds = (1200, 3) if args.quick else (4000, 7)
+    width, rounds = (1200, 3) if args.quick else (4000, 15)
     started = time.perf_counter()
     cost_rows = cost(width, rounds)
     with tempfile.TemporaryDirectory() as folder:
