@@ -156,6 +156,9 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
             out.append(grid)
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+    if plan.cells >= raster_io.TRIM_AFTER_CELLS:
+        raster_band = dataset = None  # closed: GDAL frees its decoded blocks
+        raster_io.release_freed_memory()
     return out
 
 

@@ -5,6 +5,8 @@ GDAL and numpy only; this module does not import qgis.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 import tempfile
 from dataclasses import dataclass
@@ -153,6 +155,27 @@ def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:
     return pieces
 
 
+TRIM_AFTER_CELLS = 1 << 20  # reads at least this large hand the memory they freed back (release_freed_memory)
+
+
+@functools.lru_cache(maxsize=1)
+def _malloc_trim():
+    try:
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def release_freed_memory() -> None:
+    """Hand the memory freed so far back to the system: after a large read, GDAL's decoded blocks (freed
+    when the dataset closes) and numpy's temporaries are tens of MB that glibc keeps in its heap, which
+    the render's own large arrays, mapped afresh, never reuse, so they would add to the peak.
+    glibc's malloc_trim(0) returns them (as Dask's workers do); elsewhere this does nothing."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
 def read_window(path: str, band: int, window: Window, scale: bool = True, factor: float = 1.0) -> np.ndarray:
     """Band `band` of `path` inside `window`, as C-contiguous float32 with NaN for nodata.
 
@@ -174,7 +197,12 @@ def read_window(path: str, band: int, window: Window, scale: bool = True, factor
     del parts
     gain = float(raster_band.GetScale() or 1.0) if scale else 1.0
     offset = float(raster_band.GetOffset() or 0.0) if scale else 0.0
-    return _as_float(values, raster_band.GetNoDataValue(), gain * factor, offset * factor)
+    out = _as_float(values, raster_band.GetNoDataValue(), gain * factor, offset * factor)
+    if window.xsize * window.ysize >= TRIM_AFTER_CELLS:
+        del values
+        raster_band = dataset = None
+        release_freed_memory()
+    return out
 
 
 def read_on_grid(path: str, band: int, geotransform, width: int, height: int, crs_wkt: str,
