@@ -317,6 +317,11 @@ def bilinear(z, geotransform, x, y):
 @settings(max_examples=8, deadline=None, database=None)
 @given(terrain=terrains(narrowest=300.0), camera=CAMERAS,
        offset=st.tuples(floats(-0.01, 0.01), floats(-0.01, 0.01)))
+# A ground height of 690.6275 m: the two DEMs' heights round to 690.627 and 690.628 in the metadata.
+@example(terrain=Terrain((0.0, 0.0), ((0.0, 1214.0, 300.0, -2.002552495727287), (0.0, 0.0, 1099.8745098039215, -1.0),
+                                      (1.0, 0.0, 1099.0, 399.99999999999994)), ()),
+         camera={"azimuth": 0.0, "focal_length": 20.0, "image_width": 61, "observer_height": 1.0},
+         offset=(0.0024999999768082395, 0.0))
 def test_a_geographic_dem_and_its_utm_warp_show_one_skyline(folder, terrain, camera, offset):
     """The terrain on a 1 arc-second EPSG:4326 grid, and warped by GDAL (bilinear, exact
     transformation) onto a 30 m UTM grid with a node under the observer, so both DEMs put the
@@ -343,7 +348,11 @@ def test_a_geographic_dem_and_its_utm_warp_show_one_skyline(folder, terrain, cam
     a = render(geographic, observer, camera, max_distance=FRAMES_REACH)
     b = render(utm, observer, camera, max_distance=FRAMES_REACH, observer_crs="EPSG:4326")
     assume(np.isfinite(a.distance).any())
-    assert a.metadata["OBSERVER_GROUND_HEIGHT"] == b.metadata["OBSERVER_GROUND_HEIGHT"]
+    # The warp stores the height it interpolates under the observer as float32, which moves it by up to
+    # half a float32 step, and the metadata rounds both heights to the millimetre: they may differ by
+    # one in the last digit, never by more.
+    ground_a, ground_b = (float(r.metadata["OBSERVER_GROUND_HEIGHT"]) for r in (a, b))
+    assert abs(ground_a - ground_b) <= 1e-3 + float(np.spacing(np.float32(ground_a))), (ground_a, ground_b)
 
     # The largest height change between the two surfaces within the reach, probed at quarter cells.
     dataset = gdal.Open(str(utm))
