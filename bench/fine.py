@@ -8,8 +8,9 @@ that its peak RSS is its own: a warm-up, then the median of the timed runs.
 
 Writes ``bench/results/fine/`` (fine.csv, fine.md, fine.png): wall, read (with the
 hillshade), core, cells read and peak RSS per DEM and reach; the ratios the targets
-name; the error of reading by levels against the exhaustive full-resolution reference; and
-the log-log slopes of render time against cell size and against reach.
+name; the error of reading by levels against the exhaustive full-resolution reference, at
+the default level rule and with coarser levels read sooner (``lod_pixels`` 1.5, 2 and 3, run
+time against error); and the log-log slopes of render time against cell size and against reach.
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ SUMMIT = (24.1161, 35.2981)        # 2211 m; north-north-east over the range to 
 EAST_END = (24.275, 35.305)        # near the DEM's east edge, looking west along the island (48 km)
 VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
 REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
+SOONER = (1.5, 2.0, 3.0)           # lod_pixels of the "coarser levels sooner" runs (the default is 1)
 
 CHILD = r"""
 import json, resource, statistics, sys, time
@@ -170,13 +172,18 @@ def main(argv=None) -> int:
             CACHE.update(json.load(handle))
     rows = []
 
-    def run(label, cell, kind, observer, azimuth, reach, read="auto"):
+    def run(label, cell, kind, observer, azimuth, reach, read="auto", lod_pixels=1.0):
         dem = dem_paths(cell)[kind] if cell != 30.0 or kind == "plain" else dem_paths(cell)["plain"]
-        save = os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}.npz") if reach == 35000.0 else ""
-        facts = measure(dem, observer, azimuth, reach, args.runs, read=read, save=save)
-        row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, images=save, **facts)
+        sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
+        save = (os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
+                if reach == 35000.0 else "")
+        facts = measure(dem, observer, azimuth, reach, args.runs, read=read, save=save,
+                        sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels})
+        row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels, images=save,
+                   **facts)
         rows.append(row)
-        print(f"  {label:8s} {cell:5g} m {kind:9s} read={read:5s} {reach / 1000:4.0f} km: wall {facts['wall']:.3f} s "
+        print(f"  {label:8s} {cell:5g} m {kind:9s} read={read:5s} lod_pixels={lod_pixels:g} {reach / 1000:4.0f} km: "
+              f"wall {facts['wall']:.3f} s "
               f"(read {facts['read']:.3f}, core {facts['core']:.3f}), {facts['cells'] / 1e6:.2f} M cells, "
               f"RSS {facts['rss_mb']:.0f} MB", flush=True)
         return row
@@ -187,6 +194,10 @@ def main(argv=None) -> int:
             run("summit", cell, kind, SUMMIT, 30.0, 35000.0)
         if cell in (10.0, 5.0):
             run("summit", cell, "plain", SUMMIT, 30.0, 35000.0, read="wedge")
+    # Coarser levels sooner: the cost in error of reading level k where its cell spans up to lod_pixels pixels.
+    for cell in (10.0, 5.0):
+        for lod_pixels in SOONER:
+            run("summit", cell, "overviews", SUMMIT, 30.0, 35000.0, lod_pixels=lod_pixels)
     # Reach: 5 to 50 km along the island, on the 30 m and the finest DEM with overviews.
     for cell in (30.0, 1.9):
         for reach in REACHES:
@@ -207,19 +218,20 @@ def main(argv=None) -> int:
             for row in rows:
                 if row["scene"] == "summit" and row["cell"] == cell and row["images"]:
                     found = metrics.all_metrics(_Images(row["images"]), reference)
-                    errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"], **found))
+                    errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"],
+                                       lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"], **found))
 
     base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0)
     target_rows = []
     for row in rows:
-        if row["scene"] != "summit":
+        if row["scene"] != "summit" or row["lod_pixels"] != 1.0:
             continue
         wall_ratio = row["wall"] / base["wall"]
         rss_ratio = row["rss_mb"] / base["rss_mb"]
         target_rows.append([f"{row['cell']:g} m", row["dem"], row["read_mode"], f"{row['wall']:.3f}",
                             f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
                             f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}"])
-    by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and
+    by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and r["lod_pixels"] == 1.0 and
                (r["dem"] == "overviews" or r["cell"] == 30.0)]
     cell_slope = slope([r["cell"] for r in by_cell], [r["read"] + r["core"] for r in by_cell])
     reach_slopes = {}
@@ -246,11 +258,15 @@ def main(argv=None) -> int:
     if errors:
         text += ["", "Error against the exhaustive full-resolution reference (targets: skyline RMS <= 0.25 px, "
                  "max <= 1 px, class change <= 0.5 %):", "",
-                 markdown(["DEM", "file", "read", "skyline RMS px", "skyline max px", "class change %",
-                           "shade change %"],
-                          [[f"{e['cell']:g} m", e["dem"], e["read_mode"], f"{e['skyline_rms_px']:.3f}",
+                 markdown(["DEM", "file", "read", "lod_pixels", "wall s", "wall / 30 m", "M cells", "skyline RMS px",
+                           "skyline max px", "class change %", "shade change %"],
+                          [[f"{e['cell']:g} m", e["dem"], e["read_mode"], f"{e['lod_pixels']:g}", f"{e['wall']:.3f}",
+                            f"{e['wall'] / base['wall']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
                             f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
-                            f"{100 * e['shade_change']:.2f}"] for e in errors])]
+                            f"{100 * e['shade_change']:.2f}"] for e in errors]), "",
+                 "lod_pixels is the sampling option that reads level k from where its cell spans that many "
+                 "pixels (1, the default: one); larger values read coarser levels sooner, trading error for "
+                 "cells read."]
     with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(text) + "\n")
     with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
@@ -258,22 +274,22 @@ def main(argv=None) -> int:
         handle.write(",".join(keys) + "\n")
         for row in rows:
             handle.write(",".join(str(row[k]) for k in keys) + "\n")
-    _plot(rows, os.path.join(OUT, "fine.png"))
+    _plot(rows, errors, os.path.join(OUT, "fine.png"))
     print("\n".join(text))
     print(f"\nresults in {os.path.relpath(OUT, REPO)}/ ({time.perf_counter() - started:.0f} s)")
     return 0
 
 
-def _plot(rows, path):
+def _plot(rows, errors, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    figure, (left, right, pareto) = plt.subplots(1, 3, figsize=(16, 4.2))
     for kind, marker in (("overviews", "o"), ("plain", "s")):
         line = sorted((r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and
-                       (r["dem"] == kind or r["cell"] == 30.0)), key=lambda r: r["cell"])
+                       r["lod_pixels"] == 1.0 and (r["dem"] == kind or r["cell"] == 30.0)), key=lambda r: r["cell"])
         left.plot([r["cell"] for r in line], [r["read"] + r["core"] for r in line], marker=marker,
                   label=f"by levels, {'with' if kind == 'overviews' else 'without'} overviews")
     full = sorted((r for r in rows if r["read_mode"] == "wedge"), key=lambda r: r["cell"])
@@ -289,6 +305,19 @@ def _plot(rows, path):
                    label=f"{cell:g} m")
     right.set(xscale="log", yscale="log", xlabel="reach (km)", ylabel="read + core (s)", title="by reach")
     right.legend(fontsize=8)
+    for cell in (10.0, 5.0):
+        line = sorted((e for e in errors if e["cell"] == cell and e["dem"] == "overviews" and e["read_mode"] == "auto"),
+                      key=lambda e: e["lod_pixels"])
+        if line:
+            pareto.plot([e["wall"] for e in line], [e["skyline_rms_px"] for e in line], marker="o", label=f"{cell:g} m")
+            for e in line:
+                pareto.annotate(f"{e['lod_pixels']:g}", (e["wall"], e["skyline_rms_px"]), fontsize=7,
+                                textcoords="offset points", xytext=(4, 4))
+    pareto.axhline(0.25, color="grey", linestyle="--", linewidth=0.8)
+    pareto.set(xlabel="wall (s)", ylabel="skyline RMS against the reference (px)",
+               title="coarser levels sooner (labels: lod_pixels); dashed: target")
+    if errors:
+        pareto.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
