@@ -901,7 +901,7 @@ def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, w
         camera=request.camera, palette=request.table, breaks=request.breaks,
         labels=palette.class_labels(request.breaks, request.max_distance),
         max_distance=request.max_distance, reach=geometry.reach, metadata=metadata, inputs=inputs, window=window,
-        cells_read=window.xsize * window.ysize if plan is None else plan.cells_read, cells_total=info.width * info.height,
+        cells_read=window.xsize * window.ysize if plan is None else plan.cells, cells_total=info.width * info.height,
         samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=request.crs_wkt)
 
 

@@ -38,10 +38,7 @@ MIN_SAVING = 0.5
 class LevelWindow:
     """Where level k is read: `window` in the DEM's full-resolution pixels (its offset and size
     multiples of 2^k from the frame's origin), `origin` its first node within the full level k
-    of the frame (col, row), `shape` (rows, cols) of the level held, and its distance band.
-    `pieces`, when given, are the parts of the window that are read, (first row, end row, first
-    column, end column) in the level's nodes: strips of rows, each over the columns its part of
-    the band needs; the nodes outside them are held as nodata."""
+    of the frame (col, row), `shape` (rows, cols) of the level read, and its distance band."""
 
     level: int
     window: raster_io.Window
@@ -49,28 +46,10 @@ class LevelWindow:
     shape: tuple
     near: float
     far: float
-    pieces: tuple = ()
 
     @property
     def cells(self) -> int:
-        """Nodes held (the level's whole window)."""
         return self.shape[0] * self.shape[1]
-
-    @property
-    def cells_read(self) -> int:
-        """Nodes read: those of the pieces, or of the whole window."""
-        if not self.pieces:
-            return self.cells
-        return sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in self.pieces)
-
-    def piece(self, rows: tuple, cols: tuple) -> "LevelWindow":
-        """The part of this level's window over level rows [rows[0], rows[1]) and columns [cols[0], cols[1])."""
-        size = 1 << self.level
-        w = self.window
-        window = raster_io.Window(w.xoff + cols[0] * size, w.yoff + rows[0] * size, (cols[1] - cols[0]) * size,
-                                  (rows[1] - rows[0]) * size)
-        return LevelWindow(self.level, window, (self.origin[0] + cols[0], self.origin[1] + rows[0]),
-                           (rows[1] - rows[0], cols[1] - cols[0]), self.near, self.far)
 
 
 @dataclass(frozen=True)
@@ -82,13 +61,7 @@ class LevelPlan:
 
     @property
     def cells(self) -> int:
-        """Nodes held, over every level."""
         return sum(level.cells for level in self.levels)
-
-    @property
-    def cells_read(self) -> int:
-        """Nodes read, over every level."""
-        return sum(level.cells_read for level in self.levels)
 
 
 def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:
@@ -97,58 +70,13 @@ def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float)
 
 
 def _band_outline(axis: float, half_angle: float, near: float, far: float):
-    """Frame (x, y) of the outline of the wedge's band between distances near and far, in order round
-    it (a closed polygon): the far arc, then the near arc back (or the observer when near is 0). The
-    arcs are sampled every quarter degree, so that their chords stray from them by at most
-    r (1 - cos(0.125 deg)), 2.4 millionths of the radius."""
-    count = max(2, int(math.ceil(8.0 * half_angle)) + 1)
+    """Frame (x, y) of the outline of the wedge's band between distances near and far."""
+    count = max(2, int(math.ceil(2.0 * half_angle)) + 1)
     azimuths = np.radians(np.linspace(axis - half_angle, axis + half_angle, count))
-    xs, ys = [far * np.sin(azimuths)], [far * np.cos(azimuths)]
-    if near > 0.0:
-        xs.append(near * np.sin(azimuths[::-1]))
-        ys.append(near * np.cos(azimuths[::-1]))
-    else:
-        xs.append(np.zeros(1))
-        ys.append(np.zeros(1))
-    return np.concatenate(xs), np.concatenate(ys)
-
-
-STRIP_NODES = 128   # rows of a level's nodes a piece spans
-PIECE_MARGIN = EDGE_NODES + 2  # nodes a piece reaches beyond its part of the band, on every side
-
-
-def _pieces(u: np.ndarray, v: np.ndarray, rows: int, cols: int) -> tuple:
-    """Strips of STRIP_NODES rows of a level of `rows` x `cols` nodes, each over the columns that the
-    closed polygon (u, v) (node columns and rows of the level, continuous) covers in the strip's rows,
-    PIECE_MARGIN nodes wider on every side; the strips it does not reach are left out.
-
-    A polygon's extent within a band of rows is reached on its outline: at a vertex inside the band,
-    or where an edge crosses the band's top or bottom row. So each edge is clipped to the band's rows
-    and its clipped ends give the columns."""
-    pu, pv = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
-    qu, qv = np.roll(pu, -1), np.roll(pv, -1)
-    pieces = []
-    for first in range(0, rows, STRIP_NODES):
-        last = min(rows, first + STRIP_NODES)
-        lo, hi = first - PIECE_MARGIN, last + PIECE_MARGIN
-        low_v, high_v = np.minimum(pv, qv), np.maximum(pv, qv)
-        crossing = (high_v >= lo) & (low_v <= hi)
-        if not crossing.any():
-            continue
-        a_u, a_v, b_u, b_v = pu[crossing], pv[crossing], qu[crossing], qv[crossing]
-        span = b_v - a_v
-        flat = span == 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_lo = np.where(flat, 0.0, (lo - a_v) / span)
-            t_hi = np.where(flat, 1.0, (hi - a_v) / span)
-        t0 = np.clip(np.minimum(t_lo, t_hi), 0.0, 1.0)
-        t1 = np.clip(np.maximum(t_lo, t_hi), 0.0, 1.0)
-        ends = np.concatenate([a_u + t0 * (b_u - a_u), a_u + t1 * (b_u - a_u)])
-        first_col = max(0, int(math.floor(ends.min())) - PIECE_MARGIN)
-        end_col = min(cols, int(math.ceil(ends.max())) + 1 + PIECE_MARGIN)
-        if end_col > first_col:
-            pieces.append((first, last, first_col, end_col))
-    return tuple(pieces)
+    radii = [far] + ([near] if near > 0.0 else [])
+    xs = np.concatenate([r * np.sin(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    ys = np.concatenate([r * np.cos(azimuths) for r in radii] + ([[0.0]] if near <= 0.0 else []))
+    return xs, ys
 
 
 def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reach: float, window: raster_io.Window,
@@ -186,11 +114,7 @@ def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reac
             return None
         read = raster_io.Window(x_origin + a_col * size, y_origin + a_row * size, (b_col - a_col) * size,
                                 (b_row - a_row) * size)
-        shape = (b_row - a_row, b_col - a_col)
-        pieces = _pieces((px[finite] - x_origin) / size - a_col, (py[finite] - y_origin) / size - a_row, *shape)
-        if sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in pieces) >= shape[0] * shape[1]:
-            pieces = ()  # the band fills its window: read it whole
-        out.append(LevelWindow(k, read, (a_col, a_row), shape, near, far, pieces))
+        out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far))
     return LevelPlan(frame_window, out)
 
 
@@ -220,24 +144,15 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     try:
         for level in plan.levels:
             overview = _overview(raster_band, level.level, width, height)
-
-            def read(part, overview=overview):
-                if overview is None:
-                    return _averaged(raster_band, part, nodata, gain, offset)
-                if overview.XSize << part.level == width and overview.YSize << part.level == height:
-                    return _read_overview(overview, part, nodata, gain, offset)
-                # Its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's.
-                return _resampled(raster_band, part, nodata, gain, offset)
-
-            if level.pieces:
-                grid = np.full(level.shape, np.nan, dtype=np.float32)
-                for r0, r1, c0, c1 in level.pieces:
-                    grid[r0:r1, c0:c1] = read(level.piece((r0, r1), (c0, c1)))
-            else:
-                grid = read(level)
             if overview is not None:
+                if overview.XSize << level.level == width and overview.YSize << level.level == height:
+                    grid = _read_overview(overview, level, nodata, gain, offset)
+                else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
+                    grid = _resampled(raster_band, level, nodata, gain, offset)
                 _widen_nodata(grid)
                 _border_nodata(raster_band, nodata, level, grid, width, height)
+            else:
+                grid = _averaged(raster_band, level, nodata, gain, offset)
             out.append(grid)
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None

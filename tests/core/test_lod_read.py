@@ -3,7 +3,6 @@
 Skipped when ../shared is absent. The images are compared with the benchmark's accuracy
 targets: skyline RMS <= 0.25 px and max <= 1 px, distance class change <= 0.5 %.
 """
-import dataclasses
 import json
 import os
 import subprocess
@@ -199,41 +198,3 @@ def test_the_shortcuts_on_level_zero_change_nothing_when_the_levels_are_read_apa
     for name in ("view", "distance", "classes", "skyline"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(plain, name), err_msg=name)
     assert fast.samples < plain.samples
-
-
-def test_a_level_is_read_in_pieces_that_cover_its_part_of_the_band():
-    """levels._pieces on a triangle of level nodes (hand-computed): each strip of 128 rows covers the
-    triangle's columns in its rows and PIECE_MARGIN (5) rows either side, widened by at least 5 columns
-    each way."""
-    # Apex (30, 0), base from (40, 300) to (20, 300), in a level of 300 x 60 nodes.
-    u, v = np.array([30.0, 40.0, 20.0]), np.array([0.0, 300.0, 300.0])
-    pieces = levels._pieces(u, v, 300, 60)
-    # Rows 0-128 reach down to row 133, where the sides are at 30 -+ 10 * 133 / 300 = 25.57 and 34.43.
-    # Rows 128-256 reach 123 to 261: columns 21.3 to 38.7. Rows 256-300 reach the base: 20 to 40.
-    assert pieces == ((0, 128, 20, 41), (128, 256, 16, 45), (256, 300, 15, 46))
-    # A strip the polygon does not reach is left out; the columns stay within the level.
-    assert levels._pieces(u, v + 200.0, 600, 60)[0][0] == 128
-    assert levels._pieces(u - 28.0, v, 300, 60)[0][2] == 0
-
-
-def test_each_level_read_over_its_band_of_the_wedge_renders_as_its_whole_window_bit_for_bit(fine_dems, monkeypatch):
-    """Each level is read only in pieces over its band of the wedge, the rest held as nodata: fewer
-    cells read than held, and the image of the same render reading every level's whole window."""
-    pieced = {kind: api.render(fine_dems[kind], read="levels", **VIEW) for kind in ("plain", "overviews")}
-    for result in pieced.values():
-        assert any(level.pieces for level in result.read_levels)
-        assert result.cells_read < 0.8 * sum(level.cells for level in result.read_levels)
-    plan = levels.plan
-    monkeypatch.setattr(levels, "plan", lambda *a, **k: _whole(plan(*a, **k)))
-    for kind, result in pieced.items():
-        whole = api.render(fine_dems[kind], read="levels", **VIEW)
-        assert not any(level.pieces for level in whole.read_levels)
-        for name in ("view", "distance", "classes", "skyline", "mask"):
-            np.testing.assert_array_equal(getattr(result, name), getattr(whole, name), err_msg=f"{kind} {name}")
-
-
-def _whole(plan):
-    """`plan` with every level read over its whole window."""
-    if plan is None:
-        return None
-    return levels.LevelPlan(plan.frame, [dataclasses.replace(level, pieces=()) for level in plan.levels])
