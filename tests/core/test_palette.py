@@ -70,3 +70,12 @@ def test_class_labels_name_each_range():
 def test_bad_colours_are_refused(bad):
     with pytest.raises(ValueError):
         palette.parse_color(bad)
+
+
+def test_the_distance_range_is_that_of_the_finite_distances():
+    """Sky and gaps (NaN) and any infinity are passed over; with no finite distance the range is the reach."""
+    distance = np.array([[np.nan, 120.5, 3000.0], [np.nan, np.nan, 42.25]], dtype=np.float32)
+    assert palette.distance_range(distance, 15000.0) == (42.25, 3000.0)
+    assert palette.distance_range(np.array([np.inf, 7.0, np.nan, 9.5], dtype=np.float32), 15000.0) == (7.0, 9.5)
+    assert palette.distance_range(np.full((2, 2), np.nan, dtype=np.float32), 15000.0) == (0.0, 15000.0)
+    assert palette.distance_range(None, 500.0) == (0.0, 500.0)
