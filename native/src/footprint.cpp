@@ -98,6 +98,27 @@ struct Footprinter {
         const double *lx = lattice.x, *ly = lattice.y, *lcols = lattice.cols;
         const int lnc = lattice.ncols, last_interval = lattice.ncols - 2;
         const float* z_data = heights.data;
+        // The value of the cell whose centre is at frame point (fx, fy), height z: outside, unseen,
+        // or its distance class 1..16.
+        const auto cell = [&](double fx, double fy, double z) -> std::uint8_t {
+            const double d = std::sqrt(fx * fx + fy * fy);  // no overflow: frame metres are far below 1e150
+            if (!(d > 0.0 && d <= reach) || std::isnan(z)) return footprint_outside;
+            const double dz = z - eye - drop_factor * d * d;
+            const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
+            if (planar && !(point.depth > 1e-9 * d)) return footprint_outside;
+            const double col = point.col, row = point.row, tangent = dz / d;
+            if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) return footprint_outside;
+            if (classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)] == gap) return footprint_unseen;
+            const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
+            const int right = std::min(left + 1, width - 1);
+            const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
+            const double m_left = cursor.highest_before(left, d), m_right = cursor.highest_before(right, d);
+            double bound = m_left;
+            if (std::isinf(m_left)) bound = m_right;
+            else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
+            if (!(tangent >= bound)) return footprint_unseen;
+            return static_cast<std::uint8_t>(std::upper_bound(breaks, breaks_end, d) - breaks + 1);
+        };
         for (int r = first; r < last; ++r) {
             const int i = interval(lattice.rows, lattice.nrows, r);
             const int i1 = lattice.nrows > 1 ? i + 1 : i;
@@ -116,34 +137,9 @@ struct Footprinter {
                                   (x_bottom[j] * (1 - a) + x_bottom[j1] * a) * b;
                 const double fy = (y_top[j] * (1 - a) + y_top[j1] * a) * (1 - b) +
                                   (y_bottom[j] * (1 - a) + y_bottom[j1] * a) * b;
-                out_row[c] = cell(fx, fy, z_row[c], project, planar, width, height, eye, drop_factor, reach, breaks,
-                                  breaks_end, cursor);
+                out_row[c] = cell(fx, fy, z_row[c]);
             }
         }
-    }
-
-    // The value of the cell whose centre is at frame point (fx, fy), height z: outside, unseen,
-    // or its distance class 1..16.
-    std::uint8_t cell(double fx, double fy, double z, const Projector& project, bool planar, int width, int height,
-                      double eye, double drop_factor, double reach, const double* breaks, const double* breaks_end,
-                      ProfileCursor& cursor) const {
-        const double d = std::sqrt(fx * fx + fy * fy);  // no overflow: frame metres are far below 1e150
-        if (!(d > 0.0 && d <= reach) || std::isnan(z)) return footprint_outside;
-        const double dz = z - eye - drop_factor * d * d;
-        const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
-        if (planar && !(point.depth > 1e-9 * d)) return footprint_outside;
-        const double col = point.col, row = point.row, tangent = dz / d;
-        if (!(col >= 0.0 && col < width && row >= 0.0 && row < height)) return footprint_outside;
-        if (classes[static_cast<std::size_t>(row) * width + static_cast<int>(col)] == gap) return footprint_unseen;
-        const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
-        const int right = std::min(left + 1, width - 1);
-        const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
-        const double m_left = cursor.highest_before(left, d), m_right = cursor.highest_before(right, d);
-        double bound = m_left;
-        if (std::isinf(m_left)) bound = m_right;
-        else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
-        if (!(tangent >= bound)) return footprint_unseen;
-        return static_cast<std::uint8_t>(std::upper_bound(breaks, breaks_end, d) - breaks + 1);
     }
 };
 
