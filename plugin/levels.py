@@ -132,7 +132,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
       the core builds its own levels (a block holding nodata is nodata), so that the same cells
       give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
     """
-    dataset = raster_io.open_raster(path)
+    dataset = raster_io.open_raster(path, decode_on_every_core=True)
     if not 1 <= band <= dataset.RasterCount:
         raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
     raster_band = dataset.GetRasterBand(band)
@@ -156,9 +156,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
             out.append(grid)
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
-    if plan.cells >= raster_io.TRIM_AFTER_CELLS:
-        raster_band = dataset = None  # closed: GDAL frees its decoded blocks
-        raster_io.release_freed_memory()
+    raster_band = dataset = None  # closed: GDAL frees its decoded blocks
+    raster_io.release_freed_memory(plan.cells)
     return out
 
 

@@ -63,14 +63,16 @@ class RasterInfo:
 MIN_THREADED_BLOCK_CELLS = 1 << 16  # blocks at least this large are decoded on every core
 
 
-def _open(path: str) -> gdal.Dataset:
-    """The raster `path`, read-only. A compressed GeoTIFF of large blocks (tiles, as a cloud-optimised
-    GeoTIFF has) is opened again to decode them on every core (GDAL's NUM_THREADS, which GDAL 3.6
-    applies to reads of several blocks): that halves reading a DEM window of 256 x 256 tiles on two
-    cores, while for blocks of a few rows (a striped GeoTIFF) a thread a block costs more than it saves."""
+def _open(path: str, decode_on_every_core: bool = False) -> gdal.Dataset:
+    """The raster `path`, read-only. For the readers of large windows (`decode_on_every_core`), a
+    compressed GeoTIFF of large blocks (tiles, as a cloud-optimised GeoTIFF has) is opened again to
+    decode them on every core (GDAL's NUM_THREADS, which GDAL 3.6 applies to reads of several blocks):
+    that halves reading a DEM window of 256 x 256 tiles on two cores, while for blocks of a few rows
+    (a striped GeoTIFF) a thread a block costs more than it saves."""
     try:
         dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR)
-        if dataset is not None and dataset.GetDriver().ShortName == "GTiff" and dataset.RasterCount:
+        if (decode_on_every_core and dataset is not None and dataset.GetDriver().ShortName == "GTiff"
+                and dataset.RasterCount):
             block = dataset.GetRasterBand(1).GetBlockSize()
             compressed = (dataset.GetMetadataItem("COMPRESSION", "IMAGE_STRUCTURE") or "NONE") != "NONE"
             if compressed and block[0] * block[1] >= MIN_THREADED_BLOCK_CELLS:
@@ -166,13 +168,14 @@ def _malloc_trim():
         return None
 
 
-def release_freed_memory() -> None:
-    """Hand the memory freed so far back to the system: after a large read, GDAL's decoded blocks (freed
-    when the dataset closes) and numpy's temporaries are tens of MB that glibc keeps in its heap, which
-    the render's own large arrays, mapped afresh, never reuse, so they would add to the peak.
-    glibc's malloc_trim(0) returns them (as Dask's workers do); elsewhere this does nothing."""
+def release_freed_memory(cells_read: int) -> None:
+    """After a read of at least TRIM_AFTER_CELLS cells, whose dataset the caller has closed, hand the
+    memory freed back to the system: GDAL's decoded blocks (freed when the dataset closes) and numpy's
+    temporaries are tens of MB that glibc keeps in its heap, which the render's own large arrays,
+    mapped afresh, never reuse, so they would add to the peak. glibc's malloc_trim(0) returns them
+    (as Dask's workers do); elsewhere, or after a small read, this does nothing."""
     trim = _malloc_trim()
-    if trim is not None:
+    if trim is not None and cells_read >= TRIM_AFTER_CELLS:
         trim(0)
 
 
@@ -183,7 +186,7 @@ def read_window(path: str, band: int, window: Window, scale: bool = True, factor
     `factor` (a unit conversion). A window running past the first or last column is read round
     the other side, for a grid that goes round the earth (RasterInfo.wraps).
     """
-    dataset = _open(path)
+    dataset = _open(path, decode_on_every_core=True)
     raster_band = dataset.GetRasterBand(band)
     parts = []
     try:
@@ -198,10 +201,9 @@ def read_window(path: str, band: int, window: Window, scale: bool = True, factor
     gain = float(raster_band.GetScale() or 1.0) if scale else 1.0
     offset = float(raster_band.GetOffset() or 0.0) if scale else 0.0
     out = _as_float(values, raster_band.GetNoDataValue(), gain * factor, offset * factor)
-    if window.xsize * window.ysize >= TRIM_AFTER_CELLS:
-        del values
-        raster_band = dataset = None
-        release_freed_memory()
+    del values
+    raster_band = dataset = None  # closed: GDAL frees its decoded blocks
+    release_freed_memory(window.xsize * window.ysize)
     return out
 
 
