@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "row_bands.hpp"
 #include "validate.hpp"
@@ -32,7 +33,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
         const double zx = a * dz_dcol + b * dz_drow;
         const double zy = c * dz_dcol + d * dz_drow;
         const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
-        return static_cast<float>(255.0 * std::max(0.0, lambert));
+        return static_cast<float>(255.0 * (lambert > 0.0 ? lambert : 0.0));
     };
     // Node (i, j) anywhere: a neighbour off the grid or without data takes the centre's height.
     const auto any_node = [&](int i, int j, float centre) {
@@ -46,6 +47,22 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
         return shade(((z(-1, 1) + 2 * z(0, 1) + z(1, 1)) - (z(-1, -1) + 2 * z(0, -1) + z(1, -1))) / 8.0,
                      ((z(1, -1) + 2 * z(1, 0) + z(1, 1)) - (z(-1, -1) + 2 * z(-1, 0) + z(-1, 1))) / 8.0);
     };
+    // Whether row i holds a node without data: a row whose neighbourhood has none takes the
+    // branch-free loop below, which the compiler turns into vector code.
+    std::vector<char> row_has_nodata(static_cast<std::size_t>(rows), 0);
+    internal::in_row_bands(rows, 256, [&] {
+        return [&](int first, int last) {
+            for (int i = first; i < last; ++i) {
+                const float* p = dem.data + static_cast<std::size_t>(i) * cols;
+                bool missing = false;
+                for (int j = 0; j < cols; ++j) {
+                    const float zero = p[j] - p[j];  // NaN for a NaN or an infinite node
+                    missing |= zero != zero;
+                }
+                row_has_nodata[static_cast<std::size_t>(i)] = missing;
+            }
+        };
+    });
     // Rows [first, last): each node is independent of the others, so bands of rows go to every core.
     // An inner node whose 8 neighbours all have data takes them as they are (the same sums as
     // any_node's, without its clamps and tests); the others go through any_node.
@@ -54,6 +71,23 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
             const float* p = dem.data + static_cast<std::size_t>(i) * cols;
             float* target = out + static_cast<std::size_t>(i) * cols;
             const bool inner_row = i > 0 && i < rows - 1;
+            if (inner_row && cols > 2 && !row_has_nodata[i - 1] && !row_has_nodata[i] && !row_has_nodata[i + 1]) {
+                const float* up = p - cols;
+                const float* down = p + cols;
+                for (int j = 1; j < cols - 1; ++j) {
+                    const double nw = up[j - 1], n = up[j], ne = up[j + 1], w = p[j - 1], e = p[j + 1];
+                    const double sw = down[j - 1], s = down[j], se = down[j + 1];
+                    const double dz_dcol = ((ne + 2 * e + se) - (nw + 2 * w + sw)) / 8.0;
+                    const double dz_drow = ((sw + 2 * s + se) - (nw + 2 * n + ne)) / 8.0;
+                    const double zx = a * dz_dcol + b * dz_drow;
+                    const double zy = c * dz_dcol + d * dz_drow;
+                    const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
+                    target[j] = static_cast<float>(255.0 * (lambert > 0.0 ? lambert : 0.0));
+                }
+                target[0] = any_node(i, 0, p[0]);
+                target[cols - 1] = any_node(i, cols - 1, p[cols - 1]);
+                continue;
+            }
             for (int j = 0; j < cols; ++j) {
                 const float centre = p[j];
                 if (std::isnan(centre)) {
