@@ -10,34 +10,50 @@ namespace {
 constexpr double infinity = std::numeric_limits<double>::infinity();
 }  // namespace
 
-double MaxHeightBound::top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const {
+double MaxHeightBound::top_over(const Pyramid& levels, int j0, int j1, int i0, int i1) {
+    int k = 0;
+    while (k + 1 < levels.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
+    return top_of_nodes(levels, k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
+}
+
+double MaxHeightBound::level_top(int k, double col_min, double col_max, double row_min, double row_max) const {
+    const Pyramid* levels = level_max_[k];
+    if (levels == nullptr) return infinity;
+    const Grid& base = levels->level(0);
+    // Level k's coordinates of the box's corners, as the sampler computes them: a read there takes the
+    // two nodes around each coordinate, which must lie on the grid.
+    const double scale = schedule_->level_scale[k], offset = schedule_->level_offset[k];
+    const double lo_col = node_floor((col_min - offset) * scale - origin_col_[k]);
+    const double hi_col = node_floor((col_max - offset) * scale - origin_col_[k]) + 1.0;
+    const double lo_row = node_floor((row_min - offset) * scale - origin_row_[k]);
+    const double hi_row = node_floor((row_max - offset) * scale - origin_row_[k]) + 1.0;
+    if (!(lo_col >= 0.0 && lo_row >= 0.0 && hi_col <= base.cols - 1.0 && hi_row <= base.rows - 1.0)) return infinity;
+    return top_over(*levels, static_cast<int>(lo_col), static_cast<int>(hi_col), static_cast<int>(lo_row),
+                    static_cast<int>(hi_row));
+}
+
+double MaxHeightBound::top_in_box(double col_min, double col_max, double row_min, double row_max, int level_lo,
+                                  int level_hi) const {
+    if (per_level_) {
+        // Each level bounds only its own reads, inside its grid: elsewhere nothing is known.
+        double top = -infinity;
+        for (int k = level_lo; k <= level_hi && top < infinity; ++k) {
+            top = std::max(top, level_top(k, col_min, col_max, row_min, row_max));
+        }
+        return top;
+    }
     const Pyramid& levels = *levels_;
     const Grid& base = levels.level(0);
-    if (level0_only_) {
-        // Bounds only level 0's reads, and only inside its grid: elsewhere nothing is known.
-        if (level > 0) return infinity;
-        col_min -= col0_;
-        col_max -= col0_;
-        row_min -= row0_;
-        row_max -= row0_;
-        if (!(node_floor(col_min) >= 0.0 && node_floor(row_min) >= 0.0 && node_floor(col_max) + 1.0 <= base.cols - 1.0 &&
-              node_floor(row_max) + 1.0 <= base.rows - 1.0)) {
-            return infinity;
-        }
-    }
-    // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L.
-    const double reach_nodes = level > 0 ? std::ldexp(1.0, level + 1) : 0.0;
+    // Level-0 nodes a read can touch: the two around each coordinate, or 2^(L+1) each way at level L
+    // (the coarsest level read covers the finer ones).
+    const double reach_nodes = level_hi > 0 ? std::ldexp(1.0, level_hi + 1) : 0.0;
     const double lo_col = std::max(0.0, node_floor(col_min - reach_nodes));
     const double hi_col = std::min(base.cols - 1.0, node_floor(col_max + reach_nodes) + 1.0);
     const double lo_row = std::max(0.0, node_floor(row_min - reach_nodes));
     const double hi_row = std::min(base.rows - 1.0, node_floor(row_max + reach_nodes) + 1.0);
     if (!(lo_col <= hi_col && lo_row <= hi_row)) return -infinity;
-    const int j0 = static_cast<int>(lo_col), j1 = static_cast<int>(hi_col);
-    const int i0 = static_cast<int>(lo_row), i1 = static_cast<int>(hi_row);
-    // The finest level whose nodes cover the box three or fewer to a side.
-    int k = 0;
-    while (k + 1 < levels.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
-    return top_of_nodes(k, j0 >> k, j1 >> k, i0 >> k, i1 >> k);
+    return top_over(levels, static_cast<int>(lo_col), static_cast<int>(hi_col), static_cast<int>(lo_row),
+                    static_cast<int>(hi_row));
 }
 
 double SegmentBound::top(int m, const ColumnPath* paths, int sides, double widen) const {
@@ -53,7 +69,7 @@ double SegmentBound::top(int m, const ColumnPath* paths, int sides, double widen
         }
     }
     return heights_.top_in_box(col_min - widen, col_max + widen, row_min - widen, row_max + widen,
-                               schedule_.level_at(end(m)));
+                               schedule_.level_at(m * schedule_.knot_step), schedule_.level_at(end(m)));
 }
 
 GroupBound::GroupBound(const Camera& camera, const Options& options, const DistanceSchedule& schedule, int max_columns)
@@ -121,7 +137,7 @@ Stretch StretchTest::test(const ScheduleStep& start, const ScheduleStep& end, do
     if (!(std::isfinite(col_min) && std::isfinite(col_max) && std::isfinite(row_min) && std::isfinite(row_max))) {
         return stretch;
     }
-    const double top = heights_.top_in_box(col_min, col_max, row_min, row_max, end.level);
+    const double top = heights_.top_in_box(col_min, col_max, row_min, row_max, start.level, end.level);
     stretch.hidden = top == -infinity || row_bound(projection_, top, start.distance, end.distance) > lowest_useful_row;
     return stretch;
 }

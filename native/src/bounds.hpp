@@ -39,24 +39,34 @@ inline double row_bound(const ColumnProjection& projection, double top, double a
     return projection.row(elevation_bound(top - projection.eye, projection.drop_factor, a, b));
 }
 
-// The highest heights of the DEM over boxes of level-0 coordinates, from its max levels.
+// The highest heights of the DEM over boxes of level-0 coordinates, from its max levels: those built
+// from level 0, which bound a read at any level of detail, or, where the levels are read apart, those
+// of each level's own grid, which bound the reads of that level.
 class MaxHeightBound {
 public:
-    explicit MaxHeightBound(const Scene& scene)
-        : levels_(scene.max_heights), level0_only_(scene.max_heights_level0_only), col0_(scene.max_heights_col0),
-          row0_(scene.max_heights_row0) {}
+    explicit MaxHeightBound(const Scene& scene) : levels_(scene.max_heights), schedule_(scene.schedule) {
+        for (int k = 0; k < max_levels; ++k) {
+            level_max_[k] = scene.level_max[k];
+            if (scene.level_max[k] != nullptr) {
+                per_level_ = true;
+                origin_col_[k] = scene.dem->origin_col(k);
+                origin_row_[k] = scene.dem->origin_row(k);
+            }
+        }
+    }
 
-    bool available() const { return levels_ != nullptr; }
+    bool available() const { return levels_ != nullptr || per_level_; }
 
     // The highest value of the max levels over the level-0 box [col_min, col_max] x [row_min, row_max],
-    // widened by the nodes that a bilinear read at level of detail `level` can reach from inside it;
-    // -inf when the box lies off the DEM or holds only nodata; +inf where nothing is known.
-    [[gnu::pure]] double top_in_box(double col_min, double col_max, double row_min, double row_max, int level) const;
+    // widened by the nodes that a bilinear read at levels of detail `level_lo` to `level_hi` can reach
+    // from inside it; -inf when the box lies off the DEM or holds only nodata; +inf where nothing is known.
+    [[gnu::pure]] double top_in_box(double col_min, double col_max, double row_min, double row_max, int level_lo,
+                                    int level_hi) const;
 
-    // The highest value of max level k over its nodes (j0..j1, i0..i1), as far as they lie on the
-    // level; -inf when none does, or all are nodata.
-    double top_of_nodes(int k, int j0, int j1, int i0, int i1) const {
-        const Grid& grid = levels_->level(k);
+    // The highest value of level `k` of max levels `levels` over its nodes (j0..j1, i0..i1), as far as
+    // they lie on the level; -inf when none does, or all are nodata.
+    static double top_of_nodes(const Pyramid& levels, int k, int j0, int j1, int i0, int i1) {
+        const Grid& grid = levels.level(k);
         j0 = std::max(j0, 0);
         i0 = std::max(i0, 0);
         j1 = std::min(j1, grid.cols - 1);
@@ -69,10 +79,19 @@ public:
     }
 
 private:
+    // The highest value over the nodes (j0..j1, i0..i1) of the base of `levels`, from the finest of
+    // its levels whose nodes cover them three or fewer to a side.
+    static double top_over(const Pyramid& levels, int j0, int j1, int i0, int i1);
+    // The bound of the bilinear reads of level k inside the box, from that level's own max levels;
+    // +inf where the box reaches beyond its grid.
+    double level_top(int k, double col_min, double col_max, double row_min, double row_max) const;
+
     const Pyramid* levels_;
-    bool level0_only_;
-    int col0_;
-    int row0_;
+    const DistanceSchedule* schedule_;
+    bool per_level_ = false;
+    const Pyramid* level_max_[max_levels] = {};
+    int origin_col_[max_levels] = {};
+    int origin_row_[max_levels] = {};
 };
 
 // The bound of each lattice segment of a column: the max levels over the box of the segment's knots.

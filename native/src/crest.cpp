@@ -23,7 +23,7 @@ bool CrestLocator::may_show(const TerrainSample& previous, const TerrainSample& 
     const double nc = (next.level_col + schedule_.origin_col[n]) / schedule_.level_scale[n] + schedule_.level_offset[n];
     const double nr = (next.level_row + schedule_.origin_row[n]) / schedule_.level_scale[n] + schedule_.level_offset[n];
     const double top = heights_.top_in_box(std::min(pc, nc) - 1.0, std::max(pc, nc) + 1.0, std::min(pr, nr) - 1.0,
-                                           std::max(pr, nr) + 1.0, k);
+                                           std::max(pr, nr) + 1.0, std::min(p, n), k);
     return top > -infinity && !(row_bound(projection_, top, previous.distance, next.distance) > skyline);
 }
 

@@ -26,7 +26,7 @@ ColumnRenderer::ColumnRenderer(const Scene& scene)
     projection_.eye = scene.eye;
     projection_.drop_factor = schedule_.drop_factor;
     quiet_margin_ = options_.refine_peaks ? refine_margin_rows : 0.0;
-    skips_ = options_.early_exit && scene.max_heights;
+    skips_ = options_.early_exit && heights_.available();
     path_.resize(schedule_.knots);
     bound_.rows.assign(schedule_.segments, -infinity);  // set per column with skips (ColumnBound::set)
 }

@@ -13,6 +13,10 @@ struct Scene {
     const Pyramid* dem = nullptr;          // mean levels of the DEM
     const Pyramid* shade = nullptr;        // mean levels of the hillshade, or null when no view is wanted
     const Pyramid* max_heights = nullptr;  // max levels of the DEM, or null with neither early exit nor crest refinement
+    // Where the levels are read apart: the max levels of each level's own grid, whose level 0 is that
+    // grid (dem->level(k), at its origin), bounding only the bilinear reads of level k inside it; all
+    // null where max_heights is set, or with neither early exit nor crest refinement.
+    const Pyramid* level_max[max_levels] = {};
     const FrameMap* map = nullptr;
     const Camera* camera = nullptr;
     const Options* options = nullptr;
@@ -22,11 +26,6 @@ struct Scene {
     double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
     int frame_cols = 0;               // level-0 extent of the frame the levels lie in: columns and rows
     int frame_rows = 0;
-    // Max levels built over level 0 alone, where the levels are read apart: level 0's grid starts at
-    // frame node (max_heights_row0, max_heights_col0), and they bound only reads of level 0 inside it.
-    bool max_heights_level0_only = false;
-    int max_heights_col0 = 0;
-    int max_heights_row0 = 0;
 };
 
 // Where the DEM's levels end: a bilinear read at level k below (inner_col[k], inner_row[k]) needs no

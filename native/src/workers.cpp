@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "column_renderer.hpp"
+#include "row_bands.hpp"
 #include "schedule.hpp"
 #include "scene.hpp"
 #include "tiles.hpp"
@@ -88,14 +89,24 @@ struct HeightScan {
 
     void add(const Grid& grid) {
         const std::size_t cells = static_cast<std::size_t>(grid.rows) * grid.cols;
+        // In locals, which the grid's floats cannot alias.
+        float highest = top;
+        bool missing = nodata;
         for (std::size_t k = 0; k < cells; ++k) {
             const float z = grid.data[k];
             if (std::isfinite(z)) {
-                top = std::max(top, z);
+                highest = std::max(highest, z);
             } else {
-                nodata = true;
+                missing = true;
             }
         }
+        top = highest;
+        nodata = missing;
+    }
+
+    void merge(const HeightScan& other) {
+        top = std::max(top, other.top);
+        nodata = nodata || other.nodata;
     }
 };
 
@@ -104,10 +115,11 @@ struct HeightScan {
 // exit, crest tests) never pass over nodata that could hide a view.
 Grid max_level_base(const Grid& grid, const HeightScan& scan, std::vector<float>& storage) {
     if (!scan.nodata) return grid;
-    storage.assign(grid.data, grid.data + static_cast<std::size_t>(grid.rows) * grid.cols);
-    for (float& z : storage) {
-        if (!std::isfinite(z)) z = scan.top;
-    }
+    const float top = scan.top;
+    storage.resize(static_cast<std::size_t>(grid.rows) * grid.cols);
+    std::transform(grid.data, grid.data + storage.size(), storage.begin(), [top](float z) {
+        return z - z == 0.0f ? z : top;  // z - z is NaN for a NaN or an infinite z
+    });
     Grid base = grid;
     base.data = storage.data();
     return base;
@@ -305,31 +317,42 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
         }
     }
     const double ground = observer_ground(dem.level(0), map, dem.origin_col(0), dem.origin_row(0), frame_cols, frame_rows);
-    // The levels are read, not built: exact max levels exist only for level 0, built from it, so the
-    // shortcuts that need an upper bound of the terrain (skips of hidden stretches, early exit, the
-    // crest tests) work on level 0's reads only; beyond, every bound is +inf (nothing is skipped, no
-    // column stops early, every sampled crest near the skyline is located). With nodata, the highest
-    // known height is taken over all levels, and stands in for nodata in the max levels.
+    // The levels are read, not built, so no max levels of level 0 cover the coarser ones: each level
+    // gets max levels of its own grid, which bound exactly what the samples read there (a bilinear
+    // read of level k never exceeds the highest of its nodes), for the shortcuts that need an upper
+    // bound of the terrain (skips of hidden stretches, early exit, the crest tests). With nodata,
+    // the highest known height is taken over all levels, and stands in for nodata in the max levels.
+    // The levels are scanned, then their max levels built, a level at a time on every core.
+    const int count = dem.levels();
+    std::vector<HeightScan> scans(static_cast<std::size_t>(count));
+    internal::in_row_bands(count, 1, [&] {
+        return [&](int first, int last) {
+            for (int k = first; k < last; ++k) scans[k].add(dem.level(k));
+        };
+    });
     HeightScan scan;
-    for (int k = 0; k < dem.levels(); ++k) scan.add(dem.level(k));
+    for (const HeightScan& level_scan : scans) scan.merge(level_scan);
     DistanceSchedule schedule(options, camera, map, dem.levels());
     for (int k = 0; k < dem.levels(); ++k) {
         schedule.origin_col[k] = dem.origin_col(k);
         schedule.origin_row[k] = dem.origin_row(k);
     }
-    std::vector<float> filled;
-    Pyramid max_heights;
-    if (options.early_exit || options.refine_peaks) {
-        max_heights = Pyramid(max_level_base(dem.level(0), scan, filled), Reduce::Max, max_levels);
-    }
+    std::vector<std::vector<float>> filled(static_cast<std::size_t>(dem.levels()));
+    std::vector<Pyramid> level_max(static_cast<std::size_t>(dem.levels()));
     Scene scene = common_scene(map, camera, options, outputs, ground, scan, frame_cols, frame_rows);
+    if (options.early_exit || options.refine_peaks) {
+        internal::in_row_bands(count, 1, [&] {
+            return [&](int first, int last) {
+                for (int k = first; k < last; ++k) {
+                    level_max[k] = Pyramid(max_level_base(dem.level(k), scan, filled[k]), Reduce::Max, max_levels);
+                }
+            };
+        });
+        for (int k = 0; k < count; ++k) scene.level_max[k] = &level_max[k];
+    }
     scene.schedule = &schedule;
     scene.dem = &dem;
     scene.shade = outputs.view ? shade : nullptr;
-    scene.max_heights = options.early_exit || options.refine_peaks ? &max_heights : nullptr;
-    scene.max_heights_level0_only = true;
-    scene.max_heights_col0 = dem.origin_col(0);
-    scene.max_heights_row0 = dem.origin_row(0);
     return render_scene(scene, ground, camera, options, outputs, progress);
 }
 

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "check.hpp"
+#include "../src/schedule.hpp"
 #include "path_fixture.hpp"
 
 using perspective::Grid;
@@ -55,11 +56,46 @@ TEST(max_height_bound_takes_the_max_levels_over_the_nodes_a_read_can_touch) {
     scene.max_heights = &max_levels;
     const MaxHeightBound heights(scene);
     CHECK(heights.available());
-    CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0), 5.0, 0.0);
-    CHECK_NEAR(heights.top_in_box(0.2, 2.8, 0.2, 0.8, 0), 7.0, 0.0);
-    CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 1), 15.0, 0.0);
-    CHECK_NEAR(heights.top_in_box(10.0, 11.0, 10.0, 11.0, 0), -std::numeric_limits<double>::infinity(), 0.0);
-    CHECK_NEAR(heights.top_of_nodes(1, 0, 1, 1, 1), 15.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0, 0), 5.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(0.2, 2.8, 0.2, 0.8, 0, 0), 7.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0, 1), 15.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(10.0, 11.0, 10.0, 11.0, 0, 0), -std::numeric_limits<double>::infinity(), 0.0);
+    CHECK_NEAR(MaxHeightBound::top_of_nodes(max_levels, 1, 0, 1, 1, 1), 15.0, 0.0);
+}
+
+// Levels read apart, each with the max levels of its own grid. Level 0: the 4 x 4 grid z = 4 i + j
+// at frame node (0, 0). Level 1: a 3 x 3 grid of 100 + 3 i + j from its node (1, 1) on, so its
+// node (i, j) stands at level-0 coordinates (2 (j + 1) + 0.5, 2 (i + 1) + 0.5).
+// - The box [0.2, 0.8]^2 read at level 0 alone: nodes 0..1 of level 0, 5.
+// - The box [2.6, 2.9] x [2.6, 2.9] read at level 1: level-1 coordinates (2.6 - 0.5) / 2 - 1 = 0.05
+//   to 0.2, nodes 0..1 each way: max(100, 101, 103, 104) = 104.
+// - The same box read at levels 0 and 1: level 0's nodes 2..3 (max 15) and level 1's, 104.
+// - Read at level 1 where level 1's grid does not reach (level-0 column 0.2: level-1 column -1.15):
+//   nothing is known, +inf.
+TEST(max_height_bound_of_levels_read_apart_takes_each_levels_own_nodes) {
+    std::vector<float> z0(16), z1(9);
+    for (int k = 0; k < 16; ++k) z0[k] = static_cast<float>(k);
+    for (int k = 0; k < 9; ++k) z1[k] = static_cast<float>(100 + k);
+    const Pyramid dem(std::vector<Grid>{Grid{z0.data(), 4, 4}, Grid{z1.data(), 3, 3}}, {0, 1}, {0, 1});
+    const Pyramid max0(dem.level(0), Reduce::Max, 12), max1(dem.level(1), Reduce::Max, 12);
+    const perspective::Options options;
+    perspective::Camera camera;
+    camera.image_width = 1000;
+    perspective::FrameMap map;
+    map.step = 100.0;  // only the lattice's step and the camera's pixel angle matter to the schedule
+    const perspective::internal::DistanceSchedule schedule(options, camera, map, 2);
+    Scene scene;
+    scene.dem = &dem;
+    scene.schedule = &schedule;
+    scene.level_max[0] = &max0;
+    scene.level_max[1] = &max1;
+    const MaxHeightBound heights(scene);
+    CHECK(heights.available());
+    CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0, 0), 5.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(2.6, 2.9, 2.6, 2.9, 1, 1), 104.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(2.6, 2.9, 2.6, 2.9, 0, 1), 104.0, 0.0);
+    CHECK_NEAR(heights.top_in_box(2.6, 2.9, 2.6, 2.9, 0, 0), 15.0, 0.0);
+    CHECK(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0, 1) == std::numeric_limits<double>::infinity());
 }
 
 // Flat ground at 0 m, the eye at 10 m, no curvature, H/2 = 400, s = 1000: at distance d the ground's
