@@ -39,10 +39,23 @@ REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
 SOONER = (1.5, 2.0, 3.0)           # lod_pixels of the "coarser levels sooner" runs (the default is 1)
 
 CHILD = r"""
-import json, resource, statistics, sys, time
+import json, statistics, sys, time
 sys.path.insert(0, {plugins!r})
 from perspective_relief import api
 kwargs = json.loads({kwargs!r})
+
+
+def status(key):  # kB -> MB; VmHWM starts afresh at exec (getrusage's ru_maxrss starts at the parent's RSS)
+    with open("/proc/self/status") as handle:
+        return next(int(line.split()[1]) / 1024.0 for line in handle if line.startswith(key + ":"))
+
+
+# The libraries and the process, loaded by a 1 km render of the same view; then the peak starts afresh
+# (clear_refs 5), so that what the renders add is measured against what they hold.
+api.render(**dict(kwargs, max_distance=1000.0))
+base_mb = status("VmRSS")
+with open("/proc/self/clear_refs", "w") as handle:
+    handle.write("5")
 times = []
 for run in range({runs} + 1):
     started = time.perf_counter()
@@ -53,7 +66,7 @@ for run in range({runs} + 1):
                           core=result.timings["core"]))
 out = {{key: statistics.median(t[key] for t in times) for key in ("wall", "read", "core")}}
 out.update(cells=result.cells_read, levels=result.levels, read_levels=len(result.read_levels),
-           rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+           rss_mb=status("VmHWM"), base_mb=base_mb,
            outputs_mb=sum(a.nbytes for a in (result.view, result.distance, result.classes, result.mask)
                           if a is not None) / 2 ** 20)
 if {save!r}:
@@ -222,6 +235,11 @@ def main(argv=None) -> int:
                                        lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"], **found))
 
     base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0)
+
+    def own_memory(row) -> str:
+        """What the renders add to the process at their peak, against the cells read (float32) and the outputs."""
+        return f"{(row['rss_mb'] - row['base_mb']) / (row['cells'] * 4 / 2 ** 20 + row['outputs_mb']):.2f}"
+
     target_rows = []
     for row in rows:
         if row["scene"] != "summit" or row["lod_pixels"] != 1.0:
@@ -230,7 +248,7 @@ def main(argv=None) -> int:
         rss_ratio = row["rss_mb"] / base["rss_mb"]
         target_rows.append([f"{row['cell']:g} m", row["dem"], row["read_mode"], f"{row['wall']:.3f}",
                             f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
-                            f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}"])
+                            f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}", own_memory(row)])
     by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and r["lod_pixels"] == 1.0 and
                (r["dem"] == "overviews" or r["cell"] == 30.0)]
     cell_slope = slope([r["cell"] for r in by_cell], [r["read"] + r["core"] for r in by_cell])
@@ -243,17 +261,21 @@ def main(argv=None) -> int:
             f"Lefka Ori resampled cubic from SRTM1, UTM 35N, tiled DEFLATE GeoTIFFs in {FOLDER}; observer on the "
             "2211 m summit looking 30 deg, 1200 px, 35 km; median of "
             f"{args.runs} runs after a warm-up, each configuration in a process of its own (peak RSS its own). "
-            "read includes the hillshade of the levels.", "",
+            "read includes the hillshade of the levels. memory / (cells + outputs): what the renders add to the "
+            "process at their peak (VmHWM less the RSS after a 1 km render of the same view, which loads the "
+            "libraries), against the cells read as float32 plus the outputs.", "",
             markdown(["DEM", "file", "read", "wall s", "read s", "core s", "M cells", "peak RSS MB",
-                      "wall / 30 m", "RSS / 30 m"], target_rows), "",
-            "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x.", "",
+                      "wall / 30 m", "RSS / 30 m", "memory / (cells + outputs)"], target_rows), "",
+            "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x; "
+            "memory at most 1.5 times the cells read plus the outputs.", "",
             f"Slope of render time (read + core) against cell size, 30 m to 1.9 m with overviews: "
             f"{cell_slope:.2f} (target |slope| <= 0.15).", "",
             "Slope of render time against reach, 5 to 50 km looking west along the island: " +
             ", ".join(f"{cell:g} m: {value:.2f}" for cell, value in reach_slopes.items()) + " (target <= 0.5).", "",
-            markdown(["DEM", "reach km", "wall s", "read s", "core s", "M cells", "peak RSS MB"],
+            markdown(["DEM", "reach km", "wall s", "read s", "core s", "M cells", "peak RSS MB",
+                      "memory / (cells + outputs)"],
                      [[f"{r['cell']:g} m {r['dem']}", f"{r['reach'] / 1000:g}", f"{r['wall']:.3f}", f"{r['read']:.3f}",
-                       f"{r['core']:.3f}", f"{r['cells'] / 1e6:.2f}", f"{r['rss_mb']:.0f}"]
+                       f"{r['core']:.3f}", f"{r['cells'] / 1e6:.2f}", f"{r['rss_mb']:.0f}", own_memory(r)]
                       for r in rows if r["scene"] == "west"])]
     if errors:
         text += ["", "Error against the exhaustive full-resolution reference (targets: skyline RMS <= 0.25 px, "

@@ -38,12 +38,13 @@ GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when 
 # read: GDAL's block cache and the array read (r each), the float32 heights and a byte-wide temporary
 # or two (7). While the core runs: the cache (r), the heights (4), the hillshade (4, with a view), the
 # core's pyramids (mean and max levels of the heights and the hillshade's mean levels, a third of a
-# float32 each: 4) and, with nodata, the heights filled for the max levels (4). Peak RSS measured on
-# 4000 x 3000 windows: 3.5 (Float32), 5.7 (Float64) and 3.1 (Int16) times the float32 window, against
-# estimates of 4.0, 5.75 and 3.5 (tests/core/test_wrong_answers.py checks the estimate holds).
-def window_bytes_per_cell(raw: int, view: bool, nodata: bool) -> float:
+# float32 each: 4); nodata costs nothing more (the max levels count it as the highest known height
+# as they are built, without a filled copy). Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
+# 5.7 (Float64) and 3.1 (Int16) times the float32 window, against estimates of 4.0, 5.75 and 3.5
+# (tests/core/test_wrong_answers.py checks the estimate holds).
+def window_bytes_per_cell(raw: int, view: bool) -> float:
     """The bytes a DEM window cell of `raw` bytes costs at the peak of a render (see above)."""
-    return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4 + (4 if nodata else 0))
+    return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4)
 
 LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
     "": 1.0, "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0,
@@ -208,7 +209,7 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     if available is None:
         return
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
-    per_cell = window_bytes_per_cell(raw, "view" in outputs, info.nodata is not None)
+    per_cell = window_bytes_per_cell(raw, "view" in outputs)
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > 0.8 * available:

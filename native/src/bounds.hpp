@@ -44,7 +44,8 @@ inline double row_bound(const ColumnProjection& projection, double top, double a
 // of each level's own grid, which bound the reads of that level.
 class MaxHeightBound {
 public:
-    explicit MaxHeightBound(const Scene& scene) : levels_(scene.max_heights), schedule_(scene.schedule) {
+    explicit MaxHeightBound(const Scene& scene)
+        : levels_(scene.max_heights), schedule_(scene.schedule), nodata_height_(static_cast<float>(scene.nodata_top)) {
         for (int k = 0; k < max_levels; ++k) {
             level_max_[k] = scene.level_max[k];
             if (scene.level_max[k] != nullptr) {
@@ -64,8 +65,10 @@ public:
                                     int level_hi) const;
 
     // The highest value of level `k` of max levels `levels` over its nodes (j0..j1, i0..i1), as far as
-    // they lie on the level; -inf when none does, or all are nodata.
-    static double top_of_nodes(const Pyramid& levels, int k, int j0, int j1, int i0, int i1) {
+    // they lie on the level; -inf when none does. Level 0 is the DEM's grid itself, whose nodata
+    // (non-finite) nodes count as `nodata_height` (the levels above were built so, see Pyramid); the
+    // DEM has none where that is NaN.
+    static double top_of_nodes(const Pyramid& levels, int k, int j0, int j1, int i0, int i1, float nodata_height) {
         const Grid& grid = levels.level(k);
         j0 = std::max(j0, 0);
         i0 = std::max(i0, 0);
@@ -73,7 +76,11 @@ public:
         i1 = std::min(i1, grid.rows - 1);
         double top = -std::numeric_limits<double>::infinity();
         for (int i = i0; i <= i1; ++i) {
-            for (int j = j0; j <= j1; ++j) top = std::max(top, static_cast<double>(grid.at(i, j)));
+            for (int j = j0; j <= j1; ++j) {
+                float z = grid.at(i, j);
+                if (k == 0 && !(z - z == 0.0f)) z = nodata_height;
+                top = std::max(top, static_cast<double>(z));
+            }
         }
         return top;
     }
@@ -81,13 +88,14 @@ public:
 private:
     // The highest value over the nodes (j0..j1, i0..i1) of the base of `levels`, from the finest of
     // its levels whose nodes cover them three or fewer to a side.
-    static double top_over(const Pyramid& levels, int j0, int j1, int i0, int i1);
+    double top_over(const Pyramid& levels, int j0, int j1, int i0, int i1) const;
     // The bound of the bilinear reads of level k inside the box, from that level's own max levels;
     // +inf where the box reaches beyond its grid.
     double level_top(int k, double col_min, double col_max, double row_min, double row_max) const;
 
     const Pyramid* levels_;
     const DistanceSchedule* schedule_;
+    float nodata_height_;  // what a nodata node of the DEM counts as: the highest known height (NaN: no nodata)
     bool per_level_ = false;
     const Pyramid* level_max_[max_levels] = {};
     int origin_col_[max_levels] = {};

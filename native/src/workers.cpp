@@ -110,19 +110,10 @@ struct HeightScan {
     }
 };
 
-// The grid the max levels are built from: `grid` itself, or with nodata a copy in `storage`
-// where each nodata node is the highest known height, so that the shortcuts (skips, early
-// exit, crest tests) never pass over nodata that could hide a view.
-Grid max_level_base(const Grid& grid, const HeightScan& scan, std::vector<float>& storage) {
-    if (!scan.nodata) return grid;
-    const float top = scan.top;
-    storage.resize(static_cast<std::size_t>(grid.rows) * grid.cols);
-    std::transform(grid.data, grid.data + storage.size(), storage.begin(), [top](float z) {
-        return z - z == 0.0f ? z : top;  // z - z is NaN for a NaN or an infinite z
-    });
-    Grid base = grid;
-    base.data = storage.data();
-    return base;
+// The max levels of `grid`: with nodata, each nodata node counts as the highest known height, so
+// that the shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
+Pyramid max_levels_of(const Grid& grid, const HeightScan& scan) {
+    return scan.nodata ? Pyramid(grid, scan.top, max_levels) : Pyramid(grid, Reduce::Max, max_levels);
 }
 
 // What render and render_levels set alike in the scene: the geometry, the outputs, the eye
@@ -285,11 +276,8 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
     HeightScan scan;
     scan.add(dem);
-    std::vector<float> filled;
     Pyramid max_heights;
-    if (options.early_exit || options.refine_peaks) {
-        max_heights = Pyramid(max_level_base(dem, scan, filled), Reduce::Max, max_levels);
-    }
+    if (options.early_exit || options.refine_peaks) max_heights = max_levels_of(dem, scan);
 
     const DistanceSchedule schedule(options, camera, map, dem_levels.levels());
     Scene scene = common_scene(map, camera, options, outputs, ground, scan, dem.cols, dem.rows);
@@ -337,14 +325,13 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
         schedule.origin_col[k] = dem.origin_col(k);
         schedule.origin_row[k] = dem.origin_row(k);
     }
-    std::vector<std::vector<float>> filled(static_cast<std::size_t>(dem.levels()));
     std::vector<Pyramid> level_max(static_cast<std::size_t>(dem.levels()));
     Scene scene = common_scene(map, camera, options, outputs, ground, scan, frame_cols, frame_rows);
     if (options.early_exit || options.refine_peaks) {
         internal::in_row_bands(count, 1, [&] {
             return [&](int first, int last) {
                 for (int k = first; k < last; ++k) {
-                    level_max[k] = Pyramid(max_level_base(dem.level(k), scan, filled[k]), Reduce::Max, max_levels);
+                    level_max[k] = max_levels_of(dem.level(k), scan);
                 }
             };
         });

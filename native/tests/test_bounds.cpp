@@ -60,7 +60,7 @@ TEST(max_height_bound_takes_the_max_levels_over_the_nodes_a_read_can_touch) {
     CHECK_NEAR(heights.top_in_box(0.2, 2.8, 0.2, 0.8, 0, 0), 7.0, 0.0);
     CHECK_NEAR(heights.top_in_box(0.2, 0.8, 0.2, 0.8, 0, 1), 15.0, 0.0);
     CHECK_NEAR(heights.top_in_box(10.0, 11.0, 10.0, 11.0, 0, 0), -std::numeric_limits<double>::infinity(), 0.0);
-    CHECK_NEAR(MaxHeightBound::top_of_nodes(max_levels, 1, 0, 1, 1, 1), 15.0, 0.0);
+    CHECK_NEAR(MaxHeightBound::top_of_nodes(max_levels, 1, 0, 1, 1, 1, NAN), 15.0, 0.0);
 }
 
 // Levels read apart, each with the max levels of its own grid. Level 0: the 4 x 4 grid z = 4 i + j

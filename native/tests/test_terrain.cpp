@@ -201,3 +201,28 @@ TEST(pyramid_mean_keeps_nodata_and_max_skips_it) {
     CHECK_NEAR(highest.level(1).at(0, 0), 5.0, 0.0);
     CHECK(highest.level(1).at(0, 1) == -std::numeric_limits<float>::infinity());
 }
+
+// Max levels with nodata counted as a height (99): the 4 x 4 ramp 4 i + j with node (0, 0) and the
+// top-right block nodata. Level 1: max(99, 1, 4, 5) = 99, the nodata block 99, the bottom blocks
+// 13 and 15 as they are; level 0 is the grid itself, nodata kept. An 8 x 8 ramp with one nodata
+// node builds as many levels as without, the top one 99.
+TEST(pyramid_max_counts_nodata_as_the_height_given) {
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    std::vector<float> values = ramp(4, 4);
+    values[0] = nan;
+    values[2] = values[3] = values[6] = values[7] = nan;
+    const Grid base{values.data(), 4, 4};
+    const Pyramid filled(base, 99.0f, 8);
+    CHECK(filled.levels() == 2);
+    CHECK(std::isnan(filled.level(0).at(0, 0)));
+    CHECK_NEAR(filled.level(1).at(0, 0), 99.0, 0.0);
+    CHECK_NEAR(filled.level(1).at(0, 1), 99.0, 0.0);
+    CHECK_NEAR(filled.level(1).at(1, 0), 13.0, 0.0);
+    CHECK_NEAR(filled.level(1).at(1, 1), 15.0, 0.0);
+    std::vector<float> larger = ramp(8, 8);
+    larger[9] = nan;
+    const Pyramid eight(Grid{larger.data(), 8, 8}, 99.0f, 8);
+    CHECK(eight.levels() == Pyramid(Grid{larger.data(), 8, 8}, Reduce::Max, 8).levels());
+    CHECK_NEAR(eight.level(eight.levels() - 1).at(0, 0), 99.0, 0.0);
+    CHECK(Pyramid(base, 99.0f, 1).levels() == 1);
+}

@@ -179,7 +179,8 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
                             observer_height=20.0)
         print(json.dumps({{"levels": [level.level for level in result.read_levels], "cells": result.cells_read,
                           "ground": float((result.classes > 0).mean()),
-                          "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}}))
+                          "rss": next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
+                                      if line.startswith("VmHWM:"))}}))
     """)
     done = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -190,9 +191,10 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
     assert facts["cells"] < 0.05 * (size * size)
 
 
-def test_the_shortcuts_on_level_zero_change_nothing_when_the_levels_are_read_apart(fine_dems):
-    """Skipping hidden stretches and stopping early use max levels built from level 0 alone,
-    bounding its reads only: the image is the one rendered without those shortcuts, bit for bit."""
+def test_the_shortcuts_change_nothing_when_the_levels_are_read_apart(fine_dems):
+    """Skipping hidden stretches and stopping early use max levels built from each level's own
+    grid, bounding that level's reads: the image is the one rendered without those shortcuts, bit
+    for bit."""
     fast = api.render(fine_dems["overviews"], read="levels", **VIEW)
     plain = api.render(fine_dems["overviews"], read="levels", sampling={"early_exit": False}, **VIEW)
     for name in ("view", "distance", "classes", "skyline"):

@@ -409,19 +409,25 @@ def test_outputs_check_is_one_function_for_both(tmp_path):
 
 # --- memory ------------------------------------------------------------------------------------------------
 
+# The child's peak is its VmHWM, which starts afresh at exec; getrusage's ru_maxrss would start at
+# the RSS of the pytest process it was forked from, and hide a render's peak below it.
 MEMORY_CHILD = textwrap.dedent("""
     import resource, sys
     sys.path.insert(0, {plugin_dir!r})
     import perspective_relief as pr
     {limit}
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    def high_water():
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmHWM:"))
+    before = high_water()
     try:
-        result = pr.render({dem!r}, ({n} / 2, {n} / 2), azimuth=0.0, image_width=300, max_distance={n})
+        result = pr.render({dem!r}, ({n} / 2, {n} / 2), azimuth=0.0, image_width=300, max_distance={n},
+                           read={read!r})
     except pr.ParameterError as error:
         print("refused", error)
     else:
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
-        estimate = result.window.xsize * result.window.ysize * pr.api.window_bytes_per_cell(4, True, False)
+        peak = high_water() - before
+        estimate = result.window.xsize * result.window.ysize * pr.api.window_bytes_per_cell(4, True)
         print("rendered", peak, estimate)
 """)
 
@@ -445,7 +451,7 @@ def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path
     n = 60000  # a 60000 x 40000 window of Float32: 9 GiB and more to render
     dem = sparse_dem(tmp_path / "huge.tif", n)
     limit = "resource.setrlimit(resource.RLIMIT_AS, (6 * 2**30, resource.RLIM_INFINITY))"
-    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n)
+    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="auto")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert child.returncode == 0, child.stderr[-2000:]
     assert child.stdout.startswith("refused MAX_DISTANCE: the DEM window this view reads"), child.stdout
@@ -453,19 +459,26 @@ def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path
                      r"use a coarser DEM", child.stdout), child.stdout
 
 
-def test_the_window_memory_estimate_holds_the_measured_peak(tmp_path):
+@pytest.mark.parametrize("hole", [False, True], ids=["no nodata", "nodata"])
+def test_the_window_memory_estimate_holds_the_measured_peak(tmp_path, hole):
+    # With nodata as without: the max levels count nodata as the highest known height as they are
+    # built, with no filled copy of the heights.
     n = 5000
     y, x = np.mgrid[0:n, 0:n]
-    dem = str(write_geotiff(tmp_path / "big.tif", (100 + 20 * np.sin(x / 50.0)).astype(np.float32),
-                            (0.0, 1.0, 0.0, float(n), 0.0, -1.0), UTM))
+    z = (100 + 20 * np.sin(x / 50.0)).astype(np.float32)
     del x, y
-    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit="", dem=dem, n=n)
+    if hole:
+        z[n // 2 - 900:n // 2 - 300, n // 2 - 300:n // 2 + 300] = -9999.0  # in view, to the north
+    dem = str(write_geotiff(tmp_path / "big.tif", z, (0.0, 1.0, 0.0, float(n), 0.0, -1.0), UTM,
+                            nodata=-9999.0 if hole else None))
+    del z
+    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit="", dem=dem, n=n, read="wedge")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert child.returncode == 0, child.stderr[-2000:]
     outcome, peak, estimate = child.stdout.split()
     assert outcome == "rendered"
     print(f"\npeak {float(peak) / 2**20:.0f} MiB, estimate {float(estimate) / 2**20:.0f} MiB")
-    assert float(peak) <= float(estimate)
+    assert 0.2 * float(estimate) < float(peak) <= float(estimate)
 
 
 def test_saving_a_view_with_gaps_makes_no_copy_of_its_mask(tmp_path):
