@@ -118,9 +118,6 @@ def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reac
     return LevelPlan(frame_window, out)
 
 
-CHUNK_CELLS = 1 << 24  # full-resolution cells a level averaged here reads at a time
-
-
 def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
     """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata, the band's scale
     and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
@@ -149,6 +146,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
                     grid = _read_overview(overview, level, nodata, gain, offset)
                 else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
                     grid = _resampled(raster_band, level, nodata, gain, offset)
+                    overview.FlushCache()  # its decoded blocks, which the resampling read
+                    raster_band.FlushCache()
                 _widen_nodata(grid)
                 _border_nodata(raster_band, nodata, level, grid, width, height)
             else:
@@ -195,11 +194,9 @@ def _resampled(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndar
 def _read_overview(overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
     size = 1 << level.level
     rows, cols = level.shape
-    values = overview.ReadAsArray(level.window.xoff // size, level.window.yoff // size, cols, rows)
-    if values is None:
-        raise RuntimeError("the overview read failed")
     own = overview.GetNoDataValue()
-    return raster_io.as_float(values, own if own is not None else nodata, gain, offset)
+    return raster_io.read_float(overview, level.window.xoff // size, level.window.yoff // size, cols, rows,
+                                own if own is not None else nodata, gain, offset)
 
 
 def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
@@ -207,18 +204,19 @@ def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarr
     rows, cols = level.shape
     w = level.window
     out = np.empty((rows, cols), dtype=np.float32)
-    step = max(1, CHUNK_CELLS // max(1, w.xsize * size))  # level rows a strip
     quarter = np.float32(0.25)
-    for first in range(0, rows, step):
-        count = min(step, rows - first)
-        values = raster_band.ReadAsArray(w.xoff, w.yoff + first * size, w.xsize, count * size)
+    # Strips of whole blocks and whole level rows, each strip's decoded blocks dropped once it is read.
+    for row, count in raster_io.block_strips(w.yoff, w.ysize, raster_band.GetBlockSize()[1], w.xsize, multiple=size):
+        values = raster_band.ReadAsArray(w.xoff, row, w.xsize, count)
         if values is None:
             raise RuntimeError("the read failed")
         grid = raster_io.as_float(values, nodata, gain, offset)
         del values
+        raster_band.FlushCache()
         for _ in range(level.level):
             grid = ((grid[0::2, 0::2] + grid[0::2, 1::2]) + grid[1::2, 0::2] + grid[1::2, 1::2]) * quarter
-        out[first:first + count] = grid
+        first = (row - w.yoff) // size
+        out[first:first + count // size] = grid
     return out
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -179,6 +180,57 @@ def release_freed_memory(cells_read: int) -> None:
         trim(0)
 
 
+STRIP_CELLS = 1 << 22  # cells a strip of a window read holds at most, unless one row of its blocks holds more
+
+
+def block_strips(first: int, count: int, block_rows: int, cols: int, multiple: int = 1):
+    """(first row, rows) of the strips that read rows [first, first + count) of a raster whose blocks
+    are `block_rows` high, `cols` columns at a time, each of about STRIP_CELLS cells. Strips end on
+    rows that are multiples of both `block_rows` (so that no block is decoded twice once each strip's
+    blocks are dropped) and `multiple` (2^k for a level averaged 2^k rows at a time, whose `first`
+    and end are multiples of it).
+    """
+    unit = math.lcm(max(1, block_rows), max(1, multiple))
+    span = unit * max(1, STRIP_CELLS // max(1, cols * unit))
+    strips, row, end = [], first, first + count
+    while row < end:
+        following = min(end, (row // span + 1) * span)
+        strips.append((row, following - row))
+        row = following
+    return strips
+
+
+def read_into(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, out: np.ndarray, nodata,
+              scale: float = 1.0, offset: float = 0.0) -> None:
+    """Read `raster_band`'s window (xoff, yoff, xsize, ysize) into the float32 array `out` (ysize rows of
+    xsize columns, or a view of them), as _as_float makes it, a strip of whole blocks at a time
+    (block_strips), dropping each strip's decoded blocks from GDAL's cache once it is read: the read
+    holds `out` and one strip, not also a decoded copy of the whole window."""
+    block_rows = raster_band.GetBlockSize()[1]
+    for row, rows in block_strips(yoff, ysize, block_rows, xsize):
+        values = raster_band.ReadAsArray(xoff, row, xsize, rows)
+        if values is None:
+            raise RuntimeError("the read failed")
+        out[row - yoff:row - yoff + rows] = _as_float(values, nodata, scale, offset)
+        del values
+        raster_band.FlushCache()
+
+
+def read_float(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, nodata, scale: float = 1.0,
+               offset: float = 0.0) -> np.ndarray:
+    """`raster_band`'s window as a new float32 array, as _as_float makes it: converted in place when
+    the window is one strip (block_strips), else read into the array a strip at a time (read_into)."""
+    if len(block_strips(yoff, ysize, raster_band.GetBlockSize()[1], xsize)) == 1:
+        values = raster_band.ReadAsArray(xoff, yoff, xsize, ysize)
+        if values is None:
+            raise RuntimeError("the read failed")
+        raster_band.FlushCache()
+        return _as_float(values, nodata, scale, offset)
+    out = np.empty((ysize, xsize), dtype=np.float32)
+    read_into(raster_band, xoff, yoff, xsize, ysize, out, nodata, scale, offset)
+    return out
+
+
 def read_window(path: str, band: int, window: Window, scale: bool = True, factor: float = 1.0) -> np.ndarray:
     """Band `band` of `path` inside `window`, as C-contiguous float32 with NaN for nodata.
 
@@ -188,21 +240,24 @@ def read_window(path: str, band: int, window: Window, scale: bool = True, factor
     """
     dataset = _open(path, decode_on_every_core=True)
     raster_band = dataset.GetRasterBand(band)
-    parts = []
-    try:
-        for start, count in _column_pieces(window, dataset.RasterXSize):
-            parts.append(raster_band.ReadAsArray(start, window.yoff, count, window.ysize))
-    except RuntimeError as error:
-        raise RasterError(f"GDAL cannot read {path}: {error}") from None
-    if not parts or any(part is None for part in parts):
-        raise RasterError(f"GDAL cannot read {path}")
-    values = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-    del parts
     gain = float(raster_band.GetScale() or 1.0) if scale else 1.0
     offset = float(raster_band.GetOffset() or 0.0) if scale else 0.0
-    out = _as_float(values, raster_band.GetNoDataValue(), gain * factor, offset * factor)
-    del values
-    raster_band = dataset = None  # closed: GDAL frees its decoded blocks
+    nodata = raster_band.GetNoDataValue()
+    pieces = _column_pieces(window, dataset.RasterXSize)
+    try:
+        if len(pieces) == 1:
+            out = read_float(raster_band, pieces[0][0], window.yoff, window.xsize, window.ysize, nodata,
+                             gain * factor, offset * factor)
+        else:
+            out = np.empty((window.ysize, window.xsize), dtype=np.float32)
+            column = 0
+            for start, count in pieces:
+                read_into(raster_band, start, window.yoff, count, window.ysize, out[:, column:column + count],
+                          nodata, gain * factor, offset * factor)
+                column += count
+    except RuntimeError as error:
+        raise RasterError(f"GDAL cannot read {path}: {error}") from None
+    raster_band = dataset = None  # closed
     release_freed_memory(window.xsize * window.ysize)
     return out
 

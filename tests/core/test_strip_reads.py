@@ -1,0 +1,84 @@
+"""Windows and levels are read a strip of whole blocks at a time, each strip's decoded blocks dropped
+from GDAL's cache (raster_io.block_strips, read_into): the same values as one read, bit for bit."""
+import numpy as np
+import pytest
+from osgeo import gdal, osr
+
+from perspective_relief import levels, raster_io
+
+
+@pytest.fixture()
+def tiled_int16(tmp_path):
+    """A 100 x 90 Int16 GeoTIFF in tiles of 16 x 16, with nodata (-32768), scale 0.5 and offset 10."""
+    rng = np.random.default_rng(7)
+    values = rng.integers(-2000, 4000, size=(90, 100)).astype(np.int16)
+    values[30:37, 40:55] = -32768
+    path = str(tmp_path / "tiled.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 100, 90, 1, gdal.GDT_Int16,
+                                                   ["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16", "COMPRESS=DEFLATE"])
+    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32635)
+    dataset.SetProjection(srs.ExportToWkt())
+    band = dataset.GetRasterBand(1)
+    band.SetNoDataValue(-32768)
+    band.SetScale(0.5)
+    band.SetOffset(10.0)
+    band.WriteArray(values)
+    dataset = band = None
+    return path, values
+
+
+def test_strips_end_on_whole_blocks_and_whole_level_rows(monkeypatch):
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 80)
+    # Blocks of 4 rows, 10 columns: 80 cells is 2 blocks' rows, so strips end on multiples of 8.
+    assert raster_io.block_strips(5, 20, 4, 10) == [(5, 3), (8, 8), (16, 8), (24, 1)]
+    # Averaged 8 rows at a time from row 8: strips of 8 rows (lcm(4, 8)), ending on multiples of 8.
+    assert raster_io.block_strips(8, 24, 4, 10, multiple=8) == [(8, 8), (16, 8), (24, 8)]
+    # Blocks of 3 rows, levels of 2 rows: strips end on multiples of 6 (one row of 100 is over 80 cells).
+    assert raster_io.block_strips(0, 14, 3, 100, multiple=2) == [(0, 6), (6, 6), (12, 2)]
+    # A window of one strip.
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 1 << 22)
+    assert raster_io.block_strips(3, 50, 16, 100) == [(3, 50)]
+
+
+def test_a_window_read_in_strips_is_the_window_read_at_once(tiled_int16, monkeypatch):
+    path, values = tiled_int16
+    expected = (values.astype(np.float32) * np.float32(0.5)) + np.float32(10.0)
+    expected[values == -32768] = np.nan
+    window = raster_io.Window(7, 5, 80, 70)
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * 80)  # one row of blocks a strip: 5 strips
+    assert len(raster_io.block_strips(window.yoff, window.ysize, 16, window.xsize)) == 5
+    strips = raster_io.read_window(path, 1, window)
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 1 << 22)
+    whole = raster_io.read_window(path, 1, window)
+    np.testing.assert_array_equal(strips, whole)
+    np.testing.assert_array_equal(whole, expected[5:75, 7:87])
+
+
+def test_read_into_leaves_no_decoded_block_in_the_cache(tiled_int16, monkeypatch):
+    path, _ = tiled_int16
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * 100)
+    dataset = gdal.Open(path)
+    band = dataset.GetRasterBand(1)
+    out = np.empty((90, 100), dtype=np.float32)
+    raster_io.read_into(band, 0, 0, 100, 90, out, band.GetNoDataValue(), 0.5, 10.0)
+    assert gdal.GetCacheUsed() == 0
+    band.ReadAsArray(0, 0, 100, 90)
+    assert gdal.GetCacheUsed() > 0  # a plain read keeps them, until the dataset closes
+    dataset = band = None
+
+
+def test_a_level_averaged_in_strips_is_the_level_averaged_at_once(tiled_int16, monkeypatch):
+    path, _ = tiled_int16
+    # Level 2 (blocks of 4 x 4 cells) over rows 8..88 and columns 4..84 of the DEM.
+    level = levels.LevelWindow(2, raster_io.Window(4, 8, 80, 80), (1, 2), (20, 20), 0.0, 1.0)
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 100, 90), [level])
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * 80)
+    strips = levels.read_levels(path, 1, plan)[0]
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 1 << 22)
+    whole = levels.read_levels(path, 1, plan)[0]
+    np.testing.assert_array_equal(strips, whole)
+    # Node (0, 0) is the mean of DEM rows 8..11, columns 4..7, made nodata by any nodata among them.
+    cells = raster_io.read_window(path, 1, raster_io.Window(4, 8, 4, 4))
+    assert whole[0, 0] == pytest.approx(float(np.mean(cells, dtype=np.float64)), rel=1e-6)
