@@ -38,8 +38,12 @@ VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
 REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
 SOONER = (1.5, 2.0, 3.0)           # lod_pixels of the "coarser levels sooner" runs (the default is 1)
 
+# A configuration's process: loads the libraries with a 1 km render of its view, renders the view
+# once to warm up, then once per "run" line on stdin (printing its times), and at "end" prints its
+# facts and exits; so that the configurations of a group run in alternated rounds (the ratios the
+# targets name are then taken round by round, as the machine's speed drifts).
 CHILD = r"""
-import json, statistics, sys, time
+import json, sys, time
 sys.path.insert(0, {plugins!r})
 from perspective_relief import api
 kwargs = json.loads({kwargs!r})
@@ -56,16 +60,17 @@ api.render(**dict(kwargs, max_distance=1000.0))
 base_mb = status("VmRSS")
 with open("/proc/self/clear_refs", "w") as handle:
     handle.write("5")
-times = []
-for run in range({runs} + 1):
+result = api.render(**kwargs)
+print("ready", flush=True)
+for line in sys.stdin:
+    if line.strip() != "run":
+        break
     started = time.perf_counter()
     result = api.render(**kwargs)
     wall = time.perf_counter() - started
-    if run or {runs} == 0:
-        times.append(dict(wall=wall, read=result.timings["read"] + result.timings.get("shade", 0.0),
-                          core=result.timings["core"]))
-out = {{key: statistics.median(t[key] for t in times) for key in ("wall", "read", "core")}}
-out.update(cells=result.cells_read, levels=result.levels, read_levels=len(result.read_levels),
+    print(json.dumps(dict(wall=wall, read=result.timings["read"] + result.timings.get("shade", 0.0),
+                          core=result.timings["core"])), flush=True)
+out = dict(cells=result.cells_read, levels=result.levels, read_levels=len(result.read_levels),
            rss_mb=status("VmHWM"), base_mb=base_mb,
            outputs_mb=sum(a.nbytes for a in (result.view, result.distance, result.classes, result.mask)
                           if a is not None) / 2 ** 20)
@@ -73,7 +78,7 @@ if {save!r}:
     import numpy
     numpy.savez_compressed({save!r}, view=result.view, classes=result.classes, distance=result.distance,
                            skyline=result.skyline)
-print(json.dumps(out))
+print(json.dumps(out), flush=True)
 """
 
 
@@ -120,23 +125,57 @@ def generate(log=print) -> None:
 CACHE = {}
 
 
-def measure(dem: str, observer, azimuth: float, reach: float, runs: int, read: str = "auto", sampling=None,
-            save: str = "") -> dict:
-    key = json.dumps([dem, list(observer), azimuth, reach, runs, read, sampling, save])
-    if key in CACHE and (not save or os.path.exists(save)):
-        return CACHE[key]
+def config(dem: str, observer, azimuth: float, reach: float, read: str = "auto", sampling=None, save: str = "") -> dict:
+    """The render a configuration times (api.render's keywords) and where it saves its images."""
     kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
     if sampling:
         kwargs["sampling"] = sampling
-    code = CHILD.format(plugins=os.path.join(REPO, "build", "qgis-plugins"), kwargs=json.dumps(kwargs), runs=runs,
-                        save=save)
-    done = subprocess.run(["/usr/bin/python3", "-c", code], capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(done.stderr[-3000:])
-    CACHE[key] = json.loads(done.stdout.strip().splitlines()[-1])
+    return dict(kwargs=kwargs, save=save)
+
+
+def measure_group(configs: list, runs: int) -> list:
+    """Each configuration in a process of its own, all started together, then `runs` rounds in which
+    each renders once, in an order that turns by one each round: the facts of each (cells, levels,
+    peak RSS), the medians of its times and its wall per round (`walls`, for ratios round by round)."""
+    keys = [json.dumps([c["kwargs"], c["save"], runs]) for c in configs]
+    if all(k in CACHE and (not c["save"] or os.path.exists(c["save"])) for k, c in zip(keys, configs)):
+        return [CACHE[k] for k in keys]
+    plugins = os.path.join(REPO, "build", "qgis-plugins")
+    children = []
+    for c in configs:
+        code = CHILD.format(plugins=plugins, kwargs=json.dumps(c["kwargs"]), save=c["save"])
+        children.append(subprocess.Popen(["/usr/bin/python3", "-c", code], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+
+    def answer(child):
+        line = child.stdout.readline()
+        if not line:
+            raise RuntimeError(child.stderr.read()[-3000:])
+        return line
+
+    for child in children:
+        answer(child)  # "ready": loaded and warmed up
+    times = [[] for _ in configs]
+    for round_ in range(runs):
+        for offset in range(len(configs)):
+            index = (round_ + offset) % len(configs)
+            children[index].stdin.write("run\n")
+            children[index].stdin.flush()
+            times[index].append(json.loads(answer(children[index])))
+    out = []
+    for index, child in enumerate(children):
+        child.stdin.write("end\n")
+        child.stdin.flush()
+        facts = json.loads(answer(child))
+        child.wait()
+        if times[index]:
+            facts.update({key: statistics.median(t[key] for t in times[index]) for key in ("wall", "read", "core")})
+        facts["walls"] = [t["wall"] for t in times[index]]
+        out.append(facts)
+        CACHE[keys[index]] = facts
     with open(os.path.join(OUT, "cache.json"), "w", encoding="utf-8") as handle:
         json.dump(CACHE, handle)
-    return CACHE[key]
+    return out
 
 
 def slope(xs, ys) -> float:
@@ -167,7 +206,7 @@ def markdown(headers, rows) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--runs", type=int, default=3, help="timed runs after the warm-up (default 3)")
+    parser.add_argument("--runs", type=int, default=5, help="timed rounds after the warm-up (default 5)")
     parser.add_argument("--generate-only", action="store_true")
     parser.add_argument("--no-reference", action="store_true", help="skip the exhaustive references (slow)")
     parser.add_argument("--reuse", action="store_true", help="reuse the measurements of the last run (cache.json)")
@@ -185,36 +224,40 @@ def main(argv=None) -> int:
             CACHE.update(json.load(handle))
     rows = []
 
-    def run(label, cell, kind, observer, azimuth, reach, read="auto", lod_pixels=1.0):
-        dem = dem_paths(cell)[kind] if cell != 30.0 or kind == "plain" else dem_paths(cell)["plain"]
-        sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
-        save = (os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
-                if reach == 35000.0 else "")
-        facts = measure(dem, observer, azimuth, reach, args.runs, read=read, save=save,
-                        sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels})
-        row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels, images=save,
-                   **facts)
-        rows.append(row)
-        print(f"  {label:8s} {cell:5g} m {kind:9s} read={read:5s} lod_pixels={lod_pixels:g} {reach / 1000:4.0f} km: "
-              f"wall {facts['wall']:.3f} s "
-              f"(read {facts['read']:.3f}, core {facts['core']:.3f}), {facts['cells'] / 1e6:.2f} M cells, "
-              f"RSS {facts['rss_mb']:.0f} MB", flush=True)
-        return row
+    def group(entries):
+        """Measure `entries` (label, cell, kind, observer, azimuth, reach, read, lod_pixels) together, as rows."""
+        configs = []
+        for label, cell, kind, observer, azimuth, reach, read, lod_pixels in entries:
+            dem = dem_paths(cell)[kind] if cell != 30.0 or kind == "plain" else dem_paths(cell)["plain"]
+            sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
+            save = (os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
+                    if reach == 35000.0 else "")
+            configs.append(config(dem, observer, azimuth, reach, read=read, save=save,
+                                  sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels}))
+        for entry, c, facts in zip(entries, configs, measure_group(configs, args.runs)):
+            label, cell, kind, observer, azimuth, reach, read, lod_pixels = entry
+            row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels,
+                       images=c["save"], **facts)
+            rows.append(row)
+            print(f"  {label:8s} {cell:5g} m {kind:9s} read={read:5s} lod_pixels={lod_pixels:g} {reach / 1000:4.0f} km: "
+                  f"wall {facts['wall']:.3f} s (read {facts['read']:.3f}, core {facts['core']:.3f}), "
+                  f"{facts['cells'] / 1e6:.2f} M cells, RSS {facts['rss_mb']:.0f} MB", flush=True)
 
-    # The target scene: 35 km, 1200 px, per DEM; the full-resolution window too, for the cost it replaces.
+    # The target scene: 35 km, 1200 px, per DEM; the full-resolution window too, for the cost it replaces;
+    # and coarser levels sooner: the cost in error of reading level k where its cell spans lod_pixels pixels.
+    summit = []
     for cell in CELLS:
         for kind in (("plain",) if cell == 30.0 else ("overviews", "plain")):
-            run("summit", cell, kind, SUMMIT, 30.0, 35000.0)
+            summit.append(("summit", cell, kind, SUMMIT, 30.0, 35000.0, "auto", 1.0))
         if cell in (10.0, 5.0):
-            run("summit", cell, "plain", SUMMIT, 30.0, 35000.0, read="wedge")
-    # Coarser levels sooner: the cost in error of reading level k where its cell spans up to lod_pixels pixels.
+            summit.append(("summit", cell, "plain", SUMMIT, 30.0, 35000.0, "wedge", 1.0))
     for cell in (10.0, 5.0):
         for lod_pixels in SOONER:
-            run("summit", cell, "overviews", SUMMIT, 30.0, 35000.0, lod_pixels=lod_pixels)
+            summit.append(("summit", cell, "overviews", SUMMIT, 30.0, 35000.0, "auto", lod_pixels))
+    group(summit)
     # Reach: 5 to 50 km along the island, on the 30 m and the finest DEM with overviews.
-    for cell in (30.0, 1.9):
-        for reach in REACHES:
-            run("west", cell, "overviews" if cell != 30.0 else "plain", EAST_END, 270.0, reach)
+    group([("west", cell, "overviews" if cell != 30.0 else "plain", EAST_END, 270.0, reach, "auto", 1.0)
+           for cell in (30.0, 1.9) for reach in REACHES])
 
     # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
     errors = []
@@ -223,18 +266,22 @@ def main(argv=None) -> int:
             reference_path = os.path.join(OUT, f"reference_{cell:g}.npz")
             if not os.path.exists(reference_path):
                 print(f"  reference at {cell:g} m (exhaustive) ...", flush=True)
-                measure(dem_paths(cell)["plain"], SUMMIT, 30.0, 35000.0, 0, read="wedge",
-                        sampling={"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0,
-                                  "max_step_cells": 0.03, "min_step": 0.01, "refine_peaks": False,
-                                  "early_exit": False, "lod": False}, save=reference_path)
+                measure_group([config(dem_paths(cell)["plain"], SUMMIT, 30.0, 35000.0, read="wedge",
+                                      sampling={"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0,
+                                                "max_step_cells": 0.03, "min_step": 0.01, "refine_peaks": False,
+                                                "early_exit": False, "lod": False}, save=reference_path)], 0)
             reference = _Images(reference_path)
             for row in rows:
                 if row["scene"] == "summit" and row["cell"] == cell and row["images"]:
                     found = metrics.all_metrics(_Images(row["images"]), reference)
                     errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"],
-                                       lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"], **found))
+                                       lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"],
+                                       row=row, **found))
 
     base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0)
+    for row in rows:  # the wall against the 30 m DEM's, round by round (the same group's rounds)
+        if row["scene"] == "summit":
+            row["wall_ratio"] = statistics.median(w / b for w, b in zip(row["walls"], base["walls"]))
 
     def own_memory(row) -> str:
         """What the renders add to the process at their peak, against the cells read (float32) and the outputs."""
@@ -244,7 +291,7 @@ def main(argv=None) -> int:
     for row in rows:
         if row["scene"] != "summit" or row["lod_pixels"] != 1.0:
             continue
-        wall_ratio = row["wall"] / base["wall"]
+        wall_ratio = row["wall_ratio"]
         rss_ratio = row["rss_mb"] / base["rss_mb"]
         target_rows.append([f"{row['cell']:g} m", row["dem"], row["read_mode"], f"{row['wall']:.3f}",
                             f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
@@ -260,7 +307,9 @@ def main(argv=None) -> int:
     text = ["# Fine-DEM sweep", "",
             f"Lefka Ori resampled cubic from SRTM1, UTM 35N, tiled DEFLATE GeoTIFFs in {FOLDER}; observer on the "
             "2211 m summit looking 30 deg, 1200 px, 35 km; median of "
-            f"{args.runs} runs after a warm-up, each configuration in a process of its own (peak RSS its own). "
+            f"{args.runs} rounds after a warm-up, each configuration in a process of its own (peak RSS its own), "
+            "the configurations of a table rendering in turn each round; wall / 30 m is the median of the "
+            "rounds' ratios. "
             "read includes the hillshade of the levels. memory / (cells + outputs): what the renders add to the "
             "process at their peak (VmHWM less the RSS after a 1 km render of the same view, which loads the "
             "libraries), against the cells read as float32 plus the outputs.", "",
@@ -283,7 +332,7 @@ def main(argv=None) -> int:
                  markdown(["DEM", "file", "read", "lod_pixels", "wall s", "wall / 30 m", "M cells", "skyline RMS px",
                            "skyline max px", "class change %", "shade change %"],
                           [[f"{e['cell']:g} m", e["dem"], e["read_mode"], f"{e['lod_pixels']:g}", f"{e['wall']:.3f}",
-                            f"{e['wall'] / base['wall']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
+                            f"{e['row']['wall_ratio']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
                             f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
                             f"{100 * e['shade_change']:.2f}"] for e in errors]), "",
                  "lod_pixels is the sampling option that reads level k from where its cell spans that many "
@@ -292,10 +341,10 @@ def main(argv=None) -> int:
     with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(text) + "\n")
     with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
-        keys = [k for k in rows[0] if k != "images"]
+        keys = list(dict.fromkeys(k for row in rows for k in row if k not in ("images", "walls")))
         handle.write(",".join(keys) + "\n")
         for row in rows:
-            handle.write(",".join(str(row[k]) for k in keys) + "\n")
+            handle.write(",".join(str(row.get(k, "")) for k in keys) + "\n")
     _plot(rows, errors, os.path.join(OUT, "fine.png"))
     print("\n".join(text))
     print(f"\nresults in {os.path.relpath(OUT, REPO)}/ ({time.perf_counter() - started:.0f} s)")
