@@ -10,12 +10,6 @@ namespace {
 constexpr double infinity = std::numeric_limits<double>::infinity();
 }  // namespace
 
-double MaxHeightBound::top_over(const Pyramid& levels, int j0, int j1, int i0, int i1) const {
-    int k = 0;
-    while (k + 1 < levels.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
-    return top_of_nodes(levels, k, j0 >> k, j1 >> k, i0 >> k, i1 >> k, nodata_height_);
-}
-
 double MaxHeightBound::level_top(int k, double col_min, double col_max, double row_min, double row_max) const {
     const Pyramid* levels = level_max_[k];
     if (levels == nullptr) return infinity;

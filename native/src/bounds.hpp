@@ -77,9 +77,8 @@ public:
         double top = -std::numeric_limits<double>::infinity();
         for (int i = i0; i <= i1; ++i) {
             for (int j = j0; j <= j1; ++j) {
-                float z = grid.at(i, j);
-                if (k == 0 && !(z - z == 0.0f)) z = nodata_height;
-                top = std::max(top, static_cast<double>(z));
+                const float z = grid.at(i, j);
+                top = std::max(top, static_cast<double>(k > 0 || z - z == 0.0f ? z : nodata_height));
             }
         }
         return top;
@@ -88,7 +87,11 @@ public:
 private:
     // The highest value over the nodes (j0..j1, i0..i1) of the base of `levels`, from the finest of
     // its levels whose nodes cover them three or fewer to a side.
-    double top_over(const Pyramid& levels, int j0, int j1, int i0, int i1) const;
+    double top_over(const Pyramid& levels, int j0, int j1, int i0, int i1) const {
+        int k = 0;
+        while (k + 1 < levels.levels() && std::max(j1 - j0, i1 - i0) >= (2 << k)) ++k;
+        return top_of_nodes(levels, k, j0 >> k, j1 >> k, i0 >> k, i1 >> k, nodata_height_);
+    }
     // The bound of the bilinear reads of level k inside the box, from that level's own max levels;
     // +inf where the box reaches beyond its grid.
     double level_top(int k, double col_min, double col_max, double row_min, double row_max) const;

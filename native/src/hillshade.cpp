@@ -9,6 +9,8 @@
 #include <cmath>
 #include <vector>
 
+#include <emmintrin.h>
+
 #include "row_bands.hpp"
 #include "validate.hpp"
 
@@ -34,6 +36,35 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
         const double zy = c * dz_dcol + d * dz_drow;
         const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
         return static_cast<float>(255.0 * (lambert > 0.0 ? lambert : 0.0));
+    };
+    // `shade` at two neighbouring inner nodes at once (up, centre and down point at the first node's
+    // column in the rows above, at and below it), in SSE2: the same operations in the same order, each
+    // correctly rounded, so the same values bit for bit.
+    const __m128d va = _mm_set1_pd(a), vb = _mm_set1_pd(b), vc = _mm_set1_pd(c), vd = _mm_set1_pd(d);
+    const __m128d vlx = _mm_set1_pd(lx), vly = _mm_set1_pd(ly), vlz = _mm_set1_pd(lz);
+    const __m128d two = _mm_set1_pd(2.0), eighth = _mm_set1_pd(8.0), one = _mm_set1_pd(1.0);
+    const __m128d full = _mm_set1_pd(255.0), zero = _mm_setzero_pd(), sign = _mm_set1_pd(-0.0);
+    const auto pair = [](const float* q) {  // q[0], q[1] as doubles
+        return _mm_cvtps_pd(_mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(q))));
+    };
+    const auto shade_pair = [&](const float* up, const float* centre, const float* down, float* target) {
+        const __m128d nw = pair(up - 1), n = pair(up), ne = pair(up + 1);
+        const __m128d w = pair(centre - 1), e = pair(centre + 1);
+        const __m128d sw = pair(down - 1), s = pair(down), se = pair(down + 1);
+        const __m128d dz_dcol = _mm_div_pd(_mm_sub_pd(_mm_add_pd(_mm_add_pd(ne, _mm_mul_pd(two, e)), se),
+                                                      _mm_add_pd(_mm_add_pd(nw, _mm_mul_pd(two, w)), sw)),
+                                           eighth);
+        const __m128d dz_drow = _mm_div_pd(_mm_sub_pd(_mm_add_pd(_mm_add_pd(sw, _mm_mul_pd(two, s)), se),
+                                                      _mm_add_pd(_mm_add_pd(nw, _mm_mul_pd(two, n)), ne)),
+                                           eighth);
+        const __m128d zx = _mm_add_pd(_mm_mul_pd(va, dz_dcol), _mm_mul_pd(vb, dz_drow));
+        const __m128d zy = _mm_add_pd(_mm_mul_pd(vc, dz_dcol), _mm_mul_pd(vd, dz_drow));
+        const __m128d numerator =
+            _mm_add_pd(_mm_sub_pd(_mm_mul_pd(_mm_xor_pd(zx, sign), vlx), _mm_mul_pd(zy, vly)), vlz);
+        const __m128d norm = _mm_sqrt_pd(_mm_add_pd(_mm_add_pd(_mm_mul_pd(zx, zx), _mm_mul_pd(zy, zy)), one));
+        // max(lambert, 0) is lambert > 0 ? lambert : 0, as std::max(0.0, lambert) in `shade`.
+        const __m128d lit = _mm_mul_pd(full, _mm_max_pd(_mm_div_pd(numerator, norm), zero));
+        _mm_storel_pi(reinterpret_cast<__m64*>(target), _mm_cvtpd_ps(lit));
     };
     // Node (i, j) anywhere: a neighbour off the grid or without data takes the centre's height.
     const auto any_node = [&](int i, int j, float centre) {
@@ -74,15 +105,11 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
             if (inner_row && cols > 2 && !row_has_nodata[i - 1] && !row_has_nodata[i] && !row_has_nodata[i + 1]) {
                 const float* up = p - cols;
                 const float* down = p + cols;
-                for (int j = 1; j < cols - 1; ++j) {
-                    const double nw = up[j - 1], n = up[j], ne = up[j + 1], w = p[j - 1], e = p[j + 1];
-                    const double sw = down[j - 1], s = down[j], se = down[j + 1];
-                    const double dz_dcol = ((ne + 2 * e + se) - (nw + 2 * w + sw)) / 8.0;
-                    const double dz_drow = ((sw + 2 * s + se) - (nw + 2 * n + ne)) / 8.0;
-                    const double zx = a * dz_dcol + b * dz_drow;
-                    const double zy = c * dz_dcol + d * dz_drow;
-                    const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
-                    target[j] = static_cast<float>(255.0 * (lambert > 0.0 ? lambert : 0.0));
+                int j = 1;
+                for (; j + 1 < cols - 1; j += 2) shade_pair(up + j, p + j, down + j, target + j);
+                for (; j < cols - 1; ++j) {
+                    target[j] = shade(((up[j + 1] + 2.0 * p[j + 1] + down[j + 1]) - (up[j - 1] + 2.0 * p[j - 1] + down[j - 1])) / 8.0,
+                                      ((down[j - 1] + 2.0 * down[j] + down[j + 1]) - (up[j - 1] + 2.0 * up[j] + up[j + 1])) / 8.0);
                 }
                 target[0] = any_node(i, 0, p[0]);
                 target[cols - 1] = any_node(i, cols - 1, p[cols - 1]);
