@@ -1,5 +1,5 @@
 """Typed stub of perspective_relief._core, the C++ renderer."""
-from typing import Callable, List, Optional, Sequence, Tuple, TypedDict, Union
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -128,6 +128,7 @@ def render(
     frame_shape: Optional[Tuple[int, int]] = None,
     footprint_lattice: Optional[Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
                                       npt.NDArray[np.float64], npt.NDArray[np.float64]]] = None,
+    shade_light: Optional[Dict[str, float]] = None,
 ) -> RenderOutput: ...
 
 def levels_of_detail(*, camera: Camera, options: Options) -> int: ...

@@ -530,7 +530,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     shade_started = time.perf_counter()
     shade, shade_source = _shade(request, geometry, terrain, computed,
                                  _ShadeSource(hillshade, hillshade_band, hillshade_crs, light, request.light_altitude))
-    if geometry.level_plan is not None and shade is not None:
+    if geometry.level_plan is not None and shade is not None and not isinstance(shade, _ShadeLight):
         timings["shade"] = time.perf_counter() - shade_started
     core_started = time.perf_counter()
     raw = _core_render(request, geometry, terrain, shade, computed, report)
@@ -830,10 +830,18 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
         return _core.hillshade(terrain.heights, light_azimuth=source.light_azimuth,
                                light_altitude=source.light_altitude, dx_dcol=dx_dcol, dx_drow=dx_drow,
                                dy_dcol=dy_dcol, dy_drow=dy_drow), described
-    return [_core.hillshade(level_heights, light_azimuth=source.light_azimuth, light_altitude=source.light_altitude,
-                            dx_dcol=dx_dcol * (1 << k), dx_drow=dx_drow * (1 << k),
-                            dy_dcol=dy_dcol * (1 << k), dy_drow=dy_drow * (1 << k))
-            for k, level_heights in enumerate(terrain.heights)], described
+    # Levels read apart: the core computes each level's hillshade where the samples read it (the values
+    # _core.hillshade gives the level, bit for bit), so that no hillshade of every level is held.
+    return _ShadeLight(dict(light_azimuth=source.light_azimuth, light_altitude=source.light_altitude,
+                            dx_dcol=dx_dcol, dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)), described
+
+
+@dataclass(frozen=True)
+class _ShadeLight:
+    """A hillshade the core computes where it reads it: the light and level 0's cell vectors (_core.render's
+    shade_light)."""
+
+    light: dict
 
 
 def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shade, outputs, report) -> dict:
@@ -849,6 +857,9 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
         lattice = view_map.NodeLattice(request.frame, terrain.heights.shape,
                                        view_map.node_transform(request.info.geotransform, geometry.window))
         keywords["footprint_lattice"] = lattice.arrays()
+    if isinstance(shade, _ShadeLight):
+        keywords["shade_light"] = shade.light
+        shade = None
     with _core_errors():
         return _core.render(
             terrain.heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),

@@ -380,18 +380,52 @@ struct Wants {
 struct Terrain {
     bool apart = false;
     std::vector<py::array_t<float>> dem, shade;
+    std::vector<perspective::HillshadeOptions> shade_light;  // levels read apart, hillshade computed where read
     std::vector<int> origin_cols, origin_rows;
     int frame_rows = 0, frame_cols = 0;
 };
 
+// The light and level 0's cell vectors of `shade_light` (a dict as hillshade() takes them), for each of
+// `levels` levels: level k's cell vectors are 2^k times level 0's.
+std::vector<perspective::HillshadeOptions> shade_light_of(const py::dict& light, std::size_t levels) {
+    for (const auto& item : light) {
+        const std::string key = py::str(item.first);
+        if (key != "light_azimuth" && key != "light_altitude" && key != "dx_dcol" && key != "dx_drow" &&
+            key != "dy_dcol" && key != "dy_drow") {
+            throw py::value_error("shade_light: unknown key '" + key + "'");
+        }
+    }
+    const auto number = [&](const char* key) {
+        if (!light.contains(key)) throw py::value_error(std::string("shade_light needs '") + key + "'");
+        return light[key].cast<double>();
+    };
+    std::vector<perspective::HillshadeOptions> out;
+    for (std::size_t k = 0; k < levels; ++k) {
+        const double size = std::ldexp(1.0, static_cast<int>(k));
+        perspective::HillshadeOptions options;
+        options.light_azimuth = number("light_azimuth") * degrees;
+        options.light_altitude = number("light_altitude") * degrees;
+        options.dx_dcol = number("dx_dcol") * size;
+        options.dx_drow = number("dx_drow") * size;
+        options.dy_dcol = number("dy_dcol") * size;
+        options.dy_drow = number("dy_drow") * size;
+        out.push_back(options);
+    }
+    return out;
+}
+
 Terrain levels_of(const py::object& dem_object, const py::object& shade_object, const py::object& origins_object,
-                  const py::object& frame_shape_object, bool want_view) {
+                  const py::object& frame_shape_object, bool want_view, const py::object& shade_light_object) {
     Terrain terrain;
     terrain.apart = true;
     for (const py::handle item : dem_object) terrain.dem.push_back(checked<float>(item, "dem"));
     if (terrain.dem.empty()) throw py::value_error("dem must hold at least one level");
-    if (want_view) {
-        if (shade_object.is_none()) throw py::value_error("shade must hold a level for each level of dem");
+    if (want_view && shade_object.is_none() && !shade_light_object.is_none()) {
+        terrain.shade_light = shade_light_of(shade_light_object.cast<py::dict>(), terrain.dem.size());
+    } else if (want_view) {
+        if (shade_object.is_none()) {
+            throw py::value_error("shade must hold a level for each level of dem, or give shade_light");
+        }
         for (const py::handle item : shade_object) terrain.shade.push_back(checked<float>(item, "shade"));
         if (terrain.shade.size() != terrain.dem.size()) {
             throw py::value_error("shade must hold a level for each level of dem");
@@ -419,10 +453,11 @@ Terrain levels_of(const py::object& dem_object, const py::object& shade_object, 
 
 // dem (and shade) one array each, or, when dem is a list or tuple, levels read apart.
 Terrain terrain_of(const py::object& dem_object, const py::object& shade_object, const py::object& origins_object,
-                   const py::object& frame_shape_object, bool want_view) {
+                   const py::object& frame_shape_object, bool want_view, const py::object& shade_light_object) {
     if (py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object)) {
-        return levels_of(dem_object, shade_object, origins_object, frame_shape_object, want_view);
+        return levels_of(dem_object, shade_object, origins_object, frame_shape_object, want_view, shade_light_object);
     }
+    if (!shade_light_object.is_none()) throw py::value_error("shade_light needs levels read apart (dem a list)");
     Terrain terrain;
     terrain.dem.push_back(checked<float>(dem_object, "dem"));
     const auto shade = checked<float>(shade_object, "shade", !want_view);
@@ -556,7 +591,8 @@ perspective::Summary run(const Terrain& terrain, const perspective::FrameMap& ma
         const perspective::Pyramid shade_pyramid(shade_grids, terrain.origin_cols, terrain.origin_rows);
         py::gil_scoped_release release;
         return perspective::render_levels(dem_pyramid, shaded ? &shade_pyramid : nullptr, terrain.frame_cols,
-                                          terrain.frame_rows, map, camera, options, outputs, progress);
+                                          terrain.frame_rows, map, camera, options, outputs, progress,
+                                          terrain.shade_light.empty() ? nullptr : &terrain.shade_light);
     }
     const perspective::Grid dem_grid = grid_of(terrain.dem[0]);
     const perspective::Grid shade_grid = shaded ? grid_of(terrain.shade[0]) : perspective::Grid{};
@@ -605,10 +641,11 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                 const BoundCamera& camera, const perspective::Options& options, bool want_view,
                 bool want_distance, bool want_classes, bool want_profile, py::object progress,
                 const py::object& origins_object, const py::object& frame_shape_object,
-                const py::object& footprint_lattice_object) {
+                const py::object& footprint_lattice_object, const py::object& shade_light_object) {
     const bool want_footprint = !footprint_lattice_object.is_none();
     const Wants wants{want_view, want_distance, want_classes, want_profile || want_footprint};
-    const Terrain terrain = terrain_of(dem_object, shade_object, origins_object, frame_shape_object, want_view);
+    const Terrain terrain =
+        terrain_of(dem_object, shade_object, origins_object, frame_shape_object, want_view, shade_light_object);
     LatticeArrays lattice;
     if (want_footprint) {
         if (!want_classes) throw py::value_error("footprint_lattice needs want_classes (the classes tell sky from gaps)");
@@ -865,7 +902,7 @@ TypeError
     m.def("render", &render, "dem"_a, "shade"_a, "map_col"_a, "map_row"_a, "map_origin"_a, "map_step"_a,
           py::kw_only(), "camera"_a, "options"_a, "want_view"_a = true, "want_distance"_a = true,
           "want_classes"_a = true, "want_profile"_a = false, "progress"_a = py::none(), "origins"_a = py::none(),
-          "frame_shape"_a = py::none(), "footprint_lattice"_a = py::none(),
+          "frame_shape"_a = py::none(), "footprint_lattice"_a = py::none(), "shade_light"_a = py::none(),
           R"doc(Render a perspective view of a DEM from an observer at the frame origin.
 
 Parameters
@@ -907,6 +944,13 @@ footprint_lattice : tuple of numpy.ndarray, optional
     cells seen, see ``footprint``) from the rising skyline the march records,
     with the eye at ``ground_height`` + ``observer_height`` and the options'
     drop, reach and breaks. Needs ``want_classes`` and one DEM grid.
+shade_light : dict, optional
+    With levels read apart and ``shade`` None: the light (``light_azimuth``,
+    ``light_altitude``, degrees) and level 0's cell vectors (``dx_dcol``,
+    ``dx_drow``, ``dy_dcol``, ``dy_drow``), as ``hillshade`` takes them. Each
+    level's hillshade (its cell vectors 2^k times level 0's) is then computed
+    where the samples read it: the values ``hillshade`` gives that level, bit
+    for bit, without holding a hillshade of every level.
 
 Returns
 -------

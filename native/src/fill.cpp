@@ -9,7 +9,7 @@
 namespace perspective::internal {
 
 ColumnFill::ColumnFill(const Scene& scene, Tile& tile, const ColumnProjection& projection)
-    : outputs_(*scene.outputs), projection_(projection), shade_(scene.shade), breaks_(scene.options->breaks.data()),
+    : outputs_(*scene.outputs), projection_(projection), shade_(scene), breaks_(scene.options->breaks.data()),
       tile_(tile), rows_(scene.camera->image_height) {
     const Camera& camera = *scene.camera;
     const double top_angle = std::atan(0.5 * camera.image_height * camera.pixel_mm() / camera.focal_length_mm);

@@ -69,8 +69,8 @@ public:
             return;
         }
         const bool want_shade = view_column_ != nullptr;
-        const double far_shade = want_shade ? shade_of(*shade_, far) : 0.0;
-        const double near_shade = want_shade && near.valid ? shade_of(*shade_, near) : far_shade;
+        const double far_shade = want_shade ? shade_of(shade_, far) : 0.0;
+        const double near_shade = want_shade && near.valid ? shade_of(shade_, near) : far_shade;
         const double span = near.row - far.row;
         Ramp ramp;
         ramp.near_row = near.row - 0.5;
@@ -191,7 +191,7 @@ private:
 
     const Outputs& outputs_;
     const ColumnProjection& projection_;
-    const Pyramid* shade_;
+    const ShadeSource shade_;
     const double* breaks_;
     Tile& tile_;
     int rows_ = 0;

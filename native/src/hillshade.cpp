@@ -11,6 +11,7 @@
 
 #include <emmintrin.h>
 
+#include "hillshade.hpp"
 #include "row_bands.hpp"
 #include "validate.hpp"
 
@@ -24,19 +25,10 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
     const double det = options.dx_dcol * options.dy_drow - options.dx_drow * options.dy_dcol;
     require(std::isfinite(det) && det != 0.0, "hillshade: the grid's cell vectors must not be parallel");
     // (dz/dcol, dz/drow) = J^T (dz/dx, dz/dy), so (dz/dx, dz/dy) = J^-T (dz/dcol, dz/drow).
-    const double a = options.dy_drow / det, b = -options.dy_dcol / det;
-    const double c = -options.dx_drow / det, d = options.dx_dcol / det;
-    const double lx = std::sin(options.light_azimuth) * std::cos(options.light_altitude);
-    const double ly = std::cos(options.light_azimuth) * std::cos(options.light_altitude);
-    const double lz = std::sin(options.light_altitude);
+    const internal::HillshadeModel model(options);
+    const double a = model.a, b = model.b, c = model.c, d = model.d, lx = model.lx, ly = model.ly, lz = model.lz;
     const int rows = dem.rows, cols = dem.cols;
-    // Lambert's shade from the gradient along the grid, per unit of node spacing.
-    const auto shade = [&](double dz_dcol, double dz_drow) {
-        const double zx = a * dz_dcol + b * dz_drow;
-        const double zy = c * dz_dcol + d * dz_drow;
-        const double lambert = (-zx * lx - zy * ly + lz) / std::sqrt(zx * zx + zy * zy + 1.0);
-        return static_cast<float>(255.0 * (lambert > 0.0 ? lambert : 0.0));
-    };
+    const auto shade = [&](double dz_dcol, double dz_drow) { return model.shade(dz_dcol, dz_drow); };
     // `shade` at two neighbouring inner nodes at once (up, centre and down point at the first node's
     // column in the rows above, at and below it), in SSE2: the same operations in the same order, each
     // correctly rounded, so the same values bit for bit.
@@ -66,18 +58,6 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
         const __m128d lit = _mm_mul_pd(full, _mm_max_pd(_mm_div_pd(numerator, norm), zero));
         _mm_storel_pi(reinterpret_cast<__m64*>(target), _mm_cvtpd_ps(lit));
     };
-    // Node (i, j) anywhere: a neighbour off the grid or without data takes the centre's height.
-    const auto any_node = [&](int i, int j, float centre) {
-        auto z = [&](int di, int dj) {
-            const int ii = std::clamp(i + di, 0, rows - 1);
-            const int jj = std::clamp(j + dj, 0, cols - 1);
-            const float v = dem.at(ii, jj);
-            return std::isnan(v) ? static_cast<double>(centre) : static_cast<double>(v);
-        };
-        // Horn's weights over the 3 x 3 neighbourhood.
-        return shade(((z(-1, 1) + 2 * z(0, 1) + z(1, 1)) - (z(-1, -1) + 2 * z(0, -1) + z(1, -1))) / 8.0,
-                     ((z(1, -1) + 2 * z(1, 0) + z(1, 1)) - (z(-1, -1) + 2 * z(-1, 0) + z(-1, 1))) / 8.0);
-    };
     // Whether row i holds a node without data: a row whose neighbourhood has none takes the
     // branch-free loop below, which the compiler turns into vector code.
     std::vector<char> row_has_nodata(static_cast<std::size_t>(rows), 0);
@@ -96,7 +76,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
     });
     // Rows [first, last): each node is independent of the others, so bands of rows go to every core.
     // An inner node whose 8 neighbours all have data takes them as they are (the same sums as
-    // any_node's, without its clamps and tests); the others go through any_node.
+    // HillshadeModel::at's, without its clamps and tests); the others go through it.
     const auto shade_rows = [&](int first, int last) {
         for (int i = first; i < last; ++i) {
             const float* p = dem.data + static_cast<std::size_t>(i) * cols;
@@ -111,8 +91,8 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
                     target[j] = shade(((up[j + 1] + 2.0 * p[j + 1] + down[j + 1]) - (up[j - 1] + 2.0 * p[j - 1] + down[j - 1])) / 8.0,
                                       ((down[j - 1] + 2.0 * down[j] + down[j + 1]) - (up[j - 1] + 2.0 * up[j] + up[j + 1])) / 8.0);
                 }
-                target[0] = any_node(i, 0, p[0]);
-                target[cols - 1] = any_node(i, cols - 1, p[cols - 1]);
+                target[0] = model.at(dem, i, 0);
+                target[cols - 1] = model.at(dem, i, cols - 1);
                 continue;
             }
             for (int j = 0; j < cols; ++j) {
@@ -132,7 +112,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
                         continue;
                     }
                 }
-                target[j] = any_node(i, j, centre);
+                target[j] = model.at(dem, i, j);  // a neighbour off the grid or without data: the centre's height
             }
         }
     };

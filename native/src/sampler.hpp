@@ -16,6 +16,7 @@
 #include "column_path.hpp"
 #include "projection.hpp"
 #include "scene.hpp"
+#include "shade_source.hpp"
 
 namespace perspective::internal {
 
@@ -36,8 +37,8 @@ struct TerrainSample {
 inline double shade_value(double v) { return std::isnan(v) ? 0.0 : std::clamp(v, 0.0, 255.0); }
 
 // The sample's brightness from the hillshade's levels, read once.
-inline double shade_of(const Pyramid& shade, TerrainSample& s) {
-    if (s.shade < 0.0) s.shade = shade_value(bilinear(shade.level(s.level), s.level_col, s.level_row));
+inline double shade_of(const ShadeSource& shade, TerrainSample& s) {
+    if (s.shade < 0.0) s.shade = shade_value(shade.read(s.level, s.level_col, s.level_row));
     return s.shade;
 }
 
@@ -46,7 +47,7 @@ public:
     Sampler(const Scene& scene, const ColumnPath& path, const ColumnProjection& projection, const ColumnBound& bound,
             const LevelExtent& extent)
         : scene_(scene), schedule_(*scene.schedule), dem_(*scene.dem), path_(path), projection_(projection),
-          bound_(bound), extent_(extent) {}
+          bound_(bound), extent_(extent), shade_(scene) {}
 
     // Samples the terrain at `count` steps of the schedule into `out`. With Shades, a sample that can
     // still fill a row (at or above `fills_below`, half a row over the horizon when it is read: the
@@ -58,7 +59,7 @@ public:
         samples_ += count;
         // The loop's constants in locals: the stores into `out` could otherwise alias the members.
         const double eye = scene_.eye, half_height = projection_.half_height, scale = projection_.scale;
-        const Pyramid* const shade = Shades ? scene_.shade : nullptr;
+        const bool shade = Shades && shade_.available();
         const double* const bounds = bound_.rows.data();
         const double* const knot_col = path_.col.data();
         const double* const knot_row = path_.row.data();
@@ -97,7 +98,7 @@ public:
                     s.valid = true;
                     if constexpr (Shades) {
                         if (shade && !(row > fills_below)) {
-                            s.shade = shade_value(bilinear_cell(shade->level(k).data + node, grid.cols, a, b));
+                            s.shade = shade_value(shade_.cell(k, i, j, a, b));
                         }
                     }
                     continue;
@@ -157,6 +158,7 @@ private:
     const ColumnProjection& projection_;
     const ColumnBound& bound_;
     const LevelExtent& extent_;
+    const ShadeSource shade_;
     double samples_ = 0.0;
 };
 

@@ -9,9 +9,15 @@
 
 namespace perspective::internal {
 
+struct HillshadeModel;
+
 struct Scene {
     const Pyramid* dem = nullptr;          // mean levels of the DEM
     const Pyramid* shade = nullptr;        // mean levels of the hillshade, or null when no view is wanted
+    // Where the levels are read apart and the hillshade is computed: one model a level of `dem`, each
+    // computing the hillshade of that level's grid at the nodes a read takes (shade_source.hpp); null
+    // where `shade` is given or no view is wanted.
+    const HillshadeModel* shade_models = nullptr;
     const Pyramid* max_heights = nullptr;  // max levels of the DEM, or null with neither early exit nor crest refinement
     // Where the levels are read apart: the max levels of each level's own grid, whose level 0 is that
     // grid (dem->level(k), at its origin), bounding only the bilinear reads of level k inside it; all

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "column_renderer.hpp"
+#include "hillshade.hpp"
 #include "row_bands.hpp"
 #include "schedule.hpp"
 #include "scene.hpp"
@@ -290,18 +291,31 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
 
 
 Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, int frame_rows, const FrameMap& map,
-                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress) {
+                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress,
+                      const std::vector<HillshadeOptions>* shade_light) {
     require(dem.levels() >= 1, "dem: needs at least one level");
-    validate(dem.level(0), shade ? shade->level(0) : Grid{}, map, camera, options, outputs);
+    // A hillshade computed where it is read has the DEM's grid: level 0 stands in for its shape.
+    const Grid shade0 = shade ? shade->level(0) : shade_light ? dem.level(0) : Grid{};
+    validate(dem.level(0), shade0, map, camera, options, outputs);
     require(dem.levels() <= max_levels, "dem: too many levels of detail");
     require(frame_cols >= 1 && frame_rows >= 1, "dem: the frame needs at least one cell");
     for (int k = 0; k < dem.levels(); ++k) {
         const Grid& grid = dem.level(k);
         require(grid.data != nullptr && grid.rows >= 1 && grid.cols >= 1, "dem: every level needs at least one cell");
-        if (outputs.view) {
-            require(shade && shade->levels() == dem.levels() && shade->level(k).rows == grid.rows &&
+        if (outputs.view && shade != nullptr) {
+            require(shade->levels() == dem.levels() && shade->level(k).rows == grid.rows &&
                         shade->level(k).cols == grid.cols,
                     "shade: every level of the hillshade must have the shape of the DEM's");
+        }
+    }
+    std::vector<internal::HillshadeModel> shade_models;
+    if (outputs.view && shade == nullptr) {
+        require(shade_light != nullptr && static_cast<int>(shade_light->size()) == dem.levels(),
+                "shade: give the hillshade of every level, or the light and the cell vectors of every level");
+        for (const HillshadeOptions& light : *shade_light) {
+            const double det = light.dx_dcol * light.dy_drow - light.dx_drow * light.dy_dcol;
+            require(std::isfinite(det) && det != 0.0, "shade: a level's cell vectors must not be parallel");
+            shade_models.emplace_back(light);
         }
     }
     const double ground = observer_ground(dem.level(0), map, dem.origin_col(0), dem.origin_row(0), frame_cols, frame_rows);
@@ -340,6 +354,7 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
     scene.schedule = &schedule;
     scene.dem = &dem;
     scene.shade = outputs.view ? shade : nullptr;
+    scene.shade_models = outputs.view && shade == nullptr ? shade_models.data() : nullptr;
     return render_scene(scene, ground, camera, options, outputs, progress);
 }
 

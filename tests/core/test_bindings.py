@@ -386,3 +386,46 @@ def test_the_profile_of_one_render_is_its_own_after_another_and_inside_another()
     for key in ("offsets", "distance", "tangent"):
         np.testing.assert_array_equal(after["profile"][key], inside[0]["profile"][key])
     np.testing.assert_array_equal(after["footprint"], inside[0]["footprint"])
+
+
+LIGHT = dict(light_azimuth=315.0, light_altitude=45.0, dx_dcol=10.0, dx_drow=0.0, dy_dcol=0.0, dy_drow=-10.0)
+
+
+def test_a_hillshade_computed_where_read_needs_levels_and_its_six_numbers():
+    col, row, origin, step = frame_map()
+    camera, options = objects()
+    one_grid = dict(camera=camera, options=options, shade_light=LIGHT)
+    with pytest.raises(ValueError, match="shade_light needs levels read apart"):
+        _core.render(flat(), None, col, row, origin, step, **one_grid)
+    levels = dict(camera=camera, options=options, origins=[(0, 0)], frame_shape=(101, 101))
+    with pytest.raises(ValueError, match="shade_light needs 'dy_drow'"):
+        _core.render([flat()], None, col, row, origin, step, shade_light={k: v for k, v in LIGHT.items()
+                                                                            if k != "dy_drow"}, **levels)
+    with pytest.raises(ValueError, match="shade_light: unknown key 'azimuth'"):
+        _core.render([flat()], None, col, row, origin, step, shade_light=dict(LIGHT, azimuth=1.0), **levels)
+    with pytest.raises(ValueError, match="or give shade_light"):
+        _core.render([flat()], None, col, row, origin, step, **levels)
+
+
+def test_a_hillshade_computed_where_read_is_the_hillshade_given_bit_for_bit():
+    """Levels read apart: the view with each level's hillshade computed where the samples read it is the
+    view with the hillshade of every level given (_core.hillshade, cell vectors 2^k times level 0's)."""
+    n = 301  # 3 km a side, at 10 m: hills, and a hole of nodata in view
+    rows, cols = np.mgrid[0:n, 0:n]
+    z = (40.0 + 25.0 * np.sin(cols / 9.0) * np.cos(rows / 7.0) + 0.05 * (n - rows) * 10.0).astype(np.float32)
+    z[70:90, 160:185] = np.nan  # its neighbours take the centre's height, as hillshade does
+    level1 = np.ascontiguousarray(0.25 * (z[0:300:2, 0:300:2] + z[1:301:2, 0:300:2] + z[0:300:2, 1:301:2]
+                                          + z[1:301:2, 1:301:2]), dtype=np.float32)
+    col, row, origin, step = frame_map(half=150, extent=2000.0)
+    camera, options = objects(azimuth=20.0, reach=1400.0, lod_pixels=6.0, image_width=360, image_height=240)  # level 1 from 1133 m
+    assert _core.levels_of_detail(camera=camera, options=options) == 2
+    levels = dict(camera=camera, options=options, origins=[(0, 0), (0, 0)], frame_shape=(n, n))
+    shade = [_core.hillshade(grid, **{k: v * (1 << level) if k.startswith("d") else v for k, v in LIGHT.items()})
+             for level, grid in enumerate((z, level1))]
+    given = _core.render([z, level1], shade, col, row, origin, step, **levels)
+    computed = _core.render([z, level1], None, col, row, origin, step, shade_light=LIGHT, **levels)
+    assert (given["classes"] > 0).mean() > 0.2 and (given["classes"] == _core.GAP_CLASS).any()
+    far = given["distance"] > 1134.0  # read from level 1
+    assert far.sum() > 100 and len(np.unique(given["view"][far] // 16)) >= 4  # in view, in four shades or more
+    for name in ("view", "classes", "distance", "mask", "skyline"):
+        np.testing.assert_array_equal(computed[name], given[name], err_msg=name)

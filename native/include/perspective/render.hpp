@@ -120,16 +120,22 @@ public:
 Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Camera& camera,
                const Options& options, const Outputs& outputs, Progress& progress);
 
+struct HillshadeOptions;
+
 // Renders from levels of detail read apart (each over the part of the frame where it is read,
 // see Pyramid's constructor from levels), instead of levels built from one DEM grid: `dem`
 // holds the mean levels of the heights, `shade` (null when no view is wanted) the hillshade on
 // the same grids, and the frame, which `map` locates, is frame_cols x frame_rows level-0 nodes.
+// Or, with a view, `shade` null and `shade_light` one HillshadeOptions a level (the light, and
+// that level's cell vectors): the hillshade of each level is then computed where the samples read
+// it, the values hillshade() gives that level's grid, without holding them.
 // Level k is read from level_start(k) on, as in render; it must have as many levels as render
 // would build (levels_within_reach). The max levels, which the shortcuts that need an upper bound
-// of the terrain take (skipping hidden stretches, early exit, the crest tests), are built from level 0
-// alone and bound only its reads: beyond level 0's grid and reads, the shortcuts are off.
+// of the terrain take (skipping hidden stretches, early exit, the crest tests), are built from each
+// level's own grid and bound that level's reads.
 Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, int frame_rows, const FrameMap& map,
-                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress);
+                      const Camera& camera, const Options& options, const Outputs& outputs, Progress& progress,
+                      const std::vector<HillshadeOptions>* shade_light = nullptr);
 
 // The levels of detail render builds and reads for `camera` and `options`.
 int levels_of_detail(const Options& options, const Camera& camera);
