@@ -47,23 +47,7 @@ public:
             const int j = static_cast<int>(col), i = static_cast<int>(row);
             return cell(k, i, j, col - j, row - i);
         }
-        // bilinear_edge's operations.
-        if (!(col >= -0.5 && row >= -0.5 && col <= grid.cols - 0.5 && row <= grid.rows - 0.5)) return NAN;
-        const double c = std::clamp(col, 0.0, grid.cols - 1.0);
-        const double r = std::clamp(row, 0.0, grid.rows - 1.0);
-        int j = static_cast<int>(c);
-        int i = static_cast<int>(r);
-        if (j > grid.cols - 2) j = grid.cols > 1 ? grid.cols - 2 : 0;
-        if (i > grid.rows - 2) i = grid.rows > 1 ? grid.rows - 2 : 0;
-        const double a = c - j;
-        const double b = r - i;
-        const int j1 = grid.cols > 1 ? j + 1 : j;
-        const int i1 = grid.rows > 1 ? i + 1 : i;
-        const double z00 = node(k, i, j);
-        const double z01 = node(k, i, j1);
-        const double z10 = node(k, i1, j);
-        const double z11 = node(k, i1, j1);
-        return (1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11;
+        return bilinear_edge_of(grid.rows, grid.cols, col, row, [this, k](int i, int j) { return node(k, i, j); });
     }
 
 private:

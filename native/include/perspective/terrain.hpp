@@ -24,25 +24,31 @@ struct Grid {
 // Points within half a cell outside the outer nodes read the edge (the raster
 // covers its whole pixel extent). Returns NaN outside, or when a node is nodata.
 // In double precision: a float32 result would round heights to a few millimetres.
-inline double bilinear_edge(const Grid& grid, double col, double row) {
-    if (!(col >= -0.5 && row >= -0.5 && col <= grid.cols - 0.5 && row <= grid.rows - 0.5)) {
+// bilinear_edge over a rows x cols lattice whose node (i, j) is node(i, j).
+template <class Node>
+double bilinear_edge_of(int rows, int cols, double col, double row, const Node& node) {
+    if (!(col >= -0.5 && row >= -0.5 && col <= cols - 0.5 && row <= rows - 0.5)) {
         return NAN;
     }
-    const double c = std::clamp(col, 0.0, grid.cols - 1.0);  // not fmin/fmax: those are library calls
-    const double r = std::clamp(row, 0.0, grid.rows - 1.0);
+    const double c = std::clamp(col, 0.0, cols - 1.0);  // not fmin/fmax: those are library calls
+    const double r = std::clamp(row, 0.0, rows - 1.0);
     int j = static_cast<int>(c);
     int i = static_cast<int>(r);
-    if (j > grid.cols - 2) j = grid.cols > 1 ? grid.cols - 2 : 0;
-    if (i > grid.rows - 2) i = grid.rows > 1 ? grid.rows - 2 : 0;
+    if (j > cols - 2) j = cols > 1 ? cols - 2 : 0;
+    if (i > rows - 2) i = rows > 1 ? rows - 2 : 0;
     const double a = c - j;
     const double b = r - i;
-    const int j1 = grid.cols > 1 ? j + 1 : j;
-    const int i1 = grid.rows > 1 ? i + 1 : i;
-    const double z00 = grid.at(i, j);
-    const double z01 = grid.at(i, j1);
-    const double z10 = grid.at(i1, j);
-    const double z11 = grid.at(i1, j1);
+    const int j1 = cols > 1 ? j + 1 : j;
+    const int i1 = rows > 1 ? i + 1 : i;
+    const double z00 = node(i, j);
+    const double z01 = node(i, j1);
+    const double z10 = node(i1, j);
+    const double z11 = node(i1, j1);
     return (1 - a) * (1 - b) * z00 + a * (1 - b) * z01 + (1 - a) * b * z10 + a * b * z11;
+}
+
+inline double bilinear_edge(const Grid& grid, double col, double row) {
+    return bilinear_edge_of(grid.rows, grid.cols, col, row, [&grid](int i, int j) { return grid.at(i, j); });
 }
 
 // The bilinear formula over the cell whose first node is p[0] (the others p[1],
