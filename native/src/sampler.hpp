@@ -59,7 +59,8 @@ public:
         samples_ += count;
         // The loop's constants in locals: the stores into `out` could otherwise alias the members.
         const double eye = scene_.eye, half_height = projection_.half_height, scale = projection_.scale;
-        const bool shade = Shades && shade_.available();
+        const Pyramid* const shade_levels = Shades ? scene_.shade : nullptr;  // given, or computed where read:
+        const bool shade_computed = Shades && scene_.shade_models != nullptr;
         const double* const bounds = bound_.rows.data();
         const double* const knot_col = path_.col.data();
         const double* const knot_row = path_.row.data();
@@ -97,8 +98,12 @@ public:
                     s.row = row;
                     s.valid = true;
                     if constexpr (Shades) {
-                        if (shade && !(row > fills_below)) {
-                            s.shade = shade_value(shade_.cell(k, i, j, a, b));
+                        if (!(row > fills_below)) {
+                            if (shade_levels) {
+                                s.shade = shade_value(bilinear_cell(shade_levels->level(k).data + node, grid.cols, a, b));
+                            } else if (shade_computed) {
+                                s.shade = shade_value(shade_.cell(k, i, j, a, b));
+                            }
                         }
                     }
                     continue;
