@@ -10,6 +10,12 @@ needs_address_space_limit = pytest.mark.skipif(
     reason="AddressSanitizer's shadow memory cannot run under a limit on the address space")
 
 
+# AddressSanitizer's redzones and quarantine double a render's peak: a measured peak means nothing there.
+measures_peak_memory = pytest.mark.skipif(
+    "libasan" in os.environ.get("LD_PRELOAD", ""),
+    reason="AddressSanitizer's redzones and quarantine inflate the peak memory measured")
+
+
 def rss():
     """Resident set size of this process now, bytes (VmRSS in /proc/self/status)."""
     with open("/proc/self/status") as status:

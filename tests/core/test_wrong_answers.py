@@ -17,7 +17,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from perspective_relief import api, outputs, raster_io
-from tests.memory import needs_address_space_limit
+from tests.memory import measures_peak_memory, needs_address_space_limit
 from tests.rasters import write_geotiff
 
 PLUGIN_DIR = os.path.dirname(os.path.dirname(pr.__file__))
@@ -459,6 +459,7 @@ def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path
                      r"use a coarser DEM", child.stdout), child.stdout
 
 
+@measures_peak_memory
 @pytest.mark.parametrize("hole", [False, True], ids=["no nodata", "nodata"])
 def test_the_window_memory_estimate_holds_the_measured_peak(tmp_path, hole):
     # With nodata as without: the max levels count nodata as the highest known height as they are
