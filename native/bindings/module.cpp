@@ -397,7 +397,11 @@ std::vector<perspective::HillshadeOptions> shade_light_of(const py::dict& light,
     }
     const auto number = [&](const char* key) {
         if (!light.contains(key)) throw py::value_error(std::string("shade_light needs '") + key + "'");
-        return light[key].cast<double>();
+        try {
+            return light[key].cast<double>();
+        } catch (const py::cast_error&) {
+            throw py::value_error(std::string("shade_light: '") + key + "' must be a number");
+        }
     };
     std::vector<perspective::HillshadeOptions> out;
     for (std::size_t k = 0; k < levels; ++k) {
@@ -420,8 +424,11 @@ Terrain levels_of(const py::object& dem_object, const py::object& shade_object, 
     terrain.apart = true;
     for (const py::handle item : dem_object) terrain.dem.push_back(checked<float>(item, "dem"));
     if (terrain.dem.empty()) throw py::value_error("dem must hold at least one level");
-    if (want_view && shade_object.is_none() && !shade_light_object.is_none()) {
-        terrain.shade_light = shade_light_of(shade_light_object.cast<py::dict>(), terrain.dem.size());
+    if (!shade_light_object.is_none()) {
+        if (!py::isinstance<py::dict>(shade_light_object)) throw py::value_error("shade_light must be a dict");
+        if (!shade_object.is_none()) throw py::value_error("give shade or shade_light, not both");
+        const auto light = shade_light_of(shade_light_object.cast<py::dict>(), terrain.dem.size());
+        if (want_view) terrain.shade_light = light;
     } else if (want_view) {
         if (shade_object.is_none()) {
             throw py::value_error("shade must hold a level for each level of dem, or give shade_light");

@@ -66,8 +66,8 @@ public:
 
     // The highest value of level `k` of max levels `levels` over its nodes (j0..j1, i0..i1), as far as
     // they lie on the level; -inf when none does. Level 0 is the DEM's grid itself, whose nodata
-    // (non-finite) nodes count as `nodata_height` (the levels above were built so, see Pyramid); the
-    // DEM has none where that is NaN.
+    // (NaN) nodes count as `nodata_height` (the levels above were built so, see Pyramid); the DEM has
+    // none where that is NaN.
     static double top_of_nodes(const Pyramid& levels, int k, int j0, int j1, int i0, int i1, float nodata_height) {
         const Grid& grid = levels.level(k);
         j0 = std::max(j0, 0);
@@ -78,7 +78,7 @@ public:
         for (int i = i0; i <= i1; ++i) {
             for (int j = j0; j <= j1; ++j) {
                 const float z = grid.at(i, j);
-                top = std::max(top, static_cast<double>(k > 0 || z - z == 0.0f ? z : nodata_height));
+                top = std::max(top, static_cast<double>(k > 0 || !std::isnan(z) ? z : nodata_height));
             }
         }
         return top;

@@ -2,6 +2,7 @@
 #include "perspective/terrain.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace perspective {
@@ -22,11 +23,12 @@ float combine(float a, float b, float c, float d) {
     }
 }
 
-// The maximum of four nodes, a nodata (non-finite) one counting as `nodata_height`.
+// The maximum of four nodes, a nodata (NaN) one counting as `nodata_height`; an infinite height
+// stays what it is, as the sampler reads it.
 inline float max_filled(float a, float b, float c, float d, float nodata_height) {
     float v = -std::numeric_limits<float>::infinity();
     for (float x : {a, b, c, d}) {
-        if (!(x - x == 0.0f)) x = nodata_height;  // x - x is NaN for a NaN or an infinite x
+        if (std::isnan(x)) x = nodata_height;
         if (x > v) v = x;
     }
     return v;

@@ -324,14 +324,14 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
     // read of level k never exceeds the highest of its nodes), for the shortcuts that need an upper
     // bound of the terrain (skips of hidden stretches, early exit, the crest tests). With nodata,
     // the highest known height is taken over all levels, and stands in for nodata in the max levels.
-    // The levels are scanned, then their max levels built, a level at a time on every core.
+    // The levels are scanned, then their max levels built, a level at a time on the render's threads.
     const int count = dem.levels();
     std::vector<HeightScan> scans(static_cast<std::size_t>(count));
     internal::in_row_bands(count, 1, [&] {
         return [&](int first, int last) {
             for (int k = first; k < last; ++k) scans[k].add(dem.level(k));
         };
-    });
+    }, options.threads);
     HeightScan scan;
     for (const HeightScan& level_scan : scans) scan.merge(level_scan);
     DistanceSchedule schedule(options, camera, map, dem.levels());
@@ -348,7 +348,7 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
                     level_max[k] = max_levels_of(dem.level(k), scan);
                 }
             };
-        });
+        }, options.threads);
         for (int k = 0; k < count; ++k) scene.level_max[k] = &level_max[k];
     }
     scene.schedule = &schedule;

@@ -3,6 +3,8 @@
 #include <atomic>
 #include <mutex>
 #include <set>
+#include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -51,4 +53,36 @@ TEST(row_bands_keep_a_body_state_between_its_bands) {
         return Body{&total};
     });
     CHECK(total.load() == 50);
+}
+
+// A body that throws (as a std::bad_alloc would) on band 3 of 40: the exception reaches the caller
+// once every thread is joined, and the bands not yet begun are left undone.
+TEST(row_bands_rethrow_a_bodys_exception_after_joining) {
+    std::atomic<int> done{0};
+    bool thrown = false;
+    try {
+        in_row_bands(40, 1, [&] {
+            return [&](int first, int) {
+                if (first == 3) throw std::runtime_error("band 3");
+                done.fetch_add(1);
+            };
+        });
+    } catch (const std::runtime_error& error) {
+        thrown = std::string(error.what()) == "band 3";
+    }
+    CHECK(thrown);
+    CHECK(done.load() < 40);
+}
+
+// threads = 1: every band on the calling thread.
+TEST(row_bands_take_the_threads_asked_for) {
+    std::set<std::thread::id> threads;
+    std::mutex mutex;
+    in_row_bands(100, 1, [&] {
+        return [&](int, int) {
+            const std::lock_guard<std::mutex> lock(mutex);
+            threads.insert(std::this_thread::get_id());
+        };
+    }, 1);
+    CHECK(threads.size() == 1 && *threads.begin() == std::this_thread::get_id());
 }

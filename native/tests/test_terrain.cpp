@@ -225,4 +225,7 @@ TEST(pyramid_max_counts_nodata_as_the_height_given) {
     CHECK(eight.levels() == Pyramid(Grid{larger.data(), 8, 8}, Reduce::Max, 8).levels());
     CHECK_NEAR(eight.level(eight.levels() - 1).at(0, 0), 99.0, 0.0);
     CHECK(Pyramid(base, 99.0f, 1).levels() == 1);
+    // An infinite height is a height (the sampler reads it so), not nodata: its block's top is +inf.
+    values[10] = std::numeric_limits<float>::infinity();
+    CHECK(Pyramid(base, 99.0f, 8).level(1).at(1, 1) == std::numeric_limits<float>::infinity());
 }

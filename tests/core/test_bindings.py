@@ -405,6 +405,13 @@ def test_a_hillshade_computed_where_read_needs_levels_and_its_six_numbers():
         _core.render([flat()], None, col, row, origin, step, shade_light=dict(LIGHT, azimuth=1.0), **levels)
     with pytest.raises(ValueError, match="or give shade_light"):
         _core.render([flat()], None, col, row, origin, step, **levels)
+    with pytest.raises(ValueError, match="give shade or shade_light, not both"):
+        _core.render([flat()], [flat()], col, row, origin, step, shade_light=LIGHT, **levels)
+    with pytest.raises(ValueError, match="'light_altitude' must be a number"):
+        _core.render([flat()], None, col, row, origin, step, shade_light=dict(LIGHT, light_altitude="high"),
+                     **levels)
+    with pytest.raises(ValueError, match="shade_light must be a dict"):
+        _core.render([flat()], None, col, row, origin, step, shade_light=[1.0], **levels)
 
 
 def test_a_hillshade_computed_where_read_is_the_hillshade_given_bit_for_bit():

@@ -482,6 +482,50 @@ def test_the_window_memory_estimate_holds_the_measured_peak(tmp_path, hole):
     assert 0.2 * float(estimate) < float(peak) <= float(estimate)
 
 
+LEVELS_CHILD = textwrap.dedent("""
+    import resource, sys
+    sys.path.insert(0, {plugin_dir!r})
+    import numpy as np
+    from perspective_relief import _core
+    n, half, cell = 4001, 2000, 10.0
+    z = np.zeros((n, n), np.float32)
+    z[5, 5] = np.nan  # nodata: the max levels count it as the highest height as they are built
+    step = 500.0
+    xs = np.arange(-40000.0, 40000.0 + step, step)
+    x, y = np.meshgrid(xs, xs)
+    col, row = np.ascontiguousarray(x / cell + half), np.ascontiguousarray(half - y / cell)
+    del x, y
+    camera = _core.Camera(image_width=8, image_height=4, azimuth=0.0)
+    options = _core.Options(reach=15000.0, cell_size=cell, breaks=[100.0 * (k + 1) for k in range(15)],
+                            lod_pixels=1000.0)
+    count = _core.levels_of_detail(camera=camera, options=options)
+    dem = [z] + [np.zeros((max(4, n >> k), max(4, n >> k)), np.float32) for k in range(1, count)]
+    with open("/proc/self/status") as status:  # the address space in use, and {extra} bytes more
+        used = next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmSize:"))
+    resource.setrlimit(resource.RLIMIT_AS, (used + {extra}, resource.RLIM_INFINITY))
+    try:
+        _core.render(dem, None, col, row, (xs[0], xs[0]), step, camera=camera, options=options,
+                     origins=[(0, 0)] * count, frame_shape=(n, n), want_view=False)
+    except MemoryError:
+        print("MemoryError")
+    else:
+        print("rendered")
+""")
+
+
+@needs_address_space_limit
+def test_memory_running_out_while_the_levels_max_levels_are_built_is_a_memory_error():
+    """The levels read apart are scanned and their max levels built on every core: memory running out
+    on any thread is a MemoryError in Python, never an abort of the process (QGIS's)."""
+    outcomes = set()
+    for megabytes in (0, 5, 10, 15, 20, 25, 30, 40, 60, 100):  # address space beyond what the inputs hold
+        code = LEVELS_CHILD.format(plugin_dir=PLUGIN_DIR, extra=megabytes << 20)
+        child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert child.returncode == 0, (megabytes, child.returncode, child.stderr[-1500:])
+        outcomes.add(child.stdout.strip())
+    assert outcomes == {"MemoryError", "rendered"}, outcomes
+
+
 def test_saving_a_view_with_gaps_makes_no_copy_of_its_mask(tmp_path):
     z = hills()
     z[: N // 2 - 20, :] = np.nan

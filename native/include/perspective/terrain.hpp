@@ -124,9 +124,9 @@ public:
     // Builds levels from `base` (held by reference as level 0) until a level
     // would have fewer than 2 rows or columns, or `max_levels` are built.
     Pyramid(const Grid& base, Reduce reduce, int max_levels);
-    // Max levels in which a nodata (non-finite) node of `base` counts as `nodata_height`: the levels
-    // above `base` are those of a copy of it with its nodata filled so, without the copy. Level 0 is
-    // `base` itself, nodata and all, so a reader of level 0 makes the same substitution.
+    // Max levels in which a nodata (NaN) node of `base` counts as `nodata_height`: the levels above
+    // `base` are those of a copy of it with its nodata filled so, without the copy. Level 0 is `base`
+    // itself, nodata and all, so a reader of level 0 makes the same substitution.
     Pyramid(const Grid& base, float nodata_height, int max_levels);
     // Holds given levels (by reference): level k's grid covers the nodes of the full
     // level k from node (origin_rows[k], origin_cols[k]) on, so its node (i, j) stands at
