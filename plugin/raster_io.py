@@ -171,8 +171,8 @@ def _malloc_trim():
 
 def release_freed_memory(cells_read: int) -> None:
     """After a read of at least TRIM_AFTER_CELLS cells, whose dataset the caller has closed, hand the
-    memory freed back to the system: GDAL's decoded blocks (freed when the dataset closes) and numpy's
-    temporaries are tens of MB that glibc keeps in its heap, which the render's own large arrays,
+    memory freed back to the system: GDAL's decoded blocks (dropped strip by strip, see read_into) and
+    numpy's temporaries are tens of MB that glibc keeps in its heap, which the render's own large arrays,
     mapped afresh, never reuse, so they would add to the peak. glibc's malloc_trim(0) returns them
     (as Dask's workers do); elsewhere, or after a small read, this does nothing."""
     trim = _malloc_trim()

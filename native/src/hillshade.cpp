@@ -22,14 +22,13 @@ using internal::require;
 void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
     require(dem.data != nullptr && dem.rows >= 1 && dem.cols >= 1 && out != nullptr,
             "dem: the DEM must have at least one cell");
-    const double det = options.dx_dcol * options.dy_drow - options.dx_drow * options.dy_dcol;
+    const double det = internal::HillshadeModel::determinant(options);
     require(std::isfinite(det) && det != 0.0, "hillshade: the grid's cell vectors must not be parallel");
     // (dz/dcol, dz/drow) = J^T (dz/dx, dz/dy), so (dz/dx, dz/dy) = J^-T (dz/dcol, dz/drow).
     const internal::HillshadeModel model(options);
     const double a = model.a, b = model.b, c = model.c, d = model.d, lx = model.lx, ly = model.ly, lz = model.lz;
     const int rows = dem.rows, cols = dem.cols;
-    const auto shade = [&](double dz_dcol, double dz_drow) { return model.shade(dz_dcol, dz_drow); };
-    // `shade` at two neighbouring inner nodes at once (up, centre and down point at the first node's
+    // HillshadeModel::horn at two neighbouring inner nodes at once (up, centre and down point at the first node's
     // column in the rows above, at and below it), in SSE2: the same operations in the same order, each
     // correctly rounded, so the same values bit for bit.
     const __m128d va = _mm_set1_pd(a), vb = _mm_set1_pd(b), vc = _mm_set1_pd(c), vd = _mm_set1_pd(d);
@@ -54,7 +53,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
         const __m128d numerator =
             _mm_add_pd(_mm_sub_pd(_mm_mul_pd(_mm_xor_pd(zx, sign), vlx), _mm_mul_pd(zy, vly)), vlz);
         const __m128d norm = _mm_sqrt_pd(_mm_add_pd(_mm_add_pd(_mm_mul_pd(zx, zx), _mm_mul_pd(zy, zy)), one));
-        // max(lambert, 0) is lambert > 0 ? lambert : 0, as std::max(0.0, lambert) in `shade`.
+        // max(lambert, 0) is lambert > 0 ? lambert : 0, as std::max(0.0, lambert) in HillshadeModel::shade.
         const __m128d lit = _mm_mul_pd(full, _mm_max_pd(_mm_div_pd(numerator, norm), zero));
         _mm_storel_pi(reinterpret_cast<__m64*>(target), _mm_cvtpd_ps(lit));
     };
@@ -88,8 +87,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
                 int j = 1;
                 for (; j + 1 < cols - 1; j += 2) shade_pair(up + j, p + j, down + j, target + j);
                 for (; j < cols - 1; ++j) {
-                    target[j] = shade(((up[j + 1] + 2.0 * p[j + 1] + down[j + 1]) - (up[j - 1] + 2.0 * p[j - 1] + down[j - 1])) / 8.0,
-                                      ((down[j - 1] + 2.0 * down[j] + down[j + 1]) - (up[j - 1] + 2.0 * up[j] + up[j + 1])) / 8.0);
+                    target[j] = model.horn(up[j - 1], up[j], up[j + 1], p[j - 1], p[j + 1], down[j - 1], down[j], down[j + 1]);
                 }
                 target[0] = model.at(dem, i, 0);
                 target[cols - 1] = model.at(dem, i, cols - 1);
@@ -107,8 +105,7 @@ void hillshade(const Grid& dem, float* out, const HillshadeOptions& options) {
                     const double nw = up[-1], n = up[0], ne = up[1], w = p[j - 1], e = p[j + 1];
                     const double sw = down[-1], s = down[0], se = down[1];
                     if (!std::isnan(nw + n + ne + w + e + sw + s + se)) {
-                        target[j] = shade(((ne + 2 * e + se) - (nw + 2 * w + sw)) / 8.0,
-                                          ((sw + 2 * s + se) - (nw + 2 * n + ne)) / 8.0);
+                        target[j] = model.horn(nw, n, ne, w, e, sw, s, se);
                         continue;
                     }
                 }

@@ -15,10 +15,15 @@ struct HillshadeModel {
     double a = 0.0, b = 0.0, c = 0.0, d = 0.0;
     double lx = 0.0, ly = 0.0, lz = 1.0;
 
+    // det J of the cell vectors: a model needs it finite and non-zero (the vectors not parallel).
+    static double determinant(const HillshadeOptions& options) {
+        return options.dx_dcol * options.dy_drow - options.dx_drow * options.dy_dcol;
+    }
+
     HillshadeModel() = default;
-    // The caller has checked that the cell vectors are not parallel (det != 0).
+    // The caller has checked determinant(options).
     explicit HillshadeModel(const HillshadeOptions& options) {
-        const double det = options.dx_dcol * options.dy_drow - options.dx_drow * options.dy_dcol;
+        const double det = determinant(options);
         a = options.dy_drow / det;
         b = -options.dy_dcol / det;
         c = -options.dx_drow / det;
@@ -36,6 +41,11 @@ struct HillshadeModel {
         return static_cast<float>(255.0 * std::max(0.0, lambert));
     }
 
+    // Horn's weights over a node's 3 x 3 neighbourhood (north-west to south-east), then `shade`.
+    float horn(double nw, double n, double ne, double w, double e, double sw, double s, double se) const {
+        return shade(((ne + 2 * e + se) - (nw + 2 * w + sw)) / 8.0, ((sw + 2 * s + se) - (nw + 2 * n + ne)) / 8.0);
+    }
+
     // Node (i, j) of `dem` anywhere: NaN where it is nodata; a neighbour off the grid or without data
     // takes the centre's height.
     float at(const Grid& dem, int i, int j) const {
@@ -47,9 +57,7 @@ struct HillshadeModel {
             const float v = dem.at(ii, jj);
             return std::isnan(v) ? static_cast<double>(centre) : static_cast<double>(v);
         };
-        // Horn's weights over the 3 x 3 neighbourhood.
-        return shade(((z(-1, 1) + 2 * z(0, 1) + z(1, 1)) - (z(-1, -1) + 2 * z(0, -1) + z(1, -1))) / 8.0,
-                     ((z(1, -1) + 2 * z(1, 0) + z(1, 1)) - (z(-1, -1) + 2 * z(-1, 0) + z(-1, 1))) / 8.0);
+        return horn(z(-1, -1), z(-1, 0), z(-1, 1), z(0, -1), z(0, 1), z(1, -1), z(1, 0), z(1, 1));
     }
 };
 

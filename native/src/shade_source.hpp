@@ -22,15 +22,10 @@ public:
         if (models_ != nullptr) cache_.resize(cache_size);
     }
 
-    bool available() const { return levels_ != nullptr || models_ != nullptr; }
-
-    // A read of level k's hillshade inside its grid's interior: the bilinear formula over the cell whose
-    // first node is (i, j), at fractions a and b (bilinear_cell).
+    // A read of level k's computed hillshade inside its grid's interior: the bilinear formula over the
+    // cell whose first node is (i, j), at fractions a and b (bilinear_cell). A hillshade given is read
+    // where the height is (Sampler::evaluate_block).
     double cell(int k, int i, int j, double a, double b) const {
-        if (levels_ != nullptr) {
-            const Grid& grid = levels_->level(k);
-            return bilinear_cell(grid.data + static_cast<std::size_t>(i) * grid.cols + j, grid.cols, a, b);
-        }
         const float p00 = node(k, i, j), p01 = node(k, i, j + 1);
         const float p10 = node(k, i + 1, j), p11 = node(k, i + 1, j + 1);
         // bilinear_cell's operations on these four nodes.

@@ -313,7 +313,7 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
         require(shade_light != nullptr && static_cast<int>(shade_light->size()) == dem.levels(),
                 "shade: give the hillshade of every level, or the light and the cell vectors of every level");
         for (const HillshadeOptions& light : *shade_light) {
-            const double det = light.dx_dcol * light.dy_drow - light.dx_drow * light.dy_dcol;
+            const double det = internal::HillshadeModel::determinant(light);
             require(std::isfinite(det) && det != 0.0, "shade: a level's cell vectors must not be parallel");
             shade_models.emplace_back(light);
         }

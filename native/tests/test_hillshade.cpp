@@ -87,5 +87,5 @@ TEST(hillshade_model_and_shade_source_give_hillshades_values) {
             CHECK((std::isnan(a) && std::isnan(b)) || a == b);
         }
     }
-    CHECK(from_model.cell(0, 1, 1, 0.25, 0.75) == from_levels.cell(0, 1, 1, 0.25, 0.75));
+    CHECK(from_model.cell(0, 1, 1, 0.25, 0.75) == perspective::bilinear_cell(whole.data() + cols + 1, cols, 0.25, 0.75));
 }

@@ -145,6 +145,10 @@ public:
     int origin_row(int k) const { return origin_rows_.empty() ? 0 : origin_rows_[k]; }
 
 private:
+    // Levels from `base` as the constructors describe, nodata in the base counting as
+    // `nodata_height` in max levels where that is not NaN.
+    void build(const Grid& base, Reduce reduce, int max_levels, float nodata_height);
+
     std::vector<std::vector<float>> storage_;
     std::vector<Grid> grids_;
     std::vector<int> origin_cols_;  // empty for a built pyramid
