@@ -20,14 +20,19 @@ sys.path.insert(0, os.path.join(REPO, "build", "qgis-plugins"))
 from bench import scenes  # noqa: E402
 from tests.qgis_env import start_qgis, stop_qgis  # noqa: E402
 
-RUNS = 5
+RUNS = 9
 SUMMIT = (24.1161, 35.2981)
+# label: (creation options, the float distance's predictor); byte bands take none, as write_geotiff
+# writes them.
 CODECS = {
-    "DEFLATE level 1, predictor": ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "ZSTD level 1, predictor (the default)": ["COMPRESS=ZSTD", "ZSTD_LEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "LZW, predictor": ["COMPRESS=LZW", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "DEFLATE level 6 (GDAL's default level)": ["COMPRESS=DEFLATE", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "none": ["TILED=YES"],
+    "ZSTD level 1, horizontal predictor (the default)": (["COMPRESS=ZSTD", "ZSTD_LEVEL=1"], "2"),
+    "ZSTD level 1, floating-point predictor": (["COMPRESS=ZSTD", "ZSTD_LEVEL=1"], "3"),
+    "ZSTD level 1, no predictor": (["COMPRESS=ZSTD", "ZSTD_LEVEL=1"], None),
+    "DEFLATE level 1, horizontal predictor": (["COMPRESS=DEFLATE", "ZLEVEL=1"], "2"),
+    "DEFLATE level 1, floating-point predictor": (["COMPRESS=DEFLATE", "ZLEVEL=1"], "3"),
+    "LZW, horizontal predictor": (["COMPRESS=LZW"], "2"),
+    "DEFLATE level 6 (GDAL's default level), horizontal predictor": (["COMPRESS=DEFLATE"], "2"),
+    "none": ([], None),
 }
 
 
@@ -73,31 +78,34 @@ def main() -> int:
             walls.append(wall)
             api_parts.append(dict(read=result.timings["read"], core=result.timings["core"],
                                   other=rendered - result.timings["read"] - result.timings["core"], write=saved,
-                                  render=rendered))
+                                  render=rendered, ratio=wall / result.timings["core"]))
     part = {key: statistics.median(p[key] for p in api_parts) for key in api_parts[0]}
     wall = statistics.median(walls)
     qgis = wall - part["render"] - part["write"]
 
     codec_rows = []
     arrays = {"view": result.view, "distance": result.distance, "classes": result.classes}
-    for label, options in CODECS.items():
-        times, size = [], 0
+    for label, (options, predictor) in CODECS.items():
+        times, size, read_times = [], 0, []
         for _ in range(3):
             started = time.perf_counter()
             size = 0
             for name, array in arrays.items():
                 path = os.path.join(folder, f"codec_{name}.tif")
-                extra = ["PREDICTOR=3"] if array.dtype == np.float32 and "predictor" in label else []
-                extra += ["PREDICTOR=2"] if array.dtype == np.uint8 and "predictor" in label and "ZSTD" in label else []
+                extra = [f"PREDICTOR={predictor}"] if array.dtype == np.float32 and predictor else []
                 driver = gdal.GetDriverByName("GTiff")
                 dataset = driver.Create(path, array.shape[1], array.shape[0], 1,
                                         gdal.GDT_Float32 if array.dtype == np.float32 else gdal.GDT_Byte,
-                                        options + extra)
+                                        ["TILED=YES"] + (["NUM_THREADS=ALL_CPUS"] if options else []) + options + extra)
                 dataset.GetRasterBand(1).WriteArray(array)
                 dataset = None
                 size += os.path.getsize(path)
             times.append(time.perf_counter() - started)
-        codec_rows.append((label, statistics.median(times), size / 2 ** 20))
+            started = time.perf_counter()
+            for name in arrays:
+                gdal.Open(os.path.join(folder, f"codec_{name}.tif")).ReadAsArray()
+            read_times.append(time.perf_counter() - started)
+        codec_rows.append((label, statistics.median(times), statistics.median(read_times), size / 2 ** 20))
 
     stop_qgis(app, provider)
     lines = ["# processing.run at 4000 x 2667 in a warm QGIS session", "",
@@ -108,10 +116,13 @@ def main() -> int:
                         ("write (three GeoTIFFs, styles)", part["write"]), ("QGIS (processing.run less the above)", qgis)):
         lines.append(f"| {name} | {value:.3f} | {100 * value / wall:.0f} % |")
     lines += [f"| processing.run | {wall:.3f} | 100 % |", "",
-              f"processing.run / core: {wall / part['core']:.1f} (target <= 3).", "",
-              "Writing the three outputs (view, distance, classes) with each codec:", "",
-              "| codec | s | MB |", "|---|---|---|"]
-    lines += [f"| {label} | {seconds:.3f} | {megabytes:.1f} |" for label, seconds, megabytes in codec_rows]
+              f"processing.run / core: {part['ratio']:.1f} (target <= 3; the median of the runs' ratios, "
+              "each run's processing.run against the core of the API render timed next to it).", "",
+              "Writing the three outputs (view, distance, classes) with each codec, on all cores, and reading "
+              "them back (one core); the predictor is the float distance's:", "",
+              "| codec | write s | read s | MB |", "|---|---|---|---|"]
+    lines += [f"| {label} | {seconds:.3f} | {reading:.3f} | {megabytes:.1f} |"
+              for label, seconds, reading, megabytes in codec_rows]
     out = os.path.join(REPO, "bench", "results", "fine")
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "qgis_split.md"), "w", encoding="utf-8") as handle:

@@ -48,3 +48,39 @@ def test_render_warns_of_a_reach_that_ends_before_the_ground(tmp_path):
     assert len(result.warnings) == 1 and result.warnings[0].startswith("MAX_DISTANCE: the view ends 1 m")
     assert result.metadata["WARNINGS"] == result.warnings[0]
     assert result.metadata["GROUND_PIXELS_PERCENT"] == "0.00"
+
+
+def test_every_codec_writes_the_outputs_bit_for_bit(tmp_path, monkeypatch):
+    """Each PERSPECTIVE_COMPRESSION writes what the render holds, unchanged: float bands with
+    horizontal differencing of their bits (PREDICTOR=2) lose nothing, NaN sky included."""
+    from perspective_relief import raster_io
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=120)
+    assert np.isnan(result.distance).any() and np.isfinite(result.distance).any()
+    awkward = np.array([[0.0, -0.0, np.inf, -np.inf], [np.nan, 1e-45, 3.4e38, 1234.5678]], dtype=np.float32)
+    for codec, tiff_name in (("zstd", "ZSTD"), ("deflate", "DEFLATE"), ("lzw", "LZW"), ("none", None)):
+        monkeypatch.setenv("PERSPECTIVE_COMPRESSION", codec)
+        folder = tmp_path / codec
+        written = pr.save(result, view=folder / "view.tif", distance=folder / "distance.tif",
+                          classes=folder / "classes.tif")
+        for name, path in written.items():
+            dataset = gdal.Open(path)
+            np.testing.assert_array_equal(dataset.ReadAsArray(), getattr(result, name), err_msg=f"{codec} {name}")
+            assert dataset.GetMetadataItem("COMPRESSION", "IMAGE_STRUCTURE") == tiff_name
+            predictor = dataset.GetMetadataItem("PREDICTOR", "IMAGE_STRUCTURE")
+            float_band = name == "distance" and tiff_name is not None
+            assert predictor == ("2" if float_band else None), (codec, name, predictor)
+        odd = raster_io.write_geotiff(str(folder / "awkward.tif"), awkward)
+        back = gdal.Open(odd).ReadAsArray()
+        assert back.tobytes() == awkward.tobytes(), codec  # -0.0 and the NaN's bits too
+
+
+def test_an_unknown_codec_is_refused_by_name(tmp_path, monkeypatch):
+    from perspective_relief import raster_io
+    monkeypatch.setenv("PERSPECTIVE_COMPRESSION", "jpeg")
+    try:
+        raster_io.write_geotiff(str(tmp_path / "x.tif"), np.zeros((2, 2), np.float32))
+    except raster_io.RasterError as error:
+        assert "PERSPECTIVE_COMPRESSION must be one of zstd, deflate, lzw, none" in str(error)
+    else:
+        raise AssertionError("an unknown codec was accepted")
+    assert not list(tmp_path.iterdir())
