@@ -65,6 +65,7 @@ print("ready", flush=True)
 for line in sys.stdin:
     if line.strip() != "run":
         break
+    result = None  # the last render's outputs are let go first: the peak is one render's
     started = time.perf_counter()
     result = api.render(**kwargs)
     wall = time.perf_counter() - started

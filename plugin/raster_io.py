@@ -158,7 +158,9 @@ def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:
     return pieces
 
 
-TRIM_AFTER_CELLS = 1 << 20  # reads at least this large hand the memory they freed back (release_freed_memory)
+# Reads at least this large hand the memory they freed back (release_freed_memory): malloc_trim takes
+# 0.4 to 0.9 ms here, against several ms for reading 2^18 cells.
+TRIM_AFTER_CELLS = 1 << 18
 
 
 @functools.lru_cache(maxsize=1)
