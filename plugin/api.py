@@ -26,7 +26,9 @@ ALL_OUTPUTS = ("view", "distance", "classes")
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
 PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
-FRAME_LATTICE_STEP = 250.0  # metres between lattice points of the frame map; bilinear error < 1 mm
+FRAME_LATTICE_STEP = 250.0      # metres between lattice points of the frame map, at the finest
+FRAME_LATTICE_COARSEST = 2000.0  # metres between them at the coarsest
+FRAME_LATTICE_ERROR = 1e-4       # DEM cells: the frame map's bilinear error it aims at (_frame_map)
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
 GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodata: unknown, flagged
@@ -395,19 +397,72 @@ def _window_of(info: raster_io.RasterInfo, frame: frames.ObserverFrame, camera: 
 
 
 def _frame_map(info, frame, window, fx, fy):
-    """Lattice over the wedge's frame bounding box holding each point's window (col, row)."""
+    """Lattice over the wedge's frame bounding box holding each point's window (col, row), as coarse as
+    keeps the bilinear reading of it within FRAME_LATTICE_ERROR cells of the exact transform.
+
+    Bilinear interpolation of a smooth map errs by the square of the step times its second derivatives.
+    So the map is made at the coarsest step first, a bound of its error measured against the exact
+    transform in every cell (_lattice_error), and made again at the step that bound scales to (within FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST;
+    measured at 1000 m: 1 mm in UTM, 3 mm in LAEA Europe, 14 mm on a geographic grid at 35 deg north).
+    The transforms take about 1 us a point, so that a 35 km wedge at 250 m (17 000 points) took 16 ms.
+    """
     span = max(np.ptp(fx), np.ptp(fy), 1.0)
-    step = min(FRAME_LATTICE_STEP, span / 16.0)
+    finest = min(FRAME_LATTICE_STEP, span / 16.0)
+    step = min(FRAME_LATTICE_COARSEST, span / 16.0)
+    map_col, map_row, corner = _lattice(info, frame, window, fx, fy, step)
+    if finest < step:
+        error = _lattice_error(info, frame, window, map_col, map_row, corner, step)
+        wanted = step * math.sqrt(FRAME_LATTICE_ERROR / error) if error > 0.0 else step
+        if not wanted >= step:  # NaN too
+            step = max(finest, wanted if math.isfinite(wanted) else finest)
+            map_col, map_row, corner = _lattice(info, frame, window, fx, fy, step)
+    return map_col, map_row, corner, step
+
+
+def _lattice(info, frame, window, fx, fy, step: float):
+    """The window (col, row) of the frame points of a lattice of `step` metres over the wedge (fx, fy)
+    and two steps round it, and the lattice's first point. The observer, the frame's origin, is one of
+    its points, so that where it stands is mapped exactly (a bilinear read at a node is the node)."""
     margin = 2.0 * step
-    x0, y0 = np.min(fx) - margin, np.min(fy) - margin
+    x0 = -step * math.ceil((margin - min(np.min(fx), 0.0)) / step)
+    y0 = -step * math.ceil((margin - min(np.min(fy), 0.0)) / step)
     nx = int(math.ceil((np.max(fx) + margin - x0) / step)) + 1
     ny = int(math.ceil((np.max(fy) + margin - y0) / step)) + 1
     lx, ly = np.meshgrid(x0 + step * np.arange(nx), y0 + step * np.arange(ny))
-    gx, gy = frame.from_frame(lx, ly)
+    return (*_window_position(info, frame, window, lx, ly), (x0, y0))
+
+
+def _window_position(info, frame, window, x, y):
+    """The window (col, row), float64, of frame points (x, y)."""
+    gx, gy = frame.from_frame(x, y)
     px, py = raster_io.geo_to_pixel(info.geotransform, gx, gy)
-    map_col = np.ascontiguousarray(px - 0.5 - window.xoff, dtype=np.float64)
-    map_row = np.ascontiguousarray(py - 0.5 - window.yoff, dtype=np.float64)
-    return map_col, map_row, (x0, y0), step
+    return (np.ascontiguousarray(px - 0.5 - window.xoff, dtype=np.float64),
+            np.ascontiguousarray(py - 0.5 - window.yoff, dtype=np.float64))
+
+
+def _lattice_error(info, frame, window, map_col, map_row, corner, step: float) -> float:
+    """A bound, in DEM cells, of the bilinear reading's distance from the exact transform anywhere in
+    the lattice: infinite when it has no finite one.
+
+    Locally the map is quadratic; bilinear interpolation then reads the cross term exactly, and errs
+    at (a, b) of a cell by (step^2 / 2) (a (1 - a) f_xx + b (1 - b) f_yy), at most the sum of its errors
+    at the middles of the cell's two edges, (step^2 / 8) |f_xx| and (step^2 / 8) |f_yy|. (At the centre
+    the two can cancel: a conformal map such as UTM has f_xx = -f_yy.) So the error is measured at
+    every cell's lower and left edge middles, and summed per coordinate."""
+    rows, cols = map_col.shape
+    x0, y0 = corner
+    along_x = np.meshgrid(x0 + step * (np.arange(cols - 1) + 0.5), y0 + step * np.arange(rows - 1))
+    along_y = np.meshgrid(x0 + step * np.arange(cols - 1), y0 + step * (np.arange(rows - 1) + 0.5))
+    bound = []
+    with np.errstate(invalid="ignore"):
+        for grid, exact_x, exact_y in zip((map_col, map_row), _window_position(info, frame, window, *along_x),
+                                          _window_position(info, frame, window, *along_y)):
+            error_x = np.abs(0.5 * (grid[:-1, :-1] + grid[:-1, 1:]) - exact_x)
+            error_y = np.abs(0.5 * (grid[:-1, :-1] + grid[1:, :-1]) - exact_y)
+            bound.append(error_x + error_y)
+        error = np.hypot(*bound)
+    finite = error[np.isfinite(error)]
+    return float(finite.max()) if finite.size else math.inf
 
 
 def _jacobian(info, frame, pixel: float, line: float):

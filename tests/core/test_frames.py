@@ -44,3 +44,49 @@ def test_gaussian_radius_at_the_poles_and_equator():
 def test_transform_point_between_crs():
     x, y = frames.transform_point((24.0, 35.3), "EPSG:4326", "EPSG:32635")
     assert math.isfinite(x) and 200000 < x < 800000
+
+
+class _Grid:
+    """What api._frame_map reads of a DEM: its geotransform."""
+
+    def __init__(self, geotransform):
+        self.geotransform = geotransform
+
+
+@pytest.mark.parametrize("crs, observer, geotransform", [
+    ("EPSG:32635", (24.1161, 35.2981), (190000.0, 30.0, 0.0, 3950000.0, 0.0, -30.0)),   # UTM, 30 m
+    ("EPSG:32635", (24.1161, 35.2981), (190000.0, 1.0, 0.0, 3950000.0, 0.0, -1.0)),     # UTM, 1 m
+    ("EPSG:4326", (24.1161, 35.2981), (23.0, 1 / 3600, 0.0, 36.0, 0.0, -1 / 3600)),     # SRTM1 grid
+    ("EPSG:4326", (24.0, 70.0), (23.0, 1 / 3600, 0.0, 71.0, 0.0, -1 / 3600)),           # far north
+    ("EPSG:3035", (10.0, 60.0), (4000000.0, 2.0, 0.0, 4200000.0, 0.0, -2.0)),           # LAEA, 2 m
+])
+def test_the_frame_map_reads_within_its_error_bound(crs, observer, geotransform):
+    """The lattice api._frame_map chooses, read bilinearly anywhere in a 40 km wedge, stays within
+    FRAME_LATTICE_ERROR cells of the exact transform (twice it: the bound is measured at the lattice
+    cells' centres), at a step between FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST."""
+    import numpy as np
+
+    from perspective_relief import api, raster_io
+    x, y = frames.transform_point(observer, "EPSG:4326", crs)
+    frame = frames.observer_frame(crs, x, y)
+    fx, fy = frames.wedge_outline(40.0, 35.0, 40000.0)
+    info, window = _Grid(geotransform), raster_io.Window(0, 0, 10, 10)
+    map_col, map_row, (x0, y0), step = api._frame_map(info, frame, window, np.asarray(fx), np.asarray(fy))
+    assert api.FRAME_LATTICE_STEP <= step <= api.FRAME_LATTICE_COARSEST
+    rng = np.random.default_rng(7)
+    px = rng.uniform(np.min(fx), np.max(fx), 20000)
+    py = rng.uniform(np.min(fy), np.max(fy), 20000)
+    exact_col, exact_row = api._window_position(info, frame, window, px, py)
+    u, v = (px - x0) / step, (py - y0) / step
+    j, i = np.floor(u).astype(int), np.floor(v).astype(int)
+    a, b = u - j, v - i
+
+    def read(grid):
+        return (grid[i, j] * (1 - a) + grid[i, j + 1] * a) * (1 - b) + (grid[i + 1, j] * (1 - a) + grid[i + 1, j + 1] * a) * b
+
+    error = np.hypot(read(map_col) - exact_col, read(map_row) - exact_row)
+    assert error.max() <= 2 * api.FRAME_LATTICE_ERROR, (step, error.max())
+    # and no finer than it needs: between the finest and the coarsest step, the error comes within a
+    # factor of 4 of the bound (which sums the errors along the two axes, rarely both at their worst)
+    if api.FRAME_LATTICE_STEP < step < api.FRAME_LATTICE_COARSEST:
+        assert error.max() >= 0.25 * api.FRAME_LATTICE_ERROR, (step, error.max())
