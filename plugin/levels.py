@@ -145,9 +145,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
                 if overview.XSize << level.level == width and overview.YSize << level.level == height:
                     grid = _read_overview(overview, level, nodata, gain, offset)
                 else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
-                    grid = _resampled(raster_band, level, nodata, gain, offset)
-                    overview.FlushCache()  # its decoded blocks, which the resampling read
-                    raster_band.FlushCache()
+                    grid = _resampled(raster_band, overview, level, nodata, gain, offset)
                 _widen_nodata(grid)
                 _border_nodata(raster_band, nodata, level, grid, width, height)
             else:
@@ -181,14 +179,34 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
             if _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
 
 
-def _resampled(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+    """The level GDAL resamples (average) from `overview` onto its grid, a strip of the overview's
+    blocks at a time, each strip's decoded blocks dropped once read. A strip's rows are those of the
+    read of the whole level, bit for bit (GDAL maps each row from where it lies, not from the window)."""
     w = level.window
+    size = 1 << level.level
     rows, cols = level.shape
-    values = raster_band.ReadAsArray(w.xoff, w.yoff, w.xsize, w.ysize, buf_xsize=cols, buf_ysize=rows,
-                                     resample_alg=gdal.GRIORA_Average)
-    if values is None:
-        raise RuntimeError("the read failed")
-    return raster_io.as_float(values, nodata, gain, offset)
+    out = np.empty((rows, cols), dtype=np.float32)
+    first = w.yoff // size
+    direct = raster_band.DataType == gdal.GDT_Float32
+    for row, count in raster_io.block_strips(first, rows, overview.GetBlockSize()[1], cols):
+        top = row - first
+        target = out[top:top + count]
+        window = (w.xoff, w.yoff + top * size, w.xsize, count * size)
+        if direct:
+            if raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=count, buf_obj=target,
+                                       resample_alg=gdal.GRIORA_Average) is None:
+                raise RuntimeError("the read failed")
+            raster_io.finish_float(target, target, nodata, gain, offset)
+        else:
+            values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=count,
+                                             resample_alg=gdal.GRIORA_Average)
+            if values is None:
+                raise RuntimeError("the read failed")
+            target[...] = raster_io.as_float(values, nodata, gain, offset)
+        overview.FlushCache()
+        raster_band.FlushCache()
+    return out
 
 
 def _read_overview(overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
@@ -203,6 +221,8 @@ def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarr
     size = 1 << level.level
     rows, cols = level.shape
     w = level.window
+    if size == 1:  # level 0: the cells themselves, read a strip at a time into the grid
+        return raster_io.read_float(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, nodata, gain, offset)
     out = np.empty((rows, cols), dtype=np.float32)
     quarter = np.float32(0.25)
     # Strips of whole blocks and whole level rows, each strip's decoded blocks dropped once it is read.

@@ -134,14 +134,30 @@ def _as_float(values: np.ndarray, nodata, scale: float = 1.0, offset: float = 0.
     float32 DEM's window is held once, not twice."""
     in_place = values.dtype == np.float32 and values.flags.c_contiguous and values.flags.writeable
     out = values if in_place else np.array(values, dtype=np.float32, order="C")
-    if nodata is not None and not np.isnan(nodata):
-        out[values == nodata] = np.nan
-    if scale != 1.0:
-        out *= np.float32(scale)
-    if offset != 0.0:
-        out += np.float32(offset)
-    out[~np.isfinite(out)] = np.nan
+    _finish_float(out, values, nodata, scale, offset)
     return out
+
+
+CONVERT_CELLS = 1 << 18  # cells _finish_float converts at a time: its masks stay a few hundred kB
+
+
+def _finish_float(out: np.ndarray, values: np.ndarray, nodata, scale: float, offset: float) -> None:
+    """Make `out` (float32, `values` converted, or `values` itself) what _as_float returns, in place, a
+    band of rows at a time, so that the masks it needs (nodata, not finite) stay small however large
+    the read."""
+    flat = out.ndim != 2
+    if flat:
+        out, values = out.reshape(1, -1), values.reshape(1, -1)
+    rows = max(1, CONVERT_CELLS // max(1, out.shape[1]))
+    for first in range(0, out.shape[0], rows):
+        part = out[first:first + rows]
+        if nodata is not None and not np.isnan(nodata):
+            part[values[first:first + rows] == nodata] = np.nan
+        if scale != 1.0:
+            part *= np.float32(scale)
+        if offset != 0.0:
+            part += np.float32(offset)
+        part[~np.isfinite(part)] = np.nan
 
 
 def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:
@@ -209,12 +225,19 @@ def read_into(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, out: np
     (block_strips), dropping each strip's decoded blocks from GDAL's cache once it is read: the read
     holds `out` and one strip, not also a decoded copy of the whole window."""
     block_rows = raster_band.GetBlockSize()[1]
+    direct = raster_band.DataType == gdal.GDT_Float32  # read straight into `out`, then converted there
     for row, rows in block_strips(yoff, ysize, block_rows, xsize):
-        values = raster_band.ReadAsArray(xoff, row, xsize, rows)
-        if values is None:
-            raise RuntimeError("the read failed")
-        out[row - yoff:row - yoff + rows] = _as_float(values, nodata, scale, offset)
-        del values
+        target = out[row - yoff:row - yoff + rows]
+        if direct:
+            if raster_band.ReadAsArray(xoff, row, xsize, rows, buf_obj=target) is None:
+                raise RuntimeError("the read failed")
+            _finish_float(target, target, nodata, scale, offset)
+        else:
+            values = raster_band.ReadAsArray(xoff, row, xsize, rows)
+            if values is None:
+                raise RuntimeError("the read failed")
+            target[...] = _as_float(values, nodata, scale, offset)
+            del values
         raster_band.FlushCache()
 
 
@@ -568,3 +591,4 @@ def read_colors(path: str, band: int = 1) -> np.ndarray | None:
 
 open_raster = _open  # for the readers of levels of detail (levels.py)
 as_float = _as_float
+finish_float = _finish_float

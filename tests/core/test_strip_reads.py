@@ -82,3 +82,62 @@ def test_a_level_averaged_in_strips_is_the_level_averaged_at_once(tiled_int16, m
     # Node (0, 0) is the mean of DEM rows 8..11, columns 4..7, made nodata by any nodata among them.
     cells = raster_io.read_window(path, 1, raster_io.Window(4, 8, 4, 4))
     assert whole[0, 0] == pytest.approx(float(np.mean(cells, dtype=np.float64)), rel=1e-6)
+
+
+@pytest.fixture()
+def tiled_float32(tmp_path):
+    """A 101 x 91 Float32 GeoTIFF in tiles of 16 x 16 with nodata -9999, NaN and infinite cells, scale 2
+    and offset -5, and average overviews of 51 x 46 and 26 x 23 (sizes not the DEM's halved exactly)."""
+    rng = np.random.default_rng(11)
+    values = rng.uniform(-100.0, 2500.0, size=(91, 101)).astype(np.float32)
+    values[20:24, 30:41] = -9999.0
+    values[60, 7] = np.nan
+    values[3, 90] = np.inf
+    path = str(tmp_path / "float.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 101, 91, 1, gdal.GDT_Float32,
+                                                   ["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16", "COMPRESS=DEFLATE"])
+    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0))
+    band = dataset.GetRasterBand(1)
+    band.SetNoDataValue(-9999.0)
+    band.SetScale(2.0)
+    band.SetOffset(-5.0)
+    band.WriteArray(values)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    dataset = band = None
+    return path, values
+
+
+def test_a_float32_window_is_read_into_its_strips_as_the_formula_gives(tiled_float32, monkeypatch):
+    path, values = tiled_float32
+    expected = values * np.float32(2.0) + np.float32(-5.0)
+    expected[(values == -9999.0) | ~np.isfinite(values)] = np.nan
+    window = raster_io.Window(3, 2, 95, 87)
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * 95)  # a row of blocks a strip
+    monkeypatch.setattr(raster_io, "CONVERT_CELLS", 150)    # converted a row at a time
+    strips = raster_io.read_window(path, 1, window)
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 1 << 22)
+    monkeypatch.setattr(raster_io, "CONVERT_CELLS", 1 << 18)
+    whole = raster_io.read_window(path, 1, window)
+    np.testing.assert_array_equal(strips, whole)
+    np.testing.assert_array_equal(whole, expected[2:89, 3:98])
+
+
+def test_a_level_resampled_from_an_overview_in_strips_is_the_level_read_at_once(tiled_float32, monkeypatch):
+    """Where an overview is not the DEM halved exactly, GDAL resamples it onto the level's grid; read a
+    strip of the overview's blocks at a time, the level is the one read of it, bit for bit."""
+    path, _ = tiled_float32
+    dataset = gdal.Open(path)
+    band = dataset.GetRasterBand(1)
+    for k, window, shape in ((1, raster_io.Window(4, 6, 96, 84), (42, 48)), (2, raster_io.Window(0, 4, 100, 84), (21, 25))):
+        level = levels.LevelWindow(k, window, (0, 0), shape, 0.0, 1.0)
+        overview = levels._overview(band, k, 101, 91)
+        assert overview is not None and overview.XSize << k != 101
+        once = band.ReadAsArray(window.xoff, window.yoff, window.xsize, window.ysize, buf_xsize=shape[1],
+                                buf_ysize=shape[0], resample_alg=gdal.GRIORA_Average)
+        once = raster_io.as_float(once, -9999.0, 2.0, -5.0)
+        monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * shape[1])  # a row of the overview's blocks a strip
+        assert len(raster_io.block_strips(window.yoff >> k, shape[0], 16, shape[1])) > 1
+        strips = levels._resampled(band, overview, level, -9999.0, 2.0, -5.0)
+        np.testing.assert_array_equal(strips, once)
+        assert gdal.GetCacheUsed() == 0
+    dataset = band = None
