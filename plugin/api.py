@@ -28,7 +28,7 @@ PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0      # metres between lattice points of the frame map, at the finest
 FRAME_LATTICE_COARSEST = 2000.0  # metres between them at the coarsest
-FRAME_LATTICE_ERROR = 1e-4       # DEM cells: the frame map's bilinear error it aims at (_frame_map)
+FRAME_LATTICE_ERROR = 1e-4       # DEM cells: the error of the frame map's reading it aims at (_frame_map)
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
 GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodata: unknown, flagged
@@ -398,13 +398,14 @@ def _window_of(info: raster_io.RasterInfo, frame: frames.ObserverFrame, camera: 
 
 def _frame_map(info, frame, window, fx, fy):
     """Lattice over the wedge's frame bounding box holding each point's window (col, row), as coarse as
-    keeps the bilinear reading of it within FRAME_LATTICE_ERROR cells of the exact transform.
+    keeps the core's reading of it (bilinear at knots along each column, linear between) within
+    FRAME_LATTICE_ERROR cells of the exact transform.
 
-    Bilinear interpolation of a smooth map errs by the square of the step times its second derivatives.
-    So the map is made at the coarsest step first, a bound of its error measured against the exact
-    transform in every cell (_lattice_error), and made again at the step that bound scales to (within FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST;
-    measured at 1000 m: 1 mm in UTM, 3 mm in LAEA Europe, 14 mm on a geographic grid at 35 deg north).
-    The transforms take about 1 us a point, so that a 35 km wedge at 250 m (17 000 points) took 16 ms.
+    Reading a smooth map so errs by the square of the step times its second derivatives. So the map is
+    made at the coarsest step first, a bound of that error measured against the exact transform in
+    every cell (_lattice_error), and made again at the step the bound scales to, within
+    FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST. The transforms take about a microsecond a point:
+    a 35 km wedge at 250 m is 17 000 points, 16 ms.
     """
     span = max(np.ptp(fx), np.ptp(fy), 1.0)
     finest = min(FRAME_LATTICE_STEP, span / 16.0)
@@ -441,14 +442,17 @@ def _window_position(info, frame, window, x, y):
 
 
 def _lattice_error(info, frame, window, map_col, map_row, corner, step: float) -> float:
-    """A bound, in DEM cells, of the bilinear reading's distance from the exact transform anywhere in
-    the lattice: infinite when it has no finite one.
+    """A bound, in DEM cells, of how far the core's column paths lie from the exact transform anywhere
+    in the lattice: infinite when it has no finite one.
 
-    Locally the map is quadratic; bilinear interpolation then reads the cross term exactly, and errs
-    at (a, b) of a cell by (step^2 / 2) (a (1 - a) f_xx + b (1 - b) f_yy), at most the sum of its errors
-    at the middles of the cell's two edges, (step^2 / 8) |f_xx| and (step^2 / 8) |f_yy|. (At the centre
-    the two can cancel: a conformal map such as UTM has f_xx = -f_yy.) So the error is measured at
-    every cell's lower and left edge middles, and summed per coordinate."""
+    Locally the map f is quadratic. Its bilinear reading errs at (a, b) of a cell by
+    (step^2 / 2) (a (1 - a) f_xx + b (1 - b) f_yy), at most e_x + e_y, its errors at the middles of the
+    cell's two edges, (step^2 / 8) |f_xx| and (step^2 / 8) |f_yy|. (At the centre the two can cancel: a
+    conformal map such as UTM has f_xx = -f_yy.) A column path (column_path.hpp) reads the lattice at
+    knots `step` apart along its azimuth and is linear between them, which adds the chord's error,
+    (step^2 / 8) |f_xx c^2 + 2 f_xy c s + f_yy s^2| <= e_x + e_y + |t| / 8, where the cell's twist
+    t = f(1, 1) - f(1, 0) - f(0, 1) + f(0, 0) is step^2 f_xy. So the bound, per coordinate, is
+    2 (e_x + e_y) + |t| / 8, measured in every cell."""
     rows, cols = map_col.shape
     x0, y0 = corner
     along_x = np.meshgrid(x0 + step * (np.arange(cols - 1) + 0.5), y0 + step * np.arange(rows - 1))
@@ -459,7 +463,8 @@ def _lattice_error(info, frame, window, map_col, map_row, corner, step: float) -
                                           _window_position(info, frame, window, *along_y)):
             error_x = np.abs(0.5 * (grid[:-1, :-1] + grid[:-1, 1:]) - exact_x)
             error_y = np.abs(0.5 * (grid[:-1, :-1] + grid[1:, :-1]) - exact_y)
-            bound.append(error_x + error_y)
+            twist = np.abs(grid[1:, 1:] - grid[1:, :-1] - grid[:-1, 1:] + grid[:-1, :-1])
+            bound.append(2.0 * (error_x + error_y) + 0.125 * twist)
         error = np.hypot(*bound)
     finite = error[np.isfinite(error)]
     return float(finite.max()) if finite.size else math.inf

@@ -145,19 +145,24 @@ def _finish_float(out: np.ndarray, values: np.ndarray, nodata, scale: float, off
     """Make `out` (float32, `values` converted, or `values` itself) what _as_float returns, in place, a
     band of rows at a time, so that the masks it needs (nodata, not finite) stay small however large
     the read."""
-    flat = out.ndim != 2
-    if flat:
+    if out.ndim != 2:  # as one row when that is a view of it, else whole
+        if not out.flags.c_contiguous:
+            _finish_rows(out, values, nodata, scale, offset)
+            return
         out, values = out.reshape(1, -1), values.reshape(1, -1)
     rows = max(1, CONVERT_CELLS // max(1, out.shape[1]))
     for first in range(0, out.shape[0], rows):
-        part = out[first:first + rows]
-        if nodata is not None and not np.isnan(nodata):
-            part[values[first:first + rows] == nodata] = np.nan
-        if scale != 1.0:
-            part *= np.float32(scale)
-        if offset != 0.0:
-            part += np.float32(offset)
-        part[~np.isfinite(part)] = np.nan
+        _finish_rows(out[first:first + rows], values[first:first + rows], nodata, scale, offset)
+
+
+def _finish_rows(part: np.ndarray, values: np.ndarray, nodata, scale: float, offset: float) -> None:
+    if nodata is not None and not np.isnan(nodata):
+        part[values == nodata] = np.nan
+    if scale != 1.0:
+        part *= np.float32(scale)
+    if offset != 0.0:
+        part += np.float32(offset)
+    part[~np.isfinite(part)] = np.nan
 
 
 def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:

@@ -3,7 +3,8 @@
 //   p_m = locate(m L sin a, m L cos a),
 // and between knots it is linear in distance,
 //   p(d) = p_m + f (p_{m+1} - p_m),  m = floor(d / L), f = d / L - m,
-// which errs by less than the bilinear frame map itself (under a millimetre).
+// whose chord error the frame map's step keeps, with the map's own bilinear error, within 1e-4 DEM
+// cells (api._frame_map).
 #pragma once
 
 #include <algorithm>

@@ -61,32 +61,49 @@ class _Grid:
     ("EPSG:3035", (10.0, 60.0), (4000000.0, 2.0, 0.0, 4200000.0, 0.0, -2.0)),           # LAEA, 2 m
 ])
 def test_the_frame_map_reads_within_its_error_bound(crs, observer, geotransform):
-    """The lattice api._frame_map chooses, read bilinearly anywhere in a 40 km wedge, stays within
-    FRAME_LATTICE_ERROR cells of the exact transform (twice it: the bound is measured at the lattice
-    cells' centres), at a step between FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST."""
+    """The lattice api._frame_map chooses, read as the core reads it (bilinear at knots a step apart
+    along each column's azimuth, linear between: column_path.hpp) and read bilinearly anywhere, stays
+    within FRAME_LATTICE_ERROR cells of the exact transform over a 40 km wedge, at a step between
+    FRAME_LATTICE_STEP and FRAME_LATTICE_COARSEST, and no finer than that needs."""
     import numpy as np
 
     from perspective_relief import api, raster_io
     x, y = frames.transform_point(observer, "EPSG:4326", crs)
     frame = frames.observer_frame(crs, x, y)
-    fx, fy = frames.wedge_outline(40.0, 35.0, 40000.0)
+    reach = 40000.0
+    fx, fy = frames.wedge_outline(40.0, 35.0, reach)
     info, window = _Grid(geotransform), raster_io.Window(0, 0, 10, 10)
     map_col, map_row, (x0, y0), step = api._frame_map(info, frame, window, np.asarray(fx), np.asarray(fy))
     assert api.FRAME_LATTICE_STEP <= step <= api.FRAME_LATTICE_COARSEST
+
+    def read(px, py):
+        u, v = (px - x0) / step, (py - y0) / step
+        j, i = np.floor(u).astype(int), np.floor(v).astype(int)
+        a, b = u - j, v - i
+        return [(g[i, j] * (1 - a) + g[i, j + 1] * a) * (1 - b) + (g[i + 1, j] * (1 - a) + g[i + 1, j + 1] * a) * b
+                for g in (map_col, map_row)]
+
+    def error(px, py, col, row):
+        exact_col, exact_row = api._window_position(info, frame, window, px, py)
+        return float(np.max(np.hypot(col - exact_col, row - exact_row)))
+
     rng = np.random.default_rng(7)
-    px = rng.uniform(np.min(fx), np.max(fx), 20000)
-    py = rng.uniform(np.min(fy), np.max(fy), 20000)
-    exact_col, exact_row = api._window_position(info, frame, window, px, py)
-    u, v = (px - x0) / step, (py - y0) / step
-    j, i = np.floor(u).astype(int), np.floor(v).astype(int)
-    a, b = u - j, v - i
-
-    def read(grid):
-        return (grid[i, j] * (1 - a) + grid[i, j + 1] * a) * (1 - b) + (grid[i + 1, j] * (1 - a) + grid[i + 1, j + 1] * a) * b
-
-    error = np.hypot(read(map_col) - exact_col, read(map_row) - exact_row)
-    assert error.max() <= 2 * api.FRAME_LATTICE_ERROR, (step, error.max())
-    # and no finer than it needs: between the finest and the coarsest step, the error comes within a
-    # factor of 4 of the bound (which sums the errors along the two axes, rarely both at their worst)
+    px, py = rng.uniform(np.min(fx), np.max(fx), 20000), rng.uniform(np.min(fy), np.max(fy), 20000)
+    anywhere = error(px, py, *read(px, py))
+    knots = step * np.arange(int(reach // step))
+    fraction = np.linspace(0.0, 1.0, 11)[1:-1]
+    along = 0.0
+    for azimuth in np.radians(np.linspace(5.0, 75.0, 36)):
+        sin, cos = math.sin(azimuth), math.cos(azimuth)
+        col, row = read(knots * sin, knots * cos)
+        between = (knots[:-1, None] + fraction * step).ravel()
+        path = [(k[:-1, None] + fraction * (k[1:] - k[:-1])[:, None]).ravel() for k in (col, row)]
+        along = max(along, error(between * sin, between * cos, *path))
+    if step > api.FRAME_LATTICE_STEP:
+        assert anywhere <= api.FRAME_LATTICE_ERROR and along <= api.FRAME_LATTICE_ERROR, (step, anywhere, along)
+    else:  # the finest step bounds the points transformed; there the error is what it gives (1 to 4e-4 here)
+        assert anywhere <= 5 * api.FRAME_LATTICE_ERROR and along <= 5 * api.FRAME_LATTICE_ERROR, (anywhere, along)
+    # No finer than it needs: where the bound, not the finest step, set the step, the paths come within
+    # a factor of 8 of it (the bound adds the worst of every term).
     if api.FRAME_LATTICE_STEP < step < api.FRAME_LATTICE_COARSEST:
-        assert error.max() >= 0.25 * api.FRAME_LATTICE_ERROR, (step, error.max())
+        assert along >= api.FRAME_LATTICE_ERROR / 8, (step, along)
