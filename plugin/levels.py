@@ -139,6 +139,9 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     width, height = dataset.RasterXSize, dataset.RasterYSize
     out = []
     try:
+        edges = _EdgeNodata(raster_band, nodata, [level for level in plan.levels
+                                                   if _overview(raster_band, level.level, width, height) is not None],
+                            width, height)
         for level in plan.levels:
             overview = _overview(raster_band, level.level, width, height)
             if overview is not None:
@@ -147,7 +150,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
                 else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
                     grid = _resampled(raster_band, overview, level, nodata, gain, offset)
                 _widen_nodata(grid)
-                _border_nodata(raster_band, nodata, level, grid, width, height)
+                _border_nodata(edges, level, grid, width, height)
             else:
                 grid = _averaged(raster_band, level, nodata, gain, offset)
             out.append(grid)
@@ -256,22 +259,13 @@ def _widen_nodata(grid: np.ndarray) -> None:
     wide[:, 1:] |= rows[:, :-1]
     wide[:, :-1] |= rows[:, 1:]
     grid[wide] = np.nan
-def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
-    """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
-    (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
-    DEM's edge thinner than a block (as a reprojected DEM has) has nothing beyond it that
-    _widen_nodata could widen from. Read at full resolution: a few rows or columns of cells."""
+def _border_sides(level: LevelWindow, shape, width: int, height: int) -> list:
+    """The DEM edges a level's window lies on, as (side, index, start, count): for a side "row" (the top
+    or bottom edge), `index` is the level's row on it and [start, start + count) the DEM rows that its
+    blocks there hold, with the rows beyond the level's last whole block; for "col", the same in columns."""
     size = 1 << level.level
     w = level.window
-    rows, cols = grid.shape
-
-    def missing(xoff, yoff, xsize, ysize):
-        values = raster_band.ReadAsArray(xoff, yoff, xsize, ysize)
-        bad = ~np.isfinite(values.astype(np.float32, copy=False))
-        if nodata is not None and not np.isnan(nodata):
-            bad |= values == nodata
-        return bad
-
+    rows, cols = shape
     sides = []
     if w.yoff == 0:
         sides.append(("row", 0, w.yoff, size))
@@ -281,14 +275,64 @@ def _border_nodata(raster_band, nodata, level: LevelWindow, grid: np.ndarray, wi
         sides.append(("col", 0, w.xoff, size))
     if w.xoff + w.xsize + size > width:
         sides.append(("col", cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
-    for side, index, start, count in sides:
+    return sides
+
+
+class _EdgeNodata:
+    """Which DEM cells along the DEM's edges are nodata, read at full resolution once for all the levels
+    that need them: a strip along each edge, over the union of what the levels ask of it (the levels'
+    windows overlap, and each read decodes whole blocks, so that reading them level by level would
+    decode the edge's blocks once a level)."""
+
+    def __init__(self, raster_band, nodata, plan_levels, width: int, height: int):
+        self._band, self._nodata = raster_band, nodata
+        self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
+        for level in plan_levels:
+            w = level.window
+            for side, index, start, count in _border_sides(level, level.shape, width, height):
+                lo, hi = (w.xoff, w.xoff + w.xsize) if side == "row" else (w.yoff, w.yoff + w.ysize)
+                key = (side, index == 0)
+                old = self._extent.get(key)
+                self._extent[key] = [lo, hi, start, start + count] if old is None else [
+                    min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
+        self._read = {}
+
+    def missing(self, side: str, first: bool, lo: int, hi: int, start: int, count: int) -> np.ndarray:
+        """Nodata or not finite, over [lo, hi) along the edge and [start, start + count) across it,
+        as rows x columns of the DEM."""
+        key = (side, first)
+        if key not in self._read:
+            e_lo, e_hi, e_start, e_end = self._extent[key]
+            if side == "row":
+                values = self._band.ReadAsArray(e_lo, e_start, e_hi - e_lo, e_end - e_start)
+            else:
+                values = self._band.ReadAsArray(e_start, e_lo, e_end - e_start, e_hi - e_lo)
+            if values is None:
+                raise RuntimeError("the read failed")
+            bad = ~np.isfinite(values.astype(np.float32, copy=False))
+            if self._nodata is not None and not np.isnan(self._nodata):
+                bad |= values == self._nodata
+            self._read[key] = bad
+            self._band.FlushCache()
+        e_lo, _, e_start, _ = self._extent[key]
+        bad = self._read[key]
         if side == "row":
-            bad = missing(w.xoff, start, w.xsize, count).any(axis=0)
-            blocks = bad.reshape(cols, size).any(axis=1)
-            grid[index, blocks] = np.nan
+            return bad[start - e_start:start - e_start + count, lo - e_lo:hi - e_lo]
+        return bad[lo - e_lo:hi - e_lo, start - e_start:start - e_start + count]
+
+
+def _border_nodata(edges: _EdgeNodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
+    """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
+    (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
+    DEM's edge thinner than a block (as a reprojected DEM has) has nothing beyond it that
+    _widen_nodata could widen from. Read at full resolution (_EdgeNodata): a few rows or columns of cells."""
+    size = 1 << level.level
+    w = level.window
+    rows, cols = grid.shape
+    for side, index, start, count in _border_sides(level, grid.shape, width, height):
+        if side == "row":
+            bad = edges.missing("row", index == 0, w.xoff, w.xoff + w.xsize, start, count).any(axis=0)
+            grid[index, bad.reshape(cols, size).any(axis=1)] = np.nan
         else:
-            bad = missing(start, w.yoff, count, w.ysize).any(axis=1)
-            blocks = bad.reshape(rows, size).any(axis=1)
-            grid[blocks, index] = np.nan
-
-
+            bad = edges.missing("col", index == 0, w.yoff, w.yoff + w.ysize, start, count).any(axis=1)
+            grid[bad.reshape(rows, size).any(axis=1), index] = np.nan

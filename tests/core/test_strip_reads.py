@@ -141,3 +141,37 @@ def test_a_level_resampled_from_an_overview_in_strips_is_the_level_read_at_once(
         np.testing.assert_array_equal(strips, once)
         assert gdal.GetCacheUsed() == 0
     dataset = band = None
+
+
+def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_strip_of_it(tmp_path):
+    """A strip of nodata one cell thin along the DEM's top and right edges, under levels 1 and 2 read
+    from overviews whose windows share those edges: each border node whose block (with the cells
+    beyond the level's last whole block) holds nodata is nodata, read once for both levels."""
+    rng = np.random.default_rng(5)
+    values = rng.uniform(100.0, 900.0, size=(83, 97)).astype(np.float32)
+    values[0, 10:40] = -9999.0       # the top edge, thinner than a block
+    values[30:61, 96] = -9999.0      # the right edge
+    path = str(tmp_path / "edges.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 97, 83, 1, gdal.GDT_Float32,
+                                                   ["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16"])
+    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0))
+    dataset.GetRasterBand(1).SetNoDataValue(-9999.0)
+    dataset.GetRasterBand(1).WriteArray(values)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    dataset = None
+    bad = values == -9999.0
+    windows = {1: raster_io.Window(8, 0, 88, 82), 2: raster_io.Window(4, 0, 92, 80)}
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 97, 83),
+                            [levels.LevelWindow(k, w, (0, 0), (w.ysize >> k, w.xsize >> k), 0.0, 1.0)
+                             for k, w in windows.items()])
+    grids = levels.read_levels(path, 1, plan)
+    for (k, w), grid in zip(windows.items(), grids):
+        size = 1 << k
+        rows, cols = grid.shape
+        top = [bad[0:size, w.xoff + j * size:w.xoff + (j + 1) * size].any() for j in range(cols)]
+        right = [bad[w.yoff + i * size:w.yoff + (i + 1) * size, w.xoff + w.xsize - size:].any() for i in range(rows)]
+        assert any(top) and any(right)
+        np.testing.assert_array_equal(np.isnan(grid[0]) | ~np.array(top), np.ones(cols, bool))      # nodata where a block holds it
+        np.testing.assert_array_equal(np.isnan(grid[:, -1]) | ~np.array(right), np.ones(rows, bool))
+        inner = grid[2:-2, 2:-2]
+        assert np.isfinite(inner).all()  # away from the strips, the levels have heights
