@@ -50,7 +50,7 @@ def main() -> int:
     import processing
     from osgeo import gdal
 
-    from perspective_relief import api
+    from perspective_relief import api, raster_io
 
     folder = tempfile.mkdtemp(prefix="perspective-split-")
     parameters = {"DEM": dem, "OBSERVER": f"{SUMMIT[0]},{SUMMIT[1]} [EPSG:4326]", "AZIMUTH": 270.0,
@@ -86,6 +86,7 @@ def main() -> int:
     codec_rows = []
     arrays = {"view": result.view, "distance": result.distance, "classes": result.classes}
     for label, (options, predictor) in CODECS.items():
+        threads = [f"NUM_THREADS={raster_io.compression_threads()}"] if options else []  # as write_geotiff
         times, size, read_times = [], 0, []
         for _ in range(3):
             started = time.perf_counter()
@@ -96,7 +97,7 @@ def main() -> int:
                 driver = gdal.GetDriverByName("GTiff")
                 dataset = driver.Create(path, array.shape[1], array.shape[0], 1,
                                         gdal.GDT_Float32 if array.dtype == np.float32 else gdal.GDT_Byte,
-                                        ["TILED=YES"] + (["NUM_THREADS=ALL_CPUS"] if options else []) + options + extra)
+                                        ["TILED=YES"] + threads + options + extra)
                 dataset.GetRasterBand(1).WriteArray(array)
                 dataset = None
                 size += os.path.getsize(path)
@@ -118,7 +119,8 @@ def main() -> int:
     lines += [f"| processing.run | {wall:.3f} | 100 % |", "",
               f"processing.run / core: {part['ratio']:.1f} (target <= 3; the median of the runs' ratios, "
               "each run's processing.run against the core of the API render timed next to it).", "",
-              "Writing the three outputs (view, distance, classes) with each codec, on all cores, and reading "
+              "Writing the three outputs (view, distance, classes) with each codec, four compression workers a core "
+              "as write_geotiff, and reading "
               "them back (one core); the predictor is the float distance's:", "",
               "| codec | write s | read s | MB |", "|---|---|---|---|"]
     lines += [f"| {label} | {seconds:.3f} | {reading:.3f} | {megabytes:.1f} |"

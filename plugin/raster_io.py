@@ -405,18 +405,26 @@ def _destination(path) -> tuple[str, int]:
 
 # How write_geotiff compresses, by name (PERSPECTIVE_COMPRESSION may choose another): ZSTD at
 # level 1 writes the three outputs of a 4000 x 2667 view in half the time of DEFLATE at level 1,
-# for files 8 % larger; 'none' writes fastest, 9 times as large (measured: bench/qgis_split.py).
+# for files 8 % larger; 'none' writes fastest, 8 times as large (measured: bench/qgis_split.py).
 # Float bands take horizontal differencing (PREDICTOR=2, on the values' bits, lossless): the
 # distance then writes in 0.6 to 0.7 times and reads in a third of the time it takes with the
 # floating-point predictor (3), for a file 5 % larger, and more readers decode it. Byte bands
 # (palette indices) take no predictor, which would make them larger. ZSTD needs a GDAL built with
 # libzstd (2.3 on); without it, DEFLATE level 1 is used.
 COMPRESSIONS = {
-    "zstd": ["COMPRESS=ZSTD", "ZSTD_LEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "deflate": ["COMPRESS=DEFLATE", "ZLEVEL=1", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
-    "lzw": ["COMPRESS=LZW", "NUM_THREADS=ALL_CPUS", "TILED=YES"],
+    "zstd": ["COMPRESS=ZSTD", "ZSTD_LEVEL=1", "TILED=YES"],
+    "deflate": ["COMPRESS=DEFLATE", "ZLEVEL=1", "TILED=YES"],
+    "lzw": ["COMPRESS=LZW", "TILED=YES"],
     "none": ["TILED=YES"],
 }
+
+
+def compression_threads() -> int:
+    """GDAL's compression workers for a write: four a core (at most 64). The writing thread hands the
+    workers blocks and writes what they return, and GDAL holds it back once that many blocks are in
+    flight; with a worker a core the cores wait on it. The three outputs of a 4000 x 2667 view write
+    in 0.90 to 0.93 times the time they take with a worker a core (two cores, paired runs)."""
+    return min(64, 4 * (os.cpu_count() or 1))
 
 
 def write_options() -> list:
@@ -426,7 +434,8 @@ def write_options() -> list:
         raise RasterError(f"PERSPECTIVE_COMPRESSION must be one of {', '.join(COMPRESSIONS)}; got {name!r}")
     if name == "zstd" and "ZSTD" not in (gdal.GetDriverByName("GTiff").GetMetadataItem("DMD_CREATIONOPTIONLIST") or ""):
         name = "deflate"
-    return COMPRESSIONS[name]
+    threads = [f"NUM_THREADS={compression_threads()}"] if name != "none" else []
+    return COMPRESSIONS[name] + threads
 
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
@@ -466,7 +475,7 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     try:
         driver = gdal.GetDriverByName("GTiff")
         options = list(write_options())
-        if array.dtype in (np.float32, np.float64) and len(options) > 1:
+        if array.dtype in (np.float32, np.float64) and any(o.startswith("COMPRESS=") for o in options):
             options.append("PREDICTOR=2")
         if photometric_rgb:
             options.append("PHOTOMETRIC=RGB")
