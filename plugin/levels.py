@@ -18,7 +18,7 @@ GDAL and numpy only; this module does not import qgis.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from osgeo import gdal
@@ -27,6 +27,8 @@ from . import raster_io
 
 BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, nearer and farther
 EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
+PIECE_MARGIN_NODES = EDGE_NODES + 2  # ... of a piece (_pieces): two more, for the hillshade's neighbours
+PIECE_ROWS = 64           # level rows a piece spans at least (whole rows of the source's blocks)
 # The full-window read is kept when it is this small (cells): it is cheap there, and the
 # pyramid the core builds from it carries the exact max levels.
 MIN_WINDOW_CELLS = 1 << 21
@@ -46,6 +48,9 @@ class LevelWindow:
     shape: tuple
     near: float
     far: float
+    # The band's outline, a closed polygon (x, y) in the DEM's full-resolution pixels, or None: the
+    # level is then read whole, else in pieces that hold the outline (_pieces).
+    outline: object = field(default=None, compare=False, repr=False)
 
     @property
     def cells(self) -> int:
@@ -114,8 +119,74 @@ def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reac
             return None
         read = raster_io.Window(x_origin + a_col * size, y_origin + a_row * size, (b_col - a_col) * size,
                                 (b_row - a_row) * size)
-        out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far))
+        out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far,
+                               _pixel_outline(info, frame, axis, half_angle, near, far)))
     return LevelPlan(frame_window, out)
+
+
+def _pixel_outline(info, frame, axis: float, half_angle: float, near: float, far: float):
+    """The band's outline as a closed polygon in the DEM's full-resolution pixels (x, y): the far arc,
+    the radial edge in, the near arc back (or the observer), the radial edge out; arcs a degree a
+    point and edges in 16 pieces, straight enough between points in pixels (the frame map's
+    curvature over a kilometre is millimetres). None where a point has no place on the DEM's grid."""
+    count = max(2, int(math.ceil(2.0 * half_angle)) + 1)
+    azimuths = np.radians(np.linspace(axis - half_angle, axis + half_angle, count))
+    radii = np.linspace(far, near, 17)
+    xs = [far * np.sin(azimuths), radii[1:-1] * math.sin(azimuths[-1])]
+    ys = [far * np.cos(azimuths), radii[1:-1] * math.cos(azimuths[-1])]
+    if near > 0.0:
+        xs.append(near * np.sin(azimuths[::-1]))
+        ys.append(near * np.cos(azimuths[::-1]))
+    else:
+        xs.append(np.zeros(1))
+        ys.append(np.zeros(1))
+    xs.append(radii[::-1][1:-1] * math.sin(azimuths[0]))
+    ys.append(radii[::-1][1:-1] * math.cos(azimuths[0]))
+    px, py = raster_io.geo_to_pixel(info.geotransform, *frame.from_frame(np.concatenate(xs), np.concatenate(ys)))
+    if not (np.isfinite(px).all() and np.isfinite(py).all()):
+        return None
+    return np.asarray(px, dtype=float), np.asarray(py, dtype=float)
+
+
+def _pieces(level: LevelWindow, block_rows: int) -> list | None:
+    """The pieces of level `level` that hold its band's outline, PIECE_MARGIN_NODES round it, as
+    (first row, end row, first col, end col) of its grid: a strip of whole rows of the source's blocks
+    (`block_rows` of the level's rows, PIECE_ROWS at least) at a time, over the columns the outline
+    spans within the strip's rows and the margin. None where the level is read whole.
+
+    Within a strip the polygon's widest reach is on its boundary, so the strip's columns are those of
+    the outline's edges clipped to the strip's rows (with the margin); a strip no edge crosses lies
+    outside the outline (the level's window, the outline's bounding box and a margin, crosses it)."""
+    if level.outline is None:
+        return None
+    size = 1 << level.level
+    rows, cols = level.shape
+    x = (level.outline[0] - level.window.xoff) / size  # continuous node coordinates of the grid
+    y = (level.outline[1] - level.window.yoff) / size
+    x0, y0, x1, y1 = x, y, np.roll(x, -1), np.roll(y, -1)
+    low, high = np.minimum(y0, y1), np.maximum(y0, y1)
+    span = block_rows * max(1, -(-PIECE_ROWS // block_rows))
+    first = level.window.yoff // size  # the grid's first row among the level's rows
+    margin = PIECE_MARGIN_NODES
+    pieces, row = [], 0
+    while row < rows:
+        end = min(rows, ((first + row) // span + 1) * span - first)
+        top, bottom = row - margin, end + margin
+        crossing = (high >= top) & (low <= bottom)
+        if crossing.any():
+            ax, ay, bx, by = x0[crossing], y0[crossing], x1[crossing], y1[crossing]
+            dy = by - ay
+            flat = dy == 0.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_top = np.where(flat, 0.0, np.clip((top - ay) / dy, 0.0, 1.0))
+                t_bottom = np.where(flat, 1.0, np.clip((bottom - ay) / dy, 0.0, 1.0))
+            ends = np.concatenate([ax + t_top * (bx - ax), ax + t_bottom * (bx - ax)])
+            c0 = max(0, int(math.floor(np.min(ends))) - margin)
+            c1 = min(cols, int(math.ceil(np.max(ends))) + margin + 1)
+            if c1 > c0:
+                pieces.append((row, end, c0, c1))
+        row = end
+    return pieces
 
 
 def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
@@ -137,28 +208,92 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     offset = float(raster_band.GetOffset() or 0.0) * factor
     nodata = raster_band.GetNoDataValue()
     width, height = dataset.RasterXSize, dataset.RasterYSize
-    out = []
     try:
         edges = _EdgeNodata(raster_band, nodata, [level for level in plan.levels
                                                    if _overview(raster_band, level.level, width, height) is not None],
                             width, height)
-        for level in plan.levels:
-            overview = _overview(raster_band, level.level, width, height)
-            if overview is not None:
-                if overview.XSize << level.level == width and overview.YSize << level.level == height:
-                    grid = _read_overview(overview, level, nodata, gain, offset)
-                else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's
-                    grid = _resampled(raster_band, overview, level, nodata, gain, offset)
-                _widen_nodata(grid)
-                _border_nodata(edges, level, grid, width, height)
-            else:
-                grid = _averaged(raster_band, level, nodata, gain, offset)
-            out.append(grid)
+        readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
+        # With nodata where the samples may read (or along the DEM's edge, which _border_nodata marks),
+        # the gap rule takes the highest known height of every level's whole window (GAPS_RULE): the
+        # levels are then read whole. The coarsest first, as the farthest meet a coast's nodata first,
+        # so that the finer (larger) ones are read whole at once rather than completed.
+        whole = edges.any_missing()
+        out = [None] * len(readers)
+        for index in reversed(range(len(readers))):
+            if whole:
+                readers[index].spans = None
+            out[index] = readers[index].pieces()
+            if not whole and np.isnan(out[index]).any():
+                whole = True
+                for done in range(index, len(readers)):
+                    readers[done].rest(out[done])
+        for reader, grid in zip(readers, out):
+            reader.finish(grid, edges)
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
     raster_io.release_freed_memory(plan.cells)
     return out
+
+
+class _LevelReader:
+    """Reads level `level`: in the pieces that hold its band (_pieces), the rest of its grid -inf,
+    heights no sample reads, which neither raise the max levels nor count as nodata; then, if asked,
+    the rest of its window, so that the grid is the whole window's, bit for bit (a part of a level
+    read from the cells or from an overview of exactly 2^k cells is that part of the whole read). A
+    level GDAL resamples from an overview is read whole (_resampled)."""
+
+    def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int):
+        self.level, self.width, self.height = level, width, height
+        self.overview = overview = _overview(raster_band, level.level, width, height)
+        if overview is None:
+            self.read = lambda part: _averaged(raster_band, part, nodata, gain, offset)
+            block_rows = max(1, math.lcm(raster_band.GetBlockSize()[1], 1 << level.level) >> level.level)
+        elif overview.XSize << level.level == width and overview.YSize << level.level == height:
+            self.read = lambda part: _read_overview(overview, part, nodata, gain, offset)
+            block_rows = overview.GetBlockSize()[1]
+        else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's, read whole
+            self.read = lambda part: _resampled(raster_band, overview, part, nodata, gain, offset)
+            self.spans = None
+            return
+        self.spans = _pieces(level, block_rows)  # None: read whole
+
+    def _part(self, top: int, end: int, left: int, right: int) -> LevelWindow:
+        size = 1 << self.level.level
+        w = self.level.window
+        return LevelWindow(self.level.level, raster_io.Window(w.xoff + left * size, w.yoff + top * size,
+                                                              (right - left) * size, (end - top) * size),
+                           self.level.origin, (end - top, right - left), self.level.near, self.level.far)
+
+    def pieces(self) -> np.ndarray:
+        if self.spans is None:
+            return self.read(self.level)
+        grid = np.full(self.level.shape, -np.inf, dtype=np.float32)
+        for top, end, left, right in self.spans:
+            grid[top:end, left:right] = self.read(self._part(top, end, left, right))
+        return grid
+
+    def rest(self, grid: np.ndarray) -> None:
+        """Read the parts of the window the pieces left out into `grid`."""
+        if self.spans is None:
+            return
+        rows, cols = self.level.shape
+        done = 0
+        for top, end, left, right in self.spans + [(rows, rows, 0, 0)]:
+            if done < top:  # strips no piece holds
+                grid[done:top] = self.read(self._part(done, top, 0, cols))
+            for a, b in ((0, left), (right, cols)):
+                if a < b and top < end:
+                    grid[top:end, a:b] = self.read(self._part(top, end, a, b))
+            done = end
+        self.spans = None
+
+    def finish(self, grid: np.ndarray, edges) -> None:
+        """A level from an overview: nodata where its block borders nodata (_widen_nodata,
+        _border_nodata)."""
+        if self.overview is not None:
+            _widen_nodata(grid)
+            _border_nodata(edges, self.level, grid, self.width, self.height)
 
 
 def _overview(raster_band, k: int, width: int, height: int):
@@ -183,32 +318,26 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
 
 
 def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
-    """The level GDAL resamples (average) from `overview` onto its grid, a strip of the overview's
-    blocks at a time, each strip's decoded blocks dropped once read. A strip's rows are those of the
-    read of the whole level, bit for bit (GDAL maps each row from where it lies, not from the window)."""
+    """The level GDAL resamples (average) from `overview` onto its grid, in one read of the level's
+    whole window: GDAL maps the rows and columns of such a read from the window asked for, so that a
+    read in parts can differ from it (by a cell's weight, where the overview's cells drift from 2^k DEM
+    cells). The overview's decoded blocks are dropped once read."""
     w = level.window
-    size = 1 << level.level
     rows, cols = level.shape
     out = np.empty((rows, cols), dtype=np.float32)
-    first = w.yoff // size
-    direct = raster_band.DataType == gdal.GDT_Float32
-    for row, count in raster_io.block_strips(first, rows, overview.GetBlockSize()[1], cols):
-        top = row - first
-        target = out[top:top + count]
-        window = (w.xoff, w.yoff + top * size, w.xsize, count * size)
-        if direct:
-            if raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=count, buf_obj=target,
-                                       resample_alg=gdal.GRIORA_Average) is None:
-                raise RuntimeError("the read failed")
-            raster_io.finish_float(target, target, nodata, gain, offset)
-        else:
-            values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=count,
-                                             resample_alg=gdal.GRIORA_Average)
-            if values is None:
-                raise RuntimeError("the read failed")
-            target[...] = raster_io.as_float(values, nodata, gain, offset)
-        overview.FlushCache()
-        raster_band.FlushCache()
+    window = (w.xoff, w.yoff, w.xsize, w.ysize)
+    if raster_band.DataType == gdal.GDT_Float32:
+        if raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, buf_obj=out,
+                                   resample_alg=gdal.GRIORA_Average) is None:
+            raise RuntimeError("the read failed")
+        raster_io.finish_float(out, out, nodata, gain, offset)
+    else:
+        values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, resample_alg=gdal.GRIORA_Average)
+        if values is None:
+            raise RuntimeError("the read failed")
+        out = raster_io.as_float(values, nodata, gain, offset)
+    overview.FlushCache()
+    raster_band.FlushCache()
     return out
 
 
@@ -296,6 +425,13 @@ class _EdgeNodata:
                 self._extent[key] = [lo, hi, start, start + count] if old is None else [
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
         self._read = {}
+
+    def any_missing(self) -> bool:
+        """Whether any cell along the edges the levels lie on is nodata."""
+        for (side, first), (lo, hi, start, end) in self._extent.items():
+            if self.missing(side, first, lo, hi, start, end - start).any():
+                return True
+        return False
 
     def missing(self, side: str, first: bool, lo: int, hi: int, start: int, count: int) -> np.ndarray:
         """Nodata or not finite, over [lo, hi) along the edge and [start, start + count) across it,

@@ -175,3 +175,81 @@ def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_stri
         np.testing.assert_array_equal(np.isnan(grid[:, -1]) | ~np.array(right), np.ones(rows, bool))
         inner = grid[2:-2, 2:-2]
         assert np.isfinite(inner).all()  # away from the strips, the levels have heights
+
+
+def test_a_level_is_read_in_pieces_that_hold_its_band():
+    """levels._pieces, hand-computed: a triangle of level nodes, apex (30, 0), base (40, 300) to
+    (20, 300), in a level of 300 x 60 nodes, read in strips of 128 rows (blocks of 128): each strip
+    spans the columns the triangle's edges reach in its rows and PIECE_MARGIN_NODES (5) rows either
+    side, widened by 5 columns each way."""
+    outline = (np.array([30.0, 40.0, 20.0]), np.array([0.0, 300.0, 300.0]))
+    level = levels.LevelWindow(0, raster_io.Window(0, 0, 60, 300), (0, 0), (300, 60), 0.0, 1.0, outline)
+    # Rows 0-128 reach row 133, where the sides are at 30 -+ 10 * 133 / 300 = 25.57 and 34.43: nodes
+    # 25 - 5 to 35 + 5, end 41; rows 128-256 reach 123 to 261: 21.3 to 38.7, nodes 16 to 44; rows
+    # 256-300 reach the base, 20 to 40: nodes 15 to 45.
+    assert levels._pieces(level, 128) == [(0, 128, 20, 41), (128, 256, 16, 45), (256, 300, 15, 46)]
+    # A strip the triangle does not reach is left out; the columns stay within the level.
+    lower = levels.LevelWindow(0, raster_io.Window(0, 0, 60, 600), (0, 0), (600, 60), 0.0, 1.0,
+                               (outline[0], outline[1] + 200.0))
+    assert levels._pieces(lower, 128)[0][0] == 128
+    left = levels.LevelWindow(0, raster_io.Window(0, 0, 60, 300), (0, 0), (300, 60), 0.0, 1.0,
+                              (outline[0] - 28.0, outline[1]))
+    assert levels._pieces(left, 128)[0][2] == 0
+    # Without an outline, the level is read whole.
+    assert levels._pieces(levels.LevelWindow(0, level.window, (0, 0), (300, 60), 0.0, 1.0), 128) is None
+
+
+def _hills_dem(path, hole: bool, overviews: bool) -> str:
+    """3072 x 3072 cells of 5 m in UTM 35N, tiled, of rolling hills; with a hole of nodata in the view
+    and average overviews of exactly 2^k cells, if asked."""
+    n = 3072
+    y, x = np.mgrid[0:n, 0:n].astype(np.float32)
+    z = (400.0 + 60.0 * np.sin(x / 97.0) * np.cos(y / 131.0) + 25.0 * np.sin((x + 2 * y) / 41.0)).astype(np.float32)
+    del x, y
+    if hole:
+        z[450:900, 1200:1900] = -9999.0
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32, ["TILED=YES"])
+    dataset.SetGeoTransform((300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32635)
+    dataset.SetProjection(srs.ExportToWkt())
+    dataset.GetRasterBand(1).SetNoDataValue(-9999.0)
+    dataset.GetRasterBand(1).WriteArray(z)
+    if overviews:
+        dataset.BuildOverviews("AVERAGE", [2, 4, 8])
+    dataset = None
+    return str(path)
+
+
+@pytest.mark.parametrize("hole", [False, True], ids=["no nodata", "nodata in view"])
+@pytest.mark.parametrize("overviews", [False, True], ids=["averaged", "overviews"])
+def test_levels_read_in_pieces_render_as_their_whole_windows_bit_for_bit(tmp_path, monkeypatch, hole, overviews):
+    """Levels read in the pieces that hold their bands (the rest of each grid -inf) give the image of
+    the same levels read over their whole windows, bit for bit; with nodata where the samples read,
+    the rest of every window is read too (the gap rule takes the highest height of the windows)."""
+    import perspective_relief as pr
+    dem = _hills_dem(tmp_path / "hills.tif", hole, overviews)
+    view = dict(observer=(300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                image_width=600, read="levels")
+    read = {"pieces": 0, "rest": 0}
+    pieces, rest = levels._LevelReader.pieces, levels._LevelReader.rest
+
+    def counted_pieces(reader):
+        read["pieces"] += reader.spans is not None
+        return pieces(reader)
+
+    def counted_rest(reader, grid):
+        read["rest"] += reader.spans is not None
+        return rest(reader, grid)
+
+    monkeypatch.setattr(levels._LevelReader, "pieces", counted_pieces)
+    monkeypatch.setattr(levels._LevelReader, "rest", counted_rest)
+    in_pieces = pr.render(dem, **view)
+    # Every level in pieces; with the hole, the coarsest (read first) meets it, and the rest is read whole.
+    assert len(in_pieces.read_levels) >= 2 and read["pieces"] == (1 if hole else len(in_pieces.read_levels))
+    assert read["rest"] == (1 if hole else 0)
+    monkeypatch.setattr(levels, "_pieces", lambda level, block_rows: None)
+    whole = pr.render(dem, **view)
+    for name in ("view", "distance", "classes", "skyline", "mask"):
+        np.testing.assert_array_equal(getattr(in_pieces, name), getattr(whole, name), err_msg=name)
+    assert (in_pieces.classes == 255).any() == hole  # the hole is in view, and makes gaps
