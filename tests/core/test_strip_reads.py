@@ -122,9 +122,10 @@ def test_a_float32_window_is_read_into_its_strips_as_the_formula_gives(tiled_flo
     np.testing.assert_array_equal(whole, expected[2:89, 3:98])
 
 
-def test_a_level_resampled_from_an_overview_in_strips_is_the_level_read_at_once(tiled_float32, monkeypatch):
-    """Where an overview is not the DEM halved exactly, GDAL resamples it onto the level's grid; read a
-    strip of the overview's blocks at a time, the level is the one read of it, bit for bit."""
+def test_a_level_resampled_from_an_overview_is_gdals_one_read_of_its_window(tiled_float32):
+    """Where an overview is not the DEM halved exactly, GDAL resamples it onto the level's grid, in one
+    read of the level's window (its values depend on the window asked for), read straight into the
+    level and converted there; the overview's blocks are dropped once read."""
     path, _ = tiled_float32
     dataset = gdal.Open(path)
     band = dataset.GetRasterBand(1)
@@ -135,10 +136,7 @@ def test_a_level_resampled_from_an_overview_in_strips_is_the_level_read_at_once(
         once = band.ReadAsArray(window.xoff, window.yoff, window.xsize, window.ysize, buf_xsize=shape[1],
                                 buf_ysize=shape[0], resample_alg=gdal.GRIORA_Average)
         once = raster_io.as_float(once, -9999.0, 2.0, -5.0)
-        monkeypatch.setattr(raster_io, "STRIP_CELLS", 16 * shape[1])  # a row of the overview's blocks a strip
-        assert len(raster_io.block_strips(window.yoff >> k, shape[0], 16, shape[1])) > 1
-        strips = levels._resampled(band, overview, level, -9999.0, 2.0, -5.0)
-        np.testing.assert_array_equal(strips, once)
+        np.testing.assert_array_equal(levels._resampled(band, overview, level, -9999.0, 2.0, -5.0), once)
         assert gdal.GetCacheUsed() == 0
     dataset = band = None
 
