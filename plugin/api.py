@@ -1075,7 +1075,7 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1
                 shade = raster_io.read_window(info.path, band, window)
             else:  # a level read apart: the means of the hillshade's blocks, as the DEM's
                 rows, cols = window.ysize // decimation, window.xsize // decimation
-                level = levels.LevelWindow(1, window, (0, 0), (rows, cols), 0.0, 0.0)
+                level = levels.LevelWindow(decimation.bit_length() - 1, window, (0, 0), (rows, cols), 0.0, 0.0)
                 shade = levels.read_levels(info.path, band, levels.LevelPlan(window, [level]))[0]
         else:
             _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window)

@@ -238,7 +238,9 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
 
 class _LevelReader:
     """Reads level `level`: in the pieces that hold its band (_pieces), the rest of its grid -inf,
-    heights no sample reads, which neither raise the max levels nor count as nodata; then, if asked,
+    heights no sample reads, which never raise a max level (they fill only NaN with the highest known
+    height) and which no sample meets as nodata (the core notes nodata only where a sample reads NaN);
+    then, if asked,
     the rest of its window, so that the grid is the whole window's, bit for bit (a part of a level
     read from the cells or from an overview of exactly 2^k cells is that part of the whole read). A
     level GDAL resamples from an overview is read whole (_resampled)."""

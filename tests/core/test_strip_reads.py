@@ -251,3 +251,30 @@ def test_levels_read_in_pieces_render_as_their_whole_windows_bit_for_bit(tmp_pat
     for name in ("view", "distance", "classes", "skyline", "mask"):
         np.testing.assert_array_equal(getattr(in_pieces, name), getattr(whole, name), err_msg=name)
     assert (in_pieces.classes == 255).any() == hole  # the hole is in view, and makes gaps
+
+
+def test_a_hillshade_file_under_levels_read_apart_gives_each_level_the_means_of_its_blocks(tmp_path):
+    """A hillshade raster on the DEM's grid, under levels read apart, is read level by level as the means
+    of its 2^k x 2^k blocks, at every level (levels 2 and 3 included), and the view renders with it."""
+    import perspective_relief as pr
+    from perspective_relief import api
+    dem = _hills_dem(tmp_path / "hills.tif", False, False)
+    rng = np.random.default_rng(3)
+    shade = rng.uniform(0.0, 255.0, size=(3072, 3072)).astype(np.float32)
+    path = str(tmp_path / "shade.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 3072, 3072, 1, gdal.GDT_Float32, ["TILED=YES"])
+    dataset.SetGeoTransform((300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32635)
+    dataset.SetProjection(srs.ExportToWkt())
+    dataset.GetRasterBand(1).WriteArray(shade)
+    dataset = None
+    info = raster_io.describe(dem, 1)
+    for k in (1, 2, 3):
+        window = raster_io.Window(64, 128, 512, 256)
+        got = api._read_hillshade(path, 1, None, info, info.crs_wkt, window, decimation=1 << k)
+        blocks = shade[128:384, 64:576].astype(np.float64).reshape(256 >> k, 1 << k, 512 >> k, 1 << k)
+        np.testing.assert_allclose(got, blocks.mean(axis=(1, 3)), rtol=1e-5, err_msg=f"level {k}")
+    result = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                       image_width=300, read="levels", hillshade=path)
+    assert len(result.read_levels) >= 3 and (result.classes > 0).any()
