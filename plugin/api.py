@@ -413,9 +413,9 @@ def _frame_map(info, frame, window, fx, fy):
     map_col, map_row, corner = _lattice(info, frame, window, fx, fy, step)
     if finest < step:
         error = _lattice_error(info, frame, window, map_col, map_row, corner, step)
-        wanted = step * math.sqrt(FRAME_LATTICE_ERROR / error) if error > 0.0 else step
-        if not wanted >= step:  # NaN too
-            step = max(finest, wanted if math.isfinite(wanted) else finest)
+        wanted = step * math.sqrt(FRAME_LATTICE_ERROR / error) if error > 0.0 else step  # 0 for no bound
+        if wanted < step:
+            step = max(finest, wanted)
             map_col, map_row, corner = _lattice(info, frame, window, fx, fy, step)
     return map_col, map_row, corner, step
 

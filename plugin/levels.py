@@ -209,10 +209,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     nodata = raster_band.GetNoDataValue()
     width, height = dataset.RasterXSize, dataset.RasterYSize
     try:
-        edges = _EdgeNodata(raster_band, nodata, [level for level in plan.levels
-                                                   if _overview(raster_band, level.level, width, height) is not None],
-                            width, height)
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
+        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
         # With nodata where the samples may read (or along the DEM's edge, which _border_nodata marks),
         # the gap rule takes the highest known height of every level's whole window (GAPS_RULE): the
         # levels are then read whole. The coarsest first, as the farthest meet a coast's nodata first,
@@ -240,10 +238,9 @@ class _LevelReader:
     """Reads level `level`: in the pieces that hold its band (_pieces), the rest of its grid -inf,
     heights no sample reads, which never raise a max level (they fill only NaN with the highest known
     height) and which no sample meets as nodata (the core notes nodata only where a sample reads NaN);
-    then, if asked,
-    the rest of its window, so that the grid is the whole window's, bit for bit (a part of a level
-    read from the cells or from an overview of exactly 2^k cells is that part of the whole read). A
-    level GDAL resamples from an overview is read whole (_resampled)."""
+    then, if asked, the rest of its window, so that the grid is the whole window's, bit for bit (a part
+    of a level read from the cells or from an overview of exactly 2^k cells is that part of the whole
+    read). A level GDAL resamples from an overview is read whole (_resampled)."""
 
     def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int):
         self.level, self.width, self.height = level, width, height
@@ -325,19 +322,9 @@ def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset) 
     read in parts can differ from it (by a cell's weight, where the overview's cells drift from 2^k DEM
     cells). The overview's decoded blocks are dropped once read."""
     w = level.window
-    rows, cols = level.shape
-    out = np.empty((rows, cols), dtype=np.float32)
-    window = (w.xoff, w.yoff, w.xsize, w.ysize)
-    if raster_band.DataType == gdal.GDT_Float32:
-        if raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, buf_obj=out,
-                                   resample_alg=gdal.GRIORA_Average) is None:
-            raise RuntimeError("the read failed")
-        raster_io.finish_float(out, out, nodata, gain, offset)
-    else:
-        values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, resample_alg=gdal.GRIORA_Average)
-        if values is None:
-            raise RuntimeError("the read failed")
-        out = raster_io.as_float(values, nodata, gain, offset)
+    out = np.empty(level.shape, dtype=np.float32)
+    raster_io.read_converted(raster_band, (w.xoff, w.yoff, w.xsize, w.ysize), out, nodata, gain, offset,
+                             resample_alg=gdal.GRIORA_Average)
     overview.FlushCache()
     raster_band.FlushCache()
     return out
@@ -390,13 +377,13 @@ def _widen_nodata(grid: np.ndarray) -> None:
     wide[:, 1:] |= rows[:, :-1]
     wide[:, :-1] |= rows[:, 1:]
     grid[wide] = np.nan
-def _border_sides(level: LevelWindow, shape, width: int, height: int) -> list:
+def _border_sides(level: LevelWindow, width: int, height: int) -> list:
     """The DEM edges a level's window lies on, as (side, index, start, count): for a side "row" (the top
     or bottom edge), `index` is the level's row on it and [start, start + count) the DEM rows that its
     blocks there hold, with the rows beyond the level's last whole block; for "col", the same in columns."""
     size = 1 << level.level
     w = level.window
-    rows, cols = shape
+    rows, cols = level.shape
     sides = []
     if w.yoff == 0:
         sides.append(("row", 0, w.yoff, size))
@@ -420,7 +407,7 @@ class _EdgeNodata:
         self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
         for level in plan_levels:
             w = level.window
-            for side, index, start, count in _border_sides(level, level.shape, width, height):
+            for side, index, start, count in _border_sides(level, width, height):
                 lo, hi = (w.xoff, w.xoff + w.xsize) if side == "row" else (w.yoff, w.yoff + w.ysize)
                 key = (side, index == 0)
                 old = self._extent.get(key)
@@ -467,7 +454,7 @@ def _border_nodata(edges: _EdgeNodata, level: LevelWindow, grid: np.ndarray, wid
     size = 1 << level.level
     w = level.window
     rows, cols = grid.shape
-    for side, index, start, count in _border_sides(level, grid.shape, width, height):
+    for side, index, start, count in _border_sides(level, width, height):
         if side == "row":
             bad = edges.missing("row", index == 0, w.xoff, w.xoff + w.xsize, start, count).any(axis=0)
             grid[index, bad.reshape(cols, size).any(axis=1)] = np.nan

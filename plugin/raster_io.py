@@ -230,20 +230,27 @@ def read_into(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, out: np
     (block_strips), dropping each strip's decoded blocks from GDAL's cache once it is read: the read
     holds `out` and one strip, not also a decoded copy of the whole window."""
     block_rows = raster_band.GetBlockSize()[1]
-    direct = raster_band.DataType == gdal.GDT_Float32  # read straight into `out`, then converted there
     for row, rows in block_strips(yoff, ysize, block_rows, xsize):
-        target = out[row - yoff:row - yoff + rows]
-        if direct:
-            if raster_band.ReadAsArray(xoff, row, xsize, rows, buf_obj=target) is None:
-                raise RuntimeError("the read failed")
-            _finish_float(target, target, nodata, scale, offset)
-        else:
-            values = raster_band.ReadAsArray(xoff, row, xsize, rows)
-            if values is None:
-                raise RuntimeError("the read failed")
-            target[...] = _as_float(values, nodata, scale, offset)
-            del values
+        read_converted(raster_band, (xoff, row, xsize, rows), out[row - yoff:row - yoff + rows], nodata, scale,
+                       offset)
         raster_band.FlushCache()
+
+
+def read_converted(raster_band, window, out: np.ndarray, nodata, scale: float = 1.0, offset: float = 0.0,
+                   **read_options) -> None:
+    """Read `raster_band`'s `window` (xoff, yoff, xsize, ysize) onto the float32 array `out` (of the
+    window's shape, or of another with GDAL's `read_options`, such as resample_alg), as _as_float makes
+    it: a Float32 band straight into `out`, converted there; any other read, then converted into it."""
+    rows, cols = out.shape
+    if raster_band.DataType == gdal.GDT_Float32:
+        if raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, buf_obj=out, **read_options) is None:
+            raise RuntimeError("the read failed")
+        _finish_float(out, out, nodata, scale, offset)
+    else:
+        values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, **read_options)
+        if values is None:
+            raise RuntimeError("the read failed")
+        out[...] = _as_float(values, nodata, scale, offset)
 
 
 def read_float(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, nodata, scale: float = 1.0,
@@ -605,4 +612,3 @@ def read_colors(path: str, band: int = 1) -> np.ndarray | None:
 
 open_raster = _open  # for the readers of levels of detail (levels.py)
 as_float = _as_float
-finish_float = _finish_float

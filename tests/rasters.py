@@ -6,7 +6,7 @@ import numpy as np
 from osgeo import gdal, gdal_array, osr
 
 
-def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None):
+def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None, options=()):
     """Write ``array`` as a GeoTIFF at ``path`` and return the path as a ``Path``.
 
     ``array`` is 2-D (one band) or 3-D (bands, rows, columns). Its dtype is kept
@@ -14,7 +14,8 @@ def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None):
     becomes Byte and anything else float32. ``geotransform`` is GDAL's six-tuple.
     ``epsg_or_wkt`` is an EPSG code as an int, or any string that
     ``OSRSetFromUserInput`` accepts (WKT, ``"EPSG:32635"``, a PROJ string).
-    ``nodata``, when given, is set on every band. Missing parent folders are
+    ``nodata``, when given, is set on every band; ``options`` are GDAL creation
+    options (``"TILED=YES"``, ...). Missing parent folders are
     created. Raises ``ValueError`` for a bad array or CRS, ``RuntimeError`` when
     GDAL fails.
     """
@@ -41,7 +42,7 @@ def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None):
 
     path.parent.mkdir(parents=True, exist_ok=True)
     bands, rows, cols = data.shape
-    dataset = gdal.GetDriverByName("GTiff").Create(str(path), cols, rows, bands, gdal_type)
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), cols, rows, bands, gdal_type, list(options))
     if dataset is None:
         raise RuntimeError(f"GDAL cannot create {path}: {gdal.GetLastErrorMsg()}")
     dataset.SetGeoTransform(tuple(float(v) for v in geotransform))

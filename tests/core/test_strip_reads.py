@@ -5,6 +5,7 @@ import pytest
 from osgeo import gdal, osr
 
 from perspective_relief import levels, raster_io
+from tests.rasters import write_geotiff
 
 
 @pytest.fixture()
@@ -149,12 +150,9 @@ def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_stri
     values = rng.uniform(100.0, 900.0, size=(83, 97)).astype(np.float32)
     values[0, 10:40] = -9999.0       # the top edge, thinner than a block
     values[30:61, 96] = -9999.0      # the right edge
-    path = str(tmp_path / "edges.tif")
-    dataset = gdal.GetDriverByName("GTiff").Create(path, 97, 83, 1, gdal.GDT_Float32,
-                                                   ["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16"])
-    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0))
-    dataset.GetRasterBand(1).SetNoDataValue(-9999.0)
-    dataset.GetRasterBand(1).WriteArray(values)
+    path = str(write_geotiff(tmp_path / "edges.tif", values, (500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0), 32635,
+                             nodata=-9999.0, options=["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16"]))
+    dataset = gdal.Open(path, gdal.GA_Update)
     dataset.BuildOverviews("AVERAGE", [2, 4])
     dataset = None
     bad = values == -9999.0
@@ -197,6 +195,9 @@ def test_a_level_is_read_in_pieces_that_hold_its_band():
     assert levels._pieces(levels.LevelWindow(0, level.window, (0, 0), (300, 60), 0.0, 1.0), 128) is None
 
 
+HILLS_GEOTRANSFORM = (300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0)
+
+
 def _hills_dem(path, hole: bool, overviews: bool) -> str:
     """3072 x 3072 cells of 5 m in UTM 35N, tiled, of rolling hills; with a hole of nodata in the view
     and average overviews of exactly 2^k cells, if asked."""
@@ -206,16 +207,11 @@ def _hills_dem(path, hole: bool, overviews: bool) -> str:
     del x, y
     if hole:
         z[450:900, 1200:1900] = -9999.0
-    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32, ["TILED=YES"])
-    dataset.SetGeoTransform((300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(32635)
-    dataset.SetProjection(srs.ExportToWkt())
-    dataset.GetRasterBand(1).SetNoDataValue(-9999.0)
-    dataset.GetRasterBand(1).WriteArray(z)
+    write_geotiff(path, z, HILLS_GEOTRANSFORM, 32635, nodata=-9999.0, options=["TILED=YES"])
     if overviews:
+        dataset = gdal.Open(str(path), gdal.GA_Update)
         dataset.BuildOverviews("AVERAGE", [2, 4, 8])
-    dataset = None
+        dataset = None
     return str(path)
 
 
@@ -261,14 +257,7 @@ def test_a_hillshade_file_under_levels_read_apart_gives_each_level_the_means_of_
     dem = _hills_dem(tmp_path / "hills.tif", False, False)
     rng = np.random.default_rng(3)
     shade = rng.uniform(0.0, 255.0, size=(3072, 3072)).astype(np.float32)
-    path = str(tmp_path / "shade.tif")
-    dataset = gdal.GetDriverByName("GTiff").Create(path, 3072, 3072, 1, gdal.GDT_Float32, ["TILED=YES"])
-    dataset.SetGeoTransform((300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(32635)
-    dataset.SetProjection(srs.ExportToWkt())
-    dataset.GetRasterBand(1).WriteArray(shade)
-    dataset = None
+    path = str(write_geotiff(tmp_path / "shade.tif", shade, HILLS_GEOTRANSFORM, 32635, options=["TILED=YES"]))
     info = raster_io.describe(dem, 1)
     for k in (1, 2, 3):
         window = raster_io.Window(64, 128, 512, 256)
