@@ -76,6 +76,7 @@ class Options:
     early_exit: bool
     column_order: str
     threads: int
+    nodata_top: float
     breaks: List[float]
     def __init__(
         self,
@@ -98,6 +99,7 @@ class Options:
         early_exit: bool = True,
         column_order: str = "adjacent",
         threads: int = 0,
+        nodata_top: float = ...,
     ) -> None: ...
 
 class FootprintOptions:

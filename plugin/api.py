@@ -35,13 +35,13 @@ GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodat
 # How the core decides gaps (recorded in the metadata as GAPS).
 GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when its line of sight meets terrain "
              "right behind nodata, or meets no terrain but passed nodata at a distance where the highest known "
-             "height of the DEM window could rise above it; only lines of sight clear of that are sky")
+             "height within the view wedge could rise above it; only lines of sight clear of that are sky")
 # Bytes a DEM window cell costs at the peak of a render, with r the bytes of its raw value. While it is
 # read: GDAL's block cache and the array read (r each), the float32 heights and a byte-wide temporary
 # or two (7). While the core runs: the cache (r), the heights (4), the hillshade (4, with a view), the
 # core's pyramids (mean and max levels of the heights and the hillshade's mean levels, a third of a
-# float32 each: 4); nodata costs nothing more (the max levels count it as the highest known height
-# as they are built, without a filled copy). Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
+# float32 each: 4); nodata costs nothing more (the max levels count it as the gap rule's height as
+# they are built, without a filled copy). Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
 # 5.7 (Float64) and 3.1 (Int16) times the float32 window, against estimates of 4.0, 5.75 and 3.5
 # (tests/core/test_wrong_answers.py checks the estimate holds).
 def window_bytes_per_cell(raw: int, view: bool) -> float:
@@ -822,6 +822,7 @@ class _Terrain:
     heights: object           # float32 array, or a list of them, level 0 first
     frame_window: raster_io.Window  # the window the frame map locates
     frame_map: tuple          # (map_col, map_row, origin, step), see _frame_map
+    nodata_top: float         # the gap rule's height: the highest known height read within the view wedge
 
 
 def _read_terrain(request: _Request, geometry: _Geometry) -> _Terrain:
@@ -834,14 +835,17 @@ def _read_terrain(request: _Request, geometry: _Geometry) -> _Terrain:
             _check_window_memory(geometry.window, info, request.outputs, image)
             heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor)
             frame_window = geometry.window
+            top = levels.window_top(info, request.frame, camera.azimuth, 0.5 * camera.horizontal_fov, geometry.reach,
+                                    geometry.window, heights)
         else:
             _check_window_memory(plan.frame, info, request.outputs, image, cells=plan.cells)
             heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor)
             frame_window = plan.frame
+            top = levels.plan_top(plan, heights)
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     frame_map = _frame_map(info, request.frame, frame_window, *geometry.wedge)
-    return _Terrain(heights=heights, frame_window=frame_window, frame_map=frame_map)
+    return _Terrain(heights=heights, frame_window=frame_window, frame_map=frame_map, nodata_top=top)
 
 
 def _inputs_and_outputs(request: _Request, hillshade, drape) -> tuple[list, tuple]:
@@ -881,7 +885,8 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
         if plan is None:
             shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window)
             return shade, str(source.path)
-        return [_read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
+        return [np.zeros(level.shape, np.float32) if level.off_dem else  # no sample reads it
+                _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
                                 decimation=1 << level.level) for level in plan.levels], str(source.path)
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
                  "the horizon")
@@ -920,6 +925,8 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
     if isinstance(shade, _ShadeLight):
         keywords["shade_light"] = shade.light
         shade = None
+    # Where no height is known within the wedge, the core takes the highest of the grids (NaN).
+    geometry.options.nodata_top = terrain.nodata_top if math.isfinite(terrain.nodata_top) else math.nan
     with _core_errors():
         return _core.render(
             terrain.heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),
@@ -955,7 +962,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     if plan is not None:
         metadata["DEM_READ"] = "; ".join(
             f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from {level.near:.0f} m "
-            f"to {level.far:.0f} m"
+            f"to {level.far:.0f} m" + (" (off the DEM, not read)" if level.off_dem else "")
             for level in plan.levels)
         served = levels.from_overviews(info.path, request.dem_band, plan)
         metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else

@@ -29,6 +29,10 @@ BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, near
 EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
 PIECE_MARGIN_NODES = EDGE_NODES + 2  # ... of a piece (_pieces): two more, for the hillshade's neighbours
 PIECE_ROWS = 64           # level rows a piece spans at least (whole rows of the source's blocks)
+# Nodes round a band's outline whose heights its samples may read: a bilinear read reaches one node
+# past the outline (known_top's spans round outward, which covers the outline's chords, within a tenth
+# of a node of its arcs).
+READ_MARGIN_NODES = 1
 # The full-window read is kept when it is this small (cells): it is cheap there, and the
 # pyramid the core builds from it carries the exact max levels.
 MIN_WINDOW_CELLS = 1 << 21
@@ -51,10 +55,14 @@ class LevelWindow:
     # The band's outline, a closed polygon (x, y) in the DEM's full-resolution pixels, or None: the
     # level is then read whole, else in pieces that hold the outline (_pieces).
     outline: object = field(default=None, compare=False, repr=False)
+    # The band lies off the DEM: no sample reads the level (the march ends at the frame's edge, the
+    # DEM's), which stands as one node of -inf, read from nowhere (its window, a node at the frame's
+    # origin, is not read either).
+    off_dem: bool = False
 
     @property
     def cells(self) -> int:
-        return self.shape[0] * self.shape[1]
+        return 0 if self.off_dem else self.shape[0] * self.shape[1]
 
 
 @dataclass(frozen=True)
@@ -87,7 +95,8 @@ def _band_outline(axis: float, half_angle: float, near: float, far: float):
 def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reach: float, window: raster_io.Window,
          levels: int, cell_size: float, pixel_angle: float, lod_pixels: float):
     """The levels to read for a view of `levels` levels of detail whose full-resolution window is
-    `window`; None when some level's band lies off the DEM (the full window is read then)."""
+    `window` (a level whose band lies off the DEM, off_dem); None when some band has no place on
+    the DEM's grid (the full window is read then)."""
     top = 1 << (levels - 1)
     x_origin = (window.xoff // top) * top
     y_origin = (window.yoff // top) * top
@@ -116,7 +125,9 @@ def plan(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reac
         b_col = min(b_col, (info.width - x_origin) // size)
         b_row = min(b_row, (info.height - y_origin) // size)
         if b_col <= a_col or b_row <= a_row:
-            return None
+            out.append(LevelWindow(k, raster_io.Window(x_origin, y_origin, size, size), (0, 0), (1, 1), near, far,
+                                   off_dem=True))
+            continue
         read = raster_io.Window(x_origin + a_col * size, y_origin + a_row * size, (b_col - a_col) * size,
                                 (b_row - a_row) * size)
         out.append(LevelWindow(k, read, (a_col, a_row), (b_row - a_row, b_col - a_col), near, far,
@@ -148,45 +159,125 @@ def _pixel_outline(info, frame, axis: float, half_angle: float, near: float, far
     return np.asarray(px, dtype=float), np.asarray(py, dtype=float)
 
 
+def _row_columns(x, y, first: int, count: int):
+    """The columns the closed polygon (x, y) spans within each band of rows [i, i + 1], for i from
+    `first` to first + count - 1: (lowest, highest) per band, inf and -inf where no edge reaches the
+    band. Within a band (or a union of them) the polygon's widest reach is on its boundary, so these are
+    the extremes of its edges clipped to the band's rows; a band inside the polygon's rows is crossed by
+    an edge, one outside them lies outside it. An edge reaches the bands its rows touch, ends included."""
+    ax, ay = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    bx, by = np.roll(ax, -1), np.roll(ay, -1)
+    i0 = np.maximum(first, np.ceil(np.minimum(ay, by)) - 1.0)
+    i1 = np.minimum(first + count - 1, np.floor(np.maximum(ay, by)))
+    reach = np.flatnonzero(i1 >= i0)
+    lowest = np.full(count, np.inf)
+    highest = np.full(count, -np.inf)
+    if len(reach) == 0:
+        return lowest, highest
+    # Every (edge, band) pair the edges reach, as flat arrays.
+    counts = (i1[reach] - i0[reach]).astype(np.int64) + 1
+    edge = np.repeat(reach, counts)
+    rows = i0[edge] + (np.arange(len(edge)) - np.repeat(np.cumsum(counts) - counts, counts))
+    ax, ay, bx, by = ax[edge], ay[edge], bx[edge], by[edge]
+    dy = by - ay
+    flat = dy == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_top = np.where(flat, 0.0, np.clip((rows - ay) / dy, 0.0, 1.0))
+        t_bottom = np.where(flat, 1.0, np.clip((rows + 1.0 - ay) / dy, 0.0, 1.0))
+    top, bottom = ax + t_top * (bx - ax), ax + t_bottom * (bx - ax)
+    at = (rows - first).astype(np.int64)
+    np.minimum.at(lowest, at, np.minimum(top, bottom))
+    np.maximum.at(highest, at, np.maximum(top, bottom))
+    return lowest, highest
+
+
+def _node_outline(level: LevelWindow):
+    """The band's outline in continuous coordinates of the level's grid: its cells from the first one's
+    corner, node j at j + 0.5."""
+    size = 1 << level.level
+    return (level.outline[0] - level.window.xoff) / size, (level.outline[1] - level.window.yoff) / size
+
+
 def _pieces(level: LevelWindow, block_rows: int) -> list | None:
     """The pieces of level `level` that hold its band's outline, PIECE_MARGIN_NODES round it, as
     (first row, end row, first col, end col) of its grid: a strip of whole rows of the source's blocks
     (`block_rows` of the level's rows, PIECE_ROWS at least) at a time, over the columns the outline
-    spans within the strip's rows and the margin. None where the level is read whole.
-
-    Within a strip the polygon's widest reach is on its boundary, so the strip's columns are those of
-    the outline's edges clipped to the strip's rows (with the margin); a strip no edge crosses lies
-    outside the outline (the level's window, the outline's bounding box and a margin, crosses it)."""
+    spans within the strip's rows and the margin (_row_columns). None where the level is read whole.
+    (The level's window, the outline's bounding box and a margin, holds every strip the outline crosses.)"""
     if level.outline is None:
         return None
     size = 1 << level.level
     rows, cols = level.shape
-    x = (level.outline[0] - level.window.xoff) / size  # continuous node coordinates of the grid
-    y = (level.outline[1] - level.window.yoff) / size
-    x0, y0, x1, y1 = x, y, np.roll(x, -1), np.roll(y, -1)
-    low, high = np.minimum(y0, y1), np.maximum(y0, y1)
     span = block_rows * max(1, -(-PIECE_ROWS // block_rows))
     first = level.window.yoff // size  # the grid's first row among the level's rows
     margin = PIECE_MARGIN_NODES
-    pieces, row = [], 0
+    starts, row = [], 0
     while row < rows:
         end = min(rows, ((first + row) // span + 1) * span - first)
-        top, bottom = row - margin, end + margin
-        crossing = (high >= top) & (low <= bottom)
-        if crossing.any():
-            ax, ay, bx, by = x0[crossing], y0[crossing], x1[crossing], y1[crossing]
-            dy = by - ay
-            flat = dy == 0.0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_top = np.where(flat, 0.0, np.clip((top - ay) / dy, 0.0, 1.0))
-                t_bottom = np.where(flat, 1.0, np.clip((bottom - ay) / dy, 0.0, 1.0))
-            ends = np.concatenate([ax + t_top * (bx - ax), ax + t_bottom * (bx - ax)])
-            c0 = max(0, int(math.floor(np.min(ends))) - margin)
-            c1 = min(cols, int(math.ceil(np.max(ends))) + margin + 1)
-            if c1 > c0:
-                pieces.append((row, end, c0, c1))
+        starts.append((row, end))
         row = end
+    lowest, highest = _row_columns(*_node_outline(level), -margin, rows + 2 * margin)  # rows -margin on
+    ranges = [(lowest[row:end + 2 * margin].min(), highest[row:end + 2 * margin].max()) for row, end in starts]
+    pieces = []
+    for (row, end), (lo, hi) in zip(starts, ranges):
+        if not math.isfinite(lo):
+            continue
+        c0 = max(0, int(math.floor(lo)) - margin)
+        c1 = min(cols, int(math.ceil(hi)) + margin + 1)
+        if c1 > c0:
+            pieces.append((row, end, c0, c1))
     return pieces
+
+
+def known_top(grid: np.ndarray, outline, margin: int = READ_MARGIN_NODES) -> float:
+    """The gap rule's height (GAPS_RULE): the highest known height of `grid` within the view's
+    outline, a closed polygon (x, y) in node coordinates of the grid (node (i, j) at x = j, y = i),
+    and `margin` nodes round it, row by row (each row over the columns the outline spans within `margin` rows of it,
+    _row_columns). A function of the cells there alone, whatever else was read (pieces or the whole
+    window) and however the file stores them. -inf where no height is known there; the whole grid's
+    highest where `outline` is None."""
+    if outline is None:
+        return float(np.fmax.reduce(grid, axis=None, initial=-np.inf))
+    rows, cols = grid.shape
+    lowest, highest = _row_columns(outline[0], outline[1], -margin, rows + 2 * margin)  # rows -margin on
+    # Row i: the bands of rows i - margin to i + margin.
+    lowest = np.min([lowest[k:k + rows] for k in range(2 * margin + 1)], axis=0)
+    highest = np.max([highest[k:k + rows] for k in range(2 * margin + 1)], axis=0)
+    index = np.flatnonzero(np.isfinite(lowest))
+    c0 = np.clip(np.floor(lowest[index]).astype(np.int64) - margin, 0, cols)
+    c1 = np.clip(np.ceil(highest[index]).astype(np.int64) + margin + 1, 0, cols)
+    keep = c1 > c0
+    if not keep.any():
+        return -math.inf
+    index, c0, c1 = index[keep], c0[keep], c1[keep]
+    bounds = np.empty(2 * len(index), dtype=np.intp)
+    bounds[0::2] = index * cols + c0
+    bounds[1::2] = index * cols + c1
+    flat = grid.reshape(-1)
+    if bounds[-1] == flat.size:  # the last span runs to the grid's end, where reduceat's last one does
+        bounds = bounds[:-1]
+    tops = np.fmax.reduceat(flat, bounds)[0::2]  # fmax: nodata (NaN) is no height
+    return float(np.fmax.reduce(tops, initial=-np.inf))
+
+
+def plan_top(plan: LevelPlan, grids: list) -> float:
+    """The gap rule's height over levels read apart: the highest known height of each level within
+    its band's outline (known_top), over all levels."""
+    def nodes(level):  # the outline in node coordinates (_node_outline's, less half a node)
+        return None if level.outline is None else tuple(v - 0.5 for v in _node_outline(level))
+
+    return max((known_top(grid, nodes(level)) for level, grid in zip(plan.levels, grids) if not level.off_dem),
+               default=-math.inf)
+
+
+def window_top(info: raster_io.RasterInfo, frame, axis: float, half_angle: float, reach: float,
+               window: raster_io.Window, grid: np.ndarray) -> float:
+    """The gap rule's height over one full-resolution window: its highest known height within the
+    view wedge out to `reach` (known_top)."""
+    outline = _pixel_outline(info, frame, axis, half_angle, 0.0, reach)
+    if outline is not None:  # pixel (col, row) has its centre, the node, at (col + 0.5, row + 0.5)
+        outline = (outline[0] - window.xoff - 0.5, outline[1] - window.yoff - 0.5)
+    return known_top(grid, outline)
 
 
 def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
@@ -210,23 +301,13 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     width, height = dataset.RasterXSize, dataset.RasterYSize
     try:
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
-        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
-        # With nodata where the samples may read (or along the DEM's edge, which _border_nodata marks),
-        # the gap rule takes the highest known height of every level's whole window (GAPS_RULE): the
-        # levels are then read whole. The coarsest first, as the farthest meet a coast's nodata first,
-        # so that the finer (larger) ones are read whole at once rather than completed.
-        whole = edges.any_missing()
-        out = [None] * len(readers)
-        for index in reversed(range(len(readers))):
-            if whole:
-                readers[index].spans = None
-            out[index] = readers[index].pieces()
-            if not whole and np.isnan(out[index]).any():
-                whole = True
-                for done in range(index, len(readers)):
-                    readers[done].rest(out[done])
-        for reader, grid in zip(readers, out):
+        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None and
+                                                  not r.level.off_dem], width, height)
+        out = []
+        for reader in readers:
+            grid = reader.pieces()
             reader.finish(grid, edges)
+            out.append(grid)
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
@@ -235,15 +316,19 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
 
 
 class _LevelReader:
-    """Reads level `level`: in the pieces that hold its band (_pieces), the rest of its grid -inf,
-    heights no sample reads, which never raise a max level (they fill only NaN with the highest known
-    height) and which no sample meets as nodata (the core notes nodata only where a sample reads NaN);
-    then, if asked, the rest of its window, so that the grid is the whole window's, bit for bit (a part
+    """Reads level `level` in the pieces that hold its band (_pieces), the rest of its grid -inf:
+    heights no sample reads, which never raise a max level (they fill only NaN with the nodata height)
+    and which no sample meets as nodata (the core notes nodata only where a sample reads NaN). A part
     of a level read from the cells or from an overview of exactly 2^k cells is that part of the whole
-    read). A level GDAL resamples from an overview is read whole (_resampled)."""
+    window's read, so the samples read what a read of the whole window gives them, bit for bit. A
+    level GDAL resamples from an overview is read whole (_resampled)."""
 
     def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int):
         self.level, self.width, self.height = level, width, height
+        if level.off_dem:
+            self.overview = self.spans = None
+            self.read = lambda part: np.full((1, 1), -np.inf, dtype=np.float32)
+            return
         self.overview = overview = _overview(raster_band, level.level, width, height)
         if overview is None:
             self.read = lambda part: _averaged(raster_band, part, nodata, gain, offset)
@@ -272,21 +357,6 @@ class _LevelReader:
             grid[top:end, left:right] = self.read(self._part(top, end, left, right))
         return grid
 
-    def rest(self, grid: np.ndarray) -> None:
-        """Read the parts of the window the pieces left out into `grid`."""
-        if self.spans is None:
-            return
-        rows, cols = self.level.shape
-        done = 0
-        for top, end, left, right in self.spans + [(rows, rows, 0, 0)]:
-            if done < top:  # strips no piece holds
-                grid[done:top] = self.read(self._part(done, top, 0, cols))
-            for a, b in ((0, left), (right, cols)):
-                if a < b and top < end:
-                    grid[top:end, a:b] = self.read(self._part(top, end, a, b))
-            done = end
-        self.spans = None
-
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,
         _border_nodata)."""
@@ -312,8 +382,8 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
     """The levels of `plan` that read_levels takes from the DEM's overviews."""
     dataset = raster_io.open_raster(path)
     raster_band = dataset.GetRasterBand(band)
-    return [level.level for level in plan.levels
-            if _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
+    return [level.level for level in plan.levels if not level.off_dem and
+            _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
 
 
 def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
@@ -377,6 +447,8 @@ def _widen_nodata(grid: np.ndarray) -> None:
     wide[:, 1:] |= rows[:, :-1]
     wide[:, :-1] |= rows[:, 1:]
     grid[wide] = np.nan
+
+
 def _border_sides(level: LevelWindow, width: int, height: int) -> list:
     """The DEM edges a level's window lies on, as (side, index, start, count): for a side "row" (the top
     or bottom edge), `index` is the level's row on it and [start, start + count) the DEM rows that its
@@ -414,13 +486,6 @@ class _EdgeNodata:
                 self._extent[key] = [lo, hi, start, start + count] if old is None else [
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
         self._read = {}
-
-    def any_missing(self) -> bool:
-        """Whether any cell along the edges the levels lie on is nodata."""
-        for (side, first), (lo, hi, start, end) in self._extent.items():
-            if self.missing(side, first, lo, hi, start, end - start).any():
-                return True
-        return False
 
     def missing(self, side: str, first: bool, lo: int, hi: int, start: int, count: int) -> np.ndarray:
         """Nodata or not finite, over [lo, hi) along the edge and [start, start + count) across it,

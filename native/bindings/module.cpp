@@ -193,6 +193,7 @@ bool positive(double v) { return v > 0.0 && std::isfinite(v); }
 bool above_zero(double v) { return v > 0.0; }
 bool finite(double v) { return std::isfinite(v); }
 bool not_negative(double v) { return v >= 0.0 && std::isfinite(v); }
+bool finite_or_nan(double v) { return std::isfinite(v) || std::isnan(v); }
 
 // A number attribute held in `member`, refused unless valid(value); `rule` says what it must be.
 template <typename T>
@@ -336,6 +337,9 @@ Fields<perspective::Options> options_fields() {
         choice<O>("column_order", &O::column_order, column_orders,
                   "'adjacent' (runs of neighbouring columns together) or 'interleaved' (spread)."),
         integer<O>("threads", &O::threads, 0, "must be 0 (all cores) or more", "Worker threads; 0 means one per core."),
+        number<O>("nodata_top", &O::nodata_top, finite_or_nan,
+                  "must be a finite height in metres, or NaN for the highest height of the grids",
+                  "The height nodata may hide (the gap rule's), metres; NaN: the highest height of the grids."),
         breaks<O>(&O::breaks, "15 increasing upper bounds of distance classes 0..14, metres."),
     };
 }
@@ -870,6 +874,11 @@ column_order : {'adjacent', 'interleaved'}
     Render runs of neighbouring columns together (cache-friendly), or spread.
 threads : int
     Worker threads; 0 means one per core.
+nodata_top : float
+    The height nodata may hide, metres: where a sample reads nodata, the
+    line of sight is sky only if it clears this (the gap rule), and the max
+    levels count nodata as this. NaN (the default) takes the highest height
+    of the grids given.
 breaks : sequence of float
     15 increasing upper bounds of distance classes 0..14, metres.
 

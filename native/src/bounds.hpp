@@ -98,7 +98,7 @@ private:
 
     const Pyramid* levels_;
     const DistanceSchedule* schedule_;
-    float nodata_height_;  // what a nodata node of the DEM counts as: the highest known height (NaN: no nodata)
+    float nodata_height_;  // what a nodata node of the DEM counts as: Scene::nodata_top (NaN: no nodata)
     bool per_level_ = false;
     const Pyramid* level_max_[max_levels] = {};
     int origin_col_[max_levels] = {};

@@ -146,8 +146,9 @@ public:
     double gap_row = std::numeric_limits<double>::infinity();
 
 private:
-    // A sample at `step` read nodata: what the nodata hides may be as high as the highest known height
-    // of the DEM, anywhere from the step before (at most the level's longest step nearer) to this one.
+    // A sample at `step` read nodata: what the nodata hides may be as high as the nodata height (the
+    // highest known height within the view wedge, Scene::nodata_top), anywhere from the step before (at
+    // most the level's longest step nearer) to this one.
     void note_nodata(const ScheduleStep& step) {
         if (std::isnan(scene_.nodata_top)) return;
         const Options& options = *scene_.options;

@@ -29,7 +29,7 @@ struct Scene {
     const Outputs* outputs = nullptr;
     const DistanceSchedule* schedule = nullptr;
     double eye = 0.0;                 // eye height, metres
-    double nodata_top = NAN;          // the highest known height when the DEM has nodata; NaN when it has none
+    double nodata_top = NAN;          // the height nodata may hide (Options::nodata_top, else the highest known) when the DEM has nodata; NaN when it has none
     int frame_cols = 0;               // level-0 extent of the frame the levels lie in: columns and rows
     int frame_rows = 0;
 };

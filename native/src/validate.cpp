@@ -39,6 +39,8 @@ void validate(const Grid& dem, const Grid& shade, const FrameMap& map, const Cam
     require(options.max_step_cells > 0.0, "max_step_cells: must be positive");
     require(options.cell_size > 0.0 && std::isfinite(options.cell_size), "cell_size: must be positive");
     require(options.lod_pixels > 0.0, "lod_pixels: must be positive");
+    require(std::isnan(options.nodata_top) || std::isfinite(options.nodata_top),
+            "nodata_top: must be a finite height in metres, or NaN for the highest height of the grids");
     // Bounds on the samples along a column, so that every render ends: the
     // growth of the steps (a fraction of the distance) and the longest step.
     const double pixel_angle = camera.pixel_mm() / camera.focal_length_mm;

@@ -109,9 +109,14 @@ struct HeightScan {
         top = std::max(top, other.top);
         nodata = nodata || other.nodata;
     }
+
+    // The height nodata stands for: the caller's (Options::nodata_top), else the highest scanned.
+    void take_top(const Options& options) {
+        if (!std::isnan(options.nodata_top)) top = static_cast<float>(options.nodata_top);
+    }
 };
 
-// The max levels of `grid`: with nodata, each nodata node counts as the highest known height, so
+// The max levels of `grid`: with nodata, each nodata node counts as the nodata height (scan.top), so
 // that the shortcuts (skips, early exit, crest tests) never pass over nodata that could hide a view.
 Pyramid max_levels_of(const Grid& grid, const HeightScan& scan) {
     return scan.nodata ? Pyramid(grid, scan.top, max_levels) : Pyramid(grid, Reduce::Max, max_levels);
@@ -277,6 +282,7 @@ Summary render(const Grid& dem, const Grid& shade, const FrameMap& map, const Ca
     if (outputs.view) shade_levels = Pyramid(shade, Reduce::Mean, dem_levels.levels());
     HeightScan scan;
     scan.add(dem);
+    scan.take_top(options);
     Pyramid max_heights;
     if (options.early_exit || options.refine_peaks) max_heights = max_levels_of(dem, scan);
 
@@ -323,7 +329,8 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
     // gets max levels of its own grid, which bound exactly what the samples read there (a bilinear
     // read of level k never exceeds the highest of its nodes), for the shortcuts that need an upper
     // bound of the terrain (skips of hidden stretches, early exit, the crest tests). With nodata,
-    // the highest known height is taken over all levels, and stands in for nodata in the max levels.
+    // the nodata height (the caller's nodata_top, else the highest known height of all levels)
+    // stands in for nodata in the max levels.
     // The levels are scanned, then their max levels built, a level at a time on the render's threads.
     const int count = dem.levels();
     std::vector<HeightScan> scans(static_cast<std::size_t>(count));
@@ -334,6 +341,7 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
     }, options.threads);
     HeightScan scan;
     for (const HeightScan& level_scan : scans) scan.merge(level_scan);
+    scan.take_top(options);
     DistanceSchedule schedule(options, camera, map, dem.levels());
     for (int k = 0; k < dem.levels(); ++k) {
         schedule.origin_col[k] = dem.origin_col(k);

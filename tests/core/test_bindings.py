@@ -214,6 +214,7 @@ def test_the_objects_hold_the_cores_defaults():
         assert getattr(options, key) == value, key
     assert options.reach == 15000.0 and options.curvature and options.lod and options.threads == 0
     assert options.schedule == "exponential" and options.column_order == "adjacent"
+    assert math.isnan(options.nodata_top)
     footprint = _core.FootprintOptions(eye=2.0, reach=500.0, breaks=BREAKS)
     assert (footprint.eye, footprint.drop_factor, footprint.reach) == (2.0, 0.0, 500.0)
 
@@ -253,7 +254,8 @@ def test_a_value_of_the_wrong_type_is_refused_naming_its_field(kind, key, value)
     (_core.Camera, "projection", "fisheye"), (_core.Options, "reach", 0.0), (_core.Options, "reach", math.nan),
     (_core.Options, "observer_height", math.inf), (_core.Options, "earth_radius", -1.0),
     (_core.Options, "min_growth", -0.1), (_core.Options, "cell_size", 0.0), (_core.Options, "lod_pixels", 0.0),
-    (_core.Options, "threads", -1), (_core.Options, "schedule", "random"), (_core.Options, "column_order", "spiral"),
+    (_core.Options, "threads", -1), (_core.Options, "nodata_top", math.inf), (_core.Options, "nodata_top", -math.inf),
+    (_core.Options, "schedule", "random"), (_core.Options, "column_order", "spiral"),
     (_core.Options, "breaks", BREAKS[:14]), (_core.FootprintOptions, "reach", -5.0),
     (_core.FootprintOptions, "drop_factor", -1e-8),
 ])
@@ -264,7 +266,27 @@ def test_a_value_out_of_range_is_refused_naming_its_field(kind, key, value):
         setattr(target, key, value)
     assert isinstance(caught.value, ValueError) and caught.value.field == key
     assert caught.value.reason and str(caught.value) == f"{key}: {caught.value.reason}"
-    assert getattr(target, key) == before  # a refused value leaves the attribute as it was
+    after = getattr(target, key)  # a refused value leaves the attribute as it was (NaN included)
+    assert after == before or (isinstance(before, float) and math.isnan(before) and math.isnan(after))
+
+
+def test_nodata_top_is_the_height_nodata_may_hide():
+    """Flat ground at 0 m, nodata beyond 200 m north (node rows < 30 of 101, the observer at row 50), eye
+    1.5 m up: by default (NaN) nodata may hide terrain as high as the grid's highest, 0 m, below the eye;
+    with nodata_top = 50 m, each column is a gap up to where 50 m stands from one step (5 m) before the
+    first sample that reads nodata: tan = (50 - 1.5) / 197.5 m (within the step), 0.2456, which is
+    0.2456 * 34 mm / 0.3 mm = 27.8 px above the horizon at row 40: row 12.2 in the middle column."""
+    dem = flat()
+    dem[:30, :] = np.nan
+    default = render(dem=dem, azimuth=0.0)
+    raised = render(dem=dem, azimuth=0.0, nodata_top=50.0)
+    gaps_default, gaps_raised = (r["classes"] == _core.GAP_CLASS for r in (default, raised))
+    assert gaps_default.sum() < 0.25 * gaps_raised.sum()
+    first = np.flatnonzero(gaps_raised[:, 60])
+    assert first.size and abs((first[0] + 0.5) - 12.2) <= 1.0
+    assert np.array_equal(np.flatnonzero(gaps_raised[:, 60]), np.arange(first[0], first[-1] + 1))
+    same = render(dem=dem, azimuth=0.0, nodata_top=0.0)  # the grid's highest, given
+    assert np.array_equal(same["classes"], default["classes"]) and np.array_equal(same["view"], default["view"])
 
 
 def test_a_missing_required_field_or_an_unknown_one_is_a_type_error():

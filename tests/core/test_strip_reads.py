@@ -1,5 +1,7 @@
 """Windows and levels are read a strip of whole blocks at a time, each strip's decoded blocks dropped
 from GDAL's cache (raster_io.block_strips, read_into): the same values as one read, bit for bit."""
+import math
+
 import numpy as np
 import pytest
 from osgeo import gdal, osr
@@ -219,29 +221,22 @@ def _hills_dem(path, hole: bool, overviews: bool) -> str:
 @pytest.mark.parametrize("overviews", [False, True], ids=["averaged", "overviews"])
 def test_levels_read_in_pieces_render_as_their_whole_windows_bit_for_bit(tmp_path, monkeypatch, hole, overviews):
     """Levels read in the pieces that hold their bands (the rest of each grid -inf) give the image of
-    the same levels read over their whole windows, bit for bit; with nodata where the samples read,
-    the rest of every window is read too (the gap rule takes the highest height of the windows)."""
+    the same levels read over their whole windows, bit for bit, with nodata where the samples read
+    as without: the gap rule's height is the highest known height within the wedge, which the pieces hold."""
     import perspective_relief as pr
     dem = _hills_dem(tmp_path / "hills.tif", hole, overviews)
     view = dict(observer=(300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
                 image_width=600, read="levels")
-    read = {"pieces": 0, "rest": 0}
-    pieces, rest = levels._LevelReader.pieces, levels._LevelReader.rest
+    read = {"pieces": 0}
+    pieces = levels._LevelReader.pieces
 
     def counted_pieces(reader):
         read["pieces"] += reader.spans is not None
         return pieces(reader)
 
-    def counted_rest(reader, grid):
-        read["rest"] += reader.spans is not None
-        return rest(reader, grid)
-
     monkeypatch.setattr(levels._LevelReader, "pieces", counted_pieces)
-    monkeypatch.setattr(levels._LevelReader, "rest", counted_rest)
     in_pieces = pr.render(dem, **view)
-    # Every level in pieces; with the hole, the coarsest (read first) meets it, and the rest is read whole.
-    assert len(in_pieces.read_levels) >= 2 and read["pieces"] == (1 if hole else len(in_pieces.read_levels))
-    assert read["rest"] == (1 if hole else 0)
+    assert len(in_pieces.read_levels) >= 2 and read["pieces"] == len(in_pieces.read_levels)
     monkeypatch.setattr(levels, "_pieces", lambda level, block_rows: None)
     whole = pr.render(dem, **view)
     for name in ("view", "distance", "classes", "skyline", "mask"):
@@ -267,3 +262,59 @@ def test_a_hillshade_file_under_levels_read_apart_gives_each_level_the_means_of_
     result = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
                        image_width=300, read="levels", hillshade=path)
     assert len(result.read_levels) >= 3 and (result.classes > 0).any()
+
+
+def test_levels_whose_bands_lie_off_the_dem_are_not_read(tmp_path):
+    """Looking east from 4.4 km inside the DEM's east edge out to 30 km, levels 1 and 2 lie off the DEM:
+    they stand as one node each, not read, and the levels read apart are read (level 0's band alone)
+    instead of the wedge's whole window at full resolution. The image is that of the whole window: the
+    levels of a DEM without overviews are the means the core builds, and no sample reads beyond the DEM."""
+    import perspective_relief as pr
+    dem = _hills_dem(tmp_path / "hills.tif", False, False)
+    view = dict(observer=(311000.0, 3892000.0), observer_height=50.0, azimuth=90.0, max_distance=30000.0,
+                image_width=600)
+    apart = pr.render(dem, **view)
+    whole = pr.render(dem, read="wedge", **view)
+    assert [level.off_dem for level in apart.read_levels] == [False, True, True]
+    assert apart.cells_read < 0.5 * whole.cells_read
+    assert apart.metadata["DEM_READ"].count("(off the DEM, not read)") == 2
+    for name in ("view", "distance", "classes", "mask"):
+        np.testing.assert_array_equal(getattr(apart, name), getattr(whole, name), err_msg=name)
+    np.testing.assert_allclose(apart.skyline, whole.skyline, rtol=0, atol=1e-9)  # crest searches' rounding
+
+
+def _sea_dem(path, tower=None) -> str:
+    """4096 x 4096 cells of 5 m of gentle hills at 400 to 440 m, on UTM 35N's central meridian (grid north
+    is true north), nodata (a sea) from 11 km north of the observer on, and a 3000 m tower of 3 x 3 cells
+    at `tower` (row, col), if given."""
+    n = 4096
+    y, x = np.mgrid[0:n, 0:n].astype(np.float32)
+    z = (420.0 + 20.0 * np.sin(x / 97.0) * np.cos(y / 131.0)).astype(np.float32)
+    z[:3800 - 2200, :] = -9999.0
+    if tower is not None:
+        z[tower[0] - 1:tower[0] + 2, tower[1] - 1:tower[1] + 2] = 3000.0
+    return str(write_geotiff(path, z, (500000.0 - 2048 * 5.0, 5.0, 0.0, 3900000.0, 0.0, -5.0), 32635,
+                             nodata=-9999.0, options=["TILED=YES"]))
+
+
+def test_terrain_more_than_two_nodes_outside_the_wedge_changes_no_gap(tmp_path):
+    """A view north whose lines of sight over the sea clear the known heights: no gaps. A 3000 m tower
+    10 km out, where level 3 (40 m nodes) is read, changes nothing when it stands 4 nodes (160 m) outside
+    the wedge, but makes gaps when it stands a node inside: the gap rule takes the highest height of the
+    nodes the samples may read, not of the rectangle the wedge's band is held in."""
+    import perspective_relief as pr
+    observer_row, observer_col = 3800, 2048
+    observer = (500000.0 - 2048 * 5.0 + (observer_col + 0.5) * 5.0, 3900000.0 - (observer_row + 0.5) * 5.0)
+    view = dict(azimuth=0.0, max_distance=12000.0, image_width=200, observer_height=2.0, read="levels",
+                outputs=("classes",))
+    plain = pr.render(_sea_dem(tmp_path / "plain.tif"), observer, **view)
+    level3 = next(level for level in plain.read_levels if level.level == 3)
+    assert level3.near < 10000.0 < level3.far and not (plain.classes == 255).any()
+    edge = 10000.0 * math.tan(math.radians(0.5 * plain.camera.horizontal_fov))  # the wedge's edge, east
+    perpendicular = 1.0 / math.cos(math.radians(0.5 * plain.camera.horizontal_fov))  # along a row, a metre off
+    for offset, changes in ((4 * 40.0, False), (-40.0, True)):
+        col = observer_col + int(round((edge + offset * perpendicular) / 5.0))
+        towered = pr.render(_sea_dem(tmp_path / f"tower{offset:g}.tif", (observer_row - 2000, col)), observer, **view)
+        assert (towered.classes == 255).any() == changes, offset
+        if not changes:
+            np.testing.assert_array_equal(towered.classes, plain.classes)

@@ -196,6 +196,14 @@ def test_a_hillshade_outside_0_to_255_is_refused(tmp_path):
 # --- nodata is never sky -----------------------------------------------------------------------------------
 
 
+def in_wedge(shape, azimuth, half_angle, reach):
+    """The cells of a grid centred on CENTRE whose centres lie in the view wedge (degrees, metres)."""
+    rows, cols = np.mgrid[0:shape[0], 0:shape[1]]
+    dx, dy = (cols - N // 2) * CELL, (N // 2 - rows) * CELL
+    off_axis = (np.degrees(np.arctan2(dx, dy)) - azimuth + 180.0) % 360.0 - 180.0
+    return (np.hypot(dx, dy) <= reach) & ((np.abs(off_axis) <= half_angle) | ((dx == 0) & (dy == 0)))
+
+
 def test_nodata_beyond_2_km_is_a_gap_not_sky_below_what_it_could_hide(tmp_path):
     z = hills()
     rows = np.arange(N)[:, None] * np.ones((1, N))
@@ -208,11 +216,11 @@ def test_nodata_beyond_2_km_is_a_gap_not_sky_below_what_it_could_hide(tmp_path):
     assert gaps.mean() > 0.02
     np.testing.assert_array_equal(result.mask == 0, gaps)
     assert np.all(np.isnan(result.distance[gaps])) and np.all(result.view[gaps] == 0)
-    # The rule: sky only where the line of sight clears the window's highest known height from where
-    # nodata starts (2 km, less a step) on; everything else the nodata could hide is a gap.
+    # The rule: sky only where the line of sight clears the highest known height within the view wedge
+    # from where nodata starts (2 km, less a step) on; everything else the nodata could hide is a gap.
     camera = result.camera
     eye = float(result.metadata["OBSERVER_GROUND_HEIGHT"]) + 1.5
-    highest = np.nanmax(z)
+    highest = np.nanmax(np.where(in_wedge(z.shape, 0.0, camera.horizontal_fov / 2, 10000.0), z, np.nan))
     rows = np.arange(camera.image_height)[:, None] + 0.5
     x = (np.arange(camera.image_width)[None, :] + 0.5 - 0.5 * camera.image_width) * camera.pixel_mm
     tangent = (0.5 * camera.image_height - rows) * camera.pixel_mm / np.hypot(camera.focal_length, x)
@@ -226,6 +234,25 @@ def test_nodata_beyond_2_km_is_a_gap_not_sky_below_what_it_could_hide(tmp_path):
     # And the image is not all gaps: above the bound it is sky.
     assert sky.mean() > 0.2
     assert "GAPS" in result.metadata and "highest known height" in result.metadata["GAPS"]
+
+
+def test_terrain_outside_the_view_wedge_changes_no_gap(tmp_path):
+    """A 3000 m tower inside the window read (the wedge's bounding box, out to the DEM's farthest point,
+    4.3 km) but outside the view wedge (1.5 km east and 90 to 180 m north of an observer looking north)
+    changes nothing, gaps included: the gap rule takes the highest known height within the wedge, not
+    within the window's rectangle, whose extent follows the azimuth."""
+    z = hills()
+    rows = np.arange(N)[:, None] * np.ones((1, N))
+    z[(N // 2 - rows) * CELL > 2000.0] = np.nan
+    tower = z.copy()
+    tower[N // 2 - 6:N // 2 - 3, N // 2 + 48:N // 2 + 52] = 3000.0
+    view = dict(azimuth=0.0, image_width=300, max_distance=10000.0)
+    plain = pr.render(utm_dem(tmp_path / "plain.tif", z), CENTRE, **view)
+    towered = pr.render(utm_dem(tmp_path / "tower.tif", tower), CENTRE, **view)
+    assert not in_wedge(z.shape, 0.0, plain.camera.horizontal_fov / 2 + 5.0, 10000.0)[tower == 3000.0].any()
+    assert (plain.classes == api.GAP_CLASS).mean() > 0.02
+    for name in ("view", "distance", "classes", "mask", "skyline"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(towered, name), err_msg=name)
 
 
 def test_a_dem_without_nodata_has_no_gaps(tmp_path):
@@ -448,15 +475,23 @@ def sparse_dem(path, n):
 
 @needs_address_space_limit
 def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path):
-    n = 60000  # a 60000 x 40000 window of Float32: 9 GiB and more to render
+    """The single full-resolution window of a 60 km view north from the middle of a 1 m DEM (60000 x 30000
+    cells of Float32: 9 GiB and more to render) is refused under a 6 GiB limit before it is read; read by
+    levels (the default), whose bands beyond the DEM's north edge, 30 km out, are not read, it renders."""
+    n = 60000
     dem = sparse_dem(tmp_path / "huge.tif", n)
     limit = "resource.setrlimit(resource.RLIMIT_AS, (6 * 2**30, resource.RLIM_INFINITY))"
-    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="auto")
+    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="wedge")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert child.returncode == 0, child.stderr[-2000:]
     assert child.stdout.startswith("refused MAX_DISTANCE: the DEM window this view reads"), child.stdout
     assert re.search(r"needs [0-9.]+ GiB with the image, more than the [0-9.]+ GiB free; shorten MAX_DISTANCE, "
                      r"use a coarser DEM", child.stdout), child.stdout
+    code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="auto")
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert child.returncode == 0, child.stderr[-2000:]
+    outcome, peak, _ = child.stdout.split()
+    assert outcome == "rendered" and int(peak) < 2**30, child.stdout
 
 
 @measures_peak_memory

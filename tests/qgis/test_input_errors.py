@@ -171,12 +171,19 @@ def test_a_vector_dem_gets_the_documented_message(qgis_app, tmp_path, out):
 
 def test_nodata_beyond_the_reach_of_known_terrain_is_gaps_in_the_classes(qgis_app, tmp_path):
     z = terrain.heights()
+    # A 400 m knoll in view, 20 degrees east of the axis and 1.2 km out, raises the highest known height
+    # within the view wedge above the lines of sight that pass over the nodata.
+    x = terrain.WEST + (np.arange(terrain.SIZE) + 0.5) * terrain.CELL
+    y = terrain.NORTH - (np.arange(terrain.SIZE) + 0.5) * terrain.CELL
+    gx, gy = np.meshgrid(x, y)
+    ox, oy = terrain.OBSERVER
+    z += (400.0 * np.exp(-((gx - ox - 400.0) ** 2 + (gy - oy - 1100.0) ** 2) / 300.0 ** 2)).astype(np.float32)
     z[: terrain.SIZE // 2, :] = terrain.NODATA  # the northern half, ridge and all, is nodata
     dem = write_geotiff(tmp_path / "half.tif", z, terrain.GEOTRANSFORM, terrain.EPSG, nodata=terrain.NODATA)
     results = run_render(utm_parameters(dem, tmp_path, **SMALL))
     classes = gdal.Open(results["OUTPUT_CLASSES"]).ReadAsArray()
     view = gdal.Open(results["OUTPUT_VIEW"])
     mask = view.GetRasterBand(1).GetMaskBand().ReadAsArray()
-    assert (classes == 255).mean() > 0.02  # sky before: nodata to the DEM edge left every open row sky
+    assert (classes == 255).mean() > 0.02  # nodata to the DEM edge is not all sky
     np.testing.assert_array_equal(mask == 0, classes == 255)
     assert "highest known height" in view.GetMetadataItem("GAPS")

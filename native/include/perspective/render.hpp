@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -47,6 +48,7 @@ struct Options {
     bool early_exit = true;            // stop a column once nothing farther can show in it; skip stretches where nothing can
     ColumnOrder column_order = ColumnOrder::Adjacent;  // which columns a worker renders together
     int threads = 0;                   // worker threads; 0 means one per core
+    double nodata_top = NAN;           // the height nodata may hide (the gap rule's); NaN: the highest of the grids
     std::array<double, distance_classes - 1> breaks{};  // upper bounds of distance classes 0..14, metres, increasing
 };
 
