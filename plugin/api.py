@@ -30,6 +30,11 @@ FRAME_LATTICE_STEP = 250.0      # metres between lattice points of the frame map
 FRAME_LATTICE_COARSEST = 2000.0  # metres between them at the coarsest
 FRAME_LATTICE_ERROR = 1e-4       # DEM cells: the error of the frame map's reading it aims at (_frame_map)
 WINDOW_MARGIN = 2           # DEM cells read beyond the view wedge on every side
+# One window read at one level of detail has its hillshade computed where the samples read it (none
+# of the window held) when it has at least this many cells a pixel of the image; with fewer, the samples
+# read each cell's shade many times, and computing it once a cell is cheaper (paired on Lefka Ori at
+# 1200 x 800: 0.46 M cells take 1.12 times as long computed where read, 1.3 to 2.4 M cells 0.67 to 0.82).
+SHADE_WHERE_READ_CELLS = 1.0
 MAX_FIELD_OF_VIEW = 170.0   # degrees across; a planar film nearer 180 stretches the edges without bound
 GAP_CLASS = _core.GAP_CLASS  # class of pixels whose line of sight crossed nodata: unknown, flagged
 # How the core decides gaps (recorded in the metadata as GAPS).
@@ -552,8 +557,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         'wedge' reads the DEM cells inside the view wedge at full resolution; 'levels' reads each
         distance band of the wedge at the level of detail the core reads there (see
         :mod:`perspective_relief.levels`), from the DEM's overviews when it has them; 'auto' (the
-        default) takes 'levels' where the full-resolution window is large and the levels save at
-        least half its cells, and no map output is asked for; 'whole' reads the whole DEM (for comparison).
+        default) takes 'levels' where the full-resolution window is large, the levels hold at most
+        a quarter more cells, and no map output is asked for; 'whole' reads the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
     projection : {'planar', 'cylindrical'}
@@ -891,12 +896,17 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
                  "the horizon")
     dx_dcol, dx_drow, dy_dcol, dy_drow = geometry.jacobian
-    if plan is None:
+    camera = request.camera
+    if plan is None and (_core.levels_of_detail(camera=camera.core(), options=geometry.options) > 1 or
+                         terrain.heights.size < SHADE_WHERE_READ_CELLS * camera.image_width * camera.image_height):
+        # The core builds the mean levels of this hillshade with those of the heights; or the window is
+        # small against the image, and its samples would compute each cell's shade many times.
         return _core.hillshade(terrain.heights, light_azimuth=source.light_azimuth,
                                light_altitude=source.light_altitude, dx_dcol=dx_dcol, dx_drow=dx_drow,
                                dy_dcol=dy_dcol, dy_drow=dy_drow), described
-    # Levels read apart: the core computes each level's hillshade where the samples read it (the values
-    # _core.hillshade gives the level, bit for bit), so that no hillshade of every level is held.
+    # Levels read apart, or one window read at one level: the core computes each level's hillshade where
+    # the samples read it (the values _core.hillshade gives the level, bit for bit), so that no hillshade
+    # of a whole level is held.
     return _ShadeLight(dict(light_azimuth=source.light_azimuth, light_altitude=source.light_altitude,
                             dx_dcol=dx_dcol, dx_drow=dx_drow, dy_dcol=dy_dcol, dy_drow=dy_drow)), described
 
@@ -915,8 +925,11 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
     not those are saved; the footprint is tested in the same call, against each column's rising skyline."""
     mapping = [name for name in MAP_OUTPUTS if name in outputs]
     plan, frame_window = geometry.level_plan, terrain.frame_window
+    heights = terrain.heights
     keywords = {} if plan is None else {"origins": [level.origin for level in plan.levels],
                                      "frame_shape": (frame_window.ysize, frame_window.xsize)}
+    if plan is None and isinstance(shade, _ShadeLight):  # one window, one level, its hillshade where read
+        heights, keywords = [heights], {"origins": [(0, 0)], "frame_shape": heights.shape}
     map_col, map_row, origin, step = terrain.frame_map
     if "footprint" in mapping:  # computed in the same call, from the rising skyline the march records
         lattice = view_map.NodeLattice(request.frame, terrain.heights.shape,
@@ -929,7 +942,7 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
     geometry.options.nodata_top = terrain.nodata_top if math.isfinite(terrain.nodata_top) else math.nan
     with _core_errors():
         return _core.render(
-            terrain.heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),
+            heights, shade, map_col, map_row, origin, step, camera=request.camera.core(),
             options=geometry.options, want_view="view" in outputs,
             want_distance="distance" in outputs or bool(mapping),
             want_classes="classes" in outputs or "footprint" in mapping,
@@ -1051,8 +1064,8 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
 
 def _level_plan(info, frame, camera, reach, window, options, forced):
     """The levels to read apart (levels.plan), or None to read the one full-resolution window: with
-    one level of detail, a grid going round the earth, or (unless `forced`) a small window or a
-    small saving. `options` are the core's options of the render."""
+    one level of detail, a grid going round the earth, or (unless `forced`) a small window or levels
+    holding many more cells than it. `options` are the core's options of the render."""
     if info.wraps and frames.in_degrees(frame.dem_crs):
         return None
     count = _core.levels_of_detail(camera=camera.core(), options=options)
@@ -1062,7 +1075,7 @@ def _level_plan(info, frame, camera, reach, window, options, forced):
     pixel_angle = camera.pixel_mm / camera.focal_length
     plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count,
                        options.cell_size, pixel_angle, options.lod_pixels)
-    if plan is None or (not forced and plan.cells > levels.MIN_SAVING * full):
+    if plan is None or (not forced and plan.cells > levels.MAX_CELLS_RATIO * full):
         return None
     return plan
 

@@ -36,8 +36,11 @@ READ_MARGIN_NODES = 1
 # The full-window read is kept when it is this small (cells): it is cheap there, and the
 # pyramid the core builds from it carries the exact max levels.
 MIN_WINDOW_CELLS = 1 << 21
-# ... or when the levels read would save less than this share of its cells.
-MIN_SAVING = 0.5
+# ... or when the levels would hold more than this many times its cells. A cell of levels read apart
+# costs about three quarters of a cell of the window, which also carries its hillshade and the mean
+# and max levels the core builds from it (paired on Lefka Ori at 10, 5 and 1.9 m: 0.53 to 0.94 of the
+# window's time where the levels hold 0.5 to 1.1 times its cells), and under half its memory.
+MAX_CELLS_RATIO = 1.25
 
 
 @dataclass(frozen=True)

@@ -660,7 +660,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     LatticeArrays lattice;
     if (want_footprint) {
         if (!want_classes) throw py::value_error("footprint_lattice needs want_classes (the classes tell sky from gaps)");
-        if (terrain.apart) throw py::value_error("footprint_lattice needs one DEM grid, not levels read apart");
+        if (terrain.dem.size() != 1) throw py::value_error("footprint_lattice needs one DEM grid, not levels read apart");
         lattice = lattice_arrays_of(footprint_lattice_object);
     }
     const auto map_col = checked<double>(map_col_object, "map_col");

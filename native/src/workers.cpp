@@ -357,7 +357,13 @@ Summary render_levels(const Pyramid& dem, const Pyramid* shade, int frame_cols, 
                 }
             };
         }, options.threads);
-        for (int k = 0; k < count; ++k) scene.level_max[k] = &level_max[k];
+        const Grid& base = dem.level(0);
+        if (count == 1 && dem.origin_col(0) == 0 && dem.origin_row(0) == 0 && base.cols == frame_cols &&
+            base.rows == frame_rows) {
+            scene.max_heights = &level_max[0];  // one level over the whole frame: render's base, and its bounds
+        } else {
+            for (int k = 0; k < count; ++k) scene.level_max[k] = &level_max[k];
+        }
     }
     scene.schedule = &schedule;
     scene.dem = &dem;
