@@ -46,7 +46,8 @@ GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when 
 # or two (7). While the core runs: the cache (r), the heights (4), the hillshade (4, with a view), the
 # core's pyramids (mean and max levels of the heights and the hillshade's mean levels, a third of a
 # float32 each: 4); nodata costs nothing more (the max levels count it as the gap rule's height as
-# they are built, without a filled copy). Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
+# they are built, without a filled copy). A window read at one level whose hillshade is computed where
+# read (SHADE_WHERE_READ_CELLS) holds neither the hillshade nor mean levels: the estimate is then high. Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
 # 5.7 (Float64) and 3.1 (Int16) times the float32 window, against estimates of 4.0, 5.75 and 3.5
 # (tests/core/test_wrong_answers.py checks the estimate holds).
 def window_bytes_per_cell(raw: int, view: bool) -> float:
@@ -525,7 +526,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         Optical axis, degrees clockwise from true north. Give this or `target`.
     hillshade, hillshade_band, hillshade_crs : str, int, str
         Shaded relief (brightness 0-255) to drape; resampled onto the DEM's grid
-        when its grid differs. Without it, one is computed over the window read.
+        when its grid differs. Without it, one is computed from the DEM (over the window read, or
+        where the samples read it: levels read apart, and one window read at one level with at
+        least a cell a pixel, SHADE_WHERE_READ_CELLS).
     light_azimuth, light_altitude : float
         Light of the computed hillshade, degrees; the azimuth defaults to 45
         degrees left of the view direction (north-west of a northward shot).
@@ -557,8 +560,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         'wedge' reads the DEM cells inside the view wedge at full resolution; 'levels' reads each
         distance band of the wedge at the level of detail the core reads there (see
         :mod:`perspective_relief.levels`), from the DEM's overviews when it has them; 'auto' (the
-        default) takes 'levels' where the full-resolution window is large, the levels hold at most
-        a quarter more cells, and no map output is asked for; 'whole' reads the whole DEM (for comparison).
+        default) takes 'levels' where the full-resolution window is large, the levels hold at most a
+        tenth more cells and decode at most half as many again, and no map output is asked for; 'whole'
+        reads the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
     projection : {'planar', 'cylindrical'}
@@ -796,7 +800,8 @@ def _geometry(request: _Request) -> _Geometry:
     options = _core_options(request, cell_size, reach)
     level_plan = None
     if request.read in ("auto", "levels") and not any(name in request.outputs for name in MAP_OUTPUTS):
-        level_plan = _level_plan(info, frame, camera, reach, window, options, request.read == "levels")
+        level_plan = _level_plan(info, request.dem_band, frame, camera, reach, window, options,
+                                 request.read == "levels")
     return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
                      options=options, level_plan=level_plan)
 
@@ -1062,10 +1067,10 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     return colors, grid
 
 
-def _level_plan(info, frame, camera, reach, window, options, forced):
+def _level_plan(info, band, frame, camera, reach, window, options, forced):
     """The levels to read apart (levels.plan), or None to read the one full-resolution window: with
-    one level of detail, a grid going round the earth, or (unless `forced`) a small window or levels
-    holding many more cells than it. `options` are the core's options of the render."""
+    one level of detail, a grid going round the earth, or (unless `forced`) a small window, or levels
+    holding many more cells than it or decoding more. `options` are the core's options of the render."""
     if info.wraps and frames.in_degrees(frame.dem_crs):
         return None
     count = _core.levels_of_detail(camera=camera.core(), options=options)
@@ -1075,7 +1080,11 @@ def _level_plan(info, frame, camera, reach, window, options, forced):
     pixel_angle = camera.pixel_mm / camera.focal_length
     plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count,
                        options.cell_size, pixel_angle, options.lod_pixels)
-    if plan is None or (not forced and plan.cells > levels.MAX_CELLS_RATIO * full):
+    if plan is None:
+        return None
+    if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
+                       levels.decoded_cells(plan, set(levels.from_overviews(info.path, band, plan))) >
+                       levels.MAX_DECODED_RATIO * full):
         return None
     return plan
 

@@ -36,11 +36,15 @@ READ_MARGIN_NODES = 1
 # The full-window read is kept when it is this small (cells): it is cheap there, and the
 # pyramid the core builds from it carries the exact max levels.
 MIN_WINDOW_CELLS = 1 << 21
-# ... or when the levels would hold more than this many times its cells. A cell of levels read apart
-# costs about three quarters of a cell of the window, which also carries its hillshade and the mean
-# and max levels the core builds from it (paired on Lefka Ori at 10, 5 and 1.9 m: 0.53 to 0.94 of the
-# window's time where the levels hold 0.5 to 1.1 times its cells), and under half its memory.
-MAX_CELLS_RATIO = 1.25
+# ... or when the levels would hold more than MAX_CELLS_RATIO times its cells, or decode more than
+# MAX_DECODED_RATIO times as many DEM cells (decoded_cells). A cell of the window costs more than its
+# decoding: its hillshade and the mean and max levels the core builds from it. Paired on Lefka Ori at
+# 10, 5 and 1.9 m, levels holding 0.5 to 1.09 times the window's cells and decoding up to 1.44 times as
+# many took 0.53 to 0.94 of its time, with under half its memory. 360 degree panoramas, whose bands
+# share much of their windows, took 1.13 and 1.3 times as long on 10 m without overviews (the levels
+# decoding 1.8 and 1.9 times the window's cells) and 1.1 times with them (holding 1.18 times its cells).
+MAX_CELLS_RATIO = 1.1
+MAX_DECODED_RATIO = 1.5
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,12 @@ class LevelPlan:
     @property
     def cells(self) -> int:
         return sum(level.cells for level in self.levels)
+
+
+def decoded_cells(plan: LevelPlan, served) -> int:
+    """The DEM cells read_levels decodes for `plan`, at most (each level's whole window): a level from
+    an overview (`served`, from_overviews) its own cells, an averaged one 4^k DEM cells a node."""
+    return sum(level.cells << (0 if level.level in served else 2 * level.level) for level in plan.levels)
 
 
 def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:

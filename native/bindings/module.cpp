@@ -384,7 +384,7 @@ struct Wants {
 struct Terrain {
     bool apart = false;
     std::vector<py::array_t<float>> dem, shade;
-    std::vector<perspective::HillshadeOptions> shade_light;  // levels read apart, hillshade computed where read
+    std::vector<perspective::HillshadeOptions> shade_light;  // dem a list: each level's hillshade computed where read
     std::vector<int> origin_cols, origin_rows;
     int frame_rows = 0, frame_cols = 0;
 };
@@ -468,7 +468,7 @@ Terrain terrain_of(const py::object& dem_object, const py::object& shade_object,
     if (py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object)) {
         return levels_of(dem_object, shade_object, origins_object, frame_shape_object, want_view, shade_light_object);
     }
-    if (!shade_light_object.is_none()) throw py::value_error("shade_light needs levels read apart (dem a list)");
+    if (!shade_light_object.is_none()) throw py::value_error("shade_light needs dem as a list of levels");
     Terrain terrain;
     terrain.dem.push_back(checked<float>(dem_object, "dem"));
     const auto shade = checked<float>(shade_object, "shade", !want_view);
@@ -660,7 +660,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
     LatticeArrays lattice;
     if (want_footprint) {
         if (!want_classes) throw py::value_error("footprint_lattice needs want_classes (the classes tell sky from gaps)");
-        if (terrain.dem.size() != 1) throw py::value_error("footprint_lattice needs one DEM grid, not levels read apart");
+        if (terrain.dem.size() != 1) throw py::value_error("footprint_lattice needs one DEM grid, not several levels");
         lattice = lattice_arrays_of(footprint_lattice_object);
     }
     const auto map_col = checked<double>(map_col_object, "map_col");
@@ -953,15 +953,17 @@ origins, frame_shape : list of (int, int), (int, int)
     ``origins[k]`` = (col, row) on, in a frame of ``frame_shape`` = (rows, cols)
     level-0 nodes that the frame map locates. There must be as many levels as
     ``levels_of_detail`` gives. The shortcuts that need the max levels (skips of
-    hidden stretches, early exit, crest tests) work on level 0's reads only.
+    hidden stretches, early exit, crest tests) take each level's own; one level
+    at (0, 0) covering the frame is the one grid's render, with its bounds.
 footprint_lattice : tuple of numpy.ndarray, optional
     (lattice_x, lattice_y, lattice_rows, lattice_cols) of the ``dem`` window, as
     ``footprint`` takes them: also compute the footprint of this render (its
     cells seen, see ``footprint``) from the rising skyline the march records,
     with the eye at ``ground_height`` + ``observer_height`` and the options'
-    drop, reach and breaks. Needs ``want_classes`` and one DEM grid.
+    drop, reach and breaks. Needs ``want_classes`` and one DEM grid (or a list
+    of one level covering the frame).
 shade_light : dict, optional
-    With levels read apart and ``shade`` None: the light (``light_azimuth``,
+    With ``dem`` a list of levels and ``shade`` None: the light (``light_azimuth``,
     ``light_altitude``, degrees) and level 0's cell vectors (``dx_dcol``,
     ``dx_drow``, ``dy_dcol``, ``dy_drow``), as ``hillshade`` takes them. Each
     level's hillshade (its cell vectors 2^k times level 0's) is then computed

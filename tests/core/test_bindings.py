@@ -417,7 +417,7 @@ def test_a_hillshade_computed_where_read_needs_levels_and_its_six_numbers():
     col, row, origin, step = frame_map()
     camera, options = objects()
     one_grid = dict(camera=camera, options=options, shade_light=LIGHT)
-    with pytest.raises(ValueError, match="shade_light needs levels read apart"):
+    with pytest.raises(ValueError, match="shade_light needs dem as a list of levels"):
         _core.render(flat(), None, col, row, origin, step, **one_grid)
     levels = dict(camera=camera, options=options, origins=[(0, 0)], frame_shape=(101, 101))
     with pytest.raises(ValueError, match="shade_light needs 'dy_drow'"):

@@ -318,3 +318,16 @@ def test_terrain_more_than_two_nodes_outside_the_wedge_changes_no_gap(tmp_path):
         assert (towered.classes == 255).any() == changes, offset
         if not changes:
             np.testing.assert_array_equal(towered.classes, plain.classes)
+
+
+def test_the_cells_levels_decode_count_4_to_the_k_a_node_unless_an_overview_serves():
+    """Hand-computed: level 0 of 10 x 10 nodes decodes 100 cells, level 1 of 5 x 5 nodes 4 x 25 averaged
+    from the DEM's cells or 25 from an overview, and a level off the DEM none."""
+    def level(k, shape, off_dem=False):
+        return levels.LevelWindow(k, raster_io.Window(0, 0, shape[1] << k, shape[0] << k), (0, 0), shape, 0.0, 1.0,
+                                  off_dem=off_dem)
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 40, 40), [level(0, (10, 10)), level(1, (5, 5)),
+                                                              level(2, (1, 1), off_dem=True)])
+    assert levels.decoded_cells(plan, set()) == 100 + 4 * 25
+    assert levels.decoded_cells(plan, {1}) == 100 + 25
+    assert plan.cells == 125
