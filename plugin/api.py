@@ -12,7 +12,7 @@ import functools
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,10 +46,11 @@ GAPS_RULE = ("a pixel is a gap (classes 255, view masked, distance nodata) when 
 # or two (7). While the core runs: the cache (r), the heights (4), the hillshade (4, with a view), the
 # core's pyramids (mean and max levels of the heights and the hillshade's mean levels, a third of a
 # float32 each: 4); nodata costs nothing more (the max levels count it as the gap rule's height as
-# they are built, without a filled copy). A window read at one level whose hillshade is computed where
-# read (SHADE_WHERE_READ_CELLS) holds neither the hillshade nor mean levels: the estimate is then high. Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
+# they are built, without a filled copy). Peak RSS measured on 4000 x 3000 windows: 3.5 (Float32),
 # 5.7 (Float64) and 3.1 (Int16) times the float32 window, against estimates of 4.0, 5.75 and 3.5
-# (tests/core/test_wrong_answers.py checks the estimate holds).
+# (tests/core/test_wrong_answers.py checks the estimate holds). A window read at one level whose
+# hillshade is computed where read (SHADE_WHERE_READ_CELLS) holds neither the hillshade nor mean
+# levels: the estimate is then high.
 def window_bytes_per_cell(raw: int, view: bool) -> float:
     """The bytes a DEM window cell of `raw` bytes costs at the peak of a render (see above)."""
     return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4)
@@ -780,6 +781,7 @@ class _Geometry:
     window: raster_io.Window  # the full-resolution window of the view wedge (the whole DEM with read='whole')
     wedge: tuple              # frame (x, y) of the wedge's outline out to the reach
     options: object           # the core's options (_core.Options)
+    lod_levels: int           # the levels of detail the core reads (_core.levels_of_detail)
     level_plan: object        # levels.LevelPlan of the levels read apart, or None for the one window
 
 
@@ -798,12 +800,13 @@ def _geometry(request: _Request) -> _Geometry:
     if request.read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
     options = _core_options(request, cell_size, reach)
+    count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan = None
     if request.read in ("auto", "levels") and not any(name in request.outputs for name in MAP_OUTPUTS):
-        level_plan = _level_plan(info, request.dem_band, frame, camera, reach, window, options,
+        level_plan = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                  request.read == "levels")
     return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
-                     options=options, level_plan=level_plan)
+                     options=options, lod_levels=count, level_plan=level_plan)
 
 
 @contextlib.contextmanager
@@ -902,7 +905,7 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
                  "the horizon")
     dx_dcol, dx_drow, dy_dcol, dy_drow = geometry.jacobian
     camera = request.camera
-    if plan is None and (_core.levels_of_detail(camera=camera.core(), options=geometry.options) > 1 or
+    if plan is None and (geometry.lod_levels > 1 or
                          terrain.heights.size < SHADE_WHERE_READ_CELLS * camera.image_width * camera.image_height):
         # The core builds the mean levels of this hillshade with those of the heights; or the window is
         # small against the image, and its samples would compute each cell's shade many times.
@@ -982,7 +985,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from {level.near:.0f} m "
             f"to {level.far:.0f} m" + (" (off the DEM, not read)" if level.off_dem else "")
             for level in plan.levels)
-        served = levels.from_overviews(info.path, request.dem_band, plan)
+        served = plan.served
         metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else
                                  "; levels averaged from the full-resolution cells (the DEM has no overviews)")
     return metadata, warnings
@@ -1067,13 +1070,13 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     return colors, grid
 
 
-def _level_plan(info, band, frame, camera, reach, window, options, forced):
-    """The levels to read apart (levels.plan), or None to read the one full-resolution window: with
-    one level of detail, a grid going round the earth, or (unless `forced`) a small window, or levels
-    holding many more cells than it or decoding more. `options` are the core's options of the render."""
+def _level_plan(info, band, frame, camera, reach, window, options, count, forced):
+    """The levels to read apart (levels.plan, with the levels its overviews serve), or None to read the
+    one full-resolution window: with one level of detail (`count`, the levels the core reads), a grid
+    going round the earth, or (unless `forced`) a small window, or levels holding many more cells than
+    it or decoding more. `options` are the core's options of the render."""
     if info.wraps and frames.in_degrees(frame.dem_crs):
         return None
-    count = _core.levels_of_detail(camera=camera.core(), options=options)
     full = window.xsize * window.ysize
     if count < 2 or (not forced and full < levels.MIN_WINDOW_CELLS):
         return None
@@ -1082,9 +1085,9 @@ def _level_plan(info, band, frame, camera, reach, window, options, forced):
                        options.cell_size, pixel_angle, options.lod_pixels)
     if plan is None:
         return None
+    plan = replace(plan, served=tuple(levels.from_overviews(info.path, band, plan)))
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
-                       levels.decoded_cells(plan, set(levels.from_overviews(info.path, band, plan))) >
-                       levels.MAX_DECODED_RATIO * full):
+                       levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
         return None
     return plan
 

@@ -78,16 +78,17 @@ class LevelPlan:
 
     frame: raster_io.Window
     levels: list
+    served: tuple = ()  # the levels read from the DEM's overviews (from_overviews), once looked up
 
     @property
     def cells(self) -> int:
         return sum(level.cells for level in self.levels)
 
 
-def decoded_cells(plan: LevelPlan, served) -> int:
+def decoded_cells(plan: LevelPlan) -> int:
     """The DEM cells read_levels decodes for `plan`, at most (each level's whole window): a level from
-    an overview (`served`, from_overviews) its own cells, an averaged one 4^k DEM cells a node."""
-    return sum(level.cells << (0 if level.level in served else 2 * level.level) for level in plan.levels)
+    an overview (plan.served) its own cells, an averaged one 4^k DEM cells a node."""
+    return sum(level.cells << (0 if level.level in plan.served else 2 * level.level) for level in plan.levels)
 
 
 def level_start(k: int, cell_size: float, pixel_angle: float, lod_pixels: float) -> float:
@@ -204,11 +205,16 @@ def _row_columns(x, y, first: int, count: int):
     return lowest, highest
 
 
+def _grid_coordinates(outline, window: raster_io.Window, size: int, node: float = 0.0):
+    """A polygon (x, y) in the DEM's full-resolution pixels in continuous coordinates of a grid of
+    2^k-cell nodes over `window`: its cells from the first one's corner (node j at j + 0.5), less
+    `node` (0.5: node coordinates, node j at j)."""
+    return (outline[0] - window.xoff) / size - node, (outline[1] - window.yoff) / size - node
+
+
 def _node_outline(level: LevelWindow):
-    """The band's outline in continuous coordinates of the level's grid: its cells from the first one's
-    corner, node j at j + 0.5."""
-    size = 1 << level.level
-    return (level.outline[0] - level.window.xoff) / size, (level.outline[1] - level.window.yoff) / size
+    """The band's outline in continuous coordinates of the level's grid (node j at j + 0.5)."""
+    return _grid_coordinates(level.outline, level.window, 1 << level.level)
 
 
 def _pieces(level: LevelWindow, block_rows: int) -> list | None:
@@ -245,8 +251,8 @@ def _pieces(level: LevelWindow, block_rows: int) -> list | None:
 def known_top(grid: np.ndarray, outline, margin: int = READ_MARGIN_NODES) -> float:
     """The gap rule's height (GAPS_RULE): the highest known height of `grid` within the view's
     outline, a closed polygon (x, y) in node coordinates of the grid (node (i, j) at x = j, y = i),
-    and `margin` nodes round it, row by row (each row over the columns the outline spans within `margin` rows of it,
-    _row_columns). A function of the cells there alone, whatever else was read (pieces or the whole
+    and `margin` nodes round it, row by row (each row over the columns the outline spans within
+    `margin` rows of it, _row_columns). A function of the cells there alone, whatever else was read (pieces or the whole
     window) and however the file stores them. -inf where no height is known there; the whole grid's
     highest where `outline` is None."""
     if outline is None:
@@ -276,8 +282,9 @@ def known_top(grid: np.ndarray, outline, margin: int = READ_MARGIN_NODES) -> flo
 def plan_top(plan: LevelPlan, grids: list) -> float:
     """The gap rule's height over levels read apart: the highest known height of each level within
     its band's outline (known_top), over all levels."""
-    def nodes(level):  # the outline in node coordinates (_node_outline's, less half a node)
-        return None if level.outline is None else tuple(v - 0.5 for v in _node_outline(level))
+    def nodes(level):
+        return None if level.outline is None else _grid_coordinates(level.outline, level.window,
+                                                                    1 << level.level, node=0.5)
 
     return max((known_top(grid, nodes(level)) for level, grid in zip(plan.levels, grids) if not level.off_dem),
                default=-math.inf)
@@ -288,9 +295,7 @@ def window_top(info: raster_io.RasterInfo, frame, axis: float, half_angle: float
     """The gap rule's height over one full-resolution window: its highest known height within the
     view wedge out to `reach` (known_top)."""
     outline = _pixel_outline(info, frame, axis, half_angle, 0.0, reach)
-    if outline is not None:  # pixel (col, row) has its centre, the node, at (col + 0.5, row + 0.5)
-        outline = (outline[0] - window.xoff - 0.5, outline[1] - window.yoff - 0.5)
-    return known_top(grid, outline)
+    return known_top(grid, None if outline is None else _grid_coordinates(outline, window, 1, node=0.5))
 
 
 def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
@@ -314,8 +319,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     width, height = dataset.RasterXSize, dataset.RasterYSize
     try:
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
-        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None and
-                                                  not r.level.off_dem], width, height)
+        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
         out = []
         for reader in readers:
             grid = reader.pieces()

@@ -1,5 +1,6 @@
 """Windows and levels are read a strip of whole blocks at a time, each strip's decoded blocks dropped
 from GDAL's cache (raster_io.block_strips, read_into): the same values as one read, bit for bit."""
+import dataclasses
 import math
 
 import numpy as np
@@ -328,6 +329,6 @@ def test_the_cells_levels_decode_count_4_to_the_k_a_node_unless_an_overview_serv
                                   off_dem=off_dem)
     plan = levels.LevelPlan(raster_io.Window(0, 0, 40, 40), [level(0, (10, 10)), level(1, (5, 5)),
                                                               level(2, (1, 1), off_dem=True)])
-    assert levels.decoded_cells(plan, set()) == 100 + 4 * 25
-    assert levels.decoded_cells(plan, {1}) == 100 + 25
+    assert levels.decoded_cells(plan) == 100 + 4 * 25
+    assert levels.decoded_cells(dataclasses.replace(plan, served=(1,))) == 100 + 25
     assert plan.cells == 125
