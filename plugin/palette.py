@@ -233,18 +233,3 @@ def distance_stops(breaks, max_distance: float, low: float, high: float) -> list
 
     values = [low] + [e for e in edges if low < e < high] + ([high] if high > low else [])
     return [(v, color(position(v)), f"{_metres(v)} m") for v in values]
-
-
-def distance_range(distance, max_distance: float) -> tuple[float, float]:
-    """(least, greatest) finite distance of a distance raster, metres; (0, max_distance) when none is.
-
-    fmin and fmax pass over NaN (sky, gaps) without copying the raster's finite values out first."""
-    values = np.asarray(distance).ravel() if distance is not None else np.empty(0)
-    low = np.fmin.reduce(values) if values.size else np.nan
-    high = np.fmax.reduce(values) if values.size else np.nan
-    if not (np.isfinite(low) and np.isfinite(high)):  # no finite distance, or an infinity among them
-        finite = values[np.isfinite(values)]
-        if finite.size == 0:
-            return 0.0, float(max_distance)
-        low, high = finite.min(), finite.max()
-    return float(low), float(high)

@@ -445,10 +445,67 @@ def write_options() -> list:
     return COMPRESSIONS[name] + threads
 
 
+# Band statistics over at most this many pixels of a larger array: a regular sample, as GDAL's own
+# approximate statistics are.
+STATISTICS_SAMPLE = 1 << 18
+
+
+@dataclass(frozen=True)
+class Statistics:
+    """A band's statistics over its finite values, as GDAL keeps them (the STATISTICS_* metadata that
+    GIS read to stretch a band, instead of scanning it): the least and greatest exact; the mean, the
+    standard deviation and the valid share over a regular sample when `approximate`."""
+
+    minimum: float
+    maximum: float
+    mean: float
+    stddev: float
+    valid_percent: float
+    approximate: bool
+
+    def metadata(self) -> dict:
+        """The band metadata items GDAL reads its statistics from."""
+        items = {"STATISTICS_MINIMUM": self.minimum, "STATISTICS_MAXIMUM": self.maximum,
+                 "STATISTICS_MEAN": self.mean, "STATISTICS_STDDEV": self.stddev}
+        items = {key: repr(float(value)) for key, value in items.items()}
+        items["STATISTICS_VALID_PERCENT"] = f"{self.valid_percent:.4g}"  # as GDAL writes it
+        if self.approximate:
+            items["STATISTICS_APPROXIMATE"] = "YES"
+        return items
+
+
+def statistics_of(array: np.ndarray) -> Statistics | None:
+    """Statistics of the finite values of a 2-D float `array` (NaN and infinities are not counted);
+    None when it has none. The least and greatest pass over the array once each without copying it
+    (fmin and fmax skip NaN); the rest comes from every s-th pixel of every s-th row, s the least step
+    that leaves at most STATISTICS_SAMPLE pixels (s = 1: exact)."""
+    values = np.asarray(array)
+    flat = values.reshape(-1)
+    if flat.size == 0:
+        return None
+    low, high = np.fmin.reduce(flat), np.fmax.reduce(flat)
+    if not (np.isfinite(low) and np.isfinite(high)):  # no finite value, or an infinity among them
+        finite = flat[np.isfinite(flat)]
+        if finite.size == 0:
+            return None
+        low, high = finite.min(), finite.max()
+    step = max(1, math.ceil(math.sqrt(flat.size / STATISTICS_SAMPLE)))
+    sample = values[::step, ::step] if values.ndim == 2 else flat[::step * step]
+    known = np.isfinite(sample)
+    finite = sample[known].astype(np.float64)
+    if finite.size == 0:  # finite values, all between the sample's pixels
+        finite = flat[np.isfinite(flat)].astype(np.float64)
+        known = np.isfinite(flat)
+        step = 1
+    return Statistics(minimum=float(low), maximum=float(high), mean=float(finite.mean()),
+                      stddev=float(finite.std()), valid_percent=100.0 * np.count_nonzero(known) / known.size,
+                      approximate=step > 1)
+
+
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
                   nodata: float | None = None, colors: np.ndarray | None = None,
                   metadata: dict | None = None, description="", mask: np.ndarray | None = None,
-                  unit: str = "", photometric_rgb: bool = False) -> str:
+                  unit: str = "", photometric_rgb: bool = False, statistics: Statistics | None = None) -> str:
     """Write a GeoTIFF atomically: to a temporary file beside `path`, then renamed.
 
     A 2-D `array` is one band; a 3-D one (bands, rows, cols) is one band per
@@ -464,7 +521,8 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     engineering (local) CRS, which GeoTIFF's keys hold only by name and unit
     size, is also written whole into the ``.aux.xml`` beside the file, where
     GDAL reads it first. With `photometric_rgb`, three Byte planes are written
-    as red, green and blue.
+    as red, green and blue. `statistics` become band 1's (``STATISTICS_*``), so that readers (QGIS
+    among them) take them instead of scanning the band.
     """
     path, mode = _destination(path)
     folder = os.path.dirname(path)
@@ -511,6 +569,9 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             band.SetDescription(descriptions[0])
         if unit:
             band.SetUnitType(unit)
+        if statistics is not None:
+            for key, value in statistics.metadata().items():
+                band.SetMetadataItem(key, value)
         if nodata is not None:
             band.SetNoDataValue(float(nodata))
         if colors is not None:

@@ -349,7 +349,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             renderers["view"] = (lambda layer: styles.view_renderer(layer, result.palette, labels),
                                  palette.short_view_legend(result.breaks, result.max_distance))
         if "distance" in written:
-            low, high = palette.distance_range(result.distance, result.max_distance)
+            statistics = result.distance_statistics
+            low, high = (statistics.minimum, statistics.maximum) if statistics else (0.0, result.max_distance)
             stops = palette.distance_stops(result.breaks, result.max_distance, low, high)
             renderers["distance"] = (lambda layer: styles.distance_renderer(layer, stops), None)
         colors = api.class_colors(result.palette)

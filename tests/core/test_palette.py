@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from perspective_relief import palette
+from perspective_relief import palette, raster_io
 
 
 def test_encode_decode_round_trip():
@@ -72,10 +72,35 @@ def test_bad_colours_are_refused(bad):
         palette.parse_color(bad)
 
 
-def test_the_distance_range_is_that_of_the_finite_distances():
-    """Sky and gaps (NaN) and any infinity are passed over; with no finite distance the range is the reach."""
+def test_statistics_are_those_of_the_finite_values():
+    """Sky and gaps (NaN) and any infinity are passed over; an array no larger than the sample is
+    counted whole (exact), and one without a finite value has no statistics."""
     distance = np.array([[np.nan, 120.5, 3000.0], [np.nan, np.nan, 42.25]], dtype=np.float32)
-    assert palette.distance_range(distance, 15000.0) == (42.25, 3000.0)
-    assert palette.distance_range(np.array([np.inf, 7.0, np.nan, 9.5], dtype=np.float32), 15000.0) == (7.0, 9.5)
-    assert palette.distance_range(np.full((2, 2), np.nan, dtype=np.float32), 15000.0) == (0.0, 15000.0)
-    assert palette.distance_range(None, 500.0) == (0.0, 500.0)
+    stats = raster_io.statistics_of(distance)
+    values = np.array([120.5, 3000.0, 42.25])
+    assert (stats.minimum, stats.maximum) == (42.25, 3000.0)
+    assert stats.mean == pytest.approx(values.mean(), rel=1e-12)
+    assert stats.stddev == pytest.approx(values.std(), rel=1e-12)
+    assert stats.valid_percent == 50.0 and not stats.approximate
+    assert "STATISTICS_APPROXIMATE" not in stats.metadata()
+    with_inf = raster_io.statistics_of(np.array([[np.inf, 7.0, np.nan, 9.5]], dtype=np.float32))
+    assert (with_inf.minimum, with_inf.maximum, with_inf.mean, with_inf.valid_percent) == (7.0, 9.5, 8.25, 50.0)
+    assert raster_io.statistics_of(np.full((2, 2), np.nan, dtype=np.float32)) is None
+    assert raster_io.statistics_of(np.empty((0, 3), dtype=np.float32)) is None
+
+
+def test_statistics_of_a_large_array_sample_it_but_keep_its_extremes(monkeypatch):
+    """Beyond STATISTICS_SAMPLE pixels the mean and spread come from every s-th pixel of every
+    s-th row (here s = 2: 16 x 16 pixels, 64 sampled) and are marked approximate; the least and
+    greatest are still exact, here both off the sample."""
+    monkeypatch.setattr(raster_io, "STATISTICS_SAMPLE", 64)
+    grid = np.full((16, 16), 10.0, dtype=np.float32)
+    grid[1::2, :] = np.nan  # the rows the sample skips: its 64 pixels are all 10
+    grid[3, 5], grid[7, 9] = -4.0, 99.0  # both on rows the sample skips
+    stats = raster_io.statistics_of(grid)
+    assert (stats.minimum, stats.maximum) == (-4.0, 99.0)
+    assert stats.mean == 10.0 and stats.stddev == 0.0 and stats.valid_percent == 100.0
+    assert stats.approximate and stats.metadata()["STATISTICS_APPROXIMATE"] == "YES"
+    sparse = np.full((16, 16), np.nan, dtype=np.float32)
+    sparse[1, 1] = 5.0  # the only finite value lies between the sampled pixels: counted whole
+    assert raster_io.statistics_of(sparse) == raster_io.Statistics(5.0, 5.0, 5.0, 0.0, 100.0 / 256, False)

@@ -2,6 +2,7 @@
 Processing algorithm makes it), every output carries the film CRS, the distance
 its unit; ``pr.render`` warns of a mostly empty view."""
 import numpy as np
+import pytest
 from osgeo import gdal
 
 import perspective_relief as pr
@@ -87,3 +88,26 @@ def test_an_unknown_codec_is_refused_by_name(tmp_path, monkeypatch):
     else:
         raise AssertionError("an unknown codec was accepted")
     assert not list(tmp_path.iterdir())
+
+
+def test_the_distance_carries_its_statistics(tmp_path):
+    """The distance GeoTIFF holds GDAL's statistics of its finite distances, so that GIS take them
+    instead of scanning it: least and greatest exact, the rest over a sample, marked approximate,
+    which GDAL hands to whoever accepts approximate statistics and recomputes for whoever does not."""
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=900)
+    path = pr.save(result, distance=tmp_path / "distance.tif")["distance"]
+    finite = result.distance[np.isfinite(result.distance)]
+    dataset = gdal.Open(path)  # held: a band outlives its dataset only as a dangling pointer
+    band = dataset.GetRasterBand(1)
+    metadata = band.GetMetadata()
+    assert float(metadata["STATISTICS_MINIMUM"]) == finite.min()
+    assert float(metadata["STATISTICS_MAXIMUM"]) == finite.max()
+    assert metadata["STATISTICS_APPROXIMATE"] == "YES"  # 900 x 600 pixels, beyond the sample
+    assert float(metadata["STATISTICS_MEAN"]) == pytest.approx(finite.mean(), rel=0.01)
+    assert float(metadata["STATISTICS_STDDEV"]) == pytest.approx(finite.std(), rel=0.02)
+    assert float(metadata["STATISTICS_VALID_PERCENT"]) == pytest.approx(100.0 * finite.size / result.distance.size,
+                                                                       abs=0.5)
+    minimum, maximum, mean, _ = band.GetStatistics(True, False)  # approximate accepted: ours, not a scan
+    assert (minimum, maximum, mean) == (finite.min(), finite.max(), float(metadata["STATISTICS_MEAN"]))
+    exact = band.ComputeStatistics(False)
+    assert exact[0] == finite.min() and exact[2] == pytest.approx(finite.mean(), rel=1e-6)
