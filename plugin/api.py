@@ -212,9 +212,11 @@ def _available_memory() -> float | None:
 
 
 def _image_bytes(width: int, height: int, outputs) -> int:
-    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes.
+    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes;
+    # the drape colours the view, which is computed for it whether or not it is asked for.
     per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5, "draped": 3 + 24 + 7}
-    return width * height * (sum(per_pixel[name] for name in outputs) or 1)
+    names = set(outputs) | ({"view"} if "draped" in outputs else set())
+    return width * height * (sum(per_pixel[name] for name in names) or 1)
 
 
 def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None) -> None:
@@ -596,13 +598,13 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                        outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
                        horizontal_fov=horizontal_fov)
     geometry = _geometry(request)
-    terrain = _read_terrain(request, geometry)
+    inputs, computed = _inputs_and_outputs(request, hillshade, drape)
+    terrain = _read_terrain(request, geometry, computed)
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
     light = _degrees(request.camera.azimuth - 45.0 if light_azimuth is None
                      else _ranged("light_azimuth", light_azimuth))
-    inputs, computed = _inputs_and_outputs(request, hillshade, drape)
     shade_started = time.perf_counter()
     shade, shade_source = _shade(request, geometry, terrain, computed,
                                  _ShadeSource(hillshade, hillshade_band, hillshade_crs, light, request.light_altitude))
@@ -844,20 +846,20 @@ class _Terrain:
     nodata_top: float         # the gap rule's height: the highest known height read within the view wedge
 
 
-def _read_terrain(request: _Request, geometry: _Geometry) -> _Terrain:
+def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
     """The DEM's heights over the window (or the levels) the view reads, in metres, once the memory
-    they need is known to be there, and the frame map over them."""
+    they and the `outputs` computed need is known to be there, and the frame map over them."""
     info, camera, plan = request.info, request.camera, geometry.level_plan
-    image = _image_bytes(camera.image_width, camera.image_height, request.outputs)
+    image = _image_bytes(camera.image_width, camera.image_height, outputs)
     try:
         if plan is None:
-            _check_window_memory(geometry.window, info, request.outputs, image)
+            _check_window_memory(geometry.window, info, outputs, image)
             heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor)
             frame_window = geometry.window
             top = levels.window_top(info, request.frame, camera.azimuth, 0.5 * camera.horizontal_fov, geometry.reach,
                                     geometry.window, heights)
         else:
-            _check_window_memory(plan.frame, info, request.outputs, image, cells=plan.cells)
+            _check_window_memory(plan.frame, info, outputs, image, cells=plan.cells)
             heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor)
             frame_window = plan.frame
             top = levels.plan_top(plan, heights)

@@ -567,6 +567,11 @@ def test_an_image_too_large_for_memory_is_refused_up_front_with_its_size(folder)
     only_distance = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
                                      image_width=100000, outputs=("distance",))
     assert f"{100000 * height * 4 / 2 ** 30:.1f} GiB" in str(only_distance)
+    # The drape colours the view, which is computed for it (view + mask 2 bytes) though not asked for;
+    # the drape itself holds its RGB (3), the ground's X, Y, Z (24) and the distance and classes (7).
+    only_draped = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
+                                   image_width=100000, outputs=("draped",))
+    assert f"{100000 * height * (2 + 3 + 24 + 7) / 2 ** 30:.1f} GiB" in str(only_draped)
 
 
 def digest(path):
