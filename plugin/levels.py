@@ -325,6 +325,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
             grid = reader.pieces()
             reader.finish(grid, edges)
             out.append(grid)
+            raster_io.release_freed_memory(reader.level.cells)  # GDAL's decoded blocks, before the next level
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
@@ -344,17 +345,17 @@ class _LevelReader:
         self.level, self.width, self.height = level, width, height
         if level.off_dem:
             self.overview = self.spans = None
-            self.read = lambda part: np.full((1, 1), -np.inf, dtype=np.float32)
+            self.read = lambda part, into: into.fill(-np.inf)
             return
         self.overview = overview = _overview(raster_band, level.level, width, height)
         if overview is None:
-            self.read = lambda part: _averaged(raster_band, part, nodata, gain, offset)
+            self.read = lambda part, into: _averaged(raster_band, part, nodata, gain, offset, into)
             block_rows = max(1, math.lcm(raster_band.GetBlockSize()[1], 1 << level.level) >> level.level)
         elif overview.XSize << level.level == width and overview.YSize << level.level == height:
-            self.read = lambda part: _read_overview(overview, part, nodata, gain, offset)
+            self.read = lambda part, into: _read_overview(overview, part, nodata, gain, offset, into)
             block_rows = overview.GetBlockSize()[1]
         else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's, read whole
-            self.read = lambda part: _resampled(raster_band, overview, part, nodata, gain, offset)
+            self.read = lambda part, into: _resampled(raster_band, overview, part, nodata, gain, offset, into)
             self.spans = None
             return
         self.spans = _pieces(level, block_rows)  # None: read whole
@@ -367,11 +368,14 @@ class _LevelReader:
                            self.level.origin, (end - top, right - left), self.level.near, self.level.far)
 
     def pieces(self) -> np.ndarray:
+        """The level's grid, each piece read straight into its place (no piece is held twice)."""
         if self.spans is None:
-            return self.read(self.level)
+            grid = np.empty(self.level.shape, dtype=np.float32)
+            self.read(self.level, grid)
+            return grid
         grid = np.full(self.level.shape, -np.inf, dtype=np.float32)
         for top, end, left, right in self.spans:
-            grid[top:end, left:right] = self.read(self._part(top, end, left, right))
+            self.read(self._part(top, end, left, right), grid[top:end, left:right])
         return grid
 
     def finish(self, grid: np.ndarray, edges) -> None:
@@ -403,49 +407,60 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
             _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
 
 
-def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
-    """The level GDAL resamples (average) from `overview` onto its grid, in one read of the level's
+def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
+    """The level GDAL resamples (average) from `overview` onto its grid `out`, in one read of the level's
     whole window: GDAL maps the rows and columns of such a read from the window asked for, so that a
     read in parts can differ from it (by a cell's weight, where the overview's cells drift from 2^k DEM
     cells). The overview's decoded blocks are dropped once read."""
     w = level.window
-    out = np.empty(level.shape, dtype=np.float32)
     raster_io.read_converted(raster_band, (w.xoff, w.yoff, w.xsize, w.ysize), out, nodata, gain, offset,
                              resample_alg=gdal.GRIORA_Average)
     overview.FlushCache()
     raster_band.FlushCache()
-    return out
 
 
-def _read_overview(overview, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
+    """The level's part `level` from the overview of exactly 2^k cells, into `out`, a strip of the
+    overview's blocks at a time."""
     size = 1 << level.level
     rows, cols = level.shape
     own = overview.GetNoDataValue()
-    return raster_io.read_float(overview, level.window.xoff // size, level.window.yoff // size, cols, rows,
-                                own if own is not None else nodata, gain, offset)
+    raster_io.read_into(overview, level.window.xoff // size, level.window.yoff // size, cols, rows, out,
+                        own if own is not None else nodata, gain, offset)
 
 
-def _averaged(raster_band, level: LevelWindow, nodata, gain, offset) -> np.ndarray:
+def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
+    """The level's part `level` averaged from the DEM's cells into `out` (level 0: the cells)."""
     size = 1 << level.level
-    rows, cols = level.shape
     w = level.window
     if size == 1:  # level 0: the cells themselves, read a strip at a time into the grid
-        return raster_io.read_float(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, nodata, gain, offset)
-    out = np.empty((rows, cols), dtype=np.float32)
-    quarter = np.float32(0.25)
-    # Strips of whole blocks and whole level rows, each strip's decoded blocks dropped once it is read.
-    for row, count in raster_io.block_strips(w.yoff, w.ysize, raster_band.GetBlockSize()[1], w.xsize, multiple=size):
-        values = raster_band.ReadAsArray(w.xoff, row, w.xsize, count)
-        if values is None:
-            raise RuntimeError("the read failed")
-        grid = raster_io.as_float(values, nodata, gain, offset)
-        del values
+        raster_io.read_into(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, out, nodata, gain, offset)
+        return
+    # Strips of whole blocks and whole level rows, each strip's decoded blocks dropped once it is read,
+    # into one strip buffer and halved through one buffer a level (the last halving into `out`): the
+    # same arrays for every strip, so that a strip costs no fresh temporaries.
+    strips = raster_io.block_strips(w.yoff, w.ysize, raster_band.GetBlockSize()[1], w.xsize, multiple=size)
+    tallest = max(count for _, count in strips)
+    strip = np.empty((tallest, w.xsize), dtype=np.float32)
+    halves = [np.empty((tallest >> j, w.xsize >> j), dtype=np.float32) for j in range(1, level.level)]
+    for row, count in strips:
+        grid = strip[:count]
+        raster_io.read_converted(raster_band, (w.xoff, row, w.xsize, count), grid, nodata, gain, offset)
         raster_band.FlushCache()
-        for _ in range(level.level):
-            grid = ((grid[0::2, 0::2] + grid[0::2, 1::2]) + grid[1::2, 0::2] + grid[1::2, 1::2]) * quarter
         first = (row - w.yoff) // size
-        out[first:first + count // size] = grid
-    return out
+        for j in range(1, level.level + 1):
+            target = out[first:first + count // size] if j == level.level else halves[j - 1][:count >> j]
+            _halve(grid, target)
+            grid = target
+
+
+def _halve(grid: np.ndarray, out: np.ndarray) -> None:
+    """`out` = the means of `grid`'s 2 x 2 blocks, ((a + b) + c + d) / 4 in float32 as the core builds
+    its levels (a block holding NaN is NaN), without temporaries."""
+    np.add(grid[0::2, 0::2], grid[0::2, 1::2], out=out)
+    np.add(out, grid[1::2, 0::2], out=out)
+    np.add(out, grid[1::2, 1::2], out=out)
+    np.multiply(out, np.float32(0.25), out=out)
 
 
 def _widen_nodata(grid: np.ndarray) -> None:

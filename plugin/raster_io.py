@@ -203,7 +203,12 @@ def release_freed_memory(cells_read: int) -> None:
         trim(0)
 
 
-STRIP_CELLS = 1 << 22  # cells a strip of a window read holds at most, unless one row of its blocks holds more
+# Cells a strip of a window read holds at most, unless one row of its blocks holds more. GDAL holds a
+# strip's decoded blocks while it copies them into the array, so that a strip is held twice at the
+# read's peak: 2^20 cells (4 MB of float32) keep that small (a 1.9 m DEM without overviews, 35 km:
+# memory / (cells + outputs) 1.63 with 2^22, 1.43 with 2^20), at 1.01 of the time (median of 15
+# paired renders on 1.9 to 30 m DEMs, 0.97 to 1.08).
+STRIP_CELLS = 1 << 20
 
 
 def block_strips(first: int, count: int, block_rows: int, cols: int, multiple: int = 1):

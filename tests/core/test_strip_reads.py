@@ -140,7 +140,9 @@ def test_a_level_resampled_from_an_overview_is_gdals_one_read_of_its_window(tile
         once = band.ReadAsArray(window.xoff, window.yoff, window.xsize, window.ysize, buf_xsize=shape[1],
                                 buf_ysize=shape[0], resample_alg=gdal.GRIORA_Average)
         once = raster_io.as_float(once, -9999.0, 2.0, -5.0)
-        np.testing.assert_array_equal(levels._resampled(band, overview, level, -9999.0, 2.0, -5.0), once)
+        grid = np.full(shape, 7.0, dtype=np.float32)
+        levels._resampled(band, overview, level, -9999.0, 2.0, -5.0, grid)
+        np.testing.assert_array_equal(grid, once)
         assert gdal.GetCacheUsed() == 0
     dataset = band = None
 
