@@ -519,23 +519,40 @@ class _EdgeNodata:
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
         self._read = {}
 
+    def _strip(self, side: str, lo: int, hi: int, start: int, end: int) -> np.ndarray:
+        """Nodata or not finite over [lo, hi) along an edge and [start, end) across it (rows x columns),
+        read in runs along the edge of about raster_io.STRIP_CELLS decoded cells each, their blocks
+        dropped once read: a strip a few cells deep decodes whole blocks (256 deep in a tiled DEM),
+        which held at once along an edge of 20 000 cells would be tens of MB."""
+        block_cols, block_rows = self._band.GetBlockSize()
+        along, across = (block_cols, block_rows) if side == "row" else (block_rows, block_cols)
+        depth = across * (-(-(end - start + (start % across)) // across))  # the decoded blocks' depth
+        run = along * max(1, raster_io.STRIP_CELLS // max(1, depth * along))
+        bad = np.empty((end - start, hi - lo) if side == "row" else (hi - lo, end - start), dtype=bool)
+        first = lo
+        while first < hi:
+            last = min(hi, (first // run + 1) * run)
+            if side == "row":
+                values = self._band.ReadAsArray(first, start, last - first, end - start)
+                part = bad[:, first - lo:last - lo]
+            else:
+                values = self._band.ReadAsArray(start, first, end - start, last - first)
+                part = bad[first - lo:last - lo, :]
+            if values is None:
+                raise RuntimeError("the read failed")
+            self._band.FlushCache()
+            np.logical_not(np.isfinite(values), out=part)
+            if self._nodata is not None and not np.isnan(self._nodata):
+                part |= values == self._nodata
+            first = last
+        return bad
+
     def missing(self, side: str, first: bool, lo: int, hi: int, start: int, count: int) -> np.ndarray:
         """Nodata or not finite, over [lo, hi) along the edge and [start, start + count) across it,
         as rows x columns of the DEM."""
         key = (side, first)
         if key not in self._read:
-            e_lo, e_hi, e_start, e_end = self._extent[key]
-            if side == "row":
-                values = self._band.ReadAsArray(e_lo, e_start, e_hi - e_lo, e_end - e_start)
-            else:
-                values = self._band.ReadAsArray(e_start, e_lo, e_end - e_start, e_hi - e_lo)
-            if values is None:
-                raise RuntimeError("the read failed")
-            bad = ~np.isfinite(values.astype(np.float32, copy=False))
-            if self._nodata is not None and not np.isnan(self._nodata):
-                bad |= values == self._nodata
-            self._read[key] = bad
-            self._band.FlushCache()
+            self._read[key] = self._strip(side, *self._extent[key])
         e_lo, _, e_start, _ = self._extent[key]
         bad = self._read[key]
         if side == "row":

@@ -147,10 +147,14 @@ def test_a_level_resampled_from_an_overview_is_gdals_one_read_of_its_window(tile
     dataset = band = None
 
 
-def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_strip_of_it(tmp_path):
+@pytest.mark.parametrize("strip_cells", [1 << 20, 16 * 16], ids=["edges read at once", "a block at a time"])
+def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_strip_of_it(tmp_path, monkeypatch,
+                                                                                       strip_cells):
     """A strip of nodata one cell thin along the DEM's top and right edges, under levels 1 and 2 read
     from overviews whose windows share those edges: each border node whose block (with the cells
-    beyond the level's last whole block) holds nodata is nodata, read once for both levels."""
+    beyond the level's last whole block) holds nodata is nodata, read once for both levels, whether
+    the edges are read at once or in runs of a block (strips of 16 x 16 decoded cells)."""
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", strip_cells)
     rng = np.random.default_rng(5)
     values = rng.uniform(100.0, 900.0, size=(83, 97)).astype(np.float32)
     values[0, 10:40] = -9999.0       # the top edge, thinner than a block
