@@ -184,12 +184,6 @@ class RenderResult:
     warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
     read_levels: list = field(default_factory=list)  # levels.LevelWindow of each level read apart; [] for one window
 
-    @functools.cached_property
-    def distance_statistics(self) -> raster_io.Statistics | None:
-        """Statistics of the finite distances (raster_io.statistics_of), which the distance GeoTIFF
-        carries and its style's ramp spans; computed once, None without a distance or a finite one."""
-        return raster_io.statistics_of(self.distance) if self.distance is not None else None
-
 
 def _available_memory() -> float | None:
     """Bytes this process can still allocate: the physical memory free and, under a limit on the
@@ -1238,7 +1232,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     if distance:
         written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"), unit="m",
                                                       description="distance from the observer (m)",
-                                                      statistics=result.distance_statistics, **common)
+                                                      statistics=raster_io.statistics_of(result.distance), **common)
     if classes:
         written["classes"] = raster_io.write_geotiff(classes, result.classes, nodata=GAP_CLASS,
                                                      colors=class_colors(result.palette),

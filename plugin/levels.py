@@ -325,7 +325,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
             grid = reader.pieces()
             reader.finish(grid, edges)
             out.append(grid)
-            raster_io.release_freed_memory(reader.level.cells)  # GDAL's decoded blocks, before the next level
+            decoded = reader.level.cells << (2 * reader.level.level if reader.overview is None else 0)
+            raster_io.release_freed_memory(decoded)  # GDAL's decoded blocks, before the next level
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
@@ -541,7 +542,7 @@ class _EdgeNodata:
             if values is None:
                 raise RuntimeError("the read failed")
             self._band.FlushCache()
-            np.logical_not(np.isfinite(values), out=part)
+            np.logical_not(np.isfinite(values.astype(np.float32, copy=False)), out=part)  # as the heights are
             if self._nodata is not None and not np.isnan(self._nodata):
                 part |= values == self._nodata
             first = last

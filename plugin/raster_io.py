@@ -193,8 +193,7 @@ def _malloc_trim():
 
 
 def release_freed_memory(cells_read: int) -> None:
-    """After a read of at least TRIM_AFTER_CELLS cells, whose dataset the caller has closed, hand the
-    memory freed back to the system: GDAL's decoded blocks (dropped strip by strip, see read_into) and
+    """After a read that decoded at least TRIM_AFTER_CELLS cells, hand the memory freed back to the system: GDAL's decoded blocks (dropped strip by strip, see read_into) and
     numpy's temporaries are tens of MB that glibc keeps in its heap, which the render's own large arrays,
     mapped afresh, never reuse, so they would add to the peak. glibc's malloc_trim(0) returns them
     (as Dask's workers do); elsewhere, or after a small read, this does nothing."""
@@ -255,7 +254,8 @@ def read_converted(raster_band, window, out: np.ndarray, nodata, scale: float = 
         values = raster_band.ReadAsArray(*window, buf_xsize=cols, buf_ysize=rows, **read_options)
         if values is None:
             raise RuntimeError("the read failed")
-        out[...] = _as_float(values, nodata, scale, offset)
+        out[...] = values  # cast to float32 as _as_float casts, then converted in place
+        _finish_float(out, values, nodata, scale, offset)
 
 
 def read_float(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, nodata, scale: float = 1.0,
@@ -483,7 +483,7 @@ def statistics_of(array: np.ndarray) -> Statistics | None:
     """Statistics of the finite values of a 2-D float `array` (NaN and infinities are not counted);
     None when it has none. The least and greatest pass over the array once each without copying it
     (fmin and fmax skip NaN); the rest comes from every s-th pixel of every s-th row, s the least step
-    that leaves at most STATISTICS_SAMPLE pixels (s = 1: exact)."""
+    that leaves at most STATISTICS_SAMPLE pixels (s = 1: exact); a 1-D array counts as one row."""
     values = np.asarray(array)
     flat = values.reshape(-1)
     if flat.size == 0:
@@ -494,8 +494,12 @@ def statistics_of(array: np.ndarray) -> Statistics | None:
         if finite.size == 0:
             return None
         low, high = finite.min(), finite.max()
+    grid = values if values.ndim == 2 else flat.reshape(1, -1)
+    rows, cols = grid.shape
     step = max(1, math.ceil(math.sqrt(flat.size / STATISTICS_SAMPLE)))
-    sample = values[::step, ::step] if values.ndim == 2 else flat[::step * step]
+    while -(-rows // step) * -(-cols // step) > STATISTICS_SAMPLE:  # a thin array: more than the estimate
+        step += 1
+    sample = grid[::step, ::step]
     known = np.isfinite(sample)
     finite = sample[known].astype(np.float64)
     if finite.size == 0:  # finite values, all between the sample's pixels
@@ -505,6 +509,20 @@ def statistics_of(array: np.ndarray) -> Statistics | None:
     return Statistics(minimum=float(low), maximum=float(high), mean=float(finite.mean()),
                       stddev=float(finite.std()), valid_percent=100.0 * np.count_nonzero(known) / known.size,
                       approximate=step > 1)
+
+
+def read_statistics(path: str, band: int = 1) -> Statistics | None:
+    """The statistics a raster's band carries (STATISTICS_*, as write_geotiff writes them), or None."""
+    dataset = _open(path)
+    items = dataset.GetRasterBand(band).GetMetadata()
+    dataset = None
+    try:
+        return Statistics(minimum=float(items["STATISTICS_MINIMUM"]), maximum=float(items["STATISTICS_MAXIMUM"]),
+                          mean=float(items["STATISTICS_MEAN"]), stddev=float(items["STATISTICS_STDDEV"]),
+                          valid_percent=float(items.get("STATISTICS_VALID_PERCENT", "nan")),
+                          approximate=items.get("STATISTICS_APPROXIMATE", "").upper() == "YES")
+    except (KeyError, ValueError):
+        return None
 
 
 def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: str = "",
@@ -574,9 +592,6 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             band.SetDescription(descriptions[0])
         if unit:
             band.SetUnitType(unit)
-        if statistics is not None:
-            for key, value in statistics.metadata().items():
-                band.SetMetadataItem(key, value)
         if nodata is not None:
             band.SetNoDataValue(float(nodata))
         if colors is not None:
@@ -586,6 +601,9 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
             band.SetRasterColorTable(table)
             band.SetRasterColorInterpretation(gdal.GCI_PaletteIndex)
         band.WriteArray(planes[0])
+        if statistics is not None:  # once the pixels are written, which some drivers take as making them stale
+            for key, value in statistics.metadata().items():
+                band.SetMetadataItem(key, value)
         if mask is not None:
             gdal.SetThreadLocalConfigOption("GDAL_TIFF_INTERNAL_MASK", "YES")
             try:

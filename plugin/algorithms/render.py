@@ -349,7 +349,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             renderers["view"] = (lambda layer: styles.view_renderer(layer, result.palette, labels),
                                  palette.short_view_legend(result.breaks, result.max_distance))
         if "distance" in written:
-            statistics = result.distance_statistics
+            statistics = raster_io.read_statistics(written["distance"])  # the file's, as written
             low, high = (statistics.minimum, statistics.maximum) if statistics else (0.0, result.max_distance)
             stops = palette.distance_stops(result.breaks, result.max_distance, low, high)
             renderers["distance"] = (lambda layer: styles.distance_renderer(layer, stops), None)

@@ -101,6 +101,8 @@ def test_statistics_of_a_large_array_sample_it_but_keep_its_extremes(monkeypatch
     assert (stats.minimum, stats.maximum) == (-4.0, 99.0)
     assert stats.mean == 10.0 and stats.stddev == 0.0 and stats.valid_percent == 100.0
     assert stats.approximate and stats.metadata()["STATISTICS_APPROXIMATE"] == "YES"
+    thin = raster_io.statistics_of(np.arange(600, dtype=np.float32).reshape(1, 600))  # one row: step 10
+    assert thin.approximate and thin.mean == pytest.approx(np.arange(0, 600, 10).mean())
     sparse = np.full((16, 16), np.nan, dtype=np.float32)
     sparse[1, 1] = 5.0  # the only finite value lies between the sampled pixels: counted whole
     assert raster_io.statistics_of(sparse) == raster_io.Statistics(5.0, 5.0, 5.0, 0.0, 100.0 / 256, False)

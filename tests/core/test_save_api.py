@@ -100,14 +100,23 @@ def test_the_distance_carries_its_statistics(tmp_path):
     dataset = gdal.Open(path)  # held: a band outlives its dataset only as a dangling pointer
     band = dataset.GetRasterBand(1)
     metadata = band.GetMetadata()
-    assert float(metadata["STATISTICS_MINIMUM"]) == finite.min()
-    assert float(metadata["STATISTICS_MAXIMUM"]) == finite.max()
+    # GDAL keeps 14 significant digits: the float32 distances exactly
+    assert np.float32(metadata["STATISTICS_MINIMUM"]) == finite.min()
+    assert np.float32(metadata["STATISTICS_MAXIMUM"]) == finite.max()
     assert metadata["STATISTICS_APPROXIMATE"] == "YES"  # 900 x 600 pixels, beyond the sample
     assert float(metadata["STATISTICS_MEAN"]) == pytest.approx(finite.mean(), rel=0.01)
     assert float(metadata["STATISTICS_STDDEV"]) == pytest.approx(finite.std(), rel=0.02)
     assert float(metadata["STATISTICS_VALID_PERCENT"]) == pytest.approx(100.0 * finite.size / result.distance.size,
                                                                        abs=0.5)
     minimum, maximum, mean, _ = band.GetStatistics(True, False)  # approximate accepted: ours, not a scan
-    assert (minimum, maximum, mean) == (finite.min(), finite.max(), float(metadata["STATISTICS_MEAN"]))
+    assert (np.float32(minimum), np.float32(maximum)) == (finite.min(), finite.max())
+    assert mean == float(metadata["STATISTICS_MEAN"])
     exact = band.ComputeStatistics(False)
     assert exact[0] == finite.min() and exact[2] == pytest.approx(finite.mean(), rel=1e-6)
+    dataset = band = None
+    assert np.float32(pr.raster_io.read_statistics(path).maximum) == finite.max()
+    # Saved again after the caller changed the distances, the file carries theirs
+    result.distance[result.distance > np.median(finite)] = np.nan
+    again = pr.save(result, distance=tmp_path / "distance_near.tif")["distance"]
+    assert np.float32(pr.raster_io.read_statistics(again).maximum) == np.nanmax(result.distance) < finite.max()
+    assert pr.raster_io.read_statistics(hills(tmp_path)) is None  # a DEM without statistics

@@ -206,8 +206,8 @@ def test_the_distance_raster_has_its_unit_and_a_ramp_over_its_range(rendered):
     distance = band.ReadAsArray()
     low, high = np.nanmin(distance), np.nanmax(distance)
     # GDAL's statistics, which QGIS takes for the layer's default stretch instead of scanning the band
-    assert float(band.GetMetadataItem("STATISTICS_MINIMUM")) == low
-    assert float(band.GetMetadataItem("STATISTICS_MAXIMUM")) == high
+    assert np.float32(band.GetMetadataItem("STATISTICS_MINIMUM")) == low  # 14 digits: the float32 exactly
+    assert np.float32(band.GetMetadataItem("STATISTICS_MAXIMUM")) == high
     layer = QgsRasterLayer(rendered["OUTPUT_DISTANCE"], "distance", "gdal")
     renderer = layer.renderer()
     assert isinstance(renderer, QgsSingleBandPseudoColorRenderer)
