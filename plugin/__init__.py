@@ -12,11 +12,13 @@ from ._native import load_core
 
 _core = load_core()  # before the API imports it: a core that does not load says which one this is, and why
 
-from .api import Camera, Cancelled, ParameterError, RenderResult, __version__, render, save  # noqa: E402
+from .api import (  # noqa: E402
+    Camera, Cancelled, ParameterError, RenderResult, __version__, render, save, write_styles,
+)
 from .batch import render_many  # noqa: E402
 
 __all__ = ["Camera", "Cancelled", "ParameterError", "RenderResult", "__version__", "render", "render_many", "save",
-           "classFactory"]
+           "write_styles", "classFactory"]
 
 
 def classFactory(iface):  # noqa: N802 - the name QGIS looks for

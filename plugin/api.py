@@ -224,10 +224,13 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > 0.8 * available:
+        mapped = [name for name in MAP_OUTPUTS if name in outputs]
+        hint = (f"; the map outputs ({', '.join(mapped)}) read the DEM at full resolution: leave them out to have "
+                "the view read by levels" if mapped else "")
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
                                              f"needs {needed / 2**30:.1f} GiB with the image, more than the "
                                              f"{available / 2**30:.1f} GiB free; shorten MAX_DISTANCE, use a coarser "
-                                             "DEM (gdalwarp -tr), or make the image narrower")
+                                             f"DEM (gdalwarp -tr), or make the image narrower{hint}")
 
 
 def _check_memory(width: int, height: int, outputs) -> None:
@@ -682,10 +685,15 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     """The outputs asked for and the sampling options, checked against those there are."""
     outputs = tuple(outputs)
     if read not in ("auto", "wedge", "levels", "whole"):
-        raise ValueError(f"read must be 'auto', 'wedge', 'levels' or 'whole'; got {read!r}")
+        raise ParameterError("read", f"must be 'auto', 'wedge', 'levels' or 'whole'; got {read!r}")
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
+    mapped = [name for name in MAP_OUTPUTS if name in outputs]
+    if read == "levels" and mapped:
+        raise ParameterError("read", f"'levels' cannot serve the map outputs ({', '.join(mapped)}), which read "
+                                     "the full-resolution window; render them with read='auto', or the view by "
+                                     "levels in a render of its own")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -785,6 +793,7 @@ class _Geometry:
     options: object           # the core's options (_core.Options)
     lod_levels: int           # the levels of detail the core reads (_core.levels_of_detail)
     level_plan: object        # levels.LevelPlan of the levels read apart, or None for the one window
+    read_reason: str = ""     # why the one window is read, when it is (DEM_READ)
 
 
 def _geometry(request: _Request) -> _Geometry:
@@ -803,12 +812,15 @@ def _geometry(request: _Request) -> _Geometry:
         window = raster_io.Window(0, 0, info.width, info.height)
     options = _core_options(request, cell_size, reach)
     count = _core.levels_of_detail(camera=camera.core(), options=options)
-    level_plan = None
-    if request.read in ("auto", "levels") and not any(name in request.outputs for name in MAP_OUTPUTS):
-        level_plan = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
-                                 request.read == "levels")
+    level_plan, reason = None, f"as read={request.read!r} asks"
+    if request.read in ("auto", "levels"):
+        if any(name in request.outputs for name in MAP_OUTPUTS):
+            reason = "the map outputs need it"
+        else:
+            level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
+                                             request.read == "levels")
     return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
-                     options=options, lod_levels=count, level_plan=level_plan)
+                     options=options, lod_levels=count, level_plan=level_plan, read_reason=reason or "")
 
 
 @contextlib.contextmanager
@@ -981,16 +993,28 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     metadata.update(facts)
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
-    plan = geometry.level_plan
-    if plan is not None:
-        metadata["DEM_READ"] = "; ".join(
-            f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from {level.near:.0f} m "
-            f"to {level.far:.0f} m" + (" (off the DEM, not read)" if level.off_dem else "")
-            for level in plan.levels)
-        served = plan.served
-        metadata["DEM_READ"] += (f"; levels {', '.join(map(str, served))} from the DEM's overviews" if served else
-                                 "; levels averaged from the full-resolution cells (the DEM has no overviews)")
+    metadata["DEM_READ"] = _read_description(geometry)
     return metadata, warnings
+
+
+def _read_description(geometry: _Geometry) -> str:
+    """DEM_READ: each level read apart, its distance band and where its heights come from; or the one
+    full-resolution window and why it is read."""
+    plan = geometry.level_plan
+    if plan is None:
+        w = geometry.window
+        return (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column {w.xoff}, row {w.yoff}: "
+                f"{geometry.read_reason}")
+
+    def source(level) -> str:
+        if level.off_dem:
+            return "off the DEM, not read"
+        if level.level == 0:
+            return "the DEM's cells"
+        return "the DEM's overview" if level.level in plan.served else "averaged from the DEM's cells"
+
+    return "; ".join(f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from "
+                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels)
 
 
 def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, warnings: list, inputs: list,
@@ -1072,26 +1096,28 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     return colors, grid
 
 
-def _level_plan(info, band, frame, camera, reach, window, options, count, forced):
-    """The levels to read apart (levels.plan, with the levels its overviews serve), or None to read the
-    one full-resolution window: with one level of detail (`count`, the levels the core reads), a grid
-    going round the earth, or (unless `forced`) a small window, or levels holding many more cells than
-    it or decoding more. `options` are the core's options of the render."""
+def _level_plan(info, band, frame, camera, reach, window, options, count, forced) -> tuple:
+    """(the levels to read apart, None): levels.plan, with the levels its overviews serve; or (None, why)
+    to read the one full-resolution window: with one level of detail (`count`, the levels the core
+    reads), a grid going round the earth, or (unless `forced`) a small window, or levels holding many
+    more cells than it or decoding more. `options` are the core's options of the render."""
     if info.wraps and frames.in_degrees(frame.dem_crs):
-        return None
+        return None, "the grid goes round the earth"
     full = window.xsize * window.ysize
-    if count < 2 or (not forced and full < levels.MIN_WINDOW_CELLS):
-        return None
+    if count < 2:
+        return None, "the core reads one level of detail out to the reach"
+    if not forced and full < levels.MIN_WINDOW_CELLS:
+        return None, f"the window is small (under {levels.MIN_WINDOW_CELLS / 1e6:g} million cells)"
     pixel_angle = camera.pixel_mm / camera.focal_length
     plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count,
                        options.cell_size, pixel_angle, options.lod_pixels)
     if plan is None:
-        return None
+        return None, "a distance band has no place on the DEM's grid"
     plan = replace(plan, served=tuple(levels.from_overviews(info.path, band, plan)))
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
                        levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
-        return None
-    return plan
+        return None, "the levels read apart would hold or decode more than it"
+    return plan, None
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1) -> np.ndarray:
@@ -1256,6 +1282,19 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     if horizon_csv:
         written["horizon"] = view_map.write_horizon_csv(horizon_csv, result.horizon)
     return written
+
+
+def write_styles(written: dict) -> dict:
+    """Write beside the outputs `save` wrote (its {name: path}) the ``.qml`` styles the Processing
+    algorithm gives them, so that QGIS loads them with their palettes, ramps and legends, whatever
+    opens them; without one, QGIS shows a view with gaps (whose mask it takes for a second band) in
+    false colours. Needs QGIS (the styles are QGIS's own): call it from QGIS's Python console, or
+    with qgis.core importable and a QgsApplication running. Returns {name: path of the .qml}."""
+    try:
+        from . import styles
+    except ImportError as error:
+        raise RuntimeError(f"write_styles needs QGIS's Python (qgis.core): {error}") from None
+    return styles.write_output_styles(written)
 
 
 def class_colors(table: np.ndarray) -> np.ndarray:

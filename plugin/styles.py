@@ -24,7 +24,7 @@ from qgis.core import (
 from qgis.PyQt.QtGui import QColor
 from qgis.PyQt.QtXml import QDomDocument
 
-from . import palette, raster_io
+from . import camera_metadata, palette, raster_io
 
 
 def _color(rgb) -> QColor:
@@ -120,3 +120,45 @@ def write_style(raster_path: str, renderer_of) -> str:
 def write_classes_style(raster_path: str, colors, labels) -> str:
     """Write ``<raster>.qml`` beside the class raster, so QGIS loads it with its legend."""
     return write_style(raster_path, lambda layer: classes_renderer(layer, colors, labels))
+
+
+def output_renderers(written: dict, *, table, breaks, max_distance: float, focal_length: float, film_height: float,
+                     class_table) -> dict:
+    """{name: (renderer_of, short legend or None)} of each render output in `written` ({name: path},
+    as api.save returns it): the view in its palette `table`, labelled by the distance `breaks` and
+    `max_distance` and the camera's elevations; the distance's ramp over the range its file's
+    statistics give; the classes and the footprint in `class_table`."""
+    renderers = {}
+    if "view" in written:
+        view_labels = palette.view_labels(breaks, max_distance, focal_length, film_height)
+        renderers["view"] = (lambda layer: view_renderer(layer, table, view_labels),
+                             palette.short_view_legend(breaks, max_distance))
+    if "distance" in written:
+        statistics = raster_io.read_statistics(written["distance"])  # the file's, as written
+        low, high = (statistics.minimum, statistics.maximum) if statistics else (0.0, max_distance)
+        stops = palette.distance_stops(breaks, max_distance, low, high)
+        renderers["distance"] = (lambda layer: distance_renderer(layer, stops), None)
+    class_labels = palette.class_labels(breaks, max_distance)
+    if "classes" in written:
+        renderers["classes"] = (lambda layer: classes_renderer(layer, class_table, class_labels), None)
+    if "footprint" in written:
+        renderers["footprint"] = (lambda layer: footprint_renderer(layer, class_table, class_labels), None)
+    return renderers
+
+
+def write_output_styles(written: dict) -> dict:
+    """Write beside each render output in `written` ({name: path} of 'view', 'distance', 'classes',
+    'footprint', as api.save returns it) the ``.qml`` style the Processing algorithm gives it, from
+    the files alone: the colour tables of the view and the classes (or footprint), and the camera
+    and distance breaks in their metadata. Returns {name: path of the .qml}."""
+    styled = {name: path for name, path in written.items() if name in ("view", "distance", "classes", "footprint")}
+    if not styled:
+        return {}
+    camera = camera_metadata.RenderCamera.from_raster(next(iter(styled.values())), key="OUTPUT_VIEW")
+    table = raster_io.read_colors(styled["view"]) if "view" in styled else None
+    classes = styled.get("classes") or styled.get("footprint")
+    class_table = raster_io.read_colors(classes) if classes else None
+    renderers = output_renderers(styled, table=table, breaks=camera.distance_breaks,
+                                 max_distance=camera.max_distance, focal_length=camera.focal_length,
+                                 film_height=camera.film_height, class_table=class_table)
+    return {name: write_style(styled[name], renderer_of) for name, (renderer_of, _) in renderers.items()}

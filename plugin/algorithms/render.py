@@ -342,22 +342,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     @staticmethod
     def _style(written, result, context):
         """Write each output's ``.qml`` beside it and style it when QGIS loads it."""
-        renderers = {}
-        if "view" in written:
-            labels = palette.view_labels(result.breaks, result.max_distance, result.camera.focal_length,
-                                         result.camera.film_height)
-            renderers["view"] = (lambda layer: styles.view_renderer(layer, result.palette, labels),
-                                 palette.short_view_legend(result.breaks, result.max_distance))
-        if "distance" in written:
-            statistics = raster_io.read_statistics(written["distance"])  # the file's, as written
-            low, high = (statistics.minimum, statistics.maximum) if statistics else (0.0, result.max_distance)
-            stops = palette.distance_stops(result.breaks, result.max_distance, low, high)
-            renderers["distance"] = (lambda layer: styles.distance_renderer(layer, stops), None)
-        colors = api.class_colors(result.palette)
-        if "classes" in written:
-            renderers["classes"] = (lambda layer: styles.classes_renderer(layer, colors, result.labels), None)
-        if "footprint" in written:
-            renderers["footprint"] = (lambda layer: styles.footprint_renderer(layer, colors, result.labels), None)
+        renderers = styles.output_renderers(written, table=result.palette, breaks=result.breaks,
+                                            max_distance=result.max_distance,
+                                            focal_length=result.camera.focal_length,
+                                            film_height=result.camera.film_height,
+                                            class_table=api.class_colors(result.palette))
         for name, (renderer_of, short_legend) in renderers.items():
             path = written[name]
             styles.write_style(path, renderer_of)

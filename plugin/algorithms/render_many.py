@@ -32,7 +32,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, batch
+from .. import api, batch, styles
 from .base import PerspectiveAlgorithm
 from .render import COLOR_KEYS, RenderAlgorithm
 
@@ -193,6 +193,9 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         finally:
             if client is not None:
                 client.close()
+        for row in run.rows:  # each view's files styled as perspective:render styles its outputs
+            if row["status"] == "ok" and not feedback.isCanceled():
+                styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
         failed = [row for row in run.rows if row["status"] == "failed"]
         for row in failed:
             feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))

@@ -574,6 +574,32 @@ def test_an_image_too_large_for_memory_is_refused_up_front_with_its_size(folder)
     assert f"{100000 * height * (2 + 3 + 24 + 7) / 2 ** 30:.1f} GiB" in str(only_draped)
 
 
+def test_read_is_checked_and_levels_cannot_serve_the_map_outputs(folder):
+    """An unknown `read`, and read='levels' with a map output (which reads the full-resolution window,
+    so that 'levels' would quietly not be what was asked), are refused by name before the DEM is opened."""
+    missing = str(folder / "no such dem.tif")
+    error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="LEVELS")
+    assert "'auto', 'wedge', 'levels' or 'whole'" in str(error)
+    for output in ("footprint", "ground", "horizon"):
+        error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="levels",
+                                 outputs=("view", output))
+        assert f"map outputs ({output})" in str(error) and "read='auto'" in str(error)
+
+
+def test_dem_read_says_which_window_is_read_and_why(tmp_path):
+    """DEM_READ names the one full-resolution window a render reads, and why it is not read by levels."""
+    dem = str(plane(tmp_path / "dem.tif", 201, 201, -100.5 * CELL, 100.5 * CELL))
+    small = pr.render(dem, (0.0, 0.0), azimuth=0.0, **SMALL_VIEW)
+    w = small.window
+    assert small.metadata["DEM_READ"] == (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column "
+                                          f"{w.xoff}, row {w.yoff}: the core reads one level of detail out to the reach")
+    mapped = pr.render(dem, (0.0, 0.0), azimuth=0.0, outputs=("view", "footprint"), **SMALL_VIEW)
+    assert mapped.metadata["DEM_READ"].endswith(": the map outputs need it")
+    whole = pr.render(dem, (0.0, 0.0), azimuth=0.0, read="whole", **SMALL_VIEW)
+    assert whole.metadata["DEM_READ"].startswith("one full-resolution window of 201 x 201 cells from column 0, row 0")
+    assert whole.metadata["DEM_READ"].endswith(": as read='whole' asks")
+
+
 def digest(path):
     return hashlib.sha256(open(path, "rb").read()).hexdigest()
 

@@ -82,7 +82,13 @@ def test_levels_are_read_apart_and_cost_a_fraction_of_the_window(fine_dems):
     assert [level.level for level in apart.read_levels] == list(range(full.levels))
     assert full.levels >= 3
     assert apart.cells_read < 0.5 * full.cells_read
-    assert "DEM_READ" in apart.metadata and "no overviews" in apart.metadata["DEM_READ"]
+    described = apart.metadata["DEM_READ"].split("; ")
+    assert len(described) == full.levels and described[0].startswith("level 0 (1 x 1 cells a node) from 0 m")
+    assert described[0].endswith(": the DEM's cells")
+    assert all(part.endswith(": averaged from the DEM's cells") for part in described[1:])  # it has no overviews
+    assert full.metadata["DEM_READ"].startswith(f"one full-resolution window of {full.window.xsize} x "
+                                                f"{full.window.ysize} cells") and \
+        full.metadata["DEM_READ"].endswith(": as read='wedge' asks")
     # The terrain reaches past the start of the coarsest level: the far levels are seen.
     assert np.nanmax(apart.distance) > apart.read_levels[-1].near
     _within_targets(apart, full)
@@ -91,7 +97,7 @@ def test_levels_are_read_apart_and_cost_a_fraction_of_the_window(fine_dems):
 def test_overviews_present_and_absent_give_the_same_image_within_the_targets(fine_dems):
     plain = api.render(fine_dems["plain"], read="levels", **VIEW)
     overviews = api.render(fine_dems["overviews"], read="levels", **VIEW)
-    assert "from the DEM's overviews" in overviews.metadata["DEM_READ"]
+    assert all(part.endswith(": the DEM's overview") for part in overviews.metadata["DEM_READ"].split("; ")[1:])
     _within_targets(overviews, plain)
     reference = api.render(fine_dems["plain"], sampling=api.REFERENCE_SAMPLING, image_width=VIEW["image_width"],
                            **{k: v for k, v in VIEW.items() if k != "image_width"})

@@ -284,7 +284,7 @@ def test_levels_whose_bands_lie_off_the_dem_are_not_read(tmp_path):
     whole = pr.render(dem, read="wedge", **view)
     assert [level.off_dem for level in apart.read_levels] == [False, True, True]
     assert apart.cells_read < 0.5 * whole.cells_read
-    assert apart.metadata["DEM_READ"].count("(off the DEM, not read)") == 2
+    assert apart.metadata["DEM_READ"].count(": off the DEM, not read") == 2
     for name in ("view", "distance", "classes", "mask"):
         np.testing.assert_array_equal(getattr(apart, name), getattr(whole, name), err_msg=name)
     np.testing.assert_allclose(apart.skyline, whole.skyline, rtol=0, atol=1e-9)  # crest searches' rounding

@@ -318,3 +318,41 @@ def test_the_film_crs_function():
     assert crs.is_engineering and crs.name == name
     assert [axis.unit_name for axis in crs.axis_info] == ["millimetre", "millimetre"]
     assert pyproj.CRS(film_crs.film_crs_wkt('a "quoted" view')).name == 'a "quoted" view'
+
+
+def test_outputs_saved_through_the_api_load_styled_once_their_styles_are_written(qgis_app, tmp_path):
+    """pr.save writes the GeoTIFFs only: QGIS takes a view with gaps (its internal mask) for two bands
+    and draws it in false colours. pr.write_styles writes the .qml styles the Processing algorithm
+    writes, from the files alone, so that QGIS loads them as perspective:render's outputs."""
+    import perspective_relief as pr
+    from qgis.core import QgsRasterLayer
+    from tests.rasters import write_geotiff
+
+    z = terrain.heights()
+    z[: terrain.SIZE // 3] = terrain.NODATA  # beyond the ridge: lines of sight over nodata, gaps in the view
+    dem = str(write_geotiff(tmp_path / "dem.tif", z, terrain.GEOTRANSFORM, terrain.EPSG, nodata=terrain.NODATA))
+    result = pr.render(dem, terrain.OBSERVER, target=terrain.TARGET, image_width=300, observer_height=5.0)
+    assert not result.mask.all()
+    written = pr.save(result, **{name: str(tmp_path / f"{name}.tif") for name in ("view", "distance", "classes")})
+    bare = QgsRasterLayer(written["view"], "bare", "gdal")
+    assert bare.bandCount() == 2 and bare.renderer().type() == "multibandcolor"  # the mask as a second band
+    del bare
+    qml = pr.write_styles(written)
+    assert sorted(qml) == ["classes", "distance", "view"] and all(Path(path).exists() for path in qml.values())
+    view = QgsRasterLayer(written["view"], "view", "gdal")
+    assert view.renderer().type() == "paletted" and view.renderer().band() == 1
+    classes = view.renderer().classes()
+    assert len(classes) == 256 and classes[0].label.startswith("sky")
+    assert [(c.color.name(), c.label) for c in classes] == [
+        (palette_color, label) for palette_color, label in zip(
+            ["#%02x%02x%02x" % tuple(int(v) for v in rgb[:3]) for rgb in result.palette],
+            palette.view_labels(result.breaks, result.max_distance, result.camera.focal_length,
+                                result.camera.film_height))]
+    distance = QgsRasterLayer(written["distance"], "distance", "gdal")
+    items = distance.renderer().shader().rasterShaderFunction().colorRampItemList()
+    finite = result.distance[np.isfinite(result.distance)]
+    assert abs(items[0].value - finite.min()) < 1e-3 and abs(items[-1].value - finite.max()) < 1e-3
+    classes_layer = QgsRasterLayer(written["classes"], "classes", "gdal")  # held: its renderer dies with it
+    labelled = classes_layer.renderer()
+    assert labelled.type() == "paletted"
+    assert [c.label for c in labelled.classes()] == ["sky"] + palette.class_labels(result.breaks, result.max_distance)

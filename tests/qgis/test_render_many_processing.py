@@ -90,7 +90,7 @@ def check_like_single(folder, dem, tmp_path):
 
 def test_processing_run_matches_single_renders(qgis_app, tmp_path):
     import processing
-    from qgis.core import QgsVectorLayer
+    from qgis.core import QgsRasterLayer, QgsVectorLayer
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
     layer = point_layer(tmp_path / "points.gpkg", POINTS, outside=True)
@@ -100,6 +100,11 @@ def test_processing_run_matches_single_renders(qgis_app, tmp_path):
         "OUTPUT_SEEN_COUNT": str(tmp_path / "seen.tif"), "OUTPUT_CONTACT_SHEET": str(tmp_path / "sheet.png")})
     assert results["OUTPUT_FOLDER"] == str(folder)
     check_like_single(folder, dem, tmp_path)
+    for name, *_ in POINTS:  # each view's files styled as perspective:render's are
+        for output, kind in (("view", "paletted"), ("distance", "singlebandpseudocolor"), ("classes", "paletted")):
+            assert (folder / f"{name}_{output}.qml").exists(), (name, output)
+            layer = QgsRasterLayer(str(folder / f"{name}_{output}.tif"), "x", "gdal")
+            assert layer.renderer().type() == kind, (name, output)
     table = QgsVectorLayer(results["OUTPUT_TABLE"], "table", "ogr")
     rows = {f["name"]: f for f in table.getFeatures()}
     assert sorted(rows) == sorted([p[0] for p in POINTS] + ["outside"])
