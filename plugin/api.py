@@ -991,6 +991,11 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         dem_size=(info.width, info.height), max_distance=request.max_distance, reach=geometry.reach,
         observer_height=request.observer_height, focal_length=camera.focal_length, film_height=camera.film_height)
     metadata.update(facts)
+    if geometry.level_plan is not None and geometry.level_plan.nearest:
+        warnings = list(warnings) + [
+            "DEM: its overviews look like nearest-neighbour picks (gdaladdo's default), not the means of their "
+            "cells that the levels read from them stand for, so the far terrain is rougher than it should be; "
+            "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
     metadata["DEM_READ"] = _read_description(geometry)
@@ -1114,6 +1119,7 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     if plan is None:
         return None, "a distance band has no place on the DEM's grid"
     plan = replace(plan, served=tuple(levels.from_overviews(info.path, band, plan)))
+    plan = replace(plan, nearest=levels.nearest_overviews(info.path, band, plan))
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
                        levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
         return None, "the levels read apart would hold or decode more than it"

@@ -18,6 +18,7 @@ GDAL and numpy only; this module does not import qgis.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,6 +80,7 @@ class LevelPlan:
     frame: raster_io.Window
     levels: list
     served: tuple = ()  # the levels read from the DEM's overviews (from_overviews), once looked up
+    nearest: bool = False  # its overviews look like nearest-neighbour picks (nearest_overviews)
 
     @property
     def cells(self) -> int:
@@ -406,6 +408,93 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
     raster_band = dataset.GetRasterBand(band)
     return [level.level for level in plan.levels if not level.off_dem and
             _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
+
+
+NEAREST_PATCH = 24   # overview cells a side of the patch nearest_overviews looks at
+_INTEGER_TYPES = (gdal.GDT_Byte, gdal.GDT_UInt16, gdal.GDT_Int16, gdal.GDT_UInt32, gdal.GDT_Int32)
+NEAREST_SHARE = 0.9  # share of its varied cells equal to a cell they cover, from which an overview is a pick
+
+
+def nearest_overviews(path: str, band: int, plan: LevelPlan) -> bool:
+    """Whether the DEM's overviews look like nearest-neighbour picks (gdaladdo's default) rather than
+    the means of their cells, which the levels read from them stand for. Over a patch of the finest
+    overview the plan reads, inside that level's window, a cell covering varied DEM cells (those whose
+    footprint it overlaps, by more than a unit for integers, whose means are rounded) equals the cell
+    a pick takes (GDAL's, or the one under its centre) exactly when it was picked, and seldom when it
+    is their mean (on patches of 576 cells: picks 1; means 0 to 0.05); cubic overviews look
+    like means. False when fewer than a tenth of the patch's cells are varied. Kept by file once told."""
+    served = [level for level in plan.levels if level.level in plan.served and not level.off_dem]
+    if not served:
+        return False
+    level = min(served, key=lambda item: item.level)
+    try:
+        status = os.stat(path)
+        key = (os.path.realpath(path), status.st_size, status.st_mtime_ns, band, level.level)
+    except OSError:  # not a file (a /vsi path, say): looked at every time
+        key = None
+    if key in _NEAREST_SEEN:
+        return _NEAREST_SEEN[key]
+    verdict = _picks(path, band, level)
+    if key is not None and verdict is not None:  # a patch with too little relief to tell is not kept
+        if len(_NEAREST_SEEN) >= 64:
+            _NEAREST_SEEN.pop(next(iter(_NEAREST_SEEN)))
+        _NEAREST_SEEN[key] = verdict
+    return bool(verdict)
+
+
+# nearest_overviews' verdicts by file (path, size, modification time), band and level: a DEM's overviews
+# are looked at once a process, as its renders (many viewpoints, panoramas) would otherwise each decode
+# a tile of the DEM and of its overview again, 3 to 40 ms.
+_NEAREST_SEEN: dict = {}
+
+
+def _picks(path: str, band: int, level: LevelWindow) -> bool | None:
+    """nearest_overviews' look at one patch of level `level`'s overview; None when it cannot tell."""
+    dataset = raster_io.open_raster(path)
+    raster_band = dataset.GetRasterBand(band)
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    overview = _overview(raster_band, level.level, width, height)
+    n = min(NEAREST_PATCH, overview.XSize, overview.YSize)
+    sx, sy = width / overview.XSize, height / overview.YSize
+    w = level.window
+    ox = int(min(max(0, (w.xoff + w.xsize / 2) / sx - n // 2), overview.XSize - n))
+    oy = int(min(max(0, (w.yoff + w.ysize / 2) / sy - n // 2), overview.YSize - n))
+    picks = overview.ReadAsArray(ox, oy, n, n).astype(np.float64)
+    x0, y0 = math.floor(ox * sx), math.floor(oy * sy)
+    cells = raster_band.ReadAsArray(x0, y0, min(width, math.ceil((ox + n) * sx)) - x0,
+                                    min(height, math.ceil((oy + n) * sy)) - y0).astype(np.float64)
+    for values, nodata in ((picks, overview.GetNoDataValue()), (cells, raster_band.GetNoDataValue())):
+        if nodata is not None:
+            values[values == nodata] = np.nan
+    spread = 1.0 if raster_band.DataType in _INTEGER_TYPES else 0.0  # integer means are rounded to a unit
+
+    def footprints(first, scale, limit):  # per overview cell, the indices of the cells it overlaps (the
+        # last repeated to a common width, which changes no min or max)
+        starts = np.floor((first + np.arange(n)) * scale).astype(int) - (x0 if scale is sx else y0)
+        ends = np.minimum(limit, np.ceil((first + np.arange(n) + 1) * scale).astype(int) - (x0 if scale is sx else y0))
+        span = np.arange(int((ends - starts).max()))
+        return np.minimum(starts[:, None] + span[None, :], (ends - 1)[:, None])
+
+    def picked(first, scale, shift, limit):  # per overview cell, the index of the cell a pick takes
+        base = x0 if scale is sx else y0
+        return np.minimum(limit - 1, np.floor((first + np.arange(n) + 0.5) * scale - shift).astype(int) - base)
+
+    rows, cols = footprints(oy, sy, cells.shape[0]), footprints(ox, sx, cells.shape[1])
+    covered = cells[rows[:, None, :, None], cols[None, :, None, :]]  # (n, n, rows, cols)
+    with np.errstate(invalid="ignore"):
+        low, high = covered.min(axis=(2, 3)), covered.max(axis=(2, 3))
+    varied_cells = np.isfinite(picks) & np.isfinite(low) & np.isfinite(high) & (high - low > spread)
+    # the cells a nearest-neighbour overview takes: GDAL's, the cell whose centre lies nearest half a
+    # cell before the overview cell's centre, or the cell under its centre
+    taken = np.zeros((n, n), dtype=bool)
+    for shift in (0.5, 0.0):
+        taken |= cells[picked(oy, sy, shift, cells.shape[0])[:, None], picked(ox, sx, shift, cells.shape[1])[None, :]] \
+            == picks
+    varied = int(np.count_nonzero(varied_cells))
+    equal = int(np.count_nonzero(taken & varied_cells))
+    if varied < n * n // 10:
+        return None
+    return equal > NEAREST_SHARE * varied
 
 
 def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:

@@ -2,6 +2,7 @@
 from GDAL's cache (raster_io.block_strips, read_into): the same values as one read, bit for bit."""
 import dataclasses
 import math
+import os
 
 import numpy as np
 import pytest
@@ -338,3 +339,33 @@ def test_the_cells_levels_decode_count_4_to_the_k_a_node_unless_an_overview_serv
     assert levels.decoded_cells(plan) == 100 + 4 * 25
     assert levels.decoded_cells(dataclasses.replace(plan, served=(1,))) == 100 + 25
     assert plan.cells == 125
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.int16], ids=["Float32", "Int16"])
+def test_nearest_neighbour_overviews_are_told_from_means(tmp_path, dtype):
+    """Overviews of nearest-neighbour picks (gdaladdo's default) are told from average ones, exact or
+    odd-sized, Float32 or Int16 (whose rounded means often equal a cell they cover), and a render
+    by levels from picks warns, naming the DEM and the fix; one from means does not."""
+    import perspective_relief as pr
+    n = 3072
+    y, x = np.mgrid[0:n, 0:n].astype(np.float32)
+    # relief of a few units a cell, so that Int16 blocks vary by more than their means' rounding
+    z = (900.0 + 600.0 * np.sin(x / 97.0) * np.cos(y / 131.0) + 250.0 * np.sin((x + 2 * y) / 41.0)).astype(dtype)
+    del x, y
+    view = dict(observer=(300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                image_width=300, read="levels")
+    for size in (n, n - 1):  # overviews of exactly 2^k cells, and odd-sized ones GDAL resamples
+        for method, nearest in (("NEAREST", True), ("AVERAGE", False)):
+            path = tmp_path / f"dem_{size}_{method}.tif"
+            write_geotiff(path, np.ascontiguousarray(z[:size, :size]), HILLS_GEOTRANSFORM, 32635, options=["TILED=YES"])
+            dataset = gdal.Open(str(path), gdal.GA_Update)
+            dataset.BuildOverviews(method, [2, 4, 8])
+            dataset = None
+            result = pr.render(str(path), **view)
+            plan = levels.LevelPlan(raster_io.Window(0, 0, size, size), result.read_levels,
+                                    served=tuple(level.level for level in result.read_levels if level.level))
+            assert levels.nearest_overviews(str(path), 1, plan) is nearest, (size, method)
+            warned = [w for w in result.warnings if w.startswith("DEM: its overviews look like nearest-neighbour")]
+            assert bool(warned) is nearest, (size, method, result.warnings)
+            assert ("gdaladdo -r average" in result.metadata.get("WARNINGS", "")) is nearest
+            assert any(key[0] == os.path.realpath(path) for key in levels._NEAREST_SEEN)  # told once a file
