@@ -468,18 +468,17 @@ def _picks(path: str, band: int, level: LevelWindow) -> bool | None:
             values[values == nodata] = np.nan
     spread = 1.0 if raster_band.DataType in _INTEGER_TYPES else 0.0  # integer means are rounded to a unit
 
-    def footprints(first, scale, limit):  # per overview cell, the indices of the cells it overlaps (the
-        # last repeated to a common width, which changes no min or max)
-        starts = np.floor((first + np.arange(n)) * scale).astype(int) - (x0 if scale is sx else y0)
-        ends = np.minimum(limit, np.ceil((first + np.arange(n) + 1) * scale).astype(int) - (x0 if scale is sx else y0))
+    def footprints(first, scale, base, limit):  # per overview cell, the indices of the cells it overlaps
+        # (the last repeated to a common width, which changes no min or max)
+        starts = np.floor((first + np.arange(n)) * scale).astype(int) - base
+        ends = np.minimum(limit, np.ceil((first + np.arange(n) + 1) * scale).astype(int) - base)
         span = np.arange(int((ends - starts).max()))
         return np.minimum(starts[:, None] + span[None, :], (ends - 1)[:, None])
 
-    def picked(first, scale, shift, limit):  # per overview cell, the index of the cell a pick takes
-        base = x0 if scale is sx else y0
+    def picked(first, scale, base, shift, limit):  # per overview cell, the index of the cell a pick takes
         return np.minimum(limit - 1, np.floor((first + np.arange(n) + 0.5) * scale - shift).astype(int) - base)
 
-    rows, cols = footprints(oy, sy, cells.shape[0]), footprints(ox, sx, cells.shape[1])
+    rows, cols = footprints(oy, sy, y0, cells.shape[0]), footprints(ox, sx, x0, cells.shape[1])
     covered = cells[rows[:, None, :, None], cols[None, :, None, :]]  # (n, n, rows, cols)
     with np.errstate(invalid="ignore"):
         low, high = covered.min(axis=(2, 3)), covered.max(axis=(2, 3))
@@ -488,8 +487,8 @@ def _picks(path: str, band: int, level: LevelWindow) -> bool | None:
     # cell before the overview cell's centre, or the cell under its centre
     taken = np.zeros((n, n), dtype=bool)
     for shift in (0.5, 0.0):
-        taken |= cells[picked(oy, sy, shift, cells.shape[0])[:, None], picked(ox, sx, shift, cells.shape[1])[None, :]] \
-            == picks
+        taken |= cells[picked(oy, sy, y0, shift, cells.shape[0])[:, None],
+                       picked(ox, sx, x0, shift, cells.shape[1])[None, :]] == picks
     varied = int(np.count_nonzero(varied_cells))
     equal = int(np.count_nonzero(taken & varied_cells))
     if varied < n * n // 10:
