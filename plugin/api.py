@@ -205,12 +205,16 @@ def _available_memory() -> float | None:
     return available
 
 
+def _with_implied(outputs) -> tuple:
+    """The outputs a render computes for `outputs`: those, and the view under a drape (which colours it)."""
+    outputs = tuple(outputs)
+    return outputs + ("view",) if "draped" in outputs and "view" not in outputs else outputs
+
+
 def _image_bytes(width: int, height: int, outputs) -> int:
-    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes;
-    # the drape colours the view, which is computed for it whether or not it is asked for.
+    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes.
     per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5, "draped": 3 + 24 + 7}
-    names = set(outputs) | ({"view"} if "draped" in outputs else set())
-    return width * height * (sum(per_pixel[name] for name in names) or 1)
+    return width * height * (sum(per_pixel[name] for name in _with_implied(outputs)) or 1)
 
 
 def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None) -> None:
@@ -887,8 +891,7 @@ def _inputs_and_outputs(request: _Request, hillshade, drape) -> tuple[list, tupl
             raise ParameterError("drape", "is missing; give the raster to colour the ground with, or do not ask "
                                           "for OUTPUT_DRAPED")
         inputs.append(os.path.realpath(str(drape)))
-        outputs = outputs + ("view",) if "view" not in outputs else outputs
-    return inputs, outputs
+    return inputs, _with_implied(outputs)
 
 
 @dataclass(frozen=True)
@@ -1119,11 +1122,10 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     if plan is None:
         return None, "a distance band has no place on the DEM's grid"
     plan = replace(plan, served=tuple(levels.from_overviews(info.path, band, plan)))
-    plan = replace(plan, nearest=levels.nearest_overviews(info.path, band, plan))
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
                        levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
         return None, "the levels read apart would hold or decode more than it"
-    return plan, None
+    return replace(plan, nearest=levels.nearest_overviews(info.path, band, plan)), None
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1) -> np.ndarray:

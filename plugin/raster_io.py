@@ -193,10 +193,11 @@ def _malloc_trim():
 
 
 def release_freed_memory(cells_read: int) -> None:
-    """After a read that decoded at least TRIM_AFTER_CELLS cells, hand the memory freed back to the system: GDAL's decoded blocks (dropped strip by strip, see read_into) and
-    numpy's temporaries are tens of MB that glibc keeps in its heap, which the render's own large arrays,
-    mapped afresh, never reuse, so they would add to the peak. glibc's malloc_trim(0) returns them
-    (as Dask's workers do); elsewhere, or after a small read, this does nothing."""
+    """After a read that decoded at least TRIM_AFTER_CELLS cells, hand the memory freed back to the
+    system: GDAL's decoded blocks (dropped strip by strip, see read_into) and numpy's temporaries are
+    tens of MB that glibc keeps in its heap, which the render's own large arrays, mapped afresh, never
+    reuse, so they would add to the peak. glibc's malloc_trim(0) returns them (as Dask's workers do);
+    elsewhere, or after a small read, this does nothing."""
     trim = _malloc_trim()
     if trim is not None and cells_read >= TRIM_AFTER_CELLS:
         trim(0)
