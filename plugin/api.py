@@ -565,7 +565,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         schedule, growth_pixels, min_growth, min_step, max_step_cells, lod, lod_pixels,
         refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
     threads : int
-        Worker threads, 0 for one per core.
+        Threads that read the DEM and the hillshade and that render, 0 for one per core (1 in a pool
+        of renders, one a core).
     read : {'auto', 'wedge', 'levels', 'whole'}
         'wedge' reads the DEM cells inside the view wedge at full resolution; 'levels' reads each
         distance band of the wedge at the level of detail the core reads there (see
@@ -669,6 +670,7 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     refraction = _ranged("refraction", refraction)
     light_altitude = _ranged("light_altitude", light_altitude)
     dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
+    threads = _number("threads", threads, minimum=0, integer=True)  # the reads' threads and the core's
     breaks = parse_breaks(distance_breaks, max_distance)
     try:
         table = palette.build_palette(**(colors or {}))
@@ -864,13 +866,15 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
     try:
         if plan is None:
             _check_window_memory(geometry.window, info, outputs, image)
-            heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor)
+            heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor,
+                                            threads=request.threads)
             frame_window = geometry.window
             top = levels.window_top(info, request.frame, camera.azimuth, 0.5 * camera.horizontal_fov, geometry.reach,
                                     geometry.window, heights)
         else:
             _check_window_memory(plan.frame, info, outputs, image, cells=plan.cells)
-            heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor)
+            heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor,
+                                         threads=request.threads)
             frame_window = plan.frame
             top = levels.plan_top(plan, heights)
     except raster_io.RasterError as error:
@@ -913,11 +917,13 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
     info, crs_wkt, plan = request.info, request.crs_wkt, geometry.level_plan
     if source.path is not None:
         if plan is None:
-            shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window)
+            shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window,
+                                    threads=request.threads)
             return shade, str(source.path)
-        return [np.zeros(level.shape, np.float32) if level.off_dem else  # no sample reads it
-                _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
-                                decimation=1 << level.level) for level in plan.levels], str(source.path)
+        shades = [np.zeros(level.shape, np.float32) if level.off_dem else  # no sample reads it
+                  _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
+                                  decimation=1 << level.level, threads=request.threads) for level in plan.levels]
+        return shades, str(source.path)
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
                  "the horizon")
     dx_dcol, dx_drow, dy_dcol, dy_drow = geometry.jacobian
@@ -1128,7 +1134,7 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     return replace(plan, nearest=levels.nearest_overviews(info.path, band, plan)), None
 
 
-def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1) -> np.ndarray:
+def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1, threads=0) -> np.ndarray:
     band = _number("hillshade_band", band, minimum=1, integer=True)
     try:
         info = raster_io.describe(str(path), band)
@@ -1140,11 +1146,11 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1
     try:
         if same_grid and frames.crs_of(shade_crs) == frames.crs_of(dem_crs_wkt):
             if decimation == 1:
-                shade = raster_io.read_window(info.path, band, window)
+                shade = raster_io.read_window(info.path, band, window, threads=threads)
             else:  # a level read apart: the means of the hillshade's blocks, as the DEM's
                 rows, cols = window.ysize // decimation, window.xsize // decimation
                 level = levels.LevelWindow(decimation.bit_length() - 1, window, (0, 0), (rows, cols), 0.0, 0.0)
-                shade = levels.read_levels(info.path, band, levels.LevelPlan(window, [level]))[0]
+                shade = levels.read_levels(info.path, band, levels.LevelPlan(window, [level]), threads=threads)[0]
         else:
             _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window)
             g = dem_info.geotransform

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -300,7 +301,7 @@ def window_top(info: raster_io.RasterInfo, frame, axis: float, half_angle: float
     return known_top(grid, None if outline is None else _grid_coordinates(outline, window, 1, node=0.5))
 
 
-def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> list:
+def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, threads: int = 0) -> list:
     """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata, the band's scale
     and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
 
@@ -310,8 +311,11 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     - else averaged here from the full-resolution cells, a strip at a time, by halving 2 x 2 as
       the core builds its own levels (a block holding nodata is nodata), so that the same cells
       give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
+
+    The levels' pieces and the DEM edges' strips are read on `threads` threads (0: READ_THREADS, one
+    a core; _read_tasks).
     """
-    dataset = raster_io.open_raster(path, decode_on_every_core=True)
+    dataset = raster_io.open_raster(path, decode_threads=threads)
     if not 1 <= band <= dataset.RasterCount:
         raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
     raster_band = dataset.GetRasterBand(band)
@@ -322,18 +326,79 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0) -> l
     try:
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
         edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
-        out = []
-        for reader in readers:
-            grid = reader.pieces()
+        grids = [reader.grid() for reader in readers]
+        tasks = [task for reader, grid in zip(readers, grids) for task in reader.tasks(grid)] + edges.tasks()
+        _read_tasks(path, band, raster_band, tasks, threads or READ_THREADS)
+        for reader, grid in zip(readers, grids):
             reader.finish(grid, edges)
-            out.append(grid)
-            decoded = reader.level.cells << (2 * reader.level.level if reader.overview is None else 0)
-            raster_io.release_freed_memory(decoded)  # GDAL's decoded blocks, before the next level
     except RuntimeError as error:
         raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
     raster_io.release_freed_memory(plan.cells)
-    return out
+    return grids
+
+
+# Threads that read a plan's pieces (_read_tasks): one a core. Each reads with a dataset of its own
+# (GDAL's datasets are not shared between threads) and decodes its blocks itself.
+READ_THREADS = os.cpu_count() or 1
+# Decoded cells after which a thread hands back the memory freed (raster_io.release_freed_memory): each
+# thread's blocks are freed into a heap of its own (glibc's arenas), which no other thread reuses. Every
+# 2^18 cells (a trim about every task) keeps a 10 m view's memory / (cells + outputs) at 1.49 to 1.52 on
+# two threads, against 1.55 to 1.60 trimming every 2^21 cells and 1.39 to 1.41 on one thread.
+TRIM_EVERY_CELLS = 1 << 18
+
+
+@dataclass(frozen=True)
+class _Task:
+    """A read of a plan: `run(raster_band, cells)` reads it from that band (of any dataset of the DEM)
+    in pieces of about `cells` cells, decoding about `decoded` DEM cells in all."""
+
+    run: object
+    decoded: int
+
+
+def _read_tasks(path: str, band: int, raster_band, tasks: list, threads: int) -> None:
+    """Run `tasks` (_Task), the costliest first, on `threads` threads, each taking the next task as it
+    finishes one, in pieces of raster_io.STRIP_CELLS / threads cells (as much in flight as one thread
+    holds): the pieces of a view's levels decode 2 to 6 blocks each, too few for GDAL's own threads
+    (NUM_THREADS) to keep two cores busy. Each thread reads with a dataset of `path` of its own (a GDAL
+    dataset is not to be shared between threads); one thread (one task, or `threads` 1) reads here with
+    `raster_band`. After every TRIM_EVERY_CELLS decoded, a thread hands back the memory freed. The
+    first error is raised once every thread has stopped."""
+    threads = max(1, min(threads, len(tasks)))
+    queue = sorted(tasks, key=lambda task: -task.decoded)
+    cells = max(1, raster_io.STRIP_CELLS // threads)
+    lock = threading.Lock()
+    failures = []
+
+    def work(own=None):
+        try:
+            if own is None:
+                dataset = raster_io.open_raster(path)  # held: a band does not keep its dataset open
+                own = dataset.GetRasterBand(band)
+            decoded = 0
+            while True:
+                with lock:
+                    if failures or not queue:
+                        return
+                    task = queue.pop(0)
+                task.run(own, cells)
+                decoded += task.decoded
+                if decoded >= TRIM_EVERY_CELLS:
+                    raster_io.release_freed_memory(decoded)
+                    decoded = 0
+        except BaseException as error:  # noqa: B036 - raised again in the calling thread
+            with lock:
+                failures.append(error)
+
+    pool = [threading.Thread(target=work, name=f"perspective-read-{index}") for index in range(threads - 1)]
+    for thread in pool:
+        thread.start()
+    work(raster_band if threads == 1 else None)
+    for thread in pool:
+        thread.join()
+    if failures:
+        raise failures[0]
 
 
 class _LevelReader:
@@ -342,26 +407,42 @@ class _LevelReader:
     and which no sample meets as nodata (the core notes nodata only where a sample reads NaN). A part
     of a level read from the cells or from an overview of exactly 2^k cells is that part of the whole
     window's read, so the samples read what a read of the whole window gives them, bit for bit. A
-    level GDAL resamples from an overview is read whole (_resampled)."""
+    level GDAL resamples from an overview is read whole (_resampled). `raster_band` (the DEM's band
+    in any dataset of it) is looked at for the overview and the blocks; each read is given the band
+    it reads from (_read_tasks' threads have datasets of their own)."""
 
     def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int):
         self.level, self.width, self.height = level, width, height
+        self._values = (nodata, gain, offset)
+        self.overview = self.spans = None
         if level.off_dem:
-            self.overview = self.spans = None
-            self.read = lambda part, into: into.fill(-np.inf)
+            self.kind = "off"
             return
         self.overview = overview = _overview(raster_band, level.level, width, height)
         if overview is None:
-            self.read = lambda part, into: _averaged(raster_band, part, nodata, gain, offset, into)
+            self.kind = "averaged"
             block_rows = max(1, math.lcm(raster_band.GetBlockSize()[1], 1 << level.level) >> level.level)
         elif overview.XSize << level.level == width and overview.YSize << level.level == height:
-            self.read = lambda part, into: _read_overview(overview, part, nodata, gain, offset, into)
+            self.kind = "overview"
             block_rows = overview.GetBlockSize()[1]
         else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's, read whole
-            self.read = lambda part, into: _resampled(raster_band, overview, part, nodata, gain, offset, into)
-            self.spans = None
+            self.kind = "resampled"
             return
         self.spans = _pieces(level, block_rows)  # None: read whole
+
+    def read(self, raster_band, part: LevelWindow, into: np.ndarray, strip_cells: int) -> None:
+        """The level's part `part` from `raster_band` into `into`, pieces of about `strip_cells` cells at a time."""
+        nodata, gain, offset = self._values
+        if self.kind == "off":
+            into.fill(-np.inf)
+        elif self.kind == "averaged":
+            _averaged(raster_band, part, nodata, gain, offset, into, strip_cells)
+        else:
+            overview = _overview(raster_band, self.level.level, self.width, self.height)
+            if self.kind == "overview":
+                _read_overview(overview, part, nodata, gain, offset, into, strip_cells)
+            else:
+                _resampled(raster_band, overview, part, nodata, gain, offset, into)
 
     def _part(self, top: int, end: int, left: int, right: int) -> LevelWindow:
         size = 1 << self.level.level
@@ -370,16 +451,22 @@ class _LevelReader:
                                                               (right - left) * size, (end - top) * size),
                            self.level.origin, (end - top, right - left), self.level.near, self.level.far)
 
-    def pieces(self) -> np.ndarray:
-        """The level's grid, each piece read straight into its place (no piece is held twice)."""
+    def grid(self) -> np.ndarray:
+        """The level's grid before it is read: -inf where it is read in pieces (the rest stays so)."""
         if self.spans is None:
-            grid = np.empty(self.level.shape, dtype=np.float32)
-            self.read(self.level, grid)
-            return grid
-        grid = np.full(self.level.shape, -np.inf, dtype=np.float32)
-        for top, end, left, right in self.spans:
-            self.read(self._part(top, end, left, right), grid[top:end, left:right])
-        return grid
+            return np.empty(self.level.shape, dtype=np.float32)
+        return np.full(self.level.shape, -np.inf, dtype=np.float32)
+
+    def tasks(self, grid: np.ndarray) -> list:
+        """The reads of the level into `grid`, each piece straight into its place (no piece is held twice)."""
+        if self.spans is None:
+            parts = [(self.level, grid)]
+        else:
+            parts = [(self._part(top, end, left, right), grid[top:end, left:right])
+                     for top, end, left, right in self.spans]
+        scale = 0 if self.kind in ("off", "overview") else 2 * self.level.level
+        return [_Task(lambda raster_band, cells, part=part, into=into: self.read(raster_band, part, into, cells),
+                      part.cells << scale) for part, into in parts]
 
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,
@@ -508,39 +595,74 @@ def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset, 
     raster_band.FlushCache()
 
 
-def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
-    """The level's part `level` from the overview of exactly 2^k cells, into `out`, a strip of the
-    overview's blocks at a time."""
+def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:
+    """The level's part `level` from the overview of exactly 2^k cells, into `out`, a piece of the
+    overview's blocks at a time (_block_pieces)."""
     size = 1 << level.level
     rows, cols = level.shape
     own = overview.GetNoDataValue()
-    raster_io.read_into(overview, level.window.xoff // size, level.window.yoff // size, cols, rows, out,
-                        own if own is not None else nodata, gain, offset)
+    nodata = own if own is not None else nodata
+    xoff, yoff = level.window.xoff // size, level.window.yoff // size
+    for column, width, row, count in _block_pieces(overview, xoff, yoff, cols, rows, 1, strip_cells):
+        raster_io.read_converted(overview, (column, row, width, count),
+                                 out[row - yoff:row - yoff + count, column - xoff:column - xoff + width],
+                                 nodata, gain, offset)
+        overview.FlushCache()
 
 
-def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
-    """The level's part `level` averaged from the DEM's cells into `out` (level 0: the cells)."""
+def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:
+    """The level's part `level` averaged from the DEM's cells into `out` (level 0: the cells), a piece
+    of whole blocks and whole nodes at a time (_block_pieces), each read into one buffer and halved
+    through one buffer a level, the last halving into `out` (level 0: read straight into `out`): the
+    same arrays for every piece, so that a piece costs no fresh temporaries."""
     size = 1 << level.level
     w = level.window
-    if size == 1:  # level 0: the cells themselves, read a strip at a time into the grid
-        raster_io.read_into(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, out, nodata, gain, offset)
+    pieces = _block_pieces(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, size, strip_cells)
+    if size == 1:
+        for column, width, row, count in pieces:
+            raster_io.read_converted(raster_band, (column, row, width, count),
+                                     out[row - w.yoff:row - w.yoff + count, column - w.xoff:column - w.xoff + width],
+                                     nodata, gain, offset)
+            raster_band.FlushCache()
         return
-    # Strips of whole blocks and whole level rows, each strip's decoded blocks dropped once it is read,
-    # into one strip buffer and halved through one buffer a level (the last halving into `out`): the
-    # same arrays for every strip, so that a strip costs no fresh temporaries.
-    strips = raster_io.block_strips(w.yoff, w.ysize, raster_band.GetBlockSize()[1], w.xsize, multiple=size)
-    tallest = max(count for _, count in strips)
-    strip = np.empty((tallest, w.xsize), dtype=np.float32)
-    halves = [np.empty((tallest >> j, w.xsize >> j), dtype=np.float32) for j in range(1, level.level)]
-    for row, count in strips:
-        grid = strip[:count]
-        raster_io.read_converted(raster_band, (w.xoff, row, w.xsize, count), grid, nodata, gain, offset)
+    widest = max(width for _, width, _, _ in pieces)
+    tallest = max(count for _, _, _, count in pieces)
+    strip = np.empty((tallest, widest), dtype=np.float32)
+    halves = [np.empty((tallest >> j, widest >> j), dtype=np.float32) for j in range(1, level.level)]
+    for column, width, row, count in pieces:
+        grid = strip[:count, :width]
+        raster_io.read_converted(raster_band, (column, row, width, count), grid, nodata, gain, offset)
         raster_band.FlushCache()
-        first = (row - w.yoff) // size
+        first, left = (row - w.yoff) // size, (column - w.xoff) // size
         for j in range(1, level.level + 1):
-            target = out[first:first + count // size] if j == level.level else halves[j - 1][:count >> j]
+            if j == level.level:
+                target = out[first:first + count // size, left:left + width // size]
+            else:
+                target = halves[j - 1][:count >> j, :width >> j]
             _halve(grid, target)
             grid = target
+
+
+def _block_pieces(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, size: int, strip_cells: int) -> list:
+    """(column, columns, row, rows) of the pieces that read the window (xoff, yoff, xsize, ysize) of
+    `raster_band` (its offsets and sizes multiples of `size`), strip by strip (raster_io.block_strips)
+    and, within a strip, run by run of columns, each piece of about `strip_cells` cells: they end on
+    multiples of the band's blocks (no block is decoded twice once each piece's blocks are dropped)
+    and of `size` (whole nodes of 2^k cells). The runs keep a piece small however wide the window: a
+    strip is at least a row of blocks deep (256 cells in a tiled DEM), which across a window of
+    thousands of columns would be tens of MB."""
+    block_cols, block_rows = raster_band.GetBlockSize()
+    unit = math.lcm(max(1, block_cols), size)
+    deep = math.lcm(max(1, block_rows), size)
+    span = unit * max(1, strip_cells // (deep * unit))
+    runs, column, end = [], xoff, xoff + xsize
+    while column < end:
+        following = min(end, (column // span + 1) * span)
+        runs.append((column, following - column))
+        column = following
+    widest = max(width for _, width in runs)
+    strips = raster_io.block_strips(yoff, ysize, block_rows, widest, multiple=size, cells=strip_cells)
+    return [(column, width, row, count) for row, count in strips for column, width in runs]
 
 
 def _halve(grid: np.ndarray, out: np.ndarray) -> None:
@@ -608,28 +730,47 @@ class _EdgeNodata:
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
         self._read = {}
 
-    def _strip(self, side: str, lo: int, hi: int, start: int, end: int) -> np.ndarray:
+    def tasks(self) -> list:
+        """A read (_Task) of each strip along an edge that the levels need, kept for missing()."""
+        return [_Task(lambda raster_band, cells, key=key: self._keep(key, raster_band, cells), self._decoded(key))
+                for key in self._extent]
+
+    def _keep(self, key, raster_band, cells: int) -> None:
+        self._read[key] = self._strip(raster_band, key[0], *self._extent[key], strip_cells=cells)
+
+    def _depth(self, side: str, start: int, end: int) -> int:
+        """Cells across the edge that a read of [start, end) across it decodes: whole blocks."""
+        block_cols, block_rows = self._band.GetBlockSize()
+        across = block_rows if side == "row" else block_cols
+        return across * (-(-(end - start + (start % across)) // across))
+
+    def _decoded(self, key) -> int:
+        lo, hi, start, end = self._extent[key]
+        return self._depth(key[0], start, end) * (hi - lo)
+
+    def _strip(self, raster_band, side: str, lo: int, hi: int, start: int, end: int,
+               strip_cells: int = 0) -> np.ndarray:
         """Nodata or not finite over [lo, hi) along an edge and [start, end) across it (rows x columns),
-        read in runs along the edge of about raster_io.STRIP_CELLS decoded cells each, their blocks
+        read in runs along the edge of about `strip_cells` decoded cells each, their blocks
         dropped once read: a strip a few cells deep decodes whole blocks (256 deep in a tiled DEM),
         which held at once along an edge of 20 000 cells would be tens of MB."""
-        block_cols, block_rows = self._band.GetBlockSize()
-        along, across = (block_cols, block_rows) if side == "row" else (block_rows, block_cols)
-        depth = across * (-(-(end - start + (start % across)) // across))  # the decoded blocks' depth
-        run = along * max(1, raster_io.STRIP_CELLS // max(1, depth * along))
+        block_cols, block_rows = raster_band.GetBlockSize()
+        along = block_cols if side == "row" else block_rows
+        depth = self._depth(side, start, end)  # the decoded blocks'
+        run = along * max(1, (strip_cells or raster_io.STRIP_CELLS) // max(1, depth * along))
         bad = np.empty((end - start, hi - lo) if side == "row" else (hi - lo, end - start), dtype=bool)
         first = lo
         while first < hi:
             last = min(hi, (first // run + 1) * run)
             if side == "row":
-                values = self._band.ReadAsArray(first, start, last - first, end - start)
+                values = raster_band.ReadAsArray(first, start, last - first, end - start)
                 part = bad[:, first - lo:last - lo]
             else:
-                values = self._band.ReadAsArray(start, first, end - start, last - first)
+                values = raster_band.ReadAsArray(start, first, end - start, last - first)
                 part = bad[first - lo:last - lo, :]
             if values is None:
                 raise RuntimeError("the read failed")
-            self._band.FlushCache()
+            raster_band.FlushCache()
             np.logical_not(np.isfinite(values.astype(np.float32, copy=False)), out=part)  # as the heights are
             if self._nodata is not None and not np.isnan(self._nodata):
                 part |= values == self._nodata
@@ -641,7 +782,7 @@ class _EdgeNodata:
         as rows x columns of the DEM."""
         key = (side, first)
         if key not in self._read:
-            self._read[key] = self._strip(side, *self._extent[key])
+            self._read[key] = self._strip(self._band, side, *self._extent[key])
         e_lo, _, e_start, _ = self._extent[key]
         bad = self._read[key]
         if side == "row":

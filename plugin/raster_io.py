@@ -64,21 +64,22 @@ class RasterInfo:
 MIN_THREADED_BLOCK_CELLS = 1 << 16  # blocks at least this large are decoded on every core
 
 
-def _open(path: str, decode_on_every_core: bool = False) -> gdal.Dataset:
-    """The raster `path`, read-only. For the readers of large windows (`decode_on_every_core`), a
-    compressed GeoTIFF of large blocks (tiles, as a cloud-optimised GeoTIFF has) is opened again to
-    decode them on every core (GDAL's NUM_THREADS, which GDAL 3.6 applies to reads of several blocks):
+def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
+    """The raster `path`, read-only. For the readers of large windows (`decode_threads` other than 1:
+    that many threads, 0 for one a core), a compressed GeoTIFF of large blocks (tiles, as a
+    cloud-optimised GeoTIFF has) is opened again to decode them on several threads (GDAL's NUM_THREADS,
+    which GDAL 3.6 applies to reads of several blocks):
     that halves reading a DEM window of 256 x 256 tiles on two cores, while for blocks of a few rows
     (a striped GeoTIFF) a thread a block costs more than it saves."""
     try:
         dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR)
-        if (decode_on_every_core and dataset is not None and dataset.GetDriver().ShortName == "GTiff"
+        if (decode_threads != 1 and dataset is not None and dataset.GetDriver().ShortName == "GTiff"
                 and dataset.RasterCount):
             block = dataset.GetRasterBand(1).GetBlockSize()
             compressed = (dataset.GetMetadataItem("COMPRESSION", "IMAGE_STRUCTURE") or "NONE") != "NONE"
             if compressed and block[0] * block[1] >= MIN_THREADED_BLOCK_CELLS:
                 dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR,
-                                      open_options=["NUM_THREADS=ALL_CPUS"])
+                                      open_options=[f"NUM_THREADS={decode_threads if decode_threads > 1 else 'ALL_CPUS'}"])
     except RuntimeError as error:
         raise RasterError(f"GDAL cannot open {path}: {error}") from None
     if dataset is None:
@@ -211,15 +212,16 @@ def release_freed_memory(cells_read: int) -> None:
 STRIP_CELLS = 1 << 20
 
 
-def block_strips(first: int, count: int, block_rows: int, cols: int, multiple: int = 1):
+def block_strips(first: int, count: int, block_rows: int, cols: int, multiple: int = 1, cells: int = 0):
     """(first row, rows) of the strips that read rows [first, first + count) of a raster whose blocks
-    are `block_rows` high, `cols` columns at a time, each of about STRIP_CELLS cells. Strips end on
+    are `block_rows` high, `cols` columns at a time, each of about `cells` cells (STRIP_CELLS unless
+    given). Strips end on
     rows that are multiples of both `block_rows` (so that no block is decoded twice once each strip's
     blocks are dropped) and `multiple` (2^k for a level averaged 2^k rows at a time, whose `first`
     and end are multiples of it).
     """
     unit = math.lcm(max(1, block_rows), max(1, multiple))
-    span = unit * max(1, STRIP_CELLS // max(1, cols * unit))
+    span = unit * max(1, (cells or STRIP_CELLS) // max(1, cols * unit))
     strips, row, end = [], first, first + count
     while row < end:
         following = min(end, (row // span + 1) * span)
@@ -274,14 +276,16 @@ def read_float(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, nodata
     return out
 
 
-def read_window(path: str, band: int, window: Window, scale: bool = True, factor: float = 1.0) -> np.ndarray:
+def read_window(path: str, band: int, window: Window, scale: bool = True, factor: float = 1.0,
+                threads: int = 0) -> np.ndarray:
     """Band `band` of `path` inside `window`, as C-contiguous float32 with NaN for nodata.
 
     With `scale`, GDAL's band scale and offset are applied; the result is then multiplied by
     `factor` (a unit conversion). A window running past the first or last column is read round
-    the other side, for a grid that goes round the earth (RasterInfo.wraps).
+    the other side, for a grid that goes round the earth (RasterInfo.wraps). Its blocks are decoded
+    on `threads` threads (0: one a core), as _open opens it.
     """
-    dataset = _open(path, decode_on_every_core=True)
+    dataset = _open(path, decode_threads=threads)
     raster_band = dataset.GetRasterBand(band)
     gain = float(raster_band.GetScale() or 1.0) if scale else 1.0
     offset = float(raster_band.GetOffset() or 0.0) if scale else 0.0

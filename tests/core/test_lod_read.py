@@ -124,6 +124,26 @@ class _OpenedFiles:
         gdal.SetConfigOption("CPL_DEBUG", None)
 
 
+def test_the_levels_are_read_on_the_threads_the_render_is_given(fine_dems, monkeypatch):
+    """threads=1 (a render in a pool of renders, one a core) reads the levels on one thread, and the
+    default on one a core (levels.READ_THREADS); the images are the same bit for bit."""
+    given = []
+    read_tasks = levels._read_tasks
+
+    def counted(path, band, raster_band, tasks, threads):
+        given.append(threads)
+        return read_tasks(path, band, raster_band, tasks, threads)
+
+    monkeypatch.setattr(levels, "_read_tasks", counted)
+    one = api.render(fine_dems["overviews"], read="levels", threads=1, **VIEW)
+    every = api.render(fine_dems["overviews"], read="levels", **VIEW)
+    assert given == [1, levels.READ_THREADS]
+    for name in ("view", "distance", "classes", "skyline", "mask"):
+        assert getattr(one, name).tobytes() == getattr(every, name).tobytes(), name
+    with pytest.raises(api.ParameterError, match="THREADS: must be at least 0"):
+        api.render(fine_dems["overviews"], read="levels", threads=-1, **VIEW)
+
+
 @pytest.mark.parametrize("read", ["wedge", "levels"])
 def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_tiles_in_the_wedge(fine_dems, read):
     mosaic = api.render(fine_dems["plain"], read=read, **VIEW)

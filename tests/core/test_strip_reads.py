@@ -3,6 +3,7 @@ from GDAL's cache (raster_io.block_strips, read_into): the same values as one re
 import dataclasses
 import math
 import os
+import threading
 
 import numpy as np
 import pytest
@@ -236,13 +237,13 @@ def test_levels_read_in_pieces_render_as_their_whole_windows_bit_for_bit(tmp_pat
     view = dict(observer=(300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
                 image_width=600, read="levels")
     read = {"pieces": 0}
-    pieces = levels._LevelReader.pieces
+    tasks = levels._LevelReader.tasks
 
-    def counted_pieces(reader):
+    def counted_tasks(reader, grid):
         read["pieces"] += reader.spans is not None
-        return pieces(reader)
+        return tasks(reader, grid)
 
-    monkeypatch.setattr(levels._LevelReader, "pieces", counted_pieces)
+    monkeypatch.setattr(levels._LevelReader, "tasks", counted_tasks)
     in_pieces = pr.render(dem, **view)
     assert len(in_pieces.read_levels) >= 2 and read["pieces"] == len(in_pieces.read_levels)
     monkeypatch.setattr(levels, "_pieces", lambda level, block_rows: None)
@@ -369,3 +370,81 @@ def test_nearest_neighbour_overviews_are_told_from_means(tmp_path, dtype):
             assert bool(warned) is nearest, (size, method, result.warnings)
             assert ("gdaladdo -r average" in result.metadata.get("WARNINGS", "")) is nearest
             assert any(key[0] == os.path.realpath(path) for key in levels._NEAREST_SEEN)  # told once a file
+
+
+def test_a_window_is_read_in_pieces_of_whole_blocks_and_whole_nodes():
+    """levels._block_pieces, hand-computed: blocks of 16 x 16, nodes of 4 (level 2), 1024 cells a piece.
+    Runs end on multiples of 16 columns (lcm(16, 4)), 1024 // (16 * 16) = 4 blocks wide: 64 columns;
+    strips are then 1024 // 64 = 16 rows, ending on multiples of 16."""
+    class Band:  # the one thing _block_pieces asks of a GDAL band
+        def GetBlockSize(self):
+            return [16, 16]
+
+    pieces = levels._block_pieces(Band(), 40, 8, 120, 40, 4, 1024)
+    runs = sorted({(column, width) for column, width, _, _ in pieces})
+    strips = sorted({(row, count) for _, _, row, count in pieces})
+    assert runs == [(40, 24), (64, 64), (128, 32)]
+    assert strips == [(8, 8), (16, 16), (32, 16)]
+    assert len(pieces) == len(runs) * len(strips)
+    # Level 0 in blocks of 16 x 8, 256 cells a piece: runs of 256 // (8 * 16) = 2 blocks (32 columns),
+    # then strips of 256 // 32 = 8 rows, one row of blocks.
+    class Short:
+        def GetBlockSize(self):
+            return [16, 8]
+
+    pieces = levels._block_pieces(Short(), 0, 0, 40, 20, 1, 256)
+    assert sorted({(c, w) for c, w, _, _ in pieces}) == [(0, 32), (32, 8)]
+    assert sorted({(r, n) for _, _, r, n in pieces}) == [(0, 8), (8, 8), (16, 4)]
+
+
+def _band_plan(path, width, height, cell=10.0):
+    """A plan of levels 0 to 2 over bands of a wedge north from the DEM's south middle, each read in
+    pieces that hold its band's outline (the plan api.render makes, on a DEM of `width` x `height`)."""
+    info = raster_io.describe(path)
+    frame = type("Frame", (), {})()
+    x0, y0 = info.geotransform[0] + width * cell / 2, info.geotransform[3] - (height - 2) * cell
+    frame.from_frame = lambda x, y: (np.asarray(x) + x0, np.asarray(y) + y0)
+    window = raster_io.Window(0, 0, width, height)
+    return levels.plan(info, frame, 10.0, 25.0, (height - 4) * cell, window, 3, cell, 2.0 / width, 1.0)
+
+
+@pytest.mark.parametrize("fixture", ["tiled_int16", "tiled_float32"])
+def test_levels_read_on_several_threads_are_the_levels_read_on_one(fixture, request, monkeypatch):
+    """The levels' pieces and the edges' strips, read on four threads in pieces of 64 cells (each
+    thread's dataset its own), are bit for bit those read on one: averaged levels of an Int16 DEM with
+    scale, offset and nodata, and levels from the overviews of a Float32 one (their nodes on the DEM's
+    edges made nodata from the strips read apart)."""
+    path, values = request.getfixturevalue(fixture)
+    height, width = values.shape
+    plan = _band_plan(path, width, height)
+    assert plan is not None and len(plan.levels) == 3
+    assert any(level.outline is not None for level in plan.levels)
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 256)
+    monkeypatch.setattr(levels, "READ_THREADS", 1)
+    one = levels.read_levels(path, 1, plan)
+    monkeypatch.setattr(levels, "READ_THREADS", 4)
+    threads = threading.active_count()
+    several = levels.read_levels(path, 1, plan)
+    assert threading.active_count() == threads  # every reader has stopped
+    for a, b in zip(one, several):
+        assert a.tobytes() == b.tobytes()
+    assert any(np.isfinite(grid).any() for grid in several)
+
+
+def test_a_read_failing_on_a_thread_is_a_raster_error_once_every_thread_stopped(tiled_float32, tmp_path, monkeypatch):
+    """A DEM whose last blocks are cut off: the thread that reads them fails, and read_levels raises a
+    RasterError (naming the file) after every thread has stopped, as it does on one thread."""
+    path, values = tiled_float32
+    height, width = values.shape
+    plan = _band_plan(path, width, height)
+    data = open(path, "rb").read()
+    # The file ends with its full-resolution blocks' data (the overviews come first): cut the last third.
+    cut = str(tmp_path / "cut.tif")
+    open(cut, "wb").write(data[:int(len(data) * 0.7)])
+    monkeypatch.setattr(raster_io, "STRIP_CELLS", 256)
+    for count in (1, 4):
+        monkeypatch.setattr(levels, "READ_THREADS", count)
+        threads = threading.active_count()
+        with pytest.raises(raster_io.RasterError, match="cut.tif"):
+            levels.read_levels(cut, 1, plan)
+        assert threading.active_count() == threads

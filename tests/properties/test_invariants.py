@@ -551,13 +551,31 @@ def test_renders_are_bit_identical_run_to_run_on_any_number_of_threads(folder, t
 
 def test_two_long_renders_in_parallel_python_threads_match_a_lone_render(folder):
     """Renders long enough in the core (exhaustive sampling, which releases the GIL) for the two
-    threads to be inside it at once."""
+    threads to be inside it at once, which their progress reports show: each reports a fraction
+    strictly between 0 and 1 between two such reports of the other."""
     terrain = Terrain((0.01, 0.02), ((800.0, 1200.0, 500.0, 350.0), (-900.0, 2000.0, 300.0, 200.0)),
                       ((0.0, 2500.0, 2000.0, 200.0, 150.0, 80.0),))
     path = str(utm_dem(folder, "long.tif", terrain))
     kwargs = dict(azimuth=10.0, image_width=301, observer_height=20.0, max_distance=4000.0,
                   sampling=pr.api.REFERENCE_SAMPLING)
     alone = pr.render(path, utm_observer((0.0, -1500.0)), **kwargs)
-    assert alone.timings["core"] > 0.1  # against some 0.05 s of Python around it
-    for result in in_parallel(2, lambda: pr.render(path, utm_observer((0.0, -1500.0)), **kwargs)):
+    reports, lock = [], threading.Lock()
+    names = iter(range(2))
+
+    def render_reporting():
+        with lock:
+            name = next(names)
+
+        def progress(fraction):
+            if 0.0 < fraction < 1.0:
+                with lock:
+                    reports.append(name)
+            return True
+
+        return pr.render(path, utm_observer((0.0, -1500.0)), progress=progress, **kwargs)
+
+    for result in in_parallel(2, render_reporting):
         assert_identical(alone, result)
+    first = {name: reports.index(name) for name in (0, 1)}
+    last = {name: len(reports) - 1 - reports[::-1].index(name) for name in (0, 1)}
+    assert first[0] < last[1] and first[1] < last[0], "the two renders were never in the core at once"
