@@ -56,31 +56,41 @@ def main() -> int:
     parameters = {"DEM": dem, "OBSERVER": f"{SUMMIT[0]},{SUMMIT[1]} [EPSG:4326]", "AZIMUTH": 270.0,
                   "IMAGE_WIDTH": 4000, "MAX_DISTANCE": 15000.0}
     outputs = {name: os.path.join(folder, f"{name}.tif") for name in ("view", "distance", "classes")}
-    walls, api_parts = [], []
-    for run in range(RUNS + 1):
-        for path in outputs.values():
-            for suffix in ("", ".aux.xml", ".qml"):
-                if os.path.exists(path + suffix):
-                    os.remove(path + suffix)
-        started = time.perf_counter()
-        processing.run("perspective:render", dict(parameters, OUTPUT_VIEW=outputs["view"],
-                                                  OUTPUT_DISTANCE=outputs["distance"],
-                                                  OUTPUT_CLASSES=outputs["classes"]))
-        wall = time.perf_counter() - started
-        started = time.perf_counter()
-        result = api.render(dem, SUMMIT, observer_crs="EPSG:4326", azimuth=270.0, image_width=4000,
-                            max_distance=15000.0)
-        rendered = time.perf_counter() - started
-        started = time.perf_counter()
-        api.save(result, **{name: path.replace(".tif", "_api.tif") for name, path in outputs.items()})
-        saved = time.perf_counter() - started
-        if run:
-            walls.append(wall)
-            api_parts.append(dict(read=result.timings["read"], core=result.timings["core"],
-                                  other=rendered - result.timings["read"] - result.timings["core"], write=saved,
-                                  render=rendered, ratio=wall / result.timings["core"]))
-    part = {key: statistics.median(p[key] for p in api_parts) for key in api_parts[0]}
-    wall = statistics.median(walls)
+
+    def measure(compression):
+        """processing.run's median wall, the median parts of the API render and save timed next to it,
+        and the outputs' MB, with PERSPECTIVE_COMPRESSION=`compression`."""
+        os.environ["PERSPECTIVE_COMPRESSION"] = compression
+        walls, api_parts = [], []
+        for run in range(RUNS + 1):
+            for path in outputs.values():
+                for suffix in ("", ".aux.xml", ".qml"):
+                    if os.path.exists(path + suffix):
+                        os.remove(path + suffix)
+            started = time.perf_counter()
+            processing.run("perspective:render", dict(parameters, OUTPUT_VIEW=outputs["view"],
+                                                      OUTPUT_DISTANCE=outputs["distance"],
+                                                      OUTPUT_CLASSES=outputs["classes"]))
+            wall = time.perf_counter() - started
+            started = time.perf_counter()
+            result = api.render(dem, SUMMIT, observer_crs="EPSG:4326", azimuth=270.0, image_width=4000,
+                                max_distance=15000.0)
+            rendered = time.perf_counter() - started
+            started = time.perf_counter()
+            api.save(result, **{name: path.replace(".tif", "_api.tif") for name, path in outputs.items()})
+            saved = time.perf_counter() - started
+            if run:
+                walls.append(wall)
+                api_parts.append(dict(read=result.timings["read"], core=result.timings["core"],
+                                      other=rendered - result.timings["read"] - result.timings["core"],
+                                      write=saved, render=rendered, ratio=wall / result.timings["core"]))
+        del os.environ["PERSPECTIVE_COMPRESSION"]
+        part = {key: statistics.median(p[key] for p in api_parts) for key in api_parts[0]}
+        size = sum(os.path.getsize(path) for path in outputs.values()) / 2 ** 20
+        return statistics.median(walls), part, size, result
+
+    uncompressed_wall, uncompressed, uncompressed_mb, _ = measure("none")
+    wall, part, size_mb, result = measure("zstd")
     qgis = wall - part["render"] - part["write"]
 
     codec_rows = []
@@ -118,7 +128,11 @@ def main() -> int:
         lines.append(f"| {name} | {value:.3f} | {100 * value / wall:.0f} % |")
     lines += [f"| processing.run | {wall:.3f} | 100 % |", "",
               f"processing.run / core: {part['ratio']:.1f} (target <= 3; the median of the runs' ratios, "
-              "each run's processing.run against the core of the API render timed next to it).", "",
+              "each run's processing.run against the core of the API render timed next to it); the three "
+              f"files {size_mb:.1f} MB.", "",
+              f"With PERSPECTIVE_COMPRESSION=none: processing.run {uncompressed_wall:.3f} s, the write "
+              f"{uncompressed['write']:.3f} s, processing.run / core {uncompressed['ratio']:.1f}; the three files "
+              f"{uncompressed_mb:.1f} MB.", "",
               "Writing the three outputs (view, distance, classes) with each codec, four compression workers a core "
               "as write_geotiff, and reading "
               "them back (one core); the predictor is the float distance's:", "",

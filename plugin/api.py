@@ -228,7 +228,7 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > 0.8 * available:
-        mapped = [name for name in MAP_OUTPUTS if name in outputs]
+        mapped = _mapped(outputs)
         hint = (f"; the map outputs ({', '.join(mapped)}) read the DEM at full resolution: leave them out to have "
                 "the view read by levels" if mapped else "")
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
@@ -247,6 +247,11 @@ def _check_memory(width: int, height: int, outputs) -> None:
         raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.1f} GiB "
                                             f"for its outputs, more than the {available / 2**30:.1f} GiB free; "
                                             "make it narrower or ask for fewer outputs")
+
+
+def _mapped(outputs) -> list:
+    """The map outputs (MAP_OUTPUTS) among `outputs`, in MAP_OUTPUTS' order."""
+    return [name for name in MAP_OUTPUTS if name in outputs]
 
 
 def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=None, integer=False):
@@ -617,7 +622,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     timings["core"] = time.perf_counter() - core_started
     metadata, warnings = _render_metadata(request, geometry, raw, shade_source)
     result = _result(request, geometry, raw, metadata, warnings, inputs, timings)
-    if any(name in computed for name in MAP_OUTPUTS):
+    if _mapped(computed):
         mapped_started = time.perf_counter()
         _map_outputs(result, request, geometry, terrain, raw, computed, drape, drape_crs)
         timings["map"] = time.perf_counter() - mapped_started
@@ -695,7 +700,7 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
-    mapped = [name for name in MAP_OUTPUTS if name in outputs]
+    mapped = _mapped(outputs)
     if read == "levels" and mapped:
         raise ParameterError("read", f"'levels' cannot serve the map outputs ({', '.join(mapped)}), which read "
                                      "the full-resolution window; render them with read='auto', or the view by "
@@ -820,7 +825,7 @@ def _geometry(request: _Request) -> _Geometry:
     count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
-        if any(name in request.outputs for name in MAP_OUTPUTS):
+        if _mapped(request.outputs):
             reason = "the map outputs need it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
@@ -954,7 +959,7 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
     """The core's render (``_core.render``) of the heights read. The map outputs are read off the
     rendered depth, so they need the distance (and the classes, which tell sky from gaps) whether or
     not those are saved; the footprint is tested in the same call, against each column's rising skyline."""
-    mapping = [name for name in MAP_OUTPUTS if name in outputs]
+    mapping = _mapped(outputs)
     plan, frame_window = geometry.level_plan, terrain.frame_window
     heights = terrain.heights
     keywords = {} if plan is None else {"origins": [level.origin for level in plan.levels],
@@ -1049,7 +1054,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
                  outputs, drape, drape_crs) -> None:
     """Fill in `result`'s map outputs asked for: the ground under each pixel, the drape, the horizon's
     ground points and the footprint (see :mod:`view_map`)."""
-    mapping = [name for name in MAP_OUTPUTS if name in outputs]
+    mapping = _mapped(outputs)
     frame, table = request.frame, request.table
     map_col, map_row, origin, step = terrain.frame_map
     scene = view_map.Scene(camera=request.camera, frame=frame, heights=terrain.heights, window=geometry.window,

@@ -315,7 +315,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     The levels' pieces and the DEM edges' strips are read on `threads` threads (0: READ_THREADS, one
     a core; _read_tasks).
     """
-    dataset = raster_io.open_raster(path, decode_threads=threads)
+    dataset = raster_io.open_raster(path)  # what the readers look at; _read_tasks opens its own to read
     if not 1 <= band <= dataset.RasterCount:
         raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
     raster_band = dataset.GetRasterBand(band)
@@ -328,7 +328,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
         edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
         grids = [reader.grid() for reader in readers]
         tasks = [task for reader, grid in zip(readers, grids) for task in reader.tasks(grid)] + edges.tasks()
-        _read_tasks(path, band, raster_band, tasks, threads or READ_THREADS)
+        _read_tasks(path, band, tasks, threads)
         for reader, grid in zip(readers, grids):
             reader.finish(grid, edges)
     except RuntimeError as error:
@@ -357,25 +357,25 @@ class _Task:
     decoded: int
 
 
-def _read_tasks(path: str, band: int, raster_band, tasks: list, threads: int) -> None:
-    """Run `tasks` (_Task), the costliest first, on `threads` threads, each taking the next task as it
-    finishes one, in pieces of raster_io.STRIP_CELLS / threads cells (as much in flight as one thread
-    holds): the pieces of a view's levels decode 2 to 6 blocks each, too few for GDAL's own threads
-    (NUM_THREADS) to keep two cores busy. Each thread reads with a dataset of `path` of its own (a GDAL
-    dataset is not to be shared between threads); one thread (one task, or `threads` 1) reads here with
-    `raster_band`. After every TRIM_EVERY_CELLS decoded, a thread hands back the memory freed. The
-    first error is raised once every thread has stopped."""
-    threads = max(1, min(threads, len(tasks)))
+def _read_tasks(path: str, band: int, tasks: list, threads: int) -> None:
+    """Run `tasks` (_Task), the costliest first, on `threads` threads (0: READ_THREADS), each taking the
+    next task as it finishes one, in pieces of raster_io.STRIP_CELLS / threads cells (as much in flight as
+    one thread holds): the pieces of a view's levels decode 2 to 6 blocks each, too few for GDAL's own
+    threads (NUM_THREADS) to keep two cores busy. Each thread reads band `band` of a dataset of `path`
+    of its own (a GDAL dataset is not to be shared between threads); a read on one thread (one task) has
+    GDAL decode on `threads` threads instead. After every TRIM_EVERY_CELLS decoded, a thread hands back
+    the memory freed. A thread that cannot be started leaves its tasks to the others. The first error is
+    raised once every thread has stopped."""
+    count = max(1, min(threads or READ_THREADS, len(tasks)))
     queue = sorted(tasks, key=lambda task: -task.decoded)
-    cells = max(1, raster_io.STRIP_CELLS // threads)
+    cells = max(1, raster_io.STRIP_CELLS // count)
     lock = threading.Lock()
     failures = []
 
-    def work(own=None):
+    def work(decode_threads=1):
         try:
-            if own is None:
-                dataset = raster_io.open_raster(path)  # held: a band does not keep its dataset open
-                own = dataset.GetRasterBand(band)
+            dataset = raster_io.open_raster(path, decode_threads=decode_threads)  # held: a band does not
+            own = dataset.GetRasterBand(band)                                     # keep its dataset open
             decoded = 0
             while True:
                 with lock:
@@ -391,10 +391,15 @@ def _read_tasks(path: str, band: int, raster_band, tasks: list, threads: int) ->
             with lock:
                 failures.append(error)
 
-    pool = [threading.Thread(target=work, name=f"perspective-read-{index}") for index in range(threads - 1)]
-    for thread in pool:
-        thread.start()
-    work(raster_band if threads == 1 else None)
+    pool = []
+    for index in range(count - 1):
+        thread = threading.Thread(target=work, name=f"perspective-read-{index}")
+        try:
+            thread.start()
+        except RuntimeError:  # no thread to be had: those started and this one read every task
+            break
+        pool.append(thread)
+    work(threads if count == 1 else 1)
     for thread in pool:
         thread.join()
     if failures:
@@ -719,6 +724,7 @@ class _EdgeNodata:
 
     def __init__(self, raster_band, nodata, plan_levels, width: int, height: int):
         self._band, self._nodata = raster_band, nodata
+        self._blocks = raster_band.GetBlockSize()  # asked here: the reading threads have bands of their own
         self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
         for level in plan_levels:
             w = level.window
@@ -740,7 +746,7 @@ class _EdgeNodata:
 
     def _depth(self, side: str, start: int, end: int) -> int:
         """Cells across the edge that a read of [start, end) across it decodes: whole blocks."""
-        block_cols, block_rows = self._band.GetBlockSize()
+        block_cols, block_rows = self._blocks
         across = block_rows if side == "row" else block_cols
         return across * (-(-(end - start + (start % across)) // across))
 

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -125,21 +126,33 @@ class _OpenedFiles:
 
 
 def test_the_levels_are_read_on_the_threads_the_render_is_given(fine_dems, monkeypatch):
-    """threads=1 (a render in a pool of renders, one a core) reads the levels on one thread, and the
-    default on one a core (levels.READ_THREADS); the images are the same bit for bit."""
-    given = []
-    read_tasks = levels._read_tasks
+    """threads=1 (a render in a pool of renders, one a core) reads the levels on its own thread, and the
+    default on one a core (levels.READ_THREADS, the calling thread and READ_THREADS - 1 started); the
+    images are the same bit for bit. A thread that cannot be started leaves its pieces to the others."""
+    started = []
 
-    def counted(path, band, raster_band, tasks, threads):
-        given.append(threads)
-        return read_tasks(path, band, raster_band, tasks, threads)
+    class Counted(threading.Thread):
+        def start(self):
+            started.append(self.name)
+            super().start()
 
-    monkeypatch.setattr(levels, "_read_tasks", counted)
+    monkeypatch.setattr(threading, "Thread", Counted)
     one = api.render(fine_dems["overviews"], read="levels", threads=1, **VIEW)
+    assert started == []
     every = api.render(fine_dems["overviews"], read="levels", **VIEW)
-    assert given == [1, levels.READ_THREADS]
+    assert len(started) == levels.READ_THREADS - 1
     for name in ("view", "distance", "classes", "skyline", "mask"):
         assert getattr(one, name).tobytes() == getattr(every, name).tobytes(), name
+
+    class Refused(threading.Thread):
+        def start(self):
+            raise RuntimeError("can't start new thread")
+
+    monkeypatch.setattr(threading, "Thread", Refused)
+    monkeypatch.setattr(levels, "READ_THREADS", 3)
+    refused = api.render(fine_dems["overviews"], read="levels", **VIEW)
+    for name in ("view", "distance", "classes", "skyline", "mask"):
+        assert getattr(refused, name).tobytes() == getattr(every, name).tobytes(), name
     with pytest.raises(api.ParameterError, match="THREADS: must be at least 0"):
         api.render(fine_dems["overviews"], read="levels", threads=-1, **VIEW)
 
