@@ -131,8 +131,8 @@ def main() -> int:
               "each run's processing.run against the core of the API render timed next to it); the three "
               f"files {size_mb:.1f} MB.", "",
               f"With PERSPECTIVE_COMPRESSION=none: processing.run {uncompressed_wall:.3f} s, the write "
-              f"{uncompressed['write']:.3f} s, processing.run / core {uncompressed['ratio']:.1f}; the three files "
-              f"{uncompressed_mb:.1f} MB.", "",
+              f"{uncompressed['write']:.3f} s, the core {uncompressed['core']:.3f} s; the three files "
+              f"{uncompressed_mb:.1f} MB, which the system writes back to disk while the next renders run.", "",
               "Writing the three outputs (view, distance, classes) with each codec, four compression workers a core "
               "as write_geotiff, and reading "
               "them back (one core); the predictor is the float distance's:", "",

@@ -351,10 +351,13 @@ TRIM_EVERY_CELLS = 1 << 18
 @dataclass(frozen=True)
 class _Task:
     """A read of a plan: `run(raster_band, cells)` reads it from that band (of any dataset of the DEM)
-    in pieces of about `cells` cells, decoding about `decoded` DEM cells in all."""
+    in pieces of about `cells` cells, decoding about `decoded` DEM cells in all; or, `whole`, in one
+    read that holds its decoded blocks at once (a level GDAL resamples from an overview, which counts
+    the DEM cells under it, 4^k a node, though it decodes the overview's)."""
 
     run: object
     decoded: int
+    whole: bool = False
 
 
 def _read_tasks(path: str, band: int, tasks: list, threads: int) -> None:
@@ -363,33 +366,50 @@ def _read_tasks(path: str, band: int, tasks: list, threads: int) -> None:
     one thread holds): the pieces of a view's levels decode 2 to 6 blocks each, too few for GDAL's own
     threads (NUM_THREADS) to keep two cores busy. Each thread reads band `band` of a dataset of `path`
     of its own (a GDAL dataset is not to be shared between threads); a read on one thread (one task) has
-    GDAL decode on `threads` threads instead. After every TRIM_EVERY_CELLS decoded, a thread hands back
-    the memory freed. A thread that cannot be started leaves its tasks to the others. The first error is
-    raised once every thread has stopped."""
+    GDAL decode on `threads` threads instead. One task read `whole` runs at a time, beside the others: two
+    would hold both their windows' decoded blocks at once. After every TRIM_EVERY_CELLS decoded, a thread
+    hands back the memory freed. A thread that cannot be started leaves its tasks to the others. The
+    first error is raised once every thread has stopped."""
     count = max(1, min(threads or READ_THREADS, len(tasks)))
     queue = sorted(tasks, key=lambda task: -task.decoded)
     cells = max(1, raster_io.STRIP_CELLS // count)
-    lock = threading.Lock()
+    turn = threading.Condition()
+    whole_running = [False]
     failures = []
+
+    def take():
+        """The next task this thread may run (no whole one while another runs), None once there is none."""
+        with turn:
+            while not failures and queue:
+                task = next((task for task in queue if not (task.whole and whole_running[0])), None)
+                if task is not None:
+                    queue.remove(task)
+                    whole_running[0] = whole_running[0] or task.whole
+                    return task
+                turn.wait()
+            return None
 
     def work(decode_threads=1):
         try:
             dataset = raster_io.open_raster(path, decode_threads=decode_threads)  # held: a band does not
             own = dataset.GetRasterBand(band)                                     # keep its dataset open
             decoded = 0
-            while True:
-                with lock:
-                    if failures or not queue:
-                        return
-                    task = queue.pop(0)
-                task.run(own, cells)
+            while (task := take()) is not None:
+                try:
+                    task.run(own, cells)
+                finally:
+                    if task.whole:
+                        with turn:
+                            whole_running[0] = False
+                            turn.notify_all()
                 decoded += task.decoded
                 if decoded >= TRIM_EVERY_CELLS:
                     raster_io.release_freed_memory(decoded)
                     decoded = 0
         except BaseException as error:  # noqa: B036 - raised again in the calling thread
-            with lock:
+            with turn:
                 failures.append(error)
+                turn.notify_all()
 
     pool = []
     for index in range(count - 1):
@@ -469,9 +489,12 @@ class _LevelReader:
         else:
             parts = [(self._part(top, end, left, right), grid[top:end, left:right])
                      for top, end, left, right in self.spans]
+        # The DEM cells under a resampled level (4^k a node) order the whole levels coarsest first, which
+        # kept a 1.9 m view's memory / (cells + outputs) at 1.31 to 1.34, against 1.43 to 1.52 finest first
+        # (six paired renders each, looking west 15 km along the island; the same time).
         scale = 0 if self.kind in ("off", "overview") else 2 * self.level.level
         return [_Task(lambda raster_band, cells, part=part, into=into: self.read(raster_band, part, into, cells),
-                      part.cells << scale) for part, into in parts]
+                      part.cells << scale, whole=self.kind == "resampled") for part, into in parts]
 
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,

@@ -4,6 +4,7 @@ import dataclasses
 import math
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -423,12 +424,26 @@ def test_levels_read_on_several_threads_are_the_levels_read_on_one(fixture, requ
     monkeypatch.setattr(levels, "READ_THREADS", 1)
     one = levels.read_levels(path, 1, plan)
     monkeypatch.setattr(levels, "READ_THREADS", 4)
+    # The levels GDAL resamples from the overviews (not exactly halved here) are read one at a time.
+    resampling, most, calls = [0], [0], [0]
+    resampled = levels._resampled
+
+    def counted(*args):
+        calls[0] += 1
+        resampling[0] += 1
+        most[0] = max(most[0], resampling[0])
+        time.sleep(0.01)  # long enough for another thread to start one, were it let
+        resampled(*args)
+        resampling[0] -= 1
+
+    monkeypatch.setattr(levels, "_resampled", counted)
     threads = threading.active_count()
     several = levels.read_levels(path, 1, plan)
     assert threading.active_count() == threads  # every reader has stopped
     for a, b in zip(one, several):
         assert a.tobytes() == b.tobytes()
     assert any(np.isfinite(grid).any() for grid in several)
+    assert (most[0], calls[0]) == ((1, 2) if fixture == "tiled_float32" else (0, 0))
 
 
 def test_a_read_failing_on_a_thread_is_a_raster_error_once_every_thread_stopped(tiled_float32, tmp_path, monkeypatch):
