@@ -448,7 +448,8 @@ def write_options() -> list:
     """GeoTIFF creation options of the compression chosen (COMPRESSIONS), ZSTD by default."""
     name = os.environ.get("PERSPECTIVE_COMPRESSION", "zstd").strip().lower()
     if name not in COMPRESSIONS:
-        raise RasterError(f"PERSPECTIVE_COMPRESSION must be one of {', '.join(COMPRESSIONS)}; got {name!r}")
+        raise RasterError(f"PERSPECTIVE_COMPRESSION (an environment variable) must be one of "
+                          f"{', '.join(COMPRESSIONS)}; got {name!r}: set it to one of them, or unset it for zstd")
     if name == "zstd" and "ZSTD" not in (gdal.GetDriverByName("GTiff").GetMetadataItem("DMD_CREATIONOPTIONLIST") or ""):
         name = "deflate"
     threads = [f"NUM_THREADS={compression_threads()}"] if name != "none" else []

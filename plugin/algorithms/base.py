@@ -7,8 +7,10 @@
 
 QGIS only; no array maths.
 """
-from qgis.core import QgsProcessingAlgorithm, QgsProcessingParameterNumber
+from qgis.core import QgsProcessingAlgorithm, QgsProcessingException, QgsProcessingParameterNumber
 from qgis.PyQt.QtCore import QCoreApplication
+
+from .. import raster_io
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
 _POST_PROCESSORS = {}
@@ -22,6 +24,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
     NAME = ""
     DISPLAY_NAME = ""
     TAGS = ""
+    WRITES_GEOTIFF = False  # it writes GeoTIFFs (raster_io.write_geotiff, which PERSPECTIVE_COMPRESSION sets)
 
     def tr(self, text):
         return QCoreApplication.translate(type(self).__name__, text)
@@ -43,6 +46,25 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """Whether `key` has a value in `parameters` (not missing, None or empty)."""
         value = parameters.get(key)
         return value is not None and value != ""
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
+        """A compression for the GeoTIFFs written that there is not (PERSPECTIVE_COMPRESSION) refused
+        with the parameters, before any work; then QGIS's own checks."""
+        if self.WRITES_GEOTIFF:
+            try:
+                raster_io.write_options()
+            except raster_io.RasterError as error:
+                return False, str(error)
+        return super().checkParameterValues(parameters, context)
+
+    def _check_writes(self):
+        """The same refusal at the start of processAlgorithm, for runs that skip the checks (a model's
+        child algorithms)."""
+        if self.WRITES_GEOTIFF:
+            try:
+                raster_io.write_options()
+            except raster_io.RasterError as error:
+                raise QgsProcessingException(str(error)) from None
 
     def _range_error(self, parameters):
         """The message of the first number given outside its declared range, naming the parameter,

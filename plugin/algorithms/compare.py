@@ -46,6 +46,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
     NAME = "compare"
     DISPLAY_NAME = "Compare views of existing and proposed terrain"
     TAGS = "terrain change,visual impact,quarry,landfill,mound,cut,pit,skyline,compare,difference"
+    WRITES_GEOTIFF = True
 
     EXISTING = "EXISTING"
     PROPOSED = "PROPOSED"
@@ -101,6 +102,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(str(error)) from None
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes()
         existing_layer = self.parameterAsRasterLayer(parameters, self.EXISTING, context)
         proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
         existing = self._camera(existing_layer, self.EXISTING)

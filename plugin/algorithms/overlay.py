@@ -54,6 +54,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
     DISPLAY_NAME = "Overlay features on a view"
     TAGS = ("wireline,wireframe,visual impact,wind farm,turbine,mast,building,photowire,photomontage,"
             "occlusion,visibility,label,peak")
+    WRITES_GEOTIFF = True
 
     DISTANCE = "DISTANCE"
     VIEW = "VIEW"
@@ -160,6 +161,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         return index
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes()
         distance_layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
         camera = self._camera(distance_layer, self.DISTANCE)
         view_layer = self.parameterAsRasterLayer(parameters, self.VIEW, context) \

@@ -94,6 +94,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     DISPLAY_NAME = "Render perspective view"
     TAGS = ("perspective,view,visibility,viewshed,landscape,visual impact,panorama,photomontage,"
             "camera,photogrammetry,collinearity,hillshade,dem,terrain,distance")
+    WRITES_GEOTIFF = True
 
     DEM = "DEM"
     DEM_BAND = "DEM_BAND"
@@ -355,6 +356,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if getattr(self, "failure", None):
             raise QgsProcessingException(self.failure)
+        self._check_writes()
 
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)

@@ -56,6 +56,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     DISPLAY_NAME = "Render views from many viewpoints"
     TAGS = ("perspective,view,batch,viewpoints,cumulative,viewshed,visibility,wind farm,route,"
             "dask,cluster")
+    WRITES_GEOTIFF = True
 
     VIEWPOINTS = "VIEWPOINTS"
     HEIGHT_FIELD = "HEIGHT_FIELD"
@@ -161,6 +162,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if self.failure:
             raise QgsProcessingException(self.failure)
+        self._check_writes()
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(

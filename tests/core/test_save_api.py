@@ -84,7 +84,8 @@ def test_an_unknown_codec_is_refused_by_name(tmp_path, monkeypatch):
     try:
         raster_io.write_geotiff(str(tmp_path / "x.tif"), np.zeros((2, 2), np.float32))
     except raster_io.RasterError as error:
-        assert "PERSPECTIVE_COMPRESSION must be one of zstd, deflate, lzw, none" in str(error)
+        assert ("PERSPECTIVE_COMPRESSION (an environment variable) must be one of zstd, deflate, lzw, none; got "
+                "'jpeg': set it to one of them, or unset it for zstd") in str(error)
     else:
         raise AssertionError("an unknown codec was accepted")
     assert not list(tmp_path.iterdir())

@@ -62,6 +62,16 @@ def test_no_outputs_reach_the_caller(qgis_app, ridge, out):
     assert "OUTPUT_VIEW: no output was asked for; give at least one" in text, text
 
 
+def test_an_unknown_compression_is_refused_before_the_render(qgis_app, ridge, out, monkeypatch):
+    """PERSPECTIVE_COMPRESSION is looked at before any work, which would otherwise be thrown away at
+    the write."""
+    monkeypatch.setenv("PERSPECTIVE_COMPRESSION", "bogus")
+    text = exception_text(utm_parameters(ridge, out, **SMALL))
+    assert text.endswith("PERSPECTIVE_COMPRESSION (an environment variable) must be one of zstd, deflate, lzw, "
+                         "none; got 'bogus': set it to one of them, or unset it for zstd"), text
+    assert list(out.iterdir()) == []
+
+
 def test_a_read_only_output_is_refused_and_kept(qgis_app, ridge, out):
     view = out / "view.tif"
     view.write_bytes(b"the user's own")
