@@ -6,9 +6,9 @@ The core reads level k (cells 2^k times the DEM's) from distance
 one full-resolution window over the whole wedge, from which the core would
 build its pyramid, each level k is read here only over its own band of the
 wedge, from ``level_start(k)`` to ``level_start(k + 1)`` with a margin, at 2^k
-decimation: from the DEM's overviews when it has them (GDAL picks the one
-matching the decimation), otherwise by GDAL's averaging resampler over the
-full-resolution cells. All levels lie in one frame of level-0 cells whose
+decimation: from the DEM's overview of that decimation when it has one (its cells
+themselves when it is exactly 2^k cells, else resampled from them by area,
+_resampled), otherwise averaged from the full-resolution cells. All levels lie in one frame of level-0 cells whose
 origin is aligned to the coarsest level, so that level k's node (i, j) of the
 full level stands at level-0 coordinates (j 2^k + (2^k - 1) / 2, i 2^k + (2^k - 1) / 2),
 as in a pyramid the core builds itself.
@@ -351,13 +351,10 @@ TRIM_EVERY_CELLS = 1 << 18
 @dataclass(frozen=True)
 class _Task:
     """A read of a plan: `run(raster_band, cells)` reads it from that band (of any dataset of the DEM)
-    in pieces of about `cells` cells, decoding about `decoded` DEM cells in all; or, `whole`, in one
-    read that holds its decoded blocks at once (a level GDAL resamples from an overview, which counts
-    the DEM cells under it, 4^k a node, though it decodes the overview's)."""
+    in pieces of about `cells` cells, decoding about `decoded` DEM cells in all."""
 
     run: object
     decoded: int
-    whole: bool = False
 
 
 def _read_tasks(path: str, band: int, tasks: list, threads: int) -> None:
@@ -366,50 +363,33 @@ def _read_tasks(path: str, band: int, tasks: list, threads: int) -> None:
     one thread holds): the pieces of a view's levels decode 2 to 6 blocks each, too few for GDAL's own
     threads (NUM_THREADS) to keep two cores busy. Each thread reads band `band` of a dataset of `path`
     of its own (a GDAL dataset is not to be shared between threads); a read on one thread (one task) has
-    GDAL decode on `threads` threads instead. One task read `whole` runs at a time, beside the others: two
-    would hold both their windows' decoded blocks at once. After every TRIM_EVERY_CELLS decoded, a thread
-    hands back the memory freed. A thread that cannot be started leaves its tasks to the others. The
-    first error is raised once every thread has stopped."""
+    GDAL decode on `threads` threads instead. After every TRIM_EVERY_CELLS decoded, a thread hands back
+    the memory freed. A thread that cannot be started leaves its tasks to the others. The first error is
+    raised once every thread has stopped."""
     count = max(1, min(threads or READ_THREADS, len(tasks)))
     queue = sorted(tasks, key=lambda task: -task.decoded)
     cells = max(1, raster_io.STRIP_CELLS // count)
-    turn = threading.Condition()
-    whole_running = [False]
+    lock = threading.Lock()
     failures = []
-
-    def take():
-        """The next task this thread may run (no whole one while another runs), None once there is none."""
-        with turn:
-            while not failures and queue:
-                task = next((task for task in queue if not (task.whole and whole_running[0])), None)
-                if task is not None:
-                    queue.remove(task)
-                    whole_running[0] = whole_running[0] or task.whole
-                    return task
-                turn.wait()
-            return None
 
     def work(decode_threads=1):
         try:
             dataset = raster_io.open_raster(path, decode_threads=decode_threads)  # held: a band does not
             own = dataset.GetRasterBand(band)                                     # keep its dataset open
             decoded = 0
-            while (task := take()) is not None:
-                try:
-                    task.run(own, cells)
-                finally:
-                    if task.whole:
-                        with turn:
-                            whole_running[0] = False
-                            turn.notify_all()
+            while True:
+                with lock:
+                    if failures or not queue:
+                        return
+                    task = queue.pop(0)
+                task.run(own, cells)
                 decoded += task.decoded
                 if decoded >= TRIM_EVERY_CELLS:
                     raster_io.release_freed_memory(decoded)
                     decoded = 0
         except BaseException as error:  # noqa: B036 - raised again in the calling thread
-            with turn:
+            with lock:
                 failures.append(error)
-                turn.notify_all()
 
     pool = []
     for index in range(count - 1):
@@ -431,8 +411,9 @@ class _LevelReader:
     heights no sample reads, which never raise a max level (they fill only NaN with the nodata height)
     and which no sample meets as nodata (the core notes nodata only where a sample reads NaN). A part
     of a level read from the cells or from an overview of exactly 2^k cells is that part of the whole
-    window's read, so the samples read what a read of the whole window gives them, bit for bit. A
-    level GDAL resamples from an overview is read whole (_resampled). `raster_band` (the DEM's band
+    window's read, so the samples read what a read of the whole window gives them, bit for bit; so is a
+    level resampled from an overview of other sizes (_resampled), each node a function of the overview's
+    cells under it alone, read in one task a row of the overview's blocks at a time. `raster_band` (the DEM's band
     in any dataset of it) is looked at for the overview and the blocks; each read is given the band
     it reads from (_read_tasks' threads have datasets of their own)."""
 
@@ -450,9 +431,9 @@ class _LevelReader:
         elif overview.XSize << level.level == width and overview.YSize << level.level == height:
             self.kind = "overview"
             block_rows = overview.GetBlockSize()[1]
-        else:  # its cells are not exactly 2^k DEM cells: GDAL resamples it onto the level's, read whole
+        else:  # its cells are not exactly 2^k DEM cells (a size not a multiple of 2^k): resampled
             self.kind = "resampled"
-            return
+            block_rows = overview.GetBlockSize()[1]
         self.spans = _pieces(level, block_rows)  # None: read whole
 
     def read(self, raster_band, part: LevelWindow, into: np.ndarray, strip_cells: int) -> None:
@@ -466,8 +447,8 @@ class _LevelReader:
             overview = _overview(raster_band, self.level.level, self.width, self.height)
             if self.kind == "overview":
                 _read_overview(overview, part, nodata, gain, offset, into, strip_cells)
-            else:
-                _resampled(raster_band, overview, part, nodata, gain, offset, into)
+            else:  # the whole level, `into` its grid, in the pieces that hold its band
+                _resampled(overview, part, self.spans, nodata, gain, offset, into, self.width, self.height)
 
     def _part(self, top: int, end: int, left: int, right: int) -> LevelWindow:
         size = 1 << self.level.level
@@ -484,17 +465,16 @@ class _LevelReader:
 
     def tasks(self, grid: np.ndarray) -> list:
         """The reads of the level into `grid`, each piece straight into its place (no piece is held twice)."""
-        if self.spans is None:
+        if self.spans is None or self.kind == "resampled":  # resampled: one task, the overview's rows in turn
             parts = [(self.level, grid)]
         else:
             parts = [(self._part(top, end, left, right), grid[top:end, left:right])
                      for top, end, left, right in self.spans]
-        # The DEM cells under a resampled level (4^k a node) order the whole levels coarsest first, which
-        # kept a 1.9 m view's memory / (cells + outputs) at 1.31 to 1.34, against 1.43 to 1.52 finest first
-        # (six paired renders each, looking west 15 km along the island; the same time).
-        scale = 0 if self.kind in ("off", "overview") else 2 * self.level.level
-        return [_Task(lambda raster_band, cells, part=part, into=into: self.read(raster_band, part, into, cells),
-                      part.cells << scale, whole=self.kind == "resampled") for part, into in parts]
+        scale = 2 * self.level.level if self.kind == "averaged" else 0  # an overview's cells are the level's
+        cells = (lambda part: part.cells) if self.spans is None or self.kind != "resampled" else \
+            (lambda part: sum((end - top) * (right - left) for top, end, left, right in self.spans))
+        return [_Task(lambda raster_band, strip, part=part, into=into: self.read(raster_band, part, into, strip),
+                      cells(part) << scale) for part, into in parts]
 
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,
@@ -611,16 +591,131 @@ def _picks(path: str, band: int, level: LevelWindow) -> bool | None:
     return equal > NEAREST_SHARE * varied
 
 
-def _resampled(raster_band, overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray) -> None:
-    """The level GDAL resamples (average) from `overview` onto its grid `out`, in one read of the level's
-    whole window: GDAL maps the rows and columns of such a read from the window asked for, so that a
-    read in parts can differ from it (by a cell's weight, where the overview's cells drift from 2^k DEM
-    cells). The overview's decoded blocks are dropped once read."""
+def _taps(first: int, count: int, size: int, dem_cells: int, overview_cells: int):
+    """Where `count` nodes of 2^k = `size` DEM cells from DEM column (or row) `first` lie on an overview
+    of `overview_cells` across a DEM of `dem_cells`: the first overview cell under each node, and the
+    length of each of the `taps` cells from it that the node covers, in overview cells (its weight).
+    GDAL georeferences the overview's cell i over DEM cells [i d / o, (i + 1) d / o) (d the DEM's
+    cells, o the overview's), so node j spans [(first + j s) o / d, (first + (j + 1) s) o / d), a little
+    more or less than one cell. Computed from the node's own position (exact integers times o / d), so
+    that a node's taps are the same whichever nodes are asked for with it."""
+    ratio = overview_cells / dem_cells
+    nodes = first + size * np.arange(count + 1, dtype=np.float64)
+    start, end = nodes[:-1] * ratio, nodes[1:] * ratio
+    cell = np.floor(start).astype(np.int64)
+    taps = int(math.ceil(size * ratio)) + 1
+    lengths = np.stack([np.clip(np.minimum(end, cell + t + 1) - np.maximum(start, cell + t), 0.0, None)
+                        for t in range(taps)], axis=1)
+    return cell, lengths
+
+
+RESAMPLE_ROWS = 32  # level rows resampled at a time (_resample_rows): their float64 sums stay a few MB
+
+
+def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: np.ndarray, width: int,
+               height: int) -> None:
+    """The level from an overview whose cells are not exactly 2^k DEM cells (its size rounded up from
+    the DEM's halved), into its grid `out`, over the pieces `spans` (None: the whole grid; the rest is
+    left as it is): each node the mean of the overview's cells under its block of 2^k x 2^k DEM cells,
+    weighted by the area they share (_taps) and leaving nodata out, as GDAL's average resampling is
+    defined. GDAL's own resampled read cannot serve: it rounds the window it is asked for to whole
+    overview cells and stretches that over the buffer, which moves the nodes by up to half an overview
+    cell at the window's edges, and depends on the window, so that a level read in pieces would differ
+    from it read whole. The overview is read a row of its blocks at a time over the columns the piece
+    needs, each row's blocks dropped from GDAL's cache once read, and its rows kept while nodes still to
+    come cover them (the next piece's first nodes among them): no block is decoded twice but where a
+    piece needs columns the one before it did not."""
+    size = 1 << level.level
+    rows, cols = level.shape
     w = level.window
-    raster_io.read_converted(raster_band, (w.xoff, w.yoff, w.xsize, w.ysize), out, nodata, gain, offset,
-                             resample_alg=gdal.GRIORA_Average)
-    overview.FlushCache()
-    raster_band.FlushCache()
+    col_cell, col_len = _taps(w.xoff, cols, size, width, overview.XSize)
+    row_cell, row_len = _taps(w.yoff, rows, size, height, overview.YSize)
+    col_taps = [t for t in range(col_len.shape[1]) if col_len[:, t].any()]  # over the whole level, so that
+    row_taps = [t for t in range(row_len.shape[1]) if row_len[:, t].any()]  # every read sums the same taps
+    reach = row_len.shape[1]  # overview rows a level row may cover
+    own = overview.GetNoDataValue()
+    nodata = own if own is not None else nodata
+    block_rows = overview.GetBlockSize()[1]
+    kept = None  # (first row, first column, values): overview rows read that nodes still to come cover
+
+    def read(r0, r1, c0, c1, into):
+        raster_io.read_converted(overview, (c0, r0, c1 - c0, r1 - r0), into, nodata, gain, offset)
+        overview.FlushCache()
+
+    for top, end, left, right in (spans if spans is not None else [(0, rows, 0, cols)]):
+        c0 = int(col_cell[left])
+        c1 = min(overview.XSize, int(col_cell[right - 1]) + col_len.shape[1])
+        first = int(row_cell[top])
+        values = np.empty((0, c1 - c0), dtype=np.float32)
+        if kept is not None and kept[0] <= first < kept[0] + kept[2].shape[0]:  # rows the piece before read
+            k_row, k_col, k_values = kept
+            values = np.full((k_row + k_values.shape[0] - first, c1 - c0), np.nan, dtype=np.float32)
+            lo, hi = max(c0, k_col), min(c1, k_col + k_values.shape[1])
+            values[:, lo - c0:hi - c0] = k_values[first - k_row:, lo - k_col:hi - k_col]
+            for a, b in ((c0, lo), (hi, c1)):  # columns it did not need
+                if b > a:
+                    read(first, first + values.shape[0], a, b, values[:, a - c0:b - c0])
+        row = top
+        while row < end:
+            have = first + values.shape[0]
+            if have < min(overview.YSize, int(row_cell[row]) + reach):  # the next row of blocks
+                stop = min(overview.YSize, (have // block_rows + 1) * block_rows)
+                more = np.empty((stop - have, c1 - c0), dtype=np.float32)
+                read(have, stop, c0, c1, more)
+                values = np.concatenate([values, more])
+                have = stop
+            done = row
+            while done < end and min(overview.YSize, int(row_cell[done]) + reach) <= have:
+                done += 1
+            for band in range(row, done, RESAMPLE_ROWS):
+                part = slice(band, min(done, band + RESAMPLE_ROWS))
+                out[part, left:right] = _resample_rows(values, first, c0, (row_cell[part], row_len[part], row_taps),
+                                                       (col_cell[left:right], col_len[left:right], col_taps))
+            row = done
+            if row < end and int(row_cell[row]) > first:  # rows no node to come covers
+                values = values[int(row_cell[row]) - first:]
+                first = int(row_cell[row])
+        kept = (first, c0, values)
+
+
+def _resample_rows(values: np.ndarray, first: int, c0: int, rows: tuple, columns: tuple) -> np.ndarray:
+    """Nodes of level rows by columns, each axis its taps (first cell, lengths, the taps that cover
+    anything in the level), from overview `values` (rows from `first`, columns from `c0`):
+    sum(length x value) / sum(length) over the cells that hold a height, columns first, in float32 (the
+    level's type; a node sums two to nine terms); NaN where none does. A node's value depends on its
+    taps alone, its sums taken in the same order whichever nodes are computed with it (the weights' sums
+    too, with or without nodata among the values), so it is the same in any read."""
+    row_cell, row_len, row_taps = rows
+    col_cell, col_len, col_taps = columns
+    r0 = int(row_cell.min()) - first
+    r1 = min(values.shape[0], int(row_cell.max()) - first + row_len.shape[1])
+    block = values[r0:r1]
+    known = np.isfinite(block)
+    gaps = not known.all()
+    if gaps:
+        block = np.where(known, block, np.float32(0.0))
+    col_len, row_len = col_len.astype(np.float32), row_len.astype(np.float32)
+    last_col, last_row = values.shape[1] - 1, r1 - r0 - 1
+    num = den = None
+    part = np.empty((r1 - r0, len(col_cell)), dtype=np.float32)
+    for t in col_taps:
+        index = np.minimum(col_cell - c0 + t, last_col)
+        np.take(block, index, axis=1, out=part)
+        part *= col_len[:, t]
+        num = part.copy() if num is None else np.add(num, part, out=num)
+        weights = known[:, index] * col_len[:, t] if gaps else col_len[:, t]  # a row of them, without nodata
+        den = weights if den is None else den + weights
+    total = weight = None
+    part = np.empty((len(row_cell), len(col_cell)), dtype=np.float32)
+    for t in row_taps:
+        index = np.minimum(row_cell - first - r0 + t, last_row)
+        np.take(num, index, axis=0, out=part)
+        part *= row_len[:, t, None]
+        total = part.copy() if total is None else np.add(total, part, out=total)
+        weights = (den[index] if gaps else den[None, :]) * row_len[:, t, None]
+        weight = weights if weight is None else np.add(weight, weights, out=weight)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(weight > 0.0, total / weight, np.float32(np.nan))
 
 
 def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:

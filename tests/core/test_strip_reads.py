@@ -4,7 +4,6 @@ import dataclasses
 import math
 import os
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -129,10 +128,35 @@ def test_a_float32_window_is_read_into_its_strips_as_the_formula_gives(tiled_flo
     np.testing.assert_array_equal(whole, expected[2:89, 3:98])
 
 
-def test_a_level_resampled_from_an_overview_is_gdals_one_read_of_its_window(tiled_float32):
-    """Where an overview is not the DEM halved exactly, GDAL resamples it onto the level's grid, in one
-    read of the level's window (its values depend on the window asked for), read straight into the
-    level and converted there; the overview's blocks are dropped once read."""
+def _area_means(overview_values, k, window, shape, dem_size):
+    """Brute force: each node of level k over `window` the mean of the overview's cells under its
+    block of DEM cells, weighted by the area they share (GDAL's georeferencing of the overview: cell i
+    over DEM cells [i W / X, (i + 1) W / X)), nodata (NaN) left out; float64."""
+    (height, width), (oy, ox) = dem_size, overview_values.shape
+    size = 1 << k
+    out = np.full(shape, np.nan)
+    for i in range(shape[0]):
+        y0, y1 = (window.yoff + i * size) * oy / height, (window.yoff + (i + 1) * size) * oy / height
+        for j in range(shape[1]):
+            x0, x1 = (window.xoff + j * size) * ox / width, (window.xoff + (j + 1) * size) * ox / width
+            total = weight = 0.0
+            for r in range(int(math.floor(y0)), int(math.ceil(y1))):
+                for c in range(int(math.floor(x0)), int(math.ceil(x1))):
+                    area = (min(y1, r + 1) - max(y0, r)) * (min(x1, c + 1) - max(x0, c))
+                    if area > 0 and np.isfinite(overview_values[r, c]):
+                        total += area * overview_values[r, c]
+                        weight += area
+            if weight > 0:
+                out[i, j] = total / weight
+    return out
+
+
+def test_a_level_resampled_from_an_overview_is_the_area_weighted_mean_under_each_node(tiled_float32):
+    """Where an overview is not the DEM halved exactly (101 x 91 cells, overviews of 51 x 46 and
+    26 x 23), each node is the mean of the overview's cells under its block of DEM cells, weighted by
+    the area they share and leaving nodata out, against a brute-force sum; read in pieces (rows split,
+    columns narrower), the nodes in the pieces are those of the whole level bit for bit, and the rest
+    is left as it was. No decoded block stays in GDAL's cache."""
     path, _ = tiled_float32
     dataset = gdal.Open(path)
     band = dataset.GetRasterBand(1)
@@ -140,13 +164,21 @@ def test_a_level_resampled_from_an_overview_is_gdals_one_read_of_its_window(tile
         level = levels.LevelWindow(k, window, (0, 0), shape, 0.0, 1.0)
         overview = levels._overview(band, k, 101, 91)
         assert overview is not None and overview.XSize << k != 101
-        once = band.ReadAsArray(window.xoff, window.yoff, window.xsize, window.ysize, buf_xsize=shape[1],
-                                buf_ysize=shape[0], resample_alg=gdal.GRIORA_Average)
-        once = raster_io.as_float(once, -9999.0, 2.0, -5.0)
-        grid = np.full(shape, 7.0, dtype=np.float32)
-        levels._resampled(band, overview, level, -9999.0, 2.0, -5.0, grid)
-        np.testing.assert_array_equal(grid, once)
+        values = raster_io.as_float(overview.ReadAsArray(), -9999.0, 2.0, -5.0).astype(np.float64)
+        expected = _area_means(values, k, window, shape, (91, 101))
+        whole = np.full(shape, 7.0, dtype=np.float32)
+        levels._resampled(overview, level, None, -9999.0, 2.0, -5.0, whole, 101, 91)
+        np.testing.assert_allclose(whole, expected, rtol=1e-6, atol=0)  # float32 sums of 2 to 9 terms
+        assert np.isnan(values).any()  # nodata among the overview's cells, left out of the means
         assert gdal.GetCacheUsed() == 0
+        spans = [(0, 9, 3, shape[1] - 2), (9, shape[0], 0, shape[1] // 2)]
+        pieces = np.full(shape, -np.inf, dtype=np.float32)
+        levels._resampled(overview, level, spans, -9999.0, 2.0, -5.0, pieces, 101, 91)
+        inside = np.zeros(shape, bool)
+        for top, end, left, right in spans:
+            inside[top:end, left:right] = True
+        assert pieces[inside].tobytes() == whole[inside].tobytes()
+        assert (pieces[~inside] == -np.inf).all()
     dataset = band = None
 
 
@@ -424,26 +456,12 @@ def test_levels_read_on_several_threads_are_the_levels_read_on_one(fixture, requ
     monkeypatch.setattr(levels, "READ_THREADS", 1)
     one = levels.read_levels(path, 1, plan)
     monkeypatch.setattr(levels, "READ_THREADS", 4)
-    # The levels GDAL resamples from the overviews (not exactly halved here) are read one at a time.
-    resampling, most, calls = [0], [0], [0]
-    resampled = levels._resampled
-
-    def counted(*args):
-        calls[0] += 1
-        resampling[0] += 1
-        most[0] = max(most[0], resampling[0])
-        time.sleep(0.01)  # long enough for another thread to start one, were it let
-        resampled(*args)
-        resampling[0] -= 1
-
-    monkeypatch.setattr(levels, "_resampled", counted)
     threads = threading.active_count()
     several = levels.read_levels(path, 1, plan)
     assert threading.active_count() == threads  # every reader has stopped
     for a, b in zip(one, several):
         assert a.tobytes() == b.tobytes()
     assert any(np.isfinite(grid).any() for grid in several)
-    assert (most[0], calls[0]) == ((1, 2) if fixture == "tiled_float32" else (0, 0))
 
 
 def test_a_read_failing_on_a_thread_is_a_raster_error_once_every_thread_stopped(tiled_float32, tmp_path, monkeypatch):
