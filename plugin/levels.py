@@ -306,8 +306,9 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
 
     - from the DEM's overview of that decimation when it has one (its cells then are the blocks'
-      means as its maker computed them, nodata left out; a level's node is made nodata where its
-      block borders nodata, see _widen_nodata and _border_nodata);
+      means as its maker computed them, nodata left out; resampled by area where its cells are not
+      exactly 2^k DEM cells, _resampled; a level's node is made nodata where its block borders
+      nodata, see _widen_nodata and _border_nodata);
     - else averaged here from the full-resolution cells, a strip at a time, by halving 2 x 2 as
       the core builds its own levels (a block holding nodata is nodata), so that the same cells
       give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
@@ -651,8 +652,11 @@ def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: n
             k_row, k_col, k_values = kept
             values = np.full((k_row + k_values.shape[0] - first, c1 - c0), np.nan, dtype=np.float32)
             lo, hi = max(c0, k_col), min(c1, k_col + k_values.shape[1])
-            values[:, lo - c0:hi - c0] = k_values[first - k_row:, lo - k_col:hi - k_col]
-            for a, b in ((c0, lo), (hi, c1)):  # columns it did not need
+            missing = [(c0, c1)]  # columns it did not need
+            if hi > lo:
+                values[:, lo - c0:hi - c0] = k_values[first - k_row:, lo - k_col:hi - k_col]
+                missing = [(c0, lo), (hi, c1)]
+            for a, b in missing:
                 if b > a:
                     read(first, first + values.shape[0], a, b, values[:, a - c0:b - c0])
         row = top

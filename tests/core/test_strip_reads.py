@@ -171,14 +171,17 @@ def test_a_level_resampled_from_an_overview_is_the_area_weighted_mean_under_each
         np.testing.assert_allclose(whole, expected, rtol=1e-6, atol=0)  # float32 sums of 2 to 9 terms
         assert np.isnan(values).any()  # nodata among the overview's cells, left out of the means
         assert gdal.GetCacheUsed() == 0
-        spans = [(0, 9, 3, shape[1] - 2), (9, shape[0], 0, shape[1] // 2)]
-        pieces = np.full(shape, -np.inf, dtype=np.float32)
-        levels._resampled(overview, level, spans, -9999.0, 2.0, -5.0, pieces, 101, 91)
-        inside = np.zeros(shape, bool)
-        for top, end, left, right in spans:
-            inside[top:end, left:right] = True
-        assert pieces[inside].tobytes() == whole[inside].tobytes()
-        assert (pieces[~inside] == -np.inf).all()
+        # Pieces whose columns overlap, and pieces side by side whose columns do not (the rows the first
+        # kept then lack every column the second needs).
+        for spans in ([(0, 9, 3, shape[1] - 2), (9, shape[0], 0, shape[1] // 2)],
+                      [(0, 10, 0, 5), (10, 20, 17, 22)], [(0, 10, 0, 10), (10, 20, 12, 24), (20, 21, 0, 3)]):
+            pieces = np.full(shape, -np.inf, dtype=np.float32)
+            levels._resampled(overview, level, spans, -9999.0, 2.0, -5.0, pieces, 101, 91)
+            inside = np.zeros(shape, bool)
+            for top, end, left, right in spans:
+                inside[top:end, left:right] = True
+            assert pieces[inside].tobytes() == whole[inside].tobytes(), spans
+            assert (pieces[~inside] == -np.inf).all()
     dataset = band = None
 
 
