@@ -1030,6 +1030,8 @@ def _read_description(geometry: _Geometry) -> str:
             return "off the DEM, not read"
         if level.level == 0:
             return "the DEM's cells"
+        if level.level in plan.resampled:
+            return "resampled by area from the DEM's overview, whose cells are not 2^k DEM cells"
         return "the DEM's overview" if level.level in plan.served else "averaged from the DEM's cells"
 
     return "; ".join(f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from "
@@ -1132,7 +1134,8 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
                        options.cell_size, pixel_angle, options.lod_pixels)
     if plan is None:
         return None, "a distance band has no place on the DEM's grid"
-    plan = replace(plan, served=tuple(levels.from_overviews(info.path, band, plan)))
+    served, resampled = levels.from_overviews(info.path, band, plan)
+    plan = replace(plan, served=served, resampled=resampled)
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
                        levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
         return None, "the levels read apart would hold or decode more than it"

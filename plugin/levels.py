@@ -81,6 +81,7 @@ class LevelPlan:
     frame: raster_io.Window
     levels: list
     served: tuple = ()  # the levels read from the DEM's overviews (from_overviews), once looked up
+    resampled: tuple = ()  # ... of them, those whose overview is not exactly 2^k cells (resampled by area)
     nearest: bool = False  # its overviews look like nearest-neighbour picks (nearest_overviews)
 
     @property
@@ -498,12 +499,20 @@ def _overview(raster_band, k: int, width: int, height: int):
     return None
 
 
-def from_overviews(path: str, band: int, plan: LevelPlan) -> list:
-    """The levels of `plan` that read_levels takes from the DEM's overviews."""
+def from_overviews(path: str, band: int, plan: LevelPlan) -> tuple:
+    """The levels of `plan` that read_levels takes from the DEM's overviews, and those of them it
+    resamples (their overview not exactly 2^k cells, _resampled)."""
     dataset = raster_io.open_raster(path)
     raster_band = dataset.GetRasterBand(band)
-    return [level.level for level in plan.levels if not level.off_dem and
-            _overview(raster_band, level.level, dataset.RasterXSize, dataset.RasterYSize) is not None]
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    served, resampled = [], []
+    for level in plan.levels:
+        overview = None if level.off_dem else _overview(raster_band, level.level, width, height)
+        if overview is not None:
+            served.append(level.level)
+            if overview.XSize << level.level != width or overview.YSize << level.level != height:
+                resampled.append(level.level)
+    return tuple(served), tuple(resampled)
 
 
 NEAREST_PATCH = 24   # overview cells a side of the patch nearest_overviews looks at

@@ -98,7 +98,9 @@ def test_levels_are_read_apart_and_cost_a_fraction_of_the_window(fine_dems):
 def test_overviews_present_and_absent_give_the_same_image_within_the_targets(fine_dems):
     plain = api.render(fine_dems["plain"], read="levels", **VIEW)
     overviews = api.render(fine_dems["overviews"], read="levels", **VIEW)
-    assert all(part.endswith(": the DEM's overview") for part in overviews.metadata["DEM_READ"].split("; ")[1:])
+    # The 10 m DEM's overviews are its size rounded up, not exactly 2^k cells: resampled by area.
+    assert all(part.endswith(": resampled by area from the DEM's overview, whose cells are not 2^k DEM cells")
+               for part in overviews.metadata["DEM_READ"].split("; ")[1:]), overviews.metadata["DEM_READ"]
     _within_targets(overviews, plain)
     reference = api.render(fine_dems["plain"], sampling=api.REFERENCE_SAMPLING, image_width=VIEW["image_width"],
                            **{k: v for k, v in VIEW.items() if k != "image_width"})
