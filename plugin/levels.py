@@ -450,7 +450,8 @@ class _LevelReader:
             if self.kind == "overview":
                 _read_overview(overview, part, nodata, gain, offset, into, strip_cells)
             else:  # the whole level, `into` its grid, in the pieces that hold its band
-                _resampled(overview, part, self.spans, nodata, gain, offset, into, self.width, self.height)
+                _resampled(overview, part, self.spans, nodata, gain, offset, into, self.width, self.height,
+                           strip_cells)
 
     def _part(self, top: int, end: int, left: int, right: int) -> LevelWindow:
         size = 1 << self.level.level
@@ -623,7 +624,7 @@ RESAMPLE_ROWS = 32  # level rows resampled at a time (_resample_rows): their flo
 
 
 def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: np.ndarray, width: int,
-               height: int) -> None:
+               height: int, strip_cells: int = 0) -> None:
     """The level from an overview whose cells are not exactly 2^k DEM cells (its size rounded up from
     the DEM's halved), into its grid `out`, over the pieces `spans` (None: the whole grid; the rest is
     left as it is): each node the mean of the overview's cells under its block of 2^k x 2^k DEM cells,
@@ -632,9 +633,10 @@ def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: n
     overview cells and stretches that over the buffer, which moves the nodes by up to half an overview
     cell at the window's edges, and depends on the window, so that a level read in pieces would differ
     from it read whole. The overview is read a row of its blocks at a time over the columns the piece
-    needs, each row's blocks dropped from GDAL's cache once read, and its rows kept while nodes still to
-    come cover them (the next piece's first nodes among them): no block is decoded twice but where a
-    piece needs columns the one before it did not."""
+    needs, in runs of whole blocks of about `strip_cells` cells (raster_io.STRIP_CELLS unless given),
+    each run's blocks dropped from GDAL's cache once read, and its rows kept while nodes still to come
+    cover them (the next piece's first nodes among them): no block is decoded twice but where a piece
+    needs columns the one before it did not."""
     size = 1 << level.level
     rows, cols = level.shape
     w = level.window
@@ -645,12 +647,18 @@ def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: n
     reach = row_len.shape[1]  # overview rows a level row may cover
     own = overview.GetNoDataValue()
     nodata = own if own is not None else nodata
-    block_rows = overview.GetBlockSize()[1]
+    block_cols, block_rows = overview.GetBlockSize()
+    run = block_cols * max(1, (strip_cells or raster_io.STRIP_CELLS) // (block_rows * block_cols))
     kept = None  # (first row, first column, values): overview rows read that nodes still to come cover
 
-    def read(r0, r1, c0, c1, into):
-        raster_io.read_converted(overview, (c0, r0, c1 - c0, r1 - r0), into, nodata, gain, offset)
-        overview.FlushCache()
+    def read(r0, r1, c0, c1, into):  # rows [r0, r1) by columns [c0, c1) into `into`, in runs of blocks
+        column = c0
+        while column < c1:
+            following = min(c1, (column // run + 1) * run)
+            raster_io.read_converted(overview, (column, r0, following - column, r1 - r0),
+                                     into[:, column - c0:following - c0], nodata, gain, offset)
+            overview.FlushCache()
+            column = following
 
     for top, end, left, right in (spans if spans is not None else [(0, rows, 0, cols)]):
         c0 = int(col_cell[left])
@@ -673,9 +681,10 @@ def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: n
             have = first + values.shape[0]
             if have < min(overview.YSize, int(row_cell[row]) + reach):  # the next row of blocks
                 stop = min(overview.YSize, (have // block_rows + 1) * block_rows)
-                more = np.empty((stop - have, c1 - c0), dtype=np.float32)
-                read(have, stop, c0, c1, more)
-                values = np.concatenate([values, more])
+                grown = np.empty((stop - first, c1 - c0), dtype=np.float32)
+                grown[:have - first] = values
+                values = grown
+                read(have, stop, c0, c1, values[have - first:])
                 have = stop
             done = row
             while done < end and min(overview.YSize, int(row_cell[done]) + reach) <= have:

@@ -170,6 +170,9 @@ def test_a_level_resampled_from_an_overview_is_the_area_weighted_mean_under_each
         levels._resampled(overview, level, None, -9999.0, 2.0, -5.0, whole, 101, 91)
         np.testing.assert_allclose(whole, expected, rtol=1e-6, atol=0)  # float32 sums of 2 to 9 terms
         assert np.isnan(values).any()  # nodata among the overview's cells, left out of the means
+        runs = np.full(shape, 7.0, dtype=np.float32)  # the overview read in runs of one block (16 columns)
+        levels._resampled(overview, level, None, -9999.0, 2.0, -5.0, runs, 101, 91, strip_cells=256)
+        assert runs.tobytes() == whole.tobytes()
         assert gdal.GetCacheUsed() == 0
         # Pieces whose columns overlap, and pieces side by side whose columns do not (the rows the first
         # kept then lack every column the second needs).
