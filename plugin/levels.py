@@ -620,7 +620,7 @@ def _taps(first: int, count: int, size: int, dem_cells: int, overview_cells: int
     return cell, lengths
 
 
-RESAMPLE_ROWS = 32  # level rows resampled at a time (_resample_rows): their float64 sums stay a few MB
+RESAMPLE_ROWS = 32  # level rows resampled at a time (_resample_rows): their float32 sums stay a few MB
 
 
 def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: np.ndarray, width: int,

@@ -422,7 +422,7 @@ def _destination(path) -> tuple[str, int]:
 
 # How write_geotiff compresses, by name (PERSPECTIVE_COMPRESSION may choose another): ZSTD at
 # level 1 writes the three outputs of a 4000 x 2667 view in half the time of DEFLATE at level 1,
-# for files 8 % larger; 'none' writes fastest, 8 times as large (measured: bench/qgis_split.py).
+# for files a tenth smaller; 'none' writes fastest, 8 times as large (measured: bench/qgis_split.py).
 # Float bands take horizontal differencing (PREDICTOR=2, on the values' bits, lossless): the
 # distance then writes in 0.6 to 0.7 times and reads in a third of the time it takes with the
 # floating-point predictor (3), for a file 5 % larger, and more readers decode it. Byte bands
