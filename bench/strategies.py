@@ -22,6 +22,9 @@ ABLATIONS = (("lod=False", {"lod": False}), ("early_exit=False", {"early_exit": 
              ("refine_peaks=False", {"refine_peaks": False}),
              ("column_order=interleaved", {"column_order": "interleaved"}))
 ABLATIONS += (("min_growth=0", NO_FLOOR),) if NO_FLOOR else ()
+# Coarser levels sooner: level k read from where its cell spans 2 or 3 pixels, not 1 (the fine sweep
+# measures them on 10 and 5 m DEMs; here, on the coarse DEMs of the scenes).
+ABLATIONS += (("lod_pixels=2", {"lod_pixels": 2.0}), ("lod_pixels=3", {"lod_pixels": 3.0}))
 # Up to this width the reference is timed like the rest (a warm-up, then the median of the runs), in
 # alternation with the default; wider, its one run (15 to 20 s at 4000 px) is timed.
 PAIRED_REFERENCE_WIDTH = 1200
