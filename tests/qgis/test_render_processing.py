@@ -686,3 +686,30 @@ def test_the_exception_itself_names_the_parameter(qgis_app, ridge_tif, tmp_path,
     with pytest.raises(QgsProcessingException) as caught:
         run_render(parameters)
     assert re.search(rf"\b{key}\b", str(caught.value)), str(caught.value)
+
+
+def test_a_dem_read_by_levels_from_odd_sized_overviews_renders_as_through_the_api(qgis_app, tmp_path):
+    """A DEM large enough to be read by levels, 3071 x 3069 cells, so that its average overviews (sizes
+    rounded up) are not 2^k cells and are resampled by area, read on every core inside QGIS's
+    Processing: the view is the API's bit for bit, and DEM_READ says how each level was read."""
+    import perspective_relief as pr
+    y, x = np.mgrid[0:3069, 0:3071].astype(np.float32)
+    z = (400.0 + 60.0 * np.sin(x / 97.0) * np.cos(y / 131.0) + 25.0 * np.sin((x + 2 * y) / 41.0)).astype(np.float32)
+    del x, y
+    dem = str(write_geotiff(tmp_path / "hills.tif", z, (300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0), 32635,
+                            options=["TILED=YES"]))
+    dataset = gdal.Open(dem, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4, 8])
+    dataset = None
+    view = str(tmp_path / "view.tif")
+    run_render({"DEM": dem, "OBSERVER": "300800,3885000 [EPSG:32635]", "OBSERVER_HEIGHT": 300.0, "AZIMUTH": 40.0,
+                "MAX_DISTANCE": 15000.0, "IMAGE_WIDTH": 600, "OUTPUT_VIEW": view, "OUTPUT_DISTANCE": None,
+                "OUTPUT_CLASSES": None})
+    described = gdal.Open(view).GetMetadataItem("DEM_READ").split("; ")
+    assert described[0].endswith(": the DEM's cells") and len(described) >= 3, described
+    assert all(part.endswith(": resampled by area from the DEM's overview, whose cells are not 2^k DEM cells")
+               for part in described[1:]), described
+    alone = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                      image_width=600)
+    assert len(alone.read_levels) == len(described)
+    assert read_band(view)[2].tobytes() == alone.view.tobytes()
