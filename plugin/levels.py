@@ -468,16 +468,16 @@ class _LevelReader:
 
     def tasks(self, grid: np.ndarray) -> list:
         """The reads of the level into `grid`, each piece straight into its place (no piece is held twice)."""
-        if self.spans is None or self.kind == "resampled":  # resampled: one task, the overview's rows in turn
-            parts = [(self.level, grid)]
+        if self.spans is None:
+            parts = [(self.level, grid, self.level.cells)]
+        elif self.kind == "resampled":  # one task: the overview's rows in turn, over the pieces
+            parts = [(self.level, grid, sum((end - top) * (right - left) for top, end, left, right in self.spans))]
         else:
-            parts = [(self._part(top, end, left, right), grid[top:end, left:right])
+            parts = [(self._part(top, end, left, right), grid[top:end, left:right], (end - top) * (right - left))
                      for top, end, left, right in self.spans]
         scale = 2 * self.level.level if self.kind == "averaged" else 0  # an overview's cells are the level's
-        cells = (lambda part: part.cells) if self.spans is None or self.kind != "resampled" else \
-            (lambda part: sum((end - top) * (right - left) for top, end, left, right in self.spans))
         return [_Task(lambda raster_band, strip, part=part, into=into: self.read(raster_band, part, into, strip),
-                      cells(part) << scale) for part, into in parts]
+                      cells << scale) for part, into, cells in parts]
 
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,
