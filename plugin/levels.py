@@ -430,7 +430,7 @@ class _LevelReader:
         if overview is None:
             self.kind = "averaged"
             block_rows = max(1, math.lcm(raster_band.GetBlockSize()[1], 1 << level.level) >> level.level)
-        elif overview.XSize << level.level == width and overview.YSize << level.level == height:
+        elif _exact(overview, level.level, width, height):
             self.kind = "overview"
             block_rows = overview.GetBlockSize()[1]
         else:  # its cells are not exactly 2^k DEM cells (a size not a multiple of 2^k): resampled
@@ -447,6 +447,8 @@ class _LevelReader:
             _averaged(raster_band, part, nodata, gain, offset, into, strip_cells)
         else:
             overview = _overview(raster_band, self.level.level, self.width, self.height)
+            own = overview.GetNoDataValue()
+            nodata = own if own is not None else nodata  # the overview's own, else the band's
             if self.kind == "overview":
                 _read_overview(overview, part, nodata, gain, offset, into, strip_cells)
             else:  # the whole level, `into` its grid, in the pieces that hold its band
@@ -500,6 +502,11 @@ def _overview(raster_band, k: int, width: int, height: int):
     return None
 
 
+def _exact(overview, k: int, width: int, height: int) -> bool:
+    """Whether the overview's cells are exactly 2^k x 2^k DEM cells (the DEM's size a multiple of 2^k)."""
+    return overview.XSize << k == width and overview.YSize << k == height
+
+
 def from_overviews(path: str, band: int, plan: LevelPlan) -> tuple:
     """The levels of `plan` that read_levels takes from the DEM's overviews, and those of them it
     resamples (their overview not exactly 2^k cells, _resampled)."""
@@ -511,7 +518,7 @@ def from_overviews(path: str, band: int, plan: LevelPlan) -> tuple:
         overview = None if level.off_dem else _overview(raster_band, level.level, width, height)
         if overview is not None:
             served.append(level.level)
-            if overview.XSize << level.level != width or overview.YSize << level.level != height:
+            if not _exact(overview, level.level, width, height):
                 resampled.append(level.level)
     return tuple(served), tuple(resampled)
 
@@ -626,15 +633,15 @@ RESAMPLE_ROWS = 32  # level rows resampled at a time (_resample_rows): their flo
 def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: np.ndarray, width: int,
                height: int, strip_cells: int = 0) -> None:
     """The level from an overview whose cells are not exactly 2^k DEM cells (its size rounded up from
-    the DEM's halved), into its grid `out`, over the pieces `spans` (None: the whole grid; the rest is
-    left as it is): each node the mean of the overview's cells under its block of 2^k x 2^k DEM cells,
+    the DEM's halved; `nodata` its nodata value), into its grid `out`, over the pieces `spans` (None:
+    the whole grid; the rest is left as it is): each node the mean of the overview's cells under its block of 2^k x 2^k DEM cells,
     weighted by the area they share (_taps) and leaving nodata out, as GDAL's average resampling is
     defined. GDAL's own resampled read cannot serve: it rounds the window it is asked for to whole
     overview cells and stretches that over the buffer, which moves the nodes by up to half an overview
     cell at the window's edges, and depends on the window, so that a level read in pieces would differ
     from it read whole. The overview is read a row of its blocks at a time over the columns the piece
-    needs, in runs of whole blocks of about `strip_cells` cells (raster_io.STRIP_CELLS unless given),
-    each run's blocks dropped from GDAL's cache once read, and its rows kept while nodes still to come
+    needs, in pieces of whole blocks of about `strip_cells` cells (raster_io.STRIP_CELLS unless given;
+    _block_pieces), each piece's blocks dropped from GDAL's cache once read, and its rows kept while nodes still to come
     cover them (the next piece's first nodes among them): no block is decoded twice but where a piece
     needs columns the one before it did not."""
     size = 1 << level.level
@@ -645,20 +652,13 @@ def _resampled(overview, level: LevelWindow, spans, nodata, gain, offset, out: n
     col_taps = [t for t in range(col_len.shape[1]) if col_len[:, t].any()]  # over the whole level, so that
     row_taps = [t for t in range(row_len.shape[1]) if row_len[:, t].any()]  # every read sums the same taps
     reach = row_len.shape[1]  # overview rows a level row may cover
-    own = overview.GetNoDataValue()
-    nodata = own if own is not None else nodata
-    block_cols, block_rows = overview.GetBlockSize()
-    run = block_cols * max(1, (strip_cells or raster_io.STRIP_CELLS) // (block_rows * block_cols))
+    block_rows = overview.GetBlockSize()[1]
+    strip_cells = strip_cells or raster_io.STRIP_CELLS
     kept = None  # (first row, first column, values): overview rows read that nodes still to come cover
 
-    def read(r0, r1, c0, c1, into):  # rows [r0, r1) by columns [c0, c1) into `into`, in runs of blocks
-        column = c0
-        while column < c1:
-            following = min(c1, (column // run + 1) * run)
-            raster_io.read_converted(overview, (column, r0, following - column, r1 - r0),
-                                     into[:, column - c0:following - c0], nodata, gain, offset)
-            overview.FlushCache()
-            column = following
+    def read(r0, r1, c0, c1, into):  # rows [r0, r1) by columns [c0, c1) into `into`, in pieces of blocks
+        _read_pieces(overview, _block_pieces(overview, c0, r0, c1 - c0, r1 - r0, 1, strip_cells), c0, r0, into,
+                     nodata, gain, offset)
 
     for top, end, left, right in (spans if spans is not None else [(0, rows, 0, cols)]):
         c0 = int(col_cell[left])
@@ -741,18 +741,23 @@ def _resample_rows(values: np.ndarray, first: int, c0: int, rows: tuple, columns
 
 
 def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:
-    """The level's part `level` from the overview of exactly 2^k cells, into `out`, a piece of the
-    overview's blocks at a time (_block_pieces)."""
+    """The level's part `level` from the overview of exactly 2^k cells (`nodata` its nodata value), into
+    `out`, a piece of the overview's blocks at a time (_block_pieces)."""
     size = 1 << level.level
     rows, cols = level.shape
-    own = overview.GetNoDataValue()
-    nodata = own if own is not None else nodata
     xoff, yoff = level.window.xoff // size, level.window.yoff // size
-    for column, width, row, count in _block_pieces(overview, xoff, yoff, cols, rows, 1, strip_cells):
-        raster_io.read_converted(overview, (column, row, width, count),
+    _read_pieces(overview, _block_pieces(overview, xoff, yoff, cols, rows, 1, strip_cells), xoff, yoff, out,
+                 nodata, gain, offset)
+
+
+def _read_pieces(raster_band, pieces, xoff: int, yoff: int, out: np.ndarray, nodata, gain, offset) -> None:
+    """Each piece (column, columns, row, rows; _block_pieces) of `raster_band` read into its place in
+    `out`, whose first cell is (xoff, yoff), its decoded blocks dropped from GDAL's cache once read."""
+    for column, width, row, count in pieces:
+        raster_io.read_converted(raster_band, (column, row, width, count),
                                  out[row - yoff:row - yoff + count, column - xoff:column - xoff + width],
                                  nodata, gain, offset)
-        overview.FlushCache()
+        raster_band.FlushCache()
 
 
 def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:
@@ -764,11 +769,7 @@ def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.nda
     w = level.window
     pieces = _block_pieces(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, size, strip_cells)
     if size == 1:
-        for column, width, row, count in pieces:
-            raster_io.read_converted(raster_band, (column, row, width, count),
-                                     out[row - w.yoff:row - w.yoff + count, column - w.xoff:column - w.xoff + width],
-                                     nodata, gain, offset)
-            raster_band.FlushCache()
+        _read_pieces(raster_band, pieces, w.xoff, w.yoff, out, nodata, gain, offset)
         return
     widest = max(width for _, width, _, _ in pieces)
     tallest = max(count for _, _, _, count in pieces)

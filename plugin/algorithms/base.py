@@ -47,24 +47,30 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         value = parameters.get(key)
         return value is not None and value != ""
 
-    def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
-        """A compression for the GeoTIFFs written that there is not (PERSPECTIVE_COMPRESSION) refused
-        with the parameters, before any work; then QGIS's own checks."""
+    def _write_error(self):
+        """The message refusing a compression for the GeoTIFFs written that there is not
+        (PERSPECTIVE_COMPRESSION), or None."""
         if self.WRITES_GEOTIFF:
             try:
                 raster_io.write_options()
             except raster_io.RasterError as error:
-                return False, str(error)
+                return str(error)
+        return None
+
+    def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
+        """A compression that there is not refused with the parameters, before any work (_write_error);
+        then QGIS's own checks."""
+        message = self._write_error()
+        if message:
+            return False, message
         return super().checkParameterValues(parameters, context)
 
     def _check_writes(self):
         """The same refusal at the start of processAlgorithm, for runs that skip the checks (a model's
         child algorithms)."""
-        if self.WRITES_GEOTIFF:
-            try:
-                raster_io.write_options()
-            except raster_io.RasterError as error:
-                raise QgsProcessingException(str(error)) from None
+        message = self._write_error()
+        if message:
+            raise QgsProcessingException(message)
 
     def _range_error(self, parameters):
         """The message of the first number given outside its declared range, naming the parameter,
