@@ -74,7 +74,7 @@ REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "min_gro
 SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
 # The Processing keys of the core's option names, where they differ, for error messages.
 CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step",
-             "reach": "max_distance"}
+             "lod_pixels": "sampling_lod_pixels", "reach": "max_distance"}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order")
 

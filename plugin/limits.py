@@ -52,6 +52,11 @@ PARAMETERS = {p.key: p for p in (
               optional=True, advanced=True, sampling_option="min_step"),
     Parameter("SAMPLING_MAX_STEP", float, None, 0.01, 100.0, "Sampling: maximum step, in DEM cells",
               optional=True, advanced=True, sampling_option="max_step_cells"),
+    # Level k of the terrain (cells 2^k times the DEM's) is read from where its cell spans this many
+    # pixel footprints: above 1, coarser levels sooner (faster on DEMs finer than the pixels, less exact).
+    Parameter("SAMPLING_LOD_PIXELS", float, None, 0.1, 16.0,
+              "Sampling: level of detail, cell width in pixel footprints", optional=True, advanced=True,
+              sampling_option="lod_pixels"),
 )}
 
 # The panorama's width when HORIZONTAL_FOV is left empty, degrees.

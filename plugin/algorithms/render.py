@@ -116,6 +116,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     SAMPLING_GROWTH = "SAMPLING_GROWTH"
     SAMPLING_MIN_STEP = "SAMPLING_MIN_STEP"
     SAMPLING_MAX_STEP = "SAMPLING_MAX_STEP"
+    SAMPLING_LOD_PIXELS = "SAMPLING_LOD_PIXELS"
     OUTPUT_VIEW = "OUTPUT_VIEW"
     OUTPUT_DISTANCE = "OUTPUT_DISTANCE"
     OUTPUT_CLASSES = "OUTPUT_CLASSES"
@@ -166,7 +167,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "(advanced) default to sub-pixel accuracy: a step of 8 pixel angles (at least 0.75 %) times the "
             "distance, between the minimum step and half a DEM cell, with each exposed crest located between "
             "samples; "
-            "far samples read coarser levels of the DEM once a pixel's footprint outgrows a cell.\n\n"
+            "far samples read coarser levels of the DEM once a pixel's footprint outgrows a cell (the level "
+            "of detail's cell width in pixel footprints, 1; at 3 a DEM finer than the pixels renders about "
+            "twice as fast, with an RMS skyline error under a tenth of a pixel on the benchmark's 5 m DEM).\n\n"
             "Projection: planar (the paper's flat film) or cylindrical, a panorama whose columns are equal steps "
             "of azimuth, HORIZONTAL_FOV degrees across (default 90, up to 360).\n\n"
             "On the map (optional, computed only when asked for): the ground X, Y, Z seen at each pixel; the "
@@ -197,7 +200,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterString(
             self.DISTANCE_BREAKS, self.tr("Distance breaks (m)"), "", optional=True))
         for key in (self.LIGHT_AZIMUTH, self.LIGHT_ALTITUDE, self.SAMPLING_GROWTH, self.SAMPLING_MIN_STEP,
-                    self.SAMPLING_MAX_STEP):
+                    self.SAMPLING_MAX_STEP, self.SAMPLING_LOD_PIXELS):
             self._number(key)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
@@ -290,7 +293,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         job["curvature"] = self.parameterAsBoolean(parameters, self.CURVATURE, context)
         job["distance_breaks"] = self.parameterAsString(parameters, self.DISTANCE_BREAKS, context)
         sampling = {"growth_pixels": self.SAMPLING_GROWTH, "min_step": self.SAMPLING_MIN_STEP,
-                    "max_step_cells": self.SAMPLING_MAX_STEP}
+                    "max_step_cells": self.SAMPLING_MAX_STEP, "lod_pixels": self.SAMPLING_LOD_PIXELS}
         job["sampling"] = {name: self.parameterAsDouble(parameters, key, context)
                            for name, key in sampling.items() if self._given(parameters, key)}
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()

@@ -688,23 +688,33 @@ def test_the_exception_itself_names_the_parameter(qgis_app, ridge_tif, tmp_path,
     assert re.search(rf"\b{key}\b", str(caught.value)), str(caught.value)
 
 
-def test_a_dem_read_by_levels_from_odd_sized_overviews_renders_as_through_the_api(qgis_app, tmp_path):
-    """A DEM large enough to be read by levels, 3071 x 3069 cells, so that its average overviews (sizes
-    rounded up) are not 2^k cells and are resampled by area, read on every core inside QGIS's
-    Processing: the view is the API's bit for bit, and DEM_READ says how each level was read."""
-    import perspective_relief as pr
+@pytest.fixture(scope="module")
+def hills_with_overviews(tmp_path_factory):
+    """A 5 m DEM large enough to be read by levels, 3071 x 3069 cells, with average overviews whose
+    sizes (rounded up) are not 2^k cells."""
     y, x = np.mgrid[0:3069, 0:3071].astype(np.float32)
     z = (400.0 + 60.0 * np.sin(x / 97.0) * np.cos(y / 131.0) + 25.0 * np.sin((x + 2 * y) / 41.0)).astype(np.float32)
     del x, y
-    dem = str(write_geotiff(tmp_path / "hills.tif", z, (300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0), 32635,
-                            options=["TILED=YES"]))
+    dem = str(write_geotiff(tmp_path_factory.mktemp("hills") / "hills.tif", z,
+                            (300000.0, 5.0, 0.0, 3900000.0, 0.0, -5.0), 32635, options=["TILED=YES"]))
     dataset = gdal.Open(dem, gdal.GA_Update)
     dataset.BuildOverviews("AVERAGE", [2, 4, 8])
     dataset = None
+    return dem
+
+
+HILLS_VIEW = {"OBSERVER": "300800,3885000 [EPSG:32635]", "OBSERVER_HEIGHT": 300.0, "AZIMUTH": 40.0,
+              "MAX_DISTANCE": 15000.0, "IMAGE_WIDTH": 600, "OUTPUT_DISTANCE": None, "OUTPUT_CLASSES": None}
+
+
+def test_a_dem_read_by_levels_from_odd_sized_overviews_renders_as_through_the_api(qgis_app, hills_with_overviews,
+                                                                                   tmp_path):
+    """The DEM's overviews are resampled by area, read on every core inside QGIS's Processing: the
+    view is the API's bit for bit, and DEM_READ says how each level was read."""
+    import perspective_relief as pr
+    dem = hills_with_overviews
     view = str(tmp_path / "view.tif")
-    run_render({"DEM": dem, "OBSERVER": "300800,3885000 [EPSG:32635]", "OBSERVER_HEIGHT": 300.0, "AZIMUTH": 40.0,
-                "MAX_DISTANCE": 15000.0, "IMAGE_WIDTH": 600, "OUTPUT_VIEW": view, "OUTPUT_DISTANCE": None,
-                "OUTPUT_CLASSES": None})
+    run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW})
     described = gdal.Open(view).GetMetadataItem("DEM_READ").split("; ")
     assert described[0].endswith(": the DEM's cells") and len(described) >= 3, described
     assert all(part.endswith(": resampled by area from the DEM's overview, whose cells are not 2^k DEM cells")
@@ -713,3 +723,33 @@ def test_a_dem_read_by_levels_from_odd_sized_overviews_renders_as_through_the_ap
                       image_width=600)
     assert len(alone.read_levels) == len(described)
     assert read_band(view)[2].tobytes() == alone.view.tobytes()
+
+
+def test_sampling_lod_pixels_reads_coarser_levels_sooner_as_the_apis_lod_pixels(qgis_app, hills_with_overviews,
+                                                                               tmp_path):
+    """SAMPLING_LOD_PIXELS is the API's sampling lod_pixels: level k is read from where its cell spans that
+    many pixel footprints. At 3 the levels start a third as far out, so fewer cells are read (CELLS_READ)
+    and the view, the API's bit for bit, stays within the benchmark's accuracy of the default's: under
+    0.5 % of the pixels change distance class."""
+    import perspective_relief as pr
+    from perspective_relief import palette
+    dem = hills_with_overviews
+    views = {}
+    for lod in (None, 3.0):
+        view = str(tmp_path / f"view_{lod}.tif")
+        run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW,
+                    **({} if lod is None else {"SAMPLING_LOD_PIXELS": lod})})
+        views[lod] = (read_band(view)[2], gdal.Open(view).GetMetadata())
+    coarse, metadata = views[3.0]
+    assert "lod_pixels=3.0" in metadata["SAMPLING"].split(", "), metadata["SAMPLING"]
+    assert "lod_pixels=1.0" in views[None][1]["SAMPLING"].split(", "), views[None][1]["SAMPLING"]
+    keywords = dict(observer_height=300.0, azimuth=40.0, max_distance=15000.0, image_width=600)
+    alone = pr.render(dem, (300800.0, 3885000.0), sampling={"lod_pixels": 3.0}, **keywords)
+    assert coarse.tobytes() == alone.view.tobytes()
+    assert alone.read_levels and alone.cells_read < 0.6 * pr.render(dem, (300800.0, 3885000.0), **keywords).cells_read
+    default = views[None][0]
+    assert coarse.tobytes() != default.tobytes()
+    (shades, classes) = zip(*(palette.decode(view) for view in (coarse, default)))
+    ground = (shades[0] > 0) & (shades[1] > 0)
+    assert ground.mean() > 0.3
+    assert np.mean(classes[0][ground] != classes[1][ground]) < 0.005
