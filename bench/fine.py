@@ -83,9 +83,103 @@ print(json.dumps(out), flush=True)
 """
 
 
+# The 5 m DEM with microrelief added, with overviews: DEMs with detail below the 30 m they are resampled
+# from, as a LiDAR terrain model has, for the error of reading coarser levels sooner. Value noise of
+# wavelengths 10, 20 and 40 m (a standard normal value every half wavelength, cubic B-spline between),
+# each octave's RMS proportional to its wavelength^0.8 (a fractal surface of Hurst exponent 0.8), the
+# three summing to RELIEF metres RMS; none within 200 m of the summit observer, full from 600 m
+# (a viewpoint is chosen clear of the rocks at its feet, which would otherwise fill the view).
+RELIEF = {"relief2": 2.0, "relief6": 6.0}
+RELIEF_WAVELENGTHS = (10.0, 20.0, 40.0)
+RELIEF_HURST = 0.8
+RELIEF_CLEAR = (200.0, 600.0)
+
+
 def dem_paths(cell: float) -> dict:
     tag = f"{cell:g}".replace(".", "p")
-    return {"plain": os.path.join(FOLDER, f"lefka_{tag}m.tif"), "overviews": os.path.join(FOLDER, f"lefka_{tag}m_ovr.tif")}
+    paths = {"plain": os.path.join(FOLDER, f"lefka_{tag}m.tif"), "overviews": os.path.join(FOLDER, f"lefka_{tag}m_ovr.tif")}
+    if cell == 5.0:
+        paths.update({kind: os.path.join(FOLDER, f"lefka_{tag}m_{kind}_ovr.tif") for kind in RELIEF})
+    return paths
+
+
+def file_label(kind: str) -> str:
+    """How a DEM file of `kind` is named in the tables."""
+    return f"overviews, {RELIEF[kind]:g} m microrelief" if kind in RELIEF else kind
+
+
+def _spline_weights(count: int, factor: int):
+    """Where `count` cells lie on a lattice of a node every `factor` cells (the first node half a cell
+    before the first cell's centre, less one node of margin) and the cubic B-spline's four weights:
+    (index of the first of the four nodes, weights count x 4)."""
+    import numpy as np
+
+    x = (np.arange(count) + 0.5) / factor + 1.0
+    first = np.floor(x).astype(np.int64) - 1
+    t = (x - np.floor(x))[:, None]
+    weights = np.hstack([(1 - t) ** 3, 3 * t ** 3 - 6 * t ** 2 + 4, -3 * t ** 3 + 3 * t ** 2 + 3 * t + 1, t ** 3]) / 6
+    return first, weights.astype(np.float32)
+
+
+def generate_relief(kind: str, log=print) -> None:
+    """The 5 m DEM plus microrelief of RELIEF[kind] m RMS (see RELIEF), a strip of rows at a time, then
+    average overviews; seeded, so the same DEM each time."""
+    import numpy as np
+    from osgeo import gdal
+    from pyproj import Transformer
+
+    paths = dem_paths(5.0)
+    if os.path.exists(paths[kind]):
+        return
+    started = time.perf_counter()
+    source = gdal.Open(paths["plain"])
+    band = source.GetRasterBand(1)
+    rows, cols, nodata = source.RasterYSize, source.RasterXSize, band.GetNoDataValue()
+    g = source.GetGeoTransform()
+    ox, oy = Transformer.from_crs("EPSG:4326", source.GetProjection(), always_xy=True).transform(*SUMMIT)
+    rng = np.random.default_rng(20261224)
+    octaves = []  # (coarse lattice, column and row weights, the octave's scale)
+    amplitude = np.array([lam ** RELIEF_HURST for lam in RELIEF_WAVELENGTHS])
+    amplitude *= RELIEF[kind] / math.sqrt((amplitude ** 2).sum())
+    for lam, a in zip(RELIEF_WAVELENGTHS, amplitude):
+        factor = int(round(lam / 2 / g[1]))
+        col_first, col_w = _spline_weights(cols, factor)
+        row_first, row_w = _spline_weights(rows, factor)
+        lattice = rng.standard_normal((rows // factor + 4, cols // factor + 4)).astype(np.float32)
+        # B-spline value noise has variance sum(w^2) per axis, averaged here over the cells.
+        scale = a / math.sqrt(float((col_w ** 2).sum(axis=1).mean() * (row_w ** 2).sum(axis=1).mean()))
+        octaves.append((lattice, col_first, col_w, row_first, row_w, np.float32(scale)))
+    target = gdal.GetDriverByName("GTiff").Create(
+        paths[kind] + ".tmp.tif", cols, rows, 1, gdal.GDT_Float32,
+        ["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=YES", "NUM_THREADS=ALL_CPUS"])
+    target.SetGeoTransform(g)
+    target.SetProjection(source.GetProjection())
+    out = target.GetRasterBand(1)
+    out.SetNoDataValue(nodata)
+    xs = g[0] + (np.arange(cols) + 0.5) * g[1] - ox
+    for top in range(0, rows, 1024):
+        count = min(1024, rows - top)
+        z = band.ReadAsArray(0, top, cols, count).astype(np.float32)
+        noise = np.zeros_like(z)
+        for lattice, col_first, col_w, row_first, row_w, scale in octaves:
+            r0 = int(row_first[top])
+            part = lattice[r0:int(row_first[top + count - 1]) + 4]
+            along = sum(part[:, col_first + k] * col_w[:, k] for k in range(4))  # rows of the lattice x cols
+            index = row_first[top:top + count] - r0
+            noise += scale * sum(along[index + k] * row_w[top:top + count, k, None] for k in range(4))
+        ys = g[3] + (top + np.arange(count) + 0.5) * g[5] - oy
+        u = np.clip((np.hypot(xs[None, :], ys[:, None]) - RELIEF_CLEAR[0]) / (RELIEF_CLEAR[1] - RELIEF_CLEAR[0]), 0, 1)
+        noise *= (u * u * (3 - 2 * u)).astype(np.float32)
+        out.WriteArray(np.where(z == nodata, np.float32(nodata), z + noise), 0, top)
+    target = None
+    gdal.SetConfigOption("COMPRESS_OVERVIEW", "DEFLATE")
+    gdal.SetConfigOption("PREDICTOR_OVERVIEW", "3")
+    gdal.SetConfigOption("GDAL_NUM_THREADS", "ALL_CPUS")
+    dataset = gdal.Open(paths[kind] + ".tmp.tif", gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
+    dataset = None
+    os.replace(paths[kind] + ".tmp.tif", paths[kind])
+    log(f"  generated {paths[kind]} ({time.perf_counter() - started:.0f} s)")
 
 
 def generate(log=print) -> None:
@@ -121,6 +215,8 @@ def generate(log=print) -> None:
             dataset = None
             os.replace(paths["overviews"] + ".tmp.tif", paths["overviews"])
             log(f"  generated {paths['overviews']} ({time.perf_counter() - started:.0f} s)")
+    for kind in RELIEF:
+        generate_relief(kind, log)
 
 
 CACHE = {}
@@ -255,6 +351,9 @@ def main(argv=None) -> int:
     for cell in (10.0, 5.0):
         for lod_pixels in SOONER:
             summit.append(("summit", cell, "overviews", SUMMIT, 30.0, 35000.0, "auto", lod_pixels))
+    for kind in RELIEF:  # the same, on the 5 m DEM with microrelief
+        for lod_pixels in (1.0,) + SOONER:
+            summit.append(("summit", 5.0, kind, SUMMIT, 30.0, 35000.0, "auto", lod_pixels))
     group(summit)
     # Reach: 5 to 50 km along the island, on the 30 m and the finest DEM with overviews.
     group([("west", cell, "overviews" if cell != 30.0 else "plain", EAST_END, 270.0, reach, "auto", 1.0)
@@ -263,17 +362,18 @@ def main(argv=None) -> int:
     # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
     errors = []
     if not args.no_reference:
-        for cell in (10.0, 5.0):
-            reference_path = os.path.join(OUT, f"reference_{cell:g}.npz")
+        for cell, surface in ((10.0, ""), (5.0, "")) + tuple((5.0, kind) for kind in RELIEF):
+            reference_path = os.path.join(OUT, f"reference_{cell:g}{'_' + surface if surface else ''}.npz")
             if not os.path.exists(reference_path):
-                print(f"  reference at {cell:g} m (exhaustive) ...", flush=True)
-                measure_group([config(dem_paths(cell)["plain"], SUMMIT, 30.0, 35000.0, read="wedge",
+                print(f"  reference at {cell:g} m {surface} (exhaustive) ...", flush=True)
+                measure_group([config(dem_paths(cell)[surface or "plain"], SUMMIT, 30.0, 35000.0, read="wedge",
                                       sampling={"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0,
                                                 "max_step_cells": 0.03, "min_step": 0.01, "refine_peaks": False,
                                                 "early_exit": False, "lod": False}, save=reference_path)], 0)
             reference = _Images(reference_path)
             for row in rows:
-                if row["scene"] == "summit" and row["cell"] == cell and row["images"]:
+                if (row["scene"] == "summit" and row["cell"] == cell and row["images"] and
+                        (row["dem"] in RELIEF) == bool(surface) and (not surface or row["dem"] == surface)):
                     found = metrics.all_metrics(_Images(row["images"]), reference)
                     errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"],
                                        lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"],
@@ -294,7 +394,7 @@ def main(argv=None) -> int:
             continue
         wall_ratio = row["wall_ratio"]
         rss_ratio = row["rss_mb"] / base["rss_mb"]
-        target_rows.append([f"{row['cell']:g} m", row["dem"], row["read_mode"], f"{row['wall']:.3f}",
+        target_rows.append([f"{row['cell']:g} m", file_label(row["dem"]), row["read_mode"], f"{row['wall']:.3f}",
                             f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
                             f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}", own_memory(row)])
     by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and r["lod_pixels"] == 1.0 and
@@ -332,13 +432,15 @@ def main(argv=None) -> int:
                  "max <= 1 px, class change <= 0.5 %):", "",
                  markdown(["DEM", "file", "read", "lod_pixels", "wall s", "wall / 30 m", "M cells", "skyline RMS px",
                            "skyline max px", "class change %", "shade change %"],
-                          [[f"{e['cell']:g} m", e["dem"], e["read_mode"], f"{e['lod_pixels']:g}", f"{e['wall']:.3f}",
+                          [[f"{e['cell']:g} m", file_label(e["dem"]), e["read_mode"], f"{e['lod_pixels']:g}", f"{e['wall']:.3f}",
                             f"{e['row']['wall_ratio']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
                             f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
                             f"{100 * e['shade_change']:.2f}"] for e in errors]), "",
                  "lod_pixels is the sampling option that reads level k from where its cell spans that many "
                  "pixels (1, the default: one); larger values read coarser levels sooner, trading error for "
-                 "cells read."]
+                 "cells read. The DEMs resampled from 30 m hold no detail finer than 30 m; the microrelief ones "
+                 "add it (value noise of 10 to 40 m wavelength, 2 or 6 m RMS, clear of the observer's first "
+                 "200 to 600 m), as a LiDAR terrain model holds rocks, banks and gullies."]
     with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(text) + "\n")
     with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
@@ -377,11 +479,12 @@ def _plot(rows, errors, path):
                    label=f"{cell:g} m")
     right.set(xscale="log", yscale="log", xlabel="reach (km)", ylabel="read + core (s)", title="by reach")
     right.legend(fontsize=8)
-    for cell in (10.0, 5.0):
-        line = sorted((e for e in errors if e["cell"] == cell and e["dem"] == "overviews" and e["read_mode"] == "auto"),
+    for cell, kind in ((10.0, "overviews"), (5.0, "overviews")) + tuple((5.0, kind) for kind in RELIEF):
+        line = sorted((e for e in errors if e["cell"] == cell and e["dem"] == kind and e["read_mode"] == "auto"),
                       key=lambda e: e["lod_pixels"])
         if line:
-            pareto.plot([e["wall"] for e in line], [e["skyline_rms_px"] for e in line], marker="o", label=f"{cell:g} m")
+            label = f"{cell:g} m" + (f" + {RELIEF[kind]:g} m microrelief" if kind in RELIEF else "")
+            pareto.plot([e["wall"] for e in line], [e["skyline_rms_px"] for e in line], marker="o", label=label)
             for e in line:
                 pareto.annotate(f"{e['lod_pixels']:g}", (e["wall"], e["skyline_rms_px"]), fontsize=7,
                                 textcoords="offset points", xytext=(4, 4))
