@@ -109,9 +109,10 @@ def file_label(kind: str) -> str:
 
 
 def _spline_weights(count: int, factor: int):
-    """Where `count` cells lie on a lattice of a node every `factor` cells (the first node half a cell
-    before the first cell's centre, less one node of margin) and the cubic B-spline's four weights:
-    (index of the first of the four nodes, weights count x 4)."""
+    """The cubic B-spline over a lattice of a node every `factor` cells, its node j at (j - 1) factor
+    cells from the grid's first edge (one node of margin before it): for each of `count` cells, whose
+    centre lies at lattice coordinate (i + 0.5) / factor + 1, the first of the four nodes around it and
+    their four weights, which sum to 1: (first nodes, weights count x 4)."""
     import numpy as np
 
     x = (np.arange(count) + 0.5) / factor + 1.0
@@ -122,27 +123,33 @@ def _spline_weights(count: int, factor: int):
 
 
 def generate_relief(kind: str, log=print) -> None:
-    """The 5 m DEM plus microrelief of RELIEF[kind] m RMS (see RELIEF), a strip of rows at a time, then
-    average overviews; seeded, so the same DEM each time."""
+    """The 5 m DEM with microrelief of RELIEF[kind] m RMS (add_microrelief), once."""
+    paths = dem_paths(5.0)
+    if not os.path.exists(paths[kind]):
+        started = time.perf_counter()
+        add_microrelief(paths["plain"], paths[kind], RELIEF[kind], SUMMIT)
+        log(f"  generated {paths[kind]} ({time.perf_counter() - started:.0f} s)")
+
+
+def add_microrelief(source_path: str, target_path: str, rms: float, observer, seed: int = 20261224) -> None:
+    """`source_path` plus microrelief of `rms` metres RMS (see RELIEF), none within RELIEF_CLEAR[0] of
+    `observer` (lon, lat) and all from RELIEF_CLEAR[1] (smoothstep between), nodata kept, written to
+    `target_path` a strip of rows at a time (tiled DEFLATE Float32) with average overviews. Seeded."""
     import numpy as np
     from osgeo import gdal
     from pyproj import Transformer
 
-    paths = dem_paths(5.0)
-    if os.path.exists(paths[kind]):
-        return
-    started = time.perf_counter()
-    source = gdal.Open(paths["plain"])
+    source = gdal.Open(source_path)
     band = source.GetRasterBand(1)
     rows, cols, nodata = source.RasterYSize, source.RasterXSize, band.GetNoDataValue()
     g = source.GetGeoTransform()
-    ox, oy = Transformer.from_crs("EPSG:4326", source.GetProjection(), always_xy=True).transform(*SUMMIT)
-    rng = np.random.default_rng(20261224)
-    octaves = []  # (coarse lattice, column and row weights, the octave's scale)
+    ox, oy = Transformer.from_crs("EPSG:4326", source.GetProjection(), always_xy=True).transform(*observer)
+    rng = np.random.default_rng(seed)
+    octaves = []  # (lattice, column and row weights, the octave's scale)
     amplitude = np.array([lam ** RELIEF_HURST for lam in RELIEF_WAVELENGTHS])
-    amplitude *= RELIEF[kind] / math.sqrt((amplitude ** 2).sum())
+    amplitude *= rms / math.sqrt((amplitude ** 2).sum())
     for lam, a in zip(RELIEF_WAVELENGTHS, amplitude):
-        factor = int(round(lam / 2 / g[1]))
+        factor = max(1, int(round(lam / 2 / abs(g[1]))))
         col_first, col_w = _spline_weights(cols, factor)
         row_first, row_w = _spline_weights(rows, factor)
         lattice = rng.standard_normal((rows // factor + 4, cols // factor + 4)).astype(np.float32)
@@ -150,12 +157,13 @@ def generate_relief(kind: str, log=print) -> None:
         scale = a / math.sqrt(float((col_w ** 2).sum(axis=1).mean() * (row_w ** 2).sum(axis=1).mean()))
         octaves.append((lattice, col_first, col_w, row_first, row_w, np.float32(scale)))
     target = gdal.GetDriverByName("GTiff").Create(
-        paths[kind] + ".tmp.tif", cols, rows, 1, gdal.GDT_Float32,
+        target_path + ".tmp.tif", cols, rows, 1, gdal.GDT_Float32,
         ["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=YES", "NUM_THREADS=ALL_CPUS"])
     target.SetGeoTransform(g)
     target.SetProjection(source.GetProjection())
     out = target.GetRasterBand(1)
-    out.SetNoDataValue(nodata)
+    if nodata is not None:
+        out.SetNoDataValue(nodata)
     xs = g[0] + (np.arange(cols) + 0.5) * g[1] - ox
     for top in range(0, rows, 1024):
         count = min(1024, rows - top)
@@ -164,22 +172,20 @@ def generate_relief(kind: str, log=print) -> None:
         for lattice, col_first, col_w, row_first, row_w, scale in octaves:
             r0 = int(row_first[top])
             part = lattice[r0:int(row_first[top + count - 1]) + 4]
-            along = sum(part[:, col_first + k] * col_w[:, k] for k in range(4))  # rows of the lattice x cols
+            along = sum(part[:, col_first + k] * col_w[:, k] for k in range(4))  # lattice rows x cells
             index = row_first[top:top + count] - r0
             noise += scale * sum(along[index + k] * row_w[top:top + count, k, None] for k in range(4))
         ys = g[3] + (top + np.arange(count) + 0.5) * g[5] - oy
         u = np.clip((np.hypot(xs[None, :], ys[:, None]) - RELIEF_CLEAR[0]) / (RELIEF_CLEAR[1] - RELIEF_CLEAR[0]), 0, 1)
         noise *= (u * u * (3 - 2 * u)).astype(np.float32)
-        out.WriteArray(np.where(z == nodata, np.float32(nodata), z + noise), 0, top)
+        out.WriteArray(z + noise if nodata is None else np.where(z == nodata, np.float32(nodata), z + noise), 0, top)
     target = None
-    gdal.SetConfigOption("COMPRESS_OVERVIEW", "DEFLATE")
-    gdal.SetConfigOption("PREDICTOR_OVERVIEW", "3")
-    gdal.SetConfigOption("GDAL_NUM_THREADS", "ALL_CPUS")
-    dataset = gdal.Open(paths[kind] + ".tmp.tif", gdal.GA_Update)
+    for key, value in (("COMPRESS_OVERVIEW", "DEFLATE"), ("PREDICTOR_OVERVIEW", "3"), ("GDAL_NUM_THREADS", "ALL_CPUS")):
+        gdal.SetConfigOption(key, value)
+    dataset = gdal.Open(target_path + ".tmp.tif", gdal.GA_Update)
     dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
     dataset = None
-    os.replace(paths[kind] + ".tmp.tif", paths[kind])
-    log(f"  generated {paths[kind]} ({time.perf_counter() - started:.0f} s)")
+    os.replace(target_path + ".tmp.tif", target_path)
 
 
 def generate(log=print) -> None:
