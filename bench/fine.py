@@ -180,12 +180,26 @@ def add_microrelief(source_path: str, target_path: str, rms: float, observer, se
         noise *= (u * u * (3 - 2 * u)).astype(np.float32)
         out.WriteArray(z + noise if nodata is None else np.where(z == nodata, np.float32(nodata), z + noise), 0, top)
     target = None
-    for key, value in (("COMPRESS_OVERVIEW", "DEFLATE"), ("PREDICTOR_OVERVIEW", "3"), ("GDAL_NUM_THREADS", "ALL_CPUS")):
-        gdal.SetConfigOption(key, value)
-    dataset = gdal.Open(target_path + ".tmp.tif", gdal.GA_Update)
-    dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
-    dataset = None
+    _build_overviews(target_path + ".tmp.tif")
     os.replace(target_path + ".tmp.tif", target_path)
+
+
+def _build_overviews(path: str) -> None:
+    """Average overviews of 2 to 64 in `path`, DEFLATE-compressed with the floating-point predictor, on
+    every core; GDAL's configuration as it was before, after."""
+    from osgeo import gdal
+
+    options = {"COMPRESS_OVERVIEW": "DEFLATE", "PREDICTOR_OVERVIEW": "3", "GDAL_NUM_THREADS": "ALL_CPUS"}
+    before = {key: gdal.GetConfigOption(key) for key in options}
+    try:
+        for key, value in options.items():
+            gdal.SetConfigOption(key, value)
+        dataset = gdal.Open(path, gdal.GA_Update)
+        dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
+        dataset = None
+    finally:
+        for key, value in before.items():
+            gdal.SetConfigOption(key, value)
 
 
 def generate(log=print) -> None:
@@ -213,12 +227,7 @@ def generate(log=print) -> None:
             gdal.Translate(paths["overviews"] + ".tmp.tif", paths["plain"],
                            creationOptions=["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=YES",
                                             "NUM_THREADS=ALL_CPUS"])
-            gdal.SetConfigOption("COMPRESS_OVERVIEW", "DEFLATE")
-            gdal.SetConfigOption("PREDICTOR_OVERVIEW", "3")
-            gdal.SetConfigOption("GDAL_NUM_THREADS", "ALL_CPUS")
-            dataset = gdal.Open(paths["overviews"] + ".tmp.tif", gdal.GA_Update)
-            dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
-            dataset = None
+            _build_overviews(paths["overviews"] + ".tmp.tif")
             os.replace(paths["overviews"] + ".tmp.tif", paths["overviews"])
             log(f"  generated {paths['overviews']} ({time.perf_counter() - started:.0f} s)")
     for kind in RELIEF:

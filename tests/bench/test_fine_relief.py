@@ -62,3 +62,13 @@ def test_microrelief_has_its_rms_none_at_the_observer_and_keeps_nodata(tmp_path)
     again = str(tmp_path / "again.tif")
     fine.add_microrelief(source, again, 2.0, observer)
     assert (read(again)[0] == relief).all()  # seeded
+
+
+def test_building_the_overviews_leaves_gdals_configuration_as_it_was(tmp_path):
+    z = np.full((300, 300), 100.0, dtype=np.float32)
+    path = write_dem(tmp_path / "flat.tif", z)
+    gdal.SetConfigOption("PREDICTOR_OVERVIEW", None)
+    fine._build_overviews(path)
+    assert read(path)[1] == 6
+    for key in ("COMPRESS_OVERVIEW", "PREDICTOR_OVERVIEW", "GDAL_NUM_THREADS"):
+        assert gdal.GetConfigOption(key) is None, key
