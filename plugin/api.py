@@ -606,7 +606,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                        horizontal_fov=horizontal_fov)
     geometry = _geometry(request)
     inputs, computed = _inputs_and_outputs(request, hillshade, drape)
-    terrain = _read_terrain(request, geometry, computed)
+    geometry, terrain = _read_terrain(request, geometry, computed)
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
@@ -805,6 +805,8 @@ class _Geometry:
     lod_levels: int           # the levels of detail the core reads (_core.levels_of_detail)
     level_plan: object        # levels.LevelPlan of the levels read apart, or None for the one window
     read_reason: str = ""     # why the one window is read, when it is (DEM_READ)
+    relief_note: str = ""     # why lod_pixels was lowered, or what keeping it costs (DEM_READ; _lowered)
+    relief_kept: bool = False  # lod_pixels was to be lowered, and kept for want of memory (a warning)
 
 
 def _geometry(request: _Request) -> _Geometry:
@@ -863,21 +865,81 @@ class _Terrain:
     nodata_top: float         # the gap rule's height: the highest known height read within the view wedge
 
 
-def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
+def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
+    """(geometry, terrain): the DEM's heights the view reads (_read_heights), and the geometry they were
+    read by. Where the DEM's relief finer than the cells of the levels of detail would lower the far
+    skyline (levels.relief_lod_pixels, measured on the heights read), lod_pixels is lowered so that the
+    levels serve farther out (_lowered): the core builds its levels from the one window read, and levels
+    read apart are planned and read again. (Reading level 0 first to measure its relief, then the others,
+    took 4 to 14 % longer on the fine DEMs of the benchmark, which are not read again.)"""
+    terrain = _read_heights(request, geometry, outputs)
+    plan = geometry.level_plan
+    if geometry.lod_levels < 2:
+        return geometry, terrain
+    reliefs = (levels.window_reliefs(terrain.heights, geometry.lod_levels) if plan is None
+               else levels.plan_reliefs(plan, terrain.heights))
+    lowered = _lowered(request, geometry, outputs, reliefs)
+    if lowered is None or plan is None:
+        return lowered or geometry, terrain
+    terrain = None  # the levels read are let go before they are read again
+    return lowered, _read_heights(request, lowered, outputs)
+
+
+def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list):
+    """The geometry with lod_pixels lowered (the options changed in place) where `reliefs`, those below
+    the cells of levels 1 on (levels.window_reliefs, plan_reliefs), call for it by more than
+    levels.RELIEF_LOWER, its levels read apart planned again; else None. When the levels planned again
+    would not fit in the memory free, lod_pixels stays and DEM_READ says what the relief costs."""
+    options = geometry.options
+    lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, options.lod_pixels)
+    if lod >= levels.RELIEF_LOWER * options.lod_pixels:
+        return None
+    asked = options.lod_pixels
+    lowering = (f"the DEM's relief finer than the cells of its levels of detail would lower the far skyline by "
+                f"about {bias:.2f} px")
+    options.lod_pixels = lod
+    count = _core.levels_of_detail(camera=request.camera.core(), options=options)
+    lowered = replace(geometry, lod_levels=count, relief_note=(
+        f"the levels of detail serve from where their cells span at most {lod:.2g} pixel footprints, not "
+        f"lod_pixels' {asked:g}: {lowering}"))
+    if geometry.level_plan is None:
+        return lowered
+    level_plan, reason = _level_plan(request.info, request.dem_band, request.frame, request.camera, geometry.reach,
+                                     geometry.window, options, count, request.read == "levels")
+    lowered = replace(lowered, level_plan=level_plan, read_reason=reason or "")
+    try:
+        _check_read_memory(request, lowered, outputs)
+    except ParameterError:
+        options.lod_pixels = asked
+        return replace(geometry, relief_note=f"at lod_pixels {asked:g}, {lowering}, and reading the levels farther "
+                                             "out would need more memory than is free", relief_kept=True)
+    return lowered
+
+
+def _check_read_memory(request: _Request, geometry: _Geometry, outputs) -> None:
+    """The memory the heights the view reads (one window, or the levels) and the `outputs` computed need is
+    there (_check_window_memory), else a ParameterError."""
+    image = _image_bytes(request.camera.image_width, request.camera.image_height, outputs)
+    plan = geometry.level_plan
+    if plan is None:
+        _check_window_memory(geometry.window, request.info, outputs, image)
+    else:
+        _check_window_memory(plan.frame, request.info, outputs, image, cells=plan.cells)
+
+
+def _read_heights(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
     """The DEM's heights over the window (or the levels) the view reads, in metres, once the memory
     they and the `outputs` computed need is known to be there, and the frame map over them."""
     info, camera, plan = request.info, request.camera, geometry.level_plan
-    image = _image_bytes(camera.image_width, camera.image_height, outputs)
+    _check_read_memory(request, geometry, outputs)
     try:
         if plan is None:
-            _check_window_memory(geometry.window, info, outputs, image)
             heights = raster_io.read_window(info.path, request.dem_band, geometry.window, factor=request.unit_factor,
                                             threads=request.threads)
             frame_window = geometry.window
             top = levels.window_top(info, request.frame, camera.azimuth, 0.5 * camera.horizontal_fov, geometry.reach,
                                     geometry.window, heights)
         else:
-            _check_window_memory(plan.frame, info, outputs, image, cells=plan.cells)
             heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor,
                                          threads=request.threads)
             frame_window = plan.frame
@@ -1010,6 +1072,8 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             "DEM: its overviews look like nearest-neighbour picks (gdaladdo's default), not the means of their "
             "cells that the levels read from them stand for, so the far terrain is rougher than it should be; "
             "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
+    if geometry.relief_kept:
+        warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
     metadata["DEM_READ"] = _read_description(geometry)
@@ -1020,10 +1084,11 @@ def _read_description(geometry: _Geometry) -> str:
     """DEM_READ: each level read apart, its distance band and where its heights come from; or the one
     full-resolution window and why it is read."""
     plan = geometry.level_plan
+    relief = f"; {geometry.relief_note}" if geometry.relief_note else ""
     if plan is None:
         w = geometry.window
         return (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column {w.xoff}, row {w.yoff}: "
-                f"{geometry.read_reason}")
+                f"{geometry.read_reason}{relief}")
 
     def source(level) -> str:
         if level.off_dem:
@@ -1035,7 +1100,7 @@ def _read_description(geometry: _Geometry) -> str:
         return "the DEM's overview" if level.level in plan.served else "averaged from the DEM's cells"
 
     return "; ".join(f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from "
-                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels)
+                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels) + relief
 
 
 def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, warnings: list, inputs: list,

@@ -13,6 +13,9 @@ origin is aligned to the coarsest level, so that level k's node (i, j) of the
 full level stands at level-0 coordinates (j 2^k + (2^k - 1) / 2, i 2^k + (2^k - 1) / 2),
 as in a pyramid the core builds itself.
 
+Where the DEM holds relief finer than a level's cells, whose means lower the far crests, the render
+reads the levels farther out (level_relief, relief_lod_pixels).
+
 GDAL and numpy only; this module does not import qgis.
 """
 from __future__ import annotations
@@ -809,6 +812,105 @@ def _block_pieces(raster_band, xoff: int, yoff: int, xsize: int, ysize: int, siz
     widest = max(width for _, width in runs)
     strips = raster_io.block_strips(yoff, ysize, block_rows, widest, multiple=size, cells=strip_cells)
     return [(column, width, row, count) for row, count in strips for column, width in runs]
+
+
+# The relief below a level's cells. A level's node is the mean of its block of cells, which lies below
+# the block's peaks, so relief finer than a level's cells lowers the far crests the level draws. On the
+# 5 m Lefka Ori DEM with 0, 2 and 6 m RMS of microrelief (bench/fine.py), at lod_pixels 1 to 3, the
+# skyline lay low on average by 0.4 to 1.5 times the most R_k / f_k pixels of any level (0.03 to 0.26
+# px; about once at lod_pixels 1, half at 2 and 3), f_k the footprint of a pixel where level k starts
+# and R_k the RMS of the DEM's heights about level k's bilinear surface. So a level serves only from
+# where R_k spans at most RELIEF_PIXELS footprints (relief_lod_pixels).
+RELIEF_PIXELS = 0.1
+RELIEF_LOWER = 0.8     # lod_pixels is lowered only below this many times its value, not for a few %
+RELIEF_STRIPS = 8      # strips of a level sampled for its relief (level_relief), evenly through its rows
+RELIEF_STRIP_ROWS = 8  # rows of each
+
+
+def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
+    """(sum of squares, count) of the heights of a level's `grid` (NaN nodata, -inf unread) about the
+    bilinear surface through the means of its 2 x 2 blocks, the next level's nodes, over `strips`
+    strips of RELIEF_STRIP_ROWS rows evenly through its rows (each over the columns its first row
+    has read), nodes next to a strip's edge left out. Node i of the grid lies at i / 2 - 1/4 among the
+    means' nodes. In float32 (a residual's rounding is under 1e-4 m); only finite residuals count."""
+    rows, cols = grid.shape
+    h = RELIEF_STRIP_ROWS
+    if rows < h or cols < 8:
+        return 0.0, 0
+    y = np.arange(h) / 2.0 - 0.25
+    i = np.clip(np.floor(y).astype(np.int64), 0, h // 2 - 2)
+    ti = (y - i).astype(np.float32)[:, None]
+    total, count = 0.0, 0
+    for top in np.unique(np.linspace(0, rows - h, strips).astype(np.int64) // 2 * 2):
+        read = np.flatnonzero(grid[top] > -np.inf)
+        if read.size < 8:
+            continue
+        c0 = int(read[0]) // 2 * 2
+        c1 = c0 + (int(read[-1]) + 1 - c0) // 2 * 2
+        if c1 - c0 < 8:
+            continue
+        strip = grid[top:top + h, c0:c1]
+        c = c1 - c0
+        x = np.arange(c) / 2.0 - 0.25
+        j = np.clip(np.floor(x).astype(np.int64), 0, c // 2 - 2)
+        tj = (x - j).astype(np.float32)
+        means = strip.reshape(h // 2, 2, c // 2, 2).mean(axis=(1, 3), dtype=np.float32)
+        with np.errstate(invalid="ignore"):
+            down = means[i] * (1.0 - ti) + means[i + 1] * ti
+            residual = (strip - (down[:, j] * (1.0 - tj) + down[:, j + 1] * tj))[2:-2, 2:-2]
+            residual = residual[np.isfinite(residual)].astype(np.float64)
+        total += float(np.dot(residual, residual))
+        count += residual.size
+    return total, count
+
+
+def window_reliefs(grid: np.ndarray, count: int) -> list:
+    """The relief below each level's cells, for levels 1 to count - 1 of one full-resolution window: the
+    RMS (metres) of level k - 1 about level k's bilinear surface (level_relief), level k - 1's strips
+    halved from the window's rows (a block holding NaN is NaN, as the core builds its levels)."""
+    out = []
+    for k in range(count - 1):
+        size = 1 << k
+        rows, cols = grid.shape[0] // size, grid.shape[1] // size
+        total, n = 0.0, 0
+        for top in (np.unique(np.linspace(0, rows - RELIEF_STRIP_ROWS, RELIEF_STRIPS).astype(np.int64))
+                    if rows >= RELIEF_STRIP_ROWS else ()):
+            level = grid[top * size:(top + RELIEF_STRIP_ROWS) * size, :cols * size]
+            for _ in range(k):
+                half = np.empty((level.shape[0] // 2, level.shape[1] // 2), dtype=np.float32)
+                _halve(level, half)
+                level = half
+            t, m = level_relief(level, strips=1)
+            total, n = total + t, n + m
+        out.append(math.sqrt(total / n) if n else 0.0)
+    return out
+
+
+def plan_reliefs(plan: LevelPlan, grids: list) -> list:
+    """The relief below each level's cells, for levels 1 to the plan's last, from the levels read apart:
+    the RMS (metres) of level k - 1's grid about level k's bilinear surface (level_relief)."""
+    out = []
+    for level, grid in zip(plan.levels[:-1], grids[:-1]):
+        total, n = (0.0, 0) if level.off_dem else level_relief(grid)
+        out.append(math.sqrt(total / n) if n else 0.0)
+    return out
+
+
+def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float) -> tuple:
+    """(lod_pixels, bias): the lod_pixels at which every level k >= 1 serves only from where its relief
+    R_k spans at most RELIEF_PIXELS footprints of a pixel, `lod_pixels` unless lower, and the far
+    skyline's lowering at `lod_pixels` that this avoids (the most R_k lod_pixels / its cell, pixels).
+    R_k = sqrt(e_1^2 + ... + e_k^2), e_j = reliefs[j - 1], the relief of level j - 1 about level j
+    (window_reliefs, plan_reliefs): the heights about level k's surface hold that of every finer level."""
+    lod, bias, squares = lod_pixels, 0.0, 0.0
+    for k, e in enumerate(reliefs, start=1):
+        squares += e * e
+        if squares > 0.0:
+            cell = cell_size * math.ldexp(1.0, k)
+            relief = math.sqrt(squares)
+            lod = min(lod, RELIEF_PIXELS * cell / relief)
+            bias = max(bias, relief * lod_pixels / cell)
+    return lod, bias
 
 
 def _halve(grid: np.ndarray, out: np.ndarray) -> None:

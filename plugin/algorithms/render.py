@@ -170,7 +170,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "far samples read coarser levels of the DEM once a pixel's footprint outgrows a cell (the level "
             "of detail's cell width in pixel footprints, 1; at 3 a DEM finer than the pixels renders about "
             "twice as fast, at a skyline error under a tenth of a pixel RMS where the DEM is smooth at the "
-            "scale of its cells; on rough terrain, whose far peaks the coarser means lower, keep 1).\n\n"
+            "scale of its cells). A level's means lower the far peaks of relief finer than its cells, so the "
+            "render lowers that width where the relief it reads calls for it, and the log says so.\n\n"
             "Projection: planar (the paper's flat film) or cylindrical, a panorama whose columns are equal steps "
             "of azimuth, HORIZONTAL_FOV degrees across (default 90, up to 360).\n\n"
             "On the map (optional, computed only when asked for): the ground X, Y, Z seen at each pixel; the "
@@ -386,6 +387,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
             f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
             f"core {result.timings['core']:.2f} s."))
+        for part in result.metadata.get("DEM_READ", "").split("; "):
+            if part.startswith("the levels of detail serve from where"):  # lod_pixels lowered for the relief
+                feedback.pushInfo(self.tr(part[0].upper() + part[1:] + "."))
         answer = {OUTPUT_KEYS[name]: path for name, path in written.items() if name in OUTPUT_KEYS}
         if "horizon" in written:
             answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]

@@ -753,3 +753,28 @@ def test_sampling_lod_pixels_reads_coarser_levels_sooner_as_the_apis_lod_pixels(
     ground = (shades[0] > 0) & (shades[1] > 0)
     assert ground.mean() > 0.3
     assert np.mean(classes[0][ground] != classes[1][ground]) < 0.005
+
+
+def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
+    """Hills with 4 m of noise on every cell, at SAMPLING_LOD_PIXELS 3: the render lowers lod_pixels for the
+    relief below the levels' cells, logs why, and the file's DEM_READ says the same."""
+    from qgis.core import QgsProcessingFeedback
+
+    from tests.core.test_relief import _dem
+
+    class Logged(QgsProcessingFeedback):
+        def __init__(self):
+            super().__init__()
+            self.lines = []
+
+        def pushInfo(self, info):  # noqa: N802 - QGIS's name
+            self.lines.append(info)
+            super().pushInfo(info)
+
+    dem = _dem(tmp_path / "rough.tif", 4.0)
+    view = str(tmp_path / "view.tif")
+    feedback = Logged()
+    run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0}, feedback)
+    logged = [line for line in feedback.lines if line.startswith("The levels of detail serve from where")]
+    assert len(logged) == 1 and "not lod_pixels' 3: the DEM's relief finer than the cells" in logged[0], feedback.lines
+    assert logged[0][4:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
