@@ -1059,8 +1059,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     if request.unit_note:
         metadata["DEM_UNIT"] = request.unit_note
     metadata["GAPS"] = GAPS_RULE
-    metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in
-                                     sorted({**SAMPLING_DEFAULTS, **request.sampling}.items()))
+    # The sampling the render used: lod_pixels as lowered for the relief, if it was (DEM_READ says why).
+    used = {**SAMPLING_DEFAULTS, **request.sampling, "lod_pixels": geometry.options.lod_pixels}
+    metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted(used.items()))
     metadata["REACH"] = f"{geometry.reach:.6g}"
     facts, warnings = coverage.assess(
         coverage.ground_mask(raw["view"], raw["distance"], raw["classes"], raw["mask"]),

@@ -126,3 +126,15 @@ def class_colors() -> np.ndarray:
     for value, color in CLASS_COLORS.items():
         table[value] = color
     return table
+
+
+def sampling_differences(existing: dict, proposed: dict) -> list:
+    """(option, existing's value, proposed's) of each sampling option in which two renders' metadata
+    (their SAMPLING, 'key=value, ...') differ: their far terrain may then differ by fractions of a
+    pixel where nothing changed (lod_pixels, lowered where a DEM's relief calls for it, above all)."""
+    def options(metadata):
+        parts = (part.partition("=") for part in str(metadata.get("SAMPLING", "")).split(", ") if "=" in part)
+        return {name.strip(): value.strip() for name, _, value in parts}
+
+    a, b = options(existing), options(proposed)
+    return [(name, a.get(name, "-"), b.get(name, "-")) for name in sorted(set(a) | set(b)) if a.get(name) != b.get(name)]

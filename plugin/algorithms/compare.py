@@ -130,6 +130,14 @@ class CompareAlgorithm(PerspectiveAlgorithm):
                 raise QgsProcessingException(self.tr(f"{key}: {error}")) from None
             feedback.setProgress(20.0 * len(rasters))
         e, p = rasters
+        differing = terrain_change.sampling_differences(raster_io.read_metadata(existing_layer.source()),
+                                                        raster_io.read_metadata(proposed_layer.source()))
+        if differing:
+            described = "; ".join(f"{name} {b} instead of {a}" for name, a, b in differing)
+            feedback.pushWarning(self.tr(
+                f"{self.PROPOSED}: was sampled otherwise than {self.EXISTING} ({described}), so far terrain may "
+                "differ by fractions of a pixel where nothing changed; render both with the same SAMPLING_* "
+                "parameters (a render lowers lod_pixels where its DEM's relief calls for it: see DEM_READ)"))
         if feedback.isCanceled():
             return {}
         feedback.setProgress(40.0)

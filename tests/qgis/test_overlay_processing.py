@@ -304,6 +304,45 @@ def test_compare_a_mound(qgis_app, rendered, tmp_path):
         assert label in qml
 
 
+def warned_feedback():
+    """A QgsProcessingFeedback that keeps the warnings pushed to it."""
+    from qgis.core import QgsProcessingFeedback
+
+    class Recording(QgsProcessingFeedback):
+        def __init__(self):
+            super().__init__()
+            self.warnings = []
+
+        def pushWarning(self, warning):  # noqa: N802 - QGIS's name
+            self.warnings.append(warning)
+            super().pushWarning(warning)
+
+    return Recording()
+
+
+def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, rendered, tmp_path):
+    """The proposed view rendered with lod_pixels 0.5: compare still compares, and warns, naming the option
+    and both values; two renders sampled alike get no warning."""
+    import perspective_relief as pr
+
+    dem = scene.write(tmp_path / "mound.tif", scene.with_mound())
+    result = pr.render(str(dem), scene.OBSERVER, azimuth=0.0, focal_length=100.0, image_width=600,
+                       max_distance=6000.0, outputs=("view", "distance"), sampling={"lod_pixels": 0.5})
+    sampled = str(tmp_path / "mound_lod.tif")
+    pr.save(result, distance=sampled)
+    feedback = warned_feedback()
+    results = run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": sampled,
+                                          "OUTPUT_CHANGE": str(tmp_path / "change.tif")}, feedback)
+    assert results["CHANGED_PIXELS"] > 0
+    assert len(feedback.warnings) == 1, feedback.warnings
+    assert feedback.warnings[0].startswith("PROPOSED: was sampled otherwise than EXISTING (lod_pixels 0.5 instead "
+                                           "of 1.0)"), feedback.warnings
+    feedback = warned_feedback()
+    run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),
+                                "OUTPUT_CHANGE": str(tmp_path / "alike.tif")}, feedback)
+    assert feedback.warnings == []
+
+
 def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
     results = run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["distance"]),
                                           "OUTPUT_CHANGE": str(tmp_path / "same.tif")})
