@@ -183,6 +183,7 @@ class RenderResult:
     draped: np.ndarray | None = None      # (H, W, 3) uint8: the view with the ground coloured by a drape
     warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
     read_levels: list = field(default_factory=list)  # levels.LevelWindow of each level read apart; [] for one window
+    relief_note: str = ""  # how the DEM's relief below the levels' cells changed the read (as in DEM_READ), or ""
 
 
 def _available_memory() -> float | None:
@@ -217,14 +218,15 @@ def _image_bytes(width: int, height: int, outputs) -> int:
     return width * height * (sum(per_pixel[name] for name in _with_implied(outputs)) or 1)
 
 
-def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None) -> None:
+def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None, freed: int = 0) -> None:
     """Refuse, before reading it, a DEM window (or `cells` read by levels over it) that would not
-    fit in memory with the image."""
+    fit in memory with the image (`freed` cells held now, to go first, counting as free)."""
     available = _available_memory()
     if available is None:
         return
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
     per_cell = window_bytes_per_cell(raw, "view" in outputs)
+    available += 4 * freed  # float32 heights
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > 0.8 * available:
@@ -878,18 +880,19 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
         return geometry, terrain
     reliefs = (levels.window_reliefs(terrain.heights, geometry.lod_levels) if plan is None
                else levels.plan_reliefs(plan, terrain.heights))
-    lowered = _lowered(request, geometry, outputs, reliefs)
-    if lowered is None or plan is None:
+    lowered = _lowered(request, geometry, outputs, reliefs, held=plan.cells if plan is not None else 0)
+    if lowered is None or lowered.relief_kept or plan is None:
         return lowered or geometry, terrain
     terrain = None  # the levels read are let go before they are read again
     return lowered, _read_heights(request, lowered, outputs)
 
 
-def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list):
+def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, held: int = 0):
     """The geometry with lod_pixels lowered (the options changed in place) where `reliefs`, those below
     the cells of levels 1 on (levels.window_reliefs, plan_reliefs), call for it by more than
-    levels.RELIEF_LOWER, its levels read apart planned again; else None. When the levels planned again
-    would not fit in the memory free, lod_pixels stays and DEM_READ says what the relief costs."""
+    levels.RELIEF_LOWER, its levels read apart planned again; else None. When what is planned again
+    would not fit in the memory free once the `held` cells read are let go, lod_pixels stays
+    (relief_kept) and DEM_READ and a warning say what the relief costs."""
     options = geometry.options
     lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, options.lod_pixels)
     if lod >= levels.RELIEF_LOWER * options.lod_pixels:
@@ -897,34 +900,35 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list):
     asked = options.lod_pixels
     lowering = (f"the DEM's relief finer than the cells of its levels of detail would lower the far skyline by "
                 f"about {bias:.2f} px")
+    lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
     lowered = replace(geometry, lod_levels=count, relief_note=(
-        f"the levels of detail serve from where their cells span at most {lod:.2g} pixel footprints, not "
-        f"lod_pixels' {asked:g}: {lowering}"))
+        f"levels of detail read farther out, lod_pixels lowered from {asked:g} to {lod:g}, since {lowering}"))
     if geometry.level_plan is None:
         return lowered
     level_plan, reason = _level_plan(request.info, request.dem_band, request.frame, request.camera, geometry.reach,
                                      geometry.window, options, count, request.read == "levels")
     lowered = replace(lowered, level_plan=level_plan, read_reason=reason or "")
     try:
-        _check_read_memory(request, lowered, outputs)
+        _check_read_memory(request, lowered, outputs, freed=held)
     except ParameterError:
         options.lod_pixels = asked
-        return replace(geometry, relief_note=f"at lod_pixels {asked:g}, {lowering}, and reading the levels farther "
-                                             "out would need more memory than is free", relief_kept=True)
+        return replace(geometry, relief_note=f"at lod_pixels {asked:g}, {lowering}, and reading it at finer levels "
+                                             "farther out would need more memory than is free", relief_kept=True)
     return lowered
 
 
-def _check_read_memory(request: _Request, geometry: _Geometry, outputs) -> None:
+def _check_read_memory(request: _Request, geometry: _Geometry, outputs, freed: int = 0) -> None:
     """The memory the heights the view reads (one window, or the levels) and the `outputs` computed need is
-    there (_check_window_memory), else a ParameterError."""
+    there (_check_window_memory), counting the memory of `freed` cells held now, which go before the read,
+    as free; else a ParameterError."""
     image = _image_bytes(request.camera.image_width, request.camera.image_height, outputs)
     plan = geometry.level_plan
     if plan is None:
-        _check_window_memory(geometry.window, request.info, outputs, image)
+        _check_window_memory(geometry.window, request.info, outputs, image, freed=freed)
     else:
-        _check_window_memory(plan.frame, request.info, outputs, image, cells=plan.cells)
+        _check_window_memory(plan.frame, request.info, outputs, image, cells=plan.cells, freed=freed)
 
 
 def _read_heights(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
@@ -1109,7 +1113,7 @@ def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, w
     """The RenderResult of the core's images, before the map outputs."""
     info, plan, window = request.info, geometry.level_plan, geometry.window
     return RenderResult(
-        warnings=warnings, read_levels=list(plan.levels) if plan else [],
+        warnings=warnings, read_levels=list(plan.levels) if plan else [], relief_note=geometry.relief_note,
         view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=request.camera, palette=request.table, breaks=request.breaks,
         labels=palette.class_labels(request.breaks, request.max_distance),

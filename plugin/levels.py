@@ -825,14 +825,18 @@ RELIEF_PIXELS = 0.1
 RELIEF_LOWER = 0.8     # lod_pixels is lowered only below this many times its value, not for a few %
 RELIEF_STRIPS = 8      # strips of a level sampled for its relief (level_relief), evenly through its rows
 RELIEF_STRIP_ROWS = 8  # rows of each
+RELIEF_WINDOW_SHARE = 1 / 16  # of one window's cells, the most a level's strips span (window_reliefs)
+RELIEF_FLOOR = 0.25    # lod_pixels is lowered to this share of its value at most: its cost is bounded
 
 
 def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
     """(sum of squares, count) of the heights of a level's `grid` (NaN nodata, -inf unread) about the
     bilinear surface through the means of its 2 x 2 blocks, the next level's nodes, over `strips`
-    strips of RELIEF_STRIP_ROWS rows evenly through its rows (each over the columns its first row
-    has read), nodes next to a strip's edge left out. Node i of the grid lies at i / 2 - 1/4 among the
-    means' nodes. In float32 (a residual's rounding is under 1e-4 m); only finite residuals count."""
+    strips of RELIEF_STRIP_ROWS rows evenly through its rows (each over the columns that hold a height
+    in any of its rows), nodes next to a strip's edge left out. Node i of the grid lies at i / 2 - 1/4
+    among the means' nodes. The blocks start at the grid's even rows and columns, which need not be
+    the next level's (its origin may be odd): as a statistic of the relief, it is the same. In float32
+    (a residual's rounding is under 1e-4 m); only finite residuals count."""
     rows, cols = grid.shape
     h = RELIEF_STRIP_ROWS
     if rows < h or cols < 8:
@@ -842,7 +846,7 @@ def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
     ti = (y - i).astype(np.float32)[:, None]
     total, count = 0.0, 0
     for top in np.unique(np.linspace(0, rows - h, strips).astype(np.int64) // 2 * 2):
-        read = np.flatnonzero(grid[top] > -np.inf)
+        read = np.flatnonzero(np.isfinite(grid[top:top + h]).any(axis=0))
         if read.size < 8:
             continue
         c0 = int(read[0]) // 2 * 2
@@ -867,21 +871,29 @@ def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
 def window_reliefs(grid: np.ndarray, count: int) -> list:
     """The relief below each level's cells, for levels 1 to count - 1 of one full-resolution window: the
     RMS (metres) of level k - 1 about level k's bilinear surface (level_relief), level k - 1's strips
-    halved from the window's rows (a block holding NaN is NaN, as the core builds its levels)."""
+    halved from the window's rows (a block holding NaN is NaN, as the core builds its levels). Each
+    level's strips span at most RELIEF_WINDOW_SHARE of the window's cells (so many strips, or fewer,
+    or one over fewer columns); a level with fewer than RELIEF_STRIP_ROWS rows, or too few columns in
+    that share, counts no relief."""
     out = []
+    budget = grid.size * RELIEF_WINDOW_SHARE
     for k in range(count - 1):
         size = 1 << k
         rows, cols = grid.shape[0] // size, grid.shape[1] // size
+        height = RELIEF_STRIP_ROWS * size  # window rows a strip of level k spans
+        strips = int(min(RELIEF_STRIPS, budget // (height * cols * size))) if rows >= RELIEF_STRIP_ROWS else 0
+        width = cols if strips else int(budget // (height * size)) if rows >= RELIEF_STRIP_ROWS else 0
         total, n = 0.0, 0
-        for top in (np.unique(np.linspace(0, rows - RELIEF_STRIP_ROWS, RELIEF_STRIPS).astype(np.int64))
-                    if rows >= RELIEF_STRIP_ROWS else ()):
-            level = grid[top * size:(top + RELIEF_STRIP_ROWS) * size, :cols * size]
-            for _ in range(k):
-                half = np.empty((level.shape[0] // 2, level.shape[1] // 2), dtype=np.float32)
-                _halve(level, half)
-                level = half
-            t, m = level_relief(level, strips=1)
-            total, n = total + t, n + m
+        if width >= 4 * RELIEF_STRIP_ROWS:
+            for top in np.unique(np.linspace(0, rows - RELIEF_STRIP_ROWS, max(1, strips)).astype(np.int64)):
+                left = (cols - width) // 2
+                level = grid[top * size:top * size + height, left * size:(left + width) * size]
+                for _ in range(k):
+                    half = np.empty((level.shape[0] // 2, level.shape[1] // 2), dtype=np.float32)
+                    _halve(level, half)
+                    level = half
+                t, m = level_relief(level, strips=1)
+                total, n = total + t, n + m
         out.append(math.sqrt(total / n) if n else 0.0)
     return out
 
@@ -898,8 +910,9 @@ def plan_reliefs(plan: LevelPlan, grids: list) -> list:
 
 def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float) -> tuple:
     """(lod_pixels, bias): the lod_pixels at which every level k >= 1 serves only from where its relief
-    R_k spans at most RELIEF_PIXELS footprints of a pixel, `lod_pixels` unless lower, and the far
-    skyline's lowering at `lod_pixels` that this avoids (the most R_k lod_pixels / its cell, pixels).
+    R_k spans at most RELIEF_PIXELS footprints of a pixel, `lod_pixels` unless lower, but no lower than
+    RELIEF_FLOOR times it; and the far skyline's lowering at `lod_pixels` that this avoids (the most
+    R_k lod_pixels / its cell, pixels).
     R_k = sqrt(e_1^2 + ... + e_k^2), e_j = reliefs[j - 1], the relief of level j - 1 about level j
     (window_reliefs, plan_reliefs): the heights about level k's surface hold that of every finer level."""
     lod, bias, squares = lod_pixels, 0.0, 0.0
@@ -910,7 +923,7 @@ def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float) -> tup
             relief = math.sqrt(squares)
             lod = min(lod, RELIEF_PIXELS * cell / relief)
             bias = max(bias, relief * lod_pixels / cell)
-    return lod, bias
+    return max(lod, RELIEF_FLOOR * lod_pixels), bias
 
 
 def _halve(grid: np.ndarray, out: np.ndarray) -> None:

@@ -387,9 +387,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
             f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
             f"core {result.timings['core']:.2f} s."))
-        for part in result.metadata.get("DEM_READ", "").split("; "):
-            if part.startswith("the levels of detail serve from where"):  # lod_pixels lowered for the relief
-                feedback.pushInfo(self.tr(part[0].upper() + part[1:] + "."))
+        if result.relief_note and not any(result.relief_note in warning for warning in result.warnings):
+            feedback.pushInfo(self.tr(result.relief_note[0].upper() + result.relief_note[1:] + "."))
         answer = {OUTPUT_KEYS[name]: path for name, path in written.items() if name in OUTPUT_KEYS}
         if "horizon" in written:
             answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]

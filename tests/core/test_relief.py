@@ -48,13 +48,14 @@ def test_unread_and_nodata_nodes_count_for_nothing():
     assert count > 0 and math.sqrt(total / count) == pytest.approx(2.5, abs=1e-3)
 
 
-def test_lod_pixels_is_lowered_where_a_levels_relief_spans_more_than_a_twentieth_of_a_footprint():
+def test_lod_pixels_is_lowered_where_a_levels_relief_spans_more_than_a_tenth_of_a_footprint():
     """Reliefs e_1 = 1 m and e_2 = 3 m on 5 m cells: R_1 = 1 m against level 1's 10 m cells, R_2 = sqrt(10) m
     against level 2's 20 m; each level serves from where R_k spans RELIEF_PIXELS footprints at most."""
     lod, bias = levels.relief_lod_pixels([1.0, 3.0], 5.0, 2.0)
     assert lod == pytest.approx(min(2.0, levels.RELIEF_PIXELS * 10.0 / 1.0, levels.RELIEF_PIXELS * 20.0 / math.sqrt(10.0)))
     assert bias == pytest.approx(max(1.0 * 2.0 / 10.0, math.sqrt(10.0) * 2.0 / 20.0))
     assert levels.relief_lod_pixels([0.0, 0.0], 5.0, 1.0) == (1.0, 0.0)
+    assert levels.relief_lod_pixels([10.0], 5.0, 2.0)[0] == levels.RELIEF_FLOOR * 2.0  # no lower than the floor
 
 
 def _dem(path, noise_rms):
@@ -68,26 +69,30 @@ def _dem(path, noise_rms):
 
 
 @pytest.mark.parametrize("lod_pixels", [1.0, 3.0])
-def test_a_rough_dem_reads_its_levels_farther_out_and_renders_its_skyline_as_without_levels(tmp_path, monkeypatch,
-                                                                                           lod_pixels):
-    """Hills with 4 m of noise on every cell: the levels' means lower the far crests, so lod_pixels is
-    lowered (DEM_READ says by how much and why), and the skyline is that of the full-resolution render
-    within 0.05 px RMS; without the rule it lies lower by more than 0.1 px on average."""
+def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, monkeypatch, lod_pixels):
+    """Hills with 4 m of noise on every cell call for lod_pixels 0.28: asked 1, the render lowers it so far
+    that one level serves out to the reach, and its skyline is that of the full-resolution render; asked
+    3, it lowers it to the floor, a quarter (DEM_READ says so), and its skyline lies nearer that render's
+    than without the rule, which lies lower by more than 0.1 px on average."""
     dem = _dem(tmp_path / "rough.tif", 4.0)
     sampling = {"lod_pixels": lod_pixels}
     result = api.render(dem, sampling=sampling, **VIEW)
     described = result.metadata["DEM_READ"]
-    assert (f"not lod_pixels' {lod_pixels:g}: the DEM's relief finer than the cells of its levels of detail would "
-            "lower the far skyline by about") in described
+    lowered = 0.28 if lod_pixels == 1.0 else levels.RELIEF_FLOOR * lod_pixels
+    assert f"levels of detail read farther out, lod_pixels lowered from {lod_pixels:g} to {lowered:g}, " in described
+    assert "since the DEM's relief finer than the cells of its levels of detail would lower the far skyline" in described
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
     ground = (result.skyline < result.view.shape[0]) | (exact.skyline < exact.view.shape[0])
     assert ground.mean() > 0.5
-    low = result.skyline[ground] - exact.skyline[ground]
-    assert np.sqrt(np.mean(low ** 2)) < 0.05
     monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
     unruled = api.render(dem, sampling=sampling, **VIEW)
-    assert "relief" not in unruled.metadata["DEM_READ"]
-    assert np.mean(unruled.skyline[ground] - exact.skyline[ground]) > 0.1  # lower in the image: larger rows
+    assert unruled.relief_note == "" and "relief" not in unruled.metadata["DEM_READ"]
+    low, unruled_low = (render.skyline[ground] - exact.skyline[ground] for render in (result, unruled))
+    assert np.mean(unruled_low) > 0.1  # lower in the image: larger rows
+    if lod_pixels == 1.0:
+        assert result.levels == 1 and np.sqrt(np.mean(low ** 2)) < 0.05
+    else:
+        assert np.sqrt(np.mean(low ** 2)) < np.sqrt(np.mean(unruled_low ** 2)) - 0.05
 
 
 def test_a_smooth_dem_renders_as_without_the_rule_bit_for_bit(tmp_path, monkeypatch):
@@ -98,3 +103,29 @@ def test_a_smooth_dem_renders_as_without_the_rule_bit_for_bit(tmp_path, monkeypa
     unruled = api.render(dem, **VIEW)
     assert result.view.tobytes() == unruled.view.tobytes()
     assert result.skyline.tobytes() == unruled.skyline.tobytes()
+
+
+def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path, monkeypatch):
+    """Hills with 2 m of noise on every cell: lod_pixels is lowered (to about 0.56) but two levels still
+    serve, so the levels are planned again, level 1 from farther out, and read again; the skyline lies
+    nearer that of the full-resolution render than without the rule, and within 0.1 px of it on average."""
+    dem = _dem(tmp_path / "rough.tif", 2.0)
+    result = api.render(dem, **VIEW)
+    exact = api.render(dem, sampling={"lod": False}, **VIEW)
+    monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
+    unruled = api.render(dem, **VIEW)
+    assert result.relief_note.startswith("levels of detail read farther out, lod_pixels lowered from 1 to 0.")
+    assert result.relief_note in result.metadata["DEM_READ"]
+    lowered = float(result.relief_note.split(" to ")[1].split(",")[0])
+    assert f"lod_pixels={lowered}" in result.metadata["SAMPLING"].split(", ")
+    assert len(result.read_levels) >= 2 and len(unruled.read_levels) >= 2
+    assert result.read_levels[1].near > 1.5 * unruled.read_levels[1].near
+    ground = (result.skyline < result.view.shape[0]) | (exact.skyline < exact.view.shape[0])
+
+    def lowering(render):
+        low = render.skyline[ground] - exact.skyline[ground]
+        return float(np.sqrt(np.mean(low ** 2))), float(np.mean(low))
+
+    (rms, mean), (unruled_rms, _) = lowering(result), lowering(unruled)
+    assert rms < unruled_rms - 0.02
+    assert 0.0 < mean < 0.1

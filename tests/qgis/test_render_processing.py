@@ -775,6 +775,7 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
     view = str(tmp_path / "view.tif")
     feedback = Logged()
     run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0}, feedback)
-    logged = [line for line in feedback.lines if line.startswith("The levels of detail serve from where")]
-    assert len(logged) == 1 and "not lod_pixels' 3: the DEM's relief finer than the cells" in logged[0], feedback.lines
-    assert logged[0][4:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
+    logged = [line for line in feedback.lines if line.startswith("Levels of detail read farther out, lod_pixels "
+                                                                 "lowered from 3 to ")]
+    assert len(logged) == 1 and ", since the DEM's relief finer than the cells" in logged[0], feedback.lines
+    assert "l" + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
