@@ -3,7 +3,11 @@ write each output once), timed in alternation with the engine's render of the sa
 """
 from __future__ import annotations
 
+import json
+import os
 import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -70,3 +74,34 @@ def touch_once_floor(scene, mode: Mode, default_core: float | None) -> dict:
                 read_s=read, write_s=write, floor_s=read + write, core_s=core,
                 core_with_saves_s=default_core, ratio=core / (read + write), rounds=len(cores),
                 ratio_of_minima=min(cores) / (min(reads) + min(writes)))
+
+
+# A process of its own for the floor: after the scenes' hundreds of renders, glibc keeps the MB they
+# freed, so the floor's outputs, filled in pages already there, took 2.5 ms instead of 7.5 (a ratio of
+# 4.1 instead of 2.8); in a fresh process both the floor's and the render's outputs meet fresh pages.
+CHILD = """
+import json, sys
+sys.path[:0] = {paths!r}
+from bench import scenes
+from bench.floor import touch_once_floor
+
+class Mode:
+    repeats = {repeats!r}
+
+scene, = scenes.build_scenes({folder!r}, [{name!r}])
+print(json.dumps(touch_once_floor(scene, Mode(), {default_core!r})))
+"""
+
+
+def touch_once_floor_apart(folder: str, scene_name: str, repeats: int, default_core: float | None,
+                           paths: list) -> dict:
+    """touch_once_floor of scene `scene_name` (its DEMs written into `folder`) in a process of its own,
+    with `paths` first on its sys.path (the built plugin and the repository)."""
+    code = CHILD.format(paths=list(paths), repeats=repeats, folder=folder, name=scene_name, default_core=default_core)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False,
+                          env=dict(os.environ))
+    if done.returncode != 0:
+        raise RuntimeError(f"the touch-once floor failed: {done.stderr[-2000:]}")
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    found["window"] = tuple(found["window"])
+    return found

@@ -67,7 +67,7 @@ def main(argv=None) -> int:
         print(f"{PLUGIN_ROOT}/perspective_relief is missing: run `make plugin` first", file=sys.stderr)
         return 1
     from bench import peers, scenes
-    from bench.floor import touch_once_floor
+    from bench.floor import touch_once_floor_apart
     from bench.machine import LoadMonitor, machine
     from bench.plots import headline_of, plot_results
     from bench.report import TABLE_COLUMNS, peers_lines, read_csv, summary, table_cells, target_rows, text_table, write_csv
@@ -112,7 +112,8 @@ def main(argv=None) -> int:
         floor_scene = by_name.get("lefka_summit") or by_name["analytic"]
         known = [r["core_s"] for r in rows if r["scene"] == floor_scene.name and r["width"] == 4000
                  and r["family"] == "default"]
-        floor = touch_once_floor(floor_scene, mode, known[0] if known else None)
+        floor = touch_once_floor_apart(folder, floor_scene.name, mode.repeats, known[0] if known else None,
+                                       [PLUGIN_ROOT, REPO])
         log("  floor done")
         cost_rows, slopes = cost_growth(folder, scene_list, mode, log)
         peer_report = None
