@@ -898,13 +898,15 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, hel
     if lod >= levels.RELIEF_LOWER * options.lod_pixels:
         return None
     asked = options.lod_pixels
-    lowering = (f"the DEM's relief finer than the cells of its levels of detail would lower the far skyline by "
-                f"about {bias:.2f} px")
+    floor = lod <= levels.RELIEF_FLOOR * asked * (1.0 + 1e-9)
     lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
     lowered = replace(geometry, lod_levels=count, relief_note=(
-        f"levels of detail read farther out, lod_pixels lowered from {asked:g} to {lod:g}, since {lowering}"))
+        f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
+        f"instead of {asked:g}{', the lowest it goes (a quarter of the value asked)' if floor else ''}: at "
+        f"{asked:g} the DEM's relief finer than the levels' cells would have lowered the far skyline by about "
+        f"{bias:.2f} px"))
     if geometry.level_plan is None:
         return lowered
     level_plan, reason = _level_plan(request.info, request.dem_band, request.frame, request.camera, geometry.reach,
@@ -914,8 +916,10 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, hel
         _check_read_memory(request, lowered, outputs, freed=held)
     except ParameterError:
         options.lod_pixels = asked
-        return replace(geometry, relief_note=f"at lod_pixels {asked:g}, {lowering}, and reading it at finer levels "
-                                             "farther out would need more memory than is free", relief_kept=True)
+        return replace(geometry, relief_kept=True, relief_note=(
+            f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the cells of the levels of "
+            f"detail lowers the far skyline by about {bias:.2f} px, and reading the far terrain at finer levels "
+            "would need more memory than is free"))
     return lowered
 
 

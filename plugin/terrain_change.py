@@ -138,3 +138,34 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
 
     a, b = options(existing), options(proposed)
     return [(name, a.get(name, "-"), b.get(name, "-")) for name in sorted(set(a) | set(b)) if a.get(name) != b.get(name)]
+
+
+# The Processing parameters of the sampling options a render records (its SAMPLING metadata).
+SAMPLING_PARAMETERS = {"growth_pixels": "SAMPLING_GROWTH", "min_step": "SAMPLING_MIN_STEP",
+                       "max_step_cells": "SAMPLING_MAX_STEP", "lod_pixels": "SAMPLING_LOD_PIXELS"}
+
+
+def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:
+    """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: render
+    again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS (a render
+    lowers it where its DEM's relief calls for it, so asking both for the same one need not give it),
+    and with the same other options."""
+    def named(option):
+        return SAMPLING_PARAMETERS.get(option, option)
+
+    described = "; ".join(f"{named(name)} {b} instead of {a}" for name, a, b in differing)
+    fixes = []
+    for name, a, b in differing:
+        try:
+            ours, theirs = float(a), float(b)
+        except ValueError:
+            continue
+        if name == "lod_pixels" and ours != theirs:
+            coarser, finer = (existing_key, theirs) if ours > theirs else (proposed_key, ours)
+            fixes.append(f"render {coarser} again with SAMPLING_LOD_PIXELS {finer:g}, as the other was read (a render "
+                         "lowers it where its DEM's relief calls for it; see DEM_READ)")
+    others = [named(name) for name, _, _ in differing if name != "lod_pixels"]
+    if others:
+        fixes.append(f"render both with the same {', '.join(others)}")
+    return (f"{proposed_key}: was sampled otherwise than {existing_key} ({described}), so far terrain may differ by "
+            f"fractions of a pixel where nothing changed; {'; and '.join(fixes) or 'render both alike'}")

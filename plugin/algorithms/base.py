@@ -73,19 +73,27 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             raise QgsProcessingException(message)
 
     def _range_error(self, parameters):
-        """The message of the first number given outside its declared range, naming the parameter,
-        the range to use and what it is; None when every number given is in range."""
+        """The message of the first number given outside its declared range, or given as text that is no
+        number (QGIS 3.22 takes such text for an optional number as no value, and goes on without it),
+        naming the parameter, the range to use and what it is; None when every number given is in range.
+        Values of other kinds (a model's expressions) are left to QGIS."""
         for definition in self.parameterDefinitions():
             key = definition.name()
             if not isinstance(definition, QgsProcessingParameterNumber) or not self._given(parameters, key):
                 continue
+            raw = parameters[key]
+            low, high = definition.minimum(), definition.maximum()
             try:
-                value = float(parameters[key])
+                value = float(raw)
             except (TypeError, ValueError):
+                if isinstance(raw, str):
+                    comma = " (with a point, not a comma, before the decimals)" if "," in raw else ""
+                    return self.tr(f"{key}: {raw!r} is not a number; give a value from {low:g} to {high:g}{comma} "
+                                   f"({definition.description()})")
                 continue
-            if not definition.minimum() <= value <= definition.maximum():
-                return self.tr(f"{key}: {value:g} is out of range; give a value from {definition.minimum():g} "
-                               f"to {definition.maximum():g} ({definition.description()})")
+            if not low <= value <= high:
+                return self.tr(f"{key}: {value:g} is out of range; give a value from {low:g} to {high:g} "
+                               f"({definition.description()})")
         return None
 
 

@@ -59,7 +59,10 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         return self.tr(
             "Compares two distance rasters written by Render perspective view with the same camera (observer, "
             "eye height, direction, lens, film, image size and reach), one of the existing terrain and one of "
-            "the proposed, pixel by pixel. A camera mismatch is an error that names the setting that differs.\n\n"
+            "the proposed, pixel by pixel. A camera mismatch is an error that names the setting that differs. Two "
+            "renders sampled otherwise (their SAMPLING metadata, which holds the SAMPLING_LOD_PIXELS a render "
+            "used: it lowers it where its DEM's relief calls for it) are compared with a warning that says "
+            "which to render again, and how.\n\n"
             "OUTPUT_CHANGE, a Byte raster on the image grid with a legend: 0 unchanged; 1 new terrain in front "
             "(a mound, a spoil heap); 2 terrain removed, so that farther ground shows (a cut); 3 sky now hidden "
             "by terrain; 4 terrain now open to the sky.\n\n"
@@ -133,11 +136,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         differing = terrain_change.sampling_differences(raster_io.read_metadata(existing_layer.source()),
                                                         raster_io.read_metadata(proposed_layer.source()))
         if differing:
-            described = "; ".join(f"{name} {b} instead of {a}" for name, a, b in differing)
-            feedback.pushWarning(self.tr(
-                f"{self.PROPOSED}: was sampled otherwise than {self.EXISTING} ({described}), so far terrain may "
-                "differ by fractions of a pixel where nothing changed; render both with the same SAMPLING_* "
-                "parameters (a render lowers lod_pixels where its DEM's relief calls for it: see DEM_READ)"))
+            feedback.pushWarning(self.tr(terrain_change.sampling_warning(differing, self.EXISTING, self.PROPOSED)))
         if feedback.isCanceled():
             return {}
         feedback.setProgress(40.0)

@@ -79,8 +79,10 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, mo
     result = api.render(dem, sampling=sampling, **VIEW)
     described = result.metadata["DEM_READ"]
     lowered = 0.28 if lod_pixels == 1.0 else levels.RELIEF_FLOOR * lod_pixels
-    assert f"levels of detail read farther out, lod_pixels lowered from {lod_pixels:g} to {lowered:g}, " in described
-    assert "since the DEM's relief finer than the cells of its levels of detail would lower the far skyline" in described
+    floor = ", the lowest it goes (a quarter of the value asked)" if lod_pixels == 3.0 else ""
+    assert (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lowered:g} "
+            f"instead of {lod_pixels:g}{floor}: at {lod_pixels:g} the DEM's relief finer than the levels' cells would "
+            "have lowered the far skyline by about ") in described
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
     ground = (result.skyline < result.view.shape[0]) | (exact.skyline < exact.view.shape[0])
     assert ground.mean() > 0.5
@@ -114,9 +116,10 @@ def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path, monk
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
     monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
     unruled = api.render(dem, **VIEW)
-    assert result.relief_note.startswith("levels of detail read farther out, lod_pixels lowered from 1 to 0.")
+    assert result.relief_note.startswith("the far terrain read at finer levels of detail than asked, "
+                                         "SAMPLING_LOD_PIXELS (lod_pixels) 0.")
     assert result.relief_note in result.metadata["DEM_READ"]
-    lowered = float(result.relief_note.split(" to ")[1].split(",")[0])
+    lowered = float(result.relief_note.split("(lod_pixels) ")[1].split(" ")[0])
     assert f"lod_pixels={lowered}" in result.metadata["SAMPLING"].split(", ")
     assert len(result.read_levels) >= 2 and len(unruled.read_levels) >= 2
     assert result.read_levels[1].near > 1.5 * unruled.read_levels[1].near

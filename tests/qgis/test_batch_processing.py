@@ -29,9 +29,17 @@ def read(path):
 
 
 def test_fifty_processing_runs_keep_memory_flat(qgis_app, tmp_path):
+    """The 50 viewpoints are rendered once first: each new observer's frame CRS and transformers are kept
+    (frames.py's caches, 128 of each, about half a MB an observer), which a fresh process fills over its
+    first renders (+22 MB over 50 observers, flat after about 60), bounded; the runs measured after them
+    meet the caches filled, so that what grows is what a render leaves behind."""
     import processing
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    warm = tmp_path / "warm"
+    warm.mkdir()
+    for k in range(RUNS):
+        processing.run("perspective:render", {"DEM": dem, **parameters(k, warm)})
     sizes, views = [], {}
     for k in range(RUNS):
         results = processing.run("perspective:render", {"DEM": dem, **parameters(k, tmp_path)})

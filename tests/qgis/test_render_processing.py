@@ -775,7 +775,17 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
     view = str(tmp_path / "view.tif")
     feedback = Logged()
     run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0}, feedback)
-    logged = [line for line in feedback.lines if line.startswith("Levels of detail read farther out, lod_pixels "
-                                                                 "lowered from 3 to ")]
-    assert len(logged) == 1 and ", since the DEM's relief finer than the cells" in logged[0], feedback.lines
-    assert "l" + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
+    logged = [line for line in feedback.lines if line.startswith("The far terrain read at finer levels of detail "
+                                                                 "than asked, SAMPLING_LOD_PIXELS (lod_pixels) 0.75 "
+                                                                 "instead of 3, the lowest it goes")]
+    assert len(logged) == 1 and "would have lowered the far skyline by about" in logged[0], feedback.lines
+    assert logged[0][0].lower() + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
+
+
+@pytest.mark.parametrize("text, hint", [("abc", ""), ("3,5", " (with a point, not a comma, before the decimals)")])
+def test_an_optional_number_given_as_text_that_is_no_number_is_refused(qgis_app, ridge_tif, tmp_path, text, hint):
+    """QGIS 3.22 takes text that is no number, for an optional number, as no value and goes on with the
+    default; the render refuses it, naming the parameter, its range and the decimal point."""
+    parameters = utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_PIXELS=text)
+    assert f"SAMPLING_LOD_PIXELS: {text!r} is not a number; give a value from 0.1 to 16{hint} (Sampling: level of " \
+           "detail, cell width in pixel footprints)" in failure_text(parameters)
