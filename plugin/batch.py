@@ -285,6 +285,8 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if folder is not None:
             written = api.save(result, **file_paths(folder, row["name"], outputs))
         row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
+        if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
+            row["note"] = result.relief_note
         if mapped:
             cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
             area = _cell_area(raster_io.describe(str(dem)).geotransform, result)

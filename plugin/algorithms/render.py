@@ -376,6 +376,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                 feedback.pushWarning(self.tr(warning))
             written = api.save(result, horizon_csv=self.horizon_csv, **self.destinations)
             self._style(written, result, context)
+            feedback.setProgress(100.0)  # the render reports up to 95 %; the files are written
         except api.Cancelled:
             feedback.reportError(self.tr("Cancelled: nothing was written."))
             return {}

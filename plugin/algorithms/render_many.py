@@ -198,6 +198,9 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's files styled as perspective:render styles its outputs
             if row["status"] == "ok" and not feedback.isCanceled():
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
+        for row in run.rows:
+            if row.get("note"):
+                feedback.pushInfo(self.tr(f"View {row['name']}: {row['note']}."))
         failed = [row for row in run.rows if row["status"] == "failed"]
         for row in failed:
             feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))

@@ -151,3 +151,36 @@ def test_qgis_process(tmp_path):
         f"{p[0]}_{o}.tif" for p in POINTS for o in ("view", "distance", "classes"))
     lines = (tmp_path / "table.csv").read_text().splitlines()
     assert len(lines) == 1 + len(POINTS) and "visible_area_m2" in lines[0]
+
+
+def test_render_many_logs_each_view_whose_levels_the_relief_moved(qgis_app, tmp_path):
+    """Two viewpoints over hills with 4 m of noise on every cell (tests/core/test_relief.py's DEM): each
+    view's render lowers lod_pixels for the relief below the levels' cells, and the log says so per view,
+    in the words of the view's DEM_READ."""
+    import processing
+    from qgis.core import QgsProcessingFeedback
+
+    from tests.core.test_relief import _dem
+
+    class Logged(QgsProcessingFeedback):
+        def __init__(self):
+            super().__init__()
+            self.lines = []
+
+        def pushInfo(self, info):  # noqa: N802 - QGIS's name
+            self.lines.append(info)
+            super().pushInfo(info)
+
+    dem = _dem(tmp_path / "rough.tif", 4.0)
+    points = [("a", (300800.0, 3885000.0), 300.0, 40.0, None), ("b", (301500.0, 3886000.0), 300.0, 60.0, None)]
+    layer = point_layer(tmp_path / "points.gpkg", points)
+    folder = tmp_path / "views"
+    feedback = Logged()
+    processing.run("perspective:render_many", {
+        "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye", "AZIMUTH_FIELD": "bearing",
+        "OUTPUT_FOLDER": str(folder), "IMAGE_WIDTH": 300, "MAX_DISTANCE": 15000.0}, feedback=feedback)
+    for name, *_ in points:
+        logged = [line for line in feedback.lines if line.startswith(f"View {name}: the far terrain read at finer")]
+        assert len(logged) == 1, feedback.lines
+        assert logged[0][len(f"View {name}: "):-1] in gdal.Open(str(folder / f"{name}_view.tif")).GetMetadataItem(
+            "DEM_READ")
