@@ -76,7 +76,10 @@ SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
 CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step",
              "lod_pixels": "sampling_lod_pixels", "reach": "max_distance"}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
-                 "early_exit", "column_order")
+                 "early_exit", "column_order", "lod_relief")
+# The sampling options the render takes itself, not the core: lod_relief, whether lod_pixels is lowered
+# where the DEM's relief finer than the levels' cells would lower the far skyline (_read_terrain).
+RENDER_SAMPLING = ("lod_relief",)
 
 
 class ParameterError(ValueError):
@@ -570,7 +573,9 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     sampling : dict, optional
         Core sampling options (see ``SAMPLING_KEYS`` and ``_core.render``):
         schedule, growth_pixels, min_growth, min_step, max_step_cells, lod, lod_pixels,
-        refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive.
+        refine_peaks, early_exit, column_order. ``REFERENCE_SAMPLING`` is exhaustive. And the
+        render's own: lod_relief (True, the default: lod_pixels is lowered where the DEM's relief
+        finer than the levels' cells would lower the far skyline; False keeps it as given).
     threads : int
         Threads that read the DEM and the hillshade and that render, 0 for one per core (1 in a pool
         of renders, one a core).
@@ -711,6 +716,8 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
+    if not isinstance(options.get("lod_relief", True), bool):
+        raise ParameterError("sampling", f"lod_relief must be True or False; got {options['lod_relief']!r}")
     return outputs, options
 
 
@@ -854,7 +861,8 @@ def _core_options(request: _Request, cell_size: float, reach: float):
         return _core.Options(observer_height=request.observer_height, reach=reach,
                              curvature=bool(request.curvature), refraction=request.refraction,
                              earth_radius=request.frame.earth_radius, cell_size=cell_size,
-                             threads=int(request.threads), breaks=request.breaks, **request.sampling)
+                             threads=int(request.threads), breaks=request.breaks,
+                             **{key: value for key, value in request.sampling.items() if key not in RENDER_SAMPLING})
 
 
 @dataclass(frozen=True)
@@ -876,7 +884,7 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
     took 4 to 14 % longer on the fine DEMs of the benchmark, which are not read again.)"""
     terrain = _read_heights(request, geometry, outputs)
     plan = geometry.level_plan
-    if geometry.lod_levels < 2:
+    if geometry.lod_levels < 2 or not request.sampling.get("lod_relief", True):
         return geometry, terrain
     reliefs = (levels.window_reliefs(terrain.heights, geometry.lod_levels) if plan is None
                else levels.plan_reliefs(plan, terrain.heights))

@@ -69,7 +69,7 @@ def _dem(path, noise_rms):
 
 
 @pytest.mark.parametrize("lod_pixels", [1.0, 3.0])
-def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, monkeypatch, lod_pixels):
+def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, lod_pixels):
     """Hills with 4 m of noise on every cell call for lod_pixels 0.28: asked 1, the render lowers it so far
     that one level serves out to the reach, and its skyline is that of the full-resolution render; asked
     3, it lowers it to the floor, a quarter (DEM_READ says so), and its skyline lies nearer that render's
@@ -86,8 +86,7 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, mo
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
     ground = (result.skyline < result.view.shape[0]) | (exact.skyline < exact.view.shape[0])
     assert ground.mean() > 0.5
-    monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
-    unruled = api.render(dem, sampling=sampling, **VIEW)
+    unruled = api.render(dem, sampling={**sampling, "lod_relief": False}, **VIEW)
     assert unruled.relief_note == "" and "relief" not in unruled.metadata["DEM_READ"]
     low, unruled_low = (render.skyline[ground] - exact.skyline[ground] for render in (result, unruled))
     assert np.mean(unruled_low) > 0.1  # lower in the image: larger rows
@@ -97,25 +96,24 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, mo
         assert np.sqrt(np.mean(low ** 2)) < np.sqrt(np.mean(unruled_low ** 2)) - 0.05
 
 
-def test_a_smooth_dem_renders_as_without_the_rule_bit_for_bit(tmp_path, monkeypatch):
+def test_a_smooth_dem_renders_as_without_the_rule_bit_for_bit(tmp_path):
     dem = _dem(tmp_path / "smooth.tif", 0.0)
     result = api.render(dem, **VIEW)
     assert result.read_levels and "relief" not in result.metadata["DEM_READ"]
-    monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
-    unruled = api.render(dem, **VIEW)
+    unruled = api.render(dem, sampling={"lod_relief": False}, **VIEW)
     assert result.view.tobytes() == unruled.view.tobytes()
     assert result.skyline.tobytes() == unruled.skyline.tobytes()
 
 
-def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path, monkeypatch):
+def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path):
     """Hills with 2 m of noise on every cell: lod_pixels is lowered (to about 0.56) but two levels still
     serve, so the levels are planned again, level 1 from farther out, and read again; the skyline lies
     nearer that of the full-resolution render than without the rule, and within 0.1 px of it on average."""
     dem = _dem(tmp_path / "rough.tif", 2.0)
     result = api.render(dem, **VIEW)
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
-    monkeypatch.setattr(levels, "RELIEF_PIXELS", math.inf)
-    unruled = api.render(dem, **VIEW)
+    unruled = api.render(dem, sampling={"lod_relief": False}, **VIEW)
+    assert "lod_relief=False" in unruled.metadata["SAMPLING"].split(", ")
     assert result.relief_note.startswith("the far terrain read at finer levels of detail than asked, "
                                          "SAMPLING_LOD_PIXELS (lod_pixels) 0.")
     assert result.relief_note in result.metadata["DEM_READ"]
@@ -132,3 +130,9 @@ def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path, monk
     (rms, mean), (unruled_rms, _) = lowering(result), lowering(unruled)
     assert rms < unruled_rms - 0.02
     assert 0.0 < mean < 0.1
+
+
+def test_lod_relief_must_be_true_or_false(tmp_path):
+    dem = _dem(tmp_path / "smooth.tif", 0.0)
+    with pytest.raises(api.ParameterError, match=r"SAMPLING: lod_relief must be True or False; got 'no'"):
+        api.render(dem, sampling={"lod_relief": "no"}, **VIEW)
