@@ -716,7 +716,7 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
-    if not isinstance(options.get("lod_relief", True), bool):
+    if not isinstance(options.get("lod_relief", True), (bool, np.bool_)):
         raise ParameterError("sampling", f"lod_relief must be True or False; got {options['lod_relief']!r}")
     return outputs, options
 
@@ -908,11 +908,16 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, hel
     asked = options.lod_pixels
     floor = lod <= levels.RELIEF_FLOOR * asked * (1.0 + 1e-9)
     lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
+    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum  # what Processing takes, unless asked for less
+    if lod < min(asked, least):
+        lod, floor = min(asked, least), True
+    if lod >= levels.RELIEF_LOWER * asked:
+        return None
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
     lowered = replace(geometry, lod_levels=count, relief_note=(
         f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
-        f"instead of {asked:g}{', the lowest it goes (a quarter of the value asked)' if floor else ''}: at "
+        f"instead of {asked:g}{f', the lowest it goes (a quarter of the value asked, {least:g} at least)' if floor else ''}: at "
         f"{asked:g} the DEM's relief finer than the levels' cells would have lowered the far skyline by about "
         f"{bias:.2f} px"))
     if geometry.level_plan is None:
@@ -1076,7 +1081,8 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         metadata["DEM_UNIT"] = request.unit_note
     metadata["GAPS"] = GAPS_RULE
     # The sampling the render used: lod_pixels as lowered for the relief, if it was (DEM_READ says why).
-    used = {**SAMPLING_DEFAULTS, **request.sampling, "lod_pixels": geometry.options.lod_pixels}
+    used = {**SAMPLING_DEFAULTS, "lod_relief": True, **request.sampling, "lod_pixels": geometry.options.lod_pixels}
+    used["lod_relief"] = bool(used["lod_relief"])
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted(used.items()))
     metadata["REACH"] = f"{geometry.reach:.6g}"
     facts, warnings = coverage.assess(

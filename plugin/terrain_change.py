@@ -130,17 +130,26 @@ def class_colors() -> np.ndarray:
 
 def sampling_differences(existing: dict, proposed: dict) -> list:
     """(option, existing's value, proposed's) of each sampling option in which two renders' metadata
-    (their SAMPLING, 'key=value, ...') differ: their far terrain may then differ by fractions of a
-    pixel where nothing changed (lod_pixels, lowered where a DEM's relief calls for it, above all)."""
+    (their SAMPLING, 'key=value, ...') differ, numbers compared as numbers ('8' is '8.0'); an option
+    that one of them does not record (an older render's) is not taken for a difference. Their far
+    terrain may then differ by fractions of a pixel where nothing changed (lod_pixels, lowered where a
+    DEM's relief calls for it, above all)."""
     def options(metadata):
         parts = (part.partition("=") for part in str(metadata.get("SAMPLING", "")).split(", ") if "=" in part)
         return {name.strip(): value.strip() for name, _, value in parts}
 
+    def same(a, b):
+        try:
+            return float(a) == float(b)
+        except ValueError:
+            return a == b
+
     a, b = options(existing), options(proposed)
-    return [(name, a.get(name, "-"), b.get(name, "-")) for name in sorted(set(a) | set(b)) if a.get(name) != b.get(name)]
+    return [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
 
 
-# The Processing parameters of the sampling options a render records (its SAMPLING metadata).
+# The Processing parameters of the sampling options a render records (its SAMPLING metadata); the others
+# are the Python API's (sampling={...}).
 SAMPLING_PARAMETERS = {"growth_pixels": "SAMPLING_GROWTH", "min_step": "SAMPLING_MIN_STEP",
                        "max_step_cells": "SAMPLING_MAX_STEP", "lod_pixels": "SAMPLING_LOD_PIXELS"}
 
@@ -148,24 +157,27 @@ SAMPLING_PARAMETERS = {"growth_pixels": "SAMPLING_GROWTH", "min_step": "SAMPLING
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:
     """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: render
     again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS (a render
-    lowers it where its DEM's relief calls for it, so asking both for the same one need not give it),
-    and with the same other options."""
+    lowers it where its DEM's relief calls for it, so asking both for the same one need not give it,
+    and may lower it again: DEM_READ says), and with the same other options."""
     def named(option):
-        return SAMPLING_PARAMETERS.get(option, option)
+        return SAMPLING_PARAMETERS.get(option, f"sampling option {option} (the Python API's)")
 
     described = "; ".join(f"{named(name)} {b} instead of {a}" for name, a, b in differing)
-    fixes = []
+    fixes, others = [], []
     for name, a, b in differing:
-        try:
-            ours, theirs = float(a), float(b)
-        except ValueError:
-            continue
-        if name == "lod_pixels" and ours != theirs:
+        if name == "lod_pixels":
+            try:
+                ours, theirs = float(a), float(b)
+            except ValueError:
+                others.append(named(name))
+                continue
             coarser, finer = (existing_key, theirs) if ours > theirs else (proposed_key, ours)
             fixes.append(f"render {coarser} again with SAMPLING_LOD_PIXELS {finer:g}, as the other was read (a render "
-                         "lowers it where its DEM's relief calls for it; see DEM_READ)")
-    others = [named(name) for name, _, _ in differing if name != "lod_pixels"]
+                         "lowers it where its DEM's relief calls for it; see that its DEM_READ does not lower it "
+                         "again)")
+        else:
+            others.append(named(name))
     if others:
         fixes.append(f"render both with the same {', '.join(others)}")
     return (f"{proposed_key}: was sampled otherwise than {existing_key} ({described}), so far terrain may differ by "
-            f"fractions of a pixel where nothing changed; {'; and '.join(fixes) or 'render both alike'}")
+            f"fractions of a pixel where nothing changed; {'; and '.join(fixes)}")

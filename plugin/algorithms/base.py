@@ -7,8 +7,10 @@
 
 QGIS only; no array maths.
 """
+import math
+
 from qgis.core import QgsProcessingAlgorithm, QgsProcessingException, QgsProcessingParameterNumber
-from qgis.PyQt.QtCore import QCoreApplication
+from qgis.PyQt.QtCore import QCoreApplication, QLocale
 
 from .. import raster_io
 
@@ -76,21 +78,25 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """The message of the first number given outside its declared range, or given as text that is no
         number (QGIS 3.22 takes such text for an optional number as no value, and goes on without it),
         naming the parameter, the range to use and what it is; None when every number given is in range.
-        Values of other kinds (a model's expressions) are left to QGIS."""
+        Text is read as QGIS reads it (QLocale.c()), NaN counting as no number. Values of other kinds (a
+        model's expressions) are left to QGIS."""
         for definition in self.parameterDefinitions():
             key = definition.name()
             if not isinstance(definition, QgsProcessingParameterNumber) or not self._given(parameters, key):
                 continue
             raw = parameters[key]
             low, high = definition.minimum(), definition.maximum()
-            try:
-                value = float(raw)
-            except (TypeError, ValueError):
-                if isinstance(raw, str):
+            if isinstance(raw, str):  # read as QGIS reads it (QLocale.c(): Python's float takes "1_0" and "３")
+                value, ok = QLocale.c().toDouble(raw.strip())
+                if not ok or math.isnan(value):
                     comma = " (with a point, not a comma, before the decimals)" if "," in raw else ""
                     return self.tr(f"{key}: {raw!r} is not a number; give a value from {low:g} to {high:g}{comma} "
                                    f"({definition.description()})")
-                continue
+            else:
+                try:
+                    value = float(raw)
+                except (TypeError, ValueError):  # a model's expression, a QgsProperty: QGIS's own check
+                    continue
             if not low <= value <= high:
                 return self.tr(f"{key}: {value:g} is out of range; give a value from {low:g} to {high:g} "
                                f"({definition.description()})")

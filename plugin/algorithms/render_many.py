@@ -198,9 +198,10 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's files styled as perspective:render styles its outputs
             if row["status"] == "ok" and not feedback.isCanceled():
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
-        for row in run.rows:
+        for row in run.rows:  # as perspective:render tells it: a warning when the relief's lowering stays
             if row.get("note"):
-                feedback.pushInfo(self.tr(f"View {row['name']}: {row['note']}."))
+                tell = feedback.pushWarning if row.get("note_is_warning") else feedback.pushInfo
+                tell(self.tr(f"View {row['name']}: {row['note']}."))
         failed = [row for row in run.rows if row["status"] == "failed"]
         for row in failed:
             feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))

@@ -79,7 +79,7 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, lo
     result = api.render(dem, sampling=sampling, **VIEW)
     described = result.metadata["DEM_READ"]
     lowered = 0.28 if lod_pixels == 1.0 else levels.RELIEF_FLOOR * lod_pixels
-    floor = ", the lowest it goes (a quarter of the value asked)" if lod_pixels == 3.0 else ""
+    floor = ", the lowest it goes (a quarter of the value asked, 0.1 at least)" if lod_pixels == 3.0 else ""
     assert (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lowered:g} "
             f"instead of {lod_pixels:g}{floor}: at {lod_pixels:g} the DEM's relief finer than the levels' cells would "
             "have lowered the far skyline by about ") in described
@@ -136,3 +136,15 @@ def test_lod_relief_must_be_true_or_false(tmp_path):
     dem = _dem(tmp_path / "smooth.tif", 0.0)
     with pytest.raises(api.ParameterError, match=r"SAMPLING: lod_relief must be True or False; got 'no'"):
         api.render(dem, sampling={"lod_relief": "no"}, **VIEW)
+
+
+def test_lod_pixels_is_lowered_no_lower_than_processing_takes(tmp_path):
+    """Asked for 0.2 on hills with 30 m of noise on every cell, which call for far less, in a view 150 px wide
+    (whose levels start within the reach even at 0.2): lowered to 0.1, the least SAMPLING_LOD_PIXELS takes,
+    so that what the note names can be asked for."""
+    dem = _dem(tmp_path / "very_rough.tif", 30.0)
+    result = api.render(dem, sampling={"lod_pixels": 0.2}, **{**VIEW, "image_width": 150})
+    assert ("SAMPLING_LOD_PIXELS (lod_pixels) 0.1 instead of 0.2, the lowest it goes (a quarter of the value "
+            "asked, 0.1 at least)") in result.relief_note
+    assert "lod_pixels=0.1" in result.metadata["SAMPLING"].split(", ")
+    assert "lod_relief=True" in result.metadata["SAMPLING"].split(", ")

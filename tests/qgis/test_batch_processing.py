@@ -29,17 +29,21 @@ def read(path):
 
 
 def test_fifty_processing_runs_keep_memory_flat(qgis_app, tmp_path):
-    """The 50 viewpoints are rendered once first: each new observer's frame CRS and transformers are kept
-    (frames.py's caches, 128 of each, about half a MB an observer), which a fresh process fills over its
-    first renders (+22 MB over 50 observers, flat after about 60), bounded; the runs measured after them
-    meet the caches filled, so that what grows is what a render leaves behind."""
+    """Each new observer's frame CRS and transformers are kept (frames.py's caches, 128 of each, about half
+    a MB an observer), which a fresh process fills over its first renders (+22 MB over 50 observers); so
+    130 other observers are rendered first, and the 50 measured, all new, meet the caches full: each
+    evicts one, and what grows is what a render leaves behind."""
+    import perspective_relief as pr
     import processing
+    from perspective_relief import frames
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
-    warm = tmp_path / "warm"
-    warm.mkdir()
-    for k in range(RUNS):
-        processing.run("perspective:render", {"DEM": dem, **parameters(k, warm)})
+    warm = frames.transformer.cache_info().maxsize + 2
+    for k in range(1000, 1000 + warm):
+        observer = parameters(k, tmp_path)["OBSERVER"].split(" ")[0]
+        pr.render(dem, tuple(float(v) for v in observer.split(",")), azimuth=0.0, image_width=60,
+                  max_distance=2000.0, outputs=("classes",))
+    assert frames.transformer.cache_info().currsize == frames.transformer.cache_info().maxsize
     sizes, views = [], {}
     for k in range(RUNS):
         results = processing.run("perspective:render", {"DEM": dem, **parameters(k, tmp_path)})

@@ -782,10 +782,22 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
     assert logged[0][0].lower() + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
 
 
-@pytest.mark.parametrize("text, hint", [("abc", ""), ("3,5", " (with a point, not a comma, before the decimals)")])
+@pytest.mark.parametrize("text, hint", [("abc", ""), ("3,5", " (with a point, not a comma, before the decimals)"),
+                                        ("1_0", ""), ("\uff13", ""), ("nan", "")])
 def test_an_optional_number_given_as_text_that_is_no_number_is_refused(qgis_app, ridge_tif, tmp_path, text, hint):
     """QGIS 3.22 takes text that is no number, for an optional number, as no value and goes on with the
-    default; the render refuses it, naming the parameter, its range and the decimal point."""
+    default; the render refuses it, naming the parameter, its range and the decimal point. Text is read
+    as QGIS reads it: Python's float would take '1_0' and a full-width 3, which QGIS does not."""
     parameters = utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_PIXELS=text)
     assert f"SAMPLING_LOD_PIXELS: {text!r} is not a number; give a value from 0.1 to 16{hint} (Sampling: level of " \
            "detail, cell width in pixel footprints)" in failure_text(parameters)
+
+
+@pytest.mark.parametrize("text", ["1e0", " 3 ", "+2", "3."])
+def test_an_optional_number_given_as_text_qgis_reads_is_taken(qgis_app, ridge_tif, tmp_path, text):
+    from qgis.core import QgsApplication, QgsProcessingContext
+
+    algorithm = QgsApplication.processingRegistry().algorithmById("perspective:render")
+    ok, message = algorithm.checkParameterValues(utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_PIXELS=text),
+                                                 QgsProcessingContext())
+    assert ok, message

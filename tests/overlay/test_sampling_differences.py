@@ -1,0 +1,29 @@
+"""Two renders' SAMPLING metadata told apart (terrain_change.sampling_differences) and the warning that
+says which to render again (sampling_warning)."""
+from perspective_relief import terrain_change
+
+
+def sampling(**options):
+    return {"SAMPLING": ", ".join(f"{key}={value}" for key, value in sorted(options.items()))}
+
+
+def test_numbers_are_compared_as_numbers_and_an_option_one_lacks_is_no_difference():
+    a = sampling(growth_pixels="8", lod_pixels="1.0", schedule="exponential")
+    b = sampling(growth_pixels="8.0", lod_pixels="1", schedule="exponential", lod_relief="True")
+    assert terrain_change.sampling_differences(a, b) == []
+    c = sampling(growth_pixels="4.0", lod_pixels="0.64", schedule="uniform")
+    assert terrain_change.sampling_differences(a, c) == [("growth_pixels", "8", "4.0"), ("lod_pixels", "1.0", "0.64"),
+                                                         ("schedule", "exponential", "uniform")]
+
+
+def test_the_warning_redoes_the_coarser_render_with_the_finer_lod_pixels_and_names_the_other_options():
+    differing = [("growth_pixels", "8", "4.0"), ("lod_pixels", "0.64", "1.0"), ("schedule", "exponential", "uniform")]
+    text = terrain_change.sampling_warning(differing, "EXISTING", "PROPOSED")
+    assert text.startswith("PROPOSED: was sampled otherwise than EXISTING (SAMPLING_GROWTH 4.0 instead of 8; "
+                           "SAMPLING_LOD_PIXELS 1.0 instead of 0.64; sampling option schedule (the Python API's) "
+                           "uniform instead of exponential)")
+    assert "render PROPOSED again with SAMPLING_LOD_PIXELS 0.64, as the other was read" in text
+    assert text.endswith("; and render both with the same SAMPLING_GROWTH, sampling option schedule (the Python "
+                         "API's)")
+    odd = terrain_change.sampling_warning([("lod_pixels", "1.0", "x")], "EXISTING", "PROPOSED")
+    assert odd.endswith("render both with the same SAMPLING_LOD_PIXELS")
