@@ -135,6 +135,13 @@ def render(
 
 def levels_of_detail(*, camera: Camera, options: Options) -> int: ...
 
+def resample_by_area(
+    values: npt.NDArray[np.float32],
+    row_index: npt.NDArray[np.int64],
+    row_length: npt.NDArray[np.float32],
+    col_index: npt.NDArray[np.int64],
+    col_length: npt.NDArray[np.float32],
+) -> npt.NDArray[np.float32]: ...
 def hillshade(
     dem: npt.NDArray[np.float32],
     *,

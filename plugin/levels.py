@@ -16,7 +16,7 @@ as in a pyramid the core builds itself.
 Where the DEM holds relief finer than a level's cells, whose means lower the far crests, the render
 reads the levels farther out (level_relief, relief_lod_pixels).
 
-GDAL and numpy only; this module does not import qgis.
+GDAL, numpy and the core (its resampling by area); this module does not import qgis.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from osgeo import gdal
 
-from . import raster_io
+from . import _core, raster_io
 
 BAND_MARGIN_CELLS = 6.0   # cells of a level read beyond its distance band, nearer and farther
 EDGE_NODES = 3            # nodes of a level read beyond its band's outline on every side
@@ -707,40 +707,18 @@ def _resample_rows(values: np.ndarray, first: int, c0: int, rows: tuple, columns
     """Nodes of level rows by columns, each axis its taps (first cell, lengths, the taps that cover
     anything in the level), from overview `values` (rows from `first`, columns from `c0`):
     sum(length x value) / sum(length) over the cells that hold a height, columns first, in float32 (the
-    level's type; a node sums two to nine terms); NaN where none does. A node's value depends on its
-    taps alone, its sums taken in the same order whichever nodes are computed with it (the weights' sums
-    too, with or without nodata among the values), so it is the same in any read."""
+    level's type; a node sums two to nine terms); NaN where none does (the core's resample_by_area). A
+    node's value depends on its taps alone, its sums taken in tap order whichever nodes are computed
+    with it, so it is the same in any read. The taps past the values' last row or column read it."""
     row_cell, row_len, row_taps = rows
     col_cell, col_len, col_taps = columns
-    r0 = int(row_cell.min()) - first
-    r1 = min(values.shape[0], int(row_cell.max()) - first + row_len.shape[1])
-    block = values[r0:r1]
-    known = np.isfinite(block)
-    gaps = not known.all()
-    if gaps:
-        block = np.where(known, block, np.float32(0.0))
-    col_len, row_len = col_len.astype(np.float32), row_len.astype(np.float32)
-    last_col, last_row = values.shape[1] - 1, r1 - r0 - 1
-    num = den = None
-    part = np.empty((r1 - r0, len(col_cell)), dtype=np.float32)
-    for t in col_taps:
-        index = np.minimum(col_cell - c0 + t, last_col)
-        np.take(block, index, axis=1, out=part)
-        part *= col_len[:, t]
-        num = part.copy() if num is None else np.add(num, part, out=num)
-        weights = known[:, index] * col_len[:, t] if gaps else col_len[:, t]  # a row of them, without nodata
-        den = weights if den is None else den + weights
-    total = weight = None
-    part = np.empty((len(row_cell), len(col_cell)), dtype=np.float32)
-    for t in row_taps:
-        index = np.minimum(row_cell - first - r0 + t, last_row)
-        np.take(num, index, axis=0, out=part)
-        part *= row_len[:, t, None]
-        total = part.copy() if total is None else np.add(total, part, out=total)
-        weights = (den[index] if gaps else den[None, :]) * row_len[:, t, None]
-        weight = weights if weight is None else np.add(weight, weights, out=weight)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(weight > 0.0, total / weight, np.float32(np.nan))
+    last_row, last_col = values.shape[0] - 1, values.shape[1] - 1
+    row_index = np.minimum((row_cell - first)[:, None] + np.asarray(row_taps, dtype=np.int64), last_row)
+    col_index = np.minimum((col_cell - c0)[:, None] + np.asarray(col_taps, dtype=np.int64), last_col)
+    return _core.resample_by_area(values, np.ascontiguousarray(row_index),
+                                  np.ascontiguousarray(row_len[:, row_taps], dtype=np.float32),
+                                  np.ascontiguousarray(col_index),
+                                  np.ascontiguousarray(col_len[:, col_taps], dtype=np.float32))
 
 
 def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:

@@ -20,6 +20,7 @@
 #include "perspective/footprint.hpp"
 #include "perspective/ground.hpp"
 #include "perspective/render.hpp"
+#include "perspective/resample.hpp"
 
 namespace py = pybind11;
 using namespace pybind11::literals;
@@ -780,6 +781,51 @@ py::array_t<float> hillshade(const py::object& dem_object, double light_azimuth,
     return out;
 }
 
+// The taps of one axis from its index (int64) and length (float32) arrays, count x taps each, every
+// index within [0, limit).
+perspective::AxisTaps axis_taps(const py::array_t<std::int64_t>& index, const py::array_t<float>& length,
+                                std::int64_t limit, const char* name) {
+    if (index.shape(0) != length.shape(0) || index.shape(1) != length.shape(1)) {
+        throw py::value_error(std::string(name) + "_index and " + name + "_length must have one shape");
+    }
+    const std::int64_t* first = index.data();
+    const py::ssize_t n = index.size();
+    for (py::ssize_t k = 0; k < n; ++k) {
+        if (first[k] < 0 || first[k] >= limit) {
+            throw py::value_error(std::string(name) + "_index must lie within the values' " + name + "s (0 to " +
+                                  std::to_string(limit - 1) + "); got " + std::to_string(first[k]));
+        }
+    }
+    perspective::AxisTaps taps;
+    taps.index = first;
+    taps.length = length.data();
+    taps.count = static_cast<int>(index.shape(0));
+    taps.taps = static_cast<int>(index.shape(1));
+    return taps;
+}
+
+py::array_t<float> resample_by_area(const py::object& values_object, const py::object& row_index_object,
+                                    const py::object& row_length_object, const py::object& col_index_object,
+                                    const py::object& col_length_object) {
+    const auto values = checked<float>(values_object, "values");
+    const auto row_index = checked<std::int64_t>(row_index_object, "row_index");
+    const auto row_length = checked<float>(row_length_object, "row_length");
+    const auto col_index = checked<std::int64_t>(col_index_object, "col_index");
+    const auto col_length = checked<float>(col_length_object, "col_length");
+    const perspective::AxisTaps rows = axis_taps(row_index, row_length, values.shape(0), "row");
+    const perspective::AxisTaps columns = axis_taps(col_index, col_length, values.shape(1), "col");
+    py::array_t<float> out(std::vector<py::ssize_t>{row_index.shape(0), col_index.shape(0)});
+    float* target = out.mutable_data();
+    const float* source = values.data();
+    const int value_rows = static_cast<int>(values.shape(0));
+    const int value_cols = static_cast<int>(values.shape(1));
+    {
+        py::gil_scoped_release release;
+        perspective::resample_by_area(source, value_rows, value_cols, rows, columns, target, columns.count);
+    }
+    return out;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -1070,6 +1116,33 @@ options : Options
 Returns
 -------
 int
+)doc");
+    m.def("resample_by_area", &resample_by_area, "values"_a, "row_index"_a, "row_length"_a, "col_index"_a,
+          "col_length"_a,
+          R"doc(Resample an overview's cells onto a level's nodes by area, as GDAL's average resampling.
+
+Each node (i, j) is sum_s num[r_is][j] u_is / sum_s den[r_is][j] u_is, where
+num[r][j] = sum_t v(r, c_jt) w_jt and den[r][j] = sum_t [v(r, c_jt) finite] w_jt:
+the mean of the cells under it weighted by the area it shares with each,
+nodata (NaN or infinite values) left out; NaN where no cell holds a height.
+In float32, each sum in tap order, so that a node's value depends on its
+taps alone.
+
+Parameters
+----------
+values : numpy.ndarray
+    The overview's cells, 2-D C-contiguous float32; NaN marks nodata.
+row_index, col_index : numpy.ndarray
+    For each node row (column), the rows (columns) of ``values`` it sums,
+    2-D C-contiguous int64, nodes x taps.
+row_length, col_length : numpy.ndarray
+    The length of each of those cells the node covers, in cells, 2-D
+    C-contiguous float32 of the same shapes.
+
+Returns
+-------
+numpy.ndarray
+    float32, rows x columns of nodes.
 )doc");
     m.def("hillshade", &hillshade, "dem"_a, py::kw_only(), "light_azimuth"_a = 315.0, "light_altitude"_a = 45.0,
           "dx_dcol"_a = 30.0, "dx_drow"_a = 0.0, "dy_dcol"_a = 0.0, "dy_drow"_a = -30.0,
