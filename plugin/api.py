@@ -73,8 +73,8 @@ REFERENCE_SAMPLING = {"schedule": "exponential", "growth_pixels": 0.03, "min_gro
                       "min_step": 0.01, "refine_peaks": False, "early_exit": False, "lod": False}
 SAMPLING_DEFAULTS = dict(_core.SAMPLING_DEFAULTS)
 # The Processing keys of the core's option names, where they differ, for error messages.
-CORE_KEYS = {"growth_pixels": "sampling_growth", "min_step": "sampling_min_step", "max_step_cells": "sampling_max_step",
-             "lod_pixels": "sampling_lod_pixels", "reach": "max_distance"}
+CORE_KEYS = {**{p.sampling_option: p.key.lower() for p in limits.PARAMETERS.values() if p.sampling_option},
+             "reach": "max_distance"}
 SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_step_cells", "lod", "lod_pixels", "refine_peaks",
                  "early_exit", "column_order", "lod_relief")
 # The sampling options the render takes itself, not the core: lod_relief, whether lod_pixels is lowered
@@ -187,6 +187,7 @@ class RenderResult:
     warnings: list = field(default_factory=list)  # 'KEY: what happened; what to do', e.g. a mostly empty view
     read_levels: list = field(default_factory=list)  # levels.LevelWindow of each level read apart; [] for one window
     relief_note: str = ""  # how the DEM's relief below the levels' cells changed the read (as in DEM_READ), or ""
+    relief_kept: bool = False  # ... lod_pixels stayed for want of memory: the note is a warning too
 
 
 def _available_memory() -> float | None:
@@ -902,17 +903,13 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, hel
     would not fit in the memory free once the `held` cells read are let go, lod_pixels stays
     (relief_kept) and DEM_READ and a warning say what the relief costs."""
     options = geometry.options
-    lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, options.lod_pixels)
-    if lod >= levels.RELIEF_LOWER * options.lod_pixels:
-        return None
     asked = options.lod_pixels
-    floor = lod <= levels.RELIEF_FLOOR * asked * (1.0 + 1e-9)
-    lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
     least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum  # what Processing takes, unless asked for less
-    if lod < min(asked, least):
-        lod, floor = min(asked, least), True
+    lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, asked, least)
     if lod >= levels.RELIEF_LOWER * asked:
         return None
+    floor = lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9)
+    lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
     lowered = replace(geometry, lod_levels=count, relief_note=(
@@ -1132,7 +1129,7 @@ def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, w
     info, plan, window = request.info, geometry.level_plan, geometry.window
     return RenderResult(
         warnings=warnings, read_levels=list(plan.levels) if plan else [], relief_note=geometry.relief_note,
-        view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
+        relief_kept=geometry.relief_kept, view=raw["view"], distance=raw["distance"], classes=raw["classes"], mask=raw["mask"], skyline=raw["skyline"],
         camera=request.camera, palette=request.table, breaks=request.breaks,
         labels=palette.class_labels(request.breaks, request.max_distance),
         max_distance=request.max_distance, reach=geometry.reach, metadata=metadata, inputs=inputs, window=window,

@@ -287,7 +287,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
         if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
             row["note"] = result.relief_note
-            row["note_is_warning"] = any(result.relief_note in warning for warning in result.warnings)
+            row["note_is_warning"] = result.relief_kept
         if mapped:
             cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
             area = _cell_area(raster_io.describe(str(dem)).geotransform, result)

@@ -872,8 +872,13 @@ def window_reliefs(grid: np.ndarray, count: int) -> list:
                     level = half
                 t, m = level_relief(level, strips=1)
                 total, n = total + t, n + m
-        out.append(math.sqrt(total / n) if n else 0.0)
+        out.append(_rms(total, n))
     return out
+
+
+def _rms(total: float, count: int) -> float:
+    """The root mean square of `count` values whose squares sum to `total` (level_relief); 0 of none."""
+    return math.sqrt(total / count) if count else 0.0
 
 
 def plan_reliefs(plan: LevelPlan, grids: list) -> list:
@@ -882,15 +887,15 @@ def plan_reliefs(plan: LevelPlan, grids: list) -> list:
     out = []
     for level, grid in zip(plan.levels[:-1], grids[:-1]):
         total, n = (0.0, 0) if level.off_dem else level_relief(grid)
-        out.append(math.sqrt(total / n) if n else 0.0)
+        out.append(_rms(total, n))
     return out
 
 
-def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float) -> tuple:
+def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float, least: float = 0.0) -> tuple:
     """(lod_pixels, bias): the lod_pixels at which every level k >= 1 serves only from where its relief
     R_k spans at most RELIEF_PIXELS footprints of a pixel, `lod_pixels` unless lower, but no lower than
-    RELIEF_FLOOR times it; and the far skyline's lowering at `lod_pixels` that this avoids (the most
-    R_k lod_pixels / its cell, pixels).
+    RELIEF_FLOOR times it, nor than `least` (unless `lod_pixels` is); and the far skyline's lowering at
+    `lod_pixels` that this avoids (the most R_k lod_pixels / its cell, pixels).
     R_k = sqrt(e_1^2 + ... + e_k^2), e_j = reliefs[j - 1], the relief of level j - 1 about level j
     (window_reliefs, plan_reliefs): the heights about level k's surface hold that of every finer level."""
     lod, bias, squares = lod_pixels, 0.0, 0.0
@@ -901,7 +906,13 @@ def relief_lod_pixels(reliefs: list, cell_size: float, lod_pixels: float) -> tup
             relief = math.sqrt(squares)
             lod = min(lod, RELIEF_PIXELS * cell / relief)
             bias = max(bias, relief * lod_pixels / cell)
-    return max(lod, RELIEF_FLOOR * lod_pixels), bias
+    return max(lod, relief_floor(lod_pixels, least)), bias
+
+
+def relief_floor(lod_pixels: float, least: float = 0.0) -> float:
+    """The least relief_lod_pixels lowers `lod_pixels` to: RELIEF_FLOOR times it, and `least` at least
+    (unless `lod_pixels` itself is less)."""
+    return max(RELIEF_FLOOR * lod_pixels, min(lod_pixels, least))
 
 
 def _halve(grid: np.ndarray, out: np.ndarray) -> None:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits
 from .camera_metadata import RenderCamera
 
 UNCHANGED, NEARER, FARTHER, SKY_HIDDEN, SKY_OPENED = 0, 1, 2, 3, 4
@@ -148,10 +149,9 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
     return [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
 
 
-# The Processing parameters of the sampling options a render records (its SAMPLING metadata); the others
-# are the Python API's (sampling={...}).
-SAMPLING_PARAMETERS = {"growth_pixels": "SAMPLING_GROWTH", "min_step": "SAMPLING_MIN_STEP",
-                       "max_step_cells": "SAMPLING_MAX_STEP", "lod_pixels": "SAMPLING_LOD_PIXELS"}
+# The Processing parameters of the sampling options a render records (its SAMPLING metadata), from the
+# parameter table; the others are the Python API's (sampling={...}).
+SAMPLING_PARAMETERS = {p.sampling_option: p.key for p in limits.PARAMETERS.values() if p.sampling_option}
 
 
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:

@@ -388,7 +388,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
             f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
             f"core {result.timings['core']:.2f} s."))
-        if result.relief_note and not any(result.relief_note in warning for warning in result.warnings):
+        if result.relief_note and not result.relief_kept:  # a kept lowering is among the warnings above
             feedback.pushInfo(self.tr(result.relief_note[0].upper() + result.relief_note[1:] + "."))
         answer = {OUTPUT_KEYS[name]: path for name, path in written.items() if name in OUTPUT_KEYS}
         if "horizon" in written:
