@@ -17,19 +17,25 @@ const std::vector<float> cells{1.0f, 2.0f, 3.0f,
                                4.0f, 5.0f, 6.0f,
                                7.0f, 8.0f, 9.0f};
 
+// The one node of the first two tests, from 3 x 3 `values`: over rows 0 and 1 (lengths 1 and 0.5) and
+// columns 1 and 2 (lengths 0.25 and 1).
+float one_node(const std::vector<float>& values) {
+    const std::vector<std::int64_t> row_index{0, 1}, col_index{1, 2};
+    const std::vector<float> row_length{1.0f, 0.5f}, col_length{0.25f, 1.0f};
+    const AxisTaps rows{row_index.data(), row_length.data(), 1, 2};
+    const AxisTaps columns{col_index.data(), col_length.data(), 1, 2};
+    float out = 0.0f;
+    resample_by_area(values.data(), 3, 3, rows, columns, &out, 1);
+    return out;
+}
+
 }  // namespace
 
 // One node over rows 0 and 1 (lengths 1 and 0.5) and columns 1 and 2 (lengths 0.25 and 1):
 //   num(row 0) = 2 * 0.25 + 3 * 1 = 3.5,  num(row 1) = 5 * 0.25 + 6 * 1 = 7.25,  den = 1.25 each,
 //   node = (3.5 * 1 + 7.25 * 0.5) / (1.25 * 1 + 1.25 * 0.5) = 7.125 / 1.875 = 3.8.
 TEST(resample_one_node_by_area) {
-    const std::vector<std::int64_t> row_index{0, 1}, col_index{1, 2};
-    const std::vector<float> row_length{1.0f, 0.5f}, col_length{0.25f, 1.0f};
-    const AxisTaps rows{row_index.data(), row_length.data(), 1, 2};
-    const AxisTaps columns{col_index.data(), col_length.data(), 1, 2};
-    float out = 0.0f;
-    resample_by_area(cells.data(), 3, 3, rows, columns, &out, 1);
-    CHECK_NEAR(out, 3.8, 1e-6);
+    CHECK_NEAR(one_node(cells), 3.8, 1e-6);
 }
 
 // Cell 6 nodata: row 1's num = 5 * 0.25 = 1.25 over den 0.25, so
@@ -37,16 +43,8 @@ TEST(resample_one_node_by_area) {
 TEST(resample_leaves_nodata_out) {
     std::vector<float> holed = cells;
     holed[5] = NAN;
-    const std::vector<std::int64_t> row_index{0, 1}, col_index{1, 2};
-    const std::vector<float> row_length{1.0f, 0.5f}, col_length{0.25f, 1.0f};
-    const AxisTaps rows{row_index.data(), row_length.data(), 1, 2};
-    const AxisTaps columns{col_index.data(), col_length.data(), 1, 2};
-    float out = 0.0f;
-    resample_by_area(holed.data(), 3, 3, rows, columns, &out, 1);
-    CHECK_NEAR(out, 3.0, 1e-6);
-    std::vector<float> empty(9, NAN);
-    resample_by_area(empty.data(), 3, 3, rows, columns, &out, 1);
-    CHECK(std::isnan(out));
+    CHECK_NEAR(one_node(holed), 3.0, 1e-6);
+    CHECK(std::isnan(one_node(std::vector<float>(9, NAN))));
 }
 
 // Two by two nodes, each over a 2 x 2 block with its own lengths, into a wider output (stride 3); the

@@ -15,6 +15,7 @@ from pyproj import Transformer
 from perspective_relief import raster_io
 from perspective_relief.camera_metadata import RenderCamera
 from tests.overlay import scene
+from tests.qgis.feedback import recording_feedback
 from tests.rasters import write_geotiff
 
 MAST = (scene.OBSERVER[0] + 100.0, scene.OBSERVER[1] + 4000.0)
@@ -69,18 +70,9 @@ def rows(layer):
 
 
 def failure_text(algorithm, parameters):
-    from qgis.core import QgsProcessingException, QgsProcessingFeedback
+    from qgis.core import QgsProcessingException
 
-    class Recording(QgsProcessingFeedback):
-        def __init__(self):
-            super().__init__()
-            self.errors = []
-
-        def reportError(self, error, fatalError=False):  # noqa: N802 - QGIS's name
-            self.errors.append(error)
-            super().reportError(error, fatalError)
-
-    feedback = Recording()
+    feedback = recording_feedback()
     with pytest.raises(QgsProcessingException) as caught:
         run(algorithm, parameters, feedback)
     return "\n".join([str(caught.value), *feedback.errors])
@@ -304,22 +296,6 @@ def test_compare_a_mound(qgis_app, rendered, tmp_path):
         assert label in qml
 
 
-def warned_feedback():
-    """A QgsProcessingFeedback that keeps the warnings pushed to it."""
-    from qgis.core import QgsProcessingFeedback
-
-    class Recording(QgsProcessingFeedback):
-        def __init__(self):
-            super().__init__()
-            self.warnings = []
-
-        def pushWarning(self, warning):  # noqa: N802 - QGIS's name
-            self.warnings.append(warning)
-            super().pushWarning(warning)
-
-    return Recording()
-
-
 def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, rendered, tmp_path):
     """The proposed view rendered with lod_pixels 0.5: compare still compares, and warns, naming the option
     and both values; two renders sampled alike get no warning."""
@@ -330,7 +306,7 @@ def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, ren
                        max_distance=6000.0, outputs=("view", "distance"), sampling={"lod_pixels": 0.5})
     sampled = str(tmp_path / "mound_lod.tif")
     pr.save(result, distance=sampled)
-    feedback = warned_feedback()
+    feedback = recording_feedback()
     results = run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": sampled,
                                           "OUTPUT_CHANGE": str(tmp_path / "change.tif")}, feedback)
     assert results["CHANGED_PIXELS"] > 0
@@ -341,7 +317,7 @@ def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, ren
         "as the other was read (a render lowers it where its DEM's relief calls for it; see that its DEM_READ does "
         "not lower it again)"), \
         feedback.warnings
-    feedback = warned_feedback()
+    feedback = recording_feedback()
     run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),
                                 "OUTPUT_CHANGE": str(tmp_path / "alike.tif")}, feedback)
     assert feedback.warnings == []

@@ -8,6 +8,7 @@ import numpy as np
 from osgeo import gdal, ogr, osr
 
 from tests.qgis import terrain
+from tests.qgis.feedback import recording_feedback
 from tests.qgis_env import run_qgis_process
 
 W, S, C, N = terrain.WEST, terrain.SOUTH, terrain.CELL, terrain.SIZE
@@ -158,29 +159,19 @@ def test_render_many_logs_each_view_whose_levels_the_relief_moved(qgis_app, tmp_
     view's render lowers lod_pixels for the relief below the levels' cells, and the log says so per view,
     in the words of the view's DEM_READ."""
     import processing
-    from qgis.core import QgsProcessingFeedback
 
     from tests.core.test_relief import _dem
-
-    class Logged(QgsProcessingFeedback):
-        def __init__(self):
-            super().__init__()
-            self.lines = []
-
-        def pushInfo(self, info):  # noqa: N802 - QGIS's name
-            self.lines.append(info)
-            super().pushInfo(info)
 
     dem = _dem(tmp_path / "rough.tif", 4.0)
     points = [("a", (300800.0, 3885000.0), 300.0, 40.0, None), ("b", (301500.0, 3886000.0), 300.0, 60.0, None)]
     layer = point_layer(tmp_path / "points.gpkg", points)
     folder = tmp_path / "views"
-    feedback = Logged()
+    feedback = recording_feedback()
     processing.run("perspective:render_many", {
         "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye", "AZIMUTH_FIELD": "bearing",
         "OUTPUT_FOLDER": str(folder), "IMAGE_WIDTH": 300, "MAX_DISTANCE": 15000.0}, feedback=feedback)
     for name, *_ in points:
-        logged = [line for line in feedback.lines if line.startswith(f"View {name}: the far terrain read at finer")]
-        assert len(logged) == 1, feedback.lines
+        logged = [line for line in feedback.infos if line.startswith(f"View {name}: the far terrain read at finer")]
+        assert len(logged) == 1, feedback.infos
         assert logged[0][len(f"View {name}: "):-1] in gdal.Open(str(folder / f"{name}_view.tif")).GetMetadataItem(
             "DEM_READ")

@@ -25,6 +25,7 @@ from pyproj import Geod, Transformer
 from perspective_relief import palette
 from perspective_relief.sample_data import OBSERVER_LONLAT, TARGET_LONLAT
 from tests.qgis import terrain
+from tests.qgis.feedback import recording_feedback
 from tests.qgis_env import REPO
 from tests.rasters import write_geotiff
 
@@ -90,19 +91,8 @@ def sha256(path):
 
 
 def make_feedback():
-    """A QgsProcessingFeedback that keeps the errors reported to it."""
-    from qgis.core import QgsProcessingFeedback
-
-    class Recording(QgsProcessingFeedback):
-        def __init__(self):
-            super().__init__()
-            self.errors = []
-
-        def reportError(self, error, fatalError=False):  # noqa: N802 - QGIS's name
-            self.errors.append(error)
-            super().reportError(error, fatalError)
-
-    return Recording()
+    """A QgsProcessingFeedback that keeps the errors reported to it (and the info lines and warnings)."""
+    return recording_feedback()
 
 
 def failure_text(parameters):
@@ -758,27 +748,16 @@ def test_sampling_lod_pixels_reads_coarser_levels_sooner_as_the_apis_lod_pixels(
 def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
     """Hills with 4 m of noise on every cell, at SAMPLING_LOD_PIXELS 3: the render lowers lod_pixels for the
     relief below the levels' cells, logs why, and the file's DEM_READ says the same."""
-    from qgis.core import QgsProcessingFeedback
-
     from tests.core.test_relief import _dem
-
-    class Logged(QgsProcessingFeedback):
-        def __init__(self):
-            super().__init__()
-            self.lines = []
-
-        def pushInfo(self, info):  # noqa: N802 - QGIS's name
-            self.lines.append(info)
-            super().pushInfo(info)
 
     dem = _dem(tmp_path / "rough.tif", 4.0)
     view = str(tmp_path / "view.tif")
-    feedback = Logged()
+    feedback = recording_feedback()
     run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0}, feedback)
-    logged = [line for line in feedback.lines if line.startswith("The far terrain read at finer levels of detail "
+    logged = [line for line in feedback.infos if line.startswith("The far terrain read at finer levels of detail "
                                                                  "than asked, SAMPLING_LOD_PIXELS (lod_pixels) 0.75 "
                                                                  "instead of 3, the lowest it goes")]
-    assert len(logged) == 1 and "would have lowered the far skyline by about" in logged[0], feedback.lines
+    assert len(logged) == 1 and "would have lowered the far skyline by about" in logged[0], feedback.infos
     assert logged[0][0].lower() + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
 
 
