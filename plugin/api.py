@@ -879,44 +879,93 @@ class _Terrain:
 def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
     """(geometry, terrain): the DEM's heights the view reads (_read_heights), and the geometry they were
     read by. Where the DEM's relief finer than the cells of the levels of detail would lower the far
-    skyline (levels.relief_lod_pixels, measured on the heights read), lod_pixels is lowered so that the
-    levels serve farther out (_lowered): the core builds its levels from the one window read, and levels
-    read apart are planned and read again. (Reading level 0 first to measure its relief, then the others,
-    took 4 to 14 % longer on the fine DEMs of the benchmark, which are not read again.)"""
-    terrain = _read_heights(request, geometry, outputs)
-    plan = geometry.level_plan
+    skyline (levels.relief_lod_pixels), lod_pixels is lowered so that the levels serve farther out
+    (_lowered): levels read apart are planned lowered from the start where a few blocks of the DEM call
+    for it (levels.sampled_reliefs), and planned and read again where the relief measured on the levels
+    read calls for lowering them further; from one window read, the core builds its levels farther out.
+    (Reading level 0 first to measure its relief, then the others, took 4 to 14 % longer on the fine
+    DEMs of the benchmark, which are not lowered.)"""
+    asked = geometry.options.lod_pixels
     if geometry.lod_levels < 2 or not request.sampling.get("lod_relief", True):
-        return geometry, terrain
+        return geometry, _read_heights(request, geometry, outputs)
+    sampled, known = [], ()  # and the DEM's cells the samples read, which the levels' read takes as read
+    if geometry.level_plan is not None:
+        sampled, known = _sampled_reliefs(request, geometry, asked)
+        sampled = sampled[:geometry.lod_levels - 1]  # the levels there are (1 on)
+        planned = _lowered(request, geometry, outputs, sampled, asked) if sampled else None
+        if planned is not None and not planned.relief_kept:  # kept: decided once the levels are read
+            geometry = planned
+    terrain = _read_heights(request, geometry, outputs, known)
+    plan = geometry.level_plan
     reliefs = (levels.window_reliefs(terrain.heights, geometry.lod_levels) if plan is None
                else levels.plan_reliefs(plan, terrain.heights))
-    lowered = _lowered(request, geometry, outputs, reliefs, held=plan.cells if plan is not None else 0)
-    if lowered is None or lowered.relief_kept or plan is None:
+    # Lowered from the samples, the view may read fewer levels than at the value asked (one window of one
+    # level, even): the samples stand for those it does not read.
+    reliefs = list(reliefs) + list(sampled[len(reliefs):])
+    lowered = _lowered(request, geometry, outputs, reliefs, asked, held=plan.cells if plan is not None else 0)
+    if lowered is None or lowered.relief_kept or plan is None or lowered.level_plan is plan:
         return lowered or geometry, terrain
     terrain = None  # the levels read are let go before they are read again
-    return lowered, _read_heights(request, lowered, outputs)
+    return lowered, _read_heights(request, lowered, outputs, known)
 
 
-def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, held: int = 0):
-    """The geometry with lod_pixels lowered (the options changed in place) where `reliefs`, those below
-    the cells of levels 1 on (levels.window_reliefs, plan_reliefs), call for it by more than
-    levels.RELIEF_LOWER, its levels read apart planned again; else None. When what is planned again
-    would not fit in the memory free once the `held` cells read are let go, lod_pixels stays
-    (relief_kept) and DEM_READ and a warning say what the relief costs."""
+def _sampled_reliefs(request: _Request, geometry: _Geometry, asked: float) -> tuple:
+    """(reliefs, cells): the relief below the cells of the first levels, from a few blocks of the DEM where
+    level 1 starts at lod_pixels `asked` (within the reach), and the cells read (levels.sampled_reliefs)."""
+    camera = request.camera
+    start = levels.level_start(1, geometry.options.cell_size, camera.pixel_mm / camera.focal_length, asked)
+    try:
+        return levels.sampled_reliefs(request.info.path, request.dem_band, request.info, request.frame,
+                                      camera.azimuth, 0.5 * camera.horizontal_fov, min(start, geometry.reach),
+                                      factor=request.unit_factor)
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
+
+
+def _relief_note(lod: float, asked: float, floor: bool, bias: float, sampled: bool = False) -> str:
+    """What DEM_READ says of lod_pixels lowered from `asked` to `lod` (`floor`: as far as it goes; `bias`:
+    the far skyline's lowering at `asked`, px, by the relief of the levels read, or with `sampled`, of
+    the samples, which called for the lowering when the levels read do not)."""
+    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
+    lowered = (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
+               f"instead of {asked:g}{f', the lowest it goes (a quarter of the value asked, {least:g} at least)' if floor else ''}")
+    if sampled:
+        return (f"{lowered}: the relief of the blocks of the DEM sampled where level 1 starts called for it, though "
+                f"over the levels read, at {asked:g}, the relief finer than their cells would have lowered the far "
+                f"skyline by about {bias:.2f} px only")
+    return (f"{lowered}: at {asked:g} the DEM's relief finer than the levels' cells would have lowered the far skyline "
+            f"by about {bias:.2f} px")
+
+
+def _at_floor(lod: float, asked: float, least: float) -> bool:
+    """Whether `lod`, a lowering of `asked` as SAMPLING gives it (two figures), is the lowest it goes."""
+    return lod <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)
+
+
+def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, asked: float, held: int = 0):
+    """The geometry with lod_pixels lowered from `asked`, the value the render was asked for (the options
+    changed in place), where `reliefs`, those below the cells of levels 1 on (levels.window_reliefs,
+    plan_reliefs, sampled_reliefs), call for it by more than levels.RELIEF_LOWER
+    of the value the geometry reads at, its levels read apart planned again; the geometry as it is, its
+    note saying what `reliefs` give, where it reads at a value the samples lowered already that they do
+    not call to lower further (a second read at the value asked would cost more than the samples
+    saved); else None. When what is planned again would not fit in the memory free once the `held`
+    cells read are let go, lod_pixels stays (relief_kept) and DEM_READ and a warning say what the
+    relief costs."""
     options = geometry.options
-    asked = options.lod_pixels
+    current = options.lod_pixels
     least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum  # what Processing takes, unless asked for less
     lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, asked, least)
-    if lod >= levels.RELIEF_LOWER * asked:
-        return None
+    if lod >= levels.RELIEF_LOWER * current:
+        if current >= asked:
+            return None
+        return replace(geometry, relief_note=_relief_note(current, asked, _at_floor(current, asked, least), bias,
+                                                          sampled=lod >= levels.RELIEF_LOWER * asked))
     floor = lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9)
     lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
-    lowered = replace(geometry, lod_levels=count, relief_note=(
-        f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
-        f"instead of {asked:g}{f', the lowest it goes (a quarter of the value asked, {least:g} at least)' if floor else ''}: at "
-        f"{asked:g} the DEM's relief finer than the levels' cells would have lowered the far skyline by about "
-        f"{bias:.2f} px"))
+    lowered = replace(geometry, lod_levels=count, relief_note=_relief_note(lod, asked, floor, bias))
     if geometry.level_plan is None:
         return lowered
     level_plan, reason = _level_plan(request.info, request.dem_band, request.frame, request.camera, geometry.reach,
@@ -925,7 +974,13 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, hel
     try:
         _check_read_memory(request, lowered, outputs, freed=held)
     except ParameterError:
-        options.lod_pixels = asked
+        options.lod_pixels = current
+        if current < asked:  # lowered already, from the samples: no further
+            left = levels.relief_lod_pixels(reliefs, options.cell_size, current, least)[1]
+            return replace(geometry, relief_kept=True, relief_note=(
+                f"{_relief_note(current, asked, _at_floor(current, asked, least), bias)}; at {current:g} it still "
+                f"lowers it by about {left:.2f} px, and reading the far terrain at {lod:g} would need more memory "
+                "than is free"))
         return replace(geometry, relief_kept=True, relief_note=(
             f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the cells of the levels of "
             f"detail lowers the far skyline by about {bias:.2f} px, and reading the far terrain at finer levels "
@@ -945,9 +1000,10 @@ def _check_read_memory(request: _Request, geometry: _Geometry, outputs, freed: i
         _check_window_memory(plan.frame, request.info, outputs, image, cells=plan.cells, freed=freed)
 
 
-def _read_heights(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
+def _read_heights(request: _Request, geometry: _Geometry, outputs, known=()) -> _Terrain:
     """The DEM's heights over the window (or the levels) the view reads, in metres, once the memory
-    they and the `outputs` computed need is known to be there, and the frame map over them."""
+    they and the `outputs` computed need is known to be there, and the frame map over them; levels read
+    apart take the cells `known` (levels.sampled_reliefs) as read already."""
     info, camera, plan = request.info, request.camera, geometry.level_plan
     _check_read_memory(request, geometry, outputs)
     try:
@@ -959,7 +1015,7 @@ def _read_heights(request: _Request, geometry: _Geometry, outputs) -> _Terrain:
                                     geometry.window, heights)
         else:
             heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor,
-                                         threads=request.threads)
+                                         threads=request.threads, known=known)
             frame_window = plan.frame
             top = levels.plan_top(plan, heights)
     except raster_io.RasterError as error:

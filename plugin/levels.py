@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -305,7 +306,7 @@ def window_top(info: raster_io.RasterInfo, frame, axis: float, half_angle: float
     return known_top(grid, None if outline is None else _grid_coordinates(outline, window, 1, node=0.5))
 
 
-def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, threads: int = 0) -> list:
+def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, threads: int = 0, known=()) -> list:
     """Every level of `plan` of band `band` of `path`, float32 with NaN for nodata, the band's scale
     and offset applied, then `factor`. Level k holds the means of its 2^k x 2^k blocks of DEM cells:
 
@@ -318,7 +319,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
       give the same level bit for bit however the file stores them (a VRT of tiles as its mosaic).
 
     The levels' pieces and the DEM edges' strips are read on `threads` threads (0: READ_THREADS, one
-    a core; _read_tasks).
+    a core; _read_tasks). `known`, (window, heights) pairs of full-resolution cells read already as
+    these are read (sampled_reliefs), windows of whole blocks, are level 0's there, not decoded again.
     """
     dataset = raster_io.open_raster(path)  # what the readers look at; _read_tasks opens its own to read
     if not 1 <= band <= dataset.RasterCount:
@@ -329,8 +331,10 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     nodata = raster_band.GetNoDataValue()
     width, height = dataset.RasterXSize, dataset.RasterYSize
     try:
-        readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height) for level in plan.levels]
-        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height)
+        readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height,
+                                known if level.level == 0 else ()) for level in plan.levels]
+        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height,
+                            _edge_file(path, band, dataset))
         grids = [reader.grid() for reader in readers]
         tasks = [task for reader, grid in zip(readers, grids) for task in reader.tasks(grid)] + edges.tasks()
         _read_tasks(path, band, tasks, threads)
@@ -422,8 +426,8 @@ class _LevelReader:
     in any dataset of it) is looked at for the overview and the blocks; each read is given the band
     it reads from (_read_tasks' threads have datasets of their own)."""
 
-    def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int):
-        self.level, self.width, self.height = level, width, height
+    def __init__(self, raster_band, level: LevelWindow, nodata, gain, offset, width: int, height: int, known=()):
+        self.level, self.width, self.height, self.known = level, width, height, known
         self._values = (nodata, gain, offset)
         self.overview = self.spans = None
         if level.off_dem:
@@ -447,7 +451,7 @@ class _LevelReader:
         if self.kind == "off":
             into.fill(-np.inf)
         elif self.kind == "averaged":
-            _averaged(raster_band, part, nodata, gain, offset, into, strip_cells)
+            _averaged(raster_band, part, nodata, gain, offset, into, strip_cells, self.known)
         else:
             overview = _overview(raster_band, self.level.level, self.width, self.height)
             own = overview.GetNoDataValue()
@@ -731,26 +735,59 @@ def _read_overview(overview, level: LevelWindow, nodata, gain, offset, out: np.n
                  nodata, gain, offset)
 
 
-def _read_pieces(raster_band, pieces, xoff: int, yoff: int, out: np.ndarray, nodata, gain, offset) -> None:
+def _read_pieces(raster_band, pieces, xoff: int, yoff: int, out: np.ndarray, nodata, gain, offset,
+                 known=()) -> None:
     """Each piece (column, columns, row, rows; _block_pieces) of `raster_band` read into its place in
-    `out`, whose first cell is (xoff, yoff), its decoded blocks dropped from GDAL's cache once read."""
+    `out`, whose first cell is (xoff, yoff), its decoded blocks dropped from GDAL's cache once read; the
+    cells of the `known` (window, values) pairs it holds copied, not read (_around_known)."""
     for column, width, row, count in pieces:
-        raster_io.read_converted(raster_band, (column, row, width, count),
-                                 out[row - yoff:row - yoff + count, column - xoff:column - xoff + width],
-                                 nodata, gain, offset)
+        for c, w, r, n, values in _around_known(column, width, row, count, known):
+            into = out[r - yoff:r - yoff + n, c - xoff:c - xoff + w]
+            if values is None:
+                raster_io.read_converted(raster_band, (c, r, w, n), into, nodata, gain, offset)
+            else:
+                into[...] = values
         raster_band.FlushCache()
 
 
-def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int) -> None:
+def _around_known(column: int, width: int, row: int, count: int, known) -> list:
+    """The window (column, width, row, count) as parts (column, columns, row, rows, values): where it
+    holds cells of the `known` (window, values) pairs (windows that do not overlap), those, with their
+    values, and the rest to read, values None, in bands of rows cut at the known windows' first and
+    last rows. Where the known windows and the window are of whole blocks, so is every part to read."""
+    hits = [(w, v) for w, v in known if w.xoff < column + width and column < w.xoff + w.xsize
+            and w.yoff < row + count and row < w.yoff + w.ysize]
+    if not hits:
+        return [(column, width, row, count, None)]
+    cuts = sorted({row, row + count} | {min(max(y, row), row + count) for w, _ in hits
+                                        for y in (w.yoff, w.yoff + w.ysize)})
+    parts = []
+    for top, bottom in zip(cuts, cuts[1:]):
+        x = column
+        for w, v in sorted((hit for hit in hits if hit[0].yoff <= top and bottom <= hit[0].yoff + hit[0].ysize),
+                           key=lambda hit: hit[0].xoff):
+            a, b = max(w.xoff, column), min(w.xoff + w.xsize, column + width)
+            if a > x:
+                parts.append((x, a - x, top, bottom - top, None))
+            parts.append((a, b - a, top, bottom - top, v[top - w.yoff:bottom - w.yoff, a - w.xoff:b - w.xoff]))
+            x = b
+        if x < column + width:
+            parts.append((x, column + width - x, top, bottom - top, None))
+    return parts
+
+
+def _averaged(raster_band, level: LevelWindow, nodata, gain, offset, out: np.ndarray, strip_cells: int,
+              known=()) -> None:
     """The level's part `level` averaged from the DEM's cells into `out` (level 0: the cells), a piece
     of whole blocks and whole nodes at a time (_block_pieces), each read into one buffer and halved
     through one buffer a level, the last halving into `out` (level 0: read straight into `out`): the
-    same arrays for every piece, so that a piece costs no fresh temporaries."""
+    same arrays for every piece, so that a piece costs no fresh temporaries. Level 0 copies the cells of
+    the `known` (window, values) pairs it holds instead of reading them (_read_pieces)."""
     size = 1 << level.level
     w = level.window
     pieces = _block_pieces(raster_band, w.xoff, w.yoff, w.xsize, w.ysize, size, strip_cells)
     if size == 1:
-        _read_pieces(raster_band, pieces, w.xoff, w.yoff, out, nodata, gain, offset)
+        _read_pieces(raster_band, pieces, w.xoff, w.yoff, out, nodata, gain, offset, known)
         return
     widest = max(width for _, width, _, _ in pieces)
     tallest = max(count for _, _, _, count in pieces)
@@ -819,9 +856,6 @@ def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
     h = RELIEF_STRIP_ROWS
     if rows < h or cols < 8:
         return 0.0, 0
-    y = np.arange(h) / 2.0 - 0.25
-    i = np.clip(np.floor(y).astype(np.int64), 0, h // 2 - 2)
-    ti = (y - i).astype(np.float32)[:, None]
     total, count = 0.0, 0
     for top in np.unique(np.linspace(0, rows - h, strips).astype(np.int64) // 2 * 2):
         read = np.flatnonzero(np.isfinite(grid[top:top + h]).any(axis=0))
@@ -831,19 +865,39 @@ def level_relief(grid: np.ndarray, strips: int = RELIEF_STRIPS) -> tuple:
         c1 = c0 + (int(read[-1]) + 1 - c0) // 2 * 2
         if c1 - c0 < 8:
             continue
-        strip = grid[top:top + h, c0:c1]
-        c = c1 - c0
-        x = np.arange(c) / 2.0 - 0.25
-        j = np.clip(np.floor(x).astype(np.int64), 0, c // 2 - 2)
-        tj = (x - j).astype(np.float32)
-        means = strip.reshape(h // 2, 2, c // 2, 2).mean(axis=(1, 3), dtype=np.float32)
-        with np.errstate(invalid="ignore"):
-            down = means[i] * (1.0 - ti) + means[i + 1] * ti
-            residual = (strip - (down[:, j] * (1.0 - tj) + down[:, j + 1] * tj))[2:-2, 2:-2]
-            residual = residual[np.isfinite(residual)].astype(np.float64)
-        total += float(np.dot(residual, residual))
-        count += residual.size
+        t, n = _residual_squares(grid[top:top + h, c0:c1])
+        total, count = total + t, count + n
     return total, count
+
+
+def _residual_squares(strip: np.ndarray) -> tuple:
+    """(sum of squares, count) of the finite residuals of `strip` (even rows and columns, 8 at least)
+    about the bilinear surface through the means of its 2 x 2 blocks, nodes next to its edge left out
+    (level_relief)."""
+    means = ((strip[0::2, 0::2] + strip[0::2, 1::2]) + (strip[1::2, 0::2] + strip[1::2, 1::2])) * np.float32(0.25)
+    with np.errstate(invalid="ignore"):
+        surface = _upsampled(_upsampled(means, 0), 1)[1:-1, 1:-1]  # nodes 2 to n - 3 both ways
+        residual = strip[2:-2, 2:-2] - surface
+        finite = np.isfinite(residual)
+        residual = residual.ravel() if finite.all() else residual[finite]
+    return float(np.einsum("i,i->", residual, residual, dtype=np.float64)), residual.size  # summed in float64
+
+
+def _upsampled(means: np.ndarray, axis: int) -> np.ndarray:
+    """The bilinear surface through `means` (n nodes along `axis`) at the 2n - 2 nodes 1 to 2n - 2 of the
+    grid they are the 2 x 2 means of: node i at i / 2 - 1/4 among them, so node 2m + 1 at 3/4 of mean m
+    and 1/4 of mean m + 1, node 2m + 2 the other way round (float32, as the means)."""
+    a = means[:-1] if axis == 0 else means[:, :-1]
+    b = means[1:] if axis == 0 else means[:, 1:]
+    shape = list(means.shape)
+    shape[axis] = 2 * shape[axis] - 2
+    out = np.empty(shape, dtype=np.float32)
+    odd, even = (out[0::2], out[1::2]) if axis == 0 else (out[:, 0::2], out[:, 1::2])
+    np.multiply(a, np.float32(0.75), out=odd)
+    odd += b * np.float32(0.25)
+    np.multiply(a, np.float32(0.25), out=even)
+    even += b * np.float32(0.75)
+    return out
 
 
 def window_reliefs(grid: np.ndarray, count: int) -> list:
@@ -874,6 +928,87 @@ def window_reliefs(grid: np.ndarray, count: int) -> list:
                 total, n = total + t, n + m
         out.append(_rms(total, n))
     return out
+
+
+# Before levels read apart are planned, the relief of levels 1 and 2 is estimated from a few blocks of
+# the DEM's cells where level 1 starts (sampled_reliefs), so that a rough DEM is planned at the lowered
+# lod_pixels from the start instead of read twice (0.70 times as long on the 5 m DEM with 6 m of
+# microrelief, paired). Only levels 1 and 2: the cells about their 2 x 2 and 4 x 4 means, the relief
+# below 10 to 20 m on a 5 m DEM, which is alike from place to place (on the benchmark's DEMs with
+# microrelief the samples gave it within 15 % of what the levels read give; on the smooth ones, where it
+# is a few tenths of a metre at most, 0.3 to 1.5 times; at coarser levels it is the shape of the
+# terrain, which the samples' place decides: 2 to 3 times what the levels read give). The relief
+# measured on the levels read (plan_reliefs) still decides whether they are read again.
+RELIEF_SAMPLES = 2                # windows sampled, two thirds of the wedge's half angle either side of its axis
+RELIEF_SAMPLE_LEVELS = 2          # levels whose relief the samples estimate
+RELIEF_SAMPLE_SIDE = 256          # cells a side of a window at least: the whole blocks that span that many
+RELIEF_SAMPLE_DECODED = 1 << 18   # DEM cells the windows decode in all, at most: two windows of up to 2^17 cells,
+                                  # one up to 2^18, none beyond (1024 x 1024 tiles; a striped DEM over 1024 wide)
+
+
+def relief_sample_windows(info: raster_io.RasterInfo, block: tuple, frame, axis: float, half_angle: float,
+                          distance: float) -> list:
+    """The windows of full-resolution cells sampled for the relief (sampled_reliefs), at `distance` from
+    the observer at RELIEF_SAMPLES azimuths across the middle two thirds of the wedge: each the whole
+    blocks of `block` (cols, rows) that span RELIEF_SAMPLE_SIDE cells a side (less at the DEM's edge),
+    on a grid of such windows from the DEM's first cell (so that two never overlap), as many as decode
+    at most RELIEF_SAMPLE_DECODED cells; those off the DEM left out."""
+    block_cols, block_rows = max(1, block[0]), max(1, block[1])
+    span_cols = -(-RELIEF_SAMPLE_SIDE // block_cols) * block_cols
+    span_rows = -(-RELIEF_SAMPLE_SIDE // block_rows) * block_rows
+    count = min(RELIEF_SAMPLES, RELIEF_SAMPLE_DECODED // (span_cols * span_rows))
+    if count < 1:
+        return []
+    azimuths = np.radians(axis + half_angle * (2.0 / 3.0) * (np.linspace(-1.0, 1.0, count) if count > 1 else np.zeros(1)))
+    px, py = raster_io.geo_to_pixel(info.geotransform, *frame.from_frame(distance * np.sin(azimuths),
+                                                                          distance * np.cos(azimuths)))
+    out = []
+    for x, y in zip(np.atleast_1d(px), np.atleast_1d(py)):
+        if not (np.isfinite(x) and np.isfinite(y) and 0.0 <= x < info.width and 0.0 <= y < info.height):
+            continue
+        col, row = int(x) // span_cols * span_cols, int(y) // span_rows * span_rows
+        window = raster_io.Window(col, row, min(span_cols, info.width - col), min(span_rows, info.height - row))
+        if window not in out:
+            out.append(window)
+    return out
+
+
+def sampled_reliefs(path: str, band: int, info: raster_io.RasterInfo, frame, axis: float, half_angle: float,
+                    distance: float, factor: float = 1.0) -> tuple:
+    """(reliefs, cells): the relief below the cells of levels 1 to RELIEF_SAMPLE_LEVELS (as plan_reliefs
+    gives it: the RMS, metres, of level k - 1 about level k's bilinear surface, level_relief), the least
+    that any of the full-resolution windows of band `band` of `path` at `distance` gives
+    (relief_sample_windows; a window holding no relief that counts is left out), each halved as the
+    core builds its levels, so that a cliff or a quarry in one of them does not make a smooth DEM read
+    as a rough one ([] where the DEM's blocks leave no window); and the windows' cells as read_levels
+    reads them, (window, heights) pairs, which its level 0 takes instead of decoding them again. Read
+    on one thread: two threads took longer for two blocks (3.3 ms against 2.4)."""
+    dataset = raster_io.open_raster(path)
+    raster_band = dataset.GetRasterBand(band)
+    gain = float(raster_band.GetScale() or 1.0) * factor
+    offset = float(raster_band.GetOffset() or 0.0) * factor
+    nodata = raster_band.GetNoDataValue()
+    windows = relief_sample_windows(info, raster_band.GetBlockSize(), frame, axis, half_angle, distance)
+    reliefs, cells = [], []
+    try:
+        for window in windows:
+            grid = np.empty((window.ysize, window.xsize), dtype=np.float32)
+            raster_io.read_converted(raster_band, (window.xoff, window.yoff, window.xsize, window.ysize), grid,
+                                     nodata, gain, offset)
+            raster_band.FlushCache()
+            cells.append((window, grid))
+            sample = []
+            for _ in range(RELIEF_SAMPLE_LEVELS):
+                grid = grid[:grid.shape[0] // 2 * 2, :grid.shape[1] // 2 * 2]
+                sample.append(level_relief(grid))
+                half = np.empty((grid.shape[0] // 2, grid.shape[1] // 2), dtype=np.float32)
+                _halve(grid, half)
+                grid = half
+            if all(count for _, count in sample):
+                reliefs.append([_rms(total, count) for total, count in sample])
+    except RuntimeError as error:
+        raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+    return [min(level) for level in zip(*reliefs)], cells
 
 
 def _rms(total: float, count: int) -> float:
@@ -961,14 +1096,72 @@ def _border_sides(level: LevelWindow, width: int, height: int) -> list:
     return sides
 
 
+# The DEM edges' nodata strips read (_EdgeNodata) are kept for the renders that follow on the same file:
+# a view reaching a DEM's edge reads full-resolution strips along it, whose whole blocks are decoded (13
+# of the 23 million cells the 50 km view of the benchmark's 1.9 m DEM decodes). Keyed by the file (its
+# real path, device, inode, size, modification and change times), the band and its nodata value
+# (_edge_file), for the drivers whose file holds its cells (EDGE_DRIVERS: a VRT's sources, say, may
+# change while it does not). A strip is a bool a cell, as deep as the coarsest level's block (16 to 128
+# cells), along the edge: up to a few MB. At most EDGE_BYTES are kept, the strips used last.
+EDGE_DRIVERS = ("GTiff", "HFA", "ENVI", "EHdr")
+EDGE_BYTES = 32 << 20
+EDGE_STRIPS = 4  # strips kept a file and edge: their extents along it differ from view to view
+_edge_strips: OrderedDict = OrderedDict()  # (file key, edge) -> [(lo, hi, start, end, bad), ...], last used last
+_edge_lock = threading.Lock()
+
+
+def _edge_file(path: str, band: int, dataset):
+    """The key _EdgeNodata keeps the strips of band `band` of the DEM at `path` (open as `dataset`) by,
+    or None (a driver not of EDGE_DRIVERS, or a file that cannot be looked at)."""
+    if dataset.GetDriver().ShortName not in EDGE_DRIVERS:
+        return None
+    try:
+        real = os.path.realpath(path)
+        stat = os.stat(real)
+    except OSError:
+        return None
+    nodata = dataset.GetRasterBand(band).GetNoDataValue()
+    return (real, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, band,
+            repr(nodata))  # repr: NaN is equal to itself as text
+
+
+def _kept_strip(file, key, lo: int, hi: int, start: int, end: int):
+    """(bad, lo, start) of a strip kept for `file` along edge `key` that holds [lo, hi) x [start, end), or None."""
+    if file is None:
+        return None
+    with _edge_lock:
+        for k_lo, k_hi, k_start, k_end, bad in _edge_strips.get((file, key), ()):
+            if k_lo <= lo and hi <= k_hi and k_start <= start and end <= k_end:
+                _edge_strips.move_to_end((file, key))
+                return bad, k_lo, k_start
+    return None
+
+
+def _keep_strip(file, key, lo: int, hi: int, start: int, end: int, bad: np.ndarray) -> None:
+    """Keep a strip read for `file` along edge `key`: the EDGE_STRIPS last a file and edge, EDGE_BYTES in
+    all, those used longest ago let go first."""
+    if file is None or bad.nbytes > EDGE_BYTES:
+        return
+    with _edge_lock:
+        strips = _edge_strips.setdefault((file, key), [])
+        strips.insert(0, (lo, hi, start, end, bad))
+        del strips[EDGE_STRIPS:]
+        _edge_strips.move_to_end((file, key))
+        held = sum(strip[4].nbytes for kept in _edge_strips.values() for strip in kept)
+        while held > EDGE_BYTES:
+            _, oldest = _edge_strips.popitem(last=False)
+            held -= sum(strip[4].nbytes for strip in oldest)
+
+
 class _EdgeNodata:
     """Which DEM cells along the DEM's edges are nodata, read at full resolution once for all the levels
     that need them: a strip along each edge, over the union of what the levels ask of it (the levels'
     windows overlap, and each read decodes whole blocks, so that reading them level by level would
-    decode the edge's blocks once a level)."""
+    decode the edge's blocks once a level); a strip kept from an earlier render of the same `file`
+    (_edge_file) that holds it is taken instead (_kept_strip)."""
 
-    def __init__(self, raster_band, nodata, plan_levels, width: int, height: int):
-        self._band, self._nodata = raster_band, nodata
+    def __init__(self, raster_band, nodata, plan_levels, width: int, height: int, file=None):
+        self._band, self._nodata, self._file = raster_band, nodata, file
         self._blocks = raster_band.GetBlockSize()  # asked here: the reading threads have bands of their own
         self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
         for level in plan_levels:
@@ -979,15 +1172,22 @@ class _EdgeNodata:
                 old = self._extent.get(key)
                 self._extent[key] = [lo, hi, start, start + count] if old is None else [
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
-        self._read = {}
+        self._read = {}  # key -> (bad, its first cell along the edge, across it)
+        for key, extent in self._extent.items():
+            kept = _kept_strip(file, key, *extent)
+            if kept is not None:
+                self._read[key] = kept
 
     def tasks(self) -> list:
-        """A read (_Task) of each strip along an edge that the levels need, kept for missing()."""
+        """A read (_Task) of each strip along an edge that the levels need and no earlier render kept."""
         return [_Task(lambda raster_band, cells, key=key: self._keep(key, raster_band, cells), self._decoded(key))
-                for key in self._extent]
+                for key in self._extent if key not in self._read]
 
     def _keep(self, key, raster_band, cells: int) -> None:
-        self._read[key] = self._strip(raster_band, key[0], *self._extent[key], strip_cells=cells)
+        bad = self._strip(raster_band, key[0], *self._extent[key], strip_cells=cells)
+        bad.flags.writeable = False  # kept for later renders (_keep_strip), which only read it
+        self._read[key] = bad, self._extent[key][0], self._extent[key][2]
+        _keep_strip(self._file, key, *self._extent[key], bad)
 
     def _depth(self, side: str, start: int, end: int) -> int:
         """Cells across the edge that a read of [start, end) across it decodes: whole blocks."""
@@ -1033,9 +1233,8 @@ class _EdgeNodata:
         as rows x columns of the DEM."""
         key = (side, first)
         if key not in self._read:
-            self._read[key] = self._strip(self._band, side, *self._extent[key])
-        e_lo, _, e_start, _ = self._extent[key]
-        bad = self._read[key]
+            self._keep(key, self._band, 0)
+        bad, e_lo, e_start = self._read[key]
         if side == "row":
             return bad[start - e_start:start - e_start + count, lo - e_lo:hi - e_lo]
         return bad[lo - e_lo:hi - e_lo, start - e_start:start - e_start + count]

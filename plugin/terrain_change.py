@@ -149,9 +149,10 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
     return [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
 
 
-# The Processing parameters of the sampling options a render records (its SAMPLING metadata), from the
-# parameter table; the others are the Python API's (sampling={...}).
-SAMPLING_PARAMETERS = {p.sampling_option: p.key for p in limits.PARAMETERS.values() if p.sampling_option}
+# The Processing parameters of the sampling options a render records (its SAMPLING metadata): the numbers'
+# from the parameter table, and the relief switch; the others are the Python API's (sampling={...}).
+SAMPLING_PARAMETERS = {**{p.sampling_option: p.key for p in limits.PARAMETERS.values() if p.sampling_option},
+                       "lod_relief": "SAMPLING_LOD_RELIEF"}  # a switch (perspective:render's), not a number
 
 
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:

@@ -117,6 +117,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     SAMPLING_MIN_STEP = "SAMPLING_MIN_STEP"
     SAMPLING_MAX_STEP = "SAMPLING_MAX_STEP"
     SAMPLING_LOD_PIXELS = "SAMPLING_LOD_PIXELS"
+    SAMPLING_LOD_RELIEF = "SAMPLING_LOD_RELIEF"
     OUTPUT_VIEW = "OUTPUT_VIEW"
     OUTPUT_DISTANCE = "OUTPUT_DISTANCE"
     OUTPUT_CLASSES = "OUTPUT_CLASSES"
@@ -171,7 +172,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "of detail's cell width in pixel footprints, 1; at 3 a DEM finer than the pixels renders about "
             "twice as fast, at a skyline error under a tenth of a pixel RMS where the DEM is smooth at the "
             "scale of its cells). A level's means lower the far peaks of relief finer than its cells, so the "
-            "render lowers that width where the relief it reads calls for it, and the log says so.\n\n"
+            "render lowers that width where the relief it reads calls for it, and the log says so (unless "
+            "'finer levels of detail where the DEM's relief calls for them' is unticked: faster on rough "
+            "terrain, whose far skyline then lies lower).\n\n"
             "Projection: planar (the paper's flat film) or cylindrical, a panorama whose columns are equal steps "
             "of azimuth, HORIZONTAL_FOV degrees across (default 90, up to 360).\n\n"
             "On the map (optional, computed only when asked for): the ground X, Y, Z seen at each pixel; the "
@@ -204,6 +207,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         for key in (self.LIGHT_AZIMUTH, self.LIGHT_ALTITUDE, self.SAMPLING_GROWTH, self.SAMPLING_MIN_STEP,
                     self.SAMPLING_MAX_STEP, self.SAMPLING_LOD_PIXELS):
             self._number(key)
+        relief = QgsProcessingParameterBoolean(
+            self.SAMPLING_LOD_RELIEF, self.tr("Sampling: finer levels of detail where the DEM's relief calls for them"),
+            True, optional=True)
+        relief.setFlags(relief.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(relief)
         for name, key in COLOR_KEYS.items():
             parameter = QgsProcessingParameterColor(
                 key, self.tr(f"Palette: {name.replace('_', ' ')}"), QColor(palette.DEFAULT_COLORS[name]),
@@ -298,6 +306,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                     "max_step_cells": self.SAMPLING_MAX_STEP, "lod_pixels": self.SAMPLING_LOD_PIXELS}
         job["sampling"] = {name: self.parameterAsDouble(parameters, key, context)
                            for name, key in sampling.items() if self._given(parameters, key)}
+        if self._given(parameters, self.SAMPLING_LOD_RELIEF):
+            job["sampling"]["lod_relief"] = self.parameterAsBoolean(parameters, self.SAMPLING_LOD_RELIEF, context)
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
                          for name, key in COLOR_KEYS.items() if self._given(parameters, key)}
         wanted = {name: self.parameterAsOutputLayer(parameters, key, context) for name, key in OUTPUT_KEYS.items()}

@@ -185,7 +185,9 @@ def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_til
 def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems, tmp_path):
     """A VRT repeating one tile 60 x 60 times, with overviews (the VRT's own, made of the tile's):
     48000 x 48000 cells at 2 m, 9 GB as float32, rendered over 40 km with the address space
-    limited to 2 GiB."""
+    limited to 2 GiB. The tiles' seams (steps of up to a few hundred metres) are relief below the
+    levels' cells, so lod_pixels is lowered: to the floor, a quarter (three levels), where the memory
+    free lets it, else as far as it does, and a warning says what the relief still costs."""
     tile = str(tmp_path / "tile_2m.tif")
     dataset = gdal.Open(fine_dems["plain"])
     middle = (dataset.RasterXSize // 2 - 400, dataset.RasterYSize // 2 - 400)
@@ -219,14 +221,20 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
         result = api.render({str(vrt)!r}, {centre!r}, azimuth=45.0, max_distance=40000.0, image_width=1200,
                             observer_height=20.0)
         print(json.dumps({{"levels": [level.level for level in result.read_levels], "cells": result.cells_read,
-                          "ground": float((result.classes > 0).mean()),
+                          "ground": float((result.classes > 0).mean()), "note": result.relief_note,
+                          "kept": result.relief_kept,
                           "rss": next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
                                       if line.startswith("VmHWM:"))}}))
     """)
     done = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     facts = json.loads(done.stdout.strip().splitlines()[-1])
-    assert len(facts["levels"]) >= 4
+    assert len(facts["levels"]) >= 3, facts
+    assert "SAMPLING_LOD_PIXELS (lod_pixels) 0." in facts["note"], facts
+    if facts["kept"]:
+        assert facts["note"].endswith("would need more memory than is free"), facts
+    else:
+        assert "(lod_pixels) 0.25 instead of 1, the lowest it goes" in facts["note"], facts
     assert facts["ground"] > 0.1
     assert facts["rss"] < 2 << 30
     assert facts["cells"] < 0.05 * (size * size)

@@ -1,7 +1,10 @@
 """The relief below the levels' cells (levels.level_relief, window_reliefs, plan_reliefs,
 relief_lod_pixels): a level's node is the mean of its block, which lies below the block's peaks, so
 where the DEM holds relief finer than a level's cells the render lowers lod_pixels, reading that level
-farther out, and DEM_READ says so; a smooth DEM renders as it would without the rule, bit for bit."""
+farther out, and DEM_READ says so; a smooth DEM renders as it would without the rule, bit for bit. The
+relief sampled before levels read apart are planned (relief_sample_windows, sampled_reliefs) plans a
+rough DEM lowered from the start; the relief measured on the levels read has them read again where the
+samples missed it."""
 import math
 
 import numpy as np
@@ -105,10 +108,11 @@ def test_a_smooth_dem_renders_as_without_the_rule_bit_for_bit(tmp_path):
     assert result.skyline.tobytes() == unruled.skyline.tobytes()
 
 
-def test_levels_read_apart_are_planned_and_read_again_farther_out(tmp_path):
+def test_levels_read_apart_are_planned_farther_out(tmp_path):
     """Hills with 2 m of noise on every cell: lod_pixels is lowered (to about 0.56) but two levels still
-    serve, so the levels are planned again, level 1 from farther out, and read again; the skyline lies
-    nearer that of the full-resolution render than without the rule, and within 0.1 px of it on average."""
+    serve, so the levels are planned with level 1 from farther out (planned so from the samples, and read
+    once: test_a_rough_dem_is_planned_lowered_from_its_samples_and_read_once); the skyline lies nearer
+    that of the full-resolution render than without the rule, and within 0.1 px of it on average."""
     dem = _dem(tmp_path / "rough.tif", 2.0)
     result = api.render(dem, **VIEW)
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
@@ -148,3 +152,196 @@ def test_lod_pixels_is_lowered_no_lower_than_processing_takes(tmp_path):
             "asked, 0.1 at least)") in result.relief_note
     assert "lod_pixels=0.1" in result.metadata["SAMPLING"].split(", ")
     assert "lod_relief=True" in result.metadata["SAMPLING"].split(", ")
+
+
+# The relief sampled before the levels are planned (levels.relief_sample_windows, sampled_reliefs), and the
+# sampled cells taken by level 0 instead of read again (levels._around_known, read_levels' known).
+
+HALF_FOV = math.degrees(math.atan(18.0 / 34.0))  # half the field of view of the default camera (34 mm, 36 mm film)
+
+
+def _info(width, height):
+    from perspective_relief import raster_io
+
+    return raster_io.RasterInfo(path="", width=width, height=height, band_count=1, geotransform=GEOTRANSFORM,
+                                crs_wkt="", nodata=None, data_type="Float32")
+
+
+def _frame():
+    from perspective_relief import frames
+
+    return frames.observer_frame("EPSG:32635", *VIEW["observer"])
+
+
+def test_sample_windows_are_whole_blocks_on_a_grid_of_their_own_within_the_decode_budget():
+    """From the observer (col 160, row 3000 of 5 m cells) at 4 km toward azimuth 40, two windows two thirds of
+    the half angle either side: whole 256 x 256 blocks; one 512 x 512 block where the blocks are that
+    large (the budget, 2^18 cells, holds one); none where a block is a strip across a DEM wider than the
+    budget allows."""
+    info, frame = _info(3071, 3069), _frame()
+    windows = levels.relief_sample_windows(info, (256, 256), frame, 40.0, 30.0, 4000.0)
+    assert len(windows) == levels.RELIEF_SAMPLES == 2
+    for window, azimuth in zip(windows, (40.0 - 20.0, 40.0 + 20.0)):
+        assert window.xoff % 256 == 0 and window.yoff % 256 == 0 and window.xsize == window.ysize == 256
+        col = 160 + 4000.0 * math.sin(math.radians(azimuth)) / 5.0
+        row = 3000 - 4000.0 * math.cos(math.radians(azimuth)) / 5.0
+        assert window.xoff <= col < window.xoff + 256 and window.yoff <= row < window.yoff + 256
+    (large,) = levels.relief_sample_windows(info, (512, 512), frame, 40.0, 30.0, 4000.0)
+    assert large.xoff % 512 == 0 and large.yoff % 512 == 0 and large.xsize == large.ysize == 512
+    assert levels.relief_sample_windows(info, (3071, 1), frame, 40.0, 30.0, 4000.0) == []
+    assert levels.relief_sample_windows(info, (256, 256), frame, 220.0, 30.0, 4000.0) == []  # off the DEM
+
+
+def test_sampled_relief_is_the_least_of_the_windows(tmp_path):
+    """A checkerboard of +-2.5 m on a plane gives 2.5 m below level 1's cells and none below level 2's;
+    where one window is the checkerboard and the other the plane, the least, none."""
+    y, x = np.mgrid[0:3069, 0:3071]
+    plane = 500.0 + 0.07 * x - 0.03 * y
+    board = plane + 2.5 * np.where((x + y) % 2, 1.0, -1.0)
+    info, frame = _info(3071, 3069), _frame()
+    path = str(write_geotiff(tmp_path / "board.tif", board.astype(np.float32), GEOTRANSFORM, 32635,
+                             options=["TILED=YES"]))
+    reliefs, cells = levels.sampled_reliefs(path, 1, info, frame, 40.0, 30.0, 4000.0)
+    assert reliefs[0] == pytest.approx(2.5, abs=1e-3) and reliefs[1] < 1e-3
+    windows = [window for window, _ in cells]
+    assert windows == levels.relief_sample_windows(info, (256, 256), frame, 40.0, 30.0, 4000.0)
+    for window, heights in cells:
+        expected = board[window.yoff:window.yoff + window.ysize, window.xoff:window.xoff + window.xsize]
+        assert heights.tobytes() == expected.astype(np.float32).tobytes()
+    first = windows[0]
+    mixed = plane.copy()
+    mixed[first.yoff:first.yoff + first.ysize, first.xoff:first.xoff + first.xsize] = \
+        board[first.yoff:first.yoff + first.ysize, first.xoff:first.xoff + first.xsize]
+    path = str(write_geotiff(tmp_path / "mixed.tif", mixed.astype(np.float32), GEOTRANSFORM, 32635,
+                             options=["TILED=YES"]))
+    reliefs, _ = levels.sampled_reliefs(path, 1, info, frame, 40.0, 30.0, 4000.0)
+    assert max(reliefs) < 1e-3
+
+
+def test_known_cells_are_copied_and_the_rest_read_in_whole_blocks():
+    """A window of 4 x 3 blocks of 256 holding two known blocks: the parts tile it once over, the known
+    ones carry their values, and every part to read is of whole blocks."""
+    from perspective_relief import raster_io
+
+    known = [(raster_io.Window(256, 256, 256, 256), np.full((256, 256), 1.0, np.float32)),
+             (raster_io.Window(768, 0, 256, 256), np.full((256, 256), 2.0, np.float32)),
+             (raster_io.Window(2048, 0, 256, 256), np.full((256, 256), 3.0, np.float32))]  # outside the window
+    parts = levels._around_known(0, 1024, 0, 768, known)
+    covered = np.zeros((768, 1024), np.int64)
+    values = np.zeros((768, 1024), np.float32)
+    for col, cols, row, rows, part in parts:
+        covered[row:row + rows, col:col + cols] += 1
+        if part is None:
+            assert col % 256 == cols % 256 == row % 256 == rows % 256 == 0
+        else:
+            values[row:row + rows, col:col + cols] = part
+    assert (covered == 1).all()
+    assert (values[256:512, 256:512] == 1.0).all() and (values[0:256, 768:1024] == 2.0).all()
+    assert np.count_nonzero(values) == 2 * 256 * 256
+    assert levels._around_known(0, 1024, 0, 768, known[2:]) == [(0, 1024, 0, 768, None)]
+
+
+def test_level_0_takes_the_sampled_cells_instead_of_reading_them(tmp_path, monkeypatch):
+    """The cells the samples read, given to the levels' read: level 0 copies them (values marked here, which
+    land where the windows are) and reads none of their cells, and with the cells as read every level is
+    what a read without them gives, bit for bit."""
+    from perspective_relief import raster_io
+
+    dem = _dem(tmp_path / "smooth.tif", 0.0)
+    calls = []
+    read_levels = levels.read_levels
+    monkeypatch.setattr(levels, "read_levels", lambda *args, **kwargs: calls.append((args, kwargs)) or
+                        read_levels(*args, **kwargs))
+    api.render(dem, **VIEW)
+    monkeypatch.setattr(levels, "read_levels", read_levels)
+    (args, kwargs), = calls
+    path, band, plan = args
+    known = kwargs["known"]
+    level_0 = plan.levels[0].window
+    assert len(known) == levels.RELIEF_SAMPLES and all(  # each overlaps level 0 (at its far end)
+        w.xoff < level_0.xoff + level_0.xsize and level_0.xoff < w.xoff + w.xsize and
+        w.yoff < level_0.yoff + level_0.ysize and level_0.yoff < w.yoff + w.ysize for w, _ in known)
+    read_windows = []
+    read_converted = raster_io.read_converted
+    monkeypatch.setattr(raster_io, "read_converted", lambda band_, window, *rest, **kw: read_windows.append(window) or
+                        read_converted(band_, window, *rest, **kw))
+    marked = [(w, np.full_like(values, -7.0)) for w, values in known]
+    grid = levels.read_levels(path, band, levels.LevelPlan(plan.frame, plan.levels[:1]), known=marked)[0]
+    monkeypatch.setattr(raster_io, "read_converted", read_converted)
+    for w, _ in known:
+        assert not [r for r in read_windows if r[0] < w.xoff + w.xsize and w.xoff < r[0] + r[2] and
+                    r[1] < w.yoff + w.ysize and w.yoff < r[1] + r[3]], w
+        top, left = max(w.yoff, level_0.yoff) - level_0.yoff, max(w.xoff, level_0.xoff) - level_0.xoff
+        assert grid[top, left] == -7.0
+    assert np.count_nonzero(grid == -7.0) > 0
+    taken = levels.read_levels(path, band, plan, known=known)
+    read = levels.read_levels(path, band, plan)
+    assert len(taken) == len(read) >= 2
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(taken, read))
+
+
+def test_the_samples_count_only_the_levels_the_view_has(tmp_path, monkeypatch):
+    """Over 10 km the view has two levels, 0 and 1: the samples' relief below level 2's cells, however large,
+    lowers nothing (only the relief below level 1's counts)."""
+    dem = _dem(tmp_path / "smooth.tif", 0.0)
+    sampled = api._sampled_reliefs
+    monkeypatch.setattr(api, "_sampled_reliefs", lambda *args: ([0.0, 100.0], sampled(*args)[1]))
+    result = api.render(dem, **{**VIEW, "max_distance": 10000.0})
+    assert result.levels == 2 and result.relief_note == ""
+
+
+def _read_count(monkeypatch):
+    calls = []
+    read_levels = levels.read_levels
+    monkeypatch.setattr(levels, "read_levels", lambda *args, **kwargs: calls.append(args[2]) or
+                        read_levels(*args, **kwargs))
+    return calls
+
+
+def test_a_rough_dem_is_planned_lowered_from_its_samples_and_read_once(tmp_path, monkeypatch):
+    """Hills with 2 m of noise on every cell: the samples call for lod_pixels lowered, so the levels are
+    planned lowered and read once."""
+    dem = _dem(tmp_path / "rough.tif", 2.0)
+    plans = _read_count(monkeypatch)
+    result = api.render(dem, **VIEW)
+    assert len(plans) == 1 and "(lod_pixels) 0." in result.relief_note
+
+
+def test_relief_the_samples_miss_is_found_in_the_levels_read_and_they_are_read_again(tmp_path, monkeypatch):
+    """Hills with 2 m of noise everywhere but within 1.5 km of the distance where level 1 starts, where the
+    samples lie: they see none, so the levels are planned as asked; the levels read show it, and they are
+    planned again with lod_pixels lowered, and read again."""
+    y, x = np.mgrid[0:3069, 0:3071].astype(np.float32)
+    z = 400.0 + 60.0 * np.sin(x / 97.0) * np.cos(y / 131.0) + 25.0 * np.sin((x + 2 * y) / 41.0)
+    start = api.render(_dem(tmp_path / "smooth.tif", 0.0), **VIEW).read_levels[1].near + \
+        levels.BAND_MARGIN_CELLS * 2 * 5.0  # level 1's band reaches nearer by its margin
+    distance = np.hypot(x * 5.0 - 800.0, (y - 3000.0) * 5.0)
+    noise = np.random.default_rng(7).normal(0.0, 2.0, z.shape).astype(np.float32)
+    z += np.where(np.abs(distance - start) > 1500.0, noise, 0.0).astype(np.float32)
+    dem = str(write_geotiff(tmp_path / "patchy.tif", z, GEOTRANSFORM, 32635, options=["TILED=YES"]))
+    info = api.raster_io.describe(dem, 1)
+    sampled, _ = levels.sampled_reliefs(dem, 1, info, _frame(), VIEW["azimuth"], HALF_FOV, start)
+    assert levels.relief_lod_pixels(sampled, 5.0, 1.0)[0] >= levels.RELIEF_LOWER  # they call for no lowering
+    plans = _read_count(monkeypatch)
+    result = api.render(dem, **VIEW)
+    assert len(plans) == 2 and plans[1].levels[1].near > 1.2 * plans[0].levels[1].near  # farther out
+    assert "(lod_pixels) 0." in result.relief_note and result.relief_note in result.metadata["DEM_READ"]
+
+
+def test_a_lowering_the_samples_called_for_and_the_levels_read_do_not_stays_and_says_so(tmp_path, monkeypatch):
+    """Smooth hills whose samples are made to give 2 m of relief below levels 1 and 2: the levels are planned
+    lowered and read once; the levels read show no such relief, and rather than read them again at the value
+    asked, the render keeps them and its note says that the samples called for it."""
+    dem = _dem(tmp_path / "smooth.tif", 0.0)
+    sampled = api._sampled_reliefs
+    monkeypatch.setattr(api, "_sampled_reliefs", lambda *args: ([2.0, 2.0], sampled(*args)[1]))
+    plans = _read_count(monkeypatch)
+    result = api.render(dem, **VIEW)
+    assert len(plans) == 1
+    assert result.relief_note.startswith("the far terrain read at finer levels of detail than asked, "
+                                         "SAMPLING_LOD_PIXELS (lod_pixels) 0.5 instead of 1: the relief of the blocks "
+                                         "of the DEM sampled where level 1 starts called for it, though over the levels "
+                                         "read, at 1, the relief finer than their cells would have lowered the far "
+                                         "skyline by about 0."), result.relief_note
+    assert result.relief_note.endswith(" px only") and result.relief_note in result.metadata["DEM_READ"]
+    assert "lod_pixels=0.5" in result.metadata["SAMPLING"].split(", ")

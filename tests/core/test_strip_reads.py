@@ -4,6 +4,7 @@ import dataclasses
 import math
 import os
 import threading
+from collections import OrderedDict
 
 import numpy as np
 import pytest
@@ -221,6 +222,50 @@ def test_levels_on_the_dems_edges_are_nodata_where_their_blocks_hold_a_thin_stri
         np.testing.assert_array_equal(np.isnan(grid[:, -1]) | ~np.array(right), np.ones(rows, bool))
         inner = grid[2:-2, 2:-2]
         assert np.isfinite(inner).all()  # away from the strips, the levels have heights
+
+
+def _edges_dem(path, top_columns):
+    """97 x 83 cells, tiled in blocks of 16, with overviews of 2 and 4, and a strip of nodata one cell thin
+    along the top edge over `top_columns`."""
+    values = np.random.default_rng(5).uniform(100.0, 900.0, size=(83, 97)).astype(np.float32)
+    values[0, top_columns] = -9999.0
+    path = str(write_geotiff(path, values, (500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0), 32635, nodata=-9999.0,
+                             options=["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16"]))
+    dataset = gdal.Open(path, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    dataset = None
+    return path
+
+
+def test_the_edges_strips_are_kept_for_the_renders_that_follow_on_the_same_file(tmp_path, monkeypatch):
+    """Level 2 read from its overview twice: the second read takes the strips kept from the first (the top
+    edge's, and the bottom and right edges', which hold the cells beyond the level's last whole block)
+    instead of reading them, and gives the same level bit for bit, as does a level within them. Once the
+    file is written again (another strip of nodata), its strips are read again and the level shows the
+    new strip. A VRT of the file is never kept (its sources may change while it does not)."""
+    monkeypatch.setattr(levels, "_edge_strips", OrderedDict())  # this test's own, let go after it
+    reads = []
+    strip = levels._EdgeNodata._strip
+    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
+                        strip(self, *args, **kwargs))
+    path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
+    window = raster_io.Window(4, 0, 92, 80)
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 97, 83), [levels.LevelWindow(2, window, (0, 0), (20, 23), 0.0, 1.0)])
+    first = levels.read_levels(path, 1, plan)[0]
+    assert len(reads) == 3 and np.isnan(first[0, 2:9]).all() and np.isfinite(first[0, 9:]).all()
+    again = levels.read_levels(path, 1, plan)[0]
+    assert len(reads) == 3 and again.tobytes() == first.tobytes()
+    smaller = levels.LevelPlan(plan.frame, [levels.LevelWindow(2, raster_io.Window(8, 0, 84, 80), (0, 0), (20, 21),
+                                                                0.0, 1.0)])
+    assert levels.read_levels(path, 1, smaller)[0].tobytes() == first[:, 1:22].tobytes() and len(reads) == 3
+    os.remove(path)
+    path = _edges_dem(tmp_path / "edges.tif", slice(60, 90))
+    rewritten = levels.read_levels(path, 1, plan)[0]
+    assert len(reads) == 6 and np.isfinite(rewritten[0, :14]).all() and np.isnan(rewritten[0, 14:22]).all()
+    vrt = str(tmp_path / "edges.vrt")
+    gdal.BuildVRT(vrt, [path])
+    assert levels._edge_file(vrt, 1, gdal.Open(vrt)) is None
+    assert levels._edge_file(path, 1, gdal.Open(path))[0] == os.path.realpath(path)
 
 
 def test_a_level_is_read_in_pieces_that_hold_its_band():

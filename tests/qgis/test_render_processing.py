@@ -761,6 +761,32 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
     assert logged[0][0].lower() + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
 
 
+def test_sampling_lod_relief_unticked_keeps_lod_pixels_as_given(qgis_app, tmp_path):
+    """The same rough hills with SAMPLING_LOD_RELIEF false: lod_pixels stays 3, nothing is logged of the
+    relief, SAMPLING records both, and the view is the API's with lod_relief False, bit for bit."""
+    import perspective_relief as pr
+    from tests.core.test_relief import _dem
+
+    dem = _dem(tmp_path / "rough.tif", 4.0)
+    view = str(tmp_path / "view.tif")
+    feedback = recording_feedback()
+    run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0,
+                "SAMPLING_LOD_RELIEF": False}, feedback)
+    assert not [line for line in feedback.infos + feedback.warnings if "finer levels of detail" in line]
+    metadata = gdal.Open(view).GetMetadata()
+    assert {"lod_pixels=3.0", "lod_relief=False"} <= set(metadata["SAMPLING"].split(", ")), metadata["SAMPLING"]
+    assert "relief" not in metadata["DEM_READ"]
+    alone = pr.render(dem, (300800.0, 3885000.0), sampling={"lod_pixels": 3.0, "lod_relief": False},
+                      observer_height=300.0, azimuth=40.0, max_distance=15000.0, image_width=600)
+    assert read_band(view)[2].tobytes() == alone.view.tobytes()
+    from qgis.core import QgsProcessingParameterDefinition
+    from perspective_relief.algorithms.render_many import RenderManyAlgorithm
+    many = RenderManyAlgorithm()
+    many.initAlgorithm()
+    shared = many.parameterDefinition("SAMPLING_LOD_RELIEF")  # render_many takes it for every view
+    assert shared is not None and shared.flags() & QgsProcessingParameterDefinition.FlagAdvanced
+
+
 @pytest.mark.parametrize("text, hint", [("abc", ""), ("3,5", " (with a point, not a comma, before the decimals)"),
                                         ("1_0", ""), ("\uff13", ""), ("nan", "")])
 def test_an_optional_number_given_as_text_that_is_no_number_is_refused(qgis_app, ridge_tif, tmp_path, text, hint):
