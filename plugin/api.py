@@ -886,8 +886,12 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
     (Reading level 0 first to measure its relief, then the others, took 4 to 14 % longer on the fine
     DEMs of the benchmark, which are not lowered.)"""
     asked = geometry.options.lod_pixels
-    if geometry.lod_levels < 2 or not request.sampling.get("lod_relief", True):
+    if geometry.lod_levels < 2:
         return geometry, _read_heights(request, geometry, outputs)
+    if not request.sampling.get("lod_relief", True):
+        terrain = _read_heights(request, geometry, outputs)
+        return replace(geometry, relief_note=_unruled_note(geometry, _measured_reliefs(geometry, terrain), asked)), \
+            terrain
     sampled, known = [], ()  # and the DEM's cells the samples read, which the levels' read takes as read
     if geometry.level_plan is not None:
         sampled, known = _sampled_reliefs(request, geometry, asked)
@@ -897,8 +901,7 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
             geometry = planned
     terrain = _read_heights(request, geometry, outputs, known)
     plan = geometry.level_plan
-    reliefs = (levels.window_reliefs(terrain.heights, geometry.lod_levels) if plan is None
-               else levels.plan_reliefs(plan, terrain.heights))
+    reliefs = _measured_reliefs(geometry, terrain)
     # Lowered from the samples, the view may read fewer levels than at the value asked (one window of one
     # level, even): the samples stand for those it does not read.
     reliefs = list(reliefs) + list(sampled[len(reliefs):])
@@ -907,6 +910,26 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
         return lowered or geometry, terrain
     terrain = None  # the levels read are let go before they are read again
     return lowered, _read_heights(request, lowered, outputs, known)
+
+
+def _measured_reliefs(geometry: _Geometry, terrain) -> list:
+    """The relief below the cells of levels 1 on, measured on the heights read (levels.window_reliefs of
+    the one window, plan_reliefs of levels read apart)."""
+    if geometry.level_plan is None:
+        return levels.window_reliefs(terrain.heights, geometry.lod_levels)
+    return levels.plan_reliefs(geometry.level_plan, terrain.heights)
+
+
+def _unruled_note(geometry: _Geometry, reliefs: list, asked: float) -> str:
+    """What DEM_READ says of a render with lod_relief off whose relief would have lowered lod_pixels
+    (levels.relief_lod_pixels), or ""."""
+    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
+    lod, bias = levels.relief_lod_pixels(reliefs, geometry.options.cell_size, asked, least)
+    if lod >= levels.RELIEF_LOWER * asked:
+        return ""
+    return (f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the levels' cells lowers the "
+            f"far skyline by about {bias:.2f} px; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as "
+            f"asked (on, the far terrain would have been read at {float(f'{lod:.2g}'):g})")
 
 
 def _sampled_reliefs(request: _Request, geometry: _Geometry, asked: float) -> tuple:
@@ -922,13 +945,16 @@ def _sampled_reliefs(request: _Request, geometry: _Geometry, asked: float) -> tu
         raise ParameterError("dem", str(error)) from None
 
 
-def _relief_note(lod: float, asked: float, floor: bool, bias: float, sampled: bool = False) -> str:
-    """What DEM_READ says of lod_pixels lowered from `asked` to `lod` (`floor`: as far as it goes; `bias`:
-    the far skyline's lowering at `asked`, px, by the relief of the levels read, or with `sampled`, of
-    the samples, which called for the lowering when the levels read do not)."""
+def _relief_note(lod: float, asked: float, floor, bias: float, sampled: bool = False) -> str:
+    """What DEM_READ says of lod_pixels lowered from `asked` to `lod` (`floor`: None, or, lowered as far as it
+    goes, the far skyline's lowering left at `lod`, px; `bias`: its lowering at `asked`, by the relief of
+    the levels read, or with `sampled`, of the samples, which called for the lowering when the levels read
+    do not)."""
     least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
+    lowest = (f", the lowest it goes (a quarter of the value asked, {least:g} at least; at {lod:g} the relief still "
+              f"lowers the far skyline by about {floor:.2f} px)") if floor is not None else ""
     lowered = (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
-               f"instead of {asked:g}{f', the lowest it goes (a quarter of the value asked, {least:g} at least)' if floor else ''}")
+               f"instead of {asked:g}{lowest}")
     if sampled:
         return (f"{lowered}: the relief of the blocks of the DEM sampled where level 1 starts called for it, though "
                 f"over the levels read, at {asked:g}, the relief finer than their cells would have lowered the far "
@@ -937,9 +963,9 @@ def _relief_note(lod: float, asked: float, floor: bool, bias: float, sampled: bo
             f"by about {bias:.2f} px")
 
 
-def _at_floor(lod: float, asked: float, least: float) -> bool:
-    """Whether `lod`, a lowering of `asked` as SAMPLING gives it (two figures), is the lowest it goes."""
-    return lod <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)
+def _left_at(reliefs: list, cell_size: float, lod: float, least: float) -> float:
+    """The far skyline's lowering (px) that `reliefs` leave at lod_pixels `lod` (levels.relief_lod_pixels)."""
+    return levels.relief_lod_pixels(reliefs, cell_size, lod, least)[1]
 
 
 def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, asked: float, held: int = 0):
@@ -959,10 +985,13 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, ask
     if lod >= levels.RELIEF_LOWER * current:
         if current >= asked:
             return None
-        return replace(geometry, relief_note=_relief_note(current, asked, _at_floor(current, asked, least), bias,
-                                                          sampled=lod >= levels.RELIEF_LOWER * asked))
-    floor = lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9)
+        at_floor = current <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)  # both rounded
+        return replace(geometry, relief_note=_relief_note(
+            current, asked, _left_at(reliefs, options.cell_size, current, least) if at_floor else None, bias,
+            sampled=lod >= levels.RELIEF_LOWER * asked))
+    at_floor = lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9)
     lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
+    floor = _left_at(reliefs, options.cell_size, lod, least) if at_floor else None
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
     lowered = replace(geometry, lod_levels=count, relief_note=_relief_note(lod, asked, floor, bias))
@@ -976,11 +1005,10 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, ask
     except ParameterError:
         options.lod_pixels = current
         if current < asked:  # lowered already, from the samples: no further
-            left = levels.relief_lod_pixels(reliefs, options.cell_size, current, least)[1]
+            left = _left_at(reliefs, options.cell_size, current, least)
             return replace(geometry, relief_kept=True, relief_note=(
-                f"{_relief_note(current, asked, _at_floor(current, asked, least), bias)}; at {current:g} it still "
-                f"lowers it by about {left:.2f} px, and reading the far terrain at {lod:g} would need more memory "
-                "than is free"))
+                f"{_relief_note(current, asked, None, bias)}; at {current:g} it still lowers it by about {left:.2f} "
+                f"px, and reading the far terrain at {lod:g} would need more memory than is free"))
         return replace(geometry, relief_kept=True, relief_note=(
             f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the cells of the levels of "
             f"detail lowers the far skyline by about {bias:.2f} px, and reading the far terrain at finer levels "

@@ -132,7 +132,8 @@ def class_colors() -> np.ndarray:
 def sampling_differences(existing: dict, proposed: dict) -> list:
     """(option, existing's value, proposed's) of each sampling option in which two renders' metadata
     (their SAMPLING, 'key=value, ...') differ, numbers compared as numbers ('8' is '8.0'); an option
-    that one of them does not record (an older render's) is not taken for a difference. Their far
+    that one of them does not record (an older render's) is not taken for a difference, nor is
+    lod_relief where both read at the same lod_pixels (they read the same levels then). Their far
     terrain may then differ by fractions of a pixel where nothing changed (lod_pixels, lowered where a
     DEM's relief calls for it, above all)."""
     def options(metadata):
@@ -146,7 +147,10 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
             return a == b
 
     a, b = options(existing), options(proposed)
-    return [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
+    differing = [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
+    if "lod_pixels" in a and "lod_pixels" in b and same(a["lod_pixels"], b["lod_pixels"]):
+        differing = [entry for entry in differing if entry[0] != "lod_relief"]
+    return differing
 
 
 # The Processing parameters of the sampling options a render records (its SAMPLING metadata): the numbers'
@@ -159,7 +163,8 @@ def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> s
     """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: render
     again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS (a render
     lowers it where its DEM's relief calls for it, so asking both for the same one need not give it,
-    and may lower it again: DEM_READ says), and with the same other options."""
+    and may lower it again: DEM_READ says), the one that kept lod_pixels as asked with the relief rule
+    on, and both with the same other options."""
     def named(option):
         return SAMPLING_PARAMETERS.get(option, f"sampling option {option} (the Python API's)")
 
@@ -174,8 +179,10 @@ def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> s
                 continue
             coarser, finer = (existing_key, theirs) if ours > theirs else (proposed_key, ours)
             fixes.append(f"render {coarser} again with SAMPLING_LOD_PIXELS {finer:g}, as the other was read (a render "
-                         "lowers it where its DEM's relief calls for it; see that its DEM_READ does not lower it "
-                         "again)")
+                         "lowers it where its DEM's relief calls for it: if its DEM_READ says it was lowered again, "
+                         "render the other with the value it gives)")
+        elif name == "lod_relief" and {a, b} == {"True", "False"}:
+            fixes.append(f"render {existing_key if a == 'False' else proposed_key} again with SAMPLING_LOD_RELIEF true")
         else:
             others.append(named(name))
     if others:

@@ -9,7 +9,12 @@ QGIS only; no array maths.
 """
 import math
 
-from qgis.core import QgsProcessingAlgorithm, QgsProcessingException, QgsProcessingParameterNumber
+from qgis.core import (
+    QgsProcessingAlgorithm,
+    QgsProcessingException,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterNumber,
+)
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
 
 from .. import raster_io
@@ -60,12 +65,27 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         return None
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
-        """A compression that there is not refused with the parameters, before any work (_write_error);
-        then QGIS's own checks."""
-        message = self._write_error()
+        """A compression that there is not refused with the parameters, before any work (_write_error),
+        and a switch given as text that is not true or false (_boolean_error); then QGIS's own checks."""
+        message = self._write_error() or self._boolean_error(parameters)
         if message:
             return False, message
         return super().checkParameterValues(parameters, context)
+
+    # Text QGIS reads as a switch, as it reads it (QVariant's toBool): "false" and "0" off, "true" and "1" on.
+    BOOLEAN_TEXT = {"true": True, "1": True, "false": False, "0": False}
+
+    def _boolean_error(self, parameters):
+        """The message of the first switch given as text that is not true or false, naming the parameter
+        and what to give; None when there is none. QGIS 3.22 takes any other text for a switch as on
+        ("no" and "maybe" too), so that a typo would run silently the other way."""
+        for definition in self.parameterDefinitions():
+            key = definition.name()
+            raw = parameters.get(key)
+            if (isinstance(definition, QgsProcessingParameterBoolean) and isinstance(raw, str) and raw.strip()
+                    and raw.strip().lower() not in self.BOOLEAN_TEXT):
+                return self.tr(f"{key}: {raw!r} is not true or false; give true or false ({definition.description()})")
+        return None
 
     def _check_writes(self):
         """The same refusal at the start of processAlgorithm, for runs that skip the checks (a model's

@@ -82,15 +82,21 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, lo
     result = api.render(dem, sampling=sampling, **VIEW)
     described = result.metadata["DEM_READ"]
     lowered = 0.28 if lod_pixels == 1.0 else levels.RELIEF_FLOOR * lod_pixels
-    floor = ", the lowest it goes (a quarter of the value asked, 0.1 at least)" if lod_pixels == 3.0 else ""
+    floor = ", the lowest it goes (a quarter of the value asked, 0.1 at least; at 0.75 the relief still lowers the " \
+        "far skyline by about 0." if lod_pixels == 3.0 else ""
     assert (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lowered:g} "
-            f"instead of {lod_pixels:g}{floor}: at {lod_pixels:g} the DEM's relief finer than the levels' cells would "
-            "have lowered the far skyline by about ") in described
+            f"instead of {lod_pixels:g}{floor}") in described
+    assert (f": at {lod_pixels:g} the DEM's relief finer than the levels' cells would have lowered the far skyline "
+            "by about ") in described
     exact = api.render(dem, sampling={"lod": False}, **VIEW)
     ground = (result.skyline < result.view.shape[0]) | (exact.skyline < exact.view.shape[0])
     assert ground.mean() > 0.5
     unruled = api.render(dem, sampling={**sampling, "lod_relief": False}, **VIEW)
-    assert unruled.relief_note == "" and "relief" not in unruled.metadata["DEM_READ"]
+    assert unruled.relief_note.startswith(f"at SAMPLING_LOD_PIXELS (lod_pixels) {lod_pixels:g} the DEM's relief finer "
+                                          "than the levels' cells lowers the far skyline by about ")
+    assert unruled.relief_note.endswith("; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as asked (on, "
+                                        f"the far terrain would have been read at {lowered:g})")
+    assert unruled.relief_note in unruled.metadata["DEM_READ"] and not unruled.relief_kept
     low, unruled_low = (render.skyline[ground] - exact.skyline[ground] for render in (result, unruled))
     assert np.mean(unruled_low) > 0.1  # lower in the image: larger rows
     if lod_pixels == 1.0:
@@ -149,7 +155,7 @@ def test_lod_pixels_is_lowered_no_lower_than_processing_takes(tmp_path):
     dem = _dem(tmp_path / "very_rough.tif", 30.0)
     result = api.render(dem, sampling={"lod_pixels": 0.2}, **{**VIEW, "image_width": 150})
     assert ("SAMPLING_LOD_PIXELS (lod_pixels) 0.1 instead of 0.2, the lowest it goes (a quarter of the value "
-            "asked, 0.1 at least)") in result.relief_note
+            "asked, 0.1 at least; at 0.1 the relief still lowers the far skyline by about ") in result.relief_note
     assert "lod_pixels=0.1" in result.metadata["SAMPLING"].split(", ")
     assert "lod_relief=True" in result.metadata["SAMPLING"].split(", ")
 

@@ -27,3 +27,20 @@ def test_the_warning_redoes_the_coarser_render_with_the_finer_lod_pixels_and_nam
                          "API's)")
     odd = terrain_change.sampling_warning([("lod_pixels", "1.0", "x")], "EXISTING", "PROPOSED")
     assert odd.endswith("render both with the same SAMPLING_LOD_PIXELS")
+
+
+def test_the_relief_rule_differs_only_where_it_changed_the_levels_read_and_the_fix_turns_it_on():
+    """lod_relief True against False at the same lod_pixels (a smooth DEM, not lowered): the same levels,
+    no difference. Where the rule lowered one render, both differ, and the fix renders the other again
+    with the rule on and the value it read at."""
+    on, off = sampling(lod_pixels="1.0", lod_relief="True"), sampling(lod_pixels="1.0", lod_relief="False")
+    assert terrain_change.sampling_differences(on, off) == []
+    lowered = sampling(lod_pixels="0.62", lod_relief="True")
+    differing = terrain_change.sampling_differences(lowered, off)
+    assert differing == [("lod_pixels", "0.62", "1.0"), ("lod_relief", "True", "False")]
+    text = terrain_change.sampling_warning(differing, "EXISTING", "PROPOSED")
+    assert "SAMPLING_LOD_RELIEF False instead of True" in text
+    assert text.endswith("render PROPOSED again with SAMPLING_LOD_PIXELS 0.62, as the other was read (a render "
+                         "lowers it where its DEM's relief calls for it: if its DEM_READ says it was lowered again, "
+                         "render the other with the value it gives); and render PROPOSED again with "
+                         "SAMPLING_LOD_RELIEF true"), text

@@ -762,8 +762,9 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
 
 
 def test_sampling_lod_relief_unticked_keeps_lod_pixels_as_given(qgis_app, tmp_path):
-    """The same rough hills with SAMPLING_LOD_RELIEF false: lod_pixels stays 3, nothing is logged of the
-    relief, SAMPLING records both, and the view is the API's with lod_relief False, bit for bit."""
+    """The same rough hills with SAMPLING_LOD_RELIEF false: lod_pixels stays 3, the log and DEM_READ say what
+    the relief costs there and that the rule is off, SAMPLING records both, and the view is the API's
+    with lod_relief False, bit for bit."""
     import perspective_relief as pr
     from tests.core.test_relief import _dem
 
@@ -773,9 +774,12 @@ def test_sampling_lod_relief_unticked_keeps_lod_pixels_as_given(qgis_app, tmp_pa
     run_render({"DEM": dem, "OUTPUT_VIEW": view, **HILLS_VIEW, "SAMPLING_LOD_PIXELS": 3.0,
                 "SAMPLING_LOD_RELIEF": False}, feedback)
     assert not [line for line in feedback.infos + feedback.warnings if "finer levels of detail" in line]
+    logged = [line for line in feedback.infos if line.startswith("At SAMPLING_LOD_PIXELS (lod_pixels) 3 the DEM's "
+                                                                 "relief finer than the levels' cells lowers")]
+    assert len(logged) == 1 and "SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as asked" in logged[0]
     metadata = gdal.Open(view).GetMetadata()
     assert {"lod_pixels=3.0", "lod_relief=False"} <= set(metadata["SAMPLING"].split(", ")), metadata["SAMPLING"]
-    assert "relief" not in metadata["DEM_READ"]
+    assert logged[0][0].lower() + logged[0][1:-1] in metadata["DEM_READ"]
     alone = pr.render(dem, (300800.0, 3885000.0), sampling={"lod_pixels": 3.0, "lod_relief": False},
                       observer_height=300.0, azimuth=40.0, max_distance=15000.0, image_width=600)
     assert read_band(view)[2].tobytes() == alone.view.tobytes()
@@ -796,6 +800,25 @@ def test_an_optional_number_given_as_text_that_is_no_number_is_refused(qgis_app,
     parameters = utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_PIXELS=text)
     assert f"SAMPLING_LOD_PIXELS: {text!r} is not a number; give a value from 0.1 to 16{hint} (Sampling: level of " \
            "detail, cell width in pixel footprints)" in failure_text(parameters)
+
+
+@pytest.mark.parametrize("key, text", [("SAMPLING_LOD_RELIEF", "maybe"), ("SAMPLING_LOD_RELIEF", "no"),
+                                       ("CURVATURE", "yes")])
+def test_a_switch_given_as_text_that_is_not_true_or_false_is_refused(qgis_app, ridge_tif, tmp_path, key, text):
+    """QGIS 3.22 takes any text for a switch as on but "false" and "0" (so "no" would run it on); the
+    render refuses such text, naming the parameter and what to give."""
+    parameters = utm_parameters(ridge_tif, tmp_path, **{key: text})
+    assert f"{key}: {text!r} is not true or false; give true or false (" in failure_text(parameters)
+
+
+@pytest.mark.parametrize("text", ["false", "False", "0", "true", "1", " TRUE "])
+def test_a_switch_given_as_true_or_false_text_is_taken(qgis_app, ridge_tif, tmp_path, text):
+    from qgis.core import QgsApplication, QgsProcessingContext
+
+    algorithm = QgsApplication.processingRegistry().algorithmById("perspective:render")
+    ok, message = algorithm.checkParameterValues(utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_RELIEF=text),
+                                                 QgsProcessingContext())
+    assert ok, message
 
 
 @pytest.mark.parametrize("text", ["1e0", " 3 ", "+2", "3."])
