@@ -929,7 +929,7 @@ def _unruled_note(geometry: _Geometry, reliefs: list, asked: float) -> str:
         return ""
     return (f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the levels' cells lowers the "
             f"far skyline by about {bias:.2f} px; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as "
-            f"asked (on, the far terrain would have been read at {float(f'{lod:.2g}'):g})")
+            f"asked (the relief of the levels read calls for about {float(f'{lod:.2g}'):g})")
 
 
 def _sampled_reliefs(request: _Request, geometry: _Geometry, asked: float) -> tuple:
@@ -985,7 +985,9 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, ask
     if lod >= levels.RELIEF_LOWER * current:
         if current >= asked:
             return None
-        at_floor = current <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)  # both rounded
+        # At the floor as the samples lowered it (both rounded), and as the levels read call for it.
+        at_floor = (current <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)
+                    and lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9))
         return replace(geometry, relief_note=_relief_note(
             current, asked, _left_at(reliefs, options.cell_size, current, least) if at_floor else None, bias,
             sampled=lod >= levels.RELIEF_LOWER * asked))

@@ -161,15 +161,16 @@ SAMPLING_PARAMETERS = {**{p.sampling_option: p.key for p in limits.PARAMETERS.va
 
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:
     """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: render
-    again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS (a render
-    lowers it where its DEM's relief calls for it, so asking both for the same one need not give it,
-    and may lower it again: DEM_READ says), the one that kept lod_pixels as asked with the relief rule
-    on, and both with the same other options."""
+    again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS and the
+    relief rule off (on, a render lowers lod_pixels where its DEM's relief calls for it, so that asking
+    for the other's value need not give it), which also mends a difference in the rule itself; and
+    both with the same other options."""
     def named(option):
         return SAMPLING_PARAMETERS.get(option, f"sampling option {option} (the Python API's)")
 
     described = "; ".join(f"{named(name)} {b} instead of {a}" for name, a, b in differing)
     fixes, others = [], []
+    levels_mended = False
     for name, a, b in differing:
         if name == "lod_pixels":
             try:
@@ -178,12 +179,11 @@ def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> s
                 others.append(named(name))
                 continue
             coarser, finer = (existing_key, theirs) if ours > theirs else (proposed_key, ours)
-            fixes.append(f"render {coarser} again with SAMPLING_LOD_PIXELS {finer:g}, as the other was read (a render "
-                         "lowers it where its DEM's relief calls for it: if its DEM_READ says it was lowered again, "
-                         "render the other with the value it gives)")
-        elif name == "lod_relief" and {a, b} == {"True", "False"}:
-            fixes.append(f"render {existing_key if a == 'False' else proposed_key} again with SAMPLING_LOD_RELIEF true")
-        else:
+            fixes.append(f"render {coarser} again with SAMPLING_LOD_PIXELS {finer:g} and SAMPLING_LOD_RELIEF false, so "
+                         "that it reads the levels the other read")
+            levels_mended = True
+    for name, a, b in differing:
+        if name != "lod_pixels" and not (name == "lod_relief" and levels_mended):
             others.append(named(name))
     if others:
         fixes.append(f"render both with the same {', '.join(others)}")

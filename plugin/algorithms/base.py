@@ -72,25 +72,27 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             return False, message
         return super().checkParameterValues(parameters, context)
 
-    # Text QGIS reads as a switch, as it reads it (QVariant's toBool): "false" and "0" off, "true" and "1" on.
-    BOOLEAN_TEXT = {"true": True, "1": True, "false": False, "0": False}
+    # Text QGIS reads as a switch as it is meant (QVariant's toBool, which lowers the case but keeps the
+    # spaces): "false" and "0" off, "true" and "1" on. Any other text it reads as on, " false" too.
+    BOOLEAN_TEXT = ("true", "1", "false", "0")
 
     def _boolean_error(self, parameters):
-        """The message of the first switch given as text that is not true or false, naming the parameter
-        and what to give; None when there is none. QGIS 3.22 takes any other text for a switch as on
-        ("no" and "maybe" too), so that a typo would run silently the other way."""
+        """The message of the first switch given as text that QGIS does not read as it is meant (any but
+        true, false, 1 and 0 in any case, without spaces: QGIS 3.22 takes the rest for on, "no", "maybe"
+        and " false" too, so that a typo would run silently the other way), naming the parameter and what
+        to give; None when there is none."""
         for definition in self.parameterDefinitions():
             key = definition.name()
             raw = parameters.get(key)
-            if (isinstance(definition, QgsProcessingParameterBoolean) and isinstance(raw, str) and raw.strip()
-                    and raw.strip().lower() not in self.BOOLEAN_TEXT):
+            if (isinstance(definition, QgsProcessingParameterBoolean) and isinstance(raw, str)
+                    and raw.lower() not in self.BOOLEAN_TEXT):
                 return self.tr(f"{key}: {raw!r} is not true or false; give true or false ({definition.description()})")
         return None
 
-    def _check_writes(self):
-        """The same refusal at the start of processAlgorithm, for runs that skip the checks (a model's
+    def _check_writes(self, parameters):
+        """The same refusals at the start of processAlgorithm, for runs that skip the checks (a model's
         child algorithms)."""
-        message = self._write_error()
+        message = self._write_error() or self._boolean_error(parameters)
         if message:
             raise QgsProcessingException(message)
 

@@ -105,7 +105,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(str(error)) from None
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes()
+        self._check_writes(parameters)
         existing_layer = self.parameterAsRasterLayer(parameters, self.EXISTING, context)
         proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
         existing = self._camera(existing_layer, self.EXISTING)

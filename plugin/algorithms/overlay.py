@@ -161,7 +161,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         return index
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes()
+        self._check_writes(parameters)
         distance_layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
         camera = self._camera(distance_layer, self.DISTANCE)
         view_layer = self.parameterAsRasterLayer(parameters, self.VIEW, context) \

@@ -371,7 +371,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if getattr(self, "failure", None):
             raise QgsProcessingException(self.failure)
-        self._check_writes()
+        self._check_writes(parameters)
 
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)

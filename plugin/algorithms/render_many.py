@@ -162,7 +162,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if self.failure:
             raise QgsProcessingException(self.failure)
-        self._check_writes()
+        self._check_writes(parameters)
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(

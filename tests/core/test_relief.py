@@ -94,8 +94,8 @@ def test_a_rough_dem_reads_its_levels_farther_out_down_to_the_floor(tmp_path, lo
     unruled = api.render(dem, sampling={**sampling, "lod_relief": False}, **VIEW)
     assert unruled.relief_note.startswith(f"at SAMPLING_LOD_PIXELS (lod_pixels) {lod_pixels:g} the DEM's relief finer "
                                           "than the levels' cells lowers the far skyline by about ")
-    assert unruled.relief_note.endswith("; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as asked (on, "
-                                        f"the far terrain would have been read at {lowered:g})")
+    assert unruled.relief_note.endswith("; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as asked (the "
+                                        f"relief of the levels read calls for about {lowered:g})")
     assert unruled.relief_note in unruled.metadata["DEM_READ"] and not unruled.relief_kept
     low, unruled_low = (render.skyline[ground] - exact.skyline[ground] for render in (result, unruled))
     assert np.mean(unruled_low) > 0.1  # lower in the image: larger rows

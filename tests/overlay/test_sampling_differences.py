@@ -22,25 +22,32 @@ def test_the_warning_redoes_the_coarser_render_with_the_finer_lod_pixels_and_nam
     assert text.startswith("PROPOSED: was sampled otherwise than EXISTING (SAMPLING_GROWTH 4.0 instead of 8; "
                            "SAMPLING_LOD_PIXELS 1.0 instead of 0.64; sampling option schedule (the Python API's) "
                            "uniform instead of exponential)")
-    assert "render PROPOSED again with SAMPLING_LOD_PIXELS 0.64, as the other was read" in text
+    assert ("render PROPOSED again with SAMPLING_LOD_PIXELS 0.64 and SAMPLING_LOD_RELIEF false, so that it reads the "
+            "levels the other read") in text
     assert text.endswith("; and render both with the same SAMPLING_GROWTH, sampling option schedule (the Python "
                          "API's)")
     odd = terrain_change.sampling_warning([("lod_pixels", "1.0", "x")], "EXISTING", "PROPOSED")
     assert odd.endswith("render both with the same SAMPLING_LOD_PIXELS")
 
 
-def test_the_relief_rule_differs_only_where_it_changed_the_levels_read_and_the_fix_turns_it_on():
+def test_the_relief_rule_differs_only_where_the_levels_read_differ_and_one_fix_mends_both():
     """lod_relief True against False at the same lod_pixels (a smooth DEM, not lowered): the same levels,
-    no difference. Where the rule lowered one render, both differ, and the fix renders the other again
-    with the rule on and the value it read at."""
+    no difference. Where the rule lowered one render, both differ, and the one fix (the other's
+    lod_pixels with the rule off, which reads exactly those levels) mends both; where the rule-on render
+    is the coarser one (at the floor, say), the same fix reads its levels with the rule off."""
     on, off = sampling(lod_pixels="1.0", lod_relief="True"), sampling(lod_pixels="1.0", lod_relief="False")
     assert terrain_change.sampling_differences(on, off) == []
     lowered = sampling(lod_pixels="0.62", lod_relief="True")
     differing = terrain_change.sampling_differences(lowered, off)
     assert differing == [("lod_pixels", "0.62", "1.0"), ("lod_relief", "True", "False")]
     text = terrain_change.sampling_warning(differing, "EXISTING", "PROPOSED")
-    assert "SAMPLING_LOD_RELIEF False instead of True" in text
-    assert text.endswith("render PROPOSED again with SAMPLING_LOD_PIXELS 0.62, as the other was read (a render "
-                         "lowers it where its DEM's relief calls for it: if its DEM_READ says it was lowered again, "
-                         "render the other with the value it gives); and render PROPOSED again with "
-                         "SAMPLING_LOD_RELIEF true"), text
+    assert "SAMPLING_LOD_PIXELS 1.0 instead of 0.62; SAMPLING_LOD_RELIEF False instead of True" in text
+    assert text.endswith("; render PROPOSED again with SAMPLING_LOD_PIXELS 0.62 and SAMPLING_LOD_RELIEF false, so "
+                         "that it reads the levels the other read"), text
+    finer_off = sampling(lod_pixels="0.5", lod_relief="False")
+    text = terrain_change.sampling_warning(terrain_change.sampling_differences(on, finer_off), "EXISTING", "PROPOSED")
+    assert text.endswith("; render EXISTING again with SAMPLING_LOD_PIXELS 0.5 and SAMPLING_LOD_RELIEF false, so "
+                         "that it reads the levels the other read"), text
+    older = {"SAMPLING": "lod_relief=True"}  # lod_pixels not recorded: the rule's difference stands
+    text = terrain_change.sampling_warning(terrain_change.sampling_differences(older, off), "EXISTING", "PROPOSED")
+    assert text.endswith("; render both with the same SAMPLING_LOD_RELIEF"), text

@@ -313,9 +313,8 @@ def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, ren
     assert len(feedback.warnings) == 1, feedback.warnings
     assert feedback.warnings[0] == (
         "PROPOSED: was sampled otherwise than EXISTING (SAMPLING_LOD_PIXELS 0.5 instead of 1.0), so far terrain may "
-        "differ by fractions of a pixel where nothing changed; render EXISTING again with SAMPLING_LOD_PIXELS 0.5, "
-        "as the other was read (a render lowers it where its DEM's relief calls for it: if its DEM_READ says it was "
-        "lowered again, render the other with the value it gives)"), \
+        "differ by fractions of a pixel where nothing changed; render EXISTING again with SAMPLING_LOD_PIXELS 0.5 "
+        "and SAMPLING_LOD_RELIEF false, so that it reads the levels the other read"), \
         feedback.warnings
     feedback = recording_feedback()
     run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),

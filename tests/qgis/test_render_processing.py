@@ -803,15 +803,39 @@ def test_an_optional_number_given_as_text_that_is_no_number_is_refused(qgis_app,
 
 
 @pytest.mark.parametrize("key, text", [("SAMPLING_LOD_RELIEF", "maybe"), ("SAMPLING_LOD_RELIEF", "no"),
+                                       ("SAMPLING_LOD_RELIEF", " false"), ("SAMPLING_LOD_RELIEF", ""),
                                        ("CURVATURE", "yes")])
 def test_a_switch_given_as_text_that_is_not_true_or_false_is_refused(qgis_app, ridge_tif, tmp_path, key, text):
-    """QGIS 3.22 takes any text for a switch as on but "false" and "0" (so "no" would run it on); the
-    render refuses such text, naming the parameter and what to give."""
+    """QGIS 3.22 takes any text for a switch as on but "false" and "0" as they are (so "no" and " false"
+    would run it on); the render refuses such text, naming the parameter and what to give."""
     parameters = utm_parameters(ridge_tif, tmp_path, **{key: text})
     assert f"{key}: {text!r} is not true or false; give true or false (" in failure_text(parameters)
 
 
-@pytest.mark.parametrize("text", ["false", "False", "0", "true", "1", " TRUE "])
+@pytest.mark.parametrize("algorithm_id, key", [("perspective:render_many", "SEEN_NEAREST_CLASS"),
+                                               ("perspective:overlay", "USE_Z")])
+def test_every_algorithms_switches_refuse_other_text(qgis_app, algorithm_id, key):
+    from qgis.core import QgsApplication, QgsProcessingContext
+
+    algorithm = QgsApplication.processingRegistry().algorithmById(algorithm_id)
+    ok, message = algorithm.checkParameterValues({key: "no"}, QgsProcessingContext())
+    assert not ok and message.startswith(f"{key}: 'no' is not true or false; give true or false ("), message
+
+
+def test_a_models_child_render_refuses_a_switch_given_as_other_text(qgis_app, ridge_tif, tmp_path):
+    """A model's child algorithm skips checkParameterValues: the render refuses the text when it runs."""
+    from qgis.core import QgsApplication, QgsProcessingContext, QgsProcessingException
+
+    algorithm = QgsApplication.processingRegistry().createAlgorithmById("perspective:render")
+    parameters = utm_parameters(ridge_tif, tmp_path, SAMPLING_LOD_RELIEF="no")
+    context = QgsProcessingContext()
+    feedback = recording_feedback()
+    assert algorithm.prepare(parameters, context, feedback)
+    with pytest.raises(QgsProcessingException, match=r"SAMPLING_LOD_RELIEF: 'no' is not true or false"):
+        algorithm.processAlgorithm(parameters, context, feedback)
+
+
+@pytest.mark.parametrize("text", ["false", "False", "0", "true", "1", "TRUE"])
 def test_a_switch_given_as_true_or_false_text_is_taken(qgis_app, ridge_tif, tmp_path, text):
     from qgis.core import QgsApplication, QgsProcessingContext
 
