@@ -65,6 +65,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     NAME_FIELD = "NAME_FIELD"
     SCHEDULER = "SCHEDULER"
     SEEN_NEAREST_CLASS = "SEEN_NEAREST_CLASS"
+    VISIBLE_AREA = "VISIBLE_AREA"
     OUTPUT_FOLDER = "OUTPUT_FOLDER"
     OUTPUT_TABLE = "OUTPUT_TABLE"
     OUTPUT_SEEN_COUNT = "OUTPUT_SEEN_COUNT"
@@ -83,6 +84,11 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             "counts, on the DEM's grid, how many viewpoints see each cell (with SEEN_NEAREST_CLASS a second "
             "band holds the nearest distance class a cell is seen from); OUTPUT_CONTACT_SHEET is a PNG grid of "
             "the views with their names.\n\n"
+            "The area a view sees (VISIBLE_AREA, on by default) maps its footprint on the DEM's cells, which "
+            "reads them at full resolution out to the reach: on a DEM finer than the pixels (1 to 5 m) that is "
+            "many times the cells the view alone reads, and its time and memory. Untick it to leave the table's "
+            "visible area empty and read each view as 'Render perspective view' does (OUTPUT_SEEN_COUNT maps "
+            "the footprints whatever it is).\n\n"
             "A viewpoint outside the DEM or on nodata is reported in the table and the others go on. A cancel "
             "keeps the views finished and leaves no file of the others.\n\n"
             "SCHEDULER: the address of a Dask scheduler (e.g. tcp://10.0.0.5:8786) sends the views to its "
@@ -125,6 +131,11 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterBoolean(
             self.SEEN_NEAREST_CLASS, self.tr("Seen count: add the nearest distance class a cell is seen from"),
             False, optional=True))
+        visible = QgsProcessingParameterBoolean(
+            self.VISIBLE_AREA, self.tr("Summary table: the area each view sees (reads the DEM at full resolution)"),
+            True, optional=True)
+        visible.setFlags(visible.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(visible)
         self.addParameter(QgsProcessingParameterFileDestination(
             self.OUTPUT_CONTACT_SHEET, self.tr("Contact sheet (PNG)"), self.tr("PNG files (*.png)"), optional=True,
             createByDefault=False))
@@ -184,9 +195,12 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
 
         client = self._client(address) if address else None
         try:
+            visible_area = (self.parameterAsBoolean(parameters, self.VISIBLE_AREA, context)
+                            if self._given(parameters, self.VISIBLE_AREA) else True)
             run = batch.render_many(dem, viewpoints, folder=folder, seen_count=seen_count,
                                     seen_nearest_class=self.parameterAsBoolean(parameters, self.SEEN_NEAREST_CLASS,
                                                                                context),
+                                    visible_area=visible_area,
                                     contact_sheet=sheet, client=client, progress=progress, **fields, **options)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None

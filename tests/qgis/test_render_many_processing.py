@@ -175,3 +175,37 @@ def test_render_many_logs_each_view_whose_levels_the_relief_moved(qgis_app, tmp_
         assert len(logged) == 1, feedback.infos
         assert logged[0][len(f"View {name}: "):-1] in gdal.Open(str(folder / f"{name}_view.tif")).GetMetadataItem(
             "DEM_READ")
+
+
+def test_visible_area_unticked_reads_each_view_as_the_render_does(qgis_app, tmp_path):
+    """Over hills of 5 m cells read by levels (tests/core/test_relief.py's DEM): with VISIBLE_AREA the table's
+    visible area maps each view's footprint, which reads the DEM at full resolution ("the map outputs need
+    it"); unticked, each view reads its levels as perspective:render does (the same image, bit for bit)
+    and the table leaves the visible area empty."""
+    import processing
+    from qgis.core import NULL, QgsVectorLayer
+
+    import perspective_relief as pr
+    from tests.core.test_relief import _dem
+
+    dem = _dem(tmp_path / "hills.tif", 0.0)
+    points = [("a", (300800.0, 3885000.0), 300.0, 40.0, None)]
+    layer = point_layer(tmp_path / "points.gpkg", points)
+    base = {"DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye", "AZIMUTH_FIELD": "bearing",
+            "IMAGE_WIDTH": 600, "MAX_DISTANCE": 15000.0}
+    tables = {}
+    for visible in (True, False):
+        folder = tmp_path / f"views_{visible}"
+        results = processing.run("perspective:render_many", {**base, "OUTPUT_FOLDER": str(folder),
+                                                             "VISIBLE_AREA": visible,
+                                                             "OUTPUT_TABLE": str(tmp_path / f"table_{visible}.gpkg")})
+        (row,) = QgsVectorLayer(results["OUTPUT_TABLE"], "table", "ogr").getFeatures()
+        tables[visible] = (row, gdal.Open(str(folder / "a_view.tif")))
+    (seen, seen_view), (unseen, unseen_view) = tables[True], tables[False]
+    assert seen["visible_area_m2"] > 0 and "the map outputs need it" in seen_view.GetMetadataItem("DEM_READ")
+    assert unseen["status"] == "ok" and unseen["visible_area_m2"] == NULL and unseen["visible_cells"] == NULL
+    assert "the map outputs need it" not in unseen_view.GetMetadataItem("DEM_READ")
+    alone = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                      image_width=600)
+    assert alone.read_levels
+    assert unseen_view.GetRasterBand(1).ReadAsArray().tobytes() == alone.view.tobytes()
