@@ -834,11 +834,22 @@ def _geometry(request: _Request) -> _Geometry:
     if request.read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
     options = _core_options(request, cell_size, reach)
+    if "footprint" in request.outputs:
+        # The footprint tests each cell against the highest terrain the march met before it, which the
+        # levels' means lower where the DEM holds relief finer than their cells: on the 5 m DEMs of the
+        # benchmark with 2 and 6 m of microrelief, the cells seen came out 26 to 28 % more than with the
+        # full resolution everywhere (1 % on the smooth one), and on the 1.9 m one 6 % more. The
+        # footprint reads the full-resolution window anyway, and marching it at full resolution took no
+        # longer (0.86 against 0.88 s, 2.0 against 2.2 s). sampling={'lod': True} keeps the levels.
+        options.lod = request.sampling.get("lod", False)
     count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
         if _mapped(request.outputs):
             reason = "the map outputs need it"
+            if "footprint" in request.outputs and "lod" not in request.sampling:
+                reason += (", and the footprint is tested against the terrain at full resolution out to the reach "
+                           "(levels of detail off: their means lower the far terrain on relief finer than their cells)")
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
@@ -1165,6 +1176,8 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     metadata["GAPS"] = GAPS_RULE
     # The sampling the render used: lod_pixels as lowered for the relief, if it was (DEM_READ says why).
     used = {**SAMPLING_DEFAULTS, "lod_relief": True, **request.sampling, "lod_pixels": geometry.options.lod_pixels}
+    if not geometry.options.lod:  # asked for, or for the footprint (_geometry)
+        used["lod"] = False
     used["lod_relief"] = bool(used["lod_relief"])
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted(used.items()))
     metadata["REACH"] = f"{geometry.reach:.6g}"

@@ -551,7 +551,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         Map each view's footprint to report the area it sees in the table (it is mapped anyway
         for `seen_count`). The footprint reads the DEM at full resolution out to the reach: about
         as much again as the view on a DEM as coarse as the pixels, many times more on a finer
-        one (16 times the time and 9 times the memory on a 1.9 m DEM over 35 km), which
+        one (15 times the time and 5 times the memory on a 1.9 m DEM over 35 km), which
         `visible_area=False` spares, leaving the table's visible area empty.
     plugin_path : str, optional
         With a client: the folder holding ``perspective_relief/`` on the workers (default this

@@ -351,3 +351,28 @@ def test_a_lowering_the_samples_called_for_and_the_levels_read_do_not_stays_and_
                                          "skyline by about 0."), result.relief_note
     assert result.relief_note.endswith(" px only") and result.relief_note in result.metadata["DEM_READ"]
     assert "lod_pixels=0.5" in result.metadata["SAMPLING"].split(", ")
+
+
+def test_the_footprint_is_tested_against_the_terrain_at_full_resolution(tmp_path):
+    """Hills with 2 m of noise on every cell: the levels' means lower the far terrain, so the footprint of a
+    render with levels of detail would count cells seen that the full-resolution terrain hides. A render
+    asked for the footprint marches at full resolution (SAMPLING records lod=False, DEM_READ says why):
+    its footprint is that of a render asked for lod False, bit for bit, and fewer cells are seen than
+    with the levels kept (sampling lod True)."""
+    dem = _dem(tmp_path / "rough.tif", 2.0)
+    outputs = ("view", "classes", "footprint")
+    result = api.render(dem, outputs=outputs, **VIEW)
+    exact = api.render(dem, outputs=outputs, sampling={"lod": False}, **VIEW)
+    assert result.footprint.tobytes() == exact.footprint.tobytes() and result.view.tobytes() == exact.view.tobytes()
+    assert "lod=False" in result.metadata["SAMPLING"].split(", ")
+    assert "the footprint is tested against the terrain at full resolution out to the reach" in \
+        result.metadata["DEM_READ"]
+    plain = api.render(dem, outputs=("view", "classes"), **VIEW)
+    assert "lod=False" not in plain.metadata["SAMPLING"].split(", ") and plain.levels > 1
+    kept = api.render(dem, outputs=outputs, sampling={"lod": True}, **VIEW)
+    assert kept.levels > 1 and "the footprint is tested" not in kept.metadata["DEM_READ"]
+
+    def seen(render):
+        return int(np.count_nonzero((render.footprint >= 1) & (render.footprint <= 16)))
+
+    assert seen(kept) > 1.1 * seen(result) > 0  # 1.28 times here

@@ -157,7 +157,8 @@ def test_qgis_process(tmp_path):
 def test_render_many_logs_each_view_whose_levels_the_relief_moved(qgis_app, tmp_path):
     """Two viewpoints over hills with 4 m of noise on every cell (tests/core/test_relief.py's DEM): each
     view's render lowers lod_pixels for the relief below the levels' cells, and the log says so per view,
-    in the words of the view's DEM_READ."""
+    in the words of the view's DEM_READ (without the table's visible area, whose footprint has the views
+    march at full resolution)."""
     import processing
 
     from tests.core.test_relief import _dem
@@ -169,7 +170,8 @@ def test_render_many_logs_each_view_whose_levels_the_relief_moved(qgis_app, tmp_
     feedback = recording_feedback()
     processing.run("perspective:render_many", {
         "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye", "AZIMUTH_FIELD": "bearing",
-        "OUTPUT_FOLDER": str(folder), "IMAGE_WIDTH": 300, "MAX_DISTANCE": 15000.0}, feedback=feedback)
+        "OUTPUT_FOLDER": str(folder), "IMAGE_WIDTH": 300, "MAX_DISTANCE": 15000.0, "VISIBLE_AREA": False},
+        feedback=feedback)
     for name, *_ in points:
         logged = [line for line in feedback.infos if line.startswith(f"View {name}: the far terrain read at finer")]
         assert len(logged) == 1, feedback.infos
