@@ -847,12 +847,12 @@ def _geometry(request: _Request) -> _Geometry:
     if request.read in ("auto", "levels"):
         if _mapped(request.outputs):
             reason = "the map outputs need it"
-            if "footprint" in request.outputs and "lod" not in request.sampling:
-                reason += (", and the footprint is tested against the terrain at full resolution out to the reach "
-                           "(levels of detail off: their means lower the far terrain on relief finer than their cells)")
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
+    if "footprint" in request.outputs and "lod" not in request.sampling:
+        reason += (", and the footprint is tested against the terrain at full resolution out to the reach "
+                   "(levels of detail off: their means lower the far terrain on relief finer than their cells)")
     return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
                      options=options, lod_levels=count, level_plan=level_plan, read_reason=reason or "")
 
@@ -1176,8 +1176,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     metadata["GAPS"] = GAPS_RULE
     # The sampling the render used: lod_pixels as lowered for the relief, if it was (DEM_READ says why).
     used = {**SAMPLING_DEFAULTS, "lod_relief": True, **request.sampling, "lod_pixels": geometry.options.lod_pixels}
-    if not geometry.options.lod:  # asked for, or for the footprint (_geometry)
-        used["lod"] = False
+    used["lod"] = bool(geometry.options.lod)  # as asked, or off for the footprint (_geometry)
     used["lod_relief"] = bool(used["lod_relief"])
     metadata["SAMPLING"] = ", ".join(f"{key}={value}" for key, value in sorted(used.items()))
     metadata["REACH"] = f"{geometry.reach:.6g}"

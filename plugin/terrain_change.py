@@ -133,7 +133,9 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
     """(option, existing's value, proposed's) of each sampling option in which two renders' metadata
     (their SAMPLING, 'key=value, ...') differ, numbers compared as numbers ('8' is '8.0'); an option
     that one of them does not record (an older render's) is not taken for a difference, nor is
-    lod_relief where both read at the same lod_pixels (they read the same levels then). Their far
+    lod_relief where both read at the same lod_pixels (they read the same levels then), nor are
+    lod_pixels and lod_relief where neither read levels of detail (lod False, as a render with a
+    footprint reads: see api._geometry). Their far
     terrain may then differ by fractions of a pixel where nothing changed (lod_pixels, lowered where a
     DEM's relief calls for it, above all)."""
     def options(metadata):
@@ -150,6 +152,8 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
     differing = [(name, a[name], b[name]) for name in sorted(set(a) & set(b)) if not same(a[name], b[name])]
     if "lod_pixels" in a and "lod_pixels" in b and same(a["lod_pixels"], b["lod_pixels"]):
         differing = [entry for entry in differing if entry[0] != "lod_relief"]
+    if a.get("lod") == "False" and b.get("lod") == "False":  # no levels of detail: neither reads by them
+        differing = [entry for entry in differing if entry[0] not in ("lod_pixels", "lod_relief")]
     return differing
 
 
@@ -160,17 +164,26 @@ SAMPLING_PARAMETERS = {**{p.sampling_option: p.key for p in limits.PARAMETERS.va
 
 
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:
-    """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: render
-    again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS and the
-    relief rule off (on, a render lowers lod_pixels where its DEM's relief calls for it, so that asking
-    for the other's value need not give it), which also mends a difference in the rule itself; and
-    both with the same other options."""
+    """What to tell of two renders sampled otherwise (sampling_differences) and how to mend it: where one
+    read levels of detail and the other did not, render both with a footprint or both without; else
+    render again the one whose levels of detail are the coarser with the other's SAMPLING_LOD_PIXELS
+    and the relief rule off (on, a render lowers lod_pixels where its DEM's relief calls for it, so that
+    asking for the other's value need not give it), which also mends a difference in the rule itself;
+    and both with the same other options."""
     def named(option):
         return SAMPLING_PARAMETERS.get(option, f"sampling option {option} (the Python API's)")
 
     described = "; ".join(f"{named(name)} {b} instead of {a}" for name, a, b in differing)
     fixes, others = [], []
     levels_mended = False
+    if any(name == "lod" for name, _, _ in differing):
+        # One read levels of detail and the other did not (a render with a footprint does not): the fix is
+        # to read both alike; lod_pixels and lod_relief matter only to the one that read levels.
+        fixes.append("render both with OUTPUT_FOOTPRINT, or both without it (a render with a footprint reads the "
+                     "terrain at full resolution, without levels of detail, as the Python API's sampling lod False "
+                     "does)")
+        levels_mended = True
+        differing = [entry for entry in differing if entry[0] not in ("lod", "lod_pixels")]
     for name, a, b in differing:
         if name == "lod_pixels":
             try:

@@ -368,7 +368,7 @@ def test_the_footprint_is_tested_against_the_terrain_at_full_resolution(tmp_path
     assert "the footprint is tested against the terrain at full resolution out to the reach" in \
         result.metadata["DEM_READ"]
     plain = api.render(dem, outputs=("view", "classes"), **VIEW)
-    assert "lod=False" not in plain.metadata["SAMPLING"].split(", ") and plain.levels > 1
+    assert "lod=True" in plain.metadata["SAMPLING"].split(", ") and plain.levels > 1
     kept = api.render(dem, outputs=outputs, sampling={"lod": True}, **VIEW)
     assert kept.levels > 1 and "the footprint is tested" not in kept.metadata["DEM_READ"]
 

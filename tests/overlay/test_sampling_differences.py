@@ -51,3 +51,23 @@ def test_the_relief_rule_differs_only_where_the_levels_read_differ_and_one_fix_m
     older = {"SAMPLING": "lod_relief=True"}  # lod_pixels not recorded: the rule's difference stands
     text = terrain_change.sampling_warning(terrain_change.sampling_differences(older, off), "EXISTING", "PROPOSED")
     assert text.endswith("; render both with the same SAMPLING_LOD_RELIEF"), text
+
+
+def test_a_render_with_a_footprint_against_one_without_is_told_to_read_alike():
+    """A render with a footprint reads no levels of detail (lod False): against one that read levels (its
+    lod_pixels lowered by the relief rule, say), the lod difference stands, and the fix is to render both
+    with the footprint or both without, not to match lod_pixels, which the footprint's render does not use.
+    Two renders with footprints differ in nothing levels of detail would read."""
+    with_footprint = sampling(lod="False", lod_pixels="1.0", lod_relief="True")
+    without = sampling(lod="True", lod_pixels="0.62", lod_relief="True")
+    differing = terrain_change.sampling_differences(with_footprint, without)
+    assert differing == [("lod", "False", "True"), ("lod_pixels", "1.0", "0.62")]
+    text = terrain_change.sampling_warning(differing, "EXISTING", "PROPOSED")
+    assert text.startswith("PROPOSED: was sampled otherwise than EXISTING (sampling option lod (the Python API's) "
+                           "True instead of False; SAMPLING_LOD_PIXELS 0.62 instead of 1.0)"), text
+    assert text.endswith("; render both with OUTPUT_FOOTPRINT, or both without it (a render with a footprint reads "
+                         "the terrain at full resolution, without levels of detail, as the Python API's sampling lod "
+                         "False does)"), text
+    assert "SAMPLING_LOD_PIXELS 1" not in text.split("; render")[1]
+    other = sampling(lod="False", lod_pixels="3.0", lod_relief="False")
+    assert terrain_change.sampling_differences(with_footprint, other) == []
