@@ -185,9 +185,11 @@ def test_a_vrt_of_tiles_renders_as_its_mosaic_bit_for_bit_and_opens_only_the_til
 def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems, tmp_path):
     """A VRT repeating one tile 60 x 60 times, with overviews (the VRT's own, made of the tile's):
     48000 x 48000 cells at 2 m, 9 GB as float32, rendered over 40 km with the address space
-    limited to 2 GiB. The tiles' seams (steps of up to a few hundred metres) are relief below the
-    levels' cells, so lod_pixels is lowered: to the floor, a quarter (three levels), where the memory
-    free lets it, else as far as it does, and a warning says what the relief still costs."""
+    limited to 2 GiB; and as render_many renders it, with the table's visible area (refused, saying
+    how to leave it out) and without (read by levels). The tiles' seams (steps of up to a few hundred
+    metres) are relief below the levels' cells, so lod_pixels is lowered: to the floor, a quarter
+    (three levels), where the memory free lets it, else as far as it does, and a warning says what
+    the relief still costs."""
     tile = str(tmp_path / "tile_2m.tif")
     dataset = gdal.Open(fine_dems["plain"])
     middle = (dataset.RasterXSize // 2 - 400, dataset.RasterYSize // 2 - 400)
@@ -220,9 +222,14 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
         from perspective_relief import api
         result = api.render({str(vrt)!r}, {centre!r}, azimuth=45.0, max_distance=40000.0, image_width=1200,
                             observer_height=20.0)
+        from perspective_relief import batch
+        options = dict(azimuth=45.0, max_distance=40000.0, image_width=1200, observer_height=20.0)
+        mapped, by_levels = (batch.render_view({str(vrt)!r}, {{"x": {centre[0]!r}, "y": {centre[1]!r}, "name": "c"}},
+                                               options, None, visible_area=visible) for visible in (True, False))
         print(json.dumps({{"levels": [level.level for level in result.read_levels], "cells": result.cells_read,
                           "ground": float((result.classes > 0).mean()), "note": result.relief_note,
-                          "kept": result.relief_kept,
+                          "kept": result.relief_kept, "mapped": [mapped["status"], mapped["error"]],
+                          "by_levels": [by_levels["status"], by_levels["error"]],
                           "rss": next(int(line.split()[1]) * 1024 for line in open("/proc/self/status")
                                       if line.startswith("VmHWM:"))}}))
     """)
@@ -236,6 +243,11 @@ def test_a_dem_larger_than_memory_renders_under_an_address_space_limit(fine_dems
     else:
         assert "(lod_pixels) 0.25 instead of 1, the lowest it goes" in facts["note"], facts
     assert facts["ground"] > 0.1
+    # The table's visible area needs the DEM at full resolution (9 GB here): that view is refused, saying how
+    # to leave it out, and without it the view renders by levels.
+    assert facts["mapped"][0] == "failed" and facts["mapped"][1].endswith(
+        "(for the table's visible area: untick VISIBLE_AREA, the API's visible_area=False)"), facts["mapped"]
+    assert facts["by_levels"] == ["ok", ""], facts["by_levels"]
     assert facts["rss"] < 2 << 30
     assert facts["cells"] < 0.05 * (size * size)
 
