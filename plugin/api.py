@@ -80,6 +80,9 @@ SAMPLING_KEYS = ("schedule", "growth_pixels", "min_growth", "min_step", "max_ste
 # The sampling options the render takes itself, not the core: lod_relief, whether lod_pixels is lowered
 # where the DEM's relief finer than the levels' cells would lower the far skyline (_read_terrain).
 RENDER_SAMPLING = ("lod_relief",)
+# The least SAMPLING_LOD_PIXELS takes, which the relief rule lowers lod_pixels to at most (unless less
+# was asked), so that what its note names can be asked for.
+LEAST_LOD_PIXELS = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
 
 
 class ParameterError(ValueError):
@@ -834,14 +837,15 @@ def _geometry(request: _Request) -> _Geometry:
     if request.read == "whole":
         window = raster_io.Window(0, 0, info.width, info.height)
     options = _core_options(request, cell_size, reach)
-    if "footprint" in request.outputs:
+    full_resolution_footprint = "footprint" in request.outputs and "lod" not in request.sampling
+    if full_resolution_footprint:
         # The footprint tests each cell against the highest terrain the march met before it, which the
         # levels' means lower where the DEM holds relief finer than their cells: on the 5 m DEMs of the
         # benchmark with 2 and 6 m of microrelief, the cells seen came out 26 to 28 % more than with the
         # full resolution everywhere (1 % on the smooth one), and on the 1.9 m one 6 % more. The
         # footprint reads the full-resolution window anyway, and marching it at full resolution took no
         # longer (0.86 against 0.88 s, 2.0 against 2.2 s). sampling={'lod': True} keeps the levels.
-        options.lod = request.sampling.get("lod", False)
+        options.lod = False
     count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
@@ -850,7 +854,7 @@ def _geometry(request: _Request) -> _Geometry:
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
-    if "footprint" in request.outputs and "lod" not in request.sampling:
+    if full_resolution_footprint:
         reason += (", and the footprint is tested against the terrain at full resolution out to the reach "
                    "(levels of detail off: their means lower the far terrain on relief finer than their cells)")
     return _Geometry(jacobian=jacobian, cell_size=cell_size, reach=reach, window=window, wedge=(fx, fy),
@@ -934,13 +938,12 @@ def _measured_reliefs(geometry: _Geometry, terrain) -> list:
 def _unruled_note(geometry: _Geometry, reliefs: list, asked: float) -> str:
     """What DEM_READ says of a render with lod_relief off whose relief would have lowered lod_pixels
     (levels.relief_lod_pixels), or ""."""
-    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
-    lod, bias = levels.relief_lod_pixels(reliefs, geometry.options.cell_size, asked, least)
+    lod, bias = levels.relief_lod_pixels(reliefs, geometry.options.cell_size, asked, LEAST_LOD_PIXELS)
     if lod >= levels.RELIEF_LOWER * asked:
         return ""
     return (f"at SAMPLING_LOD_PIXELS (lod_pixels) {asked:g} the DEM's relief finer than the levels' cells lowers the "
             f"far skyline by about {bias:.2f} px; SAMPLING_LOD_RELIEF (lod_relief) is off, so lod_pixels stays as "
-            f"asked (the relief of the levels read calls for about {float(f'{lod:.2g}'):g})")
+            f"asked (the relief of the levels read calls for about {_recorded(lod):g})")
 
 
 def _sampled_reliefs(request: _Request, geometry: _Geometry, asked: float) -> tuple:
@@ -961,8 +964,7 @@ def _relief_note(lod: float, asked: float, floor, bias: float, sampled: bool = F
     goes, the far skyline's lowering left at `lod`, px; `bias`: its lowering at `asked`, by the relief of
     the levels read, or with `sampled`, of the samples, which called for the lowering when the levels read
     do not)."""
-    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum
-    lowest = (f", the lowest it goes (a quarter of the value asked, {least:g} at least; at {lod:g} the relief still "
+    lowest = (f", the lowest it goes (a quarter of the value asked, {LEAST_LOD_PIXELS:g} at least; at {lod:g} the relief still "
               f"lowers the far skyline by about {floor:.2f} px)") if floor is not None else ""
     lowered = (f"the far terrain read at finer levels of detail than asked, SAMPLING_LOD_PIXELS (lod_pixels) {lod:g} "
                f"instead of {asked:g}{lowest}")
@@ -974,9 +976,14 @@ def _relief_note(lod: float, asked: float, floor, bias: float, sampled: bool = F
             f"by about {bias:.2f} px")
 
 
-def _left_at(reliefs: list, cell_size: float, lod: float, least: float) -> float:
+def _recorded(lod: float) -> float:
+    """lod_pixels as SAMPLING and DEM_READ give it (two figures), so that a render asked for it reads the same."""
+    return float(f"{lod:.2g}")
+
+
+def _left_at(reliefs: list, cell_size: float, lod: float) -> float:
     """The far skyline's lowering (px) that `reliefs` leave at lod_pixels `lod` (levels.relief_lod_pixels)."""
-    return levels.relief_lod_pixels(reliefs, cell_size, lod, least)[1]
+    return levels.relief_lod_pixels(reliefs, cell_size, lod, LEAST_LOD_PIXELS)[1]
 
 
 def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, asked: float, held: int = 0):
@@ -991,23 +998,22 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, ask
     relief costs."""
     options = geometry.options
     current = options.lod_pixels
-    least = limits.PARAMETERS["SAMPLING_LOD_PIXELS"].minimum  # what Processing takes, unless asked for less
-    lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, asked, least)
+    lod, bias = levels.relief_lod_pixels(reliefs, options.cell_size, asked, LEAST_LOD_PIXELS)
+    floor = levels.relief_floor(asked, LEAST_LOD_PIXELS)  # the lowest it goes
     if lod >= levels.RELIEF_LOWER * current:
         if current >= asked:
             return None
         # At the floor as the samples lowered it (both rounded), and as the levels read call for it.
-        at_floor = (current <= float(f"{levels.relief_floor(asked, least):.2g}") * (1.0 + 1e-9)
-                    and lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9))
+        at_floor = current <= _recorded(floor) * (1.0 + 1e-9) and lod <= floor * (1.0 + 1e-9)
         return replace(geometry, relief_note=_relief_note(
-            current, asked, _left_at(reliefs, options.cell_size, current, least) if at_floor else None, bias,
+            current, asked, _left_at(reliefs, options.cell_size, current) if at_floor else None, bias,
             sampled=lod >= levels.RELIEF_LOWER * asked))
-    at_floor = lod <= levels.relief_floor(asked, least) * (1.0 + 1e-9)
-    lod = float(f"{lod:.2g}")  # as SAMPLING and DEM_READ give it, so that a render asked for it reads the same
-    floor = _left_at(reliefs, options.cell_size, lod, least) if at_floor else None
+    at_floor = lod <= floor * (1.0 + 1e-9)
+    lod = _recorded(lod)
+    left = _left_at(reliefs, options.cell_size, lod) if at_floor else None
     options.lod_pixels = lod
     count = _core.levels_of_detail(camera=request.camera.core(), options=options)
-    lowered = replace(geometry, lod_levels=count, relief_note=_relief_note(lod, asked, floor, bias))
+    lowered = replace(geometry, lod_levels=count, relief_note=_relief_note(lod, asked, left, bias))
     if geometry.level_plan is None:
         return lowered
     level_plan, reason = _level_plan(request.info, request.dem_band, request.frame, request.camera, geometry.reach,
@@ -1018,7 +1024,7 @@ def _lowered(request: _Request, geometry: _Geometry, outputs, reliefs: list, ask
     except ParameterError:
         options.lod_pixels = current
         if current < asked:  # lowered already, from the samples: no further
-            left = _left_at(reliefs, options.cell_size, current, least)
+            left = _left_at(reliefs, options.cell_size, current)
             return replace(geometry, relief_kept=True, relief_note=(
                 f"{_relief_note(current, asked, None, bias)}; at {current:g} it still lowers it by about {left:.2f} "
                 f"px, and reading the far terrain at {lod:g} would need more memory than is free"))

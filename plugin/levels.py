@@ -326,9 +326,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     if not 1 <= band <= dataset.RasterCount:
         raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
     raster_band = dataset.GetRasterBand(band)
-    gain = float(raster_band.GetScale() or 1.0) * factor
-    offset = float(raster_band.GetOffset() or 0.0) * factor
-    nodata = raster_band.GetNoDataValue()
+    nodata, gain, offset = _conversion(raster_band, factor)
     width, height = dataset.RasterXSize, dataset.RasterYSize
     try:
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height,
@@ -494,6 +492,13 @@ class _LevelReader:
         if self.overview is not None:
             _widen_nodata(grid)
             _border_nodata(edges, self.level, grid, self.width, self.height)
+
+
+def _conversion(raster_band, factor: float) -> tuple:
+    """(nodata, gain, offset) that raster_io.read_converted takes for `raster_band`'s heights: its nodata
+    value, and its scale and offset times `factor`."""
+    return (raster_band.GetNoDataValue(), float(raster_band.GetScale() or 1.0) * factor,
+            float(raster_band.GetOffset() or 0.0) * factor)
 
 
 def _overview(raster_band, k: int, width: int, height: int):
@@ -921,9 +926,7 @@ def window_reliefs(grid: np.ndarray, count: int) -> list:
                 left = (cols - width) // 2
                 level = grid[top * size:top * size + height, left * size:(left + width) * size]
                 for _ in range(k):
-                    half = np.empty((level.shape[0] // 2, level.shape[1] // 2), dtype=np.float32)
-                    _halve(level, half)
-                    level = half
+                    level = _halved(level)
                 t, m = level_relief(level, strips=1)
                 total, n = total + t, n + m
         out.append(_rms(total, n))
@@ -985,9 +988,7 @@ def sampled_reliefs(path: str, band: int, info: raster_io.RasterInfo, frame, axi
     on one thread: two threads took longer for two blocks (3.3 ms against 2.4)."""
     dataset = raster_io.open_raster(path)
     raster_band = dataset.GetRasterBand(band)
-    gain = float(raster_band.GetScale() or 1.0) * factor
-    offset = float(raster_band.GetOffset() or 0.0) * factor
-    nodata = raster_band.GetNoDataValue()
+    nodata, gain, offset = _conversion(raster_band, factor)
     windows = relief_sample_windows(info, raster_band.GetBlockSize(), frame, axis, half_angle, distance)
     reliefs, cells = [], []
     try:
@@ -1001,9 +1002,7 @@ def sampled_reliefs(path: str, band: int, info: raster_io.RasterInfo, frame, axi
             for _ in range(RELIEF_SAMPLE_LEVELS):
                 grid = grid[:grid.shape[0] // 2 * 2, :grid.shape[1] // 2 * 2]
                 sample.append(level_relief(grid))
-                half = np.empty((grid.shape[0] // 2, grid.shape[1] // 2), dtype=np.float32)
-                _halve(grid, half)
-                grid = half
+                grid = _halved(grid)
             if all(count for _, count in sample):
                 reliefs.append([_rms(total, count) for total, count in sample])
     except RuntimeError as error:
@@ -1048,6 +1047,14 @@ def relief_floor(lod_pixels: float, least: float = 0.0) -> float:
     """The least relief_lod_pixels lowers `lod_pixels` to: RELIEF_FLOOR times it, and `least` at least
     (unless `lod_pixels` itself is less)."""
     return max(RELIEF_FLOOR * lod_pixels, min(lod_pixels, least))
+
+
+def _halved(grid: np.ndarray) -> np.ndarray:
+    """A new array of the means of `grid`'s 2 x 2 blocks (_halve), an odd last row or column left out."""
+    grid = grid[:grid.shape[0] // 2 * 2, :grid.shape[1] // 2 * 2]
+    out = np.empty((grid.shape[0] // 2, grid.shape[1] // 2), dtype=np.float32)
+    _halve(grid, out)
+    return out
 
 
 def _halve(grid: np.ndarray, out: np.ndarray) -> None:
