@@ -331,8 +331,8 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     try:
         readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height,
                                 known if level.level == 0 else ()) for level in plan.levels]
-        edges = _EdgeNodata(raster_band, nodata, [r.level for r in readers if r.overview is not None], width, height,
-                            _edge_file(path, band, dataset))
+        edges = _EdgeNodata(raster_band, nodata, [(r.level, r.spans) for r in readers if r.overview is not None],
+                            width, height, _edge_file(path, band, dataset))
         grids = [reader.grid() for reader in readers]
         tasks = [task for reader, grid in zip(readers, grids) for task in reader.tasks(grid)] + edges.tasks()
         _read_tasks(path, band, tasks, threads)
@@ -491,7 +491,7 @@ class _LevelReader:
         _border_nodata)."""
         if self.overview is not None:
             _widen_nodata(grid)
-            _border_nodata(edges, self.level, grid, self.width, self.height)
+            _border_nodata(edges, self.level, grid, self.width, self.height, self.spans)
 
 
 def _conversion(raster_band, factor: float) -> tuple:
@@ -1084,10 +1084,13 @@ def _widen_nodata(grid: np.ndarray) -> None:
     grid[wide] = np.nan
 
 
-def _border_sides(level: LevelWindow, width: int, height: int) -> list:
-    """The DEM edges a level's window lies on, as (side, index, start, count): for a side "row" (the top
-    or bottom edge), `index` is the level's row on it and [start, start + count) the DEM rows that its
-    blocks there hold, with the rows beyond the level's last whole block; for "col", the same in columns."""
+def _border_sides(level: LevelWindow, width: int, height: int, spans=None) -> list:
+    """The DEM edges a level's window lies on, as (side, index, start, count, lo, hi): for a side "row"
+    (the top or bottom edge), `index` is the level's row on it, [start, start + count) the DEM rows that
+    its blocks there hold, with the rows beyond the level's last whole block, and [lo, hi) the DEM
+    columns along the edge that its nodes there span; for "col", the same in columns. Where the level
+    is read in pieces (`spans`, _pieces), [lo, hi) spans only the pieces on that edge, and an edge
+    that no piece reaches is left out: the rest of its border is never read (-inf)."""
     size = 1 << level.level
     w = level.window
     rows, cols = level.shape
@@ -1100,7 +1103,19 @@ def _border_sides(level: LevelWindow, width: int, height: int) -> list:
         sides.append(("col", 0, w.xoff, size))
     if w.xoff + w.xsize + size > width:
         sides.append(("col", cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
-    return sides
+    placed = []
+    for side, index, start, count in sides:
+        if spans is None:
+            first, end = (0, cols) if side == "row" else (0, rows)
+        else:  # the nodes along the edge of the pieces on it: (top, end, left, right) of the grid
+            along = [(left, right) if side == "row" else (top, end) for top, end, left, right in spans
+                     if (top <= index < end if side == "row" else left <= index < right)]
+            if not along:
+                continue
+            first, end = min(a for a, _ in along), max(b for _, b in along)
+        offset = w.xoff if side == "row" else w.yoff
+        placed.append((side, index, start, count, offset + first * size, offset + end * size))
+    return placed
 
 
 # The DEM edges' nodata strips read (_EdgeNodata) are kept for the renders that follow on the same file:
@@ -1171,10 +1186,8 @@ class _EdgeNodata:
         self._band, self._nodata, self._file = raster_band, nodata, file
         self._blocks = raster_band.GetBlockSize()  # asked here: the reading threads have bands of their own
         self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
-        for level in plan_levels:
-            w = level.window
-            for side, index, start, count in _border_sides(level, width, height):
-                lo, hi = (w.xoff, w.xoff + w.xsize) if side == "row" else (w.yoff, w.yoff + w.ysize)
+        for level, spans in plan_levels:
+            for side, index, start, count, lo, hi in _border_sides(level, width, height, spans):
                 key = (side, index == 0)
                 old = self._extent.get(key)
                 self._extent[key] = [lo, hi, start, start + count] if old is None else [
@@ -1247,18 +1260,21 @@ class _EdgeNodata:
         return bad[lo - e_lo:hi - e_lo, start - e_start:start - e_start + count]
 
 
-def _border_nodata(edges: _EdgeNodata, level: LevelWindow, grid: np.ndarray, width: int, height: int) -> None:
+def _border_nodata(edges: _EdgeNodata, level: LevelWindow, grid: np.ndarray, width: int, height: int,
+                   spans=None) -> None:
     """Make nodata, in place, the border nodes of a level that lie on the DEM's edge and whose block
     (with the DEM cells beyond the level's last whole block) holds nodata: a strip of nodata along the
     DEM's edge thinner than a block (as a reprojected DEM has) has nothing beyond it that
-    _widen_nodata could widen from. Read at full resolution (_EdgeNodata): a few rows or columns of cells."""
+    _widen_nodata could widen from. Read at full resolution (_EdgeNodata): a few rows or columns of cells,
+    along the edge only where the level's pieces (`spans`; None: read whole) reach it."""
     size = 1 << level.level
     w = level.window
-    rows, cols = grid.shape
-    for side, index, start, count in _border_sides(level, width, height):
+    for side, index, start, count, lo, hi in _border_sides(level, width, height, spans):
+        first = (lo - (w.xoff if side == "row" else w.yoff)) // size
+        nodes = slice(first, first + (hi - lo) // size)
         if side == "row":
-            bad = edges.missing("row", index == 0, w.xoff, w.xoff + w.xsize, start, count).any(axis=0)
-            grid[index, bad.reshape(cols, size).any(axis=1)] = np.nan
+            bad = edges.missing("row", index == 0, lo, hi, start, count).any(axis=0)
+            grid[index, nodes][bad.reshape(-1, size).any(axis=1)] = np.nan
         else:
-            bad = edges.missing("col", index == 0, w.yoff, w.yoff + w.ysize, start, count).any(axis=1)
-            grid[bad.reshape(rows, size).any(axis=1), index] = np.nan
+            bad = edges.missing("col", index == 0, lo, hi, start, count).any(axis=1)
+            grid[nodes, index][bad.reshape(-1, size).any(axis=1)] = np.nan

@@ -268,6 +268,32 @@ def test_the_edges_strips_are_kept_for_the_renders_that_follow_on_the_same_file(
     assert levels._edge_file(path, 1, gdal.Open(path))[0] == os.path.realpath(path)
 
 
+def test_the_edges_strips_span_only_the_pieces_on_each_edge(tmp_path, monkeypatch):
+    """Level 2 read in pieces (a triangle by the top edge): the strips read are the top edge's and the
+    bottom edge's (the one strip of rows spans the level's 20 rows), each only over the piece's
+    columns, nodes 0 to 20 (DEM columns 4 to 84), and no strip is read along the right edge, which no
+    piece reaches; the piece's nodes are those of the level read whole, bit for bit, the thin strip
+    of nodata on the top edge among them."""
+    monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
+    reads = []
+    strip = levels._EdgeNodata._strip
+    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
+                        strip(self, *args, **kwargs))
+    path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
+    window = raster_io.Window(4, 0, 92, 80)
+    triangle = (np.array([20.0, 60.0, 40.0, 20.0]), np.array([0.0, 0.0, 30.0, 0.0]))
+    pieces = levels.LevelPlan(raster_io.Window(0, 0, 97, 83),
+                              [levels.LevelWindow(2, window, (0, 0), (20, 23), 0.0, 1.0, triangle)])
+    assert levels._LevelReader(gdal.Open(path).GetRasterBand(1), pieces.levels[0], None, 1.0, 0.0, 97, 83
+                               ).spans == [(0, 20, 0, 20)]
+    level = levels.read_levels(path, 1, pieces)[0]
+    assert sorted(reads) == [("row", 4, 84, 0, 4), ("row", 4, 84, 76, 83)]
+    whole = levels.read_levels(path, 1, levels.LevelPlan(pieces.frame, [levels.LevelWindow(
+        2, window, (0, 0), (20, 23), 0.0, 1.0)]))[0]
+    assert level[:, :20].tobytes() == whole[:, :20].tobytes() and np.isnan(level[0, 2:9]).all()
+    assert (level[:, 20:] == -np.inf).all()
+
+
 def test_a_level_is_read_in_pieces_that_hold_its_band():
     """levels._pieces, hand-computed: a triangle of level nodes, apex (30, 0), base (40, 300) to
     (20, 300), in a level of 300 x 60 nodes, read in strips of 128 rows (blocks of 128): each strip
