@@ -923,7 +923,8 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
     lowered = _lowered(request, geometry, outputs, reliefs, asked, held=plan.cells if plan is not None else 0)
     if lowered is None or lowered.relief_kept or plan is None or lowered.level_plan is plan:
         return lowered or geometry, terrain
-    terrain = None  # the levels read are let go before they are read again
+    terrain = None  # the levels read are let go before they are read again, and their memory handed back,
+    raster_io.release_freed_memory(plan.cells)  # so that the read's memory check counts it free
     return lowered, _read_heights(request, lowered, outputs, known)
 
 

@@ -1085,36 +1085,41 @@ def _widen_nodata(grid: np.ndarray) -> None:
 
 
 def _border_sides(level: LevelWindow, width: int, height: int, spans=None) -> list:
-    """The DEM edges a level's window lies on, as (side, index, start, count, lo, hi): for a side "row"
-    (the top or bottom edge), `index` is the level's row on it, [start, start + count) the DEM rows that
-    its blocks there hold, with the rows beyond the level's last whole block, and [lo, hi) the DEM
-    columns along the edge that its nodes there span; for "col", the same in columns. Where the level
-    is read in pieces (`spans`, _pieces), [lo, hi) spans only the pieces on that edge, and an edge
-    that no piece reaches is left out: the rest of its border is never read (-inf)."""
+    """The DEM edges a level's window lies on, as (side, first, index, start, count, lo, hi): for a side
+    "row", the top edge (`first`) or the bottom one, `index` is the level's row on it, [start, start +
+    count) the DEM rows that its blocks there hold, with the rows beyond the level's last whole block,
+    and [lo, hi) the DEM columns along the edge that its nodes there span, with the columns beyond its
+    last whole block where the level lies on the right edge too (the corner's); for "col", the left
+    edge or the right one, the same in columns. Where the level is read in pieces (`spans`, _pieces),
+    [lo, hi) spans only the pieces on that edge, and an edge that no piece reaches is left out: the
+    rest of its border is never read (-inf)."""
     size = 1 << level.level
     w = level.window
     rows, cols = level.shape
+    bottom, right = w.yoff + w.ysize + size > height, w.xoff + w.xsize + size > width
     sides = []
     if w.yoff == 0:
-        sides.append(("row", 0, w.yoff, size))
-    if w.yoff + w.ysize + size > height:
-        sides.append(("row", rows - 1, w.yoff + w.ysize - size, height - (w.yoff + w.ysize - size)))
+        sides.append(("row", True, 0, w.yoff, size))
+    if bottom:
+        sides.append(("row", False, rows - 1, w.yoff + w.ysize - size, height - (w.yoff + w.ysize - size)))
     if w.xoff == 0:
-        sides.append(("col", 0, w.xoff, size))
-    if w.xoff + w.xsize + size > width:
-        sides.append(("col", cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
+        sides.append(("col", True, 0, w.xoff, size))
+    if right:
+        sides.append(("col", False, cols - 1, w.xoff + w.xsize - size, width - (w.xoff + w.xsize - size)))
     placed = []
-    for side, index, start, count in sides:
+    for side, first, index, start, count in sides:
+        nodes = cols if side == "row" else rows
         if spans is None:
-            first, end = (0, cols) if side == "row" else (0, rows)
+            a, b = 0, nodes
         else:  # the nodes along the edge of the pieces on it: (top, end, left, right) of the grid
             along = [(left, right) if side == "row" else (top, end) for top, end, left, right in spans
                      if (top <= index < end if side == "row" else left <= index < right)]
             if not along:
                 continue
-            first, end = min(a for a, _ in along), max(b for _, b in along)
-        offset = w.xoff if side == "row" else w.yoff
-        placed.append((side, index, start, count, offset + first * size, offset + end * size))
+            a, b = min(a for a, _ in along), max(b for _, b in along)
+        offset, edge, beyond = (w.xoff, width, right) if side == "row" else (w.yoff, height, bottom)
+        hi = edge if beyond and b == nodes else offset + b * size
+        placed.append((side, first, index, start, count, offset + a * size, hi))
     return placed
 
 
@@ -1134,17 +1139,23 @@ _edge_lock = threading.Lock()
 
 def _edge_file(path: str, band: int, dataset):
     """The key _EdgeNodata keeps the strips of band `band` of the DEM at `path` (open as `dataset`) by,
-    or None (a driver not of EDGE_DRIVERS, or a file that cannot be looked at)."""
+    or None (a driver not of EDGE_DRIVERS, or a file that cannot be looked at): every file GDAL reads
+    the dataset from (an EHdr's or ENVI's header says how its cells are laid out; an .ovr or .aux.xml
+    beside it), each by its real path, device, inode, size, and modification and change times, with
+    the band and its nodata value."""
     if dataset.GetDriver().ShortName not in EDGE_DRIVERS:
         return None
+    files = set(dataset.GetFileList() or ()) | {path}
     try:
-        real = os.path.realpath(path)
-        stat = os.stat(real)
+        stats = []
+        for name in sorted(files):
+            real = os.path.realpath(name)
+            stat = os.stat(real)
+            stats.append((real, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns))
     except OSError:
         return None
     nodata = dataset.GetRasterBand(band).GetNoDataValue()
-    return (real, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, band,
-            repr(nodata))  # repr: NaN is equal to itself as text
+    return tuple(stats), band, repr(nodata)  # repr: NaN is equal to itself as text
 
 
 def _kept_strip(file, key, lo: int, hi: int, start: int, end: int):
@@ -1187,8 +1198,8 @@ class _EdgeNodata:
         self._blocks = raster_band.GetBlockSize()  # asked here: the reading threads have bands of their own
         self._extent = {}  # (side, first or last edge) -> [lo, hi, start, end]: along the edge, across it
         for level, spans in plan_levels:
-            for side, index, start, count, lo, hi in _border_sides(level, width, height, spans):
-                key = (side, index == 0)
+            for side, first, _, start, count, lo, hi in _border_sides(level, width, height, spans):
+                key = (side, first)
                 old = self._extent.get(key)
                 self._extent[key] = [lo, hi, start, start + count] if old is None else [
                     min(old[0], lo), max(old[1], hi), min(old[2], start), max(old[3], start + count)]
@@ -1269,12 +1280,14 @@ def _border_nodata(edges: _EdgeNodata, level: LevelWindow, grid: np.ndarray, wid
     along the edge only where the level's pieces (`spans`; None: read whole) reach it."""
     size = 1 << level.level
     w = level.window
-    for side, index, start, count, lo, hi in _border_sides(level, width, height, spans):
-        first = (lo - (w.xoff if side == "row" else w.yoff)) // size
-        nodes = slice(first, first + (hi - lo) // size)
+    for side, first, index, start, count, lo, hi in _border_sides(level, width, height, spans):
+        bad = edges.missing(side, first, lo, hi, start, count).any(axis=0 if side == "row" else 1)
+        nodes = (hi - lo) // size  # whole blocks along the edge; the last one takes the cells beyond them
+        node = bad[:nodes * size].reshape(nodes, size).any(axis=1)
+        node[-1] |= bad[nodes * size:].any()
+        along = slice((lo - (w.xoff if side == "row" else w.yoff)) // size, None)
+        along = slice(along.start, along.start + nodes)
         if side == "row":
-            bad = edges.missing("row", index == 0, lo, hi, start, count).any(axis=0)
-            grid[index, nodes][bad.reshape(-1, size).any(axis=1)] = np.nan
+            grid[index, along][node] = np.nan
         else:
-            bad = edges.missing("col", index == 0, lo, hi, start, count).any(axis=1)
-            grid[nodes, index][bad.reshape(-1, size).any(axis=1)] = np.nan
+            grid[along, index][node] = np.nan

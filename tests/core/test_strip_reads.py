@@ -265,7 +265,7 @@ def test_the_edges_strips_are_kept_for_the_renders_that_follow_on_the_same_file(
     vrt = str(tmp_path / "edges.vrt")
     gdal.BuildVRT(vrt, [path])
     assert levels._edge_file(vrt, 1, gdal.Open(vrt)) is None
-    assert levels._edge_file(path, 1, gdal.Open(path))[0] == os.path.realpath(path)
+    assert os.path.realpath(path) in [file[0] for file in levels._edge_file(path, 1, gdal.Open(path))[0]]
 
 
 def test_the_edges_strips_span_only_the_pieces_on_each_edge(tmp_path, monkeypatch):
@@ -292,6 +292,78 @@ def test_the_edges_strips_span_only_the_pieces_on_each_edge(tmp_path, monkeypatc
         2, window, (0, 0), (20, 23), 0.0, 1.0)]))[0]
     assert level[:, :20].tobytes() == whole[:, :20].tobytes() and np.isnan(level[0, 2:9]).all()
     assert (level[:, 20:] == -np.inf).all()
+
+
+def test_a_header_changed_beside_the_cells_is_a_file_changed(tmp_path, monkeypatch):
+    """An EHdr DEM whose cells stay as they are while its header (.hdr) changes (its byte order, fixed by
+    hand): the strips kept for it are not taken again, and the level read is that of a fresh read."""
+    monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
+    path = str(tmp_path / "dem.bil")
+    values = np.random.default_rng(5).integers(100, 900, size=(80, 96)).astype(np.int16)
+    values[0, 10:40] = -9999
+    dataset = gdal.GetDriverByName("EHdr").Create(path, 96, 80, 1, gdal.GDT_Int16)
+    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0))
+    dataset.GetRasterBand(1).SetNoDataValue(-9999)
+    dataset.GetRasterBand(1).WriteArray(values)
+    dataset = None
+
+    def with_overviews():
+        for name in os.listdir(tmp_path):
+            if name.endswith(".ovr"):
+                os.remove(tmp_path / name)
+        dataset = gdal.Open(path)
+        dataset.BuildOverviews("AVERAGE", [2, 4])
+        return levels._edge_file(path, 1, dataset)
+
+    before = with_overviews()
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 96, 80),
+                            [levels.LevelWindow(2, raster_io.Window(0, 0, 96, 80), (0, 0), (20, 24), 0.0, 1.0)])
+    assert np.isnan(levels.read_levels(path, 1, plan)[0][0, 2:10]).all()
+    header = tmp_path / "dem.hdr"
+    header.write_text(header.read_text().replace("BYTEORDER      I", "BYTEORDER      M"))
+    assert with_overviews() != before
+    kept = levels.read_levels(path, 1, plan)[0]
+    levels._edge_strips.clear()
+    assert kept.tobytes() == levels.read_levels(path, 1, plan)[0].tobytes()
+
+
+def test_each_edge_keeps_its_own_strip_when_a_level_is_one_row_deep(tmp_path, monkeypatch):
+    """Level 1 on the top edge and level 3, one row deep, on the bottom edge: each edge's strip is read
+    on its own (rows 0-2 along the top, rows 72-83 along the bottom), not one strip as deep as the DEM."""
+    monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
+    reads = []
+    strip = levels._EdgeNodata._strip
+    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
+                        strip(self, *args, **kwargs))
+    path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
+    dataset = gdal.Open(path, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [8])
+    dataset = None
+    top = levels.LevelWindow(1, raster_io.Window(0, 0, 40, 20), (0, 0), (10, 20), 0.0, 1.0)
+    bottom = levels.LevelWindow(3, raster_io.Window(0, 72, 48, 8), (0, 9), (1, 6), 0.0, 1.0)
+    grids = levels.read_levels(path, 1, levels.LevelPlan(raster_io.Window(0, 0, 96, 83), [top, bottom]), threads=1)
+    assert ("row", 0, 40, 0, 2) in reads and ("row", 0, 48, 72, 83) in reads
+    assert all(end - start < 20 for side, lo, hi, start, end in reads if side == "row")
+    assert np.isnan(grids[0][0, 5:20]).all() and np.isfinite(grids[0][0, :5]).all()
+
+
+@pytest.mark.parametrize("cell", [(81, 94), (77, 96), (81, 96)])
+def test_a_corner_node_is_nodata_where_the_cells_beyond_its_block_hold_nodata(tmp_path, monkeypatch, cell):
+    """Level 2 of 97 x 83 cells over 96 x 80: its corner node's block takes the cells beyond the last
+    whole block below it, right of it, and beyond both (the corner's); one nodata cell among any of
+    them makes that node nodata, and no other."""
+    monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
+    values = np.random.default_rng(5).uniform(100.0, 900.0, size=(83, 97)).astype(np.float32)
+    values[cell] = -9999.0
+    path = str(write_geotiff(tmp_path / "corner.tif", values, (500000.0, 10.0, 0.0, 4000000.0, 0.0, -10.0), 32635,
+                             nodata=-9999.0, options=["TILED=YES", "BLOCKXSIZE=16", "BLOCKYSIZE=16"]))
+    dataset = gdal.Open(path, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    dataset = None
+    plan = levels.LevelPlan(raster_io.Window(0, 0, 97, 83),
+                            [levels.LevelWindow(2, raster_io.Window(0, 0, 96, 80), (0, 0), (20, 24), 0.0, 1.0)])
+    level = levels.read_levels(path, 1, plan)[0]
+    assert np.argwhere(np.isnan(level)).tolist() == [[19, 23]]
 
 
 def test_a_level_is_read_in_pieces_that_hold_its_band():
