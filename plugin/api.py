@@ -1076,15 +1076,15 @@ def _inputs_and_outputs(request: _Request, hillshade, drape) -> tuple[list, tupl
     """The files a render reads (no output may overwrite them), and the outputs it computes: those asked
     for, and the view under a drape."""
     outputs = request.outputs
-    inputs = [os.path.realpath(request.info.path)]
+    inputs = [request.info.path]
     if hillshade is not None:
-        inputs.append(os.path.realpath(str(hillshade)))
+        inputs.append(str(hillshade))
     if "draped" in outputs:
         if drape is None:
             raise ParameterError("drape", "is missing; give the raster to colour the ground with, or do not ask "
                                           "for OUTPUT_DRAPED")
-        inputs.append(os.path.realpath(str(drape)))
-    return inputs, _with_implied(outputs)
+        inputs.append(str(drape))
+    return raster_io.source_files(inputs), _with_implied(outputs)
 
 
 @dataclass(frozen=True)

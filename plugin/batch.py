@@ -503,7 +503,7 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
             raise api.ParameterError(f"output_{key}", f"give a {extension[0]} file name")
     tifs = {k: v for k, v in wanted.items() if k not in extensions}
     try:
-        output_paths.check_destinations(tifs, [dem])
+        output_paths.check_destinations(tifs, raster_io.source_files([dem]))
         for key in extensions:
             if wanted.get(key):
                 reason = output_paths.not_replaceable(wanted[key])

@@ -87,6 +87,22 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
     return dataset
 
 
+def source_files(paths) -> list:
+    """The real paths of the files GDAL reads each raster of `paths` from: the file itself and those
+    GDAL lists with it (a VRT's sources, an .ovr or .aux.xml beside a GeoTIFF), so that no output is
+    written over any of them; a path GDAL cannot open stands for itself alone."""
+    files = []
+    for path in paths:
+        files.append(os.path.realpath(str(path)))
+        try:
+            dataset = gdal.OpenEx(str(path), gdal.OF_RASTER)
+        except RuntimeError:
+            continue
+        if dataset is not None:
+            files.extend(os.path.realpath(name) for name in dataset.GetFileList() or ())
+    return list(dict.fromkeys(files))
+
+
 def describe(path: str, band: int = 1) -> RasterInfo:
     """Size, georeferencing and nodata of band `band` (1-based) of raster `path`."""
     dataset = _open(path)

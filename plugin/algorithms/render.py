@@ -317,7 +317,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if self._given(parameters, self.OUTPUT_HORIZON_CSV):
             wanted["horizon"] = self.parameterAsFileOutput(parameters, self.OUTPUT_HORIZON_CSV, context) or None
         self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)
-        inputs = [job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job]
+        inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job])
         try:
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted)
         except outputs.OutputError as error:

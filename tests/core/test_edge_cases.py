@@ -628,6 +628,24 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(folder, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir() if not p.is_symlink()) == ["dem.tif", "shade.tif"]
 
 
+def test_an_output_that_is_a_tile_of_a_vrt_dem_is_refused_and_the_tile_kept(tmp_path):
+    """A DEM that is a VRT of two tiles: neither tile, nor the VRT, may be an output (GDAL reads the
+    render's heights from all three), and neither is touched."""
+    whole = plane(tmp_path / "whole.tif", 101, 101, -50.5 * CELL, 50.5 * CELL)
+    tiles = [str(tmp_path / "west.tif"), str(tmp_path / "east.tif")]
+    gdal.Translate(tiles[0], str(whole), srcWin=[0, 0, 50, 101])
+    gdal.Translate(tiles[1], str(whole), srcWin=[50, 0, 51, 101])
+    vrt = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(vrt, tiles)
+    before = {path: digest(path) for path in tiles + [vrt]}
+    result = pr.render(vrt, (0.0, 0.0), azimuth=0.0, image_width=61, max_distance=1000.0)
+    for tile in tiles:
+        raises_parameter("OUTPUT_VIEW", pr.save, result, view=tile)
+        with pytest.raises(pr.ParameterError, match="is an input of this render"):
+            pr.save(result, distance=tile)
+    assert {path: digest(path) for path in before} == before
+
+
 # --- broken files --------------------------------------------------------------------------------------
 
 

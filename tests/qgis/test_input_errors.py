@@ -48,6 +48,19 @@ def test_two_outputs_at_one_path_reach_the_caller(qgis_app, ridge, out):
     assert list(out.iterdir()) == []
 
 
+def test_an_output_that_is_a_tile_of_the_dem_reaches_the_caller_and_the_tile_is_kept(qgis_app, ridge, tmp_path, out):
+    tiles = [str(tmp_path / "north.tif"), str(tmp_path / "south.tif")]
+    rows = gdal.Open(str(ridge)).RasterYSize
+    gdal.Translate(tiles[0], str(ridge), srcWin=[0, 0, gdal.Open(str(ridge)).RasterXSize, rows // 2])
+    gdal.Translate(tiles[1], str(ridge), srcWin=[0, rows // 2, gdal.Open(str(ridge)).RasterXSize, rows - rows // 2])
+    vrt = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(vrt, tiles)
+    before = [Path(tile).read_bytes() for tile in tiles]
+    text = exception_text(utm_parameters(vrt, out, OUTPUT_VIEW=tiles[1], **SMALL))
+    assert f"OUTPUT_VIEW: {tiles[1]} is an input of this render; choose another file" in text, text
+    assert [Path(tile).read_bytes() for tile in tiles] == before and list(out.iterdir()) == []
+
+
 def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
     blocker = out / "a_file"
     blocker.write_text("not a folder")
