@@ -98,6 +98,17 @@ class RenderCamera:
         return cls.from_metadata(metadata, key=key, source=str(path))
 
     @classmethod
+    def from_distance_raster(cls, path, key: str = "DISTANCE") -> "RenderCamera":
+        """The camera recorded in `path`, once it is known to be a render's distance raster: the view
+        and the classes carry the same camera, but their bands are bytes, palette indices and classes."""
+        camera = cls.from_raster(path, key=key)
+        kind = raster_io.band_type(str(path))
+        if kind not in ("Float32", "Float64"):
+            raise ParameterError(key, f"{path} is not a distance raster (its band is {kind}, as a render's view and "
+                                      "classes are); give the OUTPUT_DISTANCE of perspective:render")
+        return camera
+
+    @classmethod
     def from_metadata(cls, metadata: dict, key: str = "DISTANCE", source: str = "") -> "RenderCamera":
         """The camera of a metadata dictionary (the GDAL metadata of a render's output)."""
         where = source or "the raster"

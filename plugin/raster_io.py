@@ -692,6 +692,11 @@ def srs_wkt(definition) -> str:
     return srs.ExportToWkt()
 
 
+def band_type(path: str, band: int = 1) -> str:
+    """GDAL's name of the data type of band `band` of raster `path` ('Byte', 'Float32', ...)."""
+    return gdal.GetDataTypeName(_open(path).GetRasterBand(band).DataType)
+
+
 def read_metadata(path: str) -> dict:
     """The default-domain GDAL metadata of raster `path`, as a dict of strings."""
     dataset = _open(path)

@@ -69,7 +69,7 @@ class LocateAlgorithm(PerspectiveAlgorithm):
                 f"POINTS: the layer is in {crs.authid() or crs.description()}, a map CRS; digitise the points "
                 "on the view itself, whose coordinates are film millimetres"))
         try:
-            camera = camera_metadata.RenderCamera.from_raster(layer.source(), key=self.DISTANCE)
+            camera = camera_metadata.RenderCamera.from_distance_raster(layer.source(), key=self.DISTANCE)
             distance = raster_io.read_window(layer.source(), 1, raster_io.Window(0, 0, layer.width(), layer.height()))
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None

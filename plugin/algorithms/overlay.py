@@ -143,6 +143,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         if layer.providerType() != "gdal":
             raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
         try:
+            if key == self.DISTANCE:
+                return RenderCamera.from_distance_raster(layer.source(), key=key)
             return RenderCamera.from_raster(layer.source(), key=key)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None

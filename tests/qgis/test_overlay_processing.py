@@ -236,8 +236,8 @@ def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
-@pytest.mark.parametrize("case", ["no-camera", "view-mismatch", "missing-field", "negative-height",
-                                  "turbine-without-hub", "use-z-without-z"])
+@pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "view-mismatch", "missing-field",
+                                  "negative-height", "turbine-without-hub", "use-z-without-z"])
 def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
     parameters = overlay_parameters(rendered, layer, tmp_path)
@@ -246,6 +246,10 @@ def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
         parameters["DISTANCE"] = str(plain)
         expected = r"DISTANCE: .*plain\.tif has no camera metadata; give a distance raster written by " \
                    r"perspective:render"
+    elif case == "view-as-distance":
+        parameters["DISTANCE"] = str(rendered["view"])
+        expected = r"DISTANCE: .*view\.tif is not a distance raster \(its band is Byte, as a render's view and " \
+                   r"classes are\); give the OUTPUT_DISTANCE of perspective:render"
     elif case == "view-mismatch":
         parameters["VIEW"] = str(rendered["turned_view"])
         expected = r"VIEW: was rendered with another camera than DISTANCE: AZIMUTH 2 instead of 0"
@@ -329,7 +333,7 @@ def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
     assert results["CHANGED_PIXELS"] == 0 and results["SKYLINE_COLUMNS_MOVED"] == 0
 
 
-@pytest.mark.parametrize("case", ["mismatch", "no-camera", "output-is-input"])
+@pytest.mark.parametrize("case", ["mismatch", "no-camera", "view-as-distance", "output-is-input"])
 def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     import re
 
@@ -340,6 +344,9 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
         plain = write_geotiff(tmp_path / "plain.tif", np.zeros((40, 60), np.float32), (0, 1, 0, 40, 0, -1), 32635)
         parameters["EXISTING"] = str(plain)
         expected = r"EXISTING: .*has no camera metadata"
+    elif case == "view-as-distance":
+        parameters["EXISTING"] = str(rendered["view"])
+        expected = r"EXISTING: .*view\.tif is not a distance raster \(its band is Byte"
     elif case == "output-is-input":
         parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["mound"]))
         expected = r"OUTPUT_CHANGE: .* is an input of this comparison"
