@@ -283,6 +283,15 @@ def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=No
     return number
 
 
+def switch(key: str, value) -> bool:
+    """A switch of the API given as True or False (numpy's bools and the integers 0 and 1 too, as the
+    core's own options take them); anything else is refused in the words Processing refuses a switch's
+    text in, so that a text such as 'no', which Python takes for true, never runs the other way."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+        return bool(value)
+    raise ParameterError(key, f"{value!r} is not true or false; give True or False")
+
+
 def _ranged(key: str, value, integer=False):
     """A number within the range the Processing parameter `key` declares (limits.NUMBERS)."""
     number = _number(key, value, integer=integer)
@@ -681,6 +690,7 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     outputs, options = _checked_outputs(outputs, read, sampling)
     film = _checked_film(focal_length, film_width, film_height, image_width, projection, horizontal_fov)
     _check_memory(film[3], film[4], outputs)
+    curvature = switch("curvature", curvature)
     observer_height = _ranged("observer_height", observer_height)
     max_distance = _ranged("max_distance", max_distance)
     refraction = _ranged("refraction", refraction)
@@ -720,8 +730,8 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
-    if not isinstance(options.get("lod_relief", True), (bool, np.bool_)):
-        raise ParameterError("sampling", f"lod_relief must be True or False; got {options['lod_relief']!r}")
+    if "lod_relief" in options:
+        options["lod_relief"] = switch("lod_relief", options["lod_relief"])
     return outputs, options
 
 

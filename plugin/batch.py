@@ -571,6 +571,8 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         table's rows.
     """
     _check_options(options)
+    seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
+    visible_area = api.switch("visible_area", visible_area)
     fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
                   name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else {}
     points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)

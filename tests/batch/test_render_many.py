@@ -152,3 +152,13 @@ def test_dask_local_cluster_gives_the_serial_images(tmp_path):
         np.testing.assert_array_equal(read(written[k]["view"])[0], a.view)
         np.testing.assert_array_equal(read(written[k]["distance"])[0], a.distance)
     np.testing.assert_array_equal(read(tmp_path / "serial.tif")[0], read(tmp_path / "dask.tif")[0])
+
+
+@pytest.mark.parametrize("key", ["visible_area", "seen_nearest_class"])
+def test_a_switch_given_as_text_is_refused_before_any_view(tmp_path, key):
+    """'no' is true to Python: render_many refuses it, as render does its switches, and writes nothing."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    with pytest.raises(pr.ParameterError, match=rf"^{key.upper()}: 'no' is not true or false; give True or False$"):
+        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "azimuth": 0.0}], folder=tmp_path / "views",
+                       **{key: "no"}, **FLAT)
+    assert not (tmp_path / "views").exists()

@@ -142,10 +142,18 @@ def test_levels_read_apart_are_planned_farther_out(tmp_path):
     assert 0.0 < mean < 0.1
 
 
-def test_lod_relief_must_be_true_or_false(tmp_path):
+def test_the_api_switches_must_be_true_or_false(tmp_path):
+    """lod_relief and curvature take True and False, numpy's bools and 0 and 1, as the core's own
+    switches (lod) do; a text, which Python takes for true ('no' too), is refused."""
     dem = _dem(tmp_path / "smooth.tif", 0.0)
-    with pytest.raises(api.ParameterError, match=r"SAMPLING: lod_relief must be True or False; got 'no'"):
-        api.render(dem, sampling={"lod_relief": "no"}, **VIEW)
+    for key, given in (("LOD_RELIEF", {"sampling": {"lod_relief": "no"}}), ("CURVATURE", {"curvature": "no"}),
+                       ("CURVATURE", {"curvature": 2})):
+        with pytest.raises(api.ParameterError, match=rf"^{key}: ('no'|2) is not true or false; give True or False$"):
+            api.render(dem, **given, **VIEW)
+    with pytest.raises(api.ParameterError, match=r"^LOD: must be true or false; got 'no'$"):  # the core's own
+        api.render(dem, sampling={"lod": "no"}, **VIEW)
+    assert api.render(dem, curvature=0, sampling={"lod_relief": np.bool_(False)}, **VIEW).metadata["CURVATURE"] == "no"
+    assert api.render(dem, curvature=1, sampling={"lod_relief": 0}, **VIEW).metadata["CURVATURE"] == "yes"
 
 
 def test_lod_pixels_is_lowered_no_lower_than_processing_takes(tmp_path):
