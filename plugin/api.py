@@ -1339,7 +1339,11 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     if not forced and (plan.cells > levels.MAX_CELLS_RATIO * full or
                        levels.decoded_cells(plan) > levels.MAX_DECODED_RATIO * full):
         return None, "the levels read apart would hold or decode more than it"
-    return replace(plan, nearest=levels.nearest_overviews(info.path, band, plan)), None
+    try:
+        nearest = levels.nearest_overviews(info.path, band, plan)
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
+    return replace(plan, nearest=nearest), None
 
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1, threads=0) -> np.ndarray:

@@ -339,7 +339,7 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
         for reader, grid in zip(readers, grids):
             reader.finish(grid, edges)
     except RuntimeError as error:
-        raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+        raise raster_io.read_failure(path, error) from None
     raster_band = dataset = None  # closed: GDAL frees its decoded blocks
     raster_io.release_freed_memory(plan.cells)
     return grids
@@ -559,7 +559,10 @@ def nearest_overviews(path: str, band: int, plan: LevelPlan) -> bool:
         key = None
     if key in _NEAREST_SEEN:
         return _NEAREST_SEEN[key]
-    verdict = _picks(path, band, level)
+    try:
+        verdict = _picks(path, band, level)
+    except RuntimeError as error:
+        raise raster_io.read_failure(path, error) from None
     if key is not None and verdict is not None:  # a patch with too little relief to tell is not kept
         if len(_NEAREST_SEEN) >= 64:
             _NEAREST_SEEN.pop(next(iter(_NEAREST_SEEN)))
@@ -1006,7 +1009,7 @@ def sampled_reliefs(path: str, band: int, info: raster_io.RasterInfo, frame, axi
             if all(count for _, count in sample):
                 reliefs.append([_rms(total, count) for total, count in sample])
     except RuntimeError as error:
-        raise raster_io.RasterError(f"GDAL cannot read {path}: {error}") from None
+        raise raster_io.read_failure(path, error) from None
     return [min(level) for level in zip(*reliefs)], cells
 
 

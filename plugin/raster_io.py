@@ -87,6 +87,17 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
     return dataset
 
 
+def read_failure(path, error) -> RasterError:
+    """The error of a read of raster `path` that GDAL failed with `error`, with what to do: a file it
+    reads from that is missing (a VRT's tile, say) is to be put back, or the VRT built again without it."""
+    reason = str(error).strip().rstrip(".")
+    if "no such file" in reason.lower():
+        rebuild = " or build the VRT again without it (gdalbuildvrt)" if str(path).lower().endswith(".vrt") else ""
+        return RasterError(f"GDAL cannot read {path}: {reason}; a file it is read from is missing: put it back{rebuild}")
+    return RasterError(f"GDAL cannot read {path}: {reason}; check that it and the files it is read from are whole "
+                       "and readable")
+
+
 def source_files(paths) -> list:
     """The real paths of the files GDAL reads each raster of `paths` from: the file itself and those
     GDAL lists with it (a VRT's sources, an .ovr or .aux.xml beside a GeoTIFF), so that no output is
@@ -319,7 +330,7 @@ def read_window(path: str, band: int, window: Window, scale: bool = True, factor
                           nodata, gain * factor, offset * factor)
                 column += count
     except RuntimeError as error:
-        raise RasterError(f"GDAL cannot read {path}: {error}") from None
+        raise read_failure(path, error) from None
     raster_band = dataset = None  # closed
     release_freed_memory(window.xsize * window.ysize)
     return out

@@ -646,6 +646,32 @@ def test_an_output_that_is_a_tile_of_a_vrt_dem_is_refused_and_the_tile_kept(tmp_
     assert {path: digest(path) for path in before} == before
 
 
+def test_a_vrt_whose_tile_is_missing_is_a_dem_error_that_says_what_to_do(tmp_path):
+    """A VRT of two tiles, one of them gone: the DEM's error names the file missing and says to put it
+    back or build the VRT again, from a render and from the look at the VRT's overviews that a read by
+    levels takes first (levels.nearest_overviews)."""
+    whole = plane(tmp_path / "whole.tif", 201, 201, -100.5 * CELL, 100.5 * CELL)
+    tiles = [str(tmp_path / "west.tif"), str(tmp_path / "east.tif")]
+    gdal.Translate(tiles[0], str(whole), srcWin=[0, 0, 100, 201])
+    gdal.Translate(tiles[1], str(whole), srcWin=[100, 0, 101, 201])
+    vrt = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(vrt, tiles)
+    dataset = gdal.Open(vrt)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    dataset = None
+    os.remove(tiles[1])
+    expected = (rf"GDAL cannot read {re.escape(vrt)}: .*east\.tif: No such file or directory; a file it is read "
+                r"from is missing: put it back or build the VRT again without it \(gdalbuildvrt\)")
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render(vrt, (0.0, 0.0), azimuth=90.0, image_width=61, max_distance=3000.0)
+    assert re.fullmatch("DEM: " + expected, str(caught.value)), str(caught.value)
+    from perspective_relief import levels
+    level = levels.LevelWindow(1, raster_io.Window(120, 80, 60, 40), (0, 0), (20, 30), 0.0, 1.0)
+    with pytest.raises(raster_io.RasterError) as caught:
+        levels.nearest_overviews(vrt, 1, levels.LevelPlan(raster_io.Window(0, 0, 201, 201), [level], served=(1,)))
+    assert re.fullmatch(expected, str(caught.value)), str(caught.value)
+
+
 # --- broken files --------------------------------------------------------------------------------------
 
 
