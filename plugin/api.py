@@ -315,7 +315,9 @@ def _in_crs(key: str, point, source, target) -> tuple[float, float]:
     try:
         return frames.transform_point(point, source, target)
     except Exception as error:  # pyproj raises several types for unusable CRSs and points
-        raise ParameterError(key, f"cannot be transformed into the DEM's CRS: {error}") from None
+        raise ParameterError(key, f"({point[0]:.10g}, {point[1]:.10g}) in {frames.crs_label(source)} cannot be "
+                                  f"transformed into the DEM's CRS ({error}); check that the coordinates are in "
+                                  "the CRS given with the point") from None
 
 
 def parse_breaks(value, max_distance: float) -> list[float]:

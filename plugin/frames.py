@@ -44,6 +44,16 @@ def transformer(source: pyproj.CRS, target: pyproj.CRS) -> pyproj.Transformer:
     return pyproj.Transformer.from_crs(source, target, always_xy=True)
 
 
+def crs_label(crs) -> str:
+    """A CRS as a reader knows it: its authority code (EPSG:4326), else its name."""
+    try:
+        crs = crs_of(crs)
+        authority = crs.to_authority()
+        return f"{authority[0]}:{authority[1]}" if authority else crs.name
+    except Exception:  # pyproj raises several types for CRSs it cannot read
+        return "the CRS given"
+
+
 def transform_point(point, source, target) -> tuple[float, float]:
     """Point (x, y) from CRS `source` to CRS `target`, axis order x/east first."""
     source, target = crs_of(source), crs_of(target)

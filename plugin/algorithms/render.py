@@ -7,6 +7,7 @@ Parameters are read and layers fetched here; every computation happens in
 import os
 
 from qgis.core import (
+    QgsCoordinateReferenceSystem,
     QgsProcessing,
     QgsProcessingException,
     QgsProcessingLayerPostProcessorInterface,
@@ -24,6 +25,7 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
     QgsRasterLayer,
+    QgsReferencedPointXY,
     QgsFeature,
     QgsFeatureSink,
     QgsField,
@@ -261,6 +263,20 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             self.failure = str(error.args[0]) if error.args else str(error)
         return True
 
+    def _point(self, parameters, key, context, dem_crs):
+        """A point parameter, (x, y) and the WKT of its CRS: as given where it comes with a CRS ("x,y [EPSG:n]",
+        a referenced point), for the render to transform, which refuses coordinates that are not in it
+        (QGIS keeps them as they are, in the DEM's CRS, when its own transform fails); else in the DEM's
+        CRS, as QGIS takes a point without one."""
+        value = parameters.get(key)
+        given = isinstance(value, QgsReferencedPointXY) or (isinstance(value, str) and "[" in value)
+        crs = self.parameterAsPointCrs(parameters, key, context) if given else QgsCoordinateReferenceSystem()
+        if not crs.isValid():
+            point = self.parameterAsPoint(parameters, key, context, dem_crs)
+            return (point.x(), point.y()), dem_crs.toWkt(dem_crs.WKT_PREFERRED)
+        point = self.parameterAsPoint(parameters, key, context)
+        return (point.x(), point.y()), crs.toWkt(crs.WKT_PREFERRED)
+
     def _prepare(self, parameters, context):
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
         if dem is None or not dem.isValid():
@@ -274,11 +290,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "dem_crs": crs.toWkt(crs.WKT_PREFERRED),
             "dem_band": self.parameterAsInt(parameters, self.DEM_BAND, context) or 1,
         }
-        observer = self.parameterAsPoint(parameters, self.OBSERVER, context, crs)
-        job["observer"] = (observer.x(), observer.y())
+        job["observer"], job["observer_crs"] = self._point(parameters, self.OBSERVER, context, crs)
         if self._given(parameters, self.TARGET):
-            target = self.parameterAsPoint(parameters, self.TARGET, context, crs)
-            job["target"] = (target.x(), target.y())
+            job["target"], job["target_crs"] = self._point(parameters, self.TARGET, context, crs)
         if self._given(parameters, self.AZIMUTH):
             job["azimuth"] = self.parameterAsDouble(parameters, self.AZIMUTH, context)
         hillshade = self.parameterAsRasterLayer(parameters, self.HILLSHADE, context)

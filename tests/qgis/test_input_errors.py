@@ -61,6 +61,31 @@ def test_an_output_that_is_a_tile_of_the_dem_reaches_the_caller_and_the_tile_is_
     assert [Path(tile).read_bytes() for tile in tiles] == before and list(out.iterdir()) == []
 
 
+@pytest.mark.parametrize("key", ["OBSERVER", "TARGET"])
+def test_a_point_whose_coordinates_are_not_in_its_crs_is_refused(qgis_app, ridge, out, key):
+    """UTM metres tagged as degrees (EPSG:4326): QGIS's transform fails and would keep the numbers as
+    they are, in the DEM's CRS; the render refuses them, naming the point, its CRS and what to check."""
+    x, y = terrain.OBSERVER if key == "OBSERVER" else terrain.TARGET
+    text = exception_text(utm_parameters(ridge, out, **{key: terrain.point_arg(x, y, 4326)}, **SMALL))
+    assert re.search(rf"{key}: \({x:.10g}, {y:.10g}\) in EPSG:4326 cannot be transformed into the DEM's CRS "
+                     r"\(.*\); check that the coordinates are in the CRS given with the point", text), text
+    assert list(out.iterdir()) == []
+
+
+def test_a_point_without_a_crs_is_in_the_dems(qgis_app, ridge, out):
+    """'x,y' with no CRS is taken in the DEM's CRS, as QGIS takes it; the same point with its CRS, and in
+    degrees, place the observer alike."""
+    plain = run_render(utm_parameters(ridge, out / "plain", OBSERVER=f"{terrain.OBSERVER[0]},{terrain.OBSERVER[1]}",
+                                      **SMALL))
+    tagged = run_render(utm_parameters(ridge, out / "tagged", OBSERVER=terrain.point_arg(*terrain.OBSERVER,
+                                                                                         terrain.EPSG), **SMALL))
+    degrees = run_render(utm_parameters(ridge, out / "degrees", **SMALL))
+    places = [tuple(float(gdal.Open(r["OUTPUT_VIEW"]).GetMetadataItem(k)) for k in ("OBSERVER_X", "OBSERVER_Y"))
+              for r in (plain, tagged, degrees)]
+    assert places[0] == places[1] == pytest.approx(terrain.OBSERVER, abs=1e-6)
+    assert places[2] == pytest.approx(terrain.OBSERVER, abs=1e-3)
+
+
 def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
     blocker = out / "a_file"
     blocker.write_text("not a folder")
