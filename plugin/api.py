@@ -225,6 +225,17 @@ def _image_bytes(width: int, height: int, outputs) -> int:
     return width * height * (sum(per_pixel[name] for name in _with_implied(outputs)) or 1)
 
 
+# A render takes at most this share of the memory free: the rest is left for what the estimates miss
+# (GDAL's cache, the allocator's slack) and for the rest of the system.
+MEMORY_SHARE = 0.8
+
+
+def _memory_left(available: float) -> str:
+    """What a render may take of the memory `available` (bytes), as the refusals say it."""
+    return (f"{MEMORY_SHARE * available / 2**30:.1f} GiB a render may take (four fifths of the "
+            f"{available / 2**30:.1f} GiB free)")
+
+
 def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None, freed: int = 0) -> None:
     """Refuse, before reading it, a DEM window (or `cells` read by levels over it) that would not
     fit in memory with the image (`freed` cells held now, to go first, counting as free)."""
@@ -236,13 +247,13 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     available += 4 * freed  # float32 heights
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
-    if needed > 0.8 * available:
+    if needed > MEMORY_SHARE * available:
         mapped = _mapped(outputs)
         hint = (f"; the map outputs ({', '.join(mapped)}) read the DEM at full resolution: leave them out to have "
                 "the view read by levels" if mapped else "")
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
                                              f"needs {needed / 2**30:.1f} GiB with the image, more than the "
-                                             f"{available / 2**30:.1f} GiB free; shorten MAX_DISTANCE, use a coarser "
+                                             f"{_memory_left(available)}; shorten MAX_DISTANCE, use a coarser "
                                              f"DEM (gdalwarp -tr), or make the image narrower{hint}")
 
 
@@ -252,9 +263,9 @@ def _check_memory(width: int, height: int, outputs) -> None:
     available = _available_memory()
     if available is None:
         return
-    if needed > 0.8 * available:
+    if needed > MEMORY_SHARE * available:
         raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.1f} GiB "
-                                            f"for its outputs, more than the {available / 2**30:.1f} GiB free; "
+                                            f"for its outputs, more than the {_memory_left(available)}; "
                                             "make it narrower or ask for fewer outputs")
 
 

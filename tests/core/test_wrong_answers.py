@@ -485,8 +485,8 @@ def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert child.returncode == 0, child.stderr[-2000:]
     assert child.stdout.startswith("refused MAX_DISTANCE: the DEM window this view reads"), child.stdout
-    assert re.search(r"needs [0-9.]+ GiB with the image, more than the [0-9.]+ GiB free; shorten MAX_DISTANCE, "
-                     r"use a coarser DEM", child.stdout), child.stdout
+    assert re.search(r"needs [0-9.]+ GiB with the image, more than the [0-9.]+ GiB a render may take \(four fifths "
+                     r"of the [0-9.]+ GiB free\); shorten MAX_DISTANCE, use a coarser DEM", child.stdout), child.stdout
     code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="auto")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert child.returncode == 0, child.stderr[-2000:]
