@@ -798,8 +798,11 @@ def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
     obs = _on_the_dem_longitudes(info, crs_wkt, obs)
     px, py = raster_io.geo_to_pixel(info.geotransform, *obs)
     if not (0.0 <= px <= info.width and 0.0 <= py <= info.height):
-        raise ParameterError("observer", f"({obs[0]:.6g}, {obs[1]:.6g}) in the DEM's CRS lies outside the DEM "
-                                         f"({info.width} x {info.height} cells); place it on the DEM")
+        xs, ys = zip(*(raster_io.pixel_to_geo(info.geotransform, px, py) for px in (0, info.width)
+                       for py in (0, info.height)))
+        raise ParameterError("observer", f"({obs[0]:.10g}, {obs[1]:.10g}) in the DEM's CRS lies outside the DEM "
+                                         f"({info.width} x {info.height} cells, x {min(xs):.10g} to {max(xs):.10g}, "
+                                         f"y {min(ys):.10g} to {max(ys):.10g}); place it on the DEM")
     try:
         frame = frames.observer_frame(crs_wkt, *obs)
         if not (math.isfinite(frame.latitude) and abs(frame.latitude) <= 90.0):

@@ -154,8 +154,14 @@ def test_observer_on_the_last_row_and_column_sees_the_dem_from_its_edge(folder, 
 
 @pytest.mark.parametrize("observer", [(6015.01, 0.0), (0.0, -6015.01), (1e5, 0.0), (0.0, 1e12)])
 def test_observer_outside_the_dem_is_refused(tilted, observer):
+    """The message gives the point in full and the DEM's extent in its CRS, so that the two can be set side by side."""
     error = raises_parameter("OBSERVER", pr.render, tilted, observer, azimuth=0.0, **SMALL_VIEW)
-    assert "outside the DEM" in str(error)
+    info = raster_io.describe(tilted)
+    (west, east), (south, north) = sorted(raster_io.pixel_to_geo(info.geotransform, [0, info.width], 0)[0]), \
+        sorted(raster_io.pixel_to_geo(info.geotransform, 0, [0, info.height])[1])
+    assert str(error) == (f"OBSERVER: ({observer[0]:.10g}, {observer[1]:.10g}) in the DEM's CRS lies outside the DEM "
+                          f"({info.width} x {info.height} cells, x {west:.10g} to {east:.10g}, y {south:.10g} to "
+                          f"{north:.10g}); place it on the DEM")
 
 
 @pytest.mark.parametrize("observer", [(float("nan"), 0.0), (0.0, float("inf")), (1.0,), "here"])
