@@ -71,6 +71,13 @@ def safe_name(name) -> str:
     return text
 
 
+def table_name(point: dict) -> str:
+    """The name a viewpoint goes by in the summary table and on the contact sheet: its own, as the layer
+    holds it (its file names are made safe and distinct, `file_name`), else its file name part."""
+    name = point.get("name")
+    return str(name) if name not in (None, "") else point.get("file_name", "")
+
+
 def _unique_names(viewpoints: list) -> None:
     """Give each viewpoint a distinct file name part (`file_name`): its name made safe, its index
     where that leaves nothing, and '_2', '_3'... after a name met before."""
@@ -258,7 +265,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
     is :func:`api.render`'s.
     """
     started = time.perf_counter()
-    row = {"index": viewpoint.get("index", viewpoint.get("fid")), "name": viewpoint.get("file_name", ""),
+    row = {"index": viewpoint.get("index", viewpoint.get("fid")), "name": table_name(viewpoint),
            "x": viewpoint.get("x"), "y": viewpoint.get("y"), "status": "failed", "error": ""}
     report = progress
     if cancel_event:
@@ -283,7 +290,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
                             progress=report, **kwargs)
         written = {}
         if folder is not None:
-            written = api.save(result, **file_paths(folder, row["name"], outputs))
+            written = api.save(result, **file_paths(folder, viewpoint["file_name"], outputs))
         row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
         if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
             row["note"] = result.relief_note
@@ -608,7 +615,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     done = [row for row in rows if row is not None]
     for index, point in enumerate(points):
         if rows[index] is None:
-            rows[index] = {"index": index, "name": point["file_name"], "x": point["x"], "y": point["y"],
+            rows[index] = {"index": index, "name": table_name(point), "x": point["x"], "y": point["y"],
                            "status": "cancelled", "error": "not rendered: the batch was cancelled"}
     paths = {"cancelled": cancelled}
     if counter is not None and done:

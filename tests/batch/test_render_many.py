@@ -41,7 +41,7 @@ def test_seen_count_on_a_flat_dem_counts_by_hand(tmp_path):
              for a, n in ((0, "north"), (90, "east"), (180, "south"), (270, "west"), (0, "north"))]
     run = pr.render_many(dem, views, seen_count=str(tmp_path / "seen.tif"), seen_nearest_class=True, **FLAT)
     assert [row["status"] for row in run.rows] == ["ok"] * 5
-    assert [row["name"] for row in run.rows] == ["north", "east", "south", "west", "north_2"]
+    assert [row["name"] for row in run.rows] == ["north", "east", "south", "west", "north"]
     count, g = read(run.seen_count)
     nearest, _ = read(run.seen_count, 2)
     assert gdal.Open(run.seen_count).GetRasterBand(1).DataType == gdal.GDT_UInt16
@@ -162,3 +162,15 @@ def test_a_switch_given_as_text_is_refused_before_any_view(tmp_path, key):
         pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "azimuth": 0.0}], folder=tmp_path / "views",
                        **{key: "no"}, **FLAT)
     assert not (tmp_path / "views").exists()
+
+
+def test_the_table_keeps_each_viewpoints_own_name_and_the_files_a_safe_one(tmp_path):
+    """'N/S ridge' and '../escape' name their files N_S_ridge_* and escape_* in the folder (nothing
+    outside it), and keep their own names in the table, which then joins with the layer."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    views = [dict(x=CENTRE[0], y=CENTRE[1], azimuth=0.0, name="N/S ridge"),
+             dict(x=CENTRE[0], y=CENTRE[1], azimuth=90.0, name="../escape")]
+    run = pr.render_many(dem, views, folder=tmp_path / "views", outputs=("view",), **FLAT)
+    assert [row["name"] for row in run.rows] == ["N/S ridge", "../escape"]
+    assert sorted(p.name for p in (tmp_path / "views").glob("*.tif")) == ["N_S_ridge_view.tif", "escape_view.tif"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.tif", "views"]
