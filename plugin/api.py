@@ -876,7 +876,7 @@ def _geometry(request: _Request) -> _Geometry:
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
         if _mapped(request.outputs):
-            reason = "the map outputs need it"
+            reason = f"the map outputs ({', '.join(_mapped(request.outputs))}) need it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")

@@ -288,6 +288,9 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         wanted = tuple(outputs) + (("footprint",) if mapped and "footprint" not in outputs else ())
         result = api.render(dem, (viewpoint["x"], viewpoint["y"]), outputs=wanted, threads=threads,
                             progress=report, **kwargs)
+        if mapped and "footprint" not in outputs and "DEM_READ" in result.metadata:  # not asked for: say why
+            why = "the seen count" if footprint and not visible_area else "the table's visible area (VISIBLE_AREA)"
+            result.metadata["DEM_READ"] += f"; render_many maps the footprint for {why}"
         written = {}
         if folder is not None:
             written = api.save(result, **file_paths(folder, viewpoint["file_name"], outputs))

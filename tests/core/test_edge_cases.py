@@ -600,11 +600,12 @@ def test_dem_read_says_which_window_is_read_and_why(tmp_path):
     assert small.metadata["DEM_READ"] == (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column "
                                           f"{w.xoff}, row {w.yoff}: the core reads one level of detail out to the reach")
     mapped = pr.render(dem, (0.0, 0.0), azimuth=0.0, outputs=("view", "footprint"), **SMALL_VIEW)
-    assert mapped.metadata["DEM_READ"].endswith(": the map outputs need it, and the footprint is tested against the "
-                                                "terrain at full resolution out to the reach (levels of detail off: "
-                                                "their means lower the far terrain on relief finer than their cells)")
+    assert mapped.metadata["DEM_READ"].endswith(": the map outputs (footprint) need it, and the footprint is tested "
+                                                "against the terrain at full resolution out to the reach (levels of "
+                                                "detail off: their means lower the far terrain on relief finer than "
+                                                "their cells)")
     ground = pr.render(dem, (0.0, 0.0), azimuth=0.0, outputs=("view", "ground"), **SMALL_VIEW)
-    assert ground.metadata["DEM_READ"].endswith(": the map outputs need it")
+    assert ground.metadata["DEM_READ"].endswith(": the map outputs (ground) need it")
     whole = pr.render(dem, (0.0, 0.0), azimuth=0.0, read="whole", **SMALL_VIEW)
     assert whole.metadata["DEM_READ"].startswith("one full-resolution window of 201 x 201 cells from column 0, row 0")
     assert whole.metadata["DEM_READ"].endswith(": as read='whole' asks")

@@ -204,9 +204,10 @@ def test_visible_area_unticked_reads_each_view_as_the_render_does(qgis_app, tmp_
         (row,) = QgsVectorLayer(results["OUTPUT_TABLE"], "table", "ogr").getFeatures()
         tables[visible] = (row, gdal.Open(str(folder / "a_view.tif")))
     (seen, seen_view), (unseen, unseen_view) = tables[True], tables[False]
-    assert seen["visible_area_m2"] > 0 and "the map outputs need it" in seen_view.GetMetadataItem("DEM_READ")
+    assert seen["visible_area_m2"] > 0 and seen_view.GetMetadataItem("DEM_READ").endswith(
+        "; render_many maps the footprint for the table's visible area (VISIBLE_AREA)")
     assert unseen["status"] == "ok" and unseen["visible_area_m2"] == NULL and unseen["visible_cells"] == NULL
-    assert "the map outputs need it" not in unseen_view.GetMetadataItem("DEM_READ")
+    assert "the map outputs" not in unseen_view.GetMetadataItem("DEM_READ")
     alone = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
                       image_width=600)
     assert alone.read_levels
