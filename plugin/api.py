@@ -1195,6 +1195,24 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
             progress=lambda fraction: report(0.05 + 0.9 * fraction) is not False, **keywords)
 
 
+# Distance classes the ground may fill, at least, before a render says that MAX_DISTANCE leaves the rest
+# unused (_unused_classes).
+LEAST_CLASSES_SHOWN = 11
+
+
+def _unused_classes(request: _Request, reach: float) -> str:
+    """The warning of a render whose default distance classes, which grow to MAX_DISTANCE, the ground
+    fills fewer than LEAST_CLASSES_SHOWN of, because the DEM ends long before MAX_DISTANCE; or ""."""
+    if request.breaks != palette.default_breaks(request.max_distance):
+        return ""
+    shown = 1 + sum(1 for b in request.breaks if b < reach)
+    if shown >= LEAST_CLASSES_SHOWN:
+        return ""
+    return (f"MAX_DISTANCE: {request.max_distance:g} m reaches far beyond the DEM, which ends {reach:.0f} m from the "
+            f"observer, and the distance classes grow to MAX_DISTANCE: the ground takes only the nearest {shown} of "
+            f"16; give MAX_DISTANCE about {float(f'{reach:.2g}'):g}, or DISTANCE_BREAKS")
+
+
 def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_source: str) -> tuple[dict, list]:
     """The metadata every output of a render carries (the camera contract of camera_metadata.py, with
     MAX_DISTANCE as asked and REACH as marched), and the render's warnings."""
@@ -1225,6 +1243,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
     if geometry.relief_kept:
         warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
+    unused = _unused_classes(request, geometry.reach)
+    if unused:
+        warnings = list(warnings) + [unused]
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)
     metadata["DEM_READ"] = _read_description(geometry)

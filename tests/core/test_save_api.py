@@ -51,6 +51,24 @@ def test_render_warns_of_a_reach_that_ends_before_the_ground(tmp_path):
     assert result.metadata["GROUND_PIXELS_PERCENT"] == "0.00"
 
 
+def test_render_warns_of_distance_classes_that_the_dem_leaves_empty(tmp_path):
+    """A 3.6 km DEM viewed to 200 km: the default classes, 1300 m to 150 km, leave the ground the nearest
+    few; the warning says how many and what to give. Breaks of one's own, or a MAX_DISTANCE about the
+    DEM's, say nothing; the classes the image holds are those the warning counts."""
+    dem = hills(tmp_path)
+    far = pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0)
+    shown = 1 + sum(b < far.reach for b in far.breaks)
+    assert far.warnings == [f"MAX_DISTANCE: 200000 m reaches far beyond the DEM, which ends {far.reach:.0f} m from the "
+                            f"observer, and the distance classes grow to MAX_DISTANCE: the ground takes only the "
+                            f"nearest {shown} of 16; give MAX_DISTANCE about {float(f'{far.reach:.2g}'):g}, or "
+                            "DISTANCE_BREAKS"]
+    assert shown <= 4 and far.classes[(far.classes >= 1) & (far.classes <= 16)].max() <= shown
+    own = pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
+                    distance_breaks=[100.0 * (k + 1) for k in range(15)])
+    assert own.warnings == []
+    assert pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=far.reach).warnings == []
+
+
 def test_every_codec_writes_the_outputs_bit_for_bit(tmp_path, monkeypatch):
     """Each PERSPECTIVE_COMPRESSION writes what the render holds, unchanged: float bands with
     horizontal differencing of their bits (PREDICTOR=2) lose nothing, NaN sky included."""
