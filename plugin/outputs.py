@@ -10,6 +10,7 @@ The standard library only; this module does not import qgis or GDAL.
 """
 from __future__ import annotations
 
+import errno
 import os
 import stat
 
@@ -72,7 +73,9 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     passed; raises :class:`OutputError` naming the first output refused.
 
     `inputs` are the real paths of the render's input files. With `require_one`, no output at all
-    is refused too. With `create_folders`, the folders of the outputs are created (after the checks).
+    is refused too. With `create_folders`, the folders of the outputs are created (after the checks);
+    without, a folder missing is only checked to be one that can be created (its nearest existing
+    folder writable), so that a run that fails before it writes leaves no empty folder behind.
     """
     inputs = {os.path.realpath(str(path)) for path in inputs}
     claimed = {}
@@ -99,12 +102,29 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         checked[name] = (key, os.path.abspath(path))
     if require_one and not checked:
         raise OutputError(key_of(next(iter(wanted), "view")), "no output was asked for; give at least one")
-    if create_folders:
-        for key, path in checked.values():
-            folder = os.path.dirname(path)
-            try:
+    for key, path in checked.values():
+        folder = os.path.dirname(path)
+        try:
+            if create_folders:
                 os.makedirs(folder, exist_ok=True)
-            except OSError as error:
-                raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
-                                       "choose another place") from None
+            else:
+                _creatable(folder)
+        except OSError as error:
+            raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
+                                   "choose another place") from None
     return {name: path for name, (key, path) in checked.items()}
+
+
+def _creatable(folder: str) -> None:
+    """Raise the OSError that creating `folder` (and the folders above it that are missing) would raise,
+    without creating any: its nearest existing ancestor must be a folder this process may write in."""
+    missing = False
+    while not os.path.exists(folder):
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder, missing = parent, True
+    if not os.path.isdir(folder):
+        raise OSError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), folder)
+    if missing and not os.access(folder, os.W_OK | os.X_OK):
+        raise OSError(errno.EACCES, os.strerror(errno.EACCES), folder)

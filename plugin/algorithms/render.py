@@ -333,7 +333,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)
         inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job])
         try:
-            destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted)
+            destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
+                                                      create_folders=False)  # created as the files are written
         except outputs.OutputError as error:
             raise QgsProcessingException(str(error)) from None
         self.horizon_csv = destinations.pop("horizon", None)

@@ -86,6 +86,15 @@ def test_a_point_without_a_crs_is_in_the_dems(qgis_app, ridge, out):
     assert places[2] == pytest.approx(terrain.OBSERVER, abs=1e-3)
 
 
+def test_a_render_that_fails_leaves_no_folder_it_would_have_made(qgis_app, ridge, out):
+    """The outputs' missing folders are made as the files are written: an observer off the DEM, found
+    once the render starts, leaves none behind."""
+    far = terrain.point_arg(terrain.OBSERVER[0] + 1e6, terrain.OBSERVER[1], terrain.EPSG)
+    text = exception_text(utm_parameters(ridge, out / "new" / "deeper", OBSERVER=far, **SMALL))
+    assert "OBSERVER:" in text and "lies outside the DEM" in text, text
+    assert list(out.iterdir()) == []
+
+
 def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
     blocker = out / "a_file"
     blocker.write_text("not a folder")
