@@ -19,6 +19,7 @@ numpy only (and the camera); this module does not import qgis.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -155,6 +156,33 @@ def sampling_differences(existing: dict, proposed: dict) -> list:
     if a.get("lod") == "False" and b.get("lod") == "False":  # no levels of detail: neither reads by them
         differing = [entry for entry in differing if entry[0] not in ("lod_pixels", "lod_relief")]
     return differing
+
+
+def level_sources(metadata: dict) -> dict:
+    """{level: 'overview' or 'cells'} of the levels of detail a render read apart, as its DEM_READ says
+    ('level 1 (2 x 2 cells a node) from 11268 m to 22716 m: the DEM's overview; ...'): from the DEM's
+    overviews (resampled or not), or from its cells (level 0, and levels averaged from them). Empty for
+    a render of one window."""
+    found = re.findall(r"level (\d+) \([^)]*\) from [-\d.]+ m to [-\d.]+ m: ([^;]*)", str(metadata.get("DEM_READ", "")))
+    return {int(level): "overview" if "overview" in source else "cells"
+            for level, source in found if "not read" not in source}
+
+
+def read_warning(existing: dict, proposed: dict, existing_key: str, proposed_key: str) -> str:
+    """What to tell of two renders that read a level of detail, one from its DEM's overviews and the
+    other from its DEM's cells (level_sources), and how to mend it; "" where none did. An overview's
+    means are its maker's (GDAL's, nodata left out, rounded for integer DEMs), not quite the levels'
+    own, and an overview built before the cells changed shows the terrain as it was."""
+    a, b = level_sources(existing), level_sources(proposed)
+    levels = sorted(k for k in set(a) & set(b) if a[k] != b[k])
+    if not levels:
+        return ""
+    words = {"overview": "its DEM's overviews", "cells": "its DEM's cells"}
+    listed = ", ".join(str(k) for k in levels)
+    return (f"{proposed_key}: read level{'s' if len(levels) > 1 else ''} of detail {listed} from "
+            f"{words[b[levels[0]]]}, and {existing_key} from {words[a[levels[0]]]}, so far terrain may differ where "
+            "nothing changed; give both DEMs overviews built alike from their cells as they are now (gdaladdo -r "
+            "average), or neither")
 
 
 # The Processing parameters of the sampling options a render records (its SAMPLING metadata): the numbers'

@@ -137,6 +137,11 @@ class CompareAlgorithm(PerspectiveAlgorithm):
                                                         raster_io.read_metadata(proposed_layer.source()))
         if differing:
             feedback.pushWarning(self.tr(terrain_change.sampling_warning(differing, self.EXISTING, self.PROPOSED)))
+        read = terrain_change.read_warning(raster_io.read_metadata(existing_layer.source()),
+                                           raster_io.read_metadata(proposed_layer.source()), self.EXISTING,
+                                           self.PROPOSED)
+        if read:
+            feedback.pushWarning(self.tr(read))
         if feedback.isCanceled():
             return {}
         feedback.setProgress(40.0)

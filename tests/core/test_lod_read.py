@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from osgeo import gdal, osr
 
-from perspective_relief import api, levels
+from perspective_relief import api, terrain_change, levels
 from tests.memory import needs_address_space_limit
 
 LEFKA_ORI = "crete_lefka_ori_srtm1/lefka_ori_srtm1_35.15-35.50N_23.75-24.30E.tif"
@@ -102,6 +102,11 @@ def test_overviews_present_and_absent_give_the_same_image_within_the_targets(fin
     assert all(part.endswith(": resampled by area from the DEM's overview, whose cells are not 2^k DEM cells")
                for part in overviews.metadata["DEM_READ"].split("; ")[1:]), overviews.metadata["DEM_READ"]
     _within_targets(overviews, plain)
+    # perspective:compare tells the two apart: the same terrain, read from the overviews and from the cells.
+    levels_read = ", ".join(str(level.level) for level in overviews.read_levels[1:])
+    assert terrain_change.read_warning(plain.metadata, overviews.metadata, "EXISTING", "PROPOSED").startswith(
+        f"PROPOSED: read level{'s' if len(overviews.read_levels) > 2 else ''} of detail {levels_read} from its DEM's "
+        "overviews, and EXISTING from its DEM's cells")
     reference = api.render(fine_dems["plain"], sampling=api.REFERENCE_SAMPLING, image_width=VIEW["image_width"],
                            **{k: v for k, v in VIEW.items() if k != "image_width"})
     _within_targets(overviews, reference)

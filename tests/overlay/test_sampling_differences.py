@@ -71,3 +71,29 @@ def test_a_render_with_a_footprint_against_one_without_is_told_to_read_alike():
     assert "SAMPLING_LOD_PIXELS 1" not in text.split("; render")[1]
     other = sampling(lod="False", lod_pixels="3.0", lod_relief="False")
     assert terrain_change.sampling_differences(with_footprint, other) == []
+
+
+def test_levels_read_from_overviews_and_from_cells_are_told_apart():
+    """DEM_READ's sources per level: a level from an overview (resampled or not) against one averaged from
+    the cells is a warning that names the levels and says to build both DEMs' overviews alike, or
+    neither; the same sources, a level only one of them read, or one window, are none."""
+    def read(*sources):
+        return {"DEM_READ": "; ".join(f"level {k} ({1 << k} x {1 << k} cells a node) from {1000 * k} m to "
+                                      f"{1000 * (k + 1)} m: {source}" for k, source in enumerate(sources))}
+
+    overviews = read("the DEM's cells", "resampled by area from the DEM's overview, whose cells are not 2^k DEM "
+                     "cells", "the DEM's overview")
+    cells = read("the DEM's cells", "averaged from the DEM's cells", "averaged from the DEM's cells")
+    assert terrain_change.level_sources(overviews) == {0: "cells", 1: "overview", 2: "overview"}
+    assert terrain_change.read_warning(overviews, cells, "EXISTING", "PROPOSED") == (
+        "PROPOSED: read levels of detail 1, 2 from its DEM's cells, and EXISTING from its DEM's overviews, so far "
+        "terrain may differ where nothing changed; give both DEMs overviews built alike from their cells as they "
+        "are now (gdaladdo -r average), or neither")
+    assert terrain_change.read_warning(overviews, overviews, "EXISTING", "PROPOSED") == ""
+    assert terrain_change.read_warning(overviews, read("the DEM's cells", "the DEM's overview"), "E", "P") == ""
+    window = {"DEM_READ": "one full-resolution window of 10 x 10 cells from column 0, row 0: the map outputs "
+                          "(footprint) need it"}
+    assert terrain_change.level_sources(window) == {}
+    assert terrain_change.read_warning(overviews, window, "EXISTING", "PROPOSED") == ""
+    off = read("the DEM's cells", "off the DEM, not read")
+    assert terrain_change.level_sources(off) == {0: "cells"}
