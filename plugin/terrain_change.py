@@ -201,7 +201,12 @@ def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> s
     def named(option):
         return SAMPLING_PARAMETERS.get(option, f"sampling option {option} (the Python API's)")
 
-    described = "; ".join(f"{named(name)} {b} instead of {a}" for name, a, b in differing)
+    def told(name, a, b):
+        if name == "lod":  # off in a render with a footprint, on by default
+            return f"levels of detail {'on' if b == 'True' else 'off'} instead of {'on' if a == 'True' else 'off'}"
+        return f"{named(name)} {b} instead of {a}"
+
+    described = "; ".join(told(name, a, b) for name, a, b in differing)
     fixes, others = [], []
     levels_mended = False
     if any(name == "lod" for name, _, _ in differing):

@@ -63,8 +63,8 @@ def test_a_render_with_a_footprint_against_one_without_is_told_to_read_alike():
     differing = terrain_change.sampling_differences(with_footprint, without)
     assert differing == [("lod", "False", "True"), ("lod_pixels", "1.0", "0.62")]
     text = terrain_change.sampling_warning(differing, "EXISTING", "PROPOSED")
-    assert text.startswith("PROPOSED: was sampled otherwise than EXISTING (sampling option lod (the Python API's) "
-                           "True instead of False; SAMPLING_LOD_PIXELS 0.62 instead of 1.0)"), text
+    assert text.startswith("PROPOSED: was sampled otherwise than EXISTING (levels of detail on instead of off; "
+                           "SAMPLING_LOD_PIXELS 0.62 instead of 1.0)"), text
     assert text.endswith("; render both with OUTPUT_FOOTPRINT, or both without it (a render with a footprint reads "
                          "the terrain at full resolution, without levels of detail, as the Python API's sampling lod "
                          "False does)"), text
