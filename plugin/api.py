@@ -324,6 +324,11 @@ def _point(key: str, point) -> tuple[float, float]:
 
 def _in_crs(key: str, point, source, target) -> tuple[float, float]:
     try:
+        frames.crs_of(source)
+    except Exception as error:  # pyproj raises several types for CRSs it cannot read
+        raise ParameterError(key, f"its CRS {str(source)[:60]!r} is not one PROJ knows ({error}); give an EPSG code "
+                                  "(EPSG:4326) or a WKT") from None
+    try:
         return frames.transform_point(point, source, target)
     except Exception as error:  # pyproj raises several types for unusable CRSs and points
         raise ParameterError(key, f"({point[0]:.10g}, {point[1]:.10g}) in {frames.crs_label(source)} cannot be "
@@ -687,6 +692,7 @@ class _Request:
     refraction: float
     light_altitude: float
     breaks: list
+    default_breaks: bool      # the breaks are palette.default_breaks(max_distance), none being given
     table: np.ndarray         # the palette
     outputs: tuple            # the outputs asked for
     sampling: dict            # the core sampling options given
@@ -711,6 +717,7 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
     threads = _number("threads", threads, minimum=0, integer=True)  # the reads' threads and the core's
     breaks = parse_breaks(distance_breaks, max_distance)
+    default_breaks = distance_breaks is None or (isinstance(distance_breaks, str) and not distance_breaks.strip())
     try:
         table = palette.build_palette(**(colors or {}))
     except (TypeError, ValueError) as error:
@@ -722,7 +729,8 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
                     obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
                     observer_height=observer_height, max_distance=max_distance, curvature=curvature,
-                    refraction=refraction, light_altitude=light_altitude, breaks=breaks, table=table,
+                    refraction=refraction, light_altitude=light_altitude, breaks=breaks,
+                    default_breaks=default_breaks, table=table,
                     outputs=outputs, sampling=options, threads=threads, read=read)
 
 
@@ -744,7 +752,7 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     if unknown:
         raise ValueError(f"sampling takes {SAMPLING_KEYS}; got {sorted(unknown)}")
     if "lod_relief" in options:
-        options["lod_relief"] = switch("lod_relief", options["lod_relief"])
+        options["lod_relief"] = switch("sampling_lod_relief", options["lod_relief"])
     return outputs, options
 
 
@@ -1203,7 +1211,7 @@ LEAST_CLASSES_SHOWN = 11
 def _unused_classes(request: _Request, reach: float) -> str:
     """The warning of a render whose default distance classes, which grow to MAX_DISTANCE, the ground
     fills fewer than LEAST_CLASSES_SHOWN of, because the DEM ends long before MAX_DISTANCE; or ""."""
-    if request.breaks != palette.default_breaks(request.max_distance):
+    if not request.default_breaks:
         return ""
     shown = 1 + sum(1 for b in request.breaks if b < reach)
     if shown >= LEAST_CLASSES_SHOWN:
@@ -1504,7 +1512,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
         if path and getattr(result, name) is None:
             raise ValueError(f"the render did not compute '{name}'; ask for it in outputs")
     try:
-        checked = output_paths.check_destinations(wanted, result.inputs)
+        checked = output_paths.check_destinations(wanted, result.inputs, real_inputs=True)  # raster_io.source_files
     except output_paths.OutputError as error:
         raise ParameterError(error.parameter, error.detail) from None
     view, distance, classes = (checked.get(name) for name in ALL_OUTPUTS)

@@ -293,7 +293,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
             result.metadata["DEM_READ"] += f"; render_many maps the footprint for {why}"
         written = {}
         if folder is not None:
-            written = api.save(result, **file_paths(folder, viewpoint["file_name"], outputs))
+            written = api.save(result, **file_paths(folder, viewpoint.get("file_name", ""), outputs))
         row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
         if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
             row["note"] = result.relief_note
@@ -513,7 +513,7 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
             raise api.ParameterError(f"output_{key}", f"give a {extension[0]} file name")
     tifs = {k: v for k, v in wanted.items() if k not in extensions}
     try:
-        output_paths.check_destinations(tifs, raster_io.source_files([dem]))
+        output_paths.check_destinations(tifs, raster_io.source_files([dem]), real_inputs=True)
         for key in extensions:
             if wanted.get(key):
                 reason = output_paths.not_replaceable(wanted[key])

@@ -102,10 +102,12 @@ class RenderCamera:
         """The camera recorded in `path`, once it is known to be a render's distance raster: the view
         and the classes carry the same camera, but their bands are bytes, palette indices and classes."""
         camera = cls.from_raster(path, key=key)
-        kind = raster_io.band_type(str(path))
-        if kind not in ("Float32", "Float64"):
-            raise ParameterError(key, f"{path} is not a distance raster (its band is {kind}, as a render's view and "
-                                      "classes are); give the OUTPUT_DISTANCE of perspective:render")
+        bands, kind = raster_io.band_layout(str(path))
+        if bands != 1 or kind not in ("Float32", "Float64"):
+            raise ParameterError(key, f"{path} is not a distance raster ({bands} band{'s' if bands != 1 else ''} of "
+                                      f"{kind}, where a render's distance is one band of Float32: a view, classes or "
+                                      "ground raster carries the same camera); give the OUTPUT_DISTANCE of "
+                                      "perspective:render")
         return camera
 
     @classmethod

@@ -68,16 +68,18 @@ def not_replaceable(path) -> str | None:
     return None
 
 
-def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True) -> dict:
+def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
+                       real_inputs: bool = False) -> dict:
     """The absolute path of each output in `wanted` ({name: path or None}), once every check has
     passed; raises :class:`OutputError` naming the first output refused.
 
-    `inputs` are the real paths of the render's input files. With `require_one`, no output at all
+    `inputs` are the paths of the render's input files (resolved here, unless `real_inputs` says that
+    they are real paths already: the thousands of a VRT's tiles). With `require_one`, no output at all
     is refused too. With `create_folders`, the folders of the outputs are created (after the checks);
     without, a folder missing is only checked to be one that can be created (its nearest existing
     folder writable), so that a run that fails before it writes leaves no empty folder behind.
     """
-    inputs = {os.path.realpath(str(path)) for path in inputs}
+    inputs = set(inputs) if real_inputs else {os.path.realpath(str(path)) for path in inputs}
     claimed = {}
     checked = {}
     for name, path in wanted.items():
@@ -102,29 +104,60 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         checked[name] = (key, os.path.abspath(path))
     if require_one and not checked:
         raise OutputError(key_of(next(iter(wanted), "view")), "no output was asked for; give at least one")
-    for key, path in checked.values():
+    for key, path in checked.values():  # every folder checked before any is made
         folder = os.path.dirname(path)
         try:
-            if create_folders:
-                os.makedirs(folder, exist_ok=True)
-            else:
-                _creatable(folder)
+            _creatable(folder)
         except OSError as error:
             raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
                                    "choose another place") from None
+    if create_folders:
+        _make_folders([(key, os.path.dirname(path)) for key, path in checked.values()])
     return {name: path for name, (key, path) in checked.items()}
 
 
 def _creatable(folder: str) -> None:
     """Raise the OSError that creating `folder` (and the folders above it that are missing) would raise,
-    without creating any: its nearest existing ancestor must be a folder this process may write in."""
+    as far as can be told without creating any: its nearest existing ancestor must be a folder (not a
+    file, nor a link to nothing) this process may write in."""
     missing = False
-    while not os.path.exists(folder):
+    while not os.path.lexists(folder):
         parent = os.path.dirname(folder)
         if parent == folder:
             break
         folder, missing = parent, True
+    if os.path.islink(folder) and not os.path.exists(folder):  # a link to nothing: makedirs finds it there
+        raise OSError(errno.EEXIST, "a link to a folder that does not exist", folder)
     if not os.path.isdir(folder):
         raise OSError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), folder)
     if missing and not os.access(folder, os.W_OK | os.X_OK):
         raise OSError(errno.EACCES, os.strerror(errno.EACCES), folder)
+
+
+def _make_folders(folders: list) -> None:
+    """Make each (key, folder) missing; where one cannot be made, remove those made here (empty, as
+    they are) and raise the OutputError of its output."""
+    made = []
+    try:
+        for key, folder in folders:
+            missing = []
+            probe = folder
+            while not os.path.lexists(probe):
+                missing.append(probe)
+                parent = os.path.dirname(probe)
+                if parent == probe:
+                    break
+                probe = parent
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as error:
+                raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
+                                       "choose another place") from None
+            made.extend(missing)
+    except OutputError:
+        for folder in sorted(set(made), key=len, reverse=True):  # the deepest first
+            try:
+                os.rmdir(folder)
+            except OSError:
+                pass
+        raise

@@ -91,23 +91,31 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
 def read_failure(path, error) -> RasterError:
     """The error of a read of raster `path` that GDAL failed with `error`, with what to do: a file it
     reads from that is missing (a VRT's tile, say) is to be put back, or the VRT built again without it."""
-    reason = str(error).strip().rstrip(".")
+    reason = str(error).strip().rstrip(".") or gdal.GetLastErrorMsg().strip().rstrip(".")
+    rebuild = " or build the VRT again without it (gdalbuildvrt)" if str(path).lower().endswith(".vrt") else ""
     if "no such file" in reason.lower():
-        rebuild = " or build the VRT again without it (gdalbuildvrt)" if str(path).lower().endswith(".vrt") else ""
         return RasterError(f"GDAL cannot read {path}: {reason}; a file it is read from is missing: put it back{rebuild}")
+    if not reason:  # GDAL says nothing more of a source it failed to open before, in this process
+        return RasterError(f"GDAL cannot read {path} and gives no reason; a file it is read from may be missing or "
+                           f"unreadable: put it back{rebuild}")
     return RasterError(f"GDAL cannot read {path}: {reason}; check that it and the files it is read from are whole "
                        "and readable")
 
 
-def source_files(paths) -> list:
+def source_files(paths, _seen=None) -> list:
     """The real paths of the files GDAL reads each raster of `paths` from: the file itself and those
-    GDAL lists with it (a VRT's sources, an .ovr or .aux.xml beside a GeoTIFF), so that no output is
-    written over any of them; a path GDAL cannot open stands for itself alone. Kept by file (its
+    GDAL lists with it (a VRT's sources, an .ovr or .aux.xml beside a GeoTIFF), and theirs in turn for a
+    VRT among them (GDAL lists a VRT's sources, not the sources of a VRT among them), so that no output
+    is written over any of them; a path GDAL cannot open stands for itself alone. Kept by file (its
     real path, size and times) for the renders that follow: a VRT of 1600 tiles takes 37 ms to list."""
+    seen = set() if _seen is None else _seen
     files = []
     for path in paths:
         real = os.path.realpath(str(path))
         files.append(real)
+        if real in seen:  # a VRT met again (one that lists itself, or two that list each other)
+            continue
+        seen.add(real)
         try:
             status = os.stat(real)
             key = (real, status.st_size, status.st_mtime_ns, status.st_ctime_ns)
@@ -127,6 +135,7 @@ def source_files(paths) -> list:
                     _SOURCE_FILES.pop(next(iter(_SOURCE_FILES)))
                 _SOURCE_FILES[key] = listed
         files.extend(listed)
+        files.extend(source_files([name for name in listed if name != real and name.lower().endswith(".vrt")], seen))
     return list(dict.fromkeys(files))
 
 
@@ -723,9 +732,12 @@ def srs_wkt(definition) -> str:
     return srs.ExportToWkt()
 
 
-def band_type(path: str, band: int = 1) -> str:
-    """GDAL's name of the data type of band `band` of raster `path` ('Byte', 'Float32', ...)."""
-    return gdal.GetDataTypeName(_open(path).GetRasterBand(band).DataType)
+def band_layout(path: str) -> tuple:
+    """(bands, GDAL's name of band 1's data type: 'Byte', 'Float32', ...) of raster `path`."""
+    dataset = _open(path)
+    if not dataset.RasterCount:
+        return 0, "no type"
+    return dataset.RasterCount, gdal.GetDataTypeName(dataset.GetRasterBand(1).DataType)
 
 
 def read_metadata(path: str) -> dict:

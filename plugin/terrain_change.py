@@ -178,11 +178,15 @@ def read_warning(existing: dict, proposed: dict, existing_key: str, proposed_key
     if not levels:
         return ""
     words = {"overview": "its DEM's overviews", "cells": "its DEM's cells"}
-    listed = ", ".join(str(k) for k in levels)
-    return (f"{proposed_key}: read level{'s' if len(levels) > 1 else ''} of detail {listed} from "
-            f"{words[b[levels[0]]]}, and {existing_key} from {words[a[levels[0]]]}, so far terrain may differ where "
-            "nothing changed; give both DEMs overviews built alike from their cells as they are now (gdaladdo -r "
-            "average), or neither")
+    told = []
+    for source in ("cells", "overview"):  # the proposed render's source, the existing one's the other
+        group = [str(k) for k in levels if b[k] == source]
+        if group:
+            other = "overview" if source == "cells" else "cells"
+            told.append(f"level{'s' if len(group) > 1 else ''} of detail {', '.join(group)} from {words[source]}, "
+                        f"and {existing_key} from {words[other]}")
+    return (f"{proposed_key}: read {'; and '.join(told)}, so far terrain may differ where nothing changed; give "
+            "both DEMs overviews built alike from their cells as they are now (gdaladdo -r average), or neither")
 
 
 # The Processing parameters of the sampling options a render records (its SAMPLING metadata): the numbers'

@@ -334,7 +334,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job])
         try:
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
-                                                      create_folders=False)  # created as the files are written
+                                                      create_folders=False, real_inputs=True)  # folders: as written
         except outputs.OutputError as error:
             raise QgsProcessingException(str(error)) from None
         self.horizon_csv = destinations.pop("horizon", None)

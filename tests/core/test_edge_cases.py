@@ -152,6 +152,13 @@ def test_observer_on_the_last_row_and_column_sees_the_dem_from_its_edge(folder, 
     np.testing.assert_allclose(result.skyline, plane_horizon(result, ground + 1.5 - BASE, 5000.0), rtol=0, atol=TIGHT)
 
 
+def test_an_observer_crs_proj_does_not_know_is_refused_as_such(tilted):
+    error = raises_parameter("OBSERVER", pr.render, tilted, (24.0, 35.0), observer_crs="EPSG:99999", azimuth=0.0,
+                             **SMALL_VIEW)
+    assert re.fullmatch(r"OBSERVER: its CRS 'EPSG:99999' is not one PROJ knows \(.*\); give an EPSG code \(EPSG:4326\) "
+                        r"or a WKT", str(error)), str(error)
+
+
 @pytest.mark.parametrize("observer", [(6015.01, 0.0), (0.0, -6015.01), (1e5, 0.0), (0.0, 1e12)])
 def test_observer_outside_the_dem_is_refused(tilted, observer):
     """The message gives the point in full and the DEM's extent in its CRS, so that the two can be set side by side."""
@@ -650,6 +657,12 @@ def test_an_output_that_is_a_tile_of_a_vrt_dem_is_refused_and_the_tile_kept(tmp_
         raises_parameter("OUTPUT_VIEW", pr.save, result, view=tile)
         with pytest.raises(pr.ParameterError, match="is an input of this render"):
             pr.save(result, distance=tile)
+    # A VRT of that VRT: GDAL lists the VRT inside, not its tiles, which are looked up in turn.
+    outer = str(tmp_path / "outer.vrt")
+    gdal.BuildVRT(outer, [vrt])
+    nested = pr.render(outer, (0.0, 0.0), azimuth=0.0, image_width=61, max_distance=1000.0)
+    for tile in tiles + [vrt]:
+        raises_parameter("OUTPUT_CLASSES", pr.save, nested, classes=tile)
     assert {path: digest(path) for path in before} == before
 
 
@@ -676,7 +689,10 @@ def test_a_vrt_whose_tile_is_missing_is_a_dem_error_that_says_what_to_do(tmp_pat
     level = levels.LevelWindow(1, raster_io.Window(120, 80, 60, 40), (0, 0), (20, 30), 0.0, 1.0)
     with pytest.raises(raster_io.RasterError) as caught:
         levels.nearest_overviews(vrt, 1, levels.LevelPlan(raster_io.Window(0, 0, 201, 201), [level], served=(1,)))
-    assert re.fullmatch(expected, str(caught.value)), str(caught.value)
+    # GDAL may say no more of a source it failed to open before in this process.
+    quiet = (rf"GDAL cannot read {re.escape(vrt)} and gives no reason; a file it is read from may be missing or "
+             r"unreadable: put it back or build the VRT again without it \(gdalbuildvrt\)")
+    assert re.fullmatch(expected, str(caught.value)) or re.fullmatch(quiet, str(caught.value)), str(caught.value)
 
 
 # --- broken files --------------------------------------------------------------------------------------

@@ -146,7 +146,7 @@ def test_the_api_switches_must_be_true_or_false(tmp_path):
     """lod_relief and curvature take True and False, numpy's bools and 0 and 1, as the core's own
     switches (lod) do; a text, which Python takes for true ('no' too), is refused."""
     dem = _dem(tmp_path / "smooth.tif", 0.0)
-    for key, given in (("LOD_RELIEF", {"sampling": {"lod_relief": "no"}}), ("CURVATURE", {"curvature": "no"}),
+    for key, given in (("SAMPLING_LOD_RELIEF", {"sampling": {"lod_relief": "no"}}), ("CURVATURE", {"curvature": "no"}),
                        ("CURVATURE", {"curvature": 2})):
         with pytest.raises(api.ParameterError, match=rf"^{key}: ('no'|2) is not true or false; give True or False$"):
             api.render(dem, **given, **VIEW)

@@ -1,6 +1,8 @@
 """``pr.save`` as a Python caller meets it: a missing folder is made (as the
 Processing algorithm makes it), every output carries the film CRS, the distance
 its unit; ``pr.render`` warns of a mostly empty view."""
+import os
+
 import numpy as np
 import pytest
 from osgeo import gdal
@@ -66,6 +68,9 @@ def test_render_warns_of_distance_classes_that_the_dem_leaves_empty(tmp_path):
     own = pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
                     distance_breaks=[100.0 * (k + 1) for k in range(15)])
     assert own.warnings == []
+    chosen = ",".join(f"{b:g}" for b in far.breaks)  # the defaults' values, given: the user's own choice
+    assert pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
+                     distance_breaks=chosen).warnings == []
     assert pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=far.reach).warnings == []
 
 
@@ -139,3 +144,27 @@ def test_the_distance_carries_its_statistics(tmp_path):
     again = pr.save(result, distance=tmp_path / "distance_near.tif")["distance"]
     assert np.float32(pr.raster_io.read_statistics(again).maximum) == np.nanmax(result.distance) < finite.max()
     assert pr.raster_io.read_statistics(hills(tmp_path)) is None  # a DEM without statistics
+
+
+def test_a_folder_that_cannot_be_made_is_refused_before_any_is_made(tmp_path):
+    """Two outputs, the second's folder under a link to nothing (makedirs finds the link there): refused,
+    naming the second output, and the first one's new folder is not made either."""
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=60)
+    os.symlink(tmp_path / "gone", tmp_path / "dangling")
+    with pytest.raises(pr.ParameterError, match=r"^OUTPUT_DISTANCE: cannot create the folder .*dangling/sub "
+                                                r"\(a link to a folder that does not exist\); choose another place$"):
+        pr.save(result, view=tmp_path / "new" / "deeper" / "view.tif",
+                distance=tmp_path / "dangling" / "sub" / "distance.tif")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "hills.tif"]
+
+
+def test_folders_made_for_outputs_go_when_a_later_one_cannot_be_made(tmp_path):
+    """A folder that the checks pass and the system still refuses (one under /sys, whose permissions root
+    passes): the folders made for the outputs before it are removed, and the error names its output."""
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=60)
+    with pytest.raises(pr.ParameterError, match=r"^OUTPUT_DISTANCE: cannot create the folder /sys/perspective-relief-"
+                                                r"test \((Operation not permitted|Permission denied)\); choose another "
+                                                r"place$"):
+        pr.save(result, view=tmp_path / "first" / "a" / "view.tif",
+                distance="/sys/perspective-relief-test/distance.tif")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hills.tif"]

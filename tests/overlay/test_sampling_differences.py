@@ -97,3 +97,9 @@ def test_levels_read_from_overviews_and_from_cells_are_told_apart():
     assert terrain_change.read_warning(overviews, window, "EXISTING", "PROPOSED") == ""
     off = read("the DEM's cells", "off the DEM, not read")
     assert terrain_change.level_sources(off) == {0: "cells"}
+    # Level 1 the other way round from level 2: each is told with its own sources.
+    mixed = read("the DEM's cells", "averaged from the DEM's cells", "the DEM's overview")
+    assert terrain_change.read_warning(read("the DEM's cells", "the DEM's overview", "averaged from the DEM's cells"),
+                                       mixed, "EXISTING", "PROPOSED").startswith(
+        "PROPOSED: read level of detail 1 from its DEM's cells, and EXISTING from its DEM's overviews; and level of "
+        "detail 2 from its DEM's overviews, and EXISTING from its DEM's cells, so far terrain may differ")

@@ -248,8 +248,9 @@ def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
                    r"perspective:render"
     elif case == "view-as-distance":
         parameters["DISTANCE"] = str(rendered["view"])
-        expected = r"DISTANCE: .*view\.tif is not a distance raster \(its band is Byte, as a render's view and " \
-                   r"classes are\); give the OUTPUT_DISTANCE of perspective:render"
+        expected = r"DISTANCE: .*view\.tif is not a distance raster \(1 band of Byte, where a render's distance is " \
+                   r"one band of Float32: a view, classes or ground raster carries the same camera\); give the " \
+                   r"OUTPUT_DISTANCE of perspective:render"
     elif case == "view-mismatch":
         parameters["VIEW"] = str(rendered["turned_view"])
         expected = r"VIEW: was rendered with another camera than DISTANCE: AZIMUTH 2 instead of 0"
@@ -333,7 +334,8 @@ def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
     assert results["CHANGED_PIXELS"] == 0 and results["SKYLINE_COLUMNS_MOVED"] == 0
 
 
-@pytest.mark.parametrize("case", ["mismatch", "no-camera", "view-as-distance", "output-is-input"])
+@pytest.mark.parametrize("case", ["mismatch", "no-camera", "view-as-distance", "ground-as-distance",
+                                  "output-is-input"])
 def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     import re
 
@@ -346,7 +348,16 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
         expected = r"EXISTING: .*has no camera metadata"
     elif case == "view-as-distance":
         parameters["EXISTING"] = str(rendered["view"])
-        expected = r"EXISTING: .*view\.tif is not a distance raster \(its band is Byte"
+        expected = r"EXISTING: .*view\.tif is not a distance raster \(1 band of Byte, where a render's distance"
+    elif case == "ground-as-distance":
+        import perspective_relief as pr
+
+        dem = rendered["dem"]
+        result = pr.render(str(dem), scene.OBSERVER, azimuth=0.0, focal_length=100.0, image_width=600,
+                           max_distance=6000.0, outputs=("distance", "ground"))
+        ground = pr.save(result, ground=tmp_path / "ground.tif")["ground"]
+        parameters["PROPOSED"] = ground
+        expected = r"PROPOSED: .*ground\.tif is not a distance raster \(3 bands of Float64"
     elif case == "output-is-input":
         parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["mound"]))
         expected = r"OUTPUT_CHANGE: .* is an input of this comparison"
