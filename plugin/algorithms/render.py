@@ -416,6 +416,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
             f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
             f"core {result.timings['core']:.2f} s."))
+        read = result.metadata.get("DEM_READ", "")
+        if result.relief_note and read.endswith("; " + result.relief_note):  # told on a line of its own below
+            read = read[:-len(result.relief_note) - 2]
+        if read:  # what was read, at which levels of detail and from where (the cells, the overviews)
+            feedback.pushInfo(self.tr(f"DEM read: {read}."))
         if result.relief_note and not result.relief_kept:  # a kept lowering is among the warnings above
             feedback.pushInfo(self.tr(result.relief_note[0].upper() + result.relief_note[1:] + "."))
         answer = {OUTPUT_KEYS[name]: path for name, path in written.items() if name in OUTPUT_KEYS}

@@ -758,7 +758,12 @@ def test_a_rough_dem_logs_that_its_levels_serve_farther_out(qgis_app, tmp_path):
                                                                  "than asked, SAMPLING_LOD_PIXELS (lod_pixels) 0.75 "
                                                                  "instead of 3, the lowest it goes")]
     assert len(logged) == 1 and "would have lowered the far skyline by about" in logged[0], feedback.infos
-    assert logged[0][0].lower() + logged[0][1:-1] in gdal.Open(view).GetMetadataItem("DEM_READ")
+    read = gdal.Open(view).GetMetadataItem("DEM_READ")
+    assert logged[0][0].lower() + logged[0][1:-1] in read
+    # The log says what was read, the levels and where from, and the relief on its own line only.
+    told = [line for line in feedback.infos if line.startswith("DEM read: ")]
+    assert told == [f"DEM read: {read[:read.index('; the far terrain read at finer')]}."], told
+    assert told[0].startswith("DEM read: level 0 (1 x 1 cells a node) from 0 m to ")
 
 
 def test_sampling_lod_relief_unticked_keeps_lod_pixels_as_given(qgis_app, tmp_path):
