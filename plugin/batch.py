@@ -24,7 +24,7 @@ import uuid
 import numpy as np
 from osgeo import ogr, osr
 
-from . import api, limits, outputs as output_paths, raster_io, view_map
+from . import api, limits, outputs as output_paths, palette, raster_io, view_map
 
 ogr.UseExceptions()
 
@@ -417,10 +417,14 @@ def write_table(path: str, rows: list) -> str:
     return raster_io.write_text(path, text.getvalue())
 
 
-def _thumbnail(view: np.ndarray, table: np.ndarray, width: int) -> np.ndarray:
-    """RGB of a view, decimated to `width` columns at most."""
+def _thumbnail(view: np.ndarray, table: np.ndarray, width: int, mask: np.ndarray | None = None) -> np.ndarray:
+    """RGB of a view, decimated to `width` columns at most; its gaps (`mask` 0) grey, as the classes layer
+    shows them (palette.GAP_COLOR): the view's colour there is the sky's."""
     step = max(1, int(math.ceil(view.shape[1] / width)))
-    return np.asarray(table, dtype=np.uint8)[view[::step, ::step]][..., :3]
+    rgb = np.asarray(table, dtype=np.uint8)[view[::step, ::step]][..., :3]
+    if mask is not None:
+        rgb[mask[::step, ::step] == 0] = palette.GAP_COLOR
+    return rgb
 
 
 def write_contact_sheet(path: str, items: list, columns: int | None = None) -> str:
@@ -471,10 +475,11 @@ def _sheet_items(rows: list, entries: list) -> list:
         image = None
         if row.get("status") == "ok":
             if isinstance(entry, api.RenderResult) and entry.view is not None:
-                image = _thumbnail(entry.view, entry.palette, THUMBNAIL_WIDTH)
+                image = _thumbnail(entry.view, entry.palette, THUMBNAIL_WIDTH, entry.mask)
             elif row.get("view"):
                 view = raster_io.read_window(row["view"], 1, _whole(row["view"]), scale=False)
-                image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), THUMBNAIL_WIDTH)
+                image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), THUMBNAIL_WIDTH,
+                                   raster_io.read_mask(row["view"]))
         items.append((row.get("name", ""), image, row.get("error") or "no view"))
     return items
 

@@ -764,5 +764,15 @@ def read_colors(path: str, band: int = 1) -> np.ndarray | None:
     return np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
 
 
+def read_mask(path: str, band: int = 1) -> np.ndarray | None:
+    """The mask of band `band` of `path` (uint8, 0 where a pixel is unknown, 255 where it is known), from
+    a mask band of its own (a render's view carries one where it has gaps); None when it has none."""
+    dataset = _open(path)  # held while its band is read: a band does not keep its dataset open
+    raster_band = dataset.GetRasterBand(band)
+    if not raster_band.GetMaskFlags() & gdal.GMF_PER_DATASET:
+        return None
+    return raster_band.GetMaskBand().ReadAsArray()
+
+
 open_raster = _open  # for the readers of levels of detail (levels.py)
 as_float = _as_float

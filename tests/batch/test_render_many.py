@@ -174,3 +174,22 @@ def test_the_table_keeps_each_viewpoints_own_name_and_the_files_a_safe_one(tmp_p
     assert [row["name"] for row in run.rows] == ["N/S ridge", "../escape"]
     assert sorted(p.name for p in (tmp_path / "views").glob("*.tif")) == ["N_S_ridge_view.tif", "escape_view.tif"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.tif", "views"]
+
+
+def test_the_contact_sheet_paints_gaps_grey_as_the_classes_layer_does(tmp_path):
+    """A view whose lower half looks over nodata: its gaps (the view's mask 0) are grey in the thumbnail,
+    from the results kept and from the view files written alike, where the view's own colour is the sky's."""
+    heights = np.full((FLAT_SIZE, FLAT_SIZE), 100.0, dtype=np.float32)
+    heights[:FLAT_SIZE // 2 - 10, :] = -9999.0  # nodata north of the centre
+    dem = str(write_geotiff(tmp_path / "holed.tif", heights, (FLAT_WEST, FLAT_CELL, 0.0, FLAT_NORTH, 0.0, -FLAT_CELL),
+                            32633, nodata=-9999.0))
+    views = [dict(x=CENTRE[0], y=CENTRE[1], azimuth=0.0, name="north")]
+    kept = pr.render_many(dem, views, **FLAT)
+    assert (kept[0].mask == 0).any()
+    written = pr.render_many(dem, views, folder=tmp_path / "views", **FLAT)
+    gaps = kept[0].mask == 0
+    rows = ({"status": "ok", "name": "north"}, {"status": "ok", "name": "north", "view": written[0]["view"]})
+    for row, entry in zip(rows, (kept[0], written[0])):
+        (_, image, _), = batch._sheet_items([row], [entry])
+        assert (image[gaps] == palette.GAP_COLOR).all()
+        assert not (image[~gaps] == palette.GAP_COLOR).all(axis=-1).any()
