@@ -115,6 +115,17 @@ def canonical_xml(text):
     return doctype + body
 
 
+def model_input(key, default):
+    """The source of a child's value from the model's input `key`, whose default is `default`: QGIS 3.22
+    hands a child an input left out of the run (processing.run, qgis_process) as NULL, whose own default
+    then stands instead of the model's, so the value comes through an expression that falls back on it."""
+    from qgis.core import QgsProcessingModelChildParameterSource as Source
+
+    if default is None:
+        return Source.fromModelParameter(key)
+    return Source.fromExpression(f"coalesce(@{key}, {default!r})")
+
+
 def _static_defaults(child):
     """Give each mandatory input without a source its default as a fixed value, as the
     model designer does; a model leaving one without a source does not validate."""
@@ -175,8 +186,8 @@ def build_model():
     hillshade.setPosition(QPointF(320, 380))
     hillshade.addParameterSources("INPUT", [Source.fromModelParameter("DEM")])
     hillshade.addParameterSources("Z_FACTOR", [Source.fromExpression(Z_FACTOR_EXPRESSION)])
-    hillshade.addParameterSources("AZIMUTH", [Source.fromModelParameter("LIGHT_AZIMUTH")])
-    hillshade.addParameterSources("V_ANGLE", [Source.fromModelParameter("LIGHT_ALTITUDE")])
+    hillshade.addParameterSources("AZIMUTH", [model_input("LIGHT_AZIMUTH", 315.0)])
+    hillshade.addParameterSources("V_ANGLE", [model_input("LIGHT_ALTITUDE", 45.0)])
     # OUTPUT is no model output: the hillshade goes to a temporary file.
     _static_defaults(hillshade)
     model.addChildAlgorithm(hillshade)

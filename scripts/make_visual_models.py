@@ -165,8 +165,10 @@ def build_wind_farm():
     add_input(number_parameter("MAX_DISTANCE"), 520, 140)
 
     render = _child("perspective:render", "render", "Render perspective view", 320, 420)
-    for key in ("DEM", "OBSERVER", "TARGET", "FOCAL_LENGTH", "IMAGE_WIDTH", "MAX_DISTANCE"):
+    for key in ("DEM", "OBSERVER", "TARGET", "MAX_DISTANCE"):
         render.addParameterSources(key, [Source.fromModelParameter(key)])
+    for key, default in (("FOCAL_LENGTH", 75.0), ("IMAGE_WIDTH", 1600)):  # not the render's own defaults
+        render.addParameterSources(key, [make_model.model_input(key, default)])
     make_model._static_defaults(render)
     _outputs(render, {"OUTPUT_VIEW": "Perspective view", "OUTPUT_DISTANCE": "Distance from the observer (m)"},
              120, 540)

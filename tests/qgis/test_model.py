@@ -76,6 +76,23 @@ def test_model_validates_against_the_current_render(model):
                 f"{definition.defaultValue()!r}; {REGENERATE}"
 
 
+def test_the_light_left_out_is_the_models_own(model, ridge, tmp_path):
+    """LIGHT_AZIMUTH and LIGHT_ALTITUDE left out: the hillshade takes the model's 315 and 45 degrees, not
+    native:hillshade's own 300 and 40 (QGIS hands a child an input left out as NULL): the same hillshade
+    as with them given."""
+    import processing
+
+    common = {"DEM": str(ridge), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+              "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "Z_FACTOR": 1.0}
+    given = processing.run(model, {**common, "LIGHT_AZIMUTH": 315.0, "LIGHT_ALTITUDE": 45.0,
+                                   "render:OUTPUT_VIEW": str(tmp_path / "given.tif")})
+    left = processing.run(model, {**common, "render:OUTPUT_VIEW": str(tmp_path / "left.tif")})
+    shades = [gdal.Open(r["CHILD_RESULTS"]["hillshade"]["OUTPUT"]).ReadAsArray() for r in (given, left)]
+    assert shades[0].tobytes() == shades[1].tobytes()
+    assert gdal.Open(str(tmp_path / "given.tif")).ReadAsArray().tobytes() == \
+        gdal.Open(str(tmp_path / "left.tif")).ReadAsArray().tobytes()
+
+
 def test_model_runs_on_a_projected_dem(model, ridge, tmp_path):
     import processing
 

@@ -93,6 +93,15 @@ def test_wind_farm_wireline_runs(qgis_app, tmp_path):
     image = gdal.Open(results["overlay:OUTPUT_IMAGE"])
     assert image.RasterCount == 3 and image.RasterXSize == 600
     assert image.GetMetadata()["FOCAL_LENGTH_MM"] == "75"
+    # Left out, the focal length and the width are the model's own defaults (75 mm, 1600 px), not the
+    # render's (34 mm, 1200 px): QGIS hands a child an input left out as NULL.
+    defaults = processing.run(load("wind_farm_wireline.model3"), {
+        "DEM": str(dem), "OBSERVER": point(*scene.OBSERVER),
+        "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "TURBINES": turbines,
+        "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "MAX_DISTANCE": 6000.0,
+        **{key: str(path.with_name("default_" + path.name)) for key, path in outputs.items()}})
+    view = gdal.Open(defaults["render:OUTPUT_VIEW"])
+    assert view.GetMetadata()["FOCAL_LENGTH_MM"] == "75" and view.RasterXSize == 1600
 
 
 def test_terrain_change_runs(qgis_app, tmp_path):
