@@ -111,6 +111,23 @@ class RenderCamera:
         return camera
 
     @classmethod
+    def from_view_raster(cls, path, key: str = "VIEW") -> "RenderCamera":
+        """The camera recorded in `path`, once it is known to be a view raster: a render's (one Byte band of
+        palette indices with its colour table) or an image an overlay drew on one (three Byte bands, red,
+        green and blue), not a distance or ground raster, which carry the same camera."""
+        camera = cls.from_raster(path, key=key)
+        bands, kind = raster_io.band_layout(str(path))
+        paletted = bands == 1 and kind == "Byte" and raster_io.read_colors(str(path)) is not None
+        if not (paletted or (bands == 3 and kind == "Byte")):
+            layout = f"{bands} band{'s' if bands != 1 else ''} of {kind}" + (
+                ", no colour table" if bands == 1 and kind == "Byte" else "")
+            raise ParameterError(key, f"{path} is not a view raster ({layout}, where a render's view is one band of "
+                                      "Byte with its palette, and an overlay's image three of Byte: a distance or "
+                                      "ground raster carries the same camera); give the OUTPUT_VIEW of "
+                                      "perspective:render, or the OUTPUT_IMAGE of perspective:overlay")
+        return camera
+
+    @classmethod
     def from_metadata(cls, metadata: dict, key: str = "DISTANCE", source: str = "") -> "RenderCamera":
         """The camera of a metadata dictionary (the GDAL metadata of a render's output)."""
         where = source or "the raster"

@@ -764,6 +764,12 @@ def read_colors(path: str, band: int = 1) -> np.ndarray | None:
     return np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
 
 
+def read_rgb(path: str) -> np.ndarray:
+    """The first three bands of `path` as a (rows, cols, 3) uint8 image (an overlay's drawn image)."""
+    dataset = _open(path)
+    return np.ascontiguousarray(np.moveaxis(dataset.ReadAsArray(band_list=[1, 2, 3]).astype(np.uint8), 0, 2))
+
+
 def read_mask(path: str, band: int = 1) -> np.ndarray | None:
     """The mask of band `band` of `path` (uint8, 0 where a pixel is unknown, 255 where it is known), from
     a mask band of its own (a render's view carries one where it has gaps); None when it has none."""

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import raster_io
+from . import palette, raster_io
 from .api import ParameterError
 from .camera_metadata import NEAR_PLANE, RenderCamera
 
@@ -662,11 +662,16 @@ SKY_COLOR = (255, 255, 255)
 DASH_PX = (6.0, 4.0)  # a hidden line's dash and gap, pixels
 
 
-def background_from_view(view: np.ndarray, colors: np.ndarray) -> np.ndarray:
-    """The RGB image of a paletted view raster."""
+def background_from_view(view: np.ndarray, colors: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """The RGB image of a paletted view raster, its gaps (`mask` 0: unknown terrain, whose value is the
+    horizon's sky colour) grey, as the classes layer shows them (palette.GAP_COLOR): a turbine seen over
+    a gap is not to look as if it stood against the sky."""
     table = np.zeros((256, 3), dtype=np.uint8)
     table[:len(colors)] = np.asarray(colors, dtype=np.uint8)[:256, :3]
-    return table[np.asarray(view, dtype=np.uint8)]
+    rgb = table[np.asarray(view, dtype=np.uint8)]
+    if mask is not None:
+        rgb[np.asarray(mask) == 0] = palette.GAP_COLOR
+    return rgb
 
 
 def background_from_distance(camera: RenderCamera, terrain: np.ndarray) -> np.ndarray:
@@ -689,11 +694,21 @@ def background_from_distance(camera: RenderCamera, terrain: np.ndarray) -> np.nd
     return rgb
 
 
+# A line's width on the film, mm: 2 px at 1200 px on 36 mm film, 3 at 2400.
+LINE_MM = 36.0 / 700.0
+
+
+def line_width(camera: RenderCamera) -> int:
+    """Pixels a line is drawn wide: LINE_MM of film, whatever the film's width, so that a panorama's
+    unrolled film (focal length x field of view) draws its lines as a single frame at the same scale does."""
+    return max(1, int(round(LINE_MM / camera.pixel_mm)))
+
+
 def draw(rgb: np.ndarray, camera: RenderCamera, pieces, width_px: int | None = None,
          visible_color=VISIBLE_COLOR, hidden_color=HIDDEN_COLOR) -> np.ndarray:
     """Draw the pieces into `rgb` (rows, cols, 3) in place: visible solid, hidden dashed; returns `rgb`."""
     height, width = rgb.shape[:2]
-    thickness = width_px or max(1, int(round(camera.image_width / 700.0)))
+    thickness = width_px or line_width(camera)
     offsets = [(dx, dy) for dx in range(thickness) for dy in range(thickness)]
     shift = (thickness - 1) / 2.0
     for piece in sorted(pieces, key=lambda p: p.visible):  # visible pieces last, on top

@@ -33,7 +33,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, raster_io, visual_styles, wireline
+from .. import api, film_crs, raster_io, visual_styles, wireline
 from ..camera_metadata import RenderCamera
 from .base import PerspectiveAlgorithm, style_on_load
 
@@ -145,7 +145,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         try:
             if key == self.DISTANCE:
                 return RenderCamera.from_distance_raster(layer.source(), key=key)
-            return RenderCamera.from_raster(layer.source(), key=key)
+            return RenderCamera.from_view_raster(layer.source(), key=key)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
 
@@ -268,17 +268,21 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
 
         if image_path:
             try:
-                if view_path:
+                if view_path and raster_io.band_layout(view_path)[0] == 3:  # an image drawn before: drawn on again
+                    background = raster_io.read_rgb(view_path)
+                elif view_path:
                     background = wireline.background_from_view(
                         raster_io.read_window(view_path, 1, raster_io.Window(0, 0, camera.image_width,
                                                                              camera.image_height)).astype("uint8"),
-                        raster_io.read_colors(view_path))
+                        raster_io.read_colors(view_path), raster_io.read_mask(view_path))
                 else:
                     background = wireline.background_from_distance(camera, terrain)
                 image = wireline.draw(background, camera, result.pieces)
                 metadata = raster_io.read_metadata(distance_layer.source())
                 metadata["WIRELINE"] = f"{source.sourceName()}: {kind}, solid visible, dashed hidden"
                 raster_io.write_rgb_geotiff(image_path, image, geotransform=camera.film_geotransform(),
+                                            crs_wkt=film_crs.film_crs_wkt(metadata.get("FILM_CRS")
+                                                                          or film_crs.FILM_CRS_PREFIX),
                                             metadata=metadata, description="view with the wireline drawn in")
             except raster_io.RasterError as error:
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {error}")) from None

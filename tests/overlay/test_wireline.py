@@ -260,3 +260,18 @@ def test_on_a_360_degree_cylinder(ridge_render):
     spans = sorted((rows_of(camera, p)[0].min(), rows_of(camera, p)[0].max()) for p in result.pieces)
     assert spans[0][0] == pytest.approx(0.0, abs=0.5) and spans[0][1] < 120
     assert spans[1][1] == pytest.approx(3600.0, abs=0.5) and spans[1][0] > 3480
+
+
+def test_lines_are_as_wide_on_the_film_in_a_frame_and_in_a_panorama(ridge_render):
+    """LINE_MM of film, whatever the film's width: 2 px at 1200 px on 36 mm film, 3 at 2400, and a
+    360-degree panorama on a 75 mm lens at the pixels of that 2400 px frame (its unrolled film 471 mm
+    wide, 31416 px) 3 px too, as the frame draws them, not the 45 its width alone would call for."""
+    camera = RenderCamera.from_raster(ridge_render[0])
+    frame = dataclasses.replace(camera, image_width=1200, pixel_mm=36.0 / 1200)
+    assert wireline.line_width(frame) == 2
+    assert wireline.line_width(dataclasses.replace(frame, image_width=2400, pixel_mm=36.0 / 2400)) == 3
+    film = 75.0 * 2.0 * math.pi
+    panorama = dataclasses.replace(frame, projection="cylindrical", horizontal_fov=2.0 * math.pi, focal_length=75.0,
+                                   film_width=film, image_width=31416, pixel_mm=film / 31416)
+    assert wireline.line_width(panorama) == wireline.line_width(dataclasses.replace(
+        frame, focal_length=75.0, image_width=2400, pixel_mm=36.0 / 2400)) == 3

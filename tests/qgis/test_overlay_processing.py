@@ -12,7 +12,7 @@ import pytest
 from osgeo import gdal
 from pyproj import Transformer
 
-from perspective_relief import raster_io
+from perspective_relief import raster_io, wireline
 from perspective_relief.camera_metadata import RenderCamera
 from tests.overlay import scene
 from tests.qgis.feedback import recording_feedback
@@ -120,6 +120,44 @@ def test_mast_behind_the_ridge(qgis_app, rendered, tmp_path):
     view = gdal.Open(str(rendered["view"]))
     colors = raster_io.read_colors(str(rendered["view"]))
     assert tuple(rgb[5, 5]) == tuple(colors[view.GetRasterBand(1).ReadAsArray()[5, 5]])
+    # It lies on the film CRS the view's layers lie on, so that QGIS draws it over them.
+    assert image.GetSpatialRef() is not None and image.GetSpatialRef().IsSame(view.GetSpatialRef())
+
+
+def test_the_image_paints_gaps_grey_and_can_be_drawn_on_again(qgis_app, tmp_path):
+    """A view over nodata: the image's gaps (the view's mask 0) are grey, as the classes layer shows them,
+    not the horizon's sky colour the view holds there. An image drawn so is itself a VIEW to draw more on:
+    a second overlay keeps the first one's lines."""
+    import perspective_relief as pr
+    from perspective_relief import palette
+
+    _, y = scene.centres()  # the ridge, a higher one behind it, and nodata along the first one's crest
+    heights = scene.ridge_heights() + 250.0 * np.maximum(0.0, 1.0 - np.abs(y - (scene.OBSERVER[1] + 4500.0)) / 600.0)
+    heights[np.abs(y - scene.CREST_Y) < 150.0] = -9999.0
+    dem = write_geotiff(tmp_path / "holed.tif", heights, scene.GEOTRANSFORM, scene.EPSG, nodata=-9999.0)
+    result = pr.render(str(dem), scene.OBSERVER, azimuth=0.0, focal_length=100.0, image_width=600,
+                       max_distance=6000.0, outputs=("view", "distance"))
+    assert (result.mask == 0).any()
+    saved = pr.save(result, view=tmp_path / "view.tif", distance=tmp_path / "distance.tif")
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    first = run("perspective:overlay", {"DISTANCE": saved["distance"], "VIEW": saved["view"], "FEATURES": layer,
+                                        "HEIGHT_FIELD": "h", "OUTPUT_LINES": str(tmp_path / "l1.gpkg"),
+                                        "OUTPUT_POINTS": str(tmp_path / "p1.gpkg"),
+                                        "OUTPUT_IMAGE": str(tmp_path / "first.tif")})
+    rgb = raster_io.read_rgb(first["OUTPUT_IMAGE"])
+    gaps = result.mask == 0
+    drawn = (rgb == wireline.VISIBLE_COLOR).all(axis=-1) | (rgb == wireline.HIDDEN_COLOR).all(axis=-1)
+    assert drawn.any() and (rgb[gaps & ~drawn] == palette.GAP_COLOR).all()
+    assert (rgb[~gaps & ~drawn] != palette.GAP_COLOR).any(axis=-1).all()
+    other = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 400.0} {MAST[1]})", [250.0, "mast B", None, None])])
+    second = run("perspective:overlay", {"DISTANCE": saved["distance"], "VIEW": first["OUTPUT_IMAGE"],
+                                         "FEATURES": other, "HEIGHT_FIELD": "h", "OUTPUT_LINES": str(tmp_path / "l2.gpkg"),
+                                         "OUTPUT_POINTS": str(tmp_path / "p2.gpkg"),
+                                         "OUTPUT_IMAGE": str(tmp_path / "second.tif")})
+    again = raster_io.read_rgb(second["OUTPUT_IMAGE"])
+    assert (again[drawn] == rgb[drawn]).all()  # the first mast's lines kept
+    added = (again != rgb).any(axis=-1)
+    assert added.any() and (again[added] == wireline.VISIBLE_COLOR).all(axis=-1).all()  # the second's drawn
 
 
 def test_layers_share_the_distance_rasters_crs(qgis_app, rendered, tmp_path):
@@ -236,7 +274,7 @@ def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
-@pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "view-mismatch", "missing-field",
+@pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "distance-as-view", "view-mismatch", "missing-field",
                                   "negative-height", "turbine-without-hub", "use-z-without-z"])
 def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
@@ -251,6 +289,10 @@ def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
         expected = r"DISTANCE: .*view\.tif is not a distance raster \(1 band of Byte, where a render's distance is " \
                    r"one band of Float32: a view, classes or ground raster carries the same camera\); give the " \
                    r"OUTPUT_DISTANCE of perspective:render"
+    elif case == "distance-as-view":
+        parameters["VIEW"] = str(rendered["distance"])
+        expected = r"VIEW: .*distance\.tif is not a view raster \(1 band of Float32, where a render's view is one " \
+                   r"band of Byte with its palette"
     elif case == "view-mismatch":
         parameters["VIEW"] = str(rendered["turned_view"])
         expected = r"VIEW: was rendered with another camera than DISTANCE: AZIMUTH 2 instead of 0"
