@@ -20,7 +20,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, camera_metadata, raster_io, view_map
+from .. import api, camera_metadata, film_crs, raster_io, view_map
 from .base import PerspectiveAlgorithm
 
 
@@ -71,8 +71,15 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         try:
             camera = camera_metadata.RenderCamera.from_distance_raster(layer.source(), key=self.DISTANCE)
             distance = raster_io.read_window(layer.source(), 1, raster_io.Window(0, 0, layer.width(), layer.height()))
+            film = raster_io.read_metadata(layer.source()).get("FILM_CRS", "")
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None
+        # A film CRS names its view (the observer and the azimuth): points digitised on another view's film.
+        name = crs.description() if crs.isValid() else ""
+        if name.startswith(film_crs.FILM_CRS_PREFIX) and film and name != film:
+            raise QgsProcessingException(self.tr(
+                f"POINTS: were digitised on another view ({name}) than DISTANCE's ({film}); digitise them on the "
+                "view of this distance raster, or give the distance raster of their view"))
         features = list(source.getFeatures())
         film_x, film_y, kept = [], [], []
         for feature in features:

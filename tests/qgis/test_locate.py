@@ -77,3 +77,27 @@ def test_locate_refuses_a_raster_without_a_camera(qgis_app, tmp_path):
         processing.run("perspective:locate", {"POINTS": film_point_layer({"a": (0.0, 0.0)}), "DISTANCE": str(plain),
                                               "OUTPUT": "memory:located"})
     assert "DISTANCE" in str(caught.value)
+
+
+def test_locate_refuses_points_digitised_on_another_view(qgis_app, tmp_path):
+    """Points in the film CRS of a view turned 20 degrees from the distance raster's: the film CRSs
+    name their views apart, and the points are refused, naming both; on the view's own film they pass."""
+    import processing
+    from qgis.core import QgsCoordinateReferenceSystem, QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    rendered = {}
+    for name, azimuth in (("ahead", 0.0), ("turned", 20.0)):
+        rendered[name] = processing.run("perspective:render", {
+            "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": azimuth, "IMAGE_WIDTH": 120,
+            "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None,
+            "OUTPUT_DISTANCE": str(tmp_path / f"{name}.tif")})["OUTPUT_DISTANCE"]
+    points = film_point_layer({"a": (0.0, -2.0)})
+    points.setCrs(QgsCoordinateReferenceSystem.fromWkt(gdal.Open(rendered["turned"]).GetProjection()))
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered["ahead"], "OUTPUT": "memory:l"})
+    assert "POINTS: were digitised on another view (Perspective Relief film, " in str(caught.value)
+    assert "az 20.00) than DISTANCE's (Perspective Relief film, " in str(caught.value)
+    located = processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered["turned"],
+                                                    "OUTPUT": "memory:l"})["OUTPUT"]
+    assert located.featureCount() == 1
