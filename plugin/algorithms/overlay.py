@@ -207,7 +207,17 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {image_path} is an input of this overlay; "
                                                      "choose another file"))
 
-        transform = QgsCoordinateTransform(source.sourceCrs(), _crs_of(camera.dem_crs), context.transformContext())
+        source_crs = source.sourceCrs()
+        if not source_crs.isValid():
+            raise QgsProcessingException(self.tr(
+                "FEATURES: the layer has no CRS; give it the CRS its coordinates are in (Layer Properties > Source), "
+                "or digitise the features on the map"))
+        if source_crs.description().startswith(film_crs.FILM_CRS_PREFIX):
+            raise QgsProcessingException(self.tr(
+                f"FEATURES: the layer is in a view's film CRS ({source_crs.description()}), as the overlay's own "
+                "outputs are; give features placed on the map, in a map CRS"))
+        transform = QgsCoordinateTransform(source_crs, _crs_of(camera.dem_crs), context.transformContext())
+        self._features_crs = source_crs.authid() or source_crs.description()
         features = []
         total = max(1, source.featureCount())
         for number, feature in enumerate(source.getFeatures()):
@@ -291,8 +301,10 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             results[self.OUTPUT_IMAGE] = None
         out_of_view = result.out_of_view()
         for report in out_of_view:
-            feedback.pushInfo(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}; "
-                                      "not drawn."))
+            hint = (f" (it lies off the DEM, or on its nodata: check that the layer's CRS, {self._features_crs}, "
+                    "is the one its coordinates are in)" if report.status == wireline.STATUS_NO_GROUND else "")
+            feedback.pushInfo(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}"
+                                      f"{hint}; not drawn."))
         feedback.pushInfo(self.tr(f"{len(result.reports) - len(out_of_view)} feature(s) in view, "
                                   f"{len(out_of_view)} out of view; {len(result.pieces)} line piece(s)."))
         feedback.setProgress(100.0)
@@ -309,7 +321,9 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 geometry.transform(transform)
             except Exception as error:  # QgsCsException
                 raise QgsProcessingException(self.tr(
-                    f"FEATURES: feature {feature.id()} cannot be transformed into the DEM's CRS: {error}")) from None
+                    f"FEATURES: feature {feature.id()} cannot be transformed into the DEM's CRS "
+                    f"({' '.join(str(error).split())}); check that the layer's CRS ({self._features_crs}) is the one "
+                    "its coordinates are in")) from None
             shape = {QgsWkbTypes.PointGeometry: "point", QgsWkbTypes.LineGeometry: "line",
                      QgsWkbTypes.PolygonGeometry: "polygon"}.get(geometry.type(), "point")
             for part in geometry.constParts():
@@ -322,21 +336,26 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                     parts.extend([(p.x(), p.y(), p.z()) for p in ring.points()] for ring in rings)
         attributes = feature.attributes()
 
-        def value(index):
+        def value(index, key):
             if index < 0:
                 return 0.0
             raw = attributes[index]
-            try:
-                return float(raw) if raw is not None and not (hasattr(raw, "isNull") and raw.isNull()) else None
-            except (TypeError, ValueError):
+            if raw is None or (hasattr(raw, "isNull") and raw.isNull()):
                 return None
+            try:
+                return float(raw)
+            except (TypeError, ValueError):
+                raise QgsProcessingException(self.tr(
+                    f"{key}: feature {feature.id()} has {str(raw)!r}, which is not a number; give every feature a "
+                    "number of metres")) from None
 
         label = attributes[label_index] if label_index >= 0 else None
         label = "" if label is None or (hasattr(label, "isNull") and label.isNull()) else str(label)
         return wireline.Feature(
             feature_id=int(feature.id()), label=label, kind=shape, parts=parts,
-            height=value(height_index), hub_height=value(hub_index) if kind == "turbine" else float("nan"),
-            rotor_diameter=value(rotor_index) if kind == "turbine" else float("nan"))
+            height=value(height_index, self.HEIGHT_FIELD),
+            hub_height=value(hub_index, self.HUB_HEIGHT_FIELD) if kind == "turbine" else float("nan"),
+            rotor_diameter=value(rotor_index, self.ROTOR_DIAMETER_FIELD) if kind == "turbine" else float("nan"))
 
     @staticmethod
     def _line_fields():

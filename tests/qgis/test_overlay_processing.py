@@ -39,7 +39,12 @@ def rendered(tmp_path_factory):
 def memory_layer(geometry, epsg, rows, fields="h:double&field=name:string&field=hub:double&field=rotor:double"):
     from qgis.core import QgsFeature, QgsGeometry, QgsVectorLayer
 
-    layer = QgsVectorLayer(f"{geometry}?crs=EPSG:{epsg}&field={fields}", "features", "memory")
+    from qgis.core import QgsCoordinateReferenceSystem
+
+    crs = f"crs=EPSG:{epsg}&" if epsg else ""
+    layer = QgsVectorLayer(f"{geometry}?{crs}field={fields}", "features", "memory")
+    if not epsg:  # a layer with no CRS
+        layer.setCrs(QgsCoordinateReferenceSystem())
     features = []
     for wkt, attributes in rows:
         feature = QgsFeature(layer.fields())
@@ -245,6 +250,16 @@ def test_out_of_view_features_are_reported_not_drawn(qgis_app, rendered, tmp_pat
     assert {p["label"] for p in rows(read_layer(results["OUTPUT_LINES"]))} == {"mast"}
 
 
+def test_a_feature_off_the_dem_is_told_to_check_the_layers_crs(qgis_app, rendered, tmp_path):
+    """A point 100 km east, off the DEM: not drawn (no ground height), and the log says where to look."""
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 1e5} {MAST[1]})", [250.0, "off", None, None])])
+    feedback = recording_feedback()
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path), feedback)
+    assert results["OUT_OF_VIEW"] == 1
+    assert "Feature 1 (off): no ground height (it lies off the DEM, or on its nodata: check that the layer's CRS, " \
+           "EPSG:32635, is the one its coordinates are in); not drawn." in feedback.infos, feedback.infos
+
+
 def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
     from qgis.core import (QgsProcessingContext, QgsProcessingFeedback, QgsProcessingOutputLayerDefinition,
                            QgsProject, QgsVectorLayer)
@@ -275,7 +290,8 @@ def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "distance-as-view", "view-mismatch", "missing-field",
-                                  "negative-height", "turbine-without-hub", "use-z-without-z"])
+                                  "negative-height", "text-height", "no-crs", "film-crs", "crs-not-its-own",
+                                  "turbine-without-hub", "use-z-without-z"])
 def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
     parameters = overlay_parameters(rendered, layer, tmp_path)
@@ -302,6 +318,23 @@ def test_overlay_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
     elif case == "negative-height":
         parameters["FEATURES"] = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [-5.0, "m", 1, 1])])
         expected = r"HEIGHT_FIELD: feature 1 has -5 m; heights are metres above the ground, 0 or more"
+    elif case == "text-height":
+        parameters["FEATURES"] = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})",
+                                                                 ["one hundred", "m", 1, 1])],
+                                              fields="h:string&field=name:string&field=hub:double&field=rotor:double")
+        expected = r"HEIGHT_FIELD: feature 1 has 'one hundred', which is not a number; give every feature a number"
+    elif case == "no-crs":
+        parameters["FEATURES"] = memory_layer("Point", None, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", 1, 1])])
+        expected = r"FEATURES: the layer has no CRS; give it the CRS its coordinates are in"
+    elif case == "film-crs":
+        (tmp_path / "first").mkdir()
+        points = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path / "first"))["OUTPUT_POINTS"]
+        parameters.update(FEATURES=points, HEIGHT_FIELD="distance_m", LABEL_FIELD="label")
+        expected = r"FEATURES: the layer is in a view's film CRS \(Perspective Relief film, .*\), as the overlay's own"
+    elif case == "crs-not-its-own":  # UTM metres in a layer said to be in degrees
+        parameters["FEATURES"] = memory_layer("Point", 4326, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", 1, 1])])
+        expected = r"FEATURES: feature 1 cannot be transformed into the DEM's CRS \(.*\); check that the layer's CRS " \
+                   r"\(EPSG:4326\) is the one its coordinates are in"
     elif case == "turbine-without-hub":
         parameters.update(KIND=1, ROTOR_DIAMETER_FIELD="rotor")
         expected = r"HUB_HEIGHT_FIELD: is needed for KIND turbine"
