@@ -13,6 +13,7 @@ from qgis.core import (
     QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingParameterBoolean,
+    QgsProcessingParameterEnum,
     QgsProcessingParameterNumber,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
@@ -67,7 +68,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """A compression that there is not refused with the parameters, before any work (_write_error),
         and a switch given as text that is not true or false (_boolean_error); then QGIS's own checks."""
-        message = self._write_error() or self._boolean_error(parameters)
+        message = self._write_error() or self._boolean_error(parameters) or self._enum_error(parameters)
         if message:
             return False, message
         return super().checkParameterValues(parameters, context)
@@ -87,6 +88,22 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             if (isinstance(definition, QgsProcessingParameterBoolean) and isinstance(raw, str)
                     and raw.lower() not in self.BOOLEAN_TEXT):
                 return self.tr(f"{key}: {raw!r} is not true or false; give true or false ({definition.description()})")
+        return None
+
+    def _enum_error(self, parameters):
+        """The message of the first choice given by an option's name (PROJECTION=cylindrical, as the README's
+        tables write the options), which QGIS 3.22 refuses with no word of what it takes: the options'
+        numbers; None when there is none."""
+        for definition in self.parameterDefinitions():
+            key = definition.name()
+            raw = parameters.get(key)
+            if isinstance(definition, QgsProcessingParameterEnum) and isinstance(raw, str):
+                options = [str(option) for option in definition.options()]
+                names = [option.split(" ", 1)[0].strip("(),:").lower() for option in options]
+                choices = [part.strip() for part in raw.split(",")] if definition.allowMultiple() else [raw.strip()]
+                if any(not choice.isdigit() and choice.lower() in names for choice in choices):
+                    listed = ", ".join(f"{number} ({option})" for number, option in enumerate(options))
+                    return self.tr(f"{key}: {raw!r} is an option's name; QGIS takes it by its number: {listed}")
         return None
 
     def _check_writes(self, parameters):

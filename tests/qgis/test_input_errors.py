@@ -95,6 +95,18 @@ def test_a_render_that_fails_leaves_no_folder_it_would_have_made(qgis_app, ridge
     assert list(out.iterdir()) == []
 
 
+def test_an_option_given_by_its_name_is_told_to_take_its_number(qgis_app, ridge, out):
+    """PROJECTION=cylindrical, as a table would write it: QGIS 3.22 takes options by number and says only
+    'Incorrect parameter value'; the message gives the numbers."""
+    from qgis.core import QgsProcessingException
+
+    with pytest.raises(QgsProcessingException) as caught:
+        run_render(utm_parameters(ridge, out, PROJECTION="cylindrical", **SMALL))
+    assert "PROJECTION: 'cylindrical' is an option's name; QGIS takes it by its number: 0 (planar), 1 (cylindrical)" \
+        in str(caught.value), str(caught.value)
+    assert list(out.iterdir()) == []
+
+
 def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
     blocker = out / "a_file"
     blocker.write_text("not a folder")
