@@ -266,6 +266,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
     """
     started = time.perf_counter()
     row = {"index": viewpoint.get("index", viewpoint.get("fid")), "name": table_name(viewpoint),
+           "file_name": viewpoint.get("file_name", ""),  # not a field of the table: the contact sheet's
            "x": viewpoint.get("x"), "y": viewpoint.get("y"), "status": "failed", "error": ""}
     report = progress
     if cancel_event:
@@ -481,6 +482,14 @@ def _sheet_items(rows: list, entries: list) -> list:
                 image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), THUMBNAIL_WIDTH,
                                    raster_io.read_mask(row["view"]))
         items.append((row.get("name", ""), image, row.get("error") or "no view"))
+    # Two viewpoints of one name, or with none, are told apart by their files' names ('Summit_2').
+    counts = {}
+    for name, _, _ in items:
+        counts[name.strip()] = counts.get(name.strip(), 0) + 1
+    for index, (row, (name, image, note)) in enumerate(zip(rows, items)):
+        file_name = row.get("file_name", "")
+        if file_name and (not name.strip() or counts[name.strip()] > 1) and file_name != name:
+            items[index] = (f"{name.strip()} ({file_name})" if name.strip() else file_name, image, note)
     return items
 
 
@@ -623,7 +632,8 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     done = [row for row in rows if row is not None]
     for index, point in enumerate(points):
         if rows[index] is None:
-            rows[index] = {"index": index, "name": table_name(point), "x": point["x"], "y": point["y"],
+            rows[index] = {"index": index, "name": table_name(point), "file_name": point["file_name"],
+                           "x": point["x"], "y": point["y"],
                            "status": "cancelled", "error": "not rendered: the batch was cancelled"}
     paths = {"cancelled": cancelled}
     if counter is not None and done:

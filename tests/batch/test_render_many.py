@@ -193,3 +193,13 @@ def test_the_contact_sheet_paints_gaps_grey_as_the_classes_layer_does(tmp_path):
         (_, image, _), = batch._sheet_items([row], [entry])
         assert (image[gaps] == palette.GAP_COLOR).all()
         assert not (image[~gaps] == palette.GAP_COLOR).all(axis=-1).any()
+
+
+def test_the_contact_sheet_tells_viewpoints_of_one_name_apart(tmp_path):
+    """Two viewpoints named 'Summit' and one with a blank name: the table keeps the names as given, and the
+    sheet's captions add the file name part where the names alone would not tell the views apart."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    views = [dict(x=CENTRE[0], y=CENTRE[1], azimuth=a, name=n) for a, n in ((0, "Summit"), (90, "Summit"), (180, "  "))]
+    run = pr.render_many(dem, views, **FLAT)
+    assert [row["name"] for row in run.rows] == ["Summit", "Summit", "  "]
+    assert [name for name, _, _ in batch._sheet_items(run.rows, list(run))] == ["Summit", "Summit (Summit_2)", "2"]
