@@ -511,6 +511,19 @@ def _check_options(options: dict) -> None:
         raise api.ParameterError("viewpoints", "the observers are the viewpoints; do not give 'observer'")
 
 
+def _check_target(dem, options: dict) -> None:
+    """Refuse up front a shared target that cannot be placed in the DEM's CRS (coordinates not in the CRS
+    given with it), before every view fails on it."""
+    if options.get("target") is None:
+        return
+    try:
+        crs = options.get("dem_crs") or raster_io.describe(str(dem)).crs_wkt
+    except raster_io.RasterError:
+        return  # the views say what is wrong with the DEM
+    if crs:
+        api._in_crs("target", api._point("target", options["target"]), options.get("target_crs") or crs, crs)
+
+
 def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:
     """Every path the batch will write passes the render's output checks before the first view."""
     wanted = {}
@@ -595,6 +608,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         table's rows.
     """
     _check_options(options)
+    _check_target(dem, options)
     seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
     visible_area = api.switch("visible_area", visible_area)
     fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,

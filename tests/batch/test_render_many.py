@@ -203,3 +203,13 @@ def test_the_contact_sheet_tells_viewpoints_of_one_name_apart(tmp_path):
     run = pr.render_many(dem, views, **FLAT)
     assert [row["name"] for row in run.rows] == ["Summit", "Summit", "  "]
     assert [name for name, _, _ in batch._sheet_items(run.rows, list(run))] == ["Summit", "Summit (Summit_2)", "2"]
+
+
+def test_a_shared_target_not_in_its_crs_is_refused_before_any_view(tmp_path):
+    """UTM metres tagged as degrees for the target every view looks toward: refused once, up front, as the
+    render refuses it, and nothing is written."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    with pytest.raises(pr.ParameterError, match=r"^TARGET: \(.*\) in EPSG:4326 cannot be transformed into the DEM's CRS"):
+        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1]}], folder=tmp_path / "views", target=CENTRE,
+                       target_crs="EPSG:4326", **FLAT)
+    assert not (tmp_path / "views").exists()
