@@ -16,8 +16,11 @@ import stat
 
 EXTENSIONS = (".tif", ".tiff")
 # Outputs that are not GeoTIFFs: their file name endings, and their Processing keys.
-OTHER_EXTENSIONS = {"horizon": (".csv",)}
-OTHER_KEYS = {"horizon": "OUTPUT_HORIZON_CSV"}
+OTHER_EXTENSIONS = {"horizon": (".csv",),
+                    # the horizon's point layer, written by QGIS: the vector formats it writes
+                    "horizon_layer": (".gpkg", ".shp", ".geojson", ".json", ".fgb", ".sqlite", ".gml", ".kml",
+                                      ".csv", ".tab", ".mif")}
+OTHER_KEYS = {"horizon": "OUTPUT_HORIZON_CSV", "horizon_layer": "OUTPUT_HORIZON"}
 
 
 class OutputError(ValueError):
@@ -89,7 +92,9 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         path = str(path)
         if name in OTHER_EXTENSIONS:
             if os.path.splitext(path)[1].lower() not in OTHER_EXTENSIONS[name]:
-                raise OutputError(key, f"give a {OTHER_EXTENSIONS[name][0]} file name")
+                others = OTHER_EXTENSIONS[name][1:]
+                also = f" (or {', '.join(others)})" if others else ""
+                raise OutputError(key, f"give a {OTHER_EXTENSIONS[name][0]} file name{also}")
         elif os.path.splitext(path)[1].lower() not in EXTENSIONS:
             raise OutputError(key, "only GeoTIFF is written; give a .tif file name")
         real = os.path.realpath(path)
@@ -109,7 +114,8 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         try:
             _creatable(folder)
         except OSError as error:
-            raise OutputError(key, f"cannot create the folder {folder} ({error.strerror}); "
+            what = "write in" if os.path.isdir(folder) else "create"
+            raise OutputError(key, f"cannot {what} the folder {folder} ({error.strerror}); "
                                    "choose another place") from None
     if create_folders:
         _make_folders([(key, os.path.dirname(path)) for key, path in checked.values()])
@@ -117,9 +123,9 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
 
 
 def _creatable(folder: str) -> None:
-    """Raise the OSError that creating `folder` (and the folders above it that are missing) would raise,
-    as far as can be told without creating any: its nearest existing ancestor must be a folder (not a
-    file, nor a link to nothing) this process may write in."""
+    """Raise the OSError that creating `folder` (and the folders above it that are missing) and writing in
+    it would raise, as far as can be told without creating any: its nearest existing ancestor (itself,
+    when it exists) must be a folder (not a file, nor a link to nothing) this process may write in."""
     missing = False
     while not os.path.lexists(folder):
         parent = os.path.dirname(folder)
@@ -130,7 +136,7 @@ def _creatable(folder: str) -> None:
         raise OSError(errno.EEXIST, "a link to a folder that does not exist", folder)
     if not os.path.isdir(folder):
         raise OSError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), folder)
-    if missing and not os.access(folder, os.W_OK | os.X_OK):
+    if not os.access(folder, os.W_OK | os.X_OK):  # a file is written beside the output, then renamed
         raise OSError(errno.EACCES, os.strerror(errno.EACCES), folder)
 
 

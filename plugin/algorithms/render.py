@@ -24,6 +24,7 @@ from qgis.core import (
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
+    QgsProcessingUtils,
     QgsRasterLayer,
     QgsReferencedPointXY,
     QgsFeature,
@@ -256,7 +257,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         # raised from processAlgorithm, whose exceptions reach processing.run's caller as they are.
         self.failure = None
         self.job, self.destinations = {}, {}
-        self.horizon_csv, self.horizon_wanted = None, False
+        self.horizon_csv, self.horizon_wanted, self.horizon_file = None, False, None
         try:
             self._prepare(parameters, context)
         except QgsProcessingException as error:
@@ -331,6 +332,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if self._given(parameters, self.OUTPUT_HORIZON_CSV):
             wanted["horizon"] = self.parameterAsFileOutput(parameters, self.OUTPUT_HORIZON_CSV, context) or None
         self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)
+        horizon_file = self._sink_file(parameters, self.OUTPUT_HORIZON, context) if self.horizon_wanted else None
+        if horizon_file:  # a file QGIS writes: the same checks as the others' (it would replace a read-only one)
+            wanted["horizon_layer"] = horizon_file
         inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job])
         try:
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
@@ -338,6 +342,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         except outputs.OutputError as error:
             raise QgsProcessingException(str(error)) from None
         self.horizon_csv = destinations.pop("horizon", None)
+        self.horizon_file = destinations.pop("horizon_layer", None)
         self.job = job
         self.destinations = {name: wanted[name] for name in destinations}
 
@@ -430,8 +435,26 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             answer[self.OUTPUT_HORIZON] = self._horizon_layer(parameters, context, result)
         return answer
 
+    def _sink_file(self, parameters, key, context):
+        """The file a sink parameter writes to (its layer name, after '|', left out), or None where QGIS
+        writes no file of the user's (a temporary or memory layer, a database)."""
+        destination = self.parameterAsOutputLayer(parameters, key, context) or ""
+        path = destination.split("|", 1)[0]
+        if (not path or path == "TEMPORARY_OUTPUT" or path.startswith(("memory:", "ogr:", "postgres:", "postgis:",
+                                                                       "spatialite:", "mssql:", "oracle:"))
+                or os.path.realpath(path).startswith(os.path.realpath(QgsProcessingUtils.tempFolder()))):
+            return None
+        return path
+
     def _horizon_layer(self, parameters, context, result):
         """The horizon table as a point layer in the DEM's CRS (columns where terrain shows)."""
+        if self.horizon_file:  # checked that it can be made, as far as can be told without making it
+            folder = os.path.dirname(self.horizon_file)
+            try:
+                os.makedirs(folder, exist_ok=True)
+            except OSError as error:
+                raise QgsProcessingException(self.tr(f"OUTPUT_HORIZON: cannot create the folder {folder} "
+                                                     f"({error.strerror}); choose another place")) from None
         fields = QgsFields()
         fields.append(QgsField("column", QVariant.Int))
         for name in view_map.HORIZON_FIELDS[1:]:

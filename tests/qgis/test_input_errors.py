@@ -107,6 +107,32 @@ def test_an_option_given_by_its_name_is_told_to_take_its_number(qgis_app, ridge,
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.parametrize("case", ["read-only", "same-as-csv", "not-a-vector-name"])
+def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out, case):
+    """OUTPUT_HORIZON, a point layer QGIS writes, is refused as the rasters are before anything is
+    written: a read-only file (QGIS would replace it), the path of another output, a name that is no
+    vector format's (QGIS would write 'h.tif.gpkg', and the DEM's name is one)."""
+    horizon = {"read-only": out / "ro.gpkg", "same-as-csv": out / "same.csv", "not-a-vector-name": out / "h.tif"}[case]
+    extra = {}
+    if case == "read-only":
+        horizon.write_bytes(b"the user's own")
+        horizon.chmod(0o444)
+    if case == "same-as-csv":
+        extra["OUTPUT_HORIZON_CSV"] = str(horizon)
+    before = {p: p.read_bytes() for p in out.iterdir()}
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(horizon), **extra, **SMALL))
+    expected = {"read-only": r"OUTPUT_HORIZON: .*ro\.gpkg is read-only; make it writable",
+                "same-as-csv": r"OUTPUT_HORIZON: .*same\.csv is also the file of OUTPUT_HORIZON_CSV",
+                "not-a-vector-name": r"OUTPUT_HORIZON: give a \.gpkg file name \(or \.shp, "}[case]
+    assert re.search(expected, text), text
+    assert {p: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_the_horizon_layer_makes_its_folder(qgis_app, ridge, out):
+    results = run_render(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / "new" / "h.gpkg"), **SMALL))
+    assert Path(results["OUTPUT_HORIZON"].split("|")[0]).exists()
+
+
 def test_a_folder_that_cannot_be_created_reaches_the_caller(qgis_app, ridge, out):
     blocker = out / "a_file"
     blocker.write_text("not a folder")
