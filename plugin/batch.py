@@ -419,13 +419,9 @@ def write_table(path: str, rows: list) -> str:
 
 
 def _thumbnail(view: np.ndarray, table: np.ndarray, width: int, mask: np.ndarray | None = None) -> np.ndarray:
-    """RGB of a view, decimated to `width` columns at most; its gaps (`mask` 0) grey, as the classes layer
-    shows them (palette.GAP_COLOR): the view's colour there is the sky's."""
+    """RGB of a view, decimated to `width` columns at most, its gaps grey (palette.view_rgb)."""
     step = max(1, int(math.ceil(view.shape[1] / width)))
-    rgb = np.asarray(table, dtype=np.uint8)[view[::step, ::step]][..., :3]
-    if mask is not None:
-        rgb[mask[::step, ::step] == 0] = palette.GAP_COLOR
-    return rgb
+    return palette.view_rgb(view[::step, ::step], table, None if mask is None else mask[::step, ::step])
 
 
 def write_contact_sheet(path: str, items: list, columns: int | None = None) -> str:

@@ -49,6 +49,11 @@ def _wrap(angle):
     return (np.asarray(angle, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _layout(bands: int, kind: str) -> str:
+    """A raster's bands as its refusals name them: '1 band of Byte', '3 bands of Float64'."""
+    return f"{bands} band{'s' if bands != 1 else ''} of {kind}"
+
+
 @dataclass(frozen=True)
 class RenderCamera:
     """The camera of a render, as its rasters' metadata record it.
@@ -104,10 +109,9 @@ class RenderCamera:
         camera = cls.from_raster(path, key=key)
         bands, kind = raster_io.band_layout(str(path))
         if bands != 1 or kind not in ("Float32", "Float64"):
-            raise ParameterError(key, f"{path} is not a distance raster ({bands} band{'s' if bands != 1 else ''} of "
-                                      f"{kind}, where a render's distance is one band of Float32: a view, classes or "
-                                      "ground raster carries the same camera); give the OUTPUT_DISTANCE of "
-                                      "perspective:render")
+            raise ParameterError(key, f"{path} is not a distance raster ({_layout(bands, kind)}, where a render's "
+                                      "distance is one band of Float32: a view, classes or ground raster carries the "
+                                      "same camera); give the OUTPUT_DISTANCE of perspective:render")
         return camera
 
     @classmethod
@@ -119,8 +123,7 @@ class RenderCamera:
         bands, kind = raster_io.band_layout(str(path))
         paletted = bands == 1 and kind == "Byte" and raster_io.read_colors(str(path)) is not None
         if not (paletted or (bands == 3 and kind == "Byte")):
-            layout = f"{bands} band{'s' if bands != 1 else ''} of {kind}" + (
-                ", no colour table" if bands == 1 and kind == "Byte" else "")
+            layout = _layout(bands, kind) + (", no colour table" if bands == 1 and kind == "Byte" else "")
             raise ParameterError(key, f"{path} is not a view raster ({layout}, where a render's view is one band of "
                                       "Byte with its palette, and an overlay's image three of Byte: a distance or "
                                       "ground raster carries the same camera); give the OUTPUT_VIEW of "

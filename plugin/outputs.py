@@ -118,20 +118,28 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             raise OutputError(key, f"cannot {what} the folder {folder} ({error.strerror}); "
                                    "choose another place") from None
     if create_folders:
-        _make_folders([(key, os.path.dirname(path)) for key, path in checked.values()])
+        make_folders([(key, os.path.dirname(path)) for key, path in checked.values()])
     return {name: path for name, (key, path) in checked.items()}
+
+
+def _missing_folders(folder: str) -> list:
+    """`folder` and the folders above it that do not exist (not even as a link), the deepest first."""
+    missing = []
+    while not os.path.lexists(folder):
+        missing.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return missing
 
 
 def _creatable(folder: str) -> None:
     """Raise the OSError that creating `folder` (and the folders above it that are missing) and writing in
     it would raise, as far as can be told without creating any: its nearest existing ancestor (itself,
     when it exists) must be a folder (not a file, nor a link to nothing) this process may write in."""
-    missing = False
-    while not os.path.lexists(folder):
-        parent = os.path.dirname(folder)
-        if parent == folder:
-            break
-        folder, missing = parent, True
+    missing = _missing_folders(folder)
+    folder = os.path.dirname(missing[-1]) if missing else folder
     if os.path.islink(folder) and not os.path.exists(folder):  # a link to nothing: makedirs finds it there
         raise OSError(errno.EEXIST, "a link to a folder that does not exist", folder)
     if not os.path.isdir(folder):
@@ -140,20 +148,13 @@ def _creatable(folder: str) -> None:
         raise OSError(errno.EACCES, os.strerror(errno.EACCES), folder)
 
 
-def _make_folders(folders: list) -> None:
+def make_folders(folders: list) -> None:
     """Make each (key, folder) missing; where one cannot be made, remove those made here (empty, as
     they are) and raise the OutputError of its output."""
     made = []
     try:
         for key, folder in folders:
-            missing = []
-            probe = folder
-            while not os.path.lexists(probe):
-                missing.append(probe)
-                parent = os.path.dirname(probe)
-                if parent == probe:
-                    break
-                probe = parent
+            missing = _missing_folders(folder)
             try:
                 os.makedirs(folder, exist_ok=True)
             except OSError as error:

@@ -170,6 +170,17 @@ UNSEEN_RGBA = (96, 96, 96, 150)
 MID_SHADE = (SHADE_CLASSES + 1) // 2  # the shade class the short legend shows each distance class in
 
 
+def view_rgb(view: np.ndarray, colors: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """The RGB image (rows, cols, 3) of a paletted view, its gaps (`mask` 0: unknown terrain, whose value
+    is the horizon's sky colour) GAP_COLOR, as the classes layer shows them."""
+    table = np.zeros((256, 3), dtype=np.uint8)
+    table[:len(colors)] = np.asarray(colors, dtype=np.uint8)[:256, :3]
+    rgb = table[np.asarray(view, dtype=np.uint8)]
+    if mask is not None:
+        rgb[np.asarray(mask) == 0] = GAP_COLOR
+    return rgb
+
+
 def class_colors(table: np.ndarray) -> np.ndarray:
     """Colour table of the distance-class layer, 256 entries: class k (1-16) takes
     CLASS_RAMP[k - 1], 0 (sky) the view's sky colour at the horizon (table[0]),

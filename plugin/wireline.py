@@ -663,15 +663,9 @@ DASH_PX = (6.0, 4.0)  # a hidden line's dash and gap, pixels
 
 
 def background_from_view(view: np.ndarray, colors: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """The RGB image of a paletted view raster, its gaps (`mask` 0: unknown terrain, whose value is the
-    horizon's sky colour) grey, as the classes layer shows them (palette.GAP_COLOR): a turbine seen over
-    a gap is not to look as if it stood against the sky."""
-    table = np.zeros((256, 3), dtype=np.uint8)
-    table[:len(colors)] = np.asarray(colors, dtype=np.uint8)[:256, :3]
-    rgb = table[np.asarray(view, dtype=np.uint8)]
-    if mask is not None:
-        rgb[np.asarray(mask) == 0] = palette.GAP_COLOR
-    return rgb
+    """The RGB image of a paletted view raster, its gaps grey (palette.view_rgb): a turbine seen over a
+    gap is not to look as if it stood against the sky."""
+    return palette.view_rgb(view, colors, mask)
 
 
 def background_from_distance(camera: RenderCamera, terrain: np.ndarray) -> np.ndarray:

@@ -133,13 +133,12 @@ class CompareAlgorithm(PerspectiveAlgorithm):
                 raise QgsProcessingException(self.tr(f"{key}: {error}")) from None
             feedback.setProgress(20.0 * len(rasters))
         e, p = rasters
-        differing = terrain_change.sampling_differences(raster_io.read_metadata(existing_layer.source()),
-                                                        raster_io.read_metadata(proposed_layer.source()))
+        existing_metadata = raster_io.read_metadata(existing_layer.source())
+        proposed_metadata = raster_io.read_metadata(proposed_layer.source())
+        differing = terrain_change.sampling_differences(existing_metadata, proposed_metadata)
         if differing:
             feedback.pushWarning(self.tr(terrain_change.sampling_warning(differing, self.EXISTING, self.PROPOSED)))
-        read = terrain_change.read_warning(raster_io.read_metadata(existing_layer.source()),
-                                           raster_io.read_metadata(proposed_layer.source()), self.EXISTING,
-                                           self.PROPOSED)
+        read = terrain_change.read_warning(existing_metadata, proposed_metadata, self.EXISTING, self.PROPOSED)
         if read:
             feedback.pushWarning(self.tr(read))
         if feedback.isCanceled():
@@ -150,7 +149,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         feedback.setProgress(70.0)
         if feedback.isCanceled():
             return {}
-        metadata = raster_io.read_metadata(existing_layer.source())
+        metadata = dict(existing_metadata)
         metadata.update({
             "CHANGE_EXISTING": os.path.abspath(existing_layer.source()),
             "CHANGE_PROPOSED": os.path.abspath(proposed_layer.source()),

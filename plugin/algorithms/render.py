@@ -449,12 +449,10 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     def _horizon_layer(self, parameters, context, result):
         """The horizon table as a point layer in the DEM's CRS (columns where terrain shows)."""
         if self.horizon_file:  # checked that it can be made, as far as can be told without making it
-            folder = os.path.dirname(self.horizon_file)
             try:
-                os.makedirs(folder, exist_ok=True)
-            except OSError as error:
-                raise QgsProcessingException(self.tr(f"OUTPUT_HORIZON: cannot create the folder {folder} "
-                                                     f"({error.strerror}); choose another place")) from None
+                outputs.make_folders([(self.OUTPUT_HORIZON, os.path.dirname(self.horizon_file))])
+            except outputs.OutputError as error:
+                raise QgsProcessingException(str(error)) from None
         fields = QgsFields()
         fields.append(QgsField("column", QVariant.Int))
         for name in view_map.HORIZON_FIELDS[1:]:

@@ -642,15 +642,22 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(folder, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir() if not p.is_symlink()) == ["dem.tif", "shade.tif"]
 
 
+def two_tile_vrt(folder, n: int) -> tuple:
+    """(the VRT, its two tiles) of a centred plane of n x n cells (n odd), cut into its west half and
+    the rest."""
+    whole = plane(folder / "whole.tif", n, n, -(n / 2) * CELL, (n / 2) * CELL)
+    tiles = [str(folder / "west.tif"), str(folder / "east.tif")]
+    gdal.Translate(tiles[0], str(whole), srcWin=[0, 0, n // 2, n])
+    gdal.Translate(tiles[1], str(whole), srcWin=[n // 2, 0, n - n // 2, n])
+    vrt = str(folder / "mosaic.vrt")
+    gdal.BuildVRT(vrt, tiles)
+    return vrt, tiles
+
+
 def test_an_output_that_is_a_tile_of_a_vrt_dem_is_refused_and_the_tile_kept(tmp_path):
     """A DEM that is a VRT of two tiles: neither tile, nor the VRT, may be an output (GDAL reads the
     render's heights from all three), and neither is touched."""
-    whole = plane(tmp_path / "whole.tif", 101, 101, -50.5 * CELL, 50.5 * CELL)
-    tiles = [str(tmp_path / "west.tif"), str(tmp_path / "east.tif")]
-    gdal.Translate(tiles[0], str(whole), srcWin=[0, 0, 50, 101])
-    gdal.Translate(tiles[1], str(whole), srcWin=[50, 0, 51, 101])
-    vrt = str(tmp_path / "mosaic.vrt")
-    gdal.BuildVRT(vrt, tiles)
+    vrt, tiles = two_tile_vrt(tmp_path, 101)
     before = {path: digest(path) for path in tiles + [vrt]}
     result = pr.render(vrt, (0.0, 0.0), azimuth=0.0, image_width=61, max_distance=1000.0)
     for tile in tiles:
@@ -670,12 +677,7 @@ def test_a_vrt_whose_tile_is_missing_is_a_dem_error_that_says_what_to_do(tmp_pat
     """A VRT of two tiles, one of them gone: the DEM's error names the file missing and says to put it
     back or build the VRT again, from a render and from the look at the VRT's overviews that a read by
     levels takes first (levels.nearest_overviews)."""
-    whole = plane(tmp_path / "whole.tif", 201, 201, -100.5 * CELL, 100.5 * CELL)
-    tiles = [str(tmp_path / "west.tif"), str(tmp_path / "east.tif")]
-    gdal.Translate(tiles[0], str(whole), srcWin=[0, 0, 100, 201])
-    gdal.Translate(tiles[1], str(whole), srcWin=[100, 0, 101, 201])
-    vrt = str(tmp_path / "mosaic.vrt")
-    gdal.BuildVRT(vrt, tiles)
+    vrt, tiles = two_tile_vrt(tmp_path, 201)
     dataset = gdal.Open(vrt)
     dataset.BuildOverviews("AVERAGE", [2, 4])
     dataset = None

@@ -237,6 +237,15 @@ def _edges_dem(path, top_columns):
     return path
 
 
+def _strips_read(monkeypatch) -> list:
+    """The edges' strips read from here on, as (side, lo, hi, start, end), each as it is read."""
+    reads = []
+    strip = levels._EdgeNodata._strip
+    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
+                        strip(self, *args, **kwargs))
+    return reads
+
+
 def test_the_edges_strips_are_kept_for_the_renders_that_follow_on_the_same_file(tmp_path, monkeypatch):
     """Level 2 read from its overview twice: the second read takes the strips kept from the first (the top
     edge's, and the bottom and right edges', which hold the cells beyond the level's last whole block)
@@ -244,10 +253,7 @@ def test_the_edges_strips_are_kept_for_the_renders_that_follow_on_the_same_file(
     file is written again (another strip of nodata), its strips are read again and the level shows the
     new strip. A VRT of the file is never kept (its sources may change while it does not)."""
     monkeypatch.setattr(levels, "_edge_strips", OrderedDict())  # this test's own, let go after it
-    reads = []
-    strip = levels._EdgeNodata._strip
-    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
-                        strip(self, *args, **kwargs))
+    reads = _strips_read(monkeypatch)
     path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
     window = raster_io.Window(4, 0, 92, 80)
     plan = levels.LevelPlan(raster_io.Window(0, 0, 97, 83), [levels.LevelWindow(2, window, (0, 0), (20, 23), 0.0, 1.0)])
@@ -275,10 +281,7 @@ def test_the_edges_strips_span_only_the_pieces_on_each_edge(tmp_path, monkeypatc
     piece reaches; the piece's nodes are those of the level read whole, bit for bit, the thin strip
     of nodata on the top edge among them."""
     monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
-    reads = []
-    strip = levels._EdgeNodata._strip
-    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
-                        strip(self, *args, **kwargs))
+    reads = _strips_read(monkeypatch)
     path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
     window = raster_io.Window(4, 0, 92, 80)
     triangle = (np.array([20.0, 60.0, 40.0, 20.0]), np.array([0.0, 0.0, 30.0, 0.0]))
@@ -331,10 +334,7 @@ def test_each_edge_keeps_its_own_strip_when_a_level_is_one_row_deep(tmp_path, mo
     """Level 1 on the top edge and level 3, one row deep, on the bottom edge: each edge's strip is read
     on its own (rows 0-2 along the top, rows 72-83 along the bottom), not one strip as deep as the DEM."""
     monkeypatch.setattr(levels, "_edge_strips", OrderedDict())
-    reads = []
-    strip = levels._EdgeNodata._strip
-    monkeypatch.setattr(levels._EdgeNodata, "_strip", lambda self, *args, **kwargs: reads.append(args[1:]) or
-                        strip(self, *args, **kwargs))
+    reads = _strips_read(monkeypatch)
     path = _edges_dem(tmp_path / "edges.tif", slice(10, 40))
     dataset = gdal.Open(path, gdal.GA_Update)
     dataset.BuildOverviews("AVERAGE", [8])
