@@ -5,7 +5,9 @@
   alternated rounds), and the time of the mapping step itself.
 - Footprint: agreement and Jaccard index of the visible sets against gdal_viewshed and
   GRASS r.viewshed (when installed), inside our field of view, on Lefka Ori warped to UTM
-  34N at 30 m, from the Omalos plateau over 15 km, eye 1.5 m, k = 1/7 on every side.
+  34N at 30 m, from the Omalos plateau and from the 2211 m summit over 15 km, the observer
+  at its cell's centre for all three, eye 1.5 m, k = 1/7 on every side, and each visible
+  set's speckle (hidden cells whose 8 neighbours are seen).
 - Horizon: our OUTPUT_HORIZON elevations against r.horizon (when GRASS is installed), in degrees.
 
 Run: ``/usr/bin/python3 bench/view_map.py [--quick]`` (``make bench`` runs it); writes
@@ -43,6 +45,7 @@ SCENES = {
 }
 OMALOS = (23.90, 35.33)
 OMALOS_TARGET = (24.08, 35.29)
+SUMMIT, SUMMIT_AZIMUTH = (24.1161, 35.2981), 270.0  # the 2211 m top, looking west
 K = 1.0 / 7.0
 
 
@@ -97,42 +100,67 @@ def grass(folder: str, dem: str, lines: list[str]) -> None:
                    text=True, timeout=900)
 
 
+# The footprint's viewpoints: (name, observer lon/lat, target lon/lat or None, azimuth or None).
+FOOTPRINT_VIEWS = (("Omalos", OMALOS, OMALOS_TARGET, None), ("summit", SUMMIT, None, SUMMIT_AZIMUTH))
+
+
+def isolated_hidden(seen: np.ndarray, inside: np.ndarray) -> int:
+    """Cells inside the field of view called hidden whose 8 neighbours are all seen: a visible set's
+    speckle (a cell hidden by terrain just in front of it may be, but rarely with every neighbour seen)."""
+    pad = np.pad(seen, 1)
+    rows, cols = seen.shape
+    neighbours = [pad[1 + i:1 + i + rows, 1 + j:1 + j + cols] for i in (-1, 0, 1) for j in (-1, 0, 1) if i or j]
+    return int((inside & ~seen & np.logical_and.reduce(neighbours)).sum())
+
+
+def cell_centre(dem: str, x: float, y: float) -> tuple[float, float]:
+    """The centre of the DEM cell holding (x, y) (a north-up grid)."""
+    g = gdal.Open(dem).GetGeoTransform()
+    return g[0] + (math.floor((x - g[0]) / g[1]) + 0.5) * g[1], g[3] + (math.floor((y - g[3]) / g[5]) + 0.5) * g[5]
+
+
 def footprint_and_horizon(folder: str, widths) -> tuple[list[dict], list[dict]]:
     import pyproj
 
     dem = utm_dem(folder)
     to_utm = pyproj.Transformer.from_crs(4326, 32634, always_xy=True)
-    observer, target = to_utm.transform(*OMALOS), to_utm.transform(*OMALOS_TARGET)
-    peers = {}
-    out = os.path.join(folder, "gdal_viewshed.tif")
-    subprocess.run(["gdal_viewshed", "-q", "-ox", str(observer[0]), "-oy", str(observer[1]), "-oz", "1.5", "-tz", "0",
-                    "-md", "15000", "-cc", str(1 - K), dem, out], check=True)
-    peers["gdal_viewshed"] = out
     have_grass = shutil.which("grass") is not None
-    if have_grass:
-        vs = os.path.join(folder, "r_viewshed.tif")
-        grass(folder, dem, [f"r.viewshed -c -r -b input=dem output=vs coordinates={observer[0]:.3f},{observer[1]:.3f} "
-                            f"observer_elevation=1.5 target_elevation=0 max_distance=15000 refraction_coeff={K:.6f} "
-                            "--quiet --overwrite",
-                            f"r.out.gdal -c input=vs output={vs} format=GTiff type=Byte --quiet --overwrite"])
-        peers["r.viewshed"] = vs
     rows = []
-    for width in widths:
-        result = pr.render(dem, observer, target=target, image_width=width, refraction=K,
-                           outputs=("footprint", "horizon"))
-        inside = result.footprint != view_map.FOOTPRINT_NODATA
-        seen = (result.footprint >= 1) & inside
-        masks = {name: visible_on_window(dem, path, result.window) & inside for name, path in peers.items()}
-        masks["ours"] = seen
-        names = list(masks)
-        for i, a in enumerate(names):
-            for b in names[i + 1:]:
-                ma, mb = masks[a], masks[b]
-                rows.append(dict(width=width, a=a, b=b, cells=int(inside.sum()), seen_a=int(ma.sum()),
-                                 seen_b=int(mb.sum()), agreement=float(np.mean(ma[inside] == mb[inside])),
-                                 jaccard=float((ma & mb).sum() / max(1, (ma | mb).sum()))))
+    for view, lonlat, target_lonlat, azimuth in FOOTPRINT_VIEWS:
+        # At a cell centre, where the peers put the observer: there our bilinear ground is the cell's
+        # value, so the eye is the same for all (off it, 1.9 m lower on the summit). From the summit
+        # toward the north-north-east, the 9 m to the centre change our seen cells by a third.
+        observer = cell_centre(dem, *to_utm.transform(*lonlat))
+        aim = dict(target=to_utm.transform(*target_lonlat)) if target_lonlat else dict(azimuth=azimuth)
+        results = {width: pr.render(dem, observer, image_width=width, refraction=K, outputs=("footprint",), **aim)
+                   for width in widths}
+        peers = {}
+        out = os.path.join(folder, f"gdal_viewshed_{view}.tif")
+        subprocess.run(["gdal_viewshed", "-q", "-ox", str(observer[0]), "-oy", str(observer[1]), "-oz", "1.5",
+                        "-tz", "0", "-md", "15000", "-cc", str(1 - K), dem, out], check=True)
+        peers["gdal_viewshed"] = out
+        if have_grass:
+            vs = os.path.join(folder, f"r_viewshed_{view}.tif")
+            grass(folder, dem, [f"r.viewshed -c -r -b input=dem output=vs coordinates={observer[0]:.3f},"
+                                f"{observer[1]:.3f} observer_elevation=1.5 target_elevation=0 "
+                                f"max_distance=15000 refraction_coeff={K:.6f} --quiet --overwrite",
+                                f"r.out.gdal -c input=vs output={vs} format=GTiff type=Byte --quiet --overwrite"])
+            peers["r.viewshed"] = vs
+        for width, result in results.items():
+            inside = result.footprint != view_map.FOOTPRINT_NODATA
+            masks = {name: visible_on_window(dem, path, result.window) & inside for name, path in peers.items()}
+            masks["ours"] = (result.footprint >= 1) & inside
+            names = list(masks)
+            for i, a in enumerate(names):
+                for b in names[i + 1:]:
+                    ma, mb = masks[a], masks[b]
+                    rows.append(dict(view=view, width=width, a=a, b=b, cells=int(inside.sum()), seen_a=int(ma.sum()),
+                                     seen_b=int(mb.sum()), agreement=float(np.mean(ma[inside] == mb[inside])),
+                                     jaccard=float((ma & mb).sum() / max(1, (ma | mb).sum())),
+                                     isolated_a=isolated_hidden(ma, inside), isolated_b=isolated_hidden(mb, inside)))
     horizon_rows = []
     if have_grass:
+        observer = to_utm.transform(*OMALOS)
         raised = os.path.join(folder, "raised.tif")
         gdal.Translate(raised, dem)
         dataset = gdal.Open(raised, gdal.GA_Update)
@@ -147,7 +175,8 @@ def footprint_and_horizon(folder: str, widths) -> tuple[list[dict], list[dict]]:
         table = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
         order = np.argsort(table[:, 0])
         for width in widths:
-            result = pr.render(dem, observer, target=target, image_width=width, refraction=K, curvature=True,
+            result = pr.render(dem, observer, target=to_utm.transform(*OMALOS_TARGET), image_width=width,
+                               refraction=K, curvature=True,
                                outputs=("horizon",))
             h = result.horizon
             peer = np.interp(h["azimuth_deg"], table[order, 0], table[order, 1], period=360.0)
@@ -168,12 +197,15 @@ def report(cost_rows, agreement_rows, horizon_rows, notes) -> str:
     for r in cost_rows:
         lines.append(f"| {r['scene']} | {r['width']} | {r['output']} | {r['core']:.3f} | {r['core_ratio']:.2f} | "
                      f"{r['paired']:.2f} | {r['map']:.3f} | {r['total_ratio']:.2f} |")
-    lines += ["", "## Footprint: visible sets inside our field of view (Lefka Ori, UTM 34N 30 m, Omalos, 15 km, "
-              "eye 1.5 m, k = 1/7)", "", "| width | a | b | cells | seen a | seen b | agreement | Jaccard |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## Footprint: visible sets inside our field of view (Lefka Ori, UTM 34N 30 m, 15 km, the observer at "
+              "its cell's centre, eye 1.5 m, k = 1/7)", "",
+              "isolated a, b: cells inside called hidden whose 8 neighbours are all seen.", "",
+              "| view | width | a | b | cells | seen a | seen b | agreement | Jaccard | isolated a | isolated b |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in agreement_rows:
-        lines.append(f"| {r['width']} | {r['a']} | {r['b']} | {r['cells']} | {r['seen_a']} | {r['seen_b']} | "
-                     f"{100 * r['agreement']:.2f} % | {r['jaccard']:.3f} |")
+        lines.append(f"| {r['view']} | {r['width']} | {r['a']} | {r['b']} | {r['cells']} | {r['seen_a']} | "
+                     f"{r['seen_b']} | {100 * r['agreement']:.2f} % | {r['jaccard']:.3f} | {r['isolated_a']} | "
+                     f"{r['isolated_b']} |")
     if horizon_rows:
         lines += ["", "## Horizon elevation against r.horizon -d -c (step 0.05, 15 km, eye 1.5 m in the "
                   "observer's cell; interpolated to our columns)", "", "| width | columns | RMS deg | max deg | mean deg |",

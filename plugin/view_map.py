@@ -13,13 +13,16 @@ and the DEM window it read, so the map agrees with the picture:
 - A DEM cell is seen when its centre is (the convention of ``r.viewshed`` and
   ``gdal_viewshed``). The centre is a node of the DEM, so it lies on the
   bilinear surface the renderer draws; it is seen when its elevation from the
-  eye reaches that of the highest terrain in front of it, which the core
+  eye reaches that of the highest terrain in front of its cell, which the core
   records for each column as its march goes out. A centre at map distance d
   and height z is seen from the eye under tan(e) = (z - eye - drop(d)) / d and
-  projects to continuous column c; M_k(d), the tangent of the highest terrain
-  of column k nearer than d, interpolated linearly in c between the two
-  columns whose centres bracket it (as r.viewshed interpolates its horizon
-  between neighbouring lines of sight), is the bound tan(e) must reach. The
+  projects to continuous column c; M_k(d - h), the tangent of the highest
+  terrain of column k nearer than where the line of sight enters the cell (h
+  the depth of the centre in its cell along that line), interpolated linearly
+  in c between the two columns whose centres bracket it (as r.viewshed
+  interpolates its horizon between neighbouring lines of sight), is the bound
+  tan(e) must reach. The cell's own ground does not count, as the peers test a
+  cell against the cells between it and the eye. The
   render tests every cell in its own call (``_core.render(footprint_lattice=)``,
   native/src/footprint.cpp), the cells' frame positions bilinear in a
   :class:`NodeLattice` of exact ones.

@@ -1,6 +1,7 @@
 // The footprint of a view (footprint.hpp): every cell of the DEM window is
 // projected by the collinearity equations of the camera and tested against the
-// rising skyline the core recorded for the two columns that bracket it.
+// rising skyline the core recorded for the two columns that bracket it, up to where
+// the line of sight from the eye enters the cell.
 #include "perspective/footprint.hpp"
 
 #include <algorithm>
@@ -20,6 +21,17 @@ int interval(const double* v, int n, double t) {
 }
 
 }  // namespace
+
+// A cell is the parallelogram p + s (cx, cy) + t (rx, ry), |s|, |t| <= 1/2, about its centre p.
+// Along the unit direction (ux, uy) its centre is left at depth 1 / (2 max(|s|, |t|)), where
+// (s, t) solves s (cx, cy) + t (rx, ry) = (ux, uy) (Cramer's rule). Axes that span nothing
+// (a window one node wide or deep) give depth 0.
+double entry_depth(double ux, double uy, double cx, double cy, double rx, double ry) {
+    const double det = cx * ry - rx * cy;
+    if (!(std::abs(det) > 0.0)) return 0.0;
+    const double s = (ux * ry - rx * uy) / det, t = (cx * uy - ux * cy) / det;
+    return 0.5 / std::max(std::abs(s), std::abs(t));
+}
 
 ProfileView ProfileView::of(const SkylineProfile& profile) {
     ProfileView view;
@@ -98,11 +110,14 @@ struct Footprinter {
         const double *lx = lattice.x, *ly = lattice.y, *lcols = lattice.cols;
         const int lnc = lattice.ncols, last_interval = lattice.ncols - 2;
         const float* z_data = heights.data;
-        // The value of the cell whose centre is at frame point (fx, fy), height z: outside, unseen,
-        // or its distance class 1..16.
-        const auto cell = [&](double fx, double fy, double z) -> std::uint8_t {
+        // The value of the cell whose centre is at frame point (fx, fy), height z, its window axes
+        // spanning (cx, cy) per column and (rx, ry) per row in the frame: outside, unseen, or its
+        // distance class 1..16.
+        const auto cell = [&](double fx, double fy, double z, double cx, double cy, double rx,
+                              double ry) -> std::uint8_t {
             const double d = std::sqrt(fx * fx + fy * fy);  // no overflow: frame metres are far below 1e150
             if (!(d > 0.0 && d <= reach) || std::isnan(z)) return footprint_outside;
+            const double near = d - entry_depth(-fx / d, -fy / d, cx, cy, rx, ry);
             const double dz = z - eye - drop_factor * d * d;
             const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
             if (planar && !(point.depth > 1e-9 * d)) return footprint_outside;
@@ -112,7 +127,7 @@ struct Footprinter {
             const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
             const int right = std::min(left + 1, width - 1);
             const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
-            const double m_left = cursor.highest_before(left, d), m_right = cursor.highest_before(right, d);
+            const double m_left = cursor.highest_before(left, near), m_right = cursor.highest_before(right, near);
             double bound = m_left;
             if (std::isinf(m_left)) bound = m_right;
             else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
@@ -137,7 +152,17 @@ struct Footprinter {
                                   (x_bottom[j] * (1 - a) + x_bottom[j1] * a) * b;
                 const double fy = (y_top[j] * (1 - a) + y_top[j1] * a) * (1 - b) +
                                   (y_bottom[j] * (1 - a) + y_bottom[j1] * a) * b;
-                out_row[c] = cell(fx, fy, z_row[c]);
+                // The cell's axes: the lattice's derivatives along the window's columns and rows.
+                const double dc = j1 > j ? lcols[j1] - lcols[j] : 0.0;
+                const double dr = i1 > i ? lattice.rows[i1] - lattice.rows[i] : 0.0;
+                double cx = 0.0, cy = 0.0, rx = 0.0, ry = 0.0;
+                if (dc > 0.0 && dr > 0.0) {
+                    cx = ((x_top[j1] - x_top[j]) * (1 - b) + (x_bottom[j1] - x_bottom[j]) * b) / dc;
+                    cy = ((y_top[j1] - y_top[j]) * (1 - b) + (y_bottom[j1] - y_bottom[j]) * b) / dc;
+                    rx = ((x_bottom[j] - x_top[j]) * (1 - a) + (x_bottom[j1] - x_top[j1]) * a) / dr;
+                    ry = ((y_bottom[j] - y_top[j]) * (1 - a) + (y_bottom[j1] - y_top[j1]) * a) / dr;
+                }
+                out_row[c] = cell(fx, fy, z_row[c], cx, cy, rx, ry);
             }
         }
     }

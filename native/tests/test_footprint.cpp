@@ -1,5 +1,6 @@
 // footprint.hpp: ProfileCursor's lookups of M_k(d), the last entry of column k's rising
-// skyline before distance d, in any order, against the entries written out by hand.
+// skyline before distance d, in any order, against the entries written out by hand; and
+// entry_depth, where a line through a cell's centre leaves it, against hand-computed cells.
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -49,4 +50,18 @@ TEST(profile_cursor_gives_the_entry_before_the_distance_in_any_order) {
     CHECK(std::isinf(cursor.highest_before(2, 10.0)));
     CHECK_NEAR(cursor.highest_before(2, 10.5), 0.5, 0.0);
     CHECK(std::isinf(cursor.highest_before(2, 9.0)));
+}
+
+TEST(entry_depth_is_where_a_line_through_the_centre_leaves_the_cell) {
+    using perspective::entry_depth;
+    // A 30 m square cell, north up: its column axis points east, its row axis south.
+    CHECK_NEAR(entry_depth(1.0, 0.0, 30.0, 0.0, 0.0, -30.0), 15.0, 1e-12);   // across a side: half the cell
+    CHECK_NEAR(entry_depth(0.0, -1.0, 30.0, 0.0, 0.0, -30.0), 15.0, 1e-12);
+    const double r = std::sqrt(0.5);
+    CHECK_NEAR(entry_depth(r, r, 30.0, 0.0, 0.0, -30.0), 15.0 * std::sqrt(2.0), 1e-12);  // to a corner
+    // A 20 x 40 m cell turned by 30 degrees, along its long axis: half of 40 m.
+    const double c = std::cos(M_PI / 6), s = std::sin(M_PI / 6);
+    CHECK_NEAR(entry_depth(-s, c, 20.0 * c, 20.0 * s, 40.0 * -s, 40.0 * c), 20.0, 1e-12);
+    // Axes spanning nothing (a window one node wide) leave the centre at once.
+    CHECK_NEAR(entry_depth(1.0, 0.0, 0.0, 0.0, 0.0, -30.0), 0.0, 0.0);
 }

@@ -160,6 +160,41 @@ def test_cone_footprint_hides_the_cells_behind_its_silhouette(cone):
     assert gt[1] == CELL and gt[5] == -CELL
 
 
+def trough(path, curvature):
+    """A valley rising north at 5 %, its sides climbing as `curvature` x^2 (x metres east of the
+    centre): z = 300 + 0.05 y + curvature x^2. Along any line of sight from 1.5 m above the centre,
+    tan(e) = 0.05 cos(a) + curvature d sin(a)^2 - 1.5 / d grows with the distance d (a the azimuth),
+    so every cell of it is seen."""
+    rows, cols = np.mgrid[0:1001, 0:1001]
+    x, y = (cols - 500.0) * CELL, (500.0 - rows) * CELL
+    heights = (300.0 + 0.05 * y + curvature * x * x).astype(np.float32)
+    return str(write_geotiff(path, heights, grid_geotransform(), UTM))
+
+
+def hidden_in_trough(dem, width):
+    result = pr.render(dem, CENTRE, azimuth=0.0, image_width=width, curvature=False, max_distance=8000.0,
+                       outputs=("footprint",))
+    inside = result.footprint != view_map.FOOTPRINT_NODATA
+    assert inside.sum() > 70000
+    return int((result.footprint[inside] == view_map.FOOTPRINT_UNSEEN).sum())
+
+
+def test_footprint_sees_every_cell_of_a_valley_rising_away(tmp_path):
+    # On ground rising toward a cell, the terrain just in front of its centre reaches the centre's
+    # own tangent in the limit; the cell's own ground does not count (footprint.hpp), so the
+    # valley's cells, seen by a margin of 1.5 h / d (h the cell's depth, 10 to 14 m), are all seen.
+    # Counting the cell's own ground, 3204 of its 77 838 cells came out hidden at 1200 px.
+    assert hidden_in_trough(trough(tmp_path / "trough.tif", 2e-5), 1200) == 0
+    # Sides twenty times steeper (900 m up at 3 km) curve the highest terrain across the columns
+    # more than that margin near the valley floor: between two columns the interpolated bound
+    # errs by their spacing squared, so the cells called hidden fall with the width as 1 / width^2
+    # (2343, 1081 and 157 of 77 838 at 600, 1200 and 2400 px; 8638, 5785 and 3600 counting the
+    # cells' own ground). Asserted: 8 times fewer for 4 times the width.
+    steep = trough(tmp_path / "steep.tif", 1e-4)
+    coarse, fine = hidden_in_trough(steep, 600), hidden_in_trough(steep, 2400)
+    assert 0 < fine <= coarse / 8, (coarse, fine)
+
+
 def test_cylindrical_panorama_columns_are_true_azimuths(cone):
     # A 360-degree panorama: the cone's apex, 3 km north (true azimuth of the apex from the
     # observer, by the geodesic), shows in the column whose azimuth that is, within a column.

@@ -65,12 +65,23 @@ struct FootprintOptions {
     std::array<double, 15> breaks{};  // distance class bounds, metres
 };
 
+// The depth at which a line through the centre of a cell, along unit frame direction
+// (ux, uy), leaves the cell: the cell is the parallelogram its window axes (cx, cy)
+// (one column) and (rx, ry) (one row) span, half each way. 0 if the axes span nothing.
+double entry_depth(double ux, double uy, double cx, double cy, double rx, double ry);
+
 // The footprint (see view_map.py): a cell whose centre (a DEM node, at frame
 // point p, map distance d = |p|, height z) projects into the image at column c
-// is seen when tan(e) = (z - eye - drop d^2) / d reaches M(d), the tangent of
-// the highest terrain nearer than d, linear in c between the two columns whose
-// centres bracket it; M_k(d) is the last entry of column k's rising skyline
-// before d. A cell whose pixel in `classes` is `gap` is unseen (unknown).
+// is seen when tan(e) = (z - eye - drop d^2) / d reaches M(d - h), the tangent of
+// the highest terrain nearer than where the line of sight enters the cell (h its
+// entry_depth toward the eye), linear in c between the two columns whose centres
+// bracket it; M_k(x) is the last entry of column k's rising skyline before x. A
+// cell's own ground does not hide its centre, as in r.viewshed and gdal_viewshed,
+// which test a cell against the cells between it and the eye: on ground rising
+// toward a centre, the terrain just before it reaches its tangent in the limit, so
+// without the cell's depth a centre seen on a slope in plain view would turn on the
+// interpolation between columns. A cell whose pixel in `classes` is `gap` is unseen
+// (unknown).
 // Writes `out` (heights' shape): distance class 1..16 seen, footprint_unseen, footprint_outside.
 void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
                const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out);
