@@ -664,6 +664,11 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         mapped_started = time.perf_counter()
         _map_outputs(result, request, geometry, terrain, raw, computed, drape, drape_crs)
         timings["map"] = time.perf_counter() - mapped_started
+    if drape is not None and "draped" not in request.outputs:
+        result.warnings = list(result.warnings) + [
+            "DRAPE: a drape is given but the draped view is not asked for, so nothing is draped; ask for "
+            "OUTPUT_DRAPED (outputs=(..., 'draped'))"]
+        result.metadata["WARNINGS"] = " | ".join(result.warnings)
     if "view" not in request.outputs:
         result.view = None
     if "distance" not in computed:
@@ -1310,12 +1315,20 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
     if "ground" in mapping or "draped" in mapping:
         result.ground = view_map.ground_raster(scene, raw["distance"])
     if "draped" in mapping:
-        grid, geotransform = _drape_grid(drape, drape_crs, request.info, request.crs_wkt, geometry.window)
-        result.draped = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
+        grid, geotransform, scale = _drape_grid(drape, drape_crs, request.info, request.crs_wkt, geometry.window)
+        result.draped, covered = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
+        notes = _drape_notes(scale, covered)
         result.metadata = dict(result.metadata, DRAPE=os.path.abspath(str(drape)),
-                               DRAPE_RULE=f"ground colour x (0.45 + 1.1 (s - 1) / 14) for shade class s, "
-                                          f"faded toward the sky's horizon colour by {view_map.DRAPE_FADE:g} "
-                                          "d / 15 for distance class d; uncovered ground keeps the palette")
+                               DRAPE_RULE=f"ground colour c lit by f = 0.45 + 1.1 (s - 1) / 14 for shade class s "
+                                          f"(c f for f <= 1, c + (255 - c) (1 - exp(-c (f - 1) / (255 - c))) "
+                                          f"above), faded toward the sky's horizon colour by "
+                                          f"{view_map.DRAPE_FADE:g} d / 15 for distance class d; uncovered ground "
+                                          "keeps the palette",
+                               DRAPE_GROUND_PERCENT=f"{100.0 * covered:.2f}",
+                               **({"DRAPE_COLOURS": scale.describe()} if scale else {}))
+        if notes:
+            result.warnings = list(result.warnings) + notes
+            result.metadata["WARNINGS"] = " | ".join(result.warnings)
         if "ground" not in mapping:
             result.ground = None
     if "horizon" in mapping:
@@ -1328,10 +1341,25 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
 DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most
 
 
+DRAPE_FEW_GROUND = 0.5  # below this share of the ground in view covered, a drape gets a warning
+
+
+def _drape_notes(scale, covered: float) -> list:
+    """The warnings a drape earns: colours stretched from their own values, and little ground covered."""
+    notes = []
+    if scale is not None and scale.stretched:
+        notes.append(f"DRAPE: its {scale.describe()}, one range for the three bands; for colours of your own, "
+                     f"give 8-bit RGB (gdal_translate -ot Byte -scale low high 0 255)")
+    if covered < DRAPE_FEW_GROUND:
+        notes.append(f"DRAPE: it covers {100.0 * covered:.2f} % of the ground in view, and the rest keeps the "
+                     f"palette's colours; give a drape over the view, or check its extent and CRS")
+    return notes
+
+
 def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     """The drape resampled (nearest) onto a grid of the DEM's CRS over the window read, at the drape's
-    own resolution (at most DRAPE_MAX_CELLS cells, and at most 16 cells a DEM cell), and that grid's
-    geotransform."""
+    own resolution (at most DRAPE_MAX_CELLS cells, and at most 16 cells a DEM cell), that grid's
+    geotransform, and how its colours were scaled (raster_io.ColourScale, or None)."""
     try:
         info = raster_io.describe(str(path))
     except raster_io.RasterError as error:
@@ -1353,13 +1381,13 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
     grid = (float(x0), g[1] / refine, g[2] / refine, float(y0), g[4] / refine, g[5] / refine)
     try:
-        colors = raster_io.read_rgb_on_grid(str(path), grid, window.xsize * refine, window.ysize * refine,
-                                            dem_crs_wkt, source_crs_wkt=frames.crs_of(source_crs).to_wkt())
+        colors, scale = raster_io.read_rgb_on_grid(str(path), grid, window.xsize * refine, window.ysize * refine,
+                                                   dem_crs_wkt, source_crs_wkt=frames.crs_of(source_crs).to_wkt())
     except raster_io.RasterError as error:
         raise ParameterError("drape", str(error)) from None
     if not colors[3].any():
         raise ParameterError("drape", f"{path} does not cover the area in view; give a raster over the view")
-    return colors, grid
+    return colors, grid, scale
 
 
 def _level_plan(info, band, frame, camera, reach, window, options, count, forced) -> tuple:

@@ -393,13 +393,59 @@ def read_on_grid(path: str, band: int, geotransform, width: int, height: int, cr
                      float(source_band.GetOffset() or 0.0))
 
 
-def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
-                     source_crs_wkt: str | None = None) -> np.ndarray:
-    """The colours of raster `path` on a target grid, (3, height, width) uint8, by nearest neighbour.
+@dataclass(frozen=True)
+class ColourScale:
+    """How a drape's colour bands other than 8-bit were brought to 0-255: linearly, `low` to 0 and
+    `high` to 255, for the reason `how`."""
 
-    An RGB(A) raster gives its first three bands; a one-band raster with a colour table gives
-    the table's colours. Cells that the raster does not cover (or its nodata) are 0 in a fourth
-    plane returned as the mask: the result is (4, height, width), plane 3 being 255 where known.
+    data_type: str   # GDAL's name of the bands' type, e.g. 'UInt16'
+    low: float
+    high: float
+    how: str         # 'NBITS=12', 'reflectance 0 to 1', 'already 0 to 255' or STRETCH
+    STRETCH = "2 to 98 % of the values in view"
+
+    @property
+    def stretched(self) -> bool:
+        """Whether the range was taken from the values themselves (their colours are then not their own)."""
+        return self.how == self.STRETCH
+
+    def describe(self) -> str:
+        return f"{self.data_type} colours {self.low:g} to {self.high:g} taken to 0 to 255 ({self.how})"
+
+
+def colour_scale(values: np.ndarray, data_type: int, metadata: dict) -> ColourScale | None:
+    """The linear map that brings RGB bands of GDAL type `data_type` to 0-255, from the bands' values in
+    view (`values`, finite, any shape): none for 8-bit bands; for others, in this order, the bit depth
+    the file declares (IMAGE_STRUCTURE NBITS: 0 to 2^n - 1), floats within 0 to 1 (reflectance), values
+    within 0 to 255 as they are, and otherwise one range for the three bands, so that their balance
+    holds, from the 2nd to the 98th percentile of their values (as QGIS cuts a band by default)."""
+    if data_type == gdal.GDT_Byte:
+        return None
+    name = gdal.GetDataTypeName(data_type)
+    nbits = metadata.get("NBITS")
+    if nbits and str(nbits).isdigit() and 0 < int(nbits) < 64:
+        return ColourScale(name, 0.0, float(2 ** int(nbits) - 1), f"NBITS={int(nbits)}")
+    if values.size == 0:
+        return ColourScale(name, 0.0, 255.0, "already 0 to 255")
+    least, greatest = float(values.min()), float(values.max())
+    if data_type in (gdal.GDT_Float32, gdal.GDT_Float64) and least >= 0.0 and greatest <= 1.0:
+        return ColourScale(name, 0.0, 1.0, "reflectance 0 to 1")
+    if least >= 0.0 and greatest <= 255.0:
+        return ColourScale(name, 0.0, 255.0, "already 0 to 255")
+    low, high = (float(v) for v in np.percentile(values, [2.0, 98.0]))
+    if not high > low:
+        low, high = least, max(greatest, least + 1.0)
+    return ColourScale(name, low, high, ColourScale.STRETCH)
+
+
+def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
+                     source_crs_wkt: str | None = None) -> tuple[np.ndarray, ColourScale | None]:
+    """The colours of raster `path` on a target grid, by nearest neighbour, and how they were scaled.
+
+    An RGB(A) raster gives its first three bands (brought to 0-255 by :func:`colour_scale` when they
+    are not 8-bit); a one-band raster with a colour table gives the table's colours. Returns
+    (4, height, width) uint8, R, G, B and a mask plane, 255 where the raster covers the cell with a
+    value (not its nodata), and the :class:`ColourScale` used (None for 8-bit bands or a colour table).
     """
     source = _open(path)
     table = source.GetRasterBand(1).GetColorTable()
@@ -409,9 +455,9 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
         bands = [1]
     else:
         raise RasterError(f"{path} is neither RGB (3 bands or more) nor one band with a colour table")
+    data_type = source.GetRasterBand(1).DataType
     # One band more for the alpha that the warp writes: 255 where the source covers the target.
-    target = gdal.GetDriverByName("MEM").Create("", width, height, len(bands) + 1,
-                                                source.GetRasterBand(1).DataType)
+    target = gdal.GetDriverByName("MEM").Create("", width, height, len(bands) + 1, data_type)
     target.SetGeoTransform(tuple(geotransform))
     target.SetProjection(crs_wkt)
     try:
@@ -422,15 +468,23 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
     planes = target.ReadAsArray().reshape(len(bands) + 1, height, width)
     values, alpha = planes[:-1], planes[-1]
     out = np.zeros((4, height, width), dtype=np.uint8)
+    covered = alpha > 0
+    scale = None
     if len(bands) == 1:
         values = values[0]
         colors = np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
         index = np.clip(values.astype(np.int64), 0, len(colors) - 1)
         out[:3] = np.moveaxis(colors[index], 2, 0)
     else:
-        out[:3] = np.clip(values, 0, 255).astype(np.uint8)
-    out[3] = np.where(alpha > 0, 255, 0)
-    return out
+        values = values.astype(float)
+        covered &= np.isfinite(values).all(axis=0)
+        scale = colour_scale(values[:, covered], data_type,
+                             source.GetRasterBand(1).GetMetadata("IMAGE_STRUCTURE") or {})
+        if scale is not None:
+            values = (values - scale.low) * (255.0 / (scale.high - scale.low))
+        out[:3] = np.round(np.clip(np.nan_to_num(values), 0, 255)).astype(np.uint8)
+    out[3] = np.where(covered, 255, 0)
+    return out, scale
 
 
 def bilinear_at(path: str, band: int, x, y) -> np.ndarray:

@@ -213,16 +213,32 @@ def drape_light(shade_class):
     return 0.45 + 1.1 * (np.asarray(shade_class, dtype=float) - 1.0) / 14.0
 
 
+def lit_colour(rgb, factor):
+    """Colour channels `rgb` (0-255, float) lit by brightness `factor` (broadcast against them): c f
+    where f <= 1; where f > 1, the gain c (f - 1) eased into the headroom 255 - c, as
+    c + (255 - c) (1 - exp(-c (f - 1) / (255 - c))). That is c f while the gain is small against the
+    headroom, and never reaches 255, so bright colours keep their differences between shade classes
+    instead of being cut to white."""
+    rgb = np.asarray(rgb, dtype=float)
+    factor = np.broadcast_to(np.asarray(factor, dtype=float), rgb.shape)
+    out = rgb * np.minimum(factor, 1.0)
+    brighter = (factor > 1.0) & (rgb < 255.0)
+    c, room = rgb[brighter], 255.0 - rgb[brighter]
+    out[brighter] = c - room * np.expm1(-c * (factor[brighter] - 1.0) / room)
+    return out
+
+
 def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_geotransform, table) -> np.ndarray:
     """An RGB picture of the view with the ground coloured by a raster (an orthophoto or a land-cover map).
 
     `colors` is the drape resampled onto a grid of the DEM's CRS, (4, rows, cols) uint8 (R, G, B and
     255 where the drape covers the cell; ``raster_io.read_rgb_on_grid``), with `grid_geotransform`.
     Each ground pixel takes the colour of the grid cell holding its ground point (``ground``: X, Y in
-    the DEM's CRS), times ``drape_light`` of its shade class, blended toward the sky's horizon colour
-    by ``DRAPE_FADE`` d / 15 for distance class d, as the palette fades. Ground the drape does not
-    cover keeps the palette's colour; the sky keeps the palette's grades; gaps are ``DRAPE_GAP``.
-    Returns (H, W, 3) uint8.
+    the DEM's CRS), lit by ``drape_light`` of its shade class (``lit_colour``), blended toward the
+    sky's horizon colour by ``DRAPE_FADE`` d / 15 for distance class d, as the palette fades. Ground
+    the drape does not cover keeps the palette's colour; the sky keeps the palette's grades; gaps are
+    ``DRAPE_GAP``. Returns the (H, W, 3) uint8 picture and the share of the ground pixels (those with
+    a ground point) that the drape covers.
     """
     table = np.asarray(table, dtype=np.uint8)
     out = table[view].astype(float)
@@ -236,11 +252,11 @@ def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_g
     covered[inside] = colors[3, ri[inside], ci[inside]] > 0
     values = view[ground_pixels][covered]
     rgb = colors[:3, ri[covered], ci[covered]].T.astype(float)
-    lit = np.clip(rgb * drape_light(values // 16)[:, None], 0.0, 255.0)
+    lit = lit_colour(rgb, drape_light(values // 16)[:, None])
     fade = (DRAPE_FADE * (values % 16) / 15.0)[:, None]
     horizon = table[0].astype(float)
     target = np.argwhere(ground_pixels)[covered]
     out[target[:, 0], target[:, 1]] = (1.0 - fade) * lit + fade * horizon
     if mask is not None:
         out[mask == 0] = DRAPE_GAP
-    return np.round(out).astype(np.uint8)
+    return np.round(out).astype(np.uint8), float(covered.mean()) if covered.size else 0.0

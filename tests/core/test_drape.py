@@ -1,5 +1,7 @@
 """The drape: a synthetic checkerboard (in another CRS than the DEM) lands where the ground
-coordinates say, lit by the shade class and faded with distance; sky and uncovered ground keep the palette."""
+coordinates say, lit by the shade class and faded with distance; sky and uncovered ground keep the palette.
+Bright colours keep their differences under the light; colours in 16 bits are scaled, and a stretch of
+their own values, little ground covered, and a drape not asked for are warned of."""
 import numpy as np
 import pyproj
 import pytest
@@ -57,7 +59,7 @@ def test_checkerboard_squares_land_where_the_ground_is(scene):
     s, d = view // 16, view % 16
     fade = view_map.DRAPE_FADE * d / 15.0
     base = np.where(even[:, None], np.array(RED), np.array(BLUE))
-    expected = (1 - fade)[:, None] * np.clip(base * view_map.drape_light(s)[:, None], 0, 255) \
+    expected = (1 - fade)[:, None] * view_map.lit_colour(base, view_map.drape_light(s)[:, None]) \
         + fade[:, None] * result.palette[0].astype(float)
     assert np.max(np.abs(pixels - expected)) <= 0.5 + 1e-9
     # The sky keeps the palette's grades.
@@ -84,3 +86,103 @@ def test_drape_written_as_rgb(scene, tmp_path):
     assert [dataset.GetRasterBand(i).GetColorInterpretation() for i in (1, 2, 3)] == \
         [gdal.GCI_RedBand, gdal.GCI_GreenBand, gdal.GCI_BlueBand]
     assert np.array_equal(np.moveaxis(dataset.ReadAsArray(), 0, 2), result.draped)
+
+
+def test_light_multiplies_and_eases_bright_colours_short_of_white():
+    # Hand-computed: c f up to f = 1; above, c + (255 - c) (1 - exp(-c (f - 1) / (255 - c))).
+    rgb = np.array([0.0, 100.0, 200.0, 255.0])
+    assert np.allclose(view_map.lit_colour(rgb, 0.5), [0.0, 50.0, 100.0, 127.5])
+    assert np.allclose(view_map.lit_colour(rgb, 1.0), rgb)
+    assert np.allclose(view_map.lit_colour(rgb, 1.55),
+                       [0.0, 100 + 155 * (1 - np.exp(-55 / 155)), 200 + 55 * (1 - np.exp(-2.0)), 255.0])
+    # Every shade class gives another colour, brighter with the class, short of 255 below it.
+    light = view_map.drape_light(np.arange(1, 16))
+    for c in (30.0, 180.0, 230.0, 250.0):
+        out = view_map.lit_colour(np.full(15, c), light)
+        assert np.all(np.diff(out) > 0) and out[-1] < 255.0, (c, out)
+    # Small gains against the headroom stay near the product: a dark green's 40 at the brightest class
+    # gives 60.9 against 62 (within 2 %).
+    assert abs(view_map.lit_colour(np.array([40.0]), 1.55)[0] / (40 * 1.55) - 1) < 0.02
+
+
+def _checker_copy(drape, path, scale, data_type, nbits=None):
+    """The checkerboard drape's bands times `scale`, as `data_type`, declaring NBITS when given."""
+    from osgeo import gdal
+
+    source = gdal.Open(drape)
+    values = source.ReadAsArray().astype(float) * scale
+    options = [f"NBITS={nbits}"] if nbits else []
+    out = gdal.GetDriverByName("GTiff").Create(str(path), source.RasterXSize, source.RasterYSize, 3, data_type,
+                                               options)
+    out.SetGeoTransform(source.GetGeoTransform())
+    out.SetProjection(source.GetProjection())
+    for i in range(3):
+        out.GetRasterBand(i + 1).WriteArray(values[i])
+    out = None
+    return str(path)
+
+
+def test_16_bit_colours_are_scaled_by_their_bit_depth_or_stretched_with_a_warning(scene, tmp_path):
+    from osgeo import gdal
+
+    dem, drape, _ = scene
+    observer = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
+    kwargs = dict(azimuth=0.0, observer_height=30.0, image_width=200, outputs=("draped",))
+    plain = pr.render(dem, observer, drape=drape, **kwargs)
+    assert "DRAPE_COLOURS" not in plain.metadata and not any("DRAPE" in w for w in plain.warnings)
+    # 12-bit colours in UInt16 that say so (NBITS=12): 0 to 4095 taken to 0 to 255, no warning.
+    twelve = _checker_copy(drape, tmp_path / "twelve.tif", 4095 / 255, gdal.GDT_UInt16, nbits=12)
+    result = pr.render(dem, observer, drape=twelve, **kwargs)
+    assert np.max(np.abs(result.draped.astype(int) - plain.draped.astype(int))) <= 1
+    assert result.metadata["DRAPE_COLOURS"] == "UInt16 colours 0 to 4095 taken to 0 to 255 (NBITS=12)"
+    assert not any("DRAPE" in w for w in result.warnings)
+    # Reflectance in Float32, 0 to 1: scaled to 0 to 255.
+    reflectance = _checker_copy(drape, tmp_path / "reflectance.tif", 1 / 255, gdal.GDT_Float32)
+    result = pr.render(dem, observer, drape=reflectance, **kwargs)
+    assert np.max(np.abs(result.draped.astype(int) - plain.draped.astype(int))) <= 1
+    # The same 12-bit values that do not say so: stretched over their own 2 to 98 % (here 0 to 3212,
+    # the squares' 0 and 200 in 12 bits), with a warning saying how and what to give instead.
+    bare = _checker_copy(drape, tmp_path / "bare.tif", 4095 / 255, gdal.GDT_UInt16)
+    result = pr.render(dem, observer, drape=bare, **kwargs)
+    warning = [w for w in result.warnings if w.startswith("DRAPE:")]
+    assert len(warning) == 1 and "2 to 98 % of the values in view" in warning[0] and "-ot Byte" in warning[0]
+    assert result.metadata["DRAPE_COLOURS"] == "UInt16 colours 0 to 3212 taken to 0 to 255 (2 to 98 % of the " \
+                                               "values in view)"
+    assert "DRAPE:" in result.metadata["WARNINGS"]
+    # The squares keep their colours, their 200 stretched to 255: red squares red, blue ones blue
+    # (values over 255 were cut to 255, and both squares came out magenta).
+    ground = result.draped[plain.draped[..., 0] != plain.draped[..., 2]].astype(int)
+    red = plain.draped[plain.draped[..., 0] != plain.draped[..., 2]][:, 0] > \
+        plain.draped[plain.draped[..., 0] != plain.draped[..., 2]][:, 2]
+    assert red.any() and (~red).any()
+    assert np.all((ground[:, 0] > ground[:, 2]) == red)
+
+
+def test_a_drape_over_little_of_the_view_is_warned_of(scene, tmp_path):
+    from osgeo import gdal
+
+    dem, drape, _ = scene
+    observer = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
+    # A patch of the checkerboard 1 km square, 6 km in front of the observer.
+    small = str(tmp_path / "patch.tif")
+    source = gdal.Open(drape)
+    g = source.GetGeoTransform()
+    lon, lat = pyproj.Transformer.from_crs(UTM, 4326, always_xy=True).transform(observer[0] - 500,
+                                                                                 observer[1] + 6500)
+    gdal.Translate(small, source, srcWin=[int((lon - g[0]) / g[1]), int((lat - g[3]) / g[5]), 100, 90])
+    result = pr.render(dem, observer, azimuth=0.0, observer_height=30.0, image_width=200, drape=small,
+                       outputs=("draped",))
+    share = float(result.metadata["DRAPE_GROUND_PERCENT"])
+    assert 0 < share < 50
+    assert any(w.startswith(f"DRAPE: it covers {share:.2f} % of the ground in view") for w in result.warnings)
+    full = pr.render(dem, observer, azimuth=0.0, observer_height=30.0, image_width=200, drape=drape,
+                     outputs=("draped",))
+    assert float(full.metadata["DRAPE_GROUND_PERCENT"]) == 100.0 and not full.warnings
+
+
+def test_a_drape_given_without_the_draped_view_is_warned_of(scene):
+    dem, drape, _ = scene
+    result = pr.render(dem, (ORIGIN[0] + 6000, ORIGIN[1] - 11600), azimuth=0.0, image_width=120, drape=drape,
+                       outputs=("view",))
+    assert result.draped is None
+    assert any(w.startswith("DRAPE: a drape is given but the draped view is not asked for") for w in result.warnings)

@@ -104,3 +104,38 @@ def test_bad_fov_fails_naming_horizontal_fov(qgis_app, jacksboro_tif, tmp_path):
              "PROJECTION": 1, "HORIZONTAL_FOV": 400, "OUTPUT_DISTANCE": str(tmp_path / "d.tif"),
              "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None})
     assert "HORIZONTAL_FOV" in str(caught.value)
+
+
+def _uint16_drape(path, scale):
+    """An RGB drape over the ridge DEM in UInt16: a west half and an east half, 100 and 200 times `scale`."""
+    from tests.rasters import write_geotiff
+
+    half = np.zeros((terrain.SIZE, terrain.SIZE), dtype=float)
+    half[:, terrain.SIZE // 2:] = 1.0
+    rgb = np.stack([100 + 100 * half, 200 - 100 * half, 150 + 0 * half]) * scale
+    return str(write_geotiff(path, rgb.astype(np.uint16), terrain.GEOTRANSFORM, terrain.EPSG))
+
+
+def test_drape_warnings_reach_the_processing_log(qgis_app, tmp_path):
+    # A UInt16 drape of 12-bit values that does not declare NBITS is stretched over its own values,
+    # and a drape given without OUTPUT_DRAPED drapes nothing: each is said in the log, by key.
+    import processing
+
+    from tests.qgis.feedback import recording_feedback
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    drape = _uint16_drape(tmp_path / "drape16.tif", 16)
+    base = {"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+            "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 200, "DRAPE": drape,
+            "OUTPUT_VIEW": str(tmp_path / "view.tif"), "OUTPUT_DISTANCE": None, "OUTPUT_CLASSES": None}
+    feedback = recording_feedback()
+    results = processing.run("perspective:render", {**base, "OUTPUT_DRAPED": str(tmp_path / "draped.tif")},
+                             feedback=feedback)
+    stretched = [w for w in feedback.warnings if w.startswith("DRAPE: its UInt16 colours")]
+    assert len(stretched) == 1 and "2 to 98 % of the values in view" in stretched[0], feedback.warnings
+    metadata = gdal.Open(results["OUTPUT_DRAPED"]).GetMetadata()
+    assert metadata["DRAPE_COLOURS"].startswith("UInt16 colours 1600 to 3200 taken to 0 to 255")
+    feedback = recording_feedback()
+    processing.run("perspective:render", base, feedback=feedback)
+    assert any(w.startswith("DRAPE: a drape is given but the draped view is not asked for") for w in
+               feedback.warnings), feedback.warnings
