@@ -356,8 +356,17 @@ def parse_breaks(value, max_distance: float) -> list[float]:
     return breaks
 
 
+def _not_on_a_film(key: str, path, wkt: str, what: str) -> None:
+    """Refuse a raster in a view's film CRS (a render's own image, placed on its film) given as a map."""
+    if wkt and film_crs.FILM_CRS_PREFIX in wkt and ("ENGCRS" in wkt or "LOCAL_CS" in wkt):
+        name = wkt.split('"')[1] if '"' in wkt else film_crs.FILM_CRS_PREFIX
+        raise ParameterError(key, f"{path} is in a view's film CRS ({name}): it is a render's image, placed on "
+                                  f"its film, not on the map; give {what}")
+
+
 def _dem_crs(info: raster_io.RasterInfo, dem_crs) -> str:
     wkt = dem_crs if dem_crs else info.crs_wkt
+    _not_on_a_film("dem", info.path, wkt, "the DEM itself")
     if not wkt:
         raise ParameterError("dem", f"{info.path} has no CRS; assign one (in QGIS: Layer Properties > Source; "
                                     "or gdal_edit.py -a_srs EPSG:n)")
@@ -1365,8 +1374,10 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     except raster_io.RasterError as error:
         raise ParameterError("drape", f"{error}; give a raster file that GDAL reads") from None
     source_crs = crs or info.crs_wkt
+    _not_on_a_film("drape", path, source_crs, "a map raster: an orthophoto or a land-cover map")
     if not source_crs or len(info.geotransform) != 6:
-        raise ParameterError("drape", f"{path} is not georeferenced; it needs a geotransform and a CRS")
+        raise ParameterError("drape", f"{path} is not georeferenced; it needs a geotransform and a CRS (in QGIS: "
+                                      "Layer Properties > Source; or gdal_edit.py -a_srs EPSG:n)")
     g = dem_info.geotransform
     # The drape's cell, in DEM-CRS units, from two neighbouring cell centres at its middle.
     cx, cy = raster_io.pixel_to_geo(info.geotransform, [info.width / 2, info.width / 2 + 1],
@@ -1374,7 +1385,8 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
     try:
         tx, ty = frames.transform_points(cx, cy, source_crs, dem_crs_wkt)
     except Exception as error:
-        raise ParameterError("drape", f"its CRS cannot be transformed into the DEM's: {error}") from None
+        raise ParameterError("drape", f"its CRS cannot be transformed into the DEM's: {str(error).rstrip('.')}; check the "
+                                      "drape's CRS (drape_crs, or the layer's CRS in QGIS)") from None
     drape_cell = float(np.hypot(tx[1] - tx[0], ty[1] - ty[0])) or abs(g[1])
     refine = int(np.clip(round(math.hypot(g[1], g[2]) / drape_cell), 1, 16))
     refine = max(1, min(refine, int(math.sqrt(DRAPE_MAX_CELLS / max(1, window.xsize * window.ysize)))))
@@ -1426,6 +1438,8 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1
     except raster_io.RasterError as error:
         raise ParameterError("hillshade", str(error)) from None
     shade_crs = crs or info.crs_wkt or dem_crs_wkt
+    _not_on_a_film("hillshade", info.path, shade_crs, "a shaded relief of the DEM (QGIS's Hillshade run on it), "
+                                                      "or leave HILLSHADE empty to have one computed")
     same_grid = (info.width, info.height) == (dem_info.width, dem_info.height) and np.allclose(
         info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
     try:

@@ -454,7 +454,9 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
     elif table is not None:
         bands = [1]
     else:
-        raise RasterError(f"{path} is neither RGB (3 bands or more) nor one band with a colour table")
+        raise RasterError(f"{path} is neither RGB (3 bands or more) nor one band with a colour table; give an "
+                          "orthophoto, or colour a one-band raster first (gdaldem color-relief, in QGIS GDAL > "
+                          "Raster analysis > Color relief)")
     data_type = source.GetRasterBand(1).DataType
     # One band more for the alpha that the warp writes: 255 where the source covers the target.
     target = gdal.GetDriverByName("MEM").Create("", width, height, len(bands) + 1, data_type)

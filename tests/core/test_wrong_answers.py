@@ -193,6 +193,26 @@ def test_a_hillshade_outside_0_to_255_is_refused(tmp_path):
     assert re.search(r"values run from [0-9.]+ to [0-9.]+ .*outside the brightness range 0 to 255", str(error))
 
 
+def test_a_renders_own_image_given_as_a_map_is_refused_by_name(tmp_path):
+    # A render's view and distance are placed on their film (a view's film CRS), not on the map: as
+    # the DEM, the hillshade or the drape they were taken for no CRS, or for one that does not cover.
+    dem = utm_dem(tmp_path / "dem.tif", hills().astype(np.float32))
+    made = pr.render(dem, CENTRE, azimuth=0.0, image_width=61, max_distance=1000.0)
+    saved = pr.save(made, view=str(tmp_path / "view.tif"), distance=str(tmp_path / "distance.tif"))
+    for key, kwargs, fix in [
+            ("DEM", dict(dem=saved["distance"]), "give the DEM itself"),
+            ("HILLSHADE", dict(dem=dem, hillshade=saved["distance"]), "leave HILLSHADE empty"),
+            ("DRAPE", dict(dem=dem, drape=saved["view"], outputs=("draped",)), "an orthophoto or a land-cover map")]:
+        error = raises_parameter(key, lambda **k: pr.render(k.pop("dem"), CENTRE, **k), **kwargs, **SMALL)
+        assert "is in a view's film CRS (Perspective Relief film, " in str(error) and fix in str(error), str(error)
+
+
+def test_a_one_band_drape_without_colours_is_refused_with_the_fix(tmp_path):
+    dem = utm_dem(tmp_path / "dem.tif", hills().astype(np.float32))
+    error = raises_parameter("DRAPE", pr.render, dem, CENTRE, drape=dem, outputs=("draped",), **SMALL)
+    assert "neither RGB" in str(error) and "gdaldem color-relief" in str(error)
+
+
 # --- nodata is never sky -----------------------------------------------------------------------------------
 
 

@@ -64,3 +64,18 @@ def test_a_read_only_output_is_refused_without_a_traceback(tmp_path):
     assert "OUTPUT_VIEW:" in text and "is read-only; make it writable (chmod u+w)" in text, text[-3000:]
     assert "Traceback" not in text
     assert view.read_bytes() == b"the user's own"
+
+
+def test_a_renders_distance_raster_given_as_the_dem_is_refused_by_name(tmp_path):
+    import perspective_relief as pr
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    made = pr.render(str(dem), terrain.OBSERVER, azimuth=0.0, image_width=80)
+    distance = pr.save(made, distance=str(tmp_path / "distance.tif"))["distance"]
+    result = run([f"DEM={distance}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
+                  "IMAGE_WIDTH=80", f"OUTPUT_VIEW={tmp_path / 'view.tif'}"])
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text[-3000:]
+    assert "DEM: " in text and "is in a view's film CRS" in text and "give the DEM itself" in text, text[-3000:]
+    assert "Traceback" not in text, text[-3000:]
+    assert not (tmp_path / "view.tif").exists()
