@@ -1342,7 +1342,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
             result.ground = None
     if "horizon" in mapping:
         result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
-                                                raw["distance"])
+                                                raw["distance"], result.reach)
     if "footprint" in mapping:
         result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 

@@ -6,13 +6,20 @@ and the short legend of the view in the layer tree.
   distance range and shade); in a layer tree its legend is cut to the sky and
   the 16 distance classes in their middle shade;
 - the distance raster: a pseudocolour ramp over its range, labelled in metres;
-- the distance classes: a paletted renderer, each class labelled with its range.
+- the distance classes: a paletted renderer, each class labelled with its range;
+- the ground raster: its height band (Z) in a grey ramp over its range;
+- the horizon's points: red where the skyline is a crest of the terrain marched,
+  orange rings where it is the terrain at the reach (``at_reach``).
 
 Colours, labels and stops come from :mod:`palette` (numpy); this module only
 turns them into QGIS objects. QGIS only; no array maths.
 """
 from qgis.core import (
+    QgsCategorizedSymbolRenderer,
     QgsColorRampShader,
+    QgsMarkerSymbol,
+    QgsRasterBandStats,
+    QgsRendererCategory,
     QgsGradientColorRamp,
     QgsGradientStop,
     QgsMapLayerLegendUtils,
@@ -87,6 +94,41 @@ def distance_renderer(layer: QgsRasterLayer, stops) -> QgsSingleBandPseudoColorR
     return renderer
 
 
+GROUND_Z_BAND = 3  # the ground raster's bands: X, Y, Z
+
+
+def ground_renderer(layer: QgsRasterLayer) -> QgsSingleBandPseudoColorRenderer:
+    """The ground raster's height band (Z, metres) in a dark-to-light grey ramp over its range, which
+    QGIS's statistics give (its X and Y bands are coordinates, for reading off, not for showing)."""
+    stats = layer.dataProvider().bandStatistics(GROUND_Z_BAND, QgsRasterBandStats.Min | QgsRasterBandStats.Max)
+    low, high = float(stats.minimumValue), float(stats.maximumValue)
+    if not high > low:
+        high = low + 1.0
+    shader = QgsColorRampShader(low, high)
+    shader.setColorRampType(QgsColorRampShader.Interpolated)
+    shader.setColorRampItemList([QgsColorRampShader.ColorRampItem(low, QColor(40, 40, 40), f"{low:.0f} m"),
+                                 QgsColorRampShader.ColorRampItem(high, QColor(245, 245, 245), f"{high:.0f} m")])
+    shader.setSourceColorRamp(QgsGradientColorRamp(QColor(40, 40, 40), QColor(245, 245, 245)))
+    raster_shader = QgsRasterShader(low, high)
+    raster_shader.setRasterShaderFunction(shader)
+    renderer = QgsSingleBandPseudoColorRenderer(layer.dataProvider(), GROUND_Z_BAND, raster_shader)
+    renderer.setClassificationMin(low)
+    renderer.setClassificationMax(high)
+    return renderer
+
+
+def horizon_renderer() -> QgsCategorizedSymbolRenderer:
+    """The horizon's points by ``at_reach``: a crest of the terrain marched (0) in solid red, the
+    terrain at the reach (1), beyond which the true skyline lies, as an orange ring."""
+    crest = QgsMarkerSymbol.createSimple({"name": "circle", "color": "220,30,30", "outline_style": "no",
+                                          "size": "1.6"})
+    cut = QgsMarkerSymbol.createSimple({"name": "circle", "color": "0,0,0,0", "outline_color": "255,140,0",
+                                        "outline_width": "0.4", "size": "1.8"})
+    return QgsCategorizedSymbolRenderer("at_reach", [
+        QgsRendererCategory(0, crest, "skyline: a crest of the terrain in view"),
+        QgsRendererCategory(1, cut, "skyline at the reach (the true one lies farther)")])
+
+
 def shorten_view_legend(node, short_entries, values=256) -> None:
     """Cut the legend of a view's layer-tree `node` to `short_entries`, (value, label)
     pairs: the layer keeps its 256 colours and labels, and *Reset to Defaults*
@@ -143,15 +185,18 @@ def output_renderers(written: dict, *, table, breaks, max_distance: float, focal
         renderers["classes"] = (lambda layer: classes_renderer(layer, class_table, class_labels), None)
     if "footprint" in written:
         renderers["footprint"] = (lambda layer: footprint_renderer(layer, class_table, class_labels), None)
+    if "ground" in written:
+        renderers["ground"] = (ground_renderer, None)
     return renderers
 
 
 def write_output_styles(written: dict) -> dict:
     """Write beside each render output in `written` ({name: path} of 'view', 'distance', 'classes',
-    'footprint', as api.save returns it) the ``.qml`` style the Processing algorithm gives it, from
+    'footprint', 'ground', as api.save returns it) the ``.qml`` style the Processing algorithm gives it, from
     the files alone: the colour tables of the view and the classes (or footprint), and the camera
     and distance breaks in their metadata. Returns {name: path of the .qml}."""
-    styled = {name: path for name, path in written.items() if name in ("view", "distance", "classes", "footprint")}
+    styled = {name: path for name, path in written.items()
+              if name in ("view", "distance", "classes", "footprint", "ground")}
     if not styled:
         return {}
     camera = camera_metadata.RenderCamera.from_raster(next(iter(styled.values())), key="OUTPUT_VIEW")

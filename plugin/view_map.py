@@ -41,7 +41,8 @@ from . import _core, raster_io
 # The footprint's values (uint8): 1..16, the distance class of a cell whose centre is seen;
 FOOTPRINT_NODATA = 255  # outside the field of view or the reach (off the image, past the reach, or nodata)
 FOOTPRINT_UNSEEN = 0    # inside them, but hidden, or behind a gap (what lies there is unknown)
-HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m")
+HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m", "at_reach")
+HORIZON_INTEGER_FIELDS = ("column", "at_reach")
 
 
 @dataclass(frozen=True)
@@ -89,13 +90,15 @@ def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
     return scene.ground(distance, scene.camera.column_azimuths())
 
 
-def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance) -> dict:
+def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, reach: float) -> dict:
     """The skyline of each column on the ground: arrays named as ``HORIZON_FIELDS``.
 
     ``elevation_deg`` is the skyline's elevation angle from the eye, located between samples as the
     core locates crests (apparent: curvature and refraction included, as rendered); ``distance_m``,
     ``x``, ``y``, ``z`` its ground point; ``foreground_m`` the distance of the nearest terrain the
-    column shows. All NaN in a column where no terrain shows.
+    column shows. All NaN in a column where no terrain shows. ``at_reach`` is 1 where the skyline is
+    the terrain at the reach, the march's last sample (`reach` metres): the terrain still rose there,
+    so the true skyline lies farther, beyond what the view marched; 0 elsewhere.
     """
     camera = scene.camera
     columns = np.arange(camera.image_width)
@@ -112,6 +115,7 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance) -> 
         "y": ground[1],
         "z": ground[2],
         "foreground_m": foreground.astype(float),
+        "at_reach": (skyline_distance >= reach * (1.0 - 1e-9)).astype(np.int64),  # NaN compares false
     }
 
 
@@ -119,10 +123,13 @@ def write_horizon_csv(path: str, horizon: dict) -> str:
     """The horizon table as CSV (``HORIZON_FIELDS``; empty cells for NaN), written atomically."""
     lines = [",".join(HORIZON_FIELDS)]
     for i in range(len(horizon["column"])):
-        cells = [str(int(horizon["column"][i]))]
-        for name in HORIZON_FIELDS[1:]:
+        cells = []
+        for name in HORIZON_FIELDS:
             value = float(horizon[name][i])
-            cells.append(repr(value) if math.isfinite(value) else "")  # shortest text that reads back exactly
+            if name in HORIZON_INTEGER_FIELDS:
+                cells.append(str(int(value)))
+            else:
+                cells.append(repr(value) if math.isfinite(value) else "")  # shortest text that reads back exactly
         lines.append(",".join(cells))
     return raster_io.write_text(path, "\n".join(lines) + "\n")
 

@@ -26,6 +26,7 @@ from qgis.core import (
     QgsProcessingParameterString,
     QgsProcessingUtils,
     QgsRasterLayer,
+    QgsVectorLayer,
     QgsReferencedPointXY,
     QgsFeature,
     QgsFeatureSink,
@@ -73,6 +74,19 @@ class LayerStyle(QgsProcessingLayerPostProcessorInterface):
             layer.emitStyleChanged()
             layer.legendChanged.emit()  # the layer tree rebuilds the legend in its new order
         layer.triggerRepaint()
+
+
+class VectorStyle(QgsProcessingLayerPostProcessorInterface):
+    """Gives a loaded vector output the renderer `renderer_of()` makes."""
+
+    def __init__(self, renderer_of):
+        super().__init__()
+        self.renderer_of = renderer_of
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
+        if isinstance(layer, QgsVectorLayer) and layer.isValid():
+            layer.setRenderer(self.renderer_of())
+            layer.triggerRepaint()
 
 
 def number_parameter(key, tr=lambda text: text, default=None, description=None):
@@ -433,6 +447,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]
         if self.horizon_wanted:
             answer[self.OUTPUT_HORIZON] = self._horizon_layer(parameters, context, result)
+            style_on_load(context, answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer))
         return answer
 
     def _sink_file(self, parameters, key, context):
@@ -454,9 +469,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             except outputs.OutputError as error:
                 raise QgsProcessingException(str(error)) from None
         fields = QgsFields()
-        fields.append(QgsField("column", QVariant.Int))
-        for name in view_map.HORIZON_FIELDS[1:]:
-            fields.append(QgsField(name, QVariant.Double))
+        for name in view_map.HORIZON_FIELDS:
+            fields.append(QgsField(name, QVariant.Int if name in view_map.HORIZON_INTEGER_FIELDS else QVariant.Double))
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
         sink, destination = self.parameterAsSink(parameters, self.OUTPUT_HORIZON, context, fields,
                                                  QgsWkbTypes.PointZ, dem.crs())
@@ -469,7 +483,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             feature = QgsFeature(fields)
             feature.setGeometry(QgsGeometry(QgsPoint(float(table["x"][i]), float(table["y"][i]),
                                                      float(table["z"][i]))))
-            feature.setAttributes([int(table["column"][i])] + [float(table[name][i])
-                                                               for name in view_map.HORIZON_FIELDS[1:]])
+            feature.setAttributes([int(table[name][i]) if name in view_map.HORIZON_INTEGER_FIELDS
+                                   else float(table[name][i]) for name in view_map.HORIZON_FIELDS])
             sink.addFeature(feature, QgsFeatureSink.FastInsert)
         return destination

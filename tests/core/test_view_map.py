@@ -118,6 +118,12 @@ def test_wall_horizon_elevation_follows_the_formula(wall):
     assert np.allclose((forward - table["azimuth_deg"] + 180) % 360 - 180, 0.0, atol=1e-6)
     assert np.allclose(table["z"], 340.0, atol=1e-3)
     assert np.all(table["foreground_m"] < 30.0)  # the plane is seen from the bottom row up
+    assert np.all(table["at_reach"] == 0)  # the wall's top is the skyline, 3 km short of the reach
+    # Short of the wall, the plane's tangent -1.5 / d - (1 - k) d / 2R still rises at 1500 m (its
+    # highest is 4.7 km off): every column's skyline is the terrain at the reach, and says so.
+    short = pr.render(wall, CENTRE, azimuth=0.0, observer_height=1.5, image_width=240, refraction=k,
+                      outputs=("horizon",), max_distance=1500.0).horizon
+    assert np.all(short["at_reach"] == 1) and np.allclose(short["distance_m"], 1500.0)
 
 
 def view_map_radius(latitude):

@@ -356,3 +356,35 @@ def test_outputs_saved_through_the_api_load_styled_once_their_styles_are_written
     labelled = classes_layer.renderer()
     assert labelled.type() == "paletted"
     assert [c.label for c in labelled.classes()] == ["sky"] + palette.class_labels(result.breaks, result.max_distance)
+
+
+def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
+    """Loaded by Processing, the ground raster shows its heights in a grey ramp over their range (QGIS
+    drew its X, Y and Z as red, green and blue), and the horizon's points are red crests and orange
+    rings where the skyline is the terrain at the reach (QGIS gave them a random colour)."""
+    import processing
+    from qgis.core import QgsProject, QgsRasterBandStats
+
+    project = QgsProject.instance()
+    project.clear()
+    # Reaching 3 km, short of the ridge's crest in some columns and past it in others.
+    processing.runAndLoadResults("perspective:render", parameters(
+        ridge, tmp_path, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None, OUTPUT_VIEW=None,
+        OUTPUT_GROUND=str(tmp_path / "ground.tif"), OUTPUT_HORIZON=str(tmp_path / "horizon.gpkg"),
+        MAX_DISTANCE=3000))
+    layers = {Path(layer.source().split("|")[0]).name: layer for layer in project.mapLayers().values()}
+    ground = layers["ground.tif"]
+    renderer = ground.renderer()
+    assert renderer.type() == "singlebandpseudocolor" and renderer.band() == 3
+    stats = ground.dataProvider().bandStatistics(3, QgsRasterBandStats.Min | QgsRasterBandStats.Max)
+    items = renderer.shader().rasterShaderFunction().colorRampItemList()
+    assert abs(items[0].value - stats.minimumValue) < 1e-6 and abs(items[-1].value - stats.maximumValue) < 1e-6
+    assert (Path(tmp_path) / "ground.qml").exists()
+    horizon = layers["horizon.gpkg"]
+    renderer = horizon.renderer()
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "at_reach"
+    colours = {int(c.value()): c.symbol().color().name() for c in renderer.categories()}
+    assert colours[0] == "#dc1e1e"
+    values = {f["at_reach"] for f in horizon.getFeatures()}
+    assert values == {0, 1}  # 16 crests (the hill) and 224 points at the reach, short of the ridge
+    project.clear()
