@@ -1560,14 +1560,18 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     view, distance, classes = (checked.get(name) for name in ALL_OUTPUTS)
     ground, footprint, horizon_csv, draped = (checked.get(name) for name in ("ground", "footprint", "horizon",
                                                                              "draped"))
-    common = dict(geotransform=result.camera.film_geotransform(), metadata=result.metadata,
+    # VALUE_LAYOUT tells the view's values, and the view's alone; the footprint, on the DEM's grid,
+    # has no film coordinates either.
+    others = {key: value for key, value in result.metadata.items() if key != "VALUE_LAYOUT"}
+    common = dict(geotransform=result.camera.film_geotransform(), metadata=others,
                   crs_wkt=film_crs.film_crs_wkt(result.metadata.get("FILM_CRS") or film_crs.FILM_CRS_PREFIX))
     written = {}
     if view:
         gaps = result.mask is not None and not result.mask.all()
         written["view"] = raster_io.write_geotiff(view, result.view, colors=result.palette,
                                                   mask=result.mask if gaps else None,
-                                                  description="perspective view (16 s + d)", **common)
+                                                  description="perspective view (16 s + d)",
+                                                  **dict(common, metadata=result.metadata))
     if distance:
         written["distance"] = raster_io.write_geotiff(distance, result.distance, nodata=float("nan"), unit="m",
                                                       description="distance from the observer (m)",
@@ -1581,7 +1585,8 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
             ground, result.ground, nodata=float("nan"),
             description=["ground X (DEM CRS)", "ground Y (DEM CRS)", "ground Z (m)"], **common)
     if footprint:
-        metadata = dict(result.metadata, FOOTPRINT="distance class 1-16 of each cell whose centre is seen; "
+        metadata = dict({k: v for k, v in others.items() if k != "IMAGE_COORDINATES"},
+                        FOOTPRINT="distance class 1-16 of each cell whose centre is seen; "
                                                    "0 inside the field of view and reach but hidden; "
                                                    "255 (nodata) outside them")
         written["footprint"] = raster_io.write_geotiff(
@@ -1590,7 +1595,7 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
             description="distance class of the cells seen (1-16; 0 hidden)")
     if draped:
         written["draped"] = raster_io.write_rgb_geotiff(draped, result.draped, geotransform=common["geotransform"],
-                                                        crs_wkt=common["crs_wkt"], metadata=result.metadata,
+                                                        crs_wkt=common["crs_wkt"], metadata=others,
                                                         description="the view, draped")
     if horizon_csv:
         written["horizon"] = view_map.write_horizon_csv(horizon_csv, result.horizon)

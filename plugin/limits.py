@@ -37,7 +37,7 @@ PARAMETERS = {p.key: p for p in (
     Parameter("FILM_WIDTH", float, 36.0, 0.1, 10000.0, "Film width (mm)"),
     Parameter("FILM_HEIGHT", float, 24.0, 0.1, 10000.0, "Film height (mm)"),
     Parameter("HORIZONTAL_FOV", float, None, 0.1, 360.0,
-              "Panorama width (degrees)", optional=True),
+              "Panorama width (degrees; empty: 90)", optional=True),
     Parameter("IMAGE_WIDTH", int, 1200, 1, 100000, "Image width (pixels)"),
     Parameter("MAX_DISTANCE", float, 15000.0, 0.1, 10000000.0, "Maximum distance (m)"),
     Parameter("REFRACTION", float, 0.13, -0.99, 0.99, "Refraction coefficient"),

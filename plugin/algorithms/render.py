@@ -159,7 +159,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "the shot is horizontal, each image column is one azimuth, the DEM and hillshade are read with "
             "bilinear interpolation at exponentially growing distances, the collinearity equations project, "
             "and the image fills front to back.\n\n"
-            "Inputs: a DEM in any CRS (projected or geographic; heights in metres), an optional hillshade "
+            "Inputs: a DEM in any CRS (projected or geographic; heights in metres, or in feet as its band unit "
+            "says, converted), an optional hillshade "
             "(brightness 0-255; without one, a hillshade is computed over the area in view, lit from 45 "
             "degrees left of the view direction and 45 degrees above the horizon), the observer point and "
             "either a target point or an azimuth (degrees clockwise from true north). Points may be in any CRS.\n\n"
@@ -205,7 +206,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
-        self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM (heights in metres)")))
+        self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM (heights in metres or feet)")))
         # Optional with a default: QGIS 3.22 rejects a missing required band even when it has a default.
         self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
         self.addParameter(QgsProcessingParameterRasterLayer(

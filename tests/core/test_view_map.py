@@ -334,5 +334,10 @@ def test_horizon_csv_and_ground_files(cone, tmp_path):
     assert len(lines) == 121
     footprint = gdal.Open(written["footprint"])
     assert footprint.GetRasterBand(1).GetNoDataValue() == 255
+    # The view's value layout is the view's alone, and the footprint, on the DEM's grid, has no film
+    # coordinates; both keep the camera.
+    assert "VALUE_LAYOUT" not in footprint.GetMetadata() and "IMAGE_COORDINATES" not in footprint.GetMetadata()
+    assert "VALUE_LAYOUT" not in dataset.GetMetadata() and "IMAGE_COORDINATES" in dataset.GetMetadata()
+    assert footprint.GetMetadata()["FOCAL_LENGTH_MM"] == dataset.GetMetadata()["FOCAL_LENGTH_MM"] == "34"
     assert pyproj.CRS.from_wkt(footprint.GetProjection()).to_epsg() == UTM
     assert footprint.GetGeoTransform() == pytest.approx(result.footprint_geotransform)
