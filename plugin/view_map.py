@@ -16,13 +16,13 @@ and the DEM window it read, so the map agrees with the picture:
   eye reaches that of the highest terrain in front of its cell, which the core
   records for each column as its march goes out. A centre at map distance d
   and height z is seen from the eye under tan(e) = (z - eye - drop(d)) / d and
-  projects to continuous column c; M_k(d - h), the tangent of the highest
-  terrain of column k nearer than where the line of sight enters the cell (h
-  the depth of the centre in its cell along that line), interpolated linearly
-  in c between the two columns whose centres bracket it (as r.viewshed
-  interpolates its horizon between neighbouring lines of sight), is the bound
-  tan(e) must reach. The cell's own ground does not count, as the peers test a
-  cell against the cells between it and the eye. The
+  projects to continuous column c; M_k(x_k), the tangent of the highest
+  terrain of column k nearer than x_k, where that column's line of sight enters
+  the cell (d where it passes by), interpolated linearly in c between the two
+  columns whose centres bracket it (as r.viewshed interpolates its horizon
+  between neighbouring lines of sight), is the bound tan(e) must reach. The
+  cell's own ground does not count, as the peers test a cell against the cells
+  between it and the eye. The
   render tests every cell in its own call (``_core.render(footprint_lattice=)``,
   native/src/footprint.cpp), the cells' frame positions bilinear in a
   :class:`NodeLattice` of exact ones.
@@ -41,8 +41,8 @@ from . import _core, raster_io
 # The footprint's values (uint8): 1..16, the distance class of a cell whose centre is seen;
 FOOTPRINT_NODATA = 255  # outside the field of view or the reach (off the image, past the reach, or nodata)
 FOOTPRINT_UNSEEN = 0    # inside them, but hidden, or behind a gap (what lies there is unknown)
-HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m", "at_reach")
-HORIZON_INTEGER_FIELDS = ("column", "at_reach")
+HORIZON_FIELDS = ("column", "azimuth_deg", "elevation_deg", "distance_m", "x", "y", "z", "foreground_m", "truncated")
+HORIZON_INTEGER_FIELDS = ("column", "truncated")
 
 
 @dataclass(frozen=True)
@@ -90,15 +90,16 @@ def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
     return scene.ground(distance, scene.camera.column_azimuths())
 
 
-def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, reach: float) -> dict:
+def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, limit, tolerance) -> dict:
     """The skyline of each column on the ground: arrays named as ``HORIZON_FIELDS``.
 
     ``elevation_deg`` is the skyline's elevation angle from the eye, located between samples as the
     core locates crests (apparent: curvature and refraction included, as rendered); ``distance_m``,
     ``x``, ``y``, ``z`` its ground point; ``foreground_m`` the distance of the nearest terrain the
-    column shows. All NaN in a column where no terrain shows. ``at_reach`` is 1 where the skyline is
-    the terrain at the reach, the march's last sample (`reach` metres): the terrain still rose there,
-    so the true skyline lies farther, beyond what the view marched; 0 elsewhere.
+    column shows. All NaN in a column where no terrain shows. ``truncated`` is 1 where the skyline
+    is the last terrain the column's march met, within `tolerance` metres (per column) of `limit`
+    (per column: the reach, or where the line of sight leaves the DEM before it): the terrain still
+    rose there, so the true skyline lies farther, beyond what the view holds; 0 elsewhere.
     """
     camera = scene.camera
     columns = np.arange(camera.image_width)
@@ -106,6 +107,8 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, rea
     skyline_distance = np.asarray(skyline_distance, dtype=float)
     ground = scene.ground(skyline_distance[None, :].astype(np.float32), azimuths)[:, 0, :]
     foreground = np.fmin.reduce(distance, axis=0)  # NaN (sky, gaps) ignored; NaN where the column shows none
+    with np.errstate(invalid="ignore"):
+        truncated = skyline_distance >= np.asarray(limit, dtype=float) - np.asarray(tolerance, dtype=float)
     return {
         "column": columns,
         "azimuth_deg": azimuths,
@@ -115,7 +118,7 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, rea
         "y": ground[1],
         "z": ground[2],
         "foreground_m": foreground.astype(float),
-        "at_reach": (skyline_distance >= reach * (1.0 - 1e-9)).astype(np.int64),  # NaN compares false
+        "truncated": truncated.astype(np.int64),  # NaN compares false
     }
 
 

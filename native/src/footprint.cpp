@@ -1,11 +1,12 @@
 // The footprint of a view (footprint.hpp): every cell of the DEM window is
 // projected by the collinearity equations of the camera and tested against the
-// rising skyline the core recorded for the two columns that bracket it, up to where
-// the line of sight from the eye enters the cell.
+// rising skyline the core recorded for the two columns that bracket it, each up to
+// where its ray enters the cell.
 #include "perspective/footprint.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "row_bands.hpp"
@@ -22,15 +23,27 @@ int interval(const double* v, int n, double t) {
 
 }  // namespace
 
-// A cell is the parallelogram p + s (cx, cy) + t (rx, ry), |s|, |t| <= 1/2, about its centre p.
-// Along the unit direction (ux, uy) its centre is left at depth 1 / (2 max(|s|, |t|)), where
-// (s, t) solves s (cx, cy) + t (rx, ry) = (ux, uy) (Cramer's rule). Axes that span nothing
-// (a window one node wide or deep) give depth 0.
-double entry_depth(double ux, double uy, double cx, double cy, double rx, double ry) {
+// The cell is the parallelogram p + s (cx, cy) + t (rx, ry), |s|, |t| <= 1/2. A point tau (ux, uy)
+// of the ray has cell coordinates (s, t) = J^-1 (tau u - p) = tau a - b, J = [c r] the axes (a = J^-1 u,
+// b = J^-1 p, by Cramer's rule), and lies in the cell while both are within 1/2: the ray holds the
+// cell over the intersection of the two intervals of tau these give, and enters it at its start.
+double entry_distance(double ux, double uy, double px, double py, double cx, double cy, double rx, double ry) {
     const double det = cx * ry - rx * cy;
-    if (!(std::abs(det) > 0.0)) return 0.0;
-    const double s = (ux * ry - rx * uy) / det, t = (cx * uy - ux * cy) / det;
-    return 0.5 / std::max(std::abs(s), std::abs(t));
+    if (!(std::abs(det) > 0.0)) return INFINITY;
+    const double as = (ux * ry - rx * uy) / det, at = (cx * uy - ux * cy) / det;
+    const double bs = (px * ry - rx * py) / det, bt = (cx * py - px * cy) / det;
+    double enter = -INFINITY, leave = INFINITY;
+    for (const auto& [slope, offset] : {std::pair{as, bs}, std::pair{at, bt}}) {
+        if (slope == 0.0) {
+            if (std::abs(offset) > 0.5) return INFINITY;  // parallel to the sides, and outside them
+            continue;
+        }
+        const double one = (offset - 0.5) / slope, other = (offset + 0.5) / slope;
+        enter = std::max(enter, std::min(one, other));
+        leave = std::min(leave, std::max(one, other));
+    }
+    if (!(enter <= leave && leave > 0.0)) return INFINITY;
+    return std::max(enter, 0.0);
 }
 
 ProfileView ProfileView::of(const SkylineProfile& profile) {
@@ -94,6 +107,7 @@ struct Footprinter {
     std::uint8_t gap;
     const FootprintOptions& options;
     std::uint8_t* out;
+    std::vector<double> column_x, column_y;  // each image column's direction in the frame (sin, cos of its azimuth)
 
     // Window rows [first, last), with the cursor of their thread. A row's lattice interval and
     // weight are found once; its columns walk the lattice's column intervals forward (the
@@ -110,6 +124,7 @@ struct Footprinter {
         const double *lx = lattice.x, *ly = lattice.y, *lcols = lattice.cols;
         const int lnc = lattice.ncols, last_interval = lattice.ncols - 2;
         const float* z_data = heights.data;
+        const double *ux = column_x.data(), *uy = column_y.data();
         // The value of the cell whose centre is at frame point (fx, fy), height z, its window axes
         // spanning (cx, cy) per column and (rx, ry) per row in the frame: outside, unseen, or its
         // distance class 1..16.
@@ -117,7 +132,6 @@ struct Footprinter {
                               double ry) -> std::uint8_t {
             const double d = std::sqrt(fx * fx + fy * fy);  // no overflow: frame metres are far below 1e150
             if (!(d > 0.0 && d <= reach) || std::isnan(z)) return footprint_outside;
-            const double near = d - entry_depth(-fx / d, -fy / d, cx, cy, rx, ry);
             const double dz = z - eye - drop_factor * d * d;
             const ImagePoint point = project(fx, fy, dz);  // the collinearity equations (camera.hpp)
             if (planar && !(point.depth > 1e-9 * d)) return footprint_outside;
@@ -127,7 +141,12 @@ struct Footprinter {
             const int left = std::clamp(static_cast<int>(std::floor(col - 0.5)), 0, width - 1);
             const int right = std::min(left + 1, width - 1);
             const double w = std::clamp(col - 0.5 - left, 0.0, 1.0);
-            const double m_left = cursor.highest_before(left, near), m_right = cursor.highest_before(right, near);
+            // Each column's terrain counts up to where its ray enters the cell (all of it out to d if
+            // the ray passes by the cell, as it may where columns lie wider apart than cells).
+            const double near_left = std::min(d, entry_distance(ux[left], uy[left], fx, fy, cx, cy, rx, ry));
+            const double near_right = std::min(d, entry_distance(ux[right], uy[right], fx, fy, cx, cy, rx, ry));
+            const double m_left = cursor.highest_before(left, near_left);
+            const double m_right = cursor.highest_before(right, near_right);
             double bound = m_left;
             if (std::isinf(m_left)) bound = m_right;
             else if (!std::isinf(m_right)) bound = (1.0 - w) * m_left + w * m_right;
@@ -172,7 +191,12 @@ struct Footprinter {
 
 void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
                const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out) {
-    const Footprinter job{heights, lattice, camera, profile, classes, gap, options, out};
+    Footprinter job{heights, lattice, camera, profile, classes, gap, options, out, {}, {}};
+    for (int k = 0; k < camera.image_width; ++k) {
+        const double azimuth = camera.azimuth + camera.column_angle(k);
+        job.column_x.push_back(std::sin(azimuth));
+        job.column_y.push_back(std::cos(azimuth));
+    }
     // Each cell is independent of the others; the rows outside the view cost little, so the rows go out
     // in bands, each thread with its own cursor.
     internal::in_row_bands(heights.rows, 8, [&] {

@@ -177,7 +177,8 @@ def test_a_drape_over_little_of_the_view_is_warned_of(scene, tmp_path):
     assert any(w.startswith(f"DRAPE: it covers {share:.2f} % of the ground in view") for w in result.warnings)
     full = pr.render(dem, observer, azimuth=0.0, observer_height=30.0, image_width=200, drape=drape,
                      outputs=("draped",))
-    assert float(full.metadata["DRAPE_GROUND_PERCENT"]) == 100.0 and not full.warnings
+    assert float(full.metadata["DRAPE_GROUND_PERCENT"]) == 100.0
+    assert not any(w.startswith("DRAPE:") for w in full.warnings)
 
 
 def test_a_drape_given_without_the_draped_view_is_warned_of(scene):

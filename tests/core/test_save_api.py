@@ -20,7 +20,8 @@ def hills(tmp_path):
 
 
 def test_save_makes_a_missing_folder_and_writes_the_film_crs(tmp_path):
-    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=90)
+    # 1 km, short of the DEM's north edge (1.5 km north): a view with nothing to warn of.
+    result = pr.render(hills(tmp_path), OBSERVER, azimuth=0.0, image_width=90, max_distance=1000.0)
     folder = tmp_path / "new" / "folder"
     written = pr.save(result, view=folder / "view.tif", distance=folder / "distance.tif",
                       classes=folder / "classes.tif")
@@ -58,20 +59,24 @@ def test_render_warns_of_distance_classes_that_the_dem_leaves_empty(tmp_path):
     few; the warning says how many and what to give. Breaks of one's own, or a MAX_DISTANCE about the
     DEM's, say nothing; the classes the image holds are those the warning counts."""
     dem = hills(tmp_path)
+
+    def classes_warnings(result):  # the DEM's edge, 1.5 km north, is warned of too (test_dem_edge.py)
+        return [w for w in result.warnings if not w.startswith("DEM: in ")]
+
     far = pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0)
     shown = 1 + sum(b < far.reach for b in far.breaks)
-    assert far.warnings == [f"MAX_DISTANCE: 200000 m reaches far beyond the DEM, which ends {far.reach:.0f} m from the "
+    assert classes_warnings(far) == [f"MAX_DISTANCE: 200000 m reaches far beyond the DEM, which ends {far.reach:.0f} m from the "
                             f"observer, and the distance classes grow to MAX_DISTANCE: the ground takes only the "
                             f"nearest {shown} of 16; give MAX_DISTANCE about {float(f'{far.reach:.2g}'):g}, or "
                             "DISTANCE_BREAKS"]
     assert shown <= 4 and far.classes[(far.classes >= 1) & (far.classes <= 16)].max() <= shown
     own = pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
                     distance_breaks=[100.0 * (k + 1) for k in range(15)])
-    assert own.warnings == []
+    assert classes_warnings(own) == []
     chosen = ",".join(f"{b:g}" for b in far.breaks)  # the defaults' values, given: the user's own choice
-    assert pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
-                     distance_breaks=chosen).warnings == []
-    assert pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=far.reach).warnings == []
+    assert classes_warnings(pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=200000.0,
+                                      distance_breaks=chosen)) == []
+    assert classes_warnings(pr.render(dem, OBSERVER, azimuth=0.0, image_width=60, max_distance=far.reach)) == []
 
 
 def test_every_codec_writes_the_outputs_bit_for_bit(tmp_path, monkeypatch):

@@ -118,12 +118,12 @@ def test_wall_horizon_elevation_follows_the_formula(wall):
     assert np.allclose((forward - table["azimuth_deg"] + 180) % 360 - 180, 0.0, atol=1e-6)
     assert np.allclose(table["z"], 340.0, atol=1e-3)
     assert np.all(table["foreground_m"] < 30.0)  # the plane is seen from the bottom row up
-    assert np.all(table["at_reach"] == 0)  # the wall's top is the skyline, 3 km short of the reach
+    assert np.all(table["truncated"] == 0)  # the wall's top is the skyline, 3 km short of the reach
     # Short of the wall, the plane's tangent -1.5 / d - (1 - k) d / 2R still rises at 1500 m (its
     # highest is 4.7 km off): every column's skyline is the terrain at the reach, and says so.
     short = pr.render(wall, CENTRE, azimuth=0.0, observer_height=1.5, image_width=240, refraction=k,
                       outputs=("horizon",), max_distance=1500.0).horizon
-    assert np.all(short["at_reach"] == 1) and np.allclose(short["distance_m"], 1500.0)
+    assert np.all(short["truncated"] == 1) and np.allclose(short["distance_m"], 1500.0)
 
 
 def view_map_radius(latitude):
@@ -191,14 +191,15 @@ def test_footprint_sees_every_cell_of_a_valley_rising_away(tmp_path):
     # valley's cells, seen by a margin of 1.5 h / d (h the cell's depth, 10 to 14 m), are all seen.
     # Counting the cell's own ground, 3204 of its 77 838 cells came out hidden at 1200 px.
     assert hidden_in_trough(trough(tmp_path / "trough.tif", 2e-5), 1200) == 0
-    # Sides twenty times steeper (900 m up at 3 km) curve the highest terrain across the columns
-    # more than that margin near the valley floor: between two columns the interpolated bound
-    # errs by their spacing squared, so the cells called hidden fall with the width as 1 / width^2
-    # (2343, 1081 and 157 of 77 838 at 600, 1200 and 2400 px; 8638, 5785 and 3600 counting the
-    # cells' own ground). Asserted: 8 times fewer for 4 times the width.
+    # Sides five times steeper (900 m up at 3 km) curve the highest terrain across the columns more
+    # than that margin near the valley floor, and the bound interpolated between two columns errs by
+    # up to their spacing squared times that curvature: the cells called hidden (all seen, by a
+    # brute-force line of sight) fall with the width, 2376, 1081 and 157 of 77 838 at 600, 1200 and
+    # 2400 px (8638, 5785 and 3600 counting the cells' own ground). Asserted: 8 times fewer for 4
+    # times the width.
     steep = trough(tmp_path / "steep.tif", 1e-4)
     coarse, fine = hidden_in_trough(steep, 600), hidden_in_trough(steep, 2400)
-    assert 0 < fine <= coarse / 8, (coarse, fine)
+    assert fine <= coarse / 8, (coarse, fine)
 
 
 def test_cylindrical_panorama_columns_are_true_azimuths(cone):

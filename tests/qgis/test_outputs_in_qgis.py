@@ -382,9 +382,9 @@ def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
     assert (Path(tmp_path) / "ground.qml").exists()
     horizon = layers["horizon.gpkg"]
     renderer = horizon.renderer()
-    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "at_reach"
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "truncated"
     colours = {int(c.value()): c.symbol().color().name() for c in renderer.categories()}
     assert colours[0] == "#dc1e1e"
-    values = {f["at_reach"] for f in horizon.getFeatures()}
+    values = {f["truncated"] for f in horizon.getFeatures()}
     assert values == {0, 1}  # 16 crests (the hill) and 224 points at the reach, short of the ridge
     project.clear()

@@ -65,23 +65,24 @@ struct FootprintOptions {
     std::array<double, 15> breaks{};  // distance class bounds, metres
 };
 
-// The depth at which a line through the centre of a cell, along unit frame direction
-// (ux, uy), leaves the cell: the cell is the parallelogram its window axes (cx, cy)
-// (one column) and (rx, ry) (one row) span, half each way. 0 if the axes span nothing.
-double entry_depth(double ux, double uy, double cx, double cy, double rx, double ry);
+// Where the ray tau (ux, uy), tau >= 0 from the eye (u a unit frame direction), enters the cell
+// centred at frame point (px, py): the parallelogram its window axes (cx, cy) (one column) and
+// (rx, ry) (one row) span, half each way. 0 if the ray starts in it; +inf if it misses the cell, or
+// the axes span nothing (a window one node wide or deep).
+double entry_distance(double ux, double uy, double px, double py, double cx, double cy, double rx, double ry);
 
 // The footprint (see view_map.py): a cell whose centre (a DEM node, at frame
 // point p, map distance d = |p|, height z) projects into the image at column c
-// is seen when tan(e) = (z - eye - drop d^2) / d reaches M(d - h), the tangent of
-// the highest terrain nearer than where the line of sight enters the cell (h its
-// entry_depth toward the eye), linear in c between the two columns whose centres
-// bracket it; M_k(x) is the last entry of column k's rising skyline before x. A
-// cell's own ground does not hide its centre, as in r.viewshed and gdal_viewshed,
-// which test a cell against the cells between it and the eye: on ground rising
-// toward a centre, the terrain just before it reaches its tangent in the limit, so
-// without the cell's depth a centre seen on a slope in plain view would turn on the
-// interpolation between columns. A cell whose pixel in `classes` is `gap` is unseen
-// (unknown).
+// is seen when tan(e) = (z - eye - drop d^2) / d reaches M, the tangent of the
+// highest terrain in front of the cell, linear in c between the two columns k
+// whose centres bracket it: M_k(x_k), the last entry of column k's rising
+// skyline before x_k, where column k's ray enters the cell (entry_distance; d
+// if it passes by). A cell's own ground does not hide its centre, as in
+// r.viewshed and gdal_viewshed, which test a cell against the cells between it
+// and the eye: on ground rising toward a centre, the terrain just before it
+// reaches its tangent in the limit, so without the cell's depth a centre seen on
+// a slope in plain view would turn on the interpolation between columns. A cell
+// whose pixel in `classes` is `gap` is unseen (unknown).
 // Writes `out` (heights' shape): distance class 1..16 seen, footprint_unseen, footprint_outside.
 void footprint(const Grid& heights, const NodeLattice& lattice, const Camera& camera, const ProfileView& profile,
                const std::uint8_t* classes, std::uint8_t gap, const FootprintOptions& options, std::uint8_t* out);
