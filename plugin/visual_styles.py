@@ -1,5 +1,6 @@
 """QGIS styles of the visual-impact outputs: the wireline (solid visible, dashed
-hidden), the labelled tops of the features, and the legend of the change raster.
+hidden), the labelled tops of the features, and the legend of the change raster;
+and the labels painted on the printed image (Qt's text, on the image's own memory).
 
 QGIS only; no array maths.
 """
@@ -17,8 +18,9 @@ from qgis.core import (
     QgsVectorLayer,
     QgsVectorLayerSimpleLabeling,
 )
-from qgis.PyQt.QtCore import Qt
-from qgis.PyQt.QtGui import QColor
+from qgis.PyQt.QtCore import QPointF, Qt
+from qgis.PyQt.QtGui import QBrush, QColor, QFont, QFontMetricsF, QImage, QPainter, QPainterPath, QPen
+from qgis.PyQt import sip
 from qgis.PyQt.QtXml import QDomDocument
 
 from . import raster_io
@@ -61,6 +63,37 @@ def tops_labeling() -> QgsVectorLayerSimpleLabeling:
     text.setColor(QColor(Qt.black))
     settings.setFormat(text)
     return QgsVectorLayerSimpleLabeling(settings)
+
+
+def draw_labels(rgb, marks, pixel_height: int):
+    """Paint `marks` ((col, row, lines), as wireline.label_marks gives them) into `rgb`, a C-contiguous
+    (rows, cols, 3) uint8 array, in place: each mark's lines centred on col, the last one's baseline at
+    row, black in a white halo, `pixel_height` px high. Returns `rgb`."""
+    if not marks:
+        return rgb
+    if not (rgb.flags["C_CONTIGUOUS"] and rgb.flags["WRITEABLE"] and str(rgb.dtype) == "uint8" and rgb.ndim == 3):
+        raise ValueError("draw_labels paints a writable C-contiguous (rows, cols, 3) uint8 image")
+    height, width = rgb.shape[:2]
+    # On rgb's own memory (a buffer object would be copied): the painter writes into the array.
+    image = QImage(sip.voidptr(rgb.ctypes.data), width, height, 3 * width, QImage.Format_RGB888)
+    font = QFont()
+    font.setPixelSize(int(pixel_height))
+    metrics = QFontMetricsF(font)
+    painter = QPainter(image)
+    try:
+        painter.setRenderHint(QPainter.Antialiasing)
+        halo = QPen(QColor(255, 255, 255), max(2.0, pixel_height / 4.0))
+        halo.setJoinStyle(Qt.RoundJoin)
+        for col, row, lines in marks:
+            path = QPainterPath()
+            for k, line in enumerate(lines):
+                baseline = row - (len(lines) - 1 - k) * metrics.lineSpacing()
+                path.addText(QPointF(col - metrics.horizontalAdvance(line) / 2.0, baseline), font, line)
+            painter.strokePath(path, halo)
+            painter.fillPath(path, QBrush(QColor(0, 0, 0)))
+    finally:
+        painter.end()
+    return rgb
 
 
 def change_renderer(layer: QgsRasterLayer, colors: dict, labels: dict) -> QgsPalettedRasterRenderer:

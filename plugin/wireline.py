@@ -698,6 +698,32 @@ def line_width(camera: RenderCamera) -> int:
     return max(1, int(round(LINE_MM / camera.pixel_mm)))
 
 
+LABEL_MM = 36.0 / 100.0  # height of a label's text on the film: 12 px at 1200 px on 36 mm film
+LABEL_GAP_MM = 36.0 / 400.0  # between a feature's top and its label's last line
+
+
+def label_height(camera: RenderCamera) -> int:
+    """Pixels a label's text is high on the printed image: LABEL_MM of film, at least 9."""
+    return max(9, int(round(LABEL_MM / camera.pixel_mm)))
+
+
+def label_marks(camera: RenderCamera, reports) -> list:
+    """The labels of the printed image, as the tops layer labels them: for each feature with a label
+    whose top lies on the image, (col, row) a gap above its top, and its lines, the label (in brackets
+    where the top is hidden) and its distance in km."""
+    marks = []
+    gap = LABEL_GAP_MM / camera.pixel_mm
+    for report in reports:
+        if not report.label or report.top_film is None:
+            continue
+        col, row = camera.film_pixel(*report.top_film)
+        if not (0.0 <= col < camera.image_width and 0.0 <= row < camera.image_height):
+            continue
+        name = report.label if report.top_visible else f"({report.label})"
+        marks.append((float(col), float(row) - gap, [name, f"{report.distance_m / 1000.0:.1f} km"]))
+    return marks
+
+
 def draw(rgb: np.ndarray, camera: RenderCamera, pieces, width_px: int | None = None,
          visible_color=VISIBLE_COLOR, hidden_color=HIDDEN_COLOR) -> np.ndarray:
     """Draw the pieces into `rgb` (rows, cols, 3) in place: visible solid, hidden dashed; returns `rgb`."""

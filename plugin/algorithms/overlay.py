@@ -288,6 +288,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 else:
                     background = wireline.background_from_distance(camera, terrain)
                 image = wireline.draw(background, camera, result.pieces)
+                visual_styles.draw_labels(image, wireline.label_marks(camera, result.reports),
+                                          wireline.label_height(camera))
                 metadata = raster_io.read_metadata(distance_layer.source())
                 metadata["WIRELINE"] = f"{source.sourceName()}: {kind}, solid visible, dashed hidden"
                 raster_io.write_rgb_geotiff(image_path, image, geotransform=camera.film_geotransform(),

@@ -127,6 +127,17 @@ def test_mast_behind_the_ridge(qgis_app, rendered, tmp_path):
     assert tuple(rgb[5, 5]) == tuple(colors[view.GetRasterBand(1).ReadAsArray()[5, 5]])
     # It lies on the film CRS the view's layers lie on, so that QGIS draws it over them.
     assert image.GetSpatialRef() is not None and image.GetSpatialRef().IsSame(view.GetSpatialRef())
+    # Above the top, its label ("mast A" and its distance) in black on a white halo; none without a label.
+    above = rgb[max(0, int(row) - 40):int(row), max(0, int(col) - 40):int(col) + 40].reshape(-1, 3).astype(int)
+    assert (above.sum(axis=1) < 300).sum() >= 20 and (above.min(axis=1) > 245).sum() >= 20  # antialiased text
+    (tmp_path / "bare").mkdir()
+    bare = run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path / "bare", VIEW=str(rendered["view"]), LABEL_FIELD=None,
+        OUTPUT_LINES=str(tmp_path / "bare" / "lines.gpkg"), OUTPUT_POINTS=str(tmp_path / "bare" / "points.gpkg"),
+        OUTPUT_IMAGE=str(tmp_path / "bare" / "image.tif")))
+    plain = gdal.Open(bare["OUTPUT_IMAGE"]).ReadAsArray()
+    plain = np.moveaxis(plain, 0, 2)[max(0, int(row) - 40):int(row), max(0, int(col) - 40):int(col) + 40]
+    assert (plain.reshape(-1, 3).astype(int).sum(axis=1) < 300).sum() == 0
 
 
 def test_the_image_paints_gaps_grey_and_can_be_drawn_on_again(qgis_app, tmp_path):
