@@ -8,6 +8,7 @@
 QGIS only; no array maths.
 """
 import math
+import os
 
 from qgis.core import (
     QgsProcessingAlgorithm,
@@ -15,10 +16,11 @@ from qgis.core import (
     QgsProcessingParameterBoolean,
     QgsProcessingParameterEnum,
     QgsProcessingParameterNumber,
+    QgsProcessingUtils,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
 
-from .. import raster_io
+from .. import outputs, raster_io
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
 _POST_PROCESSORS = {}
@@ -105,6 +107,32 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                     listed = ", ".join(f"{number} ({option})" for number, option in enumerate(options))
                     return self.tr(f"{key}: {raw!r} is an option's name; QGIS takes it by its number: {listed}")
         return None
+
+    def _sink_file(self, parameters, key, context):
+        """The file a sink parameter writes to (its layer name, after '|', left out), or None where QGIS
+        writes no file of the user's (a temporary or memory layer, a database)."""
+        destination = self.parameterAsOutputLayer(parameters, key, context) or ""
+        path = destination.split("|", 1)[0]
+        if (not path or path == "TEMPORARY_OUTPUT" or path.startswith(("memory:", "ogr:", "postgres:", "postgis:",
+                                                                       "spatialite:", "mssql:", "oracle:"))
+                or os.path.realpath(path).startswith(os.path.realpath(QgsProcessingUtils.tempFolder()))):
+            return None
+        return path
+
+    def sink(self, parameters, key, context, fields, geometry_type, crs=None):
+        """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
+        OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made."""
+        path = self._sink_file(parameters, key, context)
+        if path:
+            try:
+                outputs.make_folders([(key, os.path.dirname(os.path.abspath(path)))])
+            except outputs.OutputError as error:
+                raise QgsProcessingException(str(error)) from None
+        arguments = (crs,) if crs is not None else ()
+        sink, destination = self.parameterAsSink(parameters, key, context, fields, geometry_type, *arguments)
+        if sink is None:
+            raise QgsProcessingException(self.invalidSinkError(parameters, key))
+        return sink, destination
 
     def _check_writes(self, parameters):
         """The same refusals at the start of processAlgorithm, for runs that skip the checks (a model's

@@ -177,14 +177,12 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             for key in SUMMARY_OUTPUTS:
                 kind = QVariant.Double if isinstance(values[key], float) else QVariant.LongLong
                 fields.append(QgsField(key.lower(), kind))
-            sink, sink_id = self.parameterAsSink(parameters, self.OUTPUT_SUMMARY, context, fields,
-                                                 QgsWkbTypes.NoGeometry)
-            if sink is not None:
-                row = QgsFeature(fields)
-                row.setAttributes([existing_layer.source(), proposed_layer.source(), tolerance_m, tolerance_relative]
-                                  + [values[key] for key in SUMMARY_OUTPUTS])
-                sink.addFeature(row, QgsFeatureSink.FastInsert)
-                results[self.OUTPUT_SUMMARY] = sink_id
+            sink, sink_id = self.sink(parameters, self.OUTPUT_SUMMARY, context, fields, QgsWkbTypes.NoGeometry)
+            row = QgsFeature(fields)
+            row.setAttributes([existing_layer.source(), proposed_layer.source(), tolerance_m, tolerance_relative]
+                              + [values[key] for key in SUMMARY_OUTPUTS])
+            sink.addFeature(row, QgsFeatureSink.FastInsert)
+            results[self.OUTPUT_SUMMARY] = sink_id
         feedback.pushInfo(self.tr(
             f"Changed {100.0 * summary.changed_share:.3f} % of the image ({summary.changed_solid_angle_deg2:.4g} "
             f"square degrees); skyline moved in {summary.skyline_columns_moved} columns, rising up to "

@@ -95,10 +95,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         fields = QgsFields(source.fields())
         for name in view_map.LOCATE_FIELDS:
             fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))
-        sink, destination = self.parameterAsSink(parameters, self.OUTPUT, context, fields, QgsWkbTypes.PointZ,
-                                                 self._dem_crs(camera))
-        if sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT))
+        sink, destination = self.sink(parameters, self.OUTPUT, context, fields, QgsWkbTypes.PointZ,
+                                      self._dem_crs(camera))
         for i, (feature, point) in enumerate(zip(kept, located)):
             if feedback.isCanceled():
                 break

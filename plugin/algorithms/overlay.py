@@ -247,10 +247,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
 
         crs = distance_layer.crs()
         results = {}
-        lines_sink, lines_id = self.parameterAsSink(parameters, self.OUTPUT_LINES, context, self._line_fields(),
-                                                    QgsWkbTypes.LineString, crs)
-        if lines_sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_LINES))
+        lines_sink, lines_id = self.sink(parameters, self.OUTPUT_LINES, context, self._line_fields(),
+                                         QgsWkbTypes.LineString, crs)
         for piece in result.pieces:
             out = QgsFeature(self._line_fields())
             out.setGeometry(QgsGeometry.fromPolylineXY([QgsPointXY(x, y) for x, y in piece.film]))
@@ -258,10 +256,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                                float(piece.distance_m)])
             lines_sink.addFeature(out, QgsFeatureSink.FastInsert)
         results[self.OUTPUT_LINES] = lines_id
-        points_sink, points_id = self.parameterAsSink(parameters, self.OUTPUT_POINTS, context, self._point_fields(),
-                                                      QgsWkbTypes.Point, crs)
-        if points_sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_POINTS))
+        points_sink, points_id = self.sink(parameters, self.OUTPUT_POINTS, context, self._point_fields(),
+                                           QgsWkbTypes.Point, crs)
         for report in result.reports:
             out = QgsFeature(self._point_fields())
             if report.top_film is not None:

@@ -24,7 +24,6 @@ from qgis.core import (
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
-    QgsProcessingUtils,
     QgsRasterLayer,
     QgsVectorLayer,
     QgsReferencedPointXY,
@@ -451,32 +450,13 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             style_on_load(context, answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer))
         return answer
 
-    def _sink_file(self, parameters, key, context):
-        """The file a sink parameter writes to (its layer name, after '|', left out), or None where QGIS
-        writes no file of the user's (a temporary or memory layer, a database)."""
-        destination = self.parameterAsOutputLayer(parameters, key, context) or ""
-        path = destination.split("|", 1)[0]
-        if (not path or path == "TEMPORARY_OUTPUT" or path.startswith(("memory:", "ogr:", "postgres:", "postgis:",
-                                                                       "spatialite:", "mssql:", "oracle:"))
-                or os.path.realpath(path).startswith(os.path.realpath(QgsProcessingUtils.tempFolder()))):
-            return None
-        return path
-
     def _horizon_layer(self, parameters, context, result):
         """The horizon table as a point layer in the DEM's CRS (columns where terrain shows)."""
-        if self.horizon_file:  # checked that it can be made, as far as can be told without making it
-            try:
-                outputs.make_folders([(self.OUTPUT_HORIZON, os.path.dirname(self.horizon_file))])
-            except outputs.OutputError as error:
-                raise QgsProcessingException(str(error)) from None
         fields = QgsFields()
         for name in view_map.HORIZON_FIELDS:
             fields.append(QgsField(name, QVariant.Int if name in view_map.HORIZON_INTEGER_FIELDS else QVariant.Double))
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
-        sink, destination = self.parameterAsSink(parameters, self.OUTPUT_HORIZON, context, fields,
-                                                 QgsWkbTypes.PointZ, dem.crs())
-        if sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_HORIZON))
+        sink, destination = self.sink(parameters, self.OUTPUT_HORIZON, context, fields, QgsWkbTypes.PointZ, dem.crs())
         table = result.horizon
         for i in range(len(table["column"])):
             if not (table["x"][i] == table["x"][i]):  # NaN: no terrain shows in this column

@@ -252,10 +252,8 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         fields = QgsFields()
         for name in batch.TABLE_FIELDS:
             fields.append(QgsField(name, TABLE_TYPES[name]))
-        sink, destination = self.parameterAsSink(parameters, self.OUTPUT_TABLE, context, fields, QgsWkbTypes.Point,
-                                                 dem_layer.crs())
-        if sink is None:
-            raise QgsProcessingException(self.invalidSinkError(parameters, self.OUTPUT_TABLE))
+        sink, destination = self.sink(parameters, self.OUTPUT_TABLE, context, fields, QgsWkbTypes.Point,
+                                      dem_layer.crs())
         for row in rows:
             feature = QgsFeature(fields)
             x, y = row.get("x"), row.get("y")

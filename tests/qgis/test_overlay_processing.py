@@ -130,7 +130,7 @@ def test_mast_behind_the_ridge(qgis_app, rendered, tmp_path):
     # Above the top, its label ("mast A" and its distance) in black on a white halo; none without a label.
     above = rgb[max(0, int(row) - 40):int(row), max(0, int(col) - 40):int(col) + 40].reshape(-1, 3).astype(int)
     assert (above.sum(axis=1) < 300).sum() >= 20 and (above.min(axis=1) > 245).sum() >= 20  # antialiased text
-    (tmp_path / "bare").mkdir()
+    # Into a folder that is not there yet: made as the layers are written, as the rasters' folders are.
     bare = run("perspective:overlay", overlay_parameters(
         rendered, layer, tmp_path / "bare", VIEW=str(rendered["view"]), LABEL_FIELD=None,
         OUTPUT_LINES=str(tmp_path / "bare" / "lines.gpkg"), OUTPUT_POINTS=str(tmp_path / "bare" / "points.gpkg"),
@@ -451,3 +451,12 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
     text = failure_text("perspective:compare", parameters)
     assert re.search(expected, text), text
     assert rendered["mound"].read_bytes() == before
+
+
+def test_a_layer_folder_that_cannot_be_made_is_refused_by_key(qgis_app, rendered, tmp_path):
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    text = failure_text("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, OUTPUT_LINES=str(blocker / "sub" / "lines.gpkg")))
+    assert "OUTPUT_LINES: cannot create the folder" in text and "choose another place" in text, text
