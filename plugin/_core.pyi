@@ -30,6 +30,7 @@ class RenderOutput(TypedDict):
     skyline: npt.NDArray[np.float64]
     skyline_distance: npt.NDArray[np.float64]
     skyline_tangent: npt.NDArray[np.float64]
+    skyline_end: npt.NDArray[np.uint8]
     profile: Optional[SkylineProfile]
     footprint: Optional[npt.NDArray[np.uint8]]
     ground_height: float

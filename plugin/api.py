@@ -24,6 +24,7 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
+SKYLINE_AT_DEM_EDGE = 3  # the core's skyline_end where the line of sight leaves the DEM before the reach
 PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0      # metres between lattice points of the frame map, at the finest
@@ -402,81 +403,17 @@ def _farthest(info: raster_io.RasterInfo, frame: frames.ObserverFrame) -> float:
     return float(distance.max()) if distance.size else math.inf
 
 
-def _edge_distances(info: raster_io.RasterInfo, frame: frames.ObserverFrame, azimuths) -> np.ndarray:
-    """Frame distance (metres) along each true azimuth (degrees) from the observer to where its line
-    of sight leaves the DEM: its crossing of the DEM's outline (pixel edges, each side through 33
-    points; the frame keeps a geodesic from the observer straight, so the line is the ray
-    t (sin a, cos a)). The outline goes once round the observer, who stands on the DEM, so the edge a
-    ray crosses is the one between the azimuths of its ends; for edge P + s E, s in [0, 1],
-    t = (P x E) / (u x E), x the 2-D cross product. inf for a grid going round the earth, or an
-    outline that is not seen once round from the observer."""
-    azimuths = np.asarray(azimuths, dtype=float)
-    if info.wraps and frames.in_degrees(frame.dem_crs):
-        return np.full(azimuths.shape, math.inf)
-    t = np.linspace(0.0, 1.0, 33)[:-1]
-    w, h = float(info.width), float(info.height)
-    pixel = np.concatenate([w * t, np.full_like(t, w), w * (1 - t), np.zeros_like(t)])
-    line = np.concatenate([np.zeros_like(t), h * t, np.full_like(t, h), h * (1 - t)])
-    with np.errstate(invalid="ignore"):
-        px, py = (np.asarray(v, dtype=float) for v in frame.to_frame(*raster_io.pixel_to_geo(info.geotransform,
-                                                                                             pixel, line)))
-    # The vertices' azimuths, unwrapped along the outline: once round means a total turn of 360 degrees,
-    # each step one way.
-    turn = np.diff(np.unwrap(np.arctan2(px, py), period=2 * np.pi, discont=np.pi), append=np.nan)
-    turn[-1] = math.remainder(math.atan2(px[0], py[0]) - math.atan2(px[-1], py[-1]), 2 * math.pi)
-    if not (np.all(np.isfinite(turn)) and (np.all(turn > 0) or np.all(turn < 0))
-            and abs(abs(turn.sum()) - 2 * math.pi) < 1e-6):
-        return np.full(azimuths.shape, math.inf)
-    if turn[0] < 0:  # clockwise in the frame's (east, north) plane: walk it the other way
-        px, py = px[::-1], py[::-1]
-    # Azimuths (clockwise from north) increase along the outline now: vertex i spans [a_i, a_i+1).
-    start = math.atan2(px[0], py[0])
-    along = (np.arctan2(px, py) - start) % (2 * np.pi)
-    along[0] = 0.0
-    ray = (np.radians(azimuths) - start) % (2 * np.pi)
-    i = np.clip(np.searchsorted(along, ray, side="right") - 1, 0, len(px) - 1)
-    j = (i + 1) % len(px)
-    ex, ey = px[j] - px[i], py[j] - py[i]
-    ux, uy = np.sin(np.radians(azimuths)), np.cos(np.radians(azimuths))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        distance = (px[i] * ey - py[i] * ex) / (ux * ey - uy * ex)
-    return np.where(np.isfinite(distance) & (distance > 0.0), distance, math.inf)
-
-
-def _march_ends(request, geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per column: where its line of sight leaves the DEM (_edge_distances), where its march ends (the
-    reach, or that edge before it), and how near the end a skyline counts as the terrain there: two
-    cells of the level read there, at most lod_pixels pixel footprints (camera.hpp's pixel angle p / f),
-    at least the DEM's own, as the terrain ends at the level's outermost nodes."""
-    camera = request.camera
-    edges = _edge_distances(request.info, request.frame, camera.column_azimuths())
-    limit = np.minimum(geometry.reach, edges)
-    level_cell = np.maximum(geometry.cell_size, geometry.options.lod_pixels * limit * camera.pixel_mm
-                            / camera.focal_length)
-    return edges, limit, 2.0 * level_cell + 1e-9 * limit
-
-
-def _dem_edge(request, geometry, skyline_distance) -> tuple[str, str]:
-    """DEM_EDGE: how many columns' lines of sight leave the DEM before MAX_DISTANCE, the nearest, and in
-    how many the skyline is the DEM's edge ('' when none leaves it); and the warning when it is in some."""
-    camera = request.camera
-    edges, limit, tolerance = _march_ends(request, geometry)
-    short = edges < request.max_distance * (1.0 - 1e-9)
-    if not short.any():
+def _dem_edge(camera, skyline_end, max_distance: float) -> tuple[str, str]:
+    """DEM_EDGE, and its warning: the columns where the terrain at which the line of sight leaves the DEM,
+    before the reach, stands as high as the skyline (the core's skyline_end), so that the true skyline
+    may lie beyond the DEM; '' when there is none."""
+    count = int(np.count_nonzero(np.asarray(skyline_end) == SKYLINE_AT_DEM_EDGE))
+    if not count:
         return "", ""
-    with np.errstate(invalid="ignore"):
-        at_edge = (edges < geometry.reach) & (np.asarray(skyline_distance, dtype=float) >= limit - tolerance)
-    nearest = int(np.argmin(edges))
-    fact = (f"the lines of sight of {int(short.sum())} of the {camera.image_width} columns leave the DEM before "
-            f"MAX_DISTANCE ({request.max_distance:g} m), the nearest {edges[nearest]:.0f} m out, at azimuth "
-            f"{camera.column_azimuths()[nearest]:.1f}; the skyline is the DEM's edge in {int(at_edge.sum())}")
-    if not at_edge.any():
-        return fact, ""
-    first = float(edges[at_edge].min())
-    return fact, (f"DEM: in {int(at_edge.sum())} of the {camera.image_width} columns the skyline is the DEM's edge "
-                  f"({first:.0f} m out at the nearest), where the terrain still rises, so the true skyline lies "
-                  f"beyond the DEM (OUTPUT_HORIZON's truncated); give a DEM that covers the view out to "
-                  f"MAX_DISTANCE ({request.max_distance:g} m)")
+    fact = (f"in {count} of the {camera.image_width} columns the terrain where the line of sight leaves the DEM, "
+            f"before the reach, stands as high as the skyline (within half a pixel)")
+    return fact, (f"DEM: {fact}, so the true skyline may lie beyond the DEM (OUTPUT_HORIZON's truncated); give a "
+                  f"DEM that reaches farther there (MAX_DISTANCE is {max_distance:g} m)")
 
 
 def _dem_unit(info: raster_io.RasterInfo) -> tuple[float, str]:
@@ -1345,7 +1282,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     unused = _unused_classes(request, geometry.reach)
     if unused:
         warnings = list(warnings) + [unused]
-    edge, edge_warning = _dem_edge(request, geometry, raw["skyline_distance"])
+    edge, edge_warning = _dem_edge(camera, raw["skyline_end"], request.max_distance)
     if edge:
         metadata["DEM_EDGE"] = edge
     if edge_warning and not any(w.startswith("DEM: the DEM ends") for w in warnings):
@@ -1415,7 +1352,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
                                           f"above), faded toward the sky's horizon colour by "
                                           f"{view_map.DRAPE_FADE:g} d / 15 for distance class d; uncovered ground "
                                           "keeps the palette",
-                               DRAPE_GROUND_PERCENT=f"{100.0 * covered:.2f}",
+                               DRAPE_GROUND_PERCENT="no ground in view" if covered is None else f"{100.0 * covered:.2f}",
                                **({"DRAPE_COLOURS": scale.describe()} if scale else {}))
         if notes:
             result.warnings = list(result.warnings) + notes
@@ -1423,9 +1360,8 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
         if "ground" not in mapping:
             result.ground = None
     if "horizon" in mapping:
-        _, limit, tolerance = _march_ends(request, geometry)
         result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
-                                                raw["distance"], limit, tolerance)
+                                                raw["distance"], raw["skyline_end"])
     if "footprint" in mapping:
         result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 
@@ -1436,13 +1372,14 @@ DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at 
 DRAPE_FEW_GROUND = 0.5  # below this share of the ground in view covered, a drape gets a warning
 
 
-def _drape_notes(scale, covered: float) -> list:
-    """The warnings a drape earns: colours stretched from their own values, and little ground covered."""
+def _drape_notes(scale, covered) -> list:
+    """The warnings a drape earns: colours stretched from their own values, and little ground covered
+    (`covered` the share, None where the view shows no ground)."""
     notes = []
     if scale is not None and scale.stretched:
         notes.append(f"DRAPE: its {scale.describe()}, one range for the three bands; for colours of your own, "
                      f"give 8-bit RGB (gdal_translate -ot Byte -scale low high 0 255)")
-    if covered < DRAPE_FEW_GROUND:
+    if covered is not None and covered < DRAPE_FEW_GROUND:
         notes.append(f"DRAPE: it covers {100.0 * covered:.2f} % of the ground in view, and the rest keeps the "
                      f"palette's colours; give a drape over the view, or check its extent and CRS")
     return notes

@@ -402,7 +402,7 @@ class ColourScale:
     low: float
     high: float
     how: str         # 'NBITS=12', 'reflectance 0 to 1', 'already 0 to 255' or STRETCH
-    STRETCH = "2 to 98 % of the values in view"
+    STRETCH = "2 to 98 % of the file's values"
 
     @property
     def stretched(self) -> bool:
@@ -413,12 +413,19 @@ class ColourScale:
         return f"{self.data_type} colours {self.low:g} to {self.high:g} taken to 0 to 255 ({self.how})"
 
 
+# The values a drape's colour scale is taken from: the whole file, read at most this many pixels on its
+# long side (from its overviews where it has them), so that every view of it takes the same scale.
+COLOUR_SAMPLE_PIXELS = 1024
+
+
 def colour_scale(values: np.ndarray, data_type: int, metadata: dict) -> ColourScale | None:
-    """The linear map that brings RGB bands of GDAL type `data_type` to 0-255, from the bands' values in
-    view (`values`, finite, any shape): none for 8-bit bands; for others, in this order, the bit depth
-    the file declares (IMAGE_STRUCTURE NBITS: 0 to 2^n - 1), floats within 0 to 1 (reflectance), values
-    within 0 to 255 as they are, and otherwise one range for the three bands, so that their balance
-    holds, from the 2nd to the 98th percentile of their values (as QGIS cuts a band by default)."""
+    """The linear map that brings RGB bands of GDAL type `data_type` to 0-255, from a sample of the
+    file's values (`values`, finite, any shape): none for 8-bit bands; for others, in this order, the
+    bit depth the file declares (IMAGE_STRUCTURE NBITS: 0 to 2^n - 1), floats whose 2nd to 98th
+    percentiles lie within 0 to 1 (reflectance; a glint above 1 is cut to 255), values within 0 to 255
+    as they are, and otherwise one range for the three bands, so that their balance holds, from the
+    2nd to the 98th percentile of their values (as QGIS cuts a band by default); a band of one value
+    takes 0 to it."""
     if data_type == gdal.GDT_Byte:
         return None
     name = gdal.GetDataTypeName(data_type)
@@ -428,24 +435,51 @@ def colour_scale(values: np.ndarray, data_type: int, metadata: dict) -> ColourSc
     if values.size == 0:
         return ColourScale(name, 0.0, 255.0, "already 0 to 255")
     least, greatest = float(values.min()), float(values.max())
-    if data_type in (gdal.GDT_Float32, gdal.GDT_Float64) and least >= 0.0 and greatest <= 1.0:
+    low, high = (float(v) for v in np.percentile(values, [2.0, 98.0]))
+    if data_type in (gdal.GDT_Float32, gdal.GDT_Float64) and low >= -0.01 and high <= 1.0:
         return ColourScale(name, 0.0, 1.0, "reflectance 0 to 1")
     if least >= 0.0 and greatest <= 255.0:
         return ColourScale(name, 0.0, 255.0, "already 0 to 255")
-    low, high = (float(v) for v in np.percentile(values, [2.0, 98.0]))
     if not high > low:
-        low, high = least, max(greatest, least + 1.0)
+        low, high = (min(0.0, least), greatest) if greatest > min(0.0, least) else (least, least + 1.0)
     return ColourScale(name, low, high, ColourScale.STRETCH)
+
+
+def _alpha_band(source) -> int | None:
+    """The number of an RGB raster's alpha band (its fourth, so marked), or None."""
+    if source.RasterCount >= 4 and source.GetRasterBand(4).GetColorInterpretation() == gdal.GCI_AlphaBand:
+        return 4
+    return None
+
+
+def _colour_sample(source, alpha: int | None) -> np.ndarray:
+    """Bands 1 to 3 of `source` read whole at most COLOUR_SAMPLE_PIXELS on the long side (nearest, from
+    its overviews where it has them), their nodata, NaN and transparent pixels left out: (3, n) float."""
+    scale = max(1.0, max(source.RasterXSize, source.RasterYSize) / COLOUR_SAMPLE_PIXELS)
+    width, height = max(1, round(source.RasterXSize / scale)), max(1, round(source.RasterYSize / scale))
+    planes, keep = [], np.ones((height, width), dtype=bool)
+    for number in (1, 2, 3) + ((alpha,) if alpha else ()):
+        band = source.GetRasterBand(number)
+        plane = band.ReadAsArray(buf_xsize=width, buf_ysize=height,
+                                 resample_alg=gdal.GRIORA_NearestNeighbour).astype(float)
+        if number == alpha:
+            keep &= plane > 0
+            continue
+        nodata = band.GetNoDataValue()
+        keep &= np.isfinite(plane) & ((plane != nodata) if nodata is not None else True)
+        planes.append(plane)
+    return np.stack(planes)[:, keep]
 
 
 def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
                      source_crs_wkt: str | None = None) -> tuple[np.ndarray, ColourScale | None]:
     """The colours of raster `path` on a target grid, by nearest neighbour, and how they were scaled.
 
-    An RGB(A) raster gives its first three bands (brought to 0-255 by :func:`colour_scale` when they
-    are not 8-bit); a one-band raster with a colour table gives the table's colours. Returns
-    (4, height, width) uint8, R, G, B and a mask plane, 255 where the raster covers the cell with a
-    value (not its nodata), and the :class:`ColourScale` used (None for 8-bit bands or a colour table).
+    An RGB(A) raster gives its first three bands (brought to 0-255 by :func:`colour_scale`, from a
+    sample of the whole file, when they are not 8-bit), its alpha band (a fourth marked so) masking;
+    a one-band raster with a colour table gives the table's colours. Returns (4, height, width)
+    uint8, R, G, B and a mask plane, 255 where the raster covers the cell with a value (not its
+    nodata, nor transparent), and the :class:`ColourScale` used (None for 8-bit bands or a table).
     """
     source = _open(path)
     table = source.GetRasterBand(1).GetColorTable()
@@ -458,32 +492,35 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
                           "orthophoto, or colour a one-band raster first (gdaldem color-relief, in QGIS GDAL > "
                           "Raster analysis > Color relief)")
     data_type = source.GetRasterBand(1).DataType
-    # One band more for the alpha that the warp writes: 255 where the source covers the target.
+    alpha = _alpha_band(source) if len(bands) == 3 else None
+    scale = None
+    if len(bands) == 3 and data_type != gdal.GDT_Byte:
+        scale = colour_scale(_colour_sample(source, alpha), data_type,
+                             source.GetRasterBand(1).GetMetadata("IMAGE_STRUCTURE") or {})
+    # One band more for the alpha that the warp writes: 255 where the source covers the target (and,
+    # with an alpha band, is not transparent).
     target = gdal.GetDriverByName("MEM").Create("", width, height, len(bands) + 1, data_type)
     target.SetGeoTransform(tuple(geotransform))
     target.SetProjection(crs_wkt)
     try:
-        one = gdal.Translate("", source, format="VRT", bandList=bands)
-        gdal.Warp(target, one, resampleAlg="near", srcSRS=source_crs_wkt or None, dstAlpha=True)
+        one = gdal.Translate("", source, format="VRT", bandList=bands + ([alpha] if alpha else []))
+        gdal.Warp(target, one, resampleAlg="near", srcSRS=source_crs_wkt or None, srcAlpha=bool(alpha),
+                  dstAlpha=True)
     except RuntimeError as error:
         raise RasterError(f"GDAL cannot resample {path}: {error}") from None
     planes = target.ReadAsArray().reshape(len(bands) + 1, height, width)
-    values, alpha = planes[:-1], planes[-1]
+    values, covered = planes[:-1], planes[-1] > 0
     out = np.zeros((4, height, width), dtype=np.uint8)
-    covered = alpha > 0
-    scale = None
     if len(bands) == 1:
-        values = values[0]
         colors = np.array([table.GetColorEntry(i)[:3] for i in range(table.GetCount())], dtype=np.uint8)
-        index = np.clip(values.astype(np.int64), 0, len(colors) - 1)
+        index = np.clip(values[0].astype(np.int64), 0, len(colors) - 1)
         out[:3] = np.moveaxis(colors[index], 2, 0)
+    elif data_type == gdal.GDT_Byte:
+        out[:3] = values  # as they are, without a copy in floats
     else:
         values = values.astype(float)
         covered &= np.isfinite(values).all(axis=0)
-        scale = colour_scale(values[:, covered], data_type,
-                             source.GetRasterBand(1).GetMetadata("IMAGE_STRUCTURE") or {})
-        if scale is not None:
-            values = (values - scale.low) * (255.0 / (scale.high - scale.low))
+        values = (values - scale.low) * (255.0 / (scale.high - scale.low))
         out[:3] = np.round(np.clip(np.nan_to_num(values), 0, 255)).astype(np.uint8)
     out[3] = np.where(covered, 255, 0)
     return out, scale

@@ -90,16 +90,16 @@ def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
     return scene.ground(distance, scene.camera.column_azimuths())
 
 
-def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, limit, tolerance) -> dict:
+def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, skyline_end) -> dict:
     """The skyline of each column on the ground: arrays named as ``HORIZON_FIELDS``.
 
     ``elevation_deg`` is the skyline's elevation angle from the eye, located between samples as the
     core locates crests (apparent: curvature and refraction included, as rendered); ``distance_m``,
     ``x``, ``y``, ``z`` its ground point; ``foreground_m`` the distance of the nearest terrain the
-    column shows. All NaN in a column where no terrain shows. ``truncated`` is 1 where the skyline
-    is the last terrain the column's march met, within `tolerance` metres (per column) of `limit`
-    (per column: the reach, or where the line of sight leaves the DEM before it): the terrain still
-    rose there, so the true skyline lies farther, beyond what the view holds; 0 elsewhere.
+    column shows. All NaN in a column where no terrain shows. ``truncated`` is 1 where the terrain at
+    which the column's march ends (the reach, where nodata begins, or where the line of sight leaves
+    the DEM: the core's `skyline_end`) stands within half a pixel of the skyline, so that the true
+    skyline may lie beyond what the view holds; 0 elsewhere.
     """
     camera = scene.camera
     columns = np.arange(camera.image_width)
@@ -107,8 +107,6 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, lim
     skyline_distance = np.asarray(skyline_distance, dtype=float)
     ground = scene.ground(skyline_distance[None, :].astype(np.float32), azimuths)[:, 0, :]
     foreground = np.fmin.reduce(distance, axis=0)  # NaN (sky, gaps) ignored; NaN where the column shows none
-    with np.errstate(invalid="ignore"):
-        truncated = skyline_distance >= np.asarray(limit, dtype=float) - np.asarray(tolerance, dtype=float)
     return {
         "column": columns,
         "azimuth_deg": azimuths,
@@ -118,7 +116,7 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, lim
         "y": ground[1],
         "z": ground[2],
         "foreground_m": foreground.astype(float),
-        "truncated": truncated.astype(np.int64),  # NaN compares false
+        "truncated": (np.asarray(skyline_end) != 0).astype(np.int64),
     }
 
 
@@ -238,7 +236,7 @@ def lit_colour(rgb, factor):
     return out
 
 
-def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_geotransform, table) -> np.ndarray:
+def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_geotransform, table) -> tuple:
     """An RGB picture of the view with the ground coloured by a raster (an orthophoto or a land-cover map).
 
     `colors` is the drape resampled onto a grid of the DEM's CRS, (4, rows, cols) uint8 (R, G, B and
@@ -248,7 +246,7 @@ def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_g
     sky's horizon colour by ``DRAPE_FADE`` d / 15 for distance class d, as the palette fades. Ground
     the drape does not cover keeps the palette's colour; the sky keeps the palette's grades; gaps are
     ``DRAPE_GAP``. Returns the (H, W, 3) uint8 picture and the share of the ground pixels (those with
-    a ground point) that the drape covers.
+    a ground point) that the drape covers, None where the view shows no ground.
     """
     table = np.asarray(table, dtype=np.uint8)
     out = table[view].astype(float)
@@ -269,4 +267,4 @@ def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_g
     out[target[:, 0], target[:, 1]] = (1.0 - fade) * lit + fade * horizon
     if mask is not None:
         out[mask == 0] = DRAPE_GAP
-    return np.round(out).astype(np.uint8), float(covered.mean()) if covered.size else 0.0
+    return np.round(out).astype(np.uint8), float(covered.mean()) if covered.size else None

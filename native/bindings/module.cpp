@@ -522,7 +522,7 @@ private:
 struct Images {
     Images(const perspective::Camera& camera, const Wants& wants)
         : width(camera.image_width), height(camera.image_height), skyline(width), skyline_distance(width),
-          skyline_tangent(width) {
+          skyline_tangent(width), skyline_end(width) {
         if (wants.view) view = line_aligned<std::uint8_t>(height, width);
         if (wants.distance) distance = line_aligned<float>(height, width);
         if (wants.classes) classes = line_aligned<std::uint8_t>(height, width);
@@ -534,6 +534,7 @@ struct Images {
         outputs.skyline = skyline.mutable_data();
         outputs.skyline_distance = skyline_distance.mutable_data();
         outputs.skyline_tangent = skyline_tangent.mutable_data();
+        outputs.skyline_end = skyline_end.mutable_data();
         if (wants.profile) outputs.profile = profile.get();
     }
     Images(const Images&) = delete;  // outputs points into the members
@@ -543,6 +544,7 @@ struct Images {
     py::array_t<std::uint8_t> view, classes, mask;
     py::array_t<float> distance;
     py::array_t<double> skyline, skyline_distance, skyline_tangent;
+    py::array_t<std::uint8_t> skyline_end;
     ProfileLease profile;
     perspective::Outputs outputs;
 };
@@ -680,6 +682,7 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                     "classes"_a = want_classes ? py::object(images.classes) : none,
                     "mask"_a = want_view ? py::object(images.mask) : none, "skyline"_a = images.skyline,
                     "skyline_distance"_a = images.skyline_distance, "skyline_tangent"_a = images.skyline_tangent,
+                    "skyline_end"_a = images.skyline_end,
                     "ground_height"_a = summary.ground_height, "samples"_a = summary.samples,
                     "levels"_a = summary.levels);
 }
@@ -1027,6 +1030,10 @@ dict
     clamped to [0, image_height]); ``skyline_distance`` and ``skyline_tangent``
     (float64 per column: map distance, metres, and tangent of the elevation
     angle from the eye, unclamped, of that terrain; NaN where none shows);
+    ``skyline_end`` (uint8 per column: 1 where that terrain is the terrain at
+    the reach, 2 where nodata begins, 3 where the line of sight leaves the
+    DEM before the reach, so that the true skyline may lie beyond; 0
+    elsewhere);
     ``ground_height``; ``samples``; ``levels``
     (levels of detail built); ``profile`` (with ``want_profile``, else None):
     a dict of ``offsets`` (int64, image_width + 1; column k's entries are

@@ -28,6 +28,8 @@ void ColumnFill::start(int column, int tile_column, double sky_reach) {
     horizon = rows_;
     skyline = rows_;  // terrain below the image's bottom edge can neither show nor stop the march
     skyline_distance = NAN;
+    end_distance_ = NAN;
+    end_kind_ = skyline_within_march;
     if (outputs_.profile) {
         profile_distance_ = &outputs_.profile->distance[column];
         profile_tangent_ = &outputs_.profile->tangent[column];
@@ -75,6 +77,10 @@ void ColumnFill::finish(int column, double gap_row) {
     set_rows(tile_.mask, 0, horizon, std::uint8_t{255});
     if (outputs_.skyline) outputs_.skyline[column] = std::clamp(skyline, 0.0, static_cast<double>(rows_));
     if (outputs_.skyline_distance) outputs_.skyline_distance[column] = skyline_distance;
+    if (outputs_.skyline_end) {
+        // A later, higher skyline moved it off the end note_end saw (NaN compares false).
+        outputs_.skyline_end[column] = skyline_distance == end_distance_ ? end_kind_ : skyline_within_march;
+    }
     if (outputs_.skyline_tangent) {
         outputs_.skyline_tangent[column] = std::isnan(skyline_distance) ? NAN : projection_.tangent(skyline);
     }

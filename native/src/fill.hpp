@@ -107,6 +107,17 @@ public:
         horizon = top;
     }
 
+    // Notes that `last`, just covered, is the last terrain before the march's end of `kind` (the
+    // reach, or the terrain's end: render.hpp's skyline_end values). Where it stands within half a
+    // row of the skyline, the skyline is, as the picture can tell, the terrain where the march ends
+    // (an edge's last half cell, held level, may dip below it), unless a later one rises above.
+    void note_end(const TerrainSample& last, std::uint8_t kind) {
+        if (last.valid && !std::isnan(skyline_distance) && last.row <= skyline + 0.5) {
+            end_distance_ = skyline_distance;
+            end_kind_ = kind;
+        }
+    }
+
     // Ends the column: flags as gaps the rows still open whose line of sight nodata could block (at or
     // below `gap_row`), fills the sky above the horizon, and writes the column's skyline outputs.
     void finish(int column, double gap_row);
@@ -116,6 +127,8 @@ public:
     double skyline_distance = NAN;  // map distance of the terrain at the skyline; NaN while none shows
 
 private:
+    double end_distance_ = NAN;  // the skyline's distance where note_end saw it end the march
+    std::uint8_t end_kind_ = 0;  // and how the march ended there
     // Writes rows [top, end) of a fill into the planes that the template flags name and returns the
     // distance class of its top row. Distance only falls down the rows (t falls), so the class is
     // constant over stretches of rows: the top row's is found from the last fill's (the march moves

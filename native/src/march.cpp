@@ -97,7 +97,10 @@ void ColumnRenderer::march() {
             }
             last = n++;
             previous_off_schedule = false;
-            if (next.exit_row >= exit_at) return;
+            if (next.exit_row >= exit_at) {
+                note_bounded_end(*sample);
+                return;
+            }
         }
         const bool more = cursor_.sample(n).distance < reach;
         if (more) {
@@ -122,7 +125,10 @@ void ColumnRenderer::march() {
             // Hidden, and too far below the skyline to be a crest worth locating: cover would do nothing.
             last = n;
             previous_off_schedule = false;
-            if (!more || nothing_beyond(next)) break;
+            if (!more || nothing_beyond(next)) {
+                if (more) note_bounded_end(current);
+                break;
+            }
             ++n;
             continue;
         }
@@ -152,17 +158,39 @@ void ColumnRenderer::march() {
             // fall short by up to a step.
             TerrainSample edge = crest_.terrain_end(current, next.distance);
             fill_.cover(current, edge);
+            fill_.note_end(edge, sampler_.within_level(next) ? skyline_at_nodata : skyline_at_dem_edge);
             off_schedule = edge;
             previous_off_schedule = true;
             stepped = true;
+        } else if (more && !next.valid) {
+            // The terrain ends within the step to next, not located (refine_peaks off), or past a crest
+            // located in that last step, which then ends the terrain marched.
+            fill_.note_end(stepped ? off_schedule : current,
+                           sampler_.within_level(next) ? skyline_at_nodata : skyline_at_dem_edge);
         }
+        if (!more) fill_.note_end(current, skyline_at_reach);
         if (!stepped) {
             last = n;
             previous_off_schedule = false;
         }
-        if (!more || nothing_beyond(next)) break;
+        if (!more || nothing_beyond(next)) {
+            if (more && next.valid) note_bounded_end(stepped ? off_schedule : current);
+            break;
+        }
         ++n;
     }
+}
+
+// The march stops short of the reach where no terrain ahead can rise above the skyline. Where the
+// line of sight leaves the terrain before the reach all the same (the DEM's edge, or nodata that
+// could not rise above it), the skyline may be that terrain's end: found from `last`, terrain, and
+// noted (ColumnFill::note_end), at the cost of a search only in such columns.
+void ColumnRenderer::note_bounded_end(const TerrainSample& last) {
+    if (!last.valid) return;
+    const TerrainSample at_reach = sampler_.evaluate(options_.reach);
+    if (at_reach.valid) return;
+    const TerrainSample end = crest_.terrain_end(last, options_.reach);
+    fill_.note_end(end, sampler_.within_level(at_reach) ? skyline_at_nodata : skyline_at_dem_edge);
 }
 
 }  // namespace perspective::internal

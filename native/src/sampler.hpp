@@ -137,6 +137,14 @@ public:
         return s;
     }
 
+    // Whether sample `s` (its level coordinates set) lies within its level's grid, where a sample
+    // without terrain is nodata (the sampler's own test); beyond it, the line of sight has left the DEM.
+    bool within_level(const TerrainSample& s) const {
+        const Grid& grid = dem_.level(s.level);
+        return s.level_col >= -0.5 && s.level_row >= -0.5 && s.level_col <= grid.cols - 0.5 &&
+               s.level_row <= grid.rows - 0.5;
+    }
+
     // Starts a column: no nodata crossed yet.
     void start_column() { gap_row = std::numeric_limits<double>::infinity(); }
 

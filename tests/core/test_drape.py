@@ -140,14 +140,14 @@ def test_16_bit_colours_are_scaled_by_their_bit_depth_or_stretched_with_a_warnin
     reflectance = _checker_copy(drape, tmp_path / "reflectance.tif", 1 / 255, gdal.GDT_Float32)
     result = pr.render(dem, observer, drape=reflectance, **kwargs)
     assert np.max(np.abs(result.draped.astype(int) - plain.draped.astype(int))) <= 1
-    # The same 12-bit values that do not say so: stretched over their own 2 to 98 % (here 0 to 3212,
-    # the squares' 0 and 200 in 12 bits), with a warning saying how and what to give instead.
+    # The same 12-bit values that do not say so: stretched over the file's own 2 to 98 % (here 0 to
+    # 3212, the squares' 0 and 200 in 12 bits), with a warning saying how and what to give instead.
     bare = _checker_copy(drape, tmp_path / "bare.tif", 4095 / 255, gdal.GDT_UInt16)
     result = pr.render(dem, observer, drape=bare, **kwargs)
     warning = [w for w in result.warnings if w.startswith("DRAPE:")]
-    assert len(warning) == 1 and "2 to 98 % of the values in view" in warning[0] and "-ot Byte" in warning[0]
+    assert len(warning) == 1 and "2 to 98 % of the file's values" in warning[0] and "-ot Byte" in warning[0]
     assert result.metadata["DRAPE_COLOURS"] == "UInt16 colours 0 to 3212 taken to 0 to 255 (2 to 98 % of the " \
-                                               "values in view)"
+                                               "file's values)"
     assert "DRAPE:" in result.metadata["WARNINGS"]
     # The squares keep their colours, their 200 stretched to 255: red squares red, blue ones blue
     # (values over 255 were cut to 255, and both squares came out magenta).
@@ -187,3 +187,50 @@ def test_a_drape_given_without_the_draped_view_is_warned_of(scene):
                        outputs=("view",))
     assert result.draped is None
     assert any(w.startswith("DRAPE: a drape is given but the draped view is not asked for") for w in result.warnings)
+
+
+def _bands(path, planes, data_type, like, alpha=None):
+    """A drape of `planes` (3 arrays) on the checkerboard's grid, with an alpha band when given."""
+    from osgeo import gdal
+
+    source = gdal.Open(like)
+    out = gdal.GetDriverByName("GTiff").Create(str(path), source.RasterXSize, source.RasterYSize,
+                                               3 + (alpha is not None), data_type)
+    out.SetGeoTransform(source.GetGeoTransform())
+    out.SetProjection(source.GetProjection())
+    for i, plane in enumerate(planes):
+        out.GetRasterBand(i + 1).WriteArray(plane)
+    if alpha is not None:
+        out.GetRasterBand(4).SetColorInterpretation(gdal.GCI_AlphaBand)
+        out.GetRasterBand(4).WriteArray(alpha)
+    out = None
+    return str(path)
+
+
+def test_colour_scales_of_glints_one_value_and_transparency(scene, tmp_path):
+    from osgeo import gdal
+
+    dem, drape, _ = scene
+    observer = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
+    kwargs = dict(azimuth=0.0, observer_height=30.0, image_width=200, outputs=("draped",))
+    plain = pr.render(dem, observer, drape=drape, **kwargs)
+    rgb = gdal.Open(drape).ReadAsArray().astype(float)
+    # Reflectance with a glint above 1 in one pixel: still reflectance, the glint cut to white.
+    reflectance = rgb / 255.0
+    reflectance[0, 0, 0] = 1.03
+    result = pr.render(dem, observer, drape=_bands(tmp_path / "glint.tif", reflectance, gdal.GDT_Float32, drape),
+                       **kwargs)
+    assert result.metadata["DRAPE_COLOURS"].endswith("(reflectance 0 to 1)")
+    assert np.max(np.abs(result.draped.astype(int) - plain.draped.astype(int))) <= 1
+    # One value in every band (UInt16 1000): taken as 0 to 1000, so white, not black, and warned of.
+    flat = _bands(tmp_path / "flat.tif", np.full(rgb.shape, 1000.0), gdal.GDT_UInt16, drape)
+    result = pr.render(dem, observer, drape=flat, **kwargs)
+    assert result.metadata["DRAPE_COLOURS"].startswith("UInt16 colours 0 to 1000 taken")
+    ground = plain.draped[..., 0] != plain.draped[..., 2]
+    assert result.draped[ground].min() > 100
+    # An alpha band: where it is 0 the drape does not cover the ground, which keeps the palette.
+    alpha = np.full(rgb.shape[1:], 255, dtype=np.uint8)
+    alpha[:, : rgb.shape[2] // 2] = 0
+    half = pr.render(dem, observer, drape=_bands(tmp_path / "rgba.tif", rgb, gdal.GDT_Byte, drape, alpha=alpha),
+                     **kwargs)
+    assert 5.0 < float(half.metadata["DRAPE_GROUND_PERCENT"]) < 95.0

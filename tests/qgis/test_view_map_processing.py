@@ -132,7 +132,7 @@ def test_drape_warnings_reach_the_processing_log(qgis_app, tmp_path):
     results = processing.run("perspective:render", {**base, "OUTPUT_DRAPED": str(tmp_path / "draped.tif")},
                              feedback=feedback)
     stretched = [w for w in feedback.warnings if w.startswith("DRAPE: its UInt16 colours")]
-    assert len(stretched) == 1 and "2 to 98 % of the values in view" in stretched[0], feedback.warnings
+    assert len(stretched) == 1 and "2 to 98 % of the file's values" in stretched[0], feedback.warnings
     metadata = gdal.Open(results["OUTPUT_DRAPED"]).GetMetadata()
     assert metadata["DRAPE_COLOURS"].startswith("UInt16 colours 1600 to 3200 taken to 0 to 255")
     feedback = recording_feedback()

@@ -57,6 +57,12 @@ struct Options {
 // tangent of its elevation from the eye. The highest nearer terrain a point at
 // distance d of the column has in front of it is the last entry before d, so a
 // point is seen exactly when its own elevation reaches that (view_map.py's footprint).
+// Outputs::skyline_end's values.
+constexpr std::uint8_t skyline_within_march = 0;
+constexpr std::uint8_t skyline_at_reach = 1;
+constexpr std::uint8_t skyline_at_nodata = 2;
+constexpr std::uint8_t skyline_at_dem_edge = 3;
+
 struct SkylineProfile {
     std::vector<std::vector<double>> distance;  // per column, increasing
     std::vector<std::vector<double>> tangent;   // per column, increasing
@@ -72,6 +78,11 @@ struct Outputs {
     double* skyline = nullptr;         // image_width values: continuous row of the highest terrain, clamped to [0, H]
     double* skyline_distance = nullptr;  // image_width values: map distance of that terrain, metres; NaN where none shows
     double* skyline_tangent = nullptr;   // image_width values: tangent of its elevation seen from the eye, unclamped; NaN likewise
+    // image_width values: where the skyline is the last terrain of its column's march, so that the true
+    // skyline may lie beyond: skyline_at_reach (the terrain at the reach), skyline_at_nodata (where
+    // nodata begins), skyline_at_dem_edge (where the line of sight leaves the DEM before the reach);
+    // skyline_within_march elsewhere.
+    std::uint8_t* skyline_end = nullptr;
     SkylineProfile* profile = nullptr;   // with image_width columns, filled as each column marches out
 };
 
