@@ -127,6 +127,29 @@ def _field_index(layer, key: str, field) -> int | None:
     return index
 
 
+# The render_many parameter each viewpoint field of read_viewpoints comes from.
+FIELD_KEYS = {"observer_height": "HEIGHT_FIELD", "azimuth": "AZIMUTH_FIELD", "focal_length": "FOCAL_LENGTH_FIELD"}
+
+
+def _number_of(text: str, key: str) -> tuple:
+    """(the number `text` writes, None), or (None, the message naming `key`) where it writes none."""
+    stripped = text.strip()
+    try:
+        value = float(stripped)
+        if math.isfinite(value):
+            return value, None
+    except ValueError:
+        pass
+    hint = ""
+    try:
+        float(stripped.replace(",", "."))
+        hint = " (with a decimal point, not a comma)"
+    except ValueError:
+        pass
+    return None, (f"{key}: {text!r} is not a number; give the field numbers{hint}, or leave it empty for the "
+                  f"shared value")
+
+
 def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=None, focal_length_field=None,
                     name_field=None) -> list[dict]:
     """The viewpoints of a point layer, as dicts in the DEM's CRS (`dem_crs_wkt`): x, y, fid,
@@ -161,7 +184,16 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
             point["x"], point["y"] = x, y
         for key, index in fields.items():
             if index is not None and feature.IsFieldSetAndNotNull(index):
-                point[key] = feature.GetField(index) if key == "name" else feature.GetFieldAsDouble(index)
+                if key == "name":
+                    point[key] = feature.GetField(index)
+                elif feature.GetFieldDefnRef(index).GetType() in (ogr.OFTReal, ogr.OFTInteger, ogr.OFTInteger64):
+                    point[key] = feature.GetFieldAsDouble(index)
+                else:  # text: a number written out, or refused (OGR would read '1,5' as 1 and 'tall' as 0)
+                    value, error = _number_of(feature.GetFieldAsString(index), FIELD_KEYS[key])
+                    if error:
+                        point.setdefault("error", error)
+                    else:
+                        point[key] = value
         points.append(point)
     del layer, dataset
     return points
@@ -275,8 +307,9 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if cancelled():
             return dict(row, status="cancelled", error="not rendered: the batch was cancelled", seconds=0.0)
     try:
-        if viewpoint.get("error"):
-            raise api.ParameterError("viewpoints", viewpoint["error"].split(": ", 1)[-1])
+        if viewpoint.get("error"):  # 'KEY: what', as read_viewpoints found it
+            key, _, detail = viewpoint["error"].partition(": ")
+            raise api.ParameterError(key, detail)
         kwargs = dict(options)
         for key in ("observer_height", "focal_length"):
             if key in viewpoint:
@@ -612,6 +645,11 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)
     for index, point in enumerate(points):
         point["index"] = index
+    if options.get("target") is None and options.get("azimuth") is None and points and not any(
+            point.get("azimuth") is not None or point.get("target") is not None for point in points):
+        field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}, empty in every feature)"
+        raise api.ParameterError("target", f"is missing, and no viewpoint has an azimuth of its own ({field}); "
+                                           "give a TARGET point, or an AZIMUTH_FIELD")
     outputs = tuple(outputs)
     unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
     if unknown:

@@ -15,7 +15,12 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterEnum,
+    QgsProcessingParameterFeatureSink,
+    QgsProcessingParameterFeatureSource,
+    QgsProcessingParameterMultipleLayers,
     QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterLayer,
+    QgsProcessingParameterVectorLayer,
     QgsProcessingUtils,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
@@ -70,7 +75,8 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """A compression that there is not refused with the parameters, before any work (_write_error),
         and a switch given as text that is not true or false (_boolean_error); then QGIS's own checks."""
-        message = self._write_error() or self._boolean_error(parameters) or self._enum_error(parameters)
+        message = (self._write_error() or self._boolean_error(parameters) or self._enum_error(parameters)
+                   or self._sink_over_input_error(parameters, context))
         if message:
             return False, message
         return super().checkParameterValues(parameters, context)
@@ -119,9 +125,58 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             return None
         return path
 
+    def _input_files(self, parameters, context) -> dict:
+        """{real path: key} of every file the run's layer inputs are read from (a raster's VRT sources
+        and sidecars among them: raster_io.source_files)."""
+        files = {}
+        for definition in self.parameterDefinitions():
+            key = definition.name()
+            if not self._given(parameters, key):
+                continue
+            try:
+                if isinstance(definition, (QgsProcessingParameterFeatureSource, QgsProcessingParameterVectorLayer)):
+                    layers = [self.parameterAsVectorLayer(parameters, key, context)]
+                elif isinstance(definition, QgsProcessingParameterRasterLayer):
+                    layers = [self.parameterAsRasterLayer(parameters, key, context)]
+                elif isinstance(definition, QgsProcessingParameterMultipleLayers):
+                    layers = self.parameterAsLayerList(parameters, key, context)
+                else:
+                    continue
+            except QgsProcessingException:  # QGIS's own check names a layer it cannot load
+                continue
+            for layer in layers:
+                path = layer.source().split("|", 1)[0] if layer is not None else ""
+                if path and os.path.exists(path):
+                    for source in raster_io.source_files([path]) if isinstance(
+                            definition, QgsProcessingParameterRasterLayer) else [os.path.realpath(path)]:
+                        files.setdefault(source, key)
+        return files
+
+    def _sink_over_input_error(self, parameters, context):
+        """The message of the first vector output that would write over a file an input is read from (QGIS
+        replaces the whole file it writes a layer to), naming both; None when there is none."""
+        inputs = None
+        for definition in self.parameterDefinitions():
+            if not isinstance(definition, QgsProcessingParameterFeatureSink) or not self._given(parameters,
+                                                                                                 definition.name()):
+                continue
+            path = self._sink_file(parameters, definition.name(), context)
+            if not path:
+                continue
+            inputs = self._input_files(parameters, context) if inputs is None else inputs
+            source = inputs.get(os.path.realpath(path))
+            if source:
+                return self.tr(f"{definition.name()}: {path} is the file of {source}, an input of this run, which "
+                               f"writing the layer would replace; choose another file")
+        return None
+
     def sink(self, parameters, key, context, fields, geometry_type, crs=None):
         """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
-        OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made."""
+        OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made, or
+        when it would replace a file an input is read from (_sink_over_input_error)."""
+        message = self._sink_over_input_error(parameters, context)
+        if message:
+            raise QgsProcessingException(message)
         path = self._sink_file(parameters, key, context)
         if path:
             try:

@@ -220,6 +220,11 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in failed:
             feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))
         done = sum(row["status"] == "ok" for row in run.rows)
+        if failed and not done and not run.cancelled:  # nothing rendered is a failure, not a result
+            reasons = sorted({row["error"] for row in failed})
+            raise QgsProcessingException(self.tr(
+                f"every view failed ({len(failed)} of {len(run.rows)}): " + "; ".join(reasons[:3])
+                + (f"; and {len(reasons) - 3} more" if len(reasons) > 3 else "")))
         if run.cancelled:
             feedback.reportError(self.tr(f"Cancelled: {done} of {len(run.rows)} views finished and kept; "
                                          "the others were not written."))

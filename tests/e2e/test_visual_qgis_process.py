@@ -82,3 +82,16 @@ def test_a_raster_without_camera_fails_naming_the_parameter(rendered, tmp_path):
         f"OUTPUT_CHANGE={tmp_path / 'change.tif'}"], timeout=TIMEOUT)
     assert result.returncode != 0 and "PROPOSED: " in result.stdout + result.stderr
     assert not (tmp_path / "change.tif").exists()
+
+
+def test_overlay_refuses_to_write_its_lines_over_the_features(rendered, tmp_path):
+    turbines = write_turbines(tmp_path / "turbines.gpkg", [("T1", scene.OBSERVER[0] - 500, scene.OBSERVER[1] + 4000)])
+    before = turbines.read_bytes()
+    process = run_qgis_process(["run", "perspective:overlay", "--", f"DISTANCE={rendered['distance']}",
+                                f"FEATURES={turbines}", "KIND=1", "HUB_HEIGHT_FIELD=hub", "ROTOR_DIAMETER_FIELD=rotor",
+                                f"OUTPUT_LINES={turbines}", f"OUTPUT_POINTS={tmp_path / 'points.gpkg'}"],
+                               timeout=TIMEOUT)
+    text = process.stdout + process.stderr
+    assert process.returncode != 0, text[-2000:]
+    assert f"OUTPUT_LINES: {turbines} is the file of FEATURES, an input of this run" in text, text[-2000:]
+    assert "Traceback" not in text and turbines.read_bytes() == before

@@ -460,3 +460,20 @@ def test_a_layer_folder_that_cannot_be_made_is_refused_by_key(qgis_app, rendered
     text = failure_text("perspective:overlay", overlay_parameters(
         rendered, layer, tmp_path, OUTPUT_LINES=str(blocker / "sub" / "lines.gpkg")))
     assert "OUTPUT_LINES: cannot create the folder" in text and "choose another place" in text, text
+
+
+def test_a_layer_output_over_the_features_is_refused_and_they_are_kept(qgis_app, rendered, tmp_path):
+    # QGIS replaces the whole file it writes a layer to: OUTPUT_LINES at the features' GeoPackage would
+    # have turned the site outline into the wireline's pieces.
+    from qgis.core import QgsCoordinateTransformContext, QgsVectorFileWriter
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    options = QgsVectorFileWriter.SaveVectorOptions()
+    options.driverName = "GPKG"
+    site = str(tmp_path / "site.gpkg")
+    QgsVectorFileWriter.writeAsVectorFormatV3(layer, site, QgsCoordinateTransformContext(), options)
+    before = open(site, "rb").read()
+    for key in ("OUTPUT_LINES", "OUTPUT_POINTS"):
+        text = failure_text("perspective:overlay", overlay_parameters(rendered, site, tmp_path, **{key: site}))
+        assert f"{key}: {site} is the file of FEATURES, an input of this run" in text, text
+    assert open(site, "rb").read() == before

@@ -212,3 +212,76 @@ def test_visible_area_unticked_reads_each_view_as_the_render_does(qgis_app, tmp_
                       image_width=600)
     assert alone.read_levels
     assert unseen_view.GetRasterBand(1).ReadAsArray().tobytes() == alone.view.tobytes()
+
+
+def _text_eye_layer(path):
+    """Four viewpoints whose eye heights are text: '1.5', 'tall', '1,5' and ' 2 '."""
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(path))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
+    layer.CreateField(ogr.FieldDefn("label", ogr.OFTString))
+    layer.CreateField(ogr.FieldDefn("eye", ogr.OFTString))
+    for i, (name, eye) in enumerate([("a", "1.5"), ("b", "tall"), ("c", "1,5"), ("d", " 2 ")]):
+        feature = ogr.Feature(layer.GetLayerDefn())
+        feature.SetField("label", name)
+        feature.SetField("eye", eye)
+        geometry = ogr.Geometry(ogr.wkbPoint)
+        geometry.AddPoint_2D(terrain.OBSERVER[0] + 100.0 * i, terrain.OBSERVER[1])
+        feature.SetGeometry(geometry)
+        layer.CreateFeature(feature)
+    dataset = None
+    return str(path)
+
+
+def test_text_eye_heights_are_read_as_numbers_or_refused_by_view(qgis_app, tmp_path):
+    # OGR reads text as a number up to where it stops ('tall' as 0, '1,5' as 1): each view takes the
+    # number its text writes, or fails naming the field and the text, as the other tools refuse them.
+    import csv
+    import processing
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = _text_eye_layer(tmp_path / "text.gpkg")
+    processing.run("perspective:render_many", {
+        "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "HEIGHT_FIELD": "eye", "IMAGE_WIDTH": 100,
+        "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views"),
+        "OUTPUT_TABLE": str(tmp_path / "table.csv")})
+    rows = {row["name"]: row for row in csv.DictReader(open(tmp_path / "table.csv"))}
+    assert rows["a"]["status"] == rows["d"]["status"] == "ok"
+    assert gdal.Open(rows["d"]["view"]).GetMetadata()["OBSERVER_HEIGHT"] == "2"
+    assert rows["b"]["error"] == ("HEIGHT_FIELD: 'tall' is not a number; give the field numbers, or leave it "
+                                  "empty for the shared value")
+    assert "'1,5' is not a number" in rows["c"]["error"] and "decimal point, not a comma" in rows["c"]["error"]
+
+
+def test_a_batch_that_can_render_nothing_fails(qgis_app, tmp_path):
+    import processing
+    import pytest
+    from qgis.core import QgsProcessingException
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = _text_eye_layer(tmp_path / "text.gpkg")
+    base = {"DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", "IMAGE_WIDTH": 100,
+            "OUTPUT_FOLDER": str(tmp_path / "views")}
+    # No TARGET and no azimuth of their own: refused once, up front.
+    with pytest.raises(QgsProcessingException, match="TARGET: is missing, and no viewpoint has an azimuth"):
+        processing.run("perspective:render_many", base)
+    # Every viewpoint off the DEM: a failure naming why, not "Rendered 0 of 4 views".
+    off = point_layer(tmp_path / "off.gpkg", [(f"p{i}", (W - 5000.0 - 100 * i, S), None, 0.0, None) for i in range(3)])
+    with pytest.raises(QgsProcessingException, match=r"every view failed \(3 of 3\): OBSERVER: "):
+        processing.run("perspective:render_many", dict(base, VIEWPOINTS=off, AZIMUTH_FIELD="bearing"))
+
+
+def test_the_table_may_not_replace_the_viewpoints(qgis_app, tmp_path):
+    import processing
+    import pytest
+    from qgis.core import QgsProcessingException
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS)
+    before = (tmp_path / "points.gpkg").read_bytes()
+    with pytest.raises(QgsProcessingException, match="OUTPUT_TABLE: .*points.gpkg is the file of VIEWPOINTS, an "
+                                                     "input of this run"):
+        processing.run("perspective:render_many", dict(parameters(dem, layer, tmp_path / "views"),
+                                                        OUTPUT_TABLE=layer))
+    assert (tmp_path / "points.gpkg").read_bytes() == before
