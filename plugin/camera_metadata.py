@@ -380,14 +380,16 @@ class RenderCamera:
             found.append(("HORIZONTAL_FOV_DEG", self.horizontal_fov, other.horizontal_fov))
         return found
 
+    def described_differences(self, other: "RenderCamera") -> str:
+        """The settings in which `other` differs, as 'NAME theirs instead of ours; ...' ('' for none)."""
+        return "; ".join(f"{name} {_shown(b)} instead of {_shown(a)}" for name, a, b in self.differences(other))
+
     def require_same(self, other: "RenderCamera", key: str, reference_key: str) -> None:
         """Raise a :class:`ParameterError` on `key` naming each setting in which `other` differs."""
-        found = self.differences(other)
-        if not found:
-            return
-        described = "; ".join(f"{name} {_shown(b)} instead of {_shown(a)}" for name, a, b in found)
-        raise ParameterError(key, f"was rendered with another camera than {reference_key}: {described}; render "
-                                  "both with the same observer, observer height, direction, camera and reach")
+        described = self.described_differences(other)
+        if described:
+            raise ParameterError(key, f"was rendered with another camera than {reference_key}: {described}; render "
+                                      "both with the same observer, observer height, direction, camera and reach")
 
 
 def _shown(value) -> str:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import limits
+from . import frames, limits, raster_io
 from .camera_metadata import RenderCamera
 
 UNCHANGED, NEARER, FARTHER, SKY_HIDDEN, SKY_OPENED = 0, 1, 2, 3, 4
@@ -193,6 +193,30 @@ def read_warning(existing: dict, proposed: dict, existing_key: str, proposed_key
 # from the parameter table, and the relief switch; the others are the Python API's (sampling={...}).
 SAMPLING_PARAMETERS = {**{p.sampling_option: p.key for p in limits.PARAMETERS.values() if p.sampling_option},
                        "lod_relief": "SAMPLING_LOD_RELIEF"}  # a switch (perspective:render's), not a number
+
+
+def grid_difference(existing_dem: str, proposed_dem: str) -> str:
+    """How the proposed DEM's grid differs from the existing one's (cell size, alignment, CRS), as the
+    files say, or '' when they are alike or either cannot be read: a proposal on another grid differs
+    everywhere by its resampling, the observer's ground among it."""
+    try:
+        a, b = raster_io.describe(existing_dem), raster_io.describe(proposed_dem)
+    except raster_io.RasterError:
+        return ""
+    ga, gb = a.geotransform, b.geotransform
+    told = []
+    if not (math.isclose(ga[1], gb[1], rel_tol=1e-9) and math.isclose(ga[5], gb[5], rel_tol=1e-9)
+            and ga[2] == gb[2] and ga[4] == gb[4]):
+        told.append(f"cells {abs(gb[1]):g} x {abs(gb[5]):g} instead of {abs(ga[1]):g} x {abs(ga[5]):g}")
+    else:
+        shift_x = ((gb[0] - ga[0]) / ga[1]) % 1.0
+        shift_y = ((gb[3] - ga[3]) / ga[5]) % 1.0
+        if min(shift_x, 1 - shift_x) > 1e-6 or min(shift_y, 1 - shift_y) > 1e-6:
+            told.append(f"cell edges shifted by {min(shift_x, 1 - shift_x) * abs(ga[1]):g} and "
+                        f"{min(shift_y, 1 - shift_y) * abs(ga[5]):g} in x and y")
+    if a.crs_wkt and b.crs_wkt and not frames.crs_of(a.crs_wkt).equals(frames.crs_of(b.crs_wkt)):
+        told.append("another CRS")
+    return "; ".join(told)
 
 
 def sampling_warning(differing: list, existing_key: str, proposed_key: str) -> str:

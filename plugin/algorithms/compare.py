@@ -110,6 +110,17 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
         existing = self._camera(existing_layer, self.EXISTING)
         proposed = self._camera(proposed_layer, self.PROPOSED)
+        differences = existing.described_differences(proposed)
+        grid = terrain_change.grid_difference(existing.dem, proposed.dem)
+        mend = "put the proposed DEM on the existing DEM's grid (gdalwarp with the existing DEM's -tr and -te)"
+        if grid and differences:  # the camera differs because the DEMs' grids do (the observer's ground above all)
+            raise QgsProcessingException(self.tr(
+                f"{self.PROPOSED}: was rendered on a DEM whose grid is not the existing one's ({grid}), so that its "
+                f"terrain differs everywhere by the resampling ({differences}); {mend} and render it again"))
+        if grid:
+            feedback.pushWarning(self.tr(
+                f"{self.PROPOSED}: was rendered on a DEM whose grid is not the existing one's ({grid}): the change "
+                f"holds the resampling's too, wherever the terrain is not flat; {mend} and render it again"))
         try:
             existing.require_same(proposed, self.PROPOSED, self.EXISTING)
         except api.ParameterError as error:

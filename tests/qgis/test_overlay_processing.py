@@ -477,3 +477,36 @@ def test_a_layer_output_over_the_features_is_refused_and_they_are_kept(qgis_app,
         text = failure_text("perspective:overlay", overlay_parameters(rendered, site, tmp_path, **{key: site}))
         assert f"{key}: {site} is the file of FEATURES, an input of this run" in text, text
     assert open(site, "rb").read() == before
+
+
+def test_compare_names_a_proposed_dem_on_another_grid(qgis_app, rendered, tmp_path):
+    # A bowl round the observer resampled to 25 m: its ground under the observer differs (bilinear on
+    # another grid), and the refusal says why and how to mend it, not only which camera setting differs.
+    # The ridge shifted by half a cell, on the flat ground under the observer: the cameras agree, and a
+    # warning says that the change holds the resampling's.
+    from osgeo import gdal
+
+    x, y = scene.centres()
+    bowl = scene.write(tmp_path / "bowl.tif", scene.ridge_heights() + 1e-3 * ((x - scene.OBSERVER[0] - 7.0) ** 2
+                                                                               + (y - scene.OBSERVER[1]) ** 2))
+    existing, _ = scene.render(bowl, tmp_path, "bowl", image_width=600)
+    coarser = str(tmp_path / "coarser.tif")
+    gdal.Warp(coarser, str(bowl), resampleAlg="bilinear", xRes=25.0, yRes=25.0)
+    distance, _ = scene.render(coarser, tmp_path, "coarser", image_width=600)
+    text = failure_text("perspective:compare", {"EXISTING": str(existing), "PROPOSED": str(distance),
+                                                 "OUTPUT_CHANGE": str(tmp_path / "coarser_change.tif")})
+    assert "PROPOSED: was rendered on a DEM whose grid is not the existing one's (cells 25 x 25 instead of 20 x 20)" \
+        in text, text
+    assert "OBSERVER_GROUND_HEIGHT" in text and "gdalwarp with the existing DEM's -tr and -te" in text
+    shifted = str(tmp_path / "shifted.tif")
+    gdal.Translate(shifted, str(rendered["dem"]))
+    out = gdal.Open(shifted, gdal.GA_Update)
+    g = out.GetGeoTransform()
+    out.SetGeoTransform((g[0] + 0.5 * g[1], g[1], g[2], g[3], g[4], g[5]))
+    out = None
+    distance, _ = scene.render(shifted, tmp_path, "shifted", image_width=600)
+    feedback = recording_feedback()
+    run("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(distance),
+                                "OUTPUT_CHANGE": str(tmp_path / "shifted_change.tif")}, feedback)
+    assert any(w.startswith("PROPOSED: was rendered on a DEM whose grid is not the existing one's (cell edges "
+                            "shifted by 10 and 0 in x and y)") for w in feedback.warnings), feedback.warnings
