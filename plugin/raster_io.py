@@ -171,9 +171,10 @@ def geo_to_pixel(geotransform, x, y):
     """
     g0, g1, g2, g3, g4, g5 = geotransform
     det = g1 * g5 - g2 * g4
-    dx = np.asarray(x, dtype=float) - g0
-    dy = np.asarray(y, dtype=float) - g3
-    return (g5 * dx - g2 * dy) / det, (-g4 * dx + g1 * dy) / det
+    with np.errstate(invalid="ignore"):  # points that no transform could place (inf) come back NaN
+        dx = np.asarray(x, dtype=float) - g0
+        dy = np.asarray(y, dtype=float) - g3
+        return (g5 * dx - g2 * dy) / det, (-g4 * dx + g1 * dy) / det
 
 
 def pixel_to_geo(geotransform, pixel, line):

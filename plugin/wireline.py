@@ -202,12 +202,13 @@ def _densify(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
         return xy.copy(), np.zeros(len(xy))
     out = [xy[:1]]
     index = [np.zeros(1)]
-    for k in range(len(xy) - 1):
-        length = math.hypot(*(xy[k + 1] - xy[k]))
-        n = max(1, int(math.ceil(length / step))) if step > 0 and math.isfinite(length) else 1
-        t = np.arange(1, n + 1) / n
-        out.append(xy[k] + t[:, None] * (xy[k + 1] - xy[k]))
-        index.append(k + t)
+    with np.errstate(invalid="ignore"):  # vertices no transform could place (inf) stay NaN, undrawn
+        for k in range(len(xy) - 1):
+            length = math.hypot(*(xy[k + 1] - xy[k]))
+            n = max(1, int(math.ceil(length / step))) if step > 0 and math.isfinite(length) else 1
+            t = np.arange(1, n + 1) / n
+            out.append(xy[k] + t[:, None] * (xy[k + 1] - xy[k]))
+            index.append(k + t)
     return np.concatenate(out), np.concatenate(index)
 
 

@@ -208,7 +208,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                                                      "choose another file"))
 
         source_crs = source.sourceCrs()
-        if not source_crs.isValid():
+        # A GeoPackage layer written without a spatial reference reads as QGIS's "Undefined geographic SRS".
+        if not source_crs.isValid() or (not source_crs.authid() and source_crs.description().startswith("Undefined")):
             raise QgsProcessingException(self.tr(
                 "FEATURES: the layer has no CRS; give it the CRS its coordinates are in (Layer Properties > Source), "
                 "or digitise the features on the map"))
@@ -244,6 +245,11 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(str(error)) from None
         if result is None:
             return {}
+        if result.reports and all(r.status == wireline.STATUS_NO_GROUND for r in result.reports):
+            # Nothing to draw, the layer's CRS the likeliest cause: a failure, not an empty result.
+            raise QgsProcessingException(self.tr(
+                f"FEATURES: none of its {len(result.reports)} feature(s) lies on the DEM (off it, or on its nodata); "
+                f"check that the layer's CRS ({self._features_crs}) is the one its coordinates are in"))
 
         crs = distance_layer.crs()
         results = {}
@@ -299,10 +305,12 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             results[self.OUTPUT_IMAGE] = None
         out_of_view = result.out_of_view()
         for report in out_of_view:
+            no_ground = report.status == wireline.STATUS_NO_GROUND
             hint = (f" (it lies off the DEM, or on its nodata: check that the layer's CRS, {self._features_crs}, "
-                    "is the one its coordinates are in)" if report.status == wireline.STATUS_NO_GROUND else "")
-            feedback.pushInfo(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}"
-                                      f"{hint}; not drawn."))
+                    "is the one its coordinates are in)" if no_ground else "")
+            tell = feedback.pushWarning if no_ground else feedback.pushInfo
+            tell(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}{hint}; "
+                         "not drawn."))
         feedback.pushInfo(self.tr(f"{len(result.reports) - len(out_of_view)} feature(s) in view, "
                                   f"{len(out_of_view)} out of view; {len(result.pieces)} line piece(s)."))
         feedback.setProgress(100.0)

@@ -262,13 +262,19 @@ def test_out_of_view_features_are_reported_not_drawn(qgis_app, rendered, tmp_pat
 
 
 def test_a_feature_off_the_dem_is_told_to_check_the_layers_crs(qgis_app, rendered, tmp_path):
-    """A point 100 km east, off the DEM: not drawn (no ground height), and the log says where to look."""
-    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 1e5} {MAST[1]})", [250.0, "off", None, None])])
+    """A point 100 km east, off the DEM, beside one on it: not drawn (no ground height), and a warning
+    says where to look. Every feature off the DEM (the layer's CRS wrong, likeliest) is a failure."""
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 1e5} {MAST[1]})", [250.0, "off", None, None]),
+                                          (f"POINT ({MAST[0]} {MAST[1]})", [250.0, "on", None, None])])
     feedback = recording_feedback()
     results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path), feedback)
-    assert results["OUT_OF_VIEW"] == 1
+    assert results["OUT_OF_VIEW"] == 1 and results["IN_VIEW"] == 1
     assert "Feature 1 (off): no ground height (it lies off the DEM, or on its nodata: check that the layer's CRS, " \
-           "EPSG:32635, is the one its coordinates are in); not drawn." in feedback.infos, feedback.infos
+           "EPSG:32635, is the one its coordinates are in); not drawn." in feedback.warnings, feedback.warnings
+    alone = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 1e5} {MAST[1]})", [250.0, "off", None, None])])
+    text = failure_text("perspective:overlay", overlay_parameters(rendered, alone, tmp_path / "alone"))
+    assert "FEATURES: none of its 1 feature(s) lies on the DEM (off it, or on its nodata); check that the layer's " \
+           "CRS (EPSG:32635) is the one its coordinates are in" in text, text
 
 
 def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
@@ -510,3 +516,21 @@ def test_compare_names_a_proposed_dem_on_another_grid(qgis_app, rendered, tmp_pa
                                 "OUTPUT_CHANGE": str(tmp_path / "shifted_change.tif")}, feedback)
     assert any(w.startswith("PROPOSED: was rendered on a DEM whose grid is not the existing one's (cell edges "
                             "shifted by 10 and 0 in x and y)") for w in feedback.warnings), feedback.warnings
+
+
+def test_a_geopackage_without_a_crs_is_refused_as_having_none(qgis_app, rendered, tmp_path):
+    # OGR writes no spatial reference; QGIS reads the layer as "Undefined geographic SRS", valid, and the
+    # transform of its points failed with PROJ's words.
+    from osgeo import ogr
+
+    path = str(tmp_path / "nocrs.gpkg")
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(path)
+    layer = dataset.CreateLayer("features", None, ogr.wkbPoint)
+    layer.CreateField(ogr.FieldDefn("h", ogr.OFTReal))
+    feature = ogr.Feature(layer.GetLayerDefn())
+    feature.SetField("h", 250.0)
+    feature.SetGeometry(ogr.CreateGeometryFromWkt(f"POINT ({MAST[0]} {MAST[1]})"))
+    layer.CreateFeature(feature)
+    feature = layer = dataset = None
+    text = failure_text("perspective:overlay", overlay_parameters(rendered, path, tmp_path, LABEL_FIELD=None))
+    assert "FEATURES: the layer has no CRS; give it the CRS its coordinates are in" in text, text
