@@ -403,6 +403,22 @@ def _farthest(info: raster_io.RasterInfo, frame: frames.ObserverFrame) -> float:
     return float(distance.max()) if distance.size else math.inf
 
 
+FRAME_TOP_SHARE = 0.5  # a view whose terrain reaches the image's top edge in this share of columns is warned of
+
+
+def _frame_top(camera, skyline) -> str:
+    """The warning of a view whose terrain reaches the image's top edge in most columns (the core's
+    skyline, clamped to the image, at 0): its skyline, and the horizon's elevations, are then the frame's
+    top, not the terrain's; '' otherwise."""
+    count = int(np.count_nonzero(np.asarray(skyline) <= 0.0))
+    if count < FRAME_TOP_SHARE * camera.image_width:
+        return ""
+    return (f"FOCAL_LENGTH: the terrain reaches the image's top edge in {count} of the {camera.image_width} columns, "
+            f"so the skyline there lies above the frame (OUTPUT_HORIZON's elevations there are the frame's top, and "
+            f"marked truncated); widen the view upward with a shorter FOCAL_LENGTH (or a taller film), raise "
+            f"OBSERVER_HEIGHT, or move the observer clear of the slope in front")
+
+
 def _dem_edge(camera, skyline_end, max_distance: float) -> tuple[str, str]:
     """DEM_EDGE, and its warning: the columns where the terrain at which the line of sight leaves the DEM,
     before the reach, stands as high as the skyline (the core's skyline_end), so that the true skyline
@@ -1282,6 +1298,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     unused = _unused_classes(request, geometry.reach)
     if unused:
         warnings = list(warnings) + [unused]
+    top = _frame_top(camera, raw["skyline"])
+    if top:
+        warnings = list(warnings) + [top]
     edge, edge_warning = _dem_edge(camera, raw["skyline_end"], request.max_distance)
     if edge:
         metadata["DEM_EDGE"] = edge
@@ -1361,7 +1380,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
             result.ground = None
     if "horizon" in mapping:
         result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
-                                                raw["distance"], raw["skyline_end"])
+                                                raw["distance"], raw["skyline_end"], raw["skyline"])
     if "footprint" in mapping:
         result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 

@@ -332,6 +332,8 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
             row["note"] = result.relief_note
             row["note_is_warning"] = result.relief_kept
+        row["warnings"] = [w for w in result.warnings if w != f"DEM: {result.relief_note}; free memory, or shorten "
+                           "MAX_DISTANCE"]  # the render's, for the log (the relief's told as its note)
         if mapped:
             cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
             area = _cell_area(raster_io.describe(str(dem)).geotransform, result)

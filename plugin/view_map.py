@@ -90,7 +90,7 @@ def ground_raster(scene: Scene, distance: np.ndarray) -> np.ndarray:
     return scene.ground(distance, scene.camera.column_azimuths())
 
 
-def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, skyline_end) -> dict:
+def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, skyline_end, skyline_row) -> dict:
     """The skyline of each column on the ground: arrays named as ``HORIZON_FIELDS``.
 
     ``elevation_deg`` is the skyline's elevation angle from the eye, located between samples as the
@@ -98,8 +98,9 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, sky
     ``x``, ``y``, ``z`` its ground point; ``foreground_m`` the distance of the nearest terrain the
     column shows. All NaN in a column where no terrain shows. ``truncated`` is 1 where the terrain at
     which the column's march ends (the reach, where nodata begins, or where the line of sight leaves
-    the DEM: the core's `skyline_end`) stands within half a pixel of the skyline, so that the true
-    skyline may lie beyond what the view holds; 0 elsewhere.
+    the DEM: the core's `skyline_end`) stands within half a pixel of the skyline, or where the terrain
+    reaches the image's top edge (`skyline_row`, clamped to the image, at 0), so that the true skyline
+    may lie beyond what the view holds; 0 elsewhere.
     """
     camera = scene.camera
     columns = np.arange(camera.image_width)
@@ -116,7 +117,7 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, sky
         "y": ground[1],
         "z": ground[2],
         "foreground_m": foreground.astype(float),
-        "truncated": (np.asarray(skyline_end) != 0).astype(np.int64),
+        "truncated": ((np.asarray(skyline_end) != 0) | (np.asarray(skyline_row) <= 0.0)).astype(np.int64),
     }
 
 

@@ -212,6 +212,9 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's files styled as perspective:render styles its outputs
             if row["status"] == "ok" and not feedback.isCanceled():
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
+        for row in run.rows:  # each view's warnings, as perspective:render gives them
+            for warning in row.get("warnings") or ():
+                feedback.pushWarning(self.tr(f"View {row['name']}: {warning}"))
         for row in run.rows:  # as perspective:render tells it: a warning when the relief's lowering stays
             if row.get("note"):
                 tell = feedback.pushWarning if row.get("note_is_warning") else feedback.pushInfo

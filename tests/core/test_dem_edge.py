@@ -102,3 +102,19 @@ def test_a_geographic_dem_and_an_observer_by_its_edge(tmp_path, observer_row, ed
     assert warned == edge and ("DEM_EDGE" in result.metadata) == edge, result.warnings
     if not edge:
         assert np.allclose(result.horizon["distance_m"], 15000.0)
+
+
+def test_terrain_over_the_frames_top_is_warned_of_and_marked_truncated(tmp_path):
+    # A slope rising at 45 degrees from 100 m north of the observer: above the frame's top edge (19.4
+    # degrees up, 12 mm over 34 mm) in every column; the horizon's elevations are the frame's.
+    rows = np.arange(SIZE, dtype=float)[:, None] * np.ones((1, SIZE))
+    north = (500.0 - rows) * CELL
+    heights = 300.0 + np.maximum(0.0, north - 100.0)
+    result = horizon(dem(tmp_path / "slope.tif", heights), max_distance=5000.0, curvature=True)
+    assert np.all(result.horizon["truncated"] == 1)
+    warning = [w for w in result.warnings if w.startswith("FOCAL_LENGTH: the terrain reaches the image's top edge in "
+                                                          "120 of the 120 columns")]
+    assert len(warning) == 1 and "a shorter FOCAL_LENGTH" in warning[0]
+    # A plain view says nothing of it.
+    plain = horizon(dem(tmp_path / "plane.tif", rising_north()), max_distance=8000.0)
+    assert not any(w.startswith("FOCAL_LENGTH:") for w in plain.warnings)
