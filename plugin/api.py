@@ -852,9 +852,16 @@ def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
     if not (0.0 <= px <= info.width and 0.0 <= py <= info.height):
         xs, ys = zip(*(raster_io.pixel_to_geo(info.geotransform, px, py) for px in (0, info.width)
                        for py in (0, info.height)))
+        # Degrees given without a CRS, to a projected DEM: the likeliest slip, said so.
+        dem_crs_object = frames.crs_of(crs_wkt)
+        in_dem_crs = observer_crs is None or frames.crs_of(observer_crs).equals(dem_crs_object)
+        degrees = (in_dem_crs and not frames.in_degrees(dem_crs_object) and abs(obs[0]) <= 180.0
+                   and abs(obs[1]) <= 90.0)
+        hint = (f"; if these are longitude and latitude, give the point with its CRS "
+                f"({obs[0]:.10g},{obs[1]:.10g} [EPSG:4326])" if degrees else "")
         raise ParameterError("observer", f"({obs[0]:.10g}, {obs[1]:.10g}) in the DEM's CRS lies outside the DEM "
                                          f"({info.width} x {info.height} cells, x {min(xs):.10g} to {max(xs):.10g}, "
-                                         f"y {min(ys):.10g} to {max(ys):.10g}); place it on the DEM")
+                                         f"y {min(ys):.10g} to {max(ys):.10g}); place it on the DEM{hint}")
     try:
         frame = frames.observer_frame(crs_wkt, *obs)
         if not (math.isfinite(frame.latitude) and abs(frame.latitude) <= 90.0):

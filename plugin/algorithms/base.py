@@ -73,10 +73,12 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         return None
 
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
-        """A compression that there is not refused with the parameters, before any work (_write_error),
-        and a switch given as text that is not true or false (_boolean_error); then QGIS's own checks."""
-        message = (self._write_error() or self._boolean_error(parameters) or self._enum_error(parameters)
-                   or self._sink_over_input_error(parameters, context))
+        """A compression that there is not refused with the parameters, before any work (_write_error), a
+        number out of range or text that is none (_range_error), a switch given as text that is not true or
+        false (_boolean_error), an option by its name (_enum_error) and a layer output over an input's file
+        (_sink_over_input_error); then QGIS's own checks."""
+        message = (self._write_error() or self._range_error(parameters) or self._boolean_error(parameters)
+                   or self._enum_error(parameters) or self._sink_over_input_error(parameters, context))
         if message:
             return False, message
         return super().checkParameterValues(parameters, context)

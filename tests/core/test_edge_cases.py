@@ -171,6 +171,15 @@ def test_observer_outside_the_dem_is_refused(tilted, observer):
                           f"{north:.10g}); place it on the DEM")
 
 
+def test_degrees_given_to_a_projected_dem_without_a_crs_are_told_so(tmp_path):
+    # Longitude and latitude read in a UTM DEM's metres: the message says to give them with their CRS.
+    dem = str(write_geotiff(tmp_path / "utm.tif", np.full((50, 50), 100.0, np.float32),
+                            (500000.0, 30.0, 0.0, 3920000.0, 0.0, -30.0), 32635))
+    error = raises_parameter("OBSERVER", pr.render, dem, (23.885, 35.42), azimuth=0.0, **SMALL_VIEW)
+    assert str(error).endswith("place it on the DEM; if these are longitude and latitude, give the point with its CRS "
+                               "(23.885,35.42 [EPSG:4326])"), str(error)
+
+
 @pytest.mark.parametrize("observer", [(float("nan"), 0.0), (0.0, float("inf")), (1.0,), "here"])
 def test_observer_that_is_no_point_is_refused(tilted, observer):
     raises_parameter("OBSERVER", pr.render, tilted, observer, azimuth=0.0, **SMALL_VIEW)

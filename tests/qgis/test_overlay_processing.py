@@ -427,7 +427,7 @@ def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["mismatch", "no-camera", "view-as-distance", "ground-as-distance",
-                                  "output-is-input"])
+                                  "output-is-input", "text-tolerance"])
 def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     import re
 
@@ -453,6 +453,9 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
     elif case == "output-is-input":
         parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["mound"]))
         expected = r"OUTPUT_CHANGE: .* is an input of this comparison"
+    elif case == "text-tolerance":  # QGIS 3.22 said only "Incorrect parameter value for TOLERANCE"
+        parameters.update(PROPOSED=str(rendered["mound"]), TOLERANCE="1 m")
+        expected = r"TOLERANCE: '1 m' is not a number; give a value from 0 to 1e\+06 \(Tolerance \(m\)\)"
     before = rendered["mound"].read_bytes()
     text = failure_text("perspective:compare", parameters)
     assert re.search(expected, text), text
