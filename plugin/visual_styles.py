@@ -67,8 +67,9 @@ def tops_labeling() -> QgsVectorLayerSimpleLabeling:
 
 def draw_labels(rgb, marks, pixel_height: int):
     """Paint `marks` ((col, row, lines), as wireline.label_marks gives them) into `rgb`, a C-contiguous
-    (rows, cols, 3) uint8 array, in place: each mark's lines centred on col, the last one's baseline at
-    row, black in a white halo, `pixel_height` px high. Returns `rgb`."""
+    (rows, cols, 3) uint8 array, in place: each mark's lines centred on col, their box's bottom at row
+    (moved up above any label painted before that it would cover, the lowest painted first), black in
+    a white halo, `pixel_height` px high. Returns `rgb`."""
     if not marks:
         return rgb
     if not (rgb.flags["C_CONTIGUOUS"] and rgb.flags["WRITEABLE"] and str(rgb.dtype) == "uint8" and rgb.ndim == 3):
@@ -80,14 +81,21 @@ def draw_labels(rgb, marks, pixel_height: int):
     font.setPixelSize(int(pixel_height))
     metrics = QFontMetricsF(font)
     painter = QPainter(image)
+    placed = []  # the boxes of the labels painted: a label that would cover one moves up past it
     try:
         painter.setRenderHint(QPainter.Antialiasing)
         halo = QPen(QColor(255, 255, 255), max(2.0, pixel_height / 4.0))
         halo.setJoinStyle(Qt.RoundJoin)
-        for col, row, lines in marks:
+        for col, row, lines in sorted(marks, key=lambda mark: mark[1], reverse=True):  # lowest first
+            half = max(metrics.horizontalAdvance(line) for line in lines) / 2.0 + 2.0
+            tall = len(lines) * metrics.lineSpacing()
+            for box in sorted(placed, key=lambda b: -b[3]):
+                if col - half < box[1] and box[0] < col + half and row - tall < box[3] and box[2] < row:
+                    row = box[2] - 1.0  # above that label
+            placed.append((col - half, col + half, row - tall, row))
             path = QPainterPath()
             for k, line in enumerate(lines):
-                baseline = row - (len(lines) - 1 - k) * metrics.lineSpacing()
+                baseline = row - metrics.descent() - (len(lines) - 1 - k) * metrics.lineSpacing()
                 path.addText(QPointF(col - metrics.horizontalAdvance(line) / 2.0, baseline), font, line)
             painter.strokePath(path, halo)
             painter.fillPath(path, QBrush(QColor(0, 0, 0)))
