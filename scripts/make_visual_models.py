@@ -84,6 +84,8 @@ TERRAIN_CHANGE_HELP = {
     "TARGET": "The point the camera looks toward; any CRS.",
     "IMAGE_WIDTH": "Width of the views in pixels.",
     "MAX_DISTANCE": "Reach of the views, metres.",
+    "FOCAL_LENGTH": "Focal length of both views, millimetres on 36 x 24 mm film (34 mm by default).",
+    "OBSERVER_HEIGHT": "Eye above the ground of both views, metres.",
     "TOLERANCE": "Distances that differ by more than this (metres, or 0.1 % of the distance) count as changed.",
     "compare:OUTPUT_CHANGE": "Change class per pixel: 0 unchanged, 1 new terrain in front, 2 terrain removed, "
                              "3 sky now hidden, 4 terrain now open to the sky.",
@@ -206,10 +208,12 @@ def build_terrain_change():
     add_input(number_parameter("MAX_DISTANCE"), 320, 140)
     add_input(QgsProcessingParameterNumber("TOLERANCE", "Tolerance (m)", double, 1.0, False, 0.0, 1000000.0),
               520, 140)
+    add_input(number_parameter("FOCAL_LENGTH"), 720, 140)
+    add_input(number_parameter("OBSERVER_HEIGHT"), 920, 140)
     for number, (child_id, dem) in enumerate((("existing", "EXISTING_DEM"), ("proposed", "PROPOSED_DEM"))):
         render = _child("perspective:render", child_id, f"Render the {child_id} terrain", 220 + 300 * number, 380)
         render.addParameterSources("DEM", [Source.fromModelParameter(dem)])
-        for key in ("OBSERVER", "TARGET", "IMAGE_WIDTH", "MAX_DISTANCE"):
+        for key in ("OBSERVER", "TARGET", "IMAGE_WIDTH", "MAX_DISTANCE", "FOCAL_LENGTH", "OBSERVER_HEIGHT"):
             render.addParameterSources(key, [Source.fromModelParameter(key)])
         make_model._static_defaults(render)
         _outputs(render, {"OUTPUT_VIEW": f"View of the {child_id} terrain"}, 120 + 300 * number, 500)

@@ -183,6 +183,8 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             fields = QgsFields()
             fields.append(QgsField("existing", QVariant.String))
             fields.append(QgsField("proposed", QVariant.String))
+            fields.append(QgsField("existing_dem", QVariant.String))  # the files that stay (the distances
+            fields.append(QgsField("proposed_dem", QVariant.String))  # may be a model's temporary ones)
             fields.append(QgsField("tolerance_m", QVariant.Double))
             fields.append(QgsField("tolerance_relative", QVariant.Double))
             for key in SUMMARY_OUTPUTS:
@@ -190,8 +192,8 @@ class CompareAlgorithm(PerspectiveAlgorithm):
                 fields.append(QgsField(key.lower(), kind))
             sink, sink_id = self.sink(parameters, self.OUTPUT_SUMMARY, context, fields, QgsWkbTypes.NoGeometry)
             row = QgsFeature(fields)
-            row.setAttributes([existing_layer.source(), proposed_layer.source(), tolerance_m, tolerance_relative]
-                              + [values[key] for key in SUMMARY_OUTPUTS])
+            row.setAttributes([existing_layer.source(), proposed_layer.source(), existing.dem, proposed.dem,
+                               tolerance_m, tolerance_relative] + [values[key] for key in SUMMARY_OUTPUTS])
             sink.addFeature(row, QgsFeatureSink.FastInsert)
             results[self.OUTPUT_SUMMARY] = sink_id
         feedback.pushInfo(self.tr(

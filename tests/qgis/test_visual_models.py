@@ -120,4 +120,19 @@ def test_terrain_change_runs(qgis_app, tmp_path):
     assert classes.shape == (267, 400) and set(np.unique(classes)) == {0, 1, 3}
     child = results["CHILD_RESULTS"]["compare"]
     assert child["CHANGED_PIXELS"] == int((classes > 0).sum()) and child["SKYLINE_MAX_RISE_DEG"] > 0.3
-    assert Path(results["compare:OUTPUT_SUMMARY"]).read_text().count("\n") >= 2
+    summary = Path(results["compare:OUTPUT_SUMMARY"]).read_text().splitlines()
+    assert len(summary) == 2
+    header, row = summary[0].split(","), summary[1].split(",")
+    assert row[header.index("existing_dem")].strip('"') == str(existing)  # the files that stay, not temporary
+    assert row[header.index("proposed_dem")].strip('"') == str(proposed)
+    # The views' camera, shared: 34 mm and 1.5 m by default; a focal length and eye height given reach both.
+    views = [gdal.Open(results[f"{name}:OUTPUT_VIEW"]).GetMetadata() for name in ("existing", "proposed")]
+    assert all(v["FOCAL_LENGTH_MM"] == "34" and v["OBSERVER_HEIGHT"] == "1.5" for v in views)
+    again = processing.run(load("terrain_change.model3"), {
+        "EXISTING_DEM": str(existing), "PROPOSED_DEM": str(proposed), "OBSERVER": point(*scene.OBSERVER),
+        "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "IMAGE_WIDTH": 400,
+        "MAX_DISTANCE": 6000.0, "TOLERANCE": 1.0, "FOCAL_LENGTH": 75.0, "OBSERVER_HEIGHT": 10.0,
+        "compare:OUTPUT_CHANGE": str(tmp_path / "change75.tif"),
+        "existing:OUTPUT_VIEW": str(tmp_path / "existing75.tif"), "proposed:OUTPUT_VIEW": str(tmp_path / "proposed75.tif")})
+    views = [gdal.Open(again[f"{name}:OUTPUT_VIEW"]).GetMetadata() for name in ("existing", "proposed")]
+    assert all(v["FOCAL_LENGTH_MM"] == "75" and v["OBSERVER_HEIGHT"] == "10" for v in views)
