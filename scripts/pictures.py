@@ -94,9 +94,6 @@ def wind_farm(dem, observer, target, azimuth):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from perspective_relief.camera_metadata import RenderCamera
-
     from pyproj import Geod
 
     reach = Geod(ellps="WGS84").inv(*observer, *target)[2]
@@ -119,25 +116,12 @@ def wind_farm(dem, observer, target, azimuth):
         "render:OUTPUT_VIEW": str(OUT / "wind_view.tif"), "render:OUTPUT_DISTANCE": str(OUT / "wind_distance.tif"),
         "overlay:OUTPUT_LINES": str(OUT / "wind_lines.gpkg"), "overlay:OUTPUT_POINTS": str(OUT / "wind_points.gpkg"),
         "overlay:OUTPUT_IMAGE": str(OUT / "wind_image.tif")})
-    camera = RenderCamera.from_raster(results["render:OUTPUT_DISTANCE"])
-    image = _rgb(results["overlay:OUTPUT_IMAGE"])
-    points = QgsVectorLayer(results["overlay:OUTPUT_POINTS"], "tops", "ogr")
+    image = _rgb(results["overlay:OUTPUT_IMAGE"])  # the printed image as the model writes it, its labels in
     height, width = image.shape[:2]
     figure = plt.figure(figsize=(width / 200.0, height / 200.0), dpi=200)
     axes = figure.add_axes([0, 0, 1, 1])
     axes.imshow(image, interpolation="lanczos")
     axes.set_axis_off()
-    for feature in points.getFeatures():
-        if feature.geometry().isNull() or feature.geometry().isEmpty():
-            continue
-        top = feature.geometry().asPoint()
-        col, row = camera.film_pixel(top.x(), top.y())
-        shown = "" if feature["top_visible"] else " (hidden)"
-        text = (f"{feature['label']}{shown}\n{feature['distance_m'] / 1000:.1f} km, "
-                f"{100 * feature['visible_fraction']:.0f} % visible")
-        axes.annotate(text, (col, row), xytext=(0, 10), textcoords="offset points", ha="center", va="bottom",
-                      fontsize=5, color="black",
-                      bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75})
     png = DOCS / "wind_farm_wireline.png"
     figure.savefig(png, dpi=200)
     plt.close(figure)
