@@ -188,6 +188,8 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
                     point[key] = feature.GetField(index)
                 elif feature.GetFieldDefnRef(index).GetType() in (ogr.OFTReal, ogr.OFTInteger, ogr.OFTInteger64):
                     point[key] = feature.GetFieldAsDouble(index)
+                elif not feature.GetFieldAsString(index).strip():  # blank text (a CSV's empty cell): unset
+                    continue
                 else:  # text: a number written out, or refused (OGR would read '1,5' as 1 and 'tall' as 0)
                     value, error = _number_of(feature.GetFieldAsString(index), FIELD_KEYS[key])
                     if error:
@@ -649,7 +651,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         point["index"] = index
     if options.get("target") is None and options.get("azimuth") is None and points and not any(
             point.get("azimuth") is not None or point.get("target") is not None for point in points):
-        field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}, empty in every feature)"
+        field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}: no number in any feature)"
         raise api.ParameterError("target", f"is missing, and no viewpoint has an azimuth of its own ({field}); "
                                            "give a TARGET point, or an AZIMUTH_FIELD")
     outputs = tuple(outputs)

@@ -72,7 +72,8 @@ def draw_labels(rgb, marks, pixel_height: int):
     a white halo, `pixel_height` px high. Returns `rgb`."""
     if not marks:
         return rgb
-    if not (rgb.flags["C_CONTIGUOUS"] and rgb.flags["WRITEABLE"] and str(rgb.dtype) == "uint8" and rgb.ndim == 3):
+    if not (rgb.flags["C_CONTIGUOUS"] and rgb.flags["WRITEABLE"] and str(rgb.dtype) == "uint8" and rgb.ndim == 3
+            and rgb.shape[2] == 3):
         raise ValueError("draw_labels paints a writable C-contiguous (rows, cols, 3) uint8 image")
     height, width = rgb.shape[:2]
     # On rgb's own memory (a buffer object would be copied): the painter writes into the array.

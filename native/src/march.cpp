@@ -187,10 +187,14 @@ void ColumnRenderer::march() {
 // noted (ColumnFill::note_end), at the cost of a search only in such columns.
 void ColumnRenderer::note_bounded_end(const TerrainSample& last) {
     if (!last.valid) return;
+    // The search only looks: the nodata it meets must not widen the column's gaps (finish's gap_row).
+    const double gap_row = sampler_.gap_row;
     const TerrainSample at_reach = sampler_.evaluate(options_.reach);
-    if (at_reach.valid) return;
-    const TerrainSample end = crest_.terrain_end(last, options_.reach);
-    fill_.note_end(end, sampler_.within_level(at_reach) ? skyline_at_nodata : skyline_at_dem_edge);
+    if (!at_reach.valid) {
+        const TerrainSample end = crest_.terrain_end(last, options_.reach);
+        fill_.note_end(end, sampler_.within_level(at_reach) ? skyline_at_nodata : skyline_at_dem_edge);
+    }
+    sampler_.gap_row = gap_row;
 }
 
 }  // namespace perspective::internal

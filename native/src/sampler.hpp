@@ -137,12 +137,16 @@ public:
         return s;
     }
 
-    // Whether sample `s` (its level coordinates set) lies within its level's grid, where a sample
-    // without terrain is nodata (the sampler's own test); beyond it, the line of sight has left the DEM.
+    // Whether a sample `s` without terrain (its level coordinates set) read nodata, as evaluate_block
+    // tells it: within the DEM's frame (up to 2 cells out) and its level's grid; beyond either, the line
+    // of sight has left the DEM (a coarse level's grid may reach cells past it).
     bool within_level(const TerrainSample& s) const {
-        const Grid& grid = dem_.level(s.level);
-        return s.level_col >= -0.5 && s.level_row >= -0.5 && s.level_col <= grid.cols - 0.5 &&
-               s.level_row <= grid.rows - 0.5;
+        const int k = s.level;
+        const Grid& grid = dem_.level(k);
+        const double c = (s.level_col + schedule_.origin_col[k]) / schedule_.level_scale[k] + schedule_.level_offset[k];
+        const double r = (s.level_row + schedule_.origin_row[k]) / schedule_.level_scale[k] + schedule_.level_offset[k];
+        return c >= -2.0 && r >= -2.0 && c <= extent_.last_col && r <= extent_.last_row && s.level_col >= -0.5 &&
+               s.level_row >= -0.5 && s.level_col <= grid.cols - 0.5 && s.level_row <= grid.rows - 0.5;
     }
 
     // Starts a column: no nodata crossed yet.

@@ -118,3 +118,20 @@ def test_terrain_over_the_frames_top_is_warned_of_and_marked_truncated(tmp_path)
     # A plain view says nothing of it.
     plain = horizon(dem(tmp_path / "plane.tif", rising_north()), max_distance=8000.0)
     assert not any(w.startswith("FOCAL_LENGTH:") for w in plain.warnings)
+
+
+@pytest.mark.parametrize("n, azimuth", [(1005, 90.0), (1007, 180.0)])
+def test_a_coarse_level_past_the_dems_edge_still_tells_the_edge(tmp_path, n, azimuth):
+    # n cells a side, n not a multiple of 4: a level of 4 or 8 cells a node holds nodes past the DEM's
+    # last cells on its east and south sides. A line of sight that leaves the DEM there has left it (3),
+    # not met nodata (2): every column's skyline at 60 px (a coarse level at 10 km) is the edge of the
+    # terrain rising toward it, and DEM_EDGE counts them all (it counted 2 of 60, taking them for nodata).
+    rows = np.arange(n, dtype=float)[:, None] * np.ones((1, n))
+    rising = (rows.T - n // 2) if azimuth == 90.0 else (rows - n // 2)
+    path = dem(tmp_path / "odd.tif", 300.0 + 0.05 * rising * CELL)
+    centre = (ORIGIN[0] + (n // 2 + 0.5) * CELL, ORIGIN[1] - (n // 2 + 0.5) * CELL)
+    result = pr.render(path, centre, azimuth=azimuth, image_width=60, curvature=False, max_distance=15000.0,
+                       outputs=("horizon",))
+    assert result.levels > 1 and "lod=True" in result.metadata["SAMPLING"]  # the core's levels of detail
+    assert np.all(result.horizon["truncated"] == 1)
+    assert result.metadata["DEM_EDGE"].startswith("in 60 of the 60 columns"), result.metadata.get("DEM_EDGE")

@@ -215,14 +215,14 @@ def test_visible_area_unticked_reads_each_view_as_the_render_does(qgis_app, tmp_
 
 
 def _text_eye_layer(path):
-    """Four viewpoints whose eye heights are text: '1.5', 'tall', '1,5' and ' 2 '."""
+    """Five viewpoints whose eye heights are text: '1.5', 'tall', '1,5', ' 2 ' and ' ' (blank)."""
     srs = osr.SpatialReference()
     srs.ImportFromEPSG(terrain.EPSG)
     dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(path))
     layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
     layer.CreateField(ogr.FieldDefn("label", ogr.OFTString))
     layer.CreateField(ogr.FieldDefn("eye", ogr.OFTString))
-    for i, (name, eye) in enumerate([("a", "1.5"), ("b", "tall"), ("c", "1,5"), ("d", " 2 ")]):
+    for i, (name, eye) in enumerate([("a", "1.5"), ("b", "tall"), ("c", "1,5"), ("d", " 2 "), ("e", " ")]):
         feature = ogr.Feature(layer.GetLayerDefn())
         feature.SetField("label", name)
         feature.SetField("eye", eye)
@@ -247,8 +247,9 @@ def test_text_eye_heights_are_read_as_numbers_or_refused_by_view(qgis_app, tmp_p
         "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views"),
         "OUTPUT_TABLE": str(tmp_path / "table.csv")})
     rows = {row["name"]: row for row in csv.DictReader(open(tmp_path / "table.csv"))}
-    assert rows["a"]["status"] == rows["d"]["status"] == "ok"
+    assert rows["a"]["status"] == rows["d"]["status"] == rows["e"]["status"] == "ok"
     assert gdal.Open(rows["d"]["view"]).GetMetadata()["OBSERVER_HEIGHT"] == "2"
+    assert gdal.Open(rows["e"]["view"]).GetMetadata()["OBSERVER_HEIGHT"] == "1.5"  # blank: the shared value
     assert rows["b"]["error"] == ("HEIGHT_FIELD: 'tall' is not a number; give the field numbers, or leave it "
                                   "empty for the shared value")
     assert "'1,5' is not a number" in rows["c"]["error"] and "decimal point, not a comma" in rows["c"]["error"]
