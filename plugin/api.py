@@ -403,6 +403,28 @@ def _farthest(info: raster_io.RasterInfo, frame: frames.ObserverFrame) -> float:
     return float(distance.max()) if distance.size else math.inf
 
 
+GAP_SHARE = 0.05  # a view this share of whose pixels are gaps is warned of
+
+
+def _gap_warning(raw) -> tuple | None:
+    """(GAP_PIXELS_PERCENT, its warning or ''): the share of the image in gaps (the view's mask 0, or the
+    classes' GAP_CLASS without a view), warned of from GAP_SHARE; None where neither was computed."""
+    mask, classes = raw.get("mask"), raw.get("classes")
+    if mask is not None:
+        share = float(np.count_nonzero(mask == 0)) / mask.size
+    elif classes is not None:
+        share = float(np.count_nonzero(classes == GAP_CLASS)) / classes.size
+    else:
+        return None
+    if share < GAP_SHARE:
+        return f"{100.0 * share:.2f}", ""
+    return f"{100.0 * share:.2f}", (
+        f"DEM: {100.0 * share:.1f} % of the image is gaps, unknown terrain, where lines of sight cross the DEM's "
+        f"nodata (which could hide terrain as high as the highest known in view: GAPS), such as the corners a "
+        f"gdalwarp leaves or a sea without heights; fill the nodata (gdal_fillnodata.py, or the sea at 0 m with "
+        f"gdal_calc.py), or crop the DEM to its data")
+
+
 FRAME_TOP_SHARE = 0.5  # a view whose terrain reaches the image's top edge in this share of columns is warned of
 
 
@@ -414,9 +436,10 @@ def _frame_top(camera, skyline) -> str:
     if count < FRAME_TOP_SHARE * camera.image_width:
         return ""
     return (f"FOCAL_LENGTH: the terrain reaches the image's top edge in {count} of the {camera.image_width} columns, "
-            f"so the skyline there lies above the frame (OUTPUT_HORIZON's elevations there are the frame's top, and "
-            f"marked truncated); widen the view upward with a shorter FOCAL_LENGTH (or a taller film), raise "
-            f"OBSERVER_HEIGHT, or move the observer clear of the slope in front")
+            f"so the skyline there lies above the frame (the skyline figures there, OUTPUT_HORIZON's marked "
+            f"truncated and render_many's table, are of terrain past the frame's top, not the skyline); widen the "
+            f"view upward with a shorter FOCAL_LENGTH (or a taller FILM_HEIGHT), raise OBSERVER_HEIGHT, or move the "
+            f"observer clear of the slope in front")
 
 
 def _dem_edge(camera, skyline_end, max_distance: float) -> tuple[str, str]:
@@ -1305,13 +1328,18 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     unused = _unused_classes(request, geometry.reach)
     if unused:
         warnings = list(warnings) + [unused]
+    gaps = _gap_warning(raw)
+    if gaps:
+        metadata["GAP_PIXELS_PERCENT"] = gaps[0]
+        if gaps[1]:
+            warnings = list(warnings) + [gaps[1]]
     top = _frame_top(camera, raw["skyline"])
     if top:
         warnings = list(warnings) + [top]
     edge, edge_warning = _dem_edge(camera, raw["skyline_end"], request.max_distance)
     if edge:
         metadata["DEM_EDGE"] = edge
-    if edge_warning and not any(w.startswith("DEM: the DEM ends") for w in warnings):
+    if edge_warning:
         warnings = list(warnings) + [edge_warning]
     if warnings:
         metadata["WARNINGS"] = " | ".join(warnings)

@@ -180,7 +180,15 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
         else:
             x, y = geometry.GetX(), geometry.GetY()
             if transform is not None:
-                x, y = transform.TransformPoint(x, y)[:2]
+                given = (x, y)
+                try:
+                    x, y = transform.TransformPoint(x, y)[:2]
+                except RuntimeError:  # GDAL raising on a point it cannot transform
+                    x = y = math.inf
+                if not (math.isfinite(x) and math.isfinite(y)):
+                    point["error"] = (f"VIEWPOINTS: ({given[0]:.10g}, {given[1]:.10g}) cannot be transformed from the "
+                                      f"layer's CRS ({source.GetName()}) into the DEM's; check that the layer's CRS "
+                                      "is the one its coordinates are in")
             point["x"], point["y"] = x, y
         for key, index in fields.items():
             if index is not None and feature.IsFieldSetAndNotNull(index):

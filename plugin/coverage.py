@@ -68,6 +68,7 @@ def assess(ground: np.ndarray | None, *, dem_size, max_distance: float, reach: f
         warnings.append(f"MAX_DISTANCE: the view ends {max_distance:g} m from the observer and shows {what}{hint}; "
                         "raise MAX_DISTANCE")
     else:
-        warnings.append(f"DEM: the DEM ends {reach:.0f} m from the observer, and the view shows {what}; "
+        warnings.append(f"DEM: the DEM's farthest point is {reach:.0f} m from the observer, short of MAX_DISTANCE, "
+                        f"and the view shows {what}; "
                         "give a DEM that covers the view out to MAX_DISTANCE")
     return facts, warnings

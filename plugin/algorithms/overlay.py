@@ -33,7 +33,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, film_crs, raster_io, visual_styles, wireline
+from .. import api, film_crs, outputs, raster_io, visual_styles, wireline
 from ..camera_metadata import RenderCamera
 from .base import PerspectiveAlgorithm, style_on_load
 
@@ -188,6 +188,11 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         height_index = self._field(parameters, self.HEIGHT_FIELD, source, context)
         label_index = self._field(parameters, self.LABEL_FIELD, source, context)
         hub_index = rotor_index = -1
+        if kind != "turbine" and (self._given(parameters, self.HUB_HEIGHT_FIELD)
+                                  or self._given(parameters, self.ROTOR_DIAMETER_FIELD)):
+            feedback.pushWarning(self.tr(
+                "KIND: HUB_HEIGHT_FIELD and ROTOR_DIAMETER_FIELD are given, but KIND is 0 (outline), which does not "
+                "use them: each point is drawn as a mast of HEIGHT_FIELD's height; give KIND=1 for turbines"))
         if kind == "turbine":
             hub_index = self._field(parameters, self.HUB_HEIGHT_FIELD, source, context, "KIND turbine")
             rotor_index = self._field(parameters, self.ROTOR_DIAMETER_FIELD, source, context, "KIND turbine")
@@ -198,6 +203,10 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         image_path = self.parameterAsOutputLayer(parameters, self.OUTPUT_IMAGE, context) \
             if self._given(parameters, self.OUTPUT_IMAGE) else ""
         if image_path:
+            try:  # checked before anything is written; made as the image is (outputs.make_folders, below)
+                outputs.check_destinations({"image": image_path}, [], require_one=False, create_folders=False)
+            except outputs.OutputError as error:
+                raise QgsProcessingException(str(error).replace("OUTPUT_IMAGE", self.OUTPUT_IMAGE, 1)) from None
             if os.path.splitext(image_path)[1].lower() not in (".tif", ".tiff"):
                 raise QgsProcessingException(self.tr("OUTPUT_IMAGE: only GeoTIFF is written; give a .tif file name"))
             inputs = {os.path.realpath(distance_layer.source()), os.path.realpath(camera.dem)}
@@ -249,7 +258,8 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             # Nothing to draw, the layer's CRS the likeliest cause: a failure, not an empty result.
             raise QgsProcessingException(self.tr(
                 f"FEATURES: none of its {len(result.reports)} feature(s) lies on the DEM (off it, or on its nodata); "
-                f"check that the layer's CRS ({self._features_crs}) is the one its coordinates are in"))
+                f"check that the layer's CRS ({self._features_crs}) is the one its coordinates are in, and that the "
+                f"view's DEM covers them"))
 
         crs = distance_layer.crs()
         results = {}
@@ -294,23 +304,37 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                                           wireline.label_height(camera))
                 metadata = raster_io.read_metadata(distance_layer.source())
                 metadata["WIRELINE"] = f"{source.sourceName()}: {kind}, solid visible, dashed hidden"
+                outputs.make_folders([(self.OUTPUT_IMAGE, os.path.dirname(os.path.abspath(image_path)))])
                 raster_io.write_rgb_geotiff(image_path, image, geotransform=camera.film_geotransform(),
                                             crs_wkt=film_crs.film_crs_wkt(metadata.get("FILM_CRS")
                                                                           or film_crs.FILM_CRS_PREFIX),
                                             metadata=metadata, description="view with the wireline drawn in")
             except raster_io.RasterError as error:
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {error}")) from None
+            except outputs.OutputError as error:
+                raise QgsProcessingException(str(error)) from None
             results[self.OUTPUT_IMAGE] = image_path
         elif self._given(parameters, self.OUTPUT_IMAGE):
             results[self.OUTPUT_IMAGE] = None
         out_of_view = result.out_of_view()
         for report in out_of_view:
             no_ground = report.status == wireline.STATUS_NO_GROUND
+            beyond = report.status == wireline.STATUS_BEYOND
             hint = (f" (it lies off the DEM, or on its nodata: check that the layer's CRS, {self._features_crs}, "
-                    "is the one its coordinates are in)" if no_ground else "")
-            tell = feedback.pushWarning if no_ground else feedback.pushInfo
+                    "is the one its coordinates are in, and that the DEM covers it)" if no_ground else
+                    f" ({report.distance_m:.0f} m out, past the view's {camera.reach:.0f} m: render the view with a "
+                    "MAX_DISTANCE reaching it)" if beyond and report.distance_m == report.distance_m else "")
+            tell = feedback.pushWarning if no_ground or beyond else feedback.pushInfo
             tell(self.tr(f"Feature {report.feature_id} ({report.label or 'no label'}): {report.status}{hint}; "
                          "not drawn."))
+        half = 0.5 * camera.film_height
+        for report in result.reports:
+            if report.status == wireline.STATUS_IN_VIEW and report.top_film is not None and report.top_film[1] > half:
+                feedback.pushWarning(self.tr(
+                    f"Feature {report.feature_id} ({report.label or 'no label'}): its top lies above the frame (film y "
+                    f"{report.top_film[1]:.2f} mm, the frame's top at {half:g} mm), so its visible share and height "
+                    f"count only what the frame holds; widen the view upward (a taller FILM_HEIGHT, a shorter "
+                    f"FOCAL_LENGTH) to see it whole"))
         feedback.pushInfo(self.tr(f"{len(result.reports) - len(out_of_view)} feature(s) in view, "
                                   f"{len(out_of_view)} out of view; {len(result.pieces)} line piece(s)."))
         feedback.setProgress(100.0)

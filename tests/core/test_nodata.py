@@ -83,3 +83,24 @@ def test_the_mask_is_the_same_with_or_without_the_classes(tmp_path, width, order
     np.testing.assert_array_equal(both.mask, view_only.mask)
     np.testing.assert_array_equal(both.view, view_only.view)
     np.testing.assert_array_equal(both.mask == 0, both.classes == pr.api.GAP_CLASS)
+
+
+def test_a_view_mostly_in_gaps_is_warned_of_and_their_share_recorded(tmp_path):
+    # The hole's 20 x 20 cells leave a few gaps (no warning); a sea of nodata over the northern half,
+    # past 1.2 km, beyond a block standing 300 m high in view (nodata could hide as much), fills much of
+    # the view with them: a warning that says how to mend the DEM.
+    dem, observer = holed_slope(tmp_path)
+    few = pr.render(str(dem), observer, azimuth=0.0, image_width=200, max_distance=5000.0)
+    share = float(few.metadata["GAP_PIXELS_PERCENT"])
+    assert 0.0 < share < 5.0 and not any("of the image is gaps" in w for w in few.warnings)
+    _, whole, _ = slope_dem(np.float32, np.nan)
+    sea = whole.copy()
+    sea[: N // 2 - 40, :] = np.nan
+    sea[N // 2 - 12:N // 2 - 9, N // 2 + 3:N // 2 + 6] = 700.0  # a mast-like block in view: what nodata may hide
+    geotransform = (ORIGIN[0], CELL, 0.0, ORIGIN[1] + N * CELL, 0.0, -CELL)
+    many = pr.render(str(write_geotiff(tmp_path / "sea.tif", sea, geotransform, UTM)), observer, azimuth=0.0,
+                     image_width=200, max_distance=5000.0)
+    share = float(many.metadata["GAP_PIXELS_PERCENT"])
+    assert share >= 5.0
+    assert any(w.startswith(f"DEM: {share:.1f} % of the image is gaps, unknown terrain") and "gdal_fillnodata.py" in w
+               for w in many.warnings), many.warnings

@@ -270,11 +270,12 @@ def test_a_feature_off_the_dem_is_told_to_check_the_layers_crs(qgis_app, rendere
     results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path), feedback)
     assert results["OUT_OF_VIEW"] == 1 and results["IN_VIEW"] == 1
     assert "Feature 1 (off): no ground height (it lies off the DEM, or on its nodata: check that the layer's CRS, " \
-           "EPSG:32635, is the one its coordinates are in); not drawn." in feedback.warnings, feedback.warnings
+           "EPSG:32635, is the one its coordinates are in, and that the DEM covers it); not drawn." in feedback.warnings, \
+        feedback.warnings
     alone = memory_layer("Point", 32635, [(f"POINT ({MAST[0] + 1e5} {MAST[1]})", [250.0, "off", None, None])])
     text = failure_text("perspective:overlay", overlay_parameters(rendered, alone, tmp_path / "alone"))
     assert "FEATURES: none of its 1 feature(s) lies on the DEM (off it, or on its nodata); check that the layer's " \
-           "CRS (EPSG:32635) is the one its coordinates are in" in text, text
+           "CRS (EPSG:32635) is the one its coordinates are in, and that the view's DEM covers them" in text, text
 
 
 def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
@@ -462,13 +463,16 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
     assert rendered["mound"].read_bytes() == before
 
 
-def test_a_layer_folder_that_cannot_be_made_is_refused_by_key(qgis_app, rendered, tmp_path):
+@pytest.mark.parametrize("key, name", [("OUTPUT_LINES", "lines.gpkg"), ("OUTPUT_IMAGE", "image.tif")])
+def test_an_output_folder_that_cannot_be_made_is_refused_by_key(qgis_app, rendered, tmp_path, key, name):
+    # The image's is refused before anything is written: no layer of the run is left behind.
     layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
     blocker = tmp_path / "a file"
     blocker.write_text("not a folder")
     text = failure_text("perspective:overlay", overlay_parameters(
-        rendered, layer, tmp_path, OUTPUT_LINES=str(blocker / "sub" / "lines.gpkg")))
-    assert "OUTPUT_LINES: cannot create the folder" in text and "choose another place" in text, text
+        rendered, layer, tmp_path, **{key: str(blocker / "sub" / name)}))
+    assert f"{key}: cannot create the folder" in text and "choose another place" in text, text
+    assert not (tmp_path / "lines.gpkg").exists() and not (tmp_path / "points.gpkg").exists()
 
 
 def test_a_layer_output_over_the_features_is_refused_and_they_are_kept(qgis_app, rendered, tmp_path):
@@ -537,3 +541,24 @@ def test_a_geopackage_without_a_crs_is_refused_as_having_none(qgis_app, rendered
     feature = layer = dataset = None
     text = failure_text("perspective:overlay", overlay_parameters(rendered, path, tmp_path, LABEL_FIELD=None))
     assert "FEATURES: the layer has no CRS; give it the CRS its coordinates are in" in text, text
+
+
+def test_overlay_warns_of_ignored_turbine_fields_a_top_above_the_frame_and_a_feature_past_the_reach(
+        qgis_app, rendered, tmp_path):
+    # A view reaching 4.5 km: a 3000 m mast 3 km out stands above the frame (100 mm on 24 mm film sees
+    # 6.8 degrees up); one 5 km out is past the reach. Turbine fields
+    # given with KIND left at outline. The image goes into a folder not there yet, which is made.
+    distance, view = scene.render(rendered["dem"], tmp_path, "short", image_width=600, max_distance=4500.0)
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1] - 1000})", [3000.0, "tall", 90.0, 120.0]),
+                                          (f"POINT ({MAST[0]} {MAST[1] + 1000})", [50.0, "far", 90.0, 120.0])])
+    feedback = recording_feedback()
+    results = run("perspective:overlay", {
+        "DISTANCE": str(distance), "VIEW": str(view), "FEATURES": layer, "HEIGHT_FIELD": "h", "LABEL_FIELD": "name",
+        "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "OUTPUT_LINES": str(tmp_path / "lines.gpkg"),
+        "OUTPUT_POINTS": str(tmp_path / "points.gpkg"), "OUTPUT_IMAGE": str(tmp_path / "new" / "image.tif")}, feedback)
+    warnings = "\n".join(feedback.warnings)
+    assert "KIND: HUB_HEIGHT_FIELD and ROTOR_DIAMETER_FIELD are given, but KIND is 0 (outline)" in warnings
+    assert "Feature 1 (tall): its top lies above the frame (film y " in warnings and "a taller FILM_HEIGHT" in warnings
+    assert "Feature 2 (far): beyond the reach (" in warnings and "render the view with a MAX_DISTANCE reaching it" \
+        in warnings
+    assert (tmp_path / "new" / "image.tif").exists() and results["OUTPUT_IMAGE"] == str(tmp_path / "new" / "image.tif")

@@ -286,3 +286,28 @@ def test_the_table_may_not_replace_the_viewpoints(qgis_app, tmp_path):
         processing.run("perspective:render_many", dict(parameters(dem, layer, tmp_path / "views"),
                                                         OUTPUT_TABLE=layer))
     assert (tmp_path / "points.gpkg").read_bytes() == before
+
+
+def test_viewpoints_in_a_crs_their_coordinates_are_not_in_are_named(qgis_app, tmp_path):
+    # UTM metres in a layer labelled EPSG:4326: each view fails naming the point, the layer's CRS and
+    # what to check (it read "OBSERVER: must have finite coordinates; got (inf, inf)").
+    import csv
+    import processing
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(4326)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(tmp_path / "wrong.gpkg"))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
+    feature = ogr.Feature(layer.GetLayerDefn())
+    geometry = ogr.Geometry(ogr.wkbPoint)
+    geometry.AddPoint_2D(*terrain.OBSERVER)
+    feature.SetGeometry(geometry)
+    layer.CreateFeature(feature)
+    feature = layer = dataset = None
+    with __import__("pytest").raises(Exception, match=r"cannot be transformed from the layer's CRS \(WGS 84\) into "
+                                                      r"the DEM's; check that the layer's CRS is the one its "
+                                                      r"coordinates are in"):
+        processing.run("perspective:render_many", {
+            "DEM": dem, "VIEWPOINTS": str(tmp_path / "wrong.gpkg"), "IMAGE_WIDTH": 100,
+            "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views")})
