@@ -388,11 +388,14 @@ class SeenCount:
     """How many views see each DEM cell, on the DEM's grid over the union of the views'
     footprints; with `nearest`, also the nearest distance class a cell is seen from."""
 
+    NODATA = 65535  # a cell no view's field of view and reach holds: not assessed, not "seen from none"
+
     def __init__(self, nearest: bool = False):
         self.nearest = nearest
         self.xoff = self.yoff = 0
         self.count = np.zeros((0, 0), dtype=np.uint16)
         self.classes = np.zeros((0, 0), dtype=np.uint16) if nearest else None
+        self.assessed = np.zeros((0, 0), dtype=np.uint16)  # 1 where some view's footprint holds the cell
 
     def _grow(self, x0, y0, x1, y1) -> None:
         if self.count.size:
@@ -401,7 +404,7 @@ class SeenCount:
             y1 = max(y1, self.yoff + self.count.shape[0])
         if self.count.size and (x0, y0) == (self.xoff, self.yoff) and (y1 - y0, x1 - x0) == self.count.shape:
             return
-        arrays = [self.count] + ([self.classes] if self.nearest else [])
+        arrays = [self.count, self.assessed] + ([self.classes] if self.nearest else [])
         grown = []
         for array in arrays:
             bigger = np.zeros((y1 - y0, x1 - x0), dtype=np.uint16)
@@ -409,9 +412,9 @@ class SeenCount:
                 r, c = self.yoff - y0, self.xoff - x0
                 bigger[r:r + array.shape[0], c:c + array.shape[1]] = array
             grown.append(bigger)
-        self.count = grown[0]
+        self.count, self.assessed = grown[0], grown[1]
         if self.nearest:
-            self.classes = grown[1]
+            self.classes = grown[2]
         self.xoff, self.yoff = x0, y0
 
     def add(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
@@ -424,6 +427,7 @@ class SeenCount:
         seen = (footprint >= 1) & (footprint <= 16)
         block = self.count[r:r + rows, c:c + cols]
         block += seen
+        self.assessed[r:r + rows, c:c + cols] |= (footprint != view_map.FOOTPRINT_NODATA).astype(np.uint16)
         if self.nearest:
             near = self.classes[r:r + rows, c:c + cols]
             update = seen & ((near == 0) | (footprint < near))
@@ -434,17 +438,20 @@ class SeenCount:
         info = raster_io.describe(str(dem))
         if not self.count.size:
             self.count = np.zeros((1, 1), dtype=np.uint16)
+            self.assessed = np.zeros((1, 1), dtype=np.uint16)
             if self.nearest:
                 self.classes = np.zeros((1, 1), dtype=np.uint16)
         x0, y0 = raster_io.pixel_to_geo(info.geotransform, self.xoff, self.yoff)
         g = info.geotransform
-        array = np.stack([self.count, self.classes]) if self.nearest else self.count
+        outside = self.assessed == 0
+        bands = [self.count] + ([self.classes] if self.nearest else [])
+        array = np.stack([np.where(outside, self.NODATA, band).astype(np.uint16) for band in bands])
         return raster_io.write_geotiff(
-            path, array, geotransform=(float(x0), g[1], g[2], float(y0), g[4], g[5]), crs_wkt=info.crs_wkt,
-            description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
+            path, array if self.nearest else array[0], geotransform=(float(x0), g[1], g[2], float(y0), g[4], g[5]),
+            crs_wkt=info.crs_wkt, nodata=self.NODATA, description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
             metadata={"SOFTWARE": f"Perspective Relief {api.__version__}", "DEM": os.path.abspath(str(dem)),
                       "SEEN_COUNT": "number of viewpoints from which the cell's centre is seen (the views' "
-                                    "footprints summed)"})
+                                    "footprints summed); nodata where no view's field of view and reach holds it"})
 
 
 # ---------------------------------------------------------------------------------------------

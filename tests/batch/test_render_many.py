@@ -58,15 +58,17 @@ def test_seen_count_on_a_flat_dem_counts_by_hand(tmp_path):
     expected = np.where(north, 2, 1)
     assert inside.sum() > 6000
     np.testing.assert_array_equal(count[inside], expected[inside])
-    assert count.max() == 2
-    # Past the reach (the count covers the union of the views' windows, so it holds such cells too).
+    assert gdal.Open(run.seen_count).GetRasterBand(1).GetNoDataValue() == 65535
+    assert count[count != 65535].max() == 2
+    # Past the reach (the count covers the union of the views' windows, so it holds such cells too): no
+    # view assesses them, so they are nodata, where a cell a view holds but does not see counts 0.
     beyond = d > REACH + FLAT_CELL
     assert beyond.sum() > 100
-    assert not count[beyond].any()
+    assert np.all(count[beyond] == 65535) and np.all(nearest[beyond] == 65535)
     classes = np.searchsorted(np.asarray(palette.default_breaks(REACH)), d, side="right") + 1
     clear = inside & (np.abs(d[..., None] - np.asarray(palette.default_breaks(REACH))).min(axis=-1) > 1.0)
     np.testing.assert_array_equal(nearest[clear], classes[clear])
-    assert not nearest[count == 0].any()
+    assert not nearest[count == 0].any() and np.all(nearest[count == 65535] == 65535)
     # Each view sees a quarter of the disc: pi R^2 / 4 of ground, within the cells of its edges.
     for row in run.rows:
         assert row["visible_area_m2"] == pytest.approx(math.pi * REACH ** 2 / 4, rel=0.03)
