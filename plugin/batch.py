@@ -485,9 +485,15 @@ def write_contact_sheet(path: str, items: list, columns: int | None = None) -> s
     from matplotlib import pyplot
 
     count = max(1, len(items))
-    columns = columns or int(math.ceil(math.sqrt(count)))
+    # Each cell as wide as its views are (a 360-degree panorama is a strip ten times as wide as high, which
+    # a 4:3 cell left mostly white), with room for its title; as many columns as make the sheet about 3:2.
+    aspects = [image.shape[1] / image.shape[0] for _, image, _ in items if image is not None and image.shape[0]]
+    aspect = float(np.median(aspects)) if aspects else 1.5
+    cell_width = 3.2 if aspect <= 2.0 else min(12.0, 1.6 * aspect)
+    cell_height = cell_width / aspect + 0.4
+    columns = columns or int(min(count, max(1, round(math.sqrt(1.5 * count * cell_height / cell_width)))))
     lines = int(math.ceil(count / columns))
-    figure, axes = pyplot.subplots(lines, columns, figsize=(3.2 * columns, 2.4 * lines), squeeze=False)
+    figure, axes = pyplot.subplots(lines, columns, figsize=(cell_width * columns, cell_height * lines), squeeze=False)
     for axis in axes.flat:
         axis.axis("off")
     for axis, (name, image, note) in zip(axes.flat, items):

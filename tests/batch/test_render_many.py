@@ -215,3 +215,18 @@ def test_a_shared_target_not_in_its_crs_is_refused_before_any_view(tmp_path):
         pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1]}], folder=tmp_path / "views", target=CENTRE,
                        target_crs="EPSG:4326", **FLAT)
     assert not (tmp_path / "views").exists()
+
+
+def test_a_contact_sheet_of_panoramas_is_not_mostly_white(tmp_path):
+    # 360-degree panoramas are strips some 8 times as wide as high: each cell takes their shape (a 4:3
+    # cell left three quarters of the sheet white). Measured: the views cover most of the sheet.
+    import matplotlib.image
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = [dict(x=terrain.OBSERVER[0] + 300.0 * i, y=terrain.OBSERVER[1], azimuth=0.0, name=f"v{i}") for i in range(5)]
+    for name, options in (("pano", dict(image_width=1200, projection="cylindrical", horizontal_fov=360.0)),
+                          ("frame", dict(image_width=400))):
+        run = pr.render_many(dem, views, contact_sheet=str(tmp_path / f"{name}.png"), max_distance=8000.0, **options)
+        sheet = matplotlib.image.imread(run.contact_sheet)[..., :3]
+        painted = np.mean(np.any(sheet < 0.97, axis=-1))
+        assert painted > 0.6, (name, painted)
