@@ -7,6 +7,9 @@ import numpy.typing as npt
 DISTANCE_CLASSES: int
 SHADE_CLASSES: int
 GAP_CLASS: int
+SKYLINE_AT_REACH: int  # render's skyline_end: the skyline is the terrain at the reach
+SKYLINE_AT_NODATA: int  # ... where nodata begins
+SKYLINE_AT_DEM_EDGE: int  # ... where the line of sight leaves the DEM before the reach
 SAMPLING_DEFAULTS: dict
 
 class Cancelled(RuntimeError): ...

@@ -24,7 +24,7 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
-SKYLINE_AT_DEM_EDGE = 3  # the core's skyline_end where the line of sight leaves the DEM before the reach
+SKYLINE_AT_DEM_EDGE = _core.SKYLINE_AT_DEM_EDGE  # skyline_end: the line of sight leaves the DEM before the reach
 PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
 FRAME_LATTICE_STEP = 250.0      # metres between lattice points of the frame map, at the finest
@@ -727,10 +727,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         _map_outputs(result, request, geometry, terrain, raw, computed, drape, drape_crs)
         timings["map"] = time.perf_counter() - mapped_started
     if drape is not None and "draped" not in request.outputs:
-        result.warnings = list(result.warnings) + [
-            "DRAPE: a drape is given but the draped view is not asked for, so nothing is draped; ask for "
-            "OUTPUT_DRAPED (outputs=(..., 'draped'))"]
-        result.metadata["WARNINGS"] = " | ".join(result.warnings)
+        _warn(result, ["DRAPE: a drape is given but the draped view is not asked for, so nothing is draped; ask "
+                       "for OUTPUT_DRAPED (outputs=(..., 'draped'))"])
     if "view" not in request.outputs:
         result.view = None
     if "distance" not in computed:
@@ -1408,9 +1406,7 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
                                           "keeps the palette",
                                DRAPE_GROUND_PERCENT="no ground in view" if covered is None else f"{100.0 * covered:.2f}",
                                **({"DRAPE_COLOURS": scale.describe()} if scale else {}))
-        if notes:
-            result.warnings = list(result.warnings) + notes
-            result.metadata["WARNINGS"] = " | ".join(result.warnings)
+        _warn(result, notes)
         if "ground" not in mapping:
             result.ground = None
     if "horizon" in mapping:
@@ -1421,6 +1417,13 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
 
 
 DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most
+
+
+def _warn(result: RenderResult, warnings: list) -> None:
+    """Add `warnings`, found once the result is made, to its warnings and its metadata's WARNINGS."""
+    if warnings:
+        result.warnings = list(result.warnings) + list(warnings)
+        result.metadata["WARNINGS"] = " | ".join(result.warnings)
 
 
 DRAPE_FEW_GROUND = 0.5  # below this share of the ground in view covered, a drape gets a warning

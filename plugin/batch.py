@@ -339,11 +339,10 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if folder is not None:
             written = api.save(result, **file_paths(folder, viewpoint.get("file_name", ""), outputs))
         row.update(status="ok", azimuth=result.camera.azimuth, **skyline_summary(result), **written)
-        if result.relief_note:  # how the DEM's relief changed the read (not a field of the table)
+        # How the relief changed the read, for the log; a lowering kept is among the warnings.
+        if result.relief_note and not result.relief_kept:
             row["note"] = result.relief_note
-            row["note_is_warning"] = result.relief_kept
-        row["warnings"] = [w for w in result.warnings if w != f"DEM: {result.relief_note}; free memory, or shorten "
-                           "MAX_DISTANCE"]  # the render's, for the log (the relief's told as its note)
+        row["warnings"] = list(result.warnings)  # the render's, for the log (not a field of the table)
         if mapped:
             cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
             area = _cell_area(raster_io.describe(str(dem)).geotransform, result)

@@ -9,8 +9,8 @@ and the short legend of the view in the layer tree.
 - the distance classes: a paletted renderer, each class labelled with its range;
 - the ground raster: its height band (Z) in a grey ramp over its range;
 - the horizon's points: red where the skyline is a crest of the terrain marched,
-  orange rings where it is the last terrain marched, at the reach or the DEM's
-  edge (``truncated``).
+  orange rings where it is truncated (``truncated``: the last terrain marched, at
+  the reach, nodata or the DEM's edge, or terrain past the image's top edge).
 
 Colours, labels and stops come from :mod:`palette` (numpy); this module only
 turns them into QGIS objects. QGIS only; no array maths.
@@ -119,16 +119,17 @@ def ground_renderer(layer: QgsRasterLayer) -> QgsSingleBandPseudoColorRenderer:
 
 
 def horizon_renderer() -> QgsCategorizedSymbolRenderer:
-    """The horizon's points by ``truncated``: a crest of the terrain marched (0) in solid red, the
-    last terrain marched (1), at the reach or the DEM's edge, beyond which the true skyline lies, as
-    an orange ring."""
+    """The horizon's points by ``truncated``: a crest of the terrain marched (0) in solid red; a skyline
+    the view cuts (1: the last terrain marched, at the reach, nodata or the DEM's edge, or terrain past
+    the image's top edge), beyond which the true one may lie, as an orange ring."""
     crest = QgsMarkerSymbol.createSimple({"name": "circle", "color": "220,30,30", "outline_style": "no",
                                           "size": "1.6"})
     cut = QgsMarkerSymbol.createSimple({"name": "circle", "color": "0,0,0,0", "outline_color": "255,140,0",
                                         "outline_width": "0.4", "size": "1.8"})
     return QgsCategorizedSymbolRenderer("truncated", [
         QgsRendererCategory(0, crest, "skyline: a crest of the terrain in view"),
-        QgsRendererCategory(1, cut, "skyline at the reach or the DEM's edge (the true one lies farther)")])
+        QgsRendererCategory(1, cut, "skyline cut by the reach, nodata, the DEM's edge or the frame (the true one "
+                                    "may lie beyond)")])
 
 
 def shorten_view_legend(node, short_entries, values=256) -> None:

@@ -852,6 +852,9 @@ PYBIND11_MODULE(_core, m) {
     m.attr("DISTANCE_CLASSES") = perspective::distance_classes;
     m.attr("SHADE_CLASSES") = perspective::shade_classes;
     m.attr("GAP_CLASS") = perspective::gap_class;
+    m.attr("SKYLINE_AT_REACH") = perspective::skyline_at_reach;  // render's skyline_end values
+    m.attr("SKYLINE_AT_NODATA") = perspective::skyline_at_nodata;
+    m.attr("SKYLINE_AT_DEM_EDGE") = perspective::skyline_at_dem_edge;
 
     const perspective::Options d;  // the core's defaults, the only place they are set
     py::dict defaults("growth_pixels"_a = d.growth_pixels, "min_growth"_a = d.min_growth,

@@ -42,6 +42,7 @@ private:
     void render_column(int column, int tile_column);
     void march();
     void note_bounded_end(const TerrainSample& last);
+    std::uint8_t end_kind(const TerrainSample& beyond) const;
 
     // The column is finished once next.exit_row reaches this: never without early exit; always once
     // the column is full (exit_row is -inf without skips, the segment's bound with them, and +inf off the DEM).

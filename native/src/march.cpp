@@ -158,15 +158,14 @@ void ColumnRenderer::march() {
             // fall short by up to a step.
             TerrainSample edge = crest_.terrain_end(current, next.distance);
             fill_.cover(current, edge);
-            fill_.note_end(edge, sampler_.within_level(next) ? skyline_at_nodata : skyline_at_dem_edge);
+            fill_.note_end(edge, end_kind(next));
             off_schedule = edge;
             previous_off_schedule = true;
             stepped = true;
         } else if (more && !next.valid) {
             // The terrain ends within the step to next, not located (refine_peaks off), or past a crest
             // located in that last step, which then ends the terrain marched.
-            fill_.note_end(stepped ? off_schedule : current,
-                           sampler_.within_level(next) ? skyline_at_nodata : skyline_at_dem_edge);
+            fill_.note_end(stepped ? off_schedule : current, end_kind(next));
         }
         if (!more) fill_.note_end(current, skyline_at_reach);
         if (!stepped) {
@@ -181,6 +180,11 @@ void ColumnRenderer::march() {
     }
 }
 
+// How the terrain ended at `beyond`, a sample without terrain: nodata, or the DEM's edge (render.hpp).
+std::uint8_t ColumnRenderer::end_kind(const TerrainSample& beyond) const {
+    return sampler_.read_nodata(beyond) ? skyline_at_nodata : skyline_at_dem_edge;
+}
+
 // The march stops short of the reach where no terrain ahead can rise above the skyline. Where the
 // line of sight leaves the terrain before the reach all the same (the DEM's edge, or nodata that
 // could not rise above it), the skyline may be that terrain's end: found from `last`, terrain, and
@@ -192,7 +196,7 @@ void ColumnRenderer::note_bounded_end(const TerrainSample& last) {
     const TerrainSample at_reach = sampler_.evaluate(options_.reach);
     if (!at_reach.valid) {
         const TerrainSample end = crest_.terrain_end(last, options_.reach);
-        fill_.note_end(end, sampler_.within_level(at_reach) ? skyline_at_nodata : skyline_at_dem_edge);
+        fill_.note_end(end, end_kind(at_reach));
     }
     sampler_.gap_row = gap_row;
 }

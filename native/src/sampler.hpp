@@ -140,7 +140,7 @@ public:
     // Whether a sample `s` without terrain (its level coordinates set) read nodata, as evaluate_block
     // tells it: within the DEM's frame (up to 2 cells out) and its level's grid; beyond either, the line
     // of sight has left the DEM (a coarse level's grid may reach cells past it).
-    bool within_level(const TerrainSample& s) const {
+    bool read_nodata(const TerrainSample& s) const {
         const int k = s.level;
         const Grid& grid = dem_.level(k);
         const double c = (s.level_col + schedule_.origin_col[k]) / schedule_.level_scale[k] + schedule_.level_offset[k];

@@ -203,12 +203,12 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         image_path = self.parameterAsOutputLayer(parameters, self.OUTPUT_IMAGE, context) \
             if self._given(parameters, self.OUTPUT_IMAGE) else ""
         if image_path:
-            try:  # checked before anything is written; made as the image is (outputs.make_folders, below)
-                outputs.check_destinations({"image": image_path}, [], require_one=False, create_folders=False)
+            # Its name, the file there and its folder checked before anything is written (the folder is
+            # made as the image is, below).
+            try:
+                outputs.check_destinations({"image": image_path}, create_folders=False)
             except outputs.OutputError as error:
-                raise QgsProcessingException(str(error).replace("OUTPUT_IMAGE", self.OUTPUT_IMAGE, 1)) from None
-            if os.path.splitext(image_path)[1].lower() not in (".tif", ".tiff"):
-                raise QgsProcessingException(self.tr("OUTPUT_IMAGE: only GeoTIFF is written; give a .tif file name"))
+                raise QgsProcessingException(str(error)) from None
             inputs = {os.path.realpath(distance_layer.source()), os.path.realpath(camera.dem)}
             if view_path:
                 inputs.add(os.path.realpath(view_path))

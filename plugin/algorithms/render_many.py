@@ -215,10 +215,9 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's warnings, as perspective:render gives them
             for warning in row.get("warnings") or ():
                 feedback.pushWarning(self.tr(f"View {row['name']}: {warning}"))
-        for row in run.rows:  # as perspective:render tells it: a warning when the relief's lowering stays
+        for row in run.rows:  # as perspective:render tells how the relief moved the levels read
             if row.get("note"):
-                tell = feedback.pushWarning if row.get("note_is_warning") else feedback.pushInfo
-                tell(self.tr(f"View {row['name']}: {row['note']}."))
+                feedback.pushInfo(self.tr(f"View {row['name']}: {row['note']}."))
         failed = [row for row in run.rows if row["status"] == "failed"]
         for row in failed:
             feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))

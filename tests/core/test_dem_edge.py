@@ -14,7 +14,6 @@ CELL = 20.0
 ORIGIN = (490000.0, 3960000.0)  # the DEM's north-west corner
 SIZE = 1001                      # 20 km square
 CENTRE = (ORIGIN[0] + 500.5 * CELL, ORIGIN[1] - 500.5 * CELL)
-WITHIN, AT_REACH, AT_NODATA, AT_DEM_EDGE = 0, 1, 2, 3
 
 
 def dem(path, heights, nodata=None):
@@ -34,20 +33,15 @@ def horizon(path, **kwargs):
     return pr.render(path, CENTRE, **{**options, **kwargs})
 
 
-def skyline_end(result):
-    """The core's per-column flag, read back through the horizon table and the warnings."""
-    return result.horizon["truncated"]
-
-
 def test_the_terrain_at_the_reach_ends_the_march(tmp_path):
     result = horizon(dem(tmp_path / "plane.tif", rising_north()), max_distance=8000.0)
-    assert np.all(skyline_end(result) == 1) and np.allclose(result.horizon["distance_m"], 8000.0)
+    assert np.all(result.horizon["truncated"] == 1) and np.allclose(result.horizon["distance_m"], 8000.0)
     assert "DEM_EDGE" not in result.metadata and not any(w.startswith("DEM:") for w in result.warnings)
 
 
 def test_a_skyline_at_the_dems_edge_is_marked_warned_of_and_recorded(tmp_path):
     result = horizon(dem(tmp_path / "plane.tif", rising_north()), max_distance=15000.0)
-    assert np.all(skyline_end(result) == 1)
+    assert np.all(result.horizon["truncated"] == 1)
     # Each column's skyline is the terrain where its line of sight leaves the DEM, 10 010 m north (the
     # outermost cell centres 10 000 m) to 11.4 km at the image's edges (28 degrees off the axis): the
     # last node of the level of detail read there, at most two of its cells (80 m at 11 km) short.
@@ -68,7 +62,7 @@ def test_a_crest_short_of_the_end_is_not_marked(tmp_path):
     heights = np.full((SIZE, SIZE), 300.0)
     heights[399:401, :] = 360.0
     result = horizon(dem(tmp_path / "wall.tif", heights), max_distance=15000.0)
-    assert np.all(skyline_end(result) == 0)
+    assert np.all(result.horizon["truncated"] == 0)
     assert "DEM_EDGE" not in result.metadata and not any(w.startswith("DEM:") for w in result.warnings)
 
 
@@ -78,7 +72,7 @@ def test_where_nodata_begins_is_marked_but_not_taken_for_the_dems_edge(tmp_path)
     heights = rising_north()
     heights[:150, :] = -9999.0
     result = horizon(dem(tmp_path / "collar.tif", heights, nodata=-9999.0), max_distance=15000.0)
-    assert np.all(skyline_end(result) == 1)
+    assert np.all(result.horizon["truncated"] == 1)
     assert np.all(result.horizon["distance_m"] < 7100.0 / np.cos(np.radians(29.0)))
     assert "DEM_EDGE" not in result.metadata and not any(w.startswith("DEM: in ") for w in result.warnings)
 

@@ -105,29 +105,43 @@ def test_light_multiplies_and_eases_bright_colours_short_of_white():
     assert abs(view_map.lit_colour(np.array([40.0]), 1.55)[0] / (40 * 1.55) - 1) < 0.02
 
 
-def _checker_copy(drape, path, scale, data_type, nbits=None):
-    """The checkerboard drape's bands times `scale`, as `data_type`, declaring NBITS when given."""
+# The view of the scaled drapes: from the south edge, 30 m up, looking north over the hill.
+VIEW_OBSERVER = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
+VIEW = dict(azimuth=0.0, observer_height=30.0, image_width=200, outputs=("draped",))
+
+
+def _bands(path, planes, data_type, like, alpha=None, nbits=None):
+    """A drape of `planes` (3 arrays) on the grid of drape `like`, as `data_type`, with an alpha band and
+    declaring NBITS when given."""
     from osgeo import gdal
 
-    source = gdal.Open(drape)
-    values = source.ReadAsArray().astype(float) * scale
-    options = [f"NBITS={nbits}"] if nbits else []
-    out = gdal.GetDriverByName("GTiff").Create(str(path), source.RasterXSize, source.RasterYSize, 3, data_type,
-                                               options)
+    source = gdal.Open(like)
+    out = gdal.GetDriverByName("GTiff").Create(str(path), source.RasterXSize, source.RasterYSize,
+                                               3 + (alpha is not None), data_type,
+                                               [f"NBITS={nbits}"] if nbits else [])
     out.SetGeoTransform(source.GetGeoTransform())
     out.SetProjection(source.GetProjection())
-    for i in range(3):
-        out.GetRasterBand(i + 1).WriteArray(values[i])
+    for i, plane in enumerate(planes):
+        out.GetRasterBand(i + 1).WriteArray(plane)
+    if alpha is not None:
+        out.GetRasterBand(4).SetColorInterpretation(gdal.GCI_AlphaBand)
+        out.GetRasterBand(4).WriteArray(alpha)
     out = None
     return str(path)
+
+
+def _checker_copy(drape, path, scale, data_type, nbits=None):
+    """The checkerboard drape's bands times `scale`, as `data_type`."""
+    from osgeo import gdal
+
+    return _bands(path, gdal.Open(drape).ReadAsArray().astype(float) * scale, data_type, drape, nbits=nbits)
 
 
 def test_16_bit_colours_are_scaled_by_their_bit_depth_or_stretched_with_a_warning(scene, tmp_path):
     from osgeo import gdal
 
     dem, drape, _ = scene
-    observer = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
-    kwargs = dict(azimuth=0.0, observer_height=30.0, image_width=200, outputs=("draped",))
+    observer, kwargs = VIEW_OBSERVER, VIEW
     plain = pr.render(dem, observer, drape=drape, **kwargs)
     assert "DRAPE_COLOURS" not in plain.metadata and not any("DRAPE" in w for w in plain.warnings)
     # 12-bit colours in UInt16 that say so (NBITS=12): 0 to 4095 taken to 0 to 255, no warning.
@@ -189,30 +203,11 @@ def test_a_drape_given_without_the_draped_view_is_warned_of(scene):
     assert any(w.startswith("DRAPE: a drape is given but the draped view is not asked for") for w in result.warnings)
 
 
-def _bands(path, planes, data_type, like, alpha=None):
-    """A drape of `planes` (3 arrays) on the checkerboard's grid, with an alpha band when given."""
-    from osgeo import gdal
-
-    source = gdal.Open(like)
-    out = gdal.GetDriverByName("GTiff").Create(str(path), source.RasterXSize, source.RasterYSize,
-                                               3 + (alpha is not None), data_type)
-    out.SetGeoTransform(source.GetGeoTransform())
-    out.SetProjection(source.GetProjection())
-    for i, plane in enumerate(planes):
-        out.GetRasterBand(i + 1).WriteArray(plane)
-    if alpha is not None:
-        out.GetRasterBand(4).SetColorInterpretation(gdal.GCI_AlphaBand)
-        out.GetRasterBand(4).WriteArray(alpha)
-    out = None
-    return str(path)
-
-
 def test_colour_scales_of_glints_one_value_and_transparency(scene, tmp_path):
     from osgeo import gdal
 
     dem, drape, _ = scene
-    observer = (ORIGIN[0] + 300 * CELL, ORIGIN[1] - 580 * CELL)
-    kwargs = dict(azimuth=0.0, observer_height=30.0, image_width=200, outputs=("draped",))
+    observer, kwargs = VIEW_OBSERVER, VIEW
     plain = pr.render(dem, observer, drape=drape, **kwargs)
     rgb = gdal.Open(drape).ReadAsArray().astype(float)
     # Reflectance with a glint above 1 in one pixel: still reflectance, the glint cut to white.
