@@ -96,7 +96,8 @@ def main() -> int:
     codec_rows = []
     arrays = {"view": result.view, "distance": result.distance, "classes": result.classes}
     for label, (options, predictor) in CODECS.items():
-        threads = [f"NUM_THREADS={raster_io.compression_threads()}"] if options else []  # as write_geotiff
+        # compression workers for the float band alone, as write_geotiff (raster_io.write_options)
+        threads = [f"NUM_THREADS={raster_io.compression_threads()}"] if options else []
         times, size, read_times = [], 0, []
         for _ in range(3):
             started = time.perf_counter()
@@ -107,7 +108,8 @@ def main() -> int:
                 driver = gdal.GetDriverByName("GTiff")
                 dataset = driver.Create(path, array.shape[1], array.shape[0], 1,
                                         gdal.GDT_Float32 if array.dtype == np.float32 else gdal.GDT_Byte,
-                                        ["TILED=YES"] + threads + options + extra)
+                                        ["TILED=YES"] + (threads if array.dtype == np.float32 else [])
+                                        + options + extra)
                 dataset.GetRasterBand(1).WriteArray(array)
                 dataset = None
                 size += os.path.getsize(path)
@@ -134,7 +136,7 @@ def main() -> int:
               f"{uncompressed['write']:.3f} s, the core {uncompressed['core']:.3f} s; the three files "
               f"{uncompressed_mb:.1f} MB, which the system writes back to disk while the next renders run.", "",
               "Writing the three outputs (view, distance, classes) with each codec, four compression workers a core "
-              "as write_geotiff, and reading "
+              "for the float distance as write_geotiff, and reading "
               "them back (one core); the predictor is the float distance's:", "",
               "| codec | write s | read s | MB |", "|---|---|---|---|"]
     lines += [f"| {label} | {seconds:.3f} | {reading:.3f} | {megabytes:.1f} |"

@@ -587,22 +587,28 @@ COMPRESSIONS = {
 
 
 def compression_threads() -> int:
-    """GDAL's compression workers for a write: four a core (at most 64). The writing thread hands the
-    workers blocks and writes what they return, and GDAL holds it back once that many blocks are in
-    flight; with a worker a core the cores wait on it. The three outputs of a 4000 x 2667 view write
-    in 0.90 to 0.93 times the time they take with a worker a core (two cores, paired runs)."""
+    """GDAL's compression workers for a write of a band wider than a byte: four a core (at most 64).
+    The writing thread hands the workers blocks and writes what they return, and GDAL holds it back
+    once that many blocks are in flight; with a worker a core the cores wait on it. The three outputs
+    of a 4000 x 2667 view write in 0.90 to 0.93 times the time they take with a worker a core (two
+    cores, paired runs)."""
     return min(64, 4 * (os.cpu_count() or 1))
 
 
-def write_options() -> list:
-    """GeoTIFF creation options of the compression chosen (COMPRESSIONS), ZSTD by default."""
+def write_options(dtype=np.float32) -> list:
+    """GeoTIFF creation options of the compression chosen (COMPRESSIONS), ZSTD by default, for a band
+    of `dtype`. Only bands wider than a byte take compression workers (compression_threads): a byte
+    band's palette indices compress faster than the workers take its blocks (the view and the classes
+    of a 4000 x 2667 view wrote in 0.006 and 0.003 s on the writing thread alone, 0.014 and 0.010 s
+    with eight workers)."""
     name = os.environ.get("PERSPECTIVE_COMPRESSION", "zstd").strip().lower()
     if name not in COMPRESSIONS:
         raise RasterError(f"PERSPECTIVE_COMPRESSION (an environment variable) must be one of "
                           f"{', '.join(COMPRESSIONS)}; got {name!r}: set it to one of them, or unset it for zstd")
     if name == "zstd" and "ZSTD" not in (gdal.GetDriverByName("GTiff").GetMetadataItem("DMD_CREATIONOPTIONLIST") or ""):
         name = "deflate"
-    threads = [f"NUM_THREADS={compression_threads()}"] if name != "none" else []
+    wide = np.dtype(dtype).itemsize > 1
+    threads = [f"NUM_THREADS={compression_threads()}"] if name != "none" and wide else []
     return COMPRESSIONS[name] + threads
 
 
@@ -718,7 +724,7 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
     failure = None
     try:
         driver = gdal.GetDriverByName("GTiff")
-        options = list(write_options())
+        options = list(write_options(array.dtype))
         if array.dtype in (np.float32, np.float64) and any(o.startswith("COMPRESS=") for o in options):
             options.append("PREDICTOR=2")
         if photometric_rgb:

@@ -91,6 +91,10 @@ def test_every_codec_writes_the_outputs_bit_for_bit(tmp_path, monkeypatch):
         # the codec's TIFF name (zstd falls back to DEFLATE on a GDAL without libzstd)
         tiff_name = next((o.split("=")[1] for o in raster_io.write_options() if o.startswith("COMPRESS=")), None)
         assert codec == "none" or tiff_name in ("ZSTD", "DEFLATE", "LZW")
+        # compression workers for float bands only: byte bands compress on the writing thread alone
+        workers = f"NUM_THREADS={raster_io.compression_threads()}"
+        assert (workers in raster_io.write_options(np.float32)) == (codec != "none")
+        assert not any(o.startswith("NUM_THREADS") for o in raster_io.write_options(np.uint8))
         folder = tmp_path / codec
         written = pr.save(result, view=folder / "view.tif", distance=folder / "distance.tif",
                           classes=folder / "classes.tif")
