@@ -66,8 +66,13 @@ def footprint_renderer(layer: QgsRasterLayer, colors, labels) -> QgsPalettedRast
 
 
 def view_renderer(layer: QgsRasterLayer, table, labels) -> QgsPalettedRasterRenderer:
-    """Paletted renderer of the view: its 256-entry palette `table`, value v labelled `labels[v]`."""
-    return paletted_renderer(layer, [(value, table[value], label) for value, label in enumerate(labels)])
+    """Paletted renderer of the view: its 256-entry palette `table`, value v labelled `labels[v]`. A view
+    with gaps carries a mask (0 in the gaps, 255 elsewhere), which QGIS shows as a second band: it is the
+    renderer's alpha band, so that gaps are clear, not the sky colour their value 0 has in the palette."""
+    renderer = paletted_renderer(layer, [(value, table[value], label) for value, label in enumerate(labels)])
+    if layer.bandCount() >= 2:
+        renderer.setAlphaBand(2)
+    return renderer
 
 
 def distance_renderer(layer: QgsRasterLayer, stops) -> QgsSingleBandPseudoColorRenderer:

@@ -358,6 +358,38 @@ def test_outputs_saved_through_the_api_load_styled_once_their_styles_are_written
     assert [c.label for c in labelled.classes()] == ["sky"] + palette.class_labels(result.breaks, result.max_distance)
 
 
+def test_gaps_in_the_view_are_clear_in_qgis_not_sky(qgis_app, tmp_path):
+    """A gap holds value 0, the sky's colour in the palette, under the view's mask, which QGIS shows as a
+    second band: the view's style takes it as the alpha band, so that QGIS draws gaps clear (the map's
+    magenta background shows through) and every other pixel in its colour; loaded from the .qml that
+    perspective:render writes and from the one write_styles writes for pr.save's files."""
+    import processing
+
+    import perspective_relief as pr
+    from qgis.core import QgsRasterLayer
+    from tests.rasters import write_geotiff
+
+    z = terrain.heights()
+    z[: terrain.SIZE // 3] = terrain.NODATA  # beyond the ridge: lines of sight over nodata, gaps in the view
+    dem = write_geotiff(tmp_path / "dem.tif", z, terrain.GEOTRANSFORM, terrain.EPSG, nodata=terrain.NODATA)
+    through_processing = processing.run("perspective:render", parameters(
+        dem, tmp_path, OBSERVER_HEIGHT=5.0, IMAGE_WIDTH=300, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None))["OUTPUT_VIEW"]
+    result = pr.render(str(dem), terrain.OBSERVER, target=terrain.TARGET, image_width=300, observer_height=5.0)
+    through_api = pr.save(result, view=str(tmp_path / "api" / "view.tif"))
+    pr.write_styles(through_api)
+    gaps = result.mask == 0
+    assert 0 < np.count_nonzero(gaps) < gaps.size and (result.view[gaps] == 0).all()
+    for path in (through_processing, through_api["view"]):
+        dataset = gdal.Open(path)  # held while its band's mask is read
+        np.testing.assert_array_equal(dataset.GetRasterBand(1).GetMaskBand().ReadAsArray(), result.mask)
+        dataset = None
+        layer = QgsRasterLayer(path, "view", "gdal")
+        assert layer.renderer().type() == "paletted" and layer.renderer().alphaBand() == 2, path
+        image = draw(layer, size=(result.view.shape[1], result.view.shape[0]))
+        clear = (image == BACKGROUND).all(axis=2)
+        np.testing.assert_array_equal(clear, gaps, err_msg=path)
+
+
 def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
     """Loaded by Processing, the ground raster shows its heights in a grey ramp over their range (QGIS
     drew its X, Y and Z as red, green and blue), and the horizon's points are red crests and orange
