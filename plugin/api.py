@@ -790,7 +790,7 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     info, crs_wkt = _dem_of(dem, dem_band, dem_crs)
     unit_factor, unit_note = _dem_unit(info)
     obs, pixel, frame = _observer_on(info, crs_wkt, observer, observer_crs, dem_crs)
-    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth)
+    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth, info)
     return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
                     obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
                     observer_height=observer_height, max_distance=max_distance, curvature=curvature,
@@ -874,10 +874,7 @@ def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
         xs, ys = zip(*(raster_io.pixel_to_geo(info.geotransform, px, py) for px in (0, info.width)
                        for py in (0, info.height)))
         # Degrees given without a CRS, to a projected DEM: the likeliest slip, said so.
-        dem_crs_object = frames.crs_of(crs_wkt)
-        in_dem_crs = observer_crs is None or frames.crs_of(observer_crs).equals(dem_crs_object)
-        degrees = (in_dem_crs and not frames.in_degrees(dem_crs_object) and abs(obs[0]) <= 180.0
-                   and abs(obs[1]) <= 90.0)
+        degrees = _could_be_degrees(crs_wkt, obs, observer_crs)
         hint = (f"; if these are longitude and latitude, give the point with its CRS "
                 f"({obs[0]:.10g},{obs[1]:.10g} [EPSG:4326])" if degrees else "")
         raise ParameterError("observer", f"({obs[0]:.10g}, {obs[1]:.10g}) in the DEM's CRS lies outside the DEM "
@@ -895,12 +892,39 @@ def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
     return obs, (px, py), frame
 
 
-def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth) -> float:
-    """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`."""
+def _could_be_degrees(crs_wkt: str, point, point_crs) -> bool:
+    """Whether `point`, given in the DEM's CRS (`point_crs` None or that CRS), a projected one, has
+    numbers that longitude and latitude could be."""
+    dem_crs = frames.crs_of(crs_wkt)
+    in_dem_crs = point_crs is None or frames.crs_of(point_crs).equals(dem_crs)
+    return in_dem_crs and not frames.in_degrees(dem_crs) and abs(point[0]) <= 180.0 and abs(point[1]) <= 90.0
+
+
+def _on_the_dem(info, crs_wkt: str, point, point_crs) -> bool:
+    """Whether `point` in `point_crs` lies on the DEM; False where it cannot be placed in the DEM's CRS."""
+    try:
+        x, y = _in_crs("target", point, point_crs, crs_wkt)
+    except ParameterError:
+        return False
+    px, py = raster_io.geo_to_pixel(info.geotransform, x, y)
+    return bool(0.0 <= px <= info.width and 0.0 <= py <= info.height)
+
+
+def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, info=None) -> float:
+    """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`.
+    A target given in a projected DEM's CRS whose numbers, read as longitude and latitude, place it on
+    the DEM, and which lies off the DEM as given, is refused: its degrees were taken for metres, and
+    the view would look elsewhere, unsaid (the observer's slip is refused in _observer_on)."""
     if target is not None and azimuth is not None:
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
     if target is not None:
         tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
+        if (info is not None and _could_be_degrees(crs_wkt, (tx, ty), target_crs)
+                and not _on_the_dem(info, crs_wkt, (tx, ty), crs_wkt)
+                and _on_the_dem(info, crs_wkt, (tx, ty), "EPSG:4326")):
+            raise ParameterError("target", f"({tx:.10g}, {ty:.10g}) in the DEM's CRS lies far off the DEM, and the "
+                                           f"view would look toward it; as longitude and latitude the point lies on "
+                                           f"the DEM: give it with its CRS ({tx:.10g},{ty:.10g} [EPSG:4326])")
         axis, distance_to_target = frame.azimuth_to(tx, ty)
         if distance_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "

@@ -180,6 +180,26 @@ def test_degrees_given_to_a_projected_dem_without_a_crs_are_told_so(tmp_path):
                                "(23.885,35.42 [EPSG:4326])"), str(error)
 
 
+def test_a_target_in_degrees_given_to_a_projected_dem_without_a_crs_is_refused(tmp_path):
+    """Longitude and latitude read as a UTM DEM's metres place the target thousands of km off, and the view
+    would look there, unsaid: where the numbers as degrees lie on the DEM, the target is refused with the
+    fix. With its CRS it renders toward it; a target off the DEM in metres is taken as given."""
+    import pyproj
+
+    dem = str(write_geotiff(tmp_path / "utm.tif", np.full((50, 50), 100.0, np.float32),
+                            (500000.0, 30.0, 0.0, 3920000.0, 0.0, -30.0), 32635))
+    observer = (500750.0, 3919250.0)
+    lon, lat = pyproj.Transformer.from_crs(32635, 4326, always_xy=True).transform(500750.0, 3919900.0)  # north
+    error = raises_parameter("TARGET", pr.render, dem, observer, target=(lon, lat), **SMALL_VIEW)
+    assert str(error) == (f"TARGET: ({lon:.10g}, {lat:.10g}) in the DEM's CRS lies far off the DEM, and the view "
+                          f"would look toward it; as longitude and latitude the point lies on the DEM: give it with "
+                          f"its CRS ({lon:.10g},{lat:.10g} [EPSG:4326])")
+    assert pr.render(dem, observer, target=(lon, lat), target_crs="EPSG:4326", **SMALL_VIEW).camera.azimuth == \
+        pytest.approx(0.0, abs=0.05)
+    east = pr.render(dem, observer, target=(600750.0, 3919250.0), **SMALL_VIEW)  # 100 km east, off the DEM
+    assert east.camera.azimuth == pytest.approx(90.0, abs=1.0)
+
+
 @pytest.mark.parametrize("observer", [(float("nan"), 0.0), (0.0, float("inf")), (1.0,), "here"])
 def test_observer_that_is_no_point_is_refused(tilted, observer):
     raises_parameter("OBSERVER", pr.render, tilted, observer, azimuth=0.0, **SMALL_VIEW)

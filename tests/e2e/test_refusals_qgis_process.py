@@ -1,5 +1,6 @@
 """Refusals as a ``qgis_process`` user meets them: a DEM window too large for the memory there is
-(under ``ulimit -v``), a read-only output and a folder that cannot be created. Each prints the
+(under ``ulimit -v``), a read-only output, a folder that cannot be created and a target in degrees
+given without its CRS. Each prints the
 message with the parameter key and the fix, and no Python traceback."""
 import resource
 import subprocess
@@ -79,3 +80,14 @@ def test_a_renders_distance_raster_given_as_the_dem_is_refused_by_name(tmp_path)
     assert "DEM: " in text and "is in a view's film CRS" in text and "give the DEM itself" in text, text[-3000:]
     assert "Traceback" not in text, text[-3000:]
     assert not (tmp_path / "view.tif").exists()
+
+
+def test_a_target_in_degrees_without_its_crs_is_refused_without_a_traceback(tmp_path):
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    lon, lat = terrain.lonlat(terrain.TARGET)
+    result = run([f"DEM={dem}", f"OBSERVER={terrain.lonlat_arg(terrain.OBSERVER)}", f"TARGET={lon:.9f},{lat:.9f}",
+                  "IMAGE_WIDTH=80", f"OUTPUT_VIEW={tmp_path / 'view.tif'}"])
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text[-3000:]
+    assert "TARGET: (" in text and f"give it with its CRS ({lon:.10g},{lat:.10g} [EPSG:4326])" in text, text[-3000:]
+    assert "Traceback" not in text and not (tmp_path / "view.tif").exists(), text[-3000:]

@@ -72,6 +72,16 @@ def test_a_point_whose_coordinates_are_not_in_its_crs_is_refused(qgis_app, ridge
     assert list(out.iterdir()) == []
 
 
+def test_a_target_in_degrees_without_its_crs_is_refused_with_the_fix(qgis_app, ridge, out):
+    """'lon,lat' with no CRS is taken in the DEM's UTM metres, thousands of km off: the render would look
+    toward it, unsaid; refused as the observer's slip is, naming the point with its CRS."""
+    lon, lat = terrain.lonlat(terrain.TARGET)
+    text = exception_text(utm_parameters(ridge, out, TARGET=f"{lon:.9f},{lat:.9f}", **SMALL))
+    assert "TARGET: (" in text and "lies far off the DEM, and the view would look toward it" in text, text
+    assert f"give it with its CRS ({lon:.10g},{lat:.10g} [EPSG:4326])" in text, text
+    assert list(out.iterdir()) == []
+
+
 def test_a_point_without_a_crs_is_in_the_dems(qgis_app, ridge, out):
     """'x,y' with no CRS is taken in the DEM's CRS, as QGIS takes it; the same point with its CRS, and in
     degrees, place the observer alike."""
