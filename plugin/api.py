@@ -1347,6 +1347,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
     if geometry.relief_kept:
         warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
+    slow = _without_overviews(geometry.level_plan, info.path)
+    if slow:
+        warnings = list(warnings) + [slow]
     unused = _unused_classes(request, geometry.reach)
     if unused:
         warnings = list(warnings) + [unused]
@@ -1367,6 +1370,35 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         metadata["WARNINGS"] = " | ".join(warnings)
     metadata["DEM_READ"] = _read_description(geometry)
     return metadata, warnings
+
+
+# Cells averaged for the levels of detail from which a DEM without overviews is told to add them
+# (_without_overviews): from the Lefka Ori summit at 35 km and 1200 px, the 5 m DEM without overviews
+# averaged 19 M cells for the 7.8 M its levels hold (its read 1.5 times as long as with overviews), the
+# 1.9 m one 157 M for 12 M (5 times); the 10 m one 1.9 M, which it is not told.
+ADVISE_OVERVIEWS_CELLS = 1 << 24
+
+
+def _without_overviews(plan, path: str) -> str:
+    """The warning telling a render that averaged its levels of detail from many of the DEM's cells, for
+    want of overviews, how to add them; "" when no level was so averaged, or few cells were."""
+    if plan is None:
+        return ""
+    averaged = [level for level in plan.levels if level.level > 0 and not level.off_dem
+                and level.level not in plan.served]
+    decoded = sum(level.cells << (2 * level.level) for level in averaged)
+    if not averaged or decoded < ADVISE_OVERVIEWS_CELLS:
+        return ""
+    near = min(level.near for level in averaged)
+    cells = (f"averaged from {decoded / 1e6:.0f} million of its cells (the levels read hold {plan.cells / 1e6:.1f} "
+             "million)")
+    if not plan.served:
+        return (f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; add "
+                f"overviews once and every render reads them instead: gdaladdo -ro -r average {path} 2 4 8 16 32 64 "
+                f"writes {os.path.basename(path)}.ovr beside it (the plugin never does)")
+    missing = ", ".join(str(1 << level.level) for level in averaged)
+    return (f"DEM: has no overview of decimation {missing}, so those levels of detail were {cells}; build its "
+            f"overviews with every decimation from 2 on (gdaladdo -r average {path} 2 4 8 16 32 64, on a copy)")
 
 
 def _read_description(geometry: _Geometry) -> str:

@@ -112,6 +112,31 @@ def test_overviews_present_and_absent_give_the_same_image_within_the_targets(fin
     _within_targets(overviews, reference)
 
 
+def test_a_dem_without_overviews_read_by_many_averaged_cells_is_told_to_add_them(fine_dems, tmp_path, monkeypatch):
+    """Levels averaged from many of the DEM's cells (at least api.ADVISE_OVERVIEWS_CELLS) bring a warning
+    with the gdaladdo line that adds overviews beside the DEM; a DEM with them gets none, one with some of
+    them is told which decimations it lacks. This view averages 4 M cells, fewer than the default's."""
+    assert not [w for w in api.render(fine_dems["plain"], read="levels", **VIEW).warnings if "overview" in w]
+    monkeypatch.setattr(api, "ADVISE_OVERVIEWS_CELLS", 1)
+    plain = api.render(fine_dems["plain"], read="levels", **VIEW)
+    told = [w for w in plain.warnings if "overview" in w]
+    near = min(level.near for level in plain.read_levels[1:])
+    assert len(told) == 1 and told[0].startswith(f"DEM: has no overviews, so its levels of detail beyond "
+                                                 f"{near / 1000.0:.1f} km were averaged from "), told
+    assert told[0].endswith(f"gdaladdo -ro -r average {fine_dems['plain']} 2 4 8 16 32 64 writes "
+                            "lefka_10m.tif.ovr beside it (the plugin never does)"), told
+    assert told[0] in plain.metadata["WARNINGS"]
+    assert not [w for w in api.render(fine_dems["overviews"], read="levels", **VIEW).warnings if "overview" in w]
+    some = str(tmp_path / "lefka_10m_halved.tif")
+    gdal.Translate(some, fine_dems["plain"], creationOptions=["TILED=YES"])
+    dataset = gdal.Open(some, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2])
+    dataset = None
+    partly = [w for w in api.render(some, read="levels", **VIEW).warnings if "overview" in w]
+    assert len(partly) == 1 and partly[0].startswith("DEM: has no overview of decimation 4, so those levels of "
+                                                     "detail were averaged from "), partly
+
+
 class _OpenedFiles:
     """The files GDAL opens while in use, from its debug messages (CPL_DEBUG=ON)."""
 
