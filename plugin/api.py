@@ -1546,7 +1546,7 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     if count < 2:
         return None, "the core reads one level of detail out to the reach"
     if not forced and full < levels.MIN_WINDOW_CELLS:
-        return None, f"the window is small (under {levels.MIN_WINDOW_CELLS / 1e6:g} million cells)"
+        return None, f"the window is small (under {levels.MIN_WINDOW_CELLS:,} cells)"
     pixel_angle = camera.pixel_mm / camera.focal_length
     plan = levels.plan(info, frame, camera.azimuth, 0.5 * camera.horizontal_fov, reach, window, count,
                        options.cell_size, pixel_angle, options.lod_pixels)

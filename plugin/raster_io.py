@@ -82,7 +82,10 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
                 dataset = gdal.OpenEx(str(path), gdal.OF_RASTER | gdal.OF_VERBOSE_ERROR,
                                       open_options=[f"NUM_THREADS={decode_threads if decode_threads > 1 else 'ALL_CPUS'}"])
     except RuntimeError as error:
-        raise RasterError(f"GDAL cannot open {path}: {error}") from None
+        reason = str(error).strip()
+        if reason.startswith(f"{path}: "):  # GDAL's message names the path too: named once
+            reason = reason[len(str(path)) + 2:]
+        raise RasterError(f"GDAL cannot open {path}: {reason}") from None
     if dataset is None:
         raise RasterError(f"GDAL cannot open {path}")
     return dataset

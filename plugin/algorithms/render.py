@@ -433,8 +433,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(f"Render failed: {error}")) from None
         feedback.pushInfo(self.tr(
             f"Rendered {result.camera.image_width} x {result.camera.image_height} px toward azimuth "
-            f"{result.camera.azimuth:.3f} deg; read {result.cells_read} of {result.cells_total} DEM cells; "
-            f"core {result.timings['core']:.2f} s."))
+            f"{result.camera.azimuth:.3f} deg; read {result.cells_read:,} of the DEM's {result.cells_total:,} "
+            f"cells in {result.timings['read']:.2f} s, rendered them in {result.timings['core']:.2f} s."))
         read = result.metadata.get("DEM_READ", "")
         if result.relief_note and read.endswith("; " + result.relief_note):  # told on a line of its own below
             read = read[:-len(result.relief_note) - 2]

@@ -257,7 +257,9 @@ def test_a_dem_in_an_unknown_unit_is_refused(qgis_app, tmp_path, out):
 
 def test_a_missing_dem_gets_the_documented_message(qgis_app, tmp_path, out):
     text = exception_text(utm_parameters(tmp_path / "no such dem.tif", out, **SMALL))
-    assert re.search(r"DEM: GDAL cannot open .*no such dem\.tif.*; give a raster file that GDAL reads", text), text
+    assert re.search(r"DEM: GDAL cannot open .*no such dem\.tif: No such file or directory; give a raster file "
+                     r"that GDAL reads", text), text
+    assert text.count("no such dem.tif") == 1, text  # GDAL's reason names the path too: said once
 
 
 def test_a_vector_dem_gets_the_documented_message(qgis_app, tmp_path, out):
