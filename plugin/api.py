@@ -11,6 +11,7 @@ import contextlib
 import functools
 import math
 import os
+import shlex
 import time
 from dataclasses import dataclass, field, replace
 
@@ -473,8 +474,7 @@ def _on_the_dem_longitudes(info: raster_io.RasterInfo, crs_wkt: str, point):
     if len(info.geotransform) != 6 or not frames.in_degrees(frames.crs_of(crs_wkt)):
         return point
     for turn in (0.0, 360.0, -360.0):
-        px, py = raster_io.geo_to_pixel(info.geotransform, point[0] + turn, point[1])
-        if 0.0 <= px <= info.width and 0.0 <= py <= info.height:
+        if _inside(info, point[0] + turn, point[1]):
             return point[0] + turn, point[1]
     return point
 
@@ -790,7 +790,7 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     info, crs_wkt = _dem_of(dem, dem_band, dem_crs)
     unit_factor, unit_note = _dem_unit(info)
     obs, pixel, frame = _observer_on(info, crs_wkt, observer, observer_crs, dem_crs)
-    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth, info)
+    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth, obs)
     return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
                     obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
                     observer_height=observer_height, max_distance=max_distance, curvature=curvature,
@@ -870,7 +870,7 @@ def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):
     obs = _in_crs("observer", _point("observer", observer), observer_crs or crs_wkt, crs_wkt)
     obs = _on_the_dem_longitudes(info, crs_wkt, obs)
     px, py = raster_io.geo_to_pixel(info.geotransform, *obs)
-    if not (0.0 <= px <= info.width and 0.0 <= py <= info.height):
+    if not _inside(info, *obs):
         xs, ys = zip(*(raster_io.pixel_to_geo(info.geotransform, px, py) for px in (0, info.width)
                        for py in (0, info.height)))
         # Degrees given without a CRS, to a projected DEM: the likeliest slip, said so.
@@ -900,31 +900,54 @@ def _could_be_degrees(crs_wkt: str, point, point_crs) -> bool:
     return in_dem_crs and not frames.in_degrees(dem_crs) and abs(point[0]) <= 180.0 and abs(point[1]) <= 90.0
 
 
-def _on_the_dem(info, crs_wkt: str, point, point_crs) -> bool:
-    """Whether `point` in `point_crs` lies on the DEM; False where it cannot be placed in the DEM's CRS."""
-    try:
-        x, y = _in_crs("target", point, point_crs, crs_wkt)
-    except ParameterError:
-        return False
+def _inside(info, x: float, y: float) -> bool:
+    """Whether (x, y) in the DEM's CRS lies on the DEM (its edges included)."""
     px, py = raster_io.geo_to_pixel(info.geotransform, x, y)
     return bool(0.0 <= px <= info.width and 0.0 <= py <= info.height)
 
 
-def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, info=None) -> float:
+# A target given without its CRS whose numbers are degrees is refused (_degrees_slip) where, as given, it
+# lies at least this far from the observer (the numbers read as metres of a projected CRS place it near
+# the CRS's origin, thousands of km off: UTM's is 500 km west of the zone's meridian, on the equator)...
+SLIP_FAR = 1.0e6
+# ... and as longitude and latitude at most this share of that distance from it.
+SLIP_SHARE = 0.1
+
+
+def _degrees_slip(crs_wkt: str, point, point_crs, origin, origin_name: str) -> str:
+    """Why a target `point` given without a CRS (`point_crs` None) to a projected DEM, whose numbers are
+    degrees, is taken for longitude and latitude read as the CRS's units: as given it lies SLIP_FAR or
+    more from `origin` (the DEM's CRS), as longitude and latitude within SLIP_SHARE of that; "" otherwise.
+    A target is a direction and may lie off the DEM, so the distances tell, not the DEM's extent."""
+    if point_crs is not None or not _could_be_degrees(crs_wkt, point, None):
+        return ""
+    dem_crs = frames.crs_of(crs_wkt)
+    metres = dem_crs.axis_info[0].unit_conversion_factor if dem_crs.axis_info else 1.0
+    given = math.hypot(point[0] - origin[0], point[1] - origin[1]) * metres
+    try:
+        x, y = frames.transform_point(point, "EPSG:4326", crs_wkt)
+    except Exception:  # noqa: BLE001 - pyproj raises several types; a point it cannot place is no slip
+        return ""
+    as_degrees = math.hypot(x - origin[0], y - origin[1]) * metres
+    if not (given >= SLIP_FAR and as_degrees <= SLIP_SHARE * given):
+        return ""
+    return (f"({point[0]:.10g}, {point[1]:.10g}) in the DEM's CRS lies {given / 1000.0:,.0f} km from {origin_name}, "
+            f"and the view would look toward it; as longitude and latitude the point lies {as_degrees / 1000.0:,.1f} "
+            f"km from it: give it with its CRS ({point[0]:.10g},{point[1]:.10g} [EPSG:4326])")
+
+
+def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer=None) -> float:
     """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`.
-    A target given in a projected DEM's CRS whose numbers, read as longitude and latitude, place it on
-    the DEM, and which lies off the DEM as given, is refused: its degrees were taken for metres, and
-    the view would look elsewhere, unsaid (the observer's slip is refused in _observer_on)."""
+    A target in degrees given without its CRS to a projected DEM (_degrees_slip, from the `observer`)
+    is refused: its degrees were taken for the CRS's units, and the view would look elsewhere, unsaid (the
+    observer's slip is refused in _observer_on)."""
     if target is not None and azimuth is not None:
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
     if target is not None:
         tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
-        if (info is not None and _could_be_degrees(crs_wkt, (tx, ty), target_crs)
-                and not _on_the_dem(info, crs_wkt, (tx, ty), crs_wkt)
-                and _on_the_dem(info, crs_wkt, (tx, ty), "EPSG:4326")):
-            raise ParameterError("target", f"({tx:.10g}, {ty:.10g}) in the DEM's CRS lies far off the DEM, and the "
-                                           f"view would look toward it; as longitude and latitude the point lies on "
-                                           f"the DEM: give it with its CRS ({tx:.10g},{ty:.10g} [EPSG:4326])")
+        slip = _degrees_slip(crs_wkt, (tx, ty), target_crs, observer, "the observer") if observer else ""
+        if slip:
+            raise ParameterError("target", slip)
         axis, distance_to_target = frame.azimuth_to(tx, ty)
         if distance_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
@@ -1347,7 +1370,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
     if geometry.relief_kept:
         warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
-    slow = _without_overviews(geometry.level_plan, info.path)
+    slow = _without_overviews(geometry.level_plan, info.path, request.dem_band)
     if slow:
         warnings = list(warnings) + [slow]
     unused = _unused_classes(request, geometry.reach)
@@ -1379,26 +1402,40 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
 ADVISE_OVERVIEWS_CELLS = 1 << 24
 
 
-def _without_overviews(plan, path: str) -> str:
-    """The warning telling a render that averaged its levels of detail from many of the DEM's cells, for
-    want of overviews, how to add them; "" when no level was so averaged, or few cells were."""
+def _without_overviews(plan, path: str, band: int) -> str:
+    """The warning telling a render that averaged its levels of detail from many of the DEM's cells
+    (ADVISE_OVERVIEWS_CELLS), for want of overviews of their decimations, how to add them; "" when no
+    level was so averaged, or few cells were."""
     if plan is None:
         return ""
-    averaged = [level for level in plan.levels if level.level > 0 and not level.off_dem
-                and level.level not in plan.served]
-    decoded = sum(level.cells << (2 * level.level) for level in averaged)
-    if not averaged or decoded < ADVISE_OVERVIEWS_CELLS:
+    averaged = levels.LevelPlan(plan.frame, [level for level in plan.levels if level.level > 0
+                                             and not level.off_dem and level.level not in plan.served])
+    decoded = levels.decoded_cells(averaged)
+    if not averaged.levels or decoded < ADVISE_OVERVIEWS_CELLS:
         return ""
-    near = min(level.near for level in averaged)
+    near = min(level.near for level in averaged.levels)
     cells = (f"averaged from {decoded / 1e6:.0f} million of its cells (the levels read hold {plan.cells / 1e6:.1f} "
              "million)")
-    if not plan.served:
-        return (f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; add "
-                f"overviews once and every render reads them instead: gdaladdo -ro -r average {path} 2 4 8 16 32 64 "
-                f"writes {os.path.basename(path)}.ovr beside it (the plugin never does)")
-    missing = ", ".join(str(1 << level.level) for level in averaged)
-    return (f"DEM: has no overview of decimation {missing}, so those levels of detail were {cells}; build its "
-            f"overviews with every decimation from 2 on (gdaladdo -r average {path} 2 4 8 16 32 64, on a copy)")
+    if path.startswith("/vsi"):
+        where = ("copy it to a local file and add overviews there (gdaladdo -r average <file> 2 4 8 16 32 64), "
+                 "and every render of the copy reads them instead")
+    else:
+        where = ""
+    try:
+        dataset = raster_io.open_raster(path)
+        present = dataset.GetRasterBand(band).GetOverviewCount()
+        dataset = None
+    except raster_io.RasterError:
+        present = 0
+    if not present:
+        where = where or (f"add overviews once and every render reads them instead: gdaladdo -ro -r average "
+                          f"{shlex.quote(path)} 2 4 8 16 32 64 writes {os.path.basename(path)}.ovr beside it (the "
+                          "plugin never does)")
+        return f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; {where}"
+    missing = ", ".join(str(1 << level.level) for level in averaged.levels)
+    where = where or (f"build its overviews again with every decimation from 2 on, on a copy: gdaladdo -clean "
+                      f"<copy>, then gdaladdo -r average <copy> 2 4 8 16 32 64")
+    return f"DEM: has no overview of decimation {missing}, so those levels of detail were {cells}; {where}"
 
 
 def _read_description(geometry: _Geometry) -> str:

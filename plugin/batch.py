@@ -566,15 +566,23 @@ def _check_options(options: dict) -> None:
 
 def _check_target(dem, options: dict) -> None:
     """Refuse up front a shared target that cannot be placed in the DEM's CRS (coordinates not in the CRS
-    given with it), before every view fails on it."""
+    given with it), or that is degrees given without their CRS to a projected DEM (api._degrees_slip, from
+    the DEM's centre), before every view fails on it."""
     if options.get("target") is None:
         return
     try:
-        crs = options.get("dem_crs") or raster_io.describe(str(dem)).crs_wkt
+        info = raster_io.describe(str(dem))
     except raster_io.RasterError:
         return  # the views say what is wrong with the DEM
-    if crs:
-        api._in_crs("target", api._point("target", options["target"]), options.get("target_crs") or crs, crs)
+    crs = options.get("dem_crs") or info.crs_wkt
+    if not crs:
+        return
+    target = api._in_crs("target", api._point("target", options["target"]), options.get("target_crs") or crs, crs)
+    if len(info.geotransform) == 6:
+        centre = raster_io.pixel_to_geo(info.geotransform, 0.5 * info.width, 0.5 * info.height)
+        slip = api._degrees_slip(crs, target, options.get("target_crs"), centre, "the DEM's centre")
+        if slip:
+            raise api.ParameterError("target", slip)
 
 
 def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:

@@ -282,13 +282,14 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         """A point parameter, (x, y) and the WKT of its CRS: as given where it comes with a CRS ("x,y [EPSG:n]",
         a referenced point), for the render to transform, which refuses coordinates that are not in it
         (QGIS keeps them as they are, in the DEM's CRS, when its own transform fails); else in the DEM's
-        CRS, as QGIS takes a point without one."""
+        CRS, as QGIS takes a point without one, with None for its CRS: given without one, as the render
+        tells (a target's degrees given without their CRS, api._degrees_slip)."""
         value = parameters.get(key)
         given = isinstance(value, QgsReferencedPointXY) or (isinstance(value, str) and "[" in value)
         crs = self.parameterAsPointCrs(parameters, key, context) if given else QgsCoordinateReferenceSystem()
         if not crs.isValid():
             point = self.parameterAsPoint(parameters, key, context, dem_crs)
-            return (point.x(), point.y()), dem_crs.toWkt(dem_crs.WKT_PREFERRED)
+            return (point.x(), point.y()), None
         point = self.parameterAsPoint(parameters, key, context)
         return (point.x(), point.y()), crs.toWkt(crs.WKT_PREFERRED)
 

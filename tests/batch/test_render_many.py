@@ -217,6 +217,21 @@ def test_a_shared_target_not_in_its_crs_is_refused_before_any_view(tmp_path):
     assert not (tmp_path / "views").exists()
 
 
+def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(tmp_path):
+    """Longitude and latitude given as the shared target with no CRS, read as the UTM DEM's metres: every
+    view would look thousands of km off, so the batch refuses it once, up front, with the fix."""
+    import pyproj
+
+    dem = flat_dem(tmp_path / "flat.tif")
+    lon, lat = pyproj.Transformer.from_crs(32633, 4326, always_xy=True).transform(CENTRE[0], CENTRE[1] + 300.0)
+    with pytest.raises(pr.ParameterError, match=r"^TARGET: \(.*\) in the DEM's CRS lies [0-9,]+ km from the DEM's "
+                                                r"centre, and the view would look toward it; .* give it with its CRS"):
+        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1]}], folder=tmp_path / "views", target=(lon, lat), **FLAT)
+    assert not (tmp_path / "views").exists()
+    run = pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1]}], target=(lon, lat), target_crs="EPSG:4326", **FLAT)
+    assert [row["status"] for row in run.rows] == ["ok"]
+
+
 def test_a_contact_sheet_of_panoramas_is_not_mostly_white(tmp_path):
     # 360-degree panoramas are strips some 8 times as wide as high: each cell takes their shape (a 4:3
     # cell left three quarters of the sheet white). Measured: the views cover most of the sheet.

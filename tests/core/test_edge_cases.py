@@ -182,22 +182,34 @@ def test_degrees_given_to_a_projected_dem_without_a_crs_are_told_so(tmp_path):
 
 def test_a_target_in_degrees_given_to_a_projected_dem_without_a_crs_is_refused(tmp_path):
     """Longitude and latitude read as a UTM DEM's metres place the target thousands of km off, and the view
-    would look there, unsaid: where the numbers as degrees lie on the DEM, the target is refused with the
-    fix. With its CRS it renders toward it; a target off the DEM in metres is taken as given."""
+    would look there, unsaid: where as given the target lies 1000 km or more from the observer and as
+    degrees within a tenth of that, it is refused with the fix, on the DEM or off it (a target is a
+    direction: a town beyond the DEM's edge). With its CRS it renders toward it, and so does the same
+    point with the DEM's own CRS given, or a target off the DEM in metres, or degrees to a geographic DEM."""
     import pyproj
 
     dem = str(write_geotiff(tmp_path / "utm.tif", np.full((50, 50), 100.0, np.float32),
                             (500000.0, 30.0, 0.0, 3920000.0, 0.0, -30.0), 32635))
     observer = (500750.0, 3919250.0)
-    lon, lat = pyproj.Transformer.from_crs(32635, 4326, always_xy=True).transform(500750.0, 3919900.0)  # north
-    error = raises_parameter("TARGET", pr.render, dem, observer, target=(lon, lat), **SMALL_VIEW)
-    assert str(error) == (f"TARGET: ({lon:.10g}, {lat:.10g}) in the DEM's CRS lies far off the DEM, and the view "
-                          f"would look toward it; as longitude and latitude the point lies on the DEM: give it with "
-                          f"its CRS ({lon:.10g},{lat:.10g} [EPSG:4326])")
-    assert pr.render(dem, observer, target=(lon, lat), target_crs="EPSG:4326", **SMALL_VIEW).camera.azimuth == \
-        pytest.approx(0.0, abs=0.05)
+    to_degrees = pyproj.Transformer.from_crs(32635, 4326, always_xy=True)
+    for north in (700.0, 20000.0):  # on the DEM, and 20 km north of it
+        lon, lat = to_degrees.transform(observer[0], observer[1] + north)
+        error = raises_parameter("TARGET", pr.render, dem, observer, target=(lon, lat), **SMALL_VIEW)
+        far = math.hypot(lon - observer[0], lat - observer[1]) / 1000.0
+        assert str(error) == (f"TARGET: ({lon:.10g}, {lat:.10g}) in the DEM's CRS lies {far:,.0f} km from the "
+                              f"observer, and the view would look toward it; as longitude and latitude the point "
+                              f"lies {north / 1000.0:,.1f} km from it: give it with its CRS "
+                              f"({lon:.10g},{lat:.10g} [EPSG:4326])"), north
+        assert pr.render(dem, observer, target=(lon, lat), target_crs="EPSG:4326", **SMALL_VIEW).camera.azimuth == \
+            pytest.approx(0.0, abs=0.05)
+        assert pr.render(dem, observer, target=(lon, lat), target_crs="EPSG:32635", **SMALL_VIEW)  # as said
     east = pr.render(dem, observer, target=(600750.0, 3919250.0), **SMALL_VIEW)  # 100 km east, off the DEM
     assert east.camera.azimuth == pytest.approx(90.0, abs=1.0)
+    lon, lat = to_degrees.transform(*observer)
+    geographic = str(write_geotiff(tmp_path / "geographic.tif", np.full((50, 50), 100.0, np.float32),
+                                   (lon - 0.01, 0.0004, 0.0, lat + 0.01, 0.0, -0.0004), 4326))
+    assert pr.render(geographic, (lon, lat), target=(lon, lat + 0.005), **SMALL_VIEW).camera.azimuth == \
+        pytest.approx(0.0, abs=0.05)
 
 
 @pytest.mark.parametrize("observer", [(float("nan"), 0.0), (0.0, float("inf")), (1.0,), "here"])

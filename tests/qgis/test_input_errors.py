@@ -77,7 +77,7 @@ def test_a_target_in_degrees_without_its_crs_is_refused_with_the_fix(qgis_app, r
     toward it, unsaid; refused as the observer's slip is, naming the point with its CRS."""
     lon, lat = terrain.lonlat(terrain.TARGET)
     text = exception_text(utm_parameters(ridge, out, TARGET=f"{lon:.9f},{lat:.9f}", **SMALL))
-    assert "TARGET: (" in text and "lies far off the DEM, and the view would look toward it" in text, text
+    assert "TARGET: (" in text and "km from the observer, and the view would look toward it" in text, text
     assert f"give it with its CRS ({lon:.10g},{lat:.10g} [EPSG:4326])" in text, text
     assert list(out.iterdir()) == []
 
@@ -273,7 +273,8 @@ def test_a_vector_dem_gets_the_documented_message(qgis_app, tmp_path, out):
     layer.CreateFeature(feature)
     feature = layer = source = None
     text = exception_text(utm_parameters(path, out, **SMALL))
-    assert re.search(r"DEM: GDAL cannot open .*points\.gpkg.*; give a raster file that GDAL reads", text), text
+    assert re.search(r"DEM: GDAL cannot open .*points\.gpkg: .*; give a raster file that GDAL reads", text), text
+    assert text.count("points.gpkg") == 1, text  # GDAL's reason names the path too: said once
 
 
 def test_nodata_beyond_the_reach_of_known_terrain_is_gaps_in_the_classes(qgis_app, tmp_path):
