@@ -28,6 +28,7 @@ sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.join(REPO, "build", "qgis-plugins"))
 
 from bench import scenes  # noqa: E402
+from perspective_relief import api  # noqa: E402  (the exhaustive reference's sampling)
 
 FOLDER = os.environ.get("PERSPECTIVE_FINE_DEMS", "/tmp/perspective_fine_dems")
 OUT = os.path.join(REPO, "bench", "results", "fine")
@@ -37,6 +38,7 @@ EAST_END = (24.275, 35.305)        # near the DEM's east edge, looking west alon
 VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
 REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
 SOONER = (1.5, 2.0, 3.0)           # lod_pixels of the "coarser levels sooner" runs (the default is 1)
+SUPERSAMPLE = 4                    # the pixel-mean reference's image is this many times as wide and high
 
 # A configuration's process: loads the libraries with a 1 km render of its view, renders the view
 # once to warm up, then once per "run" line on stdin (printing its times), and at "end" prints its
@@ -375,21 +377,33 @@ def main(argv=None) -> int:
            for cell in (30.0, 1.9) for reach in REACHES])
 
     # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
-    errors = []
+    errors, point_errors = [], []
     if not args.no_reference:
         for cell, surface in ((10.0, ""), (5.0, "")) + tuple((5.0, kind) for kind in RELIEF):
             reference_path = os.path.join(OUT, f"reference_{cell:g}{'_' + surface if surface else ''}.npz")
             if not os.path.exists(reference_path):
                 print(f"  reference at {cell:g} m {surface} (exhaustive) ...", flush=True)
                 measure_group([config(dem_paths(cell)[surface or "plain"], SUMMIT, 30.0, 35000.0, read="wedge",
-                                      sampling={"schedule": "exponential", "growth_pixels": 0.03, "min_growth": 0.0,
-                                                "max_step_cells": 0.03, "min_step": 0.01, "refine_peaks": False,
-                                                "early_exit": False, "lod": False}, save=reference_path)], 0)
+                                      sampling=api.REFERENCE_SAMPLING, save=reference_path)], 0)
             reference = _Images(reference_path)
+            # The same view 4 times as wide (and high), exhaustive too: each 4 x 4 block's mean shade stands
+            # for what a camera's pixel takes in, its whole footprint.
+            means_path = reference_path.replace(".npz", f"_x{SUPERSAMPLE}.npz")
+            if not os.path.exists(means_path):
+                print(f"  reference at {cell:g} m {surface}, {SUPERSAMPLE} times as wide (exhaustive) ...", flush=True)
+                means = config(dem_paths(cell)[surface or "plain"], SUMMIT, 30.0, 35000.0, read="wedge",
+                               sampling=api.REFERENCE_SAMPLING, save=means_path)
+                means["kwargs"]["image_width"] = SUPERSAMPLE * VIEW["image_width"]
+                measure_group([means], 0)
+            supersampled = _Images(means_path)
+            point_errors.append(dict(cell=cell, dem=surface or "plain", shade_means=metrics.shade_change_against_pixel_means(
+                reference, supersampled, SUPERSAMPLE)))
             for row in rows:
                 if (row["scene"] == "summit" and row["cell"] == cell and row["images"] and
                         (row["dem"] in RELIEF) == bool(surface) and (not surface or row["dem"] == surface)):
-                    found = metrics.all_metrics(_Images(row["images"]), reference)
+                    images = _Images(row["images"])
+                    found = metrics.all_metrics(images, reference)
+                    found["shade_means"] = metrics.shade_change_against_pixel_means(images, supersampled, SUPERSAMPLE)
                     errors.append(dict(cell=cell, dem=row["dem"], read_mode=row["read_mode"],
                                        lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"],
                                        row=row, **found))
@@ -446,11 +460,18 @@ def main(argv=None) -> int:
         text += ["", "Error against the exhaustive full-resolution reference (targets: skyline RMS <= 0.25 px, "
                  "max <= 1 px, class change <= 0.5 %):", "",
                  markdown(["DEM", "file", "read", "lod_pixels", "wall s", "wall / 30 m", "M cells", "skyline RMS px",
-                           "skyline max px", "class change %", "shade change %"],
+                           "skyline max px", "class change %", "shade change %", "shade vs pixel means %"],
                           [[f"{e['cell']:g} m", file_label(e["dem"]), e["read_mode"], f"{e['lod_pixels']:g}", f"{e['wall']:.3f}",
                             f"{e['row']['wall_ratio']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
                             f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
-                            f"{100 * e['shade_change']:.2f}"] for e in errors]), "",
+                            f"{100 * e['shade_change']:.2f}", f"{100 * e['shade_means']:.2f}"] for e in errors]), "",
+                 f"shade vs pixel means: the share of ground pixels whose shade class differs from the rounded mean "
+                 f"shade of their {SUPERSAMPLE} x {SUPERSAMPLE} pixels in the same exhaustive render {SUPERSAMPLE} "
+                 "times as wide, which stands for what a camera's pixel takes in, the light of its whole footprint "
+                 "(shade change compares with the exhaustive render's one point of terrain a pixel). The exhaustive "
+                 "render itself differs from the pixel means in " +
+                 ", ".join(f"{100 * p['shade_means']:.2f} % ({p['cell']:g} m {file_label(p['dem'])})"
+                           for p in point_errors) + ".", "",
                  "lod_pixels is the sampling option that reads level k from where its cell spans that many "
                  "pixels (1, the default: one); larger values read coarser levels sooner, trading error for "
                  "cells read. The DEMs resampled from 30 m hold no detail finer than 30 m; the microrelief ones "

@@ -102,6 +102,28 @@ def shade_change_fraction(result, reference) -> float:
     return np.count_nonzero(both & (shade != ref_shade)) / total
 
 
+def shade_change_against_pixel_means(result, supersampled, factor: int) -> float:
+    """Fraction of the pixels of `result` whose shade class (view // 16) differs from the rounded mean
+    shade class of the `factor` x `factor` block of pixels of `supersampled` under it: a render of the same
+    view with an image `factor` times as wide (and as high), so that each of its blocks covers one pixel
+    of `result`. A camera's pixel takes the light of its whole footprint, which this mean stands for; a
+    render that reads one point of the terrain a pixel (the exhaustive reference too) aliases it. Counted
+    over the pixels of `result` that are ground and whose block is all ground; 0 where there are none."""
+    view, fine = np.asarray(result.view), np.asarray(supersampled.view)
+    rows, cols = view.shape
+    if fine.shape != (rows * factor, cols * factor):
+        raise ValueError(f"'view' of the supersampled render is {fine.shape}, not {factor} times {view.shape}")
+    shade = view.astype(np.int32) // DISTANCE_CLASSES
+    blocks = (fine.astype(np.int32) // DISTANCE_CLASSES).reshape(rows, factor, cols, factor).transpose(0, 2, 1, 3)
+    blocks = blocks.reshape(rows, cols, factor * factor)
+    counted = (shade > 0) & (blocks > 0).all(axis=2)
+    total = int(np.count_nonzero(counted))
+    if total == 0:
+        return 0.0
+    means = np.floor(blocks.mean(axis=2) + 0.5)  # half up, as the shade classes are counted
+    return np.count_nonzero(counted & (shade != means)) / total
+
+
 def all_metrics(result, reference) -> dict:
     """Every metric above that both renders have the images for, by name; the others are NaN.
 

@@ -129,7 +129,7 @@ def footprint_and_horizon(folder: str, widths) -> tuple[list[dict], list[dict]]:
     for view, lonlat, target_lonlat, azimuth in FOOTPRINT_VIEWS:
         # At a cell centre, where the peers put the observer: there our bilinear ground is the cell's
         # value, so the eye is the same for all (off it, 1.9 m lower on the summit). From the summit
-        # toward azimuth 30, the 9 m to the centre change our seen cells by a third.
+        # toward azimuth 30, 9 m off the centre our eye sees under half the cells (8 300 against 17 845).
         observer = cell_centre(dem, *to_utm.transform(*lonlat))
         aim = dict(target=to_utm.transform(*target_lonlat)) if target_lonlat else dict(azimuth=azimuth)
         results = {width: pr.render(dem, observer, image_width=width, refraction=K, outputs=("footprint",), **aim)

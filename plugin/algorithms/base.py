@@ -4,6 +4,7 @@
   translation in the algorithm's own context, a fresh instance for each run, and the checks
   of a parameter given and of the numbers' ranges.
 - :func:`style_on_load`: give an output its style when QGIS loads it at the end of the run.
+- :func:`style_in_file`: keep a vector output's style in its file, for whatever opens it later.
 
 QGIS only; no array maths.
 """
@@ -22,8 +23,10 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterVectorLayer,
     QgsProcessingUtils,
+    QgsVectorLayer,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
+from qgis.PyQt.QtXml import QDomDocument
 
 from .. import outputs, raster_io
 
@@ -225,6 +228,35 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 return self.tr(f"{key}: {value:g} is out of range; give a value from {low:g} to {high:g} "
                                f"({definition.description()})")
         return None
+
+
+def style_in_file(destination, post_processor, feedback=None) -> None:
+    """Keep in the vector file at `destination` (a sink's, once its features are written and the sink is
+    let go) the style `post_processor` gives a loaded layer, so that QGIS shows it so whatever opens the
+    file later, a layer written by qgis_process or processing.run included: in a GeoPackage its default
+    style (the layer_styles table, which QGIS reads first), beside any other file a .qml of its name,
+    which QGIS reads with it. Nothing for a layer in memory; a style that cannot be kept is told in the
+    log, and the layer stays as written."""
+    path = str(destination).split("|")[0]
+    if not path or path.startswith("memory:") or not os.path.isfile(path):
+        return
+    layer = QgsVectorLayer(str(destination), os.path.splitext(os.path.basename(path))[0], "ogr")
+    if not layer.isValid():
+        return
+    post_processor.postProcessLayer(layer, None, feedback)
+    if path.lower().endswith(".gpkg"):
+        error = layer.saveStyleToDatabase(layer.name(), "Perspective Relief", True, "")
+    else:
+        document = QDomDocument()
+        error = layer.exportNamedStyle(document)
+        if not error:
+            try:
+                raster_io.write_text(os.path.splitext(path)[0] + ".qml", document.toString())
+            except (OSError, raster_io.RasterError) as failure:
+                error = str(failure)
+    if error and feedback is not None:
+        feedback.pushWarning(f"The style of {destination} could not be kept in the file ({error}); QGIS shows "
+                             "it styled when Processing loads it")
 
 
 def style_on_load(context, destination, post_processor) -> None:

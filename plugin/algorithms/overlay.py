@@ -35,7 +35,7 @@ from qgis.PyQt.QtCore import QVariant
 
 from .. import api, film_crs, outputs, raster_io, visual_styles, wireline
 from ..camera_metadata import RenderCamera
-from .base import PerspectiveAlgorithm, style_on_load
+from .base import PerspectiveAlgorithm, style_in_file, style_on_load
 
 KINDS = ("outline", "turbine")
 
@@ -284,8 +284,10 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                                float(report.visible_height_deg), report.status])
             points_sink.addFeature(out, QgsFeatureSink.FastInsert)
         results[self.OUTPUT_POINTS] = points_id
+        lines_sink = points_sink = None  # the files are complete once their sinks are let go
         for key, destination, style in ((self.OUTPUT_LINES, lines_id, visual_styles.WirelineStyle),
                                         (self.OUTPUT_POINTS, points_id, visual_styles.TopsStyle)):
+            style_in_file(destination, style(), feedback)
             style_on_load(context, destination, style())
 
         if image_path:

@@ -39,7 +39,7 @@ from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtGui import QColor
 
 from .. import api, limits, outputs, palette, raster_io, styles, view_map
-from .base import PerspectiveAlgorithm, style_on_load
+from .base import PerspectiveAlgorithm, style_in_file, style_on_load
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
                "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT", "draped": "OUTPUT_DRAPED"}
@@ -448,6 +448,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]
         if self.horizon_wanted:
             answer[self.OUTPUT_HORIZON] = self._horizon_layer(parameters, context, result)
+            style_in_file(answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer), feedback)
             style_on_load(context, answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer))
         return answer
 
@@ -468,4 +469,5 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             feature.setAttributes([int(table[name][i]) if name in view_map.HORIZON_INTEGER_FIELDS
                                    else float(table[name][i]) for name in view_map.HORIZON_FIELDS])
             sink.addFeature(feature, QgsFeatureSink.FastInsert)
+        del sink  # the file is complete once its sink is let go
         return destination

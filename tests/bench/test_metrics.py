@@ -83,6 +83,26 @@ def test_shade_change_fraction_over_ground_in_both():
     assert metrics.shade_change_fraction(result, reference) == 2 / 4
 
 
+def test_shade_change_against_pixel_means_rounds_each_blocks_mean_over_ground_blocks():
+    # 1 x 3 pixels against 2 x 6 supersampled ones (factor 2); a view value is 16 s + d.
+    result = render([0.0] * 3, view=[[16 * 3 + 1, 16 * 5, 16 * 2 + 7]], height=1)
+    fine = render([0.0] * 6, view=[[16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 0],
+                                   [16 * 3, 16 * 3, 16 * 5, 16 * 5, 16 * 2, 16 * 2]], height=2)
+    # block 0: shades 3, 4, 3, 3, mean 3.25 -> 3, as the result's 3 (its distance class apart): unchanged;
+    # block 1: 5, 6, 5, 5, mean 5.25 -> 5, as the result's: unchanged; block 2 holds a sky pixel (0): not counted
+    assert metrics.shade_change_against_pixel_means(result, fine, 2) == 0.0
+    changed = render([0.0] * 3, view=[[16 * 4, 16 * 6, 16 * 2]], height=1)
+    # against 3 and 5: both counted pixels differ
+    assert metrics.shade_change_against_pixel_means(changed, fine, 2) == 1.0
+    half_up = render([0.0] * 6, view=[[16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 16],
+                                      [16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 16]], height=2)
+    # means 3.5 and 5.5 round half up to 4 and 6; block 2's mean 1.5 -> 2, the result's 2
+    assert metrics.shade_change_against_pixel_means(changed, half_up, 2) == 0.0
+    assert metrics.shade_change_against_pixel_means(result, half_up, 2) == pytest.approx(2.0 / 3.0)
+    with pytest.raises(ValueError):
+        metrics.shade_change_against_pixel_means(result, fine, 3)
+
+
 def test_all_metrics_names_every_metric_and_marks_missing_images():
     reference = render([1.0, 3.0], classes=[[0, 1]], distance=[[NAN, 100]], view=[[0, 17]])
     result = render([2.0, 3.0], classes=[[0, 1]], distance=[[NAN, 150]], view=[[0, 33]])

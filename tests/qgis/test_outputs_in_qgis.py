@@ -390,6 +390,23 @@ def test_gaps_in_the_view_are_clear_in_qgis_not_sky(qgis_app, tmp_path):
         np.testing.assert_array_equal(clear, gaps, err_msg=path)
 
 
+@pytest.mark.parametrize("name", ["horizon.gpkg", "horizon.shp"])
+def test_the_horizon_written_by_processing_run_keeps_its_style_in_its_file(qgis_app, ridge, tmp_path, name):
+    """Written by processing.run (nothing loaded), the horizon layer opens later styled as Processing loads
+    it: a GeoPackage holds it as its default style, another file a .qml beside it."""
+    import processing
+    from qgis.core import QgsVectorLayer
+
+    path = tmp_path / name
+    processing.run("perspective:render", parameters(ridge, tmp_path, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None,
+                                                    OUTPUT_VIEW=None, OUTPUT_HORIZON=str(path), MAX_DISTANCE=3000))
+    assert (tmp_path / "horizon.qml").exists() == (path.suffix == ".shp")
+    layer = QgsVectorLayer(str(path), "later", "ogr")
+    renderer = layer.renderer()
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "truncated", renderer.type()
+    assert {f["truncated"] for f in layer.getFeatures()} == {0, 1}  # the features are all there
+
+
 def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
     """Loaded by Processing, the ground raster shows its heights in a grey ramp over their range (QGIS
     drew its X, Y and Z as red, green and blue), and the horizon's points are red crests and orange

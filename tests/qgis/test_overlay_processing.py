@@ -307,6 +307,30 @@ def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
+def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(qgis_app, rendered, tmp_path):
+    """Written by processing.run, nothing loaded: opened later, the wireline is solid and dashed and the tops
+    are labelled, from the default styles their GeoPackages hold."""
+    from qgis.core import QgsVectorLayer
+    from qgis.PyQt.QtCore import Qt
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path))
+    lines = QgsVectorLayer(results["OUTPUT_LINES"], "later", "ogr")
+    renderer = lines.renderer()
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "visible", renderer.type()
+    # each piece drawn by its visibility (the categories' values read back as text, which QGIS matches so)
+    from qgis.core import QgsRenderContext
+
+    context = QgsRenderContext()
+    renderer.startRender(context, lines.fields())
+    drawn = {bool(f["visible"]): renderer.symbolForFeature(f, context).symbolLayer(0).penStyle()
+             for f in lines.getFeatures()}
+    renderer.stopRender(context)
+    assert drawn == {True: Qt.SolidLine, False: Qt.DashLine}  # the mast, seen and hidden
+    points = QgsVectorLayer(results["OUTPUT_POINTS"], "later", "ogr")
+    assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
+
+
 @pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "distance-as-view", "view-mismatch", "missing-field",
                                   "negative-height", "text-height", "no-crs", "film-crs", "crs-not-its-own",
                                   "turbine-without-hub", "use-z-without-z"])
