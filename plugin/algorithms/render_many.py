@@ -212,15 +212,21 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's files styled as perspective:render styles its outputs
             if row["status"] == "ok" and not feedback.isCanceled():
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
+        names = [row["name"] for row in run.rows]
+
+        def view(row):  # the view's name, and its files' where another view has the same name
+            shared = names.count(row["name"]) > 1 and row.get("file_name")
+            return f"{row['name']} ({row['file_name']}_*)" if shared else row["name"]
+
         for row in run.rows:  # each view's warnings, as perspective:render gives them
             for warning in row.get("warnings") or ():
-                feedback.pushWarning(self.tr(f"View {row['name']}: {warning}"))
+                feedback.pushWarning(self.tr(f"View {view(row)}: {warning}"))
         for row in run.rows:  # as perspective:render tells how the relief moved the levels read
             if row.get("note"):
-                feedback.pushInfo(self.tr(f"View {row['name']}: {row['note']}."))
+                feedback.pushInfo(self.tr(f"View {view(row)}: {row['note']}."))
         failed = [row for row in run.rows if row["status"] == "failed"]
         for row in failed:
-            feedback.reportError(self.tr(f"View {row['name']}: {row['error']}"))
+            feedback.reportError(self.tr(f"View {view(row)}: {row['error']}"))
         done = sum(row["status"] == "ok" for row in run.rows)
         if failed and not done and not run.cancelled:  # nothing rendered is a failure, not a result
             reasons = sorted({row["error"] for row in failed})

@@ -273,6 +273,24 @@ def test_a_batch_that_can_render_nothing_fails(qgis_app, tmp_path):
         processing.run("perspective:render_many", dict(base, VIEWPOINTS=off, AZIMUTH_FIELD="bearing"))
 
 
+def test_the_log_tells_views_of_one_name_apart_by_their_files(qgis_app, tmp_path):
+    """Two viewpoints named 'north', the second off the DEM: its failure is logged with its files' name,
+    north_2, as the table and the files tell the two apart; a name of its own is logged alone."""
+    import processing
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    points = [("north", terrain.OBSERVER, None, 0.0, None), ("north", (W - 5000.0, S), None, 0.0, None),
+              ("south", terrain.OBSERVER, None, 180.0, None)]
+    feedback = recording_feedback()
+    processing.run("perspective:render_many", {
+        "DEM": dem, "VIEWPOINTS": point_layer(tmp_path / "points.gpkg", points), "NAME_FIELD": "label",
+        "AZIMUTH_FIELD": "bearing", "IMAGE_WIDTH": 100, "OUTPUT_FOLDER": str(tmp_path / "views")}, feedback=feedback)
+    failures = [line for line in feedback.errors if line.startswith("View ")]
+    assert len(failures) == 1 and failures[0].startswith("View north (north_2_*): OBSERVER: "), feedback.errors
+    assert (tmp_path / "views" / "north_view.tif").exists() and not (tmp_path / "views" / "north_2_view.tif").exists()
+    assert not any(line.startswith("View south (") for line in feedback.errors + feedback.warnings + feedback.infos)
+
+
 def test_the_table_may_not_replace_the_viewpoints(qgis_app, tmp_path):
     import processing
     import pytest
