@@ -195,7 +195,7 @@ def footprint_map(dem, observer, target):
     from osgeo import gdal
     from qgis.core import (QgsCoordinateReferenceSystem, QgsCoordinateTransform, QgsFeature, QgsGeometry,
                            QgsMapRendererParallelJob, QgsMapSettings, QgsMarkerSymbol, QgsPointXY, QgsProject,
-                           QgsRasterLayer, QgsVectorLayer)
+                           QgsRasterLayer, QgsSingleSymbolRenderer, QgsVectorLayer)
     from qgis.PyQt.QtCore import QSize
     from qgis.PyQt.QtGui import QColor
 
@@ -217,8 +217,9 @@ def footprint_map(dem, observer, target):
     footprint = QgsRasterLayer(results["OUTPUT_FOOTPRINT"], "footprint")
     footprint.loadNamedStyle(str(OUT / "footprint.qml"))
     horizon = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
-    horizon.renderer().setSymbol(QgsMarkerSymbol.createSimple({"name": "circle", "color": "#d7301f",
-                                                               "outline_style": "no", "size": "0.6"}))
+    # small dots of one colour at this map's scale, over the style the layer carries in its file
+    horizon.setRenderer(QgsSingleSymbolRenderer(QgsMarkerSymbol.createSimple({"name": "circle", "color": "#d7301f",
+                                                                              "outline_style": "no", "size": "0.6"})))
     eye = QgsVectorLayer("Point?crs=EPSG:4326", "observer", "memory")
     feature = QgsFeature()
     feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*observer)))
