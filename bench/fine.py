@@ -465,8 +465,8 @@ def main(argv=None) -> int:
                             f"{e['row']['wall_ratio']:.2f}", f"{e['cells'] / 1e6:.2f}", f"{e['skyline_rms_px']:.3f}",
                             f"{e['skyline_max_px']:.3f}", f"{100 * e['class_change']:.3f}",
                             f"{100 * e['shade_change']:.2f}", f"{100 * e['shade_means']:.2f}"] for e in errors]), "",
-                 f"shade vs pixel means: the share of ground pixels whose shade class differs from the rounded mean "
-                 f"shade of their {SUPERSAMPLE} x {SUPERSAMPLE} pixels in the same exhaustive render {SUPERSAMPLE} "
+                 f"shade vs pixel means: the share of ground pixels whose shade class lies more than half a class "
+                 f"from the mean shade of their {SUPERSAMPLE} x {SUPERSAMPLE} pixels in the same exhaustive render {SUPERSAMPLE} "
                  "times as wide, which stands for what a camera's pixel takes in, the light of its whole footprint "
                  "(shade change compares with the exhaustive render's one point of terrain a pixel). The exhaustive "
                  "render itself differs from the pixel means in " +

@@ -103,12 +103,13 @@ def shade_change_fraction(result, reference) -> float:
 
 
 def shade_change_against_pixel_means(result, supersampled, factor: int) -> float:
-    """Fraction of the pixels of `result` whose shade class (view // 16) differs from the rounded mean
-    shade class of the `factor` x `factor` block of pixels of `supersampled` under it: a render of the same
+    """Fraction of the pixels of `result` whose shade class (view // 16) differs from the mean shade class of the `factor` x `factor` block of pixels of `supersampled` under it: a render of the same
     view with an image `factor` times as wide (and as high), so that each of its blocks covers one pixel
     of `result`. A camera's pixel takes the light of its whole footprint, which this mean stands for; a
-    render that reads one point of the terrain a pixel (the exhaustive reference too) aliases it. Counted
-    over the pixels of `result` that are ground and whose block is all ground; 0 where there are none."""
+    render that reads one point of the terrain a pixel (the exhaustive reference too) aliases it. A shade
+    differs where it lies more than half a class from the mean (a mean halfway between two classes takes
+    either). Counted over the pixels of `result` that are ground and whose block is all ground; 0 where
+    there are none."""
     view, fine = np.asarray(result.view), np.asarray(supersampled.view)
     rows, cols = view.shape
     if fine.shape != (rows * factor, cols * factor):
@@ -120,8 +121,8 @@ def shade_change_against_pixel_means(result, supersampled, factor: int) -> float
     total = int(np.count_nonzero(counted))
     if total == 0:
         return 0.0
-    means = np.floor(blocks.mean(axis=2) + 0.5)  # half up, as the shade classes are counted
-    return np.count_nonzero(counted & (shade != means)) / total
+    off = np.abs(shade - blocks.mean(axis=2)) > 0.5
+    return np.count_nonzero(counted & off) / total
 
 
 def all_metrics(result, reference) -> dict:

@@ -908,8 +908,10 @@ def _inside(info, x: float, y: float) -> bool:
 
 # A target given without its CRS whose numbers are degrees is refused (_degrees_slip) where, as given, it
 # lies at least this far from the observer (the numbers read as metres of a projected CRS place it near
-# the CRS's origin, thousands of km off: UTM's is 500 km west of the zone's meridian, on the equator)...
-SLIP_FAR = 1.0e6
+# the CRS's origin: UTM's is 500 km west of the zone's meridian on the equator, thousands of km off, but
+# a national grid's lies a few hundred km from the area it maps, 400 km from London for the British
+# National Grid, 120 km from Amsterdam for the Dutch one)...
+SLIP_FAR = 1.0e5
 # ... and as longitude and latitude at most this share of that distance from it.
 SLIP_SHARE = 0.1
 
@@ -917,7 +919,9 @@ SLIP_SHARE = 0.1
 def _degrees_slip(crs_wkt: str, point, point_crs, origin, origin_name: str) -> str:
     """Why a target `point` given without a CRS (`point_crs` None) to a projected DEM, whose numbers are
     degrees, is taken for longitude and latitude read as the CRS's units: as given it lies SLIP_FAR or
-    more from `origin` (the DEM's CRS), as longitude and latitude within SLIP_SHARE of that; "" otherwise.
+    more from `origin` (the DEM's CRS), as longitude and latitude within SLIP_SHARE of that (degrees read
+    as the CRS's units that land as near as that by chance would have to be the observer's own longitude
+    and latitude, near the CRS's origin); "" otherwise.
     A target is a direction and may lie off the DEM, so the distances tell, not the DEM's extent."""
     if point_crs is not None or not _could_be_degrees(crs_wkt, point, None):
         return ""

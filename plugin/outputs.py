@@ -2,9 +2,10 @@
 
 One set of checks for the Python API (``api.save``) and the Processing
 algorithm, so that both refuse the same paths with the same words: one path
-per output, GeoTIFF names only, never an input of the render, and only a
-regular writable file (or nothing) at the path, symlinks resolved. Missing
-folders are created once every check has passed.
+per output, GeoTIFF names only, never an input of the render, no style
+sidecar (the .qml QGIS reads beside a file) shared with an input or with
+another output, and only a regular writable file (or nothing) at the path,
+symlinks resolved. Missing folders are created once every check has passed.
 
 The standard library only; this module does not import qgis or GDAL.
 """
@@ -71,6 +72,16 @@ def not_replaceable(path) -> str | None:
     return None
 
 
+def style_path(name: str, path: str) -> str | None:
+    """The .qml beside output `name` at `path` that holds its style, which QGIS reads with the file: a
+    GeoTIFF's, and a layer's in a file without styles of its own (not a GeoPackage, which holds its
+    default style, nor the CSV horizon); None for those."""
+    extension = os.path.splitext(path)[1].lower()
+    if name == "horizon" or (name == "horizon_layer" and extension == ".gpkg"):
+        return None
+    return os.path.splitext(path)[0] + ".qml"
+
+
 def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
                        real_inputs: bool = False) -> dict:
     """The absolute path of each output in `wanted` ({name: path or None}), once every check has
@@ -83,7 +94,9 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     folder writable), so that a run that fails before it writes leaves no empty folder behind.
     """
     inputs = set(inputs) if real_inputs else {os.path.realpath(str(path)) for path in inputs}
+    input_stems = {os.path.splitext(path)[0]: path for path in inputs}
     claimed = {}
+    styles = {}  # the .qml each output takes (style_path), by the key of its output
     checked = {}
     for name, path in wanted.items():
         if not path:
@@ -103,6 +116,16 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         if real in claimed:
             raise OutputError(key, f"{path} is also the file of {claimed[real]}; give each output its own file")
         claimed[real] = key
+        style = style_path(name, real)
+        if style is not None:
+            stem = os.path.splitext(style)[0]
+            if stem in input_stems:
+                raise OutputError(key, f"{path} would take {style} as its style, which QGIS reads with the input "
+                                       f"{input_stems[stem]} too; give the output another name")
+            if style in styles:
+                raise OutputError(key, f"{path} would take {style} as its style, which is also that of "
+                                       f"{styles[style]}'s file; give each output a name of its own")
+            styles[style] = key
         reason = not_replaceable(path)
         if reason:
             raise OutputError(key, f"{path} {reason}")

@@ -83,7 +83,7 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
                                       open_options=[f"NUM_THREADS={decode_threads if decode_threads > 1 else 'ALL_CPUS'}"])
     except RuntimeError as error:
         reason = str(error).strip()
-        for named in (f"{path}: ", f"`{path}' "):  # GDAL's message names the path too: named once
+        for named in (f"{path}: ", f"`{path}' ", f"`{path}` "):  # GDAL's message names the path too: named once
             if reason.startswith(named):
                 reason = reason[len(named):]
         raise RasterError(f"GDAL cannot open {path}: {reason}") from None

@@ -159,12 +159,16 @@ def write_style(raster_path: str, renderer_of) -> str:
     if not layer.isValid():
         raise RuntimeError(f"QGIS cannot open {raster_path} to style it")
     layer.setRenderer(renderer_of(layer))
+    return write_layer_style(layer, raster_path.rsplit(".", 1)[0] + ".qml")
+
+
+def write_layer_style(layer, qml_path: str) -> str:
+    """Write `layer`'s style (its renderer, labels, ...) as the .qml at `qml_path`, atomically."""
     document = QDomDocument()
     error = layer.exportNamedStyle(document)
     if error:
-        raise RuntimeError(f"QGIS cannot export the style of {raster_path}: {error}")
-    stem = raster_path.rsplit(".", 1)[0]
-    return raster_io.write_text(stem + ".qml", document.toString())
+        raise RuntimeError(f"QGIS cannot export the style of {layer.source()}: {error}")
+    return raster_io.write_text(qml_path, document.toString())
 
 
 def write_classes_style(raster_path: str, colors, labels) -> str:

@@ -21,9 +21,8 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QPointF, Qt
 from qgis.PyQt.QtGui import QBrush, QColor, QFont, QFontMetricsF, QImage, QPainter, QPainterPath, QPen
 from qgis.PyQt import sip
-from qgis.PyQt.QtXml import QDomDocument
 
-from . import raster_io
+from . import styles
 
 WIRE_COLOR = "#c81010"
 
@@ -117,11 +116,7 @@ def write_change_style(raster_path: str, colors: dict, labels: dict) -> str:
     if not layer.isValid():
         raise RuntimeError(f"QGIS cannot open {raster_path} to style it")
     layer.setRenderer(change_renderer(layer, colors, labels))
-    document = QDomDocument()
-    error = layer.exportNamedStyle(document)
-    if error:
-        raise RuntimeError(f"QGIS cannot export the style of {raster_path}: {error}")
-    return raster_io.write_text(raster_path.rsplit(".", 1)[0] + ".qml", document.toString())
+    return styles.write_layer_style(layer, raster_path.rsplit(".", 1)[0] + ".qml")
 
 
 class WirelineStyle(QgsProcessingLayerPostProcessorInterface):

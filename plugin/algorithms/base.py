@@ -26,9 +26,8 @@ from qgis.core import (
     QgsVectorLayer,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
-from qgis.PyQt.QtXml import QDomDocument
 
-from .. import outputs, raster_io
+from .. import outputs, raster_io, styles
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
 _POST_PROCESSORS = {}
@@ -235,8 +234,9 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     let go) the style `post_processor` gives a loaded layer, so that QGIS shows it so whatever opens the
     file later, a layer written by qgis_process or processing.run included: in a GeoPackage its default
     style (the layer_styles table, which QGIS reads first), beside any other file a .qml of its name,
-    which QGIS reads with it. Nothing for a layer in memory; a style that cannot be kept is told in the
-    log, and the layer stays as written."""
+    which QGIS reads with it. A .qml there that is no vector layer's style (a raster's of the same name,
+    the DEM's or a view's) is kept, and the log says so. Nothing for a layer in memory; a style that
+    cannot be kept is told in the log, and the layer stays as written."""
     path = str(destination).split("|")[0]
     if not path or path.startswith("memory:") or not os.path.isfile(path):
         return
@@ -244,19 +244,31 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     if not layer.isValid():
         return
     post_processor.postProcessLayer(layer, None, feedback)
+    error = ""
     if path.lower().endswith(".gpkg"):
         error = layer.saveStyleToDatabase(layer.name(), "Perspective Relief", True, "")
     else:
-        document = QDomDocument()
-        error = layer.exportNamedStyle(document)
-        if not error:
+        qml = os.path.splitext(path)[0] + ".qml"
+        if os.path.exists(qml) and not _is_vector_style(qml):
+            error = f"{qml} is there, the style of another file of that name, and is kept"
+        else:
             try:
-                raster_io.write_text(os.path.splitext(path)[0] + ".qml", document.toString())
-            except (OSError, raster_io.RasterError) as failure:
+                styles.write_layer_style(layer, qml)
+            except (OSError, RuntimeError, raster_io.RasterError) as failure:
                 error = str(failure)
     if error and feedback is not None:
         feedback.pushWarning(f"The style of {destination} could not be kept in the file ({error}); QGIS shows "
                              "it styled when Processing loads it")
+
+
+def _is_vector_style(qml: str) -> bool:
+    """Whether the .qml at `qml` holds a vector layer's style (its renderer-v2), as a layer of that name
+    written before left it; False for a raster's, or a file that cannot be read."""
+    try:
+        with open(qml, encoding="utf-8", errors="replace") as handle:
+            return "<renderer-v2" in handle.read()
+    except OSError:
+        return False
 
 
 def style_on_load(context, destination, post_processor) -> None:

@@ -6,6 +6,7 @@ height, azimuth and focal length. Parameters are read here; the batch runs in
 :mod:`perspective_relief.batch`, in QGIS's process or, with a scheduler address, on a Dask
 cluster.
 """
+import collections
 import math
 import os
 
@@ -212,10 +213,10 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for row in run.rows:  # each view's files styled as perspective:render styles its outputs
             if row["status"] == "ok" and not feedback.isCanceled():
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
-        names = [row["name"] for row in run.rows]
+        names = collections.Counter(row["name"] for row in run.rows)
 
         def view(row):  # the view's name, and its files' where another view has the same name
-            shared = names.count(row["name"]) > 1 and row.get("file_name")
+            shared = names[row["name"]] > 1 and row.get("file_name")
             return f"{row['name']} ({row['file_name']}_*)" if shared else row["name"]
 
         for row in run.rows:  # each view's warnings, as perspective:render gives them

@@ -83,7 +83,7 @@ def test_shade_change_fraction_over_ground_in_both():
     assert metrics.shade_change_fraction(result, reference) == 2 / 4
 
 
-def test_shade_change_against_pixel_means_rounds_each_blocks_mean_over_ground_blocks():
+def test_shade_change_against_pixel_means_takes_each_blocks_mean_over_ground_blocks():
     # 1 x 3 pixels against 2 x 6 supersampled ones (factor 2); a view value is 16 s + d.
     result = render([0.0] * 3, view=[[16 * 3 + 1, 16 * 5, 16 * 2 + 7]], height=1)
     fine = render([0.0] * 6, view=[[16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 0],
@@ -96,9 +96,11 @@ def test_shade_change_against_pixel_means_rounds_each_blocks_mean_over_ground_bl
     assert metrics.shade_change_against_pixel_means(changed, fine, 2) == 1.0
     half_up = render([0.0] * 6, view=[[16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 16],
                                       [16 * 3, 16 * 4, 16 * 5, 16 * 6, 16 * 2, 16]], height=2)
-    # means 3.5 and 5.5 round half up to 4 and 6; block 2's mean 1.5 -> 2, the result's 2
+    # means 3.5, 5.5 and 1.5 lie halfway: both neighbouring classes match them (4 and 3, 6 and 5, 2)
     assert metrics.shade_change_against_pixel_means(changed, half_up, 2) == 0.0
-    assert metrics.shade_change_against_pixel_means(result, half_up, 2) == pytest.approx(2.0 / 3.0)
+    assert metrics.shade_change_against_pixel_means(result, half_up, 2) == 0.0
+    far = render([0.0] * 3, view=[[16 * 5, 16 * 7, 16 * 2]], height=1)  # 1.5 from 3.5 and 5.5: both differ
+    assert metrics.shade_change_against_pixel_means(far, half_up, 2) == pytest.approx(2.0 / 3.0)
     with pytest.raises(ValueError):
         metrics.shade_change_against_pixel_means(result, fine, 3)
 

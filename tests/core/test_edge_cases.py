@@ -182,7 +182,7 @@ def test_degrees_given_to_a_projected_dem_without_a_crs_are_told_so(tmp_path):
 
 def test_a_target_in_degrees_given_to_a_projected_dem_without_a_crs_is_refused(tmp_path):
     """Longitude and latitude read as a UTM DEM's metres place the target thousands of km off, and the view
-    would look there, unsaid: where as given the target lies 1000 km or more from the observer and as
+    would look there, unsaid: where as given the target lies 100 km or more from the observer and as
     degrees within a tenth of that, it is refused with the fix, on the DEM or off it (a target is a
     direction: a town beyond the DEM's edge). With its CRS it renders toward it, and so does the same
     point with the DEM's own CRS given, or a target off the DEM in metres, or degrees to a geographic DEM."""
@@ -210,6 +210,26 @@ def test_a_target_in_degrees_given_to_a_projected_dem_without_a_crs_is_refused(t
                                    (lon - 0.01, 0.0004, 0.0, lat + 0.01, 0.0, -0.0004), 4326))
     assert pr.render(geographic, (lon, lat), target=(lon, lat + 0.005), **SMALL_VIEW).camera.azimuth == \
         pytest.approx(0.0, abs=0.05)
+
+
+@pytest.mark.parametrize("epsg, centre", [(27700, (530000.0, 180000.0)),     # British National Grid, London
+                                          (28992, (121000.0, 487000.0)),     # Dutch RD, Amsterdam
+                                          (2263, (985000.0, 200000.0))])     # New York Long Island, US feet
+def test_a_target_in_degrees_is_refused_on_national_grids_whose_origin_is_near(tmp_path, epsg, centre):
+    """A national grid's origin lies a few hundred km from the area it maps (100 km and more), so degrees
+    read as its units land there: refused as on UTM; with the CRS given, the view looks toward them."""
+    import pyproj
+
+    step = 30.0 if epsg != 2263 else 100.0
+    west, north = centre[0] - 25 * step, centre[1] + 25 * step
+    dem = str(write_geotiff(tmp_path / f"grid{epsg}.tif", np.full((50, 50), 10.0, np.float32),
+                            (west, step, 0.0, north, 0.0, -step), epsg))
+    lon, lat = pyproj.Transformer.from_crs(epsg, 4326, always_xy=True).transform(centre[0], centre[1] + 10 * step)
+    error = raises_parameter("TARGET", pr.render, dem, centre, target=(lon, lat), **SMALL_VIEW)
+    assert "km from the observer, and the view would look toward it" in str(error), str(error)
+    in_grid = pr.render(dem, centre, target=(centre[0], centre[1] + 10 * step), **SMALL_VIEW).camera.azimuth
+    assert pr.render(dem, centre, target=(lon, lat), target_crs="EPSG:4326", **SMALL_VIEW).camera.azimuth == \
+        pytest.approx(in_grid, abs=0.01)  # grid north as true north sees it (1.5 degrees at London; datum shifts)
 
 
 @pytest.mark.parametrize("observer", [(float("nan"), 0.0), (0.0, float("inf")), (1.0,), "here"])

@@ -420,6 +420,27 @@ def test_two_outputs_at_one_path_are_refused_by_the_api(small_result, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_outputs_whose_styles_would_be_one_file_are_refused_by_the_api(small_result, tmp_path):
+    """QGIS reads <name>.qml beside a file as its style: an output whose .qml would be an input's (the
+    DEM at ridge.tif, the view at ridge.tiff) or another output's is refused, and nothing is written."""
+    from perspective_relief import outputs
+
+    dem = small_result.inputs[0]
+    beside = os.path.splitext(dem)[0] + ".tiff"
+    error = raises_parameter("OUTPUT_VIEW", pr.save, small_result, view=beside)
+    assert str(error) == (f"OUTPUT_VIEW: {beside} would take {os.path.splitext(dem)[0]}.qml as its style, which QGIS "
+                          f"reads with the input {dem} too; give the output another name")
+    assert not os.path.exists(beside)
+    one, other = str(tmp_path / "v.tif"), str(tmp_path / "v.tiff")
+    error = raises_parameter("OUTPUT_CLASSES", pr.save, small_result, view=one, classes=other)
+    assert str(error) == (f"OUTPUT_CLASSES: {other} would take {tmp_path / 'v.qml'} as its style, which is also "
+                          "that of OUTPUT_VIEW's file; give each output a name of its own")
+    assert list(tmp_path.iterdir()) == []
+    # a GeoPackage layer and the CSV horizon take none: beside a view of that name they are kept
+    assert outputs.style_path("horizon_layer", "/x/v.gpkg") is None and outputs.style_path("horizon", "/x/v.csv") is None
+    assert outputs.style_path("horizon_layer", "/x/v.shp") == "/x/v.qml"
+
+
 def test_an_output_that_is_not_a_tif_is_refused_by_the_api(small_result, tmp_path):
     error = raises_parameter("OUTPUT_VIEW", pr.save, small_result, view=str(tmp_path / "view.png"))
     assert str(error) == "OUTPUT_VIEW: only GeoTIFF is written; give a .tif file name"

@@ -138,6 +138,24 @@ def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out,
     assert {p: p.read_bytes() for p in out.iterdir()} == before
 
 
+def test_a_horizon_shapefile_whose_style_would_be_the_dems_or_the_views_is_refused(qgis_app, ridge, out):
+    """A shapefile's style is the .qml of its name, as a GeoTIFF's: OUTPUT_HORIZON beside the DEM with its
+    name would restyle the DEM, and beside the view with its name would take the view's; both refused
+    before anything is written, the DEM's own .qml kept."""
+    dem_qml = Path(str(ridge)).with_suffix(".qml")
+    dem_qml.write_text("<qgis>the DEM's own style</qgis>")
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(Path(str(ridge)).with_suffix(".shp")),
+                                         **SMALL))
+    assert re.search(r"OUTPUT_HORIZON: .*ridge\.shp would take .*ridge\.qml as its style, which QGIS reads with "
+                     r"the input .*ridge\.tif too; give the output another name", text), text
+    assert dem_qml.read_text() == "<qgis>the DEM's own style</qgis>" and list(out.iterdir()) == []
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=str(out / "v.tif"), OUTPUT_HORIZON=str(out / "v.shp"),
+                                         **SMALL))
+    assert re.search(r"OUTPUT_HORIZON: .*v\.shp would take .*v\.qml as its style, which is also that of "
+                     r"OUTPUT_VIEW's file", text), text
+    assert list(out.iterdir()) == []
+
+
 def test_the_horizon_layer_makes_its_folder(qgis_app, ridge, out):
     results = run_render(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / "new" / "h.gpkg"), **SMALL))
     assert Path(results["OUTPUT_HORIZON"].split("|")[0]).exists()

@@ -331,6 +331,29 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
+def test_a_shapefile_output_keeps_a_rasters_style_of_its_name(qgis_app, rendered, tmp_path):
+    """OUTPUT_LINES as a shapefile beside the distance raster, with its name: the .qml there is the
+    raster's style, which QGIS reads with it, so it is kept (the log says the lines' style was not
+    kept in the file); a shapefile of a name of its own gets its .qml."""
+    import shutil
+
+    folder = tmp_path / "beside"
+    folder.mkdir()
+    distance = folder / "distance.tif"
+    shutil.copy(rendered["distance"], distance)
+    (folder / "distance.qml").write_text('<qgis><pipe><rasterrenderer type="singlebandgray" band="1"/></pipe></qgis>')
+    before = (folder / "distance.qml").read_bytes()
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    feedback = recording_feedback()
+    run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, DISTANCE=str(distance),
+                                                  OUTPUT_LINES=str(folder / "distance.shp"),
+                                                  OUTPUT_POINTS=str(folder / "tops.shp")), feedback)
+    assert (folder / "distance.qml").read_bytes() == before
+    assert any("distance.shp could not be kept in the file" in w and "is kept" in w for w in feedback.warnings), \
+        feedback.warnings
+    assert "<renderer-v2" in (folder / "tops.qml").read_text()
+
+
 @pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "distance-as-view", "view-mismatch", "missing-field",
                                   "negative-height", "text-height", "no-crs", "film-crs", "crs-not-its-own",
                                   "turbine-without-hub", "use-z-without-z"])
