@@ -102,11 +102,22 @@ def dem_paths(cell: float) -> dict:
     paths = {"plain": os.path.join(FOLDER, f"lefka_{tag}m.tif"), "overviews": os.path.join(FOLDER, f"lefka_{tag}m_ovr.tif")}
     if cell == 5.0:
         paths.update({kind: os.path.join(FOLDER, f"lefka_{tag}m_{kind}_ovr.tif") for kind in RELIEF})
+    if cell in (30.0, 5.0):
+        paths["zstd"] = os.path.join(FOLDER, f"lefka_{tag}m_zstd_cog.tif")
     return paths
+
+
+# The 30 m and 5 m DEMs also as cloud-optimised GeoTIFFs compressed with ZSTD and the horizontal
+# predictor (average overviews), which GDAL decodes in about a third of the time of DEFLATE with the
+# floating-point predictor, for files a fifth larger: what a DEM costs to read by how it is stored.
+ZSTD_COG = ["COMPRESS=ZSTD", "PREDICTOR=STANDARD", "RESAMPLING=AVERAGE", "BLOCKSIZE=256", "BIGTIFF=YES",
+            "NUM_THREADS=ALL_CPUS"]
 
 
 def file_label(kind: str) -> str:
     """How a DEM file of `kind` is named in the tables."""
+    if kind == "zstd":
+        return "COG, ZSTD, horizontal predictor"
     return f"overviews, {RELIEF[kind]:g} m microrelief" if kind in RELIEF else kind
 
 
@@ -232,6 +243,13 @@ def generate(log=print) -> None:
             _build_overviews(paths["overviews"] + ".tmp.tif")
             os.replace(paths["overviews"] + ".tmp.tif", paths["overviews"])
             log(f"  generated {paths['overviews']} ({time.perf_counter() - started:.0f} s)")
+    for cell in (30.0, 5.0):
+        paths = dem_paths(cell)
+        if not os.path.exists(paths["zstd"]):
+            started = time.perf_counter()
+            gdal.Translate(paths["zstd"] + ".tmp.tif", paths["plain"], format="COG", creationOptions=ZSTD_COG)
+            os.replace(paths["zstd"] + ".tmp.tif", paths["zstd"])
+            log(f"  generated {paths['zstd']} ({time.perf_counter() - started:.0f} s)")
     for kind in RELIEF:
         generate_relief(kind, log)
 
@@ -342,7 +360,7 @@ def main(argv=None) -> int:
         """Measure `entries` (label, cell, kind, observer, azimuth, reach, read, lod_pixels) together, as rows."""
         configs = []
         for label, cell, kind, observer, azimuth, reach, read, lod_pixels in entries:
-            dem = dem_paths(cell)[kind] if cell != 30.0 or kind == "plain" else dem_paths(cell)["plain"]
+            dem = dem_paths(cell)[kind] if cell != 30.0 or kind in ("plain", "zstd") else dem_paths(cell)["plain"]
             sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
             save = (os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
                     if reach == 35000.0 else "")
@@ -363,6 +381,8 @@ def main(argv=None) -> int:
     for cell in CELLS:
         for kind in (("plain",) if cell == 30.0 else ("overviews", "plain")):
             summit.append(("summit", cell, kind, SUMMIT, 30.0, 35000.0, "auto", 1.0))
+        if cell in (30.0, 5.0):
+            summit.append(("summit", cell, "zstd", SUMMIT, 30.0, 35000.0, "auto", 1.0))
         if cell in (10.0, 5.0):
             summit.append(("summit", cell, "plain", SUMMIT, 30.0, 35000.0, "wedge", 1.0))
     for cell in (10.0, 5.0):
@@ -408,7 +428,7 @@ def main(argv=None) -> int:
                                        lod_pixels=row["lod_pixels"], wall=row["wall"], cells=row["cells"],
                                        row=row, **found))
 
-    base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0)
+    base = next(r for r in rows if r["scene"] == "summit" and r["cell"] == 30.0 and r["dem"] == "plain")
     for row in rows:  # the wall against the 30 m DEM's, round by round (the same group's rounds)
         if row["scene"] == "summit":
             row["wall_ratio"] = statistics.median(w / b for w, b in zip(row["walls"], base["walls"]))
@@ -417,6 +437,8 @@ def main(argv=None) -> int:
         """What the renders add to the process at their peak, against the cells read (float32) and the outputs."""
         return f"{(row['rss_mb'] - row['base_mb']) / (row['cells'] * 4 / 2 ** 20 + row['outputs_mb']):.2f}"
 
+    zstd = {r["cell"]: r for r in rows if r["scene"] == "summit" and r["dem"] == "zstd"}
+    zstd_ratio = statistics.median(w / b for w, b in zip(zstd[5.0]["walls"], zstd[30.0]["walls"]))
     target_rows = []
     for row in rows:
         if row["scene"] != "summit" or row["lod_pixels"] != 1.0:
@@ -427,7 +449,7 @@ def main(argv=None) -> int:
                             f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
                             f"{row['rss_mb']:.0f}", f"{wall_ratio:.2f}", f"{rss_ratio:.2f}", own_memory(row)])
     by_cell = [r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and r["lod_pixels"] == 1.0 and
-               (r["dem"] == "overviews" or r["cell"] == 30.0)]
+               (r["dem"] == "overviews" or (r["cell"] == 30.0 and r["dem"] == "plain"))]
     cell_slope = slope([r["cell"] for r in by_cell], [r["read"] + r["core"] for r in by_cell])
     reach_slopes = {}
     for cell in (30.0, 1.9):
@@ -446,7 +468,10 @@ def main(argv=None) -> int:
             markdown(["DEM", "file", "read", "wall s", "read s", "core s", "M cells", "peak RSS MB",
                       "wall / 30 m", "RSS / 30 m", "memory / (cells + outputs)"], target_rows), "",
             "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x; "
-            "memory at most 1.5 times the cells read plus the outputs.", "",
+            "memory at most 1.5 times the cells read plus the outputs. The COG rows hold the same DEMs as "
+            "cloud-optimised GeoTIFFs compressed with ZSTD and the horizontal predictor (average overviews; "
+            "the others DEFLATE with the floating-point predictor); wall / 30 m is against the DEFLATE 30 m "
+            f"DEM's, and the 5 m COG's wall is {zstd_ratio:.2f} times the 30 m COG's.", "",
             f"Slope of render time (read + core) against cell size, 30 m to 1.9 m with overviews: "
             f"{cell_slope:.2f} (target |slope| <= 0.15).", "",
             "Slope of render time against reach, 5 to 50 km looking west along the island: " +
@@ -499,7 +524,8 @@ def _plot(rows, errors, path):
     figure, (left, right, pareto) = plt.subplots(1, 3, figsize=(16, 4.2))
     for kind, marker in (("overviews", "o"), ("plain", "s")):
         line = sorted((r for r in rows if r["scene"] == "summit" and r["read_mode"] == "auto" and
-                       r["lod_pixels"] == 1.0 and (r["dem"] == kind or r["cell"] == 30.0)), key=lambda r: r["cell"])
+                       r["lod_pixels"] == 1.0 and (r["dem"] == kind or (r["cell"] == 30.0 and r["dem"] == "plain"))),
+                      key=lambda r: r["cell"])
         left.plot([r["cell"] for r in line], [r["read"] + r["core"] for r in line], marker=marker,
                   label=f"by levels, {'with' if kind == 'overviews' else 'without'} overviews")
     full = sorted((r for r in rows if r["read_mode"] == "wedge"), key=lambda r: r["cell"])
