@@ -108,8 +108,9 @@ def dem_paths(cell: float) -> dict:
 
 
 # The 30 m and 5 m DEMs also as cloud-optimised GeoTIFFs compressed with ZSTD and the horizontal
-# predictor (average overviews), which GDAL decodes in about a third of the time of DEFLATE with the
-# floating-point predictor, for files a fifth larger: what a DEM costs to read by how it is stored.
+# predictor (average overviews): GDAL decodes a window of the 5 m DEM so in 4.8 ns a cell, against 17 with
+# DEFLATE and the floating-point predictor, and the summit view's read took 0.64 times as long, for a file
+# a fifth larger: what a DEM costs to read by how it is stored.
 ZSTD_COG = ["COMPRESS=ZSTD", "PREDICTOR=STANDARD", "RESAMPLING=AVERAGE", "BLOCKSIZE=256", "BIGTIFF=YES",
             "NUM_THREADS=ALL_CPUS"]
 

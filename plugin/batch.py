@@ -587,11 +587,12 @@ def _check_target(dem, options: dict) -> None:
 
 def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:
     """Every path the batch will write passes the render's output checks before the first view."""
-    wanted = {}
+    wanted, labels = {}, {}
     if folder is not None:
         for point in points:
             for name, path in file_paths(folder, point["file_name"], outputs).items():
                 wanted[f"{point['file_name']}_{name}"] = path
+                labels[f"{point['file_name']}_{name}"] = f"OUTPUT_FOLDER's {os.path.basename(path)}"
     for key, path in (("seen_count", seen_count), ("table", table), ("contact_sheet", contact_sheet)):
         if path:
             wanted[key] = path
@@ -601,7 +602,7 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
             raise api.ParameterError(f"output_{key}", f"give a {extension[0]} file name")
     tifs = {k: v for k, v in wanted.items() if k not in extensions}
     try:
-        output_paths.check_destinations(tifs, raster_io.source_files([dem]), real_inputs=True)
+        output_paths.check_destinations(tifs, raster_io.source_files([dem]), real_inputs=True, labels=labels)
         for key in extensions:
             if wanted.get(key):
                 reason = output_paths.not_replaceable(wanted[key])

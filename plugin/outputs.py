@@ -83,7 +83,7 @@ def style_path(name: str, path: str) -> str | None:
 
 
 def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
-                       real_inputs: bool = False) -> dict:
+                       real_inputs: bool = False, labels=None) -> dict:
     """The absolute path of each output in `wanted` ({name: path or None}), once every check has
     passed; raises :class:`OutputError` naming the first output refused.
 
@@ -92,7 +92,10 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     is refused too. With `create_folders`, the folders of the outputs are created (after the checks);
     without, a folder missing is only checked to be one that can be created (its nearest existing
     folder writable), so that a run that fails before it writes leaves no empty folder behind.
+    `labels` ({name: text}) name outputs in the messages about other outputs where their keys would not
+    (render_many's files of a view, which are its folder's).
     """
+    labels = labels or {}
     inputs = set(inputs) if real_inputs else {os.path.realpath(str(path)) for path in inputs}
     input_stems = {os.path.splitext(path)[0]: path for path in inputs}
     claimed = {}
@@ -115,7 +118,7 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             raise OutputError(key, f"{path} is an input of this render; choose another file")
         if real in claimed:
             raise OutputError(key, f"{path} is also the file of {claimed[real]}; give each output its own file")
-        claimed[real] = key
+        claimed[real] = labels.get(name, key)
         style = style_path(name, real)
         if style is not None:
             stem = os.path.splitext(style)[0]
@@ -124,8 +127,8 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
                                        f"{input_stems[stem]} too; give the output another name")
             if style in styles:
                 raise OutputError(key, f"{path} would take {style} as its style, which is also that of "
-                                       f"{styles[style]}'s file; give each output a name of its own")
-            styles[style] = key
+                                       f"{styles[style]}; give each output a name of its own")
+            styles[style] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:
             raise OutputError(key, f"{path} {reason}")

@@ -14,12 +14,14 @@ import os
 from qgis.core import (
     QgsProcessingAlgorithm,
     QgsProcessingException,
+    QgsProcessingOutputLayerDefinition,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
     QgsProcessingParameterMultipleLayers,
     QgsProcessingParameterNumber,
+    QgsProcessingParameterRasterDestination,
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterVectorLayer,
     QgsProcessingUtils,
@@ -77,10 +79,12 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """A compression that there is not refused with the parameters, before any work (_write_error), a
         number out of range or text that is none (_range_error), a switch given as text that is not true or
-        false (_boolean_error), an option by its name (_enum_error) and a layer output over an input's file
-        (_sink_over_input_error); then QGIS's own checks."""
+        false (_boolean_error), an option by its name (_enum_error), a layer output over an input's file
+        (_sink_over_input_error) and an output whose style sidecar would be another file's
+        (_style_clash_error); then QGIS's own checks."""
         message = (self._write_error() or self._range_error(parameters) or self._boolean_error(parameters)
-                   or self._enum_error(parameters) or self._sink_over_input_error(parameters, context))
+                   or self._enum_error(parameters) or self._sink_over_input_error(parameters, context)
+                   or self._style_clash_error(parameters, context))
         if message:
             return False, message
         return super().checkParameterValues(parameters, context)
@@ -129,6 +133,15 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             return None
         return path
 
+    @staticmethod
+    def _destination_file(value):
+        """The file a raster destination's value names (a path, or an output definition's), or None for a
+        temporary output."""
+        if isinstance(value, QgsProcessingOutputLayerDefinition):
+            value = value.sink.staticValue()
+        path = str(value or "")
+        return None if not path or path == "TEMPORARY_OUTPUT" or path.startswith("memory:") else path
+
     def _input_files(self, parameters, context) -> dict:
         """{real path: key} of every file the run's layer inputs are read from (a raster's VRT sources
         and sidecars among them: raster_io.source_files)."""
@@ -154,7 +167,44 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                     for source in raster_io.source_files([path]) if isinstance(
                             definition, QgsProcessingParameterRasterLayer) else [os.path.realpath(path)]:
                         files.setdefault(source, key)
+                    files.setdefault(os.path.abspath(path), key)  # as given too: a link's .qml is read beside it
         return files
+
+    def _style_clash_error(self, parameters, context):
+        """The message of the first output file whose style sidecar (the .qml QGIS reads beside a file of
+        that name, outputs.style_path) would be that of an input's file or of another output's: a raster
+        output's, a layer's in a file other than a GeoPackage; None when there is none."""
+        inputs, styles = None, {}
+        for definition in self.destinationParameterDefinitions():
+            key = definition.name()
+            if not isinstance(definition, (QgsProcessingParameterFeatureSink, QgsProcessingParameterRasterDestination)) \
+                    or not self._given(parameters, key):
+                continue
+            if isinstance(definition, QgsProcessingParameterFeatureSink):
+                path = self._sink_file(parameters, key, context)
+                if not path or path.lower().endswith(".gpkg"):
+                    continue
+            else:  # read off the value: parameterAsOutputLayer would register the layer to load, unstyled
+                path = self._destination_file(parameters[key])
+                if not path:
+                    continue
+            style = os.path.splitext(os.path.abspath(path))[0] + ".qml"
+            if inputs is None:
+                files = self._input_files(parameters, context)
+                inputs = {os.path.splitext(file)[0]: (file, source) for file, source in files.items()}
+            if os.path.realpath(path) in files:  # an input itself: refused as such where it is written
+                continue
+            stem = os.path.splitext(style)[0]
+            if stem in inputs:
+                file, source = inputs[stem]
+                return self.tr(f"{key}: {path} would take {style} as its style, which QGIS reads with the input "
+                               f"{file} ({source}) too; give the output another name")
+            other = styles.get(style)
+            if other is not None and os.path.realpath(other[1]) != os.path.realpath(path):  # one file: told apart
+                return self.tr(f"{key}: {path} would take {style} as its style, which is also that of "
+                               f"{other[0]}'s file; give each output a name of its own")
+            styles[style] = (key, path)
+        return None
 
     def _sink_over_input_error(self, parameters, context):
         """The message of the first vector output that would write over a file an input is read from (QGIS
@@ -178,7 +228,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
         OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made, or
         when it would replace a file an input is read from (_sink_over_input_error)."""
-        message = self._sink_over_input_error(parameters, context)
+        message = self._sink_over_input_error(parameters, context) or self._style_clash_error(parameters, context)
         if message:
             raise QgsProcessingException(message)
         path = self._sink_file(parameters, key, context)

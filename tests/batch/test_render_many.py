@@ -232,6 +232,20 @@ def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(t
     assert [row["status"] for row in run.rows] == ["ok"]
 
 
+def test_a_seen_count_whose_style_would_be_a_views_is_refused_naming_the_views_file(tmp_path):
+    """The seen count at views/a_view.tiff would take views/a_view.qml, the style of the view 'a' writes
+    into the folder: refused before any view, naming that file, not a key that does not exist."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    seen = tmp_path / "views" / "a_view.tiff"
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "name": "a", "azimuth": 0.0}], folder=tmp_path / "views",
+                       seen_count=str(seen), **FLAT)
+    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} would take {tmp_path / 'views' / 'a_view.qml'} as its "
+                                 "style, which is also that of OUTPUT_FOLDER's a_view.tif; give each output a name "
+                                 "of its own"), str(caught.value)
+    assert not (tmp_path / "views").exists()
+
+
 def test_a_contact_sheet_of_panoramas_is_not_mostly_white(tmp_path):
     # 360-degree panoramas are strips some 8 times as wide as high: each cell takes their shape (a 4:3
     # cell left three quarters of the sheet white). Measured: the views cover most of the sheet.

@@ -147,7 +147,7 @@ def test_a_horizon_shapefile_whose_style_would_be_the_dems_or_the_views_is_refus
     text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(Path(str(ridge)).with_suffix(".shp")),
                                          **SMALL))
     assert re.search(r"OUTPUT_HORIZON: .*ridge\.shp would take .*ridge\.qml as its style, which QGIS reads with "
-                     r"the input .*ridge\.tif too; give the output another name", text), text
+                     r"the input .*ridge\.tif \(DEM\) too; give the output another name", text), text
     assert dem_qml.read_text() == "<qgis>the DEM's own style</qgis>" and list(out.iterdir()) == []
     text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=str(out / "v.tif"), OUTPUT_HORIZON=str(out / "v.shp"),
                                          **SMALL))

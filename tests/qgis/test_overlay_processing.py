@@ -6,6 +6,8 @@ A bad input must fail with the parameter's key in what the user is shown (the
 exception's text and the errors reported to the feedback).
 """
 import math
+import os
+import re
 
 import numpy as np
 import pytest
@@ -331,27 +333,51 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
-def test_a_shapefile_output_keeps_a_rasters_style_of_its_name(qgis_app, rendered, tmp_path):
-    """OUTPUT_LINES as a shapefile beside the distance raster, with its name: the .qml there is the
-    raster's style, which QGIS reads with it, so it is kept (the log says the lines' style was not
-    kept in the file); a shapefile of a name of its own gets its .qml."""
+def test_a_shapefile_output_keeps_a_rasters_style_and_is_refused_beside_an_input_of_its_name(qgis_app, rendered,
+                                                                                              tmp_path):
+    """A shapefile's style is the .qml of its name. OUTPUT_LINES beside the DISTANCE raster with its name
+    would take the raster's style, which QGIS reads with it: refused before anything is written. A .qml
+    there of a raster that is no input is kept (the log says the lines' style was not kept in the file);
+    a shapefile of a name of its own gets its .qml."""
     import shutil
 
     folder = tmp_path / "beside"
     folder.mkdir()
     distance = folder / "distance.tif"
     shutil.copy(rendered["distance"], distance)
-    (folder / "distance.qml").write_text('<qgis><pipe><rasterrenderer type="singlebandgray" band="1"/></pipe></qgis>')
-    before = (folder / "distance.qml").read_bytes()
     layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    text = failure_text("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, DISTANCE=str(distance), OUTPUT_LINES=str(folder / "distance.shp")))
+    assert re.search(r"OUTPUT_LINES: .*distance\.shp would take .*distance\.qml as its style, which QGIS reads with "
+                     r"the input .*distance\.tif \(DISTANCE\) too; give the output another name", text), text
+    assert sorted(p.name for p in folder.iterdir()) == ["distance.tif"]
+    raster_style = '<qgis><pipe><rasterrenderer type="singlebandgray" band="1"/></pipe></qgis>'
+    (folder / "old.qml").write_text(raster_style)  # another raster's, once beside old.tif
     feedback = recording_feedback()
     run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, DISTANCE=str(distance),
-                                                  OUTPUT_LINES=str(folder / "distance.shp"),
+                                                  OUTPUT_LINES=str(folder / "old.shp"),
                                                   OUTPUT_POINTS=str(folder / "tops.shp")), feedback)
-    assert (folder / "distance.qml").read_bytes() == before
-    assert any("distance.shp could not be kept in the file" in w and "is kept" in w for w in feedback.warnings), \
+    assert (folder / "old.qml").read_text() == raster_style
+    assert any("old.shp could not be kept in the file" in w and "is kept" in w for w in feedback.warnings), \
         feedback.warnings
     assert "<renderer-v2" in (folder / "tops.qml").read_text()
+
+
+def test_compare_and_overlay_refuse_outputs_whose_styles_would_be_an_inputs_or_each_others(qgis_app, rendered,
+                                                                                          tmp_path):
+    """OUTPUT_CHANGE beside EXISTING with its name (.tiff against .tif) would restyle the render's raster;
+    OUTPUT_LINES and OUTPUT_POINTS as a shapefile and a GeoJSON of one name would share one .qml."""
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
+    existing = str(rendered["distance"])
+    beside = existing.rsplit(".", 1)[0] + ".tiff"
+    text = failure_text("perspective:compare", {"EXISTING": existing, "PROPOSED": existing, "OUTPUT_CHANGE": beside})
+    assert "OUTPUT_CHANGE: " in text and "as its style, which QGIS reads with the input" in text, text
+    assert not os.path.exists(beside)
+    text = failure_text("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / "o.shp"), OUTPUT_POINTS=str(tmp_path / "o.geojson")))
+    assert re.search(r"OUTPUT_POINTS: .*o\.geojson would take .*o\.qml as its style, which is also that of "
+                     r"OUTPUT_LINES's file; give each output a name of its own", text), text
+    assert not (tmp_path / "o.shp").exists() and not (tmp_path / "o.qml").exists()
 
 
 @pytest.mark.parametrize("case", ["no-camera", "view-as-distance", "distance-as-view", "view-mismatch", "missing-field",
