@@ -292,7 +292,14 @@ def test_a_good_view_has_no_warning(qgis_app, rendered):
 
 
 def test_progress_runs_evenly_for_a_1200_px_view(qgis_app, jacksboro_tif, tmp_path):
+    """Processing's feedback follows the render from 5 % (the DEM read) to 95 % (the core done) in many
+    steps, never back. The core reports at each hundredth of its columns from the calling thread, between
+    the columns it renders itself: on one thread that is every hundredth, exactly (the API's threads=1,
+    below); on more, as often as the system lets that thread run, which a busy machine can hold back while
+    the other workers go on (a gap of 12 points under load), so that run is held to its steps' count."""
     import processing
+
+    import perspective_relief as pr
     from perspective_relief.sample_data import OBSERVER_LONLAT, TARGET_LONLAT
 
     feedback = Recording()
@@ -303,8 +310,12 @@ def test_progress_runs_evenly_for_a_1200_px_view(qgis_app, jacksboro_tif, tmp_pa
         feedback=feedback)
     progress = [p for p in feedback.progress if 5.0 <= p <= 95.0]
     assert len(set(round(p) for p in progress)) >= 20, feedback.progress
-    assert max(np.diff(sorted(set(progress)))) <= 12.0, feedback.progress
-    assert min(progress) == 5.0 and max(progress) == 95.0
+    assert min(progress) == 5.0 and max(progress) == 95.0 and progress == sorted(progress), feedback.progress
+    one_thread = []
+    pr.render(str(jacksboro_tif), OBSERVER_LONLAT, observer_crs="EPSG:4326", target=TARGET_LONLAT,
+              target_crs="EPSG:4326", image_width=1200, threads=1, progress=lambda f: one_thread.append(100 * f) or True)
+    steps = np.diff([p for p in one_thread if 5.0 <= p <= 95.0])
+    assert len(steps) >= 99 and (steps >= 0.0).all() and steps.max() <= 0.9 + 1e-9, one_thread
 
 
 def test_the_film_crs_function():
