@@ -1431,6 +1431,10 @@ def _without_overviews(plan, path: str, band: int) -> str:
         dataset = None
     except raster_io.RasterError:
         present = 0
+    if not present and not where and not os.access(os.path.dirname(os.path.abspath(path)) or ".", os.W_OK):
+        where = (f"its folder cannot be written to, so copy it where it can and add overviews there (gdaladdo -ro "
+                 f"-r average <copy> 2 4 8 16 32 64 writes <copy>.ovr beside it), and every render of the copy "
+                 "reads them instead")
     if not present:
         where = where or (f"add overviews once and every render reads them instead: gdaladdo -ro -r average "
                           f"{shlex.quote(path)} 2 4 8 16 32 64 writes {os.path.basename(path)}.ovr beside it (the "

@@ -72,14 +72,26 @@ def not_replaceable(path) -> str | None:
     return None
 
 
+# The GeoTIFF outputs the plugin gives a .qml style (a render's, as perspective:render and write_styles
+# style them; render_many's views' files are named <view>_<output>); the drape, the seen count and
+# overlay's image take none.
+STYLED_RASTERS = ("view", "distance", "classes", "footprint", "ground")
+
+
+def style_kind(name: str, path: str) -> str | None:
+    """'raster' or 'vector': the kind of style the plugin writes as the .qml beside output `name` at
+    `path`; None where it writes none (a GeoPackage layer holds its style inside, the CSV horizon none)."""
+    if name == "horizon_layer":
+        return None if os.path.splitext(path)[1].lower() == ".gpkg" else "vector"
+    if any(name == styled or name.endswith("_" + styled) for styled in STYLED_RASTERS):
+        return "raster"
+    return None
+
+
 def style_path(name: str, path: str) -> str | None:
-    """The .qml beside output `name` at `path` that holds its style, which QGIS reads with the file: a
-    GeoTIFF's, and a layer's in a file without styles of its own (not a GeoPackage, which holds its
-    default style, nor the CSV horizon); None for those."""
-    extension = os.path.splitext(path)[1].lower()
-    if name == "horizon" or (name == "horizon_layer" and extension == ".gpkg"):
-        return None
-    return os.path.splitext(path)[0] + ".qml"
+    """The .qml beside output `name` at `path` that the plugin writes its style into, which QGIS reads
+    with the file (style_kind); None where it writes none."""
+    return os.path.splitext(path)[0] + ".qml" if style_kind(name, path) else None
 
 
 def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
@@ -119,16 +131,19 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         if real in claimed:
             raise OutputError(key, f"{path} is also the file of {claimed[real]}; give each output its own file")
         claimed[real] = labels.get(name, key)
-        style = style_path(name, real)
+        style, kind = style_path(name, real), style_kind(name, real)
         if style is not None:
+            # A raster's style over a raster input's (the render's inputs are rasters), or over another
+            # output's of its kind, would replace it; QGIS reads no .qml of the other kind with a file, and
+            # a layer's style written beside it gives way to a raster's (algorithms.base.style_in_file).
             stem = os.path.splitext(style)[0]
-            if stem in input_stems:
+            if kind == "raster" and stem in input_stems:
                 raise OutputError(key, f"{path} would take {style} as its style, which QGIS reads with the input "
                                        f"{input_stems[stem]} too; give the output another name")
-            if style in styles:
+            if (style, kind) in styles:
                 raise OutputError(key, f"{path} would take {style} as its style, which is also that of "
-                                       f"{styles[style]}; give each output a name of its own")
-            styles[style] = labels.get(name, f"{key}'s file")
+                                       f"{styles[(style, kind)]}; give each output a name of its own")
+            styles[(style, kind)] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:
             raise OutputError(key, f"{path} {reason}")

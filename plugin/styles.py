@@ -27,6 +27,7 @@ from qgis.core import (
     QgsPalettedRasterRenderer,
     QgsRasterLayer,
     QgsRasterShader,
+    QgsRenderContext,
     QgsSingleBandPseudoColorRenderer,
 )
 from qgis.PyQt.QtGui import QColor
@@ -160,6 +161,47 @@ def write_style(raster_path: str, renderer_of) -> str:
         raise RuntimeError(f"QGIS cannot open {raster_path} to style it")
     layer.setRenderer(renderer_of(layer))
     return write_layer_style(layer, raster_path.rsplit(".", 1)[0] + ".qml")
+
+
+# Features of a layer draws_every_feature looks at, at most (its first ones).
+DRAWN_SAMPLE = 2000
+
+
+def draws_every_feature(layer, renderer) -> bool:
+    """Whether `renderer` gives a symbol to each of `layer`'s features (its first DRAWN_SAMPLE): a style
+    made for the fields as Processing defines them draws nothing where the file changed them (a
+    shapefile cuts names to 10 characters and keeps true and false as 1 and 0)."""
+    context = QgsRenderContext()
+    renderer = renderer.clone()
+    renderer.startRender(context, layer.fields())
+    try:
+        for index, feature in enumerate(layer.getFeatures()):
+            if index >= DRAWN_SAMPLE:
+                break
+            if not renderer.willRenderFeature(feature, context):
+                return False
+    finally:
+        renderer.stopRender(context)
+    return True
+
+
+def style_vector_layer(layer, apply, feedback=None) -> bool:
+    """`apply(layer)` (its renderer, labels) where the renderer it sets draws every feature as the file
+    holds them (draws_every_feature); else the layer keeps the style it had, the log says why, and False."""
+    before = layer.renderer().clone() if layer.renderer() is not None else None
+    labels_before, labelled_before = layer.labeling().clone() if layer.labeling() else None, layer.labelsEnabled()
+    apply(layer)
+    if draws_every_feature(layer, layer.renderer()):
+        return True
+    if before is not None:
+        layer.setRenderer(before)
+    layer.setLabeling(labels_before)
+    layer.setLabelsEnabled(labelled_before)
+    if feedback is not None:
+        feedback.pushWarning(f"{layer.source()}: its style would draw none of its features as the file holds them "
+                             "(a shapefile cuts field names to 10 characters and keeps true and false as 1 and 0); "
+                             "it keeps QGIS's default style: write a GeoPackage (.gpkg) for the styled layer")
+    return False
 
 
 def write_layer_style(layer, qml_path: str) -> str:

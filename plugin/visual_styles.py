@@ -124,8 +124,10 @@ class WirelineStyle(QgsProcessingLayerPostProcessorInterface):
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            layer.setRenderer(wireline_renderer())
+            drawn = styles.style_vector_layer(layer, lambda target: target.setRenderer(wireline_renderer()), feedback)
             layer.triggerRepaint()
+            return drawn
+        return False
 
 
 class TopsStyle(QgsProcessingLayerPostProcessorInterface):
@@ -133,10 +135,15 @@ class TopsStyle(QgsProcessingLayerPostProcessorInterface):
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            layer.setRenderer(tops_renderer())
-            layer.setLabeling(tops_labeling())
-            layer.setLabelsEnabled(True)
+            def apply(target):
+                target.setRenderer(tops_renderer())
+                target.setLabeling(tops_labeling())
+                target.setLabelsEnabled(True)
+
+            drawn = styles.style_vector_layer(layer, apply, feedback)
             layer.triggerRepaint()
+            return drawn
+        return False
 
 
 class ChangeLegend(QgsProcessingLayerPostProcessorInterface):

@@ -170,15 +170,20 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                     files.setdefault(os.path.abspath(path), key)  # as given too: a link's .qml is read beside it
         return files
 
+    # The outputs the algorithm writes a .qml style beside, by key, and the kind of that style ('raster'
+    # or 'vector'; a layer written to a GeoPackage keeps its style inside instead).
+    STYLED_OUTPUTS: dict = {}
+
     def _style_clash_error(self, parameters, context):
-        """The message of the first output file whose style sidecar (the .qml QGIS reads beside a file of
-        that name, outputs.style_path) would be that of an input's file or of another output's: a raster
-        output's, a layer's in a file other than a GeoPackage; None when there is none."""
+        """The message of the first output of STYLED_OUTPUTS whose .qml style (the file QGIS reads as its
+        style beside a file of that name) would replace that of an input's file of its kind (a raster's,
+        a layer's), or of another output's of its kind; None when there is none. A .qml of the other kind
+        QGIS does not read with a file, and a layer's style written beside it gives way to a raster's
+        (style_in_file), so those are not refused."""
         inputs, styles = None, {}
-        for definition in self.destinationParameterDefinitions():
-            key = definition.name()
-            if not isinstance(definition, (QgsProcessingParameterFeatureSink, QgsProcessingParameterRasterDestination)) \
-                    or not self._given(parameters, key):
+        for key, kind in self.STYLED_OUTPUTS.items():
+            definition = self.parameterDefinition(key)
+            if definition is None or not self._given(parameters, key):
                 continue
             if isinstance(definition, QgsProcessingParameterFeatureSink):
                 path = self._sink_file(parameters, key, context)
@@ -191,19 +196,22 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             style = os.path.splitext(os.path.abspath(path))[0] + ".qml"
             if inputs is None:
                 files = self._input_files(parameters, context)
-                inputs = {os.path.splitext(file)[0]: (file, source) for file, source in files.items()}
+                inputs = {}
+                for file, source in files.items():
+                    raster = isinstance(self.parameterDefinition(source), QgsProcessingParameterRasterLayer)
+                    inputs[(os.path.splitext(file)[0], "raster" if raster else "vector")] = (file, source)
             if os.path.realpath(path) in files:  # an input itself: refused as such where it is written
                 continue
             stem = os.path.splitext(style)[0]
-            if stem in inputs:
-                file, source = inputs[stem]
+            if (stem, kind) in inputs:
+                file, source = inputs[(stem, kind)]
                 return self.tr(f"{key}: {path} would take {style} as its style, which QGIS reads with the input "
                                f"{file} ({source}) too; give the output another name")
-            other = styles.get(style)
+            other = styles.get((style, kind))
             if other is not None and os.path.realpath(other[1]) != os.path.realpath(path):  # one file: told apart
                 return self.tr(f"{key}: {path} would take {style} as its style, which is also that of "
                                f"{other[0]}'s file; give each output a name of its own")
-            styles[style] = (key, path)
+            styles[(style, kind)] = (key, path)
         return None
 
     def _sink_over_input_error(self, parameters, context):
@@ -284,8 +292,9 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     let go) the style `post_processor` gives a loaded layer, so that QGIS shows it so whatever opens the
     file later, a layer written by qgis_process or processing.run included: in a GeoPackage its default
     style (the layer_styles table, which QGIS reads first), beside any other file a .qml of its name,
-    which QGIS reads with it. A .qml there that is no vector layer's style (a raster's of the same name,
-    the DEM's or a view's) is kept, and the log says so. Nothing for a layer in memory; a style that
+    which QGIS reads with it. A style that would draw none of the file's features as it holds them (a
+    shapefile's cut names; styles.style_vector_layer) is not kept, nor does a .qml there that is no vector
+    layer's style (a raster's of the same name, the DEM's or a view's) give way; the log says so. Nothing for a layer in memory; a style that
     cannot be kept is told in the log, and the layer stays as written."""
     path = str(destination).split("|")[0]
     if not path or path.startswith("memory:") or not os.path.isfile(path):
@@ -293,7 +302,8 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     layer = QgsVectorLayer(str(destination), os.path.splitext(os.path.basename(path))[0], "ogr")
     if not layer.isValid():
         return
-    post_processor.postProcessLayer(layer, None, feedback)
+    if post_processor.postProcessLayer(layer, None, feedback) is False:  # it draws nothing of the file as it
+        return                                                            # is: told, and not kept
     error = ""
     if path.lower().endswith(".gpkg"):
         error = layer.saveStyleToDatabase(layer.name(), "Perspective Relief", True, "")

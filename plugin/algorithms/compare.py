@@ -54,6 +54,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
     TOLERANCE_RELATIVE = "TOLERANCE_RELATIVE"
     OUTPUT_CHANGE = "OUTPUT_CHANGE"
     OUTPUT_SUMMARY = "OUTPUT_SUMMARY"
+    STYLED_OUTPUTS = {"OUTPUT_CHANGE": "raster"}  # the summary table takes no style
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(

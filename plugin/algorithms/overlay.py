@@ -70,6 +70,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
     OUTPUT_LINES = "OUTPUT_LINES"
     OUTPUT_POINTS = "OUTPUT_POINTS"
     OUTPUT_IMAGE = "OUTPUT_IMAGE"
+    STYLED_OUTPUTS = {"OUTPUT_LINES": "vector", "OUTPUT_POINTS": "vector"}  # the image takes no style
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
         return self.tr(

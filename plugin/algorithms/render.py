@@ -84,8 +84,11 @@ class VectorStyle(QgsProcessingLayerPostProcessorInterface):
 
     def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
         if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            layer.setRenderer(self.renderer_of())
+            drawn = styles.style_vector_layer(layer, lambda target: target.setRenderer(self.renderer_of()),
+                                              feedback)
             layer.triggerRepaint()
+            return drawn
+        return False
 
 
 def number_parameter(key, tr=lambda text: text, default=None, description=None):
@@ -145,6 +148,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     OUTPUT_HORIZON_CSV = "OUTPUT_HORIZON_CSV"
     PROJECTION = "PROJECTION"
     HORIZONTAL_FOV = "HORIZONTAL_FOV"
+    STYLED_OUTPUTS = {"OUTPUT_VIEW": "raster", "OUTPUT_DISTANCE": "raster", "OUTPUT_CLASSES": "raster",
+                      "OUTPUT_GROUND": "raster", "OUTPUT_FOOTPRINT": "raster", "OUTPUT_HORIZON": "vector"}
 
     def __init__(self):
         super().__init__()

@@ -219,9 +219,13 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             shared = names[row["name"]] > 1 and row.get("file_name")
             return f"{row['name']} ({row['file_name']}_*)" if shared else row["name"]
 
-        for row in run.rows:  # each view's warnings, as perspective:render gives them
+        warned = {}  # each view's warnings, as perspective:render gives them; one the views share, once
+        for row in run.rows:
             for warning in row.get("warnings") or ():
-                feedback.pushWarning(self.tr(f"View {view(row)}: {warning}"))
+                warned.setdefault(warning, []).append(view(row))
+        for warning, views in warned.items():
+            who = f"View {views[0]}" if len(views) == 1 else f"Views {', '.join(views)} ({len(views)})"
+            feedback.pushWarning(self.tr(f"{who}: {warning}"))
         for row in run.rows:  # as perspective:render tells how the relief moved the levels read
             if row.get("note"):
                 feedback.pushInfo(self.tr(f"View {view(row)}: {row['note']}."))

@@ -232,17 +232,16 @@ def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(t
     assert [row["status"] for row in run.rows] == ["ok"]
 
 
-def test_a_seen_count_whose_style_would_be_a_views_is_refused_naming_the_views_file(tmp_path):
-    """The seen count at views/a_view.tiff would take views/a_view.qml, the style of the view 'a' writes
-    into the folder: refused before any view, naming that file, not a key that does not exist."""
+def test_a_seen_count_over_a_views_file_is_refused_naming_that_file(tmp_path):
+    """The seen count at views/a_view.tif is the view 'a' writes into the folder: refused before any view,
+    naming that file, not a key that does not exist."""
     dem = flat_dem(tmp_path / "flat.tif")
-    seen = tmp_path / "views" / "a_view.tiff"
+    seen = tmp_path / "views" / "a_view.tif"
     with pytest.raises(pr.ParameterError) as caught:
         pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "name": "a", "azimuth": 0.0}], folder=tmp_path / "views",
                        seen_count=str(seen), **FLAT)
-    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} would take {tmp_path / 'views' / 'a_view.qml'} as its "
-                                 "style, which is also that of OUTPUT_FOLDER's a_view.tif; give each output a name "
-                                 "of its own"), str(caught.value)
+    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} is also the file of OUTPUT_FOLDER's a_view.tif; give "
+                                 "each output its own file"), str(caught.value)
     assert not (tmp_path / "views").exists()
 
 

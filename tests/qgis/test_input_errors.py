@@ -138,22 +138,28 @@ def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out,
     assert {p: p.read_bytes() for p in out.iterdir()} == before
 
 
-def test_a_horizon_shapefile_whose_style_would_be_the_dems_or_the_views_is_refused(qgis_app, ridge, out):
-    """A shapefile's style is the .qml of its name, as a GeoTIFF's: OUTPUT_HORIZON beside the DEM with its
-    name would restyle the DEM, and beside the view with its name would take the view's; both refused
-    before anything is written, the DEM's own .qml kept."""
+def test_a_horizon_shapefile_beside_a_raster_of_its_name_keeps_the_rasters_style(qgis_app, ridge, out):
+    """A shapefile's style is the .qml of its name, as a GeoTIFF's, but QGIS reads only a vector style
+    with a layer and only a raster style with a raster: OUTPUT_HORIZON beside the DEM, or beside the view,
+    with its name renders, and the raster's .qml is kept (the DEM's own; the view's palette), the horizon's
+    style not kept in its file, which the log says. Two rasters of one name are refused (the API's test)."""
+    from qgis.core import QgsRasterLayer
+
+    from tests.qgis.feedback import recording_feedback
+
     dem_qml = Path(str(ridge)).with_suffix(".qml")
     dem_qml.write_text("<qgis>the DEM's own style</qgis>")
-    text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(Path(str(ridge)).with_suffix(".shp")),
-                                         **SMALL))
-    assert re.search(r"OUTPUT_HORIZON: .*ridge\.shp would take .*ridge\.qml as its style, which QGIS reads with "
-                     r"the input .*ridge\.tif \(DEM\) too; give the output another name", text), text
-    assert dem_qml.read_text() == "<qgis>the DEM's own style</qgis>" and list(out.iterdir()) == []
-    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=str(out / "v.tif"), OUTPUT_HORIZON=str(out / "v.shp"),
-                                         **SMALL))
-    assert re.search(r"OUTPUT_HORIZON: .*v\.shp would take .*v\.qml as its style, which is also that of "
-                     r"OUTPUT_VIEW's file", text), text
-    assert list(out.iterdir()) == []
+    feedback = recording_feedback()
+    run_render(utm_parameters(ridge, out, OUTPUT_HORIZON=str(Path(str(ridge)).with_suffix(".shp")), **SMALL),
+               feedback=feedback)
+    assert dem_qml.read_text() == "<qgis>the DEM's own style</qgis>"
+    assert any("ridge.shp could not be kept in the file" in w for w in feedback.warnings), feedback.warnings
+    feedback = recording_feedback()
+    run_render(utm_parameters(ridge, out, OUTPUT_VIEW=str(out / "v.tif"), OUTPUT_HORIZON=str(out / "v.shp"), **SMALL),
+               feedback=feedback)
+    view = QgsRasterLayer(str(out / "v.tif"), "view", "gdal")
+    assert view.renderer().type() == "paletted" and len(view.renderer().classes()) == 256
+    assert any("v.shp could not be kept in the file" in w for w in feedback.warnings), feedback.warnings
 
 
 def test_the_horizon_layer_makes_its_folder(qgis_app, ridge, out):

@@ -333,34 +333,37 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
-def test_a_shapefile_output_keeps_a_rasters_style_and_is_refused_beside_an_input_of_its_name(qgis_app, rendered,
-                                                                                              tmp_path):
-    """A shapefile's style is the .qml of its name. OUTPUT_LINES beside the DISTANCE raster with its name
-    would take the raster's style, which QGIS reads with it: refused before anything is written. A .qml
-    there of a raster that is no input is kept (the log says the lines' style was not kept in the file);
-    a shapefile of a name of its own gets its .qml."""
+def test_a_shapefile_output_beside_a_raster_of_its_name_keeps_the_rasters_style(qgis_app, rendered, tmp_path):
+    """A shapefile's style is the .qml of its name, and QGIS reads a vector style only with a layer:
+    OUTPUT_LINES beside the DISTANCE raster with its name is written, and the raster's .qml kept. A
+    shapefile gets its .qml only where the style draws its features as the file holds them: a shapefile
+    keeps true and false as 1 and 0 and cuts top_visible to top_visibl, so the wireline and the tops keep
+    QGIS's default style, visible, and the log says why (the horizon's shapefile keeps its style)."""
     import shutil
+
+    from qgis.core import QgsVectorLayer
+
+    from perspective_relief import styles
 
     folder = tmp_path / "beside"
     folder.mkdir()
     distance = folder / "distance.tif"
     shutil.copy(rendered["distance"], distance)
-    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
-    text = failure_text("perspective:overlay", overlay_parameters(
-        rendered, layer, tmp_path, DISTANCE=str(distance), OUTPUT_LINES=str(folder / "distance.shp")))
-    assert re.search(r"OUTPUT_LINES: .*distance\.shp would take .*distance\.qml as its style, which QGIS reads with "
-                     r"the input .*distance\.tif \(DISTANCE\) too; give the output another name", text), text
-    assert sorted(p.name for p in folder.iterdir()) == ["distance.tif"]
     raster_style = '<qgis><pipe><rasterrenderer type="singlebandgray" band="1"/></pipe></qgis>'
-    (folder / "old.qml").write_text(raster_style)  # another raster's, once beside old.tif
+    (folder / "distance.qml").write_text(raster_style)
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "m", None, None])])
     feedback = recording_feedback()
-    run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, DISTANCE=str(distance),
-                                                  OUTPUT_LINES=str(folder / "old.shp"),
-                                                  OUTPUT_POINTS=str(folder / "tops.shp")), feedback)
-    assert (folder / "old.qml").read_text() == raster_style
-    assert any("old.shp could not be kept in the file" in w and "is kept" in w for w in feedback.warnings), \
-        feedback.warnings
-    assert "<renderer-v2" in (folder / "tops.qml").read_text()
+    results = run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, DISTANCE=str(distance), OUTPUT_LINES=str(folder / "distance.shp"),
+        OUTPUT_POINTS=str(folder / "tops.shp")), feedback)
+    assert (folder / "distance.qml").read_text() == raster_style
+    for name in ("distance.shp", "tops.shp"):
+        assert any(name in w and "its style would draw none of its features" in w for w in feedback.warnings), \
+            feedback.warnings
+    assert not (folder / "tops.qml").exists()
+    for key in ("OUTPUT_LINES", "OUTPUT_POINTS"):
+        opened = QgsVectorLayer(results[key], "later", "ogr")
+        assert opened.featureCount() > 0 and styles.draws_every_feature(opened, opened.renderer()), key
 
 
 def test_compare_and_overlay_refuse_outputs_whose_styles_would_be_an_inputs_or_each_others(qgis_app, rendered,

@@ -275,7 +275,8 @@ def test_a_batch_that_can_render_nothing_fails(qgis_app, tmp_path):
 
 def test_the_log_tells_views_of_one_name_apart_by_their_files(qgis_app, tmp_path):
     """Two viewpoints named 'north', the second off the DEM: its failure is logged with its files' name,
-    north_2, as the table and the files tell the two apart; a name of its own is logged alone."""
+    north_2, as the table and the files tell the two apart; a name of its own is logged alone, and a
+    warning the views share once, naming them."""
     import processing
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
@@ -284,7 +285,11 @@ def test_the_log_tells_views_of_one_name_apart_by_their_files(qgis_app, tmp_path
     feedback = recording_feedback()
     processing.run("perspective:render_many", {
         "DEM": dem, "VIEWPOINTS": point_layer(tmp_path / "points.gpkg", points), "NAME_FIELD": "label",
-        "AZIMUTH_FIELD": "bearing", "IMAGE_WIDTH": 100, "OUTPUT_FOLDER": str(tmp_path / "views")}, feedback=feedback)
+        "AZIMUTH_FIELD": "bearing", "IMAGE_WIDTH": 100, "MAX_DISTANCE": 1e7, "OUTPUT_FOLDER": str(tmp_path / "views")},
+        feedback=feedback)
+    # the reach far beyond the DEM, the same words from both views that render: said once, for both
+    reach = [line for line in feedback.warnings if "MAX_DISTANCE: 1e+07 m reaches far beyond the DEM" in line]
+    assert len(reach) == 1 and reach[0].startswith("Views north (north_*), south (2): "), feedback.warnings
     failures = [line for line in feedback.errors if line.startswith("View ")]
     assert len(failures) == 1 and failures[0].startswith("View north (north_2_*): OBSERVER: "), feedback.errors
     assert (tmp_path / "views" / "north_view.tif").exists() and not (tmp_path / "views" / "north_2_view.tif").exists()
