@@ -940,7 +940,7 @@ def _degrees_slip(crs_wkt: str, point, point_crs, origin, origin_name: str) -> s
             f"km from it: give it with its CRS ({point[0]:.10g},{point[1]:.10g} [EPSG:4326])")
 
 
-def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer=None) -> float:
+def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> float:
     """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`.
     A target in degrees given without its CRS to a projected DEM (_degrees_slip, from the `observer`)
     is refused: its degrees were taken for the CRS's units, and the view would look elsewhere, unsaid (the
@@ -949,7 +949,7 @@ def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer=None) ->
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
     if target is not None:
         tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
-        slip = _degrees_slip(crs_wkt, (tx, ty), target_crs, observer, "the observer") if observer else ""
+        slip = _degrees_slip(crs_wkt, (tx, ty), target_crs, observer, "the observer")
         if slip:
             raise ParameterError("target", slip)
         axis, distance_to_target = frame.azimuth_to(tx, ty)
@@ -1420,30 +1420,30 @@ def _without_overviews(plan, path: str, band: int) -> str:
     near = min(level.near for level in averaged.levels)
     cells = (f"averaged from {decoded / 1e6:.0f} million of its cells (the levels read hold {plan.cells / 1e6:.1f} "
              "million)")
-    if path.startswith("/vsi"):
-        where = ("copy it to a local file and add overviews there (gdaladdo -r average <file> 2 4 8 16 32 64), "
-                 "and every render of the copy reads them instead")
-    else:
-        where = ""
     try:
         dataset = raster_io.open_raster(path)
-        present = dataset.GetRasterBand(band).GetOverviewCount()
+        present = dataset.GetRasterBand(band).GetOverviewCount()  # of other decimations, if any
         dataset = None
     except raster_io.RasterError:
         present = 0
-    if not present and not where and not os.access(os.path.dirname(os.path.abspath(path)) or ".", os.W_OK):
-        where = (f"its folder cannot be written to, so copy it where it can and add overviews there (gdaladdo -ro "
-                 f"-r average <copy> 2 4 8 16 32 64 writes <copy>.ovr beside it), and every render of the copy "
-                 "reads them instead")
+    if path.startswith("/vsi"):  # no overviews beside it: a copy takes them
+        fix = ("copy it to a local file and add overviews there (gdaladdo -r average <file> 2 4 8 16 32 64), "
+               "and every render of the copy reads them instead")
+    elif present:
+        fix = ("build its overviews again with every decimation from 2 on, on a copy: gdaladdo -clean <copy>, "
+               "then gdaladdo -r average <copy> 2 4 8 16 32 64")
+    elif not os.access(os.path.dirname(os.path.abspath(path)) or ".", os.W_OK):
+        fix = ("its folder cannot be written to, so copy it where it can and add overviews there (gdaladdo -ro "
+               "-r average <copy> 2 4 8 16 32 64 writes <copy>.ovr beside it), and every render of the copy "
+               "reads them instead")
+    else:
+        fix = (f"add overviews once and every render reads them instead: gdaladdo -ro -r average "
+               f"{shlex.quote(path)} 2 4 8 16 32 64 writes {os.path.basename(path)}.ovr beside it (the plugin "
+               "never does)")
     if not present:
-        where = where or (f"add overviews once and every render reads them instead: gdaladdo -ro -r average "
-                          f"{shlex.quote(path)} 2 4 8 16 32 64 writes {os.path.basename(path)}.ovr beside it (the "
-                          "plugin never does)")
-        return f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; {where}"
+        return f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; {fix}"
     missing = ", ".join(str(1 << level.level) for level in averaged.levels)
-    where = where or (f"build its overviews again with every decimation from 2 on, on a copy: gdaladdo -clean "
-                      f"<copy>, then gdaladdo -r average <copy> 2 4 8 16 32 64")
-    return f"DEM: has no overview of decimation {missing}, so those levels of detail were {cells}; {where}"
+    return f"DEM: has no overview of decimation {missing}, so those levels of detail were {cells}; {fix}"
 
 
 def _read_description(geometry: _Geometry) -> str:

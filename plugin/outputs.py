@@ -94,6 +94,21 @@ def style_path(name: str, path: str) -> str | None:
     return os.path.splitext(path)[0] + ".qml" if style_kind(name, path) else None
 
 
+def style_taken(path: str, style: str, kind: str, inputs: dict, styles: dict) -> str | None:
+    """Why the output at `path` may not take `style`, its .qml of `kind` ('raster' or 'vector'), as the
+    reason an OutputError gives: the .qml of an input of that kind (`inputs`, {(stem, kind): how the input
+    is named}) or of another output's (`styles`, {(style, kind): how that output is named}), which it
+    would replace; None when it is free. QGIS reads no .qml of the other kind with a file."""
+    stem = os.path.splitext(style)[0]
+    if (stem, kind) in inputs:
+        return (f"{path} would take {style} as its style, which QGIS reads with the input {inputs[(stem, kind)]} "
+                f"too; give the output another name")
+    if (style, kind) in styles:
+        return (f"{path} would take {style} as its style, which is also that of {styles[(style, kind)]}; give "
+                f"each output a name of its own")
+    return None
+
+
 def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
                        real_inputs: bool = False, labels=None) -> dict:
     """The absolute path of each output in `wanted` ({name: path or None}), once every check has
@@ -109,7 +124,7 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     """
     labels = labels or {}
     inputs = set(inputs) if real_inputs else {os.path.realpath(str(path)) for path in inputs}
-    input_stems = {os.path.splitext(path)[0]: path for path in inputs}
+    input_styles = {(os.path.splitext(path)[0], "raster"): path for path in inputs}  # a render's are rasters
     claimed = {}
     styles = {}  # the .qml each output takes (style_path), by the key of its output
     checked = {}
@@ -133,16 +148,10 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         claimed[real] = labels.get(name, key)
         style, kind = style_path(name, real), style_kind(name, real)
         if style is not None:
-            # A raster's style over a raster input's (the render's inputs are rasters), or over another
-            # output's of its kind, would replace it; QGIS reads no .qml of the other kind with a file, and
-            # a layer's style written beside it gives way to a raster's (algorithms.base.style_in_file).
-            stem = os.path.splitext(style)[0]
-            if kind == "raster" and stem in input_stems:
-                raise OutputError(key, f"{path} would take {style} as its style, which QGIS reads with the input "
-                                       f"{input_stems[stem]} too; give the output another name")
-            if (style, kind) in styles:
-                raise OutputError(key, f"{path} would take {style} as its style, which is also that of "
-                                       f"{styles[(style, kind)]}; give each output a name of its own")
+            # A layer's style written beside it gives way to a raster's (algorithms.base.style_in_file).
+            taken = style_taken(path, style, kind, input_styles, styles)
+            if taken:
+                raise OutputError(key, taken)
             styles[(style, kind)] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:

@@ -25,10 +25,12 @@ from qgis.core import (
     QgsGradientStop,
     QgsMapLayerLegendUtils,
     QgsPalettedRasterRenderer,
+    QgsProcessingLayerPostProcessorInterface,
     QgsRasterLayer,
     QgsRasterShader,
     QgsRenderContext,
     QgsSingleBandPseudoColorRenderer,
+    QgsVectorLayer,
 )
 from qgis.PyQt.QtGui import QColor
 from qgis.PyQt.QtXml import QDomDocument
@@ -202,6 +204,22 @@ def style_vector_layer(layer, apply, feedback=None) -> bool:
                              "(a shapefile cuts field names to 10 characters and keeps true and false as 1 and 0); "
                              "it keeps QGIS's default style: write a GeoPackage (.gpkg) for the styled layer")
     return False
+
+
+class VectorStyle(QgsProcessingLayerPostProcessorInterface):
+    """Styles a loaded vector output with `apply(layer)` (its renderer, labels) where that draws its
+    features as the file holds them (style_vector_layer); returns whether it did."""
+
+    def __init__(self, apply):
+        super().__init__()
+        self.apply = apply
+
+    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
+        if not (isinstance(layer, QgsVectorLayer) and layer.isValid()):
+            return False
+        drawn = style_vector_layer(layer, self.apply, feedback)
+        layer.triggerRepaint()
+        return drawn
 
 
 def write_layer_style(layer, qml_path: str) -> str:

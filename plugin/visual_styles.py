@@ -15,7 +15,6 @@ from qgis.core import (
     QgsRendererCategory,
     QgsRuleBasedRenderer,
     QgsTextFormat,
-    QgsVectorLayer,
     QgsVectorLayerSimpleLabeling,
 )
 from qgis.PyQt.QtCore import QPointF, Qt
@@ -119,31 +118,24 @@ def write_change_style(raster_path: str, colors: dict, labels: dict) -> str:
     return styles.write_layer_style(layer, raster_path.rsplit(".", 1)[0] + ".qml")
 
 
-class WirelineStyle(QgsProcessingLayerPostProcessorInterface):
+class WirelineStyle(styles.VectorStyle):
     """Styles a loaded OUTPUT_LINES layer: solid visible, dashed hidden."""
 
-    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
-        if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            drawn = styles.style_vector_layer(layer, lambda target: target.setRenderer(wireline_renderer()), feedback)
-            layer.triggerRepaint()
-            return drawn
-        return False
+    def __init__(self):
+        super().__init__(lambda layer: layer.setRenderer(wireline_renderer()))
 
 
-class TopsStyle(QgsProcessingLayerPostProcessorInterface):
+def _style_tops(layer) -> None:
+    layer.setRenderer(tops_renderer())
+    layer.setLabeling(tops_labeling())
+    layer.setLabelsEnabled(True)
+
+
+class TopsStyle(styles.VectorStyle):
     """Styles a loaded OUTPUT_POINTS layer: markers and labels, hidden tops marked."""
 
-    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
-        if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            def apply(target):
-                target.setRenderer(tops_renderer())
-                target.setLabeling(tops_labeling())
-                target.setLabelsEnabled(True)
-
-            drawn = styles.style_vector_layer(layer, apply, feedback)
-            layer.triggerRepaint()
-            return drawn
-        return False
+    def __init__(self):
+        super().__init__(_style_tops)
 
 
 class ChangeLegend(QgsProcessingLayerPostProcessorInterface):

@@ -180,7 +180,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         a layer's), or of another output's of its kind; None when there is none. A .qml of the other kind
         QGIS does not read with a file, and a layer's style written beside it gives way to a raster's
         (style_in_file), so those are not refused."""
-        inputs, styles = None, {}
+        inputs, taken_styles, claimed = None, {}, set()
         for key, kind in self.STYLED_OUTPUTS.items():
             definition = self.parameterDefinition(key)
             if definition is None or not self._given(parameters, key):
@@ -193,25 +193,21 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 path = self._destination_file(parameters[key])
                 if not path:
                     continue
-            style = os.path.splitext(os.path.abspath(path))[0] + ".qml"
             if inputs is None:
                 files = self._input_files(parameters, context)
                 inputs = {}
                 for file, source in files.items():
                     raster = isinstance(self.parameterDefinition(source), QgsProcessingParameterRasterLayer)
-                    inputs[(os.path.splitext(file)[0], "raster" if raster else "vector")] = (file, source)
-            if os.path.realpath(path) in files:  # an input itself: refused as such where it is written
-                continue
-            stem = os.path.splitext(style)[0]
-            if (stem, kind) in inputs:
-                file, source = inputs[(stem, kind)]
-                return self.tr(f"{key}: {path} would take {style} as its style, which QGIS reads with the input "
-                               f"{file} ({source}) too; give the output another name")
-            other = styles.get((style, kind))
-            if other is not None and os.path.realpath(other[1]) != os.path.realpath(path):  # one file: told apart
-                return self.tr(f"{key}: {path} would take {style} as its style, which is also that of "
-                               f"{other[0]}'s file; give each output a name of its own")
-            styles[(style, kind)] = (key, path)
+                    inputs[(os.path.splitext(file)[0], "raster" if raster else "vector")] = f"{file} ({source})"
+            real = os.path.realpath(path)
+            if real in files or real in claimed:  # an input itself, or another output's file: refused as such
+                continue                          # where it is written
+            claimed.add(real)
+            style = os.path.splitext(os.path.abspath(path))[0] + ".qml"
+            taken = outputs.style_taken(path, style, kind, inputs, taken_styles)
+            if taken:
+                return self.tr(f"{key}: {taken}")
+            taken_styles[(style, kind)] = f"{key}'s file"
         return None
 
     def _sink_over_input_error(self, parameters, context):
@@ -236,7 +232,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
         OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made, or
         when it would replace a file an input is read from (_sink_over_input_error)."""
-        message = self._sink_over_input_error(parameters, context) or self._style_clash_error(parameters, context)
+        message = self._sink_over_input_error(parameters, context)
         if message:
             raise QgsProcessingException(message)
         path = self._sink_file(parameters, key, context)
@@ -251,10 +247,11 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             raise QgsProcessingException(self.invalidSinkError(parameters, key))
         return sink, destination
 
-    def _check_writes(self, parameters):
+    def _check_writes(self, parameters, context):
         """The same refusals at the start of processAlgorithm, for runs that skip the checks (a model's
         child algorithms)."""
-        message = self._write_error() or self._boolean_error(parameters)
+        message = (self._write_error() or self._boolean_error(parameters)
+                   or self._style_clash_error(parameters, context))
         if message:
             raise QgsProcessingException(message)
 
@@ -293,9 +290,10 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     file later, a layer written by qgis_process or processing.run included: in a GeoPackage its default
     style (the layer_styles table, which QGIS reads first), beside any other file a .qml of its name,
     which QGIS reads with it. A style that would draw none of the file's features as it holds them (a
-    shapefile's cut names; styles.style_vector_layer) is not kept, nor does a .qml there that is no vector
-    layer's style (a raster's of the same name, the DEM's or a view's) give way; the log says so. Nothing for a layer in memory; a style that
-    cannot be kept is told in the log, and the layer stays as written."""
+    shapefile's cut names; styles.style_vector_layer) is not kept, nor does a .qml there that is no
+    vector layer's style (a raster's of the same name, the DEM's or a view's) give way; the log says so.
+    Nothing for a layer in memory; a style that cannot be kept is told in the log, and the layer stays
+    as written."""
     path = str(destination).split("|")[0]
     if not path or path.startswith("memory:") or not os.path.isfile(path):
         return

@@ -106,10 +106,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(str(error)) from None
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters)
-        clash = self._style_clash_error(parameters, context)  # a model's child runs skip checkParameterValues
-        if clash:
-            raise QgsProcessingException(clash)
+        self._check_writes(parameters, context)
         existing_layer = self.parameterAsRasterLayer(parameters, self.EXISTING, context)
         proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
         existing = self._camera(existing_layer, self.EXISTING)

@@ -164,10 +164,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         return index
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters)
-        clash = self._style_clash_error(parameters, context)  # a model's child runs skip checkParameterValues
-        if clash:
-            raise QgsProcessingException(clash)
+        self._check_writes(parameters, context)
         distance_layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
         camera = self._camera(distance_layer, self.DISTANCE)
         view_layer = self.parameterAsRasterLayer(parameters, self.VIEW, context) \

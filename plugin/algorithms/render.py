@@ -25,7 +25,6 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
     QgsRasterLayer,
-    QgsVectorLayer,
     QgsReferencedPointXY,
     QgsFeature,
     QgsFeatureSink,
@@ -75,20 +74,9 @@ class LayerStyle(QgsProcessingLayerPostProcessorInterface):
         layer.triggerRepaint()
 
 
-class VectorStyle(QgsProcessingLayerPostProcessorInterface):
-    """Gives a loaded vector output the renderer `renderer_of()` makes."""
-
-    def __init__(self, renderer_of):
-        super().__init__()
-        self.renderer_of = renderer_of
-
-    def postProcessLayer(self, layer, context, feedback):  # noqa: N802 - QGIS's name
-        if isinstance(layer, QgsVectorLayer) and layer.isValid():
-            drawn = styles.style_vector_layer(layer, lambda target: target.setRenderer(self.renderer_of()),
-                                              feedback)
-            layer.triggerRepaint()
-            return drawn
-        return False
+def _horizon_style() -> styles.VectorStyle:
+    """The horizon layer's style: red crests, orange rings where it is truncated."""
+    return styles.VectorStyle(lambda layer: layer.setRenderer(styles.horizon_renderer()))
 
 
 def number_parameter(key, tr=lambda text: text, default=None, description=None):
@@ -414,7 +402,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if getattr(self, "failure", None):
             raise QgsProcessingException(self.failure)
-        self._check_writes(parameters)
+        self._check_writes(parameters, context)
 
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)
@@ -453,8 +441,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             answer[self.OUTPUT_HORIZON_CSV] = written["horizon"]
         if self.horizon_wanted:
             answer[self.OUTPUT_HORIZON] = self._horizon_layer(parameters, context, result)
-            style_in_file(answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer), feedback)
-            style_on_load(context, answer[self.OUTPUT_HORIZON], VectorStyle(styles.horizon_renderer))
+            style_in_file(answer[self.OUTPUT_HORIZON], _horizon_style(), feedback)
+            style_on_load(context, answer[self.OUTPUT_HORIZON], _horizon_style())
         return answer
 
     def _horizon_layer(self, parameters, context, result):

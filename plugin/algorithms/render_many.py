@@ -174,7 +174,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         if self.failure:
             raise QgsProcessingException(self.failure)
-        self._check_writes(parameters)
+        self._check_writes(parameters, context)
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
