@@ -34,6 +34,7 @@ FOLDER = os.environ.get("PERSPECTIVE_FINE_DEMS", "/tmp/perspective_fine_dems")
 OUT = os.path.join(REPO, "bench", "results", "fine")
 CELLS = (30.0, 10.0, 5.0, 1.9)
 SUMMIT = (24.1161, 35.2981)        # 2211 m; north-north-east over the range to the coast (27 km)
+OMALOS = (23.90, 35.33)            # the plateau, 1066 m, looking 100 deg at the range over its near ridge
 EAST_END = (24.275, 35.305)        # near the DEM's east edge, looking west along the island (48 km)
 VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
 REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
@@ -253,14 +254,34 @@ def generate(log=print) -> None:
             log(f"  generated {paths['zstd']} ({time.perf_counter() - started:.0f} s)")
     for kind in RELIEF:
         generate_relief(kind, log)
+    for cell in MAXIMA_CELLS:
+        if not os.path.exists(maxima_path(cell)):
+            started = time.perf_counter()
+            api.build_maxima(dem_paths(cell)["overviews"], maxima_path(cell) + ".tmp.tif")
+            os.replace(maxima_path(cell) + ".tmp.tif", maxima_path(cell))
+            log(f"  generated {maxima_path(cell)} ({time.perf_counter() - started:.0f} s)")
 
 
 CACHE = {}
 
 
-def config(dem: str, observer, azimuth: float, reach: float, read: str = "auto", sampling=None, save: str = "") -> dict:
+def maxima_path(cell: float) -> str:
+    """The maxima file (api.build_maxima) of the DEM of `cell` with overviews, which the sweep writes."""
+    return dem_paths(cell)["overviews"].replace(".tif", "_maxima.tif")
+
+
+# The scenes of the maxima rows (render(dem_maxima=)): 35 km, 1200 px, where the near skyline hides
+# much (the plateau, and the island's east end looking west) and little (the summit).
+HIDDEN_SCENES = (("Omalos 100", OMALOS, 100.0), ("summit 30", SUMMIT, 30.0), ("east end 270", EAST_END, 270.0))
+MAXIMA_CELLS = (5.0, 1.9)
+
+
+def config(dem: str, observer, azimuth: float, reach: float, read: str = "auto", sampling=None, save: str = "",
+           maxima: str = "") -> dict:
     """The render a configuration times (api.render's keywords) and where it saves its images."""
     kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
+    if maxima:
+        kwargs["dem_maxima"] = maxima
     if sampling:
         kwargs["sampling"] = sampling
     return dict(kwargs=kwargs, save=save)
@@ -361,12 +382,15 @@ def main(argv=None) -> int:
         """Measure `entries` (label, cell, kind, observer, azimuth, reach, read, lod_pixels) together, as rows."""
         configs = []
         for label, cell, kind, observer, azimuth, reach, read, lod_pixels in entries:
-            dem = dem_paths(cell)[kind] if cell != 30.0 or kind in ("plain", "zstd") else dem_paths(cell)["plain"]
+            file_kind = "overviews" if kind == "maxima" else kind
+            dem = (dem_paths(cell)[file_kind] if cell != 30.0 or kind in ("plain", "zstd")
+                   else dem_paths(cell)["plain"])
             sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
-            save = (os.path.join(OUT, f"images_{label}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
+            save = (os.path.join(OUT, f"images_{label.replace(' ', '_')}_{cell:g}_{kind}_{read}_{reach:.0f}{sooner}.npz")
                     if reach == 35000.0 else "")
             configs.append(config(dem, observer, azimuth, reach, read=read, save=save,
-                                  sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels}))
+                                  sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels},
+                                  maxima=maxima_path(cell) if kind == "maxima" else ""))
         for entry, c, facts in zip(entries, configs, measure_group(configs, args.runs)):
             label, cell, kind, observer, azimuth, reach, read, lod_pixels = entry
             row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels,
@@ -396,6 +420,13 @@ def main(argv=None) -> int:
     # Reach: 5 to 50 km along the island, on the 30 m and the finest DEM with overviews.
     group([("west", cell, "overviews" if cell != 30.0 else "plain", EAST_END, 270.0, reach, "auto", 1.0)
            for cell in (30.0, 1.9) for reach in REACHES])
+
+    # The far terrain the near skyline hides left unread (DEM maxima), against the same DEM read whole, a
+    # group a scene.
+    for label, observer, azimuth in HIDDEN_SCENES:
+        group([(label, 30.0, "plain", observer, azimuth, 35000.0, "auto", 1.0)] +
+              [(label, cell, kind, observer, azimuth, 35000.0, "auto", 1.0)
+               for cell in MAXIMA_CELLS for kind in ("overviews", "maxima")])
 
     # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
     errors, point_errors = [], []
@@ -503,6 +534,7 @@ def main(argv=None) -> int:
                  "cells read. The DEMs resampled from 30 m hold no detail finer than 30 m; the microrelief ones "
                  "add it (value noise of 10 to 40 m wavelength, 2 or 6 m RMS, clear of the observer's first "
                  "200 to 600 m), as a LiDAR terrain model holds rocks, banks and gullies."]
+    text += ["", *_hidden_table(rows)]
     with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(text) + "\n")
     with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
@@ -514,6 +546,32 @@ def main(argv=None) -> int:
     print("\n".join(text))
     print(f"\nresults in {os.path.relpath(OUT, REPO)}/ ({time.perf_counter() - started:.0f} s)")
     return 0
+
+
+def _hidden_table(rows) -> list:
+    """The maxima rows: per scene, the 30 m DEM and the fine DEMs read whole and with their maxima, the
+    wall against the 30 m's round by round, and whether the view is the full read's bit for bit."""
+    import numpy as np
+
+    out = []
+    for label, _, _ in HIDDEN_SCENES:
+        scene = [r for r in rows if r["scene"] == label]
+        base = next(r for r in scene if r["cell"] == 30.0)
+        for row in scene:
+            row["wall_ratio"] = statistics.median(w / b for w, b in zip(row["walls"], base["walls"]))
+            same = ""
+            if row["dem"] == "maxima":
+                full = next(r for r in scene if r["cell"] == row["cell"] and r["dem"] == "overviews")
+                a, b = np.load(row["images"]), np.load(full["images"])
+                same = "yes" if all(np.array_equal(a[k], b[k], equal_nan=True) for k in a.files) else "NO"
+            out.append([label, f"{row['cell']:g} m", "overviews + maxima" if row["dem"] == "maxima" else row["dem"],
+                        f"{row['wall']:.3f}", f"{row['read']:.3f}", f"{row['core']:.3f}", f"{row['cells'] / 1e6:.2f}",
+                        f"{row['rss_mb']:.0f}", f"{row['wall_ratio']:.2f}", same])
+    return ["Far terrain hidden behind the near skyline left unread: each fine DEM with overviews, read by levels "
+            "(overviews) and given its maxima (render(dem_maxima=), 'Build DEM maxima'), 35 km, 1200 px; M cells "
+            "are the cells read; same: the view, distance, classes and skyline equal the full read's bit for bit.",
+            "", markdown(["scene", "DEM", "file", "wall s", "read s", "core s", "M cells", "peak RSS MB",
+                          "wall / 30 m", "same"], out)]
 
 
 def _plot(rows, errors, path):

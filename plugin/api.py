@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import _core, coverage, film_crs, frames, levels, limits, outputs as output_paths, palette, raster_io, view_map
+from . import _core, coverage, culling, film_crs, frames, levels, limits, outputs as output_paths, palette, raster_io, view_map
 from .version import __version__
 
 Cancelled = _core.Cancelled
@@ -618,7 +618,7 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
            film_width=36.0, film_height=24.0, image_width=1200, max_distance=15000.0,
            curvature=True, refraction=0.13, distance_breaks=None, colors=None,
            outputs=ALL_OUTPUTS, sampling=None, threads=0, read="auto", progress=None,
-           projection="planar", horizontal_fov=None, drape=None, drape_crs=None) -> RenderResult:
+           projection="planar", horizontal_fov=None, drape=None, drape_crs=None, dem_maxima=None) -> RenderResult:
     """Render the perspective view of a DEM from an observer, as a camera would photograph it.
 
     Parameters
@@ -690,6 +690,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     drape, drape_crs : str, optional
         A raster to colour the ground with for the 'draped' output: an orthophoto (RGB) or a land-cover
         map (one band with a colour table), in any CRS (`drape_crs` overrides the file's).
+    dem_maxima : str, optional
+        The DEM's maxima file (:func:`build_maxima`): levels read apart then leave unread the far
+        pieces it proves hidden behind the skyline within the near step (see
+        :mod:`perspective_relief.culling`), and the view is the one a full read gives.
 
     Returns
     -------
@@ -703,10 +707,14 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
                        film_height=film_height, image_width=image_width, max_distance=max_distance,
                        curvature=curvature, refraction=refraction, distance_breaks=distance_breaks, colors=colors,
                        outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
-                       horizontal_fov=horizontal_fov)
+                       horizontal_fov=horizontal_fov, dem_maxima=dem_maxima)
     geometry = _geometry(request)
     inputs, computed = _inputs_and_outputs(request, hillshade, drape)
     geometry, terrain = _read_terrain(request, geometry, computed)
+    if request.maxima is not None:
+        geometry = replace(geometry, culled=terrain.culled or culling.Culled(reason=(
+            f"the view is read in one window ({geometry.read_reason}); the maxima serve views read by levels of "
+            "detail (a long reach on a fine DEM, or read='levels')")))
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
@@ -763,12 +771,13 @@ class _Request:
     sampling: dict            # the core sampling options given
     threads: int
     read: str
+    maxima: object = None     # culling.Maxima of the DEM, or None
 
 
 def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height, target, target_crs, azimuth,
              light_altitude, focal_length, film_width, film_height, image_width, max_distance, curvature,
              refraction, distance_breaks, colors, outputs, sampling, threads, read, projection,
-             horizontal_fov) -> _Request:
+             horizontal_fov, dem_maxima=None) -> _Request:
     """The parameters of :func:`render` checked, in the order their errors are reported: the outputs
     and sampling, the film, the numbers, the DEM, the observer on it and the direction of view."""
     outputs, options = _checked_outputs(outputs, read, sampling)
@@ -791,12 +800,48 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     unit_factor, unit_note = _dem_unit(info)
     obs, pixel, frame = _observer_on(info, crs_wkt, observer, observer_crs, dem_crs)
     axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth, obs)
+    maxima = _maxima_of(dem_maxima, info, dem_band)
     return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
                     obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
                     observer_height=observer_height, max_distance=max_distance, curvature=curvature,
                     refraction=refraction, light_altitude=light_altitude, breaks=breaks,
                     default_breaks=default_breaks, table=table,
-                    outputs=outputs, sampling=options, threads=threads, read=read)
+                    outputs=outputs, sampling=options, threads=threads, read=read, maxima=maxima)
+
+
+def _maxima_of(path, info: raster_io.RasterInfo, band: int):
+    """The DEM's maxima file (culling.open_maxima), or None; else a ParameterError naming DEM_MAXIMA."""
+    if path is None or (isinstance(path, str) and not path.strip()):
+        return None
+    try:
+        return culling.open_maxima(str(path), info.path, band)
+    except (culling.MaximaError, raster_io.RasterError) as error:
+        raise ParameterError("dem_maxima", str(error)) from None
+
+
+def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
+    """Write the maxima file of a DEM (the highest height of each block of culling.MAXIMA_BLOCK cells,
+    NaN where a block holds nodata) to `output`, a GeoTIFF, for :func:`render`'s `dem_maxima`; its path.
+    It reads the whole DEM once. `progress(fraction)` returning False cancels (Cancelled); nothing is
+    left written then."""
+    dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
+    try:
+        info = raster_io.describe(str(dem), dem_band)
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
+    sources = raster_io.source_files([info.path])
+    if os.path.realpath(str(output)) in sources:
+        raise ParameterError("output", f"{output} is the DEM's own file; give another file for its maxima")
+    try:
+        path = output_paths.check_destinations({"maxima": output}, sources, real_inputs=True)["maxima"]
+    except output_paths.OutputError as error:
+        raise ParameterError("output", error.detail) from None
+    try:
+        return culling.build_maxima(info.path, path, band=dem_band, progress=progress)
+    except culling.Cancelled as error:
+        raise Cancelled(str(error)) from None
+    except raster_io.RasterError as error:
+        raise ParameterError("dem", str(error)) from None
 
 
 def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
@@ -977,6 +1022,7 @@ class _Geometry:
     read_reason: str = ""     # why the one window is read, when it is (DEM_READ)
     relief_note: str = ""     # why lod_pixels was lowered, or what keeping it costs (DEM_READ; _lowered)
     relief_kept: bool = False  # lod_pixels was to be lowered, and kept for want of memory (a warning)
+    culled: object = None     # culling.Culled of a render given the DEM's maxima, once read (DEM_READ)
 
 
 def _geometry(request: _Request) -> _Geometry:
@@ -1046,6 +1092,7 @@ class _Terrain:
     frame_window: raster_io.Window  # the window the frame map locates
     frame_map: tuple          # (map_col, map_row, origin, step), see _frame_map
     nodata_top: float         # the gap rule's height: the highest known height read within the view wedge
+    culled: object = None     # culling.Culled: the units left unread (filled before the core renders), or None
 
 
 def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
@@ -1074,6 +1121,17 @@ def _read_terrain(request: _Request, geometry: _Geometry, outputs) -> tuple:
     terrain = _read_heights(request, geometry, outputs, known)
     plan = geometry.level_plan
     reliefs = _measured_reliefs(geometry, terrain)
+    if terrain.culled is not None and terrain.culled.cells and levels.relief_lod_pixels(
+            list(reliefs) + list(sampled[len(reliefs):]), geometry.options.cell_size, asked,
+            LEAST_LOD_PIXELS)[0] < levels.RELIEF_LOWER * geometry.options.lod_pixels:
+        # The relief of the cells read calls for lowering lod_pixels: decided on every cell, as a full read
+        # decides it (the hidden terrain's relief may call for another lowering), the levels read whole.
+        terrain = None
+        raster_io.release_freed_memory(plan.cells)
+        terrain = _read_heights(request, geometry, outputs, known, cull=False)
+        terrain = replace(terrain, culled=culling.Culled(reason="the relief of the cells read called for a lower "
+                                                                "lod_pixels, which is decided on every cell"))
+        reliefs = _measured_reliefs(geometry, terrain)
     # Lowered from the samples, the view may read fewer levels than at the value asked (one window of one
     # level, even): the samples stand for those it does not read.
     reliefs = list(reliefs) + list(sampled[len(reliefs):])
@@ -1205,10 +1263,11 @@ def _check_read_memory(request: _Request, geometry: _Geometry, outputs, freed: i
         _check_window_memory(plan.frame, request.info, outputs, image, cells=plan.cells, freed=freed)
 
 
-def _read_heights(request: _Request, geometry: _Geometry, outputs, known=()) -> _Terrain:
+def _read_heights(request: _Request, geometry: _Geometry, outputs, known=(), cull=True) -> _Terrain:
     """The DEM's heights over the window (or the levels) the view reads, in metres, once the memory
     they and the `outputs` computed need is known to be there, and the frame map over them; levels read
-    apart take the cells `known` (levels.sampled_reliefs) as read already."""
+    apart take the cells `known` (levels.sampled_reliefs) as read already, and, with the DEM's maxima
+    (unless not `cull`), leave unread the far pieces they prove hidden (_read_culled)."""
     info, camera, plan = request.info, request.camera, geometry.level_plan
     _check_read_memory(request, geometry, outputs)
     try:
@@ -1218,22 +1277,64 @@ def _read_heights(request: _Request, geometry: _Geometry, outputs, known=()) -> 
             frame_window = geometry.window
             top = levels.window_top(info, request.frame, camera.azimuth, 0.5 * camera.horizontal_fov, geometry.reach,
                                     geometry.window, heights)
-        else:
+        elif request.maxima is None or not cull:
             heights = levels.read_levels(info.path, request.dem_band, plan, factor=request.unit_factor,
                                          threads=request.threads, known=known)
             frame_window = plan.frame
             top = levels.plan_top(plan, heights)
+        else:
+            frame_map = _frame_map(info, request.frame, plan.frame, *geometry.wedge)
+            reading = levels.LevelRead(info.path, request.dem_band, plan, factor=request.unit_factor,
+                                       threads=request.threads, known=known)
+            culled = _read_culled(request, geometry, reading, frame_map)
+            heights = reading.finish()
+            top = culling.settle(reading, culled)
+            reading.close()
+            return _Terrain(heights=heights, frame_window=plan.frame, frame_map=frame_map, nodata_top=top,
+                            culled=culled)
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     frame_map = _frame_map(info, request.frame, frame_window, *geometry.wedge)
     return _Terrain(heights=heights, frame_window=frame_window, frame_map=frame_map, nodata_top=top)
 
 
+def _read_culled(request: _Request, geometry: _Geometry, reading, frame_map) -> object:
+    """Read the levels of `reading` but the far units the DEM's maxima prove hidden (culling.read_culled),
+    the near skyline rendered by the core from the units read within the near step; what was left unread."""
+    camera, plan = request.camera, geometry.level_plan
+    options = geometry.options
+    drop = (1.0 - options.refraction) / (2.0 * options.earth_radius) if options.curvature else 0.0
+
+    def skyline(grids, origins, near):  # the render's own sampling: its samples and crests within `near`
+        near_options = _core.Options(**{name: getattr(options, name) for name in _OPTION_FIELDS})
+        near_options.reach = near
+        near_options.nodata_top = math.nan
+        core_camera = camera.core()
+        with _core_errors():
+            count = _core.levels_of_detail(camera=core_camera, options=near_options)
+            raw = _core.render(grids[:count], None, *frame_map, camera=core_camera, options=near_options,
+                               want_view=False, want_distance=False, want_classes=False,
+                               origins=list(origins[:count]),
+                               frame_shape=(plan.frame.ysize, plan.frame.xsize))
+        return raw["skyline_tangent"], raw["ground_height"] + options.observer_height
+
+    return culling.read_culled(reading, request.maxima, request.info, request.frame, math.radians(camera.azimuth),
+                               camera.column_angles(), camera.pixel_mm / camera.focal_length,
+                               request.unit_factor, drop, geometry.reach, options.max_step_cells * options.cell_size,
+                               skyline)
+
+
+# The core's options, as _core.Options takes them (a copy with another reach renders the near skyline).
+_OPTION_FIELDS = ("observer_height", "reach", "curvature", "refraction", "earth_radius", "schedule",
+                  "growth_pixels", "min_growth", "min_step", "max_step_cells", "cell_size", "lod", "lod_pixels",
+                  "refine_peaks", "early_exit", "column_order", "threads", "nodata_top", "breaks")
+
+
 def _inputs_and_outputs(request: _Request, hillshade, drape) -> tuple[list, tuple]:
     """The files a render reads (no output may overwrite them), and the outputs it computes: those asked
     for, and the view under a drape."""
     outputs = request.outputs
-    inputs = [request.info.path]
+    inputs = [request.info.path] + ([request.maxima.path] if request.maxima is not None else [])
     if hillshade is not None:
         inputs.append(str(hillshade))
     if "draped" in outputs:
@@ -1315,6 +1416,8 @@ def _core_render(request: _Request, geometry: _Geometry, terrain: _Terrain, shad
     if isinstance(shade, _ShadeLight):
         keywords["shade_light"] = shade.light
         shade = None
+    if terrain.culled is not None:
+        culling.fill_culled(heights, terrain.culled)
     # Where no height is known within the wedge, the core takes the highest of the grids (NaN).
     geometry.options.nodata_top = terrain.nodata_top if math.isfinite(terrain.nodata_top) else math.nan
     with _core_errors():
@@ -1454,7 +1557,7 @@ def _read_description(geometry: _Geometry) -> str:
     if plan is None:
         w = geometry.window
         return (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column {w.xoff}, row {w.yoff}: "
-                f"{geometry.read_reason}{relief}")
+                f"{geometry.read_reason}{relief}{_culled_description(geometry)}")
 
     def source(level) -> str:
         if level.off_dem:
@@ -1466,7 +1569,29 @@ def _read_description(geometry: _Geometry) -> str:
         return "the DEM's overview" if level.level in plan.served else "averaged from the DEM's cells"
 
     return "; ".join(f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from "
-                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels) + relief
+                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels) + relief + \
+        _culled_description(geometry)
+
+
+def _culled_description(geometry: _Geometry) -> str:
+    """What DEM_READ says of the DEM's maxima (DEM_MAXIMA), given: the cells they proved hidden, or why none."""
+    culled = geometry.culled
+    if culled is None:
+        return ""
+    plan = geometry.level_plan
+    if culled.reason:
+        return f"; DEM_MAXIMA: every cell read: {culled.reason}"
+    overshoot = ""
+    if culled.overshoot:
+        listed = ", ".join(str(level) for level in culled.overshoot)
+        overshoot = (f" (level{'s' if len(culled.overshoot) > 1 else ''} {listed} read whole: {'their' if len(culled.overshoot) > 1 else 'its'} "
+                     "overview rises above the maxima, as cubic overviews or overviews older than the DEM may; "
+                     "build them with gdaladdo -r average)")
+    if not culled.cells:
+        return (f"; DEM_MAXIMA: no far piece proved hidden behind the skyline within {culled.near / 1000.0:.1f} km, "
+                f"so every cell was read{overshoot}")
+    return (f"; DEM_MAXIMA: {culled.cells:,} of the levels' {plan.cells:,} cells ({100.0 * culled.cells / plan.cells:.0f} %) "
+            f"proved hidden behind the skyline within {culled.near / 1000.0:.1f} km, and not read{overshoot}")
 
 
 def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, warnings: list, inputs: list,
@@ -1479,7 +1604,9 @@ def _result(request: _Request, geometry: _Geometry, raw: dict, metadata: dict, w
         camera=request.camera, palette=request.table, breaks=request.breaks,
         labels=palette.class_labels(request.breaks, request.max_distance),
         max_distance=request.max_distance, reach=geometry.reach, metadata=metadata, inputs=inputs, window=window,
-        cells_read=window.xsize * window.ysize if plan is None else plan.cells, cells_total=info.width * info.height,
+        cells_read=window.xsize * window.ysize if plan is None else plan.cells - (geometry.culled.cells if geometry.culled
+                                                                                  else 0),
+        cells_total=info.width * info.height,
         samples=raw["samples"], levels=raw["levels"], timings=timings, dem_crs=request.crs_wkt)
 
 

@@ -321,28 +321,120 @@ def read_levels(path: str, band: int, plan: LevelPlan, factor: float = 1.0, thre
     The levels' pieces and the DEM edges' strips are read on `threads` threads (0: READ_THREADS, one
     a core; _read_tasks). `known`, (window, heights) pairs of full-resolution cells read already as
     these are read (sampled_reliefs), windows of whole blocks, are level 0's there, not decoded again.
+    (LevelRead reads them a selection of pieces at a time.)
     """
-    dataset = raster_io.open_raster(path)  # what the readers look at; _read_tasks opens its own to read
-    if not 1 <= band <= dataset.RasterCount:
-        raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
-    raster_band = dataset.GetRasterBand(band)
-    nodata, gain, offset = _conversion(raster_band, factor)
-    width, height = dataset.RasterXSize, dataset.RasterYSize
-    try:
-        readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height,
-                                known if level.level == 0 else ()) for level in plan.levels]
-        edges = _EdgeNodata(raster_band, nodata, [(r.level, r.spans) for r in readers if r.overview is not None],
-                            width, height, _edge_file(path, band, dataset))
-        grids = [reader.grid() for reader in readers]
-        tasks = [task for reader, grid in zip(readers, grids) for task in reader.tasks(grid)] + edges.tasks()
-        _read_tasks(path, band, tasks, threads)
-        for reader, grid in zip(readers, grids):
-            reader.finish(grid, edges)
-    except RuntimeError as error:
-        raise raster_io.read_failure(path, error) from None
-    raster_band = dataset = None  # closed: GDAL frees its decoded blocks
-    raster_io.release_freed_memory(plan.cells)
+    reading = LevelRead(path, band, plan, factor=factor, threads=threads, known=known)
+    reading.read()
+    grids = reading.finish()
+    reading.close()
     return grids
+
+
+class LevelRead:
+    """read_levels in steps: the levels' grids (`grids`, -inf where not read), their pieces read a
+    selection at a time (`read`), then finished once (`finish`: nodata widened), and the file closed
+    (`close`).
+    `units(level index)` gives the pieces a selection is made of: the level's pieces (_pieces) cut at
+    the columns of the source's blocks, so that no two decode the same block; a level read whole is
+    one unit, (0, rows, 0, cols)."""
+
+    def __init__(self, path: str, band: int, plan: LevelPlan, factor: float = 1.0, threads: int = 0, known=()):
+        self.path, self.band, self.plan, self.threads = path, band, plan, threads
+        dataset = raster_io.open_raster(path)  # what the readers look at; _read_tasks opens its own to read
+        if not 1 <= band <= dataset.RasterCount:
+            raise raster_io.RasterError(f"{path} has {dataset.RasterCount} band(s); band {band} does not exist")
+        raster_band = dataset.GetRasterBand(band)
+        nodata, gain, offset = _conversion(raster_band, factor)
+        width, height = dataset.RasterXSize, dataset.RasterYSize
+        self._dataset, self._band = dataset, raster_band
+        try:
+            self.readers = [_LevelReader(raster_band, level, nodata, gain, offset, width, height,
+                                         known if level.level == 0 else ()) for level in plan.levels]
+            self.edges = _EdgeNodata(raster_band, nodata,
+                                     [(r.level, r.spans) for r in self.readers if r.overview is not None],
+                                     width, height, _edge_file(path, band, dataset))
+        except RuntimeError as error:
+            raise raster_io.read_failure(path, error) from None
+        self.grids = [reader.grid() for reader in self.readers]
+        self._edges_read = False
+
+    def units(self, index: int) -> list:
+        """The pieces (top, end, left, right) of level `index` that a selection is made of (_units)."""
+        reader = self.readers[index]
+        if reader.kind == "off":  # read with every selection (one node of -inf)
+            return []
+        if reader.spans is None:
+            return [(0, reader.level.shape[0], 0, reader.level.shape[1])]
+        return _units(reader, self._band)
+
+    def read(self, pieces=None) -> None:
+        """Read `pieces` (a list, a level's pieces, None for all of it, or [] for none of it, per level;
+        None: every level whole); the DEM edges' strips with the first read."""
+        tasks = []
+        for index, (reader, grid) in enumerate(zip(self.readers, self.grids)):
+            chosen = None if pieces is None or reader.kind == "off" else pieces[index]  # off: one node of -inf
+            if chosen is not None and not chosen:
+                continue
+            if chosen is not None and reader.spans is None:  # read whole: its one unit
+                chosen = None
+            tasks += reader.tasks(grid, None if chosen is None else _runs(chosen))
+        if not self._edges_read:
+            tasks += self.edges.tasks()
+            self._edges_read = True
+        try:
+            _read_tasks(self.path, self.band, tasks, self.threads)
+        except RuntimeError as error:
+            raise raster_io.read_failure(self.path, error) from None
+
+    def finish(self) -> list:
+        """The grids, finished (_LevelReader.finish). Pieces read after it are not finished: only those
+        that no nodata borders, and none that the DEM edges' strips meet, may be."""
+        try:
+            for reader, grid in zip(self.readers, self.grids):
+                reader.finish(grid, self.edges)
+        except RuntimeError as error:
+            raise raster_io.read_failure(self.path, error) from None
+        return self.grids
+
+    def close(self) -> None:
+        """Close the file and hand its memory back."""
+        self._band = self._dataset = self.readers = self.edges = None  # closed: GDAL frees its decoded blocks
+        raster_io.release_freed_memory(self.plan.cells)
+
+
+def _units(reader, raster_band) -> list:
+    """The level's pieces (reader.spans) cut at the columns where the source's blocks begin (the
+    overview's, or the DEM's for a level averaged from its cells), at least UNIT_NODES nodes apart."""
+    level = reader.level
+    size = 1 << level.level
+    if reader.kind == "averaged":
+        block = max(1, raster_band.GetBlockSize()[0] // size)
+    else:
+        block = max(1, reader.overview.GetBlockSize()[0])
+    step = block * max(1, -(-UNIT_NODES // block))
+    first = level.window.xoff // size  # the grid's first column among the level's columns
+    out = []
+    for top, end, left, right in reader.spans:
+        cut = left
+        while cut < right:
+            stop = min(right, ((first + cut) // step + 1) * step - first)
+            out.append((top, end, cut, stop))
+            cut = stop
+    return out
+
+
+UNIT_NODES = 32  # nodes a unit (LevelRead.units) spans across at least
+
+
+def _runs(units: list) -> list:
+    """`units` (top, end, left, right), those of one row band next to each other made one, in order."""
+    out = []
+    for unit in sorted(units):
+        if out and out[-1][:2] == unit[:2] and out[-1][3] == unit[2]:
+            out[-1] = (unit[0], unit[1], out[-1][2], unit[3])
+        else:
+            out.append(unit)
+    return out
 
 
 # Threads that read a plan's pieces (_read_tasks): one a core. Each reads with a dataset of its own
@@ -443,8 +535,9 @@ class _LevelReader:
             block_rows = overview.GetBlockSize()[1]
         self.spans = _pieces(level, block_rows)  # None: read whole
 
-    def read(self, raster_band, part: LevelWindow, into: np.ndarray, strip_cells: int) -> None:
-        """The level's part `part` from `raster_band` into `into`, pieces of about `strip_cells` cells at a time."""
+    def read(self, raster_band, part: LevelWindow, into: np.ndarray, strip_cells: int, spans=None) -> None:
+        """The level's part `part` from `raster_band` into `into`, pieces of about `strip_cells` cells at a
+        time (a resampled level: the whole level, `into` its grid, over its pieces `spans`, or all of them)."""
         nodata, gain, offset = self._values
         if self.kind == "off":
             into.fill(-np.inf)
@@ -457,8 +550,8 @@ class _LevelReader:
             if self.kind == "overview":
                 _read_overview(overview, part, nodata, gain, offset, into, strip_cells)
             else:  # the whole level, `into` its grid, in the pieces that hold its band
-                _resampled(overview, part, self.spans, nodata, gain, offset, into, self.width, self.height,
-                           strip_cells)
+                _resampled(overview, part, self.spans if spans is None else spans, nodata, gain, offset, into,
+                           self.width, self.height, strip_cells)
 
     def _part(self, top: int, end: int, left: int, right: int) -> LevelWindow:
         size = 1 << self.level.level
@@ -473,18 +566,22 @@ class _LevelReader:
             return np.empty(self.level.shape, dtype=np.float32)
         return np.full(self.level.shape, -np.inf, dtype=np.float32)
 
-    def tasks(self, grid: np.ndarray) -> list:
-        """The reads of the level into `grid`, each piece straight into its place (no piece is held twice)."""
-        if self.spans is None:
-            parts = [(self.level, grid, self.level.cells)]
+    def tasks(self, grid: np.ndarray, spans=None) -> list:
+        """The reads of the level into `grid`, each piece straight into its place (no piece is held twice):
+        its pieces `spans` (of its own, _pieces), or all of them (None)."""
+        spans = self.spans if spans is None else spans
+        if spans is None:
+            parts = [(self.level, grid, self.level.cells, None)]
         elif self.kind == "resampled":  # one task: the overview's rows in turn, over the pieces
-            parts = [(self.level, grid, sum((end - top) * (right - left) for top, end, left, right in self.spans))]
+            parts = [(self.level, grid, sum((end - top) * (right - left) for top, end, left, right in spans),
+                      spans)]
         else:
-            parts = [(self._part(top, end, left, right), grid[top:end, left:right], (end - top) * (right - left))
-                     for top, end, left, right in self.spans]
+            parts = [(self._part(top, end, left, right), grid[top:end, left:right], (end - top) * (right - left),
+                      None) for top, end, left, right in spans]
         scale = 2 * self.level.level if self.kind == "averaged" else 0  # an overview's cells are the level's
-        return [_Task(lambda raster_band, strip, part=part, into=into: self.read(raster_band, part, into, strip),
-                      cells << scale) for part, into, cells in parts]
+        return [_Task(lambda raster_band, strip, part=part, into=into, pieces=pieces:
+                      self.read(raster_band, part, into, strip, pieces), cells << scale)
+                for part, into, cells, pieces in parts]
 
     def finish(self, grid: np.ndarray, edges) -> None:
         """A level from an overview: nodata where its block borders nodata (_widen_nodata,

@@ -6,6 +6,7 @@ from qgis.PyQt.QtGui import QIcon
 
 from .algorithms.compare import CompareAlgorithm
 from .algorithms.locate import LocateAlgorithm
+from .algorithms.maxima import MaximaAlgorithm
 from .algorithms.overlay import OverlayAlgorithm
 from .algorithms.render import RenderAlgorithm
 from .algorithms.render_many import RenderManyAlgorithm
@@ -47,6 +48,7 @@ class PerspectiveProvider(QgsProcessingProvider):
         self.addAlgorithm(CompareAlgorithm())
         self.addAlgorithm(LocateAlgorithm())
         self.addAlgorithm(RenderManyAlgorithm())
+        self.addAlgorithm(MaximaAlgorithm())
         registry = QgsApplication.processingRegistry()
         if registry.providerById(self.id()) is not self:
             # The registry loads a provider before it holds it, so a model's child

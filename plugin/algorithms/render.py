@@ -105,6 +105,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
 
     DEM = "DEM"
     DEM_BAND = "DEM_BAND"
+    DEM_MAXIMA = "DEM_MAXIMA"
     HILLSHADE = "HILLSHADE"
     OBSERVER = "OBSERVER"
     OBSERVER_HEIGHT = "OBSERVER_HEIGHT"
@@ -188,6 +189,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             "full resolution out to the reach, without levels of detail (the levels' means would lower the far "
             "terrain the footprint's cells are tested against), so that the level-of-detail parameters do not "
             "apply to it and its view may differ slightly from the same render without the footprint.\n\n"
+            "DEM maxima (advanced): the file 'Build DEM maxima' writes for this DEM. A render read by levels of "
+            "detail then reads the terrain within an eighth of the reach first (1.5 km at least), finds each "
+            "column's skyline there, and leaves unread the far pieces of the DEM that the maxima prove hidden "
+            "behind it; the view is the one a full read gives. Worth it on fine DEMs seen over a near ridge; the "
+            "log says how many cells were left unread.\n\n"
             "Projection: planar (the paper's flat film) or cylindrical, a panorama whose columns are equal steps "
             "of azimuth, HORIZONTAL_FOV degrees across (default 90, up to 360).\n\n"
             "On the map (optional, computed only when asked for): the ground X, Y, Z seen at each pixel; the "
@@ -201,6 +207,10 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM (heights in metres or feet)")))
         # Optional with a default: QGIS 3.22 rejects a missing required band even when it has a default.
         self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
+        maxima = QgsProcessingParameterRasterLayer(
+            self.DEM_MAXIMA, self.tr("DEM maxima (from 'Build DEM maxima')"), optional=True)
+        maxima.setFlags(maxima.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(maxima)
         self.addParameter(QgsProcessingParameterRasterLayer(
             self.HILLSHADE, self.tr("Hillshade (0-255; computed when absent)"), optional=True))
         self.addParameter(QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer")))
@@ -304,6 +314,13 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             job["target"], job["target_crs"] = self._point(parameters, self.TARGET, context, crs)
         if self._given(parameters, self.AZIMUTH):
             job["azimuth"] = self.parameterAsDouble(parameters, self.AZIMUTH, context)
+        if self._given(parameters, self.DEM_MAXIMA):
+            maxima = self.parameterAsRasterLayer(parameters, self.DEM_MAXIMA, context)
+            if maxima is None or not maxima.isValid():
+                raise QgsProcessingException(self.tr(
+                    "DEM_MAXIMA: the layer could not be loaded; give the file 'Build DEM maxima' "
+                    "(perspective:demmaxima) wrote for this DEM, or leave it empty"))
+            job["dem_maxima"] = self._file_of(maxima, self.DEM_MAXIMA)
         hillshade = self.parameterAsRasterLayer(parameters, self.HILLSHADE, context)
         if hillshade is not None:
             job["hillshade"] = self._file_of(hillshade, self.HILLSHADE)
@@ -343,7 +360,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         horizon_file = self._sink_file(parameters, self.OUTPUT_HORIZON, context) if self.horizon_wanted else None
         if horizon_file:  # a file QGIS writes: the same checks as the others' (it would replace a read-only one)
             wanted["horizon_layer"] = horizon_file
-        inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape") if name in job])
+        inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape", "dem_maxima")
+                                                        if name in job])
         try:
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
                                                       create_folders=False, real_inputs=True)  # folders: as written

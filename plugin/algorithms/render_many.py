@@ -41,7 +41,7 @@ from .render import COLOR_KEYS, RenderAlgorithm
 SHARED = ("DEM", "DEM_BAND", "HILLSHADE", "OBSERVER_HEIGHT", "TARGET", "AZIMUTH", "FOCAL_LENGTH", "FILM_WIDTH",
           "FILM_HEIGHT", "PROJECTION", "HORIZONTAL_FOV", "IMAGE_WIDTH", "MAX_DISTANCE", "CURVATURE", "REFRACTION",
           "DISTANCE_BREAKS", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE", "SAMPLING_GROWTH", "SAMPLING_MIN_STEP",
-          "SAMPLING_MAX_STEP", "SAMPLING_LOD_PIXELS", "SAMPLING_LOD_RELIEF") + tuple(COLOR_KEYS.values())
+          "SAMPLING_MAX_STEP", "SAMPLING_LOD_PIXELS", "SAMPLING_LOD_RELIEF", "DEM_MAXIMA") + tuple(COLOR_KEYS.values())
 # Fields of the summary table and their types.
 TABLE_TYPES = {"index": QVariant.Int, "name": QVariant.String, "x": QVariant.Double, "y": QVariant.Double,
                "status": QVariant.String, "seconds": QVariant.Double, "azimuth": QVariant.Double,

@@ -421,9 +421,9 @@ def test_levels_read_in_pieces_render_as_their_whole_windows_bit_for_bit(tmp_pat
     read = {"pieces": 0}
     tasks = levels._LevelReader.tasks
 
-    def counted_tasks(reader, grid):
+    def counted_tasks(reader, grid, spans=None):
         read["pieces"] += reader.spans is not None
-        return tasks(reader, grid)
+        return tasks(reader, grid, spans)
 
     monkeypatch.setattr(levels._LevelReader, "tasks", counted_tasks)
     in_pieces = pr.render(dem, **view)

@@ -1,0 +1,64 @@
+"""Processing algorithm ``perspective:demmaxima``: a DEM's maxima file, which lets perspective:render
+leave unread the far terrain the near skyline hides.
+
+Parameters are read here; the maxima are :func:`perspective_relief.api.build_maxima`'s
+(:mod:`perspective_relief.culling`).
+"""
+from qgis.core import (
+    QgsProcessingException,
+    QgsProcessingParameterBand,
+    QgsProcessingParameterRasterDestination,
+    QgsProcessingParameterRasterLayer,
+)
+
+from .. import api
+from .base import PerspectiveAlgorithm
+
+
+class MaximaAlgorithm(PerspectiveAlgorithm):
+    """Build a DEM's maxima file for perspective:render's DEM_MAXIMA."""
+
+    NAME = "demmaxima"
+    DISPLAY_NAME = "Build DEM maxima (for long views on fine DEMs)"
+    TAGS = "perspective,dem,maxima,culling,hidden,fine,lidar,long,reach,speed"
+
+    DEM = "DEM"
+    DEM_BAND = "DEM_BAND"
+    OUTPUT = "OUTPUT"
+
+    def shortHelpString(self):  # noqa: N802 - QGIS's name
+        return self.tr(
+            "Reads the whole DEM once and writes, as a small GeoTIFF, the highest height of each block of "
+            "32 x 32 cells (NaN where a block holds nodata). Give it to 'Render perspective view' as DEM_MAXIMA: "
+            "the render then reads the terrain near the observer first, and leaves unread the far pieces of "
+            "the DEM that these maxima prove hidden behind that near skyline. The view is the one a full read "
+            "gives; on a fine DEM (1 to 10 m) seen over a near ridge, far less of it is read. Build it again "
+            "after the DEM changes: a render refuses maxima whose DEM has another size or grid, or other "
+            "heights where it checks a few blocks.")
+
+    def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
+        self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM")))
+        self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
+        self.addParameter(QgsProcessingParameterRasterDestination(self.OUTPUT, self.tr("DEM maxima")))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
+        if dem is None or not dem.isValid() or dem.providerType() != "gdal":
+            raise QgsProcessingException(self.tr("DEM: the layer could not be loaded as a raster file GDAL reads; "
+                                                 "give the DEM's file"))
+        band = self.parameterAsInt(parameters, self.DEM_BAND, context) or 1
+        target = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
+
+        def progress(fraction):
+            feedback.setProgress(100.0 * fraction)
+            return not feedback.isCanceled()
+
+        try:
+            api.build_maxima(dem.source(), target, dem_band=band, progress=progress)
+        except api.Cancelled:
+            feedback.reportError(self.tr("Cancelled: nothing was written."))
+            return {}
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        feedback.pushInfo(self.tr(f"Wrote the maxima of {dem.width():,} x {dem.height():,} cells to {target}."))
+        return {self.OUTPUT: target}

@@ -1,0 +1,583 @@
+"""Reading only the terrain a view can show: the far pieces of the levels of detail that a DEM's
+maxima prove hidden behind the near skyline are not read.
+
+A maxima file (build_maxima) holds the highest height of each block of MAXIMA_BLOCK x MAXIMA_BLOCK
+DEM cells (NaN where the block holds nodata). A render given one reads its levels (levels.LevelRead)
+in two steps (read_culled):
+
+1. the units (LevelRead.units: pieces of whole source blocks) within `near` metres, which it renders
+   to that reach alone, with its own sampling (the caller's `skyline`): each column c's skyline
+   tangent T(c), the tangent of the elevation of its highest terrain within `near` as the view's own
+   samples and crest search find it;
+2. the other units, but those proven hidden.
+
+The proof. A column's line of sight at a tangent below T(c) meets the terrain (or nodata) before
+the skyline's point, within `near`; one at T(c) or above passes over any ground farther out whose
+tangent stays below T(c), and the view, whose samples within `near` are the near step's, fills no row
+for it. A unit not read is filled (fill_culled) with a height c no block's maximum is under. That
+changes the surface only in the cells touching it, and the hillshade at their nodes: within two nodes
+of the unit. So the unit may stay unread when every point within 8 nodes of it (R, the unit grown by
+8 nodes) lies beyond `near`, and every block of the level's pooled maxima that R meets is hidden: for
+every column c whose azimuth crosses the block X,
+
+    max over d in [d_near(X), d_far(X)] of  (H(X) - eye) / d - drop d  <  T(c) - half a pixel,
+
+with H(X) the highest maximum of X and the 8 blocks round it (a point's height, true or filled, is
+at most the highest node within a node of it, a node's at most the highest DEM cell under it and
+its resampling taps: all within X's neighbours, the pooled blocks being 8 nodes or more), and drop
+the curvature's (1 - k) / 2R (camera.hpp's earth_drop). The left side is the highest the block's
+ground can be seen at: (a / d - drop d) falls with d where a > 0, and peaks at d = sqrt(-a / drop)
+otherwise. Half a pixel of tangent (0.5 p / f, at least half a row on either film) covers the
+rounding of the two renders.
+
+Its premises, checked: a level from an overview must lie under the maxima (cubic overviews may rise
+above, overviews older than the DEM may hold other heights): one whose nodes read rise above them
+is read whole (_under_maxima). With nodata in view the gap rule (api.GAPS_RULE) counts nodata as the
+highest known height: unless the nodata read can hide from no column any height up to the highest the
+units left unread hold (_nodata_unseen), the units whose maxima rise above the highest height read
+are read too (settle), so that the gap rule's height is the one a full read gives. The relief rule's
+measure (levels.plan_reliefs) is the one premise the maxima cannot keep: the caller reads the levels
+again whole where the relief of the cells read calls for a lower lod_pixels.
+
+GDAL and numpy; no qgis.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from osgeo import gdal
+
+from . import levels, raster_io
+
+MAXIMA_BLOCK = 32          # DEM cells a side of a maxima block
+POOLED_NODES = 8           # a level's pooled maxima blocks span this many of its nodes at least
+GROWN_NODES = 8            # nodes a unit is grown by for its proof (R)
+NEAR_SHARE = 0.125         # the near step reads to this share of the reach ...
+NEAR_LEAST = 1500.0        # ... and this many metres at least
+MARGIN_PIXELS = 0.5        # of tangent, below each column's near skyline
+SPOT_BLOCKS = 6            # blocks of a maxima file computed again from the DEM, to tell a stale file
+KEY = "PERSPECTIVE_MAXIMA"  # metadata key prefix of a maxima file
+
+
+class Cancelled(RuntimeError):
+    """build_maxima was stopped by its progress callback."""
+
+
+class MaximaError(ValueError):
+    """A maxima file that does not belong to the DEM (the message names the fix)."""
+
+
+@dataclass(frozen=True)
+class Maxima:
+    """A maxima file of a DEM: its path and block, read over what a view needs (window)."""
+
+    path: str
+    block: int
+    band: int
+
+
+@dataclass
+class Culled:
+    """What read_culled left unread: (level index, top, end, left, right) of each unit, the height
+    they are filled with (fill_culled), the cells they hold and the near reach."""
+
+    units: list = field(default_factory=list)
+    fill: float = math.nan
+    cells: int = 0
+    near: float = 0.0
+    reason: str = ""  # why nothing was left unread, when nothing was
+    tops: dict = field(default_factory=dict, repr=False)  # each unit's highest maximum, by (level index,) + unit
+    settle: bool = False  # nodata read may hide terrain from a column: settle() reads the units above the top
+    overshoot: list = field(default_factory=list)  # levels whose overview rose above the maxima: read whole
+
+
+def _block_maxima(values: np.ndarray, block: int) -> np.ndarray:
+    """The highest value of each block x block block of `values` (the last row and column of blocks
+    may be partial: their cells), NaN where the block holds NaN."""
+    rows, cols = values.shape
+    padded = np.full((-(-rows // block) * block, -(-cols // block) * block), -np.inf, dtype=np.float32)
+    padded[:rows, :cols] = values
+    return padded.reshape(padded.shape[0] // block, block, padded.shape[1] // block, block).max(axis=(1, 3))
+
+
+def build_maxima(dem: str, output: str, band: int = 1, block: int = MAXIMA_BLOCK, progress=None) -> str:
+    """Write the maxima file of band `band` of `dem` to `output` (a GeoTIFF): the highest height of each
+    block x block block of DEM cells (its scale and offset applied; the DEM's last row and column of
+    blocks may be partial), NaN where a block holds nodata. Read a row of blocks at a time. `progress(fraction)`
+    returning False stops it (raising Cancelled); the file is then removed."""
+    dataset = raster_io.open_raster(dem)
+    if block < 8 or block & (block - 1):
+        raise raster_io.RasterError(f"the block must be a power of two of 8 or more, not {block}")
+    if not 1 <= band <= dataset.RasterCount:
+        raise raster_io.RasterError(f"{dem} has {dataset.RasterCount} band(s); band {band} does not exist")
+    raster_band = dataset.GetRasterBand(band)
+    nodata, gain, offset = levels._conversion(raster_band, 1.0)
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    cols, rows = -(-width // block), -(-height // block)
+    g = dataset.GetGeoTransform()
+    driver = gdal.GetDriverByName("GTiff")
+    out = driver.Create(output, cols, rows, 1, gdal.GDT_Float32,
+                        ["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"])
+    if out is None:
+        raise raster_io.RasterError(f"{output} cannot be written: {gdal.GetLastErrorMsg()}")
+    try:
+        out.SetGeoTransform((g[0], g[1] * block, g[2] * block, g[3], g[4] * block, g[5] * block))
+        out.SetProjection(dataset.GetProjection())
+        out.SetMetadata(_stamp(dataset, band, block))
+        target = out.GetRasterBand(1)
+        target.SetNoDataValue(float("nan"))
+        full = np.empty((block, width), dtype=np.float32)
+        for row in range(rows):
+            strip = full[:min(block, height - row * block)]
+            raster_io.read_converted(raster_band, (0, row * block, width, strip.shape[0]), strip, nodata, gain, offset)
+            target.WriteArray(_block_maxima(strip, block), 0, row)
+            if progress is not None and progress((row + 1) / rows) is False:
+                raise Cancelled("building the DEM maxima was cancelled; nothing was written")
+        out.FlushCache()
+    except BaseException:
+        out = None
+        gdal.Unlink(output)
+        raise
+    out = None
+    return output
+
+
+def _stamp(dataset, band: int, block: int) -> dict:
+    """The metadata that ties a maxima file to its DEM: the block, the band, the DEM's size and grid."""
+    g = dataset.GetGeoTransform()
+    return {f"{KEY}_BLOCK": str(block), f"{KEY}_BAND": str(band),
+            f"{KEY}_DEM_SIZE": f"{dataset.RasterXSize} {dataset.RasterYSize}",
+            f"{KEY}_DEM_GEOTRANSFORM": " ".join(repr(float(v)) for v in g),
+            f"{KEY}_DEM": os.path.basename(dataset.GetDescription())}
+
+
+def open_maxima(path: str, dem: str, band: int) -> Maxima:
+    """The maxima file `path` of band `band` of `dem`, once it is known to be one (built by build_maxima
+    from a DEM of that size and grid, and the same heights in a few of its blocks); else MaximaError."""
+    fix = f"build it from this DEM with Perspective Relief's 'Build DEM maxima' (perspective:demmaxima)"
+    try:
+        maxima = raster_io.open_raster(path)
+    except raster_io.RasterError as error:
+        raise MaximaError(f"{error}; {fix}") from None
+    items = maxima.GetMetadata() or {}
+    if f"{KEY}_BLOCK" not in items:
+        raise MaximaError(f"{path} is not a maxima file (it has no {KEY}_BLOCK); {fix}")
+    dataset = raster_io.open_raster(dem)
+    block = int(items[f"{KEY}_BLOCK"])
+    if int(items.get(f"{KEY}_BAND", "0")) != band:
+        raise MaximaError(f"{path} holds the maxima of band {items.get(f'{KEY}_BAND')}, not of band {band}; {fix}")
+    expected = _stamp(dataset, band, block)
+    for key in (f"{KEY}_DEM_SIZE", f"{KEY}_DEM_GEOTRANSFORM"):
+        if items.get(key) != expected[key]:
+            raise MaximaError(f"{path} was built from a DEM of another size or grid ({key.lower()[len(KEY) + 1:]} "
+                              f"{items.get(key)}, this DEM's {expected[key]}); {fix}")
+    if (maxima.RasterXSize, maxima.RasterYSize) != (-(-dataset.RasterXSize // block), -(-dataset.RasterYSize // block)):
+        raise MaximaError(f"{path} has {maxima.RasterXSize} x {maxima.RasterYSize} blocks, not this DEM's; {fix}")
+    _spot_check(path, maxima, dataset, band, block, fix)
+    return Maxima(path=path, block=block, band=band)
+
+
+def _spot_check(path, maxima, dataset, band: int, block: int, fix: str) -> None:
+    """Compute SPOT_BLOCKS blocks of the maxima again from the DEM (along its diagonals); a maxima file
+    built from other heights is refused (MaximaError)."""
+    cols, rows = dataset.RasterXSize // block, dataset.RasterYSize // block
+    if not cols or not rows:
+        return
+    raster_band = dataset.GetRasterBand(band)
+    nodata, gain, offset = levels._conversion(raster_band, 1.0)
+    stored = maxima.GetRasterBand(1)
+    strip = np.empty((block, block), dtype=np.float32)
+    for t in np.linspace(0.1, 0.9, SPOT_BLOCKS):
+        for bx, by in ((int(t * cols), int(t * rows)), (int(t * cols), int((1 - t) * rows))):
+            raster_io.read_converted(raster_band, (bx * block, by * block, block, block), strip, nodata, gain, offset)
+            want = _block_maxima(strip, block)[0, 0]
+            have = stored.ReadAsArray(bx, by, 1, 1)[0, 0]
+            if not (want == have or (math.isnan(want) and math.isnan(have))):
+                raise MaximaError(f"{path} does not hold this DEM's maxima (block {bx}, {by}: {have:g}, the DEM's "
+                                  f"{want:g}): it was built from another DEM on the same grid, or the DEM has changed "
+                                  f"since; {fix}")
+
+
+def _pooled_size(block: int, level: int) -> int:
+    """Cells a side of level `level`'s pooled maxima blocks: the file's block times a power of two,
+    POOLED_NODES of the level's nodes at least."""
+    size = block
+    while size < POOLED_NODES << level:
+        size *= 2
+    return size
+
+
+@dataclass
+class _Pooled:
+    """A level's pooled maxima over the view: M (metres, NaN unknown), each block's nearest and
+    farthest map distance and the angles off the axis it spans, from block (bx0, by0) of `size` cells."""
+
+    size: int
+    bx0: int
+    by0: int
+    top: np.ndarray
+    near: np.ndarray
+    far: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+# A maxima file's blocks held between renders (path -> ((size, mtime), values)), the one last read, when
+# it holds at most HELD_BLOCKS: a render reads its window from it, not from the file again.
+HELD_BLOCKS = 1 << 24
+_held: dict = {}
+
+
+def _read_base(maxima: Maxima, bx0: int, by0: int, nbx: int, nby: int, factor: float) -> np.ndarray:
+    """Blocks [bx0, bx0 + nbx) x [by0, by0 + nby) of the maxima file, in metres (`factor`), NaN off it."""
+    out = np.full((nby, nbx), np.nan, dtype=np.float32)
+    stat = os.stat(maxima.path)
+    stamp = (stat.st_size, stat.st_mtime_ns)
+    held = _held.get(maxima.path)
+    dataset = None
+    if held is None or held[0] != stamp:
+        dataset = raster_io.open_raster(maxima.path)
+        width, height = dataset.RasterXSize, dataset.RasterYSize
+        held = None
+        if width * height <= HELD_BLOCKS:
+            held = (stamp, dataset.GetRasterBand(1).ReadAsArray().astype(np.float32))
+            _held.clear()
+            _held[maxima.path] = held
+    width, height = (held[1].shape[1], held[1].shape[0]) if held is not None else \
+        (dataset.RasterXSize, dataset.RasterYSize)
+    x0, y0 = max(0, bx0), max(0, by0)
+    x1, y1 = min(width, bx0 + nbx), min(height, by0 + nby)
+    if x1 > x0 and y1 > y0:
+        values = (held[1][y0:y1, x0:x1] if held is not None else
+                  dataset.GetRasterBand(1).ReadAsArray(x0, y0, x1 - x0, y1 - y0).astype(np.float32))
+        out[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0] = values * np.float32(factor)
+    return out
+
+
+def _centre_frame(info, frame, xs: np.ndarray, ys: np.ndarray, stride: int):
+    """Frame (x, y) of the DEM pixel positions xs (columns) by ys (rows): exact at every `stride`-th,
+    linear between along each axis."""
+    sub_x = np.unique(np.append(xs[::stride], xs[-1]))
+    sub_y = np.unique(np.append(ys[::stride], ys[-1]))
+    px, py = np.meshgrid(sub_x.astype(float), sub_y.astype(float))
+    g = info.geotransform
+    fx, fy = frame.to_frame(g[0] + px * g[1] + py * g[2], g[3] + px * g[4] + py * g[5])
+
+    def spread(values):
+        values = np.asarray(values, dtype=float)
+        if stride == 1:
+            return values
+        along = np.stack([np.interp(xs, sub_x, row) for row in values])  # (len(sub_y), len(xs))
+        return np.stack([np.interp(ys, sub_y, along[:, j]) for j in range(len(xs))], axis=1)
+
+    return spread(fx), spread(fy)
+
+
+# The pooled blocks' centres are transformed exactly this far apart at most (metres), and linearly
+# between: the frame's curvature over 2 km errs by under 0.1 m (0.6 m over 7 km, measured on SRTM1's
+# grid at 35 degrees north), which the slack covers.
+EXACT_EVERY = 2000.0
+SLACK = 1.0  # metres added to each block's radius
+
+
+def _pooled(maxima: Maxima, info, frame, level, axis: float, size: int, base: tuple) -> _Pooled:
+    """Blocks of `size` cells over level `level`'s window grown by its units' growth and a block: their
+    maxima (the file's blocks pooled, NaN where any is) and geometry (_Pooled), each block taken as the
+    circle round it: half the diagonal of the widest step between neighbouring centres, and SLACK."""
+    w, grow = level.window, (GROWN_NODES << level.level) + size
+    bx0, by0 = (w.xoff - grow) // size, (w.yoff - grow) // size
+    bx1, by1 = -(-(w.xoff + w.xsize + grow) // size), -(-(w.yoff + w.ysize + grow) // size)
+    nbx, nby = bx1 - bx0, by1 - by0
+    f = size // maxima.block
+    values, (fbx0, fby0) = base
+    # The file's blocks of these pooled blocks, from the base read (which covers the coarsest).
+    ox, oy = bx0 * f - fbx0, by0 * f - fby0
+    part = values[oy:oy + nby * f, ox:ox + nbx * f]
+    top = part.reshape(nby, f, nbx, f).max(axis=(1, 3)) if f > 1 else part.copy()
+    xs, ys = (np.arange(nbx) + bx0 + 0.5) * size, (np.arange(nby) + by0 + 0.5) * size
+    stride = 1
+    if nbx > 1 and nby > 1:  # the metres between neighbouring centres, at the first ones
+        px, py = _centre_frame(info, frame, xs[:2], ys[:2], 1)
+        across = max(math.hypot(px[0, 1] - px[0, 0], py[0, 1] - py[0, 0]),
+                     math.hypot(px[1, 0] - px[0, 0], py[1, 0] - py[0, 0]))
+        stride = int(max(1, min(8, EXACT_EVERY // max(across, 1e-9))))
+    cx, cy = _centre_frame(info, frame, xs, ys, stride)
+    step_x = np.hypot(np.diff(cx, axis=1), np.diff(cy, axis=1)).max() if nbx > 1 else 0.0
+    step_y = np.hypot(np.diff(cx, axis=0), np.diff(cy, axis=0)).max() if nby > 1 else 0.0
+    if nbx == 1 or nby == 1:  # one row or column of blocks: the other side from the pixel size
+        g = info.geotransform
+        scale = 111320.0 if frame.dem_crs.is_geographic else 1.0
+        step_x = step_x or size * math.hypot(g[1], g[4]) * scale
+        step_y = step_y or size * math.hypot(g[2], g[5]) * scale
+    radius = 0.5 * math.hypot(step_x, step_y) * 1.01 + SLACK
+    centre = np.hypot(cx, cy)
+    near = np.maximum(0.0, centre - radius)
+    far = centre + radius
+    angle = np.angle(np.exp(1j * (np.arctan2(cx, cy) - axis)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        spread = np.where(centre > 2.0 * radius, np.arcsin(np.minimum(1.0, radius / centre)), 4.0 * math.pi)
+    return _Pooled(size, bx0, by0, top, near, far, angle - spread, angle + spread)
+
+
+def _range_minimum(values: np.ndarray):
+    """A function (i0, i1) -> min of values[i0:i1] elementwise (+inf where empty), by a sparse table."""
+    table = [values]
+    while (1 << len(table)) <= len(values):
+        last, step = table[-1], 1 << (len(table) - 1)
+        table.append(np.minimum(last[:-step], last[step:]))
+
+    def query(i0, i1):
+        length = i1 - i0
+        out = np.full(i0.shape, np.inf)
+        some = length > 0
+        k = np.zeros(i0.shape, dtype=np.int64)
+        k[some] = np.floor(np.log2(length[some])).astype(np.int64)
+        for j in np.unique(k[some]):
+            pick = some & (k == j)
+            row = table[j]
+            out[pick] = np.minimum(row[i0[pick]], row[i1[pick] - (1 << j)])
+        return out
+
+    return query
+
+
+def _seen(height, near, far, eye: float, drop: float):
+    """The highest tangent ground of `height` (metres) between map distances `near` and `far` can be
+    seen at from the eye (the module's proof's left side), elementwise; inf where `near` is 0."""
+    a = np.asarray(height, dtype=float) - eye
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if drop > 0.0:
+            best = np.where(a > 0, near, np.clip(np.sqrt(np.maximum(-a, 0.0) / drop), near, far))
+        else:
+            best = np.where(a > 0, near, far)
+        return np.where(best > 0, a / best - drop * best, np.inf)
+
+
+def _least_floor(pooled: _Pooled, angles: np.ndarray, floor) -> np.ndarray:
+    """The lowest `floor` (each column's near skyline tangent less the margin) over the columns each
+    pooled block spans (`angles` the columns' angles off the axis, increasing); inf where none."""
+    query = _range_minimum(np.asarray(floor, dtype=float))
+    least = np.full(pooled.top.shape, np.inf)
+    for shift in (-2.0 * math.pi, 0.0, 2.0 * math.pi):
+        i0 = np.searchsorted(angles, (pooled.low + shift).ravel(), side="left")
+        i1 = np.searchsorted(angles, (pooled.high + shift).ravel(), side="right")
+        least = np.minimum(least, query(i0, i1).reshape(pooled.top.shape))
+    return least
+
+
+def _hidden(pooled: _Pooled, least: np.ndarray, eye: float, drop: float) -> np.ndarray:
+    """Which pooled blocks are hidden (the module's proof): `least` the lowest near skyline floor over
+    each block's columns (_least_floor), `eye` the eye's height, `drop` the curvature's factor."""
+    m = pooled.top
+    padded = np.pad(m, 1, constant_values=np.nan)
+    rows, cols = m.shape
+    grown = np.max([padded[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0)  # NaN spreads
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(grown) & (_seen(grown, pooled.near, pooled.far, eye, drop) < least)
+
+
+def _unit_blocks(reading, index: int, pooled: _Pooled) -> list:
+    """(unit, (y0, y1, x0, x1)) of each unit of level `index`: the pooled blocks its R (the unit grown by
+    GROWN_NODES nodes) meets."""
+    level = reading.plan.levels[index]
+    size, w = 1 << level.level, level.window
+    grow = GROWN_NODES * size
+    rows, cols = pooled.top.shape
+    out = []
+    for unit in reading.units(index):
+        top, end, left, right = unit
+        x0 = max(0, (w.xoff + left * size - grow) // pooled.size - pooled.bx0)
+        x1 = min(cols, (w.xoff + right * size + grow - 1) // pooled.size - pooled.bx0 + 1)
+        y0 = max(0, (w.yoff + top * size - grow) // pooled.size - pooled.by0)
+        y1 = min(rows, (w.yoff + end * size + grow - 1) // pooled.size - pooled.by0 + 1)
+        out.append((unit, (y0, y1, x0, x1)))
+    return out
+
+
+def _under_maxima(grid: np.ndarray, level, pooled: _Pooled) -> bool:
+    """Whether every node read of a level's `grid` lies at or under the highest maximum of its pooled
+    block and those round it (within float32 rounding of the overview's means)."""
+    k = level.level
+    per = pooled.size >> k  # nodes a pooled block spans
+    rows, cols = pooled.top.shape
+    ox, oy = (level.window.xoff - pooled.bx0 * pooled.size) >> k, (level.window.yoff - pooled.by0 * pooled.size) >> k
+    padded = np.full((rows * per, cols * per), -np.inf, dtype=np.float32)
+    h, w = grid.shape
+    padded[oy:oy + h, ox:ox + w] = np.where(np.isnan(grid), -np.inf, grid)
+    highest = padded.reshape(rows, per, cols, per).max(axis=(1, 3))
+    round_top = np.pad(pooled.top, 1, constant_values=np.nan)
+    grown = np.max([round_top[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0)  # NaN spreads
+    read = np.isfinite(highest) & np.isfinite(grown)  # by nodata, no bound (and no unit left unread)
+    with np.errstate(invalid="ignore"):
+        return bool(np.all(highest[read] <= grown[read] + 1e-6 * np.maximum(1.0, np.abs(grown[read]))))
+
+
+def _unit_top(level, unit: tuple, pooled: _Pooled) -> float:
+    """The highest maximum of the pooled blocks the unit meets and of those round them: at least any of
+    its nodes (a node's resampling taps reach a node past its block)."""
+    size, w = 1 << level.level, level.window
+    top, end, left, right = unit
+    x0 = max(0, (w.xoff + left * size) // pooled.size - pooled.bx0 - 1)
+    x1 = (w.xoff + right * size - 1) // pooled.size - pooled.bx0 + 2
+    y0 = max(0, (w.yoff + top * size) // pooled.size - pooled.by0 - 1)
+    y1 = (w.yoff + end * size - 1) // pooled.size - pooled.by0 + 2
+    return float(pooled.top[y0:y1, x0:x1].max())
+
+
+def _proven(blocks: list, hidden: np.ndarray) -> list:
+    """Whether every pooled block each unit's R meets (_unit_blocks) is hidden."""
+    blocked = np.pad((~hidden).astype(np.int64), ((1, 0), (1, 0))).cumsum(0).cumsum(1)
+    return [blocked[y1, x1] - blocked[y0, x1] - blocked[y1, x0] + blocked[y0, x0] == 0
+            for _, (y0, y1, x0, x1) in blocks]
+
+
+def near_reach(reach: float) -> float:
+    """The reach of the near step (read_culled)."""
+    return max(NEAR_LEAST, NEAR_SHARE * reach)
+
+
+def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.ndarray, pixel_angle: float,
+                factor: float, drop: float, reach: float, longest: float, skyline) -> Culled:
+    """Read the levels of `reading` (levels.LevelRead) but the units the maxima prove hidden (the module's
+    proof), leaving those -inf; what was left unread (Culled). `angles` are the columns' angles off the
+    axis `axis` (radians), `pixel_angle` a pixel's (its side over the focal length), `factor` metres a
+    unit of the DEM's heights, `drop` the curvature's factor, `longest` the core's longest step at level 0
+    (metres; 2^k times it at level k); `skyline(grids, origins, near)` renders the
+    levels' grids (each from node `origins[k]` of its full level) to reach `near` and gives (each column's
+    skyline tangent, NaN where none shows; the eye's height)."""
+    plan = reading.plan
+    near = near_reach(reach)
+    if near >= reach:
+        reading.read()
+        return Culled(near=near, reason=f"the reach is within the near step's {near:.0f} m")
+    sizes = {index: _pooled_size(maxima.block, level.level) for index, level in enumerate(plan.levels)
+             if not level.off_dem}
+    base, base_origin = _base_over(maxima, plan, max(sizes.values()), factor)
+    pooled = {index: _pooled(maxima, info, frame, plan.levels[index], axis, size, (base, base_origin))
+              for index, size in sizes.items()}
+    blocks = {index: _unit_blocks(reading, index, p) for index, p in pooled.items()}
+    first = [[unit for unit, (y0, y1, x0, x1) in blocks.get(index, ())
+              if pooled[index].near[y0:y1, x0:x1].min() < near] for index in range(len(plan.levels))]
+    reading.read(first)
+    tangents, eye = skyline(*_near_grids(reading, first), near)
+    floor = np.where(np.isfinite(tangents), tangents, -np.inf) - MARGIN_PIXELS * pixel_angle
+    culled, rest, tops, leasts, read_blocks = Culled(near=near), [], {}, {}, {}
+    for index in range(len(plan.levels)):
+        rest.append([])
+        if index not in pooled:
+            continue
+        p, close = pooled[index], set(first[index])
+        leasts[index] = _least_floor(p, angles, floor)
+        hidden = _hidden(p, leasts[index], eye, drop)
+        read_blocks[index] = np.zeros(p.top.shape, dtype=bool)
+        for (unit, (y0, y1, x0, x1)), proven in zip(blocks[index], _proven(blocks[index], hidden)):
+            if unit not in close and proven:
+                tops[(index,) + unit] = _unit_top(plan.levels[index], unit, p)
+                continue
+            if unit not in close:
+                rest[index].append(unit)
+            read_blocks[index][y0:y1, x0:x1] = True
+    for index, *unit in tops:
+        reading.grids[index][unit[0]:unit[1], unit[2]:unit[3]] = -np.inf
+    reading.read(rest)
+    # A level from an overview whose read nodes rise above the maxima (cubic overviews overshoot, stale
+    # ones may hold other heights) would break the proof: its units left unread are read too.
+    again = [[] for _ in plan.levels]
+    for index in {key[0] for key in tops}:
+        if reading.readers[index].kind in ("overview", "resampled") and \
+                not _under_maxima(reading.grids[index], plan.levels[index], pooled[index]):
+            again[index] = [key[1:] for key in tops if key[0] == index]
+            culled.overshoot.append(plan.levels[index].level)
+    if any(again):
+        reading.read(again)
+        tops = {key: top for key, top in tops.items() if not again[key[0]]}
+    finite = base[np.isfinite(base)]
+    culled.fill = float(finite.min()) if finite.size else -1.0e4
+    nodata = any(np.isnan(pooled[index].top[read_blocks[index]]).any() for index in read_blocks)
+    if nodata and tops:  # the gap rule's height, the highest known, may be one the units left unread hold
+        # Above every height read (the maxima of the blocks the units read meet) and every unit left unread.
+        height = max([max(tops.values())] + [float(np.nanmax(np.where(read_blocks[i], pooled[i].top, np.nan)))
+                                              for i in read_blocks if np.isfinite(pooled[i].top[read_blocks[i]]).any()])
+        culled.settle = not _nodata_unseen(pooled, read_blocks, leasts, height, eye, drop, longest, plan)
+    culled.tops = tops
+    culled.units = sorted(tops)
+    culled.cells = sum((end - top) * (right - left) for _, top, end, left, right in culled.units)
+    return culled
+
+
+def settle(reading, culled: Culled) -> float:
+    """The gap rule's height (levels.plan_top) of the finished grids of a culled read: where nodata read
+    could hide terrain from some column (culled.settle), first the units left unread whose maxima lie
+    above it are read (their pieces need no finishing: no nodata borders them, no DEM edge is near), so
+    that it is the height a full read gives: no unit still unread holds a higher node."""
+    plan = reading.plan
+    top = levels.plan_top(plan, reading.grids)
+    if culled.settle:
+        again = [[] for _ in plan.levels]
+        for key, unit_top in culled.tops.items():
+            if not unit_top <= top:
+                again[key[0]].append(key[1:])
+        if any(again):
+            reading.read(again)
+            culled.tops = {key: unit_top for key, unit_top in culled.tops.items() if unit_top <= top}
+            culled.units = sorted(culled.tops)
+            culled.cells = sum((end - t) * (right - left) for _, t, end, left, right in culled.units)
+            top = levels.plan_top(plan, reading.grids)
+        culled.fill = min(culled.fill, top)
+    return top
+
+
+def _nodata_unseen(pooled: dict, read_blocks: dict, leasts: dict, height: float, eye: float, drop: float,
+                   longest: float, plan) -> bool:
+    """Whether nodata read could hide no height up to `height` from any column: every pooled block
+    holding nodata that the units read meet is hidden (_seen) at that height, from its near distance
+    less a level's longest step (the core's gap rule counts nodata from the step before). Then the gap
+    rule flags no row whatever height up to `height` it takes for nodata: each column's gap row lies
+    below its near skyline, as the terrain any shortcut skips does."""
+    for index, p in pooled.items():
+        where = read_blocks[index] & np.isnan(p.top)
+        if not where.any():
+            continue
+        step = longest * (1 << plan.levels[index].level)
+        near = np.maximum(0.0, p.near[where] - step)
+        with np.errstate(invalid="ignore"):
+            if not (_seen(height, near, p.far[where], eye, drop) < leasts[index][where]).all():
+                return False
+    return True
+
+
+def _base_over(maxima: Maxima, plan, coarsest: int, factor: float) -> tuple:
+    """(the maxima file's blocks in metres, the first one's (col, row)) over the plan's frame, grown by
+    a coarsest pooled block and its levels' growth, in whole coarsest blocks."""
+    w, f = plan.frame, coarsest // maxima.block
+    grow = coarsest + (GROWN_NODES << max(level.level for level in plan.levels)) + coarsest
+    cbx0, cby0 = (w.xoff - grow) // coarsest, (w.yoff - grow) // coarsest
+    cbx1 = -(-(w.xoff + w.xsize + grow) // coarsest)
+    cby1 = -(-(w.yoff + w.ysize + grow) // coarsest)
+    origin = (cbx0 * f, cby0 * f)
+    return _read_base(maxima, origin[0], origin[1], (cbx1 - cbx0) * f, (cby1 - cby0) * f, factor), origin
+
+
+def _near_grids(reading, first: list) -> tuple:
+    """(grids, origins) of the near step: each level's grid cut to the units read (`first`), its origin
+    moved with it (a level none of whose units were read: one node of -inf at its origin)."""
+    grids, origins = [], []
+    for level, grid, units in zip(reading.plan.levels, reading.grids, first):
+        if level.off_dem or not units:
+            grids.append(np.full((1, 1), -np.inf, dtype=np.float32))
+            origins.append(level.origin)
+            continue
+        top, end = min(u[0] for u in units), max(u[1] for u in units)
+        left, right = min(u[2] for u in units), max(u[3] for u in units)
+        grids.append(np.ascontiguousarray(grid[top:end, left:right]))
+        origins.append((level.origin[0] + left, level.origin[1] + top))
+    return grids, origins
+
+
+def fill_culled(grids: list, culled: Culled) -> None:
+    """Fill the units left unread (read_culled) with their height, in place."""
+    for index, top, end, left, right in culled.units:
+        grids[index][top:end, left:right] = culled.fill
