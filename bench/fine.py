@@ -254,11 +254,14 @@ def generate(log=print) -> None:
             log(f"  generated {paths['zstd']} ({time.perf_counter() - started:.0f} s)")
     for kind in RELIEF:
         generate_relief(kind, log)
+    from perspective_relief import culling
+
     for cell in MAXIMA_CELLS:
-        if not os.path.exists(maxima_path(cell)):
+        try:  # one there already, of this DEM as it is
+            culling.open_maxima(maxima_path(cell), dem_paths(cell)["overviews"], 1)
+        except (culling.MaximaError, OSError):
             started = time.perf_counter()
-            api.build_maxima(dem_paths(cell)["overviews"], maxima_path(cell) + ".tmp.tif")
-            os.replace(maxima_path(cell) + ".tmp.tif", maxima_path(cell))
+            api.build_maxima(dem_paths(cell)["overviews"], maxima_path(cell))  # in place once complete
             log(f"  generated {maxima_path(cell)} ({time.perf_counter() - started:.0f} s)")
 
 

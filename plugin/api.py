@@ -815,7 +815,7 @@ def _maxima_of(path, info: raster_io.RasterInfo, band: int):
         return None
     try:
         return culling.open_maxima(str(path), info.path, band)
-    except (culling.MaximaError, raster_io.RasterError) as error:
+    except (culling.MaximaError, raster_io.RasterError, RuntimeError, OSError) as error:
         raise ParameterError("dem_maxima", str(error)) from None
 
 
@@ -826,9 +826,12 @@ def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
     left written then."""
     dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
     try:
-        info = raster_io.describe(str(dem), dem_band)
+        info = raster_io.describe(str(dem))
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
+    if dem_band > info.band_count:
+        raise ParameterError("dem_band", f"the DEM has {info.band_count} band(s), so there is no band {dem_band}; "
+                                         f"give 1 to {info.band_count}")
     sources = raster_io.source_files([info.path])
     if os.path.realpath(str(output)) in sources:
         raise ParameterError("output", f"{output} is the DEM's own file; give another file for its maxima")
@@ -840,6 +843,8 @@ def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
         return culling.build_maxima(info.path, path, band=dem_band, progress=progress)
     except culling.Cancelled as error:
         raise Cancelled(str(error)) from None
+    except culling.OutputFailure as error:
+        raise ParameterError("output", str(error)) from None
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
 
@@ -1286,12 +1291,16 @@ def _read_heights(request: _Request, geometry: _Geometry, outputs, known=(), cul
             frame_map = _frame_map(info, request.frame, plan.frame, *geometry.wedge)
             reading = levels.LevelRead(info.path, request.dem_band, plan, factor=request.unit_factor,
                                        threads=request.threads, known=known)
-            culled = _read_culled(request, geometry, reading, frame_map)
-            heights = reading.finish()
-            top = culling.settle(reading, culled)
-            reading.close()
+            try:
+                culled = _read_culled(request, geometry, reading, frame_map)
+                heights = reading.finish()
+                top = culling.settle(reading, culled)
+            finally:
+                reading.close()
             return _Terrain(heights=heights, frame_window=plan.frame, frame_map=frame_map, nodata_top=top,
                             culled=culled)
+    except culling.MaximaError as error:
+        raise ParameterError("dem_maxima", str(error)) from None
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     frame_map = _frame_map(info, request.frame, frame_window, *geometry.wedge)
@@ -1557,7 +1566,7 @@ def _read_description(geometry: _Geometry) -> str:
     if plan is None:
         w = geometry.window
         return (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column {w.xoff}, row {w.yoff}: "
-                f"{geometry.read_reason}{relief}{_culled_description(geometry)}")
+                f"{geometry.read_reason}{_culled_description(geometry)}{relief}")
 
     def source(level) -> str:
         if level.off_dem:
@@ -1569,8 +1578,8 @@ def _read_description(geometry: _Geometry) -> str:
         return "the DEM's overview" if level.level in plan.served else "averaged from the DEM's cells"
 
     return "; ".join(f"level {level.level} ({1 << level.level} x {1 << level.level} cells a node) from "
-                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}" for level in plan.levels) + relief + \
-        _culled_description(geometry)
+                     f"{level.near:.0f} m to {level.far:.0f} m: {source(level)}"
+                     for level in plan.levels) + _culled_description(geometry) + relief
 
 
 def _culled_description(geometry: _Geometry) -> str:
@@ -1584,9 +1593,10 @@ def _culled_description(geometry: _Geometry) -> str:
     overshoot = ""
     if culled.overshoot:
         listed = ", ".join(str(level) for level in culled.overshoot)
-        overshoot = (f" (level{'s' if len(culled.overshoot) > 1 else ''} {listed} read whole: {'their' if len(culled.overshoot) > 1 else 'its'} "
-                     "overview rises above the maxima, as cubic overviews or overviews older than the DEM may; "
-                     "build them with gdaladdo -r average)")
+        many = len(culled.overshoot) > 1
+        overshoot = (f" (level{'s' if many else ''} {listed} read whole: {'their' if many else 'its'} heights rise "
+                     "above the maxima, as cubic overviews, overviews older than the DEM or maxima older than it "
+                     "may; build overviews with gdaladdo -r average, and the maxima again)")
     if not culled.cells:
         return (f"; DEM_MAXIMA: no far piece proved hidden behind the skyline within {culled.near / 1000.0:.1f} km, "
                 f"so every cell was read{overshoot}")

@@ -16,7 +16,9 @@ the skyline's point, within `near`; one at T(c) or above passes over any ground 
 tangent stays below T(c), and the view, whose samples within `near` are the near step's, fills no row
 for it. A unit not read is filled (fill_culled) with a height c no block's maximum is under. That
 changes the surface only in the cells touching it, and the hillshade at their nodes: within two nodes
-of the unit. So the unit may stay unread when every point within 8 nodes of it (R, the unit grown by
+of the unit. (The core renders the filled surface exactly, its shortcuts bounded by that surface's
+own max levels; so what the view shows is what of the filled surface can show, which the proof makes
+the true surface's.) So the unit may stay unread when every point within 8 nodes of it (R, the unit grown by
 8 nodes) lies beyond `near`, and every block of the level's pooled maxima that R meets is hidden: for
 every column c whose azimuth crosses the block X,
 
@@ -30,9 +32,10 @@ ground can be seen at: (a / d - drop d) falls with d where a > 0, and peaks at d
 otherwise. Half a pixel of tangent (0.5 p / f, at least half a row on either film) covers the
 rounding of the two renders.
 
-Its premises, checked: a level from an overview must lie under the maxima (cubic overviews may rise
-above, overviews older than the DEM may hold other heights): one whose nodes read rise above them
-is read whole (_under_maxima). With nodata in view the gap rule (api.GAPS_RULE) counts nodata as the
+Its premises, checked: a level above level 0 must lie under the maxima (cubic overviews may rise above
+them, overviews older than the DEM, or maxima older than the DEM where its cells are read): one whose
+nodes read rise above them is read whole (_under_maxima); level 0, the DEM's cells, open_maxima checks in
+a few blocks. With nodata in view the gap rule (api.GAPS_RULE) counts nodata as the
 highest known height: unless the nodata read can hide from no column any height up to the highest the
 units left unread hold (_nodata_unseen), the units whose maxima rise above the highest height read
 are read too (settle), so that the gap rule's height is the one a full read gives. The relief rule's
@@ -45,6 +48,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,7 +62,7 @@ GROWN_NODES = 8            # nodes a unit is grown by for its proof (R)
 NEAR_SHARE = 0.125         # the near step reads to this share of the reach ...
 NEAR_LEAST = 1500.0        # ... and this many metres at least
 MARGIN_PIXELS = 0.5        # of tangent, below each column's near skyline
-SPOT_BLOCKS = 6            # blocks of a maxima file computed again from the DEM, to tell a stale file
+SPOT_BLOCKS = 6            # blocks on each diagonal of a maxima file computed again from the DEM (open_maxima)
 KEY = "PERSPECTIVE_MAXIMA"  # metadata key prefix of a maxima file
 
 
@@ -72,7 +76,8 @@ class MaximaError(ValueError):
 
 @dataclass(frozen=True)
 class Maxima:
-    """A maxima file of a DEM: its path and block, read over what a view needs (window)."""
+    """A maxima file of a DEM, once checked (open_maxima): its path, its block (cells a side) and the
+    DEM's band it holds the maxima of."""
 
     path: str
     block: int
@@ -103,26 +108,31 @@ def _block_maxima(values: np.ndarray, block: int) -> np.ndarray:
     return padded.reshape(padded.shape[0] // block, block, padded.shape[1] // block, block).max(axis=(1, 3))
 
 
+class OutputFailure(RuntimeError):
+    """The maxima file cannot be written (the message says why)."""
+
+
 def build_maxima(dem: str, output: str, band: int = 1, block: int = MAXIMA_BLOCK, progress=None) -> str:
     """Write the maxima file of band `band` of `dem` to `output` (a GeoTIFF): the highest height of each
     block x block block of DEM cells (its scale and offset applied; the DEM's last row and column of
-    blocks may be partial), NaN where a block holds nodata. Read a row of blocks at a time. `progress(fraction)`
-    returning False stops it (raising Cancelled); the file is then removed."""
-    dataset = raster_io.open_raster(dem)
+    blocks may be partial), NaN where a block holds nodata. Read a row of blocks at a time, into a file
+    beside `output` that replaces it once complete. `progress(fraction)` returning False stops it
+    (raising Cancelled), and nothing is written then, as on any failure (raster_io.RasterError for the
+    DEM, OutputFailure for the file)."""
     if block < 8 or block & (block - 1):
-        raise raster_io.RasterError(f"the block must be a power of two of 8 or more, not {block}")
-    if not 1 <= band <= dataset.RasterCount:
-        raise raster_io.RasterError(f"{dem} has {dataset.RasterCount} band(s); band {band} does not exist")
+        raise ValueError(f"the block must be a power of two of 8 or more, not {block}")
+    dataset = raster_io.open_raster(dem)
     raster_band = dataset.GetRasterBand(band)
     nodata, gain, offset = levels._conversion(raster_band, 1.0)
     width, height = dataset.RasterXSize, dataset.RasterYSize
     cols, rows = -(-width // block), -(-height // block)
     g = dataset.GetGeoTransform()
-    driver = gdal.GetDriverByName("GTiff")
-    out = driver.Create(output, cols, rows, 1, gdal.GDT_Float32,
-                        ["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"])
-    if out is None:
-        raise raster_io.RasterError(f"{output} cannot be written: {gdal.GetLastErrorMsg()}")
+    partial = os.path.join(os.path.dirname(os.path.abspath(output)), f".{os.path.basename(output)}.{os.getpid()}.part.tif")
+    try:
+        out = gdal.GetDriverByName("GTiff").Create(partial, cols, rows, 1, gdal.GDT_Float32,
+                                                   ["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"])
+    except RuntimeError as error:
+        raise OutputFailure(f"{output} cannot be written: {error}") from None
     try:
         out.SetGeoTransform((g[0], g[1] * block, g[2] * block, g[3], g[4] * block, g[5] * block))
         out.SetProjection(dataset.GetProjection())
@@ -132,16 +142,25 @@ def build_maxima(dem: str, output: str, band: int = 1, block: int = MAXIMA_BLOCK
         full = np.empty((block, width), dtype=np.float32)
         for row in range(rows):
             strip = full[:min(block, height - row * block)]
-            raster_io.read_converted(raster_band, (0, row * block, width, strip.shape[0]), strip, nodata, gain, offset)
-            target.WriteArray(_block_maxima(strip, block), 0, row)
+            try:
+                raster_io.read_converted(raster_band, (0, row * block, width, strip.shape[0]), strip, nodata, gain,
+                                         offset)
+            except RuntimeError as error:
+                raise raster_io.read_failure(dem, error) from None
+            try:
+                target.WriteArray(_block_maxima(strip, block), 0, row)
+            except RuntimeError as error:
+                raise OutputFailure(f"{output} cannot be written: {error}") from None
             if progress is not None and progress((row + 1) / rows) is False:
                 raise Cancelled("building the DEM maxima was cancelled; nothing was written")
         out.FlushCache()
+        out = target = None
+        os.replace(partial, output)
     except BaseException:
-        out = None
-        gdal.Unlink(output)
+        out = target = None
+        if os.path.exists(partial):
+            os.remove(partial)
         raise
-    out = None
     return output
 
 
@@ -149,7 +168,7 @@ def _stamp(dataset, band: int, block: int) -> dict:
     """The metadata that ties a maxima file to its DEM: the block, the band, the DEM's size and grid."""
     g = dataset.GetGeoTransform()
     return {f"{KEY}_BLOCK": str(block), f"{KEY}_BAND": str(band),
-            f"{KEY}_DEM_SIZE": f"{dataset.RasterXSize} {dataset.RasterYSize}",
+            f"{KEY}_DEM_SIZE": f"{dataset.RasterXSize} x {dataset.RasterYSize}",
             f"{KEY}_DEM_GEOTRANSFORM": " ".join(repr(float(v)) for v in g),
             f"{KEY}_DEM": os.path.basename(dataset.GetDescription())}
 
@@ -157,17 +176,19 @@ def _stamp(dataset, band: int, block: int) -> dict:
 def open_maxima(path: str, dem: str, band: int) -> Maxima:
     """The maxima file `path` of band `band` of `dem`, once it is known to be one (built by build_maxima
     from a DEM of that size and grid, and the same heights in a few of its blocks); else MaximaError."""
-    fix = f"build it from this DEM with Perspective Relief's 'Build DEM maxima' (perspective:demmaxima)"
+    fix = "build it from this DEM with Perspective Relief's 'Build DEM maxima' (perspective:demmaxima)"
     try:
         maxima = raster_io.open_raster(path)
     except raster_io.RasterError as error:
         raise MaximaError(f"{error}; {fix}") from None
     items = maxima.GetMetadata() or {}
-    if f"{KEY}_BLOCK" not in items:
-        raise MaximaError(f"{path} is not a maxima file (it has no {KEY}_BLOCK); {fix}")
+    block = items.get(f"{KEY}_BLOCK", "")
+    if not block.isdigit() or int(block) < 8 or int(block) & (int(block) - 1) or maxima.RasterCount != 1:
+        raise MaximaError(f"{path} is not a maxima file (it has no {KEY}_BLOCK of a power of two, or more than one "
+                          f"band); {fix}")
+    block = int(block)
     dataset = raster_io.open_raster(dem)
-    block = int(items[f"{KEY}_BLOCK"])
-    if int(items.get(f"{KEY}_BAND", "0")) != band:
+    if items.get(f"{KEY}_BAND") != str(band):
         raise MaximaError(f"{path} holds the maxima of band {items.get(f'{KEY}_BAND')}, not of band {band}; {fix}")
     expected = _stamp(dataset, band, block)
     for key in (f"{KEY}_DEM_SIZE", f"{KEY}_DEM_GEOTRANSFORM"):
@@ -176,29 +197,33 @@ def open_maxima(path: str, dem: str, band: int) -> Maxima:
                               f"{items.get(key)}, this DEM's {expected[key]}); {fix}")
     if (maxima.RasterXSize, maxima.RasterYSize) != (-(-dataset.RasterXSize // block), -(-dataset.RasterYSize // block)):
         raise MaximaError(f"{path} has {maxima.RasterXSize} x {maxima.RasterYSize} blocks, not this DEM's; {fix}")
-    _spot_check(path, maxima, dataset, band, block, fix)
+    try:
+        _spot_check(path, maxima, dataset, band, block, fix)
+    except RuntimeError as error:
+        raise MaximaError(f"{path} or the DEM cannot be read ({error}); {fix}") from None
     return Maxima(path=path, block=block, band=band)
 
 
 def _spot_check(path, maxima, dataset, band: int, block: int, fix: str) -> None:
-    """Compute SPOT_BLOCKS blocks of the maxima again from the DEM (along its diagonals); a maxima file
-    built from other heights is refused (MaximaError)."""
-    cols, rows = dataset.RasterXSize // block, dataset.RasterYSize // block
-    if not cols or not rows:
-        return
+    """Compute SPOT_BLOCKS blocks of the maxima again from the DEM (along its diagonals, partial blocks at
+    its edges as they are); a maxima file built from other heights is refused (MaximaError)."""
+    cols, rows = maxima.RasterXSize, maxima.RasterYSize
     raster_band = dataset.GetRasterBand(band)
     nodata, gain, offset = levels._conversion(raster_band, 1.0)
     stored = maxima.GetRasterBand(1)
-    strip = np.empty((block, block), dtype=np.float32)
-    for t in np.linspace(0.1, 0.9, SPOT_BLOCKS):
-        for bx, by in ((int(t * cols), int(t * rows)), (int(t * cols), int((1 - t) * rows))):
-            raster_io.read_converted(raster_band, (bx * block, by * block, block, block), strip, nodata, gain, offset)
-            want = _block_maxima(strip, block)[0, 0]
-            have = stored.ReadAsArray(bx, by, 1, 1)[0, 0]
-            if not (want == have or (math.isnan(want) and math.isnan(have))):
-                raise MaximaError(f"{path} does not hold this DEM's maxima (block {bx}, {by}: {have:g}, the DEM's "
-                                  f"{want:g}): it was built from another DEM on the same grid, or the DEM has changed "
-                                  f"since; {fix}")
+    spots = {(min(cols - 1, int(t * cols)), min(rows - 1, int(u * rows)))
+             for t in np.linspace(0.0, 1.0, SPOT_BLOCKS) for u in (t, 1.0 - t)}
+    for bx, by in sorted(spots):
+        w = min(block, dataset.RasterXSize - bx * block)
+        h = min(block, dataset.RasterYSize - by * block)
+        strip = np.empty((h, w), dtype=np.float32)
+        raster_io.read_converted(raster_band, (bx * block, by * block, w, h), strip, nodata, gain, offset)
+        want = _block_maxima(strip, block)[0, 0]
+        have = stored.ReadAsArray(bx, by, 1, 1)[0, 0]
+        if not (want == have or (math.isnan(want) and math.isnan(have))):
+            raise MaximaError(f"{path} does not hold this DEM's maxima (block {bx}, {by}: {have:g}, the DEM's "
+                              f"{want:g}): it was built from another DEM on the same grid, or the DEM has changed "
+                              f"since; {fix}")
 
 
 def _pooled_size(block: int, level: int) -> int:
@@ -225,35 +250,40 @@ class _Pooled:
     high: np.ndarray
 
 
-# A maxima file's blocks held between renders (path -> ((size, mtime), values)), the one last read, when
-# it holds at most HELD_BLOCKS: a render reads its window from it, not from the file again.
+# A maxima file's blocks held between renders (path -> (the file's stamp, values)), the one last read,
+# when it holds at most HELD_BLOCKS: a render reads its window from it, not from the file again.
 HELD_BLOCKS = 1 << 24
 _held: dict = {}
+_held_lock = threading.Lock()
 
 
 def _read_base(maxima: Maxima, bx0: int, by0: int, nbx: int, nby: int, factor: float) -> np.ndarray:
-    """Blocks [bx0, bx0 + nbx) x [by0, by0 + nby) of the maxima file, in metres (`factor`), NaN off it."""
+    """Blocks [bx0, bx0 + nbx) x [by0, by0 + nby) of the maxima file, in metres (`factor`), NaN off it;
+    MaximaError when the file cannot be read (gone, or changed into something else, since it was checked)."""
     out = np.full((nby, nbx), np.nan, dtype=np.float32)
-    stat = os.stat(maxima.path)
-    stamp = (stat.st_size, stat.st_mtime_ns)
-    held = _held.get(maxima.path)
-    dataset = None
-    if held is None or held[0] != stamp:
+    try:
+        stat = os.stat(maxima.path)
+        stamp = (stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns, stat.st_ino, stat.st_dev)
+        with _held_lock:
+            held = _held.get(maxima.path)
+            if held is not None and held[0] != stamp:
+                held = None
         dataset = raster_io.open_raster(maxima.path)
         width, height = dataset.RasterXSize, dataset.RasterYSize
-        held = None
-        if width * height <= HELD_BLOCKS:
+        if held is None and width * height <= HELD_BLOCKS:
             held = (stamp, dataset.GetRasterBand(1).ReadAsArray().astype(np.float32))
-            _held.clear()
-            _held[maxima.path] = held
-    width, height = (held[1].shape[1], held[1].shape[0]) if held is not None else \
-        (dataset.RasterXSize, dataset.RasterYSize)
-    x0, y0 = max(0, bx0), max(0, by0)
-    x1, y1 = min(width, bx0 + nbx), min(height, by0 + nby)
-    if x1 > x0 and y1 > y0:
-        values = (held[1][y0:y1, x0:x1] if held is not None else
-                  dataset.GetRasterBand(1).ReadAsArray(x0, y0, x1 - x0, y1 - y0).astype(np.float32))
-        out[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0] = values * np.float32(factor)
+            with _held_lock:
+                _held.clear()
+                _held[maxima.path] = held
+        x0, y0 = max(0, bx0), max(0, by0)
+        x1, y1 = min(width, bx0 + nbx), min(height, by0 + nby)
+        if x1 > x0 and y1 > y0:
+            values = (held[1][y0:y1, x0:x1] if held is not None else
+                      dataset.GetRasterBand(1).ReadAsArray(x0, y0, x1 - x0, y1 - y0).astype(np.float32))
+            out[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0] = values * np.float32(factor)
+    except (OSError, RuntimeError, raster_io.RasterError) as error:
+        raise MaximaError(f"{maxima.path} cannot be read ({error}); give the maxima file of this DEM, or leave it "
+                          "empty") from None
     return out
 
 
@@ -286,7 +316,8 @@ SLACK = 1.0  # metres added to each block's radius
 def _pooled(maxima: Maxima, info, frame, level, axis: float, size: int, base: tuple) -> _Pooled:
     """Blocks of `size` cells over level `level`'s window grown by its units' growth and a block: their
     maxima (the file's blocks pooled, NaN where any is) and geometry (_Pooled), each block taken as the
-    circle round it: half the diagonal of the widest step between neighbouring centres, and SLACK."""
+    circle round it: half the diagonal of the widest steps between neighbouring centres, 1 % more, and
+    SLACK."""
     w, grow = level.window, (GROWN_NODES << level.level) + size
     bx0, by0 = (w.xoff - grow) // size, (w.yoff - grow) // size
     bx1, by1 = -(-(w.xoff + w.xsize + grow) // size), -(-(w.yoff + w.ysize + grow) // size)
@@ -298,20 +329,14 @@ def _pooled(maxima: Maxima, info, frame, level, axis: float, size: int, base: tu
     part = values[oy:oy + nby * f, ox:ox + nbx * f]
     top = part.reshape(nby, f, nbx, f).max(axis=(1, 3)) if f > 1 else part.copy()
     xs, ys = (np.arange(nbx) + bx0 + 0.5) * size, (np.arange(nby) + by0 + 0.5) * size
-    stride = 1
-    if nbx > 1 and nby > 1:  # the metres between neighbouring centres, at the first ones
-        px, py = _centre_frame(info, frame, xs[:2], ys[:2], 1)
-        across = max(math.hypot(px[0, 1] - px[0, 0], py[0, 1] - py[0, 0]),
-                     math.hypot(px[1, 0] - px[0, 0], py[1, 0] - py[0, 0]))
-        stride = int(max(1, min(8, EXACT_EVERY // max(across, 1e-9))))
+    px, py = _centre_frame(info, frame, xs[:2], ys[:2], 1)  # the metres between neighbouring centres
+    across = max(math.hypot(px[0, 1] - px[0, 0], py[0, 1] - py[0, 0]),
+                 math.hypot(px[1, 0] - px[0, 0], py[1, 0] - py[0, 0]))
+    stride = int(max(1, min(8, EXACT_EVERY // max(across, 1e-9))))
     cx, cy = _centre_frame(info, frame, xs, ys, stride)
-    step_x = np.hypot(np.diff(cx, axis=1), np.diff(cy, axis=1)).max() if nbx > 1 else 0.0
-    step_y = np.hypot(np.diff(cx, axis=0), np.diff(cy, axis=0)).max() if nby > 1 else 0.0
-    if nbx == 1 or nby == 1:  # one row or column of blocks: the other side from the pixel size
-        g = info.geotransform
-        scale = 111320.0 if frame.dem_crs.is_geographic else 1.0
-        step_x = step_x or size * math.hypot(g[1], g[4]) * scale
-        step_y = step_y or size * math.hypot(g[2], g[5]) * scale
+    # The window is grown by a block or more each way: three blocks a side at least.
+    step_x = np.hypot(np.diff(cx, axis=1), np.diff(cy, axis=1)).max()
+    step_y = np.hypot(np.diff(cx, axis=0), np.diff(cy, axis=0)).max()
     radius = 0.5 * math.hypot(step_x, step_y) * 1.01 + SLACK
     centre = np.hypot(cx, cy)
     near = np.maximum(0.0, centre - radius)
@@ -346,7 +371,8 @@ def _range_minimum(values: np.ndarray):
 
 def _seen(height, near, far, eye: float, drop: float):
     """The highest tangent ground of `height` (metres) between map distances `near` and `far` can be
-    seen at from the eye (the module's proof's left side), elementwise; inf where `near` is 0."""
+    seen at from the eye (the module's proof's left side), elementwise; inf for ground above the eye
+    whose `near` is 0 (round the eye)."""
     a = np.asarray(height, dtype=float) - eye
     with np.errstate(invalid="ignore", divide="ignore"):
         if drop > 0.0:
@@ -399,20 +425,27 @@ def _unit_blocks(reading, index: int, pooled: _Pooled) -> list:
 
 def _under_maxima(grid: np.ndarray, level, pooled: _Pooled) -> bool:
     """Whether every node read of a level's `grid` lies at or under the highest maximum of its pooled
-    block and those round it (within float32 rounding of the overview's means)."""
+    block and those round it (within float32 rounding of the overview's means); a strip of blocks' rows
+    at a time, nodata and the nodes not read (-inf) left out."""
     k = level.level
     per = pooled.size >> k  # nodes a pooled block spans
     rows, cols = pooled.top.shape
     ox, oy = (level.window.xoff - pooled.bx0 * pooled.size) >> k, (level.window.yoff - pooled.by0 * pooled.size) >> k
-    padded = np.full((rows * per, cols * per), -np.inf, dtype=np.float32)
-    h, w = grid.shape
-    padded[oy:oy + h, ox:ox + w] = np.where(np.isnan(grid), -np.inf, grid)
-    highest = padded.reshape(rows, per, cols, per).max(axis=(1, 3))
     round_top = np.pad(pooled.top, 1, constant_values=np.nan)
     grown = np.max([round_top[i:i + rows, j:j + cols] for i in range(3) for j in range(3)], axis=0)  # NaN spreads
-    read = np.isfinite(highest) & np.isfinite(grown)  # by nodata, no bound (and no unit left unread)
-    with np.errstate(invalid="ignore"):
-        return bool(np.all(highest[read] <= grown[read] + 1e-6 * np.maximum(1.0, np.abs(grown[read]))))
+    bound = grown + 1e-6 * np.maximum(1.0, np.abs(grown))
+    h, w = grid.shape
+    first = ox // per
+    starts = np.arange(first, -(-(ox + w) // per)) * per - ox  # each block's first column in the grid
+    starts = np.maximum(starts, 0)
+    for by in range(oy // per, -(-(oy + h) // per)):
+        strip = grid[max(0, by * per - oy):min(h, (by + 1) * per - oy)]
+        highest = np.fmax.reduceat(np.fmax.reduce(strip, axis=0), starts)  # NaN is no height
+        limit = bound[by, first:first + len(starts)]
+        with np.errstate(invalid="ignore"):
+            if np.any((highest > limit) & np.isfinite(limit)):
+                return False
+    return True
 
 
 def _unit_top(level, unit: tuple, pooled: _Pooled) -> float:
@@ -464,36 +497,13 @@ def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.nd
     reading.read(first)
     tangents, eye = skyline(*_near_grids(reading, first), near)
     floor = np.where(np.isfinite(tangents), tangents, -np.inf) - MARGIN_PIXELS * pixel_angle
-    culled, rest, tops, leasts, read_blocks = Culled(near=near), [], {}, {}, {}
-    for index in range(len(plan.levels)):
-        rest.append([])
-        if index not in pooled:
-            continue
-        p, close = pooled[index], set(first[index])
-        leasts[index] = _least_floor(p, angles, floor)
-        hidden = _hidden(p, leasts[index], eye, drop)
-        read_blocks[index] = np.zeros(p.top.shape, dtype=bool)
-        for (unit, (y0, y1, x0, x1)), proven in zip(blocks[index], _proven(blocks[index], hidden)):
-            if unit not in close and proven:
-                tops[(index,) + unit] = _unit_top(plan.levels[index], unit, p)
-                continue
-            if unit not in close:
-                rest[index].append(unit)
-            read_blocks[index][y0:y1, x0:x1] = True
+    culled = Culled(near=near)
+    leasts = {index: _least_floor(p, angles, floor) for index, p in pooled.items()}
+    rest, tops, read_blocks = _prove(reading, pooled, blocks, first, leasts, eye, drop)
     for index, *unit in tops:
         reading.grids[index][unit[0]:unit[1], unit[2]:unit[3]] = -np.inf
     reading.read(rest)
-    # A level from an overview whose read nodes rise above the maxima (cubic overviews overshoot, stale
-    # ones may hold other heights) would break the proof: its units left unread are read too.
-    again = [[] for _ in plan.levels]
-    for index in {key[0] for key in tops}:
-        if reading.readers[index].kind in ("overview", "resampled") and \
-                not _under_maxima(reading.grids[index], plan.levels[index], pooled[index]):
-            again[index] = [key[1:] for key in tops if key[0] == index]
-            culled.overshoot.append(plan.levels[index].level)
-    if any(again):
-        reading.read(again)
-        tops = {key: top for key, top in tops.items() if not again[key[0]]}
+    tops = _read_above_maxima(reading, pooled, tops, culled)
     finite = base[np.isfinite(base)]
     culled.fill = float(finite.min()) if finite.size else -1.0e4
     nodata = any(np.isnan(pooled[index].top[read_blocks[index]]).any() for index in read_blocks)
@@ -506,6 +516,44 @@ def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.nd
     culled.units = sorted(tops)
     culled.cells = sum((end - top) * (right - left) for _, top, end, left, right in culled.units)
     return culled
+
+
+def _prove(reading, pooled: dict, blocks: dict, first: list, leasts: dict, eye: float, drop: float) -> tuple:
+    """(units to read, per level; {(level index,) + unit: its highest maximum (_unit_top)} of the units
+    proven hidden; per level, the pooled blocks the units read meet): each unit beyond the near step
+    (not in `first`) whose R meets hidden blocks alone (_hidden, _proven) is proven hidden."""
+    plan = reading.plan
+    rest, tops, read_blocks = [[] for _ in plan.levels], {}, {}
+    for index, p in pooled.items():
+        close = set(first[index])
+        hidden = _hidden(p, leasts[index], eye, drop)
+        read_blocks[index] = np.zeros(p.top.shape, dtype=bool)
+        for (unit, (y0, y1, x0, x1)), proven in zip(blocks[index], _proven(blocks[index], hidden)):
+            if unit not in close and proven:
+                tops[(index,) + unit] = _unit_top(plan.levels[index], unit, p)
+                continue
+            if unit not in close:
+                rest[index].append(unit)
+            read_blocks[index][y0:y1, x0:x1] = True
+    return rest, tops, read_blocks
+
+
+def _read_above_maxima(reading, pooled: dict, tops: dict, culled: Culled) -> dict:
+    """`tops` but the units of the levels (above level 0) whose heights read rise above the maxima
+    (_under_maxima: cubic overviews may, overviews older than the DEM, or maxima older than it), which
+    are read: the proof would not hold there. Those levels are noted in culled.overshoot."""
+    plan = reading.plan
+    again = [[] for _ in plan.levels]
+    for index in sorted({key[0] for key in tops}):
+        # Level 0 is the DEM's cells, which the maxima are of (open_maxima checked blocks of them); each
+        # level above is their means, or an overview.
+        if plan.levels[index].level > 0 and not _under_maxima(reading.grids[index], plan.levels[index], pooled[index]):
+            again[index] = [key[1:] for key in tops if key[0] == index]
+            culled.overshoot.append(plan.levels[index].level)
+    if any(again):
+        reading.read(again)
+        tops = {key: top for key, top in tops.items() if not again[key[0]]}
+    return tops
 
 
 def settle(reading, culled: Culled) -> float:

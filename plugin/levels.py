@@ -335,8 +335,8 @@ class LevelRead:
     selection at a time (`read`), then finished once (`finish`: nodata widened), and the file closed
     (`close`).
     `units(level index)` gives the pieces a selection is made of: the level's pieces (_pieces) cut at
-    the columns of the source's blocks, so that no two decode the same block; a level read whole is
-    one unit, (0, rows, 0, cols)."""
+    the columns where the source's blocks begin (where a block spans whole nodes, no two units decode
+    the same block); a level read whole is one unit, (0, rows, 0, cols)."""
 
     def __init__(self, path: str, band: int, plan: LevelPlan, factor: float = 1.0, threads: int = 0, known=()):
         self.path, self.band, self.plan, self.threads = path, band, plan, threads

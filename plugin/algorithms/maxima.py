@@ -42,6 +42,7 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterRasterDestination(self.OUTPUT, self.tr("DEM maxima")))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
         dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
         if dem is None or not dem.isValid() or dem.providerType() != "gdal":
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded as a raster file GDAL reads; "
@@ -60,5 +61,7 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
             return {}
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
+        except (OSError, RuntimeError, ValueError) as error:
+            raise QgsProcessingException(self.tr(f"Building the DEM maxima failed: {error}")) from None
         feedback.pushInfo(self.tr(f"Wrote the maxima of {dem.width():,} x {dem.height():,} cells to {target}."))
         return {self.OUTPUT: target}

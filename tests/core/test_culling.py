@@ -146,14 +146,20 @@ def test_the_far_terrain_behind_the_wall_is_left_unread_and_the_view_is_the_full
     assert "DEM_MAXIMA: " in culled.metadata["DEM_READ"] and "proved hidden" in culled.metadata["DEM_READ"]
     # The far peak rises above the wall and shows, at about 14.7 km; the massif behind the wall does not.
     assert np.nanmax(culled.distance) > 13000.0
-    assert culled.inputs[1] == maxima or maxima in culled.inputs
+    assert maxima in culled.inputs  # no output may be written over it
 
 
-def test_nodata_behind_the_wall_and_in_view_gives_the_full_reads_view(tmp_path):
+def test_nodata_behind_the_wall_and_in_view_gives_the_full_reads_view(tmp_path, monkeypatch):
     dem = _dem(tmp_path, nodata_behind=True, nodata_in_view=True)
     maxima = api.build_maxima(dem, str(tmp_path / "maxima.tif"))
     full = api.render(dem, **VIEW_NORTH)
+    unseen = culling._nodata_unseen
+    asked = []
+    monkeypatch.setattr(culling, "_nodata_unseen", lambda *args: asked.append(unseen(*args)) or asked[-1])
     culled = api.render(dem, dem_maxima=maxima, **VIEW_NORTH)
+    # The nodata behind the wall could hide the far peak's height from the columns over it: the gap rule's
+    # height is settled on the levels read (settle), the units above it read.
+    assert asked == [False]
     assert (full.mask == 0).any()  # the nodata in view hides some of the peak: gaps
     _same(culled, full)
     assert culled.cells_read < full.cells_read
@@ -161,11 +167,13 @@ def test_nodata_behind_the_wall_and_in_view_gives_the_full_reads_view(tmp_path):
 
 def test_a_panorama_and_other_sampling_give_the_full_reads_view(walled):
     folder, dem, maxima = walled
-    for extra in (dict(projection="cylindrical", horizontal_fov=360.0, image_width=1200),
+    for extra in (dict(projection="cylindrical", horizontal_fov=360.0, image_width=1200, read="levels"),
                   dict(azimuth=20.0, sampling={"lod_pixels": 2.0}),
                   dict(azimuth=340.0, curvature=False, observer_height=40.0)):
         kwargs = dict(VIEW_NORTH, **extra)
-        _same(api.render(dem, dem_maxima=maxima, **kwargs), api.render(dem, **kwargs))
+        culled, full = api.render(dem, dem_maxima=maxima, **kwargs), api.render(dem, **kwargs)
+        _same(culled, full)
+        assert "proved hidden" in culled.metadata["DEM_READ"] and culled.cells_read < full.cells_read, extra
 
 
 def test_relief_that_calls_for_lower_lod_pixels_is_measured_on_every_cell(tmp_path):
@@ -198,14 +206,16 @@ def test_a_culled_read_whose_relief_calls_for_lowering_is_read_again_whole(walle
     calls = []
 
     def rough_when_culled(plan, grids):
-        culled = any(np.isneginf(grid).any() and np.isfinite(grid).any() for grid in grids[:1])
-        calls.append(culled)
-        return [100.0] * (len(plan.levels) - 1) if culled and len(calls) == 1 else measured(plan, grids)
+        calls.append(1)
+        return [100.0] * (len(plan.levels) - 1) if len(calls) == 1 else measured(plan, grids)
 
+    reads = []
+    read_culled = culling.read_culled
+    monkeypatch.setattr(culling, "read_culled", lambda *args: reads.append(1) or read_culled(*args))
     monkeypatch.setattr(levels, "plan_reliefs", rough_when_culled)
     culled = api.render(dem, dem_maxima=maxima, **VIEW_NORTH)
     monkeypatch.setattr(levels, "plan_reliefs", measured)
-    assert calls[0] and len(calls) == 2  # the culled read's, then the whole read's
+    assert len(reads) == 1 and len(calls) == 2  # one culled read, its relief, then the whole read's
     assert culled.metadata["DEM_READ"].endswith("; DEM_MAXIMA: every cell read: the relief of the cells read called "
                                                 "for a lower lod_pixels, which is decided on every cell")
     _same(culled, api.render(dem, **VIEW_NORTH))
@@ -229,12 +239,68 @@ def test_maxima_not_of_this_dem_are_refused_naming_dem_maxima(walled, tmp_path):
         api.render(str(other), dem_maxima=maxima, **VIEW_NORTH)
     smaller = write_geotiff(tmp_path / "smaller.tif", _terrain()[1000:], (WEST, CELL, 0.0, NORTH - 1000 * CELL, 0.0, -CELL), EPSG,
                             nodata=-9999.0, options=TILES)
-    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*was built from a DEM of another size or grid"):
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*was built from a DEM of another size or grid "
+                                                 r"\(dem_size 3000 x 3000, this DEM's 3000 x 2000\); build it from"):
         api.render(str(smaller), dem_maxima=maxima, **VIEW_NORTH)
+    shifted = write_geotiff(tmp_path / "shifted.tif", _terrain(), (WEST, CELL, 0.0, NORTH + CELL, 0.0, -CELL), EPSG,
+                            nodata=-9999.0, options=TILES)
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*another size or grid \(dem_geotransform "):
+        api.render(str(shifted), dem_maxima=maxima, **VIEW_NORTH)
+    two = write_geotiff(tmp_path / "two_bands.tif", np.stack([_terrain(), _terrain()]),
+                        (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG, nodata=-9999.0, options=TILES)
+    band_one = api.build_maxima(str(two), str(tmp_path / "two_bands_maxima.tif"))
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*holds the maxima of band 1, not of band 2"):
+        api.render(str(two), dem_band=2, dem_maxima=band_one, **VIEW_NORTH)
     with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* is not a maxima file .*perspective:demmaxima"):
         api.render(dem, dem_maxima=dem, **VIEW_NORTH)
-    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*"):
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*missing.tif"):
         api.render(dem, dem_maxima=str(tmp_path / "missing.tif"), **VIEW_NORTH)
+
+
+def test_maxima_older_than_the_dem_in_the_pieces_read_are_read_whole(tmp_path):
+    # The DEM's far side lowered after its overviews were built: the overviews rise above the maxima built
+    # from the DEM as it is now, where they are read; those levels are then read whole (the proof would
+    # take the maxima as bounds the overviews break), and the view is the full read's.
+    dem = _dem(tmp_path)
+    dataset = gdal.Open(dem, gdal.GA_Update)
+    dataset.BuildOverviews("AVERAGE", [2, 4])
+    band = dataset.GetRasterBand(1)
+    lowered = _terrain()
+    lowered[:1500] -= np.float32(300.0)  # 12 km and more north of the observer
+    band.WriteArray(lowered)
+    dataset = band = None
+    maxima = api.build_maxima(dem, str(tmp_path / "maxima.tif"))
+    full = api.render(dem, **VIEW_NORTH)
+    culled = api.render(dem, dem_maxima=maxima, **VIEW_NORTH)
+    assert "level 1 read whole: its heights rise above the maxima" in culled.metadata["DEM_READ"], \
+        culled.metadata["DEM_READ"]
+    _same(culled, full)
+
+
+def test_a_maxima_file_built_again_at_its_path_is_read_again(walled, tmp_path):
+    # The maxima a render reads are held for the renders that follow; a file built again at the same path
+    # (here the maxima of the DEM raised by 5 m) is read again.
+    folder, dem, _ = walled
+    path = str(tmp_path / "maxima.tif")
+    api.build_maxima(dem, path)
+    first = api.render(dem, dem_maxima=path, **VIEW_NORTH)
+    assert "proved hidden" in first.metadata["DEM_READ"]
+    raised = write_geotiff(tmp_path / "raised.tif", _terrain() + np.float32(5.0), (WEST, CELL, 0.0, NORTH, 0.0, -CELL),
+                           EPSG, nodata=-9999.0, options=TILES)
+    api.build_maxima(str(raised), path)
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*does not hold this DEM's maxima"):
+        api.render(dem, dem_maxima=path, **VIEW_NORTH)
+    again = api.render(str(raised), dem_maxima=path, **VIEW_NORTH)
+    _same(again, api.render(str(raised), **VIEW_NORTH))
+    assert np.array_equal(culling._held[path][1], gdal.Open(path).ReadAsArray(), equal_nan=True)
+
+
+def test_the_near_skyline_takes_every_option_of_the_core():
+    from perspective_relief import _core
+
+    options = _core.Options(breaks=[float(k) for k in range(1, 16)])
+    fields = {name for name in dir(options) if not name.startswith("_") and not callable(getattr(options, name))}
+    assert set(api._OPTION_FIELDS) == fields
 
 
 def test_building_maxima_never_writes_over_the_dem_and_a_cancel_leaves_nothing(walled, tmp_path):
@@ -243,6 +309,26 @@ def test_building_maxima_never_writes_over_the_dem_and_a_cancel_leaves_nothing(w
     with pytest.raises(api.ParameterError, match=r"^OUTPUT: .* is the DEM's own file; give another file"):
         api.build_maxima(dem, dem)
     assert open(dem, "rb").read() == before
+    with pytest.raises(api.ParameterError, match=r"^DEM_BAND: the DEM has 1 band\(s\), so there is no band 2"):
+        api.build_maxima(dem, str(tmp_path / "band2.tif"), dem_band=2)
+    # A mosaic one of whose tiles has gone: the DEM's read failure, named so.
+    tile = write_geotiff(tmp_path / "tile.tif", _terrain()[:1500], (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG,
+                         nodata=-9999.0)
+    gone = write_geotiff(tmp_path / "gone.tif", _terrain()[1500:], (WEST, CELL, 0.0, NORTH - 1500 * CELL, 0.0, -CELL),
+                         EPSG, nodata=-9999.0)
+    mosaic = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(mosaic, [str(tile), str(gone)]).FlushCache()
+    gone.unlink()
+    with pytest.raises(api.ParameterError, match=r"^DEM: "):
+        api.build_maxima(mosaic, str(tmp_path / "mosaic_maxima.tif"))
+    assert not (tmp_path / "mosaic_maxima.tif").exists()
+    # A cancelled rebuild leaves the file that was there.
+    kept = tmp_path / "kept.tif"
+    api.build_maxima(dem, str(kept))
+    stamp = kept.read_bytes()
+    with pytest.raises(api.Cancelled):
+        api.build_maxima(dem, str(kept), progress=lambda fraction: fraction < 0.5)
+    assert kept.read_bytes() == stamp and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     target = tmp_path / "cancelled.tif"
     with pytest.raises(api.Cancelled):
         api.build_maxima(dem, str(target), progress=lambda fraction: fraction < 0.5)
@@ -268,3 +354,5 @@ def test_lefka_ori_at_10_m_gives_the_full_reads_view_from_the_cells_overviews_an
             _same(culled, full)
             assert "DEM_MAXIMA: " in culled.metadata["DEM_READ"]
             assert culled.cells_read <= full.cells_read
+            if azimuth == 200.0:  # from the summit over the south: the range beyond the near ridge hidden
+                assert "proved hidden" in culled.metadata["DEM_READ"] and culled.cells_read < full.cells_read

@@ -99,7 +99,8 @@ def test_render_many_takes_dem_maxima_for_every_view(qgis_app, walled_dem, tmp_p
     for name, extra in (("full", {}), ("culled", {"DEM_MAXIMA": maxima})):
         processing.run("perspective:render_many", {**common, **extra, "OUTPUT_FOLDER": str(tmp_path / name)})
     for view in ("a", "b"):
-        culled = gdal.Open(str(tmp_path / "culled" / f"{view}_view.tif"))
-        full = gdal.Open(str(tmp_path / "full" / f"{view}_view.tif"))
-        assert culled.GetRasterBand(1).ReadAsArray().tobytes() == full.GetRasterBand(1).ReadAsArray().tobytes()
+        for kind in ("view", "distance", "classes"):
+            culled = gdal.Open(str(tmp_path / "culled" / f"{view}_{kind}.tif"))
+            full = gdal.Open(str(tmp_path / "full" / f"{view}_{kind}.tif"))
+            assert culled.GetRasterBand(1).ReadAsArray().tobytes() == full.GetRasterBand(1).ReadAsArray().tobytes()
         assert "proved hidden" in culled.GetMetadataItem("DEM_READ"), culled.GetMetadataItem("DEM_READ")
