@@ -35,7 +35,7 @@ OUT = os.path.join(REPO, "bench", "results", "fine")
 CELLS = (30.0, 10.0, 5.0, 1.9)
 SUMMIT = (24.1161, 35.2981)        # 2211 m; north-north-east over the range to the coast (27 km)
 OMALOS = (23.90, 35.33)            # the plateau, 1066 m, looking 100 deg at the range over its near ridge
-EAST_END = (24.275, 35.305)        # near the DEM's east edge, looking west along the island (48 km)
+EAST_END = (24.23, 35.27)          # by the DEM's east end, looking west along the island (the view reaches 42 km)
 VIEW = dict(observer_crs="EPSG:4326", image_width=1200, observer_height=1.5)
 REACHES = (5000.0, 15000.0, 25000.0, 35000.0, 50000.0)
 SOONER = (1.5, 2.0, 3.0)           # lod_pixels of the "coarser levels sooner" runs (the default is 1)

@@ -713,8 +713,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     geometry, terrain = _read_terrain(request, geometry, computed)
     if request.maxima is not None:
         geometry = replace(geometry, culled=terrain.culled or culling.Culled(reason=(
-            f"the view is read in one window ({geometry.read_reason}); the maxima serve views read by levels of "
-            "detail (a long reach on a fine DEM, or read='levels')")))
+            f"the view is read in one window ({geometry.read_reason}), and the maxima serve only views whose levels "
+            "of detail are read apart")))
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
@@ -813,6 +813,12 @@ def _maxima_of(path, info: raster_io.RasterInfo, band: int):
     """The DEM's maxima file (culling.open_maxima), or None; else a ParameterError naming DEM_MAXIMA."""
     if path is None or (isinstance(path, str) and not path.strip()):
         return None
+    if not os.path.isfile(str(path)) and not str(path).startswith("/vsi"):
+        raise ParameterError("dem_maxima", f"{path} is no file; check the path, or build the maxima with 'Build DEM "
+                                           "maxima' (perspective:demmaxima), or leave it empty")
+    if os.path.realpath(str(path)) in raster_io.source_files([info.path]):
+        raise ParameterError("dem_maxima", f"{path} is the DEM itself, not its maxima; build them with Perspective "
+                                           "Relief's 'Build DEM maxima' (perspective:demmaxima) and give that file")
     try:
         return culling.open_maxima(str(path), info.path, band)
     except (culling.MaximaError, raster_io.RasterError, RuntimeError, OSError) as error:
@@ -830,8 +836,8 @@ def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
     except raster_io.RasterError as error:
         raise ParameterError("dem", str(error)) from None
     if dem_band > info.band_count:
-        raise ParameterError("dem_band", f"the DEM has {info.band_count} band(s), so there is no band {dem_band}; "
-                                         f"give 1 to {info.band_count}")
+        raise ParameterError("dem_band", f"the DEM has {info.band_count} band(s); give a band from 1 to "
+                                         f"{info.band_count}")
     sources = raster_io.source_files([info.path])
     if os.path.realpath(str(output)) in sources:
         raise ParameterError("output", f"{output} is the DEM's own file; give another file for its maxima")

@@ -180,12 +180,14 @@ def open_maxima(path: str, dem: str, band: int) -> Maxima:
     try:
         maxima = raster_io.open_raster(path)
     except raster_io.RasterError as error:
-        raise MaximaError(f"{error}; {fix}") from None
+        raise MaximaError(f"{str(error).rstrip('.')}; check the path, or {fix}") from None
     items = maxima.GetMetadata() or {}
     block = items.get(f"{KEY}_BLOCK", "")
+    if not block:
+        raise MaximaError(f"{path} is not a maxima file: it has no {KEY}_BLOCK in its metadata; {fix}")
     if not block.isdigit() or int(block) < 8 or int(block) & (int(block) - 1) or maxima.RasterCount != 1:
-        raise MaximaError(f"{path} is not a maxima file (it has no {KEY}_BLOCK of a power of two, or more than one "
-                          f"band); {fix}")
+        raise MaximaError(f"{path} is not a maxima file: its {KEY}_BLOCK, {block}, is no power of two of 8 or "
+                          f"more, or it has {maxima.RasterCount} bands; {fix}")
     block = int(block)
     dataset = raster_io.open_raster(dem)
     if items.get(f"{KEY}_BAND") != str(band):
@@ -221,9 +223,9 @@ def _spot_check(path, maxima, dataset, band: int, block: int, fix: str) -> None:
         want = _block_maxima(strip, block)[0, 0]
         have = stored.ReadAsArray(bx, by, 1, 1)[0, 0]
         if not (want == have or (math.isnan(want) and math.isnan(have))):
-            raise MaximaError(f"{path} does not hold this DEM's maxima (block {bx}, {by}: {have:g}, the DEM's "
-                              f"{want:g}): it was built from another DEM on the same grid, or the DEM has changed "
-                              f"since; {fix}")
+            raise MaximaError(f"{path} does not hold this DEM's maxima (its block at column {bx}, row {by}: {have:g}, "
+                              f"the DEM's {want:g}): it was built from another DEM on the same grid, or the DEM has "
+                              f"changed since; {fix}")
 
 
 def _pooled_size(block: int, level: int) -> int:

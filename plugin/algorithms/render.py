@@ -386,6 +386,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                 raster_io.describe(source)
             except raster_io.RasterError as error:
                 return False, self.tr(f"DEM: {str(error).rstrip('.')}; give a raster file that GDAL reads")
+        maxima = parameters.get(self.DEM_MAXIMA)
+        if isinstance(maxima, str) and maxima and not os.path.isfile(maxima):
+            # QGIS's own check would say only that it cannot load the layer.
+            return False, self.tr(f"DEM_MAXIMA: {maxima} is no file; check the path, or build the maxima with "
+                                  "'Build DEM maxima' (perspective:demmaxima), or leave it empty")
         if dem is not None and dem.isValid() and not dem.crs().isValid():
             return False, self.tr("DEM: the layer has no CRS; assign one (Layer Properties > Source, "
                                   "or gdal_edit.py -a_srs EPSG:n)")

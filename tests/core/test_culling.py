@@ -224,7 +224,9 @@ def test_a_culled_read_whose_relief_calls_for_lowering_is_read_again_whole(walle
 def test_a_view_read_in_one_window_says_the_maxima_went_unused(walled):
     folder, dem, maxima = walled
     result = api.render(dem, dem_maxima=maxima, **dict(VIEW_NORTH, read="wedge"))
-    assert "; DEM_MAXIMA: every cell read: the view is read in one window (as read='wedge' asks); the maxima serve views read by levels of detail" in result.metadata["DEM_READ"]
+    assert result.metadata["DEM_READ"].endswith("; DEM_MAXIMA: every cell read: the view is read in one window (as "
+                                                "read='wedge' asks), and the maxima serve only views whose levels of "
+                                                "detail are read apart")
 
 
 # ---------------------------------------------------------------- refusals
@@ -251,9 +253,12 @@ def test_maxima_not_of_this_dem_are_refused_naming_dem_maxima(walled, tmp_path):
     band_one = api.build_maxima(str(two), str(tmp_path / "two_bands_maxima.tif"))
     with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*holds the maxima of band 1, not of band 2"):
         api.render(str(two), dem_band=2, dem_maxima=band_one, **VIEW_NORTH)
-    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* is not a maxima file .*perspective:demmaxima"):
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* is the DEM itself, not its maxima; build them "):
         api.render(dem, dem_maxima=dem, **VIEW_NORTH)
-    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*missing.tif"):
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* is not a maxima file: it has no "
+                                                 r"PERSPECTIVE_MAXIMA_BLOCK in its metadata; build it .*perspective:demmaxima"):
+        api.render(dem, dem_maxima=str(other), **VIEW_NORTH)
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .*missing.tif is no file; check the path, or build the "):
         api.render(dem, dem_maxima=str(tmp_path / "missing.tif"), **VIEW_NORTH)
 
 
@@ -309,7 +314,7 @@ def test_building_maxima_never_writes_over_the_dem_and_a_cancel_leaves_nothing(w
     with pytest.raises(api.ParameterError, match=r"^OUTPUT: .* is the DEM's own file; give another file"):
         api.build_maxima(dem, dem)
     assert open(dem, "rb").read() == before
-    with pytest.raises(api.ParameterError, match=r"^DEM_BAND: the DEM has 1 band\(s\), so there is no band 2"):
+    with pytest.raises(api.ParameterError, match=r"^DEM_BAND: the DEM has 1 band\(s\); give a band from 1 to 1"):
         api.build_maxima(dem, str(tmp_path / "band2.tif"), dem_band=2)
     # A mosaic one of whose tiles has gone: the DEM's read failure, named so.
     tile = write_geotiff(tmp_path / "tile.tif", _terrain()[:1500], (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG,

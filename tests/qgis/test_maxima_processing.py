@@ -60,8 +60,14 @@ def test_maxima_of_another_dem_are_refused_naming_dem_maxima(qgis_app, walled_de
     with pytest.raises(QgsProcessingException) as caught:
         processing.run("perspective:render", _render_parameters(dem, tmp_path, "bad", DEM_MAXIMA=dem), feedback=feedback)
     text = "\n".join([str(caught.value), *feedback.errors])
-    assert "DEM_MAXIMA: " in text and "is not a maxima file" in text and "perspective:demmaxima" in text, text
+    assert "DEM_MAXIMA: " in text and "is the DEM itself, not its maxima" in text and "perspective:demmaxima" in text
     assert not list(tmp_path.iterdir())  # nothing written
+    feedback = recording_feedback()
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:render", _render_parameters(dem, tmp_path, "gone",
+                                                                DEM_MAXIMA=str(tmp_path / "gone.tif")), feedback=feedback)
+    text = "\n".join([str(caught.value), *feedback.errors])
+    assert "DEM_MAXIMA: " in text and "is no file; check the path" in text, text
 
 
 def test_demmaxima_and_dem_maxima_through_qgis_process(walled_dem, tmp_path):
