@@ -585,6 +585,18 @@ def _check_target(dem, options: dict) -> None:
             raise api.ParameterError("target", slip)
 
 
+def _check_maxima(dem, options: dict) -> None:
+    """Refuse up front maxima (dem_maxima) that are not the DEM's (api._maxima_of), before every view
+    fails on them."""
+    if not options.get("dem_maxima"):
+        return
+    try:
+        info = raster_io.describe(str(dem))
+    except raster_io.RasterError:
+        return  # the views say what is wrong with the DEM
+    api._maxima_of(options["dem_maxima"], info, int(options.get("dem_band") or 1))
+
+
 def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:
     """Every path the batch will write passes the render's output checks before the first view."""
     wanted, labels = {}, {}
@@ -671,6 +683,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     """
     _check_options(options)
     _check_target(dem, options)
+    _check_maxima(dem, options)
     seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
     visible_area = api.switch("visible_area", visible_area)
     fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,

@@ -110,3 +110,14 @@ def test_render_many_takes_dem_maxima_for_every_view(qgis_app, walled_dem, tmp_p
             full = gdal.Open(str(tmp_path / "full" / f"{view}_{kind}.tif"))
             assert culled.GetRasterBand(1).ReadAsArray().tobytes() == full.GetRasterBand(1).ReadAsArray().tobytes()
         assert "proved hidden" in culled.GetMetadataItem("DEM_READ"), culled.GetMetadataItem("DEM_READ")
+
+
+def test_render_many_refuses_maxima_of_another_dem_before_any_view(walled_dem, tmp_path):
+    from perspective_relief import api, batch
+
+    folder, dem = walled_dem
+    x, y = walled.OBSERVER
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* is the DEM itself, not its maxima"):
+        batch.render_many(dem, [{"x": x, "y": y, "name": "a"}], folder=str(tmp_path / "views"), azimuth=0.0,
+                          dem_maxima=dem)
+    assert not (tmp_path / "views").exists()
