@@ -838,6 +838,9 @@ def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
     if dem_band > info.band_count:
         raise ParameterError("dem_band", f"the DEM has {info.band_count} band(s); give a band from 1 to "
                                          f"{info.band_count}")
+    if raster_io.read_metadata(info.path).get(f"{culling.KEY}_BLOCK"):
+        raise ParameterError("dem", f"{info.path} is a maxima file itself, not a DEM; give the DEM its maxima are "
+                                    "to be built from")
     sources = raster_io.source_files([info.path])
     if os.path.realpath(str(output)) in sources:
         raise ParameterError("output", f"{output} is the DEM's own file; give another file for its maxima")

@@ -316,6 +316,8 @@ def test_building_maxima_never_writes_over_the_dem_and_a_cancel_leaves_nothing(w
     assert open(dem, "rb").read() == before
     with pytest.raises(api.ParameterError, match=r"^DEM_BAND: the DEM has 1 band\(s\); give a band from 1 to 1"):
         api.build_maxima(dem, str(tmp_path / "band2.tif"), dem_band=2)
+    with pytest.raises(api.ParameterError, match=r"^DEM: .* is a maxima file itself, not a DEM"):
+        api.build_maxima(maxima, str(tmp_path / "maxima_of_maxima.tif"))
     # A mosaic one of whose tiles has gone: the DEM's read failure, named so.
     tile = write_geotiff(tmp_path / "tile.tif", _terrain()[:1500], (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG,
                          nodata=-9999.0)
