@@ -86,17 +86,25 @@ class Maxima:
 
 @dataclass
 class Culled:
-    """What read_culled left unread: (level index, top, end, left, right) of each unit, the height
-    they are filled with (fill_culled), the cells they hold and the near reach."""
+    """What read_culled left unread: each unit, (level index, top, end, left, right), with its highest
+    maximum (`tops`); the height they are filled with (fill_culled) and the near reach."""
 
-    units: list = field(default_factory=list)
+    tops: dict = field(default_factory=dict, repr=False)  # each unit's highest maximum, by (level index,) + unit
     fill: float = math.nan
-    cells: int = 0
     near: float = 0.0
     reason: str = ""  # why nothing was left unread, when nothing was
-    tops: dict = field(default_factory=dict, repr=False)  # each unit's highest maximum, by (level index,) + unit
     settle: bool = False  # nodata read may hide terrain from a column: settle() reads the units above the top
     overshoot: list = field(default_factory=list)  # levels whose overview rose above the maxima: read whole
+
+    @property
+    def units(self) -> list:
+        """The units left unread, (level index, top, end, left, right), in order."""
+        return sorted(self.tops)
+
+    @property
+    def cells(self) -> int:
+        """The level nodes they hold."""
+        return sum((end - top) * (right - left) for _, top, end, left, right in self.tops)
 
 
 def _block_maxima(values: np.ndarray, block: int) -> np.ndarray:
@@ -502,8 +510,7 @@ def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.nd
     culled = Culled(near=near)
     leasts = {index: _least_floor(p, angles, floor) for index, p in pooled.items()}
     rest, tops, read_blocks = _prove(reading, pooled, blocks, first, leasts, eye, drop)
-    for index, *unit in tops:
-        reading.grids[index][unit[0]:unit[1], unit[2]:unit[3]] = -np.inf
+    _set_units(reading.grids, tops, -np.inf)  # as the pieces not read (a level read whole holds no -inf yet)
     reading.read(rest)
     tops = _read_above_maxima(reading, pooled, tops, culled)
     finite = base[np.isfinite(base)]
@@ -515,8 +522,6 @@ def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.nd
                                               for i in read_blocks if np.isfinite(pooled[i].top[read_blocks[i]]).any()])
         culled.settle = not _nodata_unseen(pooled, read_blocks, leasts, height, eye, drop, longest, plan)
     culled.tops = tops
-    culled.units = sorted(tops)
-    culled.cells = sum((end - top) * (right - left) for _, top, end, left, right in culled.units)
     return culled
 
 
@@ -573,8 +578,6 @@ def settle(reading, culled: Culled) -> float:
         if any(again):
             reading.read(again)
             culled.tops = {key: unit_top for key, unit_top in culled.tops.items() if unit_top <= top}
-            culled.units = sorted(culled.tops)
-            culled.cells = sum((end - t) * (right - left) for _, t, end, left, right in culled.units)
             top = levels.plan_top(plan, reading.grids)
         culled.fill = min(culled.fill, top)
     return top
@@ -629,5 +632,10 @@ def _near_grids(reading, first: list) -> tuple:
 
 def fill_culled(grids: list, culled: Culled) -> None:
     """Fill the units left unread (read_culled) with their height, in place."""
-    for index, top, end, left, right in culled.units:
-        grids[index][top:end, left:right] = culled.fill
+    _set_units(grids, culled.tops, culled.fill)
+
+
+def _set_units(grids: list, units, value: float) -> None:
+    """Set the nodes of `units` ((level index, top, end, left, right) each) of the levels' `grids` to `value`."""
+    for index, top, end, left, right in units:
+        grids[index][top:end, left:right] = value
