@@ -120,6 +120,8 @@ def file_label(kind: str) -> str:
     """How a DEM file of `kind` is named in the tables."""
     if kind == "zstd":
         return "COG, ZSTD, horizontal predictor"
+    if kind == "hillshade":
+        return "overviews, HILLSHADE given (Byte, average overviews)"
     return f"overviews, {RELIEF[kind]:g} m microrelief" if kind in RELIEF else kind
 
 
@@ -254,6 +256,16 @@ def generate(log=print) -> None:
             log(f"  generated {paths['zstd']} ({time.perf_counter() - started:.0f} s)")
     for kind in RELIEF:
         generate_relief(kind, log)
+    shade = hillshade_path(5.0)
+    if not os.path.exists(shade):
+        started = time.perf_counter()
+        gdal.DEMProcessing(shade + ".tmp.tif", dem_paths(5.0)["overviews"], "hillshade",
+                           creationOptions=["TILED=YES", "COMPRESS=DEFLATE", "NUM_THREADS=ALL_CPUS"])
+        dataset = gdal.Open(shade + ".tmp.tif", gdal.GA_Update)
+        dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16, 32, 64])
+        dataset = None
+        os.replace(shade + ".tmp.tif", shade)
+        log(f"  generated {shade} ({time.perf_counter() - started:.0f} s)")
     from perspective_relief import culling
 
     for cell in MAXIMA_CELLS:
@@ -268,6 +280,12 @@ def generate(log=print) -> None:
 CACHE = {}
 
 
+def hillshade_path(cell: float) -> str:
+    """A hillshade raster of the DEM of `cell` with overviews, as a user gives one (HILLSHADE): gdaldem's
+    (Byte, nodata 0 at the edges), tiled and DEFLATE-compressed, with average overviews (gdaladdo -r average)."""
+    return dem_paths(cell)["overviews"].replace(".tif", "_hillshade.tif")
+
+
 def maxima_path(cell: float) -> str:
     """The maxima file (api.build_maxima) of the DEM of `cell` with overviews, which the sweep writes."""
     return dem_paths(cell)["overviews"].replace(".tif", "_maxima.tif")
@@ -280,11 +298,13 @@ MAXIMA_CELLS = (5.0, 1.9)
 
 
 def config(dem: str, observer, azimuth: float, reach: float, read: str = "auto", sampling=None, save: str = "",
-           maxima: str = "") -> dict:
+           maxima: str = "", hillshade: str = "") -> dict:
     """The render a configuration times (api.render's keywords) and where it saves its images."""
     kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
     if maxima:
         kwargs["dem_maxima"] = maxima
+    if hillshade:
+        kwargs["hillshade"] = hillshade
     if sampling:
         kwargs["sampling"] = sampling
     return dict(kwargs=kwargs, save=save)
@@ -385,7 +405,7 @@ def main(argv=None) -> int:
         """Measure `entries` (label, cell, kind, observer, azimuth, reach, read, lod_pixels) together, as rows."""
         configs = []
         for label, cell, kind, observer, azimuth, reach, read, lod_pixels in entries:
-            file_kind = "overviews" if kind == "maxima" else kind
+            file_kind = "overviews" if kind in ("maxima", "hillshade") else kind
             dem = (dem_paths(cell)[file_kind] if cell != 30.0 or kind in ("plain", "zstd")
                    else dem_paths(cell)["plain"])
             sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
@@ -393,7 +413,8 @@ def main(argv=None) -> int:
                     if reach == 35000.0 else "")
             configs.append(config(dem, observer, azimuth, reach, read=read, save=save,
                                   sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels},
-                                  maxima=maxima_path(cell) if kind == "maxima" else ""))
+                                  maxima=maxima_path(cell) if kind == "maxima" else "",
+                                  hillshade=hillshade_path(cell) if kind == "hillshade" else ""))
         for entry, c, facts in zip(entries, configs, measure_group(configs, args.runs)):
             label, cell, kind, observer, azimuth, reach, read, lod_pixels = entry
             row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels,
@@ -413,6 +434,8 @@ def main(argv=None) -> int:
             summit.append(("summit", cell, "zstd", SUMMIT, 30.0, 35000.0, "auto", 1.0))
         if cell in (10.0, 5.0):
             summit.append(("summit", cell, "plain", SUMMIT, 30.0, 35000.0, "wedge", 1.0))
+        if cell == 5.0:
+            summit.append(("summit", cell, "hillshade", SUMMIT, 30.0, 35000.0, "auto", 1.0))
     for cell in (10.0, 5.0):
         for lod_pixels in SOONER:
             summit.append(("summit", cell, "overviews", SUMMIT, 30.0, 35000.0, "auto", lod_pixels))
@@ -454,7 +477,7 @@ def main(argv=None) -> int:
             point_errors.append(dict(cell=cell, dem=surface or "plain", shade_means=metrics.shade_change_against_pixel_means(
                 reference, supersampled, SUPERSAMPLE)))
             for row in rows:
-                if (row["scene"] == "summit" and row["cell"] == cell and row["images"] and
+                if (row["scene"] == "summit" and row["cell"] == cell and row["images"] and row["dem"] != "hillshade" and
                         (row["dem"] in RELIEF) == bool(surface) and (not surface or row["dem"] == surface)):
                     images = _Images(row["images"])
                     found = metrics.all_metrics(images, reference)

@@ -1385,10 +1385,8 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
             shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window,
                                     threads=request.threads)
             return shade, str(source.path)
-        shades = [np.zeros(level.shape, np.float32) if level.off_dem else  # no sample reads it
-                  _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, level.window,
-                                  decimation=1 << level.level, threads=request.threads) for level in plan.levels]
-        return shades, str(source.path)
+        return _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, plan.frame, plan=plan,
+                               threads=request.threads, culled=terrain.culled), str(source.path)
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
                  "the horizon")
     dx_dcol, dx_drow, dy_dcol, dy_drow = geometry.jacobian
@@ -1755,7 +1753,15 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
     return replace(plan, nearest=nearest), None
 
 
-def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1, threads=0) -> np.ndarray:
+def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, threads=0, culled=None):
+    """The hillshade raster's brightness where the view reads the DEM: over `window`, float32 with NaN for
+    nodata; or, with `plan` (levels read apart), a grid a level, each as the DEM's level is read. On the
+    DEM's grid that is read_levels over the same pieces (-inf elsewhere, where no sample reads), from the
+    hillshade's own overviews when it has them, else the means of its blocks, and but for the pieces
+    wholly inside the units a culled read of the DEM left unread (`culled`, culling.Culled), which no
+    pixel shows; on another grid, each level's whole window warped onto the DEM's level
+    (raster_io.read_on_grid). Refused (hillshade) where it does not cover the window, or where its
+    values leave the brightness range 0 to 255."""
     band = _number("hillshade_band", band, minimum=1, integer=True)
     try:
         info = raster_io.describe(str(path), band)
@@ -1768,32 +1774,55 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, decimation=1
         info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
     try:
         if same_grid and frames.crs_of(shade_crs) == frames.crs_of(dem_crs_wkt):
-            if decimation == 1:
-                shade = raster_io.read_window(info.path, band, window, threads=threads)
-            else:  # a level read apart: the means of the hillshade's blocks, as the DEM's
-                rows, cols = window.ysize // decimation, window.xsize // decimation
-                level = levels.LevelWindow(decimation.bit_length() - 1, window, (0, 0), (rows, cols), 0.0, 0.0)
-                shade = levels.read_levels(info.path, band, levels.LevelPlan(window, [level]), threads=threads)[0]
+            if plan is None:
+                shades = [raster_io.read_window(info.path, band, window, threads=threads)]
+            else:
+                reading = levels.LevelRead(info.path, band, levels.LevelPlan(plan.frame, list(plan.levels)),
+                                           threads=threads)
+                try:
+                    reading.read(None if culled is None or not culled.tops else culling.units_shown(reading, culled))
+                    shades = reading.finish()
+                finally:
+                    reading.close()
         else:
-            _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window)
-            g = dem_info.geotransform
-            x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-            n = decimation
-            grid = (float(x0), g[1] * n, g[2] * n, float(y0), g[4] * n, g[5] * n)
-            shade = raster_io.read_on_grid(info.path, band, grid, window.xsize // n, window.ysize // n, dem_crs_wkt,
-                                           source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
+            shades = []
+            for level in [None] if plan is None else plan.levels:
+                if level is not None and level.off_dem:  # no sample reads it (below)
+                    shades.append(None)
+                    continue
+                part, decimation = (window, 1) if level is None else (level.window, 1 << level.level)
+                _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, part)
+                shades.append(_warped_hillshade(info, band, shade_crs, dem_info, dem_crs_wkt, part, decimation))
     except raster_io.RasterError as error:
         raise ParameterError("hillshade", str(error)) from None
-    known = np.isfinite(shade)
-    lowest = float(shade.min(where=known, initial=np.inf))
-    highest = float(shade.max(where=known, initial=-np.inf))
-    del known
+    if plan is not None:  # a level off the DEM stands as one node, which no sample reads
+        shades = [np.zeros((1, 1), np.float32) if level.off_dem else shade for level, shade in zip(plan.levels, shades)]
+    lowest, highest = np.inf, -np.inf
+    # A Byte band unscaled (QGIS's Hillshade and gdaldem write one) holds 0 to 255, and so does any
+    # mean or warp of it: only other bands are looked over.
+    byte = info.data_type == "Byte" and info.scale == 1.0 and info.offset == 0.0
+    for shade in [] if byte else shades:
+        known = np.isfinite(shade)  # NaN where nodata, -inf where not read
+        lowest = min(lowest, float(shade.min(where=known, initial=np.inf)))
+        highest = max(highest, float(shade.max(where=known, initial=-np.inf)))
+        del known
     if lowest < -0.5 or highest > 255.5:
         raise ParameterError("hillshade", f"its values run from {lowest:g} to {highest:g} where the view "
                                           "reads it, outside the brightness range 0 to 255; give a shaded relief "
                                           "(QGIS's Hillshade, or gdaldem hillshade), or leave HILLSHADE empty to "
                                           "have one computed")
-    return shade
+    return shades if plan is not None else shades[0]
+
+
+def _warped_hillshade(info, band, shade_crs, dem_info, dem_crs_wkt, window, decimation) -> np.ndarray:
+    """The hillshade on another grid (or CRS) warped onto the DEM's grid of `decimation` cells a node
+    over `window` (raster_io.read_on_grid)."""
+    g = dem_info.geotransform
+    x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
+    n = decimation
+    grid = (float(x0), g[1] * n, g[2] * n, float(y0), g[4] * n, g[5] * n)
+    return raster_io.read_on_grid(info.path, band, grid, window.xsize // n, window.ysize // n, dem_crs_wkt,
+                                  source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
 
 
 def _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window) -> None:

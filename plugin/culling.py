@@ -630,6 +630,26 @@ def _near_grids(reading, first: list) -> tuple:
     return grids, origins
 
 
+def units_shown(reading, culled: Culled) -> list:
+    """Per level of `reading` (a levels.LevelRead over the plan of the culled read, of another raster on
+    the DEM's grid: its hillshade), the units that do not lie wholly inside the units `culled` left
+    unread, which LevelRead.read takes: what a pixel may show. Every point within 8 nodes of a unit left
+    unread was proven hidden (the proof's R), and a pixel reads the brightness of the nodes round the
+    point it shows, within a node of it."""
+    out = []
+    for index, level in enumerate(reading.plan.levels):
+        mine = [unit[1:] for unit in culled.tops if unit[0] == index]
+        if not mine or level.off_dem:
+            out.append(None)  # all of it
+            continue
+        unread = np.zeros(level.shape, dtype=bool)
+        for top, end, left, right in mine:
+            unread[top:end, left:right] = True
+        out.append([unit for unit in reading.units(index)
+                    if not unread[unit[0]:unit[1], unit[2]:unit[3]].all()])
+    return out
+
+
 def fill_culled(grids: list, culled: Culled) -> None:
     """Fill the units left unread (read_culled) with their height, in place."""
     _set_units(grids, culled.tops, culled.fill)

@@ -165,6 +165,27 @@ def test_nodata_behind_the_wall_and_in_view_gives_the_full_reads_view(tmp_path, 
     assert culled.cells_read < full.cells_read
 
 
+def test_a_hillshade_given_is_left_unread_where_the_dem_is_and_the_view_is_the_full_reads(walled, monkeypatch):
+    """A hillshade raster on the DEM's grid is read but for its pieces wholly inside the units the maxima
+    left unread, and the view is the full read's, bit for bit. Random brightness, so that a pixel
+    shading from a node not read would show."""
+    folder, dem, maxima = walled
+    rng = np.random.default_rng(11)
+    shade = str(write_geotiff(folder / "shade.tif", rng.uniform(1.0, 255.0, (SIZE, SIZE)).astype(np.float32),
+                              (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG, options=TILES))
+    chosen = []
+    shown = culling.units_shown
+    monkeypatch.setattr(culling, "units_shown", lambda *args: chosen.append(shown(*args)) or chosen[-1])
+    full = api.render(dem, hillshade=shade, **VIEW_NORTH)
+    culled = api.render(dem, dem_maxima=maxima, hillshade=shade, **VIEW_NORTH)
+    assert len(chosen) == 1 and "proved hidden" in culled.metadata["DEM_READ"]
+    read = sum(whole.cells if units is None else sum((u[1] - u[0]) * (u[3] - u[2]) for u in units)
+               for units, whole in zip(chosen[0], culled.read_levels))  # a level whole (None): at most its grid
+    assert read < 0.7 * sum(level.cells for level in culled.read_levels), read
+    _same(culled, full)
+    assert not np.array_equal(full.view, api.render(dem, **VIEW_NORTH).view)  # the hillshade shows
+
+
 def test_a_panorama_and_other_sampling_give_the_full_reads_view(walled):
     folder, dem, maxima = walled
     for extra in (dict(projection="cylindrical", horizontal_fov=360.0, image_width=1200, read="levels"),

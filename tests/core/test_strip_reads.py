@@ -447,12 +447,69 @@ def test_a_hillshade_file_under_levels_read_apart_gives_each_level_the_means_of_
     info = raster_io.describe(dem, 1)
     for k in (1, 2, 3):
         window = raster_io.Window(64, 128, 512, 256)
-        got = api._read_hillshade(path, 1, None, info, info.crs_wkt, window, decimation=1 << k)
+        level = levels.LevelWindow(k, window, (0, 0), (256 >> k, 512 >> k), 0.0, 0.0)  # no outline: whole
+        got, = api._read_hillshade(path, 1, None, info, info.crs_wkt, window, plan=levels.LevelPlan(window, [level]))
         blocks = shade[128:384, 64:576].astype(np.float64).reshape(256 >> k, 1 << k, 512 >> k, 1 << k)
         np.testing.assert_allclose(got, blocks.mean(axis=(1, 3)), rtol=1e-5, err_msg=f"level {k}")
     result = pr.render(dem, (300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
                        image_width=300, read="levels", hillshade=path)
     assert len(result.read_levels) >= 3 and (result.classes > 0).any()
+
+
+@pytest.mark.parametrize("overviews", [False, True], ids=["averaged", "overviews"])
+def test_a_hillshade_file_is_read_in_the_pieces_the_dem_is_and_renders_as_read_whole(tmp_path, monkeypatch,
+                                                                                      overviews):
+    """A hillshade raster on the DEM's grid, under levels read apart, is read in the pieces that hold each
+    level's band, as the DEM is (from its own overviews when it has them, else the means of its blocks),
+    and the view is the one it gives read over each level's whole window, bit for bit: the samples read
+    it only where they read the heights. Random brightness, so that any node read elsewhere would show."""
+    import perspective_relief as pr
+    from perspective_relief import api
+    dem = _hills_dem(tmp_path / "hills.tif", False, False)
+    rng = np.random.default_rng(5)
+    shade = rng.uniform(0.0, 255.0, size=(3072, 3072)).astype(np.float32)
+    path = str(write_geotiff(tmp_path / "shade.tif", shade, HILLS_GEOTRANSFORM, 32635, options=["TILED=YES"]))
+    if overviews:
+        dataset = gdal.Open(path, gdal.GA_Update)
+        dataset.BuildOverviews("AVERAGE", [2, 4, 8])
+        dataset = None
+    view = dict(observer=(300800.0, 3885000.0), observer_height=300.0, azimuth=40.0, max_distance=15000.0,
+                image_width=600, read="levels", hillshade=path)
+    cells = {}
+    tasks, read = levels._LevelReader.tasks, api._read_hillshade
+
+    def counted_tasks(reader, grid, spans=None):
+        made = tasks(reader, grid, spans)
+        cells[cells["now"]] = cells.get(cells["now"], 0) + sum(task.decoded for task in made)
+        kinds.add(reader.kind)
+        return made
+
+    def whole(*args, plan=None, **kwargs):  # the levels' windows without their outlines: read whole
+        if plan is not None:
+            plan = dataclasses.replace(plan, levels=[dataclasses.replace(level, outline=None) for level in plan.levels])
+        return read(*args, plan=plan, **kwargs)
+
+    def counted(label):
+        def reading(*args, **kwargs):
+            cells["now"] = label
+            try:
+                return (whole if label == "whole" else read)(*args, **kwargs)
+            finally:
+                cells["now"] = None
+        return reading
+
+    kinds = set()
+    cells["now"] = None
+    monkeypatch.setattr(levels._LevelReader, "tasks", counted_tasks)
+    monkeypatch.setattr(api, "_read_hillshade", counted("pieces"))
+    in_pieces = pr.render(dem, **view)
+    monkeypatch.setattr(api, "_read_hillshade", counted("whole"))
+    read_whole = pr.render(dem, **view)
+    assert len(in_pieces.read_levels) >= 3 and (in_pieces.classes > 0).any()
+    assert ("overview" in kinds) == overviews
+    assert cells["pieces"] < 0.8 * cells["whole"], cells
+    for name in ("view", "distance", "classes", "skyline", "mask"):
+        np.testing.assert_array_equal(getattr(in_pieces, name), getattr(read_whole, name), err_msg=name)
 
 
 def test_levels_whose_bands_lie_off_the_dem_are_not_read(tmp_path):
