@@ -17,6 +17,8 @@ turns them into QGIS objects. QGIS only; no array maths.
 """
 from qgis.core import (
     QgsCategorizedSymbolRenderer,
+    QgsExpressionContext,
+    QgsExpressionContextUtils,
     QgsColorRampShader,
     QgsMarkerSymbol,
     QgsRasterBandStats,
@@ -172,14 +174,19 @@ DRAWN_SAMPLE = 2000
 def draws_every_feature(layer, renderer) -> bool:
     """Whether `renderer` gives a symbol to each of `layer`'s features (its first DRAWN_SAMPLE): a style
     made for the fields as Processing defines them draws nothing where the file changed them (a
-    shapefile cuts names to 10 characters and keeps true and false as 1 and 0)."""
+    format that renames fields or changes their types; the styles read a shapefile's cut names and 1 and 0
+    for true and false, visual_styles.TOP_VISIBLE)."""
     context = QgsRenderContext()
+    scope = QgsExpressionContext()  # as QGIS draws a layer: its scopes, each feature set before it is drawn
+    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(layer))
+    context.setExpressionContext(scope)
     renderer = renderer.clone()
     renderer.startRender(context, layer.fields())
     try:
         for index, feature in enumerate(layer.getFeatures()):
             if index >= DRAWN_SAMPLE:
                 break
+            context.expressionContext().setFeature(feature)
             if not renderer.willRenderFeature(feature, context):
                 return False
     finally:
@@ -201,7 +208,7 @@ def style_vector_layer(layer, apply, feedback=None) -> bool:
     layer.setLabelsEnabled(labelled_before)
     if feedback is not None:
         feedback.pushWarning(f"{layer.source()}: its style would draw none of its features as the file holds them "
-                             "(a shapefile cuts field names to 10 characters and keeps true and false as 1 and 0); "
+                             "(its format renamed the fields or changed their types); "
                              "it keeps QGIS's default style: write a GeoPackage (.gpkg) for the styled layer")
     return False
 

@@ -26,13 +26,20 @@ from . import styles
 WIRE_COLOR = "#c81010"
 
 
+# The styles read the booleans as QGIS's expressions take them, true or false as a GeoPackage keeps them
+# and 1 or 0 as a shapefile does; and top_visible under either name, a shapefile's field names cut to 10
+# characters (top_visibl), so that a shapefile output is styled as a GeoPackage's.
+VISIBLE = 'if("visible", 1, 0)'
+TOP_VISIBLE = "coalesce(attribute('top_visible'), attribute('top_visibl'))"
+
+
 def wireline_renderer() -> QgsCategorizedSymbolRenderer:
-    """Lines categorized on `visible`: solid for true, dashed for false."""
+    """Lines categorized on `visible` (VISIBLE): solid for true, dashed for false."""
     solid = QgsLineSymbol.createSimple({"line_color": WIRE_COLOR, "line_width": "0.5", "line_style": "solid"})
     dashed = QgsLineSymbol.createSimple({"line_color": WIRE_COLOR, "line_width": "0.3", "line_style": "dash"})
-    return QgsCategorizedSymbolRenderer("visible", [
-        QgsRendererCategory(True, solid, "visible"),
-        QgsRendererCategory(False, dashed, "hidden behind the terrain"),
+    return QgsCategorizedSymbolRenderer(VISIBLE, [
+        QgsRendererCategory(1, solid, "visible"),
+        QgsRendererCategory(0, dashed, "hidden behind the terrain"),
     ])
 
 
@@ -43,15 +50,15 @@ def tops_renderer() -> QgsRuleBasedRenderer:
                                           "size": "2.4"})
     hidden = QgsMarkerSymbol.createSimple({"name": "triangle", "color": "255,255,255,0",
                                            "outline_color": WIRE_COLOR, "outline_style": "dash", "size": "2.4"})
-    root.appendChild(QgsRuleBasedRenderer.Rule(shown, 0, 0, '"top_visible"', "top visible"))
-    root.appendChild(QgsRuleBasedRenderer.Rule(hidden, 0, 0, 'NOT "top_visible"', "top hidden"))
+    root.appendChild(QgsRuleBasedRenderer.Rule(shown, 0, 0, TOP_VISIBLE, "top visible"))
+    root.appendChild(QgsRuleBasedRenderer.Rule(hidden, 0, 0, f"NOT {TOP_VISIBLE}", "top hidden"))
     return QgsRuleBasedRenderer(root)
 
 
 def tops_labeling() -> QgsVectorLayerSimpleLabeling:
     """PeakFinder-style labels above each top: its label and distance; hidden ones in brackets."""
     settings = QgsPalLayerSettings()
-    settings.fieldName = ("CASE WHEN \"top_visible\" THEN coalesce(\"label\", '') ELSE '(' || coalesce(\"label\", '') "
+    settings.fieldName = (f"CASE WHEN {TOP_VISIBLE} THEN coalesce(\"label\", '') ELSE '(' || coalesce(\"label\", '') "
                           "|| ')' END || '\\n' || format_number(\"distance_m\" / 1000, 1) || ' km'")
     settings.isExpression = True
     settings.placement = QgsPalLayerSettings.OverPoint

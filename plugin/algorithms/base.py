@@ -289,8 +289,8 @@ def style_in_file(destination, post_processor, feedback=None) -> None:
     let go) the style `post_processor` gives a loaded layer, so that QGIS shows it so whatever opens the
     file later, a layer written by qgis_process or processing.run included: in a GeoPackage its default
     style (the layer_styles table, which QGIS reads first), beside any other file a .qml of its name,
-    which QGIS reads with it. A style that would draw none of the file's features as it holds them (a
-    shapefile's cut names; styles.style_vector_layer) is not kept, nor does a .qml there that is no
+    which QGIS reads with it. A style that would draw none of the file's features as it holds them (fields
+    a format renamed or retyped; styles.style_vector_layer) is not kept, nor does a .qml there that is no
     vector layer's style (a raster's of the same name, the DEM's or a view's) give way; the log says so.
     Nothing for a layer in memory; a style that cannot be kept is told in the log, and the layer stays
     as written."""

@@ -300,9 +300,10 @@ def test_styles_are_applied_on_load(qgis_app, rendered, tmp_path):
     loaded = QgsVectorLayer(results["OUTPUT_LINES"], "wireline", "ogr")
     details.postProcessor().postProcessLayer(loaded, context, feedback)
     renderer = loaded.renderer()
-    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "visible"
-    styles = {c.value(): c.symbol().symbolLayer(0).penStyle() for c in renderer.categories()}
-    assert styles == {True: Qt.SolidLine, False: Qt.DashLine}
+    from perspective_relief import visual_styles
+
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == visual_styles.VISIBLE
+    assert _drawn_styles(loaded) == {True: Qt.SolidLine, False: Qt.DashLine}  # the mast, seen and hidden
     points = QgsVectorLayer(results["OUTPUT_POINTS"], "tops", "ogr")
     context.layerToLoadOnCompletionDetails(results["OUTPUT_POINTS"]).postProcessor().postProcessLayer(
         points, context, feedback)
@@ -319,26 +320,102 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
     results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path))
     lines = QgsVectorLayer(results["OUTPUT_LINES"], "later", "ogr")
     renderer = lines.renderer()
-    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "visible", renderer.type()
-    # each piece drawn by its visibility (the categories' values read back as text, which QGIS matches so)
-    from qgis.core import QgsRenderContext
+    from perspective_relief import visual_styles
 
-    context = QgsRenderContext()
-    renderer.startRender(context, lines.fields())
-    drawn = {bool(f["visible"]): renderer.symbolForFeature(f, context).symbolLayer(0).penStyle()
-             for f in lines.getFeatures()}
-    renderer.stopRender(context)
-    assert drawn == {True: Qt.SolidLine, False: Qt.DashLine}  # the mast, seen and hidden
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == visual_styles.VISIBLE
+    # each piece drawn by its visibility (the categories' values read back as text, which QGIS matches so)
+    assert _drawn_styles(lines) == {True: Qt.SolidLine, False: Qt.DashLine}  # the mast, seen and hidden
     points = QgsVectorLayer(results["OUTPUT_POINTS"], "later", "ogr")
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
+def _drawn_styles(lines) -> dict:
+    """{visible: the pen style of the line symbol QGIS draws a piece in}, over the wireline's pieces,
+    each feature set in the expression context first, as QGIS draws a layer."""
+    from qgis.core import QgsExpressionContext, QgsExpressionContextUtils, QgsRenderContext
+
+    context = QgsRenderContext()
+    scope = QgsExpressionContext()
+    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(lines))
+    context.setExpressionContext(scope)
+    renderer = lines.renderer().clone()
+    renderer.startRender(context, lines.fields())
+    drawn = {}
+    for feature in lines.getFeatures():
+        context.expressionContext().setFeature(feature)
+        drawn[bool(feature["visible"])] = renderer.symbolForFeature(feature, context).symbolLayer(0).penStyle()
+    renderer.stopRender(context)
+    return drawn
+
+
+def _labels(points) -> list:
+    """The label text of each top, as the layer's labelling expression gives it."""
+    from qgis.core import QgsExpression, QgsExpressionContext, QgsExpressionContextUtils
+
+    expression = QgsExpression(points.labeling().settings().fieldName)
+    scope = QgsExpressionContext()
+    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(points))
+    texts = []
+    for feature in points.getFeatures():
+        scope.setFeature(feature)
+        texts.append(expression.evaluate(scope))
+        assert not expression.hasEvalError(), expression.evalErrorString()
+    return texts
+
+
+def test_shapefile_outputs_keep_their_styles_as_a_geopackages(qgis_app, rendered, tmp_path):
+    """A shapefile keeps true and false as 1 and 0 and cuts top_visible to top_visibl: written by
+    processing.run and opened later, the wireline is still solid where seen and dashed where hidden,
+    and the tops are still labelled, hidden ones in brackets, from the .qml beside each file."""
+    from qgis.core import QgsVectorLayer
+    from qgis.PyQt.QtCore import Qt
+
+    from perspective_relief import styles
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None]),
+                                          (f"POINT ({MAST[0] + 40.0} {MAST[1] + 900.0})", [20.0, "low", None, None])])
+    feedback = recording_feedback()
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / "w.shp"),
+                                                            OUTPUT_POINTS=str(tmp_path / "t.shp")), feedback)
+    assert not [w for w in feedback.warnings if "style" in w], feedback.warnings
+    assert (tmp_path / "w.qml").exists() and (tmp_path / "t.qml").exists()
+    lines = QgsVectorLayer(results["OUTPUT_LINES"], "later", "ogr")
+    assert lines.fields().field("visible").type() != 1  # not a boolean in the file
+    assert _drawn_styles(lines) == {True: Qt.SolidLine, False: Qt.DashLine}
+    points = QgsVectorLayer(results["OUTPUT_POINTS"], "later", "ogr")
+    assert "top_visibl" in points.fields().names() and "top_visible" not in points.fields().names()
+    assert points.labelsEnabled() and styles.draws_every_feature(points, points.renderer())
+    shown = {f["label"]: bool(f["top_visibl"]) for f in points.getFeatures()}
+    assert set(shown.values()) == {True, False}  # one top seen, one hidden
+    texts = _labels(points)
+    assert len(texts) == 2 and all(t.split("\n")[0] == (label if seen else f"({label})")
+                                   for t, (label, seen) in zip(texts, shown.items())), (texts, shown)
+
+
+def test_a_style_that_would_draw_none_of_a_layers_features_is_not_applied(qgis_app):
+    """Where a file's fields are not the ones the style reads (neither top_visible nor a shapefile's
+    top_visibl), the layer keeps the style it had, and the log says why."""
+    from perspective_relief import styles, visual_styles
+
+    layer = memory_layer("Point", 32635, [("POINT (0 0)", [1.0, "a", None, None])])
+    before = layer.renderer().type()
+    feedback = recording_feedback()
+
+    def apply(target):
+        target.setRenderer(visual_styles.tops_renderer())
+        target.setLabeling(visual_styles.tops_labeling())
+        target.setLabelsEnabled(True)
+
+    assert styles.style_vector_layer(layer, apply, feedback) is False
+    assert layer.renderer().type() == before and not layer.labelsEnabled()
+    assert any("its style would draw none of its features" in w for w in feedback.warnings), feedback.warnings
+
+
 def test_a_shapefile_output_beside_a_raster_of_its_name_keeps_the_rasters_style(qgis_app, rendered, tmp_path):
     """A shapefile's style is the .qml of its name, and QGIS reads a vector style only with a layer:
-    OUTPUT_LINES beside the DISTANCE raster with its name is written, and the raster's .qml kept. A
-    shapefile gets its .qml only where the style draws its features as the file holds them: a shapefile
-    keeps true and false as 1 and 0 and cuts top_visible to top_visibl, so the wireline and the tops keep
-    QGIS's default style, visible, and the log says why (the horizon's shapefile keeps its style)."""
+    OUTPUT_LINES beside the DISTANCE raster with its name is written, the raster's .qml kept, and the
+    log says that the wireline's style could not be kept in the file; the tops, of a name of their own,
+    keep theirs."""
     import shutil
 
     from qgis.core import QgsVectorLayer
@@ -357,13 +434,14 @@ def test_a_shapefile_output_beside_a_raster_of_its_name_keeps_the_rasters_style(
         rendered, layer, tmp_path, DISTANCE=str(distance), OUTPUT_LINES=str(folder / "distance.shp"),
         OUTPUT_POINTS=str(folder / "tops.shp")), feedback)
     assert (folder / "distance.qml").read_text() == raster_style
-    for name in ("distance.shp", "tops.shp"):
-        assert any(name in w and "its style would draw none of its features" in w for w in feedback.warnings), \
-            feedback.warnings
-    assert not (folder / "tops.qml").exists()
+    assert [w for w in feedback.warnings if "style" in w] == [
+        f"The style of {folder / 'distance.shp'} could not be kept in the file ({folder / 'distance.qml'} is there, "
+        "the style of another file of that name, and is kept); QGIS shows it styled when Processing loads it"]
+    assert (folder / "tops.qml").exists()
     for key in ("OUTPUT_LINES", "OUTPUT_POINTS"):
         opened = QgsVectorLayer(results[key], "later", "ogr")
         assert opened.featureCount() > 0 and styles.draws_every_feature(opened, opened.renderer()), key
+    assert QgsVectorLayer(results["OUTPUT_POINTS"], "later", "ogr").renderer().type() == "RuleRenderer"
 
 
 def test_compare_and_overlay_refuse_outputs_whose_styles_would_be_an_inputs_or_each_others(qgis_app, rendered,
