@@ -492,8 +492,10 @@ def main(argv=None) -> int:
             row["wall_ratio"] = statistics.median(w / b for w, b in zip(row["walls"], base["walls"]))
 
     def own_memory(row) -> str:
-        """What the renders add to the process at their peak, against the cells read (float32) and the outputs."""
-        return f"{(row['rss_mb'] - row['base_mb']) / (row['cells'] * 4 / 2 ** 20 + row['outputs_mb']):.2f}"
+        """What the renders add to the process at their peak, against the cells read (float32) and the outputs;
+        with a HILLSHADE given, its cells too, read on the DEM's pieces and as many (its grids float32 as the heights)."""
+        cells = row["cells"] * (2 if row["dem"] == "hillshade" else 1)
+        return f"{(row['rss_mb'] - row['base_mb']) / (cells * 4 / 2 ** 20 + row['outputs_mb']):.2f}"
 
     zstd = {r["cell"]: r for r in rows if r["scene"] == "summit" and r["dem"] == "zstd"}
     zstd_ratio = statistics.median(w / b for w, b in zip(zstd[5.0]["walls"], zstd[30.0]["walls"]))
@@ -522,7 +524,8 @@ def main(argv=None) -> int:
             "rounds' ratios. "
             "read includes the hillshade of the levels. memory / (cells + outputs): what the renders add to the "
             "process at their peak (VmHWM less the RSS after a 1 km render of the same view, which loads the "
-            "libraries), against the cells read as float32 plus the outputs.", "",
+            "libraries), against the cells read as float32 plus the outputs (with a HILLSHADE given, the "
+            "hillshade's cells too: as many as the DEM's, on the same pieces).", "",
             markdown(["DEM", "file", "read", "wall s", "read s", "core s", "M cells", "peak RSS MB",
                       "wall / 30 m", "RSS / 30 m", "memory / (cells + outputs)"], target_rows), "",
             "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x; "

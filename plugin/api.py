@@ -1339,7 +1339,7 @@ def _read_culled(request: _Request, geometry: _Geometry, reading, frame_map) -> 
     return culling.read_culled(reading, request.maxima, request.info, request.frame, math.radians(camera.azimuth),
                                camera.column_angles(), camera.pixel_mm / camera.focal_length,
                                request.unit_factor, drop, geometry.reach, options.max_step_cells * options.cell_size,
-                               skyline)
+                               skyline, step_nodes=options.max_step_cells)
 
 
 # The core's options, as _core.Options takes them (a copy with another reach renders the near skyline).
@@ -1385,7 +1385,7 @@ def _shade(request: _Request, geometry: _Geometry, terrain: _Terrain, outputs, s
             shade = _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, geometry.window,
                                     threads=request.threads)
             return shade, str(source.path)
-        return _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, plan.frame, plan=plan,
+        return _read_hillshade(source.path, source.band, source.crs, info, crs_wkt, None, plan=plan,
                                threads=request.threads, culled=terrain.culled), str(source.path)
     described = (f"computed: light from {source.light_azimuth:.2f} deg, {source.light_altitude:.2f} deg above "
                  "the horizon")
@@ -1755,11 +1755,11 @@ def _level_plan(info, band, frame, camera, reach, window, options, count, forced
 
 def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, threads=0, culled=None):
     """The hillshade raster's brightness where the view reads the DEM: over `window`, float32 with NaN for
-    nodata; or, with `plan` (levels read apart), a grid a level, each as the DEM's level is read. On the
-    DEM's grid that is read_levels over the same pieces (-inf elsewhere, where no sample reads), from the
-    hillshade's own overviews when it has them, else the means of its blocks, and but for the pieces
-    wholly inside the units a culled read of the DEM left unread (`culled`, culling.Culled), which no
-    pixel shows; on another grid, each level's whole window warped onto the DEM's level
+    nodata; or, with `plan` (levels read apart; `window` unused), a grid a level, each as the DEM's level
+    is read. On the DEM's grid that is a read of the levels in pieces that hold the same bands (its own,
+    of its blocks; -inf elsewhere, where no sample reads), from the hillshade's own overviews when it has
+    them, else the means of its blocks, and but for the pieces wholly inside the units a culled read of
+    the DEM left unread (`culled`, culling.Culled), which no pixel shows; on another grid, each level's whole window warped onto the DEM's level
     (raster_io.read_on_grid). Refused (hillshade) where it does not cover the window, or where its
     values leave the brightness range 0 to 255."""
     band = _number("hillshade_band", band, minimum=1, integer=True)
@@ -1780,7 +1780,10 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, t
                 reading = levels.LevelRead(info.path, band, levels.LevelPlan(plan.frame, list(plan.levels)),
                                            threads=threads)
                 try:
-                    reading.read(None if culled is None or not culled.tops else culling.units_shown(reading, culled))
+                    if culled is None or not culled.tops:
+                        reading.read()
+                    else:
+                        culling.read_shown(reading, culled)
                     shades = reading.finish()
                 finally:
                     reading.close()

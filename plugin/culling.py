@@ -59,6 +59,10 @@ from . import levels, raster_io
 MAXIMA_BLOCK = 32          # DEM cells a side of a maxima block
 POOLED_NODES = 8           # a level's pooled maxima blocks span this many of its nodes at least
 GROWN_NODES = 8            # nodes a unit is grown by for its proof (R)
+# The longest step the proof allows, in nodes of the level stepped on: a point a pixel shows lies GROWN_NODES
+# or more from a unit left unread; the sample before it, a step back, and the crest search between them
+# read the nodes within a node of that step, and filling the unit changes the nodes within 2 of it.
+MAX_STEP_NODES = GROWN_NODES - 4
 NEAR_SHARE = 0.125         # the near step reads to this share of the reach ...
 NEAR_LEAST = 1500.0        # ... and this many metres at least
 MARGIN_PIXELS = 0.5        # of tangent, below each column's near skyline
@@ -483,12 +487,13 @@ def near_reach(reach: float) -> float:
 
 
 def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.ndarray, pixel_angle: float,
-                factor: float, drop: float, reach: float, longest: float, skyline) -> Culled:
+                factor: float, drop: float, reach: float, longest: float, skyline, step_nodes: float = 0.5) -> Culled:
     """Read the levels of `reading` (levels.LevelRead) but the units the maxima prove hidden (the module's
     proof), leaving those -inf; what was left unread (Culled). `angles` are the columns' angles off the
     axis `axis` (radians), `pixel_angle` a pixel's (its side over the focal length), `factor` metres a
     unit of the DEM's heights, `drop` the curvature's factor, `longest` the core's longest step at level 0
-    (metres; 2^k times it at level k); `skyline(grids, origins, near)` renders the
+    (metres; 2^k times it at level k), `step_nodes` its longest step in nodes of a level (max_step_cells,
+    at most MAX_STEP_NODES for the proof to hold); `skyline(grids, origins, near)` renders the
     levels' grids (each from node `origins[k]` of its full level) to reach `near` and gives (each column's
     skyline tangent, NaN where none shows; the eye's height)."""
     plan = reading.plan
@@ -496,6 +501,10 @@ def read_culled(reading, maxima: Maxima, info, frame, axis: float, angles: np.nd
     if near >= reach:
         reading.read()
         return Culled(near=near, reason=f"the reach is within the near step's {near:.0f} m")
+    if step_nodes > MAX_STEP_NODES:
+        reading.read()
+        return Culled(near=near, reason=f"the sampling's steps reach {step_nodes:g} cells (max_step_cells, "
+                                        f"SAMPLING_MAX_STEP), longer than the {MAX_STEP_NODES} that the proof allows")
     sizes = {index: _pooled_size(maxima.block, level.level) for index, level in enumerate(plan.levels)
              if not level.off_dem}
     base, base_origin = _base_over(maxima, plan, max(sizes.values()), factor)
@@ -630,12 +639,20 @@ def _near_grids(reading, first: list) -> tuple:
     return grids, origins
 
 
+def read_shown(reading, culled: Culled) -> None:
+    """Read the levels of `reading` (a levels.LevelRead over the plan of the culled read, of another
+    raster on the DEM's grid: its hillshade) but for its units wholly inside those `culled` left unread
+    (units_shown), which hold -inf."""
+    _set_units(reading.grids, culled.tops, -np.inf)  # as the pieces not read (a level read whole holds no -inf yet)
+    reading.read(units_shown(reading, culled))
+
+
 def units_shown(reading, culled: Culled) -> list:
     """Per level of `reading` (a levels.LevelRead over the plan of the culled read, of another raster on
     the DEM's grid: its hillshade), the units that do not lie wholly inside the units `culled` left
-    unread, which LevelRead.read takes: what a pixel may show. Every point within 8 nodes of a unit left
-    unread was proven hidden (the proof's R), and a pixel reads the brightness of the nodes round the
-    point it shows, within a node of it."""
+    unread, which LevelRead.read takes: what a pixel may show. A pixel takes the brightness of the point
+    it shows and of the sample before it (the fill's ramp between them), read from the nodes within a
+    node of them: all of them outside the nodes the proof made hidden (MAX_STEP_NODES)."""
     out = []
     for index, level in enumerate(reading.plan.levels):
         mine = [unit[1:] for unit in culled.tops if unit[0] == index]

@@ -167,6 +167,14 @@ def write_style(raster_path: str, renderer_of) -> str:
     return write_layer_style(layer, raster_path.rsplit(".", 1)[0] + ".qml")
 
 
+def layer_expression_context(layer) -> QgsExpressionContext:
+    """The expression context QGIS draws `layer` in (its global, project and layer scopes), into which each
+    feature is set before it is drawn or labelled."""
+    context = QgsExpressionContext()
+    context.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(layer))
+    return context
+
+
 # Features of a layer draws_every_feature looks at, at most (its first ones).
 DRAWN_SAMPLE = 2000
 
@@ -175,11 +183,9 @@ def draws_every_feature(layer, renderer) -> bool:
     """Whether `renderer` gives a symbol to each of `layer`'s features (its first DRAWN_SAMPLE): a style
     made for the fields as Processing defines them draws nothing where the file changed them (a
     format that renames fields or changes their types; the styles read a shapefile's cut names and 1 and 0
-    for true and false, visual_styles.TOP_VISIBLE)."""
+    for true and false: visual_styles.VISIBLE, TOP_VISIBLE)."""
     context = QgsRenderContext()
-    scope = QgsExpressionContext()  # as QGIS draws a layer: its scopes, each feature set before it is drawn
-    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(layer))
-    context.setExpressionContext(scope)
+    context.setExpressionContext(layer_expression_context(layer))  # each feature set in it before it is drawn
     renderer = renderer.clone()
     renderer.startRender(context, layer.fields())
     try:

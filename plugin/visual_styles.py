@@ -29,7 +29,7 @@ WIRE_COLOR = "#c81010"
 # The styles read the booleans as QGIS's expressions take them, true or false as a GeoPackage keeps them
 # and 1 or 0 as a shapefile does; and top_visible under either name, a shapefile's field names cut to 10
 # characters (top_visibl), so that a shapefile output is styled as a GeoPackage's.
-VISIBLE = 'if("visible", 1, 0)'
+VISIBLE = 'CASE WHEN "visible" THEN 1 WHEN NOT "visible" THEN 0 END'
 TOP_VISIBLE = "coalesce(attribute('top_visible'), attribute('top_visibl'))"
 
 

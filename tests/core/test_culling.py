@@ -168,11 +168,13 @@ def test_nodata_behind_the_wall_and_in_view_gives_the_full_reads_view(tmp_path, 
 def test_a_hillshade_given_is_left_unread_where_the_dem_is_and_the_view_is_the_full_reads(walled, monkeypatch):
     """A hillshade raster on the DEM's grid is read but for its pieces wholly inside the units the maxima
     left unread, and the view is the full read's, bit for bit. Random brightness, so that a pixel
-    shading from a node not read would show."""
+    shading from a node not read would show; in tiles of 96 cells, so that its pieces straddle the DEM's
+    units (tiles of 256)."""
     folder, dem, maxima = walled
     rng = np.random.default_rng(11)
     shade = str(write_geotiff(folder / "shade.tif", rng.uniform(1.0, 255.0, (SIZE, SIZE)).astype(np.float32),
-                              (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG, options=TILES))
+                              (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG,
+                              options=["TILED=YES", "BLOCKXSIZE=96", "BLOCKYSIZE=96"]))
     chosen = []
     shown = culling.units_shown
     monkeypatch.setattr(culling, "units_shown", lambda *args: chosen.append(shown(*args)) or chosen[-1])
@@ -184,6 +186,22 @@ def test_a_hillshade_given_is_left_unread_where_the_dem_is_and_the_view_is_the_f
     assert read < 0.7 * sum(level.cells for level in culled.read_levels), read
     _same(culled, full)
     assert not np.array_equal(full.view, api.render(dem, **VIEW_NORTH).view)  # the hillshade shows
+
+
+def test_steps_longer_than_the_proof_allows_read_every_cell(walled):
+    """Steps of more than MAX_STEP_NODES nodes could fill a shown pixel from a sample the proof did not
+    cover: every cell is read then, and DEM_READ says why."""
+    folder, dem, maxima = walled
+    kwargs = dict(VIEW_NORTH, sampling={"max_step_cells": culling.MAX_STEP_NODES + 1.0})
+    culled, full = api.render(dem, dem_maxima=maxima, **kwargs), api.render(dem, **kwargs)
+    assert culled.cells_read == full.cells_read
+    assert "DEM_MAXIMA: every cell read: the sampling's steps reach 5 cells (max_step_cells, SAMPLING_MAX_STEP), " \
+           "longer than the 4 that the proof allows" in culled.metadata["DEM_READ"], culled.metadata["DEM_READ"]
+    _same(culled, full)
+    at_bound = dict(kwargs, sampling={"max_step_cells": float(culling.MAX_STEP_NODES)})
+    bounded = api.render(dem, dem_maxima=maxima, **at_bound)
+    assert "proved hidden" in bounded.metadata["DEM_READ"]
+    _same(bounded, api.render(dem, **at_bound))
 
 
 def test_a_panorama_and_other_sampling_give_the_full_reads_view(walled):
@@ -232,7 +250,7 @@ def test_a_culled_read_whose_relief_calls_for_lowering_is_read_again_whole(walle
 
     reads = []
     read_culled = culling.read_culled
-    monkeypatch.setattr(culling, "read_culled", lambda *args: reads.append(1) or read_culled(*args))
+    monkeypatch.setattr(culling, "read_culled", lambda *args, **kwargs: reads.append(1) or read_culled(*args, **kwargs))
     monkeypatch.setattr(levels, "plan_reliefs", rough_when_culled)
     culled = api.render(dem, dem_maxima=maxima, **VIEW_NORTH)
     monkeypatch.setattr(levels, "plan_reliefs", measured)

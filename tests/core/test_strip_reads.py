@@ -457,18 +457,27 @@ def test_a_hillshade_file_under_levels_read_apart_gives_each_level_the_means_of_
 
 
 @pytest.mark.parametrize("overviews", [False, True], ids=["averaged", "overviews"])
+@pytest.mark.parametrize("kind", ["float", "byte"])
 def test_a_hillshade_file_is_read_in_the_pieces_the_dem_is_and_renders_as_read_whole(tmp_path, monkeypatch,
-                                                                                      overviews):
-    """A hillshade raster on the DEM's grid, under levels read apart, is read in the pieces that hold each
+                                                                                      overviews, kind):
+    """A hillshade raster on the DEM's grid, under levels read apart, is read in pieces that hold each
     level's band, as the DEM is (from its own overviews when it has them, else the means of its blocks),
     and the view is the one it gives read over each level's whole window, bit for bit: the samples read
-    it only where they read the heights. Random brightness, so that any node read elsewhere would show."""
+    it only where they read the heights. Random brightness, so that any node read elsewhere would show;
+    float32 in 128-cell tiles (the DEM's are 256), or Byte in strips with nodata (0) in view, as gdaldem
+    writes it."""
     import perspective_relief as pr
     from perspective_relief import api
     dem = _hills_dem(tmp_path / "hills.tif", False, False)
     rng = np.random.default_rng(5)
-    shade = rng.uniform(0.0, 255.0, size=(3072, 3072)).astype(np.float32)
-    path = str(write_geotiff(tmp_path / "shade.tif", shade, HILLS_GEOTRANSFORM, 32635, options=["TILED=YES"]))
+    shade = rng.uniform(1.0, 255.0, size=(3072, 3072)).astype(np.float32)
+    if kind == "float":
+        path = str(write_geotiff(tmp_path / "shade.tif", shade, HILLS_GEOTRANSFORM, 32635,
+                                 options=["TILED=YES", "BLOCKXSIZE=128", "BLOCKYSIZE=128"]))
+    else:
+        shade = shade.astype(np.uint8)
+        shade[1400:1500, 600:700] = 0  # nodata about 10 km out in the view
+        path = str(write_geotiff(tmp_path / "shade.tif", shade, HILLS_GEOTRANSFORM, 32635, nodata=0))
     if overviews:
         dataset = gdal.Open(path, gdal.GA_Update)
         dataset.BuildOverviews("AVERAGE", [2, 4, 8])
@@ -481,7 +490,8 @@ def test_a_hillshade_file_is_read_in_the_pieces_the_dem_is_and_renders_as_read_w
     def counted_tasks(reader, grid, spans=None):
         made = tasks(reader, grid, spans)
         cells[cells["now"]] = cells.get(cells["now"], 0) + sum(task.decoded for task in made)
-        kinds.add(reader.kind)
+        if cells["now"] is not None:  # the hillshade's readers
+            kinds.add(reader.kind)
         return made
 
     def whole(*args, plan=None, **kwargs):  # the levels' windows without their outlines: read whole

@@ -332,12 +332,12 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
 def _drawn_styles(lines) -> dict:
     """{visible: the pen style of the line symbol QGIS draws a piece in}, over the wireline's pieces,
     each feature set in the expression context first, as QGIS draws a layer."""
-    from qgis.core import QgsExpressionContext, QgsExpressionContextUtils, QgsRenderContext
+    from qgis.core import QgsRenderContext
+
+    from perspective_relief import styles
 
     context = QgsRenderContext()
-    scope = QgsExpressionContext()
-    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(lines))
-    context.setExpressionContext(scope)
+    context.setExpressionContext(styles.layer_expression_context(lines))
     renderer = lines.renderer().clone()
     renderer.startRender(context, lines.fields())
     drawn = {}
@@ -350,11 +350,12 @@ def _drawn_styles(lines) -> dict:
 
 def _labels(points) -> list:
     """The label text of each top, as the layer's labelling expression gives it."""
-    from qgis.core import QgsExpression, QgsExpressionContext, QgsExpressionContextUtils
+    from qgis.core import QgsExpression
+
+    from perspective_relief import styles
 
     expression = QgsExpression(points.labeling().settings().fieldName)
-    scope = QgsExpressionContext()
-    scope.appendScopes(QgsExpressionContextUtils.globalProjectLayerScopes(points))
+    scope = styles.layer_expression_context(points)
     texts = []
     for feature in points.getFeatures():
         scope.setFeature(feature)
@@ -390,25 +391,49 @@ def test_shapefile_outputs_keep_their_styles_as_a_geopackages(qgis_app, rendered
     texts = _labels(points)
     assert len(texts) == 2 and all(t.split("\n")[0] == (label if seen else f"({label})")
                                    for t, (label, seen) in zip(texts, shown.items())), (texts, shown)
+    assert _top_markers(points) == {True: "solid", False: "dash"}  # filled where seen, a dashed outline hidden
+
+
+def _top_markers(points) -> dict:
+    """{top seen: the outline style of the marker QGIS draws the top in}."""
+    from qgis.core import QgsRenderContext
+
+    from perspective_relief import styles
+
+    context = QgsRenderContext()
+    context.setExpressionContext(styles.layer_expression_context(points))
+    renderer = points.renderer().clone()
+    renderer.startRender(context, points.fields())
+    markers = {}
+    for feature in points.getFeatures():
+        context.expressionContext().setFeature(feature)
+        symbols = renderer.symbolsForFeature(feature, context)
+        assert len(symbols) == 1
+        markers[bool(feature["top_visibl"])] = symbols[0].symbolLayer(0).properties()["outline_style"]
+    renderer.stopRender(context)
+    return markers
 
 
 def test_a_style_that_would_draw_none_of_a_layers_features_is_not_applied(qgis_app):
-    """Where a file's fields are not the ones the style reads (neither top_visible nor a shapefile's
-    top_visibl), the layer keeps the style it had, and the log says why."""
+    """Where a file's fields are not the ones the style reads (no visible for the wireline; neither
+    top_visible nor a shapefile's top_visibl for the tops), the layer keeps the style it had, and the log
+    says why."""
     from perspective_relief import styles, visual_styles
 
-    layer = memory_layer("Point", 32635, [("POINT (0 0)", [1.0, "a", None, None])])
-    before = layer.renderer().type()
-    feedback = recording_feedback()
-
-    def apply(target):
+    def tops(target):
         target.setRenderer(visual_styles.tops_renderer())
         target.setLabeling(visual_styles.tops_labeling())
         target.setLabelsEnabled(True)
 
-    assert styles.style_vector_layer(layer, apply, feedback) is False
-    assert layer.renderer().type() == before and not layer.labelsEnabled()
-    assert any("its style would draw none of its features" in w for w in feedback.warnings), feedback.warnings
+    for geometry, apply in (("Point", tops),
+                            ("LineString", lambda target: target.setRenderer(visual_styles.wireline_renderer()))):
+        layer = memory_layer(geometry, 32635, [("POINT (0 0)" if geometry == "Point" else "LINESTRING (0 0, 1 1)",
+                                                [1.0, "a", None, None])])
+        before = layer.renderer().type()
+        feedback = recording_feedback()
+        assert styles.style_vector_layer(layer, apply, feedback) is False, geometry
+        assert layer.renderer().type() == before and not layer.labelsEnabled()
+        assert any("its style would draw none of its features" in w for w in feedback.warnings), feedback.warnings
 
 
 def test_a_shapefile_output_beside_a_raster_of_its_name_keeps_the_rasters_style(qgis_app, rendered, tmp_path):
