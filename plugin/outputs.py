@@ -127,6 +127,7 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     input_styles = {(os.path.splitext(path)[0], "raster"): path for path in inputs}  # a render's are rasters
     claimed = {}
     styles = {}  # the .qml each output takes (style_path), by the key of its output
+    shown = {}  # the .qml QGIS would show each GeoTIFF output that takes none in (its name's), likewise
     checked = {}
     for name, path in wanted.items():
         if not path:
@@ -150,9 +151,18 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
         if style is not None:
             # A layer's style written beside it gives way to a raster's (algorithms.base.style_in_file).
             taken = style_taken(path, style, kind, input_styles, styles)
+            if not taken and (style, kind) in shown:
+                taken = (f"{path} would take {style} as its style, which QGIS reads with {shown[(style, kind)]} "
+                         "too; give each output a name of its own")
             if taken:
                 raise OutputError(key, taken)
             styles[(style, kind)] = labels.get(name, f"{key}'s file")
+        elif name not in OTHER_EXTENSIONS:  # a GeoTIFF the plugin styles not, which QGIS shows in <name>.qml
+            read = (os.path.splitext(real)[0] + ".qml", "raster")
+            if read in styles:
+                raise OutputError(key, f"{path} would be shown in {read[0]}, the style of {styles[read]}; give each "
+                                       "output a name of its own")
+            shown[read] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:
             raise OutputError(key, f"{path} {reason}")

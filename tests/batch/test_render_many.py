@@ -245,6 +245,19 @@ def test_a_seen_count_over_a_views_file_is_refused_naming_that_file(tmp_path):
     assert not (tmp_path / "views").exists()
 
 
+def test_a_seen_count_that_qgis_would_show_in_a_views_style_is_refused(tmp_path):
+    """The seen count at views/a_view.tiff takes no style, but QGIS would show it in views/a_view.qml, the
+    style the view a_view.tif takes: refused before any view, naming that file."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    seen = tmp_path / "views" / "a_view.tiff"
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "name": "a", "azimuth": 0.0}], folder=tmp_path / "views",
+                       seen_count=str(seen), **FLAT)
+    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} would be shown in {tmp_path / 'views' / 'a_view.qml'}, "
+                                 "the style of OUTPUT_FOLDER's a_view.tif; give each output a name of its own")
+    assert not (tmp_path / "views").exists()
+
+
 def test_a_contact_sheet_of_panoramas_is_not_mostly_white(tmp_path):
     # 360-degree panoramas are strips some 8 times as wide as high: each cell takes their shape (a 4:3
     # cell left three quarters of the sheet white). Measured: the views cover most of the sheet.

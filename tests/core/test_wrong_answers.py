@@ -436,6 +436,18 @@ def test_outputs_whose_styles_would_be_one_file_are_refused_by_the_api(small_res
     assert str(error) == (f"OUTPUT_CLASSES: {other} would take {tmp_path / 'v.qml'} as its style, which is also "
                           "that of OUTPUT_VIEW's file; give each output a name of its own")
     assert list(tmp_path.iterdir()) == []
+    # an output that takes no style (the draped view) would be shown in the .qml of its name: whichever comes
+    # first, the other is refused
+    draped = str(tmp_path / "v.tiff")
+    with pytest.raises(outputs.OutputError) as caught:
+        outputs.check_destinations({"view": one, "draped": draped})
+    assert str(caught.value) == (f"OUTPUT_DRAPED: {draped} would be shown in {tmp_path / 'v.qml'}, the style of "
+                                 "OUTPUT_VIEW's file; give each output a name of its own")
+    with pytest.raises(outputs.OutputError) as caught:
+        outputs.check_destinations({"draped": draped, "view": one})
+    assert str(caught.value) == (f"OUTPUT_VIEW: {one} would take {tmp_path / 'v.qml'} as its style, which QGIS reads "
+                                 "with OUTPUT_DRAPED's file too; give each output a name of its own")
+    assert list(tmp_path.iterdir()) == []
     # a GeoPackage layer and the CSV horizon take none: beside a view of that name they are kept
     assert outputs.style_path("horizon_layer", "/x/v.gpkg") is None and outputs.style_path("horizon", "/x/v.csv") is None
     assert outputs.style_path("horizon_layer", "/x/v.shp") == "/x/v.qml"

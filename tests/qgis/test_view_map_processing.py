@@ -139,3 +139,27 @@ def test_drape_warnings_reach_the_processing_log(qgis_app, tmp_path):
     processing.run("perspective:render", base, feedback=feedback)
     assert any(w.startswith("DRAPE: a drape is given but the draped view is not asked for") for w in
                feedback.warnings), feedback.warnings
+
+
+def test_an_unstyled_output_shown_in_a_styled_ones_qml_is_refused_by_processing_and_qgis_process(qgis_app, tmp_path):
+    """OUTPUT_DRAPED at v.tiff takes no style, but QGIS would show it in v.qml, the style OUTPUT_VIEW at
+    v.tif takes: refused by key before anything is written, through processing.run and qgis_process."""
+    import processing
+    from qgis.core import QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    drape = _uint16_drape(tmp_path / "drape16.tif", 1)
+    out = tmp_path / "out"
+    parameters = {"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                  "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 200, "DRAPE": drape,
+                  "OUTPUT_VIEW": str(out / "v.tif"), "OUTPUT_DRAPED": str(out / "v.tiff"), "OUTPUT_DISTANCE": None,
+                  "OUTPUT_CLASSES": None}
+    expected = (f"OUTPUT_DRAPED: {out / 'v.tiff'} would be shown in {out / 'v.qml'}, the style of OUTPUT_VIEW's file; "
+                "give each output a name of its own")
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:render", parameters)
+    assert expected in str(caught.value), str(caught.value)
+    result = run_qgis_process(["run", "perspective:render", "--"] +
+                              [f"{key}={value}" for key, value in parameters.items() if value is not None])
+    assert result.returncode != 0 and expected in result.stderr + result.stdout, result.stderr[-2000:]
+    assert not out.exists() or not any(out.iterdir())
