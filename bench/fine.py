@@ -493,7 +493,7 @@ def main(argv=None) -> int:
 
     def own_memory(row) -> str:
         """What the renders add to the process at their peak, against the cells read (float32) and the outputs;
-        with a HILLSHADE given, its cells too, read on the DEM's pieces and as many (its grids float32 as the heights)."""
+        with a HILLSHADE given, its cells too, as many as the DEM's (its grids float32 as the heights)."""
         cells = row["cells"] * (2 if row["dem"] == "hillshade" else 1)
         return f"{(row['rss_mb'] - row['base_mb']) / (cells * 4 / 2 ** 20 + row['outputs_mb']):.2f}"
 
@@ -525,7 +525,7 @@ def main(argv=None) -> int:
             "read includes the hillshade of the levels. memory / (cells + outputs): what the renders add to the "
             "process at their peak (VmHWM less the RSS after a 1 km render of the same view, which loads the "
             "libraries), against the cells read as float32 plus the outputs (with a HILLSHADE given, the "
-            "hillshade's cells too: as many as the DEM's, on the same pieces).", "",
+            "hillshade's cells too: as many as the DEM's, read in pieces that hold the same bands).", "",
             markdown(["DEM", "file", "read", "wall s", "read s", "core s", "M cells", "peak RSS MB",
                       "wall / 30 m", "RSS / 30 m", "memory / (cells + outputs)"], target_rows), "",
             "Targets: with overviews, the 5 m DEM's wall at most 2x the 30 m DEM's, peak RSS at most 1.5x; "
