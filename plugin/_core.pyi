@@ -160,12 +160,14 @@ def hillshade(
 def ground(
     distance: npt.NDArray[np.float32],
     azimuths: npt.ArrayLike,
-    dem: npt.NDArray[np.float32],
+    dem: Union[npt.NDArray[np.float32], Sequence[npt.NDArray[np.float32]]],
     map_col: npt.NDArray[np.float64],
     map_row: npt.NDArray[np.float64],
     map_origin: Tuple[float, float],
     map_step: float,
     transform: Sequence[float],
+    origins: Optional[Sequence[Tuple[int, int]]] = None,
+    level_starts: Optional[Sequence[float]] = None,
 ) -> npt.NDArray[np.float64]: ...
 
 def footprint(

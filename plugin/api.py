@@ -25,6 +25,11 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
+# The map output that tests every DEM cell of the window: it reads the window at full resolution. The
+# others take each pixel's ground from the terrain the view read, by levels of detail or in one window.
+WINDOW_OUTPUTS = ("footprint",)
+# The end of a window refused for memory where the footprint is asked for (_check_window_memory).
+FOOTPRINT_MEMORY_HINT = "; the footprint reads the DEM at full resolution: leave it out to have the view read by levels"
 SKYLINE_AT_DEM_EDGE = _core.SKYLINE_AT_DEM_EDGE  # skyline_end: the line of sight leaves the DEM before the reach
 PROJECTIONS = ("planar", "cylindrical")
 MAX_PANORAMA = limits.PARAMETERS["HORIZONTAL_FOV"].maximum  # degrees across a cylindrical film, at most
@@ -250,9 +255,7 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > MEMORY_SHARE * available:
-        mapped = _mapped(outputs)
-        hint = (f"; the map outputs ({', '.join(mapped)}) read the DEM at full resolution: leave them out to have "
-                "the view read by levels" if mapped else "")
+        hint = FOOTPRINT_MEMORY_HINT if _windowed(outputs) else ""
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
                                              f"needs {needed / 2**30:.1f} GiB with the image, more than the "
                                              f"{_memory_left(available)}; shorten MAX_DISTANCE, use a coarser "
@@ -274,6 +277,11 @@ def _check_memory(width: int, height: int, outputs) -> None:
 def _mapped(outputs) -> list:
     """The map outputs (MAP_OUTPUTS) among `outputs`, in MAP_OUTPUTS' order."""
     return [name for name in MAP_OUTPUTS if name in outputs]
+
+
+def _windowed(outputs) -> list:
+    """The map outputs among `outputs` that read the full-resolution window (WINDOW_OUTPUTS)."""
+    return [name for name in WINDOW_OUTPUTS if name in outputs]
 
 
 def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=None, integer=False):
@@ -866,11 +874,10 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
-    mapped = _mapped(outputs)
-    if read == "levels" and mapped:
-        raise ParameterError("read", f"'levels' cannot serve the map outputs ({', '.join(mapped)}), which read "
-                                     "the full-resolution window; render them with read='auto', or the view by "
-                                     "levels in a render of its own")
+    if read == "levels" and _windowed(outputs):
+        raise ParameterError("read", "'levels' cannot serve the footprint, which tests every cell of the "
+                                     "full-resolution window; render it with read='auto', or the view by levels in "
+                                     "a render of its own")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -1066,8 +1073,8 @@ def _geometry(request: _Request) -> _Geometry:
     count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
-        if _mapped(request.outputs):
-            reason = f"the map outputs ({', '.join(_mapped(request.outputs))}) need it"
+        if _windowed(request.outputs):
+            reason = "the footprint needs it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
@@ -1634,9 +1641,14 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
     mapping = _mapped(outputs)
     frame, table = request.frame, request.table
     map_col, map_row, origin, step = terrain.frame_map
-    scene = view_map.Scene(camera=request.camera, frame=frame, heights=terrain.heights, window=geometry.window,
+    plan, options, camera = geometry.level_plan, geometry.options, request.camera
+    apart = {} if plan is None else dict(
+        origins=[level.origin for level in plan.levels],
+        level_starts=[levels.level_start(k, options.cell_size, camera.pixel_mm / camera.focal_length,
+                                         options.lod_pixels) for k in range(len(plan.levels))])
+    scene = view_map.Scene(camera=camera, frame=frame, heights=terrain.heights, window=terrain.frame_window,
                            geotransform=request.info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
-                           map_step=step)
+                           map_step=step, **apart)
     if "ground" in mapping or "draped" in mapping:
         result.ground = view_map.ground_raster(scene, raw["distance"])
     if "draped" in mapping:

@@ -362,7 +362,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
                     seconds=time.perf_counter() - started)
     except VIEW_ERRORS as error:
         row["error"] = str(error)
-        if visible_area and not footprint and "footprint" not in outputs and "the map outputs (footprint)" in row["error"]:
+        if visible_area and not footprint and "footprint" not in outputs and api.FOOTPRINT_MEMORY_HINT in row["error"]:
             # The footprint is the table's visible area's alone: say how to leave it out.
             row["error"] += " (for the table's visible area: untick VISIBLE_AREA, the API's visible_area=False)"
     row["seconds"] = time.perf_counter() - started

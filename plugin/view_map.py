@@ -2,14 +2,16 @@
 ground points, and the footprint of the cells seen.
 
 Everything here is read off a render's own depth (its per-pixel map distance)
-and the DEM window it read, so the map agrees with the picture:
+and the terrain it read (one DEM window, or levels of detail read apart), so the
+map agrees with the picture:
 
 - The pixel of column k at map distance d shows the ground at frame point
   (d sin a_k, d cos a_k), a_k the column's true azimuth: the frame is
   azimuthal equidistant about the observer, so a geodesic from the observer is
   a straight radial line in it and keeps its length (Snyder 1987, p. 191). The
   frame map carries that point onto the DEM (``_core.ground``), and the ground
-  height is the DEM's bilinear height there, as the renderer reads it.
+  height is the DEM's bilinear height there, as the renderer reads it (from the
+  level of detail it read at that distance, where it read levels apart).
 - A DEM cell is seen when its centre is (the convention of ``r.viewshed`` and
   ``gdal_viewshed``). The centre is a node of the DEM, so it lies on the
   bilinear surface the renderer draws; it is seen when its elevation from the
@@ -47,17 +49,19 @@ HORIZON_INTEGER_FIELDS = ("column", "truncated")
 
 @dataclass(frozen=True)
 class Scene:
-    """What a render knew of the ground: its camera, frame, DEM window and frame map."""
+    """What a render knew of the ground: its camera, frame, DEM window (or levels) and frame map."""
 
     camera: object            # api.Camera
     frame: object             # frames.ObserverFrame
-    heights: np.ndarray       # the DEM window read, float32, NaN for nodata
-    window: raster_io.Window
+    heights: object           # the DEM window read, float32, NaN for nodata; or the levels read apart, level 0 first
+    window: raster_io.Window  # the window the frame map locates (of level 0, for levels)
     geotransform: tuple       # the DEM's GDAL geotransform
     map_col: np.ndarray
     map_row: np.ndarray
     map_origin: tuple
     map_step: float
+    origins: object = None       # levels: each one's first node within its full level (col, row)
+    level_starts: object = None  # levels: the distance (m) from which each is read, as the render read them
 
     def node_transform(self) -> tuple:
         """DEM node (col, row) of the window to the DEM's CRS (see :func:`node_transform`)."""
@@ -70,10 +74,12 @@ class Scene:
         return (float(x0), g1, g2, float(y0), g4, g5)
 
     def ground(self, distance: np.ndarray, azimuths) -> np.ndarray:
-        """(3, rows, cols) X, Y, Z of the ground at `distance` (float32, rows x cols) along `azimuths` (degrees)."""
+        """(3, rows, cols) X, Y, Z of the ground at `distance` (float32, rows x cols) along `azimuths` (degrees);
+        with levels read apart, Z from the level the render read at that distance."""
         return _core.ground(np.ascontiguousarray(distance, dtype=np.float32),
                             np.ascontiguousarray(azimuths, dtype=np.float64), self.heights, self.map_col,
-                            self.map_row, self.map_origin, self.map_step, self.node_transform())
+                            self.map_row, self.map_origin, self.map_step, self.node_transform(),
+                            origins=self.origins, level_starts=self.level_starts)
 
 
 def node_transform(geotransform, window) -> tuple:

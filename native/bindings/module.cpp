@@ -687,17 +687,60 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                     "levels"_a = summary.levels);
 }
 
+// ground's heights: one window, or (dem a list or tuple) levels read apart, each with its origin and start.
+struct GroundTerrain {
+    std::vector<py::array_t<float, py::array::c_style>> arrays;  // held while the core reads them
+    perspective::GroundLevels levels;
+};
+
+GroundTerrain ground_terrain_of(const py::object& dem_object, const py::object& origins_object,
+                                const py::object& starts_object) {
+    GroundTerrain terrain;
+    const bool apart = py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object);
+    if (!apart) {
+        if (!origins_object.is_none() || !starts_object.is_none()) {
+            throw py::value_error("origins and level_starts go with levels read apart (dem a list of them)");
+        }
+        terrain.arrays.push_back(checked<float>(dem_object, "dem"));
+        terrain.levels.origins.push_back({0.0, 0.0});
+        terrain.levels.starts.push_back(0.0);
+    } else {
+        for (const py::handle item : dem_object) terrain.arrays.push_back(checked<float>(item, "dem"));
+        if (terrain.arrays.empty()) throw py::value_error("dem must hold at least one level");
+        if (origins_object.is_none() || starts_object.is_none()) {
+            throw py::value_error("levels read apart need their origins and level_starts");
+        }
+        const auto origins = origins_object.cast<std::vector<std::pair<int, int>>>();
+        const auto starts = starts_object.cast<std::vector<double>>();
+        if (origins.size() != terrain.arrays.size() || starts.size() != terrain.arrays.size()) {
+            throw py::value_error("origins and level_starts must hold one entry for each level of dem");
+        }
+        for (std::size_t k = 0; k < starts.size(); ++k) {
+            if (!(std::isfinite(starts[k]) && starts[k] >= 0.0) || (k == 0 ? starts[k] != 0.0 : starts[k] < starts[k - 1])) {
+                throw py::value_error("level_starts must be distances from 0, not decreasing");
+            }
+            terrain.levels.origins.push_back({static_cast<double>(origins[k].first), static_cast<double>(origins[k].second)});
+        }
+        terrain.levels.starts = starts;
+    }
+    for (const auto& array : terrain.arrays) {
+        if (array.size() == 0) throw py::value_error("dem must have at least one cell");
+        terrain.levels.grids.push_back(grid_of(array));
+    }
+    return terrain;
+}
+
 py::array_t<double> ground(const py::object& distance_object, const py::object& azimuths_object,
                            const py::object& dem_object, const py::object& map_col_object,
                            const py::object& map_row_object, std::pair<double, double> map_origin, double map_step,
-                           const std::array<double, 6>& transform) {
+                           const std::array<double, 6>& transform, const py::object& origins_object,
+                           const py::object& starts_object) {
     const auto distance = checked<float>(distance_object, "distance");
-    const auto dem = checked<float>(dem_object, "dem");
+    const GroundTerrain terrain = ground_terrain_of(dem_object, origins_object, starts_object);
     const auto map_col = checked<double>(map_col_object, "map_col");
     const auto map_row = checked<double>(map_row_object, "map_row");
     const perspective::FrameMap map = frame_map_of(map_col, map_row, map_origin, map_step);
     if (map.nx < 2 || map.ny < 2 || !(map_step > 0.0)) throw py::value_error("the frame map needs 2 x 2 points and a positive step");
-    if (dem.size() == 0) throw py::value_error("dem must have at least one cell");
     const auto azimuths = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(azimuths_object);
     const py::ssize_t rows = distance.shape(0), cols = distance.shape(1);
     if (!azimuths || azimuths.ndim() != 1 || azimuths.shape(0) != cols) {
@@ -711,12 +754,11 @@ py::array_t<double> ground(const py::object& distance_object, const py::object& 
     py::array_t<double> out(std::vector<py::ssize_t>{3, rows, cols});
     double* x = out.mutable_data();
     const std::size_t plane = static_cast<std::size_t>(rows) * cols;
-    const perspective::Grid grid = grid_of(dem);
     const float* d = distance.data();
     {
         py::gil_scoped_release release;
         perspective::ground_points(d, static_cast<int>(rows), static_cast<int>(cols), sin_az.data(), cos_az.data(),
-                                   map, grid, transform, x, x + plane, x + 2 * plane);
+                                   map, terrain.levels, transform, x, x + plane, x + 2 * plane);
     }
     return out;
 }
@@ -1055,7 +1097,7 @@ Cancelled
 )doc");
 
     m.def("ground", &ground, "distance"_a, "azimuths"_a, "dem"_a, "map_col"_a, "map_row"_a, "map_origin"_a,
-          "map_step"_a, "transform"_a,
+          "map_step"_a, "transform"_a, "origins"_a = py::none(), "level_starts"_a = py::none(),
           R"doc(The ground seen at each pixel: DEM-CRS X, Y and the DEM's bilinear Z.
 
 Parameters
@@ -1065,13 +1107,20 @@ distance : numpy.ndarray
     ``distance``); NaN for sky and gaps.
 azimuths : numpy.ndarray
     True azimuth of each column, degrees (one per column of ``distance``).
-dem : numpy.ndarray
-    The window of heights the render read, float32, NaN for nodata.
+dem : numpy.ndarray or list of numpy.ndarray
+    The window of heights the render read, float32, NaN for nodata; or the
+    levels it read apart (level 0 first), as ``render`` takes them.
 map_col, map_row, map_origin, map_step
     The render's frame map (see ``render``).
 transform : sequence of 6 float
-    DEM node (col, row) of the window to the DEM's CRS:
-    X = t0 + col t1 + row t2, Y = t3 + col t4 + row t5.
+    DEM node (col, row) of the window (of the frame, for levels) to the DEM's
+    CRS: X = t0 + col t1 + row t2, Y = t3 + col t4 + row t5.
+origins : list of (int, int), optional
+    With levels: each level's first node within its full level, as ``render``.
+level_starts : list of float, optional
+    With levels: the distance (m) from which each is read, 0 first, not
+    decreasing; a pixel takes Z from the last level whose start its
+    distance reaches, as the render's samples did.
 
 Returns
 -------

@@ -648,16 +648,16 @@ def test_an_image_too_large_for_memory_is_refused_up_front_with_its_size(folder)
     assert f"{100000 * height * (2 + 3 + 24 + 7) / 2 ** 30:.1f} GiB" in str(only_draped)
 
 
-def test_read_is_checked_and_levels_cannot_serve_the_map_outputs(folder):
-    """An unknown `read`, and read='levels' with a map output (which reads the full-resolution window,
+def test_read_is_checked_and_levels_cannot_serve_the_footprint(folder):
+    """An unknown `read`, and read='levels' with the footprint (which reads the full-resolution window,
     so that 'levels' would quietly not be what was asked), are refused by name before the DEM is opened."""
     missing = str(folder / "no such dem.tif")
     error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="LEVELS")
     assert "'auto', 'wedge', 'levels' or 'whole'" in str(error)
-    for output in ("footprint", "ground", "horizon"):
-        error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="levels",
-                                 outputs=("view", output))
-        assert f"map outputs ({output})" in str(error) and "read='auto'" in str(error)
+    error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="levels",
+                             outputs=("view", "ground", "footprint"))
+    assert str(error) == ("READ: 'levels' cannot serve the footprint, which tests every cell of the full-resolution "
+                          "window; render it with read='auto', or the view by levels in a render of its own")
 
 
 def test_dem_read_says_which_window_is_read_and_why(tmp_path):
@@ -668,12 +668,12 @@ def test_dem_read_says_which_window_is_read_and_why(tmp_path):
     assert small.metadata["DEM_READ"] == (f"one full-resolution window of {w.xsize} x {w.ysize} cells from column "
                                           f"{w.xoff}, row {w.yoff}: the core reads one level of detail out to the reach")
     mapped = pr.render(dem, (0.0, 0.0), azimuth=0.0, outputs=("view", "footprint"), **SMALL_VIEW)
-    assert mapped.metadata["DEM_READ"].endswith(": the map outputs (footprint) need it, and the footprint is tested "
+    assert mapped.metadata["DEM_READ"].endswith(": the footprint needs it, and the footprint is tested "
                                                 "against the terrain at full resolution out to the reach (levels of "
                                                 "detail off: their means lower the far terrain on relief finer than "
                                                 "their cells)")
     ground = pr.render(dem, (0.0, 0.0), azimuth=0.0, outputs=("view", "ground"), **SMALL_VIEW)
-    assert ground.metadata["DEM_READ"].endswith(": the map outputs (ground) need it")
+    assert ground.metadata["DEM_READ"].endswith(": the core reads one level of detail out to the reach")
     whole = pr.render(dem, (0.0, 0.0), azimuth=0.0, read="whole", **SMALL_VIEW)
     assert whole.metadata["DEM_READ"].startswith("one full-resolution window of 201 x 201 cells from column 0, row 0")
     assert whole.metadata["DEM_READ"].endswith(": as read='whole' asks")

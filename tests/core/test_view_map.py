@@ -342,3 +342,95 @@ def test_horizon_csv_and_ground_files(cone, tmp_path):
     assert footprint.GetMetadata()["FOCAL_LENGTH_MM"] == dataset.GetMetadata()["FOCAL_LENGTH_MM"] == "34"
     assert pyproj.CRS.from_wkt(footprint.GetProjection()).to_epsg() == UTM
     assert footprint.GetGeoTransform() == pytest.approx(result.footprint_geotransform)
+
+
+# ---------------------------------------------------------------- map outputs from levels read apart
+
+
+@pytest.fixture(scope="module")
+def tilted(tmp_path_factory):
+    """A plane rising 2 % east and 1 % north over 3072 x 3072 cells of 5 m, large enough to be read by
+    levels: every level's mean of a plane is the plane at the block's centre, so its bilinear surface is
+    the plane, exactly as the full-resolution cells' is."""
+    rows, cols = np.mgrid[0:3072, 0:3072].astype(np.float64)
+    heights = (400.0 + 0.02 * (cols + 0.5) * 5.0 + 0.01 * (3072 - rows - 0.5) * 5.0).astype(np.float32)
+    path = tmp_path_factory.mktemp("tilted") / "tilted.tif"
+    return str(write_geotiff(path, heights, (ORIGIN[0], 5.0, 0.0, ORIGIN[1], 0.0, -5.0), UTM, options=["TILED=YES"]))
+
+
+def _tilted_height(x, y):
+    return 400.0 + 0.02 * (x - ORIGIN[0]) + 0.01 * (y - (ORIGIN[1] - 3072 * 5.0))
+
+
+def test_ground_and_horizon_are_read_from_the_levels_the_view_read(tilted):
+    """The ground under each pixel and the horizon's points take their heights from the levels of detail
+    the view read (no full-resolution window is read for them): on the plane, Z is the plane's height at
+    X, Y within a millimetre, and X, Y are those of the same render read in one window wherever the two
+    renders put a pixel at the same distance (within a micrometre)."""
+    view = dict(observer=(ORIGIN[0] + 800.0, ORIGIN[1] - 15000.0), observer_height=300.0, azimuth=40.0,
+                max_distance=15000.0, image_width=600, outputs=("view", "distance", "classes", "ground", "horizon"))
+    apart = pr.render(tilted, **view)
+    whole = pr.render(tilted, read="wedge", **view)
+    assert len(apart.read_levels) >= 3 and apart.cells_read < 0.6 * whole.cells_read
+    assert apart.metadata["DEM_READ"].startswith("level 0 (1 x 1 cells a node)")
+    for result in (apart, whole):
+        x, y, z = result.ground
+        seen = np.isfinite(result.distance)
+        assert seen.sum() > 50000 and np.all(np.isfinite(z[seen]))
+        np.testing.assert_allclose(z[seen], _tilted_height(x[seen], y[seen]), rtol=0, atol=1e-3)
+        horizon = result.horizon
+        shown = np.isfinite(horizon["z"])
+        assert shown.sum() > 500
+        np.testing.assert_allclose(horizon["z"][shown], _tilted_height(horizon["x"][shown], horizon["y"][shown]),
+                                   rtol=0, atol=1e-3)
+    same = np.isfinite(apart.distance) & (apart.distance == whole.distance)
+    assert same.sum() > 10000
+    for plane_index in (0, 1):
+        np.testing.assert_allclose(apart.ground[plane_index][same], whole.ground[plane_index][same], rtol=0, atol=1e-6)
+
+
+def test_ground_of_levels_takes_each_pixel_from_the_level_its_distance_reads():
+    """_core.ground over two levels: a pixel nearer than level 1's start reads level 0, one at or beyond
+    it level 1, at node (col - 1/2) / 2 - origin of the level-0 node (col, row) its point maps to."""
+    from perspective_relief import _core
+
+    level0 = np.full((8, 8), 10.0, dtype=np.float32)
+    level1 = np.full((4, 4), 20.0, dtype=np.float32)
+    level1[1:, :] = 30.0  # rows 1 on: a point mapping to level-1 row 1.0 or more reads 30
+    # The frame map: frame (x, y) in metres to level-0 node (col, row) = (x, y) / 10, over 100 m.
+    ticks = np.arange(0.0, 101.0, 10.0)
+    map_col = np.tile(ticks / 10.0, (len(ticks), 1))
+    map_row = map_col.T.copy()
+    distance = np.array([[20.0, 39.0, 40.0, 41.0]], dtype=np.float32)
+    azimuths = np.full(4, 0.0)  # due north: frame point (0, d), node (0, d / 10)
+    transform = (1000.0, 1.0, 0.0, 2000.0, 0.0, -1.0)
+    ground = _core.ground(distance, azimuths, [level0, level1], map_col, map_row, (0.0, 0.0), 10.0, transform,
+                          origins=[(0, 0), (0, 0)], level_starts=[0.0, 40.0])
+    np.testing.assert_array_equal(ground[2, 0], [10.0, 10.0, 30.0, 30.0])  # level-1 rows (4 - 1/2) / 2 = 1.75 on
+    np.testing.assert_allclose(ground[1, 0], 2000.0 - distance[0] / 10.0)  # Y from the level-0 node, any level
+    shifted = _core.ground(distance, azimuths, [level0, level1], map_col, map_row, (0.0, 0.0), 10.0, transform,
+                           origins=[(0, 0), (0, 1)], level_starts=[0.0, 40.0])
+    assert shifted[2, 0, 2] == pytest.approx(20.0 + 10.0 * 0.75)  # row 0.75 of the grid: between 20 and 30
+    one = _core.ground(distance, azimuths, level0, map_col, map_row, (0.0, 0.0), 10.0, transform)
+    np.testing.assert_array_equal(one[2, 0], 10.0)
+
+
+@pytest.mark.parametrize("case", ["no-origins", "origins-for-one", "lengths", "decreasing", "not-from-zero"])
+def test_ground_of_levels_refuses_what_does_not_fit(case):
+    from perspective_relief import _core
+
+    grid = np.zeros((4, 4), dtype=np.float32)
+    ticks = np.arange(0.0, 31.0, 10.0)
+    map_col = np.tile(ticks / 10.0, (len(ticks), 1))
+    args = (np.zeros((1, 2), dtype=np.float32), np.zeros(2), [grid, grid], map_col, map_col.T.copy(), (0.0, 0.0),
+            10.0, (0.0, 1.0, 0.0, 0.0, 0.0, -1.0))
+    keywords = {"no-origins": dict(),
+                "origins-for-one": dict(origins=[(0, 0)]),
+                "lengths": dict(origins=[(0, 0), (0, 0)], level_starts=[0.0]),
+                "decreasing": dict(origins=[(0, 0), (0, 0)], level_starts=[0.0, -1.0]),
+                "not-from-zero": dict(origins=[(0, 0), (0, 0)], level_starts=[5.0, 10.0])}[case]
+    if case == "origins-for-one":
+        args = args[:2] + (grid,) + args[3:]
+        keywords["level_starts"] = [0.0]
+    with pytest.raises(ValueError, match="origins|level_starts"):
+        _core.ground(*args, **keywords)

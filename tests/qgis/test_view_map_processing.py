@@ -163,3 +163,37 @@ def test_an_unstyled_output_shown_in_a_styled_ones_qml_is_refused_by_processing_
                               [f"{key}={value}" for key, value in parameters.items() if value is not None])
     assert result.returncode != 0 and expected in result.stderr + result.stdout, result.stderr[-2000:]
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_the_horizon_and_ground_of_a_fine_dem_are_read_by_levels_through_processing(qgis_app, tmp_path):
+    """On a DEM finer than the pixels, OUTPUT_HORIZON and OUTPUT_GROUND take the levels of detail the view
+    reads: the log's DEM read lists the levels, and the horizon's heights lie on the DEM's plane."""
+    import processing
+    from qgis.core import QgsVectorLayer
+
+    from tests.qgis.feedback import recording_feedback
+    from tests.rasters import write_geotiff
+
+    origin = (500000.0, 3960000.0)
+    rows, cols = np.mgrid[0:3072, 0:3072].astype(np.float64)
+    heights = (400.0 + 0.02 * (cols + 0.5) * 5.0 - 0.01 * (rows + 0.5) * 5.0).astype(np.float32)
+    dem = write_geotiff(tmp_path / "fine.tif", heights, (origin[0], 5.0, 0.0, origin[1], 0.0, -5.0), terrain.EPSG,
+                        options=["TILED=YES"])
+    del rows, cols, heights
+    feedback = recording_feedback()
+    results = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": f"{origin[0] + 800.0},{origin[1] - 15000.0} [EPSG:{terrain.EPSG}]",
+        "AZIMUTH": 40.0, "OBSERVER_HEIGHT": 300.0, "MAX_DISTANCE": 15000.0, "IMAGE_WIDTH": 600,
+        "OUTPUT_HORIZON": str(tmp_path / "horizon.gpkg"), "OUTPUT_GROUND": str(tmp_path / "ground.tif"),
+        "OUTPUT_VIEW": str(tmp_path / "view.tif")}, feedback=feedback)
+    read = [line for line in feedback.infos if line.startswith("DEM read:")]
+    assert read and "level 0 (1 x 1 cells a node)" in read[0] and "level 2" in read[0], read
+    layer = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
+    points = [(f["x"], f["y"], f["z"]) for f in layer.getFeatures()]
+    assert len(points) > 500
+    for x, y, z in points:
+        assert z == pytest.approx(400.0 + 0.02 * (x - origin[0]) + 0.01 * (y - origin[1]), abs=1e-3)
+    ground = gdal.Open(results["OUTPUT_GROUND"]).ReadAsArray()
+    seen = np.isfinite(ground[2])
+    np.testing.assert_allclose(ground[2][seen], 400.0 + 0.02 * (ground[0][seen] - origin[0])
+                               + 0.01 * (ground[1][seen] - origin[1]), rtol=0, atol=1e-3)

@@ -3,6 +3,7 @@
 
 #include <array>
 #include <cstddef>
+#include <vector>
 
 #include "perspective/terrain.hpp"
 
@@ -26,5 +27,20 @@ using NodeTransform = std::array<double, 6>;
 void ground_points(const float* distance, int rows, int cols, const double* sin_az, const double* cos_az,
                    const FrameMap& map, const Grid& dem, const NodeTransform& transform, double* x, double* y,
                    double* z);
+
+// The levels of detail a render read apart, level 0 first, whose heights the pixels take as the
+// render's samples took them: the pixel at map distance d reads level k, the last whose start d
+// reaches (schedule.hpp's level_start), at node ((col - (2^k - 1) / 2) / 2^k - origin col of k, the
+// same of row), col and row its node of level 0 (of the frame the map locates).
+struct GroundLevels {
+    std::vector<Grid> grids;                     // each level's grid
+    std::vector<std::array<double, 2>> origins;  // (col, row) of each grid's first node within its full level
+    std::vector<double> starts;                  // distance (m) from which each level is read; starts[0] = 0
+};
+
+// ground_points over levels read apart: X and Y as from level 0's nodes, Z from the pixel's level.
+void ground_points(const float* distance, int rows, int cols, const double* sin_az, const double* cos_az,
+                   const FrameMap& map, const GroundLevels& levels, const NodeTransform& transform, double* x,
+                   double* y, double* z);
 
 }  // namespace perspective
