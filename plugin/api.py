@@ -25,9 +25,11 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
-# The map output that tests every DEM cell of the window: it reads the window at full resolution. The
-# others take each pixel's ground from the terrain the view read, by levels of detail or in one window.
-WINDOW_OUTPUTS = ("footprint",)
+# The map outputs that read the full-resolution window, and why: the footprint tests every DEM cell of
+# it, the draped view resamples its drape over it (_drape_grid). The ground and the horizon take each
+# pixel's ground from the terrain the view read, by levels of detail or in one window.
+WINDOW_OUTPUTS = {"footprint": "the footprint, which tests every cell of the full-resolution window",
+                  "draped": "the draped view, whose drape is resampled over the full-resolution window"}
 # The end of a window refused for memory where the footprint is asked for (_check_window_memory).
 FOOTPRINT_MEMORY_HINT = "; the footprint reads the DEM at full resolution: leave it out to have the view read by levels"
 SKYLINE_AT_DEM_EDGE = _core.SKYLINE_AT_DEM_EDGE  # skyline_end: the line of sight leaves the DEM before the reach
@@ -255,7 +257,7 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
     if needed > MEMORY_SHARE * available:
-        hint = FOOTPRINT_MEMORY_HINT if _windowed(outputs) else ""
+        hint = FOOTPRINT_MEMORY_HINT if "footprint" in outputs else ""
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
                                              f"needs {needed / 2**30:.1f} GiB with the image, more than the "
                                              f"{_memory_left(available)}; shorten MAX_DISTANCE, use a coarser "
@@ -685,8 +687,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         distance band of the wedge at the level of detail the core reads there (see
         :mod:`perspective_relief.levels`), from the DEM's overviews when it has them; 'auto' (the
         default) takes 'levels' where the full-resolution window is large, the levels hold at most a
-        tenth more cells and decode at most half as many again, and no map output is asked for; 'whole'
-        reads the whole DEM (for comparison).
+        tenth more cells and decode at most half as many again, and neither the footprint nor the draped
+        view (which read the full-resolution window) is asked for; 'whole' reads the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
     projection : {'planar', 'cylindrical'}
@@ -875,9 +877,8 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
     if read == "levels" and _windowed(outputs):
-        raise ParameterError("read", "'levels' cannot serve the footprint, which tests every cell of the "
-                                     "full-resolution window; render it with read='auto', or the view by levels in "
-                                     "a render of its own")
+        raise ParameterError("read", f"'levels' cannot serve {' and '.join(WINDOW_OUTPUTS[n] for n in _windowed(outputs))}"
+                                     "; render with read='auto', or the view by levels in a render of its own")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -1074,7 +1075,8 @@ def _geometry(request: _Request) -> _Geometry:
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
         if _windowed(request.outputs):
-            reason = "the footprint needs it"
+            reason = f"{' and '.join(WINDOW_OUTPUTS[n].split(',')[0] for n in _windowed(request.outputs))} " \
+                     f"need{'s' if len(_windowed(request.outputs)) == 1 else ''} it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
@@ -1642,13 +1644,14 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
     frame, table = request.frame, request.table
     map_col, map_row, origin, step = terrain.frame_map
     plan, options, camera = geometry.level_plan, geometry.options, request.camera
-    apart = {} if plan is None else dict(
-        origins=[level.origin for level in plan.levels],
-        level_starts=[levels.level_start(k, options.cell_size, camera.pixel_mm / camera.focal_length,
-                                         options.lod_pixels) for k in range(len(plan.levels))])
+    # Z from the level the view read at each pixel's distance: the levels read apart, or the mean levels
+    # the core built from the one window (raw['levels'] of them).
+    starts = [levels.level_start(k, options.cell_size, camera.pixel_mm / camera.focal_length, options.lod_pixels)
+              for k in range(len(plan.levels) if plan is not None else raw["levels"])]
     scene = view_map.Scene(camera=camera, frame=frame, heights=terrain.heights, window=terrain.frame_window,
                            geotransform=request.info.geotransform, map_col=map_col, map_row=map_row, map_origin=origin,
-                           map_step=step, **apart)
+                           map_step=step, origins=None if plan is None else [level.origin for level in plan.levels],
+                           level_starts=starts)
     if "ground" in mapping or "draped" in mapping:
         result.ground = view_map.ground_raster(scene, raw["distance"])
     if "draped" in mapping:

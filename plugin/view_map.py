@@ -11,7 +11,8 @@ map agrees with the picture:
   a straight radial line in it and keeps its length (Snyder 1987, p. 191). The
   frame map carries that point onto the DEM (``_core.ground``), and the ground
   height is the DEM's bilinear height there, as the renderer reads it (from the
-  level of detail it read at that distance, where it read levels apart).
+  level of detail it read at that distance: a level read apart, or a mean level
+  the core built from the window).
 - A DEM cell is seen when its centre is (the convention of ``r.viewshed`` and
   ``gdal_viewshed``). The centre is a node of the DEM, so it lies on the
   bilinear surface the renderer draws; it is seen when its elevation from the
@@ -60,8 +61,9 @@ class Scene:
     map_row: np.ndarray
     map_origin: tuple
     map_step: float
-    origins: object = None       # levels: each one's first node within its full level (col, row)
-    level_starts: object = None  # levels: the distance (m) from which each is read, as the render read them
+    origins: object = None       # levels read apart: each one's first node within its full level (col, row)
+    level_starts: object = None  # the distance (m) from which each level is read, as the render read them (for
+                                 # one window, its mean levels the core built); None: Z from the window's cells
 
     def node_transform(self) -> tuple:
         """DEM node (col, row) of the window to the DEM's CRS (see :func:`node_transform`)."""
@@ -75,7 +77,7 @@ class Scene:
 
     def ground(self, distance: np.ndarray, azimuths) -> np.ndarray:
         """(3, rows, cols) X, Y, Z of the ground at `distance` (float32, rows x cols) along `azimuths` (degrees);
-        with levels read apart, Z from the level the render read at that distance."""
+        with `level_starts`, Z from the level the render read at that distance."""
         return _core.ground(np.ascontiguousarray(distance, dtype=np.float32),
                             np.ascontiguousarray(azimuths, dtype=np.float64), self.heights, self.map_col,
                             self.map_row, self.map_origin, self.map_step, self.node_transform(),

@@ -687,23 +687,46 @@ py::dict render(const py::object& dem_object, const py::object& shade_object, co
                     "levels"_a = summary.levels);
 }
 
-// ground's heights: one window, or (dem a list or tuple) levels read apart, each with its origin and start.
+// ground's heights: one window (its mean levels, as the core builds them, where level_starts are given), or
+// (dem a list or tuple) levels read apart, each with its origin and start.
 struct GroundTerrain {
     std::vector<py::array_t<float, py::array::c_style>> arrays;  // held while the core reads them
+    perspective::Pyramid pyramid;                                 // one window's mean levels
     perspective::GroundLevels levels;
 };
+
+void check_starts(const std::vector<double>& starts) {
+    if (starts.empty()) throw py::value_error("level_starts must hold a distance for each level");
+    for (std::size_t k = 0; k < starts.size(); ++k) {
+        if (!(std::isfinite(starts[k]) && starts[k] >= 0.0) || (k == 0 ? starts[k] != 0.0 : starts[k] < starts[k - 1])) {
+            throw py::value_error("level_starts must be distances from 0, not decreasing");
+        }
+    }
+}
 
 GroundTerrain ground_terrain_of(const py::object& dem_object, const py::object& origins_object,
                                 const py::object& starts_object) {
     GroundTerrain terrain;
     const bool apart = py::isinstance<py::list>(dem_object) || py::isinstance<py::tuple>(dem_object);
     if (!apart) {
-        if (!origins_object.is_none() || !starts_object.is_none()) {
-            throw py::value_error("origins and level_starts go with levels read apart (dem a list of them)");
+        if (!origins_object.is_none()) {
+            throw py::value_error("origins go with levels read apart (dem a list of them)");
         }
         terrain.arrays.push_back(checked<float>(dem_object, "dem"));
-        terrain.levels.origins.push_back({0.0, 0.0});
-        terrain.levels.starts.push_back(0.0);
+        if (terrain.arrays.front().size() == 0) throw py::value_error("dem must have at least one cell");
+        const auto starts = starts_object.is_none() ? std::vector<double>{0.0} : starts_object.cast<std::vector<double>>();
+        check_starts(starts);
+        terrain.pyramid = perspective::Pyramid(grid_of(terrain.arrays.front()), perspective::Reduce::Mean,
+                                               static_cast<int>(starts.size()));
+        if (terrain.pyramid.levels() != static_cast<int>(starts.size())) {
+            throw py::value_error("level_starts holds more levels than the window makes (levels as render built them)");
+        }
+        for (int k = 0; k < terrain.pyramid.levels(); ++k) {
+            terrain.levels.grids.push_back(terrain.pyramid.level(k));
+            terrain.levels.origins.push_back({0.0, 0.0});
+        }
+        terrain.levels.starts = starts;
+        return terrain;
     } else {
         for (const py::handle item : dem_object) terrain.arrays.push_back(checked<float>(item, "dem"));
         if (terrain.arrays.empty()) throw py::value_error("dem must hold at least one level");
@@ -715,11 +738,9 @@ GroundTerrain ground_terrain_of(const py::object& dem_object, const py::object& 
         if (origins.size() != terrain.arrays.size() || starts.size() != terrain.arrays.size()) {
             throw py::value_error("origins and level_starts must hold one entry for each level of dem");
         }
-        for (std::size_t k = 0; k < starts.size(); ++k) {
-            if (!(std::isfinite(starts[k]) && starts[k] >= 0.0) || (k == 0 ? starts[k] != 0.0 : starts[k] < starts[k - 1])) {
-                throw py::value_error("level_starts must be distances from 0, not decreasing");
-            }
-            terrain.levels.origins.push_back({static_cast<double>(origins[k].first), static_cast<double>(origins[k].second)});
+        check_starts(starts);
+        for (const auto& origin : origins) {
+            terrain.levels.origins.push_back({static_cast<double>(origin.first), static_cast<double>(origin.second)});
         }
         terrain.levels.starts = starts;
     }
@@ -1108,19 +1129,23 @@ distance : numpy.ndarray
 azimuths : numpy.ndarray
     True azimuth of each column, degrees (one per column of ``distance``).
 dem : numpy.ndarray or list of numpy.ndarray
-    The window of heights the render read, float32, NaN for nodata; or the
-    levels it read apart (level 0 first), as ``render`` takes them.
+    The window of heights the render read, float32, NaN for nodata (with
+    ``level_starts``, its mean levels as the render built them, its
+    ``levels`` of them); or the levels it read apart (level 0 first), as
+    ``render`` takes them.
 map_col, map_row, map_origin, map_step
     The render's frame map (see ``render``).
 transform : sequence of 6 float
     DEM node (col, row) of the window (of the frame, for levels) to the DEM's
     CRS: X = t0 + col t1 + row t2, Y = t3 + col t4 + row t5.
 origins : list of (int, int), optional
-    With levels: each level's first node within its full level, as ``render``.
+    With levels read apart: each level's first node within its full level,
+    as ``render``.
 level_starts : list of float, optional
-    With levels: the distance (m) from which each is read, 0 first, not
-    decreasing; a pixel takes Z from the last level whose start its
-    distance reaches, as the render's samples did.
+    The distance (m) from which each level is read, 0 first, not
+    decreasing (needed with levels read apart); a pixel takes Z from the
+    last level whose start its distance reaches, as the render's samples
+    did. Without it, one window is read at level 0 only.
 
 Returns
 -------

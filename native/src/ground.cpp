@@ -10,14 +10,14 @@ namespace perspective {
 
 namespace {
 
-// Rows [first, last) of ground_points. The frame map, the levels' first grid and the transform are
-// copied into locals: the stores to x, y and z may alias what they point at, so fields read through
-// the references would be loaded again after every store.
+// Rows [first, last) of ground_points. The frame map, the levels and the transform are copied into
+// locals: the stores to x, y and z may alias what they point at, so fields read through the
+// references would be loaded again after every store.
 void ground_rows(int first, int last, const float* distance, int cols, const double* sin_az, const double* cos_az,
-                 const FrameMap& frame_map, const GroundLevels& levels, const NodeTransform& transform, double* x,
-                 double* y, double* z) {
+                 const FrameMap& frame_map, const GroundLevels& ground_levels, const NodeTransform& transform,
+                 double* x, double* y, double* z) {
     const FrameMap map = frame_map;
-    const Grid dem = levels.grids.front();
+    const GroundLevels levels = ground_levels;
     const int count = static_cast<int>(levels.grids.size());
     const double t0 = transform[0], t1 = transform[1], t2 = transform[2];
     const double t3 = transform[3], t4 = transform[4], t5 = transform[5];
@@ -34,10 +34,6 @@ void ground_rows(int first, int last, const float* distance, int cols, const dou
             }
             x_row[k] = t0 + col * t1 + row * t2;
             y_row[k] = t3 + col * t4 + row * t5;
-            if (count == 1) {
-                z_row[k] = bilinear(dem, col, row);
-                continue;
-            }
             int level = 0;  // schedule.hpp's DistanceSchedule::level_at
             while (level + 1 < count && d >= levels.starts[level + 1]) ++level;
             const double size = std::ldexp(1.0, level), offset = 0.5 * (size - 1.0);

@@ -413,9 +413,24 @@ def test_ground_of_levels_takes_each_pixel_from_the_level_its_distance_reads():
     assert shifted[2, 0, 2] == pytest.approx(20.0 + 10.0 * 0.75)  # row 0.75 of the grid: between 20 and 30
     one = _core.ground(distance, azimuths, level0, map_col, map_row, (0.0, 0.0), 10.0, transform)
     np.testing.assert_array_equal(one[2, 0], 10.0)
+    # One level read apart from an origin: the origin moves its nodes as at any level.
+    ramp = np.tile(np.arange(8, dtype=np.float32), (8, 1)).T.copy()  # z = row
+    moved = _core.ground(distance, azimuths, [ramp], map_col, map_row, (0.0, 0.0), 10.0, transform,
+                         origins=[(0, 2)], level_starts=[0.0])
+    np.testing.assert_allclose(moved[2, 0], distance[0] / 10.0 - 2.0)
+    # One window with level_starts: its mean levels, as the core builds them (level 1 of z = row at level-1
+    # row r is the mean of rows 2r and 2r + 1, so the plane z = row again).
+    built = _core.ground(distance, azimuths, ramp, map_col, map_row, (0.0, 0.0), 10.0, transform,
+                         level_starts=[0.0, 40.0])
+    np.testing.assert_allclose(built[2, 0], distance[0] / 10.0)
+    steps = np.where(np.arange(8) % 2 == 0, 0.0, 1.0).astype(np.float32)[:, None] * np.ones((1, 8), np.float32)
+    built = _core.ground(distance, azimuths, np.ascontiguousarray(steps), map_col, map_row, (0.0, 0.0), 10.0,
+                         transform, level_starts=[0.0, 40.0])
+    np.testing.assert_allclose(built[2, 0], [0.0, 0.1, 0.5, 0.5])  # rows 2, 3.9 of the cells; level 1's mean 0.5
 
 
-@pytest.mark.parametrize("case", ["no-origins", "origins-for-one", "lengths", "decreasing", "not-from-zero"])
+@pytest.mark.parametrize("case", ["no-origins", "origins-for-one", "lengths", "decreasing", "not-from-zero",
+                                  "more-levels-than-the-window-makes"])
 def test_ground_of_levels_refuses_what_does_not_fit(case):
     from perspective_relief import _core
 
@@ -428,9 +443,53 @@ def test_ground_of_levels_refuses_what_does_not_fit(case):
                 "origins-for-one": dict(origins=[(0, 0)]),
                 "lengths": dict(origins=[(0, 0), (0, 0)], level_starts=[0.0]),
                 "decreasing": dict(origins=[(0, 0), (0, 0)], level_starts=[0.0, -1.0]),
-                "not-from-zero": dict(origins=[(0, 0), (0, 0)], level_starts=[5.0, 10.0])}[case]
-    if case == "origins-for-one":
+                "not-from-zero": dict(origins=[(0, 0), (0, 0)], level_starts=[5.0, 10.0]),
+                "more-levels-than-the-window-makes": dict(level_starts=[0.0, 10.0, 20.0, 30.0])}[case]
+    if case in ("origins-for-one", "more-levels-than-the-window-makes"):
         args = args[:2] + (grid,) + args[3:]
-        keywords["level_starts"] = [0.0]
+        keywords.setdefault("level_starts", [0.0])
     with pytest.raises(ValueError, match="origins|level_starts"):
         _core.ground(*args, **keywords)
+
+
+@pytest.fixture(scope="module")
+def rough(tmp_path_factory):
+    """Hills with 0.3 m of noise a cell over 3072 x 3072 cells of 5 m (too little for the relief rule to
+    lower lod_pixels): its levels' means differ from its cells by decimetres, so that a height taken from
+    another level than the view's shows."""
+    rows, cols = np.mgrid[0:3072, 0:3072].astype(np.float32)
+    heights = 400.0 + 60.0 * np.sin(cols / 97.0) * np.cos(rows / 131.0) + 25.0 * np.sin((cols + 2 * rows) / 41.0)
+    heights += np.random.default_rng(7).normal(0.0, 0.3, heights.shape).astype(np.float32)
+    folder = tmp_path_factory.mktemp("rough")
+    dem = str(write_geotiff(folder / "rough.tif", heights.astype(np.float32), (ORIGIN[0], 5.0, 0.0, ORIGIN[1], 0.0, -5.0),
+                            UTM, options=["TILED=YES"]))
+    from perspective_relief import api
+
+    return dem, api.build_maxima(dem, str(folder / "rough_maxima.tif"))
+
+
+@pytest.mark.parametrize("mode", ["levels", "one window", "panorama", "maxima"])
+def test_the_horizons_heights_are_those_the_view_saw_its_elevation_from(rough, mode):
+    """Curvature off, a horizon point at distance d and height z seen at elevation e gives z - d tan(e) = the
+    eye's height, the same for every column (within 5 mm), whichever way the view read the terrain: by
+    levels, in one window with the mean levels the core built (coarse levels read sooner), as a 360-degree
+    panorama, and with the far terrain the maxima prove hidden left unread. A height read from another
+    level than the view's misses by decimetres on this DEM."""
+    dem, maxima = rough
+    view = dict(observer=(ORIGIN[0] + 900.0, ORIGIN[1] - 14000.0), observer_height=40.0, azimuth=40.0,
+                max_distance=15000.0, image_width=600, curvature=False, outputs=("view", "distance", "horizon"))
+    extra = {"levels": dict(),
+             "one window": dict(read="wedge", sampling={"lod_pixels": 3.0}),
+             "panorama": dict(projection="cylindrical", horizontal_fov=360.0, image_width=1200),
+             "maxima": dict(dem_maxima=maxima)}[mode]
+    result = pr.render(dem, **dict(view, **extra))
+    assert bool(result.read_levels) == (mode != "one window")
+    if mode == "one window":
+        assert result.levels >= 3  # the core's own mean levels
+    if mode == "maxima":
+        assert "proved hidden" in result.metadata["DEM_READ"]
+    horizon = result.horizon
+    shown = np.isfinite(horizon["z"])
+    assert shown.sum() > 0.5 * len(shown)
+    eye = horizon["z"][shown] - horizon["distance_m"][shown] * np.tan(np.radians(horizon["elevation_deg"][shown]))
+    assert np.ptp(eye) < 5e-3, (mode, float(np.ptp(eye)))

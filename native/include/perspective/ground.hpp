@@ -28,8 +28,8 @@ void ground_points(const float* distance, int rows, int cols, const double* sin_
                    const FrameMap& map, const Grid& dem, const NodeTransform& transform, double* x, double* y,
                    double* z);
 
-// The levels of detail a render read apart, level 0 first, whose heights the pixels take as the
-// render's samples took them: the pixel at map distance d reads level k, the last whose start d
+// The levels of detail a render read, level 0 first (read apart, or the mean levels the core builds
+// from one window), whose heights the pixels take as the render's samples took them: the pixel at map distance d reads level k, the last whose start d
 // reaches (schedule.hpp's level_start), at node ((col - (2^k - 1) / 2) / 2^k - origin col of k, the
 // same of row), col and row its node of level 0 (of the frame the map locates).
 struct GroundLevels {
