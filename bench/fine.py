@@ -295,12 +295,15 @@ def maxima_path(cell: float) -> str:
 # much (the plateau, and the island's east end looking west) and little (the summit).
 HIDDEN_SCENES = (("Omalos 100", OMALOS, 100.0), ("summit 30", SUMMIT, 30.0), ("east end 270", EAST_END, 270.0))
 MAXIMA_CELLS = (5.0, 1.9)
+HORIZON_OUTPUTS = ("view", "distance", "classes", "horizon", "ground")  # the map outputs rows' outputs
 
 
 def config(dem: str, observer, azimuth: float, reach: float, read: str = "auto", sampling=None, save: str = "",
-           maxima: str = "", hillshade: str = "") -> dict:
+           maxima: str = "", hillshade: str = "", outputs=None) -> dict:
     """The render a configuration times (api.render's keywords) and where it saves its images."""
     kwargs = dict(VIEW, dem=dem, observer=list(observer), azimuth=azimuth, max_distance=reach, read=read)
+    if outputs:
+        kwargs["outputs"] = list(outputs)
     if maxima:
         kwargs["dem_maxima"] = maxima
     if hillshade:
@@ -405,7 +408,7 @@ def main(argv=None) -> int:
         """Measure `entries` (label, cell, kind, observer, azimuth, reach, read, lod_pixels) together, as rows."""
         configs = []
         for label, cell, kind, observer, azimuth, reach, read, lod_pixels in entries:
-            file_kind = "overviews" if kind in ("maxima", "hillshade") else kind
+            file_kind = "overviews" if kind in ("maxima", "hillshade", "horizon") else kind
             dem = (dem_paths(cell)[file_kind] if cell != 30.0 or kind in ("plain", "zstd")
                    else dem_paths(cell)["plain"])
             sooner = "" if lod_pixels == 1.0 else f"_lod{lod_pixels:g}"
@@ -414,7 +417,8 @@ def main(argv=None) -> int:
             configs.append(config(dem, observer, azimuth, reach, read=read, save=save,
                                   sampling=None if lod_pixels == 1.0 else {"lod_pixels": lod_pixels},
                                   maxima=maxima_path(cell) if kind == "maxima" else "",
-                                  hillshade=hillshade_path(cell) if kind == "hillshade" else ""))
+                                  hillshade=hillshade_path(cell) if kind == "hillshade" else "",
+                                  outputs=HORIZON_OUTPUTS if kind == "horizon" else None))
         for entry, c, facts in zip(entries, configs, measure_group(configs, args.runs)):
             label, cell, kind, observer, azimuth, reach, read, lod_pixels = entry
             row = dict(scene=label, cell=cell, dem=kind, read_mode=read, reach=reach, lod_pixels=lod_pixels,
@@ -453,6 +457,10 @@ def main(argv=None) -> int:
         group([(label, 30.0, "plain", observer, azimuth, 35000.0, "auto", 1.0)] +
               [(label, cell, kind, observer, azimuth, 35000.0, "auto", 1.0)
                for cell in MAXIMA_CELLS for kind in ("overviews", "maxima")])
+
+    # OUTPUT_HORIZON and OUTPUT_GROUND from the levels the view reads, against one full-resolution window.
+    group([("map outputs", cell, "horizon", SUMMIT, 30.0, 35000.0, read, 1.0)
+           for cell in (5.0, 1.9) for read in ("auto", "wedge")])
 
     # Errors against the exhaustive full-resolution reference (no levels, no shortcuts).
     errors, point_errors = [], []
@@ -563,7 +571,7 @@ def main(argv=None) -> int:
                  "cells read. The DEMs resampled from 30 m hold no detail finer than 30 m; the microrelief ones "
                  "add it (value noise of 10 to 40 m wavelength, 2 or 6 m RMS, clear of the observer's first "
                  "200 to 600 m), as a LiDAR terrain model holds rocks, banks and gullies."]
-    text += ["", *_hidden_table(rows)]
+    text += ["", *_hidden_table(rows), "", *_map_outputs_table(rows)]
     with open(os.path.join(OUT, "fine.md"), "w", encoding="utf-8") as handle:
         handle.write("\n".join(text) + "\n")
     with open(os.path.join(OUT, "fine.csv"), "w", encoding="utf-8") as handle:
@@ -575,6 +583,18 @@ def main(argv=None) -> int:
     print("\n".join(text))
     print(f"\nresults in {os.path.relpath(OUT, REPO)}/ ({time.perf_counter() - started:.0f} s)")
     return 0
+
+
+def _map_outputs_table(rows) -> list:
+    """The rows of a render with the horizon and the ground (HORIZON_OUTPUTS): by levels, and in one
+    full-resolution window (read='wedge')."""
+    out = [[f"{r['cell']:g} m", "by levels" if r["read_mode"] == "auto" else "one full-resolution window",
+            f"{r['wall']:.3f}", f"{r['cells'] / 1e6:.2f}", f"{r['rss_mb']:.0f}"]
+           for r in rows if r["scene"] == "map outputs"]
+    return ["A render with OUTPUT_HORIZON and OUTPUT_GROUND too (the summit view, 35 km, 1200 px, DEMs with "
+            "overviews): the horizon's and the ground's heights from the levels the view reads, against one "
+            "full-resolution window:", "",
+            markdown(["DEM", "read", "wall s", "M cells", "peak RSS MB"], out)]
 
 
 def _hidden_table(rows) -> list:
