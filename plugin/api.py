@@ -25,11 +25,10 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
-# The map outputs that read the full-resolution window, and why: the footprint tests every DEM cell of
-# it, the draped view resamples its drape over it (_drape_grid). The ground and the horizon take each
-# pixel's ground from the terrain the view read, by levels of detail or in one window.
-WINDOW_OUTPUTS = {"footprint": "the footprint, which tests every cell of the full-resolution window",
-                  "draped": "the draped view, whose drape is resampled over the full-resolution window"}
+# The map output that reads the full-resolution window, and why: the footprint tests every DEM cell of
+# it. The ground, the horizon and the drape take each pixel's ground from the terrain the view read, by
+# levels of detail or in one window (the drape resampled over each level read, _drape_grids).
+WINDOW_OUTPUTS = {"footprint": "the footprint, which tests every cell of the full-resolution window"}
 # The end of a window refused for memory where the footprint is asked for (_check_window_memory).
 FOOTPRINT_MEMORY_HINT = "; the footprint reads the DEM at full resolution: leave it out to have the view read by levels"
 SKYLINE_AT_DEM_EDGE = _core.SKYLINE_AT_DEM_EDGE  # skyline_end: the line of sight leaves the DEM before the reach
@@ -687,8 +686,8 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
         distance band of the wedge at the level of detail the core reads there (see
         :mod:`perspective_relief.levels`), from the DEM's overviews when it has them; 'auto' (the
         default) takes 'levels' where the full-resolution window is large, the levels hold at most a
-        tenth more cells and decode at most half as many again, and neither the footprint nor the draped
-        view (which read the full-resolution window) is asked for; 'whole' reads the whole DEM (for comparison).
+        tenth more cells and decode at most half as many again, and the footprint (which reads the
+        full-resolution window) is not asked for; 'whole' reads the whole DEM (for comparison).
     progress : callable, optional
         Called with the fraction done (0-1); returning False cancels (raises :class:`Cancelled`).
     projection : {'planar', 'cylindrical'}
@@ -877,8 +876,8 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
     if read == "levels" and _windowed(outputs):
-        raise ParameterError("read", f"'levels' cannot serve {' and '.join(WINDOW_OUTPUTS[n] for n in _windowed(outputs))}"
-                                     "; render with read='auto', or the view by levels in a render of its own")
+        raise ParameterError("read", f"'levels' cannot serve {WINDOW_OUTPUTS['footprint']}; render with "
+                                     "read='auto', or the view by levels in a render of its own")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -1075,8 +1074,7 @@ def _geometry(request: _Request) -> _Geometry:
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
         if _windowed(request.outputs):
-            reason = f"{' and '.join(WINDOW_OUTPUTS[n].split(',')[0] for n in _windowed(request.outputs))} " \
-                     f"need{'s' if len(_windowed(request.outputs)) == 1 else ''} it"
+            reason = "the footprint needs it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
                                              request.read == "levels")
@@ -1655,8 +1653,13 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
     if "ground" in mapping or "draped" in mapping:
         result.ground = view_map.ground_raster(scene, raw["distance"])
     if "draped" in mapping:
-        grid, geotransform, scale = _drape_grid(drape, drape_crs, request.info, request.crs_wkt, geometry.window)
-        result.draped, covered = view_map.drape(raw["view"], raw["mask"], result.ground, grid, geotransform, table)
+        # The drape over each level the view read, from where the view read it; over the one window else.
+        parts = ([(geometry.window, 1, 0.0)] if plan is None else
+                 [(level.window, 1 << level.level, start) for level, start in zip(plan.levels, starts)
+                  if not level.off_dem])
+        grids, scale = _drape_grids(drape, drape_crs, request.info, request.crs_wkt, parts)
+        result.draped, covered = view_map.drape(raw["view"], raw["mask"], result.ground, grids, table,
+                                                distance=raw["distance"])
         notes = _drape_notes(scale, covered)
         result.metadata = dict(result.metadata, DRAPE=os.path.abspath(str(drape)),
                                DRAPE_RULE=f"ground colour c lit by f = 0.45 + 1.1 (s - 1) / 14 for shade class s "
@@ -1702,10 +1705,13 @@ def _drape_notes(scale, covered) -> list:
     return notes
 
 
-def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
-    """The drape resampled (nearest) onto a grid of the DEM's CRS over the window read, at the drape's
-    own resolution (at most DRAPE_MAX_CELLS cells, and at most 16 cells a DEM cell), that grid's
-    geotransform, and how its colours were scaled (raster_io.ColourScale, or None)."""
+def _drape_grids(path, crs, dem_info, dem_crs_wkt, parts):
+    """The drape resampled (nearest) onto grids of the DEM's CRS, one over each part the view read
+    (`parts`: (window in DEM pixels, its decimation 2^k, the distance from which it is read), the one
+    window, or each level read apart), each at the drape's own resolution but at most 16 cells a node of
+    its part, and at most DRAPE_MAX_CELLS cells in all where that is finer than a node a cell: a list of
+    (colours, geotransform, start) as view_map.drape takes it, and how the colours were scaled
+    (raster_io.ColourScale, or None)."""
     try:
         info = raster_io.describe(str(path))
     except raster_io.RasterError as error:
@@ -1725,18 +1731,25 @@ def _drape_grid(path, crs, dem_info, dem_crs_wkt, window):
         raise ParameterError("drape", f"its CRS cannot be transformed into the DEM's: {str(error).rstrip('.')}; check the "
                                       "drape's CRS (drape_crs, or the layer's CRS in QGIS)") from None
     drape_cell = float(np.hypot(tx[1] - tx[0], ty[1] - ty[0])) or abs(g[1])
-    refine = int(np.clip(round(math.hypot(g[1], g[2]) / drape_cell), 1, 16))
-    refine = max(1, min(refine, int(math.sqrt(DRAPE_MAX_CELLS / max(1, window.xsize * window.ysize)))))
-    x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-    grid = (float(x0), g[1] / refine, g[2] / refine, float(y0), g[4] / refine, g[5] / refine)
-    try:
-        colors, scale = raster_io.read_rgb_on_grid(str(path), grid, window.xsize * refine, window.ysize * refine,
-                                                   dem_crs_wkt, source_crs_wkt=frames.crs_of(source_crs).to_wkt())
-    except raster_io.RasterError as error:
-        raise ParameterError("drape", str(error)) from None
-    if not colors[3].any():
+    nodes = sum(max(1, (window.xsize // size) * (window.ysize // size)) for window, size, _ in parts)
+    most = max(1, int(math.sqrt(DRAPE_MAX_CELLS / nodes)))  # a common bound: at least a cell a node
+    grids, scale, covers = [], None, False
+    for window, size, start in parts:
+        refine = max(1, min(int(np.clip(round(size * math.hypot(g[1], g[2]) / drape_cell), 1, 16)), most))
+        x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
+        step = size / refine
+        grid = (float(x0), g[1] * step, g[2] * step, float(y0), g[4] * step, g[5] * step)
+        try:
+            colors, scale = raster_io.read_rgb_on_grid(str(path), grid, window.xsize // size * refine,
+                                                       window.ysize // size * refine, dem_crs_wkt,
+                                                       source_crs_wkt=frames.crs_of(source_crs).to_wkt())
+        except raster_io.RasterError as error:
+            raise ParameterError("drape", str(error)) from None
+        covers = covers or bool(colors[3].any())
+        grids.append((colors, grid, start))
+    if not covers:
         raise ParameterError("drape", f"{path} does not cover the area in view; give a raster over the view")
-    return colors, grid, scale
+    return grids, scale
 
 
 def _level_plan(info, band, frame, camera, reach, window, options, count, forced) -> tuple:

@@ -245,12 +245,14 @@ def lit_colour(rgb, factor):
     return out
 
 
-def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_geotransform, table) -> tuple:
+def drape(view: np.ndarray, mask, ground: np.ndarray, grids, table, distance=None) -> tuple:
     """An RGB picture of the view with the ground coloured by a raster (an orthophoto or a land-cover map).
 
-    `colors` is the drape resampled onto a grid of the DEM's CRS, (4, rows, cols) uint8 (R, G, B and
-    255 where the drape covers the cell; ``raster_io.read_rgb_on_grid``), with `grid_geotransform`.
-    Each ground pixel takes the colour of the grid cell holding its ground point (``ground``: X, Y in
+    `grids` holds the drape resampled onto grids of the DEM's CRS, (colours, geotransform, start) each:
+    colours (4, rows, cols) uint8 (R, G, B and 255 where the drape covers the cell;
+    ``raster_io.read_rgb_on_grid``), and the map distance from which the grid serves (0 for the first;
+    one grid a level of detail the view read, each from where it read it, by the pixels' `distance`).
+    Each ground pixel takes the colour of the cell of its grid holding its ground point (``ground``: X, Y in
     the DEM's CRS), lit by ``drape_light`` of its shade class (``lit_colour``), blended toward the
     sky's horizon colour by ``DRAPE_FADE`` d / 15 for distance class d, as the palette fades. Ground
     the drape does not cover keeps the palette's colour; the sky keeps the palette's grades; gaps are
@@ -260,15 +262,25 @@ def drape(view: np.ndarray, mask, ground: np.ndarray, colors: np.ndarray, grid_g
     table = np.asarray(table, dtype=np.uint8)
     out = table[view].astype(float)
     ground_pixels = (view >= 16) & np.isfinite(ground[0])
-    px, py = raster_io.geo_to_pixel(grid_geotransform, ground[0][ground_pixels], ground[1][ground_pixels])
-    rows_n, cols_n = colors.shape[1:]
-    ci = np.floor(px).astype(np.int64)
-    ri = np.floor(py).astype(np.int64)
-    inside = (ci >= 0) & (ci < cols_n) & (ri >= 0) & (ri < rows_n)
-    covered = np.zeros(ci.shape, dtype=bool)
-    covered[inside] = colors[3, ri[inside], ci[inside]] > 0
+    x, y = ground[0][ground_pixels], ground[1][ground_pixels]
+    starts = np.array([start for _, _, start in grids], dtype=float)
+    which = (np.zeros(x.shape, dtype=np.int64) if len(grids) == 1 else
+             np.searchsorted(starts, distance[ground_pixels], side="right") - 1)  # the last start reached
+    covered = np.zeros(x.shape, dtype=bool)
+    rgb = np.zeros((x.size, 3))
+    for index, (colors, geotransform, _) in enumerate(grids):
+        mine = np.flatnonzero(which == index)
+        px, py = raster_io.geo_to_pixel(geotransform, x[mine], y[mine])
+        rows_n, cols_n = colors.shape[1:]
+        ci = np.floor(px).astype(np.int64)
+        ri = np.floor(py).astype(np.int64)
+        inside = (ci >= 0) & (ci < cols_n) & (ri >= 0) & (ri < rows_n)
+        mine, ci, ri = mine[inside], ci[inside], ri[inside]
+        held = colors[3, ri, ci] > 0
+        covered[mine[held]] = True
+        rgb[mine[held]] = colors[:3, ri[held], ci[held]].T
     values = view[ground_pixels][covered]
-    rgb = colors[:3, ri[covered], ci[covered]].T.astype(float)
+    rgb = rgb[covered]
     lit = lit_colour(rgb, drape_light(values // 16)[:, None])
     fade = (DRAPE_FADE * (values % 16) / 15.0)[:, None]
     horizon = table[0].astype(float)

@@ -229,3 +229,37 @@ def test_colour_scales_of_glints_one_value_and_transparency(scene, tmp_path):
     half = pr.render(dem, observer, drape=_bands(tmp_path / "rgba.tif", rgb, gdal.GDT_Byte, drape, alpha=alpha),
                      **kwargs)
     assert 5.0 < float(half.metadata["DRAPE_GROUND_PERCENT"]) < 95.0
+
+
+def test_a_drape_on_levels_read_apart_lands_where_the_ground_is(tmp_path):
+    """On a DEM read by levels of detail, the drape is resampled over each level the view read, and each
+    pixel takes its colour from the grid of the level read at its distance: away from the squares' edges
+    (by two of the coarsest level's cells) every ground pixel has its square's colour, near and far, as
+    in the same view read in one window."""
+    size, cell = 3072, 5.0
+    dem = write_geotiff(tmp_path / "plane.tif", np.full((size, size), 100.0, dtype=np.float32),
+                        (ORIGIN[0], cell, 0.0, ORIGIN[1], 0.0, -cell), UTM, options=["TILED=YES"])
+    square = 400.0  # metres, in the DEM's CRS
+    step = 10.0
+    n = int(size * cell / step)
+    centre = (np.arange(n) + 0.5) * step
+    even = ((np.floor(centre[None, :] / square) + np.floor(centre[:, None] / square)) % 2) == 0
+    rgb = np.stack([np.where(even, a, b) for a, b in zip(RED, BLUE)]).astype(np.uint8)
+    drape = write_geotiff(tmp_path / "checker.tif", rgb, (ORIGIN[0], step, 0.0, ORIGIN[1], 0.0, -step), UTM,
+                          options=["TILED=YES"])
+    view = dict(observer=(ORIGIN[0] + 800.0, ORIGIN[1] - 15000.0), observer_height=150.0, azimuth=40.0,
+                max_distance=15000.0, image_width=600, drape=str(drape), outputs=("view", "distance", "ground", "draped"))
+    apart = pr.render(str(dem), **view)
+    whole = pr.render(str(dem), read="wedge", **view)
+    assert len(apart.read_levels) >= 3 and not whole.read_levels
+    coarsest = cell * (1 << apart.read_levels[-1].level)
+    for result in (apart, whole):
+        x, y = result.ground[0], result.ground[1]
+        ground = np.isfinite(x)
+        u, v = (x[ground] - ORIGIN[0]) / square, (ORIGIN[1] - y[ground]) / square
+        clear = ((np.abs(u - np.round(u)) * square > 2 * coarsest) & (np.abs(v - np.round(v)) * square > 2 * coarsest))
+        pixels = result.draped[ground][clear].astype(int)
+        assert clear.sum() > 20000
+        assert np.all((pixels[:, 0] > pixels[:, 2]) == ((np.floor(u) + np.floor(v)) % 2 == 0)[clear])
+        # the far levels' grids serve pixels too: beyond level 2's band's start, clear of the edges
+        assert np.count_nonzero(result.distance[ground][clear] > apart.read_levels[2].near) > 200

@@ -658,9 +658,6 @@ def test_read_is_checked_and_levels_cannot_serve_the_footprint(folder):
                              outputs=("view", "ground", "footprint"))
     assert str(error) == ("READ: 'levels' cannot serve the footprint, which tests every cell of the full-resolution "
                           "window; render with read='auto', or the view by levels in a render of its own")
-    error = raises_parameter("READ", pr.render, missing, (0.0, 0.0), azimuth=0.0, read="levels",
-                             outputs=("view", "draped"))
-    assert "cannot serve the draped view, whose drape is resampled over the full-resolution window" in str(error)
 
 
 def test_dem_read_says_which_window_is_read_and_why(tmp_path):
