@@ -252,6 +252,8 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
         return
     raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
     per_cell = window_bytes_per_cell(raw, "view" in outputs)
+    if "draped" in outputs:  # the drape's grids over the window or the levels, at a cell a node at least
+        per_cell += DRAPE_BYTES_PER_CELL
     available += 4 * freed  # float32 heights
     cells = window.xsize * window.ysize if cells is None else cells
     needed = cells * per_cell + image_bytes
@@ -1679,7 +1681,8 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
         result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 
 
-DRAPE_MAX_CELLS = 16_000_000  # cells of the grid a drape is resampled onto, at the most
+DRAPE_MAX_CELLS = 16_000_000  # cells of the grids a drape is resampled onto, in all, where finer than a node a cell
+DRAPE_BYTES_PER_CELL = 16     # of those grids at a render's peak: 4 held, and the largest's read (8-bit colours)
 
 
 def _warn(result: RenderResult, warnings: list) -> None:
@@ -1734,15 +1737,16 @@ def _drape_grids(path, crs, dem_info, dem_crs_wkt, parts):
     nodes = sum(max(1, (window.xsize // size) * (window.ysize // size)) for window, size, _ in parts)
     most = max(1, int(math.sqrt(DRAPE_MAX_CELLS / nodes)))  # a common bound: at least a cell a node
     grids, scale, covers = [], None, False
-    for window, size, start in parts:
+    for index, (window, size, start) in enumerate(parts):
         refine = max(1, min(int(np.clip(round(size * math.hypot(g[1], g[2]) / drape_cell), 1, 16)), most))
         x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-        step = size / refine
-        grid = (float(x0), g[1] * step, g[2] * step, float(y0), g[4] * step, g[5] * step)
+        grid = (float(x0), g[1] * size / refine, g[2] * size / refine, float(y0), g[4] * size / refine,
+                g[5] * size / refine)
+        known = {} if index == 0 else {"scale": scale}  # the file's colour scale, sampled once
         try:
             colors, scale = raster_io.read_rgb_on_grid(str(path), grid, window.xsize // size * refine,
                                                        window.ysize // size * refine, dem_crs_wkt,
-                                                       source_crs_wkt=frames.crs_of(source_crs).to_wkt())
+                                                       source_crs_wkt=frames.crs_of(source_crs).to_wkt(), **known)
         except raster_io.RasterError as error:
             raise ParameterError("drape", str(error)) from None
         covers = covers or bool(colors[3].any())

@@ -476,8 +476,11 @@ def _colour_sample(source, alpha: int | None) -> np.ndarray:
     return np.stack(planes)[:, keep]
 
 
+_SAMPLED = object()  # read_rgb_on_grid's colour scale, to be taken from a sample of the file
+
+
 def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
-                     source_crs_wkt: str | None = None) -> tuple[np.ndarray, ColourScale | None]:
+                     source_crs_wkt: str | None = None, scale=_SAMPLED) -> tuple[np.ndarray, ColourScale | None]:
     """The colours of raster `path` on a target grid, by nearest neighbour, and how they were scaled.
 
     An RGB(A) raster gives its first three bands (brought to 0-255 by :func:`colour_scale`, from a
@@ -485,6 +488,7 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
     a one-band raster with a colour table gives the table's colours. Returns (4, height, width)
     uint8, R, G, B and a mask plane, 255 where the raster covers the cell with a value (not its
     nodata, nor transparent), and the :class:`ColourScale` used (None for 8-bit bands or a table).
+    `scale`, the one an earlier read of the same file returned, is taken instead of sampling it again.
     """
     source = _open(path)
     table = source.GetRasterBand(1).GetColorTable()
@@ -498,8 +502,9 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
                           "Raster analysis > Color relief)")
     data_type = source.GetRasterBand(1).DataType
     alpha = _alpha_band(source) if len(bands) == 3 else None
-    scale = None
-    if len(bands) == 3 and data_type != gdal.GDT_Byte:
+    if scale is _SAMPLED:
+        scale = None
+    if scale is None and len(bands) == 3 and data_type != gdal.GDT_Byte:
         scale = colour_scale(_colour_sample(source, alpha), data_type,
                              source.GetRasterBand(1).GetMetadata("IMAGE_STRUCTURE") or {})
     # One band more for the alpha that the warp writes: 255 where the source covers the target (and,

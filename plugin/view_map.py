@@ -262,6 +262,8 @@ def drape(view: np.ndarray, mask, ground: np.ndarray, grids, table, distance=Non
     table = np.asarray(table, dtype=np.uint8)
     out = table[view].astype(float)
     ground_pixels = (view >= 16) & np.isfinite(ground[0])
+    if len(grids) > 1 and distance is None:
+        raise ValueError("drape: grids of several levels need the pixels' distance")
     x, y = ground[0][ground_pixels], ground[1][ground_pixels]
     starts = np.array([start for _, _, start in grids], dtype=float)
     which = (np.zeros(x.shape, dtype=np.int64) if len(grids) == 1 else

@@ -263,3 +263,45 @@ def test_a_drape_on_levels_read_apart_lands_where_the_ground_is(tmp_path):
         assert np.all((pixels[:, 0] > pixels[:, 2]) == ((np.floor(u) + np.floor(v)) % 2 == 0)[clear])
         # the far levels' grids serve pixels too: beyond level 2's band's start, clear of the edges
         assert np.count_nonzero(result.distance[ground][clear] > apart.read_levels[2].near) > 200
+
+
+def test_each_ground_pixel_takes_the_grid_of_the_level_its_distance_reads():
+    """view_map.drape over two overlapping grids of other colours: a pixel nearer than the second grid's
+    start takes the first's colour, one at its start or beyond the second's (the last start its distance
+    reaches, as the core's level_at); the sky keeps the palette."""
+    table = np.zeros((256, 3), dtype=np.uint8)
+    view = np.full((1, 4), 16 * 8 + 1, dtype=np.uint8)  # ground, shade class 8 (light 1), distance class 1
+    view[0, 3] = 5  # sky
+    ground = np.zeros((3, 1, 4))
+    ground[0] = [[0.5, 1.5, 2.5, np.nan]]
+    ground[1] = 0.5
+    red = np.zeros((4, 1, 4), dtype=np.uint8)
+    red[0], red[3] = 200, 255
+    blue = np.zeros((4, 1, 4), dtype=np.uint8)
+    blue[2], blue[3] = 200, 255
+    geotransform = (0.0, 1.0, 0.0, 1.0, 0.0, -1.0)
+    distance = np.array([[99.0, 100.0, 150.0, np.nan]], dtype=np.float32)
+    picture, covered = view_map.drape(view, None, ground, [(red, geotransform, 0.0), (blue, geotransform, 100.0)],
+                                      table, distance=distance)
+    fade = 1.0 - view_map.DRAPE_FADE / 15.0  # distance class 1, toward the horizon colour (black here)
+    assert picture[0, 0].tolist() == [round(200 * fade), 0, 0]
+    assert picture[0, 1].tolist() == [0, 0, round(200 * fade)] == picture[0, 2].tolist()
+    assert picture[0, 3].tolist() == [0, 0, 0] and covered == 1.0
+    with pytest.raises(ValueError, match="distance"):
+        view_map.drape(view, None, ground, [(red, geotransform, 0.0), (blue, geotransform, 100.0)], table)
+
+
+def test_read_levels_serves_the_drape(tmp_path):
+    """read='levels' takes a drape (its grids follow the levels): DEM_READ lists the levels, and the drape
+    colours the ground."""
+    dem = write_geotiff(tmp_path / "plane.tif", np.full((3072, 3072), 100.0, dtype=np.float32),
+                        (ORIGIN[0], 5.0, 0.0, ORIGIN[1], 0.0, -5.0), UTM, options=["TILED=YES"])
+    rgb = np.zeros((3, 64, 64), dtype=np.uint8)
+    rgb[0] = 220
+    drape = write_geotiff(tmp_path / "red.tif", rgb, (ORIGIN[0], 240.0, 0.0, ORIGIN[1], 0.0, -240.0), UTM)
+    result = pr.render(str(dem), (ORIGIN[0] + 800.0, ORIGIN[1] - 15000.0), observer_height=150.0, azimuth=40.0,
+                       max_distance=15000.0, image_width=300, read="levels", drape=str(drape),
+                       outputs=("view", "draped"))
+    assert result.metadata["DEM_READ"].startswith("level 0") and float(result.metadata["DRAPE_GROUND_PERCENT"]) > 99.0
+    ground = result.view >= 16
+    assert np.all(result.draped[ground][:, 0] > result.draped[ground][:, 2])
