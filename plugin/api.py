@@ -25,10 +25,9 @@ Cancelled = _core.Cancelled
 ALL_OUTPUTS = ("view", "distance", "classes")
 # Outputs that map the view back onto the DEM (view_map.py); each is computed only when asked for.
 MAP_OUTPUTS = ("ground", "footprint", "horizon", "draped")
-# The map output that reads the full-resolution window, and why: the footprint tests every DEM cell of
-# it. The ground, the horizon and the drape take each pixel's ground from the terrain the view read, by
+# The footprint is the map output that reads the full-resolution window: it tests every DEM cell of it.
+# The ground, the horizon and the drape take each pixel's ground from the terrain the view read, by
 # levels of detail or in one window (the drape resampled over each level read, _drape_grids).
-WINDOW_OUTPUTS = {"footprint": "the footprint, which tests every cell of the full-resolution window"}
 # The end of a window refused for memory where the footprint is asked for (_check_window_memory).
 FOOTPRINT_MEMORY_HINT = "; the footprint reads the DEM at full resolution: leave it out to have the view read by levels"
 SKYLINE_AT_DEM_EDGE = _core.SKYLINE_AT_DEM_EDGE  # skyline_end: the line of sight leaves the DEM before the reach
@@ -280,11 +279,6 @@ def _check_memory(width: int, height: int, outputs) -> None:
 def _mapped(outputs) -> list:
     """The map outputs (MAP_OUTPUTS) among `outputs`, in MAP_OUTPUTS' order."""
     return [name for name in MAP_OUTPUTS if name in outputs]
-
-
-def _windowed(outputs) -> list:
-    """The map outputs among `outputs` that read the full-resolution window (WINDOW_OUTPUTS)."""
-    return [name for name in WINDOW_OUTPUTS if name in outputs]
 
 
 def _number(key: str, value, *, minimum=None, maximum=None, above=None, below=None, integer=False):
@@ -877,9 +871,10 @@ def _checked_outputs(outputs, read, sampling) -> tuple[tuple, dict]:
     unknown = set(outputs) - set(ALL_OUTPUTS) - set(MAP_OUTPUTS)
     if unknown:
         raise ValueError(f"outputs must be among {ALL_OUTPUTS + MAP_OUTPUTS}; got {sorted(unknown)}")
-    if read == "levels" and _windowed(outputs):
-        raise ParameterError("read", f"'levels' cannot serve {WINDOW_OUTPUTS['footprint']}; render with "
-                                     "read='auto', or the view by levels in a render of its own")
+    if read == "levels" and "footprint" in outputs:
+        raise ParameterError("read", "'levels' cannot serve the footprint, which tests every cell of the "
+                                     "full-resolution window; render with read='auto', or the view by levels in a "
+                                     "render of its own")
     options = dict(sampling or {})
     unknown = set(options) - set(SAMPLING_KEYS)
     if unknown:
@@ -1075,7 +1070,7 @@ def _geometry(request: _Request) -> _Geometry:
     count = _core.levels_of_detail(camera=camera.core(), options=options)
     level_plan, reason = None, f"as read={request.read!r} asks"
     if request.read in ("auto", "levels"):
-        if _windowed(request.outputs):
+        if "footprint" in request.outputs:
             reason = "the footprint needs it"
         else:
             level_plan, reason = _level_plan(info, request.dem_band, frame, camera, reach, window, options, count,
@@ -1737,16 +1732,13 @@ def _drape_grids(path, crs, dem_info, dem_crs_wkt, parts):
     nodes = sum(max(1, (window.xsize // size) * (window.ysize // size)) for window, size, _ in parts)
     most = max(1, int(math.sqrt(DRAPE_MAX_CELLS / nodes)))  # a common bound: at least a cell a node
     grids, scale, covers = [], None, False
-    for index, (window, size, start) in enumerate(parts):
+    for window, size, start in parts:
         refine = max(1, min(int(np.clip(round(size * math.hypot(g[1], g[2]) / drape_cell), 1, 16)), most))
-        x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-        grid = (float(x0), g[1] * size / refine, g[2] * size / refine, float(y0), g[4] * size / refine,
-                g[5] * size / refine)
-        known = {} if index == 0 else {"scale": scale}  # the file's colour scale, sampled once
-        try:
+        grid = raster_io.window_geotransform(g, window, size, refine)
+        try:  # the file's colour scale sampled by the first read, and taken by the others
             colors, scale = raster_io.read_rgb_on_grid(str(path), grid, window.xsize // size * refine,
                                                        window.ysize // size * refine, dem_crs_wkt,
-                                                       source_crs_wkt=frames.crs_of(source_crs).to_wkt(), **known)
+                                                       source_crs_wkt=frames.crs_of(source_crs).to_wkt(), scale=scale)
         except raster_io.RasterError as error:
             raise ParameterError("drape", str(error)) from None
         covers = covers or bool(colors[3].any())
@@ -1791,8 +1783,8 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, t
     is read. On the DEM's grid that is a read of the levels in pieces that hold the same bands (its own,
     of its blocks; -inf elsewhere, where no sample reads), from the hillshade's own overviews when it has
     them, else the means of its blocks, and but for the pieces wholly inside the units a culled read of
-    the DEM left unread (`culled`, culling.Culled), which no pixel shows; on another grid, each level's whole window warped onto the DEM's level
-    (raster_io.read_on_grid). Refused (hillshade) where it does not cover the window, or where its
+    the DEM left unread (`culled`, culling.Culled), which no pixel shows; on another grid, each level's
+    whole window warped onto the DEM's level (raster_io.read_on_grid). Refused (hillshade) where it does not cover the window, or where its
     values leave the brightness range 0 to 255."""
     band = _number("hillshade_band", band, minimum=1, integer=True)
     try:
@@ -1852,12 +1844,9 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, t
 def _warped_hillshade(info, band, shade_crs, dem_info, dem_crs_wkt, window, decimation) -> np.ndarray:
     """The hillshade on another grid (or CRS) warped onto the DEM's grid of `decimation` cells a node
     over `window` (raster_io.read_on_grid)."""
-    g = dem_info.geotransform
-    x0, y0 = raster_io.pixel_to_geo(g, window.xoff, window.yoff)
-    n = decimation
-    grid = (float(x0), g[1] * n, g[2] * n, float(y0), g[4] * n, g[5] * n)
-    return raster_io.read_on_grid(info.path, band, grid, window.xsize // n, window.ysize // n, dem_crs_wkt,
-                                  source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
+    grid = raster_io.window_geotransform(dem_info.geotransform, window, decimation)
+    return raster_io.read_on_grid(info.path, band, grid, window.xsize // decimation, window.ysize // decimation,
+                                  dem_crs_wkt, source_crs_wkt=frames.crs_of(shade_crs).to_wkt())
 
 
 def _check_hillshade_covers(info, shade_crs, dem_info, dem_crs_wkt, window) -> None:

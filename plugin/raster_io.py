@@ -181,6 +181,15 @@ def geo_to_pixel(geotransform, x, y):
         return (g5 * dx - g2 * dy) / det, (-g4 * dx + g1 * dy) / det
 
 
+def window_geotransform(geotransform, window: Window, scale: int = 1, divisor: int = 1) -> tuple:
+    """The GDAL geotransform of a grid over `window` (in `geotransform`'s pixels) whose cells are
+    scale / divisor of its pixels a side (a level's 2^k, a finer drape's 1 / refine), from its corner."""
+    x0, y0 = pixel_to_geo(geotransform, window.xoff, window.yoff)
+    g = geotransform
+    return (float(x0), g[1] * scale / divisor, g[2] * scale / divisor, float(y0), g[4] * scale / divisor,
+            g[5] * scale / divisor)
+
+
 def pixel_to_geo(geotransform, pixel, line):
     """Georeferenced coordinates of GDAL pixel/line coordinates."""
     g0, g1, g2, g3, g4, g5 = geotransform
@@ -476,11 +485,8 @@ def _colour_sample(source, alpha: int | None) -> np.ndarray:
     return np.stack(planes)[:, keep]
 
 
-_SAMPLED = object()  # read_rgb_on_grid's colour scale, to be taken from a sample of the file
-
-
 def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: str,
-                     source_crs_wkt: str | None = None, scale=_SAMPLED) -> tuple[np.ndarray, ColourScale | None]:
+                     source_crs_wkt: str | None = None, scale=None) -> tuple[np.ndarray, ColourScale | None]:
     """The colours of raster `path` on a target grid, by nearest neighbour, and how they were scaled.
 
     An RGB(A) raster gives its first three bands (brought to 0-255 by :func:`colour_scale`, from a
@@ -488,7 +494,8 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
     a one-band raster with a colour table gives the table's colours. Returns (4, height, width)
     uint8, R, G, B and a mask plane, 255 where the raster covers the cell with a value (not its
     nodata, nor transparent), and the :class:`ColourScale` used (None for 8-bit bands or a table).
-    `scale`, the one an earlier read of the same file returned, is taken instead of sampling it again.
+    `scale`, the one an earlier read of the same file returned, is taken instead of sampling it again
+    (None: sampled, where the bands need one).
     """
     source = _open(path)
     table = source.GetRasterBand(1).GetColorTable()
@@ -502,8 +509,6 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
                           "Raster analysis > Color relief)")
     data_type = source.GetRasterBand(1).DataType
     alpha = _alpha_band(source) if len(bands) == 3 else None
-    if scale is _SAMPLED:
-        scale = None
     if scale is None and len(bands) == 3 and data_type != gdal.GDT_Byte:
         scale = colour_scale(_colour_sample(source, alpha), data_type,
                              source.GetRasterBand(1).GetMetadata("IMAGE_STRUCTURE") or {})

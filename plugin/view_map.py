@@ -71,9 +71,7 @@ class Scene:
 
     def window_geotransform(self) -> tuple:
         """GDAL geotransform of the window's cells."""
-        g0, g1, g2, g3, g4, g5 = self.geotransform
-        x0, y0 = raster_io.pixel_to_geo(self.geotransform, self.window.xoff, self.window.yoff)
-        return (float(x0), g1, g2, float(y0), g4, g5)
+        return raster_io.window_geotransform(self.geotransform, self.window)
 
     def ground(self, distance: np.ndarray, azimuths) -> np.ndarray:
         """(3, rows, cols) X, Y, Z of the ground at `distance` (float32, rows x cols) along `azimuths` (degrees);

@@ -232,29 +232,21 @@ def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(t
     assert [row["status"] for row in run.rows] == ["ok"]
 
 
-def test_a_seen_count_over_a_views_file_is_refused_naming_that_file(tmp_path):
-    """The seen count at views/a_view.tif is the view 'a' writes into the folder: refused before any view,
-    naming that file, not a key that does not exist."""
+@pytest.mark.parametrize("name", ["a_view.tif", "a_view.tiff"], ids=["the view's file", "the view's style"])
+def test_a_seen_count_over_a_views_file_or_style_is_refused_naming_that_file(tmp_path, name):
+    """The seen count at views/a_view.tif is the view 'a' writes into the folder; at views/a_view.tiff it
+    takes no style, but QGIS would show it in views/a_view.qml, the style the view a_view.tif takes. Each
+    is refused before any view, naming that file, not a key that does not exist."""
     dem = flat_dem(tmp_path / "flat.tif")
-    seen = tmp_path / "views" / "a_view.tif"
+    seen = tmp_path / "views" / name
     with pytest.raises(pr.ParameterError) as caught:
         pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "name": "a", "azimuth": 0.0}], folder=tmp_path / "views",
                        seen_count=str(seen), **FLAT)
-    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} is also the file of OUTPUT_FOLDER's a_view.tif; give "
-                                 "each output its own file"), str(caught.value)
-    assert not (tmp_path / "views").exists()
-
-
-def test_a_seen_count_that_qgis_would_show_in_a_views_style_is_refused(tmp_path):
-    """The seen count at views/a_view.tiff takes no style, but QGIS would show it in views/a_view.qml, the
-    style the view a_view.tif takes: refused before any view, naming that file."""
-    dem = flat_dem(tmp_path / "flat.tif")
-    seen = tmp_path / "views" / "a_view.tiff"
-    with pytest.raises(pr.ParameterError) as caught:
-        pr.render_many(dem, [{"x": CENTRE[0], "y": CENTRE[1], "name": "a", "azimuth": 0.0}], folder=tmp_path / "views",
-                       seen_count=str(seen), **FLAT)
-    assert str(caught.value) == (f"OUTPUT_SEEN_COUNT: {seen} would be shown in {tmp_path / 'views' / 'a_view.qml'}, "
-                                 "the style of OUTPUT_FOLDER's a_view.tif; give each output a name of its own")
+    expected = {"a_view.tif": f"OUTPUT_SEEN_COUNT: {seen} is also the file of OUTPUT_FOLDER's a_view.tif; give "
+                              "each output its own file",
+                "a_view.tiff": f"OUTPUT_SEEN_COUNT: {seen} would be shown in {tmp_path / 'views' / 'a_view.qml'}, "
+                               "the style of OUTPUT_FOLDER's a_view.tif; give each output a name of its own"}[name]
+    assert str(caught.value) == expected, str(caught.value)
     assert not (tmp_path / "views").exists()
 
 

@@ -329,23 +329,31 @@ def test_the_layers_written_by_processing_run_keep_their_styles_in_their_files(q
     assert points.labelsEnabled() and points.renderer().type() == "RuleRenderer"
 
 
-def _drawn_styles(lines) -> dict:
-    """{visible: the pen style of the line symbol QGIS draws a piece in}, over the wireline's pieces,
-    each feature set in the expression context first, as QGIS draws a layer."""
+def _drawn(layer, field, read) -> dict:
+    """{bool(feature[field]): read(the one symbol QGIS draws the feature in)} over `layer`'s features, each
+    set in the expression context first, as QGIS draws a layer; read while the renderer, which owns the
+    symbols, is held."""
     from qgis.core import QgsRenderContext
 
     from perspective_relief import styles
 
     context = QgsRenderContext()
-    context.setExpressionContext(styles.layer_expression_context(lines))
-    renderer = lines.renderer().clone()
-    renderer.startRender(context, lines.fields())
+    context.setExpressionContext(styles.layer_expression_context(layer))
+    renderer = layer.renderer().clone()
+    renderer.startRender(context, layer.fields())
     drawn = {}
-    for feature in lines.getFeatures():
+    for feature in layer.getFeatures():
         context.expressionContext().setFeature(feature)
-        drawn[bool(feature["visible"])] = renderer.symbolForFeature(feature, context).symbolLayer(0).penStyle()
+        symbols = renderer.symbolsForFeature(feature, context)
+        assert len(symbols) == 1
+        drawn[bool(feature[field])] = read(symbols[0])
     renderer.stopRender(context)
     return drawn
+
+
+def _drawn_styles(lines) -> dict:
+    """{visible: the pen style of the line symbol QGIS draws a piece in}, over the wireline's pieces."""
+    return _drawn(lines, "visible", lambda symbol: symbol.symbolLayer(0).penStyle())
 
 
 def _labels(points) -> list:
@@ -396,22 +404,7 @@ def test_shapefile_outputs_keep_their_styles_as_a_geopackages(qgis_app, rendered
 
 def _top_markers(points) -> dict:
     """{top seen: the outline style of the marker QGIS draws the top in}."""
-    from qgis.core import QgsRenderContext
-
-    from perspective_relief import styles
-
-    context = QgsRenderContext()
-    context.setExpressionContext(styles.layer_expression_context(points))
-    renderer = points.renderer().clone()
-    renderer.startRender(context, points.fields())
-    markers = {}
-    for feature in points.getFeatures():
-        context.expressionContext().setFeature(feature)
-        symbols = renderer.symbolsForFeature(feature, context)
-        assert len(symbols) == 1
-        markers[bool(feature["top_visibl"])] = symbols[0].symbolLayer(0).properties()["outline_style"]
-    renderer.stopRender(context)
-    return markers
+    return _drawn(points, "top_visibl", lambda symbol: symbol.symbolLayer(0).properties()["outline_style"])
 
 
 def test_a_style_that_would_draw_none_of_a_layers_features_is_not_applied(qgis_app):
