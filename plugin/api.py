@@ -62,15 +62,7 @@ def window_bytes_per_cell(raw: int, view: bool) -> float:
     """The bytes a DEM window cell of `raw` bytes costs at the peak of a render (see above)."""
     return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4)
 
-LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
-    "": 1.0, "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0,
-    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
-    "us survey foot": 1200.0 / 3937.0, "us-ft": 1200.0 / 3937.0, "ftus": 1200.0 / 3937.0,
-    "us_survey_foot": 1200.0 / 3937.0, "foot_us": 1200.0 / 3937.0,
-    "cm": 0.01, "centimetre": 0.01, "centimetres": 0.01, "centimeter": 0.01, "centimeters": 0.01,
-    "mm": 0.001, "millimetre": 0.001, "millimetres": 0.001, "millimeter": 0.001, "millimeters": 0.001,
-    "dm": 0.1, "km": 1000.0, "kilometre": 1000.0, "kilometres": 1000.0, "kilometer": 1000.0,
-}
+LENGTH_UNITS = raster_io.LENGTH_UNITS  # GDAL band units, lower case, and metres per unit
 
 
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
@@ -226,10 +218,18 @@ def _with_implied(outputs) -> tuple:
     return outputs + ("view",) if "draped" in outputs and "view" not in outputs else outputs
 
 
+# Bytes a pixel a render holds at its peak, by output, then saved (measured at 3000 x 2000 and 6000 x 4000
+# px: 4.0, 2.1 and 11.7 to 12.9 for the view, the classes, and the three): 2 for the classes and the mask it
+# always makes; 2 for the view (and its shade), 4 for the distance, and as much again of each as GDAL
+# holds of a GeoTIFF while it writes it (the three at once), 1 for the classes'; the map outputs need the
+# distance and the classes, the ground its 3 planes.
+IMAGE_BASE_BYTES = 2
+IMAGE_BYTES = {"view": 3, "distance": 8, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5,
+               "draped": 3 + 24 + 7}
+
+
 def _image_bytes(width: int, height: int, outputs) -> int:
-    # The view carries its mask; the map outputs need the distance and classes, and the ground its 3 planes.
-    per_pixel = {"view": 2, "distance": 4, "classes": 1, "ground": 24 + 5, "horizon": 5, "footprint": 5, "draped": 3 + 24 + 7}
-    return width * height * (sum(per_pixel[name] for name in _with_implied(outputs)) or 1)
+    return width * height * (IMAGE_BASE_BYTES + sum(IMAGE_BYTES[name] for name in _with_implied(outputs)))
 
 
 # A render takes at most this share of the memory free: the rest is left for what the estimates miss
@@ -1494,7 +1494,7 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         warnings = list(warnings) + [
             "DEM: its overviews look like nearest-neighbour picks (gdaladdo's default), not the means of their "
             "cells that the levels read from them stand for, so the far terrain is rougher than it should be; "
-            "rebuild them with gdaladdo -r average (on a copy, or -ro for an external .ovr)"]
+            + _rebuild_overviews(info.path, request.dem_band)]
     if geometry.relief_kept:
         warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
     slow = _without_overviews(geometry.level_plan, info.path, request.dem_band)
@@ -1527,6 +1527,24 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
 # averaged 19 M cells for the 7.8 M its levels hold (its read 1.5 times as long as with overviews), the
 # 1.9 m one 157 M for 12 M (5 times); the 10 m one 1.9 M, which it is not told.
 ADVISE_OVERVIEWS_CELLS = 1 << 24
+
+
+def _rebuild_overviews(path: str, band: int) -> str:
+    """How to build the DEM's overviews again as means: gdaladdo -r average over the decimations it has,
+    which rewrites them where they are (in the file, or in the .ovr beside it: -ro)."""
+    try:
+        dataset = raster_io.open_raster(path)
+        raster_band = dataset.GetRasterBand(band)
+        factors = sorted({max(2, round(dataset.RasterXSize / raster_band.GetOverview(i).XSize))
+                          for i in range(raster_band.GetOverviewCount())})
+        dataset = None
+    except (raster_io.RasterError, AttributeError):
+        factors = []
+    listed = " ".join(str(f) for f in factors) or "2 4 8 16 32 64"
+    if os.path.exists(path + ".ovr"):
+        return f"rebuild them with gdaladdo -ro -r average {path} {listed} (which rewrites {path}.ovr)"
+    return (f"rebuild them with gdaladdo -r average {path} {listed}, which rewrites the overviews in the file "
+            "(on a copy, if the file is not yours to change)")
 
 
 def _without_overviews(plan, path: str, band: int) -> str:

@@ -64,11 +64,16 @@ class BatchResult(list):
 # Viewpoints
 
 
+# Characters a viewpoint's file name part keeps at most: its files' names add up to 40 more (its
+# outputs' suffixes, '.aux.xml', a write's temporary name, '_2'), within a file system's 255 bytes.
+NAME_CHARACTERS = 160
+
+
 def safe_name(name) -> str:
     """`name` as a file name part: letters, digits, '.', '-' and '_' kept, every other run of
-    characters one '_'."""
+    characters one '_', and cut to NAME_CHARACTERS."""
     text = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name)).strip("._")
-    return text
+    return text[:NAME_CHARACTERS].rstrip("._")
 
 
 def table_name(point: dict) -> str:
@@ -189,6 +194,8 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
                     point["error"] = (f"VIEWPOINTS: ({given[0]:.10g}, {given[1]:.10g}) cannot be transformed from the "
                                       f"layer's CRS ({source.GetName()}) into the DEM's; check that the layer's CRS "
                                       "is the one its coordinates are in")
+                else:  # where a view off the DEM says so (degrees in a layer labelled UTM land far away)
+                    point["given"] = f"({given[0]:.10g}, {given[1]:.10g}) in the layer's CRS ({source.GetName()})"
             point["x"], point["y"] = x, y
         for key, index in fields.items():
             if index is not None and feature.IsFieldSetAndNotNull(index):
@@ -362,6 +369,9 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
                     seconds=time.perf_counter() - started)
     except VIEW_ERRORS as error:
         row["error"] = str(error)
+        if viewpoint.get("given") and row["error"].startswith("OBSERVER: ") and "lies outside the DEM" in row["error"]:
+            row["error"] += (f" (the viewpoint is {viewpoint['given']}: if those are not its coordinates' CRS, give "
+                             "the layer the CRS they are in)")
         if visible_area and not footprint and "footprint" not in outputs and api.FOOTPRINT_MEMORY_HINT in row["error"]:
             # The footprint is the table's visible area's alone: say how to leave it out.
             row["error"] += " (for the table's visible area: untick VISIBLE_AREA, the API's visible_area=False)"
@@ -432,8 +442,9 @@ class SeenCount:
             update = seen & ((near == 0) | (footprint < near))
             near[update] = footprint[update]
 
-    def write(self, path: str, dem) -> str:
-        """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`."""
+    def write(self, path: str, dem, views: str = "") -> str:
+        """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`, with
+        `views` (the views counted, SEEN_VIEWS) in its metadata."""
         info = raster_io.describe(str(dem))
         if not self.count.size:
             self.count = np.zeros((1, 1), dtype=np.uint16)
@@ -450,7 +461,8 @@ class SeenCount:
             crs_wkt=info.crs_wkt, nodata=self.NODATA, description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
             metadata={"SOFTWARE": f"Perspective Relief {api.__version__}", "DEM": os.path.abspath(str(dem)),
                       "SEEN_COUNT": "number of viewpoints from which the cell's centre is seen (the views' "
-                                    "footprints summed); nodata where no view's field of view and reach holds it"})
+                                    "footprints summed); nodata where no view's field of view and reach holds it",
+                      **({"SEEN_VIEWS": views} if views else {})})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -731,7 +743,10 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
                            "status": "cancelled", "error": "not rendered: the batch was cancelled"}
     paths = {"cancelled": cancelled}
     if counter is not None and done:
-        paths["seen_count"] = counter.write(seen_count, dem)
+        counted = sum(row.get("status") == "ok" for row in rows)
+        views = f"{counted} of {len(points)} viewpoints" + ("; the batch was cancelled before the others" if cancelled
+                                                            else "")
+        paths["seen_count"] = counter.write(seen_count, dem, views)
     if table:
         paths["table"] = write_table(table, rows)
     if contact_sheet and not cancelled:

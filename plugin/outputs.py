@@ -73,9 +73,9 @@ def not_replaceable(path) -> str | None:
 
 
 # The GeoTIFF outputs the plugin gives a .qml style (a render's, as perspective:render and write_styles
-# style them; render_many's views' files are named <view>_<output>); the drape, the seen count and
-# overlay's image take none.
-STYLED_RASTERS = ("view", "distance", "classes", "footprint", "ground")
+# style them; render_many's views' files are named <view>_<output>; its seen count, styled by
+# Processing); the drape and overlay's image take none.
+STYLED_RASTERS = ("view", "distance", "classes", "footprint", "ground", "seen_count")
 
 
 def style_kind(name: str, path: str) -> str | None:

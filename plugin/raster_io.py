@@ -251,8 +251,10 @@ def _column_pieces(window: Window, width: int) -> list[tuple[int, int]]:
 
 
 # Reads at least this large hand the memory they freed back (release_freed_memory): malloc_trim takes
-# 0.4 to 0.9 ms here, against several ms for reading 2^18 cells.
-TRIM_AFTER_CELLS = 1 << 18
+# 0.1 to 0.9 ms here, against 1.5 ms or more for reading 2^16 cells. Smaller reads leave little: a 30 m
+# DEM's windows of 0.07 to 0.24 million cells left 4 to 8 MB of freed blocks in the heap untrimmed (the
+# render's peak 1.7 to 2.1 times its cells and outputs, against 1.1 to 1.4 trimmed), 27 000 cells none.
+TRIM_AFTER_CELLS = 1 << 16
 
 
 @functools.lru_cache(maxsize=1)
@@ -541,11 +543,31 @@ def read_rgb_on_grid(path: str, geotransform, width: int, height: int, crs_wkt: 
     return out, scale
 
 
-def bilinear_at(path: str, band: int, x, y) -> np.ndarray:
+LENGTH_UNITS = {  # GDAL band units, lower case, and metres per unit
+    "": 1.0, "m": 1.0, "metre": 1.0, "metres": 1.0, "meter": 1.0, "meters": 1.0,
+    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048, "international foot": 0.3048,
+    "us survey foot": 1200.0 / 3937.0, "us-ft": 1200.0 / 3937.0, "ftus": 1200.0 / 3937.0,
+    "us_survey_foot": 1200.0 / 3937.0, "foot_us": 1200.0 / 3937.0,
+    "cm": 0.01, "centimetre": 0.01, "centimetres": 0.01, "centimeter": 0.01, "centimeters": 0.01,
+    "mm": 0.001, "millimetre": 0.001, "millimetres": 0.001, "millimeter": 0.001, "millimeters": 0.001,
+    "dm": 0.1, "km": 1000.0, "kilometre": 1000.0, "kilometres": 1000.0, "kilometer": 1000.0,
+}
+
+
+def metres_per_unit(info: RasterInfo) -> float | None:
+    """Metres per unit of the band's values, from the unit GDAL reports (none: metres); None for a unit
+    that is no length this module knows."""
+    return LENGTH_UNITS.get(info.unit.strip().lower())
+
+
+def bilinear_at(path: str, band: int, x, y, factor: float = 1.0) -> np.ndarray:
     """Bilinear heights of band `band` of `path` at georeferenced points (nodes at cell centres, as
-    the renderer reads them); NaN off the raster or next to nodata. Reads only the cells around the points."""
+    the renderer reads them), its scale and offset applied, then `factor` (a unit conversion); NaN off
+    the raster or next to nodata. Reads only the cells around the points."""
     dataset = _open(path)
     raster_band = dataset.GetRasterBand(band)
+    gain = float(raster_band.GetScale() or 1.0) * factor
+    offset = float(raster_band.GetOffset() or 0.0) * factor
     px, py = geo_to_pixel(dataset.GetGeoTransform(), x, y)
     col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
     out = np.full(col.shape, np.nan)
@@ -557,7 +579,8 @@ def bilinear_at(path: str, band: int, x, y) -> np.ndarray:
         if not (-0.5 <= c <= dataset.RasterXSize - 0.5 and -0.5 <= r <= dataset.RasterYSize - 0.5):
             continue
         w, h = min(2, dataset.RasterXSize - j0), min(2, dataset.RasterYSize - i0)
-        values = _as_float(raster_band.ReadAsArray(j0, i0, w, h), raster_band.GetNoDataValue()).astype(float)
+        values = _as_float(raster_band.ReadAsArray(j0, i0, w, h), raster_band.GetNoDataValue(), gain,
+                           offset).astype(float)
         values = np.pad(values, ((0, 2 - h), (0, 2 - w)), mode="edge")
         a = float(np.clip(c - j0, 0.0, 1.0)) if w == 2 else 0.0
         b = float(np.clip(r - i0, 0.0, 1.0)) if h == 2 else 0.0

@@ -128,6 +128,36 @@ def ground_renderer(layer: QgsRasterLayer) -> QgsSingleBandPseudoColorRenderer:
     return renderer
 
 
+# The seen count's colours: none (0) pale grey, then pale yellow to dark red from one viewpoint to all.
+SEEN_NONE = (225, 225, 225)
+SEEN_RAMP = ((255, 237, 160), (253, 141, 60), (189, 0, 38))
+
+
+def seen_count_renderer(layer: QgsRasterLayer, views: int) -> QgsSingleBandPseudoColorRenderer:
+    """The seen count's band 1 (how many of `views` viewpoints see each cell) in discrete steps: 0 pale
+    grey, labelled 'seen from none', then one class a count up to 12 views (else 12 even classes), pale
+    yellow to dark red, each labelled with its counts."""
+    views = max(1, int(views))
+    steps = min(views, 12)
+    bounds = [round(views * k / steps) for k in range(steps + 1)]
+    items = [QgsColorRampShader.ColorRampItem(0.0, _color(SEEN_NONE), "seen from none")]
+    ramp = QgsGradientColorRamp(_color(SEEN_RAMP[0]), _color(SEEN_RAMP[-1]), False,
+                                [QgsGradientStop(0.5, _color(SEEN_RAMP[1]))])
+    for k in range(steps):
+        low, high = bounds[k] + 1, bounds[k + 1]
+        label = f"seen from {low}" if low == high else f"seen from {low} to {high}"
+        items.append(QgsColorRampShader.ColorRampItem(float(high), ramp.color(k / max(1, steps - 1)), label))
+    shader = QgsColorRampShader(0.0, float(views))
+    shader.setColorRampType(QgsColorRampShader.Discrete)
+    shader.setColorRampItemList(items)
+    raster_shader = QgsRasterShader(0.0, float(views))
+    raster_shader.setRasterShaderFunction(shader)
+    renderer = QgsSingleBandPseudoColorRenderer(layer.dataProvider(), 1, raster_shader)
+    renderer.setClassificationMin(0.0)
+    renderer.setClassificationMax(float(views))
+    return renderer
+
+
 def horizon_renderer() -> QgsCategorizedSymbolRenderer:
     """The horizon's points by ``truncated``: a crest of the terrain marched (0) in solid red; a skyline
     the view cuts (1: the last terrain marched, at the reach, nodata or the DEM's edge, or terrain past

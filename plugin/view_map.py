@@ -199,7 +199,8 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
         a = np.radians(azimuth[~on_sky])
         gx, gy = camera.frame.from_frame(d[~on_sky] * np.sin(a), d[~on_sky] * np.cos(a))
         x[~on_sky], y[~on_sky] = gx, gy
-        z[~on_sky] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy))
+        factor = raster_io.metres_per_unit(raster_io.describe(dem_path, dem_band)) or 1.0  # metres, as rendered
+        z[~on_sky] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy), factor)
     return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
             "on_sky": on_sky}
 

@@ -111,8 +111,11 @@ def draw_labels(rgb, marks, pixel_height: int):
 
 
 def change_renderer(layer: QgsRasterLayer, colors: dict, labels: dict) -> QgsPalettedRasterRenderer:
-    classes = [QgsPalettedRasterRenderer.Class(value, QColor(*colors[value]), labels[value])
-               for value in sorted(labels)]
+    """The change classes in their colours, the unchanged class (0) clear: laid over a view, the view
+    shows through it and the changes on it."""
+    classes = [QgsPalettedRasterRenderer.Class(
+        value, QColor(*colors[value], 0 if value == 0 else 255), labels[value] + (" (clear)" if value == 0 else ""))
+        for value in sorted(labels)]
     return QgsPalettedRasterRenderer(layer.dataProvider(), 1, classes)
 
 

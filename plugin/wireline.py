@@ -116,6 +116,23 @@ class OverlayResult:
         return [r for r in self.reports if r.status != STATUS_IN_VIEW]
 
 
+def check_dem_unchanged(camera: RenderCamera, key: str = "DISTANCE", factor: float | None = None) -> None:
+    """Refuse a render whose DEM no longer holds the terrain it was rendered on (replaced or edited at
+    the same path): the ground under its observer, the bilinear height the render took (in metres,
+    `factor` a unit of the DEM's heights; its own unit's unless given), is not the render's
+    OBSERVER_GROUND_HEIGHT within 1 cm. Features placed on it would stand on other ground than the
+    terrain in the view."""
+    if factor is None:
+        factor = raster_io.metres_per_unit(raster_io.describe(camera.dem, camera.dem_band)) or 1.0
+    now = float(raster_io.bilinear_at(camera.dem, camera.dem_band, [camera.observer_x], [camera.observer_y],
+                                      factor)[0])
+    if not abs(now - camera.ground_height) <= 0.01 + 1e-6 * abs(camera.ground_height):
+        held = f"{now:.3f} m" if math.isfinite(now) else "no data"
+        raise ParameterError(key, f"the DEM at {camera.dem} no longer holds the terrain the view was rendered on: "
+                                  f"the ground under the observer is {held} in it, {camera.ground_height:.3f} m in "
+                                  "the render; render the view again from the DEM as it is")
+
+
 class Ground:
     """Bilinear ground heights from the DEM a camera was rendered from (NaN off the DEM or on nodata)."""
 
@@ -126,6 +143,8 @@ class Ground:
             raise ParameterError(key, f"the DEM it was rendered from cannot be read ({error}); keep the DEM "
                                       f"at {camera.dem} or render the view again") from None
         self.band = camera.dem_band
+        self.factor = raster_io.metres_per_unit(self.info) or 1.0  # heights in metres, as the render took them
+        check_dem_unchanged(camera, key, self.factor)
         g = self.info.geotransform
         self.cell = min(math.hypot(g[1], g[4]), math.hypot(g[2], g[5]))
         self.cached = None  # (window, heights) read by prefetch
@@ -134,7 +153,8 @@ class Ground:
         """Read once the DEM window that holds the points (x, y), for the heights asked for later."""
         window = self._window(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         if window is not None:
-            self.cached = (window, raster_io.read_window(self.info.path, self.band, window).astype(np.float64))
+            self.cached = (window, raster_io.read_window(self.info.path, self.band, window,
+                                                         factor=self.factor).astype(np.float64))
 
     def _window(self, x, y):
         px, py = raster_io.geo_to_pixel(self.info.geotransform, x, y)
@@ -169,7 +189,7 @@ class Ground:
                 window.yoff + window.ysize <= cached[0].yoff + cached[0].ysize:
             window, z = cached
         else:
-            z = raster_io.read_window(self.info.path, self.band, window).astype(np.float64)
+            z = raster_io.read_window(self.info.path, self.band, window, factor=self.factor).astype(np.float64)
         x0, y0 = window.xoff, window.yoff
         # clamp to the outer cell centres: within half a cell of the edge the height is the edge cell's
         u = np.clip(cx[ok] - x0, 0.0, window.xsize - 1.0)

@@ -2,8 +2,9 @@
 
 * ``wind_farm_wireline.model3``: a DEM, an observer, a target and a layer of
   turbine points, through ``perspective:render`` and ``perspective:overlay``
-  (KIND turbine): the view, its distance raster, the wireline, the turbines'
-  tops and the printed image.
+  (KIND turbine): the printed image (the view with the wireline drawn in),
+  the wireline and the turbines' tops; the view and its distance raster are
+  the model's own temporary files.
 * ``terrain_change.model3``: an existing and a proposed DEM, through two
   ``perspective:render`` runs with the same camera and ``perspective:compare``:
   the change raster, the summary table and both views.
@@ -58,8 +59,6 @@ WIND_FARM_HELP = {
     "FOCAL_LENGTH": "Focal length on 36 x 24 mm film: 75 mm (about 27 degrees across) for NatureScot's single frames.",
     "IMAGE_WIDTH": "Width of the view in pixels.",
     "MAX_DISTANCE": "Reach of the view, metres.",
-    "render:OUTPUT_VIEW": "The perspective view.",
-    "render:OUTPUT_DISTANCE": "Distance from the observer to the terrain in each pixel, metres (carries the camera).",
     "overlay:OUTPUT_LINES": "The wireline in film millimetres: visible solid, hidden dashed.",
     "overlay:OUTPUT_POINTS": "One point per turbine at its blade tip, with its visibility.",
     "overlay:OUTPUT_IMAGE": "The view with the wireline drawn in, RGB GeoTIFF.",
@@ -172,8 +171,8 @@ def build_wind_farm():
     for key, default in (("FOCAL_LENGTH", 75.0), ("IMAGE_WIDTH", 1600)):  # not the render's own defaults
         render.addParameterSources(key, [make_model.model_input(key, default)])
     make_model._static_defaults(render)
-    _outputs(render, {"OUTPUT_VIEW": "Perspective view", "OUTPUT_DISTANCE": "Distance from the observer (m)"},
-             120, 540)
+    # The view and the distance are steps of the model's own (temporary files), so that a run that names
+    # only the overlay's outputs still renders both, and the image holds the view's colours.
     model.addChildAlgorithm(render)
 
     overlay = _child("perspective:overlay", "overlay", "Overlay the turbines on the view", 620, 520)

@@ -10,12 +10,16 @@ QGIS only; no array maths.
 """
 import math
 import os
+from dataclasses import dataclass
 
 from qgis.core import (
+    QgsCoordinateReferenceSystem,
+    QgsMapLayer,
     QgsProcessingAlgorithm,
     QgsProcessingException,
     QgsProcessingOutputLayerDefinition,
     QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
@@ -25,6 +29,9 @@ from qgis.core import (
     QgsProcessingParameterRasterLayer,
     QgsProcessingParameterVectorLayer,
     QgsProcessingUtils,
+    QgsProperty,
+    QgsRasterLayer,
+    QgsRectangle,
     QgsVectorLayer,
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale
@@ -33,6 +40,51 @@ from .. import outputs, raster_io, styles
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
 _POST_PROCESSORS = {}
+
+
+class RasterParameter(QgsProcessingParameterRasterLayer):
+    """A raster layer parameter whose value given as a file's path is checked by opening the file with
+    GDAL, never by loading it as a QGIS layer, as QGIS's own check does (which qgis_process, the dialogs
+    and models run on every parameter before the algorithm's checks; see PerspectiveAlgorithm.raster)."""
+
+    def checkValueIsAcceptable(self, value, context=None):  # noqa: N802 - QGIS's name
+        if isinstance(value, str) and value and (context is None or QgsProcessingUtils.mapLayerFromString(
+                value, context, False, QgsProcessingUtils.LayerHint.Raster) is None):
+            try:
+                raster_io.describe(value)
+            except raster_io.RasterError:
+                return False
+            return True
+        return super().checkValueIsAcceptable(value, context)
+
+    def clone(self):
+        copy = RasterParameter(self.name(), self.description(), self.defaultValue(),
+                               bool(self.flags() & QgsProcessingParameterDefinition.FlagOptional))
+        copy.setFlags(self.flags())
+        copy.setHelp(self.help())
+        copy.setMetadata(self.metadata())
+        return copy
+
+
+@dataclass(frozen=True)
+class RasterInput:
+    """A raster parameter's value (PerspectiveAlgorithm.raster): the file GDAL reads it from, its CRS
+    (the layer's, as the user may have set it, or the file's), the provider that reads it, and the layer
+    itself when QGIS holds one already (a project's); a file given by its path has no layer."""
+
+    path: str
+    crs: QgsCoordinateReferenceSystem
+    provider: str = "gdal"
+    layer: object = None
+
+    def extent(self) -> QgsRectangle:
+        if self.layer is not None:
+            return self.layer.extent()
+        info = raster_io.describe(self.path)
+        g = info.geotransform or (0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        xs = [g[0] + p * g[1] + q * g[2] for p, q in ((0, 0), (info.width, 0), (0, info.height), (info.width, info.height))]
+        ys = [g[3] + p * g[4] + q * g[5] for p, q in ((0, 0), (info.width, 0), (0, info.height), (info.width, info.height))]
+        return QgsRectangle(min(xs), min(ys), max(xs), max(ys))
 
 
 class PerspectiveAlgorithm(QgsProcessingAlgorithm):
@@ -66,6 +118,48 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         value = parameters.get(key)
         return value is not None and value != ""
 
+    @staticmethod
+    def _raster_value(parameters, key, context):
+        """A raster parameter's value: the layer QGIS holds already (one of the project's, or of the
+        run's, by id, name or source), else the text given (a file's path, or GDAL's name of a dataset),
+        else None (no value, or one that is neither)."""
+        value = parameters.get(key)
+        if isinstance(value, QgsProperty):
+            value = value.valueAsString(context.expressionContext(), "")
+        if isinstance(value, QgsMapLayer):
+            return value
+        if not isinstance(value, str) or not value:
+            return None
+        layer = QgsProcessingUtils.mapLayerFromString(value, context, False, QgsProcessingUtils.LayerHint.Raster)
+        return layer if layer is not None else value
+
+    def raster(self, parameters, key, context):
+        """The raster input `key` (RasterInput), or None when it is not given. A file given by its path
+        is opened with GDAL alone, never loaded as a QGIS layer: loading it, QGIS computes statistics for
+        its stretch, which GDAL keeps in a .aux.xml beside the file (or, for a VRT, writes into the VRT,
+        from every one of its tiles, with a .aux.xml beside each). Raises QgsProcessingException, naming
+        `key`, for a value that is no raster GDAL reads."""
+        value = self._raster_value(parameters, key, context)
+        if value is None:
+            if not self._given(parameters, key):
+                return None
+            layer = self.parameterAsRasterLayer(parameters, key, context)  # any other form QGIS resolves
+            if layer is None:
+                raise QgsProcessingException(self.invalidRasterError(parameters, key))
+            value = layer
+        if isinstance(value, QgsMapLayer):
+            if not isinstance(value, QgsRasterLayer) or not value.isValid():
+                raise QgsProcessingException(self.tr(f"{key}: {value.name()} is not a raster layer QGIS can read; "
+                                                     "give a raster file that GDAL reads"))
+            return RasterInput(value.source(), value.crs(), value.providerType(), value)
+        try:
+            info = raster_io.describe(value)
+        except raster_io.RasterError as error:
+            raise QgsProcessingException(self.tr(f"{key}: {str(error).rstrip('.')}; give a raster file that "
+                                                 "GDAL reads")) from None
+        crs = QgsCoordinateReferenceSystem.fromWkt(info.crs_wkt) if info.crs_wkt else QgsCoordinateReferenceSystem()
+        return RasterInput(value, crs)
+
     def _write_error(self):
         """The message refusing a compression for the GeoTIFFs written that there is not
         (PERSPECTIVE_COMPRESSION), or None."""
@@ -87,7 +181,46 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                    or self._style_clash_error(parameters, context))
         if message:
             return False, message
-        return super().checkParameterValues(parameters, context)
+        return self._value_checks(parameters, context)
+
+    def _value_checks(self, parameters, context):
+        """QGIS's own check of every parameter's value (QgsProcessingAlgorithm.checkParameterValues, its
+        messages too), but for a raster given by its file's path, which QGIS would load as a layer to
+        check it: GDAL opens that one (raster), and the message says why it cannot."""
+        for definition in self.parameterDefinitions():
+            key = definition.name()
+            if (isinstance(definition, QgsProcessingParameterRasterLayer)
+                    and isinstance(self._raster_value(parameters, key, context), str)):
+                try:
+                    self.raster(parameters, key, context)
+                except QgsProcessingException as error:
+                    return False, str(error)
+                continue
+            if not definition.checkValueIsAcceptable(parameters.get(key), context):
+                if isinstance(definition, (QgsProcessingParameterFeatureSource, QgsProcessingParameterVectorLayer)):
+                    return False, self._vector_error(parameters, key)
+                if isinstance(definition, QgsProcessingParameterFeatureSink):
+                    return False, self.invalidSinkError(parameters, key)
+                if isinstance(definition, QgsProcessingParameterRasterLayer):
+                    return False, self.invalidRasterError(parameters, key)
+                return False, self.tr(f"Incorrect parameter value for {key}")
+        return True, ""
+
+    def _vector_error(self, parameters, key):
+        """Why a layer input given as a file's path cannot be read (OGR's reason, where QGIS would say
+        "not found" of a file that is there); QGIS's own message for any other value."""
+        value = parameters.get(key)
+        path = value.split("|", 1)[0] if isinstance(value, str) else ""
+        if not path or not os.path.exists(path):
+            return self.invalidSourceError(parameters, key)
+        from osgeo import gdal, ogr
+        try:
+            dataset = ogr.Open(path)
+            reason = "" if dataset is None or dataset.GetLayerCount() == 0 else " (its layer is not one QGIS reads)"
+        except RuntimeError as error:
+            reason = f" ({str(error).strip().rstrip('.') or gdal.GetLastErrorMsg().strip().rstrip('.')})"
+        return self.tr(f"{key}: {path} is no vector layer OGR reads{reason}; give a layer file (GeoPackage, "
+                       "shapefile, GeoJSON...), or a layer of the project")
 
     # Text QGIS reads as a switch as it is meant (QVariant's toBool, which lowers the case but keeps the
     # spaces): "false" and "0" off, "true" and "1" on. Any other text it reads as on, " false" too.
@@ -154,7 +287,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 if isinstance(definition, (QgsProcessingParameterFeatureSource, QgsProcessingParameterVectorLayer)):
                     layers = [self.parameterAsVectorLayer(parameters, key, context)]
                 elif isinstance(definition, QgsProcessingParameterRasterLayer):
-                    layers = [self.parameterAsRasterLayer(parameters, key, context)]
+                    layers = [self.raster(parameters, key, context)]
                 elif isinstance(definition, QgsProcessingParameterMultipleLayers):
                     layers = self.parameterAsLayerList(parameters, key, context)
                 else:
@@ -162,7 +295,8 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             except QgsProcessingException:  # QGIS's own check names a layer it cannot load
                 continue
             for layer in layers:
-                path = layer.source().split("|", 1)[0] if layer is not None else ""
+                source = layer.path if isinstance(layer, RasterInput) else layer.source() if layer is not None else ""
+                path = source.split("|", 1)[0]
                 if path and os.path.exists(path):
                     for source in raster_io.source_files([path]) if isinstance(
                             definition, QgsProcessingParameterRasterLayer) else [os.path.realpath(path)]:
@@ -211,9 +345,10 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         return None
 
     def _sink_over_input_error(self, parameters, context):
-        """The message of the first vector output that would write over a file an input is read from (QGIS
-        replaces the whole file it writes a layer to), naming both; None when there is none."""
-        inputs = None
+        """The message of the first vector output that would write over a file an input is read from, or
+        over another vector output's (QGIS replaces the whole file it writes a layer to), naming both; None
+        when there is none."""
+        inputs, written = None, {}
         for definition in self.parameterDefinitions():
             if not isinstance(definition, QgsProcessingParameterFeatureSink) or not self._given(parameters,
                                                                                                  definition.name()):
@@ -221,6 +356,10 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             path = self._sink_file(parameters, definition.name(), context)
             if not path:
                 continue
+            other = written.setdefault(os.path.realpath(path), definition.name())
+            if other != definition.name():  # QGIS writes each layer over the file: the first one would be lost
+                return self.tr(f"{definition.name()}: {path} is also the file of {other}; give each output "
+                               "its own file")
             inputs = self._input_files(parameters, context) if inputs is None else inputs
             source = inputs.get(os.path.realpath(path))
             if source:

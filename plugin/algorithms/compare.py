@@ -17,14 +17,13 @@ from qgis.core import (
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterDestination,
-    QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, raster_io, terrain_change, visual_styles
+from .. import api, film_crs, raster_io, terrain_change, visual_styles
 from ..camera_metadata import RenderCamera
-from .base import PerspectiveAlgorithm, style_on_load
+from .base import PerspectiveAlgorithm, RasterParameter, style_on_load
 
 SUMMARY_OUTPUTS = {
     "CHANGED_SHARE": "Changed share of the image (0-1)",
@@ -77,9 +76,9 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.EXISTING, self.tr("Distance raster of the existing terrain")))
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.PROPOSED, self.tr("Distance raster of the proposed terrain (same camera)")))
         self.addParameter(QgsProcessingParameterNumber(
             self.TOLERANCE, self.tr("Tolerance (m)"), QgsProcessingParameterNumber.Double,
@@ -95,20 +94,20 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             self.addOutput(QgsProcessingOutputNumber(key, self.tr(description)))
 
     def _camera(self, layer, key):
-        if layer is None or not layer.isValid():
+        if layer is None:
             raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a distance raster "
                                                  "written by perspective:render"))
-        if layer.providerType() != "gdal":
+        if layer.provider != "gdal":
             raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
         try:
-            return RenderCamera.from_distance_raster(layer.source(), key=key)
+            return RenderCamera.from_distance_raster(layer.path, key=key)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         self._check_writes(parameters, context)
-        existing_layer = self.parameterAsRasterLayer(parameters, self.EXISTING, context)
-        proposed_layer = self.parameterAsRasterLayer(parameters, self.PROPOSED, context)
+        existing_layer = self.raster(parameters, self.EXISTING, context)
+        proposed_layer = self.raster(parameters, self.PROPOSED, context)
         existing = self._camera(existing_layer, self.EXISTING)
         proposed = self._camera(proposed_layer, self.PROPOSED)
         differences = existing.described_differences(proposed)
@@ -132,7 +131,9 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         path = self.parameterAsOutputLayer(parameters, self.OUTPUT_CHANGE, context)
         if os.path.splitext(path)[1].lower() not in (".tif", ".tiff"):
             raise QgsProcessingException(self.tr("OUTPUT_CHANGE: only GeoTIFF is written; give a .tif file name"))
-        inputs = {os.path.realpath(existing_layer.source()), os.path.realpath(proposed_layer.source())}
+        # the two renders and the DEMs they were rendered from (which the grids' check above read), with
+        # the files GDAL reads with each
+        inputs = set(raster_io.source_files([existing_layer.path, proposed_layer.path, existing.dem, proposed.dem]))
         if os.path.realpath(path) in inputs:
             raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {path} is an input of this comparison; choose "
                                                  "another file"))
@@ -140,13 +141,13 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         rasters = []
         for key, layer in ((self.EXISTING, existing_layer), (self.PROPOSED, proposed_layer)):
             try:
-                rasters.append(raster_io.read_window(layer.source(), 1, window))
+                rasters.append(raster_io.read_window(layer.path, 1, window))
             except raster_io.RasterError as error:
                 raise QgsProcessingException(self.tr(f"{key}: {error}")) from None
             feedback.setProgress(20.0 * len(rasters))
         e, p = rasters
-        existing_metadata = raster_io.read_metadata(existing_layer.source())
-        proposed_metadata = raster_io.read_metadata(proposed_layer.source())
+        existing_metadata = raster_io.read_metadata(existing_layer.path)
+        proposed_metadata = raster_io.read_metadata(proposed_layer.path)
         differing = terrain_change.sampling_differences(existing_metadata, proposed_metadata)
         if differing:
             feedback.pushWarning(self.tr(terrain_change.sampling_warning(differing, self.EXISTING, self.PROPOSED)))
@@ -163,14 +164,16 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             return {}
         metadata = dict(existing_metadata)
         metadata.update({
-            "CHANGE_EXISTING": os.path.abspath(existing_layer.source()),
-            "CHANGE_PROPOSED": os.path.abspath(proposed_layer.source()),
+            "CHANGE_EXISTING": os.path.abspath(existing_layer.path),
+            "CHANGE_PROPOSED": os.path.abspath(proposed_layer.path),
             "CHANGE_TOLERANCE": f"max({tolerance_m:g} m, {tolerance_relative:g} x distance)",
             "VALUE_LAYOUT": "; ".join(f"{v} {label}" for v, label in terrain_change.CLASS_LABELS.items()),
         })
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         try:
             written = raster_io.write_geotiff(path, classes, geotransform=existing.film_geotransform(),
+                                              crs_wkt=film_crs.film_crs_wkt(existing_metadata.get("FILM_CRS")
+                                                                            or film_crs.FILM_CRS_PREFIX),
                                               colors=terrain_change.class_colors(), metadata=metadata,
                                               description="terrain change (0-4)")
             visual_styles.write_change_style(written, terrain_change.CLASS_COLORS, terrain_change.CLASS_LABELS)
@@ -193,7 +196,7 @@ class CompareAlgorithm(PerspectiveAlgorithm):
                 fields.append(QgsField(key.lower(), kind))
             sink, sink_id = self.sink(parameters, self.OUTPUT_SUMMARY, context, fields, QgsWkbTypes.NoGeometry)
             row = QgsFeature(fields)
-            row.setAttributes([existing_layer.source(), proposed_layer.source(), existing.dem, proposed.dem,
+            row.setAttributes([existing_layer.path, proposed_layer.path, existing.dem, proposed.dem,
                                tolerance_m, tolerance_relative] + [values[key] for key in SUMMARY_OUTPUTS])
             sink.addFeature(row, QgsFeatureSink.FastInsert)
             results[self.OUTPUT_SUMMARY] = sink_id

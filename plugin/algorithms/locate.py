@@ -15,13 +15,12 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
-    QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, camera_metadata, film_crs, raster_io, view_map
-from .base import PerspectiveAlgorithm
+from .. import api, camera_metadata, film_crs, raster_io, view_map, wireline
+from .base import PerspectiveAlgorithm, RasterParameter
 
 
 class LocateAlgorithm(PerspectiveAlgorithm):
@@ -48,7 +47,7 @@ class LocateAlgorithm(PerspectiveAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
         self.addParameter(QgsProcessingParameterFeatureSource(
             self.POINTS, self.tr("Points digitised on the view (film millimetres)"), [QgsProcessing.TypeVectorPoint]))
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.DISTANCE, self.tr("Distance raster of the render (carries the camera)")))
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Points on the map"), QgsProcessing.TypeVectorPoint))
@@ -57,8 +56,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         source = self.parameterAsSource(parameters, self.POINTS, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.POINTS))
-        layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
-        if layer is None or not layer.isValid():
+        layer = self.raster(parameters, self.DISTANCE, context)
+        if layer is None:
             raise QgsProcessingException(self.tr("DISTANCE: the layer could not be loaded; give the distance "
                                                  "raster written by perspective:render"))
         crs = source.sourceCrs()
@@ -69,9 +68,10 @@ class LocateAlgorithm(PerspectiveAlgorithm):
                 f"POINTS: the layer is in {crs.authid() or crs.description()}, a map CRS; digitise the points "
                 "on the view itself, whose coordinates are film millimetres"))
         try:
-            camera = camera_metadata.RenderCamera.from_distance_raster(layer.source(), key=self.DISTANCE)
-            distance = raster_io.read_window(layer.source(), 1, raster_io.Window(0, 0, layer.width(), layer.height()))
-            film = raster_io.read_metadata(layer.source()).get("FILM_CRS", "")
+            camera = camera_metadata.RenderCamera.from_distance_raster(layer.path, key=self.DISTANCE)
+            info = raster_io.describe(layer.path)
+            distance = raster_io.read_window(layer.path, 1, raster_io.Window(0, 0, info.width, info.height))
+            film = raster_io.read_metadata(layer.path).get("FILM_CRS", "")
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None
         # A film CRS names its view (the observer and the azimuth): points digitised on another view's film.
@@ -90,8 +90,19 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film_x.append(point.x())
             film_y.append(point.y())
             kept.append(feature)
-        located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
-                                                          film_y)) if kept else []
+        try:
+            wireline.check_dem_unchanged(camera, self.DISTANCE)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        except raster_io.RasterError:
+            pass  # said below, where the heights are read
+        try:
+            located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
+                                                              film_y)) if kept else []
+        except raster_io.RasterError as error:  # the heights of the points on the ground
+            raise QgsProcessingException(self.tr(
+                f"DISTANCE: the DEM it was rendered from cannot be read ({error}); keep the DEM at {camera.dem} "
+                "or render the view again")) from None
         fields = QgsFields(source.fields())
         for name in view_map.LOCATE_FIELDS:
             fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))

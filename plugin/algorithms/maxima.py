@@ -8,11 +8,10 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingParameterBand,
     QgsProcessingParameterRasterDestination,
-    QgsProcessingParameterRasterLayer,
 )
 
-from .. import api
-from .base import PerspectiveAlgorithm
+from .. import api, raster_io
+from .base import PerspectiveAlgorithm, RasterParameter
 
 
 class MaximaAlgorithm(PerspectiveAlgorithm):
@@ -37,14 +36,14 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
             "heights where it checks a few blocks.")
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
-        self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM")))
+        self.addParameter(RasterParameter(self.DEM, self.tr("DEM")))
         self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
         self.addParameter(QgsProcessingParameterRasterDestination(self.OUTPUT, self.tr("DEM maxima")))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         self._check_writes(parameters, context)
-        dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
-        if dem is None or not dem.isValid() or dem.providerType() != "gdal":
+        dem = self.raster(parameters, self.DEM, context)
+        if dem is None or dem.provider != "gdal":
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded as a raster file GDAL reads; "
                                                  "give the DEM's file"))
         band = self.parameterAsInt(parameters, self.DEM_BAND, context) or 1
@@ -55,7 +54,7 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
             return not feedback.isCanceled()
 
         try:
-            api.build_maxima(dem.source(), target, dem_band=band, progress=progress)
+            api.build_maxima(dem.path, target, dem_band=band, progress=progress)
         except api.Cancelled:
             feedback.reportError(self.tr("Cancelled: nothing was written."))
             return {}
@@ -63,5 +62,6 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(str(error)) from None
         except (OSError, RuntimeError, ValueError) as error:
             raise QgsProcessingException(self.tr(f"Building the DEM maxima failed: {error}")) from None
-        feedback.pushInfo(self.tr(f"Wrote the maxima of {dem.width():,} x {dem.height():,} cells to {target}."))
+        info = raster_io.describe(dem.path)
+        feedback.pushInfo(self.tr(f"Wrote the maxima of {info.width:,} x {info.height:,} cells to {target}."))
         return {self.OUTPUT: target}

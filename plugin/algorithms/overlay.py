@@ -28,14 +28,13 @@ from qgis.core import (
     QgsProcessingParameterField,
     QgsProcessingParameterNumber,
     QgsProcessingParameterRasterDestination,
-    QgsProcessingParameterRasterLayer,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
 
 from .. import api, film_crs, outputs, raster_io, visual_styles, wireline
 from ..camera_metadata import RenderCamera
-from .base import PerspectiveAlgorithm, style_in_file, style_on_load
+from .base import PerspectiveAlgorithm, RasterParameter, style_in_file, style_on_load
 
 KINDS = ("outline", "turbine")
 
@@ -99,9 +98,9 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.DISTANCE, self.tr("Distance raster of the view (written by Render perspective view)")))
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.VIEW, self.tr("View raster of the same render (background of the image)"), optional=True))
         self.addParameter(QgsProcessingParameterFeatureSource(
             self.FEATURES, self.tr("Features to draw (points, lines or polygons)"),
@@ -138,15 +137,15 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         self.addOutput(QgsProcessingOutputNumber("OUT_OF_VIEW", self.tr("Features out of view")))
 
     def _camera(self, layer, key):
-        if layer is None or not layer.isValid():
+        if layer is None:
             raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a raster written by "
                                                  "perspective:render"))
-        if layer.providerType() != "gdal":
+        if layer.provider != "gdal":
             raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
         try:
             if key == self.DISTANCE:
-                return RenderCamera.from_distance_raster(layer.source(), key=key)
-            return RenderCamera.from_view_raster(layer.source(), key=key)
+                return RenderCamera.from_distance_raster(layer.path, key=key)
+            return RenderCamera.from_view_raster(layer.path, key=key)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
 
@@ -165,10 +164,9 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         self._check_writes(parameters, context)
-        distance_layer = self.parameterAsRasterLayer(parameters, self.DISTANCE, context)
+        distance_layer = self.raster(parameters, self.DISTANCE, context)
         camera = self._camera(distance_layer, self.DISTANCE)
-        view_layer = self.parameterAsRasterLayer(parameters, self.VIEW, context) \
-            if self._given(parameters, self.VIEW) else None
+        view_layer = self.raster(parameters, self.VIEW, context)
         view_path = None
         if view_layer is not None:
             view_camera = self._camera(view_layer, self.VIEW)
@@ -176,7 +174,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 camera.require_same(view_camera, self.VIEW, self.DISTANCE)
             except api.ParameterError as error:
                 raise QgsProcessingException(str(error)) from None
-            view_path = view_layer.source()
+            view_path = view_layer.path
 
         source = self.parameterAsSource(parameters, self.FEATURES, context)
         if source is None:
@@ -210,9 +208,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 outputs.check_destinations({"image": image_path}, create_folders=False)
             except outputs.OutputError as error:
                 raise QgsProcessingException(str(error)) from None
-            inputs = {os.path.realpath(distance_layer.source()), os.path.realpath(camera.dem)}
-            if view_path:
-                inputs.add(os.path.realpath(view_path))
+            inputs = set(raster_io.source_files([distance_layer.path, camera.dem] + ([view_path] if view_path else [])))
             if os.path.realpath(image_path) in inputs:
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {image_path} is an input of this overlay; "
                                                      "choose another file"))
@@ -239,7 +235,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                                           rotor_index))
 
         try:
-            terrain = raster_io.read_window(distance_layer.source(), 1,
+            terrain = raster_io.read_window(distance_layer.path, 1,
                                             raster_io.Window(0, 0, camera.image_width, camera.image_height))
         except raster_io.RasterError as error:
             raise QgsProcessingException(self.tr(f"DISTANCE: {error}")) from None
@@ -262,7 +258,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 f"check that the layer's CRS ({self._features_crs}) is the one its coordinates are in, and that the "
                 f"view's DEM covers them"))
 
-        crs = distance_layer.crs()
+        crs = distance_layer.crs
         results = {}
         lines_sink, lines_id = self.sink(parameters, self.OUTPUT_LINES, context, self._line_fields(),
                                          QgsWkbTypes.LineString, crs)
@@ -305,7 +301,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                 image = wireline.draw(background, camera, result.pieces)
                 visual_styles.draw_labels(image, wireline.label_marks(camera, result.reports),
                                           wireline.label_height(camera))
-                metadata = raster_io.read_metadata(distance_layer.source())
+                metadata = raster_io.read_metadata(distance_layer.path)
                 metadata["WIRELINE"] = f"{source.sourceName()}: {kind}, solid visible, dashed hidden"
                 outputs.make_folders([(self.OUTPUT_IMAGE, os.path.dirname(os.path.abspath(image_path)))])
                 raster_io.write_rgb_geotiff(image_path, image, geotransform=camera.film_geotransform(),

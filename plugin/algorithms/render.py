@@ -22,7 +22,6 @@ from qgis.core import (
     QgsProcessingParameterNumber,
     QgsProcessingParameterPoint,
     QgsProcessingParameterRasterDestination,
-    QgsProcessingParameterRasterLayer,
     QgsProcessingParameterString,
     QgsRasterLayer,
     QgsReferencedPointXY,
@@ -38,7 +37,7 @@ from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtGui import QColor
 
 from .. import api, limits, outputs, palette, raster_io, styles, view_map
-from .base import PerspectiveAlgorithm, style_in_file, style_on_load
+from .base import PerspectiveAlgorithm, RasterParameter, style_in_file, style_on_load
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
                "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT", "draped": "OUTPUT_DRAPED"}
@@ -204,14 +203,14 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         )
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
-        self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM (heights in metres or feet)")))
+        self.addParameter(RasterParameter(self.DEM, self.tr("DEM (heights in metres or feet)")))
         # Optional with a default: QGIS 3.22 rejects a missing required band even when it has a default.
         self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
-        maxima = QgsProcessingParameterRasterLayer(
+        maxima = RasterParameter(
             self.DEM_MAXIMA, self.tr("DEM maxima (from 'Build DEM maxima')"), optional=True)
         maxima.setFlags(maxima.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
         self.addParameter(maxima)
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.HILLSHADE, self.tr("Hillshade (0-255; computed when absent)"), optional=True))
         self.addParameter(QgsProcessingParameterPoint(self.OBSERVER, self.tr("Observer")))
         self._number(self.OBSERVER_HEIGHT)
@@ -247,7 +246,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             self.OUTPUT_DISTANCE, self.tr("Distance from the observer (m)"), optional=True, createByDefault=True))
         self.addParameter(QgsProcessingParameterRasterDestination(
             self.OUTPUT_CLASSES, self.tr("Distance classes"), optional=True, createByDefault=True))
-        self.addParameter(QgsProcessingParameterRasterLayer(
+        self.addParameter(RasterParameter(
             self.DRAPE, self.tr("Drape (orthophoto or land cover)"),
             optional=True))
         self.addParameter(QgsProcessingParameterRasterDestination(
@@ -290,6 +289,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         value = parameters.get(key)
         given = isinstance(value, QgsReferencedPointXY) or (isinstance(value, str) and "[" in value)
         crs = self.parameterAsPointCrs(parameters, key, context) if given else QgsCoordinateReferenceSystem()
+        if given and not crs.isValid() and isinstance(value, str):  # QGIS would take it in the DEM's CRS
+            named = value[value.index("[") + 1:].rstrip().rstrip("]").strip()
+            raise QgsProcessingException(self.tr(
+                f"{key}: {named!r} is no CRS QGIS knows; give the point's CRS as an authority and code that "
+                "exist, such as [EPSG:4326] for longitude and latitude, or leave it out for the DEM's CRS"))
         if not crs.isValid():
             point = self.parameterAsPoint(parameters, key, context, dem_crs)
             return (point.x(), point.y()), None
@@ -297,10 +301,10 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         return (point.x(), point.y()), crs.toWkt(crs.WKT_PREFERRED)
 
     def _prepare(self, parameters, context):
-        dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
-        if dem is None or not dem.isValid():
+        dem = self.raster(parameters, self.DEM, context)
+        if dem is None:
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded; give a raster file GDAL reads"))
-        crs = dem.crs()
+        crs = dem.crs
         if not crs.isValid():
             raise QgsProcessingException(self.tr(
                 "DEM: the layer has no CRS; assign one (Layer Properties > Source, or gdal_edit.py -a_srs EPSG:n)"))
@@ -315,22 +319,25 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if self._given(parameters, self.AZIMUTH):
             job["azimuth"] = self.parameterAsDouble(parameters, self.AZIMUTH, context)
         if self._given(parameters, self.DEM_MAXIMA):
-            maxima = self.parameterAsRasterLayer(parameters, self.DEM_MAXIMA, context)
-            if maxima is None or not maxima.isValid():
+            try:
+                maxima = self.raster(parameters, self.DEM_MAXIMA, context)
+            except QgsProcessingException:
+                maxima = None
+            if maxima is None:
                 raise QgsProcessingException(self.tr(
                     "DEM_MAXIMA: the layer could not be loaded; give the file 'Build DEM maxima' "
                     "(perspective:demmaxima) wrote for this DEM, or leave it empty"))
             job["dem_maxima"] = self._file_of(maxima, self.DEM_MAXIMA)
-        hillshade = self.parameterAsRasterLayer(parameters, self.HILLSHADE, context)
+        hillshade = self.raster(parameters, self.HILLSHADE, context)
         if hillshade is not None:
             job["hillshade"] = self._file_of(hillshade, self.HILLSHADE)
-            if hillshade.crs().isValid():
-                job["hillshade_crs"] = hillshade.crs().toWkt(crs.WKT_PREFERRED)
-        drape = self.parameterAsRasterLayer(parameters, self.DRAPE, context) if self._given(parameters, self.DRAPE) else None
+            if hillshade.crs.isValid():
+                job["hillshade_crs"] = hillshade.crs.toWkt(crs.WKT_PREFERRED)
+        drape = self.raster(parameters, self.DRAPE, context)
         if drape is not None:
             job["drape"] = self._file_of(drape, self.DRAPE)
-            if drape.crs().isValid():
-                job["drape_crs"] = drape.crs().toWkt(crs.WKT_PREFERRED)
+            if drape.crs.isValid():
+                job["drape_crs"] = drape.crs.toWkt(crs.WKT_PREFERRED)
         if self._given(parameters, self.LIGHT_AZIMUTH):
             job["light_azimuth"] = self.parameterAsDouble(parameters, self.LIGHT_AZIMUTH, context)
         for key in (self.OBSERVER_HEIGHT, self.FOCAL_LENGTH, self.FILM_WIDTH, self.FILM_HEIGHT,
@@ -366,7 +373,10 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
                                                       create_folders=False, real_inputs=True)  # folders: as written
         except outputs.OutputError as error:
-            raise QgsProcessingException(str(error)) from None
+            message = str(error)
+            if "no output was asked for" in message:  # a model's outputs are named after its steps
+                message += " (in a model, by the render step's name: render:OUTPUT_VIEW in the shipped models)"
+            raise QgsProcessingException(message) from None
         self.horizon_csv = destinations.pop("horizon", None)
         self.horizon_file = destinations.pop("horizon_layer", None)
         self.job = job
@@ -378,20 +388,16 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if message:
             return False, message
         # Checked here too, not only in prepareAlgorithm, whose errors processing.run reports without their text.
-        dem = self.parameterAsRasterLayer(parameters, self.DEM, context) if self._given(parameters, self.DEM) else None
-        source = parameters.get(self.DEM)
-        if (dem is None or not dem.isValid()) and isinstance(source, str) and source:
-            # A missing file, a vector or anything else GDAL does not read as a raster: GDAL's own reason.
-            try:
-                raster_io.describe(source)
-            except raster_io.RasterError as error:
-                return False, self.tr(f"DEM: {str(error).rstrip('.')}; give a raster file that GDAL reads")
+        try:  # a missing file, a vector or anything else GDAL does not read as a raster: GDAL's own reason
+            dem = self.raster(parameters, self.DEM, context)
+        except QgsProcessingException as error:
+            return False, str(error)
         maxima = parameters.get(self.DEM_MAXIMA)
         if isinstance(maxima, str) and maxima and not os.path.isfile(maxima):
             # QGIS's own check would say only that it cannot load the layer.
             return False, self.tr(f"DEM_MAXIMA: {maxima} is no file; check the path, or build the maxima with "
                                   "'Build DEM maxima' (perspective:demmaxima), or leave it empty")
-        if dem is not None and dem.isValid() and not dem.crs().isValid():
+        if dem is not None and not dem.crs.isValid():
             return False, self.tr("DEM: the layer has no CRS; assign one (Layer Properties > Source, "
                                   "or gdal_edit.py -a_srs EPSG:n)")
         for key in OUTPUT_KEYS.values():
@@ -403,11 +409,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                 return False, self.tr(f"{key}: only GeoTIFF is written; give a .tif file name")
         return super().checkParameterValues(parameters, context)
 
-    def _file_of(self, layer, key):
-        if layer.providerType() != "gdal":
+    def _file_of(self, raster, key):
+        if raster.provider != "gdal":
             raise QgsProcessingException(self.tr(
                 f"{key}: the layer must be a raster file read by GDAL; save it as a GeoTIFF first"))
-        return layer.source()
+        return raster.path
 
     @staticmethod
     def _style(written, result, context):
@@ -473,8 +479,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         fields = QgsFields()
         for name in view_map.HORIZON_FIELDS:
             fields.append(QgsField(name, QVariant.Int if name in view_map.HORIZON_INTEGER_FIELDS else QVariant.Double))
-        dem = self.parameterAsRasterLayer(parameters, self.DEM, context)
-        sink, destination = self.sink(parameters, self.OUTPUT_HORIZON, context, fields, QgsWkbTypes.PointZ, dem.crs())
+        dem = self.raster(parameters, self.DEM, context)
+        sink, destination = self.sink(parameters, self.OUTPUT_HORIZON, context, fields, QgsWkbTypes.PointZ, dem.crs)
         table = result.horizon
         for i in range(len(table["column"])):
             if not (table["x"][i] == table["x"][i]):  # NaN: no terrain shows in this column

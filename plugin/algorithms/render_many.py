@@ -7,6 +7,7 @@ height, azimuth and focal length. Parameters are read here; the batch runs in
 cluster.
 """
 import collections
+import functools
 import math
 import os
 
@@ -29,13 +30,14 @@ from qgis.core import (
     QgsProcessingParameterFolderDestination,
     QgsProcessingParameterRasterDestination,
     QgsProcessingParameterString,
+    QgsProcessingUtils,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
 
 from .. import api, batch, styles
-from .base import PerspectiveAlgorithm
-from .render import COLOR_KEYS, RenderAlgorithm
+from .base import PerspectiveAlgorithm, style_on_load
+from .render import COLOR_KEYS, LayerStyle, RenderAlgorithm
 
 # The render's parameters that serve every view: all but the observer and the outputs.
 SHARED = ("DEM", "DEM_BAND", "HILLSHADE", "OBSERVER_HEIGHT", "TARGET", "AZIMUTH", "FOCAL_LENGTH", "FILM_WIDTH",
@@ -58,6 +60,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
     TAGS = ("perspective,view,batch,viewpoints,cumulative,viewshed,visibility,wind farm,route,"
             "dask,cluster")
     WRITES_GEOTIFF = True
+    STYLED_OUTPUTS = {"OUTPUT_SEEN_COUNT": "raster"}
 
     VIEWPOINTS = "VIEWPOINTS"
     HEIGHT_FIELD = "HEIGHT_FIELD"
@@ -161,10 +164,13 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         render = RenderAlgorithm()
         render.initAlgorithm()
         shared = {key: value for key, value in parameters.items() if key in SHARED}
-        self.dem_layer = self.parameterAsRasterLayer(parameters, "DEM", context)
+        try:
+            self.dem_layer = self.raster(parameters, "DEM", context)
+        except QgsProcessingException:  # the render's own check below says why
+            self.dem_layer = None
         center = self.dem_layer.extent().center() if self.dem_layer is not None else None
         shared["OBSERVER"] = f"{center.x()!r},{center.y()!r}" if center is not None else "0,0"
-        shared["OUTPUT_VIEW"] = os.path.join(os.getcwd(), "unused.tif")
+        shared["OUTPUT_VIEW"] = os.path.join(QgsProcessingUtils.tempFolder(), "unused.tif")  # never written
         render.prepareAlgorithm(shared, context, feedback)
         # The render algorithm keeps a failure to raise it where processing.run shows its text.
         self.failure = render.failure
@@ -211,8 +217,8 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         finally:
             if client is not None:
                 client.close()
-        for row in run.rows:  # each view's files styled as perspective:render styles its outputs
-            if row["status"] == "ok" and not feedback.isCanceled():
+        for row in run.rows:  # each view's files styled as perspective:render styles its outputs (those kept
+            if row["status"] == "ok":                                   # after a cancel too)
                 styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
         names = collections.Counter(row["name"] for row in run.rows)
 
@@ -247,6 +253,10 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         answer = {self.OUTPUT_FOLDER: folder}
         if run.seen_count:
             answer[self.OUTPUT_SEEN_COUNT] = run.seen_count
+            views = sum(row["status"] == "ok" for row in run.rows)  # the most a cell may be seen from
+            renderer_of = functools.partial(styles.seen_count_renderer, views=views)
+            styles.write_style(run.seen_count, renderer_of)
+            style_on_load(context, run.seen_count, LayerStyle(renderer_of))
         if run.contact_sheet:
             answer[self.OUTPUT_CONTACT_SHEET] = run.contact_sheet
         if self._given(parameters, self.OUTPUT_TABLE):
@@ -272,7 +282,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         for name in batch.TABLE_FIELDS:
             fields.append(QgsField(name, TABLE_TYPES[name]))
         sink, destination = self.sink(parameters, self.OUTPUT_TABLE, context, fields, QgsWkbTypes.Point,
-                                      dem_layer.crs())
+                                      dem_layer.crs)
         for row in rows:
             feature = QgsFeature(fields)
             x, y = row.get("x"), row.get("y")

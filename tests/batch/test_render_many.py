@@ -119,7 +119,7 @@ def test_cancel_mid_batch_keeps_finished_views_and_writes_no_other(tmp_path):
         return True
 
     run = pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", progress=progress,
-                         **dict(RIDGE, image_width=800))
+                         seen_count=str(tmp_path / "seen.tif"), **dict(RIDGE, image_width=800))
     stopped = time.perf_counter() - asked["at"]
     assert run.cancelled
     assert stopped < 0.5, f"the batch took {stopped:.2f} s to stop after the cancel"
@@ -131,6 +131,9 @@ def test_cancel_mid_batch_keeps_finished_views_and_writes_no_other(tmp_path):
     for row in run.rows[:2]:
         view, _ = read(row["view"])
         assert view.shape == (533, 800)
+    # the seen count holds the views finished, and says so
+    assert gdal.Open(run.seen_count).GetMetadataItem("SEEN_VIEWS") == \
+        f"2 of {len(views)} viewpoints; the batch was cancelled before the others"
 
 
 def test_dask_local_cluster_gives_the_serial_images(tmp_path):
@@ -235,8 +238,8 @@ def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(t
 @pytest.mark.parametrize("name", ["a_view.tif", "a_view.tiff"], ids=["the view's file", "the view's style"])
 def test_a_seen_count_over_a_views_file_or_style_is_refused_naming_that_file(tmp_path, name):
     """The seen count at views/a_view.tif is the view 'a' writes into the folder; at views/a_view.tiff it
-    takes no style, but QGIS would show it in views/a_view.qml, the style the view a_view.tif takes. Each
-    is refused before any view, naming that file, not a key that does not exist."""
+    would take views/a_view.qml as its style (Processing styles it), the style the view a_view.tif takes.
+    Each is refused before any view, naming that file, not a key that does not exist."""
     dem = flat_dem(tmp_path / "flat.tif")
     seen = tmp_path / "views" / name
     with pytest.raises(pr.ParameterError) as caught:
@@ -244,8 +247,9 @@ def test_a_seen_count_over_a_views_file_or_style_is_refused_naming_that_file(tmp
                        seen_count=str(seen), **FLAT)
     expected = {"a_view.tif": f"OUTPUT_SEEN_COUNT: {seen} is also the file of OUTPUT_FOLDER's a_view.tif; give "
                               "each output its own file",
-                "a_view.tiff": f"OUTPUT_SEEN_COUNT: {seen} would be shown in {tmp_path / 'views' / 'a_view.qml'}, "
-                               "the style of OUTPUT_FOLDER's a_view.tif; give each output a name of its own"}[name]
+                "a_view.tiff": f"OUTPUT_SEEN_COUNT: {seen} would take {tmp_path / 'views' / 'a_view.qml'} as its "
+                               "style, which is also that of OUTPUT_FOLDER's a_view.tif; give each output a name of "
+                               "its own"}[name]
     assert str(caught.value) == expected, str(caught.value)
     assert not (tmp_path / "views").exists()
 
@@ -263,3 +267,19 @@ def test_a_contact_sheet_of_panoramas_is_not_mostly_white(tmp_path):
         sheet = matplotlib.image.imread(run.contact_sheet)[..., :3]
         painted = np.mean(np.any(sheet < 0.97, axis=-1))
         assert painted > 0.6, (name, painted)
+
+
+def test_a_name_longer_than_a_file_name_may_be_is_cut_and_its_view_written(tmp_path):
+    """A viewpoint named with 300 characters, into a folder that is there already: its files take the
+    first 160 (safe_name), a second of the same start '_2' after them, and no view is lost."""
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    folder = tmp_path / "views"
+    folder.mkdir()
+    long = "VP-07 " + "x" * 294
+    views = [dict(ridge_views()[0], name=long), dict(ridge_views()[1], name=long + "y")]
+    run = pr.render_many(dem, views, folder=folder, **RIDGE)
+    assert [row["status"] for row in run.rows] == ["ok", "ok"]
+    stem = batch.safe_name(long)
+    assert len(stem) == batch.NAME_CHARACTERS and stem.startswith("VP-07_xxx")
+    assert sorted(p.name for p in folder.glob("*_view.tif")) == [f"{stem}_2_view.tif", f"{stem}_view.tif"]
+    assert [row["name"] for row in run.rows] == [long, long + "y"]  # the table keeps the names as given

@@ -637,15 +637,19 @@ def test_an_image_too_large_for_memory_is_refused_up_front_with_its_size(folder)
     assert time.perf_counter() - started < 1.0
     height = round(100000 * 24 / 36)
     assert f"100000 x {height} px" in str(error)
-    assert f"{100000 * height * 7 / 2 ** 30:.1f} GiB" in str(error)  # view + mask 2, distance 4, classes 1 byte
+    # classes and mask 2 (always); view 2, distance 4, and as much again of each as it is written, classes 1
+    assert f"{100000 * height * 14 / 2 ** 30:.1f} GiB" in str(error)
     only_distance = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
                                      image_width=100000, outputs=("distance",))
-    assert f"{100000 * height * 4 / 2 ** 30:.1f} GiB" in str(only_distance)
-    # The drape colours the view, which is computed for it (view + mask 2 bytes) though not asked for;
-    # the drape itself holds its RGB (3), the ground's X, Y, Z (24) and the distance and classes (7).
+    assert f"{100000 * height * 10 / 2 ** 30:.1f} GiB" in str(only_distance)
+    only_view = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
+                                 image_width=100000, outputs=("view",))
+    assert f"{100000 * height * 5 / 2 ** 30:.1f} GiB" in str(only_view)
+    # The drape colours the view, which is computed for it (3 bytes) though not asked for; the drape
+    # itself holds its RGB (3), the ground's X, Y, Z (24) and the distance and classes (7).
     only_draped = raises_parameter("IMAGE_WIDTH", pr.render, missing, (0.0, 0.0), azimuth=0.0,
                                    image_width=100000, outputs=("draped",))
-    assert f"{100000 * height * (2 + 3 + 24 + 7) / 2 ** 30:.1f} GiB" in str(only_draped)
+    assert f"{100000 * height * (2 + 3 + 3 + 24 + 7) / 2 ** 30:.1f} GiB" in str(only_draped)
 
 
 def test_read_is_checked_and_levels_cannot_serve_the_footprint(folder):

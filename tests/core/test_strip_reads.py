@@ -619,6 +619,17 @@ def test_nearest_neighbour_overviews_are_told_from_means(tmp_path, dtype):
             assert bool(warned) is nearest, (size, method, result.warnings)
             assert ("gdaladdo -r average" in result.metadata.get("WARNINGS", "")) is nearest
             assert any(key[0] == os.path.realpath(path) for key in levels._NEAREST_SEEN)  # told once a file
+            if nearest:  # the command that rebuilds them in the file, over its decimations
+                assert f"gdaladdo -r average {path} 2 4 8, which rewrites the overviews in the file" in warned[0]
+    # Picks kept beside the DEM, in its .ovr: rebuilt there.
+    path = tmp_path / "dem_external.tif"
+    write_geotiff(path, np.ascontiguousarray(z), HILLS_GEOTRANSFORM, 32635, options=["TILED=YES"])
+    dataset = gdal.Open(str(path))  # read-only: the overviews go to dem_external.tif.ovr
+    dataset.BuildOverviews("NEAREST", [2, 4, 8])
+    dataset = None
+    result = pr.render(str(path), **view)
+    assert any(f"gdaladdo -ro -r average {path} 2 4 8 (which rewrites {path}.ovr)" in w for w in result.warnings), \
+        result.warnings
 
 
 def test_a_window_is_read_in_pieces_of_whole_blocks_and_whole_nodes():

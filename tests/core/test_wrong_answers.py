@@ -570,6 +570,45 @@ def test_the_window_memory_estimate_holds_the_measured_peak(tmp_path, hole):
     assert 0.2 * float(estimate) < float(peak) <= float(estimate)
 
 
+IMAGE_CHILD = textwrap.dedent("""
+    import os, sys, tempfile
+    sys.path.insert(0, {plugin_dir!r})
+    import perspective_relief as pr
+    def high_water():
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmHWM:"))
+    view = dict(azimuth=0.0, max_distance=3000.0, outputs={outputs!r})
+    pr.render({dem!r}, (500.0, 200.0), image_width=200, **view)  # the libraries loaded
+    with open("/proc/self/clear_refs", "w") as handle:
+        handle.write("5")
+    before = high_water()
+    result = pr.render({dem!r}, (500.0, 200.0), image_width=3000, **view)
+    folder = tempfile.mkdtemp()
+    pr.save(result, **{{name: os.path.join(folder, name + ".tif") for name in {outputs!r}}})
+    window = result.window.xsize * result.window.ysize * pr.api.window_bytes_per_cell(4, "view" in {outputs!r})
+    print(high_water() - before, pr.api._image_bytes(3000, 2000, {outputs!r}) + window)
+""")
+
+
+@measures_peak_memory
+@pytest.mark.parametrize("outputs", [("view",), ("classes",), ("view", "distance", "classes")],
+                         ids=["view", "classes", "all three"])
+def test_the_image_memory_estimate_holds_the_measured_peak(tmp_path, outputs):
+    """The memory an image of 3000 x 2000 px takes, rendered and saved, is at most the estimates the render
+    is refused by (the image's, and its DEM window's), and not far below them (a view alone once took
+    twice the image's estimate)."""
+    n = 1000
+    y, x = np.mgrid[0:n, 0:n]
+    z = (100.0 + 0.2 * y + 20.0 * np.sin(x / 50.0)).astype(np.float32)
+    dem = str(write_geotiff(tmp_path / "hills.tif", z, (0.0, 10.0, 0.0, 10.0 * n, 0.0, -10.0), UTM))
+    child = subprocess.run([sys.executable, "-c", IMAGE_CHILD.format(plugin_dir=PLUGIN_DIR, dem=dem, outputs=outputs)],
+                           capture_output=True, text=True, timeout=300)
+    assert child.returncode == 0, child.stderr[-2000:]
+    peak, estimate = (int(v) for v in child.stdout.split())
+    print(f"\npeak {peak / 2**20:.0f} MiB, estimate {estimate / 2**20:.0f} MiB")
+    assert 0.6 * estimate < peak <= estimate
+
+
 LEVELS_CHILD = textwrap.dedent("""
     import resource, sys
     sys.path.insert(0, {plugin_dir!r})

@@ -111,6 +111,28 @@ def test_outputs_not_named_are_not_written(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["view.qml", "view.tif", "view.tif.aux.xml"]
 
 
+def test_a_vrt_given_by_path_is_left_as_it_was_and_nothing_is_written_beside_its_tiles(tmp_path):
+    """qgis_process checks every parameter itself before the algorithm does: the DEM, given by its path,
+    is opened there with GDAL, not loaded as a layer (whose statistics GDAL would write into the VRT,
+    read from all its tiles, with a .aux.xml beside each)."""
+    dem = terrain.ridge_dem(tmp_path / "ridge_utm35.tif")
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    dataset = gdal.Open(str(dem))
+    width, rows = dataset.RasterXSize, dataset.RasterYSize
+    dataset = None
+    tiles = [str(inputs / f"tile_{index}.tif") for index in range(2)]
+    gdal.Translate(tiles[0], str(dem), srcWin=[0, 0, width, rows // 2])
+    gdal.Translate(tiles[1], str(dem), srcWin=[0, rows // 2, width, rows - rows // 2])
+    vrt = inputs / "mosaic.vrt"
+    gdal.BuildVRT(str(vrt), tiles)
+    before = {path.name: path.read_bytes() for path in inputs.iterdir()}
+    result = run_render([f"DEM={vrt}", f"OBSERVER={terrain.lonlat_arg(terrain.OBSERVER)}", "AZIMUTH=0",
+                         "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}"])
+    assert result.returncode == 0, result.stderr
+    assert {path.name: path.read_bytes() for path in inputs.iterdir()} == before
+
+
 def test_help_lists_every_parameter():
     result = run_qgis_process(["--json", "help", "perspective:render"], timeout=TIMEOUT)
     assert result.returncode == 0, result.stderr

@@ -275,3 +275,46 @@ def test_lines_are_as_wide_on_the_film_in_a_frame_and_in_a_panorama(ridge_render
                                    film_width=film, image_width=31416, pixel_mm=film / 31416)
     assert wireline.line_width(panorama) == wireline.line_width(dataclasses.replace(
         frame, focal_length=75.0, image_width=2400, pixel_mm=36.0 / 2400)) == 3
+
+
+def test_a_dem_in_feet_places_the_features_as_its_render_does(tmp_path):
+    """The ridge in feet (band unit 'ft'): the render converts its heights to metres, and so do the
+    wireline's ground under a feature and a located point's height, so that the mast and its report are
+    those of the ridge in metres (they once took feet for metres: the mast's foot 3.28 times too high)."""
+    from osgeo import gdal
+
+    from perspective_relief import view_map
+
+    metres = scene.write(tmp_path / "ridge_m.tif", scene.ridge_heights())
+    feet = tmp_path / "ridge_ft.tif"
+    gdal.Translate(str(feet), str(metres), scaleParams=[[0, 0.3048, 0, 1]], outputType=gdal.GDT_Float32)
+    dataset = gdal.Open(str(feet), gdal.GA_Update)
+    dataset.GetRasterBand(1).SetUnitType("ft")
+    dataset = None
+    reports, located = [], []
+    for dem in (metres, feet):
+        distance, _ = scene.render(dem, tmp_path, dem.stem, image_width=600)
+        camera = RenderCamera.from_raster(distance)
+        terrain = raster_io.read_window(str(distance), 1, raster_io.Window(0, 0, camera.image_width, camera.image_height))
+        report, = wireline.overlay(camera, terrain, [point(7, *MAST, height=MAST_HEIGHT)]).reports
+        reports.append(report)
+        located.append(view_map.locate(camera, terrain, camera.dem, camera.dem_band, [0.0], [-3.0]))
+    assert reports[1].top_film == pytest.approx(reports[0].top_film, abs=1e-6)
+    assert reports[1].visible_height_m == pytest.approx(reports[0].visible_height_m, abs=1e-3)
+    assert not located[0]["on_sky"][0] and located[1]["z"][0] == pytest.approx(located[0]["z"][0], abs=1e-3)
+
+
+def test_a_render_whose_dem_was_replaced_at_its_path_is_refused(tmp_path):
+    """The DEM rewritten (flat) after the render: the ground under the observer is no longer the render's,
+    and the features would stand on other ground than the view's terrain; refused, naming the DEM."""
+    dem = scene.write(tmp_path / "site.tif", scene.ridge_heights())
+    distance, _ = scene.render(dem, tmp_path, "site", image_width=300)
+    camera = RenderCamera.from_raster(distance)
+    terrain = raster_io.read_window(str(distance), 1, raster_io.Window(0, 0, camera.image_width, camera.image_height))
+    mast = [point(7, *MAST, height=MAST_HEIGHT)]
+    assert wireline.overlay(camera, terrain, mast).reports  # as rendered
+    scene.write(dem, np.zeros_like(scene.ridge_heights()))
+    with pytest.raises(ParameterError, match=rf"DISTANCE: the DEM at {dem} no longer holds the terrain the view "
+                                             r"was rendered on: the ground under the observer is 0.000 m in it, "
+                                             r"[0-9.]+ m in the render; render the view again"):
+        wireline.overlay(camera, terrain, mast)

@@ -319,3 +319,76 @@ def test_nodata_beyond_the_reach_of_known_terrain_is_gaps_in_the_classes(qgis_ap
     assert (classes == 255).mean() > 0.02  # nodata to the DEM edge is not all sky
     np.testing.assert_array_equal(mask == 0, classes == 255)
     assert "highest known height" in view.GetMetadataItem("GAPS")
+
+
+def _files(folder):
+    """{name: bytes} of every file in `folder`."""
+    return {path.name: path.read_bytes() for path in Path(folder).iterdir() if path.is_file()}
+
+
+def test_rasters_given_by_path_are_read_with_gdal_and_nothing_is_written_beside_them(qgis_app, ridge, tmp_path, out):
+    """A DEM, a hillshade and a VRT of tiles given by their paths are opened with GDAL alone, never
+    loaded as QGIS layers, which would compute statistics for their stretch and have GDAL keep them in a
+    .aux.xml beside each file, or write them into the VRT, from every one of its tiles: the inputs'
+    folder holds the same files, byte for byte, after the renders and the downstream algorithms."""
+    from qgis.core import QgsProject, QgsRasterLayer
+
+    import processing
+
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    dataset = gdal.Open(str(ridge))
+    width, rows = dataset.RasterXSize, dataset.RasterYSize
+    dataset = None
+    tiles = []
+    for index, (top, count) in enumerate(((0, rows // 2), (rows // 2, rows - rows // 2))):
+        tiles.append(str(inputs / f"tile_{index}.tif"))
+        gdal.Translate(tiles[-1], str(ridge), srcWin=[0, top, width, count])
+    vrt = str(inputs / "mosaic.vrt")
+    gdal.BuildVRT(vrt, tiles)
+    dem = str(inputs / "dem.tif")
+    gdal.Translate(dem, str(ridge))
+    hillshade = str(inputs / "shade.tif")
+    gdal.DEMProcessing(hillshade, dem, "hillshade")
+    before = _files(inputs)
+    by_path = run_render(utm_parameters(vrt, out, **SMALL))
+    run_render(utm_parameters(dem, out, HILLSHADE=hillshade, OUTPUT_VIEW=str(out / "shaded.tif"), OUTPUT_CLASSES=None,
+                              OUTPUT_DISTANCE=None, **SMALL))
+    processing.run("perspective:demmaxima", {"DEM": vrt, "OUTPUT": str(out / "maxima.tif")})
+    assert _files(inputs) == before
+    # A layer of the project, by its id: the layer QGIS holds (its CRS as the user has it) renders the same.
+    layer = QgsRasterLayer(vrt, "mosaic", "gdal")
+    QgsProject.instance().addMapLayer(layer)
+    try:
+        by_layer = run_render(utm_parameters(layer.id(), out / "layer", **SMALL))
+    finally:
+        QgsProject.instance().removeMapLayer(layer.id())
+    for key in ("OUTPUT_VIEW", "OUTPUT_DISTANCE"):
+        assert read_bytes_of(by_layer[key]) == read_bytes_of(by_path[key]), key
+
+
+def read_bytes_of(path):
+    return gdal.Open(str(path)).ReadAsArray().tobytes()
+
+
+def test_a_point_whose_crs_qgis_does_not_know_is_refused_naming_it(qgis_app, ridge, out):
+    # QGIS 3.22 takes a point whose CRS it cannot make for one in the DEM's CRS, and the view would render
+    # from wherever those numbers fall.
+    text = exception_text(utm_parameters(ridge, out, OBSERVER="23.90,35.33 [EPSG:999999]", **SMALL))
+    assert text.startswith("OBSERVER: 'EPSG:999999' is no CRS QGIS knows; give the point's CRS as an authority"), text
+    assert list(out.iterdir()) == []
+
+
+def test_a_layer_file_ogr_cannot_read_is_refused_with_its_reason(qgis_app, ridge, tmp_path, out):
+    import processing
+    from qgis.core import QgsProcessingException
+
+    notes = tmp_path / "turbines.gpkg"
+    notes.write_text("not a GeoPackage")
+    distance = run_render(utm_parameters(ridge, out, **SMALL))["OUTPUT_DISTANCE"]
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:overlay", {"DISTANCE": distance, "FEATURES": str(notes), "KIND": 0,
+                                               "HEIGHT_FIELD": "h", "OUTPUT_LINES": str(tmp_path / "l.gpkg"),
+                                               "OUTPUT_POINTS": str(tmp_path / "p.gpkg")})
+    text = str(caught.value)
+    assert f"FEATURES: {notes} is no vector layer OGR reads" in text and "not found" not in text, text

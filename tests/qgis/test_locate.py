@@ -101,3 +101,41 @@ def test_locate_refuses_points_digitised_on_another_view(qgis_app, tmp_path):
     located = processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered["turned"],
                                                     "OUTPUT": "memory:l"})["OUTPUT"]
     assert located.featureCount() == 1
+
+
+def test_locate_says_when_the_dem_of_the_render_is_gone(qgis_app, tmp_path):
+    """The heights of the located points come from the DEM the view was rendered from: gone, the message
+    names DISTANCE, the DEM's path and what to do, not a traceback."""
+    import processing
+    from qgis.core import QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    distance = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": 0.0, "IMAGE_WIDTH": 120,
+        "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": str(tmp_path / "distance.tif")})["OUTPUT_DISTANCE"]
+    dem.unlink()
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:locate", {"POINTS": film_point_layer({"a": (0.0, -2.0)}), "DISTANCE": distance,
+                                              "OUTPUT": "memory:l"})
+    text = str(caught.value)
+    assert text.startswith("DISTANCE: the DEM it was rendered from cannot be read (GDAL cannot open"), text
+    assert f"keep the DEM at {dem} or render the view again" in text and "Traceback" not in text, text
+
+
+def test_locate_refuses_a_render_whose_dem_was_replaced(qgis_app, tmp_path):
+    import processing
+    from qgis.core import QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    distance = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": 0.0, "IMAGE_WIDTH": 120,
+        "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": str(tmp_path / "distance.tif")})["OUTPUT_DISTANCE"]
+    dataset = gdal.Open(str(dem), gdal.GA_Update)
+    band = dataset.GetRasterBand(1)
+    band.WriteArray(band.ReadAsArray() + 25.0)  # the terrain raised 25 m, at the same path
+    dataset = None
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:locate", {"POINTS": film_point_layer({"a": (0.0, -2.0)}), "DISTANCE": distance,
+                                              "OUTPUT": "memory:l"})
+    assert str(caught.value).startswith(f"DISTANCE: the DEM at {dem} no longer holds the terrain the view was "
+                                        "rendered on: the ground under the observer is "), str(caught.value)

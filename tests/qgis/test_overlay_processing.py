@@ -8,6 +8,7 @@ exception's text and the errors reported to the feedback).
 import math
 import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -551,6 +552,9 @@ def test_compare_a_mound(qgis_app, rendered, tmp_path):
     classes = band.ReadAsArray()
     assert set(np.unique(classes)) == {0, 1, 3}
     assert change.GetGeoTransform() == pytest.approx(RenderCamera.from_raster(rendered["distance"]).film_geotransform())
+    # the views' film CRS, so that QGIS lays it over them without asking for a CRS
+    film = gdal.Open(str(rendered["distance"])).GetProjection()
+    assert "Perspective Relief film" in film and change.GetProjection() == film
     assert results["CHANGED_PIXELS"] == int((classes > 0).sum()) > 0
     assert results["CHANGED_SHARE"] == pytest.approx((classes > 0).mean())
     assert results["CLASS_3_PIXELS"] == int((classes == 3).sum()) > 0
@@ -600,7 +604,7 @@ def test_compare_the_same_view_shows_no_change(qgis_app, rendered, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["mismatch", "no-camera", "view-as-distance", "ground-as-distance",
-                                  "output-is-input", "text-tolerance"])
+                                  "output-is-input", "output-is-a-renders-dem", "text-tolerance"])
 def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, case):
     import re
 
@@ -626,13 +630,16 @@ def test_compare_bad_input_names_the_parameter(qgis_app, rendered, tmp_path, cas
     elif case == "output-is-input":
         parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["mound"]))
         expected = r"OUTPUT_CHANGE: .* is an input of this comparison"
+    elif case == "output-is-a-renders-dem":  # the DEM the renders were made from, which the comparison reads
+        parameters.update(PROPOSED=str(rendered["mound"]), OUTPUT_CHANGE=str(rendered["dem"]))
+        expected = r"OUTPUT_CHANGE: .*ridge.* is an input of this comparison"
     elif case == "text-tolerance":  # QGIS 3.22 said only "Incorrect parameter value for TOLERANCE"
         parameters.update(PROPOSED=str(rendered["mound"]), TOLERANCE="1 m")
         expected = r"TOLERANCE: '1 m' is not a number; give a value from 0 to 1e\+06 \(Tolerance \(m\)\)"
-    before = rendered["mound"].read_bytes()
+    before = rendered["mound"].read_bytes(), Path(rendered["dem"]).read_bytes()
     text = failure_text("perspective:compare", parameters)
     assert re.search(expected, text), text
-    assert rendered["mound"].read_bytes() == before
+    assert (rendered["mound"].read_bytes(), Path(rendered["dem"]).read_bytes()) == before
 
 
 @pytest.mark.parametrize("key, name", [("OUTPUT_LINES", "lines.gpkg"), ("OUTPUT_IMAGE", "image.tif")])
@@ -645,6 +652,16 @@ def test_an_output_folder_that_cannot_be_made_is_refused_by_key(qgis_app, render
         rendered, layer, tmp_path, **{key: str(blocker / "sub" / name)}))
     assert f"{key}: cannot create the folder" in text and "choose another place" in text, text
     assert not (tmp_path / "lines.gpkg").exists() and not (tmp_path / "points.gpkg").exists()
+
+
+def test_two_layer_outputs_in_one_file_are_refused(qgis_app, rendered, tmp_path):
+    # QGIS writes a layer over its whole file: the tops written after the wireline would leave no wireline.
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    same = str(tmp_path / "same.gpkg")
+    text = failure_text("perspective:overlay", overlay_parameters(rendered, layer, tmp_path, OUTPUT_LINES=same,
+                                                                 OUTPUT_POINTS=same))
+    assert f"OUTPUT_POINTS: {same} is also the file of OUTPUT_LINES; give each output its own file" in text, text
+    assert not os.path.exists(same)
 
 
 def test_a_layer_output_over_the_features_is_refused_and_they_are_kept(qgis_app, rendered, tmp_path):

@@ -115,6 +115,12 @@ def test_processing_run_matches_single_renders(qgis_app, tmp_path):
     count = read(results["OUTPUT_SEEN_COUNT"])
     assert count.max() >= 2
     assert not list(folder.glob("outside_*"))
+    # the seen count styled: none pale grey, then a class a count of the views rendered
+    seen = QgsRasterLayer(results["OUTPUT_SEEN_COUNT"], "seen", "gdal")
+    assert seen.renderer().type() == "singlebandpseudocolor"
+    items = seen.renderer().shader().rasterShaderFunction().colorRampItemList()
+    assert [item.label for item in items] == ["seen from none"] + [f"seen from {k}" for k in range(1, len(POINTS) + 1)]
+    assert [item.value for item in items] == list(range(len(POINTS) + 1))
 
 
 def test_cancel_through_processing(qgis_app, tmp_path):
@@ -136,6 +142,9 @@ def test_cancel_through_processing(qgis_app, tmp_path):
     assert 1 <= len(names) < len(POINTS)
     assert written == sorted(f"{n}_{o}.tif" for n in names for o in ("view", "distance", "classes"))
     assert names == {p[0] for p in POINTS[:len(names)]}  # the first views, in order
+    # the views kept are styled as those of a run that finishes
+    assert sorted(p.name for p in folder.glob("*.qml")) == sorted(f"{n}_{o}.qml" for n in names
+                                                                  for o in ("view", "distance", "classes"))
 
 
 def test_qgis_process(tmp_path):
@@ -334,3 +343,42 @@ def test_viewpoints_in_a_crs_their_coordinates_are_not_in_are_named(qgis_app, tm
         processing.run("perspective:render_many", {
             "DEM": dem, "VIEWPOINTS": str(tmp_path / "wrong.gpkg"), "IMAGE_WIDTH": 100,
             "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views")})
+    # Degrees in a layer labelled UTM: they transform, to a point off the DEM, which the failure names as
+    # the layer gave it.
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(tmp_path / "degrees.gpkg"))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
+    feature = ogr.Feature(layer.GetLayerDefn())
+    geometry = ogr.Geometry(ogr.wkbPoint)
+    geometry.AddPoint_2D(*terrain.lonlat(terrain.OBSERVER))
+    feature.SetGeometry(geometry)
+    layer.CreateFeature(feature)
+    feature = layer = dataset = None
+    with __import__("pytest").raises(Exception, match=r"OBSERVER: .* lies outside the DEM.* \(the viewpoint is "
+                                                      r"\([0-9.]+, [0-9.]+\) in the layer's CRS \(WGS 84 / UTM zone "
+                                                      r"35N\): if those are not its coordinates' CRS, give the layer"):
+        processing.run("perspective:render_many", {
+            "DEM": dem, "VIEWPOINTS": str(tmp_path / "degrees.gpkg"), "IMAGE_WIDTH": 100,
+            "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views")})
+
+
+def test_the_folder_it_is_run_from_is_never_looked_at(qgis_app, tmp_path, monkeypatch):
+    """The render's own checks, which render_many runs on the shared parameters, see no file of the
+    current folder (a read-only unused.tif there, or a folder that cannot be written to)."""
+    import processing
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    here = tmp_path / "here"
+    here.mkdir()
+    (here / "unused.tif").write_text("a file of the user's")
+    (here / "unused.tif").chmod(0o444)
+    monkeypatch.chdir(here)
+    layer = point_layer(tmp_path / "one.gpkg", POINTS[:1])
+    results = processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"),
+                                                         "IMAGE_WIDTH": 100})
+    assert sorted(p.name for p in (tmp_path / "views").iterdir() if p.suffix == ".tif") == [
+        "west_classes.tif", "west_distance.tif", "west_view.tif"]
+    assert results["OUTPUT_FOLDER"] == str(tmp_path / "views")
+    assert sorted(p.name for p in here.iterdir()) == ["unused.tif"]
+    assert (here / "unused.tif").read_text() == "a file of the user's"

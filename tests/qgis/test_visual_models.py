@@ -73,8 +73,9 @@ def test_wind_farm_wireline_runs(qgis_app, tmp_path):
         feature.setAttributes([f"T{number + 1}", 90.0, 120.0])
         features.append(feature)
     turbines.dataProvider().addFeatures(features)
-    outputs = {"render:OUTPUT_VIEW": tmp_path / "view.tif", "render:OUTPUT_DISTANCE": tmp_path / "distance.tif",
-               "overlay:OUTPUT_LINES": tmp_path / "lines.gpkg", "overlay:OUTPUT_POINTS": tmp_path / "points.gpkg",
+    # The model's outputs are the overlay's: the render's view and distance are steps of its own, which
+    # QGIS writes to temporary files.
+    outputs = {"overlay:OUTPUT_LINES": tmp_path / "lines.gpkg", "overlay:OUTPUT_POINTS": tmp_path / "points.gpkg",
                "overlay:OUTPUT_IMAGE": tmp_path / "image.tif"}
     results = processing.run(load("wind_farm_wireline.model3"), {
         "DEM": str(dem), "OBSERVER": point(*scene.OBSERVER),
@@ -93,6 +94,9 @@ def test_wind_farm_wireline_runs(qgis_app, tmp_path):
     image = gdal.Open(results["overlay:OUTPUT_IMAGE"])
     assert image.RasterCount == 3 and image.RasterXSize == 600
     assert image.GetMetadata()["FOCAL_LENGTH_MM"] == "75"
+    # drawn on the render's view, in its palette's colours, not on the grey drawing of a distance alone
+    colours = np.unique(image.ReadAsArray().reshape(3, -1), axis=1).shape[1]
+    assert colours > 100, colours
     # Left out, the focal length and the width are the model's own defaults (75 mm, 1600 px), not the
     # render's (34 mm, 1200 px): QGIS hands a child an input left out as NULL.
     defaults = processing.run(load("wind_farm_wireline.model3"), {
@@ -100,8 +104,17 @@ def test_wind_farm_wireline_runs(qgis_app, tmp_path):
         "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "TURBINES": turbines,
         "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "MAX_DISTANCE": 6000.0,
         **{key: str(path.with_name("default_" + path.name)) for key, path in outputs.items()}})
-    view = gdal.Open(defaults["render:OUTPUT_VIEW"])
+    view = gdal.Open(defaults["overlay:OUTPUT_IMAGE"])
     assert view.GetMetadata()["FOCAL_LENGTH_MM"] == "75" and view.RasterXSize == 1600
+    # The wireline and the tops alone asked for (the overlay's two layers, which it always writes), no image:
+    # the render's steps still run.
+    alone = processing.run(load("wind_farm_wireline.model3"), {
+        "DEM": str(dem), "OBSERVER": point(*scene.OBSERVER),
+        "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "TURBINES": turbines,
+        "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "MAX_DISTANCE": 6000.0, "IMAGE_WIDTH": 600,
+        "overlay:OUTPUT_LINES": str(tmp_path / "alone_lines.gpkg"), "overlay:OUTPUT_POINTS": str(tmp_path / "alone.gpkg")})
+    assert QgsVectorLayer(alone["overlay:OUTPUT_POINTS"], "p", "ogr").featureCount() == 3
+    assert alone.get("overlay:OUTPUT_IMAGE") is None
 
 
 def test_terrain_change_runs(qgis_app, tmp_path):
