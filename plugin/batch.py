@@ -184,6 +184,8 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
             point["error"] = "VIEWPOINTS: the feature has no point geometry"
         else:
             x, y = geometry.GetX(), geometry.GetY()
+            if source is not None:  # as the layer gives it: a view off the DEM names it (degrees labelled UTM)
+                point["given"] = f"({x:.10g}, {y:.10g}) in the layer's CRS ({source.GetName()})"
             if transform is not None:
                 given = (x, y)
                 try:
@@ -194,8 +196,6 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
                     point["error"] = (f"VIEWPOINTS: ({given[0]:.10g}, {given[1]:.10g}) cannot be transformed from the "
                                       f"layer's CRS ({source.GetName()}) into the DEM's; check that the layer's CRS "
                                       "is the one its coordinates are in")
-                else:  # where a view off the DEM says so (degrees in a layer labelled UTM land far away)
-                    point["given"] = f"({given[0]:.10g}, {given[1]:.10g}) in the layer's CRS ({source.GetName()})"
             point["x"], point["y"] = x, y
         for key, index in fields.items():
             if index is not None and feature.IsFieldSetAndNotNull(index):
