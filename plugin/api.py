@@ -62,8 +62,6 @@ def window_bytes_per_cell(raw: int, view: bool) -> float:
     """The bytes a DEM window cell of `raw` bytes costs at the peak of a render (see above)."""
     return max(2 * raw + 7, raw + 4 + (4 if view else 0) + 4)
 
-LENGTH_UNITS = raster_io.LENGTH_UNITS  # GDAL band units, lower case, and metres per unit
-
 
 # Exhaustive sampling for reference renders: no level of detail, no early exit,
 # no crest search; steps of 3 % of a pixel's angle times the distance, and of a
@@ -465,7 +463,7 @@ def _dem_unit(info: raster_io.RasterInfo) -> tuple[float, str]:
     """Metres per unit of the DEM's heights, from the unit GDAL reports, and a note for the
     metadata ('' for metres or no unit); an unknown unit is refused."""
     unit = info.unit.strip()
-    factor = LENGTH_UNITS.get(unit.lower())
+    factor = raster_io.metres_per_unit(info)
     if factor is None:
         raise ParameterError("dem", f"its heights are in '{unit}' (the band's unit), which is no length unit this "
                                     "renderer knows; give heights in metres or feet, or, if they are metres, set "

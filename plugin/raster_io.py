@@ -562,27 +562,35 @@ def metres_per_unit(info: RasterInfo) -> float | None:
 
 def bilinear_at(path: str, band: int, x, y, factor: float = 1.0) -> np.ndarray:
     """Bilinear heights of band `band` of `path` at georeferenced points (nodes at cell centres, as
-    the renderer reads them), its scale and offset applied, then `factor` (a unit conversion); NaN off
-    the raster or next to nodata. Reads only the cells around the points."""
+    the renderer reads them: across the seam of a grid that goes round the earth, RasterInfo.wraps,
+    between its last and first columns), its scale and offset applied, then `factor` (a unit
+    conversion); NaN off the raster or next to nodata. Reads only the cells around the points."""
+    info = describe(path, band)
     dataset = _open(path)
     raster_band = dataset.GetRasterBand(band)
     gain = float(raster_band.GetScale() or 1.0) * factor
     offset = float(raster_band.GetOffset() or 0.0) * factor
-    px, py = geo_to_pixel(dataset.GetGeoTransform(), x, y)
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    px, py = geo_to_pixel(info.geotransform, x, y)
     col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
     out = np.full(col.shape, np.nan)
     for i, (c, r) in enumerate(zip(col, row)):
-        if not (np.isfinite(c) and np.isfinite(r)):
+        if not (np.isfinite(c) and np.isfinite(r)) or not -0.5 <= r <= height - 0.5:
             continue
-        j0 = int(np.clip(np.floor(c), 0, max(0, dataset.RasterXSize - 2)))
-        i0 = int(np.clip(np.floor(r), 0, max(0, dataset.RasterYSize - 2)))
-        if not (-0.5 <= c <= dataset.RasterXSize - 0.5 and -0.5 <= r <= dataset.RasterYSize - 0.5):
-            continue
-        w, h = min(2, dataset.RasterXSize - j0), min(2, dataset.RasterYSize - i0)
-        values = _as_float(raster_band.ReadAsArray(j0, i0, w, h), raster_band.GetNoDataValue(), gain,
-                           offset).astype(float)
-        values = np.pad(values, ((0, 2 - h), (0, 2 - w)), mode="edge")
-        a = float(np.clip(c - j0, 0.0, 1.0)) if w == 2 else 0.0
+        i0 = int(np.clip(np.floor(r), 0, max(0, height - 2)))
+        h = min(2, height - i0)
+        if info.wraps:  # the columns either side, the last and the first across the seam
+            j0 = int(np.floor(c))
+            columns, a = [j0 % width, (j0 + 1) % width], float(c - j0)
+        else:
+            if not -0.5 <= c <= width - 0.5:
+                continue
+            j0 = int(np.clip(np.floor(c), 0, max(0, width - 2)))
+            columns = list(range(j0, min(width, j0 + 2)))
+            a = float(np.clip(c - j0, 0.0, 1.0)) if len(columns) == 2 else 0.0
+        values = np.concatenate([_as_float(raster_band.ReadAsArray(j, i0, 1, h), raster_band.GetNoDataValue(), gain,
+                                           offset).astype(float) for j in columns], axis=1)
+        values = np.pad(values, ((0, 2 - h), (0, 2 - values.shape[1])), mode="edge")
         b = float(np.clip(r - i0, 0.0, 1.0)) if h == 2 else 0.0
         out[i] = ((1 - a) * (1 - b) * values[0, 0] + a * (1 - b) * values[0, 1]
                   + (1 - a) * b * values[1, 0] + a * b * values[1, 1])

@@ -120,17 +120,27 @@ def check_dem_unchanged(camera: RenderCamera, key: str = "DISTANCE", factor: flo
     """Refuse a render whose DEM no longer holds the terrain it was rendered on (replaced or edited at
     the same path): the ground under its observer, the bilinear height the render took (in metres,
     `factor` a unit of the DEM's heights; its own unit's unless given), is not the render's
-    OBSERVER_GROUND_HEIGHT within 1 cm. Features placed on it would stand on other ground than the
-    terrain in the view."""
+    OBSERVER_GROUND_HEIGHT within 1 cm, over the box of points that OBSERVER_X and OBSERVER_Y stand for
+    (kept to 10 significant digits: 1e-7 degrees of longitude past 100, a centimetre, where a steep slope
+    moves the height by more). Features placed on it would stand on other ground than the view's."""
     if factor is None:
         factor = raster_io.metres_per_unit(raster_io.describe(camera.dem, camera.dem_band)) or 1.0
-    now = float(raster_io.bilinear_at(camera.dem, camera.dem_band, [camera.observer_x], [camera.observer_y],
-                                      factor)[0])
-    if not abs(now - camera.ground_height) <= 0.01 + 1e-6 * abs(camera.ground_height):
-        held = f"{now:.3f} m" if math.isfinite(now) else "no data"
+    x, y = camera.observer_x, camera.observer_y
+    dx, dy = (5e-10 * max(1.0, abs(v)) for v in (x, y))
+    now = raster_io.bilinear_at(camera.dem, camera.dem_band, [x, x - dx, x + dx, x - dx, x + dx],
+                                [y, y - dy, y - dy, y + dy, y + dy], factor)
+    tolerance = 0.01 + 1e-6 * abs(camera.ground_height)
+    if not (np.isfinite(now).all() and now.min() - tolerance <= camera.ground_height <= now.max() + tolerance):
+        held = f"{now[0]:.3f} m" if math.isfinite(now[0]) else "no data"
         raise ParameterError(key, f"the DEM at {camera.dem} no longer holds the terrain the view was rendered on: "
                                   f"the ground under the observer is {held} in it, {camera.ground_height:.3f} m in "
                                   "the render; render the view again from the DEM as it is")
+
+
+def dem_unreadable(camera: RenderCamera, error, key: str = "DISTANCE") -> ParameterError:
+    """The error of a render whose DEM cannot be read (moved, deleted), naming `key` and what to do."""
+    return ParameterError(key, f"the DEM it was rendered from cannot be read ({error}); keep the DEM at {camera.dem} "
+                               "or render the view again")
 
 
 class Ground:
@@ -140,8 +150,7 @@ class Ground:
         try:
             self.info = raster_io.describe(camera.dem, camera.dem_band)
         except raster_io.RasterError as error:
-            raise ParameterError(key, f"the DEM it was rendered from cannot be read ({error}); keep the DEM "
-                                      f"at {camera.dem} or render the view again") from None
+            raise dem_unreadable(camera, error, key) from None
         self.band = camera.dem_band
         self.factor = raster_io.metres_per_unit(self.info) or 1.0  # heights in metres, as the render took them
         check_dem_unchanged(camera, key, self.factor)

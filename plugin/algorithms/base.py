@@ -48,14 +48,23 @@ class RasterParameter(QgsProcessingParameterRasterLayer):
     and models run on every parameter before the algorithm's checks; see PerspectiveAlgorithm.raster)."""
 
     def checkValueIsAcceptable(self, value, context=None):  # noqa: N802 - QGIS's name
-        if isinstance(value, str) and value and (context is None or QgsProcessingUtils.mapLayerFromString(
-                value, context, False, QgsProcessingUtils.LayerHint.Raster) is None):
+        if isinstance(value, str) and value and self._a_file(value, context):
             try:
                 raster_io.describe(value)
             except raster_io.RasterError:
                 return False
             return True
         return super().checkValueIsAcceptable(value, context)
+
+    @staticmethod
+    def _a_file(value: str, context) -> bool:
+        """Whether `value` names a file for GDAL rather than a layer QGIS holds: with a context, any text
+        that is no layer of the project or of the run; without one (the dialogs ask so, of a layer's
+        id), a path that is there, or one of GDAL's /vsi paths."""
+        if context is not None:
+            return QgsProcessingUtils.mapLayerFromString(value, context, False,
+                                                         QgsProcessingUtils.LayerHint.Raster) is None
+        return os.path.exists(value.split("|", 1)[0]) or value.startswith("/vsi")
 
     def clone(self):
         copy = RasterParameter(self.name(), self.description(), self.defaultValue(),
@@ -214,9 +223,16 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         if not path or not os.path.exists(path):
             return self.invalidSourceError(parameters, key)
         from osgeo import gdal, ogr
+        named = value.split("|layername=", 1)[1].split("|", 1)[0] if "|layername=" in value else ""
         try:
             dataset = ogr.Open(path)
-            reason = "" if dataset is None or dataset.GetLayerCount() == 0 else " (its layer is not one QGIS reads)"
+            if dataset is None or dataset.GetLayerCount() == 0:
+                reason = ""
+            elif named and dataset.GetLayerByName(named) is None:
+                names = ", ".join(dataset.GetLayerByIndex(i).GetName() for i in range(dataset.GetLayerCount()))
+                reason = f" (it has no layer {named!r}; its layers: {names})"
+            else:
+                reason = " (its layer is not one QGIS reads)"
         except RuntimeError as error:
             reason = f" ({str(error).strip().rstrip('.') or gdal.GetLastErrorMsg().strip().rstrip('.')})"
         return self.tr(f"{key}: {path} is no vector layer OGR reads{reason}; give a layer file (GeoPackage, "

@@ -100,9 +100,7 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
                                                               film_y)) if kept else []
         except raster_io.RasterError as error:  # the heights of the points on the ground
-            raise QgsProcessingException(self.tr(
-                f"DISTANCE: the DEM it was rendered from cannot be read ({error}); keep the DEM at {camera.dem} "
-                "or render the view again")) from None
+            raise QgsProcessingException(str(wireline.dem_unreadable(camera, error, self.DISTANCE))) from None
         fields = QgsFields(source.fields())
         for name in view_map.LOCATE_FIELDS:
             fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))

@@ -1,4 +1,4 @@
-"""Cases that once gave a silently wrong picture or harmed a file, through the Python API:
+"""Cases that would give a silently wrong picture or harm a file, through the Python API:
 longitudes across the antimeridian, band scale and offset, nodata taken for sky, the height
 under an observer at an edge or by nodata, a pole, what an output path may replace, and memory."""
 import math
@@ -595,8 +595,7 @@ IMAGE_CHILD = textwrap.dedent("""
                          ids=["view", "classes", "all three"])
 def test_the_image_memory_estimate_holds_the_measured_peak(tmp_path, outputs):
     """The memory an image of 3000 x 2000 px takes, rendered and saved, is at most the estimates the render
-    is refused by (the image's, and its DEM window's), and not far below them (a view alone once took
-    twice the image's estimate)."""
+    is refused by (the image's, and its DEM window's), and not far below them."""
     n = 1000
     y, x = np.mgrid[0:n, 0:n]
     z = (100.0 + 0.2 * y + 20.0 * np.sin(x / 50.0)).astype(np.float32)

@@ -280,7 +280,7 @@ def test_lines_are_as_wide_on_the_film_in_a_frame_and_in_a_panorama(ridge_render
 def test_a_dem_in_feet_places_the_features_as_its_render_does(tmp_path):
     """The ridge in feet (band unit 'ft'): the render converts its heights to metres, and so do the
     wireline's ground under a feature and a located point's height, so that the mast and its report are
-    those of the ridge in metres (they once took feet for metres: the mast's foot 3.28 times too high)."""
+    those of the ridge in metres (feet taken for metres would put the mast's foot 3.28 times too high)."""
     from osgeo import gdal
 
     from perspective_relief import view_map
@@ -318,3 +318,41 @@ def test_a_render_whose_dem_was_replaced_at_its_path_is_refused(tmp_path):
                                              r"was rendered on: the ground under the observer is 0.000 m in it, "
                                              r"[0-9.]+ m in the render; render the view again"):
         wireline.overlay(camera, terrain, mast)
+
+
+@pytest.mark.parametrize("case", ["seam west", "seam east", "steep geographic", "feet with scale and offset"])
+def test_a_render_whose_dem_is_as_it_was_passes_the_check(tmp_path, case):
+    """The check reads the ground as the render does: across the seam of a global grid (an observer
+    within half a cell of the antimeridian), on slopes steep enough that OBSERVER_X's 10 digits move the
+    height by more than a centimetre, and in feet stored as Int16 with a scale and an offset."""
+    import perspective_relief as pr
+    from osgeo import gdal
+
+    from tests.rasters import write_geotiff
+
+    rng = np.random.default_rng(7)
+    if case.startswith("seam"):
+        lon, lat = np.meshgrid(np.arange(-179.875, 180.0, 0.25), np.arange(89.875, -90.0, -0.25))
+        z = (1000.0 + 300.0 * np.sin(np.radians(lon) * 3.0) * np.cos(np.radians(lat) * 2.0)).astype(np.float32)
+        dem = write_geotiff(tmp_path / "global.tif", z, (-180.0, 0.25, 0.0, 90.0, 0.0, -0.25), 4326)
+        observers = [(-179.99, 10.0)] if case == "seam west" else [(179.99, -20.0)]
+    elif case == "steep geographic":
+        z = rng.uniform(0.0, 300.0, (400, 400)).astype(np.float32)  # up to 300 m between cells 30 m apart
+        dem = write_geotiff(tmp_path / "steep.tif", z, (120.0, 1 / 3600, 0.0, 35.0, 0.0, -1 / 3600), 4326)
+        observers = [(120.0 + rng.uniform(0.02, 0.09), 35.0 - rng.uniform(0.02, 0.09)) for _ in range(8)]
+    else:
+        z = np.round((scene.ridge_heights() / 0.3048 - 100.0) / 0.25).astype(np.int16)
+        dem = write_geotiff(tmp_path / "feet.tif", z, scene.GEOTRANSFORM, scene.EPSG)
+        dataset = gdal.Open(str(dem), gdal.GA_Update)
+        band = dataset.GetRasterBand(1)
+        band.SetScale(0.25)
+        band.SetOffset(100.0)
+        band.SetUnitType("ft")
+        dataset = None
+        observers = [scene.OBSERVER]
+    for number, observer in enumerate(observers):
+        crs = "EPSG:4326" if case != "feet with scale and offset" else None
+        result = pr.render(str(dem), observer, observer_crs=crs, azimuth=90.0, image_width=60, max_distance=3000.0,
+                           outputs=("distance",))
+        distance = pr.save(result, distance=str(tmp_path / f"distance_{number}.tif"))["distance"]
+        wireline.check_dem_unchanged(RenderCamera.from_raster(distance))  # raises if refused

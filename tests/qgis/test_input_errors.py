@@ -392,3 +392,29 @@ def test_a_layer_file_ogr_cannot_read_is_refused_with_its_reason(qgis_app, ridge
                                                "OUTPUT_POINTS": str(tmp_path / "p.gpkg")})
     text = str(caught.value)
     assert f"FEATURES: {notes} is no vector layer OGR reads" in text and "not found" not in text, text
+
+
+def test_the_dialogs_check_of_a_raster_input_takes_a_project_layer_by_its_id(qgis_app, ridge, tmp_path):
+    """QGIS's dialogs, the modeler and the batch panel check a value with no context: a project
+    layer's id (what a layer box holds) passes, as QGIS's own raster parameter passes it; a file that is
+    there and GDAL reads passes, and one that is no raster fails; a path that is not there is left to the
+    check with a context (which the algorithm runs), as QGIS leaves any text without one."""
+    from qgis.core import QgsApplication, QgsProcessingContext, QgsProject, QgsRasterLayer
+
+    algorithm = QgsApplication.processingRegistry().createAlgorithmById("perspective:render")
+    definition = algorithm.parameterDefinition("DEM")
+    layer = QgsRasterLayer(str(ridge), "ridge", "gdal")
+    QgsProject.instance().addMapLayer(layer)
+    notes = tmp_path / "notes.tif"
+    notes.write_text("no raster")
+    try:
+        assert definition.checkValueIsAcceptable(layer.id())
+        assert definition.checkValueIsAcceptable(str(ridge))
+        assert not definition.checkValueIsAcceptable(str(notes))
+        context = QgsProcessingContext()
+        context.setProject(QgsProject.instance())
+        assert definition.checkValueIsAcceptable(layer.id(), context)
+        assert not definition.checkValueIsAcceptable(str(tmp_path / "missing.tif"), context)
+        assert definition.clone().checkValueIsAcceptable(layer.id())
+    finally:
+        QgsProject.instance().removeMapLayer(layer.id())
