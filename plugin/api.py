@@ -1927,7 +1927,8 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
         "HILLSHADE": shade_source,
         "VALUE_LAYOUT": "16*s + d: d distance class 0-15 near to far, s shade class 1-15 dark to bright; "
                         "s = 0 is the sky, d its grade from the horizon (0) up (15)",
-        "FILM_CRS": film_crs.view_name(frame.longitude, frame.latitude, camera.azimuth),
+        "FILM_CRS": film_crs.view_name(frame.longitude, frame.latitude, camera.azimuth, camera.focal_length,
+                                       observer_height),
     }
 
 

@@ -17,16 +17,29 @@ FILM_CRS_PREFIX = "Perspective Relief film"
 FILM_DATUM = "Perspective Relief film plane: principal point at (0, 0), x right, y up"
 
 
-def view_name(longitude: float, latitude: float, azimuth: float) -> str:
-    """The name of a view's film CRS: 'Perspective Relief film, 35.33000 N 23.90000 E, az 120.00'.
+def view_name(longitude: float, latitude: float, azimuth: float, focal_length: float | None = None,
+              eye_height: float | None = None) -> str:
+    """The name of a view's film CRS: 'Perspective Relief film, 35.33000 N 23.90000 E, az 120.00, 34 mm,
+    eye 1.5 m'.
 
-    The observer's geographic position (degrees, 5 decimals: about 1 m) and the
-    azimuth of the optical axis (degrees from true north) tell views apart.
+    The observer's geographic position (degrees, 5 decimals: about 1 m), the azimuth of the optical
+    axis (degrees from true north), the focal length (mm) and the eye's height above the ground (m)
+    tell views apart: film millimetres of one are other lines of sight in another.
     """
     north = "N" if latitude >= 0 else "S"
     east = "E" if longitude >= 0 else "W"
-    return (f"{FILM_CRS_PREFIX}, {abs(latitude):.5f} {north} {abs(longitude):.5f} {east}, "
-            f"az {azimuth % 360.0:.2f}")
+    name = f"{FILM_CRS_PREFIX}, {abs(latitude):.5f} {north} {abs(longitude):.5f} {east}, az {azimuth % 360.0:.2f}"
+    if focal_length is not None:
+        name += f", {focal_length:g} mm"
+    if eye_height is not None:
+        name += f", eye {eye_height:g} m"
+    return name
+
+
+def same_view(name: str, other: str) -> bool:
+    """Whether two film CRS names may be one view's: equal, or one a name that names no lens and eye
+    (which says nothing of them) and that the other begins with."""
+    return name == other or name.startswith(other + ", ") or other.startswith(name + ", ")
 
 
 def film_crs_wkt(name: str) -> str:

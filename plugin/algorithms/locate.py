@@ -74,9 +74,10 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film = raster_io.read_metadata(layer.path).get("FILM_CRS", "")
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None
-        # A film CRS names its view (the observer and the azimuth): points digitised on another view's film.
+        # A film CRS names its view (the observer, the azimuth, the lens, the eye): points digitised on
+        # another view's film.
         name = crs.description() if crs.isValid() else ""
-        if name.startswith(film_crs.FILM_CRS_PREFIX) and film and name != film:
+        if name.startswith(film_crs.FILM_CRS_PREFIX) and film and not film_crs.same_view(name, film):
             raise QgsProcessingException(self.tr(
                 f"POINTS: were digitised on another view ({name}) than DISTANCE's ({film}); digitise them on the "
                 "view of this distance raster, or give the distance raster of their view"))

@@ -196,7 +196,7 @@ def test_outputs_carry_the_film_crs(tmp_path):
     dataset = gdal.Open(str(view))
     srs = dataset.GetSpatialRef()
     assert srs is not None and srs.IsLocal() and not srs.IsGeographic()
-    assert srs.GetName() == dataset.GetMetadata()["FILM_CRS"] and srs.GetName().endswith("az 30.00")
+    assert srs.GetName() == dataset.GetMetadata()["FILM_CRS"] and srs.GetName().endswith("az 30.00, 34 mm, eye 1.5 m")
     assert srs.GetLinearUnitsName() == "millimetre"
 
 

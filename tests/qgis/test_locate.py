@@ -97,7 +97,7 @@ def test_locate_refuses_points_digitised_on_another_view(qgis_app, tmp_path):
     with pytest.raises(QgsProcessingException) as caught:
         processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered["ahead"], "OUTPUT": "memory:l"})
     assert "POINTS: were digitised on another view (Perspective Relief film, " in str(caught.value)
-    assert "az 20.00) than DISTANCE's (Perspective Relief film, " in str(caught.value)
+    assert "az 20.00, 34 mm, eye 1.5 m) than DISTANCE's (Perspective Relief film, " in str(caught.value)
     located = processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered["turned"],
                                                     "OUTPUT": "memory:l"})["OUTPUT"]
     assert located.featureCount() == 1
@@ -139,3 +139,26 @@ def test_locate_refuses_a_render_whose_dem_was_replaced(qgis_app, tmp_path):
                                               "OUTPUT": "memory:l"})
     assert str(caught.value).startswith(f"DISTANCE: the DEM at {dem} no longer holds the terrain the view was "
                                         "rendered on: the ground under the observer is "), str(caught.value)
+
+
+def test_locate_refuses_points_digitised_on_a_view_through_another_lens(qgis_app, tmp_path):
+    """The same observer and azimuth through 34 and 100 mm: the film CRSs name the lens, and points on
+    the 100 mm view's film are refused with the 34 mm view's distance raster."""
+    import processing
+    from qgis.core import QgsCoordinateReferenceSystem, QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    rendered = {}
+    for focal in (34.0, 100.0):
+        rendered[focal] = processing.run("perspective:render", {
+            "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": 0.0, "IMAGE_WIDTH": 120,
+            "FOCAL_LENGTH": focal, "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None,
+            "OUTPUT_DISTANCE": str(tmp_path / f"f{focal:g}.tif")})["OUTPUT_DISTANCE"]
+    points = film_point_layer({"a": (3.0, -2.0)})
+    points.setCrs(QgsCoordinateReferenceSystem.fromWkt(gdal.Open(rendered[100.0]).GetProjection()))
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered[34.0], "OUTPUT": "memory:l"})
+    assert "POINTS: were digitised on another view (" in str(caught.value) and ", 100 mm, eye 1.5 m)" in str(caught.value)
+    located = processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered[100.0],
+                                                    "OUTPUT": "memory:l"})["OUTPUT"]
+    assert located.featureCount() == 1

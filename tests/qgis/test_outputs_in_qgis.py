@@ -325,6 +325,11 @@ def test_the_film_crs_function():
 
     name = film_crs.view_name(23.9, 35.33, 120.0)
     assert name == "Perspective Relief film, 35.33000 N 23.90000 E, az 120.00"
+    lens = film_crs.view_name(23.9, 35.33, 120.0, 34.0, 1.5)
+    assert lens == "Perspective Relief film, 35.33000 N 23.90000 E, az 120.00, 34 mm, eye 1.5 m"
+    assert film_crs.same_view(lens, name) and film_crs.same_view(name, lens)
+    assert not film_crs.same_view(lens, film_crs.view_name(23.9, 35.33, 120.0, 100.0, 1.5))
+    assert not film_crs.same_view(name, film_crs.view_name(23.9, 35.33, 120.5))
     crs = pyproj.CRS(film_crs.film_crs_wkt(name))
     assert crs.is_engineering and crs.name == name
     assert [axis.unit_name for axis in crs.axis_info] == ["millimetre", "millimetre"]
