@@ -5,6 +5,7 @@ mid-batch keeps the finished views and leaves no file of the others."""
 import json
 
 import numpy as np
+import pytest
 from osgeo import gdal, ogr, osr
 
 from tests.qgis import terrain
@@ -320,46 +321,39 @@ def test_the_table_may_not_replace_the_viewpoints(qgis_app, tmp_path):
     assert (tmp_path / "points.gpkg").read_bytes() == before
 
 
-def test_viewpoints_in_a_crs_their_coordinates_are_not_in_are_named(qgis_app, tmp_path):
-    # UTM metres in a layer labelled EPSG:4326: each view fails naming the point, the layer's CRS and
-    # what to check (it read "OBSERVER: must have finite coordinates; got (inf, inf)").
-    import csv
+def _one_point_layer(path, epsg, point):
+    """A GeoPackage of one viewpoint at `point`, labelled with CRS `epsg` (whatever its numbers are in)."""
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(epsg)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(path))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
+    feature = ogr.Feature(layer.GetLayerDefn())
+    geometry = ogr.Geometry(ogr.wkbPoint)
+    geometry.AddPoint_2D(*point)
+    feature.SetGeometry(geometry)
+    layer.CreateFeature(feature)
+    return str(path)
+
+
+@pytest.mark.parametrize("case", ["UTM labelled degrees", "degrees labelled UTM"])
+def test_viewpoints_in_a_crs_their_coordinates_are_not_in_are_named(qgis_app, tmp_path, case):
+    """UTM metres in a layer labelled EPSG:4326: each view fails naming the point, the layer's CRS and
+    what to check (it read "OBSERVER: must have finite coordinates; got (inf, inf)"). Degrees in a layer
+    labelled UTM transform, to a point off the DEM, which the failure names as the layer gave it."""
     import processing
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(4326)
-    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(tmp_path / "wrong.gpkg"))
-    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
-    feature = ogr.Feature(layer.GetLayerDefn())
-    geometry = ogr.Geometry(ogr.wkbPoint)
-    geometry.AddPoint_2D(*terrain.OBSERVER)
-    feature.SetGeometry(geometry)
-    layer.CreateFeature(feature)
-    feature = layer = dataset = None
-    with __import__("pytest").raises(Exception, match=r"cannot be transformed from the layer's CRS \(WGS 84\) into "
-                                                      r"the DEM's; check that the layer's CRS is the one its "
-                                                      r"coordinates are in"):
+    if case == "UTM labelled degrees":
+        layer = _one_point_layer(tmp_path / "wrong.gpkg", 4326, terrain.OBSERVER)
+        expected = (r"cannot be transformed from the layer's CRS \(WGS 84\) into the DEM's; check that the layer's "
+                    r"CRS is the one its coordinates are in")
+    else:
+        layer = _one_point_layer(tmp_path / "degrees.gpkg", terrain.EPSG, terrain.lonlat(terrain.OBSERVER))
+        expected = (r"OBSERVER: .* lies outside the DEM.* \(the viewpoint is \([0-9.]+, [0-9.]+\) in the layer's CRS "
+                    r"\(WGS 84 / UTM zone 35N\): if those are not its coordinates' CRS, give the layer")
+    with pytest.raises(Exception, match=expected):
         processing.run("perspective:render_many", {
-            "DEM": dem, "VIEWPOINTS": str(tmp_path / "wrong.gpkg"), "IMAGE_WIDTH": 100,
-            "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views")})
-    # Degrees in a layer labelled UTM: they transform, to a point off the DEM, which the failure names as
-    # the layer gave it.
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(terrain.EPSG)
-    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(tmp_path / "degrees.gpkg"))
-    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbPoint)
-    feature = ogr.Feature(layer.GetLayerDefn())
-    geometry = ogr.Geometry(ogr.wkbPoint)
-    geometry.AddPoint_2D(*terrain.lonlat(terrain.OBSERVER))
-    feature.SetGeometry(geometry)
-    layer.CreateFeature(feature)
-    feature = layer = dataset = None
-    with __import__("pytest").raises(Exception, match=r"OBSERVER: .* lies outside the DEM.* \(the viewpoint is "
-                                                      r"\([0-9.]+, [0-9.]+\) in the layer's CRS \(WGS 84 / UTM zone "
-                                                      r"35N\): if those are not its coordinates' CRS, give the layer"):
-        processing.run("perspective:render_many", {
-            "DEM": dem, "VIEWPOINTS": str(tmp_path / "degrees.gpkg"), "IMAGE_WIDTH": 100,
+            "DEM": dem, "VIEWPOINTS": layer, "IMAGE_WIDTH": 100,
             "TARGET": terrain.point_arg(*terrain.TARGET, terrain.EPSG), "OUTPUT_FOLDER": str(tmp_path / "views")})
 
 
