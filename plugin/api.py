@@ -922,7 +922,15 @@ def _dem_of(dem, dem_band: int, dem_crs) -> tuple[raster_io.RasterInfo, str]:
                                          f"{info.band_count}")
     if len(info.geotransform) != 6:
         raise ParameterError("dem", f"{info.path} is not georeferenced; it needs a geotransform and a CRS")
+    colour = raster_io.colour_of(info.path, dem_band)
+    if colour in IMAGE_COLOURS:  # an orthophoto's band would render as heights of 0 to 255 m
+        raise ParameterError("dem", f"band {dem_band} of {info.path} is the {colour.lower()} of an image (its colour "
+                                    "interpretation), not heights; give a DEM, or the image as DRAPE (if the band "
+                                    f"holds heights: gdal_edit.py -colorinterp_{dem_band} gray)")
     return info, _dem_crs(info, dem_crs)
+
+
+IMAGE_COLOURS = ("Red", "Green", "Blue", "Alpha")  # colour interpretations of no band of heights
 
 
 def _observer_on(info, crs_wkt: str, observer, observer_crs, dem_crs):

@@ -168,6 +168,12 @@ def describe(path: str, band: int = 1) -> RasterInfo:
     )
 
 
+def colour_of(path: str, band: int = 1) -> str:
+    """GDAL's colour interpretation of band `band` of `path` ('Gray', 'Red', 'Palette', 'Undefined'...)."""
+    dataset = _open(path)  # held while its band is read: a band does not keep its dataset open
+    return gdal.GetColorInterpretationName(dataset.GetRasterBand(band).GetColorInterpretation())
+
+
 def geo_to_pixel(geotransform, x, y):
     """GDAL pixel/line coordinates (pixel corners at whole numbers) of georeferenced points.
 

@@ -973,3 +973,29 @@ def test_a_path_under_a_file_fails_cleanly(small_result, tmp_path):
     assert "report.txt" in str(error), str(error)
     assert blocker.read_text() == "a file, not a folder"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.txt"]
+
+
+def test_an_image_given_as_the_dem_is_refused_naming_its_colour(folder):
+    """An orthophoto's band (colour interpretation red, green or blue) is no height: rendered, it would be
+    terrain of 0 to 255 m. Refused, saying so and how to mark a band of heights that is labelled red."""
+    from osgeo import gdal, osr
+
+    path = str(folder / "ortho.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 64, 64, 3, gdal.GDT_Byte, ["PHOTOMETRIC=RGB"])
+    dataset.SetGeoTransform((500000.0, 10.0, 0.0, 4500000.0, 0.0, -10.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32633)
+    dataset.SetProjection(srs.ExportToWkt())
+    for band in range(1, 4):
+        dataset.GetRasterBand(band).Fill(80 * band)
+    dataset = None
+    for band, colour in ((1, "red"), (3, "blue")):
+        error = raises_parameter("DEM", pr.render, path, (500320.0, 4499680.0), azimuth=0.0, dem_band=band,
+                                 image_width=60)
+        assert str(error) == (f"DEM: band {band} of {path} is the {colour} of an image (its colour interpretation), "
+                              "not heights; give a DEM, or the image as DRAPE (if the band holds heights: "
+                              f"gdal_edit.py -colorinterp_{band} gray)")
+    dataset = gdal.Open(path, gdal.GA_Update)
+    dataset.GetRasterBand(1).SetColorInterpretation(gdal.GCI_GrayIndex)  # a band of heights, marked so
+    dataset = None
+    assert pr.render(path, (500320.0, 4499680.0), azimuth=0.0, image_width=60, max_distance=300.0).view is not None
