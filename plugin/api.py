@@ -1536,12 +1536,13 @@ ADVISE_OVERVIEWS_CELLS = 1 << 24
 
 
 def _rebuild_overviews(path: str, band: int) -> str:
-    """How to build the DEM's overviews again as means: gdaladdo -r average over the decimations it has,
+    """How to build the DEM's overviews again as means: gdaladdo -r average over the decimations it has
+    (powers of two, as gdaladdo names them: an odd-sized DEM's overview of 64 is 62.5 times smaller),
     which rewrites them where they are (in the file, or in the .ovr beside it: -ro)."""
     try:
         dataset = raster_io.open_raster(path)
         raster_band = dataset.GetRasterBand(band)
-        factors = sorted({max(2, round(dataset.RasterXSize / raster_band.GetOverview(i).XSize))
+        factors = sorted({1 << max(1, round(math.log2(dataset.RasterXSize / raster_band.GetOverview(i).XSize)))
                           for i in range(raster_band.GetOverviewCount())})
         dataset = None
     except (raster_io.RasterError, AttributeError):
@@ -2004,16 +2005,20 @@ def save(result: RenderResult, *, view=None, distance=None, classes=None, ground
     return written
 
 
-def write_styles(written: dict) -> dict:
-    """Write beside the outputs `save` wrote (its {name: path}) the ``.qml`` styles the Processing
-    algorithm gives them, so that QGIS loads them with their palettes, ramps and legends, whatever
-    opens them; without one, QGIS shows a view with gaps (whose mask it takes for a second band) in
-    false colours. Needs QGIS (the styles are QGIS's own): call it from QGIS's Python console, or
-    with qgis.core importable and a QgsApplication running. Returns {name: path of the .qml}."""
+def write_styles(written) -> dict:
+    """Write beside the outputs `save` wrote (its {name: path}), or those `render_many` wrote into its
+    folder and its seen count (its result), the ``.qml`` styles the Processing algorithms give them, so
+    that QGIS loads them with their palettes, ramps and legends, whatever opens them; without one, QGIS
+    shows a view with gaps (whose mask it takes for a second band) in false colours. Needs QGIS (the
+    styles are QGIS's own): call it from QGIS's Python console, or with qgis.core importable and a
+    QgsApplication running. Returns {name: path of the .qml} (for render_many, by file: '<view>_view',
+    ..., 'seen_count')."""
     try:
         from . import styles
     except ImportError as error:
         raise RuntimeError(f"write_styles needs QGIS's Python (qgis.core): {error}") from None
+    if hasattr(written, "rows"):  # render_many's result
+        return {name: path for name, path in styles.write_batch_styles(written).items() if name is not None}
     return styles.write_output_styles(written)
 
 

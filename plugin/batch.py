@@ -33,7 +33,14 @@ VIEW_FILES = ("view", "distance", "classes")
 VIEWPOINT_KEYS = ("observer_height", "azimuth", "target", "focal_length", "name")
 # Columns of the summary table, in order.
 TABLE_FIELDS = ("index", "name", "x", "y", "status", "seconds", "azimuth", "visible_area_m2", "visible_cells",
-                "skyline_min_deg", "skyline_mean_deg", "skyline_max_deg", "view", "distance", "classes", "error")
+                "skyline_min_deg", "skyline_mean_deg", "skyline_max_deg", "view", "distance", "classes", "error",
+                "warnings")
+
+
+def table_value(row: dict, key: str):
+    """A summary table row's value of field `key`: its warnings one text, '; ' between them."""
+    value = row.get(key)
+    return "; ".join(value) if key == "warnings" and isinstance(value, (list, tuple)) else value
 SEEN_DESCRIPTIONS = ("number of viewpoints that see the cell",
                      "nearest distance class (1-16) from which the cell is seen; 0 seen from none")
 # Seconds between two looks at the cancel flag of a Dask batch from inside a running render.
@@ -349,7 +356,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         # How the relief changed the read, for the log; a lowering kept is among the warnings.
         if result.relief_note and not result.relief_kept:
             row["note"] = result.relief_note
-        row["warnings"] = list(result.warnings)  # the render's, for the log (not a field of the table)
+        row["warnings"] = list(result.warnings)  # the render's, for the log and the table's warnings
         if mapped:
             cells = int(np.count_nonzero((result.footprint >= 1) & (result.footprint <= 16)))
             area = _cell_area(raster_io.describe(str(dem)).geotransform, result)
@@ -477,7 +484,7 @@ def write_table(path: str, rows: list) -> str:
     writer = csv.DictWriter(text, fieldnames=TABLE_FIELDS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({key: ("" if row.get(key) is None else row.get(key)) for key in TABLE_FIELDS})
+        writer.writerow({key: ("" if table_value(row, key) is None else table_value(row, key)) for key in TABLE_FIELDS})
     return raster_io.write_text(path, text.getvalue())
 
 

@@ -128,24 +128,26 @@ def ground_renderer(layer: QgsRasterLayer) -> QgsSingleBandPseudoColorRenderer:
     return renderer
 
 
-# The seen count's colours: none (0) pale grey, then pale yellow to dark red from one viewpoint to all.
-SEEN_NONE = (225, 225, 225)
+# The seen count's colours: none (0) the footprint's "not seen" grey, partly clear (the map shows through),
+# then pale yellow to dark red from one viewpoint to all.
+SEEN_NONE = palette.UNSEEN_RGBA
 SEEN_RAMP = ((255, 237, 160), (253, 141, 60), (189, 0, 38))
 
 
 def seen_count_renderer(layer: QgsRasterLayer, views: int) -> QgsSingleBandPseudoColorRenderer:
-    """The seen count's band 1 (how many of `views` viewpoints see each cell) in discrete steps: 0 pale
-    grey, labelled 'seen from none', then one class a count up to 12 views (else 12 even classes), pale
-    yellow to dark red, each labelled with its counts."""
+    """The seen count's band 1 (how many of `views` viewpoints see each cell) in discrete steps: 0 in the
+    footprint's partly clear grey, labelled 'seen from no viewpoint', then one class a count up to 12 views
+    (else 12 even classes), pale yellow to dark red, each labelled with its counts."""
     views = max(1, int(views))
     steps = min(views, 12)
     bounds = [round(views * k / steps) for k in range(steps + 1)]
-    items = [QgsColorRampShader.ColorRampItem(0.0, _color(SEEN_NONE), "seen from none")]
+    items = [QgsColorRampShader.ColorRampItem(0.0, _color(SEEN_NONE), "seen from no viewpoint")]
     ramp = QgsGradientColorRamp(_color(SEEN_RAMP[0]), _color(SEEN_RAMP[-1]), False,
                                 [QgsGradientStop(0.5, _color(SEEN_RAMP[1]))])
     for k in range(steps):
         low, high = bounds[k] + 1, bounds[k + 1]
-        label = f"seen from {low}" if low == high else f"seen from {low} to {high}"
+        label = (f"seen from {low} viewpoint" + ("s" if low > 1 else "") if low == high
+                 else f"seen from {low} to {high} viewpoints")
         items.append(QgsColorRampShader.ColorRampItem(float(high), ramp.color(k / max(1, steps - 1)), label))
     shader = QgsColorRampShader(0.0, float(views))
     shader.setColorRampType(QgsColorRampShader.Discrete)
@@ -303,6 +305,23 @@ def output_renderers(written: dict, *, table, breaks, max_distance: float, focal
     if "ground" in written:
         renderers["ground"] = (ground_renderer, None)
     return renderers
+
+
+def write_batch_styles(run) -> dict:
+    """Write the styles of a render_many run (batch.BatchResult) beside its files: each view's files'
+    as perspective:render styles them (write_output_styles), the views kept after a cancel too, and the
+    seen count's (seen_count_renderer, over the views rendered). Returns {file's name: path of the .qml}
+    ('<view>_<output>', 'seen_count'), and the seen count's renderer under None when it has one."""
+    out = {}
+    for row in run.rows:
+        if row.get("status") == "ok":
+            files = {name: row[name] for name in ("view", "distance", "classes") if row.get(name)}
+            out.update({f"{row['file_name']}_{name}": path for name, path in write_output_styles(files).items()})
+    if run.seen_count:
+        views = sum(row.get("status") == "ok" for row in run.rows)  # the most a cell may be seen from
+        out[None] = lambda layer: seen_count_renderer(layer, views)
+        out["seen_count"] = write_style(run.seen_count, out[None])
+    return out
 
 
 def write_output_styles(written: dict) -> dict:

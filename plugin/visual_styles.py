@@ -11,6 +11,7 @@ from qgis.core import (
     QgsPalettedRasterRenderer,
     QgsPalLayerSettings,
     QgsProcessingLayerPostProcessorInterface,
+    QgsProperty,
     QgsRasterLayer,
     QgsRendererCategory,
     QgsRuleBasedRenderer,
@@ -63,6 +64,9 @@ def tops_labeling() -> QgsVectorLayerSimpleLabeling:
     settings.isExpression = True
     settings.placement = QgsPalLayerSettings.OverPoint
     settings.quadOffset = QgsPalLayerSettings.QuadrantAbove
+    # where labels collide, the visible tops' go first: a hidden top's never drops a visible one's
+    settings.dataDefinedProperties().setProperty(
+        QgsPalLayerSettings.Priority, QgsProperty.fromExpression(f"CASE WHEN {TOP_VISIBLE} THEN 10 ELSE 2 END"))
     text = QgsTextFormat()
     text.setSize(8)
     text.setColor(QColor(Qt.black))

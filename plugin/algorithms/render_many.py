@@ -7,7 +7,6 @@ height, azimuth and focal length. Parameters are read here; the batch runs in
 cluster.
 """
 import collections
-import functools
 import math
 import os
 
@@ -49,7 +48,8 @@ TABLE_TYPES = {"index": QVariant.Int, "name": QVariant.String, "x": QVariant.Dou
                "status": QVariant.String, "seconds": QVariant.Double, "azimuth": QVariant.Double,
                "visible_area_m2": QVariant.Double, "visible_cells": QVariant.Int, "skyline_min_deg": QVariant.Double,
                "skyline_mean_deg": QVariant.Double, "skyline_max_deg": QVariant.Double, "view": QVariant.String,
-               "distance": QVariant.String, "classes": QVariant.String, "error": QVariant.String}
+               "distance": QVariant.String, "classes": QVariant.String, "error": QVariant.String,
+               "warnings": QVariant.String}
 
 
 class RenderManyAlgorithm(PerspectiveAlgorithm):
@@ -217,9 +217,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         finally:
             if client is not None:
                 client.close()
-        for row in run.rows:  # each view's files styled as perspective:render styles its outputs (those kept
-            if row["status"] == "ok":                                   # after a cancel too)
-                styles.write_output_styles({name: row[name] for name in batch.VIEW_FILES if row.get(name)})
+        written_styles = styles.write_batch_styles(run)  # as perspective:render styles its outputs
         names = collections.Counter(row["name"] for row in run.rows)
 
         def view(row):  # the view's name, and its files' where another view has the same name
@@ -253,10 +251,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         answer = {self.OUTPUT_FOLDER: folder}
         if run.seen_count:
             answer[self.OUTPUT_SEEN_COUNT] = run.seen_count
-            views = sum(row["status"] == "ok" for row in run.rows)  # the most a cell may be seen from
-            renderer_of = functools.partial(styles.seen_count_renderer, views=views)
-            styles.write_style(run.seen_count, renderer_of)
-            style_on_load(context, run.seen_count, LayerStyle(renderer_of))
+            style_on_load(context, run.seen_count, LayerStyle(written_styles[None]))
         if run.contact_sheet:
             answer[self.OUTPUT_CONTACT_SHEET] = run.contact_sheet
         if self._given(parameters, self.OUTPUT_TABLE):
@@ -288,6 +283,6 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             x, y = row.get("x"), row.get("y")
             if x is not None and y is not None and math.isfinite(x) and math.isfinite(y):
                 feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
-            feature.setAttributes([row.get(name) for name in batch.TABLE_FIELDS])
+            feature.setAttributes([batch.table_value(row, name) for name in batch.TABLE_FIELDS])
             sink.addFeature(feature, QgsFeatureSink.FastInsert)
         return destination

@@ -1,5 +1,6 @@
 """``perspective_relief.render_many`` in Python: the cumulative count on a flat DEM counted by
 hand, a viewpoint outside the DEM, a cancel mid-batch, and Dask workers giving the serial images."""
+import csv
 import math
 import time
 
@@ -283,3 +284,19 @@ def test_a_name_longer_than_a_file_name_may_be_is_cut_and_its_view_written(tmp_p
     assert len(stem) == batch.NAME_CHARACTERS and stem.startswith("VP-07_xxx")
     assert sorted(p.name for p in folder.glob("*_view.tif")) == [f"{stem}_2_view.tif", f"{stem}_view.tif"]
     assert [row["name"] for row in run.rows] == [long, long + "y"]  # the table keeps the names as given
+
+
+def test_a_views_warnings_reach_the_summary_table(tmp_path):
+    """A view whose terrain fills the frame to its top edge: its skyline figures are the frame's, which the
+    table's warnings say, as the log does."""
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    # at the ridge's foot, looking up at it through a long lens: terrain to the top of every column
+    view = {"x": terrain.OBSERVER[0], "y": terrain.OBSERVER[1], "azimuth": 0.0, "name": "up", "focal_length": 600.0}
+    run = pr.render_many(dem, [view], folder=tmp_path / "views", table=tmp_path / "table.csv", image_width=120)
+    row, = run.rows
+    assert row["status"] == "ok" and row["warnings"], row
+    lines = (tmp_path / "table.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[-1] == "warnings"
+    written, = csv.DictReader(lines)
+    assert written["warnings"] == "; ".join(row["warnings"]) and "top edge" in written["warnings"], written

@@ -8,6 +8,7 @@ sidecars, the short legend of the view in a layer tree, the distance-class
 ramp, the distance raster's unit, "Save to..." formats, the warnings of a
 mostly empty view, progress, and the film CRS itself.
 """
+import os
 from pathlib import Path
 
 import numpy as np
@@ -372,6 +373,29 @@ def test_outputs_saved_through_the_api_load_styled_once_their_styles_are_written
     labelled = classes_layer.renderer()
     assert labelled.type() == "paletted"
     assert [c.label for c in labelled.classes()] == ["sky"] + palette.class_labels(result.breaks, result.max_distance)
+
+
+def test_render_many_outputs_saved_through_the_api_take_their_styles_from_write_styles(qgis_app, tmp_path):
+    """pr.write_styles takes render_many's result too: each view's three files and the seen count get the
+    styles the Processing algorithm writes."""
+    import perspective_relief as pr
+    from qgis.core import QgsRasterLayer
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = [{"x": terrain.OBSERVER[0] + 200.0 * k, "y": terrain.OBSERVER[1], "azimuth": 0.0, "name": f"v{k}"}
+             for k in range(2)]
+    run = pr.render_many(dem, views, folder=str(tmp_path / "views"), seen_count=str(tmp_path / "seen.tif"),
+                         image_width=120)
+    styled = pr.write_styles(run)
+    assert sorted(styled) == sorted([f"v{k}_{o}" for k in range(2) for o in ("view", "distance", "classes")]
+                                    + ["seen_count"])
+    for name, path in styled.items():
+        assert os.path.isfile(path), name
+    assert QgsRasterLayer(str(tmp_path / "views" / "v1_view.tif"), "v", "gdal").renderer().type() == "paletted"
+    seen = QgsRasterLayer(str(tmp_path / "seen.tif"), "seen", "gdal")
+    assert seen.renderer().type() == "singlebandpseudocolor"
+    labels = [item.label for item in seen.renderer().shader().rasterShaderFunction().colorRampItemList()]
+    assert labels == ["seen from no viewpoint", "seen from 1 viewpoint", "seen from 2 viewpoints"]
 
 
 def test_gaps_in_the_view_are_clear_in_qgis_not_sky(qgis_app, tmp_path):

@@ -116,11 +116,13 @@ def test_processing_run_matches_single_renders(qgis_app, tmp_path):
     count = read(results["OUTPUT_SEEN_COUNT"])
     assert count.max() >= 2
     assert not list(folder.glob("outside_*"))
-    # the seen count styled: none pale grey, then a class a count of the views rendered
+    # the seen count styled: none a partly clear grey, then a class a count of the views rendered
     seen = QgsRasterLayer(results["OUTPUT_SEEN_COUNT"], "seen", "gdal")
     assert seen.renderer().type() == "singlebandpseudocolor"
     items = seen.renderer().shader().rasterShaderFunction().colorRampItemList()
-    assert [item.label for item in items] == ["seen from none"] + [f"seen from {k}" for k in range(1, len(POINTS) + 1)]
+    assert [item.label for item in items] == ["seen from no viewpoint", "seen from 1 viewpoint"] + [
+        f"seen from {k} viewpoints" for k in range(2, len(POINTS) + 1)]
+    assert items[0].color.alpha() < 255  # partly clear, as the footprint's hidden cells: the map shows through
     assert [item.value for item in items] == list(range(len(POINTS) + 1))
 
 
