@@ -1819,6 +1819,12 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, t
     shade_crs = crs or info.crs_wkt or dem_crs_wkt
     _not_on_a_film("hillshade", info.path, shade_crs, "a shaded relief of the DEM (QGIS's Hillshade run on it), "
                                                       "or leave HILLSHADE empty to have one computed")
+    colour = raster_io.colour_of(info.path, band)
+    if colour in IMAGE_COLOURS + ("Palette",):  # an orthophoto's or a map's colours, not a relief's brightness
+        raise ParameterError("hillshade", f"band {band} of {info.path} is the {colour.lower()} of an image (its colour "
+                                          "interpretation), not a shaded relief's brightness; give a hillshade "
+                                          "(QGIS's Hillshade, or gdaldem hillshade), give the image as DRAPE, or leave "
+                                          "HILLSHADE empty to have one computed")
     same_grid = (info.width, info.height) == (dem_info.width, dem_info.height) and np.allclose(
         info.geotransform, dem_info.geotransform, rtol=0, atol=1e-9 * max(1.0, *map(abs, dem_info.geotransform)))
     try:
@@ -1858,6 +1864,11 @@ def _read_hillshade(path, band, crs, dem_info, dem_crs_wkt, window, plan=None, t
         lowest = min(lowest, float(shade.min(where=known, initial=np.inf)))
         highest = max(highest, float(shade.max(where=known, initial=-np.inf)))
         del known
+    if not byte and 0.0 <= lowest <= highest <= 1.0:  # a shading of 0 to 1 (cos of the incidence): all dark
+        raise ParameterError("hillshade", f"its values run from {lowest:g} to {highest:g} where the view reads it: "
+                                          "a brightness of 0 to 1, where the render takes 0 to 255; scale it "
+                                          "(gdal_calc.py --calc=\"A*255\"), give a shaded relief (QGIS's Hillshade, "
+                                          "or gdaldem hillshade), or leave HILLSHADE empty to have one computed")
     if lowest < -0.5 or highest > 255.5:
         raise ParameterError("hillshade", f"its values run from {lowest:g} to {highest:g} where the view "
                                           "reads it, outside the brightness range 0 to 255; give a shaded relief "

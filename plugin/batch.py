@@ -186,7 +186,15 @@ def read_viewpoints(path, dem_crs_wkt: str, *, height_field=None, azimuth_field=
     for feature in layer:
         point = {"fid": feature.GetFID()}
         geometry = feature.GetGeometryRef()
-        if geometry is None or geometry.IsEmpty() or ogr.GT_Flatten(geometry.GetGeometryType()) != ogr.wkbPoint:
+        if (geometry is not None and ogr.GT_Flatten(geometry.GetGeometryType()) == ogr.wkbMultiPoint
+                and geometry.GetGeometryCount() == 1):  # one point as a multipoint, as QGIS saves points
+            geometry = geometry.GetGeometryRef(0)
+        if (geometry is not None and ogr.GT_Flatten(geometry.GetGeometryType()) == ogr.wkbMultiPoint
+                and geometry.GetGeometryCount() > 1):
+            point["x"] = point["y"] = math.nan
+            point["error"] = (f"VIEWPOINTS: the feature holds {geometry.GetGeometryCount()} points; give one point a "
+                              "viewpoint (Vector > Geometry Tools > Multipart to Singleparts)")
+        elif geometry is None or geometry.IsEmpty() or ogr.GT_Flatten(geometry.GetGeometryType()) != ogr.wkbPoint:
             point["x"] = point["y"] = math.nan
             point["error"] = "VIEWPOINTS: the feature has no point geometry"
         else:

@@ -177,12 +177,35 @@ def build_maxima(dem: str, output: str, band: int = 1, block: int = MAXIMA_BLOCK
 
 
 def _stamp(dataset, band: int, block: int) -> dict:
-    """The metadata that ties a maxima file to its DEM: the block, the band, the DEM's size and grid."""
+    """The metadata that ties a maxima file to its DEM: the block, the band, the DEM's size and grid, and
+    the files its heights are read from (_files_stamp)."""
     g = dataset.GetGeoTransform()
     return {f"{KEY}_BLOCK": str(block), f"{KEY}_BAND": str(band),
             f"{KEY}_DEM_SIZE": f"{dataset.RasterXSize} x {dataset.RasterYSize}",
             f"{KEY}_DEM_GEOTRANSFORM": " ".join(repr(float(v)) for v in g),
-            f"{KEY}_DEM": os.path.basename(dataset.GetDescription())}
+            f"{KEY}_DEM": os.path.basename(dataset.GetDescription()),
+            f"{KEY}_DEM_FILES": _files_stamp(dataset.GetDescription())}
+
+
+def _files_stamp(dem: str) -> str:
+    """A digest of the files the DEM's heights are read from (raster_io.source_files): each one's real
+    path, size and modification time; of a VRT, its path alone (GDAL writes statistics into a VRT that
+    QGIS opens), and none of the .aux.xml and .ovr beside them (statistics, overviews), so that it
+    changes where the heights may have: the DEM edited or replaced, or another DEM on its grid."""
+    import hashlib
+
+    parts = []
+    for real in sorted(raster_io.source_files([dem])):
+        lower = real.lower()
+        if lower.endswith((".aux.xml", ".ovr")):
+            continue
+        try:
+            status = os.stat(real)
+        except OSError:
+            parts.append(f"{real}|missing")
+            continue
+        parts.append(real if lower.endswith(".vrt") else f"{real}|{status.st_size}|{status.st_mtime_ns}")
+    return hashlib.sha1("\n".join(parts).encode("utf-8")).hexdigest()
 
 
 def open_maxima(path: str, dem: str, band: int) -> Maxima:
@@ -215,6 +238,11 @@ def open_maxima(path: str, dem: str, band: int) -> Maxima:
         _spot_check(path, maxima, dataset, band, block, fix)
     except RuntimeError as error:
         raise MaximaError(f"{path} or the DEM cannot be read ({error}); {fix}") from None
+    built = items.get(f"{KEY}_DEM_FILES")
+    if built and built != expected[f"{KEY}_DEM_FILES"]:  # edited away from the blocks checked, or another DEM
+        raise MaximaError(f"{path} was built from {items.get(f'{KEY}_DEM', 'a DEM')} as its files were then; this DEM's "
+                          "files are not those (the DEM edited or replaced since, or another DEM on its grid, such as "
+                          f"a proposed terrain), and maxima of other heights would hide terrain that shows; {fix}")
     return Maxima(path=path, block=block, band=band)
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import stat
 
 EXTENSIONS = (".tif", ".tiff")
@@ -157,11 +158,19 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             if taken:
                 raise OutputError(key, taken)
             styles[(style, kind)] = labels.get(name, f"{key}'s file")
+            reason = not_replaceable(style) if os.path.lexists(style) else None
+            if reason:  # refused before the file is written, not after (its old style left with the new file)
+                raise OutputError(key, f"its style {style} {reason}")
         elif name not in OTHER_EXTENSIONS:  # a GeoTIFF the plugin styles not, which QGIS shows in <name>.qml
             read = (os.path.splitext(real)[0] + ".qml", "raster")
             if read in styles:
                 raise OutputError(key, f"{path} would be shown in {read[0]}, the style of {styles[read]}; give each "
                                        "output a name of its own")
+            shape = _raster_style_renderer(read[0])
+            if shape not in (None, "multibandcolor"):  # an earlier output's style, which would show this RGB in
+                raise OutputError(key, f"{path} would be shown in {read[0]}, the style beside it of another raster "
+                                       f"(a {shape} one, of an earlier output of that name), in false colours; remove "
+                                       "it, or give the output another name")
             shown[read] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:
@@ -180,6 +189,19 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     if create_folders:
         make_folders([(key, os.path.dirname(path)) for key, path in checked.values()])
     return {name: path for name, (key, path) in checked.items()}
+
+
+def _raster_style_renderer(qml: str) -> str | None:
+    """The raster renderer's type a .qml holds ('paletted', 'multibandcolor', ...), or None: no file, or
+    no raster style (the outputs the plugin does not style are RGB, which only a multiband colour style
+    shows as they are)."""
+    try:
+        with open(qml, encoding="utf-8", errors="replace") as handle:
+            text = handle.read(1 << 20)
+    except OSError:
+        return None
+    found = re.search(r'<rasterrenderer[^>]*\btype="([^"]+)"', text)
+    return found.group(1) if found else None
 
 
 def _missing_folders(folder: str) -> list:

@@ -832,8 +832,11 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
         os.chmod(temporary, mode)
         os.replace(temporary, path)
         for sibling in _siblings(temporary):
+            target = path + sibling[len(temporary):]
             if os.path.exists(sibling):
-                os.replace(sibling, path + sibling[len(temporary):])
+                os.replace(sibling, target)
+            elif os.path.isfile(target):  # the replaced file's (its CRS, its statistics): not the new file's
+                os.remove(target)
     except (RuntimeError, OSError) as error:
         failure = f"cannot write {path}: {error}"  # raised below, once the exception no longer holds the file
     finally:

@@ -216,6 +216,8 @@ def draws_every_feature(layer, renderer) -> bool:
     made for the fields as Processing defines them draws nothing where the file changed them (a
     format that renames fields or changes their types; the styles read a shapefile's cut names and 1 and 0
     for true and false: visual_styles.VISIBLE, TOP_VISIBLE)."""
+    if renderer is None:
+        return False
     context = QgsRenderContext()
     context.setExpressionContext(layer_expression_context(layer))  # each feature set in it before it is drawn
     renderer = renderer.clone()
@@ -234,7 +236,10 @@ def draws_every_feature(layer, renderer) -> bool:
 
 def style_vector_layer(layer, apply, feedback=None) -> bool:
     """`apply(layer)` (its renderer, labels) where the renderer it sets draws every feature as the file
-    holds them (draws_every_feature); else the layer keeps the style it had, the log says why, and False."""
+    holds them (draws_every_feature); else the layer keeps the style it had, the log says why, and False.
+    A layer without geometry (a horizon written as CSV) takes no style: False."""
+    if not layer.isSpatial():
+        return False
     before = layer.renderer().clone() if layer.renderer() is not None else None
     labels_before, labelled_before = layer.labeling().clone() if layer.labeling() else None, layer.labelsEnabled()
     apply(layer)

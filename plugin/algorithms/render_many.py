@@ -267,6 +267,10 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
                 "python3-dask python3-distributed), or leave SCHEDULER empty")) from None
         try:
             return Client(address, timeout=10)
+        except TypeError as error:  # a secured scheduler (tls://) wants a security context
+            raise QgsProcessingException(self.tr(
+                f"SCHEDULER: {address} asks for what an address alone cannot give ({error}); give a tcp:// "
+                "scheduler, or call render_many from Python with a distributed.Client of yours (client=)")) from None
         except (OSError, TimeoutError, ValueError) as error:
             raise QgsProcessingException(self.tr(
                 f"SCHEDULER: cannot reach the Dask scheduler at {address} ({error}); check the address "

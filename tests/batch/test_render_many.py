@@ -300,3 +300,33 @@ def test_a_views_warnings_reach_the_summary_table(tmp_path):
     assert header[-1] == "warnings"
     written, = csv.DictReader(lines)
     assert written["warnings"] == "; ".join(row["warnings"]) and "top edge" in written["warnings"], written
+
+
+def test_viewpoints_saved_as_multipoints_of_one_point_render(tmp_path):
+    """QGIS saves points as multipoints: one point a feature renders as that point; a feature of several
+    points fails, saying how to split them, and the others render."""
+    from osgeo import ogr, osr
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    dataset = ogr.GetDriverByName("GPKG").CreateDataSource(str(tmp_path / "multi.gpkg"))
+    layer = dataset.CreateLayer("viewpoints", srs, ogr.wkbMultiPoint)
+    layer.CreateField(ogr.FieldDefn("name", ogr.OFTString))
+    for name, points in (("one", [terrain.OBSERVER]), ("two", [terrain.OBSERVER, (terrain.OBSERVER[0] + 100.0,
+                                                                                    terrain.OBSERVER[1])])):
+        feature = ogr.Feature(layer.GetLayerDefn())
+        geometry = ogr.Geometry(ogr.wkbMultiPoint)
+        for x, y in points:
+            part = ogr.Geometry(ogr.wkbPoint)
+            part.AddPoint_2D(x, y)
+            geometry.AddGeometry(part)
+        feature.SetGeometry(geometry)
+        feature.SetField("name", name)
+        layer.CreateFeature(feature)
+    feature = layer = dataset = None
+    run = pr.render_many(dem, str(tmp_path / "multi.gpkg"), name_field="name", azimuth=0.0, image_width=80)
+    assert [row["status"] for row in run.rows] == ["ok", "failed"]
+    assert run.rows[1]["error"].startswith("VIEWPOINTS: the feature holds 2 points; give one point a viewpoint")
+    alone = pr.render(dem, terrain.OBSERVER, azimuth=0.0, image_width=80)
+    assert np.array_equal(run[0].view, alone.view)

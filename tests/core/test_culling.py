@@ -402,3 +402,19 @@ def test_lefka_ori_at_10_m_gives_the_full_reads_view_from_the_cells_overviews_an
             assert culled.cells_read <= full.cells_read
             if azimuth == 200.0:  # from the summit over the south: the range beyond the near ridge hidden
                 assert "proved hidden" in culled.metadata["DEM_READ"] and culled.cells_read < full.cells_read
+
+
+def test_maxima_of_other_heights_away_from_the_blocks_checked_are_refused(walled, tmp_path):
+    """A proposed terrain on the DEM's grid, a mound away from the twelve blocks the maxima are checked in:
+    the maxima built from the DEM would prove the mound hidden and leave it out of the view. They are
+    refused, by the files they were built from; the DEM's own maxima still serve it."""
+    folder, dem, maxima = walled
+    mound = _terrain()
+    mound[300:340, 2300:2340] += np.float32(800.0)  # far out, off the diagonals
+    proposed = write_geotiff(tmp_path / "proposed.tif", mound, (WEST, CELL, 0.0, NORTH, 0.0, -CELL), EPSG,
+                             nodata=-9999.0, options=TILES)
+    with pytest.raises(api.ParameterError, match=r"^DEM_MAXIMA: .* was built from .* as its files were then; this "
+                                                 r"DEM's files are not those \(the DEM edited or replaced since, or "
+                                                 r"another DEM on its grid"):
+        api.render(str(proposed), dem_maxima=maxima, **VIEW_NORTH)
+    assert "proved hidden" in api.render(dem, dem_maxima=maxima, **VIEW_NORTH).metadata["DEM_READ"]

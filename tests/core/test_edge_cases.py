@@ -999,3 +999,64 @@ def test_an_image_given_as_the_dem_is_refused_naming_its_colour(folder):
     dataset.GetRasterBand(1).SetColorInterpretation(gdal.GCI_GrayIndex)  # a band of heights, marked so
     dataset = None
     assert pr.render(path, (500320.0, 4499680.0), azimuth=0.0, image_width=60, max_distance=300.0).view is not None
+
+
+def test_an_output_written_where_another_kind_was_takes_none_of_its_sidecars(folder, tilted):
+    """A footprint saved at the path of an earlier view: the view's .aux.xml (its film CRS) goes with the
+    file it replaces, so that the footprint is on the DEM's CRS. An RGB output (a drape) at the path of an
+    earlier view, whose paletted .qml QGIS would show it in, is refused before it is written; and a
+    read-only .qml beside a styled output is refused before the file is written, not after."""
+    import stat
+
+    from perspective_relief import outputs
+
+    out = folder / "sidecars"
+    out.mkdir()
+    result = pr.render(tilted, (0.0, 0.0), azimuth=0.0, image_width=80, max_distance=2000.0,
+                       outputs=("view", "distance", "classes", "footprint"))
+    path = str(out / "x.tif")
+    pr.save(result, view=path)
+    assert os.path.exists(path + ".aux.xml") and "Perspective Relief film" in gdal.Open(path).GetProjection()
+    pr.save(result, footprint=path)
+    assert not os.path.exists(path + ".aux.xml")
+    assert pyproj.CRS(gdal.Open(path).GetProjection()).to_epsg() == pyproj.CRS(gdal.Open(tilted).GetProjection()).to_epsg()
+    (out / "v.qml").write_text('<qgis><pipe><rasterrenderer type="paletted" band="1"/></pipe></qgis>')
+    with pytest.raises(outputs.OutputError, match=r"would be shown in .*v\.qml, the style beside it of another "
+                                                  r"raster \(a paletted one, of an earlier output of that name\)"):
+        outputs.check_destinations({"draped": str(out / "v.tif")})
+    (out / "rgb.qml").write_text('<qgis><pipe><rasterrenderer type="multibandcolor"/></pipe></qgis>')
+    assert outputs.check_destinations({"draped": str(out / "rgb.tif")})  # an RGB style of the user's: kept
+    styled = str(out / "s.tif")
+    (out / "s.qml").write_text("<qgis/>")
+    os.chmod(out / "s.qml", stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+    with pytest.raises(api.ParameterError, match=r"its style .*s\.qml is read-only"):
+        pr.save(result, view=styled)
+    assert not os.path.exists(styled)
+
+
+@pytest.mark.parametrize("case", ["rgb", "palette", "zero to one"])
+def test_a_hillshade_that_is_no_brightness_of_0_to_255_is_refused(folder, tilted, case):
+    """An orthophoto's band, a paletted map, and a shading of 0 to 1 as HILLSHADE would shade every
+    pixel from its colours or all in the darkest class; each is refused, naming HILLSHADE and the fix."""
+    dem = gdal.Open(tilted)
+    width, height, geotransform, projection = dem.RasterXSize, dem.RasterYSize, dem.GetGeoTransform(), dem.GetProjection()
+    dem = None
+    path = str(folder / f"shade_{case.replace(' ', '_')}.tif")
+    if case == "zero to one":
+        dataset = gdal.GetDriverByName("GTiff").Create(path, width, height, 1, gdal.GDT_Float32)
+        dataset.GetRasterBand(1).WriteArray(np.full((height, width), 0.7, np.float32))
+    elif case == "rgb":
+        dataset = gdal.GetDriverByName("GTiff").Create(path, width, height, 3, gdal.GDT_Byte, ["PHOTOMETRIC=RGB"])
+    else:
+        dataset = gdal.GetDriverByName("GTiff").Create(path, width, height, 1, gdal.GDT_Byte)
+        table = gdal.ColorTable()
+        table.SetColorEntry(0, (10, 200, 10, 255))
+        dataset.GetRasterBand(1).SetRasterColorTable(table)
+    dataset.SetGeoTransform(geotransform)
+    dataset.SetProjection(projection)
+    dataset = None
+    error = raises_parameter("HILLSHADE", pr.render, tilted, (0.0, 0.0), azimuth=0.0, image_width=60,
+                             max_distance=1000.0, hillshade=path)
+    expected = {"rgb": "is the red of an image", "palette": "is the palette of an image",
+                "zero to one": "a brightness of 0 to 1, where the render takes 0 to 255"}[case]
+    assert expected in str(error), str(error)

@@ -197,3 +197,18 @@ def test_the_horizon_and_ground_of_a_fine_dem_are_read_by_levels_through_process
     seen = np.isfinite(ground[2])
     np.testing.assert_allclose(ground[2][seen], 400.0 + 0.02 * (ground[0][seen] - origin[0])
                                + 0.01 * (ground[1][seen] - origin[1]), rtol=0, atol=1e-3)
+
+
+def test_the_horizon_layer_as_a_csv_table_is_written_unstyled(qgis_app, tmp_path):
+    """OUTPUT_HORIZON at a .csv (a table without geometry, which takes no style) is written, its rows the
+    horizon's points; it failed with a traceback styling a layer that has no renderer."""
+    import csv
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    results = run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                   "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "OUTPUT_VIEW": None,
+                   "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None, "OUTPUT_HORIZON": str(tmp_path / "horizon.csv")})
+    with open(results["OUTPUT_HORIZON"]) as stream:
+        rows = list(csv.DictReader(stream))
+    assert rows and set(view_map.HORIZON_FIELDS) <= set(rows[0]), rows[:1]
+    assert not (tmp_path / "horizon.qml").exists()
