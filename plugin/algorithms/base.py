@@ -362,8 +362,8 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
 
     def _sink_over_input_error(self, parameters, context):
         """The message of the first vector output that would write over a file an input is read from, or
-        over another vector output's (QGIS replaces the whole file it writes a layer to), naming both; None
-        when there is none."""
+        over another vector output's (QGIS replaces the whole file it writes a layer to), naming both, or
+        over a file that may not be replaced (read-only, a folder, a device); None when there is none."""
         inputs, written = None, {}
         for definition in self.parameterDefinitions():
             if not isinstance(definition, QgsProcessingParameterFeatureSink) or not self._given(parameters,
@@ -376,6 +376,9 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             if other != definition.name():  # QGIS writes each layer over the file: the first one would be lost
                 return self.tr(f"{definition.name()}: {path} is also the file of {other}; give each output "
                                "its own file")
+            reason = outputs.not_replaceable(path) if os.path.lexists(path) else None
+            if reason:  # a read-only file, a folder, a device: QGIS would replace or fail on it after the work
+                return self.tr(f"{definition.name()}: {path} {reason}")
             inputs = self._input_files(parameters, context) if inputs is None else inputs
             source = inputs.get(os.path.realpath(path))
             if source:

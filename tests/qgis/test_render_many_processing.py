@@ -378,3 +378,22 @@ def test_the_folder_it_is_run_from_is_never_looked_at(qgis_app, tmp_path, monkey
     assert results["OUTPUT_FOLDER"] == str(tmp_path / "views")
     assert sorted(p.name for p in here.iterdir()) == ["unused.tif"]
     assert (here / "unused.tif").read_text() == "a file of the user's"
+
+
+def test_a_read_only_summary_table_is_refused_before_any_view(qgis_app, tmp_path):
+    """OUTPUT_TABLE at a read-only GeoPackage (for root too, by its mode bits): refused before any view
+    renders, the file kept as it was; QGIS would have replaced it at the end of the batch."""
+    import stat
+
+    import processing
+    from qgis.core import QgsProcessingException
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "one.gpkg", POINTS[:1])
+    table = tmp_path / "table.gpkg"
+    table.write_bytes(b"kept")
+    table.chmod(stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+    with pytest.raises(QgsProcessingException, match=r"OUTPUT_TABLE: .*table\.gpkg is read-only"):
+        processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 80,
+                                                   "OUTPUT_TABLE": str(table)})
+    assert table.read_bytes() == b"kept" and not (tmp_path / "views").exists()
