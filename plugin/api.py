@@ -1462,10 +1462,15 @@ LEAST_CLASSES_SHOWN = 11
 
 def _unused_classes(request: _Request, reach: float) -> str:
     """The warning of a render whose default distance classes, which grow to MAX_DISTANCE, the ground
-    fills fewer than LEAST_CLASSES_SHOWN of, because the DEM ends long before MAX_DISTANCE; or ""."""
-    if not request.default_breaks:
-        return ""
+    fills fewer than LEAST_CLASSES_SHOWN of, because the DEM ends long before MAX_DISTANCE, or whose
+    breaks given all lie beyond the ground reached (one class); or ""."""
     shown = 1 + sum(1 for b in request.breaks if b < reach)
+    if not request.default_breaks:  # breaks given: said where the ground fills none but the first class
+        if shown > 1:
+            return ""
+        return (f"DISTANCE_BREAKS: the first break, {request.breaks[0]:g} m, lies beyond the ground the view reaches "
+                f"({reach:.0f} m from the observer): every ground pixel takes distance class 1; give breaks within "
+                f"{reach:.0f} m, or leave DISTANCE_BREAKS empty for classes that grow to MAX_DISTANCE")
     if shown >= LEAST_CLASSES_SHOWN:
         return ""
     return (f"MAX_DISTANCE: {request.max_distance:g} m reaches far beyond the DEM, which ends {reach:.0f} m from the "

@@ -262,13 +262,20 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         for definition in self.parameterDefinitions():
             key = definition.name()
             raw = parameters.get(key)
-            if isinstance(definition, QgsProcessingParameterEnum) and isinstance(raw, str):
-                options = [str(option) for option in definition.options()]
+            if not isinstance(definition, QgsProcessingParameterEnum) or raw is None or raw == "":
+                continue
+            options = [str(option) for option in definition.options()]
+            listed = ", ".join(f"{number} ({option})" for number, option in enumerate(options))
+            if isinstance(raw, str):
                 names = [option.split(" ", 1)[0].strip("(),:").lower() for option in options]
                 choices = [part.strip() for part in raw.split(",")] if definition.allowMultiple() else [raw.strip()]
                 if any(not choice.isdigit() and choice.lower() in names for choice in choices):
-                    listed = ", ".join(f"{number} ({option})" for number, option in enumerate(options))
                     return self.tr(f"{key}: {raw!r} is an option's name; QGIS takes it by its number: {listed}")
+            else:
+                choices = list(raw) if isinstance(raw, (list, tuple)) else [raw]
+            numbers = [int(choice) for choice in choices if isinstance(choice, int) or str(choice).isdigit()]
+            if any(not 0 <= number < len(options) for number in numbers):  # QGIS: "Incorrect parameter value"
+                return self.tr(f"{key}: {raw!r} is no option; give one of {listed}")
         return None
 
     def _sink_file(self, parameters, key, context):

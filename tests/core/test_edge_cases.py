@@ -1060,3 +1060,16 @@ def test_a_hillshade_that_is_no_brightness_of_0_to_255_is_refused(folder, tilted
     expected = {"rgb": "is the red of an image", "palette": "is the palette of an image",
                 "zero to one": "a brightness of 0 to 1, where the render takes 0 to 255"}[case]
     assert expected in str(error), str(error)
+
+
+def test_distance_breaks_all_beyond_the_reach_are_said(tilted):
+    """Breaks given that all lie past the ground the view reaches put every ground pixel in class 1: the
+    render says so, naming DISTANCE_BREAKS; breaks within the reach say nothing."""
+    far = ",".join(str(10000 * (k + 1)) for k in range(15))
+    result = pr.render(tilted, (0.0, 0.0), azimuth=0.0, image_width=60, max_distance=2000.0, distance_breaks=far)
+    warned = [w for w in result.warnings if w.startswith("DISTANCE_BREAKS: the first break, 10000 m, lies beyond")]
+    assert warned and "every ground pixel takes distance class 1" in warned[0], result.warnings
+    assert set(np.unique(result.classes[result.classes > 0])) == {1}
+    near = ",".join(str(100 * (k + 1)) for k in range(15))
+    result = pr.render(tilted, (0.0, 0.0), azimuth=0.0, image_width=60, max_distance=2000.0, distance_breaks=near)
+    assert not [w for w in result.warnings if w.startswith("DISTANCE_BREAKS")], result.warnings

@@ -115,6 +115,12 @@ def test_an_option_given_by_its_name_is_told_to_take_its_number(qgis_app, ridge,
     assert "PROJECTION: 'cylindrical' is an option's name; QGIS takes it by its number: 0 (planar), 1 (cylindrical)" \
         in str(caught.value), str(caught.value)
     assert list(out.iterdir()) == []
+    # a number that is no option's: QGIS 3.22 says only "Incorrect parameter value for PROJECTION"
+    for number in (2, "2"):
+        with pytest.raises(QgsProcessingException) as caught:
+            run_render(utm_parameters(ridge, out, PROJECTION=number, **SMALL))
+        assert f"PROJECTION: {number!r} is no option; give one of 0 (planar), 1 (cylindrical)" in str(caught.value)
+    assert list(out.iterdir()) == []
 
 
 @pytest.mark.parametrize("case", ["read-only", "same-as-csv", "not-a-vector-name"])
