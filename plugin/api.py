@@ -2034,7 +2034,7 @@ def write_styles(written) -> dict:
     except ImportError as error:
         raise RuntimeError(f"write_styles needs QGIS's Python (qgis.core): {error}") from None
     if hasattr(written, "rows"):  # render_many's result
-        return {name: path for name, path in styles.write_batch_styles(written).items() if name is not None}
+        return styles.write_batch_styles(written)[0]
     return styles.write_output_styles(written)
 
 

@@ -35,12 +35,6 @@ VIEWPOINT_KEYS = ("observer_height", "azimuth", "target", "focal_length", "name"
 TABLE_FIELDS = ("index", "name", "x", "y", "status", "seconds", "azimuth", "visible_area_m2", "visible_cells",
                 "skyline_min_deg", "skyline_mean_deg", "skyline_max_deg", "view", "distance", "classes", "error",
                 "warnings")
-
-
-def table_value(row: dict, key: str):
-    """A summary table row's value of field `key`: its warnings one text, '; ' between them."""
-    value = row.get(key)
-    return "; ".join(value) if key == "warnings" and isinstance(value, (list, tuple)) else value
 SEEN_DESCRIPTIONS = ("number of viewpoints that see the cell",
                      "nearest distance class (1-16) from which the cell is seen; 0 seen from none")
 # Seconds between two looks at the cancel flag of a Dask batch from inside a running render.
@@ -484,6 +478,12 @@ class SeenCount:
 # Table and contact sheet
 
 
+def table_value(row: dict, key: str):
+    """A summary table row's value of field `key`: its warnings one text, '; ' between them."""
+    value = row.get(key)
+    return "; ".join(value) if key == "warnings" and isinstance(value, (list, tuple)) else value
+
+
 def write_table(path: str, rows: list) -> str:
     """The summary table as CSV, one row per view (TABLE_FIELDS), written atomically."""
     import io
@@ -492,7 +492,8 @@ def write_table(path: str, rows: list) -> str:
     writer = csv.DictWriter(text, fieldnames=TABLE_FIELDS, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({key: ("" if table_value(row, key) is None else table_value(row, key)) for key in TABLE_FIELDS})
+        values = {key: table_value(row, key) for key in TABLE_FIELDS}
+        writer.writerow({key: "" if value is None else value for key, value in values.items()})
     return raster_io.write_text(path, text.getvalue())
 
 

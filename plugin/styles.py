@@ -312,21 +312,21 @@ def output_renderers(written: dict, *, table, breaks, max_distance: float, focal
     return renderers
 
 
-def write_batch_styles(run) -> dict:
+def write_batch_styles(run) -> tuple:
     """Write the styles of a render_many run (batch.BatchResult) beside its files: each view's files'
     as perspective:render styles them (write_output_styles), the views kept after a cancel too, and the
-    seen count's (seen_count_renderer, over the views rendered). Returns {file's name: path of the .qml}
-    ('<view>_<output>', 'seen_count'), and the seen count's renderer under None when it has one."""
-    out = {}
+    seen count's (seen_count_renderer, over the views rendered). Returns ({file's name: path of the .qml}
+    ('<view>_<output>', 'seen_count'), the seen count's renderer_of(layer) or None)."""
+    out, seen_renderer = {}, None
     for row in run.rows:
         if row.get("status") == "ok":
             files = {name: row[name] for name in ("view", "distance", "classes") if row.get(name)}
             out.update({f"{row['file_name']}_{name}": path for name, path in write_output_styles(files).items()})
     if run.seen_count:
         views = sum(row.get("status") == "ok" for row in run.rows)  # the most a cell may be seen from
-        out[None] = lambda layer: seen_count_renderer(layer, views)
-        out["seen_count"] = write_style(run.seen_count, out[None])
-    return out
+        seen_renderer = lambda layer: seen_count_renderer(layer, views)  # noqa: E731 - a renderer_of
+        out["seen_count"] = write_style(run.seen_count, seen_renderer)
+    return out, seen_renderer
 
 
 def write_output_styles(written: dict) -> dict:

@@ -91,9 +91,8 @@ class RasterInput:
             return self.layer.extent()
         info = raster_io.describe(self.path)
         g = info.geotransform or (0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        xs = [g[0] + p * g[1] + q * g[2] for p, q in ((0, 0), (info.width, 0), (0, info.height), (info.width, info.height))]
-        ys = [g[3] + p * g[4] + q * g[5] for p, q in ((0, 0), (info.width, 0), (0, info.height), (info.width, info.height))]
-        return QgsRectangle(min(xs), min(ys), max(xs), max(ys))
+        xs, ys = zip(*(raster_io.pixel_to_geo(g, p, q) for p in (0, info.width) for q in (0, info.height)))
+        return QgsRectangle(float(min(xs)), float(min(ys)), float(max(xs)), float(max(ys)))
 
 
 class PerspectiveAlgorithm(QgsProcessingAlgorithm):

@@ -479,8 +479,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         fields = QgsFields()
         for name in view_map.HORIZON_FIELDS:
             fields.append(QgsField(name, QVariant.Int if name in view_map.HORIZON_INTEGER_FIELDS else QVariant.Double))
-        dem = self.raster(parameters, self.DEM, context)
-        sink, destination = self.sink(parameters, self.OUTPUT_HORIZON, context, fields, QgsWkbTypes.PointZ, dem.crs)
+        crs = QgsCoordinateReferenceSystem.fromWkt(self.job["dem_crs"])  # the DEM's, as _prepare took it
+        sink, destination = self.sink(parameters, self.OUTPUT_HORIZON, context, fields, QgsWkbTypes.PointZ, crs)
         table = result.horizon
         for i in range(len(table["column"])):
             if not (table["x"][i] == table["x"][i]):  # NaN: no terrain shows in this column

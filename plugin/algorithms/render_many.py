@@ -217,7 +217,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         finally:
             if client is not None:
                 client.close()
-        written_styles = styles.write_batch_styles(run)  # as perspective:render styles its outputs
+        _, seen_renderer = styles.write_batch_styles(run)  # as perspective:render styles its outputs
         names = collections.Counter(row["name"] for row in run.rows)
 
         def view(row):  # the view's name, and its files' where another view has the same name
@@ -251,7 +251,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         answer = {self.OUTPUT_FOLDER: folder}
         if run.seen_count:
             answer[self.OUTPUT_SEEN_COUNT] = run.seen_count
-            style_on_load(context, run.seen_count, LayerStyle(written_styles[None]))
+            style_on_load(context, run.seen_count, LayerStyle(seen_renderer))
         if run.contact_sheet:
             answer[self.OUTPUT_CONTACT_SHEET] = run.contact_sheet
         if self._given(parameters, self.OUTPUT_TABLE):
