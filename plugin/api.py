@@ -1699,9 +1699,15 @@ def _map_outputs(result: RenderResult, request: _Request, geometry: _Geometry, t
         _warn(result, notes)
         if "ground" not in mapping:
             result.ground = None
+    # The outputs' longitudes are those of the DEM's cells, where the window ran on round a global grid
+    # (the drape, above, is resampled on the window's own, unbroken x).
+    on_grid = request.info.on_grid_longitudes if frames.in_degrees(frame.dem_crs) else (lambda x: x)
+    if result.ground is not None:
+        result.ground[0] = on_grid(result.ground[0])
     if "horizon" in mapping:
         result.horizon = view_map.horizon_table(scene, raw["skyline_distance"], raw["skyline_tangent"],
                                                 raw["distance"], raw["skyline_end"], raw["skyline"])
+        result.horizon["x"] = on_grid(result.horizon["x"])
     if "footprint" in mapping:
         result.footprint, result.footprint_geotransform = raw["footprint"], scene.window_geotransform()
 

@@ -24,7 +24,7 @@ import uuid
 import numpy as np
 from osgeo import ogr, osr
 
-from . import api, limits, outputs as output_paths, palette, raster_io, view_map
+from . import api, frames, limits, outputs as output_paths, palette, raster_io, view_map
 
 ogr.UseExceptions()
 
@@ -408,8 +408,9 @@ class SeenCount:
 
     NODATA = 65535  # a cell no view's field of view and reach holds: not assessed, not "seen from none"
 
-    def __init__(self, nearest: bool = False):
+    def __init__(self, nearest: bool = False, period: int = 0):
         self.nearest = nearest
+        self.period = period  # columns once round the earth, for a DEM that wraps (RasterInfo.wraps); 0 else
         self.xoff = self.yoff = 0
         self.count = np.zeros((0, 0), dtype=np.uint16)
         self.classes = np.zeros((0, 0), dtype=np.uint16) if nearest else None
@@ -440,6 +441,13 @@ class SeenCount:
         if footprint.size == 0:
             return
         rows, cols = footprint.shape
+        if self.period and self.count.size:
+            # On a DEM that goes round the earth a footprint's columns stand for the same cells a whole
+            # turn on: counted where they lie nearest the views counted so far, so that views either
+            # side of the seam count the cells they share together (the grid may so run past the
+            # DEM's first or last column, as a footprint across the seam does).
+            middle = self.xoff + 0.5 * self.count.shape[1]
+            xoff += self.period * round((middle - (xoff + 0.5 * cols)) / self.period)
         self._grow(xoff, yoff, xoff + cols, yoff + rows)
         r, c = yoff - self.yoff, xoff - self.xoff
         seen = (footprint >= 1) & (footprint <= 16)
@@ -731,7 +739,13 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet)
     if folder is not None:
         folder = os.path.abspath(os.fspath(folder))
-    counter = SeenCount(nearest=seen_nearest_class) if seen_count else None
+    if seen_count:
+        info = raster_io.describe(str(dem))
+        crs = options.get("dem_crs") or info.crs_wkt
+        wraps = info.wraps and bool(crs) and frames.in_degrees(frames.crs_of(crs))
+        counter = SeenCount(nearest=seen_nearest_class, period=info.width if wraps else 0)
+    else:
+        counter = None
     keep = folder is None
     report = progress or (lambda fraction: True)
     rows = [None] * len(points)

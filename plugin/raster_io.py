@@ -61,6 +61,21 @@ class RasterInfo:
         span = abs(self.width * self.geotransform[1])
         return abs(span - 360.0) < 0.5 * abs(self.geotransform[1])
 
+    def on_grid_longitudes(self, x):
+        """Longitudes `x` (degrees, array) of a grid that wraps put in the grid's own span by whole turns:
+        west + (x - west) mod 360 where they lie outside it, so that a point past the grid's last column
+        (a window read on round the other side) takes the x of the DEM cell it stands on. Unchanged
+        (the same array) for a grid that does not wrap, or where all lie within the span."""
+        if not self.wraps:
+            return x
+        x = np.asarray(x)
+        west = min(self.geotransform[0], self.geotransform[0] + self.width * self.geotransform[1])
+        with np.errstate(invalid="ignore"):
+            outside = (x < west) | (x >= west + 360.0)
+        if not outside.any():
+            return x
+        return np.where(outside, west + np.mod(x - west, 360.0), x).astype(x.dtype, copy=False)
+
 
 MIN_THREADED_BLOCK_CELLS = 1 << 16  # blocks at least this large are decoded on every core
 

@@ -236,6 +236,30 @@ def test_a_shared_target_in_degrees_without_its_crs_is_refused_before_any_view(t
     assert [row["status"] for row in run.rows] == ["ok"]
 
 
+def test_views_either_side_of_the_antimeridian_count_the_cells_they_share_together(tmp_path):
+    """On a flat global DEM (-180 to 180, 0.01 degrees), two views looking east 20 km, one from 0.05
+    degrees west of the antimeridian and one from 0.05 east: the cells east of the second are seen
+    from both, and count 2 on one compact grid (not once each at two places 360 degrees apart)."""
+    cell = 0.01
+    heights = np.full((60, 36000), 100.0, dtype=np.float32)
+    dem = str(write_geotiff(tmp_path / "global.tif", heights, (-180.0, cell, 0.0, 0.3, 0.0, -cell), 4326))
+    views = [dict(x=179.95, y=0.0, azimuth=90.0, name="west of it"),
+             dict(x=-179.95, y=0.0, azimuth=90.0, name="east of it")]
+    run = pr.render_many(dem, views, seen_count=str(tmp_path / "seen.tif"), focal_length=18.0, image_width=120,
+                         max_distance=20000.0, observer_height=2.0, curvature=False)
+    assert [row["status"] for row in run.rows] == ["ok", "ok"]
+    count, g = read(run.seen_count)
+    assert count.shape[1] < 100, "one grid across the seam, not one spanning the earth"
+    # The cell centred at -179.905 (5 km east of the second view, 15 km of the first) on the equator
+    # row, on the grid's columns past 180 or before -180, whichever the grid holds.
+    col = int(math.floor((-179.905 - g[0]) / g[1]))
+    if not 0 <= col < count.shape[1]:
+        col = int(math.floor((-179.905 + 360.0 - g[0]) / g[1]))
+    row = int(math.floor((0.0 - cell / 2 - g[3]) / g[5]))
+    assert count[row, col] == 2
+    assert count[count != 65535].max() == 2
+
+
 @pytest.mark.parametrize("name", ["a_view.tif", "a_view.tiff"], ids=["the view's file", "the view's style"])
 def test_a_seen_count_over_a_views_file_or_style_is_refused_naming_that_file(tmp_path, name):
     """The seen count at views/a_view.tif is the view 'a' writes into the folder; at views/a_view.tiff it

@@ -75,6 +75,38 @@ def test_a_hill_past_the_antimeridian_is_in_the_view_as_anywhere_else(east_refer
     assert result.metadata["OBSERVER_GROUND_HEIGHT"] == "100.000"
 
 
+@pytest.mark.parametrize("west, cols, hill, observer, turn", [
+    (-180.0, 36000, -179.8, (179.6, 0.0), 170.0),  # past 180 the DEM's cells are at -180 on
+    (-180.0, 36000, -179.8, (-180.4, 0.0), 170.0),
+    (0.0, 36000, 0.2, (359.6, 0.0), 350.0),        # past 360, at 0 on
+    (179.5, 100, 180.2, (179.6, 0.0), 170.0),      # a grid that does not wrap keeps its own x past 180
+])
+def test_the_map_outputs_across_the_antimeridian_take_the_longitudes_of_the_dem_cells(west, cols, hill, observer,
+                                                                                        turn, tmp_path):
+    """OUTPUT_GROUND's X and the horizon's x are those of the DEM cells the view sees: within a global
+    grid's own span, where the window read runs on round it; the reference's, 170 (or 350) degrees
+    round, to 1e-9 degrees, and Y and Z as the reference's."""
+    outputs = ("distance", "ground", "horizon")
+    reference = pr.render(hill_dem(tmp_path / "reference.tif", 9.5, 100, 10.2), (9.6, 0.0), azimuth=90.0,
+                          outputs=outputs, **VIEW)
+    result = pr.render(hill_dem(tmp_path / "dem.tif", west, cols, hill), observer, azimuth=90.0, outputs=outputs,
+                       **VIEW)
+    span = (west, west + 360.0) if cols == 36000 else (west, west + cols * DEGREE_CELL)
+
+    def on_dem(x):
+        x = np.asarray(x) + turn
+        return np.where(x >= span[0] + 360.0, x - 360.0, x) if cols == 36000 else x
+
+    x = result.ground[0][np.isfinite(result.ground[0])]
+    assert x.size > 1000 and span[0] <= x.min() and x.max() < span[1]
+    np.testing.assert_allclose(result.ground[0], on_dem(reference.ground[0]), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.ground[1:], reference.ground[1:], rtol=0, atol=1e-6)
+    if cols == 36000:
+        assert (x < span[0] + 1.0).any() and (x > span[1] - 1.0).any(), "ground either side of the seam"
+    np.testing.assert_allclose(result.horizon["x"], on_dem(reference.horizon["x"]), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.horizon["z"], reference.horizon["z"], rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize("observer, reference_observer", [((180.0, 0.0), (10.0, 0.0)), ((180.01, 0.0), (10.01, 0.0))])
 def test_an_observer_on_or_past_the_antimeridian_stands_on_its_ground(east_reference, observer, reference_observer):
     _, folder = east_reference
