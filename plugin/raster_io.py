@@ -949,5 +949,13 @@ def read_mask(path: str, band: int = 1) -> np.ndarray | None:
     return raster_band.GetMaskBand().ReadAsArray()
 
 
+def read_known(path: str, band: int = 1) -> np.ndarray:
+    """GDAL's mask of band `band` of `path` (uint8, 0 where a pixel is unknown, 255 where it is known),
+    whatever makes it: a mask band of its own (a render's view, where it has gaps), the band's nodata
+    value (its classes' 255), or nothing (all known)."""
+    dataset = _open(path)  # held while its band is read: a band does not keep its dataset open
+    return dataset.GetRasterBand(band).GetMaskBand().ReadAsArray()
+
+
 open_raster = _open  # for the readers of levels of detail (levels.py)
 as_float = _as_float

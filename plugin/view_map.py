@@ -163,19 +163,32 @@ class NodeLattice:
         return self.x, self.y, self.rows, self.cols
 
 
-LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky")
+LOCATE_FIELDS = ("distance_m", "azimuth_deg", "elevation_deg", "z", "on_sky", "on_gap")
+LOCATE_FLAGS = ("on_sky", "on_gap")  # true or false; None (NaN in locate's arrays) where the pixel does not tell
 
 
-def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, film_y) -> dict:
+def view_gaps(distance: np.ndarray, known: np.ndarray) -> tuple:
+    """The gaps of a render, from the mask `known` of its view or classes raster (0 where the pixel is
+    unknown terrain: ``raster_io.read_known``): (True where a pixel is a gap, the number of gaps, and the
+    number of them at which `distance` shows terrain, which is 0 when both rasters are of one render)."""
+    gaps = np.asarray(known) == 0
+    return gaps, int(np.count_nonzero(gaps)), int(np.count_nonzero(gaps & np.isfinite(distance)))
+
+
+def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, film_y, gaps=None) -> dict:
     """Points digitised on a view (film millimetres) back on the map.
 
-    `camera` is a :class:`camera_metadata.RenderCamera` and `distance` the render's distance raster.
-    Each point takes the pixel it falls in: on the ground, its ground point is the pixel's map
-    distance along the point's own line of sight (as ``OUTPUT_GROUND`` at pixel centres), with the
-    DEM's bilinear height; on the sky (or off the image), ``on_sky`` is true and the point keeps the
-    azimuth of its line of sight and the elevation of that column's skyline (the top edge of its
-    topmost ground pixel), with no ground position. Returns arrays: ``x``, ``y`` (NaN on the sky),
-    and the ``LOCATE_FIELDS``.
+    `camera` is a :class:`camera_metadata.RenderCamera`, `distance` the render's distance raster and
+    `gaps` its gaps (:func:`view_gaps`), or None when they are not known. Each point takes the pixel it
+    falls in: on the ground, its ground point is the pixel's map distance along the point's own line of
+    sight (as ``OUTPUT_GROUND`` at pixel centres), with the DEM's bilinear height. The distance raster
+    holds no distance for the sky nor for a gap (unknown terrain), which `gaps` tells apart: on a gap,
+    ``on_gap`` is true and the point keeps the azimuth and elevation of its line of sight, with no
+    ground position; on the sky, ``on_sky`` is true and the point keeps the azimuth of its line of
+    sight and the elevation of that column's skyline (the top edge of its topmost ground pixel), with
+    no ground position. Where the pixel does not tell (no distance and no `gaps`, or off the image),
+    ``on_sky``, ``on_gap`` and ``elevation_deg`` are NaN, with the azimuth kept. Returns arrays: ``x``,
+    ``y`` (NaN off the ground), and the ``LOCATE_FIELDS``.
     """
     col, row = camera.film_pixel(film_x, film_y)
     col, row = np.atleast_1d(col), np.atleast_1d(row)
@@ -184,37 +197,46 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
     ri = np.clip(np.floor(row).astype(np.int64), 0, height - 1)
     inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
     d = np.where(inside, distance[ri, ci].astype(float), np.nan)
-    on_sky = ~np.isfinite(d)
+    on_ground = np.isfinite(d)
+    told = on_ground | (inside & (gaps is not None))  # ground, or a pixel with no distance that gaps tell
+    gap = ~on_ground & told & (np.asarray(gaps)[ri, ci] if gaps is not None else False)
+    sky = ~on_ground & told & ~gap
     azimuth, elevation = camera.ray(col, row)
     azimuth, elevation = np.atleast_1d(azimuth).astype(float), np.atleast_1d(elevation).astype(float)
+    elevation[~told] = np.nan
     ground = np.isfinite(distance)
     top = np.where(ground.any(axis=0), np.argmax(ground, axis=0), -1)
-    for i in np.nonzero(on_sky)[0]:
+    for i in np.nonzero(sky)[0]:
         t = top[ci[i]]
         elevation[i] = camera.ray(col[i], float(t))[1] if t >= 0 else np.nan
     x = np.full(col.shape, np.nan)
     y = np.full(col.shape, np.nan)
     z = np.full(col.shape, np.nan)
-    if (~on_sky).any():
-        a = np.radians(azimuth[~on_sky])
-        gx, gy = camera.frame.from_frame(d[~on_sky] * np.sin(a), d[~on_sky] * np.cos(a))
-        x[~on_sky], y[~on_sky] = gx, gy
+    if on_ground.any():
+        a = np.radians(azimuth[on_ground])
+        gx, gy = camera.frame.from_frame(d[on_ground] * np.sin(a), d[on_ground] * np.cos(a))
+        x[on_ground], y[on_ground] = gx, gy
         factor = raster_io.metres_per_unit(raster_io.describe(dem_path, dem_band)) or 1.0  # metres, as rendered
-        z[~on_sky] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy), factor)
+        z[on_ground] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy), factor)
     return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
-            "on_sky": on_sky}
+            "on_sky": np.where(told, sky, np.nan), "on_gap": np.where(told, gap, np.nan)}
 
 
 def located_points(located: dict) -> list:
     """The points of :func:`locate` one by one, as plain Python values: dicts of ``x``, ``y``
-    and the ``LOCATE_FIELDS``, with None for NaN (no ground position) and bool ``on_sky``."""
+    and the ``LOCATE_FIELDS``, with None for NaN (no ground position, or a flag the pixel does not
+    tell) and bool ``on_sky`` and ``on_gap``."""
     def plain(value):
         value = float(value)
         return None if math.isnan(value) else value
 
+    def flag(value):
+        value = plain(value)
+        return None if value is None else bool(value)
+
     count = len(located.get("on_sky", ()))
     return [{"x": plain(located["x"][i]), "y": plain(located["y"][i]),
-             **{name: bool(located[name][i]) if name == "on_sky" else plain(located[name][i])
+             **{name: flag(located[name][i]) if name in LOCATE_FLAGS else plain(located[name][i])
                 for name in LOCATE_FIELDS}}
             for i in range(count)]
 

@@ -2,8 +2,11 @@
 
 Parameters are read and features built here; the geometry is
 :func:`perspective_relief.view_map.locate`, the camera the render's own
-(:mod:`perspective_relief.camera_metadata`).
+(:mod:`perspective_relief.camera_metadata`), and the gaps, which the distance raster does not tell from
+the sky, the mask of the render's view (:func:`perspective_relief.view_map.view_gaps`).
 """
+import os
+
 from qgis.core import (
     QgsFeature,
     QgsFeatureSink,
@@ -32,6 +35,7 @@ class LocateAlgorithm(PerspectiveAlgorithm):
 
     POINTS = "POINTS"
     DISTANCE = "DISTANCE"
+    VIEW = "VIEW"
     OUTPUT = "OUTPUT"
 
     def shortHelpString(self):  # noqa: N802 - QGIS's name
@@ -42,13 +46,21 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             "the pixel under it shows, with its distance from the observer (distance_m), the azimuth of its "
             "line of sight from true north (azimuth_deg), its elevation angle (elevation_deg) and its height "
             "on the DEM (z). A point on the sky has no ground position: it keeps the azimuth of its line of "
-            "sight and the elevation of that column's skyline, with on_sky true. The source's own fields are kept.")
+            "sight and the elevation of that column's skyline, with on_sky true. A point on a gap (terrain "
+            "unknown, where lines of sight cross the DEM's nodata) has none either: it keeps the azimuth and "
+            "elevation of its line of sight, with on_gap true.\n\n"
+            "The distance raster holds no distance for the sky nor for gaps: VIEW, the view raster of the same "
+            "render (or its classes raster), tells them apart. A point off the image, and without VIEW a point "
+            "where the distance raster has no distance, has on_sky, on_gap and elevation_deg empty, and the log "
+            "says so. The source's own fields are kept.")
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
         self.addParameter(QgsProcessingParameterFeatureSource(
             self.POINTS, self.tr("Points digitised on the view (film millimetres)"), [QgsProcessing.TypeVectorPoint]))
         self.addParameter(RasterParameter(
             self.DISTANCE, self.tr("Distance raster of the render (carries the camera)")))
+        self.addParameter(RasterParameter(
+            self.VIEW, self.tr("View raster of the same render (tells gaps from the sky)"), optional=True))
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Points on the map"), QgsProcessing.TypeVectorPoint))
 
@@ -91,6 +103,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film_x.append(point.x())
             film_y.append(point.y())
             kept.append(feature)
+        view = self.raster(parameters, self.VIEW, context)
+        gaps = self._gaps(view, camera, distance) if view is not None else None
         try:
             wireline.check_dem_unchanged(camera, self.DISTANCE)
         except api.ParameterError as error:
@@ -99,25 +113,77 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             pass  # said below, where the heights are read
         try:
             located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
-                                                              film_y)) if kept else []
+                                                              film_y, gaps)) if kept else []
         except raster_io.RasterError as error:  # the heights of the points on the ground
             raise QgsProcessingException(str(wireline.dem_unreadable(camera, error, self.DISTANCE))) from None
         fields = QgsFields(source.fields())
         for name in view_map.LOCATE_FIELDS:
-            fields.append(QgsField(name, QVariant.Bool if name == "on_sky" else QVariant.Double))
+            fields.append(QgsField(name, QVariant.Bool if name in view_map.LOCATE_FLAGS else QVariant.Double))
         sink, destination = self.sink(parameters, self.OUTPUT, context, fields, QgsWkbTypes.PointZ,
                                       self._dem_crs(camera))
         for i, (feature, point) in enumerate(zip(kept, located)):
             if feedback.isCanceled():
                 break
             out = QgsFeature(fields)
-            if not point["on_sky"]:
+            if point["x"] is not None:
                 z = point["z"] if point["z"] is not None else float("nan")  # a ground point by a nodata cell
                 out.setGeometry(QgsGeometry(QgsPoint(point["x"], point["y"], z)))
             out.setAttributes(list(feature.attributes()) + [point[name] for name in view_map.LOCATE_FIELDS])
             sink.addFeature(out, QgsFeatureSink.FastInsert)
             feedback.setProgress(100.0 * (i + 1) / len(kept))
+        untold = sum(1 for point in located if point["on_sky"] is None)
+        if untold and gaps is None:
+            feedback.pushWarning(self.tr(
+                f"VIEW: {untold} of the {len(located)} points lie where DISTANCE has no distance, on the sky or on a "
+                "gap (terrain unknown, where lines of sight cross the DEM's nodata), which a distance raster does not "
+                "tell apart, or off the image: their on_sky, on_gap and elevation_deg are left empty; give VIEW, "
+                "the view raster of the same render, to tell sky from gaps"))
+        elif untold:
+            feedback.pushWarning(self.tr(
+                f"POINTS: {untold} of the {len(located)} points lie off the image, where the view shows nothing: "
+                "their on_sky, on_gap and elevation_deg are left empty"))
         return {self.OUTPUT: destination}
+
+    def _gaps(self, view, camera, distance):
+        """The gaps of DISTANCE's render (view_map.view_gaps) from the mask of `view` (a RasterInput: the
+        render's view, whose mask band marks them, or its classes, whose nodata 255 does), once its camera,
+        its DEM and its gaps are known to be DISTANCE's."""
+        try:
+            view_camera = camera_metadata.RenderCamera.from_view_raster(view.path, key=self.VIEW)
+            camera.require_same(view_camera, self.VIEW, self.DISTANCE)
+            bands = raster_io.band_layout(view.path)[0]
+            known = raster_io.read_known(view.path) if bands == 1 else None
+            recorded = raster_io.read_metadata(view.path).get("GAP_PIXELS_PERCENT", "")
+        except (api.ParameterError, raster_io.RasterError) as error:
+            raise QgsProcessingException(str(error)) from None
+        if known is None:
+            raise QgsProcessingException(self.tr(
+                f"VIEW: {view.path} is an RGB image (an overlay's OUTPUT_IMAGE, or a view whose palette was "
+                "expanded), which does not tell gaps from the sky; give the OUTPUT_VIEW of perspective:render, or "
+                "its OUTPUT_CLASSES"))
+        if os.path.abspath(view_camera.dem) != os.path.abspath(camera.dem):
+            raise QgsProcessingException(self.tr(
+                f"VIEW: was rendered from another DEM ({view_camera.dem}) than DISTANCE ({camera.dem}); give the "
+                "view of DISTANCE's render"))
+        if known.shape != distance.shape:
+            raise QgsProcessingException(self.tr(
+                f"VIEW: is {known.shape[1]} x {known.shape[0]} px, DISTANCE {distance.shape[1]} x "
+                f"{distance.shape[0]} px; give the view of DISTANCE's render"))
+        gaps, count, stray = view_map.view_gaps(distance, known)
+        if stray:
+            raise QgsProcessingException(self.tr(
+                f"VIEW: marks {stray} pixels as gaps where DISTANCE shows terrain, so it is not of DISTANCE's render; "
+                "give the view rendered with DISTANCE"))
+        try:
+            lost = not count and float(recorded) > 0.0
+        except ValueError:
+            lost = False  # no share recorded to hold the mask against
+        if lost:
+            raise QgsProcessingException(self.tr(
+                f"VIEW: {recorded} % of its pixels are gaps (its GAP_PIXELS_PERCENT), but it has no mask that marks "
+                "them (a copy or conversion drops it); give the view as perspective:render wrote it, or its "
+                "OUTPUT_CLASSES"))
+        return gaps
 
     @staticmethod
     def _dem_crs(camera):

@@ -1,10 +1,14 @@
 """``perspective:locate`` through ``processing.run``: points digitised at known pixel centres of a
-view come back at the ``OUTPUT_GROUND`` values of those pixels; a point on the sky is flagged."""
+view come back at the ``OUTPUT_GROUND`` values of those pixels; a point on the sky, and one on a gap
+(terrain unknown), are flagged apart, by the view of the render."""
+import math
+
 import numpy as np
 import pytest
 from osgeo import gdal
 
 from tests.qgis import terrain
+from tests.qgis.feedback import recording_feedback
 from tests.rasters import write_geotiff
 
 
@@ -36,7 +40,7 @@ def test_locate_returns_the_ground_of_the_pixels(qgis_app, tmp_path):
     dem = terrain.ridge_dem(tmp_path / "ridge.tif")
     rendered = processing.run("perspective:render", {
         "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "TARGET": terrain.lonlat_arg(terrain.TARGET),
-        "IMAGE_WIDTH": 240, "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None,
+        "IMAGE_WIDTH": 240, "OUTPUT_VIEW": str(tmp_path / "view.tif"), "OUTPUT_CLASSES": None,
         "OUTPUT_DISTANCE": str(tmp_path / "distance.tif"), "OUTPUT_GROUND": str(tmp_path / "ground.tif")})
     distance_ds = gdal.Open(rendered["OUTPUT_DISTANCE"])
     geotransform = distance_ds.GetGeoTransform()
@@ -50,11 +54,13 @@ def test_locate_returns_the_ground_of_the_pixels(qgis_app, tmp_path):
             for name, (r, c) in pixels.items()}
     located = processing.run("perspective:locate", {"POINTS": film_point_layer(film),
                                                     "DISTANCE": rendered["OUTPUT_DISTANCE"],
+                                                    "VIEW": rendered["OUTPUT_VIEW"],
                                                     "OUTPUT": "memory:located"})["OUTPUT"]
     assert located.crs().postgisSrid() == terrain.EPSG
     by_name = {f["name"]: f for f in located.getFeatures()}
     for name, (r, c) in pixels.items():
         feature = by_name[name]
+        assert feature["on_gap"] is False  # a DEM with no nodata has no gaps
         if name == "sky":
             assert feature["on_sky"] is True or feature["on_sky"] == 1
             assert feature.geometry().isNull()
@@ -66,6 +72,163 @@ def test_locate_returns_the_ground_of_the_pixels(qgis_app, tmp_path):
         assert feature["z"] == pytest.approx(z, abs=0.01)
         assert feature["distance_m"] == pytest.approx(float(distance[r, c]), rel=1e-6)
         assert not feature["on_sky"]
+
+
+def ridge_with_a_hole(path):
+    """The ridge DEM with a block of nodata (50 x 40 cells) across its crest, north of the observer: the
+    view shows it as gaps, between the ground below and the sky above."""
+    z = terrain.heights()
+    z[60:110, 130:170] = terrain.NODATA
+    return write_geotiff(path, z, terrain.GEOTRANSFORM, terrain.EPSG, nodata=terrain.NODATA)
+
+
+def render_toward_the_ridge(dem, folder, **outputs):
+    import processing
+
+    parameters = {"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                  "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 240,
+                  "OUTPUT_VIEW": None, "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None}
+    parameters.update({key: str(folder / name) for key, name in outputs.items()})
+    return processing.run("perspective:render", parameters)
+
+
+def empty(value):
+    """Whether an attribute read from a layer is NULL (QGIS's empty value, not Python's None)."""
+    from qgis.PyQt.QtCore import QVariant
+
+    return isinstance(value, QVariant) and value.isNull()
+
+
+def film_of(geotransform, row, col):
+    """Film millimetres of the centre of pixel (row, col) of a view."""
+    return geotransform[0] + (col + 0.5) * geotransform[1], geotransform[3] + (row + 0.5) * geotransform[5]
+
+
+def test_locate_tells_a_gap_from_the_sky(qgis_app, tmp_path):
+    """A view over a DEM with a nodata hole on the ridge: its distance raster has no distance on the sky
+    nor on the gaps. Given the view (or the classes), a point on a gap has on_gap true and on_sky false,
+    and the elevation of its own line of sight; a point on the sky has on_sky true and the elevation of
+    its column's skyline; a point off the image is not told either."""
+    import processing
+
+    rendered = render_toward_the_ridge(ridge_with_a_hole(tmp_path / "hole.tif"), tmp_path,
+                                       OUTPUT_VIEW="view.tif", OUTPUT_CLASSES="classes.tif",
+                                       OUTPUT_DISTANCE="distance.tif")
+    distance_ds = gdal.Open(rendered["OUTPUT_DISTANCE"])
+    geotransform = distance_ds.GetGeoTransform()
+    distance = distance_ds.ReadAsArray()
+    classes = gdal.Open(rendered["OUTPUT_CLASSES"]).ReadAsArray()
+    gaps = np.argwhere(classes == 255)
+    assert len(gaps) > 100  # the hole shows
+    gap = tuple(gaps[len(gaps) // 2])
+    sky = (0, 5)
+    ground = (150, 120)
+    assert classes[sky] == 0 and not np.isfinite(distance[gap]) and not np.isfinite(distance[sky])
+    film = {"gap": film_of(geotransform, *gap), "sky": film_of(geotransform, *sky),
+            "ground": film_of(geotransform, *ground), "off": (geotransform[0] - 1.0, 0.0)}
+    focal = float(distance_ds.GetMetadataItem("FOCAL_LENGTH_MM"))
+    skyline_row = int(np.argmax(np.isfinite(distance[:, sky[1]])))  # the column's topmost ground pixel
+    for view in (rendered["OUTPUT_VIEW"], rendered["OUTPUT_CLASSES"]):
+        feedback = recording_feedback()
+        located = processing.run("perspective:locate", {
+            "POINTS": film_point_layer(film), "DISTANCE": rendered["OUTPUT_DISTANCE"], "VIEW": view,
+            "OUTPUT": "memory:located"}, feedback=feedback)["OUTPUT"]
+        by_name = {f["name"]: f for f in located.getFeatures()}
+        point = by_name["gap"]
+        assert point["on_gap"] is True and point["on_sky"] is False, view
+        assert point.geometry().isNull() and empty(point["distance_m"]) and empty(point["z"])
+        x, y = film["gap"]
+        assert point["elevation_deg"] == pytest.approx(math.degrees(math.atan2(y, math.hypot(x, focal))), abs=1e-9)
+        point = by_name["sky"]
+        assert point["on_sky"] is True and point["on_gap"] is False, view
+        assert point.geometry().isNull()
+        x = film["sky"][0]
+        top = geotransform[3] + skyline_row * geotransform[5]  # the top edge of the skyline's pixel
+        assert point["elevation_deg"] == pytest.approx(math.degrees(math.atan2(top, math.hypot(x, focal))), abs=1e-9)
+        point = by_name["ground"]
+        assert point["on_sky"] is False and point["on_gap"] is False and not point.geometry().isNull()
+        assert point["distance_m"] == pytest.approx(float(distance[ground]), rel=1e-6)
+        point = by_name["off"]
+        assert empty(point["on_sky"]) and empty(point["on_gap"]) and empty(point["elevation_deg"])
+        assert feedback.warnings == ["POINTS: 1 of the 4 points lie off the image, where the view shows nothing: "
+                                     "their on_sky, on_gap and elevation_deg are left empty"]
+
+
+def test_locate_without_the_view_leaves_sky_and_gaps_untold(qgis_app, tmp_path):
+    """Without VIEW, a point where the distance raster has no distance may be on the sky or on a gap:
+    neither is said (on_sky, on_gap and elevation_deg empty), and the warning says to give VIEW; a
+    point on the ground is located as with it."""
+    import processing
+
+    rendered = render_toward_the_ridge(ridge_with_a_hole(tmp_path / "hole.tif"), tmp_path,
+                                       OUTPUT_CLASSES="classes.tif", OUTPUT_DISTANCE="distance.tif")
+    geotransform = gdal.Open(rendered["OUTPUT_DISTANCE"]).GetGeoTransform()
+    classes = gdal.Open(rendered["OUTPUT_CLASSES"]).ReadAsArray()
+    gaps = np.argwhere(classes == 255)
+    film = {"gap": film_of(geotransform, *gaps[len(gaps) // 2]), "sky": film_of(geotransform, 0, 5),
+            "ground": film_of(geotransform, 150, 120)}
+    feedback = recording_feedback()
+    located = processing.run("perspective:locate", {"POINTS": film_point_layer(film),
+                                                    "DISTANCE": rendered["OUTPUT_DISTANCE"],
+                                                    "OUTPUT": "memory:located"}, feedback=feedback)["OUTPUT"]
+    by_name = {f["name"]: f for f in located.getFeatures()}
+    for name in ("gap", "sky"):
+        point = by_name[name]
+        assert empty(point["on_sky"]) and empty(point["on_gap"]) and empty(point["elevation_deg"]), name
+        assert point.geometry().isNull() and not empty(point["azimuth_deg"])
+    assert by_name["ground"]["on_sky"] is False and by_name["ground"]["on_gap"] is False
+    assert not by_name["ground"].geometry().isNull()
+    assert len(feedback.warnings) == 1
+    assert feedback.warnings[0].startswith("VIEW: 2 of the 3 points lie where DISTANCE has no distance, on the sky or "
+                                           "on a gap"), feedback.warnings
+    assert feedback.warnings[0].endswith("give VIEW, the view raster of the same render, to tell sky from gaps")
+
+
+def test_locate_refuses_a_view_that_does_not_tell_the_gaps_of_distance(qgis_app, tmp_path):
+    """VIEW must tell DISTANCE's gaps: a view of another camera, one of the same camera over another DEM,
+    its palette expanded to RGB, a view whose mask was dropped by a copy, and a view rendered before the
+    DEM's hole was filled in place are refused, each naming VIEW and what to give."""
+    import processing
+    from qgis.core import QgsProcessingException
+
+    dem = ridge_with_a_hole(tmp_path / "hole.tif")
+    before = render_toward_the_ridge(dem, tmp_path, OUTPUT_VIEW="before_view.tif")["OUTPUT_VIEW"]
+    plain = render_toward_the_ridge(terrain.ridge_dem(tmp_path / "ridge.tif"), tmp_path,
+                                    OUTPUT_VIEW="plain_view.tif")["OUTPUT_VIEW"]
+    turned = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": 20.0, "IMAGE_WIDTH": 240,
+        "OUTPUT_VIEW": str(tmp_path / "turned.tif"), "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None})["OUTPUT_VIEW"]
+    rgb = str(tmp_path / "rgb.tif")
+    gdal.Translate(rgb, before, options="-expand rgb")
+    assert gdal.Open(rgb).RasterCount == 3
+    unmasked = str(tmp_path / "unmasked.tif")
+    gdal.Translate(unmasked, before, options="-mask none")
+    assert gdal.Open(unmasked).GetRasterBand(1).GetMaskFlags() == gdal.GMF_ALL_VALID
+    dataset = gdal.Open(str(dem), gdal.GA_Update)  # the hole filled, the ground under the observer as it was
+    dataset.GetRasterBand(1).WriteArray(terrain.heights())
+    dataset = None
+    distance = render_toward_the_ridge(dem, tmp_path, OUTPUT_DISTANCE="distance.tif")["OUTPUT_DISTANCE"]
+    points = film_point_layer({"a": (0.0, 0.0)})
+    messages = {}
+    for name, view in (("turned", turned), ("plain", plain), ("rgb", rgb), ("unmasked", unmasked),
+                       ("before", before)):
+        with pytest.raises(QgsProcessingException) as caught:
+            processing.run("perspective:locate", {"POINTS": points, "DISTANCE": distance, "VIEW": view,
+                                                  "OUTPUT": "memory:l"})
+        messages[name] = str(caught.value)
+    assert messages["turned"].startswith("VIEW: was rendered with another camera than DISTANCE: AZIMUTH 20 "), \
+        messages["turned"]
+    assert messages["rgb"] == (f"VIEW: {rgb} is an RGB image (an overlay's OUTPUT_IMAGE, or a view whose palette "
+                               "was expanded), which does not tell gaps from the sky; give the OUTPUT_VIEW of "
+                               "perspective:render, or its OUTPUT_CLASSES")
+    assert messages["plain"] == (f"VIEW: was rendered from another DEM ({tmp_path / 'ridge.tif'}) than DISTANCE "
+                                 f"({dem}); give the view of DISTANCE's render")
+    assert messages["unmasked"].startswith("VIEW: ") and messages["unmasked"].endswith(
+        " % of its pixels are gaps (its GAP_PIXELS_PERCENT), but it has no mask that marks them (a copy or "
+        "conversion drops it); give the view as perspective:render wrote it, or its OUTPUT_CLASSES")
+    assert messages["before"].startswith("VIEW: marks ") and messages["before"].endswith(
+        " pixels as gaps where DISTANCE shows terrain, so it is not of DISTANCE's render; give the view rendered "
+        "with DISTANCE")
 
 
 def test_locate_refuses_a_raster_without_a_camera(qgis_app, tmp_path):
