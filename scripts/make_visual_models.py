@@ -59,6 +59,7 @@ WIND_FARM_HELP = {
     "FOCAL_LENGTH": "Focal length on 36 x 24 mm film: 75 mm (about 27 degrees across) for NatureScot's single frames.",
     "IMAGE_WIDTH": "Width of the view in pixels.",
     "MAX_DISTANCE": "Reach of the view, metres.",
+    "OBSERVER_HEIGHT": "Eye above the ground, metres.",
     "overlay:OUTPUT_LINES": "The wireline in film millimetres: visible solid, hidden dashed.",
     "overlay:OUTPUT_POINTS": "One point per turbine at its blade tip, with its visibility.",
     "overlay:OUTPUT_IMAGE": "The view with the wireline drawn in, RGB GeoTIFF.",
@@ -164,9 +165,10 @@ def build_wind_farm():
               120, 140)
     add_input(number_parameter("IMAGE_WIDTH", default=1600), 320, 140)
     add_input(number_parameter("MAX_DISTANCE"), 520, 140)
+    add_input(number_parameter("OBSERVER_HEIGHT"), 120, 220)
 
     render = _child("perspective:render", "render", "Render perspective view", 320, 420)
-    for key in ("DEM", "OBSERVER", "TARGET", "MAX_DISTANCE"):
+    for key in ("DEM", "OBSERVER", "TARGET", "MAX_DISTANCE", "OBSERVER_HEIGHT"):
         render.addParameterSources(key, [Source.fromModelParameter(key)])
     for key, default in (("FOCAL_LENGTH", 75.0), ("IMAGE_WIDTH", 1600)):  # not the render's own defaults
         render.addParameterSources(key, [make_model.model_input(key, default)])

@@ -88,4 +88,4 @@ def test_the_models_inputs_take_the_tables_ranges(qgis_app):
             p = limits.PARAMETERS[definition.name()]
             assert (definition.minimum(), definition.maximum()) == (p.minimum, p.maximum), (model_id, p.key)
             checked += 1
-    assert checked == 5 + 3 + 4  # render_with_hillshade, wind_farm_wireline, terrain_change
+    assert checked == 5 + 4 + 4  # render_with_hillshade, wind_farm_wireline, terrain_change

@@ -117,6 +117,40 @@ def test_wind_farm_wireline_runs(qgis_app, tmp_path):
     assert alone.get("overlay:OUTPUT_IMAGE") is None
 
 
+def test_wind_farm_wireline_takes_the_observer_height(qgis_app, tmp_path):
+    """OBSERVER_HEIGHT is an input of the wireline model as the render declares it (the same default,
+    minimum and maximum), and the height given is the render's: its distance raster, and the image the
+    overlay draws on it, record it; left out, the render's default stands."""
+    from qgis.core import QgsApplication, QgsFeature, QgsGeometry, QgsPointXY, QgsVectorLayer
+
+    import processing
+
+    model = load("wind_farm_wireline.model3")
+    ours = model.parameterDefinition("OBSERVER_HEIGHT")
+    render = QgsApplication.processingRegistry().algorithmById("perspective:render").parameterDefinition(
+        "OBSERVER_HEIGHT")
+    assert ours is not None, f"the model has no OBSERVER_HEIGHT; {REGENERATE}"
+    assert (ours.dataType(), ours.defaultValue(), ours.minimum(), ours.maximum()) == \
+        (render.dataType(), render.defaultValue(), render.minimum(), render.maximum())
+    dem = scene.write(tmp_path / "ridge.tif", scene.ridge_heights())
+    turbines = QgsVectorLayer(f"Point?crs=EPSG:{scene.EPSG}&field=hub:double&field=rotor:double", "t", "memory")
+    feature = QgsFeature(turbines.fields())
+    feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(scene.OBSERVER[0], scene.OBSERVER[1] + 4000.0)))
+    feature.setAttributes([90.0, 120.0])
+    turbines.dataProvider().addFeatures([feature])
+    base = {"DEM": str(dem), "OBSERVER": point(*scene.OBSERVER),
+            "TARGET": point(scene.OBSERVER[0], scene.OBSERVER[1] + 3000.0), "TURBINES": turbines,
+            "HUB_HEIGHT_FIELD": "hub", "ROTOR_DIAMETER_FIELD": "rotor", "IMAGE_WIDTH": 300, "MAX_DISTANCE": 6000.0}
+    for height, given in (("12.5", {"OBSERVER_HEIGHT": 12.5}), ("1.5", {})):
+        results = processing.run(model, {**base, **given,
+                                         "overlay:OUTPUT_LINES": str(tmp_path / f"lines_{height}.gpkg"),
+                                         "overlay:OUTPUT_POINTS": str(tmp_path / f"points_{height}.gpkg"),
+                                         "overlay:OUTPUT_IMAGE": str(tmp_path / f"image_{height}.tif")})
+        distance = gdal.Open(results["CHILD_RESULTS"]["render"]["OUTPUT_DISTANCE"]).GetMetadata()
+        assert distance["OBSERVER_HEIGHT"] == height and distance["FILM_CRS"].endswith(f"eye {height} m"), distance
+        assert gdal.Open(results["overlay:OUTPUT_IMAGE"]).GetMetadata()["OBSERVER_HEIGHT"] == height
+
+
 def test_terrain_change_runs(qgis_app, tmp_path):
     import processing
 
