@@ -411,18 +411,20 @@ GAP_SHARE = 0.05  # a view this share of whose pixels are gaps is warned of
 
 
 def _gap_warning(raw) -> tuple | None:
-    """(GAP_PIXELS_PERCENT, its warning or ''): the share of the image in gaps (the view's mask 0, or the
-    classes' GAP_CLASS without a view), warned of from GAP_SHARE; None where neither was computed."""
+    """(GAP_PIXELS, GAP_PIXELS_PERCENT, the warning or ''): the number and the share of the image's pixels
+    in gaps (the view's mask 0, or the classes' GAP_CLASS without a view), warned of from GAP_SHARE; None
+    where neither was computed."""
     mask, classes = raw.get("mask"), raw.get("classes")
     if mask is not None:
-        share = float(np.count_nonzero(mask == 0)) / mask.size
+        count, size = np.count_nonzero(mask == 0), mask.size
     elif classes is not None:
-        share = float(np.count_nonzero(classes == GAP_CLASS)) / classes.size
+        count, size = np.count_nonzero(classes == GAP_CLASS), classes.size
     else:
         return None
+    share = float(count) / size
     if share < GAP_SHARE:
-        return f"{100.0 * share:.2f}", ""
-    return f"{100.0 * share:.2f}", (
+        return str(int(count)), f"{100.0 * share:.2f}", ""
+    return str(int(count)), f"{100.0 * share:.2f}", (
         f"DEM: {100.0 * share:.1f} % of the image is gaps, unknown terrain, where lines of sight cross the DEM's "
         f"nodata (which could hide terrain as high as the highest known in view: GAPS), such as the corners a "
         f"gdalwarp leaves or a sea without heights; fill the nodata (gdal_fillnodata.py, or the sea at 0 m with "
@@ -1516,9 +1518,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         warnings = list(warnings) + [unused]
     gaps = _gap_warning(raw)
     if gaps:
-        metadata["GAP_PIXELS_PERCENT"] = gaps[0]
-        if gaps[1]:
-            warnings = list(warnings) + [gaps[1]]
+        metadata["GAP_PIXELS"], metadata["GAP_PIXELS_PERCENT"] = gaps[0], gaps[1]
+        if gaps[2]:
+            warnings = list(warnings) + [gaps[2]]
     top = _frame_top(camera, raw["skyline"])
     if top:
         warnings = list(warnings) + [top]

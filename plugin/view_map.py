@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _core, raster_io
+from . import _core, frames, raster_io
 
 # The footprint's values (uint8): 1..16, the distance class of a cell whose centre is seen;
 FOOTPRINT_NODATA = 255  # outside the field of view or the reach (off the image, past the reach, or nodata)
@@ -175,6 +175,13 @@ def view_gaps(distance: np.ndarray, known: np.ndarray) -> tuple:
     return gaps, int(np.count_nonzero(gaps)), int(np.count_nonzero(gaps & np.isfinite(distance)))
 
 
+def recorded_gaps(metadata: dict, shape) -> np.ndarray | None:
+    """The gaps of a render that recorded it has none (its metadata's GAP_PIXELS is 0): no pixel of
+    `shape` a gap, so that every pixel without a distance is sky; None where the render recorded gaps
+    (its view or classes then tell where: :func:`view_gaps`) or recorded nothing (it wrote neither)."""
+    return np.zeros(shape, dtype=bool) if metadata.get("GAP_PIXELS", "").strip() == "0" else None
+
+
 def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, film_y, gaps=None) -> dict:
     """Points digitised on a view (film millimetres) back on the map.
 
@@ -215,8 +222,11 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
     if on_ground.any():
         a = np.radians(azimuth[on_ground])
         gx, gy = camera.frame.from_frame(d[on_ground] * np.sin(a), d[on_ground] * np.cos(a))
+        info = raster_io.describe(dem_path, dem_band)
+        if frames.in_degrees(camera.frame.dem_crs):  # across a global grid's seam, its cells' longitudes
+            gx = info.on_grid_longitudes(np.atleast_1d(gx))
         x[on_ground], y[on_ground] = gx, gy
-        factor = raster_io.metres_per_unit(raster_io.describe(dem_path, dem_band)) or 1.0  # metres, as rendered
+        factor = raster_io.metres_per_unit(info) or 1.0  # metres, as rendered
         z[on_ground] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy), factor)
     return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
             "on_sky": np.where(told, sky, np.nan), "on_gap": np.where(told, gap, np.nan)}

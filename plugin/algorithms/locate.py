@@ -83,7 +83,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             camera = camera_metadata.RenderCamera.from_distance_raster(layer.path, key=self.DISTANCE)
             info = raster_io.describe(layer.path)
             distance = raster_io.read_window(layer.path, 1, raster_io.Window(0, 0, info.width, info.height))
-            film = raster_io.read_metadata(layer.path).get("FILM_CRS", "")
+            recorded = raster_io.read_metadata(layer.path)
+            film = recorded.get("FILM_CRS", "")
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None
         # A film CRS names its view (the observer, the azimuth, the lens, the eye): points digitised on
@@ -104,7 +105,8 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film_y.append(point.y())
             kept.append(feature)
         view = self.raster(parameters, self.VIEW, context)
-        gaps = self._gaps(view, camera, distance) if view is not None else None
+        gaps = (self._gaps(view, camera, distance) if view is not None
+                else view_map.recorded_gaps(recorded, distance.shape))
         try:
             wireline.check_dem_unchanged(camera, self.DISTANCE)
         except api.ParameterError as error:
@@ -133,11 +135,16 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             feedback.setProgress(100.0 * (i + 1) / len(kept))
         untold = sum(1 for point in located if point["on_sky"] is None)
         if untold and gaps is None:
+            count = recorded.get("GAP_PIXELS", "")
+            known = (f"the render holds {count} gap pixels (GAP_PIXELS: terrain unknown, where lines of sight cross "
+                     "the DEM's nodata)" if count else
+                     "the render recorded no count of its gaps (terrain unknown, where lines of sight cross the DEM's "
+                     "nodata), as it wrote neither a view nor classes")
             feedback.pushWarning(self.tr(
                 f"VIEW: {untold} of the {len(located)} points lie where DISTANCE has no distance, on the sky or on a "
-                "gap (terrain unknown, where lines of sight cross the DEM's nodata), which a distance raster does not "
-                "tell apart, or off the image: their on_sky, on_gap and elevation_deg are left empty; give VIEW, "
-                "the view raster of the same render, to tell sky from gaps"))
+                f"gap, or off the image, and {known}; a distance raster does not tell sky from gaps, so their "
+                "on_sky, on_gap and elevation_deg are left empty; give VIEW, the view (or classes) raster of the "
+                "same render, to tell them apart"))
         elif untold:
             feedback.pushWarning(self.tr(
                 f"POINTS: {untold} of the {len(located)} points lie off the image, where the view shows nothing: "

@@ -93,6 +93,11 @@ def test_a_view_mostly_in_gaps_is_warned_of_and_their_share_recorded(tmp_path):
     few = pr.render(str(dem), observer, azimuth=0.0, image_width=200, max_distance=5000.0)
     share = float(few.metadata["GAP_PIXELS_PERCENT"])
     assert 0.0 < share < 5.0 and not any("of the image is gaps" in w for w in few.warnings)
+    # The count exactly (locate takes a render with none as one whose pixels without a distance are sky).
+    assert int(few.metadata["GAP_PIXELS"]) == int((few.mask == 0).sum()) > 0
+    assert share == pytest.approx(100.0 * int(few.metadata["GAP_PIXELS"]) / few.mask.size, abs=0.005)
+    assert pr.render(str(dem), observer, azimuth=180.0, image_width=200, max_distance=5000.0,
+                     outputs=("distance",)).metadata.get("GAP_PIXELS") is None  # neither view nor classes
     _, whole, _ = slope_dem(np.float32, np.nan)
     sea = whole.copy()
     sea[: N // 2 - 40, :] = np.nan

@@ -178,10 +178,49 @@ def test_locate_without_the_view_leaves_sky_and_gaps_untold(qgis_app, tmp_path):
         assert point.geometry().isNull() and not empty(point["azimuth_deg"])
     assert by_name["ground"]["on_sky"] is False and by_name["ground"]["on_gap"] is False
     assert not by_name["ground"].geometry().isNull()
-    assert len(feedback.warnings) == 1
-    assert feedback.warnings[0].startswith("VIEW: 2 of the 3 points lie where DISTANCE has no distance, on the sky or "
-                                           "on a gap"), feedback.warnings
-    assert feedback.warnings[0].endswith("give VIEW, the view raster of the same render, to tell sky from gaps")
+    count = gdal.Open(rendered["OUTPUT_DISTANCE"]).GetMetadataItem("GAP_PIXELS")
+    assert int(count) == len(gaps)
+    assert feedback.warnings == [
+        f"VIEW: 2 of the 3 points lie where DISTANCE has no distance, on the sky or on a gap, or off the image, and "
+        f"the render holds {count} gap pixels (GAP_PIXELS: terrain unknown, where lines of sight cross the DEM's "
+        "nodata); a distance raster does not tell sky from gaps, so their on_sky, on_gap and elevation_deg are left "
+        "empty; give VIEW, the view (or classes) raster of the same render, to tell them apart"]
+
+
+def test_locate_without_the_view_of_a_render_without_gaps_puts_points_without_distance_on_the_sky(qgis_app,
+                                                                                                  tmp_path):
+    """A render that recorded no gaps (GAP_PIXELS 0, in every render with a view or classes) needs no VIEW:
+    a point without a distance is on the sky, with its column's skyline elevation, as with VIEW. A render
+    that wrote only its distance recorded no count, so such a point is not told, and the warning says so."""
+    import processing
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    rendered = render_toward_the_ridge(dem, tmp_path, OUTPUT_VIEW="view.tif", OUTPUT_DISTANCE="distance.tif")
+    assert gdal.Open(rendered["OUTPUT_DISTANCE"]).GetMetadataItem("GAP_PIXELS") == "0"
+    geotransform = gdal.Open(rendered["OUTPUT_DISTANCE"]).GetGeoTransform()
+    film = {"sky": film_of(geotransform, 0, 5), "ground": film_of(geotransform, 150, 120)}
+    answers = {}
+    for view in (None, rendered["OUTPUT_VIEW"]):
+        feedback = recording_feedback()
+        located = processing.run("perspective:locate", {"POINTS": film_point_layer(film),
+                                                        "DISTANCE": rendered["OUTPUT_DISTANCE"], "VIEW": view,
+                                                        "OUTPUT": "memory:located"}, feedback=feedback)["OUTPUT"]
+        assert feedback.warnings == []
+        answers[view] = {f["name"]: f.attributes() for f in located.getFeatures()}
+        by_name = {f["name"]: f for f in located.getFeatures()}
+        assert by_name["sky"]["on_sky"] is True and by_name["sky"]["on_gap"] is False
+        assert by_name["sky"]["elevation_deg"] > -90 and by_name["ground"]["on_sky"] is False
+    assert answers[None] == answers[rendered["OUTPUT_VIEW"]]
+
+    alone = render_toward_the_ridge(dem, tmp_path / "alone", OUTPUT_DISTANCE="distance.tif")
+    assert gdal.Open(alone["OUTPUT_DISTANCE"]).GetMetadataItem("GAP_PIXELS") is None
+    feedback = recording_feedback()
+    located = processing.run("perspective:locate", {"POINTS": film_point_layer(film), "DISTANCE": alone["OUTPUT_DISTANCE"],
+                                                    "OUTPUT": "memory:located"}, feedback=feedback)["OUTPUT"]
+    sky = {f["name"]: f for f in located.getFeatures()}["sky"]
+    assert empty(sky["on_sky"]) and empty(sky["on_gap"])
+    assert len(feedback.warnings) == 1 and "the render recorded no count of its gaps" in feedback.warnings[0]
+    assert "as it wrote neither a view nor classes" in feedback.warnings[0]
 
 
 def test_locate_refuses_a_view_that_does_not_tell_the_gaps_of_distance(qgis_app, tmp_path):
@@ -325,3 +364,38 @@ def test_locate_refuses_points_digitised_on_a_view_through_another_lens(qgis_app
     located = processing.run("perspective:locate", {"POINTS": points, "DISTANCE": rendered[100.0],
                                                     "OUTPUT": "memory:l"})["OUTPUT"]
     assert located.featureCount() == 1
+
+
+def test_locate_across_the_antimeridian_gives_the_longitudes_of_the_dem_cells(qgis_app, tmp_path):
+    """On a -180 to 180 DEM, from 179.6 E looking east over the seam at a hill at 179.8 W: a point on
+    the hill's slope past the seam comes back at its OUTPUT_GROUND X, west of -179.8 (a longitude of the
+    DEM's cells, not 180.2), and one before the seam east of 179.6."""
+    import processing
+
+    from tests.core.test_wrong_answers import hill_dem
+
+    dem = hill_dem(tmp_path / "global.tif", -180.0, 36000, -179.8)
+    rendered = processing.run("perspective:render", {
+        "DEM": dem, "OBSERVER": "179.6,0 [EPSG:4326]", "AZIMUTH": 90.0, "IMAGE_WIDTH": 300,
+        "MAX_DISTANCE": 100000.0, "OBSERVER_HEIGHT": 10.0, "OUTPUT_VIEW": str(tmp_path / "view.tif"),
+        "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": str(tmp_path / "distance.tif"),
+        "OUTPUT_GROUND": str(tmp_path / "ground.tif")})
+    distance_ds = gdal.Open(rendered["OUTPUT_DISTANCE"])
+    geotransform = distance_ds.GetGeoTransform()
+    ground = gdal.Open(rendered["OUTPUT_GROUND"]).ReadAsArray()
+    x = ground[0]
+    past = np.argwhere(np.isfinite(x) & (x < -179.81))
+    before = np.argwhere(np.isfinite(x) & (x > 179.6) & (x < 179.7))
+    assert len(past) > 50 and len(before) > 50
+    pixels = {"past": tuple(past[len(past) // 2]), "before": tuple(before[len(before) // 2])}
+    film = {name: film_of(geotransform, r, c) for name, (r, c) in pixels.items()}
+    located = processing.run("perspective:locate", {"POINTS": film_point_layer(film),
+                                                    "DISTANCE": rendered["OUTPUT_DISTANCE"],
+                                                    "OUTPUT": "memory:located"})["OUTPUT"]
+    by_name = {f["name"]: f for f in located.getFeatures()}
+    for name, (r, c) in pixels.items():
+        point = by_name[name].geometry().constGet()
+        assert point.x() == pytest.approx(float(ground[0, r, c]), abs=1e-7), name  # about a centimetre
+        assert point.y() == pytest.approx(float(ground[1, r, c]), abs=1e-7), name
+        assert by_name[name]["z"] == pytest.approx(float(ground[2, r, c]), abs=0.01), name
+    assert by_name["past"].geometry().constGet().x() < -179.81
