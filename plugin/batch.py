@@ -20,9 +20,10 @@ import os
 import re
 import time
 import uuid
+from typing import NamedTuple
 
 import numpy as np
-from osgeo import ogr, osr
+from osgeo import gdal, gdal_array, ogr, osr
 
 from . import api, frames, limits, outputs as output_paths, palette, raster_io, view_map
 
@@ -42,8 +43,20 @@ CANCEL_POLL = 0.1
 # Errors that make one viewpoint fail without stopping the batch.
 VIEW_ERRORS = (api.ParameterError, raster_io.RasterError, output_paths.OutputError, ValueError, RuntimeError,
                OSError, MemoryError)
-# Thumbnail width of the contact sheet, pixels at most.
+# Columns a view is decimated to for the contact sheet, at most, unless the sheet asks for others.
 THUMBNAIL_WIDTH = 400
+# The contact sheet: a view's thumbnail SHEET_THUMBNAIL pixels wide (a panorama's up to SHEET_STRIP), its
+# caption in type of SHEET_FONT pixels, SHEET_GAP pixels between cells, all shrunk (the type to SHEET_FONT_MIN
+# at least) as far as makes the sheet fit SHEET_SIDE pixels each way; more than SHEET_VIEWS views, whose
+# thumbnails would be too small to tell apart, are refused.
+SHEET_THUMBNAIL = 300
+SHEET_STRIP = 1180
+SHEET_FONT = 13
+SHEET_FONT_MIN = 9
+SHEET_GAP = 14
+SHEET_SIDE = 8192
+SHEET_VIEWS = 5000
+SHEET_NOTE_COLOR = (139, 0, 0)  # a failed view's note: matplotlib's 'darkred'
 
 
 class BatchResult(list):
@@ -511,45 +524,145 @@ def _thumbnail(view: np.ndarray, table: np.ndarray, width: int, mask: np.ndarray
     return palette.view_rgb(view[::step, ::step], table, None if mask is None else mask[::step, ::step])
 
 
-def write_contact_sheet(path: str, items: list, columns: int | None = None) -> str:
-    """A PNG grid of the views with their names: `items` are (name, RGB array or None, note),
-    a None image showing the note (e.g. the error of a failed view) instead."""
-    import matplotlib
+class SheetLayout(NamedTuple):
+    """The contact sheet's grid: `columns` and `lines` of cells, each a `width` x `height` thumbnail under
+    a caption `caption` pixels high in type of `font` pixels, `gap` pixels between cells and round them."""
+    columns: int
+    lines: int
+    width: int
+    height: int
+    caption: int
+    font: int
+    gap: int
 
-    matplotlib.use("Agg")
-    from matplotlib import pyplot
+    @property
+    def size(self) -> tuple:
+        """(width, height) of the sheet, pixels."""
+        return (self.gap + self.columns * (self.width + self.gap),
+                self.gap + self.lines * (self.caption + self.height + self.gap))
 
-    count = max(1, len(items))
-    # Each cell as wide as its views are (a 360-degree panorama is a strip ten times as wide as high, which
-    # a 4:3 cell left mostly white), with room for its title; as many columns as make the sheet about 3:2.
-    aspects = [image.shape[1] / image.shape[0] for _, image, _ in items if image is not None and image.shape[0]]
-    aspect = float(np.median(aspects)) if aspects else 1.5
-    cell_width = 3.2 if aspect <= 2.0 else min(12.0, 1.6 * aspect)
-    cell_height = cell_width / aspect + 0.4
-    columns = columns or int(min(count, max(1, round(math.sqrt(1.5 * count * cell_height / cell_width)))))
-    lines = int(math.ceil(count / columns))
-    figure, axes = pyplot.subplots(lines, columns, figsize=(cell_width * columns, cell_height * lines), squeeze=False)
-    for axis in axes.flat:
-        axis.axis("off")
-    for axis, (name, image, note) in zip(axes.flat, items):
-        if image is not None:
-            axis.imshow(image, interpolation="nearest")
+    def cell(self, index: int) -> tuple:
+        """(left, top) of the thumbnail of view `index`, pixels."""
+        line, column = divmod(index, self.columns)
+        return (self.gap + column * (self.width + self.gap),
+                self.gap + line * (self.caption + self.height + self.gap) + self.caption)
+
+
+def sheet_layout(count: int, aspect: float = 1.5, columns: int | None = None) -> SheetLayout:
+    """The grid of a contact sheet of `count` views `aspect` times as wide as high: each thumbnail
+    SHEET_THUMBNAIL pixels wide (a panorama's as wide as its shape asks, up to SHEET_STRIP), as many
+    columns as make the sheet about 3:2, the thumbnails and their captions shrunk as far as makes the
+    sheet fit SHEET_SIDE pixels each way."""
+    count = max(1, int(count))
+    # A 360-degree panorama is a strip ten times as wide as high, which a 3:2 cell would leave mostly white.
+    full = SHEET_THUMBNAIL if aspect <= 2.0 else min(SHEET_STRIP, int(round(SHEET_THUMBNAIL * aspect / 2.0)))
+    for width in range(full, 0, -1):
+        scale = min(1.0, width / SHEET_THUMBNAIL)  # the type and the gaps shrink with a thumbnail narrower than full
+        font = max(SHEET_FONT_MIN, min(SHEET_FONT, int(round(SHEET_FONT * scale))))
+        caption = int(math.ceil(1.5 * font))
+        gap = max(2, min(SHEET_GAP, int(round(SHEET_GAP * scale))))
+        height = max(1, int(round(width / aspect)))
+        cell_width, cell_height = width + gap, caption + height + gap
+        across = columns or int(min(count, max(1, round(math.sqrt(1.5 * count * cell_height / cell_width)))))
+        layout = SheetLayout(across, int(math.ceil(count / across)), width, height, caption, font, gap)
+        if max(layout.size) <= SHEET_SIDE:
+            return layout
+    return layout
+
+
+def write_contact_sheet(path: str, items, layout: SheetLayout) -> str:
+    """A PNG grid of the views with their names (`layout`, sheet_layout): `items` yields (name, RGB array
+    or None, note) per view in order, a None image showing the note (e.g. the error of a failed view)
+    instead. Each image is shrunk into its cell as it comes, so that no more than one view is held beside
+    the sheet, whatever the number of views."""
+    width, height = layout.size
+    canvas = np.full((height, width, 3), 255, dtype=np.uint8)
+    for index, (name, image, note) in enumerate(items):
+        left, top = layout.cell(index)
+        if image is not None and image.size:
+            thumbnail = _shrink(image, layout.width, layout.height)
+            rows, cols = thumbnail.shape[:2]
+            x, y = left + (layout.width - cols) // 2, top + (layout.height - rows) // 2
+            canvas[y:y + rows, x:x + cols] = thumbnail
         else:
-            axis.text(0.5, 0.5, "\n".join(_wrap(note, 38)[:6]), ha="center", va="center", fontsize=7,
-                      color="darkred", transform=axis.transAxes)
-        axis.set_title(name, fontsize=9)
-    figure.tight_layout()
+            size = max(SHEET_FONT_MIN - 1, layout.font - 3)
+            lines = _wrap(note, max(8, int(layout.width / (0.6 * size))))[:max(1, min(6, layout.height // (size + 2)))]
+            _draw_text(canvas, "\n".join(lines), (left, top, layout.width, layout.height), size, SHEET_NOTE_COLOR)
+        _draw_text(canvas, _fitted(name, layout.width + layout.gap // 2, layout.font),
+                   (left - layout.gap // 2, top - layout.caption, layout.width + layout.gap, layout.caption),
+                   layout.font, (0, 0, 0))
     folder = os.path.dirname(os.path.abspath(path))
     temporary = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex}.png")
     try:
-        figure.savefig(temporary, dpi=100)
+        source = gdal_array.OpenArray(np.moveaxis(canvas, 2, 0))  # the canvas itself, not a copy
+        written = gdal.GetDriverByName("PNG").CreateCopy(temporary, source)
+        del written, source  # closed: the PNG is complete
         os.chmod(temporary, output_paths.new_file_mode())
         os.replace(temporary, path)
     finally:
-        pyplot.close(figure)
         if os.path.exists(temporary):
             os.remove(temporary)
     return path
+
+
+def _shrink(image: np.ndarray, width: int, height: int) -> np.ndarray:
+    """`image` (rows, cols, 3) at the largest size of its shape within `width` x `height` pixels: each
+    pixel the mean of those it covers (the nearest one where it grows)."""
+    from PIL import Image
+
+    rows, cols = image.shape[:2]
+    scale = min(width / cols, height / rows)
+    size = (max(1, min(width, int(round(cols * scale)))), max(1, min(height, int(round(rows * scale)))))
+    filters = getattr(Image, "Resampling", Image)
+    picture = Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8), "RGB")
+    return np.asarray(picture.resize(size, filters.BOX if scale < 1.0 else filters.NEAREST))
+
+
+_FONTS = {}  # the sheet's type by size, loaded once
+
+
+def _font(size: int):
+    """The sheet's type (matplotlib's DejaVu Sans) at `size` pixels."""
+    if size not in _FONTS:
+        from matplotlib import font_manager
+        from PIL import ImageFont
+
+        _FONTS[size] = ImageFont.truetype(font_manager.findfont(font_manager.FontProperties(family="DejaVu Sans")),
+                                          size)
+    return _FONTS[size]
+
+
+def _fitted(text: str, width: int, size: int) -> str:
+    """`text` as it fits `width` pixels in type of `size`: whole, or its middle cut to '…' (its start and
+    its end, where names of a series differ, kept)."""
+    text = str(text)
+    font = _font(size)
+    if font.getlength(text) <= width:
+        return text
+    keep = len(text)
+    while keep > 1:
+        keep -= 1
+        cut = text[:(keep + 1) // 2].rstrip() + "…" + text[len(text) - keep // 2:].lstrip()
+        if font.getlength(cut) <= width:
+            return cut
+    return "…"
+
+
+def _draw_text(canvas: np.ndarray, text: str, box: tuple, size: int, color) -> None:
+    """Write `text` into `canvas`, centred in `box` (left, top, width, height, pixels), in `color`."""
+    from PIL import Image, ImageDraw
+
+    left, top, width, height = box
+    left, right = max(0, left), min(canvas.shape[1], left + width)
+    bottom = min(canvas.shape[0], top + height)
+    if right <= left or bottom <= top:
+        return
+    ink = Image.new("L", (right - left, bottom - top), 0)
+    ImageDraw.Draw(ink).multiline_text((0.5 * (right - left), 0.5 * (bottom - top)), text, fill=255,
+                                       font=_font(size), anchor="mm", align="center", spacing=2)
+    alpha = np.asarray(ink, dtype=np.uint16)[..., None]
+    region = canvas[top:bottom, left:right]
+    region[...] = ((region * (255 - alpha) + np.asarray(color, dtype=np.uint16) * alpha + 127) // 255).astype(np.uint8)
 
 
 def _wrap(text: str, width: int) -> list:
@@ -558,28 +671,47 @@ def _wrap(text: str, width: int) -> list:
     return textwrap.wrap(str(text), width) or [""]
 
 
-def _sheet_items(rows: list, entries: list) -> list:
-    """(name, thumbnail, note) per view: from the results kept, or read back from the view files."""
-    items = []
+def _sheet_aspect(rows: list, entries: list) -> float:
+    """The median shape (width / height) of the views rendered, from the results kept or the view files'
+    headers; 1.5 when there are none."""
+    aspects = []
     for row, entry in zip(rows, entries):
+        if row.get("status") != "ok":
+            continue
+        if isinstance(entry, api.RenderResult) and entry.view is not None:
+            shape = entry.view.shape
+        elif row.get("view"):
+            info = raster_io.describe(row["view"])
+            shape = (info.height, info.width)
+        else:
+            continue
+        if shape[0]:
+            aspects.append(shape[1] / shape[0])
+    return float(np.median(aspects)) if aspects else 1.5
+
+
+def _sheet_items(rows: list, entries: list, width: int = THUMBNAIL_WIDTH):
+    """(name, thumbnail at most `width` pixels wide, note) per view, one view at a time: from the results
+    kept, or read back from the view files."""
+    # Two viewpoints of one name, or with none, are told apart by their files' names ('Summit_2').
+    names = [row.get("name", "") for row in rows]
+    counts = {}
+    for name in names:
+        counts[name.strip()] = counts.get(name.strip(), 0) + 1
+    for index, (row, name) in enumerate(zip(rows, names)):
+        file_name = row.get("file_name", "")
+        if file_name and (not name.strip() or counts[name.strip()] > 1) and file_name != name:
+            names[index] = f"{name.strip()} ({file_name})" if name.strip() else file_name
+    for row, entry, name in zip(rows, entries, names):
         image = None
         if row.get("status") == "ok":
             if isinstance(entry, api.RenderResult) and entry.view is not None:
-                image = _thumbnail(entry.view, entry.palette, THUMBNAIL_WIDTH, entry.mask)
+                image = _thumbnail(entry.view, entry.palette, width, entry.mask)
             elif row.get("view"):
                 view = raster_io.read_window(row["view"], 1, _whole(row["view"]), scale=False)
-                image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), THUMBNAIL_WIDTH,
+                image = _thumbnail(view.astype(np.uint8), raster_io.read_colors(row["view"]), width,
                                    raster_io.read_mask(row["view"]))
-        items.append((row.get("name", ""), image, row.get("error") or "no view"))
-    # Two viewpoints of one name, or with none, are told apart by their files' names ('Summit_2').
-    counts = {}
-    for name, _, _ in items:
-        counts[name.strip()] = counts.get(name.strip(), 0) + 1
-    for index, (row, (name, image, note)) in enumerate(zip(rows, items)):
-        file_name = row.get("file_name", "")
-        if file_name and (not name.strip() or counts[name.strip()] > 1) and file_name != name:
-            items[index] = (f"{name.strip()} ({file_name})" if name.strip() else file_name, image, note)
-    return items
+        yield name, image, row.get("error") or "no view"
 
 
 def _whole(path: str):
@@ -736,6 +868,11 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
     if unknown:
         raise ValueError(f"outputs must be among {VIEW_FILES}; got {sorted(unknown)}")
+    if contact_sheet and len(points) > SHEET_VIEWS:
+        raise api.ParameterError("output_contact_sheet", f"{len(points)} viewpoints are more than a contact sheet "
+                                                         f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
+                                                         f"sheet out, or render the viewpoints in batches of "
+                                                         f"{SHEET_VIEWS} at most")
     _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet)
     if folder is not None:
         folder = os.path.abspath(os.fspath(folder))
@@ -780,7 +917,10 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     if table:
         paths["table"] = write_table(table, rows)
     if contact_sheet and not cancelled:
-        paths["contact_sheet"] = write_contact_sheet(contact_sheet, _sheet_items(rows, entries))
+        layout = sheet_layout(len(rows), _sheet_aspect(rows, entries))
+        # Each view decimated to twice its cell before it is shrunk into it: a mean over the pixels it covers.
+        paths["contact_sheet"] = write_contact_sheet(contact_sheet, _sheet_items(rows, entries, 2 * layout.width),
+                                                     layout)
     if cancelled:
         report(1.0)
     return BatchResult(entries, rows, **paths)

@@ -1,7 +1,12 @@
 """``perspective_relief.render_many`` in Python: the cumulative count on a flat DEM counted by
 hand, a viewpoint outside the DEM, a cancel mid-batch, and Dask workers giving the serial images."""
 import csv
+import json
 import math
+import os
+import subprocess
+import sys
+import textwrap
 import time
 
 import numpy as np
@@ -9,9 +14,12 @@ import pytest
 from osgeo import gdal
 
 import perspective_relief as pr
-from perspective_relief import batch, palette
+from perspective_relief import batch, palette, raster_io
+from tests.memory import measures_peak_memory
 from tests.qgis import terrain
 from tests.rasters import write_geotiff
+
+PLUGIN_DIR = os.path.dirname(os.path.dirname(pr.__file__))
 
 FLAT_CELL = 10.0
 FLAT_SIZE = 200
@@ -354,3 +362,98 @@ def test_viewpoints_saved_as_multipoints_of_one_point_render(tmp_path):
     assert run.rows[1]["error"].startswith("VIEWPOINTS: the feature holds 2 points; give one point a viewpoint")
     alone = pr.render(dem, terrain.OBSERVER, azimuth=0.0, image_width=80)
     assert np.array_equal(run[0].view, alone.view)
+
+
+SHEET_CHILD = textwrap.dedent("""
+    import json, sys
+    sys.path.insert(0, {plugin_dir!r})
+    from perspective_relief import batch
+    def high_water():
+        with open("/proc/self/status") as status:
+            return next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmHWM:"))
+    rows = json.load(open({rows!r}))
+    entries = [{{"view": row["view"]}} for row in rows]
+    before = high_water()
+    layout = batch.sheet_layout(len(rows), batch._sheet_aspect(rows, entries))
+    batch.write_contact_sheet({sheet!r}, batch._sheet_items(rows, entries, 2 * layout.width), layout)
+    print(json.dumps({{"layout": layout, "grown": high_water() - before}}))
+""")
+
+
+@measures_peak_memory
+def test_a_contact_sheet_of_many_views_stays_within_its_size_and_shows_each_view_under_its_name(tmp_path):
+    """1200 views, four rendered ones written over and over: at 300 px each the sheet would be some 11,600 px
+    wide. It keeps within SHEET_SIDE pixels each way, each cell holds its own view (the mean colour of its
+    thumbnail that of its view, within 3 levels, where the four views' means lie 12 levels apart at least)
+    under its name, whole and centred, and writing it takes no more memory than its canvas and 64 MiB (one view, the
+    PNG's encoder, the type): it is written in a child process that measures its own peak."""
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    looks = ((0.0, 2.0), (0.0, 300.0), (270.0, 50.0), (45.0, 800.0))
+    views = [dict(x=terrain.OBSERVER[0], y=terrain.OBSERVER[1], azimuth=a, observer_height=h, name=f"look{k}")
+             for k, (a, h) in enumerate(looks)]
+    run = pr.render_many(dem, views, folder=tmp_path / "views", outputs=("view",), image_width=400,
+                         max_distance=8000.0)
+    means = []
+    for row in run.rows:
+        view, _ = read(row["view"])
+        rgb = palette.view_rgb(view, raster_io.read_colors(row["view"]), raster_io.read_mask(row["view"]))
+        means.append(rgb.reshape(-1, 3).mean(axis=0))
+    means = np.array(means)
+    assert min(np.abs(a - b).max() for i, a in enumerate(means) for b in means[i + 1:]) > 12.0
+    count = 1200
+    rows = [{"status": "ok", "name": f"VP-{k:04d} road km {0.1 * k:.1f}", "file_name": f"VP-{k:04d}",
+             "view": run.rows[k % len(looks)]["view"]} for k in range(count)]
+    (tmp_path / "rows.json").write_text(json.dumps(rows))
+    sheet = tmp_path / "sheet.png"
+    code = SHEET_CHILD.format(plugin_dir=PLUGIN_DIR, rows=str(tmp_path / "rows.json"), sheet=str(sheet))
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert child.returncode == 0, child.stderr[-2000:]
+    answer = json.loads(child.stdout)
+    layout = batch.SheetLayout(*answer["layout"])
+    dataset = gdal.Open(str(sheet))
+    width, height = dataset.RasterXSize, dataset.RasterYSize
+    assert (width, height) == layout.size and max(width, height) <= batch.SHEET_SIDE
+    assert layout.width < batch.SHEET_THUMBNAIL and layout.columns * layout.lines >= count
+    assert batch.sheet_layout(12, 1.5).width == batch.SHEET_THUMBNAIL  # a small batch keeps its full size
+    print(f"\n{count} views: {width} x {height} px, thumbnails {layout.width} x {layout.height}, "
+          f"grew {answer['grown'] / 2**20:.0f} MiB")
+    assert answer["grown"] <= width * height * 3 + 64 * 2**20
+    image = np.moveaxis(dataset.ReadAsArray(), 0, 2)
+    font = batch._font(layout.font)
+    for k in range(count):
+        left, top = layout.cell(k)
+        cell = image[top + 1:top + layout.height - 1, left + 1:left + layout.width - 1].reshape(-1, 3)
+        mean = cell.mean(axis=0)
+        assert np.abs(mean - means[k % len(looks)]).max() <= 3.0, (k, mean, means[k % len(looks)])
+        caption = image[top - layout.caption:top, left:left + layout.width].min(axis=-1)
+        inked = np.flatnonzero((caption < 128).any(axis=0))
+        # The whole name, centred over its thumbnail: as wide as the type sets it, within 3 px.
+        assert inked.size and abs(inked[-1] + 1 - inked[0] - font.getlength(rows[k]["name"])) <= 3.0, (k, inked)
+        assert abs(0.5 * (inked[0] + inked[-1] + 1) - 0.5 * layout.width) <= 3.0, (k, inked)
+    # Between the lines of cells the sheet is white: no caption or thumbnail runs into the next line.
+    for line in range(1, layout.lines):
+        _, top = layout.cell(line * layout.columns)
+        assert (image[top - layout.caption - layout.gap:top - layout.caption] == 255).all()
+
+
+def test_a_caption_too_long_for_its_cell_keeps_its_start_and_its_end(tmp_path):
+    """A name of 90 characters above a 300 px thumbnail: cut in the middle to fit the cell, so that the
+    series number at its end still tells it from its neighbours; a name that fits is left whole."""
+    long = "Viewpoint on the old mule track above the village, looking north to the ridge, number 0017"
+    fitted = batch._fitted(long, batch.SHEET_THUMBNAIL, batch.SHEET_FONT)
+    assert batch._font(batch.SHEET_FONT).getlength(fitted) <= batch.SHEET_THUMBNAIL
+    start, end = fitted.split("…")
+    assert long.startswith(start) and long.endswith(end) and len(start) > 10 and end.endswith("0017")
+    assert batch._fitted("VP-0017", batch.SHEET_THUMBNAIL, batch.SHEET_FONT) == "VP-0017"
+
+
+def test_a_contact_sheet_of_more_viewpoints_than_it_shows_is_refused_before_any_view(tmp_path):
+    """SHEET_VIEWS + 1 viewpoints with a contact sheet: refused up front, with the fix, nothing written."""
+    dem = flat_dem(tmp_path / "flat.tif")
+    views = [{"x": CENTRE[0], "y": CENTRE[1], "azimuth": float(k % 360)} for k in range(batch.SHEET_VIEWS + 1)]
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render_many(dem, views, folder=tmp_path / "views", contact_sheet=tmp_path / "sheets" / "sheet.png", **FLAT)
+    assert str(caught.value) == (f"OUTPUT_CONTACT_SHEET: {batch.SHEET_VIEWS + 1} viewpoints are more than a contact "
+                                 f"sheet shows legibly ({batch.SHEET_VIEWS} at most); leave the contact sheet out, or "
+                                 f"render the viewpoints in batches of {batch.SHEET_VIEWS} at most")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.tif"]
