@@ -23,7 +23,7 @@ SHELL := /bin/bash
 
 DEB_PACKAGES := qgis python3-qgis qgis-providers gdal-bin libgdal-dev python3-gdal \
 	python3-numpy python3-pyproj python3-pybind11 pybind11-dev python3-dev \
-	python3-pytest python3-hypothesis python3-matplotlib python3-dask python3-distributed g++ make zip xvfb
+	python3-pytest python3-hypothesis python3-matplotlib python3-pil python3-dask python3-distributed g++ make zip xvfb
 # Only the sanitizer and fuzz targets need these, so `make test` never installs clang.
 # gcc's ASan and UBSan runtimes (test-sanitize builds with g++):
 SANITIZE_DEB_PACKAGES := g++ libasan8 libubsan1
