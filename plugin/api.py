@@ -1968,7 +1968,8 @@ def _metadata(info, crs_wkt, obs, frame, ground, observer_height, camera, max_di
 @_out_of_memory_is_an_error("image_width")
 def save(result: RenderResult, *, view=None, distance=None, classes=None, ground=None, footprint=None,
          horizon_csv=None, draped=None) -> dict:
-    """Write the outputs asked for, each atomically: GeoTIFFs, and the horizon as CSV. Returns {name: path}.
+    """Write the outputs asked for, each atomically: GeoTIFFs, and the horizon as CSV (with its .csvt, the
+    columns' types). Returns {name: path}.
 
     The paths pass the checks of :mod:`outputs` first, as the Processing
     algorithm's do: a path of its own for each output, a .tif name, no input

@@ -36,6 +36,11 @@ VIEWPOINT_KEYS = ("observer_height", "azimuth", "target", "focal_length", "name"
 TABLE_FIELDS = ("index", "name", "x", "y", "status", "seconds", "azimuth", "visible_area_m2", "visible_cells",
                 "skyline_min_deg", "skyline_mean_deg", "skyline_max_deg", "view", "distance", "classes", "error",
                 "warnings")
+# The type of each field of the table, as the CSV's .csvt names it (and render_many's layer takes it).
+TABLE_TYPES = {"index": "Integer", "name": "String", "x": "Real", "y": "Real", "status": "String", "seconds": "Real",
+               "azimuth": "Real", "visible_area_m2": "Real", "visible_cells": "Integer", "skyline_min_deg": "Real",
+               "skyline_mean_deg": "Real", "skyline_max_deg": "Real", "view": "String", "distance": "String",
+               "classes": "String", "error": "String", "warnings": "String"}
 SEEN_DESCRIPTIONS = ("number of viewpoints that see the cell",
                      "nearest distance class (1-16) from which the cell is seen; 0 seen from none")
 # Seconds between two looks at the cancel flag of a Dask batch from inside a running render.
@@ -506,7 +511,8 @@ def table_value(row: dict, key: str):
 
 
 def write_table(path: str, rows: list) -> str:
-    """The summary table as CSV, one row per view (TABLE_FIELDS), written atomically."""
+    """The summary table as CSV, one row per view (TABLE_FIELDS), with the .csvt of its columns' types
+    (TABLE_TYPES), written atomically."""
     import io
 
     text = io.StringIO()
@@ -515,7 +521,7 @@ def write_table(path: str, rows: list) -> str:
     for row in rows:
         values = {key: table_value(row, key) for key in TABLE_FIELDS}
         writer.writerow({key: "" if value is None else value for key, value in values.items()})
-    return raster_io.write_text(path, text.getvalue())
+    return raster_io.write_csv(path, text.getvalue(), [TABLE_TYPES[key] for key in TABLE_FIELDS])
 
 
 def _thumbnail(view: np.ndarray, table: np.ndarray, width: int, mask: np.ndarray | None = None) -> np.ndarray:
@@ -788,6 +794,9 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
                 reason = output_paths.not_replaceable(wanted[key])
                 if reason:
                     raise output_paths.OutputError(f"output_{key}", f"{wanted[key]} {reason}")
+                reason = output_paths.csv_types_error(str(wanted[key]))
+                if reason:  # the table's .csvt, written with it
+                    raise output_paths.OutputError(f"output_{key}", reason)
                 os.makedirs(os.path.dirname(os.path.abspath(wanted[key])), exist_ok=True)
     except output_paths.OutputError as error:
         key = error.parameter

@@ -5,7 +5,8 @@ algorithm, so that both refuse the same paths with the same words: one path
 per output, GeoTIFF names only, never an input of the render, no style
 sidecar (the .qml QGIS reads beside a file) shared with an input or with
 another output, and only a regular writable file (or nothing) at the path,
-symlinks resolved. Missing folders are created once every check has passed.
+symlinks resolved, and at a CSV's column types (its .csvt) beside it. Missing
+folders are created once every check has passed.
 
 The standard library only; this module does not import qgis or GDAL.
 """
@@ -73,6 +74,27 @@ def not_replaceable(path) -> str | None:
     return None
 
 
+def csv_types_path(path: str) -> str | None:
+    """The .csvt beside a CSV at `path`, which GDAL and QGIS read as its columns' types and the plugin
+    writes with it (raster_io.write_csv, and algorithms.base for the layers QGIS writes as CSV); None
+    where `path` is no CSV."""
+    return os.path.splitext(path)[0] + ".csvt" if path.lower().endswith(".csv") else None
+
+
+def csv_types_error(path: str) -> str | None:
+    """Why the .csvt beside a CSV output at `path` (csv_types_path) may not be replaced, as the reason an
+    OutputError gives; None where it may, or `path` is no CSV."""
+    types = csv_types_path(path)
+    reason = not_replaceable(types) if types and os.path.lexists(types) else None
+    return f"its column types {types} {reason}" if reason else None
+
+
+def written_as(path: str, file: str) -> str:
+    """How a message names the file `file` written for an output given as `path`: the path itself, or
+    the file with the name given where they differ (QGIS adds an extension to some layers' names)."""
+    return path if file == path else f"{file} (the file QGIS writes for {path})"
+
+
 # The GeoTIFF outputs the plugin gives a .qml style (a render's, as perspective:render and write_styles
 # style them; render_many's views' files are named <view>_<output>; its seen count, styled by
 # Processing); the drape and overlay's image take none.
@@ -111,7 +133,7 @@ def style_taken(path: str, style: str, kind: str, inputs: dict, styles: dict) ->
 
 
 def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, create_folders: bool = True,
-                       real_inputs: bool = False, labels=None) -> dict:
+                       real_inputs: bool = False, labels=None, written=None) -> dict:
     """The absolute path of each output in `wanted` ({name: path or None}), once every check has
     passed; raises :class:`OutputError` naming the first output refused.
 
@@ -121,9 +143,13 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
     without, a folder missing is only checked to be one that can be created (its nearest existing
     folder writable), so that a run that fails before it writes leaves no empty folder behind.
     `labels` ({name: text}) name outputs in the messages about other outputs where their keys would not
-    (render_many's files of a view, which are its folder's).
+    (render_many's files of a view, which are its folder's). `written` ({name: path}) gives the file
+    that is written for an output where it is not the path in `wanted` (a layer QGIS writes, whose
+    name it may extend: algorithms.base.written_file): the name is checked as given, the rest on that
+    file, which is the path returned.
     """
     labels = labels or {}
+    written = written or {}
     inputs = set(inputs) if real_inputs else {os.path.realpath(str(path)) for path in inputs}
     input_styles = {(os.path.splitext(path)[0], "raster"): path for path in inputs}  # a render's are rasters
     claimed = {}
@@ -142,18 +168,20 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
                 raise OutputError(key, f"give a {OTHER_EXTENSIONS[name][0]} file name{also}")
         elif os.path.splitext(path)[1].lower() not in EXTENSIONS:
             raise OutputError(key, "only GeoTIFF is written; give a .tif file name")
+        file = str(written.get(name, path))
+        path, told = file, written_as(path, file)
         real = os.path.realpath(path)
         if real in inputs:
-            raise OutputError(key, f"{path} is an input of this render; choose another file")
+            raise OutputError(key, f"{told} is an input of this render; choose another file")
         if real in claimed:
-            raise OutputError(key, f"{path} is also the file of {claimed[real]}; give each output its own file")
+            raise OutputError(key, f"{told} is also the file of {claimed[real]}; give each output its own file")
         claimed[real] = labels.get(name, key)
         style, kind = style_path(name, real), style_kind(name, real)
         if style is not None:
             # A layer's style written beside it gives way to a raster's (algorithms.base.style_in_file).
-            taken = style_taken(path, style, kind, input_styles, styles)
+            taken = style_taken(told, style, kind, input_styles, styles)
             if not taken and (style, kind) in shown:
-                taken = (f"{path} would take {style} as its style, which QGIS reads with {shown[(style, kind)]} "
+                taken = (f"{told} would take {style} as its style, which QGIS reads with {shown[(style, kind)]} "
                          "too; give each output a name of its own")
             if taken:
                 raise OutputError(key, taken)
@@ -174,7 +202,10 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             shown[read] = labels.get(name, f"{key}'s file")
         reason = not_replaceable(path)
         if reason:
-            raise OutputError(key, f"{path} {reason}")
+            raise OutputError(key, f"{told} {reason}")
+        reason = csv_types_error(path)
+        if reason:  # written with the CSV: refused before it, not after (the new CSV read with the old types)
+            raise OutputError(key, reason)
         checked[name] = (key, os.path.abspath(path))
     if require_one and not checked:
         raise OutputError(key_of(next(iter(wanted), "view")), "no output was asked for; give at least one")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from osgeo import gdal, osr
 
-from .outputs import new_file_mode, not_replaceable
+from .outputs import csv_types_path, new_file_mode, not_replaceable
 
 gdal.UseExceptions()
 
@@ -881,17 +881,42 @@ def _write_pam_crs(path: str, crs_wkt: str) -> None:
 
 def write_text(path: str, text: str) -> str:
     """Write a small text file (a style sidecar) atomically, with the mode write_geotiff gives."""
-    path, mode = _destination(path)
-    handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", dir=os.path.dirname(path))
+    return _write_texts([(path, text)])[0]
+
+
+def write_csv(path: str, text: str, types) -> str:
+    """Write the CSV table `text` at `path` with its .csvt beside it (csv_types_path: the types of its
+    columns, `types`, which GDAL and QGIS read with it), each renamed into place once both are written,
+    with the mode write_geotiff gives; returns the CSV's path."""
+    return _write_texts([(csv_types_path(str(path)), csv_types_line(types)), (path, text)])[1]
+
+
+def csv_types_line(types) -> str:
+    """The .csvt of columns of `types` ('Integer', 'Real', 'String', ...), as GDAL's CSV driver reads it:
+    one line, each type quoted, commas between."""
+    return ",".join(f'"{kind}"' for kind in types) + "\n"
+
+
+def _write_texts(files: list) -> list:
+    """Write each (path, text) of `files` to a temporary file beside it, then, once all are written,
+    rename each into place (write_text); returns their absolute paths."""
+    temporaries, paths = [], []
     try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.chmod(temporary, mode)
-        os.replace(temporary, path)
+        for path, text in files:
+            path, mode = _destination(path)
+            handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", dir=os.path.dirname(path))
+            temporaries.append(temporary)
+            with os.fdopen(handle, "w", encoding="utf-8") as stream:
+                stream.write(text)
+            os.chmod(temporary, mode)
+            paths.append(path)
+        for temporary, path in zip(temporaries, paths):
+            os.replace(temporary, path)
     finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-    return path
+        for temporary in temporaries:
+            if os.path.exists(temporary):
+                os.remove(temporary)
+    return paths
 
 
 def srs_wkt(definition) -> str:

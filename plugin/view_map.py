@@ -128,7 +128,8 @@ def horizon_table(scene: Scene, skyline_distance, skyline_tangent, distance, sky
 
 
 def write_horizon_csv(path: str, horizon: dict) -> str:
-    """The horizon table as CSV (``HORIZON_FIELDS``; empty cells for NaN), written atomically."""
+    """The horizon table as CSV (``HORIZON_FIELDS``; empty cells for NaN), with the .csvt of its columns'
+    types, written atomically."""
     lines = [",".join(HORIZON_FIELDS)]
     for i in range(len(horizon["column"])):
         cells = []
@@ -139,7 +140,8 @@ def write_horizon_csv(path: str, horizon: dict) -> str:
             else:
                 cells.append(repr(value) if math.isfinite(value) else "")  # shortest text that reads back exactly
         lines.append(",".join(cells))
-    return raster_io.write_text(path, "\n".join(lines) + "\n")
+    types = ["Integer" if name in HORIZON_INTEGER_FIELDS else "Real" for name in HORIZON_FIELDS]
+    return raster_io.write_csv(path, "\n".join(lines) + "\n", types)
 
 
 class NodeLattice:

@@ -5,6 +5,7 @@
   of a parameter given and of the numbers' ranges.
 - :func:`style_on_load`: give an output its style when QGIS loads it at the end of the run.
 - :func:`style_in_file`: keep a vector output's style in its file, for whatever opens it later.
+- :func:`written_file`: the file QGIS writes a layer output to, which the checks look at.
 
 QGIS only; no array maths.
 """
@@ -32,9 +33,10 @@ from qgis.core import (
     QgsProperty,
     QgsRasterLayer,
     QgsRectangle,
+    QgsVectorFileWriter,
     QgsVectorLayer,
 )
-from qgis.PyQt.QtCore import QCoreApplication, QLocale
+from qgis.PyQt.QtCore import QCoreApplication, QLocale, QVariant
 
 from .. import outputs, raster_io, styles
 
@@ -277,16 +279,21 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 return self.tr(f"{key}: {raw!r} is no option; give one of {listed}")
         return None
 
-    def _sink_file(self, parameters, key, context):
-        """The file a sink parameter writes to (its layer name, after '|', left out), or None where QGIS
-        writes no file of the user's (a temporary or memory layer, a database)."""
-        destination = self.parameterAsOutputLayer(parameters, key, context) or ""
-        path = destination.split("|", 1)[0]
+    def _sink_destination(self, parameters, key, context):
+        """The file name a sink parameter is given, or None where QGIS writes no file of the user's (a
+        temporary or memory layer, a database)."""
+        path = self.parameterAsOutputLayer(parameters, key, context) or ""
         if (not path or path == "TEMPORARY_OUTPUT" or path.startswith(("memory:", "ogr:", "postgres:", "postgis:",
                                                                        "spatialite:", "mssql:", "oracle:"))
                 or os.path.realpath(path).startswith(os.path.realpath(QgsProcessingUtils.tempFolder()))):
             return None
         return path
+
+    def _sink_file(self, parameters, key, context):
+        """The file QGIS writes a sink parameter's layer to (written_file of the name given), or None where
+        it writes no file of the user's (_sink_destination)."""
+        path = self._sink_destination(parameters, key, context)
+        return written_file(path) if path else None
 
     @staticmethod
     def _destination_file(value):
@@ -342,11 +349,12 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             if definition is None or not self._given(parameters, key):
                 continue
             if isinstance(definition, QgsProcessingParameterFeatureSink):
+                given = self._sink_destination(parameters, key, context)
                 path = self._sink_file(parameters, key, context)
                 if not path or path.lower().endswith(".gpkg"):
                     continue
             else:  # read off the value: parameterAsOutputLayer would register the layer to load, unstyled
-                path = self._destination_file(parameters[key])
+                path = given = self._destination_file(parameters[key])
                 if not path:
                     continue
             if inputs is None:
@@ -360,7 +368,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 continue                          # where it is written
             claimed.add(real)
             style = os.path.splitext(os.path.abspath(path))[0] + ".qml"
-            taken = outputs.style_taken(path, style, kind, inputs, taken_styles)
+            taken = outputs.style_taken(outputs.written_as(given, path), style, kind, inputs, taken_styles)
             if taken:
                 return self.tr(f"{key}: {taken}")
             taken_styles[(style, kind)] = f"{key}'s file"
@@ -369,33 +377,42 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
     def _sink_over_input_error(self, parameters, context):
         """The message of the first vector output that would write over a file an input is read from, or
         over another vector output's (QGIS replaces the whole file it writes a layer to), naming both, or
-        over a file that may not be replaced (read-only, a folder, a device); None when there is none."""
+        over a file that may not be replaced (read-only, a folder, a device), or a CSV's .csvt that may not
+        be (the plugin writes it with the CSV); None when there is none. Each is the file QGIS writes
+        (written_file), which for some names is not the name given."""
         inputs, written = None, {}
         for definition in self.parameterDefinitions():
-            if not isinstance(definition, QgsProcessingParameterFeatureSink) or not self._given(parameters,
-                                                                                                 definition.name()):
+            key = definition.name()
+            if not isinstance(definition, QgsProcessingParameterFeatureSink) or not self._given(parameters, key):
                 continue
-            path = self._sink_file(parameters, definition.name(), context)
+            path = self._sink_file(parameters, key, context)
             if not path:
                 continue
-            other = written.setdefault(os.path.realpath(path), definition.name())
-            if other != definition.name():  # QGIS writes each layer over the file: the first one would be lost
-                return self.tr(f"{definition.name()}: {path} is also the file of {other}; give each output "
-                               "its own file")
+            given = self._sink_destination(parameters, key, context)
+            told = outputs.written_as(given, path)
+            other, named = written.setdefault(os.path.realpath(path),
+                                              (key, key if given == path else f"{key} (given as {given})"))
+            if other != key:  # QGIS writes each layer over the file: the first one would be lost
+                return self.tr(f"{key}: {told} is also the file of {named}; give each output its own file")
             reason = outputs.not_replaceable(path) if os.path.lexists(path) else None
             if reason:  # a read-only file, a folder, a device: QGIS would replace or fail on it after the work
-                return self.tr(f"{definition.name()}: {path} {reason}")
+                return self.tr(f"{key}: {told} {reason}")
+            reason = outputs.csv_types_error(path)
+            if reason:
+                return self.tr(f"{key}: {reason}")
             inputs = self._input_files(parameters, context) if inputs is None else inputs
             source = inputs.get(os.path.realpath(path))
             if source:
-                return self.tr(f"{definition.name()}: {path} is the file of {source}, an input of this run, which "
-                               f"writing the layer would replace; choose another file")
+                return self.tr(f"{key}: {told} is the file of {source}, an input of this run, which writing the "
+                               "layer would replace; choose another file")
         return None
 
     def sink(self, parameters, key, context, fields, geometry_type, crs=None):
         """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
         OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made, or
-        when it would replace a file an input is read from (_sink_over_input_error)."""
+        when it would replace a file an input is read from (_sink_over_input_error). A layer written as
+        CSV gets the .csvt of its fields' types beside it (csv_types), which QGIS reads with it: without
+        one, every column loads as text."""
         message = self._sink_over_input_error(parameters, context)
         if message:
             raise QgsProcessingException(message)
@@ -409,6 +426,14 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         sink, destination = self.parameterAsSink(parameters, key, context, fields, geometry_type, *arguments)
         if sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, key))
+        if path and destination != path and destination.lower() == path.lower():
+            destination = path  # the file as GDAL names it ('y.shp'), where QGIS reports the name given ('y.SHP')
+        types = outputs.csv_types_path(destination) if path else None
+        if types:  # the CSV driver writes none (CREATE_CSVT=YES would write a .prj beside it too)
+            try:
+                raster_io.write_text(types, raster_io.csv_types_line(csv_types(fields)))
+            except (OSError, raster_io.RasterError) as error:
+                raise QgsProcessingException(self.tr(f"{key}: cannot write {types} ({error})")) from None
         return sink, destination
 
     def _check_writes(self, parameters, context):
@@ -446,6 +471,42 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 return self.tr(f"{key}: {value:g} is out of range; give a value from {low:g} to {high:g} "
                                f"({definition.description()})")
         return None
+
+
+def written_file(path: str) -> str:
+    """The file QGIS 3.22 writes a layer output given the file name `path` to (QgsProcessingUtils'
+    createFeatureSink, then QgsVectorFileWriter): with '.gpkg' added where what follows its last dot is
+    no extension of a vector format GDAL writes (a name without one; 'h.tif'), then the format's own
+    extension where the name ends in none of those QGIS knows for it ('z.json' is written as
+    'z.json.geojson', 'b.mif' as 'b.mif.tab', 's.dbf' as 's.dbf.shp'); a shapefile's ends in '.shp'
+    whatever the case given, as GDAL names it ('y.SHP' is written as 'y.shp', which QGIS reports as
+    'y.SHP'); else `path` itself."""
+    _, dot, extension = path.rpartition(".")
+    driver = QgsVectorFileWriter.driverForExtension(extension) if dot else ""
+    if not driver:
+        return path + ".gpkg"
+    metadata = QgsVectorFileWriter.MetaData()
+    if QgsVectorFileWriter.driverMetadata(driver, metadata):
+        extensions = metadata.ext.split()
+        if extensions and not any(path.lower().endswith("." + known.lower()) for known in extensions):
+            path = f"{path}.{extensions[0]}"
+    if driver == "ESRI Shapefile":
+        path = path[:-len(".shp")] + ".shp"
+    return path
+
+
+# The .csvt type of a field of each QVariant type: the names GDAL's CSV driver writes and reads (a switch
+# is an integer 0 or 1 of the boolean subtype, as QGIS writes it); any other is text. QGIS 3.22's
+# Delimited Text provider reads none of a .csvt that names Integer64 or Integer(Boolean), and detects that
+# file's types from its values instead.
+CSV_TYPES = {QVariant.Int: "Integer", QVariant.UInt: "Integer", QVariant.LongLong: "Integer64",
+             QVariant.ULongLong: "Integer64", QVariant.Double: "Real", QVariant.Bool: "Integer(Boolean)",
+             QVariant.Date: "Date", QVariant.Time: "Time", QVariant.DateTime: "DateTime"}
+
+
+def csv_types(fields) -> list:
+    """The .csvt types of a layer's `fields` (QgsFields), in their order, as QGIS writes them to CSV."""
+    return [CSV_TYPES.get(field.type(), "String") for field in fields]
 
 
 def style_in_file(destination, post_processor, feedback=None) -> None:

@@ -37,7 +37,7 @@ from qgis.PyQt.QtCore import QVariant
 from qgis.PyQt.QtGui import QColor
 
 from .. import api, limits, outputs, palette, raster_io, styles, view_map
-from .base import PerspectiveAlgorithm, RasterParameter, style_in_file, style_on_load
+from .base import PerspectiveAlgorithm, RasterParameter, style_in_file, style_on_load, written_file
 
 OUTPUT_KEYS = {"view": "OUTPUT_VIEW", "distance": "OUTPUT_DISTANCE", "classes": "OUTPUT_CLASSES",
                "ground": "OUTPUT_GROUND", "footprint": "OUTPUT_FOOTPRINT", "draped": "OUTPUT_DRAPED"}
@@ -364,14 +364,20 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if self._given(parameters, self.OUTPUT_HORIZON_CSV):
             wanted["horizon"] = self.parameterAsFileOutput(parameters, self.OUTPUT_HORIZON_CSV, context) or None
         self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)
-        horizon_file = self._sink_file(parameters, self.OUTPUT_HORIZON, context) if self.horizon_wanted else None
-        if horizon_file:  # a file QGIS writes: the same checks as the others' (it would replace a read-only one)
-            wanted["horizon_layer"] = horizon_file
+        horizon_name = self._sink_destination(parameters, self.OUTPUT_HORIZON, context) if self.horizon_wanted \
+            else None
+        written = {}
+        if horizon_name:
+            # A file QGIS writes: the same checks as the others' (it would replace a read-only one), its name
+            # as given and the rest on the file QGIS writes for that name.
+            wanted["horizon_layer"] = horizon_name
+            written["horizon_layer"] = written_file(horizon_name)
         inputs = raster_io.source_files([job["dem"]] + [job[name] for name in ("hillshade", "drape", "dem_maxima")
                                                         if name in job])
         try:
             destinations = outputs.check_destinations(wanted, inputs, require_one=not self.horizon_wanted,
-                                                      create_folders=False, real_inputs=True)  # folders: as written
+                                                      create_folders=False, real_inputs=True,  # folders: as written
+                                                      written=written)
         except outputs.OutputError as error:
             message = str(error)
             if "no output was asked for" in message:  # a model's outputs are named after its steps

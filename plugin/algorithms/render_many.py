@@ -44,12 +44,8 @@ SHARED = ("DEM", "DEM_BAND", "HILLSHADE", "OBSERVER_HEIGHT", "TARGET", "AZIMUTH"
           "DISTANCE_BREAKS", "LIGHT_AZIMUTH", "LIGHT_ALTITUDE", "SAMPLING_GROWTH", "SAMPLING_MIN_STEP",
           "SAMPLING_MAX_STEP", "SAMPLING_LOD_PIXELS", "SAMPLING_LOD_RELIEF", "DEM_MAXIMA") + tuple(COLOR_KEYS.values())
 # Fields of the summary table and their types.
-TABLE_TYPES = {"index": QVariant.Int, "name": QVariant.String, "x": QVariant.Double, "y": QVariant.Double,
-               "status": QVariant.String, "seconds": QVariant.Double, "azimuth": QVariant.Double,
-               "visible_area_m2": QVariant.Double, "visible_cells": QVariant.Int, "skyline_min_deg": QVariant.Double,
-               "skyline_mean_deg": QVariant.Double, "skyline_max_deg": QVariant.Double, "view": QVariant.String,
-               "distance": QVariant.String, "classes": QVariant.String, "error": QVariant.String,
-               "warnings": QVariant.String}
+TABLE_TYPES = {name: {"Integer": QVariant.Int, "Real": QVariant.Double, "String": QVariant.String}[kind]
+               for name, kind in batch.TABLE_TYPES.items()}
 
 
 class RenderManyAlgorithm(PerspectiveAlgorithm):

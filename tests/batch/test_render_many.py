@@ -116,6 +116,42 @@ def test_outside_viewpoint_is_reported_and_the_rest_written(tmp_path):
     np.testing.assert_array_equal(view, alone.view)
 
 
+def test_the_table_csv_is_written_with_its_column_types(tmp_path):
+    """render_many's table= CSV gets table.csvt (batch.TABLE_TYPES, one quoted type a column), which GDAL
+    reads with it: the numbers as numbers, equal to the rows', the rest as text; a read-only table.csvt is
+    refused before any view renders, naming OUTPUT_TABLE, and kept."""
+    from osgeo import ogr
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = [ridge_views()[0], ridge_views()[3]]
+    types = tmp_path / "table.csvt"
+    types.write_text('"String"\n')
+    types.chmod(0o444)
+    with pytest.raises(pr.ParameterError, match=r"OUTPUT_TABLE: its column types .*table\.csvt is read-only"):
+        pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", image_width=80,
+                       target=terrain.TARGET)
+    assert types.read_text() == '"String"\n' and not list((tmp_path / "views").glob("*"))
+    assert not (tmp_path / "table.csv").exists()
+    types.chmod(0o644)
+    run = pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", image_width=80,
+                         target=terrain.TARGET)
+    assert types.read_text() == ",".join(f'"{batch.TABLE_TYPES[name]}"' for name in batch.TABLE_FIELDS) + "\n"
+    kinds = {"Integer": ogr.OFTInteger, "Real": ogr.OFTReal, "String": ogr.OFTString}
+    source = ogr.Open(str(tmp_path / "table.csv"))
+    layer = source.GetLayer(0)
+    definition = layer.GetLayerDefn()
+    assert {definition.GetFieldDefn(i).GetName(): definition.GetFieldDefn(i).GetType()
+            for i in range(definition.GetFieldCount())} == {name: kinds[kind]
+                                                             for name, kind in batch.TABLE_TYPES.items()}
+    features = list(layer)
+    assert len(features) == len(run.rows) == 2
+    for feature, row in zip(features, run.rows):
+        assert feature.GetField("index") == row["index"] and feature.GetField("status") == row["status"] == "ok"
+        assert feature.GetField("visible_cells") == row["visible_cells"] > 0
+        for name in ("x", "y", "seconds", "visible_area_m2", "skyline_mean_deg"):
+            assert feature.GetField(name) == pytest.approx(row[name], rel=1e-12), name
+    source = layer = None
+
 def test_cancel_mid_batch_keeps_finished_views_and_writes_no_other(tmp_path):
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
     views = [dict(v, name=f"c{k}") for k, v in enumerate(ridge_views()) if k != 2] * 2

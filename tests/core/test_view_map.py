@@ -358,6 +358,42 @@ def tilted(tmp_path_factory):
     return str(write_geotiff(path, heights, (ORIGIN[0], 5.0, 0.0, ORIGIN[1], 0.0, -5.0), UTM, options=["TILED=YES"]))
 
 
+def test_the_horizon_csv_is_written_with_its_column_types(cone, tmp_path):
+    """pr.save's horizon CSV gets horizon.csvt, one quoted type a column (GDAL's convention), which GDAL
+    reads with it: column and truncated as integers, the rest as reals (the values as the CSV holds them,
+    NaN as empty); a stale .csvt is replaced, a read-only one refused before anything is written, and kept."""
+    from osgeo import ogr
+
+    result = pr.render(cone, CENTRE, azimuth=0.0, image_width=120, outputs=("view", "horizon"))
+    types = tmp_path / "horizon.csvt"
+    types.write_text('"Integer","String"\n')
+    written = pr.save(result, horizon_csv=str(tmp_path / "horizon.csv"))["horizon"]
+    assert types.read_text() == ",".join('"Integer"' if name in view_map.HORIZON_INTEGER_FIELDS else '"Real"'
+                                         for name in view_map.HORIZON_FIELDS) + "\n"
+    source = ogr.Open(written)
+    layer = source.GetLayer(0)
+    definition = layer.GetLayerDefn()
+    assert [(definition.GetFieldDefn(i).GetName(), definition.GetFieldDefn(i).GetType())
+            for i in range(definition.GetFieldCount())] == [
+        (name, ogr.OFTInteger if name in view_map.HORIZON_INTEGER_FIELDS else ogr.OFTReal)
+        for name in view_map.HORIZON_FIELDS]
+    rows = {feature.GetField("column"): feature for feature in layer}
+    assert len(rows) == 120
+    for column in range(120):
+        distance = result.horizon["distance_m"][column]
+        row = rows[column]
+        if np.isfinite(distance):
+            assert row.GetField("distance_m") == distance  # repr: exact
+        else:
+            assert not row.IsFieldSet("distance_m") or row.IsFieldNull("distance_m")
+    source = layer = None
+    types.chmod(0o444)
+    before = (tmp_path / "horizon.csv").read_bytes(), types.read_text()
+    with pytest.raises(pr.ParameterError, match=r"OUTPUT_HORIZON_CSV: its column types .*horizon\.csvt is read-only"):
+        pr.save(result, horizon_csv=str(tmp_path / "horizon.csv"))
+    assert ((tmp_path / "horizon.csv").read_bytes(), types.read_text()) == before
+
+
 def _tilted_height(x, y):
     return 400.0 + 0.02 * (x - ORIGIN[0]) + 0.01 * (y - (ORIGIN[1] - 3072 * 5.0))
 

@@ -67,6 +67,23 @@ def test_a_read_only_output_is_refused_without_a_traceback(tmp_path):
     assert view.read_bytes() == b"the user's own"
 
 
+def test_a_read_only_file_where_qgis_writes_the_horizon_layer_is_refused_and_kept(tmp_path):
+    """OUTPUT_HORIZON=z.json, which QGIS writes at z.json.geojson: a read-only z.json.geojson is refused,
+    naming the parameter and both names, and kept (it was replaced, its mode 444 to 644)."""
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    written = tmp_path / "z.json.geojson"
+    written.write_bytes(b"the user's own")
+    written.chmod(0o444)
+    result = run([f"DEM={dem}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
+                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}", f"OUTPUT_HORIZON={tmp_path / 'z.json'}"])
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text[-3000:]
+    assert (f"OUTPUT_HORIZON: {written} (the file QGIS writes for {tmp_path / 'z.json'}) is read-only; make it "
+            "writable (chmod u+w) or choose another file") in text, text[-3000:]
+    assert "Traceback" not in text
+    assert written.read_bytes() == b"the user's own" and (written.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", "z.json.geojson"]
+
 def test_a_renders_distance_raster_given_as_the_dem_is_refused_by_name(tmp_path):
     import perspective_relief as pr
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from osgeo import gdal, ogr, osr
 
+from perspective_relief import view_map
 from tests.qgis import terrain
 from tests.qgis.test_render_processing import outputs_in, run_render, utm_parameters
 from tests.rasters import write_geotiff
@@ -142,6 +143,69 @@ def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out,
                 "not-a-vector-name": r"OUTPUT_HORIZON: give a \.gpkg file name \(or \.shp, "}[case]
     assert re.search(expected, text), text
     assert {p: p.read_bytes() for p in out.iterdir()} == before
+
+
+# Names QGIS writes a layer at another file for: (name given, the file QGIS writes), and names it keeps.
+WRITTEN_AS = [("z.json", "z.json.geojson"), ("Z.JSON", "Z.JSON.geojson"), ("noext", "noext.gpkg"),
+              ("h.tif", "h.tif.gpkg"), ("b.mif", "b.mif.tab"), ("s.dbf", "s.dbf.shp"), ("t.", "t..gpkg"),
+              ("dir.v2/u", "dir.v2/u.gpkg"), ("l.geojsonl", "l.geojsonl.json"), ("a.gpkg", "a.gpkg"),
+              ("A.GPKG", "A.GPKG"), ("c.csv", "c.csv"), ("g.geojson", "g.geojson"), ("y.SHP", "y.shp"),
+              ("k.kml", "k.kml"), ("f.fgb", "f.fgb"), ("q.sqlite", "q.sqlite"), ("m.tab", "m.tab")]
+
+
+@pytest.mark.parametrize("name, expected", WRITTEN_AS)
+def test_written_file_is_the_file_qgis_writes_a_layer_to(qgis_app, out, name, expected):
+    """algorithms.base.written_file, the file the checks of a layer output look at, against the file
+    QGIS 3.22's own createFeatureSink writes for that name, in a folder that holds nothing else, and the
+    path it reports (the name given, for a shapefile whose extension GDAL writes in lower case)."""
+    from qgis.core import (QgsCoordinateReferenceSystem, QgsField, QgsFields, QgsProcessingContext,
+                           QgsProcessingUtils, QgsWkbTypes)
+    from qgis.PyQt.QtCore import QVariant
+
+    from perspective_relief.algorithms.base import written_file
+
+    (out / "dir.v2").mkdir()
+    fields = QgsFields()
+    fields.append(QgsField("a", QVariant.Int))
+    sink, destination = QgsProcessingUtils.createFeatureSink(str(out / name), QgsProcessingContext(), fields,
+                                                             QgsWkbTypes.Point,
+                                                             QgsCoordinateReferenceSystem("EPSG:32635"))
+    del sink
+    assert destination == str(out / (expected if expected.lower() != name.lower() else name))  # as QGIS says it
+    assert written_file(str(out / name)) == str(out / expected)
+    assert (out / expected).is_file()  # as it is on the disk
+    assert name == expected or not (out / name).exists()
+
+
+@pytest.mark.parametrize("name, appended", [("z.json", "z.json.geojson"), ("b.mif", "b.mif.tab")])
+def test_the_horizon_layer_is_checked_at_the_file_qgis_writes(qgis_app, ridge, out, name, appended):
+    """OUTPUT_HORIZON=z.json is written by QGIS at z.json.geojson (GeoJSON's own extension added): a
+    read-only file there is refused naming the parameter and both names, and kept; it was replaced (its
+    mode 444 to 644)."""
+    written = out / appended
+    written.write_bytes(b"the user's own")
+    written.chmod(0o444)
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / name), **SMALL))
+    assert (f"OUTPUT_HORIZON: {written} (the file QGIS writes for {out / name}) is read-only; make it writable "
+            "(chmod u+w) or choose another file") in text, text
+    assert written.read_bytes() == b"the user's own" and stat.S_IMODE(written.stat().st_mode) == 0o444
+    assert sorted(p.name for p in out.iterdir()) == [appended]
+
+
+def test_the_horizon_layer_replaces_a_writable_file_qgis_writes_and_reports_it(qgis_app, ridge, out):
+    """A writable z.json.geojson is replaced as asked by OUTPUT_HORIZON=z.json, and the result names the
+    file written, which holds the horizon (its style beside it as QGIS reads it, z.json.qml); nothing is
+    written at z.json."""
+    from qgis.core import QgsVectorLayer
+
+    written = out / "z.json.geojson"
+    written.write_text("an earlier horizon")
+    results = run_render(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / "z.json"), **SMALL))
+    assert results["OUTPUT_HORIZON"] == str(written)
+    layer = QgsVectorLayer(str(written), "horizon", "ogr")
+    assert layer.isValid() and 0 < layer.featureCount() <= SMALL["IMAGE_WIDTH"]
+    assert [f.name() for f in layer.fields()] == list(view_map.HORIZON_FIELDS)
+    assert not (out / "z.json").exists() and "<renderer-v2" in (out / "z.json.qml").read_text()
 
 
 def test_a_horizon_shapefile_beside_a_raster_of_its_name_keeps_the_rasters_style(qgis_app, ridge, out):

@@ -2,6 +2,7 @@
 view come back at the ``OUTPUT_GROUND`` values of those pixels; a point on the sky, and one on a gap
 (terrain unknown), are flagged apart, by the view of the render."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -399,3 +400,53 @@ def test_locate_across_the_antimeridian_gives_the_longitudes_of_the_dem_cells(qg
         assert point.y() == pytest.approx(float(ground[1, r, c]), abs=1e-7), name
         assert by_name[name]["z"] == pytest.approx(float(ground[2, r, c]), abs=0.01), name
     assert by_name["past"].geometry().constGet().x() < -179.81
+
+
+def test_locate_writes_its_points_where_qgis_writes_them_and_as_csv_with_their_types(qgis_app, tmp_path):
+    """OUTPUT=located (no extension) is written by QGIS as located.gpkg: a read-only file there is refused,
+    naming OUTPUT and both names, and kept; a writable one is replaced and reported. OUTPUT=located.csv gets
+    the .csvt of its fields, so that QGIS loads them with the types of the layer in memory (the name as text,
+    the distances as reals, on_sky and on_gap as switches) and their values."""
+    import processing
+    from qgis.core import QgsProcessingException, QgsVectorLayer
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    rendered = processing.run("perspective:render", {
+        "DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER), "AZIMUTH": 0.0, "IMAGE_WIDTH": 120,
+        "OUTPUT_VIEW": str(tmp_path / "view.tif"), "OUTPUT_CLASSES": None,
+        "OUTPUT_DISTANCE": str(tmp_path / "distance.tif")})
+
+    def locate(output):
+        return processing.run("perspective:locate", {
+            "POINTS": film_point_layer({"ground": (0.0, -2.0), "sky": (0.0, 11.9)}),
+            "DISTANCE": rendered["OUTPUT_DISTANCE"], "VIEW": rendered["OUTPUT_VIEW"], "OUTPUT": output})["OUTPUT"]
+
+    written = tmp_path / "located.gpkg"
+    written.write_bytes(b"the user's own")
+    written.chmod(0o444)
+    expected = (f"OUTPUT: {written} (the file QGIS writes for {tmp_path / 'located'}) is read-only; make it "
+                "writable (chmod u+w) or choose another file")
+    # matched, not kept (as caught): its traceback would hold the run's layers past QGIS's exit
+    with pytest.raises(QgsProcessingException, match=re.escape(expected)):
+        locate(str(tmp_path / "located"))
+    assert written.read_bytes() == b"the user's own" and (written.stat().st_mode & 0o777) == 0o444
+    written.chmod(0o644)
+    result = locate(str(tmp_path / "located"))
+    assert result == str(written) and QgsVectorLayer(result, "located", "ogr").featureCount() == 2
+    assert not (tmp_path / "located").exists()
+    memory = locate("memory:located")
+    path = locate(str(tmp_path / "located.csv"))
+    assert (tmp_path / "located.csvt").read_text() == \
+        '"String","Real","Real","Real","Real","Integer(Boolean)","Integer(Boolean)"\n'
+    table = QgsVectorLayer(path, "located", "ogr")
+    assert [(f.name(), f.type()) for f in table.fields()] == [(f.name(), f.type()) for f in memory.fields()]
+    by_name = {f["name"]: f for f in table.getFeatures()}
+    for feature in memory.getFeatures():
+        row = by_name[feature["name"]]
+        assert row["on_sky"] == feature["on_sky"] and row["on_sky"] == (feature["name"] == "sky")
+        assert row["on_gap"] == feature["on_gap"] and row["on_gap"] is False
+        for name in ("distance_m", "azimuth_deg", "elevation_deg", "z"):
+            if not isinstance(feature[name], float):  # NULL: none on the sky
+                assert not isinstance(row[name], float), (name, row[name])
+            else:
+                assert row[name] == pytest.approx(feature[name], rel=1e-12), name

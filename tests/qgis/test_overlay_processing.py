@@ -570,6 +570,66 @@ def test_compare_a_mound(qgis_app, rendered, tmp_path):
         assert label in qml
 
 
+def test_compare_summary_as_csv_loads_in_qgis_with_numbers(qgis_app, rendered, tmp_path):
+    """OUTPUT_SUMMARY=summary.csv is written with summary.csvt, the columns' types, which QGIS reads with it:
+    the counts load as integers, the shares and angles as reals, equal to the results, the paths as text;
+    without it every column loaded as text."""
+    from qgis.core import QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    from perspective_relief.algorithms.compare import SUMMARY_OUTPUTS
+
+    results = run("perspective:compare", {
+        "EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),
+        "OUTPUT_CHANGE": str(tmp_path / "change.tif"), "OUTPUT_SUMMARY": str(tmp_path / "summary.csv")})
+    assert results["OUTPUT_SUMMARY"] == str(tmp_path / "summary.csv")
+    types = (tmp_path / "summary.csvt").read_text()
+    assert types.count("\n") == 1 and types.startswith('"String","String","String","String","Real","Real",'), types
+    table = QgsVectorLayer(results["OUTPUT_SUMMARY"], "summary", "ogr")
+    assert table.isValid()
+    fields = {field.name(): field for field in table.fields()}
+    row, = table.getFeatures()
+    for name in ("existing", "proposed", "existing_dem", "proposed_dem"):
+        assert fields[name].type() == QVariant.String, name
+    assert row["existing"] == str(rendered["distance"])
+    for key in SUMMARY_OUTPUTS:
+        field = fields[key.lower()]
+        if isinstance(results[key], float):
+            assert field.type() == QVariant.Double, key
+            assert row[key.lower()] == pytest.approx(results[key], rel=1e-12, abs=1e-300), key
+        else:
+            assert field.type() in (QVariant.Int, QVariant.LongLong), key
+            assert row[key.lower()] == results[key], key
+    assert fields["tolerance_m"].type() == QVariant.Double and row["tolerance_m"] == 1.0
+    assert results["CHANGED_PIXELS"] > 0
+
+
+def test_compare_summary_csv_takes_its_csvt_as_part_of_the_output(qgis_app, rendered, tmp_path):
+    """The .csvt beside OUTPUT_SUMMARY's CSV is written with it: a read-only one is refused before anything
+    is written, naming the parameter, and kept; a writable one of another table (an earlier CSV of that
+    name) is replaced by the table's types, never left to mismatch the new CSV."""
+    from qgis.core import QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    parameters = {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),
+                  "OUTPUT_CHANGE": str(tmp_path / "change.tif"), "OUTPUT_SUMMARY": str(tmp_path / "summary.csv")}
+    types = tmp_path / "summary.csvt"
+    types.write_text('"Integer"\n')
+    types.chmod(0o444)
+    text = failure_text("perspective:compare", parameters)
+    assert (f"OUTPUT_SUMMARY: its column types {types} is read-only; make it writable (chmod u+w) or choose "
+            "another file") in text, text
+    assert types.read_text() == '"Integer"\n' and (types.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.csvt"]
+    types.chmod(0o644)
+    results = run("perspective:compare", parameters)
+    table = QgsVectorLayer(results["OUTPUT_SUMMARY"], "summary", "ogr")
+    assert table.fields().field("existing").type() == QVariant.String
+    assert table.fields().field("changed_pixels").type() in (QVariant.Int, QVariant.LongLong)
+    assert next(table.getFeatures())["changed_pixels"] == results["CHANGED_PIXELS"]
+    assert types.read_text().count('"') == 2 * table.fields().count() and (types.stat().st_mode & 0o777) == 0o644
+
+
 def test_compare_warns_when_the_two_renders_were_sampled_otherwise(qgis_app, rendered, tmp_path):
     """The proposed view rendered with lod_pixels 0.5: compare still compares, and warns, naming the option
     and both values; two renders sampled alike get no warning."""
@@ -679,6 +739,78 @@ def test_a_layer_output_over_the_features_is_refused_and_they_are_kept(qgis_app,
         text = failure_text("perspective:overlay", overlay_parameters(rendered, site, tmp_path, **{key: site}))
         assert f"{key}: {site} is the file of FEATURES, an input of this run" in text, text
     assert open(site, "rb").read() == before
+
+
+def test_layer_outputs_are_checked_at_the_files_qgis_writes(qgis_app, rendered, tmp_path):
+    """QGIS writes OUTPUT_LINES=a.json at a.json.geojson: OUTPUT_POINTS=a.json.geojson is that file (the
+    tops written after the wireline left no wireline), FEATURES at f.json.geojson would be replaced by
+    OUTPUT_LINES=f.json, and a read-only file at the name QGIS writes is refused; each before anything is
+    written, naming the output and the file."""
+    from qgis.core import QgsCoordinateTransformContext, QgsVectorFileWriter
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    text = failure_text("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / "a.json"),
+        OUTPUT_POINTS=str(tmp_path / "a.json.geojson")))
+    assert (f"OUTPUT_POINTS: {tmp_path / 'a.json.geojson'} is also the file of OUTPUT_LINES (given as "
+            f"{tmp_path / 'a.json'}); give each output its own file") in text, text
+    assert list(tmp_path.iterdir()) == []
+    options = QgsVectorFileWriter.SaveVectorOptions()
+    options.driverName = "GeoJSON"
+    site = tmp_path / "f.json.geojson"
+    QgsVectorFileWriter.writeAsVectorFormatV3(layer, str(site), QgsCoordinateTransformContext(), options)
+    before = site.read_bytes()
+    text = failure_text("perspective:overlay", overlay_parameters(rendered, str(site), tmp_path,
+                                                                 OUTPUT_LINES=str(tmp_path / "f.json")))
+    assert (f"OUTPUT_LINES: {site} (the file QGIS writes for {tmp_path / 'f.json'}) is the file of FEATURES, an "
+            "input of this run, which writing the layer would replace; choose another file") in text, text
+    assert site.read_bytes() == before
+    kept = tmp_path / "tops.gpkg"
+    kept.write_bytes(b"the user's own")
+    kept.chmod(0o444)
+    text = failure_text("perspective:overlay", overlay_parameters(rendered, layer, tmp_path,
+                                                                 OUTPUT_POINTS=str(tmp_path / "tops")))
+    assert (f"OUTPUT_POINTS: {kept} (the file QGIS writes for {tmp_path / 'tops'}) is read-only; make it writable "
+            "(chmod u+w) or choose another file") in text, text
+    assert kept.read_bytes() == b"the user's own" and (kept.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json.geojson", "tops.gpkg"]
+
+
+def test_layer_outputs_styles_are_those_of_the_files_qgis_writes(qgis_app, rendered, tmp_path):
+    """The .qml QGIS reads with a layer is its written file's: OUTPUT_LINES=o.json (written o.json.geojson,
+    read with o.json.qml) and OUTPUT_POINTS=o.json.shp share one and are refused; with OUTPUT_POINTS=o.shp
+    (o.qml) they do not, and each is written styled, reported at the file written."""
+    from qgis.core import QgsVectorLayer
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    text = failure_text("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / "o.json"), OUTPUT_POINTS=str(tmp_path / "o.json.shp")))
+    assert re.search(r"OUTPUT_POINTS: .*o\.json\.shp would take .*o\.json\.qml as its style, which is also that of "
+                     r"OUTPUT_LINES's file", text), text
+    assert list(tmp_path.iterdir()) == []
+    results = run("perspective:overlay", overlay_parameters(
+        rendered, layer, tmp_path, OUTPUT_LINES=str(tmp_path / "o.json"), OUTPUT_POINTS=str(tmp_path / "o.shp")))
+    assert results["OUTPUT_LINES"] == str(tmp_path / "o.json.geojson")
+    assert results["OUTPUT_POINTS"] == str(tmp_path / "o.shp")
+    for key, qml in (("OUTPUT_LINES", "o.json.qml"), ("OUTPUT_POINTS", "o.qml")):
+        assert "<renderer-v2" in (tmp_path / qml).read_text(), qml
+        opened = QgsVectorLayer(results[key], key, "ogr")
+        assert opened.isValid() and opened.featureCount() > 0, key
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_a_shapefile_named_in_capitals_is_reported_and_styled_as_written(qgis_app, rendered, tmp_path):
+    """OUTPUT_POINTS=tops.SHP: GDAL writes tops.shp (and its sidecars in lower case), which QGIS reports as
+    tops.SHP, a file that is not there; the result names tops.shp, whose style is kept in tops.qml."""
+    from qgis.core import QgsVectorLayer
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    results = run("perspective:overlay", overlay_parameters(rendered, layer, tmp_path,
+                                                            OUTPUT_POINTS=str(tmp_path / "tops.SHP")))
+    assert results["OUTPUT_POINTS"] == str(tmp_path / "tops.shp")
+    assert QgsVectorLayer(results["OUTPUT_POINTS"], "tops", "ogr").featureCount() == 1
+    assert "<renderer-v2" in (tmp_path / "tops.qml").read_text()
+    assert not (tmp_path / "tops.SHP").exists()
 
 
 def test_compare_names_a_proposed_dem_on_another_grid(qgis_app, rendered, tmp_path):

@@ -3,6 +3,7 @@ viewpoints in EPSG:4326 over the ridge DEM (UTM 35N): each view matches a single
 ``perspective:render`` from that point; a viewpoint outside the DEM is reported; a cancel
 mid-batch keeps the finished views and leaves no file of the others."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -397,3 +398,50 @@ def test_a_read_only_summary_table_is_refused_before_any_view(qgis_app, tmp_path
         processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 80,
                                                    "OUTPUT_TABLE": str(table)})
     assert table.read_bytes() == b"kept" and not (tmp_path / "views").exists()
+
+
+def test_the_summary_table_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_path):
+    """OUTPUT_TABLE=table.csv gets table.csvt, the columns' types, which QGIS reads with it (by OGR, and by
+    the Delimited Text provider): the numbers load as numbers (a view's seconds and area as reals, its index
+    and cells as integers, equal to the layer written as a GeoPackage), the names and paths as text; without
+    it every column loaded as text. A read-only table.csvt is refused before any view renders, and kept."""
+    import processing
+    from qgis.core import QgsProcessingException, QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    from perspective_relief import batch
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "two.gpkg", POINTS[:2])
+    types = tmp_path / "table.csvt"
+    types.write_text('"String"\n')
+    types.chmod(0o444)
+    expected = (f"OUTPUT_TABLE: its column types {types} is read-only; make it writable (chmod u+w) or choose "
+                "another file")
+    # matched, not kept (as caught): its traceback would hold the run's layers past QGIS's exit
+    with pytest.raises(QgsProcessingException, match=re.escape(expected)):
+        processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 80,
+                                                   "OUTPUT_TABLE": str(tmp_path / "table.csv")})
+    assert types.read_text() == '"String"\n' and not (tmp_path / "views").exists()
+    assert not (tmp_path / "table.csv").exists()
+    types.chmod(0o644)
+    results = processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"),
+                                                         "IMAGE_WIDTH": 80,
+                                                         "OUTPUT_TABLE": str(tmp_path / "table.csv")})
+    gpkg = processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "again"),
+                                                      "IMAGE_WIDTH": 80, "OUTPUT_TABLE": str(tmp_path / "table.gpkg")})
+    expected = QgsVectorLayer(gpkg["OUTPUT_TABLE"], "gpkg", "ogr")
+    kinds = {QVariant.Int: "Integer", QVariant.Double: "Real", QVariant.String: "String"}
+    assert {f.name(): kinds[f.type()] for f in expected.fields() if f.name() != "fid"} == batch.TABLE_TYPES
+    for uri, provider in ((results["OUTPUT_TABLE"], "ogr"),
+                          (f"file://{results['OUTPUT_TABLE']}?type=csv&geomType=none", "delimitedtext")):
+        table = QgsVectorLayer(uri, "table", provider)
+        assert table.isValid(), provider
+        assert {f.name(): kinds[f.type()] for f in table.fields()} == batch.TABLE_TYPES, provider
+        rows = {f["name"]: f for f in table.getFeatures()}
+        for row in expected.getFeatures():
+            got = rows[row["name"]]
+            assert got["status"] == row["status"] == "ok" and got["index"] == row["index"], provider
+            assert got["visible_cells"] == row["visible_cells"] > 0, provider
+            for name in ("x", "y", "visible_area_m2", "skyline_mean_deg"):
+                assert got[name] == pytest.approx(row[name], rel=1e-9), (provider, name)

@@ -3,6 +3,7 @@ OUTPUT_GROUND, OUTPUT_FOOTPRINT, OUTPUT_HORIZON, OUTPUT_HORIZON_CSV, and a cylin
 panorama, on a projected DEM (UTM 35N) and on a geographic one (the SRTM3 sample)."""
 import csv
 import json
+import re
 from xml.etree import ElementTree
 
 import numpy as np
@@ -212,3 +213,60 @@ def test_the_horizon_layer_as_a_csv_table_is_written_unstyled(qgis_app, tmp_path
         rows = list(csv.DictReader(stream))
     assert rows and set(view_map.HORIZON_FIELDS) <= set(rows[0]), rows[:1]
     assert not (tmp_path / "horizon.qml").exists()
+
+
+@pytest.mark.parametrize("provider", ["ogr", "delimitedtext"])
+def test_the_horizon_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_path, provider):
+    """OUTPUT_HORIZON_CSV (written by the plugin) and OUTPUT_HORIZON at a .csv (written by QGIS) each get
+    the .csvt of their columns' types, which QGIS reads with them (by OGR, and by the Delimited Text
+    provider): column and truncated load as integers, the rest as reals, equal to the horizon's GeoPackage
+    layer's; without it every column loaded as text."""
+    from qgis.core import QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    results = run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                   "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "OUTPUT_VIEW": None,
+                   "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None, "OUTPUT_HORIZON_CSV": str(tmp_path / "plugin.csv")})
+    layers = run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                  "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "OUTPUT_VIEW": None,
+                  "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None, "OUTPUT_HORIZON": str(tmp_path / "layer.csv")})
+    gpkg = run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+                "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "OUTPUT_VIEW": None,
+                "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None, "OUTPUT_HORIZON": str(tmp_path / "layer.gpkg")})
+    expected = {int(f["column"]): f for f in QgsVectorLayer(gpkg["OUTPUT_HORIZON"], "gpkg", "ogr").getFeatures()}
+    types = ['"Integer"' if name in view_map.HORIZON_INTEGER_FIELDS else '"Real"' for name in view_map.HORIZON_FIELDS]
+    for path in (results["OUTPUT_HORIZON_CSV"], layers["OUTPUT_HORIZON"]):
+        assert open(path[:-4] + ".csvt").read() == ",".join(types) + "\n", path
+        uri = path if provider == "ogr" else f"file://{path}?type=csv&geomType=none"
+        table = QgsVectorLayer(uri, "horizon", provider)
+        assert table.isValid(), path
+        assert [(f.name(), f.type() in (QVariant.Int, QVariant.LongLong) if f.name() in view_map.HORIZON_INTEGER_FIELDS
+                 else f.type() == QVariant.Double) for f in table.fields()] == \
+            [(name, True) for name in view_map.HORIZON_FIELDS], path
+        rows = {row["column"]: row for row in table.getFeatures()}
+        assert len(expected) > 0 and set(expected) <= set(rows), path
+        for column, feature in expected.items():
+            for name in view_map.HORIZON_FIELDS:
+                assert rows[column][name] == pytest.approx(feature[name], rel=1e-12), (path, name)
+
+
+def test_a_read_only_csvt_beside_the_horizon_csv_is_refused_and_kept(qgis_app, tmp_path):
+    """The .csvt is written with the horizon's CSV: a read-only one is refused before the render, naming
+    OUTPUT_HORIZON_CSV, and kept, where the new CSV would have been read with its old types."""
+    from qgis.core import QgsProcessingException
+
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    types = tmp_path / "horizon.csvt"
+    types.write_text('"String"\n')
+    types.chmod(0o444)
+    expected = (f"OUTPUT_HORIZON_CSV: its column types {types} is read-only; make it writable (chmod u+w) or "
+                "choose another file")
+    # matched, not kept (as caught): its traceback would hold the run's layers past QGIS's exit
+    with pytest.raises(QgsProcessingException, match=re.escape(expected)):
+        run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
+             "TARGET": terrain.lonlat_arg(terrain.TARGET), "IMAGE_WIDTH": 120, "OUTPUT_VIEW": None,
+             "OUTPUT_CLASSES": None, "OUTPUT_DISTANCE": None,
+             "OUTPUT_HORIZON_CSV": str(tmp_path / "horizon.csv")})
+    assert types.read_text() == '"String"\n' and (types.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["horizon.csvt", "ridge.tif"]
