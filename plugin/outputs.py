@@ -54,6 +54,13 @@ def new_file_mode() -> int:
     return 0o666 & ~umask
 
 
+def _kind_of(path: str) -> str:
+    """What a file named `path` is, for a message asking for one: its extension ('.csv'), '.tif' where
+    it has none."""
+    extension = os.path.splitext(path)[1]
+    return extension.lower() if extension else ".tif"
+
+
 def not_replaceable(path) -> str | None:
     """Why what lies at `path` (symlinks resolved) must not be replaced by a new file, or None when
     it may be: nothing is there, or a regular file that is writable. A read-only file is refused
@@ -66,9 +73,9 @@ def not_replaceable(path) -> str | None:
     except OSError as error:
         return f"cannot be examined ({error.strerror}); choose another file"
     if stat.S_ISDIR(status.st_mode):
-        return "is a folder; give the name of a .tif file"
+        return f"is a folder; give the name of a {_kind_of(real)} file"
     if not stat.S_ISREG(status.st_mode):
-        return "is not a regular file (a device, a FIFO or a socket); give the name of a .tif file"
+        return f"is not a regular file (a device, a FIFO or a socket); give the name of a {_kind_of(real)} file"
     if not status.st_mode & 0o222 or not os.access(real, os.W_OK):
         return "is read-only; make it writable (chmod u+w) or choose another file"
     return None

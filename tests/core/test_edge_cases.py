@@ -1073,3 +1073,12 @@ def test_distance_breaks_all_beyond_the_reach_are_said(tilted):
     near = ",".join(str(100 * (k + 1)) for k in range(15))
     result = pr.render(tilted, (0.0, 0.0), azimuth=0.0, image_width=60, max_distance=2000.0, distance_breaks=near)
     assert not [w for w in result.warnings if w.startswith("DISTANCE_BREAKS")], result.warnings
+
+
+@pytest.mark.parametrize("name, kind", [("table.csv", ".csv"), ("horizon.gpkg", ".gpkg"), ("view.tif", ".tif"),
+                                        ("views", ".tif")])
+def test_a_folder_at_an_output_asks_for_a_file_of_that_output_s_kind(tmp_path, name, kind):
+    from perspective_relief import outputs
+
+    (tmp_path / name).mkdir()
+    assert outputs.not_replaceable(tmp_path / name) == f"is a folder; give the name of a {kind} file"
