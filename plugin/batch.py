@@ -788,7 +788,9 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
             raise api.ParameterError(f"output_{key}", f"give a {extension[0]} file name")
     tifs = {k: v for k, v in wanted.items() if k not in extensions}
     try:
-        output_paths.check_destinations(tifs, raster_io.source_files([dem]), real_inputs=True, labels=labels)
+        # Folders are made once every path has passed, so that a refusal leaves none behind.
+        output_paths.check_destinations(tifs, raster_io.source_files([dem]), real_inputs=True, labels=labels,
+                                        create_folders=False)
         for key in extensions:
             if wanted.get(key):
                 reason = output_paths.not_replaceable(wanted[key])
@@ -797,7 +799,11 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
                 reason = output_paths.csv_types_error(str(wanted[key]))
                 if reason:  # the table's .csvt, written with it
                     raise output_paths.OutputError(f"output_{key}", reason)
-                os.makedirs(os.path.dirname(os.path.abspath(wanted[key])), exist_ok=True)
+        folders = {}  # each folder once, with the output it is made for
+        for key, path in wanted.items():
+            folders.setdefault(os.path.dirname(os.path.abspath(str(path))),
+                               f"output_{key}" if key in extensions or key == "seen_count" else "output_folder")
+        output_paths.make_folders([(key, folder_of) for folder_of, key in folders.items()])
     except output_paths.OutputError as error:
         key = error.parameter
         if key not in ("OUTPUT_SEEN_COUNT", "OUTPUT_TABLE", "OUTPUT_CONTACT_SHEET"):

@@ -130,7 +130,7 @@ def test_the_table_csv_is_written_with_its_column_types(tmp_path):
     with pytest.raises(pr.ParameterError, match=r"OUTPUT_TABLE: its column types .*table\.csvt is read-only"):
         pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", image_width=80,
                        target=terrain.TARGET)
-    assert types.read_text() == '"String"\n' and not list((tmp_path / "views").glob("*"))
+    assert types.read_text() == '"String"\n' and not (tmp_path / "views").exists(), "no folder made for the views"
     assert not (tmp_path / "table.csv").exists()
     types.chmod(0o644)
     run = pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "table.csv", image_width=80,
