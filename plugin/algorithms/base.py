@@ -38,7 +38,8 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QCoreApplication, QLocale, QVariant
 
-from .. import outputs, raster_io, styles
+from .. import api, outputs, raster_io, styles
+from ..camera_metadata import RenderCamera
 
 # Post-processors must outlive the algorithm object until QGIS has loaded the layers.
 _POST_PROCESSORS = {}
@@ -169,6 +170,23 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                                                  "GDAL reads")) from None
         crs = QgsCoordinateReferenceSystem.fromWkt(info.crs_wkt) if info.crs_wkt else QgsCoordinateReferenceSystem()
         return RasterInput(value, crs)
+
+    def render_camera(self, layer, key, *, view=False):
+        """The camera of a render's raster input `layer` (a RasterInput, from raster()) given as `key`: its
+        distance raster's (RenderCamera.from_distance_raster), or with `view` its view's or classes'; raises
+        QgsProcessingException naming `key` where `layer` is missing, no GDAL file, or holds no camera."""
+        if layer is None:
+            what = "a raster" if view else "a distance raster"
+            raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give {what} written by "
+                                                 "perspective:render"))
+        if layer.provider != "gdal":
+            raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
+        try:
+            if view:
+                return RenderCamera.from_view_raster(layer.path, key=key)
+            return RenderCamera.from_distance_raster(layer.path, key=key)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
 
     def _write_error(self):
         """The message refusing a compression for the GeoTIFFs written that there is not

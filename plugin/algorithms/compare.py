@@ -22,7 +22,6 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QVariant
 
 from .. import api, film_crs, raster_io, terrain_change, visual_styles
-from ..camera_metadata import RenderCamera
 from .base import PerspectiveAlgorithm, RasterParameter, style_on_load
 
 SUMMARY_OUTPUTS = {
@@ -93,23 +92,12 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         for key, description in SUMMARY_OUTPUTS.items():
             self.addOutput(QgsProcessingOutputNumber(key, self.tr(description)))
 
-    def _camera(self, layer, key):
-        if layer is None:
-            raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a distance raster "
-                                                 "written by perspective:render"))
-        if layer.provider != "gdal":
-            raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
-        try:
-            return RenderCamera.from_distance_raster(layer.path, key=key)
-        except api.ParameterError as error:
-            raise QgsProcessingException(str(error)) from None
-
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         self._check_writes(parameters, context)
         existing_layer = self.raster(parameters, self.EXISTING, context)
         proposed_layer = self.raster(parameters, self.PROPOSED, context)
-        existing = self._camera(existing_layer, self.EXISTING)
-        proposed = self._camera(proposed_layer, self.PROPOSED)
+        existing = self.render_camera(existing_layer, self.EXISTING)
+        proposed = self.render_camera(proposed_layer, self.PROPOSED)
         differences = existing.described_differences(proposed)
         grid = terrain_change.grid_difference(existing.dem, proposed.dem)
         mend = "put the proposed DEM on the existing DEM's grid (gdalwarp with the existing DEM's -tr and -te)"

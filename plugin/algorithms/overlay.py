@@ -33,7 +33,6 @@ from qgis.core import (
 from qgis.PyQt.QtCore import QVariant
 
 from .. import api, film_crs, outputs, raster_io, visual_styles, wireline
-from ..camera_metadata import RenderCamera
 from .base import PerspectiveAlgorithm, RasterParameter, style_in_file, style_on_load
 
 KINDS = ("outline", "turbine")
@@ -136,19 +135,6 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         self.addOutput(QgsProcessingOutputNumber("IN_VIEW", self.tr("Features in view")))
         self.addOutput(QgsProcessingOutputNumber("OUT_OF_VIEW", self.tr("Features out of view")))
 
-    def _camera(self, layer, key):
-        if layer is None:
-            raise QgsProcessingException(self.tr(f"{key}: the layer could not be loaded; give a raster written by "
-                                                 "perspective:render"))
-        if layer.provider != "gdal":
-            raise QgsProcessingException(self.tr(f"{key}: the layer must be a raster file read by GDAL"))
-        try:
-            if key == self.DISTANCE:
-                return RenderCamera.from_distance_raster(layer.path, key=key)
-            return RenderCamera.from_view_raster(layer.path, key=key)
-        except api.ParameterError as error:
-            raise QgsProcessingException(str(error)) from None
-
     def _field(self, parameters, key, source, context, required_for=None):
         name = self.parameterAsString(parameters, key, context) if self._given(parameters, key) else ""
         if not name:
@@ -165,11 +151,11 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
         self._check_writes(parameters, context)
         distance_layer = self.raster(parameters, self.DISTANCE, context)
-        camera = self._camera(distance_layer, self.DISTANCE)
+        camera = self.render_camera(distance_layer, self.DISTANCE)
         view_layer = self.raster(parameters, self.VIEW, context)
         view_path = None
         if view_layer is not None:
-            view_camera = self._camera(view_layer, self.VIEW)
+            view_camera = self.render_camera(view_layer, self.VIEW, view=True)
             try:
                 camera.require_same(view_camera, self.VIEW, self.DISTANCE)
             except api.ParameterError as error:
