@@ -777,6 +777,7 @@ class _Request:
     threads: int
     read: str
     maxima: object = None     # culling.Maxima of the DEM, or None
+    target_note: str = ""     # the warning of a target whose coordinates look swapped (_swapped_target)
 
 
 def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height, target, target_crs, azimuth,
@@ -804,14 +805,15 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
     info, crs_wkt = _dem_of(dem, dem_band, dem_crs)
     unit_factor, unit_note = _dem_unit(info)
     obs, pixel, frame = _observer_on(info, crs_wkt, observer, observer_crs, dem_crs)
-    axis = _axis_of(frame, crs_wkt, target, target_crs, azimuth, obs)
+    axis, target_note = _axis_of(frame, crs_wkt, target, target_crs, azimuth, obs)
     maxima = _maxima_of(dem_maxima, info, dem_band)
     return _Request(info=info, crs_wkt=crs_wkt, dem_band=dem_band, unit_factor=unit_factor, unit_note=unit_note,
                     obs=obs, pixel=pixel, frame=frame, camera=Camera(*film, axis, projection),
                     observer_height=observer_height, max_distance=max_distance, curvature=curvature,
                     refraction=refraction, light_altitude=light_altitude, breaks=breaks,
                     default_breaks=default_breaks, table=table,
-                    outputs=outputs, sampling=options, threads=threads, read=read, maxima=maxima)
+                    outputs=outputs, sampling=options, threads=threads, read=read, maxima=maxima,
+                    target_note=target_note)
 
 
 def _maxima_of(path, info: raster_io.RasterInfo, band: int):
@@ -1011,8 +1013,26 @@ def _degrees_slip(crs_wkt: str, point, point_crs, origin, origin_name: str) -> s
             f"km from it: give it with its CRS ({point[0]:.10g},{point[1]:.10g} [EPSG:4326])")
 
 
-def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> float:
-    """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`.
+def _check_on_earth(crs_wkt: str, point, point_crs) -> None:
+    """Refuse a target in a geographic DEM's CRS whose latitude lies beyond 90 degrees or longitude beyond
+    540 (metres taken for degrees, as a UTM point given without its CRS is): PROJ places it nowhere, and
+    its direction would be none."""
+    crs = frames.crs_of(crs_wkt)
+    if not frames.in_degrees(crs):
+        return
+    x, y = point
+    if abs(y) <= 90.0 and abs(x) <= 540.0:
+        return
+    given = " (in the CRS given, then the DEM's)" if point_crs is not None else ""
+    raise ParameterError("target", f"({x:.10g}, {y:.10g}) is no longitude and latitude{given}: the DEM's CRS "
+                                   f"({frames.crs_label(crs)}) is in degrees, so these look like metres of a "
+                                   f"projected CRS; give the point with its CRS ({x:.10g},{y:.10g} [EPSG:...], "
+                                   "the UTM zone's code for instance)")
+
+
+def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> tuple:
+    """The optical axis, degrees clockwise from true north in [0, 360): toward `target`, or `azimuth`;
+    and the warning of a target whose coordinates look swapped (_swapped_target), or "".
     A target in degrees given without its CRS to a projected DEM (_degrees_slip, from the `observer`)
     is refused: its degrees were taken for the CRS's units, and the view would look elsewhere, unsaid (the
     observer's slip is refused in _observer_on)."""
@@ -1023,14 +1043,42 @@ def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> floa
         slip = _degrees_slip(crs_wkt, (tx, ty), target_crs, observer, "the observer")
         if slip:
             raise ParameterError("target", slip)
+        _check_on_earth(crs_wkt, (tx, ty), target_crs)
         axis, distance_to_target = frame.azimuth_to(tx, ty)
+        if not math.isfinite(distance_to_target):  # PROJ's inf, whose atan2 would be a false 45 degrees
+            raise ParameterError("target", f"({tx:.10g}, {ty:.10g}) in the DEM's CRS cannot be placed from the "
+                                           "observer; check the point and give it with its CRS")
         if distance_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
                                            "or give AZIMUTH instead")
-        return _degrees(axis)
+        return _degrees(axis), _swapped_target(frame, crs_wkt, _point("target", target), target_crs,
+                                               distance_to_target)
     if azimuth is not None:
-        return _degrees(_ranged("azimuth", azimuth))
+        return _degrees(_ranged("azimuth", azimuth)), ""
     raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")
+
+
+def _swapped_target(frame, crs_wkt: str, point, point_crs, distance: float) -> str:
+    """The warning of a target in longitude and latitude (its CRS's, or the DEM's) that lies SLIP_FAR or
+    more from the observer, where with its two coordinates swapped it would lie within SLIP_SHARE of
+    that: latitude given first, the view looking toward a point far off; "" otherwise."""
+    source = point_crs or crs_wkt
+    try:
+        geographic = frames.in_degrees(frames.crs_of(source))
+    except Exception:  # noqa: BLE001 - pyproj raises several types; _in_crs has read it already
+        return ""
+    if not geographic or distance < SLIP_FAR:
+        return ""
+    try:
+        swapped = frame.azimuth_to(*frames.transform_point((point[1], point[0]), source, crs_wkt))[1]
+    except Exception:  # noqa: BLE001 - a swapped point PROJ cannot place is no slip
+        return ""
+    if not (math.isfinite(swapped) and swapped <= SLIP_SHARE * distance):
+        return ""
+    return (f"TARGET: ({point[0]:.10g}, {point[1]:.10g}) lies {distance / 1000.0:,.0f} km from the observer, and the "
+            f"view looks toward it; with its coordinates swapped, ({point[1]:.10g}, {point[0]:.10g}), it would lie "
+            f"{swapped / 1000.0:,.1f} km away: a point in degrees is longitude first "
+            f"({point[1]:.10g},{point[0]:.10g} [EPSG:4326])")
 
 
 @dataclass(frozen=True)
@@ -1503,6 +1551,8 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
         dem_size=(info.width, info.height), max_distance=request.max_distance, reach=geometry.reach,
         observer_height=request.observer_height, focal_length=camera.focal_length, film_height=camera.film_height)
     metadata.update(facts)
+    if request.target_note:
+        warnings = list(warnings) + [request.target_note]
     if geometry.level_plan is not None and geometry.level_plan.nearest:
         warnings = list(warnings) + [
             "DEM: its overviews look like nearest-neighbour picks (gdaladdo's default), not the means of their "

@@ -129,6 +129,31 @@ def test_a_view_west_from_past_minus_180_reads_the_dem_there(east_reference):
     np.testing.assert_array_equal(result.classes, reference.classes)
 
 
+@pytest.mark.parametrize("target", [(754500.0, 3915700.0), (754500.0, 0.1), (10.1, 3915700.0), (10.1, 95.0)])
+def test_a_target_of_a_geographic_dem_that_is_no_longitude_and_latitude_is_refused(east_reference, target):
+    """Metres given for the target of a DEM in degrees: PROJ places the point nowhere (infinities, whose
+    atan2 made every such view look toward azimuth 45, unsaid); refused, naming TARGET and the fix."""
+    _, folder = east_reference
+    dem = hill_dem(folder / "reference.tif", 9.5, 100, 10.2)
+    error = raises_parameter("TARGET", pr.render, dem, (9.6, 0.0), target=target, **VIEW)
+    assert "is no longitude and latitude" in str(error) and "give the point with its CRS" in str(error)
+
+
+def test_a_target_in_degrees_given_latitude_first_is_warned_of(east_reference):
+    """The hill's top at (10.2 E, 0.0) given as (0.0, 10.2): a point 1,100 km north-west, toward which
+    the view looks (as asked), with a warning that swapped it lies 66 km away, giving it longitude first."""
+    _, folder = east_reference
+    dem = hill_dem(folder / "reference.tif", 9.5, 100, 10.2)
+    swapped = pr.render(dem, (9.6, 0.0), target=(0.0, 10.2), **VIEW)
+    assert abs(swapped.camera.azimuth - 317.0) < 2.0  # toward (0, 10.2), as given
+    notes = [w for w in swapped.warnings if w.startswith("TARGET: (0, 10.2) lies")]
+    assert len(notes) == 1 and "with its coordinates swapped, (10.2, 0), it would lie 66.8 km away" in notes[0]
+    assert notes[0].endswith("a point in degrees is longitude first (10.2,0 [EPSG:4326])"), notes[0]
+    right = pr.render(dem, (9.6, 0.0), target=(10.2, 0.0), **VIEW)
+    assert abs(right.camera.azimuth - 90.0) < 1e-6
+    assert not any(w.startswith("TARGET") for w in right.warnings)
+
+
 # --- scale and offset -------------------------------------------------------------------------------------
 
 CELL = 30.0

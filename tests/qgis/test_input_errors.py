@@ -83,6 +83,18 @@ def test_a_target_in_degrees_without_its_crs_is_refused_with_the_fix(qgis_app, r
     assert list(out.iterdir()) == []
 
 
+def test_metres_given_as_the_target_of_a_geographic_dem_are_refused_with_the_fix(qgis_app, ridge, out):
+    """A UTM target given without its CRS to a DEM in degrees: PROJ places it nowhere, and the view
+    looked toward azimuth 45 (atan2 of two infinities), unsaid; refused, naming TARGET and the fix."""
+    geographic = str(out.parent / "geographic.tif")
+    gdal.Warp(geographic, str(ridge), dstSRS="EPSG:4326")
+    x, y = terrain.TARGET
+    text = exception_text(utm_parameters(geographic, out, TARGET=f"{x:.1f},{y:.1f}", **SMALL))
+    assert (f"TARGET: ({x:.10g}, {y:.10g}) is no longitude and latitude: the DEM's CRS (EPSG:4326) is in degrees, "
+            "so these look like metres of a projected CRS; give the point with its CRS") in text, text
+    assert list(out.iterdir()) == []
+
+
 def test_a_point_without_a_crs_is_in_the_dems(qgis_app, ridge, out):
     """'x,y' with no CRS is taken in the DEM's CRS, as QGIS takes it; the same point with its CRS, and in
     degrees, place the observer alike."""
