@@ -805,10 +805,13 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
                                f"output_{key}" if key in extensions or key == "seen_count" else "output_folder")
         output_paths.make_folders([(key, folder_of) for folder_of, key in folders.items()])
     except output_paths.OutputError as error:
-        key = error.parameter
+        key, detail = error.parameter, error.detail
         if key not in ("OUTPUT_SEEN_COUNT", "OUTPUT_TABLE", "OUTPUT_CONTACT_SHEET"):
-            key = "OUTPUT_FOLDER"
-        raise api.ParameterError(key, error.detail) from None
+            key = "OUTPUT_FOLDER"  # a view's file, named for its viewpoint in the folder
+            if detail.endswith("; choose another file"):
+                detail = (detail[:-len("; choose another file")] + "; choose another OUTPUT_FOLDER (a view's files "
+                          "are <name>_view.tif, _distance.tif and _classes.tif in it, <name> its viewpoint's)")
+        raise api.ParameterError(key, detail) from None
 
 
 def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,

@@ -188,16 +188,17 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         image_path = self.parameterAsOutputLayer(parameters, self.OUTPUT_IMAGE, context) \
             if self._given(parameters, self.OUTPUT_IMAGE) else ""
         if image_path:
-            # Its name, the file there and its folder checked before anything is written (the folder is
-            # made as the image is, below).
-            try:
-                outputs.check_destinations({"image": image_path}, create_folders=False)
-            except outputs.OutputError as error:
-                raise QgsProcessingException(str(error)) from None
+            # An input first (whose style beside it would be refused next, as another raster's), then its
+            # name, the file there and its folder, before anything is written (the folder is made as the
+            # image is, below).
             inputs = set(raster_io.source_files([distance_layer.path, camera.dem] + ([view_path] if view_path else [])))
             if os.path.realpath(image_path) in inputs:
                 raise QgsProcessingException(self.tr(f"OUTPUT_IMAGE: {image_path} is an input of this overlay; "
                                                      "choose another file"))
+            try:
+                outputs.check_destinations({"image": image_path}, create_folders=False)
+            except outputs.OutputError as error:
+                raise QgsProcessingException(str(error)) from None
 
         source_crs = source.sourceCrs()
         # A GeoPackage layer written without a spatial reference reads as QGIS's "Undefined geographic SRS".

@@ -493,3 +493,17 @@ def test_a_contact_sheet_of_more_viewpoints_than_it_shows_is_refused_before_any_
                                  f"sheet shows legibly ({batch.SHEET_VIEWS} at most); leave the contact sheet out, or "
                                  f"render the viewpoints in batches of {batch.SHEET_VIEWS} at most")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.tif"]
+
+
+def test_a_view_file_over_the_dem_is_refused_naming_the_folder_and_the_files_names(tmp_path):
+    """A DEM named as a viewpoint's view file (omalos_view.tif), and OUTPUT_FOLDER its own folder: the
+    view would replace the DEM; refused before any view, naming OUTPUT_FOLDER and how its files are named."""
+    dem = str(terrain.ridge_dem(tmp_path / "omalos_view.tif"))
+    before = open(dem, "rb").read()
+    views = [dict(ridge_views()[0], name="omalos")]
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render_many(dem, views, folder=tmp_path, image_width=80, target=terrain.TARGET)
+    assert str(caught.value) == (f"OUTPUT_FOLDER: {tmp_path / 'omalos_view.tif'} is an input of this render; choose "
+                                 "another OUTPUT_FOLDER (a view's files are <name>_view.tif, _distance.tif and "
+                                 "_classes.tif in it, <name> its viewpoint's)")
+    assert open(dem, "rb").read() == before

@@ -883,3 +883,23 @@ def test_overlay_warns_of_ignored_turbine_fields_a_top_above_the_frame_and_a_fea
     assert "Feature 2 (far): beyond the reach (" in warnings and "render the view with a MAX_DISTANCE reaching it" \
         in warnings
     assert (tmp_path / "new" / "image.tif").exists() and results["OUTPUT_IMAGE"] == str(tmp_path / "new" / "image.tif")
+
+def test_an_image_over_the_view_it_draws_on_is_refused_as_an_input_and_both_are_kept(qgis_app, tmp_path):
+    """OUTPUT_IMAGE at its own VIEW, a render's view with its paletted style beside it: refused as an
+    input of the overlay (not told to remove the view's style, which would come next), view and style kept."""
+    dem = scene.write(tmp_path / "ridge.tif", scene.ridge_heights())
+    rendered = run("perspective:render", {"DEM": str(dem), "OBSERVER": f"{scene.OBSERVER[0]},{scene.OBSERVER[1]}",
+                                          "AZIMUTH": 0.0, "IMAGE_WIDTH": 200,
+                                          "OUTPUT_VIEW": str(tmp_path / "view.tif"),
+                                          "OUTPUT_DISTANCE": str(tmp_path / "distance.tif"), "OUTPUT_CLASSES": None})
+    style = tmp_path / "view.qml"
+    assert style.exists() and "paletted" in style.read_text()
+    before = (open(rendered["OUTPUT_VIEW"], "rb").read(), style.read_bytes())
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    text = failure_text("perspective:overlay", {
+        "DISTANCE": rendered["OUTPUT_DISTANCE"], "VIEW": rendered["OUTPUT_VIEW"], "FEATURES": layer, "HEIGHT_FIELD": "h",
+        "OUTPUT_LINES": str(tmp_path / "lines.gpkg"), "OUTPUT_POINTS": str(tmp_path / "points.gpkg"),
+        "OUTPUT_IMAGE": rendered["OUTPUT_VIEW"]})
+    assert f"OUTPUT_IMAGE: {rendered['OUTPUT_VIEW']} is an input of this overlay; choose another file" in text, text
+    assert "would be shown in" not in text
+    assert (open(rendered["OUTPUT_VIEW"], "rb").read(), style.read_bytes()) == before
