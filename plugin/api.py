@@ -448,6 +448,26 @@ def _frame_top(camera, skyline) -> str:
             f"observer clear of the slope in front")
 
 
+NEAR_GROUND_M = 100.0   # ground nearer than this to the observer ...
+NEAR_GROUND_SHARE = 0.75  # ... filling this share of the image or more is warned of (a flat field, under half)
+
+
+def _near_ground(distance, cell_size: float) -> str:
+    """The warning of a view most of whose image is ground within NEAR_GROUND_M of the observer (a bank,
+    a knoll or a wall of the DEM's cells right in front of the eye), which then shows little beyond;
+    '' otherwise, or without a distance computed. Flat open ground in front of an eye 1.5 m up fills
+    under half of a horizontal shot out to that distance."""
+    if distance is None or not distance.size:
+        return ""
+    with np.errstate(invalid="ignore"):
+        share = float(np.count_nonzero(distance < NEAR_GROUND_M)) / distance.size
+    if share < NEAR_GROUND_SHARE:
+        return ""
+    return (f"OBSERVER: {100.0 * share:.1f} % of the image is ground within {NEAR_GROUND_M:g} m of the observer, "
+            f"terrain rising right in front of the eye (the DEM's cells are {cell_size:.3g} m), so the view shows "
+            "little beyond it; move the observer onto open ground, raise OBSERVER_HEIGHT, or turn the view")
+
+
 def _dem_edge(camera, skyline_end, max_distance: float) -> tuple[str, str]:
     """DEM_EDGE, and its warning: the columns where the terrain at which the line of sight leaves the DEM,
     before the reach, stands as high as the skyline (the core's skyline_end), so that the true skyline
@@ -1574,6 +1594,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
     top = _frame_top(camera, raw["skyline"])
     if top:
         warnings = list(warnings) + [top]
+    near = _near_ground(raw.get("distance"), geometry.cell_size)
+    if near:
+        warnings = list(warnings) + [near]
     edge, edge_warning = _dem_edge(camera, raw["skyline_end"], request.max_distance)
     if edge:
         metadata["DEM_EDGE"] = edge

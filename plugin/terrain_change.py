@@ -12,9 +12,11 @@ Each pixel gets a change class:
 ====  =====================================================================
 
 Two distances D_e (existing) and D_p (proposed) differ when
-|D_p - D_e| > max(tolerance_m, tolerance_relative * min(D_e, D_p)).
+|D_p - D_e| > max(tolerance_m, tolerance_relative * min(D_e, D_p)) (classify); a pixel
+whose distances so differ is then told by the terrain under its two ground points, on
+both DEMs (on_changed_ground): unchanged where neither height changed there.
 
-numpy only (and the camera); this module does not import qgis.
+numpy, the camera and the DEMs read through raster_io; this module does not import qgis.
 """
 from __future__ import annotations
 
@@ -94,6 +96,64 @@ def classify(existing: np.ndarray, proposed: np.ndarray, tolerance_m=DEFAULT_TOL
     out[~ground_e & ground_p] = SKY_HIDDEN
     out[ground_e & ~ground_p] = SKY_OPENED
     return out
+
+
+# The change in height, metres, from which the terrain at a pixel's ground point counts as changed
+# (an edited copy of a DEM holds its unchanged cells bit for bit: their difference is 0).
+HEIGHT_TOLERANCE_M = 0.01
+# Cells of each DEM read at most to look up the heights under the pixels whose distance changed.
+HEIGHT_CHECK_CELLS = 1 << 25
+
+
+def ground_changes(existing: RenderCamera, proposed: RenderCamera, e: np.ndarray, p: np.ndarray, pixels):
+    """How the terrain changed under the pixels (rows, cols) of `pixels`: (proposed less existing
+    height at the ground point the existing render shows there, the same at the proposed render's), in
+    metres, both DEMs read bilinearly as the renders read them (NaN off a DEM or by its nodata); None
+    where a DEM's window over those points would hold more than HEIGHT_CHECK_CELLS cells."""
+    rows, cols = (np.asarray(a) for a in pixels)
+    points = [camera.point_at(cols + 0.5, rows + 0.5, d[rows, cols])[:2] for camera, d in ((existing, e), (proposed, p))]
+    x = np.concatenate([points[0][0], points[1][0]])
+    y = np.concatenate([points[0][1], points[1][1]])
+    heights = []
+    for camera in (existing, proposed):
+        factor = raster_io.metres_per_unit(raster_io.describe(camera.dem, camera.dem_band)) or 1.0
+        z = raster_io.heights_at(camera.dem, camera.dem_band, x, y, factor, HEIGHT_CHECK_CELLS)
+        if z is None:
+            return None
+        heights.append(z)
+    change = heights[1] - heights[0]
+    return change[:len(rows)], change[len(rows):]
+
+
+def on_changed_ground(classes: np.ndarray, existing: RenderCamera, proposed: RenderCamera, e: np.ndarray,
+                      p: np.ndarray, tolerance: float = HEIGHT_TOLERANCE_M) -> tuple:
+    """`classes` (classify's) with the ground pixels whose distance changed told by the terrain under
+    them (ground_changes), and whether that could be done (False: a DEM's window too large, `classes`
+    as they were). Two renders place a pixel's ground point by their own samples, within a fraction of
+    a step, so behind a crest that a change moved the same unchanged ground can lie a few metres apart
+    in them. A pixel whose ground points both lie where neither DEM's height changed (by `tolerance`)
+    shows the same ground: unchanged. Of the others, one whose proposed ground point stands on raised
+    terrain, and whose existing one lies on none lowered, is new terrain in front; one whose existing
+    ground point lies on lowered terrain, and whose proposed one stands on none raised, terrain removed;
+    the rest (both, or the change elsewhere on their lines of sight) keep the sign of the distance."""
+    candidates = np.nonzero((classes == NEARER) | (classes == FARTHER))
+    if not candidates[0].size:
+        return classes, True
+    changes = ground_changes(existing, proposed, e, p, candidates)
+    if changes is None:
+        return classes, False
+    at_existing, at_proposed = changes
+    with np.errstate(invalid="ignore"):
+        same = (np.abs(at_existing) <= tolerance) & (np.abs(at_proposed) <= tolerance)  # NaN: not same
+        raised = at_proposed > tolerance
+        lowered = at_existing < -tolerance
+    told = classes[candidates].copy()
+    told[raised & ~lowered] = NEARER
+    told[lowered & ~raised] = FARTHER
+    told[same] = UNCHANGED
+    out = classes.copy()
+    out[candidates] = told
+    return out, True
 
 
 def skyline_elevation(camera: RenderCamera, distance: np.ndarray) -> np.ndarray:

@@ -146,6 +146,19 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             return {}
         feedback.setProgress(40.0)
         classes = terrain_change.classify(e, p, tolerance_m, tolerance_relative)
+        # The pixels whose distance changed, told by the terrain under them: the DEMs read there.
+        alone = ("so the change is told by the distances alone, and a pixel or two along its edges behind a "
+                 "crest may count as changed where the two renders place the same ground apart")
+        try:
+            classes, told = terrain_change.on_changed_ground(classes, existing, proposed, e, p)
+            if not told:
+                feedback.pushWarning(self.tr(
+                    f"{self.PROPOSED}: the pixels whose distance changed look on more than "
+                    f"{terrain_change.HEIGHT_CHECK_CELLS:,} cells of a DEM, more than compare reads to see whether "
+                    f"the terrain under them changed, {alone}"))
+        except raster_io.RasterError as error:
+            feedback.pushWarning(self.tr(f"{self.PROPOSED}: the DEMs of the renders cannot be read ({error}), "
+                                         f"{alone}; keep the DEMs where they were rendered from"))
         summary = terrain_change.summarise(existing, e, p, classes)
         feedback.setProgress(70.0)
         if feedback.isCanceled():

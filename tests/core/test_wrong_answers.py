@@ -154,6 +154,29 @@ def test_a_target_in_degrees_given_latitude_first_is_warned_of(east_reference):
     assert not any(w.startswith("TARGET") for w in right.warnings)
 
 
+def test_a_view_filled_by_ground_right_in_front_of_the_eye_is_warned_of(tmp_path):
+    """A bank 30 m high from 30 to 60 m in front of the observer (10 m cells) fills the image with ground
+    within 100 m: warned of, naming OBSERVER and what to do; the same flat field without it fills under
+    half of the image out to 100 m, and is not."""
+    n, cell = 201, 10.0
+    y = (np.arange(n) - n // 2) * -cell  # metres north of the observer's row, rows running south
+    flat = np.full((n, n), 100.0, dtype=np.float32)
+    bank = flat.copy()
+    bank[(y > 30.0) & (y < 60.0), :] = 130.0
+    geotransform = (500000.0 - n * cell / 2, cell, 0.0, 4000000.0 + n * cell / 2, 0.0, -cell)
+    observer = (500000.0, 4000000.0)
+    warned = {}
+    for name, z in (("flat", flat), ("bank", bank)):
+        dem = write_geotiff(tmp_path / f"{name}.tif", z, geotransform, 32633)
+        result = pr.render(str(dem), observer, azimuth=0.0, image_width=120, max_distance=900.0)
+        warned[name] = [w for w in result.warnings if w.startswith("OBSERVER:")]
+        share = float(np.mean(result.distance < 100.0))
+        assert (share > 0.9) if name == "bank" else (share < 0.5), (name, share)
+    assert warned["flat"] == []
+    assert len(warned["bank"]) == 1 and "% of the image is ground within 100 m of the observer" in warned["bank"][0]
+    assert warned["bank"][0].endswith("move the observer onto open ground, raise OBSERVER_HEIGHT, or turn the view")
+
+
 # --- scale and offset -------------------------------------------------------------------------------------
 
 CELL = 30.0

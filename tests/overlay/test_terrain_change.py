@@ -112,3 +112,44 @@ def test_tolerance_in_metres_and_relative():
     proposed = np.array([[1000.9, 998.0, 10009.0, 10011.0, np.nan]])
     assert terrain_change.classify(existing, proposed, 1.0, 0.001).tolist() == [[0, 1, 0, 2, 0]]
     assert terrain_change.classify(existing, proposed, 0.5, 0.0).tolist() == [[2, 1, 2, 2, 0]]
+
+
+def test_distances_placed_apart_on_unchanged_ground_are_told_unchanged_by_the_dems(renders):
+    """Two renders place the same ground a few metres apart behind a crest that a change moved (up to
+    0.3 % of the distance measured on a quarry over Lefka Ori): by the distances alone such pixels count
+    as changed; on_changed_ground reads both DEMs under both ground points, the same terrain, and tells
+    them unchanged."""
+    camera, existing = renders["existing"]
+    apart = existing * np.float32(1.003)
+    classes = terrain_change.classify(existing, apart)
+    assert (classes == terrain_change.FARTHER).sum() > 1000
+    told, checked = terrain_change.on_changed_ground(classes, camera, camera, existing, apart)
+    assert checked and not told.any()
+
+
+@pytest.mark.parametrize("name, kept, sign", [("mound", "lift", terrain_change.NEARER),
+                                              ("pit", "cut", terrain_change.FARTHER)])
+def test_the_dems_keep_every_pixel_that_shows_a_change_and_its_sign(renders, name, kept, sign):
+    """On the mound and the pit, the pixels that show the change (its height over 0.5 m under their
+    ground) stay changed with the DEMs read, those on ground no change touched stay unchanged, and a
+    mound's ground pixels are all new terrain in front, a pit's all terrain removed."""
+    camera, existing = renders["existing"]
+    camera_p, proposed = renders[name]
+    heights = scene.with_mound() if name == "mound" else scene.with_pit()
+    shown = (change_seen(camera, proposed, heights - scene.ridge_heights()) if kept == "lift"
+             else change_seen(camera, existing, scene.ridge_heights() - heights))
+    classes = terrain_change.classify(existing, proposed)
+    told, checked = terrain_change.on_changed_ground(classes, camera, camera_p, existing, proposed)
+    assert checked
+    assert (told[shown > FRINGE_M] != 0).all() and (told[shown == 0.0] == 0).all()
+    ground = np.isfinite(existing) & np.isfinite(proposed) & (told != 0)
+    assert ground.sum() > 100 and set(np.unique(told[ground])) == {sign}
+
+
+def test_a_change_looked_on_over_more_cells_than_compare_reads_keeps_the_distances(renders, monkeypatch):
+    camera, existing = renders["existing"]
+    apart = existing * np.float32(1.003)
+    classes = terrain_change.classify(existing, apart)
+    monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_CELLS", 100)
+    told, checked = terrain_change.on_changed_ground(classes, camera, camera, existing, apart)
+    assert not checked and np.array_equal(told, classes)
