@@ -650,7 +650,8 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
         if in_front[0] and distance[0] <= camera.reach:
             film_x, film_y = camera.pixel_film(col[0], row[0])
             fr.top_film = (float(film_x), float(film_y))
-        fr.top_visible = bool(top_state == VISIBLE)
+        fr.top_visible = bool(top_state == VISIBLE or _open_above_frame(camera, terrain, col[0], row[0], distance[0],
+                                                                        in_front[0]))
         points, breaks = sampled[-1]
         if len(points):
             vcol, vrow, vdistance, vfront = _project(camera, points)
@@ -670,6 +671,17 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
         fr.status = _status(camera, shape, drawn_any or top_state != OFF)
     report(1.0)
     return result
+
+
+def _open_above_frame(camera, terrain, col, row, distance, in_front) -> bool:
+    """True for a top above the frame's top edge, in front of the camera within the reach, over a column
+    of the image whose top pixel shows no terrain: that column's skyline lies below the frame, so no
+    terrain rises above the frame there to hide the top (gaps read as open, as classify reads them)."""
+    if not (in_front and distance <= camera.reach and np.isfinite(col) and np.isfinite(row) and row < 0.0):
+        return False
+    if not 0.0 <= col < camera.image_width:
+        return False
+    return not np.isfinite(terrain[0, int(col)])
 
 
 def _status(camera, shape, in_image) -> str:

@@ -883,6 +883,11 @@ def test_overlay_warns_of_ignored_turbine_fields_a_top_above_the_frame_and_a_fea
     assert "Feature 2 (far): beyond the reach (" in warnings and "render the view with a MAX_DISTANCE reaching it" \
         in warnings
     assert (tmp_path / "new" / "image.tif").exists() and results["OUTPUT_IMAGE"] == str(tmp_path / "new" / "image.tif")
+    # Over the top the frame holds sky: no terrain above the frame can hide it, so its top is visible.
+    tall = next(row for row in rows(read_layer(results["OUTPUT_POINTS"])) if row["label"] == "tall")
+    assert tall["status"] == "in view" and tall["top_visible"] in (True, 1)
+    assert "top_visible says whether terrain could hide it: no, the frame holds sky above it" in warnings
+
 
 def test_an_image_over_the_view_it_draws_on_is_refused_as_an_input_and_both_are_kept(qgis_app, tmp_path):
     """OUTPUT_IMAGE at its own VIEW, a render's view with its paletted style beside it: refused as an
