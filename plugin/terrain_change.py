@@ -42,7 +42,7 @@ CLASS_COLORS = {
     NEARER: (214, 96, 77),
     FARTHER: (67, 147, 195),
     SKY_HIDDEN: (140, 45, 4),
-    SKY_OPENED: (146, 197, 222),
+    SKY_OPENED: (153, 52, 148),   # purple: over the sky that replaces the terrain, a blue would not show
 }
 NODATA = 255
 DEFAULT_TOLERANCE_M = 1.0
