@@ -77,8 +77,9 @@ def tops_labeling() -> QgsVectorLayerSimpleLabeling:
 def draw_labels(rgb, marks, pixel_height: int):
     """Paint `marks` ((col, row, lines), as wireline.label_marks gives them) into `rgb`, a C-contiguous
     (rows, cols, 3) uint8 array, in place: each mark's lines centred on col, their box's bottom at row
-    (moved up above any label painted before that it would cover, the lowest painted first), black in
-    a white halo, `pixel_height` px high. Returns `rgb`."""
+    (moved up above any label painted before that it would cover, the lowest painted first, with a
+    leader line down to its row, as PeakFinder draws them), black in a white halo, `pixel_height` px
+    high. Returns `rgb`."""
     if not marks:
         return rgb
     if not (rgb.flags["C_CONTIGUOUS"] and rgb.flags["WRITEABLE"] and str(rgb.dtype) == "uint8" and rgb.ndim == 3
@@ -96,13 +97,26 @@ def draw_labels(rgb, marks, pixel_height: int):
         painter.setRenderHint(QPainter.Antialiasing)
         halo = QPen(QColor(255, 255, 255), max(2.0, pixel_height / 4.0))
         halo.setJoinStyle(Qt.RoundJoin)
+        leader = QPen(QColor(60, 60, 60), max(1.0, pixel_height / 12.0))
+        boxes = []  # (col, row, anchor, lines): each label's box bottom, and the row it stands for
         for col, row, lines in sorted(marks, key=lambda mark: mark[1], reverse=True):  # lowest first
             half = max(metrics.horizontalAdvance(line) for line in lines) / 2.0 + 2.0
             tall = len(lines) * metrics.lineSpacing()
+            anchor = row
             for box in sorted(placed, key=lambda b: -b[3]):
                 if col - half < box[1] and box[0] < col + half and row - tall < box[3] and box[2] < row:
                     row = box[2] - 1.0  # above that label
             placed.append((col - half, col + half, row - tall, row))
+            boxes.append((col, row, anchor, lines))
+        # The leaders of the labels moved up first, so that every label's halo is painted over them.
+        for col, row, anchor, _ in boxes:
+            if anchor - row > 1.0:
+                x = float(int(col)) + 0.5  # down the middle of the pixel column: one pixel wide, not two half-grey
+                line_path = QPainterPath(QPointF(x, row))
+                line_path.lineTo(QPointF(x, anchor))
+                painter.strokePath(line_path, QPen(QColor(255, 255, 255), leader.widthF() + 2.0))
+                painter.strokePath(line_path, leader)
+        for col, row, _, lines in boxes:
             path = QPainterPath()
             for k, line in enumerate(lines):
                 baseline = row - metrics.descent() - (len(lines) - 1 - k) * metrics.lineSpacing()

@@ -908,3 +908,21 @@ def test_an_image_over_the_view_it_draws_on_is_refused_as_an_input_and_both_are_
     assert f"OUTPUT_IMAGE: {rendered['OUTPUT_VIEW']} is an input of this overlay; choose another file" in text, text
     assert "would be shown in" not in text
     assert (open(rendered["OUTPUT_VIEW"], "rb").read(), style.read_bytes()) == before
+
+
+def test_a_label_moved_up_past_another_has_a_leader_down_to_its_top(qgis_app):
+    """Two tops 25 px apart, the right one 10 px higher, under labels of 12 px type that would overlap: the
+    higher top's label is moved up past the lower one's, and a dark leader runs down its column from its
+    box to the row it stands for, beside the lower label; the lower label, not moved, has none."""
+    from perspective_relief import visual_styles
+
+    rgb = np.full((200, 200, 3), 255, dtype=np.uint8)
+    visual_styles.draw_labels(rgb, [(100.0, 150.0, ["T1", "1.0 km"]), (125.0, 140.0, ["T2", "1.1 km"])], 12)
+    dark = rgb.sum(axis=2) < 300
+    lower = np.nonzero(dark[:, 80:100].any(axis=1))[0]  # T1's text, where it was put (T2's starts at 105)
+    assert 118 < lower.min() and lower.max() <= 150
+    higher = np.nonzero(dark[:lower.min(), 128:140].any(axis=1))[0]  # T2's, above T1's
+    assert len(higher) > 5, "the higher label moved above the lower one"
+    column = dark[higher.max() + 5:139, 125]  # below the halo round its text
+    assert column.mean() > 0.9, "a leader from its box down to its top"
+    assert not dark[151:200].any() and not dark[lower.max() + 1:, 80:100].any(), "no leader under the lower label"
