@@ -584,29 +584,38 @@ def metres_per_unit(info: RasterInfo) -> float | None:
 def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int = 1 << 25) -> np.ndarray | None:
     """Bilinear heights of band `band` of `path` at many georeferenced points `x`, `y` (arrays), nodes at
     cell centres, read from the one window that holds them all: its scale and offset applied, then
-    `factor`; NaN off the raster or next to nodata. None where that window would hold more than
+    `factor`; NaN off the raster (a grid that wraps is not read round) or next to nodata. None where that window would hold more than
     `max_cells` cells (bilinear_at reads only the cells round each point, one point at a time)."""
     info = describe(path, band)
     px, py = geo_to_pixel(info.geotransform, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
     out = np.full(col.shape, np.nan)
-    inside = np.isfinite(col) & np.isfinite(row) & (col >= 0) & (row >= 0)
-    inside &= (col <= info.width - 1) & (row <= info.height - 1)
+    # Within half a cell beyond the outer nodes the edge's nodes hold, as bilinear_at and the renderer read.
+    with np.errstate(invalid="ignore"):
+        inside = np.isfinite(col) & np.isfinite(row) & (col >= -0.5) & (row >= -0.5)
+        inside &= (col <= info.width - 0.5) & (row <= info.height - 0.5)
     if not inside.any():
         return out
+    col = np.clip(col, 0.0, max(0.0, info.width - 1.0))
+    row = np.clip(row, 0.0, max(0.0, info.height - 1.0))
     c0 = int(np.floor(col[inside].min()))
     r0 = int(np.floor(row[inside].min()))
     c1 = min(info.width, int(np.floor(col[inside].max())) + 2)
     r1 = min(info.height, int(np.floor(row[inside].max())) + 2)
     if (c1 - c0) * (r1 - r0) > max_cells:
         return None
-    z = read_window(path, band, Window(c0, r0, c1 - c0, r1 - r0), factor=factor).astype(np.float64)
+    z = read_window(path, band, Window(c0, r0, c1 - c0, r1 - r0), factor=factor)  # float32, as read
+
+    def node(a, b):
+        return z[a, b].astype(np.float64)
+
     c, r = col[inside] - c0, row[inside] - r0
     i = np.minimum(np.floor(r).astype(np.int64), max(0, z.shape[0] - 2))
     j = np.minimum(np.floor(c).astype(np.int64), max(0, z.shape[1] - 2))
     fr, fc = r - i, c - j
     i1, j1 = np.minimum(i + 1, z.shape[0] - 1), np.minimum(j + 1, z.shape[1] - 1)
-    out[inside] = ((1 - fr) * ((1 - fc) * z[i, j] + fc * z[i, j1]) + fr * ((1 - fc) * z[i1, j] + fc * z[i1, j1]))
+    out[inside] = ((1 - fr) * ((1 - fc) * node(i, j) + fc * node(i, j1))
+                   + fr * ((1 - fc) * node(i1, j) + fc * node(i1, j1)))
     return out
 
 

@@ -1082,3 +1082,30 @@ def test_a_folder_at_an_output_asks_for_a_file_of_that_output_s_kind(tmp_path, n
 
     (tmp_path / name).mkdir()
     assert outputs.not_replaceable(tmp_path / name) == f"is a folder; give the name of a {kind} file"
+
+
+def test_heights_at_many_points_are_bilinear_at_s_one_point_at_a_time(tmp_path):
+    """raster_io.heights_at reads one window for all the points: on a 7 x 5 grid with a nodata cell, scale
+    and offset, it gives bilinear_at's values (nodes at cell centres) to 1e-9 m, NaN by the nodata cell and
+    off the grid, and None where the window would hold more cells than allowed."""
+    from osgeo import gdal
+
+    z = (np.arange(35, dtype=np.float32).reshape(5, 7) * 3.0) ** 1.5
+    z[1, 5] = -9999.0
+    path = str(tmp_path / "grid.tif")
+    dataset = gdal.GetDriverByName("GTiff").Create(path, 7, 5, 1, gdal.GDT_Float32)
+    dataset.SetGeoTransform((1000.0, 10.0, 0.0, 2000.0, 0.0, -10.0))
+    band = dataset.GetRasterBand(1)
+    band.SetNoDataValue(-9999.0)
+    band.SetScale(0.5)
+    band.SetOffset(100.0)
+    band.WriteArray(z)
+    band = dataset = None
+    generator = np.random.default_rng(3)
+    x = np.concatenate([1000.0 + generator.uniform(0.0, 70.0, 40), [990.0, 1075.0]])
+    y = np.concatenate([2000.0 - generator.uniform(0.0, 50.0, 40), [1990.0, 1960.0]])
+    many = raster_io.heights_at(path, 1, x, y, factor=0.3048)
+    one = raster_io.bilinear_at(path, 1, x, y, factor=0.3048)
+    np.testing.assert_allclose(many, one, rtol=0, atol=1e-9, equal_nan=True)
+    assert np.isnan(many[-2:]).all() and np.isfinite(many).sum() > 20 and np.isnan(many[:-2]).any()
+    assert raster_io.heights_at(path, 1, x, y, max_cells=10) is None
