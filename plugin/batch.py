@@ -463,9 +463,24 @@ class SeenCount:
             # On a DEM that goes round the earth a footprint's columns stand for the same cells a whole
             # turn on: counted where they lie nearest the views counted so far, so that views either
             # side of the seam count the cells they share together (the grid may so run past the
-            # DEM's first or last column, as a footprint across the seam does).
+            # DEM's first or last column, as a footprint across the seam does), on a grid at most one
+            # turn wide: one that would be wider takes every column where it lies on the DEM.
             middle = self.xoff + 0.5 * self.count.shape[1]
             xoff += self.period * round((middle - (xoff + 0.5 * cols)) / self.period)
+            wide = max(xoff + cols, self.xoff + self.count.shape[1]) - min(xoff, self.xoff)
+            if wide > self.period:
+                self._fold()
+        if self.period and self.count.size and self.count.shape[1] == self.period and self.xoff == 0:
+            start = xoff % self.period  # on the folded grid: the block in at most two pieces
+            first = min(cols, self.period - start)
+            self._count(start, yoff, footprint[:, :first])
+            if first < cols:
+                self._count(0, yoff, footprint[:, first:])
+            return
+        self._count(xoff, yoff, footprint)
+
+    def _count(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
+        rows, cols = footprint.shape
         self._grow(xoff, yoff, xoff + cols, yoff + rows)
         r, c = yoff - self.yoff, xoff - self.xoff
         seen = (footprint >= 1) & (footprint <= 16)
@@ -476,6 +491,29 @@ class SeenCount:
             near = self.classes[r:r + rows, c:c + cols]
             update = seen & ((near == 0) | (footprint < near))
             near[update] = footprint[update]
+
+    def _fold(self) -> None:
+        """Put the grid on the DEM's own columns, once round (0 to period), each column counted where it
+        lies modulo the period: the views' footprints reach round the earth."""
+        rows, width = self.count.shape
+        arrays = [self.count, self.assessed] + ([self.classes] if self.nearest else [])
+        folded = [np.zeros((rows, self.period), dtype=np.uint16) for _ in arrays]
+        column = 0
+        while column < width:  # runs of columns that stay unbroken modulo the period
+            start = (self.xoff + column) % self.period
+            run = min(width - column, self.period - start)
+            pieces = [array[:, column:column + run] for array in arrays]
+            folded[0][:, start:start + run] += pieces[0]
+            folded[1][:, start:start + run] |= pieces[1]
+            if self.nearest:
+                near, new = folded[2][:, start:start + run], pieces[2]
+                update = (new != 0) & ((near == 0) | (new < near))
+                near[update] = new[update]
+            column += run
+        self.count, self.assessed = folded[0], folded[1]
+        if self.nearest:
+            self.classes = folded[2]
+        self.xoff = 0
 
     def write(self, path: str, dem, views: str = "") -> str:
         """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`, with
@@ -740,8 +778,8 @@ def _check_options(options: dict) -> None:
 
 def _check_target(dem, options: dict) -> None:
     """Refuse up front a shared target that cannot be placed in the DEM's CRS (coordinates not in the CRS
-    given with it), or that is degrees given without their CRS to a projected DEM (api._degrees_slip, from
-    the DEM's centre), before every view fails on it."""
+    given with it), that is degrees given without their CRS to a projected DEM (api._degrees_slip, from
+    the DEM's centre), or metres to a geographic one (api._check_on_earth), before every view fails on it."""
     if options.get("target") is None:
         return
     try:
@@ -757,6 +795,7 @@ def _check_target(dem, options: dict) -> None:
         slip = api._degrees_slip(crs, target, options.get("target_crs"), centre, "the DEM's centre")
         if slip:
             raise api.ParameterError("target", slip)
+    api._check_on_earth(crs, target, options.get("target_crs"))
 
 
 def _check_maxima(dem, options: dict) -> None:

@@ -73,9 +73,9 @@ def not_replaceable(path) -> str | None:
     except OSError as error:
         return f"cannot be examined ({error.strerror}); choose another file"
     if stat.S_ISDIR(status.st_mode):
-        return f"is a folder; give the name of a {_kind_of(real)} file"
+        return f"is a folder; give the name of a {_kind_of(str(path))} file"
     if not stat.S_ISREG(status.st_mode):
-        return f"is not a regular file (a device, a FIFO or a socket); give the name of a {_kind_of(real)} file"
+        return f"is not a regular file (a device, a FIFO or a socket); give the name of a {_kind_of(str(path))} file"
     if not status.st_mode & 0o222 or not os.access(real, os.W_OK):
         return "is read-only; make it writable (chmod u+w) or choose another file"
     return None

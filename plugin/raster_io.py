@@ -582,26 +582,33 @@ def metres_per_unit(info: RasterInfo) -> float | None:
 
 
 def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int = 1 << 25) -> np.ndarray | None:
-    """Bilinear heights of band `band` of `path` at many georeferenced points `x`, `y` (arrays), nodes at
-    cell centres, read from the one window that holds them all: its scale and offset applied, then
-    `factor`; NaN off the raster (a grid that wraps is not read round) or next to nodata. None where that window would hold more than
-    `max_cells` cells (bilinear_at reads only the cells round each point, one point at a time)."""
+    """Bilinear heights of band `band` of `path` at many georeferenced points `x`, `y` (arrays), as
+    bilinear_at gives them (nodes at cell centres, the edge's nodes held for half a cell beyond them,
+    across the seam of a grid that goes round the earth between its last and first columns), read from
+    the one window that holds them all: its scale and offset applied, then `factor`; NaN off the raster
+    or next to nodata. None where that window would hold more than `max_cells` cells (bilinear_at reads
+    only the cells round each point, one point at a time)."""
     info = describe(path, band)
     px, py = geo_to_pixel(info.geotransform, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
     out = np.full(col.shape, np.nan)
-    # Within half a cell beyond the outer nodes the edge's nodes hold, as bilinear_at and the renderer read.
+    width, height = info.width, info.height
     with np.errstate(invalid="ignore"):
-        inside = np.isfinite(col) & np.isfinite(row) & (col >= -0.5) & (row >= -0.5)
-        inside &= (col <= info.width - 0.5) & (row <= info.height - 0.5)
+        inside = np.isfinite(col) & np.isfinite(row) & (row >= -0.5) & (row <= height - 0.5)
+        if info.wraps and inside.any():
+            # One unbroken stretch of columns round the points' middle: read_window reads it round the seam.
+            middle = float(np.median(col[inside]))
+            col = middle + np.mod(col - middle + 0.5 * width, width) - 0.5 * width
+        elif not info.wraps:
+            inside &= (col >= -0.5) & (col <= width - 0.5)
+            col = np.clip(col, 0.0, max(0.0, width - 1.0))
     if not inside.any():
         return out
-    col = np.clip(col, 0.0, max(0.0, info.width - 1.0))
-    row = np.clip(row, 0.0, max(0.0, info.height - 1.0))
-    c0 = int(np.floor(col[inside].min()))
-    r0 = int(np.floor(row[inside].min()))
-    c1 = min(info.width, int(np.floor(col[inside].max())) + 2)
-    r1 = min(info.height, int(np.floor(row[inside].max())) + 2)
+    row = np.clip(row, 0.0, max(0.0, height - 1.0))
+    c0, r0 = int(np.floor(col[inside].min())), int(np.floor(row[inside].min()))
+    c1 = int(np.floor(col[inside].max())) + 2
+    c1 = c1 if info.wraps else min(width, c1)
+    r1 = min(height, int(np.floor(row[inside].max())) + 2)
     if (c1 - c0) * (r1 - r0) > max_cells:
         return None
     z = read_window(path, band, Window(c0, r0, c1 - c0, r1 - r0), factor=factor)  # float32, as read

@@ -651,7 +651,7 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
             film_x, film_y = camera.pixel_film(col[0], row[0])
             fr.top_film = (float(film_x), float(film_y))
         fr.top_visible = bool(top_state == VISIBLE or _open_above_frame(camera, terrain, col[0], row[0], distance[0],
-                                                                        in_front[0]))
+                                                                        in_front[0], tolerance_m, tolerance_relative))
         points, breaks = sampled[-1]
         if len(points):
             vcol, vrow, vdistance, vfront = _project(camera, points)
@@ -673,15 +673,18 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
     return result
 
 
-def _open_above_frame(camera, terrain, col, row, distance, in_front) -> bool:
+def _open_above_frame(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative) -> bool:
     """True for a top above the frame's top edge, in front of the camera within the reach, over a column
-    of the image whose top pixel shows no terrain: that column's skyline lies below the frame, so no
-    terrain rises above the frame there to hide the top (gaps read as open, as classify reads them)."""
+    of the image whose top pixel shows no terrain nearer than the top (by classify's tolerance): sky,
+    whose column's skyline lies below the frame, or terrain beyond the top. Terrain in front of the top
+    that hides it would rise through the frame's top pixel, and show there nearer than it (gaps read as
+    open, as classify reads them)."""
     if not (in_front and distance <= camera.reach and np.isfinite(col) and np.isfinite(row) and row < 0.0):
         return False
     if not 0.0 <= col < camera.image_width:
         return False
-    return not np.isfinite(terrain[0, int(col)])
+    seen = float(terrain[0, int(col)])
+    return not (np.isfinite(seen) and seen < distance - tolerance(distance, tolerance_m, tolerance_relative))
 
 
 def _status(camera, shape, in_image) -> str:

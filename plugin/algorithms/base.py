@@ -458,6 +458,7 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """The same refusals at the start of processAlgorithm, for runs that skip the checks (a model's
         child algorithms)."""
         message = (self._write_error() or self._boolean_error(parameters)
+                   or self._sink_over_input_error(parameters, context)
                    or self._style_clash_error(parameters, context))
         if message:
             raise QgsProcessingException(message)

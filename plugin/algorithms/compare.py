@@ -192,11 +192,8 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             fields.append(QgsField("proposed_dem", QVariant.String))  # may be a model's temporary ones)
             fields.append(QgsField("tolerance_m", QVariant.Double))
             fields.append(QgsField("tolerance_relative", QVariant.Double))
-            # Counts as 32-bit integers where they fit (OGR's CSV writer quotes 64-bit ones, and QGIS's
-            # Delimited Text reader takes no .csvt that names Integer64), else 64-bit.
-            wide = any(not isinstance(values[key], float) and abs(values[key]) >= 2 ** 31 for key in SUMMARY_OUTPUTS)
             for key in SUMMARY_OUTPUTS:
-                kind = QVariant.Double if isinstance(values[key], float) else (QVariant.LongLong if wide else QVariant.Int)
+                kind = QVariant.Double if isinstance(values[key], float) else QVariant.LongLong
                 fields.append(QgsField(key.lower(), kind))
             sink, sink_id = self.sink(parameters, self.OUTPUT_SUMMARY, context, fields, QgsWkbTypes.NoGeometry)
             row = QgsFeature(fields)

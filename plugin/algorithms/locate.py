@@ -49,10 +49,11 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             "sight and the elevation of that column's skyline, with on_sky true. A point on a gap (terrain "
             "unknown, where lines of sight cross the DEM's nodata) has none either: it keeps the azimuth and "
             "elevation of its line of sight, with on_gap true.\n\n"
-            "The distance raster holds no distance for the sky nor for gaps: VIEW, the view raster of the same "
-            "render (or its classes raster), tells them apart. A point off the image, and without VIEW a point "
-            "where the distance raster has no distance, has on_sky, on_gap and elevation_deg empty, and the log "
-            "says so. The source's own fields are kept.")
+            "The distance raster holds no distance for the sky nor for gaps. A render that holds no gaps says so "
+            "(its GAP_PIXELS metadata is 0), and its pixels without a distance are sky; else VIEW, the view raster "
+            "of the same render (or its classes raster), tells them apart. A point off the image, and without VIEW "
+            "a point without a distance in a render that holds gaps or wrote only its distance, has on_sky, on_gap "
+            "and elevation_deg empty, and the log says so. The source's own fields are kept.")
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
         self.addParameter(QgsProcessingParameterFeatureSource(

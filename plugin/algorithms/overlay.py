@@ -320,7 +320,7 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
                     f"Feature {report.feature_id} ({report.label or 'no label'}): its top lies above the frame (film y "
                     f"{report.top_film[1]:.2f} mm, the frame's top at {half:g} mm), so its visible share and height "
                     f"count only what the frame holds (top_visible says whether terrain could hide it: "
-                    f"{'no, the frame holds sky above it' if report.top_visible else 'terrain reaches the frame top there'}"
+                    f"{'no, nothing nearer than it reaches the frame top there' if report.top_visible else 'terrain nearer than it reaches the frame top there'}"
                     f"); widen the view upward (a taller FILM_HEIGHT, a shorter FOCAL_LENGTH) to see it whole"))
         feedback.pushInfo(self.tr(f"{len(result.reports) - len(out_of_view)} feature(s) in view, "
                                   f"{len(out_of_view)} out of view; {len(result.pieces)} line piece(s)."))

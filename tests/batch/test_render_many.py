@@ -507,3 +507,38 @@ def test_a_view_file_over_the_dem_is_refused_naming_the_folder_and_the_files_nam
                                  "another OUTPUT_FOLDER (a view's files are <name>_view.tif, _distance.tif and "
                                  "_classes.tif in it, <name> its viewpoint's)")
     assert open(dem, "rb").read() == before
+
+
+def test_a_shared_target_in_metres_on_a_geographic_dem_is_refused_before_any_view(tmp_path):
+    """TARGET=754500,3915700 (UTM metres) with no CRS for a DEM in degrees: refused up front, naming TARGET,
+    with nothing written, where every view failed on it and the table and the views' folder were written."""
+    from tests.core.test_wrong_answers import hill_dem
+
+    dem = hill_dem(tmp_path / "geographic.tif", 9.5, 100, 10.2)
+    views = [dict(x=9.6, y=0.0, name="a"), dict(x=9.7, y=0.1, name="b")]
+    with pytest.raises(pr.ParameterError) as caught:
+        pr.render_many(dem, views, folder=tmp_path / "views", table=tmp_path / "t.csv", target=(754500.0, 3915700.0),
+                       image_width=80)
+    assert caught.value.parameter == "TARGET" and "is no longitude and latitude" in str(caught.value)
+    assert not (tmp_path / "views").exists() and not (tmp_path / "t.csv").exists()
+
+
+def test_a_seen_count_round_the_whole_earth_counts_each_cell_once():
+    """Footprints on a DEM 100 columns round the earth whose union would run past one turn: the grid is
+    folded onto the DEM's own columns, so that a cell two views see counts 2 in one place (columns 70 and
+    71 were counted twice, once each, a turn apart)."""
+    counter = batch.SeenCount(nearest=True, period=100)
+    seen = np.ones((2, 30), dtype=np.uint8)
+    for xoff in (0, 35, 70):
+        counter.add(xoff, 0, seen)
+    counter.add(60, 0, np.full((2, 12), 3, dtype=np.uint8))  # columns 60 to 71
+    assert counter.count.shape[1] <= 100
+    expected = np.zeros(100, dtype=np.uint16)
+    for xoff, width in ((0, 30), (35, 30), (70, 30), (60, 12)):
+        expected[np.arange(xoff, xoff + width) % 100] += 1
+    columns = (counter.xoff + np.arange(counter.count.shape[1])) % 100
+    got = np.zeros(100, dtype=np.uint16)
+    np.add.at(got, columns, counter.count[0])
+    np.testing.assert_array_equal(got, expected)
+    assert got[70] == got[71] == 2 and got[62] == 2 and got[65] == 1 and got[30] == 0
+    assert counter.classes[0, columns.tolist().index(70)] == 1 and counter.classes[0, columns.tolist().index(60)] == 1

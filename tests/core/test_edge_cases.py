@@ -1109,3 +1109,17 @@ def test_heights_at_many_points_are_bilinear_at_s_one_point_at_a_time(tmp_path):
     np.testing.assert_allclose(many, one, rtol=0, atol=1e-9, equal_nan=True)
     assert np.isnan(many[-2:]).all() and np.isfinite(many).sum() > 20 and np.isnan(many[:-2]).any()
     assert raster_io.heights_at(path, 1, x, y, max_cells=10) is None
+
+
+def test_heights_at_reads_round_a_global_grid_as_bilinear_at_does(tmp_path):
+    """On a -180 to 180 grid of 10-degree cells, points either side of the seam (178, 182, -178, -176 and
+    -185): heights_at gives bilinear_at's values, between the last and first columns."""
+    from tests.rasters import write_geotiff
+
+    z = (np.arange(36 * 3, dtype=np.float32).reshape(3, 36) % 36) * 2.0 + 1.0
+    path = str(write_geotiff(tmp_path / "global.tif", z, (-180.0, 10.0, 0.0, 15.0, 0.0, -10.0), 4326))
+    x = np.array([178.0, 182.0, -178.0, -176.0, -185.0, 0.0])
+    y = np.array([3.0, 0.0, -2.0, 1.0, 4.0, 0.0])
+    many = raster_io.heights_at(path, 1, x, y)
+    np.testing.assert_allclose(many, raster_io.bilinear_at(path, 1, x, y), rtol=0, atol=1e-9)
+    assert np.isfinite(many).all()

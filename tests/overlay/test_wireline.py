@@ -356,3 +356,18 @@ def test_a_render_whose_dem_is_as_it_was_passes_the_check(tmp_path, case):
                            outputs=("distance",))
         distance = pr.save(result, distance=str(tmp_path / f"distance_{number}.tif"))["distance"]
         wireline.check_dem_unchanged(RenderCamera.from_raster(distance))  # raises if refused
+
+
+@pytest.mark.parametrize("top_row, expected", [("sky", True), ("terrain behind", True), ("terrain in front", False)])
+def test_a_top_above_the_frame_is_hidden_only_by_terrain_nearer_than_it(view, top_row, expected):
+    """A top 800 m out above the frame's top edge, over a column whose top pixel shows sky, terrain 9 km out
+    (beyond it) or terrain 300 m out (in front): hidden only in the last case, as classify hides a sample."""
+    camera, terrain = view
+    terrain = terrain.copy()
+    column = camera.image_width // 2
+    terrain[0, column] = {"sky": np.nan, "terrain behind": 9000.0, "terrain in front": 300.0}[top_row]
+    assert wireline._open_above_frame(camera, terrain, column + 0.5, -20.0, 800.0, True, wireline.DEFAULT_TOLERANCE_M,
+                                      wireline.DEFAULT_TOLERANCE_RELATIVE) is expected
+    # in the frame, or behind the camera, it is no top above the frame
+    assert not wireline._open_above_frame(camera, terrain, column + 0.5, 5.0, 800.0, True, 1.0, 0.001)
+    assert not wireline._open_above_frame(camera, terrain, column + 0.5, -20.0, 800.0, False, 1.0, 0.001)

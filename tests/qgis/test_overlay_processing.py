@@ -886,7 +886,7 @@ def test_overlay_warns_of_ignored_turbine_fields_a_top_above_the_frame_and_a_fea
     # Over the top the frame holds sky: no terrain above the frame can hide it, so its top is visible.
     tall = next(row for row in rows(read_layer(results["OUTPUT_POINTS"])) if row["label"] == "tall")
     assert tall["status"] == "in view" and tall["top_visible"] in (True, 1)
-    assert "top_visible says whether terrain could hide it: no, the frame holds sky above it" in warnings
+    assert "top_visible says whether terrain could hide it: no, nothing nearer than it reaches the frame top" in warnings
 
 
 def test_an_image_over_the_view_it_draws_on_is_refused_as_an_input_and_both_are_kept(qgis_app, tmp_path):
