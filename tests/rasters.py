@@ -56,3 +56,12 @@ def write_geotiff(path, array, geotransform, epsg_or_wkt, nodata=None, options=(
     dataset.FlushCache()
     dataset = None
     return path
+
+
+def read_only_csv_types(folder, stem, key):
+    """A read-only `<stem>.csvt` in `folder` holding '"String"', beside the CSV an output `key` is to write,
+    and the refusal that output's checks give for it: (its Path, the message)."""
+    types = Path(folder) / f"{stem}.csvt"
+    types.write_text('"String"\n')
+    types.chmod(0o444)
+    return types, f"{key}: its column types {types} is read-only; make it writable (chmod u+w) or choose another file"

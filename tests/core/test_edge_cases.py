@@ -1090,17 +1090,15 @@ def test_heights_at_many_points_are_bilinear_at_s_one_point_at_a_time(tmp_path):
     off the grid, and None where the window would hold more cells than allowed."""
     from osgeo import gdal
 
+    from tests.rasters import write_geotiff
+
     z = (np.arange(35, dtype=np.float32).reshape(5, 7) * 3.0) ** 1.5
     z[1, 5] = -9999.0
-    path = str(tmp_path / "grid.tif")
-    dataset = gdal.GetDriverByName("GTiff").Create(path, 7, 5, 1, gdal.GDT_Float32)
-    dataset.SetGeoTransform((1000.0, 10.0, 0.0, 2000.0, 0.0, -10.0))
-    band = dataset.GetRasterBand(1)
-    band.SetNoDataValue(-9999.0)
-    band.SetScale(0.5)
-    band.SetOffset(100.0)
-    band.WriteArray(z)
-    band = dataset = None
+    path = str(write_geotiff(tmp_path / "grid.tif", z, (1000.0, 10.0, 0.0, 2000.0, 0.0, -10.0), 32633, nodata=-9999.0))
+    dataset = gdal.Open(path, gdal.GA_Update)
+    dataset.GetRasterBand(1).SetScale(0.5)
+    dataset.GetRasterBand(1).SetOffset(100.0)
+    dataset = None
     generator = np.random.default_rng(3)
     x = np.concatenate([1000.0 + generator.uniform(0.0, 70.0, 40), [990.0, 1075.0]])
     y = np.concatenate([2000.0 - generator.uniform(0.0, 50.0, 40), [1990.0, 1960.0]])

@@ -12,6 +12,7 @@ from osgeo import gdal, ogr, osr
 from tests.qgis import terrain
 from tests.qgis.feedback import recording_feedback
 from tests.qgis_env import run_qgis_process
+from tests.rasters import read_only_csv_types
 
 W, S, C, N = terrain.WEST, terrain.SOUTH, terrain.CELL, terrain.SIZE
 # name, (x, y) in UTM, observer height (None: the default), azimuth (None: toward TARGET), focal length
@@ -413,11 +414,7 @@ def test_the_summary_table_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_pat
 
     dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
     layer = point_layer(tmp_path / "two.gpkg", POINTS[:2])
-    types = tmp_path / "table.csvt"
-    types.write_text('"String"\n')
-    types.chmod(0o444)
-    expected = (f"OUTPUT_TABLE: its column types {types} is read-only; make it writable (chmod u+w) or choose "
-                "another file")
+    types, expected = read_only_csv_types(tmp_path, "table", "OUTPUT_TABLE")
     # matched, not kept (as caught): its traceback would hold the run's layers past QGIS's exit
     with pytest.raises(QgsProcessingException, match=re.escape(expected)):
         processing.run("perspective:render_many", {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 80,

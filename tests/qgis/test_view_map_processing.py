@@ -14,6 +14,7 @@ from perspective_relief import view_map
 from perspective_relief.sample_data import OBSERVER_LONLAT, TARGET_LONLAT
 from tests.qgis import terrain
 from tests.qgis_env import run_qgis_process
+from tests.rasters import read_only_csv_types
 
 
 def run(parameters):
@@ -257,11 +258,7 @@ def test_a_read_only_csvt_beside_the_horizon_csv_is_refused_and_kept(qgis_app, t
     from qgis.core import QgsProcessingException
 
     dem = terrain.ridge_dem(tmp_path / "ridge.tif")
-    types = tmp_path / "horizon.csvt"
-    types.write_text('"String"\n')
-    types.chmod(0o444)
-    expected = (f"OUTPUT_HORIZON_CSV: its column types {types} is read-only; make it writable (chmod u+w) or "
-                "choose another file")
+    types, expected = read_only_csv_types(tmp_path, "horizon", "OUTPUT_HORIZON_CSV")
     # matched, not kept (as caught): its traceback would hold the run's layers past QGIS's exit
     with pytest.raises(QgsProcessingException, match=re.escape(expected)):
         run({"DEM": str(dem), "OBSERVER": terrain.lonlat_arg(terrain.OBSERVER),
