@@ -1059,7 +1059,8 @@ def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> tupl
     if target is not None and azimuth is not None:
         raise ParameterError("azimuth", "give either TARGET or AZIMUTH, not both")
     if target is not None:
-        tx, ty = _in_crs("target", _point("target", target), target_crs or crs_wkt, crs_wkt)
+        given = _point("target", target)
+        tx, ty = _in_crs("target", given, target_crs or crs_wkt, crs_wkt)
         slip = _degrees_slip(crs_wkt, (tx, ty), target_crs, observer, "the observer")
         if slip:
             raise ParameterError("target", slip)
@@ -1071,8 +1072,7 @@ def _axis_of(frame, crs_wkt: str, target, target_crs, azimuth, observer) -> tupl
         if distance_to_target < 0.01:
             raise ParameterError("target", "is at the observer; pick a point in the direction to look, "
                                            "or give AZIMUTH instead")
-        return _degrees(axis), _swapped_target(frame, crs_wkt, _point("target", target), target_crs,
-                                               distance_to_target)
+        return _degrees(axis), _swapped_target(frame, crs_wkt, given, target_crs, distance_to_target)
     if azimuth is not None:
         return _degrees(_ranged("azimuth", azimuth)), ""
     raise ParameterError("target", "is missing; give a TARGET point or an AZIMUTH")

@@ -480,40 +480,39 @@ class SeenCount:
         self._count(xoff, yoff, footprint)
 
     def _count(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
-        rows, cols = footprint.shape
+        """Count one footprint block (no wider than the grid may be) where it lies."""
+        seen = (footprint >= 1) & (footprint <= 16)
+        self._merge(xoff, yoff, seen.astype(np.uint16), (footprint != view_map.FOOTPRINT_NODATA).astype(np.uint16),
+                    np.where(seen, footprint, 0).astype(np.uint16) if self.nearest else None)
+
+    def _merge(self, xoff: int, yoff: int, count, assessed, classes) -> None:
+        """Add counted blocks at DEM offsets (xoff, yoff): their counts summed, assessed where either is, the
+        nearest class the least of those that are not 0."""
+        rows, cols = count.shape
         self._grow(xoff, yoff, xoff + cols, yoff + rows)
         r, c = yoff - self.yoff, xoff - self.xoff
-        seen = (footprint >= 1) & (footprint <= 16)
-        block = self.count[r:r + rows, c:c + cols]
-        block += seen
-        self.assessed[r:r + rows, c:c + cols] |= (footprint != view_map.FOOTPRINT_NODATA).astype(np.uint16)
+        self.count[r:r + rows, c:c + cols] += count
+        self.assessed[r:r + rows, c:c + cols] |= assessed
         if self.nearest:
             near = self.classes[r:r + rows, c:c + cols]
-            update = seen & ((near == 0) | (footprint < near))
-            near[update] = footprint[update]
+            update = (classes != 0) & ((near == 0) | (classes < near))
+            near[update] = classes[update]
 
     def _fold(self) -> None:
         """Put the grid on the DEM's own columns, once round (0 to period), each column counted where it
         lies modulo the period: the views' footprints reach round the earth."""
         rows, width = self.count.shape
-        arrays = [self.count, self.assessed] + ([self.classes] if self.nearest else [])
-        folded = [np.zeros((rows, self.period), dtype=np.uint16) for _ in arrays]
+        old, xoff = (self.count, self.assessed, self.classes), self.xoff
+        self.count = np.zeros((rows, self.period), dtype=np.uint16)
+        self.assessed = np.zeros((rows, self.period), dtype=np.uint16)
+        self.classes = np.zeros((rows, self.period), dtype=np.uint16) if self.nearest else None
+        self.xoff = 0
         column = 0
         while column < width:  # runs of columns that stay unbroken modulo the period
-            start = (self.xoff + column) % self.period
+            start = (xoff + column) % self.period
             run = min(width - column, self.period - start)
-            pieces = [array[:, column:column + run] for array in arrays]
-            folded[0][:, start:start + run] += pieces[0]
-            folded[1][:, start:start + run] |= pieces[1]
-            if self.nearest:
-                near, new = folded[2][:, start:start + run], pieces[2]
-                update = (new != 0) & ((near == 0) | (new < near))
-                near[update] = new[update]
+            self._merge(start, self.yoff, *(None if a is None else a[:, column:column + run] for a in old))
             column += run
-        self.count, self.assessed = folded[0], folded[1]
-        if self.nearest:
-            self.classes = folded[2]
-        self.xoff = 0
 
     def write(self, path: str, dem, views: str = "") -> str:
         """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`, with

@@ -581,13 +581,20 @@ def metres_per_unit(info: RasterInfo) -> float | None:
     return LENGTH_UNITS.get(info.unit.strip().lower())
 
 
+def rendered_metres_per_unit(info: RasterInfo) -> float:
+    """Metres per unit of a DEM's heights as a render took them (metres_per_unit): 1 for a unit that is
+    no length this module knows, which a render refuses, so that the readers of a render's DEM that has
+    one since read it as they find it."""
+    return metres_per_unit(info) or 1.0
+
+
 def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int = 1 << 25) -> np.ndarray | None:
-    """Bilinear heights of band `band` of `path` at many georeferenced points `x`, `y` (arrays), as
-    bilinear_at gives them (nodes at cell centres, the edge's nodes held for half a cell beyond them,
-    across the seam of a grid that goes round the earth between its last and first columns), read from
-    the one window that holds them all: its scale and offset applied, then `factor`; NaN off the raster
-    or next to nodata. None where that window would hold more than `max_cells` cells (bilinear_at reads
-    only the cells round each point, one point at a time)."""
+    """Bilinear heights of band `band` of `path` at many georeferenced points `x`, `y` (arrays), as the
+    renderer reads them (nodes at cell centres, the edge's nodes held for half a cell beyond them, across
+    the seam of a grid that goes round the earth between its last and first columns), read from the one
+    window that holds them all: its scale and offset applied, then `factor`; NaN off the raster or next
+    to nodata. None where that window would hold more than `max_cells` cells (bilinear_at reads the
+    points' blocks apart)."""
     info = describe(path, band)
     px, py = geo_to_pixel(info.geotransform, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
@@ -626,40 +633,28 @@ def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int =
     return out
 
 
+# bilinear_at reads its points a block of this many cells a side at a time: scattered points (those
+# digitised over a whole view) read only the blocks round them, near ones one window.
+BILINEAR_BLOCK = 256
+
+
 def bilinear_at(path: str, band: int, x, y, factor: float = 1.0) -> np.ndarray:
-    """Bilinear heights of band `band` of `path` at georeferenced points (nodes at cell centres, as
-    the renderer reads them: across the seam of a grid that goes round the earth, RasterInfo.wraps,
-    between its last and first columns), its scale and offset applied, then `factor` (a unit
-    conversion); NaN off the raster or next to nodata. Reads only the cells around the points."""
-    info = describe(path, band)
-    dataset = _open(path)
-    raster_band = dataset.GetRasterBand(band)
-    gain = float(raster_band.GetScale() or 1.0) * factor
-    offset = float(raster_band.GetOffset() or 0.0) * factor
-    width, height = dataset.RasterXSize, dataset.RasterYSize
-    px, py = geo_to_pixel(info.geotransform, x, y)
-    col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
-    out = np.full(col.shape, np.nan)
-    for i, (c, r) in enumerate(zip(col, row)):
-        if not (np.isfinite(c) and np.isfinite(r)) or not -0.5 <= r <= height - 0.5:
-            continue
-        i0 = int(np.clip(np.floor(r), 0, max(0, height - 2)))
-        h = min(2, height - i0)
-        if info.wraps:  # the columns either side, the last and the first across the seam
-            j0 = int(np.floor(c))
-            columns, a = [j0 % width, (j0 + 1) % width], float(c - j0)
-        else:
-            if not -0.5 <= c <= width - 0.5:
-                continue
-            j0 = int(np.clip(np.floor(c), 0, max(0, width - 2)))
-            columns = list(range(j0, min(width, j0 + 2)))
-            a = float(np.clip(c - j0, 0.0, 1.0)) if len(columns) == 2 else 0.0
-        values = np.concatenate([_as_float(raster_band.ReadAsArray(j, i0, 1, h), raster_band.GetNoDataValue(), gain,
-                                           offset).astype(float) for j in columns], axis=1)
-        values = np.pad(values, ((0, 2 - h), (0, 2 - values.shape[1])), mode="edge")
-        b = float(np.clip(r - i0, 0.0, 1.0)) if h == 2 else 0.0
-        out[i] = ((1 - a) * (1 - b) * values[0, 0] + a * (1 - b) * values[0, 1]
-                  + (1 - a) * b * values[1, 0] + a * b * values[1, 1])
+    """Bilinear heights of band `band` of `path` at georeferenced points, as heights_at gives them (nodes
+    at cell centres, as the renderer reads them, across the seam of a grid that goes round the earth),
+    its scale and offset applied, then `factor` (a unit conversion); NaN off the raster or next to
+    nodata. Reads only the cells round the points: heights_at over the points of each block of
+    BILINEAR_BLOCK x BILINEAR_BLOCK cells that holds some."""
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    y = np.atleast_1d(np.asarray(y, dtype=float))
+    out = np.full(x.shape, np.nan)
+    px, py = geo_to_pixel(describe(path, band).geotransform, x, y)
+    finite = np.isfinite(px) & np.isfinite(py)
+    blocks = np.floor(np.stack([px[finite], py[finite]]) / BILINEAR_BLOCK).astype(np.int64).T
+    keys, group = np.unique(blocks, axis=0, return_inverse=True)
+    points = np.nonzero(finite)[0]
+    for k in range(len(keys)):
+        chosen = points[group.ravel() == k]
+        out[chosen] = heights_at(path, band, x[chosen], y[chosen], factor)
     return out
 
 
@@ -1009,22 +1004,16 @@ def read_rgb(path: str) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(dataset.ReadAsArray(band_list=[1, 2, 3]).astype(np.uint8), 0, 2))
 
 
-def read_mask(path: str, band: int = 1) -> np.ndarray | None:
+def read_mask(path: str, band: int = 1, *, of_its_own: bool = True) -> np.ndarray | None:
     """The mask of band `band` of `path` (uint8, 0 where a pixel is unknown, 255 where it is known), from
-    a mask band of its own (a render's view carries one where it has gaps); None when it has none."""
+    a mask band of its own (a render's view carries one where it has gaps); None when it has none. With
+    `of_its_own` False, GDAL's mask whatever makes it: a mask band of its own, the band's nodata value
+    (a render's classes' 255), or nothing (all known); never None."""
     dataset = _open(path)  # held while its band is read: a band does not keep its dataset open
     raster_band = dataset.GetRasterBand(band)
-    if not raster_band.GetMaskFlags() & gdal.GMF_PER_DATASET:
+    if of_its_own and not raster_band.GetMaskFlags() & gdal.GMF_PER_DATASET:
         return None
     return raster_band.GetMaskBand().ReadAsArray()
-
-
-def read_known(path: str, band: int = 1) -> np.ndarray:
-    """GDAL's mask of band `band` of `path` (uint8, 0 where a pixel is unknown, 255 where it is known),
-    whatever makes it: a mask band of its own (a render's view, where it has gaps), the band's nodata
-    value (its classes' 255), or nothing (all known)."""
-    dataset = _open(path)  # held while its band is read: a band does not keep its dataset open
-    return dataset.GetRasterBand(band).GetMaskBand().ReadAsArray()
 
 
 open_raster = _open  # for the readers of levels of detail (levels.py)

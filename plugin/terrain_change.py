@@ -116,7 +116,7 @@ def ground_changes(existing: RenderCamera, proposed: RenderCamera, e: np.ndarray
     y = np.concatenate([points[0][1], points[1][1]])
     heights = []
     for camera in (existing, proposed):
-        factor = raster_io.metres_per_unit(raster_io.describe(camera.dem, camera.dem_band)) or 1.0
+        factor = raster_io.rendered_metres_per_unit(raster_io.describe(camera.dem, camera.dem_band))
         z = raster_io.heights_at(camera.dem, camera.dem_band, x, y, factor, HEIGHT_CHECK_CELLS)
         if z is None:
             return None

@@ -171,7 +171,7 @@ LOCATE_FLAGS = ("on_sky", "on_gap")  # true or false; None (NaN in locate's arra
 
 def view_gaps(distance: np.ndarray, known: np.ndarray) -> tuple:
     """The gaps of a render, from the mask `known` of its view or classes raster (0 where the pixel is
-    unknown terrain: ``raster_io.read_known``): (True where a pixel is a gap, the number of gaps, and the
+    unknown terrain: ``raster_io.read_mask(..., of_its_own=False)``): (True where a pixel is a gap, the number of gaps, and the
     number of them at which `distance` shows terrain, which is 0 when both rasters are of one render)."""
     gaps = np.asarray(known) == 0
     return gaps, int(np.count_nonzero(gaps)), int(np.count_nonzero(gaps & np.isfinite(distance)))
@@ -228,7 +228,7 @@ def locate(camera, distance: np.ndarray, dem_path: str, dem_band: int, film_x, f
         if frames.in_degrees(camera.frame.dem_crs):  # across a global grid's seam, its cells' longitudes
             gx = info.on_grid_longitudes(np.atleast_1d(gx))
         x[on_ground], y[on_ground] = gx, gy
-        factor = raster_io.metres_per_unit(info) or 1.0  # metres, as rendered
+        factor = raster_io.rendered_metres_per_unit(info)
         z[on_ground] = raster_io.bilinear_at(dem_path, dem_band, np.atleast_1d(gx), np.atleast_1d(gy), factor)
     return {"x": x, "y": y, "distance_m": d, "azimuth_deg": azimuth, "elevation_deg": elevation, "z": z,
             "on_sky": np.where(told, sky, np.nan), "on_gap": np.where(told, gap, np.nan)}

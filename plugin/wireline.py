@@ -124,7 +124,7 @@ def check_dem_unchanged(camera: RenderCamera, key: str = "DISTANCE", factor: flo
     (kept to 10 significant digits: 1e-7 degrees of longitude past 100, a centimetre, where a steep slope
     moves the height by more). Features placed on it would stand on other ground than the view's."""
     if factor is None:
-        factor = raster_io.metres_per_unit(raster_io.describe(camera.dem, camera.dem_band)) or 1.0
+        factor = raster_io.rendered_metres_per_unit(raster_io.describe(camera.dem, camera.dem_band))
     x, y = camera.observer_x, camera.observer_y
     dx, dy = (5e-10 * max(1.0, abs(v)) for v in (x, y))
     now = raster_io.bilinear_at(camera.dem, camera.dem_band, [x, x - dx, x + dx, x - dx, x + dx],
@@ -152,7 +152,7 @@ class Ground:
         except raster_io.RasterError as error:
             raise dem_unreadable(camera, error, key) from None
         self.band = camera.dem_band
-        self.factor = raster_io.metres_per_unit(self.info) or 1.0  # heights in metres, as the render took them
+        self.factor = raster_io.rendered_metres_per_unit(self.info)  # heights in metres, as the render took them
         check_dem_unchanged(camera, key, self.factor)
         g = self.info.geotransform
         self.cell = min(math.hypot(g[1], g[4]), math.hypot(g[2], g[5]))
@@ -674,17 +674,14 @@ def overlay(camera: RenderCamera, terrain: np.ndarray, features, *, kind="outlin
 
 
 def _open_above_frame(camera, terrain, col, row, distance, in_front, tolerance_m, tolerance_relative) -> bool:
-    """True for a top above the frame's top edge, in front of the camera within the reach, over a column
-    of the image whose top pixel shows no terrain nearer than the top (by classify's tolerance): sky,
-    whose column's skyline lies below the frame, or terrain beyond the top. Terrain in front of the top
-    that hides it would rise through the frame's top pixel, and show there nearer than it (gaps read as
-    open, as classify reads them)."""
-    if not (in_front and distance <= camera.reach and np.isfinite(col) and np.isfinite(row) and row < 0.0):
+    """True for a top above the frame's top edge over a column of the image whose top pixel classify finds
+    it visible at: sky there (that column's skyline lies below the frame) or terrain beyond the top.
+    Terrain in front of the top that hides it would rise through the frame's top pixel, and show there
+    nearer than it (gaps read as open, as classify reads them)."""
+    if not (np.isfinite(row) and row < 0.0):
         return False
-    if not 0.0 <= col < camera.image_width:
-        return False
-    seen = float(terrain[0, int(col)])
-    return not (np.isfinite(seen) and seen < distance - tolerance(distance, tolerance_m, tolerance_relative))
+    return bool(classify(camera, terrain, [col], [0.0], [distance], np.asarray([in_front]), tolerance_m,
+                         tolerance_relative)[0] == VISIBLE)
 
 
 def _status(camera, shape, in_image) -> str:

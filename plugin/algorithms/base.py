@@ -427,13 +427,10 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
 
     def sink(self, parameters, key, context, fields, geometry_type, crs=None):
         """parameterAsSink, its file's missing folders made first (as the rasters' are, when written:
-        OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made, or
-        when it would replace a file an input is read from (_sink_over_input_error). A layer written as
+        OGR would fail with 'unable to open database file'), refused by `key` when it cannot be made (the
+        file itself was checked by _check_writes, which every algorithm runs first). A layer written as
         CSV gets the .csvt of its fields' types beside it (csv_types), which QGIS reads with it: without
         one, every column loads as text."""
-        message = self._sink_over_input_error(parameters, context)
-        if message:
-            raise QgsProcessingException(message)
         path = self._sink_file(parameters, key, context)
         if path:
             try:

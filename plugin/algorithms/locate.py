@@ -22,7 +22,7 @@ from qgis.core import (
 )
 from qgis.PyQt.QtCore import QVariant
 
-from .. import api, camera_metadata, film_crs, raster_io, view_map, wireline
+from .. import api, film_crs, raster_io, view_map, wireline
 from .base import PerspectiveAlgorithm, RasterParameter
 
 
@@ -66,13 +66,12 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             self.OUTPUT, self.tr("Points on the map"), QgsProcessing.TypeVectorPoint))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
         source = self.parameterAsSource(parameters, self.POINTS, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.POINTS))
         layer = self.raster(parameters, self.DISTANCE, context)
-        if layer is None:
-            raise QgsProcessingException(self.tr("DISTANCE: the layer could not be loaded; give the distance "
-                                                 "raster written by perspective:render"))
+        camera = self.render_camera(layer, self.DISTANCE)
         crs = source.sourceCrs()
         # Film millimetres come with no CRS or the view's local (engineering) one; a map CRS means the
         # points were digitised on the map, not on the view.
@@ -81,12 +80,11 @@ class LocateAlgorithm(PerspectiveAlgorithm):
                 f"POINTS: the layer is in {crs.authid() or crs.description()}, a map CRS; digitise the points "
                 "on the view itself, whose coordinates are film millimetres"))
         try:
-            camera = camera_metadata.RenderCamera.from_distance_raster(layer.path, key=self.DISTANCE)
             info = raster_io.describe(layer.path)
             distance = raster_io.read_window(layer.path, 1, raster_io.Window(0, 0, info.width, info.height))
             recorded = raster_io.read_metadata(layer.path)
             film = recorded.get("FILM_CRS", "")
-        except (api.ParameterError, raster_io.RasterError) as error:
+        except raster_io.RasterError as error:
             raise QgsProcessingException(str(error)) from None
         # A film CRS names its view (the observer, the azimuth, the lens, the eye): points digitised on
         # another view's film.
@@ -156,11 +154,11 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         """The gaps of DISTANCE's render (view_map.view_gaps) from the mask of `view` (a RasterInput: the
         render's view, whose mask band marks them, or its classes, whose nodata 255 does), once its camera,
         its DEM and its gaps are known to be DISTANCE's."""
+        view_camera = self.render_camera(view, self.VIEW, view=True)
         try:
-            view_camera = camera_metadata.RenderCamera.from_view_raster(view.path, key=self.VIEW)
             camera.require_same(view_camera, self.VIEW, self.DISTANCE)
             bands = raster_io.band_layout(view.path)[0]
-            known = raster_io.read_known(view.path) if bands == 1 else None
+            known = raster_io.read_mask(view.path, of_its_own=False) if bands == 1 else None
             recorded = raster_io.read_metadata(view.path).get("GAP_PIXELS_PERCENT", "")
         except (api.ParameterError, raster_io.RasterError) as error:
             raise QgsProcessingException(str(error)) from None

@@ -1084,10 +1084,11 @@ def test_a_folder_at_an_output_asks_for_a_file_of_that_output_s_kind(tmp_path, n
     assert outputs.not_replaceable(tmp_path / name) == f"is a folder; give the name of a {kind} file"
 
 
-def test_heights_at_many_points_are_bilinear_at_s_one_point_at_a_time(tmp_path):
-    """raster_io.heights_at reads one window for all the points: on a 7 x 5 grid with a nodata cell, scale
-    and offset, it gives bilinear_at's values (nodes at cell centres) to 1e-9 m, NaN by the nodata cell and
-    off the grid, and None where the window would hold more cells than allowed."""
+def test_heights_at_many_points_are_the_bilinear_heights_by_hand(tmp_path):
+    """raster_io.heights_at reads one window for all the points: on a 7 x 5 grid with a nodata cell, scale,
+    offset and a unit, the bilinear heights by hand (nodes at cell centres) to float32's steps, NaN by the nodata
+    cell and off the grid, bilinear_at's the same, and None where the window would hold more cells than
+    allowed."""
     from osgeo import gdal
 
     from tests.rasters import write_geotiff
@@ -1103,15 +1104,27 @@ def test_heights_at_many_points_are_bilinear_at_s_one_point_at_a_time(tmp_path):
     x = np.concatenate([1000.0 + generator.uniform(0.0, 70.0, 40), [990.0, 1075.0]])
     y = np.concatenate([2000.0 - generator.uniform(0.0, 50.0, 40), [1990.0, 1960.0]])
     many = raster_io.heights_at(path, 1, x, y, factor=0.3048)
-    one = raster_io.bilinear_at(path, 1, x, y, factor=0.3048)
-    np.testing.assert_allclose(many, one, rtol=0, atol=1e-9, equal_nan=True)
+    # By hand: nodes at cell centres, held half a cell beyond the outer ones, NaN by the nodata cell.
+    heights = np.where(z == -9999.0, np.nan, (z.astype(np.float64) * 0.5 + 100.0) * 0.3048)
+    col, row = (x - 1000.0) / 10.0 - 0.5, (2000.0 - y) / 10.0 - 0.5
+    inside = (col >= -0.5) & (col <= 6.5) & (row >= -0.5) & (row <= 4.5)
+    c, r = np.clip(col, 0.0, 6.0), np.clip(row, 0.0, 4.0)
+    j, i = np.minimum(np.floor(c).astype(int), 5), np.minimum(np.floor(r).astype(int), 3)
+    fc, fr = c - j, r - i
+    expected = ((1 - fr) * ((1 - fc) * heights[i, j] + fc * heights[i, j + 1])
+                + fr * ((1 - fc) * heights[i + 1, j] + fc * heights[i + 1, j + 1]))
+    # heights_at reads the heights as float32, as the renderer does: within two of its steps at 170 m
+    np.testing.assert_allclose(many, np.where(inside, expected, np.nan), rtol=0, atol=3e-5, equal_nan=True)
+    np.testing.assert_allclose(raster_io.bilinear_at(path, 1, x, y, factor=0.3048), many, rtol=0, atol=1e-9,
+                               equal_nan=True)
     assert np.isnan(many[-2:]).all() and np.isfinite(many).sum() > 20 and np.isnan(many[:-2]).any()
     assert raster_io.heights_at(path, 1, x, y, max_cells=10) is None
 
 
 def test_heights_at_reads_round_a_global_grid_as_bilinear_at_does(tmp_path):
     """On a -180 to 180 grid of 10-degree cells, points either side of the seam (178, 182, -178, -176 and
-    -185): heights_at gives bilinear_at's values, between the last and first columns."""
+    -185): heights_at and bilinear_at give the bilinear heights by hand, between the last and first
+    columns."""
     from tests.rasters import write_geotiff
 
     z = (np.arange(36 * 3, dtype=np.float32).reshape(3, 36) % 36) * 2.0 + 1.0
@@ -1119,5 +1132,6 @@ def test_heights_at_reads_round_a_global_grid_as_bilinear_at_does(tmp_path):
     x = np.array([178.0, 182.0, -178.0, -176.0, -185.0, 0.0])
     y = np.array([3.0, 0.0, -2.0, 1.0, 4.0, 0.0])
     many = raster_io.heights_at(path, 1, x, y)
-    np.testing.assert_allclose(many, raster_io.bilinear_at(path, 1, x, y), rtol=0, atol=1e-9)
-    assert np.isfinite(many).all()
+    # By hand: between the last column (71, centred at 175) and the first (1, at -175, 185 a turn on).
+    np.testing.assert_allclose(many, [50.0, 22.0, 22.0, 8.0, 71.0, 36.0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(raster_io.bilinear_at(path, 1, x, y), many, rtol=0, atol=1e-9)
