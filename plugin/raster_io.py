@@ -596,8 +596,21 @@ def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int =
     to nodata. None where that window would hold more than `max_cells` cells (bilinear_at reads the
     points' blocks apart)."""
     info = describe(path, band)
+    col, row = _node_coordinates(info, x, y)
+    return _bilinear_in_window(path, band, info, col, row, factor, max_cells)
+
+
+def _node_coordinates(info: RasterInfo, x, y) -> tuple:
+    """The points `x`, `y` (georeferenced) as coordinates among the nodes of `info`'s grid, its cell
+    centres: (columns, rows), float arrays."""
     px, py = geo_to_pixel(info.geotransform, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    col, row = np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
+    return np.atleast_1d(px) - 0.5, np.atleast_1d(py) - 0.5
+
+
+def _bilinear_in_window(path: str, band: int, info: RasterInfo, col, row, factor: float,
+                        max_cells: int) -> np.ndarray | None:
+    """heights_at at node coordinates `col`, `row` of `info`'s grid, from the one window of `path`
+    that holds them all; None where it would hold more than `max_cells` cells."""
     out = np.full(col.shape, np.nan)
     width, height = info.width, info.height
     with np.errstate(invalid="ignore"):
@@ -638,23 +651,30 @@ def heights_at(path: str, band: int, x, y, factor: float = 1.0, max_cells: int =
 BILINEAR_BLOCK = 256
 
 
-def bilinear_at(path: str, band: int, x, y, factor: float = 1.0) -> np.ndarray:
+def bilinear_at(path: str, band: int, x, y, factor: float = 1.0, max_blocks: int | None = None) -> np.ndarray | None:
     """Bilinear heights of band `band` of `path` at georeferenced points, as heights_at gives them (nodes
     at cell centres, as the renderer reads them, across the seam of a grid that goes round the earth),
     its scale and offset applied, then `factor` (a unit conversion); NaN off the raster or next to
-    nodata. Reads only the cells round the points: heights_at over the points of each block of
-    BILINEAR_BLOCK x BILINEAR_BLOCK cells that holds some."""
-    x = np.atleast_1d(np.asarray(x, dtype=float))
-    y = np.atleast_1d(np.asarray(y, dtype=float))
-    out = np.full(x.shape, np.nan)
-    px, py = geo_to_pixel(describe(path, band).geotransform, x, y)
-    finite = np.isfinite(px) & np.isfinite(py)
-    blocks = np.floor(np.stack([px[finite], py[finite]]) / BILINEAR_BLOCK).astype(np.int64).T
+    nodata. Reads only the cells round the points: those of each block of BILINEAR_BLOCK x
+    BILINEAR_BLOCK cells that holds some, one block at a time. None where the points on the grid lie in
+    more than `max_blocks` blocks."""
+    info = describe(path, band)
+    col, row = _node_coordinates(info, x, y)
+    out = np.full(col.shape, np.nan)
+    with np.errstate(invalid="ignore"):  # the points on the grid: the others' heights are NaN
+        finite = np.isfinite(col) & np.isfinite(row) & (row >= -0.5) & (row <= info.height - 0.5)
+        if not info.wraps:
+            finite &= (col >= -0.5) & (col <= info.width - 0.5)
+    blocks = np.floor(np.stack([col[finite] + 0.5, row[finite] + 0.5]) / BILINEAR_BLOCK).astype(np.int64).T
     keys, group = np.unique(blocks, axis=0, return_inverse=True)
+    if max_blocks is not None and len(keys) > max_blocks:
+        return None
     points = np.nonzero(finite)[0]
+    order = np.argsort(group.ravel(), kind="stable")
+    starts = np.searchsorted(group.ravel()[order], np.arange(len(keys) + 1))
     for k in range(len(keys)):
-        chosen = points[group.ravel() == k]
-        out[chosen] = heights_at(path, band, x[chosen], y[chosen], factor)
+        chosen = points[order[starts[k]:starts[k + 1]]]
+        out[chosen] = _bilinear_in_window(path, band, info, col[chosen], row[chosen], factor, 1 << 62)
     return out
 
 

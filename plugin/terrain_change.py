@@ -101,15 +101,19 @@ def classify(existing: np.ndarray, proposed: np.ndarray, tolerance_m=DEFAULT_TOL
 # The change in height, metres, from which the terrain at a pixel's ground point counts as changed
 # (an edited copy of a DEM holds its unchanged cells bit for bit: their difference is 0).
 HEIGHT_TOLERANCE_M = 0.01
-# Cells of each DEM read at most to look up the heights under the pixels whose distance changed.
+# Cells of each DEM read at most in one window to look up the heights under the pixels whose distance
+# changed; points spread wider are read a block of raster_io.BILINEAR_BLOCK cells a side at a time, in at
+# most HEIGHT_CHECK_BLOCKS blocks of each DEM.
 HEIGHT_CHECK_CELLS = 1 << 25
+HEIGHT_CHECK_BLOCKS = 4096
 
 
 def ground_changes(existing: RenderCamera, proposed: RenderCamera, e: np.ndarray, p: np.ndarray, pixels):
     """How the terrain changed under the pixels (rows, cols) of `pixels`: (proposed less existing
     height at the ground point the existing render shows there, the same at the proposed render's), in
-    metres, both DEMs read bilinearly as the renders read them (NaN off a DEM or by its nodata); None
-    where a DEM's window over those points would hold more than HEIGHT_CHECK_CELLS cells."""
+    metres, both DEMs read bilinearly as the renders read them (NaN off a DEM or by its nodata): in one
+    window of each where it holds at most HEIGHT_CHECK_CELLS cells, else by the blocks that hold points;
+    None where those are more than HEIGHT_CHECK_BLOCKS of a DEM."""
     rows, cols = (np.asarray(a) for a in pixels)
     points = [camera.point_at(cols + 0.5, rows + 0.5, d[rows, cols])[:2] for camera, d in ((existing, e), (proposed, p))]
     x = np.concatenate([points[0][0], points[1][0]])
@@ -118,6 +122,8 @@ def ground_changes(existing: RenderCamera, proposed: RenderCamera, e: np.ndarray
     for camera in (existing, proposed):
         factor = raster_io.rendered_metres_per_unit(raster_io.describe(camera.dem, camera.dem_band))
         z = raster_io.heights_at(camera.dem, camera.dem_band, x, y, factor, HEIGHT_CHECK_CELLS)
+        if z is None:
+            z = raster_io.bilinear_at(camera.dem, camera.dem_band, x, y, factor, HEIGHT_CHECK_BLOCKS)
         if z is None:
             return None
         heights.append(z)
@@ -128,8 +134,8 @@ def ground_changes(existing: RenderCamera, proposed: RenderCamera, e: np.ndarray
 def on_changed_ground(classes: np.ndarray, existing: RenderCamera, proposed: RenderCamera, e: np.ndarray,
                       p: np.ndarray, tolerance: float = HEIGHT_TOLERANCE_M) -> tuple:
     """`classes` (classify's) with the ground pixels whose distance changed told by the terrain under
-    them (ground_changes), and whether that could be done (False: a DEM's window too large, `classes`
-    as they were). Two renders place a pixel's ground point by their own samples, within a fraction of
+    them (ground_changes), and whether that could be done (False: the points spread over more of a DEM's
+    blocks than ground_changes reads, `classes` as they were). Two renders place a pixel's ground point by their own samples, within a fraction of
     a step, so behind a crest that a change moved the same unchanged ground can lie a few metres apart
     in them. A pixel whose ground points both lie where neither DEM's height changed (by `tolerance`)
     shows the same ground: unchanged. Of the others, one whose proposed ground point stands on raised

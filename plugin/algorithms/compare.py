@@ -154,8 +154,9 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             if not told:
                 feedback.pushWarning(self.tr(
                     f"{self.PROPOSED}: the pixels whose distance changed look on more than "
-                    f"{terrain_change.HEIGHT_CHECK_CELLS:,} cells of a DEM, more than compare reads to see whether "
-                    f"the terrain under them changed, {alone}"))
+                    f"{terrain_change.HEIGHT_CHECK_BLOCKS:,} blocks of {raster_io.BILINEAR_BLOCK} x "
+                    f"{raster_io.BILINEAR_BLOCK} cells of a DEM, more than compare reads to see whether the terrain "
+                    f"under them changed, {alone}"))
         except raster_io.RasterError as error:
             feedback.pushWarning(self.tr(f"{self.PROPOSED}: the DEMs of the renders cannot be read ({error}), "
                                          f"{alone}; keep the DEMs where they were rendered from"))

@@ -1135,3 +1135,26 @@ def test_heights_at_reads_round_a_global_grid_as_bilinear_at_does(tmp_path):
     # By hand: between the last column (71, centred at 175) and the first (1, at -175, 185 a turn on).
     np.testing.assert_allclose(many, [50.0, 22.0, 22.0, 8.0, 71.0, 36.0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(raster_io.bilinear_at(path, 1, x, y), many, rtol=0, atol=1e-9)
+
+
+def test_bilinear_at_reads_the_blocks_that_hold_points_as_one_window_does(tmp_path):
+    """On a 700 x 600 grid (3 x 3 blocks of raster_io.BILINEAR_BLOCK cells), points scattered over it,
+    on the blocks' edges and on their nodes: bilinear_at, a block at a time, gives heights_at's heights
+    from one window bit for bit, and None where the points lie in more blocks than allowed."""
+    from tests.rasters import write_geotiff
+
+    rows, cols = np.mgrid[0:600, 0:700].astype(np.float32)
+    z = 300.0 + 40.0 * np.sin(cols / 37.0) * np.cos(rows / 23.0) + 0.01 * cols * rows
+    path = str(write_geotiff(tmp_path / "blocks.tif", z.astype(np.float32), (5000.0, 2.0, 0.0, 9000.0, 0.0, -2.0),
+                             32633))
+    generator = np.random.default_rng(11)
+    edges = np.array([255.5, 256.0, 256.5, 511.5, 512.0, 699.5, 0.0])  # pixel coordinates
+    px = np.concatenate([generator.uniform(-3.0, 703.0, 400), edges, edges[:5]])
+    py = np.concatenate([generator.uniform(-3.0, 603.0, 400), edges[::-1], edges[:5] - 100.0])
+    x, y = 5000.0 + 2.0 * px, 9000.0 - 2.0 * py
+    one_window = raster_io.heights_at(path, 1, x, y)
+    by_blocks = raster_io.bilinear_at(path, 1, x, y)
+    assert np.isfinite(one_window).sum() > 380 and np.isnan(one_window).any()
+    np.testing.assert_array_equal(by_blocks, one_window)
+    assert raster_io.bilinear_at(path, 1, x, y, max_blocks=9) is not None
+    assert raster_io.bilinear_at(path, 1, x, y, max_blocks=8) is None

@@ -146,10 +146,29 @@ def test_the_dems_keep_every_pixel_that_shows_a_change_and_its_sign(renders, nam
     assert ground.sum() > 100 and set(np.unique(told[ground])) == {sign}
 
 
-def test_a_change_looked_on_over_more_cells_than_compare_reads_keeps_the_distances(renders, monkeypatch):
+def test_a_change_looked_on_over_more_cells_than_one_window_reads_is_read_by_blocks_alike(renders, monkeypatch):
+    """Where one window over the points would hold more than HEIGHT_CHECK_CELLS cells, the DEMs are read
+    by the blocks that hold points: the same classes, bit for bit, as from one window."""
+    camera, existing = renders["existing"]
+    cases = [(camera, existing * np.float32(1.003))] + [renders[name] for name in ("mound", "pit")]
+    whole = []
+    for camera_p, proposed in cases:
+        classes = terrain_change.classify(existing, proposed)
+        told, checked = terrain_change.on_changed_ground(classes, camera, camera_p, existing, proposed)
+        assert checked and (classes != 0).sum() > 100
+        whole.append((classes, told))
+    assert (whole[0][1] != whole[0][0]).sum() > 1000  # the ground placed apart, told unchanged
+    monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_CELLS", 100)
+    for (camera_p, proposed), (classes, told) in zip(cases, whole):
+        by_blocks, checked = terrain_change.on_changed_ground(classes, camera, camera_p, existing, proposed)
+        assert checked and np.array_equal(by_blocks, told)
+
+
+def test_a_change_looked_on_over_more_blocks_than_compare_reads_keeps_the_distances(renders, monkeypatch):
     camera, existing = renders["existing"]
     apart = existing * np.float32(1.003)
     classes = terrain_change.classify(existing, apart)
     monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_CELLS", 100)
+    monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_BLOCKS", 0)
     told, checked = terrain_change.on_changed_ground(classes, camera, camera, existing, apart)
     assert not checked and np.array_equal(told, classes)
