@@ -570,6 +570,32 @@ def test_compare_a_mound(qgis_app, rendered, tmp_path):
         assert label in qml
 
 
+def test_compare_reads_the_dems_by_blocks_alike_and_warns_only_past_its_bound(qgis_app, rendered, tmp_path,
+                                                                               monkeypatch):
+    """Through processing.run: where one window over the changed pixels' ground would hold more cells than
+    compare reads at once, it reads the DEMs' blocks round them, the change raster the same byte for byte
+    and no warning; past HEIGHT_CHECK_BLOCKS blocks the distances alone tell, and the log says so, naming
+    PROPOSED and the bound."""
+    from perspective_relief import terrain_change
+
+    parameters = {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]), "TOLERANCE": 1.0}
+    whole = run("perspective:compare", dict(parameters, OUTPUT_CHANGE=str(tmp_path / "whole.tif")))
+    monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_CELLS", 100)
+    feedback = recording_feedback()
+    blocks = run("perspective:compare", dict(parameters, OUTPUT_CHANGE=str(tmp_path / "blocks.tif")), feedback)
+    assert feedback.warnings == []
+    assert np.array_equal(gdal.Open(blocks["OUTPUT_CHANGE"]).ReadAsArray(), gdal.Open(whole["OUTPUT_CHANGE"]).ReadAsArray())
+    assert blocks["CHANGED_PIXELS"] == whole["CHANGED_PIXELS"] > 0
+    monkeypatch.setattr(terrain_change, "HEIGHT_CHECK_BLOCKS", 0)
+    feedback = recording_feedback()
+    alone = run("perspective:compare", dict(parameters, OUTPUT_CHANGE=str(tmp_path / "alone.tif")), feedback)
+    assert alone["CHANGED_PIXELS"] >= whole["CHANGED_PIXELS"]
+    assert len(feedback.warnings) == 1 and feedback.warnings[0].startswith(
+        "PROPOSED: the pixels whose distance changed look on more than 0 blocks of 256 x 256 cells of a DEM, more "
+        "than compare reads to see whether the terrain under them changed, so the change is told by the distances "
+        "alone"), feedback.warnings
+
+
 def test_compare_summary_as_csv_loads_in_qgis_with_numbers(qgis_app, rendered, tmp_path):
     """OUTPUT_SUMMARY=summary.csv is written with summary.csvt, the columns' types, which QGIS reads with it:
     the counts load as integers, the shares and angles as reals, equal to the results, the paths as text;
