@@ -5,7 +5,8 @@ algorithm, so that both refuse the same paths with the same words: one path
 per output, GeoTIFF names only, never an input of the render, no style
 sidecar (the .qml QGIS reads beside a file) shared with an input or with
 another output, and only a regular writable file (or nothing) at the path,
-symlinks resolved, and at a CSV's column types (its .csvt) beside it. Missing
+symlinks resolved, and at a CSV's column types (its .csvt) beside it and the
+files QGIS replaces with a layer file (a shapefile's .dbf...). Missing
 folders are created once every check has passed.
 
 The standard library only; this module does not import qgis or GDAL.
@@ -19,11 +20,22 @@ import stat
 
 EXTENSIONS = (".tif", ".tiff")
 # Outputs that are not GeoTIFFs: their file name endings, and their Processing keys.
-OTHER_EXTENSIONS = {"horizon": (".csv",),
-                    # the horizon's point layer, written by QGIS: the vector formats it writes
-                    "horizon_layer": (".gpkg", ".shp", ".geojson", ".json", ".fgb", ".sqlite", ".gml", ".kml",
-                                      ".csv", ".tab", ".mif")}
+OTHER_EXTENSIONS = {"horizon": (".csv",)}
+# Layer outputs, which QGIS writes in the vector format of any name given (a GeoPackage where the name has
+# no vector format's extension): checked at the file it writes for the name (check_destinations' `written`).
+LAYER_OUTPUTS = ("horizon_layer",)
 OTHER_KEYS = {"horizon": "OUTPUT_HORIZON_CSV", "horizon_layer": "OUTPUT_HORIZON"}
+
+# The files of a shapefile that QGIS 3.22 deletes, of the name of the .shp it writes and in any case
+# ('Y.DBF' for 'y.shp' too), before GDAL writes the new one (QgsVectorFileWriter::deleteShapeFile): a
+# read-only one goes as a writable one does; a folder stays.
+SHAPEFILE_FILES = (".shp", ".shx", ".dbf", ".prj", ".cpg", ".qix", ".qpj", ".sbn", ".sbx", ".idm", ".ind")
+# The files GDAL 3.6 writes beside a layer file of these extensions, of its name (a MapInfo table's .tab
+# in lower case): a shapefile's (those QGIS deleted first), a MapInfo table's, a GML file's schema. A
+# MapInfo table's or a schema there it rewrites (a read-only one too, as root), else it fails on a
+# read-only one (MapInfo, after the work) or keeps it (GML: a schema that is not the new file's); a
+# folder at any of these names makes it fail (QGIS cannot delete one).
+LAYER_SIDECARS = {".shp": (".shx", ".dbf", ".prj", ".cpg"), ".tab": (".dat", ".map", ".id"), ".gml": (".xsd",)}
 
 
 class OutputError(ValueError):
@@ -94,6 +106,44 @@ def csv_types_error(path: str) -> str | None:
     types = csv_types_path(path)
     reason = not_replaceable(types) if types and os.path.lexists(types) else None
     return f"its column types {types} {reason}" if reason else None
+
+
+def layer_sidecars(path: str) -> dict:
+    """{file: whether GDAL writes it} of the files there now beside a layer file at `path` (the file QGIS
+    writes, algorithms.base.written_file) that writing the layer rewrites (LAYER_SIDECARS) or deletes (a
+    shapefile's, SHAPEFILE_FILES), `path` itself left out; none for formats of a single file."""
+    folder, name = os.path.split(os.path.abspath(str(path)))
+    stem, extension = os.path.splitext(name)
+    extension = extension.lower()
+    written = {stem + suffix for suffix in LAYER_SIDECARS.get(extension, ())}
+    found = {}
+    if extension == ".shp":
+        names = {(stem + suffix).lower() for suffix in SHAPEFILE_FILES}
+        try:
+            present = os.listdir(folder)
+        except OSError:  # no folder yet (it is made for the layer): nothing there
+            present = []
+        found = {os.path.join(folder, other): other in written for other in sorted(present)
+                 if other.lower() in names and other != name}
+    for other in sorted(written):
+        if os.path.lexists(os.path.join(folder, other)):
+            found[os.path.join(folder, other)] = True
+    return found
+
+
+def layer_sidecars_error(path: str, told: str | None = None) -> str | None:
+    """Why a file that writing a layer at `path` rewrites or deletes (layer_sidecars) may not be, as the
+    reason an OutputError gives, the layer's file named as `told` (written_as; `path` by default); None
+    where each may. A folder where QGIS only deletes does no harm (it stays)."""
+    for sidecar, written in layer_sidecars(path).items():
+        reason = not_replaceable(sidecar)
+        if not reason or (not written and os.path.isdir(sidecar)):
+            continue
+        condition, _, fix = reason.partition("; ")
+        fix = fix if condition == "is read-only" else "remove it or choose another file"
+        return (f"{sidecar}, which QGIS {'replaces' if written else 'deletes'} when it writes {told or path}, "
+                f"{condition}; {fix}")
+    return None
 
 
 def written_as(path: str, file: str) -> str:
@@ -168,7 +218,9 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             continue
         key = key_of(name)
         path = str(path)
-        if name in OTHER_EXTENSIONS:
+        if name in LAYER_OUTPUTS:
+            pass  # any name: QGIS writes the layer in a format it takes, checked at that file below
+        elif name in OTHER_EXTENSIONS:
             if os.path.splitext(path)[1].lower() not in OTHER_EXTENSIONS[name]:
                 others = OTHER_EXTENSIONS[name][1:]
                 also = f" (or {', '.join(others)})" if others else ""
@@ -196,7 +248,8 @@ def check_destinations(wanted: dict, inputs=(), *, require_one: bool = False, cr
             reason = not_replaceable(style) if os.path.lexists(style) else None
             if reason:  # refused before the file is written, not after (its old style left with the new file)
                 raise OutputError(key, f"its style {style} {reason}")
-        elif name not in OTHER_EXTENSIONS:  # a GeoTIFF the plugin styles not, which QGIS shows in <name>.qml
+        elif name not in OTHER_EXTENSIONS and name not in LAYER_OUTPUTS:
+            # a GeoTIFF the plugin styles not, which QGIS shows in <name>.qml
             read = (os.path.splitext(real)[0] + ".qml", "raster")
             if read in styles:
                 raise OutputError(key, f"{path} would be shown in {read[0]}, the style of {styles[read]}; give each "

@@ -396,8 +396,9 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         """The message of the first vector output that would write over a file an input is read from, or
         over another vector output's (QGIS replaces the whole file it writes a layer to), naming both, or
         over a file that may not be replaced (read-only, a folder, a device), or a CSV's .csvt that may not
-        be (the plugin writes it with the CSV); None when there is none. Each is the file QGIS writes
-        (written_file), which for some names is not the name given."""
+        be (the plugin writes it with the CSV), or a file QGIS deletes or rewrites with the layer's that may
+        not be (a shapefile's .dbf, a MapInfo table's .dat: outputs.layer_sidecars); None when there is
+        none. Each is the file QGIS writes (written_file), which for some names is not the name given."""
         inputs, written = None, {}
         for definition in self.parameterDefinitions():
             key = definition.name()
@@ -415,8 +416,8 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             reason = outputs.not_replaceable(path) if os.path.lexists(path) else None
             if reason:  # a read-only file, a folder, a device: QGIS would replace or fail on it after the work
                 return self.tr(f"{key}: {told} {reason}")
-            reason = outputs.csv_types_error(path)
-            if reason:
+            reason = outputs.csv_types_error(path) or outputs.layer_sidecars_error(path, told)
+            if reason:  # QGIS would delete it, rewrite it or fail on it, after the work
                 return self.tr(f"{key}: {reason}")
             inputs = self._input_files(parameters, context) if inputs is None else inputs
             source = inputs.get(os.path.realpath(path))
@@ -442,7 +443,13 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         if sink is None:
             raise QgsProcessingException(self.invalidSinkError(parameters, key))
         if path and destination != path and destination.lower() == path.lower():
-            destination = path  # the file as GDAL names it ('y.shp'), where QGIS reports the name given ('y.SHP')
+            # The file as GDAL names it ('y.shp'), where QGIS reports the name given ('y.SHP'), and queues
+            # that name to load on completion, which no file has: the file written is queued in its stead.
+            if context.willLoadLayerOnCompletion(destination):
+                layers = context.layersToLoadOnCompletion()
+                layers[path] = layers.pop(destination)
+                context.setLayersToLoadOnCompletion(layers)
+            destination = path
         types = outputs.csv_types_path(destination) if path else None
         if types:  # the CSV driver writes none (CREATE_CSVT=YES would write a .prj beside it too)
             try:
@@ -495,8 +502,8 @@ def written_file(path: str) -> str:
     no extension of a vector format GDAL writes (a name without one; 'h.tif'), then the format's own
     extension where the name ends in none of those QGIS knows for it ('z.json' is written as
     'z.json.geojson', 'b.mif' as 'b.mif.tab', 's.dbf' as 's.dbf.shp'); a shapefile's ends in '.shp'
-    whatever the case given, as GDAL names it ('y.SHP' is written as 'y.shp', which QGIS reports as
-    'y.SHP'); else `path` itself."""
+    and a MapInfo table's in '.tab' whatever the case given, as GDAL names them ('y.SHP' is written as
+    'y.shp', which QGIS reports as 'y.SHP'); else `path` itself."""
     _, dot, extension = path.rpartition(".")
     driver = QgsVectorFileWriter.driverForExtension(extension) if dot else ""
     if not driver:
@@ -508,6 +515,8 @@ def written_file(path: str) -> str:
             path = f"{path}.{extensions[0]}"
     if driver == "ESRI Shapefile":
         path = path[:-len(".shp")] + ".shp"
+    elif driver == "MapInfo File":
+        path = path[:-len(".tab")] + ".tab"
     return path
 
 

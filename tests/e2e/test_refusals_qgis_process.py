@@ -84,6 +84,24 @@ def test_a_read_only_file_where_qgis_writes_the_horizon_layer_is_refused_and_kep
     assert written.read_bytes() == b"the user's own" and (written.stat().st_mode & 0o777) == 0o444
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", "z.json.geojson"]
 
+def test_a_read_only_dbf_beside_the_horizon_shapefile_is_refused_and_kept(tmp_path):
+    """OUTPUT_HORIZON=y.shp beside a read-only y.dbf, which QGIS deletes with the shapefile's other files
+    before it writes one: refused before the render, naming the parameter, the file and the fix, and kept."""
+    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
+    dbf = tmp_path / "y.dbf"
+    dbf.write_bytes(b"the user's own")
+    dbf.chmod(0o444)
+    result = run([f"DEM={dem}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
+                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}", f"OUTPUT_HORIZON={tmp_path / 'y.shp'}"])
+    text = result.stdout + result.stderr
+    assert result.returncode != 0, text[-3000:]
+    assert (f"OUTPUT_HORIZON: {dbf}, which QGIS replaces when it writes {tmp_path / 'y.shp'}, is read-only; make "
+            "it writable (chmod u+w) or choose another file") in text, text[-3000:]
+    assert "Traceback" not in text
+    assert dbf.read_bytes() == b"the user's own" and (dbf.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", "y.dbf"]
+
+
 def test_a_renders_distance_raster_given_as_the_dem_is_refused_by_name(tmp_path):
     import perspective_relief as pr
 

@@ -111,6 +111,26 @@ def test_outputs_not_named_are_not_written(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["view.qml", "view.tif", "view.tif.aux.xml"]
 
 
+@pytest.mark.parametrize("name, written", [("horizon", "horizon.gpkg"), ("horizon.SHP", "horizon.shp")])
+def test_the_horizon_layer_is_reported_at_the_file_written_for_its_name(tmp_path, name, written):
+    """OUTPUT_HORIZON=horizon (no extension) is written as horizon.gpkg, as every layer output QGIS writes;
+    OUTPUT_HORIZON=horizon.SHP as horizon.shp, GDAL's name, which QGIS would report as the name given. The
+    results name the file written, which holds the horizon."""
+    from osgeo import ogr
+
+    dem = terrain.ridge_dem(tmp_path / "ridge_utm35.tif")
+    out = tmp_path / "out"
+    out.mkdir()
+    result = run_render([f"DEM={dem}", f"OBSERVER={terrain.lonlat_arg(terrain.OBSERVER)}", "AZIMUTH=0",
+                         "IMAGE_WIDTH=120", f"OUTPUT_HORIZON={out / name}"])
+    assert result.returncode == 0, result.stderr
+    reported = json.loads(result.stdout)["results"]["OUTPUT_HORIZON"]
+    assert reported.split("|")[0] == str(out / written)
+    dataset = ogr.Open(str(out / written))
+    assert dataset is not None and 0 < dataset.GetLayer(0).GetFeatureCount() <= 120
+    assert not (out / name).exists()
+
+
 def test_a_vrt_given_by_path_is_left_as_it_was_and_nothing_is_written_beside_its_tiles(tmp_path):
     """qgis_process checks every parameter itself before the algorithm does: the DEM, given by its path,
     is opened there with GDAL, not loaded as a layer (whose statistics GDAL would write into the VRT,

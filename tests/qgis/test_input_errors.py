@@ -136,12 +136,11 @@ def test_an_option_given_by_its_name_is_told_to_take_its_number(qgis_app, ridge,
     assert list(out.iterdir()) == []
 
 
-@pytest.mark.parametrize("case", ["read-only", "same-as-csv", "not-a-vector-name"])
+@pytest.mark.parametrize("case", ["read-only", "same-as-csv"])
 def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out, case):
     """OUTPUT_HORIZON, a point layer QGIS writes, is refused as the rasters are before anything is
-    written: a read-only file (QGIS would replace it), the path of another output, a name that is no
-    vector format's (QGIS would write 'h.tif.gpkg', and the DEM's name is one)."""
-    horizon = {"read-only": out / "ro.gpkg", "same-as-csv": out / "same.csv", "not-a-vector-name": out / "h.tif"}[case]
+    written: a read-only file (QGIS would replace it), the path of another output."""
+    horizon = {"read-only": out / "ro.gpkg", "same-as-csv": out / "same.csv"}[case]
     extra = {}
     if case == "read-only":
         horizon.write_bytes(b"the user's own")
@@ -151,10 +150,85 @@ def test_the_horizon_layer_gets_the_checks_the_rasters_get(qgis_app, ridge, out,
     before = {p: p.read_bytes() for p in out.iterdir()}
     text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(horizon), **extra, **SMALL))
     expected = {"read-only": r"OUTPUT_HORIZON: .*ro\.gpkg is read-only; make it writable",
-                "same-as-csv": r"OUTPUT_HORIZON: .*same\.csv is also the file of OUTPUT_HORIZON_CSV",
-                "not-a-vector-name": r"OUTPUT_HORIZON: give a \.gpkg file name \(or \.shp, "}[case]
+                "same-as-csv": r"OUTPUT_HORIZON: .*same\.csv is also the file of OUTPUT_HORIZON_CSV"}[case]
     assert re.search(expected, text), text
     assert {p: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("name, written", [("horizon", "horizon.gpkg"), ("h.tif", "h.tif.gpkg"),
+                                           ("ridge.tif", "ridge.tif.gpkg"), ("h.ods", "h.ods")])
+def test_the_horizon_layer_takes_any_name_qgis_writes_a_layer_at(qgis_app, ridge, out, name, written):
+    """OUTPUT_HORIZON=horizon (no extension), or a raster's name, is written as a GeoPackage of that name
+    with '.gpkg' added, as overlay's and locate's layers and QGIS's own algorithms write it, and a format
+    QGIS writes that the README does not list (.ods) in that format; the result names the file written,
+    which holds the horizon, and the DEM (ridge.tif given) is untouched."""
+    from qgis.core import QgsVectorLayer
+
+    dem = Path(str(ridge)).read_bytes()
+    folder = Path(str(ridge)).parent if name == "ridge.tif" else out
+    results = run_render(utm_parameters(ridge, out, OUTPUT_VIEW=None, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None,
+                                        OUTPUT_HORIZON=str(folder / name), **SMALL))
+    assert results["OUTPUT_HORIZON"].split("|")[0] == str(folder / written)
+    layer = QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr")
+    assert layer.isValid() and 0 < layer.featureCount() <= SMALL["IMAGE_WIDTH"]
+    assert [f.name() for f in layer.fields()][-len(view_map.HORIZON_FIELDS):] == list(view_map.HORIZON_FIELDS)
+    assert Path(str(ridge)).read_bytes() == dem
+    assert name == written or not (folder / name).exists() or name == "ridge.tif"
+
+
+# The files beside a layer output that QGIS deletes or rewrites with it, by the name given: (the output's
+# name, the file beside it, what is there, the words of the refusal).
+SIDECARS = [("y.shp", "y.dbf", "read-only", "replaces"), ("y.shp", "y.shx", "read-only", "replaces"),
+            ("y.shp", "y.prj", "read-only", "replaces"), ("y.shp", "y.cpg", "read-only", "replaces"),
+            ("y.shp", "Y.DBF", "read-only", "deletes"), ("y.shp", "y.qix", "read-only", "deletes"),
+            ("y.shp", "y.sbn", "read-only", "deletes"), ("y.SHP", "y.dbf", "read-only", "replaces"),
+            ("y.shp", "y.dbf", "folder", "replaces"), ("m.tab", "m.dat", "read-only", "replaces"),
+            ("m.TAB", "m.map", "read-only", "replaces"), ("m.tab", "m.id", "folder", "replaces"),
+            ("g.gml", "g.xsd", "read-only", "replaces")]
+
+
+@pytest.mark.parametrize("name, sidecar, kind, verb", SIDECARS)
+def test_a_file_qgis_replaces_beside_the_horizon_layer_is_refused_and_kept(qgis_app, ridge, out, name, sidecar,
+                                                                           kind, verb):
+    """A read-only y.dbf beside a writable y.shp: QGIS deletes every file of a shapefile's name (in any case,
+    its indexes too) before it writes one, a read-only one as a writable one, and GDAL rewrites a MapInfo
+    table's .dat, .map and .id and a GML file's .xsd (failing on a read-only one after the work, or keeping
+    an old schema): refused before any work, naming the parameter, the file and the fix, and kept, as a
+    read-only y.shp is. A folder where GDAL writes would make it fail after the work."""
+    main, file = out / name, out / (name[:-4] + name[-4:].lower())  # as given, as GDAL writes it
+    if file == main:
+        main.write_bytes(b"the user's own layer")
+    other = out / sidecar
+    if kind == "folder":
+        other.mkdir()
+    else:
+        other.write_bytes(b"the user's own")
+        other.chmod(0o444)
+    told = str(file) if file == main else f"{file} (the file QGIS writes for {main})"
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=None, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None,
+                                         OUTPUT_HORIZON=str(main), **SMALL))
+    condition = ("is read-only; make it writable (chmod u+w)" if kind == "read-only"
+                 else "is a folder; remove it")
+    assert f"OUTPUT_HORIZON: {other}, which QGIS {verb} when it writes {told}, {condition} or choose another file" \
+        in text, text
+    assert file != main or main.read_bytes() == b"the user's own layer"
+    if kind == "read-only":
+        assert other.read_bytes() == b"the user's own" and stat.S_IMODE(other.stat().st_mode) == 0o444
+    assert sorted(p.name for p in out.iterdir()) == sorted([name, sidecar] if file == main else [sidecar])
+
+
+def test_a_folder_where_qgis_only_deletes_beside_a_shapefile_is_no_bar(qgis_app, ridge, out):
+    """QGIS deletes a shapefile's index (y.qix) and its files named in another case (Y.DBF) before it writes
+    y.shp, but a folder there it leaves, and GDAL writes y.dbf beside it: the horizon is written."""
+    from qgis.core import QgsVectorLayer
+
+    (out / "y.qix").mkdir()
+    (out / "Y.DBF").mkdir()
+    results = run_render(utm_parameters(ridge, out, OUTPUT_VIEW=None, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None,
+                                        OUTPUT_HORIZON=str(out / "y.shp"), **SMALL))
+    assert results["OUTPUT_HORIZON"] == str(out / "y.shp")
+    assert QgsVectorLayer(results["OUTPUT_HORIZON"], "horizon", "ogr").featureCount() > 0
+    assert (out / "y.qix").is_dir() and (out / "Y.DBF").is_dir()
 
 
 # Names QGIS writes a layer at another file for: (name given, the file QGIS writes), and names it keeps.
@@ -162,14 +236,16 @@ WRITTEN_AS = [("z.json", "z.json.geojson"), ("Z.JSON", "Z.JSON.geojson"), ("noex
               ("h.tif", "h.tif.gpkg"), ("b.mif", "b.mif.tab"), ("s.dbf", "s.dbf.shp"), ("t.", "t..gpkg"),
               ("dir.v2/u", "dir.v2/u.gpkg"), ("l.geojsonl", "l.geojsonl.json"), ("a.gpkg", "a.gpkg"),
               ("A.GPKG", "A.GPKG"), ("c.csv", "c.csv"), ("g.geojson", "g.geojson"), ("y.SHP", "y.shp"),
-              ("k.kml", "k.kml"), ("f.fgb", "f.fgb"), ("q.sqlite", "q.sqlite"), ("m.tab", "m.tab")]
+              ("k.kml", "k.kml"), ("f.fgb", "f.fgb"), ("q.sqlite", "q.sqlite"), ("m.tab", "m.tab"),
+              ("m.TAB", "m.tab"), ("X.Tab", "X.tab"), ("x.MIF", "x.MIF.tab")]
 
 
 @pytest.mark.parametrize("name, expected", WRITTEN_AS)
 def test_written_file_is_the_file_qgis_writes_a_layer_to(qgis_app, out, name, expected):
     """algorithms.base.written_file, the file the checks of a layer output look at, against the file
     QGIS 3.22's own createFeatureSink writes for that name, in a folder that holds nothing else, and the
-    path it reports (the name given, for a shapefile whose extension GDAL writes in lower case)."""
+    path it reports (the name given, for a shapefile or a MapInfo table whose extension GDAL writes in
+    lower case)."""
     from qgis.core import (QgsCoordinateReferenceSystem, QgsField, QgsFields, QgsProcessingContext,
                            QgsProcessingUtils, QgsWkbTypes)
     from qgis.PyQt.QtCore import QVariant

@@ -447,6 +447,31 @@ def test_the_horizon_written_by_processing_run_keeps_its_style_in_its_file(qgis_
     assert {f["truncated"] for f in layer.getFeatures()} == {0, 1}  # the features are all there
 
 
+@pytest.mark.parametrize("name, written", [("horizon.SHP", "horizon.shp"), ("horizon.TAB", "horizon.tab"),
+                                           ("horizon", "horizon.gpkg")])
+def test_the_horizon_loads_styled_from_the_file_written_for_its_name(qgis_app, ridge, tmp_path, name, written):
+    """OUTPUT_HORIZON=horizon.SHP: GDAL writes horizon.shp (a MapInfo table likewise, horizon.tab), which QGIS
+    reported as the name given and queued to load, a file that is not there ("not correctly generated",
+    nothing loaded); the result and the layer loaded are the file written, styled. A name without an
+    extension loads from the GeoPackage written for it."""
+    import processing
+    from qgis.core import QgsProject
+
+    project = QgsProject.instance()
+    project.clear()
+    results = processing.runAndLoadResults("perspective:render", parameters(
+        ridge, tmp_path, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None, OUTPUT_VIEW=None,
+        OUTPUT_HORIZON=str(tmp_path / name), MAX_DISTANCE=3000))
+    assert results["OUTPUT_HORIZON"].split("|")[0] == str(tmp_path / written)
+    layers = list(project.mapLayers().values())
+    assert [layer.source().split("|")[0] for layer in layers] == [str(tmp_path / written)]
+    renderer = layers[0].renderer()
+    assert renderer.type() == "categorizedSymbol" and renderer.classAttribute() == "truncated", renderer.type()
+    assert {f["truncated"] for f in layers[0].getFeatures()} == {0, 1}
+    assert not (tmp_path / name).exists()  # no file of the name given (Linux names are case-sensitive)
+    project.clear()
+
+
 def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
     """Loaded by Processing, the ground raster shows its heights in a grey ramp over their range (QGIS
     drew its X, Y and Z as red, green and blue), and the horizon's points are red crests and orange

@@ -813,6 +813,30 @@ def test_a_shapefile_named_in_capitals_is_reported_and_styled_as_written(qgis_ap
     assert not (tmp_path / "tops.SHP").exists()
 
 
+def test_a_read_only_dbf_beside_a_shapefile_output_is_refused_and_kept(qgis_app, rendered, tmp_path):
+    """OUTPUT_POINTS=tops.shp beside a read-only tops.dbf: QGIS deletes the shapefile's every file before it
+    writes it, a read-only one too (its mode 444 went to 644): refused before anything is written, naming
+    the parameter, the file and the fix, and kept; once writable, the shapefile is written with it."""
+    from qgis.core import QgsVectorLayer
+
+    layer = memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])])
+    shp, dbf = tmp_path / "tops.shp", tmp_path / "tops.dbf"
+    shp.write_bytes(b"an earlier layer")
+    dbf.write_bytes(b"the user's own")
+    dbf.chmod(0o444)
+    parameters = overlay_parameters(rendered, layer, tmp_path, OUTPUT_POINTS=str(shp))
+    text = failure_text("perspective:overlay", parameters)
+    assert (f"OUTPUT_POINTS: {dbf}, which QGIS replaces when it writes {shp}, is read-only; make it writable "
+            "(chmod u+w) or choose another file") in text, text
+    assert dbf.read_bytes() == b"the user's own" and (dbf.stat().st_mode & 0o777) == 0o444
+    assert shp.read_bytes() == b"an earlier layer" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "tops.dbf", "tops.shp"]
+    dbf.chmod(0o644)
+    results = run("perspective:overlay", parameters)
+    assert results["OUTPUT_POINTS"] == str(shp)
+    assert QgsVectorLayer(str(shp), "tops", "ogr").featureCount() == 1 and dbf.read_bytes() != b"the user's own"
+
+
 def test_compare_names_a_proposed_dem_on_another_grid(qgis_app, rendered, tmp_path):
     # A bowl round the observer resampled to 25 m: its ground under the observer differs (bilinear on
     # another grid), and the refusal says why and how to mend it, not only which camera setting differs.
