@@ -771,6 +771,32 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     return result
 
 
+@_out_of_memory_is_an_error("max_distance")
+def check(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observer_height=1.5, target=None,
+          target_crs=None, azimuth=None, hillshade=None, hillshade_band=1, hillshade_crs=None, light_azimuth=None,
+          light_altitude=45.0, focal_length=34.0, film_width=36.0, film_height=24.0, image_width=1200,
+          max_distance=15000.0, curvature=True, refraction=0.13, distance_breaks=None, colors=None,
+          outputs=ALL_OUTPUTS, sampling=None, threads=0, read="auto", projection="planar", horizontal_fov=None,
+          drape=None, drape_crs=None, dem_maxima=None) -> None:
+    """The refusals :func:`render` makes before it reads the terrain, with its keywords: the request (the
+    outputs, the film, the numbers, the DEM, the observer on it, the direction of view, the maxima), the
+    geometry (a view over a pole), a drape asked for and missing, the light, and the memory the DEM window
+    read at the levels first planned needs (a read planned finer for the relief needs more). Raises the
+    ParameterError render raises; reads no terrain."""
+    request = _request(dem, observer, dem_band=dem_band, dem_crs=dem_crs, observer_crs=observer_crs,
+                       observer_height=observer_height, target=target, target_crs=target_crs, azimuth=azimuth,
+                       light_altitude=light_altitude, focal_length=focal_length, film_width=film_width,
+                       film_height=film_height, image_width=image_width, max_distance=max_distance,
+                       curvature=curvature, refraction=refraction, distance_breaks=distance_breaks, colors=colors,
+                       outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
+                       horizontal_fov=horizontal_fov, dem_maxima=dem_maxima)
+    geometry = _geometry(request)
+    _, computed = _inputs_and_outputs(request, hillshade, drape)
+    if light_azimuth is not None:
+        _ranged("light_azimuth", light_azimuth)
+    _check_read_memory(request, geometry, computed)
+
+
 @dataclass(frozen=True)
 class _Request:
     """A render's parameters, checked: what was asked for (`max_distance` among them, as given)."""
@@ -852,11 +878,15 @@ def _maxima_of(path, info: raster_io.RasterInfo, band: int):
         raise ParameterError("dem_maxima", str(error)) from None
 
 
-def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
-    """Write the maxima file of a DEM (the highest height of each block of culling.MAXIMA_BLOCK cells,
-    NaN where a block holds nodata) to `output`, a GeoTIFF, for :func:`render`'s `dem_maxima`; its path.
-    It reads the whole DEM once. `progress(fraction)` returning False cancels (Cancelled); nothing is
-    left written then."""
+def check_maxima(dem, output, *, dem_band=1) -> None:
+    """The refusals :func:`build_maxima` makes before it reads the DEM (the DEM and its band, and `output`),
+    with its arguments; nothing is written and no folder made. Raises the ParameterError it raises."""
+    _maxima_request(dem, output, dem_band, create_folders=False)
+
+
+def _maxima_request(dem, output, dem_band, create_folders=True) -> tuple:
+    """(the DEM's RasterInfo, the output's path, the band) of build_maxima, checked; `output`'s missing
+    folders made with `create_folders`."""
     dem_band = _number("dem_band", dem_band, minimum=1, integer=True)
     try:
         info = raster_io.describe(str(dem))
@@ -872,9 +902,19 @@ def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
     if os.path.realpath(str(output)) in sources:
         raise ParameterError("output", f"{output} is the DEM's own file; give another file for its maxima")
     try:
-        path = output_paths.check_destinations({"maxima": output}, sources, real_inputs=True)["maxima"]
+        path = output_paths.check_destinations({"maxima": output}, sources, real_inputs=True,
+                                               create_folders=create_folders)["maxima"]
     except output_paths.OutputError as error:
         raise ParameterError("output", error.detail) from None
+    return info, path, dem_band
+
+
+def build_maxima(dem, output, *, dem_band=1, progress=None) -> str:
+    """Write the maxima file of a DEM (the highest height of each block of culling.MAXIMA_BLOCK cells,
+    NaN where a block holds nodata) to `output`, a GeoTIFF, for :func:`render`'s `dem_maxima`; its path.
+    It reads the whole DEM once. `progress(fraction)` returning False cancels (Cancelled); nothing is
+    left written then."""
+    info, path, dem_band = _maxima_request(dem, output, dem_band)
     try:
         return culling.build_maxima(info.path, path, band=dem_band, progress=progress)
     except culling.Cancelled as error:

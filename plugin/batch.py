@@ -809,8 +809,9 @@ def _check_maxima(dem, options: dict) -> None:
     api._maxima_of(options["dem_maxima"], info, int(options.get("dem_band") or 1))
 
 
-def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet) -> None:
-    """Every path the batch will write passes the render's output checks before the first view."""
+def _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet, make_folders=True) -> None:
+    """Every path the batch will write passes the render's output checks before the first view; then,
+    with `make_folders`, their missing folders are made."""
     wanted, labels = {}, {}
     if folder is not None:
         for point in points:
@@ -841,7 +842,8 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
         for key, path in wanted.items():
             folders.setdefault(os.path.dirname(os.path.abspath(str(path))),
                                f"output_{key}" if key in extensions or key == "seen_count" else "output_folder")
-        output_paths.make_folders([(key, folder_of) for folder_of, key in folders.items()])
+        if make_folders:
+            output_paths.make_folders([(key, folder_of) for folder_of, key in folders.items()])
     except output_paths.OutputError as error:
         key, detail = error.parameter, error.detail
         if key not in ("OUTPUT_SEEN_COUNT", "OUTPUT_TABLE", "OUTPUT_CONTACT_SHEET"):
@@ -850,6 +852,50 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
                 detail = (detail[:-len("; choose another file")] + "; choose another OUTPUT_FOLDER (a view's files "
                           "are <name>_view.tif, _distance.tif and _classes.tif in it, <name> its viewpoint's)")
         raise api.ParameterError(key, detail) from None
+
+
+def check(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
+          contact_sheet=None, observer_crs=None, outputs=VIEW_FILES, visible_area=True, height_field=None,
+          azimuth_field=None, focal_length_field=None, name_field=None, **options) -> None:
+    """The refusals :func:`render_many` makes before its first view (the shared options, the target, the
+    maxima, the viewpoints, the outputs and every path it would write), with its keywords; nothing is
+    written and no folder made. Raises what render_many raises."""
+    _checked(dem, viewpoints, folder=folder, seen_count=seen_count, seen_nearest_class=seen_nearest_class,
+             table=table, contact_sheet=contact_sheet, observer_crs=observer_crs, outputs=outputs,
+             visible_area=visible_area, height_field=height_field, azimuth_field=azimuth_field,
+             focal_length_field=focal_length_field, name_field=name_field, options=options, make_folders=False)
+
+
+def _checked(dem, viewpoints, *, folder, seen_count, seen_nearest_class, table, contact_sheet, observer_crs, outputs,
+             visible_area, height_field, azimuth_field, focal_length_field, name_field, options, make_folders=True):
+    """render_many's checks before its first view (see check), the outputs' missing folders made after them
+    with `make_folders`: the viewpoints, the outputs, and seen_nearest_class and visible_area read as switches."""
+    _check_options(options)
+    _check_target(dem, options)
+    _check_maxima(dem, options)
+    seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
+    visible_area = api.switch("visible_area", visible_area)
+    fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
+                  name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else {}
+    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)
+    for index, point in enumerate(points):
+        point["index"] = index
+    if options.get("target") is None and options.get("azimuth") is None and points and not any(
+            point.get("azimuth") is not None or point.get("target") is not None for point in points):
+        field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}: no number in any feature)"
+        raise api.ParameterError("target", f"is missing, and no viewpoint has an azimuth of its own ({field}); "
+                                           "give a TARGET point, or an AZIMUTH_FIELD")
+    outputs = tuple(outputs)
+    unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
+    if unknown:
+        raise ValueError(f"outputs must be among {VIEW_FILES}; got {sorted(unknown)}")
+    if contact_sheet and len(points) > SHEET_VIEWS:
+        raise api.ParameterError("output_contact_sheet", f"{len(points)} viewpoints are more than a contact sheet "
+                                                         f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
+                                                         f"sheet out, or render the viewpoints in batches of "
+                                                         f"{SHEET_VIEWS} at most")
+    _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet, make_folders)
+    return points, outputs, seen_nearest_class, visible_area
 
 
 def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
@@ -905,31 +951,11 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         {output: path} written with it, None for a viewpoint that failed; `rows` the summary
         table's rows.
     """
-    _check_options(options)
-    _check_target(dem, options)
-    _check_maxima(dem, options)
-    seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
-    visible_area = api.switch("visible_area", visible_area)
-    fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
-                  name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else {}
-    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)
-    for index, point in enumerate(points):
-        point["index"] = index
-    if options.get("target") is None and options.get("azimuth") is None and points and not any(
-            point.get("azimuth") is not None or point.get("target") is not None for point in points):
-        field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}: no number in any feature)"
-        raise api.ParameterError("target", f"is missing, and no viewpoint has an azimuth of its own ({field}); "
-                                           "give a TARGET point, or an AZIMUTH_FIELD")
-    outputs = tuple(outputs)
-    unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
-    if unknown:
-        raise ValueError(f"outputs must be among {VIEW_FILES}; got {sorted(unknown)}")
-    if contact_sheet and len(points) > SHEET_VIEWS:
-        raise api.ParameterError("output_contact_sheet", f"{len(points)} viewpoints are more than a contact sheet "
-                                                         f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
-                                                         f"sheet out, or render the viewpoints in batches of "
-                                                         f"{SHEET_VIEWS} at most")
-    _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet)
+    points, outputs, seen_nearest_class, visible_area = _checked(
+        dem, viewpoints, folder=folder, seen_count=seen_count, seen_nearest_class=seen_nearest_class, table=table,
+        contact_sheet=contact_sheet, observer_crs=observer_crs, outputs=outputs, visible_area=visible_area,
+        height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
+        name_field=name_field, options=options)
     if folder is not None:
         folder = os.path.abspath(os.fspath(folder))
     if seen_count:

@@ -203,13 +203,30 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         number out of range or text that is none (_range_error), a switch given as text that is not true or
         false (_boolean_error), an option by its name (_enum_error), a layer output over an input's file
         (_sink_over_input_error) and an output whose style sidecar would be another file's
-        (_style_clash_error); then QGIS's own checks."""
+        (_style_clash_error); then QGIS's own checks, then the algorithm's own before its work (_checked_inputs)."""
         message = (self._write_error() or self._range_error(parameters) or self._boolean_error(parameters)
                    or self._enum_error(parameters) or self._sink_over_input_error(parameters, context)
                    or self._style_clash_error(parameters, context))
         if message:
             return False, message
-        return self._value_checks(parameters, context)
+        ok, message = self._value_checks(parameters, context)
+        if not ok:
+            return ok, message
+        try:
+            self._checked_inputs(parameters, context)
+        except QgsProcessingException as error:
+            return False, str(error.args[0]) if error.args else str(error)
+        return True, ""
+
+    def _checked_inputs(self, parameters, context):
+        """What the algorithm reads and checks of its parameters before its work, nothing written; raises
+        QgsProcessingException naming the parameter. checkParameterValues refuses its errors with the
+        parameters, where QGIS 3.22 says them once: qgis_process prints a refusal there once, but an
+        exception raised in prepareAlgorithm or processAlgorithm three times (QgsProcessingAlgorithm::run
+        logs it, then reports it to the feedback, which logs it again). The run reads and checks the same
+        again, for runs that skip the checks (a model's child algorithms). Returns what the work takes (here
+        None)."""
+        return None
 
     def _value_checks(self, parameters, context):
         """QGIS's own check of every parameter's value (QgsProcessingAlgorithm.checkParameterValues, its

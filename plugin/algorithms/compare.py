@@ -92,8 +92,10 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         for key, description in SUMMARY_OUTPUTS.items():
             self.addOutput(QgsProcessingOutputNumber(key, self.tr(description)))
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters, context)
+    def _checked_inputs(self, parameters, context):
+        """The two renders' rasters and cameras, their camera and grids compared, the tolerances and the
+        change's file checked, nothing written: (existing_layer, proposed_layer, existing, proposed, grid,
+        mend, tolerance_m, tolerance_relative, path)."""
         existing_layer = self.raster(parameters, self.EXISTING, context)
         proposed_layer = self.raster(parameters, self.PROPOSED, context)
         existing = self.render_camera(existing_layer, self.EXISTING)
@@ -105,10 +107,6 @@ class CompareAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(
                 f"{self.PROPOSED}: was rendered on a DEM whose grid is not the existing one's ({grid}), so that its "
                 f"terrain differs everywhere by the resampling ({differences}); {mend} and render it again"))
-        if grid:
-            feedback.pushWarning(self.tr(
-                f"{self.PROPOSED}: was rendered on a DEM whose grid is not the existing one's ({grid}): the change "
-                f"holds the resampling's too, wherever the terrain is not flat; {mend} and render it again"))
         try:
             existing.require_same(proposed, self.PROPOSED, self.EXISTING)
         except api.ParameterError as error:
@@ -125,6 +123,17 @@ class CompareAlgorithm(PerspectiveAlgorithm):
         if os.path.realpath(path) in inputs:
             raise QgsProcessingException(self.tr(f"OUTPUT_CHANGE: {path} is an input of this comparison; choose "
                                                  "another file"))
+        return (existing_layer, proposed_layer, existing, proposed, grid, mend, tolerance_m, tolerance_relative,
+                path)
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
+        (existing_layer, proposed_layer, existing, proposed, grid, mend, tolerance_m, tolerance_relative,
+         path) = self._checked_inputs(parameters, context)
+        if grid:
+            feedback.pushWarning(self.tr(
+                f"{self.PROPOSED}: was rendered on a DEM whose grid is not the existing one's ({grid}): the change "
+                f"holds the resampling's too, wherever the terrain is not flat; {mend} and render it again"))
         window = raster_io.Window(0, 0, existing.image_width, existing.image_height)
         rasters = []
         for key, layer in ((self.EXISTING, existing_layer), (self.PROPOSED, proposed_layer)):

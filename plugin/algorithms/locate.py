@@ -65,8 +65,9 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterFeatureSink(
             self.OUTPUT, self.tr("Points on the map"), QgsProcessing.TypeVectorPoint))
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters, context)
+    def _checked_inputs(self, parameters, context):
+        """The points, the render's distance raster, its camera and metadata, and the gaps (VIEW's, or the
+        render's record of them) checked, nothing written: (source, camera, distance, recorded, gaps)."""
         source = self.parameterAsSource(parameters, self.POINTS, context)
         if source is None:
             raise QgsProcessingException(self.invalidSourceError(parameters, self.POINTS))
@@ -93,6 +94,20 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(
                 f"POINTS: were digitised on another view ({name}) than DISTANCE's ({film}); digitise them on the "
                 "view of this distance raster, or give the distance raster of their view"))
+        view = self.raster(parameters, self.VIEW, context)
+        gaps = (self._gaps(view, camera, distance) if view is not None
+                else view_map.recorded_gaps(recorded, distance.shape))
+        try:
+            wireline.check_dem_unchanged(camera, self.DISTANCE)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        except raster_io.RasterError:
+            pass  # said where the heights are read
+        return source, camera, distance, recorded, gaps
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
+        source, camera, distance, recorded, gaps = self._checked_inputs(parameters, context)
         features = list(source.getFeatures())
         film_x, film_y, kept = [], [], []
         for feature in features:
@@ -103,15 +118,6 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             film_x.append(point.x())
             film_y.append(point.y())
             kept.append(feature)
-        view = self.raster(parameters, self.VIEW, context)
-        gaps = (self._gaps(view, camera, distance) if view is not None
-                else view_map.recorded_gaps(recorded, distance.shape))
-        try:
-            wireline.check_dem_unchanged(camera, self.DISTANCE)
-        except api.ParameterError as error:
-            raise QgsProcessingException(str(error)) from None
-        except raster_io.RasterError:
-            pass  # said below, where the heights are read
         try:
             located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
                                                               film_y, gaps)) if kept else []

@@ -40,14 +40,24 @@ class MaximaAlgorithm(PerspectiveAlgorithm):
         self.addParameter(QgsProcessingParameterBand(self.DEM_BAND, self.tr("DEM band"), 1, self.DEM, optional=True))
         self.addParameter(QgsProcessingParameterRasterDestination(self.OUTPUT, self.tr("DEM maxima")))
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters, context)
+    def _checked_inputs(self, parameters, context):
+        """The DEM's file, its band and the output checked (api.check_maxima), nothing written: (the DEM's
+        RasterInput, the band, the output's path)."""
         dem = self.raster(parameters, self.DEM, context)
         if dem is None or dem.provider != "gdal":
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded as a raster file GDAL reads; "
                                                  "give the DEM's file"))
         band = self.parameterAsInt(parameters, self.DEM_BAND, context) or 1
         target = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
+        try:
+            api.check_maxima(dem.path, target, dem_band=band)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        return dem, band, target
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
+        dem, band, target = self._checked_inputs(parameters, context)
 
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)

@@ -148,8 +148,11 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(f"{key}: FEATURES has no field '{name}'; give one of: {names}"))
         return index
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        self._check_writes(parameters, context)
+    def _checked_inputs(self, parameters, context):
+        """The render's distance raster and camera, the view's, the features and their fields, the
+        tolerances and the image's file checked, nothing written: (distance_layer, camera, view_path,
+        source, kind, use_z, (height, label, hub, rotor) field indices, tolerance_m, tolerance_relative,
+        image_path, source_crs)."""
         distance_layer = self.raster(parameters, self.DISTANCE, context)
         camera = self.render_camera(distance_layer, self.DISTANCE)
         view_layer = self.raster(parameters, self.VIEW, context)
@@ -173,11 +176,6 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
         height_index = self._field(parameters, self.HEIGHT_FIELD, source, context)
         label_index = self._field(parameters, self.LABEL_FIELD, source, context)
         hub_index = rotor_index = -1
-        if kind != "turbine" and (self._given(parameters, self.HUB_HEIGHT_FIELD)
-                                  or self._given(parameters, self.ROTOR_DIAMETER_FIELD)):
-            feedback.pushWarning(self.tr(
-                "KIND: HUB_HEIGHT_FIELD and ROTOR_DIAMETER_FIELD are given, but KIND is 0 (outline), which does not "
-                "use them: each point is drawn as a mast of HEIGHT_FIELD's height; give KIND=1 for turbines"))
         if kind == "turbine":
             hub_index = self._field(parameters, self.HUB_HEIGHT_FIELD, source, context, "KIND turbine")
             rotor_index = self._field(parameters, self.ROTOR_DIAMETER_FIELD, source, context, "KIND turbine")
@@ -210,6 +208,19 @@ class OverlayAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(
                 f"FEATURES: the layer is in a view's film CRS ({source_crs.description()}), as the overlay's own "
                 "outputs are; give features placed on the map, in a map CRS"))
+        return (distance_layer, camera, view_path, source, kind, use_z,
+                (height_index, label_index, hub_index, rotor_index), tolerance_m, tolerance_relative, image_path,
+                source_crs)
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        self._check_writes(parameters, context)
+        (distance_layer, camera, view_path, source, kind, use_z, (height_index, label_index, hub_index, rotor_index),
+         tolerance_m, tolerance_relative, image_path, source_crs) = self._checked_inputs(parameters, context)
+        if kind != "turbine" and (self._given(parameters, self.HUB_HEIGHT_FIELD)
+                                  or self._given(parameters, self.ROTOR_DIAMETER_FIELD)):
+            feedback.pushWarning(self.tr(
+                "KIND: HUB_HEIGHT_FIELD and ROTOR_DIAMETER_FIELD are given, but KIND is 0 (outline), which does not "
+                "use them: each point is drawn as a mast of HEIGHT_FIELD's height; give KIND=1 for turbines"))
         transform = QgsCoordinateTransform(source_crs, _crs_of(camera.dem_crs), context.transformContext())
         self._features_crs = source_crs.authid() or source_crs.description()
         features = []

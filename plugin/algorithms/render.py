@@ -388,6 +388,20 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         self.job = job
         self.destinations = {name: wanted[name] for name in destinations}
 
+    def _outputs(self):
+        """The outputs the render computes, for api.render: those written, and the horizon."""
+        return tuple(self.destinations) + (("horizon",) if self.horizon_csv or self.horizon_wanted else ())
+
+    def _checked_inputs(self, parameters, context):
+        """The parameters read (_prepare) and the render's own refusals before it reads the terrain
+        (api.check), nothing written."""
+        self.horizon_csv, self.horizon_wanted, self.horizon_file = None, False, None
+        self._prepare(parameters, context)
+        try:
+            api.check(outputs=self._outputs(), **self.job)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+
     def checkParameterValues(self, parameters, context):  # noqa: N802 - QGIS's name
         """Range errors that name the parameter and the range to use, before QGIS's generic check."""
         message = self._range_error(parameters)
@@ -444,8 +458,7 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             return not feedback.isCanceled()
 
         try:
-            outputs = tuple(self.destinations) + (("horizon",) if self.horizon_csv or self.horizon_wanted else ())
-            result = api.render(outputs=outputs, progress=progress, **self.job)
+            result = api.render(outputs=self._outputs(), progress=progress, **self.job)
             if feedback.isCanceled():
                 return {}
             for warning in result.warnings:

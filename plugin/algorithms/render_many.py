@@ -156,8 +156,19 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         return super().checkParameterValues(parameters, context)
 
     def prepareAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        """The keywords of api.render shared by every view, read by the render algorithm itself from
-        its own parameters (with a stand-in observer and view path, neither of them used)."""
+        """The keywords of api.render shared by every view (_shared), a failure kept to be raised from
+        processAlgorithm, where processing.run shows its text (as the render algorithm keeps its own)."""
+        self.failure = None
+        try:
+            self._shared(parameters, context, feedback)
+        except QgsProcessingException as error:
+            self.failure = str(error.args[0]) if error.args else str(error)
+        return True
+
+    def _shared(self, parameters, context, feedback=None):
+        """The keywords of api.render shared by every view (self.options), read by the render algorithm
+        itself from its own parameters (with a stand-in observer and view path, neither of them used), and
+        the DEM (self.dem_layer); raises the render's QgsProcessingException."""
         render = RenderAlgorithm()
         render.initAlgorithm()
         shared = {key: value for key, value in parameters.items() if key in SHARED}
@@ -169,16 +180,14 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         shared["OBSERVER"] = f"{center.x()!r},{center.y()!r}" if center is not None else "0,0"
         shared["OUTPUT_VIEW"] = os.path.join(QgsProcessingUtils.tempFolder(), "unused.tif")  # never written
         render.prepareAlgorithm(shared, context, feedback)
-        # The render algorithm keeps a failure to raise it where processing.run shows its text.
-        self.failure = render.failure
+        if render.failure:
+            raise QgsProcessingException(render.failure)
         self.options = dict(render.job)
         self.options.pop("observer", None)
-        return True
 
-    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
-        if self.failure:
-            raise QgsProcessingException(self.failure)
-        self._check_writes(parameters, context)
+    def _batch(self, parameters, context, feedback=None):
+        """(dem, viewpoints, keywords) of batch.render_many but for the client and the progress, from the
+        shared options (_shared, run first)."""
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
@@ -192,6 +201,31 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         folder = self.parameterAsString(parameters, self.OUTPUT_FOLDER, context)
         seen_count = self.parameterAsOutputLayer(parameters, self.OUTPUT_SEEN_COUNT, context) or None
         sheet = self.parameterAsFileOutput(parameters, self.OUTPUT_CONTACT_SHEET, context) or None
+        visible_area = (self.parameterAsBoolean(parameters, self.VISIBLE_AREA, context)
+                        if self._given(parameters, self.VISIBLE_AREA) else True)
+        keywords = dict(folder=folder, seen_count=seen_count,
+                        seen_nearest_class=self.parameterAsBoolean(parameters, self.SEEN_NEAREST_CLASS, context),
+                        visible_area=visible_area, contact_sheet=sheet, **fields, **options)
+        return dem, viewpoints, keywords
+
+    def _checked_inputs(self, parameters, context):
+        """The shared options (_shared) and the batch's refusals before its first view (batch.check),
+        nothing written."""
+        self._shared(parameters, context)
+        dem, viewpoints, keywords = self._batch(parameters, context)
+        try:
+            batch.check(dem, viewpoints, **keywords)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        except (OSError, RuntimeError, ValueError) as error:
+            raise QgsProcessingException(self.tr(f"Render failed: {error}")) from None
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802 - QGIS's name
+        if self.failure:
+            raise QgsProcessingException(self.failure)
+        self._check_writes(parameters, context)
+        dem, viewpoints, keywords = self._batch(parameters, context, feedback)
+        folder = keywords["folder"]
         address = self.parameterAsString(parameters, self.SCHEDULER, context).strip()
 
         def progress(fraction):
@@ -200,13 +234,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
 
         client = self._client(address) if address else None
         try:
-            visible_area = (self.parameterAsBoolean(parameters, self.VISIBLE_AREA, context)
-                            if self._given(parameters, self.VISIBLE_AREA) else True)
-            run = batch.render_many(dem, viewpoints, folder=folder, seen_count=seen_count,
-                                    seen_nearest_class=self.parameterAsBoolean(parameters, self.SEEN_NEAREST_CLASS,
-                                                                               context),
-                                    visible_area=visible_area,
-                                    contact_sheet=sheet, client=client, progress=progress, **fields, **options)
+            run = batch.render_many(dem, viewpoints, client=client, progress=progress, **keywords)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
         except (OSError, RuntimeError, ValueError) as error:

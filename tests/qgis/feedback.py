@@ -1,5 +1,8 @@
 """A QgsProcessingFeedback that keeps what an algorithm tells it: the info lines, the warnings and the
-errors, for the tests to read."""
+errors, for the tests to read; and the line processing.run puts before the message of a refusal."""
+
+# processing.run's first line of a refusal by checkParameterValues, before the algorithm's own message
+REFUSED = "Unable to execute algorithm\n"
 
 
 def recording_feedback():

@@ -14,6 +14,7 @@ from osgeo import gdal, ogr, osr
 
 from perspective_relief import view_map
 from tests.qgis import terrain
+from tests.qgis.feedback import REFUSED
 from tests.qgis.test_render_processing import outputs_in, run_render, utm_parameters
 from tests.rasters import write_geotiff
 
@@ -457,7 +458,8 @@ def test_a_point_whose_crs_qgis_does_not_know_is_refused_naming_it(qgis_app, rid
     # QGIS 3.22 takes a point whose CRS it cannot make for one in the DEM's CRS, and the view would render
     # from wherever those numbers fall.
     text = exception_text(utm_parameters(ridge, out, OBSERVER="23.90,35.33 [EPSG:999999]", **SMALL))
-    assert text.startswith("OBSERVER: 'EPSG:999999' is no CRS QGIS knows; give the point's CRS as an authority"), text
+    assert text.startswith(f"{REFUSED}OBSERVER: 'EPSG:999999' is no CRS QGIS knows; give the point's CRS as an "
+                           "authority"), text
     assert list(out.iterdir()) == []
 
 

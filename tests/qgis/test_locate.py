@@ -9,7 +9,7 @@ import pytest
 from osgeo import gdal
 
 from tests.qgis import terrain
-from tests.qgis.feedback import recording_feedback
+from tests.qgis.feedback import REFUSED, recording_feedback
 from tests.rasters import write_geotiff
 
 
@@ -255,7 +255,8 @@ def test_locate_refuses_a_view_that_does_not_tell_the_gaps_of_distance(qgis_app,
         with pytest.raises(QgsProcessingException) as caught:
             processing.run("perspective:locate", {"POINTS": points, "DISTANCE": distance, "VIEW": view,
                                                   "OUTPUT": "memory:l"})
-        messages[name] = str(caught.value)
+        assert str(caught.value).startswith(REFUSED), str(caught.value)
+        messages[name] = str(caught.value)[len(REFUSED):]
     assert messages["turned"].startswith("VIEW: was rendered with another camera than DISTANCE: AZIMUTH 20 "), \
         messages["turned"]
     assert messages["rgb"] == (f"VIEW: {rgb} is an RGB image (an overlay's OUTPUT_IMAGE, or a view whose palette "
@@ -340,8 +341,8 @@ def test_locate_refuses_a_render_whose_dem_was_replaced(qgis_app, tmp_path):
     with pytest.raises(QgsProcessingException) as caught:
         processing.run("perspective:locate", {"POINTS": film_point_layer({"a": (0.0, -2.0)}), "DISTANCE": distance,
                                               "OUTPUT": "memory:l"})
-    assert str(caught.value).startswith(f"DISTANCE: the DEM at {dem} no longer holds the terrain the view was "
-                                        "rendered on: the ground under the observer is "), str(caught.value)
+    assert str(caught.value).startswith(f"{REFUSED}DISTANCE: the DEM at {dem} no longer holds the terrain the view "
+                                        "was rendered on: the ground under the observer is "), str(caught.value)
 
 
 def test_locate_refuses_points_digitised_on_a_view_through_another_lens(qgis_app, tmp_path):
