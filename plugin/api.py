@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import inspect
 import math
 import os
 import shlex
@@ -724,17 +725,10 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     -------
     RenderResult
     """
+    arguments = dict(locals())  # render's arguments by name, as given
     started = time.perf_counter()
     report = progress or (lambda fraction: True)
-    request = _request(dem, observer, dem_band=dem_band, dem_crs=dem_crs, observer_crs=observer_crs,
-                       observer_height=observer_height, target=target, target_crs=target_crs, azimuth=azimuth,
-                       light_altitude=light_altitude, focal_length=focal_length, film_width=film_width,
-                       film_height=film_height, image_width=image_width, max_distance=max_distance,
-                       curvature=curvature, refraction=refraction, distance_breaks=distance_breaks, colors=colors,
-                       outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
-                       horizontal_fov=horizontal_fov, dem_maxima=dem_maxima)
-    geometry = _geometry(request)
-    inputs, computed = _inputs_and_outputs(request, hillshade, drape)
+    request, geometry, inputs, computed, light = _planned(arguments)
     geometry, terrain = _read_terrain(request, geometry, computed)
     if request.maxima is not None:
         geometry = replace(geometry, culled=terrain.culled or culling.Culled(reason=(
@@ -743,8 +737,6 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
     timings = {"read": time.perf_counter() - started}
     if report(0.05) is False:
         raise Cancelled("render cancelled")
-    light = _degrees(request.camera.azimuth - 45.0 if light_azimuth is None
-                     else _ranged("light_azimuth", light_azimuth))
     shade_started = time.perf_counter()
     shade, shade_source = _shade(request, geometry, terrain, computed,
                                  _ShadeSource(hillshade, hillshade_band, hillshade_crs, light, request.light_altitude))
@@ -772,29 +764,30 @@ def render(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observ
 
 
 @_out_of_memory_is_an_error("max_distance")
-def check(dem, observer, *, dem_band=1, dem_crs=None, observer_crs=None, observer_height=1.5, target=None,
-          target_crs=None, azimuth=None, hillshade=None, hillshade_band=1, hillshade_crs=None, light_azimuth=None,
-          light_altitude=45.0, focal_length=34.0, film_width=36.0, film_height=24.0, image_width=1200,
-          max_distance=15000.0, curvature=True, refraction=0.13, distance_breaks=None, colors=None,
-          outputs=ALL_OUTPUTS, sampling=None, threads=0, read="auto", projection="planar", horizontal_fov=None,
-          drape=None, drape_crs=None, dem_maxima=None) -> None:
-    """The refusals :func:`render` makes before it reads the terrain, with its keywords: the request (the
-    outputs, the film, the numbers, the DEM, the observer on it, the direction of view, the maxima), the
-    geometry (a view over a pole), a drape asked for and missing, the light, and the memory the DEM window
-    read at the levels first planned needs (a read planned finer for the relief needs more). Raises the
-    ParameterError render raises; reads no terrain."""
-    request = _request(dem, observer, dem_band=dem_band, dem_crs=dem_crs, observer_crs=observer_crs,
-                       observer_height=observer_height, target=target, target_crs=target_crs, azimuth=azimuth,
-                       light_altitude=light_altitude, focal_length=focal_length, film_width=film_width,
-                       film_height=film_height, image_width=image_width, max_distance=max_distance,
-                       curvature=curvature, refraction=refraction, distance_breaks=distance_breaks, colors=colors,
-                       outputs=outputs, sampling=sampling, threads=threads, read=read, projection=projection,
-                       horizontal_fov=horizontal_fov, dem_maxima=dem_maxima)
-    geometry = _geometry(request)
-    _, computed = _inputs_and_outputs(request, hillshade, drape)
-    if light_azimuth is not None:
-        _ranged("light_azimuth", light_azimuth)
+def check(dem, observer, **keywords) -> None:
+    """The refusals :func:`render` makes before it reads the terrain, for render's own arguments (the same
+    keywords and defaults; `progress` is not used): the request (the outputs, the film, the numbers, the
+    DEM, the observer on it, the direction of view, the maxima), the geometry (a view over a pole), a
+    drape asked for and missing, the light, and the memory the DEM window read at the levels first planned
+    needs (a read planned finer for the relief needs more). Raises the ParameterError render raises (a
+    TypeError for a keyword render does not take); reads no terrain."""
+    arguments = inspect.signature(render).bind(dem, observer, **keywords)
+    arguments.apply_defaults()
+    request, geometry, _, computed, _ = _planned(arguments.arguments)
     _check_read_memory(request, geometry, computed)
+
+
+def _planned(arguments: dict) -> tuple:
+    """What :func:`render` plans from its arguments (`arguments`, by name) before it reads the terrain,
+    each refusal raised as render raises it: (the request, its geometry, the inputs and the outputs
+    computed (_inputs_and_outputs), the light's azimuth in degrees)."""
+    request = _request(**{name: arguments[name] for name in _REQUEST_ARGUMENTS})
+    geometry = _geometry(request)
+    inputs, computed = _inputs_and_outputs(request, arguments["hillshade"], arguments["drape"])
+    light_azimuth = arguments["light_azimuth"]
+    light = _degrees(request.camera.azimuth - 45.0 if light_azimuth is None
+                     else _ranged("light_azimuth", light_azimuth))
+    return request, geometry, inputs, computed, light
 
 
 @dataclass(frozen=True)
@@ -860,6 +853,10 @@ def _request(dem, observer, *, dem_band, dem_crs, observer_crs, observer_height,
                     default_breaks=default_breaks, table=table,
                     outputs=outputs, sampling=options, threads=threads, read=read, maxima=maxima,
                     target_note=target_note)
+
+
+# The arguments of render that _request takes, by name.
+_REQUEST_ARGUMENTS = tuple(inspect.signature(_request).parameters)
 
 
 def _maxima_of(path, info: raster_io.RasterInfo, band: int):

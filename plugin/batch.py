@@ -15,6 +15,7 @@ client is given.
 from __future__ import annotations
 
 import csv
+import inspect
 import math
 import os
 import re
@@ -854,30 +855,31 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
         raise api.ParameterError(key, detail) from None
 
 
-def check(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
-          contact_sheet=None, observer_crs=None, outputs=VIEW_FILES, visible_area=True, height_field=None,
-          azimuth_field=None, focal_length_field=None, name_field=None, **options) -> None:
+def check(dem, viewpoints, **keywords) -> None:
     """The refusals :func:`render_many` makes before its first view (the shared options, the target, the
-    maxima, the viewpoints, the outputs and every path it would write), with its keywords; nothing is
+    maxima, the viewpoints, the outputs and every path it would write), for render_many's own arguments
+    (the same keywords and defaults; `client`, `progress` and `concurrent` are not used); nothing is
     written and no folder made. Raises what render_many raises."""
-    _checked(dem, viewpoints, folder=folder, seen_count=seen_count, seen_nearest_class=seen_nearest_class,
-             table=table, contact_sheet=contact_sheet, observer_crs=observer_crs, outputs=outputs,
-             visible_area=visible_area, height_field=height_field, azimuth_field=azimuth_field,
-             focal_length_field=focal_length_field, name_field=name_field, options=options, make_folders=False)
+    arguments = inspect.signature(render_many).bind(dem, viewpoints, **keywords)
+    arguments.apply_defaults()
+    _checked(arguments.arguments, make_folders=False)
 
 
-def _checked(dem, viewpoints, *, folder, seen_count, seen_nearest_class, table, contact_sheet, observer_crs, outputs,
-             visible_area, height_field, azimuth_field, focal_length_field, name_field, options, make_folders=True):
-    """render_many's checks before its first view (see check), the outputs' missing folders made after them
-    with `make_folders`: the viewpoints, the outputs, and seen_nearest_class and visible_area read as switches."""
+def _checked(arguments: dict, make_folders=True) -> tuple:
+    """render_many's checks before its first view (see check) of its arguments (`arguments`, by name),
+    the outputs' missing folders made after them with `make_folders`: (the viewpoints, the outputs, and
+    seen_nearest_class and visible_area read as switches)."""
+    dem, viewpoints, options = arguments["dem"], arguments["viewpoints"], arguments["options"]
+    azimuth_field, contact_sheet = arguments["azimuth_field"], arguments["contact_sheet"]
     _check_options(options)
     _check_target(dem, options)
     _check_maxima(dem, options)
-    seen_nearest_class = api.switch("seen_nearest_class", seen_nearest_class)
-    visible_area = api.switch("visible_area", visible_area)
-    fields = dict(height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
-                  name_field=name_field) if isinstance(viewpoints, (str, os.PathLike)) else {}
-    points = viewpoints_of(viewpoints, dem, observer_crs=observer_crs, dem_crs=options.get("dem_crs"), **fields)
+    seen_nearest_class = api.switch("seen_nearest_class", arguments["seen_nearest_class"])
+    visible_area = api.switch("visible_area", arguments["visible_area"])
+    fields = {name: arguments[name] for name in ("height_field", "azimuth_field", "focal_length_field", "name_field")
+              } if isinstance(viewpoints, (str, os.PathLike)) else {}
+    points = viewpoints_of(viewpoints, dem, observer_crs=arguments["observer_crs"], dem_crs=options.get("dem_crs"),
+                           **fields)
     for index, point in enumerate(points):
         point["index"] = index
     if options.get("target") is None and options.get("azimuth") is None and points and not any(
@@ -885,7 +887,7 @@ def _checked(dem, viewpoints, *, folder, seen_count, seen_nearest_class, table, 
         field = "AZIMUTH_FIELD" if not azimuth_field else f"AZIMUTH_FIELD ({azimuth_field}: no number in any feature)"
         raise api.ParameterError("target", f"is missing, and no viewpoint has an azimuth of its own ({field}); "
                                            "give a TARGET point, or an AZIMUTH_FIELD")
-    outputs = tuple(outputs)
+    outputs = tuple(arguments["outputs"])
     unknown = set(outputs) - set(VIEW_FILES) - {"footprint"}
     if unknown:
         raise ValueError(f"outputs must be among {VIEW_FILES}; got {sorted(unknown)}")
@@ -894,7 +896,8 @@ def _checked(dem, viewpoints, *, folder, seen_count, seen_nearest_class, table, 
                                                          f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
                                                          f"sheet out, or render the viewpoints in batches of "
                                                          f"{SHEET_VIEWS} at most")
-    _check_destinations(folder, points, outputs, dem, seen_count, table, contact_sheet, make_folders)
+    _check_destinations(arguments["folder"], points, outputs, dem, arguments["seen_count"], arguments["table"],
+                        contact_sheet, make_folders)
     return points, outputs, seen_nearest_class, visible_area
 
 
@@ -951,11 +954,8 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         {output: path} written with it, None for a viewpoint that failed; `rows` the summary
         table's rows.
     """
-    points, outputs, seen_nearest_class, visible_area = _checked(
-        dem, viewpoints, folder=folder, seen_count=seen_count, seen_nearest_class=seen_nearest_class, table=table,
-        contact_sheet=contact_sheet, observer_crs=observer_crs, outputs=outputs, visible_area=visible_area,
-        height_field=height_field, azimuth_field=azimuth_field, focal_length_field=focal_length_field,
-        name_field=name_field, options=options)
+    arguments = dict(locals())  # render_many's arguments by name, as given
+    points, outputs, seen_nearest_class, visible_area = _checked(arguments)
     if folder is not None:
         folder = os.path.abspath(os.fspath(folder))
     if seen_count:
