@@ -10,6 +10,7 @@ log of it)."""
 import resource
 import subprocess
 
+import pytest
 from osgeo import gdal, osr
 
 from tests.qgis import terrain
@@ -79,35 +80,25 @@ def test_a_read_only_output_is_refused_without_a_traceback(tmp_path):
     assert view.read_bytes() == b"the user's own"
 
 
-def test_a_read_only_file_where_qgis_writes_the_horizon_layer_is_refused_and_kept(tmp_path):
-    """OUTPUT_HORIZON=z.json, which QGIS writes at z.json.geojson: a read-only z.json.geojson is refused,
-    naming the parameter and both names, and kept (it was replaced, its mode 444 to 644)."""
+@pytest.mark.parametrize("given, kept, message", [
+    ("z.json", "z.json.geojson", "OUTPUT_HORIZON: {kept} (the file QGIS writes for {given}) is read-only; make it "
+                                 "writable (chmod u+w) or choose another file"),
+    ("y.shp", "y.dbf", "OUTPUT_HORIZON: {kept}, which QGIS replaces when it writes {given}, is read-only; make it "
+                       "writable (chmod u+w) or choose another file"),
+])
+def test_a_read_only_file_that_qgis_writes_with_the_horizon_layer_is_refused_and_kept(tmp_path, given, kept, message):
+    """OUTPUT_HORIZON=z.json, which QGIS writes at z.json.geojson (a read-only one was replaced, its mode 444
+    to 644), and y.shp beside a read-only y.dbf, which QGIS deletes with the shapefile's other files before
+    it writes one: refused before the render, once, naming the parameter, both files and the fix, and kept."""
     dem = terrain.ridge_dem(tmp_path / "ridge.tif")
-    written = tmp_path / "z.json.geojson"
-    written.write_bytes(b"the user's own")
-    written.chmod(0o444)
+    file = tmp_path / kept
+    file.write_bytes(b"the user's own")
+    file.chmod(0o444)
     result = run([f"DEM={dem}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
-                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}", f"OUTPUT_HORIZON={tmp_path / 'z.json'}"])
-    text = refused_once(result, f"OUTPUT_HORIZON: {written} (the file QGIS writes for {tmp_path / 'z.json'}) is "
-                                "read-only; make it writable (chmod u+w) or choose another file")
-    assert "Traceback" not in text
-    assert written.read_bytes() == b"the user's own" and (written.stat().st_mode & 0o777) == 0o444
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", "z.json.geojson"]
-
-def test_a_read_only_dbf_beside_the_horizon_shapefile_is_refused_and_kept(tmp_path):
-    """OUTPUT_HORIZON=y.shp beside a read-only y.dbf, which QGIS deletes with the shapefile's other files
-    before it writes one: refused before the render, naming the parameter, the file and the fix, and kept."""
-    dem = terrain.ridge_dem(tmp_path / "ridge.tif")
-    dbf = tmp_path / "y.dbf"
-    dbf.write_bytes(b"the user's own")
-    dbf.chmod(0o444)
-    result = run([f"DEM={dem}", f"OBSERVER={terrain.point_arg(*terrain.OBSERVER, terrain.EPSG)}", "AZIMUTH=0",
-                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}", f"OUTPUT_HORIZON={tmp_path / 'y.shp'}"])
-    text = refused_once(result, f"OUTPUT_HORIZON: {dbf}, which QGIS replaces when it writes {tmp_path / 'y.shp'}, "
-                                "is read-only; make it writable (chmod u+w) or choose another file")
-    assert "Traceback" not in text
-    assert dbf.read_bytes() == b"the user's own" and (dbf.stat().st_mode & 0o777) == 0o444
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", "y.dbf"]
+                  "IMAGE_WIDTH=120", f"OUTPUT_VIEW={tmp_path / 'view.tif'}", f"OUTPUT_HORIZON={tmp_path / given}"])
+    refused_once(result, message.format(kept=file, given=tmp_path / given))
+    assert file.read_bytes() == b"the user's own" and (file.stat().st_mode & 0o777) == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ridge.tif", kept]
 
 
 def test_a_renders_distance_raster_given_as_the_dem_is_refused_by_name(tmp_path):
