@@ -9,6 +9,7 @@
 
 QGIS only; no array maths.
 """
+import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -203,19 +204,21 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
         number out of range or text that is none (_range_error), a switch given as text that is not true or
         false (_boolean_error), an option by its name (_enum_error), a layer output over an input's file
         (_sink_over_input_error) and an output whose style sidecar would be another file's
-        (_style_clash_error); then QGIS's own checks, then the algorithm's own before its work (_checked_inputs)."""
-        message = (self._write_error() or self._range_error(parameters) or self._boolean_error(parameters)
-                   or self._enum_error(parameters) or self._sink_over_input_error(parameters, context)
-                   or self._style_clash_error(parameters, context))
-        if message:
-            return False, message
-        ok, message = self._value_checks(parameters, context)
-        if not ok:
-            return ok, message
-        try:
-            self._checked_inputs(parameters, context)
-        except QgsProcessingException as error:
-            return False, str(error.args[0]) if error.args else str(error)
+        (_style_clash_error); then QGIS's own checks, then the algorithm's own before its work (_checked_inputs).
+        The layers the context is to load on completion are left as they were (_loads_kept)."""
+        with _loads_kept(context):
+            message = (self._write_error() or self._range_error(parameters) or self._boolean_error(parameters)
+                       or self._enum_error(parameters) or self._sink_over_input_error(parameters, context)
+                       or self._style_clash_error(parameters, context))
+            if message:
+                return False, message
+            ok, message = self._value_checks(parameters, context)
+            if not ok:
+                return ok, message
+            try:
+                self._checked_inputs(parameters, context)
+            except QgsProcessingException as error:
+                return False, str(error.args[0]) if error.args else str(error)
         return True, ""
 
     def _checked_inputs(self, parameters, context):
@@ -316,8 +319,9 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
 
     def _sink_destination(self, parameters, key, context):
         """The file name a sink parameter is given, or None where QGIS writes no file of the user's (a
-        temporary or memory layer, a database)."""
-        path = self.parameterAsOutputLayer(parameters, key, context) or ""
+        temporary or memory layer, a database). The layers the context is to load are left as they were."""
+        with _loads_kept(context):
+            path = self.parameterAsOutputLayer(parameters, key, context) or ""
         if (not path or path == "TEMPORARY_OUTPUT" or path.startswith(("memory:", "ogr:", "postgres:", "postgis:",
                                                                        "spatialite:", "mssql:", "oracle:"))
                 or os.path.realpath(path).startswith(os.path.realpath(QgsProcessingUtils.tempFolder()))):
@@ -511,6 +515,20 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
                 return self.tr(f"{key}: {value:g} is out of range; give a value from {low:g} to {high:g} "
                                f"({definition.description()})")
         return None
+
+
+@contextlib.contextmanager
+def _loads_kept(context):
+    """The layers `context` is to load on completion as they were before, after reads of output parameters
+    that are no output's own: parameterAsOutputLayer registers the layer it names to load, and names a
+    temporary output afresh at each call (a raster's new file, a layer's 'memory:' name), which nothing
+    writes, so that QGIS reports it "not correctly generated" once the algorithm has run."""
+    loads = context.layersToLoadOnCompletion() if context is not None else None
+    try:
+        yield
+    finally:
+        if context is not None:
+            context.setLayersToLoadOnCompletion(loads)
 
 
 def written_file(path: str) -> str:

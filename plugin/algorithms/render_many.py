@@ -19,6 +19,7 @@ from qgis.core import (
     QgsPointXY,
     QgsProcessing,
     QgsProcessingException,
+    QgsProcessingFeedback,
     QgsProcessingOutputLayerDefinition,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterDefinition,
@@ -185,9 +186,10 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         self.options = dict(render.job)
         self.options.pop("observer", None)
 
-    def _batch(self, parameters, context, feedback=None):
+    def _batch(self, parameters, context, feedback):
         """(dem, viewpoints, keywords) of batch.render_many but for the client and the progress, from the
-        shared options (_shared, run first)."""
+        shared options (_shared, run first). `feedback` is a feedback object, never None: QGIS 3.22 writes
+        a layer of no file (a memory layer) to one for the batch, and dies on a null feedback there."""
         options = dict(self.options)
         dem = options.pop("dem")
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
@@ -212,7 +214,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         """The shared options (_shared) and the batch's refusals before its first view (batch.check),
         nothing written."""
         self._shared(parameters, context)
-        dem, viewpoints, keywords = self._batch(parameters, context)
+        dem, viewpoints, keywords = self._batch(parameters, context, QgsProcessingFeedback())
         try:
             batch.check(dem, viewpoints, **keywords)
         except api.ParameterError as error:

@@ -976,3 +976,54 @@ def test_a_label_moved_up_past_another_has_a_leader_down_to_its_top(qgis_app):
     column = dark[higher.max() + 5:139, 125]  # below the halo round its text
     assert column.mean() > 0.9, "a leader from its box down to its top"
     assert not dark[151:200].any() and not dark[lower.max() + 1:, 80:100].any(), "no leader under the lower label"
+
+
+# ---------------------------------------------------------------- temporary outputs, loaded
+
+
+def test_temporary_outputs_load_once_the_algorithms_have_run(qgis_app, rendered, tmp_path):
+    """Every output left temporary, as the dialogs leave them, and loaded on completion (runAndLoadResults,
+    as the dialogs run): each algorithm's outputs load, valid, from the files and layers it wrote, and QGIS
+    reports none "not correctly generated" (the parameters' checks read the outputs too, and a temporary
+    output read there is named afresh, a file that nothing writes)."""
+    import processing
+    from qgis.core import QgsProject
+
+    from tests.qgis.test_locate import film_of, film_point_layer
+
+    camera = RenderCamera.from_raster(str(rendered["distance"]))
+    film = {"ground": film_of(camera.film_geotransform(), camera.image_height - 5, camera.image_width // 2)}
+    runs = [
+        ("perspective:render", {"DEM": str(rendered["dem"]), "OBSERVER": f"{scene.OBSERVER[0]},{scene.OBSERVER[1]}",
+                                "AZIMUTH": 0.0, "IMAGE_WIDTH": 120, "OUTPUT_VIEW": "TEMPORARY_OUTPUT",
+                                "OUTPUT_DISTANCE": "TEMPORARY_OUTPUT", "OUTPUT_CLASSES": "TEMPORARY_OUTPUT",
+                                "OUTPUT_HORIZON": "TEMPORARY_OUTPUT"}),
+        ("perspective:overlay", overlay_parameters(
+            rendered, memory_layer("Point", 32635, [(f"POINT ({MAST[0]} {MAST[1]})", [250.0, "mast A", None, None])]),
+            tmp_path, VIEW=str(rendered["view"]), OUTPUT_LINES="TEMPORARY_OUTPUT", OUTPUT_POINTS="TEMPORARY_OUTPUT",
+            OUTPUT_IMAGE="TEMPORARY_OUTPUT")),
+        ("perspective:compare", {"EXISTING": str(rendered["distance"]), "PROPOSED": str(rendered["mound"]),
+                                 "OUTPUT_CHANGE": "TEMPORARY_OUTPUT", "OUTPUT_SUMMARY": "TEMPORARY_OUTPUT"}),
+        ("perspective:locate", {"POINTS": film_point_layer(film), "DISTANCE": str(rendered["distance"]),
+                                "VIEW": str(rendered["view"]), "OUTPUT": "TEMPORARY_OUTPUT"}),
+        ("perspective:demmaxima", {"DEM": str(rendered["dem"]), "OUTPUT": "TEMPORARY_OUTPUT"}),
+        ("perspective:render_many", {
+            "DEM": str(rendered["dem"]), "AZIMUTH": 0.0, "IMAGE_WIDTH": 120,
+            "VIEWPOINTS": memory_layer("Point", 32635, [(f"POINT ({scene.OBSERVER[0] + dx} {scene.OBSERVER[1]})",
+                                                         [None, f"v{dx:g}", None, None]) for dx in (0.0, 40.0)]),
+            "OUTPUT_FOLDER": str(tmp_path / "views"), "OUTPUT_TABLE": "TEMPORARY_OUTPUT",
+            "OUTPUT_SEEN_COUNT": "TEMPORARY_OUTPUT"}),
+    ]
+    project = QgsProject.instance()
+    for algorithm, parameters in runs:
+        project.clear()
+        feedback = recording_feedback()
+        outputs = [key for key, value in parameters.items() if value == "TEMPORARY_OUTPUT"]
+        results = processing.runAndLoadResults(algorithm, parameters, feedback=feedback)
+        assert feedback.errors == [], (algorithm, feedback.errors)
+        loaded = list(project.mapLayers().values())
+        assert len(loaded) == len(outputs) and all(layer.isValid() for layer in loaded), (algorithm, loaded)
+        for key in outputs:
+            value = results[key]
+            assert any(layer.id() == value or layer.source() == value for layer in loaded), (algorithm, key, value)
+    project.clear()
