@@ -18,6 +18,7 @@ from qgis.core import (
     QgsProcessingException,
     QgsProcessingParameterFeatureSink,
     QgsProcessingParameterFeatureSource,
+    QgsProcessingUtils,
     QgsWkbTypes,
 )
 from qgis.PyQt.QtCore import QVariant
@@ -53,7 +54,10 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             "(its GAP_PIXELS metadata is 0), and its pixels without a distance are sky; else VIEW, the view raster "
             "of the same render (or its classes raster), tells them apart. A point off the image, and without VIEW "
             "a point without a distance in a render that holds gaps or wrote only its distance, has on_sky, on_gap "
-            "and elevation_deg empty, and the log says so. The source's own fields are kept.")
+            "and elevation_deg empty, and the log says so. The source's own fields are kept, each feature with "
+            "them: a field of one of locate's names keeps its values, and locate's is written as QGIS's own "
+            "algorithms rename it (distance_m_2); a feature with no geometry is kept with no point and its "
+            "located fields empty.")
 
     def initAlgorithm(self, config=None):  # noqa: N802 - QGIS's name
         self.addParameter(QgsProcessingParameterFeatureSource(
@@ -109,7 +113,7 @@ class LocateAlgorithm(PerspectiveAlgorithm):
         self._check_writes(parameters, context)
         source, camera, distance, recorded, gaps = self._checked_inputs(parameters, context)
         features = list(source.getFeatures())
-        film_x, film_y, kept = [], [], []
+        film_x, film_y, placed = [], [], []
         for feature in features:
             geometry = feature.geometry()
             if geometry.isEmpty():
@@ -117,27 +121,44 @@ class LocateAlgorithm(PerspectiveAlgorithm):
             point = geometry.asPoint() if not geometry.isMultipart() else geometry.asMultiPoint()[0]
             film_x.append(point.x())
             film_y.append(point.y())
-            kept.append(feature)
+            placed.append(feature.id())
         try:
             located = view_map.located_points(view_map.locate(camera, distance, camera.dem, camera.dem_band, film_x,
-                                                              film_y, gaps)) if kept else []
+                                                              film_y, gaps)) if placed else []
         except raster_io.RasterError as error:  # the heights of the points on the ground
             raise QgsProcessingException(str(wireline.dem_unreadable(camera, error, self.DISTANCE))) from None
-        fields = QgsFields(source.fields())
+        own = QgsFields()
         for name in view_map.LOCATE_FIELDS:
-            fields.append(QgsField(name, QVariant.Bool if name in view_map.LOCATE_FLAGS else QVariant.Double))
+            own.append(QgsField(name, QVariant.Bool if name in view_map.LOCATE_FLAGS else QVariant.Double))
+        # The source's fields, then locate's, those of a name the source has already renamed as QGIS's own
+        # algorithms rename them ('distance_m_2'), so that each value lands in its own field.
+        fields = QgsProcessingUtils.combineFields(source.fields(), own)
+        renamed = [f"{name} as {fields.at(source.fields().count() + i).name()}"
+                   for i, name in enumerate(view_map.LOCATE_FIELDS)
+                   if fields.at(source.fields().count() + i).name() != name]
+        if renamed:
+            feedback.pushWarning(self.tr(
+                f"POINTS: has fields of the names locate writes, kept as they are; locate's are written "
+                f"{', '.join(renamed)}"))
         sink, destination = self.sink(parameters, self.OUTPUT, context, fields, QgsWkbTypes.PointZ,
                                       self._dem_crs(camera))
-        for i, (feature, point) in enumerate(zip(kept, located)):
+        by_feature = dict(zip(placed, located))
+        for i, feature in enumerate(features):
             if feedback.isCanceled():
                 break
             out = QgsFeature(fields)
-            if point["x"] is not None:
+            point = by_feature.get(feature.id())
+            if point is not None and point["x"] is not None:
                 z = point["z"] if point["z"] is not None else float("nan")  # a ground point by a nodata cell
                 out.setGeometry(QgsGeometry(QgsPoint(point["x"], point["y"], z)))
-            out.setAttributes(list(feature.attributes()) + [point[name] for name in view_map.LOCATE_FIELDS])
+            values = [point[name] for name in view_map.LOCATE_FIELDS] if point is not None else [None] * len(own)
+            out.setAttributes(list(feature.attributes()) + values)
             sink.addFeature(out, QgsFeatureSink.FastInsert)
-            feedback.setProgress(100.0 * (i + 1) / len(kept))
+            feedback.setProgress(100.0 * (i + 1) / len(features))
+        if len(placed) < len(features):
+            feedback.pushWarning(self.tr(
+                f"POINTS: {len(features) - len(placed)} of the {len(features)} features have no geometry, so "
+                "nothing is located for them: they are written with no point and their located fields empty"))
         untold = sum(1 for point in located if point["on_sky"] is None)
         if untold and gaps is None:
             count = recorded.get("GAP_PIXELS", "")

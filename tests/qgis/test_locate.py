@@ -75,6 +75,56 @@ def test_locate_returns_the_ground_of_the_pixels(qgis_app, tmp_path):
         assert not feature["on_sky"]
 
 
+def test_locate_keeps_the_layers_own_fields_of_its_names_and_its_features_without_geometry(qgis_app, tmp_path):
+    """POINTS with fields of its own named distance_m and z (as overlay's tops have) and a feature with no
+    geometry: the layer's values stay in its fields, locate's land in distance_m_2 and z_2 (QGIS's
+    renaming), every other field of locate's in its own, the feature without geometry is kept with its
+    located fields empty, and the log says both."""
+    import processing
+    from qgis.core import QgsCoordinateReferenceSystem, QgsFeature, QgsField, QgsGeometry, QgsPointXY, QgsVectorLayer
+    from qgis.PyQt.QtCore import QVariant
+
+    from tests.qgis.feedback import recording_feedback
+
+    rendered = render_toward_the_ridge(terrain.ridge_dem(tmp_path / "ridge.tif"), tmp_path,
+                                       OUTPUT_VIEW="view.tif", OUTPUT_DISTANCE="distance.tif")
+    distance_ds = gdal.Open(rendered["OUTPUT_DISTANCE"])
+    geotransform, distance = distance_ds.GetGeoTransform(), distance_ds.ReadAsArray()
+    layer = QgsVectorLayer("Point", "tops", "memory")
+    layer.setCrs(QgsCoordinateReferenceSystem())
+    layer.dataProvider().addAttributes([QgsField("name", QVariant.String), QgsField("distance_m", QVariant.Double),
+                                        QgsField("z", QVariant.Double)])
+    layer.updateFields()
+    ground = QgsFeature(layer.fields())
+    ground.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*film_of(geotransform, 150, 120))))
+    ground.setAttributes(["ground", -1.0, -2.0])
+    nowhere = QgsFeature(layer.fields())
+    nowhere.setAttributes(["behind the camera", -3.0, -4.0])
+    layer.dataProvider().addFeatures([ground, nowhere])
+    feedback = recording_feedback()
+    located = processing.run("perspective:locate", {"POINTS": layer, "DISTANCE": rendered["OUTPUT_DISTANCE"],
+                                                    "VIEW": rendered["OUTPUT_VIEW"], "OUTPUT": "memory:located"},
+                             feedback=feedback)["OUTPUT"]
+    assert located.fields().names() == ["name", "distance_m", "z", "distance_m_2", "azimuth_deg", "elevation_deg",
+                                        "z_2", "on_sky", "on_gap"]
+    by_name = {f["name"]: f for f in located.getFeatures()}
+    assert set(by_name) == {"ground", "behind the camera"}
+    point = by_name["ground"]
+    assert (point["distance_m"], point["z"]) == (-1.0, -2.0)
+    assert point["distance_m_2"] == pytest.approx(float(distance[150, 120]), rel=1e-6)
+    assert 0.0 <= point["azimuth_deg"] < 360.0 and -90.0 < point["elevation_deg"] < 90.0
+    assert point["z_2"] == pytest.approx(point.geometry().constGet().z(), abs=1e-6) and point["z_2"] > 0.0
+    assert point["on_sky"] is False and point["on_gap"] is False
+    kept = by_name["behind the camera"]
+    assert kept.geometry().isNull() and (kept["distance_m"], kept["z"]) == (-3.0, -4.0)
+    assert all(empty(kept[name]) for name in ("distance_m_2", "azimuth_deg", "elevation_deg", "z_2", "on_sky",
+                                              "on_gap"))
+    assert ("POINTS: has fields of the names locate writes, kept as they are; locate's are written distance_m as "
+            "distance_m_2, z as z_2") in feedback.warnings, feedback.warnings
+    assert any(w.startswith("POINTS: 1 of the 2 features have no geometry") for w in feedback.warnings), \
+        feedback.warnings
+
+
 def ridge_with_a_hole(path):
     """The ridge DEM with a block of nodata (50 x 40 cells) across its crest, north of the observer: the
     view shows it as gaps, between the ground below and the sky above."""
