@@ -141,6 +141,14 @@ def _layer_of(path: str):
     return dataset, layer
 
 
+def feature_count(path: str) -> int:
+    """The number of features of the point layer at `path` (read_viewpoints' naming), as OGR reads it."""
+    dataset, layer = _layer_of(path)
+    count = layer.GetFeatureCount()
+    del layer, dataset
+    return count
+
+
 def _field_index(layer, key: str, field) -> int | None:
     if not field:
         return None

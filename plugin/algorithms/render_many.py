@@ -192,11 +192,24 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         a layer of no file (a memory layer) to one for the batch, and dies on a null feedback there."""
         options = dict(self.options)
         dem = options.pop("dem")
+        # A layer of no file the batch reads (a memory layer, a selection, a subset) QGIS writes to one:
+        # FlatGeobuf, which keeps every feature and field as it is (a GeoPackage takes a field named fid
+        # for its features' ids, and drops those whose fid repeats, as points made along one line share).
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
-            parameters, self.VIEWPOINTS, context, ["gpkg", "shp", "geojson", "sqlite", "csv"], "gpkg", feedback)
+            parameters, self.VIEWPOINTS, context, ["gpkg", "shp", "geojson", "sqlite", "csv", "fgb"], "fgb", feedback)
         if not source_path:
             raise QgsProcessingException(self.tr("VIEWPOINTS: the layer could not be read; give a point layer"))
         viewpoints = source_path + (f"|layername={layer_name}" if layer_name else "")
+        source = self.parameterAsSource(parameters, self.VIEWPOINTS, context)
+        given = source.featureCount() if source is not None else -1
+        try:
+            read = batch.feature_count(viewpoints)
+        except api.ParameterError as error:
+            raise QgsProcessingException(str(error)) from None
+        if given >= 0 and read != given:
+            raise QgsProcessingException(self.tr(
+                f"VIEWPOINTS: holds {given} features, of which {read} reach the batch in {source_path}, the file "
+                "QGIS reads or wrote the layer to; save the layer as a GeoPackage or a shapefile and give that"))
         fields = {name: self.parameterAsString(parameters, key, context) or None
                   for name, key in (("height_field", self.HEIGHT_FIELD), ("azimuth_field", self.AZIMUTH_FIELD),
                                     ("focal_length_field", self.FOCAL_LENGTH_FIELD), ("name_field", self.NAME_FIELD))}

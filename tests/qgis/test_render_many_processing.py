@@ -442,3 +442,40 @@ def test_the_summary_table_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_pat
             assert got["visible_cells"] == row["visible_cells"] > 0, provider
             for name in ("x", "y", "visible_area_m2", "skyline_mean_deg"):
                 assert got[name] == pytest.approx(row[name], rel=1e-9), (provider, name)
+
+
+def test_viewpoints_of_no_file_each_render_as_the_layer_holds_them(qgis_app, tmp_path):
+    """VIEWPOINTS as a memory layer whose points share a field named fid (as points made along one line
+    with QGIS's Points along geometry carry the line's), and as the selected features of one: QGIS writes
+    such a layer to a file for the batch, and each of its points is a view (a GeoPackage would have taken
+    the field for the features' ids and kept one)."""
+    import processing
+    from qgis.core import (QgsCoordinateReferenceSystem, QgsFeature, QgsField, QgsGeometry,
+                           QgsProcessingFeatureSourceDefinition, QgsProject, QgsPointXY, QgsVectorLayer)
+    from qgis.PyQt.QtCore import QVariant
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = QgsVectorLayer("Point", "along the path", "memory")
+    layer.setCrs(QgsCoordinateReferenceSystem(f"EPSG:{terrain.EPSG}"))
+    layer.dataProvider().addAttributes([QgsField("fid", QVariant.LongLong), QgsField("label", QVariant.String)])
+    layer.updateFields()
+    features = []
+    for name, (x, y), *_ in POINTS:
+        feature = QgsFeature(layer.fields())
+        feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
+        feature.setAttributes([1, name])
+        features.append(feature)
+    assert layer.dataProvider().addFeatures(features)
+    QgsProject.instance().addMapLayer(layer)
+    try:
+        processing.run("perspective:render_many", {
+            "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", **COMMON, "OUTPUT_FOLDER": str(tmp_path / "all")})
+        assert sorted(p.name for p in (tmp_path / "all").glob("*_view.tif")) == sorted(
+            f"{name}_view.tif" for name, *_ in POINTS)
+        layer.selectByIds([f.id() for f in layer.getFeatures() if f["label"] in ("west", "ridge")])
+        processing.run("perspective:render_many", {
+            "DEM": dem, "VIEWPOINTS": QgsProcessingFeatureSourceDefinition(layer.id(), True), "NAME_FIELD": "label",
+            **COMMON, "OUTPUT_FOLDER": str(tmp_path / "selected")})
+        assert sorted(p.name for p in (tmp_path / "selected").glob("*_view.tif")) == ["ridge_view.tif", "west_view.tif"]
+    finally:
+        QgsProject.instance().removeMapLayer(layer.id())
