@@ -20,6 +20,7 @@ import math
 import os
 import re
 import time
+import unicodedata
 import uuid
 from typing import NamedTuple
 
@@ -84,16 +85,17 @@ class BatchResult(list):
 # Viewpoints
 
 
-# Characters a viewpoint's file name part keeps at most: its files' names add up to 40 more (its
+# Bytes (UTF-8) a viewpoint's file name part keeps at most: its files' names add up to 40 more (its
 # outputs' suffixes, '.aux.xml', a write's temporary name, '_2'), within a file system's 255 bytes.
-NAME_CHARACTERS = 160
+NAME_BYTES = 160
 
 
 def safe_name(name) -> str:
-    """`name` as a file name part: letters, digits, '.', '-' and '_' kept, every other run of
-    characters one '_', and cut to NAME_CHARACTERS."""
-    text = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name)).strip("._")
-    return text[:NAME_CHARACTERS].rstrip("._")
+    """`name` as a file name part: letters and digits of any script ('Ξυλόσκαλο'), '.', '-' and '_'
+    kept, every other run of characters one '_', composed (NFC), and cut to NAME_BYTES bytes of UTF-8
+    between characters."""
+    text = re.sub(r"[^\w.-]+", "_", unicodedata.normalize("NFC", str(name))).strip("._")
+    return text.encode("utf-8")[:NAME_BYTES].decode("utf-8", errors="ignore").rstrip("._")
 
 
 def table_name(point: dict) -> str:

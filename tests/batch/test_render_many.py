@@ -349,9 +349,21 @@ def test_a_name_longer_than_a_file_name_may_be_is_cut_and_its_view_written(tmp_p
     run = pr.render_many(dem, views, folder=folder, **RIDGE)
     assert [row["status"] for row in run.rows] == ["ok", "ok"]
     stem = batch.safe_name(long)
-    assert len(stem) == batch.NAME_CHARACTERS and stem.startswith("VP-07_xxx")
+    assert len(stem) == batch.NAME_BYTES and stem.startswith("VP-07_xxx")
     assert sorted(p.name for p in folder.glob("*_view.tif")) == [f"{stem}_2_view.tif", f"{stem}_view.tif"]
     assert [row["name"] for row in run.rows] == [long, long + "y"]  # the table keeps the names as given
+
+
+def test_names_in_any_script_keep_their_letters_in_the_file_names():
+    """A Greek name keeps its letters (composed), spaces and slashes become one '_', and a long one is cut
+    to NAME_BYTES bytes of UTF-8 between two letters."""
+    assert batch.safe_name("Ξυλόσκαλο / gate") == "Ξυλόσκαλο_gate"
+    assert batch.safe_name("Omalo\u0301s") == "Omalós"  # a decomposed accent composed
+    assert batch.safe_name("Λευκά Όρη") == "Λευκά_Όρη"
+    long = batch.safe_name("Ω" * 200)
+    assert long == "Ω" * (batch.NAME_BYTES // 2) and len(long.encode("utf-8")) == batch.NAME_BYTES
+    assert batch.safe_name("ab" + "Ω" * 200).encode("utf-8")[-2:] == "Ω".encode("utf-8")
+    assert batch.safe_name("***") == ""
 
 
 def test_a_views_warnings_reach_the_summary_table(tmp_path):
