@@ -9,6 +9,7 @@ import os
 from qgis.core import (
     QgsCoordinateReferenceSystem,
     QgsProcessing,
+    QgsProcessingContext,
     QgsProcessingException,
     QgsProcessingLayerPostProcessorInterface,
     QgsProcessingOutputLayerDefinition,
@@ -278,6 +279,11 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             self._prepare(parameters, context)
         except QgsProcessingException as error:
             self.failure = str(error.args[0]) if error.args else str(error)
+        # The rasters QGIS queued to load as _prepare read them, for processAlgorithm to queue again: run in
+        # a thread (the toolbox dialog's task), it runs on a context of its own, whose queue QGIS then puts in
+        # place of this one's.
+        self.loads = {path: QgsProcessingContext.LayerDetails(context.layerToLoadOnCompletionDetails(path))
+                      for path in self.destinations.values() if path and context.willLoadLayerOnCompletion(path)}
         return True
 
     def _point(self, parameters, key, context, dem_crs):
@@ -452,6 +458,9 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         if getattr(self, "failure", None):
             raise QgsProcessingException(self.failure)
         self._check_writes(parameters, context)
+        for path, details in getattr(self, "loads", {}).items():
+            if not context.willLoadLayerOnCompletion(path):
+                context.addLayerToLoadOnCompletion(path, QgsProcessingContext.LayerDetails(details))
 
         def progress(fraction):
             feedback.setProgress(100.0 * fraction)

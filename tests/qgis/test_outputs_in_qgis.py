@@ -502,3 +502,45 @@ def test_the_ground_and_the_horizon_load_styled(qgis_app, ridge, tmp_path):
     values = {f["truncated"] for f in horizon.getFeatures()}
     assert values == {0, 1}  # 16 crests (the hill) and 224 points at the reach, short of the ridge
     project.clear()
+
+
+def test_the_rasters_are_queued_to_load_when_the_render_runs_in_a_task(qgis_app, ridge, tmp_path):
+    """As the toolbox dialog runs it, in a QgsProcessingAlgRunnerTask (prepareAlgorithm in this thread, the
+    work in another, on a context of QGIS's own whose queue of layers to load then replaces this one's):
+    the view, the distance and the classes, temporary or files, are queued to load with the horizon, each
+    once and styled, as processing.runAndLoadResults queues them, though QGIS queues the rasters in
+    prepareAlgorithm, on the context whose queue is replaced."""
+    import time
+
+    from qgis.core import (QgsApplication, QgsProcessingAlgRunnerTask, QgsProcessingContext, QgsProcessingFeedback,
+                           QgsProcessingOutputLayerDefinition, QgsProject)
+
+    project = QgsProject.instance()
+    project.clear()
+    values = parameters(ridge, tmp_path, OUTPUT_VIEW="TEMPORARY_OUTPUT", OUTPUT_HORIZON="TEMPORARY_OUTPUT",
+                        MAX_DISTANCE=3000)
+    for key in ("OUTPUT_VIEW", "OUTPUT_DISTANCE", "OUTPUT_CLASSES", "OUTPUT_HORIZON"):
+        values[key] = QgsProcessingOutputLayerDefinition(values[key], project)  # as the dialog gives them
+    context = QgsProcessingContext()
+    context.setProject(project)
+    feedback = QgsProcessingFeedback()
+    context.setFeedback(feedback)
+    algorithm = QgsApplication.processingRegistry().createAlgorithmById("perspective:render")
+    assert algorithm.checkParameterValues(values, context) == (True, "")
+    task = QgsProcessingAlgRunnerTask(algorithm, values, context, feedback)
+    outcome = []
+    task.executed.connect(lambda ok, results: outcome.append((ok, results)))
+    QgsApplication.taskManager().addTask(task)
+    deadline = time.monotonic() + 120
+    while not outcome and time.monotonic() < deadline:
+        qgis_app.processEvents()
+        time.sleep(0.02)
+    assert outcome and outcome[0][0], outcome
+    results = outcome[0][1]
+    queued = context.layersToLoadOnCompletion()
+    assert sorted(queued) == sorted(results[key] for key in ("OUTPUT_VIEW", "OUTPUT_DISTANCE", "OUTPUT_CLASSES",
+                                                             "OUTPUT_HORIZON")), (sorted(queued), results)
+    assert results["OUTPUT_DISTANCE"] == str(tmp_path / "distance.tif")
+    assert all(queued[results[key]].postProcessor() is not None for key in ("OUTPUT_VIEW", "OUTPUT_DISTANCE",
+                                                                            "OUTPUT_CLASSES"))
+    project.clear()
