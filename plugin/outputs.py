@@ -32,9 +32,9 @@ OTHER_KEYS = {"horizon": "OUTPUT_HORIZON_CSV", "horizon_layer": "OUTPUT_HORIZON"
 SHAPEFILE_FILES = (".shp", ".shx", ".dbf", ".prj", ".cpg", ".qix", ".qpj", ".sbn", ".sbx", ".idm", ".ind")
 # The files GDAL 3.6 writes beside a layer file of these extensions, of its name (a MapInfo table's .tab
 # in lower case): a shapefile's (those QGIS deleted first), a MapInfo table's, a GML file's schema. A
-# MapInfo table's or a schema there it rewrites (a read-only one too, as root), else it fails on a
-# read-only one (MapInfo, after the work) or keeps it (GML: a schema that is not the new file's); a
-# folder at any of these names makes it fail (QGIS cannot delete one).
+# MapInfo table's (found in any case: 'h.DAT' for 'h.tab') or a schema there it rewrites (a read-only
+# one too, as root), else it fails on a read-only one (MapInfo, after the work) or keeps it (GML: a
+# schema that is not the new file's); a folder at any of these names makes it fail (QGIS cannot delete one).
 LAYER_SIDECARS = {".shp": (".shx", ".dbf", ".prj", ".cpg"), ".tab": (".dat", ".map", ".id"), ".gml": (".xsd",)}
 
 
@@ -117,13 +117,14 @@ def layer_sidecars(path: str) -> dict:
     extension = extension.lower()
     written = {stem + suffix for suffix in LAYER_SIDECARS.get(extension, ())}
     found = {}
-    if extension == ".shp":
-        names = {(stem + suffix).lower() for suffix in SHAPEFILE_FILES}
+    if extension in (".shp", ".tab"):  # found in any case: QGIS deletes those, GDAL's MapInfo writes into them
+        suffixes = SHAPEFILE_FILES if extension == ".shp" else (".tab",) + LAYER_SIDECARS[".tab"]
+        names = {(stem + suffix).lower() for suffix in suffixes}
         try:
             present = os.listdir(folder)
         except OSError:  # no folder yet (it is made for the layer): nothing there
             present = []
-        found = {os.path.join(folder, other): other in written for other in sorted(present)
+        found = {os.path.join(folder, other): other in written or extension == ".tab" for other in sorted(present)
                  if other.lower() in names and other != name}
     for other in sorted(written):
         if os.path.lexists(os.path.join(folder, other)):
@@ -134,8 +135,16 @@ def layer_sidecars(path: str) -> dict:
 def layer_sidecars_error(path: str, told: str | None = None) -> str | None:
     """Why a file that writing a layer at `path` rewrites or deletes (layer_sidecars) may not be, as the
     reason an OutputError gives, the layer's file named as `told` (written_as; `path` by default); None
-    where each may. A folder where QGIS only deletes does no harm (it stays)."""
-    for sidecar, written in layer_sidecars(path).items():
+    where each may. A folder where QGIS only deletes does no harm (it stays). A MapInfo table's .tab of
+    the name in another case ('H.TAB' for 'h.tab') may never be: GDAL writes the layer into it, under a
+    name that is not the output's."""
+    found = layer_sidecars(path)
+    name = os.path.basename(str(path))
+    for sidecar in found:
+        if name.lower().endswith(".tab") and os.path.basename(sidecar).lower() == name.lower():
+            return (f"{sidecar} is there, which GDAL writes the layer into in place of {told or path}; remove it "
+                    "or choose another name")
+    for sidecar, written in found.items():
         reason = not_replaceable(sidecar)
         if not reason or (not written and os.path.isdir(sidecar)):
             continue

@@ -437,8 +437,9 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
             reason = outputs.not_replaceable(path) if os.path.lexists(path) else None
             if reason:  # a read-only file, a folder, a device: QGIS would replace or fail on it after the work
                 return self.tr(f"{key}: {told} {reason}")
-            reason = outputs.csv_types_error(path) or outputs.layer_sidecars_error(path, told)
-            if reason:  # QGIS would delete it, rewrite it or fail on it, after the work
+            reason = (layer_format_error(path) or outputs.csv_types_error(path)
+                      or outputs.layer_sidecars_error(path, told))
+            if reason:  # QGIS would fail on it after the work, or delete it, rewrite it
                 return self.tr(f"{key}: {reason}")
             inputs = self._input_files(parameters, context) if inputs is None else inputs
             source = inputs.get(os.path.realpath(path))
@@ -553,6 +554,26 @@ def written_file(path: str) -> str:
     elif driver == "MapInfo File":
         path = path[:-len(".tab")] + ".tab"
     return path
+
+
+# The vector formats a layer output is written in, by GDAL driver, with the extension the refusal names:
+# those that take the fields the plugin gives its layers. The others QGIS offers (DXF, GPX, DGN, PDF,
+# PDS4, GMT, Geoconcept, netCDF) hold fields of their own, and QGIS would fail on them after the work.
+LAYER_DRIVERS = {"GPKG": "gpkg", "ESRI Shapefile": "shp", "GeoJSON": "geojson", "GeoJSONSeq": "geojsonl",
+                 "FlatGeobuf": "fgb", "SQLite": "sqlite", "GML": "gml", "LIBKML": "kml", "KML": "kml", "CSV": "csv",
+                 "MapInfo File": "tab", "ODS": "ods", "XLSX": "xlsx"}
+
+
+def layer_format_error(path: str) -> str | None:
+    """Why a layer may not be written at `path` (the file QGIS writes, written_file): a vector format
+    that does not take the layer's fields (LAYER_DRIVERS), as the reason an OutputError gives; None for
+    the others."""
+    driver = QgsVectorFileWriter.driverForExtension(path.rpartition(".")[2])
+    if not driver or driver in LAYER_DRIVERS:
+        return None
+    others = ", ".join(f".{extension}" for extension in dict.fromkeys(list(LAYER_DRIVERS.values())[1:]))
+    return (f"{path} would be written as {driver}, a format whose fields are its own, not the layer's; give a "
+            f".gpkg file name (or {others})")
 
 
 # The .csvt type of a field of each QVariant type: the names GDAL's CSV driver writes and reads (a switch

@@ -185,7 +185,8 @@ SIDECARS = [("y.shp", "y.dbf", "read-only", "replaces"), ("y.shp", "y.shx", "rea
             ("y.shp", "y.sbn", "read-only", "deletes"), ("y.SHP", "y.dbf", "read-only", "replaces"),
             ("y.shp", "y.dbf", "folder", "replaces"), ("m.tab", "m.dat", "read-only", "replaces"),
             ("m.TAB", "m.map", "read-only", "replaces"), ("m.tab", "m.id", "folder", "replaces"),
-            ("g.gml", "g.xsd", "read-only", "replaces")]
+            ("g.gml", "g.xsd", "read-only", "replaces"), ("m.tab", "m.DAT", "read-only", "replaces"),
+            ("m.tab", "M.Map", "read-only", "replaces"), ("m.TAB", "m.ID", "read-only", "replaces")]
 
 
 @pytest.mark.parametrize("name, sidecar, kind, verb", SIDECARS)
@@ -216,6 +217,29 @@ def test_a_file_qgis_replaces_beside_the_horizon_layer_is_refused_and_kept(qgis_
     if kind == "read-only":
         assert other.read_bytes() == b"the user's own" and stat.S_IMODE(other.stat().st_mode) == 0o444
     assert sorted(p.name for p in out.iterdir()) == sorted([name, sidecar] if file == main else [sidecar])
+
+
+def test_a_mapinfo_table_of_the_name_in_another_case_is_refused_and_kept(qgis_app, ridge, out):
+    """OUTPUT_HORIZON=h.tab beside an H.TAB: GDAL would write the layer into H.TAB (its .dat, .map and .id
+    found in any case too), a file the result would not name: refused before any work, and kept."""
+    (out / "H.TAB").write_bytes(b"the user's own table")
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_VIEW=None, OUTPUT_DISTANCE=None, OUTPUT_CLASSES=None,
+                                         OUTPUT_HORIZON=str(out / "h.tab"), **SMALL))
+    assert (f"OUTPUT_HORIZON: {out / 'H.TAB'} is there, which GDAL writes the layer into in place of "
+            f"{out / 'h.tab'}; remove it or choose another name") in text, text
+    assert sorted(p.name for p in out.iterdir()) == ["H.TAB"] and (out / "H.TAB").read_bytes() == b"the user's own table"
+
+
+@pytest.mark.parametrize("name, driver", [("h.dxf", "DXF"), ("h.gpx", "GPX"), ("h.dgn", "DGN")])
+def test_a_layer_output_in_a_format_of_fields_of_its_own_is_refused_before_any_work(qgis_app, ridge, out, name,
+                                                                                     driver):
+    """A vector format QGIS offers that holds fields of its own (DXF, GPX, DGN): QGIS failed on it after the
+    render, leaving a stray file; refused before any work, naming the formats to use."""
+    text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / name), **SMALL))
+    assert (f"OUTPUT_HORIZON: {out / name} would be written as {driver}, a format whose fields are its own, not "
+            "the layer's; give a .gpkg file name (or .shp, .geojson, .geojsonl, .fgb, .sqlite, .gml, .kml, .csv, "
+            ".tab, .ods, .xlsx)") in text, text
+    assert list(out.iterdir()) == []
 
 
 def test_a_folder_where_qgis_only_deletes_beside_a_shapefile_is_no_bar(qgis_app, ridge, out):
