@@ -126,9 +126,12 @@ class PerspectiveAlgorithm(QgsProcessingAlgorithm):
 
     @staticmethod
     def _given(parameters, key):
-        """Whether `key` has a value in `parameters` (not missing, None or empty)."""
+        """Whether `key` has a value in `parameters` (not missing, None or empty; nor an output definition
+        of no file, which runAndLoadResults makes of an output given None)."""
         value = parameters.get(key)
-        return value is not None and value != ""
+        if isinstance(value, QgsProcessingOutputLayerDefinition) and value.sink.propertyType() == QgsProperty.StaticProperty:
+            value = value.sink.staticValue()
+        return not (value is None or (isinstance(value, QVariant) and value.isNull()) or value == "")
 
     @staticmethod
     def _raster_value(parameters, key, context):

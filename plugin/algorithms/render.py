@@ -286,6 +286,13 @@ class RenderAlgorithm(PerspectiveAlgorithm):
                       for path in self.destinations.values() if path and context.willLoadLayerOnCompletion(path)}
         return True
 
+    def _asked(self, parameters, key):
+        """Whether raster output `key` is asked for: left out of `parameters` (its default), or given a file
+        or a temporary output; not where it is given none (None, or an output definition of no file, as
+        runAndLoadResults makes of None), which parameterAsOutputLayer would queue to load as a layer of no
+        name."""
+        return key not in parameters or self._given(parameters, key)
+
     def _point(self, parameters, key, context, dem_crs):
         """A point parameter, (x, y) and the WKT of its CRS: as given where it comes with a CRS ("x,y [EPSG:n]",
         a referenced point), for the render to transform, which refuses coordinates that are not in it
@@ -366,7 +373,8 @@ class RenderAlgorithm(PerspectiveAlgorithm):
             job["sampling"]["lod_relief"] = self.parameterAsBoolean(parameters, self.SAMPLING_LOD_RELIEF, context)
         job["colors"] = {name: self.parameterAsColor(parameters, key, context).name()
                          for name, key in COLOR_KEYS.items() if self._given(parameters, key)}
-        wanted = {name: self.parameterAsOutputLayer(parameters, key, context) for name, key in OUTPUT_KEYS.items()}
+        wanted = {name: self.parameterAsOutputLayer(parameters, key, context) if self._asked(parameters, key) else ""
+                  for name, key in OUTPUT_KEYS.items()}
         if self._given(parameters, self.OUTPUT_HORIZON_CSV):
             wanted["horizon"] = self.parameterAsFileOutput(parameters, self.OUTPUT_HORIZON_CSV, context) or None
         self.horizon_wanted = self._given(parameters, self.OUTPUT_HORIZON)

@@ -214,7 +214,8 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
                   for name, key in (("height_field", self.HEIGHT_FIELD), ("azimuth_field", self.AZIMUTH_FIELD),
                                     ("focal_length_field", self.FOCAL_LENGTH_FIELD), ("name_field", self.NAME_FIELD))}
         folder = self.parameterAsString(parameters, self.OUTPUT_FOLDER, context)
-        seen_count = self.parameterAsOutputLayer(parameters, self.OUTPUT_SEEN_COUNT, context) or None
+        seen_count = (self.parameterAsOutputLayer(parameters, self.OUTPUT_SEEN_COUNT, context) or None
+                      if self._given(parameters, self.OUTPUT_SEEN_COUNT) else None)
         sheet = self.parameterAsFileOutput(parameters, self.OUTPUT_CONTACT_SHEET, context) or None
         visible_area = (self.parameterAsBoolean(parameters, self.VISIBLE_AREA, context)
                         if self._given(parameters, self.VISIBLE_AREA) else True)

@@ -981,11 +981,14 @@ def test_a_label_moved_up_past_another_has_a_leader_down_to_its_top(qgis_app):
 # ---------------------------------------------------------------- temporary outputs, loaded
 
 
-def test_temporary_outputs_load_once_the_algorithms_have_run(qgis_app, rendered, tmp_path):
+@pytest.mark.parametrize("left_out", [False, True])
+def test_temporary_outputs_load_once_the_algorithms_have_run(qgis_app, rendered, tmp_path, left_out):
     """Every output left temporary, as the dialogs leave them, and loaded on completion (runAndLoadResults,
     as the dialogs run): each algorithm's outputs load, valid, from the files and layers it wrote, and QGIS
     reports none "not correctly generated" (the parameters' checks read the outputs too, and a temporary
-    output read there is named afresh, a file that nothing writes)."""
+    output read there is named afresh, a file that nothing writes). With `left_out`, the optional outputs
+    but one are given None, as a dialog's skipped outputs: none of them is queued to load (runAndLoadResults
+    makes an output definition of no file of each, which QGIS would report as a layer of no name)."""
     import processing
     from qgis.core import QgsProject
 
@@ -1014,8 +1017,13 @@ def test_temporary_outputs_load_once_the_algorithms_have_run(qgis_app, rendered,
             "OUTPUT_FOLDER": str(tmp_path / "views"), "OUTPUT_TABLE": "TEMPORARY_OUTPUT",
             "OUTPUT_SEEN_COUNT": "TEMPORARY_OUTPUT"}),
     ]
+    optional = {"perspective:render": ("OUTPUT_DISTANCE", "OUTPUT_CLASSES", "OUTPUT_HORIZON"),
+                "perspective:overlay": ("OUTPUT_IMAGE",), "perspective:compare": ("OUTPUT_SUMMARY",),
+                "perspective:render_many": ("OUTPUT_TABLE", "OUTPUT_SEEN_COUNT")}
     project = QgsProject.instance()
     for algorithm, parameters in runs:
+        if left_out:
+            parameters.update({key: None for key in optional.get(algorithm, ())})
         project.clear()
         feedback = recording_feedback()
         outputs = [key for key, value in parameters.items() if value == "TEMPORARY_OUTPUT"]
