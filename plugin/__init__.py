@@ -15,10 +15,10 @@ _core = load_core()  # before the API imports it: a core that does not load says
 from .api import (  # noqa: E402
     Camera, Cancelled, ParameterError, RenderResult, __version__, render, save, write_styles,
 )
-from .batch import render_many  # noqa: E402
+from .batch import SchedulerLost, render_many  # noqa: E402
 
-__all__ = ["Camera", "Cancelled", "ParameterError", "RenderResult", "__version__", "render", "render_many", "save",
-           "write_styles", "classFactory"]
+__all__ = ["Camera", "Cancelled", "ParameterError", "RenderResult", "SchedulerLost", "__version__", "render",
+           "render_many", "save", "write_styles", "classFactory"]
 
 
 def classFactory(iface):  # noqa: N802 - the name QGIS looks for

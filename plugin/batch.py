@@ -46,6 +46,10 @@ SEEN_DESCRIPTIONS = ("number of viewpoints that see the cell",
                      "nearest distance class (1-16) from which the cell is seen; 0 seen from none")
 # Seconds between two looks at the cancel flag of a Dask batch from inside a running render.
 CANCEL_POLL = 0.1
+# Seconds between two looks at the workers of the Dask cluster a batch runs on.
+WORKER_POLL = 1.0
+# Seconds a cancel of a Dask batch waits, at most, for the renders running on the workers to stop.
+CANCEL_WAIT = 60.0
 # Errors that make one viewpoint fail without stopping the batch.
 VIEW_ERRORS = (api.ParameterError, raster_io.RasterError, output_paths.OutputError, ValueError, RuntimeError,
                OSError, MemoryError)
@@ -63,6 +67,20 @@ SHEET_GAP = 14
 SHEET_SIDE = 8192
 SHEET_VIEWS = 5000
 SHEET_NOTE_COLOR = (139, 0, 0)  # a failed view's note: matplotlib's 'darkred'
+
+
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler of a batch was lost before the batch's end (it stopped, or cannot be reached):
+    the views finished are kept, the others are not rendered. `result` is the BatchResult as a cancel
+    leaves it (`cancelled` True; the seen count and the table of the views finished written)."""
+
+    def __init__(self, message, result=None):
+        super().__init__(message)
+        self.result = result
+
+
+class _Lost(Exception):
+    """The client of a Dask batch has lost its scheduler (and with it the batch's tasks)."""
 
 
 class BatchResult(list):
@@ -904,7 +922,7 @@ def _checked(arguments: dict, make_folders=True) -> tuple:
 def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
                 contact_sheet=None, client=None, observer_crs=None, outputs=VIEW_FILES, progress=None,
                 concurrent=1, visible_area=True, height_field=None, azimuth_field=None, focal_length_field=None, name_field=None,
-                plugin_path=None, **options) -> BatchResult:
+                plugin_path=None, warn=None, **options) -> BatchResult:
     """Render the view from each of many viewpoints.
 
     Parameters
@@ -942,7 +960,11 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         `visible_area=False` spares, leaving the table's visible area empty.
     plugin_path : str, optional
         With a client: the folder holding ``perspective_relief/`` on the workers (default this
-        process's), put on their ``sys.path``.
+        process's), put first on the ``sys.path`` of every worker, those that join or restart
+        during the batch included (a worker plugin).
+    warn : callable, optional
+        With a client: called with a message when the scheduler has no worker left to run the
+        views that remain (the batch waits for workers; a cancel stops it at once).
     **options
         The keywords of :func:`perspective_relief.render` shared by every view (the defaults of
         the views' own height, azimuth, target and focal length).
@@ -953,6 +975,12 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         A list, one entry per viewpoint in order: a RenderResult without `folder`, the
         {output: path} written with it, None for a viewpoint that failed; `rows` the summary
         table's rows.
+
+    Raises
+    ------
+    SchedulerLost
+        With a client, when the scheduler is lost before the batch's end: its `result` holds
+        the views finished, kept as a cancel keeps them.
     """
     arguments = dict(locals())  # render_many's arguments by name, as given
     points, outputs, seen_nearest_class, visible_area = _checked(arguments)
@@ -982,19 +1010,24 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
 
     run = _run_dask if client is not None else _run_here
     task = dict(outputs=outputs, footprint=counter is not None, keep=keep, visible_area=visible_area)
-    cancelled = run(client, dem, points, options, folder, task, report, finish, concurrent=concurrent,
-                    plugin_path=plugin_path)
+    lost = None
+    try:
+        cancelled = run(client, dem, points, options, folder, task, report, finish, concurrent=concurrent,
+                        plugin_path=plugin_path, warn=warn)
+    except _Lost as error:
+        cancelled, lost = True, str(error)
     done = [row for row in rows if row is not None]
+    why = f"the Dask scheduler at {lost} was lost" if lost else "the batch was cancelled"
     for index, point in enumerate(points):
         if rows[index] is None:
             rows[index] = {"index": index, "name": table_name(point), "file_name": point["file_name"],
-                           "x": point["x"], "y": point["y"],
-                           "status": "cancelled", "error": "not rendered: the batch was cancelled"}
+                           "x": point["x"], "y": point["y"], "status": "cancelled", "error": f"not rendered: {why}"}
     paths = {"cancelled": cancelled}
     if counter is not None and done:
         counted = sum(row.get("status") == "ok" for row in rows)
-        views = f"{counted} of {len(points)} viewpoints" + ("; the batch was cancelled before the others" if cancelled
-                                                            else "")
+        stop = (f"; the batch stopped before the others: {why}" if lost
+                else "; the batch was cancelled before the others")
+        views = f"{counted} of {len(points)} viewpoints" + (stop if cancelled else "")
         paths["seen_count"] = counter.write(seen_count, dem, views)
     if table:
         paths["table"] = write_table(table, rows)
@@ -1005,10 +1038,20 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
                                                      layout)
     if cancelled:
         report(1.0)
-    return BatchResult(entries, rows, **paths)
+    result = BatchResult(entries, rows, **paths)
+    if lost:
+        kept = sum(row["status"] == "ok" for row in rows)
+        where = f" in {folder}" if folder is not None else " in this exception's result"
+        raise SchedulerLost(
+            f"the connection to the Dask scheduler at {lost} was lost before the batch's end (the scheduler stopped, "
+            f"or cannot be reached); {kept} of {len(points)} views finished and are kept{where}; the others were not "
+            "rendered (but a view a worker was writing then, whose files the worker may still finish, unstyled and "
+            "not in the table): start the scheduler and its workers again and run the batch again", result)
+    return result
 
 
-def _run_here(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None) -> bool:
+def _run_here(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None,
+              warn=None) -> bool:
     """The views in this process; True when cancelled."""
     total = len(points)
     if concurrent <= 1:
@@ -1063,37 +1106,102 @@ def _run_here(client, dem, points, options, folder, task, report, finish, *, con
     return False
 
 
-PATH_CODE = "import sys\nif {path!r} not in sys.path: sys.path.insert(0, {path!r})"
+def _path_plugin(path: str):
+    """A worker plugin that puts `path` first on a worker's sys.path as the worker starts: on the
+    workers there when it is registered, and on each worker that joins or restarts (its nanny's
+    restart after a crash or a memory limit) while it is. Its class is made here, not at module
+    level, so that it is pickled by value: a worker without `path` cannot import this module."""
+    from distributed import WorkerPlugin
+
+    class PluginPath(WorkerPlugin):
+        def __init__(self, folder):
+            self.folder = folder
+
+        def setup(self, worker):
+            import sys
+
+            if self.folder not in sys.path:
+                sys.path.insert(0, self.folder)
+
+    return PluginPath(path)
 
 
-def add_plugin_path(client, path=None) -> None:
+def add_plugin_path(client, path=None) -> str:
     """Put `path` (default the folder holding this process's ``perspective_relief``) first on
-    the sys.path of every worker of `client`, so that the workers import the same plugin."""
+    the sys.path of every worker of `client`, those that join or restart later included, so that
+    the workers import the same plugin; returns the name of the worker plugin that does it
+    (remove_plugin_path takes it away)."""
     path = path or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    client.run(exec, PATH_CODE.format(path=path))
+    name = f"perspective-relief-path-{uuid.uuid4().hex}"
+    # distributed 2023.9 and later name it register_plugin (register_worker_plugin deprecated)
+    register = getattr(client, "register_plugin", None) or client.register_worker_plugin
+    register(_path_plugin(path), name=name)
+    return name
 
 
-def _run_dask(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None) -> bool:
+def remove_plugin_path(client, name: str) -> None:
+    """Unregister add_plugin_path's worker plugin `name` (the workers' sys.path stays as it is)."""
+    client.unregister_worker_plugin(name)
+
+
+def _run_dask(client, dem, points, options, folder, task, report, finish, *, concurrent=1, plugin_path=None,
+              warn=None) -> bool:
     """The views as tasks on the workers of `client`; True when cancelled. A cancel sets a
     ``distributed.Event`` that running renders look at, cancels the tasks not started, and
-    waits for the running ones to stop."""
-    from distributed import Event, as_completed, wait
+    waits for the running ones to stop (not when no worker is left). `warn` is told when the
+    scheduler has no worker left; a lost scheduler raises _Lost (its address). The temporary
+    files that a worker lost mid-write left of the views' files are removed at the end."""
+    from distributed import Event, KilledWorker, as_completed
 
-    add_plugin_path(client, plugin_path)
+    address = client.scheduler.address
+    plugin = add_plugin_path(client, plugin_path)
     event_name = f"perspective-cancel-{uuid.uuid4().hex}"
     event = Event(event_name, client=client)
     dem = os.path.abspath(os.fspath(dem))
     futures = [client.submit(render_view, dem, point, options, folder, threads=0, cancel_event=event_name,
                              key=f"perspective-view-{event_name}-{k}", pure=False, **task)
                for k, point in enumerate(points)]
+    positions = {future.key: k for k, future in enumerate(futures)}
     total = len(points)
     handled = set()
+    watch = {"next": 0.0, "alone": False}
+
+    def connected():
+        if client.status != "running":  # reconnecting or closed: the client has dropped the batch's tasks
+            raise _Lost(address)
 
     def take(future):
-        row = future.result()
+        if future.status == "cancelled":  # not by this batch: the client dropped it as it lost the scheduler
+            raise _Lost(address)
+        if future.status == "error" and isinstance(future.exception(), KilledWorker):
+            point = points[positions[future.key]]
+            row = {"index": point["index"], "name": table_name(point), "file_name": point["file_name"],
+                   "x": point["x"], "y": point["y"], "status": "failed", "seconds": 0.0,
+                   "error": f"every Dask worker that rendered it died ({future.exception()})"}
+        else:
+            row = future.result()
         if row["status"] != "cancelled" and row["index"] not in handled:
             finish(row)
             handled.add(row["index"])
+
+    def no_worker(now=False) -> bool:
+        """Whether the scheduler has no worker (asked every WORKER_POLL seconds, or `now`); `warn`
+        is told once each time the last one goes."""
+        moment = time.monotonic()
+        if not now and moment < watch["next"]:
+            return watch["alone"]
+        watch["next"] = moment + WORKER_POLL
+        connected()
+        try:
+            alone = not client.nthreads()
+        except OSError:
+            connected()
+            raise
+        if alone and not watch["alone"] and warn is not None:
+            warn(f"the Dask scheduler at {address} has no worker: {total - len(handled)} of {total} views wait "
+                 f"for one; start workers (dask-worker {address}) or cancel")
+        watch["alone"] = alone
+        return alone
 
     cancelled = report(0.0) is False
     try:
@@ -1103,6 +1211,8 @@ def _run_dask(client, dem, points, options, folder, task, report, finish, *, con
             if not batch:
                 if completed.is_empty():
                     break
+                connected()
+                no_worker()
                 time.sleep(0.05)
             for future in batch:
                 take(future)
@@ -1110,17 +1220,28 @@ def _run_dask(client, dem, points, options, folder, task, report, finish, *, con
         if cancelled:
             # Renders running stop at their next look at the event; those not started stop at once.
             event.set()
-            wait(futures, timeout=60)
+            deadline = time.monotonic() + CANCEL_WAIT
+            pending = [future for future in futures if not future.done()]
+            alone = bool(pending) and no_worker(now=True)  # no worker left: nothing runs, nothing to wait for
+            while pending and not alone and time.monotonic() < deadline:
+                time.sleep(0.05)
+                pending = [future for future in pending if not future.done()]
+                alone = bool(pending) and no_worker()
+            connected()
             for future in futures:  # views that finished while the cancel went round stay complete
                 if future.status == "finished":
                     take(future)
     finally:
-        client.cancel(futures)
-        try:
-            event.clear()
-        except Exception:  # noqa: BLE001 - the event lives on the scheduler; a closed client forgets it anyway
-            pass
+        if client.status == "running":
+            client.cancel(futures)
+            for end in (event.clear, lambda: remove_plugin_path(client, plugin)):
+                try:
+                    end()
+                except Exception:  # noqa: BLE001 - the scheduler keeps them; a closed client forgets them
+                    pass
+        if folder is not None:
+            raster_io.remove_leftover_temporaries(
+                path for point in points for path in file_paths(folder, point["file_name"], task["outputs"]).values())
     if not cancelled:
         report(1.0)
     return cancelled
-

@@ -9,6 +9,7 @@ import ctypes
 import functools
 import math
 import os
+import re
 import tempfile
 import threading
 from dataclasses import dataclass
@@ -682,6 +683,36 @@ def _siblings(path: str) -> list[str]:
     return [path + ".aux.xml"]
 
 
+# write_geotiff's temporary file beside `path`: '.<name of path>.<8 of tempfile's letters>.tmp.tif'.
+TEMPORARY_SUFFIX = ".tmp.tif"
+_TEMPORARY = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}" + re.escape(TEMPORARY_SUFFIX) + r"(?:\.aux\.xml)?")
+
+
+def remove_leftover_temporaries(paths) -> list[str]:
+    """Remove the temporary files (and their .aux.xml) that writes of `paths` by write_geotiff left
+    behind, as a process killed mid-write leaves them: only files named as write_geotiff names the
+    temporary file of one of `paths`, in that path's folder. Returns the paths removed."""
+    wanted = {}
+    for path in paths:
+        path = os.path.abspath(os.fspath(path))
+        wanted.setdefault(os.path.dirname(path), set()).add(os.path.basename(path))
+    removed = []
+    for folder, names in wanted.items():
+        try:
+            entries = list(os.scandir(folder))
+        except OSError:
+            continue
+        for entry in entries:
+            match = _TEMPORARY.fullmatch(entry.name)
+            if match and match.group("name") in names and entry.is_file(follow_symlinks=False):
+                try:
+                    os.remove(entry.path)
+                except FileNotFoundError:
+                    continue
+                removed.append(entry.path)
+    return removed
+
+
 def _destination(path) -> tuple[str, int]:
     """The absolute path to write and the mode the written file takes: an existing regular file's
     own, else the one the umask gives a new file. Anything else at the path is refused."""
@@ -844,7 +875,7 @@ def write_geotiff(path: str, array: np.ndarray, *, geotransform=None, crs_wkt: s
              np.dtype(np.uint16): gdal.GDT_UInt16}
     if array.dtype not in types:
         raise RasterError(f"cannot write dtype {array.dtype}")
-    handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp.tif", dir=folder)
+    handle, temporary = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=TEMPORARY_SUFFIX, dir=folder)
     os.close(handle)
     dataset = band = None
     failure = None

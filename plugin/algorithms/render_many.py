@@ -235,12 +235,21 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             return not feedback.isCanceled()
 
         client = self._client(address) if address else None
+        extra = {"warn": lambda text: feedback.pushWarning(self.tr(f"SCHEDULER: {text}."))} if client else {}
+        lost = None  # the scheduler lost mid-run: the views finished are kept as a cancel keeps them
         try:
-            run = batch.render_many(dem, viewpoints, client=client, progress=progress, **keywords)
+            run = batch.render_many(dem, viewpoints, client=client, progress=progress, **extra, **keywords)
         except api.ParameterError as error:
             raise QgsProcessingException(str(error)) from None
+        except batch.SchedulerLost as error:
+            run, lost = error.result, str(error)
         except (OSError, RuntimeError, ValueError) as error:
-            raise QgsProcessingException(self.tr(f"Render failed: {error}")) from None
+            reason = str(error) or type(error).__name__
+            if client is not None and client.status != "running":
+                raise QgsProcessingException(self.tr(
+                    f"SCHEDULER: the connection to the Dask scheduler at {address} was lost ({reason}): start "
+                    "the scheduler and its workers again and run again, or leave SCHEDULER empty")) from None
+            raise QgsProcessingException(self.tr(f"Render failed: {reason}")) from None
         finally:
             if client is not None:
                 client.close()
@@ -270,7 +279,7 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             raise QgsProcessingException(self.tr(
                 f"every view failed ({len(failed)} of {len(run.rows)}): " + "; ".join(reasons[:3])
                 + (f"; and {len(reasons) - 3} more" if len(reasons) > 3 else "")))
-        if run.cancelled:
+        if run.cancelled and not lost:
             feedback.reportError(self.tr(f"Cancelled: {done} of {len(run.rows)} views finished and kept; "
                                          "the others were not written."))
         feedback.pushInfo(self.tr(f"Rendered {done} of {len(run.rows)} views into {folder} "
@@ -283,6 +292,12 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
             answer[self.OUTPUT_CONTACT_SHEET] = run.contact_sheet
         if self._given(parameters, self.OUTPUT_TABLE):
             answer[self.OUTPUT_TABLE] = self._table(parameters, context, self.dem_layer, run.rows)
+        if lost:  # the views kept styled and the table written, as for a cancel; the run itself failed
+            written = [name for key, name in ((self.OUTPUT_TABLE, "the summary table"),
+                                              (self.OUTPUT_SEEN_COUNT, "the seen count")) if key in answer]
+            raise QgsProcessingException(self.tr(
+                f"SCHEDULER: {lost}. The views kept are styled"
+                + (f", and {' and '.join(written)} written of them" if written else "") + "."))
         return answer
 
     def _client(self, address):

@@ -4,9 +4,11 @@ import csv
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 
 import numpy as np
@@ -14,7 +16,7 @@ import pytest
 from osgeo import gdal
 
 import perspective_relief as pr
-from perspective_relief import batch, palette, raster_io
+from perspective_relief import api, batch, palette, raster_io
 from tests.memory import measures_peak_memory
 from tests.qgis import terrain
 from tests.rasters import write_geotiff
@@ -542,3 +544,93 @@ def test_a_seen_count_round_the_whole_earth_counts_each_cell_once():
     np.testing.assert_array_equal(got, expected)
     assert got[70] == got[71] == 2 and got[62] == 2 and got[65] == 1 and got[30] == 0
     assert counter.classes[0, columns.tolist().index(70)] == 1 and counter.classes[0, columns.tolist().index(60)] == 1
+
+
+def test_a_dask_worker_killed_mid_write_restarts_imports_the_plugin_and_renders_every_view(tmp_path):
+    """A worker started as a user starts one (dask-worker, with its nanny; the plugin not on its sys.path)
+    is killed (SIGKILL) as it writes a view's file: its nanny restarts it, the restarted worker gets the
+    plugin's folder from render_many's worker plugin, renders the views left, and the temporary file the
+    kill left is removed."""
+    distributed = pytest.importorskip("distributed")
+    from tests.dask_processes import dask_cluster, wait_for_workers
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = ridge_views()
+    options = dict(RIDGE, image_width=2400)  # files of 1600 x 2400 pixels: a write lasts long enough to hit
+    serial = pr.render_many(dem, views, folder=tmp_path / "here", **options)
+    folder = tmp_path / "views"
+    folder.mkdir()
+    with dask_cluster(tmp_path / "cluster") as cluster:
+        cluster.worker("w")
+        with distributed.Client(cluster.address, timeout=30) as client:
+            [worker] = wait_for_workers(client, 1)
+            assert client.run(lambda: __import__("importlib.util").util.find_spec("perspective_relief") is None) \
+                == {worker: True}  # the worker alone cannot import the plugin
+            first = client.run(os.getpid)[worker]
+            killed = {}
+
+            def kill_in_a_write():
+                deadline = time.monotonic() + 60
+                while not killed and time.monotonic() < deadline:
+                    for entry in os.scandir(folder):
+                        if entry.name.endswith(".tmp.tif"):
+                            os.kill(first, signal.SIGKILL)
+                            time.sleep(0.3)  # the process gone, what it was writing stays as it was
+                            killed[entry.name] = os.path.exists(entry.path)
+                            break
+                    time.sleep(0.001)
+
+            killer = threading.Thread(target=kill_in_a_write, daemon=True)
+            killer.start()
+            run = pr.render_many(dem, views, client=client, folder=folder, table=tmp_path / "table.csv", **options)
+            killer.join()
+            [worker] = wait_for_workers(client, 1)
+            second = client.run(os.getpid)[worker]
+    assert list(killed.values()) == [True], f"the worker was not killed in a write: {killed}"
+    assert second != first  # its nanny restarted it
+    assert [row["status"] for row in run.rows] == [row["status"] for row in serial.rows] == \
+        ["ok", "ok", "failed", "ok", "ok"]
+    assert [p.name for p in folder.iterdir() if p.name.startswith(".")] == []  # the kill's temporary removed
+    assert sorted(p.name for p in folder.glob("*.tif")) == sorted(p.name for p in (tmp_path / "here").glob("*.tif"))
+    for entry, alone in zip(run, serial):
+        for name in () if alone is None else batch.VIEW_FILES:
+            np.testing.assert_array_equal(read(entry[name])[0], read(alone[name])[0], err_msg=entry[name])
+
+
+def test_a_view_whose_dask_worker_dies_more_often_than_the_scheduler_allows_fails_alone(tmp_path):
+    """A scheduler that gives a task up once a worker dies running it (allowed-failures 0): the views
+    the killed worker held fail, saying their worker died, and the batch goes on with the others on
+    the worker its nanny restarts."""
+    distributed = pytest.importorskip("distributed")
+    from tests.dask_processes import dask_cluster, wait_for_workers
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    views = [dict(v, name=f"v{k}") for k, v in enumerate(ridge_views()) if k != 2]
+    # fine sampling: a view renders for about a second, so that the kill finds the worker in one
+    options = dict(RIDGE, image_width=300, sampling=dict(api.REFERENCE_SAMPLING))
+    with dask_cluster(tmp_path / "cluster", {"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}) as cluster:
+        cluster.worker("w")
+        with distributed.Client(cluster.address, timeout=30) as client:
+            [worker] = wait_for_workers(client, 1)
+            pid = client.run(os.getpid)[worker]
+            killed = []
+
+            def kill_after_the_first_view(fraction):
+                if fraction > 0 and not killed:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(fraction)
+                return True
+
+            run = pr.render_many(dem, views, client=client, folder=tmp_path / "views", progress=kill_after_the_first_view,
+                                 **options)
+    statuses = [row["status"] for row in run.rows]
+    assert killed and statuses[0] == "ok" and "failed" in statuses and "ok" in statuses[statuses.index("failed"):] \
+        and set(statuses) == {"ok", "failed"}, statuses
+    for row in run.rows:
+        if row["status"] == "failed":
+            assert row["error"].startswith("every Dask worker that rendered it died ("), row["error"]
+            assert not list((tmp_path / "views").glob(f"{row['name']}_*"))
+        else:
+            assert sorted(p.name for p in (tmp_path / "views").glob(f"{row['name']}_*.tif")) == sorted(
+                f"{row['name']}_{o}.tif" for o in batch.VIEW_FILES)
+    assert not [p.name for p in (tmp_path / "views").iterdir() if p.name.startswith(".")]

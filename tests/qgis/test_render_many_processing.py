@@ -4,6 +4,8 @@ viewpoints in EPSG:4326 over the ridge DEM (UTM 35N): each view matches a single
 mid-batch keeps the finished views and leaves no file of the others."""
 import json
 import re
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -442,3 +444,121 @@ def test_the_summary_table_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_pat
             assert got["visible_cells"] == row["visible_cells"] > 0, provider
             for name in ("x", "y", "visible_area_m2", "skyline_mean_deg"):
                 assert got[name] == pytest.approx(row[name], rel=1e-9), (provider, name)
+
+
+# Fine sampling (that of api.REFERENCE_SAMPLING): each view of the Dask tests renders for about a second,
+# its files written in a few hundredths, so that a worker or a scheduler stopped just after a view is
+# done stops the next one in its render.
+SLOW = {"SAMPLING_GROWTH": 0.03, "SAMPLING_MAX_STEP": 0.03, "SAMPLING_MIN_STEP": 0.01, "IMAGE_WIDTH": 400}
+
+
+def check_kept(folder, tmp_path, table, done):
+    """The views `done` (names) have their files and styles, the others nothing; no temporary is left;
+    the table has a row per viewpoint, the views done 'ok', the others 'cancelled'."""
+    from qgis.core import QgsVectorLayer
+
+    files = ("view", "distance", "classes")
+    assert sorted(p.name for p in folder.iterdir() if not p.name.endswith(".aux.xml")) == sorted(
+        f"{name}_{output}.{kind}" for name in done for output in files for kind in ("tif", "qml"))
+    rows = {f["name"]: f for f in QgsVectorLayer(table, "table", "ogr").getFeatures()}
+    assert sorted(rows) == sorted(p[0] for p in POINTS)
+    assert {name: rows[name]["status"] for name in rows} == {
+        p[0]: "ok" if p[0] in done else "cancelled" for p in POINTS}
+    return rows
+
+
+def test_a_cancel_with_no_dask_worker_left_stops_at_once_and_keeps_the_views_finished(qgis_app, tmp_path):
+    """The only worker of a Dask cluster (no nanny) is killed after the first view: the log says the
+    scheduler has no worker left, and a cancel then ends the run within a second, with the views
+    finished kept and styled, the table and the seen count written, and no temporary file left."""
+    distributed = pytest.importorskip("distributed")
+    import processing
+
+    from tests.dask_processes import dask_cluster, wait_for_workers
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS)
+    folder = tmp_path / "views"
+    feedback = recording_feedback()
+    moments = {}
+    with dask_cluster(tmp_path / "cluster") as cluster:
+        solo = cluster.worker("solo", nanny=False)
+        with distributed.Client(cluster.address, timeout=30) as client:
+            wait_for_workers(client, 1)
+
+        def kill_after_the_first_view(value):
+            if value > 0 and "killed" not in moments:
+                solo.kill()
+                solo.wait(10)
+                moments["killed"] = time.monotonic()
+
+        def cancel_when_warned():
+            deadline = time.monotonic() + 60
+            while not any("has no worker" in text for text in feedback.warnings) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            moments["cancel"] = time.monotonic()
+            feedback.cancel()
+
+        feedback.progressChanged.connect(kill_after_the_first_view)
+        canceller = threading.Thread(target=cancel_when_warned, daemon=True)
+        canceller.start()
+        results = processing.run("perspective:render_many", {
+            **parameters(dem, layer, folder), **SLOW, "SCHEDULER": cluster.address,
+            "OUTPUT_TABLE": str(tmp_path / "table.gpkg"), "OUTPUT_SEEN_COUNT": str(tmp_path / "seen.tif")},
+            feedback=feedback)
+        ended = time.monotonic()
+        canceller.join()
+    warned = [text for text in feedback.warnings if "has no worker" in text]
+    assert warned == [f"SCHEDULER: the Dask scheduler at {cluster.address} has no worker: 4 of 5 views wait for "
+                      f"one; start workers (dask-worker {cluster.address}) or cancel."]
+    assert moments["cancel"] - moments["killed"] < 3.0  # the scheduler's workers are looked at each second
+    assert ended - moments["cancel"] < 1.0, f"the run took {ended - moments['cancel']:.2f} s to stop"
+    assert feedback.errors == [f"Cancelled: 1 of {len(POINTS)} views finished and kept; the others were not written."]
+    check_kept(folder, tmp_path, results["OUTPUT_TABLE"], {POINTS[0][0]})
+    assert gdal.Open(results["OUTPUT_SEEN_COUNT"]).GetMetadataItem("SEEN_VIEWS") == \
+        f"1 of {len(POINTS)} viewpoints; the batch was cancelled before the others"
+
+
+def test_a_dask_scheduler_stopped_mid_run_names_scheduler_and_keeps_the_views_finished(qgis_app, tmp_path):
+    """The Dask scheduler is stopped (SIGTERM) after the first view: the run fails naming SCHEDULER, what
+    happened and the views kept, which are styled, with the table and the seen count written of them."""
+    distributed = pytest.importorskip("distributed")
+    import processing
+    from qgis.core import QgsProcessingException
+
+    from tests.dask_processes import dask_cluster, wait_for_workers
+
+    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
+    layer = point_layer(tmp_path / "points.gpkg", POINTS)
+    folder = tmp_path / "views"
+    feedback = recording_feedback()
+    moments = {}
+    with dask_cluster(tmp_path / "cluster") as cluster:
+        cluster.worker("w")
+        with distributed.Client(cluster.address, timeout=30) as client:
+            wait_for_workers(client, 1)
+
+        def stop_after_the_first_view(value):
+            if value > 0 and "stopped" not in moments:
+                cluster.stop_scheduler()
+                moments["stopped"] = time.monotonic()
+
+        feedback.progressChanged.connect(stop_after_the_first_view)
+        table, seen = tmp_path / "table.gpkg", tmp_path / "seen.tif"
+        with pytest.raises(QgsProcessingException) as raised:
+            processing.run("perspective:render_many", {
+                **parameters(dem, layer, folder), **SLOW, "SCHEDULER": cluster.address, "OUTPUT_TABLE": str(table),
+                "OUTPUT_SEEN_COUNT": str(seen)}, feedback=feedback)
+        ended = time.monotonic()
+    assert ended - moments["stopped"] < 5.0, f"the run took {ended - moments['stopped']:.2f} s to end"
+    assert str(raised.value) == (
+        f"SCHEDULER: the connection to the Dask scheduler at {cluster.address} was lost before the batch's end (the "
+        f"scheduler stopped, or cannot be reached); 1 of {len(POINTS)} views finished and are kept in {folder}; the "
+        "others were not rendered (but a view a worker was writing then, whose files the worker may still finish, "
+        "unstyled and not in the table): start the scheduler and its workers again and run the batch again. The "
+        "views kept are styled, and the summary table and the seen count written of them.")
+    rows = check_kept(folder, tmp_path, str(table), {POINTS[0][0]})
+    assert rows[POINTS[1][0]]["error"] == f"not rendered: the Dask scheduler at {cluster.address} was lost"
+    assert gdal.Open(str(seen)).GetMetadataItem("SEEN_VIEWS") == (
+        f"1 of {len(POINTS)} viewpoints; the batch stopped before the others: the Dask scheduler at "
+        f"{cluster.address} was lost")
