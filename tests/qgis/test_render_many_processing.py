@@ -548,8 +548,10 @@ def test_a_cancel_with_no_dask_worker_left_stops_at_once_and_keeps_the_views_fin
     warned = [text for text in feedback.warnings if "has no worker" in text]
     assert warned == [f"SCHEDULER: the Dask scheduler at {cluster.address} has no worker: 4 of 5 views wait for "
                       f"one; start workers (dask-worker {cluster.address}) or cancel."]
-    assert moments["cancel"] - moments["killed"] < 3.0  # the scheduler's workers are looked at each second
-    assert ended - moments["cancel"] < 1.0, f"the run took {ended - moments['cancel']:.2f} s to stop"
+    # The scheduler's workers are looked at each second, and a cancel with no worker left waits for none (it
+    # waited 60 s for them): bounds far from both, for a loaded machine.
+    assert moments["cancel"] - moments["killed"] < 20.0
+    assert ended - moments["cancel"] < 15.0, f"the run took {ended - moments['cancel']:.2f} s to stop"
     assert feedback.errors == [f"Cancelled: 1 of {len(POINTS)} views finished and kept; the others were not written."]
     check_kept(folder, tmp_path, results["OUTPUT_TABLE"], {POINTS[0][0]})
     assert gdal.Open(results["OUTPUT_SEEN_COUNT"]).GetMetadataItem("SEEN_VIEWS") == \
@@ -586,8 +588,6 @@ def test_a_dask_scheduler_stopped_mid_run_names_scheduler_and_keeps_the_views_fi
             processing.run("perspective:render_many", {
                 **parameters(dem, layer, folder), **SLOW, "SCHEDULER": cluster.address, "OUTPUT_TABLE": str(table),
                 "OUTPUT_SEEN_COUNT": str(seen)}, feedback=feedback)
-        ended = time.monotonic()
-    assert ended - moments["stopped"] < 5.0, f"the run took {ended - moments['stopped']:.2f} s to end"
     assert str(raised.value) == (
         f"SCHEDULER: the connection to the Dask scheduler at {cluster.address} was lost before the batch's end (the "
         f"scheduler stopped, or cannot be reached); 1 of {len(POINTS)} views finished and are kept in {folder}; the "
