@@ -1617,6 +1617,9 @@ def _render_metadata(request: _Request, geometry: _Geometry, raw: dict, shade_so
             + _rebuild_overviews(info.path, request.dem_band)]
     if geometry.relief_kept:
         warnings = list(warnings) + [f"DEM: {geometry.relief_note}; free memory, or shorten MAX_DISTANCE"]
+    stale = _stale_overviews(geometry.level_plan, info.path, request.dem_band)
+    if stale:
+        warnings = list(warnings) + [stale]
     slow = _without_overviews(geometry.level_plan, info.path, request.dem_band)
     if slow:
         warnings = list(warnings) + [slow]
@@ -1669,6 +1672,25 @@ def _rebuild_overviews(path: str, band: int) -> str:
         return f"rebuild them with gdaladdo -ro -r average {path} {listed} (which rewrites {path}.ovr)"
     return (f"rebuild them with gdaladdo -r average {path} {listed}, which rewrites the overviews in the file "
             "(on a copy, if the file is not yours to change)")
+
+
+def _stale_overviews(plan, path: str, band: int) -> str:
+    """The warning of a render that read levels from overviews kept in a file older than the DEM's data
+    (raster_io.stale_overviews), with how to build them again; "" otherwise."""
+    if plan is None or not plan.served:
+        return ""
+    stale = raster_io.stale_overviews(path)
+    if stale is None:
+        return ""
+    overviews, newer = stale
+
+    def when(name):
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(os.path.getmtime(name)))
+
+    return (f"DEM: its overviews {overviews} ({when(overviews)}) are older than {newer} ({when(newer)}), of which the "
+            "levels of detail beyond the nearest were read: where the DEM changed after they were built (a tile "
+            "replaced, or a VRT built again without one), the far terrain shown is the old one; "
+            + _rebuild_overviews(path, band))
 
 
 def _without_overviews(plan, path: str, band: int) -> str:

@@ -108,6 +108,26 @@ def _open(path: str, decode_threads: int = 1) -> gdal.Dataset:
     return dataset
 
 
+def stale_overviews(path: str) -> tuple | None:
+    """(the overview file, a file of the raster written after it) where raster `path` has its overviews
+    in a file of their own (gdaladdo -ro: '<path>.ovr') older than the raster's data: the file itself, or,
+    for a VRT, the VRT or any of its sources (a tile replaced, or the VRT built again without one). Such
+    overviews may hold terrain that is no longer there. None where there are none, or none older. The
+    .aux.xml files GDAL and QGIS write beside them (statistics) do not count."""
+    files = source_files([path])
+    overviews = [name for name in files if name.lower().endswith(".ovr")]
+    if not overviews:
+        return None
+    try:
+        built = min(os.stat(name).st_mtime for name in overviews)
+        data = [(os.stat(name).st_mtime, name) for name in files
+                if not name.lower().endswith((".ovr", ".aux.xml")) and os.path.isfile(name)]
+    except OSError:
+        return None
+    newer = [(when, name) for when, name in data if when > built + 1.0]  # a second: the file system's times
+    return (overviews[0], max(newer)[1]) if newer else None
+
+
 def read_failure(path, error) -> RasterError:
     """The error of a read of raster `path` that GDAL failed with `error`, with what to do: a file it
     reads from that is missing (a VRT's tile, say) is to be put back, or the VRT built again without it."""

@@ -137,6 +137,36 @@ def test_a_dem_without_overviews_read_by_many_averaged_cells_is_told_to_add_them
                                                      "detail were averaged from "), partly
 
 
+def test_overviews_older_than_the_dem_they_were_built_from_are_told(fine_dems, tmp_path):
+    """Overviews in a file of their own (gdaladdo -ro: '<DEM>.ovr'), then the DEM's data written again: a
+    tile of a VRT mosaic replaced, a GeoTIFF rewritten. The render reads its far levels from the old
+    overviews (which may hold terrain that is no longer there), and says so, naming both files and the
+    gdaladdo line that builds them again; overviews newer than the data get no word."""
+    import shutil
+    import subprocess
+
+    tiles = []
+    for tile in fine_dems["tiles"]:
+        tiles.append(str(shutil.copy(tile, tmp_path)))
+    mosaic = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(mosaic, tiles)
+    single = str(shutil.copy(fine_dems["plain"], tmp_path / "single.tif"))
+    for path in (mosaic, single):
+        subprocess.run(["gdaladdo", "-q", "-ro", "-r", "average", path, "2", "4", "8", "16"], check=True)
+        old = os.path.getmtime(path + ".ovr") - 60.0
+        os.utime(path + ".ovr", (old, old))  # built a minute before the data below
+    for path in (tiles[len(tiles) // 2], single):
+        os.utime(path)
+    for dem, newer in ((mosaic, tiles[len(tiles) // 2]), (single, single)):
+        told = [w for w in api.render(dem, read="levels", **VIEW).warnings if "older than" in w]
+        assert len(told) == 1 and told[0].startswith(f"DEM: its overviews {dem}.ovr (") and \
+            f"are older than {newer} (" in told[0], told
+        assert told[0].endswith(f"rebuild them with gdaladdo -ro -r average {dem} 2 4 8 16 (which rewrites "
+                                f"{dem}.ovr)"), told
+        subprocess.run(["gdaladdo", "-q", "-ro", "-r", "average", dem, "2", "4", "8", "16"], check=True)
+        assert not [w for w in api.render(dem, read="levels", **VIEW).warnings if "older than" in w]
+
+
 class _OpenedFiles:
     """The files GDAL opens while in use, from its debug messages (CPL_DEBUG=ON)."""
 
