@@ -1710,22 +1710,30 @@ def _without_overviews(plan, path: str, band: int) -> str:
     try:
         dataset = raster_io.open_raster(path)
         present = dataset.GetRasterBand(band).GetOverviewCount()  # of other decimations, if any
+        mosaic = dataset.GetDriver().ShortName == "VRT"
         dataset = None
     except raster_io.RasterError:
-        present = 0
+        present, mosaic = 0, False
+    # Every decimation from 2 on, to those the levels wanted (a narrow image's far levels want 128 and more).
+    factors = " ".join(str(1 << k) for k in range(1, max(6, max(level.level for level in averaged.levels)) + 1))
     if path.startswith("/vsi"):  # no overviews beside it: a copy takes them
-        fix = ("copy it to a local file and add overviews there (gdaladdo -r average <file> 2 4 8 16 32 64), "
+        fix = (f"copy it to a local file and add overviews there (gdaladdo -r average <file> {factors}), "
                "and every render of the copy reads them instead")
+    elif mosaic and os.access(os.path.dirname(os.path.abspath(path)) or ".", os.W_OK):
+        fix = (f"give the mosaic overviews of its own once, and every render reads them instead: gdaladdo -ro -r "
+               f"average {shlex.quote(path)} {factors} writes {os.path.basename(path)}.ovr beside it (its tiles' "
+               "own overviews serve it only at the decimations at which each tile's is 128 cells or more; the "
+               "plugin never writes overviews)")
     elif present:
         fix = ("build its overviews again with every decimation from 2 on, on a copy: gdaladdo -clean <copy>, "
-               "then gdaladdo -r average <copy> 2 4 8 16 32 64")
+               f"then gdaladdo -r average <copy> {factors}")
     elif not os.access(os.path.dirname(os.path.abspath(path)) or ".", os.W_OK):
-        fix = ("its folder cannot be written to, so copy it where it can and add overviews there (gdaladdo -ro "
-               "-r average <copy> 2 4 8 16 32 64 writes <copy>.ovr beside it), and every render of the copy "
+        fix = (f"its folder cannot be written to, so copy it where it can and add overviews there (gdaladdo -ro "
+               f"-r average <copy> {factors} writes <copy>.ovr beside it), and every render of the copy "
                "reads them instead")
     else:
         fix = (f"add overviews once and every render reads them instead: gdaladdo -ro -r average "
-               f"{shlex.quote(path)} 2 4 8 16 32 64 writes {os.path.basename(path)}.ovr beside it (the plugin "
+               f"{shlex.quote(path)} {factors} writes {os.path.basename(path)}.ovr beside it (the plugin "
                "never does)")
     if not present:
         return f"DEM: has no overviews, so its levels of detail beyond {near / 1000.0:.1f} km were {cells}; {fix}"

@@ -137,6 +137,29 @@ def test_a_dem_without_overviews_read_by_many_averaged_cells_is_told_to_add_them
                                                      "detail were averaged from "), partly
 
 
+def test_a_mosaic_whose_tiles_have_overviews_is_told_to_take_its_own(fine_dems, tmp_path, monkeypatch):
+    """A VRT of tiles of 512 cells, each with overviews of 2 to 16: GDAL gives the VRT only those at which
+    every tile's is 128 cells or more (2 and 4), so the farther levels of a narrow view are averaged from
+    the cells; the warning gives the line that makes the mosaic overviews of its own, beside the VRT."""
+    import shutil
+
+    tiles = [str(shutil.copy(tile, tmp_path)) for tile in fine_dems["tiles"]]
+    for tile in tiles:
+        dataset = gdal.Open(tile, gdal.GA_Update)
+        dataset.BuildOverviews("AVERAGE", [2, 4, 8, 16])
+        dataset = None
+    mosaic = str(tmp_path / "mosaic.vrt")
+    gdal.BuildVRT(mosaic, tiles)
+    monkeypatch.setattr(api, "ADVISE_OVERVIEWS_CELLS", 1)
+    narrow = dict(VIEW, image_width=120)  # a pixel of 80 m cells from 9 km: levels 3 and 4 are read
+    told = [w for w in api.render(mosaic, read="levels", **narrow).warnings if "overview" in w]
+    assert len(told) == 1 and told[0].startswith("DEM: has no overview of decimation 8"), told
+    assert told[0].endswith(f"give the mosaic overviews of its own once, and every render reads them instead: "
+                            f"gdaladdo -ro -r average {mosaic} 2 4 8 16 32 64 writes mosaic.vrt.ovr beside it (its "
+                            "tiles' own overviews serve it only at the decimations at which each tile's is 128 cells "
+                            "or more; the plugin never writes overviews)"), told
+
+
 def test_overviews_older_than_the_dem_they_were_built_from_are_told(fine_dems, tmp_path):
     """Overviews in a file of their own (gdaladdo -ro: '<DEM>.ovr'), then the DEM's data written again: a
     tile of a VRT mosaic replaced, a GeoTIFF rewritten. The render reads its far levels from the old
