@@ -236,10 +236,19 @@ def _image_bytes(width: int, height: int, outputs) -> int:
 MEMORY_SHARE = 0.8
 
 
-def _memory_left(available: float) -> str:
+def _memory_left(available: float, digits: int = 1) -> str:
     """What a render may take of the memory `available` (bytes), as the refusals say it."""
-    return (f"{MEMORY_SHARE * available / 2**30:.1f} GiB a render may take (four fifths of the "
+    return (f"{MEMORY_SHARE * available / 2**30:.{digits}f} GiB a render may take (four fifths of the "
             f"{available / 2**30:.1f} GiB free)")
+
+
+def _digits(needed: float, available: float) -> int:
+    """The decimals of GiB a refusal gives `needed` and the share of `available` a render may take: one,
+    or as many more (up to three) as tell them apart where one rounds them alike (1.0 GiB more than 1.0)."""
+    for digits in (1, 2):
+        if f"{needed / 2**30:.{digits}f}" != f"{MEMORY_SHARE * available / 2**30:.{digits}f}":
+            return digits
+    return 3
 
 
 def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None, freed: int = 0) -> None:
@@ -257,9 +266,10 @@ def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | N
     needed = cells * per_cell + image_bytes
     if needed > MEMORY_SHARE * available:
         hint = FOOTPRINT_MEMORY_HINT if "footprint" in outputs else ""
+        digits = _digits(needed, available)
         raise ParameterError("max_distance", f"the DEM window this view reads ({window.xsize} x {window.ysize} cells) "
-                                             f"needs {needed / 2**30:.1f} GiB with the image, more than the "
-                                             f"{_memory_left(available)}; shorten MAX_DISTANCE, use a coarser "
+                                             f"needs {needed / 2**30:.{digits}f} GiB with the image, more than "
+                                             f"the {_memory_left(available, digits)}; shorten MAX_DISTANCE, use a coarser "
                                              f"DEM (gdalwarp -tr), or make the image narrower{hint}")
 
 
@@ -270,8 +280,9 @@ def _check_memory(width: int, height: int, outputs) -> None:
     if available is None:
         return
     if needed > MEMORY_SHARE * available:
-        raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.1f} GiB "
-                                            f"for its outputs, more than the {_memory_left(available)}; "
+        digits = _digits(needed, available)
+        raise ParameterError("image_width", f"an image of {width} x {height} px needs {needed / 2**30:.{digits}f} GiB "
+                                            f"for its outputs, more than the {_memory_left(available, digits)}; "
                                             "make it narrower or ask for fewer outputs")
 
 

@@ -1158,3 +1158,15 @@ def test_bilinear_at_reads_the_blocks_that_hold_points_as_one_window_does(tmp_pa
     np.testing.assert_array_equal(by_blocks, one_window)
     assert raster_io.bilinear_at(path, 1, x, y, max_blocks=9) is not None
     assert raster_io.bilinear_at(path, 1, x, y, max_blocks=8) is None
+
+
+def test_memory_refusals_give_the_decimals_that_tell_need_from_room():
+    """A refusal's GiB: one decimal where that tells the need from what a render may take, more where one
+    rounds them alike ('needs 1.0 GiB ..., more than the 1.0 GiB' told nothing)."""
+    from perspective_relief import api
+
+    gib = 2 ** 30
+    assert api._digits(1.5 * gib, 1.0 * gib / api.MEMORY_SHARE) == 1
+    assert api._digits(1.04 * gib, 1.01 * gib / api.MEMORY_SHARE) == 2
+    assert api._digits(1.0004 * gib, 1.0001 * gib / api.MEMORY_SHARE) == 3
+    assert api._memory_left(1.01 * gib / api.MEMORY_SHARE, 2).startswith("1.01 GiB a render may take")
