@@ -1698,10 +1698,12 @@ def _stale_overviews(plan, path: str, band: int) -> str:
     def when(name):
         return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(os.path.getmtime(name)))
 
-    return (f"DEM: its overviews {overviews} ({when(overviews)}) are older than {newer} ({when(newer)}), of which the "
-            "levels of detail beyond the nearest were read: where the DEM changed after they were built (a tile "
-            "replaced, or a VRT built again without one), the far terrain shown is the old one; "
-            + _rebuild_overviews(path, band))
+    changed = ("a tile added, replaced or taken out, the VRT built again" if path.lower().endswith(".vrt")
+               else "the file replaced or written again")
+    return (f"DEM: its overviews {overviews} ({when(overviews)}) are older than {newer} ({when(newer)}), and the "
+            f"levels of detail beyond the nearest were read from them: where the DEM changed after they were built "
+            f"({changed}), the far terrain shown is the old one (a file whose metadata alone was written again, "
+            "its statistics or its CRS, counts too); " + _rebuild_overviews(path, band))
 
 
 def _without_overviews(plan, path: str, band: int) -> str:
@@ -1721,7 +1723,7 @@ def _without_overviews(plan, path: str, band: int) -> str:
     try:
         dataset = raster_io.open_raster(path)
         present = dataset.GetRasterBand(band).GetOverviewCount()  # of other decimations, if any
-        mosaic = dataset.GetDriver().ShortName == "VRT"
+        mosaic = dataset.GetDriver().ShortName == "VRT" and len(dataset.GetFileList() or ()) > 2
         dataset = None
     except raster_io.RasterError:
         present, mosaic = 0, False

@@ -109,10 +109,13 @@ NAME_BYTES = 160
 
 
 def safe_name(name) -> str:
-    """`name` as a file name part: letters and digits of any script ('Ξυλόσκαλο'), '.', '-' and '_'
-    kept, every other run of characters one '_', composed (NFC), and cut to NAME_BYTES bytes of UTF-8
-    between characters."""
-    text = re.sub(r"[^\w.-]+", "_", unicodedata.normalize("NFC", str(name))).strip("._")
+    """`name` as a file name part: letters, digits and marks of any script ('Ξυλόσκαλο', 'हिन्दी'), '.',
+    '-' and '_' kept, every other run of characters one '_', composed (NFC), and cut to NAME_BYTES bytes
+    of UTF-8 between characters."""
+    kept = "".join(character if character.isalnum() or character in "._-" or
+                   unicodedata.category(character).startswith("M") else "\0"
+                   for character in unicodedata.normalize("NFC", str(name)))
+    text = re.sub("\0+", "_", kept).strip("._")
     return text.encode("utf-8")[:NAME_BYTES].decode("utf-8", errors="ignore").rstrip("._")
 
 

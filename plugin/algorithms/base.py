@@ -559,24 +559,21 @@ def written_file(path: str) -> str:
     return path
 
 
-# The vector formats a layer output is written in, by GDAL driver, with the extension the refusal names:
-# those that take the fields the plugin gives its layers. The others QGIS offers (DXF, GPX, DGN, PDF,
-# PDS4, GMT, Geoconcept, netCDF) hold fields of their own, and QGIS would fail on them after the work.
-LAYER_DRIVERS = {"GPKG": "gpkg", "ESRI Shapefile": "shp", "GeoJSON": "geojson", "GeoJSONSeq": "geojsonl",
-                 "FlatGeobuf": "fgb", "SQLite": "sqlite", "GML": "gml", "LIBKML": "kml", "KML": "kml", "CSV": "csv",
-                 "MapInfo File": "tab", "ODS": "ods", "XLSX": "xlsx"}
+# The vector formats QGIS offers that cannot hold a layer output (GDAL drivers): their fields are their
+# own (DXF, GPX, DGN, S-57), or their geometries (WAsP), and QGIS fails on them after the work, leaving a
+# stray file. The names a refusal suggests instead.
+FIXED_FORMATS = ("DXF", "GPX", "DGN", "S57", "WAsP")
+LAYER_EXTENSIONS = (".shp", ".geojson", ".fgb", ".sqlite", ".gml", ".kml", ".csv", ".tab", ".gdb", ".ods", ".xlsx")
 
 
 def layer_format_error(path: str) -> str | None:
     """Why a layer may not be written at `path` (the file QGIS writes, written_file): a vector format
-    that does not take the layer's fields (LAYER_DRIVERS), as the reason an OutputError gives; None for
-    the others."""
+    that cannot hold it (FIXED_FORMATS), as the reason an OutputError gives; None for the others."""
     driver = QgsVectorFileWriter.driverForExtension(path.rpartition(".")[2])
-    if not driver or driver in LAYER_DRIVERS:
+    if driver not in FIXED_FORMATS:
         return None
-    others = ", ".join(f".{extension}" for extension in dict.fromkeys(list(LAYER_DRIVERS.values())[1:]))
     return (f"{path} would be written as {driver}, a format whose fields are its own, not the layer's; give a "
-            f".gpkg file name (or {others})")
+            f".gpkg file name (or {', '.join(LAYER_EXTENSIONS)})")
 
 
 # The .csvt type of a field of each QVariant type: the names GDAL's CSV driver writes and reads (a switch

@@ -193,10 +193,13 @@ class RenderManyAlgorithm(PerspectiveAlgorithm):
         options = dict(self.options)
         dem = options.pop("dem")
         # A layer of no file the batch reads (a memory layer, a selection, a subset) QGIS writes to one:
-        # FlatGeobuf, which keeps every feature and field as it is (a GeoPackage takes a field named fid
-        # for its features' ids, and drops those whose fid repeats, as points made along one line share).
+        # GeoJSON, which keeps every feature in the layer's order, those without geometry too, and every
+        # field as it is (a GeoPackage takes a field named fid for its features' ids, and drops those whose
+        # fid repeats, as points made along one line share; FlatGeobuf drops features without geometry, and
+        # sorts the others by its spatial index). Its feature ids count from 0, in the layer's order.
         source_path, layer_name = self.parameterAsCompatibleSourceLayerPathAndLayerName(
-            parameters, self.VIEWPOINTS, context, ["gpkg", "shp", "geojson", "sqlite", "csv", "fgb"], "fgb", feedback)
+            parameters, self.VIEWPOINTS, context, ["gpkg", "shp", "geojson", "sqlite", "csv", "fgb"], "geojson",
+            feedback)
         if not source_path:
             raise QgsProcessingException(self.tr("VIEWPOINTS: the layer could not be read; give a point layer"))
         viewpoints = source_path + (f"|layername={layer_name}" if layer_name else "")

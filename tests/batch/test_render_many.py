@@ -357,11 +357,13 @@ def test_a_name_longer_than_a_file_name_may_be_is_cut_and_its_view_written(tmp_p
 
 
 def test_names_in_any_script_keep_their_letters_in_the_file_names():
-    """A Greek name keeps its letters (composed), spaces and slashes become one '_', and a long one is cut
-    to NAME_BYTES bytes of UTF-8 between two letters."""
+    """A Greek, Hindi or pointed Hebrew name keeps its letters and marks (composed), spaces and slashes
+    become one '_', and a long one is cut to NAME_BYTES bytes of UTF-8 between two letters."""
     assert batch.safe_name("Ξυλόσκαλο / gate") == "Ξυλόσκαλο_gate"
     assert batch.safe_name("Omalo\u0301s") == "Omalós"  # a decomposed accent composed
     assert batch.safe_name("Λευκά Όρη") == "Λευκά_Όρη"
+    assert batch.safe_name("हिन्दी नाम") == "हिन्दी_नाम"  # its vowel signs (marks) kept
+    assert batch.safe_name("עִבְרִית") == "עִבְרִית"
     long = batch.safe_name("Ω" * 200)
     assert long == "Ω" * (batch.NAME_BYTES // 2) and len(long.encode("utf-8")) == batch.NAME_BYTES
     assert batch.safe_name("ab" + "Ω" * 200).encode("utf-8")[-2:] == "Ω".encode("utf-8")

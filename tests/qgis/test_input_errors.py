@@ -237,8 +237,8 @@ def test_a_layer_output_in_a_format_of_fields_of_its_own_is_refused_before_any_w
     render, leaving a stray file; refused before any work, naming the formats to use."""
     text = exception_text(utm_parameters(ridge, out, OUTPUT_HORIZON=str(out / name), **SMALL))
     assert (f"OUTPUT_HORIZON: {out / name} would be written as {driver}, a format whose fields are its own, not "
-            "the layer's; give a .gpkg file name (or .shp, .geojson, .geojsonl, .fgb, .sqlite, .gml, .kml, .csv, "
-            ".tab, .ods, .xlsx)") in text, text
+            "the layer's; give a .gpkg file name (or .shp, .geojson, .fgb, .sqlite, .gml, .kml, .csv, .tab, .gdb, "
+            ".ods, .xlsx)") in text, text
     assert list(out.iterdir()) == []
 
 

@@ -448,9 +448,11 @@ def test_the_summary_table_as_csv_loads_in_qgis_with_its_types(qgis_app, tmp_pat
 
 def test_viewpoints_of_no_file_each_render_as_the_layer_holds_them(qgis_app, tmp_path):
     """VIEWPOINTS as a memory layer whose points share a field named fid (as points made along one line
-    with QGIS's Points along geometry carry the line's), and as the selected features of one: QGIS writes
-    such a layer to a file for the batch, and each of its points is a view (a GeoPackage would have taken
-    the field for the features' ids and kept one)."""
+    with QGIS's Points along geometry carry the line's), one of them without geometry, and as the selected
+    features of one: QGIS writes such a layer to a file for the batch, and each of its points is a view,
+    in the layer's order, the feature without geometry failing alone (a GeoPackage would have taken the
+    field for the features' ids and kept one; FlatGeobuf dropped the feature without geometry and sorted
+    the others)."""
     import processing
     from qgis.core import (QgsCoordinateReferenceSystem, QgsFeature, QgsField, QgsGeometry,
                            QgsProcessingFeatureSourceDefinition, QgsProject, QgsPointXY, QgsVectorLayer)
@@ -462,18 +464,25 @@ def test_viewpoints_of_no_file_each_render_as_the_layer_holds_them(qgis_app, tmp
     layer.dataProvider().addAttributes([QgsField("fid", QVariant.LongLong), QgsField("label", QVariant.String)])
     layer.updateFields()
     features = []
-    for name, (x, y), *_ in POINTS:
+    for name, point, *_ in POINTS[:2] + [("nowhere", None)] + POINTS[2:]:
         feature = QgsFeature(layer.fields())
-        feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(x, y)))
+        if point is not None:
+            feature.setGeometry(QgsGeometry.fromPointXY(QgsPointXY(*point)))
         feature.setAttributes([1, name])
         features.append(feature)
     assert layer.dataProvider().addFeatures(features)
     QgsProject.instance().addMapLayer(layer)
     try:
-        processing.run("perspective:render_many", {
-            "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", **COMMON, "OUTPUT_FOLDER": str(tmp_path / "all")})
+        done = processing.run("perspective:render_many", {
+            "DEM": dem, "VIEWPOINTS": layer, "NAME_FIELD": "label", **COMMON, "OUTPUT_FOLDER": str(tmp_path / "all"),
+            "OUTPUT_TABLE": str(tmp_path / "all.csv")})
         assert sorted(p.name for p in (tmp_path / "all").glob("*_view.tif")) == sorted(
             f"{name}_view.tif" for name, *_ in POINTS)
+        # In the layer's order (a spatial index would have sorted them), the feature without geometry failing alone.
+        table = QgsVectorLayer(done["OUTPUT_TABLE"], "table", "ogr")
+        rows = [(f["name"], f["status"]) for f in table.getFeatures()]
+        assert rows == [(name, "ok") for name, *_ in POINTS[:2]] + [("nowhere", "failed")] + [
+            (name, "ok") for name, *_ in POINTS[2:]], rows
         layer.selectByIds([f.id() for f in layer.getFeatures() if f["label"] in ("west", "ridge")])
         processing.run("perspective:render_many", {
             "DEM": dem, "VIEWPOINTS": QgsProcessingFeatureSourceDefinition(layer.id(), True), "NAME_FIELD": "label",
