@@ -354,6 +354,20 @@ def _dask_cancel_check(event_name: str):
     return cancelled
 
 
+def _view_keywords(viewpoint: dict, options: dict) -> dict:
+    """The keywords of :func:`api.render` for one viewpoint: the shared `options`, and the viewpoint's own
+    observer_height, focal_length, and azimuth or target over them."""
+    kwargs = dict(options)
+    for key in ("observer_height", "focal_length"):
+        if key in viewpoint:
+            kwargs[key] = viewpoint[key]
+    if viewpoint.get("azimuth") is not None:
+        kwargs["azimuth"], kwargs["target"] = viewpoint["azimuth"], None
+    elif viewpoint.get("target") is not None:
+        kwargs["target"], kwargs["azimuth"] = viewpoint["target"], None
+    return kwargs
+
+
 def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIEW_FILES, footprint=False,
                 keep=False, threads=0, cancel_event=None, progress=None, visible_area=True) -> dict:
     """Render one viewpoint and write its files; returns its summary row.
@@ -383,14 +397,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if viewpoint.get("error"):  # 'KEY: what', as read_viewpoints found it
             key, _, detail = viewpoint["error"].partition(": ")
             raise api.ParameterError(key, detail)
-        kwargs = dict(options)
-        for key in ("observer_height", "focal_length"):
-            if key in viewpoint:
-                kwargs[key] = viewpoint[key]
-        if viewpoint.get("azimuth") is not None:
-            kwargs["azimuth"], kwargs["target"] = viewpoint["azimuth"], None
-        elif viewpoint.get("target") is not None:
-            kwargs["target"], kwargs["azimuth"] = viewpoint["target"], None
+        kwargs = _view_keywords(viewpoint, options)
         mapped = footprint or visible_area or "footprint" in outputs
         wanted = tuple(outputs) + (("footprint",) if mapped and "footprint" not in outputs else ())
         result = api.render(dem, (viewpoint["x"], viewpoint["y"]), outputs=wanted, threads=threads,
@@ -431,6 +438,12 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
         if visible_area and not footprint and "footprint" not in outputs and api.FOOTPRINT_MEMORY_HINT in row["error"]:
             # The footprint is the table's visible area's alone: say how to leave it out.
             row["error"] += " (for the table's visible area: untick VISIBLE_AREA, the API's visible_area=False)"
+        elif footprint and "footprint" not in outputs and api.FOOTPRINT_MEMORY_HINT in row["error"]:
+            # The footprint is the seen count's (and the table's visible area's): say how to leave it out.
+            also = (" and untick VISIBLE_AREA (visible_area=False), which maps it for the table's visible area"
+                    if visible_area else "")
+            row["error"] += (" (the footprint is OUTPUT_SEEN_COUNT's, the API's seen_count: leave out OUTPUT_SEEN_COUNT"
+                             f"{also} to have the views read by levels)")
     row["seconds"] = time.perf_counter() - started
     return row
 
@@ -450,38 +463,69 @@ def _cell_area(geotransform, result) -> float:
 
 
 class SeenCount:
-    """How many views see each DEM cell, on the DEM's grid over the union of the views'
-    footprints; with `nearest`, also the nearest distance class a cell is seen from."""
+    """How many views see each DEM cell, on the DEM's grid over the union of the views' footprints; with
+    `nearest`, also the nearest distance class a cell is seen from.
+
+    `bounds`, DEM pixel (x0, y0, x1, y1), is the grid to hold the counts on from the start (the union of
+    the views' reach windows, reach_bounds): the footprints are counted where they fall, and only what
+    they cover is written. Without it (and on a DEM that wraps, whose footprints are placed as the views
+    counted so far lie), the grid grows to take each footprint as it comes. A footprint is counted a strip
+    of rows at a time, and the count written with its nodata set in place a strip at a time, so that
+    beside the grid's bytes a cell (`bytes_per_cell`) only GDAL's block cache grows with the grid."""
 
     NODATA = 65535  # a cell no view's field of view and reach holds: not assessed, not "seen from none"
+    STRIP_CELLS = 1 << 20  # cells of the strips of rows a footprint is counted by and the count written by
 
-    def __init__(self, nearest: bool = False, period: int = 0):
+    def __init__(self, nearest: bool = False, period: int = 0, bounds=None):
         self.nearest = nearest
         self.period = period  # columns once round the earth, for a DEM that wraps (RasterInfo.wraps); 0 else
+        self.used = None  # DEM pixel (x0, y0, x1, y1) of the footprints counted; None before the first
         self.xoff = self.yoff = 0
-        self.count = np.zeros((0, 0), dtype=np.uint16)
-        self.classes = np.zeros((0, 0), dtype=np.uint16) if nearest else None
-        self.assessed = np.zeros((0, 0), dtype=np.uint16)  # 1 where some view's footprint holds the cell
+        rows = cols = 0
+        if bounds is not None and not period:
+            self.xoff, self.yoff = int(bounds[0]), int(bounds[1])
+            cols, rows = max(0, int(bounds[2]) - self.xoff), max(0, int(bounds[3]) - self.yoff)
+        self._allocate(rows, cols)
+
+    @staticmethod
+    def bytes_per_cell(nearest: bool) -> int:
+        """Bytes the grid holds a cell: the count (UInt16), whether a view assessed it (a byte), and the
+        nearest class (UInt16) with `nearest`."""
+        return 2 + 1 + (2 if nearest else 0)
+
+    def _allocate(self, rows: int, cols: int) -> None:
+        # The count and the classes are the planes of one array, the bands the GeoTIFF is written from.
+        self.bands = np.zeros((2 if self.nearest else 1, rows, cols), dtype=np.uint16)
+        self.count = self.bands[0]
+        self.classes = self.bands[1] if self.nearest else None
+        self.assessed = np.zeros((rows, cols), dtype=bool)  # where some view's footprint holds the cell
 
     def _grow(self, x0, y0, x1, y1) -> None:
+        """Make the grid hold DEM pixels x0 to x1, y0 to y1: as it is where it holds them, else grown to the
+        least that holds them and what it held (copied once into the new grid)."""
+        rows, cols = self.count.shape
+        if self.count.size and self.xoff <= x0 and self.yoff <= y0 and x1 <= self.xoff + cols and \
+                y1 <= self.yoff + rows:
+            return
         if self.count.size:
             x0, y0 = min(x0, self.xoff), min(y0, self.yoff)
-            x1 = max(x1, self.xoff + self.count.shape[1])
-            y1 = max(y1, self.yoff + self.count.shape[0])
-        if self.count.size and (x0, y0) == (self.xoff, self.yoff) and (y1 - y0, x1 - x0) == self.count.shape:
-            return
-        arrays = [self.count, self.assessed] + ([self.classes] if self.nearest else [])
-        grown = []
-        for array in arrays:
-            bigger = np.zeros((y1 - y0, x1 - x0), dtype=np.uint16)
-            if array.size:
-                r, c = self.yoff - y0, self.xoff - x0
-                bigger[r:r + array.shape[0], c:c + array.shape[1]] = array
-            grown.append(bigger)
-        self.count, self.assessed = grown[0], grown[1]
-        if self.nearest:
-            self.classes = grown[2]
+            x1, y1 = max(x1, self.xoff + cols), max(y1, self.yoff + rows)
+        old_bands, old_assessed, old_x, old_y = self.bands, self.assessed, self.xoff, self.yoff
+        self._allocate(y1 - y0, x1 - x0)
         self.xoff, self.yoff = x0, y0
+        if old_assessed.size:
+            r, c = old_y - y0, old_x - x0
+            self.bands[:, r:r + rows, c:c + cols] = old_bands
+            self.assessed[r:r + rows, c:c + cols] = old_assessed
+        del old_bands, old_assessed
+
+    def _use(self, x0, y0, x1, y1) -> None:
+        """Take DEM pixels x0 to x1, y0 to y1 into the footprints counted (`used`), the grid grown to them."""
+        if self.used is not None:
+            x0, y0 = min(x0, self.used[0]), min(y0, self.used[1])
+            x1, y1 = max(x1, self.used[2]), max(y1, self.used[3])
+        self.used = (x0, y0, x1, y1)
+        self._grow(x0, y0, x1, y1)
 
     def add(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
         """Count the cells of one view's footprint block (DEM pixel offsets xoff, yoff)."""
@@ -509,16 +553,28 @@ class SeenCount:
         self._count(xoff, yoff, footprint)
 
     def _count(self, xoff: int, yoff: int, footprint: np.ndarray) -> None:
-        """Count one footprint block (no wider than the grid may be) where it lies."""
-        seen = (footprint >= 1) & (footprint <= 16)
-        self._merge(xoff, yoff, seen.astype(np.uint16), (footprint != view_map.FOOTPRINT_NODATA).astype(np.uint16),
-                    np.where(seen, footprint, 0).astype(np.uint16) if self.nearest else None)
+        """Count one footprint block (no wider than the grid may be) where it lies, a strip of rows at a time:
+        a cell seen (classes 1-16) counts one, one the footprint holds (not its nodata) is assessed, and the
+        nearest class is the least class a cell is seen at."""
+        rows, cols = footprint.shape
+        self._use(xoff, yoff, xoff + cols, yoff + rows)
+        r, c = yoff - self.yoff, xoff - self.xoff
+        step = max(1, self.STRIP_CELLS // max(1, cols))
+        for top in range(0, rows, step):
+            part = footprint[top:top + step]
+            window = np.s_[r + top:r + top + part.shape[0], c:c + cols]
+            seen = (part >= 1) & (part <= 16)
+            self.count[window] += seen
+            self.assessed[window] |= part != view_map.FOOTPRINT_NODATA
+            if self.nearest:
+                near = self.classes[window]
+                np.copyto(near, part, where=seen & ((near == 0) | (part < near)))
 
     def _merge(self, xoff: int, yoff: int, count, assessed, classes) -> None:
         """Add counted blocks at DEM offsets (xoff, yoff): their counts summed, assessed where either is, the
         nearest class the least of those that are not 0."""
         rows, cols = count.shape
-        self._grow(xoff, yoff, xoff + cols, yoff + rows)
+        self._use(xoff, yoff, xoff + cols, yoff + rows)
         r, c = yoff - self.yoff, xoff - self.xoff
         self.count[r:r + rows, c:c + cols] += count
         self.assessed[r:r + rows, c:c + cols] |= assessed
@@ -532,10 +588,9 @@ class SeenCount:
         lies modulo the period: the views' footprints reach round the earth."""
         rows, width = self.count.shape
         old, xoff = (self.count, self.assessed, self.classes), self.xoff
-        self.count = np.zeros((rows, self.period), dtype=np.uint16)
-        self.assessed = np.zeros((rows, self.period), dtype=np.uint16)
-        self.classes = np.zeros((rows, self.period), dtype=np.uint16) if self.nearest else None
+        self._allocate(rows, self.period)
         self.xoff = 0
+        self.used = (0, self.yoff, self.period, self.yoff + rows)  # the folded grid, written whole
         column = 0
         while column < width:  # runs of columns that stay unbroken modulo the period
             start = (xoff + column) % self.period
@@ -543,28 +598,141 @@ class SeenCount:
             self._merge(start, self.yoff, *(None if a is None else a[:, column:column + run] for a in old))
             column += run
 
-    def write(self, path: str, dem, views: str = "") -> str:
-        """Write the count (UInt16; with `nearest`, a second band of the nearest class) at `path`, with
-        `views` (the views counted, SEEN_VIEWS) in its metadata."""
-        info = raster_io.describe(str(dem))
-        if not self.count.size:
-            self.count = np.zeros((1, 1), dtype=np.uint16)
-            self.assessed = np.zeros((1, 1), dtype=np.uint16)
-            if self.nearest:
-                self.classes = np.zeros((1, 1), dtype=np.uint16)
-        x0, y0 = raster_io.pixel_to_geo(info.geotransform, self.xoff, self.yoff)
-        g = info.geotransform
-        outside = self.assessed == 0
-        bands = [self.count] + ([self.classes] if self.nearest else [])
-        array = np.stack([np.where(outside, self.NODATA, band).astype(np.uint16) for band in bands])
-        return raster_io.write_geotiff(
-            path, array if self.nearest else array[0], geotransform=(float(x0), g[1], g[2], float(y0), g[4], g[5]),
-            crs_wkt=info.crs_wkt, nodata=self.NODATA, description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
-            metadata={"SOFTWARE": f"Perspective Relief {api.__version__}", "DEM": os.path.abspath(str(dem)),
-                      "SEEN_COUNT": "number of viewpoints from which the cell's centre is seen (the views' "
-                                    "footprints summed); nodata where no view's field of view and reach holds it",
-                      **({"SEEN_VIEWS": views} if views else {})})
+    def _set_outside(self, value: int, rows, cols) -> None:
+        """Set the bands to `value` over the cells no view assessed, within `rows` and `cols` (slices of the
+        grid), a strip of rows at a time."""
+        step = max(1, self.STRIP_CELLS // max(1, cols.stop - cols.start))
+        for top in range(rows.start, rows.stop, step):
+            strip = slice(top, min(rows.stop, top + step))
+            outside = ~self.assessed[strip, cols]
+            for band in self.bands:
+                np.copyto(band[strip, cols], value, where=outside)
 
+    def write(self, path: str, dem, views: str = "") -> str:
+        """Write the count (UInt16; with `nearest`, a second band of the nearest class) over the footprints
+        counted at `path`, with `views` (the views counted, SEEN_VIEWS) in its metadata. The bands are
+        written as the grid holds them, their nodata set in place for the write (a cell no view assessed
+        counts 0 and has no class, as it has again once written)."""
+        info = raster_io.describe(str(dem))
+        if self.used is None:  # no view counted: one cell, nodata, at the DEM's corner
+            self.xoff = self.yoff = 0
+            self._allocate(1, 1)
+            self.used = (0, 0, 1, 1)
+        x0, y0, x1, y1 = self.used
+        rows, cols = slice(y0 - self.yoff, y1 - self.yoff), slice(x0 - self.xoff, x1 - self.xoff)
+        gx, gy = raster_io.pixel_to_geo(info.geotransform, x0, y0)
+        g = info.geotransform
+        self._set_outside(self.NODATA, rows, cols)
+        try:
+            planes = self.bands[:, rows, cols]
+            return raster_io.write_geotiff(
+                path, planes if self.nearest else planes[0],
+                geotransform=(float(gx), g[1], g[2], float(gy), g[4], g[5]), crs_wkt=info.crs_wkt, nodata=self.NODATA,
+                description=list(SEEN_DESCRIPTIONS[:2 if self.nearest else 1]),
+                metadata={"SOFTWARE": f"Perspective Relief {api.__version__}", "DEM": os.path.abspath(str(dem)),
+                          "SEEN_COUNT": "number of viewpoints from which the cell's centre is seen (the views' "
+                                        "footprints summed); nodata where no view's field of view and reach holds it",
+                          **({"SEEN_VIEWS": views} if views else {})})
+        finally:
+            self._set_outside(0, rows, cols)
+
+
+# Bytes of a DEM cell's raw value by GDAL type, as api._check_window_memory counts them (8 for others).
+RAW_BYTES = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}
+
+
+def _view_plans(dem, points: list, options: dict, outputs=VIEW_FILES) -> list:
+    """(window, bytes) of each viewpoint's view with its footprint, as the render plans it before reading
+    any terrain (api._planned: some 20 ms a viewpoint, most of it making the viewpoint's own projection):
+    the DEM window its footprint lies in, the view wedge out to its reach (MAX_DISTANCE, clipped to the
+    DEM), and the bytes its read of that window at full resolution needs with its image, as
+    api._check_window_memory counts them. A viewpoint that does not plan is left out: it fails as it
+    renders, saying why."""
+    plans = []
+    for point in points:
+        if point.get("error"):
+            continue
+        kwargs = _view_keywords(point, options)
+        kwargs["outputs"] = tuple(outputs) + (() if "footprint" in outputs else ("footprint",))
+        try:
+            arguments = inspect.signature(api.render).bind(dem, (point["x"], point["y"]), **kwargs)
+            arguments.apply_defaults()
+            request, geometry, _, computed, _ = api._planned(arguments.arguments)
+            wedge = (geometry.window if request.read != "whole" else  # read='whole': the whole DEM, not the wedge
+                     api._window_of(request.info, request.frame, request.camera, geometry.reach)[0])
+        except VIEW_ERRORS + (TypeError,):
+            continue
+        per_cell = api.window_bytes_per_cell(RAW_BYTES.get(request.info.data_type, 8), "view" in computed)
+        if "draped" in computed:
+            per_cell += api.DRAPE_BYTES_PER_CELL
+        read = geometry.window.xsize * geometry.window.ysize * per_cell + api._image_bytes(
+            request.camera.image_width, request.camera.image_height, computed)
+        plans.append((wedge, read))
+    return plans
+
+
+def reach_bounds(dem, points: list, options: dict, outputs=VIEW_FILES):
+    """DEM pixel (x0, y0, x1, y1) of the union of the windows the views' footprints lie in (_view_plans),
+    or None when no viewpoint plans."""
+    return _union([window for window, _ in _view_plans(dem, points, options, outputs)])
+
+
+def _union(windows: list):
+    if not windows:
+        return None
+    return (min(w.xoff for w in windows), min(w.yoff for w in windows),
+            max(w.xoff + w.xsize for w in windows), max(w.yoff + w.ysize for w in windows))
+
+
+def seen_count_bytes(cells: int, nearest: bool) -> int:
+    """Bytes a seen count over `cells` DEM cells takes at its peak: its grid (SeenCount.bytes_per_cell) held
+    through the batch, and as it is written GDAL's block cache, which holds the bands' blocks (two bytes a
+    cell a band) up to its size (GDAL_CACHEMAX) until they are flushed."""
+    bands = 2 if nearest else 1
+    return cells * SeenCount.bytes_per_cell(nearest) + min(2 * bands * cells, gdal.GetCacheMax())
+
+
+def _check_seen_memory(dem, points: list, options: dict, outputs, nearest: bool):
+    """The union of the views' reach windows (reach_bounds), once the seen count over it is known to fit in
+    the memory a render may take (api's MEMORY_SHARE of the memory free), and with it the footprint read
+    of the view that needs least, where that read alone would fit; else a ParameterError naming
+    OUTPUT_SEEN_COUNT, MAX_DISTANCE and the fixes."""
+    plans = _view_plans(dem, points, options, outputs)
+    bounds = _union([window for window, _ in plans])
+    available = api._available_memory()
+    if bounds is None or available is None:
+        return bounds
+    share = api.MEMORY_SHARE * available
+    cols, rows = bounds[2] - bounds[0], bounds[3] - bounds[1]
+    info = raster_io.describe(str(dem))
+    if info.wraps:  # a grid round the earth is folded onto the DEM's columns, once round at most
+        cols = min(cols, info.width)
+    needed = seen_count_bytes(cols * rows, nearest)
+    held = cols * rows * SeenCount.bytes_per_cell(nearest)  # through the batch, beside each view
+    least = min(read for _, read in plans)
+    if needed <= share and (held + least <= share or least > share):
+        return bounds  # a view whose read does not fit alone fails as it renders, saying so
+    alone = seen_count_bytes(cols * rows, False)
+    fits_alone = alone <= share and (cols * rows * SeenCount.bytes_per_cell(False) + least <= share or least > share)
+    nearest_hint = (f", or leave out SEEN_NEAREST_CLASS (seen_nearest_class), without which it needs "
+                    f"{alone / 2**30:.1f} GiB" if nearest and fits_alone else "")
+    views = f"{len(points)} viewpoint{'s' if len(points) != 1 else ''}"
+    union = (f"the seen count (the API's seen_count) of {views} covers the union of their views' reach (MAX_DISTANCE) "
+             f"on the DEM, {cols} x {rows} cells")
+    fixes = ("shorten MAX_DISTANCE, give fewer or closer viewpoints, use a coarser DEM (gdalwarp -tr), or leave out "
+             f"OUTPUT_SEEN_COUNT{nearest_hint}")
+    if needed > share:
+        raise api.ParameterError(
+            "output_seen_count",
+            f"{union}, and needs {needed / 2**30:.1f} GiB ({SeenCount.bytes_per_cell(nearest)} bytes a cell held "
+            f"through the batch, and GDAL's cache as it is written), more than the {api._memory_left(available)}; "
+            f"{fixes}")
+    raise api.ParameterError(
+        "output_seen_count",
+        f"{union}, held through the batch at {SeenCount.bytes_per_cell(nearest)} bytes a cell ({held / 2**30:.1f} "
+        f"GiB), and beside it no view's footprint fits (a footprint reads the DEM at full resolution): the view that "
+        f"reads least needs {least / 2**30:.1f} GiB with its image, {(held + least) / 2**30:.1f} GiB with the seen "
+        f"count, more than the {api._memory_left(available)}; {fixes}")
 
 # ---------------------------------------------------------------------------------------------
 # Table and contact sheet
@@ -885,9 +1053,9 @@ def _check_destinations(folder, points, outputs, dem, seen_count, table, contact
 
 def check(dem, viewpoints, **keywords) -> None:
     """The refusals :func:`render_many` makes before its first view (the shared options, the target, the
-    maxima, the viewpoints, the outputs and every path it would write), for render_many's own arguments
-    (the same keywords and defaults; `client`, `progress` and `concurrent` are not used); nothing is
-    written and no folder made. Raises what render_many raises."""
+    maxima, the viewpoints, the outputs, the seen count's memory and every path it would write), for
+    render_many's own arguments (the same keywords and defaults; `client`, `progress` and `concurrent` are
+    not used); nothing is written and no folder made. Raises what render_many raises."""
     arguments = inspect.signature(render_many).bind(dem, viewpoints, **keywords)
     arguments.apply_defaults()
     _checked(arguments.arguments, make_folders=False)
@@ -895,8 +1063,9 @@ def check(dem, viewpoints, **keywords) -> None:
 
 def _checked(arguments: dict, make_folders=True) -> tuple:
     """render_many's checks before its first view (see check) of its arguments (`arguments`, by name),
-    the outputs' missing folders made after them with `make_folders`: (the viewpoints, the outputs, and
-    seen_nearest_class and visible_area read as switches)."""
+    the outputs' missing folders made after them with `make_folders`: (the viewpoints, the outputs,
+    seen_nearest_class and visible_area read as switches, and with a seen count the union of the views'
+    reach windows, reach_bounds)."""
     dem, viewpoints, options = arguments["dem"], arguments["viewpoints"], arguments["options"]
     azimuth_field, contact_sheet = arguments["azimuth_field"], arguments["contact_sheet"]
     _check_options(options)
@@ -924,9 +1093,11 @@ def _checked(arguments: dict, make_folders=True) -> tuple:
                                                          f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
                                                          f"sheet out, or render the viewpoints in batches of "
                                                          f"{SHEET_VIEWS} at most")
+    bounds = (_check_seen_memory(dem, points, options, outputs, seen_nearest_class) if arguments["seen_count"]
+              else None)
     _check_destinations(arguments["folder"], points, outputs, dem, arguments["seen_count"], arguments["table"],
                         contact_sheet, make_folders)
-    return points, outputs, seen_nearest_class, visible_area
+    return points, outputs, seen_nearest_class, visible_area, bounds
 
 
 def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_class=False, table=None,
@@ -951,7 +1122,10 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     seen_count : str, optional
         GeoTIFF of how many viewpoints see each DEM cell (UInt16, on the DEM's grid over the
         union of the views' footprints); with `seen_nearest_class`, a second band holds the
-        nearest distance class a cell is seen from (0: seen from none).
+        nearest distance class a cell is seen from (0: seen from none). Its grid is laid before
+        the first view over the union of the views' reach windows and held through the batch (3
+        bytes a cell, 5 with the nearest class); one that would not fit in the memory a render
+        may take, or beside which no view's footprint would, is refused before any view.
     table, contact_sheet : str, optional
         The summary table (CSV, one row per view) and a PNG grid of the views with their names.
     client : dask.distributed.Client, optional
@@ -993,14 +1167,14 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
         the views finished, kept as a cancel keeps them.
     """
     arguments = dict(locals())  # render_many's arguments by name, as given
-    points, outputs, seen_nearest_class, visible_area = _checked(arguments)
+    points, outputs, seen_nearest_class, visible_area, bounds = _checked(arguments)
     if folder is not None:
         folder = os.path.abspath(os.fspath(folder))
     if seen_count:
         info = raster_io.describe(str(dem))
         crs = options.get("dem_crs") or info.crs_wkt
         wraps = info.wraps and bool(crs) and frames.in_degrees(frames.crs_of(crs))
-        counter = SeenCount(nearest=seen_nearest_class, period=info.width if wraps else 0)
+        counter = SeenCount(nearest=seen_nearest_class, period=info.width if wraps else 0, bounds=bounds)
     else:
         counter = None
     keep = folder is None

@@ -4,6 +4,7 @@ import csv
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from osgeo import gdal
 
 import perspective_relief as pr
 from perspective_relief import api, batch, palette, raster_io
-from tests.memory import measures_peak_memory
+from tests.memory import measures_peak_memory, needs_address_space_limit
 from tests.qgis import terrain
 from tests.rasters import write_geotiff
 
@@ -646,3 +647,136 @@ def test_a_view_whose_dask_worker_dies_more_often_than_the_scheduler_allows_fail
             assert sorted(p.name for p in (tmp_path / "views").glob(f"{row['name']}_*.tif")) == sorted(
                 f"{row['name']}_{o}.tif" for o in batch.VIEW_FILES)
     assert not [p.name for p in (tmp_path / "views").iterdir() if p.name.startswith(".")]
+
+
+def sparse_dem(path, n):
+    """An n x n DEM of 1 m cells, all nodata-free zeros, that takes no room on disk (a sparse GeoTIFF)."""
+    from osgeo import osr
+
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32,
+                                                   ["SPARSE_OK=TRUE", "TILED=YES"])
+    dataset.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(32635)
+    dataset.SetProjection(srs.ExportToWkt())
+    dataset = None
+    return str(path)
+
+
+# In a child whose address space is limited to what it uses plus 3 GiB, and GDAL's cache to 64 MiB: the
+# render_many call given, its refusal printed (or 'passed').
+LIMITED = textwrap.dedent("""
+    import resource, sys
+    sys.path.insert(0, {plugins!r})
+    import perspective_relief as pr
+    from perspective_relief import batch
+    from osgeo import gdal
+    gdal.SetCacheMax(64 << 20)
+    with open("/proc/self/statm") as statm:
+        used = int(statm.read().split()[0]) * resource.getpagesize()
+    resource.setrlimit(resource.RLIMIT_AS, (used + (3 << 30), resource.RLIM_INFINITY))
+    try:
+        result = {call}
+    except pr.ParameterError as error:
+        print("refused:", error)
+    else:
+        print("passed")
+        for row in getattr(result, "rows", []):
+            print("row:", row["status"], row["error"])
+""")
+
+
+def limited(call, **names):
+    process = subprocess.run([sys.executable, "-c", LIMITED.format(plugins=PLUGIN_DIR, call=call.format(**names))],
+                             capture_output=True, text=True, timeout=300, check=False)
+    assert process.returncode == 0, process.stderr[-3000:]
+    return process.stdout
+
+
+@needs_address_space_limit
+def test_a_seen_count_that_would_not_fit_in_memory_is_refused_before_any_view(tmp_path):
+    """Four views from the middle of a 1 m DEM, north, east, south and west (90 degrees each), 12.6 km:
+    the seen count covers the union of their reach, some 25200 x 25200 cells, 3 bytes a cell (1.8 GiB) and 5
+    with the nearest class (3.0 GiB), against the 2.4 GiB a render may take of the 3 GiB free. With the
+    nearest class it is refused before any view, naming OUTPUT_SEEN_COUNT, MAX_DISTANCE and the fixes,
+    SEEN_NEAREST_CLASS among them, and writes nothing; without it the batch passes its checks. Over 20
+    km (the whole DEM, 30000 x 30000 cells, 2.6 GiB) it is refused without, the nearest class not named."""
+    n = 30000
+    dem = sparse_dem(tmp_path / "huge.tif", n)
+    middle = (500000.0 + n / 2, 4400000.0 + n / 2)
+    views = [dict(x=middle[0], y=middle[1], azimuth=a, name=f"a{a}") for a in (0, 90, 180, 270)]
+    common = dict(dem=dem, views=views, seen=str(tmp_path / "out" / "seen.tif"), folder=str(tmp_path / "out"))
+    call = ("pr.render_many({dem!r}, {views!r}, folder={folder!r}, seen_count={seen!r}, seen_nearest_class={nearest}, "
+            "focal_length=18.0, image_width=100, max_distance={reach})")
+    printed = limited(call, nearest=True, reach=12600.0, **common)
+    refusal = re.fullmatch(
+        r"refused: OUTPUT_SEEN_COUNT: the seen count \(the API's seen_count\) of 4 viewpoints covers the union of "
+        r"their views' reach \(MAX_DISTANCE\) on the DEM, (\d+) x (\d+) cells, and needs 3\.0 GiB \(5 bytes a cell "
+        r"held through the batch, and GDAL's cache as it is written\), more than the 2\.[34] GiB a render may take "
+        r"\(four fifths of the [23]\.\d GiB free\); shorten MAX_DISTANCE, give fewer or closer viewpoints, use a "
+        r"coarser DEM \(gdalwarp -tr\), or leave out OUTPUT_SEEN_COUNT, or leave out SEEN_NEAREST_CLASS "
+        r"\(seen_nearest_class\), without which it needs 1\.8 GiB\n", printed)
+    assert refusal, printed
+    # The reach windows' union: 2 x 12.6 km of 1 m cells (a little less on the grid's UTM cells), and their margin.
+    assert all(25150 <= int(side) <= 25210 for side in refusal.groups()), printed
+    assert not (tmp_path / "out").exists()
+    check = ("batch.check({dem!r}, {views!r}, seen_count={seen!r}, focal_length=18.0, image_width=100, "
+             "max_distance={reach})")
+    assert limited(check, reach=12600.0, **common) == "passed\n"
+    printed = limited(call, nearest=False, reach=20000.0, **common)
+    assert re.fullmatch(r"refused: OUTPUT_SEEN_COUNT: .* of 4 viewpoints .* 30000 x 30000 cells, and needs 2\.6 GiB "
+                        r"\(3 bytes a cell .*, or leave out OUTPUT_SEEN_COUNT\n", printed), printed
+    assert not (tmp_path / "out").exists()
+
+
+@needs_address_space_limit
+def test_a_views_footprint_too_large_for_memory_with_a_seen_count_names_the_seen_count(tmp_path):
+    """One view north over 16.8 km of a 1 m DEM: its seen count (23768 x 16806 cells, 1.1 GiB) fits in the
+    2.4 GiB a render may take, but its footprint's full-resolution window does not: the view fails saying
+    the footprint is OUTPUT_SEEN_COUNT's and how to have it read by levels (without VISIBLE_AREA too)."""
+    n = 30000
+    dem = sparse_dem(tmp_path / "huge.tif", n)
+    views = [dict(x=500000.0 + n / 2, y=4400000.0 + 1000.0, azimuth=0.0, name="north")]
+    call = ("pr.render_many({dem!r}, {views!r}, seen_count={seen!r}, visible_area={visible}, focal_length=18.0, "
+            "image_width=100, max_distance=16800.0)")
+    for visible, also in ((True, " and untick VISIBLE_AREA (visible_area=False), which maps it for the table's "
+                                 "visible area"), (False, "")):
+        printed = limited(call, dem=dem, views=views, seen=str(tmp_path / "seen.tif"), visible=visible)
+        assert printed.startswith("passed\nrow: failed MAX_DISTANCE: the DEM window this view reads"), printed
+        assert printed.endswith(
+            f"{api.FOOTPRINT_MEMORY_HINT} (the footprint is OUTPUT_SEEN_COUNT's, the API's seen_count: leave out "
+            f"OUTPUT_SEEN_COUNT{also} to have the views read by levels)\n"), printed
+
+
+@needs_address_space_limit
+def test_a_seen_count_beside_which_no_views_footprint_fits_is_refused_before_any_view(tmp_path):
+    """Four views from the middle of a 1 m DEM, north, east, south and west, 9.5 km: the seen count (some
+    19000 x 19000 cells, 1.0 GiB) and each view's footprint read (some 13400 x 9500 cells at 16 bytes a
+    cell, 1.9 GiB) each fit in the 2.4 GiB a render may take of the 3 GiB free, but not together, and the
+    seen count is held while each view renders: refused before any view, naming OUTPUT_SEEN_COUNT and
+    MAX_DISTANCE, with nothing written. 6 km each (0.4 and 0.8 GiB) passes."""
+    n = 30000
+    dem = sparse_dem(tmp_path / "huge.tif", n)
+    views = [dict(x=500000.0 + n / 2, y=4400000.0 + n / 2, azimuth=a, name=f"a{a}") for a in (0, 90, 180, 270)]
+    call = ("pr.render_many({dem!r}, {views!r}, folder={folder!r}, seen_count={seen!r}, focal_length=18.0, "
+            "image_width=100, max_distance={reach})")
+    common = dict(dem=dem, views=views, seen=str(tmp_path / "out" / "seen.tif"), folder=str(tmp_path / "out"))
+    printed = limited(call, reach=9500.0, **common)
+    refusal = re.fullmatch(
+        r"refused: OUTPUT_SEEN_COUNT: the seen count \(the API's seen_count\) of 4 viewpoints covers the union of "
+        r"their views' reach \(MAX_DISTANCE\) on the DEM, (\d+) x (\d+) cells, held through the batch at 3 bytes a "
+        r"cell \((\d\.\d) GiB\), and beside it no view's footprint fits \(a footprint reads the DEM at full "
+        r"resolution\): the view that reads least needs (\d\.\d) GiB with its image, (\d\.\d) GiB with the seen "
+        r"count, more than the 2\.[34] GiB a render may take \(four fifths of the [23]\.\d GiB free\); shorten "
+        r"MAX_DISTANCE, give fewer or closer viewpoints, use a coarser DEM \(gdalwarp -tr\), or leave out "
+        r"OUTPUT_SEEN_COUNT\n", printed)
+    assert refusal, printed
+    cols, rows = int(refusal.group(1)), int(refusal.group(2))
+    held, least, together = (float(refusal.group(k)) for k in (3, 4, 5))
+    assert 18950 <= cols <= 19010 and 18950 <= rows <= 19010, printed
+    assert held == pytest.approx(3 * cols * rows / 2**30, abs=0.06) and 1.7 <= least <= 2.1, printed
+    assert together == pytest.approx(held + least, abs=0.11), printed
+    assert not (tmp_path / "out").exists()
+    check = ("batch.check({dem!r}, {views!r}, seen_count={seen!r}, focal_length=18.0, image_width=100, "
+             "max_distance={reach})")
+    assert limited(check, reach=6000.0, **common) == "passed\n"

@@ -599,3 +599,43 @@ def test_a_dask_scheduler_stopped_mid_run_names_scheduler_and_keeps_the_views_fi
     assert gdal.Open(str(seen)).GetMetadataItem("SEEN_VIEWS") == (
         f"1 of {len(POINTS)} viewpoints; the batch stopped before the others: the Dask scheduler at "
         f"{cluster.address} was lost")
+
+
+def test_a_seen_count_larger_than_memory_is_refused_before_any_view(qgis_app, tmp_path):
+    """Four views from the middle of a 1 m DEM 150 km across (a sparse GeoTIFF), north, east, south and west,
+    75 km each: their seen count covers the whole DEM (less 50 cells or so: the viewpoints go through
+    EPSG:4326), 2.25e10 cells at 3 bytes a cell, 63 GiB, more than the machine holds (24 GiB).
+    processing.run and qgis_process refuse it before any view, naming OUTPUT_SEEN_COUNT and MAX_DISTANCE
+    with the fixes (once in qgis_process, without a traceback), and write nothing."""
+    import processing
+    from qgis.core import QgsProcessingException
+
+    n = 150000
+    dem = gdal.GetDriverByName("GTiff").Create(str(tmp_path / "huge.tif"), n, n, 1, gdal.GDT_Float32,
+                                               ["SPARSE_OK=TRUE", "TILED=YES"])
+    dem.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(terrain.EPSG)
+    dem.SetProjection(srs.ExportToWkt())
+    dem = None
+    dem = str(tmp_path / "huge.tif")
+    middle = (500000.0 + n / 2, 4400000.0 + n / 2)
+    layer = point_layer(tmp_path / "four.gpkg", [(f"a{a}", middle, None, float(a), 18.0) for a in (0, 90, 180, 270)])
+    given = {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 100, "MAX_DISTANCE": 75000.0,
+             "OUTPUT_SEEN_COUNT": str(tmp_path / "seen.tif")}
+    expected = (r"OUTPUT_SEEN_COUNT: the seen count \(the API's seen_count\) of 4 viewpoints covers the union of their "
+                r"views' reach \(MAX_DISTANCE\) on the DEM, (1499\d\d) x (1499\d\d) cells, and needs (\d+\.\d) GiB "
+                r"\(3 bytes a cell held through the batch, and GDAL's cache as it is written\), more than the "
+                r"\d+\.\d GiB a render may take \(four fifths of the \d+\.\d GiB free\); shorten MAX_DISTANCE, give "
+                r"fewer or closer viewpoints, use a coarser DEM \(gdalwarp -tr\), or leave out OUTPUT_SEEN_COUNT")
+    with pytest.raises(QgsProcessingException) as caught:
+        processing.run("perspective:render_many", given)
+    found = re.search(expected, str(caught.value))
+    assert found, str(caught.value)
+    cols, rows, needed = int(found.group(1)), int(found.group(2)), float(found.group(3))
+    assert needed == pytest.approx((3 * cols * rows + gdal.GetCacheMax()) / 2**30, abs=0.06), str(caught.value)
+    process = run_qgis_process(["run", "perspective:render_many", "--",
+                                *(f"{key}={value}" for key, value in given.items())], timeout=300)
+    text = process.stdout + process.stderr
+    assert process.returncode != 0 and len(re.findall(expected, text)) == 1 and "Traceback" not in text, text[-3000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["four.gpkg", "huge.tif"]
