@@ -251,13 +251,17 @@ def _digits(needed: float, available: float) -> int:
     return 3
 
 
+# Bytes a DEM cell of each GDAL data type takes as read (8 for the others).
+RAW_BYTES = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}
+
+
 def _check_window_memory(window, info, outputs, image_bytes: int, cells: int | None = None, freed: int = 0) -> None:
     """Refuse, before reading it, a DEM window (or `cells` read by levels over it) that would not
     fit in memory with the image (`freed` cells held now, to go first, counting as free)."""
     available = _available_memory()
     if available is None:
         return
-    raw = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}.get(info.data_type, 8)
+    raw = RAW_BYTES.get(info.data_type, 8)
     per_cell = window_bytes_per_cell(raw, "view" in outputs)
     if "draped" in outputs:  # the drape's grids over the window or the levels, at a cell a node at least
         per_cell += DRAPE_BYTES_PER_CELL

@@ -640,10 +640,6 @@ class SeenCount:
             self._set_outside(0, rows, cols)
 
 
-# Bytes of a DEM cell's raw value by GDAL type, as api._check_window_memory counts them (8 for others).
-RAW_BYTES = {"Byte": 1, "Int8": 1, "UInt16": 2, "Int16": 2, "UInt32": 4, "Int32": 4, "Float32": 4}
-
-
 def _view_plans(dem, points: list, options: dict, outputs=VIEW_FILES) -> list:
     """(window, bytes) of each viewpoint's view with its footprint, as the render plans it before reading
     any terrain (api._planned: some 20 ms a viewpoint, most of it making the viewpoint's own projection):
@@ -665,7 +661,7 @@ def _view_plans(dem, points: list, options: dict, outputs=VIEW_FILES) -> list:
                      api._window_of(request.info, request.frame, request.camera, geometry.reach)[0])
         except VIEW_ERRORS + (TypeError,):
             continue
-        per_cell = api.window_bytes_per_cell(RAW_BYTES.get(request.info.data_type, 8), "view" in computed)
+        per_cell = api.window_bytes_per_cell(api.RAW_BYTES.get(request.info.data_type, 8), "view" in computed)
         if "draped" in computed:
             per_cell += api.DRAPE_BYTES_PER_CELL
         read = geometry.window.xsize * geometry.window.ysize * per_cell + api._image_bytes(
@@ -693,6 +689,50 @@ def seen_count_bytes(cells: int, nearest: bool) -> int:
     cell a band) up to its size (GDAL_CACHEMAX) until they are flushed."""
     bands = 2 if nearest else 1
     return cells * SeenCount.bytes_per_cell(nearest) + min(2 * bands * cells, gdal.GetCacheMax())
+
+
+def _seen_memory_fits(dem, points: list, options: dict, nearest: bool) -> bool:
+    """Whether the seen count is known to fit, with beside it the footprint read of a view, from a bound
+    that takes the viewpoints alone, in a few milliseconds where _check_seen_memory plans each view (some
+    20 ms each): each view's window at most the square of its reach (MAX_DISTANCE) round its viewpoint,
+    clipped to the DEM, read at the most bytes a cell and with the image as tall as twice its width. False
+    where that bound does not fit (_check_seen_memory then tells), or cannot be told."""
+    available = api._available_memory()
+    if available is None:
+        return True
+    try:
+        info = raster_io.describe(str(dem))
+        srs = osr.SpatialReference()
+        srs.ImportFromWkt(options.get("dem_crs") or info.crs_wkt)
+    except (raster_io.RasterError, RuntimeError, TypeError):
+        return False
+    if info.wraps or not points:
+        return False
+    g = info.geotransform
+    if g[2] or g[4]:  # a rotated grid: planned
+        return False
+    reach = float(options.get("max_distance") or 15000.0)
+    xs = np.array([p["x"] for p in points if not p.get("error")], dtype=float)
+    ys = np.array([p["y"] for p in points if not p.get("error")], dtype=float)
+    if not xs.size or not (np.isfinite(xs).all() and np.isfinite(ys).all()):
+        return False
+    if srs.IsGeographic():
+        ry = reach / 110000.0
+        rx = ry / max(math.cos(math.radians(min(89.0, float(np.abs(ys).max()) + ry))), 1e-3)
+    else:
+        ry = rx = reach / (srs.GetLinearUnits() or 1.0)
+    x0 = np.clip(np.floor((xs - rx - g[0]) / abs(g[1])), 0, info.width)
+    x1 = np.clip(np.ceil((xs + rx - g[0]) / abs(g[1])), 0, info.width)
+    top, bottom = (ys + ry, ys - ry) if g[5] < 0 else (ys - ry, ys + ry)
+    y0 = np.clip(np.floor((g[3] - top) / abs(g[5])), 0, info.height)
+    y1 = np.clip(np.ceil((g[3] - bottom) / abs(g[5])), 0, info.height)
+    cells = int((x1.max() - x0.min()) * (y1.max() - y0.min()))
+    width = int(options.get("image_width") or 1200)
+    least = int(((x1 - x0) * (y1 - y0)).min()) * (api.window_bytes_per_cell(8, True) + api.DRAPE_BYTES_PER_CELL) \
+        + api._image_bytes(width, 2 * width, tuple(api.IMAGE_BYTES))
+    share = api.MEMORY_SHARE * available
+    return (seen_count_bytes(cells, nearest) <= share
+            and cells * SeenCount.bytes_per_cell(nearest) + least <= share)
 
 
 def _check_seen_memory(dem, points: list, options: dict, outputs, nearest: bool):
@@ -1096,8 +1136,11 @@ def _checked(arguments: dict, make_folders=True) -> tuple:
                                                          f"shows legibly ({SHEET_VIEWS} at most); leave the contact "
                                                          f"sheet out, or render the viewpoints in batches of "
                                                          f"{SHEET_VIEWS} at most")
-    bounds = (_check_seen_memory(dem, points, options, outputs, seen_nearest_class) if arguments["seen_count"]
-              else None)
+    # The check before a run (check: the dialogs' on the GUI thread) plans the views only where a bound of the
+    # seen count's memory from the viewpoints alone does not show that it fits (_seen_memory_fits).
+    bounds = None
+    if arguments["seen_count"] and (make_folders or not _seen_memory_fits(dem, points, options, seen_nearest_class)):
+        bounds = _check_seen_memory(dem, points, options, outputs, seen_nearest_class)
     _check_destinations(arguments["folder"], points, outputs, dem, arguments["seen_count"], arguments["table"],
                         contact_sheet, make_folders)
     return points, outputs, seen_nearest_class, visible_area, bounds

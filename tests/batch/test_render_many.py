@@ -695,6 +695,17 @@ def limited(call, **names):
     return process.stdout
 
 
+def test_the_quick_bound_of_the_seen_counts_memory_passes_what_fits_and_leaves_the_rest_to_the_plans(tmp_path):
+    """batch._seen_memory_fits, the check's bound from the viewpoints alone: four viewpoints 2 km apart on a
+    1 m DEM of 20 000 x 20 000 cells with a reach of 500 m hold a union of at most 3 000 x 3 000 cells
+    (27 MB at 3 bytes a cell): it fits. On a DEM of 150 000 x 150 000 cells at 200 km the union is the whole
+    DEM, 22.5 G cells, 112 GB at 5 bytes a cell: more than a machine has, and the bound leaves it to the plans."""
+    points = [{"x": 500000.0 + x, "y": 4400000.0 + y} for x in (9000.0, 11000.0) for y in (9000.0, 11000.0)]
+    assert batch._seen_memory_fits(sparse_dem(tmp_path / "wide.tif", 20000), points, {"max_distance": 500.0}, False)
+    assert not batch._seen_memory_fits(sparse_dem(tmp_path / "huge.tif", 150000), points, {"max_distance": 200000.0},
+                                       True)
+
+
 @needs_address_space_limit
 def test_a_seen_count_that_would_not_fit_in_memory_is_refused_before_any_view(tmp_path):
     """Four views from the middle of a 1 m DEM, north, east, south and west (90 degrees each), 12.6 km:
