@@ -65,3 +65,15 @@ def read_only_csv_types(folder, stem, key):
     types.write_text('"String"\n')
     types.chmod(0o444)
     return types, f"{key}: its column types {types} is read-only; make it writable (chmod u+w) or choose another file"
+
+
+def sparse_dem(path, n, origin=(500000.0, 4400000.0), epsg=32635):
+    """An n x n Float32 GeoTIFF of 1 m cells, its south-west corner at `origin` in EPSG:`epsg` (UTM 35N),
+    every block 0 and none written: it takes no room on disk (SPARSE_OK). Its path."""
+    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32, ["SPARSE_OK=TRUE", "TILED=YES"])
+    dataset.SetGeoTransform((origin[0], 1.0, 0.0, origin[1] + n, 0.0, -1.0))
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(epsg)
+    dataset.SetProjection(srs.ExportToWkt())
+    dataset = None
+    return str(path)

@@ -20,7 +20,7 @@ import perspective_relief as pr
 from perspective_relief import api, batch, palette, raster_io
 from tests.memory import measures_peak_memory, needs_address_space_limit
 from tests.qgis import terrain
-from tests.rasters import write_geotiff
+from tests.rasters import sparse_dem, write_geotiff
 
 PLUGIN_DIR = os.path.dirname(os.path.dirname(pr.__file__))
 
@@ -649,20 +649,6 @@ def test_a_view_whose_dask_worker_dies_more_often_than_the_scheduler_allows_fail
             assert sorted(p.name for p in (tmp_path / "views").glob(f"{row['name']}_*.tif")) == sorted(
                 f"{row['name']}_{o}.tif" for o in batch.VIEW_FILES)
     assert not [p.name for p in (tmp_path / "views").iterdir() if p.name.startswith(".")]
-
-
-def sparse_dem(path, n):
-    """An n x n DEM of 1 m cells, all nodata-free zeros, that takes no room on disk (a sparse GeoTIFF)."""
-    from osgeo import osr
-
-    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32,
-                                                   ["SPARSE_OK=TRUE", "TILED=YES"])
-    dataset.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(32635)
-    dataset.SetProjection(srs.ExportToWkt())
-    dataset = None
-    return str(path)
 
 
 # In a child whose address space is limited to what it uses plus 3 GiB, and GDAL's cache to 64 MiB: the

@@ -18,7 +18,7 @@ from osgeo import gdal
 import perspective_relief as pr
 from perspective_relief import api, outputs, raster_io
 from tests.memory import measures_peak_memory, needs_address_space_limit
-from tests.rasters import write_geotiff
+from tests.rasters import sparse_dem, write_geotiff
 
 PLUGIN_DIR = os.path.dirname(os.path.dirname(pr.__file__))
 
@@ -592,27 +592,13 @@ MEMORY_CHILD = textwrap.dedent("""
 """)
 
 
-def sparse_dem(path, n):
-    """An n x n Float32 GeoTIFF in metres that takes no room on disk (its blocks are all 0)."""
-    from osgeo import osr
-
-    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32,
-                                                   ["SPARSE_OK=TRUE", "TILED=YES"])
-    dataset.SetGeoTransform((0.0, 1.0, 0.0, float(n), 0.0, -1.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(UTM)
-    dataset.SetProjection(srs.ExportToWkt())
-    dataset = None
-    return str(path)
-
-
 @needs_address_space_limit
 def test_a_dem_window_too_large_for_memory_is_refused_before_it_is_read(tmp_path):
     """The single full-resolution window of a 60 km view north from the middle of a 1 m DEM (60000 x 30000
     cells of Float32: 9 GiB and more to render) is refused under a 6 GiB limit before it is read; read by
     levels (the default), whose bands beyond the DEM's north edge, 30 km out, are not read, it renders."""
     n = 60000
-    dem = sparse_dem(tmp_path / "huge.tif", n)
+    dem = sparse_dem(tmp_path / "huge.tif", n, origin=(0.0, 0.0), epsg=UTM)
     limit = "resource.setrlimit(resource.RLIMIT_AS, (6 * 2**30, resource.RLIM_INFINITY))"
     code = MEMORY_CHILD.format(plugin_dir=PLUGIN_DIR, limit=limit, dem=dem, n=n, read="wedge")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

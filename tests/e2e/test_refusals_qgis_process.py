@@ -15,6 +15,7 @@ from osgeo import gdal, osr
 
 from tests.qgis import terrain
 from tests.qgis_env import QGIS_PROCESS
+from tests.rasters import sparse_dem
 
 TIMEOUT = 180
 
@@ -37,17 +38,6 @@ def refused_once(result, message):
     assert text.count(message) == 1, text[-3000:]
     assert "Traceback" not in text, text[-3000:]
     return text
-
-
-def sparse_dem(path, n):
-    dataset = gdal.GetDriverByName("GTiff").Create(str(path), n, n, 1, gdal.GDT_Float32,
-                                                   ["SPARSE_OK=TRUE", "TILED=YES"])
-    dataset.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(terrain.EPSG)
-    dataset.SetProjection(srs.ExportToWkt())
-    dataset = None
-    return str(path)
 
 
 def test_a_dem_window_too_large_for_memory_is_refused_without_a_traceback(tmp_path):

@@ -14,7 +14,7 @@ from osgeo import gdal, ogr, osr
 from tests.qgis import terrain
 from tests.qgis.feedback import recording_feedback
 from tests.qgis_env import run_qgis_process
-from tests.rasters import read_only_csv_types
+from tests.rasters import read_only_csv_types, sparse_dem
 
 W, S, C, N = terrain.WEST, terrain.SOUTH, terrain.CELL, terrain.SIZE
 # name, (x, y) in UTM, observer height (None: the default), azimuth (None: toward TARGET), focal length
@@ -513,6 +513,12 @@ def check_kept(folder, tmp_path, table, done):
     return rows
 
 
+def dask_batch(tmp_path):
+    """The Dask tests' batch: the ridge DEM, the layer of POINTS, the views' folder and a recording feedback."""
+    return (str(terrain.ridge_dem(tmp_path / "ridge.tif")), point_layer(tmp_path / "points.gpkg", POINTS),
+            tmp_path / "views", recording_feedback())
+
+
 def test_a_cancel_with_no_dask_worker_left_stops_at_once_and_keeps_the_views_finished(qgis_app, tmp_path):
     """The only worker of a Dask cluster (no nanny) is killed after the first view: the log says the
     scheduler has no worker left, and a cancel then ends the run within a second, with the views
@@ -522,10 +528,7 @@ def test_a_cancel_with_no_dask_worker_left_stops_at_once_and_keeps_the_views_fin
 
     from tests.dask_processes import dask_cluster, wait_for_workers
 
-    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
-    layer = point_layer(tmp_path / "points.gpkg", POINTS)
-    folder = tmp_path / "views"
-    feedback = recording_feedback()
+    dem, layer, folder, feedback = dask_batch(tmp_path)
     moments = {}
     with dask_cluster(tmp_path / "cluster") as cluster:
         solo = cluster.worker("solo", nanny=False)
@@ -576,10 +579,7 @@ def test_a_dask_scheduler_stopped_mid_run_names_scheduler_and_keeps_the_views_fi
 
     from tests.dask_processes import dask_cluster, wait_for_workers
 
-    dem = str(terrain.ridge_dem(tmp_path / "ridge.tif"))
-    layer = point_layer(tmp_path / "points.gpkg", POINTS)
-    folder = tmp_path / "views"
-    feedback = recording_feedback()
+    dem, layer, folder, feedback = dask_batch(tmp_path)
     moments = {}
     with dask_cluster(tmp_path / "cluster") as cluster:
         cluster.worker("w")
@@ -620,14 +620,7 @@ def test_a_seen_count_larger_than_memory_is_refused_before_any_view(qgis_app, tm
     from qgis.core import QgsProcessingException
 
     n = 150000
-    dem = gdal.GetDriverByName("GTiff").Create(str(tmp_path / "huge.tif"), n, n, 1, gdal.GDT_Float32,
-                                               ["SPARSE_OK=TRUE", "TILED=YES"])
-    dem.SetGeoTransform((500000.0, 1.0, 0.0, 4400000.0 + n, 0.0, -1.0))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(terrain.EPSG)
-    dem.SetProjection(srs.ExportToWkt())
-    dem = None
-    dem = str(tmp_path / "huge.tif")
+    dem = sparse_dem(tmp_path / "huge.tif", n, epsg=terrain.EPSG)
     middle = (500000.0 + n / 2, 4400000.0 + n / 2)
     layer = point_layer(tmp_path / "four.gpkg", [(f"a{a}", middle, None, float(a), 18.0) for a in (0, 90, 180, 270)])
     given = {**parameters(dem, layer, tmp_path / "views"), "IMAGE_WIDTH": 100, "MAX_DISTANCE": 75000.0,
