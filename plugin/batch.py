@@ -357,6 +357,14 @@ def _dask_cancel_check(event_name: str):
     return cancelled
 
 
+def _view_row(viewpoint: dict, status: str, error: str) -> dict:
+    """A viewpoint's summary table row before (or without) its render: its index, names and place, with
+    `status` and `error`."""
+    return {"index": viewpoint.get("index", viewpoint.get("fid")), "name": table_name(viewpoint),
+            "file_name": viewpoint.get("file_name", ""),  # not a field of the table: the contact sheet's
+            "x": viewpoint.get("x"), "y": viewpoint.get("y"), "status": status, "error": error}
+
+
 def _view_keywords(viewpoint: dict, options: dict) -> dict:
     """The keywords of :func:`api.render` for one viewpoint: the shared `options`, and the viewpoint's own
     observer_height, focal_length, and azimuth or target over them."""
@@ -387,9 +395,7 @@ def render_view(dem, viewpoint: dict, options: dict, folder=None, *, outputs=VIE
     is :func:`api.render`'s.
     """
     started = time.perf_counter()
-    row = {"index": viewpoint.get("index", viewpoint.get("fid")), "name": table_name(viewpoint),
-           "file_name": viewpoint.get("file_name", ""),  # not a field of the table: the contact sheet's
-           "x": viewpoint.get("x"), "y": viewpoint.get("y"), "status": "failed", "error": ""}
+    row = _view_row(viewpoint, "failed", "")
     report = progress
     if cancel_event:
         cancelled = _dask_cancel_check(cancel_event)
@@ -470,7 +476,7 @@ class SeenCount:
     `nearest`, also the nearest distance class a cell is seen from.
 
     `bounds`, DEM pixel (x0, y0, x1, y1), is the grid to hold the counts on from the start (the union of
-    the views' reach windows, reach_bounds): the footprints are counted where they fall, and only what
+    the views' reach windows, _check_seen_memory): the footprints are counted where they fall, and only what
     they cover is written. Without it (and on a DEM that wraps, whose footprints are placed as the views
     counted so far lie), the grid grows to take each footprint as it comes. A footprint is counted a strip
     of rows at a time, and the count written with its nodata set in place a strip at a time, so that
@@ -670,12 +676,6 @@ def _view_plans(dem, points: list, options: dict, outputs=VIEW_FILES) -> list:
     return plans
 
 
-def reach_bounds(dem, points: list, options: dict, outputs=VIEW_FILES):
-    """DEM pixel (x0, y0, x1, y1) of the union of the windows the views' footprints lie in (_view_plans),
-    or None when no viewpoint plans."""
-    return _union([window for window, _ in _view_plans(dem, points, options, outputs)])
-
-
 def _union(windows: list):
     if not windows:
         return None
@@ -736,7 +736,8 @@ def _seen_memory_fits(dem, points: list, options: dict, nearest: bool) -> bool:
 
 
 def _check_seen_memory(dem, points: list, options: dict, outputs, nearest: bool):
-    """The union of the views' reach windows (reach_bounds), once the seen count over it is known to fit in
+    """DEM pixel (x0, y0, x1, y1) of the union of the views' reach windows (_view_plans; None when no
+    viewpoint plans), once the seen count over it is known to fit in
     the memory a render may take (api's MEMORY_SHARE of the memory free), and with it the footprint read
     of the view that needs least, where that read alone would fit; else a ParameterError naming
     OUTPUT_SEEN_COUNT, MAX_DISTANCE and the fixes."""
@@ -1108,7 +1109,7 @@ def _checked(arguments: dict, make_folders=True) -> tuple:
     """render_many's checks before its first view (see check) of its arguments (`arguments`, by name),
     the outputs' missing folders made after them with `make_folders`: (the viewpoints, the outputs,
     seen_nearest_class and visible_area read as switches, and with a seen count the union of the views'
-    reach windows, reach_bounds)."""
+    reach windows, _check_seen_memory)."""
     dem, viewpoints, options = arguments["dem"], arguments["viewpoints"], arguments["options"]
     azimuth_field, contact_sheet = arguments["azimuth_field"], arguments["contact_sheet"]
     _check_options(options)
@@ -1250,8 +1251,7 @@ def render_many(dem, viewpoints, *, folder=None, seen_count=None, seen_nearest_c
     why = f"the Dask scheduler at {lost} was lost" if lost else "the batch was cancelled"
     for index, point in enumerate(points):
         if rows[index] is None:
-            rows[index] = {"index": index, "name": table_name(point), "file_name": point["file_name"],
-                           "x": point["x"], "y": point["y"], "status": "cancelled", "error": f"not rendered: {why}"}
+            rows[index] = _view_row(point, "cancelled", f"not rendered: {why}")
     paths = {"cancelled": cancelled}
     if counter is not None and done:
         counted = sum(row.get("status") == "ok" for row in rows)
@@ -1405,9 +1405,8 @@ def _run_dask(client, dem, points, options, folder, task, report, finish, *, con
             raise _Lost(address)
         if future.status == "error" and isinstance(future.exception(), KilledWorker):
             point = points[positions[future.key]]
-            row = {"index": point["index"], "name": table_name(point), "file_name": point["file_name"],
-                   "x": point["x"], "y": point["y"], "status": "failed", "seconds": 0.0,
-                   "error": f"every Dask worker that rendered it died ({future.exception()})"}
+            row = dict(_view_row(point, "failed", f"every Dask worker that rendered it died ({future.exception()})"),
+                       seconds=0.0)
         else:
             row = future.result()
         if row["status"] != "cancelled" and row["index"] not in handled:

@@ -629,9 +629,9 @@ def _node_coordinates(info: RasterInfo, x, y) -> tuple:
 
 
 def _bilinear_in_window(path: str, band: int, info: RasterInfo, col, row, factor: float,
-                        max_cells: int) -> np.ndarray | None:
+                        max_cells: int | None = None) -> np.ndarray | None:
     """heights_at at node coordinates `col`, `row` of `info`'s grid, from the one window of `path`
-    that holds them all; None where it would hold more than `max_cells` cells."""
+    that holds them all; None where it would hold more than `max_cells` cells (no bound: None)."""
     out = np.full(col.shape, np.nan)
     width, height = info.width, info.height
     with np.errstate(invalid="ignore"):
@@ -650,7 +650,7 @@ def _bilinear_in_window(path: str, band: int, info: RasterInfo, col, row, factor
     c1 = int(np.floor(col[inside].max())) + 2
     c1 = c1 if info.wraps else min(width, c1)
     r1 = min(height, int(np.floor(row[inside].max())) + 2)
-    if (c1 - c0) * (r1 - r0) > max_cells:
+    if max_cells is not None and (c1 - c0) * (r1 - r0) > max_cells:
         return None
     z = read_window(path, band, Window(c0, r0, c1 - c0, r1 - r0), factor=factor)  # float32, as read
 
@@ -695,7 +695,7 @@ def bilinear_at(path: str, band: int, x, y, factor: float = 1.0, max_blocks: int
     starts = np.searchsorted(group.ravel()[order], np.arange(len(keys) + 1))
     for k in range(len(keys)):
         chosen = points[order[starts[k]:starts[k + 1]]]
-        out[chosen] = _bilinear_in_window(path, band, info, col[chosen], row[chosen], factor, 1 << 62)
+        out[chosen] = _bilinear_in_window(path, band, info, col[chosen], row[chosen], factor)
     return out
 
 

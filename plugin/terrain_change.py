@@ -135,9 +135,9 @@ def on_changed_ground(classes: np.ndarray, existing: RenderCamera, proposed: Ren
                       p: np.ndarray, tolerance: float = HEIGHT_TOLERANCE_M) -> tuple:
     """`classes` (classify's) with the ground pixels whose distance changed told by the terrain under
     them (ground_changes), and whether that could be done (False: the points spread over more of a DEM's
-    blocks than ground_changes reads, `classes` as they were). Two renders place a pixel's ground point by their own samples, within a fraction of
-    a step, so behind a crest that a change moved the same unchanged ground can lie a few metres apart
-    in them. A pixel whose ground points both lie where neither DEM's height changed (by `tolerance`)
+    blocks than ground_changes reads, `classes` as they were). Two renders place a pixel's ground point
+    by their own samples, within a fraction of a step, so behind a crest that a change moved the same
+    unchanged ground can lie a few metres apart in them. A pixel whose ground points both lie where neither DEM's height changed (by `tolerance`)
     shows the same ground: unchanged. Of the others, one whose proposed ground point stands on raised
     terrain, and whose existing one lies on none lowered, is new terrain in front; one whose existing
     ground point lies on lowered terrain, and whose proposed one stands on none raised, terrain removed;

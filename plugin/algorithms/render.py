@@ -273,8 +273,6 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         # "There were errors executing the algorithm" without its text. So the error is kept and
         # raised from processAlgorithm, whose exceptions reach processing.run's caller as they are.
         self.failure = None
-        self.job, self.destinations = {}, {}
-        self.horizon_csv, self.horizon_wanted, self.horizon_file = None, False, None
         try:
             self._prepare(parameters, context)
         except QgsProcessingException as error:
@@ -314,6 +312,10 @@ class RenderAlgorithm(PerspectiveAlgorithm):
         return (point.x(), point.y()), crs.toWkt(crs.WKT_PREFERRED)
 
     def _prepare(self, parameters, context):
+        """The render's keywords (self.job) and the files of its outputs (self.destinations, the horizon's
+        self.horizon_*) read from `parameters`, each empty until its parameters have passed."""
+        self.job, self.destinations = {}, {}
+        self.horizon_csv, self.horizon_wanted, self.horizon_file = None, False, None
         dem = self.raster(parameters, self.DEM, context)
         if dem is None:
             raise QgsProcessingException(self.tr("DEM: the layer could not be loaded; give a raster file GDAL reads"))
@@ -409,7 +411,6 @@ class RenderAlgorithm(PerspectiveAlgorithm):
     def _checked_inputs(self, parameters, context):
         """The parameters read (_prepare) and the render's own refusals before it reads the terrain
         (api.check), nothing written."""
-        self.horizon_csv, self.horizon_wanted, self.horizon_file = None, False, None
         self._prepare(parameters, context)
         try:
             api.check(outputs=self._outputs(), **self.job)
